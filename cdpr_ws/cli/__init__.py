@@ -1,0 +1,86 @@
+"""The ``cdpr-ws`` command.
+
+Each subcommand lives in its own module of this package and defines:
+
+    NAME: str                       the subcommand name
+    HELP: str                       one line for ``cdpr-ws --help``
+    def add_arguments(parser)       argparse set-up (import nothing heavy here)
+    def run(args) -> int            the work; returns the exit code
+
+and is listed in ``COMMANDS`` below. A :class:`~cdpr_ws.errors.CdprError` raised by
+``run`` becomes one line on stderr and exit code 2, with no traceback; so does an
+argparse usage error. Ctrl-C exits with code 130 and a one-line message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from ..errors import CdprError
+
+# module names (in this package) of the subcommands, in --help order
+COMMANDS = (
+    "info",
+    "tensions",
+    "workspace",
+    "threshold",
+    "calibrate",
+    "release",
+    "simulate",
+    "view",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse's own code)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser of every available subcommand."""
+    from .. import __version__
+
+    parser = _Parser(
+        prog="cdpr-ws",
+        description="Collaborative cable-driven parallel "
+        "robots: workspaces, tensions, collisions, release, control.",
+    )
+    parser.add_argument("--version", action="version", version=f"cdpr-ws {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        try:
+            mod = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as err:
+            if err.name == f"{__name__}.{name}":
+                continue  # not built yet
+            raise
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``cdpr-ws`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "_run", None) is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except CdprError as err:
+        print(f"cdpr-ws {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"cdpr-ws {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

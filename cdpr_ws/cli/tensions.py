@@ -1,0 +1,75 @@
+"""``cdpr-ws tensions``: tension distribution at one pose."""
+
+from __future__ import annotations
+
+import argparse
+
+from .common import add_json_argument, add_robot_argument, parse_floats, print_json
+
+NAME = "tensions"
+HELP = "tension distribution at one pose (paper Eq. 18-19)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--pose",
+        nargs="+",
+        required=True,
+        metavar="V",
+        help="X Y Z ROLL PITCH YAW [m, m, m, rad, rad, rad]",
+    )
+    add_robot_argument(parser)
+    parser.add_argument(
+        "--method",
+        default="auto",
+        choices=["auto", "polygon", "qp", "pinv"],
+        help="tension distribution method (default: auto)",
+    )
+    add_json_argument(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..robot import load_robot
+    from ..tension import solve_tensions
+
+    pose = parse_floats(args.pose, "--pose", 6)
+    robot = load_robot(args.robot)
+    res = solve_tensions(robot, np.array(pose), method=args.method)
+    found = bool(res.found[0])
+    tau = res.tau[0]
+    if args.json:
+        print_json(
+            {
+                "robot": robot.name,
+                "pose": pose,
+                "method": res.method,
+                "found": found,
+                "tensions": tau,
+                "lambda": res.lam[0],
+                "residual": float(res.residual[0]),
+                "t_min": robot.t_min,
+                "t_max": robot.t_max,
+                "active": [{"cable": c, "bound": b} for c, b in res.active_constraints(0)],
+            }
+        )
+        return 0
+    print(f"robot {robot.name}, pose {pose}, method {res.method}")
+    print(f"{'cable':>5} {'tension [N]':>12} {'t_min [N]':>10} {'t_max [N]':>10}  active")
+    active = dict((c, b) for c, b in res.active_constraints(0))
+    for i in range(robot.m):
+        t = "-" if np.isnan(tau[i]) else f"{tau[i]:.4f}"
+        print(
+            f"{i + 1:>5} {t:>12} {robot.t_min[i]:10.2f} {robot.t_max[i]:10.2f}  "
+            f"{active.get(i + 1, '')}"
+        )
+    lam = ", ".join("-" if np.isnan(v) else f"{v:.4f}" for v in res.lam[0])
+    print(f"lambda = [{lam}] N, residual |W tau + w_ext| = {res.residual[0]:.2e}")
+    if found:
+        print("feasible: yes")
+    elif res.method == "pinv":
+        print("feasible: no (the lambda = 0 tensions above violate a bound)")
+    else:
+        print("feasible: no (no tensions within bounds balance the platform at this pose)")
+    return 0

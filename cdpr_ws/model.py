@@ -1,0 +1,477 @@
+"""CasADi symbolic statics of a CDPR, compiled once per robot, evaluated in batches.
+
+Pose convention (used everywhere in cdpr_ws, see docs/conventions.md):
+    ``x = (x, y, z, roll, pitch, yaw)`` [m, m, m, rad, rad, rad]. The platform
+    orientation is ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``: roll about the base x
+    axis first, then pitch about the base y axis, then yaw about the base z axis
+    (extrinsic X-Y-Z, equivalently intrinsic Z-Y'-X'').
+
+Symbols (paper section 3.1):
+    * ``l_i = a_i - p - R b_i``: vector from the platform anchor B_i to the exit point
+      A_i [m]; its norm is the cable length [m];
+    * ``u_i = l_i / |l_i|``: unit vector from B_i towards A_i;
+    * ``W``: wrench matrix (6 x m), column i is ``[u_i; (R b_i) x u_i]`` (moments about
+      the platform origin P, expressed in the base frame);
+    * ``w_g``: gravity wrench on the platform (6,), ``[m g; (R c) x m g]`` with
+      ``g = (0, 0, -gravity)`` and ``c`` the centre of mass in the platform frame;
+    * statics: ``W tau + w_ext = 0``.
+
+Numeric evaluation goes through ``casadi.Function.buffer()`` of a mapped function, so
+there is one C call per chunk of poses and no per-pose Python loop or DM conversion.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .errors import InputError
+from .robot import Robot
+
+__all__ = [
+    "Model",
+    "Statics",
+    "as_poses",
+    "get_model",
+    "rotation_matrix",
+]
+
+CHUNK = 2048  # poses per mapped call
+
+
+def rotation_matrix(
+    roll: float | np.ndarray, pitch: float | np.ndarray, yaw: float | np.ndarray
+) -> np.ndarray:
+    """Numeric R = Rz(yaw) Ry(pitch) Rx(roll) [rad]; broadcasts, returns (..., 3, 3)."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    r = np.empty((*np.broadcast(cr, cp, cy).shape, 3, 3))
+    r[..., 0, 0] = cy * cp
+    r[..., 0, 1] = cy * sp * sr - sy * cr
+    r[..., 0, 2] = cy * sp * cr + sy * sr
+    r[..., 1, 0] = sy * cp
+    r[..., 1, 1] = sy * sp * sr + cy * cr
+    r[..., 1, 2] = sy * sp * cr - cy * sr
+    r[..., 2, 0] = -sp
+    r[..., 2, 1] = cp * sr
+    r[..., 2, 2] = cp * cr
+    return r
+
+
+def _rotation_sym(roll: ca.SX, pitch: ca.SX, yaw: ca.SX) -> ca.SX:
+    rx = ca.vertcat(
+        ca.horzcat(1, 0, 0),
+        ca.horzcat(0, ca.cos(roll), -ca.sin(roll)),
+        ca.horzcat(0, ca.sin(roll), ca.cos(roll)),
+    )
+    ry = ca.vertcat(
+        ca.horzcat(ca.cos(pitch), 0, ca.sin(pitch)),
+        ca.horzcat(0, 1, 0),
+        ca.horzcat(-ca.sin(pitch), 0, ca.cos(pitch)),
+    )
+    rz = ca.vertcat(
+        ca.horzcat(ca.cos(yaw), -ca.sin(yaw), 0),
+        ca.horzcat(ca.sin(yaw), ca.cos(yaw), 0),
+        ca.horzcat(0, 0, 1),
+    )
+    return rz @ ry @ rx
+
+
+def as_poses(poses: object, *, name: str = "poses") -> np.ndarray:
+    """Validate and convert poses to a C-contiguous float array of shape (N, 6).
+
+    A single pose of shape (6,) becomes (1, 6).
+    """
+    try:
+        arr = np.array(poses, dtype=float, order="C")
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{name}: expected numbers, got {poses!r}") from err
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 6:
+        raise InputError(
+            f"{name}: expected shape (N, 6) or (6,) "
+            f"(x, y, z, roll, pitch, yaw), got {np.shape(poses)}"
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.nonzero(~np.all(np.isfinite(arr), axis=1))[0][0])
+        raise InputError(f"{name}: pose {bad} is not finite: {arr[bad].tolist()}")
+    return arr
+
+
+@dataclass(frozen=True)
+class Statics:
+    """Static quantities at N poses.
+
+    Attributes:
+        W: wrench matrices, (N, 6, m) [-, m].
+        w_g: gravity wrenches, (N, 6) [N, N m].
+        lengths: cable lengths |A_i B_i|, (N, m) [m].
+        u: unit vectors from B_i to A_i in the base frame, (N, m, 3) [-].
+    """
+
+    W: np.ndarray
+    w_g: np.ndarray
+    lengths: np.ndarray
+    u: np.ndarray
+
+
+class _Evaluator:
+    """A casadi Function mapped over CHUNK poses, called through its buffer."""
+
+    def __init__(self, fun: ca.Function, out_sizes: list[int], chunk: int) -> None:
+        self.fun = fun
+        self.chunk = chunk
+        self.mapped = fun.map(chunk)
+        self.out_sizes = out_sizes
+        self._local = threading.local()
+
+    def _buffers(self, which: str):
+        state = getattr(self._local, which, None)
+        if state is None:
+            fun = self.fun if which == "one" else self.mapped
+            n = 1 if which == "one" else self.chunk
+            buf, trigger = fun.buffer()
+            x = np.zeros((n, 6))
+            outs = [np.zeros((n, s)) for s in self.out_sizes]
+            buf.set_arg(0, memoryview(x))
+            for i, o in enumerate(outs):
+                buf.set_res(i, memoryview(o))
+            state = (buf, trigger, x, outs)
+            setattr(self._local, which, state)
+        return state
+
+    def one(self, pose: np.ndarray) -> list[np.ndarray]:
+        """Evaluate at one pose (6,); returns views into internal buffers (copy to keep)."""
+        _, trigger, x, outs = self._buffers("one")
+        x[0, :] = pose
+        trigger()
+        return [o[0] for o in outs]
+
+    def __call__(self, poses: np.ndarray) -> list[np.ndarray]:
+        n = poses.shape[0]
+        results = [np.empty((n, s)) for s in self.out_sizes]
+        if n == 1:
+            for r, o in zip(results, self.one(poses[0]), strict=True):
+                r[0] = o
+            return results
+        _, trigger, x, outs = self._buffers("map")
+        for start in range(0, n, self.chunk):
+            stop = min(start + self.chunk, n)
+            k = stop - start
+            x[:k] = poses[start:stop]
+            if k < self.chunk:
+                x[k:] = poses[start]  # pad with a valid pose
+            trigger()
+            for r, o in zip(results, outs, strict=True):
+                r[start:stop] = o[:k]
+        return results
+
+
+class _TdaEvaluator(_Evaluator):
+    """Evaluator of cdpr_tda (three inputs: x, w_add, g_on)."""
+
+    def _buffers(self, which: str):
+        state = getattr(self._local, which, None)
+        if state is None:
+            fun = self.fun if which == "one" else self.mapped
+            n = 1 if which == "one" else self.chunk
+            buf, trigger = fun.buffer()
+            ins = [np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 1))]
+            outs = [np.zeros((n, s)) for s in self.out_sizes]
+            for i, v in enumerate(ins):
+                buf.set_arg(i, memoryview(v))
+            for i, o in enumerate(outs):
+                buf.set_res(i, memoryview(o))
+            state = (buf, trigger, ins, outs)
+            setattr(self._local, which, state)
+        return state
+
+    def one3(self, pose: np.ndarray, w_add: np.ndarray | None) -> list[np.ndarray]:
+        _, trigger, ins, outs = self._buffers("one")
+        ins[0][0] = pose
+        if w_add is None:
+            ins[1][0] = 0.0
+            ins[2][0] = 1.0
+        else:
+            ins[1][0] = w_add
+            ins[2][0] = 0.0
+        trigger()
+        return [o[0] for o in outs]
+
+    def batch(self, poses: np.ndarray, w_add: np.ndarray | None) -> list[np.ndarray]:
+        n = poses.shape[0]
+        results = [np.empty((n, s)) for s in self.out_sizes]
+        _, trigger, ins, outs = self._buffers("map")
+        for start in range(0, n, self.chunk):
+            stop = min(start + self.chunk, n)
+            k = stop - start
+            ins[0][:k] = poses[start:stop]
+            if k < self.chunk:
+                ins[0][k:] = poses[start]
+            if w_add is None:
+                ins[1][:] = 0.0
+                ins[2][:] = 1.0
+            else:
+                ins[1][:k] = w_add[start:stop]
+                ins[2][:] = 0.0
+            trigger()
+            for r, o in zip(results, outs, strict=True):
+                r[start:stop] = o[:k]
+        return results
+
+
+def _cache_dir() -> Path:
+    root = os.environ.get("CDPR_WS_CACHE")
+    if root:
+        return Path(root)
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "cdpr_ws"
+
+
+def _compiler() -> str | None:
+    for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cc and shutil.which(cc):
+            return cc
+    return None
+
+
+class Model:
+    """Symbolic and compiled statics of one robot.
+
+    Build it with :func:`get_model`, which caches one Model per robot (and codegen flag).
+
+    Args:
+        robot: the robot.
+        codegen: compile the functions to C with the system compiler, cached on disk by
+            robot digest (``$CDPR_WS_CACHE`` or ``~/.cache/cdpr_ws``). Falls back to the
+            interpreted functions, with ``self.codegen_used = False``, when no compiler
+            is found or compilation fails.
+    """
+
+    def __init__(self, robot: Robot, *, codegen: bool = False, chunk: int = CHUNK) -> None:
+        self.robot = robot
+        m = robot.m
+        x = ca.SX.sym("x", 6)
+        p = x[0:3]
+        rot = _rotation_sym(x[3], x[4], x[5])
+        a = ca.DM(robot.a.T)  # 3 x m
+        b = ca.DM(robot.b.T)
+        cols_w = []
+        lengths = []
+        units = []
+        for i in range(m):
+            rb = rot @ b[:, i]
+            li = a[:, i] - p - rb
+            ni = ca.norm_2(li)
+            ui = li / ni
+            cols_w.append(ca.vertcat(ui, ca.cross(rb, ui)))
+            lengths.append(ni)
+            units.append(ui)
+        w_mat = ca.horzcat(*cols_w)  # 6 x m
+        force = ca.DM([0.0, 0.0, -robot.mass * robot.gravity])
+        rc = rot @ ca.DM(robot.com)
+        w_g = ca.vertcat(force, ca.cross(rc, force))
+        # Flattened outputs in row-major (numpy) order of (6, m) and (m, 3).
+        w_flat = ca.reshape(w_mat.T, 6 * m, 1)
+        u_flat = ca.reshape(ca.horzcat(*units), 3 * m, 1)
+        dw = ca.jacobian(w_flat, x)  # (6m) x 6, row = r*m + j
+        dw_flat = ca.reshape(dw.T, 6 * m * 6, 1)
+        self.x_sym = x
+        self.R_sym = rot
+        self.W_sym = w_mat
+        self.w_g_sym = w_g
+        self.lengths_sym = ca.vertcat(*lengths)
+        # Outputs are densified: the buffer interface writes nonzeros only, so a
+        # structural zero would shift every later entry.
+        dense = ca.densify
+        self.f_statics = ca.Function(
+            "cdpr_statics",
+            [x],
+            [dense(w_flat), dense(w_g), dense(self.lengths_sym), dense(u_flat)],
+            ["x"],
+            ["W", "w_g", "lengths", "u"],
+        )
+        self.f_dW = ca.Function("cdpr_dW", [x], [dense(dw_flat)], ["x"], ["dW_dx"])
+        self.f_lengths = ca.Function("cdpr_lengths", [x], [dense(self.lengths_sym)], ["x"], ["l"])
+        self.f_tda = self._build_tda(x, w_mat, w_g)
+        self.codegen_used = False
+        self.codegen_path: Path | None = None
+        if codegen:
+            self._try_codegen()
+        self._statics = _Evaluator(self.f_statics, [6 * m, 6, m, 3 * m], chunk)
+        self._dW = _Evaluator(self.f_dW, [36 * m], chunk)
+        self._lengths = _Evaluator(self.f_lengths, [m], chunk)
+        r = m - 6
+        self._tda = _TdaEvaluator(self.f_tda, [6 * m, 6, m, m * r, 1], chunk)
+
+    @staticmethod
+    def _build_tda(x: ca.SX, w_mat: ca.SX, w_g: ca.SX) -> ca.Function:
+        """tau_p = -W^+ w and an orthonormal basis N of ker W, symbolically.
+
+        Inputs: pose x, extra wrench w_add, gravity scale g_on (w = g_on w_g + w_add).
+        The basis is [-W_a^{-1} W_b; I] (W = [W_a | W_b], W_a the first 6 columns),
+        orthonormalised by Gram-Schmidt; tau_p is the particular solution [W_a^{-1}(-w);
+        0] projected orthogonally to ker W. ``err`` is max(|W N|, |W tau_p + w| / (1 +
+        |w|)): callers redo the poses where it is not tiny (W_a near-singular) with a QR.
+        """
+        m = w_mat.shape[1]
+        r = m - 6
+        w_add = ca.SX.sym("w_add", 6)
+        g_on = ca.SX.sym("g_on")
+        w = g_on * w_g + w_add
+        wa = w_mat[:, :6]
+        sol = ca.solve(wa, ca.horzcat(w_mat[:, 6:], -w))
+        basis = []
+        for j in range(r):
+            e = ca.vertcat(-sol[:, j], ca.DM.eye(r)[:, j])
+            for q in basis:
+                e = e - ca.dot(q, e) * q
+            basis.append(e / ca.norm_2(e))
+        nb = ca.horzcat(*basis)  # m x r
+        tau0 = ca.vertcat(sol[:, r], ca.DM.zeros(r))
+        tau_p = tau0 - nb @ (nb.T @ tau0)
+        err_n = ca.mmax(ca.fabs(w_mat @ nb))
+        err_t = ca.mmax(ca.fabs(w_mat @ tau_p + w)) / (1 + ca.mmax(ca.fabs(w)))
+        err = ca.fmax(err_n, err_t)
+        w_flat = ca.reshape(w_mat.T, 6 * m, 1)
+        n_flat = ca.reshape(nb.T, m * r, 1)
+        return ca.Function(
+            "cdpr_tda",
+            [x, w_add, g_on],
+            [ca.densify(v) for v in (w_flat, w, tau_p, n_flat, err)],
+            ["x", "w_add", "g_on"],
+            ["W", "w", "tau_p", "N", "err"],
+        )
+
+    # ---------------------------------------------------------------- codegen
+    def _try_codegen(self) -> None:
+        cc = _compiler()
+        if cc is None:
+            return
+        key = hashlib.sha256((self.robot.digest() + ca.__version__).encode()).hexdigest()[:16]
+        folder = _cache_dir()
+        lib = folder / f"cdpr_{key}.so"
+        if not lib.exists():
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                with tempfile.TemporaryDirectory(dir=folder) as tmp:
+                    cname = f"cdpr_{key}.c"
+                    cg = ca.CodeGenerator(cname, {"with_header": False})
+                    for f in (self.f_statics, self.f_dW, self.f_lengths, self.f_tda):
+                        cg.add(f)
+                    cg.generate(tmp + os.sep)
+                    out = Path(tmp) / lib.name
+                    subprocess.run(
+                        [
+                            cc,
+                            "-O2",
+                            "-fPIC",
+                            "-shared",
+                            str(Path(tmp) / cname),
+                            "-o",
+                            str(out),
+                            "-lm",
+                        ],
+                        check=True,
+                        capture_output=True,
+                        timeout=300,
+                    )
+                    os.replace(out, lib)
+            except (OSError, subprocess.SubprocessError):
+                return
+        try:
+            self.f_statics = ca.external("cdpr_statics", str(lib))
+            self.f_dW = ca.external("cdpr_dW", str(lib))
+            self.f_lengths = ca.external("cdpr_lengths", str(lib))
+            self.f_tda = ca.external("cdpr_tda", str(lib))
+        except RuntimeError:
+            return
+        self.codegen_used = True
+        self.codegen_path = lib
+
+    # ------------------------------------------------------------- evaluation
+    @property
+    def m(self) -> int:
+        """Number of cables."""
+        return self.robot.m
+
+    def statics(self, poses: object) -> Statics:
+        """W, w_g, cable lengths and unit vectors at poses (N, 6) or (6,)."""
+        x = as_poses(poses)
+        m = self.m
+        w_flat, w_g, lengths, u_flat = self._statics(x)
+        return Statics(
+            W=w_flat.reshape(-1, 6, m), w_g=w_g, lengths=lengths, u=u_flat.reshape(-1, m, 3)
+        )
+
+    def statics_one(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fast path for one pose (6,) already validated: returns fresh (W (6,m), w_g (6,))."""
+        w_flat, w_g, _, _ = self._statics.one(pose)
+        return w_flat.reshape(6, self.m).copy(), w_g.copy()
+
+    def tda_one(
+        self, pose: np.ndarray, w_ext: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """One pose (6,): (W (6, m), w (6,), tau_p (m,), N (m, r), err); views into buffers.
+
+        ``w_ext`` None means gravity. ``err`` large (> 1e-11) means the fast symbolic
+        decomposition is inaccurate at this pose; use :func:`cdpr_ws.polygon.decompose`.
+        """
+        w_flat, w, tau_p, n_flat, err = self._tda.one3(pose, w_ext)
+        m = self.m
+        return w_flat.reshape(6, m), w, tau_p, n_flat.reshape(m, m - 6), float(err[0])
+
+    def tda(self, poses: object, w_ext: object = None) -> tuple[np.ndarray, ...]:
+        """Batched (W (N,6,m), w (N,6), tau_p (N,m), N (N,m,r), err (N,)); see tda_one."""
+        x = as_poses(poses)
+        w_add = None
+        if w_ext is not None:
+            w_add = np.ascontiguousarray(
+                np.broadcast_to(np.asarray(w_ext, dtype=float), (x.shape[0], 6))
+            )
+        w_flat, w, tau_p, n_flat, err = self._tda.batch(x, w_add)
+        m = self.m
+        return (w_flat.reshape(-1, 6, m), w, tau_p, n_flat.reshape(-1, m, m - 6), err[:, 0])
+
+    def wrench_matrix(self, poses: object) -> np.ndarray:
+        """Wrench matrices W(x), (N, 6, m)."""
+        return self.statics(poses).W
+
+    def gravity_wrench(self, poses: object) -> np.ndarray:
+        """Gravity wrenches w_g(x), (N, 6) [N, N m]."""
+        return self.statics(poses).w_g
+
+    def cable_lengths(self, poses: object) -> np.ndarray:
+        """Cable lengths |A_i B_i|, (N, m) [m]."""
+        (lengths,) = self._lengths(as_poses(poses))
+        return lengths
+
+    def wrench_jacobian(self, poses: object) -> np.ndarray:
+        """dW/dx, (N, 6, m, 6): entry [k, r, j, c] = d W[r, j] / d x_c at pose k."""
+        (dw,) = self._dW(as_poses(poses))
+        return dw.reshape(-1, 6, self.m, 6)
+
+
+_MODELS: dict[tuple[int, bool], Model] = {}
+_MODELS_LOCK = threading.Lock()
+
+
+def get_model(robot: Robot, *, codegen: bool = False) -> Model:
+    """The cached :class:`Model` of ``robot`` (built on first use)."""
+    key = (id(robot), codegen)
+    with _MODELS_LOCK:
+        model = _MODELS.get(key)
+        if model is None or model.robot is not robot:
+            model = Model(robot, codegen=codegen)
+            _MODELS[key] = model
+        return model

@@ -1,0 +1,259 @@
+"""The feasibility polygon in the lambda-space (paper section 6.3), batched.
+
+For a pose with wrench matrix W (6 x m) and external wrench w, every equilibrium
+tension vector is ``tau = tau_p + N lam`` with ``tau_p = -W^+ w`` and N an orthonormal
+basis (m x r) of ker W (paper Eq. 18). With orthonormal N and ``tau_p`` orthogonal to
+ker W, ``|tau|^2 = |tau_p|^2 + |lam|^2``, so the minimum-norm feasible tension
+(paper Eq. 19) is the point of the feasible set nearest the origin of the
+lambda-space.
+
+The bounds ``t_min <= tau <= t_max`` become 2m half-planes ``A lam <= c``:
+
+* row ``2i``   (cable i, upper): ``N_i . lam <= t_max_i - tau_p_i``;
+* row ``2i+1`` (cable i, lower): ``-N_i . lam <= tau_p_i - t_min_i``.
+
+For r = 2 the nearest feasible point is found exactly by enumerating candidates:
+the origin, the foot of the perpendicular from the origin on each line, and every
+pairwise intersection of lines; it is the feasible candidate of least norm (the
+optimum of a strictly convex QP over a polygon lies in the interior, on an edge, or
+at a vertex). Everything is vectorised over poses.
+
+Shared by ``tension`` (the ``polygon`` method), ``workspace`` and ``release``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+__all__ = [
+    "FEAS_TOL",
+    "Decomposition",
+    "MinNormResult",
+    "decompose",
+    "halfplanes",
+    "min_norm_point",
+]
+
+FEAS_TOL = 1e-9
+"""Absolute tolerance [N] on a tension bound when a candidate is tested for feasibility."""
+
+CHUNK = 2048
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """``tau = tau_p + N lam`` at N poses.
+
+    Attributes:
+        tau_p: minimum-norm (pseudo-inverse) equilibrium tensions -W^+ w, (N, m) [N].
+        N: orthonormal null-space bases of W, (N, m, r).
+        ok: W has full row rank 6 at the pose, (N,) bool. Where False the other fields
+            are NaN.
+    """
+
+    tau_p: np.ndarray
+    N: np.ndarray
+    ok: np.ndarray
+
+
+def _decompose_qr(W: np.ndarray, w: np.ndarray, r: int) -> Decomposition:
+    q, rr = np.linalg.qr(np.swapaxes(W, 1, 2), mode="complete")  # W^T = Q R
+    diag = np.abs(np.diagonal(rr[:, :6, :6], axis1=1, axis2=2))
+    scale = np.maximum(diag.max(axis=1), 1e-300)
+    ok = diag.min(axis=1) > 1e-10 * scale
+    r1 = rr[:, :6, :6]
+    safe = np.where(ok[:, None, None], r1, np.eye(6))
+    # W = R1^T Q1^T, so W^+ w = Q1 R1^{-T} w.
+    y = np.linalg.solve(np.swapaxes(safe, 1, 2), -w[..., None])[..., 0]
+    tau_p = np.einsum("nij,nj->ni", q[:, :, :6], y)
+    nb = q[:, :, 6 : 6 + r].copy()
+    tau_p[~ok] = np.nan
+    nb[~ok] = np.nan
+    return Decomposition(tau_p=tau_p, N=nb, ok=ok)
+
+
+def decompose(W: np.ndarray, w: np.ndarray) -> Decomposition:
+    """Pseudo-inverse tensions and orthonormal null-space basis, batched.
+
+    Args:
+        W: wrench matrices (N, 6, m).
+        w: external wrenches (N, 6) [N, N m] (gravity included).
+
+    The fast path partitions ``W = [W_a | W_b]`` (6 x 6 and 6 x r), takes the null-space
+    basis ``[-W_a^{-1} W_b; I]`` and orthonormalises it; poses where that is inaccurate
+    (checked a posteriori through ``|W N|`` and ``|W tau_p + w|``) are redone with a
+    complete QR factorisation of ``W^T``.
+    """
+    W = np.asarray(W, dtype=float)
+    w = np.asarray(w, dtype=float)
+    n, six, m = W.shape
+    if six != 6:
+        raise ValueError(f"W must be (N, 6, m), got {W.shape}")
+    r = m - 6
+    if r < 1:
+        return _decompose_qr(W, w, max(r, 0))
+    wa = W[:, :, :6]
+    rhs = np.concatenate([W[:, :, 6:], -w[:, :, None]], axis=2)
+    with np.errstate(all="ignore"):
+        try:
+            x = np.linalg.solve(wa, rhs)
+            solved = True
+        except np.linalg.LinAlgError:
+            solved = False
+        if solved:
+            nraw = np.concatenate(
+                [-x[:, :, :r], np.broadcast_to(np.eye(r), (n, r, r))], axis=1
+            )  # (N, m, r)
+            gram = np.swapaxes(nraw, 1, 2) @ nraw  # (N, r, r)
+            if r == 2:
+                g00, g01, g11 = gram[:, 0, 0], gram[:, 0, 1], gram[:, 1, 1]
+                l00 = np.sqrt(g00)
+                l10 = g01 / l00
+                l11 = np.sqrt(g11 - l10 * l10)
+                # N = nraw L^{-T}: columns e0 = n0 / l00, e1 = (n1 - l10 e0) / l11
+                e0 = nraw[:, :, 0] / l00[:, None]
+                e1 = (nraw[:, :, 1] - l10[:, None] * e0) / l11[:, None]
+                nb = np.stack([e0, e1], axis=2)
+            else:
+                chol = np.linalg.cholesky(gram)
+                nb = np.swapaxes(np.linalg.solve(chol, np.swapaxes(nraw, 1, 2)), 1, 2)
+            tau0 = np.concatenate([x[:, :, r], np.zeros((n, r))], axis=1)
+            tau_p = tau0 - np.einsum("nij,nj->ni", nb, np.einsum("nji,nj->ni", nb, tau0))
+            wscale = 1.0 + np.abs(w).max(axis=1)
+            err_n = np.abs(W @ nb).max(axis=(1, 2))
+            err_t = np.abs(np.einsum("nij,nj->ni", W, tau_p) + w).max(axis=1) / wscale
+            orth = np.abs(np.swapaxes(nb, 1, 2) @ nb - np.eye(r)).max(axis=(1, 2))
+            bad = ~((err_n < 1e-11) & (err_t < 1e-11) & (orth < 1e-11))
+        else:
+            bad = np.ones(n, dtype=bool)
+            tau_p = np.empty((n, m))
+            nb = np.empty((n, m, r))
+    ok = np.ones(n, dtype=bool)
+    if np.any(bad):
+        sub = _decompose_qr(W[bad], w[bad], r)
+        tau_p[bad] = sub.tau_p
+        nb[bad] = sub.N
+        ok[bad] = sub.ok
+    return Decomposition(tau_p=tau_p, N=nb, ok=ok)
+
+
+def halfplanes(
+    tau_p: np.ndarray, nb: np.ndarray, t_min: np.ndarray, t_max: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The 2m constraint half-planes ``A lam <= c`` in lambda-space.
+
+    Args:
+        tau_p: (N, m) [N]; nb: (N, m, r); t_min, t_max: (N, m) [N] (may hold +inf).
+
+    Returns:
+        A (N, 2m, r) and c (N, 2m) [N]. Row 2i is cable i's upper bound, row 2i+1 its
+        lower bound (cables 0-based).
+    """
+    n, m, r = nb.shape
+    a = np.empty((n, 2 * m, r))
+    a[:, 0::2] = nb
+    a[:, 1::2] = -nb
+    c = np.empty((n, 2 * m))
+    c[:, 0::2] = t_max - tau_p
+    c[:, 1::2] = tau_p - t_min
+    return a, c
+
+
+@lru_cache(maxsize=8)
+def _pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
+    i, j = np.triu_indices(k, 1)
+    keep = (i // 2) != (j // 2)  # the two bounds of one cable are parallel
+    return i[keep], j[keep]
+
+
+@dataclass(frozen=True)
+class MinNormResult:
+    """Nearest feasible point of ``{lam : A lam <= c}`` to the origin, per pose.
+
+    Attributes:
+        lam: (N, 2) [N]; NaN where not found.
+        found: (N,) bool, the polygon is non-empty.
+        active: (N, 2m) bool, constraints with ``|A lam - c| <= tol`` at lam.
+    """
+
+    lam: np.ndarray
+    found: np.ndarray
+    active: np.ndarray
+
+
+def min_norm_point(a: np.ndarray, c: np.ndarray, tol: float = FEAS_TOL) -> MinNormResult:
+    """Exact minimum-norm point of 2-D polygons given as half-planes, batched.
+
+    Args:
+        a: (N, K, 2) constraint normals (rows need not be unit).
+        c: (N, K) right-hand sides [N]; +inf rows are inactive.
+        tol: feasibility tolerance [N] on ``A lam - c``.
+    """
+    n, k, dim = a.shape
+    if dim != 2:
+        raise ValueError("min_norm_point is for a 2-D lambda-space")
+    lam = np.full((n, 2), np.nan)
+    found = np.zeros(n, dtype=bool)
+    active = np.zeros((n, k), dtype=bool)
+    pi, pj = _pairs(k)
+    for start in range(0, n, CHUNK):
+        sl = slice(start, min(start + CHUNK, n))
+        r = _min_norm_chunk(a[sl], c[sl], tol, pi, pj)
+        lam[sl], found[sl], active[sl] = r
+    return MinNormResult(lam=lam, found=found, active=active)
+
+
+def _min_norm_chunk(
+    a: np.ndarray, c: np.ndarray, tol: float, pi: np.ndarray, pj: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Staged exact search; see :func:`min_norm_point`.
+
+    1. The origin, where feasible, is optimal.
+    2. Otherwise the optimum lies on the boundary. On an edge interior it is the foot
+       of the perpendicular from the origin on a line the origin violates (KKT:
+       lam* = -mu a_j with mu > 0 gives c_j = a_j . lam* < 0); a feasible such foot is
+       optimal.
+    3. Otherwise the optimum is a vertex: the feasible pairwise intersection of least
+       norm.
+    """
+    n = a.shape[0]
+    lam = np.full((n, 2), np.nan)
+    with np.errstate(all="ignore"):
+        cfin = np.where(np.isfinite(c), c, np.nan)  # lines at infinity give no candidate
+        origin_ok = np.all(c >= -tol, axis=1)
+        lam[origin_ok] = 0.0
+        rest = np.nonzero(~origin_ok)[0]
+        if rest.size:
+            ar, cr = a[rest], cfin[rest]
+            nrm2 = ar[..., 0] ** 2 + ar[..., 1] ** 2
+            proj = ar * (cr / np.where(nrm2 > 1e-24, nrm2, np.nan))[..., None]
+            slack = proj @ np.swapaxes(ar, 1, 2) - c[rest][:, None, :]
+            sure = np.all(slack <= tol, axis=2) & (cr < -tol)
+            norm2 = np.where(sure, proj[..., 0] ** 2 + proj[..., 1] ** 2, np.inf)
+            best = np.argmin(norm2, axis=1)
+            hit = np.isfinite(norm2[np.arange(rest.size), best])
+            lam[rest[hit]] = proj[np.nonzero(hit)[0], best[hit]]
+            vert = np.nonzero(~hit)[0]
+            if vert.size:
+                av, cv, n2 = ar[vert], cr[vert], nrm2[vert]
+                a1, a2 = av[:, pi], av[:, pj]
+                c1, c2 = cv[:, pi], cv[:, pj]
+                det = a1[..., 0] * a2[..., 1] - a1[..., 1] * a2[..., 0]
+                det = np.where(np.abs(det) > 1e-12 * np.sqrt(n2[:, pi] * n2[:, pj]), det, np.nan)
+                vx = (c1 * a2[..., 1] - c2 * a1[..., 1]) / det
+                vy = (a1[..., 0] * c2 - a2[..., 0] * c1) / det
+                cand = np.stack([vx, vy], axis=-1)
+                slack = cand @ np.swapaxes(av, 1, 2) - c[rest[vert]][:, None, :]
+                feas = np.all(slack <= tol, axis=2)  # NaN candidates compare False
+                norm2 = np.where(feas, vx**2 + vy**2, np.inf)
+                best = np.argmin(norm2, axis=1)
+                ok = np.isfinite(norm2[np.arange(vert.size), best])
+                idx = rest[vert[ok]]
+                lam[idx] = cand[np.nonzero(ok)[0], best[ok]]
+        found = ~np.isnan(lam[:, 0])
+        slack = np.einsum("nkd,nd->nk", a, np.where(found[:, None], lam, 0.0)) - c
+        act = (np.abs(slack) <= tol) & found[:, None]
+    return lam, found, act

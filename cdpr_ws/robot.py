@@ -1,0 +1,464 @@
+"""Robot descriptions: frozen dataclasses, TOML loading and validation.
+
+A robot file is TOML; its format is documented in ``docs/robot-file.md``. The
+embedded default ``craft`` ships as package data (``cdpr_ws/robots/craft.toml``).
+
+Conventions (see ``docs/conventions.md``):
+    * exit points ``a`` [m] are in the base frame, anchor points ``b`` [m] in the
+      platform frame;
+    * cables are numbered 1..m in files and messages, 0-based in arrays.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import RobotFileError, UnknownNameError
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+__all__ = [
+    "CableProperties",
+    "Drive",
+    "Robot",
+    "available_robots",
+    "load_robot",
+    "robot_from_dict",
+]
+
+DOF = 6  # degrees of freedom of the platform
+
+
+def _frozen_array(
+    value: Any,
+    shape: tuple[int, ...],
+    *,
+    source: str | None,
+    field_name: str,
+    positive: bool = False,
+    nonnegative: bool = False,
+) -> np.ndarray:
+    """Convert ``value`` to a read-only float array of ``shape``, or raise RobotFileError."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise RobotFileError(
+            "expected numbers", source=source, field=field_name, value=value
+        ) from err
+    if arr.shape != shape:
+        shown = "scalar" if arr.shape == () else "x".join(map(str, arr.shape))
+        want = "scalar" if shape == () else "x".join(map(str, shape))
+        raise RobotFileError(
+            f"wrong shape {shown}, expected {want}", source=source, field=field_name, value=value
+        )
+    if not np.all(np.isfinite(arr)):
+        raise RobotFileError("non-finite number", source=source, field=field_name, value=value)
+    if positive and np.any(arr <= 0):
+        raise RobotFileError("must be > 0", source=source, field=field_name, value=value)
+    if nonnegative and np.any(arr < 0):
+        raise RobotFileError("must be >= 0", source=source, field=field_name, value=value)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class CableProperties:
+    """Mechanical properties of the cables (the same for every cable).
+
+    Attributes:
+        diameter: cable diameter [m].
+        es_bench: ES fitted on the test bench, paper section 2.3 [N].
+        es_calibrated: ES calibrated on the prototype, paper section 4.4; used for the
+            collision thresholds [N].
+        es_axial: axial stiffness product E*S used by the plant simulator [N].
+    """
+
+    diameter: float = 0.0007
+    es_bench: float = 1.0e4
+    es_calibrated: float = 625.0
+    es_axial: float = 1.0e4
+    source: str | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("diameter", "es_bench", "es_calibrated", "es_axial"):
+            value = getattr(self, name)
+            _frozen_array(value, (), source=self.source, field_name=f"cable.{name}", positive=True)
+            object.__setattr__(self, name, float(value))
+
+
+@dataclass(frozen=True, eq=False)
+class Drive:
+    """Optional drive (winch) parameters, one value per cable.
+
+    Attributes:
+        drum_radius: winch drum radius r_d [m], shape (m,).
+        motor_inertia: motor + gearbox inertia at the gearbox output I_m [kg m^2], (m,).
+        coulomb_friction: Coulomb (static) friction f_s [N m], (m,).
+        viscous_friction: viscous friction f_v [N m s/rad], (m,).
+    """
+
+    drum_radius: np.ndarray
+    motor_inertia: np.ndarray
+    coulomb_friction: np.ndarray
+    viscous_friction: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A cable-driven parallel robot with a 6-DoF platform.
+
+    Attributes:
+        name: robot name.
+        a: cable exit points A_i in the base frame [m], shape (m, 3).
+        b: platform anchor points b_i in the platform frame [m], shape (m, 3).
+        mass: platform mass [kg].
+        com: centre of mass in the platform frame [m], shape (3,).
+        inertia: inertia about the centre of mass, platform frame [kg m^2], (3, 3).
+        gravity: gravitational acceleration, acting along -z of the base frame [m/s^2].
+        t_min: lower tension bounds [N], shape (m,).
+        t_max: upper tension bounds [N], shape (m,).
+        cable: cable properties.
+        drive: drive parameters, or None when the file gives none.
+        platform_size: size of the platform's display box [m], shape (3,).
+        source: the file or embedded name the robot came from (for messages).
+    """
+
+    name: str
+    a: np.ndarray
+    b: np.ndarray
+    mass: float
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    inertia: np.ndarray = field(default_factory=lambda: np.eye(3))
+    gravity: float = 9.81
+    t_min: Any = 0.0
+    t_max: Any = 80.0
+    cable: CableProperties = field(default_factory=CableProperties)
+    drive: Drive | None = None
+    platform_size: Any = None
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        src = self.source
+        if not isinstance(self.name, str) or not self.name:
+            raise RobotFileError(
+                "must be a non-empty string", source=src, field="name", value=self.name
+            )
+        try:
+            a_arr = np.array(self.a, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise RobotFileError(
+                "expected numbers", source=src, field="cables[].a", value=self.a
+            ) from err
+        if a_arr.ndim != 2 or a_arr.shape[1:] != (3,):
+            raise RobotFileError(
+                f"exit points must have shape (m, 3), got {a_arr.shape}",
+                source=src,
+                field="cables[].a",
+            )
+        m = a_arr.shape[0]
+        if m < DOF + 1:
+            raise RobotFileError(
+                f"a 6-DoF platform needs at least {DOF + 1} cables to be fully constrained, "
+                f"got {m}",
+                source=src,
+                field="cables",
+            )
+        a = _frozen_array(a_arr, (m, 3), source=src, field_name="cables[].a")
+        b = _frozen_array(self.b, (m, 3), source=src, field_name="cables[].b")
+        for i in range(m):
+            for j in range(i):
+                if np.allclose(a[i], a[j], rtol=0.0, atol=1e-9):
+                    raise RobotFileError(
+                        f"cables {j + 1} and {i + 1} have the same exit point",
+                        source=src,
+                        field=f"cables[{i + 1}].a",
+                        value=a[i].tolist(),
+                    )
+        _frozen_array(self.mass, (), source=src, field_name="platform.mass", positive=True)
+        com = _frozen_array(self.com, (3,), source=src, field_name="platform.com")
+        inertia = _frozen_array(self.inertia, (3, 3), source=src, field_name="platform.inertia")
+        if not np.allclose(inertia, inertia.T, atol=1e-12) or np.any(
+            np.linalg.eigvalsh(inertia) <= 0
+        ):
+            raise RobotFileError(
+                "must be symmetric positive definite",
+                source=src,
+                field="platform.inertia",
+                value=inertia.tolist(),
+            )
+        _frozen_array(self.gravity, (), source=src, field_name="gravity", nonnegative=True)
+        t_min = _frozen_array(
+            np.broadcast_to(np.asarray(self.t_min, dtype=float), (m,))
+            if np.ndim(self.t_min) == 0
+            else self.t_min,
+            (m,),
+            source=src,
+            field_name="tension.t_min",
+        )
+        t_max = _frozen_array(
+            np.broadcast_to(np.asarray(self.t_max, dtype=float), (m,))
+            if np.ndim(self.t_max) == 0
+            else self.t_max,
+            (m,),
+            source=src,
+            field_name="tension.t_max",
+        )
+        bad = np.nonzero(t_min >= t_max)[0]
+        if bad.size:
+            i = int(bad[0])
+            raise RobotFileError(
+                f"t_min must be < t_max, cable {i + 1} has t_min={t_min[i]:g} N >= "
+                f"t_max={t_max[i]:g} N",
+                source=src,
+                field="tension.t_min",
+                value=float(t_min[i]),
+            )
+        if np.any(t_min < 0):
+            i = int(np.nonzero(t_min < 0)[0][0])
+            raise RobotFileError(
+                f"cables cannot push: t_min of cable {i + 1} is negative",
+                source=src,
+                field="tension.t_min",
+                value=float(t_min[i]),
+            )
+        if self.platform_size is None:
+            span = np.ptp(b, axis=0)
+            size = np.where(span > 1e-6, span, 0.05)
+        else:
+            size = self.platform_size
+        size = _frozen_array(size, (3,), source=src, field_name="platform.size", positive=True)
+        if self.drive is not None and not isinstance(self.drive, Drive):
+            raise RobotFileError("must be a Drive", source=src, field="drive")
+        if not isinstance(self.cable, CableProperties):
+            raise RobotFileError("must be a CableProperties", source=src, field="cable")
+        object.__setattr__(self, "a", a)
+        object.__setattr__(self, "b", b)
+        object.__setattr__(self, "mass", float(self.mass))
+        object.__setattr__(self, "com", com)
+        object.__setattr__(self, "inertia", inertia)
+        object.__setattr__(self, "gravity", float(self.gravity))
+        object.__setattr__(self, "t_min", t_min)
+        object.__setattr__(self, "t_max", t_max)
+        object.__setattr__(self, "platform_size", size)
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def m(self) -> int:
+        """Number of cables."""
+        return int(self.a.shape[0])
+
+    @property
+    def n(self) -> int:
+        """Degrees of freedom of the platform (always 6)."""
+        return DOF
+
+    @property
+    def redundancy(self) -> int:
+        """Actuation redundancy r = m - n."""
+        return self.m - DOF
+
+    def digest(self) -> str:
+        """A hex digest of every number that enters the model (for code caches)."""
+        h = hashlib.sha256()
+        h.update(self.name.encode())
+        for arr in (self.a, self.b, self.com, np.array([self.mass, self.gravity])):
+            h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+        return h.hexdigest()[:16]
+
+    def with_bounds(self, t_min: Any = None, t_max: Any = None) -> Robot:
+        """A copy with other tension bounds [N] (scalar or (m,))."""
+        return replace(
+            self,
+            t_min=self.t_min if t_min is None else t_min,
+            t_max=self.t_max if t_max is None else t_max,
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-ready summary of the robot."""
+        out: dict[str, Any] = {
+            "name": self.name,
+            "source": self.source,
+            "cables": self.m,
+            "dof": self.n,
+            "redundancy": self.redundancy,
+            "mass": self.mass,
+            "com": self.com.tolist(),
+            "gravity": self.gravity,
+            "t_min": self.t_min.tolist(),
+            "t_max": self.t_max.tolist(),
+            "exit_points": self.a.tolist(),
+            "anchor_points": self.b.tolist(),
+            "cable": {
+                "diameter": self.cable.diameter,
+                "es_bench": self.cable.es_bench,
+                "es_calibrated": self.cable.es_calibrated,
+                "es_axial": self.cable.es_axial,
+            },
+        }
+        if self.drive is not None:
+            out["drive"] = {
+                "drum_radius": self.drive.drum_radius.tolist(),
+                "motor_inertia": self.drive.motor_inertia.tolist(),
+                "coulomb_friction": self.drive.coulomb_friction.tolist(),
+                "viscous_friction": self.drive.viscous_friction.tolist(),
+            }
+        return out
+
+
+# ---------------------------------------------------------------------- loading
+_TOP_KEYS = {"name", "gravity", "platform", "tension", "cable", "drive", "cables"}
+_PLATFORM_KEYS = {"mass", "com", "inertia", "size"}
+_TENSION_KEYS = {"t_min", "t_max"}
+_CABLE_KEYS = {"diameter", "es_bench", "es_calibrated", "es_axial"}
+_DRIVE_KEYS = {"drum_radius", "motor_inertia", "coulomb_friction", "viscous_friction"}
+_CABLES_KEYS = {"a", "b", "t_min", "t_max"}
+
+
+def _check_keys(table: Any, allowed: set[str], where: str, source: str | None) -> dict:
+    if not isinstance(table, dict):
+        raise RobotFileError("must be a table", source=source, field=where or "<top>", value=table)
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        prefix = f"{where}." if where else ""
+        raise RobotFileError(
+            f"unknown key; allowed keys are {', '.join(sorted(allowed))}",
+            source=source,
+            field=f"{prefix}{unknown[0]}",
+            value=table[unknown[0]],
+        )
+    return table
+
+
+def _number(value: Any, source: str | None, field_name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RobotFileError("expected a number", source=source, field=field_name, value=value)
+    if not math.isfinite(value):
+        raise RobotFileError("non-finite number", source=source, field=field_name, value=value)
+    return float(value)
+
+
+def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
+    """Build and validate a :class:`Robot` from a parsed robot file (see docs/robot-file.md)."""
+    _check_keys(data, _TOP_KEYS, "", source)
+    for required in ("name", "platform", "cables"):
+        if required not in data:
+            raise RobotFileError("missing required key", source=source, field=required)
+    platform = _check_keys(data["platform"], _PLATFORM_KEYS, "platform", source)
+    if "mass" not in platform:
+        raise RobotFileError("missing required key", source=source, field="platform.mass")
+    tension = _check_keys(data.get("tension", {}), _TENSION_KEYS, "tension", source)
+    cable_tab = _check_keys(data.get("cable", {}), _CABLE_KEYS, "cable", source)
+    cables = data["cables"]
+    if not isinstance(cables, list) or not cables:
+        raise RobotFileError(
+            "must be a non-empty array of tables [[cables]]",
+            source=source,
+            field="cables",
+            value=cables,
+        )
+    t_min_g = _number(tension.get("t_min", 0.0), source, "tension.t_min")
+    t_max_g = _number(tension.get("t_max", 80.0), source, "tension.t_max")
+    a, b, t_min, t_max = [], [], [], []
+    for i, c in enumerate(cables, start=1):
+        _check_keys(c, _CABLES_KEYS, f"cables[{i}]", source)
+        for key in ("a", "b"):
+            if key not in c:
+                raise RobotFileError(
+                    "missing required key", source=source, field=f"cables[{i}].{key}"
+                )
+            _frozen_array(c[key], (3,), source=source, field_name=f"cables[{i}].{key}")
+        a.append(c["a"])
+        b.append(c["b"])
+        t_min.append(_number(c.get("t_min", t_min_g), source, f"cables[{i}].t_min"))
+        t_max.append(_number(c.get("t_max", t_max_g), source, f"cables[{i}].t_max"))
+    m = len(cables)
+    for i in range(m):
+        if t_min[i] >= t_max[i]:
+            raise RobotFileError(
+                f"t_min must be < t_max, cable {i + 1} has t_min={t_min[i]:g} N >= "
+                f"t_max={t_max[i]:g} N",
+                source=source,
+                field=f"cables[{i + 1}].t_min",
+                value=t_min[i],
+            )
+    drive = None
+    if "drive" in data:
+        drive_tab = _check_keys(data["drive"], _DRIVE_KEYS, "drive", source)
+        values = {}
+        for key in sorted(_DRIVE_KEYS):
+            if key not in drive_tab:
+                raise RobotFileError("missing required key", source=source, field=f"drive.{key}")
+            raw = drive_tab[key]
+            raw = [raw] * m if np.ndim(raw) == 0 else raw
+            values[key] = _frozen_array(
+                raw,
+                (m,),
+                source=source,
+                field_name=f"drive.{key}",
+                positive=(key in ("drum_radius", "motor_inertia")),
+                nonnegative=True,
+            )
+        drive = Drive(**values)
+    cable = CableProperties(
+        **{k: _number(v, source, f"cable.{k}") for k, v in cable_tab.items()}, source=source
+    )
+    return Robot(
+        name=data["name"],
+        a=a,
+        b=b,
+        mass=_number(platform["mass"], source, "platform.mass"),
+        com=platform.get("com", [0.0, 0.0, 0.0]),
+        inertia=platform.get("inertia", np.eye(3).tolist()),
+        gravity=_number(data.get("gravity", 9.81), source, "gravity"),
+        t_min=t_min,
+        t_max=t_max,
+        cable=cable,
+        drive=drive,
+        platform_size=platform.get("size"),
+        source=source,
+    )
+
+
+def available_robots() -> list[str]:
+    """Names of the embedded robots."""
+    folder = resources.files("cdpr_ws") / "robots"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_robot(path_or_name: str | Path = "craft") -> Robot:
+    """Load a robot from a TOML file, or an embedded robot by name (default ``craft``).
+
+    Raises:
+        UnknownNameError: neither a file nor an embedded robot of that name exists.
+        RobotFileError: the file is malformed; the message names the file, field and value.
+    """
+    text_source = str(path_or_name)
+    path = Path(path_or_name)
+    if path.suffix == ".toml" or path.exists() or "/" in text_source:
+        if not path.is_file():
+            raise RobotFileError("no such robot file", source=text_source)
+        raw = path.read_bytes()
+        source = text_source
+    else:
+        names = available_robots()
+        if text_source not in names:
+            raise UnknownNameError("robot", text_source, names)
+        raw = (resources.files("cdpr_ws") / "robots" / f"{text_source}.toml").read_bytes()
+        source = f"<embedded {text_source}.toml>"
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise RobotFileError("not UTF-8 text", source=source) from err
+    except tomllib.TOMLDecodeError as err:
+        raise RobotFileError(f"invalid TOML: {err}", source=source) from err
+    return robot_from_dict(data, source=source)

@@ -1,0 +1,29 @@
+"""Exact minimum-norm tension distribution for redundancy 2, through the feasibility
+polygon (paper Eq. 19 and section 6.3); batched over poses.
+
+With an orthonormal null-space basis N, |tau|^2 = |tau_p|^2 + |lam|^2, so the optimum
+is the point of the polygon {lam : t_min <= tau_p + N lam <= t_max} nearest the
+origin; :func:`cdpr_ws.polygon.min_norm_point` finds it exactly.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..polygon import halfplanes, min_norm_point
+from . import TensionProblem, TensionResult, finish
+
+
+def solve(problem: TensionProblem) -> TensionResult:
+    """Minimum-|tau|^2 tensions at every pose of ``problem`` (m = 8 for a 6-DoF platform)."""
+    t0 = time.perf_counter()
+    dec = problem.decomposition()
+    a, c = halfplanes(dec.tau_p, dec.N, problem.t_min, problem.t_max)
+    res = min_norm_point(np.nan_to_num(a), np.where(dec.ok[:, None], c, np.nan))
+    found = res.found & dec.ok
+    tau = dec.tau_p + np.einsum("nij,nj->ni", dec.N, res.lam)
+    tau[~found] = np.nan
+    lam = np.where(found[:, None], res.lam, np.nan)
+    return finish(problem, tau, found, "polygon", t0, lam=lam)

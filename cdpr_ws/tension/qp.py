@@ -1,0 +1,120 @@
+"""Reference tension distribution: the QP of paper Eq. 19 with cvxpy and Clarabel.
+
+Works for any number of cables. One parametrised cvxpy problem is built per cable
+count and reused for every pose (only parameter values change). Each Clarabel
+solution is then polished: the bounds it finds active are fixed and the
+equality-constrained least-norm problem is solved exactly (a KKT solve), which removes
+the interior-point method's residual error; the polished point is kept only if it
+satisfies every bound.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import SolverError
+from ..polygon import FEAS_TOL
+from . import TensionProblem, TensionResult, finish, within_bounds
+
+CLARABEL_SETTINGS = {
+    "tol_gap_abs": 1e-10,
+    "tol_gap_rel": 1e-10,
+    "tol_feas": 1e-10,
+    "tol_ktratio": 1e-8,
+    "max_iter": 200,
+}
+
+_LOCK = threading.Lock()
+
+
+@lru_cache(maxsize=16)
+def _parametrised(m: int, finite_upper: tuple[bool, ...]):
+    import cvxpy as cp
+
+    tau = cp.Variable(m, name="tau")
+    w_mat = cp.Parameter((6, m), name="W")
+    w_ext = cp.Parameter(6, name="w_ext")
+    lo = cp.Parameter(m, name="t_min")
+    cons = [w_mat @ tau + w_ext == 0, tau >= lo]
+    hi = None
+    idx = [i for i, f in enumerate(finite_upper) if f]
+    if idx:
+        hi = cp.Parameter(len(idx), name="t_max")
+        cons.append(tau[idx] <= hi)
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(tau)), cons)
+    return prob, tau, w_mat, w_ext, lo, hi, idx
+
+
+def polish(
+    W: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray, tau: np.ndarray, tol: float = 1e-6
+) -> np.ndarray | None:
+    """Exact least-norm tau with the bounds active in ``tau`` held at equality.
+
+    Solves min |tau|^2 s.t. W tau = -w, tau_i = bound_i (i active) through its KKT
+    system. Returns None when the KKT matrix is singular.
+    """
+    m = W.shape[1]
+    act_lo = np.abs(tau - lo) <= tol
+    act_hi = (np.abs(tau - hi) <= tol) & ~act_lo
+    fixed = act_lo | act_hi
+    value = np.where(act_lo, lo, hi)
+    free = ~fixed
+    rhs = -w - W[:, fixed] @ value[fixed]
+    wf = W[:, free]
+    out = np.empty(m)
+    out[fixed] = value[fixed]
+    if wf.shape[1] == 0:
+        return out if np.allclose(rhs, 0.0, atol=1e-9) else None
+    try:
+        # least-norm solution of wf x = rhs; must be consistent
+        sol, *_ = np.linalg.lstsq(wf, rhs, rcond=None)
+    except np.linalg.LinAlgError:
+        return None
+    if np.linalg.norm(wf @ sol - rhs) > 1e-9 * (1.0 + np.linalg.norm(rhs)):
+        return None
+    out[free] = sol
+    return out
+
+
+def solve(problem: TensionProblem) -> TensionResult:
+    """Solve every pose of ``problem`` with Clarabel through a reused cvxpy problem."""
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
+    n, m = problem.n_poses, problem.m
+    tau_out = np.full((n, m), np.nan)
+    found = np.zeros(n, dtype=bool)
+    with _LOCK:
+        for k in range(n):
+            finite = tuple(bool(v) for v in np.isfinite(problem.t_max[k]))
+            prob, tau, w_mat, w_ext, lo, hi, idx = _parametrised(m, finite)
+            w_mat.value = problem.W[k]
+            w_ext.value = problem.w_ext[k]
+            lo.value = problem.t_min[k]
+            if hi is not None:
+                hi.value = problem.t_max[k][idx]
+            try:
+                prob.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
+            except cp.error.SolverError as err:
+                raise SolverError(f"Clarabel failed at pose {k}: {err}") from err
+            if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or tau.value is None:
+                continue
+            raw = np.asarray(tau.value, dtype=float)
+            pol = polish(problem.W[k], problem.w_ext[k], problem.t_min[k], problem.t_max[k], raw)
+            best = raw
+            if (
+                pol is not None
+                and np.all(pol >= problem.t_min[k] - FEAS_TOL)
+                and np.all(pol <= problem.t_max[k] + FEAS_TOL)
+                and pol @ pol <= raw @ raw + 1e-6
+            ):
+                best = pol
+            tau_out[k] = best
+            found[k] = True
+    found &= within_bounds(problem, tau_out, tol=1e-6)
+    tau_out[~found] = np.nan
+    return finish(problem, tau_out, found, "qp", t0)
