@@ -322,7 +322,8 @@ class Model:
         The basis is [-W_a^{-1} W_b; I] (W = [W_a | W_b], W_a the first 6 columns),
         orthonormalised by Gram-Schmidt; tau_p is the particular solution [W_a^{-1}(-w);
         0] projected orthogonally to ker W. ``err`` is max(|W N|, |W tau_p + w| / (1 +
-        |w|)): callers redo the poses where it is not tiny (W_a near-singular) with a QR.
+        |w|), |N^T tau_p| / (1 + |tau_p|)): callers redo the poses where it is not tiny
+        (W_a near-singular) with a QR.
         """
         m = w_mat.shape[1]
         r = m - 6
@@ -342,7 +343,9 @@ class Model:
         tau_p = tau0 - nb @ (nb.T @ tau0)
         err_n = ca.mmax(ca.fabs(w_mat @ nb))
         err_t = ca.mmax(ca.fabs(w_mat @ tau_p + w)) / (1 + ca.mmax(ca.fabs(w)))
-        err = ca.fmax(err_n, err_t)
+        # tau_p must be orthogonal to ker W; cancellation in tau0 - N N^T tau0 shows here
+        err_p = ca.mmax(ca.fabs(nb.T @ tau_p)) / (1 + ca.mmax(ca.fabs(tau_p)))
+        err = ca.fmax(ca.fmax(err_n, err_t), err_p)
         w_flat = ca.reshape(w_mat.T, 6 * m, 1)
         n_flat = ca.reshape(nb.T, m * r, 1)
         return ca.Function(

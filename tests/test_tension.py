@@ -1,0 +1,246 @@
+"""Tension distribution: the exact polygon method against the cvxpy/Clarabel QP reference,
+and both against the equations (residual, bounds, optimality)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import minimize
+
+from cdpr_ws.errors import InputError, UnknownNameError
+from cdpr_ws.robot import Robot
+from cdpr_ws.tension import build_problem, solve_problem, solve_tensions
+from cdpr_ws.tension.realtime import RealtimeSolver
+
+from .conftest import random_poses
+
+
+def _check_solution(res, problem, tol_res=1e-8, tol_bound=1e-9):
+    f = res.found
+    assert np.all(res.residual[f] <= tol_res)
+    assert np.all(res.tau[f] >= problem.t_min[f] - tol_bound)
+    assert np.all(res.tau[f] <= problem.t_max[f] + tol_bound)
+
+
+def _boundary_poses(robot, n, seed):
+    """Poses within 1e-4 m of the SFW boundary, on both sides, found by bisection."""
+    rng = np.random.default_rng(seed)
+    cand = random_poses(robot, 4000, seed=seed, angle=0.2, margin=-0.3)
+    found = solve_tensions(robot, cand).found
+    inside, outside = cand[found], cand[~found]
+    i = rng.integers(0, len(inside), n)
+    j = rng.integers(0, len(outside), n)
+    lo, hi = inside[i].copy(), outside[j].copy()
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        f = solve_tensions(robot, mid).found
+        lo[f], hi[~f] = mid[f], mid[~f]
+    d = hi - lo
+    d /= np.linalg.norm(d[:, :3], axis=1, keepdims=True)
+    side = np.where(rng.random(n) < 0.5, -1.0, 1.0)[:, None]
+    return lo + side * 1e-4 * d
+
+
+@pytest.fixture(scope="module")
+def comparison_set(craft, asym):
+    """>= 1,000 (robot, poses, bounds) problems: random, random bounds, near-boundary."""
+    rng = np.random.default_rng(11)
+    sets = []
+    p = random_poses(craft, 400, seed=1, angle=0.3, margin=-0.2)
+    sets.append((craft, p, None, None))
+    lo = rng.uniform(0, 15, (300, 8))
+    hi = lo + rng.uniform(2, 70, (300, 8))
+    sets.append((craft, random_poses(craft, 300, seed=2, angle=0.2), lo, hi))
+    sets.append((craft, _boundary_poses(craft, 200, seed=3), None, None))
+    sets.append((asym, random_poses(asym, 200, seed=4, angle=0.2), None, None))
+    sets.append((asym, _boundary_poses(asym, 100, seed=5), None, None))
+    return sets
+
+
+def test_polygon_equals_qp_on_1000_poses(comparison_set):
+    total = feasible = infeasible = 0
+    for robot, poses, lo, hi in comparison_set:
+        prob = build_problem(robot, poses, t_min=lo, t_max=hi)
+        a = solve_problem(prob, "polygon")
+        b = solve_problem(prob, "qp")
+        np.testing.assert_array_equal(a.found, b.found)
+        f = a.found
+        assert np.abs(a.tau[f] - b.tau[f]).max() <= 1e-6
+        _check_solution(a, prob)
+        _check_solution(b, prob)
+        assert np.all(np.isnan(a.tau[~f])) and np.all(np.isnan(b.tau[~f]))
+        total += len(poses)
+        feasible += int(f.sum())
+        infeasible += int((~f).sum())
+    assert total >= 1000
+    assert feasible > 300 and infeasible > 100  # both outcomes are exercised
+
+
+def test_near_boundary_set_really_is_near_the_boundary(craft):
+    poses = _boundary_poses(craft, 50, seed=9)
+    found = solve_tensions(craft, poses).found
+    assert 0.2 < found.mean() < 0.8
+
+
+def test_pinv_solution_and_flag(craft):
+    poses = random_poses(craft, 300, seed=6, angle=0.2)
+    res = solve_tensions(craft, poses, method="pinv")
+    W = build_problem(craft, poses).W
+    w = build_problem(craft, poses).w_ext
+    ref = -np.einsum("nij,nj->ni", np.linalg.pinv(W), w)
+    np.testing.assert_allclose(res.tau, ref, atol=1e-9)
+    within = np.all((ref >= -1e-9) & (ref <= 80 + 1e-9), axis=1)
+    np.testing.assert_array_equal(res.found, within)
+    # where lam = 0 is feasible it is also the polygon optimum
+    pol = solve_tensions(craft, poses[within], method="polygon")
+    np.testing.assert_allclose(pol.tau, res.tau[within], atol=1e-9)
+
+
+def test_release_bound_sequence_at_paper_pose(craft):
+    """Paper section 6.2: lowering t_max,1 to 0 at p = [2.5, 3, 0.5, 0, 0, 0] stays feasible,
+    tau_1 follows the bound once it is below the lambda = 0 tension, and ends at 0."""
+    pose = np.array([2.5, 3.0, 0.5, 0, 0, 0])
+    tau0 = solve_tensions(craft, pose, method="pinv").tau[0, 0]
+    bounds = np.linspace(80, 0, 81)
+    hi = np.tile(craft.t_max, (81, 1))
+    hi[:, 0] = bounds
+    res = solve_tensions(craft, np.tile(pose, (81, 1)), t_max=hi)
+    assert res.found.all()
+    below = bounds < tau0
+    np.testing.assert_allclose(res.tau[below, 0], bounds[below], atol=1e-9)
+    np.testing.assert_allclose(res.tau[~below, 0], tau0, atol=1e-9)
+    assert res.tau[-1, 0] == pytest.approx(0.0, abs=1e-9)
+    assert res.active_constraints(80)[:2] == [(1, "lower"), (1, "upper")]
+
+
+def test_infinite_upper_bounds(craft):
+    poses = random_poses(craft, 100, seed=8)
+    prob = build_problem(craft, poses, t_max=np.inf)
+    a, b = solve_problem(prob, "polygon"), solve_problem(prob, "qp")
+    np.testing.assert_array_equal(a.found, b.found)
+    assert np.abs(a.tau[a.found] - b.tau[a.found]).max() < 1e-6
+
+
+def test_explicit_external_wrench(craft):
+    pose = np.array([1.8, 2.1, 1.2, 0, 0, 0])
+    g = solve_tensions(craft, pose)
+    same = solve_tensions(craft, pose, w_ext=[0, 0, -craft.mass * craft.gravity, 0, 0, 0])
+    np.testing.assert_allclose(same.tau, g.tau, atol=1e-12)
+    pushed = solve_tensions(craft, pose, w_ext=[5.0, 0, -98.1, 0, 0, 1.0])
+    _check_solution(pushed, build_problem(craft, pose, w_ext=[5.0, 0, -98.1, 0, 0, 1.0]))
+    assert not np.allclose(pushed.tau, g.tau)
+
+
+def test_qp_for_other_redundancy_against_scipy(craft):
+    """A 9-cable robot (r = 3): only the QP applies; compare it with SLSQP."""
+    a = np.vstack([craft.a, [1.9, 0.0, 2.78]])
+    b = np.vstack([craft.b, [0.0, -0.17, 0.09]])
+    robot = Robot(name="nine", a=a, b=b, mass=10.0, t_min=0.0, t_max=80.0)
+    poses = np.array(
+        [[2.5, 3.0, 0.5, 0.05, 0, 0.1], [1.9, 2.1, 1.5, 0, 0, 0], [0.8, 0.7, 0.8, 0, 0.1, -0.2]]
+    )
+    res = solve_tensions(robot, poses)
+    assert res.method == "qp" and res.found.all()
+    prob = build_problem(robot, poses)
+    for k in range(3):
+        W, w = prob.W[k], prob.w_ext[k]
+        ref = minimize(
+            lambda t: t @ t,
+            np.full(9, 20.0),
+            jac=lambda t: 2 * t,
+            method="SLSQP",
+            bounds=[(0, 80)] * 9,
+            constraints={
+                "type": "eq",
+                "fun": lambda t, W=W, w=w: W @ t + w,
+                "jac": lambda t, W=W: W,
+            },
+            options={"ftol": 1e-14, "maxiter": 500},
+        )
+        assert ref.success
+        np.testing.assert_allclose(res.tau[k], ref.x, atol=1e-4)
+    with pytest.raises(InputError, match="redundancy"):
+        solve_tensions(robot, poses, method="polygon")
+
+
+def test_realtime_solver_matches_batch(craft):
+    rng = np.random.default_rng(12)
+    poses = random_poses(craft, 400, seed=13, angle=0.2)
+    lo = rng.uniform(0, 10, (400, 8))
+    hi = lo + rng.uniform(3, 70, (400, 8))
+    ref = solve_tensions(craft, poses, t_min=lo, t_max=hi)
+    solver = RealtimeSolver(craft)
+    for k in range(400):
+        out = solver.solve(poses[k], lo[k], hi[k])
+        assert out.found == ref.found[k]
+        if out.found:
+            np.testing.assert_allclose(out.tau, ref.tau[k], atol=1e-9)
+            np.testing.assert_allclose(out.W @ out.tau + out.w_ext, 0, atol=1e-9)
+    assert 0.05 < ref.found.mean() < 0.95
+
+
+def test_result_diagnostics(craft):
+    pose = np.array([2.5, 3.0, 0.5, 0, 0, 0])
+    hi = craft.t_max.copy()
+    hi[0] = 3.0
+    res = solve_tensions(craft, pose, t_max=hi)
+    assert res.active_constraints(0) == [(1, "upper")]
+    assert res.method == "polygon" and res.solve_time > 0 and len(res) == 1
+    np.testing.assert_allclose(res.primal_residual(), res.residual)
+
+
+def test_bad_inputs(craft):
+    with pytest.raises(UnknownNameError, match="available: auto, pinv, polygon, qp"):
+        solve_tensions(craft, [2, 2, 1, 0, 0, 0], method="simplex")
+    with pytest.raises(InputError, match="t_min > t_max for cable 3"):
+        solve_tensions(craft, [2, 2, 1, 0, 0, 0], t_min=[0, 0, 50, 0, 0, 0, 0, 0], t_max=40.0)
+    with pytest.raises(InputError, match="broadcast"):
+        solve_tensions(craft, [2, 2, 1, 0, 0, 0], t_max=[1, 2, 3])
+    with pytest.raises(InputError, match="w_ext"):
+        solve_tensions(craft, [2, 2, 1, 0, 0, 0], w_ext=[0, 0, np.nan, 0, 0, 0])
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    x=st.floats(0.2, 3.5),
+    y=st.floats(0.2, 4.0),
+    z=st.floats(0.0, 2.6),
+    ang=st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3),
+    lo=st.lists(st.floats(0.0, 20.0), min_size=8, max_size=8),
+    width=st.lists(st.floats(0.0, 80.0), min_size=8, max_size=8),
+)
+def test_property_polygon_is_feasible_and_optimal(craft, x, y, z, ang, lo, width):
+    """Any returned tau balances the platform within bounds, and no feasible point of the
+    polygon (its vertices and a dense sample of it) has a smaller norm."""
+    pose = np.array([x, y, z, *ang])
+    t_min = np.array(lo)
+    t_max = t_min + np.array(width)
+    prob = build_problem(craft, pose, t_min=t_min, t_max=t_max)
+    res = solve_problem(prob, "polygon")
+    _check_solution(res, prob)
+    dec = prob.decomposition()
+    rng = np.random.default_rng(0)
+    lam = rng.uniform(-150, 150, (20000, 2))
+    tau = dec.tau_p[0] + lam @ dec.N[0].T
+    feas = np.all((tau >= t_min - 1e-12) & (tau <= t_max + 1e-12), axis=1)
+    if res.found[0]:
+        norms = np.einsum("ij,ij->i", tau[feas], tau[feas])
+        best = res.tau[0] @ res.tau[0]
+        assert norms.size == 0 or norms.min() >= best - 1e-7
+    else:
+        assert not feas.any()
+
+
+@settings(max_examples=40, deadline=None)
+@given(scale=st.floats(0.0, 1.0), k=st.integers(0, 7))
+def test_property_lowering_one_bound_never_lowers_the_norm(craft, scale, k):
+    """Shrinking the feasible set can only increase the optimal |tau|."""
+    pose = np.array([1.9, 2.2, 1.0, 0, 0, 0])
+    full = solve_tensions(craft, pose)
+    hi = craft.t_max.copy()
+    hi[k] = scale * 80.0
+    part = solve_tensions(craft, pose, t_max=hi)
+    if part.found[0]:
+        assert part.tau[0] @ part.tau[0] >= full.tau[0] @ full.tau[0] - 1e-9
