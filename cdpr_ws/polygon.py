@@ -12,11 +12,10 @@ The bounds ``t_min <= tau <= t_max`` become 2m half-planes ``A lam <= c``:
 * row ``2i``   (cable i, upper): ``N_i . lam <= t_max_i - tau_p_i``;
 * row ``2i+1`` (cable i, lower): ``-N_i . lam <= tau_p_i - t_min_i``.
 
-For r = 2 the nearest feasible point is found exactly by enumerating candidates:
-the origin, the foot of the perpendicular from the origin on each line, and every
-pairwise intersection of lines; it is the feasible candidate of least norm (the
-optimum of a strictly convex QP over a polygon lies in the interior, on an edge, or
-at a vertex). Everything is vectorised over poses.
+For r = 2 the nearest feasible point is found exactly: it is the origin when that is
+feasible, and otherwise the least-norm of the minimum-norm feasible points of the lines
+the origin violates (each found by an exact 1-D interval computation along its line;
+see :func:`_min_norm_chunk`). Everything is vectorised over poses.
 
 Shared by ``tension`` (the ``polygon`` method), ``workspace`` and ``release``.
 """
@@ -198,61 +197,63 @@ def min_norm_point(a: np.ndarray, c: np.ndarray, tol: float = FEAS_TOL) -> MinNo
     lam = np.full((n, 2), np.nan)
     found = np.zeros(n, dtype=bool)
     active = np.zeros((n, k), dtype=bool)
-    pi, pj = _pairs(k)
     for start in range(0, n, CHUNK):
         sl = slice(start, min(start + CHUNK, n))
-        r = _min_norm_chunk(a[sl], c[sl], tol, pi, pj)
+        r = _min_norm_chunk(a[sl], c[sl], tol)
         lam[sl], found[sl], active[sl] = r
     return MinNormResult(lam=lam, found=found, active=active)
 
 
 def _min_norm_chunk(
-    a: np.ndarray, c: np.ndarray, tol: float, pi: np.ndarray, pj: np.ndarray
+    a: np.ndarray, c: np.ndarray, tol: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Staged exact search; see :func:`min_norm_point`.
+    """Exact search; see :func:`min_norm_point`.
 
     1. The origin, where feasible, is optimal.
-    2. Otherwise the optimum lies on the boundary. On an edge interior it is the foot
-       of the perpendicular from the origin on a line the origin violates (KKT:
-       lam* = -mu a_j with mu > 0 gives c_j = a_j . lam* < 0); a feasible such foot is
-       optimal.
-    3. Otherwise the optimum is a vertex: the feasible pairwise intersection of least
-       norm.
+    2. Otherwise the optimum lam* lies on the boundary, on a line j the origin violates
+       (KKT: lam* = -sum mu_l a_l, mu >= 0, so some active l has c_l = a_l . lam* < 0).
+       On each line j, the feasible points form an interval [t_lo, t_hi] of
+       lam = p_j + t d_j (p_j the foot of the perpendicular from the origin, d_j the unit
+       direction of the line); its minimum-norm point is t = clip(0, t_lo, t_hi). Every
+       such point is in the polygon, so lam* is the one of least norm over the lines.
+       This is O(K^2) per pose, against O(K^3) for enumerating vertices.
     """
     n = a.shape[0]
     lam = np.full((n, 2), np.nan)
     with np.errstate(all="ignore"):
-        cfin = np.where(np.isfinite(c), c, np.nan)  # lines at infinity give no candidate
         origin_ok = np.all(c >= -tol, axis=1)
         lam[origin_ok] = 0.0
         rest = np.nonzero(~origin_ok)[0]
         if rest.size:
-            ar, cr = a[rest], cfin[rest]
-            nrm2 = ar[..., 0] ** 2 + ar[..., 1] ** 2
-            proj = ar * (cr / np.where(nrm2 > 1e-24, nrm2, np.nan))[..., None]
-            slack = proj @ np.swapaxes(ar, 1, 2) - c[rest][:, None, :]
-            sure = np.all(slack <= tol, axis=2) & (cr < -tol)
-            norm2 = np.where(sure, proj[..., 0] ** 2 + proj[..., 1] ** 2, np.inf)
+            ar, cr = a[rest], c[rest]
+            nrm = np.sqrt(ar[..., 0] ** 2 + ar[..., 1] ** 2)
+            # only the lines the origin violates can carry the optimum: take, per pose,
+            # the v most violated lines (v = the largest violated count in the chunk)
+            v = int(np.max(np.sum(cr < -tol, axis=1)))
+            sel = np.argsort(cr, axis=1)[:, :v]
+            aj = np.take_along_axis(ar, sel[..., None], axis=1)  # (n, v, 2)
+            cj = np.take_along_axis(cr, sel, axis=1)
+            nj = np.take_along_axis(nrm, sel, axis=1)
+            inv = np.where(nj > 1e-12, 1.0 / nj, np.nan)
+            cfin = np.where(np.isfinite(cj), cj, np.nan)  # lines at infinity: no candidate
+            p = aj * (cfin * inv * inv)[..., None]  # (n, v, 2) feet of perpendiculars
+            d = np.stack([-aj[..., 1] * inv, aj[..., 0] * inv], axis=-1)  # unit directions
+            ax, ay = ar[:, None, :, 0], ar[:, None, :, 1]  # (n, 1, K)
+            coef = d[..., 0, None] * ax + d[..., 1, None] * ay  # (n, v, K): a_l . d_j
+            rhs = cr[:, None, :] - (p[..., 0, None] * ax + p[..., 1, None] * ay)
+            small = np.abs(coef) <= 1e-12 * nrm[:, None, :]
+            ratio = rhs / np.where(small, np.nan, coef)
+            t_hi = np.min(np.where(~small & (coef > 0), ratio, np.inf), axis=2)
+            t_lo = np.max(np.where(~small & (coef < 0), ratio, -np.inf), axis=2)
+            t = np.where(t_lo <= t_hi, np.clip(0.0, t_lo, t_hi), 0.5 * (t_lo + t_hi))
+            cand = p + t[..., None] * d
+            slack = cand[..., 0, None] * ax + cand[..., 1, None] * ay - cr[:, None, :]
+            feas = np.all(slack <= tol, axis=2)  # NaN candidates compare False
+            norm2 = np.where(feas, cand[..., 0] ** 2 + cand[..., 1] ** 2, np.inf)
             best = np.argmin(norm2, axis=1)
-            hit = np.isfinite(norm2[np.arange(rest.size), best])
-            lam[rest[hit]] = proj[np.nonzero(hit)[0], best[hit]]
-            vert = np.nonzero(~hit)[0]
-            if vert.size:
-                av, cv, n2 = ar[vert], cr[vert], nrm2[vert]
-                a1, a2 = av[:, pi], av[:, pj]
-                c1, c2 = cv[:, pi], cv[:, pj]
-                det = a1[..., 0] * a2[..., 1] - a1[..., 1] * a2[..., 0]
-                det = np.where(np.abs(det) > 1e-12 * np.sqrt(n2[:, pi] * n2[:, pj]), det, np.nan)
-                vx = (c1 * a2[..., 1] - c2 * a1[..., 1]) / det
-                vy = (a1[..., 0] * c2 - a2[..., 0] * c1) / det
-                cand = np.stack([vx, vy], axis=-1)
-                slack = cand @ np.swapaxes(av, 1, 2) - c[rest[vert]][:, None, :]
-                feas = np.all(slack <= tol, axis=2)  # NaN candidates compare False
-                norm2 = np.where(feas, vx**2 + vy**2, np.inf)
-                best = np.argmin(norm2, axis=1)
-                ok = np.isfinite(norm2[np.arange(vert.size), best])
-                idx = rest[vert[ok]]
-                lam[idx] = cand[np.nonzero(ok)[0], best[ok]]
+            rows = np.arange(rest.size)
+            ok = np.isfinite(norm2[rows, best])
+            lam[rest[ok]] = cand[rows[ok], best[ok]]
         found = ~np.isnan(lam[:, 0])
         slack = np.einsum("nkd,nd->nk", a, np.where(found[:, None], lam, 0.0)) - c
         act = (np.abs(slack) <= tol) & found[:, None]
