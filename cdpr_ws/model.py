@@ -245,6 +245,46 @@ def _compiler() -> str | None:
     return None
 
 
+def _library_path(funs: list[ca.Function], tag: str) -> Path:
+    names = ",".join(f.name() for f in funs)
+    key = hashlib.sha256(f"{tag}|{names}|{ca.__version__}".encode()).hexdigest()[:16]
+    return _cache_dir() / f"cdpr_{key}.so"
+
+
+def compile_functions(funs: list[ca.Function], tag: str) -> list[ca.Function] | None:
+    """Generate C for ``funs``, compile it with the system compiler, load it.
+
+    The shared library is cached on disk (``$CDPR_WS_CACHE`` or ``~/.cache/cdpr_ws``)
+    under a hash of ``tag`` (e.g. the robot digest), the function names and the CasADi
+    version; it is written to a temporary name and renamed, so concurrent or
+    interrupted builds never leave a broken library. Returns None when no compiler is
+    found or compilation fails: callers keep the interpreted functions.
+    """
+    cc = _compiler()
+    lib = _library_path(funs, tag)
+    if not lib.exists():
+        if cc is None:
+            return None
+        try:
+            lib.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+                cname = lib.stem + ".c"
+                cg = ca.CodeGenerator(cname, {"with_header": False})
+                for f in funs:
+                    cg.add(f)
+                cg.generate(tmp + os.sep)
+                out = Path(tmp) / lib.name
+                cmd = [cc, "-O2", "-fPIC", "-shared", str(Path(tmp) / cname), "-o", str(out)]
+                subprocess.run([*cmd, "-lm"], check=True, capture_output=True, timeout=600)
+                os.replace(out, lib)
+        except (OSError, subprocess.SubprocessError):
+            return None
+    try:
+        return [ca.external(f.name(), str(lib)) for f in funs]
+    except RuntimeError:
+        return None
+
+
 class Model:
     """Symbolic and compiled statics of one robot.
 
@@ -304,6 +344,7 @@ class Model:
         self.f_dW = ca.Function("cdpr_dW", [x], [dense(dw_flat)], ["x"], ["dW_dx"])
         self.f_lengths = ca.Function("cdpr_lengths", [x], [dense(self.lengths_sym)], ["x"], ["l"])
         self.f_tda = self._build_tda(x, w_mat, w_g)
+        self.f_tda_sym = self.f_tda  # kept symbolic (SX) for functions built on top of it
         self.codegen_used = False
         self.codegen_path: Path | None = None
         if codegen:
@@ -358,49 +399,13 @@ class Model:
 
     # ---------------------------------------------------------------- codegen
     def _try_codegen(self) -> None:
-        cc = _compiler()
-        if cc is None:
+        funs = [self.f_statics, self.f_dW, self.f_lengths, self.f_tda]
+        compiled = compile_functions(funs, self.robot.digest())
+        if compiled is None:
             return
-        key = hashlib.sha256((self.robot.digest() + ca.__version__).encode()).hexdigest()[:16]
-        folder = _cache_dir()
-        lib = folder / f"cdpr_{key}.so"
-        if not lib.exists():
-            try:
-                folder.mkdir(parents=True, exist_ok=True)
-                with tempfile.TemporaryDirectory(dir=folder) as tmp:
-                    cname = f"cdpr_{key}.c"
-                    cg = ca.CodeGenerator(cname, {"with_header": False})
-                    for f in (self.f_statics, self.f_dW, self.f_lengths, self.f_tda):
-                        cg.add(f)
-                    cg.generate(tmp + os.sep)
-                    out = Path(tmp) / lib.name
-                    subprocess.run(
-                        [
-                            cc,
-                            "-O2",
-                            "-fPIC",
-                            "-shared",
-                            str(Path(tmp) / cname),
-                            "-o",
-                            str(out),
-                            "-lm",
-                        ],
-                        check=True,
-                        capture_output=True,
-                        timeout=300,
-                    )
-                    os.replace(out, lib)
-            except (OSError, subprocess.SubprocessError):
-                return
-        try:
-            self.f_statics = ca.external("cdpr_statics", str(lib))
-            self.f_dW = ca.external("cdpr_dW", str(lib))
-            self.f_lengths = ca.external("cdpr_lengths", str(lib))
-            self.f_tda = ca.external("cdpr_tda", str(lib))
-        except RuntimeError:
-            return
+        self.f_statics, self.f_dW, self.f_lengths, self.f_tda = compiled
         self.codegen_used = True
-        self.codegen_path = lib
+        self.codegen_path = _library_path(funs, self.robot.digest())
 
     # ------------------------------------------------------------- evaluation
     @property

@@ -54,6 +54,8 @@ def comparison_set(craft, asym):
     hi = lo + rng.uniform(2, 70, (300, 8))
     sets.append((craft, random_poses(craft, 300, seed=2, angle=0.2), lo, hi))
     sets.append((craft, _boundary_poses(craft, 200, seed=3), None, None))
+    # the whole exit-point box, where many optima sit at vertices with two slack cables
+    sets.append((craft, random_poses(craft, 300, seed=21, angle=0.15, margin=0.0), None, None))
     sets.append((asym, random_poses(asym, 200, seed=4, angle=0.2), None, None))
     sets.append((asym, _boundary_poses(asym, 100, seed=5), None, None))
     return sets
@@ -179,6 +181,21 @@ def test_realtime_solver_matches_batch(craft):
             np.testing.assert_allclose(out.tau, ref.tau[k], atol=1e-9)
             np.testing.assert_allclose(out.W @ out.tau + out.w_ext, 0, atol=1e-9)
     assert 0.05 < ref.found.mean() < 0.95
+
+
+def test_realtime_interpreted_fallback_agrees(craft):
+    """The interpreted (not compiled) real-time function gives the same tensions."""
+    poses = random_poses(craft, 30, seed=14, angle=0.2)
+    hi = np.tile(craft.t_max, (30, 1))
+    hi[:, 0] = np.linspace(0, 80, 30)
+    ref = solve_tensions(craft, poses, t_max=hi)
+    solver = RealtimeSolver(craft, codegen=False)
+    assert not solver.codegen_used
+    for k in range(30):
+        out = solver.solve(poses[k], t_max=hi[k])
+        assert out.found == ref.found[k]
+        if out.found:
+            np.testing.assert_allclose(out.tau, ref.tau[k], atol=1e-9)
 
 
 def test_result_diagnostics(craft):

@@ -2,10 +2,10 @@
 
 Works for any number of cables. One parametrised cvxpy problem is built per cable
 count and reused for every pose (only parameter values change). Each Clarabel
-solution is then polished: the bounds it finds active are fixed and the
-equality-constrained least-norm problem is solved exactly (a KKT solve), which removes
-the interior-point method's residual error; the polished point is kept only if it
-satisfies every bound.
+solution is then polished: the bounds it finds active (within 1e-7 to 1e-4 N) are fixed
+and the equality-constrained least-norm problem is solved exactly, which removes the
+interior-point method's residual error; a polished point is kept only if it satisfies
+every bound and is no worse than the raw one.
 """
 
 from __future__ import annotations
@@ -80,6 +80,28 @@ def polish(
     return out
 
 
+POLISH_TOLS = (1e-7, 1e-6, 1e-5, 1e-4)
+"""Distances to a bound [N] at which Clarabel's solution is taken to make it active."""
+
+
+def _polish_best(W, w, lo, hi, raw):
+    """The least-norm feasible point among the polishings of ``raw`` (else ``raw``).
+
+    For feasible points tau, |tau - tau*|^2 <= |tau|^2 - |tau*|^2 (tau* is the projection
+    of the origin on a convex set), so the least-norm feasible candidate is the closest
+    to the optimum; the polishing on the right active set is the optimum itself.
+    """
+    best, best_n = raw, np.inf
+    for tol in POLISH_TOLS:
+        pol = polish(W, w, lo, hi, raw, tol)
+        if pol is None or not (np.all(pol >= lo - FEAS_TOL) and np.all(pol <= hi + FEAS_TOL)):
+            continue
+        n2 = pol @ pol
+        if n2 < best_n:
+            best, best_n = pol, n2
+    return best
+
+
 def solve(problem: TensionProblem) -> TensionResult:
     """Solve every pose of ``problem`` with Clarabel through a reused cvxpy problem."""
     import cvxpy as cp
@@ -104,15 +126,9 @@ def solve(problem: TensionProblem) -> TensionResult:
             if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or tau.value is None:
                 continue
             raw = np.asarray(tau.value, dtype=float)
-            pol = polish(problem.W[k], problem.w_ext[k], problem.t_min[k], problem.t_max[k], raw)
-            best = raw
-            if (
-                pol is not None
-                and np.all(pol >= problem.t_min[k] - FEAS_TOL)
-                and np.all(pol <= problem.t_max[k] + FEAS_TOL)
-                and pol @ pol <= raw @ raw + 1e-6
-            ):
-                best = pol
+            best = _polish_best(
+                problem.W[k], problem.w_ext[k], problem.t_min[k], problem.t_max[k], raw
+            )
             tau_out[k] = best
             found[k] = True
     found &= within_bounds(problem, tau_out, tol=1e-6)

@@ -1,23 +1,35 @@
 """Single-pose tension distribution for a 1 kHz control loop (redundancy 2).
 
 :class:`RealtimeSolver` computes the same minimum-|tau|^2 solution as
-``solve_tensions(method="polygon")`` for one pose at a time, W(x) included, with
-preallocated buffers and no per-call validation of the robot. It is what the
-controller calls at every period; the batched solver is for offline work.
+``solve_tensions(method="polygon")`` for one pose at a time, W(x) included. The whole
+computation, from the pose to the tensions, is one CasADi function:
+
+1. W(x), w = w_g(x) (or a given wrench), tau_p and an orthonormal N (the symbolic
+   decomposition of :meth:`cdpr_ws.model.Model._build_tda`);
+2. the exact minimum-norm point of the feasibility polygon by branch-free candidate
+   enumeration: the origin, the foot of the perpendicular on each of the 2m lines, and
+   every intersection of two lines of different cables; the feasible candidate of
+   least norm wins (``if_else`` chains, no data-dependent branching).
+
+It is compiled to C once per robot (cached on disk) and called through
+``Function.buffer()``: one C call per solve. When the fast decomposition is
+inaccurate at a pose (``err`` > 1e-11: the first six columns of W near-singular), the
+solve is redone by the batched numpy path, which falls back to a QR factorisation.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from ..model import get_model
-from ..polygon import FEAS_TOL, decompose
+from ..model import compile_functions, get_model
+from ..polygon import FEAS_TOL
 from ..robot import Robot
 
-__all__ = ["RealtimeResult", "RealtimeSolver"]
+__all__ = ["RealtimeResult", "RealtimeSolver", "build_realtime_function"]
 
 
 @dataclass(frozen=True)
@@ -26,7 +38,7 @@ class RealtimeResult:
 
     Attributes:
         tau: tensions (m,) [N], NaN when not found.
-        lam: null-space coordinates (2,) [N].
+        lam: null-space coordinates (2,) [N], NaN when not found.
         found: a feasible tension vector exists.
         W: the wrench matrix at the pose (6, m).
         w_ext: the external wrench used (6,) [N, N m].
@@ -43,12 +55,78 @@ class RealtimeResult:
     N: np.ndarray
 
 
+def build_realtime_function(model) -> ca.Function:
+    """The CasADi function ``rt(x, w_add, g_on, t_min, t_max)`` of a model with m = 8.
+
+    Outputs: tau (m), lam (2), found (1, 0 or 1), W (6m, row-major), w (6), tau_p (m),
+    N (2m, row-major m x 2), err (1). ``w = g_on w_g(x) + w_add``.
+    """
+    m = model.m
+    x = ca.SX.sym("x", 6)
+    w_add = ca.SX.sym("w_add", 6)
+    g_on = ca.SX.sym("g_on")
+    lo = ca.SX.sym("t_min", m)
+    hi = ca.SX.sym("t_max", m)
+    w_flat, w, tau_p, n_flat, err = model.f_tda_sym(x, w_add, g_on)
+    nb = ca.reshape(n_flat, 2, m).T  # m x 2
+    rows = []  # (a_x, a_y, c, cable)
+    for i in range(m):
+        rows.append((nb[i, 0], nb[i, 1], hi[i] - tau_p[i], i))
+        rows.append((-nb[i, 0], -nb[i, 1], tau_p[i] - lo[i], i))
+    tol = FEAS_TOL
+
+    def feasible(vx, vy):
+        slack = ca.vertcat(*[ax * vx + ay * vy - c for ax, ay, c, _ in rows])
+        return ca.mmax(slack) <= tol
+
+    best_n = ca.SX(np.inf)
+    best_x = ca.SX(np.nan)
+    best_y = ca.SX(np.nan)
+
+    def consider(vx, vy, valid):
+        nonlocal best_n, best_x, best_y
+        norm = vx * vx + vy * vy
+        better = ca.logic_and(ca.logic_and(valid, feasible(vx, vy)), norm < best_n)
+        best_n = ca.if_else(better, norm, best_n)
+        best_x = ca.if_else(better, vx, best_x)
+        best_y = ca.if_else(better, vy, best_y)
+
+    consider(ca.SX(0), ca.SX(0), ca.SX(1))
+    for ax, ay, c, _ in rows:
+        n2 = ax * ax + ay * ay
+        ok = n2 > 1e-24
+        scale = c / ca.if_else(ok, n2, 1)
+        consider(ax * scale, ay * scale, ok)
+    for j in range(len(rows)):
+        for k in range(j + 1, len(rows)):
+            a1x, a1y, c1, i1 = rows[j]
+            a2x, a2y, c2, i2 = rows[k]
+            if i1 == i2:
+                continue  # the two bounds of one cable are parallel
+            det = a1x * a2y - a1y * a2x
+            ok = ca.fabs(det) > 1e-12 * ca.sqrt((a1x * a1x + a1y * a1y) * (a2x * a2x + a2y * a2y))
+            d = ca.if_else(ok, det, 1)
+            consider((c1 * a2y - c2 * a1y) / d, (a1x * c2 - a2x * c1) / d, ok)
+    found = best_n < np.inf
+    lam = ca.vertcat(best_x, best_y)
+    tau = ca.if_else(found, tau_p + nb @ lam, ca.DM.nan(m))
+    outs = [tau, lam, found, w_flat, w, tau_p, n_flat, err]
+    return ca.Function(
+        "cdpr_rt_tda",
+        [x, w_add, g_on, lo, hi],
+        [ca.densify(ca.SX(o)) for o in outs],
+        ["x", "w_add", "g_on", "t_min", "t_max"],
+        ["tau", "lam", "found", "W", "w", "tau_p", "N", "err"],
+    )
+
+
 class RealtimeSolver:
     """Minimum-norm tension distribution at one pose, for m = 8 (r = 2).
 
     Args:
         robot: the robot; its bounds are the defaults.
-        codegen: use the compiled model (falls back to the interpreted one).
+        codegen: compile the solver to C (cached on disk; the first build of a robot
+            takes a few seconds); falls back to the interpreted function.
     """
 
     def __init__(self, robot: Robot, *, codegen: bool = True) -> None:
@@ -58,10 +136,26 @@ class RealtimeSolver:
                 f"robot {robot.name!r} has m = {robot.m}"
             )
         self.robot = robot
-        self.model = get_model(robot, codegen=codegen)
-        self.m = robot.m
+        self.model = get_model(robot)
+        self.m = m = robot.m
         self.t_min = robot.t_min.copy()
         self.t_max = robot.t_max.copy()
+        fun = build_realtime_function(self.model)
+        self.codegen_used = False
+        if codegen:
+            compiled = compile_functions([fun], robot.digest())
+            if compiled is not None:
+                fun = compiled[0]
+                self.codegen_used = True
+        self.function = fun
+        buf, self._trigger = fun.buffer()
+        self._in = [np.zeros(6), np.zeros(6), np.zeros(1), np.zeros(m), np.zeros(m)]
+        self._out = [np.zeros(s) for s in (m, 2, 1, 6 * m, 6, m, 2 * m, 1)]
+        for i, v in enumerate(self._in):
+            buf.set_arg(i, memoryview(v))
+        for i, v in enumerate(self._out):
+            buf.set_res(i, memoryview(v))
+        self._buf = buf  # keep the buffer alive
 
     def solve(
         self,
@@ -70,72 +164,50 @@ class RealtimeSolver:
         t_max: np.ndarray | None = None,
         w_ext: np.ndarray | None = None,
     ) -> RealtimeResult:
-        """Tensions at ``pose`` (6,) [m, rad] with bounds (m,) [N]; w_ext default gravity."""
-        lo = self.t_min if t_min is None else t_min
-        hi = self.t_max if t_max is None else t_max
-        W, w, tau_p, nb, err = self.model.tda_one(pose, w_ext)
-        W, w = W.copy(), w.copy()
-        if err < 1e-11 and np.isfinite(err):
-            tau_p, nb = tau_p.copy(), nb.copy()
+        """Tensions at ``pose`` (6,) [m, rad] with bounds (m,) [N]; w_ext default gravity.
+
+        The inputs are trusted (no validation: this is the 1 kHz path); non-finite
+        inputs give ``found = False``.
+        """
+        x, w_add, g_on, lo, hi = self._in
+        x[:] = pose
+        if w_ext is None:
+            w_add[:] = 0.0
+            g_on[0] = 1.0
         else:
-            tau_p, nb = self._decompose(W, w)
-        if tau_p is None:
-            nan = np.full(self.m, np.nan)
-            return RealtimeResult(
-                nan, np.full(2, np.nan), False, W, w, nan, np.full((self.m, 2), np.nan)
-            )
-        lam = self._min_norm(tau_p, nb, lo, hi)
-        if lam is None:
-            return RealtimeResult(
-                np.full(self.m, np.nan), np.full(2, np.nan), False, W, w, tau_p, nb
-            )
-        return RealtimeResult(tau_p + nb @ lam, lam, True, W, w, tau_p, nb)
+            w_add[:] = w_ext
+            g_on[0] = 0.0
+        lo[:] = self.t_min if t_min is None else t_min
+        hi[:] = self.t_max if t_max is None else t_max
+        self._trigger()
+        tau, lam, found, w_flat, w, tau_p, n_flat, err = self._out
+        if not err[0] < 1e-11:
+            return self._slow(w_ext)
+        return RealtimeResult(
+            tau.copy(),
+            lam.copy(),
+            bool(found[0] > 0.5),
+            w_flat.reshape(6, self.m).copy(),
+            w.copy(),
+            tau_p.copy(),
+            n_flat.reshape(self.m, 2).copy(),
+        )
 
-    @staticmethod
-    def _decompose(W: np.ndarray, w: np.ndarray):
-        dec = decompose(W[None], w[None])
-        if not dec.ok[0]:
-            return None, None
-        return dec.tau_p[0], dec.N[0]
+    def _slow(self, w_ext: np.ndarray | None) -> RealtimeResult:
+        from . import solve_tensions
 
-    def _min_norm(self, tau_p, nb, lo, hi):
-        tol = FEAS_TOL
-        up = hi - tau_p  # N_i lam <= up_i
-        dn = tau_p - lo  # -N_i lam <= dn_i
-        if up.min() >= -tol and dn.min() >= -tol:
-            return np.zeros(2)
-        a = np.concatenate([nb, -nb])
-        c = np.concatenate([up, dn])
-        nrm2 = np.einsum("ij,ij->i", a, a)
-        with np.errstate(all="ignore"):
-            viol = np.nonzero(c < -tol)[0]
-            proj = a[viol] * (c[viol] / nrm2[viol])[:, None]
-            slack = proj @ a.T - c
-            ok = np.all(slack <= tol, axis=1)
-            if ok.any():
-                cand = proj[ok]
-                return cand[np.argmin(np.einsum("ij,ij->i", cand, cand))]
-            # vertices: pairs of lines, at least one of them violated by the origin
-            pi, pj = self._pairs_for(viol)
-            a1, a2 = a[pi], a[pj]
-            det = a1[:, 0] * a2[:, 1] - a1[:, 1] * a2[:, 0]
-            good = np.abs(det) > 1e-12 * np.sqrt(nrm2[pi] * nrm2[pj])
-            det = np.where(good, det, np.nan)
-            c1, c2 = c[pi], c[pj]
-            v = np.column_stack(
-                [(c1 * a2[:, 1] - c2 * a1[:, 1]) / det, (a1[:, 0] * c2 - a2[:, 0] * c1) / det]
-            )
-            feas = np.all(v @ a.T - c <= tol, axis=1)
-        if not feas.any():
-            return None
-        v = v[feas]
-        return v[np.argmin(np.einsum("ij,ij->i", v, v))]
+        x, _, _, lo, hi = self._in
+        res = solve_tensions(self.robot, x.copy(), w_ext=w_ext, t_min=lo.copy(), t_max=hi.copy())
+        from . import build_problem
 
-    def _pairs_for(self, viol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        m2 = 2 * self.m
-        # rows are ordered [upper_0..upper_{m-1}, lower_0..lower_{m-1}] here
-        k = np.arange(m2)
-        pi = np.repeat(viol, m2)
-        pj = np.tile(k, viol.size)
-        keep = (pi % self.m) != (pj % self.m)
-        return pi[keep], pj[keep]
+        prob = build_problem(self.robot, x.copy(), w_ext=w_ext)
+        dec = prob.decomposition()
+        return RealtimeResult(
+            res.tau[0],
+            res.lam[0],
+            bool(res.found[0]),
+            prob.W[0],
+            prob.w_ext[0],
+            dec.tau_p[0],
+            dec.N[0],
+        )
