@@ -231,38 +231,49 @@ def _min_norm_chunk(
         rest = np.nonzero(~origin_ok)[0]
         if rest.size:
             ar, cr = a[rest], c[rest]
-            nrm = np.sqrt(ar[..., 0] ** 2 + ar[..., 1] ** 2)
-            # only the lines the origin violates can carry the optimum: take, per pose,
-            # the v most violated lines (v = the largest violated count in the chunk)
-            v = int(np.max(np.sum(cr < -tol, axis=1)))
-            sel = np.argsort(cr, axis=1)[:, :v]
-            aj = np.take_along_axis(ar, sel[..., None], axis=1)  # (n, v, 2)
-            cj = np.take_along_axis(cr, sel, axis=1)
-            nj = np.take_along_axis(nrm, sel, axis=1)
-            inv = np.where(nj > 1e-12, 1.0 / nj, np.nan)
-            cfin = np.where(np.isfinite(cj), cj, np.nan)  # lines at infinity: no candidate
-            p = aj * (cfin * inv * inv)[..., None]  # (n, v, 2) feet of perpendiculars
-            d = np.stack([-aj[..., 1] * inv, aj[..., 0] * inv], axis=-1)  # unit directions
-            ax, ay = ar[:, None, :, 0], ar[:, None, :, 1]  # (n, 1, K)
-            coef = d[..., 0, None] * ax + d[..., 1, None] * ay  # (n, v, K): a_l . d_j
-            rhs = cr[:, None, :] - (p[..., 0, None] * ax + p[..., 1, None] * ay)
-            small = np.abs(coef) <= 1e-12 * nrm[:, None, :]
-            ratio = rhs / np.where(small, np.nan, coef)
-            t_hi = np.min(np.where(~small & (coef > 0), ratio, np.inf), axis=2)
-            t_lo = np.max(np.where(~small & (coef < 0), ratio, -np.inf), axis=2)
-            t = np.where(t_lo <= t_hi, np.clip(0.0, t_lo, t_hi), 0.5 * (t_lo + t_hi))
-            cand = p + t[..., None] * d
-            slack = cand[..., 0, None] * ax + cand[..., 1, None] * ay - cr[:, None, :]
-            feas = np.all(slack <= tol, axis=2)  # NaN candidates compare False
-            norm2 = np.where(feas, cand[..., 0] ** 2 + cand[..., 1] ** 2, np.inf)
-            best = np.argmin(norm2, axis=1)
-            rows = np.arange(rest.size)
-            ok = np.isfinite(norm2[rows, best])
-            lam[rest[ok]] = cand[rows[ok], best[ok]]
+            # only the lines the origin violates can carry the optimum; poses are grouped
+            # by their number v of violated lines so that no pose pays for another's
+            count = np.sum(cr < -tol, axis=1)
+            for v in np.unique(count):
+                grp = np.nonzero(count == v)[0]
+                if v == 0:
+                    continue  # NaN rows (rank-deficient W): nothing is feasible
+                cand, ok = _best_on_lines(ar[grp], cr[grp], int(v), tol)
+                lam[rest[grp[ok]]] = cand[ok]
         found = ~np.isnan(lam[:, 0])
         slack = np.einsum("nkd,nd->nk", a, np.where(found[:, None], lam, 0.0)) - c
         act = (np.abs(slack) <= tol) & found[:, None]
     return lam, found, act
+
+
+def _best_on_lines(
+    ar: np.ndarray, cr: np.ndarray, v: int, tol: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least-norm feasible point over the v most violated lines of each pose."""
+    nrm = np.sqrt(ar[..., 0] ** 2 + ar[..., 1] ** 2)
+    sel = np.argsort(cr, axis=1)[:, :v]
+    aj = np.take_along_axis(ar, sel[..., None], axis=1)  # (n, v, 2)
+    cj = np.take_along_axis(cr, sel, axis=1)
+    nj = np.take_along_axis(nrm, sel, axis=1)
+    inv = np.where(nj > 1e-12, 1.0 / nj, np.nan)
+    cfin = np.where(np.isfinite(cj), cj, np.nan)  # lines at infinity: no candidate
+    p = aj * (cfin * inv * inv)[..., None]  # (n, v, 2) feet of perpendiculars
+    d = np.stack([-aj[..., 1] * inv, aj[..., 0] * inv], axis=-1)  # unit directions
+    ax, ay = ar[:, None, :, 0], ar[:, None, :, 1]  # (n, 1, K)
+    coef = d[..., 0, None] * ax + d[..., 1, None] * ay  # (n, v, K): a_l . d_j
+    rhs = cr[:, None, :] - (p[..., 0, None] * ax + p[..., 1, None] * ay)
+    small = np.abs(coef) <= 1e-12 * nrm[:, None, :]
+    ratio = rhs / np.where(small, np.nan, coef)
+    t_hi = np.min(np.where(~small & (coef > 0), ratio, np.inf), axis=2)
+    t_lo = np.max(np.where(~small & (coef < 0), ratio, -np.inf), axis=2)
+    t = np.where(t_lo <= t_hi, np.clip(0.0, t_lo, t_hi), 0.5 * (t_lo + t_hi))
+    cand = p + t[..., None] * d
+    slack = cand[..., 0, None] * ax + cand[..., 1, None] * ay - cr[:, None, :]
+    feas = np.all(slack <= tol, axis=2)  # NaN candidates compare False
+    norm2 = np.where(feas, cand[..., 0] ** 2 + cand[..., 1] ** 2, np.inf)
+    best = np.argmin(norm2, axis=1)
+    rows = np.arange(ar.shape[0])
+    return cand[rows, best], np.isfinite(norm2[rows, best])
 
 
 # --------------------------------------------------------------------------------------

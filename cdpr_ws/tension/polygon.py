@@ -21,7 +21,10 @@ def solve(problem: TensionProblem) -> TensionResult:
     t0 = time.perf_counter()
     dec = problem.decomposition()
     a, c = halfplanes(dec.tau_p, dec.N, problem.t_min, problem.t_max)
-    res = min_norm_point(np.nan_to_num(a), np.where(dec.ok[:, None], c, np.nan))
+    if not dec.ok.all():  # rank-deficient W: no candidate can be feasible there
+        a = np.where(dec.ok[:, None, None], a, 0.0)
+        c = np.where(dec.ok[:, None], c, np.nan)
+    res = min_norm_point(a, c)
     found = res.found & dec.ok
     tau = dec.tau_p + np.einsum("nij,nj->ni", dec.N, res.lam)
     tau[~found] = np.nan
