@@ -2,7 +2,8 @@
 
 Times, on the same N poses (default 10,000) of CRAFT:
 
-1. ``polygon`` batched (``solve_tensions(..., codegen=True)``);
+1. ``polygon`` batched (``solve_tensions(..., codegen=True)``)
+   (best of ``--repeat`` runs);
 2. ``polygon`` one pose at a time (``RealtimeSolver.solve``: W(x) included), with its
    p50 / p99 latency;
 3. the cvxpy + Clarabel QP, the problem built once and reused (``method="qp"``);
@@ -50,6 +51,9 @@ def main(argv: list[str] | None = None) -> dict:
         default=None,
         help="poses for the QP and linprog baselines (default: all)",
     )
+    parser.add_argument(
+        "--repeat", type=int, default=5, help="repeats of the batched solve; the best is reported"
+    )
     parser.add_argument("--out", default="out/bench_tension")
     args = parser.parse_args(argv)
     robot = load_robot("craft")
@@ -58,9 +62,12 @@ def main(argv: list[str] | None = None) -> dict:
     quiet = not os.isatty(1)
 
     solve_tensions(robot, poses[:10], codegen=True)  # warm-up: compile / load the library
-    t0 = time.perf_counter()
-    batched = solve_tensions(robot, poses, codegen=True)
-    t_batch = (time.perf_counter() - t0) / args.n
+    runs = []
+    for _ in range(args.repeat):  # best of several: the machine is shared and noisy
+        t0 = time.perf_counter()
+        batched = solve_tensions(robot, poses, codegen=True)
+        runs.append((time.perf_counter() - t0) / args.n)
+    t_batch = min(runs)
 
     rt = RealtimeSolver(robot)
     rt.solve(poses[0])
@@ -102,6 +109,7 @@ def main(argv: list[str] | None = None) -> dict:
     us = 1e6
     result = {
         "poses": args.n,
+        "batched_runs_us_per_pose": [r * 1e6 for r in runs],
         "baseline_poses": nq,
         "feasible_fraction": float(batched.found.mean()),
         "us_per_pose": {
