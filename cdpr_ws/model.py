@@ -28,6 +28,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -470,16 +471,25 @@ class Model:
         return dw.reshape(-1, 6, self.m, 6)
 
 
-_MODELS: dict[tuple[int, bool], Model] = {}
+_MODELS: OrderedDict[tuple[str, bool], Model] = OrderedDict()
 _MODELS_LOCK = threading.Lock()
+_MODELS_MAX = 32
 
 
 def get_model(robot: Robot, *, codegen: bool = False) -> Model:
-    """The cached :class:`Model` of ``robot`` (built on first use)."""
-    key = (id(robot), codegen)
+    """The cached :class:`Model` of ``robot`` (built on first use).
+
+    Models are keyed by the robot's digest (geometry, mass, centre of mass, gravity:
+    everything the model depends on), so equal robots share one; at most 32 are kept.
+    """
+    key = (robot.digest(), codegen)
     with _MODELS_LOCK:
         model = _MODELS.get(key)
-        if model is None or model.robot is not robot:
+        if model is None:
             model = Model(robot, codegen=codegen)
             _MODELS[key] = model
+            while len(_MODELS) > _MODELS_MAX:
+                _MODELS.popitem(last=False)
+        else:
+            _MODELS.move_to_end(key)
         return model
