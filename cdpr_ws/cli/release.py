@@ -1,0 +1,189 @@
+"""``cdpr-ws release``: plan the safe release of one cable at a pose (paper section 6.2).
+
+Exit codes: 0 when every sample of the release is feasible; 1 when the release
+becomes infeasible (the pose is outside RSFW_k; rerun with ``--partial`` to stop the
+bound at the smallest reachable tension instead); 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .common import add_json_argument, add_robot_argument, parse_floats, print_json
+
+NAME = "release"
+HELP = "plan the release of a collided cable at a pose: tensions, polygons, torques"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--pose",
+        nargs="+",
+        required=True,
+        metavar="V",
+        help="X Y Z ROLL PITCH YAW [m, m, m, rad, rad, rad]",
+    )
+    parser.add_argument(
+        "--cable", required=True, metavar="K", help="the released (collided) cable, 1..m"
+    )
+    add_robot_argument(parser)
+    parser.add_argument(
+        "--profile",
+        default="trapezoid",
+        choices=["trapezoid", "smooth"],
+        help="release profile s(t): trapezoid (paper) or smooth (C2 smootherstep)",
+    )
+    parser.add_argument("--rise", default="0.2", metavar="S", help="rise time [s] (default 0.2)")
+    parser.add_argument("--hold", default="0.2", metavar="S", help="hold time [s] (default 0.2)")
+    parser.add_argument("--fall", default="0.2", metavar="S", help="fall time [s] (default 0.2)")
+    parser.add_argument("--dt", default="0.001", metavar="S", help="time step [s] (default 0.001)")
+    parser.add_argument(
+        "--partial",
+        action="store_true",
+        help="outside RSFW_k, stop the bound at the smallest reachable tension instead of failing",
+    )
+    parser.add_argument(
+        "--out", metavar="FILE", help="write the samples to FILE (.csv, .json or .npz)"
+    )
+    parser.add_argument(
+        "--plot",
+        metavar="DIR",
+        help="write tensions.png (Fig. 23) and polygons.png (Fig. 24) into DIR",
+    )
+    add_json_argument(parser)
+
+
+def _cable_number(text: str, m: int, robot_name: str) -> int:
+    from ..errors import InputError
+
+    try:
+        k = int(text)
+    except ValueError as err:
+        raise InputError(f"--cable: expected a cable number 1..{m}, got {text!r}") from err
+    if not 1 <= k <= m:
+        raise InputError(f"--cable: no cable {k} on robot {robot_name!r}; cables are 1..{m}")
+    return k
+
+
+def _plot_instants(traj) -> tuple[list[int], list[str]]:
+    """Samples for the Fig. 24 panels: the start, the first sample where the released
+    cable's max bound is active, and the end of the rise (or the last feasible sample)."""
+    import numpy as np
+
+    k = traj.index
+    idx = [0]
+    with np.errstate(invalid="ignore"):
+        act = np.nonzero(traj.found & (np.abs(traj.tau[:, k] - traj.t_max_k) <= 1e-7))[0]
+    act = act[traj.t[act] <= traj.profile.rise + 1e-12]
+    if act.size and act[0] != 0:
+        idx.append(int(act[0]))
+    end = traj.sample_at(traj.profile.rise)
+    if not traj.found[end]:
+        ok = np.nonzero(traj.found[: end + 1])[0]
+        end = int(ok[-1]) if ok.size else end
+    if end not in idx:
+        idx.append(end)
+    labels = [f"t{j + 1}" for j in range(len(idx))]
+    return idx, labels
+
+
+def _write_plots(traj, folder) -> list[str]:
+    from pathlib import Path
+
+    from ..plotting import plot_polygons, plot_release_tensions, save_figure
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    idx, labels = _plot_instants(traj)
+    ax = plot_release_tensions(traj, instants=[traj.t[i] for i in idx], labels=labels)
+    p1 = save_figure(ax.figure, folder / "tensions.png")
+    polys = [traj.polygon(i) for i in idx]
+    titles = [
+        f"{lab}: t = {traj.t[i] * 1000:.0f} ms, t_max,{traj.cable} = {traj.t_max_k[i]:.2f} N"
+        for lab, i in zip(labels, idx, strict=True)
+    ]
+    p2 = save_figure(plot_polygons(polys, titles, released=traj.cable), folder / "polygons.png")
+    return [str(p1), str(p2)]
+
+
+def run(args: argparse.Namespace) -> int:
+    import warnings
+
+    import numpy as np
+
+    from ..errors import InputError
+    from ..release import IsoTransientWarning, make_profile, release_trajectory
+    from ..robot import load_robot
+
+    pose = parse_floats(args.pose, "--pose", 6)
+    rise, hold, fall, dt = (
+        parse_floats([getattr(args, n)], f"--{n}", 1)[0] for n in ("rise", "hold", "fall", "dt")
+    )
+    robot = load_robot(args.robot)
+    cable = _cable_number(args.cable, robot.m, robot.name)
+    if args.out is not None and not args.out.lower().endswith((".csv", ".json", ".npz")):
+        raise InputError(f"--out {args.out}: use a .csv, .json or .npz file name")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IsoTransientWarning)
+        profile = make_profile(args.profile, rise, hold, fall)
+    for w in caught:
+        print(f"cdpr-ws release: warning: {w.message}", file=sys.stderr)
+    traj = release_trajectory(robot, np.array(pose), cable, profile, dt, partial=args.partial)
+    outputs = []
+    if args.out is not None:
+        outputs.append(str(traj.save(args.out)))
+    if args.plot is not None:
+        outputs += _write_plots(traj, args.plot)
+    summary = traj.summary()
+    if args.json:
+        print_json({**summary, "outputs": outputs})
+    else:
+        _print_text(traj, outputs)
+    if not traj.found_all:
+        print(
+            f"cdpr-ws release: release infeasible from t = {traj.first_infeasible_t:g} s: "
+            + (
+                f"cable {cable} cannot go below {traj.min_tau_k:.4g} N at this pose "
+                "(outside its restrained workspace); use --partial to stop there"
+                if np.isfinite(traj.min_tau_k)
+                else "the pose is not statically feasible with the nominal bounds"
+            ),
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def _print_text(traj, outputs: list[str]) -> None:
+    import numpy as np
+
+    s = traj.summary()
+    k = traj.cable
+    print(
+        f"robot {traj.robot_name}, pose {traj.pose.tolist()}, release of cable {k}, "
+        f"{traj.profile.name} profile (rise {traj.profile.rise:g} s, hold "
+        f"{traj.profile.hold:g} s, fall {traj.profile.fall:g} s), dt {traj.dt:g} s"
+    )
+    print(f"samples: {s['samples']}, all feasible: {'yes' if s['found_all'] else 'no'}")
+    mt = "-" if s["min_tau_k"] is None else f"{s['min_tau_k']:.4f} N"
+    print(
+        f"smallest reachable tension of cable {k}: {mt} "
+        f"({'inside' if traj.inside_rsfw else 'outside'} RSFW_{k})"
+    )
+    if traj.release_limit_t is not None:
+        print(f"bound reaches that tension at t = {traj.release_limit_t:.6g} s")
+    if traj.partial and not traj.inside_rsfw:
+        print(f"partial release: t_max,{k} floored at {traj.t_max_k.min():.4f} N")
+    print(f"largest per-step tension change: {s['max_step_change']:.4g} N")
+    rows = [0, traj.sample_at(traj.profile.rise), traj.samples - 1]
+    head = " ".join(f"{f'tau_{i + 1}':>8}" for i in range(traj.m))
+    print(f"{'t [s]':>8} {'s':>6} {f't_max_{k}':>8} {head}")
+    for i in dict.fromkeys(rows):
+        vals = " ".join(
+            "       -" if np.isnan(v) else f"{0.0 if abs(v) < 5e-4 else v:8.3f}"
+            for v in traj.tau[i]
+        )
+        print(f"{traj.t[i]:8.3f} {traj.s[i]:6.3f} {traj.t_max_k[i]:8.3f} {vals}")
+    for p in outputs:
+        print(f"wrote {p}")

@@ -1,0 +1,337 @@
+"""Matplotlib helpers: feasibility polygons (paper Fig. 24), release tensions (Fig. 23),
+and an animation of the polygon during a release.
+
+matplotlib is imported inside the functions (never at import time). Figures are built
+with ``matplotlib.figure.Figure`` (no pyplot, no GUI backend needed); pass ``ax=`` to
+draw into an axes of your own. Files are written atomically (temporary file in the same
+folder, then ``os.replace``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "animate_release",
+    "cable_color",
+    "plot_polygon",
+    "plot_polygons",
+    "plot_release_tensions",
+    "polygon_view",
+    "save_figure",
+]
+
+_PALETTE = (
+    "tab:red",
+    "tab:orange",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:gray",
+    "tab:olive",
+    "tab:cyan",
+    "black",
+    "gold",
+    "navy",
+    "teal",
+)
+POLYGON_COLOR = "tab:green"
+LAMBDA_COLOR = "tab:blue"
+
+
+def cable_color(cable: int) -> str:
+    """The colour of cable 1..m in every cdpr_ws plot (cable 1 red, as in the paper)."""
+    return _PALETTE[(int(cable) - 1) % len(_PALETTE)]
+
+
+def polygon_view(polys: Any, pad: float = 0.25, min_half: float = 2.0) -> tuple[float, ...]:
+    """A view box (x0, x1, y0, y1) [N] holding the polygons' vertices, lambda* and the
+    origin, padded by ``pad`` of its size (and at least ``min_half`` N around the centre).
+    """
+    if not isinstance(polys, (list, tuple)):
+        polys = [polys]
+    pts = [np.zeros((1, 2))]
+    for p in polys:
+        if p.vertices.size:
+            pts.append(p.vertices)
+        if np.all(np.isfinite(p.lam)):
+            pts.append(p.lam[None])
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    half = np.maximum(0.5 * (hi - lo) * (1.0 + 2.0 * pad), min_half)
+    half[:] = half.max()  # square view, equal scales
+    return (
+        float(centre[0] - half[0]),
+        float(centre[0] + half[0]),
+        float(centre[1] - half[1]),
+        float(centre[1] + half[1]),
+    )
+
+
+def _new_figure(figsize: tuple[float, float]) -> Any:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def plot_polygon(
+    poly: Any,
+    ax: Any = None,
+    *,
+    view: Sequence[float] | None = None,
+    title: str | None = None,
+    released: int | None = None,
+    legend: bool = True,
+) -> Any:
+    """Draw a :class:`~cdpr_ws.polygon.FeasibilityPolygon` as in the paper's Fig. 24.
+
+    The 2m constraint lines are paired by colour per cable, solid for the max bound and
+    dotted for the min bound; the polygon is filled green (a segment is drawn as a thick
+    green line, a point as a green marker); lambda* is the blue dot.
+
+    Args:
+        poly: the polygon.
+        ax: matplotlib axes; default a new figure's.
+        view: (x0, x1, y0, y1) [N]; default :func:`polygon_view`.
+        title: axes title.
+        released: a cable number whose lines are drawn thicker.
+        legend: add a legend (one entry per cable, plus polygon and lambda*).
+
+    Returns:
+        The axes.
+    """
+    if ax is None:
+        ax = _new_figure((5.5, 5.0)).add_subplot()
+    x0, x1, y0, y1 = view if view is not None else polygon_view(poly)
+    span = max(x1 - x0, y1 - y0)
+    for line in poly.lines:
+        if not line.finite:
+            continue
+        a, c = line.normal, line.offset
+        foot = a * (c / float(a @ a))
+        d = np.array([-a[1], a[0]]) / np.hypot(a[0], a[1])
+        centre = np.array([0.5 * (x0 + x1), 0.5 * (y0 + y1)])
+        # a chord long enough to cross the view box wherever the foot is
+        reach = np.linalg.norm(foot - centre) + 2.0 * span
+        p = np.stack([foot - reach * d, foot + reach * d])
+        ax.plot(
+            p[:, 0],
+            p[:, 1],
+            color=cable_color(line.cable),
+            linestyle="-" if line.bound == "max" else ":",
+            linewidth=2.2 if line.cable == released else 1.2,
+            label=f"cable {line.cable}" if line.bound == "max" else None,
+        )
+    v = poly.vertices
+    if poly.dimension == 2:
+        ax.fill(v[:, 0], v[:, 1], color=POLYGON_COLOR, alpha=0.45, label="feasible polygon")
+    elif poly.dimension == 1:
+        ax.plot(v[:, 0], v[:, 1], color=POLYGON_COLOR, linewidth=5, label="feasible segment")
+    elif poly.dimension == 0:
+        ax.plot(v[:, 0], v[:, 1], "o", color=POLYGON_COLOR, markersize=10, label="feasible point")
+    if not poly.empty:
+        ax.plot(
+            [poly.lam[0]],
+            [poly.lam[1]],
+            "o",
+            color=LAMBDA_COLOR,
+            markersize=7,
+            zorder=5,
+            label=r"$\lambda^*$ (min $\|\tau\|^2$)",
+        )
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$\lambda_1$ [N]")
+    ax.set_ylabel(r"$\lambda_2$ [N]")
+    if title:
+        ax.set_title(title)
+    if legend:
+        ax.legend(fontsize=7, loc="upper right", framealpha=0.85)
+    return ax
+
+
+def plot_polygons(
+    polys: Sequence[Any],
+    titles: Sequence[str] | None = None,
+    *,
+    released: int | None = None,
+    same_view: bool = False,
+) -> Any:
+    """A row of polygons (Fig. 24 a, b, c); returns the Figure.
+
+    ``same_view`` uses one view box for all (as in an animation); otherwise each
+    polygon gets its own.
+    """
+    n = len(polys)
+    fig = _new_figure((4.6 * n, 4.6))
+    axes = fig.subplots(1, n, squeeze=False)[0]
+    view = polygon_view(list(polys)) if same_view else None
+    for i, (ax, p) in enumerate(zip(axes, polys, strict=True)):
+        plot_polygon(
+            p,
+            ax,
+            view=view,
+            title=None if titles is None else titles[i],
+            released=released,
+            legend=(i == n - 1),
+        )
+    return fig
+
+
+def plot_release_tensions(
+    traj: Any, ax: Any = None, *, instants: Sequence[float] = (), labels: Sequence[str] = ()
+) -> Any:
+    """The tensions tau_i(t) during a release, with t_max,k(t) (paper Fig. 23).
+
+    Args:
+        traj: a :class:`~cdpr_ws.release.ReleaseTrajectory`.
+        ax: axes; default a new figure's.
+        instants: times [s] to mark with vertical lines (the Fig. 24 instants).
+        labels: their labels (default t1, t2, ...).
+
+    Returns:
+        The axes.
+    """
+    if ax is None:
+        ax = _new_figure((8.0, 4.5)).add_subplot()
+    for i in range(traj.m):
+        ax.plot(
+            traj.t,
+            traj.tau[:, i],
+            color=cable_color(i + 1),
+            linewidth=2.0 if i == traj.index else 1.3,
+            label=rf"$\tau_{{{i + 1}}}$",
+        )
+    ax.plot(
+        traj.t,
+        traj.t_max_k,
+        "--",
+        color=cable_color(traj.cable),
+        linewidth=1.0,
+        label=rf"$t_{{max,{traj.cable}}}(t)$",
+    )
+    if not traj.found_all:
+        bad = ~traj.found
+        ax.fill_between(
+            traj.t, 0, 1, where=bad, color="0.85", transform=ax.get_xaxis_transform(), zorder=0
+        )
+    for j, t in enumerate(instants):
+        lab = labels[j] if j < len(labels) else f"t{j + 1}"
+        ax.axvline(t, color="0.3", linestyle=":", linewidth=1.0)
+        ax.annotate(
+            lab,
+            (t, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(2, -12),
+            textcoords="offset points",
+            fontsize=9,
+        )
+    top = np.nanmax(traj.tau) if np.any(traj.found) else float(traj.t_max.max())
+    ax.set_ylim(-1.0, 1.15 * top + 1.0)
+    ax.set_xlim(traj.t[0], traj.t[-1])
+    ax.set_xlabel("time since the collision t [s]")
+    ax.set_ylabel("cable tension [N]")
+    ax.set_title(f"release of cable {traj.cable} ({traj.profile.name} profile)")
+    ax.legend(fontsize=8, ncol=2, loc="upper right", framealpha=0.85)
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def save_figure(fig: Any, path: str | Path, dpi: int = 130) -> Path:
+    """Save a Figure atomically; the format follows the file suffix."""
+    path = Path(path)
+    suffix = path.suffix or ".png"
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent or ".")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi, format=suffix.lstrip("."))
+        _chmod_default(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def animate_release(
+    traj: Any,
+    path: str | Path,
+    *,
+    frames: int = 60,
+    fps: int = 12,
+    dpi: int = 80,
+    end_t: float | None = None,
+) -> Path:
+    """Write an animated GIF of the feasibility polygon during a release.
+
+    Frames are evenly spaced samples of ``traj`` up to ``end_t`` [s] (default the end
+    of the rise, where the cable is fully released; the whole trajectory if it holds
+    no rise). The view box is fixed (the nominal polygon's), so the max line of the
+    released cable is seen sliding onto its min line. Uses matplotlib.animation with
+    Pillow's GIF writer; written atomically.
+
+    Returns:
+        The path written.
+    """
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    path = Path(path)
+    if end_t is None:
+        end_t = traj.profile.rise
+    last = int(np.searchsorted(traj.t, end_t + 1e-12))
+    last = max(min(last, traj.samples), 1)
+    idx = np.unique(np.linspace(0, last - 1, max(2, int(frames))).round().astype(int))
+    polys = [traj.polygon(int(i)) for i in idx]
+    view = polygon_view(polys)
+    fig = _new_figure((5.5, 5.0))
+    ax = fig.add_subplot()
+
+    def draw(f: int) -> list:
+        ax.clear()
+        i = int(idx[f])
+        p = polys[f]
+        plot_polygon(
+            p,
+            ax,
+            view=view,
+            released=traj.cable,
+            legend=True,
+            title=(
+                f"t = {traj.t[i] * 1000:.0f} ms, t_max,{traj.cable} = {traj.t_max_k[i]:.1f} N"
+                + ("" if p.found else " (infeasible)")
+            ),
+        )
+        return []
+
+    anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".gif", dir=path.parent or ".")
+    os.close(fd)
+    try:
+        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+        _chmod_default(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _chmod_default(path: str | os.PathLike) -> None:
+    """Give a mkstemp file (mode 0600) the mode a plain open() would (0666 & ~umask)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)

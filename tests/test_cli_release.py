@@ -1,0 +1,145 @@
+"""``cdpr-ws release``: JSON summary, outputs, plots, exit codes and error messages."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cdpr_ws.cli import main
+
+PAPER = ["--pose", "2.5", "3", "0.5", "0", "0", "0"]
+OUTSIDE = ["--pose", "1", "1", "0.5", "0", "0", "0"]
+
+
+def run(capsys, *argv):
+    try:
+        code = main(["release", *argv])
+    except SystemExit as exc:  # argparse usage errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_json_summary_at_the_paper_pose(capsys):
+    code, out, err = run(capsys, *PAPER, "--cable", "1", "--json", "--dt", "0.002")
+    assert code == 0 and err == ""
+    s = json.loads(out)
+    for key in ("found_all", "first_infeasible_t", "min_tau_k", "max_step_change", "samples"):
+        assert key in s
+    assert s["found_all"] is True and s["first_infeasible_t"] is None
+    assert s["min_tau_k"] == 0.0
+    assert s["samples"] == math.ceil(0.6 / 0.002 - 1e-9) + 1
+    # trapezoid rise of 80 N over 0.2 s at dt = 2 ms: the bound moves 0.8 N per step and
+    # tau_1 follows it once active, so the largest per-step change is at least that
+    assert s["max_step_change"] >= 0.8 - 1e-9
+
+
+def test_outside_rsfw_fails_and_partial_succeeds(capsys):
+    code, out, err = run(capsys, *OUTSIDE, "--cable", "1", "--json")
+    s = json.loads(out)
+    assert code == 1 and s["found_all"] is False
+    assert s["first_infeasible_t"] > 0 and s["min_tau_k"] > 1.0
+    assert "--partial" in err and "cable 1" in err
+    code, out, err = run(capsys, *OUTSIDE, "--cable", "1", "--json", "--partial")
+    p = json.loads(out)
+    assert code == 0 and p["found_all"] is True and p["partial"] is True
+    assert p["min_tau_k"] == pytest.approx(s["min_tau_k"], rel=1e-12)
+    assert p["lowest_t_max_k"] == pytest.approx(s["min_tau_k"], rel=1e-12)
+
+
+@pytest.mark.parametrize("bad", ["0", "9", "-1", "one", "1.5"])
+def test_bad_cable_number(capsys, bad):
+    code, out, err = run(capsys, *PAPER, "--cable", bad)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "--cable" in err and "1..8" in err
+
+
+def test_bad_numbers_and_output_name(capsys, tmp_path):
+    for argv, word in (
+        (["--rise", "0"], "rise"),
+        (["--dt", "-1"], "dt"),
+        (["--hold", "x"], "--hold"),
+        (["--out", str(tmp_path / "r.txt")], ".csv"),
+        (["--profile", "sigmoid"], "invalid choice"),
+    ):
+        code, _, err = run(capsys, *PAPER, "--cable", "1", *argv)
+        assert code == 2 and word in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+    code, _, err = run(capsys, "--pose", "1", "2", "--cable", "1")
+    assert code == 2 and "--pose" in err
+
+
+def test_iso_warning_on_stderr(capsys):
+    code, out, err = run(capsys, *PAPER, "--cable", "2", "--rise", "0.4", "--hold", "0.2", "--json")
+    assert code == 0 and "warning" in err and "ISO/TS 15066" in err
+    json.loads(out)  # stdout stays one JSON object
+
+
+def test_csv_output_and_plots(capsys, tmp_path):
+    csv_path = tmp_path / "release.csv"
+    plots = tmp_path / "plots"
+    code, out, err = run(
+        capsys,
+        *PAPER,
+        "--cable",
+        "1",
+        "--profile",
+        "smooth",
+        "--dt",
+        "0.005",
+        "--out",
+        str(csv_path),
+        "--plot",
+        str(plots),
+    )
+    assert code == 0, err
+    assert f"wrote {csv_path}" in out
+    with csv_path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == math.ceil(0.6 / 0.005 - 1e-9) + 1
+    assert set(rows[0]) >= {"t", "s", "t_max_k", "tau_1", "tau_8", "lam_1", "lam_2", "found"}
+    assert "gamma_ff_1" in rows[0]
+    t = np.array([float(r["t"]) for r in rows])
+    np.testing.assert_allclose(np.diff(t), 0.005, atol=1e-12)
+    tau1 = np.array([float(r["tau_1"]) for r in rows])
+    g1 = np.array([float(r["gamma_ff_1"]) for r in rows])
+    np.testing.assert_allclose(g1, 0.02 * tau1, rtol=1e-12)  # CRAFT drum radius 0.02 m
+    for name in ("tensions.png", "polygons.png"):
+        data = (plots / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+def test_npz_and_json_outputs(capsys, tmp_path):
+    for suffix in ("npz", "json"):
+        path = tmp_path / f"r.{suffix}"
+        code, _, err = run(capsys, *PAPER, "--cable", "2", "--dt", "0.01", "--out", str(path))
+        assert code == 0, err
+        assert path.stat().st_size > 0
+    with np.load(tmp_path / "r.npz") as z:
+        assert z["tau"].shape == (61, 8) and int(z["cable"]) == 2
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["summary"]["cable"] == 2 and len(data["data"]["t"]) == 61
+
+
+def test_text_output(capsys):
+    code, out, _ = run(capsys, *PAPER, "--cable", "1", "--dt", "0.01")
+    assert code == 0
+    assert "all feasible: yes" in out and "inside RSFW_1" in out
+    assert "tau_8" in out
+
+
+def test_console_script_entry_point():
+    proc = subprocess.run(
+        [sys.executable, "-m", "cdpr_ws", "release", *PAPER, "--cable", "1", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["found_all"] is True
