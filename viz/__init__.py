@@ -1,0 +1,1 @@
+"""cdpr_ws_viz: the viser browser viewer of cdpr_ws (installed from the viz/ folder)."""
