@@ -1,0 +1,74 @@
+"""``cdpr-ws view``: the 3-D browser viewer (viser), served until Ctrl-C."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+from .common import add_robot_argument, parse_floats
+
+NAME = "view"
+HELP = "3-D browser viewer: robot, cable tensions, workspaces, cable release"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_robot_argument(parser)
+    parser.add_argument(
+        "--workspace",
+        metavar="DIR",
+        default=None,
+        help="load a workspace saved by 'cdpr-ws workspace --out DIR' "
+        "(default: compute one from the Workspace tab)",
+    )
+    parser.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="interface to listen on (default: 127.0.0.1, this machine only; "
+        "see docs/viewer.md for SSH tunnels)",
+    )
+    parser.add_argument(
+        "--port", type=int, default=8080, help="TCP port (default: 8080; 0 picks a free one)"
+    )
+    parser.add_argument(
+        "--pose",
+        nargs=6,
+        metavar="V",
+        default=None,
+        help="initial pose X Y Z ROLL PITCH YAW [m, m, m, rad, rad, rad]",
+    )
+
+
+def _raise_interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    from cdpr_ws_viz.app import ViewerApp
+    from cdpr_ws_viz.panels.pose import check_pose
+
+    from ..errors import InputError
+    from ..robot import load_robot
+
+    if not 0 <= args.port <= 65535:
+        raise InputError(f"--port must be in 0..65535, got {args.port}")
+    robot = load_robot(args.robot)
+    pose = None
+    if args.pose is not None:
+        pose = np.array(parse_floats(args.pose, "--pose", 6))
+        why = check_pose(robot, pose)
+        if why is not None:
+            raise InputError(f"--pose: {why}")
+    app = ViewerApp(
+        robot, workspace_dir=args.workspace, host=args.host, port=args.port, initial_pose=pose
+    )
+    # SIGTERM stops the viewer as cleanly as Ctrl-C does.
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    print(f"cdpr-ws view: robot {robot.name} at {app.url} (Ctrl-C to stop)", flush=True)
+    try:
+        app.serve_forever()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    print("cdpr-ws view: stopped", file=sys.stderr, flush=True)
+    return 0

@@ -1,0 +1,280 @@
+"""The viewer (cdpr_ws_viz), driven through its GUI handles without a browser.
+
+A session is built on ``server.gui`` / ``server.scene`` of a server bound to
+127.0.0.1 on a free port; setting a handle's ``value`` runs its callbacks, as a browser
+edit does. Expected values come from the library's public functions and from
+independent formulas (scipy's rotation, matplotlib's colour map, the trapezoid written
+out here), never from the viewer itself.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from cdpr_ws.collision import tension_threshold
+from cdpr_ws.polygon import feasibility_polygon
+from cdpr_ws.tension import solve_tensions
+
+viser = pytest.importorskip("viser")
+
+from cdpr_ws_viz import colors  # noqa: E402
+from cdpr_ws_viz.session import ViewerContext, ViewerSession  # noqa: E402
+from cdpr_ws_viz.workspace_store import WorkspaceStore  # noqa: E402
+
+PAPER_POSE = np.array([2.5, 3.0, 0.5, 0.0, 0.0, 0.0])  # paper section 6.2
+
+
+@pytest.fixture(scope="module")
+def server():
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture
+def session(craft, server):
+    ctx = ViewerContext(robot=craft, initial_pose=PAPER_POSE, store=WorkspaceStore(craft))
+    s = ViewerSession(ctx, server.gui, server.scene)
+    yield s
+    s.close()
+    s.tabs.remove()
+
+
+def expected_rgb(tau, t_min, t_max):
+    """Viridis colour of each tension on [t_min, t_max], straight from matplotlib."""
+    from matplotlib import colormaps
+
+    frac = np.clip((tau - t_min) / (t_max - t_min), 0.0, 1.0)
+    return np.round(colormaps["viridis"](frac)[:, :3] * 255.0)
+
+
+def anchors(robot, pose):
+    """B_i = p + R b_i, with R = Rz(yaw) Ry(pitch) Rx(roll) from scipy."""
+    rot = Rotation.from_euler("xyz", pose[3:]).as_matrix()  # extrinsic x, then y, then z
+    return pose[:3] + robot.b @ rot.T
+
+
+def test_pose_slider_moves_cables_and_recolours_them(session, craft):
+    scene = session.cables
+    before_pts = scene.cables.points.copy()
+    before_rgb = scene.state.rgb.copy()
+    sliders = session.pose_panel.sliders
+    sliders["x"].value = 1.6
+    sliders["yaw"].value = 0.2
+    sliders["roll"].value = -0.1
+    pose = np.array([1.6, 3.0, 0.5, -0.1, 0.0, 0.2])
+    np.testing.assert_allclose(session.pose_panel.pose(), pose)
+
+    pts = scene.cables.points
+    assert pts.shape == (craft.m, 2, 3)
+    np.testing.assert_allclose(pts[:, 0], craft.a, atol=1e-6)  # exit points
+    np.testing.assert_allclose(pts[:, 1], anchors(craft, pose), atol=1e-6)  # anchors moved
+    assert np.abs(pts - before_pts).max() > 0.5
+
+    ref = solve_tensions(craft, pose)
+    assert ref.found[0]
+    np.testing.assert_allclose(scene.state.tau, ref.tau[0], atol=1e-9)
+    rgb = scene.state.rgb.astype(float)
+    # colour map sampled at 256 levels: at most half a level off matplotlib's own value
+    np.testing.assert_allclose(rgb, expected_rgb(ref.tau[0], craft.t_min, craft.t_max), atol=2.0)
+    assert np.abs(rgb - before_rgb).max() > 5  # the colours changed with the tensions
+    # the handle holds the same colours, linearised for three.js, at both segment ends
+    sent = scene.cables.colors
+    assert sent.shape == (craft.m, 2, 3)
+    lin = ((rgb / 255.0 + 0.055) / 1.055) ** 2.4 * 255.0
+    np.testing.assert_allclose(sent[:, 0], lin, atol=1.0)
+    np.testing.assert_array_equal(sent[:, 0], sent[:, 1])
+
+    # platform box at the pose
+    np.testing.assert_allclose(scene.platform.position, pose[:3], atol=1e-9)
+    q = Rotation.from_quat(np.roll(scene.platform.wxyz, -1))  # scipy is xyzw
+    np.testing.assert_allclose(
+        q.as_matrix(), Rotation.from_euler("xyz", pose[3:]).as_matrix(), atol=1e-9
+    )
+
+
+def test_cable_table_shows_tension_bounds_and_threshold(session, craft):
+    session.pose_panel.sliders["y"].value = 2.0
+    pose = session.pose_panel.pose()
+    ref = solve_tensions(craft, pose)
+    adm = tension_threshold(
+        ref.tau[0], float(session.pose_panel.f_adm.value), craft.cable.es_calibrated
+    )
+    rows = session.pose_panel.rows
+    assert [r[0] for r in rows] == [str(i + 1) for i in range(craft.m)]  # cables 1..m
+    for i, row in enumerate(rows):
+        assert float(row[1]) == pytest.approx(ref.tau[0, i], abs=0.006)
+        assert float(row[2]) == pytest.approx(craft.t_min[i], abs=0.06)
+        assert float(row[3]) == pytest.approx(craft.t_max[i], abs=0.06)
+        assert float(row[4]) == pytest.approx(adm[i], abs=0.006)
+        assert float(row[4]) > float(row[1])
+    assert "τ_adm [N]" in session.pose_panel.table.content
+    # a new f_adm changes the thresholds, not the tensions
+    session.pose_panel.f_adm.value = 5.0
+    adm5 = tension_threshold(ref.tau[0], 5.0, craft.cable.es_calibrated)
+    for i, row in enumerate(session.pose_panel.rows):
+        assert float(row[4]) == pytest.approx(adm5[i], abs=0.006)
+        assert float(row[1]) == pytest.approx(ref.tau[0, i], abs=0.006)
+
+
+def test_infeasible_pose_is_drawn_red(session, craft):
+    sliders = session.pose_panel.sliders
+    sliders["x"].value = 1.9
+    sliders["y"].value = 2.1
+    sliders["z"].value = 2.7  # just under the exit points: the cables pull sideways
+    pose = session.pose_panel.pose()
+    assert not solve_tensions(craft, pose).found[0]
+    state = session.cables.state
+    assert not state.found
+    assert np.all(state.rgb == np.array(colors.INFEASIBLE_COLOR))
+    assert "infeasible" in session.pose_panel.status.content
+    assert all("infeasible" in r[5] for r in session.pose_panel.rows)
+    sliders["z"].value = 0.8  # back to a feasible pose: the session goes on
+    ref = solve_tensions(craft, session.pose_panel.pose())
+    assert ref.found[0] and session.cables.state.found
+
+
+@pytest.mark.parametrize(
+    ("text", "expect"),
+    [
+        ("9 3 0.5 0 0 0", "outside the frame"),
+        ("2 3 -0.5 0 0 0", "outside the frame"),
+        ("2 3 0.5 0 0", "6 numbers"),
+        ("2 3 abc 0 0 0", "not a number"),
+        ("2 3 0.5 0 0 2.0", "outside ±"),
+    ],
+)
+def test_bad_typed_pose_gives_a_message_and_keeps_the_pose(session, text, expect):
+    panel = session.pose_panel
+    before = panel.pose()
+    panel.pose_text.value = text
+    panel.set_pose_button.value = True  # a click
+    assert expect in panel.message.text
+    assert panel.message.handle.visible
+    np.testing.assert_array_equal(panel.pose(), before)
+    panel.pose_text.value = "1.5 2.5 1.0 0 0.1 0"  # a good pose is then accepted
+    panel.set_pose_button.value = True
+    assert panel.message.text == ""
+    np.testing.assert_allclose(panel.pose(), [1.5, 2.5, 1.0, 0, 0.1, 0])
+    np.testing.assert_allclose(
+        session.cables.cables.points[:, 1],
+        anchors(session.robot, np.array([1.5, 2.5, 1.0, 0, 0.1, 0])),
+        atol=1e-6,
+    )
+
+
+def _trapezoid(t, rise, hold, fall):
+    """The paper's trapezoidal profile written out independently."""
+    return np.interp(t, [0, rise, rise + hold, rise + hold + fall], [0, 1, 1, 0])
+
+
+def test_release_time_slider_updates_polygon_and_cables(session, craft):
+    rp = session.release_panel
+    rp.cable.value = "1"
+    rp.profile.value = "trapezoid"
+    rp.rise.value, rp.hold.value, rp.fall.value, rp.dt.value = 0.2, 0.1, 0.2, 0.01
+    assert rp.plan(), rp.message.text
+    assert rp.message.text == ""
+    k = 0
+    for t in (0.0, 0.09, 0.17, 0.25):
+        rp.time.value = t
+        s = _trapezoid(t, 0.2, 0.1, 0.2)
+        hi = craft.t_max.copy()
+        hi[k] = craft.t_max[k] - s * (craft.t_max[k] - craft.t_min[k])
+        ref = feasibility_polygon(craft, PAPER_POSE, craft.t_min, hi)
+        fig = rp.polygon_plot.figure
+        traces = {tr.name: tr for tr in fig.data}
+        # lambda* of the figure = the polygon's = the tension solver's
+        lam = np.array([traces["lambda*"].x[0], traces["lambda*"].y[0]])
+        np.testing.assert_allclose(lam, ref.lam, atol=1e-7)
+        sol = solve_tensions(craft, PAPER_POSE, t_max=hi, method="polygon")
+        np.testing.assert_allclose(lam, sol.lam[0], atol=1e-6)
+        # the filled polygon has the polygon's vertices (closed ring)
+        poly = traces["feasible polygon"]
+        pts = np.column_stack([poly.x, poly.y])
+        if ref.dimension == 2:
+            np.testing.assert_allclose(pts[0], pts[-1])
+            pts = pts[:-1]
+        np.testing.assert_allclose(np.sort(pts, axis=0), np.sort(ref.vertices, axis=0), atol=1e-7)
+        # every drawn constraint line lies on its line normal . lam = offset
+        lines = {(ln.cable, ln.bound): ln for ln in ref.lines}
+        for name, tr in traces.items():
+            if name.startswith("cable "):
+                _, c, b = name.split()
+                ln = lines[(int(c), b)]
+                xy = np.column_stack([tr.x, tr.y])
+                np.testing.assert_allclose(xy @ ln.normal, ln.offset, atol=1e-6)
+        assert "cable 1 max" in traces  # the released cable's moving line is in view
+        # the 3-D cables show tau(t)
+        np.testing.assert_allclose(session.cables.state.tau, sol.tau[0], atol=1e-6)
+        assert session.shown == "release"
+    # tension figure: tau_i(t) for every cable and the moving bound
+    tf = {tr.name: tr for tr in rp.tension_plot.figure.data}
+    assert {f"tau {i + 1}" for i in range(craft.m)} <= set(tf)
+    tt = np.asarray(tf["t_max,k"].x)
+    np.testing.assert_allclose(
+        tf["t_max,k"].y, craft.t_max[0] * (1 - _trapezoid(tt, 0.2, 0.1, 0.2)), atol=1e-9
+    )
+    # at the end of the hold the released cable is slack: drawn grey
+    rp.time.value = 0.3
+    assert session.cables.state.tau[0] == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_array_equal(session.cables.state.rgb[0], colors.SLACK_COLOR)
+    # moving the pose drops the plan and shows the pose's tensions again
+    session.pose_panel.sliders["z"].value = 0.6
+    assert rp.trajectory is None and session.shown == "pose"
+
+
+def test_infeasible_release_and_bad_values_give_messages(session, craft):
+    rp = session.release_panel
+    rp.rise.value = 0.0
+    assert not rp.plan()
+    assert "rise" in rp.message.text
+    rp.rise.value = 0.2
+    rp.dt.value = 0.0
+    assert not rp.plan()
+    assert "dt" in rp.message.text
+    rp.dt.value = 0.01
+    # a pose near a corner, feasible, but cable 1 cannot be released there
+    session.pose_panel.set_pose(np.array([0.8, 0.8, 1.2, 0, 0, 0]))
+    assert session.cables.state.found
+    rp.cable.value = "1"
+    assert rp.plan()  # planned, but not feasible to the end
+    traj = rp.trajectory
+    assert not traj.found_all
+    assert "infeasible release" in rp.message.text and rp.message.level == "error"
+    rp.time.value = float(traj.t[-1] * 0.5)
+    i = traj.sample_at(rp.time.value)
+    assert session.cables.state.found == bool(traj.found[i])
+    # partial release stays feasible and says so
+    rp.partial.value = True
+    assert rp.plan()
+    assert rp.trajectory.found_all
+    assert "partial release" in rp.message.text
+
+
+def test_play_advances_the_time_slider(session):
+    rp = session.release_panel
+    rp.speed.value = 10.0
+    assert rp.plan()
+    rp.play_button.value = True  # click: play
+    deadline = time.monotonic() + 20.0
+    while rp.time.value < rp.trajectory.t[-1] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert rp.time.value == pytest.approx(rp.trajectory.t[-1])
+    rp.stop()
+
+
+def test_colour_scale_and_legend(craft):
+    tau = np.array([0.0, 0.2, 10.0, 40.0, 79.0, 80.0, 100.0, 5.0])
+    rgb = colors.tension_colors(tau, craft.t_min, craft.t_max, True)
+    np.testing.assert_array_equal(rgb[0], colors.SLACK_COLOR)
+    np.testing.assert_array_equal(rgb[1], colors.SLACK_COLOR)
+    np.testing.assert_allclose(rgb[2:].astype(float), expected_rgb(tau[2:], 0.0, 80.0), atol=2.0)
+    bad = colors.tension_colors(np.full(8, np.nan), craft.t_min, craft.t_max, False)
+    assert np.all(bad == np.array(colors.INFEASIBLE_COLOR))
+    html = colors.legend_html(craft.t_min, craft.t_max)
+    assert "linear-gradient" in html and ">80<" in html and "slack" in html

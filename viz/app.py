@@ -1,0 +1,131 @@
+"""The viewer application: a viser server, the shared frame, one session per tab.
+
+    >>> from cdpr_ws import load_robot
+    >>> from cdpr_ws_viz.app import ViewerApp
+    >>> app = ViewerApp(load_robot("craft"), host="127.0.0.1", port=0)  # doctest: +SKIP
+    >>> print(app.url)                                                  # doctest: +SKIP
+    >>> app.serve_forever()  # Ctrl-C stops it                          # doctest: +SKIP
+
+Every browser tab that connects gets its own :class:`~cdpr_ws_viz.session.ViewerSession`
+on its client handle (its own pose, layers and release); the frame and the workspace
+result are shared.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from cdpr_ws.robot import Robot
+
+from .scene import add_frame, frame_box
+from .session import ViewerContext, ViewerSession
+from .workspace_store import WorkspaceStore
+
+__all__ = ["ViewerApp"]
+
+
+class ViewerApp:
+    """A running viewer.
+
+    Args:
+        robot: the robot to show.
+        workspace_dir: a folder written by ``WorkspaceResult.save`` to load, or None
+            (the Workspace tab then offers to compute one).
+        host: interface to bind; the default 127.0.0.1 serves this machine only (use
+            an SSH tunnel to view it from elsewhere, docs/viewer.md).
+        port: TCP port; 0 picks a free one (see :attr:`port`).
+        initial_pose: the pose tabs open at (6,) [m, rad]; default the frame centre.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        workspace_dir: str | Path | None = None,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        initial_pose: np.ndarray | None = None,
+    ) -> None:
+        store = WorkspaceStore(robot)
+        if workspace_dir is not None:
+            store.load(workspace_dir)  # raises a CdprError on a bad folder, before serving
+        self.context = ViewerContext(robot=robot, initial_pose=initial_pose, store=store)
+        self.sessions: dict[int, ViewerSession] = {}
+        self._lock = threading.Lock()
+        self.server = viser.ViserServer(host=host, port=port, label=f"cdpr-ws: {robot.name}")
+        self.host = host
+        self._configure(self.server.gui)
+        self._place_camera()
+        add_frame(self.server.scene, robot)
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+
+    @property
+    def port(self) -> int:
+        """The port actually bound."""
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        """The viewer's address."""
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
+        return f"http://{host}:{self.port}"
+
+    @staticmethod
+    def _configure(gui: viser.GuiApi) -> None:
+        gui.configure_theme(control_width="large", show_share_button=False)
+
+    def _place_camera(self) -> None:
+        lo, hi = frame_box(self.context.robot)
+        centre = 0.5 * (lo + hi)
+        size = hi - lo
+        cam = self.server.initial_camera
+        cam.look_at = (float(centre[0]), float(centre[1]), float(0.4 * hi[2]))
+        cam.position = (
+            float(centre[0] + 0.75 * size[0]),
+            float(centre[1] - 1.05 * size[1]),
+            float(hi[2] + 0.45 * size[2]),
+        )
+        cam.up = (0.0, 0.0, 1.0)
+
+    # ------------------------------------------------------------- clients
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        self._configure(client.gui)
+        session = ViewerSession(self.context, client.gui, client.scene, client)
+        with self._lock:
+            self.sessions[client.client_id] = session
+            self.context.sessions.append(session)
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            session = self.sessions.pop(client.client_id, None)
+            if session is not None and session in self.context.sessions:
+                self.context.sessions.remove(session)
+        if session is not None:
+            session.close()
+
+    # ------------------------------------------------------------- lifetime
+    def stop(self) -> None:
+        """Stop every session, the background computation and the server."""
+        with self._lock:
+            sessions = list(self.sessions.values())
+            self.sessions.clear()
+        for s in sessions:
+            s.close()
+        self.context.store.cancel()
+        self.server.stop()
+
+    def serve_forever(self) -> None:
+        """Block until Ctrl-C (KeyboardInterrupt), then stop cleanly."""
+        try:
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.stop()

@@ -1,0 +1,1 @@
+"""GUI panels of the viewer: one tab each (Pose, Workspace, Release)."""

@@ -1,0 +1,259 @@
+"""The Release tab: plan the release of cable k at the current pose (paper §6.2-6.3),
+then scrub or play it: the 3-D cables show tau(t), a plotly panel the lambda-space
+polygon at t (Fig. 24) and another the tensions tau_i(t) (Fig. 23)."""
+
+from __future__ import annotations
+
+import threading
+import time
+import warnings
+from typing import TYPE_CHECKING
+
+import numpy as np
+import viser
+
+from cdpr_ws.errors import CdprError
+
+from ..figures import line_foot, polygon_figure, polygon_view, tensions_figure
+from ..util import MessageBox, fmt
+
+if TYPE_CHECKING:
+    from ..session import ViewerSession
+
+__all__ = ["ReleasePanel"]
+
+FRAME_PERIOD = 0.05
+"""Wall time between two frames of the playback [s]."""
+
+_WARNINGS_LOCK = threading.Lock()  # warnings.catch_warnings is process-global
+
+
+class ReleasePanel:
+    """Release planning and playback.
+
+    Attributes:
+        cable, profile: dropdowns (cable 1..m; "trapezoid" or "smooth").
+        rise, hold, fall, dt: profile parameters [s]; partial: floor the bound at the
+            smallest reachable tension when the pose is outside RSFW_k.
+        plan_button, play_button, speed: planning and playback controls.
+        time: the time slider [s].
+        message: bad values and infeasible releases.
+        status: the line under the slider.
+        polygon_plot, tension_plot: the plotly handles.
+        trajectory: the planned :class:`~cdpr_ws.release.ReleaseTrajectory`, or None.
+        polygon: the feasibility polygon shown, or None.
+    """
+
+    def __init__(self, session: ViewerSession, gui: viser.GuiApi) -> None:
+        from cdpr_ws.release import PROFILES
+
+        self.session = session
+        robot = session.robot
+        self.trajectory = None
+        self.polygon = None
+        self._box: tuple | None = None
+        self._playing = threading.Event()
+        self._player: threading.Thread | None = None
+        self.cable = gui.add_dropdown(
+            "released cable", [str(i + 1) for i in range(robot.m)], initial_value="1"
+        )
+        self.profile = gui.add_dropdown("profile s(t)", list(PROFILES), initial_value="trapezoid")
+        self.rise = gui.add_number("rise [s]", 0.2, min=0.0, step=0.01)
+        self.hold = gui.add_number("hold [s]", 0.2, min=0.0, step=0.01)
+        self.fall = gui.add_number("fall [s]", 0.2, min=0.0, step=0.01)
+        self.dt = gui.add_number("dt [s]", 0.01, min=0.0, step=0.001)
+        self.partial = gui.add_checkbox(
+            "partial release",
+            False,
+            hint="outside RSFW_k, stop the bound at the lowest "
+            "tension cable k can reach instead of failing",
+        )
+        self.plan_button = gui.add_button("Plan release at the current pose")
+        self.plan_button.on_click(lambda _e: self.plan())
+        self.message = MessageBox(gui)
+        self.time = gui.add_slider("t [s]", min=0.0, max=1.0, step=0.01, initial_value=0.0)
+        self.time.disabled = True
+        self.time.on_update(lambda _e: self.show_time())
+        self.play_button = gui.add_button("Play", disabled=True)
+        self.play_button.on_click(lambda _e: self.toggle_play())
+        self.speed = gui.add_number(
+            "playback speed", 0.2, min=0.01, max=10.0, step=0.01, hint="1 = real time"
+        )
+        self.status = gui.add_markdown("Plan a release to see the polygon evolve.")
+        self.polygon_plot = gui.add_plotly(_empty_figure("λ-space polygon"), aspect=1.0)
+        self.tension_plot = gui.add_plotly(_empty_figure("τ_i(t)"), aspect=0.6)
+
+    # ------------------------------------------------------------ planning
+    def plan(self) -> bool:
+        """Plan the release with the GUI's values at the session's pose; False (and a
+        message) on bad values or a failed plan."""
+        from cdpr_ws.release import IsoTransientWarning, make_profile, release_trajectory
+
+        self.stop()
+        session = self.session
+        pose = session.pose_panel.pose()
+        notes = []
+        try:
+            with _WARNINGS_LOCK, warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", IsoTransientWarning)
+                profile = make_profile(
+                    self.profile.value,
+                    float(self.rise.value),
+                    float(self.hold.value),
+                    float(self.fall.value),
+                )
+            notes = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
+            traj = release_trajectory(
+                session.robot,
+                pose,
+                int(self.cable.value),
+                profile,
+                float(self.dt.value),
+                partial=bool(self.partial.value),
+            )
+        except CdprError as err:
+            self.message.show(f"release not planned: {err}")
+            return False
+        self.trajectory = traj
+        k = traj.cable
+        if not traj.found_all:
+            if not np.isfinite(traj.min_tau_k):
+                why = (
+                    "the pose itself is infeasible (outside the SFW): no tensions balance "
+                    "the platform even before the release"
+                )
+            else:
+                why = (
+                    f"the pose is outside RSFW_{k}: no tensions balance the platform from "
+                    f"t = {traj.first_infeasible_t:g} s on; cable {k} can only be brought "
+                    f"down to {traj.min_tau_k:.2f} N. Tick 'partial release' to stop the "
+                    "bound there"
+                )
+            notes.insert(0, f"infeasible release: {why}")
+            self.message.show("\n".join(notes), "error")
+        elif notes or (traj.partial and not traj.inside_rsfw):
+            if traj.partial and not traj.inside_rsfw:
+                notes.insert(
+                    0,
+                    f"partial release: cable {k} can only be brought down to "
+                    f"{traj.min_tau_k:.2f} N at this pose",
+                )
+            self.message.show("\n".join(notes), "warning")
+        else:
+            self.message.clear()
+        # a view that holds the polygon before and after, and the released cable's max
+        # line all along its travel (its feet at t_max,k and at t_min,k)
+        first, last = traj.polygon(0), traj.polygon(traj.samples - 1)
+        row = 2 * (k - 1)
+        feet = [
+            line_foot(first.A[row], first.c[row]),
+            line_foot(first.A[row], traj.t_min[k - 1] - traj.tau_p[k - 1]),
+        ]
+        self._box = polygon_view([first, last], extra=np.array(feet))
+        self.time.max = float(traj.t[-1])
+        self.time.step = float(traj.dt)
+        self.time.disabled = False
+        self.play_button.disabled = False
+        if self.time.value != 0.0:
+            self.time.value = 0.0  # calls show_time
+        else:
+            self.show_time()
+        return True
+
+    def invalidate(self) -> None:
+        """Forget the plan (the pose changed)."""
+        if self.trajectory is None:
+            return
+        self.stop()
+        self.trajectory = None
+        self.polygon = None
+        self.time.disabled = True
+        self.play_button.disabled = True
+        self.status.content = "The pose changed: plan the release again."
+
+    # ------------------------------------------------------------ display
+    def show_time(self) -> None:
+        """Show the plan at the time slider's value: polygon, tensions, 3-D cables."""
+        traj = self.trajectory
+        if traj is None:
+            return
+        i = traj.sample_at(float(self.time.value))
+        poly = traj.polygon(i)
+        self.polygon = poly
+        k = traj.cable
+        t = float(traj.t[i])
+        title = f"t = {t:.3f} s, t_max,{k} = {traj.t_max_k[i]:.2f} N"
+        self.polygon_plot.figure = polygon_figure(poly, self._box, released=k, title=title)
+        self.tension_plot.figure = tensions_figure(traj, t)
+        found = bool(traj.found[i])
+        tau = traj.tau[i]
+        if found:
+            self.status.content = (
+                f"t = {t:.3f} s, s(t) = {traj.s[i]:.3f}, t_max,{k} = {traj.t_max_k[i]:.2f} N, "
+                f"τ_{k} = {fmt(tau[k - 1])} N; polygon area {poly.area:.1f} N²"
+            )
+        else:
+            self.status.content = (
+                f"t = {t:.3f} s, t_max,{k} = {traj.t_max_k[i]:.2f} N: **infeasible**, the "
+                "polygon is empty"
+            )
+        self.session.show_release(traj.pose, tau, found)
+
+    # ------------------------------------------------------------ playback
+    def toggle_play(self) -> None:
+        """Start or pause the playback."""
+        if self._playing.is_set():
+            self.stop()
+            return
+        if self.trajectory is None:
+            return
+        self._playing.set()
+        self.play_button.label = "Pause"
+        self._player = threading.Thread(target=self._play, name="cdpr-ws-release", daemon=True)
+        self._player.start()
+
+    def stop(self) -> None:
+        """Pause the playback. The player thread shows each frame under the session
+        lock and checks this flag there, so no frame follows once the caller holds
+        the lock."""
+        self._playing.clear()
+        if not self.session.closed:
+            self.play_button.label = "Play"
+
+    def _play(self) -> None:
+        traj = self.trajectory
+        if traj is None:
+            return
+        t = float(self.time.value)
+        if t >= traj.t[-1] - 1e-12:
+            t = 0.0
+        wall = time.perf_counter()
+        t0 = t
+        while True:
+            time.sleep(FRAME_PERIOD)
+            t = t0 + (time.perf_counter() - wall) * float(self.speed.value)
+            t = min(t, float(traj.t[-1]))
+            with self.session.lock:
+                if not self._playing.is_set() or self.session.closed:
+                    return
+                if traj is not self.trajectory:
+                    break
+                self.time.value = float(traj.t[traj.sample_at(t)])
+            if t >= traj.t[-1]:
+                break
+        self._playing.clear()
+        if not self.session.closed:
+            self.play_button.label = "Play"
+
+
+def _empty_figure(title: str):
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    fig.update_layout(
+        title={"text": title, "font": {"size": 12}},
+        margin={"l": 40, "r": 10, "t": 30, "b": 30},
+        xaxis={"visible": False},
+        yaxis={"visible": False},
+    )
+    return fig

@@ -1,0 +1,186 @@
+"""The 3-D scene: the frame, the platform box and the cables (no physics here).
+
+Geometry follows the library's conventions (docs/conventions.md): the base frame has
+z up; the pose is ``x = (x, y, z, roll, pitch, yaw)`` [m, rad] with
+``R = Rz(yaw) Ry(pitch) Rx(roll)``; cable i runs from the exit point A_i (base frame)
+to the anchor ``B_i = p + R b_i``.
+
+The frame is shared by every browser tab (server scope); the platform and the cables
+belong to one session (one tab, or the server when no client is given), so each tab
+shows its own pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import viser
+import viser.transforms as vtf
+
+from cdpr_ws.model import rotation_matrix
+from cdpr_ws.robot import Robot
+
+from .colors import INFEASIBLE_COLOR, display_colors, tension_colors
+
+__all__ = [
+    "CableScene",
+    "add_frame",
+    "anchor_points",
+    "cable_segments",
+    "frame_box",
+    "frame_edges",
+    "pose_transform",
+]
+
+PLATFORM_COLOR = (120, 150, 190)
+"""RGB of the platform box at a feasible pose."""
+
+FRAME_COLOR = (90, 90, 90)
+"""RGB of the frame edges."""
+
+CABLE_THICKNESS = 4.0
+"""Cable line width [screen pixels]."""
+
+
+def frame_box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """The frame's box: the exit points' footprint from the floor (z = 0) to the highest
+    exit point, as (lower corner (3,), upper corner (3,)) [m]."""
+    lo = robot.a.min(axis=0).copy()
+    hi = robot.a.max(axis=0).copy()
+    lo[2] = min(0.0, lo[2])
+    return lo, hi
+
+
+def frame_edges(robot: Robot) -> np.ndarray:
+    """The 12 edges of :func:`frame_box` as segments, (12, 2, 3) [m]."""
+    lo, hi = frame_box(robot)
+    corners = np.array(
+        [[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1]) for x in (lo[0], hi[0])]
+    )
+    pairs = []
+    for i in range(8):
+        for j in range(i + 1, 8):
+            if np.count_nonzero(corners[i] != corners[j]) == 1:
+                pairs.append((i, j))
+    return np.stack([corners[[i, j]] for i, j in pairs])
+
+
+def anchor_points(robot: Robot, pose: np.ndarray) -> np.ndarray:
+    """Platform anchor points B_i = p + R b_i in the base frame, (m, 3) [m]."""
+    pose = np.asarray(pose, dtype=float)
+    rot = rotation_matrix(pose[3], pose[4], pose[5])
+    return pose[:3] + robot.b @ rot.T
+
+
+def cable_segments(robot: Robot, pose: np.ndarray) -> np.ndarray:
+    """Cable i as the segment [A_i, B_i], (m, 2, 3) [m]."""
+    return np.stack([robot.a, anchor_points(robot, pose)], axis=1)
+
+
+def pose_transform(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position (3,) [m], unit quaternion wxyz (4,)) of the platform at ``pose``."""
+    pose = np.asarray(pose, dtype=float)
+    rot = rotation_matrix(pose[3], pose[4], pose[5])
+    return pose[:3].copy(), vtf.SO3.from_matrix(rot).wxyz
+
+
+def add_frame(scene: viser.SceneApi, robot: Robot, prefix: str = "/frame") -> None:
+    """Draw the frame: exit points (with their cable numbers 1..m), the frame box
+    edges and a floor grid."""
+    lo, hi = frame_box(robot)
+    size = hi - lo
+    centre = 0.5 * (lo + hi)
+    scene.set_up_direction("+z")
+    scene.add_grid(
+        f"{prefix}/floor",
+        width=float(size[0]) + 1.0,
+        height=float(size[1]) + 1.0,
+        plane="xy",
+        cell_size=0.5,
+        section_size=1.0,
+        position=(float(centre[0]), float(centre[1]), float(lo[2])),
+    )
+    scene.add_line_segments(
+        f"{prefix}/edges",
+        points=frame_edges(robot).astype(np.float32),
+        colors=FRAME_COLOR,
+        thickness=2.0,
+        thickness_units="screen",
+    )
+    scene.add_point_cloud(
+        f"{prefix}/exit_points",
+        points=robot.a.astype(np.float32),
+        colors=(20, 20, 20),
+        point_size=0.06,
+        point_shape="circle",
+        precision="float32",
+    )
+    for i, a in enumerate(robot.a):
+        scene.add_label(
+            f"{prefix}/labels/A{i + 1}",
+            str(i + 1),
+            position=tuple(float(v) for v in a + np.array([0.0, 0.0, 0.08])),
+            anchor="bottom-center",
+        )
+
+
+@dataclass
+class CableState:
+    """What the scene currently shows.
+
+    Attributes:
+        pose: platform pose (6,) [m, rad].
+        tau: cable tensions (m,) [N], NaN when infeasible.
+        found: a feasible tension distribution exists.
+        rgb: the cables' sRGB colours on the scale (m, 3) uint8 (the line handle holds
+            them converted by :func:`~cdpr_ws_viz.colors.display_colors`).
+    """
+
+    pose: np.ndarray
+    tau: np.ndarray
+    found: bool
+    rgb: np.ndarray
+
+
+class CableScene:
+    """The platform box and the m cables of one session.
+
+    Args:
+        scene: a viser scene API (``server.scene`` or ``client.scene``).
+        robot: the robot.
+        prefix: scene-tree prefix of the nodes.
+    """
+
+    def __init__(self, scene: viser.SceneApi, robot: Robot, prefix: str = "/robot") -> None:
+        self.robot = robot
+        m = robot.m
+        self.platform = scene.add_box(
+            f"{prefix}/platform",
+            color=PLATFORM_COLOR,
+            dimensions=tuple(float(v) for v in robot.platform_size),
+            opacity=0.85,
+        )
+        self.cables = scene.add_line_segments(
+            f"{prefix}/cables",
+            points=np.zeros((m, 2, 3), dtype=np.float32),
+            colors=np.zeros((m, 2, 3), dtype=np.uint8),
+            thickness=CABLE_THICKNESS,
+            thickness_units="screen",
+        )
+        self.state: CableState | None = None
+
+    def show(self, pose: np.ndarray, tau: np.ndarray, found: bool) -> None:
+        """Move the platform to ``pose`` (6,) [m, rad] and colour the cables by ``tau``
+        (m,) [N] on the scale of :mod:`cdpr_ws_viz.colors`."""
+        robot = self.robot
+        pose = np.asarray(pose, dtype=float).copy()
+        tau = np.asarray(tau, dtype=float).copy()
+        colors = tension_colors(tau, robot.t_min, robot.t_max, found)
+        position, wxyz = pose_transform(pose)
+        self.platform.position = position
+        self.platform.wxyz = wxyz
+        self.platform.color = PLATFORM_COLOR if found else INFEASIBLE_COLOR
+        self.cables.points = cable_segments(robot, pose).astype(np.float32)
+        self.cables.colors = np.repeat(display_colors(colors)[:, None, :], 2, axis=1)
+        self.state = CableState(pose=pose, tau=tau, found=bool(found), rgb=colors)
