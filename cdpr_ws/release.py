@@ -50,6 +50,7 @@ __all__ = [
     "make_profile",
     "release_trajectory",
     "smooth",
+    "tension_lipschitz_bound",
     "trapezoid",
 ]
 
@@ -355,6 +356,30 @@ class ReleaseBounds:
         out = np.tile(self.t_max, (hk.shape[0], 1))
         out[:, self._k] = hk
         return out
+
+
+def tension_lipschitz_bound(N: object, cable: int) -> float:
+    """Bound C [-] with |tau(b2) - tau(b1)|_2 <= C |b2 - b1| for cable ``cable``'s upper
+    bound b, at a pose with orthonormal null-space basis ``N`` (m, 2).
+
+    The minimum-norm lambda* is piecewise affine in b: slope 0 where the bound is
+    inactive, 1 / |N_k| where it is the only active constraint (lambda* = c_k N_k /
+    |N_k|^2), and 1 / (|N_k| |sin theta_kj|) where it is active together with the line
+    of row j (a vertex). The largest of these bounds the slope, and |d tau| = |d lambda|
+    since N has orthonormal columns. See docs/release.md.
+    """
+    nb = np.asarray(N, dtype=float)
+    k = _cable_index(cable, nb.shape[0])
+    ak = nb[k]
+    nk = float(np.hypot(ak[0], ak[1]))
+    if nk == 0.0:
+        return 0.0  # the bound does not move lambda* at all
+    others = np.delete(nb, k, axis=0)
+    nj = np.hypot(others[:, 0], others[:, 1])
+    det = np.abs(ak[0] * others[:, 1] - ak[1] * others[:, 0])
+    ok = det > 1e-12 * nk * nj
+    slopes = np.concatenate([[1.0 / nk], nj[ok] / det[ok]])
+    return float(slopes.max())
 
 
 # -------------------------------------------------------------------- trajectories

@@ -28,6 +28,7 @@ from cdpr_ws.release import (
     make_profile,
     release_trajectory,
     smooth,
+    tension_lipschitz_bound,
     trapezoid,
 )
 from cdpr_ws.robot import Robot
@@ -382,6 +383,9 @@ def check_continuity(traj) -> float:
 
 def test_continuity_constant_at_the_paper_pose(paper_release):
     ratio = check_continuity(paper_release)
+    assert tension_lipschitz_bound(paper_release.N, 1) == pytest.approx(
+        lipschitz_constant(paper_release.N, 0), rel=1e-12
+    )
     # the slope is attained: tau_1 follows the bound one for one, the others add to it
     assert 1.0 <= ratio <= lipschitz_constant(paper_release.N, 0)
 
