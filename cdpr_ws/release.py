@@ -348,6 +348,11 @@ class ReleaseBounds:
 
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
         """t_max(t): (m,) for a scalar clock time t [s], (N, m) for (N,) times [N]."""
+        if isinstance(t, (float, int)) and not isinstance(t, bool):  # the 1 kHz path
+            hk = self.t_max[self._k] - self.profile._scalar(float(t) - self.t_start) * self._span
+            out = self.t_max.copy()
+            out[self._k] = hk if self.floor is None or hk >= self.floor else self.floor
+            return out
         if np.ndim(t) == 0:
             out = self.t_max.copy()
             out[self._k] = self.t_max_k(float(t))

@@ -133,6 +133,9 @@ def test_release_bounds_for_the_controller(craft):
     # a partial release never goes below its floor
     rf = ReleaseBounds(p, 3, craft.t_min, craft.t_max, floor=25.0)
     assert rf.t_max_k(0.2) == 25.0 and rf.t_max_k(0.0) == craft.t_max[2]
+    assert rf(0.2)[2] == 25.0 and rf(0.05)[2] == craft.t_max[2] - 0.25 * 80.0
+    assert rf(1)[2] == craft.t_max[2] and rf(np.float64(0.2))[2] == 25.0
+    np.testing.assert_array_equal(rf(np.array([0.0, 0.2]))[:, 2], [craft.t_max[2], 25.0])
 
 
 def test_release_bounds_validation(craft):
