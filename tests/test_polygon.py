@@ -449,3 +449,21 @@ def test_plot_polygon_draws_fig24_elements(craft):
     np.testing.assert_allclose(fill[0].get_xy()[: len(poly.vertices)], poly.vertices)
     dots = [ln for ln in ax.get_lines() if ln.get_marker() == "o"]
     np.testing.assert_allclose([dots[0].get_xdata()[0], dots[0].get_ydata()[0]], poly.lam)
+
+
+def test_external_wrench_is_passed_through(craft):
+    from cdpr_ws.release import release_trajectory, trapezoid
+
+    w = get_model(craft).gravity_wrench(PAPER_POSE)[0] + [5.0, -3.0, -20.0, 0.5, 0.2, -0.1]
+    poly = feasibility_polygon(craft, PAPER_POSE, w_ext=w)
+    res = solve_tensions(craft, PAPER_POSE, w_ext=w, method="polygon")
+    assert poly.found and res.found[0]
+    np.testing.assert_allclose(poly.lam, res.lam[0], atol=1e-12)
+    st_ = get_model(craft).statics(PAPER_POSE)
+    np.testing.assert_allclose(st_.W[0] @ poly.tau, -w, atol=1e-9)
+    default = feasibility_polygon(craft, PAPER_POSE)
+    assert not np.allclose(default.tau, poly.tau)
+    tr = release_trajectory(craft, PAPER_POSE, 1, trapezoid(0.1, 0.1, 0.1), 0.01, w_ext=w)
+    np.testing.assert_allclose(tr.w_ext, w)
+    np.testing.assert_allclose(tr.tau[0], poly.tau, atol=1e-9)
+    assert np.all(np.abs(tr.tau[tr.found] @ st_.W[0].T + w) <= 1e-8)
