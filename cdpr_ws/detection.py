@@ -1,0 +1,846 @@
+"""Streaming cable–human collision detection for a 1 kHz loop (paper section 4.3, Algorithm 1).
+
+Every control period the detector receives the measured cable tensions ``tau_measured``
+(m,) [N] and the feed-forward tensions ``tau_ff`` (m,) [N] and flags cable i when its
+(filtered) tension exceeds the admissible tension
+
+    tau_adm,i = tau_ff,i + dtau_adm(tau_ff,i, f_adm, ES, contact)       (Algorithm 1)
+
+with ``dtau_adm`` from :mod:`cdpr_ws.collision`. All m cables are checked (the paper's
+pseudocode loop ``i <- 1; while i < m`` skips cable m); flags latch until :meth:`reset`,
+and the first detection time is kept.
+
+Filters (:data:`FILTERS`, docs/detection.md has delays and noise figures):
+
+* ``"paper"``: 5th-order Butterworth low-pass, 10 Hz at fs = 1 kHz (paper section 4.1), on
+  the raw measured tension; the filtered tension is compared with tau_adm. DC group delay
+  51.5 ms, white-noise gain 0.143.
+* ``"residual"``: the same filter on the residual tau_measured - tau_ff, compared with
+  dtau_adm (no lag between the filtered measurement and tau_ff during motion).
+* ``"matched"``: 2nd-order Butterworth 9 Hz on the residual: the same white-noise gain as
+  ``"paper"`` (so the same false-alarm rate for white noise) at half the delay (25 ms).
+* ``"fast"``: 2nd-order Butterworth 30 Hz on the residual with a 3-sample persistence
+  rule: ~9 ms reaction, no false alarms in an hour at the paper's noise level.
+* ``"none"``: the raw residual.
+
+Implementation: the filter's second-order sections (designed by scipy.signal) are run
+in transposed direct form II, assembled into one block state-space so that one matrix
+product per period advances the state of all m cables (state array (m, 2 n_sections)).
+No Python loop over cables; no allocation beyond the returned flags.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
+
+from .collision import admissible_force, admissible_tension_increase
+from .errors import InputError, UnknownNameError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .robot import Robot
+
+__all__ = [
+    "FILTERS",
+    "CollisionDetector",
+    "DetectionEvaluation",
+    "DetectionStep",
+    "DetectionTrace",
+    "FilterSpec",
+    "SosBank",
+    "ThresholdTable",
+    "evaluate_detection",
+    "filter_spec",
+]
+
+
+# ------------------------------------------------------------------------ filters
+@dataclass(frozen=True)
+class FilterSpec:
+    """A tension-signal filter and decision rule.
+
+    Attributes:
+        name: label.
+        kind: ``"butter"`` (Butterworth low-pass, scipy.signal.butter) or ``"none"``.
+        order: filter order (``"butter"``).
+        cutoff: -3 dB cut-off frequency [Hz] (``"butter"``).
+        signal: ``"raw"`` filters tau_measured and compares it with tau_adm (the paper);
+            ``"residual"`` filters tau_measured - tau_ff and compares it with dtau_adm.
+        persistence: k, flag only after k consecutive samples above the threshold (>= 1).
+        fs: sampling frequency [Hz].
+        description: one line for tables.
+    """
+
+    name: str
+    kind: str = "butter"
+    order: int = 5
+    cutoff: float = 10.0
+    signal: str = "raw"
+    persistence: int = 1
+    fs: float = 1000.0
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("butter", "none"):
+            raise UnknownNameError("filter kind", self.kind, ("butter", "none"))
+        if self.signal not in ("raw", "residual"):
+            raise UnknownNameError("filter signal", self.signal, ("raw", "residual"))
+        if not (isinstance(self.persistence, (int, np.integer)) and self.persistence >= 1):
+            raise InputError(f"filter {self.name}: persistence must be an integer >= 1")
+        if not (math.isfinite(self.fs) and self.fs > 0):
+            raise InputError(f"filter {self.name}: fs must be > 0 [Hz], got {self.fs!r}")
+        if self.kind == "butter":
+            if not (isinstance(self.order, (int, np.integer)) and 1 <= self.order <= 12):
+                raise InputError(f"filter {self.name}: order must be an integer in 1..12")
+            if not (0 < self.cutoff < self.fs / 2):
+                raise InputError(
+                    f"filter {self.name}: cutoff must be in (0, fs/2) = (0, {self.fs / 2}) "
+                    f"[Hz], got {self.cutoff!r}"
+                )
+
+    def sos(self) -> np.ndarray:
+        """Second-order sections (n_sections, 6); (0, 6) for ``"none"``."""
+        if self.kind == "none":
+            return np.zeros((0, 6))
+        from scipy import signal
+
+        return signal.butter(self.order, self.cutoff, btype="low", fs=self.fs, output="sos")
+
+    def dc_group_delay(self) -> float:
+        """Group delay at zero frequency [s] (the lag behind a ramp, in steady state)."""
+        if self.kind == "none":
+            return 0.0
+        from scipy import signal
+
+        b, a = signal.sos2tf(self.sos())
+        _, gd = signal.group_delay((b, a), w=np.array([1e-4]), fs=self.fs)
+        return float(gd[0]) / self.fs
+
+    def noise_gain(self) -> float:
+        """sigma_out / sigma_in for white noise: sqrt(sum h_k^2) of the impulse response [-]."""
+        if self.kind == "none":
+            return 1.0
+        from scipy import signal
+
+        n = int(max(20.0 * self.fs / self.cutoff, 1000))
+        imp = np.zeros(n)
+        imp[0] = 1.0
+        h = signal.sosfilt(self.sos(), imp)
+        return float(np.sqrt(np.sum(h * h)))
+
+    def with_(self, **changes: Any) -> FilterSpec:
+        """A copy with some fields changed (validated)."""
+        return replace(self, **changes)
+
+
+FILTERS: dict[str, FilterSpec] = {
+    "paper": FilterSpec(
+        "paper", "butter", 5, 10.0, "raw", 1, description="paper: Butterworth 5 @ 10 Hz on tau_m"
+    ),
+    "residual": FilterSpec(
+        "residual",
+        "butter",
+        5,
+        10.0,
+        "residual",
+        1,
+        description="Butterworth 5 @ 10 Hz on tau_m - tau_ff",
+    ),
+    "matched": FilterSpec(
+        "matched",
+        "butter",
+        2,
+        9.0,
+        "residual",
+        1,
+        description="Butterworth 2 @ 9 Hz on tau_m - tau_ff (paper's noise gain)",
+    ),
+    "fast": FilterSpec(
+        "fast",
+        "butter",
+        2,
+        30.0,
+        "residual",
+        3,
+        description="Butterworth 2 @ 30 Hz on tau_m - tau_ff, 3 samples persistence",
+    ),
+    "none": FilterSpec(
+        "none", "none", 0, 0.0, "residual", 1, description="unfiltered tau_m - tau_ff"
+    ),
+}
+
+
+def filter_spec(spec: str | FilterSpec, persistence: int | None = None) -> FilterSpec:
+    """Resolve a filter name (:data:`FILTERS`) or spec; optionally override persistence."""
+    if isinstance(spec, FilterSpec):
+        out = spec
+    elif isinstance(spec, str):
+        if spec not in FILTERS:
+            raise UnknownNameError("filter", spec, tuple(FILTERS))
+        out = FILTERS[spec]
+    else:
+        raise InputError(f"filter: expected a name or a FilterSpec, got {spec!r}")
+    if persistence is not None:
+        out = out.with_(persistence=persistence)
+    return out
+
+
+class SosBank:
+    """m copies of one SOS filter, advanced one sample at a time for all m at once.
+
+    The sections run in transposed direct form II (the form of scipy.signal.sosfilt,
+    whose ``zi`` layout the state uses): for a section (b0, b1, b2, 1, a1, a2)
+
+        y = b0 u + z1,   z1' = b1 u - a1 y + z2,   z2' = b2 u - a2 y.
+
+    The cascade is one linear system s' = A s + B u, y = C s + D u of order 2 n_sections;
+    the step is one matrix product ``[s', y] = [s, u] @ M`` on an (m, 2 n + 1) array,
+    alternating between two buffers so that nothing is copied or allocated.
+
+    Args:
+        sos: (n_sections, 6) second-order sections (a0 = 1).
+        m: number of channels (cables).
+    """
+
+    def __init__(self, sos: np.ndarray, m: int) -> None:
+        sos = np.asarray(sos, dtype=float).reshape(-1, 6)
+        if np.any(np.abs(sos[:, 3] - 1.0) > 1e-12):
+            raise InputError("SosBank: second-order sections must have a0 = 1")
+        self.sos = sos
+        self.m = int(m)
+        a_mat, b_vec, c_vec, d = self._state_space(sos)
+        n = a_mat.shape[0]
+        self.order = n
+        self.A, self.B, self.C, self.D = a_mat, b_vec, c_vec, d
+        mm = np.zeros((n + 1, n + 1))
+        mm[:n, :n] = a_mat.T
+        mm[n, :n] = b_vec
+        mm[:n, n] = c_vec
+        mm[n, n] = d
+        self._M = mm
+        # steady state for a unit constant input: s* = (I - A)^-1 B
+        self._s_unit = np.linalg.solve(np.eye(n) - a_mat, b_vec) if n else np.zeros(0)
+        self._buf = (np.zeros((self.m, n + 1)), np.zeros((self.m, n + 1)))
+        self._u = (self._buf[0][:, n], self._buf[1][:, n])  # input slot views
+        self._k = 0
+        self.started = False
+
+    @staticmethod
+    def _state_space(sos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        n = 2 * sos.shape[0]
+        a_mat = np.zeros((n, n))
+        b_vec = np.zeros(n)
+        c_vec = np.zeros(n)
+        d = 1.0
+        # series composition: section j is fed by the output of sections < j
+        for j, (b0, b1, b2, _, a1, a2) in enumerate(sos):
+            r = 2 * j
+            aj = np.array([[-a1, 1.0], [-a2, 0.0]])
+            bj = np.array([b1 - a1 * b0, b2 - a2 * b0])
+            # u_j = C_prev s + D_prev u  (C_prev = c_vec, D_prev = d so far)
+            a_mat[r : r + 2, r : r + 2] = aj
+            a_mat[r : r + 2, :r] = np.outer(bj, c_vec[:r])
+            b_vec[r : r + 2] = bj * d
+            # y_j = z1_j + b0 u_j
+            c_new = b0 * c_vec
+            c_new[r] = 1.0
+            c_vec = c_new
+            d = b0 * d
+        return a_mat, b_vec, c_vec, float(d)
+
+    def reset(self) -> None:
+        """Forget the state; the next :meth:`step` starts in steady state at its input."""
+        self._buf[0].fill(0.0)
+        self._buf[1].fill(0.0)
+        self._k = 0
+        self.started = False
+
+    def initialize(self, u0: np.ndarray) -> None:
+        """Set the state to the steady state for the constant input u0 (m,)."""
+        n = self.order
+        buf = self._buf[self._k]
+        buf[:, :n] = np.asarray(u0, dtype=float)[:, None] * self._s_unit[None, :]
+        self.started = True
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current state (m, 2 n_sections), in scipy's zi order (section, z1/z2); a copy."""
+        return self._buf[self._k][:, : self.order].copy()
+
+    def input_slot(self) -> np.ndarray:
+        """The (m,) view where the next input must be written before :meth:`advance`."""
+        return self._u[self._k]
+
+    def advance(self) -> np.ndarray:
+        """Advance one sample using the input in :meth:`input_slot`; returns y (m,).
+
+        The returned array is a view into an internal buffer, valid until the next
+        call's input is written.
+        """
+        k = self._k
+        if not self.started:
+            self.initialize(self._u[k])
+        src, dst = self._buf[k], self._buf[1 - k]
+        np.dot(src, self._M, out=dst)
+        self._k = 1 - k
+        return self._u[1 - k]  # the output sits in the slot the next input overwrites
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """Filter one sample u (m,) of every channel; returns y (m,) (a fresh copy)."""
+        np.copyto(self.input_slot(), u)
+        return self.advance().copy()
+
+    def filter(self, u: np.ndarray) -> np.ndarray:
+        """Offline equivalent of :meth:`step` over u (T, m) from a reset state (scipy)."""
+        from scipy import signal
+
+        u = np.asarray(u, dtype=float)
+        if self.sos.shape[0] == 0:
+            return u.copy()
+        zi = signal.sosfilt_zi(self.sos)[:, :, None] * u[0][None, None, :]
+        y, _ = signal.sosfilt(self.sos, u, axis=0, zi=zi)
+        return y
+
+
+# --------------------------------------------------------------------- thresholds
+class ThresholdTable:
+    """dtau_adm(tau) per cable as a fine, conservative lookup table (one gather per call).
+
+    Built once from :func:`cdpr_ws.collision.admissible_tension_increase` (the exact model
+    or the paper's closed form) at ``step`` spacing, interpolated linearly (lowered by the
+    largest chord error measured at the segment mid-points, as dtau_adm is convex in tau)
+    onto a fine grid of ``fine_step`` cells. Cell j covers [j h, (j + 1) h) and holds the
+    value at its right end: dtau_adm decreases with tau, so the table never exceeds the
+    model, and it lies below it by at most h |d dtau_adm / d tau| + the chord error
+    (``max_error``). Safe ends: a tension below 0 or NaN uses tau = 0; a tension at or
+    above ``tau_max`` gets dtau_adm = 0 (the threshold is then tau_ff itself).
+
+    Args:
+        m: number of cables.
+        f_adm: admissible contact force [N].
+        es: stiffness product ES [N].
+        contact: see :func:`cdpr_ws.collision.admissible_tension_increase`; per-cable
+            ranges broadcast over the m cables.
+        tau_max: upper end of the table [N].
+        step: spacing of the model evaluations [N].
+        fine_step: spacing of the lookup cells [N].
+    """
+
+    def __init__(
+        self,
+        m: int,
+        f_adm: float,
+        es: float,
+        contact: Any = "mid",
+        tau_max: float = 200.0,
+        step: float = 0.1,
+        fine_step: float = 0.01,
+    ) -> None:
+        if not (math.isfinite(tau_max) and tau_max > 0):
+            raise InputError(f"ThresholdTable: tau_max must be > 0 [N], got {tau_max!r}")
+        if not (math.isfinite(step) and 0 < step <= tau_max / 4):
+            raise InputError(f"ThresholdTable: step must be in (0, tau_max/4] [N], got {step!r}")
+        if not (math.isfinite(fine_step) and 0 < fine_step <= step):
+            raise InputError(
+                f"ThresholdTable: fine_step must be in (0, step] [N], got {fine_step!r}"
+            )
+        self.m = int(m)
+        self.f_adm = float(f_adm)
+        self.es = float(es)
+        self.contact = contact
+        n = math.ceil(tau_max / step) + 1  # model nodes 0 .. n-1
+        grid = np.arange(n) * step
+        vals = admissible_tension_increase(grid[:, None], f_adm, es, contact)
+        vals = np.array(np.broadcast_to(vals, (n, self.m)), dtype=float).T  # (m, n)
+        mids = 0.5 * (grid[:-1] + grid[1:])
+        true_mid = admissible_tension_increase(mids[:, None], f_adm, es, contact)
+        true_mid = np.array(np.broadcast_to(true_mid, (n - 1, self.m)), dtype=float).T
+        finite = np.isfinite(vals).all(axis=1)
+        with np.errstate(invalid="ignore"):
+            err = np.where(finite[:, None], 0.5 * (vals[:, :-1] + vals[:, 1:]) - true_mid, 0.0)
+        lower = np.maximum(np.max(err, axis=1), 0.0)  # per cable [N]
+        self.tau_max = float(grid[-1])
+        nf = round(self.tau_max / fine_step)  # cells 0 .. nf-1, then one "beyond" cell
+        self.fine_step = self.tau_max / nf
+        right = (np.arange(nf) + 1) * self.fine_step
+        table = np.empty((self.m, nf + 1))
+        for i in range(self.m):  # build time only (m interpolations)
+            if finite[i]:
+                table[i, :nf] = np.maximum(np.interp(right, grid, vals[i]) - lower[i], 0.0)
+                table[i, nf] = 0.0
+            else:
+                table[i, :] = np.inf
+        self.values = table
+        slope = np.where(finite[:, None], np.abs(np.diff(vals, axis=1)) / step, 0.0)
+        self.max_error = float(np.max(slope) * self.fine_step + np.max(np.abs(err)))  # [N]
+        self._V = np.ascontiguousarray(table).ravel()
+        self._offsets = np.arange(self.m, dtype=np.intp) * (nf + 1)
+        self._s_max = float(nf)
+        self._inv_step = 1.0 / self.fine_step
+        self._s = np.zeros(self.m)
+        self._j = np.zeros(self.m, dtype=np.intp)
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        """dtau_adm at tensions tau (m,) [N] (a fresh array)."""
+        s, j = self._s, self._j
+        np.multiply(tau, self._inv_step, out=s)
+        np.fmax(s, 0.0, out=s)  # NaN -> 0
+        np.fmin(s, self._s_max, out=s)  # >= tau_max (and inf) -> the "beyond" cell
+        j[...] = s  # floor (s >= 0)
+        j += self._offsets
+        return self._V[j]
+
+    def batch(self, tau: np.ndarray) -> np.ndarray:
+        """dtau_adm at tensions tau (T, m) [N] (same arithmetic as __call__)."""
+        tau = np.asarray(tau, dtype=float)
+        s = np.fmin(np.fmax(tau * self._inv_step, 0.0), self._s_max)
+        return self._V[s.astype(np.intp) + self._offsets]
+
+
+# ----------------------------------------------------------------------- detector
+class DetectionStep(NamedTuple):
+    """What :meth:`CollisionDetector.update` returns.
+
+    Attributes:
+        flags: (m,) bool, latched per-cable collision flags (v_col of Algorithm 1).
+        t_col: time of the first detection [s] (NaN while none).
+    """
+
+    flags: np.ndarray
+    t_col: float
+
+    @property
+    def collided(self) -> bool:
+        """True once any cable has been flagged."""
+        return not math.isnan(self.t_col)
+
+
+@dataclass(frozen=True)
+class DetectionTrace:
+    """Offline run of a detector over T samples (:meth:`CollisionDetector.run`).
+
+    Attributes:
+        t: sample times (T,) [s].
+        value: the filtered decision value (T, m) [N]: the filtered tension minus tau_ff
+            (``raw`` filters) or the filtered residual (``residual`` filters).
+        delta_tau_adm: dtau_adm(tau_ff) (T, m) [N].
+        threshold: tau_adm = tau_ff + dtau_adm (T, m) [N].
+        above: value above dtau_adm (or not finite) (T, m).
+        fire: above for k consecutive samples (persistence), (T, m).
+        flags: latched flags (T, m).
+        t_detect: first detection time per cable (m,) [s], NaN if none.
+        t_col: first detection time over all cables [s], NaN if none.
+    """
+
+    t: np.ndarray
+    value: np.ndarray
+    delta_tau_adm: np.ndarray
+    threshold: np.ndarray
+    above: np.ndarray
+    fire: np.ndarray
+    flags: np.ndarray
+    t_detect: np.ndarray
+    t_col: float
+
+
+def _run_length(above: np.ndarray) -> np.ndarray:
+    """Number of consecutive True values ending at each sample, along axis 0."""
+    c = np.cumsum(above, axis=0, dtype=np.int64)
+    reset = np.where(above, 0, c)
+    return c - np.maximum.accumulate(reset, axis=0)
+
+
+def _first_time(mask: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """First t where mask (T, m) is True per column; NaN where never."""
+    any_ = mask.any(axis=0)
+    idx = np.argmax(mask, axis=0)
+    return np.where(any_, t[idx], np.nan)
+
+
+class CollisionDetector:
+    """Per-cable collision detector for a fixed-rate loop (paper Algorithm 1, all m cables).
+
+    Args:
+        m: number of cables.
+        f_adm: admissible contact force [N].
+        es: stiffness product ES [N].
+        filter: a name in :data:`FILTERS` or a :class:`FilterSpec`.
+        contact: contact model for dtau_adm: ``"mid"`` (paper), a fraction,
+            ``(x_min, x_max)`` (scalars or (m,) arrays) or a
+            :class:`~cdpr_ws.collision.ContactRanges` (one pose or its ``union()``).
+        persistence: override the filter's k (consecutive samples above threshold).
+        tau_max: upper end of the threshold table [N].
+        table_step: threshold table spacing [N].
+
+    Use :meth:`from_robot` to take m, ES and f_adm from a robot. Then call
+    :meth:`update` once per period; inputs must be (m,) float arrays (not checked on the
+    hot path). A non-finite input or threshold flags its cable (fail-safe).
+    """
+
+    def __init__(
+        self,
+        m: int,
+        f_adm: float,
+        es: float,
+        *,
+        filter: str | FilterSpec = "paper",
+        contact: Any = "mid",
+        persistence: int | None = None,
+        tau_max: float = 200.0,
+        table_step: float = 0.1,
+    ) -> None:
+        if not (isinstance(m, (int, np.integer)) and m >= 1):
+            raise InputError(f"CollisionDetector: m must be an integer >= 1, got {m!r}")
+        self.m = int(m)
+        self.spec = filter_spec(filter, persistence)
+        self._tau_max = float(tau_max)
+        self._table_step = float(table_step)
+        self.table = ThresholdTable(self.m, f_adm, es, contact, tau_max, table_step)
+        self.bank = SosBank(self.spec.sos(), self.m)
+        self._residual = self.spec.signal == "residual"
+        self._k = int(self.spec.persistence)
+        self._value = np.zeros(self.m)
+        self._le = np.zeros(self.m, dtype=bool)
+        self._above = np.zeros(self.m, dtype=bool)
+        self._count = np.zeros(self.m, dtype=np.int64)
+        self._fire = np.zeros(self.m, dtype=bool)
+        self._flags = np.zeros(self.m, dtype=bool)
+        self._t_col = math.nan
+        self._detected = False
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def from_robot(
+        cls,
+        robot: Robot,
+        *,
+        f_adm: float | None = None,
+        es: float | None = None,
+        filter: str | FilterSpec = "paper",
+        contact: Any = "mid",
+        persistence: int | None = None,
+        tau_max: float | None = None,
+        table_step: float = 0.1,
+    ) -> CollisionDetector:
+        """A detector for a robot's m cables.
+
+        Args:
+            robot: the robot.
+            f_adm: admissible force [N]; default :func:`admissible_force` with the
+                robot's cable diameter (19.95 N for CRAFT).
+            es: stiffness product [N]; default ``robot.cable.es_calibrated``.
+            filter, contact, persistence, table_step: see the class.
+            tau_max: threshold-table range [N]; default 2 max(t_max) (200 N if t_max is
+                infinite).
+        """
+        if f_adm is None:
+            f_adm = admissible_force(cable_diameter=robot.cable.diameter)
+        if es is None:
+            es = robot.cable.es_calibrated
+        if tau_max is None:
+            tm = robot.t_max[np.isfinite(robot.t_max)]
+            tau_max = 2.0 * float(tm.max()) if tm.size else 200.0
+        return cls(
+            robot.m,
+            f_adm,
+            es,
+            filter=filter,
+            contact=contact,
+            persistence=persistence,
+            tau_max=tau_max,
+            table_step=table_step,
+        )
+
+    @property
+    def f_adm(self) -> float:
+        """Admissible contact force [N]."""
+        return self.table.f_adm
+
+    @property
+    def es(self) -> float:
+        """Stiffness product ES [N]."""
+        return self.table.es
+
+    @property
+    def contact(self) -> Any:
+        """The contact model of the thresholds."""
+        return self.table.contact
+
+    def configure(
+        self, *, f_adm: float | None = None, es: float | None = None, contact: Any = None
+    ) -> None:
+        """Rebuild the threshold table (e.g. new contact ranges at a new pose).
+
+        Takes about a millisecond for the exact model (docs/benchmarks.md): call it
+        outside the hard real-time path or at a lower rate. Filter state is kept.
+        """
+        self.table = ThresholdTable(
+            self.m,
+            self.f_adm if f_adm is None else f_adm,
+            self.es if es is None else es,
+            self.contact if contact is None else contact,
+            self._tau_max,
+            self._table_step,
+        )
+
+    # -------------------------------------------------------------- streaming
+    def reset(self) -> None:
+        """Clear filter state, persistence counters, flags and the detection time."""
+        self.bank.reset()
+        self._count.fill(0)
+        self._flags.fill(False)
+        self._fire.fill(False)
+        self._above.fill(False)
+        self._t_col = math.nan
+        self._detected = False
+
+    def update(self, tau_measured: np.ndarray, tau_ff: np.ndarray, t: float) -> DetectionStep:
+        """Process one sample of every cable.
+
+        Args:
+            tau_measured: measured tensions (m,) [N].
+            tau_ff: feed-forward (model) tensions (m,) [N].
+            t: time of the sample [s].
+
+        Returns:
+            :class:`DetectionStep` (latched flags (m,) copy, first detection time).
+        """
+        bank = self.bank
+        slot = bank.input_slot()
+        if self._residual:
+            np.subtract(tau_measured, tau_ff, out=slot)
+            value = bank.advance()
+        else:
+            np.copyto(slot, tau_measured)
+            value = np.subtract(bank.advance(), tau_ff, out=self._value)
+        thr = self.table(tau_ff)
+        # not (value <= thr): NaN (sensor fault, infeasible tau_ff) counts as above
+        np.less_equal(value, thr, out=self._le)
+        above = np.logical_not(self._le, out=self._above)
+        if self._k > 1:
+            cnt = self._count
+            cnt += 1
+            cnt *= above
+            fire = np.greater_equal(cnt, self._k, out=self._fire)
+        else:
+            fire = above
+        flags = np.logical_or(self._flags, fire, out=self._flags)
+        if not self._detected and np.count_nonzero(fire):
+            self._detected = True
+            self._t_col = float(t)
+        return DetectionStep(flags.copy(), self._t_col)
+
+    @property
+    def flags(self) -> np.ndarray:
+        """Latched flags (m,) (copy)."""
+        return self._flags.copy()
+
+    @property
+    def t_col(self) -> float:
+        """First detection time [s], NaN while none."""
+        return self._t_col
+
+    def threshold_at(self, tau_ff: Any) -> np.ndarray:
+        """tau_adm = tau_ff + dtau_adm(tau_ff) of this detector's table, (..., m) [N]."""
+        tau_ff = np.asarray(tau_ff, dtype=float)
+        return tau_ff + self.table.batch(np.atleast_2d(tau_ff)).reshape(tau_ff.shape)
+
+    # ---------------------------------------------------------------- offline
+    def run(self, tau_measured: Any, tau_ff: Any, t: Any) -> DetectionTrace:
+        """Run a fresh copy of this detector over whole signals (same result as update()).
+
+        Vectorised over time with scipy.signal.sosfilt; the streaming state of ``self``
+        is neither used nor changed.
+
+        Args:
+            tau_measured: (T, m) [N].
+            tau_ff: (T, m) [N].
+            t: (T,) [s].
+        """
+        tau_m = np.asarray(tau_measured, dtype=float)
+        tau_ff = np.asarray(tau_ff, dtype=float)
+        t = np.asarray(t, dtype=float)
+        if tau_m.ndim != 2 or tau_m.shape[1] != self.m or tau_ff.shape != tau_m.shape:
+            raise InputError(
+                f"run: tau_measured and tau_ff must both be (T, {self.m}), "
+                f"got {tau_m.shape} and {tau_ff.shape}"
+            )
+        if t.shape != (tau_m.shape[0],):
+            raise InputError(f"run: t must be ({tau_m.shape[0]},), got {t.shape}")
+        u = tau_m - tau_ff if self._residual else tau_m
+        y = self.bank.filter(u)
+        value = y if self._residual else y - tau_ff
+        dt_adm = self.table.batch(tau_ff)
+        above = ~(value <= dt_adm)
+        fire = _run_length(above) >= self._k if self._k > 1 else above
+        flags = np.logical_or.accumulate(fire, axis=0)
+        t_detect = _first_time(fire, t)
+        t_col = float(np.nanmin(t_detect)) if np.any(np.isfinite(t_detect)) else math.nan
+        return DetectionTrace(
+            t=t,
+            value=value,
+            delta_tau_adm=dt_adm,
+            threshold=tau_ff + dt_adm,
+            above=above,
+            fire=fire,
+            flags=flags,
+            t_detect=t_detect,
+            t_col=t_col,
+        )
+
+
+# ---------------------------------------------------------------------- evaluation
+@dataclass(frozen=True)
+class DetectionEvaluation:
+    """Offline evaluation of a detector against the true tensions.
+
+    Per-cable arrays are (m,), cable i at index i - 1. Times in [s].
+
+    Attributes:
+        t_cross_true: first time tau_true > tau_adm (the true threshold crossing).
+        t_cross_measured: first time the raw tau_measured > tau_adm (the paper's
+            reference event, section 5.2).
+        t_detect: first detection time.
+        reaction_time: t_detect - t_cross_true (NaN unless both exist); negative when the
+            flag came early (noise), see ``false_alarm``.
+        reaction_time_measured: t_detect - t_cross_measured.
+        detected: a flag was raised.
+        missed: the true tension crossed the threshold but no flag was raised.
+        false_alarm: flagged although the true tension had not crossed the threshold by
+            then (never, or later).
+        false_alarm_events: rising edges of the (unlatched) detector output with the true
+            tension at or below the threshold during the preceding ``window`` seconds.
+        duration: signal duration [s].
+        window: the window of ``false_alarm_events`` [s].
+        t_col: first detection over all cables, NaN if none.
+        trace: the detector run.
+    """
+
+    t_cross_true: np.ndarray
+    t_cross_measured: np.ndarray
+    t_detect: np.ndarray
+    reaction_time: np.ndarray
+    reaction_time_measured: np.ndarray
+    detected: np.ndarray
+    missed: np.ndarray
+    false_alarm: np.ndarray
+    false_alarm_events: np.ndarray
+    duration: float
+    window: float
+    t_col: float
+    trace: DetectionTrace = field(repr=False)
+
+    @property
+    def false_alarm_rate(self) -> float:
+        """False-alarm events per second over all cables [1/s]."""
+        return float(np.sum(self.false_alarm_events)) / self.duration if self.duration else 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary; cables numbered 1..m."""
+        return {
+            "cables": list(range(1, len(self.t_detect) + 1)),
+            "t_cross_true": self.t_cross_true.tolist(),
+            "t_cross_measured": self.t_cross_measured.tolist(),
+            "t_detect": self.t_detect.tolist(),
+            "reaction_time": self.reaction_time.tolist(),
+            "reaction_time_measured": self.reaction_time_measured.tolist(),
+            "detected": self.detected.tolist(),
+            "missed": self.missed.tolist(),
+            "false_alarm": self.false_alarm.tolist(),
+            "false_alarm_events": self.false_alarm_events.tolist(),
+            "false_alarm_rate": self.false_alarm_rate,
+            "duration": self.duration,
+            "t_col": self.t_col,
+        }
+
+
+def evaluate_detection(
+    t: Any,
+    tau_true: Any,
+    tau_measured: Any,
+    tau_ff: Any,
+    detector: CollisionDetector | None = None,
+    *,
+    f_adm: float | None = None,
+    es: float | None = None,
+    filter: str | FilterSpec = "paper",
+    contact: Any = "mid",
+    persistence: int | None = None,
+    window: float = 0.25,
+) -> DetectionEvaluation:
+    """Detection time, reaction time and false alarms of a detector on recorded signals.
+
+    The true threshold crossing uses the detector's own threshold tau_adm(tau_ff) applied
+    to the noise-free ``tau_true``; the reaction time is measured from it to the flag
+    (paper section 5.2, with the true rather than the measured crossing).
+
+    Args:
+        t: sample times (T,) [s].
+        tau_true: noise-free cable tensions (T, m) [N] (simulation ground truth).
+        tau_measured: measured tensions (T, m) [N].
+        tau_ff: feed-forward tensions (T, m) [N].
+        detector: the detector to evaluate (run offline from a reset state); if None,
+            one is built from f_adm, es (both required), filter, contact, persistence.
+        window: look-back of a false-alarm event [s].
+
+    Returns:
+        :class:`DetectionEvaluation`.
+    """
+    tau_true = np.asarray(tau_true, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if detector is None:
+        if f_adm is None or es is None:
+            raise InputError("evaluate_detection: give a detector, or f_adm and es")
+        if tau_true.ndim != 2:
+            raise InputError(f"evaluate_detection: tau_true must be (T, m), got {tau_true.shape}")
+        detector = CollisionDetector(
+            tau_true.shape[1],
+            f_adm,
+            es,
+            filter=filter,
+            contact=contact,
+            persistence=persistence,
+        )
+    trace = detector.run(tau_measured, tau_ff, t)
+    if tau_true.shape != trace.threshold.shape:
+        raise InputError(
+            f"evaluate_detection: tau_true must be {trace.threshold.shape}, got {tau_true.shape}"
+        )
+    true_above = tau_true > trace.threshold
+    meas_above = np.asarray(tau_measured, dtype=float) > trace.threshold
+    t_true = _first_time(true_above, t)
+    t_meas = _first_time(meas_above, t)
+    t_det = trace.t_detect
+    detected = np.isfinite(t_det)
+    missed = np.isfinite(t_true) & ~detected
+    false_alarm = detected & ~(t_true <= t_det)
+    # false-alarm events: rising edges of fire with no true excursion in the window
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    w = max(round(window / dt), 0) + 1
+    c = np.cumsum(np.vstack([np.zeros((1, true_above.shape[1])), true_above]), axis=0)
+    n = true_above.shape[0]
+    hi = np.arange(1, n + 1)
+    lo = np.maximum(hi - w, 0)
+    recent = (c[hi] - c[lo]) > 0  # a true excursion within the last w samples
+    fire = trace.fire
+    rising = fire & ~np.vstack([np.zeros((1, fire.shape[1]), dtype=bool), fire[:-1]])
+    fa_events = np.sum(rising & ~recent, axis=0)
+    duration = float(t[-1] - t[0] + dt) if t.size else 0.0
+    return DetectionEvaluation(
+        t_cross_true=t_true,
+        t_cross_measured=t_meas,
+        t_detect=t_det,
+        reaction_time=t_det - t_true,
+        reaction_time_measured=t_det - t_meas,
+        detected=detected,
+        missed=missed,
+        false_alarm=false_alarm,
+        false_alarm_events=fa_events,
+        duration=duration,
+        window=float(window),
+        t_col=trace.t_col,
+        trace=trace,
+    )
