@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from cdpr_ws.cli import main
+from cdpr_ws.robot import load_robot
 
 PAPER = ["--pose", "2.5", "3", "0.5", "0", "0", "0"]
 OUTSIDE = ["--pose", "1", "1", "0.5", "0", "0", "0"]
@@ -109,7 +110,8 @@ def test_csv_output_and_plots(capsys, tmp_path):
     np.testing.assert_allclose(np.diff(t), 0.005, atol=1e-12)
     tau1 = np.array([float(r["tau_1"]) for r in rows])
     g1 = np.array([float(r["gamma_ff_1"]) for r in rows])
-    np.testing.assert_allclose(g1, 0.02 * tau1, rtol=1e-12)  # CRAFT drum radius 0.02 m
+    r_d = load_robot("craft").drive.drum_radius[0]
+    np.testing.assert_allclose(g1, r_d * tau1, rtol=1e-12)
     for name in ("tensions.png", "polygons.png"):
         data = (plots / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
