@@ -1,0 +1,148 @@
+"""``cdpr-ws threshold`` and ``cdpr-ws calibrate``: numbers against the numeric cubic root
+(Fig. 10: ES = 1e4 N, Fig. 18: ES = 625 N), JSON keys, plots, errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from cdpr_ws.cli import main
+
+DATA = Path(__file__).parent / "data" / "calibration_craft.csv"
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def numeric_delta_tau(tau: float, f_c: float, es: float) -> float:
+    """Eq. 9 solved by numpy.roots, then Eq. 7 and Eq. 4 (independent of cdpr_ws)."""
+    if f_c == 0:
+        return 0.0
+    r = np.roots([1.0, 0.0, tau / es / 2, -f_c / es / 8])
+    d = float(r[np.argmin(np.abs(r.imag))].real)
+    return es * (np.sqrt(1 + 4 * d * d) - 1)
+
+
+def numeric_exact(tau: float, f_c: float, es: float, x: float) -> float:
+    """Exact model from the vector equilibrium of the contact point, by brentq."""
+
+    def force(d):
+        i = np.array([x, d])
+        la, lb = np.linalg.norm(i), np.linalg.norm(np.array([1.0, 0.0]) - i)
+        t = tau / es + la + lb - 1
+        return t * np.linalg.norm(-i / la + (np.array([1.0, 0.0]) - i) / lb), la + lb - 1
+
+    d = brentq(lambda z: force(z)[0] - f_c / es, 1e-15, 5, xtol=1e-16, rtol=1e-14)
+    return es * force(d)[1]
+
+
+@pytest.mark.parametrize("es", [1e4, 625.0])  # Fig. 10 and Fig. 18
+def test_threshold_json_matches_numeric_root(capsys, es):
+    tensions = [0, 5, 10, 20, 30, 50, 80, 120]
+    code, out, _ = run_cli(
+        capsys, "threshold", "--es", str(es), "--force", "20",
+        "--tensions", *map(str, tensions), "--json",
+    )  # fmt: skip
+    assert code == 0
+    got = json.loads(out)
+    assert set(got) == {"tension", "delta_tau", "threshold", "f_adm"}
+    assert got["f_adm"] == 20.0
+    assert got["tension"] == tensions
+    ref = [numeric_delta_tau(t, 20.0, es) for t in tensions]
+    np.testing.assert_allclose(got["delta_tau"], ref, rtol=1e-9)
+    np.testing.assert_allclose(got["threshold"], np.add(tensions, ref), rtol=1e-9)
+
+
+def test_threshold_fig10_reference_points(capsys):
+    # ES = 1e4 N, f = 20 N: tau = 50 N gives delta_C / l = 0.05 exactly (hand check)
+    code, out, _ = run_cli(
+        capsys, "threshold", "--es", "1e4", "--force", "20", "--tensions", "50", "--json"
+    )
+    assert code == 0
+    assert json.loads(out)["delta_tau"][0] == pytest.approx(1e4 * (np.sqrt(1.01) - 1), rel=1e-12)
+
+
+def test_threshold_defaults_table(capsys):
+    code, out, _ = run_cli(capsys, "threshold")
+    assert code == 0
+    lines = out.strip().splitlines()
+    assert "ES = 625 N" in lines[0] and "f_adm = 19.95 N" in lines[0]
+    rows = [list(map(float, line.split())) for line in lines[2:]]
+    assert [r[0] for r in rows] == [0, 10, 20, 30, 40, 50, 60, 70, 80]  # up to CRAFT t_max
+    for t, d, h in rows:
+        assert d == pytest.approx(numeric_delta_tau(t, 19.95, 625.0), abs=6e-5)
+        assert h == pytest.approx(t + d, abs=1e-4)
+
+
+def test_threshold_contact_range(capsys, tmp_path):
+    png = tmp_path / "thr.png"
+    code, out, _ = run_cli(
+        capsys, "threshold", "--es", "625", "--force", "20", "--tensions", "0", "30", "70",
+        "--contact", "0.1", "0.6", "--json", "--plot", str(png),
+    )  # fmt: skip
+    assert code == 0
+    got = json.loads(out)
+    # the worst point of [0.1, 0.6] is x = 0.1 (farther from the mid-point)
+    ref = [numeric_exact(t, 20.0, 625.0, 0.1) for t in (0.0, 30.0, 70.0)]
+    np.testing.assert_allclose(got["delta_tau"], ref, rtol=1e-8)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".thr.*"))  # no temporary file left behind
+
+
+@pytest.mark.parametrize(
+    ("argv", "pattern"),
+    [
+        (["--contact", "0.6", "0.2"], "X0 <= X1"),
+        (["--contact", "middle"], "'mid' or two fractions"),
+        (["--contact", "0", "0.5"], "0 < X0"),
+        (["--es", "-5"], "--es must be > 0"),
+        (["--es", "abc"], "not a number"),
+        (["--tensions", "10", "-1"], "--tensions must be >= 0"),
+        (["--plot", "/nonexistent-dir/x.png"], "cannot write"),
+    ],
+)
+def test_threshold_errors(capsys, argv, pattern):
+    code, _, err = run_cli(capsys, "threshold", *argv)
+    assert code == 2
+    assert pattern in err and len(err.strip().splitlines()) == 1
+
+
+def test_calibrate_fixture(capsys, tmp_path):
+    png = tmp_path / "cal.png"
+    code, out, _ = run_cli(capsys, "calibrate", str(DATA), "--json", "--plot", str(png))
+    assert code == 0
+    got = json.loads(out)
+    lo, hi = got["es_ci"]
+    assert lo < 625.0 < hi  # the fixture's generating ES
+    assert got["outlier_rows"] == [11, 33]  # the two samples with +9 N (fixture header)
+    assert got["n_points"] == 40 and got["n_used"] == 38
+    assert 0 < got["mean_rel_error"] < got["max_rel_error"]
+    assert len(got["residuals"]) == 40
+    assert png.stat().st_size > 1000
+
+
+def test_calibrate_text_and_offset(capsys):
+    code, out, _ = run_cli(capsys, "calibrate", str(DATA), "--offset")
+    assert code == 0
+    assert "ES " in out and "offset" in out and "11, 33" in out
+
+
+def test_calibrate_errors(capsys, tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("tau,f_c,tau_total\n10,5,abc\n")
+    code, _, err = run_cli(capsys, "calibrate", str(bad))
+    assert code == 2
+    assert str(bad) in err and "column 'tau_total'" in err and "'abc'" in err
+    code, _, err = run_cli(capsys, "calibrate", str(tmp_path / "missing.csv"))
+    assert code == 2 and "missing.csv" in err
+    few = tmp_path / "few.csv"
+    few.write_text("tau,f_c,tau_total\n10,5,16\n")
+    code, _, err = run_cli(capsys, "calibrate", str(few))
+    assert code == 2 and "needs at least 2" in err
