@@ -1,0 +1,501 @@
+"""Batched static-feasibility tests per pose: SFW, pseudo-inverse, RSFW_k, partial release.
+
+Every equilibrium tension vector at a pose is ``tau = tau_p + N lam`` (paper Eq. 18),
+with ``N`` (m x r) an orthonormal basis of ker W and ``lam`` in R^r. Cable i's bounds
+``t_min_i <= tau_i <= t_max_i`` are a *strip* of the lam-space,
+
+    S_i = { lam : |e_i + N_i . lam| <= h_i },   mid_i = (t_min_i + t_max_i) / 2,
+          h_i = (t_max_i - t_min_i) / 2,         e_i = tau_p_i - mid_i,
+
+and the feasibility polygon (paper section 6.3) is the intersection of the m strips.
+This module answers, per pose and exactly for redundancy r = 2 (m = 8):
+
+* ``margin_sfw`` [N]: ``max over equilibrium tau of min_i min(tau_i - t_min_i,
+  t_max_i - tau_i)``. The pose is in the SFW iff it is >= 0 (to ``tol``). Positive:
+  every cable can move that far from both bounds, and the polygon contains a disc of
+  that radius in lam-units (|N_i| <= 1). Negative: minus the smallest widening of all
+  bounds that would make the pose feasible;
+* ``margin_pinv`` [N]: the same slack at lam = 0 only (the pseudo-inverse tensions);
+* ``margin_rsfw[:, k]`` [N]: as ``margin_sfw`` with cable k released, tau_k = 0
+  exactly (bounds [0, 0], not shrunk), the slack taken over the other cables;
+* ``min_tension[:, k]`` [N]: min tau_k over equilibrium tensions with every other
+  cable within its bounds and 0 <= tau_k <= t_max_k (a partial release; t_min_k is
+  dropped because releasing means going below it). NaN where no such tension exists;
+  exactly 0 inside RSFW_k.
+
+How (r = 2, see docs/workspace.md for the derivation):
+
+* Helly's theorem in the plane: convex sets have a common point iff every three do.
+  For three strips i, j, k the cross products ``g_i = N_j x N_k``, ``g_j = N_k x N_i``,
+  ``g_k = N_i x N_j`` satisfy ``sum g_l N_l = 0``, hence ``sum g_l u_l = E`` with
+  ``u_l = e_l + N_l . lam`` and ``E = sum g_l e_l`` for every lam. The three strips
+  shrunk by t meet iff ``|E| <= sum |g_l| (h_l - t)``, so their margin is
+  ``(sum |g_l| h_l - |E|) / sum |g_l|`` and ``margin_sfw`` is the least such value
+  over the C(m, 3) triples (and min h_i).
+* RSFW_k: the feasible set lies on the line tau_k = 0; intervals on a line meet iff
+  every two do (Helly in 1-D), which is the triple formula with u_k = 0 and cable k
+  not shrunk: ``(|g_i| h_i + |g_j| h_j - |E_k|) / (|g_i| + |g_j|)`` with
+  ``E_k = g_i e_i + g_j e_j + g_k tau_p_k``, least over the pairs (i, j) of other cables.
+* min tau_k over a 2-D polygon is attained at a vertex, so it is the largest, over
+  pairs (i, j), of min tau_k over the parallelogram S_i and S_j:
+  ``tau_p_k + (g_i e_i + g_j e_j) / g_k - (|g_i| h_i + |g_j| h_j) / |g_k|``, clipped at
+  0. It is valid iff the line tau_k = value meets the polygon (the RSFW formula at that
+  value), which also detects an empty polygon.
+
+Each is a closed form on m * C(m-1, 2) = 168 (m = 8) oriented triples per pose,
+vectorised over poses. Other redundancies, and poses where W is rank-deficient, fall
+back to one scipy HiGHS LP per quantity and pose (:func:`lp_margins`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from itertools import combinations
+
+import numpy as np
+
+from .errors import InputError, SolverError, UnknownNameError
+from .model import as_poses, get_model
+from .polygon import FEAS_TOL, decompose
+from .robot import Robot
+
+__all__ = [
+    "METHODS",
+    "Feasibility",
+    "classify_decomposed",
+    "classify_poses",
+    "lp_margins",
+    "polygon_margins",
+]
+
+METHODS = ("auto", "polygon", "lp")
+"""``polygon``: the exact closed forms (redundancy 2 only); ``lp``: scipy HiGHS per pose;
+``auto``: polygon when m - 6 = 2, else lp."""
+
+KERNEL_CHUNK = 1024
+"""Poses per vectorised kernel call: keeps the (168, chunk) temporaries in cache."""
+
+DECOMP_TOL = 1e-11
+"""``Model.tda`` error above which a pose's decomposition is redone by QR."""
+
+
+@lru_cache(maxsize=8)
+def _layout(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Index arrays of the oriented triples.
+
+    Returns (I, J, KU, PU): I, J (m, P) are, for cable k, the P = C(m-1, 2) pairs i < j
+    of the other cables, ordered so that the C(k, 2) pairs with j < k come first; the
+    entries (KU[q], PU[q]) pick each unordered triple i < j < k once.
+    """
+    rows_i, rows_j = [], []
+    for k in range(m):
+        others = [q for q in range(m) if q != k]
+        pairs = sorted(combinations(others, 2), key=lambda p: (p[1] > k, p))
+        rows_i.append([p[0] for p in pairs])
+        rows_j.append([p[1] for p in pairs])
+    ku = [k for k in range(m) for _ in range(k * (k - 1) // 2)]
+    pu = [p for k in range(m) for p in range(k * (k - 1) // 2)]
+    return (
+        np.array(rows_i, dtype=np.intp),
+        np.array(rows_j, dtype=np.intp),
+        np.array(ku, dtype=np.intp),
+        np.array(pu, dtype=np.intp),
+    )
+
+
+def _check_bounds(t_min: np.ndarray, t_max: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.asarray(t_min, dtype=float).reshape(-1)
+    hi = np.asarray(t_max, dtype=float).reshape(-1)
+    if lo.shape != (m,) or hi.shape != (m,):
+        raise InputError(f"t_min and t_max must have shape ({m},), got {lo.shape}, {hi.shape}")
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise InputError("t_min and t_max must be finite for a workspace classification")
+    if np.any(lo > hi) or np.any(lo < 0):
+        raise InputError("tension bounds must satisfy 0 <= t_min <= t_max")
+    return lo, hi
+
+
+def _kernel_r2(
+    tau_p: np.ndarray,
+    n0: np.ndarray,
+    n1: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tol: float,
+    release_map: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Closed forms of the module docstring on one chunk, poses along the LAST axis.
+
+    Args:
+        tau_p: (m, n) [N]; n0, n1: (m, n), the two columns of N; lo, hi: (m,) [N].
+
+    Returns:
+        (sfw (n,), rsfw (m, n), min_tension (m, n) or None) [N].
+    """
+    m = tau_p.shape[0]
+    ii, jj, ku, pu = _layout(m)
+    kk = np.arange(m)[:, None]
+    mid = 0.5 * (lo + hi)
+    h = 0.5 * (hi - lo)
+    others_h = np.array([np.delete(h, k).min() for k in range(m)])[:, None]
+    cross = n0[:, None, :] * n1[None, :, :]  # cross[a, b] = N_a x N_b
+    cross -= n1[:, None, :] * n0[None, :, :]
+    g_k = cross[ii, jj]  # (m, P, n): N_i x N_j
+    g_i = cross[jj, kk]  # N_j x N_k
+    g_j = cross[kk, ii]  # N_k x N_i
+    e = tau_p - mid[:, None]
+    e_ij = g_i * e[ii]
+    e_ij += g_j * e[jj]
+    a_i = np.abs(g_i)
+    a_j = np.abs(g_j)
+    s_ij = a_i * h[ii][..., None]
+    s_ij += a_j * h[jj][..., None]
+    d_ij = a_i
+    d_ij += a_j
+    # SFW: each unordered triple once
+    gk = g_k[ku, pu]  # (C(m,3), n)
+    num = gk * e[ku]
+    num += e_ij[ku, pu]
+    np.abs(num, out=num)
+    den = np.abs(gk)
+    val = den * h[ku][:, None]
+    val += s_ij[ku, pu]
+    val -= num
+    den += d_ij[ku, pu]
+    val /= den
+    sfw = np.minimum(np.fmin.reduce(val, axis=0), h.min())
+    # RSFW_k: the line tau_k = 0
+    num = g_k * tau_p[:, None, :]
+    num += e_ij
+    np.abs(num, out=num)
+    np.subtract(s_ij, num, out=num)
+    num /= d_ij
+    rsfw = np.minimum(np.fmin.reduce(num, axis=1), others_h)  # NaN-propagating min
+    if not release_map:
+        return sfw, rsfw, None
+    # min tau_k: largest pairwise parallelogram minimum, clipped at 0
+    val = np.copysign(s_ij, g_k)
+    np.subtract(e_ij, val, out=val)
+    val /= g_k
+    low = np.fmax.reduce(val, axis=1)
+    low += tau_p
+    np.maximum(low, 0.0, out=low)  # NaN stays NaN: no pair bounded it
+    released = rsfw >= -tol
+    if np.any(lo > 0):
+        # the polygon with cable k in [0, t_max_k] may be non-empty outside the SFW:
+        # the value is valid iff the line tau_k = low meets the other strips
+        num = g_k * (tau_p - low)[:, None, :]
+        num += e_ij
+        np.abs(num, out=num)
+        np.subtract(s_ij, num, out=num)
+        num /= d_ij
+        line = np.minimum(np.fmin.reduce(num, axis=1), others_h)
+        valid = (line >= -tol) & (low <= hi[:, None] + tol)
+    else:
+        # t_min = 0: that polygon is the SFW polygon itself
+        valid = np.broadcast_to(sfw >= -tol, low.shape)
+    valid = valid | released
+    low[released] = 0.0
+    low[~valid] = np.nan
+    return sfw, rsfw, low
+
+
+def polygon_margins(
+    tau_p: np.ndarray,
+    nb: np.ndarray,
+    t_min: np.ndarray,
+    t_max: np.ndarray,
+    *,
+    release_map: bool = True,
+    tol: float = FEAS_TOL,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Exact margins for redundancy 2 from the decomposition, batched.
+
+    Args:
+        tau_p: pseudo-inverse tensions (N, m) [N].
+        nb: orthonormal null-space bases (N, m, 2).
+        t_min, t_max: bounds (m,) [N], finite.
+        release_map: also compute ``min_tension``.
+        tol: feasibility tolerance [N] used to validate ``min_tension``.
+
+    Returns:
+        ``(margin_sfw (N,), margin_rsfw (N, m), min_tension (N, m) or None)`` [N], as
+        defined in the module docstring.
+    """
+    tau_p = np.asarray(tau_p, dtype=float)
+    nb = np.asarray(nb, dtype=float)
+    n, m = tau_p.shape
+    if nb.shape != (n, m, 2):
+        raise InputError(
+            f"polygon_margins needs r = 2 bases of shape ({n}, {m}, 2), got {nb.shape}"
+        )
+    lo, hi = _check_bounds(t_min, t_max, m)
+    sfw = np.empty(n)
+    rsfw = np.empty((m, n))
+    low = np.empty((m, n)) if release_map else None
+    tp_t = np.ascontiguousarray(tau_p.T)
+    n0 = np.ascontiguousarray(nb[:, :, 0].T)
+    n1 = np.ascontiguousarray(nb[:, :, 1].T)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for start in range(0, n, KERNEL_CHUNK):
+            sl = slice(start, min(start + KERNEL_CHUNK, n))
+            a, b, c = _kernel_r2(tp_t[:, sl], n0[:, sl], n1[:, sl], lo, hi, tol, release_map)
+            sfw[sl] = a
+            rsfw[:, sl] = b
+            if low is not None:
+                low[:, sl] = c
+    return sfw, rsfw.T, None if low is None else low.T
+
+
+def _linprog(c, a_ub, b_ub, a_eq, b_eq, bounds):
+    from scipy.optimize import linprog
+
+    res = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
+    if res.status not in (0, 2):
+        raise SolverError(f"scipy HiGHS LP failed: status {res.status}, {res.message}")
+    return res
+
+
+def _lp_margin(W: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray, shrink: np.ndarray):
+    """max t s.t. W tau = -w, lo + shrink t <= tau <= hi - shrink t; -inf if infeasible."""
+    m = W.shape[1]
+    eye = np.eye(m)
+    a_ub = np.block([[eye, shrink[:, None]], [-eye, shrink[:, None]]])
+    b_ub = np.concatenate([hi, -lo])
+    a_eq = np.hstack([W, np.zeros((6, 1))])
+    cost = np.zeros(m + 1)
+    cost[-1] = -1.0
+    cap = float(np.max(hi - lo)) + 1.0
+    res = _linprog(cost, a_ub, b_ub, a_eq, -w, [(None, None)] * m + [(None, cap)])
+    return -res.fun if res.status == 0 else -np.inf
+
+
+def lp_margins(
+    W: np.ndarray,
+    w: np.ndarray,
+    t_min: np.ndarray,
+    t_max: np.ndarray,
+    *,
+    rsfw: bool = True,
+    release_map: bool = True,
+    tol: float = FEAS_TOL,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The margins of :func:`polygon_margins` by scipy HiGHS, one LP per quantity and pose.
+
+    Any redundancy, and rank-deficient W. Slow (about a millisecond per LP): it is the
+    fallback, not the fast path.
+
+    Args:
+        W: wrench matrices (N, 6, m); w: external wrenches (N, 6) [N, N m].
+        t_min, t_max: bounds (m,) [N].
+        rsfw: compute ``margin_rsfw`` (else NaN); release_map: compute ``min_tension``.
+        tol: feasibility tolerance [N]; min_tension is 0 where margin_rsfw >= -tol.
+    """
+    W = np.asarray(W, dtype=float)
+    w = np.asarray(w, dtype=float)
+    n, _, m = W.shape
+    lo, hi = _check_bounds(t_min, t_max, m)
+    sfw = np.empty(n)
+    out_r = np.full((n, m), np.nan)
+    low = np.full((n, m), np.nan) if release_map else None
+    ones = np.ones(m)
+    for p in range(n):
+        sfw[p] = _lp_margin(W[p], w[p], lo, hi, ones)
+        if rsfw or release_map:
+            for k in range(m):
+                lo_k, hi_k, s_k = lo.copy(), hi.copy(), ones.copy()
+                lo_k[k] = hi_k[k] = s_k[k] = 0.0
+                out_r[p, k] = _lp_margin(W[p], w[p], lo_k, hi_k, s_k)
+        if low is not None:
+            for k in range(m):
+                if out_r[p, k] >= -tol:
+                    low[p, k] = 0.0
+                    continue
+                bounds = [(lo[i], hi[i]) for i in range(m)]
+                bounds[k] = (0.0, hi[k])
+                res = _linprog(np.eye(m)[k], None, None, W[p], -w[p], bounds)
+                if res.status == 0:
+                    low[p, k] = max(float(res.fun), 0.0)
+    return sfw, out_r, low
+
+
+@dataclass(frozen=True, eq=False)
+class Feasibility:
+    """Per-pose classification and margins (see the module docstring for definitions).
+
+    Attributes:
+        margin_sfw: (N,) [N]. margin_pinv: (N,) [N]. margin_rsfw: (N, m) [N], column k
+            is cable k + 1 released. min_tension: (N, m) [N] or None; NaN where no
+            partial release of that cable exists.
+        lp: (N,) bool, poses classified by the LP fallback (other redundancy or
+            rank-deficient W).
+        tol: a set contains a pose when its margin is >= -tol [N].
+        method: ``polygon``, ``lp`` or ``mixed``. solve_time: wall time [s].
+    """
+
+    margin_sfw: np.ndarray
+    margin_pinv: np.ndarray
+    margin_rsfw: np.ndarray
+    min_tension: np.ndarray | None
+    lp: np.ndarray
+    tol: float
+    method: str
+    solve_time: float
+
+    @property
+    def sfw(self) -> np.ndarray:
+        """(N,) bool: the pose is in the static feasible workspace."""
+        return self.margin_sfw >= -self.tol
+
+    @property
+    def pinv(self) -> np.ndarray:
+        """(N,) bool: the pseudo-inverse (lam = 0) tensions are within the bounds."""
+        return self.margin_pinv >= -self.tol
+
+    @property
+    def rsfw(self) -> np.ndarray:
+        """(N, m) bool: column k, the pose is in RSFW of cable k + 1 (it can be released)."""
+        return self.margin_rsfw >= -self.tol
+
+    @property
+    def release_safe(self) -> np.ndarray:
+        """(N,) bool: every single cable can be released (intersection of all RSFW_k)."""
+        return np.all(self.rsfw, axis=1)
+
+    @property
+    def releasable_count(self) -> np.ndarray:
+        """(N,) int: how many cables can be released at the pose."""
+        return np.count_nonzero(self.rsfw, axis=1)
+
+    def releasable(self, pose: int = 0) -> list[int]:
+        """Cables (numbered 1..m) that can be released at pose index ``pose``."""
+        return [int(k) + 1 for k in np.nonzero(self.rsfw[pose])[0]]
+
+    def __len__(self) -> int:
+        return self.margin_sfw.shape[0]
+
+
+def classify_decomposed(
+    W: np.ndarray,
+    w: np.ndarray,
+    tau_p: np.ndarray,
+    nb: np.ndarray,
+    ok: np.ndarray,
+    t_min: np.ndarray,
+    t_max: np.ndarray,
+    *,
+    method: str = "auto",
+    release_map: bool = True,
+    tol: float = FEAS_TOL,
+) -> Feasibility:
+    """Classify poses given their statics and decomposition (see :func:`classify_poses`).
+
+    Args:
+        W: (N, 6, m); w: (N, 6) [N, N m]; tau_p: (N, m) [N]; nb: (N, m, r); ok: (N,) bool,
+            W has rank 6 (where False, the pose goes to the LP).
+        t_min, t_max: (m,) [N].
+    """
+    t0 = time.perf_counter()
+    if method not in METHODS:
+        raise UnknownNameError("classification method", method, METHODS)
+    n, m = tau_p.shape
+    lo, hi = _check_bounds(t_min, t_max, m)
+    r = m - 6
+    if method == "polygon" and r != 2:
+        raise InputError(f"method 'polygon' needs m - 6 = 2 cables of redundancy, got m = {m}")
+    use_lp = ~np.asarray(ok, dtype=bool)
+    if method == "lp" or r != 2:
+        use_lp[:] = True
+    sfw = np.empty(n)
+    rsfw = np.empty((n, m))
+    low = np.empty((n, m)) if release_map else None
+    fast = ~use_lp
+    if np.any(fast):
+        a, b, c = polygon_margins(tau_p[fast], nb[fast], lo, hi, release_map=release_map, tol=tol)
+        sfw[fast], rsfw[fast] = a, b
+        if low is not None:
+            low[fast] = c
+    if np.any(use_lp):
+        a, b, c = lp_margins(W[use_lp], w[use_lp], lo, hi, release_map=release_map, tol=tol)
+        sfw[use_lp], rsfw[use_lp] = a, b
+        if low is not None:
+            low[use_lp] = c
+    with np.errstate(invalid="ignore"):
+        pinv = np.minimum(hi - tau_p, tau_p - lo).min(axis=1)
+    if np.any(~np.asarray(ok, dtype=bool)):
+        pinv = np.where(ok, pinv, -np.inf)  # no pseudo-inverse solution without rank 6
+    if use_lp.all():
+        name = "lp"
+    elif use_lp.any():
+        name = "mixed"
+    else:
+        name = "polygon"
+    return Feasibility(
+        margin_sfw=sfw,
+        margin_pinv=pinv,
+        margin_rsfw=rsfw,
+        min_tension=low,
+        lp=use_lp,
+        tol=tol,
+        method=name,
+        solve_time=time.perf_counter() - t0,
+    )
+
+
+def decomposed_statics(
+    robot: Robot, poses: np.ndarray, *, codegen: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(W, w_g, tau_p, N, ok) under gravity at validated poses (N, 6), via ``Model.tda``.
+
+    Poses where the fast symbolic decomposition is inaccurate are redone by QR
+    (:func:`cdpr_ws.polygon.decompose`); ``ok`` is False where W is rank-deficient.
+    """
+    W, w, tau_p, nb, err = get_model(robot, codegen=codegen).tda(poses)
+    ok = np.ones(poses.shape[0], dtype=bool)
+    bad = ~(err < DECOMP_TOL)
+    if np.any(bad):
+        sub = decompose(W[bad], w[bad])
+        tau_p[bad] = sub.tau_p
+        nb[bad] = sub.N
+        ok[bad] = sub.ok
+    return W, w, tau_p, nb, ok
+
+
+def classify_poses(
+    robot: Robot,
+    poses: object,
+    *,
+    method: str = "auto",
+    release_map: bool = True,
+    tol: float = FEAS_TOL,
+    codegen: bool = True,
+) -> Feasibility:
+    """Classify poses into SFW, pinv, RSFW_k under gravity, with margins.
+
+    Args:
+        robot: the robot (its t_min, t_max [N], mass and centre of mass).
+        poses: (N, 6) or (6,) poses [m, rad].
+        method: ``auto``, ``polygon`` (exact, m = 8) or ``lp`` (scipy HiGHS per pose).
+        release_map: also compute ``min_tension`` (the partial-release map).
+        tol: a set contains a pose when its margin is >= -tol [N].
+        codegen: evaluate the model through generated C code.
+
+    Returns:
+        A :class:`Feasibility`.
+    """
+    x = as_poses(poses)
+    W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
+    return classify_decomposed(
+        W,
+        w,
+        tau_p,
+        nb,
+        ok,
+        robot.t_min,
+        robot.t_max,
+        method=method,
+        release_map=release_map,
+        tol=tol,
+    )

@@ -1,0 +1,740 @@
+"""Workspaces on a grid: SFW, its pseudo-inverse part, the restrained workspaces RSFW_k,
+the release-safe set and the release map, with volumes, meshes, saving and loading.
+
+    >>> from cdpr_ws import load_robot
+    >>> from cdpr_ws.workspace import Grid, compute_workspace
+    >>> robot = load_robot("craft")
+    >>> res = compute_workspace(robot, Grid.default(robot, step=0.25))
+    >>> 0.0 < res.fraction("rsfw_1") < 1.0
+    True
+
+Sets (paper sections 3.3 and 6.1; the per-pose tests are in :mod:`cdpr_ws.feasibility`):
+
+* ``sfw``: tensions within [t_min, t_max] balance gravity (w_ext = w_g);
+* ``pinv``: the pseudo-inverse (lam = 0) tensions already do (green in Fig. 12);
+* ``rsfw_k``, k = 1..m: the same with cable k released, tau_k = 0 (Fig. 21b);
+* ``release_safe``: the intersection of every rsfw_k (new): any single cable can be
+  released without losing static equilibrium.
+
+The release map (new) is the number of releasable cables per point and
+``min_tension`` per point and cable. Grid points lie at ``box_min + k step`` for
+``k = 0..floor((box_max - box_min) / step + 1e-9)`` on each axis; the volume of a set
+is its point count times step^3 [m^3]. See docs/workspace.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import uuid
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import DataFileError, InputError, UnknownNameError
+from .feasibility import FEAS_TOL, classify_decomposed, decomposed_statics
+from .robot import Robot
+
+__all__ = [
+    "FORMAT_VERSION",
+    "KINDS",
+    "Grid",
+    "WorkspaceResult",
+    "compute_workspace",
+    "expand_kinds",
+    "load_workspace",
+]
+
+KINDS = ("sfw", "pinv", "rsfw", "release_safe")
+"""Kind names accepted by :func:`compute_workspace`; ``rsfw`` means every ``rsfw_k``,
+and ``rsfw_<k>`` (k = 1..m) one of them."""
+
+FORMAT_VERSION = 1
+NPZ_NAME = "workspace.npz"
+SUMMARY_NAME = "summary.json"
+POSES_PER_CHUNK = 16384
+"""Grid points per work unit: bounds the working memory and sets the progress granularity."""
+
+GRID_EPS = 1e-9
+"""Slack in the number of grid points per axis, floor((max - min) / step + GRID_EPS) + 1."""
+
+
+def _vec3(value: object, name: str) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{name}: expected 3 numbers, got {value!r}") from err
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}: expected 3 finite numbers, got {value!r}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """An axis-aligned box of platform positions at a fixed orientation.
+
+    Attributes:
+        box_min, box_max: opposite corners of the box, (3,) [m].
+        step: spacing of the points along every axis [m].
+        orientation: platform (roll, pitch, yaw) at every point [rad].
+
+    Points lie at ``box_min + k step`` for k = 0..floor((box_max - box_min) / step +
+    1e-9) on each axis, so two tools with the same box and step classify the same
+    points; the last point may fall short of ``box_max``.
+    """
+
+    box_min: np.ndarray
+    box_max: np.ndarray
+    step: float
+    orientation: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        lo = _vec3(self.box_min, "box_min")
+        hi = _vec3(self.box_max, "box_max")
+        rpy = _vec3(self.orientation, "orientation")
+        try:
+            step = float(self.step)
+        except (TypeError, ValueError) as err:
+            raise InputError(f"step: expected a number [m], got {self.step!r}") from err
+        if not math.isfinite(step) or step <= 0:
+            raise InputError(f"step must be a positive number of metres, got {self.step!r}")
+        bad = np.nonzero(hi < lo)[0]
+        if bad.size:
+            ax = "xyz"[int(bad[0])]
+            raise InputError(f"box: {ax} max {hi[bad[0]]:g} m is below {ax} min {lo[bad[0]]:g} m")
+        object.__setattr__(self, "box_min", lo)
+        object.__setattr__(self, "box_max", hi)
+        object.__setattr__(self, "orientation", rpy)
+        object.__setattr__(self, "step", step)
+
+    @classmethod
+    def default(
+        cls, robot: Robot, step: float = 0.05, orientation: object = (0.0, 0.0, 0.0)
+    ) -> Grid:
+        """The exit-point footprint from the ground up to the lowest exit point:
+        [min A_x, max A_x] x [min A_y, max A_y] x [0, min A_z] [m]."""
+        a = robot.a
+        lo = np.array([a[:, 0].min(), a[:, 1].min(), 0.0])
+        hi = np.array([a[:, 0].max(), a[:, 1].max(), a[:, 2].min()])
+        if hi[2] < 0:
+            raise InputError(
+                f"robot {robot.name}: the lowest exit point is below the ground "
+                f"(z = {hi[2]:g} m); give the box explicitly"
+            )
+        return cls(lo, hi, step, orientation)
+
+    @classmethod
+    def from_box(
+        cls, box: Iterable[float], step: float, orientation: object = (0.0, 0.0, 0.0)
+    ) -> Grid:
+        """From ``(x0, x1, y0, y1, z0, z1)`` [m] (the CLI's ``--box`` order)."""
+        b = np.array(list(box), dtype=float)
+        if b.shape != (6,):
+            raise InputError(f"box takes 6 numbers X0 X1 Y0 Y1 Z0 Z1, got {b.size}")
+        return cls(b[0::2], b[1::2], step, orientation)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """Number of points along x, y, z."""
+        n = np.floor((self.box_max - self.box_min) / self.step + GRID_EPS).astype(int) + 1
+        return (int(n[0]), int(n[1]), int(n[2]))
+
+    @property
+    def n_points(self) -> int:
+        """Total number of grid points."""
+        nx, ny, nz = self.shape
+        return nx * ny * nz
+
+    @property
+    def cell_volume(self) -> float:
+        """step^3 [m^3], the volume one point stands for."""
+        return self.step**3
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The point coordinates along x, y and z [m]."""
+        return tuple(  # type: ignore[return-value]
+            self.box_min[i] + self.step * np.arange(n) for i, n in enumerate(self.shape)
+        )
+
+    def positions(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Positions (K, 3) [m] of the points with flat indices start..stop-1.
+
+        Flat index ``(ix * ny + iy) * nz + iz``: C order of an (nx, ny, nz) array.
+        """
+        _, ny, nz = self.shape
+        stop = self.n_points if stop is None else stop
+        idx = np.arange(start, stop)
+        ix, rem = np.divmod(idx, ny * nz)
+        iy, iz = np.divmod(rem, nz)
+        ijk = np.stack([ix, iy, iz], axis=1)
+        return self.box_min + self.step * ijk
+
+    def poses(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Poses (K, 6) [m, rad] of the points start..stop-1 (see :meth:`positions`)."""
+        p = self.positions(start, stop)
+        return np.hstack([p, np.broadcast_to(self.orientation, (p.shape[0], 3))])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready description."""
+        return {
+            "box_min": self.box_min.tolist(),
+            "box_max": self.box_max.tolist(),
+            "step": self.step,
+            "orientation": self.orientation.tolist(),
+            "shape": list(self.shape),
+        }
+
+
+def expand_kinds(kinds: Iterable[str] | str | None, m: int) -> tuple[str, ...]:
+    """Mask names for requested kinds, in canonical order.
+
+    ``None`` or ``"all"`` means every kind; ``rsfw`` expands to ``rsfw_1..rsfw_m``.
+    """
+    if kinds is None:
+        kinds = ["all"]
+    elif isinstance(kinds, str):
+        kinds = [kinds]
+    names = [f"rsfw_{k}" for k in range(1, m + 1)]
+    allowed = ("all", *KINDS, *names)
+    want: set[str] = set()
+    for kind in kinds:
+        kind = str(kind).strip().lower()
+        if kind == "all":
+            want.update(["sfw", "pinv", "release_safe", *names])
+        elif kind == "rsfw":
+            want.update(names)
+        elif kind in allowed:
+            want.add(kind)
+        else:
+            raise UnknownNameError("workspace kind", kind, ("all", *KINDS, "rsfw_1..", f"rsfw_{m}"))
+    order = ["sfw", "pinv", *names, "release_safe"]
+    return tuple(k for k in order if k in want)
+
+
+@dataclass(frozen=True, eq=False)
+class WorkspaceResult:
+    """Classified grid points of one robot.
+
+    Arrays of the grid have shape ``grid.shape`` = (nx, ny, nz), indexed [ix, iy, iz]
+    (see :meth:`Grid.positions`).
+
+    Attributes:
+        grid: the grid.
+        robot_name, robot_digest: which robot (``Robot.digest()``).
+        m: number of cables.
+        t_min, t_max: the tension bounds used, (m,) [N].
+        kinds: mask names present, e.g. ``("sfw", "pinv", "rsfw_1", ..., "release_safe")``.
+        masks: kind -> bool array.
+        margins: kind -> float32 array [N] (``release_safe``: the least rsfw margin), or
+            empty when not kept; see :mod:`cdpr_ws.feasibility` for the definition.
+        releasable: uint8 array, the number of releasable cables per point, or None
+            when not every rsfw_k was computed.
+        min_tension: float32 (m, nx, ny, nz) [N], the partial-release map (NaN where
+            cable k cannot be brought down with the others within bounds), or None.
+        lp_points: number of points classified by the LP fallback.
+        method: ``polygon``, ``lp`` or ``mixed``. compute_time: wall time [s].
+        tol: a set contains a point when its margin is >= -tol [N].
+        run_id: identifies one computation (ties the saved files together).
+    """
+
+    grid: Grid
+    robot_name: str
+    robot_digest: str
+    m: int
+    t_min: np.ndarray
+    t_max: np.ndarray
+    kinds: tuple[str, ...]
+    masks: dict[str, np.ndarray]
+    margins: dict[str, np.ndarray]
+    releasable: np.ndarray | None
+    min_tension: np.ndarray | None
+    lp_points: int = 0
+    method: str = "polygon"
+    compute_time: float = 0.0
+    tol: float = FEAS_TOL
+    run_id: str = ""
+
+    # --------------------------------------------------------------- queries
+    def _check(self, kind: str) -> str:
+        if kind not in self.masks:
+            raise UnknownNameError("computed workspace kind", kind, self.kinds)
+        return kind
+
+    def mask(self, kind: str) -> np.ndarray:
+        """Boolean array (nx, ny, nz) of the points in ``kind``."""
+        return self.masks[self._check(kind)]
+
+    def margin(self, kind: str) -> np.ndarray:
+        """Float32 margin array (nx, ny, nz) [N] of ``kind`` (needs ``margins=True``)."""
+        self._check(kind)
+        if kind not in self.margins:
+            raise InputError("margins were not kept; compute with margins=True")
+        return self.margins[kind]
+
+    def count(self, kind: str) -> int:
+        """Number of points in ``kind``."""
+        return int(np.count_nonzero(self.mask(kind)))
+
+    def volume(self, kind: str) -> float:
+        """Volume of ``kind``: count x step^3 [m^3]."""
+        return self.count(kind) * self.grid.cell_volume
+
+    def fraction(self, kind: str) -> float:
+        """Volume of ``kind`` relative to the SFW (NaN when the SFW is empty or absent)."""
+        if "sfw" not in self.masks:
+            raise InputError("fractions are relative to 'sfw', which was not computed")
+        base = self.count("sfw")
+        return self.count(kind) / base if base else math.nan
+
+    def points(self, kind: str | None = None) -> np.ndarray:
+        """Positions (K, 3) [m] of the points of ``kind`` (every grid point for None)."""
+        if kind is None:
+            return self.grid.positions()
+        idx = np.flatnonzero(self.mask(kind))
+        g = self.grid
+        _, ny, nz = g.shape
+        ix, rem = np.divmod(idx, ny * nz)
+        iy, iz = np.divmod(rem, nz)
+        return g.box_min + g.step * np.stack([ix, iy, iz], axis=1)
+
+    def releasable_histogram(self) -> np.ndarray:
+        """(m + 1,) int: grid points by number of releasable cables 0..m (all points)."""
+        if self.releasable is None:
+            raise InputError("the release map needs every rsfw_k; compute with kinds='all'")
+        return np.bincount(self.releasable.reshape(-1), minlength=self.m + 1)[: self.m + 1]
+
+    def mesh(self, kind: str) -> Any:
+        """Closed triangle surface of ``kind`` in world coordinates [m], by marching cubes.
+
+        The mask is padded with empty points so the surface closes at the box faces;
+        the iso-level 0.5 puts it halfway between points in and out of the set. An
+        empty set gives an empty mesh.
+        """
+        import trimesh
+        from skimage.measure import marching_cubes
+
+        mask = self.mask(kind)
+        if not mask.any():
+            return trimesh.Trimesh(vertices=np.zeros((0, 3)), faces=np.zeros((0, 3), dtype=int))
+        padded = np.pad(mask, 1).astype(np.float32)
+        step = self.grid.step
+        verts, faces, _, _ = marching_cubes(padded, level=0.5, spacing=(step, step, step))
+        verts += self.grid.box_min - step
+        mesh = trimesh.Trimesh(vertices=verts, faces=faces, process=True)
+        if mesh.volume < 0:
+            mesh.invert()
+        return mesh
+
+    def volumes(self) -> dict[str, Any]:
+        """``{"sfw", "pinv", "rsfw": {"1".."m"}, "release_safe"}`` [m^3], None if absent."""
+        return self._shaped(self.volume)
+
+    def counts(self) -> dict[str, Any]:
+        """Same shape as :meth:`volumes`, in points."""
+        return self._shaped(self.count)
+
+    def fractions(self) -> dict[str, Any]:
+        """Same shape as :meth:`volumes`, relative to the SFW."""
+        if "sfw" not in self.masks:
+            return self._shaped(lambda k: math.nan)
+        return self._shaped(self.fraction)
+
+    def _shaped(self, fun: Callable[[str], Any]) -> dict[str, Any]:
+        def get(kind: str) -> Any:
+            return fun(kind) if kind in self.masks else None
+
+        return {
+            "sfw": get("sfw"),
+            "pinv": get("pinv"),
+            "rsfw": {str(k): get(f"rsfw_{k}") for k in range(1, self.m + 1)},
+            "release_safe": get("release_safe"),
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary: the ``cdpr-ws workspace --json`` object."""
+        hist = self.releasable_histogram().tolist() if self.releasable is not None else None
+        return {
+            "robot": self.robot_name,
+            "step": self.grid.step,
+            "poses": self.grid.n_points,
+            "box": [
+                float(v)
+                for pair in zip(self.grid.box_min, self.grid.box_max, strict=True)
+                for v in pair
+            ],
+            "orientation": self.grid.orientation.tolist(),
+            "shape": list(self.grid.shape),
+            "volumes": self.volumes(),
+            "counts": self.counts(),
+            "fractions": self.fractions(),
+            "releasable_histogram": hist,
+            "method": self.method,
+            "lp_points": self.lp_points,
+            "compute_time": self.compute_time,
+        }
+
+    # --------------------------------------------------------------- saving
+    def save(self, folder: str | os.PathLike[str], *, meshes: bool = True) -> dict[str, Path]:
+        """Write ``workspace.npz`` (grid, masks, margins, release map), one binary STL
+        mesh per non-empty kind (``mesh_<kind>.stl``), then ``summary.json``.
+
+        Each file goes to a temporary name in ``folder`` and is renamed into place, so
+        an interrupted save leaves no partial file; ``summary.json`` is written last
+        and carries the same ``run_id`` as the npz. Returns {name: path}.
+        """
+        out = Path(folder)
+        out.mkdir(parents=True, exist_ok=True)
+        written: dict[str, Path] = {}
+        arrays: dict[str, np.ndarray] = {
+            "format": np.array("cdpr_ws.workspace"),
+            "version": np.array(FORMAT_VERSION),
+            "run_id": np.array(self.run_id),
+            "robot_name": np.array(self.robot_name),
+            "robot_digest": np.array(self.robot_digest),
+            "m": np.array(self.m),
+            "t_min": np.asarray(self.t_min, dtype=float),
+            "t_max": np.asarray(self.t_max, dtype=float),
+            "box_min": self.grid.box_min,
+            "box_max": self.grid.box_max,
+            "step": np.array(self.grid.step),
+            "orientation": self.grid.orientation,
+            "shape": np.array(self.grid.shape),
+            "kinds": np.array(self.kinds, dtype=str),
+            "tol": np.array(self.tol),
+            "method": np.array(self.method),
+            "lp_points": np.array(self.lp_points),
+            "compute_time": np.array(self.compute_time),
+        }
+        for kind in self.kinds:
+            arrays[f"mask_{kind}"] = self.masks[kind]
+            if kind in self.margins:
+                arrays[f"margin_{kind}"] = self.margins[kind]
+        if self.releasable is not None:
+            arrays["releasable"] = self.releasable
+        if self.min_tension is not None:
+            arrays["min_tension"] = self.min_tension
+        written["npz"] = _atomic_write(out / NPZ_NAME, lambda f: np.savez_compressed(f, **arrays))
+        mesh_files = {}
+        if meshes:
+            for kind in self.kinds:
+                if not self.masks[kind].any():
+                    continue
+                data = self.mesh(kind).export(file_type="stl")
+                name = f"mesh_{kind}.stl"
+                written[f"mesh_{kind}"] = _atomic_write(out / name, lambda f, d=data: f.write(d))
+                mesh_files[kind] = name
+        summary = self.summary()
+        summary.update(
+            {
+                "format": "cdpr_ws.workspace",
+                "version": FORMAT_VERSION,
+                "run_id": self.run_id,
+                "robot_digest": self.robot_digest,
+                "kinds": list(self.kinds),
+                "tol": self.tol,
+                "files": {"npz": NPZ_NAME, "meshes": mesh_files},
+            }
+        )
+        text = json.dumps(_jsonable(summary), indent=2, allow_nan=False) + "\n"
+        written["summary"] = _atomic_write(out / SUMMARY_NAME, lambda f: f.write(text.encode()))
+        return written
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    return obj
+
+
+def _atomic_write(path: Path, write: Callable[[Any], object]) -> Path:
+    """Write through ``write(binary file)`` to a temporary file next to ``path``, then
+    rename it over ``path``; the temporary file is removed on any failure (Ctrl-C too)."""
+    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex[:12]}.tmp"
+    try:
+        with open(tmp, "xb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+# ---------------------------------------------------------------------- loading
+def _fail(path: Path, message: str) -> DataFileError:
+    return DataFileError(f"{path}: {message}")
+
+
+def load_workspace(folder: str | os.PathLike[str]) -> WorkspaceResult:
+    """Load a result written by :meth:`WorkspaceResult.save`.
+
+    Raises:
+        DataFileError: a file is missing, unreadable or inconsistent; the message names
+            the file and the entry.
+    """
+    out = Path(folder)
+    npz_path = out / NPZ_NAME
+    json_path = out / SUMMARY_NAME
+    for p in (npz_path, json_path):
+        if not p.is_file():
+            raise _fail(p, "missing (not a saved workspace folder?)")
+    try:
+        summary = json.loads(json_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise _fail(json_path, f"not valid JSON: {err}") from err
+    if not isinstance(summary, dict):
+        raise _fail(json_path, "expected a JSON object")
+    try:
+        with np.load(npz_path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except Exception as err:  # zipfile, zlib, ValueError, OSError: all mean "corrupt"
+        raise _fail(npz_path, f"not a readable npz file: {err}") from err
+
+    def get(key: str, kind: str = "", shape: tuple[int, ...] | None = None) -> np.ndarray:
+        if key not in data:
+            raise _fail(npz_path, f"entry '{key}' is missing")
+        arr = data[key]
+        if kind and arr.dtype.kind not in kind:
+            raise _fail(npz_path, f"entry '{key}' has dtype {arr.dtype}, expected kind {kind!r}")
+        if shape is not None and arr.shape != shape:
+            raise _fail(npz_path, f"entry '{key}' has shape {arr.shape}, expected {shape}")
+        return arr
+
+    if str(get("format", "U", ())) != "cdpr_ws.workspace":
+        raise _fail(npz_path, "entry 'format' is not 'cdpr_ws.workspace'")
+    version = int(get("version", "iu", ()))
+    if version != FORMAT_VERSION:
+        raise _fail(npz_path, f"format version {version}, this cdpr_ws reads {FORMAT_VERSION}")
+    run_id = str(get("run_id", "U", ()))
+    if summary.get("run_id") != run_id:
+        raise _fail(
+            json_path,
+            f"run_id {summary.get('run_id')!r} does not match {NPZ_NAME} ({run_id!r}); "
+            "the folder mixes two runs (interrupted save?)",
+        )
+    m = int(get("m", "iu", ()))
+    try:
+        grid = Grid(
+            get("box_min", "f", (3,)),
+            get("box_max", "f", (3,)),
+            float(get("step", "f", ())),
+            get("orientation", "f", (3,)),
+        )
+    except InputError as err:
+        raise _fail(npz_path, f"invalid grid: {err}") from err
+    shape = tuple(int(v) for v in get("shape", "iu", (3,)))
+    if shape != grid.shape:
+        raise _fail(npz_path, f"entry 'shape' {shape} does not match the box and step {grid.shape}")
+    kinds = tuple(str(k) for k in get("kinds", "U"))
+    try:
+        canonical = expand_kinds(kinds, m) if kinds else ()
+    except UnknownNameError as err:
+        raise _fail(npz_path, f"entry 'kinds': {err}") from err
+    if canonical != kinds:
+        raise _fail(npz_path, f"entry 'kinds' is not a canonical kind list: {list(kinds)}")
+    masks = {k: get(f"mask_{k}", "b", shape) for k in kinds}
+    margins = {k: data[f"margin_{k}"] for k in kinds if f"margin_{k}" in data}
+    for k in margins:
+        get(f"margin_{k}", "f", shape)
+    releasable = get("releasable", "u", shape) if "releasable" in data else None
+    if releasable is not None and int(releasable.max(initial=0)) > m:
+        raise _fail(npz_path, f"entry 'releasable' exceeds m = {m}")
+    min_tension = get("min_tension", "f", (m, *shape)) if "min_tension" in data else None
+    return WorkspaceResult(
+        grid=grid,
+        robot_name=str(get("robot_name", "U", ())),
+        robot_digest=str(get("robot_digest", "U", ())),
+        m=m,
+        t_min=get("t_min", "f", (m,)),
+        t_max=get("t_max", "f", (m,)),
+        kinds=kinds,
+        masks=masks,
+        margins=margins,
+        releasable=releasable,
+        min_tension=min_tension,
+        lp_points=int(get("lp_points", "iu", ())),
+        method=str(get("method", "U", ())),
+        compute_time=float(get("compute_time", "f", ())),
+        tol=float(get("tol", "f", ())),
+        run_id=run_id,
+    )
+
+
+# ---------------------------------------------------------------------- computing
+def _default_workers() -> int:
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def compute_workspace(
+    robot: Robot,
+    grid: Grid,
+    kinds: Iterable[str] | str | None = None,
+    *,
+    margins: bool = True,
+    release_map: bool = True,
+    method: str = "auto",
+    tol: float = FEAS_TOL,
+    progress: Callable[[float], object] | None = None,
+    progress_bar: bool = False,
+    workers: int | None = None,
+    codegen: bool = True,
+) -> WorkspaceResult:
+    """Classify every point of ``grid`` under gravity (w_ext = w_g, centre-of-mass offset
+    included).
+
+    Args:
+        robot: the robot.
+        grid: the points (see :class:`Grid`).
+        kinds: which sets to keep: ``"all"`` (default), or any of ``sfw``, ``pinv``,
+            ``rsfw`` (every cable), ``rsfw_<k>`` (k = 1..m), ``release_safe``.
+        margins: keep the per-point margins [N] (float32; 4 bytes per point and kind).
+        release_map: keep the per-point releasable count and ``min_tension`` (needs
+            every rsfw_k; ignored otherwise).
+        method: ``auto`` (exact polygon closed forms for m = 8, else LP), ``polygon``
+            or ``lp`` (scipy HiGHS per point: slow).
+        tol: feasibility tolerance [N].
+        progress: called with the fraction done (0..1) after each chunk, from the
+            calling thread; raise from it to cancel (the exception propagates).
+        progress_bar: show a tqdm bar on stderr (only when stderr is a terminal).
+        workers: threads (default: up to 2); work is split in chunks of
+            ``POSES_PER_CHUNK`` points, so memory stays bounded.
+        codegen: evaluate the model through generated C code.
+
+    Returns:
+        A :class:`WorkspaceResult`.
+    """
+    t0 = time.perf_counter()
+    m = robot.m
+    names = expand_kinds(kinds, m)
+    all_rsfw = all(f"rsfw_{k}" in names for k in range(1, m + 1))
+    want_release = release_map and all_rsfw
+    shape = grid.shape
+    total = grid.n_points
+    workers = _default_workers() if workers is None else int(workers)
+    if workers < 1:
+        raise InputError(f"workers must be >= 1, got {workers}")
+    masks = {k: np.zeros(total, dtype=bool) for k in names}
+    kept = {k: np.empty(total, dtype=np.float32) for k in names} if margins else {}
+    releasable = np.zeros(total, dtype=np.uint8) if want_release else None
+    min_t = np.empty((m, total), dtype=np.float32) if want_release else None
+    rsfw_cols = [k - 1 for k in range(1, m + 1) if f"rsfw_{k}" in names]
+    lp_points = 0
+    methods: set[str] = set()
+    t_min, t_max = robot.t_min, robot.t_max
+
+    def work(start: int) -> tuple[int, int, str]:
+        stop = min(start + POSES_PER_CHUNK, total)
+        x = grid.poses(start, stop)
+        W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
+        res = classify_decomposed(
+            W, w, tau_p, nb, ok, t_min, t_max, method=method, release_map=want_release, tol=tol
+        )
+        sl = slice(start, stop)
+        values = {"sfw": res.margin_sfw, "pinv": res.margin_pinv}
+        for k in rsfw_cols:
+            values[f"rsfw_{k + 1}"] = res.margin_rsfw[:, k]
+        if "release_safe" in names:
+            values["release_safe"] = res.margin_rsfw.min(axis=1)
+        for k in names:
+            masks[k][sl] = values[k] >= -tol
+            if margins:
+                kept[k][sl] = values[k]
+        if releasable is not None:
+            releasable[sl] = res.releasable_count
+        if min_t is not None and res.min_tension is not None:
+            min_t[:, sl] = res.min_tension.T
+        return stop - start, int(np.count_nonzero(res.lp)), res.method
+
+    starts = range(0, total, POSES_PER_CHUNK)
+    bar = None
+    if progress_bar:
+        import sys
+
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=total,
+            unit="pose",
+            unit_scale=True,
+            desc=f"workspace {robot.name}",
+            disable=not sys.stderr.isatty(),
+            leave=False,
+        )
+    done = 0
+    try:
+        if progress is not None:
+            progress(0.0)
+        if workers == 1 or total <= POSES_PER_CHUNK:
+            results: Iterable[tuple[int, int, str]] = map(work, starts)
+            for n_done, n_lp, meth in results:
+                done, lp_points = done + n_done, lp_points + n_lp
+                methods.add(meth)
+                _report(bar, progress, n_done, done, total)
+        else:
+            pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="cdpr-ws")
+            try:
+                # a bounded window of pending chunks keeps Ctrl-C responsive
+                pending = []
+                it = iter(starts)
+                for s in it:
+                    pending.append(pool.submit(work, s))
+                    if len(pending) >= 2 * workers:
+                        break
+                while pending:
+                    n_done, n_lp, meth = pending.pop(0).result()
+                    done, lp_points = done + n_done, lp_points + n_lp
+                    methods.add(meth)
+                    _report(bar, progress, n_done, done, total)
+                    nxt = next(it, None)
+                    if nxt is not None:
+                        pending.append(pool.submit(work, nxt))
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
+    finally:
+        if bar is not None:
+            bar.close()
+    if len(methods) == 1:
+        meth = methods.pop()
+    else:
+        meth = "mixed" if methods else "polygon"
+    return WorkspaceResult(
+        grid=grid,
+        robot_name=robot.name,
+        robot_digest=robot.digest(),
+        m=m,
+        t_min=np.array(t_min, dtype=float),
+        t_max=np.array(t_max, dtype=float),
+        kinds=names,
+        masks={k: v.reshape(shape) for k, v in masks.items()},
+        margins={k: v.reshape(shape) for k, v in kept.items()},
+        releasable=None if releasable is None else releasable.reshape(shape),
+        min_tension=None if min_t is None else min_t.reshape(m, *shape),
+        lp_points=lp_points,
+        method=meth,
+        compute_time=time.perf_counter() - t0,
+        tol=tol,
+        run_id=uuid.uuid4().hex,
+    )
+
+
+def _report(bar: Any, progress: Callable[[float], object] | None, n: int, done: int, total: int):
+    if bar is not None:
+        bar.update(n)
+    if progress is not None:
+        progress(done / total if total else 1.0)
