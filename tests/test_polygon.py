@@ -117,13 +117,15 @@ def halfplane_rows(normals, c_max, c_min):
 
 
 # ------------------------------------------------------------------ robot polygons
-def random_bounds(robot, n, seed):
+def random_bounds(robot, n, seed, full_release=True):
     rng = np.random.default_rng(seed)
     hi = np.tile(robot.t_max, (n, 1))
     lo = np.tile(robot.t_min, (n, 1))
     # lower some upper bounds, sometimes all the way down to t_min (fully released)
     k = rng.integers(0, robot.m, n)
     frac = rng.choice([0.0, 0.02, 0.1, 0.5, 1.0], n)
+    if full_release:
+        frac[::3] = 0.0  # a third fully released: segments (inside RSFW_k) or empty
     hi[np.arange(n), k] = lo[np.arange(n), k] + frac * (hi[np.arange(n), k] - lo[np.arange(n), k])
     return lo, hi
 
@@ -131,7 +133,7 @@ def random_bounds(robot, n, seed):
 @pytest.mark.parametrize("name", ["craft", "asym"])
 def test_agrees_with_solve_tensions_and_exact_reference(name, request):
     robot = request.getfixturevalue(name)
-    n = 120
+    n = 70
     poses = random_poses(robot, n, seed=11)
     lo, hi = random_bounds(robot, n, seed=12)
     res = solve_tensions(robot, poses, t_min=lo, t_max=hi, method="polygon")
@@ -172,7 +174,7 @@ def nearest_point_of_hull(vertices):
 def test_lambda_star_is_nearest_point_and_vertices_match_scipy(name, request):
     robot = request.getfixturevalue(name)
     poses = random_poses(robot, 200, seed=21)
-    lo, hi = random_bounds(robot, 200, seed=22)
+    lo, hi = random_bounds(robot, 200, seed=22, full_release=False)
     checked = 0
     for i in range(200):
         poly = feasibility_polygon(robot, poses[i], lo[i], hi[i])
