@@ -278,3 +278,151 @@ def test_colour_scale_and_legend(craft):
     assert np.all(bad == np.array(colors.INFEASIBLE_COLOR))
     html = colors.legend_html(craft.t_min, craft.t_max)
     assert "linear-gradient" in html and ">80<" in html and "slack" in html
+
+
+# ---------------------------------------------------------------- workspace tab
+def _shell(mask):
+    """Points of a 3-D mask with a 6-neighbour outside it (or off the grid)."""
+    p = np.pad(mask, 1)
+    inner = p[1:-1, 1:-1, 1:-1].copy()
+    for ax in range(3):
+        for d in (-1, 1):
+            inner &= np.roll(p, d, axis=ax)[1:-1, 1:-1, 1:-1]
+    return mask & ~inner
+
+
+def _wait(store, timeout=120.0):
+    deadline = time.monotonic() + timeout
+    while store.running and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not store.running, "the workspace computation did not finish"
+
+
+def test_workspace_compute_button_runs_in_background_then_layers_toggle(session, craft):
+    import threading
+
+    from cdpr_ws.workspace import Grid, compute_workspace
+
+    wp = session.workspace_panel
+    store = session.context.store
+    assert all(cb.disabled for cb in wp.toggles.values())  # nothing to show yet
+    # hold the computation at its first progress report, to show the server is free
+    gate = threading.Event()
+    reported = threading.Event()
+
+    def hold(event):
+        if event == "progress" and store.running and store.progress > 0:
+            reported.set()
+            gate.wait(30)
+
+    store.subscribe(hold)
+    wp.step.value = 0.25
+    assert wp.compute()
+    assert reported.wait(60), "no progress report"
+    assert store.running and wp.compute_button.disabled
+    assert not wp.compute()  # one computation at a time
+    assert "already running" in wp.message.text
+    session.pose_panel.sliders["x"].value = 2.0  # the GUI still answers
+    np.testing.assert_allclose(session.cables.state.pose[0], 2.0)
+    gate.set()
+    store.unsubscribe(hold)
+    _wait(store)
+    assert store.error == ""
+    assert wp.progress.value == pytest.approx(100.0)
+    assert not wp.compute_button.disabled
+
+    ref = compute_workspace(craft, Grid.default(craft, step=0.25))
+    rows = {r[0]: r for r in wp.rows}
+    assert set(rows) == {"sfw", "pinv", *(f"rsfw_{k}" for k in range(1, 9)), "release_safe"}
+    for kind, row in rows.items():
+        assert int(row[1]) == int(ref.mask(kind).sum())
+        assert float(row[2]) == pytest.approx(ref.mask(kind).sum() * 0.25**3, abs=6e-4)
+        assert float(row[3]) == pytest.approx(
+            ref.mask(kind).sum() / ref.mask("sfw").sum(), abs=6e-4
+        )
+
+    # toggling a layer shows it, untoggling hides it
+    assert wp.node("sfw") is None
+    wp.toggles["sfw"].value = True
+    node = wp.node("sfw")
+    assert node is not None and node.visible
+    g = ref.grid
+    want = g.box_min + g.step * np.argwhere(_shell(ref.mask("sfw")))
+    np.testing.assert_allclose(
+        np.sort(node.points, axis=0), np.sort(want, axis=0).astype(np.float32), atol=1e-5
+    )
+    wp.toggles["sfw"].value = False
+    assert not node.visible
+    # rsfw_k with the cable selector
+    wp.toggles["rsfw_k"].value = True
+    wp.rsfw_cable.value = "3"
+    n3 = wp.node("rsfw_k")
+    want3 = g.box_min + g.step * np.argwhere(_shell(ref.mask("rsfw_3")))
+    assert n3.visible and n3.points.shape == want3.shape
+    wp.rsfw_cable.value = "5"
+    assert not n3.visible and wp.node("rsfw_k").visible
+    # semi-transparent marching-cubes mesh
+    wp.style.value = "mesh"
+    mesh_node = wp.node("rsfw_k")
+    mesh = ref.mesh("rsfw_5")
+    assert mesh_node.visible and 0 < mesh_node.opacity < 1
+    np.testing.assert_allclose(mesh_node.vertices, mesh.vertices, atol=1e-5)
+    assert not wp.nodes[("rsfw_k", "rsfw_5", "points")].visible
+
+
+def test_workspace_loaded_from_a_folder(craft, asym, server, tmp_path):
+    from cdpr_ws.errors import InputError
+    from cdpr_ws.workspace import Grid, compute_workspace
+
+    res = compute_workspace(craft, Grid.default(craft, step=0.3), kinds=["sfw", "pinv", "rsfw_2"])
+    res.save(tmp_path / "ws")
+    store = WorkspaceStore(craft)
+    store.load(tmp_path / "ws")
+    s = ViewerSession(ViewerContext(robot=craft, store=store), server.gui, server.scene)
+    try:
+        wp = s.workspace_panel
+        assert "loaded from" in wp.source.content
+        assert [r[0] for r in wp.rows] == ["sfw", "pinv", "rsfw_2"]
+        assert int(wp.rows[1][1]) == int(res.mask("pinv").sum())
+        assert wp.toggles["release_safe"].disabled  # not in the file
+        wp.toggles["pinv"].value = True
+        assert wp.node("pinv").visible
+        assert wp.toggles["rsfw_k"].disabled  # cable 1 selected, only rsfw_2 saved
+        wp.rsfw_cable.value = "2"
+        assert not wp.toggles["rsfw_k"].disabled
+        wp.toggles["rsfw_k"].value = True
+        assert wp.node("rsfw_k").visible
+        wp.step.value = 0.0
+        assert not wp.compute()
+        assert "step" in wp.message.text
+    finally:
+        s.close()
+        s.tabs.remove()
+    with pytest.raises(InputError, match="computed for robot"):
+        WorkspaceStore(asym).load(tmp_path / "ws")
+
+
+# ---------------------------------------------------------------- CLI
+@pytest.mark.parametrize(
+    ("argv", "expect"),
+    [
+        (["--port", "70000"], "--port"),
+        (["--pose", "9", "9", "9", "0", "0", "0"], "outside the frame"),
+        (["--pose", "1", "2", "x", "0", "0", "0"], "not a number"),
+        (["--workspace", "no/such/folder"], "no/such/folder"),
+        (["--robot", "nosuchrobot"], "unknown robot"),
+    ],
+)
+def test_view_cli_rejects_bad_arguments(argv, expect, capsys):
+    from cdpr_ws.cli import main
+
+    assert main(["view", *argv]) == 2
+    err = capsys.readouterr().err
+    assert expect in err and err.count("\n") == 1
+
+
+def test_release_over_the_iso_transient_limit_warns(session):
+    rp = session.release_panel
+    rp.rise.value, rp.hold.value = 0.4, 0.3  # 0.7 s > 500 ms (ISO/TS 15066)
+    assert rp.plan()
+    assert rp.message.level == "warning" and "ISO/TS 15066" in rp.message.text

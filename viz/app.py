@@ -85,12 +85,15 @@ class ViewerApp:
         centre = 0.5 * (lo + hi)
         size = hi - lo
         cam = self.server.initial_camera
-        cam.look_at = (float(centre[0]), float(centre[1]), float(0.4 * hi[2]))
-        cam.position = (
-            float(centre[0] + 0.75 * size[0]),
-            float(centre[1] - 1.05 * size[1]),
-            float(hi[2] + 0.45 * size[2]),
-        )
+        target = np.array([centre[0], centre[1], 0.4 * hi[2]])
+        eye = target + np.array([0.75 * size[0], -1.05 * size[1], hi[2] + 0.05 * size[2]])
+        # aim a little to the right of the frame, so that the GUI panel (on the right of
+        # the page) does not hide it
+        forward = (target - eye) / np.linalg.norm(target - eye)
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        shift = 0.22 * float(np.linalg.norm(size[:2])) * right / np.linalg.norm(right)
+        cam.look_at = tuple(float(v) for v in target + shift)
+        cam.position = tuple(float(v) for v in eye + shift)
         cam.up = (0.0, 0.0, 1.0)
 
     # ------------------------------------------------------------- clients

@@ -189,7 +189,7 @@ def polygon_figure(poly: Any, box: tuple, *, released: int | None = None, title:
             "scaleratio": 1,
             "zeroline": False,
         },
-        legend={"orientation": "h", "font": {"size": 9}, "y": -0.15},
+        legend={"orientation": "h", "font": {"size": 9}, "y": -0.22, "yanchor": "top"},
         showlegend=True,
     )
     return fig
@@ -230,6 +230,6 @@ def tensions_figure(traj: Any, t_now: float) -> Any:
         margin={"l": 40, "r": 10, "t": 10, "b": 30},
         xaxis={"title": "t [s]"},
         yaxis={"title": "τ [N]"},
-        legend={"orientation": "h", "font": {"size": 9}, "y": -0.25},
+        legend={"orientation": "h", "font": {"size": 9}, "y": -0.35, "yanchor": "top"},
     )
     return fig

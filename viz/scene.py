@@ -112,7 +112,7 @@ def add_frame(scene: viser.SceneApi, robot: Robot, prefix: str = "/frame") -> No
         f"{prefix}/exit_points",
         points=robot.a.astype(np.float32),
         colors=(20, 20, 20),
-        point_size=0.06,
+        point_size=0.04,
         point_shape="circle",
         precision="float32",
     )

@@ -80,8 +80,8 @@ class ReleasePanel:
             "playback speed", 0.2, min=0.01, max=10.0, step=0.01, hint="1 = real time"
         )
         self.status = gui.add_markdown("Plan a release to see the polygon evolve.")
-        self.polygon_plot = gui.add_plotly(_empty_figure("λ-space polygon"), aspect=1.0)
-        self.tension_plot = gui.add_plotly(_empty_figure("τ_i(t)"), aspect=0.6)
+        self.polygon_plot = gui.add_plotly(_empty_figure("λ-space polygon"), aspect=0.9)
+        self.tension_plot = gui.add_plotly(_empty_figure("τ_i(t)"), aspect=0.55)
 
     # ------------------------------------------------------------ planning
     def plan(self) -> bool:

@@ -160,9 +160,6 @@ class WorkspacePanel:
             f"Workspace {self.store.source}: {g.n_points} points, step {g.step:g} m, "
             f"orientation {tuple(round(float(v), 3) for v in g.orientation)} rad"
         )
-        for layer, cb in self.toggles.items():
-            kind = self._kind(layer)
-            cb.disabled = kind not in res.masks
         rows = []
         for kind in res.kinds:
             frac = res.fraction(kind) if "sfw" in res.masks else float("nan")
@@ -190,6 +187,7 @@ class WorkspacePanel:
             wanted = set()
             for layer, cb in self.toggles.items():
                 kind = self._kind(layer)
+                cb.disabled = kind not in res.masks
                 if cb.value and kind in res.masks:
                     key = (layer, kind, self.style.value)
                     wanted.add(key)
