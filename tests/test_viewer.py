@@ -426,3 +426,14 @@ def test_release_over_the_iso_transient_limit_warns(session):
     rp.rise.value, rp.hold.value = 0.4, 0.3  # 0.7 s > 500 ms (ISO/TS 15066)
     assert rp.plan()
     assert rp.message.level == "warning" and "ISO/TS 15066" in rp.message.text
+
+
+def test_bad_threshold_input_gives_a_message(session):
+    panel = session.pose_panel
+    panel.es.value = 0.0  # ES must be > 0
+    assert "τ_adm not computed" in panel.message.text
+    assert all(r[4] == "–" for r in panel.rows)  # no thresholds shown
+    assert session.cables.state.found  # the tensions are still shown
+    panel.es.value = 625.0
+    panel.sliders["x"].value = 2.4
+    assert panel.message.text == "" and all(r[4] != "–" for r in panel.rows)

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import viser
 
+from cdpr_ws.errors import CdprError
 from cdpr_ws.robot import Robot
 from cdpr_ws.tension import solve_tensions
 
@@ -102,20 +103,33 @@ class ViewerSession:
         return np.asarray(tension_threshold(tau, f_adm, es), dtype=float)
 
     def pose_changed(self) -> None:
-        """Solve the tensions at the slider pose and show them (Pose tab and scene)."""
+        """Solve the tensions at the slider pose and show them (Pose tab and scene).
+
+        A library error (for example a bad threshold input) becomes a message in the
+        Pose tab; the session goes on.
+        """
         with self.lock:
             if self.closed:
                 return
-            pose = self.pose_panel.pose()
-            res = solve_tensions(self.robot, pose)
+            panel = self.pose_panel
+            pose = panel.pose()
+            panel.pose_text.value = " ".join(f"{v:.3f}" for v in pose)
+            try:
+                res = solve_tensions(self.robot, pose)
+            except CdprError as err:
+                panel.message.show(f"tensions not computed: {err}")
+                return
             self.tension = res
             tau = res.tau[0]
             found = bool(res.found[0])
             self.cables.show(pose, tau, found)
-            adm = self.thresholds(tau) if found else None
-            self.pose_panel.show(
-                tau, found, float(res.residual[0]), self.robot.t_min, self.robot.t_max, adm
-            )
+            adm = None
+            if found:
+                try:
+                    adm = self.thresholds(tau)
+                except CdprError as err:
+                    panel.message.show(f"threshold τ_adm not computed: {err}")
+            panel.show(tau, found, float(res.residual[0]), self.robot.t_min, self.robot.t_max, adm)
             self.shown = "pose"
             self.release_panel.invalidate()
 
