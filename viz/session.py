@@ -75,17 +75,18 @@ class ViewerSession:
         self.closed = False
         pose = context.initial_pose
         pose = default_pose(self.robot) if pose is None else np.asarray(pose, dtype=float)
-        self.cables = CableScene(scene, self.robot)
         self.tension = None
-        self.tabs = gui.add_tab_group()
-        with self.tabs.add_tab("Pose"):
-            self.pose_panel = PosePanel(self, gui, pose)
-        with self.tabs.add_tab("Workspace"):
-            self.workspace_panel = WorkspacePanel(self, gui, scene)
-        with self.tabs.add_tab("Release"):
-            self.release_panel = ReleasePanel(self, gui)
         self.shown = "pose"
-        self.pose_changed()
+        with self.lock:  # store events wait until the session is whole
+            self.cables = CableScene(scene, self.robot)
+            self.tabs = gui.add_tab_group()
+            with self.tabs.add_tab("Pose"):
+                self.pose_panel = PosePanel(self, gui, pose)
+            with self.tabs.add_tab("Workspace"):
+                self.workspace_panel = WorkspacePanel(self, gui, scene)
+            with self.tabs.add_tab("Release"):
+                self.release_panel = ReleasePanel(self, gui)
+            self.pose_changed()
 
     # --------------------------------------------------------------- physics
     def default_f_adm(self) -> float:
