@@ -1,0 +1,890 @@
+"""Real-time controller of a CDPR: computed torque, collision reaction, cable release.
+
+Paper: Rousseau, Chevallereau, Caro, Mechatronics 86 (2022), section 3.2-3.4 (Eq. 15-21,
+Table 1, Fig. 13) and section 6.2 (Fig. 22). Theory and choices: docs/control.md.
+
+One object, :class:`Controller`, called once per period (1 kHz) with what a real robot
+measures::
+
+    torques, status = controller.step(t, q, q_dot, tau_measured)
+
+``q``, ``q_dot``: drum angles [rad] and rates [rad/s], (m,); ``tau_measured``: the
+tension sensors [N], (m,) (None for a missing sample). ``torques`` (m,) [N m] is always
+finite; ``status`` (:class:`ControlStatus`) says the mode, why, and what the controller
+computed. ``step`` never raises: any fault (a non-finite or missing sensor sample, a
+stuck sensor, a tension solve without solution, a trajectory leaving the static
+feasible workspace, a bad input, an internal error) latches the ``stop`` mode: zero
+torque and the brakes on (``status.brake``), with the reason in ``status.reason``.
+
+The law (Eq. 20), per cable i::
+
+    Gamma = I_m (q''_d + K_v e' + K_p e + K_i int e)          corrector Gamma_C
+          + f_s sgn(q') + f_v q'                               friction compensation
+          + r_d tau_ff,     tau_ff = -W^+ w_ext + N lam         feed-forward (Eq. 21)
+
+with e = q_d - q and tau_ff the minimum-norm tension distribution (Eq. 19) at the
+desired pose, from :class:`cdpr_ws.tension.realtime.RealtimeSolver`.
+
+Length/angle model (:class:`WinchModel`): the drum angle q winds the cable in, so the
+unstretched length from the drum to the platform is ``L0 = L_zero - r_d q``; the
+cable is elastic, ``tau = ES (l + l_d - L0) / L0`` with l = |A_i B_i| and l_d the fixed
+length from the drum to the exit pulley. The desired angle puts the desired tension in
+the cable at the desired pose (elastic compensation; off: the paper's inelastic model
+``L0 = l + l_d``).
+
+Modes (Fig. 22): ``nominal``; ``stop`` (the paper's experiment: emergency stop on
+detection, or any fault); ``release``: the detector flags cable k, the controller
+brings the trajectory to rest and lowers cable k's upper bound along
+t_max,k(t) = t_max,k - s(t - t_col)(t_max,k - t_min,k) (:mod:`cdpr_ws.release`); the
+tension distribution moves cable k's load to the others at the same pose, and the
+cable selector scales cable k's corrector torque by 1 - s(t). The controller does not
+import the simulator.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .errors import InputError, UnknownNameError
+from .robot import Robot
+
+__all__ = [
+    "DEFAULT_DRUM_TO_EXIT",
+    "DETECTORS",
+    "MODES",
+    "REACTIONS",
+    "TABLE1_GAINS",
+    "ControlStatus",
+    "Controller",
+    "ControllerConfig",
+    "Gains",
+    "WinchModel",
+    "home_pose",
+]
+
+TABLE1_GAINS = (4.0529e4, 348.69, 1.5702e6)
+"""(K_p [1/s^2], K_v [1/s], K_i [1/s^3]): the paper's Table 1 corrector gains."""
+
+DEFAULT_DRUM_TO_EXIT = 2.5
+"""Cable length from the drum to the exit pulley A_i [m]. ASSUMPTION: the paper does
+not give it; CRAFT's winches stand near the floor (section 4.4 pulls the cable "between
+the drum and the exit point" at a height marked on the frame) and its pulleys are at
+about 2.78 m, so about 2.5 m of cable runs up each pillar. It enters the cable stiffness
+ES / (l + l_d). Not a robot-file field (docs/control.md)."""
+
+MODES = ("nominal", "release", "stop")
+REACTIONS = ("stop", "release", "monitor")
+DETECTORS = ("paper", "fast", "residual", "matched", "none")
+
+
+def home_pose(robot: Robot) -> np.ndarray:
+    """The reference pose where the drum angles are zero: the centre of the exit-point
+    frame in x, y, 1.3 m high, level [m, rad]."""
+    c = robot.a.mean(axis=0)
+    return np.array([c[0], c[1], 1.3, 0.0, 0.0, 0.0])
+
+
+# ------------------------------------------------------------------------------ gains
+@dataclass(frozen=True)
+class Gains:
+    """Corrector gains of Eq. 16-17: e'' + K_v e' + K_p e + K_i int e = 0.
+
+    Attributes:
+        kp: [1/s^2]; kv: [1/s]; ki: [1/s^3]. Defaults: Table 1.
+    """
+
+    kp: float = TABLE1_GAINS[0]
+    kv: float = TABLE1_GAINS[1]
+    ki: float = TABLE1_GAINS[2]
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kv", "ki"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"gains.{name}: expected a finite number, got {v!r}")
+            if v < 0:
+                raise InputError(f"gains.{name}: must be >= 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+    def poles(self) -> np.ndarray:
+        """Roots of s^3 + K_v s^2 + K_p s + K_i [rad/s] (closed-loop error dynamics)."""
+        return np.roots([1.0, self.kv, self.kp, self.ki])
+
+    @classmethod
+    def triple_pole(cls, a: float) -> Gains:
+        """Gains that put a triple pole at s = -a [rad/s]: K_v = 3a, K_p = 3a^2, K_i = a^3."""
+        return cls(kp=3.0 * a * a, kv=3.0 * a, ki=a**3)
+
+
+# ------------------------------------------------------------------------ winch model
+@dataclass(frozen=True, eq=False)
+class WinchModel:
+    """Length/angle model of the winches, shared by the controller and a plant model.
+
+    Drum angle q [rad] > 0 winds the cable in. With L_zero the unstretched cable length
+    from the drum to the platform anchor at q = 0::
+
+        L0(q) = L_zero - r_d q                     unstretched length [m]
+        tau   = ES (l + l_d - L0) / L0             tension [N], >= 0 (slack: 0)
+
+    where l = |A_i B_i| [m] and l_d the drum-to-exit length [m].
+
+    Attributes:
+        drum_radius: r_d (m,) [m].
+        drum_to_exit: l_d (m,) [m].
+        es: axial stiffness product ES [N].
+        length_zero: L_zero (m,) [m].
+    """
+
+    drum_radius: np.ndarray
+    drum_to_exit: np.ndarray
+    es: float
+    length_zero: np.ndarray
+
+    def __post_init__(self) -> None:
+        r = np.array(self.drum_radius, dtype=float).reshape(-1)
+        m = r.shape[0]
+        for name, arr in (
+            ("drum_radius", r),
+            ("drum_to_exit", np.broadcast_to(np.asarray(self.drum_to_exit, float), (m,))),
+            ("length_zero", np.broadcast_to(np.asarray(self.length_zero, float), (m,))),
+        ):
+            if not np.all(np.isfinite(arr)):
+                raise InputError(f"winch {name}: not finite: {arr.tolist()}")
+            low = 0.0 if name == "drum_to_exit" else 1e-12
+            if np.any(arr < low):
+                raise InputError(f"winch {name}: must be {'>= 0' if low == 0 else '> 0'} [m]")
+            a = np.array(arr, dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        es = float(self.es)
+        if not math.isfinite(es) or es <= 0:
+            raise InputError(f"winch es: must be a stiffness product > 0 [N], got {self.es!r}")
+        object.__setattr__(self, "es", es)
+
+    @property
+    def m(self) -> int:
+        """Number of cables."""
+        return int(self.drum_radius.shape[0])
+
+    @classmethod
+    def from_robot(
+        cls,
+        robot: Robot,
+        *,
+        drum_to_exit: float | np.ndarray = DEFAULT_DRUM_TO_EXIT,
+        es: float | None = None,
+        zero_pose: np.ndarray | None = None,
+    ) -> WinchModel:
+        """The winches of ``robot``: its drum radii (robot.drive), ES = cable.es_axial, and
+        q = 0 where the unstretched length equals the geometric length at ``zero_pose``
+        (default :func:`home_pose`).
+
+        Raises:
+            InputError: the robot file has no [drive] table.
+        """
+        from .model import get_model
+
+        if robot.drive is None:
+            raise InputError(
+                f"robot {robot.name!r} has no [drive] table (drum radius, motor inertia, "
+                "friction): the controller and the simulator need one"
+            )
+        pose = home_pose(robot) if zero_pose is None else np.asarray(zero_pose, dtype=float)
+        lengths = get_model(robot).cable_lengths(pose)[0]
+        l_d = np.broadcast_to(np.asarray(drum_to_exit, dtype=float), (robot.m,))
+        return cls(
+            drum_radius=robot.drive.drum_radius,
+            drum_to_exit=l_d,
+            es=robot.cable.es_axial if es is None else es,
+            length_zero=lengths + l_d,
+        )
+
+    def unstretched(self, q: np.ndarray) -> np.ndarray:
+        """L0(q) = L_zero - r_d q [m] for drum angles q [rad]."""
+        return self.length_zero - self.drum_radius * np.asarray(q, dtype=float)
+
+    def angles(self, lengths: np.ndarray, tau: np.ndarray | None = None) -> np.ndarray:
+        """Drum angles [rad] that give tensions ``tau`` [N] (None: 0, the inelastic model)
+        at cable lengths |A_i B_i| ``lengths`` [m]."""
+        total = np.asarray(lengths, dtype=float) + self.drum_to_exit
+        if tau is not None:
+            total = total / (1.0 + np.asarray(tau, dtype=float) / self.es)
+        return (self.length_zero - total) / self.drum_radius
+
+    def tension(self, lengths: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Static tensions [N] at cable lengths [m] and drum angles [rad] (0 when slack)."""
+        l0 = self.unstretched(q)
+        return np.maximum(0.0, self.es * (np.asarray(lengths) + self.drum_to_exit - l0) / l0)
+
+
+# ---------------------------------------------------------------------- configuration
+def _default_profile():
+    from .release import trapezoid
+
+    return trapezoid(0.1, 0.35, 0.3)
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerConfig:
+    """Settings of :class:`Controller` (all SI).
+
+    Attributes:
+        dt: control period [s] (1 kHz).
+        gains: corrector gains (Table 1).
+        reaction: what a detected collision does: ``"stop"`` (the paper's experiment),
+            ``"release"`` (Fig. 22) or ``"monitor"`` (flag only).
+        detector: a filter of :data:`cdpr_ws.detection.FILTERS` (``"paper"``: 5th-order
+            Butterworth, 10 Hz; ``"fast"``; ...), ``"none"``, or a detector object with
+            ``update(tau_measured, tau_ff, t)`` and ``reset()``.
+        detector_es: ES of the collision thresholds [N]; None: the robot's
+            ``cable.es_calibrated``.
+        f_adm: admissible contact force [N]; None: :func:`cdpr_ws.collision.admissible_force`
+            of the robot's cable diameter (20 N for CRAFT).
+        detector_contact: contact model of the thresholds: ``"reachable"`` (exact model,
+            worst contact fraction over the human-reachable part of each cable along the
+            trajectory, :func:`cdpr_ws.collision.contact_ranges`) or ``"mid"`` (the
+            paper's mid-point model).
+        z_band: human-reachable height band [m] for the threshold's contact range.
+        release_profile: s(t) of the release (:mod:`cdpr_ws.release`); default
+            trapezoid(rise 0.1 s, hold 0.35 s, fall 0.3 s).
+        release_decel: time to bring the trajectory to rest when a release starts [s].
+        elastic_compensation: desired angles include the cable stretch at tau_ff.
+        drum_to_exit: drum-to-exit-pulley cable length l_d [m] (see DEFAULT_DRUM_TO_EXIT).
+        friction_band: Coulomb compensation uses clip(q'/band, -1, 1) [rad/s].
+        torque_limit: |Gamma| clip [N m]; None: 2 r_d max(t_max) + f_s.
+        stuck_samples: a sensor whose value does not change for this many samples is
+            stuck (0: never).
+        isolation_time: time constant of the residual low-pass used to pick the cable to
+            release (the largest residual) [s].
+        slack_tension: a cable measured below this tension is slack; its integral term
+            is frozen (anti-windup) [N].
+        sfw_check_dt: sampling step of the trajectory's SFW check [s].
+        sfw_lookahead: stop this long before the trajectory leaves the SFW [s].
+        codegen: compile the CasADi functions to C.
+    """
+
+    dt: float = 1e-3
+    gains: Gains = field(default_factory=Gains)
+    reaction: str = "stop"
+    detector: Any = "paper"
+    detector_es: float | None = None
+    detector_contact: str = "reachable"
+    f_adm: float | None = None
+    z_band: tuple[float, float] = (0.5, 2.0)
+    release_profile: Any = None
+    release_decel: float = 0.3
+    elastic_compensation: bool = True
+    drum_to_exit: float = DEFAULT_DRUM_TO_EXIT
+    friction_band: float = 0.01
+    torque_limit: float | None = None
+    stuck_samples: int = 50
+    isolation_time: float = 0.02
+    slack_tension: float = 1.0
+    sfw_check_dt: float = 0.005
+    sfw_lookahead: float = 0.05
+    codegen: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "release_decel", "friction_band", "sfw_check_dt", "isolation_time"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v <= 0:
+                raise InputError(f"controller {name}: must be > 0, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        v = float(self.sfw_lookahead)
+        if not math.isfinite(v) or v < 0:
+            raise InputError(f"controller sfw_lookahead: must be >= 0 s, got {v!r}")
+        if self.reaction not in REACTIONS:
+            raise UnknownNameError("reaction", str(self.reaction), REACTIONS)
+        if isinstance(self.detector, str) and self.detector not in DETECTORS:
+            raise UnknownNameError("detector", self.detector, DETECTORS)
+        if self.detector_contact not in ("reachable", "mid"):
+            raise UnknownNameError("detector contact", self.detector_contact, ("reachable", "mid"))
+        if not isinstance(self.gains, Gains):
+            raise InputError(f"controller gains: expected a Gains, got {self.gains!r}")
+        if int(self.stuck_samples) < 0:
+            raise InputError(f"stuck_samples must be >= 0, got {self.stuck_samples!r}")
+        object.__setattr__(self, "stuck_samples", int(self.stuck_samples))
+        if self.release_profile is None:
+            object.__setattr__(self, "release_profile", _default_profile())
+        for name in ("detector_es", "f_adm", "torque_limit"):
+            v = getattr(self, name)
+            if v is not None and (not math.isfinite(float(v)) or float(v) <= 0):
+                raise InputError(f"controller {name}: must be > 0, got {v!r}")
+
+
+# ----------------------------------------------------------------------------- status
+@dataclass(slots=True)
+class ControlStatus:
+    """What the controller did at one period.
+
+    Attributes:
+        t: controller clock [s].
+        mode: ``"nominal"``, ``"release"`` or ``"stop"``.
+        reason: why the controller is not nominal ("" when nominal).
+        fault: the kind of the stop: ``"collision"``, ``"sensor"``, ``"solver"``, ``"sfw"``,
+            ``"input"``, ``"internal"``; "" otherwise.
+        brake: the brakes must be on (stop).
+        detected: (m,) bool, the detector's collision flags.
+        t_col: detection time [s] (NaN: none).
+        released: released cable 1..m (0: none).
+        s: release profile value s(t - t_col) [-].
+        x_d: desired pose (6,) [m, rad].
+        tau_ff: feed-forward tensions (m,) [N] (NaN when not computed).
+        t_max: upper tension bounds used (m,) [N].
+        q_d: desired drum angles (m,) [rad].
+        e: angle error q_d - q (m,) [rad].
+    """
+
+    t: float
+    mode: str
+    reason: str
+    fault: str
+    brake: bool
+    detected: np.ndarray
+    t_col: float
+    released: int
+    s: float
+    x_d: np.ndarray
+    tau_ff: np.ndarray
+    t_max: np.ndarray
+    q_d: np.ndarray
+    e: np.ndarray
+
+
+# ---------------------------------------------------------------------- kinematics
+class _ControlLaw:
+    """Eq. 20 with the desired angles, as one compiled CasADi call.
+
+    Inputs: x, x_dot, x_ddot (6) [m, rad, /s, /s^2], tau_ff (m) [N], q, q_dot (m), the
+    integral of e (m) [rad s], the corrector weights (m) (1 - s(t) on a released cable,
+    else 1) and the integrator gates (m) (0 freezes a cable's integral).
+    Outputs: torque (m) [N m] (clipped), q_d (m) [rad], e (m) [rad], the new integral
+    (m), and the cable lengths |A_i B_i| (m) [m].
+    """
+
+    def __init__(self, robot: Robot, winch: WinchModel, cfg: ControllerConfig, limit) -> None:
+        from .model import compile_functions, get_model
+
+        drive = robot.drive
+        if drive is None:
+            raise InputError(f"robot {robot.name!r} has no [drive] table")
+        m = robot.m
+        model = get_model(robot)
+        x = model.x_sym
+        sym = ca.SX.sym
+        xd, xdd = sym("xd", 6), sym("xdd", 6)
+        tau, q, qd, ie, weight, gate = (sym(n, m) for n in ("tau", "q", "qd", "ie", "w", "g"))
+        lengths = model.lengths_sym
+        jac = ca.jacobian(lengths, x)
+        ldot = jac @ xd
+        lddot = ca.jacobian(ldot, x) @ xd + jac @ xdd
+        rd = ca.DM(winch.drum_radius)
+        c = 1.0 + tau / winch.es if cfg.elastic_compensation else ca.DM.ones(m)
+        q_d = (ca.DM(winch.length_zero) - (lengths + ca.DM(winch.drum_to_exit)) / c) / rd
+        qd_d = -(ldot / c) / rd
+        qdd_d = -(lddot / c) / rd
+        e = q_d - q
+        ed = qd_d - qd
+        ie_new = ie + gate * e * cfg.dt
+        g = cfg.gains
+        gc = ca.DM(drive.motor_inertia) * (qdd_d + g.kv * ed + g.kp * e + g.ki * ie_new)
+        sgn = ca.fmin(ca.fmax(qd / cfg.friction_band, -1.0), 1.0)
+        torque = (
+            weight * gc
+            + ca.DM(drive.coulomb_friction) * sgn
+            + ca.DM(drive.viscous_friction) * qd
+            + rd * tau
+        )
+        lim = ca.DM(limit)
+        torque = ca.fmin(ca.fmax(torque, -lim), lim)
+        fun = ca.Function(
+            "cdpr_ctrl_law",
+            [x, xd, xdd, tau, q, qd, ie, weight, gate],
+            [ca.densify(v) for v in (torque, q_d, e, ie_new, lengths)],
+        )
+        if cfg.codegen:
+            tag = hashlib.sha256(fun.serialize().encode()).hexdigest()[:20]
+            compiled = compile_functions([fun], "ctrl-" + tag)
+            if compiled is not None:
+                fun = compiled[0]
+        self.function = fun
+        buf, self._trigger = fun.buffer()
+        self._in = [np.zeros(6), np.zeros(6), np.zeros(6)] + [np.zeros(m) for _ in range(6)]
+        self._out = [np.zeros(m) for _ in range(5)]
+        for i, v in enumerate(self._in):
+            buf.set_arg(i, memoryview(v))
+        for i, v in enumerate(self._out):
+            buf.set_res(i, memoryview(v))
+        self._buf = buf
+
+    def __call__(self, x, xd, xdd, tau, q, qd, ie, weight, gate):
+        """(torque, q_d, e, ie_new, lengths), fresh arrays."""
+        i = self._in
+        i[0][:] = x
+        i[1][:] = xd
+        i[2][:] = xdd
+        i[3][:] = tau
+        i[4][:] = q
+        i[5][:] = qd
+        i[6][:] = ie
+        i[7][:] = weight
+        i[8][:] = gate
+        self._trigger()
+        return tuple(o.copy() for o in self._out)
+
+
+# ------------------------------------------------------------------------- detector
+class _NoDetector:
+    def __init__(self, m: int) -> None:
+        self._flags = np.zeros(m, dtype=bool)
+
+    def update(self, tau_measured, tau_ff, t):
+        return self._flags
+
+    def reset(self) -> None:
+        pass
+
+
+def _flags_of(result: Any, m: int) -> np.ndarray:
+    """Per-cable bool flags (m,) from a detector's update() result."""
+    if isinstance(result, np.ndarray):
+        return result.astype(bool, copy=False).reshape(-1)
+    flags = getattr(result, "flags", None)
+    if flags is None:
+        flags = getattr(result, "v_col", None)
+    if flags is None:
+        flags = result[0] if isinstance(result, tuple) else result
+    arr = np.asarray(flags, dtype=bool).reshape(-1)
+    if arr.shape != (m,):
+        raise InputError(f"detector returned flags of shape {arr.shape}, expected ({m},)")
+    return arr
+
+
+# ------------------------------------------------------------------------ controller
+class _Stop(Exception):
+    """Internal: leave _step for the stop mode with (fault, reason)."""
+
+    def __init__(self, fault: str, reason: str) -> None:
+        super().__init__(reason)
+        self.fault = fault
+        self.reason = reason
+
+
+class Controller:
+    """The 1 kHz controller (module docstring; docs/control.md).
+
+    Args:
+        robot: the robot; needs a [drive] table and m = 8 cables (redundancy 2).
+        trajectory: the desired trajectory (:mod:`cdpr_ws.trajectory`), with
+            ``sample(t) -> (x, x_dot, x_ddot)``.
+        config: :class:`ControllerConfig`.
+        winch: the length/angle model; default :meth:`WinchModel.from_robot` with
+            ``config.drum_to_exit``.
+        detector: a detector object (overrides ``config.detector``).
+        solver: the tension solver (default a RealtimeSolver of the robot).
+        t_start: clock time [s] of the first period (for the SFW check).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        trajectory: Any,
+        config: ControllerConfig | None = None,
+        *,
+        winch: WinchModel | None = None,
+        detector: Any = None,
+        solver: Any = None,
+        t_start: float = 0.0,
+    ) -> None:
+        from .tension.realtime import RealtimeSolver
+
+        self.robot = robot
+        self.config = cfg = ControllerConfig() if config is None else config
+        self.m = m = robot.m
+        self.winch = (
+            WinchModel.from_robot(robot, drum_to_exit=cfg.drum_to_exit) if winch is None else winch
+        )
+        if self.winch.m != m:
+            raise InputError(f"winch model has {self.winch.m} cables, the robot {m}")
+        drive = robot.drive
+        if drive is None:  # from_robot raised already when winch was None
+            raise InputError(f"robot {robot.name!r} has no [drive] table")
+        self.trajectory = trajectory
+        self.solver = RealtimeSolver(robot, codegen=cfg.codegen) if solver is None else solver
+        self.t_min = robot.t_min.copy()
+        self.t_max = robot.t_max.copy()
+        self.f_adm = self._f_adm()
+        self.detector_es = float(
+            robot.cable.es_calibrated if cfg.detector_es is None else cfg.detector_es
+        )
+        self.detector = self._make_detector(detector)
+        # drive constants
+        self._im = np.asarray(drive.motor_inertia, dtype=float)
+        self._fs = np.asarray(drive.coulomb_friction, dtype=float)
+        self._fv = np.asarray(drive.viscous_friction, dtype=float)
+        self._rd = np.asarray(self.winch.drum_radius, dtype=float)
+        g = cfg.gains
+        self._kp, self._kv, self._ki = g.kp, g.kv, g.ki
+        lim = cfg.torque_limit
+        self.torque_limit = (
+            2.0 * self._rd * float(np.max(self.t_max)) + self._fs
+            if lim is None
+            else np.full(m, float(lim))
+        )
+        self._law = _ControlLaw(robot, self.winch, cfg, self.torque_limit)
+        self._ones = np.ones(m)
+        self._iso_gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
+        self._nan = np.full(m, np.nan)
+        self.t_sfw_exit = self._scan_sfw(t_start)
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def _f_adm(self) -> float:
+        if self.config.f_adm is not None:
+            return float(self.config.f_adm)
+        from .collision import admissible_force
+
+        return admissible_force(cable_diameter=self.robot.cable.diameter)
+
+    def _make_detector(self, detector: Any) -> Any:
+        if detector is not None:
+            return detector
+        kind = self.config.detector
+        if not isinstance(kind, str):
+            return kind
+        if kind == "none":
+            return _NoDetector(self.m)
+        from .collision import contact_ranges
+        from .detection import CollisionDetector
+
+        if self.config.detector_contact == "mid":
+            contact: Any = "mid"
+        else:
+            contact = contact_ranges(self.robot, self._contact_poses(), self.config.z_band)
+            contact = contact.union()
+        return CollisionDetector.from_robot(
+            self.robot, f_adm=self.f_adm, es=self.detector_es, filter=kind, contact=contact
+        )
+
+    def _contact_poses(self) -> np.ndarray:
+        traj = self.trajectory
+        horizon = traj.duration if math.isfinite(traj.duration) else 0.0
+        ts = np.linspace(0.0, horizon, max(2, int(horizon / 0.1) + 1))
+        return np.array([traj.sample(float(t))[0] for t in ts])
+
+    def _scan_sfw(self, t_start: float) -> float:
+        """First time [s] the trajectory's pose is not statically feasible (inf: never)."""
+        from .tension import solve_tensions
+
+        traj = self.trajectory
+        horizon = traj.duration
+        if not math.isfinite(horizon):
+            horizon = float(getattr(traj, "period", 0.0)) + float(getattr(traj, "ramp", 0.0))
+        dt = self.config.sfw_check_dt
+        n = math.ceil(max(horizon, 0.0) / dt) + 1
+        ts = t_start + np.arange(n) * dt
+        poses = np.array([traj.sample(float(t))[0] for t in ts])
+        if not np.all(np.isfinite(poses)):
+            bad = int(np.argmax(~np.all(np.isfinite(poses), axis=1)))
+            return float(ts[bad])
+        found = solve_tensions(self.robot, poses, method="auto").found
+        bad = np.nonzero(~found)[0]
+        return float(ts[bad[0]]) if bad.size else math.inf
+
+    def reset(self) -> None:
+        """Back to nominal: integrators, latches, detector and fault counters cleared."""
+        m = self.m
+        self._mode = "nominal"
+        self._reason = ""
+        self._fault = ""
+        self._ie = np.zeros(m)
+        self._released = -1
+        self._t_col = math.nan
+        self._bounds: Callable[[float], np.ndarray] | None = None
+        self._prev_tm = np.full(m, np.nan)
+        self._same = np.zeros(m, dtype=int)
+        self._any_same = False
+        self._pause_t = math.nan  # clock time when a release started to stop the motion
+        self._tau_env = self.t_max.copy()  # max of tau_ff since the release started
+        self._residual = np.zeros(m)  # low-passed tau_m - tau_ff (cable isolation)
+        self._flags_at_release = np.zeros(m, dtype=bool)
+        self._armed = False  # second-collision detection armed during a release
+        self._last = None
+        self._detected = np.zeros(m, dtype=bool)
+        self.detector.reset()
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def mode(self) -> str:
+        """Current mode: nominal, release or stop."""
+        return self._mode
+
+    def initial_angles(self, t: float = 0.0) -> np.ndarray:
+        """Drum angles q_d [rad] at time t of the trajectory (to start a robot or a plant)."""
+        x = self.trajectory.sample(t)[0]
+        res = self.solver.solve(np.asarray(x, dtype=float), self.t_min, self.t_max)
+        if not res.found:
+            raise InputError(f"the trajectory's pose at t = {t:g} s has no feasible tensions")
+        z = np.zeros(self.m)
+        _, q_d, _, _, _ = self._law(x, np.zeros(6), np.zeros(6), res.tau, z, z, z, z, z)
+        return q_d
+
+    # ------------------------------------------------------------------ the loop
+    def step(
+        self, t: float, q: Any, q_dot: Any, tau_measured: Any
+    ) -> tuple[np.ndarray, ControlStatus]:
+        """One control period at clock time t [s]; see the module docstring.
+
+        Never raises; returns finite torques [N m] (m,) and a :class:`ControlStatus`.
+        """
+        try:
+            return self._step(t, q, q_dot, tau_measured)
+        except _Stop as stop:
+            self._enter_stop(stop.fault, stop.reason)
+        except Exception as err:
+            self._enter_stop("internal", f"internal error: {type(err).__name__}: {err}")
+        return self._stop_output(t)
+
+    def _enter_stop(self, fault: str, reason: str) -> None:
+        if self._mode != "stop":
+            self._mode = "stop"
+            self._fault = fault
+            self._reason = reason
+
+    def _stop_output(self, t: float) -> tuple[np.ndarray, ControlStatus]:
+        last = self._last
+        m = self.m
+        status = ControlStatus(
+            t=float(t) if isinstance(t, (int, float)) and math.isfinite(t) else math.nan,
+            mode="stop",
+            reason=self._reason,
+            fault=self._fault,
+            brake=True,
+            detected=self._detected.copy(),
+            t_col=self._t_col,
+            released=self._released + 1,
+            s=0.0,
+            x_d=last.x_d if last is not None else np.full(6, np.nan),
+            tau_ff=self._nan.copy(),
+            t_max=self.t_max.copy(),
+            q_d=last.q_d if last is not None else np.full(m, np.nan),
+            e=np.full(m, np.nan),
+        )
+        return np.zeros(m), status
+
+    def _vector(self, value: Any, name: str, fault: str) -> np.ndarray:
+        if value is None:
+            raise _Stop(fault, f"{name} sample missing")
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise _Stop(fault, f"{name}: not numbers ({type(value).__name__})") from err
+        if arr.shape != (self.m,):
+            raise _Stop(fault, f"{name}: expected shape ({self.m},), got {arr.shape}")
+        if not math.isfinite(arr.sum()):  # fast path: one reduction
+            bad = ~np.isfinite(arr)
+            cables = ", ".join(str(i + 1) for i in np.nonzero(bad)[0]) or "(sum overflows)"
+            raise _Stop(fault, f"{name}: non-finite value on cable(s) {cables}")
+        return arr
+
+    def _check_stuck(self, tm: np.ndarray) -> None:
+        n = self.config.stuck_samples
+        if n == 0:
+            return
+        same = tm == self._prev_tm
+        self._prev_tm = tm.copy()
+        if not same.any():
+            if self._any_same:
+                self._same.fill(0)
+                self._any_same = False
+            return
+        self._any_same = True
+        self._same += 1
+        self._same[~same] = 0
+        if self._same.max() >= n:
+            i = int(np.argmax(self._same))
+            raise _Stop(
+                "sensor",
+                f"tension sensor of cable {i + 1} stuck at {tm[i]:.6g} N for {n} samples",
+            )
+
+    def _desired(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired pose and rates; during and after a release the motion is brought to
+        rest over release_decel (time scaling tau' = 1 - smoothstep)."""
+        traj = self.trajectory
+        if math.isnan(self._pause_t):
+            return traj.sample(t)
+        T = self.config.release_decel
+        u = min(max((t - self._pause_t) / T, 0.0), 1.0)
+        # tau(t) = t_p + T (u - u^3 + u^4 / 2), tau' = 1 - 3u^2 + 2u^3, tau'' = (-6u + 6u^2)/T
+        tau = self._pause_t + T * (u - u**3 + 0.5 * u**4)
+        rate = 1.0 - 3.0 * u * u + 2.0 * u**3
+        acc = (-6.0 * u + 6.0 * u * u) / T
+        x, xd, xdd = traj.sample(tau)
+        return x, xd * rate, xdd * rate * rate + xd * acc
+
+    def _step(self, t: float, q: Any, q_dot: Any, tau_measured: Any):
+        if self._mode == "stop":
+            return self._stop_output(t)
+        if not isinstance(t, (int, float)) or not math.isfinite(t):
+            raise _Stop("input", f"clock time not finite: {t!r}")
+        q = self._vector(q, "drum angle q", "input")
+        q_dot = self._vector(q_dot, "drum rate q_dot", "input")
+        tm = self._vector(tau_measured, "tension", "sensor")
+        self._check_stuck(tm)
+        cfg = self.config
+        if t >= self.t_sfw_exit - cfg.sfw_lookahead and math.isnan(self._pause_t):
+            raise _Stop(
+                "sfw",
+                f"the trajectory leaves the static feasible workspace at t = "
+                f"{self.t_sfw_exit:.3f} s",
+            )
+        x, xd, xdd = self._desired(t)
+        # release bookkeeping
+        k = self._released
+        s = 0.0
+        hi = self.t_max
+        if self._mode == "release":
+            prof = cfg.release_profile
+            u = t - self._t_col
+            s = float(prof(u))
+            if u >= prof.duration:
+                self._end_release()
+                k = -1
+                s = 0.0
+            else:
+                hi = self._bounds(t)  # type: ignore[misc]
+                holding = prof.rise <= u <= prof.rise + prof.hold
+                if holding and not self._armed:
+                    # the redistribution has settled: re-arm the detector for a second
+                    # collision against the new distribution
+                    self.detector.reset()
+                    self._flags_at_release[:] = False
+                self._armed = holding
+        res = self.solver.solve(x, self.t_min, hi)
+        tau_ff = res.tau
+        if not res.found or not np.all(np.isfinite(tau_ff)):
+            raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+        # collision detection (Algorithm 1 in the detector). While a cable is released
+        # the measured tensions move from the pre-release distribution to the new one
+        # with the plant's lag: the reference is the running max of tau_ff since the
+        # release started (envelope), so the redistribution is not a second collision.
+        if k >= 0:
+            np.maximum(self._tau_env, tau_ff, out=self._tau_env)
+            ref = self._tau_env
+        else:
+            ref = tau_ff
+        self._residual += self._iso_gain * (tm - ref - self._residual)
+        flags = _flags_of(self.detector.update(tm, ref, t), self.m)
+        self._detected = flags
+        if flags.any():
+            self._react(t, flags, x)
+            if self._mode == "release" and self._released != k:
+                k = self._released
+                hi = self._bounds(t)  # type: ignore[misc]
+        # computed torque, Eq. 20, with the cable selector (weight 1 - s on cable k)
+        # integrator gates: frozen on the released cable and on slack cables (a slack
+        # cable's integral would wind up against the missing load: anti-windup)
+        gate = (tm > cfg.slack_tension).astype(float)
+        if k >= 0:
+            weight = self._ones.copy()
+            weight[k] = 1.0 - s
+            gate[k] = 0.0
+        else:
+            weight = self._ones
+        torque, q_d, e, self._ie, _ = self._law(
+            x, xd, xdd, tau_ff, q, q_dot, self._ie, weight, gate
+        )
+        if not math.isfinite(torque.sum()):
+            raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+        status = ControlStatus(
+            t=float(t),
+            mode=self._mode,
+            reason=self._reason,
+            fault="",
+            brake=False,
+            detected=flags.copy(),
+            t_col=self._t_col,
+            released=k + 1,
+            s=s,
+            x_d=np.array(x, dtype=float),
+            tau_ff=tau_ff,
+            t_max=np.array(hi, dtype=float),
+            q_d=q_d,
+            e=e,
+        )
+        self._last = status
+        return torque, status
+
+    def _react(self, t: float, flags: np.ndarray, x: np.ndarray) -> None:
+        reaction = self.config.reaction
+        cables = [int(i) for i in np.nonzero(flags)[0]]
+        names = ", ".join(str(i + 1) for i in cables)
+        if math.isnan(self._t_col):
+            self._t_col = float(t)
+        if reaction == "monitor":
+            return
+        if reaction == "stop":
+            raise _Stop("collision", f"collision detected on cable {names} at t = {t:.3f} s")
+        # release
+        if self._mode == "release":
+            new = [c for c in cables if c != self._released and not self._flags_at_release[c]]
+            if not new or not self._armed:
+                return  # the released cable, or the transients of the redistribution
+            cables = new
+            names = ", ".join(str(i + 1) for i in cables)
+            raise _Stop(
+                "collision",
+                f"collision on cable {names} at t = {t:.3f} s while releasing cable "
+                f"{self._released + 1}",
+            )
+        # isolation: the collided cable is the one with the largest (low-passed)
+        # tension residual; a contact also loads the other cables through the platform,
+        # and a loaded cable's small admissible increase can make it the first flagged
+        k = int(np.argmax(self._residual))
+        if self._residual[k] <= 0.0:
+            raise _Stop(
+                "collision",
+                f"collision flagged on cable {names} at t = {t:.3f} s, but no "
+                "cable carries more tension than planned: cannot isolate it",
+            )
+        lo = self.t_min
+        hi = self.t_max.copy()
+        hi[k] = lo[k]
+        if not self.solver.solve(np.asarray(x, dtype=float), lo, hi).found:
+            raise _Stop(
+                "collision",
+                f"collision on cable {k + 1} at t = {t:.3f} s outside RSFW_{k + 1}: "
+                "releasing it would drop the platform",
+            )
+        from .release import ReleaseBounds
+
+        self._tau_env = self._last.tau_ff.copy() if self._last is not None else self.t_max.copy()
+        self._flags_at_release = flags.copy()
+        self._armed = False
+        self._mode = "release"
+        self._reason = f"releasing cable {k + 1} (collision at t = {t:.3f} s)"
+        self._released = k
+        self._t_col = float(t)
+        self._pause_t = float(t)
+        self._bounds = ReleaseBounds(
+            self.config.release_profile, k + 1, self.t_min, self.t_max, t_start=float(t)
+        )
+
+    def _end_release(self) -> None:
+        k = self._released
+        self._mode = "nominal"
+        self._reason = f"cable {k + 1} released and restored; trajectory paused"
+        self._released = -1
+        self._bounds = None
+        self._ie[k] = 0.0
+        self._t_col = math.nan
+        self.detector.reset()

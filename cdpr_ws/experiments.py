@@ -1,0 +1,862 @@
+"""The paper's closed-loop experiments and their seeded campaign (sections 4.2, 5, 6.2).
+
+Four experiments, each a function of a seed (docs/simulation.md#experiments):
+
+* ``nominal``: the circular translation without contact (Fig. 15-16): predicted
+  (tau_ff) against measured tensions; every detection is a false alarm;
+* ``impacts``: a brief half-sine hand force on a random cable during the circle
+  (section 5.1, Fig. 20a), stop on detection;
+* ``crushing``: a slowly rising hand force (Fig. 20b), stop on detection;
+* ``release``: the platform holds p = [2.5, 3, 0.5, 0, 0, 0], a hand presses cable 1
+  and stays; the detector triggers the release of Fig. 22 (Fig. 23).
+
+Contacts are drawn at a fraction x uniform over the human-reachable part of the
+cable (:func:`cdpr_ws.collision.contact_ranges` at the pose of the contact), with peak
+forces drawn below or above f_adm. The outcome of a run is a :class:`RunOutcome`; a set
+of runs is summarised by :func:`summarise` with the JSON keys of ``cdpr-ws simulate``.
+
+The plant's apparent contact stiffness is measured the way the paper calibrates the
+robot (section 4.4): :func:`calibrate_plant`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .control import Controller, ControllerConfig
+from .errors import InputError, UnknownNameError
+from .robot import Robot
+from .sim import Contact, HalfSine, Plant, PlantConfig, Ramp, SimResult, Trapezoid, simulate
+from .trajectory import Circle, Hold, paper_circle
+
+__all__ = [
+    "EXPERIMENTS",
+    "RELEASE_POSE",
+    "Bench",
+    "BenchConfig",
+    "PlantCalibration",
+    "RunOutcome",
+    "calibrate_plant",
+    "plot_run",
+    "run_experiment",
+    "run_one",
+    "summarise",
+]
+
+EXPERIMENTS = ("nominal", "impacts", "crushing", "release")
+RELEASE_POSE = (2.5, 3.0, 0.5, 0.0, 0.0, 0.0)
+"""The paper's release pose [m, rad] (section 6.2), inside RSFW_1 of CRAFT."""
+
+_EXP_ID = {name: i for i, name in enumerate(EXPERIMENTS)}
+
+
+@dataclass(frozen=True, eq=False)
+class BenchConfig:
+    """Settings shared by the experiments.
+
+    Attributes:
+        detector: detection filter (``"paper"``, ``"fast"``, ...; cdpr_ws.detection).
+        detector_es: ES of the thresholds [N]: a number, ``"robot"`` (the robot file's
+            ``es_calibrated``, the paper's 625 N for CRAFT) or ``"calibrated"`` (the lower
+            5 % quantile of :func:`calibrate_plant` on this plant).
+        detector_contact: ``"reachable"`` or ``"mid"`` (see ControllerConfig).
+        radius, period: the circle [m], [s] (the paper gives neither).
+        f_adm: admissible force [N] (None: 20 N from the robot's cable).
+        plant: the plant settings.
+        clear_below: a contact whose peak hand force is at most this fraction of f_adm
+            is "clearly below" f_adm (a detection is a false alarm).
+        above_min, above_max: campaign peaks above f_adm, as fractions of f_adm.
+        below_min, below_max: campaign peaks below f_adm, as fractions of f_adm.
+        stop_after: simulated time kept after a stop [s].
+    """
+
+    detector: str = "paper"
+    detector_es: float | str = "robot"
+    detector_contact: str = "reachable"
+    radius: float = 0.5
+    period: float = 10.0
+    f_adm: float | None = None
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    clear_below: float = 0.5
+    above_min: float = 1.1
+    above_max: float = 2.5
+    below_min: float = 0.2
+    below_max: float = 0.9
+    stop_after: float = 0.3
+
+    def __post_init__(self) -> None:
+        es = self.detector_es
+        if isinstance(es, str):
+            if es not in ("robot", "calibrated"):
+                raise UnknownNameError("detector ES", es, ("robot", "calibrated", "<number>"))
+        elif not (math.isfinite(float(es)) and float(es) > 0):
+            raise InputError(f"detector_es must be > 0 [N], got {es!r}")
+        if not 0 < self.below_min < self.below_max <= 1.0 <= self.above_min < self.above_max:
+            raise InputError(
+                "campaign peaks must satisfy 0 < below_min < below_max <= 1 <= above_min "
+                "< above_max (fractions of f_adm)"
+            )
+
+
+# ------------------------------------------------------------------- calibration
+@dataclass(frozen=True)
+class PlantCalibration:
+    """The paper's section 4.4 calibration run on the simulated plant.
+
+    A force f_adm is applied at the mid-point of each cable in turn, at several poses,
+    with the controller holding the pose; the tension rise (mean over 0.3 s after
+    settling, noise-free sensors) against the tension before gives one apparent ES per
+    sample by inverting :func:`cdpr_ws.collision.delta_tau_exact` at x = 1/2.
+
+    Attributes:
+        f_c: applied force [N].
+        poses: (P, 6) poses [m, rad].
+        tau: (P, m) tension before the contact [N].
+        delta_tau: (P, m) tension rise of the pushed cable [N].
+        cross_talk: (P, m) largest rise of another cable during that contact [N].
+        es: (P, m) apparent ES per sample [N] (NaN where not invertible).
+        es_fit: least-squares ES over all samples (collision.calibrate_es) [N].
+        es_q05: 5 % quantile of the per-sample ES [N].
+        es_min: smallest per-sample ES [N].
+    """
+
+    f_c: float
+    poses: np.ndarray
+    tau: np.ndarray
+    delta_tau: np.ndarray
+    cross_talk: np.ndarray
+    es: np.ndarray
+    es_fit: float
+    es_q05: float
+    es_min: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "f_c": self.f_c,
+            "poses": self.poses.tolist(),
+            "tau": self.tau.tolist(),
+            "delta_tau": self.delta_tau.tolist(),
+            "cross_talk": self.cross_talk.tolist(),
+            "es": [[v if math.isfinite(v) else None for v in row] for row in self.es.tolist()],
+            "es_fit": self.es_fit,
+            "es_q05": self.es_q05,
+            "es_min": self.es_min,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PlantCalibration:
+        """Inverse of :meth:`to_dict`."""
+        es = np.array([[math.nan if v is None else v for v in row] for row in d["es"]])
+        return cls(
+            f_c=float(d["f_c"]),
+            poses=np.array(d["poses"]),
+            tau=np.array(d["tau"]),
+            delta_tau=np.array(d["delta_tau"]),
+            cross_talk=np.array(d["cross_talk"]),
+            es=es,
+            es_fit=float(d["es_fit"]),
+            es_q05=float(d["es_q05"]),
+            es_min=float(d["es_min"]),
+        )
+
+
+def _cache_file(key: str) -> Path:
+    root = os.environ.get("CDPR_WS_CACHE")
+    base = Path(root) if root else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    folder = base if root else base / "cdpr_ws"
+    return folder / f"plant_calibration_{key}.json"
+
+
+def calibrate_plant(
+    robot: Robot,
+    plant_config: PlantConfig | None = None,
+    poses: Sequence[Sequence[float]] | None = None,
+    f_c: float | None = None,
+    *,
+    cache: bool = True,
+) -> PlantCalibration:
+    """Run the section 4.4 calibration on the simulated plant (see :class:`PlantCalibration`).
+
+    Args:
+        robot: the robot.
+        plant_config: plant settings (the sensor noise is switched off here).
+        poses: calibration poses; default four points of the paper circle and the
+            release pose.
+        f_c: applied force [N]; default f_adm of the robot's cable.
+        cache: reuse a result stored in the cache folder for the same inputs.
+    """
+    from scipy.optimize import brentq
+
+    from .collision import CalibrationData, admissible_force, calibrate_es, delta_tau_exact
+
+    cfg = replace(PlantConfig() if plant_config is None else plant_config, sensor_noise=0.0)
+    f = admissible_force(cable_diameter=robot.cable.diameter) if f_c is None else float(f_c)
+    if poses is None:
+        circle = paper_circle(robot)
+        pts = [circle.sample(circle.ramp + circle.period * j / 4.0)[0] for j in range(4)]
+        poses = [*pts, np.array(RELEASE_POSE)]
+    pose_arr = np.array(poses, dtype=float).reshape(-1, 6)
+    key_src = json.dumps(
+        {
+            "robot": robot.digest(),
+            "drive": robot.summary().get("drive"),
+            "cable": robot.summary()["cable"],
+            "plant": asdict_plant(cfg),
+            "poses": pose_arr.round(12).tolist(),
+            "f": f,
+            "version": 1,
+        },
+        sort_keys=True,
+    )
+    key = hashlib.sha256(key_src.encode()).hexdigest()[:16]
+    path = _cache_file(key)
+    if cache and path.is_file():
+        try:
+            return PlantCalibration.from_dict(json.loads(path.read_text()))
+        except (ValueError, KeyError, TypeError):
+            pass
+    m = robot.m
+    rise, hold, gap = 0.5, 1.3, 0.4
+    period = rise + hold + 0.2 + gap
+    tau0 = np.full((len(pose_arr), m), np.nan)
+    dtau = np.full_like(tau0, np.nan)
+    cross = np.full_like(tau0, np.nan)
+    plant = None
+    dt = cfg.dt
+    for p, pose in enumerate(pose_arr):
+        ctrl = Controller(robot, Hold(pose), ControllerConfig(detector="none", stuck_samples=0))
+        if plant is None:
+            plant = Plant(robot, ctrl.winch, cfg)
+        contacts = [
+            Contact(k + 1, 0.5, Trapezoid(f, t0=0.5 + period * k, rise=rise, hold=hold, fall=0.2))
+            for k in range(m)
+        ]
+        res = simulate(robot, ctrl, 0.5 + period * m, plant=plant, contacts=contacts)
+        for k in range(m):
+            ta = 0.5 + period * k
+            before = slice(round((ta - 0.3) / dt), round(ta / dt))
+            during = slice(round((ta + rise + hold - 0.3) / dt), round((ta + rise + hold) / dt))
+            t_b = res.tau[before].mean(axis=0)
+            t_d = res.tau[during].mean(axis=0)
+            rise_all = t_d - t_b
+            tau0[p, k] = t_b[k]
+            dtau[p, k] = rise_all[k]
+            cross[p, k] = np.max(np.delete(rise_all, k))
+    es = np.full_like(tau0, np.nan)
+    for idx in np.ndindex(es.shape):
+        t0v, dv = tau0[idx], dtau[idx]
+        if not (dv > 0 and t0v >= 0):
+            continue
+
+        def gap_fn(e: float, t0v: float = t0v, dv: float = dv) -> float:
+            return float(delta_tau_exact(t0v, f, e, 0.5)) - dv
+
+        lo, hi = 1.0, 1.0e7
+        if gap_fn(lo) < 0 < gap_fn(hi):
+            es[idx] = brentq(gap_fn, lo, hi, xtol=1e-6)
+    ok = np.isfinite(es)
+    data = CalibrationData(
+        tau=tau0[ok],
+        f_c=np.full(int(ok.sum()), f),
+        tau_total=(tau0 + dtau)[ok],
+        x=np.full(int(ok.sum()), 0.5),
+        source="simulated plant",
+    )
+    fit = calibrate_es(data)
+    cal = PlantCalibration(
+        f_c=f,
+        poses=pose_arr,
+        tau=tau0,
+        delta_tau=dtau,
+        cross_talk=cross,
+        es=es,
+        es_fit=float(fit.es),
+        es_q05=float(np.quantile(es[ok], 0.05)),
+        es_min=float(np.min(es[ok])),
+    )
+    if cache:
+        _atomic_json(path, cal.to_dict())
+    return cal
+
+
+def asdict_plant(cfg: PlantConfig) -> dict[str, Any]:
+    """The plant settings as a JSON-ready dict."""
+    return {k: v for k, v in asdict(cfg).items()}
+
+
+def _atomic_json(path: Path, obj: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(obj, fh)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# -------------------------------------------------------------------------- bench
+class Bench:
+    """A robot, a compiled plant and the experiment settings, reused across runs.
+
+    Args:
+        robot: the robot (m = 8, with a [drive] table).
+        config: :class:`BenchConfig`.
+    """
+
+    def __init__(self, robot: Robot, config: BenchConfig | None = None) -> None:
+        from .collision import admissible_force
+
+        self.robot = robot
+        self.config = cfg = BenchConfig() if config is None else config
+        self.f_adm = (
+            admissible_force(cable_diameter=robot.cable.diameter)
+            if cfg.f_adm is None
+            else float(cfg.f_adm)
+        )
+        self.circle = paper_circle(robot, cfg.radius, cfg.period)
+        self.calibration: PlantCalibration | None = None
+        es = cfg.detector_es
+        if es == "robot":
+            self.detector_es = float(robot.cable.es_calibrated)
+        elif es == "calibrated":
+            self.calibration = calibrate_plant(robot, cfg.plant)
+            self.detector_es = self.calibration.es_q05
+        else:
+            self.detector_es = float(es)
+        self._plant: Plant | None = None
+        self._controllers: dict[tuple, Controller] = {}
+
+    def plant(self, winch) -> Plant:
+        """The compiled plant (built once)."""
+        if self._plant is None:
+            self._plant = Plant(self.robot, winch, self.config.plant)
+        return self._plant
+
+    def controller(self, trajectory: Any, reaction: str, key: tuple) -> Controller:
+        """A controller for ``trajectory`` (cached by ``key``)."""
+        ctrl = self._controllers.get(key)
+        if ctrl is None:
+            cfg = self.config
+            ctrl = Controller(
+                self.robot,
+                trajectory,
+                ControllerConfig(
+                    reaction=reaction,
+                    detector=cfg.detector,
+                    detector_es=self.detector_es,
+                    detector_contact=cfg.detector_contact,
+                    f_adm=self.f_adm,
+                ),
+            )
+            self._controllers[key] = ctrl
+        return ctrl
+
+
+# ------------------------------------------------------------------------ outcomes
+@dataclass(eq=False)
+class RunOutcome:
+    """The outcome of one run.
+
+    Attributes:
+        experiment: the experiment name; seed: the run's seed.
+        cable: contacted cable 1..m (0: no contact); x: contact fraction; peak: the
+            profile's peak (force [N] or depth [m]); mode: contact mode.
+        category: ``"none"`` (no contact), ``"clear_below"`` (max hand force <= clear_below
+            f_adm), ``"below"`` (<= f_adm) or ``"above"``.
+        max_hand_force: [N]; time_above_f_adm: total time with the hand force > f_adm [s].
+        detected: a collision flag was raised; flagged: the first flagged cables (1..m).
+        t_detect: detection time [s] (NaN: none).
+        t_cross_threshold: first time the true tension of the contacted cable exceeded the
+            detector's admissible tension tau_adm(tau_ff) [s] (NaN: never).
+        t_cross_force: first time the hand force exceeded f_adm [s] (NaN: never).
+        reaction_time: t_detect - t_cross_threshold [s] (the paper's section 5.2 measure,
+            on the true rather than the measured tension).
+        reaction_time_force: t_detect - t_cross_force [s] (< 0: detected before f_adm).
+        missed: category above and no detection; false_alarm: a detection in nominal
+            motion or for a clearly-below contact; wrong_cable: the first flagged cable
+            is not the contacted one.
+        max_pose_error: max |p - p_d| over the run [m]; pose_error_at_detection,
+            max_pose_error_after_detection, final_pose_error: the same at the detection,
+            after it, and at the end [m] (the release holds the pose: the error after the
+            detection is the redistribution's; before it, the hand's push);
+            max_tension_error: max |tau - tau_ff| before any contact or stop [N].
+        final_tension_released: (release) the released cable's tension at the end of the
+            hold phase [N]; release_time: (release) from t_cross_force to the hand force
+            back below f_adm [s].
+        stop_reason: the controller's stop reason ("" if none).
+        sim: the run's SimResult (kept only when asked).
+    """
+
+    experiment: str
+    seed: int
+    cable: int = 0
+    x: float = math.nan
+    peak: float = math.nan
+    mode: str = ""
+    category: str = "none"
+    max_hand_force: float = 0.0
+    time_above_f_adm: float = 0.0
+    detected: bool = False
+    flagged: list[int] = field(default_factory=list)
+    t_detect: float = math.nan
+    t_cross_threshold: float = math.nan
+    t_cross_force: float = math.nan
+    reaction_time: float = math.nan
+    reaction_time_force: float = math.nan
+    missed: bool = False
+    false_alarm: bool = False
+    wrong_cable: bool = False
+    max_pose_error: float = math.nan
+    pose_error_at_detection: float = math.nan
+    max_pose_error_after_detection: float = math.nan
+    final_pose_error: float = math.nan
+    max_tension_error: float = math.nan
+    final_tension_released: float = math.nan
+    release_time: float = math.nan
+    stop_reason: str = ""
+    wall_time: float = 0.0
+    real_time_factor: float = math.nan
+    sim: SimResult | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (without the SimResult)."""
+        out = {k: v for k, v in self.__dict__.items() if k != "sim"}
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in out.items()
+        }
+
+
+def _first(mask: np.ndarray, t: np.ndarray) -> float:
+    idx = np.flatnonzero(mask)
+    return float(t[idx[0]]) if idx.size else math.nan
+
+
+def _outcome(
+    bench: Bench,
+    name: str,
+    seed: int,
+    ctrl: Controller,
+    res: SimResult,
+    contact: Contact | None,
+    peak: float,
+) -> RunOutcome:
+    f_adm = bench.f_adm
+    dt = ctrl.config.dt
+    out = RunOutcome(experiment=name, seed=seed, stop_reason=res.stop_reason)
+    out.wall_time = res.wall_time
+    out.real_time_factor = res.real_time_factor
+    det_t = res.detection_time
+    out.detected = det_t is not None
+    if out.detected:
+        out.t_detect = float(det_t)
+        i = round((det_t - res.t[0]) / dt)
+        out.flagged = [int(c) + 1 for c in np.flatnonzero(res.detected[i])]
+    err = res.pose_error()
+    out.max_pose_error = float(np.nanmax(err))
+    out.final_pose_error = float(err[-1])
+    if out.detected:
+        i = round((out.t_detect - res.t[0]) / dt)
+        out.pose_error_at_detection = float(err[i])
+        out.max_pose_error_after_detection = float(np.nanmax(err[i:]))
+    t_quiet = min(
+        contact.t0 if contact is not None else math.inf,
+        res.stop_time if res.stop_time is not None else math.inf,
+    )
+    quiet = res.t < t_quiet
+    if quiet.any():
+        out.max_tension_error = float(np.nanmax(np.abs(res.tau[quiet] - res.tau_ff[quiet])))
+    if contact is None:
+        out.false_alarm = out.detected
+        return out
+    k = contact.cable - 1
+    out.cable = contact.cable
+    out.x = float(contact.x)
+    out.peak = float(peak)
+    out.mode = contact.mode
+    f = res.hand_force[:, k]
+    out.max_hand_force = float(f.max())
+    out.time_above_f_adm = float(np.count_nonzero(f > f_adm) * dt)
+    out.t_cross_force = _first(f > f_adm, res.t)
+    valid = np.isfinite(res.tau_ff[:, k])
+    thr = np.full(res.t.shape, np.nan)
+    thr[valid] = ctrl.detector.threshold_at(res.tau_ff[valid])[:, k]
+    out.t_cross_threshold = _first(res.tau[:, k] > thr, res.t)
+    out.reaction_time = out.t_detect - out.t_cross_threshold
+    out.reaction_time_force = out.t_detect - out.t_cross_force
+    if out.max_hand_force <= bench.config.clear_below * f_adm:
+        out.category = "clear_below"
+    elif out.max_hand_force <= f_adm:
+        out.category = "below"
+    else:
+        out.category = "above"
+    out.missed = out.category == "above" and not out.detected
+    out.false_alarm = out.category == "clear_below" and out.detected
+    out.wrong_cable = out.detected and contact.cable not in out.flagged
+    return out
+
+
+# ---------------------------------------------------------------------- scenarios
+def _rng(seed: int, name: str) -> np.random.Generator:
+    return np.random.default_rng([int(seed), _EXP_ID[name], 20220728])
+
+
+def _peak(rng: np.random.Generator, cfg: BenchConfig, f_adm: float, side: str | None) -> float:
+    above = rng.random() < 0.5 if side is None else side == "above"
+    lo, hi = (cfg.above_min, cfg.above_max) if above else (cfg.below_min, cfg.below_max)
+    return float(rng.uniform(lo, hi) * f_adm)
+
+
+def _contact_fraction(robot: Robot, pose: np.ndarray, cable: int, cfg_z, rng) -> float:
+    from .collision import contact_ranges
+
+    cr = contact_ranges(robot, pose, z_band=cfg_z)
+    k = cable - 1
+    if not cr.reachable[k]:
+        return 0.5
+    return float(rng.uniform(cr.x_min[k], cr.x_max[k]))
+
+
+def run_one(
+    bench: Bench,
+    name: str,
+    seed: int,
+    *,
+    side: str | None = None,
+    cable: int | None = None,
+    x: float | None = None,
+    keep: bool = False,
+) -> RunOutcome:
+    """One seeded run of experiment ``name`` (:data:`EXPERIMENTS`).
+
+    Args:
+        bench: the bench.
+        name: experiment.
+        seed: the run's seed (noise, contact draws).
+        side: ``"above"`` or ``"below"`` f_adm for the peak (None: a fair coin).
+        cable, x: force the contacted cable (1..m) and fraction (impacts, crushing,
+            release).
+        keep: keep the SimResult in the outcome (for plots).
+    """
+    if name not in EXPERIMENTS:
+        raise UnknownNameError("experiment", name, EXPERIMENTS)
+    robot = bench.robot
+    cfg = bench.config
+    rng = _rng(seed, name)
+    f_adm = bench.f_adm
+    z_band = (0.5, 2.0)
+    contact = None
+    peak = math.nan
+    if name == "release":
+        traj: Any = Hold(np.array(RELEASE_POSE))
+        ctrl = bench.controller(traj, "release", ("release",))
+        k = 1 if cable is None else int(cable)
+        xf = _contact_fraction(robot, np.array(RELEASE_POSE), k, z_band, rng) if x is None else x
+        # the hand moves into the cable at 0.1-0.3 m/s up to three times the depth that
+        # gives 2 f_adm with the platform held (the platform gives way, so less), and
+        # stays until the cable is released
+        depth = 3.0 * _depth_for_force(bench, ctrl, k, xf, 2.0 * f_adm)
+        speed = float(rng.uniform(0.1, 0.3))
+        rise = depth / speed
+        contact = Contact(
+            k,
+            xf,
+            Ramp(speed, depth, t0=0.3),
+            mode="displacement",
+            withdraw_after_release=0.1,
+            withdraw_time=0.2,
+        )
+        peak = depth
+        prof = ctrl.config.release_profile
+        duration = 0.3 + min(rise, 3.0) + prof.duration + 0.5
+        res = simulate(
+            robot, ctrl, duration, plant=bench.plant(ctrl.winch), contacts=[contact], seed=seed
+        )
+        out = _outcome(bench, name, seed, ctrl, res, contact, peak)
+        _release_metrics(out, res, ctrl, f_adm)
+    else:
+        circle: Circle = bench.circle
+        ctrl = bench.controller(circle, "stop", ("circle",))
+        plant = bench.plant(ctrl.winch)
+        if name == "nominal":
+            res = simulate(robot, ctrl, circle.duration + 0.5, plant=plant, seed=seed)
+        else:
+            t_c = float(rng.uniform(circle.ramp + 0.5, circle.ramp + circle.period - 2.0))
+            k = int(rng.integers(1, robot.m + 1)) if cable is None else int(cable)
+            pose = circle.sample(t_c)[0]
+            xf = _contact_fraction(robot, pose, k, z_band, rng) if x is None else x
+            peak = _peak(rng, cfg, f_adm, side)
+            if name == "impacts":
+                profile: Any = HalfSine(peak, float(rng.uniform(0.15, 0.5)), t0=t_c)
+            else:  # crushing: a slow ramp to the peak, held 0.5 s
+                rate = float(rng.uniform(5.0, 20.0))
+                profile = Ramp(rate, peak, t0=t_c, hold=0.5)
+            contact = Contact(k, xf, profile, mode="force")
+            duration = profile.end + 0.6 - 0.0
+            res = simulate(
+                robot,
+                ctrl,
+                duration,
+                plant=plant,
+                contacts=[contact],
+                seed=seed,
+                stop_after=cfg.stop_after,
+            )
+        out = _outcome(bench, name, seed, ctrl, res, contact, peak)
+    if keep:
+        out.sim = res
+    return out
+
+
+def _depth_for_force(bench: Bench, ctrl: Controller, cable: int, x: float, f: float) -> float:
+    """Hand displacement [m] that gives force f [N] at fraction x of ``cable`` with the
+    cable's nominal tension, by the exact model with the plant's apparent ES."""
+    from .collision import deflection_exact
+
+    robot = bench.robot
+    pose = np.asarray(ctrl.trajectory.sample(0.0)[0], dtype=float)
+    res = ctrl.solver.solve(pose, ctrl.t_min, ctrl.t_max)
+    from .model import get_model
+
+    length = float(get_model(robot).cable_lengths(pose)[0, cable - 1])
+    plant = bench.plant(ctrl.winch)
+    tau = float(res.tau[cable - 1])
+    l_d = float(plant.winch.drum_to_exit[cable - 1])
+    es = (plant.winch.es + tau) * length / (length + l_d)
+    d = float(deflection_exact(tau / es, f / es, x))
+    return d * length
+
+
+def _release_metrics(out: RunOutcome, res: SimResult, ctrl: Controller, f_adm: float) -> None:
+    if out.cable == 0:
+        return
+    k = out.cable - 1
+    f = res.hand_force[:, k]
+    if math.isfinite(out.t_cross_force):
+        i0 = int(np.flatnonzero(f > f_adm)[0])
+        below = np.flatnonzero(f[i0:] <= f_adm)
+        out.release_time = float(below[0] * ctrl.config.dt) if below.size else math.inf
+    released = np.flatnonzero(res.mode == 1)
+    if released.size:
+        prof = ctrl.config.release_profile
+        t_end_hold = res.t[released[0]] + prof.rise + prof.hold
+        i = int(np.searchsorted(res.t, t_end_hold)) - 1
+        out.final_tension_released = float(res.tau[max(i, 0), k])
+
+
+# ----------------------------------------------------------------------- campaign
+def _sides(runs: int) -> list[str]:
+    return ["above" if i % 2 == 0 else "below" for i in range(runs)]
+
+
+def run_experiment(
+    bench: Bench,
+    name: str,
+    runs: int,
+    seed: int = 0,
+    *,
+    keep_first: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> list[RunOutcome]:
+    """``runs`` seeded runs of ``name`` (seeds seed, seed + 1, ...); contact peaks
+    alternate above and below f_adm. ``progress(i)`` is called after each run."""
+    if runs < 1:
+        raise InputError(f"runs must be >= 1, got {runs!r}")
+    sides = _sides(runs)
+    out = []
+    for i in range(runs):
+        side = None if name in ("nominal", "release") else sides[i]
+        out.append(run_one(bench, name, seed + i, side=side, keep=keep_first and i == 0))
+        if progress is not None:
+            progress(i)
+    return out
+
+
+def _stats(values: list[float]) -> dict[str, Any]:
+    v = np.array([x for x in values if math.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return {"mean": None, "std": None, "min": None, "max": None, "n": 0}
+    return {
+        "mean": float(v.mean()),
+        "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+        "min": float(v.min()),
+        "max": float(v.max()),
+        "n": int(v.size),
+    }
+
+
+def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) -> dict[str, Any]:
+    """The JSON summary of a set of runs (``cdpr-ws simulate --json``)."""
+    rt = [o.reaction_time for o in outcomes if o.detected and o.category == "above"]
+    rtf = [o.reaction_time_force for o in outcomes if o.detected and o.category == "above"]
+    rt_stats = _stats(rt)
+    cats = {c: sum(o.category == c for o in outcomes) for c in ("clear_below", "below", "above")}
+    fin = [o.final_tension_released for o in outcomes if math.isfinite(o.final_tension_released)]
+    rel = [o.release_time for o in outcomes if math.isfinite(o.release_time)]
+    summary: dict[str, Any] = {
+        "experiment": name,
+        "robot": bench.robot.name,
+        "runs": len(outcomes),
+        "seed": seed,
+        "detector": bench.config.detector,
+        "detector_es": bench.detector_es,
+        "detector_contact": bench.config.detector_contact,
+        "f_adm": bench.f_adm,
+        "reaction_times": [float(v) for v in rt if math.isfinite(v)],
+        "reaction_time_mean": rt_stats["mean"],
+        "reaction_time_std": rt_stats["std"],
+        "reaction_time_min": rt_stats["min"],
+        "reaction_time_max": rt_stats["max"],
+        "reaction_times_force": [float(v) for v in rtf if math.isfinite(v)],
+        "missed": sum(o.missed for o in outcomes),
+        "false_alarms": sum(o.false_alarm for o in outcomes),
+        "detections": sum(o.detected for o in outcomes),
+        "wrong_cable": sum(o.wrong_cable for o in outcomes),
+        "categories": cats,
+        "early_detections_below": sum(o.detected and o.category == "below" for o in outcomes),
+        "max_hand_force": max((o.max_hand_force for o in outcomes), default=0.0),
+        "time_above_f_adm": max((o.time_above_f_adm for o in outcomes), default=0.0),
+        "max_pose_error": max(o.max_pose_error for o in outcomes),
+        "max_tension_error": max(
+            (o.max_tension_error for o in outcomes if math.isfinite(o.max_tension_error)),
+            default=None,
+        ),
+        "final_tension_released": max(fin) if fin else None,
+        "release_time_max": max(rel) if rel else None,
+        "real_time_factor": float(np.median([o.real_time_factor for o in outcomes])),
+        "plant": asdict_plant(bench.config.plant),
+        "outcomes": [o.to_dict() for o in outcomes],
+    }
+    if bench.calibration is not None:
+        summary["calibration"] = {
+            "es_fit": bench.calibration.es_fit,
+            "es_q05": bench.calibration.es_q05,
+            "es_min": bench.calibration.es_min,
+        }
+    return summary
+
+
+# -------------------------------------------------------------------------- plots
+def plot_run(bench: Bench, outcome: RunOutcome, path: str | Path) -> Path:
+    """The figure of one run (needs ``outcome.sim``), written atomically as PNG.
+
+    * nominal: predicted (tau_ff) and measured tensions, cable 1 and all cables
+      (paper Fig. 15-16);
+    * impacts, crushing: measured, filtered, estimated (tau_ff) and admissible tension of
+      the contacted cable with the collision flag, and the hand force (Fig. 20);
+    * release: the tensions (Fig. 23), the pose deviation and the hand force against
+      f_adm and the 500 ms window.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res = outcome.sim
+    if res is None:
+        raise InputError("plot_run: the outcome has no SimResult (run with keep=True)")
+    t = res.t
+    name = outcome.experiment
+    f_adm = bench.f_adm
+    fig, axes = plt.subplots(3 if name != "nominal" else 2, 1, figsize=(9, 9), sharex=True)
+    if name == "nominal":
+        ax = axes[0]
+        ax.plot(t, res.tau_measured[:, 0], lw=0.6, color="0.6", label="measured $\\tau_m$")
+        ax.plot(t, res.tau[:, 0], lw=1.0, label="true $\\tau$")
+        ax.plot(t, res.tau_ff[:, 0], lw=1.2, ls="--", label="predicted $\\tau_{ff}$")
+        ax.set_ylabel("cable 1 tension [N]")
+        ax.set_title("circular translation: predicted and measured tension (cf. Fig. 15-16)")
+        ax.legend(loc="upper right", fontsize=8)
+        ax = axes[1]
+        for i in range(1, res.tau.shape[1]):
+            (ln,) = ax.plot(t, res.tau[:, i], lw=0.9, label=f"cable {i + 1}")
+            ax.plot(t, res.tau_ff[:, i], lw=0.9, ls="--", color=ln.get_color())
+        ax.set_ylabel("tension [N] (dashed: $\\tau_{ff}$)")
+        ax.legend(ncol=4, fontsize=7, loc="upper right")
+    elif name in ("impacts", "crushing"):
+        k = outcome.cable - 1
+        ctrl = _controller_of(bench, name)
+        valid = np.isfinite(res.tau_ff[:, k])
+        thr = np.full(t.shape, np.nan)
+        thr[valid] = ctrl.detector.threshold_at(res.tau_ff[valid])[:, k]
+        ax = axes[0]
+        ax.plot(t, res.tau_measured[:, k], lw=0.5, color="0.6", label="measured $\\tau_m$")
+        n_ok = int(np.count_nonzero(valid))
+        if n_ok > 1:
+            trace = ctrl.detector.run(res.tau_measured[:n_ok], res.tau_ff[:n_ok], t[:n_ok])
+            filt = trace.value[:, k] + res.tau_ff[:n_ok, k]
+            ax.plot(t[:n_ok], filt, lw=1.0, label="filtered (detector)")
+        ax.plot(t, res.tau_ff[:, k], lw=1.2, ls="--", label="estimated $\\tau_{ff}$")
+        ax.plot(t, thr, lw=1.2, color="tab:red", label="admissible $\\tau_{adm}$")
+        ax.set_ylabel(f"cable {outcome.cable} tension [N]")
+        ax.legend(loc="upper left", fontsize=8)
+        ax.set_title(
+            f"{name}: cable {outcome.cable}, x = {outcome.x:.2f}, "
+            f"peak {outcome.max_hand_force:.1f} N (cf. Fig. 20)"
+        )
+        ax = axes[1]
+        ax.plot(t, res.detected[:, k].astype(float), color="tab:green", label="collision flag")
+        ax.plot(t, (res.mode == 2).astype(float) * 0.9, color="k", ls=":", label="stop")
+        ax.set_ylabel("flag")
+        ax.legend(loc="upper left", fontsize=8)
+        ax = axes[2]
+        ax.plot(t, res.hand_force[:, k], label="force on the hand")
+        ax.axhline(f_adm, color="tab:red", ls="--", label="$f_C^{adm}$")
+        ax.set_ylabel("hand force [N]")
+        ax.legend(loc="upper left", fontsize=8)
+    else:
+        k = outcome.cable - 1
+        ax = axes[0]
+        for i in range(res.tau.shape[1]):
+            ax.plot(t, res.tau[:, i], lw=1.0, label=f"cable {i + 1}")
+        ax.plot(t, res.t_max[:, k], color="k", ls=":", label=f"$\\tau_{{max,{k + 1}}}(t)$")
+        ax.set_ylabel("tension [N]")
+        ax.set_title("release of the collided cable (cf. Fig. 23)")
+        ax.legend(ncol=5, fontsize=7, loc="upper right")
+        ax = axes[1]
+        ax.plot(t, res.pose_error() * 1000.0)
+        ax.set_ylabel("|p - p_d| [mm]")
+        ax = axes[2]
+        ax.plot(t, res.hand_force[:, k], label="force on the hand")
+        ax.axhline(f_adm, color="tab:red", ls="--", label="$f_C^{adm}$")
+        if math.isfinite(outcome.t_cross_force):
+            ax.axvspan(
+                outcome.t_cross_force,
+                outcome.t_cross_force + 0.5,
+                color="0.9",
+                label="500 ms (ISO/TS 15066)",
+            )
+        ax.set_ylabel("hand force [N]")
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def _controller_of(bench: Bench, name: str) -> Controller:
+    key = ("release",) if name == "release" else ("circle",)
+    return bench._controllers[key]

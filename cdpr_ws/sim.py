@@ -1,0 +1,1125 @@
+"""Closed-loop plant simulator: rigid platform, elastic cables, winches, sensors, a hand.
+
+The plant the controller (:mod:`cdpr_ws.control`) is tested against; theory, checks and
+defaults in docs/simulation.md.
+
+Model:
+    * platform: a 6-DoF rigid body (paper Eq. 14) under gravity and the cable forces,
+      Newton-Euler about its centre of mass, orientation as a rotation matrix;
+    * cables: massless, elastic, tension ``T = ES (eps + eta eps')``, strain
+      ``eps = (L + l_d - L0) / L0`` of the path length L from the exit point A to the
+      anchor B (A -> I -> B around a hand at I), the drum-to-exit length l_d and the
+      unstretched length L0 = L_zero - r_d q of :class:`cdpr_ws.control.WinchModel`;
+      T = 0 when slack (a cable pushes nothing); ``eta`` is a Kelvin-Voigt damping time;
+    * winches (Eq. 15): I_m q'' + f_s sgn(q') + f_v q' + r_d T = Gamma, with the brake as
+      extra Coulomb friction;
+    * tension sensors at the platform anchors, sampled once per control period, with
+      Gaussian noise (default std 2/3 N: the paper's +/-2 N band at 3 sigma);
+    * a hand pressing cable k at the fraction x of its length, either with a prescribed
+      force magnitude (the contact point I = A + x (B - A) + delta n is solved so that
+      |T (u_IA + u_IB)| = f) or at a prescribed displacement (I fixed in space). The
+      contact is frictionless, as in :func:`cdpr_ws.collision.delta_tau_exact`: the force
+      on the hand is ``T (u_IA + u_IB)``. Its magnitude is recorded at every inner step.
+
+Integration: semi-implicit (symplectic) Euler at ``dt / substeps`` (default 0.25 ms),
+the rotation by the exponential map, Coulomb friction and the brake implicitly (Moreau's
+time stepping: a drum sticks exactly). One control period (all substeps) is one
+compiled CasADi call.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .control import DEFAULT_DRUM_TO_EXIT, Controller, WinchModel
+from .errors import InputError, UnknownNameError
+from .model import rotation_matrix
+from .robot import Robot
+
+__all__ = [
+    "CONTACT_MODES",
+    "Contact",
+    "HalfSine",
+    "Plant",
+    "PlantConfig",
+    "Ramp",
+    "SensorFault",
+    "SimResult",
+    "Trapezoid",
+    "rpy_from_matrix",
+    "simulate",
+]
+
+CONTACT_MODES = ("force", "displacement")
+SENSOR_FAULTS = ("nan", "inf", "missing", "stuck")
+_MODE_CODE = {"nominal": 0, "release": 1, "stop": 2}
+
+
+def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) [rad] of R = Rz(yaw) Ry(pitch) Rx(roll) (cdpr_ws.model)."""
+    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
+
+
+# ------------------------------------------------------------------------- profiles
+def _duration(value: Any, name: str, *, allow_zero: bool = False, allow_inf: bool = False):
+    v = float(value)
+    if math.isnan(v) or v < 0 or (v == 0 and not allow_zero) or (math.isinf(v) and not allow_inf):
+        raise InputError(f"{name}: invalid duration {value!r} [s]")
+    return v
+
+
+@dataclass(frozen=True)
+class HalfSine:
+    """A brief impact: peak sin(pi (t - t0) / duration) on [t0, t0 + duration], else 0.
+
+    Attributes:
+        peak: peak value ([N] for a force contact, [m] for a displacement).
+        duration: [s].
+        t0: start [s].
+    """
+
+    peak: float
+    duration: float
+    t0: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "duration", _duration(self.duration, "duration"))
+        if not math.isfinite(self.peak) or self.peak < 0:
+            raise InputError(f"peak must be a finite value >= 0, got {self.peak!r}")
+
+    @property
+    def end(self) -> float:
+        """When the profile is back to 0 for good [s]."""
+        return self.t0 + self.duration
+
+    def __call__(self, t: float) -> float:
+        u = (t - self.t0) / self.duration
+        if u <= 0.0 or u >= 1.0:
+            return 0.0
+        return self.peak * math.sin(math.pi * u)
+
+
+@dataclass(frozen=True)
+class Ramp:
+    """A slow crushing: rate (t - t0) from t0, capped at ``peak``, held until t0 + ``hold``
+    after reaching it (inf: forever), then 0.
+
+    Attributes:
+        rate: [N/s] or [m/s]; peak: cap; t0: start [s]; hold: time at the cap [s].
+    """
+
+    rate: float
+    peak: float
+    t0: float = 0.0
+    hold: float = math.inf
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate) and self.rate > 0):
+            raise InputError(f"rate must be > 0, got {self.rate!r}")
+        if not (math.isfinite(self.peak) and self.peak > 0):
+            raise InputError(f"peak must be > 0, got {self.peak!r}")
+        _duration(self.hold, "hold", allow_zero=True, allow_inf=True)
+
+    @property
+    def end(self) -> float:
+        """[s]"""
+        return self.t0 + self.peak / self.rate + self.hold
+
+    def __call__(self, t: float) -> float:
+        if t <= self.t0 or t >= self.end:
+            return 0.0
+        return min(self.rate * (t - self.t0), self.peak)
+
+
+@dataclass(frozen=True)
+class Trapezoid:
+    """Rise to ``peak`` over ``rise`` (smootherstep), hold ``hold`` (inf: forever), fall
+    back to 0 over ``fall``. For a hand that presses and stays (a release experiment).
+
+    Attributes:
+        peak: plateau value; t0: start [s]; rise, hold, fall: [s].
+    """
+
+    peak: float
+    t0: float = 0.0
+    rise: float = 0.2
+    hold: float = math.inf
+    fall: float = 0.2
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.peak) and self.peak >= 0):
+            raise InputError(f"peak must be >= 0, got {self.peak!r}")
+        _duration(self.rise, "rise")
+        _duration(self.hold, "hold", allow_zero=True, allow_inf=True)
+        _duration(self.fall, "fall")
+
+    @property
+    def end(self) -> float:
+        """[s]"""
+        return self.t0 + self.rise + self.hold + self.fall
+
+    def __call__(self, t: float) -> float:
+        u = t - self.t0
+        if u <= 0.0:
+            return 0.0
+        if u < self.rise:
+            v = u / self.rise
+        elif u <= self.rise + self.hold:
+            return self.peak
+        else:
+            v = 1.0 - (u - self.rise - self.hold) / self.fall
+            if v <= 0.0:
+                return 0.0
+        return self.peak * v * v * v * (v * (6.0 * v - 15.0) + 10.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Contact:
+    """A hand pressing cable ``cable`` (1..m) at the fraction ``x`` of its length from the
+    exit point A (0) to the platform anchor B (1).
+
+    Attributes:
+        cable: cable number 1..m.
+        x: contact fraction, in (0, 1).
+        profile: value against time: force magnitude [N] (``mode="force"``) or the hand's
+            displacement from the cable's straight line at contact start [m]
+            (``"displacement"``); a callable with an ``end`` time [s] and ``t0``.
+        mode: ``"force"`` or ``"displacement"``.
+        direction: push direction (3,), made normal to the cable; None: horizontal,
+            normal to the cable.
+        withdraw_after_release: the hand withdraws this long [s] after the controller has
+            fully released this cable (s(t) = 1), over ``withdraw_time``; None: never
+            (the profile alone decides).
+        withdraw_time: duration of the withdrawal [s].
+    """
+
+    cable: int
+    x: float
+    profile: Any
+    mode: str = "force"
+    direction: Any = None
+    withdraw_after_release: float | None = None
+    withdraw_time: float = 0.2
+
+    def __post_init__(self) -> None:
+        if self.mode not in CONTACT_MODES:
+            raise UnknownNameError("contact mode", str(self.mode), CONTACT_MODES)
+        if isinstance(self.cable, bool) or int(self.cable) != self.cable or self.cable < 1:
+            raise InputError(f"contact cable: expected a cable number >= 1, got {self.cable!r}")
+        if not 0.0 < float(self.x) < 1.0:
+            raise InputError(f"contact x: must be in (0, 1), got {self.x!r}")
+        if self.direction is not None:
+            d = np.asarray(self.direction, dtype=float).reshape(-1)
+            if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+                raise InputError(f"contact direction: expected a non-zero 3-vector, got {d}")
+            object.__setattr__(self, "direction", d / np.linalg.norm(d))
+
+    @property
+    def t0(self) -> float:
+        """Contact start [s]."""
+        return float(getattr(self.profile, "t0", 0.0))
+
+    @property
+    def end(self) -> float:
+        """Contact end [s]."""
+        return float(getattr(self.profile, "end", math.inf))
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """A tension-sensor fault injected by the simulator.
+
+    Attributes:
+        kind: ``"nan"``, ``"inf"`` (cable's value), ``"missing"`` (the whole sample is
+            None), ``"stuck"`` (cable's value frozen at its value at t_start).
+        cable: cable number 1..m (ignored for "missing").
+        t_start, t_end: active on [t_start, t_end) [s].
+    """
+
+    kind: str
+    cable: int = 1
+    t_start: float = 0.0
+    t_end: float = math.inf
+
+    def __post_init__(self) -> None:
+        if self.kind not in SENSOR_FAULTS:
+            raise UnknownNameError("sensor fault", str(self.kind), SENSOR_FAULTS)
+
+
+# -------------------------------------------------------------------------- plant
+@dataclass(frozen=True, eq=False)
+class PlantConfig:
+    """Plant parameters (ASSUMPTIONs documented in docs/simulation.md).
+
+    Attributes:
+        dt: control period [s] (one compiled call advances the plant by dt).
+        substeps: inner steps per period (h = dt / substeps).
+        es_axial: cable ES [N]; None: robot.cable.es_axial.
+        es_scale: multiplies ES (a model error against the controller's ES).
+        drum_to_exit: l_d [m] (DEFAULT_DRUM_TO_EXIT).
+        cable_damping: Kelvin-Voigt time constant eta [s] (T = ES (eps + eta eps')).
+        friction_scale: multiplies the robot's f_s and f_v (friction model error).
+        motor_inertia_scale: multiplies I_m.
+        mass_scale: multiplies the platform mass and inertia (payload error).
+        brake_torque: Coulomb torque of an engaged brake [N m].
+        sensor_noise: std of the tension-sensor noise [N].
+        sensor_bias: constant sensor offset [N].
+        newton_iterations: Newton steps of the force-contact solve per inner step.
+        platform_fixed: hold the platform still (tests of the cable model).
+        codegen: compile the plant to C.
+    """
+
+    dt: float = 1e-3
+    substeps: int = 4
+    es_axial: float | None = None
+    es_scale: float = 1.0
+    drum_to_exit: float = DEFAULT_DRUM_TO_EXIT
+    cable_damping: float = 0.005
+    friction_scale: float = 1.0
+    motor_inertia_scale: float = 1.0
+    mass_scale: float = 1.0
+    brake_torque: float = 20.0
+    sensor_noise: float = 2.0 / 3.0
+    sensor_bias: float = 0.0
+    newton_iterations: int = 6
+    platform_fixed: bool = False
+    codegen: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "es_scale", "motor_inertia_scale", "mass_scale"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v <= 0:
+                raise InputError(f"plant {name}: must be > 0, got {getattr(self, name)!r}")
+        for name in (
+            "drum_to_exit",
+            "cable_damping",
+            "friction_scale",
+            "brake_torque",
+            "sensor_noise",
+        ):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v < 0:
+                raise InputError(f"plant {name}: must be >= 0, got {getattr(self, name)!r}")
+        if int(self.substeps) < 1 or int(self.newton_iterations) < 1:
+            raise InputError("plant substeps and newton_iterations must be >= 1")
+        if self.es_axial is not None and not float(self.es_axial) > 0:
+            raise InputError(f"plant es_axial: must be > 0, got {self.es_axial!r}")
+
+    @property
+    def h(self) -> float:
+        """Inner step [s]."""
+        return self.dt / self.substeps
+
+
+def _skew(v):
+    return ca.vertcat(
+        ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]), ca.horzcat(-v[1], v[0], 0)
+    )
+
+
+def _expm_so3(phi):
+    """exp(skew(phi)) by Rodrigues' formula, safe at phi = 0."""
+    th2 = ca.dot(phi, phi)
+    th = ca.sqrt(th2)
+    small = th2 < 1e-12
+    a = ca.if_else(small, 1.0 - th2 / 6.0, ca.sin(th) / ca.if_else(small, 1.0, th))
+    b = ca.if_else(small, 0.5 - th2 / 24.0, (1.0 - ca.cos(th)) / ca.if_else(small, 1.0, th2))
+    k = _skew(phi)
+    return ca.DM.eye(3) + a * k + b * (k @ k)
+
+
+class Plant:
+    """The compiled plant of one robot (module docstring).
+
+    State vector (n_state = 18 + 3 m): centre of mass p_c (3) [m], its velocity (3)
+    [m/s], rotation matrix R row-major (9), angular velocity in the base frame (3)
+    [rad/s], drum angles q (m) [rad], rates (m) [rad/s], and the force-contact
+    deflections delta (m) [m] (the Newton warm start).
+
+    Args:
+        robot: the robot (needs a [drive] table).
+        winch: the drums' zero (L_zero) and radii; default WinchModel.from_robot; the
+            plant uses its own ES and l_d from ``config``.
+        config: :class:`PlantConfig`.
+    """
+
+    def __init__(
+        self, robot: Robot, winch: WinchModel | None = None, config: PlantConfig | None = None
+    ) -> None:
+        self.robot = robot
+        self.config = cfg = PlantConfig() if config is None else config
+        drive = robot.drive
+        if drive is None:
+            raise InputError(f"robot {robot.name!r} has no [drive] table: cannot simulate it")
+        self.m = m = robot.m
+        base = (
+            WinchModel.from_robot(robot, drum_to_exit=cfg.drum_to_exit) if winch is None else winch
+        )
+        es = (robot.cable.es_axial if cfg.es_axial is None else float(cfg.es_axial)) * cfg.es_scale
+        # the plant's own stiffness and drum-to-exit length, the controller's zero
+        self.winch = WinchModel(
+            drum_radius=base.drum_radius,
+            drum_to_exit=np.full(m, cfg.drum_to_exit),
+            es=es,
+            length_zero=base.length_zero - base.drum_to_exit + cfg.drum_to_exit,
+        )
+        self.mass = robot.mass * cfg.mass_scale
+        self.inertia = robot.inertia * cfg.mass_scale
+        self.motor_inertia = np.asarray(drive.motor_inertia) * cfg.motor_inertia_scale
+        self.coulomb = np.asarray(drive.coulomb_friction) * cfg.friction_scale
+        self.viscous = np.asarray(drive.viscous_friction) * cfg.friction_scale
+        self.n_state = 18 + 3 * m
+        self._build()
+
+    # ------------------------------------------------------------------ symbolic
+    def _cable_function(self) -> ca.Function:
+        """One cable: tension, hand force and the force on the platform (mapped over m).
+
+        The force-contact Newton solve is a conditional branch: only the cables with a
+        force contact pay for it.
+        """
+        cfg = self.config
+        es, eta = self.winch.es, cfg.cable_damping
+        sym = ca.SX.sym
+        A, bc, pc, vc, w, n, p0 = (sym(s, 3) for s in ("A", "bc", "pc", "vc", "w", "n", "p0"))
+        Rv = sym("R", 9)
+        Lz, rd, ld, q, qd, dprev, mode, xf, val = (
+            sym(s) for s in ("Lz", "rd", "ld", "q", "qd", "dprev", "mode", "x", "val")
+        )
+        ins = [A, bc, Lz, rd, ld, pc, vc, Rv, w, q, qd, dprev, mode, xf, n, p0, val]
+        R = ca.reshape(Rv, 3, 3).T
+        rb = R @ bc
+        B = pc + rb
+        Bd = vc + ca.cross(w, rb)
+        d = B - A
+        length = ca.norm_2(d)
+        e = d / length
+        L0 = Lz - rd * q
+        feed = rd * qd  # -dL0/dt
+
+        def path(point):
+            ra = point - A
+            rbv = B - point
+            la = ca.norm_2(ra)
+            lb = ca.norm_2(rbv)
+            e1 = ra / la
+            e2 = rbv / lb
+            eps = (la + lb + ld - L0) / L0
+            eps_dot = (ca.dot(e2, Bd) + feed) / L0
+            T = ca.if_else(eps > 0, ca.fmax(es * (eps + eta * eps_dot), 0.0), 0.0)
+            return T, T * (e2 - e1), e2
+
+        n_o = n - ca.dot(n, e) * e
+        n_o = n_o / ca.sqrt(ca.dot(n_o, n_o) + 1e-300)
+        px = A + xf * d
+        # --- the force contact: Newton on the deflection, |T (u_IA + u_IB)| = val
+        dl = sym("dl")
+        _T_d, F_d, _ = path(px + dl * n_o)
+        g = ca.sqrt(ca.dot(F_d, F_d) + 1e-300) - val
+        dg = ca.jacobian(g, dl)
+        T0 = es * ca.fmax((length + ld - L0) / L0, 0.0)
+        k_geo = 1.0 / (xf * length) + 1.0 / ((1.0 - xf) * length)
+        d_max = 0.5 * length
+        d_lin = ca.fmin(val / (ca.fmax(T0, 1.0) * k_geo), d_max)
+        delta = ca.if_else(dprev > 0, dprev, d_lin)
+        for _ in range(int(cfg.newton_iterations)):
+            gi = ca.substitute(g, dl, delta)
+            dgi = ca.substitute(dg, dl, delta)
+            step = ca.if_else(dgi > 1e-9, gi / ca.fmax(dgi, 1e-9), -0.01 * length)
+            delta = ca.fmin(ca.fmax(delta - step, 1e-12), d_max)
+        resid = ca.substitute(g, dl, delta)
+        f_newton = ca.Function("cdpr_plant_newton", ins, [delta, resid])
+        f_none = ca.Function("cdpr_plant_nonewton", ins, [ca.SX(0.0), ca.SX(0.0)])
+        f_solve = ca.Function.conditional("cdpr_plant_contact", [f_none], f_newton)
+        # --- the cable path and forces at a given force-contact deflection
+        delta_in = sym("delta")
+        active_f = ca.logic_and(mode == 1, val > 0)
+        point_d = p0 + val * n
+        rel = point_d - A
+        proj = ca.dot(rel, e)
+        sd = ca.dot(rel - proj * e, n)
+        active_d = ca.logic_and(
+            ca.logic_and(mode == 2, sd > 0), ca.logic_and(proj > 0, proj < length)
+        )
+        point = ca.if_else(
+            active_f, px + delta_in * n_o, ca.if_else(active_d, point_d, A + 0.5 * d)
+        )
+        T, F_hand, e2 = path(point)
+        F_B = -T * e2
+        f_finish = ca.Function(
+            "cdpr_plant_forces",
+            [*ins, delta_in],
+            [T, F_hand, ca.if_else(active_f, delta_in, 0.0), F_B, ca.cross(rb, F_B), active_f],
+        )
+        # --- assembled in MX: the Newton branch only where a force contact is active
+        mx_ins = [ca.MX.sym(f"i{j}", v.sparsity()) for j, v in enumerate(ins)]
+        flag = f_finish(*mx_ins, 0.0)[5]
+        delta_mx, resid_mx = f_solve(flag, *mx_ins)
+        T_m, F_m, d_m, FB_m, MB_m, _ = f_finish(*mx_ins, delta_mx)
+        return ca.Function("cdpr_plant_cable", mx_ins, [T_m, F_m, d_m, FB_m, MB_m, resid_mx])
+
+    def _build(self) -> None:
+        from .model import compile_functions
+
+        cfg = self.config
+        m = self.m
+        h = cfg.h
+        robot = self.robot
+        cable = self._cable_function().map(m)
+        MX = ca.MX
+        s = MX.sym("s", self.n_state)
+        G = MX.sym("G", m)
+        brake = MX.sym("brake", m)
+        mode = MX.sym("mode", m)
+        xf = MX.sym("x", m)
+        nn = MX.sym("n", 3, m)
+        p0 = MX.sym("p0", 3, m)
+        v0 = MX.sym("v0", m)
+        v1 = MX.sym("v1", m)
+        val = MX.sym("val", m)
+        A = ca.DM(robot.a.T)
+        bc = ca.DM((robot.b - robot.com[None, :]).T)
+        Lz = ca.DM(self.winch.length_zero).T
+        rd = ca.DM(self.winch.drum_radius)
+        ld = ca.DM(self.winch.drum_to_exit).T
+        im = ca.DM(self.motor_inertia)
+        fs = ca.DM(self.coulomb)
+        fv = ca.DM(self.viscous)
+        ib = ca.DM(self.inertia)
+        ib_inv = ca.DM(np.linalg.inv(self.inertia))
+        g_vec = ca.DM([0.0, 0.0, -self.mass * robot.gravity])
+
+        def unpack(st):
+            pc, vc, Rv, w = st[0:3], st[3:6], st[6:15], st[15:18]
+            q, qd, dl = st[18 : 18 + m], st[18 + m : 18 + 2 * m], st[18 + 2 * m : 18 + 3 * m]
+            return pc, vc, Rv, w, q, qd, dl
+
+        def cables(st, value):
+            pc, vc, Rv, w, q, qd, dl = unpack(st)
+            T, F_h, dnew, F_B, M_B, res = cable(
+                A, bc, Lz, rd.T, ld, pc, vc, Rv, w, q.T, qd.T, dl.T, mode.T, xf.T, nn, p0, value.T
+            )
+            return T.T, F_h, dnew.T, F_B, M_B, res.T
+
+        def substep(st, value):
+            pc, vc, Rv, w, q, qd, _ = unpack(st)
+            T, F_h, dnew, F_B, M_B, res = cables(st, value)
+            R = ca.reshape(Rv, 3, 3).T
+            if cfg.platform_fixed:
+                pc_n, vc_n, R_n, w_n = pc, vc, R, w
+            else:
+                F = ca.sum2(F_B) + g_vec
+                M = ca.sum2(M_B)
+                iw = R @ ib @ R.T
+                wd = (R @ ib_inv @ R.T) @ (M - ca.cross(w, iw @ w))
+                vc_n = vc + (h / self.mass) * F
+                pc_n = pc + h * vc_n
+                w_n = w + h * wd
+                R_n = _expm_so3(h * w_n) @ R
+            v_free = qd + (h / im) * (G - rd * T)
+            thr = (h / im) * (fs + brake * cfg.brake_torque)
+            v_new = ca.sign(v_free) * ca.fmax(ca.fabs(v_free) - thr, 0.0) / (1.0 + h * fv / im)
+            q_n = q + h * v_new
+            Rv_n = ca.reshape(R_n.T, 9, 1)
+            st_n = ca.vertcat(pc_n, vc_n, Rv_n, w_n, q_n, v_new, dnew)
+            f_mag = ca.sqrt(ca.sum1(F_h * F_h)).T
+            return st_n, f_mag, res
+
+        sub_in = [s, G, brake, mode, xf, nn, p0, val]
+        sub_out = substep(s, val)
+        f_sub = ca.Function("cdpr_plant_substep", sub_in, list(sub_out))
+        # one control period
+        st = s
+        f_max = MX.zeros(m)
+        r_max = MX.zeros(m)
+        n_sub = int(cfg.substeps)
+        for j in range(n_sub):
+            value = v0 + ((j + 1.0) / n_sub) * (v1 - v0)
+            st, f_mag, res = f_sub(st, G, brake, mode, xf, nn, p0, value)
+            f_max = ca.fmax(f_max, f_mag)
+            r_max = ca.fmax(r_max, ca.fabs(res))
+        # re-orthonormalise R (one Newton step of the polar decomposition)
+        R = ca.reshape(st[6:15], 3, 3).T
+        R = 0.5 * R @ (3.0 * ca.DM.eye(3) - R.T @ R)
+        st = ca.vertcat(st[0:6], ca.reshape(R.T, 9, 1), st[15:])
+        T_end, F_end, d_end, _, _, _ = cables(st, v1)
+        st = ca.vertcat(st[: 18 + 2 * m], d_end)
+        f_end = ca.sqrt(ca.sum1(F_end * F_end)).T
+        period_in = [s, G, brake, mode, xf, nn, p0, v0, v1]
+        f_period = ca.Function("cdpr_plant_period", period_in, [st, T_end, f_max, f_end, r_max])
+        # sensing and statics at a state
+        T_s, F_hs, d_s, F_Bs, M_Bs, res_s = cables(s, val)
+        wrench = ca.vertcat(ca.sum2(F_Bs) + g_vec, ca.sum2(M_Bs))
+        f_sense = ca.Function(
+            "cdpr_plant_sense",
+            [s, mode, xf, nn, p0, val],
+            [T_s, ca.sqrt(ca.sum1(F_hs * F_hs)).T, F_hs, wrench, d_s, res_s],
+        )
+        self.codegen_used = False
+        funs = [f_period, f_sense]
+        if cfg.codegen:
+            compiled = compile_functions(funs, _code_tag(funs))
+            if compiled is not None:
+                funs = compiled
+                self.codegen_used = True
+        self.f_period, self.f_sense = funs
+        # buffers for the period call
+        buf, self._trigger = self.f_period.buffer()
+        self._in = [
+            np.zeros(self.n_state),
+            np.zeros(m),
+            np.zeros(m),
+            np.zeros(m),
+            np.full(m, 0.5),
+            np.zeros((m, 3)),
+            np.zeros((m, 3)),
+            np.zeros(m),
+            np.zeros(m),
+        ]
+        self._out = [np.zeros(self.n_state), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)]
+        for i, v in enumerate(self._in):
+            buf.set_arg(i, memoryview(v))
+        for i, v in enumerate(self._out):
+            buf.set_res(i, memoryview(v))
+        self._buf = buf
+        self._in[5][:, 0] = 1.0  # a valid direction where no contact is set
+
+    # ------------------------------------------------------------------ state
+    def state(
+        self,
+        pose: np.ndarray,
+        q: np.ndarray,
+        twist: np.ndarray | None = None,
+        q_dot: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """A state vector from the platform pose [m, rad], drum angles [rad], and
+        optionally the COM velocity and angular velocity (6,) [m/s, rad/s] and q_dot."""
+        pose = np.asarray(pose, dtype=float)
+        R = rotation_matrix(*pose[3:])
+        s = np.zeros(self.n_state)
+        m = self.m
+        s[0:3] = pose[:3] + R @ self.robot.com
+        s[6:15] = R.reshape(-1)
+        if twist is not None:
+            s[3:6] = twist[:3]
+            s[15:18] = twist[3:]
+        s[18 : 18 + m] = q
+        if q_dot is not None:
+            s[18 + m : 18 + 2 * m] = q_dot
+        return s
+
+    def pose(self, state: np.ndarray) -> np.ndarray:
+        """Platform pose (6,) [m, rad] of a state (origin P, roll-pitch-yaw)."""
+        R = state[6:15].reshape(3, 3)
+        out = np.empty(6)
+        out[:3] = state[0:3] - R @ self.robot.com
+        out[3:] = rpy_from_matrix(R)
+        return out
+
+    def poses(self, states: np.ndarray) -> np.ndarray:
+        """Platform poses (N, 6) [m, rad] of states (N, n_state) (vectorised :meth:`pose`)."""
+        R = states[:, 6:15].reshape(-1, 3, 3)
+        out = np.empty((states.shape[0], 6))
+        out[:, :3] = states[:, 0:3] - R @ self.robot.com
+        out[:, 3] = np.arctan2(R[:, 2, 1], R[:, 2, 2])
+        out[:, 4] = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
+        out[:, 5] = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+        return out
+
+    def drums(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q_dot) of a state [rad, rad/s] (copies)."""
+        m = self.m
+        return state[18 : 18 + m].copy(), state[18 + m : 18 + 2 * m].copy()
+
+    def anchors(self, state: np.ndarray) -> np.ndarray:
+        """Platform anchor points B_i in the base frame (m, 3) [m]."""
+        R = state[6:15].reshape(3, 3)
+        return state[0:3] + (self.robot.b - self.robot.com) @ R.T
+
+    # ------------------------------------------------------------------ evaluation
+    def advance(
+        self,
+        state: np.ndarray,
+        torque: np.ndarray,
+        brake: np.ndarray | float = 0.0,
+        contact: dict[str, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Advance one control period with constant torques [N m].
+
+        Args:
+            state: (n_state,).
+            torque: (m,) [N m].
+            brake: (m,) or scalar, 1 where the brake is engaged.
+            contact: contact arrays (see :meth:`contact_arrays`) or None.
+
+        Returns:
+            (state, tension at the end (m,) [N], max hand force over the inner steps (m,)
+            [N], hand force at the end (m,) [N], max force-solve residual (m,) [N]).
+            Fresh arrays.
+        """
+        i = self._in
+        i[0][:] = state
+        i[1][:] = torque
+        i[2][:] = brake
+        if contact is None:
+            i[3][:] = 0.0
+            i[7][:] = 0.0
+            i[8][:] = 0.0
+        else:
+            i[3][:] = contact["mode"]
+            i[4][:] = contact["x"]
+            i[5][:] = contact["n"]
+            i[6][:] = contact["p0"]
+            i[7][:] = contact["v0"]
+            i[8][:] = contact["v1"]
+        self._trigger()
+        return tuple(o.copy() for o in self._out)  # type: ignore[return-value]
+
+    def contact_arrays(self) -> dict[str, np.ndarray]:
+        """Fresh contact input arrays with no contact: mode (m,) 0 none / 1 force /
+        2 displacement, x (m,), n (m, 3) unit directions, p0 (m, 3) displacement
+        origins [m], v0, v1 (m,) values at the start and end of the period."""
+        m = self.m
+        n = np.zeros((m, 3))
+        n[:, 0] = 1.0
+        return {
+            "mode": np.zeros(m),
+            "x": np.full(m, 0.5),
+            "n": n,
+            "p0": np.zeros((m, 3)),
+            "v0": np.zeros(m),
+            "v1": np.zeros(m),
+        }
+
+    def sense(self, state: np.ndarray, contact: dict[str, np.ndarray] | None = None):
+        """At a state: (T (m,) [N], hand force magnitudes (m,) [N], hand forces (m, 3)
+        [N], net wrench on the platform (6,) [N, N m] about the COM, deflections (m,) [m],
+        force-solve residuals (m,) [N])."""
+        c = self.contact_arrays() if contact is None else contact
+        out = self.f_sense(state, c["mode"], c["x"], c["n"].T, c["p0"].T, c["v1"])
+        T, f, F, wrench, d, res = (np.asarray(o, dtype=float) for o in out)
+        return (
+            T.reshape(-1),
+            f.reshape(-1),
+            F.T.reshape(-1, 3),
+            wrench.reshape(-1),
+            d.reshape(-1),
+            res.reshape(-1),
+        )
+
+    def equilibrium(
+        self,
+        q: np.ndarray,
+        guess: np.ndarray,
+        contact: dict[str, np.ndarray] | None = None,
+        *,
+        tol: float = 1e-9,
+        max_iter: int = 50,
+    ) -> np.ndarray:
+        """The static pose (6,) [m, rad] of the platform for drum angles q [rad], by
+        Newton's method on the net wrench (finite-difference Jacobian) from ``guess``.
+
+        Raises:
+            InputError: no equilibrium found (slack cables everywhere, diverged).
+        """
+        guess = np.asarray(guess, dtype=float)
+        s = self.state(guess, q)
+        com = self.robot.com
+        R0 = s[6:15].reshape(3, 3).copy()
+        c0 = s[0:3].copy()
+        y = np.zeros(6)
+
+        def make(yv: np.ndarray) -> np.ndarray:
+            st = s.copy()
+            R = _expm_np(yv[3:]) @ R0
+            st[0:3] = c0 + yv[:3]
+            st[6:15] = R.reshape(-1)
+            return st
+
+        m = self.m
+        warm = np.zeros(m)
+
+        def wrench(yv: np.ndarray) -> np.ndarray:
+            st = make(yv)
+            st[18 + 2 * m :] = warm
+            for _ in range(20):  # converge the force-contact deflections
+                out = self.sense(st, contact)
+                if np.max(np.abs(out[4] - st[18 + 2 * m :])) <= 1e-14:
+                    break
+                st[18 + 2 * m :] = out[4]
+            warm[:] = out[4]
+            return out[3]
+
+        r = wrench(y)
+        scale = self.mass * self.robot.gravity
+        for _ in range(max_iter):
+            if np.max(np.abs(r)) <= tol * scale:
+                break
+            J = np.empty((6, 6))
+            eps = 1e-7
+            for j in range(6):
+                dy = y.copy()
+                dy[j] += eps
+                J[:, j] = (wrench(dy) - r) / eps
+            try:
+                step = np.linalg.solve(J, -r)
+            except np.linalg.LinAlgError as err:
+                raise InputError("equilibrium: singular stiffness (slack cables?)") from err
+            lim = 0.05
+            big = np.max(np.abs(step))
+            if big > lim:
+                step *= lim / big
+            # backtracking on |r|: the residual has kinks where a cable goes slack
+            norm0 = float(np.linalg.norm(r))
+            for _ in range(30):
+                r_try = wrench(y + step)
+                if float(np.linalg.norm(r_try)) < norm0:
+                    break
+                step *= 0.5
+            y = y + step
+            r = r_try
+        else:
+            raise InputError(
+                f"equilibrium: no static pose found near {guess.tolist()} "
+                f"(residual {np.max(np.abs(r)):.3g})"
+            )
+        del com
+        return self.pose(make(y))
+
+    def energy(self, state: np.ndarray) -> float:
+        """Kinetic + gravitational + elastic energy [J] of the platform and cables,
+        without contact (the drums' kinetic energy excluded; for brake-locked tests)."""
+        m = self.m
+        v = state[3:6]
+        w = state[15:18]
+        R = state[6:15].reshape(3, 3)
+        iw = R @ self.inertia @ R.T
+        kin = 0.5 * self.mass * float(v @ v) + 0.5 * float(w @ iw @ w)
+        pot = self.mass * self.robot.gravity * float(state[2])
+        B = self.anchors(state)
+        lengths = np.linalg.norm(self.robot.a - B, axis=1)
+        q = state[18 : 18 + m]
+        l0 = self.winch.unstretched(q)
+        stretch = np.maximum(lengths + self.winch.drum_to_exit - l0, 0.0)
+        elastic = float(np.sum(0.5 * self.winch.es * stretch**2 / l0))
+        return kin + pot + elastic
+
+
+def _code_tag(funs: list[ca.Function]) -> str:
+    """A cache tag that changes with the functions' code and every constant baked in."""
+    h = hashlib.sha256()
+    for f in funs:
+        h.update(f.serialize().encode())
+    return "plant-" + h.hexdigest()[:20]
+
+
+def _expm_np(phi: np.ndarray) -> np.ndarray:
+    th = float(np.linalg.norm(phi))
+    k = np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]])
+    if th < 1e-9:
+        return np.eye(3) + k + 0.5 * k @ k
+    return np.eye(3) + math.sin(th) / th * k + (1 - math.cos(th)) / th**2 * (k @ k)
+
+
+# ---------------------------------------------------------------------- closed loop
+@dataclass(eq=False)
+class SimResult:
+    """A closed-loop run, one row per control period.
+
+    Attributes:
+        t: (N,) controller clock [s].
+        pose: (N, 6) platform pose [m, rad] at the start of the period.
+        x_d: (N, 6) desired pose [m, rad].
+        q: (N, m) drum angles [rad]; q_d: (N, m) desired angles [rad].
+        tau: (N, m) true cable tensions at the sample instants [N].
+        tau_measured: (N, m) sensor samples [N] (NaN where missing).
+        tau_ff: (N, m) feed-forward tensions [N] (NaN in stop).
+        t_max: (N, m) upper tension bounds the controller used [N].
+        torque: (N, m) motor torques [N m].
+        detected: (N, m) detector flags.
+        mode: (N,) 0 nominal, 1 release, 2 stop.
+        s: (N,) release profile value.
+        hand_force: (N, m) max force on the hand over the period's inner steps [N].
+        contacts: the contacts of the run.
+        stop_time: first time in stop [s] (None: never); stop_reason, stop_fault.
+        detection_time: first time any flag was raised [s] (None: never).
+        wall_time: wall-clock time of the loop [s]; step_times: (N,) controller.step
+            wall times [s].
+        config: a JSON-ready description (robot, seed, plant and controller settings).
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    x_d: np.ndarray
+    q: np.ndarray
+    q_d: np.ndarray
+    tau: np.ndarray
+    tau_measured: np.ndarray
+    tau_ff: np.ndarray
+    t_max: np.ndarray
+    torque: np.ndarray
+    detected: np.ndarray
+    mode: np.ndarray
+    s: np.ndarray
+    hand_force: np.ndarray
+    contacts: tuple
+    stop_time: float | None
+    stop_reason: str
+    stop_fault: str
+    detection_time: float | None
+    wall_time: float
+    step_times: np.ndarray
+    config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        """Simulated time [s]."""
+        return float(self.t[-1] + (self.t[1] - self.t[0])) if self.t.size > 1 else 0.0
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated time / wall time [-]."""
+        return self.duration / self.wall_time if self.wall_time > 0 else math.inf
+
+    def pose_error(self) -> np.ndarray:
+        """(N,) |p - p_d| position error [m]."""
+        return np.linalg.norm(self.pose[:, :3] - self.x_d[:, :3], axis=1)
+
+
+def _default_direction(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Horizontal unit vector normal to the cable A -> B (x axis if the cable is vertical)."""
+    e = (b - a) / np.linalg.norm(b - a)
+    n = np.cross(e, [0.0, 0.0, 1.0])
+    nn = np.linalg.norm(n)
+    return n / nn if nn > 1e-9 else np.array([1.0, 0.0, 0.0])
+
+
+def simulate(
+    robot: Robot,
+    controller: Controller,
+    duration: float,
+    *,
+    plant: Plant | None = None,
+    plant_config: PlantConfig | None = None,
+    contacts: Sequence[Contact] = (),
+    faults: Sequence[SensorFault] = (),
+    seed: int = 0,
+    t0: float = 0.0,
+    stop_after: float | None = None,
+    callback: Callable[[int, float], None] | None = None,
+) -> SimResult:
+    """Run the controller against the plant for ``duration`` seconds.
+
+    The plant starts at rest in static equilibrium with the drums at the controller's
+    initial angles (:meth:`Controller.initial_angles`).
+
+    Args:
+        robot: the robot.
+        controller: a :class:`cdpr_ws.control.Controller` (it is reset first).
+        duration: simulated time [s].
+        plant: a built plant (reuse it across runs: building compiles C code).
+        plant_config: settings for a new plant when ``plant`` is None.
+        contacts: hands on the cables.
+        faults: sensor faults.
+        seed: seed of the sensor noise.
+        t0: clock time of the first period [s].
+        stop_after: end the run this long after the controller enters stop [s].
+        callback: called as callback(step, t) every 100 steps (progress bars).
+
+    Returns:
+        :class:`SimResult`.
+    """
+    if plant is None:
+        plant = Plant(robot, controller.winch, plant_config)
+    cfg = plant.config
+    dt = controller.config.dt
+    if abs(cfg.dt - dt) > 1e-12:
+        raise InputError(f"plant dt {cfg.dt} s differs from the controller's {dt} s")
+    if not (math.isfinite(duration) and duration > 0):
+        raise InputError(f"duration must be > 0 s, got {duration!r}")
+    m = robot.m
+    for c in contacts:
+        if c.cable > m:
+            raise InputError(f"contact on cable {c.cable}: the robot has {m} cables")
+    for f in faults:
+        if f.kind != "missing" and not 1 <= f.cable <= m:
+            raise InputError(f"sensor fault on cable {f.cable}: the robot has {m} cables")
+    rng = np.random.default_rng(seed)
+    n = round(duration / dt)
+    controller.reset()
+    q0 = controller.initial_angles(t0)
+    x_start = controller.trajectory.sample(t0)[0]
+    pose0 = plant.equilibrium(q0, x_start)
+    state = plant.state(pose0, q0)
+    tension = plant.sense(state)[0]
+    carr = plant.contact_arrays()
+    started = [False] * len(contacts)
+    withdraw = [math.inf] * len(contacts)  # withdrawal start times [s]
+
+    rec = {
+        "t": np.zeros(n),
+        "x_d": np.zeros((n, 6)),
+        "q_d": np.zeros((n, m)),
+        "tau": np.zeros((n, m)),
+        "tau_measured": np.zeros((n, m)),
+        "tau_ff": np.zeros((n, m)),
+        "t_max": np.zeros((n, m)),
+        "torque": np.zeros((n, m)),
+        "detected": np.zeros((n, m), dtype=bool),
+        "mode": np.zeros(n, dtype=np.int8),
+        "s": np.zeros(n),
+        "hand_force": np.zeros((n, m)),
+    }
+    step_times = np.zeros(n)
+    states = np.zeros((n, plant.n_state))
+    noise = rng.normal(0.0, cfg.sensor_noise, size=(n, m)) if cfg.sensor_noise > 0 else None
+    stuck_values: dict[int, float] = {}
+    stop_time = None
+    stop_reason = ""
+    stop_fault = ""
+    detection_time = None
+    brake = np.zeros(m)
+    last = n
+    wall0 = time.perf_counter()
+    for k in range(n):
+        t = t0 + k * dt
+        # --- sensors
+        meas = tension + cfg.sensor_bias
+        if noise is not None:
+            meas = meas + noise[k]
+        sample: np.ndarray | None = meas
+        for fi, f in enumerate(faults):
+            if not f.t_start <= t < f.t_end:
+                continue
+            if f.kind == "missing":
+                sample = None
+                break
+            i = f.cable - 1
+            if f.kind == "nan":
+                meas[i] = math.nan
+            elif f.kind == "inf":
+                meas[i] = math.inf
+            else:
+                stuck_values.setdefault(fi, float(meas[i]))
+                meas[i] = stuck_values[fi]
+        q = state[18 : 18 + m]
+        qd = state[18 + m : 18 + 2 * m]
+        # --- controller
+        ts = time.perf_counter()
+        torque, status = controller.step(t, q, qd, sample)
+        step_times[k] = time.perf_counter() - ts
+        if status.mode == "stop":
+            brake[:] = 1.0
+            if stop_time is None:
+                stop_time = t
+                stop_reason = status.reason
+                stop_fault = status.fault
+                if stop_after is not None:
+                    last = min(n, k + 1 + round(stop_after / dt))
+        if detection_time is None and not math.isnan(status.t_col):
+            detection_time = status.t_col
+        # --- contacts for [t, t + dt]
+        for ci, c in enumerate(contacts):
+            i = c.cable - 1
+            if (
+                c.withdraw_after_release is not None
+                and math.isinf(withdraw[ci])
+                and status.released == c.cable
+                and status.s >= 1.0
+            ):
+                withdraw[ci] = t + c.withdraw_after_release
+            end = min(c.end, withdraw[ci] + c.withdraw_time)
+            if t + dt < c.t0 or t > end:
+                if started[ci] and t > end:
+                    carr["mode"][i] = 0.0
+                    carr["v0"][i] = carr["v1"][i] = 0.0
+                continue
+            if not started[ci]:
+                started[ci] = True
+                B = plant.anchors(state)[i]
+                A = robot.a[i]
+                carr["x"][i] = c.x
+                carr["n"][i] = _default_direction(A, B) if c.direction is None else c.direction
+                carr["p0"][i] = A + c.x * (B - A)
+                carr["mode"][i] = 1.0 if c.mode == "force" else 2.0
+            carr["v0"][i] = c.profile(t) * _fade(t, withdraw[ci], c.withdraw_time)
+            carr["v1"][i] = c.profile(t + dt) * _fade(t + dt, withdraw[ci], c.withdraw_time)
+        # --- record (state at the start of the period)
+        rec["t"][k] = t
+        states[k] = state
+        rec["tau"][k] = tension
+        rec["tau_measured"][k] = np.nan if sample is None else sample
+        rec["x_d"][k] = status.x_d
+        rec["q_d"][k] = status.q_d
+        rec["tau_ff"][k] = status.tau_ff
+        rec["t_max"][k] = status.t_max
+        rec["torque"][k] = torque
+        rec["detected"][k] = status.detected
+        rec["mode"][k] = _MODE_CODE[status.mode]
+        rec["s"][k] = status.s
+        # --- plant
+        state, tension, f_max, _, _ = plant.advance(
+            state, torque, brake, carr if contacts else None
+        )
+        rec["hand_force"][k] = f_max
+        if callback is not None and k % 100 == 0:
+            callback(k, t)
+        if k + 1 >= last:
+            break
+    wall = time.perf_counter() - wall0
+    used = min(last, n)
+    if used < n:
+        for key in rec:
+            rec[key] = rec[key][:used]
+        step_times = step_times[:used]
+        states = states[:used]
+    rec["pose"] = plant.poses(states)
+    rec["q"] = states[:, 18 : 18 + m].copy()
+    return SimResult(
+        **rec,
+        contacts=tuple(contacts),
+        stop_time=stop_time,
+        stop_reason=stop_reason,
+        stop_fault=stop_fault,
+        detection_time=detection_time,
+        wall_time=wall,
+        step_times=step_times,
+        config={"robot": robot.name, "seed": int(seed), "plant": _plant_dict(cfg)},
+    )
+
+
+def _fade(t: float, start: float, duration: float) -> float:
+    """1 before ``start``, smootherstep down to 0 over ``duration`` [s], then 0."""
+    if t <= start:
+        return 1.0
+    u = (t - start) / duration
+    if u >= 1.0:
+        return 0.0
+    v = 1.0 - u
+    return v * v * v * (v * (6.0 * v - 15.0) + 10.0)
+
+
+def _plant_dict(cfg: PlantConfig) -> dict[str, Any]:
+    return {
+        "dt": cfg.dt,
+        "substeps": cfg.substeps,
+        "es_axial": cfg.es_axial,
+        "es_scale": cfg.es_scale,
+        "drum_to_exit": cfg.drum_to_exit,
+        "cable_damping": cfg.cable_damping,
+        "friction_scale": cfg.friction_scale,
+        "motor_inertia_scale": cfg.motor_inertia_scale,
+        "mass_scale": cfg.mass_scale,
+        "brake_torque": cfg.brake_torque,
+        "sensor_noise": cfg.sensor_noise,
+        "sensor_bias": cfg.sensor_bias,
+    }
