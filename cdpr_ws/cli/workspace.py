@@ -10,6 +10,9 @@ from .common import add_json_argument, add_robot_argument, parse_floats, print_j
 NAME = "workspace"
 HELP = "static feasible workspaces (SFW, pinv, RSFW_k, release-safe) on a grid"
 
+BAR_DELAY = 1.0
+"""The progress bar appears only on runs longer than this [s] (and only on a terminal)."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_robot_argument(parser)
@@ -101,13 +104,12 @@ def _compute(robot, grid, args, show_bar):
     if show_bar:
         from tqdm import tqdm
 
-        # appears only when the run lasts more than a second
         bar = tqdm(
             total=grid.n_points,
             unit="pose",
             unit_scale=True,
             desc="workspace",
-            delay=1.0,
+            delay=BAR_DELAY,
             leave=False,
             file=sys.stderr,
         )

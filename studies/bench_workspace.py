@@ -1,0 +1,256 @@
+"""Benchmark: CRAFT's workspace classification against a scipy-linprog-per-pose baseline.
+
+Measured in one run, on the default box of CRAFT (exit-point footprint, z from 0 to the
+lowest exit point) at ``--step`` (default 0.05 m, 347,480 points):
+
+1. ``compute_workspace`` with every kind (sfw, pinv, rsfw_1..8, release_safe), margins
+   and the release map, with 2 threads and with 1 (best of ``--repeat``), and the
+   classification alone (no margins kept, no release map);
+2. where the single-thread time goes: grid poses, CasADi model + decomposition, the
+   polygon closed forms, the rest;
+3. the baseline on ``--lp-sample`` random points of the same grid: scipy ``linprog``
+   (HiGHS), one feasibility LP per pose and set (sfw and rsfw_1..8: 9 LPs; pinv needs
+   none), and the agreement of its answers with ours;
+4. in a child process (so its peak RSS is its own), the same computation at
+   ``--rss-step`` (default 0.02 m, about 5.5 million points) and then saving it.
+
+Prints the figures and the ratios and writes them to ``--out`` as JSON. Usage::
+
+    python3 studies/bench_workspace.py [--step 0.05] [--repeat 5] [--lp-sample 300]
+        [--rss-step 0.02] [--out out/bench_workspace]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import linprog
+
+from cdpr_ws import load_robot
+from cdpr_ws.feasibility import classify_decomposed, decomposed_statics, polygon_margins
+from cdpr_ws.workspace import Grid, compute_workspace
+
+
+def timed(fun, repeat: int) -> tuple[float, float, object]:
+    """Best wall time and the CPU time of that run [s], and the last result."""
+    best = (np.inf, np.inf)
+    out = None
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        out = fun()
+        best = min(best, (time.perf_counter() - w0, time.process_time() - c0))
+    return best[0], best[1], out
+
+
+def lp_classify(W: np.ndarray, w: np.ndarray, t_min: np.ndarray, t_max: np.ndarray) -> np.ndarray:
+    """Baseline: (1 + m) feasibility LPs, sfw then each cable released; (m + 1,) bool."""
+    m = W.shape[1]
+    out = np.empty(m + 1, dtype=bool)
+    bounds = [(float(lo), float(hi)) for lo, hi in zip(t_min, t_max, strict=True)]
+    for q in range(m + 1):
+        b = list(bounds)
+        if q > 0:
+            b[q - 1] = (0.0, 0.0)
+        res = linprog(np.zeros(m), A_eq=W, b_eq=-w, bounds=b, method="highs")
+        out[q] = res.status == 0
+    return out
+
+
+def child(step: float) -> None:
+    """Compute (all kinds, margins, release map) at ``step``, save, print peak RSS."""
+    robot = load_robot("craft")
+    grid = Grid.default(robot, step)
+    t0 = time.perf_counter()
+    res = compute_workspace(robot, grid)
+    t_compute = time.perf_counter() - t0
+    rss_compute = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        res.save(tmp)
+        t_save = time.perf_counter() - t0
+        size = sum(p.stat().st_size for p in Path(tmp).iterdir()) / 2**20
+    rss_save = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(
+        json.dumps(
+            {
+                "step": step,
+                "poses": grid.n_points,
+                "compute_s": t_compute,
+                "peak_rss_after_compute_MiB": rss_compute,
+                "save_s": t_save,
+                "saved_MiB": size,
+                "peak_rss_after_save_MiB": rss_save,
+                "sfw_volume": res.volume("sfw"),
+            }
+        )
+    )
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--step", type=float, default=0.05, help="grid step [m]")
+    parser.add_argument("--repeat", type=int, default=5, help="runs; the best is reported")
+    parser.add_argument("--lp-sample", type=int, default=300, help="poses of the baseline")
+    parser.add_argument("--rss-step", type=float, default=0.02, help="step of the RSS run [m]")
+    parser.add_argument("--out", default="out/bench_workspace")
+    parser.add_argument("--child", type=float, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child is not None:
+        child(args.child)
+        return {}
+    load0 = os.getloadavg()
+    robot = load_robot("craft")
+    grid = Grid.default(robot, args.step)
+    n = grid.n_points
+    compute_workspace(robot, Grid.default(robot, 0.3))  # warm-up: load the generated C
+
+    rows = {}
+    for name, kwargs in (
+        ("all kinds + margins + release map, 2 threads", {"workers": 2}),
+        ("all kinds + margins + release map, 1 thread", {"workers": 1}),
+        ("classification only, 2 threads", {"workers": 2, "margins": False, "release_map": False}),
+        ("classification only, 1 thread", {"workers": 1, "margins": False, "release_map": False}),
+    ):
+        wall, cpu, _ = timed(lambda kw=kwargs: compute_workspace(robot, grid, **kw), args.repeat)
+        rows[name] = {"wall_s": wall, "cpu_s": cpu, "us_per_pose": 1e6 * wall / n}
+    full = compute_workspace(robot, grid, workers=2)
+
+    # where the (CPU) time goes, one thread, the same poses
+    x = grid.poses()
+    _, c_poses, _ = timed(grid.poses, args.repeat)
+    _, c_model, dec = timed(lambda: decomposed_statics(robot, x), args.repeat)
+    W, w, tau_p, nb, ok = dec
+    _, c_kernel, _ = timed(
+        lambda: polygon_margins(tau_p, nb, robot.t_min, robot.t_max), args.repeat
+    )
+    _, c_classify, _ = timed(
+        lambda: classify_decomposed(W, w, tau_p, nb, ok, robot.t_min, robot.t_max), args.repeat
+    )
+    c_total = rows["all kinds + margins + release map, 1 thread"]["cpu_s"]
+    profile = {
+        "total_cpu_s": c_total,
+        "grid_poses_cpu_s": c_poses,
+        "model_and_decomposition_cpu_s": c_model,
+        "polygon_closed_forms_cpu_s": c_kernel,
+        "pinv_and_assembly_cpu_s": c_classify - c_kernel,
+        "masks_margins_copies_cpu_s": c_total - c_poses - c_model - c_classify,
+    }
+
+    # baseline on a sample of the same points
+    rng = np.random.default_rng(0)
+    idx = np.sort(rng.choice(n, min(args.lp_sample, n), replace=False))
+    t0 = time.perf_counter()
+    lp = np.array([lp_classify(W[i], w[i], robot.t_min, robot.t_max) for i in idx])
+    t_lp = (time.perf_counter() - t0) / len(idx)
+    t0 = time.perf_counter()
+    for i in idx:
+        linprog(
+            np.zeros(robot.m),
+            A_eq=W[i],
+            b_eq=-w[i],
+            bounds=list(zip(robot.t_min, robot.t_max, strict=True)),
+            method="highs",
+        )
+    t_lp1 = (time.perf_counter() - t0) / len(idx)
+    flat = {k: v.reshape(-1)[idx] for k, v in full.masks.items()}
+    mar = {k: v.reshape(-1)[idx] for k, v in full.margins.items()}
+    names = ["sfw", *[f"rsfw_{k}" for k in range(1, robot.m + 1)]]
+    disagree = 0
+    near = 0
+    for q, k in enumerate(names):
+        clear = np.abs(mar[k]) > 1e-6
+        near += int(np.count_nonzero(~clear))
+        disagree += int(np.count_nonzero(clear & (flat[k] != lp[:, q])))
+
+    ours = rows["all kinds + margins + release map, 2 threads"]["wall_s"] / n
+    ours1 = rows["all kinds + margins + release map, 1 thread"]["wall_s"] / n
+    report = {
+        "command": "python3 studies/bench_workspace.py " + " ".join(sys.argv[1:]),
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "load_average_start": load0,
+            "load_average_end": os.getloadavg(),
+        },
+        "grid": grid.to_dict() | {"poses": n},
+        "runs": rows,
+        "profile_1_thread": profile,
+        "baseline": {
+            "sample": len(idx),
+            "linprog_9_lps_us_per_pose": 1e6 * t_lp,
+            "linprog_1_lp_us_per_pose": 1e6 * t_lp1,
+            "disagreements_on_clear_poses": disagree,
+            "near_boundary_tests_skipped": near,
+        },
+        "ratios": {
+            "linprog_9_lps / ours_2_threads": t_lp / ours,
+            "linprog_9_lps / ours_1_thread": t_lp / ours1,
+            "linprog_1_lp / ours_2_threads": t_lp1 / ours,
+        },
+        "volumes": full.volumes(),
+    }
+    if args.rss_step > 0:
+        out = subprocess.run(
+            [sys.executable, __file__, "--child", str(args.rss_step)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        report["rss"] = json.loads(out.stdout.strip().splitlines()[-1])
+    print(format_report(report))
+    folder = Path(args.out)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "bench_workspace.json"
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(report, indent=2) + "\n")
+    os.replace(tmp, path)
+    return report
+
+
+def format_report(r: dict) -> str:
+    g = r["grid"]
+    lines = [
+        f"CRAFT, default box, step {g['step']} m: {g['poses']:,} poses "
+        f"(load average {r['machine']['load_average_start'][0]:.2f} at start, "
+        f"{r['machine']['load_average_end'][0]:.2f} at end, {r['machine']['cpus']} CPUs)",
+        f"{'run':<48} {'wall [s]':>9} {'cpu [s]':>9} {'us/pose':>9}",
+    ]
+    for name, v in r["runs"].items():
+        lines.append(f"{name:<48} {v['wall_s']:9.3f} {v['cpu_s']:9.3f} {v['us_per_pose']:9.2f}")
+    b = r["baseline"]
+    lines.append(
+        f"scipy linprog per pose ({b['sample']} poses): 9 LPs (sfw + rsfw_1..8) "
+        f"{b['linprog_9_lps_us_per_pose']:.0f} us/pose, 1 LP (sfw) "
+        f"{b['linprog_1_lp_us_per_pose']:.0f} us/pose; disagreements on clear poses: "
+        f"{b['disagreements_on_clear_poses']} (near-boundary tests skipped: "
+        f"{b['near_boundary_tests_skipped']})"
+    )
+    for name, v in r["ratios"].items():
+        lines.append(f"ratio {name}: {v:,.0f}x")
+    lines.append(
+        "single-thread CPU profile [s]: "
+        + ", ".join(f"{k} {v:.3f}" for k, v in r["profile_1_thread"].items())
+    )
+    if "rss" in r:
+        s = r["rss"]
+        lines.append(
+            f"step {s['step']} m, {s['poses']:,} poses: compute {s['compute_s']:.1f} s, "
+            f"peak RSS {s['peak_rss_after_compute_MiB']:.0f} MiB; save {s['save_s']:.1f} s "
+            f"({s['saved_MiB']:.0f} MiB on disk), peak RSS {s['peak_rss_after_save_MiB']:.0f} MiB"
+        )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,157 @@
+"""The ``cdpr-ws workspace`` command: JSON keys, table, files, errors, progress bar, Ctrl-C."""
+
+from __future__ import annotations
+
+import io
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from cdpr_ws.cli import main
+from cdpr_ws.workspace import Grid, compute_workspace, load_workspace
+
+
+def _json(capsys, *args: str) -> dict:
+    assert main(["workspace", *args, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_json_has_the_issue_keys_and_consistent_values(capsys, craft) -> None:
+    out = _json(capsys, "--step", "0.25")
+    for key in ("step", "poses", "volumes", "counts", "releasable_histogram"):
+        assert key in out
+    grid = Grid.default(craft, 0.25)
+    assert out["step"] == 0.25 and out["poses"] == grid.n_points
+    for table in (out["volumes"], out["counts"]):
+        assert set(table) == {"sfw", "pinv", "rsfw", "release_safe"}
+        assert list(table["rsfw"]) == [str(k) for k in range(1, 9)]
+    c, v = out["counts"], out["volumes"]
+    assert v["sfw"] == pytest.approx(c["sfw"] * 0.25**3)
+    assert v["rsfw"]["8"] == pytest.approx(c["rsfw"]["8"] * 0.25**3)
+    hist = out["releasable_histogram"]
+    assert len(hist) == 9 and sum(hist) == out["poses"] and hist[8] == c["release_safe"]
+    ref = compute_workspace(craft, grid, workers=1)
+    assert c["sfw"] == ref.count("sfw") and c["pinv"] == ref.count("pinv")
+    assert [c["rsfw"][str(k)] for k in range(1, 9)] == [ref.count(f"rsfw_{k}") for k in range(1, 9)]
+    assert 0 < c["pinv"] <= c["sfw"] < out["poses"]
+
+
+def test_table_lists_every_kind(capsys) -> None:
+    assert main(["workspace", "--step", "0.3"]) == 0
+    out = capsys.readouterr().out
+    assert "kind" in out and "volume [m³]" in out and "fraction of SFW" in out
+    rows = {line.split()[0] for line in out.splitlines() if line.strip()}
+    assert {"sfw", "pinv", "release_safe", *[f"rsfw_{k}" for k in range(1, 9)]} <= rows
+    assert "releasable cables" in out
+
+
+def test_box_orientation_and_kinds(capsys) -> None:
+    out = _json(
+        capsys,
+        "--step",
+        "0.2",
+        "--box",
+        "1",
+        "3",
+        "1",
+        "3.1",
+        "0.5",
+        "2",
+        "--orientation",
+        "0",
+        "0",
+        "0.1",
+        "--kinds",
+        "sfw",
+        "rsfw_1",
+    )
+    assert out["poses"] == 11 * 11 * 8
+    assert out["orientation"] == [0.0, 0.0, 0.1]
+    assert out["volumes"]["rsfw"]["2"] is None and out["volumes"]["pinv"] is None
+    assert out["volumes"]["rsfw"]["1"] is not None
+    assert out["releasable_histogram"] is None  # needs every cable
+
+
+def test_out_writes_loadable_files(capsys, tmp_path) -> None:
+    folder = tmp_path / "ws"
+    out = _json(capsys, "--step", "0.3", "--out", str(folder))
+    res = load_workspace(folder)
+    assert res.count("sfw") == out["counts"]["sfw"]
+    assert (folder / "mesh_sfw.stl").is_file() and "npz" in out["out"]
+    assert res.margins and res.min_tension is not None
+    np.testing.assert_array_equal(res.releasable_histogram(), out["releasable_histogram"])
+    assert main(["workspace", "--step", "0.3", "--out", str(tmp_path / "b"), "--no-meshes"]) == 0
+    assert not list((tmp_path / "b").glob("*.stl"))
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--step", "-0.1"],
+        ["--step", "abc"],
+        ["--step", "nan"],
+        ["--box", "2", "1", "0", "1", "0", "1"],
+        ["--box", "0", "1", "0", "1", "0", "x"],
+        ["--orientation", "a", "0", "0"],
+        ["--kinds", "volume"],
+        ["--kinds", "rsfw_9"],
+        ["--robot", "no-such-robot"],
+        ["--workers", "0"],
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(capsys, args) -> None:
+    assert main(["workspace", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("cdpr-ws workspace: error:") and err.count("\n") == 1
+    assert "Traceback" not in err
+
+
+def test_wrong_number_of_values_is_a_usage_error(capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["workspace", "--box", "0", "1", "0", "1", "0"])
+    assert exc.value.code == 2
+    assert "error" in capsys.readouterr().err
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_bar_on_a_terminal_and_not_with_json(capsys, monkeypatch) -> None:
+    from cdpr_ws.cli import workspace as cli_workspace
+
+    monkeypatch.setattr(cli_workspace, "BAR_DELAY", 0.0)  # show it even on a short run
+    fake = _Tty()
+    monkeypatch.setattr(sys, "stderr", fake)
+    assert main(["workspace", "--step", "0.1", "--kinds", "sfw"]) == 0
+    text = fake.getvalue()
+    assert "workspace" in text and "pose" in text and "/44.5k" in text
+    assert text.endswith("\r")  # the bar is cleared when done (leave=False)
+    fake2 = _Tty()
+    monkeypatch.setattr(sys, "stderr", fake2)
+    assert main(["workspace", "--step", "0.1", "--kinds", "sfw", "--json"]) == 0
+    assert fake2.getvalue() == ""
+    capsys.readouterr()
+
+
+def test_ctrl_c_exits_130_cleanly_without_files(tmp_path) -> None:
+    folder = tmp_path / "ws"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cdpr_ws", "workspace", "--step", "0.02", "--out", str(folder)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(3.0)  # inside the computation (about 5.4 million points)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert err.strip() == "cdpr-ws workspace: interrupted"
+    assert not folder.exists() or not any(folder.iterdir())
