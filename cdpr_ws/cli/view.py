@@ -63,12 +63,15 @@ def run(args: argparse.Namespace) -> int:
     app = ViewerApp(
         robot, workspace_dir=args.workspace, host=args.host, port=args.port, initial_pose=pose
     )
-    # SIGTERM stops the viewer as cleanly as Ctrl-C does.
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    # Ctrl-C (even when started with SIGINT ignored, as a shell does for background
+    # jobs) and SIGTERM both stop the viewer cleanly.
+    prev_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    prev_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     print(f"cdpr-ws view: robot {robot.name} at {app.url} (Ctrl-C to stop)", flush=True)
     try:
         app.serve_forever()
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGTERM, prev_term)
+        signal.signal(signal.SIGINT, prev_int)
     print("cdpr-ws view: stopped", file=sys.stderr, flush=True)
     return 0
