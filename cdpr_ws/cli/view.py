@@ -45,6 +45,7 @@ def _raise_interrupt(_signum: int, _frame: object) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
+
     from cdpr_ws_viz.app import ViewerApp
     from cdpr_ws_viz.panels.pose import check_pose
 

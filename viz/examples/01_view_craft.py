@@ -10,9 +10,9 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from cdpr_ws_viz.app import ViewerApp
 
 from cdpr_ws import load_robot
+from cdpr_ws_viz.app import ViewerApp
 
 
 def main() -> None:

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 import viser
-from cdpr_ws_viz.session import ViewerContext, ViewerSession
-from cdpr_ws_viz.workspace_store import WorkspaceStore
 
 from cdpr_ws import load_robot
+from cdpr_ws_viz.session import ViewerContext, ViewerSession
+from cdpr_ws_viz.workspace_store import WorkspaceStore
 
 
 def main() -> None:
