@@ -454,6 +454,7 @@ class Plant:
             active_f, px + delta_in * n_o, ca.if_else(active_d, point_d, A + 0.5 * d)
         )
         T, F_hand, e2 = path(point)
+        F_hand = ca.if_else(ca.logic_or(active_f, active_d), F_hand, ca.DM.zeros(3))
         F_B = -T * e2
         f_finish = ca.Function(
             "cdpr_plant_forces",

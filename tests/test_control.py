@@ -1,0 +1,472 @@
+"""Tests of cdpr_ws.control and cdpr_ws.trajectory: gains, trajectories, the length/angle
+model, the computed-torque law against an independent implementation, the modes and
+every fault (no simulator here: synthetic measurements)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cdpr_ws.control import (
+    TABLE1_GAINS,
+    Controller,
+    ControllerConfig,
+    Gains,
+    WinchModel,
+    home_pose,
+)
+from cdpr_ws.errors import InputError, UnknownNameError
+from cdpr_ws.model import get_model
+from cdpr_ws.release import ReleaseBounds
+from cdpr_ws.tension import solve_tensions
+from cdpr_ws.trajectory import Circle, Hold, Quintic, paper_circle
+
+RELEASE_POSE = np.array([2.5, 3.0, 0.5, 0.0, 0.0, 0.0])
+
+
+# ------------------------------------------------------------------------- gains
+def test_table1_gains_are_a_triple_pole_near_116():
+    kp, kv, ki = TABLE1_GAINS
+    a = kv / 3.0
+    # (s + a)^3 = s^3 + 3a s^2 + 3a^2 s + a^3: Table 1 matches to its printed 5 digits
+    assert abs(3 * a * a - kp) / kp < 2e-5
+    assert abs(a**3 - ki) / ki < 2e-5
+    poles = Gains().poles()
+    assert np.all(poles.real < 0)
+    # the rounding of Table 1 splits the (ill-conditioned) triple root slightly
+    assert np.max(np.abs(poles + a)) < 8.0
+    assert abs(np.mean(poles.real) + 116.23) < 0.01  # sum of roots = -K_v exactly
+
+
+def test_triple_pole_gains_decay_like_the_closed_form():
+    a = 116.23
+    g = Gains.triple_pole(a)
+    # e''' + kv e'' + kp e' + ki e = 0 with e(0) = 1, e'(0) = -a, e''(0) = a^2 is e^{-at}
+    from scipy.integrate import solve_ivp
+
+    def rhs(t, y):
+        return [y[1], y[2], -g.ki * y[0] - g.kp * y[1] - g.kv * y[2]]
+
+    ts = np.linspace(0, 0.05, 11)
+    sol = solve_ivp(rhs, (0, 0.05), [1.0, -a, a * a], t_eval=ts, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(sol.y[0], np.exp(-a * ts), rtol=1e-6, atol=1e-9)
+
+
+def test_gains_validation():
+    with pytest.raises(InputError):
+        Gains(kp=-1.0)
+    with pytest.raises(InputError):
+        Gains(kv=math.nan)
+
+
+# ------------------------------------------------------------------- trajectories
+def _fd(traj, t, h=1e-5):
+    x0 = traj.sample(t - h)[0]
+    x1 = traj.sample(t + h)[0]
+    v0 = traj.sample(t - h)[1]
+    v1 = traj.sample(t + h)[1]
+    return (x1 - x0) / (2 * h), (v1 - v0) / (2 * h)
+
+
+@pytest.mark.parametrize("t", [0.3, 1.0, 1.49, 2.7, 6.0, 11.2])
+def test_circle_derivatives_match_finite_differences(craft, t):
+    traj = paper_circle(craft, radius=0.5, period=10.0, ramp=1.5)
+    _, xd, xdd = traj.sample(t)
+    fd_v, fd_a = _fd(traj, t)
+    np.testing.assert_allclose(xd, fd_v, atol=1e-7)
+    np.testing.assert_allclose(xdd, fd_a, atol=1e-5)
+
+
+def test_circle_geometry_and_rest_at_the_ends(craft):
+    traj = paper_circle(craft, radius=0.4, period=8.0, ramp=1.0, turns=1)
+    ts = np.linspace(0, traj.duration, 400)
+    X, Xd, _ = traj.sample_many(ts)
+    c = craft.a.mean(axis=0)
+    np.testing.assert_allclose(X[:, 2], 1.3)  # 1.3 m above the ground (paper 5.1)
+    np.testing.assert_allclose(np.hypot(X[:, 0] - c[0], X[:, 1] - c[1]), 0.4, atol=1e-12)
+    np.testing.assert_allclose(X[:, 3:], 0.0)
+    assert np.allclose(traj.sample(0.0)[1], 0) and np.allclose(traj.sample(traj.duration)[1], 0)
+    # exactly one turn: back to the start
+    np.testing.assert_allclose(traj.sample(traj.duration)[0], traj.sample(0.0)[0], atol=1e-12)
+    # cruise speed r * 2 pi / T
+    assert np.isclose(np.linalg.norm(traj.sample(4.0)[1][:2]), 0.4 * 2 * np.pi / 8.0)
+
+
+@given(st.floats(0.0, 1.0))
+@settings(max_examples=40, deadline=None)
+def test_quintic_derivatives_and_ends(u):
+    q = Quintic([1, 2, 1, 0, 0.1, 0], [1.5, 2.2, 1.3, 0.05, 0, -0.1], duration=2.0, t0=0.5)
+    t = 0.5 + 2.0 * u
+    x, xd, xdd = q.sample(t)
+    if 1e-4 < u < 1 - 1e-4:
+        fd_v, fd_a = _fd(q, t, 1e-6)
+        np.testing.assert_allclose(xd, fd_v, atol=1e-7)
+        np.testing.assert_allclose(xdd, fd_a, atol=1e-4)
+    X, Xd, Xdd = q.sample_many([t])
+    np.testing.assert_allclose(X[0], x)
+    np.testing.assert_allclose(Xd[0], xd)
+    np.testing.assert_allclose(Xdd[0], xdd, atol=1e-12)
+    np.testing.assert_allclose(q.sample(0.0)[0], q.start)
+    np.testing.assert_allclose(q.sample(9.0)[0], q.goal)
+
+
+def test_trajectory_validation():
+    with pytest.raises(InputError):
+        Quintic([0] * 6, [0] * 5, 1.0)
+    with pytest.raises(InputError):
+        Circle([0, 0, 1], radius=-1, period=1)
+    with pytest.raises(InputError):
+        Circle([0, 0, 1], radius=1, period=1, turns=0.1, ramp=1.0)  # too short
+    with pytest.raises(InputError):
+        Hold([0, 0, math.nan, 0, 0, 0])
+
+
+# ------------------------------------------------------------------- winch model
+@given(st.floats(0.0, 80.0), st.floats(0.5, 6.0))
+@settings(max_examples=50, deadline=None)
+def test_winch_angles_invert_the_elastic_law(tau, length):
+    w = WinchModel(np.full(8, 0.03), np.full(8, 2.5), 1.0e4, np.full(8, 7.0))
+    lengths = np.full(8, length)
+    q = w.angles(lengths, np.full(8, tau))
+    # the definition: tau = ES (l + l_d - L0) / L0, L0 = L_zero - r_d q
+    l0 = 7.0 - 0.03 * q
+    np.testing.assert_allclose(1.0e4 * (length + 2.5 - l0) / l0, tau, atol=1e-9)
+    np.testing.assert_allclose(w.tension(lengths, q), tau, atol=1e-9)
+
+
+def test_winch_zero_at_home_pose(craft):
+    w = WinchModel.from_robot(craft)
+    lengths = get_model(craft).cable_lengths(home_pose(craft))[0]
+    np.testing.assert_allclose(w.angles(lengths), 0.0, atol=1e-12)
+    assert w.es == craft.cable.es_axial
+    np.testing.assert_allclose(w.drum_radius, craft.drive.drum_radius)
+
+
+def test_winch_needs_a_drive(asym):
+    with pytest.raises(InputError, match="drive"):
+        WinchModel.from_robot(asym)
+
+
+# ------------------------------------------------------------------ control law
+def _ctrl(robot, traj, **cfg):
+    cfg.setdefault("detector", "none")
+    return Controller(robot, traj, ControllerConfig(**cfg))
+
+
+def _reference_torque(robot, ctrl, x, xd, xdd, q, q_dot, ie, tau_ff):
+    """Eq. 20 written independently: lengths and their rates by finite differences."""
+    model = get_model(robot)
+    h = 1e-5
+
+    def lengths(p):
+        return model.cable_lengths(p)[0]
+
+    ldot = (lengths(x + h * xd) - lengths(x - h * xd)) / (2 * h)
+    # d2/dt2 l(x(t)) = J xdd + xd^T H xd: second difference along x(t) ~ x + xd s + xdd s^2/2
+    lddot = (
+        lengths(x + h * xd + 0.5 * h * h * xdd)
+        - 2 * lengths(x)
+        + lengths(x - h * xd + 0.5 * h * h * xdd)
+    ) / (h * h)
+    w = ctrl.winch
+    c = 1.0 + tau_ff / w.es
+    q_d = (w.length_zero - (lengths(x) + w.drum_to_exit) / c) / w.drum_radius
+    qd_d = -ldot / c / w.drum_radius
+    qdd_d = -lddot / c / w.drum_radius
+    kp, kv, ki = TABLE1_GAINS
+    e = q_d - q
+    ie = ie + e * 1e-3
+    d = robot.drive
+    band = ctrl.config.friction_band
+    return (
+        d.motor_inertia * (qdd_d + kv * (qd_d - q_dot) + kp * e + ki * ie)
+        + d.coulomb_friction * np.clip(q_dot / band, -1, 1)
+        + d.viscous_friction * q_dot
+        + d.drum_radius * tau_ff
+    ), q_d
+
+
+def test_step_matches_an_independent_eq20(craft):
+    traj = Quintic([1.6, 1.9, 1.1, 0, 0, 0], [2.1, 2.4, 1.4, 0.05, -0.03, 0.1], duration=3.0)
+    ctrl = _ctrl(craft, traj)
+    rng = np.random.default_rng(4)
+    q = ctrl.initial_angles(0.0)
+    ie = np.zeros(8)
+    for t in (0.0, 0.7, 1.5, 2.2):
+        x, xd, xdd = traj.sample(t)
+        q_meas = q + rng.normal(0, 1e-3, 8)
+        qd_meas = rng.normal(0, 0.3, 8)
+        tau_m = rng.uniform(5, 40, 8)
+        torque, status = ctrl.step(t, q_meas, qd_meas, tau_m)
+        assert status.mode == "nominal", status.reason
+        tau_ff = solve_tensions(craft, x).tau[0]  # the batched solver, independently
+        np.testing.assert_allclose(status.tau_ff, tau_ff, atol=1e-7)
+        ref, q_d = _reference_torque(craft, ctrl, x, xd, xdd, q_meas, qd_meas, ie, tau_ff)
+        np.testing.assert_allclose(status.q_d, q_d, atol=1e-9)
+        np.testing.assert_allclose(
+            torque, np.clip(ref, -ctrl.torque_limit, ctrl.torque_limit), rtol=1e-5, atol=1e-5
+        )
+        ie = ie + (q_d - q_meas) * 1e-3
+
+
+def test_inelastic_model_option(craft):
+    pose = np.array([1.9, 2.0, 1.2, 0, 0, 0])
+    ctrl = _ctrl(craft, Hold(pose), elastic_compensation=False)
+    lengths = get_model(craft).cable_lengths(pose)[0]
+    np.testing.assert_allclose(ctrl.initial_angles(), ctrl.winch.angles(lengths), atol=1e-12)
+
+
+def test_torque_is_clipped(craft):
+    ctrl = _ctrl(craft, Hold(home_pose(craft)))
+    q = ctrl.initial_angles() + 5.0  # a huge error
+    torque, status = ctrl.step(0.0, q, np.zeros(8), np.full(8, 20.0))
+    assert status.mode == "nominal"
+    np.testing.assert_allclose(np.abs(torque), ctrl.torque_limit)
+
+
+# ------------------------------------------------------------------------ faults
+@pytest.fixture(scope="module")
+def hold_ctrl(craft):
+    return _ctrl(craft, Hold(home_pose(craft)), stuck_samples=5)
+
+
+def _good(ctrl, craft):
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, home_pose(craft)).tau[0]
+    return q, np.zeros(8), tau
+
+
+def _assert_stopped(torque, status, fault, text):
+    assert status.mode == "stop" and status.brake
+    assert status.fault == fault
+    assert text in status.reason, status.reason
+    assert np.all(np.isfinite(torque)) and np.all(torque == 0)
+
+
+@pytest.mark.parametrize(
+    "sample, text",
+    [
+        (None, "missing"),
+        ("nan", "non-finite"),
+        ("inf", "non-finite"),
+        ("short", "shape"),
+        ("text", "not numbers"),
+    ],
+)
+def test_bad_sensor_sample_stops(hold_ctrl, craft, sample, text):
+    ctrl = hold_ctrl
+    ctrl.reset()
+    q, qd, tau = _good(ctrl, craft)
+    torque, status = ctrl.step(0.0, q, qd, tau + 0.1)
+    assert status.mode == "nominal"
+    bad = {
+        None: None,
+        "nan": np.where(np.arange(8) == 3, np.nan, tau),
+        "inf": np.where(np.arange(8) == 6, np.inf, tau),
+        "short": tau[:7],
+        "text": ["a"] * 8,
+    }[sample]
+    torque, status = ctrl.step(0.001, q, qd, bad)
+    _assert_stopped(torque, status, "sensor", text)
+    if sample == "nan":
+        assert "cable(s) 4" in status.reason
+    # latched: good samples do not resume
+    torque, status = ctrl.step(0.002, q, qd, tau)
+    _assert_stopped(torque, status, "sensor", text)
+    ctrl.reset()
+    assert ctrl.step(0.003, q, qd, tau + 0.2)[1].mode == "nominal"
+
+
+def test_stuck_sensor_stops(hold_ctrl, craft):
+    ctrl = hold_ctrl
+    ctrl.reset()
+    q, qd, tau = _good(ctrl, craft)
+    rng = np.random.default_rng(1)
+    for i in range(5):
+        sample = tau + rng.normal(0, 0.5, 8)
+        sample[2] = 17.25  # cable 3 stuck
+        torque, status = ctrl.step(i * 1e-3, q, qd, sample)
+        assert status.mode == "nominal"
+    sample[:] = tau + rng.normal(0, 0.5, 8)
+    sample[2] = 17.25
+    torque, status = ctrl.step(0.005, q, qd, sample)
+    _assert_stopped(torque, status, "sensor", "cable 3 stuck at 17.25 N")
+
+
+def test_bad_drum_measurement_stops(hold_ctrl, craft):
+    ctrl = hold_ctrl
+    ctrl.reset()
+    q, qd, tau = _good(ctrl, craft)
+    torque, status = ctrl.step(0.0, np.full(8, np.nan), qd, tau)
+    _assert_stopped(torque, status, "input", "drum angle")
+    ctrl.reset()
+    torque, status = ctrl.step(math.nan, q, qd, tau)
+    _assert_stopped(torque, status, "input", "clock")
+
+
+class _NoSolution:
+    """A tension solver that finds nothing (a stand-in for an infeasible solve)."""
+
+    def __init__(self, real):
+        self.real = real
+        self.fail = False
+
+    def solve(self, pose, t_min=None, t_max=None, w_ext=None):
+        res = self.real.solve(pose, t_min, t_max, w_ext)
+        if self.fail:
+            from dataclasses import replace
+
+            return replace(res, tau=np.full(8, np.nan), found=False)
+        return res
+
+
+def test_tension_solve_without_solution_stops(craft):
+    from cdpr_ws.tension.realtime import RealtimeSolver
+
+    solver = _NoSolution(RealtimeSolver(craft))
+    ctrl = Controller(
+        craft, Hold(home_pose(craft)), ControllerConfig(detector="none"), solver=solver
+    )
+    q, qd, tau = _good(ctrl, craft)
+    assert ctrl.step(0.0, q, qd, tau)[1].mode == "nominal"
+    solver.fail = True
+    torque, status = ctrl.step(0.001, q, qd, tau)
+    _assert_stopped(torque, status, "solver", "no feasible tensions")
+
+
+def test_trajectory_leaving_the_sfw_stops_before_the_exit(craft):
+    # from the centre towards a pose far outside the exit-point frame
+    start = home_pose(craft)
+    goal = start.copy()
+    goal[0] = -1.5
+    traj = Quintic(start, goal, duration=4.0)
+    ctrl = _ctrl(craft, traj)
+    ts = np.arange(0.0, 4.0, 0.001)
+    feasible = solve_tensions(craft, traj.sample_many(ts)[0]).found
+    t_exit = ts[np.argmin(feasible)]
+    assert 0.5 < t_exit < 4.0  # the pose does leave the SFW
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, start).tau[0]
+    stop_t = None
+    for t in ts:
+        torque, status = ctrl.step(float(t), q, np.zeros(8), tau + 0.01 * np.sin(1e3 * t))
+        assert np.all(np.isfinite(torque))
+        if status.mode == "stop":
+            stop_t = t
+            break
+    assert stop_t is not None and stop_t < t_exit
+    _assert_stopped(torque, status, "sfw", "leaves the static feasible workspace")
+
+
+def test_internal_error_is_caught(craft):
+    class Broken:
+        def update(self, *a):
+            raise ZeroDivisionError("boom")
+
+        def reset(self):
+            pass
+
+    ctrl = Controller(craft, Hold(home_pose(craft)), ControllerConfig(), detector=Broken())
+    q, qd, tau = _good(ctrl, craft)
+    torque, status = ctrl.step(0.0, q, qd, tau)
+    _assert_stopped(torque, status, "internal", "ZeroDivisionError")
+
+
+# ------------------------------------------------------------------------ modes
+class _Flag:
+    """A detector stub that flags one cable from a given time on (latched)."""
+
+    def __init__(self, cable: int, t_on: float):
+        self.cable, self.t_on = cable, t_on
+        self.resets = 0
+        self.fired = False
+
+    def update(self, tau_measured, tau_ff, t):
+        flags = np.zeros(8, dtype=bool)
+        if t >= self.t_on:
+            flags[self.cable - 1] = True
+            self.fired = True
+        return flags
+
+    def reset(self):  # a reset after the collision clears it for good
+        self.resets += 1
+        if self.fired:
+            self.t_on = math.inf
+
+
+def test_stop_mode_on_detection(craft):
+    ctrl = Controller(craft, Hold(home_pose(craft)), ControllerConfig(), detector=_Flag(2, 0.01))
+    q, qd, tau = _good(ctrl, craft)
+    assert ctrl.step(0.0, q, qd, tau)[1].mode == "nominal"
+    torque, status = ctrl.step(0.01, q, qd, tau)
+    _assert_stopped(torque, status, "collision", "cable 2")
+    assert status.t_col == 0.01
+
+
+def test_release_mode_follows_fig22(craft):
+    det = _Flag(1, 0.01)
+    cfg = ControllerConfig(reaction="release")
+    ctrl = Controller(craft, Hold(RELEASE_POSE), cfg, detector=det)
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, RELEASE_POSE).tau[0]
+    profile = cfg.release_profile
+    bounds = ReleaseBounds(profile, 1, craft.t_min, craft.t_max, t_start=0.01)
+    seen_s1 = False
+    t = 0.0
+    rng = np.random.default_rng(0)
+    while t < 0.01 + profile.duration + 0.01:
+        sample = tau + rng.normal(0, 0.5, 8)
+        sample[0] += 30.0  # cable 1 carries more than planned: isolation picks it
+        torque, status = ctrl.step(t, q, np.zeros(8), sample)
+        assert status.mode != "stop", status.reason
+        if 0.01 <= t < 0.01 + profile.duration - 1e-9:
+            assert status.mode == "release" and status.released == 1
+            np.testing.assert_allclose(status.t_max, bounds(t))
+            np.testing.assert_allclose(status.s, profile(t - 0.01))
+            ref = solve_tensions(craft, RELEASE_POSE, t_max=bounds(t)).tau[0]
+            np.testing.assert_allclose(status.tau_ff, ref, atol=1e-7)
+            if status.s == 1.0:
+                seen_s1 = True
+                # the selector removed cable 1's corrector: feed-forward only (q_dot = 0)
+                assert abs(torque[0] - craft.drive.drum_radius[0] * status.tau_ff[0]) < 1e-12
+                assert status.tau_ff[0] <= 1e-6  # released to t_min = 0
+        t = round(t + 0.001, 9)
+    assert seen_s1
+    assert status.mode == "nominal" and "released and restored" in status.reason
+    assert det.resets >= 2  # re-armed in the hold and at the end
+
+
+def test_release_outside_rsfw_stops(craft):
+    # cable 1 cannot be released at the workspace centre (RSFW_1 is about half the SFW)
+    pose = np.array([0.6, 0.5, 1.3, 0, 0, 0])
+    res = solve_tensions(craft, pose, t_max=np.where(np.arange(8) == 0, 0.0, 80.0))
+    assert not res.found[0]
+    ctrl = Controller(
+        craft, Hold(pose), ControllerConfig(reaction="release"), detector=_Flag(1, 0.0)
+    )
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, pose).tau[0]
+    tau[0] += 20
+    torque, status = ctrl.step(0.0, q, np.zeros(8), tau)
+    _assert_stopped(torque, status, "collision", "outside RSFW_1")
+
+
+def test_config_validation():
+    with pytest.raises(UnknownNameError):
+        ControllerConfig(reaction="run away")
+    with pytest.raises(UnknownNameError):
+        ControllerConfig(detector="magic")
+    with pytest.raises(InputError):
+        ControllerConfig(dt=0.0)
+
+
+def test_controller_does_not_import_the_simulator():
+    code = "import sys, cdpr_ws.control; print('cdpr_ws.sim' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -1,0 +1,306 @@
+"""Tests of cdpr_ws.sim (plant, integrator, hand contact, sensors) and of the closed loop
+(cdpr_ws.experiments): independent references are the statics of cdpr_ws.model, the
+exact contact model of cdpr_ws.collision, an energy minimisation and the energy."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from cdpr_ws import collision
+from cdpr_ws.control import Controller, ControllerConfig, home_pose
+from cdpr_ws.errors import InputError
+from cdpr_ws.model import get_model
+from cdpr_ws.sim import (
+    Contact,
+    HalfSine,
+    Plant,
+    PlantConfig,
+    Ramp,
+    SensorFault,
+    Trapezoid,
+    _expm_np,
+    simulate,
+)
+from cdpr_ws.tension import solve_tensions
+from cdpr_ws.trajectory import Hold
+
+POSE = np.array([2.5, 3.0, 0.5, 0.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def hold_ctrl(craft):
+    return Controller(craft, Hold(POSE), ControllerConfig(detector="none"))
+
+
+@pytest.fixture(scope="module")
+def plant(craft, hold_ctrl):
+    return Plant(craft, hold_ctrl.winch, PlantConfig())
+
+
+def _normal(A, B):
+    e = (B - A) / np.linalg.norm(B - A)
+    n = np.cross(e, [0.0, 0.0, 1.0])
+    return n / np.linalg.norm(n)
+
+
+# -------------------------------------------------------------------- statics
+def test_plant_tensions_are_the_tension_distribution(craft, plant, hold_ctrl):
+    """Drums at the controller's angles: the plant's elastic tensions at the desired pose
+    are tau_ff and the platform is in equilibrium (W tau + w_g = 0 of cdpr_ws.model)."""
+    q = hold_ctrl.initial_angles()
+    s = plant.state(POSE, q)
+    T, f, _, wrench, _, _ = plant.sense(s)
+    tau = solve_tensions(craft, POSE).tau[0]
+    np.testing.assert_allclose(T, tau, atol=1e-8)
+    np.testing.assert_allclose(f, 0.0)
+    np.testing.assert_allclose(wrench, 0.0, atol=1e-8)
+    # and the equilibrium solver agrees
+    np.testing.assert_allclose(plant.equilibrium(q, POSE + 0.01), POSE, atol=1e-8)
+
+
+def test_plant_wrench_matches_the_model_at_random_states(craft, plant, hold_ctrl):
+    """Away from equilibrium the plant's net wrench is W tau + w_g, moments about the COM."""
+    model = get_model(craft)
+    rng = np.random.default_rng(2)
+    q = hold_ctrl.initial_angles()
+    for _ in range(5):
+        pose = POSE + np.r_[rng.normal(0, 0.01, 3), rng.normal(0, 0.02, 3)]
+        s = plant.state(pose, q)
+        T, _, _, wrench, _, _ = plant.sense(s)
+        st = model.statics(pose)
+        w = st.W[0] @ T + st.w_g[0]  # about the platform origin (com = 0 for CRAFT)
+        np.testing.assert_allclose(wrench, w, atol=1e-9)
+        lengths = st.lengths[0]
+        np.testing.assert_allclose(T, plant.winch.tension(lengths, q), atol=1e-9)
+
+
+def test_slack_cable_pushes_nothing(craft, plant, hold_ctrl):
+    q = hold_ctrl.initial_angles().copy()
+    q[2] -= 1.0  # pay out 3 cm of cable 3
+    s = plant.state(POSE, q)
+    s[3:6] = [0.0, 0.0, 1.0]  # even while the cable shortens fast (damping term)
+    T = plant.sense(s)[0]
+    assert T[2] == 0.0 and np.all(T >= 0)
+
+
+# --------------------------------------------------------------------- contact
+@pytest.mark.parametrize("l_d", [0.0, 2.5])
+@pytest.mark.parametrize("x", [0.5, 0.23, 0.9])
+def test_contact_matches_the_exact_collision_model(craft, hold_ctrl, l_d, x):
+    """Platform held, drums fixed: a hand force f at fraction x raises the tension by
+    collision.delta_tau_exact(tau, f, ES_eff, x) with ES_eff = (ES + tau) l / (l + l_d)
+    (strain on the unstretched length, the drum-to-exit cable in series), and a hand
+    displacement gives collision.contact_force_exact."""
+    cfg = PlantConfig(platform_fixed=True, drum_to_exit=l_d, cable_damping=0.0)
+    plant = Plant(craft, hold_ctrl.winch, cfg)
+    q = hold_ctrl.initial_angles()
+    s = plant.state(POSE, q)
+    T0 = plant.sense(s)[0]
+    k = 0
+    A, B = craft.a[k], plant.anchors(s)[k]
+    length = np.linalg.norm(B - A)
+    es_eff = (plant.winch.es + T0[k]) * length / (length + l_d)
+    for f in (5.0, 19.95, 40.0):
+        c = plant.contact_arrays()
+        c["mode"][k], c["x"][k], c["n"][k], c["v1"][k] = 1.0, x, _normal(A, B), f
+        st = s.copy()
+        for _ in range(10):  # converge the warm-started Newton deflection
+            T, fh, _, _, d, res = plant.sense(st, c)
+            st[18 + 16 :] = d
+        ref = collision.delta_tau_exact(T0[k], f, es_eff, x)
+        assert abs(fh[k] - f) < 1e-9 and abs(res[k]) < 1e-9
+        np.testing.assert_allclose(T[k] - T0[k], ref, rtol=1e-9)
+        # the same contact point, now as a prescribed hand displacement
+        c2 = plant.contact_arrays()
+        c2["mode"][k], c2["n"][k] = 2.0, _normal(A, B)
+        c2["p0"][k], c2["v1"][k] = A + x * (B - A), d[k]
+        T2, fh2, F2, _, _, _ = plant.sense(s, c2)
+        np.testing.assert_allclose(T2[k], T[k], rtol=1e-12)
+        np.testing.assert_allclose(
+            fh2[k], collision.contact_force_exact(T0[k], T2[k] - T0[k], es_eff, x), rtol=1e-9
+        )
+        # frictionless: the force on the hand bisects the two cable segments
+        I = A + x * (B - A) + d[k] * _normal(A, B)
+        u = (A - I) / np.linalg.norm(A - I) + (B - I) / np.linalg.norm(B - I)
+        np.testing.assert_allclose(F2[k], T2[k] * u, atol=1e-9)
+
+
+def test_static_contact_equilibrium_is_the_energy_minimum(craft, hold_ctrl):
+    """With a hand held still, the plant's net wrench vanishes at the minimum of the
+    potential energy (gravity + cable strain energy), found independently by BFGS."""
+    plant = Plant(craft, hold_ctrl.winch, PlantConfig(cable_damping=0.0))
+    q = hold_ctrl.initial_angles()
+    s0 = plant.state(POSE, q)
+    k, x, depth = 2, 0.5, 0.3
+    A, B = craft.a[k], plant.anchors(s0)[k]
+    n = _normal(A, B)
+    hand = A + x * (B - A) + depth * n
+    w = plant.winch
+    R0 = s0[6:15].reshape(3, 3)
+
+    def energy(y):
+        R = _expm_np(y[3:]) @ R0
+        pc = s0[:3] + y[:3]
+        Bs = pc + (craft.b - craft.com) @ R.T
+        L = np.linalg.norm(craft.a - Bs, axis=1)
+        L[k] = np.linalg.norm(hand - A) + np.linalg.norm(Bs[k] - hand)
+        l0 = w.unstretched(q)
+        stretch = np.maximum(L + w.drum_to_exit - l0, 0.0)
+        return craft.mass * craft.gravity * pc[2] + np.sum(0.5 * w.es * stretch**2 / l0)
+
+    y = minimize(energy, np.zeros(6), method="BFGS", options={"gtol": 1e-9}).x
+    st = s0.copy()
+    st[:3] += y[:3]
+    st[6:15] = (_expm_np(y[3:]) @ R0).reshape(-1)
+    c = plant.contact_arrays()
+    c["mode"][k], c["n"][k], c["p0"][k], c["v1"][k] = 2.0, n, A + x * (B - A), depth
+    T, fh, _, wrench, _, _ = plant.sense(st, c)
+    assert np.max(np.abs(wrench)) < 1e-3  # N, N m (BFGS tolerance)
+    assert fh[k] > 5.0  # the hand does press
+
+
+# ----------------------------------------------------------------- integration
+def test_energy_is_conserved_with_the_drums_braked(craft, hold_ctrl):
+    """No damping, drums braked (the controller off): the platform oscillates on the
+    elastic cables and the total energy shows no drift over 20 s (80,000 inner steps)."""
+    plant = Plant(craft, hold_ctrl.winch, PlantConfig(cable_damping=0.0))
+    q = hold_ctrl.initial_angles()
+    s = plant.state(POSE + np.array([0.01, -0.005, 0.008, 0.01, 0.0, -0.01]), q)
+    e_min = plant.energy(plant.state(plant.equilibrium(q, POSE), q))
+    e0 = plant.energy(s)
+    amplitude = e0 - e_min  # the oscillation energy
+    assert amplitude > 0.05
+    energies = []
+    brake = np.ones(8)
+    for _ in range(20_000):
+        s, *_ = plant.advance(s, np.zeros(8), brake)
+        energies.append(plant.energy(s))
+    energies = np.array(energies)
+    dev = np.abs(energies - e0) / amplitude
+    assert dev.max() < 0.02  # bounded O(h) oscillation of the symplectic scheme
+    drift = abs(energies[-2000:].mean() - energies[:2000].mean()) / amplitude
+    assert drift < 2e-3
+    np.testing.assert_allclose(plant.drums(s)[0], q, atol=0)  # braked exactly (Moreau)
+
+
+def test_held_equilibrium_does_not_drift(craft, hold_ctrl):
+    plant = Plant(craft, hold_ctrl.winch, PlantConfig())
+    q = hold_ctrl.initial_angles()
+    s = plant.state(plant.equilibrium(q, POSE), q)
+    p0 = plant.pose(s)
+    for _ in range(10_000):
+        s, *_ = plant.advance(s, np.zeros(8), np.ones(8))
+    assert np.max(np.abs(plant.pose(s) - p0)) < 1e-9
+
+
+def test_coulomb_friction_sticks_and_slips(craft, hold_ctrl):
+    """A drum with a slack cable: a torque below f_s does not move it (exact stick), a
+    torque above gives I_m q'' = Gamma - f_s - f_v q'."""
+    plant = Plant(craft, hold_ctrl.winch, PlantConfig())
+    q = hold_ctrl.initial_angles().copy()
+    q[4] -= 2.0  # cable 5 slack
+    s = plant.state(POSE, q)
+    d = craft.drive
+    torque = np.zeros(8)
+    torque[4] = 0.9 * d.coulomb_friction[4]
+    s1, *_ = plant.advance(s, torque)
+    assert plant.drums(s1)[1][4] == 0.0
+    torque[4] = 3.0 * d.coulomb_friction[4]
+    s2, *_ = plant.advance(s, torque)
+    h = plant.config.h
+    v, im, fs, fv = 0.0, d.motor_inertia[4], d.coulomb_friction[4], d.viscous_friction[4]
+    for _ in range(plant.config.substeps):  # implicit Euler of the same law
+        v = (v + h / im * (torque[4] - fs)) / (1 + h * fv / im)
+    np.testing.assert_allclose(plant.drums(s2)[1][4], v, rtol=1e-12)
+
+
+# -------------------------------------------------------------------- closed loop
+def test_closed_loop_hold_reaches_tau_ff(craft, hold_ctrl, plant):
+    # noise-free sensors repeat their value at rest: the stuck-sensor check is off
+    ctrl = Controller(craft, Hold(POSE), ControllerConfig(detector="none", stuck_samples=0))
+    res = simulate(craft, ctrl, 1.0, plant=replace_noise(plant, craft, hold_ctrl, 0.0))
+    assert res.stop_time is None
+    assert res.pose_error().max() < 1e-6
+    np.testing.assert_allclose(res.tau[-1], res.tau_ff[-1], atol=1e-3)
+
+
+def replace_noise(plant, craft, ctrl, noise):
+    return Plant(craft, ctrl.winch, replace(plant.config, sensor_noise=noise))
+
+
+def test_sensor_noise_is_the_paper_band(craft, plant):
+    ctrl = Controller(craft, Hold(POSE), ControllerConfig(detector="none"))
+    res = simulate(craft, ctrl, 2.0, plant=plant, seed=7)
+    err = res.tau_measured - res.tau
+    assert abs(err.std() - 2.0 / 3.0) < 0.02
+    assert np.mean(np.abs(err) <= 2.0) > 0.995  # +/- 2 N (paper section 5.2)
+
+
+@pytest.mark.parametrize(
+    "fault, text",
+    [
+        (SensorFault("nan", cable=4, t_start=0.2), "non-finite value on cable(s) 4"),
+        (SensorFault("missing", t_start=0.2), "sample missing"),
+        (SensorFault("stuck", cable=6, t_start=0.2), "cable 6 stuck"),
+    ],
+)
+def test_sensor_faults_stop_the_closed_loop(craft, plant, fault, text):
+    ctrl = Controller(craft, Hold(POSE), ControllerConfig(detector="paper"))
+    res = simulate(craft, ctrl, 0.6, plant=plant, faults=[fault], seed=3)
+    assert res.stop_time is not None and res.stop_time >= 0.2
+    assert text in res.stop_reason and res.stop_fault == "sensor"
+    assert np.all(np.isfinite(res.torque))
+    assert np.all(res.torque[res.mode == 2] == 0)
+
+
+def test_hand_force_is_recorded_and_stop_on_crushing(craft, plant):
+    """A slow crushing ramp on cable 1: detected, the controller stops (brakes), and the
+    recorded force on the hand follows the prescribed profile."""
+    ctrl = Controller(craft, Hold(POSE), ControllerConfig(detector="paper"))
+    contact = Contact(1, 0.6, Ramp(15.0, 40.0, t0=0.2), mode="force")
+    res = simulate(craft, ctrl, 3.0, plant=plant, contacts=[contact], seed=1, stop_after=0.2)
+    assert res.detection_time is not None and res.stop_fault == "collision"
+    i = np.searchsorted(res.t, 0.6)
+    # max over the inner steps of [t, t + dt]: the profile at the end of the period
+    np.testing.assert_allclose(res.hand_force[i, 0], 15.0 * (res.t[i] + 1e-3 - 0.2), atol=1e-6)
+
+
+def test_release_experiment_lowers_the_hand_force(craft):
+    from cdpr_ws.experiments import Bench, BenchConfig, run_one
+
+    bench = Bench(craft, BenchConfig(detector="paper", detector_contact="mid"))
+    out = run_one(bench, "release", 0, keep=True)
+    assert out.detected and out.flagged == [1]
+    assert out.category == "above"  # the hand force did exceed f_adm
+    assert out.release_time < 0.5  # ... for less than the ISO/TS 15066 500 ms
+    assert out.final_tension_released < 1.0
+    res = out.sim
+    released = res.mode == 1
+    assert released.any()
+    np.testing.assert_allclose(res.t_max[released, 0].min(), 0.0, atol=1e-12)
+
+
+def test_profiles():
+    h = HalfSine(10.0, 0.2, t0=1.0)
+    assert h(1.0) == 0 and math.isclose(h(1.1), 10.0) and h(1.3) == 0 and h.end == 1.2
+    r = Ramp(5.0, 20.0, t0=1.0, hold=0.5)
+    assert r(2.0) == 5.0 and r(6.0) == 0.0 and r(5.2) == 20.0 and r.end == 5.5
+    tz = Trapezoid(0.1, t0=0.0, rise=0.2, hold=1.0, fall=0.2)
+    assert tz(0.1) == pytest.approx(0.05) and tz(0.5) == 0.1 and tz(1.5) == 0.0
+    with pytest.raises(InputError):
+        Contact(1, 1.2, h)
+    with pytest.raises(InputError):
+        HalfSine(-1.0, 0.2)
+
+
+def test_simulate_validates_inputs(craft, plant):
+    ctrl = Controller(craft, Hold(home_pose(craft)), ControllerConfig(detector="none"))
+    with pytest.raises(InputError):
+        simulate(craft, ctrl, -1.0, plant=plant)
+    with pytest.raises(InputError):
+        simulate(craft, ctrl, 0.1, plant=plant, contacts=[Contact(9, 0.5, HalfSine(1, 1))])
