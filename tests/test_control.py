@@ -86,7 +86,7 @@ def test_circle_derivatives_match_finite_differences(craft, t):
 def test_circle_geometry_and_rest_at_the_ends(craft):
     traj = paper_circle(craft, radius=0.4, period=8.0, ramp=1.0, turns=1)
     ts = np.linspace(0, traj.duration, 400)
-    X, Xd, _ = traj.sample_many(ts)
+    X, _, _ = traj.sample_many(ts)
     c = craft.a.mean(axis=0)
     np.testing.assert_allclose(X[:, 2], 1.3)  # 1.3 m above the ground (paper 5.1)
     np.testing.assert_allclose(np.hypot(X[:, 0] - c[0], X[:, 1] - c[1]), 0.4, atol=1e-12)

@@ -125,8 +125,8 @@ def test_contact_matches_the_exact_collision_model(craft, hold_ctrl, l_d, x):
             fh2[k], collision.contact_force_exact(T0[k], T2[k] - T0[k], es_eff, x), rtol=1e-9
         )
         # frictionless: the force on the hand bisects the two cable segments
-        I = A + x * (B - A) + d[k] * _normal(A, B)
-        u = (A - I) / np.linalg.norm(A - I) + (B - I) / np.linalg.norm(B - I)
+        hand = A + x * (B - A) + d[k] * _normal(A, B)
+        u = (A - hand) / np.linalg.norm(A - hand) + (B - hand) / np.linalg.norm(B - hand)
         np.testing.assert_allclose(F2[k], T2[k] * u, atol=1e-9)
 
 
@@ -159,7 +159,7 @@ def test_static_contact_equilibrium_is_the_energy_minimum(craft, hold_ctrl):
     st[6:15] = (_expm_np(y[3:]) @ R0).reshape(-1)
     c = plant.contact_arrays()
     c["mode"][k], c["n"][k], c["p0"][k], c["v1"][k] = 2.0, n, A + x * (B - A), depth
-    T, fh, _, wrench, _, _ = plant.sense(st, c)
+    _, fh, _, wrench, _, _ = plant.sense(st, c)
     assert np.max(np.abs(wrench)) < 1e-3  # N, N m (BFGS tolerance)
     assert fh[k] > 5.0  # the hand does press
 
