@@ -336,7 +336,7 @@ class ThresholdTable:
         es: float,
         contact: Any = "mid",
         tau_max: float = 200.0,
-        step: float = 0.1,
+        step: float = 0.25,
         fine_step: float = 0.01,
     ) -> None:
         if not (math.isfinite(tau_max) and tau_max > 0):
@@ -490,7 +490,7 @@ class CollisionDetector:
         contact: Any = "mid",
         persistence: int | None = None,
         tau_max: float = 200.0,
-        table_step: float = 0.1,
+        table_step: float = 0.25,
     ) -> None:
         if not (isinstance(m, (int, np.integer)) and m >= 1):
             raise InputError(f"CollisionDetector: m must be an integer >= 1, got {m!r}")
@@ -504,10 +504,9 @@ class CollisionDetector:
         self._k = int(self.spec.persistence)
         self._value = np.zeros(self.m)
         self._le = np.zeros(self.m, dtype=bool)
-        self._above = np.zeros(self.m, dtype=bool)
         self._count = np.zeros(self.m, dtype=np.int64)
-        self._fire = np.zeros(self.m, dtype=bool)
-        self._flags = np.zeros(self.m, dtype=bool)
+        self._fire_not = np.ones(self.m, dtype=bool)
+        self._ok = np.ones(self.m, dtype=bool)  # not (yet) flagged
         self._t_col = math.nan
         self._detected = False
 
@@ -523,7 +522,7 @@ class CollisionDetector:
         contact: Any = "mid",
         persistence: int | None = None,
         tau_max: float | None = None,
-        table_step: float = 0.1,
+        table_step: float = 0.25,
     ) -> CollisionDetector:
         """A detector for a robot's m cables.
 
@@ -574,7 +573,7 @@ class CollisionDetector:
     ) -> None:
         """Rebuild the threshold table (e.g. new contact ranges at a new pose).
 
-        Takes about a millisecond for the exact model (docs/benchmarks.md): call it
+        Takes some tens of milliseconds for the exact model (docs/benchmarks.md): call it
         outside the hard real-time path or at a lower rate. Filter state is kept.
         """
         self.table = ThresholdTable(
@@ -591,9 +590,8 @@ class CollisionDetector:
         """Clear filter state, persistence counters, flags and the detection time."""
         self.bank.reset()
         self._count.fill(0)
-        self._flags.fill(False)
-        self._fire.fill(False)
-        self._above.fill(False)
+        self._ok.fill(True)
+        self._fire_not.fill(True)
         self._t_col = math.nan
         self._detected = False
 
@@ -608,35 +606,45 @@ class CollisionDetector:
         Returns:
             :class:`DetectionStep` (latched flags (m,) copy, first detection time).
         """
+        # SosBank.advance() and ThresholdTable.__call__, inlined: this runs every period
         bank = self.bank
-        slot = bank.input_slot()
+        k = bank._k
+        slot = bank._u[k]
         if self._residual:
             np.subtract(tau_measured, tau_ff, out=slot)
-            value = bank.advance()
         else:
             np.copyto(slot, tau_measured)
-            value = np.subtract(bank.advance(), tau_ff, out=self._value)
-        thr = self.table(tau_ff)
-        # not (value <= thr): NaN (sensor fault, infeasible tau_ff) counts as above
-        np.less_equal(value, thr, out=self._le)
-        above = np.logical_not(self._le, out=self._above)
+        if not bank.started:
+            bank.initialize(slot)
+        np.dot(bank._buf[k], bank._M, out=bank._buf[1 - k])
+        bank._k = 1 - k
+        value = bank._u[1 - k]
+        if not self._residual:
+            value = np.subtract(value, tau_ff, out=self._value)
+        table = self.table
+        s, j = table._s, table._j
+        np.multiply(tau_ff, table._inv_step, out=s)
+        np.fmax(s, 0.0, out=s)  # NaN -> 0
+        np.fmin(s, table._s_max, out=s)
+        j[...] = s
+        j += table._offsets
+        # below = value <= dtau_adm; NaN (sensor fault, infeasible tau_ff) is not below
+        below = np.less_equal(value, table._V[j], out=self._le)
         if self._k > 1:
             cnt = self._count
             cnt += 1
-            cnt *= above
-            fire = np.greater_equal(cnt, self._k, out=self._fire)
-        else:
-            fire = above
-        flags = np.logical_or(self._flags, fire, out=self._flags)
-        if not self._detected and np.count_nonzero(fire):
+            np.copyto(cnt, 0, where=below)
+            below = np.less(cnt, self._k, out=self._fire_not)
+        ok = np.logical_and(self._ok, below, out=self._ok)
+        if not self._detected and np.count_nonzero(below) < self.m:
             self._detected = True
             self._t_col = float(t)
-        return DetectionStep(flags.copy(), self._t_col)
+        return DetectionStep(np.logical_not(ok), self._t_col)
 
     @property
     def flags(self) -> np.ndarray:
         """Latched flags (m,) (copy)."""
-        return self._flags.copy()
+        return np.logical_not(self._ok)
 
     @property
     def t_col(self) -> float:
