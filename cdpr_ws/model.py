@@ -128,108 +128,73 @@ class Statics:
 
 
 class _Evaluator:
-    """A casadi Function mapped over CHUNK poses, called through its buffer."""
+    """A casadi Function evaluated over batches through ``Function.buffer()``.
 
-    def __init__(self, fun: ca.Function, out_sizes: list[int], chunk: int) -> None:
+    Full blocks of ``chunk`` poses go through ``fun.map(chunk)``; the last, partial block
+    through a map of the next power of two (so a batch of N poses never computes more
+    than about 2 N), and a single pose through ``fun`` itself. Buffers are built once per
+    (thread, block size).
+    """
+
+    def __init__(
+        self, fun: ca.Function, in_sizes: list[int], out_sizes: list[int], chunk: int
+    ) -> None:
         self.fun = fun
         self.chunk = chunk
-        self.mapped = fun.map(chunk)
+        self.in_sizes = in_sizes
         self.out_sizes = out_sizes
+        self._maps: dict[int, ca.Function] = {}
         self._local = threading.local()
 
-    def _buffers(self, which: str):
-        state = getattr(self._local, which, None)
+    def _state(self, n: int):
+        states = getattr(self._local, "states", None)
+        if states is None:
+            states = self._local.states = {}
+        state = states.get(n)
         if state is None:
-            fun = self.fun if which == "one" else self.mapped
-            n = 1 if which == "one" else self.chunk
+            fun = self.fun if n == 1 else self._maps.get(n)
+            if fun is None:
+                fun = self._maps[n] = self.fun.map(n)
             buf, trigger = fun.buffer()
-            x = np.zeros((n, 6))
-            outs = [np.zeros((n, s)) for s in self.out_sizes]
-            buf.set_arg(0, memoryview(x))
-            for i, o in enumerate(outs):
-                buf.set_res(i, memoryview(o))
-            state = (buf, trigger, x, outs)
-            setattr(self._local, which, state)
-        return state
-
-    def one(self, pose: np.ndarray) -> list[np.ndarray]:
-        """Evaluate at one pose (6,); returns views into internal buffers (copy to keep)."""
-        _, trigger, x, outs = self._buffers("one")
-        x[0, :] = pose
-        trigger()
-        return [o[0] for o in outs]
-
-    def __call__(self, poses: np.ndarray) -> list[np.ndarray]:
-        n = poses.shape[0]
-        results = [np.empty((n, s)) for s in self.out_sizes]
-        if n == 1:
-            for r, o in zip(results, self.one(poses[0]), strict=True):
-                r[0] = o
-            return results
-        _, trigger, x, outs = self._buffers("map")
-        for start in range(0, n, self.chunk):
-            stop = min(start + self.chunk, n)
-            k = stop - start
-            x[:k] = poses[start:stop]
-            if k < self.chunk:
-                x[k:] = poses[start]  # pad with a valid pose
-            trigger()
-            for r, o in zip(results, outs, strict=True):
-                r[start:stop] = o[:k]
-        return results
-
-
-class _TdaEvaluator(_Evaluator):
-    """Evaluator of cdpr_tda (three inputs: x, w_add, g_on)."""
-
-    def _buffers(self, which: str):
-        state = getattr(self._local, which, None)
-        if state is None:
-            fun = self.fun if which == "one" else self.mapped
-            n = 1 if which == "one" else self.chunk
-            buf, trigger = fun.buffer()
-            ins = [np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 1))]
+            ins = [np.zeros((n, s)) for s in self.in_sizes]
             outs = [np.zeros((n, s)) for s in self.out_sizes]
             for i, v in enumerate(ins):
                 buf.set_arg(i, memoryview(v))
             for i, o in enumerate(outs):
                 buf.set_res(i, memoryview(o))
-            state = (buf, trigger, ins, outs)
-            setattr(self._local, which, state)
+            state = states[n] = (buf, trigger, ins, outs)
         return state
 
-    def one3(self, pose: np.ndarray, w_add: np.ndarray | None) -> list[np.ndarray]:
-        _, trigger, ins, outs = self._buffers("one")
-        ins[0][0] = pose
-        if w_add is None:
-            ins[1][0] = 0.0
-            ins[2][0] = 1.0
-        else:
-            ins[1][0] = w_add
-            ins[2][0] = 0.0
+    def one(self, *args: np.ndarray) -> list[np.ndarray]:
+        """Evaluate at one point; returns views into internal buffers (copy to keep)."""
+        _, trigger, ins, outs = self._state(1)
+        for dst, src in zip(ins, args, strict=True):
+            dst[0] = src
         trigger()
         return [o[0] for o in outs]
 
-    def batch(self, poses: np.ndarray, w_add: np.ndarray | None) -> list[np.ndarray]:
-        n = poses.shape[0]
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        """Evaluate at N points: each argument is (N, size) (or broadcastable to it)."""
+        n = args[0].shape[0]
         results = [np.empty((n, s)) for s in self.out_sizes]
-        _, trigger, ins, outs = self._buffers("map")
         for start in range(0, n, self.chunk):
             stop = min(start + self.chunk, n)
             k = stop - start
-            ins[0][:k] = poses[start:stop]
-            if k < self.chunk:
-                ins[0][k:] = poses[start]
-            if w_add is None:
-                ins[1][:] = 0.0
-                ins[2][:] = 1.0
-            else:
-                ins[1][:k] = w_add[start:stop]
-                ins[2][:] = 0.0
+            size = self.chunk if k == self.chunk else 1 << (k - 1).bit_length()
+            _, trigger, ins, outs = self._state(size)
+            for dst, src in zip(ins, args, strict=True):
+                dst[:k] = src[start:stop]
+                if k < size:
+                    dst[k:] = src[start]  # pad with a valid point
             trigger()
             for r, o in zip(results, outs, strict=True):
                 r[start:stop] = o[:k]
         return results
+
+
+_ZERO6 = np.zeros(6)
+_ONE = np.ones(1)
+_ZERO1 = np.zeros(1)
 
 
 def _cache_dir() -> Path:
@@ -246,44 +211,59 @@ def _compiler() -> str | None:
     return None
 
 
-def _library_path(funs: list[ca.Function], tag: str) -> Path:
-    names = ",".join(f.name() for f in funs)
-    key = hashlib.sha256(f"{tag}|{names}|{ca.__version__}".encode()).hexdigest()[:16]
-    return _cache_dir() / f"cdpr_{key}.so"
+_CFLAGS = ("-O2", "-fPIC", "-shared")
 
 
-def compile_functions(funs: list[ca.Function], tag: str) -> list[ca.Function] | None:
+def _generate_source(funs: list[ca.Function], folder: Path) -> tuple[Path, str]:
+    """Write the C source of ``funs`` into ``folder``; return its path and its hash."""
+    cname = "cdpr_gen.c"
+    cg = ca.CodeGenerator(cname, {"with_header": False})
+    for f in funs:
+        cg.add(f)
+    cg.generate(str(folder) + os.sep)
+    src = folder / cname
+    h = hashlib.sha256(src.read_bytes())
+    h.update(" ".join(_CFLAGS).encode())
+    h.update(ca.__version__.encode())
+    return src, h.hexdigest()[:20]
+
+
+def compile_functions(
+    funs: list[ca.Function], tag: str = ""
+) -> tuple[list[ca.Function], Path] | None:
     """Generate C for ``funs``, compile it with the system compiler, load it.
 
     The shared library is cached on disk (``$CDPR_WS_CACHE`` or ``~/.cache/cdpr_ws``)
-    under a hash of ``tag`` (e.g. the robot digest), the function names and the CasADi
-    version; it is written to a temporary name and renamed, so concurrent or
-    interrupted builds never leave a broken library. Returns None when no compiler is
-    found or compilation fails: callers keep the interpreted functions.
+    under a hash of the generated C source itself (plus the compiler flags and the
+    CasADi version), so any change of the functions gives a new library and a stale
+    one is never loaded. It is written to a temporary name and renamed, so concurrent
+    or interrupted builds never leave a broken library. ``tag`` only prefixes the file
+    name (e.g. the robot name) for humans. Returns None when no compiler is found or
+    compilation fails: callers keep the interpreted functions. Otherwise returns the
+    loaded functions and the library's path.
     """
-    cc = _compiler()
-    lib = _library_path(funs, tag)
-    if not lib.exists():
-        if cc is None:
-            return None
-        try:
-            lib.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-                cname = lib.stem + ".c"
-                cg = ca.CodeGenerator(cname, {"with_header": False})
-                for f in funs:
-                    cg.add(f)
-                cg.generate(tmp + os.sep)
-                out = Path(tmp) / lib.name
-                cmd = [cc, "-O2", "-fPIC", "-shared", str(Path(tmp) / cname), "-o", str(out)]
-                subprocess.run([*cmd, "-lm"], check=True, capture_output=True, timeout=600)
-                os.replace(out, lib)
-        except (OSError, subprocess.SubprocessError):
-            return None
+    folder = _cache_dir()
     try:
-        return [ca.external(f.name(), str(lib)) for f in funs]
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            src, key = _generate_source(funs, Path(tmp))
+            prefix = "".join(ch for ch in tag if ch.isalnum() or ch in "-_")[:24]
+            lib = folder / f"cdpr_{prefix + '_' if prefix else ''}{key}.so"
+            if not lib.exists():
+                cc = _compiler()
+                if cc is None:
+                    return None
+                out = Path(tmp) / lib.name
+                cmd = [cc, *_CFLAGS, str(src), "-o", str(out), "-lm"]
+                subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+                os.replace(out, lib)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    try:
+        loaded = [ca.external(f.name(), str(lib)) for f in funs]
     except RuntimeError:
         return None
+    return loaded, lib
 
 
 class Model:
@@ -350,11 +330,11 @@ class Model:
         self.codegen_path: Path | None = None
         if codegen:
             self._try_codegen()
-        self._statics = _Evaluator(self.f_statics, [6 * m, 6, m, 3 * m], chunk)
-        self._dW = _Evaluator(self.f_dW, [36 * m], chunk)
-        self._lengths = _Evaluator(self.f_lengths, [m], chunk)
+        self._statics = _Evaluator(self.f_statics, [6], [6 * m, 6, m, 3 * m], chunk)
+        self._dW = _Evaluator(self.f_dW, [6], [36 * m], chunk)
+        self._lengths = _Evaluator(self.f_lengths, [6], [m], chunk)
         r = m - 6
-        self._tda = _TdaEvaluator(self.f_tda, [6 * m, 6, m, m * r, 1], chunk)
+        self._tda = _Evaluator(self.f_tda, [6, 6, 1], [6 * m, 6, m, m * r, 1], chunk)
 
     @staticmethod
     def _build_tda(x: ca.SX, w_mat: ca.SX, w_g: ca.SX) -> ca.Function:
@@ -364,8 +344,8 @@ class Model:
         The basis is [-W_a^{-1} W_b; I] (W = [W_a | W_b], W_a the first 6 columns),
         orthonormalised by Gram-Schmidt; tau_p is the particular solution [W_a^{-1}(-w);
         0] projected orthogonally to ker W. ``err`` is max(|W N|, |W tau_p + w| / (1 +
-        |w|), |N^T tau_p| / (1 + |tau_p|)): callers redo the poses where it is not tiny
-        (W_a near-singular) with a QR.
+        |w|), |N^T tau_p| / (1 + |tau_p|)), or inf when |W_a^{-1} W_b| > 1e8: callers
+        redo the poses where it is not tiny (W_a near-singular) with a QR.
         """
         m = w_mat.shape[1]
         r = m - 6
@@ -388,6 +368,8 @@ class Model:
         # tau_p must be orthogonal to ker W; cancellation in tau0 - N N^T tau0 shows here
         err_p = ca.mmax(ca.fabs(nb.T @ tau_p)) / (1 + ca.mmax(ca.fabs(tau_p)))
         err = ca.fmax(ca.fmax(err_n, err_t), err_p)
+        # a huge W_a^{-1} W_b means W_a is near-singular (or W itself is)
+        err = ca.if_else(ca.mmax(ca.fabs(sol[:, :r])) < 1e8, err, np.inf)
         w_flat = ca.reshape(w_mat.T, 6 * m, 1)
         n_flat = ca.reshape(nb.T, m * r, 1)
         return ca.Function(
@@ -401,12 +383,11 @@ class Model:
     # ---------------------------------------------------------------- codegen
     def _try_codegen(self) -> None:
         funs = [self.f_statics, self.f_dW, self.f_lengths, self.f_tda]
-        compiled = compile_functions(funs, self.robot.digest())
+        compiled = compile_functions(funs, self.robot.name)
         if compiled is None:
             return
-        self.f_statics, self.f_dW, self.f_lengths, self.f_tda = compiled
+        (self.f_statics, self.f_dW, self.f_lengths, self.f_tda), self.codegen_path = compiled
         self.codegen_used = True
-        self.codegen_path = _library_path(funs, self.robot.digest())
 
     # ------------------------------------------------------------- evaluation
     @property
@@ -436,7 +417,11 @@ class Model:
         ``w_ext`` None means gravity. ``err`` large (> 1e-11) means the fast symbolic
         decomposition is inaccurate at this pose; use :func:`cdpr_ws.polygon.decompose`.
         """
-        w_flat, w, tau_p, n_flat, err = self._tda.one3(pose, w_ext)
+        if w_ext is None:
+            outs = self._tda.one(pose, _ZERO6, _ONE)
+        else:
+            outs = self._tda.one(pose, w_ext, _ZERO1)
+        w_flat, w, tau_p, n_flat, err = outs
         m = self.m
         return w_flat.reshape(6, m), w, tau_p, n_flat.reshape(m, m - 6), float(err[0])
 
@@ -448,7 +433,12 @@ class Model:
             w_add = np.ascontiguousarray(
                 np.broadcast_to(np.asarray(w_ext, dtype=float), (x.shape[0], 6))
             )
-        w_flat, w, tau_p, n_flat, err = self._tda.batch(x, w_add)
+        n = x.shape[0]
+        if w_add is None:
+            w_add, g_on = np.zeros((n, 6)), np.ones((n, 1))
+        else:
+            g_on = np.zeros((n, 1))
+        w_flat, w, tau_p, n_flat, err = self._tda(x, w_add, g_on)
         m = self.m
         return (w_flat.reshape(-1, 6, m), w, tau_p, n_flat.reshape(-1, m, m - 6), err[:, 0])
 

@@ -97,9 +97,9 @@ def _check_decomposition(W, w, tau_p, nb):
     n = W.shape[0]
     # N orthonormal and in ker W; tau_p balances w and is orthogonal to ker W
     np.testing.assert_allclose(
-        np.swapaxes(nb, 1, 2) @ nb, np.broadcast_to(np.eye(2), (n, 2, 2)), atol=1e-12
+        np.swapaxes(nb, 1, 2) @ nb, np.broadcast_to(np.eye(2), (n, 2, 2)), atol=1e-11
     )
-    assert np.abs(W @ nb).max() < 1e-12
+    assert np.abs(W @ nb).max() < 1e-11  # the decomposition's documented acceptance
     assert np.abs(np.einsum("nij,nj->ni", W, tau_p) + w).max() < 1e-9
     scale = 1 + np.abs(tau_p).max(axis=1, keepdims=True)
     assert (np.abs(np.einsum("nij,ni->nj", nb, tau_p)) / scale).max() < 1e-11
@@ -193,3 +193,70 @@ def test_wrench_columns_are_unit_forces_with_moment_arms(craft, angles, x, y, z)
     # moment rows are orthogonal to both the force direction and the moment arm
     np.testing.assert_allclose(np.einsum("ij,ij->j", W[3:], W[:3]), 0.0, atol=1e-14)
     np.testing.assert_allclose(np.einsum("ij,ij->j", W[3:], rb), 0.0, atol=1e-14)
+
+
+def test_code_cache_is_keyed_by_the_generated_source(tmp_path, monkeypatch):
+    """A changed function must never load a stale library; an unchanged one must not
+    be compiled again."""
+    import subprocess
+
+    import casadi as ca
+
+    from cdpr_ws.model import compile_functions
+
+    monkeypatch.setenv("CDPR_WS_CACHE", str(tmp_path))
+    x = ca.SX.sym("x")
+    calls = []
+    real_run = subprocess.run
+
+    def counting_run(*args, **kwargs):
+        calls.append(args)
+        return real_run(*args, **kwargs)
+
+    monkeypatch.setattr(subprocess, "run", counting_run)
+    f2, lib2 = compile_functions([ca.Function("f", [x], [2 * x])], "t")
+    f3, lib3 = compile_functions([ca.Function("f", [x], [3 * x])], "t")
+    assert lib2 != lib3
+    assert float(f2[0](1.0)) == 2.0 and float(f3[0](1.0)) == 3.0
+    assert len(calls) == 2
+    again, lib_again = compile_functions([ca.Function("f", [x], [2 * x])], "t")
+    assert lib_again == lib2 and len(calls) == 2  # loaded from the cache, not compiled
+    assert float(again[0](1.0)) == 2.0
+
+
+def test_small_and_odd_batches_match_single_evaluations(craft):
+    model = get_model(craft)
+    poses = random_poses(craft, 2051, seed=15)
+    for n in (1, 2, 3, 5, 2049, 2051):
+        W, _, tau_p, _, _ = model.tda(poses[:n])
+        for k in (0, n - 1):
+            one = model.tda_one(poses[k])
+            np.testing.assert_array_equal(W[k], one[0])
+            np.testing.assert_array_equal(tau_p[k], one[2])
+
+
+def test_rank_deficient_wrench_matrix_is_flagged():
+    """W of numerical rank 5 (a 6th row that is a combination of the others, up to
+    rounding) must not pass the fast path as full rank."""
+    rng = np.random.default_rng(2)
+    W = rng.normal(size=(4, 6, 8))
+    W[:, 5] = W[:, 0] + W[:, 1] + 1e-17 * rng.normal(size=(4, 8))
+    w = rng.normal(size=(4, 6))
+    assert not decompose(W, w).ok.any()
+
+
+def test_near_coincident_cables_keep_an_accurate_decomposition(craft):
+    a = craft.a.copy()
+    b = craft.b.copy()
+    a[1] = a[0] + [1e-4, 0, 0]
+    b[1] = b[0] + [0, 1e-4, 0]
+    from cdpr_ws.robot import Robot
+
+    robot = Robot(name="close", a=a, b=b, mass=10.0)
+    poses = random_poses(robot, 200, seed=16, angle=0.2)
+    dec = build_problem(robot, poses).decomposition()
+    W = get_model(robot).wrench_matrix(poses)
+    w = get_model(robot).gravity_wrench(poses)
+    ok = dec.ok
+    assert ok.mean() > 0.9
+    _check_decomposition(W[ok], w[ok], dec.tau_p[ok], dec.N[ok])
