@@ -130,7 +130,11 @@ def decompose(W: np.ndarray, w: np.ndarray) -> Decomposition:
             err_n = np.abs(W @ nb).max(axis=(1, 2))
             err_t = np.abs(np.einsum("nij,nj->ni", W, tau_p) + w).max(axis=1) / wscale
             orth = np.abs(np.swapaxes(nb, 1, 2) @ nb - np.eye(r)).max(axis=(1, 2))
-            bad = ~((err_n < 1e-11) & (err_t < 1e-11) & (orth < 1e-11))
+            tscale = 1.0 + np.abs(tau_p).max(axis=1)
+            err_p = np.abs(np.einsum("nij,ni->nj", nb, tau_p)).max(axis=1) / tscale
+            # a huge W_a^{-1} W_b means W_a is near-singular (or W itself is): use QR
+            cond = np.abs(x[:, :, :r]).max(axis=(1, 2)) < 1e8
+            bad = ~((err_n < 1e-11) & (err_t < 1e-11) & (orth < 1e-11) & (err_p < 1e-11) & cond)
         else:
             bad = np.ones(n, dtype=bool)
             tau_p = np.empty((n, m))

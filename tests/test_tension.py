@@ -261,3 +261,67 @@ def test_property_lowering_one_bound_never_lowers_the_norm(craft, scale, k):
     part = solve_tensions(craft, pose, t_max=hi)
     if part.found[0]:
         assert part.tau[0] @ part.tau[0] >= full.tau[0] @ full.tau[0] - 1e-9
+
+
+def test_rank_deficient_platform_methods_agree():
+    """A rod platform (all anchors on one line): W has rank 5 at every pose, so there is
+    no 2-D lambda-space. The polygon method must still agree with the QP."""
+    a = [
+        [0, 0, 3],
+        [4, 0, 3],
+        [4, 4, 3],
+        [0, 4, 3],
+        [2, -0.5, 3.2],
+        [4.5, 2, 3.1],
+        [2, 4.5, 2.9],
+        [-0.5, 2, 3.0],
+    ]
+    b = [
+        [-0.2, 0, 0],
+        [0.2, 0, 0],
+        [0.25, 0, 0],
+        [-0.25, 0, 0],
+        [0.1, 0, 0],
+        [0.3, 0, 0],
+        [-0.1, 0, 0],
+        [-0.3, 0, 0],
+    ]
+    robot = Robot(name="rod", a=a, b=b, mass=5.0, t_max=200.0)
+    poses = np.array([[2.0, 2.0, 1.0, 0, 0, 0], [1.5, 2.5, 1.5, 0, 0, 0], [2.2, 1.8, 0.8, 0, 0, 0]])
+    prob = build_problem(robot, poses)
+    assert not prob.decomposition().ok.any()
+    a_, b_ = solve_problem(prob, "polygon"), solve_problem(prob, "qp")
+    np.testing.assert_array_equal(a_.found, b_.found)
+    assert np.abs(a_.tau[a_.found] - b_.tau[a_.found]).max() < 1e-6
+    _check_solution(a_, prob)
+    p = solve_problem(prob, "pinv")
+    _check_solution(p, prob)
+
+
+def test_realtime_solver_non_finite_inputs_are_infeasible(craft):
+    solver = RealtimeSolver(craft)
+    pose = np.array([2.5, 3.0, 0.5, 0, 0, 0])
+    hi = craft.t_max.copy()
+    hi[0] = np.nan
+    assert not solver.solve(pose, t_max=hi).found
+    assert not solver.solve(pose, t_min=np.full(8, np.nan)).found
+    out = solver.solve(np.array([2.5, np.nan, 0.5, 0, 0, 0]))
+    assert not out.found and np.isnan(out.tau).all()
+    assert solver.solve(pose).found  # and it recovers on the next good input
+
+
+def test_zero_length_cable_is_infeasible_not_an_error(craft):
+    pose = np.concatenate([craft.a[0] - craft.b[0], [0, 0, 0]])  # B_1 on A_1
+    res = solve_tensions(craft, pose)
+    assert not res.found[0]
+
+
+def test_problem_validation_errors():
+    from cdpr_ws.tension import TensionProblem
+
+    with pytest.raises(InputError, match="array of numbers"):
+        TensionProblem(W="abc", w_ext=np.zeros(6), t_min=0, t_max=1)
+    with pytest.raises(InputError, match="m >= 7"):
+        TensionProblem(W=np.zeros((1, 6, 4)), w_ext=np.zeros(6), t_min=0, t_max=1)
+    with pytest.raises(InputError, match=r"shape \(N, 6, m\)"):
+        TensionProblem(W=np.zeros((6, 8)), w_ext=np.zeros(6), t_min=0, t_max=1)

@@ -60,10 +60,15 @@ class TensionProblem:
     _decomposition: list = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
-        W = np.asarray(self.W, dtype=float)
+        try:
+            W = np.asarray(self.W, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise InputError(f"W must be an array of numbers, got {self.W!r}") from err
         if W.ndim != 3 or W.shape[1] != 6:
             raise InputError(f"W must have shape (N, 6, m), got {W.shape}")
         n, _, m = W.shape
+        if m < 7:
+            raise InputError(f"W has {m} columns: a 6-DoF platform needs m >= 7 cables")
         w = _broadcast(self.w_ext, (n, 6), "w_ext")
         lo = _broadcast(self.t_min, (n, m), "t_min")
         hi = _broadcast(self.t_max, (n, m), "t_max")
@@ -93,6 +98,16 @@ class TensionProblem:
     def m(self) -> int:
         """Number of cables."""
         return self.W.shape[2]
+
+    def subset(self, rows: np.ndarray) -> TensionProblem:
+        """The problems at the poses selected by ``rows`` (a boolean mask or indices)."""
+        return TensionProblem(
+            W=self.W[rows],
+            w_ext=self.w_ext[rows],
+            t_min=self.t_min[rows],
+            t_max=self.t_max[rows],
+            poses=None if self.poses is None else self.poses[rows],
+        )
 
     def decomposition(self) -> Decomposition:
         """tau_p = -W^+ w_ext and the orthonormal null-space basis (computed once)."""
@@ -207,6 +222,11 @@ def build_problem(
         if not np.all(np.isfinite(w_ext)):
             raise InputError("w_ext must be finite")
     W, w, tau_p, nb, err = get_model(robot, codegen=codegen).tda(x, w_ext)
+    degenerate = ~(np.isfinite(W).all(axis=(1, 2)) & np.isfinite(w).all(axis=1))
+    if np.any(degenerate):  # e.g. a zero-length cable: no wrench matrix, nothing feasible
+        W[degenerate] = 0.0
+        w[degenerate] = np.where(np.isfinite(w[degenerate]), w[degenerate], 0.0)
+        err[degenerate] = np.inf
     problem = TensionProblem(
         W=W,
         w_ext=w,

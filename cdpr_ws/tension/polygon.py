@@ -3,7 +3,8 @@ polygon (paper Eq. 19 and section 6.3); batched over poses.
 
 With an orthonormal null-space basis N, |tau|^2 = |tau_p|^2 + |lam|^2, so the optimum
 is the point of the polygon {lam : t_min <= tau_p + N lam <= t_max} nearest the
-origin; :func:`cdpr_ws.polygon.min_norm_point` finds it exactly.
+origin; :func:`cdpr_ws.polygon.min_norm_point` finds it exactly. Poses where W has rank
+< 6 (no 2-D lambda-space) are solved by the QP instead, so every method agrees there.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import time
 import numpy as np
 
 from ..polygon import halfplanes, min_norm_point
-from . import TensionProblem, TensionResult, finish
+from . import TensionProblem, TensionResult, finish, qp
 
 
 def solve(problem: TensionProblem) -> TensionResult:
@@ -21,7 +22,8 @@ def solve(problem: TensionProblem) -> TensionResult:
     t0 = time.perf_counter()
     dec = problem.decomposition()
     a, c = halfplanes(dec.tau_p, dec.N, problem.t_min, problem.t_max)
-    if not dec.ok.all():  # rank-deficient W: no candidate can be feasible there
+    singular = ~dec.ok
+    if singular.any():  # W of rank < 6: no 2-D lambda-space; these poses go to the QP
         a = np.where(dec.ok[:, None, None], a, 0.0)
         c = np.where(dec.ok[:, None], c, np.nan)
     res = min_norm_point(a, c)
@@ -29,4 +31,8 @@ def solve(problem: TensionProblem) -> TensionResult:
     tau = dec.tau_p + np.einsum("nij,nj->ni", dec.N, res.lam)
     tau[~found] = np.nan
     lam = np.where(found[:, None], res.lam, np.nan)
+    if singular.any():
+        sub = qp.solve(problem.subset(singular))
+        tau[singular] = sub.tau
+        found[singular] = sub.found
     return finish(problem, tau, found, "polygon", t0, lam=lam)

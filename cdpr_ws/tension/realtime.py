@@ -19,6 +19,7 @@ solve is redone by the batched numpy path, which falls back to a QR factorisatio
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -26,7 +27,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import compile_functions, get_model
-from ..polygon import FEAS_TOL
+from ..polygon import FEAS_TOL, decompose, halfplanes, min_norm_point
 from ..robot import Robot
 
 __all__ = ["RealtimeResult", "RealtimeSolver", "build_realtime_function"]
@@ -107,8 +108,15 @@ def build_realtime_function(model) -> ca.Function:
             ok = ca.fabs(det) > 1e-12 * ca.sqrt((a1x * a1x + a1y * a1y) * (a2x * a2x + a2y * a2y))
             d = ca.if_else(ok, det, 1)
             consider((c1 * a2y - c2 * a1y) / d, (a1x * c2 - a2x * c1) / d, ok)
-    found = best_n < np.inf
-    lam = ca.vertcat(best_x, best_y)
+    # a NaN bound, pose or wrench makes nothing feasible (mmax would drop a NaN slack)
+    # (v == v is simplified away symbolically, so test against the infinities instead)
+    finite = ca.SX(1)
+    for v in ca.vertsplit(ca.vertcat(x, w_add, g_on, lo)):
+        finite = ca.logic_and(finite, ca.fabs(v) < np.inf)
+    for v in ca.vertsplit(hi):
+        finite = ca.logic_and(finite, v > -np.inf)  # +inf is a valid upper bound
+    found = ca.logic_and(best_n < np.inf, finite)
+    lam = ca.if_else(found, ca.vertcat(best_x, best_y), ca.DM.nan(2))
     tau = ca.if_else(found, tau_p + nb @ lam, ca.DM.nan(m))
     outs = [tau, lam, found, w_flat, w, tau_p, n_flat, err]
     return ca.Function(
@@ -118,6 +126,25 @@ def build_realtime_function(model) -> ca.Function:
         ["x", "w_add", "g_on", "t_min", "t_max"],
         ["tau", "lam", "found", "W", "w", "tau_p", "N", "err"],
     )
+
+
+_FUNCTIONS: dict[tuple[str, bool], tuple[ca.Function, bool]] = {}
+_FUNCTIONS_LOCK = threading.Lock()
+
+
+def _realtime_function(model, codegen: bool) -> tuple[ca.Function, bool]:
+    """The (possibly compiled) real-time function of a model, built once per robot."""
+    key = (model.robot.digest(), codegen)
+    with _FUNCTIONS_LOCK:
+        if key not in _FUNCTIONS:
+            fun = build_realtime_function(model)
+            used = False
+            if codegen:
+                compiled = compile_functions([fun], model.robot.name)
+                if compiled is not None:
+                    fun, used = compiled[0][0], True
+            _FUNCTIONS[key] = (fun, used)
+        return _FUNCTIONS[key]
 
 
 class RealtimeSolver:
@@ -140,15 +167,8 @@ class RealtimeSolver:
         self.m = m = robot.m
         self.t_min = robot.t_min.copy()
         self.t_max = robot.t_max.copy()
-        fun = build_realtime_function(self.model)
-        self.codegen_used = False
-        if codegen:
-            compiled = compile_functions([fun], robot.digest())
-            if compiled is not None:
-                fun = compiled[0]
-                self.codegen_used = True
-        self.function = fun
-        buf, self._trigger = fun.buffer()
+        self.function, self.codegen_used = _realtime_function(self.model, codegen)
+        buf, self._trigger = self.function.buffer()
         self._in = [np.zeros(6), np.zeros(6), np.zeros(1), np.zeros(m), np.zeros(m)]
         self._out = [np.zeros(s) for s in (m, 2, 1, 6 * m, 6, m, 2 * m, 1)]
         for i, v in enumerate(self._in):
@@ -194,20 +214,31 @@ class RealtimeSolver:
         )
 
     def _slow(self, w_ext: np.ndarray | None) -> RealtimeResult:
-        from . import solve_tensions
-
+        """The same solve by the numpy path (QR fallback), for poses where the fast
+        symbolic decomposition is inaccurate; one pose, no batch machinery."""
         x, _, _, lo, hi = self._in
-        res = solve_tensions(self.robot, x.copy(), w_ext=w_ext, t_min=lo.copy(), t_max=hi.copy())
-        from . import build_problem
-
-        prob = build_problem(self.robot, x.copy(), w_ext=w_ext)
-        dec = prob.decomposition()
-        return RealtimeResult(
-            res.tau[0],
-            res.lam[0],
-            bool(res.found[0]),
-            prob.W[0],
-            prob.w_ext[0],
-            dec.tau_p[0],
-            dec.N[0],
-        )
+        m = self.m
+        nan = np.full(m, np.nan)
+        if not (np.isfinite(x).all() and np.isfinite(lo).all() and not np.isnan(hi).any()):
+            return RealtimeResult(
+                nan,
+                np.full(2, np.nan),
+                False,
+                np.full((6, m), np.nan),
+                np.full(6, np.nan),
+                nan,
+                np.full((m, 2), np.nan),
+            )
+        W, w_g = self.model.statics_one(x)
+        w = w_g if w_ext is None else np.asarray(w_ext, dtype=float)
+        dec = decompose(W[None], w[None])
+        if not dec.ok[0]:
+            return RealtimeResult(
+                nan, np.full(2, np.nan), False, W, w, nan, np.full((m, 2), np.nan)
+            )
+        a, c = halfplanes(dec.tau_p, dec.N, lo[None], hi[None])
+        res = min_norm_point(a, c)
+        found = bool(res.found[0])
+        lam = res.lam[0]
+        tau = dec.tau_p[0] + dec.N[0] @ lam if found else nan
+        return RealtimeResult(tau, lam, found, W, w, dec.tau_p[0], dec.N[0])
