@@ -39,6 +39,14 @@ __all__ = [
 DOF = 6  # degrees of freedom of the platform
 
 
+def _has_bool(value: Any) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_has_bool(v) for v in value)
+    return False
+
+
 def _frozen_array(
     value: Any,
     shape: tuple[int, ...],
@@ -49,9 +57,13 @@ def _frozen_array(
     nonnegative: bool = False,
 ) -> np.ndarray:
     """Convert ``value`` to a read-only float array of ``shape``, or raise RobotFileError."""
+    if _has_bool(value):
+        raise RobotFileError(
+            "expected numbers, not true/false", source=source, field=field_name, value=value
+        )
     try:
         arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:
         raise RobotFileError(
             "expected numbers", source=source, field=field_name, value=value
         ) from err
@@ -342,9 +354,24 @@ def _check_keys(table: Any, allowed: set[str], where: str, source: str | None) -
 def _number(value: Any, source: str | None, field_name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise RobotFileError("expected a number", source=source, field=field_name, value=value)
-    if not math.isfinite(value):
+    try:
+        out = float(value)
+    except OverflowError as err:
+        raise RobotFileError(
+            "number too large", source=source, field=field_name, value=value
+        ) from err
+    if not math.isfinite(out):
         raise RobotFileError("non-finite number", source=source, field=field_name, value=value)
-    return float(value)
+    return out
+
+
+def _bound_field(cable: dict, i: int) -> str:
+    """The field a t_min >= t_max conflict comes from: the cable's override or the global."""
+    if "t_min" in cable:
+        return f"cables[{i + 1}].t_min"
+    if "t_max" in cable:
+        return f"cables[{i + 1}].t_max"
+    return "tension.t_max"
 
 
 def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
@@ -388,7 +415,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
                 f"t_min must be < t_max, cable {i + 1} has t_min={t_min[i]:g} N >= "
                 f"t_max={t_max[i]:g} N",
                 source=source,
-                field=f"cables[{i + 1}].t_min",
+                field=_bound_field(cables[i], i),
                 value=t_min[i],
             )
     drive = None
@@ -399,7 +426,8 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
             if key not in drive_tab:
                 raise RobotFileError("missing required key", source=source, field=f"drive.{key}")
             raw = drive_tab[key]
-            raw = [raw] * m if np.ndim(raw) == 0 else raw
+            if not isinstance(raw, list):
+                raw = [_number(raw, source, f"drive.{key}")] * m
             values[key] = _frozen_array(
                 raw,
                 (m,),
@@ -447,7 +475,12 @@ def load_robot(path_or_name: str | Path = "craft") -> Robot:
     if path.suffix == ".toml" or path.exists() or "/" in text_source:
         if not path.is_file():
             raise RobotFileError("no such robot file", source=text_source)
-        raw = path.read_bytes()
+        try:
+            raw = path.read_bytes()
+        except OSError as err:
+            raise RobotFileError(
+                f"cannot read the file: {err.strerror or err}", source=text_source
+            ) from err
         source = text_source
     else:
         names = available_robots()

@@ -109,7 +109,36 @@ def test_per_cable_bounds(tmp_path):
             "cables[1].a",
             "numbers",
         ),
-        (GOOD + _cables(8, "t_max = -1.0\n"), "cables[3].t_min", "t_min must be"),
+        (GOOD + _cables(8, "t_max = -1.0\n"), "cables[3].t_max", "t_min must be"),
+        (
+            GOOD.replace("t_max = 50.0", "t_max = -2.0") + _cables(8),
+            "tension.t_max",
+            "t_min must be",
+        ),
+        (GOOD.replace("mass = 5.0", "mass = true") + _cables(8), "platform.mass", "number"),
+        (
+            GOOD.replace("mass = 5.0", "mass = 1" + "0" * 400) + _cables(8),
+            "platform.mass",
+            "too large",
+        ),
+        (
+            GOOD + "[drive]\ndrum_radius = [[0.03], [0.03, 0.02]]\nmotor_inertia = 1e-3\n"
+            "coulomb_friction = 0.0\nviscous_friction = 0.0\n" + _cables(8),
+            "drive.drum_radius",
+            "numbers",
+        ),
+        (
+            GOOD + "[drive]\ndrum_radius = true\nmotor_inertia = 1e-3\n"
+            "coulomb_friction = 0.0\nviscous_friction = 0.0\n" + _cables(8),
+            "drive.drum_radius",
+            "number",
+        ),
+        (
+            GOOD
+            + _cables(8).replace("a = [2.000, 0.000, 3.0]", "a = [2.0, 0.0, 1" + "0" * 400 + "]"),
+            "cables[1].a",
+            "numbers",
+        ),
     ],
 )
 def test_validation_names_file_field_value(tmp_path, text, field, words):
@@ -136,6 +165,17 @@ def test_bad_toml_and_missing_file(tmp_path):
         load_robot(tmp_path / "absent.toml")
     with pytest.raises(UnknownNameError, match="available: craft"):
         load_robot("nonexistent")
+
+
+def test_unreadable_file(tmp_path, monkeypatch):
+    path = _write(tmp_path, GOOD + _cables(8))
+
+    def refuse(self):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(Path, "read_bytes", refuse)
+    with pytest.raises(RobotFileError, match="cannot read the file: Permission denied"):
+        load_robot(path)
 
 
 def test_dataclass_validates_directly():
