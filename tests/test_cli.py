@@ -107,3 +107,11 @@ def test_malformed_robot_file(tmp_path, craft):
 def test_console_script_is_installed():
     proc = subprocess.run(["cdpr-ws", "--version"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "cdpr-ws" in proc.stdout
+
+
+def test_negative_numbers_with_exponents_are_values(capsys, craft):
+    assert main(["tensions", "--pose", "2.5", "3", "0.5", "-1e-3", "-2E-2", "0", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["pose"] == [2.5, 3.0, 0.5, -1e-3, -2e-2, 0.0]
+    ref = solve_tensions(craft, [2.5, 3, 0.5, -1e-3, -2e-2, 0])
+    np.testing.assert_allclose(out["tensions"], ref.tau[0], atol=1e-9)
