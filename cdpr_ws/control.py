@@ -371,7 +371,7 @@ class _ControlLaw:
     """
 
     def __init__(self, robot: Robot, winch: WinchModel, cfg: ControllerConfig, limit) -> None:
-        from .model import compile_functions, get_model
+        from .model import get_model
 
         drive = robot.drive
         if drive is None:
@@ -410,11 +410,9 @@ class _ControlLaw:
             [x, xd, xdd, tau, q, qd, ie, weight, gate],
             [ca.densify(v) for v in (torque, q_d, e, ie_new, lengths)],
         )
+        self.symbolic = fun
         if cfg.codegen:
-            tag = hashlib.sha256(fun.serialize().encode()).hexdigest()[:20]
-            compiled = compile_functions([fun], "ctrl-" + tag)
-            if compiled is not None:
-                fun = compiled[0]
+            fun = compile_or_keep([fun], "ctrl")[0]
         self.function = fun
         buf, self._trigger = fun.buffer()
         self._in = [np.zeros(6), np.zeros(6), np.zeros(6)] + [np.zeros(m) for _ in range(6)]
@@ -439,6 +437,109 @@ class _ControlLaw:
         i[8][:] = gate
         self._trigger()
         return tuple(o.copy() for o in self._out)
+
+
+class _FusedLaw:
+    """The tension distribution (cdpr_ws.tension.realtime.build_realtime_function, the
+    RealtimeSolver's own function) and :class:`_ControlLaw` in one compiled call.
+
+    Inputs: x, x_dot, x_ddot (6), t_min, t_max (m) [N], q, q_dot, int e, weights, gates
+    (m). Outputs: tau_ff (m) [N] (NaN when not found), found (1), err (1, the fast
+    decomposition's accuracy: > 1e-11 means "use the RealtimeSolver"), torque, q_d, e,
+    the new integral (m).
+    """
+
+    def __init__(self, robot: Robot, law: _ControlLaw, cfg: ControllerConfig) -> None:
+        from .model import get_model
+        from .polygon import FEAS_TOL
+        from .tension.realtime import build_realtime_function
+
+        m = robot.m
+        model = get_model(robot)
+        rt = build_realtime_function(model)
+        # branches: the pseudo-inverse tensions when they respect the bounds (then
+        # lam = 0 is the minimum-norm solution, tau_p being orthogonal to ker W), else
+        # the full polygon search; only the taken branch is evaluated
+        sx = ca.SX.sym
+        bx, blo, bhi, btp, berr = sx("x", 6), sx("lo", m), sx("hi", m), sx("tp", m), sx("e")
+        full_out = rt(bx, ca.DM.zeros(6), 1.0, blo, bhi)
+        f_full = ca.Function(
+            "cdpr_ctrl_tda_full",
+            [bx, blo, bhi, btp, berr],
+            [full_out[0], full_out[2], full_out[7]],
+        )
+        f_fast = ca.Function(
+            "cdpr_ctrl_tda_pinv", [bx, blo, bhi, btp, berr], [btp, ca.SX(1.0), berr]
+        )
+        tda = ca.Function.conditional("cdpr_ctrl_tda", [f_full], f_fast)
+        MX = ca.MX.sym
+        x, xd, xdd = MX("x", 6), MX("xd", 6), MX("xdd", 6)
+        lo, hi, q, qd, ie, weight, gate = (
+            MX(n, m) for n in ("lo", "hi", "q", "qd", "ie", "w", "g")
+        )
+        _, _, tau_p, _, err0 = model.f_tda_sym(x, ca.DM.zeros(6), 1.0)
+        inside = ca.logic_and(ca.mmin(tau_p - lo) >= -FEAS_TOL, ca.mmax(tau_p - hi) <= FEAS_TOL)
+        tau, found, err = tda(inside, x, lo, hi, tau_p, err0)
+        law_sx = law.symbolic
+        torque, q_d, e, ie_new, _ = law_sx(x, xd, xdd, tau, q, qd, ie, weight, gate)
+        fun = ca.Function(
+            "cdpr_ctrl_fused",
+            [x, xd, xdd, lo, hi, q, qd, ie, weight, gate],
+            [ca.densify(v) for v in (tau, found, err, torque, q_d, e, ie_new)],
+        )
+        if cfg.codegen:
+            fun = compile_or_keep([fun], "ctrlfused")[0]
+        self.function = fun
+        buf, self._trigger = fun.buffer()
+        self._in = [np.zeros(6), np.zeros(6), np.zeros(6)] + [np.zeros(m) for _ in range(7)]
+        sizes = (m, 1, 1, m, m, m, m)
+        self._out = [np.zeros(k) for k in sizes]
+        for i, v in enumerate(self._in):
+            buf.set_arg(i, memoryview(v))
+        for i, v in enumerate(self._out):
+            buf.set_res(i, memoryview(v))
+        self._buf = buf
+
+    def __call__(self, x, xd, xdd, lo, hi, q, qd, ie, weight, gate):
+        """(tau_ff, found, err, torque, q_d, e, ie_new), fresh arrays and floats."""
+        i = self._in
+        i[0][:] = x
+        i[1][:] = xd
+        i[2][:] = xdd
+        i[3][:] = lo
+        i[4][:] = hi
+        i[5][:] = q
+        i[6][:] = qd
+        i[7][:] = ie
+        i[8][:] = weight
+        i[9][:] = gate
+        self._trigger()
+        o = self._out
+        return (
+            o[0].copy(),
+            bool(o[1][0] > 0.5),
+            float(o[2][0]),
+            o[3].copy(),
+            o[4].copy(),
+            o[5].copy(),
+            o[6].copy(),
+        )
+
+
+def compile_or_keep(funs: list[ca.Function], tag: str) -> list[ca.Function]:
+    """``funs`` compiled to C (:func:`cdpr_ws.model.compile_functions`, cached on disk,
+    keyed by the functions' code and constants), or unchanged when compilation is not
+    available."""
+    from .model import compile_functions
+
+    h = hashlib.sha256()
+    for f in funs:
+        h.update(f.serialize().encode())
+    compiled = compile_functions(funs, f"{tag}-{h.hexdigest()[:8]}")
+    if compiled is None:
+        return list(funs)
+    loaded = compiled[0] if isinstance(compiled, tuple) else compiled
+    return list(loaded)
 
 
 # ------------------------------------------------------------------------- detector
@@ -540,6 +641,9 @@ class Controller:
             else np.full(m, float(lim))
         )
         self._law = _ControlLaw(robot, self.winch, cfg, self.torque_limit)
+        # the fast path: one compiled call for the tension solve and the law, unless a
+        # solver was given (it is then called, then the law)
+        self._fused = _FusedLaw(robot, self._law, cfg) if solver is None else None
         self._ones = np.ones(m)
         self._iso_gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
         self._nan = np.full(m, np.nan)
@@ -683,10 +787,13 @@ class Controller:
     def _vector(self, value: Any, name: str, fault: str) -> np.ndarray:
         if value is None:
             raise _Stop(fault, f"{name} sample missing")
-        try:
-            arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError) as err:
-            raise _Stop(fault, f"{name}: not numbers ({type(value).__name__})") from err
+        if type(value) is np.ndarray and value.dtype == np.float64:
+            arr = value
+        else:
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError) as err:
+                raise _Stop(fault, f"{name}: not numbers ({type(value).__name__})") from err
         if arr.shape != (self.m,):
             raise _Stop(fault, f"{name}: expected shape ({self.m},), got {arr.shape}")
         if not math.isfinite(arr.sum()):  # fast path: one reduction
@@ -769,9 +876,25 @@ class Controller:
                     self.detector.reset()
                     self._flags_at_release[:] = False
                 self._armed = holding
-        res = self.solver.solve(x, self.t_min, hi)
-        tau_ff = res.tau
-        if not res.found or not np.all(np.isfinite(tau_ff)):
+        # computed torque, Eq. 20, with the cable selector (weight 1 - s on cable k);
+        # integrator gates: frozen on the released cable and on slack cables (a slack
+        # cable's integral would wind up against the missing load: anti-windup)
+        gate = (tm > cfg.slack_tension).astype(float)
+        weight = self._weights(k, s, gate)
+        ie = self._ie
+        law_out = None
+        if self._fused is not None:
+            tau_ff, found, err, *law_out = self._fused(
+                x, xd, xdd, self.t_min, hi, q, q_dot, ie, weight, gate
+            )
+            if not err < 1e-11:  # the fast decomposition is inaccurate here
+                law_out = None
+                res = self.solver.solve(x, self.t_min, hi)
+                tau_ff, found = res.tau, res.found
+        else:
+            res = self.solver.solve(x, self.t_min, hi)
+            tau_ff, found = res.tau, res.found
+        if not found or not math.isfinite(tau_ff.sum()):
             raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
         # collision detection (Algorithm 1 in the detector). While a cable is released
         # the measured tensions move from the pre-release distribution to the new one
@@ -788,21 +911,16 @@ class Controller:
         if flags.any():
             self._react(t, flags, x)
             if self._mode == "release" and self._released != k:
+                # a release starts now (s = 0): new bounds, gate and weights
                 k = self._released
                 hi = self._bounds(t)  # type: ignore[misc]
-        # computed torque, Eq. 20, with the cable selector (weight 1 - s on cable k)
-        # integrator gates: frozen on the released cable and on slack cables (a slack
-        # cable's integral would wind up against the missing load: anti-windup)
-        gate = (tm > cfg.slack_tension).astype(float)
-        if k >= 0:
-            weight = self._ones.copy()
-            weight[k] = 1.0 - s
-            gate[k] = 0.0
-        else:
-            weight = self._ones
-        torque, q_d, e, self._ie, _ = self._law(
-            x, xd, xdd, tau_ff, q, q_dot, self._ie, weight, gate
-        )
+                weight = self._weights(k, s, gate)
+                law_out = None
+                res = self.solver.solve(x, self.t_min, hi)
+                tau_ff = res.tau
+        if law_out is None:
+            law_out = self._law(x, xd, xdd, tau_ff, q, q_dot, ie, weight, gate)[:4]
+        torque, q_d, e, self._ie = law_out
         if not math.isfinite(torque.sum()):
             raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
         status = ControlStatus(
@@ -823,6 +941,15 @@ class Controller:
         )
         self._last = status
         return torque, status
+
+    def _weights(self, k: int, s: float, gate: np.ndarray) -> np.ndarray:
+        """Corrector weights (1 - s on the released cable k) and its integrator gate."""
+        if k < 0:
+            return self._ones
+        gate[k] = 0.0
+        weight = self._ones.copy()
+        weight[k] = 1.0 - s
+        return weight
 
     def _react(self, t: float, flags: np.ndarray, x: np.ndarray) -> None:
         reaction = self.config.reaction

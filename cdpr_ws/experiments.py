@@ -375,8 +375,11 @@ class RunOutcome:
         experiment: the experiment name; seed: the run's seed.
         cable: contacted cable 1..m (0: no contact); x: contact fraction; peak: the
             profile's peak (force [N] or depth [m]); mode: contact mode.
-        category: ``"none"`` (no contact), ``"clear_below"`` (max hand force <= clear_below
-            f_adm), ``"below"`` (<= f_adm) or ``"above"``.
+        category: ``"none"`` (no contact), ``"clear_below"`` (peak <= clear_below f_adm),
+            ``"below"`` (<= f_adm) or ``"above"``. The peak is the prescribed one for a
+            force contact (the hand keeps pushing whatever the robot does; a stop ends the
+            run early) and, for the release experiment's hand that keeps moving in until
+            the cable is released, above by construction (docs/simulation.md).
         max_hand_force: [N]; time_above_f_adm: total time with the hand force > f_adm [s].
         detected: a collision flag was raised; flagged: the first flagged cables (1..m).
         t_detect: detection time [s] (NaN: none).
@@ -388,7 +391,8 @@ class RunOutcome:
         reaction_time_force: t_detect - t_cross_force [s] (< 0: detected before f_adm).
         missed: category above and no detection; false_alarm: a detection in nominal
             motion or for a clearly-below contact; wrong_cable: the first flagged cable
-            is not the contacted one.
+            is not the contacted one; released_cable: the cable the controller released
+            (0: none); wrong_release: it is not the contacted one.
         max_pose_error: max |p - p_d| over the run [m]; pose_error_at_detection,
             max_pose_error_after_detection, final_pose_error: the same at the detection,
             after it, and at the end [m] (the release holds the pose: the error after the
@@ -420,6 +424,8 @@ class RunOutcome:
     missed: bool = False
     false_alarm: bool = False
     wrong_cable: bool = False
+    released_cable: int = 0
+    wrong_release: bool = False
     max_pose_error: float = math.nan
     pose_error_at_detection: float = math.nan
     max_pose_error_after_detection: float = math.nan
@@ -498,12 +504,17 @@ def _outcome(
     out.t_cross_threshold = _first(res.tau[:, k] > thr, res.t)
     out.reaction_time = out.t_detect - out.t_cross_threshold
     out.reaction_time_force = out.t_detect - out.t_cross_force
-    if out.max_hand_force <= bench.config.clear_below * f_adm:
+    intended = max(out.max_hand_force, peak if contact.mode == "force" else math.inf)
+    if intended <= bench.config.clear_below * f_adm:
         out.category = "clear_below"
-    elif out.max_hand_force <= f_adm:
+    elif intended <= f_adm:
         out.category = "below"
     else:
         out.category = "above"
+    rel = np.flatnonzero(res.released)
+    if rel.size:
+        out.released_cable = int(res.released[rel[0]])
+        out.wrong_release = out.released_cable != contact.cable
     out.missed = out.category == "above" and not out.detected
     out.false_alarm = out.category == "clear_below" and out.detected
     out.wrong_cable = out.detected and contact.cable not in out.flagged
@@ -726,6 +737,8 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "false_alarms": sum(o.false_alarm for o in outcomes),
         "detections": sum(o.detected for o in outcomes),
         "wrong_cable": sum(o.wrong_cable for o in outcomes),
+        "releases": sum(o.released_cable > 0 for o in outcomes),
+        "wrong_release": sum(o.wrong_release for o in outcomes),
         "categories": cats,
         "early_detections_below": sum(o.detected and o.category == "below" for o in outcomes),
         "max_hand_force": max((o.max_hand_force for o in outcomes), default=0.0),

@@ -29,7 +29,6 @@ compiled CasADi call.
 
 from __future__ import annotations
 
-import hashlib
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -39,7 +38,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .control import DEFAULT_DRUM_TO_EXIT, Controller, WinchModel
+from .control import DEFAULT_DRUM_TO_EXIT, Controller, WinchModel, compile_or_keep
 from .errors import InputError, UnknownNameError
 from .model import rotation_matrix
 from .robot import Robot
@@ -469,8 +468,6 @@ class Plant:
         return ca.Function("cdpr_plant_cable", mx_ins, [T_m, F_m, d_m, FB_m, MB_m, resid_mx])
 
     def _build(self) -> None:
-        from .model import compile_functions
-
         cfg = self.config
         m = self.m
         h = cfg.h
@@ -565,13 +562,10 @@ class Plant:
             [s, mode, xf, nn, p0, val],
             [T_s, ca.sqrt(ca.sum1(F_hs * F_hs)).T, F_hs, wrench, d_s, res_s],
         )
-        self.codegen_used = False
         funs = [f_period, f_sense]
         if cfg.codegen:
-            compiled = compile_functions(funs, _code_tag(funs))
-            if compiled is not None:
-                funs = compiled
-                self.codegen_used = True
+            funs = compile_or_keep(funs, "plant")
+        self.codegen_used = funs[0] is not f_period
         self.f_period, self.f_sense = funs
         # buffers for the period call
         buf, self._trigger = self.f_period.buffer()
@@ -815,14 +809,6 @@ class Plant:
         return kin + pot + elastic
 
 
-def _code_tag(funs: list[ca.Function]) -> str:
-    """A cache tag that changes with the functions' code and every constant baked in."""
-    h = hashlib.sha256()
-    for f in funs:
-        h.update(f.serialize().encode())
-    return "plant-" + h.hexdigest()[:20]
-
-
 def _expm_np(phi: np.ndarray) -> np.ndarray:
     th = float(np.linalg.norm(phi))
     k = np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]])
@@ -848,6 +834,7 @@ class SimResult:
         torque: (N, m) motor torques [N m].
         detected: (N, m) detector flags.
         mode: (N,) 0 nominal, 1 release, 2 stop.
+        released: (N,) the cable being released, 1..m (0: none).
         s: (N,) release profile value.
         hand_force: (N, m) max force on the hand over the period's inner steps [N].
         contacts: the contacts of the run.
@@ -870,6 +857,7 @@ class SimResult:
     torque: np.ndarray
     detected: np.ndarray
     mode: np.ndarray
+    released: np.ndarray
     s: np.ndarray
     hand_force: np.ndarray
     contacts: tuple
@@ -977,6 +965,7 @@ def simulate(
         "torque": np.zeros((n, m)),
         "detected": np.zeros((n, m), dtype=bool),
         "mode": np.zeros(n, dtype=np.int8),
+        "released": np.zeros(n, dtype=np.int8),
         "s": np.zeros(n),
         "hand_force": np.zeros((n, m)),
     }
@@ -1066,6 +1055,7 @@ def simulate(
         rec["torque"][k] = torque
         rec["detected"][k] = status.detected
         rec["mode"][k] = _MODE_CODE[status.mode]
+        rec["released"][k] = status.released
         rec["s"][k] = status.s
         # --- plant
         state, tension, f_max, _, _ = plant.advance(
