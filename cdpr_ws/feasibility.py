@@ -400,6 +400,8 @@ def classify_decomposed(
     t0 = time.perf_counter()
     if method not in METHODS:
         raise UnknownNameError("classification method", method, METHODS)
+    if not (np.isscalar(tol) and np.isfinite(tol) and tol >= 0):
+        raise InputError(f"tol must be a finite number >= 0 [N], got {tol!r}")
     n, m = tau_p.shape
     lo, hi = _check_bounds(t_min, t_max, m)
     r = m - 6

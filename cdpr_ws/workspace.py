@@ -213,7 +213,7 @@ def expand_kinds(kinds: Iterable[str] | str | None, m: int) -> tuple[str, ...]:
         elif kind in allowed:
             want.add(kind)
         else:
-            raise UnknownNameError("workspace kind", kind, ("all", *KINDS, "rsfw_1..", f"rsfw_{m}"))
+            raise UnknownNameError("workspace kind", kind, ("all", *KINDS, f"rsfw_1..rsfw_{m}"))
     order = ["sfw", "pinv", *names, "release_safe"]
     return tuple(k for k in order if k in want)
 
@@ -620,6 +620,8 @@ def compute_workspace(
         A :class:`WorkspaceResult`.
     """
     t0 = time.perf_counter()
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
+        raise InputError(f"tol must be a finite number >= 0 [N], got {tol!r}")
     m = robot.m
     names = expand_kinds(kinds, m)
     all_rsfw = all(f"rsfw_{k}" in names for k in range(1, m + 1))

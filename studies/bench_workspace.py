@@ -4,8 +4,8 @@ Measured in one run, on the default box of CRAFT (exit-point footprint, z from 0
 lowest exit point) at ``--step`` (default 0.05 m, 347,480 points):
 
 1. ``compute_workspace`` with every kind (sfw, pinv, rsfw_1..8, release_safe), margins
-   and the release map, with 2 threads and with 1 (best of ``--repeat``), and the
-   classification alone (no margins kept, no release map);
+   and the release map, with 2 threads and with 1, and the classification alone (no
+   margins kept, no release map): best of ``--repeat`` rounds, run round-robin;
 2. where the single-thread time goes: grid poses, CasADi model + decomposition, the
    polygon closed forms, the rest;
 3. the baseline on ``--lp-sample`` random points of the same grid: scipy ``linprog``
@@ -114,15 +114,20 @@ def main(argv: list[str] | None = None) -> dict:
     n = grid.n_points
     compute_workspace(robot, Grid.default(robot, 0.3))  # warm-up: load the generated C
 
-    rows = {}
-    for name, kwargs in (
-        ("all kinds + margins + release map, 2 threads", {"workers": 2}),
-        ("all kinds + margins + release map, 1 thread", {"workers": 1}),
-        ("classification only, 2 threads", {"workers": 2, "margins": False, "release_map": False}),
-        ("classification only, 1 thread", {"workers": 1, "margins": False, "release_map": False}),
-    ):
-        wall, cpu, _ = timed(lambda kw=kwargs: compute_workspace(robot, grid, **kw), args.repeat)
-        rows[name] = {"wall_s": wall, "cpu_s": cpu, "us_per_pose": 1e6 * wall / n}
+    configs = {
+        "all kinds + margins + release map, 2 threads": {"workers": 2},
+        "all kinds + margins + release map, 1 thread": {"workers": 1},
+        "classification only, 2 threads": {"workers": 2, "margins": False, "release_map": False},
+        "classification only, 1 thread": {"workers": 1, "margins": False, "release_map": False},
+    }
+    rows = {name: {"wall_s": np.inf, "cpu_s": np.inf} for name in configs}
+    for _ in range(args.repeat):  # round robin, so a busy spell of the machine hits all
+        for name, kwargs in configs.items():
+            wall, cpu, _ = timed(lambda kw=kwargs: compute_workspace(robot, grid, **kw), 1)
+            if wall < rows[name]["wall_s"]:
+                rows[name] = {"wall_s": wall, "cpu_s": cpu}
+    for v in rows.values():
+        v["us_per_pose"] = 1e6 * v["wall_s"] / n
     full = compute_workspace(robot, grid, workers=2)
 
     # where the (CPU) time goes, one thread, the same poses

@@ -470,6 +470,10 @@ def test_workers_and_kinds_do_not_change_results(craft: Robot) -> None:
     assert part.releasable is None and part.min_tension is None and not part.margins
     with pytest.raises(InputError):
         part.releasable_histogram()
+    with pytest.raises(InputError):
+        compute_workspace(craft, grid, tol=-1.0)
+    with pytest.raises(InputError):
+        compute_workspace(craft, grid, workers=0)
     lp = compute_workspace(craft, Grid.from_box([1.5, 2.0, 1.8, 2.2, 0.4, 2.0], 0.3), method="lp")
     fast = compute_workspace(craft, lp.grid)
     assert lp.method == "lp" and lp.lp_points == lp.grid.n_points
