@@ -380,15 +380,18 @@ class ThresholdTable:
         self._offsets = np.arange(self.m, dtype=np.intp) * (nf + 1)
         self._s_max = float(nf)
         self._inv_step = 1.0 / self.fine_step
+        self._s_max_0d = np.array(self._s_max)
+        self._inv_step_0d = np.array(self._inv_step)
+        self._zero_0d = np.array(0.0)
         self._s = np.zeros(self.m)
         self._j = np.zeros(self.m, dtype=np.intp)
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
         """dtau_adm at tensions tau (m,) [N] (a fresh array)."""
         s, j = self._s, self._j
-        np.multiply(tau, self._inv_step, out=s)
-        np.fmax(s, 0.0, out=s)  # NaN -> 0
-        np.fmin(s, self._s_max, out=s)  # >= tau_max (and inf) -> the "beyond" cell
+        np.multiply(tau, self._inv_step_0d, out=s)
+        np.fmax(s, self._zero_0d, out=s)  # NaN -> 0
+        np.fmin(s, self._s_max_0d, out=s)  # >= tau_max (and inf) -> the "beyond" cell
         j[...] = s  # floor (s >= 0)
         j += self._offsets
         return self._V[j]
@@ -502,6 +505,9 @@ class CollisionDetector:
         self.bank = SosBank(self.spec.sos(), self.m)
         self._residual = self.spec.signal == "residual"
         self._k = int(self.spec.persistence)
+        self._k_0d = np.array(self._k, dtype=np.int64)
+        self._one_0d = np.array(1, dtype=np.int64)
+        self._izero_0d = np.array(0, dtype=np.int64)
         self._value = np.zeros(self.m)
         self._le = np.zeros(self.m, dtype=bool)
         self._count = np.zeros(self.m, dtype=np.int64)
@@ -623,18 +629,19 @@ class CollisionDetector:
             value = np.subtract(value, tau_ff, out=self._value)
         table = self.table
         s, j = table._s, table._j
-        np.multiply(tau_ff, table._inv_step, out=s)
-        np.fmax(s, 0.0, out=s)  # NaN -> 0
-        np.fmin(s, table._s_max, out=s)
+        # scalar operands are 0-d arrays: a Python float costs ~0.5 us more per call
+        np.multiply(tau_ff, table._inv_step_0d, out=s)
+        np.fmax(s, table._zero_0d, out=s)  # NaN -> 0
+        np.fmin(s, table._s_max_0d, out=s)
         j[...] = s
         j += table._offsets
         # below = value <= dtau_adm; NaN (sensor fault, infeasible tau_ff) is not below
         below = np.less_equal(value, table._V[j], out=self._le)
         if self._k > 1:
             cnt = self._count
-            cnt += 1
-            np.copyto(cnt, 0, where=below)
-            below = np.less(cnt, self._k, out=self._fire_not)
+            np.add(cnt, self._one_0d, out=cnt)
+            np.copyto(cnt, self._izero_0d, where=below)
+            below = np.less(cnt, self._k_0d, out=self._fire_not)
         ok = np.logical_and(self._ok, below, out=self._ok)
         if not self._detected and np.count_nonzero(below) < self.m:
             self._detected = True

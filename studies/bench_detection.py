@@ -108,7 +108,7 @@ def bench_cost(robot: Any, n: int, repeat: int) -> dict:
             det = CollisionDetector.from_robot(robot, filter=name, contact=contact)
             det.update(tau_m, tau_ff, 0.0)
             us = best_of(lambda det=det: det.update(tau_m, tau_ff, 0.0), n, repeat)
-            p50, p99 = per_call_percentiles(lambda det=det: det.update(tau_m, tau_ff, 0.0), n)
+            p50, p99 = per_call_percentiles(lambda det=det: det.update(tau_m, tau_ff, 0.0), 10 * n)
             res["presets"][f"{name}/{contact_name}"] = {
                 "us": us,
                 "p50_us": p50,
@@ -276,7 +276,8 @@ def bench_detection(robot: Any, quick: bool) -> dict:
 
 def markdown(cost: dict, det: dict) -> str:
     lines = [
-        f"update() cost, m = {cost['m']}, best of {cost['repeat']} x {cost['calls']} calls:",
+        f"update() cost, m = {cost['m']}, best mean of {cost['repeat']} batches of "
+        f"{cost['calls']} calls; p50 and p99 of {10 * cost['calls']} single calls:",
         "",
         "| detector | us/call | p50 | p99 | naive / this | numpy calls |",
         "|---|---:|---:|---:|---:|---:|",
@@ -324,8 +325,8 @@ def markdown(cost: dict, det: dict) -> str:
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="60 s runs, 8 collision trials")
-    parser.add_argument("--calls", type=int, default=20000, help="update() calls per batch")
-    parser.add_argument("--repeat", type=int, default=7, help="batches; the best is reported")
+    parser.add_argument("--calls", type=int, default=2000, help="update() calls per batch")
+    parser.add_argument("--repeat", type=int, default=50, help="batches; the best is reported")
     parser.add_argument("--cost-only", action="store_true", help="skip part 2")
     parser.add_argument("--out", default="out/bench_detection")
     args = parser.parse_args(argv)
