@@ -4,8 +4,9 @@ Times, on the same N poses (default 10,000) of CRAFT:
 
 1. ``polygon`` batched (``solve_tensions(..., codegen=True)``)
    (best of ``--repeat`` runs);
-2. ``polygon`` one pose at a time (``RealtimeSolver.solve``: W(x) included), with its
-   p50 / p99 latency;
+2. ``polygon`` one pose at a time: ``RealtimeSolver.solve`` (W(x) included; the same
+   minimum-norm solution from one generated C function), with its p50 / p99 latency,
+   and ``solve_tensions`` called with one pose (on the first 1,000 poses);
 3. the cvxpy + Clarabel QP, the problem built once and reused (``method="qp"``);
 4. scipy's ``linprog`` (HiGHS) feasibility test, one pose at a time.
 
@@ -80,6 +81,14 @@ def main(argv: list[str] | None = None) -> dict:
         taus[k] = out.tau
     t_single = lat.mean()
 
+    # the batched API called with one pose at a time (same algorithm, per-call overhead)
+    ns = min(args.n, 1000)
+    solve_tensions(robot, poses[0], codegen=True)
+    t0 = time.perf_counter()
+    for k in range(ns):
+        solve_tensions(robot, poses[k], codegen=True)
+    t_api_single = (time.perf_counter() - t0) / ns
+
     prob = build_problem(robot, poses[:nq])
     solve_problem(build_problem(robot, poses[:2]), "qp")  # build the cvxpy problem once
     t0 = time.perf_counter()
@@ -114,7 +123,8 @@ def main(argv: list[str] | None = None) -> dict:
         "feasible_fraction": float(batched.found.mean()),
         "us_per_pose": {
             "polygon_batched": t_batch * us,
-            "polygon_single": t_single * us,
+            "polygon_single_realtime": t_single * us,
+            "polygon_single_solve_tensions": t_api_single * us,
             "qp_clarabel_reused": t_qp * us,
             "linprog_per_pose": t_lp * us,
         },
