@@ -108,7 +108,9 @@ def test_closed_form_matches_numeric_root_on_grid():
 @settings(max_examples=150, deadline=None)
 @given(
     tau=st.floats(0.0, 200.0),
-    f_c=st.floats(0.0, 50.0),
+    # f_c = 0 exactly, or >= 1e-200 N: below that f_c / ES is a subnormal number, whose
+    # own rounding exceeds 1e-10 (no force of physical meaning is that small)
+    f_c=st.one_of(st.just(0.0), st.floats(1e-200, 50.0)),
     log_es=st.floats(2.0, 5.0),
 )
 def test_closed_form_matches_numeric_root_random(tau, f_c, log_es):
