@@ -374,7 +374,8 @@ class ThresholdTable:
             else:
                 table[i, :] = np.inf
         self.values = table
-        slope = np.where(finite[:, None], np.abs(np.diff(vals, axis=1)) / step, 0.0)
+        with np.errstate(invalid="ignore"):  # rows of unreachable cables are inf
+            slope = np.where(finite[:, None], np.abs(np.diff(vals, axis=1)) / step, 0.0)
         self.max_error = float(np.max(slope) * self.fine_step + np.max(np.abs(err)))  # [N]
         self._V = np.ascontiguousarray(table).ravel()
         self._offsets = np.arange(self.m, dtype=np.intp) * (nf + 1)
