@@ -440,13 +440,17 @@ class _ControlLaw:
 
 
 class _FusedLaw:
-    """The tension distribution (cdpr_ws.tension.realtime.build_realtime_function, the
-    RealtimeSolver's own function) and :class:`_ControlLaw` in one compiled call.
+    """One compiled call for a whole nominal period: input checks, the stuck-sensor
+    counters, the tension distribution (the RealtimeSolver's own CasADi function,
+    ``cdpr_ws.tension.realtime.build_realtime_function``, behind a pseudo-inverse branch),
+    the detector's reference and the isolation residual, and :class:`_ControlLaw`.
 
-    Inputs: x, x_dot, x_ddot (6), t_min, t_max (m) [N], q, q_dot, int e, weights, gates
-    (m). Outputs: tau_ff (m) [N] (NaN when not found), found (1), err (1, the fast
-    decomposition's accuracy: > 1e-11 means "use the RealtimeSolver"), torque, q_d, e,
-    the new integral (m).
+    Inputs: x, x_dot, x_ddot (6); t_min, t_max, q, q_dot, tau_m, int e, weights, gate
+    mask (0 on a released cable), residual, envelope (m); release flag (1); previous
+    tau_m, stuck counters (m).
+    Outputs (one vector, see ``_SLICES``): tau_ff, torque, q_d, e, int e, residual,
+    reference, counters (m each); ok (found and finite), err, inputs finite, torque
+    finite, max counter.
     """
 
     def __init__(self, robot: Robot, law: _ControlLaw, cfg: ControllerConfig) -> None:
@@ -455,6 +459,7 @@ class _FusedLaw:
         from .tension.realtime import build_realtime_function
 
         m = robot.m
+        self.m = m
         model = get_model(robot)
         rt = build_realtime_function(model)
         # branches: the pseudo-inverse tensions when they respect the bounds (then
@@ -474,56 +479,65 @@ class _FusedLaw:
         tda = ca.Function.conditional("cdpr_ctrl_tda", [f_full], f_fast)
         MX = ca.MX.sym
         x, xd, xdd = MX("x", 6), MX("xd", 6), MX("xdd", 6)
-        lo, hi, q, qd, ie, weight, gate = (
-            MX(n, m) for n in ("lo", "hi", "q", "qd", "ie", "w", "g")
-        )
+        names = ("lo", "hi", "q", "qd", "tm", "ie", "w", "gm", "res", "env")
+        lo, hi, q, qd, tm, ie, weight, gmask, resid, env = (MX(n, m) for n in names)
+        rel_on = MX("rel", 1)
+        prev, counts = MX("prev", m), MX("cnt", m)
+
+        def finite(v):  # |v| < 1e300 is false for NaN and inf (v - v would be
+            # simplified to 0 symbolically, and fmax/mmax drop NaN)
+            return ca.sum1(ca.fabs(v) < 1e300) == v.numel()
+
+        inputs_ok = ca.logic_and(ca.logic_and(finite(q), finite(qd)), finite(tm))
+        counts_new = ca.if_else(tm == prev, counts + 1, ca.DM.zeros(m))
         _, _, tau_p, _, err0 = model.f_tda_sym(x, ca.DM.zeros(6), 1.0)
         inside = ca.logic_and(ca.mmin(tau_p - lo) >= -FEAS_TOL, ca.mmax(tau_p - hi) <= FEAS_TOL)
         tau, found, err = tda(inside, x, lo, hi, tau_p, err0)
-        law_sx = law.symbolic
-        torque, q_d, e, ie_new, _ = law_sx(x, xd, xdd, tau, q, qd, ie, weight, gate)
+        ok = ca.logic_and(found > 0.5, finite(tau))
+        gate = gmask * (tm > cfg.slack_tension)
+        torque, q_d, e, ie_new, _ = law.symbolic(x, xd, xdd, tau, q, qd, ie, weight, gate)
+        env_new = ca.fmax(env, tau)
+        ref = ca.if_else(rel_on > 0.5, env_new, tau)
+        gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
+        resid_new = resid + gain * (tm - ref - resid)
+        vec = ca.vertcat(
+            tau,
+            torque,
+            q_d,
+            e,
+            ie_new,
+            resid_new,
+            ref,
+            counts_new,
+            ok,
+            err,
+            inputs_ok,
+            finite(torque),
+            ca.mmax(counts_new),
+        )
         fun = ca.Function(
             "cdpr_ctrl_fused",
-            [x, xd, xdd, lo, hi, q, qd, ie, weight, gate],
-            [ca.densify(v) for v in (tau, found, err, torque, q_d, e, ie_new)],
+            [x, xd, xdd, lo, hi, q, qd, tm, ie, weight, gmask, resid, env, rel_on, prev, counts],
+            [ca.densify(vec)],
         )
         if cfg.codegen:
             fun = compile_or_keep([fun], "ctrlfused")[0]
         self.function = fun
         buf, self._trigger = fun.buffer()
-        self._in = [np.zeros(6), np.zeros(6), np.zeros(6)] + [np.zeros(m) for _ in range(7)]
-        sizes = (m, 1, 1, m, m, m, m)
-        self._out = [np.zeros(k) for k in sizes]
+        sizes = [6, 6, 6] + [m] * 10 + [1, m, m]
+        self._in = [np.zeros(k) for k in sizes]
+        self._out = np.zeros(8 * m + 5)
         for i, v in enumerate(self._in):
             buf.set_arg(i, memoryview(v))
-        for i, v in enumerate(self._out):
-            buf.set_res(i, memoryview(v))
+        buf.set_res(0, memoryview(self._out))
         self._buf = buf
 
-    def __call__(self, x, xd, xdd, lo, hi, q, qd, ie, weight, gate):
-        """(tau_ff, found, err, torque, q_d, e, ie_new), fresh arrays and floats."""
-        i = self._in
-        i[0][:] = x
-        i[1][:] = xd
-        i[2][:] = xdd
-        i[3][:] = lo
-        i[4][:] = hi
-        i[5][:] = q
-        i[6][:] = qd
-        i[7][:] = ie
-        i[8][:] = weight
-        i[9][:] = gate
+    def __call__(self, *args) -> np.ndarray:
+        """The output vector (a fresh copy) for the 16 inputs in order."""
+        for dst, src in zip(self._in, args, strict=True):
+            dst[:] = src
         self._trigger()
-        o = self._out
-        return (
-            o[0].copy(),
-            bool(o[1][0] > 0.5),
-            float(o[2][0]),
-            o[3].copy(),
-            o[4].copy(),
-            o[5].copy(),
-            o[6].copy(),
-        )
+        return self._out.copy()
 
 
 def compile_or_keep(funs: list[ca.Function], tag: str) -> list[ca.Function]:
@@ -552,6 +566,11 @@ class _NoDetector:
 
     def reset(self) -> None:
         pass
+
+
+def _plain(value: Any, m: int) -> bool:
+    """A float64 ndarray of shape (m,): the fast path's inputs (checked in C)."""
+    return type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (m,)
 
 
 def _flags_of(result: Any, m: int) -> np.ndarray:
@@ -714,8 +733,7 @@ class Controller:
         self._t_col = math.nan
         self._bounds: Callable[[float], np.ndarray] | None = None
         self._prev_tm = np.full(m, np.nan)
-        self._same = np.zeros(m, dtype=int)
-        self._any_same = False
+        self._same = np.zeros(m)
         self._pause_t = math.nan  # clock time when a release started to stop the motion
         self._tau_env = self.t_max.copy()  # max of tau_ff since the release started
         self._residual = np.zeros(m)  # low-passed tau_m - tau_ff (cable isolation)
@@ -803,20 +821,11 @@ class Controller:
         return arr
 
     def _check_stuck(self, tm: np.ndarray) -> None:
-        n = self.config.stuck_samples
-        if n == 0:
-            return
         same = tm == self._prev_tm
         self._prev_tm = tm.copy()
-        if not same.any():
-            if self._any_same:
-                self._same.fill(0)
-                self._any_same = False
-            return
-        self._any_same = True
-        self._same += 1
-        self._same[~same] = 0
-        if self._same.max() >= n:
+        self._same = np.where(same, self._same + 1.0, 0.0)
+        n = self.config.stuck_samples
+        if n and self._same.max() >= n:
             i = int(np.argmax(self._same))
             raise _Stop(
                 "sensor",
@@ -843,10 +852,19 @@ class Controller:
             return self._stop_output(t)
         if not isinstance(t, (int, float)) or not math.isfinite(t):
             raise _Stop("input", f"clock time not finite: {t!r}")
-        q = self._vector(q, "drum angle q", "input")
-        q_dot = self._vector(q_dot, "drum rate q_dot", "input")
-        tm = self._vector(tau_measured, "tension", "sensor")
-        self._check_stuck(tm)
+        m = self.m
+        fast = (
+            self._fused is not None
+            and _plain(q, m)
+            and _plain(q_dot, m)
+            and _plain(tau_measured, m)
+        )
+        if not fast:  # validate here (the fast path checks inside the C call)
+            q = self._vector(q, "drum angle q", "input")
+            q_dot = self._vector(q_dot, "drum rate q_dot", "input")
+            tau_measured = self._vector(tau_measured, "tension", "sensor")
+            self._check_stuck(tau_measured)
+        tm = tau_measured
         cfg = self.config
         if t >= self.t_sfw_exit - cfg.sfw_lookahead and math.isnan(self._pause_t):
             raise _Stop(
@@ -876,37 +894,81 @@ class Controller:
                     self.detector.reset()
                     self._flags_at_release[:] = False
                 self._armed = holding
-        # computed torque, Eq. 20, with the cable selector (weight 1 - s on cable k);
-        # integrator gates: frozen on the released cable and on slack cables (a slack
-        # cable's integral would wind up against the missing load: anti-windup)
-        gate = (tm > cfg.slack_tension).astype(float)
-        weight = self._weights(k, s, gate)
-        ie = self._ie
-        law_out = None
-        if self._fused is not None:
-            tau_ff, found, err, *law_out = self._fused(
-                x, xd, xdd, self.t_min, hi, q, q_dot, ie, weight, gate
-            )
-            if not err < 1e-11:  # the fast decomposition is inaccurate here
-                law_out = None
-                res = self.solver.solve(x, self.t_min, hi)
-                tau_ff, found = res.tau, res.found
-        else:
-            res = self.solver.solve(x, self.t_min, hi)
-            tau_ff, found = res.tau, res.found
-        if not found or not math.isfinite(tau_ff.sum()):
-            raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
-        # collision detection (Algorithm 1 in the detector). While a cable is released
-        # the measured tensions move from the pre-release distribution to the new one
-        # with the plant's lag: the reference is the running max of tau_ff since the
-        # release started (envelope), so the redistribution is not a second collision.
+        # Eq. 20 with the cable selector (weight 1 - s on cable k); integrator gates:
+        # frozen on the released cable and on slack cables (anti-windup)
         if k >= 0:
-            np.maximum(self._tau_env, tau_ff, out=self._tau_env)
-            ref = self._tau_env
+            weight = self._ones.copy()
+            weight[k] = 1.0 - s
+            gmask = self._ones.copy()
+            gmask[k] = 0.0
         else:
-            ref = tau_ff
-        self._residual += self._iso_gain * (tm - ref - self._residual)
-        flags = _flags_of(self.detector.update(tm, ref, t), self.m)
+            weight = gmask = self._ones
+        law_out = None
+        if fast:
+            out = self._fused(
+                x,
+                xd,
+                xdd,
+                self.t_min,
+                hi,
+                q,
+                q_dot,
+                tm,
+                self._ie,
+                weight,
+                gmask,
+                self._residual,
+                self._tau_env,
+                float(k >= 0),
+                self._prev_tm,
+                self._same,
+            )
+            c = m * 8
+            if out[c + 2] < 0.5:  # a non-finite input: find it and stop
+                self._vector(q, "drum angle q", "input")
+                self._vector(q_dot, "drum rate q_dot", "input")
+                self._vector(tm, "tension", "sensor")
+            self._same = out[7 * m : 8 * m]
+            self._prev_tm = tm.copy()
+            n_stuck = cfg.stuck_samples
+            if n_stuck and out[c + 4] >= n_stuck:
+                i = int(np.argmax(self._same))
+                raise _Stop(
+                    "sensor",
+                    f"tension sensor of cable {i + 1} stuck at {tm[i]:.6g} N for {n_stuck} samples",
+                )
+            if out[c + 1] < 1e-11:  # the fast decomposition is accurate here
+                if out[c] < 0.5:
+                    raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+                tau_ff = out[0:m]
+                law_out = (
+                    out[m : 2 * m],
+                    out[2 * m : 3 * m],
+                    out[3 * m : 4 * m],
+                    out[4 * m : 5 * m],
+                )
+                self._residual = out[5 * m : 6 * m]
+                ref = out[6 * m : 7 * m]
+                if k >= 0:
+                    self._tau_env = ref
+                if out[c + 3] < 0.5:
+                    raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+        if law_out is None:  # the reference path (injected solver, inaccurate decomposition)
+            res = self.solver.solve(x, self.t_min, hi)
+            tau_ff = res.tau
+            if not res.found or not math.isfinite(tau_ff.sum()):
+                raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+            # While a cable is released the measured tensions move from the old
+            # distribution to the new one with the plant's lag: the detector's reference
+            # is the running max of tau_ff since the release started (envelope).
+            if k >= 0:
+                np.maximum(self._tau_env, tau_ff, out=self._tau_env)
+                ref = self._tau_env
+            else:
+                ref = tau_ff
+            self._residual = self._residual + self._iso_gain * (tm - ref - self._residual)
+        # collision detection (Algorithm 1 in the detector)
+        flags = _flags_of(self.detector.update(tm, ref, t), m)
         self._detected = flags
         if flags.any():
             self._react(t, flags, x)
@@ -914,15 +976,17 @@ class Controller:
                 # a release starts now (s = 0): new bounds, gate and weights
                 k = self._released
                 hi = self._bounds(t)  # type: ignore[misc]
-                weight = self._weights(k, s, gate)
+                weight = self._ones.copy()
+                gmask = self._ones.copy()
+                gmask[k] = 0.0
                 law_out = None
-                res = self.solver.solve(x, self.t_min, hi)
-                tau_ff = res.tau
+                tau_ff = self.solver.solve(x, self.t_min, hi).tau
         if law_out is None:
-            law_out = self._law(x, xd, xdd, tau_ff, q, q_dot, ie, weight, gate)[:4]
+            gate = gmask * (tm > cfg.slack_tension)
+            law_out = self._law(x, xd, xdd, tau_ff, q, q_dot, self._ie, weight, gate)[:4]
+            if not math.isfinite(law_out[0].sum()):
+                raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
         torque, q_d, e, self._ie = law_out
-        if not math.isfinite(torque.sum()):
-            raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
         status = ControlStatus(
             t=float(t),
             mode=self._mode,
@@ -933,23 +997,14 @@ class Controller:
             t_col=self._t_col,
             released=k + 1,
             s=s,
-            x_d=np.array(x, dtype=float),
+            x_d=x.copy(),
             tau_ff=tau_ff,
-            t_max=np.array(hi, dtype=float),
+            t_max=hi if hi is not self.t_max else hi.copy(),
             q_d=q_d,
             e=e,
         )
         self._last = status
         return torque, status
-
-    def _weights(self, k: int, s: float, gate: np.ndarray) -> np.ndarray:
-        """Corrector weights (1 - s on the released cable k) and its integrator gate."""
-        if k < 0:
-            return self._ones
-        gate[k] = 0.0
-        weight = self._ones.copy()
-        weight[k] = 1.0 - s
-        return weight
 
     def _react(self, t: float, flags: np.ndarray, x: np.ndarray) -> None:
         reaction = self.config.reaction

@@ -63,6 +63,7 @@ def _row(s: dict) -> str:
         f"| {s['experiment']} | {s['detector']} | {s['detector_contact']} | {s['runs']} | "
         f"{cats['above']}/{cats['below']}/{cats['clear_below']} | {s['missed']} | "
         f"{s['false_alarms']} | {s['early_detections_below']} | {s['wrong_cable']} | "
+        f"{s['releases']}/{s['wrong_release']} | "
         f"{rt_txt} | {rtf_txt} | {s['max_hand_force']:.1f} | "
         f"{'-' if rel is None else f'{1000 * rel:.0f}'} | {1000 * s['max_pose_error']:.1f} | "
         f"{s['real_time_factor']:.1f} |"
@@ -71,10 +72,11 @@ def _row(s: dict) -> str:
 
 HEADER = (
     "| experiment | detector | thresholds | runs | above/below/clearly below | missed "
-    "| false alarms | early (below f_adm) | wrong cable | t_r [ms] mean ± std [min, max] "
+    "| false alarms | early (below f_adm) | first flag on another cable "
+    "| releases / of another cable | t_r [ms] mean ± std [min, max] "
     "| t_r from f_adm, median [ms] | max hand force [N] | release: time above f_adm max [ms] "
     "| max pose error [mm] | real-time factor |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -137,10 +139,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out/control_experiments")
     parser.add_argument("--quick", action="store_true", help="3 runs each (a smoke test)")
+    parser.add_argument(
+        "--table-from",
+        default=None,
+        metavar="JSON",
+        help="only rewrite table.md and the figures from a campaign.json",
+    )
     args = parser.parse_args(argv)
     runs = 3 if args.quick else args.runs
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.table_from is not None:
+        done = json.loads(Path(args.table_from).read_text())
+        table = HEADER + "\n" + "\n".join(_row(s) for s in done["summaries"]) + "\n"
+        (out / "table.md").write_text(table)
+        _figures(out, done["summaries"])
+        print(table)
+        return 0
     robot = load_robot("craft")
     t0 = time.perf_counter()
     cal = calibrate_plant(robot)

@@ -470,3 +470,31 @@ def test_controller_does_not_import_the_simulator():
     code = "import sys, cdpr_ws.control; print('cdpr_ws.sim' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_fast_path_equals_the_reference_path(craft):
+    """The fused C call (solve + law + checks) and the reference path (a given solver,
+    then the law) give the same torques, through nominal motion and a release."""
+    from cdpr_ws.tension.realtime import RealtimeSolver
+
+    goal = RELEASE_POSE + np.array([0.1, -0.1, 0.05, 0, 0, 0.05])
+    traj = Quintic(RELEASE_POSE, goal, duration=0.3)
+    cfg = ControllerConfig(reaction="release")
+    fast = Controller(craft, traj, cfg, detector=_Flag(1, 0.2))
+    ref = Controller(craft, traj, cfg, detector=_Flag(1, 0.2), solver=RealtimeSolver(craft))
+    assert fast._fused is not None and ref._fused is None
+    rng = np.random.default_rng(5)
+    q = fast.initial_angles()
+    for i in range(1000):
+        t = i * 1e-3
+        tau = solve_tensions(craft, traj.sample(t)[0]).tau[0] + rng.normal(0, 0.5, 8)
+        tau[0] += 5.0 if t > 0.15 else 0.0
+        tau[3] = 0.3 if i % 7 == 0 else tau[3]  # now and then slack (anti-windup gate)
+        qm = q + rng.normal(0, 1e-3, 8)
+        qd = rng.normal(0, 0.2, 8)
+        g1, s1 = fast.step(t, qm, qd, tau)
+        g2, s2 = ref.step(t, qm, qd, tau)
+        assert s1.mode == s2.mode and s1.reason == s2.reason
+        np.testing.assert_allclose(g1, g2, rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(s1.tau_ff, s2.tau_ff, atol=1e-8)
+    assert s1.mode == "nominal" and "released and restored" in s1.reason
