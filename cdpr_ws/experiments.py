@@ -378,8 +378,7 @@ class RunOutcome:
         category: ``"none"`` (no contact), ``"clear_below"`` (peak <= clear_below f_adm),
             ``"below"`` (<= f_adm) or ``"above"``. The peak is the prescribed one for a
             force contact (the hand keeps pushing whatever the robot does; a stop ends the
-            run early) and, for the release experiment's hand that keeps moving in until
-            the cable is released, above by construction (docs/simulation.md).
+            run early) and the largest force the hand felt for a displacement contact.
         max_hand_force: [N]; time_above_f_adm: total time with the hand force > f_adm [s].
         detected: a collision flag was raised; flagged: the first flagged cables (1..m).
         t_detect: detection time [s] (NaN: none).
@@ -504,7 +503,10 @@ def _outcome(
     out.t_cross_threshold = _first(res.tau[:, k] > thr, res.t)
     out.reaction_time = out.t_detect - out.t_cross_threshold
     out.reaction_time_force = out.t_detect - out.t_cross_force
-    intended = max(out.max_hand_force, peak if contact.mode == "force" else math.inf)
+    # a force contact is classed by its prescribed peak (the hand keeps pushing whatever
+    # the robot does, and a stop ends the run early); a displacement contact by what the
+    # hand actually felt (its force depends on the robot's reaction)
+    intended = max(out.max_hand_force, peak if contact.mode == "force" else 0.0)
     if intended <= bench.config.clear_below * f_adm:
         out.category = "clear_below"
     elif intended <= f_adm:
@@ -516,7 +518,9 @@ def _outcome(
         out.released_cable = int(res.released[rel[0]])
         out.wrong_release = out.released_cable != contact.cable
     out.missed = out.category == "above" and not out.detected
-    out.false_alarm = out.category == "clear_below" and out.detected
+    # an early detection of the release experiment's hand (which keeps moving in) is
+    # the point of the experiment, not a false alarm
+    out.false_alarm = out.category == "clear_below" and out.detected and contact.mode == "force"
     out.wrong_cable = out.detected and contact.cable not in out.flagged
     return out
 

@@ -140,6 +140,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="out/control_experiments")
     parser.add_argument("--quick", action="store_true", help="3 runs each (a smoke test)")
     parser.add_argument(
+        "--only",
+        default=None,
+        metavar="NAME",
+        help="rerun one experiment and merge it into the --out folder's campaign.json",
+    )
+    parser.add_argument(
         "--table-from",
         default=None,
         metavar="JSON",
@@ -167,15 +173,19 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     summaries = []
+    names = EXPERIMENTS if args.only is None else (args.only,)
+    if args.only is not None:
+        previous = json.loads((out / "campaign.json").read_text())
+        summaries = [s for s in previous["summaries"] if s["experiment"] != args.only]
     try:
         from tqdm import tqdm
 
-        total = len(DETECTORS) * len(CONTACTS) * len(EXPERIMENTS) * runs
+        total = len(DETECTORS) * len(CONTACTS) * len(names) * runs
         bar = tqdm(total=total, unit="run", disable=not sys.stderr.isatty())
         for det in DETECTORS:
             for contact in CONTACTS:
                 bench = Bench(robot, BenchConfig(detector=det, detector_contact=contact))
-                for name in EXPERIMENTS:
+                for name in names:
                     outcomes = run_experiment(
                         bench,
                         name,
@@ -189,6 +199,13 @@ def main(argv: list[str] | None = None) -> int:
                     plot_run(bench, outcomes[0], out / f"{name}_{det}_{contact}.png")
                     print(_row(s), flush=True)
         bar.close()
+        order = {
+            (d, c, e): i
+            for i, (d, c, e) in enumerate(
+                (d, c, e) for d in DETECTORS for c in CONTACTS for e in EXPERIMENTS
+            )
+        }
+        summaries.sort(key=lambda s: order[(s["detector"], s["detector_contact"], s["experiment"])])
     except KeyboardInterrupt:
         print("interrupted: writing what was run", file=sys.stderr)
     result = {
