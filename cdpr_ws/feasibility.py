@@ -49,7 +49,9 @@ back to one scipy HiGHS LP per quantity and pose (:func:`lp_margins`).
 
 from __future__ import annotations
 
+import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from itertools import combinations
@@ -63,6 +65,7 @@ from .robot import Robot
 
 __all__ = [
     "METHODS",
+    "Cancelled",
     "Feasibility",
     "classify_decomposed",
     "classify_poses",
@@ -79,6 +82,14 @@ KERNEL_CHUNK = 1024
 
 DECOMP_TOL = 1e-11
 """``Model.tda`` error above which a pose's decomposition is redone by QR."""
+
+DEGENERATE = 1e-12
+"""Pairs (i, j) whose ``|g_i| + |g_j|`` is below this are skipped in the line test of
+``min_tension`` (cable k's null-space row is nearly 0 there: a 0/0)."""
+
+
+class Cancelled(Exception):
+    """Raised by :func:`lp_margins` when its ``cancel`` event is set."""
 
 
 @lru_cache(maxsize=8)
@@ -191,8 +202,10 @@ def _kernel_r2(
         np.abs(num, out=num)
         np.subtract(s_ij, num, out=num)
         num /= d_ij
+        num[d_ij < DEGENERATE] = np.nan  # fmin skips them
         line = np.minimum(np.fmin.reduce(num, axis=1), others_h)
         valid = (line >= -tol) & (low <= hi[:, None] + tol)
+        valid |= sfw >= -tol  # the SFW polygon lies inside the relaxed one
     else:
         # t_min = 0: that polygon is the SFW polygon itself
         valid = np.broadcast_to(sfw >= -tol, low.shape)
@@ -278,9 +291,11 @@ def lp_margins(
     t_min: np.ndarray,
     t_max: np.ndarray,
     *,
-    rsfw: bool = True,
+    sfw: bool = True,
+    rsfw: bool | Sequence[int] = True,
     release_map: bool = True,
     tol: float = FEAS_TOL,
+    cancel: threading.Event | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The margins of :func:`polygon_margins` by scipy HiGHS, one LP per quantity and pose.
 
@@ -290,35 +305,55 @@ def lp_margins(
     Args:
         W: wrench matrices (N, 6, m); w: external wrenches (N, 6) [N, N m].
         t_min, t_max: bounds (m,) [N].
-        rsfw: compute ``margin_rsfw`` (else NaN); release_map: compute ``min_tension``.
+        sfw: compute ``margin_sfw`` (else NaN).
+        rsfw: compute ``margin_rsfw``: True (every cable), False, or the 0-based cables
+            to compute (the others are NaN); release_map: compute ``min_tension`` (it
+            needs, and computes, every column of ``margin_rsfw``).
         tol: feasibility tolerance [N]; min_tension is 0 where margin_rsfw >= -tol.
+        cancel: checked before every LP; when set, :class:`Cancelled` is raised.
     """
     W = np.asarray(W, dtype=float)
     w = np.asarray(w, dtype=float)
     n, _, m = W.shape
     lo, hi = _check_bounds(t_min, t_max, m)
-    sfw = np.empty(n)
+    if release_map or rsfw is True:
+        cols = list(range(m))
+    elif rsfw is False:
+        cols = []
+    else:
+        cols = sorted({int(k) for k in rsfw})
+        if any(k < 0 or k >= m for k in cols):
+            raise InputError(f"rsfw: cable indices must be in 0..{m - 1}, got {cols}")
+    out_s = np.full(n, np.nan)
     out_r = np.full((n, m), np.nan)
     low = np.full((n, m), np.nan) if release_map else None
     ones = np.ones(m)
+
+    def check() -> None:
+        if cancel is not None and cancel.is_set():
+            raise Cancelled("LP classification cancelled")
+
     for p in range(n):
-        sfw[p] = _lp_margin(W[p], w[p], lo, hi, ones)
-        if rsfw or release_map:
-            for k in range(m):
-                lo_k, hi_k, s_k = lo.copy(), hi.copy(), ones.copy()
-                lo_k[k] = hi_k[k] = s_k[k] = 0.0
-                out_r[p, k] = _lp_margin(W[p], w[p], lo_k, hi_k, s_k)
+        if sfw:
+            check()
+            out_s[p] = _lp_margin(W[p], w[p], lo, hi, ones)
+        for k in cols:
+            check()
+            lo_k, hi_k, s_k = lo.copy(), hi.copy(), ones.copy()
+            lo_k[k] = hi_k[k] = s_k[k] = 0.0
+            out_r[p, k] = _lp_margin(W[p], w[p], lo_k, hi_k, s_k)
         if low is not None:
             for k in range(m):
                 if out_r[p, k] >= -tol:
                     low[p, k] = 0.0
                     continue
+                check()
                 bounds = [(lo[i], hi[i]) for i in range(m)]
                 bounds[k] = (0.0, hi[k])
                 res = _linprog(np.eye(m)[k], None, None, W[p], -w[p], bounds)
                 if res.status == 0:
                     low[p, k] = max(float(res.fun), 0.0)
-    return sfw, out_r, low
+    return out_s, out_r, low
 
 
 @dataclass(frozen=True, eq=False)
@@ -389,6 +424,9 @@ def classify_decomposed(
     method: str = "auto",
     release_map: bool = True,
     tol: float = FEAS_TOL,
+    sfw: bool = True,
+    rsfw: bool | Sequence[int] = True,
+    cancel: threading.Event | None = None,
 ) -> Feasibility:
     """Classify poses given their statics and decomposition (see :func:`classify_poses`).
 
@@ -396,6 +434,9 @@ def classify_decomposed(
         W: (N, 6, m); w: (N, 6) [N, N m]; tau_p: (N, m) [N]; nb: (N, m, r); ok: (N,) bool,
             W has rank 6 (where False, the pose goes to the LP).
         t_min, t_max: (m,) [N].
+        sfw, rsfw, cancel: what the LP fallback computes and its cancel event, as in
+            :func:`lp_margins` (the closed forms compute everything: they are cheap).
+            Margins not computed are NaN, so their sets are empty.
     """
     t0 = time.perf_counter()
     if method not in METHODS:
@@ -410,18 +451,28 @@ def classify_decomposed(
     use_lp = ~np.asarray(ok, dtype=bool)
     if method == "lp" or r != 2:
         use_lp[:] = True
-    sfw = np.empty(n)
-    rsfw = np.empty((n, m))
+    out_s = np.empty(n)
+    out_r = np.empty((n, m))
     low = np.empty((n, m)) if release_map else None
     fast = ~use_lp
     if np.any(fast):
         a, b, c = polygon_margins(tau_p[fast], nb[fast], lo, hi, release_map=release_map, tol=tol)
-        sfw[fast], rsfw[fast] = a, b
+        out_s[fast], out_r[fast] = a, b
         if low is not None:
             low[fast] = c
     if np.any(use_lp):
-        a, b, c = lp_margins(W[use_lp], w[use_lp], lo, hi, release_map=release_map, tol=tol)
-        sfw[use_lp], rsfw[use_lp] = a, b
+        a, b, c = lp_margins(
+            W[use_lp],
+            w[use_lp],
+            lo,
+            hi,
+            sfw=sfw,
+            rsfw=rsfw,
+            release_map=release_map,
+            tol=tol,
+            cancel=cancel,
+        )
+        out_s[use_lp], out_r[use_lp] = a, b
         if low is not None:
             low[use_lp] = c
     with np.errstate(invalid="ignore"):
@@ -435,9 +486,9 @@ def classify_decomposed(
     else:
         name = "polygon"
     return Feasibility(
-        margin_sfw=sfw,
+        margin_sfw=out_s,
         margin_pinv=pinv,
-        margin_rsfw=rsfw,
+        margin_rsfw=out_r,
         min_tension=low,
         lp=use_lp,
         tol=tol,

@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterable
@@ -59,7 +60,16 @@ FORMAT_VERSION = 1
 NPZ_NAME = "workspace.npz"
 SUMMARY_NAME = "summary.json"
 POSES_PER_CHUNK = 16384
-"""Grid points per work unit: bounds the working memory and sets the progress granularity."""
+"""Grid points per work unit on the closed-form path: bounds the working memory and sets
+the progress granularity."""
+
+LP_POSES_PER_CHUNK = 256
+"""Grid points per work unit on the LP path (up to about 0.1 s per point): the progress
+bar moves and Ctrl-C is honoured within one LP."""
+
+MAX_POINTS = 50_000_000
+"""Largest grid accepted (about 88 bytes per point with margins and the release map of
+an 8-cable robot: 4.4 GB)."""
 
 GRID_EPS = 1e-9
 """Slack in the number of grid points per axis, floor((max - min) / step + GRID_EPS) + 1."""
@@ -610,10 +620,13 @@ def compute_workspace(
             or ``lp`` (scipy HiGHS per point: slow).
         tol: feasibility tolerance [N].
         progress: called with the fraction done (0..1) after each chunk, from the
-            calling thread; raise from it to cancel (the exception propagates).
+            calling thread; raise from it to cancel (the exception propagates, and
+            running LP chunks stop before their next LP).
         progress_bar: show a tqdm bar on stderr (only when stderr is a terminal).
         workers: threads (default: up to 2); work is split in chunks of
-            ``POSES_PER_CHUNK`` points, so memory stays bounded.
+            ``POSES_PER_CHUNK`` points (``LP_POSES_PER_CHUNK`` on the LP path), so
+            memory stays bounded. The LP path solves only the LPs of the requested
+            kinds.
         codegen: evaluate the model through generated C code.
 
     Returns:
@@ -636,16 +649,32 @@ def compute_workspace(
     releasable = np.zeros(total, dtype=np.uint8) if want_release else None
     min_t = np.empty((m, total), dtype=np.float32) if want_release else None
     rsfw_cols = [k - 1 for k in range(1, m + 1) if f"rsfw_{k}" in names]
+    lp_cols = list(range(m)) if "release_safe" in names else rsfw_cols
+    lp_path = method == "lp" or m != 8
+    chunk = LP_POSES_PER_CHUNK if lp_path else POSES_PER_CHUNK
+    cancel = threading.Event()
     lp_points = 0
     methods: set[str] = set()
     t_min, t_max = robot.t_min, robot.t_max
 
     def work(start: int) -> tuple[int, int, str]:
-        stop = min(start + POSES_PER_CHUNK, total)
+        stop = min(start + chunk, total)
         x = grid.poses(start, stop)
         W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
         res = classify_decomposed(
-            W, w, tau_p, nb, ok, t_min, t_max, method=method, release_map=want_release, tol=tol
+            W,
+            w,
+            tau_p,
+            nb,
+            ok,
+            t_min,
+            t_max,
+            method=method,
+            release_map=want_release,
+            tol=tol,
+            sfw="sfw" in names,
+            rsfw=lp_cols,
+            cancel=cancel,
         )
         sl = slice(start, stop)
         values = {"sfw": res.margin_sfw, "pinv": res.margin_pinv}
@@ -663,7 +692,7 @@ def compute_workspace(
             min_t[:, sl] = res.min_tension.T
         return stop - start, int(np.count_nonzero(res.lp)), res.method
 
-    starts = range(0, total, POSES_PER_CHUNK)
+    starts = range(0, total, chunk)
     bar = None
     if progress_bar:
         import sys
@@ -682,7 +711,7 @@ def compute_workspace(
     try:
         if progress is not None:
             progress(0.0)
-        if workers == 1 or total <= POSES_PER_CHUNK:
+        if workers == 1 or total <= chunk:
             results: Iterable[tuple[int, int, str]] = map(work, starts)
             for n_done, n_lp, meth in results:
                 done, lp_points = done + n_done, lp_points + n_lp
@@ -706,8 +735,13 @@ def compute_workspace(
                     nxt = next(it, None)
                     if nxt is not None:
                         pending.append(pool.submit(work, nxt))
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
+            except BaseException:
+                # Ctrl-C or a raising progress callback: stop the running LP chunks
+                # before their next LP, drop the queued ones and do not wait
+                cancel.set()
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
     finally:
         if bar is not None:
             bar.close()

@@ -499,6 +499,106 @@ def test_progress_callback_and_cancel(craft: Robot) -> None:
         compute_workspace(craft, grid, progress=cancel, workers=2)
 
 
+def _seven(craft: Robot) -> Robot:
+    return Robot(
+        name="craft7",
+        a=craft.a[:7],
+        b=craft.b[:7],
+        mass=craft.mass,
+        com=craft.com,
+        t_min=0.0,
+        t_max=80.0,
+    )
+
+
+class _CountingLP:
+    """Wraps feasibility._linprog, counting the calls (thread-safe enough: GIL)."""
+
+    def __init__(self, monkeypatch) -> None:
+        from cdpr_ws import feasibility
+
+        self.calls = 0
+        self._real = feasibility._linprog
+        monkeypatch.setattr(feasibility, "_linprog", self)
+
+    def __call__(self, *args):
+        self.calls += 1
+        return self._real(*args)
+
+
+def test_lp_path_solves_only_the_requested_kinds(craft: Robot, monkeypatch) -> None:
+    seven = _seven(craft)
+    grid = Grid.from_box([1.5, 2.0, 1.8, 2.2, 0.4, 2.0], 0.3)
+    n = grid.n_points
+    lp = _CountingLP(monkeypatch)
+    sfw = compute_workspace(seven, grid, kinds="sfw", workers=1, codegen=False)
+    assert sfw.method == "lp" and lp.calls == n  # one LP per point, not 1 + m
+    lp.calls = 0
+    one = compute_workspace(seven, grid, kinds="rsfw_3", workers=1, codegen=False)
+    assert lp.calls == n
+    lp.calls = 0
+    full = compute_workspace(seven, grid, kinds="all", release_map=False, workers=1, codegen=False)
+    assert lp.calls == 8 * n  # the SFW LP and one per released cable
+    np.testing.assert_array_equal(sfw.mask("sfw"), full.mask("sfw"))
+    np.testing.assert_array_equal(one.mask("rsfw_3"), full.mask("rsfw_3"))
+    np.testing.assert_array_equal(one.margin("rsfw_3"), full.margin("rsfw_3"))
+    assert 0 < full.count("sfw") < n
+
+
+def test_lp_cancel_event_stops_within_one_lp(craft: Robot, monkeypatch) -> None:
+    import threading
+
+    from cdpr_ws.feasibility import Cancelled, lp_margins
+
+    seven = _seven(craft)
+    poses = _grid_sample(Grid.default(seven, 0.2), 10, seed=3)
+    W, w = _statics(seven, poses)
+    event = threading.Event()
+    lp = _CountingLP(monkeypatch)
+    real = lp._real
+
+    def stop_after_five(*args):
+        if lp.calls == 5:
+            event.set()
+        return real(*args)
+
+    lp._real = stop_after_five
+    with pytest.raises(Cancelled):
+        lp_margins(W, w, seven.t_min, seven.t_max, cancel=event)
+    assert lp.calls == 5
+
+
+def test_lp_run_stops_promptly_when_the_progress_callback_raises(craft: Robot, monkeypatch) -> None:
+    import threading
+
+    from cdpr_ws import workspace
+
+    seven = _seven(craft)
+    grid = Grid.default(seven, 0.25)
+    monkeypatch.setattr(workspace, "LP_POSES_PER_CHUNK", 16)
+    lp = _CountingLP(monkeypatch)
+    at_cancel: list[int] = []
+
+    class Stop(Exception):
+        pass
+
+    def cancel(fraction: float) -> None:
+        if fraction > 0:
+            at_cancel.append(lp.calls)
+            raise Stop
+
+    with pytest.raises(Stop):
+        compute_workspace(seven, grid, kinds="all", progress=cancel, workers=2, codegen=False)
+    for t in threading.enumerate():
+        if t.name.startswith("cdpr-ws"):
+            t.join(timeout=60)
+            assert not t.is_alive()
+    # the other worker stops before its next LP: far fewer than the rest of its chunk
+    # (16 points x 8 LPs) and than the whole grid
+    assert lp.calls - at_cancel[0] < 2 * 8
+    assert lp.calls < grid.n_points
+
+
 # ------------------------------------------------------------------ meshes
 def _blob_result(mask: np.ndarray, step: float, origin) -> WorkspaceResult:
     grid = Grid(origin, np.asarray(origin) + step * (np.array(mask.shape) - 1), step)
