@@ -98,6 +98,7 @@ class Grid:
     Points lie at ``box_min + k step`` for k = 0..floor((box_max - box_min) / step +
     1e-9) on each axis, so two tools with the same box and step classify the same
     points; the last point may fall short of ``box_max``.
+    At most ``MAX_POINTS`` points (else InputError naming the step, box and count).
     """
 
     box_min: np.ndarray
@@ -119,6 +120,14 @@ class Grid:
         if bad.size:
             ax = "xyz"[int(bad[0])]
             raise InputError(f"box: {ax} max {hi[bad[0]]:g} m is below {ax} min {lo[bad[0]]:g} m")
+        with np.errstate(over="ignore", invalid="ignore"):
+            count = float(np.prod(np.floor((hi - lo) / step + GRID_EPS) + 1.0))
+        if not count <= MAX_POINTS:  # also NaN and inf
+            box = " ".join(f"{v:g}" for pair in zip(lo, hi, strict=True) for v in pair)
+            raise InputError(
+                f"grid of step {step:g} m over box [{box}] m has {count:.3g} points, more "
+                f"than the maximum {MAX_POINTS:.3g}: use a larger step or a smaller box"
+            )
         object.__setattr__(self, "box_min", lo)
         object.__setattr__(self, "box_max", hi)
         object.__setattr__(self, "orientation", rpy)
@@ -395,11 +404,25 @@ class WorkspaceResult:
         """Write ``workspace.npz`` (grid, masks, margins, release map), one binary STL
         mesh per non-empty kind (``mesh_<kind>.stl``), then ``summary.json``.
 
-        Each file goes to a temporary name in ``folder`` and is renamed into place, so
-        an interrupted save leaves no partial file; ``summary.json`` is written last
-        and carries the same ``run_id`` as the npz. Returns {name: path}.
+        Every file is first written completely to a temporary name in ``folder``; only
+        then are they all renamed into place, ``summary.json`` (which carries the npz's
+        ``run_id``) last, and the ``mesh_*.stl`` of an earlier run that the new summary
+        does not list are removed. An interruption before the renames (Ctrl-C while
+        the meshes are built) leaves the previous result intact. Returns {name: path}.
+
+        Raises:
+            DataFileError: the folder cannot be created or written (names the path).
         """
         out = Path(folder)
+        try:
+            return self._save(out, meshes)
+        except OSError as err:
+            where = "" if err.filename in (None, str(out)) else f" ({err.filename})"
+            raise DataFileError(
+                f"{out}: cannot save the workspace: {err.strerror or err}{where}"
+            ) from err
+
+    def _save(self, out: Path, meshes: bool) -> dict[str, Path]:
         out.mkdir(parents=True, exist_ok=True)
         written: dict[str, Path] = {}
         arrays: dict[str, np.ndarray] = {
@@ -430,16 +453,38 @@ class WorkspaceResult:
             arrays["releasable"] = self.releasable
         if self.min_tension is not None:
             arrays["min_tension"] = self.min_tension
-        written["npz"] = _atomic_write(out / NPZ_NAME, lambda f: np.savez_compressed(f, **arrays))
-        mesh_files = {}
-        if meshes:
-            for kind in self.kinds:
-                if not self.masks[kind].any():
-                    continue
-                data = self.mesh(kind).export(file_type="stl")
-                name = f"mesh_{kind}.stl"
-                written[f"mesh_{kind}"] = _atomic_write(out / name, lambda f, d=data: f.write(d))
-                mesh_files[kind] = name
+        temps: list[tuple[str, Path, Path]] = []  # (key, temporary, final), summary last
+        try:
+            tmp = _write_temp(out / NPZ_NAME, lambda f: np.savez_compressed(f, **arrays))
+            temps.append(("npz", tmp, out / NPZ_NAME))
+            mesh_files = {}
+            if meshes:
+                for kind in self.kinds:
+                    if not self.masks[kind].any():
+                        continue
+                    data = self.mesh(kind).export(file_type="stl")
+                    name = f"mesh_{kind}.stl"
+                    tmp = _write_temp(out / name, lambda f, d=data: f.write(d))
+                    temps.append((f"mesh_{kind}", tmp, out / name))
+                    mesh_files[kind] = name
+            text = self._summary_text(mesh_files)
+            tmp = _write_temp(out / SUMMARY_NAME, lambda f: f.write(text.encode()))
+            temps.append(("summary", tmp, out / SUMMARY_NAME))
+        except BaseException:
+            for _, tmp, _ in temps:
+                tmp.unlink(missing_ok=True)
+            raise
+        # every file is complete: rename them into place, summary.json last (a crash
+        # between two renames leaves run_ids that differ, which load_workspace reports)
+        for key, tmp, final in temps:
+            os.replace(tmp, final)
+            written[key] = final
+        for stale in out.glob("mesh_*.stl"):  # meshes of an earlier run
+            if stale.name not in mesh_files.values():
+                stale.unlink(missing_ok=True)
+        return written
+
+    def _summary_text(self, mesh_files: dict[str, str]) -> str:
         summary = self.summary()
         summary.update(
             {
@@ -452,9 +497,7 @@ class WorkspaceResult:
                 "files": {"npz": NPZ_NAME, "meshes": mesh_files},
             }
         )
-        text = json.dumps(_jsonable(summary), indent=2, allow_nan=False) + "\n"
-        written["summary"] = _atomic_write(out / SUMMARY_NAME, lambda f: f.write(text.encode()))
-        return written
+        return json.dumps(_jsonable(summary), indent=2, allow_nan=False) + "\n"
 
 
 def _jsonable(obj: Any) -> Any:
@@ -470,20 +513,19 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def _atomic_write(path: Path, write: Callable[[Any], object]) -> Path:
-    """Write through ``write(binary file)`` to a temporary file next to ``path``, then
-    rename it over ``path``; the temporary file is removed on any failure (Ctrl-C too)."""
+def _write_temp(path: Path, write: Callable[[Any], object]) -> Path:
+    """Write through ``write(binary file)`` to a temporary file next to ``path`` and
+    return its name; the temporary file is removed on any failure (Ctrl-C too)."""
     tmp = path.parent / f".{path.name}.{uuid.uuid4().hex[:12]}.tmp"
     try:
         with open(tmp, "xb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    return path
+    return tmp
 
 
 # ---------------------------------------------------------------------- loading

@@ -102,6 +102,9 @@ def test_out_writes_loadable_files(capsys, tmp_path) -> None:
         ["--kinds", "rsfw_9"],
         ["--robot", "no-such-robot"],
         ["--workers", "0"],
+        ["--step", "1e-4"],  # 1.5e14 points
+        ["--box", "0", "1e308", "0", "1", "0", "1"],
+        ["--box", "-1e308", "1e308", "0", "1", "0", "1"],  # the span overflows to inf
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, args) -> None:
@@ -155,3 +158,19 @@ def test_ctrl_c_exits_130_cleanly_without_files(tmp_path) -> None:
     assert proc.returncode == 130, err
     assert err.strip() == "cdpr-ws workspace: interrupted"
     assert not folder.exists() or not any(folder.iterdir())
+
+
+def test_too_many_points_names_the_step_box_and_count(capsys) -> None:
+    assert main(["workspace", "--step", "1e-4"]) == 2
+    err = capsys.readouterr().err
+    assert "step 0.0001 m" in err and "box [" in err and "points" in err and "5e+07" in err
+
+
+@pytest.mark.parametrize("where", ["file", "file/sub", "/proc/cdpr-ws-no-such-dir"])
+def test_unwritable_out_is_one_line_and_exit_2(capsys, tmp_path, where) -> None:
+    (tmp_path / "file").write_text("not a folder")
+    target = where if where.startswith("/") else str(tmp_path / where)
+    assert main(["workspace", "--step", "0.5", "--kinds", "sfw", "--out", target]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("cdpr-ws workspace: error:") and err.count("\n") == 1
+    assert target in err and "Traceback" not in err

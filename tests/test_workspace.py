@@ -734,3 +734,64 @@ def test_interrupted_save_leaves_previous_files_intact(saved, monkeypatch) -> No
     after = {p.name: p.read_bytes() for p in saved.iterdir()}
     assert after == before
     load_workspace(saved)
+
+
+def _two_kind_result(mask: np.ndarray) -> WorkspaceResult:
+    res = _blob_result(mask, 0.1, (0, 0, 0))
+    return WorkspaceResult(
+        grid=res.grid,
+        robot_name="blob",
+        robot_digest="0",
+        m=8,
+        t_min=np.zeros(8),
+        t_max=np.ones(8),
+        kinds=("sfw", "pinv"),
+        masks={"sfw": mask, "pinv": mask.copy()},
+        margins={},
+        releasable=None,
+        min_tension=None,
+        run_id="second",
+    )
+
+
+def test_interrupt_while_writing_meshes_keeps_the_previous_result(tmp_path, monkeypatch) -> None:
+    mask = np.zeros((5, 5, 5), dtype=bool)
+    mask[1:4, 1:4, 1:4] = True
+    first = _two_kind_result(mask)
+    object.__setattr__(first, "run_id", "first")
+    first.save(tmp_path)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert {"mesh_sfw.stl", "mesh_pinv.stl"} <= set(before)
+    second = _two_kind_result(~mask)
+    real_mesh = WorkspaceResult.mesh
+    made: list[str] = []
+
+    def mesh_then_interrupt(self, kind):
+        if made:  # the npz and the first mesh are written: interrupt before the second
+            raise KeyboardInterrupt
+        made.append(kind)
+        return real_mesh(self, kind)
+
+    monkeypatch.setattr(WorkspaceResult, "mesh", mesh_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        second.save(tmp_path)
+    assert made == ["sfw"]
+    after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert after == before  # no temporary file left, nothing replaced
+    assert load_workspace(tmp_path).run_id == "first"
+
+
+def test_save_removes_the_meshes_of_an_earlier_run(tmp_path) -> None:
+    mask = np.zeros((5, 5, 5), dtype=bool)
+    mask[1:4, 1:4, 1:4] = True
+    _two_kind_result(mask).save(tmp_path)
+    assert (tmp_path / "mesh_pinv.stl").is_file()
+    only_sfw = _blob_result(mask, 0.1, (0, 0, 0))
+    only_sfw.save(tmp_path)
+    names = {p.name for p in tmp_path.iterdir()}
+    assert names == {"workspace.npz", "summary.json", "mesh_sfw.stl"}
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["files"]["meshes"] == {"sfw": "mesh_sfw.stl"}
+    only_sfw.save(tmp_path, meshes=False)
+    assert {p.name for p in tmp_path.iterdir()} == {"workspace.npz", "summary.json"}
+    assert load_workspace(tmp_path).kinds == ("sfw",)
