@@ -125,6 +125,11 @@ class ReleaseProfile:
             raise UnknownNameError(
                 "profile shape", str(self.shape), ("linear", "smoothstep", "smootherstep")
             )
+        if not math.isfinite(self.rise + self.hold + self.fall):
+            raise InputError(
+                f"release profile: rise + hold + fall overflows ({self.rise!r} + "
+                f"{self.hold!r} + {self.fall!r} s); use finite, smaller durations"
+            )
         if self.rise + self.hold > ISO_TRANSIENT_LIMIT:
             warnings.warn(
                 f"release profile: rise + hold = {self.rise + self.hold:g} s exceeds the "
@@ -170,8 +175,10 @@ class ReleaseProfile:
     def _phase(self, t: np.ndarray) -> np.ndarray:
         """The argument x in [0, 1] of the shape function at t (1 while holding)."""
         t1 = self.rise + self.hold
-        x_rise = np.clip(t / self.rise, 0.0, 1.0)
-        x_fall = np.clip(1.0 - (t - t1) / self.fall, 0.0, 1.0)
+        # a tiny rise or fall overflows t / rise to inf, which the clip maps to 1
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            x_rise = np.clip(t / self.rise, 0.0, 1.0)
+            x_fall = np.clip(1.0 - (t - t1) / self.fall, 0.0, 1.0)
         return np.where(t <= t1, x_rise, x_fall)
 
     def _array(self, t: np.ndarray) -> np.ndarray:
@@ -188,14 +195,15 @@ class ReleaseProfile:
         t1 = self.rise + self.hold
         up = (ta >= 0.0) & (ta < self.rise)
         dn = (ta >= t1) & (ta < t1 + self.fall)
-        x = np.where(up, ta / self.rise, 1.0 - (ta - t1) / self.fall)
-        if self.shape == "linear":
-            d = np.ones_like(x)
-        elif self.shape == "smoothstep":
-            d = 6.0 * x * (1.0 - x)
-        else:
-            d = 30.0 * x * x * (x - 1.0) ** 2
-        out = np.where(up, d / self.rise, np.where(dn, -d / self.fall, 0.0))
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            x = np.where(up, ta / self.rise, 1.0 - (ta - t1) / self.fall)
+            if self.shape == "linear":
+                d = np.ones_like(x)
+            elif self.shape == "smoothstep":
+                d = 6.0 * x * (1.0 - x)
+            else:
+                d = 30.0 * x * x * (x - 1.0) ** 2
+            out = np.where(up, d / self.rise, np.where(dn, -d / self.fall, 0.0))
         return float(out) if out.ndim == 0 else out
 
     def time_at(self, s: float) -> float:
@@ -314,10 +322,18 @@ class ReleaseBounds:
         if np.any(lo > hi):
             i = int(np.argmax(lo > hi))
             raise InputError(f"t_min > t_max for cable {i + 1}: {lo[i]:g} N > {hi[i]:g} N")
-        t_start = float(self.t_start)
+        if isinstance(self.t_start, bool):
+            raise InputError(f"t_start: expected a time in seconds, got {self.t_start!r}")
+        try:
+            t_start = float(self.t_start)
+        except (TypeError, ValueError) as err:
+            raise InputError(f"t_start: expected a time in seconds, got {self.t_start!r}") from err
         if not math.isfinite(t_start):
             raise InputError(f"t_start must be finite, got {self.t_start!r}")
-        floor = None if self.floor is None else float(self.floor)
+        try:
+            floor = None if self.floor is None else float(self.floor)
+        except (TypeError, ValueError) as err:
+            raise InputError(f"floor: expected a tension [N], got {self.floor!r}") from err
         if floor is not None and not (lo[k] - FEAS_TOL <= floor <= hi[k]):
             raise InputError(
                 f"floor must be within cable {k + 1}'s bounds [{lo[k]:g}, {hi[k]:g}] N, "
@@ -410,7 +426,10 @@ class ReleaseTrajectory:
         profile: the release profile.
         dt: time step [s].
         partial: the bound was floored at ``min_tau_k`` (partial release).
-        t: (N,) sample times since the collision [s], t_i = i dt, covering the profile.
+        t: (N,) sample times since the collision [s]: the grid i dt covering the
+            profile, merged with the profile's breakpoints (0, rise, rise + hold,
+            rise + hold + fall) and ``release_limit_t``; sorted and unique
+            (:func:`release_times`).
         s: (N,) s(t) [-].
         t_max_k: (N,) applied upper bound of cable k [N].
         t_max_k_nominal: (N,) the bound before the partial floor [N].
@@ -426,11 +445,21 @@ class ReleaseTrajectory:
         min_tau_k: smallest tension of cable k over the feasible set at the pose with
             the nominal bounds [N] (exact LP over the polygon's vertices); NaN when the
             pose is not statically feasible at all.
-        inside_rsfw: min_tau_k <= t_min,k (to FEAS_TOL): the full release is feasible.
+        inside_rsfw: the pose is in the workspace's RSFW_k (:mod:`cdpr_ws.feasibility`):
+            feasible with cable k's bounds [0, 0], i.e. tau_k = 0 is reachable while the
+            other cables stay within their bounds. For t_min,k = 0 this is the same as
+            ``full_release_feasible``; for t_min,k > 0 it implies the full release
+            (tau_k = t_min,k, by convexity, at a statically feasible pose) but not
+            conversely.
         release_limit_t: first time [s] at which t_max,k(t) falls below min_tau_k
-            (exact, from the profile), None when inside RSFW_k.
-        first_infeasible_t: first sample time [s] with found False, None if all found.
+            (exact, from the profile), None when the full release is feasible.
+        first_infeasible_t: first sample time [s] with found False; when every sample
+            is found but ``release_limit_t`` lies within the samples' span (and not
+            ``partial``), ``release_limit_t`` (infeasible right after it); None when
+            ``found_all``.
         solve_time: wall time of the batched tension solve [s].
+        full_release_feasible: min_tau_k <= t_min,k (to FEAS_TOL): cable k's bound can
+            go all the way down to t_min,k, the release the profile asks for.
     """
 
     robot_name: str
@@ -460,6 +489,7 @@ class ReleaseTrajectory:
     release_limit_t: float | None
     first_infeasible_t: float | None
     solve_time: float
+    full_release_feasible: bool = False
 
     @property
     def m(self) -> int:
@@ -473,8 +503,15 @@ class ReleaseTrajectory:
 
     @property
     def found_all(self) -> bool:
-        """Every sample has a feasible tension distribution."""
-        return bool(np.all(self.found))
+        """The whole release is feasible: every sample is found, and the exact release
+        limit (``release_limit_t``) is not crossed within the samples' span (without
+        ``partial``). The second condition does not depend on dt."""
+        crossed = (
+            self.release_limit_t is not None
+            and not self.partial
+            and self.release_limit_t < float(self.t[-1])
+        )
+        return bool(np.all(self.found)) and not crossed
 
     @property
     def index(self) -> int:
@@ -527,6 +564,7 @@ class ReleaseTrajectory:
             "pose": self.pose.tolist(),
             "cable": self.cable,
             "inside_rsfw": self.inside_rsfw,
+            "full_release_feasible": self.full_release_feasible,
             "release_limit_t": self.release_limit_t,
             "partial": self.partial,
             "dt": self.dt,
@@ -660,16 +698,27 @@ def _jsonable(obj: Any) -> Any:
 
 
 def _atomic_write(path: Path, write: Any, *, binary: bool) -> Path:
-    """Write through a temporary file in the same folder, then os.replace."""
+    """Write through a temporary file in the same folder, then os.replace.
+
+    An OSError (no such folder, permission denied, a directory at ``path``, disk full)
+    becomes an :class:`InputError` naming the path.
+    """
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise InputError(f"{path}: folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except OSError as err:
+        raise InputError(f"{path}: cannot write here: {err.strerror or err}") from err
     try:
         with os.fdopen(fd, "wb" if binary else "w", encoding=None if binary else "utf-8") as fh:
             write(fh)
         _chmod_default(tmp)
         os.replace(tmp, path)
+    except OSError as err:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise InputError(f"{path}: cannot write: {err.strerror or err}") from err
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -681,17 +730,39 @@ def _atomic_write_text(path: Path, text: str) -> Path:
     return _atomic_write(path, lambda fh: fh.write(text), binary=False)
 
 
-def release_times(profile: ReleaseProfile, dt: float, t_end: float | None = None) -> np.ndarray:
-    """Sample times t_i = i dt [s], i = 0..ceil(t_end / dt), t_end default the profile
-    duration (so the last sample is at or after the end of the fall)."""
+def release_times(
+    profile: ReleaseProfile,
+    dt: float,
+    t_end: float | None = None,
+    extra: object = (),
+) -> np.ndarray:
+    """The sample times [s]: the grid t_i = i dt, i = 0..ceil(t_end / dt), merged with
+    the profile's breakpoints 0, rise, rise + hold, rise + hold + fall and the ``extra``
+    times [s] that fall within [0, last grid time]; sorted and unique.
+
+    ``t_end`` defaults to the profile duration, so the last sample is at or after the end
+    of the fall. A breakpoint is kept exactly and replaces any grid time within 1e-9 dt
+    of it (no near-duplicate samples), so a grid whose steps already hit the breakpoints
+    keeps its ceil(t_end / dt) + 1 samples.
+    """
     dt = _check_duration(dt, "dt", positive=True)
     end = profile.duration if t_end is None else _check_duration(t_end, "t_end", positive=True)
-    n = math.ceil(end / dt - 1e-9) + 1
-    if n > MAX_SAMPLES:
+    with np.errstate(over="ignore"):
+        steps = end / dt
+    if not math.isfinite(steps) or steps > MAX_SAMPLES:
         raise InputError(
-            f"dt = {dt:g} s gives {n} samples over {end:g} s (max {MAX_SAMPLES}); use a larger dt"
+            f"dt = {dt:g} s gives more than {MAX_SAMPLES} samples over {end:g} s; "
+            "use a larger dt or shorter durations"
         )
-    return np.arange(n) * dt
+    n = math.ceil(steps - 1e-9) + 1
+    t = np.arange(n) * dt
+    points = [0.0, profile.rise, profile.rise + profile.hold, profile.duration]
+    points += [float(v) for v in np.atleast_1d(np.asarray(extra, dtype=float))]
+    bp = np.array([b for b in points if math.isfinite(b) and 0.0 <= b <= t[-1]])
+    keep = np.ones(n, dtype=bool)
+    for b in bp:  # at most five breakpoints
+        keep &= np.abs(t - b) > 1e-9 * dt
+    return np.unique(np.concatenate([t[keep], bp]))
 
 
 def release_trajectory(
@@ -747,9 +818,6 @@ def release_trajectory(
     hi = _bounds_vector(robot.t_max if t_max is None else t_max, m, "t_max")
     if not math.isfinite(hi[k]):
         raise InputError(f"t_max of released cable {k + 1} must be finite, got {hi[k]!r}")
-    t = release_times(profile, dt, t_end)
-    n = t.shape[0]
-
     # the pose's decomposition, polygon at the nominal bounds and the exact LP min tau_k
     base = build_problem(robot, x, w_ext, lo, hi)
     dec = base.decomposition()
@@ -764,11 +832,19 @@ def release_trajectory(
     else:
         tau_p, nb = np.full(m, np.nan), np.full((m, 2), np.nan)
         min_tau_k = float("nan")
-    inside = bool(math.isfinite(min_tau_k) and min_tau_k <= lo[k] + FEAS_TOL)
+    full = bool(math.isfinite(min_tau_k) and min_tau_k <= lo[k] + FEAS_TOL)
+    inside = full
+    if dec.ok[0] and lo[k] > 0.0:
+        # the workspace's RSFW_k: feasible with cable k's bounds [0, 0] (tau_k = 0)
+        lo0, hi0 = lo.copy(), hi.copy()
+        lo0[k] = hi0[k] = 0.0
+        inside = not polygon_from_decomposition(tau_p, nb, lo0, hi0).empty
     span = hi[k] - lo[k]
     limit_t = None
-    if math.isfinite(min_tau_k) and not inside:
+    if math.isfinite(min_tau_k) and not full:
         limit_t = profile.time_at(min(1.0, max(0.0, (hi[k] - min_tau_k) / span)))
+    t = release_times(profile, dt, t_end, () if limit_t is None else (limit_t,))
+    n = t.shape[0]
 
     bounds = ReleaseBounds(
         profile,
@@ -783,6 +859,9 @@ def release_trajectory(
     res = solve_tensions(robot, np.repeat(x, n, axis=0), w_ext, lo, t_max_all, method="polygon")
     found = res.found.copy()
     bad = np.nonzero(~found)[0]
+    first_bad = float(t[bad[0]]) if bad.size else None
+    if first_bad is None and limit_t is not None and not partial and limit_t < t[-1]:
+        first_bad = float(limit_t)  # infeasible right after the exact limit
     drum = None if robot.drive is None else np.asarray(robot.drive.drum_radius, dtype=float)
     gamma = None if drum is None else res.tau * drum[None, :]
     return ReleaseTrajectory(
@@ -811,8 +890,9 @@ def release_trajectory(
         min_tau_k=float(min_tau_k),
         inside_rsfw=inside,
         release_limit_t=limit_t,
-        first_infeasible_t=float(t[bad[0]]) if bad.size else None,
+        first_infeasible_t=first_bad,
         solve_time=res.solve_time,
+        full_release_feasible=full,
     )
 
 

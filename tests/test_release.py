@@ -9,6 +9,7 @@ exit-point coordinates.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import warnings
@@ -26,6 +27,7 @@ from cdpr_ws.release import (
     IsoTransientWarning,
     ReleaseBounds,
     make_profile,
+    release_times,
     release_trajectory,
     smooth,
     tension_lipschitz_bound,
@@ -151,6 +153,11 @@ def test_release_bounds_validation(craft):
         ReleaseBounds(p, 1, craft.t_min, craft.t_max, floor=-5.0)
     with pytest.raises(InputError, match="profile"):
         ReleaseBounds("trapezoid", 1, craft.t_min, craft.t_max)
+    for t_start in ("x", None, True, math.inf):
+        with pytest.raises(InputError, match="t_start"):
+            ReleaseBounds(p, 1, craft.t_min, craft.t_max, t_start=t_start)
+    with pytest.raises(InputError, match="floor"):
+        ReleaseBounds(p, 1, craft.t_min, craft.t_max, floor="low")
 
 
 # --------------------------------------------------------- release trajectories
@@ -264,16 +271,17 @@ def test_one_batched_solve_for_all_samples(craft, monkeypatch):
     assert calls == [(tr.samples, 6)]
 
 
-def min_tau_k_lp(robot, pose, k):
+def min_tau_k_lp(robot, pose, k, t_min=None):
     """min tau_k s.t. W tau + w_g = 0, t_min <= tau <= t_max, in tension space."""
     st_ = get_model(robot).statics(pose)
     cost = np.zeros(robot.m)
     cost[k - 1] = 1.0
+    lo = robot.t_min if t_min is None else t_min
     lp = linprog(
         cost,
         A_eq=st_.W[0],
         b_eq=-st_.w_g[0],
-        bounds=list(zip(robot.t_min, robot.t_max, strict=True)),
+        bounds=list(zip(lo, robot.t_max, strict=True)),
         method="highs",
     )
     return lp.fun if lp.status == 0 else np.nan
@@ -484,3 +492,126 @@ def test_plot_release_tensions_and_animation(tmp_path, paper_release):
 
     with Image.open(path) as im:
         assert im.format == "GIF" and im.n_frames == 4
+
+
+# ------------------------------------------- sample times: dt grid plus breakpoints
+def test_sample_times_include_the_profile_breakpoints_and_the_release_limit(craft):
+    """A coarse dt must not skip the release: the grid is merged with 0, rise, rise +
+    hold, rise + hold + fall and the exact release-limit time."""
+    pose = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])  # outside RSFW_1 on CRAFT
+    ref = min_tau_k_lp(craft, pose, 1)
+    assert ref > 20.0
+    p = trapezoid(0.2, 0.2, 0.2)
+    tr = release_trajectory(craft, pose, 1, p, 10.0)
+    limit = 0.2 * (80.0 - ref) / 80.0  # t_max,1(t) = 80 - 400 t reaches ref
+    assert tr.release_limit_t == pytest.approx(limit, rel=1e-9)
+    assert np.all(np.diff(tr.t) > 0)
+    for b in (0.0, p.rise, p.rise + p.hold, p.duration, 10.0, tr.release_limit_t):
+        assert np.any(tr.t == b), b
+    assert not tr.full_release_feasible and not tr.inside_rsfw
+    assert not tr.found_all and tr.first_infeasible_t == pytest.approx(0.2)
+    s = tr.summary()
+    assert s["found_all"] is False and s["lowest_t_max_k"] == 0.0
+    # at the exact limit the bound equals min tau_1 and it is still feasible
+    i = int(np.nonzero(tr.t == tr.release_limit_t)[0][0])
+    assert tr.found[i] and tr.t_max_k[i] == pytest.approx(ref, abs=1e-6)
+    check_equilibrium_and_bounds(tr, craft)
+
+
+def test_found_all_uses_the_exact_release_limit(craft):
+    """found_all is False once the exact limit is crossed, whatever the samples say."""
+    tr = release_trajectory(craft, OUTSIDE_POSE, 1, trapezoid(0.2, 0.1, 0.2), 0.05)
+    assert tr.release_limit_t is not None and not tr.found_all
+    faked = dataclasses.replace(tr, found=np.ones_like(tr.found))
+    assert not faked.found_all
+    # a horizon that ends before the limit is a feasible (shortened) release
+    short = release_trajectory(
+        craft, OUTSIDE_POSE, 1, trapezoid(0.2, 0.1, 0.2), 0.01, t_end=0.5 * tr.release_limit_t
+    )
+    assert short.t[-1] < tr.release_limit_t and short.found_all
+    assert short.first_infeasible_t is None
+    part = release_trajectory(craft, OUTSIDE_POSE, 1, trapezoid(0.2, 0.1, 0.2), 0.05, partial=True)
+    assert part.found_all and part.t_max_k.min() == pytest.approx(part.min_tau_k, abs=1e-12)
+
+
+def test_zero_hold_reaches_the_end_state_at_any_dt(craft):
+    """hold = 0 with dt = 3 ms: the sample at t = rise has t_max,1 = 0 and tau_1 = 0."""
+    tr = release_trajectory(craft, PAPER_POSE, 1, trapezoid(0.2, 0.0, 0.2), 0.003)
+    assert tr.found_all and tr.t_max_k.min() == 0.0
+    i = int(np.nonzero(tr.t == 0.2)[0][0])
+    assert tr.s[i] == 1.0 and tr.t_max_k[i] == 0.0
+    assert abs(tr.tau[i, 0]) <= 1e-9
+    assert tr.samples == math.ceil(0.4 / 0.003 - 1e-9) + 1 + 2  # + the rise and the end
+    check_equilibrium_and_bounds(tr, craft)
+
+
+def test_release_times_validation_and_overflow():
+    p = trapezoid(0.2, 0.2, 0.2)
+    with pytest.raises(InputError, match="samples"):
+        release_times(p, 1e-300)
+    with pytest.raises(InputError, match="overflows"):
+        trapezoid(1e308, 1e308, 0.2)
+    tiny = trapezoid(1e-320, 0.2, 0.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        t = release_times(tiny, 0.1)
+        s = tiny(t)
+        tiny.rate(t)
+    np.testing.assert_array_equal(t[:3], [0.0, 1e-320, 0.1])
+    np.testing.assert_array_equal(s[:3], [0.0, 1.0, 1.0])
+
+
+# ------------------------------------------- t_min,k > 0: the asymmetric robot
+ASYM_POSE = np.array([2.328, 2.935, 0.838, 0.091, -0.088, 0.054])
+
+
+def test_release_bound_with_a_positive_t_min(asym):
+    """t_max,k(t) = t_max,k - s(t) (t_max,k - t_min,k) with t_min,1 = 1 N, t_max,1 = 90 N."""
+    assert asym.t_min[0] == 1.0 and asym.t_max[0] == 90.0
+    p = trapezoid(0.1, 0.1, 0.1)
+    rb = ReleaseBounds(p, 1, asym.t_min, asym.t_max)
+    assert rb.t_max_k(0.05) == pytest.approx(90.0 - 0.5 * 89.0, abs=1e-12)  # 45.5 N
+    assert rb(0.15)[0] == 1.0 and rb(0.25)[0] == pytest.approx(45.5, abs=1e-12)
+    tr = release_trajectory(asym, ASYM_POSE, 1, p, 0.01)
+    np.testing.assert_allclose(tr.t_max_k, 90.0 - tr.s * 89.0, atol=1e-12)
+    np.testing.assert_allclose(tr.t_max_k_nominal, 90.0 - tr.s * 89.0, atol=1e-12)
+    held = tr.s == 1.0
+    assert held.sum() >= 10 and np.all(tr.t_max_k[held] == 1.0)
+    assert tr.found_all
+    np.testing.assert_allclose(tr.tau[held, 0], 1.0, atol=1e-8)  # at t_min,1, not 0
+    check_equilibrium_and_bounds(tr, asym)
+    # cable 3: t_min,3 = 2 N, t_max,3 = 100 N, at a pose inside RSFW_3
+    x3 = np.array([1.665, 1.265, 1.484, 0.041, -0.063, 0.065])
+    tr3 = release_trajectory(asym, x3, 3, p, 0.01)
+    np.testing.assert_allclose(tr3.t_max_k, 100.0 - tr3.s * 98.0, atol=1e-12)
+    assert tr3.found_all and tr3.full_release_feasible and tr3.inside_rsfw
+    np.testing.assert_allclose(tr3.tau[tr3.s == 1.0, 2], 2.0, atol=1e-8)
+    check_equilibrium_and_bounds(tr3, asym)
+
+
+def test_rsfw_flag_matches_the_workspace_when_t_min_is_positive(asym):
+    """At this pose cable 1 can go down to t_min,1 = 1 N (the full release is feasible)
+    but not to 0 N, so the pose is outside the workspace's RSFW_1 (tau_1 = 0)."""
+    from cdpr_ws.feasibility import classify_poses
+
+    f = classify_poses(asym, ASYM_POSE)
+    tr = release_trajectory(asym, ASYM_POSE, 1, trapezoid(0.1, 0.1, 0.1), 0.01)
+    assert bool(f.sfw[0]) and not bool(f.rsfw[0, 0])
+    assert tr.inside_rsfw == bool(f.rsfw[0, 0])
+    # independent LPs: min tau_1 is t_min,1 with the nominal bounds, > 0 with t_min,1 = 0
+    assert min_tau_k_lp(asym, ASYM_POSE, 1) == pytest.approx(1.0, abs=1e-7)
+    lo0 = asym.t_min.copy()
+    lo0[0] = 0.0
+    assert min_tau_k_lp(asym, ASYM_POSE, 1, t_min=lo0) > 0.1
+    assert tr.full_release_feasible and tr.found_all and tr.release_limit_t is None
+    assert tr.min_tau_k == pytest.approx(1.0, abs=1e-7)
+    s = tr.summary()
+    assert s["inside_rsfw"] is False and s["full_release_feasible"] is True
+    # on CRAFT (t_min = 0) the two flags coincide
+    for pose in (PAPER_POSE, OUTSIDE_POSE):
+        from cdpr_ws.robot import load_robot
+
+        craft = load_robot("craft")
+        fc = classify_poses(craft, pose)
+        tc = release_trajectory(craft, pose, 1, trapezoid(0.1, 0.1, 0.1), 0.05)
+        assert tc.inside_rsfw == tc.full_release_feasible == bool(fc.rsfw[0, 0])
