@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import subprocess
 import sys
 
@@ -82,7 +83,22 @@ def test_iso_warning_on_stderr(capsys):
     json.loads(out)  # stdout stays one JSON object
 
 
-def test_csv_output_and_plots(capsys, tmp_path):
+def test_csv_output_and_plots(capsys, tmp_path, monkeypatch):
+    from cdpr_ws import plotting
+
+    drawn = {}
+    real_tensions, real_polygons = plotting.plot_release_tensions, plotting.plot_polygons
+
+    def spy_tensions(traj, *a, **kw):
+        drawn["ax"] = real_tensions(traj, *a, **kw)
+        return drawn["ax"]
+
+    def spy_polygons(polys, *a, **kw):
+        drawn["polys"] = list(polys)
+        return real_polygons(polys, *a, **kw)
+
+    monkeypatch.setattr(plotting, "plot_release_tensions", spy_tensions)
+    monkeypatch.setattr(plotting, "plot_polygons", spy_polygons)
     csv_path = tmp_path / "release.csv"
     plots = tmp_path / "plots"
     code, out, err = run(
@@ -115,6 +131,23 @@ def test_csv_output_and_plots(capsys, tmp_path):
     for name in ("tensions.png", "polygons.png"):
         data = (plots / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    # the plotted curves are the CSV's numbers: tau_1..tau_8 and the dashed t_max,1(t)
+    curves = [ln for ln in drawn["ax"].get_lines() if len(ln.get_xdata()) == len(rows)]
+    assert len(curves) == 9
+    for i in range(8):
+        np.testing.assert_array_equal(curves[i].get_xdata(), t)
+        np.testing.assert_array_equal(
+            curves[i].get_ydata(), [float(r[f"tau_{i + 1}"]) for r in rows]
+        )
+    np.testing.assert_array_equal(curves[8].get_ydata(), [float(r["t_max_k"]) for r in rows])
+    # the Fig. 24 panels: the first at the nominal bounds (a 2-D region), the last at the
+    # end of the rise with t_max,1 = 0, where the polygon is a segment (paper, end of 6.3)
+    polys = drawn["polys"]
+    assert len(polys) >= 2 and polys[0].dimension == 2 and polys[0].area > 0
+    assert polys[-1].dimension == 1 and polys[-1].area == 0.0
+    # rows 0 and 1 (cable 1's max and min lines) coincide there: t_max,1 = t_min,1 = 0
+    assert polys[-1].c[0] + polys[-1].c[1] == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_array_equal(polys[-1].A[0], -polys[-1].A[1])
 
 
 def test_npz_and_json_outputs(capsys, tmp_path):
@@ -133,6 +166,7 @@ def test_text_output(capsys):
     code, out, _ = run(capsys, *PAPER, "--cable", "1", "--dt", "0.01")
     assert code == 0
     assert "all feasible: yes" in out and "inside RSFW_1" in out
+    assert "full release to t_min,1 = 0 N feasible" in out
     assert "tau_8" in out
 
 
@@ -145,3 +179,83 @@ def test_console_script_entry_point():
     )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["found_all"] is True
+
+
+COARSE = ["--pose", "1", "1", "1", "0", "0", "0", "--cable", "1"]  # outside RSFW_1
+
+
+def test_a_coarse_dt_cannot_skip_the_release(capsys):
+    """dt = 10 s once sampled only t = 0 and 10 s: the release looked feasible."""
+    code, out, err = run(capsys, *COARSE, "--dt", "10", "--json")
+    s = json.loads(out)
+    assert code == 1 and s["found_all"] is False
+    assert s["min_tau_k"] > 20 and s["release_limit_t"] < 0.2
+    assert s["lowest_t_max_k"] == 0.0 and s["first_infeasible_t"] is not None
+    assert "--partial" in err
+    code, out, _ = run(capsys, *COARSE, "--dt", "10", "--json", "--partial")
+    p = json.loads(out)
+    assert code == 0 and p["found_all"] is True
+    assert p["lowest_t_max_k"] == pytest.approx(s["min_tau_k"], rel=1e-12)
+
+
+def test_zero_hold_keeps_the_end_of_the_rise(capsys, tmp_path):
+    """--hold 0 --dt 0.003: t = rise is a sample, so t_max,1 reaches 0 (not 0.4 N)."""
+    code, out, _ = run(capsys, *COARSE, "--hold", "0", "--dt", "0.003", "--json")
+    assert code == 1 and json.loads(out)["lowest_t_max_k"] == 0.0
+    path = tmp_path / "r.csv"
+    code, out, err = run(
+        capsys, *PAPER, "--cable", "1", "--hold", "0", "--dt", "0.003", "--out", str(path)
+    )
+    assert code == 0, err
+    with path.open() as fh:
+        rows = [r for r in csv.DictReader(fh) if float(r["t"]) == 0.2]
+    assert len(rows) == 1 and float(rows[0]["t_max_k"]) == 0.0
+    assert abs(float(rows[0]["tau_1"])) <= 1e-9
+
+
+def _one_line_error(code, out, err):
+    assert code == 2 and out == "", (code, out, err)
+    assert err.count("\n") == 1 and "Traceback" not in err and "error" in err, err
+
+
+def test_unwritable_outputs_are_one_line_errors(capsys, tmp_path):
+    a_file = tmp_path / "afile"
+    a_file.write_text("x")
+    a_dir = tmp_path / "adir.csv"
+    a_dir.mkdir()
+    cases = [
+        (["--plot", str(a_file)], "afile"),
+        (["--plot", str(a_file / "sub")], "afile"),
+        (["--out", str(a_dir)], "adir.csv"),
+    ]
+    if os.path.isdir("/proc"):  # no file can be created there, not even by root
+        cases.append((["--out", "/proc/x.csv"], "/proc/x.csv"))
+    for argv, word in cases:
+        code, out, err = run(capsys, *PAPER, "--cable", "1", "--dt", "0.05", *argv)
+        _one_line_error(code, out, err)
+        assert word in err
+    assert a_file.read_text() == "x" and list(a_dir.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "argv,word",
+    [
+        (["--rise", "1e308", "--hold", "1e308"], "overflows"),
+        (["--rise", "0.2", "--hold", "0", "--fall", "1e307"], "samples"),
+        (["--dt", "1e-300"], "samples"),
+    ],
+)
+def test_huge_durations_are_one_line_errors(capsys, argv, word):
+    code, out, err = run(capsys, *PAPER, "--cable", "1", *argv)
+    _one_line_error(code, out, err)
+    assert word in err
+
+
+@pytest.mark.filterwarnings("error")
+def test_a_tiny_rise_is_warning_free(capsys):
+    code, out, err = run(
+        capsys, *PAPER, "--cable", "1", "--rise", "1e-320", "--fall", "1e-320", "--json"
+    )
+    assert code == 0 and err == ""
+    s = json.loads(out)
+    assert s["found_all"] is True and s["lowest_t_max_k"] == 0.0

@@ -1,7 +1,8 @@
 """``cdpr-ws release``: plan the safe release of one cable at a pose (paper section 6.2).
 
-Exit codes: 0 when every sample of the release is feasible; 1 when the release
-becomes infeasible (the pose is outside RSFW_k; rerun with ``--partial`` to stop the
+Exit codes: 0 when the release is feasible (every sample, and the exact release limit
+is not crossed); 1 when the release becomes infeasible (cable k cannot reach t_min,k at
+this pose; rerun with ``--partial`` to stop the
 bound at the smallest reachable tension instead); 2 on bad input.
 """
 
@@ -91,19 +92,26 @@ def _plot_instants(traj) -> tuple[list[int], list[str]]:
 def _write_plots(traj, folder) -> list[str]:
     from pathlib import Path
 
-    from ..plotting import plot_polygons, plot_release_tensions, save_figure
+    from .. import plotting
+    from ..errors import InputError
 
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"--plot {folder}: exists and is not a folder")
     idx, labels = _plot_instants(traj)
-    ax = plot_release_tensions(traj, instants=[traj.t[i] for i in idx], labels=labels)
-    p1 = save_figure(ax.figure, folder / "tensions.png")
+    ax = plotting.plot_release_tensions(traj, instants=[traj.t[i] for i in idx], labels=labels)
     polys = [traj.polygon(i) for i in idx]
     titles = [
         f"{lab}: t = {traj.t[i] * 1000:.0f} ms, t_max,{traj.cable} = {traj.t_max_k[i]:.2f} N"
         for lab, i in zip(labels, idx, strict=True)
     ]
-    p2 = save_figure(plot_polygons(polys, titles, released=traj.cable), folder / "polygons.png")
+    fig2 = plotting.plot_polygons(polys, titles, released=traj.cable)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        p1 = plotting.save_figure(ax.figure, folder / "tensions.png")
+        p2 = plotting.save_figure(fig2, folder / "polygons.png")
+    except OSError as err:
+        raise InputError(f"--plot {folder}: cannot write: {err.strerror or err}") from err
     return [str(p1), str(p2)]
 
 
@@ -145,7 +153,8 @@ def run(args: argparse.Namespace) -> int:
             f"cdpr-ws release: release infeasible from t = {traj.first_infeasible_t:g} s: "
             + (
                 f"cable {cable} cannot go below {traj.min_tau_k:.4g} N at this pose "
-                "(outside its restrained workspace); use --partial to stop there"
+                f"(the full release to t_min,{cable} = {traj.t_min[cable - 1]:g} N is "
+                "infeasible); use --partial to stop there"
                 if np.isfinite(traj.min_tau_k)
                 else "the pose is not statically feasible with the nominal bounds"
             ),
@@ -168,12 +177,15 @@ def _print_text(traj, outputs: list[str]) -> None:
     print(f"samples: {s['samples']}, all feasible: {'yes' if s['found_all'] else 'no'}")
     mt = "-" if s["min_tau_k"] is None else f"{s['min_tau_k']:.4f} N"
     print(
-        f"smallest reachable tension of cable {k}: {mt} "
-        f"({'inside' if traj.inside_rsfw else 'outside'} RSFW_{k})"
+        f"smallest reachable tension of cable {k}: {mt} (full release to "
+        f"t_min,{k} = {traj.t_min[k - 1]:g} N "
+        f"{'feasible' if traj.full_release_feasible else 'infeasible'}; "
+        f"{'inside' if traj.inside_rsfw else 'outside'} RSFW_{k}: tau_{k} = 0 "
+        f"{'reachable' if traj.inside_rsfw else 'unreachable'})"
     )
     if traj.release_limit_t is not None:
         print(f"bound reaches that tension at t = {traj.release_limit_t:.6g} s")
-    if traj.partial and not traj.inside_rsfw:
+    if traj.partial and not traj.full_release_feasible:
         print(f"partial release: t_max,{k} floored at {traj.t_max_k.min():.4f} N")
     print(f"largest per-step tension change: {s['max_step_change']:.4g} N")
     rows = [0, traj.sample_at(traj.profile.rise), traj.samples - 1]
