@@ -317,6 +317,74 @@ def test_min_tension_is_the_lp_partial_release(which: str, request) -> None:
         assert np.all(low[clear_in & ~inside, k] > 0.0)
 
 
+CRAFT_T_MIN = [15.0, 3.0, 10.0, 0.0, 12.0, 0.0, 8.0, 2.0]
+"""[N] Unequal lower bounds, some 0: min_tension outside the SFW takes the line test."""
+
+
+def test_min_tension_and_rsfw_with_positive_t_min(craft: Robot) -> None:
+    robot = craft.with_bounds(t_min=CRAFT_T_MIN, t_max=80.0)
+    poses = Grid.default(robot, 0.3).poses()  # every point of a coarse grid
+    n, m = poses.shape[0], robot.m
+    W, w = _statics(robot, poses)
+    ours = classify_poses(robot, poses)
+    full = (np.tile(robot.t_min, (n, 1)), np.tile(robot.t_max, (n, 1)), np.ones((n, m)))
+    sfw = _block_lp(W, w, *full)
+    _agree(ours.sfw, sfw, MARGIN_TOL)
+    outside = 0
+    for k in range(m):
+        rsfw = _block_lp(W, w, *_released(robot, n, k))
+        np.testing.assert_array_less(
+            np.abs(ours.margin_rsfw[:, k] - rsfw), MARGIN_TOL * (1 + abs(rsfw))
+        )
+        lo, hi, shrink = _released(robot, n, k, 0.0, robot.t_max[k])
+        exists = _block_lp(W, w, lo, hi, shrink)
+        clear_in = exists > MARGIN_TOL
+        assert np.all(np.isfinite(ours.min_tension[clear_in, k]))
+        assert np.all(np.isnan(ours.min_tension[exists < -MARGIN_TOL, k]))
+        sel = np.nonzero(clear_in)[0]
+        objective = np.zeros((sel.size, m))
+        objective[:, k] = 1.0
+        want = _block_lp(W[sel], w[sel], lo[sel], hi[sel], shrink[sel], objective)
+        np.testing.assert_allclose(ours.min_tension[sel, k], want, atol=1e-6)
+        # partial releases of poses outside the SFW: the t_min > 0 branch
+        outside += int(np.count_nonzero(clear_in & (sfw < -MARGIN_TOL)))
+    assert outside >= 50
+
+
+def test_min_tension_inside_the_sfw_with_a_nearly_zero_null_space_row() -> None:
+    from cdpr_ws.feasibility import polygon_margins
+
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(200):
+        ang, rad = rng.uniform(0, np.pi, 8), rng.uniform(0.05, 1.0, 8)
+        rad[6] = 10.0 ** rng.uniform(-12, -2)  # cable 7 barely moves with lam
+        nb, _ = np.linalg.qr(np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1))
+        lo = rng.uniform(0, 5, 8) * (rng.random(8) < 0.5)
+        lo[0] = 1.0  # some t_min > 0
+        hi = lo + rng.uniform(5, 80, 8)
+        tau_p = rng.uniform(-10, 60, 8)
+        sfw, _, low = polygon_margins(tau_p[None], nb[None], lo, hi)
+        if sfw[0] < 1e-6:
+            continue
+        # independent: min tau_7 over lam with the other cables in bounds, 0 <= tau_7
+        a_lo, a_hi = lo.copy(), hi.copy()
+        a_lo[6] = 0.0
+        scale = np.linalg.norm(nb[6])
+        res = linprog(
+            nb[6] / scale,
+            A_ub=np.vstack([nb, -nb]),
+            b_ub=np.concatenate([a_hi - tau_p, tau_p - a_lo]),
+            bounds=[(None, None)] * 2,
+            method="highs",
+        )
+        assert res.status == 0
+        assert np.isfinite(low[0, 6])
+        assert low[0, 6] == pytest.approx(max(tau_p[6] + scale * res.fun, 0.0), abs=1e-6)
+        checked += 1
+    assert checked >= 10
+
+
 def test_sfw_agrees_with_the_core_vertex_enumeration(craft_ref: Reference) -> None:
     ref = craft_ref
     robot = ref.robot
