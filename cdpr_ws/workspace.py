@@ -581,6 +581,9 @@ def load_workspace(folder: str | os.PathLike[str]) -> WorkspaceResult:
             "the folder mixes two runs (interrupted save?)",
         )
     m = int(get("m", "iu", ()))
+    t_min = get("t_min", "f")
+    if t_min.ndim != 1 or not 1 <= m == t_min.shape[0]:
+        raise _fail(npz_path, f"entry 'm' = {m} does not match 't_min' of shape {t_min.shape}")
     try:
         grid = Grid(
             get("box_min", "f", (3,)),
@@ -593,7 +596,10 @@ def load_workspace(folder: str | os.PathLike[str]) -> WorkspaceResult:
     shape = tuple(int(v) for v in get("shape", "iu", (3,)))
     if shape != grid.shape:
         raise _fail(npz_path, f"entry 'shape' {shape} does not match the box and step {grid.shape}")
-    kinds = tuple(str(k) for k in get("kinds", "U"))
+    kinds_arr = get("kinds", "U")
+    if kinds_arr.ndim != 1:
+        raise _fail(npz_path, f"entry 'kinds' has shape {kinds_arr.shape}, expected a list")
+    kinds = tuple(str(k) for k in kinds_arr)
     try:
         canonical = expand_kinds(kinds, m) if kinds else ()
     except UnknownNameError as err:
@@ -613,7 +619,7 @@ def load_workspace(folder: str | os.PathLike[str]) -> WorkspaceResult:
         robot_name=str(get("robot_name", "U", ())),
         robot_digest=str(get("robot_digest", "U", ())),
         m=m,
-        t_min=get("t_min", "f", (m,)),
+        t_min=t_min,
         t_max=get("t_max", "f", (m,)),
         kinds=kinds,
         masks=masks,

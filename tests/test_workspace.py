@@ -766,6 +766,10 @@ def _rewrite_npz(folder, **changes) -> None:
         {"kinds": np.array(["sfw", "volume"])},
         {"run_id": np.array("other")},
         {"box_min": np.array([0.0, 0.0])},
+        {"m": np.array(10**8)},  # must not expand 10^8 kind names
+        {"m": np.array(0)},
+        {"t_min": np.zeros((2, 4))},
+        {"kinds": np.array("sfw")},  # 0-d
     ],
 )
 def test_malformed_npz_raises_data_file_error(saved, changes) -> None:
