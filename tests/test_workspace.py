@@ -658,7 +658,7 @@ def test_lp_run_stops_promptly_when_the_progress_callback_raises(craft: Robot, m
     with pytest.raises(Stop):
         compute_workspace(seven, grid, kinds="all", progress=cancel, workers=2, codegen=False)
     for t in threading.enumerate():
-        if t.name.startswith("cdpr-ws"):
+        if t.name.startswith("cdpr-ws_"):  # the pool's workers (thread_name_prefix)
             t.join(timeout=60)
             assert not t.is_alive()
     # the other worker stops before its next LP: far fewer than the rest of its chunk
