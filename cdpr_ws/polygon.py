@@ -23,7 +23,6 @@ Shared by ``tension`` (the ``polygon`` method), ``workspace`` and ``release``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -168,13 +167,6 @@ def halfplanes(
     c[:, 0::2] = t_max - tau_p
     c[:, 1::2] = tau_p - t_min
     return a, c
-
-
-@lru_cache(maxsize=8)
-def _pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
-    i, j = np.triu_indices(k, 1)
-    keep = (i // 2) != (j // 2)  # the two bounds of one cable are parallel
-    return i[keep], j[keep]
 
 
 @dataclass(frozen=True)
