@@ -21,6 +21,22 @@ def add_robot_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_pose_argument(parser: argparse.ArgumentParser) -> None:
+    """``--pose X Y Z ROLL PITCH YAW`` (required); parse it with :func:`parse_pose`."""
+    parser.add_argument(
+        "--pose",
+        nargs="+",
+        required=True,
+        metavar="V",
+        help="X Y Z ROLL PITCH YAW [m, m, m, rad, rad, rad]",
+    )
+
+
+def parse_pose(values: list[str]) -> list[float]:
+    """The six numbers of ``--pose``, with an error naming the option and the bad value."""
+    return parse_floats(values, "--pose", 6)
+
+
 def add_json_argument(parser: argparse.ArgumentParser) -> None:
     """``--json``: print one JSON object instead of tables."""
     parser.add_argument("--json", action="store_true", help="print one JSON object")

@@ -11,20 +11,21 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import add_json_argument, add_robot_argument, parse_floats, print_json
+from .common import (
+    add_json_argument,
+    add_pose_argument,
+    add_robot_argument,
+    parse_floats,
+    parse_pose,
+    print_json,
+)
 
 NAME = "release"
 HELP = "plan the release of a collided cable at a pose: tensions, polygons, torques"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--pose",
-        nargs="+",
-        required=True,
-        metavar="V",
-        help="X Y Z ROLL PITCH YAW [m, m, m, rad, rad, rad]",
-    )
+    add_pose_argument(parser)
     parser.add_argument(
         "--cable", required=True, metavar="K", help="the released (collided) cable, 1..m"
     )
@@ -124,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     from ..release import IsoTransientWarning, make_profile, release_trajectory
     from ..robot import load_robot
 
-    pose = parse_floats(args.pose, "--pose", 6)
+    pose = parse_pose(args.pose)
     rise, hold, fall, dt = (
         parse_floats([getattr(args, n)], f"--{n}", 1)[0] for n in ("rise", "hold", "fall", "dt")
     )

@@ -4,20 +4,20 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_json_argument, add_robot_argument, parse_floats, print_json
+from .common import (
+    add_json_argument,
+    add_pose_argument,
+    add_robot_argument,
+    parse_pose,
+    print_json,
+)
 
 NAME = "tensions"
 HELP = "tension distribution at one pose (paper Eq. 18-19)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--pose",
-        nargs="+",
-        required=True,
-        metavar="V",
-        help="X Y Z ROLL PITCH YAW [m, m, m, rad, rad, rad]",
-    )
+    add_pose_argument(parser)
     add_robot_argument(parser)
     parser.add_argument(
         "--method",
@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from ..robot import load_robot
     from ..tension import solve_tensions
 
-    pose = parse_floats(args.pose, "--pose", 6)
+    pose = parse_pose(args.pose)
     robot = load_robot(args.robot)
     res = solve_tensions(robot, np.array(pose), method=args.method)
     found = bool(res.found[0])
