@@ -41,12 +41,14 @@ from .trajectory import Circle, Hold, paper_circle
 
 __all__ = [
     "EXPERIMENTS",
+    "MAX_PERIOD",
     "RELEASE_POSE",
     "Bench",
     "BenchConfig",
     "PlantCalibration",
     "RunOutcome",
     "calibrate_plant",
+    "max_circle_radius",
     "plot_run",
     "run_experiment",
     "run_one",
@@ -58,6 +60,21 @@ RELEASE_POSE = (2.5, 3.0, 0.5, 0.0, 0.0, 0.0)
 """The paper's release pose [m, rad] (section 6.2), inside RSFW_1 of CRAFT."""
 
 _EXP_ID = {name: i for i, name in enumerate(EXPERIMENTS)}
+MAX_PERIOD = 3600.0
+"""Largest circle period [s] accepted by :class:`BenchConfig` (the simulation stores
+every 1 ms sample of the run)."""
+
+
+def max_circle_radius(robot: Robot) -> float:
+    """Largest radius [m] of the paper circle (around the exit-point frame's centre in x,
+    y) that keeps the platform's footprint inside the box of the exit points."""
+    from .trajectory import workspace_centre
+
+    c = workspace_centre(robot)[:2]
+    lo = robot.a[:, :2].min(axis=0)
+    hi = robot.a[:, :2].max(axis=0)
+    half = 0.5 * float(np.max(robot.platform_size[:2]))
+    return float(min(np.min(c - lo), np.min(hi - c)) - half)
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,7 +87,10 @@ class BenchConfig:
             ``es_calibrated``, the paper's 625 N for CRAFT) or ``"calibrated"`` (the lower
             5 % quantile of :func:`calibrate_plant` on this plant).
         detector_contact: ``"reachable"`` or ``"mid"`` (see ControllerConfig).
-        radius, period: the circle [m], [s] (the paper gives neither).
+        radius, period: the circle [m], [s] (the paper gives neither); 0 < period <=
+            :data:`MAX_PERIOD` (3600 s), 0 < radius <= the largest radius that keeps the
+            platform inside the exit-point box in x and y (:func:`max_circle_radius`,
+            1.65 m for CRAFT), checked by :class:`Bench`.
         f_adm: admissible force [N] (None: 20 N from the robot's cable).
         plant: the plant settings.
         clear_below: a contact whose peak hand force is at most this fraction of f_adm
@@ -95,6 +115,13 @@ class BenchConfig:
     stop_after: float = 0.3
 
     def __post_init__(self) -> None:
+        for name, v in (("radius", self.radius), ("period", self.period)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.period > MAX_PERIOD:
+            raise InputError(
+                f"period must be <= {MAX_PERIOD:g} s (one circle per hour), got {self.period:g}"
+            )
         es = self.detector_es
         if isinstance(es, str):
             if es not in ("robot", "calibrated"):
@@ -295,12 +322,26 @@ def asdict_plant(cfg: PlantConfig) -> dict[str, Any]:
     return {k: v for k, v in asdict(cfg).items()}
 
 
-def _atomic_json(path: Path, obj: Any) -> None:
+def _chmod_default(path: str | os.PathLike) -> None:
+    """Give a mkstemp file (mode 0600) the mode a plain open() would (0666 & ~umask)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
+def _atomic_json(
+    path: Path, obj: Any, *, indent: int | None = None, allow_nan: bool = True
+) -> None:
+    """Write ``obj`` as JSON atomically (temporary file in the same folder, then
+    os.replace; mode 0666 & ~umask like a plain open()); no temporary file is left on
+    error (the OSError propagates)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(obj, fh)
+            json.dump(obj, fh, indent=indent, allow_nan=allow_nan)
+            fh.write("\n")
+        _chmod_default(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -327,6 +368,12 @@ class Bench:
             if cfg.f_adm is None
             else float(cfg.f_adm)
         )
+        r_max = max_circle_radius(robot)
+        if cfg.radius > r_max:
+            raise InputError(
+                f"radius {cfg.radius:g} m: the circle leaves the frame of {robot.name} "
+                f"(the platform must stay inside the exit-point box: radius <= {r_max:.3g} m)"
+            )
         self.circle = paper_circle(robot, cfg.radius, cfg.period)
         self.calibration: PlantCalibration | None = None
         es = cfg.detector_es
@@ -446,6 +493,14 @@ class RunOutcome:
         }
 
 
+def _nanmax(values: np.ndarray) -> float:
+    """Largest finite-or-inf value, NaN (no RuntimeWarning) when every value is NaN (a
+    run whose plant diverged at once)."""
+    v = np.asarray(values, dtype=float)
+    ok = ~np.isnan(v)
+    return float(np.max(v[ok])) if ok.any() else math.nan
+
+
 def _first(mask: np.ndarray, t: np.ndarray) -> float:
     idx = np.flatnonzero(mask)
     return float(t[idx[0]]) if idx.size else math.nan
@@ -472,19 +527,19 @@ def _outcome(
         i = round((det_t - res.t[0]) / dt)
         out.flagged = [int(c) + 1 for c in np.flatnonzero(res.detected[i])]
     err = res.pose_error()
-    out.max_pose_error = float(np.nanmax(err))
+    out.max_pose_error = _nanmax(err)
     out.final_pose_error = float(err[-1])
     if out.detected:
         i = round((out.t_detect - res.t[0]) / dt)
         out.pose_error_at_detection = float(err[i])
-        out.max_pose_error_after_detection = float(np.nanmax(err[i:]))
+        out.max_pose_error_after_detection = _nanmax(err[i:])
     t_quiet = min(
         contact.t0 if contact is not None else math.inf,
         res.stop_time if res.stop_time is not None else math.inf,
     )
     quiet = res.t < t_quiet
     if quiet.any():
-        out.max_tension_error = float(np.nanmax(np.abs(res.tau[quiet] - res.tau_ff[quiet])))
+        out.max_tension_error = _nanmax(np.abs(res.tau[quiet] - res.tau_ff[quiet]))
     if contact is None:
         out.false_alarm = out.detected
         return out
@@ -527,6 +582,8 @@ def _outcome(
 
 # ---------------------------------------------------------------------- scenarios
 def _rng(seed: int, name: str) -> np.random.Generator:
+    if int(seed) < 0:
+        raise InputError(f"seed must be >= 0, got {seed!r}")
     return np.random.default_rng([int(seed), _EXP_ID[name], 20220728])
 
 
@@ -691,6 +748,8 @@ def run_experiment(
     alternate above and below f_adm. ``progress(i)`` is called after each run."""
     if runs < 1:
         raise InputError(f"runs must be >= 1, got {runs!r}")
+    if seed < 0:
+        raise InputError(f"seed must be >= 0, got {seed!r}")
     sides = _sides(runs)
     out = []
     for i in range(runs):
@@ -716,8 +775,11 @@ def _stats(values: list[float]) -> dict[str, Any]:
 
 def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) -> dict[str, Any]:
     """The JSON summary of a set of runs (``cdpr-ws simulate --json``)."""
-    rt = [o.reaction_time for o in outcomes if o.detected and o.category == "above"]
-    rtf = [o.reaction_time_force for o in outcomes if o.detected and o.category == "above"]
+    # reaction times only where the pressed cable was flagged: a detection on another
+    # cable (cross-talk) times a different event; those runs are counted separately
+    hit = [o for o in outcomes if o.detected and o.category == "above" and not o.wrong_cable]
+    rt = [o.reaction_time for o in hit]
+    rtf = [o.reaction_time_force for o in hit]
     rt_stats = _stats(rt)
     cats = {c: sum(o.category == c for o in outcomes) for c in ("clear_below", "below", "above")}
     fin = [o.final_tension_released for o in outcomes if math.isfinite(o.final_tension_released)]
@@ -741,13 +803,16 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "false_alarms": sum(o.false_alarm for o in outcomes),
         "detections": sum(o.detected for o in outcomes),
         "wrong_cable": sum(o.wrong_cable for o in outcomes),
+        "wrong_cable_detections": sum(
+            o.detected and o.category == "above" and o.wrong_cable for o in outcomes
+        ),
         "releases": sum(o.released_cable > 0 for o in outcomes),
         "wrong_release": sum(o.wrong_release for o in outcomes),
         "categories": cats,
         "early_detections_below": sum(o.detected and o.category == "below" for o in outcomes),
         "max_hand_force": max((o.max_hand_force for o in outcomes), default=0.0),
         "time_above_f_adm": max((o.time_above_f_adm for o in outcomes), default=0.0),
-        "max_pose_error": max(o.max_pose_error for o in outcomes),
+        "max_pose_error": _nanmax(np.array([o.max_pose_error for o in outcomes])),
         "max_tension_error": max(
             (o.max_tension_error for o in outcomes if math.isfinite(o.max_tension_error)),
             default=None,
@@ -866,6 +931,7 @@ def plot_run(bench: Bench, outcome: RunOutcome, path: str | Path) -> Path:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=110)
+        _chmod_default(tmp)
         os.replace(tmp, path)
     finally:
         plt.close(fig)

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cdpr_ws.cli import main
@@ -60,6 +63,11 @@ def test_release_json_and_plot(capsys, tmp_path):
     assert KEYS <= set(out)
     assert out["final_tension_released"] is not None and out["final_tension_released"] < 1.0
     assert (tmp_path / "release.json").is_file() and (tmp_path / "release.png").is_file()
+    mask = os.umask(0)
+    os.umask(mask)
+    for name in ("release.json", "release.png"):  # like a plain open(), not mkstemp's 0600
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o666 & ~mask
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["release.json", "release.png"]
     saved = json.loads((tmp_path / "release.json").read_text())
     assert saved["experiment"] == "release"
 
@@ -83,3 +91,119 @@ def test_errors_are_one_line(capsys, argv, message):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+# ------------------------------------------------ bad input through the real entry point
+def _cli(*argv, cwd=None):
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "cdpr_ws", *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=cwd,
+    )
+
+
+def _bad_out(kind, tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    if kind == "file":
+        return str(afile)
+    if kind == "file_sub":
+        return str(afile / "sub")
+    if kind == "json_is_dir":
+        (tmp_path / "d" / "nominal.json").mkdir(parents=True)
+        return str(tmp_path / "d")
+    return kind  # /proc/x, /sys/x
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--seed", "-1"], "--seed must be >= 0"),
+        (["--period", "1e9"], "--period must be in (0, 3600]"),
+        (["--period", "0"], "--period must be in (0, 3600]"),
+        (["--radius", "100"], "the circle leaves the frame"),
+        (["--radius", "-1"], "--radius must be > 0"),
+        (["--noise", "1e300"], "--noise must be in [0, 100]"),
+        (["--noise", "-1"], "--noise must be in [0, 100]"),
+        (["--es", "1e-300"], "--es: must be in [1, 1e+09]"),
+    ],
+)
+def test_bad_arguments_subprocess(tmp_path, argv, message):
+    out = tmp_path / "new"
+    proc = _cli("simulate", "nominal", *argv, "--out", str(out))
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()  # arguments are checked before the folder is made
+
+
+@pytest.mark.parametrize(
+    ("kind", "message"),
+    [
+        ("file", "not a directory"),
+        ("file_sub", "cannot create the directory"),
+        ("/proc/x", "cannot create the directory"),
+        ("/sys/x", "cannot create the directory"),
+        ("json_is_dir", "nominal.json is a directory"),
+    ],
+)
+def test_bad_out_subprocess(tmp_path, kind, message):
+    if kind.startswith("/") and not Path(kind).parent.is_dir():
+        pytest.skip(f"{Path(kind).parent} does not exist here")
+    out = _bad_out(kind, tmp_path)
+    proc = _cli("simulate", "nominal", "--out", out)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and out in lines[0], proc.stderr
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_atomic_json_mode_and_no_leftover(tmp_path):
+    import os
+
+    from cdpr_ws.experiments import _atomic_json
+
+    mask = os.umask(0)
+    os.umask(mask)
+    path = tmp_path / "a.json"
+    _atomic_json(path, {"a": 1.0}, indent=1, allow_nan=False)
+    assert json.loads(path.read_text()) == {"a": 1.0}
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+    with pytest.raises(ValueError):
+        _atomic_json(tmp_path / "b.json", {"a": float("nan")}, allow_nan=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
+
+
+def test_reaction_times_only_pressed_cable(craft):
+    from cdpr_ws.experiments import Bench, RunOutcome, summarise
+
+    bench = Bench(craft)
+
+    def above(rt, flagged, cable=2):
+        return RunOutcome(
+            experiment="crushing",
+            seed=0,
+            cable=cable,
+            category="above",
+            detected=True,
+            flagged=flagged,
+            reaction_time=rt,
+            reaction_time_force=rt - 0.1,
+            wrong_cable=cable not in flagged,
+            max_pose_error=0.001,
+        )
+
+    outcomes = [above(0.04, [2]), above(0.30, [5]), above(0.06, [2, 3])]
+    s = summarise(bench, "crushing", outcomes, 0)
+    assert s["reaction_times"] == [0.04, 0.06]
+    assert s["reaction_times_force"] == pytest.approx([-0.06, -0.04])
+    assert s["reaction_time_mean"] == pytest.approx(0.05)
+    assert s["reaction_time_std"] == pytest.approx(np.std([0.04, 0.06], ddof=1))
+    assert s["wrong_cable_detections"] == 1 and s["wrong_cable"] == 1
+    assert s["detections"] == 3

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from typing import Any
 
 from .common import add_json_argument, add_robot_argument, print_json
 
@@ -12,12 +13,18 @@ NAME = "simulate"
 HELP = "closed-loop experiments: nominal, impacts, crushing, release (paper sections 4-6)"
 
 EXPERIMENTS = ("nominal", "impacts", "crushing", "release")
+ES_MIN, ES_MAX = 1.0, 1.0e9
+"""Accepted range of a numeric --es [N] (a softer cable than 1 N is not a cable)."""
+NOISE_MAX = 100.0
+"""Largest --noise [N] (5 times CRAFT's t_max range would drown every signal)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("experiment", choices=EXPERIMENTS, help="which experiment to run")
     add_robot_argument(parser)
-    parser.add_argument("--seed", type=int, default=0, help="seed of the first run (default 0)")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the first run, >= 0 (default 0)"
+    )
     parser.add_argument("--runs", type=int, default=1, help="number of seeded runs (default 1)")
     parser.add_argument(
         "--detector",
@@ -37,11 +44,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="robot",
         metavar="robot|calibrated|N",
         help="ES of the thresholds: the robot file's es_calibrated (default), the "
-        "section 4.4 calibration on the simulated plant, or a number [N]",
+        f"section 4.4 calibration on the simulated plant, or a number in [{ES_MIN:g}, "
+        f"{ES_MAX:g}] [N]",
     )
-    parser.add_argument("--radius", type=float, default=0.5, help="circle radius [m] (0.5)")
-    parser.add_argument("--period", type=float, default=10.0, help="circle period [s] (10)")
-    parser.add_argument("--noise", type=float, default=None, help="sensor noise std [N] (2/3)")
+    parser.add_argument(
+        "--radius",
+        type=float,
+        default=0.5,
+        help="circle radius [m] (0.5); the platform must stay inside the exit-point box "
+        "(<= 1.65 m for CRAFT)",
+    )
+    parser.add_argument(
+        "--period", type=float, default=10.0, help="circle period [s] (10), at most 3600"
+    )
+    parser.add_argument(
+        "--noise",
+        type=float,
+        default=None,
+        help=f"sensor noise std [N] (2/3), at most {NOISE_MAX:g}",
+    )
     parser.add_argument("--out", default=None, metavar="DIR", help="write summary.json (and plots)")
     parser.add_argument("--plot", action="store_true", help="plot the first run (needs --out)")
     add_json_argument(parser)
@@ -58,8 +79,8 @@ def _es(value: str) -> float | str:
         raise InputError(
             f"--es: expected robot, calibrated or a number [N], got {value!r}"
         ) from err
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(f"--es: must be > 0 [N], got {value!r}")
+    if not (math.isfinite(v) and ES_MIN <= v <= ES_MAX):
+        raise InputError(f"--es: must be in [{ES_MIN:g}, {ES_MAX:g}] [N], got {value!r}")
     return v
 
 
@@ -71,42 +92,78 @@ def _fmt(v: object, spec: str = ".3f") -> str:
     return str(v)
 
 
-def run(args: argparse.Namespace) -> int:
-    import json
-    from dataclasses import replace
+def _check_out_dir(out: str, experiment: str, plot: bool) -> Any:
+    """Create --out DIR (after every other check) and make sure the files can go there."""
+    import os
     from pathlib import Path
 
     from ..errors import InputError
-    from ..experiments import Bench, BenchConfig, plot_run, run_experiment, summarise
+
+    out_dir = Path(out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out {out}: not a directory")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(
+            f"--out {out}: cannot create the directory: {err.strerror or err}"
+        ) from err
+    if not os.access(out_dir, os.W_OK | os.X_OK):
+        raise InputError(f"--out {out}: directory is not writable")
+    names = [f"{experiment}.json", *([f"{experiment}.png"] if plot else [])]
+    for name in names:
+        if (out_dir / name).is_dir():
+            raise InputError(f"--out {out}: {out_dir / name} is a directory")
+    return out_dir
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from ..errors import CdprError, InputError
+    from ..experiments import (
+        Bench,
+        BenchConfig,
+        _atomic_json,
+        plot_run,
+        run_experiment,
+        summarise,
+    )
     from ..robot import load_robot
     from ..sim import PlantConfig
     from .common import to_jsonable
 
+    # every argument is checked before anything is written
     if args.runs < 1:
         raise InputError(f"--runs must be >= 1, got {args.runs}")
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
     if args.plot and args.out is None:
         raise InputError("--plot needs --out DIR")
-    out_dir = None
-    if args.out is not None:
-        out_dir = Path(args.out)
-        out_dir.mkdir(parents=True, exist_ok=True)
+    if args.noise is not None and not (math.isfinite(args.noise) and 0 <= args.noise <= NOISE_MAX):
+        raise InputError(f"--noise must be in [0, {NOISE_MAX:g}] [N], got {args.noise:g}")
+    if not (math.isfinite(args.period) and 0 < args.period <= 3600.0):
+        raise InputError(f"--period must be in (0, 3600] [s], got {args.period:g}")
+    if not (math.isfinite(args.radius) and args.radius > 0):
+        raise InputError(f"--radius must be > 0 [m], got {args.radius:g}")
+    es = _es(args.es)
     robot = load_robot(args.robot)
     plant = PlantConfig()
     if args.noise is not None:
-        if not (math.isfinite(args.noise) and args.noise >= 0):
-            raise InputError(f"--noise must be >= 0 [N], got {args.noise}")
         plant = replace(plant, sensor_noise=args.noise)
-    bench = Bench(
-        robot,
-        BenchConfig(
+    try:
+        config = BenchConfig(
             detector=args.detector,
-            detector_es=_es(args.es),
+            detector_es=es,
             detector_contact=args.contact,
             radius=args.radius,
             period=args.period,
             plant=plant,
-        ),
-    )
+        )
+    except CdprError as err:
+        raise InputError(f"--radius/--period: {err}") from err
+    bench = Bench(robot, config)
+    out_dir = None if args.out is None else _check_out_dir(args.out, args.experiment, args.plot)
     bar = None
     if args.runs > 1 and not args.json and sys.stderr.isatty():
         from tqdm import tqdm
@@ -127,18 +184,27 @@ def run(args: argparse.Namespace) -> int:
     summary = summarise(bench, args.experiment, outcomes, args.seed)
     if out_dir is not None:
         path = out_dir / f"{args.experiment}.json"
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(to_jsonable(summary), indent=1, allow_nan=False) + "\n")
-        tmp.replace(path)
+        try:
+            _atomic_json(path, to_jsonable(summary), indent=1, allow_nan=False)
+        except OSError as err:
+            raise InputError(f"--out: cannot write {path}: {err.strerror or err}") from err
         summary["files"] = [str(path)]
         if args.plot:
-            png = plot_run(bench, outcomes[0], out_dir / f"{args.experiment}.png")
+            png = out_dir / f"{args.experiment}.png"
+            try:
+                plot_run(bench, outcomes[0], png)
+            except OSError as err:
+                raise InputError(f"--out: cannot write {png}: {err.strerror or err}") from err
             summary["files"].append(str(png))
     if args.json:
         print_json(summary)
         return 0
     _print_table(summary)
     return 0
+
+
+def _mm(v: float | None) -> float | None:
+    return None if v is None else v * 1000.0
 
 
 def _print_table(s: dict) -> None:
@@ -161,19 +227,21 @@ def _print_table(s: dict) -> None:
             f"{','.join(map(str, o['flagged'])) or '-':>5} "
             f"{_fmt(None if rt is None else rt * 1000, '.0f'):>8} "
             f"{_fmt(None if rtf is None else rtf * 1000, '.0f'):>10} "
-            f"{o['max_pose_error'] * 1000:9.1f}  {o['stop_reason']}"
+            f"{_fmt(_mm(o['max_pose_error']), '.1f'):>9}  {o['stop_reason']}"
         )
     mean, std = s["reaction_time_mean"], s["reaction_time_std"]
     print(
         f"reaction time (tension crossing -> flag, contacts above f_adm): "
         f"{_fmt(None if mean is None else mean * 1000, '.1f')} +/- "
         f"{_fmt(None if std is None else std * 1000, '.1f')} ms over {len(s['reaction_times'])}"
+        f" (pressed cable flagged; {s['wrong_cable_detections']} detection(s) on another "
+        f"cable left out)"
     )
     print(
         f"missed (above f_adm): {s['missed']}, false alarms: {s['false_alarms']}, "
         f"wrong cable flagged: {s['wrong_cable']}, max hand force {s['max_hand_force']:.2f} N, "
         f"time above f_adm {s['time_above_f_adm']:.3f} s, max pose error "
-        f"{s['max_pose_error'] * 1000:.1f} mm"
+        f"{_fmt(_mm(s['max_pose_error']), '.1f')} mm"
     )
     if s["final_tension_released"] is not None:
         print(f"final tension of the released cable: {s['final_tension_released']:.2f} N")
