@@ -668,6 +668,10 @@ def tension_threshold(tau_ff: Any, f_adm: float, es: Any, contact: Any = "mid") 
 
 # ---------------------------------------------------------------------- calibration
 CALIBRATION_COLUMNS = ("tau", "f_c", "tau_total")
+X_MIN = 1e-5
+"""Smallest contact fraction (and 1 - largest) accepted in a calibration file [-]."""
+CONFIDENCE_RANGE = (0.5, 1.0 - 1e-6)
+"""Accepted confidence levels of :func:`calibrate_es` [-]."""
 
 
 @dataclass(frozen=True)
@@ -779,10 +783,10 @@ def read_calibration_csv(path: str | Path) -> CalibrationData:
                 raise DataFileError(f"{path}: line {lineno}, column {c!r}: not finite: {raw!r}")
             if c in ("tau", "f_c") and v < 0:
                 raise DataFileError(f"{path}: line {lineno}, column {c!r}: must be >= 0: {raw!r}")
-            if c == "x" and not 0 < v < 1:
+            if c == "x" and not X_MIN <= v <= 1.0 - X_MIN:
                 raise DataFileError(
-                    f"{path}: line {lineno}, column 'x': contact fraction must be in (0, 1): "
-                    f"{raw!r}"
+                    f"{path}: line {lineno}, column 'x': contact fraction must be in "
+                    f"[{X_MIN:g}, 1 - {X_MIN:g}]: {raw!r}"
                 )
             values[c].append(v)
         line_numbers.append(lineno)
@@ -908,14 +912,38 @@ def calibrate_es(
         :class:`CalibrationResult`.
 
     Raises:
-        DataFileError: fewer samples than parameters + 1, or no informative sample.
+        DataFileError: fewer samples than parameters + 1, no informative sample, a
+            numeric overflow (absurd tensions), or a fit that runs to a bound of
+            ``es_bounds`` (the data do not determine ES, e.g. tau_total < tau).
+        InputError: ``confidence`` outside [0.5, 1 - 1e-6] or ``z_max`` not finite > 0.
     """
+
+    if not CONFIDENCE_RANGE[0] <= confidence <= CONFIDENCE_RANGE[1]:
+        raise InputError(
+            f"confidence must be in [{CONFIDENCE_RANGE[0]:g}, {CONFIDENCE_RANGE[1]:g}], "
+            f"got {confidence!r}"
+        )
+    if not (math.isfinite(z_max) and z_max > 0):
+        raise InputError(f"z_max must be a finite number > 0, got {z_max!r}")
+    try:
+        with np.errstate(over="raise", invalid="ignore", divide="ignore"):
+            return _calibrate_es(data, fit_offset, confidence, z_max, es_bounds)
+    except (OverflowError, FloatingPointError) as err:
+        raise DataFileError(
+            f"{data.source}: numeric overflow while fitting ES ({err}); the tensions or "
+            f"forces are out of any physical range"
+        ) from err
+
+
+def _calibrate_es(
+    data: CalibrationData,
+    fit_offset: bool,
+    confidence: float,
+    z_max: float,
+    es_bounds: tuple[float, float],
+) -> CalibrationResult:
     from scipy import optimize, stats
 
-    if not 0.0 < confidence < 1.0:
-        raise InputError(f"confidence must be in (0, 1), got {confidence!r}")
-    if not z_max > 0:
-        raise InputError(f"z_max must be > 0, got {z_max!r}")
     n_par = 2 if fit_offset else 1
     if data.n <= n_par:
         raise DataFileError(
@@ -986,8 +1014,19 @@ def calibrate_es(
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     except np.linalg.LinAlgError:
         se = np.full(n_par, np.inf)
+    if min(theta[0] - lo_b, hi_b - theta[0]) <= 1e-6 * (hi_b - lo_b):
+        bound = es_bounds[0] if theta[0] - lo_b < hi_b - theta[0] else es_bounds[1]
+        raise DataFileError(
+            f"{data.source}: the data do not determine ES: the fit ran to the bound "
+            f"ES = {bound:g} N of the search range [{es_bounds[0]:g}, {es_bounds[1]:g}] N "
+            f"(check that tau_total - tau grows with f_c and is > 0)"
+        )
     tq = float(stats.t.ppf(0.5 + confidence / 2.0, dof))
-    es_ci = (math.exp(theta[0] - tq * se[0]), math.exp(theta[0] + tq * se[0]))
+    with np.errstate(over="ignore"):  # an unbounded interval is inf, not an error
+        es_ci = (
+            float(np.exp(theta[0] - tq * se[0])),
+            float(np.exp(theta[0] + tq * se[0])),
+        )
     off_ci = (off - tq * se[1], off + tq * se[1]) if fit_offset else (0.0, 0.0)
 
     model = _model_delta_tau(data, es) + off

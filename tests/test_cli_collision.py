@@ -146,3 +146,99 @@ def test_calibrate_errors(capsys, tmp_path):
     few.write_text("tau,f_c,tau_total\n10,5,16\n")
     code, _, err = run_cli(capsys, "calibrate", str(few))
     assert code == 2 and "needs at least 2" in err
+
+
+# ------------------------------------------------ bad input through the real entry point
+def _cli(*argv):
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "cdpr_ws", *argv], capture_output=True, text=True, timeout=120
+    )
+
+
+CSV = {
+    "neg_dtau": "tau,f_c,tau_total\n10,20,5\n20,20,10\n30,20,20\n",
+    "huge_total": "tau,f_c,tau_total\n10,20,1e300\n20,20,1e300\n30,20,1e300\n",
+    "huge_tau": "tau,f_c,tau_total\n1e300,20,1e300\n1e300,20,1e300\n1e300,20,1e300\n",
+    "zero_dtau": "tau,f_c,tau_total\n10,20,10\n20,20,20\n30,20,30\n",
+    "x_tiny": "tau,f_c,tau_total,x\n10,20,15,0.5\n20,20,24,1e-300\n30,20,33,0.5\n",
+}
+
+
+def _robot_tmax_huge(tmp_path):
+    text = (Path(__file__).parents[1] / "cdpr_ws" / "robots" / "craft.toml").read_text()
+    assert "t_max = 80.0" in text
+    path = tmp_path / "tmax_huge.toml"
+    path.write_text(text.replace("t_max = 80.0", "t_max = 1e308", 1))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("argv", "pattern"),
+    [
+        (["threshold", "--plot", "x.xyz"], "unsupported plot format 'xyz' (supported: "),
+        (["calibrate", str(DATA), "--plot", "x.xyz"], "unsupported plot format 'xyz'"),
+        (["threshold", "--contact", "1e-300", "0.5"], "fractions must be in [1e-05"),
+        (["threshold", "--contact", "0.5", "0.9999999"], "fractions must be in [1e-05"),
+        (["threshold", "--es", "1e-300"], "--es must be in [1, 1e+09]"),
+        (["threshold", "--es", "1e300"], "--es must be in [1, 1e+09]"),
+        (["threshold", "--tensions", "1e300"], "--tensions must be <= 1e+06"),
+        (["threshold", "--force", "1e300"], "--force must be <= 1e+06"),
+        (["calibrate", str(DATA), "--z-max", "inf"], "z_max must be a finite number"),
+        (["calibrate", str(DATA), "--confidence", "1e-300"], "confidence must be in [0.5"),
+        (["calibrate", str(DATA), "--confidence", "1"], "confidence must be in [0.5"),
+        (["calibrate", "neg_dtau"], "the data do not determine ES"),
+        (["calibrate", "zero_dtau"], "the data do not determine ES"),
+        (["calibrate", "huge_total"], "numeric overflow while fitting ES"),
+        (["calibrate", "huge_tau"], "numeric overflow while fitting ES"),
+        (["calibrate", "x_tiny"], "contact fraction must be in [1e-05"),
+    ],
+)
+def test_bad_input_subprocess(tmp_path, argv, pattern):
+    argv = [str(tmp_path / f"{a}.csv") if a in CSV else a for a in argv]
+    for name, text in CSV.items():
+        (tmp_path / f"{name}.csv").write_text(text)
+    proc = _cli(*argv)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and pattern in lines[0], proc.stderr
+    if argv[0] == "calibrate" and argv[1].startswith(str(tmp_path)):
+        assert argv[1] in lines[0]  # the message names the file
+    assert not list(Path.cwd().glob("x.xyz"))
+
+
+def test_threshold_huge_t_max_caps_rows(tmp_path):
+    proc = _cli("threshold", "--robot", str(_robot_tmax_huge(tmp_path)), "--json")
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    got = json.loads(proc.stdout)
+    t = np.array(got["tension"])
+    assert t.size == 101 and t[0] == 0.0 and t[-1] == 1e6  # capped at the --tensions limit
+    ref = [numeric_delta_tau(v, 19.95, 625.0) for v in t[[0, 50, 100]]]
+    # atol: the reference's sqrt(1 + 4 d^2) - 1 cancels for d ~ 1e-5 (abs. error ~1e-13 N)
+    np.testing.assert_allclose(np.array(got["delta_tau"])[[0, 50, 100]], ref, rtol=1e-9, atol=1e-12)
+
+
+def test_calibrate_at_bound_library():
+    from cdpr_ws.collision import CalibrationData, calibrate_es
+    from cdpr_ws.errors import DataFileError
+
+    data = CalibrationData(
+        tau=np.array([10.0, 20.0, 30.0]),
+        f_c=np.full(3, 20.0),
+        tau_total=np.array([5.0, 10.0, 20.0]),
+        source="neg.csv",
+    )
+    with pytest.raises(DataFileError, match=r"neg.csv: the data do not determine ES"):
+        calibrate_es(data)
+
+
+def test_limits_accepted(capsys):
+    # the edges of the documented ranges still give finite numbers and no warning
+    code, out, err = run_cli(
+        capsys, "threshold", "--es", "1", "--force", "1e6", "--tensions", "0", "1e6",
+        "--contact", "1e-5", "0.99999", "--json",
+    )  # fmt: skip
+    assert code == 0 and err == ""
+    assert np.all(np.isfinite(json.loads(out)["delta_tau"]))

@@ -22,13 +22,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--confidence",
         type=float,
         default=0.95,
-        help="confidence level of the intervals (default 0.95)",
+        help="confidence level of the intervals, in [0.5, 0.999999] (default 0.95)",
     )
     parser.add_argument(
         "--z-max",
         type=float,
         default=3.5,
-        help="outlier limit on the modified z-score of the residuals (default 3.5)",
+        help="outlier limit (finite, > 0) on the modified z-score of the residuals (default 3.5)",
     )
     add_json_argument(parser)
     parser.add_argument("--plot", metavar="FILE.png", help="write a plot of the fit")
@@ -82,7 +82,10 @@ def plot_calibration(path: str, res: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..collision import calibrate_es, read_calibration_csv
     from ..errors import InputError
+    from .threshold import check_plot_path
 
+    if args.plot:
+        check_plot_path(args.plot)
     data = read_calibration_csv(args.file)
     res = calibrate_es(data, fit_offset=args.offset, confidence=args.confidence, z_max=args.z_max)
     if args.plot:

@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--tensions",
         nargs="+",
         metavar="T",
-        help="initial cable tensions [N] (default: 0, 10, ..., the robot's largest t_max)",
+        help="initial cable tensions [N], at most 1e6 (default: 0, 10, ..., the robot's "
+        "largest t_max; 101 rows at most)",
     )
     parser.add_argument(
         "--contact",
@@ -44,6 +45,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", metavar="FILE.png", help="write a plot of dtau and the threshold")
 
 
+ES_MIN, ES_MAX = 1.0, 1.0e9
+"""Accepted --es range [N]."""
+FORCE_MAX = 1.0e6
+"""Largest --force and --tensions value [N]."""
+X_MIN = 1e-5
+"""Contact fractions must lie in [X_MIN, 1 - X_MIN]."""
+MAX_ROWS = 101
+"""Largest number of rows of the default table (0, 10, ... up to t_max)."""
+
+
+def check_plot_path(path: str, option: str = "--plot") -> None:
+    """Reject a plot file whose suffix matplotlib cannot write (before any work)."""
+    from pathlib import Path
+
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from ..errors import InputError
+
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix and suffix not in formats:
+        raise InputError(
+            f"{option} {path}: unsupported plot format {suffix!r} (supported: {', '.join(formats)})"
+        )
+
+
 def parse_contact(values: list[str]) -> Any:
     """'mid' or two fractions -> the ``contact`` argument of the collision functions."""
     from ..errors import InputError
@@ -55,6 +82,11 @@ def parse_contact(values: list[str]) -> Any:
     x0, x1 = parse_floats(values, "--contact", 2)
     if not (0 < x0 <= x1 < 1):
         raise InputError(f"--contact: need 0 < X0 <= X1 < 1, got {x0:g} {x1:g}")
+    if not (X_MIN <= x0 and x1 <= 1.0 - X_MIN):
+        raise InputError(
+            f"--contact: fractions must be in [{X_MIN:g}, 1 - {X_MIN:g}] (a contact at the "
+            f"very end of a cable has no lateral deflection), got {x0:g} {x1:g}"
+        )
     return (x0, x1)
 
 
@@ -121,24 +153,36 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..robot import load_robot
 
+    if args.plot:
+        check_plot_path(args.plot)
     robot = load_robot(args.robot)
     es = robot.cable.es_calibrated if args.es is None else parse_floats([args.es], "--es")[0]
     if es <= 0:
         raise InputError(f"--es must be > 0 [N], got {es:g}")
+    if not ES_MIN <= es <= ES_MAX:
+        raise InputError(f"--es must be in [{ES_MIN:g}, {ES_MAX:g}] [N], got {es:g}")
     if args.force is None:
         f_adm = admissible_force(cable_diameter=robot.cable.diameter)
     else:
         f_adm = parse_floats([args.force], "--force")[0]
         if f_adm < 0:
             raise InputError(f"--force must be >= 0 [N], got {f_adm:g}")
+        if f_adm > FORCE_MAX:
+            raise InputError(f"--force must be <= {FORCE_MAX:g} [N], got {f_adm:g}")
     if args.tensions is None:
         t_top = robot.t_max[np.isfinite(robot.t_max)]
-        top = float(t_top.max()) if t_top.size else 100.0
-        tensions = np.arange(0.0, top + 1e-9, 10.0)
+        top = min(float(t_top.max()) if t_top.size else 100.0, FORCE_MAX)
+        if top <= 10.0 * (MAX_ROWS - 1):
+            tensions = np.arange(0.0, top + 1e-9, 10.0)
+        else:  # a huge t_max: MAX_ROWS evenly spaced rows up to min(t_max, FORCE_MAX)
+            tensions = np.linspace(0.0, top, MAX_ROWS)
     else:
         tensions = np.array(parse_floats(args.tensions, "--tensions"))
         if np.any(tensions < 0):
             raise InputError(f"--tensions must be >= 0 [N], got {tensions[tensions < 0][0]:g}")
+        if np.any(tensions > FORCE_MAX):
+            big = tensions[tensions > FORCE_MAX][0]
+            raise InputError(f"--tensions must be <= {FORCE_MAX:g} [N], got {big:g}")
     contact = parse_contact(args.contact)
     delta_tau = admissible_tension_increase(tensions, f_adm, es, contact)
     threshold = tensions + delta_tau
