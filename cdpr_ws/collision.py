@@ -404,14 +404,18 @@ def deflection_exact(
         bad = ~((new >= lo_i) & (new <= hi_i)) | ~np.isfinite(new)
         fallback = np.where(np.isfinite(hi_i), 0.5 * (lo_i + hi_i), 2.0 * dd)
         new = np.where(g == 0, dd, np.where(bad, fallback, new))
+        # g is a difference of O(f_CR) terms: below a few ulps of them it is rounding
+        # noise, and Newton can then oscillate by several ulps of d forever
+        noise = 8.0 * np.finfo(float).eps * (fr[idx] + np.abs((tr[idx] + e.real) * s.real))
         conv = (
             (np.abs(new - dd) <= rtol * np.abs(new))
+            | (np.abs(g) <= noise)
             | (g == 0)
             | (np.isfinite(hi[idx]) & (hi[idx] - lo[idx] <= 4.0 * np.finfo(float).eps * hi[idx]))
         )
         d[idx] = new
         todo[idx[conv]] = False
-    else:  # pragma: no cover - never observed; kept as a guard
+    else:  # pragma: no cover - a guard; the noise-floor test above ends every case seen
         raise InputError(f"deflection_exact: Newton did not converge in {max_iter} iterations")
     out[act] = d
     return out.reshape(shape)

@@ -449,3 +449,22 @@ def test_calibration_fixture_file(tmp_path):
     # the fixture was generated from ES = 625 N with 0.4 N noise and two outliers
     assert res.es_ci[0] < 625.0 < res.es_ci[1]
     assert len(res.outlier_rows) == 2
+
+
+def test_exact_deflection_converges_at_the_rounding_floor():
+    """Inputs where Newton used to oscillate by a few ulps until the iteration cap; the
+    root must satisfy the contact equilibrium, computed here independently."""
+    from cdpr_ws.collision import deflection_exact
+
+    rng = np.random.default_rng(7)
+    n = 20000
+    tr = np.concatenate([[10.75, 11.75, 0.0, 10.0], rng.uniform(0, 20, n)])
+    fr = np.concatenate([[19.95, 19.95, 19.95, 10.0], rng.uniform(1e-6, 20, n)])
+    x = np.concatenate(
+        [[0.9700082489384741, 0.970069891029607, 0.97, 6.26e-5], rng.uniform(1e-5, 1 - 1e-5, n)]
+    )
+    d = deflection_exact(tr, fr, x)
+    la, lb = np.hypot(x, d), np.hypot(1 - x, d)
+    tension = tr + (la + lb - 1.0)  # normalised Hooke's law on the total elongation
+    force = tension * np.hypot(x / la - (1 - x) / lb, d / la + d / lb)
+    np.testing.assert_allclose(force, fr, rtol=1e-9)
