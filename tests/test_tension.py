@@ -325,3 +325,20 @@ def test_problem_validation_errors():
         TensionProblem(W=np.zeros((1, 6, 4)), w_ext=np.zeros(6), t_min=0, t_max=1)
     with pytest.raises(InputError, match=r"shape \(N, 6, m\)"):
         TensionProblem(W=np.zeros((6, 8)), w_ext=np.zeros(6), t_min=0, t_max=1)
+
+
+def test_realtime_solver_on_release_segments_and_unbounded_sets(craft):
+    """The release sequence (down to a segment at t_max,1 = 0) and infinite upper bounds:
+    the compiled real-time solver equals the batched polygon method."""
+    pose = np.array([2.5, 3.0, 0.5, 0, 0, 0])
+    hi = np.tile(craft.t_max, (42, 1))
+    hi[:41, 0] = np.linspace(80, 0, 41)
+    hi[41] = np.inf
+    ref = solve_tensions(craft, np.tile(pose, (42, 1)), t_max=hi)
+    assert ref.found.all()
+    solver = RealtimeSolver(craft)
+    for k in range(42):
+        out = solver.solve(pose, t_max=hi[k])
+        assert out.found
+        np.testing.assert_allclose(out.tau, ref.tau[k], atol=1e-9)
+    assert solver.solve(pose, t_max=hi[40]).tau[0] == pytest.approx(0.0, abs=1e-9)

@@ -93,21 +93,32 @@ def build_realtime_function(model) -> ca.Function:
         best_y = ca.if_else(better, vy, best_y)
 
     consider(ca.SX(0), ca.SX(0), ca.SX(1))
+    # On each line j, the feasible points are an interval of lam = p_j + t d_j (p_j the foot
+    # of the perpendicular from the origin, d_j the unit direction); its least-norm point
+    # is t = clip(0, t_lo, t_hi). The optimum is the least-norm of these candidates (the
+    # same search as the batched solver, here for all 2m lines and branch-free).
     for ax, ay, c, _ in rows:
         n2 = ax * ax + ay * ay
         ok = n2 > 1e-24
-        scale = c / ca.if_else(ok, n2, 1)
-        consider(ax * scale, ay * scale, ok)
-    for j in range(len(rows)):
-        for k in range(j + 1, len(rows)):
-            a1x, a1y, c1, i1 = rows[j]
-            a2x, a2y, c2, i2 = rows[k]
-            if i1 == i2:
-                continue  # the two bounds of one cable are parallel
-            det = a1x * a2y - a1y * a2x
-            ok = ca.fabs(det) > 1e-12 * ca.sqrt((a1x * a1x + a1y * a1y) * (a2x * a2x + a2y * a2y))
-            d = ca.if_else(ok, det, 1)
-            consider((c1 * a2y - c2 * a1y) / d, (a1x * c2 - a2x * c1) / d, ok)
+        inv = 1.0 / ca.sqrt(ca.if_else(ok, n2, 1))
+        px, py = ax * c * inv * inv, ay * c * inv * inv
+        dx, dy = -ay * inv, ax * inv
+        t_lo, t_hi = ca.SX(-np.inf), ca.SX(np.inf)
+        parallel_ok = ca.SX(1)
+        for bx, by, cl, _ in rows:
+            coef = bx * dx + by * dy
+            rhs = cl - (bx * px + by * py)
+            small = ca.fabs(coef) <= 1e-12 * ca.sqrt(bx * bx + by * by)
+            ratio = rhs / ca.if_else(small, 1, coef)
+            t_hi = ca.if_else(
+                ca.logic_and(ca.logic_not(small), coef > 0), ca.fmin(t_hi, ratio), t_hi
+            )
+            t_lo = ca.if_else(
+                ca.logic_and(ca.logic_not(small), coef < 0), ca.fmax(t_lo, ratio), t_lo
+            )
+            parallel_ok = ca.logic_and(parallel_ok, ca.logic_or(ca.logic_not(small), rhs >= -tol))
+        t = ca.if_else(t_lo <= t_hi, ca.fmin(ca.fmax(0, t_lo), t_hi), 0.5 * (t_lo + t_hi))
+        consider(px + t * dx, py + t * dy, ca.logic_and(ok, parallel_ok))
     # a NaN bound, pose or wrench makes nothing feasible (mmax would drop a NaN slack)
     # (v == v is simplified away symbolically, so test against the infinities instead)
     finite = ca.SX(1)
