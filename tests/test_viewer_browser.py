@@ -29,18 +29,9 @@ from urllib.parse import urlparse
 import numpy as np
 import pytest
 
-CHROMIUM = "/usr/bin/chromium"
+from cdpr_ws_viz.util import CHROMIUM, CHROMIUM_ARGS
+
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 VIEWPORT = {"width": 1400, "height": 900}
 MIN_STD = 8.0
 """A rendered scene has a grey-level standard deviation above this over the canvas; an
@@ -161,7 +152,7 @@ def test_viewer_renders_in_headless_chromium(tmp_path):
                 str(tmp_path / "profile"),
                 executable_path=CHROMIUM,
                 headless=True,
-                args=CHROMIUM_ARGS,
+                args=list(CHROMIUM_ARGS),
                 viewport=VIEWPORT,
             )
             try:

@@ -10,6 +10,21 @@ import viser
 
 __all__ = ["MessageBox", "fmt", "html_table"]
 
+CHROMIUM = "/usr/bin/chromium"
+"""Debian's Chromium, used headless by the screenshot example and the browser test."""
+
+CHROMIUM_ARGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+)
+"""Flags for a headless Chromium on a closed network (no background connections)."""
+
 _LEVEL_COLOR = {"error": "#c92a2a", "warning": "#e67700", "info": "#1864ab"}
 
 

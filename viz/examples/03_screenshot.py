@@ -22,17 +22,7 @@ import time
 from pathlib import Path
 from urllib.parse import urlparse
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+from cdpr_ws_viz.util import CHROMIUM, CHROMIUM_ARGS
 
 
 def _local_only(route) -> None:
@@ -82,7 +72,7 @@ def shoot(out: Path) -> None:
                 profile,
                 executable_path=CHROMIUM,
                 headless=True,
-                args=ARGS,
+                args=list(CHROMIUM_ARGS),
                 viewport={"width": 1500, "height": 1100},
             )
             try:
