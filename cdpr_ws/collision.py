@@ -421,6 +421,18 @@ def deflection_exact(
     return out.reshape(shape)
 
 
+def _contact_inputs(
+    tau: Any, value: Any, name: str, es: Any, x: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Validated (tau, value, ES, x) of the exact contact model: tau, value >= 0 [N]."""
+    tau = _as_float_array(tau, "tau")
+    value = _as_float_array(value, name)
+    es = _check_es(es)
+    _check_nonneg(tau, "tau")
+    _check_nonneg(value, name)
+    return tau, value, es, _check_fraction(x)
+
+
 def delta_tau_exact(tau: Any, f_c: Any, es: Any, x: Any = 0.5) -> np.ndarray:
     """Tension increase for a contact at fraction x, exact geometric model [N].
 
@@ -436,12 +448,7 @@ def delta_tau_exact(tau: Any, f_c: Any, es: Any, x: Any = 0.5) -> np.ndarray:
     Returns:
         dtau [N].
     """
-    tau = _as_float_array(tau, "tau")
-    f_c = _as_float_array(f_c, "f_c")
-    es = _check_es(es)
-    _check_nonneg(tau, "tau")
-    _check_nonneg(f_c, "f_c")
-    x = _check_fraction(x)
+    tau, f_c, es, x = _contact_inputs(tau, f_c, "f_c", es, x)
     d = deflection_exact(tau / es, f_c / es, x)
     return es * elongation_at_deflection(d, x)
 
@@ -463,12 +470,7 @@ def contact_force_exact(tau: Any, delta_tau: Any, es: Any, x: Any = 0.5) -> np.n
     Returns:
         f_c [N].
     """
-    tau = _as_float_array(tau, "tau")
-    dt = _as_float_array(delta_tau, "delta_tau")
-    es = _check_es(es)
-    _check_nonneg(tau, "tau")
-    _check_nonneg(dt, "delta_tau")
-    x = _check_fraction(x)
+    tau, dt, es, x = _contact_inputs(tau, delta_tau, "delta_tau", es, x)
     e = dt / es
     a = 0.5 * (1.0 + e)
     b = 0.5 * np.sqrt(e * (2.0 + e))

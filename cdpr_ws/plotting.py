@@ -253,10 +253,18 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 130) -> Path:
     """Save a Figure atomically; the format follows the file suffix."""
     path = Path(path)
     suffix = path.suffix or ".png"
+    return _write_atomically(
+        path, suffix, lambda tmp: fig.savefig(tmp, dpi=dpi, format=suffix.lstrip("."))
+    )
+
+
+def _write_atomically(path: Path, suffix: str, write: Any) -> Path:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``
+    (mode 0666 & ~umask); the temporary file is removed if anything fails."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent or ".")
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi, format=suffix.lstrip("."))
+        write(tmp)
         _chmod_default(tmp)
         os.replace(tmp, path)
     except BaseException:
@@ -317,17 +325,9 @@ def animate_release(
         return []
 
     anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".gif", dir=path.parent or ".")
-    os.close(fd)
-    try:
-        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
-        _chmod_default(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return path
+    return _write_atomically(
+        path, ".gif", lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+    )
 
 
 def _chmod_default(path: str | os.PathLike) -> None:
