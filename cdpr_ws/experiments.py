@@ -25,7 +25,6 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -33,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from . import io as cdpr_io
 from .control import Controller, ControllerConfig
 from .errors import InputError, UnknownNameError
 from .robot import Robot
@@ -184,14 +184,13 @@ class PlantCalibration:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PlantCalibration:
         """Inverse of :meth:`to_dict`."""
-        es = np.array([[math.nan if v is None else v for v in row] for row in d["es"]])
         return cls(
             f_c=float(d["f_c"]),
-            poses=np.array(d["poses"]),
-            tau=np.array(d["tau"]),
-            delta_tau=np.array(d["delta_tau"]),
-            cross_talk=np.array(d["cross_talk"]),
-            es=es,
+            poses=np.array(d["poses"], dtype=float),
+            tau=np.array(d["tau"], dtype=float),
+            delta_tau=np.array(d["delta_tau"], dtype=float),
+            cross_talk=np.array(d["cross_talk"], dtype=float),
+            es=np.array(d["es"], dtype=float),  # null (NaN) -> nan
             es_fit=float(d["es_fit"]),
             es_q05=float(d["es_q05"]),
             es_min=float(d["es_min"]),
@@ -313,40 +312,14 @@ def calibrate_plant(
         es_min=float(np.min(es[ok])),
     )
     if cache:
-        _atomic_json(path, cal.to_dict())
+        path.parent.mkdir(parents=True, exist_ok=True)
+        cdpr_io.write_json(path, cal.to_dict(), indent=None)
     return cal
 
 
 def asdict_plant(cfg: PlantConfig) -> dict[str, Any]:
     """The plant settings as a JSON-ready dict."""
     return {k: v for k, v in asdict(cfg).items()}
-
-
-def _chmod_default(path: str | os.PathLike) -> None:
-    """Give a mkstemp file (mode 0600) the mode a plain open() would (0666 & ~umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
-
-
-def _atomic_json(
-    path: Path, obj: Any, *, indent: int | None = None, allow_nan: bool = True
-) -> None:
-    """Write ``obj`` as JSON atomically (temporary file in the same folder, then
-    os.replace; mode 0666 & ~umask like a plain open()); no temporary file is left on
-    error (the OSError propagates)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(obj, fh, indent=indent, allow_nan=allow_nan)
-            fh.write("\n")
-        _chmod_default(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 # -------------------------------------------------------------------------- bench
@@ -927,16 +900,11 @@ def plot_run(bench: Bench, outcome: RunOutcome, path: str | Path) -> Path:
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
-        _chmod_default(tmp)
-        os.replace(tmp, path)
+        with cdpr_io.atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

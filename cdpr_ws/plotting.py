@@ -3,20 +3,19 @@ and an animation of the polygon during a release.
 
 matplotlib is imported inside the functions (never at import time). Figures are built
 with ``matplotlib.figure.Figure`` (no pyplot, no GUI backend needed); pass ``ax=`` to
-draw into an axes of your own. Files are written atomically (temporary file in the same
-folder, then ``os.replace``).
+draw into an axes of your own. Files are written atomically
+(:func:`cdpr_ws.io.atomic_path`).
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .io import atomic_path
 
 __all__ = [
     "animate_release",
@@ -253,24 +252,8 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 130) -> Path:
     """Save a Figure atomically; the format follows the file suffix."""
     path = Path(path)
     suffix = path.suffix or ".png"
-    return _write_atomically(
-        path, suffix, lambda tmp: fig.savefig(tmp, dpi=dpi, format=suffix.lstrip("."))
-    )
-
-
-def _write_atomically(path: Path, suffix: str, write: Any) -> Path:
-    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``
-    (mode 0666 & ~umask); the temporary file is removed if anything fails."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent or ".")
-    os.close(fd)
-    try:
-        write(tmp)
-        _chmod_default(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=suffix.lstrip("."))
     return path
 
 
@@ -325,13 +308,6 @@ def animate_release(
         return []
 
     anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
-    return _write_atomically(
-        path, ".gif", lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
-    )
-
-
-def _chmod_default(path: str | os.PathLike) -> None:
-    """Give a mkstemp file (mode 0600) the mode a plain open() would (0666 & ~umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
+    with atomic_path(path) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+    return path

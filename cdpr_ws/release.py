@@ -23,13 +23,10 @@ Pieces:
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import json
 import math
-import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from . import io as cdpr_io
 from .errors import InputError, UnknownNameError
 from .polygon import FEAS_TOL, FeasibilityPolygon, polygon_from_decomposition
 
@@ -636,8 +634,7 @@ class ReleaseTrajectory:
             else:
                 cols[name] = [float(v) if math.isfinite(v) else None for v in col]
         data["data"] = cols
-        text = json.dumps(_jsonable(data), indent=1, allow_nan=False)
-        return _atomic_write_text(Path(path), text + "\n")
+        return _atomic_write_text(Path(path), cdpr_io.dumps_json(data, indent=1))
 
     def to_npz(self, path: str | Path) -> Path:
         """Write the arrays (t, s, t_max_k, t_max_k_nominal, tau, lam, found, residual,
@@ -659,7 +656,7 @@ class ReleaseTrajectory:
             "pose": self.pose,
             "w_ext": self.w_ext,
             "cable": np.array(self.cable),
-            "meta": np.array(json.dumps(_jsonable(self.metadata()), allow_nan=False)),
+            "meta": np.array(json.dumps(cdpr_io.to_jsonable(self.metadata()), allow_nan=False)),
         }
         if self.gamma_ff is not None:
             arrays["gamma_ff"] = self.gamma_ff
@@ -681,24 +678,8 @@ class ReleaseTrajectory:
         return writers[path.suffix.lower()](path)
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
-
-
 def _atomic_write(path: Path, write: Any, *, binary: bool) -> Path:
-    """Write through a temporary file in the same folder, then os.replace.
+    """Write atomically with :func:`cdpr_ws.io.atomic_open`.
 
     An OSError (no such folder, permission denied, a directory at ``path``, disk full)
     becomes an :class:`InputError` naming the path.
@@ -707,22 +688,10 @@ def _atomic_write(path: Path, write: Any, *, binary: bool) -> Path:
     if not folder.is_dir():
         raise InputError(f"{path}: folder {folder} does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    except OSError as err:
-        raise InputError(f"{path}: cannot write here: {err.strerror or err}") from err
-    try:
-        with os.fdopen(fd, "wb" if binary else "w", encoding=None if binary else "utf-8") as fh:
+        with cdpr_io.atomic_open(path, "wb" if binary else "w") as fh:
             write(fh)
-        _chmod_default(tmp)
-        os.replace(tmp, path)
     except OSError as err:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
         raise InputError(f"{path}: cannot write: {err.strerror or err}") from err
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
     return path
 
 
@@ -894,10 +863,3 @@ def release_trajectory(
         solve_time=res.solve_time,
         full_release_feasible=full,
     )
-
-
-def _chmod_default(path: str | os.PathLike) -> None:
-    """Give a mkstemp file (mode 0600) the mode a plain open() would (0666 & ~umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from . import io as cdpr_io
 from .errors import DataFileError, InputError, UnknownNameError
 from .feasibility import FEAS_TOL, classify_decomposed, decomposed_statics
 from .robot import Robot
@@ -453,32 +454,27 @@ class WorkspaceResult:
             arrays["releasable"] = self.releasable
         if self.min_tension is not None:
             arrays["min_tension"] = self.min_tension
-        temps: list[tuple[str, Path, Path]] = []  # (key, temporary, final), summary last
-        try:
-            tmp = _write_temp(out / NPZ_NAME, lambda f: np.savez_compressed(f, **arrays))
-            temps.append(("npz", tmp, out / NPZ_NAME))
-            mesh_files = {}
+        # every file is written completely to a temporary name first; the group then
+        # renames them into place, summary.json last (a crash between two renames leaves
+        # run_ids that differ, which load_workspace reports)
+        mesh_files: dict[str, str] = {}
+        with cdpr_io.AtomicGroup() as group:
+            with group.open(out / NPZ_NAME, "wb") as f:
+                np.savez_compressed(f, **arrays)
+            written["npz"] = out / NPZ_NAME
             if meshes:
                 for kind in self.kinds:
                     if not self.masks[kind].any():
                         continue
                     data = self.mesh(kind).export(file_type="stl")
                     name = f"mesh_{kind}.stl"
-                    tmp = _write_temp(out / name, lambda f, d=data: f.write(d))
-                    temps.append((f"mesh_{kind}", tmp, out / name))
+                    with group.open(out / name, "wb") as f:
+                        f.write(data)
+                    written[f"mesh_{kind}"] = out / name
                     mesh_files[kind] = name
-            text = self._summary_text(mesh_files)
-            tmp = _write_temp(out / SUMMARY_NAME, lambda f: f.write(text.encode()))
-            temps.append(("summary", tmp, out / SUMMARY_NAME))
-        except BaseException:
-            for _, tmp, _ in temps:
-                tmp.unlink(missing_ok=True)
-            raise
-        # every file is complete: rename them into place, summary.json last (a crash
-        # between two renames leaves run_ids that differ, which load_workspace reports)
-        for key, tmp, final in temps:
-            os.replace(tmp, final)
-            written[key] = final
+            with group.open(out / SUMMARY_NAME, "w") as f:
+                f.write(self._summary_text(mesh_files))
+            written["summary"] = out / SUMMARY_NAME
         for stale in out.glob("mesh_*.stl"):  # meshes of an earlier run
             if stale.name not in mesh_files.values():
                 stale.unlink(missing_ok=True)
@@ -497,35 +493,7 @@ class WorkspaceResult:
                 "files": {"npz": NPZ_NAME, "meshes": mesh_files},
             }
         )
-        return json.dumps(_jsonable(summary), indent=2, allow_nan=False) + "\n"
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    return obj
-
-
-def _write_temp(path: Path, write: Callable[[Any], object]) -> Path:
-    """Write through ``write(binary file)`` to a temporary file next to ``path`` and
-    return its name; the temporary file is removed on any failure (Ctrl-C too)."""
-    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex[:12]}.tmp"
-    try:
-        with open(tmp, "xb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return tmp
+        return cdpr_io.dumps_json(summary, indent=2)
 
 
 # ---------------------------------------------------------------------- loading

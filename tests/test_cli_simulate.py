@@ -164,22 +164,6 @@ def test_bad_out_subprocess(tmp_path, kind, message):
     assert not list(tmp_path.rglob("*.tmp"))
 
 
-def test_atomic_json_mode_and_no_leftover(tmp_path):
-    import os
-
-    from cdpr_ws.experiments import _atomic_json
-
-    mask = os.umask(0)
-    os.umask(mask)
-    path = tmp_path / "a.json"
-    _atomic_json(path, {"a": 1.0}, indent=1, allow_nan=False)
-    assert json.loads(path.read_text()) == {"a": 1.0}
-    assert path.stat().st_mode & 0o777 == 0o666 & ~mask
-    with pytest.raises(ValueError):
-        _atomic_json(tmp_path / "b.json", {"a": float("nan")}, allow_nan=False)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
-
-
 def test_reaction_times_only_pressed_cable(craft):
     from cdpr_ws.experiments import Bench, RunOutcome, summarise
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from typing import Any
@@ -58,32 +57,15 @@ def parse_floats(values: list[str], name: str, count: int | None = None) -> list
     return out
 
 
-def _clean(obj: Any) -> Any:
-    """Make numpy scalars/arrays and non-finite floats JSON-safe (NaN/inf -> null)."""
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    return obj
-
-
 def print_json(obj: Any) -> None:
     """Print one JSON object on stdout (NaN and inf become null)."""
-    json.dump(_clean(obj), sys.stdout, indent=2, allow_nan=False)
-    sys.stdout.write("\n")
+    from ..io import dumps_json
+
+    sys.stdout.write(dumps_json(obj, indent=2))
 
 
 def to_jsonable(obj: Any) -> Any:
-    """The JSON-safe version of obj (see print_json)."""
-    return _clean(obj)
+    """The JSON-safe version of obj (see print_json): :func:`cdpr_ws.io.to_jsonable`."""
+    from ..io import to_jsonable as sanitise
+
+    return sanitise(obj)

@@ -124,14 +124,13 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments import (
         Bench,
         BenchConfig,
-        _atomic_json,
         plot_run,
         run_experiment,
         summarise,
     )
+    from ..io import write_json
     from ..robot import load_robot
     from ..sim import PlantConfig
-    from .common import to_jsonable
 
     # every argument is checked before anything is written
     if args.runs < 1:
@@ -185,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
     if out_dir is not None:
         path = out_dir / f"{args.experiment}.json"
         try:
-            _atomic_json(path, to_jsonable(summary), indent=1, allow_nan=False)
+            write_json(path, summary, indent=1)
         except OSError as err:
             raise InputError(f"--out: cannot write {path}: {err.strerror or err}") from err
         summary["files"] = [str(path)]
