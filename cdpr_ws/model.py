@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import InputError
+from .io import atomic_path
 from .robot import Robot
 
 __all__ = [
@@ -236,7 +237,8 @@ def compile_functions(
     The shared library is cached on disk (``$CDPR_WS_CACHE`` or ``~/.cache/cdpr_ws``)
     under a hash of the generated C source itself (plus the compiler flags and the
     CasADi version), so any change of the functions gives a new library and a stale
-    one is never loaded. It is written to a temporary name and renamed, so concurrent
+    one is never loaded. It is written to a temporary name and renamed
+    (:func:`cdpr_ws.io.atomic_path`), so concurrent
     or interrupted builds never leave a broken library. ``tag`` only prefixes the file
     name (e.g. the robot name) for humans. Returns None when no compiler is found or
     compilation fails: callers keep the interpreted functions. Otherwise returns the
@@ -253,10 +255,9 @@ def compile_functions(
                 cc = _compiler()
                 if cc is None:
                     return None
-                out = Path(tmp) / lib.name
-                cmd = [cc, *_CFLAGS, str(src), "-o", str(out), "-lm"]
-                subprocess.run(cmd, check=True, capture_output=True, timeout=600)
-                os.replace(out, lib)
+                with atomic_path(lib) as out:  # removed if the compiler fails
+                    cmd = [cc, *_CFLAGS, str(src), "-o", str(out), "-lm"]
+                    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
     except (OSError, subprocess.SubprocessError):
         return None
     try:
