@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .io import atomic_path
+from .palette import LAMBDA_COLOR, POLYGON_ALPHA, POLYGON_COLOR, cable_color, polygon_view
 
 __all__ = [
     "animate_release",
@@ -26,53 +27,6 @@ __all__ = [
     "polygon_view",
     "save_figure",
 ]
-
-_PALETTE = (
-    "tab:red",
-    "tab:orange",
-    "tab:purple",
-    "tab:brown",
-    "tab:pink",
-    "tab:gray",
-    "tab:olive",
-    "tab:cyan",
-    "black",
-    "gold",
-    "navy",
-    "teal",
-)
-POLYGON_COLOR = "tab:green"
-LAMBDA_COLOR = "tab:blue"
-
-
-def cable_color(cable: int) -> str:
-    """The colour of cable 1..m in every cdpr_ws plot (cable 1 red, as in the paper)."""
-    return _PALETTE[(int(cable) - 1) % len(_PALETTE)]
-
-
-def polygon_view(polys: Any, pad: float = 0.25, min_half: float = 2.0) -> tuple[float, ...]:
-    """A view box (x0, x1, y0, y1) [N] holding the polygons' vertices, lambda* and the
-    origin, padded by ``pad`` of its size (and at least ``min_half`` N around the centre).
-    """
-    if not isinstance(polys, (list, tuple)):
-        polys = [polys]
-    pts = [np.zeros((1, 2))]
-    for p in polys:
-        if p.vertices.size:
-            pts.append(p.vertices)
-        if np.all(np.isfinite(p.lam)):
-            pts.append(p.lam[None])
-    allp = np.concatenate(pts)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    centre = 0.5 * (lo + hi)
-    half = np.maximum(0.5 * (hi - lo) * (1.0 + 2.0 * pad), min_half)
-    half[:] = half.max()  # square view, equal scales
-    return (
-        float(centre[0] - half[0]),
-        float(centre[0] + half[0]),
-        float(centre[1] - half[1]),
-        float(centre[1] + half[1]),
-    )
 
 
 def _new_figure(figsize: tuple[float, float]) -> Any:
@@ -134,7 +88,9 @@ def plot_polygon(
         )
     v = poly.vertices
     if poly.dimension == 2:
-        ax.fill(v[:, 0], v[:, 1], color=POLYGON_COLOR, alpha=0.45, label="feasible polygon")
+        ax.fill(
+            v[:, 0], v[:, 1], color=POLYGON_COLOR, alpha=POLYGON_ALPHA, label="feasible polygon"
+        )
     elif poly.dimension == 1:
         ax.plot(v[:, 0], v[:, 1], color=POLYGON_COLOR, linewidth=5, label="feasible segment")
     elif poly.dimension == 0:

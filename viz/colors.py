@@ -19,6 +19,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from cdpr_ws.palette import hex_color
+
 __all__ = [
     "COLORMAP",
     "INFEASIBLE_COLOR",
@@ -110,11 +112,6 @@ def display_colors(rgb: np.ndarray) -> np.ndarray:
     return np.round(lin * 255.0).astype(np.uint8)
 
 
-def _hex(rgb: tuple[int, int, int] | np.ndarray) -> str:
-    r, g, b = (int(v) for v in rgb)
-    return f"#{r:02x}{g:02x}{b:02x}"
-
-
 def legend_html(t_min: np.ndarray, t_max: np.ndarray, title: str = "Cable tension") -> str:
     """An HTML legend: the gradient bar from t_min to t_max [N] plus the slack and
     infeasible swatches.
@@ -126,7 +123,7 @@ def legend_html(t_min: np.ndarray, t_max: np.ndarray, title: str = "Cable tensio
     lo = np.atleast_1d(np.asarray(t_min, dtype=float))
     hi = np.atleast_1d(np.asarray(t_max, dtype=float))
     idx = np.round(np.linspace(0, _LUT_SIZE - 1, 9)).astype(int)
-    stops = ", ".join(f"{_hex(_lut()[i])} {100.0 * k / 8:.1f}%" for k, i in enumerate(idx))
+    stops = ", ".join(f"{hex_color(_lut()[i])} {100.0 * k / 8:.1f}%" for k, i in enumerate(idx))
     if np.ptp(lo) == 0 and np.ptp(hi) == 0:
         labels = (f"{lo[0]:g}", f"{0.5 * (lo[0] + hi[0]):g}", f"{hi[0]:g}")
     else:
@@ -142,8 +139,8 @@ def legend_html(t_min: np.ndarray, t_max: np.ndarray, title: str = "Cable tensio
         '<div style="height:12px;border-radius:3px;'
         f'background:linear-gradient(to right, {stops})"></div>'
         f'<div style="display:flex;justify-content:space-between">{ticks}</div>'
-        f'<div><span style="{swatch.format(_hex(SLACK_COLOR))}"></span>'
+        f'<div><span style="{swatch.format(hex_color(SLACK_COLOR))}"></span>'
         f"slack (&lt; {SLACK_TENSION:g} N)"
-        f'<span style="{swatch.format(_hex(INFEASIBLE_COLOR))}"></span>infeasible pose'
+        f'<span style="{swatch.format(hex_color(INFEASIBLE_COLOR))}"></span>infeasible pose'
         "</div></div>"
     )

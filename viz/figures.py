@@ -18,8 +18,19 @@ from typing import Any
 
 import numpy as np
 
+from cdpr_ws.palette import (
+    CABLE_PALETTE,
+    LAMBDA_COLOR,
+    POLYGON_ALPHA,
+    POLYGON_COLOR,
+    cable_color,
+    polygon_view,
+    rgba,
+)
+
 __all__ = [
     "CABLE_PALETTE",
+    "VIEW_PAD",
     "cable_color",
     "clip_line",
     "line_foot",
@@ -28,53 +39,12 @@ __all__ = [
     "tensions_figure",
 ]
 
-CABLE_PALETTE = (
-    "#d62728",
-    "#ff7f0e",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#bcbd22",
-    "#17becf",
-    "#000000",
-    "#ffd700",
-    "#000080",
-    "#008080",
-)
-"""Colour of cable 1, 2, ... in the plots (cable 1 red, as in the paper's Fig. 24)."""
+POLYGON_FILL = rgba(POLYGON_COLOR, POLYGON_ALPHA)
+"""Fill of the feasible polygon (plotly colour)."""
 
-POLYGON_COLOR = "rgba(44, 160, 44, 0.45)"
-LAMBDA_COLOR = "#1f77b4"
-
-
-def cable_color(cable: int) -> str:
-    """Plot colour of cable 1..m."""
-    return CABLE_PALETTE[(int(cable) - 1) % len(CABLE_PALETTE)]
-
-
-def polygon_view(
-    polygons: list[Any],
-    extra: np.ndarray | None = None,
-    pad: float = 0.3,
-    min_half: float = 2.0,
-) -> tuple:
-    """A square view box (x0, x1, y0, y1) [N] holding the polygons' vertices, their
-    lambda*, the origin and the ``extra`` points (K, 2) [N], padded by ``pad`` of its
-    size."""
-    pts = [np.zeros((1, 2))]
-    if extra is not None:
-        pts.append(np.asarray(extra, dtype=float).reshape(-1, 2))
-    for p in polygons:
-        if p.vertices.size:
-            pts.append(np.asarray(p.vertices, dtype=float).reshape(-1, 2))
-        if np.all(np.isfinite(p.lam)):
-            pts.append(np.asarray(p.lam, dtype=float)[None])
-    allp = np.concatenate(pts)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    centre = 0.5 * (lo + hi)
-    half = float(max(np.max(0.5 * (hi - lo) * (1.0 + 2.0 * pad)), min_half))
-    return (centre[0] - half, centre[0] + half, centre[1] - half, centre[1] + half)
+VIEW_PAD = 0.3
+"""Margin of the Release tab's lambda-space view, as a fraction of its extent [-]
+(:func:`cdpr_ws.palette.polygon_view`)."""
 
 
 def line_foot(normal: np.ndarray, offset: float) -> np.ndarray:
@@ -151,8 +121,8 @@ def polygon_figure(poly: Any, box: tuple, *, released: int | None = None, title:
                 y=closed[:, 1],
                 mode="lines",
                 fill="toself",
-                fillcolor=POLYGON_COLOR,
-                line={"color": "rgb(44, 160, 44)", "width": 1},
+                fillcolor=POLYGON_FILL,
+                line={"color": POLYGON_COLOR, "width": 1},
                 name="feasible polygon",
                 hoverinfo="name",
             )
@@ -163,8 +133,8 @@ def polygon_figure(poly: Any, box: tuple, *, released: int | None = None, title:
                 x=v[:, 0],
                 y=v[:, 1],
                 mode="lines+markers",
-                line={"color": "rgb(44, 160, 44)", "width": 5},
-                marker={"color": "rgb(44, 160, 44)", "size": 8},
+                line={"color": POLYGON_COLOR, "width": 5},
+                marker={"color": POLYGON_COLOR, "size": 8},
                 name="feasible polygon",
             )
         )

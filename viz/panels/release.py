@@ -14,7 +14,7 @@ import viser
 
 from cdpr_ws.errors import CdprError
 
-from ..figures import line_foot, polygon_figure, polygon_view, tensions_figure
+from ..figures import VIEW_PAD, line_foot, polygon_figure, polygon_view, tensions_figure
 from ..util import MessageBox, fmt
 
 if TYPE_CHECKING:
@@ -149,7 +149,7 @@ class ReleasePanel:
             line_foot(first.A[row], first.c[row]),
             line_foot(first.A[row], traj.t_min[k - 1] - traj.tau_p[k - 1]),
         ]
-        self._box = polygon_view([first, last], extra=np.array(feet))
+        self._box = polygon_view([first, last], extra=np.array(feet), pad=VIEW_PAD)
         self.time.max = float(traj.t[-1])
         self.time.step = float(traj.dt)
         self.time.disabled = False

@@ -9,6 +9,7 @@ import numpy as np
 import viser
 
 from cdpr_ws.errors import CdprError
+from cdpr_ws.palette import LAYER_COLORS
 
 from ..colors import display_colors
 from ..util import MessageBox, fmt, html_table
@@ -20,14 +21,6 @@ __all__ = ["LAYERS", "LAYER_COLORS", "WorkspacePanel", "shell_points"]
 
 LAYERS = ("sfw", "pinv", "rsfw_k", "release_safe")
 """The layer toggles; ``rsfw_k`` shows the restrained workspace of the selected cable."""
-
-LAYER_COLORS = {
-    "sfw": (44, 160, 44),
-    "pinv": (31, 119, 180),
-    "rsfw_k": (255, 127, 14),
-    "release_safe": (148, 103, 189),
-}
-"""RGB of each layer (points and meshes)."""
 
 MESH_OPACITY = 0.35
 """Opacity of the marching-cubes surfaces [-]."""

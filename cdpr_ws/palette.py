@@ -1,0 +1,130 @@
+"""The look shared by the matplotlib plots (:mod:`cdpr_ws.plotting`) and the browser
+viewer (``cdpr_ws_viz``): the cable palette, the lambda-space colours, the workspace
+layer colours, and the view box of a lambda-space figure.
+
+Pure Python and numpy: no matplotlib, plotly or viser import, so both sides (and
+studies) can use it. Colours are ``"#rrggbb"`` strings, which matplotlib and plotly
+both accept; the workspace layers are RGB tuples, which viser wants.
+docs/viewer.md ("Colours") lists them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "CABLE_PALETTE",
+    "LAMBDA_COLOR",
+    "LAYER_COLORS",
+    "POLYGON_ALPHA",
+    "POLYGON_COLOR",
+    "cable_color",
+    "hex_color",
+    "polygon_view",
+    "rgb",
+    "rgba",
+]
+
+CABLE_PALETTE = (
+    "#d62728",  # red (matplotlib tab:red)
+    "#ff7f0e",  # orange
+    "#9467bd",  # purple
+    "#8c564b",  # brown
+    "#e377c2",  # pink
+    "#7f7f7f",  # grey
+    "#bcbd22",  # olive
+    "#17becf",  # cyan
+    "#000000",  # black
+    "#ffd700",  # gold
+    "#000080",  # navy
+    "#008080",  # teal
+)
+"""Colour of cable 1, 2, ... (cable 1 red, as in the paper's Fig. 24); it repeats after
+12 cables."""
+
+POLYGON_COLOR = "#2ca02c"
+"""The feasible polygon in the lambda-space (green, matplotlib tab:green)."""
+
+POLYGON_ALPHA = 0.45
+"""Opacity of the polygon's fill [-]."""
+
+LAMBDA_COLOR = "#1f77b4"
+"""lambda*, the minimum-norm point (blue, matplotlib tab:blue)."""
+
+LAYER_COLORS: dict[str, tuple[int, int, int]] = {
+    "sfw": (44, 160, 44),  # green
+    "pinv": (31, 119, 180),  # blue
+    "rsfw_k": (255, 127, 14),  # orange
+    "release_safe": (148, 103, 189),  # purple
+}
+"""RGB of each workspace layer of the viewer (points and meshes)."""
+
+
+def cable_color(cable: int) -> str:
+    """The colour of cable 1..m (numbered from 1, as the user sees it)."""
+    return CABLE_PALETTE[(int(cable) - 1) % len(CABLE_PALETTE)]
+
+
+def rgb(color: str) -> tuple[int, int, int]:
+    """``"#rrggbb"`` -> (r, g, b), each 0..255."""
+    h = color.lstrip("#")
+    if len(h) != 6:
+        raise ValueError(f"not a #rrggbb colour: {color!r}")
+    return (int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16))
+
+
+def hex_color(color: tuple[int, int, int] | np.ndarray) -> str:
+    """(r, g, b), each 0..255 -> ``"#rrggbb"``."""
+    r, g, b = (int(v) for v in color)
+    return f"#{r:02x}{g:02x}{b:02x}"
+
+
+def rgba(color: str, alpha: float) -> str:
+    """``"#rrggbb"`` and an opacity [-] -> a CSS ``"rgba(r, g, b, a)"`` string."""
+    r, g, b = rgb(color)
+    return f"rgba({r}, {g}, {b}, {alpha:g})"
+
+
+def polygon_view(
+    polygons: Any,
+    extra: np.ndarray | None = None,
+    pad: float = 0.25,
+    min_half: float = 2.0,
+) -> tuple[float, float, float, float]:
+    """A square view box (x0, x1, y0, y1) [N] in the lambda-space.
+
+    It holds every polygon's vertices and finite lambda*, the origin and the ``extra``
+    points (K, 2) [N]; its half side is the larger half extent of those points times
+    ``1 + 2 pad``, and at least ``min_half`` [N]. Equal scales on both axes.
+
+    Args:
+        polygons: one :class:`~cdpr_ws.polygon.FeasibilityPolygon` or a sequence of them
+            (anything with ``vertices`` (V, 2) and ``lam`` (2,)).
+        extra: more points to hold, (K, 2) [N].
+        pad: margin, as a fraction of the points' extent on each side [-].
+        min_half: smallest half side [N].
+    """
+    if not isinstance(polygons, Sequence):
+        polygons = [polygons]
+    pts = [np.zeros((1, 2))]
+    if extra is not None:
+        pts.append(np.asarray(extra, dtype=float).reshape(-1, 2))
+    for p in polygons:
+        v = np.asarray(p.vertices, dtype=float).reshape(-1, 2)
+        pts.append(v[np.all(np.isfinite(v), axis=1)])
+        lam = np.asarray(p.lam, dtype=float).reshape(2)
+        if np.all(np.isfinite(lam)):
+            pts.append(lam[None])
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    half = max(float(np.max(0.5 * (hi - lo))) * (1.0 + 2.0 * pad), float(min_half))
+    return (
+        float(centre[0] - half),
+        float(centre[0] + half),
+        float(centre[1] - half),
+        float(centre[1] + half),
+    )
