@@ -56,6 +56,9 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "BODY_REGIONS",
     "CALIBRATION_COLUMNS",
+    "ES_MAX",
+    "ES_MIN",
+    "X_MIN",
     "BodyRegion",
     "CalibrationData",
     "CalibrationResult",
@@ -675,7 +678,11 @@ def tension_threshold(tau_ff: Any, f_adm: float, es: Any, contact: Any = "mid") 
 # ---------------------------------------------------------------------- calibration
 CALIBRATION_COLUMNS = ("tau", "f_c", "tau_total")
 X_MIN = 1e-5
-"""Smallest contact fraction (and 1 - largest) accepted in a calibration file [-]."""
+"""Smallest contact fraction (and 1 - largest) accepted in a calibration file and by the
+CLI's ``--contact`` [-]."""
+ES_MIN, ES_MAX = 1.0, 1.0e9
+"""Accepted range of a stiffness product ES given by the user (CLI ``--es``) [N]: a
+softer cable than 1 N is not a cable."""
 CONFIDENCE_RANGE = (0.5, 1.0 - 1e-6)
 """Accepted confidence levels of :func:`calibrate_es` [-]."""
 

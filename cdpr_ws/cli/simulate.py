@@ -7,14 +7,13 @@ import math
 import sys
 from typing import Any
 
+from ..collision import ES_MAX, ES_MIN
+from ..experiments import EXPERIMENTS
 from .common import add_json_argument, add_robot_argument, print_json
 
 NAME = "simulate"
 HELP = "closed-loop experiments: nominal, impacts, crushing, release (paper sections 4-6)"
 
-EXPERIMENTS = ("nominal", "impacts", "crushing", "release")
-ES_MIN, ES_MAX = 1.0, 1.0e9
-"""Accepted range of a numeric --es [N] (a softer cable than 1 N is not a cable)."""
 NOISE_MAX = 100.0
 """Largest --noise [N] (5 times CRAFT's t_max range would drown every signal)."""
 

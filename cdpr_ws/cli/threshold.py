@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from ..collision import ES_MAX, ES_MIN, X_MIN
 from .common import add_json_argument, add_robot_argument, parse_floats, print_json
 
 NAME = "threshold"
@@ -45,12 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", metavar="FILE.png", help="write a plot of dtau and the threshold")
 
 
-ES_MIN, ES_MAX = 1.0, 1.0e9
-"""Accepted --es range [N]."""
 FORCE_MAX = 1.0e6
 """Largest --force and --tensions value [N]."""
-X_MIN = 1e-5
-"""Contact fractions must lie in [X_MIN, 1 - X_MIN]."""
 MAX_ROWS = 101
 """Largest number of rows of the default table (0, 10, ... up to t_max)."""
 
