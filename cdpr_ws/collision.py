@@ -280,6 +280,16 @@ def delta_tau_paper(tau: Any, f_c: Any, es: Any) -> np.ndarray:
     return es * elongation_at_deflection(d, 0.5)
 
 
+def _eq11_cube_roots(tau: Any, f_c: Any, es: Any) -> tuple[np.ndarray, ...]:
+    """The terms shared by both readings of Eq. 11: tau_R = tau / ES and the real cube
+    roots u, v = cbrt(A +- sqrt D), A = f_R / 16, D = f_R^2 / 256 + tau_R^3 / 216 [-]."""
+    tau_r = np.asarray(tau, dtype=float) / np.asarray(es, dtype=float)
+    f_r = np.asarray(f_c, dtype=float) / np.asarray(es, dtype=float)
+    a = f_r / 16.0
+    sd = np.sqrt(f_r**2 / 256.0 + tau_r**3 / 216.0)
+    return tau_r, np.cbrt(a + sd), np.cbrt(a - sd)
+
+
 def eq11_corrected(tau: Any, f_c: Any, es: Any) -> np.ndarray:
     """The composition of Eq. 4, 7 and 10 written out as one formula (what Eq. 11 should be).
 
@@ -296,12 +306,7 @@ def eq11_corrected(tau: Any, f_c: Any, es: Any) -> np.ndarray:
     Returns:
         dtau [N].
     """
-    tau_r = np.asarray(tau, dtype=float) / np.asarray(es, dtype=float)
-    f_r = np.asarray(f_c, dtype=float) / np.asarray(es, dtype=float)
-    a = f_r / 16.0
-    sd = np.sqrt(f_r**2 / 256.0 + tau_r**3 / 216.0)
-    u = np.cbrt(a + sd)
-    v = np.cbrt(a - sd)
+    tau_r, u, v = _eq11_cube_roots(tau, f_c, es)
     return np.asarray(es) * (-1.0 + 2.0 * np.sqrt(u * u + v * v - tau_r / 3.0 + 0.25))
 
 
@@ -313,12 +318,7 @@ def eq11_printed(tau: Any, f_c: Any, es: Any) -> np.ndarray:
     delta_CR^2 + tau_R/3 - 1/4), so the result is complex; returned as complex [N].
     Kept only to document the discrepancy (docs/collision.md).
     """
-    tau_r = np.asarray(tau, dtype=float) / np.asarray(es, dtype=float)
-    f_r = np.asarray(f_c, dtype=float) / np.asarray(es, dtype=float)
-    a = f_r / 16.0
-    sd = np.sqrt(f_r**2 / 256.0 + tau_r**3 / 216.0)
-    u = np.cbrt(a + sd)
-    v = np.cbrt(a - sd)
+    _, u, v = _eq11_cube_roots(tau, f_c, es)
     inner = (u * u + v * v - 0.25).astype(complex)
     return np.asarray(es) * (-1.0 + 2.0 * np.sqrt(inner))
 
