@@ -3,20 +3,20 @@ and an animation of the polygon during a release.
 
 matplotlib is imported inside the functions (never at import time). Figures are built
 with ``matplotlib.figure.Figure`` (no pyplot, no GUI backend needed); pass ``ax=`` to
-draw into an axes of your own. Files are written atomically (temporary file in the same
-folder, then ``os.replace``).
+draw into an axes of your own. Files are written atomically
+(:func:`cdpr_ws.io.atomic_path`).
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .io import atomic_path
+from .palette import LAMBDA_COLOR, POLYGON_ALPHA, POLYGON_COLOR, cable_color, polygon_view
 
 __all__ = [
     "animate_release",
@@ -27,53 +27,6 @@ __all__ = [
     "polygon_view",
     "save_figure",
 ]
-
-_PALETTE = (
-    "tab:red",
-    "tab:orange",
-    "tab:purple",
-    "tab:brown",
-    "tab:pink",
-    "tab:gray",
-    "tab:olive",
-    "tab:cyan",
-    "black",
-    "gold",
-    "navy",
-    "teal",
-)
-POLYGON_COLOR = "tab:green"
-LAMBDA_COLOR = "tab:blue"
-
-
-def cable_color(cable: int) -> str:
-    """The colour of cable 1..m in every cdpr_ws plot (cable 1 red, as in the paper)."""
-    return _PALETTE[(int(cable) - 1) % len(_PALETTE)]
-
-
-def polygon_view(polys: Any, pad: float = 0.25, min_half: float = 2.0) -> tuple[float, ...]:
-    """A view box (x0, x1, y0, y1) [N] holding the polygons' vertices, lambda* and the
-    origin, padded by ``pad`` of its size (and at least ``min_half`` N around the centre).
-    """
-    if not isinstance(polys, (list, tuple)):
-        polys = [polys]
-    pts = [np.zeros((1, 2))]
-    for p in polys:
-        if p.vertices.size:
-            pts.append(p.vertices)
-        if np.all(np.isfinite(p.lam)):
-            pts.append(p.lam[None])
-    allp = np.concatenate(pts)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    centre = 0.5 * (lo + hi)
-    half = np.maximum(0.5 * (hi - lo) * (1.0 + 2.0 * pad), min_half)
-    half[:] = half.max()  # square view, equal scales
-    return (
-        float(centre[0] - half[0]),
-        float(centre[0] + half[0]),
-        float(centre[1] - half[1]),
-        float(centre[1] + half[1]),
-    )
 
 
 def _new_figure(figsize: tuple[float, float]) -> Any:
@@ -135,7 +88,9 @@ def plot_polygon(
         )
     v = poly.vertices
     if poly.dimension == 2:
-        ax.fill(v[:, 0], v[:, 1], color=POLYGON_COLOR, alpha=0.45, label="feasible polygon")
+        ax.fill(
+            v[:, 0], v[:, 1], color=POLYGON_COLOR, alpha=POLYGON_ALPHA, label="feasible polygon"
+        )
     elif poly.dimension == 1:
         ax.plot(v[:, 0], v[:, 1], color=POLYGON_COLOR, linewidth=5, label="feasible segment")
     elif poly.dimension == 0:
@@ -253,24 +208,8 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 130) -> Path:
     """Save a Figure atomically; the format follows the file suffix."""
     path = Path(path)
     suffix = path.suffix or ".png"
-    return _write_atomically(
-        path, suffix, lambda tmp: fig.savefig(tmp, dpi=dpi, format=suffix.lstrip("."))
-    )
-
-
-def _write_atomically(path: Path, suffix: str, write: Any) -> Path:
-    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``
-    (mode 0666 & ~umask); the temporary file is removed if anything fails."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent or ".")
-    os.close(fd)
-    try:
-        write(tmp)
-        _chmod_default(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=suffix.lstrip("."))
     return path
 
 
@@ -325,13 +264,6 @@ def animate_release(
         return []
 
     anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
-    return _write_atomically(
-        path, ".gif", lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
-    )
-
-
-def _chmod_default(path: str | os.PathLike) -> None:
-    """Give a mkstemp file (mode 0600) the mode a plain open() would (0666 & ~umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
+    with atomic_path(path) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+    return path

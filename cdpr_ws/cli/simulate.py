@@ -7,14 +7,13 @@ import math
 import sys
 from typing import Any
 
+from ..collision import ES_MAX, ES_MIN
+from ..experiments import EXPERIMENTS
 from .common import add_json_argument, add_robot_argument, print_json
 
 NAME = "simulate"
 HELP = "closed-loop experiments: nominal, impacts, crushing, release (paper sections 4-6)"
 
-EXPERIMENTS = ("nominal", "impacts", "crushing", "release")
-ES_MIN, ES_MAX = 1.0, 1.0e9
-"""Accepted range of a numeric --es [N] (a softer cable than 1 N is not a cable)."""
 NOISE_MAX = 100.0
 """Largest --noise [N] (5 times CRAFT's t_max range would drown every signal)."""
 
@@ -124,14 +123,13 @@ def run(args: argparse.Namespace) -> int:
     from ..experiments import (
         Bench,
         BenchConfig,
-        _atomic_json,
         plot_run,
         run_experiment,
         summarise,
     )
+    from ..io import write_json
     from ..robot import load_robot
     from ..sim import PlantConfig
-    from .common import to_jsonable
 
     # every argument is checked before anything is written
     if args.runs < 1:
@@ -185,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
     if out_dir is not None:
         path = out_dir / f"{args.experiment}.json"
         try:
-            _atomic_json(path, to_jsonable(summary), indent=1, allow_nan=False)
+            write_json(path, summary, indent=1)
         except OSError as err:
             raise InputError(f"--out: cannot write {path}: {err.strerror or err}") from err
         summary["files"] = [str(path)]
