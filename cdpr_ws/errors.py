@@ -14,6 +14,11 @@ class CdprError(Exception):
     """Base class of every error cdpr_ws raises on malformed input."""
 
 
+class CdprWarning(UserWarning):
+    """Base class of the warnings cdpr_ws emits: the input is valid but probably not what
+    the user meant (a rank-deficient robot, an empty default box, a fallback taken)."""
+
+
 class RobotFileError(CdprError):
     """A robot description is malformed.
 

@@ -12,7 +12,9 @@ Conventions (see ``docs/conventions.md``):
 from __future__ import annotations
 
 import hashlib
+import json
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -20,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import RobotFileError, UnknownNameError
+from .errors import CdprWarning, RobotFileError, UnknownNameError
 
 try:  # Python >= 3.11
     import tomllib
@@ -39,12 +41,25 @@ __all__ = [
 DOF = 6  # degrees of freedom of the platform
 
 
-def _has_bool(value: Any) -> bool:
-    if isinstance(value, (bool, np.bool_)):
-        return True
+MAX_CABLES = 10_000
+"""The most cables a robot file may have. Real CDPRs have 4 to a few dozen cables; the
+workspace's LP path costs O(m^3) per pose, so a larger file is almost surely a mistake."""
+
+RANK_TOL = 1e-9
+"""Relative singular-value tolerance below which W is reported rank-deficient."""
+
+
+def _first_non_number(value: Any) -> Any:
+    """The first entry of a nested list that is not a real number (a string, a bool, ...)."""
     if isinstance(value, (list, tuple)):
-        return any(_has_bool(v) for v in value)
-    return False
+        for v in value:
+            bad = _first_non_number(v)
+            if bad is not None:
+                return bad
+        return None
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        return value
+    return None
 
 
 def _frozen_array(
@@ -56,10 +71,21 @@ def _frozen_array(
     positive: bool = False,
     nonnegative: bool = False,
 ) -> np.ndarray:
-    """Convert ``value`` to a read-only float array of ``shape``, or raise RobotFileError."""
-    if _has_bool(value):
+    """Convert ``value`` to a read-only float array of ``shape``, or raise RobotFileError.
+
+    Strings and booleans are rejected even where numpy would convert them (``"0"``).
+    """
+    bad = _first_non_number(value)
+    if bad is not None:
+        what = "true/false" if isinstance(bad, (bool, np.bool_)) else f"the string {bad!r}"
         raise RobotFileError(
-            "expected numbers, not true/false", source=source, field=field_name, value=value
+            f"expected numbers, not {what}", source=source, field=field_name, value=value
+        )
+    if isinstance(value, np.ndarray) and value.dtype.kind not in "iuf":
+        raise RobotFileError(
+            f"expected numbers, not an array of dtype {value.dtype}",
+            source=source,
+            field=field_name,
         )
     try:
         arr = np.array(value, dtype=float)
@@ -81,6 +107,35 @@ def _frozen_array(
         raise RobotFileError("must be >= 0", source=source, field=field_name, value=value)
     arr.setflags(write=False)
     return arr
+
+
+def _coincident_groups(points: np.ndarray, atol: float = 1e-9) -> list[list[int]]:
+    """Groups (sorted lists of 0-based rows) of ``points`` (m, k) that coincide within
+    ``atol`` in every coordinate; singletons included. O(m log m) with a k-d tree."""
+    from scipy.spatial import cKDTree
+
+    m = points.shape[0]
+    parent = np.arange(m)
+    pairs = cKDTree(points).query_pairs(r=atol, p=np.inf, output_type="ndarray")
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = int(parent[i])
+        return i
+
+    for i, j in pairs:
+        ri, rj = root(int(i)), root(int(j))
+        if ri != rj:
+            parent[max(ri, rj)] = min(ri, rj)
+    groups: dict[int, list[int]] = {}
+    for i in range(m):
+        groups.setdefault(root(i), []).append(i)
+    return sorted(groups.values())
+
+
+def _cables_text(indices: list[int]) -> str:
+    return "cables " + ", ".join(str(i + 1) for i in indices)
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,9 +220,12 @@ class Robot:
             raise RobotFileError(
                 "must be a non-empty string", source=src, field="name", value=self.name
             )
+        bad = _first_non_number(self.a)
+        if bad is not None or (isinstance(self.a, np.ndarray) and self.a.dtype.kind not in "iuf"):
+            raise RobotFileError("expected numbers", source=src, field="cables[].a", value=bad)
         try:
             a_arr = np.array(self.a, dtype=float)
-        except (TypeError, ValueError) as err:
+        except (TypeError, ValueError, OverflowError) as err:
             raise RobotFileError(
                 "expected numbers", source=src, field="cables[].a", value=self.a
             ) from err
@@ -185,17 +243,24 @@ class Robot:
                 source=src,
                 field="cables",
             )
+        if m > MAX_CABLES:
+            raise RobotFileError(
+                f"{m} cables is more than the {MAX_CABLES} this toolkit accepts",
+                source=src,
+                field="cables",
+            )
         a = _frozen_array(a_arr, (m, 3), source=src, field_name="cables[].a")
         b = _frozen_array(self.b, (m, 3), source=src, field_name="cables[].b")
-        for i in range(m):
-            for j in range(i):
-                if np.allclose(a[i], a[j], rtol=0.0, atol=1e-9):
-                    raise RobotFileError(
-                        f"cables {j + 1} and {i + 1} have the same exit point",
-                        source=src,
-                        field=f"cables[{i + 1}].a",
-                        value=a[i].tolist(),
-                    )
+        same_cable = [group for group in _coincident_groups(np.hstack([a, b])) if len(group) > 1]
+        if same_cable:
+            i, j = same_cable[0][:2]
+            raise RobotFileError(
+                f"cables {i + 1} and {j + 1} have the same exit point and the same anchor "
+                "point: they are one cable",
+                source=src,
+                field=f"cables[{j + 1}]",
+                value={"a": a[j].tolist(), "b": b[j].tolist()},
+            )
         _frozen_array(self.mass, (), source=src, field_name="platform.mass", positive=True)
         com = _frozen_array(self.com, (3,), source=src, field_name="platform.com")
         inertia = _frozen_array(self.inertia, (3, 3), source=src, field_name="platform.inertia")
@@ -232,8 +297,8 @@ class Robot:
                 f"t_min must be < t_max, cable {i + 1} has t_min={t_min[i]:g} N >= "
                 f"t_max={t_max[i]:g} N",
                 source=src,
-                field="tension.t_min",
-                value=float(t_min[i]),
+                field=f"t_min[{i}], t_max[{i}]",
+                value=[float(t_min[i]), float(t_max[i])],
             )
         if np.any(t_min < 0):
             i = int(np.nonzero(t_min < 0)[0][0])
@@ -287,6 +352,99 @@ class Robot:
             h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
         return h.hexdigest()[:16]
 
+    def shared_exit_points(self) -> list[list[int]]:
+        """Groups of cables (0-based) that leave from the same exit point (allowed: NIST
+        RoboCrane pairs its cables this way)."""
+        return [g for g in _coincident_groups(self.a) if len(g) > 1]
+
+    def rank_deficiency(self) -> str | None:
+        """None when W can have full rank 6, else a description of the structural rank loss.
+
+        W is built here with numpy from its definition (columns ``[u_i; b_i x u_i]``,
+        docs/conventions.md, platform level) at 16 reference positions spread over a
+        sphere of radius 0.3 s around the centroid of the exit points (s: the exit points'
+        largest extent; a fixed seed, so the check is deterministic). The rank reported is
+        the largest found: a singular pose of a good design (all cables in one plane) is not
+        reported; a loss at every reference pose is structural (identical anchor points,
+        collinear exit points).
+        """
+        centre = self.a.mean(axis=0)
+        extent = max(float(np.ptp(self.a, axis=0).max()), 1e-3)
+        directions = np.random.default_rng(20221).normal(size=(16, 3))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        rank = 0
+        for p in centre + 0.3 * extent * directions:
+            rel = self.a - (p + self.b)
+            length = np.linalg.norm(rel, axis=1)
+            if np.any(length < 1e-12):
+                continue
+            u = rel / length[:, None]
+            w_mat = np.vstack([u.T, np.cross(self.b, u).T])  # (6, m)
+            sv = np.linalg.svd(w_mat, compute_uv=False)
+            rank = max(rank, int(np.sum(sv > RANK_TOL * sv[0])))
+        if rank >= DOF:
+            return None
+        reasons = []
+        for name, pts in (("anchor point", self.b), ("exit point", self.a)):
+            for group in _coincident_groups(pts):
+                if len(group) > 2:
+                    reasons.append(f"{_cables_text(group)} share one {name}")
+        if np.linalg.matrix_rank(self.a - self.a.mean(axis=0), tol=1e-9) <= 1:
+            reasons.append("all exit points lie on one line")
+        if np.linalg.matrix_rank(self.b - self.b.mean(axis=0), tol=1e-9) <= 1:
+            reasons.append("all anchor points lie on one line")
+        why = (
+            "; ".join(reasons)
+            if reasons
+            else "no shared or collinear points: an architectural singularity, e.g. exit "
+            "points and anchors on similar, aligned polygons"
+        )
+        return (
+            f"the wrench matrix W has rank {rank} < 6 at every reference pose around "
+            f"{np.round(centre, 6).tolist()}: the cables cannot hold every wrench ({why})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The robot as a robot-file table: ``robot_from_dict(robot.to_dict())`` rebuilds it
+        exactly (every number is stored as the float it is)."""
+        out: dict[str, Any] = {
+            "name": self.name,
+            "gravity": self.gravity,
+            "platform": {
+                "mass": self.mass,
+                "com": self.com.tolist(),
+                "inertia": self.inertia.tolist(),
+                "size": self.platform_size.tolist(),
+            },
+            "cable": {
+                "diameter": self.cable.diameter,
+                "es_bench": self.cable.es_bench,
+                "es_calibrated": self.cable.es_calibrated,
+                "es_axial": self.cable.es_axial,
+            },
+            "cables": [
+                {
+                    "a": self.a[i].tolist(),
+                    "b": self.b[i].tolist(),
+                    "t_min": float(self.t_min[i]),
+                    "t_max": float(self.t_max[i]),
+                }
+                for i in range(self.m)
+            ],
+        }
+        if self.drive is not None:
+            out["drive"] = {
+                key: getattr(self.drive, key).tolist()
+                for key in ("drum_radius", "motor_inertia", "coulomb_friction", "viscous_friction")
+            }
+        return out
+
+    def to_toml(self) -> str:
+        """The robot as robot-file text (docs/robot-file.md); ``load_robot`` of it rebuilds
+        the robot exactly. Stored with every saved result, so results can be compared and
+        reloaded without the original file."""
+        return _to_toml(self.to_dict())
+
     def with_bounds(self, t_min: Any = None, t_max: Any = None) -> Robot:
         """A copy with other tension bounds [N] (scalar or (m,))."""
         return replace(
@@ -327,6 +485,27 @@ class Robot:
         return out
 
 
+def _toml_value(value: Any) -> str:
+    if isinstance(value, str):
+        # A JSON string is a TOML basic string once DEL is escaped too.
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(float(value))
+
+
+def _to_toml(table: dict[str, Any]) -> str:
+    lines = [f"{k} = {_toml_value(v)}" for k, v in table.items() if not isinstance(v, (dict, list))]
+    for key, sub in table.items():
+        if isinstance(sub, dict):
+            lines += ["", f"[{key}]"] + [f"{k} = {_toml_value(v)}" for k, v in sub.items()]
+    for key, sub in table.items():
+        if isinstance(sub, list) and sub and isinstance(sub[0], dict):
+            for row in sub:
+                lines += ["", f"[[{key}]]"] + [f"{k} = {_toml_value(v)}" for k, v in row.items()]
+    return "\n".join(lines) + "\n"
+
+
 # ---------------------------------------------------------------------- loading
 _TOP_KEYS = {"name", "gravity", "platform", "tension", "cable", "drive", "cables"}
 _PLATFORM_KEYS = {"mass", "com", "inertia", "size"}
@@ -365,13 +544,12 @@ def _number(value: Any, source: str | None, field_name: str) -> float:
     return out
 
 
-def _bound_field(cable: dict, i: int) -> str:
-    """The field a t_min >= t_max conflict comes from: the cable's override or the global."""
-    if "t_min" in cable:
-        return f"cables[{i + 1}].t_min"
-    if "t_max" in cable:
-        return f"cables[{i + 1}].t_max"
-    return "tension.t_max"
+def _bound_fields(cable: dict, i: int) -> tuple[str, str]:
+    """Where cable ``i``'s (0-based) t_min and t_max come from: its override or the global."""
+    return (
+        f"cables[{i + 1}].t_min" if "t_min" in cable else "tension.t_min",
+        f"cables[{i + 1}].t_max" if "t_max" in cable else "tension.t_max",
+    )
 
 
 def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
@@ -393,6 +571,12 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
             field="cables",
             value=cables,
         )
+    if len(cables) > MAX_CABLES:
+        raise RobotFileError(
+            f"{len(cables)} cables is more than the {MAX_CABLES} this toolkit accepts",
+            source=source,
+            field="cables",
+        )
     t_min_g = _number(tension.get("t_min", 0.0), source, "tension.t_min")
     t_max_g = _number(tension.get("t_max", 80.0), source, "tension.t_max")
     a, b, t_min, t_max = [], [], [], []
@@ -409,15 +593,23 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
         t_min.append(_number(c.get("t_min", t_min_g), source, f"cables[{i}].t_min"))
         t_max.append(_number(c.get("t_max", t_max_g), source, f"cables[{i}].t_max"))
     m = len(cables)
-    for i in range(m):
-        if t_min[i] >= t_max[i]:
-            raise RobotFileError(
-                f"t_min must be < t_max, cable {i + 1} has t_min={t_min[i]:g} N >= "
-                f"t_max={t_max[i]:g} N",
-                source=source,
-                field=_bound_field(cables[i], i),
-                value=t_min[i],
-            )
+    bad = np.nonzero(np.asarray(t_min) >= np.asarray(t_max))[0]
+    if bad.size:
+        i = int(bad[0])
+        f_min, f_max = _bound_fields(cables[i], i)
+        # Name the more specific field (a cable's override before a global bound).
+        field_name, value = (
+            (f_max, t_max[i])
+            if f_max.startswith("cables") or not f_min.startswith("cables")
+            else (f_min, t_min[i])
+        )
+        raise RobotFileError(
+            f"t_min must be < t_max, cable {i + 1} has t_min={t_min[i]:g} N ({f_min}) >= "
+            f"t_max={t_max[i]:g} N ({f_max})",
+            source=source,
+            field=field_name,
+            value=value,
+        )
     drive = None
     if "drive" in data:
         drive_tab = _check_keys(data["drive"], _DRIVE_KEYS, "drive", source)
@@ -440,7 +632,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
     cable = CableProperties(
         **{k: _number(v, source, f"cable.{k}") for k, v in cable_tab.items()}, source=source
     )
-    return Robot(
+    robot = Robot(
         name=data["name"],
         a=a,
         b=b,
@@ -455,6 +647,10 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
         platform_size=platform.get("size"),
         source=source,
     )
+    deficiency = robot.rank_deficiency()
+    if deficiency is not None:
+        warnings.warn(f"{source or robot.name}: {deficiency}", CdprWarning, stacklevel=2)
+    return robot
 
 
 def available_robots() -> list[str]:

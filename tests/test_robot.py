@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import csv
+import subprocess
+import sys
+import warnings
 from pathlib import Path
 
+import hypothesis.extra.numpy as hnp
 import numpy as np
 import pytest
+import tomllib
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from cdpr_ws.errors import RobotFileError, UnknownNameError
-from cdpr_ws.robot import Robot, available_robots, load_robot
+from cdpr_ws.errors import CdprWarning, RobotFileError, UnknownNameError
+from cdpr_ws.robot import MAX_CABLES, Robot, available_robots, load_robot, robot_from_dict
 
 DATA = Path(__file__).parent / "data" / "craft_geometry.csv"
 
@@ -57,7 +64,9 @@ def _cables(m: int, extra: str = "") -> str:
         ang = 2 * np.pi * i / m
         out.append(
             f"[[cables]]\na = [{2 * np.cos(ang):.3f}, {2 * np.sin(ang):.3f}, 3.0]\n"
-            f"b = [{0.2 * np.cos(ang):.3f}, {0.2 * np.sin(ang):.3f}, "
+            # anchors stretched along x: a platform similar to the base would be
+            # architecturally singular (W of rank 5 at every level pose)
+            f"b = [{0.3 * np.cos(ang):.3f}, {0.2 * np.sin(ang):.3f}, "
             f"{0.05 * (-1) ** i:.3f}]\n{extra if i == 2 else ''}"
         )
     return "\n".join(out)
@@ -151,11 +160,169 @@ def test_validation_names_file_field_value(tmp_path, text, field, words):
     assert words in msg
 
 
-def test_duplicate_exit_points(tmp_path):
+def test_shared_exit_points_are_allowed_and_noted(tmp_path):
+    # Cable 5's exit point moved onto cable 1's (as NIST RoboCrane pairs its cables).
     text = GOOD + _cables(8)
     text = text.replace("a = [-2.000, 0.000, 3.0]", "a = [2.000, 0.000, 3.0]")
-    with pytest.raises(RobotFileError, match=r"cables 1 and 5 have the same exit point"):
+    robot = load_robot(_write(tmp_path, text))
+    np.testing.assert_array_equal(robot.a[0], robot.a[4])
+    assert robot.shared_exit_points() == [[0, 4]]
+    out = subprocess.run(
+        [sys.executable, "-m", "cdpr_ws", "info", "--robot", str(tmp_path / "robot.toml")],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert "cables 1, 5 leave from the same exit point" in out
+
+
+def test_the_same_cable_twice_is_rejected(tmp_path):
+    text = GOOD + _cables(8)
+    # Cable 5 gets cable 1's exit point AND anchor point.
+    text = text.replace("a = [-2.000, 0.000, 3.0]\nb = [-0.300, 0.000, 0.050]", "XX")
+    assert "XX" in text
+    text = text.replace("XX", "a = [2.000, 0.000, 3.0]\nb = [0.300, 0.000, 0.050]")
+    with pytest.raises(RobotFileError, match=r"cables 1 and 5 have the same exit point and"):
         load_robot(_write(tmp_path, text))
+
+
+@pytest.mark.parametrize("value", ['["0", 0.0, 3.1]', '[2.0, "0.0", 3.0]', '[2.0, 0.0, "3"]'])
+def test_strings_in_arrays_are_rejected(tmp_path, value):
+    text = GOOD + _cables(8).replace("a = [2.000, 0.000, 3.0]", f"a = {value}")
+    with pytest.raises(RobotFileError) as info:
+        load_robot(_write(tmp_path, text))
+    msg = str(info.value)
+    assert "cables[1].a" in msg and "not the string" in msg
+
+
+def test_strings_in_arrays_are_rejected_by_the_dataclass():
+    a = np.array([[2.0, 0.0, 3.0]] * 8, dtype=object)
+    a[0, 0] = "0"
+    with pytest.raises(RobotFileError, match="expected numbers"):
+        Robot(name="x", a=a, b=np.zeros((8, 3)), mass=1.0)
+    with pytest.raises(RobotFileError, match="expected numbers"):
+        Robot(name="x", a=np.full((8, 3), "1.0"), b=np.zeros((8, 3)), mass=1.0)
+
+
+@pytest.mark.parametrize(
+    ("tension", "override", "field", "value"),
+    [
+        # global t_min >= global t_max: the message names t_max's field and value
+        ("t_min = 60.0\nt_max = 50.0", "", "tension.t_max", "50.0"),
+        # a cable's t_max override below the global t_min
+        ("t_min = 10.0\nt_max = 50.0", "t_max = 5.0\n", "cables[3].t_max", "5.0"),
+        # a cable's t_min override above the global t_max
+        ("t_min = 0.0\nt_max = 50.0", "t_min = 70.0\n", "cables[3].t_min", "70.0"),
+    ],
+)
+def test_bound_conflict_names_the_field_it_comes_from(tmp_path, tension, override, field, value):
+    text = GOOD.replace("t_min = 0.0\nt_max = 50.0", tension) + _cables(8, override)
+    with pytest.raises(RobotFileError) as info:
+        load_robot(_write(tmp_path, text))
+    msg = str(info.value)
+    assert f"field '{field}'" in msg
+    assert msg.endswith(f"(got {value})")
+    assert "cable 3" in msg if "cables[3]" in field else "cable 1" in msg
+
+
+def test_too_many_cables_is_one_clear_error(tmp_path):
+    rows = "\n".join("[[cables]]\na = [1, 2, 3]\nb = [0, 0, 0]" for _ in range(MAX_CABLES + 1))
+    with pytest.raises(RobotFileError, match=f"more than the {MAX_CABLES}"):
+        load_robot(_write(tmp_path, GOOD + rows))
+
+
+def test_many_cables_validate_without_a_quadratic_loop():
+    # 3,000 distinct cables on a helix: the duplicate check must still find the one pair
+    # that coincides (a k-d tree; the old pairwise loop took 83 s here).
+    t = np.linspace(0.0, 60.0, 3000)
+    a = np.column_stack([3 * np.cos(t), 3 * np.sin(t), 3 + 0.001 * t])
+    b = np.column_stack([0.2 * np.cos(t), 0.2 * np.sin(t), 0.01 * np.sin(7 * t)])
+    a[2999], b[2999] = a[17], b[17]
+    with pytest.raises(RobotFileError, match="cables 18 and 3000 have the same exit point and"):
+        Robot(name="helix", a=a, b=b, mass=1.0)
+    a[2999] += 1e-6  # just beyond the 1e-9 m coincidence tolerance
+    assert Robot(name="helix", a=a, b=b, mass=1.0).m == 3000
+
+
+def test_rank_deficient_robots_warn_and_say_why(tmp_path):
+    # Every anchor at the platform origin: a point-mass platform, W has rank 3.
+    text = GOOD + "\n".join(
+        f"[[cables]]\na = [{2 * np.cos(k):.3f}, {2 * np.sin(k):.3f}, 3.0]\nb = [0, 0, 0]"
+        for k in range(8)
+    )
+    with pytest.warns(CdprWarning, match=r"rank 3 < 6.*cables 1, 2, 3, 4, 5, 6, 7, 8 share one"):
+        robot = load_robot(_write(tmp_path, text))
+    assert "rank 3" in robot.rank_deficiency()
+    # Collinear exit points, distinct anchors
+    text = GOOD + "\n".join(
+        f"[[cables]]\na = [{k:.1f}, 0.0, 3.0]\nb = [{0.1 * np.cos(k):.3f}, "
+        f"{0.1 * np.sin(k):.3f}, {0.05 * (-1) ** k:.3f}]"
+        for k in range(8)
+    )
+    with pytest.warns(CdprWarning, match=r"all exit points lie on one line"):
+        load_robot(_write(tmp_path, text))
+
+
+def test_a_platform_similar_to_the_base_is_architecturally_singular(tmp_path):
+    # Exit points and anchors on similar, aligned octagons: every level pose is singular
+    # (rank 5; checked independently at random level poses in the next lines).
+    ang = 2 * np.pi * np.arange(8) / 8
+    a = np.column_stack([2 * np.cos(ang), 2 * np.sin(ang), np.full(8, 3.0)])
+    b = np.column_stack([0.2 * np.cos(ang), 0.2 * np.sin(ang), 0.05 * (-1) ** np.arange(8)])
+    for p in np.random.default_rng(5).uniform([-1, -1, 0.5], [1, 1, 2.5], size=(5, 3)):
+        u = a - (p + b)
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        assert np.linalg.matrix_rank(np.vstack([u.T, np.cross(b, u).T]), tol=1e-9) == 5
+    msg = Robot(name="similar", a=a, b=b, mass=1.0).rank_deficiency()
+    assert "rank 5" in msg and "architectural singularity" in msg
+
+
+def test_full_rank_robots_do_not_warn(craft, tmp_path):
+    assert craft.rank_deficiency() is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_robot(_write(tmp_path, GOOD + _cables(8)))
+
+
+def test_to_toml_round_trips_craft_exactly(craft):
+    again = robot_from_dict(tomllib.loads(craft.to_toml()))
+    _assert_same_robot(craft, again)
+
+
+def _assert_same_robot(one: Robot, two: Robot) -> None:
+    for name in ("a", "b", "com", "inertia", "t_min", "t_max", "platform_size"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
+    assert (one.name, one.mass, one.gravity) == (two.name, two.mass, two.gravity)
+    assert vars(one.cable) == vars(two.cable) or (
+        one.cable.diameter,
+        one.cable.es_bench,
+        one.cable.es_calibrated,
+        one.cable.es_axial,
+    ) == (two.cable.diameter, two.cable.es_bench, two.cable.es_calibrated, two.cable.es_axial)
+    assert (one.drive is None) == (two.drive is None)
+    if one.drive is not None:
+        for key in ("drum_radius", "motor_inertia", "coulomb_friction", "viscous_friction"):
+            np.testing.assert_array_equal(getattr(one.drive, key), getattr(two.drive, key))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    a=hnp.arrays(int, (8, 3), elements=st.integers(-(10**6), 10**6), unique=True).map(
+        lambda k: k / 1000.0
+    ),
+    b=hnp.arrays(float, (8, 3), elements=st.floats(-1.0, 1.0)),
+    mass=st.floats(1e-3, 1e4),
+    t_min=st.floats(0.0, 1e3),
+    span=st.floats(1e-3, 1e6),
+    name=st.text(min_size=1, max_size=12),
+)
+def test_to_toml_round_trips_any_robot_exactly(a, b, mass, t_min, span, name):
+    # Entries at least 1 mm apart make every exit point distinct: no two cables coincide.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CdprWarning)  # random robots may be rank-deficient
+        robot = Robot(name=name, a=a, b=b, mass=mass, t_min=t_min, t_max=t_min + span)
+        again = robot_from_dict(tomllib.loads(robot.to_toml()))
+    _assert_same_robot(robot, again)
 
 
 def test_bad_toml_and_missing_file(tmp_path):

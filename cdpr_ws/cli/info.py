@@ -20,7 +20,10 @@ def run(args: argparse.Namespace) -> int:
 
     robot = load_robot(args.robot)
     if args.json:
-        print_json(robot.summary())
+        summary = robot.summary()
+        summary["shared_exit_points"] = [[i + 1 for i in g] for g in robot.shared_exit_points()]
+        summary["rank_deficiency"] = robot.rank_deficiency()
+        print_json(summary)
         return 0
     print(f"robot      {robot.name}  ({robot.source})")
     print(f"cables     m = {robot.m}, dof n = {robot.n}, redundancy r = {robot.redundancy}")
@@ -32,6 +35,12 @@ def run(args: argparse.Namespace) -> int:
     )
     if robot.drive is not None:
         print(f"drive      drum radius {robot.drive.drum_radius.tolist()} m")
+    for group in robot.shared_exit_points():
+        cables = ", ".join(str(i + 1) for i in group)
+        print(f"note       cables {cables} leave from the same exit point")
+    deficiency = robot.rank_deficiency()
+    if deficiency is not None:
+        print(f"warning    {deficiency}")
     print()
     print(
         f"{'cable':>5} {'A_x':>9} {'A_y':>9} {'A_z':>9} {'b_x':>9} {'b_y':>9} {'b_z':>9}"
