@@ -348,3 +348,43 @@ def test_unreadable_file(tmp_path, monkeypatch):
 def test_dataclass_validates_directly():
     with pytest.raises(RobotFileError, match="at least 7"):
         Robot(name="x", a=np.zeros((3, 3)), b=np.zeros((3, 3)), mass=1.0)
+
+
+@pytest.mark.parametrize(
+    ("name", "pose", "bounds", "mass"),
+    [
+        # CoGiRo, suspended, at the CASPR model's initial pose
+        ("cogiro", [0.0, 0.0, 2.0, 0.0, 0.0, 0.0], (100.0, 5000.0), 91.058),
+        # IPAnema 2, fully constrained (4 exit points high, 4 low)
+        ("ipanema2", [0.0, 0.0, 3.0, 0.0, 0.0, 0.0], (0.0, 200.0), 10.0),
+        ("ipanema2", [1.0, -0.5, 2.5, 0.05, -0.05, 0.1], (0.0, 200.0), 10.0),
+    ],
+)
+def test_published_robots_hold_their_platform(name, pose, bounds, mass):
+    """The embedded published robots: their tensions at a reference pose balance the
+    platform's weight, checked with a W and a gravity wrench built here from the file's
+    numbers (numpy, not cdpr_ws.model), and an independent LP says tensions exist."""
+    from scipy.optimize import linprog
+    from scipy.spatial.transform import Rotation
+
+    from cdpr_ws import solve_tensions
+
+    robot = load_robot(name)
+    assert name in available_robots()
+    assert robot.mass == mass and (robot.t_min.min(), robot.t_max.max()) == bounds
+    rot = Rotation.from_euler("xyz", pose[3:]).as_matrix()  # docs/conventions.md: roll-pitch-yaw
+    arm = robot.b @ rot.T
+    u = robot.a - (np.asarray(pose[:3]) + arm)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w_mat = np.vstack([u.T, np.cross(arm, u).T])
+    weight = np.array([0.0, 0.0, -robot.mass * robot.gravity])
+    w_g = np.concatenate([weight, np.cross(rot @ robot.com, weight)])
+    lp = linprog(
+        np.zeros(8), A_eq=w_mat, b_eq=-w_g, bounds=list(zip(robot.t_min, robot.t_max, strict=True))
+    )
+    assert lp.status == 0
+    res = solve_tensions(robot, [pose])
+    assert res.found[0]
+    tau = res.tau[0]
+    assert np.all(tau >= robot.t_min - 1e-9) and np.all(tau <= robot.t_max + 1e-9)
+    np.testing.assert_allclose(w_mat @ tau + w_g, 0.0, atol=1e-6 * robot.mass * robot.gravity)
