@@ -330,7 +330,7 @@ def test_bad_toml_and_missing_file(tmp_path):
         load_robot(_write(tmp_path, "name = "))
     with pytest.raises(RobotFileError, match="no such robot file"):
         load_robot(tmp_path / "absent.toml")
-    with pytest.raises(UnknownNameError, match="available: craft"):
+    with pytest.raises(UnknownNameError, match="available: cogiro, craft, ipanema2"):
         load_robot("nonexistent")
 
 
