@@ -454,8 +454,8 @@ class _FusedLaw:
     """
 
     def __init__(self, robot: Robot, law: _ControlLaw, cfg: ControllerConfig) -> None:
+        from .lambda_space import FEAS_TOL
         from .model import get_model
-        from .polygon import FEAS_TOL
         from .tension.realtime import build_realtime_function
 
         m = robot.m

@@ -64,6 +64,11 @@ class SolverError(CdprError):
     """A numerical backend failed in a way that is not plain infeasibility."""
 
 
+class Cancelled(CdprError):
+    """A long computation was stopped on request (its ``cancel`` event was set, e.g. by
+    :func:`cdpr_ws.feasibility.lp_margins`); not a failure of the input."""
+
+
 class DataFileError(CdprError):
     """A data file (CSV, npz, JSON) is malformed.
 

@@ -58,14 +58,13 @@ from itertools import combinations
 
 import numpy as np
 
-from .errors import InputError, SolverError, UnknownNameError
+from .errors import Cancelled, InputError, SolverError, UnknownNameError
+from .lambda_space import DECOMP_TOL, FEAS_TOL, decompose
 from .model import as_poses, get_model
-from .polygon import FEAS_TOL, decompose
 from .robot import Robot
 
 __all__ = [
     "METHODS",
-    "Cancelled",
     "Feasibility",
     "classify_decomposed",
     "classify_poses",
@@ -80,16 +79,9 @@ METHODS = ("auto", "polygon", "lp")
 KERNEL_CHUNK = 1024
 """Poses per vectorised kernel call: keeps the (168, chunk) temporaries in cache."""
 
-DECOMP_TOL = 1e-11
-"""``Model.tda`` error above which a pose's decomposition is redone by QR."""
-
 DEGENERATE = 1e-12
 """Pairs (i, j) whose ``|g_i| + |g_j|`` is below this are skipped in the line test of
 ``min_tension`` (cable k's null-space row is nearly 0 there: a 0/0)."""
-
-
-class Cancelled(Exception):
-    """Raised by :func:`lp_margins` when its ``cancel`` event is set."""
 
 
 @lru_cache(maxsize=8)
@@ -310,7 +302,8 @@ def lp_margins(
             to compute (the others are NaN); release_map: compute ``min_tension`` (it
             needs, and computes, every column of ``margin_rsfw``).
         tol: feasibility tolerance [N]; min_tension is 0 where margin_rsfw >= -tol.
-        cancel: checked before every LP; when set, :class:`Cancelled` is raised.
+        cancel: checked before every LP; when set, :class:`cdpr_ws.errors.Cancelled` is
+            raised.
     """
     W = np.asarray(W, dtype=float)
     w = np.asarray(w, dtype=float)
@@ -503,7 +496,7 @@ def decomposed_statics(
     """(W, w_g, tau_p, N, ok) under gravity at validated poses (N, 6), via ``Model.tda``.
 
     Poses where the fast symbolic decomposition is inaccurate are redone by QR
-    (:func:`cdpr_ws.polygon.decompose`); ``ok`` is False where W is rank-deficient.
+    (:func:`cdpr_ws.lambda_space.decompose`); ``ok`` is False where W is rank-deficient.
     """
     W, w, tau_p, nb, err = get_model(robot, codegen=codegen).tda(poses)
     ok = np.ones(poses.shape[0], dtype=bool)

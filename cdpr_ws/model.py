@@ -415,7 +415,7 @@ class Model:
         """One pose (6,): (W (6, m), w (6,), tau_p (m,), N (m, r), err); views into buffers.
 
         ``w_ext`` None means gravity. ``err`` large (> 1e-11) means the fast symbolic
-        decomposition is inaccurate at this pose; use :func:`cdpr_ws.polygon.decompose`.
+        decomposition is inaccurate at this pose; use :func:`cdpr_ws.lambda_space.decompose`.
         """
         if w_ext is None:
             outs = self._tda.one(pose, _ZERO6, _ONE)

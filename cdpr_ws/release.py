@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError, UnknownNameError
-from .polygon import FEAS_TOL, FeasibilityPolygon, polygon_from_decomposition
+from .lambda_space import FEAS_TOL, FeasibilityPolygon, polygon_from_decomposition
 
 __all__ = [
     "ISO_TRANSIENT_LIMIT",

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cdpr_ws.errors import InputError
+from cdpr_ws.lambda_space import decompose
 from cdpr_ws.model import Model, as_poses, get_model, rotation_matrix
-from cdpr_ws.polygon import decompose
 from cdpr_ws.tension import build_problem
 
 from .conftest import random_poses

@@ -17,12 +17,9 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 from cdpr_ws.errors import InputError
+from cdpr_ws.lambda_space import polygon_from_decomposition, polygon_from_halfplanes
 from cdpr_ws.model import get_model
-from cdpr_ws.polygon import (
-    feasibility_polygon,
-    polygon_from_decomposition,
-    polygon_from_halfplanes,
-)
+from cdpr_ws.polygon import feasibility_polygon
 from cdpr_ws.robot import Robot
 from cdpr_ws.tension import solve_tensions
 
@@ -469,3 +466,60 @@ def test_external_wrench_is_passed_through(craft):
     np.testing.assert_allclose(tr.w_ext, w)
     np.testing.assert_allclose(tr.tau[0], poly.tau, atol=1e-9)
     assert np.all(np.abs(tr.tau[tr.found] @ st_.W[0].T + w) <= 1e-8)
+
+
+# ----------------------------------------------------------------- layering
+def _imports(path):
+    import ast
+
+    tree = ast.parse(path.read_text())
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(0, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            out.append((node.level, node.module or ""))
+    return out
+
+
+def test_lambda_space_imports_only_numpy_and_errors():
+    """The core sits below robot/model/tension: numpy, the stdlib basics, its own
+    modules and cdpr_ws.errors, nothing else (any import statement, also in functions)."""
+    from pathlib import Path
+
+    import cdpr_ws.lambda_space as core
+
+    allowed_abs = {"__future__", "dataclasses", "numpy"}
+    files = sorted(Path(core.__file__).parent.glob("*.py"))
+    assert len(files) >= 4
+    for f in files:
+        for level, mod in _imports(f):
+            if level == 0:
+                assert mod.split(".")[0] in allowed_abs, (f.name, mod)
+            elif level == 1:
+                assert mod in ("decomposition", "min_norm", "region"), (f.name, mod)
+            else:
+                assert level == 2 and mod == "errors", (f.name, level, mod)
+
+
+def test_no_polygon_tension_cycle():
+    """tension/ never imports cdpr_ws.polygon (which is above it), and polygon.py
+    imports at module top only; no two modules are named polygon."""
+    from pathlib import Path
+
+    import cdpr_ws
+
+    root = Path(cdpr_ws.__file__).parent
+    for f in sorted((root / "tension").glob("*.py")):
+        for level, mod in _imports(f):
+            assert not (level == 2 and mod == "polygon"), f.name
+            assert mod != "cdpr_ws.polygon", f.name
+    import ast
+
+    tree = ast.parse((root / "polygon.py").read_text())
+    top = {id(n) for n in tree.body}
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            assert id(node) in top, f"polygon.py: import inside a function at line {node.lineno}"
+    names = [p.stem for p in root.rglob("*.py")]
+    assert names.count("polygon") == 1

@@ -23,7 +23,7 @@ from scipy.optimize import linprog
 
 from cdpr_ws.errors import DataFileError, InputError, UnknownNameError
 from cdpr_ws.feasibility import Feasibility, classify_poses
-from cdpr_ws.polygon import decompose, halfplanes, min_norm_point
+from cdpr_ws.lambda_space import decompose, halfplanes, min_norm_point
 from cdpr_ws.robot import Robot
 from cdpr_ws.tension import solve_tensions
 from cdpr_ws.workspace import (
@@ -616,7 +616,8 @@ def test_lp_path_solves_only_the_requested_kinds(craft: Robot, monkeypatch) -> N
 def test_lp_cancel_event_stops_within_one_lp(craft: Robot, monkeypatch) -> None:
     import threading
 
-    from cdpr_ws.feasibility import Cancelled, lp_margins
+    from cdpr_ws.errors import Cancelled
+    from cdpr_ws.feasibility import lp_margins
 
     seven = _seven(craft)
     poses = _grid_sample(Grid.default(seven, 0.2), 10, seed=3)

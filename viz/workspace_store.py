@@ -12,16 +12,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from cdpr_ws.errors import CdprError, InputError
+from cdpr_ws.errors import Cancelled, CdprError, InputError
 from cdpr_ws.robot import Robot
 
 __all__ = ["WorkspaceStore"]
 
 Listener = Callable[[str], None]
-
-
-class _Cancelled(Exception):
-    """Raised inside the progress callback to stop a computation."""
 
 
 class WorkspaceStore:
@@ -111,7 +107,7 @@ class WorkspaceStore:
 
     def _on_progress(self, fraction: float) -> None:
         if self._cancel.is_set():
-            raise _Cancelled
+            raise Cancelled("workspace computation cancelled")
         self.progress = min(max(float(fraction), 0.0), 1.0)
         self._emit("progress")
 
@@ -120,7 +116,7 @@ class WorkspaceStore:
 
         try:
             result = compute_workspace(self.robot, grid, kinds, progress=self._on_progress)
-        except _Cancelled:
+        except Cancelled:
             self.error = "computation cancelled"
         except CdprError as err:
             self.error = str(err)

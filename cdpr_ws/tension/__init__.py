@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError, UnknownNameError
+from ..lambda_space import DECOMP_TOL, FEAS_TOL, Decomposition, decompose
 from ..model import as_poses, get_model
-from ..polygon import FEAS_TOL, Decomposition, decompose
 from ..robot import Robot
 
 __all__ = [
@@ -234,7 +234,7 @@ def build_problem(
         t_max=robot.t_max if t_max is None else t_max,
         poses=x,
     )
-    bad = ~(err < 1e-11)
+    bad = ~(err < DECOMP_TOL)
     if np.any(bad):  # the fast partitioned decomposition is inaccurate there: redo by QR
         sub = decompose(W[bad], w[bad])
         tau_p[bad], nb[bad] = sub.tau_p, sub.N
@@ -247,9 +247,9 @@ def build_problem(
 
 
 def _backends() -> dict[str, Callable[[TensionProblem], TensionResult]]:
-    from . import pinv, polygon, qp
+    from . import pinv, polygon_method, qp
 
-    return {"pinv": pinv.solve, "polygon": polygon.solve, "qp": qp.solve}
+    return {"pinv": pinv.solve, "polygon": polygon_method.solve, "qp": qp.solve}
 
 
 METHODS = ("auto", "pinv", "polygon", "qp")

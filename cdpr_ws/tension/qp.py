@@ -17,7 +17,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..errors import SolverError
-from ..polygon import FEAS_TOL
+from ..lambda_space import FEAS_TOL
 from . import TensionProblem, TensionResult, finish, within_bounds
 
 CLARABEL_SETTINGS = {

@@ -26,8 +26,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
+from ..lambda_space import DECOMP_TOL, FEAS_TOL, decompose, halfplanes, min_norm_point
 from ..model import compile_functions, get_model
-from ..polygon import FEAS_TOL, decompose, halfplanes, min_norm_point
 from ..robot import Robot
 
 __all__ = ["RealtimeResult", "RealtimeSolver", "build_realtime_function"]
@@ -212,7 +212,7 @@ class RealtimeSolver:
         hi[:] = self.t_max if t_max is None else t_max
         self._trigger()
         tau, lam, found, w_flat, w, tau_p, n_flat, err = self._out
-        if not err[0] < 1e-11:
+        if not err[0] < DECOMP_TOL:
             return self._slow(w_ext)
         return RealtimeResult(
             tau.copy(),

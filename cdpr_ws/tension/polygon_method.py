@@ -3,7 +3,7 @@ polygon (paper Eq. 19 and section 6.3); batched over poses.
 
 With an orthonormal null-space basis N, |tau|^2 = |tau_p|^2 + |lam|^2, so the optimum
 is the point of the polygon {lam : t_min <= tau_p + N lam <= t_max} nearest the
-origin; :func:`cdpr_ws.polygon.min_norm_point` finds it exactly. Poses where W has rank
+origin; :func:`cdpr_ws.lambda_space.min_norm_point` finds it exactly. Poses where W has rank
 < 6 (no 2-D lambda-space) are solved by the QP instead, so every method agrees there.
 """
 
@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from ..polygon import halfplanes, min_norm_point
+from ..lambda_space import halfplanes, min_norm_point
 from . import TensionProblem, TensionResult, finish, qp
 
 
