@@ -140,7 +140,12 @@ def test_agrees_with_solve_tensions_and_exact_reference(name, request):
         kinds.add(poly.dimension)
         assert poly.empty == (not res.found[i])
         if res.found[i]:
-            np.testing.assert_allclose(poly.lam, res.lam[i], atol=1e-12)
+            # lambda* against the projection of the origin onto the exact (rational)
+            # vertex set: independent of min_norm_point, which both poly and res use
+            _, verts, _ = exact_polygon(poly.A, poly.c)
+            ref = nearest_point_of_hull(np.array([[float(x), float(y)] for x, y in verts]))
+            np.testing.assert_allclose(poly.lam, ref, atol=1e-8)
+            np.testing.assert_allclose(res.lam[i], ref, atol=1e-8)
             np.testing.assert_allclose(poly.tau, res.tau[i], atol=1e-10)
         assert_matches_exact(poly, atol=1e-8)
     # the sample covers empty, segment (t_max = t_min) and 2-D polygons

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
 from cdpr_ws.errors import InputError, UnknownNameError
+from cdpr_ws.lambda_space import halfplanes
 from cdpr_ws.robot import Robot
 from cdpr_ws.tension import build_problem, solve_problem, solve_tensions
 from cdpr_ws.tension.realtime import RealtimeSolver
@@ -219,35 +220,90 @@ def test_bad_inputs(craft):
         solve_tensions(craft, [2, 2, 1, 0, 0, 0], w_ext=[0, 0, np.nan, 0, 0, 0])
 
 
-@settings(max_examples=80, deadline=None)
+def _reference_min_norm(a, c, tol):
+    """Least-norm point of {lam : a lam <= c} by brute force over a complete candidate
+    set: the origin, the foot of the perpendicular on every line and every pairwise
+    intersection (the projection of the origin onto a polygon is one of these, also
+    when the polygon is a segment or a point). Returns (|lam|^2, lam) or (inf, None)."""
+    cand = [np.zeros(2)]
+    for i in range(a.shape[0]):
+        n2 = a[i] @ a[i]
+        if n2 > 0:
+            cand.append(a[i] * c[i] / n2)
+        for j in range(i + 1, a.shape[0]):
+            mat = np.array([a[i], a[j]])
+            if abs(np.linalg.det(mat)) > 1e-12 * np.sqrt(n2 * (a[j] @ a[j])):
+                cand.append(np.linalg.solve(mat, [c[i], c[j]]))
+    cand = np.array(cand)
+    feas = np.all(cand @ a.T - c <= tol, axis=1)
+    if not feas.any():
+        return np.inf, None
+    norms = np.einsum("ij,ij->i", cand[feas], cand[feas])
+    return float(norms.min()), cand[feas][np.argmin(norms)]
+
+
+@settings(max_examples=120, deadline=None)
 @given(
-    x=st.floats(0.2, 3.5),
-    y=st.floats(0.2, 4.0),
-    z=st.floats(0.0, 2.6),
-    ang=st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3),
-    lo=st.lists(st.floats(0.0, 20.0), min_size=8, max_size=8),
-    width=st.lists(st.floats(0.0, 80.0), min_size=8, max_size=8),
+    x=st.floats(1.4, 2.4),
+    y=st.floats(1.6, 2.8),
+    z=st.floats(0.4, 1.6),
+    ang=st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3),
+    lo=st.lists(st.floats(0.0, 5.0), min_size=8, max_size=8),
+    width=st.lists(st.floats(30.0, 80.0), min_size=8, max_size=8),
+    flat=st.lists(st.integers(0, 7), max_size=2, unique=True),
+    pick=st.integers(0, 2**31),
 )
-def test_property_polygon_is_feasible_and_optimal(craft, x, y, z, ang, lo, width):
-    """Any returned tau balances the platform within bounds, and no feasible point of the
-    polygon (its vertices and a dense sample of it) has a smaller norm."""
+def test_property_polygon_is_feasible_and_optimal(craft, x, y, z, ang, lo, width, flat, pick):
+    """Any returned tau balances the platform within bounds and is the least-norm point
+    of the polygon, checked against a brute-force candidate reference; where the polygon
+    has an interior, also against a dense sample of it. Up to two cables get zero width
+    (``flat``): a segment or a point, where the sample holds no feasible point, so the
+    brute-force reference is what checks those cases. The ``event`` lines count the
+    examples per branch (``pytest --hypothesis-show-statistics``)."""
     pose = np.array([x, y, z, *ang])
     t_min = np.array(lo)
     t_max = t_min + np.array(width)
+    rng = np.random.default_rng(0)
+    lam = rng.uniform(-150, 150, (20000, 2))
+
+    def sample(prob):
+        dec = prob.decomposition()
+        tau = dec.tau_p[0] + lam @ dec.N[0].T
+        return tau, np.all((tau >= t_min - 1e-12) & (tau <= t_max + 1e-12), axis=1)
+
+    if flat:
+        # zero width, a segment (one cable) or a point (two): held at the tensions of
+        # a sampled feasible point of the full polygon, when there is one, so that the
+        # degenerate polygon is not empty
+        tau, feas = sample(build_problem(craft, pose, t_min=t_min, t_max=t_max))
+        hits = np.nonzero(feas)[0]
+        value = tau[hits[pick % hits.size], flat] if hits.size else t_min[flat]
+        t_min[flat] = t_max[flat] = value
     prob = build_problem(craft, pose, t_min=t_min, t_max=t_max)
     res = solve_problem(prob, "polygon")
     _check_solution(res, prob)
     dec = prob.decomposition()
-    rng = np.random.default_rng(0)
-    lam = rng.uniform(-150, 150, (20000, 2))
-    tau = dec.tau_p[0] + lam @ dec.N[0].T
-    feas = np.all((tau >= t_min - 1e-12) & (tau <= t_max + 1e-12), axis=1)
+    assert dec.ok[0]
+    a, c = halfplanes(dec.tau_p, dec.N, t_min[None], t_max[None])
+    ref_n2, ref_lam = _reference_min_norm(a[0], c[0], tol=1e-10)
+    tau, feas = sample(prob)
     if res.found[0]:
+        got = res.lam[0] @ res.lam[0]
+        # the reference (feasible to 1e-10 N) bounds the optimum from below, and is
+        # itself feasible: got must equal it
+        assert ref_lam is not None
+        assert got == pytest.approx(ref_n2, rel=1e-7, abs=1e-6)
+        np.testing.assert_allclose(res.lam[0], ref_lam, atol=1e-5)
         norms = np.einsum("ij,ij->i", tau[feas], tau[feas])
-        best = res.tau[0] @ res.tau[0]
-        assert norms.size == 0 or norms.min() >= best - 1e-7
+        assert norms.size == 0 or norms.min() >= res.tau[0] @ res.tau[0] - 1e-7
+        if flat:
+            event(f"found, zero area ({len(flat)} cable(s) with t_max = t_min)")
+        else:
+            event("found, positive area")
     else:
+        event(f"not found, {len(flat)} zero-width cable(s)")
         assert not feas.any()
+        assert ref_lam is None, f"reference found lam = {ref_lam} feasible to 1e-10 N"
 
 
 @settings(max_examples=40, deadline=None)
@@ -342,3 +398,4 @@ def test_realtime_solver_on_release_segments_and_unbounded_sets(craft):
         assert out.found
         np.testing.assert_allclose(out.tau, ref.tau[k], atol=1e-9)
     assert solver.solve(pose, t_max=hi[40]).tau[0] == pytest.approx(0.0, abs=1e-9)
+
