@@ -399,3 +399,89 @@ def test_realtime_solver_on_release_segments_and_unbounded_sets(craft):
         np.testing.assert_allclose(out.tau, ref.tau[k], atol=1e-9)
     assert solver.solve(pose, t_max=hi[40]).tau[0] == pytest.approx(0.0, abs=1e-9)
 
+
+# ---------------------------------------------------------------- statuses
+FEASIBLE_POSE = [2.5, 3.0, 0.5, 0.0, 0.0, 0.0]
+FAR_POSE = [10.0, 10.0, 0.1, 0.0, 0.0, 0.0]  # far outside the frame: nothing holds it
+
+
+def test_qp_iteration_limit_is_solver_stopped_not_infeasible(craft, monkeypatch):
+    from cdpr_ws.tension import qp
+
+    ok = solve_tensions(craft, FEASIBLE_POSE, method="qp")
+    assert ok.found[0] and ok.status[0] == "optimal" and ok.solver_status[0] == "optimal"
+    monkeypatch.setitem(qp.CLARABEL_SETTINGS, "max_iter", 1)
+    res = solve_tensions(craft, [FEASIBLE_POSE, FEASIBLE_POSE], method="qp")
+    assert not res.found.any()
+    assert list(res.status) == ["solver_stopped", "solver_stopped"]
+    assert list(res.solver_status) == ["user_limit", "user_limit"]
+    assert np.isnan(res.tau).all()
+
+
+def test_qp_certified_infeasible_is_infeasible(craft):
+    res = solve_tensions(craft, FAR_POSE, method="qp")
+    assert not res.found[0]
+    assert res.status[0] == "infeasible" and res.solver_status[0] == "infeasible"
+
+
+def test_qp_status_mapping_of_other_solver_statuses(craft, monkeypatch):
+    """Every cvxpy status other than optimal/optimal_inaccurate/infeasible is a give-up;
+    a cvxpy SolverError too (it is raised for Clarabel's NumericalError)."""
+    import cvxpy as cp
+
+    def fake_solve(status):
+        def solve(self, *args, **kwargs):
+            self._status = status
+            return None
+
+        return solve
+
+    for status in ("infeasible_inaccurate", "user_limit", "unbounded_inaccurate"):
+        monkeypatch.setattr(cp.Problem, "solve", fake_solve(status))
+        monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
+        res = solve_tensions(craft, FEASIBLE_POSE, method="qp")
+        assert not res.found[0]
+        assert (res.status[0], res.solver_status[0]) == ("solver_stopped", status)
+
+    def raising(self, *args, **kwargs):
+        raise cp.error.SolverError("Solver 'CLARABEL' failed.")
+
+    monkeypatch.setattr(cp.Problem, "solve", raising)
+    res = solve_tensions(craft, FEASIBLE_POSE, method="qp")
+    assert (res.status[0], res.solver_status[0]) == ("solver_stopped", "solver_error")
+
+
+def test_polygon_and_pinv_statuses(craft):
+    poly = solve_tensions(craft, [FEASIBLE_POSE, FAR_POSE], method="polygon")
+    assert list(poly.found) == [True, False]
+    assert list(poly.status) == ["optimal", "infeasible"]
+    assert list(poly.solver_status) == ["", ""]
+    pinv = solve_tensions(craft, [FEASIBLE_POSE, FAR_POSE], method="pinv")
+    assert list(pinv.found) == [True, False]
+    assert list(pinv.status) == ["feasible", "infeasible"]
+
+
+def test_cli_tensions_reports_a_solver_stop(craft, monkeypatch, capsys):
+    import json
+
+    from cdpr_ws.cli import main
+    from cdpr_ws.cli.tensions import EXIT_SOLVER_STOPPED
+    from cdpr_ws.tension import qp
+
+    pose = [str(v) for v in FEASIBLE_POSE]
+    assert main(["tensions", "--pose", *pose, "--method", "qp", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert (out["found"], out["status"], out["solver_status"]) == (True, "optimal", "optimal")
+    monkeypatch.setitem(qp.CLARABEL_SETTINGS, "max_iter", 1)
+    code = main(["tensions", "--pose", *pose, "--method", "qp", "--json"])
+    assert code == EXIT_SOLVER_STOPPED and code not in (0, 2)
+    out = json.loads(capsys.readouterr().out)
+    assert (out["found"], out["status"], out["solver_status"]) == (
+        False,
+        "solver_stopped",
+        "user_limit",
+    )
+    assert main(["tensions", "--pose", *pose, "--method", "qp"]) == EXIT_SOLVER_STOPPED
+    text = capsys.readouterr().out
+    assert "solver stopped: iteration limit" in text
+    assert "feasible: no" not in text

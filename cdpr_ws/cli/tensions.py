@@ -1,4 +1,9 @@
-"""``cdpr-ws tensions``: tension distribution at one pose."""
+"""``cdpr-ws tensions``: tension distribution at one pose.
+
+Exit codes: 0 when the method answered (feasible or infeasible: both are results),
+3 when the solver stopped without an answer (status ``solver_stopped``, e.g. the QP's
+iteration limit), 2 for malformed input (every command).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +16,19 @@ from .common import (
     parse_pose,
     print_json,
 )
+
+EXIT_SOLVER_STOPPED = 3
+"""Exit code when the solver gave up at the pose (neither feasible nor infeasible)."""
+
+SOLVER_REASONS = {
+    "user_limit": "iteration limit",
+    "solver_error": "numerical error",
+    "infeasible_inaccurate": "inaccurate infeasibility certificate",
+    "unbounded_inaccurate": "inaccurate unboundedness certificate",
+    "optimal_inaccurate": "inaccurate solution outside the bounds",
+    "optimal": "solution outside the bounds",
+}
+"""Plain words for the QP backend's solver statuses (cvxpy's names)."""
 
 NAME = "tensions"
 HELP = "tension distribution at one pose (paper Eq. 18-19)"
@@ -32,12 +50,15 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..robot import load_robot
-    from ..tension import solve_tensions
+    from ..tension import SOLVER_STOPPED, solve_tensions
 
     pose = parse_pose(args.pose)
     robot = load_robot(args.robot)
     res = solve_tensions(robot, np.array(pose), method=args.method)
     found = bool(res.found[0])
+    status = str(res.status[0])
+    solver_status = str(res.solver_status[0])
+    code = EXIT_SOLVER_STOPPED if status == SOLVER_STOPPED else 0
     tau = res.tau[0]
     if args.json:
         print_json(
@@ -46,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
                 "pose": pose,
                 "method": res.method,
                 "found": found,
+                "status": status,
+                "solver_status": solver_status,
                 "tensions": tau,
                 "lambda": res.lam[0],
                 "residual": float(res.residual[0]),
@@ -54,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
                 "active": [{"cable": c, "bound": b} for c, b in res.active_constraints(0)],
             }
         )
-        return 0
+        return code
     print(f"robot {robot.name}, pose {pose}, method {res.method}")
     print(f"{'cable':>5} {'tension [N]':>12} {'t_min [N]':>10} {'t_max [N]':>10}  active")
     active = dict((c, b) for c, b in res.active_constraints(0))
@@ -68,8 +91,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"lambda = [{lam}] N, residual |W tau + w_ext| = {res.residual[0]:.2e}")
     if found:
         print("feasible: yes")
+    elif status == SOLVER_STOPPED:
+        reason = SOLVER_REASONS.get(solver_status, solver_status or "unknown reason")
+        print(f"solver stopped: {reason} (status {solver_status!r}); feasibility unknown")
     elif res.method == "pinv":
         print("feasible: no (the lambda = 0 tensions above violate a bound)")
     else:
         print("feasible: no (no tensions within bounds balance the platform at this pose)")
-    return 0
+    return code

@@ -11,6 +11,10 @@ Methods (``method=``):
       the feasibility polygon (batched, vectorised);
     * ``qp``: cvxpy + Clarabel, any redundancy; the reference;
     * ``auto``: ``polygon`` for r = 2, else ``qp``.
+
+Every result carries a per-pose ``status`` (see :data:`STATUSES`): a solver that gives
+up (iteration limit, numerical trouble) is ``"solver_stopped"``, never
+``"infeasible"``.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from ..robot import Robot
 
 __all__ = [
     "METHODS",
+    "STATUSES",
     "TensionProblem",
     "TensionResult",
     "build_problem",
@@ -37,6 +42,26 @@ __all__ = [
 
 ACTIVE_TOL = 1e-7
 """A bound is reported active when the tension is within this distance of it [N]."""
+
+OPTIMAL = "optimal"
+FEASIBLE = "feasible"
+INFEASIBLE = "infeasible"
+SOLVER_STOPPED = "solver_stopped"
+
+STATUSES = (OPTIMAL, FEASIBLE, INFEASIBLE, SOLVER_STOPPED)
+"""The per-pose statuses of a :class:`TensionResult`:
+
+* ``"optimal"``: tau is the minimum-|tau|^2 tension vector within the bounds
+  (``polygon``, ``qp``); ``found`` is True;
+* ``"feasible"``: tau is within the bounds but not claimed minimal (``pinv``: the
+  lam = 0 tensions respect the bounds); ``found`` is True;
+* ``"infeasible"``: no tension vector within the bounds balances the platform (for
+  ``pinv``: the lam = 0 tensions violate a bound); ``found`` is False;
+* ``"solver_stopped"``: the solver gave up without an answer either way (iteration
+  limit, numerical error, an inaccurate infeasibility certificate, or an "optimal"
+  point that violates the bounds); ``found`` is False, and
+  ``TensionResult.solver_status`` keeps the solver's own status name.
+"""
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +162,10 @@ class TensionResult:
         active_lower, active_upper: (N, m) bool, bounds within ACTIVE_TOL of tau.
         method: name of the method that produced the result.
         solve_time: wall time of the solve [s].
+        status: (N,) str, one of :data:`STATUSES` per pose.
+        solver_status: (N,) str, the backend's own status per pose (for ``qp`` the
+            cvxpy/Clarabel status, e.g. ``"user_limit"``); ``""`` where the method has
+            none (``polygon``, ``pinv``: closed forms that cannot stop early).
     """
 
     tau: np.ndarray
@@ -147,6 +176,8 @@ class TensionResult:
     active_upper: np.ndarray
     method: str
     solve_time: float
+    status: np.ndarray
+    solver_status: np.ndarray
 
     def primal_residual(self) -> np.ndarray:
         """|W tau + w_ext|, (N,) [N, N m]."""
@@ -169,8 +200,22 @@ def finish(
     method: str,
     t0: float,
     lam: np.ndarray | None = None,
+    *,
+    status: np.ndarray | None = None,
+    solver_status: np.ndarray | None = None,
 ) -> TensionResult:
-    """Assemble a TensionResult with its diagnostics (used by every backend)."""
+    """Assemble a TensionResult with its diagnostics (used by every backend).
+
+    ``status`` defaults to ``"optimal"`` where found and ``"infeasible"`` elsewhere;
+    ``solver_status`` to ``""``.
+    """
+    found = np.asarray(found, dtype=bool)
+    n = found.shape[0]
+    if status is None:
+        status = np.where(found, OPTIMAL, INFEASIBLE)
+    status = np.asarray(status, dtype=object)
+    if solver_status is None:
+        solver_status = np.full(n, "", dtype=object)
     dec = problem.decomposition()
     if lam is None:
         with np.errstate(invalid="ignore"):
@@ -182,12 +227,14 @@ def finish(
     return TensionResult(
         tau=tau,
         lam=lam,
-        found=np.asarray(found, dtype=bool),
+        found=found,
         residual=residual,
         active_lower=act_lo,
         active_upper=act_hi,
         method=method,
         solve_time=time.perf_counter() - t0,
+        status=status,
+        solver_status=np.asarray(solver_status, dtype=object),
     )
 
 

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from . import TensionProblem, TensionResult, finish, within_bounds
+from . import FEASIBLE, INFEASIBLE, TensionProblem, TensionResult, finish, within_bounds
 
 
 def solve(problem: TensionProblem) -> TensionResult:
@@ -25,4 +25,5 @@ def solve(problem: TensionProblem) -> TensionResult:
         tau[singular] = -np.einsum("nij,nj->ni", np.linalg.pinv(W, rcond=1e-10), w)
     residual = np.linalg.norm(np.einsum("nij,nj->ni", problem.W, tau) + problem.w_ext, axis=1)
     found = within_bounds(problem, tau) & (residual <= 1e-8 * (1 + np.abs(problem.w_ext).max(1)))
-    return finish(problem, tau, found, "pinv", t0, lam=lam)
+    status = np.where(found, FEASIBLE, INFEASIBLE)
+    return finish(problem, tau, found, "pinv", t0, lam=lam, status=status)

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from ..lambda_space import halfplanes, min_norm_point
-from . import TensionProblem, TensionResult, finish, qp
+from . import INFEASIBLE, OPTIMAL, TensionProblem, TensionResult, finish, qp
 
 
 def solve(problem: TensionProblem) -> TensionResult:
@@ -31,8 +31,14 @@ def solve(problem: TensionProblem) -> TensionResult:
     tau = dec.tau_p + np.einsum("nij,nj->ni", dec.N, res.lam)
     tau[~found] = np.nan
     lam = np.where(found[:, None], res.lam, np.nan)
+    status = np.where(found, OPTIMAL, INFEASIBLE).astype(object)
+    solver_status = np.full(found.shape[0], "", dtype=object)
     if singular.any():
         sub = qp.solve(problem.subset(singular))
         tau[singular] = sub.tau
         found[singular] = sub.found
-    return finish(problem, tau, found, "polygon", t0, lam=lam)
+        status[singular] = sub.status
+        solver_status[singular] = sub.solver_status
+    return finish(
+        problem, tau, found, "polygon", t0, lam=lam, status=status, solver_status=solver_status
+    )

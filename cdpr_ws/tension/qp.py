@@ -6,19 +6,41 @@ solution is then polished: the bounds it finds active (within 1e-7 to 1e-4 N) ar
 and the equality-constrained least-norm problem is solved exactly, which removes the
 interior-point method's residual error; a polished point is kept only if it satisfies
 every bound and is no worse than the raw one.
+
+Statuses (cvxpy's names for Clarabel's, kept per pose in ``solver_status``):
+
+* ``optimal`` and ``optimal_inaccurate`` (Clarabel's Solved / AlmostSolved): the point
+  is polished and accepted, status ``"optimal"``, when it satisfies every bound to
+  ``ACCEPT_TOL``; otherwise the solver has not answered and the status is
+  ``"solver_stopped"``;
+* ``infeasible`` (PrimalInfeasible, a certificate): ``"infeasible"``;
+* anything else (``user_limit``: iteration or time limit, ``infeasible_inaccurate``,
+  ``solver_error``: numerical error or insufficient progress, ...): the solver gave
+  up, ``"solver_stopped"``; that is not a claim that the pose is infeasible.
+
+``CLARABEL_SETTINGS`` holds the options passed to Clarabel (``max_iter`` among
+them); tests lower ``max_iter`` to force a give-up.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+import warnings
 from functools import lru_cache
 
 import numpy as np
 
-from ..errors import SolverError
 from ..lambda_space import FEAS_TOL
-from . import TensionProblem, TensionResult, finish, within_bounds
+from . import (
+    INFEASIBLE,
+    OPTIMAL,
+    SOLVER_STOPPED,
+    TensionProblem,
+    TensionResult,
+    finish,
+    within_bounds,
+)
 
 CLARABEL_SETTINGS = {
     "tol_gap_abs": 1e-10,
@@ -27,6 +49,11 @@ CLARABEL_SETTINGS = {
     "tol_ktratio": 1e-8,
     "max_iter": 200,
 }
+
+"""Clarabel options [-] (tolerances and the iteration limit ``max_iter``)."""
+
+ACCEPT_TOL = 1e-6
+"""A solved point is accepted when it satisfies every bound to this distance [N]."""
 
 _LOCK = threading.Lock()
 
@@ -110,7 +137,11 @@ def solve(problem: TensionProblem) -> TensionResult:
     n, m = problem.n_poses, problem.m
     tau_out = np.full((n, m), np.nan)
     found = np.zeros(n, dtype=bool)
-    with _LOCK:
+    status = np.full(n, SOLVER_STOPPED, dtype=object)
+    solver_status = np.full(n, "", dtype=object)
+    with _LOCK, warnings.catch_warnings():
+        # cvxpy warns "Solution may be inaccurate" on a give-up: the status says it
+        warnings.filterwarnings("ignore", message="Solution may be inaccurate")
         for k in range(n):
             finite = tuple(bool(v) for v in np.isfinite(problem.t_max[k]))
             prob, tau, w_mat, w_ext, lo, hi, idx = _parametrised(m, finite)
@@ -121,8 +152,14 @@ def solve(problem: TensionProblem) -> TensionResult:
                 hi.value = problem.t_max[k][idx]
             try:
                 prob.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
-            except cp.error.SolverError as err:
-                raise SolverError(f"Clarabel failed at pose {k}: {err}") from err
+            except cp.error.SolverError:
+                # cvxpy raises on Clarabel's NumericalError / InsufficientProgress: a give-up
+                solver_status[k] = cp.SOLVER_ERROR
+                continue
+            solver_status[k] = str(prob.status)
+            if prob.status == cp.INFEASIBLE:
+                status[k] = INFEASIBLE
+                continue
             if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or tau.value is None:
                 continue
             raw = np.asarray(tau.value, dtype=float)
@@ -131,6 +168,7 @@ def solve(problem: TensionProblem) -> TensionResult:
             )
             tau_out[k] = best
             found[k] = True
-    found &= within_bounds(problem, tau_out, tol=1e-6)
+    found &= within_bounds(problem, tau_out, tol=ACCEPT_TOL)
+    status[found] = OPTIMAL  # a solved point outside the bounds stays "solver_stopped"
     tau_out[~found] = np.nan
-    return finish(problem, tau_out, found, "qp", t0)
+    return finish(problem, tau_out, found, "qp", t0, status=status, solver_status=solver_status)
