@@ -2,19 +2,32 @@
 
 :class:`RealtimeSolver` computes the same minimum-|tau|^2 solution as
 ``solve_tensions(method="polygon")`` for one pose at a time, W(x) included. The whole
-computation, from the pose to the tensions, is one CasADi function:
+computation, from the pose to the tensions, is one CasADi function
+(:func:`build_realtime_function`):
 
 1. W(x), w = w_g(x) (or a given wrench), tau_p and an orthonormal N (the symbolic
-   decomposition of :meth:`cdpr_ws.model.Model._build_tda`);
-2. the exact minimum-norm point of the feasibility polygon by branch-free candidate
-   enumeration: the origin, the foot of the perpendicular on each of the 2m lines, and
-   every intersection of two lines of different cables; the feasible candidate of
-   least norm wins (``if_else`` chains, no data-dependent branching).
+   decomposition of :meth:`cdpr_ws.model.Model._build_tda`), and from them the 2m
+   constraint lines ``a_j . lam <= c_j`` of :func:`cdpr_ws.lambda_space.halfplanes`;
+2. the exact minimum-norm point of the feasibility polygon by a branch-free search over
+   2m + 1 candidates: the origin, and on each line j the least-norm point of its
+   feasible interval. With ``lam = p_j + t d_j`` (p_j the foot of the perpendicular from
+   the origin, d_j the unit direction of the line), every other line l bounds t from
+   above or below by ``(c_l - a_l . p_j) / (a_l . d_j)``; a line parallel to j
+   (``|a_l . d_j| <= 1e-12 |a_l|``) bounds nothing and instead invalidates the
+   candidate when it excludes the whole line. The candidate is
+   ``t = clip(0, t_lo, t_hi)``. This is O(m^2) work, the same line-interval search as
+   the batched :func:`cdpr_ws.lambda_space.min_norm_point`, but over all 2m lines
+   rather than only the ones the origin violates, so that it has no data-dependent
+   branch;
+3. the feasible candidate (every slack <= FEAS_TOL) of least norm wins, through
+   ``if_else`` chains; a NaN or infinite input (other than t_max = +inf) makes the
+   pose not found.
 
 It is compiled to C once per robot (cached on disk) and called through
 ``Function.buffer()``: one C call per solve. When the fast decomposition is
-inaccurate at a pose (``err`` > 1e-11: the first six columns of W near-singular), the
-solve is redone by the batched numpy path, which falls back to a QR factorisation.
+inaccurate at a pose (``err`` >= ``DECOMP_TOL``: the first six columns of W
+near-singular), the solve is redone by the numpy path (:func:`decompose`, which falls
+back to a QR factorisation, then :func:`min_norm_point`).
 """
 
 from __future__ import annotations
