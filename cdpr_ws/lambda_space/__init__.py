@@ -9,14 +9,14 @@ model or the tension solvers, which are built on it.
 * :mod:`.decomposition`: :func:`decompose` (tau_p and N from W, w), :func:`halfplanes`,
   the tolerances ``DECOMP_TOL`` and ``RANK_TOL``;
 * :mod:`.min_norm`: :func:`min_norm_point`, the exact minimum-norm point for r = 2, and
-  the feasibility tolerance ``FEAS_TOL``;
+  the tolerances ``FEAS_TOL`` and ``PARALLEL_TOL``;
 * :mod:`.region`: :class:`FeasibilityPolygon`, the whole region of one pose (vertices,
   area, boundedness), built by :func:`polygon_from_halfplanes` /
   :func:`polygon_from_decomposition`.
 """
 
 from .decomposition import DECOMP_TOL, RANK_TOL, Decomposition, decompose, halfplanes
-from .min_norm import FEAS_TOL, MinNormResult, min_norm_point
+from .min_norm import FEAS_TOL, PARALLEL_TOL, MinNormResult, min_norm_point
 from .region import (
     ConstraintLine,
     FeasibilityPolygon,
@@ -27,6 +27,7 @@ from .region import (
 __all__ = [
     "DECOMP_TOL",
     "FEAS_TOL",
+    "PARALLEL_TOL",
     "RANK_TOL",
     "ConstraintLine",
     "Decomposition",

@@ -15,10 +15,15 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["FEAS_TOL", "MinNormResult", "min_norm_point"]
+__all__ = ["FEAS_TOL", "PARALLEL_TOL", "MinNormResult", "min_norm_point"]
 
 FEAS_TOL = 1e-9
 """Absolute tolerance [N] on a tension bound when a candidate is tested for feasibility."""
+
+PARALLEL_TOL = 1e-12
+"""Relative size [-] under which a geometric quantity counts as zero: a row with
+|a| <= PARALLEL_TOL is no line, and lines j, l with |a_l . d_j| <= PARALLEL_TOL |a_l|
+(d_j the unit direction of j) are parallel."""
 
 CHUNK = 2048
 """Poses per vectorised chunk of :func:`min_norm_point`."""
@@ -110,14 +115,14 @@ def _best_on_lines(
     aj = np.take_along_axis(ar, sel[..., None], axis=1)  # (n, v, 2)
     cj = np.take_along_axis(cr, sel, axis=1)
     nj = np.take_along_axis(nrm, sel, axis=1)
-    inv = np.where(nj > 1e-12, 1.0 / nj, np.nan)
+    inv = np.where(nj > PARALLEL_TOL, 1.0 / nj, np.nan)
     cfin = np.where(np.isfinite(cj), cj, np.nan)  # lines at infinity: no candidate
     p = aj * (cfin * inv * inv)[..., None]  # (n, v, 2) feet of perpendiculars
     d = np.stack([-aj[..., 1] * inv, aj[..., 0] * inv], axis=-1)  # unit directions
     ax, ay = ar[:, None, :, 0], ar[:, None, :, 1]  # (n, 1, K)
     coef = d[..., 0, None] * ax + d[..., 1, None] * ay  # (n, v, K): a_l . d_j
     rhs = cr[:, None, :] - (p[..., 0, None] * ax + p[..., 1, None] * ay)
-    small = np.abs(coef) <= 1e-12 * nrm[:, None, :]
+    small = np.abs(coef) <= PARALLEL_TOL * nrm[:, None, :]
     ratio = rhs / np.where(small, np.nan, coef)
     t_hi = np.min(np.where(~small & (coef > 0), ratio, np.inf), axis=2)
     t_lo = np.max(np.where(~small & (coef < 0), ratio, -np.inf), axis=2)

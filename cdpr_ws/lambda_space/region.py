@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 from .decomposition import halfplanes
-from .min_norm import FEAS_TOL, min_norm_point
+from .min_norm import FEAS_TOL, PARALLEL_TOL, min_norm_point
 
 __all__ = [
     "DIRECTION_TOL",
@@ -209,7 +209,7 @@ def _pair_vertices(
         a1, a2 = a[i], a[j]
         c1, c2 = cf[i], cf[j]
         det = a1[:, 0] * a2[:, 1] - a1[:, 1] * a2[:, 0]
-        det = np.where(np.abs(det) > 1e-12 * np.sqrt(n2[i] * n2[j]), det, np.nan)
+        det = np.where(np.abs(det) > PARALLEL_TOL * np.sqrt(n2[i] * n2[j]), det, np.nan)
         vx = (c1 * a2[:, 1] - c2 * a1[:, 1]) / det
         vy = (a1[:, 0] * c2 - a2[:, 0] * c1) / det
         v = np.stack([vx, vy], axis=1)
@@ -321,7 +321,7 @@ def polygon_from_halfplanes(
 
     nrm = np.hypot(a[:, 0], a[:, 1])
     finite = np.isfinite(c)
-    live = finite & (nrm > 1e-12)
+    live = finite & (nrm > PARALLEL_TOL)
     # a row with (near-)zero normal is 0 <= c: always true, or the polygon is empty
     if np.any(finite & ~live & (c < -tol)):
         found = False

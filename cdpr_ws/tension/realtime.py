@@ -13,7 +13,7 @@ computation, from the pose to the tensions, is one CasADi function
    feasible interval. With ``lam = p_j + t d_j`` (p_j the foot of the perpendicular from
    the origin, d_j the unit direction of the line), every other line l bounds t from
    above or below by ``(c_l - a_l . p_j) / (a_l . d_j)``; a line parallel to j
-   (``|a_l . d_j| <= 1e-12 |a_l|``) bounds nothing and instead invalidates the
+   (``|a_l . d_j| <= PARALLEL_TOL |a_l|``) bounds nothing and instead invalidates the
    candidate when it excludes the whole line. The candidate is
    ``t = clip(0, t_lo, t_hi)``. This is O(m^2) work, the same line-interval search as
    the batched :func:`cdpr_ws.lambda_space.min_norm_point`, but over all 2m lines
@@ -39,7 +39,14 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from ..lambda_space import DECOMP_TOL, FEAS_TOL, decompose, halfplanes, min_norm_point
+from ..lambda_space import (
+    DECOMP_TOL,
+    FEAS_TOL,
+    PARALLEL_TOL,
+    decompose,
+    halfplanes,
+    min_norm_point,
+)
 from ..model import compile_functions, get_model
 from ..robot import Robot
 
@@ -112,7 +119,7 @@ def build_realtime_function(model) -> ca.Function:
     # same search as the batched solver, here for all 2m lines and branch-free).
     for ax, ay, c, _ in rows:
         n2 = ax * ax + ay * ay
-        ok = n2 > 1e-24
+        ok = n2 > PARALLEL_TOL**2
         inv = 1.0 / ca.sqrt(ca.if_else(ok, n2, 1))
         px, py = ax * c * inv * inv, ay * c * inv * inv
         dx, dy = -ay * inv, ax * inv
@@ -121,7 +128,7 @@ def build_realtime_function(model) -> ca.Function:
         for bx, by, cl, _ in rows:
             coef = bx * dx + by * dy
             rhs = cl - (bx * px + by * py)
-            small = ca.fabs(coef) <= 1e-12 * ca.sqrt(bx * bx + by * by)
+            small = ca.fabs(coef) <= PARALLEL_TOL * ca.sqrt(bx * bx + by * by)
             ratio = rhs / ca.if_else(small, 1, coef)
             t_hi = ca.if_else(
                 ca.logic_and(ca.logic_not(small), coef > 0), ca.fmin(t_hi, ratio), t_hi
