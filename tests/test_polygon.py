@@ -528,3 +528,21 @@ def test_no_polygon_tension_cycle():
             assert id(node) in top, f"polygon.py: import inside a function at line {node.lineno}"
     names = [p.stem for p in root.rglob("*.py")]
     assert names.count("polygon") == 1
+
+
+def test_core_raises_cdpr_errors_on_malformed_arrays():
+    """The core's public functions raise InputError (a CdprError), not ValueError, and
+    name the offending argument."""
+    from cdpr_ws.errors import Cancelled, CdprError
+    from cdpr_ws.lambda_space import decompose, min_norm_point
+
+    with pytest.raises(InputError, match=r"W: expected shape \(N, 6, m\)"):
+        decompose(np.zeros((2, 5, 8)), np.zeros((2, 5)))
+    with pytest.raises(InputError, match="a: min_norm_point is for a 2-D lambda-space"):
+        min_norm_point(np.zeros((1, 16, 3)), np.zeros((1, 16)))
+    with pytest.raises(InputError, match="c: expected shape"):
+        min_norm_point(np.zeros((1, 16, 2)), np.zeros((1, 15)))
+    with pytest.raises(InputError, match="a, c: expected a"):
+        polygon_from_halfplanes(np.zeros((3, 2)), np.zeros(3))
+    for err in (InputError("x"), Cancelled("x")):
+        assert isinstance(err, CdprError) and not isinstance(err, ValueError)
