@@ -36,7 +36,7 @@ import numpy as np
 
 from . import io as cdpr_io
 from .errors import InputError, UnknownNameError
-from .polygon import FEAS_TOL, FeasibilityPolygon, polygon_from_decomposition
+from .lambda_space import FEAS_TOL, FeasibilityPolygon, polygon_from_decomposition
 
 __all__ = [
     "ISO_TRANSIENT_LIMIT",

@@ -17,12 +17,9 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 from cdpr_ws.errors import InputError
+from cdpr_ws.lambda_space import polygon_from_decomposition, polygon_from_halfplanes
 from cdpr_ws.model import get_model
-from cdpr_ws.polygon import (
-    feasibility_polygon,
-    polygon_from_decomposition,
-    polygon_from_halfplanes,
-)
+from cdpr_ws.polygon import feasibility_polygon
 from cdpr_ws.robot import Robot
 from cdpr_ws.tension import solve_tensions
 
@@ -143,7 +140,12 @@ def test_agrees_with_solve_tensions_and_exact_reference(name, request):
         kinds.add(poly.dimension)
         assert poly.empty == (not res.found[i])
         if res.found[i]:
-            np.testing.assert_allclose(poly.lam, res.lam[i], atol=1e-12)
+            # lambda* against the projection of the origin onto the exact (rational)
+            # vertex set: independent of min_norm_point, which both poly and res use
+            _, verts, _ = exact_polygon(poly.A, poly.c)
+            ref = nearest_point_of_hull(np.array([[float(x), float(y)] for x, y in verts]))
+            np.testing.assert_allclose(poly.lam, ref, atol=1e-8)
+            np.testing.assert_allclose(res.lam[i], ref, atol=1e-8)
             np.testing.assert_allclose(poly.tau, res.tau[i], atol=1e-10)
         assert_matches_exact(poly, atol=1e-8)
     # the sample covers empty, segment (t_max = t_min) and 2-D polygons
@@ -469,3 +471,78 @@ def test_external_wrench_is_passed_through(craft):
     np.testing.assert_allclose(tr.w_ext, w)
     np.testing.assert_allclose(tr.tau[0], poly.tau, atol=1e-9)
     assert np.all(np.abs(tr.tau[tr.found] @ st_.W[0].T + w) <= 1e-8)
+
+
+# ----------------------------------------------------------------- layering
+def _imports(path):
+    import ast
+
+    tree = ast.parse(path.read_text())
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(0, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            out.append((node.level, node.module or ""))
+    return out
+
+
+def test_lambda_space_imports_only_numpy_and_errors():
+    """The core sits below robot/model/tension: numpy, the stdlib basics, its own
+    modules and cdpr_ws.errors, nothing else (any import statement, also in functions)."""
+    from pathlib import Path
+
+    import cdpr_ws.lambda_space as core
+
+    allowed_abs = {"__future__", "dataclasses", "numpy"}
+    files = sorted(Path(core.__file__).parent.glob("*.py"))
+    assert len(files) >= 4
+    for f in files:
+        for level, mod in _imports(f):
+            if level == 0:
+                assert mod.split(".")[0] in allowed_abs, (f.name, mod)
+            elif level == 1:
+                assert mod in ("decomposition", "min_norm", "region"), (f.name, mod)
+            else:
+                assert level == 2 and mod == "errors", (f.name, level, mod)
+
+
+def test_no_polygon_tension_cycle():
+    """tension/ never imports cdpr_ws.polygon (which is above it), and polygon.py
+    imports at module top only; no two modules are named polygon."""
+    from pathlib import Path
+
+    import cdpr_ws
+
+    root = Path(cdpr_ws.__file__).parent
+    for f in sorted((root / "tension").glob("*.py")):
+        for level, mod in _imports(f):
+            assert not (level == 2 and mod == "polygon"), f.name
+            assert mod != "cdpr_ws.polygon", f.name
+    import ast
+
+    tree = ast.parse((root / "polygon.py").read_text())
+    top = {id(n) for n in tree.body}
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            assert id(node) in top, f"polygon.py: import inside a function at line {node.lineno}"
+    names = [p.stem for p in root.rglob("*.py")]
+    assert names.count("polygon") == 1
+
+
+def test_core_raises_cdpr_errors_on_malformed_arrays():
+    """The core's public functions raise InputError (a CdprError), not ValueError, and
+    name the offending argument."""
+    from cdpr_ws.errors import Cancelled, CdprError
+    from cdpr_ws.lambda_space import decompose, min_norm_point
+
+    with pytest.raises(InputError, match=r"W: expected shape \(N, 6, m\)"):
+        decompose(np.zeros((2, 5, 8)), np.zeros((2, 5)))
+    with pytest.raises(InputError, match="a: min_norm_point is for a 2-D lambda-space"):
+        min_norm_point(np.zeros((1, 16, 3)), np.zeros((1, 16)))
+    with pytest.raises(InputError, match="c: expected shape"):
+        min_norm_point(np.zeros((1, 16, 2)), np.zeros((1, 15)))
+    with pytest.raises(InputError, match="a, c: expected a"):
+        polygon_from_halfplanes(np.zeros((3, 2)), np.zeros(3))
+    for err in (InputError("x"), Cancelled("x")):
+        assert isinstance(err, CdprError) and not isinstance(err, ValueError)

@@ -2,19 +2,32 @@
 
 :class:`RealtimeSolver` computes the same minimum-|tau|^2 solution as
 ``solve_tensions(method="polygon")`` for one pose at a time, W(x) included. The whole
-computation, from the pose to the tensions, is one CasADi function:
+computation, from the pose to the tensions, is one CasADi function
+(:func:`build_realtime_function`):
 
 1. W(x), w = w_g(x) (or a given wrench), tau_p and an orthonormal N (the symbolic
-   decomposition of :meth:`cdpr_ws.model.Model._build_tda`);
-2. the exact minimum-norm point of the feasibility polygon by branch-free candidate
-   enumeration: the origin, the foot of the perpendicular on each of the 2m lines, and
-   every intersection of two lines of different cables; the feasible candidate of
-   least norm wins (``if_else`` chains, no data-dependent branching).
+   decomposition of :meth:`cdpr_ws.model.Model._build_tda`), and from them the 2m
+   constraint lines ``a_j . lam <= c_j`` of :func:`cdpr_ws.lambda_space.halfplanes`;
+2. the exact minimum-norm point of the feasibility polygon by a branch-free search over
+   2m + 1 candidates: the origin, and on each line j the least-norm point of its
+   feasible interval. With ``lam = p_j + t d_j`` (p_j the foot of the perpendicular from
+   the origin, d_j the unit direction of the line), every other line l bounds t from
+   above or below by ``(c_l - a_l . p_j) / (a_l . d_j)``; a line parallel to j
+   (``|a_l . d_j| <= PARALLEL_TOL |a_l|``) bounds nothing and instead invalidates the
+   candidate when it excludes the whole line. The candidate is
+   ``t = clip(0, t_lo, t_hi)``. This is O(m^2) work, the same line-interval search as
+   the batched :func:`cdpr_ws.lambda_space.min_norm_point`, but over all 2m lines
+   rather than only the ones the origin violates, so that it has no data-dependent
+   branch;
+3. the feasible candidate (every slack <= FEAS_TOL) of least norm wins, through
+   ``if_else`` chains; a NaN or infinite input (other than t_max = +inf) makes the
+   pose not found.
 
 It is compiled to C once per robot (cached on disk) and called through
 ``Function.buffer()``: one C call per solve. When the fast decomposition is
-inaccurate at a pose (``err`` > 1e-11: the first six columns of W near-singular), the
-solve is redone by the batched numpy path, which falls back to a QR factorisation.
+inaccurate at a pose (``err`` >= ``DECOMP_TOL``: the first six columns of W
+near-singular), the solve is redone by the numpy path (:func:`decompose`, which falls
+back to a QR factorisation, then :func:`min_norm_point`).
 """
 
 from __future__ import annotations
@@ -26,8 +39,15 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
+from ..lambda_space import (
+    DECOMP_TOL,
+    FEAS_TOL,
+    PARALLEL_TOL,
+    decompose,
+    halfplanes,
+    min_norm_point,
+)
 from ..model import compile_functions, get_model
-from ..polygon import FEAS_TOL, decompose, halfplanes, min_norm_point
 from ..robot import Robot
 
 __all__ = ["RealtimeResult", "RealtimeSolver", "build_realtime_function"]
@@ -99,7 +119,7 @@ def build_realtime_function(model) -> ca.Function:
     # same search as the batched solver, here for all 2m lines and branch-free).
     for ax, ay, c, _ in rows:
         n2 = ax * ax + ay * ay
-        ok = n2 > 1e-24
+        ok = n2 > PARALLEL_TOL**2
         inv = 1.0 / ca.sqrt(ca.if_else(ok, n2, 1))
         px, py = ax * c * inv * inv, ay * c * inv * inv
         dx, dy = -ay * inv, ax * inv
@@ -108,7 +128,7 @@ def build_realtime_function(model) -> ca.Function:
         for bx, by, cl, _ in rows:
             coef = bx * dx + by * dy
             rhs = cl - (bx * px + by * py)
-            small = ca.fabs(coef) <= 1e-12 * ca.sqrt(bx * bx + by * by)
+            small = ca.fabs(coef) <= PARALLEL_TOL * ca.sqrt(bx * bx + by * by)
             ratio = rhs / ca.if_else(small, 1, coef)
             t_hi = ca.if_else(
                 ca.logic_and(ca.logic_not(small), coef > 0), ca.fmin(t_hi, ratio), t_hi
@@ -212,7 +232,7 @@ class RealtimeSolver:
         hi[:] = self.t_max if t_max is None else t_max
         self._trigger()
         tau, lam, found, w_flat, w, tau_p, n_flat, err = self._out
-        if not err[0] < 1e-11:
+        if not err[0] < DECOMP_TOL:
             return self._slow(w_ext)
         return RealtimeResult(
             tau.copy(),

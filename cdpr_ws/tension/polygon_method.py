@@ -3,7 +3,7 @@ polygon (paper Eq. 19 and section 6.3); batched over poses.
 
 With an orthonormal null-space basis N, |tau|^2 = |tau_p|^2 + |lam|^2, so the optimum
 is the point of the polygon {lam : t_min <= tau_p + N lam <= t_max} nearest the
-origin; :func:`cdpr_ws.polygon.min_norm_point` finds it exactly. Poses where W has rank
+origin; :func:`cdpr_ws.lambda_space.min_norm_point` finds it exactly. Poses where W has rank
 < 6 (no 2-D lambda-space) are solved by the QP instead, so every method agrees there.
 """
 
@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from ..polygon import halfplanes, min_norm_point
-from . import TensionProblem, TensionResult, finish, qp
+from ..lambda_space import halfplanes, min_norm_point
+from . import INFEASIBLE, OPTIMAL, TensionProblem, TensionResult, finish, qp
 
 
 def solve(problem: TensionProblem) -> TensionResult:
@@ -31,8 +31,14 @@ def solve(problem: TensionProblem) -> TensionResult:
     tau = dec.tau_p + np.einsum("nij,nj->ni", dec.N, res.lam)
     tau[~found] = np.nan
     lam = np.where(found[:, None], res.lam, np.nan)
+    status = np.where(found, OPTIMAL, INFEASIBLE).astype(object)
+    solver_status = np.full(found.shape[0], "", dtype=object)
     if singular.any():
         sub = qp.solve(problem.subset(singular))
         tau[singular] = sub.tau
         found[singular] = sub.found
-    return finish(problem, tau, found, "polygon", t0, lam=lam)
+        status[singular] = sub.status
+        solver_status[singular] = sub.solver_status
+    return finish(
+        problem, tau, found, "polygon", t0, lam=lam, status=status, solver_status=solver_status
+    )
