@@ -25,7 +25,7 @@ The law (Eq. 20), per cable i::
 with e = q_d - q and tau_ff the minimum-norm tension distribution (Eq. 19) at the
 desired pose, from :class:`cdpr_ws.tension.realtime.RealtimeSolver`.
 
-Length/angle model (:class:`WinchModel`): the drum angle q winds the cable in, so the
+Length/angle model (:class:`cdpr_ws.drive.WinchModel`): the drum angle q winds the cable in, so the
 unstretched length from the drum to the platform is ``L0 = L_zero - r_d q``; the
 cable is elastic, ``tau = ES (l + l_d - L0) / L0`` with l = |A_i B_i| and l_d the fixed
 length from the drum to the exit pulley. The desired angle puts the desired tension in
@@ -43,7 +43,6 @@ import the simulator.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -52,11 +51,18 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .collision import admissible_force, contact_ranges
+from .detection import CollisionDetector
+from .drive import DEFAULT_DRUM_TO_EXIT, WinchModel
 from .errors import InputError, UnknownNameError
+from .model import compile_or_keep, get_model
+from .polygon import FEAS_TOL
+from .release import ReleaseBounds, trapezoid
 from .robot import Robot
+from .tension import solve_tensions
+from .tension.realtime import RealtimeSolver, build_realtime_function
 
 __all__ = [
-    "DEFAULT_DRUM_TO_EXIT",
     "DETECTORS",
     "MODES",
     "REACTIONS",
@@ -65,30 +71,14 @@ __all__ = [
     "Controller",
     "ControllerConfig",
     "Gains",
-    "WinchModel",
-    "home_pose",
 ]
 
 TABLE1_GAINS = (4.0529e4, 348.69, 1.5702e6)
 """(K_p [1/s^2], K_v [1/s], K_i [1/s^3]): the paper's Table 1 corrector gains."""
 
-DEFAULT_DRUM_TO_EXIT = 2.5
-"""Cable length from the drum to the exit pulley A_i [m]. ASSUMPTION: the paper does
-not give it; CRAFT's winches stand near the floor (section 4.4 pulls the cable "between
-the drum and the exit point" at a height marked on the frame) and its pulleys are at
-about 2.78 m, so about 2.5 m of cable runs up each pillar. It enters the cable stiffness
-ES / (l + l_d). Not a robot-file field (docs/control.md)."""
-
 MODES = ("nominal", "release", "stop")
 REACTIONS = ("stop", "release", "monitor")
 DETECTORS = ("paper", "fast", "residual", "matched", "none")
-
-
-def home_pose(robot: Robot) -> np.ndarray:
-    """The reference pose where the drum angles are zero: the centre of the exit-point
-    frame in x, y, 1.3 m high, level [m, rad]."""
-    c = robot.a.mean(axis=0)
-    return np.array([c[0], c[1], 1.3, 0.0, 0.0, 0.0])
 
 
 # ------------------------------------------------------------------------------ gains
@@ -123,112 +113,8 @@ class Gains:
         return cls(kp=3.0 * a * a, kv=3.0 * a, ki=a**3)
 
 
-# ------------------------------------------------------------------------ winch model
-@dataclass(frozen=True, eq=False)
-class WinchModel:
-    """Length/angle model of the winches, shared by the controller and a plant model.
-
-    Drum angle q [rad] > 0 winds the cable in. With L_zero the unstretched cable length
-    from the drum to the platform anchor at q = 0::
-
-        L0(q) = L_zero - r_d q                     unstretched length [m]
-        tau   = ES (l + l_d - L0) / L0             tension [N], >= 0 (slack: 0)
-
-    where l = |A_i B_i| [m] and l_d the drum-to-exit length [m].
-
-    Attributes:
-        drum_radius: r_d (m,) [m].
-        drum_to_exit: l_d (m,) [m].
-        es: axial stiffness product ES [N].
-        length_zero: L_zero (m,) [m].
-    """
-
-    drum_radius: np.ndarray
-    drum_to_exit: np.ndarray
-    es: float
-    length_zero: np.ndarray
-
-    def __post_init__(self) -> None:
-        r = np.array(self.drum_radius, dtype=float).reshape(-1)
-        m = r.shape[0]
-        for name, arr in (
-            ("drum_radius", r),
-            ("drum_to_exit", np.broadcast_to(np.asarray(self.drum_to_exit, float), (m,))),
-            ("length_zero", np.broadcast_to(np.asarray(self.length_zero, float), (m,))),
-        ):
-            if not np.all(np.isfinite(arr)):
-                raise InputError(f"winch {name}: not finite: {arr.tolist()}")
-            low = 0.0 if name == "drum_to_exit" else 1e-12
-            if np.any(arr < low):
-                raise InputError(f"winch {name}: must be {'>= 0' if low == 0 else '> 0'} [m]")
-            a = np.array(arr, dtype=float)
-            a.setflags(write=False)
-            object.__setattr__(self, name, a)
-        es = float(self.es)
-        if not math.isfinite(es) or es <= 0:
-            raise InputError(f"winch es: must be a stiffness product > 0 [N], got {self.es!r}")
-        object.__setattr__(self, "es", es)
-
-    @property
-    def m(self) -> int:
-        """Number of cables."""
-        return int(self.drum_radius.shape[0])
-
-    @classmethod
-    def from_robot(
-        cls,
-        robot: Robot,
-        *,
-        drum_to_exit: float | np.ndarray = DEFAULT_DRUM_TO_EXIT,
-        es: float | None = None,
-        zero_pose: np.ndarray | None = None,
-    ) -> WinchModel:
-        """The winches of ``robot``: its drum radii (robot.drive), ES = cable.es_axial, and
-        q = 0 where the unstretched length equals the geometric length at ``zero_pose``
-        (default :func:`home_pose`).
-
-        Raises:
-            InputError: the robot file has no [drive] table.
-        """
-        from .model import get_model
-
-        if robot.drive is None:
-            raise InputError(
-                f"robot {robot.name!r} has no [drive] table (drum radius, motor inertia, "
-                "friction): the controller and the simulator need one"
-            )
-        pose = home_pose(robot) if zero_pose is None else np.asarray(zero_pose, dtype=float)
-        lengths = get_model(robot).cable_lengths(pose)[0]
-        l_d = np.broadcast_to(np.asarray(drum_to_exit, dtype=float), (robot.m,))
-        return cls(
-            drum_radius=robot.drive.drum_radius,
-            drum_to_exit=l_d,
-            es=robot.cable.es_axial if es is None else es,
-            length_zero=lengths + l_d,
-        )
-
-    def unstretched(self, q: np.ndarray) -> np.ndarray:
-        """L0(q) = L_zero - r_d q [m] for drum angles q [rad]."""
-        return self.length_zero - self.drum_radius * np.asarray(q, dtype=float)
-
-    def angles(self, lengths: np.ndarray, tau: np.ndarray | None = None) -> np.ndarray:
-        """Drum angles [rad] that give tensions ``tau`` [N] (None: 0, the inelastic model)
-        at cable lengths |A_i B_i| ``lengths`` [m]."""
-        total = np.asarray(lengths, dtype=float) + self.drum_to_exit
-        if tau is not None:
-            total = total / (1.0 + np.asarray(tau, dtype=float) / self.es)
-        return (self.length_zero - total) / self.drum_radius
-
-    def tension(self, lengths: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """Static tensions [N] at cable lengths [m] and drum angles [rad] (0 when slack)."""
-        l0 = self.unstretched(q)
-        return np.maximum(0.0, self.es * (np.asarray(lengths) + self.drum_to_exit - l0) / l0)
-
-
 # ---------------------------------------------------------------------- configuration
 def _default_profile():
-    from .release import trapezoid
-
     return trapezoid(0.1, 0.35, 0.3)
 
 
@@ -371,8 +257,6 @@ class _ControlLaw:
     """
 
     def __init__(self, robot: Robot, winch: WinchModel, cfg: ControllerConfig, limit) -> None:
-        from .model import get_model
-
         drive = robot.drive
         if drive is None:
             raise InputError(f"robot {robot.name!r} has no [drive] table")
@@ -411,8 +295,9 @@ class _ControlLaw:
             [ca.densify(v) for v in (torque, q_d, e, ie_new, lengths)],
         )
         self.symbolic = fun
+        self.codegen_used = False
         if cfg.codegen:
-            fun = compile_or_keep([fun], "ctrl")[0]
+            (fun,), self.codegen_used = compile_or_keep([fun], "ctrl")
         self.function = fun
         buf, self._trigger = fun.buffer()
         self._in = [np.zeros(6), np.zeros(6), np.zeros(6)] + [np.zeros(m) for _ in range(6)]
@@ -454,10 +339,6 @@ class _FusedLaw:
     """
 
     def __init__(self, robot: Robot, law: _ControlLaw, cfg: ControllerConfig) -> None:
-        from .model import get_model
-        from .polygon import FEAS_TOL
-        from .tension.realtime import build_realtime_function
-
         m = robot.m
         self.m = m
         model = get_model(robot)
@@ -520,8 +401,9 @@ class _FusedLaw:
             [x, xd, xdd, lo, hi, q, qd, tm, ie, weight, gmask, resid, env, rel_on, prev, counts],
             [ca.densify(vec)],
         )
+        self.codegen_used = False
         if cfg.codegen:
-            fun = compile_or_keep([fun], "ctrlfused")[0]
+            (fun,), self.codegen_used = compile_or_keep([fun], "ctrlfused")
         self.function = fun
         buf, self._trigger = fun.buffer()
         sizes = [6, 6, 6] + [m] * 10 + [1, m, m]
@@ -538,22 +420,6 @@ class _FusedLaw:
             dst[:] = src
         self._trigger()
         return self._out.copy()
-
-
-def compile_or_keep(funs: list[ca.Function], tag: str) -> list[ca.Function]:
-    """``funs`` compiled to C (:func:`cdpr_ws.model.compile_functions`, cached on disk,
-    keyed by the functions' code and constants), or unchanged when compilation is not
-    available."""
-    from .model import compile_functions
-
-    h = hashlib.sha256()
-    for f in funs:
-        h.update(f.serialize().encode())
-    compiled = compile_functions(funs, f"{tag}-{h.hexdigest()[:8]}")
-    if compiled is None:
-        return list(funs)
-    loaded = compiled[0] if isinstance(compiled, tuple) else compiled
-    return list(loaded)
 
 
 # ------------------------------------------------------------------------- detector
@@ -611,6 +477,13 @@ class Controller:
         detector: a detector object (overrides ``config.detector``).
         solver: the tension solver (default a RealtimeSolver of the robot).
         t_start: clock time [s] of the first period (for the SFW check).
+
+    Attributes:
+        codegen_used: the controller's generated C code (control law, fused period) is
+            compiled; False: interpreted CasADi, because ``config.codegen`` is off or
+            because compilation failed (then with a :class:`cdpr_ws.model.CodegenWarning`).
+            The default RealtimeSolver reports its own ``solver.codegen_used``.
+        t_sfw_exit: first time [s] the trajectory leaves the SFW (inf: never).
     """
 
     def __init__(
@@ -624,8 +497,6 @@ class Controller:
         solver: Any = None,
         t_start: float = 0.0,
     ) -> None:
-        from .tension.realtime import RealtimeSolver
-
         self.robot = robot
         self.config = cfg = ControllerConfig() if config is None else config
         self.m = m = robot.m
@@ -646,16 +517,10 @@ class Controller:
             robot.cable.es_calibrated if cfg.detector_es is None else cfg.detector_es
         )
         self.detector = self._make_detector(detector)
-        # drive constants
-        self._im = np.asarray(drive.motor_inertia, dtype=float)
-        self._fs = np.asarray(drive.coulomb_friction, dtype=float)
-        self._fv = np.asarray(drive.viscous_friction, dtype=float)
-        self._rd = np.asarray(self.winch.drum_radius, dtype=float)
-        g = cfg.gains
-        self._kp, self._kv, self._ki = g.kp, g.kv, g.ki
         lim = cfg.torque_limit
         self.torque_limit = (
-            2.0 * self._rd * float(np.max(self.t_max)) + self._fs
+            2.0 * np.asarray(self.winch.drum_radius, dtype=float) * float(np.max(self.t_max))
+            + np.asarray(drive.coulomb_friction, dtype=float)
             if lim is None
             else np.full(m, float(lim))
         )
@@ -663,6 +528,9 @@ class Controller:
         # the fast path: one compiled call for the tension solve and the law, unless a
         # solver was given (it is then called, then the law)
         self._fused = _FusedLaw(robot, self._law, cfg) if solver is None else None
+        self.codegen_used = self._law.codegen_used and (
+            self._fused is None or self._fused.codegen_used
+        )
         self._ones = np.ones(m)
         self._iso_gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
         self._nan = np.full(m, np.nan)
@@ -673,8 +541,6 @@ class Controller:
     def _f_adm(self) -> float:
         if self.config.f_adm is not None:
             return float(self.config.f_adm)
-        from .collision import admissible_force
-
         return admissible_force(cable_diameter=self.robot.cable.diameter)
 
     def _make_detector(self, detector: Any) -> Any:
@@ -685,9 +551,6 @@ class Controller:
             return kind
         if kind == "none":
             return _NoDetector(self.m)
-        from .collision import contact_ranges
-        from .detection import CollisionDetector
-
         if self.config.detector_contact == "mid":
             contact: Any = "mid"
         else:
@@ -705,8 +568,6 @@ class Controller:
 
     def _scan_sfw(self, t_start: float) -> float:
         """First time [s] the trajectory's pose is not statically feasible (inf: never)."""
-        from .tension import solve_tensions
-
         traj = self.trajectory
         horizon = traj.duration
         if not math.isfinite(horizon):
@@ -1047,8 +908,6 @@ class Controller:
                 f"collision on cable {k + 1} at t = {t:.3f} s outside RSFW_{k + 1}: "
                 "releasing it would drop the platform",
             )
-        from .release import ReleaseBounds
-
         self._tau_env = self._last.tau_ff.copy() if self._last is not None else self.t_max.copy()
         self._flags_at_release = flags.copy()
         self._armed = False

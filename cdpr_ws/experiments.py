@@ -448,6 +448,9 @@ class RunOutcome:
             hold phase [N]; release_time: (release) from t_cross_force to the hand force
             back below f_adm [s].
         stop_reason: the controller's stop reason ("" if none).
+        wall_time: wall-clock time of the run's loop [s]; real_time_factor: simulated
+            time / wall time [-].
+        compiled: the plant and the controller ran compiled C code (SimResult.compiled).
         sim: the run's SimResult (kept only when asked).
     """
 
@@ -482,6 +485,7 @@ class RunOutcome:
     stop_reason: str = ""
     wall_time: float = 0.0
     real_time_factor: float = math.nan
+    compiled: bool = True
     sim: SimResult | None = None
 
     def to_dict(self) -> dict[str, Any]:
@@ -520,6 +524,7 @@ def _outcome(
     out = RunOutcome(experiment=name, seed=seed, stop_reason=res.stop_reason)
     out.wall_time = res.wall_time
     out.real_time_factor = res.real_time_factor
+    out.compiled = res.compiled
     det_t = res.detection_time
     out.detected = det_t is not None
     if out.detected:
@@ -820,6 +825,7 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "final_tension_released": max(fin) if fin else None,
         "release_time_max": max(rel) if rel else None,
         "real_time_factor": float(np.median([o.real_time_factor for o in outcomes])),
+        "compiled": all(o.compiled for o in outcomes),
         "plant": asdict_plant(bench.config.plant),
         "outcomes": [o.to_dict() for o in outcomes],
     }

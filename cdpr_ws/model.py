@@ -28,6 +28,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,9 +40,11 @@ from .errors import InputError
 from .robot import Robot
 
 __all__ = [
+    "CodegenWarning",
     "Model",
     "Statics",
     "as_poses",
+    "compile_or_keep",
     "get_model",
     "rotation_matrix",
 ]
@@ -264,6 +267,34 @@ def compile_functions(
     except RuntimeError:
         return None
     return loaded, lib
+
+
+class CodegenWarning(RuntimeWarning):
+    """Generated C code could not be compiled (no C compiler, or the build failed): the
+    object that asked for it runs the same CasADi functions interpreted, several times
+    slower (a 1 kHz loop may then miss its period). The object records it in its
+    ``codegen_used`` flag. Silence it by asking for no code generation
+    (``codegen=False``)."""
+
+
+def compile_or_keep(funs: list[ca.Function], tag: str) -> tuple[list[ca.Function], bool]:
+    """``funs`` compiled to C by :func:`compile_functions` (cached on disk), and True; or
+    ``funs`` unchanged and False, with a :class:`CodegenWarning`, when they cannot be
+    compiled. ``tag`` names the functions in the library's file name and the warning;
+    a hash of the functions (code and embedded constants) is appended to it."""
+    h = hashlib.sha256()
+    for f in funs:
+        h.update(f.serialize().encode())
+    compiled = compile_functions(funs, f"{tag}-{h.hexdigest()[:8]}")
+    if compiled is None:
+        warnings.warn(
+            f"cdpr_ws: the generated C code of {tag!r} could not be compiled (no C "
+            "compiler, or the build failed): running it interpreted, several times slower",
+            CodegenWarning,
+            stacklevel=3,
+        )
+        return list(funs), False
+    return list(compiled[0]), True
 
 
 class Model:

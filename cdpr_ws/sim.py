@@ -9,7 +9,7 @@ Model:
     * cables: massless, elastic, tension ``T = ES (eps + eta eps')``, strain
       ``eps = (L + l_d - L0) / L0`` of the path length L from the exit point A to the
       anchor B (A -> I -> B around a hand at I), the drum-to-exit length l_d and the
-      unstretched length L0 = L_zero - r_d q of :class:`cdpr_ws.control.WinchModel`;
+      unstretched length L0 = L_zero - r_d q of :class:`cdpr_ws.drive.WinchModel`;
       T = 0 when slack (a cable pushes nothing); ``eta`` is a Kelvin-Voigt damping time;
     * winches (Eq. 15): I_m q'' + f_s sgn(q') + f_v q' + r_d T = Gamma, with the brake as
       extra Coulomb friction;
@@ -38,9 +38,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .control import DEFAULT_DRUM_TO_EXIT, Controller, WinchModel, compile_or_keep
+from .control import Controller
+from .drive import DEFAULT_DRUM_TO_EXIT, WinchModel
 from .errors import InputError, UnknownNameError
-from .model import rotation_matrix
+from .model import compile_or_keep, rotation_matrix
 from .robot import Robot
 
 __all__ = [
@@ -349,6 +350,11 @@ class Plant:
         winch: the drums' zero (L_zero) and radii; default WinchModel.from_robot; the
             plant uses its own ES and l_d from ``config``.
         config: :class:`PlantConfig`.
+
+    Attributes:
+        codegen_used: the plant's period and sensing functions are compiled C; False:
+            interpreted CasADi, because ``config.codegen`` is off or because
+            compilation failed (then with a :class:`cdpr_ws.model.CodegenWarning`).
     """
 
     def __init__(
@@ -563,9 +569,9 @@ class Plant:
             [T_s, ca.sqrt(ca.sum1(F_hs * F_hs)).T, F_hs, wrench, d_s, res_s],
         )
         funs = [f_period, f_sense]
+        self.codegen_used = False
         if cfg.codegen:
-            funs = compile_or_keep(funs, "plant")
-        self.codegen_used = funs[0] is not f_period
+            funs, self.codegen_used = compile_or_keep(funs, "plant")
         self.f_period, self.f_sense = funs
         # buffers for the period call
         buf, self._trigger = self.f_period.buffer()
@@ -842,7 +848,10 @@ class SimResult:
         detection_time: first time any flag was raised [s] (None: never).
         wall_time: wall-clock time of the loop [s]; step_times: (N,) controller.step
             wall times [s].
-        config: a JSON-ready description (robot, seed, plant and controller settings).
+        compiled: the plant and the controller both ran compiled C code
+            (``Plant.codegen_used`` and ``Controller.codegen_used``); False: at least one
+            ran interpreted CasADi, so wall and step times are not representative.
+        config: a JSON-ready description (robot, seed, plant settings).
     """
 
     t: np.ndarray
@@ -867,6 +876,7 @@ class SimResult:
     detection_time: float | None
     wall_time: float
     step_times: np.ndarray
+    compiled: bool = True
     config: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -1084,6 +1094,7 @@ def simulate(
         detection_time=detection_time,
         wall_time=wall,
         step_times=step_times,
+        compiled=bool(plant.codegen_used and controller.codegen_used),
         config={"robot": robot.name, "seed": int(seed), "plant": _plant_dict(cfg)},
     )
 

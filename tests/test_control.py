@@ -13,16 +13,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdpr_ws.control import (
-    TABLE1_GAINS,
-    Controller,
-    ControllerConfig,
-    Gains,
-    WinchModel,
-    home_pose,
-)
+from cdpr_ws.control import TABLE1_GAINS, Controller, ControllerConfig, Gains
+from cdpr_ws.drive import WinchModel, home_pose
 from cdpr_ws.errors import InputError, UnknownNameError
-from cdpr_ws.model import get_model
+from cdpr_ws.model import CodegenWarning, get_model
 from cdpr_ws.release import ReleaseBounds
 from cdpr_ws.tension import solve_tensions
 from cdpr_ws.trajectory import Circle, Hold, Quintic, paper_circle
@@ -498,3 +492,34 @@ def test_fast_path_equals_the_reference_path(craft):
         np.testing.assert_allclose(g1, g2, rtol=1e-9, atol=1e-10)
         np.testing.assert_allclose(s1.tau_ff, s2.tau_ff, atol=1e-8)
     assert s1.mode == "nominal" and "released and restored" in s1.reason
+
+
+# ------------------------------------------------------------------- compilation
+def _failing_compiler(monkeypatch, tmp_path):
+    """A C compiler that always fails (``false``), and an empty library cache, so no
+    library built earlier can be loaded instead."""
+    monkeypatch.setenv("CC", "false")
+    monkeypatch.setenv("CDPR_WS_CACHE", str(tmp_path))
+
+
+def test_controller_warns_and_flags_a_failed_compilation(craft, monkeypatch, tmp_path):
+    compiled = _ctrl(craft, Hold(home_pose(craft)))
+    if not compiled.codegen_used:
+        pytest.skip("no working C compiler on this machine: nothing falls back")
+    _failing_compiler(monkeypatch, tmp_path)
+    with pytest.warns(CodegenWarning, match="could not be compiled"):
+        fallback = _ctrl(craft, Hold(home_pose(craft)))
+    assert not fallback.codegen_used
+    assert not any(tmp_path.glob("*.so"))
+    # the interpreted functions compute the same period
+    q, q_dot, tau = _good(compiled, craft)
+    t_c, s_c = compiled.step(0.0, q + 1e-3, q_dot, tau)
+    t_f, s_f = fallback.step(0.0, q + 1e-3, q_dot, tau)
+    assert s_c.mode == s_f.mode == "nominal"
+    np.testing.assert_allclose(t_f, t_c, rtol=1e-12, atol=1e-9)
+
+
+def test_controller_without_codegen_is_silent(craft, recwarn):
+    ctrl = _ctrl(craft, Hold(home_pose(craft)), codegen=False)
+    assert not ctrl.codegen_used
+    assert not [w for w in recwarn if issubclass(w.category, CodegenWarning)]

@@ -12,9 +12,10 @@ import pytest
 from scipy.optimize import minimize
 
 from cdpr_ws import collision
-from cdpr_ws.control import Controller, ControllerConfig, home_pose
+from cdpr_ws.control import Controller, ControllerConfig
+from cdpr_ws.drive import home_pose
 from cdpr_ws.errors import InputError
-from cdpr_ws.model import get_model
+from cdpr_ws.model import CodegenWarning, get_model
 from cdpr_ws.sim import (
     Contact,
     HalfSine,
@@ -304,3 +305,20 @@ def test_simulate_validates_inputs(craft, plant):
         simulate(craft, ctrl, -1.0, plant=plant)
     with pytest.raises(InputError):
         simulate(craft, ctrl, 0.1, plant=plant, contacts=[Contact(9, 0.5, HalfSine(1, 1))])
+
+
+def test_plant_warns_and_flags_a_failed_compilation(craft, hold_ctrl, plant, monkeypatch, tmp_path):
+    if not plant.codegen_used:
+        pytest.skip("no working C compiler on this machine: nothing falls back")
+    ctrl = Controller(craft, Hold(POSE), ControllerConfig(detector="none"))
+    ref = simulate(craft, ctrl, 0.02, plant=plant, seed=2)
+    assert ref.compiled
+    # a C compiler that always fails, and an empty library cache
+    monkeypatch.setenv("CC", "false")
+    monkeypatch.setenv("CDPR_WS_CACHE", str(tmp_path))
+    with pytest.warns(CodegenWarning, match="'plant'"):
+        slow = Plant(craft, hold_ctrl.winch, PlantConfig())
+    assert not slow.codegen_used
+    res = simulate(craft, ctrl, 0.02, plant=slow, seed=2)
+    assert not res.compiled
+    np.testing.assert_allclose(res.tau, ref.tau, rtol=1e-10, atol=1e-8)
