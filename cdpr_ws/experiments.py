@@ -32,12 +32,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.optimize import brentq
 
+from .collision import (
+    CalibrationData,
+    admissible_force,
+    calibrate_es,
+    contact_ranges,
+    deflection_exact,
+    delta_tau_exact,
+)
 from .control import Controller, ControllerConfig
 from .errors import InputError, UnknownNameError
+from .model import get_model
 from .robot import Robot
 from .sim import Contact, HalfSine, Plant, PlantConfig, Ramp, SimResult, Trapezoid, simulate
-from .trajectory import Circle, Hold, paper_circle
+from .trajectory import Circle, Hold, paper_circle, workspace_centre
 
 __all__ = [
     "EXPERIMENTS",
@@ -68,8 +78,6 @@ every 1 ms sample of the run)."""
 def max_circle_radius(robot: Robot) -> float:
     """Largest radius [m] of the paper circle (around the exit-point frame's centre in x,
     y) that keeps the platform's footprint inside the box of the exit points."""
-    from .trajectory import workspace_centre
-
     c = workspace_centre(robot)[:2]
     lo = robot.a[:, :2].min(axis=0)
     hi = robot.a[:, :2].max(axis=0)
@@ -223,10 +231,6 @@ def calibrate_plant(
         f_c: applied force [N]; default f_adm of the robot's cable.
         cache: reuse a result stored in the cache folder for the same inputs.
     """
-    from scipy.optimize import brentq
-
-    from .collision import CalibrationData, admissible_force, calibrate_es, delta_tau_exact
-
     cfg = replace(PlantConfig() if plant_config is None else plant_config, sensor_noise=0.0)
     f = admissible_force(cable_diameter=robot.cable.diameter) if f_c is None else float(f_c)
     if poses is None:
@@ -359,8 +363,6 @@ class Bench:
     """
 
     def __init__(self, robot: Robot, config: BenchConfig | None = None) -> None:
-        from .collision import admissible_force
-
         self.robot = robot
         self.config = cfg = BenchConfig() if config is None else config
         self.f_adm = (
@@ -599,8 +601,6 @@ def _peak(rng: np.random.Generator, cfg: BenchConfig, f_adm: float, side: str | 
 
 
 def _contact_fraction(robot: Robot, pose: np.ndarray, cable: int, cfg_z, rng) -> float:
-    from .collision import contact_ranges
-
     cr = contact_ranges(robot, pose, z_band=cfg_z)
     k = cable - 1
     if not cr.reachable[k]:
@@ -702,13 +702,9 @@ def run_one(
 def _depth_for_force(bench: Bench, ctrl: Controller, cable: int, x: float, f: float) -> float:
     """Hand displacement [m] that gives force f [N] at fraction x of ``cable`` with the
     cable's nominal tension, by the exact model with the plant's apparent ES."""
-    from .collision import deflection_exact
-
     robot = bench.robot
     pose = np.asarray(ctrl.trajectory.sample(0.0)[0], dtype=float)
     res = ctrl.solver.solve(pose, ctrl.t_min, ctrl.t_max)
-    from .model import get_model
-
     length = float(get_model(robot).cable_lengths(pose)[0, cable - 1])
     plant = bench.plant(ctrl.winch)
     tau = float(res.tau[cable - 1])
@@ -849,7 +845,7 @@ def plot_run(bench: Bench, outcome: RunOutcome, path: str | Path) -> Path:
     * release: the tensions (Fig. 23), the pose deviation and the hand force against
       f_adm and the 500 ms window.
     """
-    import matplotlib
+    import matplotlib  # here, not at the top: only plots need it, and it is slow to import
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
