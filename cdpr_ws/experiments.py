@@ -46,7 +46,7 @@ from .control import Controller, ControllerConfig
 from .errors import InputError, UnknownNameError
 from .model import get_model
 from .robot import Robot
-from .sim import Contact, HalfSine, Plant, PlantConfig, Ramp, SimResult, Trapezoid, simulate
+from .sim import Contact, HalfSine, HandTrapezoid, Plant, PlantConfig, Ramp, SimResult, simulate
 from .trajectory import Circle, Hold, paper_circle, workspace_centre
 
 __all__ = [
@@ -270,7 +270,9 @@ def calibrate_plant(
         if plant is None:
             plant = Plant(robot, ctrl.winch, cfg)
         contacts = [
-            Contact(k + 1, 0.5, Trapezoid(f, t0=0.5 + period * k, rise=rise, hold=hold, fall=0.2))
+            Contact(
+                k + 1, 0.5, HandTrapezoid(f, t0=0.5 + period * k, rise=rise, hold=hold, fall=0.2)
+            )
             for k in range(m)
         ]
         res = simulate(robot, ctrl, 0.5 + period * m, plant=plant, contacts=contacts)

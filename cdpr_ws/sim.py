@@ -48,12 +48,12 @@ __all__ = [
     "CONTACT_MODES",
     "Contact",
     "HalfSine",
+    "HandTrapezoid",
     "Plant",
     "PlantConfig",
     "Ramp",
     "SensorFault",
     "SimResult",
-    "Trapezoid",
     "rpy_from_matrix",
     "simulate",
 ]
@@ -141,9 +141,11 @@ class Ramp:
 
 
 @dataclass(frozen=True)
-class Trapezoid:
-    """Rise to ``peak`` over ``rise`` (smootherstep), hold ``hold`` (inf: forever), fall
-    back to 0 over ``fall``. For a hand that presses and stays (a release experiment).
+class HandTrapezoid:
+    """A hand's press profile: rise to ``peak`` over ``rise`` (smootherstep), hold
+    ``hold`` (inf: forever), fall back to 0 over ``fall``. For a hand that presses and
+    stays (the calibration's presses). Not the release profile s(t)
+    (:func:`cdpr_ws.release.trapezoid`).
 
     Attributes:
         peak: plateau value; t0: start [s]; rise, hold, fall: [s].

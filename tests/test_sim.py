@@ -19,11 +19,11 @@ from cdpr_ws.model import CodegenWarning, get_model
 from cdpr_ws.sim import (
     Contact,
     HalfSine,
+    HandTrapezoid,
     Plant,
     PlantConfig,
     Ramp,
     SensorFault,
-    Trapezoid,
     _expm_np,
     simulate,
 )
@@ -291,7 +291,7 @@ def test_profiles():
     assert h(1.0) == 0 and math.isclose(h(1.1), 10.0) and h(1.3) == 0 and h.end == 1.2
     r = Ramp(5.0, 20.0, t0=1.0, hold=0.5)
     assert r(2.0) == 5.0 and r(6.0) == 0.0 and r(5.2) == 20.0 and r.end == 5.5
-    tz = Trapezoid(0.1, t0=0.0, rise=0.2, hold=1.0, fall=0.2)
+    tz = HandTrapezoid(0.1, t0=0.0, rise=0.2, hold=1.0, fall=0.2)
     assert tz(0.1) == pytest.approx(0.05) and tz(0.5) == 0.1 and tz(1.5) == 0.0
     with pytest.raises(InputError):
         Contact(1, 1.2, h)
