@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -324,6 +324,50 @@ class _ControlLaw:
         return tuple(o.copy() for o in self._out)
 
 
+class _FusedOutput(NamedTuple):
+    """Where each output of :class:`_FusedLaw` sits in its one flat output vector: a
+    slice of m values, or the index of one flag or number. Built once per controller
+    (:meth:`of`), so the hot path reads ``out[at.torque]`` instead of magic offsets."""
+
+    tau_ff: slice
+    """feed-forward tensions [N]"""
+    torque: slice
+    """motor torques [N m] (clipped)"""
+    q_d: slice
+    """desired drum angles [rad]"""
+    e: slice
+    """angle errors q_d - q [rad]"""
+    ie: slice
+    """new integral of e [rad s]"""
+    residual: slice
+    """new low-passed isolation residual tau_m - reference [N]"""
+    reference: slice
+    """the detector's reference: tau_ff, or its envelope during a release [N]"""
+    counters: slice
+    """stuck-sensor counters [samples]"""
+    found: int
+    """1: the tension solve found finite tensions"""
+    err: int
+    """accuracy of the fast decomposition (the reference path above 1e-11)"""
+    inputs_finite: int
+    """1: q, q_dot and tau_m are all finite"""
+    torque_finite: int
+    """1: every torque is finite"""
+    max_counter: int
+    """the largest stuck-sensor counter"""
+
+    @classmethod
+    def of(cls, m: int) -> _FusedOutput:
+        """The layout for m cables: 8 blocks of m, then 5 scalars, in field order."""
+        blocks = [slice(i * m, (i + 1) * m) for i in range(8)]
+        return cls(*blocks, *range(8 * m, 8 * m + 5))
+
+    @property
+    def size(self) -> int:
+        """Length of the output vector."""
+        return self.max_counter + 1
+
+
 class _FusedLaw:
     """One compiled call for a whole nominal period: input checks, the stuck-sensor
     counters, the tension distribution (the RealtimeSolver's own CasADi function,
@@ -333,9 +377,9 @@ class _FusedLaw:
     Inputs: x, x_dot, x_ddot (6); t_min, t_max, q, q_dot, tau_m, int e, weights, gate
     mask (0 on a released cable), residual, envelope (m); release flag (1); previous
     tau_m, stuck counters (m).
-    Outputs (one vector, see ``_SLICES``): tau_ff, torque, q_d, e, int e, residual,
-    reference, counters (m each); ok (found and finite), err, inputs finite, torque
-    finite, max counter.
+    Output: one vector laid out by :class:`_FusedOutput` (``self.at``): tau_ff, torque,
+    q_d, e, int e, residual, reference, counters (m each); found (and finite), err,
+    inputs finite, torque finite, max counter.
     """
 
     def __init__(self, robot: Robot, law: _ControlLaw, cfg: ControllerConfig) -> None:
@@ -381,6 +425,7 @@ class _FusedLaw:
         ref = ca.if_else(rel_on > 0.5, env_new, tau)
         gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
         resid_new = resid + gain * (tm - ref - resid)
+        # in the order of _FusedOutput's fields
         vec = ca.vertcat(
             tau,
             torque,
@@ -396,6 +441,9 @@ class _FusedLaw:
             finite(torque),
             ca.mmax(counts_new),
         )
+        self.at = _FusedOutput.of(m)
+        if vec.numel() != self.at.size:
+            raise AssertionError("the fused law's outputs do not match _FusedOutput")
         fun = ca.Function(
             "cdpr_ctrl_fused",
             [x, xd, xdd, lo, hi, q, qd, tm, ie, weight, gmask, resid, env, rel_on, prev, counts],
@@ -408,7 +456,7 @@ class _FusedLaw:
         buf, self._trigger = fun.buffer()
         sizes = [6, 6, 6] + [m] * 10 + [1, m, m]
         self._in = [np.zeros(k) for k in sizes]
-        self._out = np.zeros(8 * m + 5)
+        self._out = np.zeros(self.at.size)
         for i, v in enumerate(self._in):
             buf.set_arg(i, memoryview(v))
         buf.set_res(0, memoryview(self._out))
@@ -528,6 +576,7 @@ class Controller:
         # the fast path: one compiled call for the tension solve and the law, unless a
         # solver was given (it is then called, then the law)
         self._fused = _FusedLaw(robot, self._law, cfg) if solver is None else None
+        self._at = None if self._fused is None else self._fused.at
         self.codegen_used = self._law.codegen_used and (
             self._fused is None or self._fused.codegen_used
         )
@@ -709,144 +758,31 @@ class Controller:
         return x, xd * rate, xdd * rate * rate + xd * acc
 
     def _step(self, t: float, q: Any, q_dot: Any, tau_measured: Any):
+        """One period (see :meth:`step`), in named steps; a fault raises :class:`_Stop`."""
         if self._mode == "stop":
             return self._stop_output(t)
-        if not isinstance(t, (int, float)) or not math.isfinite(t):
-            raise _Stop("input", f"clock time not finite: {t!r}")
-        m = self.m
-        fast = (
-            self._fused is not None
-            and _plain(q, m)
-            and _plain(q_dot, m)
-            and _plain(tau_measured, m)
-        )
-        if not fast:  # validate here (the fast path checks inside the C call)
-            q = self._vector(q, "drum angle q", "input")
-            q_dot = self._vector(q_dot, "drum rate q_dot", "input")
-            tau_measured = self._vector(tau_measured, "tension", "sensor")
-            self._check_stuck(tau_measured)
-        tm = tau_measured
-        cfg = self.config
-        if t >= self.t_sfw_exit - cfg.sfw_lookahead and math.isnan(self._pause_t):
-            raise _Stop(
-                "sfw",
-                f"the trajectory leaves the static feasible workspace at t = "
-                f"{self.t_sfw_exit:.3f} s",
-            )
+        fast, q, q_dot, tm = self._checked_inputs(t, q, q_dot, tau_measured)
+        self._check_sfw(t)
         x, xd, xdd = self._desired(t)
-        # release bookkeeping
-        k = self._released
-        s = 0.0
-        hi = self.t_max
-        if self._mode == "release":
-            prof = cfg.release_profile
-            u = t - self._t_col
-            s = float(prof(u))
-            if u >= prof.duration:
-                self._end_release()
-                k = -1
-                s = 0.0
-            else:
-                hi = self._bounds(t)  # type: ignore[misc]
-                holding = prof.rise <= u <= prof.rise + prof.hold
-                if holding and not self._armed:
-                    # the redistribution has settled: re-arm the detector for a second
-                    # collision against the new distribution
-                    self.detector.reset()
-                    self._flags_at_release[:] = False
-                self._armed = holding
-        # Eq. 20 with the cable selector (weight 1 - s on cable k); integrator gates:
-        # frozen on the released cable and on slack cables (anti-windup)
-        if k >= 0:
-            weight = self._ones.copy()
-            weight[k] = 1.0 - s
-            gmask = self._ones.copy()
-            gmask[k] = 0.0
-        else:
-            weight = gmask = self._ones
+        k, s, hi = self._release_phase(t)
+        weight, gmask = self._selector(k, s)
         law_out = None
         if fast:
-            out = self._fused(
-                x,
-                xd,
-                xdd,
-                self.t_min,
-                hi,
-                q,
-                q_dot,
-                tm,
-                self._ie,
-                weight,
-                gmask,
-                self._residual,
-                self._tau_env,
-                float(k >= 0),
-                self._prev_tm,
-                self._same,
-            )
-            c = m * 8
-            if out[c + 2] < 0.5:  # a non-finite input: find it and stop
-                self._vector(q, "drum angle q", "input")
-                self._vector(q_dot, "drum rate q_dot", "input")
-                self._vector(tm, "tension", "sensor")
-            self._same = out[7 * m : 8 * m]
-            self._prev_tm = tm.copy()
-            n_stuck = cfg.stuck_samples
-            if n_stuck and out[c + 4] >= n_stuck:
-                i = int(np.argmax(self._same))
-                raise _Stop(
-                    "sensor",
-                    f"tension sensor of cable {i + 1} stuck at {tm[i]:.6g} N for {n_stuck} samples",
-                )
-            if out[c + 1] < 1e-11:  # the fast decomposition is accurate here
-                if out[c] < 0.5:
-                    raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
-                tau_ff = out[0:m]
-                law_out = (
-                    out[m : 2 * m],
-                    out[2 * m : 3 * m],
-                    out[3 * m : 4 * m],
-                    out[4 * m : 5 * m],
-                )
-                self._residual = out[5 * m : 6 * m]
-                ref = out[6 * m : 7 * m]
-                if k >= 0:
-                    self._tau_env = ref
-                if out[c + 3] < 0.5:
-                    raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+            period = self._fused_period(t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k)
+            if period is not None:
+                tau_ff, ref, law_out = period
         if law_out is None:  # the reference path (injected solver, inaccurate decomposition)
-            res = self.solver.solve(x, self.t_min, hi)
-            tau_ff = res.tau
-            if not res.found or not math.isfinite(tau_ff.sum()):
-                raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
-            # While a cable is released the measured tensions move from the old
-            # distribution to the new one with the plant's lag: the detector's reference
-            # is the running max of tau_ff since the release started (envelope).
-            if k >= 0:
-                np.maximum(self._tau_env, tau_ff, out=self._tau_env)
-                ref = self._tau_env
-            else:
-                ref = tau_ff
-            self._residual = self._residual + self._iso_gain * (tm - ref - self._residual)
-        # collision detection (Algorithm 1 in the detector)
-        flags = _flags_of(self.detector.update(tm, ref, t), m)
-        self._detected = flags
-        if flags.any():
-            self._react(t, flags, x)
-            if self._mode == "release" and self._released != k:
-                # a release starts now (s = 0): new bounds, gate and weights
-                k = self._released
-                hi = self._bounds(t)  # type: ignore[misc]
-                weight = self._ones.copy()
-                gmask = self._ones.copy()
-                gmask[k] = 0.0
-                law_out = None
-                tau_ff = self.solver.solve(x, self.t_min, hi).tau
+            tau_ff, ref = self._reference_tensions(t, x, hi, k, tm)
+        flags = self._detect(t, tm, ref, x)
+        if self._mode == "release" and self._released != k:
+            # a release starts now (s = 0): new bounds, gate and weights
+            k = self._released
+            hi = self._bounds(t)  # type: ignore[misc]
+            weight, gmask = self._selector(k, 0.0)
+            law_out = None
+            tau_ff = self.solver.solve(x, self.t_min, hi).tau
         if law_out is None:
-            gate = gmask * (tm > cfg.slack_tension)
-            law_out = self._law(x, xd, xdd, tau_ff, q, q_dot, self._ie, weight, gate)[:4]
-            if not math.isfinite(law_out[0].sum()):
-                raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+            law_out = self._law_torques(t, x, xd, xdd, tau_ff, q, q_dot, tm, weight, gmask)
         torque, q_d, e, self._ie = law_out
         status = ControlStatus(
             t=float(t),
@@ -866,6 +802,160 @@ class Controller:
         )
         self._last = status
         return torque, status
+
+    def _checked_inputs(
+        self, t: Any, q: Any, q_dot: Any, tau_measured: Any
+    ) -> tuple[bool, Any, Any, Any]:
+        """(fast, q, q_dot, tau_m). ``fast``: the fused law exists and the inputs are
+        plain float64 arrays of shape (m,), whose finiteness the compiled call checks;
+        otherwise they are checked here, with the stuck-sensor counters."""
+        if not isinstance(t, (int, float)) or not math.isfinite(t):
+            raise _Stop("input", f"clock time not finite: {t!r}")
+        m = self.m
+        fast = (
+            self._fused is not None
+            and _plain(q, m)
+            and _plain(q_dot, m)
+            and _plain(tau_measured, m)
+        )
+        if not fast:
+            q = self._vector(q, "drum angle q", "input")
+            q_dot = self._vector(q_dot, "drum rate q_dot", "input")
+            tau_measured = self._vector(tau_measured, "tension", "sensor")
+            self._check_stuck(tau_measured)
+        return fast, q, q_dot, tau_measured
+
+    def _check_sfw(self, t: float) -> None:
+        """Stop ``sfw_lookahead`` before the trajectory leaves the SFW (not once a release
+        has paused it)."""
+        if t >= self.t_sfw_exit - self.config.sfw_lookahead and math.isnan(self._pause_t):
+            raise _Stop(
+                "sfw",
+                f"the trajectory leaves the static feasible workspace at t = "
+                f"{self.t_sfw_exit:.3f} s",
+            )
+
+    def _release_phase(self, t: float) -> tuple[int, float, np.ndarray]:
+        """(k, s, t_max) of this period: the released cable (0-based, -1: none), the
+        profile value s(t - t_col) and the upper tension bounds [N]. Ends a release whose
+        profile is over, and re-arms the detector once the redistribution has settled."""
+        if self._mode != "release":
+            return self._released, 0.0, self.t_max
+        prof = self.config.release_profile
+        u = t - self._t_col
+        if u >= prof.duration:
+            self._end_release()
+            return -1, 0.0, self.t_max
+        holding = prof.rise <= u <= prof.rise + prof.hold
+        if holding and not self._armed:
+            # the redistribution has settled: re-arm the detector for a second
+            # collision against the new distribution
+            self.detector.reset()
+            self._flags_at_release[:] = False
+        self._armed = holding
+        return self._released, float(prof(u)), self._bounds(t)  # type: ignore[misc]
+
+    def _selector(self, k: int, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(weights, gate mask) of Eq. 20's cable selector: weight 1 - s on the released
+        cable k and its integrator frozen (mask 0); all ones when k < 0."""
+        if k < 0:
+            return self._ones, self._ones
+        weight = self._ones.copy()
+        weight[k] = 1.0 - s
+        gmask = self._ones.copy()
+        gmask[k] = 0.0
+        return weight, gmask
+
+    def _fused_period(self, t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k):
+        """The period in one compiled call: (tau_ff, reference, (torque, q_d, e, int e)),
+        or None where the fast decomposition is not accurate (then the reference path
+        solves again). Updates the stuck-sensor counters, the isolation residual and,
+        during a release, the envelope of tau_ff."""
+        out = self._fused(
+            x,
+            xd,
+            xdd,
+            self.t_min,
+            hi,
+            q,
+            q_dot,
+            tm,
+            self._ie,
+            weight,
+            gmask,
+            self._residual,
+            self._tau_env,
+            float(k >= 0),
+            self._prev_tm,
+            self._same,
+        )
+        # where each output sits (_FusedOutput), in one tuple unpacking: cheaper than ten
+        # attribute reads
+        (tau_at, torque_at, q_d_at, e_at, ie_at, res_at, ref_at, cnt_at) = self._at[:8]
+        (found_at, err_at, inputs_at, finite_at, max_cnt_at) = self._at[8:]
+        if out[inputs_at] < 0.5:  # a non-finite input: find it and stop
+            self._vector(q, "drum angle q", "input")
+            self._vector(q_dot, "drum rate q_dot", "input")
+            self._vector(tm, "tension", "sensor")
+        self._same = out[cnt_at]
+        self._prev_tm = tm.copy()
+        n_stuck = self.config.stuck_samples
+        if n_stuck and out[max_cnt_at] >= n_stuck:
+            i = int(np.argmax(self._same))
+            raise _Stop(
+                "sensor",
+                f"tension sensor of cable {i + 1} stuck at {tm[i]:.6g} N for {n_stuck} samples",
+            )
+        if not out[err_at] < 1e-11:  # (NaN included) the reference path
+            return None
+        if out[found_at] < 0.5:
+            raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+        law_out = (out[torque_at], out[q_d_at], out[e_at], out[ie_at])
+        self._residual = out[res_at]
+        ref = out[ref_at]
+        if k >= 0:
+            self._tau_env = ref
+        if out[finite_at] < 0.5:
+            raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+        return out[tau_at], ref, law_out
+
+    def _reference_tensions(
+        self, t: float, x: np.ndarray, hi: np.ndarray, k: int, tm: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(tau_ff, the detector's reference) [N] from the tension solver object; updates
+        the isolation residual and, during a release, the envelope of tau_ff."""
+        res = self.solver.solve(x, self.t_min, hi)
+        tau_ff = res.tau
+        if not res.found or not math.isfinite(tau_ff.sum()):
+            raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+        # While a cable is released the measured tensions move from the old
+        # distribution to the new one with the plant's lag: the detector's reference
+        # is the running max of tau_ff since the release started (envelope).
+        if k >= 0:
+            np.maximum(self._tau_env, tau_ff, out=self._tau_env)
+            ref = self._tau_env
+        else:
+            ref = tau_ff
+        self._residual = self._residual + self._iso_gain * (tm - ref - self._residual)
+        return tau_ff, ref
+
+    def _detect(self, t: float, tm: np.ndarray, ref: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """The detector's flags (m,) (Algorithm 1 in the detector), and the reaction to
+        any flag (:meth:`_react`: may stop, or start a release)."""
+        flags = _flags_of(self.detector.update(tm, ref, t), self.m)
+        self._detected = flags
+        if flags.any():
+            self._react(t, flags, x)
+        return flags
+
+    def _law_torques(self, t, x, xd, xdd, tau_ff, q, q_dot, tm, weight, gmask):
+        """(torque, q_d, e, int e) of Eq. 20 by the separate law, with the integrator
+        frozen on slack cables (anti-windup)."""
+        gate = gmask * (tm > self.config.slack_tension)
+        law_out = self._law(x, xd, xdd, tau_ff, q, q_dot, self._ie, weight, gate)[:4]
+        if not math.isfinite(law_out[0].sum()):
+            raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+        return law_out
 
     def _react(self, t: float, flags: np.ndarray, x: np.ndarray) -> None:
         reaction = self.config.reaction
