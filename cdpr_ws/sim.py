@@ -921,7 +921,9 @@ def simulate(
     """Run the controller against the plant for ``duration`` seconds.
 
     The plant starts at rest in static equilibrium with the drums at the controller's
-    initial angles (:meth:`Controller.initial_angles`).
+    initial angles (:meth:`Controller.initial_angles`). Every period: the sensors are
+    sampled (:class:`_Sensors`), the controller steps, the hands are set for the period
+    (:class:`_Hands`), the row is recorded (:class:`_Recording`) and the plant advances.
 
     Args:
         robot: the robot.
@@ -941,8 +943,63 @@ def simulate(
     """
     if plant is None:
         plant = Plant(robot, controller.winch, plant_config)
-    cfg = plant.config
     dt = controller.config.dt
+    _check_run(robot, plant, dt, duration, contacts, faults)
+    m = robot.m
+    n = round(duration / dt)
+    controller.reset()
+    state, tension = _initial_state(plant, controller, t0)
+    sensors = _Sensors(plant.config, faults, np.random.default_rng(seed), n, m)
+    hands = _Hands(robot, plant, contacts, dt)
+    rec = _Recording(n, m, plant.n_state)
+    brake = np.zeros(m)
+    last = n
+    wall0 = time.perf_counter()
+    for k in range(n):
+        t = t0 + k * dt
+        sample = sensors.sample(k, t, tension)
+        q = state[18 : 18 + m]
+        qd = state[18 + m : 18 + 2 * m]
+        ts = time.perf_counter()
+        torque, status = controller.step(t, q, qd, sample)
+        rec.step_times[k] = time.perf_counter() - ts
+        if status.mode == "stop":
+            brake[:] = 1.0
+            if rec.stop_time is None:
+                rec.note_stop(t, status)
+                if stop_after is not None:
+                    last = min(n, k + 1 + round(stop_after / dt))
+        if rec.detection_time is None and not math.isnan(status.t_col):
+            rec.detection_time = status.t_col
+        carr = hands.for_period(t, status, state)
+        rec.row(k, t, state, tension, sample, status, torque)
+        state, tension, f_max, _, _ = plant.advance(state, torque, brake, carr)
+        rec.hand_force[k] = f_max
+        if callback is not None and k % 100 == 0:
+            callback(k, t)
+        if k + 1 >= last:
+            break
+    wall = time.perf_counter() - wall0
+    return rec.result(
+        plant,
+        min(last, n),
+        contacts=tuple(contacts),
+        wall_time=wall,
+        compiled=bool(plant.codegen_used and controller.codegen_used),
+        config={"robot": robot.name, "seed": int(seed), "plant": _plant_dict(plant.config)},
+    )
+
+
+def _check_run(
+    robot: Robot,
+    plant: Plant,
+    dt: float,
+    duration: float,
+    contacts: Sequence[Contact],
+    faults: Sequence[SensorFault],
+) -> None:
+    """The arguments of :func:`simulate` fit together (else InputError)."""
+    cfg = plant.config
     if abs(cfg.dt - dt) > 1e-12:
         raise InputError(f"plant dt {cfg.dt} s differs from the controller's {dt} s")
     if not (math.isfinite(duration) and duration > 0):
@@ -954,110 +1011,139 @@ def simulate(
     for f in faults:
         if f.kind != "missing" and not 1 <= f.cable <= m:
             raise InputError(f"sensor fault on cable {f.cable}: the robot has {m} cables")
-    rng = np.random.default_rng(seed)
-    n = round(duration / dt)
-    controller.reset()
+
+
+def _initial_state(plant: Plant, controller: Controller, t0: float):
+    """(state, tensions [N]): at rest in static equilibrium with the drums at the
+    controller's initial angles."""
     q0 = controller.initial_angles(t0)
     x_start = controller.trajectory.sample(t0)[0]
     pose0 = plant.equilibrium(q0, x_start)
     state = plant.state(pose0, q0)
-    tension = plant.sense(state)[0]
-    carr = plant.contact_arrays()
-    started = [False] * len(contacts)
-    withdraw = [math.inf] * len(contacts)  # withdrawal start times [s]
+    return state, plant.sense(state)[0]
 
-    rec = {
-        "t": np.zeros(n),
-        "x_d": np.zeros((n, 6)),
-        "q_d": np.zeros((n, m)),
-        "tau": np.zeros((n, m)),
-        "tau_measured": np.zeros((n, m)),
-        "tau_ff": np.zeros((n, m)),
-        "t_max": np.zeros((n, m)),
-        "torque": np.zeros((n, m)),
-        "detected": np.zeros((n, m), dtype=bool),
-        "mode": np.zeros(n, dtype=np.int8),
-        "released": np.zeros(n, dtype=np.int8),
-        "s": np.zeros(n),
-        "hand_force": np.zeros((n, m)),
-    }
-    step_times = np.zeros(n)
-    states = np.zeros((n, plant.n_state))
-    noise = rng.normal(0.0, cfg.sensor_noise, size=(n, m)) if cfg.sensor_noise > 0 else None
-    stuck_values: dict[int, float] = {}
-    stop_time = None
-    stop_reason = ""
-    stop_fault = ""
-    detection_time = None
-    brake = np.zeros(m)
-    last = n
-    wall0 = time.perf_counter()
-    for k in range(n):
-        t = t0 + k * dt
-        # --- sensors
-        meas = tension + cfg.sensor_bias
-        if noise is not None:
-            meas = meas + noise[k]
-        sample: np.ndarray | None = meas
-        for fi, f in enumerate(faults):
+
+class _Sensors:
+    """The tension sensors: true tension + bias + Gaussian noise (drawn for the whole run
+    at once), and the injected faults."""
+
+    def __init__(self, cfg: PlantConfig, faults: Sequence[SensorFault], rng, n: int, m: int):
+        self.bias = cfg.sensor_bias
+        self.faults = faults
+        self.noise = (
+            rng.normal(0.0, cfg.sensor_noise, size=(n, m)) if cfg.sensor_noise > 0 else None
+        )
+        self.stuck_values: dict[int, float] = {}
+
+    def sample(self, k: int, t: float, tension: np.ndarray) -> np.ndarray | None:
+        """The sample [N] of period k at time t [s] (None: missing)."""
+        meas = tension + self.bias
+        if self.noise is not None:
+            meas = meas + self.noise[k]
+        for fi, f in enumerate(self.faults):
             if not f.t_start <= t < f.t_end:
                 continue
             if f.kind == "missing":
-                sample = None
-                break
+                return None
             i = f.cable - 1
             if f.kind == "nan":
                 meas[i] = math.nan
             elif f.kind == "inf":
                 meas[i] = math.inf
             else:
-                stuck_values.setdefault(fi, float(meas[i]))
-                meas[i] = stuck_values[fi]
-        q = state[18 : 18 + m]
-        qd = state[18 + m : 18 + 2 * m]
-        # --- controller
-        ts = time.perf_counter()
-        torque, status = controller.step(t, q, qd, sample)
-        step_times[k] = time.perf_counter() - ts
-        if status.mode == "stop":
-            brake[:] = 1.0
-            if stop_time is None:
-                stop_time = t
-                stop_reason = status.reason
-                stop_fault = status.fault
-                if stop_after is not None:
-                    last = min(n, k + 1 + round(stop_after / dt))
-        if detection_time is None and not math.isnan(status.t_col):
-            detection_time = status.t_col
-        # --- contacts for [t, t + dt]
-        for ci, c in enumerate(contacts):
+                self.stuck_values.setdefault(fi, float(meas[i]))
+                meas[i] = self.stuck_values[fi]
+        return meas
+
+
+class _Hands:
+    """The contacts' inputs of the plant, period by period (:meth:`Plant.contact_arrays`)."""
+
+    def __init__(self, robot: Robot, plant: Plant, contacts: Sequence[Contact], dt: float):
+        self.robot = robot
+        self.plant = plant
+        self.contacts = contacts
+        self.dt = dt
+        self.carr = plant.contact_arrays()
+        self.started = [False] * len(contacts)
+        self.withdraw = [math.inf] * len(contacts)  # withdrawal start times [s]
+
+    def for_period(self, t: float, status: Any, state: np.ndarray) -> dict | None:
+        """The contact arrays for [t, t + dt] (None: no contact in the run). A contact
+        starts where the cable is at its t0; a hand that waits for its cable's release
+        withdraws ``withdraw_after_release`` after s(t) reached 1."""
+        if not self.contacts:
+            return None
+        carr = self.carr
+        dt = self.dt
+        for ci, c in enumerate(self.contacts):
             i = c.cable - 1
             if (
                 c.withdraw_after_release is not None
-                and math.isinf(withdraw[ci])
+                and math.isinf(self.withdraw[ci])
                 and status.released == c.cable
                 and status.s >= 1.0
             ):
-                withdraw[ci] = t + c.withdraw_after_release
-            end = min(c.end, withdraw[ci] + c.withdraw_time)
+                self.withdraw[ci] = t + c.withdraw_after_release
+            withdraw = self.withdraw[ci]
+            end = min(c.end, withdraw + c.withdraw_time)
             if t + dt < c.t0 or t > end:
-                if started[ci] and t > end:
+                if self.started[ci] and t > end:
                     carr["mode"][i] = 0.0
                     carr["v0"][i] = carr["v1"][i] = 0.0
                 continue
-            if not started[ci]:
-                started[ci] = True
-                B = plant.anchors(state)[i]
-                A = robot.a[i]
+            if not self.started[ci]:
+                self.started[ci] = True
+                B = self.plant.anchors(state)[i]
+                A = self.robot.a[i]
                 carr["x"][i] = c.x
                 carr["n"][i] = _default_direction(A, B) if c.direction is None else c.direction
                 carr["p0"][i] = A + c.x * (B - A)
                 carr["mode"][i] = 1.0 if c.mode == "force" else 2.0
-            carr["v0"][i] = c.profile(t) * _fade(t, withdraw[ci], c.withdraw_time)
-            carr["v1"][i] = c.profile(t + dt) * _fade(t + dt, withdraw[ci], c.withdraw_time)
-        # --- record (state at the start of the period)
+            carr["v0"][i] = c.profile(t) * _fade(t, withdraw, c.withdraw_time)
+            carr["v1"][i] = c.profile(t + dt) * _fade(t + dt, withdraw, c.withdraw_time)
+        return carr
+
+
+class _Recording:
+    """The rows of a run (state at the start of each period) and its events."""
+
+    def __init__(self, n: int, m: int, n_state: int) -> None:
+        self.rows = {
+            "t": np.zeros(n),
+            "x_d": np.zeros((n, 6)),
+            "q_d": np.zeros((n, m)),
+            "tau": np.zeros((n, m)),
+            "tau_measured": np.zeros((n, m)),
+            "tau_ff": np.zeros((n, m)),
+            "t_max": np.zeros((n, m)),
+            "torque": np.zeros((n, m)),
+            "detected": np.zeros((n, m), dtype=bool),
+            "mode": np.zeros(n, dtype=np.int8),
+            "released": np.zeros(n, dtype=np.int8),
+            "s": np.zeros(n),
+            "hand_force": np.zeros((n, m)),
+        }
+        self.hand_force = self.rows["hand_force"]
+        self.step_times = np.zeros(n)
+        self.states = np.zeros((n, n_state))
+        self.stop_time: float | None = None
+        self.stop_reason = ""
+        self.stop_fault = ""
+        self.detection_time: float | None = None
+
+    def note_stop(self, t: float, status: Any) -> None:
+        """The first stop: when [s], why, and which kind of fault."""
+        self.stop_time = t
+        self.stop_reason = status.reason
+        self.stop_fault = status.fault
+
+    def row(self, k, t, state, tension, sample, status, torque) -> None:
+        """Period k: time [s], plant state and true tensions [N] at its start, the
+        sensor sample, and what the controller computed."""
+        rec = self.rows
         rec["t"][k] = t
-        states[k] = state
+        self.states[k] = state
         rec["tau"][k] = tension
         rec["tau_measured"][k] = np.nan if sample is None else sample
         rec["x_d"][k] = status.x_d
@@ -1069,36 +1155,28 @@ def simulate(
         rec["mode"][k] = _MODE_CODE[status.mode]
         rec["released"][k] = status.released
         rec["s"][k] = status.s
-        # --- plant
-        state, tension, f_max, _, _ = plant.advance(
-            state, torque, brake, carr if contacts else None
+
+    def result(self, plant: Plant, used: int, **fields: Any) -> SimResult:
+        """The :class:`SimResult` of the first ``used`` periods."""
+        rec = dict(self.rows)
+        step_times = self.step_times
+        states = self.states
+        if used < states.shape[0]:
+            for key in rec:
+                rec[key] = rec[key][:used]
+            step_times = step_times[:used]
+            states = states[:used]
+        rec["pose"] = plant.poses(states)
+        rec["q"] = states[:, 18 : 18 + plant.m].copy()
+        return SimResult(
+            **rec,
+            stop_time=self.stop_time,
+            stop_reason=self.stop_reason,
+            stop_fault=self.stop_fault,
+            detection_time=self.detection_time,
+            step_times=step_times,
+            **fields,
         )
-        rec["hand_force"][k] = f_max
-        if callback is not None and k % 100 == 0:
-            callback(k, t)
-        if k + 1 >= last:
-            break
-    wall = time.perf_counter() - wall0
-    used = min(last, n)
-    if used < n:
-        for key in rec:
-            rec[key] = rec[key][:used]
-        step_times = step_times[:used]
-        states = states[:used]
-    rec["pose"] = plant.poses(states)
-    rec["q"] = states[:, 18 : 18 + m].copy()
-    return SimResult(
-        **rec,
-        contacts=tuple(contacts),
-        stop_time=stop_time,
-        stop_reason=stop_reason,
-        stop_fault=stop_fault,
-        detection_time=detection_time,
-        wall_time=wall,
-        step_times=step_times,
-        compiled=bool(plant.codegen_used and controller.codegen_used),
-        config={"robot": robot.name, "seed": int(seed), "plant": _plant_dict(cfg)},
-    )
 
 
 def _fade(t: float, start: float, duration: float) -> float:
