@@ -685,28 +685,20 @@ def compute_workspace(
         raise InputError(f"tol must be a finite number >= 0 [N], got {tol!r}")
     m = robot.m
     names = expand_kinds(kinds, m)
-    all_rsfw = all(f"rsfw_{k}" in names for k in range(1, m + 1))
-    want_release = release_map and all_rsfw
-    shape = grid.shape
-    total = grid.n_points
     workers = _default_workers() if workers is None else int(workers)
     if workers < 1:
         raise InputError(f"workers must be >= 1, got {workers}")
-    masks = {k: np.zeros(total, dtype=bool) for k in names}
-    kept = {k: np.empty(total, dtype=np.float32) for k in names} if margins else {}
-    releasable = np.zeros(total, dtype=np.uint8) if want_release else None
-    min_t = np.empty((m, total), dtype=np.float32) if want_release else None
-    rsfw_cols = [k - 1 for k in range(1, m + 1) if f"rsfw_{k}" in names]
-    lp_cols = list(range(m)) if "release_safe" in names else rsfw_cols
+    release = release_map and all(f"rsfw_{k}" in names for k in range(1, m + 1))
+    arrays = _WorkspaceArrays(names, m, grid.n_points, margins=margins, release_map=release)
     lp_path = method == "lp" or m != 8
     chunk = LP_POSES_PER_CHUNK if lp_path else POSES_PER_CHUNK
     cancel = threading.Event()
-    lp_points = 0
-    methods: set[str] = set()
-    t_min, t_max = robot.t_min, robot.t_max
+    # release_safe needs every rsfw margin, whether or not the rsfw_k are kept
+    lp_cols = list(range(m)) if "release_safe" in names else arrays.rsfw_cols
 
     def work(start: int) -> tuple[int, int, str]:
-        stop = min(start + chunk, total)
+        """Classify the chunk from ``start``: (points, LP points, method)."""
+        stop = min(start + chunk, grid.n_points)
         x = grid.poses(start, stop)
         W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
         res = classify_decomposed(
@@ -715,105 +707,165 @@ def compute_workspace(
             tau_p,
             nb,
             ok,
-            t_min,
-            t_max,
+            robot.t_min,
+            robot.t_max,
             method=method,
-            release_map=want_release,
+            release_map=release,
             tol=tol,
             sfw="sfw" in names,
             rsfw=lp_cols,
             cancel=cancel,
         )
-        sl = slice(start, stop)
-        values = {"sfw": res.margin_sfw, "pinv": res.margin_pinv}
-        for k in rsfw_cols:
-            values[f"rsfw_{k + 1}"] = res.margin_rsfw[:, k]
-        if "release_safe" in names:
-            values["release_safe"] = res.margin_rsfw.min(axis=1)
-        for k in names:
-            masks[k][sl] = values[k] >= -tol
-            if margins:
-                kept[k][sl] = values[k]
-        if releasable is not None:
-            releasable[sl] = res.releasable_count
-        if min_t is not None and res.min_tension is not None:
-            min_t[:, sl] = res.min_tension.T
+        arrays.store(slice(start, stop), res, tol)
         return stop - start, int(np.count_nonzero(res.lp)), res.method
 
-    starts = range(0, total, chunk)
-    bar = None
-    if progress_bar:
-        import sys
-
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=total,
-            unit="pose",
-            unit_scale=True,
-            desc=f"workspace {robot.name}",
-            disable=not sys.stderr.isatty(),
-            leave=False,
-        )
-    done = 0
+    bar = _progress_bar(robot, grid.n_points) if progress_bar else None
+    tally = _Tally(bar, progress, grid.n_points)
     try:
         if progress is not None:
             progress(0.0)
-        if workers == 1 or total <= chunk:
-            results: Iterable[tuple[int, int, str]] = map(work, starts)
-            for n_done, n_lp, meth in results:
-                done, lp_points = done + n_done, lp_points + n_lp
-                methods.add(meth)
-                _report(bar, progress, n_done, done, total)
-        else:
-            pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="cdpr-ws")
-            try:
-                # a bounded window of pending chunks keeps Ctrl-C responsive
-                pending = []
-                it = iter(starts)
-                for s in it:
-                    pending.append(pool.submit(work, s))
-                    if len(pending) >= 2 * workers:
-                        break
-                while pending:
-                    n_done, n_lp, meth = pending.pop(0).result()
-                    done, lp_points = done + n_done, lp_points + n_lp
-                    methods.add(meth)
-                    _report(bar, progress, n_done, done, total)
-                    nxt = next(it, None)
-                    if nxt is not None:
-                        pending.append(pool.submit(work, nxt))
-            except BaseException:
-                # Ctrl-C or a raising progress callback: stop the running LP chunks
-                # before their next LP, drop the queued ones and do not wait
-                cancel.set()
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
-            pool.shutdown(wait=True)
+        _run_chunks(work, range(0, grid.n_points, chunk), workers, cancel, tally.add)
     finally:
         if bar is not None:
             bar.close()
-    if len(methods) == 1:
-        meth = methods.pop()
-    else:
-        meth = "mixed" if methods else "polygon"
-    return WorkspaceResult(
-        grid=grid,
-        robot_name=robot.name,
-        robot_digest=robot.digest(),
-        m=m,
-        t_min=np.array(t_min, dtype=float),
-        t_max=np.array(t_max, dtype=float),
-        kinds=names,
-        masks={k: v.reshape(shape) for k, v in masks.items()},
-        margins={k: v.reshape(shape) for k, v in kept.items()},
-        releasable=None if releasable is None else releasable.reshape(shape),
-        min_tension=None if min_t is None else min_t.reshape(m, *shape),
-        lp_points=lp_points,
-        method=meth,
+    return arrays.result(
+        grid,
+        robot,
+        lp_points=tally.lp_points,
+        method=tally.method(),
         compute_time=time.perf_counter() - t0,
         tol=tol,
-        run_id=uuid.uuid4().hex,
+    )
+
+
+class _WorkspaceArrays:
+    """The flat per-point outputs of :func:`compute_workspace`, filled chunk by chunk."""
+
+    def __init__(
+        self, names: tuple[str, ...], m: int, total: int, *, margins: bool, release_map: bool
+    ) -> None:
+        self.names = names
+        self.m = m
+        self.masks = {k: np.zeros(total, dtype=bool) for k in names}
+        self.keep_margins = margins
+        self.kept = {k: np.empty(total, dtype=np.float32) for k in names} if margins else {}
+        self.releasable = np.zeros(total, dtype=np.uint8) if release_map else None
+        self.min_t = np.empty((m, total), dtype=np.float32) if release_map else None
+        self.rsfw_cols = [k - 1 for k in range(1, m + 1) if f"rsfw_{k}" in names]
+
+    def store(self, sl: slice, res: Any, tol: float) -> None:
+        """The classification ``res`` of the points ``sl``: masks (margin >= -tol),
+        margins [N], releasable counts and minimum tensions [N]."""
+        values = {"sfw": res.margin_sfw, "pinv": res.margin_pinv}
+        for k in self.rsfw_cols:
+            values[f"rsfw_{k + 1}"] = res.margin_rsfw[:, k]
+        if "release_safe" in self.names:
+            values["release_safe"] = res.margin_rsfw.min(axis=1)
+        for k in self.names:
+            self.masks[k][sl] = values[k] >= -tol
+            if self.keep_margins:
+                self.kept[k][sl] = values[k]
+        if self.releasable is not None:
+            self.releasable[sl] = res.releasable_count
+        if self.min_t is not None and res.min_tension is not None:
+            self.min_t[:, sl] = res.min_tension.T
+
+    def result(self, grid: Grid, robot: Robot, **fields: Any) -> WorkspaceResult:
+        """The :class:`WorkspaceResult`, arrays shaped as the grid."""
+        shape = grid.shape
+        m = self.m
+        return WorkspaceResult(
+            grid=grid,
+            robot_name=robot.name,
+            robot_digest=robot.digest(),
+            m=m,
+            t_min=np.array(robot.t_min, dtype=float),
+            t_max=np.array(robot.t_max, dtype=float),
+            kinds=self.names,
+            masks={k: v.reshape(shape) for k, v in self.masks.items()},
+            margins={k: v.reshape(shape) for k, v in self.kept.items()},
+            releasable=None if self.releasable is None else self.releasable.reshape(shape),
+            min_tension=None if self.min_t is None else self.min_t.reshape(m, *shape),
+            run_id=uuid.uuid4().hex,
+            **fields,
+        )
+
+
+def _run_chunks(
+    work: Callable[[int], tuple[int, int, str]],
+    starts: range,
+    workers: int,
+    cancel: threading.Event,
+    consume: Callable[[tuple[int, int, str]], object],
+) -> None:
+    """``consume(work(start))`` for every chunk start, in order, ``consume`` always in
+    this thread: ``work`` runs here too, or in a pool of ``workers`` threads with a
+    bounded window of pending chunks (Ctrl-C stays responsive). If anything raises
+    (Ctrl-C, a raising progress callback in ``consume``), ``cancel`` is set so that
+    running LP chunks stop before their next LP, and queued chunks are dropped without
+    waiting."""
+    if workers == 1 or len(starts) <= 1:
+        for start in starts:
+            consume(work(start))
+        return
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="cdpr-ws")
+    try:
+        pending = []
+        it = iter(starts)
+        for s in it:
+            pending.append(pool.submit(work, s))
+            if len(pending) >= 2 * workers:
+                break
+        while pending:
+            consume(pending.pop(0).result())
+            nxt = next(it, None)
+            if nxt is not None:
+                pending.append(pool.submit(work, nxt))
+    except BaseException:
+        cancel.set()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+class _Tally:
+    """Points done, LP points and methods over the chunks, with progress reports."""
+
+    def __init__(self, bar: Any, progress: Callable[[float], object] | None, total: int):
+        self.bar = bar
+        self.progress = progress
+        self.total = total
+        self.done = 0
+        self.lp_points = 0
+        self.methods: set[str] = set()
+
+    def add(self, result: tuple[int, int, str]) -> None:
+        """One chunk's (points, LP points, method)."""
+        n_done, n_lp, meth = result
+        self.done, self.lp_points = self.done + n_done, self.lp_points + n_lp
+        self.methods.add(meth)
+        _report(self.bar, self.progress, n_done, self.done, self.total)
+
+    def method(self) -> str:
+        """``polygon``, ``lp`` or ``mixed`` from the chunks' methods (none: polygon)."""
+        if len(self.methods) == 1:
+            return next(iter(self.methods))
+        return "mixed" if self.methods else "polygon"
+
+
+def _progress_bar(robot: Robot, total: int) -> Any:
+    """A tqdm bar on stderr, shown only when stderr is a terminal."""
+    import sys
+
+    from tqdm import tqdm  # here: only a bar needs it
+
+    return tqdm(
+        total=total,
+        unit="pose",
+        unit_scale=True,
+        desc=f"workspace {robot.name}",
+        disable=not sys.stderr.isatty(),
+        leave=False,
     )
 
 
