@@ -736,7 +736,6 @@ class Plant:
         """
         guess = np.asarray(guess, dtype=float)
         s = self.state(guess, q)
-        com = self.robot.com
         R0 = s[6:15].reshape(3, 3).copy()
         c0 = s[0:3].copy()
         y = np.zeros(6)
@@ -795,7 +794,6 @@ class Plant:
                 f"equilibrium: no static pose found near {guess.tolist()} "
                 f"(residual {np.max(np.abs(r)):.3g})"
             )
-        del com
         return self.pose(make(y))
 
     def energy(self, state: np.ndarray) -> float:

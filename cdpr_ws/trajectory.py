@@ -11,8 +11,9 @@ the derivatives are plain time derivatives of these six coordinates (the roll-pi
 yaw rates, not an angular velocity). Before t = 0 a trajectory holds its start and
 after its duration its end, both at rest.
 
-``sample`` is the 1 kHz path: scalar ``math`` and one preallocated output each, no
-validation. The constructors validate their inputs.
+``sample`` is the 1 kHz path: scalar ``math``, one small array per call (a hold
+returns its own arrays, shared: do not modify them), no validation. The constructors
+validate their inputs.
 
     >>> from cdpr_ws.trajectory import Quintic
     >>> traj = Quintic([1, 2, 1, 0, 0, 0], [1.5, 2, 1, 0, 0, 0], duration=2.0)

@@ -466,6 +466,16 @@ def test_controller_does_not_import_the_simulator():
     assert out.stdout.strip() == "False"
 
 
+def test_the_winch_model_sits_below_controller_and_plant():
+    """cdpr_ws.drive, shared by the controller and the plant, imports neither."""
+    code = (
+        "import sys, cdpr_ws.drive; "
+        "print([m for m in ('cdpr_ws.control', 'cdpr_ws.sim') if m in sys.modules])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 def test_fast_path_equals_the_reference_path(craft):
     """The fused C call (solve + law + checks) and the reference path (a given solver,
     then the law) give the same torques, through nominal motion and a release."""
