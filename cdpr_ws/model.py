@@ -291,7 +291,7 @@ def compile_or_keep(funs: list[ca.Function], tag: str) -> tuple[list[ca.Function
             f"cdpr_ws: the generated C code of {tag!r} could not be compiled (no C "
             "compiler, or the build failed): running it interpreted, several times slower",
             CodegenWarning,
-            stacklevel=3,
+            stacklevel=4,  # the user's line: Controller(...) or Plant(...)
         )
         return list(funs), False
     return list(compiled[0]), True
