@@ -25,7 +25,7 @@ The law (Eq. 20), per cable i::
 with e = q_d - q and tau_ff the minimum-norm tension distribution (Eq. 19) at the
 desired pose, from :class:`cdpr_ws.tension.realtime.RealtimeSolver`.
 
-Length/angle model (:class:`WinchModel`): the drum angle q winds the cable in, so the
+Length/angle model (:class:`cdpr_ws.drive.WinchModel`): the drum angle q winds the cable in, so the
 unstretched length from the drum to the platform is ``L0 = L_zero - r_d q``; the
 cable is elastic, ``tau = ES (l + l_d - L0) / L0`` with l = |A_i B_i| and l_d the fixed
 length from the drum to the exit pulley. The desired angle puts the desired tension in
@@ -43,20 +43,26 @@ import the simulator.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
 
+from .collision import admissible_force, contact_ranges
+from .detection import CollisionDetector
+from .drive import DEFAULT_DRUM_TO_EXIT, WinchModel
 from .errors import InputError, UnknownNameError
+from .lambda_space import DECOMP_TOL, FEAS_TOL
+from .model import compile_or_keep, get_model
+from .release import ReleaseBounds, trapezoid
 from .robot import Robot
+from .tension import solve_tensions
+from .tension.realtime import RealtimeSolver, build_realtime_function
 
 __all__ = [
-    "DEFAULT_DRUM_TO_EXIT",
     "DETECTORS",
     "MODES",
     "REACTIONS",
@@ -65,30 +71,14 @@ __all__ = [
     "Controller",
     "ControllerConfig",
     "Gains",
-    "WinchModel",
-    "home_pose",
 ]
 
 TABLE1_GAINS = (4.0529e4, 348.69, 1.5702e6)
 """(K_p [1/s^2], K_v [1/s], K_i [1/s^3]): the paper's Table 1 corrector gains."""
 
-DEFAULT_DRUM_TO_EXIT = 2.5
-"""Cable length from the drum to the exit pulley A_i [m]. ASSUMPTION: the paper does
-not give it; CRAFT's winches stand near the floor (section 4.4 pulls the cable "between
-the drum and the exit point" at a height marked on the frame) and its pulleys are at
-about 2.78 m, so about 2.5 m of cable runs up each pillar. It enters the cable stiffness
-ES / (l + l_d). Not a robot-file field (docs/control.md)."""
-
 MODES = ("nominal", "release", "stop")
 REACTIONS = ("stop", "release", "monitor")
 DETECTORS = ("paper", "fast", "residual", "matched", "none")
-
-
-def home_pose(robot: Robot) -> np.ndarray:
-    """The reference pose where the drum angles are zero: the centre of the exit-point
-    frame in x, y, 1.3 m high, level [m, rad]."""
-    c = robot.a.mean(axis=0)
-    return np.array([c[0], c[1], 1.3, 0.0, 0.0, 0.0])
 
 
 # ------------------------------------------------------------------------------ gains
@@ -123,112 +113,8 @@ class Gains:
         return cls(kp=3.0 * a * a, kv=3.0 * a, ki=a**3)
 
 
-# ------------------------------------------------------------------------ winch model
-@dataclass(frozen=True, eq=False)
-class WinchModel:
-    """Length/angle model of the winches, shared by the controller and a plant model.
-
-    Drum angle q [rad] > 0 winds the cable in. With L_zero the unstretched cable length
-    from the drum to the platform anchor at q = 0::
-
-        L0(q) = L_zero - r_d q                     unstretched length [m]
-        tau   = ES (l + l_d - L0) / L0             tension [N], >= 0 (slack: 0)
-
-    where l = |A_i B_i| [m] and l_d the drum-to-exit length [m].
-
-    Attributes:
-        drum_radius: r_d (m,) [m].
-        drum_to_exit: l_d (m,) [m].
-        es: axial stiffness product ES [N].
-        length_zero: L_zero (m,) [m].
-    """
-
-    drum_radius: np.ndarray
-    drum_to_exit: np.ndarray
-    es: float
-    length_zero: np.ndarray
-
-    def __post_init__(self) -> None:
-        r = np.array(self.drum_radius, dtype=float).reshape(-1)
-        m = r.shape[0]
-        for name, arr in (
-            ("drum_radius", r),
-            ("drum_to_exit", np.broadcast_to(np.asarray(self.drum_to_exit, float), (m,))),
-            ("length_zero", np.broadcast_to(np.asarray(self.length_zero, float), (m,))),
-        ):
-            if not np.all(np.isfinite(arr)):
-                raise InputError(f"winch {name}: not finite: {arr.tolist()}")
-            low = 0.0 if name == "drum_to_exit" else 1e-12
-            if np.any(arr < low):
-                raise InputError(f"winch {name}: must be {'>= 0' if low == 0 else '> 0'} [m]")
-            a = np.array(arr, dtype=float)
-            a.setflags(write=False)
-            object.__setattr__(self, name, a)
-        es = float(self.es)
-        if not math.isfinite(es) or es <= 0:
-            raise InputError(f"winch es: must be a stiffness product > 0 [N], got {self.es!r}")
-        object.__setattr__(self, "es", es)
-
-    @property
-    def m(self) -> int:
-        """Number of cables."""
-        return int(self.drum_radius.shape[0])
-
-    @classmethod
-    def from_robot(
-        cls,
-        robot: Robot,
-        *,
-        drum_to_exit: float | np.ndarray = DEFAULT_DRUM_TO_EXIT,
-        es: float | None = None,
-        zero_pose: np.ndarray | None = None,
-    ) -> WinchModel:
-        """The winches of ``robot``: its drum radii (robot.drive), ES = cable.es_axial, and
-        q = 0 where the unstretched length equals the geometric length at ``zero_pose``
-        (default :func:`home_pose`).
-
-        Raises:
-            InputError: the robot file has no [drive] table.
-        """
-        from .model import get_model
-
-        if robot.drive is None:
-            raise InputError(
-                f"robot {robot.name!r} has no [drive] table (drum radius, motor inertia, "
-                "friction): the controller and the simulator need one"
-            )
-        pose = home_pose(robot) if zero_pose is None else np.asarray(zero_pose, dtype=float)
-        lengths = get_model(robot).cable_lengths(pose)[0]
-        l_d = np.broadcast_to(np.asarray(drum_to_exit, dtype=float), (robot.m,))
-        return cls(
-            drum_radius=robot.drive.drum_radius,
-            drum_to_exit=l_d,
-            es=robot.cable.es_axial if es is None else es,
-            length_zero=lengths + l_d,
-        )
-
-    def unstretched(self, q: np.ndarray) -> np.ndarray:
-        """L0(q) = L_zero - r_d q [m] for drum angles q [rad]."""
-        return self.length_zero - self.drum_radius * np.asarray(q, dtype=float)
-
-    def angles(self, lengths: np.ndarray, tau: np.ndarray | None = None) -> np.ndarray:
-        """Drum angles [rad] that give tensions ``tau`` [N] (None: 0, the inelastic model)
-        at cable lengths |A_i B_i| ``lengths`` [m]."""
-        total = np.asarray(lengths, dtype=float) + self.drum_to_exit
-        if tau is not None:
-            total = total / (1.0 + np.asarray(tau, dtype=float) / self.es)
-        return (self.length_zero - total) / self.drum_radius
-
-    def tension(self, lengths: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """Static tensions [N] at cable lengths [m] and drum angles [rad] (0 when slack)."""
-        l0 = self.unstretched(q)
-        return np.maximum(0.0, self.es * (np.asarray(lengths) + self.drum_to_exit - l0) / l0)
-
-
 # ---------------------------------------------------------------------- configuration
 def _default_profile():
-    from .release import trapezoid
-
     return trapezoid(0.1, 0.35, 0.3)
 
 
@@ -371,8 +257,6 @@ class _ControlLaw:
     """
 
     def __init__(self, robot: Robot, winch: WinchModel, cfg: ControllerConfig, limit) -> None:
-        from .model import get_model
-
         drive = robot.drive
         if drive is None:
             raise InputError(f"robot {robot.name!r} has no [drive] table")
@@ -411,8 +295,9 @@ class _ControlLaw:
             [ca.densify(v) for v in (torque, q_d, e, ie_new, lengths)],
         )
         self.symbolic = fun
+        self.codegen_used = False
         if cfg.codegen:
-            fun = compile_or_keep([fun], "ctrl")[0]
+            (fun,), self.codegen_used = compile_or_keep([fun], "ctrl")
         self.function = fun
         buf, self._trigger = fun.buffer()
         self._in = [np.zeros(6), np.zeros(6), np.zeros(6)] + [np.zeros(m) for _ in range(6)]
@@ -439,6 +324,50 @@ class _ControlLaw:
         return tuple(o.copy() for o in self._out)
 
 
+class _FusedOutput(NamedTuple):
+    """Where each output of :class:`_FusedLaw` sits in its one flat output vector: a
+    slice of m values, or the index of one flag or number. Built once per controller
+    (:meth:`of`), so the hot path reads ``out[at.torque]`` instead of magic offsets."""
+
+    tau_ff: slice
+    """feed-forward tensions [N]"""
+    torque: slice
+    """motor torques [N m] (clipped)"""
+    q_d: slice
+    """desired drum angles [rad]"""
+    e: slice
+    """angle errors q_d - q [rad]"""
+    ie: slice
+    """new integral of e [rad s]"""
+    residual: slice
+    """new low-passed isolation residual tau_m - reference [N]"""
+    reference: slice
+    """the detector's reference: tau_ff, or its envelope during a release [N]"""
+    counters: slice
+    """stuck-sensor counters [samples]"""
+    found: int
+    """1: the tension solve found finite tensions"""
+    err: int
+    """accuracy of the fast decomposition (the reference path above DECOMP_TOL)"""
+    inputs_finite: int
+    """1: q, q_dot and tau_m are all finite"""
+    torque_finite: int
+    """1: every torque is finite"""
+    max_counter: int
+    """the largest stuck-sensor counter"""
+
+    @classmethod
+    def of(cls, m: int) -> _FusedOutput:
+        """The layout for m cables: 8 blocks of m, then 5 scalars, in field order."""
+        blocks = [slice(i * m, (i + 1) * m) for i in range(8)]
+        return cls(*blocks, *range(8 * m, 8 * m + 5))
+
+    @property
+    def size(self) -> int:
+        """Length of the output vector."""
+        return self.max_counter + 1
+
+
 class _FusedLaw:
     """One compiled call for a whole nominal period: input checks, the stuck-sensor
     counters, the tension distribution (the RealtimeSolver's own CasADi function,
@@ -448,16 +377,12 @@ class _FusedLaw:
     Inputs: x, x_dot, x_ddot (6); t_min, t_max, q, q_dot, tau_m, int e, weights, gate
     mask (0 on a released cable), residual, envelope (m); release flag (1); previous
     tau_m, stuck counters (m).
-    Outputs (one vector, see ``_SLICES``): tau_ff, torque, q_d, e, int e, residual,
-    reference, counters (m each); ok (found and finite), err, inputs finite, torque
-    finite, max counter.
+    Output: one vector laid out by :class:`_FusedOutput` (``self.at``): tau_ff, torque,
+    q_d, e, int e, residual, reference, counters (m each); found (and finite), err,
+    inputs finite, torque finite, max counter.
     """
 
     def __init__(self, robot: Robot, law: _ControlLaw, cfg: ControllerConfig) -> None:
-        from .lambda_space import FEAS_TOL
-        from .model import get_model
-        from .tension.realtime import build_realtime_function
-
         m = robot.m
         self.m = m
         model = get_model(robot)
@@ -500,6 +425,7 @@ class _FusedLaw:
         ref = ca.if_else(rel_on > 0.5, env_new, tau)
         gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
         resid_new = resid + gain * (tm - ref - resid)
+        # in the order of _FusedOutput's fields
         vec = ca.vertcat(
             tau,
             torque,
@@ -515,18 +441,22 @@ class _FusedLaw:
             finite(torque),
             ca.mmax(counts_new),
         )
+        self.at = _FusedOutput.of(m)
+        if vec.numel() != self.at.size:
+            raise AssertionError("the fused law's outputs do not match _FusedOutput")
         fun = ca.Function(
             "cdpr_ctrl_fused",
             [x, xd, xdd, lo, hi, q, qd, tm, ie, weight, gmask, resid, env, rel_on, prev, counts],
             [ca.densify(vec)],
         )
+        self.codegen_used = False
         if cfg.codegen:
-            fun = compile_or_keep([fun], "ctrlfused")[0]
+            (fun,), self.codegen_used = compile_or_keep([fun], "ctrlfused")
         self.function = fun
         buf, self._trigger = fun.buffer()
         sizes = [6, 6, 6] + [m] * 10 + [1, m, m]
         self._in = [np.zeros(k) for k in sizes]
-        self._out = np.zeros(8 * m + 5)
+        self._out = np.zeros(self.at.size)
         for i, v in enumerate(self._in):
             buf.set_arg(i, memoryview(v))
         buf.set_res(0, memoryview(self._out))
@@ -538,22 +468,6 @@ class _FusedLaw:
             dst[:] = src
         self._trigger()
         return self._out.copy()
-
-
-def compile_or_keep(funs: list[ca.Function], tag: str) -> list[ca.Function]:
-    """``funs`` compiled to C (:func:`cdpr_ws.model.compile_functions`, cached on disk,
-    keyed by the functions' code and constants), or unchanged when compilation is not
-    available."""
-    from .model import compile_functions
-
-    h = hashlib.sha256()
-    for f in funs:
-        h.update(f.serialize().encode())
-    compiled = compile_functions(funs, f"{tag}-{h.hexdigest()[:8]}")
-    if compiled is None:
-        return list(funs)
-    loaded = compiled[0] if isinstance(compiled, tuple) else compiled
-    return list(loaded)
 
 
 # ------------------------------------------------------------------------- detector
@@ -611,6 +525,13 @@ class Controller:
         detector: a detector object (overrides ``config.detector``).
         solver: the tension solver (default a RealtimeSolver of the robot).
         t_start: clock time [s] of the first period (for the SFW check).
+
+    Attributes:
+        codegen_used: the controller's generated C code (control law, fused period) is
+            compiled; False: interpreted CasADi, because ``config.codegen`` is off or
+            because compilation failed (then with a :class:`cdpr_ws.model.CodegenWarning`).
+            The default RealtimeSolver reports its own ``solver.codegen_used``.
+        t_sfw_exit: first time [s] the trajectory leaves the SFW (inf: never).
     """
 
     def __init__(
@@ -624,8 +545,6 @@ class Controller:
         solver: Any = None,
         t_start: float = 0.0,
     ) -> None:
-        from .tension.realtime import RealtimeSolver
-
         self.robot = robot
         self.config = cfg = ControllerConfig() if config is None else config
         self.m = m = robot.m
@@ -646,16 +565,10 @@ class Controller:
             robot.cable.es_calibrated if cfg.detector_es is None else cfg.detector_es
         )
         self.detector = self._make_detector(detector)
-        # drive constants
-        self._im = np.asarray(drive.motor_inertia, dtype=float)
-        self._fs = np.asarray(drive.coulomb_friction, dtype=float)
-        self._fv = np.asarray(drive.viscous_friction, dtype=float)
-        self._rd = np.asarray(self.winch.drum_radius, dtype=float)
-        g = cfg.gains
-        self._kp, self._kv, self._ki = g.kp, g.kv, g.ki
         lim = cfg.torque_limit
         self.torque_limit = (
-            2.0 * self._rd * float(np.max(self.t_max)) + self._fs
+            2.0 * np.asarray(self.winch.drum_radius, dtype=float) * float(np.max(self.t_max))
+            + np.asarray(drive.coulomb_friction, dtype=float)
             if lim is None
             else np.full(m, float(lim))
         )
@@ -663,6 +576,10 @@ class Controller:
         # the fast path: one compiled call for the tension solve and the law, unless a
         # solver was given (it is then called, then the law)
         self._fused = _FusedLaw(robot, self._law, cfg) if solver is None else None
+        self._at = None if self._fused is None else self._fused.at
+        self.codegen_used = self._law.codegen_used and (
+            self._fused is None or self._fused.codegen_used
+        )
         self._ones = np.ones(m)
         self._iso_gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
         self._nan = np.full(m, np.nan)
@@ -673,8 +590,6 @@ class Controller:
     def _f_adm(self) -> float:
         if self.config.f_adm is not None:
             return float(self.config.f_adm)
-        from .collision import admissible_force
-
         return admissible_force(cable_diameter=self.robot.cable.diameter)
 
     def _make_detector(self, detector: Any) -> Any:
@@ -685,9 +600,6 @@ class Controller:
             return kind
         if kind == "none":
             return _NoDetector(self.m)
-        from .collision import contact_ranges
-        from .detection import CollisionDetector
-
         if self.config.detector_contact == "mid":
             contact: Any = "mid"
         else:
@@ -705,8 +617,6 @@ class Controller:
 
     def _scan_sfw(self, t_start: float) -> float:
         """First time [s] the trajectory's pose is not statically feasible (inf: never)."""
-        from .tension import solve_tensions
-
         traj = self.trajectory
         horizon = traj.duration
         if not math.isfinite(horizon):
@@ -848,144 +758,31 @@ class Controller:
         return x, xd * rate, xdd * rate * rate + xd * acc
 
     def _step(self, t: float, q: Any, q_dot: Any, tau_measured: Any):
+        """One period (see :meth:`step`), in named steps; a fault raises :class:`_Stop`."""
         if self._mode == "stop":
             return self._stop_output(t)
-        if not isinstance(t, (int, float)) or not math.isfinite(t):
-            raise _Stop("input", f"clock time not finite: {t!r}")
-        m = self.m
-        fast = (
-            self._fused is not None
-            and _plain(q, m)
-            and _plain(q_dot, m)
-            and _plain(tau_measured, m)
-        )
-        if not fast:  # validate here (the fast path checks inside the C call)
-            q = self._vector(q, "drum angle q", "input")
-            q_dot = self._vector(q_dot, "drum rate q_dot", "input")
-            tau_measured = self._vector(tau_measured, "tension", "sensor")
-            self._check_stuck(tau_measured)
-        tm = tau_measured
-        cfg = self.config
-        if t >= self.t_sfw_exit - cfg.sfw_lookahead and math.isnan(self._pause_t):
-            raise _Stop(
-                "sfw",
-                f"the trajectory leaves the static feasible workspace at t = "
-                f"{self.t_sfw_exit:.3f} s",
-            )
+        fast, q, q_dot, tm = self._checked_inputs(t, q, q_dot, tau_measured)
+        self._check_sfw(t)
         x, xd, xdd = self._desired(t)
-        # release bookkeeping
-        k = self._released
-        s = 0.0
-        hi = self.t_max
-        if self._mode == "release":
-            prof = cfg.release_profile
-            u = t - self._t_col
-            s = float(prof(u))
-            if u >= prof.duration:
-                self._end_release()
-                k = -1
-                s = 0.0
-            else:
-                hi = self._bounds(t)  # type: ignore[misc]
-                holding = prof.rise <= u <= prof.rise + prof.hold
-                if holding and not self._armed:
-                    # the redistribution has settled: re-arm the detector for a second
-                    # collision against the new distribution
-                    self.detector.reset()
-                    self._flags_at_release[:] = False
-                self._armed = holding
-        # Eq. 20 with the cable selector (weight 1 - s on cable k); integrator gates:
-        # frozen on the released cable and on slack cables (anti-windup)
-        if k >= 0:
-            weight = self._ones.copy()
-            weight[k] = 1.0 - s
-            gmask = self._ones.copy()
-            gmask[k] = 0.0
-        else:
-            weight = gmask = self._ones
+        k, s, hi = self._release_phase(t)
+        weight, gmask = self._selector(k, s)
         law_out = None
         if fast:
-            out = self._fused(
-                x,
-                xd,
-                xdd,
-                self.t_min,
-                hi,
-                q,
-                q_dot,
-                tm,
-                self._ie,
-                weight,
-                gmask,
-                self._residual,
-                self._tau_env,
-                float(k >= 0),
-                self._prev_tm,
-                self._same,
-            )
-            c = m * 8
-            if out[c + 2] < 0.5:  # a non-finite input: find it and stop
-                self._vector(q, "drum angle q", "input")
-                self._vector(q_dot, "drum rate q_dot", "input")
-                self._vector(tm, "tension", "sensor")
-            self._same = out[7 * m : 8 * m]
-            self._prev_tm = tm.copy()
-            n_stuck = cfg.stuck_samples
-            if n_stuck and out[c + 4] >= n_stuck:
-                i = int(np.argmax(self._same))
-                raise _Stop(
-                    "sensor",
-                    f"tension sensor of cable {i + 1} stuck at {tm[i]:.6g} N for {n_stuck} samples",
-                )
-            if out[c + 1] < 1e-11:  # the fast decomposition is accurate here
-                if out[c] < 0.5:
-                    raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
-                tau_ff = out[0:m]
-                law_out = (
-                    out[m : 2 * m],
-                    out[2 * m : 3 * m],
-                    out[3 * m : 4 * m],
-                    out[4 * m : 5 * m],
-                )
-                self._residual = out[5 * m : 6 * m]
-                ref = out[6 * m : 7 * m]
-                if k >= 0:
-                    self._tau_env = ref
-                if out[c + 3] < 0.5:
-                    raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+            period = self._fused_period(t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k)
+            if period is not None:
+                tau_ff, ref, law_out = period
         if law_out is None:  # the reference path (injected solver, inaccurate decomposition)
-            res = self.solver.solve(x, self.t_min, hi)
-            tau_ff = res.tau
-            if not res.found or not math.isfinite(tau_ff.sum()):
-                raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
-            # While a cable is released the measured tensions move from the old
-            # distribution to the new one with the plant's lag: the detector's reference
-            # is the running max of tau_ff since the release started (envelope).
-            if k >= 0:
-                np.maximum(self._tau_env, tau_ff, out=self._tau_env)
-                ref = self._tau_env
-            else:
-                ref = tau_ff
-            self._residual = self._residual + self._iso_gain * (tm - ref - self._residual)
-        # collision detection (Algorithm 1 in the detector)
-        flags = _flags_of(self.detector.update(tm, ref, t), m)
-        self._detected = flags
-        if flags.any():
-            self._react(t, flags, x)
-            if self._mode == "release" and self._released != k:
-                # a release starts now (s = 0): new bounds, gate and weights
-                k = self._released
-                hi = self._bounds(t)  # type: ignore[misc]
-                weight = self._ones.copy()
-                gmask = self._ones.copy()
-                gmask[k] = 0.0
-                law_out = None
-                tau_ff = self.solver.solve(x, self.t_min, hi).tau
+            tau_ff, ref = self._reference_tensions(t, x, hi, k, tm)
+        flags = self._detect(t, tm, ref, x)
+        if self._mode == "release" and self._released != k:
+            # a release starts now (s = 0): new bounds, gate and weights
+            k = self._released
+            hi = self._bounds(t)  # type: ignore[misc]
+            weight, gmask = self._selector(k, 0.0)
+            law_out = None
+            tau_ff = self.solver.solve(x, self.t_min, hi).tau
         if law_out is None:
-            gate = gmask * (tm > cfg.slack_tension)
-            law_out = self._law(x, xd, xdd, tau_ff, q, q_dot, self._ie, weight, gate)[:4]
-            if not math.isfinite(law_out[0].sum()):
-                raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+            law_out = self._law_torques(t, x, xd, xdd, tau_ff, q, q_dot, tm, weight, gmask)
         torque, q_d, e, self._ie = law_out
         status = ControlStatus(
             t=float(t),
@@ -1005,6 +802,160 @@ class Controller:
         )
         self._last = status
         return torque, status
+
+    def _checked_inputs(
+        self, t: Any, q: Any, q_dot: Any, tau_measured: Any
+    ) -> tuple[bool, Any, Any, Any]:
+        """(fast, q, q_dot, tau_m). ``fast``: the fused law exists and the inputs are
+        plain float64 arrays of shape (m,), whose finiteness the compiled call checks;
+        otherwise they are checked here, with the stuck-sensor counters."""
+        if not isinstance(t, (int, float)) or not math.isfinite(t):
+            raise _Stop("input", f"clock time not finite: {t!r}")
+        m = self.m
+        fast = (
+            self._fused is not None
+            and _plain(q, m)
+            and _plain(q_dot, m)
+            and _plain(tau_measured, m)
+        )
+        if not fast:
+            q = self._vector(q, "drum angle q", "input")
+            q_dot = self._vector(q_dot, "drum rate q_dot", "input")
+            tau_measured = self._vector(tau_measured, "tension", "sensor")
+            self._check_stuck(tau_measured)
+        return fast, q, q_dot, tau_measured
+
+    def _check_sfw(self, t: float) -> None:
+        """Stop ``sfw_lookahead`` before the trajectory leaves the SFW (not once a release
+        has paused it)."""
+        if t >= self.t_sfw_exit - self.config.sfw_lookahead and math.isnan(self._pause_t):
+            raise _Stop(
+                "sfw",
+                f"the trajectory leaves the static feasible workspace at t = "
+                f"{self.t_sfw_exit:.3f} s",
+            )
+
+    def _release_phase(self, t: float) -> tuple[int, float, np.ndarray]:
+        """(k, s, t_max) of this period: the released cable (0-based, -1: none), the
+        profile value s(t - t_col) and the upper tension bounds [N]. Ends a release whose
+        profile is over, and re-arms the detector once the redistribution has settled."""
+        if self._mode != "release":
+            return self._released, 0.0, self.t_max
+        prof = self.config.release_profile
+        u = t - self._t_col
+        if u >= prof.duration:
+            self._end_release()
+            return -1, 0.0, self.t_max
+        holding = prof.rise <= u <= prof.rise + prof.hold
+        if holding and not self._armed:
+            # the redistribution has settled: re-arm the detector for a second
+            # collision against the new distribution
+            self.detector.reset()
+            self._flags_at_release[:] = False
+        self._armed = holding
+        return self._released, float(prof(u)), self._bounds(t)  # type: ignore[misc]
+
+    def _selector(self, k: int, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(weights, gate mask) of Eq. 20's cable selector: weight 1 - s on the released
+        cable k and its integrator frozen (mask 0); all ones when k < 0."""
+        if k < 0:
+            return self._ones, self._ones
+        weight = self._ones.copy()
+        weight[k] = 1.0 - s
+        gmask = self._ones.copy()
+        gmask[k] = 0.0
+        return weight, gmask
+
+    def _fused_period(self, t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k):
+        """The period in one compiled call: (tau_ff, reference, (torque, q_d, e, int e)),
+        or None where the fast decomposition is not accurate (then the reference path
+        solves again). Updates the stuck-sensor counters, the isolation residual and,
+        during a release, the envelope of tau_ff."""
+        out = self._fused(
+            x,
+            xd,
+            xdd,
+            self.t_min,
+            hi,
+            q,
+            q_dot,
+            tm,
+            self._ie,
+            weight,
+            gmask,
+            self._residual,
+            self._tau_env,
+            float(k >= 0),
+            self._prev_tm,
+            self._same,
+        )
+        # where each output sits (_FusedOutput), in one tuple unpacking: cheaper than ten
+        # attribute reads
+        (tau_at, torque_at, q_d_at, e_at, ie_at, res_at, ref_at, cnt_at) = self._at[:8]
+        (found_at, err_at, inputs_at, finite_at, max_cnt_at) = self._at[8:]
+        if out[inputs_at] < 0.5:  # a non-finite input: find it and stop
+            self._vector(q, "drum angle q", "input")
+            self._vector(q_dot, "drum rate q_dot", "input")
+            self._vector(tm, "tension", "sensor")
+        self._same = out[cnt_at]
+        self._prev_tm = tm.copy()
+        n_stuck = self.config.stuck_samples
+        if n_stuck and out[max_cnt_at] >= n_stuck:
+            i = int(np.argmax(self._same))
+            raise _Stop(
+                "sensor",
+                f"tension sensor of cable {i + 1} stuck at {tm[i]:.6g} N for {n_stuck} samples",
+            )
+        if not out[err_at] < DECOMP_TOL:  # (NaN included) the reference path
+            return None
+        if out[found_at] < 0.5:
+            raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+        law_out = (out[torque_at], out[q_d_at], out[e_at], out[ie_at])
+        self._residual = out[res_at]
+        ref = out[ref_at]
+        if k >= 0:
+            self._tau_env = ref
+        if out[finite_at] < 0.5:
+            raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+        return out[tau_at], ref, law_out
+
+    def _reference_tensions(
+        self, t: float, x: np.ndarray, hi: np.ndarray, k: int, tm: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(tau_ff, the detector's reference) [N] from the tension solver object; updates
+        the isolation residual and, during a release, the envelope of tau_ff."""
+        res = self.solver.solve(x, self.t_min, hi)
+        tau_ff = res.tau
+        if not res.found or not math.isfinite(tau_ff.sum()):
+            raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+        # While a cable is released the measured tensions move from the old
+        # distribution to the new one with the plant's lag: the detector's reference
+        # is the running max of tau_ff since the release started (envelope).
+        if k >= 0:
+            np.maximum(self._tau_env, tau_ff, out=self._tau_env)
+            ref = self._tau_env
+        else:
+            ref = tau_ff
+        self._residual = self._residual + self._iso_gain * (tm - ref - self._residual)
+        return tau_ff, ref
+
+    def _detect(self, t: float, tm: np.ndarray, ref: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """The detector's flags (m,) (Algorithm 1 in the detector), and the reaction to
+        any flag (:meth:`_react`: may stop, or start a release)."""
+        flags = _flags_of(self.detector.update(tm, ref, t), self.m)
+        self._detected = flags
+        if flags.any():
+            self._react(t, flags, x)
+        return flags
+
+    def _law_torques(self, t, x, xd, xdd, tau_ff, q, q_dot, tm, weight, gmask):
+        """(torque, q_d, e, int e) of Eq. 20 by the separate law, with the integrator
+        frozen on slack cables (anti-windup)."""
+        gate = gmask * (tm > self.config.slack_tension)
+        law_out = self._law(x, xd, xdd, tau_ff, q, q_dot, self._ie, weight, gate)[:4]
+        if not math.isfinite(law_out[0].sum()):
+            raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+        return law_out
 
     def _react(self, t: float, flags: np.ndarray, x: np.ndarray) -> None:
         reaction = self.config.reaction
@@ -1047,8 +998,6 @@ class Controller:
                 f"collision on cable {k + 1} at t = {t:.3f} s outside RSFW_{k + 1}: "
                 "releasing it would drop the platform",
             )
-        from .release import ReleaseBounds
-
         self._tau_env = self._last.tau_ff.copy() if self._last is not None else self.t_max.copy()
         self._flags_at_release = flags.copy()
         self._armed = False
