@@ -36,7 +36,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .errors import InputError
+from .errors import CdprWarning, InputError
 from .io import atomic_path
 from .robot import Robot
 
@@ -270,7 +270,7 @@ def compile_functions(
     return loaded, lib
 
 
-class CodegenWarning(RuntimeWarning):
+class CodegenWarning(CdprWarning, RuntimeWarning):
     """Generated C code could not be compiled (no C compiler, or the build failed): the
     object that asked for it runs the same CasADi functions interpreted, several times
     slower (a 1 kHz loop may then miss its period). The object records it in its
@@ -417,6 +417,13 @@ class Model:
         funs = [self.f_statics, self.f_dW, self.f_lengths, self.f_tda]
         compiled = compile_functions(funs, self.robot.name)
         if compiled is None:
+            warnings.warn(
+                f"cdpr_ws: the generated C code of robot {self.robot.name!r}'s model could "
+                "not be compiled (no C compiler, or the build failed): running it "
+                "interpreted, several times slower (Model.codegen_used is False)",
+                CodegenWarning,
+                stacklevel=4,
+            )
             return
         (self.f_statics, self.f_dW, self.f_lengths, self.f_tda), self.codegen_path = compiled
         self.codegen_used = True

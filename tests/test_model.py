@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from cdpr_ws.errors import InputError
 from cdpr_ws.lambda_space import decompose
-from cdpr_ws.model import Model, as_poses, get_model, rotation_matrix
+from cdpr_ws.model import CodegenWarning, Model, as_poses, get_model, rotation_matrix
 from cdpr_ws.tension import build_problem
 
 from .conftest import random_poses
@@ -155,10 +155,23 @@ def test_codegen_agrees_with_interpreted(craft, tmp_path, monkeypatch):
     assert again.codegen_path == compiled.codegen_path
 
 
+def test_realtime_solver_warns_when_it_cannot_compile(craft, tmp_path, monkeypatch):
+    from cdpr_ws.tension import realtime
+
+    monkeypatch.setenv("CDPR_WS_CACHE", str(tmp_path))
+    monkeypatch.setattr("cdpr_ws.model._compiler", lambda: None)
+    monkeypatch.setattr(realtime, "_FUNCTIONS", {})
+    with pytest.warns(CodegenWarning, match="real-time solver .* could not be compiled"):
+        solver = realtime.RealtimeSolver(craft, codegen=True)
+    assert not solver.codegen_used
+    assert solver.solve([2.5, 3, 0.5, 0, 0, 0]).found
+
+
 def test_codegen_falls_back_without_compiler(craft, tmp_path, monkeypatch):
     monkeypatch.setenv("CDPR_WS_CACHE", str(tmp_path))
     monkeypatch.setattr("cdpr_ws.model._compiler", lambda: None)
-    model = Model(craft, codegen=True)
+    with pytest.warns(CodegenWarning, match="could not be compiled"):
+        model = Model(craft, codegen=True)
     assert not model.codegen_used
     assert model.statics([2.5, 3, 0.5, 0, 0, 0]).W.shape == (1, 6, 8)
 

@@ -33,6 +33,7 @@ back to a QR factorisation, then :func:`min_norm_point`).
 from __future__ import annotations
 
 import threading
+import warnings
 from dataclasses import dataclass
 
 import casadi as ca
@@ -47,7 +48,7 @@ from ..lambda_space import (
     halfplanes,
     min_norm_point,
 )
-from ..model import compile_functions, get_model
+from ..model import CodegenWarning, compile_functions, get_model
 from ..robot import Robot
 
 __all__ = ["RealtimeResult", "RealtimeSolver", "build_realtime_function"]
@@ -174,6 +175,15 @@ def _realtime_function(model, codegen: bool) -> tuple[ca.Function, bool]:
                 compiled = compile_functions([fun], model.robot.name)
                 if compiled is not None:
                     fun, used = compiled[0][0], True
+                else:
+                    warnings.warn(
+                        f"cdpr_ws: the real-time solver of robot {model.robot.name!r} could "
+                        "not be compiled (no C compiler, or the build failed): running it "
+                        "interpreted, several times slower (RealtimeSolver.codegen_used is "
+                        "False)",
+                        CodegenWarning,
+                        stacklevel=4,
+                    )
             _FUNCTIONS[key] = (fun, used)
         return _FUNCTIONS[key]
 
