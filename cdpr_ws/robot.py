@@ -197,6 +197,9 @@ class Robot:
         cable: cable properties.
         drive: drive parameters, or None when the file gives none.
         platform_size: size of the platform's display box [m], shape (3,).
+        workspace_box: the box of platform positions a workspace is computed over by
+            default, ``(x0, x1, y0, y1, z0, z1)`` [m] (the CLI's ``--box`` order), or None
+            for the rule of ``workspace.Grid.default``.
         source: the file or embedded name the robot came from (for messages).
     """
 
@@ -212,6 +215,7 @@ class Robot:
     cable: CableProperties = field(default_factory=CableProperties)
     drive: Drive | None = None
     platform_size: Any = None
+    workspace_box: Any = None
     source: str | None = None
 
     def __post_init__(self) -> None:
@@ -327,6 +331,18 @@ class Robot:
         object.__setattr__(self, "t_min", t_min)
         object.__setattr__(self, "t_max", t_max)
         object.__setattr__(self, "platform_size", size)
+        if self.workspace_box is not None:
+            box = _frozen_array(self.workspace_box, (6,), source=src, field_name="workspace.box")
+            for axis, k in zip("xyz", range(0, 6, 2), strict=True):
+                if not box[k] < box[k + 1]:
+                    raise RobotFileError(
+                        f"the box's {axis} range must be increasing, got "
+                        f"[{box[k]:g}, {box[k + 1]:g}] m",
+                        source=src,
+                        field="workspace.box",
+                        value=box.tolist(),
+                    )
+            object.__setattr__(self, "workspace_box", box)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -432,6 +448,8 @@ class Robot:
                 for i in range(self.m)
             ],
         }
+        if self.workspace_box is not None:
+            out["workspace"] = {"box": self.workspace_box.tolist()}
         if self.drive is not None:
             out["drive"] = {
                 key: getattr(self.drive, key).tolist()
@@ -507,7 +525,8 @@ def _to_toml(table: dict[str, Any]) -> str:
 
 
 # ---------------------------------------------------------------------- loading
-_TOP_KEYS = {"name", "gravity", "platform", "tension", "cable", "drive", "cables"}
+_TOP_KEYS = {"name", "gravity", "platform", "tension", "cable", "drive", "workspace", "cables"}
+_WORKSPACE_KEYS = {"box"}
 _PLATFORM_KEYS = {"mass", "com", "inertia", "size"}
 _TENSION_KEYS = {"t_min", "t_max"}
 _CABLE_KEYS = {"diameter", "es_bench", "es_calibrated", "es_axial"}
@@ -563,6 +582,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
         raise RobotFileError("missing required key", source=source, field="platform.mass")
     tension = _check_keys(data.get("tension", {}), _TENSION_KEYS, "tension", source)
     cable_tab = _check_keys(data.get("cable", {}), _CABLE_KEYS, "cable", source)
+    workspace_tab = _check_keys(data.get("workspace", {}), _WORKSPACE_KEYS, "workspace", source)
     cables = data["cables"]
     if not isinstance(cables, list) or not cables:
         raise RobotFileError(
@@ -645,6 +665,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
         cable=cable,
         drive=drive,
         platform_size=platform.get("size"),
+        workspace_box=workspace_tab.get("box"),
         source=source,
     )
     deficiency = robot.rank_deficiency()

@@ -138,16 +138,31 @@ class Grid:
     def default(
         cls, robot: Robot, step: float = 0.05, orientation: object = (0.0, 0.0, 0.0)
     ) -> Grid:
-        """The exit-point footprint from the ground up to the lowest exit point:
-        [min A_x, max A_x] x [min A_y, max A_y] x [0, min A_z] [m]."""
+        """The robot file's ``[workspace] box`` if it has one; else the exit points'
+        footprint [min A_x, max A_x] x [min A_y, max A_y] [m] with, in z, the taller of
+        the exit points' own range [min A_z, max A_z] and the range from the ground up to
+        the lowest exit point [0, min A_z].
+
+        A suspended robot (every exit point near one height, CRAFT) gets the ground-up
+        range; a fully constrained robot (exit points high and low, IPAnema 2) gets the
+        range between its exit points, where its platform works.
+        """
+        if robot.workspace_box is not None:
+            return cls.from_box(robot.workspace_box, step, orientation)
         a = robot.a
-        lo = np.array([a[:, 0].min(), a[:, 1].min(), 0.0])
-        hi = np.array([a[:, 0].max(), a[:, 1].max(), a[:, 2].min()])
-        if hi[2] < 0:
+        z_lo, z_hi = a[:, 2].min(), a[:, 2].max()
+        if z_lo > 0.0 and z_lo - 0.0 >= z_hi - z_lo:
+            z_range = (0.0, z_lo)
+        else:
+            z_range = (z_lo, z_hi)
+        if z_range[1] <= z_range[0]:
             raise InputError(
-                f"robot {robot.name}: the lowest exit point is below the ground "
-                f"(z = {hi[2]:g} m); give the box explicitly"
+                f"robot {robot.name}: every exit point is at z = {z_lo:g} m, at or below "
+                "the ground, so the default box is empty; give the box (--box, or "
+                "[workspace] box in the robot file)"
             )
+        lo = np.array([a[:, 0].min(), a[:, 1].min(), z_range[0]])
+        hi = np.array([a[:, 0].max(), a[:, 1].max(), z_range[1]])
         return cls(lo, hi, step, orientation)
 
     @classmethod

@@ -174,3 +174,18 @@ def test_unwritable_out_is_one_line_and_exit_2(capsys, tmp_path, where) -> None:
     err = capsys.readouterr().err
     assert err.startswith("cdpr-ws workspace: error:") and err.count("\n") == 1
     assert target in err and "Traceback" not in err
+
+
+def test_an_empty_default_box_gets_a_warning_that_says_what_to_try(capsys, tmp_path) -> None:
+    from cdpr_ws.robot import load_robot
+
+    # CRAFT with a 1,000 kg platform: no pose holds it within 80 N per cable.
+    text = load_robot("craft").to_toml().replace("mass = 10.0", "mass = 1000.0")
+    path = tmp_path / "heavy.toml"
+    path.write_text(text)
+    assert main(["workspace", "--robot", str(path), "--step", "0.5", "--kinds", "sfw"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: no pose of the default box" in err and "--box" in err
+    # the real CRAFT gets no warning
+    assert main(["workspace", "--step", "0.5", "--kinds", "sfw"]) == 0
+    assert "warning" not in capsys.readouterr().err

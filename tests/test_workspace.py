@@ -225,6 +225,61 @@ def test_default_box_is_the_exit_point_footprint(craft: Robot) -> None:
     assert Grid.from_box([0, 1, 2, 3, 0, 0.5], 0.25).shape == (5, 5, 3)
 
 
+def test_default_box_of_a_fully_constrained_robot_spans_its_exit_points() -> None:
+    from scipy.optimize import linprog
+
+    from cdpr_ws.robot import load_robot
+
+    robot = load_robot("ipanema2")  # exit points at z = 1 m and z = 5 m
+    g = Grid.default(robot, 0.5)
+    np.testing.assert_allclose(g.box_min, [-4.0, -3.0, 1.0])
+    np.testing.assert_allclose(g.box_max, [4.0, 3.0, 5.0])
+    res = compute_workspace(robot, g, "sfw")
+    assert res.count("sfw") > 0  # the old [0, lowest exit point] box held none
+    # One classified point, checked by an independent LP (HiGHS) on W from the model.
+    from cdpr_ws.model import get_model
+
+    pose = res.points("sfw")[res.count("sfw") // 2]
+    full = np.concatenate([pose, g.orientation])
+    st = get_model(robot).statics(full[None])
+    lp = linprog(
+        np.zeros(8),
+        A_eq=st.W[0],
+        b_eq=-st.w_g[0],
+        bounds=list(zip(robot.t_min, robot.t_max, strict=True)),
+    )
+    assert lp.status == 0
+
+
+def test_default_box_from_the_ground_up_when_low_exit_points_sit_on_it() -> None:
+    from dataclasses import replace
+
+    from cdpr_ws.robot import load_robot
+
+    base = load_robot("ipanema2")
+    robot = replace(base, a=base.a - [0.0, 0.0, 1.0])  # the low exit points at z = 0
+    g = Grid.default(robot, 0.5)
+    assert (g.box_min[2], g.box_max[2]) == (0.0, 4.0)
+    assert g.shape[2] == 9  # not a single layer
+
+
+def test_workspace_box_in_the_robot_file(tmp_path) -> None:
+    from cdpr_ws.errors import RobotFileError
+    from cdpr_ws.robot import load_robot
+
+    text = load_robot("ipanema2").to_toml() + "\n[workspace]\nbox = [-1, 1, -0.5, 0.5, 2, 4]\n"
+    path = tmp_path / "r.toml"
+    path.write_text(text)
+    robot = load_robot(path)
+    g = Grid.default(robot, 0.5)
+    np.testing.assert_allclose([*g.box_min, *g.box_max], [-1, -0.5, 2, 1, 0.5, 4])
+    # it survives the round trip of saved results
+    assert "box = [-1.0, 1.0, -0.5, 0.5, 2.0, 4.0]" in robot.to_toml()
+    path.write_text(text.replace("2, 4]", "4, 2]"))
+    with pytest.raises(RobotFileError, match=r"workspace.box.*z range must be increasing"):
+        load_robot(path)
+
+
 @pytest.mark.parametrize(
     "args",
     [

@@ -81,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
     show_bar = not args.json and sys.stderr.isatty()
     res = _compute(robot, grid, args, show_bar)
+    _warn_if_empty(res, robot, grid, args)
     files = None
     if args.out:
         files = res.save(args.out, meshes=not args.no_meshes)
@@ -94,6 +95,21 @@ def run(args: argparse.Namespace) -> int:
     if files is not None:
         print(f"saved {len(files)} files to {args.out}")
     return 0
+
+
+def _warn_if_empty(res, robot, grid, args) -> None:
+    """A default box that holds no feasible pose: say what to try (stderr, exit code 0)."""
+    if "sfw" not in res.kinds or res.count("sfw") > 0:
+        return
+    box = " ".join(f"{v:g}" for pair in zip(grid.box_min, grid.box_max, strict=True) for v in pair)
+    where = "the default box" if args.box is None else "the box"
+    print(
+        f"cdpr-ws workspace: warning: no pose of {where} [{box}] m is statically feasible "
+        f"for robot {robot.name} at orientation {grid.orientation.tolist()} rad; try "
+        "--box X0 X1 Y0 Y1 Z0 Z1 (or [workspace] box in the robot file), a smaller --step, "
+        "another --orientation, or check the mass and the tension bounds (cdpr-ws info)",
+        file=sys.stderr,
+    )
 
 
 def _compute(robot, grid, args, show_bar):
