@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import DataFileError, InputError
+from .model import get_model
 
 if TYPE_CHECKING:  # pragma: no cover
     from .robot import Robot
@@ -573,8 +574,6 @@ def contact_ranges(
     Returns:
         :class:`ContactRanges` with (m,) arrays for one pose, (N, m) for N poses.
     """
-    from .model import get_model
-
     if len(z_band) != 2:
         raise InputError(f"z_band: expected (z_lo, z_hi), got {z_band!r}")
     z_lo, z_hi = float(z_band[0]), float(z_band[1])

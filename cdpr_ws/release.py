@@ -37,6 +37,8 @@ import numpy as np
 from . import io as cdpr_io
 from .errors import InputError, UnknownNameError
 from .lambda_space import FEAS_TOL, FeasibilityPolygon, polygon_from_decomposition
+from .model import as_poses
+from .tension import build_problem, solve_tensions
 
 __all__ = [
     "ISO_TRANSIENT_LIMIT",
@@ -768,9 +770,6 @@ def release_trajectory(
         A :class:`ReleaseTrajectory`. Infeasibility is a result: ``found`` False from
         ``first_infeasible_t`` on, and ``min_tau_k`` tells how far the release can go.
     """
-    from .model import as_poses
-    from .tension import build_problem, solve_tensions
-
     if robot.redundancy != 2:
         raise InputError(
             f"release planning needs redundancy 2 (m = 8 cables); robot {robot.name!r} "

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from . import FEASIBLE, INFEASIBLE, TensionProblem, TensionResult, finish, within_bounds
+from .problem import FEASIBLE, INFEASIBLE, TensionProblem, TensionResult, finish, within_bounds
 
 
 def solve(problem: TensionProblem) -> TensionResult:

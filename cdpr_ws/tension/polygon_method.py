@@ -14,7 +14,8 @@ import time
 import numpy as np
 
 from ..lambda_space import halfplanes, min_norm_point
-from . import INFEASIBLE, OPTIMAL, TensionProblem, TensionResult, finish, qp
+from . import qp
+from .problem import INFEASIBLE, OPTIMAL, TensionProblem, TensionResult, finish
 
 
 def solve(problem: TensionProblem) -> TensionResult:

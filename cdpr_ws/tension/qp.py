@@ -32,7 +32,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..lambda_space import FEAS_TOL
-from . import (
+from .problem import (
     INFEASIBLE,
     OPTIMAL,
     SOLVER_STOPPED,
