@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from .extras import require
+
 __all__ = [
     "animate_release",
     "cable_color",
@@ -77,6 +79,7 @@ def polygon_view(polys: Any, pad: float = 0.25, min_half: float = 2.0) -> tuple[
 
 
 def _new_figure(figsize: tuple[float, float]) -> Any:
+    require("matplotlib", "plotting")  # MissingExtraError: install cdpr-ws[plot]
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -294,6 +297,8 @@ def animate_release(
     Returns:
         The path written.
     """
+    require("matplotlib", "animate_release")  # MissingExtraError: install cdpr-ws[plot]
+    require("PIL", "animate_release")
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     path = Path(path)

@@ -9,7 +9,10 @@ Each subcommand lives in its own module of this package and defines:
 
 and is listed in ``COMMANDS`` below. A :class:`~cdpr_ws.errors.CdprError` raised by
 ``run`` becomes one line on stderr and exit code 2, with no traceback; so does an
-argparse usage error. Ctrl-C exits with code 130 and a one-line message.
+argparse usage error. Ctrl-C exits with code 130 and a one-line message. A missing
+optional dependency (matplotlib for ``--plot``, viser for ``view``) is one line that
+names the extra to install, exit code 2. A subcommand module that fails to import is
+an error naming that module (never a silently missing subcommand).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import sys
 from collections.abc import Sequence
 
 from ..errors import CdprError
+from ..extras import extra_for
 
 # module names (in this package) of the subcommands, in --help order
 COMMANDS = (
@@ -60,12 +64,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"cdpr-ws {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
+        modname = f"{__name__}.{name}"
         try:
-            mod = importlib.import_module(f"{__name__}.{name}")
-        except ModuleNotFoundError as err:
-            if err.name == f"{__name__}.{name}":
-                continue  # not built yet
-            raise
+            mod = importlib.import_module(modname)
+        except Exception as err:
+            raise ImportError(
+                f"cdpr-ws: the subcommand module {modname} failed to import "
+                f"({type(err).__name__}: {err})",
+                name=modname,
+            ) from err
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
@@ -83,6 +90,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except CdprError as err:
         print(f"cdpr-ws {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except ImportError as err:
+        missing = extra_for(err)
+        if missing is None:
+            raise
+        print(f"cdpr-ws {args.command}: error: {missing}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"cdpr-ws {args.command}: interrupted", file=sys.stderr)

@@ -46,6 +46,10 @@ def _raise_interrupt(_signum: int, _frame: object) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..extras import require
+
+    for module in ("viser", "plotly", "matplotlib"):  # matplotlib: the viridis colour map
+        require(module, "the viewer", extra="viewer")  # MissingExtraError, one line
     from cdpr_ws_viz.app import ViewerApp
     from cdpr_ws_viz.panels.pose import check_pose
 
