@@ -1,11 +1,73 @@
-"""Shared fixtures: the CRAFT robot, an asymmetric 8-cable robot, and random poses."""
+"""Shared fixtures: the CRAFT robot, an asymmetric 8-cable robot, and random poses;
+the suite's compiled-code cache and its hypothesis profiles.
+
+Compiled-code cache: the suite never reads or writes the user's cache
+(``~/.cache/cdpr_ws`` or ``$CDPR_WS_CACHE``). It sets ``CDPR_WS_CACHE`` to one temporary
+folder per session, shared by every test and subprocess of the session and removed at
+its end, so a stale or foreign shared library cannot make a test pass or fail. Set
+``CDPR_WS_TEST_CACHE=DIR`` to keep the compiled code in DIR and reuse it across runs
+(about 9 s of C compilation per robot model saved).
+
+Hypothesis: the ``ci`` profile (derandomized, so every run draws the same examples; no
+deadline; failing examples printed as reproducible blobs) is loaded when ``CI`` is set
+(``.ci/run`` sets it), the ``dev`` profile (random, no deadline) otherwise;
+``HYPOTHESIS_PROFILE=NAME`` chooses one explicitly. The pytest header names the profile
+and the cache folder.
+"""
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from cdpr_ws.robot import Robot, load_robot
+
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+settings.register_profile("dev", deadline=None, print_blob=True)
+_PROFILE = os.environ.get("HYPOTHESIS_PROFILE") or ("ci" if os.environ.get("CI") else "dev")
+settings.load_profile(_PROFILE)
+
+_CACHE: dict[str, str] = {}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    keep = os.environ.get("CDPR_WS_TEST_CACHE")
+    if keep:
+        os.makedirs(keep, exist_ok=True)
+        _CACHE["dir"] = keep
+    else:
+        _CACHE["dir"] = tempfile.mkdtemp(prefix="cdpr_ws-test-cache-")
+        _CACHE["remove"] = _CACHE["dir"]
+    _CACHE["previous"] = os.environ.get("CDPR_WS_CACHE", "")
+    os.environ["CDPR_WS_CACHE"] = _CACHE["dir"]
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if "dir" not in _CACHE:
+        return
+    if _CACHE["previous"]:
+        os.environ["CDPR_WS_CACHE"] = _CACHE["previous"]
+    else:
+        os.environ.pop("CDPR_WS_CACHE", None)
+    if "remove" in _CACHE:
+        shutil.rmtree(_CACHE["remove"], ignore_errors=True)
+    _CACHE.clear()
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    p = settings.get_profile(_PROFILE)
+    seed = "derandomized" if p.derandomize else "random seed (printed on failure)"
+    kept = " (CDPR_WS_TEST_CACHE)" if os.environ.get("CDPR_WS_TEST_CACHE") else " (temporary)"
+    return [
+        f"hypothesis profile: {_PROFILE} ({seed}, deadline={p.deadline}, "
+        f"print_blob={p.print_blob})",
+        f"cdpr_ws compiled-code cache: {_CACHE.get('dir')}{kept}",
+    ]
 
 
 @pytest.fixture(scope="session")
