@@ -16,11 +16,12 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from cdpr_ws.errors import InputError, UnknownNameError
+from cdpr_ws.feasibility import classify_poses
 from cdpr_ws.model import get_model
 from cdpr_ws.release import (
     ISO_TRANSIENT_LIMIT,
@@ -401,24 +402,29 @@ def test_continuity_constant_at_the_paper_pose(paper_release):
     assert 1.0 <= ratio <= lipschitz_constant(paper_release.N, 0)
 
 
-@settings(
-    max_examples=40,
-    deadline=None,
-    suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow],
-)
-@given(
-    x=st.floats(0.6, 3.1),
-    y=st.floats(0.6, 3.6),
-    z=st.floats(0.2, 1.6),
-    angles=st.tuples(*[st.floats(-0.15, 0.15)] * 3),
-    cable=st.integers(1, 8),
-    shape=st.sampled_from(["trapezoid", "smooth"]),
-)
-def test_release_is_continuous_inside_rsfw(craft, x, y, z, angles, cable, shape):
+@pytest.fixture(scope="module")
+def rsfw_cases(craft):
+    """(pose, cable) pairs well inside RSFW_k (LP margin > 1 N), drawn directly by the
+    test below instead of filtering random poses with assume(): seeded random poses of
+    the box x 0.6-3.1, y 0.6-3.6, z 0.2-1.6 m, angles within 0.15 rad, classified by
+    the workspace's exact LP path."""
+    rng = np.random.default_rng(2024)
+    n = 600
+    lo, hi = np.array([0.6, 0.6, 0.2]), np.array([3.1, 3.6, 1.6])
+    poses = np.hstack([rng.uniform(lo, hi, (n, 3)), rng.uniform(-0.15, 0.15, (n, 3))])
+    margins = classify_poses(craft, poses, method="lp", release_map=False).margin_rsfw
+    i, k = np.nonzero(margins > 1.0)
+    assert i.size >= 100, f"only {i.size} (pose, cable) pairs inside RSFW_k"
+    return [(poses[a], int(b) + 1) for a, b in zip(i, k, strict=True)]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data(), shape=st.sampled_from(["trapezoid", "smooth"]))
+def test_release_is_continuous_inside_rsfw(craft, rsfw_cases, data, shape):
+    pose, cable = data.draw(st.sampled_from(rsfw_cases), label="pose, cable")
     profile = make_profile(shape, 0.05, 0.02, 0.05)
-    pose = np.array([x, y, z, *angles])
     tr = release_trajectory(craft, pose, cable, profile, 0.001)
-    assume(tr.inside_rsfw)
+    assert tr.inside_rsfw
     assert tr.found_all
     check_equilibrium_and_bounds(tr, craft)
     check_continuity(tr)

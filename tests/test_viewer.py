@@ -13,17 +13,15 @@ import time
 
 import numpy as np
 import pytest
+import viser  # in the test extra: a missing viser is a failure, never a skip
 from scipy.spatial.transform import Rotation
 
 from cdpr_ws.collision import tension_threshold
 from cdpr_ws.polygon import feasibility_polygon
 from cdpr_ws.tension import solve_tensions
-
-viser = pytest.importorskip("viser")
-
-from cdpr_ws_viz import colors  # noqa: E402
-from cdpr_ws_viz.session import ViewerContext, ViewerSession  # noqa: E402
-from cdpr_ws_viz.workspace_store import WorkspaceStore  # noqa: E402
+from cdpr_ws_viz import colors
+from cdpr_ws_viz.session import ViewerContext, ViewerSession
+from cdpr_ws_viz.workspace_store import WorkspaceStore
 
 PAPER_POSE = np.array([2.5, 3.0, 0.5, 0.0, 0.0, 0.0])  # paper section 6.2
 
