@@ -128,10 +128,49 @@ def test_calibrate_fixture(capsys, tmp_path):
     assert png.stat().st_size > 1000
 
 
+def _offset_fit(rows: np.ndarray, excluded: set[int]) -> tuple[float, float, np.ndarray]:
+    """Independent least-squares fit of dtau = dtau_paper(tau, f_c, ES) + offset (Eq. 9 by
+    numpy.roots) on the rows whose file line is not in ``excluded``; returns ES [N],
+    offset [N] and the modified z-scores of all rows' residuals (Iglewicz-Hoaglin)."""
+    from scipy.optimize import least_squares
+
+    tau, f_c, total, line = rows.T
+    keep = ~np.isin(line, sorted(excluded))
+
+    def model(es: float, idx: np.ndarray) -> np.ndarray:
+        return np.array([numeric_delta_tau(tau[i], f_c[i], es) for i in np.flatnonzero(idx)])
+
+    fit = least_squares(
+        lambda p: model(p[0], keep) + p[1] - (total - tau)[keep], [600.0, 0.0], x_scale=[100, 1]
+    )
+    es, offset = fit.x
+    r = model(es, np.ones_like(keep)) + offset - (total - tau)
+    med = np.median(r)
+    return float(es), float(offset), 0.6745 * (r - med) / np.median(np.abs(r - med))
+
+
 def test_calibrate_text_and_offset(capsys):
     code, out, _ = run_cli(capsys, "calibrate", str(DATA), "--offset")
     assert code == 0
-    assert "ES " in out and "offset" in out and "11, 33" in out
+    text = dict(line.split(None, 1) for line in out.strip().splitlines())
+    listed = text["samples"].split("outliers (file lines): ")[1]
+    outliers = {int(v) for v in listed.split(", ")}
+    # the two +9 N samples of the fixture are rejected ...
+    assert {11, 33} <= outliers
+    # ... and the set is exactly the z > 3.5 rule's at the printed fit (with an offset the
+    # residuals shrink, so two 2.6-sigma samples go too; an extra or a missing line fails)
+    lines = DATA.read_text().splitlines()
+    rows = np.array(
+        [
+            [*map(float, ln.split(",")), i + 1]
+            for i, ln in enumerate(lines)
+            if ln and ln[0].isdigit()
+        ]
+    )
+    es, offset, z = _offset_fit(rows, outliers)
+    assert outliers == {int(v) for v in rows[np.abs(z) > 3.5, 3]}
+    assert text["ES"].startswith(f"{es:.6g} N") and text["offset"].startswith(f"{offset:.4g} N")
+    assert len(outliers) == int(text["samples"].split()[0]) - int(text["samples"].split()[2])
 
 
 def test_calibrate_errors(capsys, tmp_path):

@@ -189,7 +189,10 @@ def asym_ref(asym: Robot) -> Reference:
 
 
 def _agree(ours: np.ndarray, ref_margin: np.ndarray, tol: float) -> None:
-    clear = np.abs(ref_margin) > MARGIN_TOL
+    """Our membership equals the LP's at every pose whose LP margin is clear of 0 by
+    more than ``tol`` [N] (poses closer to the boundary may go either way)."""
+    clear = np.abs(ref_margin) > tol
+    assert np.count_nonzero(clear) >= 0.9 * clear.size, "too few clear poses to compare"
     want = ref_margin > 0
     bad = np.nonzero(clear & (ours != want))[0]
     assert bad.size == 0, (
