@@ -251,15 +251,55 @@ def test_exact_model_is_symmetric_and_easiest_to_detect_at_mid():
     assert np.argmin(e) == 49
 
 
+def _contact_equilibrium(tau: float, es: float, x: float, d: float) -> tuple[float, float]:
+    """Contact force [N] and tension increase [N] of a cable A = (0, 0), B = (1, 0)
+    (normalised length) pushed to I = (x, d): the cable tension tau + ES e, e = |AI| +
+    |IB| - 1, pulls I along both unit vectors towards A and B; the hand balances their
+    sum (plain vector geometry, independent of cdpr_ws.collision)."""
+    i = np.array([x, d])
+    ia, ib = -i, np.array([1.0, 0.0]) - i
+    e = np.linalg.norm(ia) + np.linalg.norm(ib) - 1.0
+    pull = ia / np.linalg.norm(ia) + ib / np.linalg.norm(ib)
+    return (tau + es * e) * float(np.linalg.norm(pull)), es * e
+
+
+def _ref_delta_tau(tau: float, f_c: float, es: float, x: float) -> float:
+    d = brentq(
+        lambda d: _contact_equilibrium(tau, es, x, d)[0] - f_c, 1e-12, 2.0, xtol=1e-15, rtol=1e-14
+    )
+    return _contact_equilibrium(tau, es, x, d)[1]
+
+
+def _ref_contact_force(tau: float, delta_tau: float, es: float, x: float) -> float:
+    d = brentq(
+        lambda d: _contact_equilibrium(tau, es, x, d)[1] - delta_tau,
+        1e-12,
+        2.0,
+        xtol=1e-15,
+        rtol=1e-14,
+    )
+    return _contact_equilibrium(tau, es, x, d)[0]
+
+
 def test_worst_case_is_near_the_ends_with_numbers():
-    # tau = 30 N, f_c = 20 N, ES = 625 N (CRAFT calibrated): mid 15.6 N, x = 0.05 only 5.5 N
-    mid = float(col.delta_tau_exact(30.0, 20.0, 625.0, 0.5))
-    near_end = float(col.delta_tau_exact(30.0, 20.0, 625.0, 0.05))
-    assert near_end < 0.4 * mid
-    # force needed at x = 0.05 to reach the paper's mid-point threshold
-    paper_mid = col.delta_tau_paper(30.0, 20.0, 625.0)
-    f_needed = float(col.contact_force_exact(30.0, paper_mid, 625.0, 0.05))
-    assert f_needed > 1.5 * 20.0
+    # tau = 30 N, f_c = 20 N, ES = 625 N (CRAFT calibrated): the exact model against an
+    # independent root solve of the contact equilibrium at the mid-point and near an end
+    tau, f_c, es = 30.0, 20.0, 625.0
+    mid = float(col.delta_tau_exact(tau, f_c, es, 0.5))
+    near_end = float(col.delta_tau_exact(tau, f_c, es, 0.05))
+    assert mid == pytest.approx(_ref_delta_tau(tau, f_c, es, 0.5), rel=1e-9)
+    assert near_end == pytest.approx(_ref_delta_tau(tau, f_c, es, 0.05), rel=1e-9)
+    assert mid == pytest.approx(15.6, abs=0.05) and near_end == pytest.approx(5.5, abs=0.05)
+    assert near_end < 0.4 * mid  # the worst case (least increase) is near the ends
+    # the force needed at x = 0.05 to reach the paper's mid-point increase (Eq. 9 by
+    # numpy.roots, independent of delta_tau_paper)
+    r = np.roots([1.0, 0.0, tau / es / 2, -f_c / es / 8])
+    d_mid = float(r[np.argmin(np.abs(r.imag))].real)
+    paper_mid = es * (np.sqrt(1 + 4 * d_mid * d_mid) - 1)
+    assert float(col.delta_tau_paper(tau, f_c, es)) == pytest.approx(paper_mid, rel=1e-10)
+    f_needed = float(col.contact_force_exact(tau, paper_mid, es, 0.05))
+    assert f_needed == pytest.approx(_ref_contact_force(tau, paper_mid, es, 0.05), rel=1e-9)
+    assert f_needed > 1.5 * f_c
 
 
 def test_exact_model_rejects_end_points():
@@ -382,12 +422,21 @@ def test_calibration_with_offset():
 
 
 def test_calibration_interval_coverage():
+    """The 95 % interval covers the true ES in a binomial share of independent data sets:
+    hits ~ Binomial(trials, 0.95). The acceptance region is the central 99.9 % of that
+    law (364..393 of 400), so an interval too narrow (90 %: about 360 hits) or too wide
+    (99 %: about 396) fails, and a correct one passes but for 1 seed set in 1000."""
+    from scipy.stats import binom
+
+    trials = 400
     hits = 0
-    trials = 80
     for seed in range(trials):
         res = col.calibrate_es(synthetic(n=25, sigma=0.5, seed=100 + seed))
+        assert res.confidence == 0.95
         hits += res.es_ci[0] < 625.0 < res.es_ci[1]
-    assert 0.85 <= hits / trials <= 1.0
+    lo, hi = binom.ppf(0.0005, trials, 0.95), binom.isf(0.0005, trials, 0.95)
+    assert hi < trials  # the check has an upper side
+    assert lo <= hits <= hi, f"{hits}/{trials} intervals cover ES (accepted {lo:g}..{hi:g})"
 
 
 def _write(tmp_path, text, name="cal.csv"):
