@@ -29,15 +29,54 @@ def _json(capsys, argv):
     return json.loads(capsys.readouterr().out)
 
 
-def test_nominal_json(capsys):
+def _least_inertial_tension_change(robot, period: float, radius: float = 0.5) -> float:
+    """max over the paper circle's samples of min ||dtau||_inf with W dtau = the inertial
+    wrench (m a, (R c) x m a) of the desired motion [N] (scipy HiGHS, per sample)."""
+    from scipy.optimize import linprog
+
+    from cdpr_ws.model import get_model
+    from cdpr_ws.trajectory import paper_circle
+
+    circle = paper_circle(robot, radius, period)
+    t = np.linspace(0.0, 2 * circle.ramp + period, 300)
+    x, _, a = circle.sample_many(t)
+    w_mat = get_model(robot).wrench_matrix(x)
+    m = robot.m
+    a_ub = np.block([[np.eye(m), -np.ones((m, 1))], [-np.eye(m), -np.ones((m, 1))]])
+    worst = 0.0
+    for k in range(t.size):
+        f = robot.mass * a[k, :3]
+        wrench = np.r_[f, np.cross(np.asarray(robot.com), f)]  # level platform: R = I
+        res = linprog(
+            np.r_[np.zeros(m), 1.0],
+            A_ub=a_ub,
+            b_ub=np.zeros(2 * m),
+            A_eq=np.c_[w_mat[k], np.zeros(6)],
+            b_eq=wrench,
+            bounds=[(None, None)] * m + [(0, None)],
+            method="highs",
+        )
+        assert res.status == 0, res.message
+        worst = max(worst, float(res.x[-1]))
+    return worst
+
+
+def test_nominal_json(capsys, craft):
     out = _json(capsys, ["simulate", "nominal", "--period", "6", "--json"])
     assert KEYS <= set(out)
     assert out["experiment"] == "nominal" and out["runs"] == 1
     assert out["false_alarms"] == 0 and out["missed"] == 0
     assert out["reaction_times"] == [] and out["reaction_time_mean"] is None
     assert out["max_pose_error"] < 0.005
-    # predicted vs true tension in motion: below m r w^2 = 5.5 N, the neglected dynamics
-    assert out["max_tension_error"] < 5.5
+    # predicted (static tau_ff) vs true tension in motion: the cables must carry m a,
+    # which tau_ff neglects. No distribution does it with a smaller largest change than
+    # the LP below (min max_i |dtau_i| s.t. W dtau = (m a, c x m a)) at the worst sampled
+    # instant of the desired circle: the physics' lower bound (5 % for the tracking
+    # error, 1.3 mm here). The elastic plant stays within 25 % of that least change (the
+    # noise does not enter: tau is the plant's true tension).
+    least = _least_inertial_tension_change(craft, period=6.0)
+    assert 1.5 < least < 3.0  # m |a| = 10 kg x 0.67 m/s^2 shared by 8 cables
+    assert 0.95 * least <= out["max_tension_error"] <= 1.25 * least
 
 
 def test_impacts_json_two_runs(capsys):
@@ -51,8 +90,20 @@ def test_impacts_json_two_runs(capsys):
     cats = [o["category"] for o in out["outcomes"]]
     assert cats[0] == "above"  # the campaign alternates above / below f_adm
     assert out["missed"] == 0
+    # reaction times: one per detected above-f_adm contact on the pressed cable (here the
+    # first run), each the fast detector's delay: a 2nd-order Butterworth at 30 Hz has DC
+    # group delay (sin(pi/4) + sin(3 pi/4)) / (2 pi 30) = 7.5 ms, its 3-sample
+    # persistence adds 2 samples (2 ms at 1 kHz); +-3 ms for the sampling, the filter's
+    # transient on the impact's rise and the noise (sigma_out ~ 0.17 N on a steep rise)
+    timed = [
+        o["reaction_time"]
+        for o in out["outcomes"]
+        if o["category"] == "above" and o["detected"] and not o["wrong_cable"]
+    ]
+    assert len(timed) >= 1 and out["reaction_times"] == timed
+    delay = (np.sin(np.pi / 4) + np.sin(3 * np.pi / 4)) / (2 * np.pi * 30.0) + 2 * 1e-3
     for rt in out["reaction_times"]:
-        assert -0.5 < rt < 0.5
+        assert delay - 0.003 <= rt <= delay + 0.003
 
 
 def test_release_json_and_plot(capsys, tmp_path):
