@@ -424,8 +424,10 @@ def test_calibration_with_offset():
 def test_calibration_interval_coverage():
     """The 95 % interval covers the true ES in a binomial share of independent data sets:
     hits ~ Binomial(trials, 0.95). The acceptance region is the central 99.9 % of that
-    law (364..393 of 400), so an interval too narrow (90 %: about 360 hits) or too wide
-    (99 %: about 396) fails, and a correct one passes but for 1 seed set in 1000."""
+    law (364..393 of 400), so a correct interval passes but for 1 seed set in 1000, and
+    one too narrow (a 90 % quantile: 353 hits) or too wide (99.9 %: 399) fails. (A 99 %
+    quantile gives 390 and passes: the realised coverage at n = 25 with outlier
+    rejection is about 93 %, below the nominal 95 %, so 400 sets cannot tell it apart.)"""
     from scipy.stats import binom
 
     trials = 400
