@@ -407,12 +407,13 @@ def rsfw_cases(craft):
     """(pose, cable) pairs well inside RSFW_k (LP margin > 1 N), drawn directly by the
     test below instead of filtering random poses with assume(): seeded random poses of
     the box x 0.6-3.1, y 0.6-3.6, z 0.2-1.6 m, angles within 0.15 rad, classified by
-    the workspace's exact LP path."""
+    the workspace's classification (a 1 N margin keeps clear of its boundary, where
+    release_trajectory's own test may differ by rounding)."""
     rng = np.random.default_rng(2024)
     n = 600
     lo, hi = np.array([0.6, 0.6, 0.2]), np.array([3.1, 3.6, 1.6])
     poses = np.hstack([rng.uniform(lo, hi, (n, 3)), rng.uniform(-0.15, 0.15, (n, 3))])
-    margins = classify_poses(craft, poses, method="lp", release_map=False).margin_rsfw
+    margins = classify_poses(craft, poses, release_map=False).margin_rsfw
     i, k = np.nonzero(margins > 1.0)
     assert i.size >= 100, f"only {i.size} (pose, cable) pairs inside RSFW_k"
     return [(poses[a], int(b) + 1) for a, b in zip(i, k, strict=True)]
