@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .extras import require
 from .io import atomic_path
 from .palette import LAMBDA_COLOR, POLYGON_ALPHA, POLYGON_COLOR, cable_color, polygon_view
 
@@ -30,6 +31,7 @@ __all__ = [
 
 
 def _new_figure(figsize: tuple[float, float]) -> Any:
+    require("matplotlib", "plotting")  # MissingExtraError: install cdpr-ws[plot]
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -233,6 +235,8 @@ def animate_release(
     Returns:
         The path written.
     """
+    require("matplotlib", "animate_release")  # MissingExtraError: install cdpr-ws[plot]
+    require("PIL", "animate_release")
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     path = Path(path)
