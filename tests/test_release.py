@@ -258,16 +258,16 @@ def test_polygons_along_the_release(craft, paper_release):
 
 
 def test_one_batched_solve_for_all_samples(craft, monkeypatch):
-    import cdpr_ws.tension as tension
+    import cdpr_ws.release as release
 
     calls = []
-    real = tension.solve_tensions
+    real = release.solve_tensions
 
     def spy(robot, poses, *args, **kwargs):
         calls.append(np.shape(poses))
         return real(robot, poses, *args, **kwargs)
 
-    monkeypatch.setattr(tension, "solve_tensions", spy)
+    monkeypatch.setattr(release, "solve_tensions", spy)
     tr = release_trajectory(craft, PAPER_POSE, 2, trapezoid(0.1, 0.1, 0.1), 0.001)
     assert calls == [(tr.samples, 6)]
 
