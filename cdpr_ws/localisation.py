@@ -1,0 +1,962 @@
+"""Locating a contact on a cable from the robot's own sensors: position x and force f.
+
+Theory, assumptions and evidence: docs/collision.md, "Locating the contact".
+
+A hand pushing cable k at a point C bends it into two straight segments A_k -> C and
+C -> B_k. The contact is frictionless, so the cable keeps one tension tau_k on both sides,
+and the tension sensor at the anchor B_k reads it. The cable now pulls the platform along
+the LOWER segment, from B_k towards C, not from B_k towards A_k. Statics of the platform
+(held at its pose) give the force of cable k from the other cables::
+
+    w_k = -(w_ext + sum_{i != k} tau_i w_i)            (6 equations)
+    w_k = G F,   G = [I; [r_B]x],   F = tau_k u_BC     (the force F [N] acts at B_k)
+
+``r_B = R b_k`` is the anchor's moment arm about the platform origin (base frame). With m
+cables the wrench is known from m - 1 measured tensions, and it has 6 components for 3
+unknowns; the measured tau_k adds |F| = tau_k. The estimate of F is the maximum
+likelihood one under Gaussian tension noise (weighted least squares, below). Its direction
+u = F / |F| is the lower segment's; the path length L = |A_k C| + |C B_k| of the cable
+(from the winch encoder, through the cable's elasticity) puts C on that ray::
+
+    C = B_k + s u,   s = (L^2 - |A_k B_k|^2) / (2 (L - u . (A_k - B_k)))
+
+and then::
+
+    x = (C - A_k) . (B_k - A_k) / |A_k B_k|^2     (the collision model's contact fraction)
+    f = |F| |u_CA + u_CB|                          (the hand force, along the bisector)
+
+Maximum likelihood. With the tensions measured with independent noise of std sigma_i,
+w_k has covariance S = W_-k diag(sigma_-k^2) W_-k^T, and the negative log-likelihood of F
+is, up to a constant,
+
+    J(F) = (F - g)^T A (F - g) + (|F| - tau_k)^2 / sigma_k^2 + chi0,
+    A = G^T S^-1 G,   g = A^-1 G^T S^-1 w_k (the weighted least-squares force),
+
+with chi0 the weighted residual of that fit. Gauss-Newton on J is a rank-one update along
+A^-1 u (Sherman-Morrison); three steps converge to machine precision in every case tested.
+The covariance of F is (A + u u^T / sigma_k^2)^-1, the path length's is sigma_L^2, and the
+covariance of (x, f) follows by the exact Jacobian of the map (F, L) -> (x, f): the
+Cramer-Rao bound, evaluated at the estimate. :func:`contact_crb` evaluates the same bound
+at a TRUE contact (the forward contact model of :mod:`cdpr_ws.collision`).
+
+ASSUMPTIONS (each one stated again in the docs):
+
+* quasi-static: the platform is held at the given pose (no acceleration); the pose and the
+  model (W, w_ext, the mass) are exact;
+* one frictionless point contact, on cable k only, between A_k and B_k;
+* massless, straight cable segments (no sag), every other cable taut;
+* the path length is known: the winch's unstretched length L0 converted through the
+  elastic model (:func:`path_length_from_encoder`); its noise sigma_L combines the encoder
+  quantisation and the tension noise through that conversion, treated as independent of
+  the tension noise (a simplification: the conversion uses tau_k);
+* tension noise: independent, zero mean, std sigma_i (the paper's +/-2 N band as a
+  uniform distribution: variance 4/3 N^2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .model import as_poses, get_model
+from .robot import Robot
+
+__all__ = [
+    "ENCODER_STEP",
+    "FLAG_BITS",
+    "ContactCrb",
+    "ContactEstimate",
+    "ContactLocaliser",
+    "ContactState",
+    "LocaliserStep",
+    "SensorNoise",
+    "contact_crb",
+    "contact_state",
+    "estimate_contact",
+    "path_length_from_encoder",
+]
+
+PAPER_TENSION_STD = math.sqrt(4.0 / 3.0)
+"""The paper's +/-2 N tension band (section 5.2) read as a uniform distribution [N]."""
+
+ENCODER_COUNTS = 16384
+ENCODER_GEAR = 5.0
+ENCODER_DRUM_RADIUS = 0.03
+ENCODER_STEP = 2.0 * math.pi * ENCODER_DRUM_RADIUS / (ENCODER_COUNTS * ENCODER_GEAR)
+"""Cable length per encoder count [m]: ASSUMPTION, the paper gives no encoder. A
+4096-line incremental encoder read in quadrature (16384 counts per motor turn), the
+1:5 gearbox and the 30 mm drum of cdpr_ws/robots/craft.toml: 2.30e-6 m."""
+
+FLAG_SMALL_EXCESS = 1
+FLAG_GEOMETRY = 2
+FLAG_INCONSISTENT = 4
+FLAG_SLACK = 8
+FLAG_UNCERTAIN_X = 16
+FLAG_UNCERTAIN_F = 32
+FLAG_NONFINITE = 64
+FLAG_BITS: dict[int, str] = {
+    FLAG_SMALL_EXCESS: "path-length excess below z sigma_L: no measurable bend",
+    FLAG_GEOMETRY: "no contact point on the lower-segment ray (s, x out of range)",
+    FLAG_INCONSISTENT: "chi^2 above its quantile: the data do not fit one contact here",
+    FLAG_SLACK: "another cable's tension is below the slack floor t_min + z sigma",
+    FLAG_UNCERTAIN_X: "z std(x) > x_tol",
+    FLAG_UNCERTAIN_F: "z std(f) > f_tol",
+    FLAG_NONFINITE: "non-finite measurement or estimate",
+}
+"""What each bit of ``ContactEstimate.flags`` means."""
+_UNOBSERVABLE = FLAG_SMALL_EXCESS | FLAG_GEOMETRY | FLAG_NONFINITE
+GN_STEPS = 3
+"""Gauss-Newton steps of the maximum-likelihood force (each a rank-one update)."""
+
+
+# ---------------------------------------------------------------------------- noise
+@dataclass(frozen=True)
+class SensorNoise:
+    """Sensor noise of the estimator and of the Cramer-Rao bound.
+
+    Attributes:
+        tension_std: std of each tension measurement [N], scalar or (m,); default the
+            paper's +/-2 N as a uniform distribution, sqrt(4/3) = 1.155 N.
+        encoder_step: cable length per encoder count [m] (uniform quantisation, variance
+            step^2 / 12); default :data:`ENCODER_STEP`.
+        es: the stiffness product [N] used to turn the encoder's unstretched length into
+            the path length (:func:`path_length_from_encoder`); the tension noise then
+            enters the path length as L sigma_k / ES. ``inf`` leaves that term out.
+    """
+
+    tension_std: Any = PAPER_TENSION_STD
+    encoder_step: float = ENCODER_STEP
+    es: float = 625.0
+
+    def __post_init__(self) -> None:
+        std = np.asarray(self.tension_std, dtype=float)
+        if std.ndim > 1 or not np.all(np.isfinite(std)) or np.any(std <= 0):
+            raise InputError(
+                f"SensorNoise: tension_std must be a finite std > 0 [N] (scalar or (m,)), "
+                f"got {self.tension_std!r}"
+            )
+        if not (math.isfinite(self.encoder_step) and self.encoder_step >= 0):
+            raise InputError(
+                f"SensorNoise: encoder_step must be a finite length >= 0 [m], "
+                f"got {self.encoder_step!r}"
+            )
+        if not (self.es > 0):
+            raise InputError(f"SensorNoise: es must be > 0 [N] (or inf), got {self.es!r}")
+        object.__setattr__(self, "encoder_step", float(self.encoder_step))
+        object.__setattr__(self, "es", float(self.es))
+
+    @classmethod
+    def for_robot(cls, robot: Robot, **kwargs: Any) -> SensorNoise:
+        """The default noise, with the robot's ES (cable.es_calibrated, the one of the
+        contact model) for the length conversion."""
+        kwargs.setdefault("es", robot.cable.es_calibrated)
+        return cls(**kwargs)
+
+    def tension_stds(self, m: int) -> np.ndarray:
+        """Per-cable tension std, (m,) [N]."""
+        std = np.asarray(self.tension_std, dtype=float)
+        if std.ndim == 1 and std.shape[0] != m:
+            raise InputError(f"SensorNoise: tension_std has {std.shape[0]} values, robot has {m}")
+        return np.broadcast_to(std, (m,)).astype(float)
+
+    def length_std(self, path_length: Any, tension_std: Any) -> np.ndarray:
+        """Std of the path length [m]: sqrt(step^2 / 12 + (L sigma_tau / ES)^2)."""
+        path_length = np.asarray(path_length, dtype=float)
+        elastic = path_length * np.asarray(tension_std, dtype=float) / self.es
+        return np.sqrt(self.encoder_step**2 / 12.0 + elastic**2)
+
+    def averaged(self, n: int) -> SensorNoise:
+        """The noise of the mean of n independent samples: tension std / sqrt(n).
+
+        The quantisation of a static length does not average out; it is kept.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InputError(f"SensorNoise.averaged: n must be an integer >= 1, got {n!r}")
+        return replace(self, tension_std=np.asarray(self.tension_std, float) / math.sqrt(n))
+
+
+def path_length_from_encoder(
+    rest_length: Any, tau: Any, es: float, drum_to_exit: float = 0.0
+) -> np.ndarray:
+    """Path length A -> B of a cable from its unstretched length [m].
+
+    The winch knows the unstretched length L0 of cable between the drum and the anchor
+    (L0 = L_zero - r_d q); Hooke's law, tau = ES (L + l_d - L0) / L0 (the plant of
+    cdpr_ws.sim), gives the path length L = L0 (1 + tau / ES) - l_d.
+
+    Args:
+        rest_length: unstretched length L0 [m].
+        tau: measured tension [N].
+        es: stiffness product ES [N].
+        drum_to_exit: length l_d between the drum and the exit point [m].
+    """
+    return np.asarray(rest_length, float) * (1.0 + np.asarray(tau, float) / es) - drum_to_exit
+
+
+# ------------------------------------------------------------- component-wise algebra
+# 3-vectors are tuples of components; a component is a float (the streaming path) or an
+# (N,) array (the batch path). The same code serves both; ``** 0.5`` is the square root.
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _scale(a, s):
+    return (a[0] * s, a[1] * s, a[2] * s)
+
+
+def _matvec(m, v):
+    return tuple(m[i][0] * v[0] + m[i][1] * v[1] + m[i][2] * v[2] for i in range(3))
+
+
+def _solve_force(g, ainv, amat, tau_k, var_k):
+    """Maximum-likelihood force: min (F-g)^T A (F-g) + (|F| - tau_k)^2 / var_k.
+
+    Returns F, |F|, u, A^-1 u, the denominator var_k + u^T A^-1 u and the cost without
+    chi0."""
+    f = g
+    for _ in range(GN_STEPS):
+        n = _dot(f, f) ** 0.5
+        u = _scale(f, 1.0 / n)
+        au = _matvec(ainv, u)
+        den = var_k + _dot(u, au)
+        f = _add(g, _scale(au, (_dot(u, _sub(f, g)) - (n - tau_k)) / den))
+    n = _dot(f, f) ** 0.5
+    u = _scale(f, 1.0 / n)
+    au = _matvec(ainv, u)
+    den = var_k + _dot(u, au)
+    dg = _sub(f, g)
+    cost = _dot(dg, _matvec(amat, dg)) + (n - tau_k) ** 2 / var_k
+    return f, n, u, au, den, cost
+
+
+def _geometry(n, u, length, a, b):
+    """Contact point and (x, f) with their derivatives w.r.t. (F, L).
+
+    Args: |F| n, u = F/n, path length L, exit point a, anchor b (3-tuples).
+    Returns: x, f, C, s, dx/dF (3-tuple), dx/dL, df/dF (3-tuple), df/dL.
+    """
+    ab = _sub(a, b)
+    ab2 = _dot(ab, ab)
+    uab = _dot(u, ab)
+    den = 2.0 * (length - uab)
+    s = (length * length - ab2) / den
+    c = _add(b, _scale(u, s))
+    x = -_dot(_sub(c, a), ab) / ab2
+    ca = _sub(a, c)
+    lca = _dot(ca, ca) ** 0.5
+    uca = _scale(ca, 1.0 / lca)
+    w = _sub(uca, u)
+    nw = _dot(w, w) ** 0.5
+    f = n * nw
+    # derivatives. P_u = I - u u^T; du/dF = P_u / n
+    ds_dl = 2.0 * (length - s) / den
+    pab = _sub(ab, _scale(u, uab))  # P_u ab
+    ds_dF = _scale(pab, 2.0 * s / (den * n))
+    # dC/dF = u ds_dF^T + (s / n) P_u ; dC/dL = u ds_dl
+    # dx = -ab . dC / ab2
+    dx_dF = _scale(_add(_scale(ds_dF, uab), _scale(pab, s / n)), -1.0 / ab2)
+    dx_dl = -uab * ds_dl / ab2
+    # f = n |w|, w = uca - u, duca = -(P_uca / lca) dC, du = P_u dF / n
+    wh = _scale(w, 1.0 / nw)
+    q = _scale(_sub(wh, _scale(uca, _dot(uca, wh))), -1.0 / lca)  # (-P_uca/lca)^T wh
+    qu = _dot(q, u)
+    # q^T dC/dF = qu ds_dF^T + (s/n) (P_u q)^T ; wh^T du/dF = (P_u wh)^T / n
+    pq = _sub(q, _scale(u, qu))
+    pw = _sub(wh, _scale(u, _dot(u, wh)))
+    df_dF = _add(
+        _scale(u, nw),
+        _scale(_sub(_add(_scale(ds_dF, qu), _scale(pq, s / n)), _scale(pw, 1.0 / n)), n),
+    )
+    df_dl = n * qu * ds_dl
+    return x, f, c, s, dx_dF, dx_dl, df_dF, df_dl
+
+
+def _covariance(cf, var_l, dx_dF, dx_dl, df_dF, df_dl):
+    """(var x, cov xf, var f) from cov F (3x3 tuple), var L and the Jacobian rows."""
+    cx = _matvec(cf, dx_dF)
+    cfv = _matvec(cf, df_dF)
+    vxx = _dot(dx_dF, cx) + dx_dl * dx_dl * var_l
+    vxf = _dot(df_dF, cx) + dx_dl * df_dl * var_l
+    vff = _dot(df_dF, cfv) + df_dl * df_dl * var_l
+    return vxx, vxf, vff
+
+
+# ------------------------------------------------------------------ preparation
+def _chi2_quantile(p: float, dof: int) -> float:
+    from scipy import stats
+
+    return float(stats.chi2.ppf(p, dof))
+
+
+def _check_cable(cable: Any, m: int) -> int:
+    if isinstance(cable, bool) or not isinstance(cable, (int, np.integer)):
+        raise InputError(f"cable: expected a cable number 1..{m}, got {cable!r}")
+    if not 1 <= int(cable) <= m:
+        raise InputError(f"cable: no cable {int(cable)}; cables are numbered 1..{m}")
+    return int(cable) - 1
+
+
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """Per-pose quantities for cable k (batched over N poses)."""
+
+    k: int
+    others: np.ndarray  # (m-1,) indices
+    K: np.ndarray  # (N, 9, m-1): rows 0-2 the WLS force, rows 3-8 the whitened residual
+    c: np.ndarray  # (N, 9)
+    A: np.ndarray  # (N, 3, 3)
+    Ainv: np.ndarray  # (N, 3, 3)
+    a: np.ndarray  # (N, 3) exit point
+    b: np.ndarray  # (N, 3) anchor point, base frame
+    length: np.ndarray  # (N,) straight length |A B|
+    cond: np.ndarray  # (N,) condition number of S
+
+
+def _prepare(
+    robot: Robot, poses: np.ndarray, k: int, w_ext: Any, tension_std: np.ndarray
+) -> _Prepared:
+    st = get_model(robot).statics(poses)
+    n, m = st.lengths.shape
+    if w_ext is None:
+        w = st.w_g
+    else:
+        try:
+            w = np.broadcast_to(np.asarray(w_ext, dtype=float), (n, 6)).copy()
+        except ValueError as err:
+            raise InputError(
+                f"w_ext: expected (6,) or (N, 6) [N, N m], got {np.shape(w_ext)}"
+            ) from err
+        if not np.all(np.isfinite(w)):
+            raise InputError("w_ext must be finite")
+    others = np.array([i for i in range(m) if i != k])
+    wo = st.W[:, :, others]  # (N, 6, m-1)
+    var_o = tension_std[others] ** 2
+    s_mat = np.einsum("nij,j,nkj->nik", wo, var_o, wo)
+    a_pt = np.broadcast_to(robot.a[k], (n, 3)).copy()
+    b_pt = a_pt - st.lengths[:, k, None] * st.u[:, k, :]
+    r_b = b_pt - poses[:, :3]
+    g_mat = np.zeros((n, 6, 3))
+    g_mat[:, 0, 0] = g_mat[:, 1, 1] = g_mat[:, 2, 2] = 1.0
+    # [r]x F = r x F
+    g_mat[:, 3, 1], g_mat[:, 3, 2] = -r_b[:, 2], r_b[:, 1]
+    g_mat[:, 4, 0], g_mat[:, 4, 2] = r_b[:, 2], -r_b[:, 0]
+    g_mat[:, 5, 0], g_mat[:, 5, 1] = -r_b[:, 1], r_b[:, 0]
+    chol = np.linalg.cholesky(s_mat)  # S = L L^T
+    lg = np.linalg.solve(chol, g_mat)  # L^-1 G  (N, 6, 3)
+    a_mat = np.einsum("nji,njk->nik", lg, lg)
+    a_inv = np.linalg.inv(a_mat)
+    # WLS force g = A^-1 (L^-1 G)^T L^-1 w_k ; whitened residual r = (I - Q) L^-1 w_k
+    proj = np.einsum("nij,nkj->nik", a_inv, lg)  # (N, 3, 6): A^-1 (L^-1 G)^T
+    q_mat = np.eye(6)[None] - np.einsum("nij,njk->nik", lg, proj)  # (N, 6, 6)
+    top = proj  # g = proj @ L^-1 w_k
+    bottom = q_mat
+    lw = np.linalg.solve(chol, wo)  # L^-1 W_-k (N, 6, m-1)
+    lwe = np.linalg.solve(chol, w[:, :, None])[:, :, 0]  # L^-1 w_ext
+    # w_k = -(w_ext + W_-k tau_o)  ->  L^-1 w_k = -(lwe + lw tau_o)
+    op = np.concatenate([top, bottom], axis=1)  # (N, 9, 6)
+    k_mat = -np.einsum("nij,njk->nik", op, lw)
+    c_vec = -np.einsum("nij,nj->ni", op, lwe)
+    ev = np.linalg.eigvalsh(s_mat)
+    with np.errstate(divide="ignore"):
+        cond = ev[:, -1] / ev[:, 0]
+    return _Prepared(
+        k=k,
+        others=others,
+        K=k_mat,
+        c=c_vec,
+        A=a_mat,
+        Ainv=a_inv,
+        a=a_pt,
+        b=b_pt,
+        length=st.lengths[:, k].copy(),
+        cond=cond,
+    )
+
+
+def _tup(v: np.ndarray) -> tuple:
+    """(..., 3) array -> 3-tuple of components; (..., 3, 3) -> nested tuple."""
+    if v.shape[-1] == 3 and v.ndim >= 2 and v.shape[-2] == 3:
+        return tuple(tuple(v[..., i, j] for j in range(3)) for i in range(3))
+    return (v[..., 0], v[..., 1], v[..., 2])
+
+
+# ---------------------------------------------------------------------- estimate
+@dataclass(frozen=True, eq=False)
+class ContactEstimate:
+    """Estimated contact on one cable at N samples.
+
+    Attributes:
+        cable: the cable, numbered 1..m.
+        x: contact fraction from the exit point A (0) to the anchor B (1), (N,) [-].
+        f: contact (hand) force magnitude, (N,) [N].
+        cov: covariance of (x, f), (N, 2, 2) [-, N]: the Cramer-Rao bound at the estimate.
+        tension: maximum-likelihood tension of the cable, |F|, (N,) [N].
+        force: force of cable k on the platform (along B -> C), (N, 3) [N].
+        contact_point: C in the base frame, (N, 3) [m].
+        excess: path length minus the straight length |A B|, (N,) [m].
+        length_std: std of the path length used, (N,) [m].
+        chi2: weighted residual of the 7 force/moment/tension equations, (N,) [-];
+            chi^2 with ``dof`` degrees of freedom when the model holds.
+        dof: degrees of freedom of chi2 (6 wrench rows + 1 tension - 3 force components).
+        chi2_limit: the quantile of chi^2 above which a sample is flagged inconsistent.
+        cond: condition number of the wrench covariance S = W_-k Sigma W_-k^T, (N,).
+        min_other_tension: the lowest measured tension of the other cables, (N,) [N].
+        flags: (N,) int, bitwise OR of :data:`FLAG_BITS`; 0 means confident.
+        z: the number of standard deviations used by the flags.
+        x_tol, f_tol: half-widths [-], [N] within which a confident estimate must lie.
+    """
+
+    cable: int
+    x: np.ndarray
+    f: np.ndarray
+    cov: np.ndarray
+    tension: np.ndarray
+    force: np.ndarray
+    contact_point: np.ndarray
+    excess: np.ndarray
+    length_std: np.ndarray
+    chi2: np.ndarray
+    dof: int
+    chi2_limit: float
+    cond: np.ndarray
+    min_other_tension: np.ndarray
+    flags: np.ndarray
+    z: float
+    x_tol: float
+    f_tol: float
+    _: Any = field(default=None, repr=False)
+
+    @property
+    def std_x(self) -> np.ndarray:
+        """Standard deviation of x, (N,) [-]."""
+        return np.sqrt(self.cov[:, 0, 0])
+
+    @property
+    def std_f(self) -> np.ndarray:
+        """Standard deviation of f, (N,) [N]."""
+        return np.sqrt(self.cov[:, 1, 1])
+
+    @property
+    def observable(self) -> np.ndarray:
+        """(N,) bool: the data define one contact point (finite, on the cable, with a
+        measurable bend)."""
+        return (self.flags & _UNOBSERVABLE) == 0
+
+    @property
+    def confident(self) -> np.ndarray:
+        """(N,) bool: observable, consistent, no slack cable, and z std within x_tol and
+        f_tol."""
+        return self.flags == 0
+
+    def reasons(self, i: int = 0) -> list[str]:
+        """The flags of sample i in words."""
+        return [text for bit, text in FLAG_BITS.items() if int(self.flags[i]) & bit]
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+
+def _as_samples(value: Any, m: int, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{name}: expected numbers [{m} per sample], got {value!r}") from err
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != m:
+        raise InputError(f"{name}: expected shape ({m},) or (N, {m}), got {np.shape(value)}")
+    return arr
+
+
+def _tolerances(robot: Robot, x_tol: float, f_tol: float | None, z: float) -> tuple[float, ...]:
+    from .collision import admissible_force
+
+    if f_tol is None:
+        f_tol = 0.25 * admissible_force(cable_diameter=robot.cable.diameter)
+    for name, v in (("x_tol", x_tol), ("f_tol", f_tol), ("z", z)):
+        if not (
+            isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v) and v > 0
+        ):
+            raise InputError(f"{name} must be a finite number > 0, got {v!r}")
+    return float(x_tol), float(f_tol), float(z)
+
+
+def estimate_contact(
+    robot: Robot,
+    pose: Any,
+    tau_measured: Any,
+    cable_lengths: Any,
+    cable: int,
+    *,
+    w_ext: Any = None,
+    noise: SensorNoise | None = None,
+    x_tol: float = 0.1,
+    f_tol: float | None = None,
+    z: float = 3.0,
+    chi2_p: float = 0.999,
+) -> ContactEstimate:
+    """Estimate the position x and force f of a contact on cable ``cable`` (module doc).
+
+    Args:
+        robot: the robot.
+        pose: platform pose(s), (6,) or (N, 6) [m, rad], held quasi-statically.
+        tau_measured: measured tensions, (m,) or (N, m) [N].
+        cable_lengths: path lengths A_i -> B_i of the cables (around the hand for the
+            touched one), (m,) or (N, m) [m]; see :func:`path_length_from_encoder`. Only
+            the touched cable's entry is used.
+        cable: the touched cable, numbered 1..m.
+        w_ext: total external wrench without the cables [N, N m], (6,) or (N, 6);
+            default gravity.
+        noise: sensor noise (default :meth:`SensorNoise.for_robot`).
+        x_tol: a confident estimate has z std(x) <= x_tol [-].
+        f_tol: a confident estimate has z std(f) <= f_tol [N]; default f_adm / 4.
+        z: standard deviations for the flags (excess, slack floor, tolerances).
+        chi2_p: probability of the chi^2 consistency test.
+
+    Returns:
+        :class:`ContactEstimate` with N samples.
+    """
+    m = robot.m
+    k = _check_cable(cable, m)
+    x_tol, f_tol, z = _tolerances(robot, x_tol, f_tol, z)
+    if not 0.0 < chi2_p < 1.0:
+        raise InputError(f"chi2_p must be in (0, 1), got {chi2_p!r}")
+    noise = SensorNoise.for_robot(robot) if noise is None else noise
+    sig = noise.tension_stds(m)
+    poses = as_poses(pose, name="pose")
+    n = poses.shape[0]
+    tau = _as_samples(tau_measured, m, "tau_measured")
+    lengths = _as_samples(cable_lengths, m, "cable_lengths")
+    n = max(n, tau.shape[0], lengths.shape[0])
+    for name, arr in (("pose", poses), ("tau_measured", tau), ("cable_lengths", lengths)):
+        if arr.shape[0] not in (1, n):
+            raise InputError(f"{name}: {arr.shape[0]} samples, expected 1 or {n}")
+    prep = _prepare(robot, poses, k, w_ext, sig)
+    idx = np.zeros(n, dtype=int) if poses.shape[0] == 1 else np.arange(n)
+    tau = np.broadcast_to(tau, (n, m))
+    lengths = np.broadcast_to(lengths, (n, m))
+    y = np.einsum("nij,nj->ni", prep.K[idx], tau[:, prep.others]) + prep.c[idx]
+    res = _finish(
+        prep,
+        idx,
+        y,
+        tau[:, k],
+        lengths[:, k],
+        tau[:, prep.others],
+        sig,
+        noise,
+        robot.t_min[prep.others],
+        x_tol,
+        f_tol,
+        z,
+        _chi2_quantile(chi2_p, 4),
+    )
+    return ContactEstimate(cable=k + 1, **res)
+
+
+def _finish(prep, idx, y, tau_k, length, tau_o, sig, noise, t_min_o, x_tol, f_tol, z, chi2_lim):
+    """The batch path: (N,) arrays through the component-wise algebra."""
+    k = prep.k
+    with np.errstate(all="ignore"):
+        g = (y[:, 0], y[:, 1], y[:, 2])
+        chi0 = np.sum(y[:, 3:] ** 2, axis=1)
+        var_k = sig[k] ** 2
+        ainv = _tup(prep.Ainv[idx])
+        amat = _tup(prep.A[idx])
+        f_vec, fn, u, au, den, cost = _solve_force(g, ainv, amat, tau_k, var_k)
+        a_pt, b_pt = _tup(prep.a[idx]), _tup(prep.b[idx])
+        x, f, c, s, dx_dF, dx_dl, df_dF, df_dl = _geometry(fn, u, length, a_pt, b_pt)
+        cf = tuple(tuple(ainv[i][j] - au[i] * au[j] / den for j in range(3)) for i in range(3))
+        sig_l = noise.length_std(length, sig[k])
+        vxx, vxf, vff = _covariance(cf, sig_l**2, dx_dF, dx_dl, df_dF, df_dl)
+        cov = np.stack([np.stack([vxx, vxf], -1), np.stack([vxf, vff], -1)], -2)
+        chi2 = cost + chi0
+        excess = length - prep.length[idx]
+        min_o = np.min(tau_o, axis=1)
+        flags = _flags(
+            excess, sig_l, s, length, x, f, vxx, vff, chi2, chi2_lim,
+            np.min(tau_o - t_min_o - z * sig[prep.others], axis=1), x_tol, f_tol, z,
+        )  # fmt: skip
+        nonfinite = ~(np.all(np.isfinite(tau_o), axis=1) & np.isfinite(tau_k))
+    flags = np.where(nonfinite, flags | FLAG_NONFINITE, flags)
+    return {
+        "x": np.asarray(x, float),
+        "f": np.asarray(f, float),
+        "cov": cov,
+        "tension": np.asarray(fn, float),
+        "force": np.stack(f_vec, -1),
+        "contact_point": np.stack(c, -1),
+        "excess": excess,
+        "length_std": np.broadcast_to(sig_l, excess.shape).copy(),
+        "chi2": chi2,
+        "dof": 4,
+        "chi2_limit": chi2_lim,
+        "cond": prep.cond[idx],
+        "min_other_tension": min_o,
+        "flags": flags,
+        "z": z,
+        "x_tol": x_tol,
+        "f_tol": f_tol,
+    }
+
+
+def _flags(excess, sig_l, s, length, x, f, vxx, vff, chi2, chi2_lim, slack_margin, x_tol, f_tol, z):
+    """Flag bits; works on floats and on (N,) arrays (NaN compares False -> flagged)."""
+    np_mode = isinstance(excess, np.ndarray)
+    b = np.asarray if np_mode else bool
+
+    def bit(ok, value):
+        ok = b(ok)
+        return np.where(ok, 0, value) if np_mode else (0 if ok else value)
+
+    out = bit(excess > z * sig_l, FLAG_SMALL_EXCESS)
+    geo_ok = (s > 0) & (s < length) & (x > 0) & (x < 1) & (f >= 0)
+    out = out | bit(geo_ok, FLAG_GEOMETRY)
+    out = out | bit(chi2 <= chi2_lim, FLAG_INCONSISTENT)
+    out = out | bit(slack_margin >= 0, FLAG_SLACK)
+    out = out | bit(z * z * vxx <= x_tol * x_tol, FLAG_UNCERTAIN_X)
+    out = out | bit(z * z * vff <= f_tol * f_tol, FLAG_UNCERTAIN_F)
+    return out
+
+
+# ------------------------------------------------------------ the forward contact
+@dataclass(frozen=True, eq=False)
+class ContactState:
+    """A true contact on cable k at one pose, on a rigid (held) platform.
+
+    Arrays have the broadcast shape S of (x, f).
+
+    Attributes:
+        cable: the cable, numbered 1..m.
+        x: contact fraction [-]; f: contact force magnitude [N].
+        tau: the cable tensions with the contact, S + (m,) [N].
+        tau0: the tensions before the contact, (m,) [N].
+        force: force of the touched cable on the platform, S + (3,) [N].
+        contact_point: C, S + (3,) [m].
+        path_length: |A C| + |C B| of the touched cable, S [m].
+        lengths: the path lengths of all cables, S + (m,) [m] (straight ones: |A_i B_i|).
+        es: the stiffness product used [N].
+    """
+
+    cable: int
+    x: np.ndarray
+    f: np.ndarray
+    tau: np.ndarray
+    tau0: np.ndarray
+    force: np.ndarray
+    contact_point: np.ndarray
+    path_length: np.ndarray
+    lengths: np.ndarray
+    es: float
+
+
+def contact_state(
+    robot: Robot,
+    pose: Any,
+    cable: int,
+    x: Any,
+    f: Any,
+    *,
+    tau0: Any = None,
+    es: float | None = None,
+    push_angle: float = 0.0,
+    w_ext: Any = None,
+) -> ContactState:
+    """The forward model: tensions and path length with a hand on cable k (rigid platform).
+
+    * Cable k: the exact contact model of :mod:`cdpr_ws.collision` (two straight
+      segments, frictionless, Hooke on the path length relative to the straight length
+      at tau0_k): the deflection delta = l deflection_exact(tau0_k / ES, f / ES, x) and
+      tau_k = tau0_k + delta_tau_exact(tau0_k, f, ES, x). The hand pushes at
+      C = A + x (B - A) + delta n, with n normal to the cable: the horizontal normal
+      n_h = normalise((B - A) x e_z), turned by ``push_angle`` about B - A.
+    * The platform is held at the pose; the other cables take the smallest change (least
+      squares) that restores its equilibrium, which is the limit of stiff cables of equal
+      stiffness: dtau_-k = -pinv(W_-k) (tau_k w'_k - tau0_k w_k).
+
+    Args:
+        robot, pose ((6,) [m, rad]), cable (1..m), x (fraction, (0, 1)), f (force [N] >= 0).
+        tau0: tensions before the contact (m,) [N]; default the tension distribution
+            (:func:`cdpr_ws.tension.solve_tensions`) at the pose.
+        es: stiffness product [N]; default robot.cable.es_calibrated, the stiffness the
+            collision thresholds use (625 N on CRAFT: it reproduces the tension rises the
+            robot shows; with the axial 1e4 N and a held platform, a 10 N push raises
+            the touched tension by about 40 N and slackens other cables).
+        push_angle: direction of the push about the cable axis [rad].
+        w_ext: external wrench [N, N m]; default gravity.
+    """
+    from .collision import deflection_exact, delta_tau_exact
+
+    m = robot.m
+    k = _check_cable(cable, m)
+    poses = as_poses(pose, name="pose")
+    if poses.shape[0] != 1:
+        raise InputError(f"contact_state: one pose (6,), got {poses.shape[0]}")
+    es = float(robot.cable.es_calibrated if es is None else es)
+    st = get_model(robot).statics(poses)
+    W, lengths, u_all = st.W[0], st.lengths[0], st.u[0]
+    if tau0 is None:
+        from .tension import solve_tensions
+
+        res = solve_tensions(robot, poses, w_ext=w_ext)
+        if not res.found[0]:
+            raise InputError(f"contact_state: pose {poses[0].tolist()} is outside the SFW")
+        tau0 = res.tau[0]
+    tau0 = np.asarray(tau0, dtype=float)
+    if tau0.shape != (m,):
+        raise InputError(f"tau0: expected ({m},) tensions [N], got shape {tau0.shape}")
+    x, f = np.broadcast_arrays(np.asarray(x, float), np.asarray(f, float))
+    shape = x.shape
+    a_pt = robot.a[k]
+    length = lengths[k]
+    b_pt = a_pt - length * u_all[k]
+    axis = -u_all[k]  # A -> B
+    nh = np.cross(axis, [0.0, 0.0, 1.0])
+    if np.linalg.norm(nh) < 1e-9:
+        nh = np.cross(axis, [1.0, 0.0, 0.0])
+    nh = nh / np.linalg.norm(nh)
+    nv = np.cross(axis, nh)
+    n_dir = math.cos(push_angle) * nh + math.sin(push_angle) * nv
+    d = deflection_exact(tau0[k] / es, f / es, x)
+    tau_k = tau0[k] + delta_tau_exact(tau0[k], f, es, x)
+    c = a_pt + (x[..., None] * (b_pt - a_pt)) + (d * length)[..., None] * n_dir
+    cb = c - b_pt
+    u_bc = cb / np.linalg.norm(cb, axis=-1, keepdims=True)
+    force = tau_k[..., None] * u_bc
+    path = np.linalg.norm(a_pt - c, axis=-1) + np.linalg.norm(cb, axis=-1)
+    r_b = b_pt - poses[0, :3]
+    wk_new = np.concatenate([force, np.cross(r_b, force)], axis=-1)  # S + (6,)
+    others = [i for i in range(m) if i != k]
+    delta = wk_new - tau0[k] * W[:, k]
+    dtau = -np.einsum("ij,...j->...i", np.linalg.pinv(W[:, others]), delta)
+    tau = np.broadcast_to(tau0, (*shape, m)).copy()
+    tau[..., others] += dtau
+    tau[..., k] = tau_k
+    all_lengths = np.broadcast_to(lengths, (*shape, m)).copy()
+    all_lengths[..., k] = path
+    return ContactState(
+        cable=k + 1,
+        x=x,
+        f=f,
+        tau=tau,
+        tau0=tau0,
+        force=force,
+        contact_point=c,
+        path_length=path,
+        lengths=all_lengths,
+        es=es,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class ContactCrb:
+    """The Cramer-Rao bound on (x, f) at true contacts; arrays of shape S.
+
+    Attributes:
+        state: the true contacts (:class:`ContactState`).
+        cov: covariance bound of (x, f), S + (2, 2) [-, N].
+        n_samples: number of independent samples averaged.
+    """
+
+    state: ContactState
+    cov: np.ndarray
+    n_samples: int
+
+    @property
+    def std_x(self) -> np.ndarray:
+        """Bound on std(x) [-]."""
+        return np.sqrt(self.cov[..., 0, 0])
+
+    @property
+    def std_f(self) -> np.ndarray:
+        """Bound on std(f) [N]."""
+        return np.sqrt(self.cov[..., 1, 1])
+
+
+def contact_crb(
+    robot: Robot,
+    pose: Any,
+    cable: int,
+    x: Any,
+    f: Any,
+    *,
+    noise: SensorNoise | None = None,
+    n_samples: int = 1,
+    tau0: Any = None,
+    es: float | None = None,
+    push_angle: float = 0.0,
+    w_ext: Any = None,
+) -> ContactCrb:
+    """Cramer-Rao bound on the contact fraction x and force f (docs/collision.md).
+
+    The measurements are the m tensions (std sigma_i) and the touched cable's path length
+    (std sigma_L, :meth:`SensorNoise.length_std`); the parameters are the force F of
+    cable k on the platform and the path length. The Fisher information of F is
+    A + u u^T / sigma_k^2 (module docstring), so the bound on (x, f) is
+    J diag((A + u u^T / sigma_k^2)^-1, sigma_L^2) J^T, J = d(x, f)/d(F, L), at the true
+    contact (:func:`contact_state`). With ``n_samples`` independent samples averaged it is
+    divided by n (the encoder quantisation of a static length excepted).
+
+    Args: as :func:`contact_state`, plus the noise and the number of samples.
+    """
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)):
+        raise InputError(f"n_samples must be an integer >= 1, got {n_samples!r}")
+    if n_samples < 1:
+        raise InputError(f"n_samples must be an integer >= 1, got {n_samples!r}")
+    state = contact_state(
+        robot, pose, cable, x, f, tau0=tau0, es=es, push_angle=push_angle, w_ext=w_ext
+    )
+    noise = SensorNoise.for_robot(robot) if noise is None else noise
+    noise = noise.averaged(int(n_samples))
+    sig = noise.tension_stds(robot.m)
+    k = state.cable - 1
+    prep = _prepare(robot, as_poses(pose), k, w_ext, sig)
+    shape = state.x.shape
+    fv = state.force.reshape(-1, 3)
+    fn = np.linalg.norm(fv, axis=1)
+    u = _tup(fv / fn[:, None])
+    length = state.path_length.reshape(-1)
+    ainv = _tup(prep.Ainv[0])
+    au = _matvec(ainv, u)
+    den = sig[k] ** 2 + _dot(u, au)
+    cf = tuple(tuple(ainv[i][j] - au[i] * au[j] / den for j in range(3)) for i in range(3))
+    _, _, _, _, dx_dF, dx_dl, df_dF, df_dl = _geometry(
+        fn, u, length, _tup(prep.a[0]), _tup(prep.b[0])
+    )
+    sig_l = noise.length_std(length, sig[k])
+    vxx, vxf, vff = _covariance(cf, sig_l**2, dx_dF, dx_dl, df_dF, df_dl)
+    cov = np.stack([np.stack([vxx, vxf], -1), np.stack([vxf, vff], -1)], -2)
+    return ContactCrb(state=state, cov=cov.reshape(*shape, 2, 2), n_samples=int(n_samples))
+
+
+# ------------------------------------------------------------------ streaming
+class LocaliserStep(tuple):
+    """One streaming estimate: a tuple (x, f, std_x, std_f, cov_xf, tension, chi2, flags).
+
+    Units: x [-], f [N], std_x [-], std_f [N], cov_xf [N], tension [N], chi2 [-]; flags
+    as :data:`FLAG_BITS` (0: confident).
+    """
+
+    __slots__ = ()
+    _fields = ("x", "f", "std_x", "std_f", "cov_xf", "tension", "chi2", "flags")
+
+    x = property(lambda self: self[0], doc="contact fraction [-]")
+    f = property(lambda self: self[1], doc="contact force [N]")
+    std_x = property(lambda self: self[2], doc="std of x [-]")
+    std_f = property(lambda self: self[3], doc="std of f [N]")
+    cov_xf = property(lambda self: self[4], doc="covariance of x and f [N]")
+    tension = property(lambda self: self[5], doc="ML tension of the cable [N]")
+    chi2 = property(lambda self: self[6], doc="consistency statistic [-]")
+    flags = property(lambda self: self[7], doc="flag bits (0: confident)")
+
+    @property
+    def confident(self) -> bool:
+        """No flag raised."""
+        return self[7] == 0
+
+    @property
+    def observable(self) -> bool:
+        """The data define one contact point."""
+        return (self[7] & _UNOBSERVABLE) == 0
+
+
+class ContactLocaliser:
+    """Streaming :func:`estimate_contact` for a 1 kHz loop: one pose, one cable.
+
+    Everything that depends only on the pose and the cable (the whitened wrench
+    covariance, the weighted least-squares operator, the anchor points) is computed in
+    the constructor; :meth:`update` then costs one (9 x m) matrix-vector product and a
+    few hundred float operations (docs/benchmarks.md). Build a new localiser when the
+    pose changes (tens of microseconds to milliseconds, outside the hard real-time path).
+
+    Args: as :func:`estimate_contact` (one pose).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        pose: Any,
+        cable: int,
+        *,
+        w_ext: Any = None,
+        noise: SensorNoise | None = None,
+        x_tol: float = 0.1,
+        f_tol: float | None = None,
+        z: float = 3.0,
+        chi2_p: float = 0.999,
+    ) -> None:
+        m = robot.m
+        self.robot = robot
+        self.k = _check_cable(cable, m)
+        self.cable = self.k + 1
+        self.x_tol, self.f_tol, self.z = _tolerances(robot, x_tol, f_tol, z)
+        if not 0.0 < chi2_p < 1.0:
+            raise InputError(f"chi2_p must be in (0, 1), got {chi2_p!r}")
+        self.noise = SensorNoise.for_robot(robot) if noise is None else noise
+        sig = self.noise.tension_stds(m)
+        poses = as_poses(pose, name="pose")
+        if poses.shape[0] != 1:
+            raise InputError(f"ContactLocaliser: one pose (6,), got {poses.shape[0]}")
+        self.pose = poses[0].copy()
+        prep = _prepare(robot, poses, self.k, w_ext, sig)
+        self.straight_length = float(prep.length[0])
+        k_full = np.zeros((9, m))
+        k_full[:, prep.others] = prep.K[0]
+        self._K = k_full
+        self._c = prep.c[0].copy()
+        self._ainv = tuple(tuple(float(v) for v in row) for row in prep.Ainv[0])
+        self._amat = tuple(tuple(float(v) for v in row) for row in prep.A[0])
+        self._a = tuple(float(v) for v in prep.a[0])
+        self._b = tuple(float(v) for v in prep.b[0])
+        self._var_k = float(sig[self.k] ** 2)
+        self._sig_k = float(sig[self.k])
+        floor = robot.t_min + self.z * sig
+        floor[self.k] = -math.inf
+        self._floor = floor.tolist()
+        self._chi2_lim = _chi2_quantile(chi2_p, 4)
+        self.cond = float(prep.cond[0])
+
+    def update(self, tau: np.ndarray, lengths: np.ndarray) -> LocaliserStep:
+        """One estimate from the measured tensions (m,) [N] and path lengths (m,) [m]."""
+        tl = tau.tolist()
+        length = float(lengths[self.k])
+        tau_k = tl[self.k]
+        y = (self._K @ tau + self._c).tolist()
+        z = self.z
+        try:
+            chi0 = sum(v * v for v in y[3:])
+            _, fn, u, au, den, cost = _solve_force(
+                (y[0], y[1], y[2]), self._ainv, self._amat, tau_k, self._var_k
+            )
+            x, f, _, s, dx_dF, dx_dl, df_dF, df_dl = _geometry(fn, u, length, self._a, self._b)
+            ai, ak = self._ainv, au
+            cf = tuple(tuple(ai[i][j] - ak[i] * ak[j] / den for j in range(3)) for i in range(3))
+            elastic = length * self._sig_k / self.noise.es
+            var_l = self.noise.encoder_step**2 / 12.0 + elastic * elastic
+            vxx, vxf, vff = _covariance(cf, var_l, dx_dF, dx_dl, df_dF, df_dl)
+            chi2 = cost + chi0
+            slack = min(t - fl for t, fl in zip(tl, self._floor, strict=True))
+            flags = _flags(
+                length - self.straight_length, var_l**0.5, s, length, x, f, vxx, vff,
+                chi2, self._chi2_lim, slack, self.x_tol, self.f_tol, z,
+            )  # fmt: skip
+            if not all(map(math.isfinite, tl)) or isinstance(x, complex):
+                flags |= FLAG_NONFINITE
+            return LocaliserStep((x, f, abs(vxx) ** 0.5, abs(vff) ** 0.5, vxf, fn, chi2, flags))
+        except (ZeroDivisionError, OverflowError, TypeError):
+            nan = math.nan
+            return LocaliserStep(
+                (nan, nan, nan, nan, nan, nan, nan, FLAG_NONFINITE | FLAG_GEOMETRY)
+            )

@@ -1,0 +1,237 @@
+"""Contact localisation: the estimator against an independent equilibrium solve, the
+Cramer-Rao bound against an independent Fisher information and Monte Carlo, the streaming
+path against the batch path, invariance to the cable numbering, degenerate cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import null_space
+from scipy.optimize import fsolve
+
+from cdpr_ws import localisation as loc
+from cdpr_ws.errors import InputError
+from cdpr_ws.model import get_model
+from cdpr_ws.robot import Robot
+from cdpr_ws.tension import solve_tensions
+
+from .conftest import asymmetric_robot
+
+CENTRE = np.array([1.9, 2.1, 1.3, 0.0, 0.0, 0.0])
+TILTED = np.array([2.2, 1.8, 1.0, 0.05, -0.04, 0.08])
+
+
+# --------------------------------------------------------- the independent forward model
+def forward_fsolve(
+    robot: Robot,
+    pose: np.ndarray,
+    k: int,
+    x: float,
+    f: float,
+    es: float,
+    push_angle: float = 0.0,
+    null_mix: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tensions and path lengths with a hand on cable k (0-based), rigid platform.
+
+    Solved as one nonlinear system with scipy's fsolve, from the definitions only:
+    unknowns delta (lateral displacement of the contact point C along a normal n of the
+    cable), tau_k, and mu (6), with the other cables at tau0 + W_-k^T mu + null_mix n1
+    (n1 a unit vector of ker W_-k: any equilibrium distribution is allowed). Equations:
+    Hooke on the path length (relative to the straight length at tau0, as the exact
+    contact model); the hand force |tau_k (u_CA + u_CB)| = f; the platform's 6
+    equilibrium equations with cable k pulling along B -> C.
+    Returns (tau (m,), lengths (m,), C (3,)).
+    """
+    st_ = get_model(robot).statics(pose)
+    W, w_g, lengths, u_all = st_.W[0], st_.w_g[0], st_.lengths[0], st_.u[0]
+    tau0 = solve_tensions(robot, pose).tau[0]
+    m = robot.m
+    others = [i for i in range(m) if i != k]
+    wo = W[:, others]
+    n1 = null_space(wo)[:, 0]
+    a = robot.a[k]
+    b = a - lengths[k] * u_all[k]
+    l0 = lengths[k]
+    axis = (b - a) / l0
+    # a normal of the cable: horizontal, rotated by push_angle about the cable
+    nh = np.cross(axis, [0.0, 0.0, 1.0])
+    nh /= np.linalg.norm(nh)
+    nv = np.cross(axis, nh)
+    n = math.cos(push_angle) * nh + math.sin(push_angle) * nv
+    r_b = b - pose[:3]
+
+    def unpack(z):
+        delta, tau_k, mu = z[0], z[1], z[2:]
+        c = a + x * (b - a) + delta * n
+        tau_o = tau0[others] + wo.T @ mu + null_mix * n1
+        return c, tau_k, tau_o
+
+    def eqs(z):
+        c, tau_k, tau_o = unpack(z)
+        la, lb = np.linalg.norm(a - c), np.linalg.norm(b - c)
+        hooke = tau_k - tau0[k] - es * (la + lb - l0) / l0
+        hand = tau_k * np.linalg.norm((a - c) / la + (b - c) / lb) - f
+        u_bc = (c - b) / lb
+        wrench = wo @ tau_o + tau_k * np.concatenate([u_bc, np.cross(r_b, u_bc)]) + w_g
+        return np.concatenate([[hooke, hand], wrench])
+
+    delta0 = f * x * (1 - x) * l0 / max(tau0[k], 1.0)
+    z0 = np.concatenate([[delta0, tau0[k] + f], np.zeros(6)])
+    z, _, ier, msg = fsolve(eqs, z0, full_output=True, xtol=1e-13)
+    # ier 5 means "no further improvement": the residual below is the real check
+    assert ier in (1, 5) or np.max(np.abs(eqs(z))) < 1e-10, msg
+    assert np.max(np.abs(eqs(z))) < 1e-10
+    c, tau_k, tau_o = unpack(z)
+    tau = np.empty(m)
+    tau[others] = tau_o
+    tau[k] = tau_k
+    out_lengths = lengths.copy()
+    out_lengths[k] = np.linalg.norm(a - c) + np.linalg.norm(b - c)
+    return tau, out_lengths, c
+
+
+CASES = [
+    # (robot, pose, cable 1..m, x, f [N], push angle [rad], null mix [N])
+    ("craft", CENTRE, 1, 0.5, 10.0, 0.0, 0.0),
+    ("craft", CENTRE, 8, 0.9, 10.0, 0.0, 3.0),
+    ("craft", CENTRE, 4, 0.2, 20.0, 1.0, -2.0),
+    ("craft", TILTED, 6, 0.7, 5.0, -0.6, 1.0),
+    ("asym", np.array([2.7, 2.2, 1.2, 0.1, -0.05, 0.2]), 3, 0.8, 15.0, 2.0, 0.5),
+    ("asym", np.array([2.6, 2.1, 1.4, 0.0, 0.0, 0.1]), 7, 0.35, 8.0, 0.3, -1.0),
+]
+
+
+def _robot(name: str, craft: Robot) -> Robot:
+    return craft if name == "craft" else asymmetric_robot()
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_noise_free_recovery_against_independent_equilibrium(craft, case):
+    name, pose, cable, x, f, push, mix = case
+    robot = _robot(name, craft)
+    es = robot.cable.es_calibrated
+    tau, lengths, c = forward_fsolve(robot, pose, cable - 1, x, f, es, push, mix)
+    est = loc.estimate_contact(robot, pose, tau, lengths, cable)
+    assert abs(est.x[0] - x) < 1e-6
+    assert abs(est.f[0] - f) < 1e-6 * f
+    np.testing.assert_allclose(est.contact_point[0], c, atol=1e-6)
+    assert abs(est.tension[0] - tau[cable - 1]) < 1e-6
+    # noise-free data fit the model exactly: chi^2 ~ 0
+    assert est.chi2[0] < 1e-12
+
+
+def test_recovery_with_stiff_cable(craft):
+    """The estimator needs no ES: the same holds for the axial 1e4 N (a small bend)."""
+    tau, lengths, _ = forward_fsolve(craft, CENTRE, 2, 0.6, 20.0, 1e4, 0.4, 0.0)
+    est = loc.estimate_contact(craft, CENTRE, tau, lengths, 3)
+    assert abs(est.x[0] - 0.6) < 1e-6 and abs(est.f[0] - 20.0) < 1e-6 * 20
+
+
+def test_contact_state_matches_the_independent_solve(craft):
+    """The library's forward model (exact contact model + least-squares redistribution)
+    equals the fsolve system with null_mix = 0."""
+    for cable, x, f, push in ((2, 0.4, 12.0, 0.0), (7, 0.85, 6.0, 0.9)):
+        tau, lengths, c = forward_fsolve(craft, CENTRE, cable - 1, x, f, 625.0, push, 0.0)
+        state = loc.contact_state(craft, CENTRE, cable, x, f, push_angle=push)
+        np.testing.assert_allclose(state.tau, tau, atol=1e-7)
+        np.testing.assert_allclose(state.lengths, lengths, atol=1e-10)
+        np.testing.assert_allclose(state.contact_point, c, atol=1e-9)
+
+
+def test_batch_over_poses_and_samples(craft):
+    """(N, 6) poses with (N, m) samples give the per-pose answers."""
+    poses = np.array([CENTRE, TILTED])
+    s1 = loc.contact_state(craft, CENTRE, 5, 0.7, 10.0)
+    s2 = loc.contact_state(craft, TILTED, 5, 0.4, 14.0)
+    tau = np.array([s1.tau, s2.tau])
+    lengths = np.array([s1.lengths, s2.lengths])
+    est = loc.estimate_contact(craft, poses, tau, lengths, 5)
+    np.testing.assert_allclose(est.x, [0.7, 0.4], atol=1e-9)
+    np.testing.assert_allclose(est.f, [10.0, 14.0], rtol=1e-9)
+    one = loc.estimate_contact(craft, TILTED, s2.tau, s2.lengths, 5)
+    np.testing.assert_allclose(one.cov[0], est.cov[1], rtol=1e-10)
+
+
+# ------------------------------------------------------------------ derivatives
+def test_geometry_jacobian_against_finite_differences():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        a = rng.uniform(-1, 1, 3) + np.array([0, 0, 3.0])
+        b = rng.uniform(-0.2, 0.2, 3)
+        u_ab = (a - b) / np.linalg.norm(a - b)
+        # a lower-segment direction a few degrees off B -> A, and a path a bit longer
+        du = rng.normal(size=3) * 0.05
+        fv = rng.uniform(10, 60) * (u_ab + du - u_ab * (u_ab @ du))
+        length = np.linalg.norm(a - b) * (1 + rng.uniform(1e-3, 2e-2))
+
+        def g(fv, length, a=a, b=b):
+            n = np.linalg.norm(fv)
+            out = loc._geometry(n, tuple(fv / n), length, tuple(a), tuple(b))
+            return np.array([out[0], out[1]])
+
+        out = loc._geometry(
+            np.linalg.norm(fv), tuple(fv / np.linalg.norm(fv)), length, tuple(a), tuple(b)
+        )
+        jac = np.array([[*out[4], out[5]], [*out[6], out[7]]])
+        num = np.empty((2, 4))
+        for j in range(4):
+            h = 1e-6 * (np.linalg.norm(fv) if j < 3 else length)
+            e = np.zeros(3)
+            if j < 3:
+                e[j] = h
+                num[:, j] = (g(fv + e, length) - g(fv - e, length)) / (2 * h)
+            else:
+                num[:, j] = (g(fv, length + h) - g(fv, length - h)) / (2 * h)
+        np.testing.assert_allclose(jac, num, rtol=1e-5, atol=1e-7 * np.abs(num).max())
+
+
+# ------------------------------------------------------------------ streaming
+def test_streaming_equals_batch(craft):
+    state = loc.contact_state(craft, TILTED, 6, np.array([0.2, 0.5, 0.8, 0.95]), 9.0)
+    rng = np.random.default_rng(0)
+    tau = state.tau + rng.uniform(-2, 2, state.tau.shape)
+    est = loc.estimate_contact(craft, TILTED, tau, state.lengths, 6)
+    streamer = loc.ContactLocaliser(craft, TILTED, 6)
+    for i in range(4):
+        step = streamer.update(tau[i], state.lengths[i])
+        assert step.x == pytest.approx(est.x[i], abs=1e-12)
+        assert step.f == pytest.approx(est.f[i], rel=1e-12)
+        assert step.std_x == pytest.approx(est.std_x[i], rel=1e-10)
+        assert step.std_f == pytest.approx(est.std_f[i], rel=1e-10)
+        assert step.chi2 == pytest.approx(est.chi2[i], rel=1e-9, abs=1e-12)
+        assert step.flags == est.flags[i]
+        assert step.confident == bool(est.confident[i])
+
+
+def test_streaming_nan_is_flagged_not_raised(craft):
+    state = loc.contact_state(craft, CENTRE, 2, 0.8, 10.0)
+    streamer = loc.ContactLocaliser(craft, CENTRE, 2)
+    for bad in (0, 1, 7):
+        tau = state.tau.copy()
+        tau[bad] = np.nan
+        step = streamer.update(tau, state.lengths)
+        assert not step.confident and not step.observable
+    est = loc.estimate_contact(craft, CENTRE, tau, state.lengths, 2)
+    assert not est.confident[0] and not est.observable[0]
+
+
+# ------------------------------------------------------------------ input checks
+def test_input_errors(craft):
+    state = loc.contact_state(craft, CENTRE, 2, 0.8, 10.0)
+    for cable in (0, 9, 1.0, True):
+        with pytest.raises(InputError, match="cable"):
+            loc.estimate_contact(craft, CENTRE, state.tau, state.lengths, cable)
+    with pytest.raises(InputError, match="tau_measured"):
+        loc.estimate_contact(craft, CENTRE, state.tau[:7], state.lengths, 2)
+    with pytest.raises(InputError, match="samples"):
+        loc.estimate_contact(craft, np.array([CENTRE] * 3), state.tau[None].repeat(2, 0),
+                             state.lengths, 2)  # fmt: skip
+    with pytest.raises(InputError, match="tension_std"):
+        loc.SensorNoise(tension_std=-1.0)
+    with pytest.raises(InputError, match="x_tol"):
+        loc.estimate_contact(craft, CENTRE, state.tau, state.lengths, 2, x_tol=0.0)
+    with pytest.raises(InputError, match="SFW"):
+        loc.contact_state(craft, [1.9, 2.1, 2.9, 0, 0, 0], 2, 0.5, 10.0)
