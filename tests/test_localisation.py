@@ -5,6 +5,7 @@ path against the batch path, invariance to the cable numbering, degenerate cases
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -235,3 +236,119 @@ def test_input_errors(craft):
         loc.estimate_contact(craft, CENTRE, state.tau, state.lengths, 2, x_tol=0.0)
     with pytest.raises(InputError, match="SFW"):
         loc.contact_state(craft, [1.9, 2.1, 2.9, 0, 0, 0], 2, 0.5, 10.0)
+
+
+# ------------------------------------------------------------ the Cramer-Rao bound
+def fisher_crb_independent(robot, pose, state, noise, j_free):
+    """The bound on (x, f) from the full measurement model, by finite differences.
+
+    Parameters theta = (C (3), tau_k, tau_j): the contact point, the touched cable's
+    tension and one other tension; the remaining m - 2 tensions follow from the platform's
+    6 equilibrium equations (m = 8). Measurements h(theta) = (all m tensions, the path
+    length |A C| + |C B|), independent noise diag(sigma^2, sigma_L^2); Fisher
+    J^T Sigma^-1 J; (x, f) = ((C - A).(B - A)/|AB|^2, tau_k |u_CA + u_CB|).
+    """
+    st_ = get_model(robot).statics(pose)
+    W, w_g, lengths, u_all = st_.W[0], st_.w_g[0], st_.lengths[0], st_.u[0]
+    k = state.cable - 1
+    a = robot.a[k]
+    b = a - lengths[k] * u_all[k]
+    r_b = b - pose[:3]
+    m = robot.m
+    rest = [i for i in range(m) if i not in (k, j_free)]
+
+    def tensions(theta):
+        c, tau_k, tau_j = theta[:3], theta[3], theta[4]
+        u_bc = (c - b) / np.linalg.norm(c - b)
+        w_k = tau_k * np.concatenate([u_bc, np.cross(r_b, u_bc)])
+        rhs = -w_g - w_k - tau_j * W[:, j_free]
+        tau = np.empty(m)
+        tau[rest] = np.linalg.solve(W[:, rest], rhs)
+        tau[k], tau[j_free] = tau_k, tau_j
+        return tau
+
+    def h(theta):
+        c = theta[:3]
+        return np.concatenate([tensions(theta), [np.linalg.norm(a - c) + np.linalg.norm(c - b)]])
+
+    def g(theta):
+        c, tau_k = theta[:3], theta[3]
+        x = (c - a) @ (b - a) / ((b - a) @ (b - a))
+        f = tau_k * np.linalg.norm(
+            (a - c) / np.linalg.norm(a - c) + (b - c) / np.linalg.norm(b - c)
+        )
+        return np.array([x, f])
+
+    def jac(fun, theta):
+        cols = []
+        for i in range(theta.size):
+            hstep = 1e-6 * max(1.0, abs(theta[i]))
+            e = np.zeros(theta.size)
+            e[i] = hstep
+            cols.append((fun(theta + e) - fun(theta - e)) / (2 * hstep))
+        return np.array(cols).T
+
+    theta = np.concatenate([state.contact_point, [state.tau[k], state.tau[j_free]]])
+    np.testing.assert_allclose(tensions(theta), state.tau, atol=1e-8)  # same contact
+    sig = np.full(m, noise.tension_std)
+    length = state.path_length
+    sig_l = math.sqrt(noise.encoder_step**2 / 12 + (length * sig[k] / noise.es) ** 2)
+    winv = np.diag(1.0 / np.concatenate([sig, [sig_l]]) ** 2)
+    jh = jac(h, theta)
+    fisher = jh.T @ winv @ jh
+    jg = jac(g, theta)
+    return jg @ np.linalg.solve(fisher, jg.T)
+
+
+@pytest.mark.parametrize(
+    "cable, x, f, push, j_free",
+    [(1, 0.5, 10.0, 0.0, 4), (8, 0.92, 10.0, 0.7, 2), (5, 0.7, 18.0, -1.2, 0)],
+)
+def test_crb_against_independent_fisher(craft, cable, x, f, push, j_free):
+    noise = loc.SensorNoise.for_robot(craft)
+    crb = loc.contact_crb(craft, CENTRE, cable, x, f, noise=noise, push_angle=push)
+    ref = fisher_crb_independent(craft, CENTRE, crb.state, noise, j_free)
+    np.testing.assert_allclose(crb.cov, ref, rtol=2e-4, atol=1e-12)
+
+
+def test_crb_scales_with_samples_and_noise(craft):
+    """n averaged samples divide the bound by n; with no quantisation, doubling the
+    tension noise doubles the std (both terms scale with sigma_tau)."""
+    base = loc.SensorNoise.for_robot(craft, encoder_step=0.0)
+    one = loc.contact_crb(craft, CENTRE, 3, 0.8, 10.0, noise=base)
+    ten = loc.contact_crb(craft, CENTRE, 3, 0.8, 10.0, noise=base, n_samples=10)
+    np.testing.assert_allclose(ten.cov, one.cov / 10, rtol=1e-10)
+    dbl = loc.contact_crb(
+        craft, CENTRE, 3, 0.8, 10.0, noise=replace(base, tension_std=2 * base.tension_std)
+    )
+    np.testing.assert_allclose(dbl.std_x, 2 * one.std_x, rtol=1e-10)
+
+
+@pytest.mark.parametrize("dist", ["gauss", "uniform"])
+@pytest.mark.parametrize("cable, x, f", [(4, 0.9, 15.0), (1, 0.6, 10.0)])
+def test_monte_carlo_spread_matches_the_bound(craft, dist, cable, x, f):
+    """The estimator is efficient: over 600 noisy draws its std is within 10 % of the
+    bound (3 sampling sigmas) and its bias below 0.2 std, for Gaussian and for uniform
+    noise of the same variance (the paper's band is uniform). The noise is that of a
+    16-sample mean, where the problem is close to linear; at the single-sample noise the
+    spread exceeds the bound by up to ~20 % (x) and ~50 % (f) (docs/collision.md)."""
+    noise = loc.SensorNoise.for_robot(craft).averaged(16)
+    crb = loc.contact_crb(craft, CENTRE, cable, x, f, noise=noise)
+    rng = np.random.default_rng(11)
+    n = 600
+    s = float(noise.tension_std)
+    if dist == "gauss":
+        e_tau = rng.normal(0, s, (n, craft.m))
+    else:
+        e_tau = rng.uniform(-s * math.sqrt(3), s * math.sqrt(3), (n, craft.m))
+    sig_l = float(noise.length_std(crb.state.path_length, s))
+    lengths = np.repeat(crb.state.lengths[None], n, 0)
+    lengths[:, cable - 1] += rng.normal(0, sig_l, n)
+    est = loc.estimate_contact(craft, CENTRE, crb.state.tau + e_tau, lengths, cable, noise=noise)
+    for val, true, std in ((est.x, x, crb.std_x), (est.f, f, crb.std_f)):
+        assert np.std(val) == pytest.approx(float(std), rel=0.10)
+        assert abs(np.mean(val) - true) < 0.2 * float(std)
+    # the reported covariance is the bound at the estimate: close to the true bound
+    assert np.median(est.std_x) == pytest.approx(float(crb.std_x), rel=0.05)
+    # chi^2 with 4 degrees of freedom has mean 4 (std of the mean 2.8 / sqrt(600))
+    assert np.mean(est.chi2) == pytest.approx(4.0, abs=0.35)
