@@ -32,8 +32,11 @@ is, up to a constant,
     J(F) = (F - g)^T A (F - g) + (|F| - tau_k)^2 / sigma_k^2 + chi0,
     A = G^T S^-1 G,   g = A^-1 G^T S^-1 w_k (the weighted least-squares force),
 
-with chi0 the weighted residual of that fit. Gauss-Newton on J is a rank-one update along
-A^-1 u (Sherman-Morrison); three steps converge to machine precision in every case tested.
+with chi0 the weighted residual of that fit. Its stationary point solves
+A (F - g) + mu F = 0 with mu = (|F| - tau_k) / (sigma_k^2 |F|), so F = (A + mu I)^-1 A g:
+in the eigenbasis of A (precomputed per pose), one scalar equation in mu, strictly
+increasing on (-lambda_min, 1/sigma_k^2) where its root lies. A bracketed Newton
+iteration (:data:`MU_STEPS` steps) solves it to machine precision (tested).
 The covariance of F is (A + u u^T / sigma_k^2)^-1, the path length's is sigma_L^2, and the
 covariance of (x, f) follows by the exact Jacobian of the map (F, L) -> (x, f): the
 Cramer-Rao bound, evaluated at the estimate. :func:`contact_crb` evaluates the same bound
@@ -102,15 +105,16 @@ FLAG_BITS: dict[int, str] = {
     FLAG_SMALL_EXCESS: "path-length excess below z sigma_L: no measurable bend",
     FLAG_GEOMETRY: "no contact point on the lower-segment ray (s, x out of range)",
     FLAG_INCONSISTENT: "chi^2 above its quantile: the data do not fit one contact here",
-    FLAG_SLACK: "another cable's tension is below the slack floor t_min + z sigma",
+    FLAG_SLACK: "a measured tension is below the slack floor t_min + z sigma",
     FLAG_UNCERTAIN_X: "z std(x) > x_tol",
     FLAG_UNCERTAIN_F: "z std(f) > f_tol",
     FLAG_NONFINITE: "non-finite measurement or estimate",
 }
 """What each bit of ``ContactEstimate.flags`` means."""
 _UNOBSERVABLE = FLAG_SMALL_EXCESS | FLAG_GEOMETRY | FLAG_NONFINITE
-GN_STEPS = 3
-"""Gauss-Newton steps of the maximum-likelihood force (each a rank-one update)."""
+MU_STEPS = 6
+"""Newton steps on the scalar mu of the maximum-likelihood force (4 suffice in every
+case tested)."""
 
 
 # ---------------------------------------------------------------------------- noise
@@ -217,28 +221,68 @@ def _scale(a, s):
 
 
 def _matvec(m, v):
-    return tuple(m[i][0] * v[0] + m[i][1] * v[1] + m[i][2] * v[2] for i in range(3))
+    r0, r1, r2 = m
+    v0, v1, v2 = v
+    return (
+        r0[0] * v0 + r0[1] * v1 + r0[2] * v2,
+        r1[0] * v0 + r1[1] * v1 + r1[2] * v2,
+        r2[0] * v0 + r2[1] * v1 + r2[2] * v2,
+    )
 
 
-def _solve_force(g, ainv, amat, tau_k, var_k):
+def _rank_one_down(m, v, den):
+    """m - v v^T / den for a symmetric 3x3 m (nested 3-tuples)."""
+    v0, v1, v2 = v
+    a0, a1, a2 = v0 / den, v1 / den, v2 / den
+    r0, r1, r2 = m
+    return (
+        (r0[0] - v0 * a0, r0[1] - v0 * a1, r0[2] - v0 * a2),
+        (r1[0] - v1 * a0, r1[1] - v1 * a1, r1[2] - v1 * a2),
+        (r2[0] - v2 * a0, r2[1] - v2 * a1, r2[2] - v2 * a2),
+    )
+
+
+def _pick(cond, a, b):
+    """a where cond else b, for floats and for arrays."""
+    if isinstance(cond, np.ndarray):
+        return np.where(cond, a, b)
+    return a if cond else b
+
+
+def _solve_force(gh, lam, tau_k, var_k):
     """Maximum-likelihood force: min (F-g)^T A (F-g) + (|F| - tau_k)^2 / var_k.
 
-    Returns F, |F|, u, A^-1 u, the denominator var_k + u^T A^-1 u and the cost without
-    chi0."""
-    f = g
-    for _ in range(GN_STEPS):
-        n = _dot(f, f) ** 0.5
-        u = _scale(f, 1.0 / n)
-        au = _matvec(ainv, u)
-        den = var_k + _dot(u, au)
-        f = _add(g, _scale(au, (_dot(u, _sub(f, g)) - (n - tau_k)) / den))
-    n = _dot(f, f) ** 0.5
-    u = _scale(f, 1.0 / n)
-    au = _matvec(ainv, u)
-    den = var_k + _dot(u, au)
-    dg = _sub(f, g)
-    cost = _dot(dg, _matvec(amat, dg)) + (n - tau_k) ** 2 / var_k
-    return f, n, u, au, den, cost
+    In the eigenbasis of A (eigenvalues lam, ascending; gh = g in that basis), the
+    stationary point is F_i = lam_i gh_i / (lam_i + mu) with
+    phi(mu) = mu var_k - 1 + tau_k / |F(mu)| = 0. phi is strictly increasing for
+    mu > -lam_0, negative near -lam_0 and >= 0 at 1/var_k (tau_k >= 0), so Newton steps
+    kept inside that bracket (halfway to the bound when a step leaves it) converge.
+
+    Returns F in the eigenbasis, |F| and the cost without chi0.
+    """
+    l0, l1, l2 = lam
+    g0, g1, g2 = gh
+    lo = -l0
+    hi = 1.0 / var_k
+    mu = 0.0 * g0
+    for _ in range(MU_STEPS):
+        d0, d1, d2 = l0 + mu, l1 + mu, l2 + mu
+        f0, f1, f2 = l0 * g0 / d0, l1 * g1 / d1, l2 * g2 / d2
+        n2 = f0 * f0 + f1 * f1 + f2 * f2
+        n = n2**0.5
+        phi = mu * var_k - 1.0 + tau_k / n
+        dphi = var_k + tau_k * (f0 * f0 / d0 + f1 * f1 / d1 + f2 * f2 / d2) / (n2 * n)
+        neg = phi < 0
+        lo = _pick(neg, mu, lo)
+        hi = _pick(neg, hi, mu)
+        new = mu - phi / dphi
+        new = _pick(new <= lo, 0.5 * (mu + lo), _pick(new >= hi, 0.5 * (mu + hi), new))
+        mu = _pick(phi == 0, mu, new)
+    f = (l0 * g0 / (l0 + mu), l1 * g1 / (l1 + mu), l2 * g2 / (l2 + mu))
+    n = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) ** 0.5
+    cost = mu * mu * (f[0] * f[0] / l0 + f[1] * f[1] / l1 + f[2] * f[2] / l2)
+    cost = cost + (n - tau_k) ** 2 / var_k
+    return f, n, cost
 
 
 def _geometry(n, u, length, a, b):
@@ -295,9 +339,22 @@ def _covariance(cf, var_l, dx_dF, dx_dl, df_dF, df_dl):
 
 # ------------------------------------------------------------------ preparation
 def _chi2_quantile(p: float, dof: int) -> float:
-    from scipy import stats
+    """Quantile of the chi^2 distribution with 4 degrees of freedom (closed-form CDF).
 
-    return float(stats.chi2.ppf(p, dof))
+    F(x) = 1 - exp(-x/2) (1 + x/2); with y = x/2 the quantile solves
+    ln(1 + y) - y = ln(1 - p), by Newton's method from above (the function is concave
+    and decreasing for y > 0, so the iterates decrease monotonically to the root).
+    """
+    if dof != 4:  # pragma: no cover - the estimator has 4
+        raise InputError(f"_chi2_quantile: only 4 degrees of freedom, got {dof}")
+    target = math.log1p(-p)
+    y = -target + math.log1p(-target) + 1.0  # above the root
+    for _ in range(100):
+        step = (math.log1p(y) - y - target) / (-y / (1.0 + y))
+        y -= step
+        if abs(step) <= 1e-15 * y:
+            break
+    return 2.0 * y
 
 
 def _check_cable(cable: Any, m: int) -> int:
@@ -314,9 +371,11 @@ class _Prepared:
 
     k: int
     others: np.ndarray  # (m-1,) indices
-    K: np.ndarray  # (N, 9, m-1): rows 0-2 the WLS force, rows 3-8 the whitened residual
+    K: np.ndarray  # (N, 9, m-1): rows 0-2 the WLS force in the eigenbasis of A, rows 3-8
+    # the whitened residual
     c: np.ndarray  # (N, 9)
-    A: np.ndarray  # (N, 3, 3)
+    lam: np.ndarray  # (N, 3) eigenvalues of A, ascending
+    Q: np.ndarray  # (N, 3, 3) eigenvectors of A (columns)
     Ainv: np.ndarray  # (N, 3, 3)
     a: np.ndarray  # (N, 3) exit point
     b: np.ndarray  # (N, 3) anchor point, base frame
@@ -360,7 +419,8 @@ def _prepare(
     # WLS force g = A^-1 (L^-1 G)^T L^-1 w_k ; whitened residual r = (I - Q) L^-1 w_k
     proj = np.einsum("nij,nkj->nik", a_inv, lg)  # (N, 3, 6): A^-1 (L^-1 G)^T
     q_mat = np.eye(6)[None] - np.einsum("nij,njk->nik", lg, proj)  # (N, 6, 6)
-    top = proj  # g = proj @ L^-1 w_k
+    lam, q_eig = np.linalg.eigh(a_mat)
+    top = np.einsum("nji,njk->nik", q_eig, proj)  # Q^T g = Q^T proj @ L^-1 w_k
     bottom = q_mat
     lw = np.linalg.solve(chol, wo)  # L^-1 W_-k (N, 6, m-1)
     lwe = np.linalg.solve(chol, w[:, :, None])[:, :, 0]  # L^-1 w_ext
@@ -376,7 +436,8 @@ def _prepare(
         others=others,
         K=k_mat,
         c=c_vec,
-        A=a_mat,
+        lam=lam,
+        Q=q_eig,
         Ainv=a_inv,
         a=a_pt,
         b=b_pt,
@@ -412,7 +473,8 @@ class ContactEstimate:
         dof: degrees of freedom of chi2 (6 wrench rows + 1 tension - 3 force components).
         chi2_limit: the quantile of chi^2 above which a sample is flagged inconsistent.
         cond: condition number of the wrench covariance S = W_-k Sigma W_-k^T, (N,).
-        min_other_tension: the lowest measured tension of the other cables, (N,) [N].
+        min_other_tension: the lowest measured tension of the other cables, (N,) [N]
+            (the slack flag tests every cable, the touched one included).
         flags: (N,) int, bitwise OR of :data:`FLAG_BITS`; 0 means confident.
         z: the number of standard deviations used by the flags.
         x_tol, f_tol: half-widths [-], [N] within which a confident estimate must lie.
@@ -554,10 +616,10 @@ def estimate_contact(
         y,
         tau[:, k],
         lengths[:, k],
-        tau[:, prep.others],
+        tau,
         sig,
         noise,
-        robot.t_min[prep.others],
+        robot.t_min,
         x_tol,
         f_tol,
         z,
@@ -566,30 +628,34 @@ def estimate_contact(
     return ContactEstimate(cable=k + 1, **res)
 
 
-def _finish(prep, idx, y, tau_k, length, tau_o, sig, noise, t_min_o, x_tol, f_tol, z, chi2_lim):
+def _finish(prep, idx, y, tau_k, length, tau_all, sig, noise, t_min, x_tol, f_tol, z, chi2_lim):
     """The batch path: (N,) arrays through the component-wise algebra."""
     k = prep.k
     with np.errstate(all="ignore"):
-        g = (y[:, 0], y[:, 1], y[:, 2])
+        gh = (y[:, 0], y[:, 1], y[:, 2])
         chi0 = np.sum(y[:, 3:] ** 2, axis=1)
         var_k = sig[k] ** 2
         ainv = _tup(prep.Ainv[idx])
-        amat = _tup(prep.A[idx])
-        f_vec, fn, u, au, den, cost = _solve_force(g, ainv, amat, tau_k, var_k)
+        lam = _tup(prep.lam[idx])
+        fh, fn, cost = _solve_force(gh, lam, tau_k, var_k)
+        f_vec = _matvec(_tup(prep.Q[idx]), fh)
+        u = _scale(f_vec, 1.0 / fn)
+        au = _matvec(ainv, u)
+        den = var_k + _dot(u, au)
         a_pt, b_pt = _tup(prep.a[idx]), _tup(prep.b[idx])
         x, f, c, s, dx_dF, dx_dl, df_dF, df_dl = _geometry(fn, u, length, a_pt, b_pt)
-        cf = tuple(tuple(ainv[i][j] - au[i] * au[j] / den for j in range(3)) for i in range(3))
+        cf = _rank_one_down(ainv, au, den)
         sig_l = noise.length_std(length, sig[k])
         vxx, vxf, vff = _covariance(cf, sig_l**2, dx_dF, dx_dl, df_dF, df_dl)
         cov = np.stack([np.stack([vxx, vxf], -1), np.stack([vxf, vff], -1)], -2)
         chi2 = cost + chi0
         excess = length - prep.length[idx]
-        min_o = np.min(tau_o, axis=1)
+        min_o = np.min(tau_all[:, prep.others], axis=1)
         flags = _flags(
             excess, sig_l, s, length, x, f, vxx, vff, chi2, chi2_lim,
-            np.min(tau_o - t_min_o - z * sig[prep.others], axis=1), x_tol, f_tol, z,
+            np.min(tau_all - t_min - z * sig, axis=1), x_tol, f_tol, z,
         )  # fmt: skip
-        nonfinite = ~(np.all(np.isfinite(tau_o), axis=1) & np.isfinite(tau_k))
+        nonfinite = ~np.all(np.isfinite(tau_all), axis=1)
     flags = np.where(nonfinite, flags | FLAG_NONFINITE, flags)
     return {
         "x": np.asarray(x, float),
@@ -831,7 +897,7 @@ def contact_crb(
     ainv = _tup(prep.Ainv[0])
     au = _matvec(ainv, u)
     den = sig[k] ** 2 + _dot(u, au)
-    cf = tuple(tuple(ainv[i][j] - au[i] * au[j] / den for j in range(3)) for i in range(3))
+    cf = _rank_one_down(ainv, au, den)
     _, _, _, _, dx_dF, dx_dl, df_dF, df_dl = _geometry(
         fn, u, length, _tup(prep.a[0]), _tup(prep.b[0])
     )
@@ -917,16 +983,47 @@ class ContactLocaliser:
         self._K = k_full
         self._c = prep.c[0].copy()
         self._ainv = tuple(tuple(float(v) for v in row) for row in prep.Ainv[0])
-        self._amat = tuple(tuple(float(v) for v in row) for row in prep.A[0])
+        self._lam = tuple(float(v) for v in prep.lam[0])
+        self._q = tuple(tuple(float(v) for v in row) for row in prep.Q[0])
         self._a = tuple(float(v) for v in prep.a[0])
         self._b = tuple(float(v) for v in prep.b[0])
         self._var_k = float(sig[self.k] ** 2)
         self._sig_k = float(sig[self.k])
-        floor = robot.t_min + self.z * sig
-        floor[self.k] = -math.inf
-        self._floor = floor.tolist()
+        self._floor = (robot.t_min + self.z * sig).tolist()
         self._chi2_lim = _chi2_quantile(chi2_p, 4)
         self.cond = float(prep.cond[0])
+
+    def _solve_force(self, g0: float, g1: float, g2: float, tau_k: float):
+        """:func:`_solve_force` for floats, stopping once the Newton step is negligible."""
+        l0, l1, l2 = self._lam
+        var_k = self._var_k
+        lo, hi, mu = -l0, 1.0 / var_k, 0.0
+        for _ in range(MU_STEPS):
+            d0, d1, d2 = l0 + mu, l1 + mu, l2 + mu
+            f0, f1, f2 = l0 * g0 / d0, l1 * g1 / d1, l2 * g2 / d2
+            n2 = f0 * f0 + f1 * f1 + f2 * f2
+            n = n2**0.5
+            phi = mu * var_k - 1.0 + tau_k / n
+            if phi == 0.0:
+                break
+            if phi < 0.0:
+                lo = mu
+            else:
+                hi = mu
+            dphi = var_k + tau_k * (f0 * f0 / d0 + f1 * f1 / d1 + f2 * f2 / d2) / (n2 * n)
+            new = mu - phi / dphi
+            if new <= lo:
+                new = 0.5 * (mu + lo)
+            elif new >= hi:
+                new = 0.5 * (mu + hi)
+            step = new - mu
+            mu = new
+            if abs(step) <= 1e-16 * (abs(mu) + l0):
+                break
+        f0, f1, f2 = l0 * g0 / (l0 + mu), l1 * g1 / (l1 + mu), l2 * g2 / (l2 + mu)
+        n = (f0 * f0 + f1 * f1 + f2 * f2) ** 0.5
+        cost = mu * mu * (f0 * f0 / l0 + f1 * f1 / l1 + f2 * f2 / l2) + (n - tau_k) ** 2 / var_k
+        return (f0, f1, f2), n, cost
 
     def update(self, tau: np.ndarray, lengths: np.ndarray) -> LocaliserStep:
         """One estimate from the measured tensions (m,) [N] and path lengths (m,) [m]."""
@@ -937,12 +1034,13 @@ class ContactLocaliser:
         z = self.z
         try:
             chi0 = sum(v * v for v in y[3:])
-            _, fn, u, au, den, cost = _solve_force(
-                (y[0], y[1], y[2]), self._ainv, self._amat, tau_k, self._var_k
-            )
+            fh, fn, cost = self._solve_force(y[0], y[1], y[2], tau_k)
+            f0, f1, f2 = _matvec(self._q, fh)
+            u = (f0 / fn, f1 / fn, f2 / fn)
+            au = _matvec(self._ainv, u)
+            den = self._var_k + _dot(u, au)
             x, f, _, s, dx_dF, dx_dl, df_dF, df_dl = _geometry(fn, u, length, self._a, self._b)
-            ai, ak = self._ainv, au
-            cf = tuple(tuple(ai[i][j] - ak[i] * ak[j] / den for j in range(3)) for i in range(3))
+            cf = _rank_one_down(self._ainv, au, den)
             elastic = length * self._sig_k / self.noise.es
             var_l = self.noise.encoder_step**2 / 12.0 + elastic * elastic
             vxx, vxf, vff = _covariance(cf, var_l, dx_dF, dx_dl, df_dF, df_dl)

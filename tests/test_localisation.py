@@ -352,3 +352,44 @@ def test_monte_carlo_spread_matches_the_bound(craft, dist, cable, x, f):
     assert np.median(est.std_x) == pytest.approx(float(crb.std_x), rel=0.05)
     # chi^2 with 4 degrees of freedom has mean 4 (std of the mean 2.8 / sqrt(600))
     assert np.mean(est.chi2) == pytest.approx(4.0, abs=0.35)
+
+
+def test_force_is_the_likelihood_minimum(craft):
+    """The estimated force minimises the negative log-likelihood, written directly from
+    W and the measurements and minimised by scipy (Nelder-Mead, no gradients)."""
+    from scipy.optimize import minimize
+
+    sig = math.sqrt(4 / 3)
+    rng = np.random.default_rng(5)
+    st_ = get_model(craft).statics(TILTED)
+    W, w_g = st_.W[0], st_.w_g[0]
+    for cable, x, f in ((3, 0.8, 10.0), (7, 0.55, 4.0), (2, 0.95, 25.0)):
+        k = cable - 1
+        state = loc.contact_state(craft, TILTED, cable, x, f)
+        tau = state.tau + rng.uniform(-2, 2, craft.m)
+        others = [i for i in range(craft.m) if i != k]
+        w_k = -(w_g + W[:, others] @ tau[others])
+        s_inv = np.linalg.inv(sig**2 * W[:, others] @ W[:, others].T)
+        b = craft.a[k] - st_.lengths[0, k] * st_.u[0, k]
+        r_b = b - TILTED[:3]
+
+        def nll(fv, w_k=w_k, s_inv=s_inv, r_b=r_b, t=tau[k]):
+            res = np.concatenate([fv, np.cross(r_b, fv)]) - w_k
+            return res @ s_inv @ res + (np.linalg.norm(fv) - t) ** 2 / sig**2
+
+        est = loc.estimate_contact(craft, TILTED, tau, state.lengths, cable)
+        ref = minimize(
+            nll, est.force[0] + rng.normal(0, 1.0, 3), method="Nelder-Mead",
+            options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 20000},
+        )  # fmt: skip
+        np.testing.assert_allclose(est.force[0], ref.x, atol=1e-6)
+        assert nll(est.force[0]) <= ref.fun + 1e-10
+        # chi^2 is that minimum plus nothing else
+        assert est.chi2[0] == pytest.approx(ref.fun, rel=1e-7)
+
+
+def test_chi2_quantile_matches_scipy():
+    from scipy import stats
+
+    for p in (0.5, 0.9, 0.99, 0.999, 0.999999):
+        assert loc._chi2_quantile(p, 4) == pytest.approx(stats.chi2.ppf(p, 4), rel=1e-12)
