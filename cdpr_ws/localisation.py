@@ -446,11 +446,14 @@ def _prepare(
     )
 
 
-def _tup(v: np.ndarray) -> tuple:
-    """(..., 3) array -> 3-tuple of components; (..., 3, 3) -> nested tuple."""
-    if v.shape[-1] == 3 and v.ndim >= 2 and v.shape[-2] == 3:
-        return tuple(tuple(v[..., i, j] for j in range(3)) for i in range(3))
+def _vec3(v: np.ndarray) -> tuple:
+    """(..., 3) array -> 3-tuple of components."""
     return (v[..., 0], v[..., 1], v[..., 2])
+
+
+def _mat3(v: np.ndarray) -> tuple:
+    """(..., 3, 3) array -> nested 3-tuples of components."""
+    return tuple(tuple(v[..., i, j] for j in range(3)) for i in range(3))
 
 
 # ---------------------------------------------------------------------- estimate
@@ -635,14 +638,14 @@ def _finish(prep, idx, y, tau_k, length, tau_all, sig, noise, t_min, x_tol, f_to
         gh = (y[:, 0], y[:, 1], y[:, 2])
         chi0 = np.sum(y[:, 3:] ** 2, axis=1)
         var_k = sig[k] ** 2
-        ainv = _tup(prep.Ainv[idx])
-        lam = _tup(prep.lam[idx])
+        ainv = _mat3(prep.Ainv[idx])
+        lam = _vec3(prep.lam[idx])
         fh, fn, cost = _solve_force(gh, lam, tau_k, var_k)
-        f_vec = _matvec(_tup(prep.Q[idx]), fh)
+        f_vec = _matvec(_mat3(prep.Q[idx]), fh)
         u = _scale(f_vec, 1.0 / fn)
         au = _matvec(ainv, u)
         den = var_k + _dot(u, au)
-        a_pt, b_pt = _tup(prep.a[idx]), _tup(prep.b[idx])
+        a_pt, b_pt = _vec3(prep.a[idx]), _vec3(prep.b[idx])
         x, f, c, s, dx_dF, dx_dl, df_dF, df_dl = _geometry(fn, u, length, a_pt, b_pt)
         cf = _rank_one_down(ainv, au, den)
         sig_l = noise.length_std(length, sig[k])
@@ -892,14 +895,14 @@ def contact_crb(
     shape = state.x.shape
     fv = state.force.reshape(-1, 3)
     fn = np.linalg.norm(fv, axis=1)
-    u = _tup(fv / fn[:, None])
+    u = _vec3(fv / fn[:, None])
     length = state.path_length.reshape(-1)
-    ainv = _tup(prep.Ainv[0])
+    ainv = _mat3(prep.Ainv[0])
     au = _matvec(ainv, u)
     den = sig[k] ** 2 + _dot(u, au)
     cf = _rank_one_down(ainv, au, den)
     _, _, _, _, dx_dF, dx_dl, df_dF, df_dl = _geometry(
-        fn, u, length, _tup(prep.a[0]), _tup(prep.b[0])
+        fn, u, length, _vec3(prep.a[0]), _vec3(prep.b[0])
     )
     sig_l = noise.length_std(length, sig[k])
     vxx, vxf, vff = _covariance(cf, sig_l**2, dx_dF, dx_dl, df_dF, df_dl)

@@ -393,3 +393,13 @@ def test_chi2_quantile_matches_scipy():
 
     for p in (0.5, 0.9, 0.99, 0.999, 0.999999):
         assert loc._chi2_quantile(p, 4) == pytest.approx(stats.chi2.ppf(p, 4), rel=1e-12)
+
+
+def test_batch_of_three_samples(craft):
+    """N = 3 samples (a (3, 3) stack of per-sample vectors) are not read as one matrix."""
+    state = loc.contact_state(craft, CENTRE, 6, np.array([0.6, 0.8, 0.9]), 10.0)
+    est = loc.estimate_contact(craft, CENTRE, state.tau, state.lengths, 6)
+    np.testing.assert_allclose(est.x, [0.6, 0.8, 0.9], atol=1e-9)
+    for i in range(3):
+        one = loc.estimate_contact(craft, CENTRE, state.tau[i], state.lengths[i], 6)
+        np.testing.assert_allclose(one.cov[0], est.cov[i], rtol=1e-10)
