@@ -569,7 +569,7 @@ def estimate_contact(
     noise: SensorNoise | None = None,
     x_tol: float = 0.1,
     f_tol: float | None = None,
-    z: float = 3.0,
+    z: float = 4.0,
     chi2_p: float = 0.999,
 ) -> ContactEstimate:
     """Estimate the position x and force f of a contact on cable ``cable`` (module doc).
@@ -587,7 +587,13 @@ def estimate_contact(
         noise: sensor noise (default :meth:`SensorNoise.for_robot`).
         x_tol: a confident estimate has z std(x) <= x_tol [-].
         f_tol: a confident estimate has z std(f) <= f_tol [N]; default f_adm / 4.
-        z: standard deviations for the flags (excess, slack floor, tolerances).
+        z: standard deviations for the flags (excess, slack floor, tolerances). The
+            default 4, not 3: the covariance is the bound AT THE ESTIMATE, and where the
+            bound falls steeply along the cable (towards the anchor) a noisy estimate
+            that lands on the favourable side reports too small a spread. With z = 3,
+            61 of 72,709 confident estimates were off by more than the tolerances in a
+            490,000-draw campaign over ordinary and degenerate cases; with z = 4, 0 of
+            49,575 (docs/collision.md).
         chi2_p: probability of the chi^2 consistency test.
 
     Returns:
@@ -963,7 +969,7 @@ class ContactLocaliser:
         noise: SensorNoise | None = None,
         x_tol: float = 0.1,
         f_tol: float | None = None,
-        z: float = 3.0,
+        z: float = 4.0,
         chi2_p: float = 0.999,
     ) -> None:
         m = robot.m

@@ -10,7 +10,11 @@ contact force f = f_adm / 2, with the paper's tension noise (+/-2 N uniform, var
 * where the position is observable to +/-0.1 of the cable length (95 %: 1.96 std <= 0.1);
 * the number of averaged samples (ms at 1 kHz) that makes it so, and the tension noise
   that would make it so from one sample;
-* the same with the axial ES = 1e4 N instead of the calibrated 625 N.
+* the same with the axial ES = 1e4 N instead of the calibrated 625 N;
+* a Monte Carlo campaign of the confidence flag over ordinary and degenerate cases
+  (ends of the cable, a 9th cable parallel to cable 1, poses 0.01 m inside the SFW
+  boundary): how many confident estimates are off by more than their tolerances, for
+  z = 3, 4, 5.
 
 Writes ``--out`` (default docs/img/) ``contact_localisation.png`` and
 ``contact_localisation.json`` (every number quoted in docs/collision.md).
@@ -27,6 +31,7 @@ import json
 import math
 import os
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +39,7 @@ from matplotlib.figure import Figure
 
 from cdpr_ws import load_robot
 from cdpr_ws.collision import admissible_force, contact_ranges
-from cdpr_ws.localisation import SensorNoise, contact_crb
+from cdpr_ws.localisation import SensorNoise, contact_crb, contact_state, estimate_contact
 
 X_TOL = 0.1
 Z95 = 1.96
@@ -90,6 +95,64 @@ def summarise(rows: list[dict]) -> dict:
         "samples_needed_median": math.ceil((np.median(sx) / target) ** 2),
         "n_points": int(sx.size),
     }
+
+
+def confidence_campaign(robot, n: int = 1000) -> dict:
+    """Confident-but-wrong estimates over ordinary and degenerate cases, per z.
+
+    Cases: CRAFT at the centre (cables 1, 4, 6); a 9th cable 3.6 cm from cable 1 and
+    parallel to it (cable 1); 0.01 m inside the SFW boundary along +x (cables 1, 5: two
+    cables near 0 N) and below its top (cable 3: one cable at 80 N); x in {0.002, 0.3,
+    0.6, 0.8, 0.9, 0.95, 0.999}, f in {2, 5, 10, 20, 30} N, 1 or 16 averaged samples;
+    n draws each, uniform tension noise, Gaussian path-length noise. "Wrong": |x - x_true|
+    > 0.1 or |f - f_true| > f_adm / 4.
+    """
+    centre = np.array([1.9, 2.1, 1.3, 0.0, 0.0, 0.0])
+    a = np.vstack([robot.a, robot.a[0] + [0.03, 0.02, 0.0]])
+    b = np.vstack([robot.b, robot.b[0] + [0.03, 0.02, 0.0]])
+    par = replace(robot, a=a, b=b, drive=None, name="craft-parallel", t_min=0.0, t_max=80.0)
+    edge_x = np.array([3.36, 2.1, 1.3, 0.0, 0.0, 0.0])
+    edge_top = np.array([1.9, 2.1, 2.37, 0.0, 0.0, 0.0])
+    groups = (
+        ("ordinary", robot, centre, (1, 4, 6)),
+        ("parallel cable", par, centre, (1,)),
+        ("SFW boundary, slack side", robot, edge_x, (1, 5)),
+        ("SFW boundary, top", robot, edge_top, (3,)),
+    )
+    zs = (3.0, 4.0, 5.0)
+    out = {"n_per_case": n, "z": list(zs), "groups": []}
+    for name, rob, pose, cables in groups:
+        counts = {z: [0, 0] for z in zs}
+        draws = 0
+        for c in cables:
+            for x in (0.002, 0.3, 0.6, 0.8, 0.9, 0.95, 0.999):
+                for f in (2.0, 5.0, 10.0, 20.0, 30.0):
+                    for avg in (1, 16):
+                        noise = SensorNoise.for_robot(rob).averaged(avg)
+                        state = contact_state(rob, pose, c, x, f)
+                        rng = np.random.default_rng(1)
+                        s = float(noise.tension_std)
+                        tau = state.tau + rng.uniform(-s * 3**0.5, s * 3**0.5, (n, rob.m))
+                        sig_l = float(noise.length_std(state.path_length, s))
+                        lengths = np.repeat(state.lengths[None], n, 0)
+                        lengths[:, c - 1] += rng.normal(0, sig_l, n)
+                        draws += n
+                        for z in zs:
+                            est = estimate_contact(rob, pose, tau, lengths, c, noise=noise, z=z)
+                            wrong = ~(np.abs(est.x - x) <= est.x_tol) | ~(
+                                np.abs(est.f - f) <= est.f_tol
+                            )
+                            counts[z][0] += int(est.confident.sum())
+                            counts[z][1] += int((est.confident & wrong).sum())
+        out["groups"].append(
+            {
+                "name": name,
+                "draws": draws,
+                "confident": [counts[z][0] for z in zs],
+                "confident_wrong": [counts[z][1] for z in zs],
+            }
+        )
+    return out
 
 
 def write_json(path: Path, obj) -> None:
@@ -188,6 +251,7 @@ def main(out: Path) -> dict:
         "single_sample_tension_std_needed": float(better.tension_std),
         "single_sample_check": check,
         "es_axial_1e4": stiff,
+        "confidence_campaign": confidence_campaign(robot),
     }
     write_json(out / "contact_localisation.json", result)
     return result
@@ -198,5 +262,6 @@ if __name__ == "__main__":
     parser.add_argument("--out", type=Path, default=Path("docs/img"))
     res = main(parser.parse_args().out)
     keys = ("all_poses", "single_sample_tension_std_needed", "single_sample_check", "es_axial_1e4")
+    keys += ("confidence_campaign",)
     print(json.dumps({k: res[k] for k in keys}, indent=1))
     print(json.dumps(res["centre"], indent=1))

@@ -9,6 +9,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.linalg import null_space
 from scipy.optimize import fsolve
 
@@ -403,3 +405,156 @@ def test_batch_of_three_samples(craft):
     for i in range(3):
         one = loc.estimate_contact(craft, CENTRE, state.tau[i], state.lengths[i], 6)
         np.testing.assert_allclose(one.cov[0], est.cov[i], rtol=1e-10)
+
+
+# ------------------------------------------------------------------ correctness
+def _permuted(robot: Robot, perm: np.ndarray) -> Robot:
+    """The same robot with its cables renumbered: new cable i is old cable perm[i]."""
+    return replace(
+        robot,
+        a=robot.a[perm],
+        b=robot.b[perm],
+        t_min=robot.t_min[perm],
+        t_max=robot.t_max[perm],
+        drive=None,
+        name=f"{robot.name}-perm",
+    )
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    perm=st.permutations(range(8)),
+    cable=st.integers(1, 8),
+    x=st.floats(0.3, 0.97),
+    f=st.floats(2.0, 25.0),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_estimate_is_invariant_to_the_cable_numbering(craft, perm, cable, x, f, seed):
+    perm = np.array(perm)
+    state = loc.contact_state(craft, TILTED, cable, x, f)
+    rng = np.random.default_rng(seed)
+    tau = state.tau + rng.uniform(-2, 2, (3, craft.m))
+    lengths = state.lengths + np.eye(craft.m)[cable - 1] * rng.normal(0, 4e-3, (3, 1))
+    ref = loc.estimate_contact(craft, TILTED, tau, lengths, cable)
+    robot_p = _permuted(craft, perm)
+    cable_p = int(np.nonzero(perm == cable - 1)[0][0]) + 1
+    est = loc.estimate_contact(robot_p, TILTED, tau[:, perm], lengths[:, perm], cable_p)
+    np.testing.assert_allclose(est.x, ref.x, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(est.f, ref.f, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(est.cov, ref.cov, rtol=1e-7, atol=1e-14)
+    np.testing.assert_allclose(est.chi2, ref.chi2, rtol=1e-7, atol=1e-9)
+    np.testing.assert_array_equal(est.flags, ref.flags)
+
+
+def never_confidently_wrong(robot, pose, cable, x, f, *, est_cable=None, avg=1, n=400, seed=0):
+    """Monte Carlo at the paper's noise (uniform tensions, Gaussian path length, both
+    those of an avg-sample mean). Asserts that no confident estimate is off by more than
+    its tolerances (x_tol, f_tol); returns the estimate for further checks."""
+    noise = loc.SensorNoise.for_robot(robot).averaged(avg)
+    state = loc.contact_state(robot, pose, cable, x, f)
+    rng = np.random.default_rng(seed)
+    s = float(noise.tension_std)
+    tau = state.tau + rng.uniform(-s * math.sqrt(3), s * math.sqrt(3), (n, robot.m))
+    sig_l = float(noise.length_std(state.path_length, s))
+    lengths = np.repeat(state.lengths[None], n, 0)
+    lengths[:, cable - 1] += rng.normal(0, sig_l, n)
+    est = loc.estimate_contact(robot, pose, tau, lengths, est_cable or cable, noise=noise)
+    wrong = ~(np.abs(est.x - x) <= est.x_tol) | ~(np.abs(est.f - f) <= est.f_tol)
+    assert not np.any(est.confident & wrong), est.reasons(int(np.argmax(est.confident & wrong)))
+    return est
+
+
+@pytest.mark.parametrize("avg", [1, 16])
+def test_contact_at_the_very_ends(craft, avg):
+    # next to the exit point the lower segment barely turns: never confident
+    est = never_confidently_wrong(craft, CENTRE, 4, 0.002, 10.0, avg=avg)
+    assert not np.any(est.confident)
+    # next to the anchor the length excess vanishes: flagged, never confidently wrong
+    est = never_confidently_wrong(craft, CENTRE, 4, 0.999, 10.0, avg=avg)
+    assert np.mean(est.flags & loc.FLAG_SMALL_EXCESS > 0) > 0.9
+    # the same case, well inside the band, is confident once averaged
+    est = never_confidently_wrong(craft, CENTRE, 4, 0.9, 10.0, avg=avg)
+    if avg == 16:
+        assert np.mean(est.confident) > 0.9
+    # no contact at all: no bend to see
+    est = never_confidently_wrong(craft, CENTRE, 4, 0.5, 0.0, avg=avg)
+    assert not np.any(est.confident)
+
+
+def test_contact_at_the_end_noise_free_is_flagged(craft):
+    for x in (1e-4, 1 - 1e-5):
+        state = loc.contact_state(craft, CENTRE, 2, x, 10.0)
+        est = loc.estimate_contact(craft, CENTRE, state.tau, state.lengths, 2)
+        assert not est.confident[0]
+        assert est.reasons(0)
+
+
+def test_nearly_parallel_cables(craft):
+    """A 9th cable 3.6 cm from cable 1, parallel to it: contacts on cable 1 are never
+    confidently wrong, and the wrong hypothesis (cable 9) is never confident."""
+    a = np.vstack([craft.a, craft.a[0] + [0.03, 0.02, 0.0]])
+    b = np.vstack([craft.b, craft.b[0] + [0.03, 0.02, 0.0]])
+    par = replace(craft, a=a, b=b, drive=None, name="craft-parallel", t_min=0.0, t_max=80.0)
+    for x, f, avg in ((0.5, 10.0, 1), (0.9, 10.0, 16), (0.9, 20.0, 1)):
+        est = never_confidently_wrong(par, CENTRE, 1, x, f, avg=avg)
+        if (x, avg) == (0.9, 16):  # the flag does not hold back a well-posed case
+            assert np.mean(est.confident) > 0.9
+        other = never_confidently_wrong(par, CENTRE, 1, x, f, avg=avg, est_cable=9)
+        assert not np.any(other.confident)
+
+
+@pytest.mark.parametrize(
+    "pose, cable",
+    [
+        # 0.01 m inside the SFW along +x: cables 2 and 4 carry ~0 N
+        (np.array([3.36, 2.1, 1.3, 0.0, 0.0, 0.0]), 5),
+        (np.array([3.36, 2.1, 1.3, 0.0, 0.0, 0.0]), 1),
+        # 0.01 m below the top of the SFW: cable 8 at its 80 N bound
+        (np.array([1.9, 2.1, 2.37, 0.0, 0.0, 0.0]), 3),
+    ],
+)
+def test_pose_near_the_sfw_boundary(craft, pose, cable):
+    assert solve_tensions(craft, pose).found[0]
+    slack = []
+    for x, f, avg in ((0.6, 10.0, 1), (0.9, 10.0, 16), (0.95, 20.0, 16)):
+        est = never_confidently_wrong(craft, pose, cable, x, f, avg=avg)
+        slack.append(np.mean(est.flags & loc.FLAG_SLACK > 0))
+    if pose[2] < 2:  # near-zero tensions: the slack flag holds estimates back
+        assert max(slack) > 0.5
+
+
+def test_campaign_confident_is_never_wrong(craft):
+    """Ordinary and degenerate cases together (4 cables, 2 poses near the SFW boundary,
+    7 positions, 3 forces, 1 and 16 samples; 150 draws each = 50,400 estimates): no
+    confident estimate is off by more than its tolerances at the default z = 4. With
+    z = 3 some are (the plug-in bound at the estimate is too small when the estimate lands
+    towards the anchor), which shows that the campaign can see the failure."""
+    b1 = np.array([3.36, 2.1, 1.3, 0.0, 0.0, 0.0])
+    bad = {3.0: 0, 4.0: 0}
+    confident = {3.0: 0, 4.0: 0}
+    for pose, cables in ((CENTRE, (1, 4)), (b1, (1, 5))):
+        for cable in cables:
+            for x in (0.002, 0.3, 0.6, 0.8, 0.9, 0.95, 0.999):
+                for f in (5.0, 10.0, 20.0):
+                    for avg in (1, 16):
+                        noise = loc.SensorNoise.for_robot(craft).averaged(avg)
+                        state = loc.contact_state(craft, pose, cable, x, f)
+                        rng = np.random.default_rng(cable * 1000 + avg)
+                        s = float(noise.tension_std) * math.sqrt(3)
+                        n = 150
+                        tau = state.tau + rng.uniform(-s, s, (n, craft.m))
+                        sig_l = float(noise.length_std(state.path_length, noise.tension_std))
+                        lengths = np.repeat(state.lengths[None], n, 0)
+                        lengths[:, cable - 1] += rng.normal(0, sig_l, n)
+                        for z in bad:
+                            est = loc.estimate_contact(
+                                craft, pose, tau, lengths, cable, noise=noise, z=z
+                            )
+                            wrong = ~(np.abs(est.x - x) <= est.x_tol) | ~(
+                                np.abs(est.f - f) <= est.f_tol
+                            )
+                            bad[z] += int(np.sum(est.confident & wrong))
+                            confident[z] += int(np.sum(est.confident))
+    assert bad[4.0] == 0
+    assert confident[4.0] > 1000  # the flag is not simply always off (2466 seen)
+    assert bad[3.0] > 0
