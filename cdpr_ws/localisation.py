@@ -53,13 +53,17 @@ ASSUMPTIONS (each one stated again in the docs):
   quantisation and the tension noise through that conversion, treated as independent of
   the tension noise (a simplification: the conversion uses tau_k);
 * tension noise: independent, zero mean, std sigma_i (the paper's +/-2 N band as a
-  uniform distribution: variance 4/3 N^2).
+  uniform distribution: variance 4/3 N^2), independent from sample to sample.
+
+``confident`` means z std within the tolerances with z = 4 by default (why 4 and not 3:
+:func:`estimate_contact`); an empirical guarantee over a 490,000-draw campaign, not a
+proof.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -501,7 +505,6 @@ class ContactEstimate:
     z: float
     x_tol: float
     f_tol: float
-    _: Any = field(default=None, repr=False)
 
     @property
     def std_x(self) -> np.ndarray:
