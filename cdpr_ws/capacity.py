@@ -300,22 +300,28 @@ def _nullspace_margin(
     h = 0.5 * (hi - lo)
     _, _, _, rest = _triples(m)
     margin = np.empty(n)
-    best = np.empty(n, dtype=np.intp)
-    normal = np.empty((6, n))
-    ws_t = np.ascontiguousarray(W.transpose(1, 2, 0))  # (6, m, n)
-    ws_t *= scale[:, None, None]
-    e_t = np.ascontiguousarray(tau_p.T) - mid[:, None]
-    n0 = np.ascontiguousarray(nb[:, :, 0].T)
-    n1 = np.ascontiguousarray(nb[:, :, 1].T)
+    facet = np.empty((n, 5), dtype=np.intp)
+    bound = np.empty((n, m), dtype=np.int8)
+    normal = np.empty((n, 6))
     with np.errstate(divide="ignore", invalid="ignore"):
         for start in range(0, n, KERNEL_CHUNK):
             sl = slice(start, min(start + KERNEL_CHUNK, n))
-            margin[sl], best[sl], normal[:, sl] = _nullspace_kernel(
-                ws_t[:, :, sl], e_t[:, sl], n0[:, sl], n1[:, sl], h
-            )
-    normal = normal.T
-    facet = rest[best]
-    return margin, facet, _bounds(W * scale[None, :, None], normal, facet), normal
+            # poses to the last axis chunk by chunk, in cache
+            ws = np.ascontiguousarray(W[sl].transpose(1, 2, 0))  # (6, m, k)
+            ws *= scale[:, None, None]
+            e = np.ascontiguousarray(tau_p[sl].T)
+            e -= mid[:, None]
+            n0 = np.ascontiguousarray(nb[sl, :, 0].T)
+            n1 = np.ascontiguousarray(nb[sl, :, 1].T)
+            margin[sl], best, c = _nullspace_kernel(ws, e, n0, n1, h)
+            normal[sl] = c.T
+            facet[sl] = rest[best]
+            # on the facet, cable i sits at t_max where c . w_i > 0, else at t_min
+            y = np.einsum("rk,rmk->km", c, ws)
+            b = np.where(y >= 0, 1, -1).astype(np.int8)
+            np.put_along_axis(b, facet[sl], 0, axis=1)
+            bound[sl] = b
+    return margin, facet, bound, normal
 
 
 def _bounds(ws: np.ndarray, normal: np.ndarray, facet: np.ndarray) -> np.ndarray:
