@@ -67,6 +67,7 @@ from .robot import Robot
 __all__ = [
     "METHODS",
     "CapacityResult",
+    "capacity_decomposed",
     "capacity_margin",
     "default_length_scale",
     "margin_distribution",
@@ -488,6 +489,48 @@ def zonotope_margin(
     lo, hi = _check_bounds(t_min, t_max, m)
     length = _check_length_scale(length_scale)
     return _margins(W, w, lo, hi, length, method, None, None, None)
+
+
+def capacity_decomposed(
+    W: np.ndarray,
+    w: np.ndarray,
+    tau_p: np.ndarray,
+    nb: np.ndarray,
+    ok: np.ndarray,
+    t_min: object,
+    t_max: object,
+    *,
+    length_scale: float,
+    method: str = "auto",
+) -> CapacityResult:
+    """Capacity margins from statics and a null-space decomposition already computed.
+
+    The inputs of :func:`cdpr_ws.feasibility.classify_decomposed`, so a workspace pass can
+    classify and measure capacity from one ``Model.tda`` call.
+
+    Args:
+        W: (N, 6, m) [-, m]; w: applied wrenches (N, 6) [N, N m]; tau_p: any equilibrium
+            tensions (N, m) [N] (the pseudo-inverse ones); nb: orthonormal bases of ker W
+            (N, m, m - 6); ok: (N,) bool, W has rank 6 (where False: the direct path).
+        t_min, t_max: bounds (m,) [N]; length_scale: L [m]; method: as
+            :func:`capacity_margin`.
+    """
+    W = np.asarray(W, dtype=float)
+    n, _, m = W.shape
+    w = np.asarray(w, dtype=float)
+    tau_p = np.asarray(tau_p, dtype=float)
+    nb = np.asarray(nb, dtype=float)
+    ok = np.asarray(ok, dtype=bool)
+    if w.shape != (n, 6) or tau_p.shape != (n, m) or nb.shape != (n, m, m - 6):
+        raise InputError(
+            f"capacity_decomposed: expected w ({n}, 6), tau_p ({n}, {m}), nb ({n}, {m}, "
+            f"{m - 6}); got {w.shape}, {tau_p.shape}, {nb.shape}"
+        )
+    if ok.shape != (n,):
+        raise InputError(f"ok: expected shape ({n},), got {ok.shape}")
+    lo, hi = _check_bounds(t_min, t_max, m)
+    length = _check_length_scale(length_scale)
+    return _margins(W, w, lo, hi, length, method, tau_p, nb, ok)
 
 
 def capacity_margin(

@@ -8,8 +8,11 @@ wall time of ``--repeat`` rounds run round-robin (and the CPU time of that run):
    ``classify_poses`` with everything (sfw, pinv, rsfw_1..8 and the release map: what
    ``compute_workspace`` computes per point), ``classify_poses(release_map=False)``, and
    ``compute_workspace(kinds=["sfw"], margins=False, workers=1)`` (grid included);
-2. ``capacity_margin`` (null-space closed form, default length scale), and the direct
-   SVD path on ``--direct-sample`` poses (the path of other m and rank-deficient W);
+2. ``capacity_margin`` (null-space closed form, default length scale);
+   ``capacity_decomposed`` on the statics and decomposition of ``Model.tda`` computed
+   beforehand (the extra cost when a workspace pass shares them with the
+   classification); and the direct SVD path on ``--direct-sample`` poses (the path of
+   other m and rank-deficient W);
 3. the ratios capacity / classification per pose (issue 11 section 7 asks for <= 2).
 
 Then the distribution of the capacity margin over CRAFT's SFW at ``--dist-step``
@@ -35,8 +38,14 @@ from pathlib import Path
 import numpy as np
 
 from cdpr_ws import load_robot
-from cdpr_ws.capacity import capacity_margin, default_length_scale, margin_distribution
+from cdpr_ws.capacity import (
+    capacity_decomposed,
+    capacity_margin,
+    default_length_scale,
+    margin_distribution,
+)
 from cdpr_ws.feasibility import classify_poses
+from cdpr_ws.model import get_model
 from cdpr_ws.robot import Robot
 from cdpr_ws.workspace import Grid, compute_workspace
 
@@ -97,6 +106,9 @@ def main(argv: list[str] | None = None) -> dict:
     classify_poses(robot, poses[:4096])
     capacity_margin(robot, poses[:4096])
     capacity_margin(robot, sample[:16], method="direct")
+    W, w, tau_p, nb, _ = get_model(robot, codegen=True).tda(poses)
+    ok = np.ones(n, dtype=bool)
+    length = default_length_scale(robot)
     load0 = os.getloadavg()
     funs: dict[str, Callable[[], object]] = {
         "classify_poses (all sets + release map)": lambda: classify_poses(robot, poses),
@@ -107,6 +119,9 @@ def main(argv: list[str] | None = None) -> dict:
             robot, grid, kinds=["sfw"], margins=False, release_map=False, workers=1
         ),
         "capacity_margin": lambda: capacity_margin(robot, poses),
+        "capacity_decomposed (given Model.tda)": lambda: capacity_decomposed(
+            W, w, tau_p, nb, ok, robot.t_min, robot.t_max, length_scale=length
+        ),
     }
     rows = round_robin(funs, args.repeat)
     for v in rows.values():
@@ -115,14 +130,14 @@ def main(argv: list[str] | None = None) -> dict:
     direct = round_robin(
         {"direct": lambda: capacity_margin(robot, sample, method="direct")}, args.repeat
     )["direct"]
-    cap = rows["capacity_margin"]
     ratios = {
-        f"capacity_margin / {name}": {
-            "wall": cap["wall_s"] / v["wall_s"],
-            "cpu": cap["cpu_s"] / v["cpu_s"],
+        f"{top} / {name}": {
+            "wall": rows[top]["wall_s"] / v["wall_s"],
+            "cpu": rows[top]["cpu_s"] / v["cpu_s"],
         }
+        for top in ("capacity_margin", "capacity_decomposed (given Model.tda)")
         for name, v in rows.items()
-        if name != "capacity_margin"
+        if name.startswith(("classify", "compute"))
     }
     report = {
         "command": "python3 studies/bench_capacity.py " + " ".join(sys.argv[1:]),
@@ -160,10 +175,13 @@ def format_report(r: dict) -> str:
         f"CRAFT, default box, step {g['step']} m: {g['poses']:,} poses, one thread "
         f"(load average {m['load_average_start'][0]:.2f} at start, "
         f"{m['load_average_end'][0]:.2f} at end, {m['cpus']} CPUs)",
-        f"{'run':<42} {'wall [s]':>9} {'cpu [s]':>9} {'us/pose':>9}",
+        f"{'run':<42} {'wall [s]':>9} {'cpu [s]':>9} {'us/pose':>9} {'cpu us/pose':>11}",
     ]
     for name, v in r["runs"].items():
-        lines.append(f"{name:<42} {v['wall_s']:9.3f} {v['cpu_s']:9.3f} {v['us_per_pose']:9.2f}")
+        lines.append(
+            f"{name:<42} {v['wall_s']:9.3f} {v['cpu_s']:9.3f} {v['us_per_pose']:9.2f} "
+            f"{v['cpu_us_per_pose']:11.2f}"
+        )
     d = r["direct_path"]
     lines.append(
         f"capacity_margin, direct SVD path ({d['poses']} poses): {d['us_per_pose']:.1f} us/pose"

@@ -23,6 +23,7 @@ from scipy.optimize import linprog
 
 from cdpr_ws.capacity import (
     CapacityResult,
+    capacity_decomposed,
     capacity_margin,
     default_length_scale,
     margin_distribution,
@@ -30,6 +31,7 @@ from cdpr_ws.capacity import (
 )
 from cdpr_ws.errors import InputError, UnknownNameError
 from cdpr_ws.feasibility import classify_poses
+from cdpr_ws.model import get_model
 from cdpr_ws.robot import Robot
 
 from .conftest import asymmetric_robot, random_poses
@@ -226,6 +228,21 @@ def test_nullspace_and_direct_paths_agree(which: str, craft: Robot) -> None:
     np.testing.assert_allclose(fast.margin, slow.margin, atol=1e-9 * scale)
     np.testing.assert_allclose(fast.normal, slow.normal, atol=1e-8)
     np.testing.assert_array_equal(fast.bound, slow.bound)
+
+
+def test_a_given_decomposition_gives_the_same_margins(asym: Robot) -> None:
+    poses = random_poses(asym, 50, 9, angle=0.1)
+    ref = capacity_margin(asym, poses, length_scale=0.4, codegen=False)
+    W, w, tau_p, nb, _ = get_model(asym).tda(poses)
+    ok = np.ones(50, dtype=bool)
+    ok[::7] = False  # declared rank-deficient: those poses take the direct path
+    res = capacity_decomposed(W, w, tau_p, nb, ok, asym.t_min, asym.t_max, length_scale=0.4)
+    assert res.method == "mixed"
+    np.testing.assert_array_equal(res.direct, ~ok)
+    np.testing.assert_allclose(res.margin, ref.margin, atol=1e-9)
+    np.testing.assert_array_equal(res.bound, ref.bound)
+    with pytest.raises(InputError, match="tau_p"):
+        capacity_decomposed(W, w, tau_p[:, :7], nb, ok, asym.t_min, asym.t_max, length_scale=0.4)
 
 
 def test_sign_agrees_with_the_sfw_classification(craft: Robot) -> None:
