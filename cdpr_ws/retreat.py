@@ -1,0 +1,887 @@
+"""Release outside RSFW_k: a planned retreat into a pose where the caught cable can go slack.
+
+The paper releases a collided cable k only where the pose lies in RSFW_k (section 6.2)
+and leaves the rest to future work (sections 6.3, 7). :func:`plan_retreat` covers it:
+the platform moves, from rest at the current pose to rest at a target inside RSFW_k,
+while cable k's upper bound is lowered as fast as the moving pose allows.
+
+Method (semi-analytic, a few milliseconds per plan; docs/release.md, "Release outside
+RSFW_k"):
+
+1. **Targets.** A grid of the robot's box at the start orientation (``target_step``,
+   default 0.05 m) is classified once per robot, orientation and step (cached): the
+   targets of cable k are the grid points in the SFW whose RSFW_k margin is at least
+   ``target_margin`` [N], so tau_k = 0 is reachable there with that much slack.
+2. **Path.** A straight line from the start to a target, at the start orientation (a
+   pure translation: no angular velocity or acceleration, so the inertial wrench is
+   the platform mass times the linear acceleration, applied at the centre of mass). It
+   is accepted when its check points (every ``path_step``) are statically feasible
+   under the wrench of the largest acceleration the time law uses, forwards and
+   backwards. The poses where a given acceleration is feasible form a convex set in
+   that acceleration, so the two extremes cover every acceleration in between.
+3. **Time law.** The time-optimal rest-to-rest double-S profile along the line under
+   ``v_max``, ``a_max``, ``j_max`` (piecewise-constant jerk, closed form). When no
+   line is feasible at ``a_max``, the accelerations are scaled by 1/2 and 1/4.
+4. **Bound schedule.** With the nominal release bound ``b(t) = t_max,k - s(t)
+   (t_max,k - t_min,k)`` (the profile's rise, then held at t_min,k: the fall is the
+   controller's business once the hand is cleared) and ``mu(t)`` the smallest tension
+   cable k can have at the pose p(t) under the wrench of gravity and inertia at t
+   (:func:`cdpr_ws.feasibility.polygon_margins`, exact),
+
+       t_max,k(t) = b(t)                                   if mu(t) <= t_min,k
+                    min(t_max,k, max(b(t), mu(t) + eps))   otherwise,
+
+   eps = ``SCHEDULE_EPS``. It never lowers the cable faster than the release profile,
+   and never asks for less than the moving pose allows. This is the meaning of "as fast
+   as the moving pose allows": pointwise the lowest bound that is both no faster than
+   the profile and feasible.
+5. **Choice and tensions.** Of the nearest feasible targets, the one with the earliest
+   coarse release time is kept; its trajectory is sampled on the uniform grid t_i = i dt
+   and the tensions of all samples come from one batched ``solve_tensions`` call
+   (minimum |tau|^2, paper Eq. 19) with the per-sample wrench and bounds.
+
+Infeasible is a result: ``found = False`` with a ``reason`` when no target is
+reachable within the SFW. Malformed input (a pose outside the SFW, absurd limits)
+raises :class:`cdpr_ws.errors.InputError`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import CdprError, InputError
+from .feasibility import polygon_margins
+from .model import as_poses, get_model, rotation_matrix
+from .polygon import FEAS_TOL
+from .release import ReleaseProfile, make_profile
+from .workspace import Grid
+
+__all__ = [
+    "LIMIT_CAPS",
+    "NoRetreatError",
+    "RetreatLimits",
+    "RetreatPlan",
+    "double_s",
+    "plan_retreat",
+    "retreat_targets",
+]
+
+SCHEDULE_EPS = 1e-6
+"""Slack [N] added above the smallest reachable tension mu(t) when it sets the bound, so
+the polygon keeps a feasible point despite rounding in the vertex enumeration."""
+
+LIMIT_CAPS = {"v_max": 5.0, "a_max": 50.0, "j_max": 1.0e4}
+"""Largest accepted limits [m/s, m/s^2, m/s^3]: above them a limit is taken as a typo
+(about 5 g of acceleration; no cable robot of this size moves that way)."""
+
+ACCEL_SCALES = (1.0, 0.5, 0.25)
+"""Fractions of a_max (and of j_max) tried, in order, when no straight line is feasible."""
+
+
+class NoRetreatError(CdprError):
+    """No retreat target is reachable within the SFW (raised by :meth:`RetreatPlan.require`)."""
+
+
+def _positive(value: object, name: str, unit: str, cap: float | None = None) -> float:
+    if isinstance(value, bool):
+        raise InputError(f"{name}: expected a number [{unit}], got {value!r}")
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{name}: expected a number [{unit}], got {value!r}") from err
+    if not math.isfinite(v) or v <= 0.0:
+        raise InputError(f"{name}: must be a finite number > 0 [{unit}], got {value!r}")
+    if cap is not None and v > cap:
+        raise InputError(f"{name}: {v:g} {unit} is above the largest accepted {cap:g} {unit}")
+    return v
+
+
+@dataclass(frozen=True)
+class RetreatLimits:
+    """Limits and settings of a retreat.
+
+    Attributes:
+        v_max: largest platform speed [m/s]. Default 0.5.
+        a_max: largest platform acceleration [m/s^2]. Default 2.0: the inertial force
+            m a_max is 20 N on CRAFT's 10 kg platform, a quarter of the 80 N tension
+            range, so it leaves the tension distribution room near the SFW boundary.
+        j_max: largest jerk [m/s^3]. Default 20: a_max is reached in 0.1 s, 100 control
+            periods, so the tension set-points change smoothly.
+        dt: sample period of the plan [s]. Default 0.001 (the controller's period).
+        target_step: spacing of the target grid [m]. Default 0.05.
+        target_margin: smallest RSFW_k margin of a target [N]. Default 1.0.
+        max_distance: largest distance from the start to a target [m]. Default inf.
+        candidates: feasible targets compared by their release time. Default 4.
+        max_tries: nearest targets tried before giving up. Default 64.
+        path_step: spacing of the feasibility check points on a line [m]. Default 0.02.
+        release_tol: tau_k <= t_min,k + release_tol counts as released [N]. Default 1e-6.
+    """
+
+    v_max: float = 0.5
+    a_max: float = 2.0
+    j_max: float = 20.0
+    dt: float = 0.001
+    target_step: float = 0.05
+    target_margin: float = 1.0
+    max_distance: float = math.inf
+    candidates: int = 4
+    max_tries: int = 64
+    path_step: float = 0.02
+    release_tol: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for name, unit in (("v_max", "m/s"), ("a_max", "m/s^2"), ("j_max", "m/s^3")):
+            object.__setattr__(
+                self, name, _positive(getattr(self, name), name, unit, LIMIT_CAPS[name])
+            )
+        object.__setattr__(self, "dt", _positive(self.dt, "dt", "s", 0.1))
+        object.__setattr__(
+            self, "target_step", _positive(self.target_step, "target_step", "m", 1.0)
+        )
+        if self.target_step < 0.005:
+            raise InputError(f"target_step: {self.target_step:g} m is below 0.005 m")
+        object.__setattr__(self, "path_step", _positive(self.path_step, "path_step", "m", 1.0))
+        for name in ("target_margin", "release_tol"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0.0:
+                raise InputError(f"{name}: must be a number >= 0 [N], got {v!r}")
+            if not math.isfinite(v):
+                raise InputError(f"{name}: must be finite, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        d = self.max_distance
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0.0:
+            raise InputError(f"max_distance: must be a number > 0 [m], got {d!r}")
+        object.__setattr__(self, "max_distance", float(d))
+        for name in ("candidates", "max_tries"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InputError(f"{name}: must be an integer >= 1, got {v!r}")
+            object.__setattr__(self, name, int(v))
+
+    def to_dict(self) -> dict[str, float]:
+        """JSON-ready values."""
+        return {
+            k: getattr(self, k)
+            for k in (
+                "v_max",
+                "a_max",
+                "j_max",
+                "dt",
+                "target_step",
+                "target_margin",
+                "max_distance",
+                "candidates",
+                "max_tries",
+                "path_step",
+                "release_tol",
+            )
+        }
+
+
+# -------------------------------------------------------------------- time law
+def double_s(length: float, v_max: float, a_max: float, j_max: float) -> tuple[np.ndarray, ...]:
+    """Time-optimal rest-to-rest profile along a path of ``length`` [m].
+
+    Piecewise-constant jerk in seven phases (+j, 0, -j, 0, -j, 0, +j), the classic
+    double-S law (Biagiotti and Melchiorri, Trajectory Planning for Automatic Machines
+    and Robots, section 3.4, with zero boundary velocities).
+
+    Returns:
+        (durations (7,) [s], jerks (7,) [m/s^3], start states (8, 3): position [m],
+        velocity [m/s], acceleration [m/s^2] at each phase boundary).
+    """
+    L, v, a, j = float(length), float(v_max), float(a_max), float(j_max)
+    if L <= 0.0:
+        return np.zeros(7), np.zeros(7), np.zeros((8, 3))
+    if v * j >= a * a:
+        tj, ta = a / j, a / j + v / a
+    else:
+        tj = math.sqrt(v / j)
+        ta = 2.0 * tj
+    tv = L / v - ta
+    if tv < 0.0:  # the speed limit is not reached
+        tv = 0.0
+        tj = a / j
+        ta = 0.5 * (tj + math.sqrt(tj * tj + 4.0 * L / a))
+        if ta < 2.0 * tj:  # nor the acceleration limit
+            tj = (L / (2.0 * j)) ** (1.0 / 3.0)
+            ta = 2.0 * tj
+    durations = np.array([tj, ta - 2 * tj, tj, tv, tj, ta - 2 * tj, tj])
+    durations = np.maximum(durations, 0.0)
+    jerks = np.array([j, 0.0, -j, 0.0, -j, 0.0, j])
+    states = np.zeros((8, 3))
+    for i in range(7):
+        s, sd, sdd = states[i]
+        d, jj = durations[i], jerks[i]
+        states[i + 1] = (
+            s + sd * d + sdd * d * d / 2 + jj * d**3 / 6,
+            sd + sdd * d + jj * d * d / 2,
+            sdd + jj * d,
+        )
+    return durations, jerks, states
+
+
+def _sample_law(
+    durations: np.ndarray, jerks: np.ndarray, states: np.ndarray, length: float, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(s, s_dot, s_ddot) at times t [s]; at rest at ``length`` after the last phase."""
+    edges = np.concatenate([[0.0], np.cumsum(durations)])
+    i = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, 6)
+    tau = np.clip(t - edges[i], 0.0, durations[i])
+    s0, v0, a0 = states[i, 0], states[i, 1], states[i, 2]
+    jj = jerks[i]
+    s = s0 + v0 * tau + a0 * tau**2 / 2 + jj * tau**3 / 6
+    sd = v0 + a0 * tau + jj * tau**2 / 2
+    sdd = a0 + jj * tau
+    done = t >= edges[-1]
+    s = np.where(done, length, np.minimum(s, length))
+    sd = np.where(done, 0.0, sd)
+    sdd = np.where(done, 0.0, sdd)
+    return s, sd, sdd
+
+
+# ------------------------------------------------------------------ targets
+_TARGETS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_CANDIDATES: dict[tuple, np.ndarray] = {}
+_TARGETS_LOCK = threading.Lock()
+
+
+def _bounds_key(robot: Any) -> tuple:
+    return (robot.digest(), robot.t_min.tobytes(), robot.t_max.tobytes())
+
+
+def _target_grid(robot: Any, orientation: np.ndarray, step: float):
+    """(positions (P, 3) [m], margin_sfw (P,) [N], margin_rsfw (P, m) [N]) of the robot's
+    default box at ``orientation`` and ``step``; cached."""
+    key = (*_bounds_key(robot), tuple(np.round(orientation, 12)), float(step))
+    with _TARGETS_LOCK:
+        hit = _TARGETS.get(key)
+    if hit is not None:
+        return hit
+    grid = Grid.default(robot, step, orientation)
+    poses = grid.poses()
+    _, _, tau_p, nb, ok = _decompose(robot, poses, None)
+    sfw, rsfw, _ = polygon_margins(tau_p[ok], nb[ok], robot.t_min, robot.t_max, release_map=False)
+    out = (poses[ok, :3].copy(), sfw, rsfw)
+    with _TARGETS_LOCK:
+        if len(_TARGETS) > 8:
+            _TARGETS.clear()
+        _TARGETS[key] = out
+    return out
+
+
+def retreat_targets(
+    robot: Any,
+    cable: int,
+    orientation: object = (0.0, 0.0, 0.0),
+    *,
+    step: float = 0.05,
+    margin: float = 1.0,
+) -> np.ndarray:
+    """Grid positions (P, 3) [m] in the SFW whose RSFW_k margin is >= ``margin`` [N], at
+    the platform ``orientation`` (roll, pitch, yaw) [rad], on the default box at ``step``."""
+    k = _cable_index(cable, robot.m)
+    rpy = np.asarray(orientation, dtype=float).reshape(3)
+    key = (*_bounds_key(robot), tuple(np.round(rpy, 12)), float(step), float(margin), k)
+    with _TARGETS_LOCK:
+        hit = _CANDIDATES.get(key)
+    if hit is None:
+        pos, sfw, rsfw = _target_grid(robot, rpy, step)
+        hit = pos[(sfw >= -FEAS_TOL) & (rsfw[:, k] >= margin)]
+        hit.flags.writeable = False
+        with _TARGETS_LOCK:
+            if len(_CANDIDATES) > 64:
+                _CANDIDATES.clear()
+            _CANDIDATES[key] = hit
+    return hit
+
+
+def _decompose(robot: Any, poses: np.ndarray, w: np.ndarray | None):
+    """(W, w, tau_p, N, ok) at poses (n, 6) under the wrench w (n, 6) (None: gravity)."""
+    from .polygon import decompose
+
+    W, w_out, tau_p, nb, err = get_model(robot, codegen=True).tda(poses, w)
+    ok = np.ones(poses.shape[0], dtype=bool)
+    bad = ~(err < 1e-11)
+    if np.any(bad):
+        finite = np.isfinite(W[bad]).all(axis=(1, 2)) & np.isfinite(w_out[bad]).all(axis=1)
+        Wb = np.where(finite[:, None, None], W[bad], 0.0)
+        sub = decompose(Wb, np.where(finite[:, None], w_out[bad], 0.0))
+        tau_p[bad], nb[bad] = sub.tau_p, sub.N
+        ok[bad] = sub.ok & finite
+    return W, w_out, tau_p, nb, ok
+
+
+def _cable_index(cable: object, m: int) -> int:
+    if isinstance(cable, bool) or not isinstance(cable, (int, np.integer)):
+        raise InputError(f"cable: expected a cable number 1..{m}, got {cable!r}")
+    if not 1 <= int(cable) <= m:
+        raise InputError(f"cable: no cable {int(cable)}; cables are numbered 1..{m}")
+    return int(cable) - 1
+
+
+def inertial_wrench(robot: Any, rot: np.ndarray, acc: np.ndarray) -> np.ndarray:
+    """Gravity plus inertia of a translating platform, (n, 6) [N, N m].
+
+    With W tau + w = 0 and Newton's law m p_ddot = W_f tau + m g: w = [f; (R c) x f],
+    f = m (g - p_ddot), moments about the platform origin. No rotational term: the
+    orientation is fixed (angular velocity and acceleration zero).
+    """
+    g = np.array([0.0, 0.0, -robot.gravity])
+    f = robot.mass * (g[None, :] - acc)
+    rc = rot @ np.asarray(robot.com, dtype=float)
+    return np.hstack([f, np.cross(np.broadcast_to(rc, f.shape), f)])
+
+
+# --------------------------------------------------------------------- result
+COLUMNS_DOC = {
+    "t": "time since the collision (retreat start) [s]",
+    "x, y, z, roll, pitch, yaw": "platform pose [m, rad]",
+    "s": "release profile s(t) [-]",
+    "t_max_k": "applied upper bound of the released cable k [N]",
+    "tau_i": "tension of cable i = 1..m [N] (NaN where not found)",
+    "lam_1, lam_2": "null-space coordinates lambda [N], tau = tau_p + N lambda",
+    "found": "1 if a feasible tension distribution exists at t, else 0",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class RetreatPlan:
+    """A planned retreat and release of cable k (see the module docstring).
+
+    Attributes:
+        found: a target was reached and every sample has feasible tensions.
+        reason: why not, when ``found`` is False ("" otherwise).
+        robot_name, robot_digest: the robot.
+        cable: released cable 1..m.
+        start_pose: (6,) [m, rad]. target_pose: (6,) [m, rad] or None.
+        moved: the plan moves the platform (False: the start is in RSFW_k, a plain
+            release in place).
+        limits: the :class:`RetreatLimits`; profile: the release profile.
+        accel_scale: fraction of a_max and j_max the time law uses [-].
+        t: (N,) uniform sample times i dt [s].
+        pose: (N, 6) [m, rad]; velocity, acceleration: (N, 3) [m/s, m/s^2].
+        w_ext: (N, 6) gravity + inertia wrench at each sample [N, N m].
+        s: (N,) release profile [-]; t_max_k_nominal: (N,) its bound b(t) [N].
+        mu: (N,) smallest reachable tension of cable k at each sample [N] (NaN where
+            the sample is not statically feasible).
+        t_max_k: (N,) applied bound [N].
+        tau: (N, m) [N]; lam: (N, 2) [N]; found_samples: (N,); residual: (N,) |W tau + w|.
+        t_min, t_max: (m,) nominal bounds [N].
+        min_tau_k_start: the smallest tension of cable k at the start, at rest [N]: what
+            a partial release in place leaves.
+        motion_time: end of the motion [s]; path_length [m]; duration: last sample [s].
+        time_to_release: first time from which tau_k <= t_min,k + release_tol [s].
+        tau_adm: the detection threshold of cable k at the start [N]
+            (:func:`cdpr_ws.collision.tension_threshold`); tau_half: tau_adm / 2 [N].
+        time_to_half_f_adm: first time from which tau_k <= tau_half [s] (the hand force
+            is then under f_adm / 2, see docs/release.md).
+        f_adm: admissible force [N]; es: stiffness product of the threshold [N].
+        tried: targets tried; plan_time: wall time of the planning [s].
+    """
+
+    found: bool
+    reason: str
+    robot_name: str
+    robot_digest: str
+    cable: int
+    start_pose: np.ndarray
+    target_pose: np.ndarray | None
+    moved: bool
+    limits: RetreatLimits
+    profile: ReleaseProfile
+    accel_scale: float
+    t: np.ndarray
+    pose: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    w_ext: np.ndarray
+    s: np.ndarray
+    t_max_k_nominal: np.ndarray
+    mu: np.ndarray
+    t_max_k: np.ndarray
+    tau: np.ndarray
+    lam: np.ndarray
+    found_samples: np.ndarray
+    residual: np.ndarray
+    t_min: np.ndarray
+    t_max: np.ndarray
+    min_tau_k_start: float
+    motion_time: float
+    path_length: float
+    duration: float
+    time_to_release: float | None
+    tau_adm: float
+    tau_half: float
+    time_to_half_f_adm: float | None
+    f_adm: float
+    es: float
+    tried: int
+    plan_time: float
+
+    @property
+    def m(self) -> int:
+        """Number of cables."""
+        return self.t_min.shape[0]
+
+    @property
+    def index(self) -> int:
+        """0-based index of the released cable."""
+        return self.cable - 1
+
+    @property
+    def samples(self) -> int:
+        """Number of samples N."""
+        return self.t.shape[0]
+
+    def require(self) -> RetreatPlan:
+        """The plan itself when found; else raise :class:`NoRetreatError` with the reason."""
+        if not self.found:
+            raise NoRetreatError(self.reason)
+        return self
+
+    def summary(self) -> dict[str, Any]:
+        """The ``retreat`` JSON object of ``cdpr-ws release --retreat``."""
+        k = self.index
+        tau_k = self.tau[:, k]
+        ok = np.isfinite(tau_k)
+        return {
+            "found": self.found,
+            "reason": self.reason or None,
+            "target_pose": None if self.target_pose is None else self.target_pose.tolist(),
+            "duration": self.duration,
+            "time_to_release": self.time_to_release,
+            "time_to_half_f_adm": self.time_to_half_f_adm,
+            "path_length": self.path_length,
+            "max_tension": float(np.nanmax(self.tau)) if ok.any() else None,
+            "min_tau_k": float(np.nanmin(tau_k)) if ok.any() else None,
+            "moved": self.moved,
+            "motion_time": self.motion_time,
+            "min_tau_k_start": self.min_tau_k_start,
+            "tau_adm": self.tau_adm,
+            "tau_half": self.tau_half,
+            "f_adm": self.f_adm,
+            "accel_scale": self.accel_scale,
+            "samples": self.samples,
+            "max_residual": float(np.nanmax(self.residual)) if ok.any() else None,
+            "plan_time": self.plan_time,
+            "limits": self.limits.to_dict(),
+        }
+
+    def columns(self) -> list[str]:
+        """Column names of the CSV/JSON table."""
+        cols = ["t", "x", "y", "z", "roll", "pitch", "yaw", "s", "t_max_k"]
+        cols += [f"tau_{i + 1}" for i in range(self.m)]
+        return [*cols, "lam_1", "lam_2", "found"]
+
+    def table(self) -> np.ndarray:
+        """(N, len(columns())) float table (found as 0/1)."""
+        parts = [self.t[:, None], self.pose, self.s[:, None], self.t_max_k[:, None]]
+        parts += [self.tau, self.lam, self.found_samples[:, None].astype(float)]
+        return np.hstack(parts)
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Header row then one row per sample (shortest round-trip floats). Atomic."""
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        cols = self.columns()
+        writer.writerow(cols)
+        fcol = cols.index("found")
+        for row in self.table():
+            writer.writerow(
+                [str(int(v)) if j == fcol else repr(float(v)) for j, v in enumerate(row)]
+            )
+        return _atomic_write_text(Path(path), buf.getvalue())
+
+    def to_json(self, path: str | Path) -> Path:
+        """{format, robot, cable, retreat (the summary), columns, data, columns_doc}."""
+        table = self.table()
+        data = {}
+        for j, name in enumerate(self.columns()):
+            col = table[:, j]
+            data[name] = (
+                [bool(v) for v in col]
+                if name == "found"
+                else [float(v) if math.isfinite(v) else None for v in col]
+            )
+        obj = {
+            "format": "cdpr_ws.retreat/1",
+            "robot": self.robot_name,
+            "robot_digest": self.robot_digest,
+            "cable": self.cable,
+            "start_pose": self.start_pose.tolist(),
+            "retreat": self.summary(),
+            "t_min": self.t_min.tolist(),
+            "t_max": self.t_max.tolist(),
+            "columns": self.columns(),
+            "columns_doc": COLUMNS_DOC,
+            "data": data,
+        }
+        text = json.dumps(_jsonable(obj), indent=1, allow_nan=False)
+        return _atomic_write_text(Path(path), text + "\n")
+
+    def save(self, path: str | Path) -> Path:
+        """Write by extension: .csv or .json."""
+        path = Path(path)
+        writers = {".csv": self.to_csv, ".json": self.to_json}
+        if path.suffix.lower() not in writers:
+            raise InputError(f"{path}: unknown retreat output format; use .csv or .json")
+        return writers[path.suffix.lower()](path)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def _atomic_write_text(path: Path, text: str) -> Path:
+    """Write through a temporary file in the same folder, then os.replace."""
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"{path}: folder {folder} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except OSError as err:
+        raise InputError(f"{path}: cannot write here: {err.strerror or err}") from err
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        os.replace(tmp, path)
+    except OSError as err:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise InputError(f"{path}: cannot write: {err.strerror or err}") from err
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+# -------------------------------------------------------------------- planner
+def _first_from(t: np.ndarray, ok: np.ndarray) -> float | None:
+    """First time from which ``ok`` holds until the last sample (None if not at the end)."""
+    if ok.size == 0 or not ok[-1]:
+        return None
+    bad = np.nonzero(~ok)[0]
+    return float(t[0] if bad.size == 0 else t[bad[-1] + 1])
+
+
+def _clamp(tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Tensions within FEAS_TOL of a bound put on it (no -1e-15 N in the files)."""
+    out = tau.copy()
+    with np.errstate(invalid="ignore"):
+        near_lo = (out < lo) & (out >= lo - FEAS_TOL)
+        near_hi = (out > hi) & (out <= hi + FEAS_TOL)
+    out[near_lo] = np.broadcast_to(lo, out.shape)[near_lo]
+    out[near_hi] = np.broadcast_to(hi, out.shape)[near_hi]
+    return out
+
+
+def _nominal(profile: ReleaseProfile, t: np.ndarray, lo_k: float, hi_k: float):
+    """(s (N,), b (N,)): the rise of the profile, then held at 1."""
+    s = np.asarray(profile(np.minimum(t, profile.rise)), dtype=float)
+    return s, hi_k - s * (hi_k - lo_k)
+
+
+def _schedule(b: np.ndarray, mu: np.ndarray, lo_k: float, hi_k: float) -> np.ndarray:
+    """t_max,k(t) from the nominal bound b and the smallest reachable tension mu [N]."""
+    with np.errstate(invalid="ignore"):
+        raised = np.minimum(hi_k, np.maximum(b, mu + SCHEDULE_EPS))
+        out = np.where(mu <= lo_k, b, raised)
+    return np.where(np.isnan(mu), hi_k, out)  # not statically feasible: found is False
+
+
+class _Line:
+    """A straight translation from p0 to p1 with its double-S time law."""
+
+    def __init__(self, p0: np.ndarray, p1: np.ndarray, lim: RetreatLimits, scale: float):
+        self.p0, self.p1 = p0, p1
+        d = p1 - p0
+        self.length = float(np.linalg.norm(d))
+        self.dir = d / self.length if self.length > 0 else np.zeros(3)
+        self.a_peak = lim.a_max * scale
+        self.law = double_s(self.length, lim.v_max, lim.a_max * scale, lim.j_max * scale)
+        self.motion_time = float(self.law[0].sum())
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s, sd, sdd = _sample_law(*self.law, self.length, t)
+        return (
+            self.p0 + s[:, None] * self.dir,
+            sd[:, None] * self.dir,
+            sdd[:, None] * self.dir,
+        )
+
+
+def _margins(robot, pos, rpy, rot, acc):
+    """(margin_sfw (n,), min_tension_k for every cable (n, m)) at positions (n, 3) with
+    accelerations (n, 3)."""
+    n = pos.shape[0]
+    poses = np.hstack([pos, np.broadcast_to(rpy, (n, 3))])
+    w = inertial_wrench(robot, rot, acc)
+    _, _, tau_p, nb, ok = _decompose(robot, poses, w)
+    sfw = np.full(n, -np.inf)
+    low = np.full((n, robot.m), np.nan)
+    if ok.any():
+        a, _, c = polygon_margins(tau_p[ok], nb[ok], robot.t_min, robot.t_max)
+        sfw[ok], low[ok] = a, c
+    return sfw, low
+
+
+def _line_feasible(robot, line: _Line, rpy, rot, step: float) -> bool:
+    """Every check point of the line statically feasible at +-a_peak along it."""
+    n = max(2, math.ceil(line.length / step) + 1)
+    sig = np.linspace(0.0, line.length, n)
+    pos = line.p0 + sig[:, None] * line.dir
+    acc = line.a_peak * line.dir
+    pos3 = np.vstack([pos, pos])
+    acc3 = np.vstack([np.broadcast_to(acc, pos.shape), np.broadcast_to(-acc, pos.shape)])
+    sfw, _ = _margins(robot, pos3, rpy, rot, acc3)
+    return bool(np.all(sfw >= -FEAS_TOL))
+
+
+def _times(duration: float, dt: float) -> np.ndarray:
+    n = math.ceil(duration / dt - 1e-9) + 1
+    return np.arange(max(n, 2)) * dt
+
+
+def plan_retreat(
+    robot: Any,
+    pose: object,
+    cable: int,
+    limits: RetreatLimits | None = None,
+    *,
+    profile: ReleaseProfile | None = None,
+    f_adm: float | None = None,
+    es: float | None = None,
+) -> RetreatPlan:
+    """Plan the retreat and release of ``cable`` from ``pose`` (module docstring).
+
+    Args:
+        robot: a Robot with m = 8 cables (redundancy 2).
+        pose: (6,) start pose [m, rad], at rest, in the SFW.
+        cable: the caught cable, 1..m.
+        limits: :class:`RetreatLimits` (default: its documented defaults).
+        profile: release profile; only its rise is used (default: trapezoid, rise 0.2 s,
+            as ``cdpr-ws release``).
+        f_adm: admissible contact force [N] (default
+            :func:`cdpr_ws.collision.admissible_force` for the robot's cable).
+        es: stiffness product of the detection threshold [N] (default the robot's
+            ``cable.es_calibrated``).
+
+    Returns:
+        A :class:`RetreatPlan`; ``found`` False with a ``reason`` when no target is
+        reachable within the SFW.
+
+    Raises:
+        InputError: the robot is not 8-cable, the cable or limits are malformed, or the
+            pose is not in the SFW.
+    """
+    from .collision import admissible_force, tension_threshold
+    from .tension import solve_tensions
+
+    t_start = time.perf_counter()
+    if getattr(robot, "redundancy", None) != 2:
+        raise InputError(
+            f"retreat planning needs redundancy 2 (m = 8 cables); robot "
+            f"{getattr(robot, 'name', robot)!r} has m = {getattr(robot, 'm', '?')}"
+        )
+    lim = RetreatLimits() if limits is None else limits
+    if not isinstance(lim, RetreatLimits):
+        raise InputError(f"limits: expected a RetreatLimits, got {lim!r}")
+    prof = make_profile("trapezoid", 0.2, 0.2, 0.2) if profile is None else profile
+    if not isinstance(prof, ReleaseProfile):
+        raise InputError(f"profile: expected a ReleaseProfile, got {prof!r}")
+    m = robot.m
+    k = _cable_index(cable, m)
+    x = as_poses(pose, name="pose")
+    if x.shape[0] != 1:
+        raise InputError(f"pose: expected one pose (6,), got {x.shape[0]} poses")
+    x0 = x[0]
+    p0, rpy = x0[:3].copy(), x0[3:].copy()
+    rot = rotation_matrix(*rpy)
+    lo, hi = np.asarray(robot.t_min, float), np.asarray(robot.t_max, float)
+    if not math.isfinite(hi[k]):
+        raise InputError(f"t_max of released cable {k + 1} must be finite, got {hi[k]!r}")
+    sfw0, low0 = _margins(robot, p0[None, :], rpy, rot, np.zeros((1, 3)))
+    if not sfw0[0] >= -FEAS_TOL:
+        raise InputError(
+            f"pose {x0.tolist()}: outside the SFW of robot {robot.name!r} (margin "
+            f"{sfw0[0]:.4g} N): no equilibrium to retreat from"
+        )
+    mu0 = float(low0[0, k])
+    f_adm_v = (
+        admissible_force(cable_diameter=robot.cable.diameter) if f_adm is None else float(f_adm)
+    )
+    es_v = float(robot.cable.es_calibrated if es is None else es)
+
+    def finish(line: _Line | None, found: bool, reason: str, tried: int, scale: float):
+        if line is None:  # nothing reachable: an empty plan
+            t = np.zeros(1)
+            pos, vel, acc = p0[None, :], np.zeros((1, 3)), np.zeros((1, 3))
+            motion, length = 0.0, 0.0
+        else:
+            motion, length = line.motion_time, line.length
+            t = _times(max(motion, prof.rise), lim.dt)
+            pos, vel, acc = line.sample(t)
+        n = t.shape[0]
+        poses = np.hstack([pos, np.broadcast_to(rpy, (n, 3))])
+        w = inertial_wrench(robot, rot, acc)
+        s, b = _nominal(prof, t, lo[k], hi[k])
+        _, low = _margins(robot, pos, rpy, rot, acc)
+        mu = low[:, k]
+        sched = _schedule(b, mu, lo[k], hi[k])
+        t_max_all = np.broadcast_to(hi, (n, m)).copy()
+        t_max_all[:, k] = sched
+        res = solve_tensions(robot, poses, w, lo, t_max_all, method="polygon", codegen=True)
+        fs = res.found.copy()
+        tau = _clamp(res.tau, lo, t_max_all)
+        tau_k = tau[:, k]
+        with np.errstate(invalid="ignore"):
+            released = _first_from(t, fs & (tau_k <= lo[k] + lim.release_tol))
+        tau_ff = float(tau[0, k]) if fs[0] else float("nan")
+        tau_adm = (
+            float(tension_threshold(tau_ff, f_adm_v, es_v)) if math.isfinite(tau_ff) else math.nan
+        )
+        with np.errstate(invalid="ignore"):
+            half = _first_from(t, fs & (tau_k <= 0.5 * tau_adm))
+        ok = found and bool(fs.all()) and released is not None
+        if found and not ok:
+            reason = "the sampled plan has an infeasible sample"
+        return RetreatPlan(
+            found=ok,
+            reason="" if ok else reason,
+            robot_name=robot.name,
+            robot_digest=robot.digest(),
+            cable=k + 1,
+            start_pose=x0.copy(),
+            target_pose=None if line is None else np.concatenate([line.p1, rpy]),
+            moved=line is not None and line.length > 0,
+            limits=lim,
+            profile=prof,
+            accel_scale=scale,
+            t=t,
+            pose=poses,
+            velocity=vel,
+            acceleration=acc,
+            w_ext=w,
+            s=s,
+            t_max_k_nominal=b,
+            mu=mu,
+            t_max_k=sched,
+            tau=tau,
+            lam=res.lam,
+            found_samples=fs,
+            residual=res.residual,
+            t_min=lo.copy(),
+            t_max=hi.copy(),
+            min_tau_k_start=mu0,
+            motion_time=motion,
+            path_length=length,
+            duration=float(t[-1]),
+            time_to_release=released,
+            tau_adm=tau_adm,
+            tau_half=0.5 * tau_adm,
+            time_to_half_f_adm=half,
+            f_adm=f_adm_v,
+            es=es_v,
+            tried=tried,
+            plan_time=time.perf_counter() - t_start,
+        )
+
+    if mu0 <= lo[k]:  # inside RSFW_k (or the full release is feasible): release in place
+        return finish(_Line(p0, p0, lim, 1.0), True, "", 0, 1.0)
+
+    cand = retreat_targets(robot, k + 1, rpy, step=lim.target_step, margin=lim.target_margin)
+    diff = cand - p0
+    dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    near = dist <= lim.max_distance
+    cand, dist = cand[near], dist[near]
+    if cand.shape[0] == 0:
+        where = "" if math.isinf(lim.max_distance) else f" within {lim.max_distance:g} m"
+        return finish(
+            None,
+            False,
+            f"no pose of RSFW_{k + 1} (margin >= {lim.target_margin:g} N) in the SFW{where} "
+            f"at orientation {rpy.tolist()}; only a partial release in place, to "
+            f"{mu0:.4g} N, is possible",
+            0,
+            1.0,
+        )
+    if dist.shape[0] > lim.max_tries:
+        part = np.argpartition(dist, lim.max_tries - 1)[: lim.max_tries]
+    else:
+        part = np.arange(dist.shape[0])
+    order = part[np.argsort(dist[part], kind="stable")]
+    tried = 0
+    for scale in ACCEL_SCALES:
+        best: tuple[float, float, _Line] | None = None
+        feasible = 0
+        for idx in order:
+            tried += 1
+            line = _Line(p0, cand[idx], lim, scale)
+            if not _line_feasible(robot, line, rpy, rot, lim.path_step):
+                continue
+            feasible += 1
+            t_rel = _coarse_release_time(robot, line, prof, k, rpy, rot, lo, hi)
+            key = (t_rel, line.motion_time)
+            if best is None or key < best[:2]:
+                best = (t_rel, line.motion_time, line)
+            if feasible >= lim.candidates:
+                break
+        if best is not None:
+            plan = finish(best[2], True, "", tried, scale)
+            if plan.found:
+                return plan
+    return finish(
+        None,
+        False,
+        f"no straight, statically feasible path from the pose to RSFW_{k + 1} among the "
+        f"{len(order)} nearest targets (accelerations down to {ACCEL_SCALES[-1]:g} a_max); "
+        f"only a partial release in place, to {mu0:.4g} N, is possible",
+        tried,
+        ACCEL_SCALES[-1],
+    )
+
+
+COARSE_DT = 0.01
+"""Time step [s] of the release-time estimate that ranks the candidate targets."""
+
+
+def _coarse_release_time(robot, line: _Line, prof, k, rpy, rot, lo, hi) -> float:
+    """The time [s] from which the schedule stays at t_min,k, on a COARSE_DT grid."""
+    t = _times(max(line.motion_time, prof.rise), COARSE_DT)
+    pos, _, acc = line.sample(t)
+    _, low = _margins(robot, pos, rpy, rot, acc)
+    _, b = _nominal(prof, t, lo[k], hi[k])
+    sched = _schedule(b, low[:, k], lo[k], hi[k])
+    with np.errstate(invalid="ignore"):
+        r = _first_from(t, sched <= lo[k])
+    return math.inf if r is None else r
