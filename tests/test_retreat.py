@@ -1,0 +1,344 @@
+"""Retreat planning (cdpr_ws.retreat), checked with code independent of cdpr_ws.model.
+
+W is rebuilt here from the robot file with numpy, the inertial wrench from Newton's law,
+the smallest reachable tension and RSFW_k membership from scipy's linprog, and the
+limits from finite differences of the sampled trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linprog
+
+from cdpr_ws.errors import CdprError, InputError
+from cdpr_ws.retreat import NoRetreatError, RetreatLimits, double_s, plan_retreat
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib  # type: ignore[no-redef]
+
+CRAFT_FILE = Path(__file__).resolve().parents[1] / "cdpr_ws" / "robots" / "craft.toml"
+
+# (pose, cable) pairs outside RSFW_k on CRAFT (min tau_k > 0 at rest)
+OUTSIDE = [
+    ([1.0, 1.0, 0.5, 0, 0, 0], 1),
+    ([2.5, 3.0, 0.5, 0, 0, 0], 5),
+    ([0.6, 0.6, 1.5, 0, 0, 0], 1),
+]
+COARSE = RetreatLimits(dt=0.005)
+
+
+def _craft_file() -> dict:
+    with open(CRAFT_FILE, "rb") as fh:
+        data = tomllib.load(fh)
+    return {
+        "a": np.array([c["a"] for c in data["cables"]], dtype=float),
+        "b": np.array([c["b"] for c in data["cables"]], dtype=float),
+        "mass": float(data["platform"]["mass"]),
+        "com": np.array(data["platform"]["com"], dtype=float),
+        "g": float(data["gravity"]),
+        "t_min": float(data["tension"]["t_min"]),
+        "t_max": float(data["tension"]["t_max"]),
+    }
+
+
+def _rot(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    def rx(a):
+        return np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+
+    def ry(a):
+        return np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+
+    def rz(a):
+        return np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+
+    return rz(yaw) @ ry(pitch) @ rx(roll)
+
+
+def _wrench_matrix(geo: dict, pose: np.ndarray) -> np.ndarray:
+    """W (6, m): column i = [u_i; (R b_i) x u_i], u_i from B_i towards A_i."""
+    r = _rot(*pose[3:])
+    rb = geo["b"] @ r.T
+    l_vec = geo["a"] - pose[:3] - rb
+    u = l_vec / np.linalg.norm(l_vec, axis=1, keepdims=True)
+    return np.vstack([u.T, np.cross(rb, u).T])
+
+
+def _newton_residual(geo: dict, pose: np.ndarray, acc: np.ndarray, tau: np.ndarray) -> float:
+    """|sum of forces - m a| and |sum of moments about P - (R c) x m a| for a translating
+    platform (no angular velocity), i.e. |W tau + w| with the inertial wrench."""
+    W = _wrench_matrix(geo, pose)
+    m = geo["mass"]
+    grav = np.array([0.0, 0.0, -m * geo["g"]])
+    rc = _rot(*pose[3:]) @ geo["com"]
+    force = W[:3] @ tau + grav - m * acc
+    moment = W[3:] @ tau + np.cross(rc, grav) - np.cross(rc, m * acc)
+    return float(np.linalg.norm(np.concatenate([force, moment])))
+
+
+def _lp_min_tau_k(W, w, lo, hi, k):
+    """min tau_k s.t. W tau + w = 0, lo <= tau <= hi (cable k: 0 <= tau_k <= hi_k)."""
+    bounds = [(lo[i], hi[i]) for i in range(W.shape[1])]
+    bounds[k] = (0.0, hi[k])
+    c = np.zeros(W.shape[1])
+    c[k] = 1.0
+    res = linprog(c, A_eq=W, b_eq=-w, bounds=bounds, method="highs")
+    return res.fun if res.status == 0 else math.nan
+
+
+def _inertial(geo, pose, acc):
+    m = geo["mass"]
+    f = m * (np.array([0.0, 0.0, -geo["g"]]) - acc)
+    rc = _rot(*pose[3:]) @ geo["com"]
+    return np.concatenate([f, np.cross(rc, f)])
+
+
+def _check_plan(plan, geo, lim: RetreatLimits) -> None:
+    """Every invariant of a found plan, with independent code."""
+    assert plan.found, plan.reason
+    k = plan.index
+    m = plan.m
+    lo = np.broadcast_to(geo["t_min"], (m,)).astype(float)
+    hi = np.broadcast_to(geo["t_max"], (m,)).astype(float)
+    # uniform grid from 0, at rest at both ends
+    assert np.allclose(np.diff(plan.t), lim.dt, rtol=0, atol=1e-12)
+    assert plan.t[0] == 0.0
+    # tensions within bounds, tau_k under the applied bound, Newton to 1e-6 N
+    assert plan.found_samples.all()
+    assert np.all(plan.tau >= lo - 1e-9)
+    assert np.all(plan.tau <= hi + 1e-9)
+    assert np.all(plan.tau[:, k] <= plan.t_max_k + 1e-9)
+    for i in range(plan.samples):
+        r = _newton_residual(geo, plan.pose[i], plan.acceleration[i], plan.tau[i])
+        assert r <= 1e-6, (i, r)
+    # the bound never drops faster than the release profile (trapezoid rise, then 0)
+    rise = plan.profile.rise
+    nominal = hi[k] - np.minimum(plan.t / rise, 1.0) * (hi[k] - lo[k])
+    assert np.all(plan.t_max_k >= nominal - 1e-9)
+    assert np.all(plan.t_max_k <= hi[k] + 1e-12)
+    # where it is above the profile, the pose allows no lower bound: the LP agrees
+    for i in range(0, plan.samples, max(1, plan.samples // 40)):
+        W = _wrench_matrix(geo, plan.pose[i])
+        w = _inertial(geo, plan.pose[i], plan.acceleration[i])
+        mu = _lp_min_tau_k(W, w, lo, hi, k)
+        assert plan.t_max_k[i] >= mu - 1e-6, (i, mu)
+        if plan.t_max_k[i] > nominal[i] + 1e-9:
+            assert plan.t_max_k[i] <= mu + 1e-5, (i, plan.t_max_k[i], mu)
+    # released at the end, at rest at the target
+    assert plan.tau[-1, k] <= lo[k] + lim.release_tol
+    assert plan.time_to_release is not None and plan.time_to_release <= plan.duration
+    j = round(plan.time_to_release / lim.dt)
+    assert np.all(plan.tau[j:, k] <= lo[k] + lim.release_tol)
+    assert j == 0 or plan.tau[j - 1, k] > lo[k] + lim.release_tol
+    assert np.allclose(plan.pose[-1], plan.target_pose, atol=1e-12)
+    # the limits, by finite differences of the sampled positions
+    p = plan.pose[:, :3]
+    dt = lim.dt
+    v = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    a = np.linalg.norm(np.diff(p, 2, axis=0), axis=1) / dt**2
+    jerk = np.linalg.norm(np.diff(p, 3, axis=0), axis=1) / dt**3
+    assert v.max() <= lim.v_max * (1 + 1e-9) + 1e-9
+    assert a.max() <= lim.a_max * (1 + 1e-9) + 1e-6
+    assert jerk.max() <= lim.j_max * (1 + 1e-6) + 1e-3
+    # orientation fixed: a pure translation
+    assert np.all(plan.pose[:, 3:] == plan.start_pose[3:])
+
+
+def _in_rsfw_lp(geo, pose, k) -> bool:
+    """Feasible with tau_k = 0 and the other cables within their bounds (static)."""
+    W = _wrench_matrix(geo, np.asarray(pose, dtype=float))
+    w = _inertial(geo, np.asarray(pose, dtype=float), np.zeros(3))
+    m = W.shape[1]
+    lo = np.broadcast_to(geo["t_min"], (m,))
+    hi = np.broadcast_to(geo["t_max"], (m,))
+    bounds = [(float(lo[i]), float(hi[i])) for i in range(m)]
+    bounds[k] = (0.0, 0.0)
+    res = linprog(np.zeros(m), A_eq=W, b_eq=-w, bounds=bounds, method="highs")
+    return res.status == 0
+
+
+@pytest.fixture(scope="module")
+def geo() -> dict:
+    return _craft_file()
+
+
+@pytest.mark.parametrize(("pose", "cable"), OUTSIDE)
+def test_plan_outside_rsfw_satisfies_every_constraint(craft, geo, pose, cable):
+    assert not _in_rsfw_lp(geo, pose, cable - 1)  # the case the planner is for
+    plan = plan_retreat(craft, pose, cable, COARSE)
+    assert plan.moved and plan.path_length > 0
+    _check_plan(plan, geo, COARSE)
+    assert _in_rsfw_lp(geo, plan.target_pose, cable - 1)
+    # the motion really needs the inertial wrench: the check is not vacuous
+    assert np.abs(plan.acceleration).max() > 0.1
+
+
+def test_asymmetric_tilted_robot_with_an_offset_centre_of_mass(asym):
+    # the geometry as data (not through cdpr_ws.model): the moment of the inertial
+    # force about P, (R c) x m (g - a), is non-zero here
+    geo = {
+        "a": np.array(asym.a),
+        "b": np.array(asym.b),
+        "mass": asym.mass,
+        "com": np.array(asym.com),
+        "g": asym.gravity,
+        "t_min": np.array(asym.t_min),
+        "t_max": np.array(asym.t_max),
+    }
+    lim = RetreatLimits(dt=0.01, target_step=0.1)
+    pose = [1.935, 1.942, 0.982, 0.05, -0.03, 0.08]
+    assert not _in_rsfw_lp(geo, pose, 1)
+    plan = plan_retreat(asym, pose, 2, lim)
+    assert plan.moved
+    _check_plan(plan, geo, lim)
+    assert _in_rsfw_lp(geo, plan.target_pose, 1)
+
+
+def test_plan_at_the_default_period_is_released_and_consistent(craft, geo):
+    lim = RetreatLimits()
+    plan = plan_retreat(craft, OUTSIDE[0][0], OUTSIDE[0][1], lim)
+    _check_plan(plan, geo, lim)
+    assert lim.dt == 0.001
+
+
+def test_inside_rsfw_is_a_plain_release_without_motion(craft, geo):
+    pose = [2.5, 3.0, 0.5, 0, 0, 0]  # the paper's pose: cable 1 can be released there
+    assert _in_rsfw_lp(geo, pose, 0)
+    plan = plan_retreat(craft, pose, 1, COARSE)
+    assert plan.found and not plan.moved and plan.path_length == 0.0
+    assert np.all(plan.pose == np.asarray(pose, dtype=float))
+    assert np.all(plan.acceleration == 0) and np.all(plan.velocity == 0)
+    # the bound is exactly the trapezoid's rise: t_max (1 - t / rise), then 0
+    expected = 80.0 * (1.0 - np.minimum(plan.t / 0.2, 1.0))
+    assert np.allclose(plan.t_max_k, expected, atol=1e-12)
+    assert plan.duration == pytest.approx(0.2)
+    assert plan.time_to_release <= 0.2 + 1e-12
+    _check_plan(plan, geo, COARSE)
+
+
+def test_time_law_is_the_double_s_closed_form():
+    # a long move reaches v, a and j: T = L / v + v / a + a / j (zero boundary speeds)
+    L, v, a, j = 3.0, 0.5, 2.0, 20.0
+    durations, _, states = double_s(L, v, a, j)
+    assert durations.sum() == pytest.approx(L / v + v / a + a / j, rel=1e-12)
+    assert states[-1] == pytest.approx([L, 0.0, 0.0], abs=1e-12)
+    # a short move reaches neither v nor a: four jerk phases of (L / 2j)^(1/3)
+    L = 1e-3
+    durations, _, states = double_s(L, v, a, j)
+    assert durations.sum() == pytest.approx(4 * (L / (2 * j)) ** (1 / 3), rel=1e-12)
+    assert states[-1] == pytest.approx([L, 0.0, 0.0], abs=1e-15)
+
+
+def test_retreat_is_faster_with_larger_limits(craft):
+    pose, cable = OUTSIDE[0]
+    slow = plan_retreat(craft, pose, cable, RetreatLimits(dt=0.01, v_max=0.25))
+    fast = plan_retreat(craft, pose, cable, RetreatLimits(dt=0.01, v_max=1.0))
+    assert slow.found and fast.found
+    assert fast.time_to_release < slow.time_to_release
+
+
+def test_half_f_adm_level_comes_from_the_detection_threshold(craft):
+    from cdpr_ws.collision import delta_tau_paper
+
+    plan = plan_retreat(craft, *OUTSIDE[0], COARSE)
+    tau_ff = plan.tau[0, 0]
+    # the mid-point model: tau_adm = tau_ff + dtau(tau_ff, 19.95 N, ES = 625 N)
+    tau_adm = tau_ff + float(delta_tau_paper(tau_ff, 0.0007 * 0.015 * 190e4, 625.0))
+    assert plan.tau_half == pytest.approx(tau_adm / 2, rel=1e-12)
+    j = round(plan.time_to_half_f_adm / COARSE.dt)
+    assert np.all(plan.tau[j:, 0] <= plan.tau_half)
+    assert j == 0 or plan.tau[j - 1, 0] > plan.tau_half
+    assert plan.time_to_half_f_adm <= plan.time_to_release
+
+
+def test_no_target_within_reach_is_a_result_with_a_reason(craft):
+    plan = plan_retreat(craft, *OUTSIDE[0], RetreatLimits(dt=0.01, max_distance=0.05))
+    assert not plan.found
+    assert "RSFW_1" in plan.reason and "0.05 m" in plan.reason and "\n" not in plan.reason
+    assert plan.target_pose is None
+    with pytest.raises(NoRetreatError, match="RSFW_1") as err:
+        plan.require()
+    assert isinstance(err.value, CdprError)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"v_max": -1.0}, "v_max"),
+        ({"v_max": float("nan")}, "v_max"),
+        ({"a_max": 1e6}, "a_max"),
+        ({"j_max": 0.0}, "j_max"),
+        ({"dt": 1.0}, "dt"),
+        ({"target_step": 1e-4}, "target_step"),
+        ({"candidates": 0}, "candidates"),
+        ({"max_distance": -1.0}, "max_distance"),
+    ],
+)
+def test_absurd_limits_are_input_errors(kwargs, match):
+    with pytest.raises(InputError, match=match) as err:
+        RetreatLimits(**kwargs)
+    assert "\n" not in str(err.value)
+
+
+def test_bad_pose_and_cable_are_input_errors(craft):
+    with pytest.raises(InputError, match="outside the SFW"):
+        plan_retreat(craft, [1.8, 2.1, 2.7, 0, 0, 0], 1)  # just under the frame
+    with pytest.raises(InputError, match="cable"):
+        plan_retreat(craft, [2.5, 3.0, 0.5, 0, 0, 0], 9)
+    with pytest.raises(InputError, match="pose"):
+        plan_retreat(craft, [2.5, 3.0, 0.5], 1)
+
+
+def test_outputs_have_the_columns_and_round_trip(craft, tmp_path):
+    import csv
+    import json
+
+    plan = plan_retreat(craft, *OUTSIDE[1], RetreatLimits(dt=0.02))
+    path = plan.save(tmp_path / "r.csv")
+    rows = list(csv.reader(path.open()))
+    head = rows[0]
+    for name in ("t", "x", "y", "z", "roll", "pitch", "yaw", "t_max_k", "tau_1", "tau_8"):
+        assert name in head
+    assert len(rows) == plan.samples + 1
+    got = np.array([float(v) for v in rows[-1][head.index("x") : head.index("yaw") + 1]])
+    assert np.array_equal(got, plan.pose[-1])
+    data = json.loads(plan.save(tmp_path / "r.json").read_text())
+    keys = {"found", "target_pose", "duration", "time_to_release", "time_to_half_f_adm"}
+    keys |= {"path_length", "max_tension", "min_tau_k"}
+    assert keys <= set(data["retreat"])
+    assert data["retreat"]["min_tau_k"] >= 0.0  # clamped: no -1e-15 N
+    with pytest.raises(InputError, match="format"):
+        plan.save(tmp_path / "r.txt")
+
+
+@settings(
+    max_examples=6,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(
+    x=st.floats(0.5, 3.2),
+    y=st.floats(0.5, 3.8),
+    z=st.floats(0.2, 2.0),
+    cable=st.integers(1, 8),
+)
+def test_any_sfw_start_gives_a_consistent_plan(craft, geo, x, y, z, cable):
+    pose = [x, y, z, 0.0, 0.0, 0.0]
+    lim = RetreatLimits(dt=0.01)
+    try:
+        plan = plan_retreat(craft, pose, cable, lim)
+    except InputError as err:
+        assert "outside the SFW" in str(err)
+        return
+    if plan.found:
+        _check_plan(plan, geo, lim)
+        assert _in_rsfw_lp(geo, plan.target_pose, cable - 1)
+    else:
+        assert plan.reason
