@@ -15,10 +15,9 @@ RSFW_k"):
 2. **Path.** A straight line from the start to a target, at the start orientation (a
    pure translation: no angular velocity or acceleration, so the inertial wrench is
    the platform mass times the linear acceleration, applied at the centre of mass). It
-   is accepted when its check points (every ``path_step``) are statically feasible
-   under the wrench of the largest acceleration the time law uses, forwards and
-   backwards. The poses where a given acceleration is feasible form a convex set in
-   that acceleration, so the two extremes cover every acceleration in between.
+   is accepted when every sample of its trajectory on a ``COARSE_DT`` = 10 ms grid (at
+   most 5 mm apart at 0.5 m/s) is statically feasible under its own wrench of gravity
+   and inertia; the final plan is then checked at every dt sample.
 3. **Time law.** The time-optimal rest-to-rest double-S profile along the line under
    ``v_max``, ``a_max``, ``j_max`` (piecewise-constant jerk, closed form). When no
    line is feasible at ``a_max``, the accelerations are scaled by 1/2 and 1/4.
@@ -126,7 +125,6 @@ class RetreatLimits:
         max_distance: largest distance from the start to a target [m]. Default inf.
         candidates: feasible targets compared by their release time. Default 4.
         max_tries: nearest targets tried before giving up. Default 64.
-        path_step: spacing of the feasibility check points on a line [m]. Default 0.02.
         release_tol: tau_k <= t_min,k + release_tol counts as released [N]. Default 1e-6.
     """
 
@@ -139,7 +137,6 @@ class RetreatLimits:
     max_distance: float = math.inf
     candidates: int = 4
     max_tries: int = 64
-    path_step: float = 0.02
     release_tol: float = 1e-6
 
     def __post_init__(self) -> None:
@@ -153,7 +150,6 @@ class RetreatLimits:
         )
         if self.target_step < 0.005:
             raise InputError(f"target_step: {self.target_step:g} m is below 0.005 m")
-        object.__setattr__(self, "path_step", _positive(self.path_step, "path_step", "m", 1.0))
         for name in ("target_margin", "release_tol"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0.0:
@@ -185,7 +181,6 @@ class RetreatLimits:
                 "max_distance",
                 "candidates",
                 "max_tries",
-                "path_step",
                 "release_tol",
             )
         }
@@ -655,18 +650,6 @@ def _margins(robot, pos, rpy, rot, acc):
     return sfw, low
 
 
-def _line_feasible(robot, line: _Line, rpy, rot, step: float) -> bool:
-    """Every check point of the line statically feasible at +-a_peak along it."""
-    n = max(2, math.ceil(line.length / step) + 1)
-    sig = np.linspace(0.0, line.length, n)
-    pos = line.p0 + sig[:, None] * line.dir
-    acc = line.a_peak * line.dir
-    pos3 = np.vstack([pos, pos])
-    acc3 = np.vstack([np.broadcast_to(acc, pos.shape), np.broadcast_to(-acc, pos.shape)])
-    sfw, _ = _margins(robot, pos3, rpy, rot, acc3)
-    return bool(np.all(sfw >= -FEAS_TOL))
-
-
 def _times(duration: float, dt: float) -> np.ndarray:
     n = math.ceil(duration / dt - 1e-9) + 1
     return np.arange(max(n, 2)) * dt
@@ -847,10 +830,10 @@ def plan_retreat(
         for idx in order:
             tried += 1
             line = _Line(p0, cand[idx], lim, scale)
-            if not _line_feasible(robot, line, rpy, rot, lim.path_step):
+            ok, t_rel = _coarse_check(robot, line, prof, k, rpy, rot, lo, hi)
+            if not ok:
                 continue
             feasible += 1
-            t_rel = _coarse_release_time(robot, line, prof, k, rpy, rot, lo, hi)
             key = (t_rel, line.motion_time)
             if best is None or key < best[:2]:
                 best = (t_rel, line.motion_time, line)
@@ -875,13 +858,16 @@ COARSE_DT = 0.01
 """Time step [s] of the release-time estimate that ranks the candidate targets."""
 
 
-def _coarse_release_time(robot, line: _Line, prof, k, rpy, rot, lo, hi) -> float:
-    """The time [s] from which the schedule stays at t_min,k, on a COARSE_DT grid."""
+def _coarse_check(robot, line: _Line, prof, k, rpy, rot, lo, hi) -> tuple[bool, float]:
+    """(every COARSE_DT sample of the trajectory statically feasible under its own
+    gravity + inertia wrench, the time [s] from which the schedule stays at t_min,k)."""
     t = _times(max(line.motion_time, prof.rise), COARSE_DT)
     pos, _, acc = line.sample(t)
-    _, low = _margins(robot, pos, rpy, rot, acc)
+    sfw, low = _margins(robot, pos, rpy, rot, acc)
+    if not np.all(sfw >= -FEAS_TOL):
+        return False, math.inf
     _, b = _nominal(prof, t, lo[k], hi[k])
     sched = _schedule(b, low[:, k], lo[k], hi[k])
     with np.errstate(invalid="ignore"):
         r = _first_from(t, sched <= lo[k])
-    return math.inf if r is None else r
+    return True, math.inf if r is None else r
