@@ -259,8 +259,9 @@ def _bounds_key(robot: Any) -> tuple:
 
 
 def _target_grid(robot: Any, orientation: np.ndarray, step: float):
-    """(positions (P, 3) [m], margin_sfw (P,) [N], margin_rsfw (P, m) [N]) of the robot's
-    default box at ``orientation`` and ``step``; cached."""
+    """(grid, positions (P, 3) [m], margin_sfw (P,) [N], margin_rsfw (P, m) [N]) of every
+    point of the robot's default box at ``orientation`` and ``step`` (margins -inf where
+    W is rank-deficient); cached."""
     key = (*_bounds_key(robot), tuple(np.round(orientation, 12)), float(step))
     with _TARGETS_LOCK:
         hit = _TARGETS.get(key)
@@ -269,8 +270,11 @@ def _target_grid(robot: Any, orientation: np.ndarray, step: float):
     grid = Grid.default(robot, step, orientation)
     poses = grid.poses()
     _, _, tau_p, nb, ok = _decompose(robot, poses, None)
-    sfw, rsfw, _ = polygon_margins(tau_p[ok], nb[ok], robot.t_min, robot.t_max, release_map=False)
-    out = (poses[ok, :3].copy(), sfw, rsfw)
+    sfw = np.full(poses.shape[0], -np.inf)
+    rsfw = np.full((poses.shape[0], robot.m), -np.inf)
+    a, b, _ = polygon_margins(tau_p[ok], nb[ok], robot.t_min, robot.t_max, release_map=False)
+    sfw[ok], rsfw[ok] = a, b
+    out = (grid, poses[:, :3].copy(), sfw, rsfw)
     with _TARGETS_LOCK:
         if len(_TARGETS) > 8:
             _TARGETS.clear()
@@ -294,7 +298,7 @@ def retreat_targets(
     with _TARGETS_LOCK:
         hit = _CANDIDATES.get(key)
     if hit is None:
-        pos, sfw, rsfw = _target_grid(robot, rpy, step)
+        _, pos, sfw, rsfw = _target_grid(robot, rpy, step)
         hit = pos[(sfw >= -FEAS_TOL) & (rsfw[:, k] >= margin)]
         hit.flags.writeable = False
         with _TARGETS_LOCK:
@@ -386,6 +390,8 @@ class RetreatPlan:
             is then under f_adm / 2, see docs/release.md).
         f_adm: admissible force [N]; es: stiffness product of the threshold [N].
         tried: targets tried; plan_time: wall time of the planning [s].
+        waypoints: (W, 6) the start, the corners of a grid path and the target [m, rad]
+            (W = 2 for a straight line); None when nothing was found.
     """
 
     found: bool
@@ -426,6 +432,7 @@ class RetreatPlan:
     es: float
     tried: int
     plan_time: float
+    waypoints: np.ndarray | None = None
 
     @property
     def m(self) -> int:
@@ -464,6 +471,7 @@ class RetreatPlan:
             "max_tension": float(np.nanmax(self.tau)) if ok.any() else None,
             "min_tau_k": float(np.nanmin(tau_k)) if ok.any() else None,
             "moved": self.moved,
+            "waypoints": None if self.waypoints is None else self.waypoints.tolist(),
             "motion_time": self.motion_time,
             "min_tau_k_start": self.min_tau_k_start,
             "tau_adm": self.tau_adm,
@@ -635,6 +643,117 @@ class _Line:
         )
 
 
+class _Path:
+    """Straight segments in sequence, each rest to rest (a grid path, shortcut)."""
+
+    def __init__(self, segments: list[_Line]):
+        self.segments = segments
+        self.p0, self.p1 = segments[0].p0, segments[-1].p1
+        self.length = float(sum(seg.length for seg in segments))
+        self.starts = np.cumsum([0.0] + [seg.motion_time for seg in segments])
+        self.motion_time = float(self.starts[-1])
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = t.shape[0]
+        pos, vel, acc = np.empty((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+        pos[:] = self.p1
+        idx = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments))
+        for i, seg in enumerate(self.segments):
+            sel = idx == i
+            if sel.any():
+                pos[sel], vel[sel], acc[sel] = seg.sample(t[sel] - self.starts[i])
+        return pos, vel, acc
+
+
+GRID_FREE_MARGIN = 2.0
+"""Smallest static SFW margin [N] of a grid point the fallback grid path may cross."""
+
+_FIELDS: dict[tuple, np.ndarray] = {}
+
+
+def _distance_field(robot, rpy, lim: RetreatLimits, k: int):
+    """(grid, positions, free mask, BFS steps to the nearest target (-1: unreachable))
+    over the free grid points (26-neighbourhood); cached per robot, orientation, cable."""
+    from scipy.ndimage import binary_dilation
+
+    grid, pos, sfw, rsfw = _target_grid(robot, rpy, lim.target_step)
+    key = (*_bounds_key(robot), tuple(np.round(rpy, 12)), lim.target_step, lim.target_margin, k)
+    with _TARGETS_LOCK:
+        field = _FIELDS.get(key)
+    free = (sfw >= GRID_FREE_MARGIN).reshape(grid.shape)
+    if field is None:
+        target = free & (rsfw[:, k] >= lim.target_margin).reshape(grid.shape)
+        field = np.full(grid.shape, -1, dtype=np.int32)
+        field[target] = 0
+        front, d = target, 0
+        ball = np.ones((3, 3, 3), dtype=bool)
+        while front.any():
+            d += 1
+            front = binary_dilation(front, ball) & free & (field < 0)
+            field[front] = d
+        with _TARGETS_LOCK:
+            if len(_FIELDS) > 64:
+                _FIELDS.clear()
+            _FIELDS[key] = field
+    return grid, pos, free, field
+
+
+def _grid_path(robot, p0, rpy, rot, lim, k, scale, prof, lo, hi) -> _Path | None:
+    """The fallback: descend the BFS field from a grid point near the start to a target,
+    then shortcut greedily (farthest node reachable by a feasible straight segment)."""
+    grid, pos, _, field = _distance_field(robot, rpy, lim, k)
+    shape = grid.shape
+    flat = field.reshape(-1)
+    reach = np.nonzero(flat > 0)[0]
+    if reach.size == 0:
+        return None
+    dist = np.linalg.norm(pos[reach] - p0, axis=1)
+    order = reach[np.argsort(dist)[:8]]
+
+    def feasible(a: np.ndarray, b: np.ndarray) -> bool:
+        return _coarse_check(robot, _Line(a, b, lim, scale), prof, k, rpy, rot, lo, hi)[0]
+
+    offsets = np.array(
+        [
+            (i, j, m)
+            for i in (-1, 0, 1)
+            for j in (-1, 0, 1)
+            for m in (-1, 0, 1)
+            if (i, j, m) != (0, 0, 0)
+        ]
+    )
+    for start in order:
+        if not feasible(p0, pos[start]):
+            continue
+        ijk = np.array(np.unravel_index(start, shape))
+        nodes = [int(start)]
+        while field[tuple(ijk)] > 0:
+            nb = ijk + offsets
+            inside = np.all((nb >= 0) & (nb < np.array(shape)), axis=1)
+            nb = nb[inside]
+            vals = field[nb[:, 0], nb[:, 1], nb[:, 2]]
+            down = nb[vals == field[tuple(ijk)] - 1]
+            ijk = down[0]
+            nodes.append(int(np.ravel_multi_index(tuple(ijk), shape)))
+        points = [p0] + [pos[i] for i in nodes]
+        segments: list[_Line] = []
+        cur = 0
+        while cur < len(points) - 1:
+            nxt = cur + 1
+            for j in range(len(points) - 1, cur + 1, -1):
+                if feasible(points[cur], points[j]):
+                    nxt = j
+                    break
+            else:
+                if not feasible(points[cur], points[nxt]):
+                    break
+            segments.append(_Line(points[cur], points[nxt], lim, scale))
+            cur = nxt
+        else:
+            return _Path(segments)
+    return None
+
+
 def _margins(robot, pos, rpy, rot, acc):
     """(margin_sfw (n,), min_tension_k for every cable (n, m)) at positions (n, 3) with
     accelerations (n, 3)."""
@@ -725,7 +844,7 @@ def plan_retreat(
     )
     es_v = float(robot.cable.es_calibrated if es is None else es)
 
-    def finish(line: _Line | None, found: bool, reason: str, tried: int, scale: float):
+    def finish(line: _Line | _Path | None, found: bool, reason: str, tried: int, scale: float):
         if line is None:  # nothing reachable: an empty plan
             t = np.zeros(1)
             pos, vel, acc = p0[None, :], np.zeros((1, 3)), np.zeros((1, 3))
@@ -797,6 +916,7 @@ def plan_retreat(
             es=es_v,
             tried=tried,
             plan_time=time.perf_counter() - t_start,
+            waypoints=None if line is None else _waypoints(line, rpy),
         )
 
     if mu0 <= lo[k]:  # inside RSFW_k (or the full release is feasible): release in place
@@ -843,15 +963,28 @@ def plan_retreat(
             plan = finish(best[2], True, "", tried, scale)
             if plan.found:
                 return plan
+    for scale in ACCEL_SCALES:  # no straight line: a path on the grid
+        path = _grid_path(robot, p0, rpy, rot, lim, k, scale, prof, lo, hi)
+        if path is not None and np.linalg.norm(path.p1 - p0) <= lim.max_distance:
+            plan = finish(path, True, "", tried, scale)
+            if plan.found:
+                return plan
     return finish(
         None,
         False,
-        f"no straight, statically feasible path from the pose to RSFW_{k + 1} among the "
-        f"{len(order)} nearest targets (accelerations down to {ACCEL_SCALES[-1]:g} a_max); "
+        f"no statically feasible path from the pose to RSFW_{k + 1}: no straight line to "
+        f"the {len(order)} nearest targets and no grid path through SFW points of margin "
+        f">= {GRID_FREE_MARGIN:g} N (accelerations down to {ACCEL_SCALES[-1]:g} a_max); "
         f"only a partial release in place, to {mu0:.4g} N, is possible",
         tried,
         ACCEL_SCALES[-1],
     )
+
+
+def _waypoints(line: _Line | _Path, rpy: np.ndarray) -> np.ndarray:
+    segs = line.segments if isinstance(line, _Path) else [line]
+    pts = [segs[0].p0] + [seg.p1 for seg in segs]
+    return np.hstack([np.array(pts), np.broadcast_to(rpy, (len(pts), 3))])
 
 
 COARSE_DT = 0.01

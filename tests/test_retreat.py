@@ -201,6 +201,24 @@ def test_asymmetric_tilted_robot_with_an_offset_centre_of_mass(asym):
     assert _in_rsfw_lp(geo, plan.target_pose, 1)
 
 
+def test_a_grid_path_where_no_straight_line_is_feasible(craft, geo):
+    # near the top of the SFW, above cable 7's corner: every straight line to the 64
+    # nearest RSFW_7 targets leaves the SFW (found in the study), the grid path does not
+    pose, cable = [3.253163, 0.308684, 2.5, 0, 0, 0], 7
+    lim = RetreatLimits(dt=0.01)
+    plan = plan_retreat(craft, pose, cable, lim)
+    assert plan.waypoints.shape[0] > 2  # more than one segment
+    _check_plan(plan, geo, lim)
+    assert _in_rsfw_lp(geo, plan.target_pose, cable - 1)
+    # each corner is passed at rest (rest-to-rest segments): the nearest sample, within
+    # dt / 2 of the stop, is within j dt^3 / 48 of it and moves at most j dt^2 / 8
+    j = lim.j_max
+    for corner in plan.waypoints[1:-1]:
+        i = int(np.argmin(np.linalg.norm(plan.pose[:, :3] - corner[:3], axis=1)))
+        assert np.linalg.norm(plan.pose[i, :3] - corner[:3]) <= j * lim.dt**3 / 48 + 1e-12
+        assert np.linalg.norm(plan.velocity[i]) <= j * lim.dt**2 / 8 + 1e-12
+
+
 def test_plan_at_the_default_period_is_released_and_consistent(craft, geo):
     lim = RetreatLimits()
     plan = plan_retreat(craft, OUTSIDE[0][0], OUTSIDE[0][1], lim)
