@@ -8,8 +8,9 @@ outside RSFW_k is a case for :func:`cdpr_ws.retreat.plan_retreat`. The study pla
   the share freed within 0.5 s (the ISO/TS 15066 transient) and 1 s, and the
   comparison with a partial release in place (the residual tension min tau_k at the
   pose, and the hand force it leaves);
-* every pair of ``--map-cable`` on the z-slices ``--map-z``, for the map
-  ``retreat_time_map.png`` (time to release per pose).
+* every pair of the ``--map-cables`` (default all) on the z-slices ``--map-z``, for the
+  map ``retreat_time_map.png`` (time to release per pose and cable) and a second,
+  complete (not subsampled) set of statistics over those slices.
 
 Every statistic is given with its n; pairs that could not be planned are counted as
 excluded, with the reason. Writes into ``--out`` (default ``out/retreat_study/``):
@@ -20,7 +21,8 @@ cleanly: the pairs done so far are written, marked ``interrupted``.
 Usage::
 
     python3 studies/retreat_study.py [--sample 2000] [--all] [--dt 0.01] [--seed 0]
-        [--map-cable 1] [--map-z 0.5 1.0 1.5] [--out DIR] [--img DIR]
+        [--map-cables 1 .. 8] [--map-z 0.5 1.0 1.5] [--vmax V --amax A --jmax J]
+        [--out DIR] [--img DIR]
 """
 
 from __future__ import annotations
@@ -178,41 +180,52 @@ def table(stats: dict, total_pairs: int, lim: RetreatLimits, sample_note: str) -
     return "\n".join(lines) + "\n"
 
 
-def plot_map(records: list[dict], cable: int, zs: list[float], grid: Grid, path: Path) -> dict:
+def plot_map(records: list[dict], cables: list[int], zs: list[float], grid: Grid, path: Path):
+    """Rows: z-slices; columns: cables. Colour: time to release [s]; x: no plan."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(zs), figsize=(4.2 * len(zs), 4.2), squeeze=False)
-    counts = {}
-    vmax = max(
-        [r["time_to_release"] for r in records if r["status"] == "found"] or [1.0],
+    nr, nc = len(zs), len(cables)
+    fig, axes = plt.subplots(
+        nr, nc, figsize=(2.3 * nc + 1.2, 2.5 * nr + 0.6), squeeze=False, sharex=True, sharey=True
     )
+    counts: dict = {}
+    times = [r["time_to_release"] for r in records if r["status"] == "found"]
+    vmax = max(times) if times else 1.0
     sc = None
-    for ax, z in zip(axes[0], zs, strict=True):
-        rec = [r for r in records if abs(r["pose"][2] - z) < 1e-6]
-        ok = [r for r in rec if r["status"] == "found"]
-        bad = [r for r in rec if r["status"] != "found"]
-        counts[f"{z:g}"] = {"found": len(ok), "not_found_or_excluded": len(bad)}
-        if ok:
-            xy = np.array([r["pose"][:2] for r in ok])
-            t = np.array([r["time_to_release"] for r in ok])
-            sc = ax.scatter(xy[:, 0], xy[:, 1], c=t, s=22, marker="s", vmin=0, vmax=vmax)
-        if bad:
-            xy = np.array([r["pose"][:2] for r in bad])
-            ax.scatter(xy[:, 0], xy[:, 1], c="k", s=14, marker="x", label="no plan")
-            ax.legend(loc="upper right", fontsize=8)
-        ax.set_title(f"cable {cable}, z = {z:g} m (n = {len(rec)})")
-        ax.set_xlim(grid.box_min[0] - 0.1, grid.box_max[0] + 0.1)
-        ax.set_ylim(grid.box_min[1] - 0.1, grid.box_max[1] + 0.1)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
+    for row, z in enumerate(zs):
+        for col, cable in enumerate(cables):
+            ax = axes[row][col]
+            rec = [r for r in records if abs(r["pose"][2] - z) < 1e-6 and r["cable"] == cable]
+            ok = [r for r in rec if r["status"] == "found"]
+            bad = [r for r in rec if r["status"] != "found"]
+            counts[f"cable {cable}, z = {z:g}"] = {"found": len(ok), "no_plan": len(bad)}
+            if ok:
+                xy = np.array([r["pose"][:2] for r in ok])
+                t = np.array([r["time_to_release"] for r in ok])
+                sc = ax.scatter(xy[:, 0], xy[:, 1], c=t, s=5, marker="s", vmin=0, vmax=vmax)
+            if bad:
+                xy = np.array([r["pose"][:2] for r in bad])
+                ax.scatter(xy[:, 0], xy[:, 1], c="r", s=12, marker="x")
+            ax.set_title(
+                f"cable {cable}, z = {z:g} m\nn = {len(rec)}, no plan {len(bad)}", fontsize=8
+            )
+            ax.set_xlim(grid.box_min[0] - 0.1, grid.box_max[0] + 0.1)
+            ax.set_ylim(grid.box_min[1] - 0.1, grid.box_max[1] + 0.1)
+            ax.set_aspect("equal")
+            ax.tick_params(labelsize=7)
+            if row == nr - 1:
+                ax.set_xlabel("x [m]", fontsize=8)
+            if col == 0:
+                ax.set_ylabel("y [m]", fontsize=8)
     if sc is not None:
-        fig.colorbar(sc, ax=axes[0].tolist(), label="time to release [s]", shrink=0.85)
-    fig.suptitle("Retreat: time until the caught cable is slack (poses outside RSFW_k)")
-    save_figure(fig, path)
+        fig.colorbar(sc, ax=axes.ravel().tolist(), label="time to release [s]", shrink=0.8)
+    fig.suptitle(
+        "Retreat from poses outside RSFW_k: time until the caught cable is slack (red x: no plan)"
+    )
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
     return counts
 
@@ -223,13 +236,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--all", action="store_true", help="plan every pair")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--dt", type=float, default=0.01, help="plan sample period [s]")
-    parser.add_argument("--map-cable", type=int, default=1)
-    parser.add_argument("--map-z", type=float, nargs="+", default=[0.5, 1.0, 1.5])
+    parser.add_argument("--map-cables", type=int, nargs="+", default=list(range(1, 9)))
+    parser.add_argument("--vmax", type=float, default=None, help="v_max [m/s]")
+    parser.add_argument("--amax", type=float, default=None, help="a_max [m/s^2]")
+    parser.add_argument("--jmax", type=float, default=None, help="j_max [m/s^3]")
+    parser.add_argument("--map-z", type=float, nargs="*", default=[0.5, 1.0, 1.5])
     parser.add_argument("--out", default="out/retreat_study")
     parser.add_argument("--img", default="docs/img")
     args = parser.parse_args(argv)
     robot = load_robot("craft")
-    lim = RetreatLimits(dt=args.dt)
+    given = {"v_max": args.vmax, "a_max": args.amax, "j_max": args.jmax}
+    lim = RetreatLimits(dt=args.dt, **{k: v for k, v in given.items() if v is not None})
     grid = Grid.default(robot, STEP)
     poses = grid.poses()
     feas = classify_poses(robot, poses)
@@ -246,21 +263,30 @@ def main(argv: list[str] | None = None) -> int:
         note = f"a uniform random subsample of {args.sample} (seed {args.seed}) planned"
     t0 = time.perf_counter()
     records, stopped = plan_pairs(robot, poses, chosen, lim, "statistics")
-    k_map = args.map_cable - 1
     on_slice = np.isin(np.round(poses[pairs[:, 0], 2], 6), np.round(args.map_z, 6))
-    map_pairs = pairs[on_slice & (pairs[:, 1] == k_map)]
+    map_pairs = pairs[on_slice & np.isin(pairs[:, 1], np.array(args.map_cables) - 1)]
     map_records: list[dict] = []
-    if not stopped:
-        map_records, stopped = plan_pairs(robot, poses, map_pairs, lim, f"map cable {k_map + 1}")
+    if not stopped and args.map_z:
+        map_records, stopped = plan_pairs(robot, poses, map_pairs, lim, "map")
     wall = time.perf_counter() - t0
     stats = statistics(records)
     text = table(stats, total, lim, note + (" (INTERRUPTED)" if stopped else ""))
+    if map_records:
+        zs = ", ".join(f"{z:g}" for z in args.map_z)
+        cables = ", ".join(str(c) for c in args.map_cables)
+        text += "\n" + table(
+            statistics(map_records),
+            int(map_pairs.shape[0]),
+            lim,
+            f"the map: every pair on the slices z = {zs} m for cables {cables}, "
+            f"{len(map_records)} planned" + (" (INTERRUPTED)" if stopped else ""),
+        )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     counts = {}
     if map_records:
         png = out / "retreat_time_map.png"
-        counts = plot_map(map_records, k_map + 1, args.map_z, grid, png)
+        counts = plot_map(map_records, args.map_cables, args.map_z, grid, png)
         if args.img:
             Path(args.img).mkdir(parents=True, exist_ok=True)
             shutil.copyfile(png, Path(args.img) / png.name)
@@ -275,7 +301,12 @@ def main(argv: list[str] | None = None) -> int:
         "sample": note,
         "limits": lim.to_dict(),
         "statistics": stats,
-        "map": {"cable": k_map + 1, "z": args.map_z, "counts": counts},
+        "map": {
+            "cables": args.map_cables,
+            "z": args.map_z,
+            "counts": counts,
+            "statistics": statistics(map_records),
+        },
         "wall_time": wall,
         "records": records,
         "map_records": map_records,
