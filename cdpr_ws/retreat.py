@@ -63,8 +63,7 @@ import numpy as np
 
 from .errors import CdprError, InputError
 from .feasibility import polygon_margins
-from .model import as_poses, get_model, rotation_matrix
-from .polygon import FEAS_TOL
+from .model import as_poses, rotation_matrix
 from .release import ReleaseProfile, make_profile
 from .workspace import Grid
 
@@ -77,6 +76,10 @@ __all__ = [
     "plan_retreat",
     "retreat_targets",
 ]
+
+FEAS_TOL = 1e-9
+"""Feasibility tolerance [N], that of the tension solvers and the workspace (the
+lambda-space core's FEAS_TOL; kept here so this module needs no import from it)."""
 
 SCHEDULE_EPS = 1e-6
 """Slack [N] added above the smallest reachable tension mu(t) when it sets the bound, so
@@ -309,19 +312,18 @@ def retreat_targets(
 
 
 def _decompose(robot: Any, poses: np.ndarray, w: np.ndarray | None):
-    """(W, w, tau_p, N, ok) at poses (n, 6) under the wrench w (n, 6) (None: gravity)."""
-    from .polygon import decompose
+    """(W, w, tau_p, N, ok) at poses (n, 6) under the total wrench w (n, 6) (None:
+    gravity), through the same decomposition as the tension solvers (generated C, QR
+    where it is inaccurate); ``ok`` is False where W is rank-deficient."""
+    if w is None:
+        from .feasibility import decomposed_statics
 
-    W, w_out, tau_p, nb, err = get_model(robot, codegen=True).tda(poses, w)
-    ok = np.ones(poses.shape[0], dtype=bool)
-    bad = ~(err < 1e-11)
-    if np.any(bad):
-        finite = np.isfinite(W[bad]).all(axis=(1, 2)) & np.isfinite(w_out[bad]).all(axis=1)
-        Wb = np.where(finite[:, None, None], W[bad], 0.0)
-        sub = decompose(Wb, np.where(finite[:, None], w_out[bad], 0.0))
-        tau_p[bad], nb[bad] = sub.tau_p, sub.N
-        ok[bad] = sub.ok & finite
-    return W, w_out, tau_p, nb, ok
+        return decomposed_statics(robot, poses, codegen=True)
+    from .tension import build_problem
+
+    problem = build_problem(robot, poses, w, codegen=True)
+    dec = problem.decomposition()
+    return problem.W, problem.w_ext, dec.tau_p, dec.N, dec.ok
 
 
 def _cable_index(cable: object, m: int) -> int:
