@@ -366,3 +366,159 @@ def test_any_sfw_start_gives_a_consistent_plan(craft, geo, x, y, z, cable):
         assert _in_rsfw_lp(geo, plan.target_pose, cable - 1)
     else:
         assert plan.reason
+
+
+# ------------------------------------------------------------- cdpr-ws release --retreat
+def _cli(*argv: str, cwd: Path | None = None):
+    """The real command in a subprocess (exit code, stdout, stderr as a user sees them)."""
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "cdpr_ws", "release", *argv],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=cwd,
+    )
+
+
+def _cli_here(capsys, *argv: str) -> tuple[int, str, str]:
+    """The same command in this process (cheaper: no interpreter start, warm caches)."""
+    from cdpr_ws.cli import main
+
+    try:
+        code = main(["release", *argv])
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+POSE_ARGS = ["--pose", "1", "1", "0.5", "0", "0", "0", "--cable", "1"]
+
+
+def test_cli_retreat_writes_the_plan_and_its_json(tmp_path, geo):
+    import csv
+    import json
+
+    out = tmp_path / "retreat.csv"
+    res = _cli(*POSE_ARGS, "--retreat", "--dt", "0.01", "--out", str(out), "--json")
+    assert res.returncode == 0, res.stderr
+    s = json.loads(res.stdout)
+    r = s["retreat"]
+    assert r["found"] is True and s["found_all"] is True and s["inside_rsfw"] is False
+    for key in ("target_pose", "duration", "time_to_release", "time_to_half_f_adm"):
+        assert r[key] is not None
+    assert r["path_length"] > 0 and r["max_tension"] <= 80.0 + 1e-9
+    assert r["min_tau_k"] == 0.0
+    assert _in_rsfw_lp(geo, r["target_pose"], 0)
+    rows = list(csv.reader(out.open()))
+    head = rows[0]
+    want = ["t", "x", "y", "z", "roll", "pitch", "yaw", "t_max_k"]
+    assert want + [f"tau_{i}" for i in range(1, 9)] == [
+        h for h in head if h in want or h.startswith("tau_")
+    ]
+    last = rows[-1]
+    assert [float(last[head.index(c)]) for c in ("x", "y", "z")] == pytest.approx(
+        r["target_pose"][:3], abs=1e-12
+    )
+    assert float(last[head.index("t")]) == pytest.approx(r["duration"], abs=1e-12)
+    # the tensions of the file satisfy Newton with the inertial wrench (independent W)
+    t = np.array([float(row[0]) for row in rows[1:]])
+    xyz = np.array([[float(row[head.index(c)]) for c in ("x", "y", "z")] for row in rows[1:]])
+    acc = np.gradient(np.gradient(xyz, t, axis=0), t, axis=0)
+    i = len(rows) // 3
+    tau = np.array([float(rows[i + 1][head.index(f"tau_{c}")]) for c in range(1, 9)])
+    pose = np.concatenate([xyz[i], [0.0, 0.0, 0.0]])
+    # central differences of a 10 ms grid: the acceleration is approximate, the force
+    # balance holds to m |a error|, well under a newton
+    assert _newton_residual(geo, pose, acc[i], tau) < 0.5
+
+
+def test_cli_retreat_inside_rsfw_is_a_plain_release(capsys):
+    import json
+
+    code, out, err = _cli_here(
+        capsys, "--pose", "2.5", "3", "0.5", "0", "0", "0", "--cable", "1", "--retreat", "--json"
+    )
+    assert code == 0, err
+    r = json.loads(out)["retreat"]
+    assert r["moved"] is False and r["path_length"] == 0.0
+    assert r["target_pose"] == [2.5, 3.0, 0.5, 0.0, 0.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--vmax", "-1"], "v_max"),
+        (["--amax", "1e9"], "a_max"),
+        (["--jmax", "nan"], "jmax"),
+        (["--partial"], "exclude"),
+        (["--out", "x.npz"], ".csv or .json"),
+    ],
+)
+def test_cli_retreat_bad_input_is_one_line_and_exit_2(capsys, tmp_path, monkeypatch, extra, match):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _cli_here(capsys, *POSE_ARGS, "--retreat", "--dt", "0.01", *extra)
+    assert code == 2 and out == ""
+    assert match in err and err.count("\n") == 1
+    assert "Traceback" not in err and list(tmp_path.iterdir()) == []
+
+
+def test_cli_retreat_pose_outside_the_sfw_is_exit_2(tmp_path):
+    out = tmp_path / "r.csv"
+    res = _cli(
+        "--pose", "1.8", "2.1", "2.7", "0", "0", "0", "--cable", "1", "--retreat", "--out", str(out)
+    )
+    assert res.returncode == 2 and "outside the SFW" in res.stderr
+    assert res.stderr.count("\n") == 1 and not out.exists()
+
+
+def test_cli_limits_need_retreat(capsys):
+    code, _, err = _cli_here(capsys, *POSE_ARGS, "--vmax", "1")
+    assert code == 2 and "--vmax needs --retreat" in err
+
+
+def _heavy_craft_file(tmp_path: Path) -> Path:
+    """CRAFT with a 35 kg platform: its SFW is not empty, but no pose of it lets cable 1
+    go slack (RSFW_1 is empty), so no retreat target exists."""
+    text = CRAFT_FILE.read_text()
+    assert "mass = 10.0" in text
+    path = tmp_path / "heavy.toml"
+    path.write_text(text.replace("mass = 10.0", "mass = 35.0", 1))
+    return path
+
+
+def test_no_target_anywhere_is_found_false(tmp_path):
+    from cdpr_ws.robot import load_robot
+
+    heavy = load_robot(_heavy_craft_file(tmp_path))
+    plan = plan_retreat(heavy, [1.85, 2.13, 0.5, 0, 0, 0], 1, RetreatLimits(dt=0.01))
+    assert not plan.found and "no pose of RSFW_1" in plan.reason
+    assert plan.min_tau_k_start > 0  # a partial release in place is all that is left
+
+
+def test_cli_no_reachable_target_is_exit_2_and_writes_nothing(tmp_path):
+    heavy = _heavy_craft_file(tmp_path)
+    out = tmp_path / "r.json"
+    res = _cli(
+        "--pose",
+        "1.85",
+        "2.13",
+        "0.5",
+        "0",
+        "0",
+        "0",
+        "--cable",
+        "1",
+        "--retreat",
+        "--robot",
+        str(heavy),
+        "--out",
+        str(out),
+        "--json",
+    )
+    assert res.returncode == 2 and res.stdout == ""
+    assert "no pose of RSFW_1" in res.stderr and res.stderr.count("\n") == 1
+    assert not out.exists()

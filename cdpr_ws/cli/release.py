@@ -4,6 +4,10 @@ Exit codes: 0 when the release is feasible (every sample, and the exact release 
 is not crossed); 1 when the release becomes infeasible (cable k cannot reach t_min,k at
 this pose; rerun with ``--partial`` to stop the
 bound at the smallest reachable tension instead); 2 on bad input.
+
+With ``--retreat`` (docs/release.md, "Release outside RSFW_k"): 0 when the release is
+reached, in place inside RSFW_k or after a planned retreat; 2 when no retreat target is
+reachable within the SFW (one line naming the reason, nothing written), as on bad input.
 """
 
 from __future__ import annotations
@@ -45,6 +49,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="outside RSFW_k, stop the bound at the smallest reachable tension instead of failing",
     )
+    parser.add_argument(
+        "--retreat",
+        action="store_true",
+        help="outside RSFW_k, plan a retreat into RSFW_k and release on the way "
+        "(docs/release.md, 'Release outside RSFW_k')",
+    )
+    parser.add_argument("--vmax", metavar="V", help="retreat speed limit [m/s] (default 0.5)")
+    parser.add_argument(
+        "--amax", metavar="A", help="retreat acceleration limit [m/s^2] (default 2)"
+    )
+    parser.add_argument("--jmax", metavar="J", help="retreat jerk limit [m/s^3] (default 20)")
     parser.add_argument(
         "--out", metavar="FILE", help="write the samples to FILE (.csv, .json or .npz)"
     )
@@ -138,6 +153,11 @@ def run(args: argparse.Namespace) -> int:
         profile = make_profile(args.profile, rise, hold, fall)
     for w in caught:
         print(f"cdpr-ws release: warning: {w.message}", file=sys.stderr)
+    if args.retreat:
+        return _run_retreat(args, robot, pose, cable, profile, dt)
+    for name in ("vmax", "amax", "jmax"):
+        if getattr(args, name) is not None:
+            raise InputError(f"--{name} needs --retreat")
     traj = release_trajectory(robot, np.array(pose), cable, profile, dt, partial=args.partial)
     outputs = []
     if args.out is not None:
@@ -200,3 +220,62 @@ def _print_text(traj, outputs: list[str]) -> None:
         print(f"{traj.t[i]:8.3f} {traj.s[i]:6.3f} {traj.t_max_k[i]:8.3f} {vals}")
     for p in outputs:
         print(f"wrote {p}")
+
+
+def _run_retreat(args, robot, pose, cable, profile, dt) -> int:
+    """``--retreat``: exit 0 when the release is reached (in place or after a retreat);
+    2 when no target is reachable (one line, nothing written), as for bad input."""
+    from ..errors import InputError
+    from ..retreat import RetreatLimits, plan_retreat
+
+    if args.partial:
+        raise InputError("--partial and --retreat exclude each other")
+    if args.plot is not None:
+        raise InputError("--plot is not available with --retreat")
+    if args.out is not None and not args.out.lower().endswith((".csv", ".json")):
+        raise InputError(f"--out {args.out}: a retreat is written as .csv or .json")
+    given = {
+        key: parse_floats([getattr(args, name)], f"--{name}", 1)[0]
+        for key, name in (("v_max", "vmax"), ("a_max", "amax"), ("j_max", "jmax"))
+        if getattr(args, name) is not None
+    }
+    limits = RetreatLimits(dt=dt, **given)
+    plan = plan_retreat(robot, pose, cable, limits, profile=profile)
+    if not plan.found:
+        raise InputError(f"--retreat: cable {cable}: {plan.reason}")
+    outputs = [] if args.out is None else [str(plan.save(args.out))]
+    r = plan.summary()
+    if args.json:
+        print_json(
+            {
+                "robot": robot.name,
+                "pose": list(pose),
+                "cable": cable,
+                "found_all": plan.found,
+                "inside_rsfw": not plan.moved,
+                "min_tau_k": plan.min_tau_k_start,
+                "retreat": r,
+                "outputs": outputs,
+            }
+        )
+        return 0
+    where = "in place (the pose is in RSFW)" if not plan.moved else "after a retreat"
+    print(
+        f"robot {robot.name}, pose {list(pose)}, cable {cable}: released {where}; "
+        f"in place it could only go down to {plan.min_tau_k_start:.4g} N"
+    )
+    if plan.moved:
+        tgt = ", ".join(f"{v:.3f}" for v in plan.target_pose[:3])
+        print(
+            f"target [{tgt}] m, path {plan.path_length:.3f} m in "
+            f"{len(plan.waypoints) - 1} segment(s), motion {plan.motion_time:.3f} s"
+        )
+    half = "-" if plan.time_to_half_f_adm is None else f"{plan.time_to_half_f_adm:.3f} s"
+    print(
+        f"time to release (tau_{cable} <= t_min + {limits.release_tol:g} N): "
+        f"{plan.time_to_release:.3f} s; hand force under f_adm/2 (tau_{cable} <= "
+        f"{plan.tau_half:.2f} N): {half}; largest tension {r['max_tension']:.2f} N"
+    )
+    for p in outputs:
+        print(f"wrote {p}")
+    return 0
