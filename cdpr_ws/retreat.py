@@ -46,13 +46,9 @@ raises :class:`cdpr_ws.errors.InputError`.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
-import json
 import math
-import os
-import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -61,8 +57,10 @@ from typing import Any
 
 import numpy as np
 
+from . import io as cdpr_io
 from .errors import CdprError, InputError
 from .feasibility import polygon_margins
+from .lambda_space import FEAS_TOL
 from .model import as_poses, rotation_matrix
 from .release import ReleaseProfile, make_profile
 from .workspace import Grid
@@ -77,9 +75,6 @@ __all__ = [
     "retreat_targets",
 ]
 
-FEAS_TOL = 1e-9
-"""Feasibility tolerance [N], that of the tension solvers and the workspace (the
-lambda-space core's FEAS_TOL; kept here so this module needs no import from it)."""
 
 SCHEDULE_EPS = 1e-6
 """Slack [N] added above the smallest reachable tension mu(t) when it sets the bound, so
@@ -535,8 +530,7 @@ class RetreatPlan:
             "columns_doc": COLUMNS_DOC,
             "data": data,
         }
-        text = json.dumps(_jsonable(obj), indent=1, allow_nan=False)
-        return _atomic_write_text(Path(path), text + "\n")
+        return _atomic_write_text(Path(path), cdpr_io.dumps_json(obj, indent=1))
 
     def save(self, path: str | Path) -> Path:
         """Write by extension: .csv or .json."""
@@ -547,47 +541,15 @@ class RetreatPlan:
         return writers[path.suffix.lower()](path)
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
-
-
 def _atomic_write_text(path: Path, text: str) -> Path:
-    """Write through a temporary file in the same folder, then os.replace."""
+    """cdpr_ws.io's atomic write, with OSError turned into a one-line InputError."""
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise InputError(f"{path}: folder {folder} does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+        return cdpr_io.write_text(path, text)
     except OSError as err:
-        raise InputError(f"{path}: cannot write here: {err.strerror or err}") from err
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except OSError as err:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
         raise InputError(f"{path}: cannot write: {err.strerror or err}") from err
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 # -------------------------------------------------------------------- planner

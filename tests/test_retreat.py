@@ -254,12 +254,6 @@ def test_time_law_is_the_double_s_closed_form():
     assert states[-1] == pytest.approx([L, 0.0, 0.0], abs=1e-15)
 
 
-def test_feasibility_tolerance_is_the_solvers():
-    from cdpr_ws import feasibility, retreat
-
-    assert retreat.FEAS_TOL == feasibility.FEAS_TOL
-
-
 def test_retreat_is_faster_with_larger_limits(craft):
     pose, cable = OUTSIDE[0]
     slow = plan_retreat(craft, pose, cable, RetreatLimits(dt=0.01, v_max=0.25))
