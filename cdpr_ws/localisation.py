@@ -68,9 +68,11 @@ from typing import Any
 
 import numpy as np
 
+from .collision import admissible_force, deflection_exact, delta_tau_exact
 from .errors import InputError
 from .model import as_poses, get_model
 from .robot import Robot
+from .tension import solve_tensions
 
 __all__ = [
     "ENCODER_STEP",
@@ -549,7 +551,6 @@ def _as_samples(value: Any, m: int, name: str) -> np.ndarray:
 
 
 def _tolerances(robot: Robot, x_tol: float, f_tol: float | None, z: float) -> tuple[float, ...]:
-    from .collision import admissible_force
 
     if f_tol is None:
         f_tol = 0.25 * admissible_force(cable_diameter=robot.cable.diameter)
@@ -775,7 +776,6 @@ def contact_state(
         push_angle: direction of the push about the cable axis [rad].
         w_ext: external wrench [N, N m]; default gravity.
     """
-    from .collision import deflection_exact, delta_tau_exact
 
     m = robot.m
     k = _check_cable(cable, m)
@@ -786,8 +786,6 @@ def contact_state(
     st = get_model(robot).statics(poses)
     W, lengths, u_all = st.W[0], st.lengths[0], st.u[0]
     if tau0 is None:
-        from .tension import solve_tensions
-
         res = solve_tensions(robot, poses, w_ext=w_ext)
         if not res.found[0]:
             raise InputError(f"contact_state: pose {poses[0].tolist()} is outside the SFW")

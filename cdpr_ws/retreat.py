@@ -58,11 +58,13 @@ from typing import Any
 import numpy as np
 
 from . import io as cdpr_io
+from .collision import admissible_force, tension_threshold
 from .errors import CdprError, InputError
-from .feasibility import polygon_margins
+from .feasibility import decomposed_statics, polygon_margins
 from .lambda_space import FEAS_TOL
 from .model import as_poses, rotation_matrix
 from .release import ReleaseProfile, make_profile
+from .tension import build_problem, solve_tensions
 from .workspace import Grid
 
 __all__ = [
@@ -311,10 +313,7 @@ def _decompose(robot: Any, poses: np.ndarray, w: np.ndarray | None):
     gravity), through the same decomposition as the tension solvers (generated C, QR
     where it is inaccurate); ``ok`` is False where W is rank-deficient."""
     if w is None:
-        from .feasibility import decomposed_statics
-
         return decomposed_statics(robot, poses, codegen=True)
-    from .tension import build_problem
 
     problem = build_problem(robot, poses, w, codegen=True)
     dec = problem.decomposition()
@@ -770,8 +769,6 @@ def plan_retreat(
         InputError: the robot is not 8-cable, the cable or limits are malformed, or the
             pose is not in the SFW.
     """
-    from .collision import admissible_force, tension_threshold
-    from .tension import solve_tensions
 
     t_start = time.perf_counter()
     if getattr(robot, "redundancy", None) != 2:
