@@ -33,6 +33,8 @@ parser reads; a value of another type (a set, an object) raises ``TypeError``.
 from __future__ import annotations
 
 import contextlib
+import csv
+import io as _io
 import json
 import math
 import os
@@ -48,6 +50,7 @@ __all__ = [
     "AtomicGroup",
     "atomic_open",
     "atomic_path",
+    "csv_table",
     "default_mode",
     "dumps_json",
     "to_jsonable",
@@ -236,3 +239,16 @@ def dumps_json(obj: Any, *, indent: int | None = 2) -> str:
 def write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | None = 2) -> Path:
     """Write :func:`dumps_json` of ``obj`` to ``path`` atomically; returns the path."""
     return write_text(path, dumps_json(obj, indent=indent))
+
+
+def csv_table(columns: list[str], rows: Any, int_columns: tuple[str, ...] = ("found",)) -> str:
+    """CSV text of a numeric table: a header row, then one row per sample; the columns
+    named in ``int_columns`` (flags) as integers, every other value as its shortest
+    round-trip float (``repr``; missing values ``nan``)."""
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    ints = {j for j, name in enumerate(columns) if name in int_columns}
+    for row in rows:
+        writer.writerow([str(int(v)) if j in ints else repr(float(v)) for j, v in enumerate(row)])
+    return buf.getvalue()

@@ -23,8 +23,6 @@ Pieces:
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import warnings
@@ -613,15 +611,7 @@ class ReleaseTrajectory:
     def to_csv(self, path: str | Path) -> Path:
         """Write the table as CSV (header row, then one row per sample; found is 0/1,
         missing values ``nan``; shortest round-trip floats). Atomic."""
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(self.columns())
-        found_col = self.columns().index("found")
-        for row in self.table():
-            writer.writerow(
-                [str(int(v)) if j == found_col else repr(float(v)) for j, v in enumerate(row)]
-            )
-        return _atomic_write_text(Path(path), buf.getvalue())
+        return _atomic_write_text(Path(path), cdpr_io.csv_table(self.columns(), self.table()))
 
     def to_json(self, path: str | Path) -> Path:
         """Write metadata and the table column by column (NaN as null). Atomic."""

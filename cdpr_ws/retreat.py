@@ -46,8 +46,6 @@ raises :class:`cdpr_ws.errors.InputError`.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import threading
 import time
@@ -494,16 +492,7 @@ class RetreatPlan:
 
     def to_csv(self, path: str | Path) -> Path:
         """Header row then one row per sample (shortest round-trip floats). Atomic."""
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        cols = self.columns()
-        writer.writerow(cols)
-        fcol = cols.index("found")
-        for row in self.table():
-            writer.writerow(
-                [str(int(v)) if j == fcol else repr(float(v)) for j, v in enumerate(row)]
-            )
-        return _atomic_write_text(Path(path), buf.getvalue())
+        return _atomic_write_text(Path(path), cdpr_io.csv_table(self.columns(), self.table()))
 
     def to_json(self, path: str | Path) -> Path:
         """{format, robot, cable, retreat (the summary), columns, data, columns_doc}."""
