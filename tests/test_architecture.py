@@ -40,6 +40,7 @@ LAYERS: dict[str, int] = {
     "feasibility": 3,
     "collision": 3,
     "capacity": 3,
+    "interference": 3,
     "drive": 3,
     "trajectory": 3,
     # 4 robot-level analyses

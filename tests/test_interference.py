@@ -16,10 +16,11 @@ References, independent of the module's formulas:
 
 from __future__ import annotations
 
+import ast
 import itertools
 import tracemalloc
-import types
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,7 +31,7 @@ from scipy.spatial.distance import cdist
 from scipy.spatial.transform import Rotation
 
 from cdpr_ws import interference
-from cdpr_ws.errors import InputError, RobotFileError
+from cdpr_ws.errors import InputError
 from cdpr_ws.interference import (
     BOX_TOL,
     SHARED_TRIM,
@@ -524,19 +525,11 @@ def test_shared_anchor_cable_along_another_is_caught():
     assert not interference_free(robot, ZERO)[0]
 
 
-def shared_exit_robot():
-    """Cables 1 and 2 leave from the same exit point (a RoboCrane-like pair). Robot on
-    this branch may reject a shared exit point; the interference functions only read
-    a, b, m, platform_size and cable, so a stand-in with those carries the same data."""
-    base = hand_robot()
-    a = np.array(base.a)
+def shared_exit_robot() -> Robot:
+    """Cables 1 and 2 leave from the same exit point (a RoboCrane-like pair)."""
+    a = np.array(hand_robot().a)
     a[1] = a[0]
-    try:
-        return hand_robot(a=a)
-    except RobotFileError:
-        return types.SimpleNamespace(
-            a=a, b=np.array(base.b), m=8, platform_size=base.platform_size, cable=base.cable
-        )
+    return hand_robot(a=a)
 
 
 def test_shared_exit_point_pairs_are_trimmed():
@@ -556,3 +549,23 @@ def test_shared_exit_point_pairs_are_trimmed():
         assert brute_clearance(robot, ZERO, trim=trim)[0] == pytest.approx(ref, abs=1e-12)
         assert interference_free(robot, ZERO, ref * 0.999, shared_trim=trim)[0]
         assert not interference_free(robot, ZERO, ref * 1.001, shared_trim=trim)[0]
+
+
+def test_interference_imports_stay_low():
+    """interference is geometry: numpy and the robot's points, nothing above the model."""
+    tree = ast.parse(Path(interference.__file__).read_text())
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imported |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            imported.add("." * node.level + (node.module or ""))
+    assert imported == {
+        "__future__",
+        "dataclasses",
+        "functools",
+        "numpy",
+        ".errors",
+        ".model",
+        ".robot",
+    }
