@@ -27,7 +27,6 @@ and for L = 1 m, and the count of poses where the margin's sign contradicts the 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -37,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cdpr_ws import io as cdpr_io
 from cdpr_ws import load_robot
 from cdpr_ws.capacity import (
     capacity_decomposed,
@@ -162,9 +162,7 @@ def main(argv: list[str] | None = None) -> dict:
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "bench_capacity.json"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    os.replace(tmp, path)
+    cdpr_io.write_json(path, report)
     return report
 
 

@@ -21,11 +21,9 @@ Writes ``bench_detection.json`` into ``--out`` and prints Markdown tables. Usage
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -35,20 +33,12 @@ from scipy import signal
 from tqdm import tqdm
 
 from cdpr_ws import collision as col
+from cdpr_ws import io as cdpr_io
 from cdpr_ws import load_robot, solve_tensions
-from cdpr_ws.cli.common import to_jsonable
 from cdpr_ws.detection import FILTERS, CollisionDetector, evaluate_detection, filter_spec
 
 FS = 1000.0
 PRESETS = ("paper", "residual", "matched", "fast", "none")
-
-
-def write_json(path: Path, obj: Any) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".json", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(to_jsonable(obj), fh, indent=2, allow_nan=False)
-        fh.write("\n")
-    os.replace(tmp, path)
 
 
 # ------------------------------------------------------------------------- cost
@@ -344,7 +334,7 @@ def main(argv: list[str] | None = None) -> dict:
         "cost": bench_cost(robot, args.calls, args.repeat),
     }
     result["detection"] = {} if args.cost_only else bench_detection(robot, args.quick)
-    write_json(out / "bench_detection.json", result)
+    cdpr_io.write_json(out / "bench_detection.json", result)
     print(markdown(result["cost"], result["detection"]))
     print(f"\nwrote {out / 'bench_detection.json'}")
     return result

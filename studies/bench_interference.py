@@ -25,7 +25,6 @@ Prints the figures and writes them to ``--out`` as JSON. Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -34,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cdpr_ws import io as cdpr_io
 from cdpr_ws import load_robot
 from cdpr_ws.feasibility import classify_poses
 from cdpr_ws.interference import (
@@ -146,9 +146,7 @@ def main(argv: list[str] | None = None) -> dict:
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "bench_interference.json"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    os.replace(tmp, path)
+    cdpr_io.write_json(path, report)
     return report
 
 

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.optimize import linprog
 from tqdm import tqdm
 
+from cdpr_ws import io as cdpr_io
 from cdpr_ws import load_robot, solve_tensions
 from cdpr_ws.tension import build_problem, solve_problem
 from cdpr_ws.tension.realtime import RealtimeSolver
@@ -157,9 +158,7 @@ def main(argv: list[str] | None = None) -> dict:
     print("agreement:", json.dumps(agree))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "bench_tension.json.tmp"
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, out / "bench_tension.json")
+    cdpr_io.write_json(out / "bench_tension.json", result)
     return result
 
 

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linprog
 
+from cdpr_ws import io as cdpr_io
 from cdpr_ws import load_robot
 from cdpr_ws.feasibility import classify_decomposed, decomposed_statics, polygon_margins
 from cdpr_ws.workspace import Grid, compute_workspace
@@ -217,9 +218,7 @@ def main(argv: list[str] | None = None) -> dict:
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "bench_workspace.json"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    os.replace(tmp, path)
+    cdpr_io.write_json(path, report)
     return report
 
 

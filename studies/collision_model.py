@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -32,18 +30,10 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from cdpr_ws import collision as col
+from cdpr_ws import io as cdpr_io
 from cdpr_ws import load_robot, solve_tensions
 from cdpr_ws.cli.common import to_jsonable
 from cdpr_ws.plotting import save_figure
-
-
-def write_json(path: Path, obj: Any) -> None:
-    """Write JSON atomically."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".json", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(to_jsonable(obj), fh, indent=2, allow_nan=False)
-        fh.write("\n")
-    os.replace(tmp, path)
 
 
 # ------------------------------------------------------------------------- Fig. 6
@@ -298,7 +288,7 @@ def main(argv: list[str] | None = None) -> dict:
             "printed_eq11": str(complex(col.eq11_printed(30.0, 20.0, 1e4))),
         },
     }
-    write_json(out / "collision_model.json", result)
+    cdpr_io.write_json(out / "collision_model.json", result)
     print(json.dumps(to_jsonable(result["contact_position"]["craft_circle"]), indent=2))
     print(f"wrote {out}/")
     return result

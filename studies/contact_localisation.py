@@ -29,17 +29,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
+from cdpr_ws import io as cdpr_io
 from cdpr_ws import load_robot
 from cdpr_ws.collision import admissible_force, contact_ranges
 from cdpr_ws.localisation import SensorNoise, contact_crb, contact_state, estimate_contact
+from cdpr_ws.plotting import save_figure
 
 X_TOL = 0.1
 Z95 = 1.96
@@ -155,23 +155,6 @@ def confidence_campaign(robot, n: int = 1000) -> dict:
     return out
 
 
-def write_json(path: Path, obj) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".json", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(obj, fh, indent=2, allow_nan=False)
-        fh.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
-def save_png(fig: Figure, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    fig.savefig(tmp, dpi=130, format="png")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def main(out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     robot = load_robot("craft")
@@ -220,7 +203,7 @@ def main(out: Path) -> dict:
     fig.suptitle(
         "CRAFT, centre pose, reachable band 0.5-2.0 m; tension noise +/-2 N uniform, ES = 625 N"
     )
-    save_png(fig, out / "contact_localisation.png")
+    save_figure(fig, out / "contact_localisation.png")
 
     result = {
         "f_adm": f_adm,
@@ -253,7 +236,7 @@ def main(out: Path) -> dict:
         "es_axial_1e4": stiff,
         "confidence_campaign": confidence_campaign(robot),
     }
-    write_json(out / "contact_localisation.json", result)
+    cdpr_io.write_json(out / "contact_localisation.json", result)
     return result
 
 

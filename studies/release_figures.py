@@ -23,15 +23,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from cdpr_ws import io as cdpr_io
 from cdpr_ws import load_robot
 from cdpr_ws.plotting import (
     animate_release,
@@ -107,15 +105,6 @@ def continuity_sweep(robot, n: int, seed: int = 0) -> dict:
     }
 
 
-def _write_json(path: Path, data: dict) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=1, allow_nan=False)
-        fh.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/release_figures", help="output folder")
@@ -180,7 +169,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     if args.sweep > 0:
         data["continuity_sweep"] = continuity_sweep(robot, args.sweep)
-    _write_json(out / "release_figures.json", data)
+    cdpr_io.write_json(out / "release_figures.json", data)
     for c, b, p in zip("abc", FIG24_BOUNDS, polys, strict=True):
         print(
             f"Fig. 24{c}: t_max,1 = {b:4.1f} N  area {p.area:8.2f} N^2  lambda* = "
