@@ -500,16 +500,47 @@ class ReleaseTrajectory:
         return self.t.shape[0]
 
     @property
-    def found_all(self) -> bool:
-        """The whole release is feasible: every sample is found, and the exact release
-        limit (``release_limit_t``) is not crossed within the samples' span (without
-        ``partial``). The second condition does not depend on dt."""
+    def samples_feasible(self) -> bool:
+        """Every sample is found, and the exact release limit (``release_limit_t``) is
+        not crossed within the samples' span (without ``partial``; with it the bound
+        stops at the limit). The second condition does not depend on dt."""
         crossed = (
             self.release_limit_t is not None
             and not self.partial
             and self.release_limit_t < float(self.t[-1])
         )
         return bool(np.all(self.found)) and not crossed
+
+    @property
+    def found_all(self) -> bool:
+        """The whole release the profile asks for is feasible: ``samples_feasible`` and,
+        with ``partial``, the full release too. A partial release (the bound floored at
+        ``min_tau_k`` > t_min,k) is never reported as success."""
+        return self.samples_feasible and (self.full_release_feasible or not self.partial)
+
+    @property
+    def released_fraction(self) -> float:
+        """How much of cable k's tension the release relieves, in [0, 1]:
+        (tau_k(0) - lowest found tau_k) / (tau_k(0) - t_min,k). 1 for a full release
+        (and when tau_k(0) is already at t_min,k); NaN when no sample is found."""
+        k = self.index
+        tau_k = self.tau[self.found, k]
+        if tau_k.size == 0:
+            return float("nan")
+        start, floor = float(self.tau[0, k]), float(self.t_min[k])
+        if not self.found[0] or start - floor <= FEAS_TOL:
+            return 1.0 if start - floor <= FEAS_TOL else float("nan")
+        return float(np.clip((start - tau_k.min()) / (start - floor), 0.0, 1.0))
+
+    @property
+    def outcome(self) -> str:
+        """``"full"`` (the release reaches t_min,k), ``"partial"`` (``partial`` and the
+        bound stops above t_min,k, every sample feasible) or ``"infeasible"``."""
+        if self.found_all:
+            return "full"
+        if self.partial and self.samples_feasible:
+            return "partial"
+        return "infeasible"
 
     @property
     def index(self) -> int:
@@ -552,8 +583,12 @@ class ReleaseTrajectory:
 
     def summary(self) -> dict[str, Any]:
         """The JSON summary (``cdpr-ws release --json``)."""
+        fraction = self.released_fraction
         return {
             "found_all": self.found_all,
+            "outcome": self.outcome,
+            "samples_feasible": self.samples_feasible,
+            "released_fraction": fraction if math.isfinite(fraction) else None,
             "first_infeasible_t": self.first_infeasible_t,
             "min_tau_k": self.min_tau_k if math.isfinite(self.min_tau_k) else None,
             "max_step_change": self.max_step_change,

@@ -50,7 +50,10 @@ def test_outside_rsfw_fails_and_partial_succeeds(capsys):
     assert "--partial" in err and "cable 1" in err
     code, out, err = run(capsys, *OUTSIDE, "--cable", "1", "--json", "--partial")
     p = json.loads(out)
-    assert code == 0 and p["found_all"] is True and p["partial"] is True
+    # a partial release is not a success: its own exit code, found_all false
+    assert code == 3 and p["found_all"] is False and p["partial"] is True
+    assert p["outcome"] == "partial" and p["samples_feasible"] is True
+    assert "partial release only" in err
     assert p["min_tau_k"] == pytest.approx(s["min_tau_k"], rel=1e-12)
     assert p["lowest_t_max_k"] == pytest.approx(s["min_tau_k"], rel=1e-12)
 
@@ -194,7 +197,7 @@ def test_a_coarse_dt_cannot_skip_the_release(capsys):
     assert "--partial" in err
     code, out, _ = run(capsys, *COARSE, "--dt", "10", "--json", "--partial")
     p = json.loads(out)
-    assert code == 0 and p["found_all"] is True
+    assert code == 3 and p["found_all"] is False and p["outcome"] == "partial"
     assert p["lowest_t_max_k"] == pytest.approx(s["min_tau_k"], rel=1e-12)
 
 
@@ -259,3 +262,31 @@ def test_a_tiny_rise_is_warning_free(capsys):
     assert code == 0 and err == ""
     s = json.loads(out)
     assert s["found_all"] is True and s["lowest_t_max_k"] == 0.0
+
+
+def test_partial_release_reports_the_relieved_fraction(capsys, craft):
+    """At [1, 1, 0.5] cable 1 can go from its start tension down to min tau_1 only:
+    released_fraction = (tau_1(0) - min tau_1) / (tau_1(0) - t_min,1), both ends checked
+    by an independent LP (scipy HiGHS) on W from the model."""
+    from scipy.optimize import linprog
+
+    from cdpr_ws.model import get_model
+    from cdpr_ws.tension import solve_tensions
+
+    pose = [1.0, 1.0, 0.5, 0.0, 0.0, 0.0]
+    code, out, _ = run(capsys, "--pose", *map(str, pose), "--cable", "1", "--json", "--partial")
+    p = json.loads(out)
+    assert code == 3 and p["outcome"] == "partial"
+    st = get_model(craft).statics(pose)
+    c = np.zeros(8)
+    c[0] = 1.0
+    bounds = list(zip(craft.t_min, craft.t_max, strict=True))
+    lp = linprog(c, A_eq=st.W[0], b_eq=-st.w_g[0], bounds=bounds)
+    start = solve_tensions(craft, [pose]).tau[0, 0]  # the minimum-norm tensions at t = 0
+    expected = (start - lp.fun) / (start - craft.t_min[0])
+    assert 0.0 < p["released_fraction"] < 1.0
+    assert p["released_fraction"] == pytest.approx(expected, abs=1e-6)
+    # the full release inside RSFW_1 relieves everything
+    code, out, _ = run(capsys, "--pose", "2.5", "3", "0.5", "0", "0", "0", "--cable", "1", "--json")
+    full = json.loads(out)
+    assert code == 0 and full["outcome"] == "full" and full["released_fraction"] == 1.0

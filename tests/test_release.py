@@ -310,7 +310,8 @@ def test_outside_rsfw_reports_first_infeasible_time_and_min_tension(craft):
 
 def test_partial_release_stops_at_the_smallest_reachable_tension(craft):
     tr = release_trajectory(craft, OUTSIDE_POSE, 1, smooth(0.2, 0.1, 0.2), 0.001, partial=True)
-    assert tr.partial and tr.found_all and tr.first_infeasible_t is None
+    assert tr.partial and tr.samples_feasible and tr.first_infeasible_t is None
+    assert not tr.found_all and tr.outcome == "partial" and 0 < tr.released_fraction < 1
     assert tr.t_max_k.min() == pytest.approx(tr.min_tau_k, abs=1e-12)
     held = tr.s == 1.0
     np.testing.assert_allclose(tr.tau[held, 0], tr.min_tau_k, atol=1e-7)
@@ -538,7 +539,8 @@ def test_found_all_uses_the_exact_release_limit(craft):
     assert short.t[-1] < tr.release_limit_t and short.found_all
     assert short.first_infeasible_t is None
     part = release_trajectory(craft, OUTSIDE_POSE, 1, trapezoid(0.2, 0.1, 0.2), 0.05, partial=True)
-    assert part.found_all and part.t_max_k.min() == pytest.approx(part.min_tau_k, abs=1e-12)
+    assert part.samples_feasible and not part.found_all
+    assert part.t_max_k.min() == pytest.approx(part.min_tau_k, abs=1e-12)
 
 
 def test_zero_hold_reaches_the_end_state_at_any_dt(craft):

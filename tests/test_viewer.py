@@ -250,8 +250,9 @@ def test_infeasible_release_and_bad_values_give_messages(session, craft):
     # partial release stays feasible and says so
     rp.partial.value = True
     assert rp.plan()
-    assert rp.trajectory.found_all
-    assert "partial release" in rp.message.text
+    assert rp.trajectory.samples_feasible and rp.trajectory.outcome == "partial"
+    assert not rp.trajectory.found_all  # a partial release is not the full release
+    assert "partial release" in rp.message.text and rp.message.level != "error"
 
 
 def test_play_advances_the_time_slider(session):

@@ -1,9 +1,11 @@
 """``cdpr-ws release``: plan the safe release of one cable at a pose (paper section 6.2).
 
-Exit codes: 0 when the release is feasible (every sample, and the exact release limit
-is not crossed); 1 when the release becomes infeasible (cable k cannot reach t_min,k at
-this pose; rerun with ``--partial`` to stop the
-bound at the smallest reachable tension instead); 2 on bad input.
+Exit codes: 0 when the full release is feasible (every sample, and the exact release
+limit is not crossed); 1 when the release becomes infeasible (cable k cannot reach
+t_min,k at this pose; rerun with ``--partial`` to stop the bound at the smallest
+reachable tension instead); 3 with ``--partial`` when only a partial release is
+possible (every sample feasible, the bound floored above t_min,k: ``outcome``
+"partial", ``found_all`` false, ``released_fraction`` < 1); 2 on bad input.
 
 With ``--retreat`` (docs/release.md, "Release outside RSFW_k"): 0 when the release is
 reached, in place inside RSFW_k or after a planned retreat; 2 when no retreat target is
@@ -169,6 +171,14 @@ def run(args: argparse.Namespace) -> int:
         print_json({**summary, "outputs": outputs})
     else:
         _print_text(traj, outputs)
+    if traj.outcome == "partial":
+        print(
+            f"cdpr-ws release: partial release only: cable {cable} stops at "
+            f"{traj.min_tau_k:.4g} N, not t_min,{cable} = {traj.t_min[cable - 1]:g} N "
+            f"({100 * traj.released_fraction:.1f} % of its tension relieved)",
+            file=sys.stderr,
+        )
+        return 3
     if not traj.found_all:
         print(
             f"cdpr-ws release: release infeasible from t = {traj.first_infeasible_t:g} s: "
@@ -195,7 +205,10 @@ def _print_text(traj, outputs: list[str]) -> None:
         f"{traj.profile.name} profile (rise {traj.profile.rise:g} s, hold "
         f"{traj.profile.hold:g} s, fall {traj.profile.fall:g} s), dt {traj.dt:g} s"
     )
-    print(f"samples: {s['samples']}, all feasible: {'yes' if s['found_all'] else 'no'}")
+    print(
+        f"samples: {s['samples']}, all feasible: {'yes' if s['samples_feasible'] else 'no'}, "
+        f"outcome: {s['outcome']}"
+    )
     mt = "-" if s["min_tau_k"] is None else f"{s['min_tau_k']:.4f} N"
     print(
         f"smallest reachable tension of cable {k}: {mt} (full release to "
@@ -207,7 +220,12 @@ def _print_text(traj, outputs: list[str]) -> None:
     if traj.release_limit_t is not None:
         print(f"bound reaches that tension at t = {traj.release_limit_t:.6g} s")
     if traj.partial and not traj.full_release_feasible:
-        print(f"partial release: t_max,{k} floored at {traj.t_max_k.min():.4f} N")
+        frac = traj.released_fraction
+        relieved = "-" if frac != frac else f"{100 * frac:.1f} %"
+        print(
+            f"partial release: t_max,{k} floored at {traj.t_max_k.min():.4f} N; "
+            f"tension relieved: {relieved}"
+        )
     print(f"largest per-step tension change: {s['max_step_change']:.4g} N")
     rows = [0, traj.sample_at(traj.profile.rise), traj.samples - 1]
     head = " ".join(f"{f'tau_{i + 1}':>8}" for i in range(traj.m))

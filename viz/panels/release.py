@@ -116,7 +116,7 @@ class ReleasePanel:
             return False
         self.trajectory = traj
         k = traj.cable
-        if not traj.found_all:
+        if not traj.samples_feasible:
             if not np.isfinite(traj.min_tau_k):
                 why = (
                     "the pose itself is infeasible (outside the SFW): no tensions balance "
