@@ -39,7 +39,7 @@ import json
 import math
 import os
 import secrets
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
@@ -241,11 +241,20 @@ def write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | None = 2
     return write_text(path, dumps_json(obj, indent=indent))
 
 
-def csv_table(columns: list[str], rows: Any, int_columns: tuple[str, ...] = ("found",)) -> str:
-    """CSV text of a numeric table: a header row, then one row per sample; the columns
-    named in ``int_columns`` (flags) as integers, every other value as its shortest
-    round-trip float (``repr``; missing values ``nan``)."""
+def csv_table(
+    columns: list[str],
+    rows: Any,
+    int_columns: tuple[str, ...] = ("found",),
+    comments: Sequence[str] = (),
+) -> str:
+    """CSV text of a numeric table: the ``comments`` as ``# `` lines (what the table is,
+    its units; skip them with ``comment="#"`` in pandas or numpy), a header row, then
+    one row per sample; the columns named in ``int_columns`` (flags) as integers, every
+    other value as its shortest round-trip float (``repr``; missing values ``nan``)."""
     buf = _io.StringIO()
+    for line in comments:
+        for part in str(line).splitlines() or [""]:
+            buf.write(f"# {part}\n" if part else "#\n")
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(columns)
     ints = {j for j, name in enumerate(columns) if name in int_columns}

@@ -36,7 +36,7 @@ from . import io as cdpr_io
 from .errors import InputError, UnknownNameError
 from .lambda_space import FEAS_TOL, FeasibilityPolygon, polygon_from_decomposition
 from .model import as_poses
-from .tension import build_problem, solve_tensions
+from .tension import build_problem, clamp_to_bounds, solve_tensions
 
 __all__ = [
     "ISO_TRANSIENT_LIMIT",
@@ -458,6 +458,9 @@ class ReleaseTrajectory:
         solve_time: wall time of the batched tension solve [s].
         full_release_feasible: min_tau_k <= t_min,k (to FEAS_TOL): cable k's bound can
             go all the way down to t_min,k, the release the profile asks for.
+        uniform: the samples are the grid t_i = i dt only (``uniform=True``), one per
+            controller period; else the grid plus the profile's breakpoints and the
+            exact release limit. Tensions within FEAS_TOL outside a bound are put on it.
     """
 
     robot_name: str
@@ -488,6 +491,7 @@ class ReleaseTrajectory:
     first_infeasible_t: float | None
     solve_time: float
     full_release_feasible: bool = False
+    uniform: bool = False
 
     @property
     def m(self) -> int:
@@ -643,10 +647,33 @@ class ReleaseTrajectory:
             "columns_doc": COLUMNS_DOC,
         }
 
+    def csv_comments(self) -> list[str]:
+        """The ``#`` lines above the CSV header: what the table is, and its units."""
+        k = self.cable
+        grid = (
+            f"uniform, t_i = i dt (dt = {self.dt:g} s)"
+            if self.uniform
+            else f"t_i = i dt (dt = {self.dt:g} s) plus the profile's breakpoints and the "
+            "exact release limit (not uniform: use --uniform for one row per period)"
+        )
+        return [
+            "cdpr_ws release trajectory (format cdpr_ws.release/1; docs/release.md)",
+            f"robot: {self.robot_name} (model digest {self.robot_digest})",
+            f"released cable: {k}; pose [x y z roll pitch yaw] [m, rad]: "
+            f"{' '.join(repr(float(v)) for v in self.pose)}",
+            f"profile: {self.profile.name}, rise {self.profile.rise:g} s, hold "
+            f"{self.profile.hold:g} s, fall {self.profile.fall:g} s; outcome: {self.outcome}",
+            f"samples: {grid}",
+            *(f"{name}: {doc}" for name, doc in COLUMNS_DOC.items()),
+        ]
+
     def to_csv(self, path: str | Path) -> Path:
-        """Write the table as CSV (header row, then one row per sample; found is 0/1,
-        missing values ``nan``; shortest round-trip floats). Atomic."""
-        return _atomic_write_text(Path(path), cdpr_io.csv_table(self.columns(), self.table()))
+        """Write the table as CSV: ``#`` comment lines (robot, cable, pose, profile,
+        sample grid, every column with its unit), the header row, then one row per
+        sample (found is 0/1, missing values ``nan``, shortest round-trip floats).
+        Atomic."""
+        text = cdpr_io.csv_table(self.columns(), self.table(), comments=self.csv_comments())
+        return _atomic_write_text(Path(path), text)
 
     def to_json(self, path: str | Path) -> Path:
         """Write metadata and the table column by column (NaN as null). Atomic."""
@@ -731,6 +758,8 @@ def release_times(
     dt: float,
     t_end: float | None = None,
     extra: object = (),
+    *,
+    uniform: bool = False,
 ) -> np.ndarray:
     """The sample times [s]: the grid t_i = i dt, i = 0..ceil(t_end / dt), merged with
     the profile's breakpoints 0, rise, rise + hold, rise + hold + fall and the ``extra``
@@ -739,7 +768,9 @@ def release_times(
     ``t_end`` defaults to the profile duration, so the last sample is at or after the end
     of the fall. A breakpoint is kept exactly and replaces any grid time within 1e-9 dt
     of it (no near-duplicate samples), so a grid whose steps already hit the breakpoints
-    keeps its ceil(t_end / dt) + 1 samples.
+    keeps its ceil(t_end / dt) + 1 samples. With ``uniform`` only the grid t_i = i dt
+    is returned: one sample per controller period, the breakpoints and ``extra`` times
+    left out (the exact release limit still decides ``found_all``).
     """
     dt = _check_duration(dt, "dt", positive=True)
     end = profile.duration if t_end is None else _check_duration(t_end, "t_end", positive=True)
@@ -752,6 +783,8 @@ def release_times(
         )
     n = math.ceil(steps - 1e-9) + 1
     t = np.arange(n) * dt
+    if uniform:
+        return t
     points = [0.0, profile.rise, profile.rise + profile.hold, profile.duration]
     points += [float(v) for v in np.atleast_1d(np.asarray(extra, dtype=float))]
     bp = np.array([b for b in points if math.isfinite(b) and 0.0 <= b <= t[-1]])
@@ -773,6 +806,7 @@ def release_trajectory(
     t_max: object = None,
     partial: bool = False,
     t_end: float | None = None,
+    uniform: bool = False,
 ) -> ReleaseTrajectory:
     """Plan the release of ``cable`` at ``pose``: tau(t), lambda(t), found(t).
 
@@ -836,7 +870,7 @@ def release_trajectory(
     limit_t = None
     if math.isfinite(min_tau_k) and not full:
         limit_t = profile.time_at(min(1.0, max(0.0, (hi[k] - min_tau_k) / span)))
-    t = release_times(profile, dt, t_end, () if limit_t is None else (limit_t,))
+    t = release_times(profile, dt, t_end, () if limit_t is None else (limit_t,), uniform=uniform)
     n = t.shape[0]
 
     bounds = ReleaseBounds(
@@ -856,7 +890,8 @@ def release_trajectory(
     if first_bad is None and limit_t is not None and not partial and limit_t < t[-1]:
         first_bad = float(limit_t)  # infeasible right after the exact limit
     drum = None if robot.drive is None else np.asarray(robot.drive.drum_radius, dtype=float)
-    gamma = None if drum is None else res.tau * drum[None, :]
+    tau = clamp_to_bounds(res.tau, lo, t_max_all)
+    gamma = None if drum is None else tau * drum[None, :]
     return ReleaseTrajectory(
         robot_name=robot.name,
         robot_digest=robot.digest(),
@@ -869,7 +904,7 @@ def release_trajectory(
         s=np.asarray(s, dtype=float),
         t_max_k=t_max_all[:, k].copy(),
         t_max_k_nominal=nominal,
-        tau=res.tau,
+        tau=tau,
         lam=res.lam,
         found=found,
         residual=res.residual,
@@ -886,4 +921,5 @@ def release_trajectory(
         first_infeasible_t=first_bad,
         solve_time=res.solve_time,
         full_release_feasible=full,
+        uniform=bool(uniform),
     )

@@ -62,7 +62,7 @@ from .feasibility import decomposed_statics, polygon_margins
 from .lambda_space import FEAS_TOL
 from .model import as_poses, rotation_matrix
 from .release import ReleaseProfile, make_profile
-from .tension import build_problem, solve_tensions
+from .tension import build_problem, clamp_to_bounds, solve_tensions
 from .workspace import Grid
 
 __all__ = [
@@ -492,7 +492,15 @@ class RetreatPlan:
 
     def to_csv(self, path: str | Path) -> Path:
         """Header row then one row per sample (shortest round-trip floats). Atomic."""
-        return _atomic_write_text(Path(path), cdpr_io.csv_table(self.columns(), self.table()))
+        comments = [
+            "cdpr_ws retreat plan (format cdpr_ws.retreat/1; docs/release.md)",
+            f"robot: {self.robot_name} (model digest {self.robot_digest})",
+            f"released cable: {self.cable}; start pose [x y z roll pitch yaw] [m, rad]: "
+            f"{' '.join(repr(float(v)) for v in self.start_pose)}",
+            *(f"{name}: {doc}" for name, doc in COLUMNS_DOC.items()),
+        ]
+        text = cdpr_io.csv_table(self.columns(), self.table(), comments=comments)
+        return _atomic_write_text(Path(path), text)
 
     def to_json(self, path: str | Path) -> Path:
         """{format, robot, cable, retreat (the summary), columns, data, columns_doc}."""
@@ -547,17 +555,6 @@ def _first_from(t: np.ndarray, ok: np.ndarray) -> float | None:
         return None
     bad = np.nonzero(~ok)[0]
     return float(t[0] if bad.size == 0 else t[bad[-1] + 1])
-
-
-def _clamp(tau: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Tensions within FEAS_TOL of a bound put on it (no -1e-15 N in the files)."""
-    out = tau.copy()
-    with np.errstate(invalid="ignore"):
-        near_lo = (out < lo) & (out >= lo - FEAS_TOL)
-        near_hi = (out > hi) & (out <= hi + FEAS_TOL)
-    out[near_lo] = np.broadcast_to(lo, out.shape)[near_lo]
-    out[near_hi] = np.broadcast_to(hi, out.shape)[near_hi]
-    return out
 
 
 def _nominal(profile: ReleaseProfile, t: np.ndarray, lo_k: float, hi_k: float):
@@ -814,7 +811,7 @@ def plan_retreat(
         t_max_all[:, k] = sched
         res = solve_tensions(robot, poses, w, lo, t_max_all, method="polygon", codegen=True)
         fs = res.found.copy()
-        tau = _clamp(res.tau, lo, t_max_all)
+        tau = clamp_to_bounds(res.tau, lo, t_max_all)
         tau_k = tau[:, k]
         with np.errstate(invalid="ignore"):
             released = _first_from(t, fs & (tau_k <= lo[k] + lim.release_tol))

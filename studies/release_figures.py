@@ -102,7 +102,30 @@ def continuity_sweep(robot, n: int, seed: int = 0) -> dict:
             zip(map(str, pct), np.percentile(b, pct).tolist(), strict=True)
         ),
         "max_realised_over_bound": float(np.max(r / b)),
+        "realised_over_bound_percentiles": dict(
+            zip(map(str, pct), np.percentile(r / b, pct).tolist(), strict=True)
+        ),
     }
+
+
+def sweep_table(sweep: dict) -> str:
+    """The docs/release.md table of a continuity sweep (printed; pasted, never edited)."""
+    rows = [
+        ("realised max_i \\|Δτ\\|₂ / \\|Δt_max,k\\|", sweep["realised_ratio_percentiles"]),
+        ("derived bound C(x)", sweep["derived_bound_percentiles"]),
+        ("realised / C(x)", sweep["realised_over_bound_percentiles"]),
+    ]
+    lines = [
+        f"{sweep['releases_inside_rsfw']} releases inside RSFW_k at {sweep['poses']} random "
+        "poses (CRAFT, every cable):",
+        "",
+        "| | p50 | p90 | p99 | max |",
+        "|---|---|---|---|---|",
+    ]
+    for name, pct in rows:
+        vals = " | ".join(f"{pct[q]:.3g}" for q in ("50", "90", "99", "100"))
+        lines.append(f"| {name} | {vals} |")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -114,11 +137,19 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--dt", type=float, default=0.0005, help="time step [s]")
     parser.add_argument("--frames", type=int, default=50, help="GIF frames")
     parser.add_argument("--sweep", type=int, default=60, help="poses of the continuity sweep")
+    parser.add_argument(
+        "--sweep-only", action="store_true", help="only the continuity sweep and its table"
+    )
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
     robot = load_robot("craft")
+    if args.sweep_only:
+        sweep = continuity_sweep(robot, args.sweep)
+        cdpr_io.write_json(out / "continuity_sweep.json", sweep)
+        print(sweep_table(sweep))
+        return sweep
     profile = trapezoid(args.rise, args.hold, args.fall)
     traj = release_trajectory(robot, PAPER_POSE, 1, profile, args.dt)
     t_max1 = robot.t_max[0]
@@ -169,6 +200,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     if args.sweep > 0:
         data["continuity_sweep"] = continuity_sweep(robot, args.sweep)
+        print(sweep_table(data["continuity_sweep"]))
     cdpr_io.write_json(out / "release_figures.json", data)
     for c, b, p in zip("abc", FIG24_BOUNDS, polys, strict=True):
         print(

@@ -19,6 +19,7 @@ PAPER = ["--pose", "2.5", "3", "0.5", "0", "0", "0"]
 OUTSIDE = ["--pose", "1", "1", "0.5", "0", "0", "0"]
 
 
+
 def run(capsys, *argv):
     try:
         code = main(["release", *argv])
@@ -121,7 +122,7 @@ def test_csv_output_and_plots(capsys, tmp_path, monkeypatch):
     assert code == 0, err
     assert f"wrote {csv_path}" in out
     with csv_path.open() as fh:
-        rows = list(csv.DictReader(fh))
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
     assert len(rows) == math.ceil(0.6 / 0.005 - 1e-9) + 1
     assert set(rows[0]) >= {"t", "s", "t_max_k", "tau_1", "tau_8", "lam_1", "lam_2", "found"}
     assert "gamma_ff_1" in rows[0]
@@ -211,7 +212,11 @@ def test_zero_hold_keeps_the_end_of_the_rise(capsys, tmp_path):
     )
     assert code == 0, err
     with path.open() as fh:
-        rows = [r for r in csv.DictReader(fh) if float(r["t"]) == 0.2]
+        rows = [
+            r
+            for r in csv.DictReader(line for line in fh if not line.startswith("#"))
+            if float(r["t"]) == 0.2
+        ]
     assert len(rows) == 1 and float(rows[0]["t_max_k"]) == 0.0
     assert abs(float(rows[0]["tau_1"])) <= 1e-9
 
@@ -290,3 +295,49 @@ def test_partial_release_reports_the_relieved_fraction(capsys, craft):
     code, out, _ = run(capsys, "--pose", "2.5", "3", "0.5", "0", "0", "0", "--cable", "1", "--json")
     full = json.loads(out)
     assert code == 0 and full["outcome"] == "full" and full["released_fraction"] == 1.0
+
+
+def test_csv_says_what_it_is_and_its_units(capsys, tmp_path):
+    path = tmp_path / "r.csv"
+    code, _, _ = run(capsys, *PAPER, "--cable", "1", "--dt", "0.01", "--out", str(path))
+    assert code == 0
+    lines = path.read_text().splitlines()
+    comments = [ln for ln in lines if ln.startswith("#")]
+    assert lines[: len(comments)] == comments  # all comments come first
+    text = "\n".join(comments)
+    assert "robot: craft" in text and "released cable: 1" in text
+    assert "2.5 3.0 0.5 0.0 0.0 0.0" in text  # the pose, shortest round-trip floats
+    for unit in ("t: time since the collision (release start) [s]", "[N]", "[-]"):
+        assert unit in text
+    assert lines[len(comments)].startswith("t,s,t_max_k,tau_1")
+
+
+def test_uniform_grid_has_one_row_per_period(capsys, tmp_path):
+    """The default grid adds the breakpoints and the exact release limit; --uniform gives
+    t_i = i dt only, so a controller reading one row per period does not drift."""
+    path = tmp_path / "u.csv"
+    args = [*COARSE[:-2], "--cable", "1", "--dt", "0.007", "--partial", "--json"]
+    _, out, _ = run(capsys, *args, "--out", str(path))
+    default = json.loads(out)
+    _, out, _ = run(capsys, *args, "--uniform", "--out", str(path))
+    uniform = json.loads(out)
+    with path.open() as fh:
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    t = np.array([float(r["t"]) for r in rows])
+    np.testing.assert_array_equal(t, np.arange(t.size) * 0.007)
+    assert t.size == math.ceil(0.6 / 0.007 - 1e-9) + 1 == uniform["samples"]
+    assert default["samples"] > uniform["samples"]  # breakpoints and the limit added
+    assert uniform["release_limit_t"] == pytest.approx(default["release_limit_t"], rel=1e-12)
+
+
+def test_written_tensions_sit_on_their_bounds_not_beyond(craft, tmp_path):
+    """A solver's -1e-15 N is written as 0 N: within FEAS_TOL of a bound, a tension is
+    put on it (the released cable reaches exactly t_min = 0 inside RSFW_1)."""
+    from cdpr_ws.release import release_trajectory, trapezoid
+
+    tr = release_trajectory(craft, [2.5, 3, 0.5, 0, 0, 0], 1, trapezoid(0.2, 0.2, 0.2), 0.001)
+    tau = tr.tau[tr.found]
+    assert np.all(tau >= craft.t_min) and np.all(tau <= craft.t_max)
+    assert np.all(tau[:, 0] <= tr.t_max_k[tr.found])
+    held = tr.found & (tr.s == 1.0)  # the bound at t_min,1 = 0: the cable released
+    assert held.any() and np.all(tr.tau[held, 0] == 0.0)  # exactly, not -1e-15

@@ -445,7 +445,7 @@ def test_csv_json_npz_round_trip(tmp_path, paper_release):
 
     p = tr.to_csv(tmp_path / "r.csv")
     with p.open() as fh:
-        rows = list(csv.reader(fh))
+        rows = list(csv.reader(line for line in fh if not line.startswith("#")))
     assert rows[0] == cols and len(rows) == tr.samples + 1
     table = np.array([[float(v) for v in r] for r in rows[1:]])
     np.testing.assert_array_equal(table, tr.table())  # shortest round-trip floats
@@ -474,7 +474,7 @@ def test_outputs_with_infeasible_samples_and_errors(tmp_path, craft):
     bad = np.nonzero(~tr.found)[0][0]
     assert data["data"]["tau_1"][bad] is None and data["data"]["found"][bad] is False
     with tr.to_csv(tmp_path / "o.csv").open() as fh:
-        rows = list(csv.reader(fh))
+        rows = list(csv.reader(line for line in fh if not line.startswith("#")))
     assert rows[bad + 1][3] == "nan" and rows[bad + 1][rows[0].index("found")] == "0"
     with pytest.raises(InputError, match="does not exist"):
         tr.to_csv(tmp_path / "missing" / "o.csv")

@@ -320,7 +320,7 @@ def test_outputs_have_the_columns_and_round_trip(craft, tmp_path):
 
     plan = plan_retreat(craft, *OUTSIDE[1], RetreatLimits(dt=0.02))
     path = plan.save(tmp_path / "r.csv")
-    rows = list(csv.reader(path.open()))
+    rows = list(csv.reader(line for line in path.open() if not line.startswith("#")))
     head = rows[0]
     for name in ("t", "x", "y", "z", "roll", "pitch", "yaw", "t_max_k", "tau_1", "tau_8"):
         assert name in head
@@ -407,7 +407,7 @@ def test_cli_retreat_writes_the_plan_and_its_json(tmp_path, geo):
     assert r["path_length"] > 0 and r["max_tension"] <= 80.0 + 1e-9
     assert r["min_tau_k"] == 0.0
     assert _in_rsfw_lp(geo, r["target_pose"], 0)
-    rows = list(csv.reader(out.open()))
+    rows = list(csv.reader(line for line in out.open() if not line.startswith("#")))
     head = rows[0]
     want = ["t", "x", "y", "z", "roll", "pitch", "yaw", "t_max_k"]
     assert want + [f"tau_{i}" for i in range(1, 9)] == [

@@ -52,6 +52,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="outside RSFW_k, stop the bound at the smallest reachable tension instead of failing",
     )
     parser.add_argument(
+        "--uniform",
+        action="store_true",
+        help="sample on the grid t_i = i dt only (one row per controller period), without "
+        "the profile's breakpoints and the exact release limit",
+    )
+    parser.add_argument(
         "--retreat",
         action="store_true",
         help="outside RSFW_k, plan a retreat into RSFW_k and release on the way "
@@ -160,7 +166,9 @@ def run(args: argparse.Namespace) -> int:
     for name in ("vmax", "amax", "jmax"):
         if getattr(args, name) is not None:
             raise InputError(f"--{name} needs --retreat")
-    traj = release_trajectory(robot, np.array(pose), cable, profile, dt, partial=args.partial)
+    traj = release_trajectory(
+        robot, np.array(pose), cable, profile, dt, partial=args.partial, uniform=args.uniform
+    )
     outputs = []
     if args.out is not None:
         outputs.append(str(traj.save(args.out)))

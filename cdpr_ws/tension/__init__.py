@@ -34,6 +34,7 @@ from .problem import (
     TensionProblem,
     TensionResult,
     build_problem,
+    clamp_to_bounds,
     finish,
     within_bounds,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "TensionProblem",
     "TensionResult",
     "build_problem",
+    "clamp_to_bounds",
     "finish",
     "solve_problem",
     "solve_tensions",

@@ -30,6 +30,7 @@ __all__ = [
     "TensionProblem",
     "TensionResult",
     "build_problem",
+    "clamp_to_bounds",
     "finish",
     "within_bounds",
 ]
@@ -285,3 +286,17 @@ def build_problem(
         ok = np.ones(x.shape[0], dtype=bool)
     problem._decomposition.append(Decomposition(tau_p=tau_p, N=nb, ok=ok))
     return problem
+
+
+def clamp_to_bounds(tau: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float = FEAS_TOL):
+    """``tau`` with the values within ``tol`` [N] outside a bound put on it (a solver's
+    -1.8e-15 N becomes 0 N); values farther outside, and NaN, are left as they are."""
+    out = np.array(tau, dtype=float, copy=True)
+    lo_b = np.broadcast_to(np.asarray(lo, dtype=float), out.shape)
+    hi_b = np.broadcast_to(np.asarray(hi, dtype=float), out.shape)
+    with np.errstate(invalid="ignore"):
+        near_lo = (out < lo_b) & (out >= lo_b - tol)
+        near_hi = (out > hi_b) & (out <= hi_b + tol)
+    out[near_lo] = lo_b[near_lo]
+    out[near_hi] = hi_b[near_hi]
+    return out
