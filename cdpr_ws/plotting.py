@@ -142,7 +142,22 @@ def plot_polygons(
             view=view,
             title=None if titles is None else titles[i],
             released=released,
-            legend=(i == n - 1),
+            legend=False,
+        )
+    # One legend for the row, below the panels: inside an axes it can hide a polygon
+    # that has collapsed to a point or a segment (a partial release) and lambda*.
+    handles: dict[str, Any] = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    if handles:
+        fig.legend(
+            list(handles.values()),
+            list(handles.keys()),
+            loc="outside lower center",
+            ncol=min(len(handles), 6),
+            fontsize=7,
+            framealpha=0.85,
         )
     return fig
 

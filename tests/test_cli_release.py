@@ -19,7 +19,6 @@ PAPER = ["--pose", "2.5", "3", "0.5", "0", "0", "0"]
 OUTSIDE = ["--pose", "1", "1", "0.5", "0", "0", "0"]
 
 
-
 def run(capsys, *argv):
     try:
         code = main(["release", *argv])
@@ -341,3 +340,26 @@ def test_written_tensions_sit_on_their_bounds_not_beyond(craft, tmp_path):
     assert np.all(tau[:, 0] <= tr.t_max_k[tr.found])
     held = tr.found & (tr.s == 1.0)  # the bound at t_min,1 = 0: the cable released
     assert held.any() and np.all(tr.tau[held, 0] == 0.0)  # exactly, not -1e-15
+
+
+def test_polygon_row_legend_sits_below_the_panels(capsys, tmp_path):
+    """A partial release's last panel is a point or segment: the legend must not sit on
+    top of it. The row gets one figure legend, outside every axes (checked in pixels)."""
+    from cdpr_ws import plotting
+    from cdpr_ws.release import release_trajectory, trapezoid
+
+    tr = release_trajectory(
+        load_robot("craft"), [1, 1, 0.5, 0, 0, 0], 1, trapezoid(0.2, 0.1, 0.2), 0.01, partial=True
+    )
+    polys = [tr.polygon(0), tr.polygon(tr.sample_at(0.2))]
+    assert polys[-1].dimension < 2  # collapsed at the floor
+    fig = plotting.plot_polygons(polys, ["start", "floor"], released=1)
+    fig.canvas.draw()
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    box = legend.get_window_extent()
+    for ax in fig.axes:
+        assert not box.overlaps(ax.get_window_extent())
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert any("cable 1" in lab for lab in labels)
+    plotting.save_figure(fig, tmp_path / "p.png")

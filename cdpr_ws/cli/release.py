@@ -227,14 +227,20 @@ def _print_text(traj, outputs: list[str]) -> None:
     )
     if traj.release_limit_t is not None:
         print(f"bound reaches that tension at t = {traj.release_limit_t:.6g} s")
-    if traj.partial and not traj.full_release_feasible:
+    if not traj.found.any():
+        print("no sample is feasible: the pose is outside the static feasible workspace")
+    elif traj.partial and not traj.full_release_feasible:
         frac = traj.released_fraction
         relieved = "-" if frac != frac else f"{100 * frac:.1f} %"
         print(
             f"partial release: t_max,{k} floored at {traj.t_max_k.min():.4f} N; "
             f"tension relieved: {relieved}"
         )
-    print(f"largest per-step tension change: {s['max_step_change']:.4g} N")
+    step = s["max_step_change"]
+    print(
+        "largest per-step tension change: "
+        + ("-" if step is None or step != step else f"{step:.4g} N")
+    )
     rows = [0, traj.sample_at(traj.profile.rise), traj.samples - 1]
     head = " ".join(f"{f'tau_{i + 1}':>8}" for i in range(traj.m))
     print(f"{'t [s]':>8} {'s':>6} {f't_max_{k}':>8} {head}")
