@@ -50,7 +50,10 @@ def test_outside_rsfw_fails_and_partial_succeeds(capsys):
     assert "--partial" in err and "cable 1" in err
     code, out, err = run(capsys, *OUTSIDE, "--cable", "1", "--json", "--partial")
     p = json.loads(out)
-    assert code == 0 and p["found_all"] is True and p["partial"] is True
+    # a partial release is not a success: its own exit code, found_all false
+    assert code == 3 and p["found_all"] is False and p["partial"] is True
+    assert p["outcome"] == "partial" and p["samples_feasible"] is True
+    assert "partial release only" in err
     assert p["min_tau_k"] == pytest.approx(s["min_tau_k"], rel=1e-12)
     assert p["lowest_t_max_k"] == pytest.approx(s["min_tau_k"], rel=1e-12)
 
@@ -118,7 +121,7 @@ def test_csv_output_and_plots(capsys, tmp_path, monkeypatch):
     assert code == 0, err
     assert f"wrote {csv_path}" in out
     with csv_path.open() as fh:
-        rows = list(csv.DictReader(fh))
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
     assert len(rows) == math.ceil(0.6 / 0.005 - 1e-9) + 1
     assert set(rows[0]) >= {"t", "s", "t_max_k", "tau_1", "tau_8", "lam_1", "lam_2", "found"}
     assert "gamma_ff_1" in rows[0]
@@ -194,7 +197,7 @@ def test_a_coarse_dt_cannot_skip_the_release(capsys):
     assert "--partial" in err
     code, out, _ = run(capsys, *COARSE, "--dt", "10", "--json", "--partial")
     p = json.loads(out)
-    assert code == 0 and p["found_all"] is True
+    assert code == 3 and p["found_all"] is False and p["outcome"] == "partial"
     assert p["lowest_t_max_k"] == pytest.approx(s["min_tau_k"], rel=1e-12)
 
 
@@ -208,7 +211,11 @@ def test_zero_hold_keeps_the_end_of_the_rise(capsys, tmp_path):
     )
     assert code == 0, err
     with path.open() as fh:
-        rows = [r for r in csv.DictReader(fh) if float(r["t"]) == 0.2]
+        rows = [
+            r
+            for r in csv.DictReader(line for line in fh if not line.startswith("#"))
+            if float(r["t"]) == 0.2
+        ]
     assert len(rows) == 1 and float(rows[0]["t_max_k"]) == 0.0
     assert abs(float(rows[0]["tau_1"])) <= 1e-9
 
@@ -259,3 +266,100 @@ def test_a_tiny_rise_is_warning_free(capsys):
     assert code == 0 and err == ""
     s = json.loads(out)
     assert s["found_all"] is True and s["lowest_t_max_k"] == 0.0
+
+
+def test_partial_release_reports_the_relieved_fraction(capsys, craft):
+    """At [1, 1, 0.5] cable 1 can go from its start tension down to min tau_1 only:
+    released_fraction = (tau_1(0) - min tau_1) / (tau_1(0) - t_min,1), both ends checked
+    by an independent LP (scipy HiGHS) on W from the model."""
+    from scipy.optimize import linprog
+
+    from cdpr_ws.model import get_model
+    from cdpr_ws.tension import solve_tensions
+
+    pose = [1.0, 1.0, 0.5, 0.0, 0.0, 0.0]
+    code, out, _ = run(capsys, "--pose", *map(str, pose), "--cable", "1", "--json", "--partial")
+    p = json.loads(out)
+    assert code == 3 and p["outcome"] == "partial"
+    st = get_model(craft).statics(pose)
+    c = np.zeros(8)
+    c[0] = 1.0
+    bounds = list(zip(craft.t_min, craft.t_max, strict=True))
+    lp = linprog(c, A_eq=st.W[0], b_eq=-st.w_g[0], bounds=bounds)
+    start = solve_tensions(craft, [pose]).tau[0, 0]  # the minimum-norm tensions at t = 0
+    expected = (start - lp.fun) / (start - craft.t_min[0])
+    assert 0.0 < p["released_fraction"] < 1.0
+    assert p["released_fraction"] == pytest.approx(expected, abs=1e-6)
+    # the full release inside RSFW_1 relieves everything
+    code, out, _ = run(capsys, "--pose", "2.5", "3", "0.5", "0", "0", "0", "--cable", "1", "--json")
+    full = json.loads(out)
+    assert code == 0 and full["outcome"] == "full" and full["released_fraction"] == 1.0
+
+
+def test_csv_says_what_it_is_and_its_units(capsys, tmp_path):
+    path = tmp_path / "r.csv"
+    code, _, _ = run(capsys, *PAPER, "--cable", "1", "--dt", "0.01", "--out", str(path))
+    assert code == 0
+    lines = path.read_text().splitlines()
+    comments = [ln for ln in lines if ln.startswith("#")]
+    assert lines[: len(comments)] == comments  # all comments come first
+    text = "\n".join(comments)
+    assert "robot: craft" in text and "released cable: 1" in text
+    assert "2.5 3.0 0.5 0.0 0.0 0.0" in text  # the pose, shortest round-trip floats
+    for unit in ("t: time since the collision (release start) [s]", "[N]", "[-]"):
+        assert unit in text
+    assert lines[len(comments)].startswith("t,s,t_max_k,tau_1")
+
+
+def test_uniform_grid_has_one_row_per_period(capsys, tmp_path):
+    """The default grid adds the breakpoints and the exact release limit; --uniform gives
+    t_i = i dt only, so a controller reading one row per period does not drift."""
+    path = tmp_path / "u.csv"
+    args = [*COARSE[:-2], "--cable", "1", "--dt", "0.007", "--partial", "--json"]
+    _, out, _ = run(capsys, *args, "--out", str(path))
+    default = json.loads(out)
+    _, out, _ = run(capsys, *args, "--uniform", "--out", str(path))
+    uniform = json.loads(out)
+    with path.open() as fh:
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    t = np.array([float(r["t"]) for r in rows])
+    np.testing.assert_array_equal(t, np.arange(t.size) * 0.007)
+    assert t.size == math.ceil(0.6 / 0.007 - 1e-9) + 1 == uniform["samples"]
+    assert default["samples"] > uniform["samples"]  # breakpoints and the limit added
+    assert uniform["release_limit_t"] == pytest.approx(default["release_limit_t"], rel=1e-12)
+
+
+def test_written_tensions_sit_on_their_bounds_not_beyond(craft, tmp_path):
+    """A solver's -1e-15 N is written as 0 N: within FEAS_TOL of a bound, a tension is
+    put on it (the released cable reaches exactly t_min = 0 inside RSFW_1)."""
+    from cdpr_ws.release import release_trajectory, trapezoid
+
+    tr = release_trajectory(craft, [2.5, 3, 0.5, 0, 0, 0], 1, trapezoid(0.2, 0.2, 0.2), 0.001)
+    tau = tr.tau[tr.found]
+    assert np.all(tau >= craft.t_min) and np.all(tau <= craft.t_max)
+    assert np.all(tau[:, 0] <= tr.t_max_k[tr.found])
+    held = tr.found & (tr.s == 1.0)  # the bound at t_min,1 = 0: the cable released
+    assert held.any() and np.all(tr.tau[held, 0] == 0.0)  # exactly, not -1e-15
+
+
+def test_polygon_row_legend_sits_below_the_panels(capsys, tmp_path):
+    """A partial release's last panel is a point or segment: the legend must not sit on
+    top of it. The row gets one figure legend, outside every axes (checked in pixels)."""
+    from cdpr_ws import plotting
+    from cdpr_ws.release import release_trajectory, trapezoid
+
+    tr = release_trajectory(
+        load_robot("craft"), [1, 1, 0.5, 0, 0, 0], 1, trapezoid(0.2, 0.1, 0.2), 0.01, partial=True
+    )
+    polys = [tr.polygon(0), tr.polygon(tr.sample_at(0.2))]
+    assert polys[-1].dimension < 2  # collapsed at the floor
+    fig = plotting.plot_polygons(polys, ["start", "floor"], released=1)
+    fig.canvas.draw()
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    box = legend.get_window_extent()
+    for ax in fig.axes:
+        assert not box.overlaps(ax.get_window_extent())
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert any("cable 1" in lab for lab in labels)
+    plotting.save_figure(fig, tmp_path / "p.png")

@@ -1,9 +1,11 @@
 """``cdpr-ws release``: plan the safe release of one cable at a pose (paper section 6.2).
 
-Exit codes: 0 when the release is feasible (every sample, and the exact release limit
-is not crossed); 1 when the release becomes infeasible (cable k cannot reach t_min,k at
-this pose; rerun with ``--partial`` to stop the
-bound at the smallest reachable tension instead); 2 on bad input.
+Exit codes: 0 when the full release is feasible (every sample, and the exact release
+limit is not crossed); 1 when the release becomes infeasible (cable k cannot reach
+t_min,k at this pose; rerun with ``--partial`` to stop the bound at the smallest
+reachable tension instead); 3 with ``--partial`` when only a partial release is
+possible (every sample feasible, the bound floored above t_min,k: ``outcome``
+"partial", ``found_all`` false, ``released_fraction`` < 1); 2 on bad input.
 
 With ``--retreat`` (docs/release.md, "Release outside RSFW_k"): 0 when the release is
 reached, in place inside RSFW_k or after a planned retreat; 2 when no retreat target is
@@ -48,6 +50,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--partial",
         action="store_true",
         help="outside RSFW_k, stop the bound at the smallest reachable tension instead of failing",
+    )
+    parser.add_argument(
+        "--uniform",
+        action="store_true",
+        help="sample on the grid t_i = i dt only (one row per controller period), without "
+        "the profile's breakpoints and the exact release limit",
     )
     parser.add_argument(
         "--retreat",
@@ -158,7 +166,9 @@ def run(args: argparse.Namespace) -> int:
     for name in ("vmax", "amax", "jmax"):
         if getattr(args, name) is not None:
             raise InputError(f"--{name} needs --retreat")
-    traj = release_trajectory(robot, np.array(pose), cable, profile, dt, partial=args.partial)
+    traj = release_trajectory(
+        robot, np.array(pose), cable, profile, dt, partial=args.partial, uniform=args.uniform
+    )
     outputs = []
     if args.out is not None:
         outputs.append(str(traj.save(args.out)))
@@ -169,6 +179,14 @@ def run(args: argparse.Namespace) -> int:
         print_json({**summary, "outputs": outputs})
     else:
         _print_text(traj, outputs)
+    if traj.outcome == "partial":
+        print(
+            f"cdpr-ws release: partial release only: cable {cable} stops at "
+            f"{traj.min_tau_k:.4g} N, not t_min,{cable} = {traj.t_min[cable - 1]:g} N "
+            f"({100 * traj.released_fraction:.1f} % of its tension relieved)",
+            file=sys.stderr,
+        )
+        return 3
     if not traj.found_all:
         print(
             f"cdpr-ws release: release infeasible from t = {traj.first_infeasible_t:g} s: "
@@ -195,7 +213,10 @@ def _print_text(traj, outputs: list[str]) -> None:
         f"{traj.profile.name} profile (rise {traj.profile.rise:g} s, hold "
         f"{traj.profile.hold:g} s, fall {traj.profile.fall:g} s), dt {traj.dt:g} s"
     )
-    print(f"samples: {s['samples']}, all feasible: {'yes' if s['found_all'] else 'no'}")
+    print(
+        f"samples: {s['samples']}, all feasible: {'yes' if s['samples_feasible'] else 'no'}, "
+        f"outcome: {s['outcome']}"
+    )
     mt = "-" if s["min_tau_k"] is None else f"{s['min_tau_k']:.4f} N"
     print(
         f"smallest reachable tension of cable {k}: {mt} (full release to "
@@ -206,9 +227,20 @@ def _print_text(traj, outputs: list[str]) -> None:
     )
     if traj.release_limit_t is not None:
         print(f"bound reaches that tension at t = {traj.release_limit_t:.6g} s")
-    if traj.partial and not traj.full_release_feasible:
-        print(f"partial release: t_max,{k} floored at {traj.t_max_k.min():.4f} N")
-    print(f"largest per-step tension change: {s['max_step_change']:.4g} N")
+    if not traj.found.any():
+        print("no sample is feasible: the pose is outside the static feasible workspace")
+    elif traj.partial and not traj.full_release_feasible:
+        frac = traj.released_fraction
+        relieved = "-" if frac != frac else f"{100 * frac:.1f} %"
+        print(
+            f"partial release: t_max,{k} floored at {traj.t_max_k.min():.4f} N; "
+            f"tension relieved: {relieved}"
+        )
+    step = s["max_step_change"]
+    print(
+        "largest per-step tension change: "
+        + ("-" if step is None or step != step else f"{step:.4g} N")
+    )
     rows = [0, traj.sample_at(traj.profile.rise), traj.samples - 1]
     head = " ".join(f"{f'tau_{i + 1}':>8}" for i in range(traj.m))
     print(f"{'t [s]':>8} {'s':>6} {f't_max_{k}':>8} {head}")
