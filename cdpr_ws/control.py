@@ -12,9 +12,11 @@ measures::
 tension sensors [N], (m,) (None for a missing sample). ``torques`` (m,) [N m] is always
 finite; ``status`` (:class:`ControlStatus`) says the mode, why, and what the controller
 computed. ``step`` never raises: any fault (a non-finite or missing sensor sample, a
-stuck sensor, a tension solve without solution, a trajectory leaving the static
-feasible workspace, a bad input, an internal error) latches the ``stop`` mode: zero
-torque and the brakes on (``status.brake``), with the reason in ``status.reason``.
+stuck or implausible tension sensor, a tension/encoder disagreement, an encoder jump, a
+torque saturated too long, a tension solve without solution, a trajectory leaving the
+static feasible workspace, a bad input, an internal error) latches the ``stop`` mode:
+zero torque and the brakes on (``status.brake``), with the reason in ``status.reason``
+and its kind in ``status.fault`` (docs/control.md#faults).
 
 The law (Eq. 20), per cable i::
 
@@ -64,6 +66,7 @@ from .tension.realtime import RealtimeSolver, build_realtime_function
 
 __all__ = [
     "DETECTORS",
+    "INPUT_LIMIT",
     "MODES",
     "REACTIONS",
     "TABLE1_GAINS",
@@ -75,6 +78,10 @@ __all__ = [
 
 TABLE1_GAINS = (4.0529e4, 348.69, 1.5702e6)
 """(K_p [1/s^2], K_v [1/s], K_i [1/s^3]): the paper's Table 1 corrector gains."""
+
+INPUT_LIMIT = 1e300
+"""Largest accepted |value| of an input (q, q_dot, tau_m): a finite value beyond it is
+"out of range" (it would overflow the law's sums), a NaN or inf "non-finite"."""
 
 MODES = ("nominal", "release", "stop")
 REACTIONS = ("stop", "release", "monitor")
@@ -146,8 +153,22 @@ class ControllerConfig:
         drum_to_exit: drum-to-exit-pulley cable length l_d [m] (see DEFAULT_DRUM_TO_EXIT).
         friction_band: Coulomb compensation uses clip(q'/band, -1, 1) [rad/s].
         torque_limit: |Gamma| clip [N m]; None: 2 r_d max(t_max) + f_s.
-        stuck_samples: a sensor whose value does not change for this many samples is
-            stuck (0: never).
+        stuck_samples: a sensor whose value changes by at most ``stuck_tolerance`` from
+            one sample to the next for this many samples is stuck (0: never).
+        stuck_tolerance: the largest sample-to-sample change of a stuck sensor [N]
+            (a stuck sensor with a small dither is still stuck; docs/control.md#faults).
+        tension_range: (low, high) plausible tension readings [N]; None: (-5 N, 10
+            max t_max). A reading outside for ``implausible_samples`` samples is a fault.
+        implausible_samples: see ``tension_range`` (0: never).
+        encoder_tolerance: largest |q_k - q_k-1 - dt (q'_k + q'_k-1) / 2| [rad] of two
+            consecutive periods: a larger change of the drum angle than its rate explains
+            is an encoder fault.
+        disagreement_tension: a tension sensor reading this much below the tension that
+            its drum angle implies (the winch model at the desired pose) [N] ...
+        disagreement_samples: ... for this many samples is a tension/encoder disagreement
+            (0: never; not checked during a release).
+        saturation_samples: a motor torque at its limit for this many samples is an
+            actuator fault (0: never).
         isolation_time: time constant of the residual low-pass used to pick the cable to
             release (the largest residual) [s].
         slack_tension: a cable measured below this tension is slack; its integral term
@@ -172,6 +193,13 @@ class ControllerConfig:
     friction_band: float = 0.01
     torque_limit: float | None = None
     stuck_samples: int = 50
+    stuck_tolerance: float = 0.05
+    tension_range: tuple[float, float] | None = None
+    implausible_samples: int = 3
+    encoder_tolerance: float = 0.01
+    disagreement_tension: float = 30.0
+    disagreement_samples: int = 100
+    saturation_samples: int = 100
     isolation_time: float = 0.02
     slack_tension: float = 1.0
     sfw_check_dt: float = 0.005
@@ -195,9 +223,29 @@ class ControllerConfig:
             raise UnknownNameError("detector contact", self.detector_contact, ("reachable", "mid"))
         if not isinstance(self.gains, Gains):
             raise InputError(f"controller gains: expected a Gains, got {self.gains!r}")
-        if int(self.stuck_samples) < 0:
-            raise InputError(f"stuck_samples must be >= 0, got {self.stuck_samples!r}")
-        object.__setattr__(self, "stuck_samples", int(self.stuck_samples))
+        for name in (
+            "stuck_samples",
+            "implausible_samples",
+            "disagreement_samples",
+            "saturation_samples",
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or int(v) < 0:
+                raise InputError(f"controller {name}: must be an integer >= 0, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        for name in ("stuck_tolerance", "encoder_tolerance", "disagreement_tension"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v < 0:
+                raise InputError(f"controller {name}: must be >= 0, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        if self.tension_range is not None:
+            lo, hi = (float(v) for v in self.tension_range)
+            if not (lo < hi) or math.isnan(lo) or math.isnan(hi):
+                raise InputError(
+                    f"controller tension_range: expected (low, high) with low < high [N], "
+                    f"got {self.tension_range!r}"
+                )
+            object.__setattr__(self, "tension_range", (lo, hi))
         if self.release_profile is None:
             object.__setattr__(self, "release_profile", _default_profile())
         for name in ("detector_es", "f_adm", "torque_limit"):
@@ -216,7 +264,7 @@ class ControlStatus:
         mode: ``"nominal"``, ``"release"`` or ``"stop"``.
         reason: why the controller is not nominal ("" when nominal).
         fault: the kind of the stop: ``"collision"``, ``"sensor"``, ``"solver"``, ``"sfw"``,
-            ``"input"``, ``"internal"``; "" otherwise.
+            ``"encoder"``, ``"actuator"``, ``"input"``, ``"internal"``; "" otherwise.
         brake: the brakes must be on (stop).
         detected: (m,) bool, the detector's collision flags.
         t_col: detection time [s] (NaN: none).
@@ -409,12 +457,15 @@ class _FusedLaw:
         rel_on = MX("rel", 1)
         prev, counts = MX("prev", m), MX("cnt", m)
 
-        def finite(v):  # |v| < 1e300 is false for NaN and inf (v - v would be
+        def finite(v):  # |v| < INPUT_LIMIT is false for NaN and inf (v - v would be
             # simplified to 0 symbolically, and fmax/mmax drop NaN)
-            return ca.sum1(ca.fabs(v) < 1e300) == v.numel()
+            return ca.sum1(ca.fabs(v) < INPUT_LIMIT) == v.numel()
 
         inputs_ok = ca.logic_and(ca.logic_and(finite(q), finite(qd)), finite(tm))
-        counts_new = ca.if_else(tm == prev, counts + 1, ca.DM.zeros(m))
+        # a sensor that changes by at most stuck_tolerance is stuck (NaN: never)
+        counts_new = ca.if_else(
+            ca.fabs(tm - prev) <= cfg.stuck_tolerance, counts + 1, ca.DM.zeros(m)
+        )
         _, _, tau_p, _, err0 = model.f_tda_sym(x, ca.DM.zeros(6), 1.0)
         inside = ca.logic_and(ca.mmin(tau_p - lo) >= -FEAS_TOL, ca.mmax(tau_p - hi) <= FEAS_TOL)
         tau, found, err = tda(inside, x, lo, hi, tau_p, err0)
@@ -468,6 +519,88 @@ class _FusedLaw:
             dst[:] = src
         self._trigger()
         return self._out.copy()
+
+
+class _FaultMonitor:
+    """The plausibility checks of one period, as one compiled call (docs/control.md#faults):
+    per cable, the counters of an implausible tension reading, of a tension/encoder
+    disagreement and of a saturated torque, and the encoder's consistency error.
+
+    Inputs: release flag (1); q, q_dot, previous q, previous q_dot, tau_m, q_d, tau_ff,
+    torque (m each); counters (3 m: implausible, disagreement, saturation).
+    Output: one vector: the new counters (3 m), the encoder errors (m) [rad], then the
+    three counters' maxima and the largest encoder error.
+    """
+
+    def __init__(self, robot: Robot, winch: WinchModel, cfg: ControllerConfig, limit) -> None:
+        m = robot.m
+        self.m = m
+        sx = ca.SX.sym
+        rel = sx("rel")
+        q, qd, qp, qdp, tm, qdes, tff, torque = (
+            sx(n, m) for n in ("q", "qd", "qp", "qdp", "tm", "qdes", "tff", "G")
+        )
+        cnt = sx("cnt", 3 * m)
+        lo, hi = (
+            cfg.tension_range
+            if cfg.tension_range is not None
+            else (
+                -5.0,
+                10.0 * float(np.max(robot.t_max[np.isfinite(robot.t_max)], initial=80.0)),
+            )
+        )
+        self.tension_range = (float(lo), float(hi))
+        c_imp, c_dis, c_sat = cnt[0:m], cnt[m : 2 * m], cnt[2 * m :]
+        implausible = ca.logic_or(tm < lo, tm > hi)
+        # the winch model: the tension that the drum angle q implies at the desired pose;
+        # q_d = (L_zero - (l + l_d) / c) / r_d gives l + l_d = c L0(q_d)
+        rd = ca.DM(winch.drum_radius)
+        lz = ca.DM(winch.length_zero)
+        l0 = lz - rd * q
+        c = 1.0 + tff / winch.es if cfg.elastic_compensation else ca.DM.ones(m)
+        tau_enc = ca.fmax(winch.es * (c * (lz - rd * qdes) - l0) / l0, 0.0)
+        disagree = ca.logic_and(tau_enc - tm > cfg.disagreement_tension, rel < 0.5)
+        saturated = ca.fabs(torque) >= ca.DM(limit) * (1.0 - 1e-9)
+        enc = ca.fabs(q - qp - 0.5 * cfg.dt * (qd + qdp))
+        new = ca.vertcat((c_imp + 1) * implausible, (c_dis + 1) * disagree, (c_sat + 1) * saturated)
+        vec = ca.vertcat(
+            new,
+            enc,
+            ca.mmax(new[0:m]),
+            ca.mmax(new[m : 2 * m]),
+            ca.mmax(new[2 * m :]),
+            ca.mmax(enc),
+        )
+        fun = ca.Function(
+            "cdpr_ctrl_monitor",
+            [rel, q, qd, qp, qdp, tm, qdes, tff, torque, cnt],
+            [ca.densify(vec), ca.densify(tau_enc)],
+        )
+        self.function = fun
+        self.codegen_used = False
+        if cfg.codegen:
+            (fun,), self.codegen_used = compile_or_keep([fun], "ctrlmon")
+        self._fun = fun
+        buf, self._trigger = fun.buffer()
+        self._in = [np.zeros(1)] + [np.zeros(m) for _ in range(8)] + [np.zeros(3 * m)]
+        self._out = np.zeros(4 * m + 4)
+        self._tau_enc = np.zeros(m)
+        for i, v in enumerate(self._in):
+            buf.set_arg(i, memoryview(v))
+        buf.set_res(0, memoryview(self._out))
+        buf.set_res(1, memoryview(self._tau_enc))
+        self._buf = buf
+
+    def __call__(self, *args) -> np.ndarray:
+        """The output vector (a view, valid until the next call) for the 10 inputs."""
+        for dst, src in zip(self._in, args, strict=True):
+            dst[:] = src
+        self._trigger()
+        return self._out
+
+    def implied_tension(self) -> np.ndarray:
+        """The tensions [N] the drum angles implied at the last call (a copy)."""
+        return self._tau_enc.copy()
 
 
 # ------------------------------------------------------------------------- detector
@@ -577,8 +710,12 @@ class Controller:
         # solver was given (it is then called, then the law)
         self._fused = _FusedLaw(robot, self._law, cfg) if solver is None else None
         self._at = None if self._fused is None else self._fused.at
-        self.codegen_used = self._law.codegen_used and (
-            self._fused is None or self._fused.codegen_used
+        self._monitor = _FaultMonitor(robot, self.winch, cfg, self.torque_limit)
+        self.tension_range = self._monitor.tension_range
+        self.codegen_used = (
+            self._law.codegen_used
+            and self._monitor.codegen_used
+            and (self._fused is None or self._fused.codegen_used)
         )
         self._ones = np.ones(m)
         self._iso_gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
@@ -651,6 +788,10 @@ class Controller:
         self._armed = False  # second-collision detection armed during a release
         self._last = None
         self._detected = np.zeros(m, dtype=bool)
+        self._t_prev = math.nan  # clock of the previous period [s] (encoder check)
+        self._q_prev = np.zeros(m)
+        self._qd_prev = np.zeros(m)
+        self._fcount = np.zeros(3 * m)  # implausible, disagreement, saturation counters
         self.detector.reset()
 
     # ------------------------------------------------------------------ queries
@@ -724,14 +865,23 @@ class Controller:
                 raise _Stop(fault, f"{name}: not numbers ({type(value).__name__})") from err
         if arr.shape != (self.m,):
             raise _Stop(fault, f"{name}: expected shape ({self.m},), got {arr.shape}")
-        if not math.isfinite(arr.sum()):  # fast path: one reduction
+        if not np.abs(arr).max() < INPUT_LIMIT:  # one reduction; NaN is not < anything
             bad = ~np.isfinite(arr)
-            cables = ", ".join(str(i + 1) for i in np.nonzero(bad)[0]) or "(sum overflows)"
-            raise _Stop(fault, f"{name}: non-finite value on cable(s) {cables}")
+            if bad.any():
+                cables = ", ".join(str(i + 1) for i in np.nonzero(bad)[0])
+                raise _Stop(fault, f"{name}: non-finite value on cable(s) {cables}")
+            big = np.nonzero(np.abs(arr) >= INPUT_LIMIT)[0]
+            cables = ", ".join(str(i + 1) for i in big)
+            raise _Stop(
+                fault,
+                f"{name}: value out of range on cable(s) {cables} ({arr[big[0]]:.3g}; "
+                f"|value| must be < {INPUT_LIMIT:g})",
+            )
         return arr
 
     def _check_stuck(self, tm: np.ndarray) -> None:
-        same = tm == self._prev_tm
+        with np.errstate(invalid="ignore"):
+            same = np.abs(tm - self._prev_tm) <= self.config.stuck_tolerance
         self._prev_tm = tm.copy()
         self._same = np.where(same, self._same + 1.0, 0.0)
         n = self.config.stuck_samples
@@ -784,6 +934,7 @@ class Controller:
         if law_out is None:
             law_out = self._law_torques(t, x, xd, xdd, tau_ff, q, q_dot, tm, weight, gmask)
         torque, q_d, e, self._ie = law_out
+        self._check_faults(t, q, q_dot, tm, q_d, tau_ff, torque)
         status = ControlStatus(
             t=float(t),
             mode=self._mode,
@@ -833,6 +984,71 @@ class Controller:
                 "sfw",
                 f"the trajectory leaves the static feasible workspace at t = "
                 f"{self.t_sfw_exit:.3f} s",
+            )
+
+    def _check_faults(self, t, q, q_dot, tm, q_d, tau_ff, torque) -> None:
+        """The plausibility checks of the period (:class:`_FaultMonitor`, one C call): an
+        encoder whose angle changed more than its rate explains, a tension reading
+        outside ``tension_range``, a tension far below what the drum angle implies, a
+        torque held at its limit. A fault raises :class:`_Stop`."""
+        cfg = self.config
+        m = self.m
+        dt = cfg.dt
+        if 0.0 < t - self._t_prev <= 1.5 * dt:
+            qp, qdp = self._q_prev, self._qd_prev
+        else:  # no previous period: nothing to compare (an error of exactly 0)
+            qp, qdp = q - dt * q_dot, q_dot
+        out = self._monitor(
+            float(self._mode == "release"),
+            q,
+            q_dot,
+            qp,
+            qdp,
+            tm,
+            q_d,
+            tau_ff,
+            torque,
+            self._fcount,
+        )
+        self._t_prev = t
+        self._q_prev[:] = q
+        self._qd_prev[:] = q_dot
+        self._fcount[:] = out[: 3 * m]
+        n4 = 4 * m
+        if out[n4 + 3] > cfg.encoder_tolerance:
+            i = int(np.argmax(out[3 * m : n4]))
+            raise _Stop(
+                "encoder",
+                f"drum encoder of cable {i + 1}: the angle changed by "
+                f"{q[i] - qp[i]:.4g} rad in one period, {out[3 * m + i]:.3g} rad more "
+                f"than its rate explains (limit {cfg.encoder_tolerance:g} rad)",
+            )
+        n = cfg.implausible_samples
+        if n and out[n4] >= n:
+            i = int(np.argmax(out[:m]))
+            lo, hi = self.tension_range
+            raise _Stop(
+                "sensor",
+                f"tension sensor of cable {i + 1}: implausible reading {tm[i]:.4g} N "
+                f"(plausible range [{lo:g}, {hi:g}] N) for {n} samples",
+            )
+        n = cfg.disagreement_samples
+        if n and out[n4 + 1] >= n:
+            i = int(np.argmax(out[m : 2 * m]))
+            implied = self._monitor.implied_tension()[i]
+            raise _Stop(
+                "sensor",
+                f"tension sensor of cable {i + 1} disagrees with its encoder: it reads "
+                f"{tm[i]:.4g} N, {implied - tm[i]:.3g} N below the {implied:.4g} N that the "
+                f"drum angle implies, for {n} samples",
+            )
+        n = cfg.saturation_samples
+        if n and out[n4 + 2] >= n:
+            i = int(np.argmax(out[2 * m : 3 * m]))
+            raise _Stop(
+                "actuator",
+                f"motor torque of cable {i + 1} saturated at {torque[i]:+.3g} N m (limit "
+                f"{self.torque_limit[i]:.3g} N m) for {n} samples",
             )
 
     def _release_phase(self, t: float) -> tuple[int, float, np.ndarray]:

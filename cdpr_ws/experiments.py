@@ -384,6 +384,8 @@ class Bench:
                     detector_es=self.detector_es,
                     detector_contact=cfg.detector_contact,
                     f_adm=self.f_adm,
+                    # a noise-free sensor repeats its value at rest: no stuck check
+                    stuck_samples=50 if cfg.plant.sensor_noise > 0 else 0,
                 ),
             )
             self._controllers[key] = ctrl

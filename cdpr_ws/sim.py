@@ -59,7 +59,7 @@ __all__ = [
 ]
 
 CONTACT_MODES = ("force", "displacement")
-SENSOR_FAULTS = ("nan", "inf", "missing", "stuck")
+SENSOR_FAULTS = ("nan", "inf", "missing", "stuck", "dither", "offset", "gain", "encoder")
 _MODE_CODE = {"nominal": 0, "release": 1, "stop": 2}
 
 
@@ -238,23 +238,31 @@ class Contact:
 
 @dataclass(frozen=True)
 class SensorFault:
-    """A tension-sensor fault injected by the simulator.
+    """A sensor fault injected by the simulator.
 
     Attributes:
-        kind: ``"nan"``, ``"inf"`` (cable's value), ``"missing"`` (the whole sample is
-            None), ``"stuck"`` (cable's value frozen at its value at t_start).
+        kind: of the tension sensor: ``"nan"``, ``"inf"`` (cable's value), ``"missing"``
+            (the whole sample is None), ``"stuck"`` (cable's value frozen at its value at
+            t_start), ``"dither"`` (frozen, plus a uniform dither of +/- ``value`` [N]),
+            ``"offset"`` (+ ``value`` [N]), ``"gain"`` (times ``value``: -1 is a sign
+            flip); of the drum encoder: ``"encoder"`` (the measured angle jumps by
+            ``value`` [rad] at t_start).
         cable: cable number 1..m (ignored for "missing").
         t_start, t_end: active on [t_start, t_end) [s].
+        value: the fault's size (see ``kind``).
     """
 
     kind: str
     cable: int = 1
     t_start: float = 0.0
     t_end: float = math.inf
+    value: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in SENSOR_FAULTS:
             raise UnknownNameError("sensor fault", str(self.kind), SENSOR_FAULTS)
+        if not math.isfinite(float(self.value)):
+            raise InputError(f"sensor fault value: must be finite, got {self.value!r}")
 
 
 # -------------------------------------------------------------------------- plant
@@ -956,7 +964,7 @@ def simulate(
     for k in range(n):
         t = t0 + k * dt
         sample = sensors.sample(k, t, tension)
-        q = state[18 : 18 + m]
+        q = sensors.encoder(t, state[18 : 18 + m])
         qd = state[18 + m : 18 + 2 * m]
         ts = time.perf_counter()
         torque, status = controller.step(t, q, qd, sample)
@@ -1032,6 +1040,7 @@ class _Sensors:
             rng.normal(0.0, cfg.sensor_noise, size=(n, m)) if cfg.sensor_noise > 0 else None
         )
         self.stuck_values: dict[int, float] = {}
+        self.dither_rng = np.random.default_rng([int(rng.integers(2**31)), 7])
 
     def sample(self, k: int, t: float, tension: np.ndarray) -> np.ndarray | None:
         """The sample [N] of period k at time t [s] (None: missing)."""
@@ -1048,10 +1057,26 @@ class _Sensors:
                 meas[i] = math.nan
             elif f.kind == "inf":
                 meas[i] = math.inf
-            else:
+            elif f.kind == "offset":
+                meas[i] += f.value
+            elif f.kind == "gain":
+                meas[i] *= f.value
+            elif f.kind in ("stuck", "dither"):
                 self.stuck_values.setdefault(fi, float(meas[i]))
                 meas[i] = self.stuck_values[fi]
+                if f.kind == "dither":
+                    meas[i] += f.value * self.dither_rng.uniform(-1.0, 1.0)
         return meas
+
+    def encoder(self, t: float, q: np.ndarray) -> np.ndarray:
+        """The measured drum angles [rad] at time t [s]: q with the encoder faults."""
+        out = q
+        for f in self.faults:
+            if f.kind == "encoder" and f.t_start <= t < f.t_end:
+                if out is q:
+                    out = q.copy()
+                out[f.cable - 1] += f.value
+        return out
 
 
 class _Hands:

@@ -293,6 +293,50 @@ def test_stuck_sensor_stops(hold_ctrl, craft):
     _assert_stopped(torque, status, "sensor", "cable 3 stuck at 17.25 N")
 
 
+def test_saturated_torque_held_too_long_stops(craft):
+    """A drum held 0.3 rad (9 mm of cable) off its desired angle: the corrector saturates
+    the torque; after saturation_samples (100) periods at the limit it is an actuator
+    fault (at the n-th saturated period), not before, and the stop's torque is 0."""
+    ctrl = _ctrl(craft, Hold(home_pose(craft)))
+    q, qd, tau = _good(ctrl, craft)
+    q = q.copy()
+    q[4] -= 0.3
+    rng = np.random.default_rng(3)
+    n = 100  # the default saturation_samples (docs/control.md#faults)
+    for i in range(n - 1):  # the first n - 1 saturated periods
+        torque, status = ctrl.step(i * 1e-3, q, qd, tau + rng.normal(0, 0.5, 8))
+        assert status.mode == "nominal", status.reason
+        assert abs(torque[4]) == pytest.approx(ctrl.torque_limit[4])
+    torque, status = ctrl.step((n - 1) * 1e-3, q, qd, tau + rng.normal(0, 0.5, 8))
+    _assert_stopped(torque, status, "actuator", "motor torque of cable 5 saturated")
+
+
+def test_fault_limits_validation():
+    with pytest.raises(InputError, match="tension_range"):
+        ControllerConfig(tension_range=(10.0, -5.0))
+    with pytest.raises(InputError, match="saturation_samples"):
+        ControllerConfig(saturation_samples=-1)
+    with pytest.raises(InputError, match="encoder_tolerance"):
+        ControllerConfig(encoder_tolerance=math.nan)
+
+
+@pytest.mark.parametrize("value", [1e308, -1e301])
+def test_huge_measurement_is_out_of_range_not_non_finite(hold_ctrl, craft, value):
+    """A finite but absurd value (its sum overflows) is "out of range", on the cable
+    that carries it, for the drum angles and the tension sensor alike."""
+    ctrl = hold_ctrl
+    q, qd, tau = _good(ctrl, craft)
+    ctrl.reset()
+    torque, status = ctrl.step(0.0, np.full(8, value), qd, tau)
+    _assert_stopped(torque, status, "input", "drum angle q: value out of range on cable(s) 1")
+    assert "non-finite" not in status.reason
+    ctrl.reset()
+    bad = tau.copy()
+    bad[4] = value
+    torque, status = ctrl.step(0.0, q, qd, bad)
+    _assert_stopped(torque, status, "sensor", "tension: value out of range on cable(s) 5 ")
+
+
 def test_bad_drum_measurement_stops(hold_ctrl, craft):
     ctrl = hold_ctrl
     ctrl.reset()
@@ -340,8 +384,11 @@ def test_trajectory_leaving_the_sfw_stops_before_the_exit(craft):
     goal = start.copy()
     goal[0] = -1.5
     traj = Quintic(start, goal, duration=4.0)
-    ctrl = _ctrl(craft, traj)
+    # the synthetic drums stand still while the trajectory moves: their torque saturates
+    # and their angle disagrees with the tensions, faults that are not tested here
+    ctrl = _ctrl(craft, traj, saturation_samples=0, disagreement_samples=0)
     ts = np.arange(0.0, 4.0, 0.001)
+    rng = np.random.default_rng(2)
     feasible = solve_tensions(craft, traj.sample_many(ts)[0]).found
     t_exit = ts[np.argmin(feasible)]
     assert 0.5 < t_exit < 4.0  # the pose does leave the SFW
@@ -349,7 +396,7 @@ def test_trajectory_leaving_the_sfw_stops_before_the_exit(craft):
     tau = solve_tensions(craft, start).tau[0]
     stop_t = None
     for t in ts:
-        torque, status = ctrl.step(float(t), q, np.zeros(8), tau + 0.01 * np.sin(1e3 * t))
+        torque, status = ctrl.step(float(t), q, np.zeros(8), tau + rng.normal(0, 0.5, 8))
         assert np.all(np.isfinite(torque))
         if status.mode == "stop":
             stop_t = t
@@ -405,7 +452,9 @@ def test_stop_mode_on_detection(craft):
 
 def test_release_mode_follows_fig22(craft):
     det = _Flag(1, 0.01)
-    cfg = ControllerConfig(reaction="release")
+    # the synthetic drums stand still while the release winds them: their torque
+    # saturates, an actuator fault that is not tested here
+    cfg = ControllerConfig(reaction="release", saturation_samples=0)
     ctrl = Controller(craft, Hold(RELEASE_POSE), cfg, detector=det)
     q = ctrl.initial_angles()
     tau = solve_tensions(craft, RELEASE_POSE).tau[0]
@@ -483,7 +532,9 @@ def test_fast_path_equals_the_reference_path(craft):
 
     goal = RELEASE_POSE + np.array([0.1, -0.1, 0.05, 0, 0, 0.05])
     traj = Quintic(RELEASE_POSE, goal, duration=0.3)
-    cfg = ControllerConfig(reaction="release")
+    # the synthetic drums do not follow the trajectory: their torque saturates and their
+    # angles disagree with the tensions, faults that are not tested here
+    cfg = ControllerConfig(reaction="release", saturation_samples=0, disagreement_samples=0)
     fast = Controller(craft, traj, cfg, detector=_Flag(1, 0.2))
     ref = Controller(craft, traj, cfg, detector=_Flag(1, 0.2), solver=RealtimeSolver(craft))
     assert fast._fused is not None and ref._fused is None
@@ -501,7 +552,7 @@ def test_fast_path_equals_the_reference_path(craft):
         assert s1.mode == s2.mode and s1.reason == s2.reason
         np.testing.assert_allclose(g1, g2, rtol=1e-9, atol=1e-10)
         np.testing.assert_allclose(s1.tau_ff, s2.tau_ff, atol=1e-8)
-    assert s1.mode == "nominal" and "released and restored" in s1.reason
+    assert s1.mode == "nominal" and "released and restored" in s1.reason, s1.reason
 
 
 # ------------------------------------------------------------------- compilation

@@ -31,6 +31,7 @@ from cdpr_ws.tension import solve_tensions
 from cdpr_ws.trajectory import Hold
 
 POSE = np.array([2.5, 3.0, 0.5, 0.0, 0.0, 0.0])
+HIGH_POSE = np.array([2.5, 3.0, 2.0, 0.0, 0.0, 0.0])  # tau_ff up to 60 N (cable 6)
 
 
 @pytest.fixture(scope="module")
@@ -257,6 +258,45 @@ def test_sensor_faults_stop_the_closed_loop(craft, plant, fault, text):
     assert text in res.stop_reason and res.stop_fault == "sensor"
     assert np.all(np.isfinite(res.torque))
     assert np.all(res.torque[res.mode == 2] == 0)
+
+
+@pytest.mark.parametrize(
+    "fault, kind, text",
+    [
+        # tau_ff at POSE is 6.5-31 N: a sign flip or a -60 N offset reads negative
+        (SensorFault("gain", cable=3, t_start=0.2, value=-1.0), "sensor", "implausible"),
+        (SensorFault("offset", cable=6, t_start=0.2, value=-60.0), "sensor", "implausible"),
+        # (at HIGH_POSE) cable 6 carries 60 N: -40 N still reads 20 N, but its drum angle
+        # implies 60 N
+        (SensorFault("offset", cable=6, t_start=0.2, value=-40.0), "sensor", "disagrees"),
+        # stuck, with a dither far below the sensor's noise
+        (SensorFault("dither", cable=2, t_start=0.2, value=1e-9), "sensor", "cable 2 stuck"),
+        (SensorFault("dither", cable=2, t_start=0.2, value=0.02), "sensor", "cable 2 stuck"),
+        (SensorFault("encoder", cable=3, t_start=0.2, value=2 * math.pi), "encoder", "cable 3"),
+        (SensorFault("encoder", cable=7, t_start=0.2, value=0.05), "encoder", "cable 7"),
+    ],
+)
+def test_faults_are_faults_not_collisions(craft, plant, fault, kind, text):
+    """Each sensor fault stops the robot as a fault with its own reason, soon after it
+    starts: never as a "collision" and never with an exception."""
+    pose = HIGH_POSE if text == "disagrees" else POSE
+    ctrl = Controller(craft, Hold(pose), ControllerConfig(detector="paper"))
+    res = simulate(craft, ctrl, 0.6, plant=plant, faults=[fault], seed=3)
+    assert res.stop_time is not None and 0.2 <= res.stop_time <= 0.32, res.stop_reason
+    assert res.stop_fault == kind and text in res.stop_reason, res.stop_reason
+    assert np.all(np.isfinite(res.torque)) and np.all(res.torque[res.mode == 2] == 0)
+
+
+def test_no_fault_in_nominal_motion(craft, plant):
+    """The fault checks stay quiet on a healthy plant in a fast move (2.3 m/s^2 peak, up
+    to 23 N of dynamic tension that the static model does not predict), with the
+    paper's sensor noise (their false-alarm side)."""
+    from cdpr_ws.trajectory import Quintic
+
+    goal = POSE + np.array([0.4, -0.3, 0.3, 0.0, 0.0, 0.0])
+    ctrl = Controller(craft, Quintic(POSE, goal, duration=1.0), ControllerConfig(detector="none"))
+    res = simulate(craft, ctrl, 1.5, plant=plant, seed=11)
+    assert res.stop_time is None, res.stop_reason
 
 
 def test_hand_force_is_recorded_and_stop_on_crushing(craft, plant):
