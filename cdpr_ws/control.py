@@ -403,34 +403,41 @@ class _FusedOutput(NamedTuple):
     """1: every torque is finite"""
     max_counter: int
     """the largest stuck-sensor counter"""
+    monitor: slice
+    """the :class:`_FaultMonitor`'s output vector (4 m + 4)"""
 
     @classmethod
     def of(cls, m: int) -> _FusedOutput:
-        """The layout for m cables: 8 blocks of m, then 5 scalars, in field order."""
+        """The layout for m cables: 8 blocks of m, then 5 scalars, in field order, then
+        the fault monitor's 4 m + 4 values."""
         blocks = [slice(i * m, (i + 1) * m) for i in range(8)]
-        return cls(*blocks, *range(8 * m, 8 * m + 5))
+        n = 8 * m + 5
+        return cls(*blocks, *range(8 * m, n), slice(n, n + 4 * m + 4))
 
     @property
     def size(self) -> int:
         """Length of the output vector."""
-        return self.max_counter + 1
+        return self.monitor.stop
 
 
 class _FusedLaw:
     """One compiled call for a whole nominal period: input checks, the stuck-sensor
     counters, the tension distribution (the RealtimeSolver's own CasADi function,
     ``cdpr_ws.tension.realtime.build_realtime_function``, behind a pseudo-inverse branch),
-    the detector's reference and the isolation residual, and :class:`_ControlLaw`.
+    the detector's reference and the isolation residual, :class:`_ControlLaw`, and the
+    :class:`_FaultMonitor`'s checks.
 
     Inputs: x, x_dot, x_ddot (6); t_min, t_max, q, q_dot, tau_m, int e, weights, gate
     mask (0 on a released cable), residual, envelope (m); release flag (1); previous
-    tau_m, stuck counters (m).
+    tau_m, stuck counters (m); previous q and q_dot (m), fault counters (3 m).
     Output: one vector laid out by :class:`_FusedOutput` (``self.at``): tau_ff, torque,
     q_d, e, int e, residual, reference, counters (m each); found (and finite), err,
-    inputs finite, torque finite, max counter.
+    inputs finite, torque finite, max counter; the fault monitor's vector.
     """
 
-    def __init__(self, robot: Robot, law: _ControlLaw, cfg: ControllerConfig) -> None:
+    def __init__(
+        self, robot: Robot, law: _ControlLaw, cfg: ControllerConfig, monitor: _FaultMonitor
+    ) -> None:
         m = robot.m
         self.m = m
         model = get_model(robot)
@@ -456,6 +463,7 @@ class _FusedLaw:
         lo, hi, q, qd, tm, ie, weight, gmask, resid, env = (MX(n, m) for n in names)
         rel_on = MX("rel", 1)
         prev, counts = MX("prev", m), MX("cnt", m)
+        q_prev, qd_prev, fcounts = MX("qp", m), MX("qdp", m), MX("fcnt", 3 * m)
 
         def finite(v):  # |v| < INPUT_LIMIT is false for NaN and inf (v - v would be
             # simplified to 0 symbolically, and fmax/mmax drop NaN)
@@ -476,6 +484,7 @@ class _FusedLaw:
         ref = ca.if_else(rel_on > 0.5, env_new, tau)
         gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
         resid_new = resid + gain * (tm - ref - resid)
+        mon, _ = monitor.symbolic(rel_on, q, qd, q_prev, qd_prev, tm, q_d, tau, torque, fcounts)
         # in the order of _FusedOutput's fields
         vec = ca.vertcat(
             tau,
@@ -491,13 +500,15 @@ class _FusedLaw:
             inputs_ok,
             finite(torque),
             ca.mmax(counts_new),
+            mon,
         )
         self.at = _FusedOutput.of(m)
         if vec.numel() != self.at.size:
             raise AssertionError("the fused law's outputs do not match _FusedOutput")
+        ins = [x, xd, xdd, lo, hi, q, qd, tm, ie, weight, gmask, resid, env, rel_on, prev]
         fun = ca.Function(
             "cdpr_ctrl_fused",
-            [x, xd, xdd, lo, hi, q, qd, tm, ie, weight, gmask, resid, env, rel_on, prev, counts],
+            [*ins, counts, q_prev, qd_prev, fcounts],
             [ca.densify(vec)],
         )
         self.codegen_used = False
@@ -505,7 +516,7 @@ class _FusedLaw:
             (fun,), self.codegen_used = compile_or_keep([fun], "ctrlfused")
         self.function = fun
         buf, self._trigger = fun.buffer()
-        sizes = [6, 6, 6] + [m] * 10 + [1, m, m]
+        sizes = [6, 6, 6] + [m] * 10 + [1, m, m] + [m, m, 3 * m]
         self._in = [np.zeros(k) for k in sizes]
         self._out = np.zeros(self.at.size)
         for i, v in enumerate(self._in):
@@ -514,7 +525,7 @@ class _FusedLaw:
         self._buf = buf
 
     def __call__(self, *args) -> np.ndarray:
-        """The output vector (a fresh copy) for the 16 inputs in order."""
+        """The output vector (a fresh copy) for the 19 inputs in order."""
         for dst, src in zip(self._in, args, strict=True):
             dst[:] = src
         self._trigger()
@@ -576,6 +587,7 @@ class _FaultMonitor:
             [rel, q, qd, qp, qdp, tm, qdes, tff, torque, cnt],
             [ca.densify(vec), ca.densify(tau_enc)],
         )
+        self.symbolic = fun
         self.function = fun
         self.codegen_used = False
         if cfg.codegen:
@@ -706,11 +718,12 @@ class Controller:
             else np.full(m, float(lim))
         )
         self._law = _ControlLaw(robot, self.winch, cfg, self.torque_limit)
-        # the fast path: one compiled call for the tension solve and the law, unless a
-        # solver was given (it is then called, then the law)
-        self._fused = _FusedLaw(robot, self._law, cfg) if solver is None else None
-        self._at = None if self._fused is None else self._fused.at
+        # the plausibility checks, also inside the fused call
         self._monitor = _FaultMonitor(robot, self.winch, cfg, self.torque_limit)
+        # the fast path: one compiled call for the tension solve, the law and the checks,
+        # unless a solver was given (it is then called, then the law, then the checks)
+        self._fused = _FusedLaw(robot, self._law, cfg, self._monitor) if solver is None else None
+        self._at = None if self._fused is None else self._fused.at
         self.tension_range = self._monitor.tension_range
         self.codegen_used = (
             self._law.codegen_used
@@ -916,11 +929,12 @@ class Controller:
         x, xd, xdd = self._desired(t)
         k, s, hi = self._release_phase(t)
         weight, gmask = self._selector(k, s)
-        law_out = None
+        qp, qdp = self._previous(t, q, q_dot)
+        law_out = mon = None
         if fast:
-            period = self._fused_period(t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k)
+            period = self._fused_period(t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k, qp, qdp)
             if period is not None:
-                tau_ff, ref, law_out = period
+                tau_ff, ref, law_out, mon = period
         if law_out is None:  # the reference path (injected solver, inaccurate decomposition)
             tau_ff, ref = self._reference_tensions(t, x, hi, k, tm)
         flags = self._detect(t, tm, ref, x)
@@ -933,8 +947,9 @@ class Controller:
             tau_ff = self.solver.solve(x, self.t_min, hi).tau
         if law_out is None:
             law_out = self._law_torques(t, x, xd, xdd, tau_ff, q, q_dot, tm, weight, gmask)
+            mon = None
         torque, q_d, e, self._ie = law_out
-        self._check_faults(t, q, q_dot, tm, q_d, tau_ff, torque)
+        self._check_faults(t, q, q_dot, qp, qdp, tm, q_d, tau_ff, torque, mon)
         status = ControlStatus(
             t=float(t),
             mode=self._mode,
@@ -986,30 +1001,36 @@ class Controller:
                 f"{self.t_sfw_exit:.3f} s",
             )
 
-    def _check_faults(self, t, q, q_dot, tm, q_d, tau_ff, torque) -> None:
-        """The plausibility checks of the period (:class:`_FaultMonitor`, one C call): an
-        encoder whose angle changed more than its rate explains, a tension reading
-        outside ``tension_range``, a tension far below what the drum angle implies, a
-        torque held at its limit. A fault raises :class:`_Stop`."""
+    def _previous(self, t: float, q: np.ndarray, q_dot: np.ndarray):
+        """(q, q_dot) of the previous period for the encoder check; where there is no
+        previous period (the first, or a gap in the clock), values that make the
+        check's error exactly 0."""
+        dt = self.config.dt
+        if 0.0 < t - self._t_prev <= 1.5 * dt:
+            return self._q_prev, self._qd_prev
+        return q - dt * q_dot, q_dot
+
+    def _check_faults(self, t, q, q_dot, qp, qdp, tm, q_d, tau_ff, torque, out=None) -> None:
+        """The plausibility checks of the period (:class:`_FaultMonitor`; ``out``: its
+        output from the fused call, None: called here): an encoder whose angle changed
+        more than its rate explains, a tension reading outside ``tension_range``, a
+        tension far below what the drum angle implies, a torque held at its limit. A
+        fault raises :class:`_Stop`."""
         cfg = self.config
         m = self.m
-        dt = cfg.dt
-        if 0.0 < t - self._t_prev <= 1.5 * dt:
-            qp, qdp = self._q_prev, self._qd_prev
-        else:  # no previous period: nothing to compare (an error of exactly 0)
-            qp, qdp = q - dt * q_dot, q_dot
-        out = self._monitor(
-            float(self._mode == "release"),
-            q,
-            q_dot,
-            qp,
-            qdp,
-            tm,
-            q_d,
-            tau_ff,
-            torque,
-            self._fcount,
-        )
+        if out is None:
+            out = self._monitor(
+                float(self._mode == "release"),
+                q,
+                q_dot,
+                qp,
+                qdp,
+                tm,
+                q_d,
+                tau_ff,
+                torque,
+                self._fcount,
+            )
         self._t_prev = t
         self._q_prev[:] = q
         self._qd_prev[:] = q_dot
@@ -1035,6 +1056,8 @@ class Controller:
         n = cfg.disagreement_samples
         if n and out[n4 + 1] >= n:
             i = int(np.argmax(out[m : 2 * m]))
+            rel = float(self._mode == "release")
+            self._monitor(rel, q, q_dot, qp, qdp, tm, q_d, tau_ff, torque, self._fcount)
             implied = self._monitor.implied_tension()[i]
             raise _Stop(
                 "sensor",
@@ -1082,11 +1105,11 @@ class Controller:
         gmask[k] = 0.0
         return weight, gmask
 
-    def _fused_period(self, t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k):
-        """The period in one compiled call: (tau_ff, reference, (torque, q_d, e, int e)),
-        or None where the fast decomposition is not accurate (then the reference path
-        solves again). Updates the stuck-sensor counters, the isolation residual and,
-        during a release, the envelope of tau_ff."""
+    def _fused_period(self, t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k, qp, qdp):
+        """The period in one compiled call: (tau_ff, reference, (torque, q_d, e, int e),
+        the fault monitor's output), or None where the fast decomposition is not accurate
+        (then the reference path solves again). Updates the stuck-sensor counters, the
+        isolation residual and, during a release, the envelope of tau_ff."""
         out = self._fused(
             x,
             xd,
@@ -1104,11 +1127,14 @@ class Controller:
             float(k >= 0),
             self._prev_tm,
             self._same,
+            qp,
+            qdp,
+            self._fcount,
         )
         # where each output sits (_FusedOutput), in one tuple unpacking: cheaper than ten
         # attribute reads
         (tau_at, torque_at, q_d_at, e_at, ie_at, res_at, ref_at, cnt_at) = self._at[:8]
-        (found_at, err_at, inputs_at, finite_at, max_cnt_at) = self._at[8:]
+        (found_at, err_at, inputs_at, finite_at, max_cnt_at, mon_at) = self._at[8:]
         if out[inputs_at] < 0.5:  # a non-finite input: find it and stop
             self._vector(q, "drum angle q", "input")
             self._vector(q_dot, "drum rate q_dot", "input")
@@ -1133,7 +1159,7 @@ class Controller:
             self._tau_env = ref
         if out[finite_at] < 0.5:
             raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
-        return out[tau_at], ref, law_out
+        return out[tau_at], ref, law_out, out[mon_at]
 
     def _reference_tensions(
         self, t: float, x: np.ndarray, hi: np.ndarray, k: int, tm: np.ndarray
