@@ -627,6 +627,13 @@ class _NoDetector:
         pass
 
 
+def _rearm(detector: Any) -> None:
+    """Re-arm a detector from the current measurement (``rearm()`` where it has one,
+    else ``reset()``): during a release the measured tensions differ from the
+    reference by the redistribution that the plant follows with a lag."""
+    getattr(detector, "rearm", detector.reset)()
+
+
 def _plain(value: Any, m: int) -> bool:
     """A float64 ndarray of shape (m,): the fast path's inputs (checked in C)."""
     return type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (m,)
@@ -1088,8 +1095,8 @@ class Controller:
         holding = prof.rise <= u <= prof.rise + prof.hold
         if holding and not self._armed:
             # the redistribution has settled: re-arm the detector for a second
-            # collision against the new distribution
-            self.detector.reset()
+            # collision against the new distribution (from the measured tensions)
+            _rearm(self.detector)
             self._flags_at_release[:] = False
         self._armed = holding
         return self._released, float(prof(u)), self._bounds(t)  # type: ignore[misc]
@@ -1260,4 +1267,4 @@ class Controller:
         self._bounds = None
         self._ie[k] = 0.0
         self._t_col = math.nan
-        self.detector.reset()
+        _rearm(self.detector)

@@ -293,14 +293,16 @@ class SosBank:
         np.copyto(self.input_slot(), u)
         return self.advance().copy()
 
-    def filter(self, u: np.ndarray) -> np.ndarray:
-        """Offline equivalent of :meth:`step` over u (T, m) from a reset state (scipy)."""
+    def filter(self, u: np.ndarray, u0: np.ndarray | None = None) -> np.ndarray:
+        """Offline equivalent of :meth:`step` over u (T, m) from a reset state (scipy),
+        or from the steady state of the constant input ``u0`` (m,) (:meth:`initialize`)."""
         from scipy import signal
 
         u = np.asarray(u, dtype=float)
         if self.sos.shape[0] == 0:
             return u.copy()
-        zi = signal.sosfilt_zi(self.sos)[:, :, None] * u[0][None, None, :]
+        start = u[0] if u0 is None else np.asarray(u0, dtype=float)
+        zi = signal.sosfilt_zi(self.sos)[:, :, None] * start[None, None, :]
         y, _ = signal.sosfilt(self.sos, u, axis=0, zi=zi)
         return y
 
@@ -482,6 +484,14 @@ class CollisionDetector:
     Use :meth:`from_robot` to take m, ES and f_adm from a robot. Then call
     :meth:`update` once per period; inputs must be (m,) float arrays (not checked on the
     hot path). A non-finite input or threshold flags its cable (fail-safe).
+
+    Start-up: after construction and :meth:`reset` the filter starts in the steady
+    state of the *model*, tau_ff of the first sample (0 for a residual filter), not of
+    the first measurement: a spike on the first sample is then one filtered sample, not a
+    permanent offset of the filter's start, and a contact present at start is seen.
+    :meth:`rearm` starts from the next measurement instead (the controller's re-arm
+    during a release, where the measurement is known to differ from tau_ff).
+    docs/detection.md#start-up.
     """
 
     def __init__(
@@ -516,6 +526,7 @@ class CollisionDetector:
         self._ok = np.ones(self.m, dtype=bool)  # not (yet) flagged
         self._t_col = math.nan
         self._detected = False
+        self._start_from_measurement = False
 
     # ------------------------------------------------------------ construction
     @classmethod
@@ -594,13 +605,22 @@ class CollisionDetector:
 
     # -------------------------------------------------------------- streaming
     def reset(self) -> None:
-        """Clear filter state, persistence counters, flags and the detection time."""
+        """Clear filter state, persistence counters, flags and the detection time; the
+        filter starts from the next tau_ff (class docstring, "Start-up")."""
         self.bank.reset()
         self._count.fill(0)
         self._ok.fill(True)
         self._fire_not.fill(True)
         self._t_col = math.nan
         self._detected = False
+        self._start_from_measurement = False
+
+    def rearm(self) -> None:
+        """:meth:`reset`, but the filter starts from the next measurement: for a re-arm
+        while the measured tensions are known to differ from tau_ff (a release's
+        redistribution, which the plant follows with a lag)."""
+        self.reset()
+        self._start_from_measurement = True
 
     def update(self, tau_measured: np.ndarray, tau_ff: np.ndarray, t: float) -> DetectionStep:
         """Process one sample of every cable.
@@ -617,12 +637,12 @@ class CollisionDetector:
         bank = self.bank
         k = bank._k
         slot = bank._u[k]
+        if not bank.started:
+            self._initialize(tau_measured, tau_ff)
         if self._residual:
             np.subtract(tau_measured, tau_ff, out=slot)
         else:
             np.copyto(slot, tau_measured)
-        if not bank.started:
-            bank.initialize(slot)
         np.dot(bank._buf[k], bank._M, out=bank._buf[1 - k])
         bank._k = 1 - k
         value = bank._u[1 - k]
@@ -649,6 +669,15 @@ class CollisionDetector:
             self._t_col = float(t)
         return DetectionStep(np.logical_not(ok), self._t_col)
 
+    def _initialize(self, tau_measured: np.ndarray, tau_ff: np.ndarray) -> None:
+        """The filter's start (class docstring): the steady state of tau_ff (0 for a
+        residual), or of the measurement after :meth:`rearm`."""
+        if self._start_from_measurement:
+            u0 = tau_measured - tau_ff if self._residual else tau_measured
+        else:
+            u0 = np.zeros(self.m) if self._residual else tau_ff
+        self.bank.initialize(np.asarray(u0, dtype=float))
+
     @property
     def flags(self) -> np.ndarray:
         """Latched flags (m,) (copy)."""
@@ -666,7 +695,8 @@ class CollisionDetector:
 
     # ---------------------------------------------------------------- offline
     def run(self, tau_measured: Any, tau_ff: Any, t: Any) -> DetectionTrace:
-        """Run a fresh copy of this detector over whole signals (same result as update()).
+        """Run a fresh copy of this detector over whole signals (same result as update()
+        after :meth:`reset`).
 
         Vectorised over time with scipy.signal.sosfilt; the streaming state of ``self``
         is neither used nor changed.
@@ -687,7 +717,7 @@ class CollisionDetector:
         if t.shape != (tau_m.shape[0],):
             raise InputError(f"run: t must be ({tau_m.shape[0]},), got {t.shape}")
         u = tau_m - tau_ff if self._residual else tau_m
-        y = self.bank.filter(u)
+        y = self.bank.filter(u, np.zeros(self.m) if self._residual else tau_ff[0])
         value = y if self._residual else y - tau_ff
         dt_adm = self.table.batch(tau_ff)
         above = ~(value <= dt_adm)

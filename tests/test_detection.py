@@ -287,3 +287,44 @@ def test_false_alarms_and_missed_detections():
     assert paper.false_alarm_events.sum() == 0 and not paper.false_alarm.any()
     assert paper.missed.tolist() == [False, True]  # the filter smooths the impact away
     assert np.isnan(paper.reaction_time[1])
+
+
+@pytest.mark.parametrize("name", ["paper", "fast", "residual"])
+def test_a_spike_on_the_first_sample_is_not_a_collision(craft, name):
+    """The filter starts from tau_ff (the model), not from the first measurement: a
+    +5 N spike on the first sample of every cable, then exact tensions, flags nothing
+    (it used to set the filter's start 5 N high: every cable whose dtau_adm is below
+    5 N was flagged). Contact over the reachable band of the paper circle's cables."""
+    det = CollisionDetector.from_robot(craft, filter=name, contact=(0.5, 0.97))
+    tau_ff = np.linspace(20.0, 60.0, 8)
+    assert np.sum(det.threshold_at(tau_ff) - tau_ff < 5.0) >= 6  # the spike would flag
+    flags = det.update(tau_ff + 5.0, tau_ff, 0.0).flags
+    for k in range(1, 500):
+        flags = det.update(tau_ff, tau_ff, k * 1e-3).flags
+    assert not flags.any()
+
+
+def test_a_contact_present_at_start_is_seen(craft):
+    """Starting from tau_ff, a tension above the threshold from the first sample on is
+    still flagged, and only on its cable (a guard on the start-up change)."""
+    det = CollisionDetector.from_robot(craft, filter="paper", contact="mid")
+    tau_ff = np.full(8, 30.0)
+    tau_m = det.threshold_at(tau_ff) + np.where(np.arange(8) == 2, 3.0, -3.0)
+    for k in range(300):
+        flags = det.update(tau_m, tau_ff, k * 1e-3).flags
+    assert flags.tolist() == [i == 2 for i in range(8)]
+
+
+def test_rearm_starts_from_the_measurement(craft):
+    """rearm(): the filter starts where the measurement is (the controller's re-arm
+    during a release): 20 N above tau_ff is flagged at once; reset(): from tau_ff, so
+    the filter's output rises to it with the filter's lag."""
+    det = CollisionDetector.from_robot(craft, filter="paper", contact="mid")
+    tau_ff = np.full(8, 30.0)
+    tau_m = tau_ff + 20.0  # well above every threshold
+    assert np.all(det.threshold_at(tau_ff) < tau_m)
+    det.rearm()
+    assert det.update(tau_m, tau_ff, 0.0).flags.all()
+    det.reset()
+    flags = [det.update(tau_m, tau_ff, k * 1e-3).flags.all() for k in range(200)]
+    assert not flags[0] and flags[-1]
