@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import DataFileError, InputError
+from .errors import CdprWarning, DataFileError, InputError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .robot import Robot
@@ -839,6 +839,10 @@ class CalibrationResult:
         dof: degrees of freedom of the final fit (inliers - parameters).
         z_max: the outlier rule's modified z-score limit.
         source: where the data came from.
+        exact_fit: the inliers fit the model exactly (residual standard deviation below
+            1e-9 of the largest dtau, e.g. repeated rows): the residuals estimate no noise,
+            so the intervals have zero width and mean nothing (a
+            :class:`~cdpr_ws.errors.CdprWarning` is emitted too).
     """
 
     es: float
@@ -859,6 +863,7 @@ class CalibrationResult:
     dof: int
     z_max: float
     source: str = "<array>"
+    exact_fit: bool = False
     data: CalibrationData | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -880,6 +885,7 @@ class CalibrationResult:
             "max_rel_error": self.max_rel_error,
             "rmse": self.rmse,
             "dof": self.dof,
+            "exact_fit": self.exact_fit,
             "outlier_rule": f"modified z-score |0.6745 (r - median r) / MAD| > {self.z_max}",
         }
 
@@ -1022,6 +1028,16 @@ def _calibrate_es(
     rss = float(np.sum(fin.fun**2))
     jac = fin.jac
     s2 = rss / dof
+    exact = math.sqrt(s2) <= 1e-9 * max(1.0, float(np.max(np.abs(meas))))
+    if exact:
+        warnings.warn(
+            f"{data.source}: the {n_used} samples used fit the model exactly (residual "
+            f"standard deviation {math.sqrt(s2):.3g} N): they estimate no noise, so the "
+            f"{100 * confidence:g} % interval of ES has zero width and means nothing "
+            "(repeated rows? measure each sample independently)",
+            CdprWarning,
+            stacklevel=3,  # the caller of calibrate_es
+        )
     try:
         cov = s2 * np.linalg.inv(jac.T @ jac)
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
@@ -1068,5 +1084,6 @@ def _calibrate_es(
         dof=dof,
         z_max=float(z_max),
         source=data.source,
+        exact_fit=bool(exact),
         data=data,
     )

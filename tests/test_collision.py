@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 from cdpr_ws import collision as col
-from cdpr_ws.errors import DataFileError, InputError
+from cdpr_ws.errors import CdprWarning, DataFileError, InputError
 from cdpr_ws.model import rotation_matrix
 
 mpmath.mp.dps = 60
@@ -390,6 +390,39 @@ def test_calibration_interval_coverage():
     assert 0.85 <= hits / trials <= 1.0
 
 
+def test_exact_fit_is_flagged_not_a_zero_width_interval():
+    """Two identical rows fit ES exactly: RSS = 0, so the interval has zero width. That
+    is flagged and warned, not reported as a certainty; noisy data are not flagged."""
+    tau, f = np.array([20.0, 20.0]), np.array([10.0, 10.0])
+    meas = tau + col.delta_tau_paper(tau, f, 625.0)
+    data = col.CalibrationData(tau=tau, f_c=f, tau_total=meas, source="twins.csv")
+    with pytest.warns(CdprWarning, match="twins.csv: the 2 samples used fit the model exactly"):
+        res = col.calibrate_es(data)
+    assert res.exact_fit and res.to_dict()["exact_fit"] is True
+    assert res.es == pytest.approx(625.0, rel=1e-6)
+    assert res.es_ci[1] - res.es_ci[0] < 1e-6 * res.es  # the zero width it warns about
+    assert not col.calibrate_es(synthetic(seed=4)).exact_fit
+
+
+def test_offset_fit_covers_the_true_es_on_the_fixture_design():
+    """The fixture's design (its tau and f_c columns, sigma 0.4 N, ES = 625 N, no
+    offset) with the offset fitted: the 95 % interval covers 625 N in about 95 % of
+    seeded repetitions. The fixture's own draw, whose --offset interval [644, 677] N
+    excludes 625 N, is one of the unlucky ~5 % (docs/collision.md, section 9)."""
+    from pathlib import Path
+
+    fixture = col.read_calibration_csv(Path(__file__).parent / "data" / "calibration_craft.csv")
+    rng = np.random.default_rng(12)
+    trials, hits = 60, 0
+    for _ in range(trials):
+        meas = fixture.tau + col.delta_tau_paper(fixture.tau, fixture.f_c, 625.0)
+        meas = meas + rng.normal(0, 0.4, fixture.n)
+        data = col.CalibrationData(tau=fixture.tau, f_c=fixture.f_c, tau_total=meas)
+        res = col.calibrate_es(data, fit_offset=True)
+        hits += res.es_ci[0] <= 625.0 <= res.es_ci[1]
+    assert 0.85 <= hits / trials <= 1.0
+
+
 def _write(tmp_path, text, name="cal.csv"):
     p = tmp_path / name
     p.write_text(text)
@@ -468,3 +501,27 @@ def test_exact_deflection_converges_at_the_rounding_floor():
     tension = tr + (la + lb - 1.0)  # normalised Hooke's law on the total elongation
     force = tension * np.hypot(x / la - (1 - x) / lb, d / la + d / lb)
     np.testing.assert_allclose(force, fr, rtol=1e-9)
+
+
+def test_transversal_force_convention_gives_up_to_8_percent_more():
+    """delta_tau_exact takes f_c along the bisector (a frictionless hand). With f_c the
+    component normal to A-B instead, the same force gives a larger dtau: +7 to +8 % at
+    x = 0.05 for ES = 625 N, nothing at x = 1/2 (docs/collision.md#force-convention).
+    Both conventions solved here with brentq, independently of deflection_exact."""
+
+    def terms(d, x):
+        la, lb = math.hypot(x, d), math.hypot(1 - x, d)
+        normal = d * (1 / la + 1 / lb)
+        return la + lb - 1, math.hypot((1 - x) / lb - x / la, normal), normal
+
+    def dtau(tau, f, es, x, which):
+        d = brentq(lambda d: (tau / es + terms(d, x)[0]) * terms(d, x)[which] - f / es, 1e-14, 0.5)
+        return es * terms(d, x)[0]
+
+    for tau in (0.0, 5.0, 20.0):
+        bisector = dtau(tau, 20.0, 625.0, 0.05, 1)
+        assert float(col.delta_tau_exact(tau, 20.0, 625.0, 0.05)) == pytest.approx(bisector)
+        ratio = dtau(tau, 20.0, 625.0, 0.05, 2) / bisector
+        assert 1.07 < ratio < 1.085
+    mid = dtau(20.0, 20.0, 625.0, 0.5, 2)
+    assert mid == pytest.approx(float(col.delta_tau_exact(20.0, 20.0, 625.0, 0.5)), rel=1e-9)

@@ -104,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
             f"offset      {res.offset:.4g} N   ({pct} interval "
             f"[{res.offset_ci[0]:.4g}, {res.offset_ci[1]:.4g}])"
         )
+    if res.exact_fit:
+        print("note        the samples fit exactly: the interval has zero width and means nothing")
     n_used = int(res.inliers.sum())
     rows = ", ".join(str(int(r)) for r in res.outlier_rows) or "none"
     print(f"samples     {res.n_points} read, {n_used} used; outliers (file lines): {rows}")
