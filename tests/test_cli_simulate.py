@@ -191,3 +191,13 @@ def test_reaction_times_only_pressed_cable(craft):
     assert s["reaction_time_std"] == pytest.approx(np.std([0.04, 0.06], ddof=1))
     assert s["wrong_cable_detections"] == 1 and s["wrong_cable"] == 1
     assert s["detections"] == 3
+
+
+def test_out_help_names_the_file_it_writes(capsys):
+    """--out's help names the file that test_release_json_and_plot sees written
+    (<experiment>.json, <experiment>.png), not a summary.json that never appears."""
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "summary.json" not in text
+    assert "DIR/<experiment>.json" in text and "DIR/<experiment>.png" in text

@@ -62,8 +62,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help=f"sensor noise std [N] (2/3), at most {NOISE_MAX:g}",
     )
-    parser.add_argument("--out", default=None, metavar="DIR", help="write summary.json (and plots)")
-    parser.add_argument("--plot", action="store_true", help="plot the first run (needs --out)")
+    parser.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="write the summary to DIR/<experiment>.json (e.g. DIR/nominal.json)",
+    )
+    parser.add_argument(
+        "--plot",
+        action="store_true",
+        help="plot the first run to DIR/<experiment>.png (needs --out)",
+    )
     add_json_argument(parser)
 
 
