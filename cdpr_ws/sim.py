@@ -46,6 +46,7 @@ from .robot import Robot
 
 __all__ = [
     "CONTACT_MODES",
+    "MISMATCH_PRESETS",
     "Contact",
     "HalfSine",
     "HandTrapezoid",
@@ -54,6 +55,7 @@ __all__ = [
     "Ramp",
     "SensorFault",
     "SimResult",
+    "mismatch_preset",
     "rpy_from_matrix",
     "simulate",
 ]
@@ -282,10 +284,35 @@ class PlantConfig:
         mass_scale: multiplies the platform mass and inertia (payload error).
         brake_torque: Coulomb torque of an engaged brake [N m].
         sensor_noise: std of the tension-sensor noise [N].
-        sensor_bias: constant sensor offset [N].
+        sensor_bias: constant sensor offset [N]: one value, or one per cable.
         newton_iterations: Newton steps of the force-contact solve per inner step.
         platform_fixed: hold the platform still (tests of the cable model).
         codegen: compile the plant to C.
+
+    The plant-model mismatch (docs/simulation.md#mismatch; all neutral by default, and
+    then the plant is the one before these fields existed, bit for bit):
+
+    Attributes:
+        com_offset: error of the platform's centre of mass [m] (3,), platform frame.
+        es_scales: per-cable multipliers of ES (m,) (on top of ``es_scale``); None: 1.
+        es_spread: per-cable ES multiplier drawn per run, uniform in [1 - s, 1 + s].
+        length_errors: per-cable error of the unstretched length L_zero [m] (m,)
+            (a winch zero off by r_d dq); None: 0.
+        length_spread: per-cable L_zero error drawn per run, uniform in [-s, s] [m].
+        drum_radius_scale: multiplies the drums' radius r_d.
+        sensor_bias_spread: per-cable sensor bias drawn per run, uniform in [-s, s]
+            [N], added to ``sensor_bias``.
+        sensor_gain: multiplies the true tension in the sensor [-]: one value or (m,).
+        sensor_delay: the sensor sample of period k is the tension of period k - delay
+            [samples].
+        sensor_quantum: the sensor's resolution [N] (0: none): samples are rounded to
+            multiples of it, after the noise.
+        encoder_resolution: the drum encoders' resolution [rad] (0: none).
+        amplifier_lag: time constant of a first-order lag between the commanded and the
+            applied motor torque [s] (0: none), updated once per period.
+
+    The per-run draws come from the run's seed (:func:`simulate`), apart from the
+    noise's stream; :func:`mismatch_preset` gives the documented presets.
     """
 
     dt: float = 1e-3
@@ -299,13 +326,25 @@ class PlantConfig:
     mass_scale: float = 1.0
     brake_torque: float = 20.0
     sensor_noise: float = 2.0 / 3.0
-    sensor_bias: float = 0.0
+    sensor_bias: Any = 0.0
     newton_iterations: int = 6
     platform_fixed: bool = False
     codegen: bool = True
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    es_scales: tuple[float, ...] | None = None
+    es_spread: float = 0.0
+    length_errors: tuple[float, ...] | None = None
+    length_spread: float = 0.0
+    drum_radius_scale: float = 1.0
+    sensor_bias_spread: float = 0.0
+    sensor_gain: Any = 1.0
+    sensor_delay: int = 0
+    sensor_quantum: float = 0.0
+    encoder_resolution: float = 0.0
+    amplifier_lag: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("dt", "es_scale", "motor_inertia_scale", "mass_scale"):
+        for name in ("dt", "es_scale", "motor_inertia_scale", "mass_scale", "drum_radius_scale"):
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0:
                 raise InputError(f"plant {name}: must be > 0, got {getattr(self, name)!r}")
@@ -315,6 +354,11 @@ class PlantConfig:
             "friction_scale",
             "brake_torque",
             "sensor_noise",
+            "length_spread",
+            "sensor_bias_spread",
+            "sensor_quantum",
+            "encoder_resolution",
+            "amplifier_lag",
         ):
             v = float(getattr(self, name))
             if not math.isfinite(v) or v < 0:
@@ -323,6 +367,31 @@ class PlantConfig:
             raise InputError("plant substeps and newton_iterations must be >= 1")
         if self.es_axial is not None and not float(self.es_axial) > 0:
             raise InputError(f"plant es_axial: must be > 0, got {self.es_axial!r}")
+        v = float(self.es_spread)
+        if not (math.isfinite(v) and 0.0 <= v < 1.0):
+            raise InputError(f"plant es_spread: must be in [0, 1), got {self.es_spread!r}")
+        d = self.sensor_delay
+        if isinstance(d, bool) or int(d) != d or int(d) < 0:
+            raise InputError(f"plant sensor_delay: must be an integer >= 0 [samples], got {d!r}")
+        object.__setattr__(self, "sensor_delay", int(d))
+        com = tuple(float(v) for v in np.asarray(self.com_offset, dtype=float).reshape(-1))
+        if len(com) != 3 or not all(math.isfinite(v) for v in com):
+            raise InputError(f"plant com_offset: expected 3 finite values [m], got {com!r}")
+        object.__setattr__(self, "com_offset", com)
+        for name, positive in (
+            ("es_scales", True),
+            ("length_errors", False),
+            ("sensor_bias", False),
+            ("sensor_gain", False),
+        ):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            arr = np.asarray(v, dtype=float)
+            if arr.ndim > 1 or not np.all(np.isfinite(arr)) or (positive and np.any(arr <= 0)):
+                kind = "> 0" if positive else "finite"
+                raise InputError(f"plant {name}: expected {kind} values, got {v!r}")
+            object.__setattr__(self, name, float(arr) if arr.ndim == 0 else tuple(arr.tolist()))
 
     @property
     def h(self) -> float:
@@ -380,13 +449,26 @@ class Plant:
             WinchModel.from_robot(robot, drum_to_exit=cfg.drum_to_exit) if winch is None else winch
         )
         es = (robot.cable.es_axial if cfg.es_axial is None else float(cfg.es_axial)) * cfg.es_scale
-        # the plant's own stiffness and drum-to-exit length, the controller's zero
+        # the plant's own stiffness and drum-to-exit length, the controller's zero (with
+        # the mismatch fields: per-cable ES and zero errors, the drum radius error)
+        length_zero = base.length_zero - base.drum_to_exit + cfg.drum_to_exit
+        if cfg.length_errors is not None:
+            length_zero = length_zero + _per_cable(cfg.length_errors, m, "length_errors")
+        rd = base.drum_radius
+        if cfg.drum_radius_scale != 1.0:
+            rd = rd * cfg.drum_radius_scale
         self.winch = WinchModel(
-            drum_radius=base.drum_radius,
+            drum_radius=rd,
             drum_to_exit=np.full(m, cfg.drum_to_exit),
             es=es,
-            length_zero=base.length_zero - base.drum_to_exit + cfg.drum_to_exit,
+            length_zero=length_zero,
         )
+        self.es_cables = np.full(m, es)
+        """The cables' ES [N] (m,) (``es_scales`` applied; a run may draw its own)."""
+        if cfg.es_scales is not None:
+            self.es_cables = es * _per_cable(cfg.es_scales, m, "es_scales")
+        self.com = robot.com + np.asarray(cfg.com_offset, dtype=float)
+        """The plant's centre of mass in the platform frame [m] (the model's + com_offset)."""
         self.mass = robot.mass * cfg.mass_scale
         self.inertia = robot.inertia * cfg.mass_scale
         self.motor_inertia = np.asarray(drive.motor_inertia) * cfg.motor_inertia_scale
@@ -403,14 +485,14 @@ class Plant:
         force contact pay for it.
         """
         cfg = self.config
-        es, eta = self.winch.es, cfg.cable_damping
+        eta = cfg.cable_damping
         sym = ca.SX.sym
         A, bc, pc, vc, w, n, p0 = (sym(s, 3) for s in ("A", "bc", "pc", "vc", "w", "n", "p0"))
         Rv = sym("R", 9)
-        Lz, rd, ld, q, qd, dprev, mode, xf, val = (
-            sym(s) for s in ("Lz", "rd", "ld", "q", "qd", "dprev", "mode", "x", "val")
+        Lz, rd, ld, q, qd, dprev, mode, xf, val, es = (
+            sym(s) for s in ("Lz", "rd", "ld", "q", "qd", "dprev", "mode", "x", "val", "es")
         )
-        ins = [A, bc, Lz, rd, ld, pc, vc, Rv, w, q, qd, dprev, mode, xf, n, p0, val]
+        ins = [A, bc, Lz, rd, ld, pc, vc, Rv, w, q, qd, dprev, mode, xf, n, p0, val, es]
         R = ca.reshape(Rv, 3, 3).T
         rb = R @ bc
         B = pc + rb
@@ -501,8 +583,10 @@ class Plant:
         v1 = MX.sym("v1", m)
         val = MX.sym("val", m)
         A = ca.DM(robot.a.T)
-        bc = ca.DM((robot.b - robot.com[None, :]).T)
-        Lz = ca.DM(self.winch.length_zero).T
+        bc = ca.DM((robot.b - self.com[None, :]).T)
+        # per-cable ES and L_zero are inputs: a run may draw its own without a rebuild
+        es_in = MX.sym("es", m)
+        Lz = MX.sym("Lz", m)
         rd = ca.DM(self.winch.drum_radius)
         ld = ca.DM(self.winch.drum_to_exit).T
         im = ca.DM(self.motor_inertia)
@@ -520,7 +604,24 @@ class Plant:
         def cables(st, value):
             pc, vc, Rv, w, q, qd, dl = unpack(st)
             T, F_h, dnew, F_B, M_B, res = cable(
-                A, bc, Lz, rd.T, ld, pc, vc, Rv, w, q.T, qd.T, dl.T, mode.T, xf.T, nn, p0, value.T
+                A,
+                bc,
+                Lz.T,
+                rd.T,
+                ld,
+                pc,
+                vc,
+                Rv,
+                w,
+                q.T,
+                qd.T,
+                dl.T,
+                mode.T,
+                xf.T,
+                nn,
+                p0,
+                value.T,
+                es_in.T,
             )
             return T.T, F_h, dnew.T, F_B, M_B, res.T
 
@@ -548,7 +649,7 @@ class Plant:
             f_mag = ca.sqrt(ca.sum1(F_h * F_h)).T
             return st_n, f_mag, res
 
-        sub_in = [s, G, brake, mode, xf, nn, p0, val]
+        sub_in = [s, G, brake, mode, xf, nn, p0, val, es_in, Lz]
         sub_out = substep(s, val)
         f_sub = ca.Function("cdpr_plant_substep", sub_in, list(sub_out))
         # one control period
@@ -558,7 +659,7 @@ class Plant:
         n_sub = int(cfg.substeps)
         for j in range(n_sub):
             value = v0 + ((j + 1.0) / n_sub) * (v1 - v0)
-            st, f_mag, res = f_sub(st, G, brake, mode, xf, nn, p0, value)
+            st, f_mag, res = f_sub(st, G, brake, mode, xf, nn, p0, value, es_in, Lz)
             f_max = ca.fmax(f_max, f_mag)
             r_max = ca.fmax(r_max, ca.fabs(res))
         # re-orthonormalise R (one Newton step of the polar decomposition)
@@ -568,14 +669,14 @@ class Plant:
         T_end, F_end, d_end, _, _, _ = cables(st, v1)
         st = ca.vertcat(st[: 18 + 2 * m], d_end)
         f_end = ca.sqrt(ca.sum1(F_end * F_end)).T
-        period_in = [s, G, brake, mode, xf, nn, p0, v0, v1]
+        period_in = [s, G, brake, mode, xf, nn, p0, v0, v1, es_in, Lz]
         f_period = ca.Function("cdpr_plant_period", period_in, [st, T_end, f_max, f_end, r_max])
         # sensing and statics at a state
         T_s, F_hs, d_s, F_Bs, M_Bs, res_s = cables(s, val)
         wrench = ca.vertcat(ca.sum2(F_Bs) + g_vec, ca.sum2(M_Bs))
         f_sense = ca.Function(
             "cdpr_plant_sense",
-            [s, mode, xf, nn, p0, val],
+            [s, mode, xf, nn, p0, val, es_in, Lz],
             [T_s, ca.sqrt(ca.sum1(F_hs * F_hs)).T, F_hs, wrench, d_s, res_s],
         )
         funs = [f_period, f_sense]
@@ -595,6 +696,8 @@ class Plant:
             np.zeros((m, 3)),
             np.zeros(m),
             np.zeros(m),
+            self.es_cables.copy(),
+            np.array(self.winch.length_zero, dtype=float),
         ]
         self._out = [np.zeros(self.n_state), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)]
         for i, v in enumerate(self._in):
@@ -603,6 +706,20 @@ class Plant:
             buf.set_res(i, memoryview(v))
         self._buf = buf
         self._in[5][:, 0] = 1.0  # a valid direction where no contact is set
+
+    # ------------------------------------------------------------------ run parameters
+    def set_run_parameters(
+        self, es_cables: np.ndarray | None = None, length_zero: np.ndarray | None = None
+    ) -> None:
+        """The per-run mismatch draws: the cables' ES [N] and L_zero [m] (m,) used by
+        :meth:`advance`, :meth:`sense` and :meth:`energy` until the next call; None: the
+        configured values (``es_cables``, ``winch.length_zero``)."""
+        self._in[9][:] = self.es_cables if es_cables is None else es_cables
+        self._in[10][:] = self.winch.length_zero if length_zero is None else length_zero
+
+    def run_parameters(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ES [N], L_zero [m]) of the cables now in use (copies)."""
+        return self._in[9].copy(), self._in[10].copy()
 
     # ------------------------------------------------------------------ state
     def state(
@@ -618,7 +735,7 @@ class Plant:
         R = rotation_matrix(*pose[3:])
         s = np.zeros(self.n_state)
         m = self.m
-        s[0:3] = pose[:3] + R @ self.robot.com
+        s[0:3] = pose[:3] + R @ self.com
         s[6:15] = R.reshape(-1)
         if twist is not None:
             s[3:6] = twist[:3]
@@ -632,7 +749,7 @@ class Plant:
         """Platform pose (6,) [m, rad] of a state (origin P, roll-pitch-yaw)."""
         R = state[6:15].reshape(3, 3)
         out = np.empty(6)
-        out[:3] = state[0:3] - R @ self.robot.com
+        out[:3] = state[0:3] - R @ self.com
         out[3:] = rpy_from_matrix(R)
         return out
 
@@ -640,7 +757,7 @@ class Plant:
         """Platform poses (N, 6) [m, rad] of states (N, n_state) (vectorised :meth:`pose`)."""
         R = states[:, 6:15].reshape(-1, 3, 3)
         out = np.empty((states.shape[0], 6))
-        out[:, :3] = states[:, 0:3] - R @ self.robot.com
+        out[:, :3] = states[:, 0:3] - R @ self.com
         out[:, 3] = np.arctan2(R[:, 2, 1], R[:, 2, 2])
         out[:, 4] = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
         out[:, 5] = np.arctan2(R[:, 1, 0], R[:, 0, 0])
@@ -654,7 +771,7 @@ class Plant:
     def anchors(self, state: np.ndarray) -> np.ndarray:
         """Platform anchor points B_i in the base frame (m, 3) [m]."""
         R = state[6:15].reshape(3, 3)
-        return state[0:3] + (self.robot.b - self.robot.com) @ R.T
+        return state[0:3] + (self.robot.b - self.com) @ R.T
 
     # ------------------------------------------------------------------ evaluation
     def advance(
@@ -716,7 +833,8 @@ class Plant:
         [N], net wrench on the platform (6,) [N, N m] about the COM, deflections (m,) [m],
         force-solve residuals (m,) [N])."""
         c = self.contact_arrays() if contact is None else contact
-        out = self.f_sense(state, c["mode"], c["x"], c["n"].T, c["p0"].T, c["v1"])
+        es, lz = self._in[9], self._in[10]
+        out = self.f_sense(state, c["mode"], c["x"], c["n"].T, c["p0"].T, c["v1"], es, lz)
         T, f, F, wrench, d, res = (np.asarray(o, dtype=float) for o in out)
         return (
             T.reshape(-1),
@@ -817,10 +935,21 @@ class Plant:
         B = self.anchors(state)
         lengths = np.linalg.norm(self.robot.a - B, axis=1)
         q = state[18 : 18 + m]
-        l0 = self.winch.unstretched(q)
+        es, lz = self.run_parameters()
+        l0 = lz - self.winch.drum_radius * q
         stretch = np.maximum(lengths + self.winch.drum_to_exit - l0, 0.0)
-        elastic = float(np.sum(0.5 * self.winch.es * stretch**2 / l0))
+        elastic = float(np.sum(0.5 * es * stretch**2 / l0))
         return kin + pot + elastic
+
+
+def _per_cable(value: Any, m: int, name: str) -> np.ndarray:
+    """A per-cable (m,) array from a number or a sequence of m numbers."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return np.full(m, float(arr))
+    if arr.shape != (m,):
+        raise InputError(f"plant {name}: expected 1 or {m} values, got {arr.size}")
+    return arr
 
 
 def _expm_np(phi: np.ndarray) -> np.ndarray:
@@ -856,6 +985,8 @@ class SimResult:
         detection_time: first time any flag was raised [s] (None: never).
         wall_time: wall-clock time of the loop [s]; step_times: (N,) controller.step
             wall times [s].
+        q_measured: (N, m) the drum angles the controller received [rad] (encoder
+            resolution and faults).
         compiled: the plant and the controller both ran compiled C code
             (``Plant.codegen_used`` and ``Controller.codegen_used``); False: at least one
             ran interpreted CasADi, so wall and step times are not representative.
@@ -886,6 +1017,7 @@ class SimResult:
     step_times: np.ndarray
     compiled: bool = True
     config: dict[str, Any] = field(default_factory=dict)
+    q_measured: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
@@ -951,13 +1083,38 @@ def simulate(
         plant = Plant(robot, controller.winch, plant_config)
     dt = controller.config.dt
     _check_run(robot, plant, dt, duration, contacts, faults)
-    m = robot.m
     n = round(duration / dt)
     controller.reset()
+    drawn = _draw_mismatch(plant, seed)
+    plant.set_run_parameters(drawn.get("es_cables"), drawn.get("length_zero"))
+    try:
+        return _run(
+            robot,
+            controller,
+            plant,
+            n,
+            dt,
+            t0,
+            contacts,
+            faults,
+            seed,
+            drawn,
+            stop_after,
+            callback,
+        )
+    finally:
+        plant.set_run_parameters()
+
+
+def _run(robot, controller, plant, n, dt, t0, contacts, faults, seed, drawn, stop_after, callback):
+    """The loop of :func:`simulate` with this run's mismatch draws in place."""
+    m = robot.m
     state, tension = _initial_state(plant, controller, t0)
-    sensors = _Sensors(plant.config, faults, np.random.default_rng(seed), n, m)
+    rng = np.random.default_rng(seed)
+    sensors = _Sensors(plant.config, faults, rng, n, m, bias=drawn.get("sensor_bias"))
     hands = _Hands(robot, plant, contacts, dt)
     rec = _Recording(n, m, plant.n_state)
+    amplifier = _Amplifier(plant.config.amplifier_lag, dt, m)
     brake = np.zeros(m)
     last = n
     wall0 = time.perf_counter()
@@ -965,6 +1122,7 @@ def simulate(
         t = t0 + k * dt
         sample = sensors.sample(k, t, tension)
         q = sensors.encoder(t, state[18 : 18 + m])
+        rec.q_measured[k] = q
         qd = state[18 + m : 18 + 2 * m]
         ts = time.perf_counter()
         torque, status = controller.step(t, q, qd, sample)
@@ -979,7 +1137,8 @@ def simulate(
             rec.detection_time = status.t_col
         carr = hands.for_period(t, status, state)
         rec.row(k, t, state, tension, sample, status, torque)
-        state, tension, f_max, _, _ = plant.advance(state, torque, brake, carr)
+        applied = amplifier(torque)
+        state, tension, f_max, _, _ = plant.advance(state, applied, brake, carr)
         rec.hand_force[k] = f_max
         if callback is not None and k % 100 == 0:
             callback(k, t)
@@ -992,8 +1151,77 @@ def simulate(
         contacts=tuple(contacts),
         wall_time=wall,
         compiled=bool(plant.codegen_used and controller.codegen_used),
-        config={"robot": robot.name, "seed": int(seed), "plant": _plant_dict(plant.config)},
+        config={
+            "robot": robot.name,
+            "seed": int(seed),
+            "plant": _plant_dict(plant.config),
+            **({"mismatch_draws": _jsonable(drawn)} if drawn else {}),
+        },
     )
+
+
+MISMATCH_PRESETS = ("none", "realistic")
+
+
+def mismatch_preset(name: str) -> dict[str, Any]:
+    """The :class:`PlantConfig` fields of a documented mismatch preset
+    (docs/simulation.md#mismatch): ``"none"`` (the model's own plant) or
+    ``"realistic"`` (payload +20 %, a per-cable bias drawn in +/-1 N, 2 ms sensor delay,
+    0.05 N quantisation, per-cable ES drawn in +/-30 %, friction x2). Use as
+    ``replace(config, **mismatch_preset("realistic"))``."""
+    if name not in MISMATCH_PRESETS:
+        raise UnknownNameError("mismatch preset", str(name), MISMATCH_PRESETS)
+    if name == "none":
+        return {}
+    return {
+        "mass_scale": 1.2,
+        "sensor_bias_spread": 1.0,
+        "sensor_delay": 2,
+        "sensor_quantum": 0.05,
+        "es_spread": 0.3,
+        "friction_scale": 2.0,
+    }
+
+
+def _draw_mismatch(plant: Plant, seed: int) -> dict[str, np.ndarray]:
+    """The per-run mismatch draws of ``plant.config`` from the run's seed (its own
+    stream: the noise is the same with and without them); {} when nothing is drawn."""
+    cfg = plant.config
+    if cfg.es_spread == 0 and cfg.length_spread == 0 and cfg.sensor_bias_spread == 0:
+        return {}
+    m = plant.m
+    rng = np.random.default_rng([int(seed), 0x6D69])  # "mi"(smatch)
+    u_es, u_len, u_bias = (rng.uniform(-1.0, 1.0, m) for _ in range(3))
+    out: dict[str, np.ndarray] = {}
+    if cfg.es_spread > 0:
+        out["es_cables"] = plant.es_cables * (1.0 + cfg.es_spread * u_es)
+    if cfg.length_spread > 0:
+        out["length_zero"] = plant.winch.length_zero + cfg.length_spread * u_len
+    if cfg.sensor_bias_spread > 0:
+        out["sensor_bias"] = (
+            np.asarray(cfg.sensor_bias, dtype=float) + cfg.sensor_bias_spread * u_bias
+        )
+    return out
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: np.asarray(v).tolist() for k, v in d.items()}
+
+
+class _Amplifier:
+    """The motor amplifiers: a first-order lag of time constant ``lag`` [s] between the
+    commanded and the applied torque, updated once per period dt (exact for a command
+    held over the period, sampled at the period's end); lag 0: the command itself."""
+
+    def __init__(self, lag: float, dt: float, m: int) -> None:
+        self.gain = 1.0 - math.exp(-dt / lag) if lag > 0 else 1.0
+        self.applied = np.zeros(m)
+
+    def __call__(self, torque: np.ndarray) -> np.ndarray:
+        if self.gain == 1.0:
+            return torque
+        self.applied = self.applied + self.gain * (torque - self.applied)
+        return self.applied
 
 
 def _check_run(
@@ -1030,11 +1258,28 @@ def _initial_state(plant: Plant, controller: Controller, t0: float):
 
 
 class _Sensors:
-    """The tension sensors: true tension + bias + Gaussian noise (drawn for the whole run
-    at once), and the injected faults."""
+    """The tension sensors: the true tension of ``sensor_delay`` periods ago, times the
+    gain, + bias + Gaussian noise (drawn for the whole run at once), rounded to the
+    quantum; the injected faults; the drum encoders (resolution, faults)."""
 
-    def __init__(self, cfg: PlantConfig, faults: Sequence[SensorFault], rng, n: int, m: int):
-        self.bias = cfg.sensor_bias
+    def __init__(
+        self,
+        cfg: PlantConfig,
+        faults: Sequence[SensorFault],
+        rng,
+        n: int,
+        m: int,
+        bias: Any = None,
+    ):
+        self.bias = cfg.sensor_bias if bias is None else bias
+        if isinstance(self.bias, tuple):
+            self.bias = np.asarray(self.bias, dtype=float)
+        gain = cfg.sensor_gain
+        self.gain = None if gain == 1.0 else np.asarray(gain, dtype=float)
+        self.delay = cfg.sensor_delay
+        self.history: list[np.ndarray] = []
+        self.quantum = cfg.sensor_quantum
+        self.resolution = cfg.encoder_resolution
         self.faults = faults
         self.noise = (
             rng.normal(0.0, cfg.sensor_noise, size=(n, m)) if cfg.sensor_noise > 0 else None
@@ -1044,9 +1289,19 @@ class _Sensors:
 
     def sample(self, k: int, t: float, tension: np.ndarray) -> np.ndarray | None:
         """The sample [N] of period k at time t [s] (None: missing)."""
+        if self.delay:
+            # the tension of period k - delay (before the start: the first one)
+            self.history.append(tension)
+            if len(self.history) > self.delay + 1:
+                del self.history[0]
+            tension = self.history[0]
+        if self.gain is not None:
+            tension = tension * self.gain
         meas = tension + self.bias
         if self.noise is not None:
             meas = meas + self.noise[k]
+        if self.quantum > 0:
+            meas = np.round(meas / self.quantum) * self.quantum
         for fi, f in enumerate(self.faults):
             if not f.t_start <= t < f.t_end:
                 continue
@@ -1069,12 +1324,15 @@ class _Sensors:
         return meas
 
     def encoder(self, t: float, q: np.ndarray) -> np.ndarray:
-        """The measured drum angles [rad] at time t [s]: q with the encoder faults."""
+        """The measured drum angles [rad] at time t [s]: q rounded to the encoder's
+        resolution, with the encoder faults."""
         out = q
+        if self.resolution > 0:
+            out = np.round(q / self.resolution) * self.resolution
         for f in self.faults:
             if f.kind == "encoder" and f.t_start <= t < f.t_end:
                 if out is q:
-                    out = q.copy()
+                    out = q.copy()  # (the rounded q is a fresh array already)
                 out[f.cable - 1] += f.value
         return out
 
@@ -1146,8 +1404,10 @@ class _Recording:
             "released": np.zeros(n, dtype=np.int8),
             "s": np.zeros(n),
             "hand_force": np.zeros((n, m)),
+            "q_measured": np.zeros((n, m)),
         }
         self.hand_force = self.rows["hand_force"]
+        self.q_measured = self.rows["q_measured"]
         self.step_times = np.zeros(n)
         self.states = np.zeros((n, n_state))
         self.stop_time: float | None = None
@@ -1227,4 +1487,16 @@ def _plant_dict(cfg: PlantConfig) -> dict[str, Any]:
         "brake_torque": cfg.brake_torque,
         "sensor_noise": cfg.sensor_noise,
         "sensor_bias": cfg.sensor_bias,
+        "com_offset": list(cfg.com_offset),
+        "es_scales": None if cfg.es_scales is None else list(cfg.es_scales),
+        "es_spread": cfg.es_spread,
+        "length_errors": None if cfg.length_errors is None else list(cfg.length_errors),
+        "length_spread": cfg.length_spread,
+        "drum_radius_scale": cfg.drum_radius_scale,
+        "sensor_bias_spread": cfg.sensor_bias_spread,
+        "sensor_gain": cfg.sensor_gain,
+        "sensor_delay": cfg.sensor_delay,
+        "sensor_quantum": cfg.sensor_quantum,
+        "encoder_resolution": cfg.encoder_resolution,
+        "amplifier_lag": cfg.amplifier_lag,
     }

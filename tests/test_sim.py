@@ -362,3 +362,144 @@ def test_plant_warns_and_flags_a_failed_compilation(craft, hold_ctrl, plant, mon
     res = simulate(craft, ctrl, 0.02, plant=slow, seed=2)
     assert not res.compiled
     np.testing.assert_allclose(res.tau, ref.tau, rtol=1e-10, atol=1e-8)
+
+
+# ------------------------------------------------------------------------ mismatch
+def test_sensor_gain_bias_and_delay(craft, hold_ctrl):
+    """Noise-free sensor with gain 0.9, a per-cable bias and a 2-sample delay, in a small
+    move: every sample is exactly 0.9 tau(k - 2) + bias (tau(0) before the start)."""
+    from cdpr_ws.trajectory import Quintic
+
+    bias = np.linspace(-1.0, 1.0, 8)
+    cfg = PlantConfig(sensor_noise=0.0, sensor_gain=0.9, sensor_bias=tuple(bias), sensor_delay=2)
+    plant = Plant(craft, hold_ctrl.winch, cfg)
+    move = Quintic(POSE, POSE + np.array([0.05, 0.0, 0.02, 0.0, 0.0, 0.0]), duration=0.3)
+    ctrl = Controller(craft, move, ControllerConfig(detector="none", stuck_samples=0))
+    res = simulate(craft, ctrl, 0.3, plant=plant)
+    tau, meas = res.tau, res.tau_measured
+    expected = 0.9 * np.vstack([tau[:1], tau[:1], tau[:-2]]) + bias
+    np.testing.assert_allclose(meas, expected, rtol=0, atol=1e-12)
+    assert np.abs(np.diff(tau, axis=0)).max() > 1e-3  # the delay is visible
+
+
+def test_sensor_quantisation_and_encoder_resolution(craft, hold_ctrl):
+    cfg = PlantConfig(sensor_quantum=0.05, encoder_resolution=2 * math.pi / 2**14)
+    plant = Plant(craft, hold_ctrl.winch, cfg)
+    res = simulate(craft, Controller(craft, Hold(POSE)), 0.3, plant=plant, seed=2)
+    steps = res.tau_measured / 0.05
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
+    assert np.abs(res.tau_measured - res.tau).max() < 0.025 + 6 * 2 / 3  # noise + half step
+    ticks = res.q_measured / (2 * math.pi / 2**14)
+    np.testing.assert_allclose(ticks, np.round(ticks), atol=1e-6)
+    assert np.abs(res.q_measured - res.q).max() <= 0.5 * 2 * math.pi / 2**14 + 1e-12
+    assert not np.array_equal(res.q_measured, res.q)
+
+
+def test_per_cable_es_and_length_errors(craft, hold_ctrl):
+    """At a fixed state each cable's tension is es_i (l + l_d - L0_i) / L0_i with its own
+    ES and zero error, from the geometry (cdpr_ws.model), not from the plant's winch."""
+    scales = np.linspace(0.7, 1.3, 8)
+    errors = np.linspace(-2e-3, 2e-3, 8)
+    cfg = PlantConfig(es_scales=tuple(scales), length_errors=tuple(errors))
+    plant = Plant(craft, hold_ctrl.winch, cfg)
+    q = hold_ctrl.initial_angles()
+    T = plant.sense(plant.state(POSE, q))[0]
+    w = hold_ctrl.winch
+    lengths = get_model(craft).cable_lengths(POSE)[0]
+    l0 = w.length_zero + errors - w.drum_radius * q
+    es = craft.cable.es_axial * scales
+    np.testing.assert_allclose(
+        T, np.maximum(es * (lengths + w.drum_to_exit - l0) / l0, 0), rtol=1e-12
+    )
+
+
+def test_per_run_draws_are_seeded_and_leave_the_noise_alone(craft, plant):
+    """es_spread / sensor_bias_spread draw per cable and per run from the seed: within
+    their ranges, repeatable, different between seeds; the bias draw shifts every
+    sample by exactly the drawn bias (the noise stream is the same)."""
+    cfg = replace(plant.config, es_spread=0.3, sensor_bias_spread=1.0)
+    mis = Plant(craft, plant.winch, cfg)
+    ctrl = Controller(craft, Hold(POSE), ControllerConfig(detector="none"))
+    a = simulate(craft, ctrl, 0.2, plant=mis, seed=4)
+    b = simulate(craft, ctrl, 0.2, plant=mis, seed=4)
+    c = simulate(craft, ctrl, 0.2, plant=mis, seed=5)
+    da, dc = a.config["mismatch_draws"], c.config["mismatch_draws"]
+    es = np.array(da["es_cables"]) / craft.cable.es_axial
+    assert np.all((0.7 <= es) & (es <= 1.3)) and np.ptp(es) > 0.05
+    assert np.all(np.abs(da["sensor_bias"]) <= 1.0)
+    assert da == b.config["mismatch_draws"] and da["es_cables"] != dc["es_cables"]
+    np.testing.assert_array_equal(a.tau_measured, b.tau_measured)
+    np.testing.assert_allclose(mis.run_parameters()[0], mis.es_cables)  # restored
+    # bias only: the plant moves exactly as without it; the samples shift by the bias
+    only_bias = Plant(craft, plant.winch, replace(plant.config, sensor_bias_spread=1.0))
+    d = simulate(craft, ctrl, 0.2, plant=only_bias, seed=4)
+    e = simulate(craft, ctrl, 0.2, plant=plant, seed=4)
+    np.testing.assert_array_equal(d.tau, e.tau)
+    np.testing.assert_allclose(
+        d.tau_measured - e.tau_measured, np.tile(da["sensor_bias"], (200, 1)), atol=1e-12
+    )
+
+
+def test_amplifier_lag_is_a_first_order_step_response():
+    from cdpr_ws.sim import _Amplifier
+
+    amp = _Amplifier(0.004, 0.001, 2)
+    out = [amp(np.array([1.0, -2.0])).copy() for _ in range(10)]
+    k = np.arange(1, 11)
+    np.testing.assert_allclose(np.array(out)[:, 0], 1 - np.exp(-k * 0.001 / 0.004), rtol=1e-12)
+    np.testing.assert_allclose(np.array(out)[:, 1], -2 * (1 - np.exp(-k * 0.25)), rtol=1e-12)
+    same = np.array([3.0, 4.0])
+    assert _Amplifier(0.0, 0.001, 2)(same) is same
+
+
+def test_payload_com_drum_and_friction_errors(craft, hold_ctrl):
+    """One plant with payload +20 %, a 2 cm COM error, drums 1 % larger and friction x2:
+    its static tensions satisfy W tau + w_g(1.2 m, c) = 0 (cdpr_ws.model's W), its
+    tensions follow the larger drum, and a torque of 1.5 f_s no longer turns a drum."""
+    cfg = PlantConfig(
+        mass_scale=1.2, com_offset=(0.02, 0.0, 0.0), drum_radius_scale=1.01, friction_scale=2.0
+    )
+    plant = Plant(craft, hold_ctrl.winch, cfg)
+    q = hold_ctrl.initial_angles()
+    pose = plant.equilibrium(q, POSE)
+    T = plant.sense(plant.state(pose, q))[0]
+    st = get_model(craft).statics(pose)
+    from cdpr_ws.model import rotation_matrix
+
+    R = rotation_matrix(*pose[3:])
+    force = np.array([0.0, 0.0, -1.2 * craft.mass * craft.gravity])
+    w_g = np.r_[force, np.cross(R @ np.array([0.02, 0.0, 0.0]), force)]
+    np.testing.assert_allclose(st.W[0] @ T + w_g, 0.0, atol=1e-6 * craft.mass * craft.gravity)
+    nominal = solve_tensions(craft, POSE).tau[0]
+    assert T.sum() > 1.1 * nominal.sum()
+    # the drum radius: L0 = L_zero - 1.01 r_d q
+    w = hold_ctrl.winch
+    lengths = get_model(craft).cable_lengths(pose)[0]
+    l0 = w.length_zero - 1.01 * w.drum_radius * q
+    es = craft.cable.es_axial
+    np.testing.assert_allclose(
+        T, np.maximum(es * (lengths + w.drum_to_exit - l0) / l0, 0), rtol=1e-9
+    )
+    # friction x 2: a slack drum does not move under 1.5 f_s
+    q_slack = q.copy()
+    q_slack[4] -= 2.0
+    torque = np.zeros(8)
+    torque[4] = 1.5 * craft.drive.coulomb_friction[4]
+    s1, *_ = plant.advance(plant.state(POSE, q_slack), torque)
+    assert plant.drums(s1)[1][4] == 0.0
+
+
+def test_mismatch_presets():
+    from cdpr_ws.errors import UnknownNameError
+    from cdpr_ws.sim import mismatch_preset
+
+    assert mismatch_preset("none") == {}
+    real = replace(PlantConfig(), **mismatch_preset("realistic"))
+    assert (real.mass_scale, real.sensor_bias_spread, real.sensor_delay) == (1.2, 1.0, 2)
+    assert (real.sensor_quantum, real.es_spread, real.friction_scale) == (0.05, 0.3, 2.0)
+    with pytest.raises(UnknownNameError):
+        mismatch_preset("awful")
+    with pytest.raises(InputError, match="es_spread"):
+        PlantConfig(es_spread=1.5)
+    with pytest.raises(InputError, match="sensor_delay"):
+        PlantConfig(sensor_delay=1.5)
