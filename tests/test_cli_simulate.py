@@ -201,3 +201,45 @@ def test_out_help_names_the_file_it_writes(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "summary.json" not in text
     assert "DIR/<experiment>.json" in text and "DIR/<experiment>.png" in text
+
+
+def test_mismatch_preset_and_options(capsys):
+    """--mismatch realistic sets the preset's PlantConfig fields (in the JSON), an option
+    overrides one of them, and the run goes through."""
+    out = _json(
+        capsys,
+        [
+            "simulate",
+            "nominal",
+            "--period",
+            "4",
+            "--mismatch",
+            "realistic",
+            "--friction-scale",
+            "1.5",
+            "--com-offset",
+            "0.01,0,0",
+            "--json",
+        ],
+    )
+    plant = out["plant"]
+    assert plant["mass_scale"] == 1.2 and plant["sensor_delay"] == 2
+    assert plant["es_spread"] == 0.3 and plant["sensor_bias_spread"] == 1.0
+    assert plant["sensor_quantum"] == 0.05 and plant["friction_scale"] == 1.5
+    assert list(plant["com_offset"]) == [0.01, 0.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--delay", "-1"], "--delay: plant sensor_delay"),
+        (["--es-spread", "1.5"], "--es-spread: plant es_spread"),
+        (["--com-offset", "1,2"], "--com-offset: plant com_offset"),
+        (["--com-offset", "a,b,c"], "--com-offset: expected X,Y,Z"),
+        (["--payload", "nan"], "--payload: must be finite"),
+    ],
+)
+def test_mismatch_option_errors_are_one_line(capsys, argv, message):
+    assert main(["simulate", "nominal", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err

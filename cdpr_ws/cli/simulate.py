@@ -17,6 +17,26 @@ HELP = "closed-loop experiments: nominal, impacts, crushing, release (paper sect
 NOISE_MAX = 100.0
 """Largest --noise [N] (5 times CRAFT's t_max range would drown every signal)."""
 
+MISMATCH_OPTIONS = (
+    # (option, PlantConfig field, type, help)
+    ("--payload", "mass_scale", float, "platform mass and inertia scale, 1.2 = +20 %% (1)"),
+    ("--com-offset", "com_offset", "vec3", "centre-of-mass error X,Y,Z [m] (0,0,0)"),
+    ("--es-scale", "es_scale", float, "plant ES scale, all cables (1)"),
+    ("--es-spread", "es_spread", float, "per-cable ES drawn per run in 1 +/- S (0)"),
+    ("--length-spread", "length_spread", float, "per-cable L_zero error per run in +/- S [m] (0)"),
+    ("--drum-radius-scale", "drum_radius_scale", float, "plant drum radius scale (1)"),
+    ("--friction-scale", "friction_scale", float, "plant friction scale (1)"),
+    ("--bias", "sensor_bias", float, "tension sensor bias [N] (0)"),
+    ("--bias-spread", "sensor_bias_spread", float, "per-cable bias drawn per run in +/- S [N] (0)"),
+    ("--gain", "sensor_gain", float, "tension sensor gain (1)"),
+    ("--delay", "sensor_delay", int, "tension sensor delay [samples] (0)"),
+    ("--quantum", "sensor_quantum", float, "tension sensor resolution [N] (0: none)"),
+    ("--encoder-resolution", "encoder_resolution", float, "encoder resolution [rad] (0)"),
+    ("--amp-lag", "amplifier_lag", float, "first-order amplifier lag [s] (0: none)"),
+)
+"""The plant-model mismatch options of ``cdpr-ws simulate``: each sets one
+:class:`cdpr_ws.sim.PlantConfig` field (docs/simulation.md#mismatch), over the preset."""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("experiment", choices=EXPERIMENTS, help="which experiment to run")
@@ -62,6 +82,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help=f"sensor noise std [N] (2/3), at most {NOISE_MAX:g}",
     )
+    group = parser.add_argument_group(
+        "plant-model mismatch (docs/simulation.md#mismatch; an option overrides the preset)"
+    )
+    group.add_argument(
+        "--mismatch",
+        default="none",
+        choices=["none", "realistic"],
+        help="preset: none (the model's own plant) or realistic (payload +20 %%, bias +/-1 N "
+        "per cable, 2 ms delay, 0.05 N quantum, ES +/-30 %% per cable, friction x2)",
+    )
+    for option, field, kind, text in MISMATCH_OPTIONS:
+        group.add_argument(
+            option,
+            dest=field,
+            type=str if kind == "vec3" else kind,
+            default=None,
+            metavar="X,Y,Z" if kind == "vec3" else ("K" if kind is int else "V"),
+            help=text,
+        )
     parser.add_argument(
         "--out",
         default=None,
@@ -74,6 +113,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="plot the first run to DIR/<experiment>.png (needs --out)",
     )
     add_json_argument(parser)
+
+
+def _plant_config(args: argparse.Namespace) -> Any:
+    """The PlantConfig of --noise, --mismatch and the mismatch options."""
+    from dataclasses import replace
+
+    from ..errors import CdprError, InputError
+    from ..sim import PlantConfig, mismatch_preset
+
+    fields: dict[str, Any] = dict(mismatch_preset(args.mismatch))
+    if args.noise is not None:
+        fields["sensor_noise"] = args.noise
+    for option, field, kind, _ in MISMATCH_OPTIONS:
+        value = getattr(args, field)
+        if value is None:
+            continue
+        if kind == "vec3":
+            try:
+                value = tuple(float(v) for v in value.split(","))
+            except ValueError as err:
+                raise InputError(f"{option}: expected X,Y,Z [m], got {value!r}") from err
+        if isinstance(value, float) and not math.isfinite(value):
+            raise InputError(f"{option}: must be finite, got {value!r}")
+        fields[field] = value
+    try:
+        return replace(PlantConfig(), **fields)
+    except CdprError as err:
+        names = {f: o for o, f, _, _ in MISMATCH_OPTIONS}
+        bad = next((o for f, o in names.items() if f"plant {f}" in str(err)), "mismatch")
+        raise InputError(f"{bad}: {err}") from err
 
 
 def _es(value: str) -> float | str:
@@ -126,7 +195,6 @@ def _check_out_dir(out: str, experiment: str, plot: bool) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dataclasses import replace
 
     from ..errors import CdprError, InputError
     from ..experiments import (
@@ -138,7 +206,6 @@ def run(args: argparse.Namespace) -> int:
     )
     from ..io import write_json
     from ..robot import load_robot
-    from ..sim import PlantConfig
 
     # every argument is checked before anything is written
     if args.runs < 1:
@@ -155,9 +222,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--radius must be > 0 [m], got {args.radius:g}")
     es = _es(args.es)
     robot = load_robot(args.robot)
-    plant = PlantConfig()
-    if args.noise is not None:
-        plant = replace(plant, sensor_noise=args.noise)
+    plant = _plant_config(args)
     try:
         config = BenchConfig(
             detector=args.detector,
