@@ -503,3 +503,24 @@ def test_mismatch_presets():
         PlantConfig(es_spread=1.5)
     with pytest.raises(InputError, match="sensor_delay"):
         PlantConfig(sensor_delay=1.5)
+
+
+def test_neutral_mismatch_values_are_the_default_plant(craft, plant):
+    """Every mismatch field set explicitly to its neutral value (through the per-cable
+    paths: ES and L_zero vectors, a per-cable bias and gain) gives the default plant's
+    run bit for bit, with noise and a hand."""
+    neutral = replace(
+        plant.config,
+        es_scales=(1.0,) * 8,
+        length_errors=(0.0,) * 8,
+        sensor_bias=(0.0,) * 8,
+        sensor_gain=(1.0,) * 8,
+        drum_radius_scale=1.0,
+        com_offset=(0.0, 0.0, 0.0),
+    )
+    ctrl = Controller(craft, Hold(POSE), ControllerConfig(detector="paper"))
+    hand = [Contact(2, 0.5, HalfSine(15.0, 0.2, t0=0.1))]
+    a = simulate(craft, ctrl, 0.4, plant=plant, seed=9, contacts=hand)
+    b = simulate(craft, ctrl, 0.4, plant=Plant(craft, plant.winch, neutral), seed=9, contacts=hand)
+    for name in ("tau", "tau_measured", "torque", "pose", "q", "hand_force"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
