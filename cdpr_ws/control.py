@@ -532,6 +532,13 @@ class _FusedLaw:
         return self._out.copy()
 
 
+def _default_tension_range(robot: Robot) -> tuple[float, float]:
+    """Plausible tension readings [N]: (-5 N, 10 max t_max), or (-5 N, 1e4 N) when no
+    upper bound is finite (docs/control.md#faults)."""
+    finite = robot.t_max[np.isfinite(robot.t_max)]
+    return -5.0, 10.0 * float(finite.max()) if finite.size else 1e4
+
+
 class _FaultMonitor:
     """The plausibility checks of one period, as one compiled call (docs/control.md#faults):
     per cable, the counters of an implausible tension reading, of a tension/encoder
@@ -552,15 +559,8 @@ class _FaultMonitor:
             sx(n, m) for n in ("q", "qd", "qp", "qdp", "tm", "qdes", "tff", "G")
         )
         cnt = sx("cnt", 3 * m)
-        lo, hi = (
-            cfg.tension_range
-            if cfg.tension_range is not None
-            else (
-                -5.0,
-                10.0 * float(np.max(robot.t_max[np.isfinite(robot.t_max)], initial=80.0)),
-            )
-        )
-        self.tension_range = (float(lo), float(hi))
+        self.tension_range = cfg.tension_range or _default_tension_range(robot)
+        lo, hi = self.tension_range
         c_imp, c_dis, c_sat = cnt[0:m], cnt[m : 2 * m], cnt[2 * m :]
         implausible = ca.logic_or(tm < lo, tm > hi)
         # the winch model: the tension that the drum angle q implies at the desired pose;

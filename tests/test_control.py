@@ -311,6 +311,21 @@ def test_saturated_torque_held_too_long_stops(craft):
     _assert_stopped(torque, status, "actuator", "motor torque of cable 5 saturated")
 
 
+def test_an_overload_reading_is_a_sensor_fault_not_a_collision(craft):
+    """900 N on one cable is beyond the default plausible range [-5, 10 t_max] = [-5,
+    800] N: a sensor fault after 3 samples, before the paper filter (51 ms of delay)
+    could call it a collision."""
+    ctrl = _ctrl(craft, Hold(home_pose(craft)), detector="paper")
+    assert ctrl.tension_range == (-5.0, 10.0 * float(craft.t_max.max())) == (-5.0, 800.0)
+    q, qd, tau = _good(ctrl, craft)
+    rng = np.random.default_rng(8)
+    for i in range(3):
+        sample = tau + rng.normal(0, 0.5, 8)
+        sample[1] = 900.0
+        torque, status = ctrl.step(i * 1e-3, q, qd, sample)
+    _assert_stopped(torque, status, "sensor", "cable 2: implausible reading 900 N")
+
+
 def test_fault_limits_validation():
     with pytest.raises(InputError, match="tension_range"):
         ControllerConfig(tension_range=(10.0, -5.0))
