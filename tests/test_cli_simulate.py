@@ -242,3 +242,55 @@ def test_reaction_times_only_pressed_cable(craft):
     assert s["reaction_time_std"] == pytest.approx(np.std([0.04, 0.06], ddof=1))
     assert s["wrong_cable_detections"] == 1 and s["wrong_cable"] == 1
     assert s["detections"] == 3
+
+
+def test_out_help_names_the_file_it_writes(capsys):
+    """--out's help names the file that test_release_json_and_plot sees written
+    (<experiment>.json, <experiment>.png), not a summary.json that never appears."""
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "summary.json" not in text
+    assert "DIR/<experiment>.json" in text and "DIR/<experiment>.png" in text
+
+
+def test_mismatch_preset_and_options(capsys):
+    """--mismatch realistic sets the preset's PlantConfig fields (in the JSON), an option
+    overrides one of them, and the run goes through."""
+    out = _json(
+        capsys,
+        [
+            "simulate",
+            "nominal",
+            "--period",
+            "4",
+            "--mismatch",
+            "realistic",
+            "--friction-scale",
+            "1.5",
+            "--com-offset",
+            "0.01,0,0",
+            "--json",
+        ],
+    )
+    plant = out["plant"]
+    assert plant["mass_scale"] == 1.2 and plant["sensor_delay"] == 2
+    assert plant["es_spread"] == 0.3 and plant["sensor_bias_spread"] == 1.0
+    assert plant["sensor_quantum"] == 0.05 and plant["friction_scale"] == 1.5
+    assert list(plant["com_offset"]) == [0.01, 0.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--delay", "-1"], "--delay: plant sensor_delay"),
+        (["--es-spread", "1.5"], "--es-spread: plant es_spread"),
+        (["--com-offset", "1,2"], "--com-offset: plant com_offset"),
+        (["--com-offset", "a,b,c"], "--com-offset: expected X,Y,Z"),
+        (["--payload", "nan"], "--payload: must be finite"),
+    ],
+)
+def test_mismatch_option_errors_are_one_line(capsys, argv, message):
+    assert main(["simulate", "nominal", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
