@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from cdpr_ws.experiments import (
+    EXPERIMENTS,
     Bench,
     BenchConfig,
     calibrate_plant,
@@ -38,7 +39,6 @@ from cdpr_ws.experiments import (
 )
 from cdpr_ws.robot import load_robot
 
-EXPERIMENTS = ("nominal", "impacts", "crushing", "release")
 DETECTORS = ("paper", "fast")
 CONTACTS = ("reachable", "mid")
 
