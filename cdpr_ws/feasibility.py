@@ -31,7 +31,11 @@ How (r = 2, see docs/workspace.md for the derivation):
   ``u_l = e_l + N_l . lam`` and ``E = sum g_l e_l`` for every lam. The three strips
   shrunk by t meet iff ``|E| <= sum |g_l| (h_l - t)``, so their margin is
   ``(sum |g_l| h_l - |E|) / sum |g_l|`` and ``margin_sfw`` is the least such value
-  over the C(m, 3) triples (and min h_i).
+  over the C(m, 3) triples (and min h_i). It is evaluated relative to the bounds, as
+  ``min(sum g+_l d_lo_l + g-_l d_hi_l, sum g+_l d_hi_l + g-_l d_lo_l) / sum |g_l|`` with
+  ``d_lo = tau_p - t_min``, ``d_hi = t_max - tau_p``, ``g+ = max(g, 0)``,
+  ``g- = max(-g, 0)``: sums of terms of one sign, so no bound-sized number is ever
+  subtracted from another and t_max = 1e20 or 1e300 N stays exact.
 * RSFW_k: the feasible set lies on the line tau_k = 0; intervals on a line meet iff
   every two do (Helly in 1-D), which is the triple formula with u_k = 0 and cable k
   not shrunk: ``(|g_i| h_i + |g_j| h_j - |E_k|) / (|g_i| + |g_j|)`` with
@@ -131,6 +135,11 @@ def _kernel_r2(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Closed forms of the module docstring on one chunk, poses along the LAST axis.
 
+    Every slack is a sum of non-negative-weighted distances to the bounds,
+    ``g+ (tau_p - t_min) + g- (t_max - tau_p)`` (``g+ = max(g, 0)``, ``g- = max(-g, 0)``),
+    never a difference of two bound-sized numbers: exact at any scale of the bounds
+    (t_max = 1e20 or 1e300 N against tensions of 100 N).
+
     Args:
         tau_p: (m, n) [N]; n0, n1: (m, n), the two columns of N; lo, hi: (m,) [N].
 
@@ -140,7 +149,6 @@ def _kernel_r2(
     m = tau_p.shape[0]
     ii, jj, ku, pu = _layout(m)
     kk = np.arange(m)[:, None]
-    mid = 0.5 * (lo + hi)
     h = 0.5 * (hi - lo)
     others_h = np.array([np.delete(h, k).min() for k in range(m)])[:, None]
     cross = n0[:, None, :] * n1[None, :, :]  # cross[a, b] = N_a x N_b
@@ -148,54 +156,60 @@ def _kernel_r2(
     g_k = cross[ii, jj]  # (m, P, n): N_i x N_j
     g_i = cross[jj, kk]  # N_j x N_k
     g_j = cross[kk, ii]  # N_k x N_i
-    e = tau_p - mid[:, None]
-    e_ij = g_i * e[ii]
-    e_ij += g_j * e[jj]
-    a_i = np.abs(g_i)
-    a_j = np.abs(g_j)
-    s_ij = a_i * h[ii][..., None]
-    s_ij += a_j * h[jj][..., None]
-    d_ij = a_i
-    d_ij += a_j
+    d_lo = tau_p - lo[:, None]  # distances to the bounds, (m, n) [N]
+    d_hi = hi[:, None] - tau_p
+    # pair slacks: up_ij = sum over l in {i, j} of g+ d_lo + g- d_hi, dn_ij with the
+    # bounds swapped; |g_i| + |g_j| = d_ij
+    gp = np.maximum(g_i, 0.0)
+    gn = gp - g_i
+    up_ij = gp * d_lo[ii]
+    up_ij += gn * d_hi[ii]
+    dn_ij = gp * d_hi[ii]
+    dn_ij += gn * d_lo[ii]
+    d_ij = gp + gn
+    gp = np.maximum(g_j, 0.0, out=gp)
+    np.subtract(gp, g_j, out=gn)
+    up_ij += gp * d_lo[jj]
+    up_ij += gn * d_hi[jj]
+    dn_ij += gp * d_hi[jj]
+    dn_ij += gn * d_lo[jj]
+    d_ij += gp
+    d_ij += gn
+    del gp, gn
     # SFW: each unordered triple once
     gk = g_k[ku, pu]  # (C(m,3), n)
-    num = gk * e[ku]
-    num += e_ij[ku, pu]
-    np.abs(num, out=num)
-    den = np.abs(gk)
-    val = den * h[ku][:, None]
-    val += s_ij[ku, pu]
-    val -= num
+    gkp = np.maximum(gk, 0.0)
+    gkn = gkp - gk
+    up = gkp * d_lo[ku]
+    up += gkn * d_hi[ku]
+    up += up_ij[ku, pu]
+    dn = gkp * d_hi[ku]
+    dn += gkn * d_lo[ku]
+    dn += dn_ij[ku, pu]
+    np.minimum(up, dn, out=up)
+    den = gkp
+    den += gkn
     den += d_ij[ku, pu]
-    val /= den
-    sfw = np.minimum(np.fmin.reduce(val, axis=0), h.min())
+    up /= den
+    sfw = np.minimum(np.fmin.reduce(up, axis=0), h.min())
+    del up, dn, den, gkp, gkn
     # RSFW_k: the line tau_k = 0
-    num = g_k * tau_p[:, None, :]
-    num += e_ij
-    np.abs(num, out=num)
-    np.subtract(s_ij, num, out=num)
-    num /= d_ij
-    rsfw = np.minimum(np.fmin.reduce(num, axis=1), others_h)  # NaN-propagating min
+    gt = g_k * tau_p[:, None, :]
+    rsfw = _line_margin(up_ij, dn_ij, d_ij, gt, others_h)
     if not release_map:
         return sfw, rsfw, None
     # min tau_k: largest pairwise parallelogram minimum, clipped at 0
-    val = np.copysign(s_ij, g_k)
-    np.subtract(e_ij, val, out=val)
-    val /= g_k
-    low = np.fmax.reduce(val, axis=1)
+    val = np.where(g_k > 0, dn_ij, up_ij)
+    val /= np.abs(g_k)
+    low = np.fmax.reduce(-val, axis=1)
     low += tau_p
     np.maximum(low, 0.0, out=low)  # NaN stays NaN: no pair bounded it
     released = rsfw >= -tol
     if np.any(lo > 0):
         # the polygon with cable k in [0, t_max_k] may be non-empty outside the SFW:
         # the value is valid iff the line tau_k = low meets the other strips
-        num = g_k * (tau_p - low)[:, None, :]
-        num += e_ij
-        np.abs(num, out=num)
-        np.subtract(s_ij, num, out=num)
-        num /= d_ij
-        num[d_ij < DEGENERATE] = np.nan  # fmin skips them
-        line = np.minimum(np.fmin.reduce(num, axis=1), others_h)
+        gt = g_k * (tau_p - low)[:, None, :]
+        line = _line_margin(up_ij, dn_ij, np.where(d_ij < DEGENERATE, np.nan, d_ij), gt, others_h)
         valid = (line >= -tol) & (low <= hi[:, None] + tol)
         valid |= sfw >= -tol  # the SFW polygon lies inside the relaxed one
     else:
@@ -205,6 +219,19 @@ def _kernel_r2(
     low[released] = 0.0
     low[~valid] = np.nan
     return sfw, rsfw, low
+
+
+def _line_margin(
+    up_ij: np.ndarray, dn_ij: np.ndarray, d_ij: np.ndarray, gt: np.ndarray, others_h: np.ndarray
+) -> np.ndarray:
+    """Margin on the line tau_k = v (m, n) [N]: least over the pairs (i, j) of
+    ``min(up_ij + g_k (tau_p_k - v), dn_ij - g_k (tau_p_k - v)) / d_ij`` (``gt`` is
+    ``g_k (tau_p_k - v)``; pairs whose d_ij is NaN are skipped) and min h of the others."""
+    a = up_ij + gt
+    np.subtract(dn_ij, gt, out=gt)
+    np.minimum(a, gt, out=a)
+    a /= d_ij
+    return np.minimum(np.fmin.reduce(a, axis=1), others_h)  # NaN-propagating min
 
 
 def polygon_margins(
@@ -258,13 +285,17 @@ def _linprog(c, a_ub, b_ub, a_eq, b_eq, bounds):
     from scipy.optimize import linprog
 
     res = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
-    if res.status not in (0, 2):
+    if res.status not in (0, 2, 3):
         raise SolverError(f"scipy HiGHS LP failed: status {res.status}, {res.message}")
     return res
 
 
 def _lp_margin(W: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray, shrink: np.ndarray):
-    """max t s.t. W tau = -w, lo + shrink t <= tau <= hi - shrink t; -inf if infeasible."""
+    """max t s.t. W tau = -w, lo + shrink t <= tau <= hi - shrink t; -inf if infeasible.
+
+    HiGHS takes bounds of 1e20 and more as infinite, so with such a t_max the LP may be
+    unbounded: t is then at its true upper limit, half the narrowest shrunk interval.
+    """
     m = W.shape[1]
     eye = np.eye(m)
     a_ub = np.block([[eye, shrink[:, None]], [-eye, shrink[:, None]]])
@@ -274,6 +305,8 @@ def _lp_margin(W: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray, shr
     cost[-1] = -1.0
     cap = float(np.max(hi - lo)) + 1.0
     res = _linprog(cost, a_ub, b_ub, a_eq, -w, [(None, None)] * m + [(None, cap)])
+    if res.status == 3:
+        return float(np.min(0.5 * (hi - lo)[shrink > 0], initial=cap))
     return -res.fun if res.status == 0 else -np.inf
 
 
@@ -344,7 +377,7 @@ def lp_margins(
                 bounds = [(lo[i], hi[i]) for i in range(m)]
                 bounds[k] = (0.0, hi[k])
                 res = _linprog(np.eye(m)[k], None, None, W[p], -w[p], bounds)
-                if res.status == 0:
+                if res.status == 0:  # (bounded below by 0: never unbounded)
                     low[p, k] = max(float(res.fun), 0.0)
     return out_s, out_r, low
 
