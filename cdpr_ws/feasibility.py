@@ -16,8 +16,11 @@ This module answers, per pose and exactly for redundancy r = 2 (m = 8):
   that radius in lam-units (|N_i| <= 1). Negative: minus the smallest widening of all
   bounds that would make the pose feasible;
 * ``margin_pinv`` [N]: the same slack at lam = 0 only (the pseudo-inverse tensions);
-* ``margin_rsfw[:, k]`` [N]: as ``margin_sfw`` with cable k released, tau_k = 0
-  exactly (bounds [0, 0], not shrunk), the slack taken over the other cables;
+* ``margin_rsfw[:, k]`` [N]: the least of ``margin_sfw`` and the released margin, as
+  ``margin_sfw`` with cable k released, tau_k = 0 exactly (bounds [0, 0], not shrunk),
+  the slack taken over the other cables. The robot operates in the SFW, and releasing
+  cable k takes it from there to tau_k = 0: so RSFW_k is inside the SFW, also when
+  t_min_k > 0 (where the released polygon alone can be non-empty outside the SFW);
 * ``min_tension[:, k]`` [N]: min tau_k over equilibrium tensions with every other
   cable within its bounds and 0 <= tau_k <= t_max_k (a partial release; t_min_k is
   dropped because releasing means going below it). NaN where no such tension exists;
@@ -492,7 +495,7 @@ def classify_decomposed(
             w[use_lp],
             lo,
             hi,
-            sfw=sfw,
+            sfw=sfw or release_map or rsfw is True or bool(rsfw),  # rsfw_k is inside it
             rsfw=rsfw,
             release_map=release_map,
             tol=tol,
@@ -501,6 +504,7 @@ def classify_decomposed(
         out_s[use_lp], out_r[use_lp] = a, b
         if low is not None:
             low[use_lp] = c
+    np.minimum(out_r, out_s[:, None], out=out_r)  # RSFW_k is inside the SFW
     with np.errstate(invalid="ignore"):
         pinv = np.minimum(hi - tau_p, tau_p - lo).min(axis=1)
     if np.any(~np.asarray(ok, dtype=bool)):

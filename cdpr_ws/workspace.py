@@ -340,10 +340,14 @@ class WorkspaceResult:
         return g.box_min + g.step * np.stack([ix, iy, iz], axis=1)
 
     def releasable_histogram(self) -> np.ndarray:
-        """(m + 1,) int: grid points by number of releasable cables 0..m (all points)."""
+        """(m + 1,) int: SFW points by number of releasable cables 0..m (it sums to the
+        SFW's point count; points outside the SFW are not counted)."""
         if self.releasable is None:
             raise InputError("the release map needs every rsfw_k; compute with kinds='all'")
-        return np.bincount(self.releasable.reshape(-1), minlength=self.m + 1)[: self.m + 1]
+        if "sfw" not in self.masks:
+            raise InputError("the release histogram counts SFW points; compute 'sfw' too")
+        inside = self.releasable[self.masks["sfw"]]
+        return np.bincount(inside, minlength=self.m + 1)[: self.m + 1]
 
     def mesh(self, kind: str) -> Any:
         """Closed triangle surface of ``kind`` in world coordinates [m], by marching cubes.
@@ -394,7 +398,9 @@ class WorkspaceResult:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary: the ``cdpr-ws workspace --json`` object."""
-        hist = self.releasable_histogram().tolist() if self.releasable is not None else None
+        hist = None
+        if self.releasable is not None and "sfw" in self.masks:
+            hist = self.releasable_histogram().tolist()
         return {
             "robot": self.robot_name,
             "step": self.grid.step,

@@ -13,10 +13,10 @@ import pytest
 from scipy.optimize import linprog
 
 from cdpr_ws.feasibility import classify_poses
-from cdpr_ws.workspace import Grid
+from cdpr_ws.workspace import Grid, compute_workspace
 
 from .conftest import asymmetric_robot
-from .test_workspace import MARGIN_TOL, _grid_sample, _statics
+from .test_workspace import MARGIN_TOL, _block_lp, _grid_sample, _released, _statics
 
 CAP = 1e3
 """[N] Cap on the margin in the lower-bounds-only LP (a t_max too large to ever bind)."""
@@ -68,3 +68,32 @@ def test_huge_t_max_keeps_the_closed_forms_exact(which: str, t_max: float, craft
     finite = below & np.isfinite(ref)
     np.testing.assert_allclose(ours.margin_sfw[finite], ref[finite], rtol=1e-9, atol=1e-7)
     assert np.all(ours.margin_sfw[~below] > CAP - 1.0)
+
+
+# ------------------------------------------------------------------ released cable, t_min > 0
+def test_rsfw_is_inside_the_sfw_with_positive_t_min() -> None:
+    """The asymmetric robot (t_min up to 2 N) has poses where the released polygon alone
+    is non-empty outside the SFW; RSFW_k must exclude them, so fractions stay <= 1 and
+    the release histogram sums to the SFW count."""
+    robot = asymmetric_robot()
+    grid = Grid.from_box((0.6, 4.6, 0.4, 4.0, 0.2, 2.6), 0.2, (0.05, -0.08, 0.1))
+    poses = grid.poses()
+    n, m = poses.shape[0], robot.m
+    W, w = _statics(robot, poses)
+    full = (np.tile(robot.t_min, (n, 1)), np.tile(robot.t_max, (n, 1)), np.ones((n, m)))
+    sfw = _block_lp(W, w, *full)
+    ours = classify_poses(robot, poses)
+    outside = 0
+    for k in range(m):
+        released = _block_lp(W, w, *_released(robot, n, k))
+        outside += int(np.count_nonzero((released > MARGIN_TOL) & (sfw < -MARGIN_TOL)))
+        want = np.minimum(released, sfw)
+        clear = np.abs(want) > MARGIN_TOL
+        np.testing.assert_array_equal(ours.rsfw[clear, k], want[clear] > 0)
+        assert not np.any(ours.rsfw[:, k] & ~ours.sfw)
+    assert outside > 0  # the robot shows the difference
+    res = compute_workspace(robot, grid, workers=1)
+    assert max(res.fraction(f"rsfw_{k}") for k in range(1, m + 1)) <= 1.0
+    hist = res.releasable_histogram()
+    assert hist.sum() == res.count("sfw")
+    assert hist[0] == res.count("sfw") - np.count_nonzero(res.releasable[res.mask("sfw")])

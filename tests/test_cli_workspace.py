@@ -34,7 +34,7 @@ def test_json_has_the_issue_keys_and_consistent_values(capsys, craft) -> None:
     assert v["sfw"] == pytest.approx(c["sfw"] * 0.25**3)
     assert v["rsfw"]["8"] == pytest.approx(c["rsfw"]["8"] * 0.25**3)
     hist = out["releasable_histogram"]
-    assert len(hist) == 9 and sum(hist) == out["poses"] and hist[8] == c["release_safe"]
+    assert len(hist) == 9 and sum(hist) == c["sfw"] and hist[8] == c["release_safe"]
     ref = compute_workspace(craft, grid, workers=1)
     assert c["sfw"] == ref.count("sfw") and c["pinv"] == ref.count("pinv")
     assert [c["rsfw"][str(k)] for k in range(1, 9)] == [ref.count(f"rsfw_{k}") for k in range(1, 9)]

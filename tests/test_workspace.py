@@ -168,9 +168,11 @@ class Reference:
         n, m = N_POSES, robot.m
         full = (np.tile(robot.t_min, (n, 1)), np.tile(robot.t_max, (n, 1)), np.ones((n, m)))
         self.sfw = _block_lp(self.W, self.w, *full)
-        self.rsfw = np.stack(
+        released = np.stack(
             [_block_lp(self.W, self.w, *_released(robot, n, k)) for k in range(m)], axis=1
         )
+        # RSFW_k is inside the SFW (released from an SFW pose): the least of both margins
+        self.rsfw = np.minimum(released, self.sfw[:, None])
         tau = -np.einsum("nij,nj->ni", np.linalg.pinv(self.W), self.w)
         self.pinv = np.minimum(tau - robot.t_min, robot.t_max - tau).min(axis=1)
         self.ours = classify_poses(robot, self.poses)
@@ -387,7 +389,7 @@ def test_min_tension_and_rsfw_with_positive_t_min(craft: Robot) -> None:
     _agree(ours.sfw, sfw, MARGIN_TOL)
     outside = 0
     for k in range(m):
-        rsfw = _block_lp(W, w, *_released(robot, n, k))
+        rsfw = np.minimum(_block_lp(W, w, *_released(robot, n, k)), sfw)
         np.testing.assert_array_less(
             np.abs(ours.margin_rsfw[:, k] - rsfw), MARGIN_TOL * (1 + abs(rsfw))
         )
@@ -575,7 +577,7 @@ def test_volumes_counts_fractions(craft_ws: WorkspaceResult) -> None:
     assert set(vols) == {"sfw", "pinv", "rsfw", "release_safe"}
     assert list(vols["rsfw"]) == [str(k) for k in range(1, 9)]
     hist = ws.releasable_histogram()
-    assert hist.shape == (9,) and hist.sum() == ws.grid.n_points
+    assert hist.shape == (9,) and hist.sum() == ws.count("sfw")  # SFW points only
     assert hist[8] == ws.count("release_safe")
     with pytest.raises(UnknownNameError):
         ws.mask("rsfw_9")
@@ -658,7 +660,7 @@ def test_lp_path_solves_only_the_requested_kinds(craft: Robot, monkeypatch) -> N
     assert sfw.method == "lp" and lp.calls == n  # one LP per point, not 1 + m
     lp.calls = 0
     one = compute_workspace(seven, grid, kinds="rsfw_3", workers=1, codegen=False)
-    assert lp.calls == n
+    assert lp.calls == 2 * n  # the released LP, and the SFW's that RSFW_3 lies in
     lp.calls = 0
     full = compute_workspace(seven, grid, kinds="all", release_map=False, workers=1, codegen=False)
     assert lp.calls == 8 * n  # the SFW LP and one per released cable
