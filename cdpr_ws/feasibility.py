@@ -69,12 +69,14 @@ from .errors import Cancelled, InputError, SolverError, UnknownNameError
 from .lambda_space import DECOMP_TOL, FEAS_TOL, decompose
 from .model import as_poses, get_model
 from .robot import Robot
+from .sets import LoadSet
 
 __all__ = [
     "METHODS",
     "Feasibility",
     "classify_decomposed",
     "classify_poses",
+    "classify_set",
     "lp_margins",
     "polygon_margins",
 ]
@@ -144,12 +146,15 @@ def _kernel_r2(
     (t_max = 1e20 or 1e300 N against tensions of 100 N).
 
     Args:
-        tau_p: (m, n) [N]; n0, n1: (m, n), the two columns of N; lo, hi: (m,) [N].
+        tau_p: (V, m, n) [N], one per vertex wrench of a load set (the cross products
+            depend on W only, so they are shared); n0, n1: (m, n), the two columns of
+            N; lo, hi: (m,) [N].
 
     Returns:
-        (sfw (n,), rsfw (m, n), min_tension (m, n) or None) [N].
+        (sfw (n,), rsfw (m, n), min_tension (m, n) or None) [N], the least margins and
+        the largest minimum tension over the V vertices.
     """
-    m = tau_p.shape[0]
+    m = tau_p.shape[1]
     ii, jj, ku, pu = _layout(m)
     kk = np.arange(m)[:, None]
     h = 0.5 * (hi - lo)
@@ -159,30 +164,52 @@ def _kernel_r2(
     g_k = cross[ii, jj]  # (m, P, n): N_i x N_j
     g_i = cross[jj, kk]  # N_j x N_k
     g_j = cross[kk, ii]  # N_k x N_i
+    del cross
+    gp_i = np.maximum(g_i, 0.0)
+    gn_i = gp_i - g_i
+    gp_j = np.maximum(g_j, 0.0)
+    gn_j = gp_j - g_j
+    del g_i, g_j
+    d_ij = gp_i + gn_i
+    d_ij += gp_j
+    d_ij += gn_j
+    gk = g_k[ku, pu]  # (C(m,3), n): each unordered triple once
+    gkp = np.maximum(gk, 0.0)
+    gkn = gkp - gk
+    den = gkp + gkn
+    den += d_ij[ku, pu]
+    abs_gk = np.abs(g_k) if release_map else None
+    d_line = np.where(d_ij < DEGENERATE, np.nan, d_ij) if release_map and np.any(lo > 0) else None
+    geom = (g_k, gp_i, gn_i, gp_j, gn_j, d_ij, gkp, gkn, den, abs_gk, d_line)
+    sfw, rsfw, low = _vertex_r2(tau_p[0], geom, lo, hi, h, others_h, tol, release_map)
+    for v in range(1, tau_p.shape[0]):
+        a, b, c = _vertex_r2(tau_p[v], geom, lo, hi, h, others_h, tol, release_map)
+        np.minimum(sfw, a, out=sfw)
+        np.minimum(rsfw, b, out=rsfw)
+        if low is not None:
+            np.maximum(low, c, out=low)  # NaN (no partial release at a vertex) stays
+    return sfw, rsfw, low
+
+
+def _vertex_r2(tau_p, geom, lo, hi, h, others_h, tol, release_map):
+    """The margins of :func:`_kernel_r2` for one vertex's tau_p (m, n) [N]."""
+    g_k, gp_i, gn_i, gp_j, gn_j, d_ij, gkp, gkn, den, abs_gk, d_line = geom
+    ii, jj, ku, pu = _layout(tau_p.shape[0])
     d_lo = tau_p - lo[:, None]  # distances to the bounds, (m, n) [N]
     d_hi = hi[:, None] - tau_p
     # pair slacks: up_ij = sum over l in {i, j} of g+ d_lo + g- d_hi, dn_ij with the
-    # bounds swapped; |g_i| + |g_j| = d_ij
-    gp = np.maximum(g_i, 0.0)
-    gn = gp - g_i
-    up_ij = gp * d_lo[ii]
-    up_ij += gn * d_hi[ii]
-    dn_ij = gp * d_hi[ii]
-    dn_ij += gn * d_lo[ii]
-    d_ij = gp + gn
-    gp = np.maximum(g_j, 0.0, out=gp)
-    np.subtract(gp, g_j, out=gn)
-    up_ij += gp * d_lo[jj]
-    up_ij += gn * d_hi[jj]
-    dn_ij += gp * d_hi[jj]
-    dn_ij += gn * d_lo[jj]
-    d_ij += gp
-    d_ij += gn
-    del gp, gn
+    # bounds swapped
+    lo_i, hi_i, lo_j, hi_j = d_lo[ii], d_hi[ii], d_lo[jj], d_hi[jj]
+    up_ij = gp_i * lo_i
+    up_ij += gn_i * hi_i
+    up_ij += gp_j * lo_j
+    up_ij += gn_j * hi_j
+    dn_ij = gp_i * hi_i
+    dn_ij += gn_i * lo_i
+    dn_ij += gp_j * hi_j
+    dn_ij += gn_j * lo_j
+    del lo_i, hi_i, lo_j, hi_j
     # SFW: each unordered triple once
-    gk = g_k[ku, pu]  # (C(m,3), n)
-    gkp = np.maximum(gk, 0.0)
-    gkn = gkp - gk
     up = gkp * d_lo[ku]
     up += gkn * d_hi[ku]
     up += up_ij[ku, pu]
@@ -190,12 +217,9 @@ def _kernel_r2(
     dn += gkn * d_lo[ku]
     dn += dn_ij[ku, pu]
     np.minimum(up, dn, out=up)
-    den = gkp
-    den += gkn
-    den += d_ij[ku, pu]
     up /= den
     sfw = np.minimum(np.fmin.reduce(up, axis=0), h.min())
-    del up, dn, den, gkp, gkn
+    del up, dn
     # RSFW_k: the line tau_k = 0
     gt = g_k * tau_p[:, None, :]
     rsfw = _line_margin(up_ij, dn_ij, d_ij, gt, others_h)
@@ -203,16 +227,16 @@ def _kernel_r2(
         return sfw, rsfw, None
     # min tau_k: largest pairwise parallelogram minimum, clipped at 0
     val = np.where(g_k > 0, dn_ij, up_ij)
-    val /= np.abs(g_k)
+    val /= abs_gk
     low = np.fmax.reduce(-val, axis=1)
     low += tau_p
     np.maximum(low, 0.0, out=low)  # NaN stays NaN: no pair bounded it
     released = rsfw >= -tol
-    if np.any(lo > 0):
-        # the polygon with cable k in [0, t_max_k] may be non-empty outside the SFW:
-        # the value is valid iff the line tau_k = low meets the other strips
+    if d_line is not None:
+        # t_min > 0: the polygon with cable k in [0, t_max_k] may be non-empty outside
+        # the SFW: the value is valid iff the line tau_k = low meets the other strips
         gt = g_k * (tau_p - low)[:, None, :]
-        line = _line_margin(up_ij, dn_ij, np.where(d_ij < DEGENERATE, np.nan, d_ij), gt, others_h)
+        line = _line_margin(up_ij, dn_ij, d_line, gt, others_h)
         valid = (line >= -tol) & (low <= hi[:, None] + tol)
         valid |= sfw >= -tol  # the SFW polygon lies inside the relaxed one
     else:
@@ -249,7 +273,10 @@ def polygon_margins(
     """Exact margins for redundancy 2 from the decomposition, batched.
 
     Args:
-        tau_p: pseudo-inverse tensions (N, m) [N].
+        tau_p: pseudo-inverse tensions (N, m) [N], or (V, N, m): one per vertex wrench
+            of a load set (W and N do not depend on the wrench); the margins are then
+            the least over the vertices and ``min_tension`` the largest (NaN if NaN at
+            any vertex), which is exact for the convex hull of the vertices.
         nb: orthonormal null-space bases (N, m, 2).
         t_min, t_max: bounds (m,) [N], finite.
         release_map: also compute ``min_tension``.
@@ -261,7 +288,11 @@ def polygon_margins(
     """
     tau_p = np.asarray(tau_p, dtype=float)
     nb = np.asarray(nb, dtype=float)
-    n, m = tau_p.shape
+    if tau_p.ndim == 2:
+        tau_p = tau_p[None]
+    if tau_p.ndim != 3 or tau_p.shape[0] < 1:
+        raise InputError(f"tau_p must have shape (N, m) or (V, N, m), got {tau_p.shape}")
+    _, n, m = tau_p.shape
     if nb.shape != (n, m, 2):
         raise InputError(
             f"polygon_margins needs r = 2 bases of shape ({n}, {m}, 2), got {nb.shape}"
@@ -270,13 +301,13 @@ def polygon_margins(
     sfw = np.empty(n)
     rsfw = np.empty((m, n))
     low = np.empty((m, n)) if release_map else None
-    tp_t = np.ascontiguousarray(tau_p.T)
+    tp_t = np.ascontiguousarray(np.swapaxes(tau_p, 1, 2))  # (V, m, N)
     n0 = np.ascontiguousarray(nb[:, :, 0].T)
     n1 = np.ascontiguousarray(nb[:, :, 1].T)
     with np.errstate(divide="ignore", invalid="ignore"):
         for start in range(0, n, KERNEL_CHUNK):
             sl = slice(start, min(start + KERNEL_CHUNK, n))
-            a, b, c = _kernel_r2(tp_t[:, sl], n0[:, sl], n1[:, sl], lo, hi, tol, release_map)
+            a, b, c = _kernel_r2(tp_t[:, :, sl], n0[:, sl], n1[:, sl], lo, hi, tol, release_map)
             sfw[sl] = a
             rsfw[:, sl] = b
             if low is not None:
@@ -441,6 +472,33 @@ class Feasibility:
         return self.margin_sfw.shape[0]
 
 
+def _margins_r0(tau_p: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float, release_map: bool):
+    """m = 6 (no redundancy): the tensions are unique, tau = tau_p = -W^-1 w (V, N, m).
+
+    SFW margin: the bound slack of tau. RSFW_k: releasing needs tau_k = 0 exactly, which
+    no other tension can compensate (-inf, unless |tau_k| <= tol). min_tension_k: tau_k
+    itself where the other cables are within bounds and 0 <= tau_k <= t_max_k.
+    """
+    slack = np.minimum(tau_p - lo, hi - tau_p)  # (V, N, m)
+    sfw = slack.min(axis=2)
+    m = tau_p.shape[2]
+    others = np.stack([np.delete(slack, k, axis=2).min(axis=2) for k in range(m)], axis=2)
+    rsfw = np.where(np.abs(tau_p) <= tol, others, -np.inf)
+    low = None
+    if release_map:
+        ok = (others >= -tol) & (tau_p >= -tol) & (tau_p <= hi + tol)
+        low = np.where(ok, np.maximum(tau_p, 0.0), np.nan)
+        low[rsfw >= -tol] = 0.0
+        low = np.max(low, axis=0)  # NaN at any vertex stays NaN
+    return sfw.min(axis=0), rsfw.min(axis=0), low
+
+
+def _vertices(a: np.ndarray, ndim: int) -> np.ndarray:
+    """``a`` with a leading vertex axis (V, ...), given the per-vertex rank ``ndim``."""
+    a = np.asarray(a, dtype=float)
+    return a[None] if a.ndim == ndim else a
+
+
 def classify_decomposed(
     W: np.ndarray,
     w: np.ndarray,
@@ -460,53 +518,74 @@ def classify_decomposed(
     """Classify poses given their statics and decomposition (see :func:`classify_poses`).
 
     Args:
-        W: (N, 6, m); w: (N, 6) [N, N m]; tau_p: (N, m) [N]; nb: (N, m, r); ok: (N,) bool,
-            W has rank 6 (where False, the pose goes to the LP).
+        W: (N, 6, m); w: (N, 6) or (V, N, 6) [N, N m], the total external wrench, or one
+            per vertex of a load set; tau_p: (N, m) or (V, N, m) [N], likewise; nb:
+            (N, m, r); ok: (N,) bool, W has rank 6 (where False, the pose goes to the LP).
         t_min, t_max: (m,) [N].
         sfw, rsfw, cancel: what the LP fallback computes and its cancel event, as in
             :func:`lp_margins` (the closed forms compute everything: they are cheap).
             Margins not computed are NaN, so their sets are empty.
+
+    With V vertices a pose is in a set when it is at every vertex: the margins are the
+    least over the vertices, ``min_tension`` the largest (exact for the convex hull of
+    the vertices: the margins are concave and min_tension convex in the wrench).
+    Redundancy r = 2 takes the polygon closed forms, r = 0 (m = 6) the unique tensions
+    ``-W^-1 w`` and a bounds check; other r, and rank-deficient poses, the LP.
     """
     t0 = time.perf_counter()
     if method not in METHODS:
         raise UnknownNameError("classification method", method, METHODS)
     if not (np.isscalar(tol) and np.isfinite(tol) and tol >= 0):
         raise InputError(f"tol must be a finite number >= 0 [N], got {tol!r}")
-    n, m = tau_p.shape
+    tau_v = _vertices(tau_p, 2)
+    w_v = _vertices(w, 2)
+    _, n, m = tau_v.shape
     lo, hi = _check_bounds(t_min, t_max, m)
     r = m - 6
     if method == "polygon" and r != 2:
         raise InputError(f"method 'polygon' needs m - 6 = 2 cables of redundancy, got m = {m}")
     use_lp = ~np.asarray(ok, dtype=bool)
-    if method == "lp" or r != 2:
+    if method == "lp" or r not in (0, 2):
         use_lp[:] = True
     out_s = np.empty(n)
     out_r = np.empty((n, m))
     low = np.empty((n, m)) if release_map else None
     fast = ~use_lp
     if np.any(fast):
-        a, b, c = polygon_margins(tau_p[fast], nb[fast], lo, hi, release_map=release_map, tol=tol)
+        if r == 2:
+            a, b, c = polygon_margins(
+                tau_v[:, fast], nb[fast], lo, hi, release_map=release_map, tol=tol
+            )
+        else:
+            a, b, c = _margins_r0(tau_v[:, fast], lo, hi, tol, release_map)
         out_s[fast], out_r[fast] = a, b
         if low is not None:
             low[fast] = c
     if np.any(use_lp):
-        a, b, c = lp_margins(
-            W[use_lp],
-            w[use_lp],
-            lo,
-            hi,
-            sfw=sfw or release_map or rsfw is True or bool(rsfw),  # rsfw_k is inside it
-            rsfw=rsfw,
-            release_map=release_map,
-            tol=tol,
-            cancel=cancel,
-        )
-        out_s[use_lp], out_r[use_lp] = a, b
-        if low is not None:
-            low[use_lp] = c
+        for v in range(w_v.shape[0]):
+            a, b, c = lp_margins(
+                W[use_lp],
+                w_v[v, use_lp],
+                lo,
+                hi,
+                sfw=sfw or release_map or rsfw is True or bool(rsfw),  # rsfw_k is inside it
+                rsfw=rsfw,
+                release_map=release_map,
+                tol=tol,
+                cancel=cancel,
+            )
+            if v == 0:
+                out_s[use_lp], out_r[use_lp] = a, b
+                if low is not None:
+                    low[use_lp] = c
+            else:
+                out_s[use_lp] = np.minimum(out_s[use_lp], a)
+                out_r[use_lp] = np.minimum(out_r[use_lp], b)
+                if low is not None:
+                    low[use_lp] = np.maximum(low[use_lp], c)
     np.minimum(out_r, out_s[:, None], out=out_r)  # RSFW_k is inside the SFW
     with np.errstate(invalid="ignore"):
-        pinv = np.minimum(hi - tau_p, tau_p - lo).min(axis=1)
+        pinv = np.minimum(hi - tau_v, tau_v - lo).min(axis=(0, 2))
     if np.any(~np.asarray(ok, dtype=bool)):
         pinv = np.where(ok, pinv, -np.inf)  # no pseudo-inverse solution without rank 6
     if use_lp.all():
@@ -514,7 +593,7 @@ def classify_decomposed(
     elif use_lp.any():
         name = "mixed"
     else:
-        name = "polygon"
+        name = "polygon" if r == 2 else "unique"
     return Feasibility(
         margin_sfw=out_s,
         margin_pinv=pinv,
@@ -528,14 +607,15 @@ def classify_decomposed(
 
 
 def decomposed_statics(
-    robot: Robot, poses: np.ndarray, *, codegen: bool = True
+    robot: Robot, poses: np.ndarray, *, codegen: bool = True, w_ext: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(W, w_g, tau_p, N, ok) under gravity at validated poses (N, 6), via ``Model.tda``.
+    """(W, w, tau_p, N, ok) at validated poses (N, 6), via ``Model.tda``: under gravity,
+    or under the total external wrench ``w_ext`` (6,) or (N, 6) [N, N m] when given.
 
     Poses where the fast symbolic decomposition is inaccurate are redone by QR
     (:func:`cdpr_ws.lambda_space.decompose`); ``ok`` is False where W is rank-deficient.
     """
-    W, w, tau_p, nb, err = get_model(robot, codegen=codegen).tda(poses)
+    W, w, tau_p, nb, err = get_model(robot, codegen=codegen).tda(poses, w_ext)
     ok = np.ones(poses.shape[0], dtype=bool)
     bad = ~(err < DECOMP_TOL)
     if np.any(bad):
@@ -546,6 +626,90 @@ def decomposed_statics(
     return W, w, tau_p, nb, ok
 
 
+def classify_set(
+    robot: Robot,
+    positions: np.ndarray,
+    *,
+    orientations: object = None,
+    loads: LoadSet | None = None,
+    method: str = "auto",
+    release_map: bool = True,
+    tol: float = FEAS_TOL,
+    codegen: bool = True,
+    sfw: bool = True,
+    rsfw: bool | Sequence[int] = True,
+    cancel: threading.Event | None = None,
+) -> Feasibility:
+    """Classify positions under a load set, at every orientation of a set.
+
+    Args:
+        robot: the robot.
+        positions: (N, 3) platform positions [m].
+        orientations: (K, 3) roll, pitch, yaw [rad] (default: one, zero); a position is
+            in a set when it is at every orientation (margins: the least over them).
+        loads: the load set; None means the robot's (``robot.loads``, gravity alone when
+            it has none), ``LoadSet()`` gravity alone; every kind uses all of its
+            vertices (:meth:`cdpr_ws.sets.LoadSet.vertices`).
+        method, release_map, tol, codegen, sfw, rsfw, cancel: as in
+            :func:`classify_decomposed` and :func:`classify_poses`.
+
+    The model is evaluated once per orientation and vertex; nothing is recompiled.
+    """
+    p = np.asarray(positions, dtype=float).reshape(-1, 3)
+    rpys = np.zeros((1, 3)) if orientations is None else np.asarray(orientations, float)
+    rpys = rpys.reshape(-1, 3)
+    loads = robot.loads if loads is None else loads
+    plain = loads is None or loads.empty
+    total: Feasibility | None = None
+    for rpy in rpys:
+        x = as_poses(np.hstack([p, np.broadcast_to(rpy, p.shape)]))
+        if plain:
+            W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
+        else:
+            parts = [
+                decomposed_statics(robot, x, codegen=codegen, w_ext=v)
+                for v in loads.vertices(robot, rpy)
+            ]
+            W, _, _, nb, ok = parts[0]
+            w = np.stack([q[1] for q in parts])
+            tau_p = np.stack([q[2] for q in parts])
+        res = classify_decomposed(
+            W,
+            w,
+            tau_p,
+            nb,
+            ok,
+            robot.t_min,
+            robot.t_max,
+            method=method,
+            release_map=release_map,
+            tol=tol,
+            sfw=sfw,
+            rsfw=rsfw,
+            cancel=cancel,
+        )
+        total = res if total is None else _least(total, res)
+    assert total is not None  # rpys has at least one row
+    return total
+
+
+def _least(a: Feasibility, b: Feasibility) -> Feasibility:
+    """Both classifications at once: least margins, largest min_tension."""
+    low = None
+    if a.min_tension is not None and b.min_tension is not None:
+        low = np.maximum(a.min_tension, b.min_tension)
+    return Feasibility(
+        margin_sfw=np.minimum(a.margin_sfw, b.margin_sfw),
+        margin_pinv=np.minimum(a.margin_pinv, b.margin_pinv),
+        margin_rsfw=np.minimum(a.margin_rsfw, b.margin_rsfw),
+        min_tension=low,
+        lp=a.lp | b.lp,
+        tol=a.tol,
+        method=a.method if a.method == b.method else "mixed",
+        solve_time=a.solve_time + b.solve_time,
+    )
+
+
 def classify_poses(
     robot: Robot,
     poses: object,
@@ -554,8 +718,9 @@ def classify_poses(
     release_map: bool = True,
     tol: float = FEAS_TOL,
     codegen: bool = True,
+    loads: LoadSet | None = None,
 ) -> Feasibility:
-    """Classify poses into SFW, pinv, RSFW_k under gravity, with margins.
+    """Classify poses into SFW, pinv, RSFW_k under gravity and a load set, with margins.
 
     Args:
         robot: the robot (its t_min, t_max [N], mass and centre of mass).
@@ -564,12 +729,24 @@ def classify_poses(
         release_map: also compute ``min_tension`` (the partial-release map).
         tol: a set contains a pose when its margin is >= -tol [N].
         codegen: evaluate the model through generated C code.
+        loads: the load set; None means the robot's (``robot.loads``, gravity alone when
+            the robot file has no ``[loads]``), ``LoadSet()`` gravity alone.
 
     Returns:
         A :class:`Feasibility`.
     """
     x = as_poses(poses)
-    W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
+    loads = robot.loads if loads is None else loads
+    if loads is None or loads.empty:
+        W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
+    else:
+        parts = [
+            decomposed_statics(robot, x, codegen=codegen, w_ext=v)
+            for v in loads.vertices(robot, x[:, 3:])
+        ]
+        W, _, _, nb, ok = parts[0]
+        w = np.stack([q[1] for q in parts])
+        tau_p = np.stack([q[2] for q in parts])
     return classify_decomposed(
         W,
         w,

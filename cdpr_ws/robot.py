@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import CdprWarning, RobotFileError, UnknownNameError
+from .errors import CdprWarning, InputError, RobotFileError, UnknownNameError
+from .sets import LoadSet
 
 try:  # Python >= 3.11
     import tomllib
@@ -36,6 +37,7 @@ __all__ = [
     "available_robots",
     "load_robot",
     "robot_from_dict",
+    "robot_from_toml",
 ]
 
 DOF = 6  # degrees of freedom of the platform
@@ -200,6 +202,8 @@ class Robot:
         workspace_box: the box of platform positions a workspace is computed over by
             default, ``(x0, x1, y0, y1, z0, z1)`` [m] (the CLI's ``--box`` order), or None
             for the rule of ``workspace.Grid.default``.
+        loads: the load set every pose must hold beyond gravity (the ``[loads]`` table:
+            external wrenches and a payload mass range), or None for gravity alone.
         source: the file or embedded name the robot came from (for messages).
     """
 
@@ -216,6 +220,7 @@ class Robot:
     drive: Drive | None = None
     platform_size: Any = None
     workspace_box: Any = None
+    loads: LoadSet | None = None
     source: str | None = None
 
     def __post_init__(self) -> None:
@@ -318,6 +323,8 @@ class Robot:
         else:
             size = self.platform_size
         size = _frozen_array(size, (3,), source=src, field_name="platform.size", positive=True)
+        if self.loads is not None and not isinstance(self.loads, LoadSet):
+            raise RobotFileError("must be a LoadSet", source=src, field="loads")
         if self.drive is not None and not isinstance(self.drive, Drive):
             raise RobotFileError("must be a Drive", source=src, field="drive")
         if not isinstance(self.cable, CableProperties):
@@ -450,6 +457,8 @@ class Robot:
         }
         if self.workspace_box is not None:
             out["workspace"] = {"box": self.workspace_box.tolist()}
+        if self.loads is not None:
+            out["loads"] = self.loads.to_dict()
         if self.drive is not None:
             out["drive"] = {
                 key: getattr(self.drive, key).tolist()
@@ -525,8 +534,19 @@ def _to_toml(table: dict[str, Any]) -> str:
 
 
 # ---------------------------------------------------------------------- loading
-_TOP_KEYS = {"name", "gravity", "platform", "tension", "cable", "drive", "workspace", "cables"}
+_TOP_KEYS = {
+    "name",
+    "gravity",
+    "platform",
+    "tension",
+    "cable",
+    "drive",
+    "workspace",
+    "loads",
+    "cables",
+}
 _WORKSPACE_KEYS = {"box"}
+_LOADS_KEYS = {"wrenches", "payload", "payload_point"}
 _PLATFORM_KEYS = {"mass", "com", "inertia", "size"}
 _TENSION_KEYS = {"t_min", "t_max"}
 _CABLE_KEYS = {"diameter", "es_bench", "es_calibrated", "es_axial"}
@@ -652,6 +672,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
     cable = CableProperties(
         **{k: _number(v, source, f"cable.{k}") for k, v in cable_tab.items()}, source=source
     )
+    loads = _loads_from_table(data["loads"], source) if "loads" in data else None
     robot = Robot(
         name=data["name"],
         a=a,
@@ -666,6 +687,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
         drive=drive,
         platform_size=platform.get("size"),
         workspace_box=workspace_tab.get("box"),
+        loads=loads,
         source=source,
     )
     deficiency = robot.rank_deficiency()
@@ -674,10 +696,55 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
     return robot
 
 
+def _loads_from_table(table: Any, source: str | None) -> LoadSet:
+    """The ``[loads]`` table: wrenches (K x 6) [N, N m], payload [MIN, MAX] [kg],
+    payload_point (3) [m]; errors name the file, the field and the value."""
+    tab = _check_keys(table, _LOADS_KEYS, "loads", source)
+    raw = tab.get("wrenches", [])
+    if not isinstance(raw, list):
+        raise RobotFileError(
+            "must be an array of [FX, FY, FZ, MX, MY, MZ] arrays",
+            source=source,
+            field="loads.wrenches",
+            value=raw,
+        )
+    for i, row in enumerate(raw, start=1):
+        _frozen_array(row, (6,), source=source, field_name=f"loads.wrenches[{i}]")
+    payload = tab.get("payload")
+    if payload is not None:
+        pair = _frozen_array(payload, (2,), source=source, field_name="loads.payload")
+        if not 0.0 <= pair[0] <= pair[1]:
+            raise RobotFileError(
+                "expected [MIN, MAX] with 0 <= MIN <= MAX [kg]",
+                source=source,
+                field="loads.payload",
+                value=payload,
+            )
+    point = tab.get("payload_point", [0.0, 0.0, 0.0])
+    _frozen_array(point, (3,), source=source, field_name="loads.payload_point")
+    try:
+        return LoadSet(wrenches=raw, payload=payload, payload_point=point)
+    except InputError as err:  # pragma: no cover - every field was checked above
+        raise RobotFileError(str(err), source=source, field="loads") from err
+
+
 def available_robots() -> list[str]:
     """Names of the embedded robots."""
     folder = resources.files("cdpr_ws") / "robots"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def robot_from_toml(text: str, source: str | None = None) -> Robot:
+    """Build a :class:`Robot` from robot-file text (``Robot.to_toml()`` round-trips).
+
+    Raises:
+        RobotFileError: invalid TOML or a malformed robot (names ``source``).
+    """
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise RobotFileError(f"invalid TOML: {err}", source=source) from err
+    return robot_from_dict(data, source=source)
 
 
 def load_robot(path_or_name: str | Path = "craft") -> Robot:

@@ -40,8 +40,9 @@ import numpy as np
 
 from . import io as cdpr_io
 from .errors import DataFileError, InputError, UnknownNameError
-from .feasibility import FEAS_TOL, classify_decomposed, decomposed_statics
+from .feasibility import FEAS_TOL, classify_set
 from .robot import Robot
+from .sets import LoadSet, OrientationSet
 
 __all__ = [
     "FORMAT_VERSION",
@@ -277,6 +278,11 @@ class WorkspaceResult:
         method: ``polygon``, ``lp`` or ``mixed``. compute_time: wall time [s].
         tol: a set contains a point when its margin is >= -tol [N].
         run_id: identifies one computation (ties the saved files together).
+        robot_toml: the robot as robot-file text (``Robot.to_toml()``); :meth:`robot`
+            rebuilds it, so a saved result needs no other file.
+        loads: the load set used (``LoadSet.describe()``), None for gravity alone.
+        orientation_set: the orientation set used (``OrientationSet.to_dict()``), None
+            for the grid's single orientation.
     """
 
     grid: Grid
@@ -295,6 +301,33 @@ class WorkspaceResult:
     compute_time: float = 0.0
     tol: float = FEAS_TOL
     run_id: str = ""
+    robot_toml: str = ""
+    loads: dict[str, Any] | None = None
+    orientation_set: dict[str, Any] | None = None
+
+    def robot(self) -> Robot:
+        """The robot of this result, rebuilt from :attr:`robot_toml` (no file needed).
+
+        Raises:
+            InputError: the result carries no robot (made by hand without one).
+        """
+        from .robot import robot_from_toml
+
+        if not self.robot_toml:
+            raise InputError("this result carries no robot (robot_toml is empty)")
+        return robot_from_toml(self.robot_toml, source=f"<saved result {self.run_id}>")
+
+    def margin_summary(self, kind: str = "sfw") -> dict[str, Any] | None:
+        """Distribution of ``kind``'s margin [N] over its own points: ``n``, ``min``,
+        ``q1``, ``median``, ``q3``, ``max``; None when margins were not kept."""
+        if kind not in self.margins or kind not in self.masks:
+            return None
+        values = self.margins[kind][self.masks[kind]].astype(float)
+        if values.size == 0:
+            return {"n": 0, "min": None, "q1": None, "median": None, "q3": None, "max": None}
+        q = np.quantile(values, [0.0, 0.25, 0.5, 0.75, 1.0])
+        keys = ("min", "q1", "median", "q3", "max")
+        return {"n": int(values.size), **{k: float(v) for k, v in zip(keys, q, strict=True)}}
 
     # --------------------------------------------------------------- queries
     def _check(self, kind: str) -> str:
@@ -354,7 +387,9 @@ class WorkspaceResult:
 
         The mask is padded with empty points so the surface closes at the box faces;
         the iso-level 0.5 puts it halfway between points in and out of the set. An
-        empty set gives an empty mesh.
+        empty set gives an empty mesh. At a box face the surface lies half a step
+        outside the box, unclipped: it bounds the cubes the points stand for, so its
+        volume matches :meth:`volume` (docs/workspace.md, Results and files).
         """
         import trimesh
         from skimage.measure import marching_cubes
@@ -419,6 +454,10 @@ class WorkspaceResult:
             "method": self.method,
             "lp_points": self.lp_points,
             "compute_time": self.compute_time,
+            "tol": self.tol,
+            "loads": self.loads,
+            "orientation_set": self.orientation_set,
+            "margin_summary": self.margin_summary("sfw"),
         }
 
     # --------------------------------------------------------------- saving
@@ -466,6 +505,9 @@ class WorkspaceResult:
             "method": np.array(self.method),
             "lp_points": np.array(self.lp_points),
             "compute_time": np.array(self.compute_time),
+            "robot_toml": np.array(self.robot_toml),
+            "loads_json": np.array(json.dumps(self.loads)),
+            "orientation_set_json": np.array(json.dumps(self.orientation_set)),
         }
         for kind in self.kinds:
             arrays[f"mask_{kind}"] = self.masks[kind]
@@ -509,6 +551,7 @@ class WorkspaceResult:
                 "version": FORMAT_VERSION,
                 "run_id": self.run_id,
                 "robot_digest": self.robot_digest,
+                "robot_toml": self.robot_toml,
                 "kinds": list(self.kinds),
                 "tol": self.tol,
                 "files": {"npz": NPZ_NAME, "meshes": mesh_files},
@@ -603,6 +646,15 @@ def load_workspace(folder: str | os.PathLike[str]) -> WorkspaceResult:
     if releasable is not None and int(releasable.max(initial=0)) > m:
         raise _fail(npz_path, f"entry 'releasable' exceeds m = {m}")
     min_tension = get("min_tension", "f", (m, *shape)) if "min_tension" in data else None
+    # optional entries (results saved before they existed have none)
+    robot_toml = str(get("robot_toml", "U", ())) if "robot_toml" in data else ""
+    extra: dict[str, Any] = {}
+    for key in ("loads", "orientation_set"):
+        if f"{key}_json" in data:
+            try:
+                extra[key] = json.loads(str(get(f"{key}_json", "U", ())))
+            except json.JSONDecodeError as err:
+                raise _fail(npz_path, f"entry '{key}_json' is not JSON: {err}") from err
     return WorkspaceResult(
         grid=grid,
         robot_name=str(get("robot_name", "U", ())),
@@ -620,6 +672,8 @@ def load_workspace(folder: str | os.PathLike[str]) -> WorkspaceResult:
         compute_time=float(get("compute_time", "f", ())),
         tol=float(get("tol", "f", ())),
         run_id=run_id,
+        robot_toml=robot_toml,
+        **extra,
     )
 
 
@@ -641,9 +695,11 @@ def compute_workspace(
     progress_bar: bool = False,
     workers: int | None = None,
     codegen: bool = True,
+    loads: LoadSet | None = None,
+    orientations: OrientationSet | None = None,
 ) -> WorkspaceResult:
     """Classify every point of ``grid`` under gravity (w_ext = w_g, centre-of-mass offset
-    included).
+    included) and a load set, at one orientation or every orientation of a set.
 
     Args:
         robot: the robot.
@@ -665,11 +721,19 @@ def compute_workspace(
             memory stays bounded. The LP path solves only the LPs of the requested
             kinds.
         codegen: evaluate the model through generated C code.
+        loads: the load set every point must hold (every kind uses all its vertices);
+            None: the robot's ``[loads]`` (gravity alone without one), ``LoadSet()``:
+            gravity alone.
+        orientations: an orientation set; a point is kept when it is feasible at every
+            sampled orientation (the grid's own orientation is then not used). None:
+            the grid's orientation.
 
     Returns:
         A :class:`WorkspaceResult`.
     """
     t0 = time.perf_counter()
+    loads = robot.loads if loads is None else loads
+    rpys = grid.orientation[None] if orientations is None else orientations.orientations()
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
         raise InputError(f"tol must be a finite number >= 0 [N], got {tol!r}")
     m = robot.m
@@ -679,7 +743,7 @@ def compute_workspace(
         raise InputError(f"workers must be >= 1, got {workers}")
     release = release_map and all(f"rsfw_{k}" in names for k in range(1, m + 1))
     arrays = _WorkspaceArrays(names, m, grid.n_points, margins=margins, release_map=release)
-    lp_path = method == "lp" or m != 8
+    lp_path = method == "lp" or m not in (6, 8)
     chunk = LP_POSES_PER_CHUNK if lp_path else POSES_PER_CHUNK
     cancel = threading.Event()
     # release_safe needs every rsfw margin, whether or not the rsfw_k are kept
@@ -688,16 +752,12 @@ def compute_workspace(
     def work(start: int) -> tuple[int, int, str]:
         """Classify the chunk from ``start``: (points, LP points, method)."""
         stop = min(start + chunk, grid.n_points)
-        x = grid.poses(start, stop)
-        W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
-        res = classify_decomposed(
-            W,
-            w,
-            tau_p,
-            nb,
-            ok,
-            robot.t_min,
-            robot.t_max,
+        res = classify_set(
+            robot,
+            grid.positions(start, stop),
+            orientations=rpys,
+            loads=loads,
+            codegen=codegen,
             method=method,
             release_map=release,
             tol=tol,
@@ -724,6 +784,8 @@ def compute_workspace(
         method=tally.method(),
         compute_time=time.perf_counter() - t0,
         tol=tol,
+        loads=None if loads is None or loads.empty else loads.describe(),
+        orientation_set=None if orientations is None else orientations.to_dict(),
     )
 
 
@@ -776,6 +838,7 @@ class _WorkspaceArrays:
             releasable=None if self.releasable is None else self.releasable.reshape(shape),
             min_tension=None if self.min_t is None else self.min_t.reshape(m, *shape),
             run_id=uuid.uuid4().hex,
+            robot_toml=robot.to_toml(),
             **fields,
         )
 

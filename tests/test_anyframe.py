@@ -13,6 +13,7 @@ import pytest
 from scipy.optimize import linprog
 
 from cdpr_ws.feasibility import classify_poses
+from cdpr_ws.robot import Robot
 from cdpr_ws.workspace import Grid, compute_workspace
 
 from .conftest import asymmetric_robot
@@ -97,3 +98,297 @@ def test_rsfw_is_inside_the_sfw_with_positive_t_min() -> None:
     hist = res.releasable_histogram()
     assert hist.sum() == res.count("sfw")
     assert hist[0] == res.count("sfw") - np.count_nonzero(res.releasable[res.mask("sfw")])
+
+
+# ------------------------------------------------------------------ load sets
+WRENCHES = [
+    [6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [-6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 5.0, -10.0, 0.5, 0.0, 0.0],
+    [0.0, -5.0, 4.0, 0.0, -0.5, 0.3],
+]
+"""[N, N m] Four wrench vertices (with a 2-vertex payload: 8 vertices)."""
+
+
+def _load_set():
+    from cdpr_ws.sets import LoadSet
+
+    return LoadSet(wrenches=WRENCHES, payload=(0.5, 3.0), payload_point=[0.05, -0.04, -0.1])
+
+
+def _vertex_wrenches(robot: Robot, poses: np.ndarray, w_g: np.ndarray) -> list[np.ndarray]:
+    """Total wrench per vertex (N, 6), written out here: gravity + wrench + payload
+    weight p g at R q (R from test_workspace's independent rotation)."""
+    from .test_workspace import _rotation
+
+    q = np.array([0.05, -0.04, -0.1])
+    out = []
+    for wr in WRENCHES:
+        for p in (0.5, 3.0):
+            force = np.array([0.0, 0.0, -p * robot.gravity])
+            pay = np.array(
+                [np.concatenate([force, np.cross(_rotation(*x[3:]) @ q, force)]) for x in poses]
+            )
+            out.append(w_g + np.asarray(wr) + pay)
+    return out
+
+
+def _lp_sets(robot: Robot, W: np.ndarray, wrenches: list[np.ndarray]):
+    """(sfw margin (N,), rsfw margins (N, m)), least over the vertex wrenches, RSFW_k
+    inside the SFW; independent HiGHS LPs."""
+    n, m = W.shape[0], robot.m
+    full = (np.tile(robot.t_min, (n, 1)), np.tile(robot.t_max, (n, 1)), np.ones((n, m)))
+    sfw = np.min([_block_lp(W, w, *full) for w in wrenches], axis=0)
+    rsfw = np.stack(
+        [
+            np.min([_block_lp(W, w, *_released(robot, n, k)) for w in wrenches], axis=0)
+            for k in range(m)
+        ],
+        axis=1,
+    )
+    return sfw, np.minimum(rsfw, sfw[:, None])
+
+
+@pytest.fixture(scope="module", params=["craft", "asym"])
+def loaded(request, craft):
+    robot = craft if request.param == "craft" else asymmetric_robot()
+    grid = Grid.from_box((0.6, 3.2, 0.5, 3.8, 0.2, 2.4), 0.1, (0.04, -0.05, 0.08))
+    poses = _grid_sample(grid, 400, seed=21)
+    W, w_g = _statics(robot, poses)
+    wrenches = _vertex_wrenches(robot, poses, w_g)
+    return robot, poses, W, wrenches, _lp_sets(robot, W, wrenches)
+
+
+def test_load_set_has_eight_vertices_and_matches_the_lp(loaded) -> None:
+    robot, poses, _, wrenches, (sfw, rsfw) = loaded
+    loads = _load_set()
+    assert loads.n_vertices == 8 == len(wrenches)
+    ours = classify_poses(robot, poses, loads=loads)
+    clear = np.abs(sfw) > MARGIN_TOL
+    np.testing.assert_array_equal(ours.sfw[clear], sfw[clear] > 0)
+    np.testing.assert_allclose(ours.margin_sfw, sfw, rtol=1e-6, atol=1e-6)
+    for k in range(robot.m):
+        c = np.abs(rsfw[:, k]) > MARGIN_TOL
+        np.testing.assert_array_equal(ours.rsfw[c, k], rsfw[c, k] > 0)
+    # the set matters: some SFW poses of gravity alone are lost under it
+    plain = classify_poses(robot, poses)
+    assert np.count_nonzero(plain.sfw & ~ours.sfw) > 5
+    assert np.count_nonzero(ours.sfw) > 20
+
+
+def test_an_interior_wrench_is_feasible_where_every_vertex_is(loaded) -> None:
+    """Convexity: a random convex combination of the vertex wrenches is feasible (LP)
+    at every pose our load-set SFW contains."""
+    robot, poses, W, wrenches, _ = loaded
+    ours = classify_poses(robot, poses, loads=_load_set())
+    inside = ours.margin_sfw > MARGIN_TOL
+    rng = np.random.default_rng(3)
+    weights = rng.dirichlet(np.ones(len(wrenches)), size=len(poses))
+    w_mix = np.einsum("nv,vnj->nj", weights, np.stack(wrenches))
+    n, m = len(poses), robot.m
+    full = (np.tile(robot.t_min, (n, 1)), np.tile(robot.t_max, (n, 1)), np.ones((n, m)))
+    mix = _block_lp(W, w_mix, *full)
+    assert np.count_nonzero(inside) > 20
+    assert np.all(mix[inside] >= ours.margin_sfw[inside] - 1e-6)  # margin is concave
+
+
+LOADS_TOML = """
+[loads]
+wrenches = [[6.0, 0.0, 0.0, 0.0, 0.0, 0.0], [-6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 5.0, -10.0, 0.5, 0.0, 0.0], [0.0, -5.0, 4.0, 0.0, -0.5, 0.3]]
+payload = [0.5, 3.0]
+payload_point = [0.05, -0.04, -0.1]
+"""
+
+
+def test_loads_table_in_the_robot_file(tmp_path, craft) -> None:
+    from cdpr_ws.robot import load_robot, robot_from_toml
+
+    path = tmp_path / "loaded.toml"
+    path.write_text(craft.to_toml() + LOADS_TOML)
+    robot = load_robot(path)
+    np.testing.assert_array_equal(robot.loads.wrenches, WRENCHES)
+    assert robot.loads.payload == (0.5, 3.0) and robot.loads.n_vertices == 8
+    again = robot_from_toml(robot.to_toml())
+    np.testing.assert_array_equal(again.loads.wrenches, robot.loads.wrenches)
+    assert again.loads.payload == robot.loads.payload
+    # the file's set is the default of every classification
+    x = _grid_sample(Grid.default(craft, 0.2), 200, seed=2)
+    np.testing.assert_array_equal(
+        classify_poses(robot, x).margin_sfw, classify_poses(craft, x, loads=_load_set()).margin_sfw
+    )
+
+
+@pytest.mark.parametrize(
+    ("table", "field", "needle"),
+    [
+        ("wrenches = [[1, 2, 3]]", "loads.wrenches[1]", "shape"),
+        ('wrenches = [[1, 2, 3, 4, 5, "6"]]', "loads.wrenches[1]", "string"),
+        ("wrenches = 5", "loads.wrenches", "array"),
+        ("payload = [3.0, 1.0]", "loads.payload", "MIN <= MAX"),
+        ("payload = [-1.0, 1.0]", "loads.payload", "MIN <= MAX"),
+        ("payload = [1.0, 2.0]\npayload_point = [0, 0]", "loads.payload_point", "shape"),
+        ("mass = 3", "loads.mass", "unknown key"),
+    ],
+)
+def test_malformed_loads_name_file_field_and_value(tmp_path, craft, table, field, needle) -> None:
+    from cdpr_ws.errors import RobotFileError
+    from cdpr_ws.robot import load_robot
+
+    path = tmp_path / "bad.toml"
+    path.write_text(craft.to_toml() + "\n[loads]\n" + table + "\n")
+    with pytest.raises(RobotFileError) as err:
+        load_robot(path)
+    text = str(err.value)
+    assert "bad.toml" in text and field in text and needle in text
+
+
+# ------------------------------------------------------------------ orientation sets
+def test_orientation_set_samples_the_corners() -> None:
+    from cdpr_ws.errors import InputError
+    from cdpr_ws.sets import OrientationSet
+
+    o = OrientationSet((-0.1, 0.1, -0.2, 0.2, 0.0, 0.0), 3)
+    rpy = o.orientations()
+    assert rpy.shape == (9, 3)  # yaw has zero width: one sample
+    for corner in [(-0.1, -0.2, 0.0), (0.1, 0.2, 0.0), (0.1, -0.2, 0.0), (0.0, 0.0, 0.0)]:
+        assert np.any(np.all(np.isclose(rpy, corner), axis=1)), corner
+    assert o.to_dict()["count"] == 9
+    for bad in [((0.1, -0.1, 0, 0, 0, 0), 3), ((0, 0, 0, 0, 0, 0), 1), ((0,) * 5, 3)]:
+        with pytest.raises(InputError):
+            OrientationSet(*bad)
+
+
+@pytest.mark.parametrize("which", ["craft", "asym"])
+def test_orientation_set_is_the_intersection_over_samples_by_lp(which: str, craft) -> None:
+    from cdpr_ws.feasibility import classify_set
+    from cdpr_ws.sets import OrientationSet
+
+    robot = craft if which == "craft" else asymmetric_robot()
+    o = OrientationSet((-0.1, 0.1, -0.08, 0.08, -0.05, 0.05), 2)
+    box = (0.6, 3.2, 0.5, 3.8, 0.2, 2.4) if which == "craft" else (1.5, 4.0, 1.2, 3.5, 0.5, 2.4)
+    pos = _grid_sample(Grid.from_box(box, 0.1), 250, seed=8)[:, :3]
+    n, m = len(pos), robot.m
+    full = (np.tile(robot.t_min, (n, 1)), np.tile(robot.t_max, (n, 1)), np.ones((n, m)))
+    ref = np.full(n, np.inf)
+    for rpy in o.orientations():
+        W, w = _statics(robot, np.hstack([pos, np.tile(rpy, (n, 1))]))
+        ref = np.minimum(ref, _block_lp(W, w, *full))
+    ours = classify_set(robot, pos, orientations=o.orientations())
+    clear = np.abs(ref) > MARGIN_TOL
+    np.testing.assert_array_equal(ours.sfw[clear], ref[clear] > 0)
+    np.testing.assert_allclose(ours.margin_sfw, ref, rtol=1e-6, atol=1e-6)
+    single = classify_set(robot, pos)
+    assert np.count_nonzero(single.sfw & ~ours.sfw) > 0 and np.count_nonzero(ours.sfw) > 20
+
+
+# ------------------------------------------------------------------ results carry the robot
+def test_two_saved_results_are_compared_and_reloaded_without_the_robot_file(
+    tmp_path, craft
+) -> None:
+    from cdpr_ws.robot import load_robot
+    from cdpr_ws.workspace import load_workspace
+
+    path = tmp_path / "design_b.toml"
+    path.write_text(craft.with_bounds(t_max=60.0).to_toml() + LOADS_TOML)
+    design_b = load_robot(path)
+    grid = Grid.default(craft, 0.3)
+    compute_workspace(craft, grid).save(tmp_path / "a", meshes=False)
+    compute_workspace(design_b, grid).save(tmp_path / "b", meshes=False)
+    path.unlink()  # the results alone must suffice
+    a, b = load_workspace(tmp_path / "a"), load_workspace(tmp_path / "b")
+    ra, rb = a.robot(), b.robot()
+    assert ra.to_toml() == craft.to_toml() and rb.to_toml() == design_b.to_toml()
+    np.testing.assert_array_equal(rb.t_max, 60.0)
+    assert rb.loads.n_vertices == 8 and b.loads["vertices"] == 8 and a.loads is None
+    assert b.count("sfw") < a.count("sfw")  # lower t_max and a load set: smaller
+    again = compute_workspace(rb, b.grid)
+    np.testing.assert_array_equal(again.mask("sfw"), b.mask("sfw"))
+    import json
+
+    summary = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert summary["robot_toml"] == design_b.to_toml()
+    ms = summary["margin_summary"]
+    assert ms["n"] == b.count("sfw") and 0 <= ms["min"] <= ms["q1"] <= ms["median"] <= ms["q3"]
+    assert ms["min"] == pytest.approx(float(b.margin("sfw")[b.mask("sfw")].min()))
+
+
+# ------------------------------------------------------------------ CLI
+def _cli_json(capsys, *args: str) -> dict:
+    import json
+
+    from cdpr_ws.cli import main
+
+    assert main([*args, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def _wrench_args() -> list[str]:
+    out: list[str] = []
+    for w in WRENCHES:
+        out += ["--wrench", *map(str, w)]
+    return [*out, "--payload", "0.5", "3", "--payload-point", "0.05", "-0.04", "-0.1"]
+
+
+def test_cli_workspace_takes_the_load_and_orientation_sets(capsys, craft) -> None:
+    from cdpr_ws.sets import OrientationSet
+
+    out = _cli_json(capsys, "workspace", "--step", "0.3", *_wrench_args(), "--tol", "1e-6")
+    grid = Grid.default(craft, 0.3)
+    ref = compute_workspace(craft, grid, loads=_load_set(), tol=1e-6)
+    assert out["counts"]["sfw"] == ref.count("sfw") > 0
+    assert out["counts"]["rsfw"]["3"] == ref.count("rsfw_3")
+    assert out["loads"]["vertices"] == 8 and out["tol"] == 1e-6
+    assert out["margin_summary"]["n"] == ref.count("sfw")
+    box = ["-0.1", "0.1", "-0.1", "0.1", "0", "0"]
+    out = _cli_json(
+        capsys,
+        "workspace",
+        "--step",
+        "0.3",
+        "--kinds",
+        "sfw",
+        "--orientation-box",
+        *box,
+        "--orientation-samples",
+        "2",
+    )
+    o = OrientationSet([float(v) for v in box], 2)
+    ref = compute_workspace(craft, grid, "sfw", orientations=o)
+    assert out["orientation_set"] == {"box": o.box.tolist(), "samples": 2, "count": 4}
+    assert out["counts"]["sfw"] == ref.count("sfw")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--no-meshes"],
+        ["--orientation-samples", "3"],
+        ["--orientation", "0", "0", "0", "--orientation-box", "0", "0", "0", "0", "0", "1"],
+        ["--tol", "-1"],
+        ["--payload", "2", "1"],
+        ["--wrench", "1", "2", "x", "4", "5", "6"],
+    ],
+)
+def test_cli_workspace_rejects_bad_set_options(capsys, args) -> None:
+    from cdpr_ws.cli import main
+
+    assert main(["workspace", "--step", "0.5", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error" in err
+
+
+def test_cli_tensions_solves_every_vertex(capsys, craft) -> None:
+    pose = ["1.8", "2.1", "1.0", "0", "0", "0"]
+    out = _cli_json(capsys, "tensions", "--pose", *pose, *_wrench_args())
+    x = np.array([[1.8, 2.1, 1.0, 0, 0, 0]])
+    _, w_g = _statics(craft, x)
+    want = _vertex_wrenches(craft, x, w_g)
+    assert len(out["vertices"]) == 8
+    for row, w in zip(out["vertices"], want, strict=True):
+        np.testing.assert_allclose(row["w_ext"], w[0], atol=1e-9)
+        W, _ = _statics(craft, x)
+        tau = np.array(row["tensions"])
+        np.testing.assert_allclose(W[0] @ tau + w[0], 0.0, atol=1e-6)
+        assert np.all(tau >= craft.t_min - 1e-6) and np.all(tau <= craft.t_max + 1e-6)
+    assert out["found"] is True
