@@ -69,3 +69,54 @@ def to_jsonable(obj: Any) -> Any:
     from ..io import to_jsonable as sanitise
 
     return sanitise(obj)
+
+
+def add_load_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--wrench`` (repeatable), ``--payload MIN MAX`` and ``--payload-point X Y Z``."""
+    parser.add_argument(
+        "--wrench",
+        nargs=6,
+        action="append",
+        default=None,
+        metavar=("FX", "FY", "FZ", "MX", "MY", "MZ"),
+        help="an external wrench on the platform [N, N m] (force and moment at the "
+        "platform origin, world frame), on top of gravity; repeat it for a load set "
+        "(the convex hull of the wrenches; replaces the robot file's [loads] wrenches)",
+    )
+    parser.add_argument(
+        "--payload",
+        nargs=2,
+        default=None,
+        metavar=("MIN", "MAX"),
+        help="payload mass range [kg] (replaces the robot file's [loads] payload)",
+    )
+    parser.add_argument(
+        "--payload-point",
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "Z"),
+        help="where the payload acts, platform frame [m] (default: the robot file's, "
+        "else the platform origin)",
+    )
+
+
+def loads_from_args(args: argparse.Namespace, robot: Any) -> Any:
+    """The load set of ``--wrench``/``--payload``/``--payload-point`` over the robot
+    file's ``[loads]`` (each option replaces its part of it); None for gravity alone."""
+    from ..sets import LoadSet
+
+    base = robot.loads
+    if args.wrench is None and args.payload is None and args.payload_point is None:
+        return base
+    wrenches = base.wrenches if base is not None else []
+    if args.wrench is not None:
+        wrenches = [parse_floats(w, "--wrench", 6) for w in args.wrench]
+    payload = base.payload if base is not None else None
+    if args.payload is not None:
+        payload = parse_floats(args.payload, "--payload", 2)
+        if not 0.0 <= payload[0] <= payload[1]:
+            raise InputError(f"--payload: expected 0 <= MIN <= MAX [kg], got {payload}")
+    point = base.payload_point if base is not None else [0.0, 0.0, 0.0]
+    if args.payload_point is not None:
+        point = parse_floats(args.payload_point, "--payload-point", 3)
+    return LoadSet(wrenches=wrenches, payload=payload, payload_point=point)

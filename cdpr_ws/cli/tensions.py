@@ -11,8 +11,10 @@ import argparse
 
 from .common import (
     add_json_argument,
+    add_load_arguments,
     add_pose_argument,
     add_robot_argument,
+    loads_from_args,
     parse_pose,
     print_json,
 )
@@ -43,6 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=["auto", "polygon", "qp", "pinv"],
         help="tension distribution method (default: auto)",
     )
+    add_load_arguments(parser)
     add_json_argument(parser)
 
 
@@ -54,6 +57,9 @@ def run(args: argparse.Namespace) -> int:
 
     pose = parse_pose(args.pose)
     robot = load_robot(args.robot)
+    loads = loads_from_args(args, robot)
+    if loads is not None and not loads.empty:
+        return _run_load_set(args, robot, pose, loads)
     res = solve_tensions(robot, np.array(pose), method=args.method)
     found = bool(res.found[0])
     status = str(res.status[0])
@@ -98,4 +104,63 @@ def run(args: argparse.Namespace) -> int:
         print("feasible: no (the lambda = 0 tensions above violate a bound)")
     else:
         print("feasible: no (no tensions within bounds balance the platform at this pose)")
+    return code
+
+
+def _run_load_set(args: argparse.Namespace, robot, pose: list[float], loads) -> int:
+    """One tension distribution per vertex wrench of the load set (gravity included);
+    feasible for the set when feasible at every vertex."""
+    import numpy as np
+
+    from ..tension import SOLVER_STOPPED, solve_tensions
+
+    vertices = loads.vertices(robot, pose[3:])
+    res = solve_tensions(robot, np.tile(pose, (len(vertices), 1)), vertices, method=args.method)
+    stopped = bool(np.any(res.status == SOLVER_STOPPED))
+    code = EXIT_SOLVER_STOPPED if stopped else 0
+    rows = [
+        {
+            "vertex": v + 1,
+            "w_ext": vertices[v],
+            "found": bool(res.found[v]),
+            "status": str(res.status[v]),
+            "solver_status": str(res.solver_status[v]),
+            "tensions": res.tau[v],
+            "lambda": res.lam[v],
+            "residual": float(res.residual[v]),
+            "active": [{"cable": c, "bound": b} for c, b in res.active_constraints(v)],
+        }
+        for v in range(len(vertices))
+    ]
+    found = bool(np.all(res.found))
+    if args.json:
+        print_json(
+            {
+                "robot": robot.name,
+                "pose": pose,
+                "method": res.method,
+                "loads": loads.describe(),
+                "found": found,
+                "t_min": robot.t_min,
+                "t_max": robot.t_max,
+                "vertices": rows,
+            }
+        )
+        return code
+    print(
+        f"robot {robot.name}, pose {pose}, method {res.method}, load set of "
+        f"{len(vertices)} vertex wrench(es) (gravity included)"
+    )
+    print(f"{'vertex':>6} {'w_ext [N, N m]':<44} {'found':>5}  tensions [N]")
+    for row in rows:
+        w = " ".join(f"{x:.3g}" for x in row["w_ext"])
+        tau = " ".join("-" if np.isnan(t) else f"{t:.2f}" for t in row["tensions"])
+        print(f"{row['vertex']:>6} {w:<44} {'yes' if row['found'] else 'no':>5}  {tau}")
+    if found:
+        print("feasible for the load set: yes (at every vertex, so for every wrench between)")
+    elif stopped:
+        print("feasible for the load set: unknown (the solver stopped at a vertex)")
+    else:
+        bad = ", ".join(str(r["vertex"]) for r in rows if not r["found"])
+        print(f"feasible for the load set: no (vertices {bad})")
     return code

@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import add_json_argument, add_robot_argument, parse_floats, print_json
+from .common import (
+    add_json_argument,
+    add_load_arguments,
+    add_robot_argument,
+    loads_from_args,
+    parse_floats,
+    print_json,
+)
 
 NAME = "workspace"
 HELP = "static feasible workspaces (SFW, pinv, RSFW_k, release-safe) on a grid"
@@ -20,10 +27,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--orientation",
         nargs=3,
-        default=["0", "0", "0"],
+        default=None,
         metavar=("ROLL", "PITCH", "YAW"),
         help="platform orientation at every point [rad] (default: 0 0 0)",
     )
+    parser.add_argument(
+        "--orientation-box",
+        nargs=6,
+        default=None,
+        metavar=("R0", "R1", "P0", "P1", "Y0", "Y1"),
+        help="an orientation set [rad]: keep a point when it is feasible at every sampled "
+        "orientation of this roll, pitch, yaw box (instead of --orientation)",
+    )
+    parser.add_argument(
+        "--orientation-samples",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --orientation-box: samples per axis, corners included (default: 3)",
+    )
+    add_load_arguments(parser)
     parser.add_argument(
         "--box",
         nargs=6,
@@ -58,6 +81,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=int, default=None, metavar="N", help="threads (default: up to 2)"
     )
+    parser.add_argument(
+        "--tol",
+        default=None,
+        metavar="N",
+        help="feasibility tolerance [N]: a set holds a point when its margin is >= -tol "
+        "(default: 1e-9)",
+    )
     add_json_argument(parser)
 
 
@@ -67,20 +97,34 @@ def _fmt(value: float | None, spec: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
+    from ..lambda_space import FEAS_TOL
     from ..robot import load_robot
     from ..workspace import Grid
 
     (step,) = parse_floats([args.step], "--step", 1)
-    rpy = parse_floats(args.orientation, "--orientation", 3)
+    if args.no_meshes and not args.out:
+        raise InputError("--no-meshes only applies with --out DIR (nothing is saved without it)")
+    rpy = [0.0, 0.0, 0.0] if args.orientation is None else args.orientation
+    rpy = parse_floats(rpy, "--orientation", 3)
+    orientations = _orientation_set(args)
+    tol = FEAS_TOL
+    if args.tol is not None:
+        (tol,) = parse_floats([args.tol], "--tol", 1)
+        if tol < 0:
+            raise InputError(f"--tol must be >= 0 [N], got {args.tol}")
     robot = load_robot(args.robot)
+    loads = loads_from_args(args, robot)
     if args.box is None:
         grid = Grid.default(robot, step, rpy)
     else:
         grid = Grid.from_box(parse_floats(args.box, "--box", 6), step, rpy)
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
+    sets = {"loads": loads, "orientations": orientations, "tol": tol}
+    if args.method == "lp" or robot.m not in (6, 8):
+        _print_lp_estimate(robot, grid, args, sets)
     show_bar = not args.json and sys.stderr.isatty()
-    res = _compute(robot, grid, args, show_bar)
+    res = _compute(robot, grid, args, show_bar, sets)
     _warn_if_empty(res, robot, grid, args)
     files = None
     if args.out:
@@ -95,6 +139,67 @@ def run(args: argparse.Namespace) -> int:
     if files is not None:
         print(f"saved {len(files)} files to {args.out}")
     return 0
+
+
+def _orientation_set(args: argparse.Namespace):
+    """The OrientationSet of ``--orientation-box``/``--orientation-samples``, or None."""
+    from ..errors import InputError
+    from ..sets import OrientationSet
+
+    if args.orientation_box is None:
+        if args.orientation_samples is not None:
+            raise InputError("--orientation-samples needs --orientation-box")
+        return None
+    if args.orientation is not None:
+        raise InputError("give --orientation or --orientation-box, not both")
+    box = parse_floats(args.orientation_box, "--orientation-box", 6)
+    samples = 3 if args.orientation_samples is None else args.orientation_samples
+    return OrientationSet(box, samples)
+
+
+LP_SAMPLE = 6
+"""Grid points timed before an LP-path run to estimate its duration."""
+
+
+def _print_lp_estimate(robot, grid, args, sets) -> None:
+    """On the LP path, time a few points first and say how long the run will take
+    (stderr; the estimate assumes the run's worker count and no other load)."""
+    import time
+
+    import numpy as np
+
+    from ..feasibility import classify_set
+    from ..workspace import _default_workers
+
+    n = grid.n_points
+    idx = np.unique(np.linspace(0, n - 1, min(LP_SAMPLE, n)).astype(int))
+    positions = grid.positions()[idx] if n <= 1_000_000 else grid.positions(0, len(idx))
+    rpys = (
+        grid.orientation[None]
+        if sets["orientations"] is None
+        else sets["orientations"].orientations()
+    )
+    t0 = time.perf_counter()
+    classify_set(robot, positions, orientations=rpys, loads=sets["loads"], method="lp")
+    per_point = (time.perf_counter() - t0) / len(idx)
+    workers = args.workers or _default_workers()
+    total = per_point * n / workers
+    why = "--method lp" if args.method == "lp" else f"{robot.m} cables (closed forms: 6 or 8)"
+    print(
+        f"cdpr-ws workspace: LP path ({why}): about {_duration(total)} for {n} points "
+        f"({per_point * 1e3:.0f} ms per point with every LP of every kind, timed on "
+        f"{len(idx)} points, {workers} worker(s)); use a larger --step or fewer --kinds "
+        "to shorten it",
+        file=sys.stderr,
+    )
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def _warn_if_empty(res, robot, grid, args) -> None:
@@ -112,7 +217,7 @@ def _warn_if_empty(res, robot, grid, args) -> None:
     )
 
 
-def _compute(robot, grid, args, show_bar):
+def _compute(robot, grid, args, show_bar, sets):
     from ..workspace import compute_workspace
 
     bar = None
@@ -138,10 +243,12 @@ def _compute(robot, grid, args, show_bar):
             robot,
             grid,
             args.kinds,
-            margins=bool(args.out),
             method=args.method,
             progress=callback,
             workers=args.workers,
+            loads=sets["loads"],
+            orientations=sets["orientations"],
+            tol=sets["tol"],
         )
     finally:  # also on Ctrl-C: leave the terminal clean
         if bar is not None:
@@ -152,11 +259,25 @@ def _print_table(res, robot_name: str) -> None:
     g = res.grid
     nx, ny, nz = g.shape
     box = " ".join(f"{v:g}" for pair in zip(g.box_min, g.box_max, strict=True) for v in pair)
-    rpy = " ".join(f"{v:g}" for v in g.orientation)
+    if res.orientation_set is None:
+        rpy = "orientation [" + " ".join(f"{v:g}" for v in g.orientation) + "] rad"
+    else:
+        o = res.orientation_set
+        rpy = (
+            f"{o['count']} orientations ({o['samples']} per axis) of the box ["
+            + " ".join(f"{v:g}" for v in o["box"])
+            + "] rad"
+        )
     print(
         f"robot {robot_name}: {g.n_points} points ({nx} x {ny} x {nz}), step {g.step:g} m, "
-        f"box [{box}] m, orientation [{rpy}] rad, {res.compute_time:.2f} s ({res.method})"
+        f"box [{box}] m, {rpy}, {res.compute_time:.2f} s ({res.method})"
     )
+    if res.loads is not None:
+        ld = res.loads
+        print(
+            f"load set: {len(ld['wrenches'])} wrench(es), payload {ld.get('payload')} kg: "
+            f"{ld['vertices']} vertices, every one held at every point kept"
+        )
     print(f"{'kind':<14} {'points':>10} {'volume [m³]':>12} {'fraction of SFW':>16}")
     has_sfw = "sfw" in res.masks
     for kind in res.kinds:
@@ -164,9 +285,15 @@ def _print_table(res, robot_name: str) -> None:
         print(
             f"{kind:<14} {res.count(kind):>10d} {res.volume(kind):>12.4f} {_fmt(frac, '16.4f'):>16}"
         )
-    if res.releasable is not None:
+    summary = res.margin_summary("sfw")
+    if summary is not None and summary["n"]:
+        print(
+            "SFW margin [N]: min {min:.3g}, quartiles {q1:.3g} / {median:.3g} / {q3:.3g}, "
+            "max {max:.3g} over {n} points".format(**summary)
+        )
+    if res.releasable is not None and has_sfw:
         hist = res.releasable_histogram()
         print(
-            "points by number of releasable cables: "
+            "SFW points by number of releasable cables: "
             + ", ".join(f"{k}: {int(v)}" for k, v in enumerate(hist))
         )
