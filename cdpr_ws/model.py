@@ -392,16 +392,23 @@ class Model:
             for q in basis:
                 e = e - ca.dot(q, e) * q
             basis.append(e / ca.norm_2(e))
-        nb = ca.horzcat(*basis)  # m x r
         tau0 = ca.vertcat(sol[:, r], ca.DM.zeros(r))
-        tau_p = tau0 - nb @ (nb.T @ tau0)
-        err_n = ca.mmax(ca.fabs(w_mat @ nb))
+        if r == 0:  # m = 6: the tensions are unique, W^-1 (-w); ker W = {0}
+            nb = ca.SX(m, 0)
+            tau_p = tau0
+            err_n = ca.SX(0.0)
+        else:
+            nb = ca.horzcat(*basis)  # m x r
+            tau_p = tau0 - nb @ (nb.T @ tau0)
+            err_n = ca.mmax(ca.fabs(w_mat @ nb))
         err_t = ca.mmax(ca.fabs(w_mat @ tau_p + w)) / (1 + ca.mmax(ca.fabs(w)))
         # tau_p must be orthogonal to ker W; cancellation in tau0 - N N^T tau0 shows here
-        err_p = ca.mmax(ca.fabs(nb.T @ tau_p)) / (1 + ca.mmax(ca.fabs(tau_p)))
-        err = ca.fmax(ca.fmax(err_n, err_t), err_p)
-        # a huge W_a^{-1} W_b means W_a is near-singular (or W itself is)
-        err = ca.if_else(ca.mmax(ca.fabs(sol[:, :r])) < 1e8, err, np.inf)
+        err = ca.fmax(err_n, err_t)
+        if r > 0:
+            err_p = ca.mmax(ca.fabs(nb.T @ tau_p)) / (1 + ca.mmax(ca.fabs(tau_p)))
+            err = ca.fmax(err, err_p)
+            # a huge W_a^{-1} W_b means W_a is near-singular (or W itself is)
+            err = ca.if_else(ca.mmax(ca.fabs(sol[:, :r])) < 1e8, err, np.inf)
         w_flat = ca.reshape(w_mat.T, 6 * m, 1)
         n_flat = ca.reshape(nb.T, m * r, 1)
         return ca.Function(
@@ -479,7 +486,8 @@ class Model:
             g_on = np.zeros((n, 1))
         w_flat, w, tau_p, n_flat, err = self._tda(x, w_add, g_on)
         m = self.m
-        return (w_flat.reshape(-1, 6, m), w, tau_p, n_flat.reshape(-1, m, m - 6), err[:, 0])
+        nb = n_flat.reshape(x.shape[0], m, m - 6)  # (an explicit N: r = 0 has no -1 size)
+        return (w_flat.reshape(-1, 6, m), w, tau_p, nb, err[:, 0])
 
     def wrench_matrix(self, poses: object) -> np.ndarray:
         """Wrench matrices W(x), (N, 6, m)."""

@@ -245,10 +245,10 @@ class Robot:
                 field="cables[].a",
             )
         m = a_arr.shape[0]
-        if m < DOF + 1:
+        if m < DOF:
             raise RobotFileError(
-                f"a 6-DoF platform needs at least {DOF + 1} cables to be fully constrained, "
-                f"got {m}",
+                f"a 6-DoF platform needs at least {DOF} cables (6: the tensions are unique; "
+                f"7 or more: redundant), got {m}",
                 source=src,
                 field="cables",
             )

@@ -91,7 +91,7 @@ def test_per_cable_bounds(tmp_path):
 @pytest.mark.parametrize(
     ("text", "field", "words"),
     [
-        (GOOD + _cables(6), "cables", "at least 7"),
+        (GOOD + _cables(5), "cables", "at least 6"),
         (GOOD.replace("mass = 5.0", "mass = 0.0") + _cables(8), "platform.mass", "> 0"),
         (GOOD.replace("mass = 5.0", "mass = -2") + _cables(8), "platform.mass", "> 0"),
         (GOOD.replace("mass = 5.0", "mass = nan") + _cables(8), "platform.mass", "non-finite"),
@@ -346,7 +346,7 @@ def test_unreadable_file(tmp_path, monkeypatch):
 
 
 def test_dataclass_validates_directly():
-    with pytest.raises(RobotFileError, match="at least 7"):
+    with pytest.raises(RobotFileError, match="at least 6"):
         Robot(name="x", a=np.zeros((3, 3)), b=np.zeros((3, 3)), mass=1.0)
 
 
@@ -358,6 +358,9 @@ def test_dataclass_validates_directly():
         # IPAnema 2, fully constrained (4 exit points high, 4 low)
         ("ipanema2", [0.0, 0.0, 3.0, 0.0, 0.0, 0.0], (0.0, 200.0), 10.0),
         ("ipanema2", [1.0, -0.5, 2.5, 0.05, -0.05, 0.1], (0.0, 200.0), 10.0),
+        # NIST RoboCrane, 6 cables (unique tensions) at CASPR's initial pose
+        ("robocrane", [0.0, 0.0, 1.5, 0.0, 0.0, 0.0], (0.0, 5000.0), 1.0),
+        ("robocrane", [0.3, 0.2, 1.0, 0.02, -0.03, 0.05], (0.0, 5000.0), 1.0),
     ],
 )
 def test_published_robots_hold_their_platform(name, pose, bounds, mass):
@@ -380,7 +383,10 @@ def test_published_robots_hold_their_platform(name, pose, bounds, mass):
     weight = np.array([0.0, 0.0, -robot.mass * robot.gravity])
     w_g = np.concatenate([weight, np.cross(rot @ robot.com, weight)])
     lp = linprog(
-        np.zeros(8), A_eq=w_mat, b_eq=-w_g, bounds=list(zip(robot.t_min, robot.t_max, strict=True))
+        np.zeros(robot.m),
+        A_eq=w_mat,
+        b_eq=-w_g,
+        bounds=list(zip(robot.t_min, robot.t_max, strict=True)),
     )
     assert lp.status == 0
     res = solve_tensions(robot, [pose])

@@ -377,7 +377,7 @@ def test_problem_validation_errors():
 
     with pytest.raises(InputError, match="array of numbers"):
         TensionProblem(W="abc", w_ext=np.zeros(6), t_min=0, t_max=1)
-    with pytest.raises(InputError, match="m >= 7"):
+    with pytest.raises(InputError, match="m >= 6"):
         TensionProblem(W=np.zeros((1, 6, 4)), w_ext=np.zeros(6), t_min=0, t_max=1)
     with pytest.raises(InputError, match=r"shape \(N, 6, m\)"):
         TensionProblem(W=np.zeros((6, 8)), w_ext=np.zeros(6), t_min=0, t_max=1)

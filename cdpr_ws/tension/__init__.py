@@ -10,7 +10,8 @@ Methods (``method=``):
     * ``polygon``: exact minimum-|tau|^2 solution for redundancy r = m - 6 = 2, through
       the feasibility polygon (batched, vectorised);
     * ``qp``: cvxpy + Clarabel, any redundancy; the reference;
-    * ``auto``: ``polygon`` for r = 2, else ``qp``.
+    * ``auto``: ``polygon`` for r = 2, ``pinv`` for r = 0 (m = 6: the tensions are
+      unique, so the pseudo-inverse is the only solution), else ``qp``.
 
 Every result carries a per-pose ``status`` (see :data:`STATUSES`): a solver that gives
 up (iteration limit, numerical trouble) is ``"solver_stopped"``, never
@@ -92,8 +93,8 @@ class TensionProblem:
         if W.ndim != 3 or W.shape[1] != 6:
             raise InputError(f"W must have shape (N, 6, m), got {W.shape}")
         n, _, m = W.shape
-        if m < 7:
-            raise InputError(f"W has {m} columns: a 6-DoF platform needs m >= 7 cables")
+        if m < 6:
+            raise InputError(f"W has {m} columns: a 6-DoF platform needs m >= 6 cables")
         w = _broadcast(self.w_ext, (n, 6), "w_ext")
         lo = _broadcast(self.t_min, (n, m), "t_min")
         hi = _broadcast(self.t_max, (n, m), "t_max")
@@ -305,8 +306,8 @@ METHODS = ("auto", "pinv", "polygon", "qp")
 def solve_problem(problem: TensionProblem, method: str = "auto") -> TensionResult:
     """Solve a built :class:`TensionProblem` with ``method`` (see module docstring)."""
     backends = _backends()
-    if method == "auto":
-        method = "polygon" if problem.m - 6 == 2 else "qp"
+    if method == "auto":  # m = 6: the tensions are unique, -W^-1 w_ext (pinv is exact)
+        method = {2: "polygon", 0: "pinv"}.get(problem.m - 6, "qp")
     if method not in backends:
         raise UnknownNameError("tension method", method, METHODS)
     if method == "polygon" and problem.m - 6 != 2:
