@@ -133,15 +133,43 @@ def _vertex_wrenches(robot: Robot, poses: np.ndarray, w_g: np.ndarray) -> list[n
     return out
 
 
+def _margin_lp(W, w, lo, hi, shrink) -> np.ndarray:
+    """test_workspace's block LP, or, when a block is infeasible (a released cable of a
+    6-cable robot), one HiGHS LP per pose: max t s.t. W tau = -w, lo + shrink t <= tau
+    <= hi - shrink t (-inf when infeasible)."""
+    try:
+        return _block_lp(W, w, lo, hi, shrink)
+    except AssertionError:
+        pass
+    n, _, m = W.shape
+    out = np.empty(n)
+    cost = np.zeros(m + 1)
+    cost[-1] = -1.0
+    for p in range(n):
+        a_ub = np.block([[np.eye(m), shrink[p][:, None]], [-np.eye(m), shrink[p][:, None]]])
+        res = linprog(
+            cost,
+            A_ub=a_ub,
+            b_ub=np.concatenate([hi[p], -lo[p]]),
+            A_eq=np.hstack([W[p], np.zeros((6, 1))]),
+            b_eq=-w[p],
+            bounds=[(None, None)] * m + [(None, float(np.max(hi[p] - lo[p])) + 1.0)],
+            method="highs",
+        )
+        assert res.status in (0, 2), res.message
+        out[p] = -res.fun if res.status == 0 else -np.inf
+    return out
+
+
 def _lp_sets(robot: Robot, W: np.ndarray, wrenches: list[np.ndarray]):
     """(sfw margin (N,), rsfw margins (N, m)), least over the vertex wrenches, RSFW_k
     inside the SFW; independent HiGHS LPs."""
     n, m = W.shape[0], robot.m
     full = (np.tile(robot.t_min, (n, 1)), np.tile(robot.t_max, (n, 1)), np.ones((n, m)))
-    sfw = np.min([_block_lp(W, w, *full) for w in wrenches], axis=0)
+    sfw = np.min([_margin_lp(W, w, *full) for w in wrenches], axis=0)
     rsfw = np.stack(
         [
-            np.min([_block_lp(W, w, *_released(robot, n, k)) for w in wrenches], axis=0)
+            np.min([_margin_lp(W, w, *_released(robot, n, k)) for w in wrenches], axis=0)
             for k in range(m)
         ],
         axis=1,
@@ -392,3 +420,88 @@ def test_cli_tensions_solves_every_vertex(capsys, craft) -> None:
         np.testing.assert_allclose(W[0] @ tau + w[0], 0.0, atol=1e-6)
         assert np.all(tau >= craft.t_min - 1e-6) and np.all(tau <= craft.t_max + 1e-6)
     assert out["found"] is True
+
+
+# ------------------------------------------------------------------ 6 cables, fully constrained
+def _box_sample(robot: Robot, n: int, seed: int, rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
+    g = Grid.default(robot, 0.1)
+    poses = _grid_sample(g, n, seed)
+    poses[:, 3:] = rpy
+    return poses
+
+
+@pytest.mark.parametrize("loads_on", [False, True])
+@pytest.mark.parametrize("name", ["robocrane", "ipanema2"])
+def test_published_frames_agree_with_the_lp(name: str, loads_on: bool) -> None:
+    """NIST RoboCrane (m = 6, unique tensions) and IPAnema 2 (fully constrained, m = 8)
+    on their default boxes, with and without the 8-vertex load set."""
+    from cdpr_ws.robot import load_robot
+    from cdpr_ws.sets import LoadSet
+
+    robot = load_robot(name)
+    poses = _box_sample(robot, 60 if loads_on else 300, seed=31, rpy=(0.03, -0.02, 0.05))
+    W, w_g = _statics(robot, poses)
+    wrenches = _vertex_wrenches(robot, poses, w_g) if loads_on else [w_g]
+    sfw, rsfw = _lp_sets(robot, W, wrenches)
+    ours = classify_poses(robot, poses, loads=_load_set() if loads_on else LoadSet())
+    assert ours.method == ("unique" if robot.m == 6 else "polygon")
+    clear = np.abs(sfw) > MARGIN_TOL
+    np.testing.assert_array_equal(ours.sfw[clear], sfw[clear] > 0)
+    ok = np.isfinite(sfw)
+    np.testing.assert_allclose(ours.margin_sfw[ok], sfw[ok], rtol=1e-6, atol=1e-6)
+    assert np.all(ours.margin_sfw[~ok] < -1.0)
+    for k in range(robot.m):
+        c = np.abs(rsfw[:, k]) > MARGIN_TOL
+        np.testing.assert_array_equal(ours.rsfw[c, k], rsfw[c, k] > 0)
+    assert 5 < np.count_nonzero(ours.sfw) < len(poses)
+    if robot.m == 6:  # no redundancy: releasing a cable loses equilibrium
+        assert not ours.rsfw.any() and not np.any(rsfw > MARGIN_TOL)
+    # the LP path gives the same classification
+    if not loads_on:
+        lp = classify_poses(robot, poses[:100], release_map=False, method="lp")
+        np.testing.assert_array_equal(lp.sfw[clear[:100]], ours.sfw[:100][clear[:100]])
+
+
+def test_six_cable_min_tension_is_the_unique_tension() -> None:
+    from cdpr_ws.robot import load_robot
+
+    robot = load_robot("robocrane")
+    poses = _box_sample(robot, 200, seed=4)
+    W, w_g = _statics(robot, poses)
+    ours = classify_poses(robot, poses)
+    inside = ours.sfw
+    assert inside.sum() > 20
+    tau = -np.linalg.solve(W[inside], w_g[inside][..., None])[..., 0]  # W^-1, unique
+    np.testing.assert_allclose(ours.min_tension[inside], tau, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ours.margin_pinv, ours.margin_sfw, rtol=1e-12, atol=1e-12)
+
+
+def test_robocrane_workspace_has_an_empty_release_map() -> None:
+    from cdpr_ws.robot import load_robot
+
+    robot = load_robot("robocrane")
+    assert [g for g in robot.shared_exit_points()] == [[0, 1], [2, 3], [4, 5]]
+    res = compute_workspace(robot, Grid.from_box((-1.0, 1.0, -0.8, 1.5, 0.3, 2.5), 0.1))
+    assert res.count("sfw") > 100 and res.method == "unique"
+    for k in range(1, 7):
+        assert res.count(f"rsfw_{k}") == 0
+    assert res.count("release_safe") == 0
+    hist = res.releasable_histogram()
+    assert hist[0] == res.count("sfw") and hist[1:].sum() == 0
+
+
+def test_cli_prints_an_lp_time_estimate_before_an_lp_run(capsys, craft) -> None:
+    from cdpr_ws.cli import main
+
+    seven = Robot(name="craft7", a=craft.a[:7], b=craft.b[:7], mass=craft.mass)
+    assert main(["workspace", "--robot", "craft", "--step", "0.9", "--kinds", "sfw"]) == 0
+    assert "LP path" not in capsys.readouterr().err  # the closed forms: no estimate
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "seven.toml"
+        path.write_text(seven.to_toml())
+        assert main(["workspace", "--robot", str(path), "--step", "0.9", "--kinds", "sfw"]) == 0
+    err = capsys.readouterr().err
+    assert "LP path (7 cables" in err and "about" in err and "points" in err

@@ -169,25 +169,41 @@ def _print_lp_estimate(robot, grid, args, sets) -> None:
     import numpy as np
 
     from ..feasibility import classify_set
-    from ..workspace import _default_workers
+    from ..workspace import _default_workers, expand_kinds
 
     n = grid.n_points
     idx = np.unique(np.linspace(0, n - 1, min(LP_SAMPLE, n)).astype(int))
-    positions = grid.positions()[idx] if n <= 1_000_000 else grid.positions(0, len(idx))
+    positions = np.concatenate([grid.positions(int(i), int(i) + 1) for i in idx])
     rpys = (
         grid.orientation[None]
         if sets["orientations"] is None
         else sets["orientations"].orientations()
     )
+    # the LPs the run will solve (as compute_workspace chooses them)
+    names = expand_kinds(args.kinds, robot.m)
+    cols = [k for k in range(robot.m) if f"rsfw_{k + 1}" in names]
+    release = len(cols) == robot.m
+    if "release_safe" in names:
+        cols = list(range(robot.m))
     t0 = time.perf_counter()
-    classify_set(robot, positions, orientations=rpys, loads=sets["loads"], method="lp")
+    classify_set(
+        robot,
+        positions,
+        orientations=rpys,
+        loads=sets["loads"],
+        method="lp",
+        tol=sets["tol"],
+        release_map=release,
+        sfw="sfw" in names,
+        rsfw=cols,
+    )
     per_point = (time.perf_counter() - t0) / len(idx)
     workers = args.workers or _default_workers()
     total = per_point * n / workers
     why = "--method lp" if args.method == "lp" else f"{robot.m} cables (closed forms: 6 or 8)"
     print(
         f"cdpr-ws workspace: LP path ({why}): about {_duration(total)} for {n} points "
-        f"({per_point * 1e3:.0f} ms per point with every LP of every kind, timed on "
+        f"({per_point * 1e3:.0f} ms per point with the LPs of --kinds, timed on "
         f"{len(idx)} points, {workers} worker(s)); use a larger --step or fewer --kinds "
         "to shorten it",
         file=sys.stderr,
