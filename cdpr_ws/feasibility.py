@@ -50,8 +50,15 @@ How (r = 2, see docs/workspace.md for the derivation):
   value), which also detects an empty polygon.
 
 Each is a closed form on m * C(m-1, 2) = 168 (m = 8) oriented triples per pose,
-vectorised over poses. Other redundancies, and poses where W is rank-deficient, fall
-back to one scipy HiGHS LP per quantity and pose (:func:`lp_margins`).
+vectorised over poses. With m = 6 (r = 0) the tensions are unique, ``-W^-1 w``: the SFW
+margin is their bound slack and no cable can be released. Other redundancies, and poses
+where W is rank-deficient, fall back to one scipy HiGHS LP per quantity and pose
+(:func:`lp_margins`).
+
+Load sets and orientation sets (:mod:`cdpr_ws.sets`, :func:`classify_set`): a pose is
+in a set when it is at every vertex wrench and every sampled orientation; the margins
+are the least over them and ``min_tension`` the largest. W and N do not depend on the
+wrench, so the closed forms share their cross products across the vertices.
 """
 
 from __future__ import annotations

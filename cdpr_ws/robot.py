@@ -502,6 +502,8 @@ class Robot:
                 "es_axial": self.cable.es_axial,
             },
         }
+        if self.loads is not None:
+            out["loads"] = self.loads.describe()
         if self.drive is not None:
             out["drive"] = {
                 "drum_radius": self.drive.drum_radius.tolist(),

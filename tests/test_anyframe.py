@@ -505,3 +505,38 @@ def test_cli_prints_an_lp_time_estimate_before_an_lp_run(capsys, craft) -> None:
         assert main(["workspace", "--robot", str(path), "--step", "0.9", "--kinds", "sfw"]) == 0
     err = capsys.readouterr().err
     assert "LP path (7 cables" in err and "about" in err and "points" in err
+
+
+# ------------------------------------------------------------------ invariants
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    wrenches=st.lists(
+        st.lists(st.floats(-8.0, 8.0), min_size=6, max_size=6), min_size=1, max_size=3
+    ),
+    payload=st.tuples(st.floats(0.0, 2.0), st.floats(0.0, 2.0)).map(sorted),
+    seed=st.integers(0, 2**16),
+)
+def test_a_load_set_is_the_intersection_of_its_vertices(craft, wrenches, payload, seed) -> None:
+    """The set's margins are the least over single-vertex runs, and adding a wrench
+    never adds a pose."""
+    from cdpr_ws.sets import LoadSet
+
+    poses = _grid_sample(Grid.default(craft, 0.2), 150, seed)
+    loads = LoadSet(wrenches=wrenches, payload=tuple(payload))
+    whole = classify_poses(craft, poses, loads=loads, codegen=False)
+    singles = [
+        classify_poses(craft, poses, loads=LoadSet(wrenches=[w], payload=(p, p)), codegen=False)
+        for w in wrenches
+        for p in loads.payload_masses()
+    ]
+    np.testing.assert_allclose(whole.margin_sfw, np.min([s.margin_sfw for s in singles], axis=0))
+    np.testing.assert_allclose(whole.margin_rsfw, np.min([s.margin_rsfw for s in singles], axis=0))
+    fewer = classify_poses(craft, poses, loads=LoadSet(wrenches=wrenches[:1]), codegen=False)
+    more = classify_poses(
+        craft, poses, loads=LoadSet(wrenches=[*wrenches[:1], [0, 0, -5, 0, 0, 0]]), codegen=False
+    )
+    assert not np.any(more.sfw & ~fewer.sfw)
