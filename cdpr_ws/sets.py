@@ -82,10 +82,11 @@ class LoadSet:
     def __post_init__(self) -> None:
         raw = self.wrenches
         count = len(raw) if isinstance(raw, (list, tuple, np.ndarray)) else -1
-        wrenches = _numbers(raw, (max(count, 0), 6), "loads.wrenches")
-        if count == 0:
+        if count == 0:  # no wrench: np.array([]) would have shape (0,)
             wrenches = np.zeros((0, 6))
             wrenches.setflags(write=False)
+        else:
+            wrenches = _numbers(raw, (max(count, 0), 6), "loads.wrenches")
         point = _numbers(self.payload_point, (3,), "loads.payload_point")
         payload = None
         if self.payload is not None:

@@ -406,6 +406,25 @@ def test_cli_workspace_rejects_bad_set_options(capsys, args) -> None:
     assert err.count("\n") == 1 and "error" in err
 
 
+def test_a_payload_alone_is_a_load_set(capsys, tmp_path, craft) -> None:
+    """No wrench, a payload range: 2 vertices; a heavy payload empties the SFW, with the
+    warning naming the load set."""
+    from cdpr_ws.cli import main
+    from cdpr_ws.robot import load_robot
+    from cdpr_ws.sets import LoadSet
+
+    out = _cli_json(capsys, "workspace", "--step", "0.4", "--kinds", "sfw", "--payload", "0", "4")
+    ref = compute_workspace(craft, Grid.default(craft, 0.4), "sfw", loads=LoadSet(payload=(0, 4)))
+    assert out["loads"]["vertices"] == 2 and out["counts"]["sfw"] == ref.count("sfw") > 0
+    path = tmp_path / "payload.toml"
+    path.write_text(craft.to_toml() + "\n[loads]\npayload = [1.0, 1.0]\n")
+    robot = load_robot(path)
+    assert robot.loads.n_vertices == 1 and robot.loads.wrenches.shape == (0, 6)
+    assert main(["workspace", "--step", "0.5", "--kinds", "sfw", "--payload", "200", "200"]) == 0
+    err = capsys.readouterr().err
+    assert "no pose" in err and "1-vertex load set" in err
+
+
 def test_cli_tensions_solves_every_vertex(capsys, craft) -> None:
     pose = ["1.8", "2.1", "1.0", "0", "0", "0"]
     out = _cli_json(capsys, "tensions", "--pose", *pose, *_wrench_args())

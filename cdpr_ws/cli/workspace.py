@@ -224,9 +224,15 @@ def _warn_if_empty(res, robot, grid, args) -> None:
         return
     box = " ".join(f"{v:g}" for pair in zip(grid.box_min, grid.box_max, strict=True) for v in pair)
     where = "the default box" if args.box is None else "the box"
+    if res.orientation_set is None:
+        at = f"at orientation {grid.orientation.tolist()} rad"
+    else:
+        at = f"at every one of {res.orientation_set['count']} orientations of the set"
+    if res.loads is not None:
+        at += f" under the {res.loads['vertices']}-vertex load set"
     print(
         f"cdpr-ws workspace: warning: no pose of {where} [{box}] m is statically feasible "
-        f"for robot {robot.name} at orientation {grid.orientation.tolist()} rad; try "
+        f"for robot {robot.name} {at}; try "
         "--box X0 X1 Y0 Y1 Z0 Z1 (or [workspace] box in the robot file), a smaller --step, "
         "another --orientation, or check the mass and the tension bounds (cdpr-ws info)",
         file=sys.stderr,
