@@ -46,21 +46,29 @@ def _lower_only_margin(W: np.ndarray, w: np.ndarray, lo: np.ndarray, cap: float 
     return out
 
 
+def _robot(which: str, craft: Robot) -> Robot:
+    from cdpr_ws.robot import load_robot
+
+    if which == "craft":
+        return craft
+    return asymmetric_robot() if which == "asym" else load_robot(which)
+
+
 @pytest.mark.parametrize("t_max", [1e20, 1e300])
-@pytest.mark.parametrize("which", ["craft", "asym"])
+@pytest.mark.parametrize("which", ["craft", "asym", "ipanema2", "robocrane"])
 def test_huge_t_max_keeps_the_closed_forms_exact(which: str, t_max: float, craft) -> None:
     """t_max = 1e20 or 1e300 N never binds: the margins must equal the LP with lower
     bounds only (where that LP's margin is below the cap), and the SFW must be the LP's,
     not every pose (the box reaches 1 m beyond the exit points, where cables cannot hold
     the platform)."""
-    base = craft if which == "craft" else asymmetric_robot()
-    robot = base.with_bounds(t_max=t_max)
+    robot = _robot(which, craft).with_bounds(t_max=t_max)
     a = robot.a
     box = (a[:, 0].min() - 1, a[:, 0].max() + 1, a[:, 1].min() - 1, a[:, 1].max() + 1, 0.1, 2.5)
     poses = _grid_sample(Grid.from_box(box, 0.1), 300, seed=5)
     W, w = _statics(robot, poses)
     ref = _lower_only_margin(W, w, robot.t_min)
-    ours = classify_poses(robot, poses, method="polygon")
+    ours = classify_poses(robot, poses)
+    assert ours.method in ("polygon", "unique", "mixed")
     clear = np.abs(ref) > MARGIN_TOL
     np.testing.assert_array_equal(ours.sfw[clear], ref[clear] > 0)
     assert 0 < np.count_nonzero(ours.sfw) < len(poses) - 20
@@ -287,25 +295,34 @@ def test_orientation_set_samples_the_corners() -> None:
             OrientationSet(*bad)
 
 
-@pytest.mark.parametrize("which", ["craft", "asym"])
+ORIENTATION_BOXES = {
+    "craft": (0.6, 3.2, 0.5, 3.8, 0.2, 2.4),
+    "asym": (1.5, 4.0, 1.2, 3.5, 0.5, 2.4),
+    "ipanema2": (-3.0, 3.0, -2.0, 2.0, 1.5, 4.5),
+    "robocrane": (-1.5, 1.5, -1.0, 2.0, 0.2, 2.6),
+}
+
+
+@pytest.mark.parametrize("which", list(ORIENTATION_BOXES))
 def test_orientation_set_is_the_intersection_over_samples_by_lp(which: str, craft) -> None:
     from cdpr_ws.feasibility import classify_set
     from cdpr_ws.sets import OrientationSet
 
-    robot = craft if which == "craft" else asymmetric_robot()
+    robot = _robot(which, craft)
     o = OrientationSet((-0.1, 0.1, -0.08, 0.08, -0.05, 0.05), 2)
-    box = (0.6, 3.2, 0.5, 3.8, 0.2, 2.4) if which == "craft" else (1.5, 4.0, 1.2, 3.5, 0.5, 2.4)
+    box = ORIENTATION_BOXES[which]
     pos = _grid_sample(Grid.from_box(box, 0.1), 250, seed=8)[:, :3]
     n, m = len(pos), robot.m
     full = (np.tile(robot.t_min, (n, 1)), np.tile(robot.t_max, (n, 1)), np.ones((n, m)))
     ref = np.full(n, np.inf)
     for rpy in o.orientations():
         W, w = _statics(robot, np.hstack([pos, np.tile(rpy, (n, 1))]))
-        ref = np.minimum(ref, _block_lp(W, w, *full))
+        ref = np.minimum(ref, _margin_lp(W, w, *full))
     ours = classify_set(robot, pos, orientations=o.orientations())
     clear = np.abs(ref) > MARGIN_TOL
     np.testing.assert_array_equal(ours.sfw[clear], ref[clear] > 0)
-    np.testing.assert_allclose(ours.margin_sfw, ref, rtol=1e-6, atol=1e-6)
+    ok = np.isfinite(ref)
+    np.testing.assert_allclose(ours.margin_sfw[ok], ref[ok], rtol=1e-6, atol=1e-6)
     single = classify_set(robot, pos)
     assert np.count_nonzero(single.sfw & ~ours.sfw) > 0 and np.count_nonzero(ours.sfw) > 20
 
