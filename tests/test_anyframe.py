@@ -576,3 +576,18 @@ def test_a_load_set_is_the_intersection_of_its_vertices(craft, wrenches, payload
         craft, poses, loads=LoadSet(wrenches=[*wrenches[:1], [0, 0, -5, 0, 0, 0]]), codegen=False
     )
     assert not np.any(more.sfw & ~fewer.sfw)
+
+
+def test_a_result_saved_before_robot_toml_still_loads(tmp_path, craft) -> None:
+    from cdpr_ws.errors import InputError
+    from cdpr_ws.workspace import load_workspace
+
+    from .test_workspace import _rewrite_npz
+
+    compute_workspace(craft, Grid.default(craft, 0.5), "sfw").save(tmp_path, meshes=False)
+    assert load_workspace(tmp_path).robot().to_toml() == craft.to_toml()
+    _rewrite_npz(tmp_path, robot_toml=None, loads_json=None, orientation_set_json=None)
+    old = load_workspace(tmp_path)
+    assert old.robot_toml == "" and old.loads is None and old.count("sfw") > 0
+    with pytest.raises(InputError, match="carries no robot"):
+        old.robot()
