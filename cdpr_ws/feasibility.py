@@ -95,6 +95,10 @@ METHODS = ("auto", "polygon", "lp")
 KERNEL_CHUNK = 1024
 """Poses per vectorised kernel call: keeps the (168, chunk) temporaries in cache."""
 
+BOUND_CAP = 1e300
+"""[N] An infinite t_max is classified as this one (the margins then read up to
+BOUND_CAP / 2 instead of inf): the bound-relative closed forms are exact there."""
+
 DEGENERATE = 1e-12
 """Pairs (i, j) whose ``|g_i| + |g_j|`` is below this are skipped in the line test of
 ``min_tension`` (cable k's null-space row is nearly 0 there: a 0/0)."""
@@ -129,11 +133,13 @@ def _check_bounds(t_min: np.ndarray, t_max: np.ndarray, m: int) -> tuple[np.ndar
     hi = np.asarray(t_max, dtype=float).reshape(-1)
     if lo.shape != (m,) or hi.shape != (m,):
         raise InputError(f"t_min and t_max must have shape ({m},), got {lo.shape}, {hi.shape}")
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise InputError("t_min and t_max must be finite for a workspace classification")
+    if not (np.all(np.isfinite(lo)) and not np.any(np.isnan(hi))):
+        raise InputError("t_min must be finite and t_max a number or +inf")
     if np.any(lo > hi) or np.any(lo < 0):
         raise InputError("tension bounds must satisfy 0 <= t_min <= t_max")
-    return lo, hi
+    # +inf acts as BOUND_CAP: exact, since the closed forms never subtract bound-sized
+    # numbers (and HiGHS takes any bound >= 1e20 as infinite)
+    return lo, np.minimum(hi, BOUND_CAP)
 
 
 def _kernel_r2(

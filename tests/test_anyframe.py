@@ -591,3 +591,32 @@ def test_a_result_saved_before_robot_toml_still_loads(tmp_path, craft) -> None:
     assert old.robot_toml == "" and old.loads is None and old.count("sfw") > 0
     with pytest.raises(InputError, match="carries no robot"):
         old.robot()
+
+
+def test_an_infinite_t_max_is_exactly_no_upper_bound(craft) -> None:
+    from cdpr_ws.feasibility import classify_decomposed, decomposed_statics
+
+    poses = _grid_sample(Grid.from_box((-1, 4.7, -1, 5.3, 0.1, 2.5), 0.1), 300, seed=6)
+    W, w, tau_p, nb, ok = decomposed_statics(craft, poses)
+    inf = classify_decomposed(W, w, tau_p, nb, ok, craft.t_min, np.full(8, np.inf))
+    big = classify_decomposed(W, w, tau_p, nb, ok, craft.t_min, np.full(8, 1e300))
+    np.testing.assert_array_equal(inf.margin_sfw, big.margin_sfw)
+    np.testing.assert_array_equal(inf.margin_rsfw, big.margin_rsfw)
+    W2, w2 = _statics(craft, poses)
+    ref = _lower_only_margin(W2, w2, craft.t_min)
+    clear = np.abs(ref) > MARGIN_TOL
+    np.testing.assert_array_equal(inf.sfw[clear], ref[clear] > 0)
+    assert 0 < np.count_nonzero(inf.sfw) < len(poses)
+    lp = classify_decomposed(
+        W,
+        w,
+        tau_p,
+        nb,
+        ok,
+        craft.t_min,
+        np.full(8, np.inf),
+        method="lp",
+        release_map=False,
+        rsfw=False,
+    )
+    np.testing.assert_array_equal(lp.sfw[clear], ref[clear] > 0)
