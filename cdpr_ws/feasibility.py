@@ -16,8 +16,11 @@ This module answers, per pose and exactly for redundancy r = 2 (m = 8):
   that radius in lam-units (|N_i| <= 1). Negative: minus the smallest widening of all
   bounds that would make the pose feasible;
 * ``margin_pinv`` [N]: the same slack at lam = 0 only (the pseudo-inverse tensions);
-* ``margin_rsfw[:, k]`` [N]: as ``margin_sfw`` with cable k released, tau_k = 0
-  exactly (bounds [0, 0], not shrunk), the slack taken over the other cables;
+* ``margin_rsfw[:, k]`` [N]: the least of ``margin_sfw`` and the released margin, as
+  ``margin_sfw`` with cable k released, tau_k = 0 exactly (bounds [0, 0], not shrunk),
+  the slack taken over the other cables. The robot operates in the SFW, and releasing
+  cable k takes it from there to tau_k = 0: so RSFW_k is inside the SFW, also when
+  t_min_k > 0 (where the released polygon alone can be non-empty outside the SFW);
 * ``min_tension[:, k]`` [N]: min tau_k over equilibrium tensions with every other
   cable within its bounds and 0 <= tau_k <= t_max_k (a partial release; t_min_k is
   dropped because releasing means going below it). NaN where no such tension exists;
@@ -31,7 +34,11 @@ How (r = 2, see docs/workspace.md for the derivation):
   ``u_l = e_l + N_l . lam`` and ``E = sum g_l e_l`` for every lam. The three strips
   shrunk by t meet iff ``|E| <= sum |g_l| (h_l - t)``, so their margin is
   ``(sum |g_l| h_l - |E|) / sum |g_l|`` and ``margin_sfw`` is the least such value
-  over the C(m, 3) triples (and min h_i).
+  over the C(m, 3) triples (and min h_i). It is evaluated relative to the bounds, as
+  ``min(sum g+_l d_lo_l + g-_l d_hi_l, sum g+_l d_hi_l + g-_l d_lo_l) / sum |g_l|`` with
+  ``d_lo = tau_p - t_min``, ``d_hi = t_max - tau_p``, ``g+ = max(g, 0)``,
+  ``g- = max(-g, 0)``: sums of terms of one sign, so no bound-sized number is ever
+  subtracted from another and t_max = 1e20 or 1e300 N stays exact.
 * RSFW_k: the feasible set lies on the line tau_k = 0; intervals on a line meet iff
   every two do (Helly in 1-D), which is the triple formula with u_k = 0 and cable k
   not shrunk: ``(|g_i| h_i + |g_j| h_j - |E_k|) / (|g_i| + |g_j|)`` with
@@ -43,8 +50,15 @@ How (r = 2, see docs/workspace.md for the derivation):
   value), which also detects an empty polygon.
 
 Each is a closed form on m * C(m-1, 2) = 168 (m = 8) oriented triples per pose,
-vectorised over poses. Other redundancies, and poses where W is rank-deficient, fall
-back to one scipy HiGHS LP per quantity and pose (:func:`lp_margins`).
+vectorised over poses. With m = 6 (r = 0) the tensions are unique, ``-W^-1 w``: the SFW
+margin is their bound slack and no cable can be released. Other redundancies, and poses
+where W is rank-deficient, fall back to one scipy HiGHS LP per quantity and pose
+(:func:`lp_margins`).
+
+Load sets and orientation sets (:mod:`cdpr_ws.sets`, :func:`classify_set`): a pose is
+in a set when it is at every vertex wrench and every sampled orientation; the margins
+are the least over them and ``min_tension`` the largest. W and N do not depend on the
+wrench, so the closed forms share their cross products across the vertices.
 """
 
 from __future__ import annotations
@@ -62,12 +76,14 @@ from .errors import Cancelled, InputError, SolverError, UnknownNameError
 from .lambda_space import DECOMP_TOL, FEAS_TOL, decompose
 from .model import as_poses, get_model
 from .robot import Robot
+from .sets import LoadSet
 
 __all__ = [
     "METHODS",
     "Feasibility",
     "classify_decomposed",
     "classify_poses",
+    "classify_set",
     "lp_margins",
     "polygon_margins",
 ]
@@ -78,6 +94,10 @@ METHODS = ("auto", "polygon", "lp")
 
 KERNEL_CHUNK = 1024
 """Poses per vectorised kernel call: keeps the (168, chunk) temporaries in cache."""
+
+BOUND_CAP = 1e300
+"""[N] An infinite t_max is classified as this one (the margins then read up to
+BOUND_CAP / 2 instead of inf): the bound-relative closed forms are exact there."""
 
 DEGENERATE = 1e-12
 """Pairs (i, j) whose ``|g_i| + |g_j|`` is below this are skipped in the line test of
@@ -113,11 +133,13 @@ def _check_bounds(t_min: np.ndarray, t_max: np.ndarray, m: int) -> tuple[np.ndar
     hi = np.asarray(t_max, dtype=float).reshape(-1)
     if lo.shape != (m,) or hi.shape != (m,):
         raise InputError(f"t_min and t_max must have shape ({m},), got {lo.shape}, {hi.shape}")
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise InputError("t_min and t_max must be finite for a workspace classification")
+    if not (np.all(np.isfinite(lo)) and not np.any(np.isnan(hi))):
+        raise InputError("t_min must be finite and t_max a number or +inf")
     if np.any(lo > hi) or np.any(lo < 0):
         raise InputError("tension bounds must satisfy 0 <= t_min <= t_max")
-    return lo, hi
+    # +inf acts as BOUND_CAP: exact, since the closed forms never subtract bound-sized
+    # numbers (and HiGHS takes any bound >= 1e20 as infinite)
+    return lo, np.minimum(hi, BOUND_CAP)
 
 
 def _kernel_r2(
@@ -131,16 +153,23 @@ def _kernel_r2(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Closed forms of the module docstring on one chunk, poses along the LAST axis.
 
+    Every slack is a sum of non-negative-weighted distances to the bounds,
+    ``g+ (tau_p - t_min) + g- (t_max - tau_p)`` (``g+ = max(g, 0)``, ``g- = max(-g, 0)``),
+    never a difference of two bound-sized numbers: exact at any scale of the bounds
+    (t_max = 1e20 or 1e300 N against tensions of 100 N).
+
     Args:
-        tau_p: (m, n) [N]; n0, n1: (m, n), the two columns of N; lo, hi: (m,) [N].
+        tau_p: (V, m, n) [N], one per vertex wrench of a load set (the cross products
+            depend on W only, so they are shared); n0, n1: (m, n), the two columns of
+            N; lo, hi: (m,) [N].
 
     Returns:
-        (sfw (n,), rsfw (m, n), min_tension (m, n) or None) [N].
+        (sfw (n,), rsfw (m, n), min_tension (m, n) or None) [N], the least margins and
+        the largest minimum tension over the V vertices.
     """
-    m = tau_p.shape[0]
+    m = tau_p.shape[1]
     ii, jj, ku, pu = _layout(m)
     kk = np.arange(m)[:, None]
-    mid = 0.5 * (lo + hi)
     h = 0.5 * (hi - lo)
     others_h = np.array([np.delete(h, k).min() for k in range(m)])[:, None]
     cross = n0[:, None, :] * n1[None, :, :]  # cross[a, b] = N_a x N_b
@@ -148,54 +177,79 @@ def _kernel_r2(
     g_k = cross[ii, jj]  # (m, P, n): N_i x N_j
     g_i = cross[jj, kk]  # N_j x N_k
     g_j = cross[kk, ii]  # N_k x N_i
-    e = tau_p - mid[:, None]
-    e_ij = g_i * e[ii]
-    e_ij += g_j * e[jj]
-    a_i = np.abs(g_i)
-    a_j = np.abs(g_j)
-    s_ij = a_i * h[ii][..., None]
-    s_ij += a_j * h[jj][..., None]
-    d_ij = a_i
-    d_ij += a_j
-    # SFW: each unordered triple once
-    gk = g_k[ku, pu]  # (C(m,3), n)
-    num = gk * e[ku]
-    num += e_ij[ku, pu]
-    np.abs(num, out=num)
-    den = np.abs(gk)
-    val = den * h[ku][:, None]
-    val += s_ij[ku, pu]
-    val -= num
+    del cross
+    gp_i = np.maximum(g_i, 0.0)
+    gn_i = gp_i - g_i
+    gp_j = np.maximum(g_j, 0.0)
+    gn_j = gp_j - g_j
+    del g_i, g_j
+    d_ij = gp_i + gn_i
+    d_ij += gp_j
+    d_ij += gn_j
+    gk = g_k[ku, pu]  # (C(m,3), n): each unordered triple once
+    gkp = np.maximum(gk, 0.0)
+    gkn = gkp - gk
+    den = gkp + gkn
     den += d_ij[ku, pu]
-    val /= den
-    sfw = np.minimum(np.fmin.reduce(val, axis=0), h.min())
+    abs_gk = np.abs(g_k) if release_map else None
+    d_line = np.where(d_ij < DEGENERATE, np.nan, d_ij) if release_map and np.any(lo > 0) else None
+    geom = (g_k, gp_i, gn_i, gp_j, gn_j, d_ij, gkp, gkn, den, abs_gk, d_line)
+    sfw, rsfw, low = _vertex_r2(tau_p[0], geom, lo, hi, h, others_h, tol, release_map)
+    for v in range(1, tau_p.shape[0]):
+        a, b, c = _vertex_r2(tau_p[v], geom, lo, hi, h, others_h, tol, release_map)
+        np.minimum(sfw, a, out=sfw)
+        np.minimum(rsfw, b, out=rsfw)
+        if low is not None:
+            np.maximum(low, c, out=low)  # NaN (no partial release at a vertex) stays
+    return sfw, rsfw, low
+
+
+def _vertex_r2(tau_p, geom, lo, hi, h, others_h, tol, release_map):
+    """The margins of :func:`_kernel_r2` for one vertex's tau_p (m, n) [N]."""
+    g_k, gp_i, gn_i, gp_j, gn_j, d_ij, gkp, gkn, den, abs_gk, d_line = geom
+    ii, jj, ku, pu = _layout(tau_p.shape[0])
+    d_lo = tau_p - lo[:, None]  # distances to the bounds, (m, n) [N]
+    d_hi = hi[:, None] - tau_p
+    # pair slacks: up_ij = sum over l in {i, j} of g+ d_lo + g- d_hi, dn_ij with the
+    # bounds swapped
+    lo_i, hi_i, lo_j, hi_j = d_lo[ii], d_hi[ii], d_lo[jj], d_hi[jj]
+    up_ij = gp_i * lo_i
+    up_ij += gn_i * hi_i
+    up_ij += gp_j * lo_j
+    up_ij += gn_j * hi_j
+    dn_ij = gp_i * hi_i
+    dn_ij += gn_i * lo_i
+    dn_ij += gp_j * hi_j
+    dn_ij += gn_j * lo_j
+    del lo_i, hi_i, lo_j, hi_j
+    # SFW: each unordered triple once
+    up = gkp * d_lo[ku]
+    up += gkn * d_hi[ku]
+    up += up_ij[ku, pu]
+    dn = gkp * d_hi[ku]
+    dn += gkn * d_lo[ku]
+    dn += dn_ij[ku, pu]
+    np.minimum(up, dn, out=up)
+    up /= den
+    sfw = np.minimum(np.fmin.reduce(up, axis=0), h.min())
+    del up, dn
     # RSFW_k: the line tau_k = 0
-    num = g_k * tau_p[:, None, :]
-    num += e_ij
-    np.abs(num, out=num)
-    np.subtract(s_ij, num, out=num)
-    num /= d_ij
-    rsfw = np.minimum(np.fmin.reduce(num, axis=1), others_h)  # NaN-propagating min
+    gt = g_k * tau_p[:, None, :]
+    rsfw = _line_margin(up_ij, dn_ij, d_ij, gt, others_h)
     if not release_map:
         return sfw, rsfw, None
     # min tau_k: largest pairwise parallelogram minimum, clipped at 0
-    val = np.copysign(s_ij, g_k)
-    np.subtract(e_ij, val, out=val)
-    val /= g_k
-    low = np.fmax.reduce(val, axis=1)
+    val = np.where(g_k > 0, dn_ij, up_ij)
+    val /= abs_gk
+    low = np.fmax.reduce(-val, axis=1)
     low += tau_p
     np.maximum(low, 0.0, out=low)  # NaN stays NaN: no pair bounded it
     released = rsfw >= -tol
-    if np.any(lo > 0):
-        # the polygon with cable k in [0, t_max_k] may be non-empty outside the SFW:
-        # the value is valid iff the line tau_k = low meets the other strips
-        num = g_k * (tau_p - low)[:, None, :]
-        num += e_ij
-        np.abs(num, out=num)
-        np.subtract(s_ij, num, out=num)
-        num /= d_ij
-        num[d_ij < DEGENERATE] = np.nan  # fmin skips them
-        line = np.minimum(np.fmin.reduce(num, axis=1), others_h)
+    if d_line is not None:
+        # t_min > 0: the polygon with cable k in [0, t_max_k] may be non-empty outside
+        # the SFW: the value is valid iff the line tau_k = low meets the other strips
+        gt = g_k * (tau_p - low)[:, None, :]
+        line = _line_margin(up_ij, dn_ij, d_line, gt, others_h)
         valid = (line >= -tol) & (low <= hi[:, None] + tol)
         valid |= sfw >= -tol  # the SFW polygon lies inside the relaxed one
     else:
@@ -205,6 +259,19 @@ def _kernel_r2(
     low[released] = 0.0
     low[~valid] = np.nan
     return sfw, rsfw, low
+
+
+def _line_margin(
+    up_ij: np.ndarray, dn_ij: np.ndarray, d_ij: np.ndarray, gt: np.ndarray, others_h: np.ndarray
+) -> np.ndarray:
+    """Margin on the line tau_k = v (m, n) [N]: least over the pairs (i, j) of
+    ``min(up_ij + g_k (tau_p_k - v), dn_ij - g_k (tau_p_k - v)) / d_ij`` (``gt`` is
+    ``g_k (tau_p_k - v)``; pairs whose d_ij is NaN are skipped) and min h of the others."""
+    a = up_ij + gt
+    np.subtract(dn_ij, gt, out=gt)
+    np.minimum(a, gt, out=a)
+    a /= d_ij
+    return np.minimum(np.fmin.reduce(a, axis=1), others_h)  # NaN-propagating min
 
 
 def polygon_margins(
@@ -219,7 +286,10 @@ def polygon_margins(
     """Exact margins for redundancy 2 from the decomposition, batched.
 
     Args:
-        tau_p: pseudo-inverse tensions (N, m) [N].
+        tau_p: pseudo-inverse tensions (N, m) [N], or (V, N, m): one per vertex wrench
+            of a load set (W and N do not depend on the wrench); the margins are then
+            the least over the vertices and ``min_tension`` the largest (NaN if NaN at
+            any vertex), which is exact for the convex hull of the vertices.
         nb: orthonormal null-space bases (N, m, 2).
         t_min, t_max: bounds (m,) [N], finite.
         release_map: also compute ``min_tension``.
@@ -231,7 +301,11 @@ def polygon_margins(
     """
     tau_p = np.asarray(tau_p, dtype=float)
     nb = np.asarray(nb, dtype=float)
-    n, m = tau_p.shape
+    if tau_p.ndim == 2:
+        tau_p = tau_p[None]
+    if tau_p.ndim != 3 or tau_p.shape[0] < 1:
+        raise InputError(f"tau_p must have shape (N, m) or (V, N, m), got {tau_p.shape}")
+    _, n, m = tau_p.shape
     if nb.shape != (n, m, 2):
         raise InputError(
             f"polygon_margins needs r = 2 bases of shape ({n}, {m}, 2), got {nb.shape}"
@@ -240,13 +314,13 @@ def polygon_margins(
     sfw = np.empty(n)
     rsfw = np.empty((m, n))
     low = np.empty((m, n)) if release_map else None
-    tp_t = np.ascontiguousarray(tau_p.T)
+    tp_t = np.ascontiguousarray(np.swapaxes(tau_p, 1, 2))  # (V, m, N)
     n0 = np.ascontiguousarray(nb[:, :, 0].T)
     n1 = np.ascontiguousarray(nb[:, :, 1].T)
     with np.errstate(divide="ignore", invalid="ignore"):
         for start in range(0, n, KERNEL_CHUNK):
             sl = slice(start, min(start + KERNEL_CHUNK, n))
-            a, b, c = _kernel_r2(tp_t[:, sl], n0[:, sl], n1[:, sl], lo, hi, tol, release_map)
+            a, b, c = _kernel_r2(tp_t[:, :, sl], n0[:, sl], n1[:, sl], lo, hi, tol, release_map)
             sfw[sl] = a
             rsfw[:, sl] = b
             if low is not None:
@@ -258,13 +332,17 @@ def _linprog(c, a_ub, b_ub, a_eq, b_eq, bounds):
     from scipy.optimize import linprog
 
     res = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
-    if res.status not in (0, 2):
+    if res.status not in (0, 2, 3):
         raise SolverError(f"scipy HiGHS LP failed: status {res.status}, {res.message}")
     return res
 
 
 def _lp_margin(W: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray, shrink: np.ndarray):
-    """max t s.t. W tau = -w, lo + shrink t <= tau <= hi - shrink t; -inf if infeasible."""
+    """max t s.t. W tau = -w, lo + shrink t <= tau <= hi - shrink t; -inf if infeasible.
+
+    HiGHS takes bounds of 1e20 and more as infinite, so with such a t_max the LP may be
+    unbounded: t is then at its true upper limit, half the narrowest shrunk interval.
+    """
     m = W.shape[1]
     eye = np.eye(m)
     a_ub = np.block([[eye, shrink[:, None]], [-eye, shrink[:, None]]])
@@ -274,6 +352,8 @@ def _lp_margin(W: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray, shr
     cost[-1] = -1.0
     cap = float(np.max(hi - lo)) + 1.0
     res = _linprog(cost, a_ub, b_ub, a_eq, -w, [(None, None)] * m + [(None, cap)])
+    if res.status == 3:
+        return float(np.min(0.5 * (hi - lo)[shrink > 0], initial=cap))
     return -res.fun if res.status == 0 else -np.inf
 
 
@@ -344,7 +424,7 @@ def lp_margins(
                 bounds = [(lo[i], hi[i]) for i in range(m)]
                 bounds[k] = (0.0, hi[k])
                 res = _linprog(np.eye(m)[k], None, None, W[p], -w[p], bounds)
-                if res.status == 0:
+                if res.status == 0:  # (bounded below by 0: never unbounded)
                     low[p, k] = max(float(res.fun), 0.0)
     return out_s, out_r, low
 
@@ -405,6 +485,33 @@ class Feasibility:
         return self.margin_sfw.shape[0]
 
 
+def _margins_r0(tau_p: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float, release_map: bool):
+    """m = 6 (no redundancy): the tensions are unique, tau = tau_p = -W^-1 w (V, N, m).
+
+    SFW margin: the bound slack of tau. RSFW_k: releasing needs tau_k = 0 exactly, which
+    no other tension can compensate (-inf, unless |tau_k| <= tol). min_tension_k: tau_k
+    itself where the other cables are within bounds and 0 <= tau_k <= t_max_k.
+    """
+    slack = np.minimum(tau_p - lo, hi - tau_p)  # (V, N, m)
+    sfw = slack.min(axis=2)
+    m = tau_p.shape[2]
+    others = np.stack([np.delete(slack, k, axis=2).min(axis=2) for k in range(m)], axis=2)
+    rsfw = np.where(np.abs(tau_p) <= tol, others, -np.inf)
+    low = None
+    if release_map:
+        ok = (others >= -tol) & (tau_p >= -tol) & (tau_p <= hi + tol)
+        low = np.where(ok, np.maximum(tau_p, 0.0), np.nan)
+        low[rsfw >= -tol] = 0.0
+        low = np.max(low, axis=0)  # NaN at any vertex stays NaN
+    return sfw.min(axis=0), rsfw.min(axis=0), low
+
+
+def _vertices(a: np.ndarray, ndim: int) -> np.ndarray:
+    """``a`` with a leading vertex axis (V, ...), given the per-vertex rank ``ndim``."""
+    a = np.asarray(a, dtype=float)
+    return a[None] if a.ndim == ndim else a
+
+
 def classify_decomposed(
     W: np.ndarray,
     w: np.ndarray,
@@ -424,52 +531,74 @@ def classify_decomposed(
     """Classify poses given their statics and decomposition (see :func:`classify_poses`).
 
     Args:
-        W: (N, 6, m); w: (N, 6) [N, N m]; tau_p: (N, m) [N]; nb: (N, m, r); ok: (N,) bool,
-            W has rank 6 (where False, the pose goes to the LP).
+        W: (N, 6, m); w: (N, 6) or (V, N, 6) [N, N m], the total external wrench, or one
+            per vertex of a load set; tau_p: (N, m) or (V, N, m) [N], likewise; nb:
+            (N, m, r); ok: (N,) bool, W has rank 6 (where False, the pose goes to the LP).
         t_min, t_max: (m,) [N].
         sfw, rsfw, cancel: what the LP fallback computes and its cancel event, as in
             :func:`lp_margins` (the closed forms compute everything: they are cheap).
             Margins not computed are NaN, so their sets are empty.
+
+    With V vertices a pose is in a set when it is at every vertex: the margins are the
+    least over the vertices, ``min_tension`` the largest (exact for the convex hull of
+    the vertices: the margins are concave and min_tension convex in the wrench).
+    Redundancy r = 2 takes the polygon closed forms, r = 0 (m = 6) the unique tensions
+    ``-W^-1 w`` and a bounds check; other r, and rank-deficient poses, the LP.
     """
     t0 = time.perf_counter()
     if method not in METHODS:
         raise UnknownNameError("classification method", method, METHODS)
     if not (np.isscalar(tol) and np.isfinite(tol) and tol >= 0):
         raise InputError(f"tol must be a finite number >= 0 [N], got {tol!r}")
-    n, m = tau_p.shape
+    tau_v = _vertices(tau_p, 2)
+    w_v = _vertices(w, 2)
+    _, n, m = tau_v.shape
     lo, hi = _check_bounds(t_min, t_max, m)
     r = m - 6
     if method == "polygon" and r != 2:
         raise InputError(f"method 'polygon' needs m - 6 = 2 cables of redundancy, got m = {m}")
     use_lp = ~np.asarray(ok, dtype=bool)
-    if method == "lp" or r != 2:
+    if method == "lp" or r not in (0, 2):
         use_lp[:] = True
     out_s = np.empty(n)
     out_r = np.empty((n, m))
     low = np.empty((n, m)) if release_map else None
     fast = ~use_lp
     if np.any(fast):
-        a, b, c = polygon_margins(tau_p[fast], nb[fast], lo, hi, release_map=release_map, tol=tol)
+        if r == 2:
+            a, b, c = polygon_margins(
+                tau_v[:, fast], nb[fast], lo, hi, release_map=release_map, tol=tol
+            )
+        else:
+            a, b, c = _margins_r0(tau_v[:, fast], lo, hi, tol, release_map)
         out_s[fast], out_r[fast] = a, b
         if low is not None:
             low[fast] = c
     if np.any(use_lp):
-        a, b, c = lp_margins(
-            W[use_lp],
-            w[use_lp],
-            lo,
-            hi,
-            sfw=sfw,
-            rsfw=rsfw,
-            release_map=release_map,
-            tol=tol,
-            cancel=cancel,
-        )
-        out_s[use_lp], out_r[use_lp] = a, b
-        if low is not None:
-            low[use_lp] = c
+        for v in range(w_v.shape[0]):
+            a, b, c = lp_margins(
+                W[use_lp],
+                w_v[v, use_lp],
+                lo,
+                hi,
+                sfw=sfw or release_map or rsfw is True or bool(rsfw),  # rsfw_k is inside it
+                rsfw=rsfw,
+                release_map=release_map,
+                tol=tol,
+                cancel=cancel,
+            )
+            if v == 0:
+                out_s[use_lp], out_r[use_lp] = a, b
+                if low is not None:
+                    low[use_lp] = c
+            else:
+                out_s[use_lp] = np.minimum(out_s[use_lp], a)
+                out_r[use_lp] = np.minimum(out_r[use_lp], b)
+                if low is not None:
+                    low[use_lp] = np.maximum(low[use_lp], c)
+    np.minimum(out_r, out_s[:, None], out=out_r)  # RSFW_k is inside the SFW
     with np.errstate(invalid="ignore"):
-        pinv = np.minimum(hi - tau_p, tau_p - lo).min(axis=1)
+        pinv = np.minimum(hi - tau_v, tau_v - lo).min(axis=(0, 2))
     if np.any(~np.asarray(ok, dtype=bool)):
         pinv = np.where(ok, pinv, -np.inf)  # no pseudo-inverse solution without rank 6
     if use_lp.all():
@@ -477,7 +606,7 @@ def classify_decomposed(
     elif use_lp.any():
         name = "mixed"
     else:
-        name = "polygon"
+        name = "polygon" if r == 2 else "unique"
     return Feasibility(
         margin_sfw=out_s,
         margin_pinv=pinv,
@@ -491,14 +620,15 @@ def classify_decomposed(
 
 
 def decomposed_statics(
-    robot: Robot, poses: np.ndarray, *, codegen: bool = True
+    robot: Robot, poses: np.ndarray, *, codegen: bool = True, w_ext: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(W, w_g, tau_p, N, ok) under gravity at validated poses (N, 6), via ``Model.tda``.
+    """(W, w, tau_p, N, ok) at validated poses (N, 6), via ``Model.tda``: under gravity,
+    or under the total external wrench ``w_ext`` (6,) or (N, 6) [N, N m] when given.
 
     Poses where the fast symbolic decomposition is inaccurate are redone by QR
     (:func:`cdpr_ws.lambda_space.decompose`); ``ok`` is False where W is rank-deficient.
     """
-    W, w, tau_p, nb, err = get_model(robot, codegen=codegen).tda(poses)
+    W, w, tau_p, nb, err = get_model(robot, codegen=codegen).tda(poses, w_ext)
     ok = np.ones(poses.shape[0], dtype=bool)
     bad = ~(err < DECOMP_TOL)
     if np.any(bad):
@@ -509,6 +639,90 @@ def decomposed_statics(
     return W, w, tau_p, nb, ok
 
 
+def classify_set(
+    robot: Robot,
+    positions: np.ndarray,
+    *,
+    orientations: object = None,
+    loads: LoadSet | None = None,
+    method: str = "auto",
+    release_map: bool = True,
+    tol: float = FEAS_TOL,
+    codegen: bool = True,
+    sfw: bool = True,
+    rsfw: bool | Sequence[int] = True,
+    cancel: threading.Event | None = None,
+) -> Feasibility:
+    """Classify positions under a load set, at every orientation of a set.
+
+    Args:
+        robot: the robot.
+        positions: (N, 3) platform positions [m].
+        orientations: (K, 3) roll, pitch, yaw [rad] (default: one, zero); a position is
+            in a set when it is at every orientation (margins: the least over them).
+        loads: the load set; None means the robot's (``robot.loads``, gravity alone when
+            it has none), ``LoadSet()`` gravity alone; every kind uses all of its
+            vertices (:meth:`cdpr_ws.sets.LoadSet.vertices`).
+        method, release_map, tol, codegen, sfw, rsfw, cancel: as in
+            :func:`classify_decomposed` and :func:`classify_poses`.
+
+    The model is evaluated once per orientation and vertex; nothing is recompiled.
+    """
+    p = np.asarray(positions, dtype=float).reshape(-1, 3)
+    rpys = np.zeros((1, 3)) if orientations is None else np.asarray(orientations, float)
+    rpys = rpys.reshape(-1, 3)
+    loads = robot.loads if loads is None else loads
+    plain = loads is None or loads.empty
+    total: Feasibility | None = None
+    for rpy in rpys:
+        x = as_poses(np.hstack([p, np.broadcast_to(rpy, p.shape)]))
+        if plain:
+            W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
+        else:
+            parts = [
+                decomposed_statics(robot, x, codegen=codegen, w_ext=v)
+                for v in loads.vertices(robot, rpy)
+            ]
+            W, _, _, nb, ok = parts[0]
+            w = np.stack([q[1] for q in parts])
+            tau_p = np.stack([q[2] for q in parts])
+        res = classify_decomposed(
+            W,
+            w,
+            tau_p,
+            nb,
+            ok,
+            robot.t_min,
+            robot.t_max,
+            method=method,
+            release_map=release_map,
+            tol=tol,
+            sfw=sfw,
+            rsfw=rsfw,
+            cancel=cancel,
+        )
+        total = res if total is None else _least(total, res)
+    assert total is not None  # rpys has at least one row
+    return total
+
+
+def _least(a: Feasibility, b: Feasibility) -> Feasibility:
+    """Both classifications at once: least margins, largest min_tension."""
+    low = None
+    if a.min_tension is not None and b.min_tension is not None:
+        low = np.maximum(a.min_tension, b.min_tension)
+    return Feasibility(
+        margin_sfw=np.minimum(a.margin_sfw, b.margin_sfw),
+        margin_pinv=np.minimum(a.margin_pinv, b.margin_pinv),
+        margin_rsfw=np.minimum(a.margin_rsfw, b.margin_rsfw),
+        min_tension=low,
+        lp=a.lp | b.lp,
+        tol=a.tol,
+        method=a.method if a.method == b.method else "mixed",
+        solve_time=a.solve_time + b.solve_time,
+    )
+
+
 def classify_poses(
     robot: Robot,
     poses: object,
@@ -517,8 +731,9 @@ def classify_poses(
     release_map: bool = True,
     tol: float = FEAS_TOL,
     codegen: bool = True,
+    loads: LoadSet | None = None,
 ) -> Feasibility:
-    """Classify poses into SFW, pinv, RSFW_k under gravity, with margins.
+    """Classify poses into SFW, pinv, RSFW_k under gravity and a load set, with margins.
 
     Args:
         robot: the robot (its t_min, t_max [N], mass and centre of mass).
@@ -527,12 +742,24 @@ def classify_poses(
         release_map: also compute ``min_tension`` (the partial-release map).
         tol: a set contains a pose when its margin is >= -tol [N].
         codegen: evaluate the model through generated C code.
+        loads: the load set; None means the robot's (``robot.loads``, gravity alone when
+            the robot file has no ``[loads]``), ``LoadSet()`` gravity alone.
 
     Returns:
         A :class:`Feasibility`.
     """
     x = as_poses(poses)
-    W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
+    loads = robot.loads if loads is None else loads
+    if loads is None or loads.empty:
+        W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
+    else:
+        parts = [
+            decomposed_statics(robot, x, codegen=codegen, w_ext=v)
+            for v in loads.vertices(robot, x[:, 3:])
+        ]
+        W, _, _, nb, ok = parts[0]
+        w = np.stack([q[1] for q in parts])
+        tau_p = np.stack([q[2] for q in parts])
     return classify_decomposed(
         W,
         w,

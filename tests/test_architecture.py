@@ -22,6 +22,8 @@ LAYERS: dict[str, int] = {
     "io": 0,
     "palette": 0,
     "extras": 0,
+    "rotation": 0,
+    "sets": 0,
     # 1 descriptions and the λ-space numerics (no robot in sight)
     "robot": 1,
     "lambda_space": 1,

@@ -87,8 +87,8 @@ class TensionProblem:
         if W.ndim != 3 or W.shape[1] != 6:
             raise InputError(f"W must have shape (N, 6, m), got {W.shape}")
         n, _, m = W.shape
-        if m < 7:
-            raise InputError(f"W has {m} columns: a 6-DoF platform needs m >= 7 cables")
+        if m < 6:
+            raise InputError(f"W has {m} columns: a 6-DoF platform needs m >= 6 cables")
         w = _broadcast(self.w_ext, (n, 6), "w_ext")
         lo = _broadcast(self.t_min, (n, m), "t_min")
         hi = _broadcast(self.t_max, (n, m), "t_max")
