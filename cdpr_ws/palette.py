@@ -19,8 +19,10 @@ __all__ = [
     "CABLE_PALETTE",
     "LAMBDA_COLOR",
     "LAYER_COLORS",
+    "MIN_TENSION_CMAP",
     "POLYGON_ALPHA",
     "POLYGON_COLOR",
+    "RELEASABLE_CMAP",
     "cable_color",
     "hex_color",
     "polygon_view",
@@ -60,7 +62,15 @@ LAYER_COLORS: dict[str, tuple[int, int, int]] = {
     "rsfw_k": (255, 127, 14),  # orange
     "release_safe": (148, 103, 189),  # purple
 }
-"""RGB of each workspace layer of the viewer (points and meshes)."""
+"""RGB (sRGB) of each workspace layer of the viewer (points and meshes)."""
+
+RELEASABLE_CMAP = "viridis"
+"""matplotlib colour map of the release map's releasable-cable count: count c of m
+cables is drawn at c / m (0 dark purple, m yellow), a discrete scale of m + 1 colours."""
+
+MIN_TENSION_CMAP = "magma_r"
+"""matplotlib colour map of ``min_tension_k`` [N], the lowest tension cable k can be
+brought down to: 0 N (light, fully releasable) to t_max,k (dark)."""
 
 
 def cable_color(cable: int) -> str:
