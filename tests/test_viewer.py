@@ -39,7 +39,6 @@ def session(craft, server):
     s = ViewerSession(ctx, server.gui, server.scene)
     yield s
     s.close()
-    s.tabs.remove()
 
 
 def expected_rgb(tau, t_min, t_max):
@@ -99,9 +98,7 @@ def test_cable_table_shows_tension_bounds_and_threshold(session, craft):
     session.pose_panel.sliders["y"].value = 2.0
     pose = session.pose_panel.pose()
     ref = solve_tensions(craft, pose)
-    adm = tension_threshold(
-        ref.tau[0], float(session.pose_panel.f_adm.value), craft.cable.es_calibrated
-    )
+    adm = tension_threshold(ref.tau[0], session.default_f_adm(), craft.cable.es_calibrated)
     rows = session.pose_panel.rows
     assert [r[0] for r in rows] == [str(i + 1) for i in range(craft.m)]  # cables 1..m
     for i, row in enumerate(rows):
@@ -112,7 +109,7 @@ def test_cable_table_shows_tension_bounds_and_threshold(session, craft):
         assert float(row[4]) > float(row[1])
     assert "τ_adm [N]" in session.pose_panel.table.content
     # a new f_adm changes the thresholds, not the tensions
-    session.pose_panel.f_adm.value = 5.0
+    session.pose_panel.f_adm.value = "5"
     adm5 = tension_threshold(ref.tau[0], 5.0, craft.cable.es_calibrated)
     for i, row in enumerate(session.pose_panel.rows):
         assert float(row[4]) == pytest.approx(adm5[i], abs=0.006)
@@ -174,7 +171,7 @@ def test_release_time_slider_updates_polygon_and_cables(session, craft):
     rp = session.release_panel
     rp.cable.value = "1"
     rp.profile.value = "trapezoid"
-    rp.rise.value, rp.hold.value, rp.fall.value, rp.dt.value = 0.2, 0.1, 0.2, 0.01
+    rp.rise.value, rp.hold.value, rp.fall.value, rp.dt.value = "0.2", "0.1", "0.2", "0.01"
     assert rp.plan(), rp.message.text
     assert rp.message.text == ""
     k = 0
@@ -228,14 +225,14 @@ def test_release_time_slider_updates_polygon_and_cables(session, craft):
 
 def test_infeasible_release_and_bad_values_give_messages(session, craft):
     rp = session.release_panel
-    rp.rise.value = 0.0
+    rp.rise.value = "0"
     assert not rp.plan()
     assert "rise" in rp.message.text
-    rp.rise.value = 0.2
-    rp.dt.value = 0.0
+    rp.rise.value = "0.2"
+    rp.dt.value = "0"
     assert not rp.plan()
     assert "dt" in rp.message.text
-    rp.dt.value = 0.01
+    rp.dt.value = "0.01"
     # a pose near a corner, feasible, but cable 1 cannot be released there
     session.pose_panel.set_pose(np.array([0.8, 0.8, 1.2, 0, 0, 0]))
     assert session.cables.state.found
@@ -256,7 +253,7 @@ def test_infeasible_release_and_bad_values_give_messages(session, craft):
 
 def test_play_advances_the_time_slider(session):
     rp = session.release_panel
-    rp.speed.value = 10.0
+    rp.speed.value = "10"
     assert rp.plan()
     rp.play_button.value = True  # click: play
     deadline = time.monotonic() + 20.0
@@ -314,7 +311,7 @@ def test_workspace_compute_button_runs_in_background_then_layers_toggle(session,
             gate.wait(30)
 
     store.subscribe(hold)
-    wp.step.value = 0.25
+    wp.step.value = "0.25"
     assert wp.compute()
     assert reported.wait(60), "no progress report"
     assert store.running and wp.compute_button.disabled
@@ -390,12 +387,11 @@ def test_workspace_loaded_from_a_folder(craft, asym, server, tmp_path):
         assert not wp.toggles["rsfw_k"].disabled
         wp.toggles["rsfw_k"].value = True
         assert wp.node("rsfw_k").visible
-        wp.step.value = 0.0
+        wp.step.value = "0"
         assert not wp.compute()
         assert "step" in wp.message.text
     finally:
         s.close()
-        s.tabs.remove()
     with pytest.raises(InputError, match="computed for robot"):
         WorkspaceStore(asym).load(tmp_path / "ws")
 
@@ -421,17 +417,286 @@ def test_view_cli_rejects_bad_arguments(argv, expect, capsys):
 
 def test_release_over_the_iso_transient_limit_warns(session):
     rp = session.release_panel
-    rp.rise.value, rp.hold.value = 0.4, 0.3  # 0.7 s > 500 ms (ISO/TS 15066)
+    rp.rise.value, rp.hold.value = "0.4", "0.3"  # 0.7 s > 500 ms (ISO/TS 15066)
     assert rp.plan()
     assert rp.message.level == "warning" and "ISO/TS 15066" in rp.message.text
 
 
 def test_bad_threshold_input_gives_a_message(session):
     panel = session.pose_panel
-    panel.es.value = 0.0  # ES must be > 0
+    panel.es.value = "0"  # ES must be > 0
     assert "τ_adm not computed" in panel.message.text
     assert all(r[4] == "–" for r in panel.rows)  # no thresholds shown
     assert session.cables.state.found  # the tensions are still shown
-    panel.es.value = 625.0
+    panel.es.value = "625"
     panel.sliders["x"].value = 2.4
     assert panel.message.text == "" and all(r[4] != "–" for r in panel.rows)
+
+
+# ---------------------------------------------------------------- issue 15
+@pytest.fixture(scope="module")
+def ws_all(craft):
+    """CRAFT's workspace at a 0.25 m step, every kind and the release map."""
+    from cdpr_ws.workspace import Grid, compute_workspace
+
+    return compute_workspace(craft, Grid.default(craft, step=0.25))
+
+
+@pytest.fixture
+def shown(session, ws_all):
+    """The session with ``ws_all`` in its store."""
+    session.context.store.show(ws_all, "given by the test")
+    return session
+
+
+def _cmap(name, frac):
+    from matplotlib import colormaps
+
+    return np.round(colormaps[name](np.clip(frac, 0, 1))[:, :3] * 255.0)
+
+
+def test_layer_colours_reach_viser_as_the_palette(shown, ws_all):
+    # the documented palette, written out (docs/viewer.md), not read from the code
+    want = {
+        "sfw": (44, 160, 44),
+        "pinv": (31, 119, 180),
+        "rsfw_k": (255, 127, 14),
+        "release_safe": (148, 103, 189),
+    }
+    from cdpr_ws.palette import LAYER_COLORS
+
+    assert want == LAYER_COLORS
+    import dataclasses
+
+    # CRAFT's release-safe set is empty; give it points so that it is drawn
+    masks = dict(ws_all.masks, release_safe=ws_all.masks["pinv"])
+    shown.context.store.show(dataclasses.replace(ws_all, masks=masks), "test")
+    wp = shown.workspace_panel
+    for layer, rgb in want.items():
+        wp.toggles[layer].value = True
+        for style in ("points", "mesh"):
+            wp.style.value = style
+            node = wp.node(layer)
+            assert node is not None and node.visible, (layer, style)
+            if style == "points":
+                # viser draws point colours as given: sRGB in, no linearisation
+                np.testing.assert_array_equal(np.asarray(node.colors).reshape(-1, 3)[0], rgb)
+            else:
+                assert tuple(int(v) for v in node.color) == rgb
+                assert node.opacity == pytest.approx(0.35)
+        wp.toggles[layer].value = False
+    # the mesh opacity slider sets every mesh's opacity
+    wp.toggles["sfw"].value = True
+    wp.style.value = "mesh"
+    wp.opacity.value = 0.8
+    assert wp.node("sfw").opacity == pytest.approx(0.8)
+
+
+def test_release_map_layer_colours_points_by_count_and_min_tension(shown, ws_all, craft):
+    wp = shown.workspace_panel
+    assert not wp.toggles["release_map"].disabled
+    wp.toggles["release_map"].value = True
+    node = wp.node("release_map")
+    assert node.visible and wp.map_legend.visible
+    sfw = ws_all.mask("sfw")
+    sel = _shell(sfw)
+    g = ws_all.grid
+    pts = g.box_min + g.step * np.argwhere(sel)
+    np.testing.assert_allclose(node.points, pts.astype(np.float32), atol=1e-5)
+    count = ws_all.releasable[sel].astype(float)
+    assert len(set(count)) >= 3  # several classes on the map
+    np.testing.assert_allclose(node.colors, _cmap("viridis", count / craft.m), atol=1.5)
+    # one legend swatch per count 0..m
+    for c in range(craft.m + 1):
+        assert f"</span>{c}</span>" in wp.map_legend.content
+    # min_tension_k of cable 3, continuous in N, magma_r over [0, t_max,3]
+    wp.rsfw_cable.value = "3"
+    wp.map_mode.value = "min_tension_k"
+    node3 = wp.node("release_map")
+    assert node3.visible and not node.visible
+    low = ws_all.min_tension[2][sel]
+    good = np.isfinite(low)
+    np.testing.assert_allclose(node3.points, pts[good].astype(np.float32), atol=1e-5)
+    # a 256-level table of a steep map: at most half a level (3 units) off
+    np.testing.assert_allclose(node3.colors, _cmap("magma_r", low[good] / craft.t_max[2]), atol=3.0)
+    assert "min_tension_3" in wp.map_legend.content and "[N]" in wp.map_legend.content
+
+
+def test_slice_tool_cross_section_hide_and_translucent(shown, ws_all):
+    wp = shown.workspace_panel
+    g = ws_all.grid
+    wp.toggles["rsfw_k"].value = True
+    wp.rsfw_cable.value = "2"
+    mask = ws_all.mask("rsfw_2")
+    wp.slice_axis.value = "z"
+    nz = g.shape[2]
+    assert wp.slice_at.min == pytest.approx(g.box_min[2])
+    assert wp.slice_at.max == pytest.approx(g.box_min[2] + g.step * (nz - 1))
+    iz = nz // 2
+    z = float(g.box_min[2] + g.step * iz)
+    wp.slice_at.value = z + 0.3 * g.step  # nearest grid plane: iz
+    wp.slice_mode.value = "cross-section"
+    node = wp.node("rsfw_k")
+    # every point of the set in that plane, interior included
+    want = g.box_min + g.step * np.argwhere(mask[:, :, iz : iz + 1])
+    want[:, 2] = z
+    assert node.visible and len(node.points) == int(mask[:, :, iz].sum()) > 0
+    np.testing.assert_allclose(np.sort(node.points, axis=0), np.sort(want, axis=0), atol=1e-5)
+    # hide beyond: the part up to the plane, closed by the cut face
+    wp.slice_mode.value = "hide beyond"
+    near = mask.copy()
+    near[:, :, iz + 1 :] = False
+    want = g.box_min + g.step * np.argwhere(_shell(near))
+    pts = wp.node("rsfw_k").points
+    assert pts[:, 2].max() == pytest.approx(z, abs=1e-5)
+    np.testing.assert_allclose(np.sort(pts, axis=0), np.sort(want, axis=0), atol=1e-5)
+    # translucent beyond: the far side as a faint surface above the plane
+    wp.slice_mode.value = "translucent beyond"
+    far = wp.far_node("rsfw_k")
+    assert far is not None and far.visible and far.opacity < 0.2
+    assert np.asarray(far.vertices)[:, 2].min() > z
+    # moving the slider replaces the nodes, it does not pile them up
+    for k in range(nz):
+        wp.slice_at.value = float(g.box_min[2] + g.step * k)
+    assert len(wp.nodes) <= 2
+    wp.slice_axis.value = "off"
+    assert len(wp.node("rsfw_k").points) == int(_shell(mask).sum())
+
+
+def test_an_empty_layer_says_so(session, ws_all):
+    import dataclasses
+
+    masks = dict(ws_all.masks, release_safe=np.zeros_like(ws_all.masks["sfw"]))
+    empty = dataclasses.replace(ws_all, masks=masks)
+    session.context.store.show(empty, "test")
+    wp = session.workspace_panel
+    wp.toggles["release_safe"].value = True
+    assert "release_safe has 0 points" in wp.message.text
+    wp.toggles["release_safe"].value = False
+    assert wp.message.text == ""
+
+
+def test_a_computation_in_one_tab_is_announced_in_the_others(craft, server, ws_all):
+    store = WorkspaceStore(craft)
+    store.show(ws_all, "given")
+    ctx = ViewerContext(robot=craft, store=store)
+    a = ViewerSession(ctx, server.gui, server.scene, label="tab A")
+    b = ViewerSession(ctx, server.gui, server.scene, label="tab B")
+    try:
+        a.workspace_panel.step.value = "0.5"
+        assert a.workspace_panel.compute()
+        _wait(store)
+        assert "tab A replaced the workspace" in b.workspace_panel.message.text
+        assert "by tab A, step 0.5 m" in b.workspace_panel.source.content
+        assert a.workspace_panel.message.text == ""  # no notice for its own computation
+    finally:
+        a.close()
+        b.close()
+
+
+@pytest.mark.parametrize(
+    ("text", "expect"),
+    [
+        ("1e9", "step = 1e9 m is outside [0.005, 1] m"),
+        ("0.001", "step = 0.001 m is outside [0.005, 1] m"),
+        ("0.005", "step 0.005 m"),  # kept as typed (not 0.01 or 0), then too many points
+        ("abc", "'abc' is not a number"),
+        ("nan", "not a finite number"),
+    ],
+)
+def test_step_field_bounds(session, text, expect):
+    wp = session.workspace_panel
+    wp.step.value = text
+    assert not wp.compute()
+    assert expect in wp.message.text
+    assert not session.context.store.running and session.context.store.result is None
+
+
+def test_release_fields_keep_typed_precision_and_bounds(session):
+    rp = session.release_panel
+    rp.rise.value, rp.hold.value, rp.fall.value = "0.01", "0", "0.01"
+    rp.dt.value = "1e-4"
+    assert rp.plan(), rp.message.text
+    assert rp.trajectory.dt == 1e-4  # not rounded to 0 or to 1 ms
+    np.testing.assert_allclose(np.diff(rp.trajectory.t), 1e-4, rtol=1e-9)
+    for field, text, expect in [
+        ("dt", "1e-5", "dt = 1e-5 s is outside [0.0001, 0.1] s"),
+        ("rise", "1e9", "rise = 1e9 s is outside (0, 10] s"),
+        ("hold", "-1", "hold = -1 s is outside [0, 10] s"),
+    ]:
+        getattr(rp, field).value = text
+        assert not rp.plan()
+        assert expect in rp.message.text, rp.message.text
+        getattr(rp, field).value = {"dt": "1e-4", "rise": "0.01", "hold": "0"}[field]
+    rp.rise.value, rp.fall.value, rp.dt.value = "2", "2", "1e-4"
+    assert not rp.plan()
+    assert "40000 samples" in rp.message.text
+
+
+def test_a_pose_change_clears_the_release_plots(session):
+    rp = session.release_panel
+    assert rp.plan()
+    assert len(rp.polygon_plot.figure.data) > 0 and len(rp.tension_plot.figure.data) > 0
+    # an infeasible pose: the old plots must not stay beside the red platform
+    session.pose_panel.set_pose(np.array([1.9, 2.1, 2.7, 0, 0, 0]))
+    assert not session.cables.state.found
+    assert len(rp.polygon_plot.figure.data) == 0 and len(rp.tension_plot.figure.data) == 0
+    assert "pose changed" in rp.polygon_plot.figure.layout.title.text
+    assert rp.time.disabled and rp.play_button.disabled
+    # a failed plan leaves no plot either
+    session.pose_panel.set_pose(PAPER_POSE)
+    assert rp.plan()
+    rp.dt.value = "0"
+    assert not rp.plan()
+    assert len(rp.polygon_plot.figure.data) == 0
+
+
+def test_polygon_plot_fills_its_box(session):
+    rp = session.release_panel
+    assert rp.plan()
+    lay = rp.polygon_plot.figure.layout
+    # equal scales by shrinking the domain, not by widening the x range
+    assert lay.xaxis.constrain == "domain" and lay.yaxis.scaleanchor == "x"
+    assert lay.showlegend is False  # the cable key above the plots names the colours
+    assert rp.tension_plot.figure.layout.showlegend is False
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        pages = int(f.read().split()[1])
+    import os
+
+    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def test_fifty_sessions_opened_and_closed_do_not_leak(craft, server):
+    """A session that kept its GUI and layer nodes after closing leaks about 0.7 MB
+    here (34 MB over 50, measured while writing this test); one that removes them,
+    about 0.1 MB (viser's own bookkeeping)."""
+    import gc
+
+    from cdpr_ws.workspace import Grid, compute_workspace
+
+    store = WorkspaceStore(craft)
+    store.show(compute_workspace(craft, Grid.default(craft, step=0.1)), "given")
+    ctx = ViewerContext(robot=craft, store=store, initial_pose=PAPER_POSE)
+
+    def one():
+        s = ViewerSession(ctx, server.gui, server.scene)
+        s.workspace_panel.toggles["sfw"].value = True
+        s.workspace_panel.toggles["release_map"].value = True
+        assert s.release_panel.plan()
+        s.close()
+
+    for _ in range(5):  # warm up: compiled functions, caches
+        one()
+    gc.collect()
+    before = _rss_mb()
+    listeners = len(store._listeners)
+    for _ in range(50):
+        one()
+    gc.collect()
+    after = _rss_mb()
+    assert len(store._listeners) == listeners
+    assert after < 1.2 * before, f"RSS {before:.0f} -> {after:.0f} MB over 50 sessions"
+    assert after - before < 15.0, f"RSS {before:.0f} -> {after:.0f} MB over 50 sessions"

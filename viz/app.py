@@ -7,8 +7,8 @@
     >>> app.serve_forever()  # Ctrl-C stops it                          # doctest: +SKIP
 
 Every browser tab that connects gets its own :class:`~cdpr_ws_viz.session.ViewerSession`
-on its client handle (its own pose, layers and release); the frame and the workspace
-result are shared.
+on its client handle (its own pose, layers, release and scene nodes); the workspace
+result is shared, and says which tab computed or loaded it.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import viser
 
 from cdpr_ws.robot import Robot
 
-from .scene import add_frame, frame_box
+from .scene import frame_box
 from .session import ViewerContext, ViewerSession
 from .workspace_store import WorkspaceStore
 
@@ -40,6 +40,8 @@ class ViewerApp:
             an SSH tunnel to view it from elsewhere, docs/viewer.md).
         port: TCP port; 0 picks a free one (see :attr:`port`).
         initial_pose: the pose tabs open at (6,) [m, rad]; default the frame centre.
+        hide_scene: test only: draw nothing in the 3-D scene (every tab's root node is
+            hidden), so that a browser test can prove it notices a missing scene.
     """
 
     def __init__(
@@ -50,18 +52,21 @@ class ViewerApp:
         host: str = "127.0.0.1",
         port: int = 8080,
         initial_pose: np.ndarray | None = None,
+        hide_scene: bool = False,
     ) -> None:
         store = WorkspaceStore(robot)
         if workspace_dir is not None:
             store.load(workspace_dir)  # raises a CdprError on a bad folder, before serving
-        self.context = ViewerContext(robot=robot, initial_pose=initial_pose, store=store)
+        self.context = ViewerContext(
+            robot=robot, initial_pose=initial_pose, store=store, hide_scene=hide_scene
+        )
         self.sessions: dict[int, ViewerSession] = {}
         self._lock = threading.Lock()
         self.server = viser.ViserServer(host=host, port=port, label=f"cdpr-ws: {robot.name}")
         self.host = host
         self._configure(self.server.gui)
         self._place_camera()
-        add_frame(self.server.scene, robot)
+        self.server.scene.set_up_direction("+z")
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
 

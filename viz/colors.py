@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from cdpr_ws.palette import hex_color
+from cdpr_ws.palette import MIN_TENSION_CMAP, RELEASABLE_CMAP, hex_color
 
 __all__ = [
     "COLORMAP",
@@ -27,8 +27,13 @@ __all__ = [
     "SLACK_COLOR",
     "SLACK_TENSION",
     "cable_states",
+    "colormap_colors",
+    "discrete_legend_html",
     "display_colors",
+    "gradient_legend_html",
     "legend_html",
+    "min_tension_colors",
+    "releasable_colors",
     "tension_colors",
     "tension_fraction",
 ]
@@ -48,13 +53,70 @@ INFEASIBLE_COLOR = (230, 30, 45)
 _LUT_SIZE = 256
 
 
-@lru_cache(maxsize=1)
-def _lut() -> np.ndarray:
-    """The colour map sampled at 256 points, (256, 3) uint8."""
+@lru_cache(maxsize=8)
+def _lut(name: str = COLORMAP) -> np.ndarray:
+    """The matplotlib colour map ``name`` sampled at 256 points, (256, 3) uint8 sRGB."""
     from matplotlib import colormaps
 
-    rgba = colormaps[COLORMAP](np.linspace(0.0, 1.0, _LUT_SIZE))
+    rgba = colormaps[name](np.linspace(0.0, 1.0, _LUT_SIZE))
     return np.round(rgba[:, :3] * 255.0).astype(np.uint8)
+
+
+def colormap_colors(name: str, fraction: np.ndarray) -> np.ndarray:
+    """sRGB colours (K, 3) uint8 of the matplotlib map ``name`` at ``fraction`` (K,) in
+    [0, 1] (clipped; NaN counts as 0)."""
+    frac = np.clip(np.nan_to_num(np.asarray(fraction, dtype=float), nan=0.0), 0.0, 1.0)
+    idx = np.round(frac * (_LUT_SIZE - 1)).astype(int)
+    return _lut(name)[idx]
+
+
+def releasable_colors(count: np.ndarray, m: int) -> np.ndarray:
+    """Release-map colours (K, 3) uint8 of the releasable-cable counts ``count`` (K,) of
+    an m-cable robot: :data:`cdpr_ws.palette.RELEASABLE_CMAP` at count / m (m + 1
+    discrete colours)."""
+    return colormap_colors(RELEASABLE_CMAP, np.asarray(count, dtype=float) / float(m))
+
+
+def min_tension_colors(value: np.ndarray, t_max_k: float) -> np.ndarray:
+    """Release-map colours (K, 3) uint8 of ``min_tension_k`` values (K,) [N] on
+    [0, t_max_k] [N] (:data:`cdpr_ws.palette.MIN_TENSION_CMAP`)."""
+    return colormap_colors(MIN_TENSION_CMAP, np.asarray(value, dtype=float) / float(t_max_k))
+
+
+_SWATCH = (
+    "display:inline-block;width:14px;height:10px;margin:0 3px 0 8px;"
+    "vertical-align:middle;border-radius:2px;background:{}"
+)
+
+
+def discrete_legend_html(title: str, labels: list[str], rgb: np.ndarray) -> str:
+    """An HTML legend of one swatch per class: ``labels`` (K,) and sRGB ``rgb`` (K, 3)."""
+    items = "".join(
+        f'<span style="white-space:nowrap"><span style="{_SWATCH.format(hex_color(c))}">'
+        f"</span>{html.escape(lab)}</span> "
+        for lab, c in zip(labels, rgb, strict=True)
+    )
+    return (
+        '<div style="font-size:0.8em;padding:2px 8px" class="cdpr-map-legend">'
+        f"<div><b>{html.escape(title)}</b></div><div>{items}</div></div>"
+    )
+
+
+def gradient_legend_html(title: str, cmap: str, lo: float, hi: float, unit: str) -> str:
+    """An HTML legend of a continuous map ``cmap`` from ``lo`` to ``hi`` [unit]."""
+    idx = np.round(np.linspace(0, _LUT_SIZE - 1, 9)).astype(int)
+    lut = _lut(cmap)
+    stops = ", ".join(f"{hex_color(lut[i])} {100.0 * k / 8:.1f}%" for k, i in enumerate(idx))
+    ticks = "".join(
+        f"<span>{v:g}</span>" for v in (round(lo, 3), round(0.5 * (lo + hi), 3), round(hi, 3))
+    )
+    return (
+        '<div style="font-size:0.8em;padding:2px 8px" class="cdpr-map-legend">'
+        f"<div><b>{html.escape(title)}</b> [{html.escape(unit)}]</div>"
+        '<div style="height:12px;border-radius:3px;'
+        f'background:linear-gradient(to right, {stops})"></div>'
+        f'<div style="display:flex;justify-content:space-between">{ticks}</div></div>'
+    )
 
 
 def tension_fraction(tau: np.ndarray, t_min: np.ndarray, t_max: np.ndarray) -> np.ndarray:
@@ -104,9 +166,12 @@ def tension_colors(
 
 
 def display_colors(rgb: np.ndarray) -> np.ndarray:
-    """sRGB colours (..., 3) uint8 converted to the linear values viser's vertex colours
-    expect (three.js treats vertex colours as linear and encodes them to sRGB on
-    output; without this a cable would look lighter than its legend entry)."""
+    """sRGB colours (..., 3) uint8 converted to the linear values viser's line-segment
+    colours expect (three.js treats those vertex colours as linear and encodes them to
+    sRGB on output; without this a cable would look lighter than its legend entry).
+
+    Only for line segments: viser draws point-cloud colours as given (sRGB), and a
+    mesh's colour is an sRGB material colour, so layers get the palette unchanged."""
     c = np.asarray(rgb, dtype=float) / 255.0
     lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
     return np.round(lin * 255.0).astype(np.uint8)

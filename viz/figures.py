@@ -151,16 +151,23 @@ def polygon_figure(poly: Any, box: tuple, *, released: int | None = None, title:
     fig.update_layout(
         title={"text": title, "font": {"size": 12}},
         margin={"l": 40, "r": 10, "t": 30, "b": 30},
-        xaxis={"title": "λ1 [N]", "range": [box[0], box[1]], "zeroline": False},
+        # equal scales that shrink the plot area (constrain="domain") rather than widen
+        # the x range, so the lines clipped to the box reach the plot's edges
+        xaxis={
+            "title": "λ1 [N]",
+            "range": [box[0], box[1]],
+            "zeroline": False,
+            "constrain": "domain",
+        },
         yaxis={
             "title": "λ2 [N]",
             "range": [box[2], box[3]],
             "scaleanchor": "x",
             "scaleratio": 1,
             "zeroline": False,
+            "constrain": "domain",
         },
-        legend={"orientation": "h", "font": {"size": 9}, "y": -0.22, "yanchor": "top"},
-        showlegend=True,
+        showlegend=False,  # the panel's cable key names the colours
     )
     return fig
 
@@ -200,6 +207,6 @@ def tensions_figure(traj: Any, t_now: float) -> Any:
         margin={"l": 40, "r": 10, "t": 10, "b": 30},
         xaxis={"title": "t [s]"},
         yaxis={"title": "τ [N]"},
-        legend={"orientation": "h", "font": {"size": 9}, "y": -0.35, "yanchor": "top"},
+        showlegend=False,  # the panel's cable key names the colours
     )
     return fig

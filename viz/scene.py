@@ -5,14 +5,14 @@ z up; the pose is ``x = (x, y, z, roll, pitch, yaw)`` [m, rad] with
 ``R = Rz(yaw) Ry(pitch) Rx(roll)``; cable i runs from the exit point A_i (base frame)
 to the anchor ``B_i = p + R b_i``.
 
-The frame is shared by every browser tab (server scope); the platform and the cables
-belong to one session (one tab, or the server when no client is given), so each tab
-shows its own pose.
+Every node belongs to one session (one tab, or the server when no client is given), so
+each tab shows its own pose, and lives under the session's root ``/cdpr``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import viser
@@ -85,14 +85,13 @@ def pose_transform(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pose[:3].copy(), vtf.SO3.from_matrix(rot).wxyz
 
 
-def add_frame(scene: viser.SceneApi, robot: Robot, prefix: str = "/frame") -> None:
+def add_frame(scene: viser.SceneApi, robot: Robot, prefix: str = "/cdpr/frame") -> list[Any]:
     """Draw the frame: exit points (with their cable numbers 1..m), the frame box
-    edges and a floor grid."""
+    edges and a floor grid. Returns the nodes."""
     lo, hi = frame_box(robot)
     size = hi - lo
     centre = 0.5 * (lo + hi)
-    scene.set_up_direction("+z")
-    scene.add_grid(
+    grid = scene.add_grid(
         f"{prefix}/floor",
         width=float(size[0]) + 1.0,
         height=float(size[1]) + 1.0,
@@ -101,14 +100,14 @@ def add_frame(scene: viser.SceneApi, robot: Robot, prefix: str = "/frame") -> No
         section_size=1.0,
         position=(float(centre[0]), float(centre[1]), float(lo[2])),
     )
-    scene.add_line_segments(
+    edges = scene.add_line_segments(
         f"{prefix}/edges",
         points=frame_edges(robot).astype(np.float32),
         colors=FRAME_COLOR,
         thickness=2.0,
         thickness_units="screen",
     )
-    scene.add_point_cloud(
+    exits = scene.add_point_cloud(
         f"{prefix}/exit_points",
         points=robot.a.astype(np.float32),
         colors=(20, 20, 20),
@@ -116,13 +115,16 @@ def add_frame(scene: viser.SceneApi, robot: Robot, prefix: str = "/frame") -> No
         point_shape="circle",
         precision="float32",
     )
+    nodes = [grid, edges, exits]
     for i, a in enumerate(robot.a):
-        scene.add_label(
+        label = scene.add_label(
             f"{prefix}/labels/A{i + 1}",
             str(i + 1),
             position=tuple(float(v) for v in a + np.array([0.0, 0.0, 0.08])),
             anchor="bottom-center",
         )
+        nodes.append(label)
+    return nodes
 
 
 @dataclass
@@ -152,7 +154,7 @@ class CableScene:
         prefix: scene-tree prefix of the nodes.
     """
 
-    def __init__(self, scene: viser.SceneApi, robot: Robot, prefix: str = "/robot") -> None:
+    def __init__(self, scene: viser.SceneApi, robot: Robot, prefix: str = "/cdpr/robot") -> None:
         self.robot = robot
         m = robot.m
         self.platform = scene.add_box(
@@ -184,3 +186,7 @@ class CableScene:
         self.cables.points = cable_segments(robot, pose).astype(np.float32)
         self.cables.colors = np.repeat(display_colors(colors)[:, None, :], 2, axis=1)
         self.state = CableState(pose=pose, tau=tau, found=bool(found), rgb=colors)
+
+    def nodes(self) -> list[Any]:
+        """The platform and cable nodes."""
+        return [self.platform, self.cables]

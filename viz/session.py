@@ -18,10 +18,11 @@ from cdpr_ws.errors import CdprError
 from cdpr_ws.robot import Robot
 from cdpr_ws.tension import solve_tensions
 
-from .panels.pose import PosePanel, default_pose
+from .panels.pose import ES_BOUNDS, F_ADM_BOUNDS, PosePanel, default_pose
 from .panels.release import ReleasePanel
 from .panels.workspace import WorkspacePanel
-from .scene import CableScene
+from .scene import CableScene, add_frame
+from .util import read_number
 from .workspace_store import WorkspaceStore
 
 __all__ = ["ViewerContext", "ViewerSession"]
@@ -36,12 +37,14 @@ class ViewerContext:
         store: the shared workspace result and its background computation.
         initial_pose: the pose new sessions open at (6,) [m, rad]; None for the default.
         sessions: the sessions of connected browser tabs.
+        hide_scene: test only: every session's scene root is hidden (nothing drawn).
     """
 
     robot: Robot
     store: WorkspaceStore
     initial_pose: np.ndarray | None = None
     sessions: list = field(default_factory=list)
+    hide_scene: bool = False
 
 
 class ViewerSession:
@@ -52,12 +55,20 @@ class ViewerSession:
         gui: ``server.gui`` or ``client.gui``.
         scene: ``server.scene`` or ``client.scene``.
         client: the client handle, when the session belongs to one browser tab.
+        label: the session's name in notices; default "tab N" for a client, else
+            "this viewer".
 
     Attributes:
+        label: the session's name in notices, "tab N" (N the viser client id).
+        root: the scene frame every node of this session hangs from (``root_name``:
+            ``/cdpr`` in a tab's own tree, ``/cdprN`` in the server's).
+        frame_nodes: the frame (exit points, edges, floor grid, cable numbers).
         cables: the platform box and cable segments (:class:`CableScene`).
         pose_panel: the Pose tab.
         tension: the last tension result shown by the Pose tab.
     """
+
+    _count = 0
 
     def __init__(
         self,
@@ -65,6 +76,7 @@ class ViewerSession:
         gui: viser.GuiApi,
         scene: viser.SceneApi,
         client: viser.ClientHandle | None = None,
+        label: str | None = None,
     ) -> None:
         self.context = context
         self.robot = context.robot
@@ -77,8 +89,20 @@ class ViewerSession:
         pose = default_pose(self.robot) if pose is None else np.asarray(pose, dtype=float)
         self.tension = None
         self.shown = "pose"
+        if label is None:
+            label = f"tab {client.client_id}" if client is not None else "this viewer"
+        self.label = label
+        if client is not None:  # a tab's own scene tree
+            self.root_name = "/cdpr"
+        else:  # several sessions may share the server's tree
+            ViewerSession._count += 1
+            self.root_name = f"/cdpr{ViewerSession._count}"
         with self.lock:  # store events wait until the session is whole
-            self.cables = CableScene(scene, self.robot)
+            self.root = scene.add_frame(
+                self.root_name, show_axes=False, visible=not context.hide_scene
+            )
+            self.frame_nodes = add_frame(scene, self.robot, prefix=f"{self.root_name}/frame")
+            self.cables = CableScene(scene, self.robot, prefix=f"{self.root_name}/robot")
             self.tabs = gui.add_tab_group()
             with self.tabs.add_tab("Pose"):
                 self.pose_panel = PosePanel(self, gui, pose)
@@ -99,8 +123,8 @@ class ViewerSession:
         """Detection thresholds tau_adm (m,) [N] at feed-forward tensions ``tau`` [N]."""
         from cdpr_ws.collision import tension_threshold
 
-        f_adm = float(self.pose_panel.f_adm.value)
-        es = float(self.pose_panel.es.value)
+        f_adm = read_number(self.pose_panel.f_adm.value, "f_adm", *F_ADM_BOUNDS, "N")
+        es = read_number(self.pose_panel.es.value, "ES", *ES_BOUNDS, "N", lo_open=True)
         return np.asarray(tension_threshold(tau, f_adm, es), dtype=float)
 
     def pose_changed(self) -> None:
@@ -142,10 +166,23 @@ class ViewerSession:
             self.cables.show(pose, tau, found)
             self.shown = "release"
 
+    def robot_nodes(self) -> list:
+        """The scene nodes of the robot: frame, platform and cables."""
+        return [*self.frame_nodes, *self.cables.nodes()]
+
     def close(self) -> None:
         """Stop the session's background activity (a playing release); returns once no
-        callback of this session is running."""
+        callback of this session is running. A session without a client (built on
+        ``server.gui`` / ``server.scene``) also removes its GUI and scene nodes; a
+        browser tab's go with its client."""
         with self.lock:
             self.closed = True
             self.release_panel.stop()
         self.workspace_panel.close()
+        if self.client is None:
+            with self.lock:
+                self.workspace_panel.remove_nodes()
+                for node in self.robot_nodes():
+                    node.remove()
+                self.root.remove()
+                self.tabs.remove()

@@ -8,7 +8,9 @@ from collections.abc import Sequence
 
 import viser
 
-__all__ = ["MessageBox", "fmt", "html_table"]
+from cdpr_ws.errors import InputError
+
+__all__ = ["MessageBox", "fmt", "html_table", "number_text", "read_number"]
 
 CHROMIUM = "/usr/bin/chromium"
 """Debian's Chromium, used headless by the screenshot example and the browser test."""
@@ -24,6 +26,51 @@ CHROMIUM_ARGS = (
     "--disable-sync",
 )
 """Flags for a headless Chromium on a closed network (no background connections)."""
+
+
+def number_text(value: float) -> str:
+    """A number as a field shows it: the shortest text that reads back the same value
+    (``repr``), so 1e-4 and 0.005 stay what they are."""
+    v = float(value)
+    return str(int(v)) if v.is_integer() and abs(v) < 1e15 else repr(v)
+
+
+def read_number(
+    text: str,
+    field: str,
+    lo: float,
+    hi: float,
+    unit: str,
+    *,
+    lo_open: bool = False,
+) -> float:
+    """The number typed in the text field ``field``, checked against its bounds.
+
+    The text is parsed as Python does (``1e-4``, ``0.005``, ``1e9``), never rounded.
+
+    Args:
+        text: what the user typed.
+        field: the field's label, for the message.
+        lo, hi: the documented bounds, in ``unit``; ``lo_open``: ``lo`` itself excluded.
+
+    Raises:
+        InputError: not a finite number, or outside the bounds (the message names the
+            field, the value typed and the bounds).
+    """
+    raw = str(text).strip()
+    try:
+        v = float(raw)
+    except ValueError:
+        raise InputError(f"{field}: {raw!r} is not a number") from None
+    if not math.isfinite(v):
+        raise InputError(f"{field}: {raw!r} is not a finite number")
+    below = v <= lo if lo_open else v < lo
+    if below or v > hi:
+        left = "(" if lo_open else "["
+        sp = f" {unit}" if unit else ""
+        raise InputError(f"{field} = {raw}{sp} is outside {left}{lo:g}, {hi:g}]{sp}")
+    return v
+
 
 _LEVEL_COLOR = {"error": "#c92a2a", "warning": "#e67700", "info": "#1864ab"}
 

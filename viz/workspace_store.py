@@ -29,6 +29,8 @@ class WorkspaceStore:
         progress: fraction done of the running computation [0, 1].
         running: a computation is in progress.
         error: the message of the last failed computation, or "".
+        owner: who started the running or last computation, or loaded the result
+            (a tab's label, e.g. "tab 3"; "" for the folder given at start).
     """
 
     def __init__(self, robot: Robot) -> None:
@@ -38,6 +40,7 @@ class WorkspaceStore:
         self.progress = 0.0
         self.running = False
         self.error = ""
+        self.owner = ""
         self._listeners: list[Listener] = []
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -62,8 +65,9 @@ class WorkspaceStore:
             f(event)
 
     # ------------------------------------------------------------ sources
-    def load(self, folder: str | Path) -> None:
-        """Load a result saved by ``WorkspaceResult.save`` (raises a CdprError)."""
+    def load(self, folder: str | Path, owner: str = "") -> None:
+        """Load a result saved by ``WorkspaceResult.save`` (raises a CdprError); ``owner``
+        is who asked (a tab's label)."""
         from cdpr_ws.workspace import load_workspace
 
         result = load_workspace(folder)
@@ -73,17 +77,26 @@ class WorkspaceStore:
                 f"(model digest {result.robot_digest}), not for robot {self.robot.name!r} "
                 f"(digest {self.robot.digest()}); pass the same --robot"
             )
+        if self.running:
+            raise InputError(f"{folder}: not loaded, a computation is running")
+        self.show(result, f"loaded from {folder}" + (f" by {owner}" if owner else ""), owner)
+
+    def show(self, result: Any, source: str, owner: str = "") -> None:
+        """Make ``result`` (a ``WorkspaceResult``) the one every tab shows."""
         self.result = result
-        self.source = f"loaded from {folder}"
+        self.owner = owner
+        self.source = source
         self._emit("result")
 
-    def start(self, grid: Any, kinds: tuple[str, ...] | None = None) -> bool:
+    def start(self, grid: Any, kinds: tuple[str, ...] | None = None, owner: str = "") -> bool:
         """Start computing the workspace on ``grid`` (a ``cdpr_ws.workspace.Grid``) in a
-        background thread; False when one is already running."""
+        background thread; False when one is already running. ``owner`` is who started
+        it (a tab's label), shown with the result in every tab."""
         with self._lock:
             if self.running:
                 return False
             self.running = True
+            self.owner = owner
             self.progress = 0.0
             self.error = ""
             self._cancel.clear()
@@ -124,7 +137,8 @@ class WorkspaceStore:
             self.error = f"workspace computation failed: {type(err).__name__}: {err}"
         else:
             self.result = result
-            self.source = f"computed here, step {grid.step:g} m"
+            by = f"by {self.owner}" if self.owner else "here"
+            self.source = f"computed {by}, step {grid.step:g} m"
             self.progress = 1.0
         finally:
             self.running = False

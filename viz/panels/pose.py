@@ -11,18 +11,33 @@ from cdpr_ws.robot import Robot
 
 from ..colors import cable_states, legend_html, tension_colors
 from ..scene import frame_box
-from ..util import MessageBox, fmt, html_table
+from ..util import MessageBox, fmt, html_table, number_text
 
 if TYPE_CHECKING:
     from ..session import ViewerSession
 
-__all__ = ["ANGLE_LIMIT", "AXES", "PosePanel", "check_pose", "default_pose", "parse_pose"]
+__all__ = [
+    "ANGLE_LIMIT",
+    "AXES",
+    "ES_BOUNDS",
+    "F_ADM_BOUNDS",
+    "PosePanel",
+    "check_pose",
+    "default_pose",
+    "parse_pose",
+]
 
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 """Pose components, in the order of the library's pose vector."""
 
 ANGLE_LIMIT = 1.5
 """Range of the orientation sliders, ±ANGLE_LIMIT [rad]."""
+
+F_ADM_BOUNDS = (0.0, 1000.0)
+"""Bounds of the f_adm field [N]."""
+
+ES_BOUNDS = (0.0, 1e7)
+"""Bounds of the ES field [N] (0 excluded)."""
 
 
 def default_pose(robot: Robot) -> np.ndarray:
@@ -130,19 +145,17 @@ class PosePanel:
         gui.add_html(legend_html(robot.t_min, robot.t_max))
         self.table = gui.add_html("")
         with gui.add_folder("Detection threshold τ_adm", expand_by_default=False):
-            self.f_adm = gui.add_number(
+            self.f_adm = gui.add_text(
                 "f_adm [N]",
-                float(session.default_f_adm()),
-                min=0.0,
-                step=0.1,
-                hint="admissible contact force (paper Eq. 1-3)",
+                number_text(session.default_f_adm()),
+                hint="admissible contact force (paper Eq. 1-3), "
+                f"[{F_ADM_BOUNDS[0]:g}, {F_ADM_BOUNDS[1]:g}] N",
             )
-            self.es = gui.add_number(
+            self.es = gui.add_text(
                 "ES [N]",
-                float(robot.cable.es_calibrated),
-                min=1.0,
-                step=1.0,
-                hint="cable stiffness product used by the threshold (paper §4.4)",
+                number_text(robot.cable.es_calibrated),
+                hint="cable stiffness product used by the threshold (paper §4.4), "
+                f"({ES_BOUNDS[0]:g}, {ES_BOUNDS[1]:g}] N",
             )
         self.f_adm.on_update(self._on_slider)
         self.es.on_update(self._on_slider)

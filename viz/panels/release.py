@@ -13,17 +13,31 @@ import numpy as np
 import viser
 
 from cdpr_ws.errors import CdprError
+from cdpr_ws.errors import InputError as CdprInputError
+from cdpr_ws.palette import cable_color
 
 from ..figures import VIEW_PAD, line_foot, polygon_figure, polygon_view, tensions_figure
-from ..util import MessageBox, fmt
+from ..util import MessageBox, fmt, number_text, read_number
 
 if TYPE_CHECKING:
     from ..session import ViewerSession
 
-__all__ = ["ReleasePanel"]
+__all__ = ["BOUNDS", "ReleasePanel"]
 
 FRAME_PERIOD = 0.05
 """Wall time between two frames of the playback [s]."""
+
+BOUNDS = {
+    "rise": (0.0, 10.0, "s", True),
+    "hold": (0.0, 10.0, "s", False),
+    "fall": (0.0, 10.0, "s", True),
+    "dt": (1e-4, 0.1, "s", False),
+    "playback speed": (0.01, 10.0, "", False),
+}
+"""Bounds of the number fields: (low, high, unit, low excluded)."""
+
+MAX_SAMPLES = 20_000
+"""Most time samples of one release, (rise + hold + fall) / dt."""
 
 _WARNINGS_LOCK = threading.Lock()  # warnings.catch_warnings is process-global
 
@@ -52,16 +66,18 @@ class ReleasePanel:
         self.trajectory = None
         self.polygon = None
         self._box: tuple | None = None
+        self._cleared: str | None = None
+        self._speed = 1.0
         self._playing = threading.Event()
         self._player: threading.Thread | None = None
         self.cable = gui.add_dropdown(
             "released cable", [str(i + 1) for i in range(robot.m)], initial_value="1"
         )
         self.profile = gui.add_dropdown("profile s(t)", list(PROFILES), initial_value="trapezoid")
-        self.rise = gui.add_number("rise [s]", 0.2, min=0.0, step=0.01)
-        self.hold = gui.add_number("hold [s]", 0.2, min=0.0, step=0.01)
-        self.fall = gui.add_number("fall [s]", 0.2, min=0.0, step=0.01)
-        self.dt = gui.add_number("dt [s]", 0.01, min=0.0, step=0.001)
+        self.rise = self._field(gui, "rise", 0.2)
+        self.hold = self._field(gui, "hold", 0.2)
+        self.fall = self._field(gui, "fall", 0.2)
+        self.dt = self._field(gui, "dt", 0.01)
         self.partial = gui.add_checkbox(
             "partial release",
             False,
@@ -76,12 +92,32 @@ class ReleasePanel:
         self.time.on_update(lambda _e: self.show_time())
         self.play_button = gui.add_button("Play", disabled=True)
         self.play_button.on_click(lambda _e: self.toggle_play())
-        self.speed = gui.add_number(
-            "playback speed", 0.2, min=0.01, max=10.0, step=0.01, hint="1 = real time"
-        )
+        self.speed = self._field(gui, "playback speed", 0.2, "1 = real time; ")
         self.status = gui.add_markdown("Plan a release to see the polygon evolve.")
-        self.polygon_plot = gui.add_plotly(_empty_figure("λ-space polygon"), aspect=0.9)
+        gui.add_html(cable_key_html(robot.m))
+        self.polygon_plot = gui.add_plotly(_empty_figure("λ-space polygon"), aspect=1.0)
         self.tension_plot = gui.add_plotly(_empty_figure("τ_i(t)"), aspect=0.55)
+
+    @staticmethod
+    def _field(gui: viser.GuiApi, name: str, value: float, hint: str = "") -> viser.GuiTextHandle:
+        lo, hi, unit, lo_open = BOUNDS[name]
+        label = f"{name} [{unit}]" if unit else name
+        left = "(" if lo_open else "["
+        return gui.add_text(
+            label, number_text(value), hint=f"{hint}{left}{lo:g}, {hi:g}] {unit}".rstrip()
+        )
+
+    def value(self, name: str) -> float:
+        """The checked value of the field ``name`` of :data:`BOUNDS` (raises InputError)."""
+        lo, hi, unit, lo_open = BOUNDS[name]
+        handle = {
+            "rise": self.rise,
+            "hold": self.hold,
+            "fall": self.fall,
+            "dt": self.dt,
+            "playback speed": self.speed,
+        }[name]
+        return read_number(handle.value, name, lo, hi, unit, lo_open=lo_open)
 
     # ------------------------------------------------------------ planning
     def plan(self) -> bool:
@@ -90,31 +126,35 @@ class ReleasePanel:
         from cdpr_ws.release import IsoTransientWarning, make_profile, release_trajectory
 
         self.stop()
+        self.clear("no plan")
         session = self.session
         pose = session.pose_panel.pose()
         notes = []
         try:
+            rise, hold, fall, dt = (self.value(n) for n in ("rise", "hold", "fall", "dt"))
+            if (rise + hold + fall) / dt > MAX_SAMPLES:
+                raise CdprInputError(
+                    f"dt = {self.dt.value.strip()} s gives {(rise + hold + fall) / dt:.0f} "
+                    f"samples over the {rise + hold + fall:g} s release (at most "
+                    f"{MAX_SAMPLES}): choose a larger dt"
+                )
             with _WARNINGS_LOCK, warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", IsoTransientWarning)
-                profile = make_profile(
-                    self.profile.value,
-                    float(self.rise.value),
-                    float(self.hold.value),
-                    float(self.fall.value),
-                )
+                profile = make_profile(self.profile.value, rise, hold, fall)
             notes = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
             traj = release_trajectory(
                 session.robot,
                 pose,
                 int(self.cable.value),
                 profile,
-                float(self.dt.value),
+                dt,
                 partial=bool(self.partial.value),
             )
         except CdprError as err:
             self.message.show(f"release not planned: {err}")
             return False
         self.trajectory = traj
+        self._cleared = None
         k = traj.cable
         if not traj.found_all:
             if not np.isfinite(traj.min_tau_k):
@@ -161,15 +201,26 @@ class ReleasePanel:
         return True
 
     def invalidate(self) -> None:
-        """Forget the plan (the pose changed)."""
-        if self.trajectory is None:
+        """Forget the plan and clear its plots and messages (the pose changed): a plot
+        of another pose never stays on screen."""
+        if self.trajectory is None and self.message.text == "":
             return
         self.stop()
+        self.clear("the pose changed")
+        self.message.clear()
+        self.status.content = "The pose changed: plan the release again."
+
+    def clear(self, why: str) -> None:
+        """Drop the plan: empty plots titled ``why``, time slider and Play disabled."""
+        if self.trajectory is None and self._cleared == why:
+            return
+        self._cleared = why
         self.trajectory = None
         self.polygon = None
         self.time.disabled = True
         self.play_button.disabled = True
-        self.status.content = "The pose changed: plan the release again."
+        self.polygon_plot.figure = _empty_figure(f"λ-space polygon ({why})")
+        self.tension_plot.figure = _empty_figure(f"τ_i(t) ({why})")
 
     # ------------------------------------------------------------ display
     def show_time(self) -> None:
@@ -207,6 +258,11 @@ class ReleasePanel:
             return
         if self.trajectory is None:
             return
+        try:
+            self._speed = self.value("playback speed")
+        except CdprError as err:
+            self.message.show(f"not played: {err}")
+            return
         self._playing.set()
         self.play_button.label = "Pause"
         self._player = threading.Thread(target=self._play, name="cdpr-ws-release", daemon=True)
@@ -224,6 +280,7 @@ class ReleasePanel:
         traj = self.trajectory
         if traj is None:
             return
+        speed = self._speed
         t = float(self.time.value)
         if t >= traj.t[-1] - 1e-12:
             t = 0.0
@@ -231,7 +288,7 @@ class ReleasePanel:
         t0 = t
         while True:
             time.sleep(FRAME_PERIOD)
-            t = t0 + (time.perf_counter() - wall) * float(self.speed.value)
+            t = t0 + (time.perf_counter() - wall) * speed
             t = min(t, float(traj.t[-1]))
             with self.session.lock:
                 if not self._playing.is_set() or self.session.closed:
@@ -244,6 +301,22 @@ class ReleasePanel:
         self._playing.clear()
         if not self.session.closed:
             self.play_button.label = "Play"
+
+
+def cable_key_html(m: int) -> str:
+    """One line naming the cable colours of both plots (the plots carry no legend, which
+    would take half their height): cable i's swatch, solid max line, dotted min line."""
+    items = "".join(
+        f'<span style="white-space:nowrap;margin-right:6px"><span style="display:inline-block;'
+        f'width:14px;border-top:3px solid {cable_color(i)};vertical-align:middle"></span> '
+        f"{i}</span>"
+        for i in range(1, m + 1)
+    )
+    return (
+        '<div class="cdpr-cable-key" style="font-size:0.75em;padding:0 8px">'
+        f"<b>cables</b> {items}<br>polygon: max solid, min dotted; λ* blue dot, "
+        "feasible set green</div>"
+    )
 
 
 def _empty_figure(title: str):
