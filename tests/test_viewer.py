@@ -9,6 +9,13 @@ out here), never from the viewer itself.
 
 from __future__ import annotations
 
+import os
+import queue
+import re
+import signal
+import subprocess
+import sys
+import threading
 import time
 
 import numpy as np
@@ -664,8 +671,6 @@ def test_polygon_plot_fills_its_box(session):
 def _rss_mb() -> float:
     with open("/proc/self/statm") as f:
         pages = int(f.read().split()[1])
-    import os
-
     return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
@@ -700,3 +705,82 @@ def test_fifty_sessions_opened_and_closed_do_not_leak(craft, server):
     assert len(store._listeners) == listeners
     assert after < 1.2 * before, f"RSS {before:.0f} -> {after:.0f} MB over 50 sessions"
     assert after - before < 15.0, f"RSS {before:.0f} -> {after:.0f} MB over 50 sessions"
+
+
+# ---------------------------------------------------------------- the command, served
+CLI_POSE = ["2.5", "3", "0.5", "0", "0", "0"]
+
+
+def _reader(stream, lines: queue.Queue) -> None:
+    for line in stream:
+        lines.put(line)
+    lines.put(None)
+
+
+def _start_viewer() -> tuple[subprocess.Popen, str, queue.Queue]:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cmd = [sys.executable, "-m", "cdpr_ws", "view", "--host", "127.0.0.1", "--port", "0"]
+    proc = subprocess.Popen(
+        [*cmd, "--pose", *CLI_POSE],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=_reader, args=(proc.stdout, lines), daemon=True).start()
+    deadline = time.monotonic() + 120.0
+    seen = []
+    while time.monotonic() < deadline:
+        try:
+            line = lines.get(timeout=1.0)
+        except queue.Empty:
+            continue
+        if line is None:
+            break
+        seen.append(line)
+        m = re.search(r"at (http://127\.0\.0\.1:\d+) ", line)
+        if m:
+            return proc, m.group(1), lines
+    proc.kill()
+    proc.wait(timeout=10)
+    pytest.fail("the viewer printed no URL:\n" + "".join(seen))
+
+
+def _stop_viewer(proc: subprocess.Popen, lines: queue.Queue) -> tuple[int, str]:
+    """SIGINT (Ctrl-C), then wait; kill if it does not stop. Returns (code, output)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        code = proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=10)
+        code = -9
+    out = []
+    while True:
+        try:
+            line = lines.get(timeout=2.0)
+        except queue.Empty:
+            break
+        if line is None:
+            break
+        out.append(line)
+    return code, "".join(out)
+
+
+def test_view_cli_serves_on_loopback_and_stops_on_sigint():
+    """``cdpr-ws view --port 0`` serves the page on 127.0.0.1, and SIGINT (Ctrl-C) stops
+    it with exit code 0 (the browser tests drive an in-process viewer)."""
+    import urllib.request
+
+    proc, url, lines = _start_viewer()
+    try:
+        with urllib.request.urlopen(url, timeout=30) as resp:
+            page = resp.read().decode("utf-8", "replace")
+        assert resp.status == 200 and "<html" in page.lower()
+    finally:
+        code, out = _stop_viewer(proc, lines)
+    assert code == 0, out
+    assert "cdpr-ws view: stopped" in out
+    assert "Traceback" not in out, out

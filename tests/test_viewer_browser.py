@@ -1,12 +1,20 @@
-"""End to end: ``cdpr-ws view`` in a real headless Debian chromium, driven by playwright.
+"""End to end: the viewer in a real headless Debian chromium, driven by playwright.
 
-The test starts the viewer as a subprocess on 127.0.0.1 with a free port (``--port 0``;
-the URL is read from its first line of output), opens it in chromium (the system
-binary, never a downloaded one, with a fresh profile and every request to a host other
-than 127.0.0.1 aborted), waits for the WebGL canvas to render, checks that it is not
-blank and that the GUI panels are there, checks that a second tab has its own pose,
-saves screenshots to ``test-artifacts/`` (git-ignored), and stops the viewer with
-SIGINT, as Ctrl-C does, checking it exits cleanly. Every process it starts is stopped.
+One chromium (the system binary, never a downloaded one; a fresh context per test and
+every request to a host other than 127.0.0.1 aborted) serves three tests:
+
+* a :class:`~cdpr_ws_viz.app.ViewerApp` in this process (so the test can hide scene
+  nodes and read what it sent), with a saved workspace: the GUI panels are there; the
+  robot's nodes change the canvas (rendered with and without them); a layer's pixels
+  have the palette's colour; the Workspace tab's release-map checkbox and the Release
+  tab's Plan button, clicked in the page, draw the release map and the polygon plot;
+  a second tab has its own pose;
+* the same checks on a viewer started with the test-only ``hide_scene`` switch must
+  fail: this proves they see the scene.
+
+Screenshots go to ``test-artifacts/`` (git-ignored). Every process started is stopped.
+``cdpr-ws view`` itself (a subprocess, stopped by SIGINT) is tested without a browser in
+``tests/test_viewer.py``.
 
 Chromium must be installed (``apt-get install chromium``; ``.ci/run`` does it); the
 test fails, it does not skip, when it is missing.
@@ -15,13 +23,6 @@ test fails, it does not skip, when it is missing.
 from __future__ import annotations
 
 import io
-import os
-import queue
-import re
-import signal
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 from urllib.parse import urlparse
@@ -33,76 +34,7 @@ from cdpr_ws_viz.util import CHROMIUM, CHROMIUM_ARGS
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 VIEWPORT = {"width": 1400, "height": 900}
-MIN_STD = 8.0
-"""A rendered scene has a grey-level standard deviation above this over the canvas; an
-empty (uniform) canvas has 0."""
-
 PAPER_POSE = ["2.5", "3", "0.5", "0", "0", "0"]
-
-
-def _reader(stream, lines: queue.Queue) -> None:
-    for line in stream:
-        lines.put(line)
-    lines.put(None)
-
-
-def _start_viewer() -> tuple[subprocess.Popen, str, queue.Queue]:
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    cmd = [sys.executable, "-m", "cdpr_ws", "view", "--host", "127.0.0.1", "--port", "0"]
-    proc = subprocess.Popen(
-        [*cmd, "--pose", *PAPER_POSE],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
-    )
-    lines: queue.Queue = queue.Queue()
-    threading.Thread(target=_reader, args=(proc.stdout, lines), daemon=True).start()
-    deadline = time.monotonic() + 120.0
-    seen = []
-    while time.monotonic() < deadline:
-        try:
-            line = lines.get(timeout=1.0)
-        except queue.Empty:
-            continue
-        if line is None:
-            break
-        seen.append(line)
-        m = re.search(r"at (http://127\.0\.0\.1:\d+) ", line)
-        if m:
-            return proc, m.group(1), lines
-    proc.kill()
-    proc.wait(timeout=10)
-    pytest.fail("the viewer printed no URL:\n" + "".join(seen))
-
-
-def _stop_viewer(proc: subprocess.Popen, lines: queue.Queue) -> tuple[int, str]:
-    """SIGINT (Ctrl-C), then wait; kill if it does not stop. Returns (code, output)."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        code = proc.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=10)
-        code = -9
-    out = []
-    while True:
-        try:
-            line = lines.get(timeout=2.0)
-        except queue.Empty:
-            break
-        if line is None:
-            break
-        out.append(line)
-    return code, "".join(out)
-
-
-def _grey_std(png: bytes) -> float:
-    from PIL import Image
-
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=float)
-    return float(img.std())
 
 
 def _local_only(route) -> None:
@@ -136,7 +68,9 @@ def _cell(page, cable: int, column: int) -> str:
     return row.locator("td").nth(column).inner_text().strip()
 
 
-def test_viewer_renders_in_headless_chromium(tmp_path):
+@pytest.fixture(scope="module")
+def browser():
+    """One headless chromium for the module."""
     if not Path(CHROMIUM).exists():
         pytest.fail(
             f"{CHROMIUM} is missing: install Debian chromium (apt-get install -y chromium); "
@@ -145,74 +79,224 @@ def test_viewer_renders_in_headless_chromium(tmp_path):
     from playwright.sync_api import sync_playwright
 
     ARTIFACTS.mkdir(exist_ok=True)
-    proc, url, lines = _start_viewer()
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=list(CHROMIUM_ARGS))
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+# ------------------------------------------------------------ a test that sees
+SCENE_DIFF = 0.002
+"""The robot's nodes (frame, cables, platform) change at least this fraction of the
+canvas pixels (by more than 40 levels in some channel)."""
+
+MIN_LAYER_PIXELS = 150
+"""A drawn layer has at least this many canvas pixels of its colour."""
+
+
+def _rgb(png: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
+
+
+def _near(img: np.ndarray, rgb, tol: int = 6) -> int:
+    """Number of pixels within ``tol`` levels of ``rgb`` in every channel."""
+    return int(np.count_nonzero(np.all(np.abs(img - np.asarray(rgb)) <= tol, axis=-1)))
+
+
+def _settle(seconds: float = 1.2) -> None:
+    time.sleep(seconds)  # a scene update reaches the canvas within a few frames
+
+
+def _session(app, timeout: float = 60.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if app.sessions:
+            return next(iter(app.sessions.values()))
+        time.sleep(0.1)
+    pytest.fail("no session was created for the browser tab")
+
+
+def check_scene(page, app, tries: int = 6) -> float:
+    """Render the canvas with and without the robot's scene nodes and require a
+    difference; returns the fraction of pixels that changed. Raises AssertionError
+    when the robot is not drawn."""
+    session = _session(app)
+    canvas = page.locator("canvas").first
+    nodes = session.robot_nodes()
+    was = [n.visible for n in nodes]
+    diff = 0.0
+    for _ in range(tries):
+        _settle()
+        with_robot = _rgb(canvas.screenshot())
+        for n in nodes:
+            n.visible = False
+        _settle()
+        without = _rgb(canvas.screenshot())
+        for n, v in zip(nodes, was, strict=True):
+            n.visible = v
+        changed = np.any(np.abs(with_robot - without) > 40, axis=-1)
+        diff = float(changed.mean())
+        if diff > SCENE_DIFF:
+            return diff
+    raise AssertionError(f"scene not drawn: the robot's nodes change {diff:.2%} of the canvas")
+
+
+def check_layers(page, app) -> dict:
+    """The SFW layer's pixels have the palette's colour (not its linearised value); the
+    release map, ticked in the page's Workspace tab, draws several of its classes."""
+    from cdpr_ws.palette import LAYER_COLORS
+    from cdpr_ws_viz.colors import display_colors, releasable_colors
+
+    session = _session(app)
+    canvas = page.locator("canvas").first
+    wp = session.workspace_panel
+    wp.toggles["sfw"].value = True
+    _settle(2.0)
+    img = _rgb(canvas.screenshot())
+    (ARTIFACTS / "viewer-sfw-canvas.png").write_bytes(canvas.screenshot())
+    green = _near(img, LAYER_COLORS["sfw"])
+    dark = _near(img, display_colors(np.array(LAYER_COLORS["sfw"])))  # the old bug's colour
+    assert green > MIN_LAYER_PIXELS and green > 10 * dark, (
+        f"the sfw points are not drawn in the palette's green: {green} px of "
+        f"{LAYER_COLORS['sfw']}, {dark} px of its linearised value"
+    )
+    wp.toggles["sfw"].value = False
+    # the release map, through the page
+    page.get_by_role("tab", name="Workspace").click()
+    page.get_by_text("release map", exact=True).first.click()
+    page.locator(".cdpr-map-legend").first.wait_for(timeout=30000)
+    _settle(2.0)
+    img = _rgb(canvas.screenshot())
+    m = session.robot.m
+    classes = releasable_colors(np.arange(m + 1), m)
+    per_class = [_near(img, c) for c in classes]
+    drawn = [c for c, n in enumerate(per_class) if n > MIN_LAYER_PIXELS // 3]
+    assert len(drawn) >= 3, f"release map not drawn: pixels per count {per_class}"
+    return {"sfw_pixels": green, "release_map_pixels": per_class}
+
+
+def check_polygon_plot(page) -> None:
+    """Plan a release in the page's Release tab: the polygon plot renders its filled
+    polygon in the palette's green and its constraint lines."""
+    page.get_by_role("tab", name="Release").click()
+    page.get_by_text("Plan release at the current pose").click()
+    page.get_by_text("polygon area").wait_for(timeout=60000)
+    fill = page.locator(".js-plotly-plot path.js-fill").first
+    fill.wait_for(timeout=30000)
+    style = fill.get_attribute("style") or ""
+    assert "fill: rgb(44, 160, 44)" in style and "fill-opacity: 0.45" in style, style
+    assert page.locator(".js-plotly-plot .scatterlayer .trace").count() >= 17  # 16 lines + fill
+
+
+@pytest.fixture(scope="module")
+def saved_workspace(tmp_path_factory):
+    from cdpr_ws import load_robot
+    from cdpr_ws.workspace import Grid, compute_workspace
+
+    craft = load_robot("craft")
+    out = tmp_path_factory.mktemp("ws") / "craft"
+    compute_workspace(craft, Grid.default(craft, step=0.2)).save(out, meshes=False)
+    return out
+
+
+def _app(saved_workspace, **kw):
+    from cdpr_ws import load_robot
+    from cdpr_ws_viz.app import ViewerApp
+
+    return ViewerApp(
+        load_robot("craft"),
+        workspace_dir=saved_workspace,
+        host="127.0.0.1",
+        port=0,
+        initial_pose=np.array([float(v) for v in PAPER_POSE]),
+        **kw,
+    )
+
+
+def _page(browser, app):
+    ctx = browser.new_context(viewport=VIEWPORT)
+    ctx.route("**/*", _local_only)
+    page = _open(ctx, app.url)
+    _dismiss_notifications(page)
+    return ctx, page
+
+
+def check_panels(page) -> None:
+    """The tabs, the tension legend and the 8-row cable table."""
+    for tab in ("Pose", "Workspace", "Release"):
+        assert page.get_by_role("tab", name=tab).count() == 1, tab
+    assert page.get_by_text("Cable tension").count() >= 1  # the legend
+    assert page.locator("table.cdpr-cable-table tbody tr").count() == 8
+    header = page.locator("table.cdpr-cable-table thead").inner_text()
+    for col in ("τ [N]", "t_min [N]", "t_max [N]", "τ_adm [N]"):
+        assert col in header
+    sliders = page.locator("[role=slider]")
+    assert sliders.count() >= 6
+    assert float(sliders.first.get_attribute("aria-valuenow")) == pytest.approx(2.5)
+
+
+def check_second_tab(ctx, page, url: str) -> None:
+    """A second tab moving its x slider leaves the first tab's pose and tensions alone."""
+    page.get_by_role("tab", name="Pose").click()
+    tau1 = _cell(page, 1, 1)
+    page2 = _open(ctx, url)
+    thumb2 = page2.locator("[role=slider]").first
+    thumb2.focus()
+    thumb2.press("Home")  # x to its minimum
+    page2.wait_for_function(
+        "() => { const t = document.querySelector('[role=slider]');"
+        " return t && parseFloat(t.getAttribute('aria-valuenow')) < 0.1; }",
+        timeout=30000,
+    )
+    page2.wait_for_function(
+        "(old) => { const c = document.querySelector("
+        "'table.cdpr-cable-table tbody tr td:nth-child(2)');"
+        " return c && c.innerText.trim() !== old; }",
+        arg=tau1,
+        timeout=30000,
+    )
+    page.wait_for_timeout(500)
+    first = page.locator("[role=slider]").first
+    assert float(first.get_attribute("aria-valuenow")) == pytest.approx(2.5)
+    assert _cell(page, 1, 1) == tau1
+    assert _cell(page2, 1, 1) != tau1
+    page2.close()
+
+
+def test_the_scene_the_release_map_and_the_polygon_are_drawn(browser, saved_workspace):
+    app = _app(saved_workspace)
     try:
-        with sync_playwright() as pw:
-            ctx = pw.chromium.launch_persistent_context(
-                str(tmp_path / "profile"),
-                executable_path=CHROMIUM,
-                headless=True,
-                args=list(CHROMIUM_ARGS),
-                viewport=VIEWPORT,
-            )
-            try:
-                ctx.route("**/*", _local_only)
-                page = _open(ctx, url)
-                # the GUI panels
-                for tab in ("Pose", "Workspace", "Release"):
-                    assert page.get_by_role("tab", name=tab).count() == 1, tab
-                assert page.get_by_text("Cable tension").count() >= 1  # the legend
-                assert page.locator("table.cdpr-cable-table tbody tr").count() == 8
-                header = page.locator("table.cdpr-cable-table thead").inner_text()
-                for col in ("τ [N]", "t_min [N]", "t_max [N]", "τ_adm [N]"):
-                    assert col in header
-                sliders = page.locator("[role=slider]")
-                assert sliders.count() >= 6
-                assert float(sliders.first.get_attribute("aria-valuenow")) == pytest.approx(2.5)
-                _dismiss_notifications(page)
-
-                # the canvas renders: not blank
-                canvas = page.locator("canvas").first
-                deadline = time.monotonic() + 60.0
-                std = 0.0
-                while time.monotonic() < deadline:
-                    std = _grey_std(canvas.screenshot())
-                    if std > MIN_STD:
-                        break
-                    time.sleep(0.5)
-                time.sleep(1.0)  # let the last frames land before the screenshots
-                (ARTIFACTS / "viewer-canvas.png").write_bytes(canvas.screenshot())
-                page.screenshot(path=str(ARTIFACTS / "viewer.png"))
-                std = _grey_std(canvas.screenshot())
-                assert std > MIN_STD, f"canvas looks blank (grey std {std:.2f})"
-
-                # a second tab has its own pose: moving its x slider leaves the first alone
-                tau1 = _cell(page, 1, 1)
-                page2 = _open(ctx, url)
-                thumb2 = page2.locator("[role=slider]").first
-                thumb2.focus()
-                thumb2.press("Home")  # x to its minimum
-                page2.wait_for_function(
-                    "() => { const t = document.querySelector('[role=slider]');"
-                    " return t && parseFloat(t.getAttribute('aria-valuenow')) < 0.1; }",
-                    timeout=30000,
-                )
-                page2.wait_for_function(
-                    "(old) => { const c = document.querySelector("
-                    "'table.cdpr-cable-table tbody tr td:nth-child(2)');"
-                    " return c && c.innerText.trim() !== old; }",
-                    arg=tau1,
-                    timeout=30000,
-                )
-                page.wait_for_timeout(500)
-                assert float(sliders.first.get_attribute("aria-valuenow")) == pytest.approx(2.5)
-                assert _cell(page, 1, 1) == tau1
-                assert _cell(page2, 1, 1) != tau1
-                page2.close()
-            finally:
-                ctx.close()
+        ctx, page = _page(browser, app)
+        try:
+            check_panels(page)
+            assert check_scene(page, app) > SCENE_DIFF
+            page.locator("canvas").first.screenshot(path=str(ARTIFACTS / "viewer-canvas.png"))
+            check_layers(page, app)
+            page.screenshot(path=str(ARTIFACTS / "viewer-release-map.png"))
+            check_polygon_plot(page)
+            page.screenshot(path=str(ARTIFACTS / "viewer.png"))
+            check_second_tab(ctx, page, app.url)
+        finally:
+            ctx.close()
     finally:
-        code, out = _stop_viewer(proc, lines)
-    assert code == 0, out
-    assert "cdpr-ws view: stopped" in out
-    assert "Traceback" not in out, out
+        app.stop()
+
+
+def test_the_checks_fail_when_the_scene_is_hidden(browser, saved_workspace):
+    """The test-only switch draws nothing: the scene check must notice."""
+    app = _app(saved_workspace, hide_scene=True)
+    try:
+        ctx, page = _page(browser, app)
+        try:
+            with pytest.raises(AssertionError, match="scene not drawn"):
+                check_scene(page, app, tries=2)
+            with pytest.raises(AssertionError, match="not drawn in the palette"):
+                check_layers(page, app)
+        finally:
+            ctx.close()
+    finally:
+        app.stop()
