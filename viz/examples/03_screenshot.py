@@ -84,7 +84,7 @@ def shoot(out: Path) -> None:
                     b.click()
                 page.get_by_role("tab", name="Workspace").click()
                 page.get_by_text("Compute workspace").click()
-                page.get_by_text("Workspace computed here").wait_for(timeout=300000)
+                page.get_by_text("Workspace computed").wait_for(timeout=300000)
                 _select(page, "draw as", "mesh")
                 page.get_by_text("rsfw_k (cable k released)").click()
                 page.get_by_role("tab", name="Release").click()

@@ -73,8 +73,17 @@ MIN_AXIS_POINTS = 3
 MAX_POINTS = 6_000_000
 """Largest grid the Compute button accepts (about a 0.02 m step on CRAFT)."""
 
-POINT_SIZE = 0.35
-"""Dot diameter of a points layer, as a fraction of the grid step [-]."""
+POINT_SIZE = {
+    "sfw": 0.3,
+    "pinv": 0.45,
+    "rsfw_k": 0.6,
+    "release_safe": 0.75,
+    "other": 0.45,
+    "release_map": 0.35,
+}
+"""Dot diameter of each points layer, as a fraction of the grid step [-]. A set nested
+in another gets larger dots, so where both hold a grid point the inner set's dot covers
+the outer's, and several layers shown at once stay readable."""
 
 
 def mask_shell(mask: np.ndarray) -> np.ndarray:
@@ -438,20 +447,20 @@ class WorkspacePanel:
                 colors = min_tension_colors(values[good], float(res.t_max[k - 1]))
             if not sel.any():
                 return out
-            out[key] = self._points(name, _positions(res.grid, sel), colors, res.grid.step)
+            out[key] = self._points(name, _positions(res.grid, sel), colors, layer, res.grid)
         elif style == "mesh":
             mesh = res.mesh(key[1]) if near is mask else _mask_mesh(res, near)
             out[key] = self._mesh(name, mesh, self._color(layer), float(self.opacity.value))
         else:
             pts = _positions(res.grid, mask_shell(near))
-            out[key] = self._points(name, pts, self._color(layer), res.grid.step)
+            out[key] = self._points(name, pts, self._color(layer), layer, res.grid)
         return out
 
     @staticmethod
     def _color(layer: str) -> tuple[int, int, int]:
         return LAYER_COLORS.get(layer, EXTRA_COLOR)
 
-    def _points(self, name: str, pts: np.ndarray, colors: Any, step: float) -> Any:
+    def _points(self, name: str, pts: np.ndarray, colors: Any, layer: str, grid: Any) -> Any:
         # viser draws point colours as given (sRGB): the palette goes in unchanged
         if not isinstance(colors, tuple):
             colors = np.asarray(colors, dtype=np.uint8)
@@ -459,7 +468,7 @@ class WorkspacePanel:
             name,
             points=pts.astype(np.float32),
             colors=colors,
-            point_size=POINT_SIZE * float(step),
+            point_size=POINT_SIZE[layer] * float(grid.step),
             point_shape="circle",
             point_shading="flat",
             precision="float32",
