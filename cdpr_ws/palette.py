@@ -17,6 +17,7 @@ import numpy as np
 
 __all__ = [
     "CABLE_PALETTE",
+    "COMPARE_COLORS",
     "LAMBDA_COLOR",
     "LAYER_COLORS",
     "MIN_TENSION_CMAP",
@@ -63,6 +64,13 @@ LAYER_COLORS: dict[str, tuple[int, int, int]] = {
     "release_safe": (148, 103, 189),  # purple
 }
 """RGB (sRGB) of each workspace layer of the viewer (points and meshes)."""
+
+COMPARE_COLORS: dict[str, tuple[int, int, int]] = {
+    "only_a": (23, 190, 207),  # cyan (tab:cyan)
+    "only_b": (227, 119, 194),  # pink (tab:pink)
+    "both": (127, 127, 127),  # grey
+}
+"""RGB of the parts of a comparison of two designs' sets: only in A, only in B, both."""
 
 RELEASABLE_CMAP = "viridis"
 """matplotlib colour map of the release map's releasable-cable count: count c of m
