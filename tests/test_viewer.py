@@ -784,3 +784,135 @@ def test_view_cli_serves_on_loopback_and_stops_on_sigint():
     assert code == 0, out
     assert "cdpr-ws view: stopped" in out
     assert "Traceback" not in out, out
+
+
+# ---------------------------------------------------------------- files and designs
+def _heavier_craft_toml(tmp_path, mass=12.0):
+    from importlib import resources
+
+    text = (resources.files("cdpr_ws") / "robots" / "craft.toml").read_text()
+    text = text.replace('name = "craft"', 'name = "craft_heavy"')
+    text = text.replace("mass = 10.0 ", f"mass = {mass} ", 1)
+    assert 'name = "craft_heavy"' in text and f"mass = {mass}" in text
+    path = tmp_path / "craft_heavy.toml"
+    path.write_text(text)
+    return path
+
+
+def _coords(res, kind):
+    """The points of a set as a Python set of grid coordinates in millimetres."""
+    return {tuple(p) for p in np.round(res.points(kind) * 1000).astype(int)}
+
+
+def test_load_a_workspace_folder_from_the_gui(session, craft, asym, tmp_path):
+    from cdpr_ws.workspace import Grid, compute_workspace
+
+    res = compute_workspace(craft, Grid.default(craft, step=0.3), kinds=["sfw", "pinv"])
+    res.save(tmp_path / "ws")
+    fp = session.files_panel
+    for text, expect in [
+        ("", "type a path"),
+        (str(tmp_path / "nope"), "is not a folder"),
+        (str(tmp_path), "workspace.npz"),  # a folder, but no saved workspace in it
+    ]:
+        fp.path.value = text
+        assert not fp.load_workspace()
+        assert expect in fp.message.text, fp.message.text
+        assert session.context.store.result is None
+    other = compute_workspace(asym, Grid.default(asym, step=0.5), kinds=["sfw"])
+    other.save(tmp_path / "asym")
+    fp.path.value = str(tmp_path / "asym")
+    assert not fp.load_workspace()
+    assert "computed for robot" in fp.message.text
+    fp.path.value = str(tmp_path / "ws")
+    assert fp.load_workspace(), fp.message.text
+    wp = session.workspace_panel
+    assert [r[0] for r in wp.rows] == ["sfw", "pinv"]
+    assert int(wp.rows[0][1]) == int(res.mask("sfw").sum())
+    assert "loaded from" in wp.source.content and "by this viewer" in wp.source.content
+
+
+def test_load_a_robot_toml_from_the_gui(session, craft, tmp_path):
+    fp = session.files_panel
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[platform]\nmass = -1\n')
+    fp.path.value = str(bad)
+    assert not fp.load_robot()
+    assert "robot not loaded" in fp.message.text and "bad.toml" in fp.message.text
+    assert session.robot.name == "craft"
+    fp.path.value = str(_heavier_craft_toml(tmp_path))
+    assert fp.load_robot(), fp.message.text
+    assert session.robot.name == "craft_heavy" and session.context.robot is session.robot
+    assert session.context.store.result is None  # the old workspace was another robot's
+    assert "loaded robot 'craft_heavy'" in session.files_panel.message.text
+    # the rebuilt tab shows the new robot's tensions at the kept pose
+    pose = session.pose_panel.pose()
+    np.testing.assert_allclose(pose, PAPER_POSE)
+    ref = solve_tensions(session.robot, pose)
+    old = solve_tensions(craft, pose)
+    assert np.abs(ref.tau[0] - old.tau[0]).max() > 1.0  # 2 kg more: other tensions
+    for i, row in enumerate(session.pose_panel.rows):
+        assert float(row[1]) == pytest.approx(ref.tau[0, i], abs=0.006)
+    np.testing.assert_allclose(session.cables.state.tau, ref.tau[0], atol=1e-9)
+
+
+def test_compare_two_designs(session, craft, tmp_path):
+    from cdpr_ws import load_robot
+    from cdpr_ws.workspace import Grid, compute_workspace
+
+    heavy = load_robot(_heavier_craft_toml(tmp_path, mass=30.0))
+    a = compute_workspace(craft, Grid.default(craft, step=0.25), kinds=["sfw"])
+    box = np.column_stack([a.grid.box_min, a.grid.box_max]).reshape(-1)
+    box[0:2] += 2 * 0.25  # B's grid shifted by two steps along x
+    b = compute_workspace(heavy, Grid.from_box(box, 0.25), kinds=["sfw"])
+    a.save(tmp_path / "a")
+    b.save(tmp_path / "b")
+    fp = session.files_panel
+    fp.path_a.value, fp.path_b.value, fp.compare_kind.value = str(tmp_path / "a"), "", "sfw"
+    assert not fp.compare() and "design B: type a path" in fp.message.text
+    fp.path_b.value = str(tmp_path / "b")
+    fp.compare_kind.value = "pinv"
+    assert not fp.compare() and "no set 'pinv'" in fp.message.text
+    fp.compare_kind.value = "sfw"
+    assert fp.compare(), fp.message.text
+    sa, sb = _coords(a, "sfw"), _coords(b, "sfw")
+    want = {"only_a": sa - sb, "only_b": sb - sa, "both": sa & sb}
+    assert want["only_a"] and want["both"]  # a heavier platform: a smaller SFW
+    rows = {r[0]: r for r in fp.compare_rows}
+    for part, pts in want.items():
+        assert int(rows[part.replace("_", " ")][1]) == len(pts)
+        assert float(rows[part.replace("_", " ")][2]) == pytest.approx(len(pts) * 0.25**3, abs=6e-4)
+        node = fp.nodes().get(part)
+        if pts:
+            got = {tuple(p) for p in np.round(np.asarray(node.points) * 1000).astype(int)}
+            assert got == pts
+            np.testing.assert_array_equal(
+                np.asarray(node.colors).reshape(-1, 3)[0],
+                {"only_a": (23, 190, 207), "only_b": (227, 119, 194), "both": (127, 127, 127)}[
+                    part
+                ],
+            )
+    assert int(rows["A: sfw"][1]) == len(sa) and int(rows["B: sfw"][1]) == len(sb)
+    fp.show_compare.value = False
+    assert fp.nodes() == {}
+    # a grid off the lattice is refused
+    box[0:2] += 0.1
+    c = compute_workspace(heavy, Grid.from_box(box, 0.25), kinds=["sfw"])
+    c.save(tmp_path / "c")
+    fp.path_b.value = str(tmp_path / "c")
+    assert not fp.compare() and "do not coincide" in fp.message.text
+
+
+def test_export_the_release_plots_as_html(session):
+    fp = session.files_panel
+    from cdpr_ws.errors import InputError
+
+    with pytest.raises(InputError, match="no release is planned"):
+        fp.plots_html()
+    assert session.release_panel.plan()
+    html = fp.plots_html().decode()
+    assert html.startswith("<!DOCTYPE html>") and "release of cable 1" in html
+    assert html.count("Plotly.newPlot") == 2  # both figures
+    assert "cable 1 max" in html and "feasible polygon" in html and "tau 8" in html
+    # plotly.js inlined (several MB), not fetched: the page opens offline
+    assert 'src="http' not in html and len(html) > 1_000_000

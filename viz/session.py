@@ -18,7 +18,8 @@ from cdpr_ws.errors import CdprError
 from cdpr_ws.robot import Robot
 from cdpr_ws.tension import solve_tensions
 
-from .panels.pose import ES_BOUNDS, F_ADM_BOUNDS, PosePanel, default_pose
+from .panels.files import FilesPanel
+from .panels.pose import ES_BOUNDS, F_ADM_BOUNDS, PosePanel, check_pose, default_pose
 from .panels.release import ReleasePanel
 from .panels.workspace import WorkspacePanel
 from .scene import CableScene, add_frame
@@ -45,6 +46,16 @@ class ViewerContext:
     initial_pose: np.ndarray | None = None
     sessions: list = field(default_factory=list)
     hide_scene: bool = False
+
+    def switch_robot(self, robot: Robot, source: str, by: str) -> None:
+        """Show ``robot`` in every tab: the workspace is dropped (it belongs to the old
+        robot) and every session is rebuilt, with a note naming who loaded it."""
+        self.store.reset(robot)
+        self.robot = robot
+        self.initial_pose = None
+        note = f"{by} loaded robot {robot.name!r} from {source} for every tab"
+        for session in list(self.sessions):
+            session.rebuild(note)
 
 
 class ViewerSession:
@@ -79,16 +90,11 @@ class ViewerSession:
         label: str | None = None,
     ) -> None:
         self.context = context
-        self.robot = context.robot
         self.gui = gui
         self.scene = scene
         self.client = client
         self.lock = threading.RLock()
         self.closed = False
-        pose = context.initial_pose
-        pose = default_pose(self.robot) if pose is None else np.asarray(pose, dtype=float)
-        self.tension = None
-        self.shown = "pose"
         if label is None:
             label = f"tab {client.client_id}" if client is not None else "this viewer"
         self.label = label
@@ -97,6 +103,18 @@ class ViewerSession:
         else:  # several sessions may share the server's tree
             ViewerSession._count += 1
             self.root_name = f"/cdpr{ViewerSession._count}"
+        pose = context.initial_pose
+        self._build(None if pose is None else np.asarray(pose, dtype=float))
+
+    def _build(self, pose: np.ndarray | None) -> None:
+        """Build the tabs and the scene nodes for ``context.robot`` at ``pose`` (None: the
+        robot's default pose)."""
+        context = self.context
+        self.robot = context.robot
+        pose = default_pose(self.robot) if pose is None else pose
+        self.tension = None
+        self.shown = "pose"
+        scene, gui = self.scene, self.gui
         with self.lock:  # store events wait until the session is whole
             self.root = scene.add_frame(
                 self.root_name, show_axes=False, visible=not context.hide_scene
@@ -108,9 +126,34 @@ class ViewerSession:
                 self.pose_panel = PosePanel(self, gui, pose)
             with self.tabs.add_tab("Workspace"):
                 self.workspace_panel = WorkspacePanel(self, gui, scene)
+                self.files_panel = FilesPanel(self, gui, scene)
             with self.tabs.add_tab("Release"):
                 self.release_panel = ReleasePanel(self, gui)
             self.pose_changed()
+
+    def rebuild(self, note: str = "") -> None:
+        """Rebuild the tabs and nodes for the context's (new) robot, keeping the pose
+        when it is inside the new frame; ``note`` is shown in the Files folder."""
+        with self.lock:
+            if self.closed:
+                return
+            pose = self.pose_panel.pose()
+            self.release_panel.stop()
+            self.workspace_panel.close()
+            self._teardown()
+            if check_pose(self.context.robot, pose) is not None:
+                pose = None
+            self._build(pose)
+            if note:
+                self.files_panel.message.show(note, "info")
+
+    def _teardown(self) -> None:
+        self.files_panel.remove_nodes()
+        self.workspace_panel.remove_nodes()
+        for node in self.robot_nodes():
+            node.remove()
+        self.root.remove()
+        self.tabs.remove()
 
     # --------------------------------------------------------------- physics
     def default_f_adm(self) -> float:
@@ -181,8 +224,4 @@ class ViewerSession:
         self.workspace_panel.close()
         if self.client is None:
             with self.lock:
-                self.workspace_panel.remove_nodes()
-                for node in self.robot_nodes():
-                    node.remove()
-                self.root.remove()
-                self.tabs.remove()
+                self._teardown()

@@ -81,6 +81,17 @@ class WorkspaceStore:
             raise InputError(f"{folder}: not loaded, a computation is running")
         self.show(result, f"loaded from {folder}" + (f" by {owner}" if owner else ""), owner)
 
+    def reset(self, robot: Robot) -> None:
+        """Drop the result and serve ``robot`` from now on (raises InputError while a
+        computation runs)."""
+        if self.running:
+            raise InputError("a workspace computation is running; wait for it to end")
+        self.robot = robot
+        self.result = None
+        self.source = ""
+        self.owner = ""
+        self.progress = 0.0
+
     def show(self, result: Any, source: str, owner: str = "") -> None:
         """Make ``result`` (a ``WorkspaceResult``) the one every tab shows."""
         self.result = result
