@@ -13,20 +13,38 @@ result is shared, and says which tab computed or loaded it.
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+import plotly.graph_objects as go
 import viser
 
 from cdpr_ws.robot import Robot
+from cdpr_ws.tension import solve_tensions
 
+from .colors import tension_colors
+from .panels.pose import default_pose
 from .scene import frame_box
 from .session import ViewerContext, ViewerSession
 from .workspace_store import WorkspaceStore
 
-__all__ = ["ViewerApp"]
+__all__ = ["ViewerApp", "release_free_memory"]
+
+
+def release_free_memory() -> None:
+    """Collect garbage and hand the freed heap back to the system (glibc's
+    ``malloc_trim``; nothing elsewhere), so that the server's resident memory falls
+    back once a tab's messages and scene are freed instead of staying at its peak."""
+    gc.collect()
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:  # not glibc
+        return
+    libc.malloc_trim(0)
 
 
 class ViewerApp:
@@ -67,6 +85,7 @@ class ViewerApp:
         self._configure(self.server.gui)
         self._place_camera()
         self.server.scene.set_up_direction("+z")
+        self._warm_up()
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
 
@@ -101,6 +120,18 @@ class ViewerApp:
         cam.position = tuple(float(v) for v in eye + shift)
         cam.up = (0.0, 0.0, 1.0)
 
+    def _warm_up(self) -> None:
+        """Do once, before any tab connects, what the first tab would otherwise pay for:
+        load the compiled tension model, the colour tables and plotly. The server's
+        memory before the first tab then already holds them, and a tab's cost is its
+        own (docs/viewer.md, "Load and memory")."""
+        robot = self.context.robot
+        pose = self.context.initial_pose
+        pose = default_pose(robot) if pose is None else pose
+        res = solve_tensions(robot, np.asarray(pose, dtype=float))
+        tension_colors(res.tau[0], robot.t_min, robot.t_max, bool(res.found[0]))
+        go.Figure(go.Scatter(x=[0.0], y=[0.0]))
+
     # ------------------------------------------------------------- clients
     def _on_connect(self, client: viser.ClientHandle) -> None:
         self._configure(client.gui)
@@ -116,6 +147,7 @@ class ViewerApp:
                 self.context.sessions.remove(session)
         if session is not None:
             session.close()
+        release_free_memory()
 
     # ------------------------------------------------------------- lifetime
     def stop(self) -> None:
