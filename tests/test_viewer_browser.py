@@ -8,7 +8,7 @@ every request to a host other than 127.0.0.1 aborted) serves three tests:
   robot's nodes change the canvas (rendered with and without them); a layer's pixels
   have the palette's colour; the Workspace tab's release-map checkbox and the Release
   tab's Plan button, clicked in the page, draw the release map and the polygon plot;
-  a second tab has its own pose;
+  the exported view is a rendered PNG; a second tab has its own pose;
 * the same checks on a viewer started with the test-only ``hide_scene`` switch must
   fail: this proves they see the scene.
 
@@ -107,7 +107,7 @@ def _near(img: np.ndarray, rgb, tol: int = 6) -> int:
     return int(np.count_nonzero(np.all(np.abs(img - np.asarray(rgb)) <= tol, axis=-1)))
 
 
-def _settle(seconds: float = 1.2) -> None:
+def _settle(seconds: float = 0.8) -> None:
     time.sleep(seconds)  # a scene update reaches the canvas within a few frames
 
 
@@ -145,9 +145,10 @@ def check_scene(page, app, tries: int = 6) -> float:
     raise AssertionError(f"scene not drawn: the robot's nodes change {diff:.2%} of the canvas")
 
 
-def check_layers(page, app) -> dict:
+def check_layers(page, app, tries: int = 12) -> dict:
     """The SFW layer's pixels have the palette's colour (not its linearised value); the
-    release map, ticked in the page's Workspace tab, draws several of its classes."""
+    release map, ticked in the page's Workspace tab, draws several of its classes. Each
+    is looked for in up to ``tries`` screenshots, 0.5 s apart."""
     from cdpr_ws.palette import LAYER_COLORS
     from cdpr_ws_viz.colors import display_colors, releasable_colors
 
@@ -155,11 +156,15 @@ def check_layers(page, app) -> dict:
     canvas = page.locator("canvas").first
     wp = session.workspace_panel
     wp.toggles["sfw"].value = True
-    _settle(2.0)
-    img = _rgb(canvas.screenshot())
-    (ARTIFACTS / "viewer-sfw-canvas.png").write_bytes(canvas.screenshot())
-    green = _near(img, LAYER_COLORS["sfw"])
-    dark = _near(img, display_colors(np.array(LAYER_COLORS["sfw"])))  # the old bug's colour
+    for _ in range(tries):
+        _settle(0.5)
+        png = canvas.screenshot()
+        img = _rgb(png)
+        green = _near(img, LAYER_COLORS["sfw"])
+        dark = _near(img, display_colors(np.array(LAYER_COLORS["sfw"])))  # the old bug's
+        if green > MIN_LAYER_PIXELS and green > 10 * dark:
+            break
+    (ARTIFACTS / "viewer-sfw-canvas.png").write_bytes(png)
     assert green > MIN_LAYER_PIXELS and green > 10 * dark, (
         f"the sfw points are not drawn in the palette's green: {green} px of "
         f"{LAYER_COLORS['sfw']}, {dark} px of its linearised value"
@@ -169,12 +174,15 @@ def check_layers(page, app) -> dict:
     page.get_by_role("tab", name="Workspace").click()
     page.get_by_text("release map", exact=True).first.click()
     page.locator(".cdpr-map-legend").first.wait_for(timeout=30000)
-    _settle(2.0)
-    img = _rgb(canvas.screenshot())
     m = session.robot.m
     classes = releasable_colors(np.arange(m + 1), m)
-    per_class = [_near(img, c) for c in classes]
-    drawn = [c for c, n in enumerate(per_class) if n > MIN_LAYER_PIXELS // 3]
+    for _ in range(tries):
+        _settle(0.5)
+        img = _rgb(canvas.screenshot())
+        per_class = [_near(img, c) for c in classes]
+        drawn = [c for c, n in enumerate(per_class) if n > MIN_LAYER_PIXELS // 3]
+        if len(drawn) >= 3:
+            break
     assert len(drawn) >= 3, f"release map not drawn: pixels per count {per_class}"
     return {"sfw_pixels": green, "release_map_pixels": per_class}
 
@@ -223,6 +231,18 @@ def _page(browser, app):
     page = _open(ctx, app.url)
     _dismiss_notifications(page)
     return ctx, page
+
+
+def check_export(app) -> None:
+    """*Export view as PNG* renders the tab's view: a PNG of the export size with the
+    frame's dark edges on it."""
+    from cdpr_ws_viz.panels.files import EXPORT_SIZE, FilesPanel
+
+    png = FilesPanel.view_png(_session(app).client)
+    (ARTIFACTS / "viewer-export.png").write_bytes(png)
+    img = _rgb(png)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and img.shape[:2] == EXPORT_SIZE
+    assert np.count_nonzero(img.max(axis=-1) < 120) > 500, "the exported view is blank"
 
 
 def check_panels(page) -> None:
@@ -275,6 +295,7 @@ def test_the_scene_the_release_map_and_the_polygon_are_drawn(browser, saved_work
             check_panels(page)
             assert check_scene(page, app) > SCENE_DIFF
             page.locator("canvas").first.screenshot(path=str(ARTIFACTS / "viewer-canvas.png"))
+            check_export(app)
             check_layers(page, app)
             page.screenshot(path=str(ARTIFACTS / "viewer-release-map.png"))
             check_polygon_plot(page)
@@ -295,7 +316,7 @@ def test_the_checks_fail_when_the_scene_is_hidden(browser, saved_workspace):
             with pytest.raises(AssertionError, match="scene not drawn"):
                 check_scene(page, app, tries=2)
             with pytest.raises(AssertionError, match="not drawn in the palette"):
-                check_layers(page, app)
+                check_layers(page, app, tries=3)
         finally:
             ctx.close()
     finally:
