@@ -916,3 +916,48 @@ def test_export_the_release_plots_as_html(session):
     assert "cable 1 max" in html and "feasible polygon" in html and "tau 8" in html
     # plotly.js inlined (several MB), not fetched: the page opens offline
     assert 'src="http' not in html and len(html) > 1_000_000
+
+
+def test_retreat_path_in_3d_with_polygon_and_tensions(session, craft):
+    from cdpr_ws.release import make_profile
+    from cdpr_ws.retreat import plan_retreat
+
+    start = np.array([0.8, 0.8, 1.2, 0, 0, 0])  # outside RSFW_1 (see above)
+    session.pose_panel.set_pose(start)
+    rp = session.release_panel
+    rp.cable.value = "1"
+    rp.retreat.value = True
+    assert rp.plan(), rp.message.text
+    ref = plan_retreat(
+        craft,
+        start,
+        1,
+        profile=make_profile("trapezoid", 0.2, 0.2, 0.2),
+        f_adm=session.default_f_adm(),
+        es=craft.cable.es_calibrated,
+    )
+    assert ref.found and ref.moved
+    assert "retreat: the platform moves" in rp.message.text
+    # the path in 3-D: the plan's positions, ending at its target
+    path, target = session.path_nodes
+    seg = np.asarray(path.points)
+    np.testing.assert_allclose(seg[:, 0], ref.pose[:-1, :3], atol=1e-5)
+    np.testing.assert_allclose(seg[:, 1], ref.pose[1:, :3], atol=1e-5)
+    np.testing.assert_allclose(np.asarray(target.points)[0], ref.target_pose[:3], atol=1e-5)
+    for frac in (0.3, 0.7, 1.0):
+        i = int(frac * (ref.samples - 1))
+        rp.time.value = float(ref.t[i])
+        np.testing.assert_allclose(session.cables.state.pose, ref.pose[i], atol=1e-9)
+        np.testing.assert_allclose(session.cables.state.tau, ref.tau[i], atol=1e-6)
+        # the polygon of that sample: lambda* of the solver with its wrench and bound
+        hi = craft.t_max.copy()
+        hi[0] = ref.t_max_k[i]
+        sol = solve_tensions(craft, ref.pose[i], w_ext=ref.w_ext[i], t_max=hi, method="polygon")
+        traces = {tr.name: tr for tr in rp.polygon_plot.figure.data}
+        lam = np.array([traces["lambda*"].x[0], traces["lambda*"].y[0]])
+        np.testing.assert_allclose(lam, sol.lam[0], atol=1e-6)
+    tf = {tr.name: tr for tr in rp.tension_plot.figure.data}
+    np.testing.assert_allclose(tf["t_max,k"].y, ref.t_max_k, atol=1e-9)
+    # a pose change removes the path and the plots
+    session.pose_panel.set_pose(PAPER_POSE)
+    assert session.path_nodes == [] and len(rp.polygon_plot.figure.data) == 0

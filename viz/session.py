@@ -15,9 +15,12 @@ import numpy as np
 import viser
 
 from cdpr_ws.errors import CdprError
+from cdpr_ws.palette import LAMBDA_COLOR
+from cdpr_ws.palette import rgb as palette_rgb
 from cdpr_ws.robot import Robot
 from cdpr_ws.tension import solve_tensions
 
+from .colors import display_colors
 from .panels.files import FilesPanel
 from .panels.pose import ES_BOUNDS, F_ADM_BOUNDS, PosePanel, check_pose, default_pose
 from .panels.release import ReleasePanel
@@ -114,6 +117,7 @@ class ViewerSession:
         pose = default_pose(self.robot) if pose is None else pose
         self.tension = None
         self.shown = "pose"
+        self.path_nodes: list = []
         scene, gui = self.scene, self.gui
         with self.lock:  # store events wait until the session is whole
             self.root = scene.add_frame(
@@ -148,6 +152,7 @@ class ViewerSession:
                 self.files_panel.message.show(note, "info")
 
     def _teardown(self) -> None:
+        self.show_path(None)
         self.files_panel.remove_nodes()
         self.workspace_panel.remove_nodes()
         for node in self.robot_nodes():
@@ -162,13 +167,49 @@ class ViewerSession:
 
         return float(admissible_force())
 
+    def thresholds_inputs(self) -> tuple[float, float]:
+        """(f_adm [N], ES [N]) typed in the Pose tab (raises InputError)."""
+        f_adm = read_number(self.pose_panel.f_adm.value, "f_adm", *F_ADM_BOUNDS, "N")
+        es = read_number(self.pose_panel.es.value, "ES", *ES_BOUNDS, "N", lo_open=True)
+        return f_adm, es
+
     def thresholds(self, tau: np.ndarray) -> np.ndarray:
         """Detection thresholds tau_adm (m,) [N] at feed-forward tensions ``tau`` [N]."""
         from cdpr_ws.collision import tension_threshold
 
-        f_adm = read_number(self.pose_panel.f_adm.value, "f_adm", *F_ADM_BOUNDS, "N")
-        es = read_number(self.pose_panel.es.value, "ES", *ES_BOUNDS, "N", lo_open=True)
+        f_adm, es = self.thresholds_inputs()
         return np.asarray(tension_threshold(tau, f_adm, es), dtype=float)
+
+    def show_path(self, points: np.ndarray | None) -> None:
+        """Draw a platform path (N, 3) [m] as a polyline with its end marked, or remove
+        it (None)."""
+        with self.lock:
+            for node in self.path_nodes:
+                node.remove()
+            self.path_nodes = []
+            if points is None or self.closed or len(points) < 2:
+                return
+            pts = np.asarray(points, dtype=np.float32)
+            seg = np.stack([pts[:-1], pts[1:]], axis=1)
+            color = palette_rgb(LAMBDA_COLOR)
+            self.path_nodes = [
+                self.scene.add_line_segments(
+                    f"{self.root_name}/retreat/path",
+                    points=seg,
+                    colors=display_colors(np.array(color)),
+                    thickness=3.0,
+                    thickness_units="screen",
+                ),
+                self.scene.add_point_cloud(
+                    f"{self.root_name}/retreat/target",
+                    points=pts[-1:],
+                    colors=color,
+                    point_size=0.06,
+                    point_shape="circle",
+                    point_shading="flat",
+                    precision="float32",
+                ),
+            ]
 
     def pose_changed(self) -> None:
         """Solve the tensions at the slider pose and show them (Pose tab and scene).

@@ -84,6 +84,12 @@ class ReleasePanel:
             hint="outside RSFW_k, stop the bound at the lowest "
             "tension cable k can reach instead of failing",
         )
+        self.retreat = gui.add_checkbox(
+            "retreat (move into RSFW_k)",
+            False,
+            hint="plan a retreat with cdpr_ws.retreat.plan_retreat: the platform moves to "
+            "a pose inside RSFW_k while cable k is released",
+        )
         self.plan_button = gui.add_button("Plan release at the current pose")
         self.plan_button.on_click(lambda _e: self.plan())
         self.message = MessageBox(gui)
@@ -142,6 +148,8 @@ class ReleasePanel:
                 warnings.simplefilter("always", IsoTransientWarning)
                 profile = make_profile(self.profile.value, rise, hold, fall)
             notes = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
+            if self.retreat.value:
+                return self._plan_retreat(pose, profile, notes)
             traj = release_trajectory(
                 session.robot,
                 pose,
@@ -200,6 +208,53 @@ class ReleasePanel:
             self.show_time()
         return True
 
+    def _plan_retreat(self, pose: np.ndarray, profile, notes: list[str]) -> bool:
+        from cdpr_ws.retreat import plan_retreat
+
+        session = self.session
+        try:
+            f_adm = session.thresholds_inputs()
+            plan = plan_retreat(
+                session.robot,
+                pose,
+                int(self.cable.value),
+                profile=profile,
+                f_adm=f_adm[0],
+                es=f_adm[1],
+            )
+        except CdprError as err:
+            self.message.show(f"retreat not planned: {err}")
+            return False
+        k = plan.cable
+        if not plan.found:
+            self.message.show(f"no retreat: {plan.reason}", "error")
+            return False
+        view = RetreatTrajectory(session.robot, plan)
+        self.trajectory = view
+        self._cleared = None
+        if plan.moved:
+            target = " ".join(f"{v:.2f}" for v in plan.target_pose[:3])
+            head = (
+                f"retreat: the platform moves {plan.path_length:.2f} m to [{target}] m in "
+                f"{plan.motion_time:.2f} s; cable {k} is released after "
+                f"{plan.time_to_release:.3f} s"
+            )
+        else:
+            head = f"retreat: the pose is inside RSFW_{k}, cable {k} is released in place"
+        self.message.show("\n".join([head, *notes]), "warning" if notes else "info")
+        polys = [view.polygon(i) for i in (0, view.samples // 2, view.samples - 1)]
+        self._box = polygon_view(polys, pad=VIEW_PAD)
+        session.show_path(plan.pose[:, :3])
+        self.time.max = float(view.t[-1])
+        self.time.step = float(view.dt)
+        self.time.disabled = False
+        self.play_button.disabled = False
+        if self.time.value != 0.0:
+            self.time.value = 0.0  # calls show_time
+        else:
+            self.show_time()
+        return True
+
     def invalidate(self) -> None:
         """Forget the plan and clear its plots and messages (the pose changed): a plot
         of another pose never stays on screen."""
@@ -216,6 +271,7 @@ class ReleasePanel:
             return
         self._cleared = why
         self.trajectory = None
+        self.session.show_path(None)
         self.polygon = None
         self.time.disabled = True
         self.play_button.disabled = True
@@ -248,7 +304,8 @@ class ReleasePanel:
                 f"t = {t:.3f} s, t_max,{k} = {traj.t_max_k[i]:.2f} N: **infeasible**, the "
                 "polygon is empty"
             )
-        self.session.show_release(traj.pose, tau, found)
+        pose = traj.pose if np.ndim(traj.pose) == 1 else traj.pose[i]
+        self.session.show_release(pose, tau, found)
 
     # ------------------------------------------------------------ playback
     def toggle_play(self) -> None:
@@ -301,6 +358,46 @@ class ReleasePanel:
         self._playing.clear()
         if not self.session.closed:
             self.play_button.label = "Play"
+
+
+class RetreatTrajectory:
+    """A :class:`cdpr_ws.retreat.RetreatPlan` seen as the release panel sees a
+    ``ReleaseTrajectory``: per-sample poses, tensions, bounds and polygons.
+
+    Attributes:
+        plan: the plan; t, tau, t_max_k, s, pose, found: its samples; dt [s].
+    """
+
+    def __init__(self, robot, plan) -> None:
+        self.robot = robot
+        self.plan = plan
+        self.cable = plan.cable
+        self.index = plan.index
+        self.m = plan.m
+        self.t = plan.t
+        self.tau = plan.tau
+        self.t_max_k = plan.t_max_k
+        self.s = plan.s
+        self.pose = plan.pose
+        self.found = plan.found_samples
+        self.samples = plan.samples
+        self.dt = float(plan.t[1] - plan.t[0]) if plan.samples > 1 else 0.01
+        self.t_min = plan.t_min
+
+    def sample_at(self, t: float) -> int:
+        """Index of the sample nearest to time t [s]."""
+        return int(np.argmin(np.abs(self.t - float(t))))
+
+    def polygon(self, i: int):
+        """The feasibility polygon at sample i: pose, gravity + inertia wrench and the
+        applied bound of cable k of that sample."""
+        from cdpr_ws.polygon import feasibility_polygon
+
+        hi = self.plan.t_max.copy()
+        hi[self.index] = self.t_max_k[i]
+        return feasibility_polygon(
+            self.robot, self.pose[i], self.plan.t_min, hi, self.plan.w_ext[i]
+        )
 
 
 def cable_key_html(m: int) -> str:
