@@ -29,8 +29,9 @@ def main() -> None:
         session = ViewerSession(context, server.gui, server.scene)
         print("cable tensions [N]:", np.round(session.cables.state.tau, 2))
         release = session.release_panel
-        release.rise.value, release.hold.value, release.fall.value = 0.2, 0.2, 0.2
-        release.dt.value = 0.0025  # t_max,1 = 80 - 400 t N hits 9 N and 3 N on samples
+        # the number fields are text, read as typed
+        release.rise.value, release.hold.value, release.fall.value = "0.2", "0.2", "0.2"
+        release.dt.value = "0.0025"  # t_max,1 = 80 - 400 t N hits 9 N and 3 N on samples
         if not release.plan():
             print(release.message.text)
             return
