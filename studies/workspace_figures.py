@@ -40,6 +40,7 @@ from matplotlib.colors import ListedColormap
 from scipy.ndimage import binary_erosion
 
 from cdpr_ws import load_robot
+from cdpr_ws.palette import MIN_TENSION_CMAP, RELEASABLE_CMAP
 from cdpr_ws.plotting import cable_color, save_figure
 from cdpr_ws.workspace import Grid, WorkspaceResult, compute_workspace
 
@@ -185,12 +186,12 @@ def release_map_figure(res: WorkspaceResult, slices: list[float], out: Path) -> 
         iz = slice_index(res, z)
         count = np.where(sfw[:, :, iz], res.releasable[:, :, iz].astype(float), np.nan)
         im = axes[0, q].imshow(
-            count.T, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=res.m
+            count.T, origin="lower", extent=extent, cmap=RELEASABLE_CMAP, vmin=0, vmax=res.m
         )
         axes[0, q].set_title(f"releasable cables, z = {zs[iz]:.2f} m", fontsize=9)
         low = res.min_tension[0, :, :, iz].astype(float)
         im2 = axes[1, q].imshow(
-            low.T, origin="lower", extent=extent, cmap="magma_r", vmin=0, vmax=res.t_max[0]
+            low.T, origin="lower", extent=extent, cmap=MIN_TENSION_CMAP, vmin=0, vmax=res.t_max[0]
         )
         axes[1, q].set_title(f"min_tension_1 [N], z = {zs[iz]:.2f} m", fontsize=9)
         for ax in axes[:, q]:
