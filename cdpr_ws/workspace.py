@@ -39,8 +39,10 @@ from typing import Any
 import numpy as np
 
 from . import io as cdpr_io
+from .capacity import capacity_margin
 from .errors import DataFileError, InputError, UnknownNameError
 from .feasibility import FEAS_TOL, classify_set
+from .interference import interference_free
 from .robot import Robot, robot_from_toml
 from .sets import LoadSet, OrientationSet
 
@@ -54,9 +56,24 @@ __all__ = [
     "load_workspace",
 ]
 
-KINDS = ("sfw", "pinv", "rsfw", "release_safe")
+KINDS = (
+    "sfw",
+    "pinv",
+    "rsfw",
+    "release_safe",
+    "interference_free",
+    "sfw_interference_free",
+    "capacity",
+)
 """Kind names accepted by :func:`compute_workspace`; ``rsfw`` means every ``rsfw_k``,
-and ``rsfw_<k>`` (k = 1..m) one of them."""
+and ``rsfw_<k>`` (k = 1..m) one of them. ``all`` is sfw, pinv, every rsfw_k and
+release_safe; the interference kinds and ``capacity`` are asked for by name."""
+
+GEOMETRY_KINDS = ("interference_free", "sfw_interference_free", "capacity")
+"""Kinds computed from the geometry after the classification: ``interference_free``
+(no two cables closer than the clearance, no cable through the platform box; a mask
+without a margin, NaN), ``sfw_interference_free`` (both; its margin is the SFW's) and
+``capacity`` (the SFW with its capacity margin [N] as the margin: docs/workspace.md)."""
 
 FORMAT_VERSION = 1
 NPZ_NAME = "workspace.npz"
@@ -250,7 +267,7 @@ def expand_kinds(kinds: Iterable[str] | str | None, m: int) -> tuple[str, ...]:
             want.add(kind)
         else:
             raise UnknownNameError("workspace kind", kind, ("all", *KINDS, f"rsfw_1..rsfw_{m}"))
-    order = ["sfw", "pinv", *names, "release_safe"]
+    order = ["sfw", "pinv", *names, "release_safe", *GEOMETRY_KINDS]
     return tuple(k for k in order if k in want)
 
 
@@ -405,7 +422,8 @@ class WorkspaceResult:
         return mesh
 
     def volumes(self) -> dict[str, Any]:
-        """``{"sfw", "pinv", "rsfw": {"1".."m"}, "release_safe"}`` [m^3], None if absent."""
+        """``{"sfw", "pinv", "rsfw": {"1".."m"}, "release_safe"}`` [m^3], None if absent,
+        plus each geometry kind computed (``interference_free``, ...)."""
         return self._shaped(self.volume)
 
     def counts(self) -> dict[str, Any]:
@@ -427,6 +445,7 @@ class WorkspaceResult:
             "pinv": get("pinv"),
             "rsfw": {str(k): get(f"rsfw_{k}") for k in range(1, self.m + 1)},
             "release_safe": get("release_safe"),
+            **{k: get(k) for k in GEOMETRY_KINDS if k in self.masks},
         }
 
     def summary(self) -> dict[str, Any]:
@@ -456,6 +475,7 @@ class WorkspaceResult:
             "loads": self.loads,
             "orientation_set": self.orientation_set,
             "margin_summary": self.margin_summary("sfw"),
+            "capacity_summary": self.margin_summary("capacity"),
         }
 
     # --------------------------------------------------------------- saving
@@ -759,11 +779,12 @@ def compute_workspace(
             method=method,
             release_map=release,
             tol=tol,
-            sfw="sfw" in names,
+            sfw="sfw" in names or any(k in names for k in GEOMETRY_KINDS[1:]),
             rsfw=lp_cols,
             cancel=cancel,
         )
-        arrays.store(slice(start, stop), res, tol)
+        extra = _geometry_values(robot, grid.positions(start, stop), rpys, loads, names, res)
+        arrays.store(slice(start, stop), res, tol, extra)
         return stop - start, int(np.count_nonzero(res.lp)), res.method
 
     bar = _progress_bar(robot, grid.n_points) if progress_bar else None
@@ -787,6 +808,42 @@ def compute_workspace(
     )
 
 
+def _geometry_values(
+    robot: Robot,
+    positions: np.ndarray,
+    rpys: np.ndarray,
+    loads: LoadSet | None,
+    names: tuple[str, ...],
+    res: Any,
+) -> dict[str, np.ndarray]:
+    """Margin-like values of the :data:`GEOMETRY_KINDS` asked for, at ``positions``
+    (n, 3) and every orientation of ``rpys`` (o, 3): a point must pass at every
+    orientation (and, for ``capacity``, every load vertex; the least margin is kept).
+    ``interference_free``: 0 where free, -inf where not; ``sfw_interference_free``: the
+    SFW margin where free; ``capacity``: the capacity margin [N] (negative outside the
+    SFW)."""
+    out: dict[str, np.ndarray] = {}
+    n = positions.shape[0]
+    want_free = "interference_free" in names or "sfw_interference_free" in names
+    free = np.ones(n, dtype=bool)
+    capacity = np.full(n, np.inf)
+    for rpy in np.atleast_2d(rpys):
+        poses = np.hstack([positions, np.broadcast_to(rpy, (n, 3))])
+        if want_free:
+            free &= interference_free(robot, poses)
+        if "capacity" in names:
+            vertices = [None] if loads is None or loads.empty else loads.vertices(robot, rpy)
+            for w in vertices:
+                capacity = np.minimum(capacity, capacity_margin(robot, poses, w).margin)
+    if "interference_free" in names:
+        out["interference_free"] = np.where(free, 0.0, -np.inf)
+    if "sfw_interference_free" in names:
+        out["sfw_interference_free"] = np.where(free, res.margin_sfw, -np.inf)
+    if "capacity" in names:
+        out["capacity"] = capacity
+    return out
+
+
 class _WorkspaceArrays:
     """The flat per-point outputs of :func:`compute_workspace`, filled chunk by chunk."""
 
@@ -802,10 +859,11 @@ class _WorkspaceArrays:
         self.min_t = np.empty((m, total), dtype=np.float32) if release_map else None
         self.rsfw_cols = [k - 1 for k in range(1, m + 1) if f"rsfw_{k}" in names]
 
-    def store(self, sl: slice, res: Any, tol: float) -> None:
+    def store(self, sl: slice, res: Any, tol: float, extra: dict | None = None) -> None:
         """The classification ``res`` of the points ``sl``: masks (margin >= -tol),
-        margins [N], releasable counts and minimum tensions [N]."""
-        values = {"sfw": res.margin_sfw, "pinv": res.margin_pinv}
+        margins [N], releasable counts and minimum tensions [N]; ``extra``: the values
+        of the geometry kinds (:func:`_geometry_values`)."""
+        values = {"sfw": res.margin_sfw, "pinv": res.margin_pinv, **(extra or {})}
         for k in self.rsfw_cols:
             values[f"rsfw_{k + 1}"] = res.margin_rsfw[:, k]
         if "release_safe" in self.names:
@@ -813,7 +871,8 @@ class _WorkspaceArrays:
         for k in self.names:
             self.masks[k][sl] = values[k] >= -tol
             if self.keep_margins:
-                self.kept[k][sl] = values[k]
+                # interference_free is a mask without a margin in N
+                self.kept[k][sl] = np.nan if k == "interference_free" else values[k]
         if self.releasable is not None:
             self.releasable[sl] = res.releasable_count
         if self.min_t is not None and res.min_tension is not None:

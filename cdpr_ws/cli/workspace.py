@@ -60,8 +60,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         default=["all"],
         metavar="KIND",
-        help="sets to compute: all (default), sfw, pinv, rsfw (every cable), rsfw_K "
-        "(cable K = 1..m), release_safe",
+        help="sets to compute: all (default: sfw, pinv, every rsfw_K, release_safe), sfw, "
+        "pinv, rsfw (every cable), rsfw_K (cable K = 1..m), release_safe, "
+        "interference_free, sfw_interference_free, capacity (the SFW with its capacity "
+        "margin [N]); e.g. --kinds all capacity interference_free",
     )
     parser.add_argument(
         "--method",
@@ -312,6 +314,12 @@ def _print_table(res, robot_name: str) -> None:
         print(
             "SFW margin [N]: min {min:.3g}, quartiles {q1:.3g} / {median:.3g} / {q3:.3g}, "
             "max {max:.3g} over {n} points".format(**summary)
+        )
+    cap = res.margin_summary("capacity")
+    if cap is not None and cap["n"]:
+        print(
+            "capacity margin [N]: min {min:.3g}, quartiles {q1:.3g} / {median:.3g} / "
+            "{q3:.3g}, max {max:.3g} over {n} SFW points".format(**cap)
         )
     if res.releasable is not None and has_sfw:
         hist = res.releasable_histogram()
