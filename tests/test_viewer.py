@@ -530,6 +530,35 @@ def test_release_map_layer_colours_points_by_count_and_min_tension(shown, ws_all
     assert "min_tension_3" in wp.map_legend.content and "[N]" in wp.map_legend.content
 
 
+def test_capacity_margin_map_and_geometry_compute(session, craft):
+    """A result with the capacity kind colours the SFW points by the capacity margin
+    (magma_r over [0, the largest margin]); the compute box asks for the geometry kinds."""
+    from cdpr_ws.capacity import capacity_margin
+    from cdpr_ws.workspace import Grid, compute_workspace
+
+    grid = Grid.default(craft, step=0.3)
+    res = compute_workspace(craft, grid, ["all", "capacity", "interference_free"])
+    session.context.store.show(res, "given by the test")
+    wp = session.workspace_panel
+    wp.toggles["release_map"].value = True
+    wp.map_mode.value = "capacity margin"
+    node = wp.node("release_map")
+    assert node is not None and node.visible
+    sel = _shell(res.mask("sfw"))
+    ref = capacity_margin(craft, grid.poses()).margin.reshape(grid.shape)  # independent
+    top = ref[res.mask("sfw")].max()
+    np.testing.assert_allclose(node.colors, _cmap("magma_r", ref[sel] / top), atol=3.0)
+    assert "capacity margin" in wp.map_legend.content and "[N]" in wp.map_legend.content
+    # interference_free is offered as an "other set"
+    assert "interference_free" in wp.other_kind.options
+    # the compute box: the store is started with the geometry kinds
+    started = []
+    wp.store.start = lambda g, kinds=None, owner="": started.append(kinds) or True
+    wp.geometry.value = True
+    assert wp.compute()
+    assert started and {"all", "capacity", "interference_free"} <= set(started[-1])
+
+
 def test_slice_tool_cross_section_hide_and_translucent(shown, ws_all):
     wp = shown.workspace_panel
     g = ws_all.grid

@@ -45,9 +45,13 @@ STANDARD_KINDS = ("sfw", "pinv", "release_safe")
 EXTRA_COLOR = (140, 86, 75)
 """RGB of a set the palette has no colour for (the ``other`` layer)."""
 
-MAP_MODES = ("releasable cables", "min_tension_k")
+MAP_MODES = ("releasable cables", "min_tension_k", "capacity margin")
 """What the release map colours a point by: the number of cables that can be released
-there (discrete), or the lowest tension cable k can be brought down to [N]."""
+there (discrete), the lowest tension cable k can be brought down to [N], or the
+capacity margin [N] (when the result has the ``capacity`` kind)."""
+
+GEOMETRY_KINDS = ("capacity", "interference_free", "sfw_interference_free")
+"""Kinds the "capacity and interference" box adds to a computation."""
 
 SLICE_AXES = ("off", "x", "y", "z")
 
@@ -122,6 +126,14 @@ def _mask_mesh(result: Any, mask: np.ndarray) -> Any:
     return part.mesh("part")
 
 
+def _capacity_top(res: Any) -> float:
+    """The top of the capacity colour scale [N]: the largest margin in the SFW (1 N when
+    there is none, so the scale never collapses)."""
+    values = np.asarray(res.margin("capacity")[res.mask("capacity")], dtype=float)
+    top = float(np.nanmax(values)) if values.size else 0.0
+    return top if top > 0 else 1.0
+
+
 class WorkspacePanel:
     """Layer toggles, release map, slice tool, volumes table and the computation.
 
@@ -192,6 +204,12 @@ class WorkspacePanel:
                 number_text(DEFAULT_STEP),
                 hint=f"grid spacing of the default box, {STEP_BOUNDS[0]:g} to {STEP_BOUNDS[1]:g} m",
             )
+            self.geometry = gui.add_checkbox(
+                "capacity and interference",
+                False,
+                hint="also compute the capacity margin and the interference-free sets "
+                "(about twice the time)",
+            )
             self.compute_button = gui.add_button("Compute workspace")
             self.compute_button.on_click(lambda _e: self.compute())
             self.progress = gui.add_progress_bar(0.0, animated=False)
@@ -225,7 +243,8 @@ class WorkspacePanel:
         except CdprError as err:
             self.message.show(f"workspace not computed: {err}")
             return False
-        if not self.store.start(grid, owner=self.session.label):
+        kinds = ("all", *GEOMETRY_KINDS) if self.geometry.value else None
+        if not self.store.start(grid, kinds, owner=self.session.label):
             self.message.show("a computation is already running", "warning")
             return False
         self.message.clear()
@@ -299,6 +318,8 @@ class WorkspacePanel:
                 return False
             if self.map_mode.value == MAP_MODES[0]:
                 return res.releasable is not None
+            if self.map_mode.value == MAP_MODES[2]:
+                return "capacity" in res.masks and "capacity" in res.margins
             return res.min_tension is not None
         return self._kind(layer) in res.masks
 
@@ -311,8 +332,10 @@ class WorkspacePanel:
         style = "points" if layer == "release_map" else self.style.value
         kind = self._kind(layer)
         if layer == "release_map":
-            count = self.map_mode.value == MAP_MODES[0]
-            kind = "count" if count else f"min_tension_{self.rsfw_cable.value}"
+            kind = {
+                MAP_MODES[0]: "count",
+                MAP_MODES[2]: "capacity",
+            }.get(self.map_mode.value, f"min_tension_{self.rsfw_cable.value}")
         return (layer, kind, style, *self._slice_key())
 
     def node(self, layer: str) -> Any:
@@ -397,6 +420,14 @@ class WorkspacePanel:
                 [str(c) for c in counts],
                 releasable_colors(counts, res.m),
             )
+        if self.map_mode.value == MAP_MODES[2]:
+            return gradient_legend_html(
+                "capacity margin: the largest disturbance wrench the cables still balance",
+                MIN_TENSION_CMAP,
+                0.0,
+                _capacity_top(res),
+                "N",
+            )
         k = int(self.rsfw_cable.value)
         return gradient_legend_html(
             f"min_tension_{k}: lowest tension of cable {k}",
@@ -438,6 +469,9 @@ class WorkspacePanel:
             sel = mask_shell(near)
             if self.map_mode.value == MAP_MODES[0]:
                 colors = releasable_colors(res.releasable[sel], res.m)
+            elif self.map_mode.value == MAP_MODES[2]:
+                values = np.asarray(res.margin("capacity")[sel], dtype=float)
+                colors = min_tension_colors(np.clip(values, 0.0, None), _capacity_top(res))
             else:
                 k = int(self.rsfw_cable.value)
                 values = res.min_tension[k - 1][sel]
