@@ -41,13 +41,18 @@ from .io import atomic_path
 from .robot import Robot
 
 __all__ = [
+    "PARAM_LAYOUT",
     "CodegenWarning",
     "Model",
+    "ParametricModel",
     "Statics",
     "as_poses",
     "compile_or_keep",
     "get_model",
+    "get_parametric_model",
+    "robot_parameters",
     "rotation_matrix",
+    "use_parametric_model",
 ]
 
 CHUNK = 2048  # poses per mapped call
@@ -298,6 +303,36 @@ def compile_or_keep(funs: list[ca.Function], tag: str) -> tuple[list[ca.Function
     return list(compiled[0]), True
 
 
+def _tda_outputs(w_mat: ca.SX, w_g: ca.SX, w_add: ca.SX, g_on: ca.SX) -> list[ca.SX]:
+    """The outputs (W, w, tau_p, N, err) of :meth:`Model._build_tda` as expressions of
+    ``w_mat``, ``w_g`` and the inputs ``w_add``, ``g_on`` (shared with
+    :class:`ParametricModel`)."""
+    m = w_mat.shape[1]
+    r = m - 6
+    w = g_on * w_g + w_add
+    wa = w_mat[:, :6]
+    sol = ca.solve(wa, ca.horzcat(w_mat[:, 6:], -w))
+    basis = []
+    for j in range(r):
+        e = ca.vertcat(-sol[:, j], ca.DM.eye(r)[:, j])
+        for q in basis:
+            e = e - ca.dot(q, e) * q
+        basis.append(e / ca.norm_2(e))
+    nb = ca.horzcat(*basis)  # m x r
+    tau0 = ca.vertcat(sol[:, r], ca.DM.zeros(r))
+    tau_p = tau0 - nb @ (nb.T @ tau0)
+    err_n = ca.mmax(ca.fabs(w_mat @ nb))
+    err_t = ca.mmax(ca.fabs(w_mat @ tau_p + w)) / (1 + ca.mmax(ca.fabs(w)))
+    # tau_p must be orthogonal to ker W; cancellation in tau0 - N N^T tau0 shows here
+    err_p = ca.mmax(ca.fabs(nb.T @ tau_p)) / (1 + ca.mmax(ca.fabs(tau_p)))
+    err = ca.fmax(ca.fmax(err_n, err_t), err_p)
+    # a huge W_a^{-1} W_b means W_a is near-singular (or W itself is)
+    err = ca.if_else(ca.mmax(ca.fabs(sol[:, :r])) < 1e8, err, np.inf)
+    w_flat = ca.reshape(w_mat.T, 6 * m, 1)
+    n_flat = ca.reshape(nb.T, m * r, 1)
+    return [ca.densify(v) for v in (w_flat, w, tau_p, n_flat, err)]
+
+
 class Model:
     """Symbolic and compiled statics of one robot.
 
@@ -379,35 +414,12 @@ class Model:
         |w|), |N^T tau_p| / (1 + |tau_p|)), or inf when |W_a^{-1} W_b| > 1e8: callers
         redo the poses where it is not tiny (W_a near-singular) with a QR.
         """
-        m = w_mat.shape[1]
-        r = m - 6
         w_add = ca.SX.sym("w_add", 6)
         g_on = ca.SX.sym("g_on")
-        w = g_on * w_g + w_add
-        wa = w_mat[:, :6]
-        sol = ca.solve(wa, ca.horzcat(w_mat[:, 6:], -w))
-        basis = []
-        for j in range(r):
-            e = ca.vertcat(-sol[:, j], ca.DM.eye(r)[:, j])
-            for q in basis:
-                e = e - ca.dot(q, e) * q
-            basis.append(e / ca.norm_2(e))
-        nb = ca.horzcat(*basis)  # m x r
-        tau0 = ca.vertcat(sol[:, r], ca.DM.zeros(r))
-        tau_p = tau0 - nb @ (nb.T @ tau0)
-        err_n = ca.mmax(ca.fabs(w_mat @ nb))
-        err_t = ca.mmax(ca.fabs(w_mat @ tau_p + w)) / (1 + ca.mmax(ca.fabs(w)))
-        # tau_p must be orthogonal to ker W; cancellation in tau0 - N N^T tau0 shows here
-        err_p = ca.mmax(ca.fabs(nb.T @ tau_p)) / (1 + ca.mmax(ca.fabs(tau_p)))
-        err = ca.fmax(ca.fmax(err_n, err_t), err_p)
-        # a huge W_a^{-1} W_b means W_a is near-singular (or W itself is)
-        err = ca.if_else(ca.mmax(ca.fabs(sol[:, :r])) < 1e8, err, np.inf)
-        w_flat = ca.reshape(w_mat.T, 6 * m, 1)
-        n_flat = ca.reshape(nb.T, m * r, 1)
         return ca.Function(
             "cdpr_tda",
             [x, w_add, g_on],
-            [ca.densify(v) for v in (w_flat, w, tau_p, n_flat, err)],
+            _tda_outputs(w_mat, w_g, w_add, g_on),
             ["x", "w_add", "g_on"],
             ["W", "w", "tau_p", "N", "err"],
         )
@@ -522,3 +534,186 @@ def get_model(robot: Robot, *, codegen: bool = False) -> Model:
         else:
             _MODELS.move_to_end(key)
         return model
+
+
+# ------------------------------------------------------------ parametric models
+PARAM_LAYOUT = ("a", "b", "com", "mass", "gravity")
+"""Order of the geometry vector ``q`` of a :class:`ParametricModel`: exit points ``a``
+(m x 3, row-major) [m], anchor points ``b`` (m x 3, row-major) [m], centre of mass
+``com`` (3,) [m], ``mass`` [kg], ``gravity`` [m/s^2]; 6 m + 5 numbers."""
+
+
+def robot_parameters(robot: Robot) -> np.ndarray:
+    """The geometry vector ``q`` (6 m + 5,) of ``robot`` in :data:`PARAM_LAYOUT` order."""
+    return np.concatenate(
+        [
+            np.asarray(robot.a, dtype=float).reshape(-1),
+            np.asarray(robot.b, dtype=float).reshape(-1),
+            np.asarray(robot.com, dtype=float).reshape(-1),
+            [float(robot.mass), float(robot.gravity)],
+        ]
+    )
+
+
+class _BoundEvaluator:
+    """An :class:`_Evaluator` whose last input, the geometry vector ``q``, is fixed."""
+
+    def __init__(self, evaluator: _Evaluator, q: np.ndarray) -> None:
+        self.evaluator = evaluator
+        self.q = np.ascontiguousarray(q, dtype=float)
+
+    def one(self, *args: np.ndarray) -> list[np.ndarray]:
+        return self.evaluator.one(*args, self.q)
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        n = args[0].shape[0]
+        return self.evaluator(*args, np.broadcast_to(self.q, (n, self.q.size)))
+
+
+class ParametricModel:
+    """The statics of every m-cable robot, with the geometry as an input.
+
+    The CasADi functions of :class:`Model` (``statics``, ``dW``, ``lengths``, ``tda``)
+    take one more input, the geometry vector ``q`` of :data:`PARAM_LAYOUT` (exit and
+    anchor points, centre of mass, mass, gravity), so one generated and compiled
+    function serves a whole family of designs: there is no per-design code generation
+    or compilation. :meth:`bind` gives a :class:`Model` of one robot of the family that
+    evaluates through it.
+
+    Build it with :func:`get_parametric_model` (one per m and codegen flag per process).
+
+    Args:
+        m: number of cables.
+        codegen: compile the functions to C (cached on disk as for :class:`Model`).
+    """
+
+    def __init__(self, m: int, *, codegen: bool = False, chunk: int = CHUNK) -> None:
+        if int(m) < 7:
+            raise InputError(f"a parametric model needs m >= 7 cables, got {m}")
+        m = int(m)
+        self.m = m
+        x = ca.SX.sym("x", 6)
+        q = ca.SX.sym("q", 6 * m + 5)
+        p = x[0:3]
+        rot = _rotation_sym(x[3], x[4], x[5])
+        a = ca.reshape(q[0 : 3 * m], 3, m)  # column i is a_i (q holds a row-major)
+        b = ca.reshape(q[3 * m : 6 * m], 3, m)
+        com = q[6 * m : 6 * m + 3]
+        mass, gravity = q[6 * m + 3], q[6 * m + 4]
+        cols_w, lengths, units = [], [], []
+        for i in range(m):
+            rb = rot @ b[:, i]
+            li = a[:, i] - p - rb
+            ni = ca.norm_2(li)
+            ui = li / ni
+            cols_w.append(ca.vertcat(ui, ca.cross(rb, ui)))
+            lengths.append(ni)
+            units.append(ui)
+        w_mat = ca.horzcat(*cols_w)
+        force = ca.vertcat(0.0, 0.0, -mass * gravity)
+        w_g = ca.vertcat(force, ca.cross(rot @ com, force))
+        w_flat = ca.reshape(w_mat.T, 6 * m, 1)
+        u_flat = ca.reshape(ca.horzcat(*units), 3 * m, 1)
+        dw_flat = ca.reshape(ca.jacobian(w_flat, x).T, 6 * m * 6, 1)
+        lengths_sym = ca.vertcat(*lengths)
+        dense = ca.densify
+        w_add = ca.SX.sym("w_add", 6)
+        g_on = ca.SX.sym("g_on")
+        self.f_statics = ca.Function(
+            "cdpr_p_statics",
+            [x, q],
+            [dense(w_flat), dense(w_g), dense(lengths_sym), dense(u_flat)],
+            ["x", "q"],
+            ["W", "w_g", "lengths", "u"],
+        )
+        self.f_dW = ca.Function("cdpr_p_dW", [x, q], [dense(dw_flat)], ["x", "q"], ["dW_dx"])
+        self.f_lengths = ca.Function(
+            "cdpr_p_lengths", [x, q], [dense(lengths_sym)], ["x", "q"], ["l"]
+        )
+        self.f_tda = ca.Function(
+            "cdpr_p_tda",
+            [x, w_add, g_on, q],
+            _tda_outputs(w_mat, w_g, w_add, g_on),
+            ["x", "w_add", "g_on", "q"],
+            ["W", "w", "tau_p", "N", "err"],
+        )
+        self.codegen_used = False
+        self.codegen_path: Path | None = None
+        if codegen:
+            funs = [self.f_statics, self.f_dW, self.f_lengths, self.f_tda]
+            compiled = compile_functions(funs, f"param{m}")
+            if compiled is None:
+                warnings.warn(
+                    f"cdpr_ws: the generated C code of the {m}-cable parametric model could "
+                    "not be compiled (no C compiler, or the build failed): running it "
+                    "interpreted, several times slower (codegen_used is False)",
+                    CodegenWarning,
+                    stacklevel=3,
+                )
+            else:
+                (self.f_statics, self.f_dW, self.f_lengths, self.f_tda), self.codegen_path = (
+                    compiled
+                )
+                self.codegen_used = True
+        nq = 6 * m + 5
+        r = m - 6
+        self._statics = _Evaluator(self.f_statics, [6, nq], [6 * m, 6, m, 3 * m], chunk)
+        self._dW = _Evaluator(self.f_dW, [6, nq], [36 * m], chunk)
+        self._lengths = _Evaluator(self.f_lengths, [6, nq], [m], chunk)
+        self._tda = _Evaluator(self.f_tda, [6, 6, 1, nq], [6 * m, 6, m, m * r, 1], chunk)
+
+    def bind(self, robot: Robot) -> Model:
+        """A :class:`Model` of ``robot`` (m cables) that evaluates through this family's
+        functions with ``q = robot_parameters(robot)``. It has every evaluation method
+        of a Model (``statics``, ``tda``, ``cable_lengths``, ...), not the symbolic
+        attributes (``x_sym``, ``f_tda_sym``)."""
+        if robot.m != self.m:
+            raise InputError(
+                f"robot {robot.name} has {robot.m} cables; this parametric model has {self.m}"
+            )
+        return _BoundModel(self, robot)
+
+
+class _BoundModel(Model):
+    """A :class:`Model` of one robot evaluated through a :class:`ParametricModel`."""
+
+    def __init__(self, family: ParametricModel, robot: Robot) -> None:  # no super(): no build
+        q = robot_parameters(robot)
+        self.robot = robot
+        self.family = family
+        self.codegen_used = family.codegen_used
+        self.codegen_path = family.codegen_path
+        self._statics = _BoundEvaluator(family._statics, q)  # type: ignore[assignment]
+        self._dW = _BoundEvaluator(family._dW, q)  # type: ignore[assignment]
+        self._lengths = _BoundEvaluator(family._lengths, q)  # type: ignore[assignment]
+        self._tda = _BoundEvaluator(family._tda, q)  # type: ignore[assignment]
+
+
+_FAMILIES: dict[tuple[int, bool], ParametricModel] = {}
+
+
+def get_parametric_model(m: int, *, codegen: bool = True) -> ParametricModel:
+    """The process's :class:`ParametricModel` of m-cable robots (built on first use)."""
+    key = (int(m), bool(codegen))
+    with _MODELS_LOCK:
+        family = _FAMILIES.get(key)
+        if family is None:
+            family = _FAMILIES[key] = ParametricModel(m, codegen=codegen)
+        return family
+
+
+def use_parametric_model(robot: Robot, *, codegen: bool = True) -> Model:
+    """Make :func:`get_model` of ``robot`` return the model bound from the m-cable
+    :class:`ParametricModel` (compiled once per process and family), and return it.
+
+    Every analysis that goes through ``get_model`` (``compute_workspace``,
+    ``classify_poses``, ...) then evaluates ``robot`` with no code generation of its own.
+    """
+    model = get_parametric_model(robot.m, codegen=codegen).bind(robot)
+    key = (robot.digest(), codegen)
+    with _MODELS_LOCK:
+        _MODELS[key] = model
+        _MODELS.move_to_end(key)
+        while len(_MODELS) > _MODELS_MAX:
+            _MODELS.popitem(last=False)
+    return model
