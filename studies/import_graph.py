@@ -13,7 +13,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tests.test_architecture import LAYERS, import_graph  # noqa: E402
+from tests.test_architecture import LAYERS, import_graph
 
 
 def main() -> None:
