@@ -1,10 +1,11 @@
 """Optional dependencies: which ``pip install 'cdpr-ws[EXTRA]'`` extra provides a module.
 
 The core install carries only what the computation needs. Plotting (matplotlib,
-Pillow) is the ``plot`` extra and the browser viewer (viser, plotly) the ``viewer``
-extra. Their modules are imported inside the functions that use them, never at
-import time, so ``import cdpr_ws`` and the non-plotting commands work without them;
-:func:`require` turns a missing one into a :class:`MissingExtraError` that says which
+Pillow) is the ``plot`` extra, the browser viewer (viser, plotly) the ``viewer``
+extra, Dask distributed (``--scheduler``) the ``cluster`` extra. Their modules are
+imported inside the functions that use them, never at import time, so ``import
+cdpr_ws`` and the non-plotting commands work without them; :func:`require` turns a
+missing one into a :class:`MissingExtraError` that says which
 extra to install.
 """
 
@@ -22,6 +23,8 @@ EXTRA_OF: dict[str, str] = {
     "PIL": "plot",
     "viser": "viewer",
     "plotly": "viewer",
+    "distributed": "cluster",
+    "dask": "cluster",
 }
 """Top-level import name -> the extra of ``cdpr-ws`` that installs it."""
 

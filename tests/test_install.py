@@ -56,7 +56,7 @@ def _names(reqs: list[str]) -> set[str]:
 def test_core_install_has_no_plotting_or_viewer_dependency():
     core = _names(PYPROJECT["project"]["dependencies"])
     assert {"numpy", "scipy", "casadi", "cvxpy", "clarabel"} <= core
-    assert not core & {"matplotlib", "pillow", "viser", "plotly"}
+    assert not core & {"matplotlib", "pillow", "viser", "plotly", "dask", "distributed"}
     extras = PYPROJECT["project"]["optional-dependencies"]
     assert {"matplotlib", "pillow"} <= _names(extras["plot"])
     assert {"viser", "plotly"} <= _names(extras["viewer"])
@@ -65,6 +65,9 @@ def test_core_install_has_no_plotting_or_viewer_dependency():
     assert {"pytest", "hypothesis", "mpmath", "playwright", "ruff"} <= _names(extras["test"])
     # every optional module the code guards is in the extra that its message names
     pip_name = {"matplotlib": "matplotlib", "PIL": "pillow", "viser": "viser", "plotly": "plotly"}
+    pip_name |= {"distributed": "dask", "dask": "dask"}
+    assert "cdpr-ws[cluster]" in extras["test"]
+    assert "dask[distributed]" in "".join(extras["cluster"])
     for module, extra in EXTRA_OF.items():
         assert pip_name[module] in _names(extras[extra]), (module, extra)
 

@@ -1,0 +1,202 @@
+"""Where batches of independent tasks run: local processes by default, a Dask distributed
+cluster when a scheduler address is given. cdpr_ws never runs a scheduler of its own.
+
+    >>> from cdpr_ws.executor import get_executor
+    >>> with get_executor(workers=1) as ex:
+    ...     sorted(r for _, r in ex.map_unordered(abs, [-2, 1]))
+    [1, 2]
+
+An executor's :meth:`~Executor.map_unordered` yields ``(position, result)`` pairs as
+tasks finish. A task that raises yields its exception as the result (the caller decides
+what a failed task means); the functions shipped must be importable module-level
+functions (``cdpr_ws.design.evaluate_task``), so a worker needs only ``pip install
+cdpr-ws``.
+
+* :class:`LocalExecutor`: ``workers`` processes (spawned, so no state is shared by
+  fork), or the calling process itself for one worker;
+* :class:`DaskExecutor`: a ``distributed.Client`` on an existing scheduler
+  (``tcp://HOST:PORT``, or ``DASK_SCHEDULER_ADDRESS``); tasks lost with a worker are
+  re-run by the scheduler on another one. Needs the ``cluster`` extra.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
+
+from .errors import InputError
+from .extras import require
+
+__all__ = ["DaskExecutor", "Executor", "LocalExecutor", "get_executor"]
+
+SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
+
+
+class Executor:
+    """The interface: :meth:`map_unordered`, :meth:`close`, a context manager.
+
+    Attributes:
+        workers: how many tasks run at once (for reports).
+        kind: ``local`` or ``dask``.
+    """
+
+    workers: int = 1
+    kind: str = "local"
+
+    def map_unordered(
+        self, fn: Callable[[Any], Any], items: Iterable[Any]
+    ) -> Iterator[tuple[int, Any]]:
+        """Yield ``(position in items, fn(item) or the exception it raised)`` as done."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release the workers (or the cluster connection)."""
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description (kind, workers, address)."""
+        return {"kind": self.kind, "workers": self.workers}
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class LocalExecutor(Executor):
+    """``workers`` local processes (default: every core); one worker runs in-process.
+
+    The pool is started on first use and kept until :meth:`close`, so every process
+    builds (or loads from the disk cache) its compiled model once per family. At most
+    ``2 workers`` tasks are submitted ahead, so Ctrl-C cancels the rest at once.
+    """
+
+    kind = "local"
+
+    def __init__(self, workers: int | None = None) -> None:
+        n = (os.cpu_count() or 1) if workers is None else int(workers)
+        if n < 1:
+            raise InputError(f"workers must be >= 1, got {workers}")
+        self.workers = n
+        self._pool: ProcessPoolExecutor | None = None
+
+    def _get_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            ctx = multiprocessing.get_context("spawn")
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+        return self._pool
+
+    def map_unordered(
+        self, fn: Callable[[Any], Any], items: Iterable[Any]
+    ) -> Iterator[tuple[int, Any]]:
+        items = list(items)
+        if self.workers == 1:
+            for i, item in enumerate(items):
+                try:
+                    result = fn(item)
+                except Exception as err:
+                    result = err
+                yield i, result
+            return
+        pool = self._get_pool()
+        pending: dict[Any, int] = {}
+        it = iter(enumerate(items))
+        try:
+            for i, item in it:
+                pending[pool.submit(fn, item)] = i
+                if len(pending) >= 2 * self.workers:
+                    break
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i = pending.pop(fut)
+                    err = fut.exception()
+                    yield i, (err if err is not None else fut.result())
+                    nxt = next(it, None)
+                    if nxt is not None:
+                        pending[pool.submit(fn, nxt[1])] = nxt[0]
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            raise
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+class DaskExecutor(Executor):
+    """Tasks on a Dask distributed cluster through an existing scheduler.
+
+    Args:
+        address: ``tcp://HOST:PORT`` (or ``tls://``) of a running ``dask scheduler``;
+            None: the ``DASK_SCHEDULER_ADDRESS`` environment variable.
+        client: an existing ``distributed.Client`` instead (tests pass a LocalCluster's).
+        retries: times the scheduler re-runs a task whose worker died, on top of its
+            own ``allowed-failures``.
+    """
+
+    kind = "dask"
+
+    def __init__(self, address: str | None = None, *, client: Any = None, retries: int = 2):
+        distributed = require("distributed", "running on a Dask cluster", "cluster")
+        self._own = client is None
+        if client is None:
+            address = address or os.environ.get(SCHEDULER_ENV)
+            if not address:
+                raise InputError(
+                    f"no Dask scheduler address: give --scheduler tcp://HOST:PORT or set "
+                    f"{SCHEDULER_ENV}"
+                )
+            try:
+                client = distributed.Client(address, timeout="20s")
+            except (OSError, TimeoutError) as err:
+                raise InputError(f"cannot reach the Dask scheduler at {address}: {err}") from err
+        self.client = client
+        self.address = client.scheduler.address
+        self.retries = int(retries)
+        self._distributed = distributed
+        self.workers = max(1, sum(client.nthreads().values()))
+
+    def map_unordered(
+        self, fn: Callable[[Any], Any], items: Iterable[Any]
+    ) -> Iterator[tuple[int, Any]]:
+        items = list(items)
+        if not items:
+            return
+        futures = self.client.map(fn, items, pure=False, retries=self.retries)
+        where = {f.key: i for i, f in enumerate(futures)}
+        done = self._distributed.as_completed(futures)
+        try:
+            for fut in done:
+                i = where[fut.key]
+                if fut.status == "finished":
+                    result = fut.result()
+                else:
+                    result = fut.exception()
+                fut.release()
+                yield i, result
+        except BaseException:
+            self.client.cancel(futures)
+            raise
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": self.kind, "workers": self.workers, "address": self.address}
+
+    def close(self) -> None:
+        if self._own:
+            self.client.close()
+
+
+def get_executor(
+    workers: int | None = None, scheduler: str | None = None, *, client: Any = None
+) -> Executor:
+    """A :class:`DaskExecutor` when ``scheduler`` (or ``client``, or the
+    ``DASK_SCHEDULER_ADDRESS`` variable) is given, else a :class:`LocalExecutor`."""
+    if client is not None or scheduler or os.environ.get(SCHEDULER_ENV):
+        return DaskExecutor(scheduler, client=client)
+    return LocalExecutor(workers)
