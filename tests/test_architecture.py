@@ -22,6 +22,7 @@ LAYERS: dict[str, int] = {
     "io": 0,
     "palette": 0,
     "extras": 0,
+    "executor": 0,
     # 1 descriptions and the λ-space numerics (no robot in sight)
     "robot": 1,
     "lambda_space": 1,
@@ -50,6 +51,7 @@ LAYERS: dict[str, int] = {
     "localisation": 4,
     # 5 planning on analyses
     "retreat": 5,
+    "design": 5,
     # 6 the real-time controller (never imports the simulator)
     "control": 6,
     # 7 the plant and the closed loop
@@ -72,6 +74,7 @@ LAYERS: dict[str, int] = {
     "cli.threshold": 10,
     "cli.view": 10,
     "cli.workspace": 10,
+    "cli.design": 10,
 }
 
 LAZY_ALLOWED = ("cli",)

@@ -36,6 +36,7 @@ COMMANDS = (
     "release",
     "simulate",
     "view",
+    "design",
 )
 
 

@@ -1,0 +1,1004 @@
+"""Frame design: a family of robots described in a ``design.toml``, evaluated design by
+design on one parametric model, in sweeps that write one row per design.
+
+    >>> from cdpr_ws.design import load_spec, evaluate_design
+    >>> spec = load_spec("docs/examples/design_craft.toml")     # doctest: +SKIP
+    >>> row = evaluate_design(spec, spec.midpoint())              # doctest: +SKIP
+
+The spec (docs/design.md) names a base robot, the parameters with their bounds (a
+coordinate of some exit or anchor points, set, offset or scaled; the mass; t_min, t_max),
+the constraints (linear in the parameters, a minimum distance between points, points
+kept within a box: their post), the evaluation grid and the metrics. A design is a
+dict ``{parameter name: value}``; :meth:`DesignSpec.robot` turns it into a standalone
+:class:`~cdpr_ws.robot.Robot`, and :func:`evaluate_design` classifies the grid with
+:func:`~cdpr_ws.workspace.compute_workspace` after binding the robot to the family's
+:class:`~cdpr_ws.model.ParametricModel` (compiled once per process, never per design).
+
+:func:`run_sweep` evaluates a list of designs through an executor
+(:mod:`cdpr_ws.executor`: local processes, or Dask distributed) and keeps
+``results.csv`` and ``summary.json`` in its folder, rewritten atomically as rows arrive,
+so an interrupted sweep resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io as _io
+import itertools
+import json
+import math
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import io as cdpr_io
+from .errors import CdprError, DataFileError, InputError, UnknownNameError
+from .executor import Executor, LocalExecutor
+from .model import use_parametric_model
+from .robot import Robot, load_robot
+from .workspace import Grid, compute_workspace, expand_kinds
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+__all__ = [
+    "SAMPLERS",
+    "Constraint",
+    "DesignFileError",
+    "DesignSpec",
+    "Parameter",
+    "evaluate_design",
+    "evaluate_task",
+    "load_spec",
+    "run_sweep",
+    "sample_designs",
+    "spec_from_dict",
+]
+
+TARGETS = ("a", "b", "com", "mass", "t_min", "t_max")
+"""What a parameter changes: exit points ``a`` [m], anchor points ``b`` [m], the centre of
+mass ``com`` [m], the platform ``mass`` [kg], the tension bounds ``t_min``/``t_max`` [N]."""
+
+MODES = ("set", "offset", "scale")
+"""How a parameter's value v acts on the base value x: ``set`` x = s v, ``offset``
+x = x + s v, ``scale`` x = x (1 + s (v - 1)) (s: the cable's sign, default 1)."""
+
+SAMPLERS = ("sobol", "lhs", "grid")
+"""Design samplers of :func:`sample_designs`."""
+
+CONSTRAINT_KINDS = ("linear", "min_distance", "within")
+
+FEASIBILITY_SAMPLES = 4096
+"""Quasi-random designs drawn at load time to check that the constraints leave some."""
+
+MAX_DRAWS = 1 << 20
+"""Most candidate designs drawn by :func:`sample_designs` to find N within constraints."""
+
+FLUSH_PERIOD = 1.0
+"""results.csv and summary.json are rewritten at most this often while a sweep runs [s]
+(and always when it ends, is interrupted or fails)."""
+
+RESULTS_NAME = "results.csv"
+ROBOTS_DIR = "robots"
+"""Subfolder of a sweep with one standalone robot file per evaluated design, <id>.toml."""
+SUMMARY_NAME = "summary.json"
+FORMAT = "cdpr_ws.design_sweep"
+FORMAT_VERSION = 1
+
+
+class DesignFileError(CdprError):
+    """A design spec is malformed; the message names the file, the field and the value."""
+
+    def __init__(self, message: str, *, source: str | None, field: str | None = None, value=None):
+        self.source, self.field, self.value = source, field, value
+        where = [str(source)] if source else []
+        if field:
+            where.append(f"field '{field}'")
+        text = ": ".join([*where, message])
+        if value is not None:
+            text += f" (got {value!r})"
+        super().__init__(text)
+
+
+# ---------------------------------------------------------------------- the spec
+@dataclass(frozen=True)
+class Parameter:
+    """One design parameter.
+
+    Attributes:
+        name: its name (a CSV column).
+        target: one of :data:`TARGETS`.
+        lower, upper: bounds of the value (lower < upper) [m, kg, N, or - for scale].
+        mode: one of :data:`MODES`.
+        cables: 1-based cables it acts on (``a``, ``b``, ``t_min``, ``t_max``).
+        axes: 0-based coordinates it acts on (``a``, ``b``, ``com``).
+        signs: one sign per cable (a symmetric group: +1 and -1 mirror each other).
+        levels: values per axis of a grid sweep.
+    """
+
+    name: str
+    target: str
+    lower: float
+    upper: float
+    mode: str = "set"
+    cables: tuple[int, ...] = ()
+    axes: tuple[int, ...] = ()
+    signs: tuple[float, ...] = ()
+    levels: int = 3
+
+    def apply(self, value: float, arrays: dict[str, Any]) -> None:
+        """Change ``arrays`` (a, b, com, mass, t_min, t_max of a robot) by ``value``."""
+        if self.target == "mass":
+            arrays["mass"] = _act(self.mode, arrays["mass"], value, 1.0)
+            return
+        arr = arrays[self.target]
+        if self.target == "com":
+            for ax in self.axes:
+                arr[ax] = _act(self.mode, arr[ax], value, 1.0)
+            return
+        for cable, sign in zip(self.cables, self.signs, strict=True):
+            i = cable - 1
+            if self.target in ("t_min", "t_max"):
+                arr[i] = _act(self.mode, arr[i], value, sign)
+            else:
+                for ax in self.axes:
+                    arr[i, ax] = _act(self.mode, arr[i, ax], value, sign)
+
+
+def _act(mode: str, base: float, value: float, sign: float) -> float:
+    if mode == "set":
+        return sign * value
+    if mode == "offset":
+        return base + sign * value
+    return base * (1.0 + sign * (value - 1.0))
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """One constraint on a design.
+
+    Attributes:
+        kind: ``linear``: ``min <= sum terms[p] value[p] <= max``; ``min_distance``: every
+            two of the ``points`` (``a`` or ``b``) of ``cables`` at least ``distance``
+            apart [m]; ``within``: those points inside ``box`` (x0 x1 y0 y1 z0 z1) [m].
+        where: the spec field (``constraints[2]``), for messages.
+    """
+
+    kind: str
+    where: str
+    terms: tuple[tuple[str, float], ...] = ()
+    min: float = -math.inf
+    max: float = math.inf
+    points: str = "a"
+    cables: tuple[int, ...] = ()
+    distance: float = 0.0
+    box: tuple[float, ...] = ()
+
+    def holds(self, values: dict[str, float], arrays: dict[str, Any]) -> bool:
+        """Whether the design (its values and its robot's arrays) satisfies it."""
+        if self.kind == "linear":
+            s = sum(c * values[p] for p, c in self.terms)
+            return self.min - 1e-12 <= s <= self.max + 1e-12
+        pts = arrays[self.points][[c - 1 for c in self.cables]]
+        if self.kind == "within":
+            lo, hi = np.array(self.box[0::2]), np.array(self.box[1::2])
+            return bool(np.all((pts >= lo - 1e-12) & (pts <= hi + 1e-12)))
+        d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+        d[np.diag_indices(len(pts))] = np.inf
+        return bool(d.min(initial=np.inf) >= self.distance - 1e-12)
+
+
+@dataclass(frozen=True, eq=False)
+class DesignSpec:
+    """A design space (the content of a ``design.toml``; see docs/design.md).
+
+    Attributes:
+        name: the family's name (prefix of the design robots' names).
+        base: the base robot.
+        parameters: the parameters, in the order they are applied.
+        constraints: the constraints.
+        grid: the evaluation grid (one box for every design, so volumes compare).
+        kinds: workspace kinds evaluated (``expand_kinds`` names).
+        releasable_at_least: the r of the ``releasable_ge_<r>`` volumes.
+        source: the spec file, for messages.
+        text: the spec's content (its digest identifies a sweep folder).
+    """
+
+    name: str
+    base: Robot
+    parameters: tuple[Parameter, ...]
+    constraints: tuple[Constraint, ...]
+    grid: Grid
+    kinds: tuple[str, ...]
+    releasable_at_least: tuple[int, ...]
+    source: str | None = None
+    text: str = field(default="", repr=False)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Parameter names, in order."""
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array([p.lower for p in self.parameters])
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array([p.upper for p in self.parameters])
+
+    def digest(self) -> str:
+        """Digest of the spec text and the base robot (a sweep folder belongs to one)."""
+        h = hashlib.sha256(self.text.encode())
+        h.update(self.base.to_toml().encode())
+        return h.hexdigest()[:16]
+
+    def midpoint(self) -> dict[str, float]:
+        """The design at the middle of every parameter's bounds."""
+        return {p.name: 0.5 * (p.lower + p.upper) for p in self.parameters}
+
+    def check_values(self, values: dict[str, float]) -> dict[str, float]:
+        """``values`` as floats, every parameter given and within bounds (else InputError)."""
+        unknown = sorted(set(values) - set(self.names))
+        if unknown:
+            raise InputError(
+                f"unknown design parameter {unknown[0]!r}; the spec has {', '.join(self.names)}"
+            )
+        out = {}
+        for p in self.parameters:
+            if p.name not in values:
+                raise InputError(f"design parameter {p.name!r} is missing")
+            v = float(values[p.name])
+            if not p.lower <= v <= p.upper:
+                raise InputError(
+                    f"design parameter {p.name} = {v:g} is outside [{p.lower:g}, {p.upper:g}]"
+                )
+            out[p.name] = v
+        return out
+
+    def arrays(self, values: dict[str, float]) -> dict[str, Any]:
+        """The robot arrays (a, b, com, mass, t_min, t_max) of a design."""
+        base = self.base
+        arrays: dict[str, Any] = {
+            "a": np.array(base.a, dtype=float),
+            "b": np.array(base.b, dtype=float),
+            "com": np.array(base.com, dtype=float),
+            "mass": float(base.mass),
+            "t_min": np.array(base.t_min, dtype=float),
+            "t_max": np.array(base.t_max, dtype=float),
+        }
+        for p in self.parameters:
+            p.apply(float(values[p.name]), arrays)
+        return arrays
+
+    def satisfies(self, values: dict[str, float]) -> bool:
+        """Whether the design satisfies every constraint."""
+        arrays = self.arrays(values)
+        return all(c.holds(values, arrays) for c in self.constraints)
+
+    def robot(self, values: dict[str, float]) -> Robot:
+        """The standalone robot of a design, named ``<spec name>-<design id>``, with the
+        spec's grid box as its ``[workspace] box``.
+
+        Raises:
+            RobotFileError: the design is not a valid robot (t_min >= t_max, two cables
+                made one, a negative mass); a sweep records it as the design's error.
+        """
+        arrays = self.arrays(values)
+        return replace(
+            self.base,
+            name=f"{self.name}-{design_id(values)}",
+            a=arrays["a"],
+            b=arrays["b"],
+            com=arrays["com"],
+            mass=arrays["mass"],
+            t_min=arrays["t_min"],
+            t_max=arrays["t_max"],
+            workspace_box=self.box(),
+            source=f"design {design_id(values)} of {self.source or self.name}",
+        )
+
+    def box(self) -> tuple[float, ...]:
+        """The evaluation grid's box (x0 x1 y0 y1 z0 z1) [m]: every design robot carries it
+        as its ``[workspace] box``, so ``cdpr-ws workspace`` on its file uses the same grid."""
+        g = self.grid
+        return tuple(float(v) for pair in zip(g.box_min, g.box_max, strict=True) for v in pair)
+
+    def columns(self) -> list[str]:
+        """The results table's columns."""
+        m = self.base.m
+        cols = ["index", "id", *self.names, "status", "error", "eval_time"]
+        cols += list(self.kinds)
+        if self.release_map:
+            cols += ["min_rsfw"]
+            cols += [f"releasable_ge_{r}" for r in self.releasable_at_least]
+            cols += [f"hist_{k}" for k in range(m + 1)]
+        return cols
+
+    @property
+    def release_map(self) -> bool:
+        """Every rsfw_k is evaluated, so the release map and its metrics are recorded."""
+        return all(f"rsfw_{k}" in self.kinds for k in range(1, self.base.m + 1))
+
+
+def design_id(values: dict[str, float]) -> str:
+    """A short digest of a design's values (its row's key: resuming skips it)."""
+    text = json.dumps({k: repr(float(v)) for k, v in sorted(values.items())})
+    return "d" + hashlib.sha256(text.encode()).hexdigest()[:11]
+
+
+# ---------------------------------------------------------------------- loading
+def _need(table: dict, key: str, where: str, source: str | None) -> Any:
+    if key not in table:
+        raise DesignFileError("missing required key", source=source, field=f"{where}{key}")
+    return table[key]
+
+
+def _num(value: Any, source: str | None, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise DesignFileError("expected a finite number", source=source, field=where, value=value)
+    return float(value)
+
+
+def _keys(table: Any, allowed: set[str], where: str, source: str | None) -> dict:
+    if not isinstance(table, dict):
+        raise DesignFileError("must be a table", source=source, field=where or "<top>")
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        prefix = f"{where}." if where else ""
+        raise DesignFileError(
+            f"unknown key; allowed keys are {', '.join(sorted(allowed))}",
+            source=source,
+            field=f"{prefix}{unknown[0]}",
+        )
+    return table
+
+
+def _cables(value: Any, m: int, source: str | None, where: str) -> tuple[int, ...]:
+    if not isinstance(value, list) or not value:
+        raise DesignFileError(
+            "expected a non-empty list of cables", source=source, field=where, value=value
+        )
+    out = []
+    for c in value:
+        if isinstance(c, bool) or not isinstance(c, int) or not 1 <= c <= m:
+            raise DesignFileError(
+                f"cables are numbered 1..{m}", source=source, field=where, value=c
+            )
+        out.append(int(c))
+    if len(set(out)) != len(out):
+        raise DesignFileError("a cable is listed twice", source=source, field=where, value=value)
+    return tuple(out)
+
+
+def _parameter(tab: Any, i: int, m: int, source: str | None) -> Parameter:
+    where = f"parameters[{i}]"
+    allowed = {"name", "target", "lower", "upper", "mode", "cables", "axis", "signs", "levels"}
+    tab = _keys(tab, allowed, where, source)
+    name = _need(tab, "name", f"{where}.", source)
+    if not isinstance(name, str) or not name.isidentifier():
+        raise DesignFileError(
+            "must be a name (letters, digits, _)", source=source, field=f"{where}.name", value=name
+        )
+    target = _need(tab, "target", f"{where}.", source)
+    if target not in TARGETS:
+        raise DesignFileError(
+            f"unknown target; available: {', '.join(TARGETS)}",
+            source=source,
+            field=f"{where}.target",
+            value=target,
+        )
+    lower = _num(_need(tab, "lower", f"{where}.", source), source, f"{where}.lower")
+    upper = _num(_need(tab, "upper", f"{where}.", source), source, f"{where}.upper")
+    if not lower < upper:
+        raise DesignFileError(
+            f"bounds inverted or empty: lower {lower:g} is not below upper {upper:g}",
+            source=source,
+            field=f"{where}.upper",
+            value=upper,
+        )
+    mode = tab.get("mode", "set")
+    if mode not in MODES:
+        raise DesignFileError(
+            f"unknown mode; available: {', '.join(MODES)}",
+            source=source,
+            field=f"{where}.mode",
+            value=mode,
+        )
+    cables: tuple[int, ...] = ()
+    axes: tuple[int, ...] = ()
+    if target in ("a", "b", "t_min", "t_max"):
+        if target in ("a", "b"):
+            cables = _cables(
+                _need(tab, "cables", f"{where}.", source), m, source, f"{where}.cables"
+            )
+        else:
+            cables = _cables(tab.get("cables", list(range(1, m + 1))), m, source, f"{where}.cables")
+    elif "cables" in tab:
+        raise DesignFileError(
+            f"a {target} parameter takes no cables", source=source, field=f"{where}.cables"
+        )
+    if target in ("a", "b", "com"):
+        axis = _need(tab, "axis", f"{where}.", source)
+        if (
+            not isinstance(axis, str)
+            or not axis
+            or set(axis) - set("xyz")
+            or len(set(axis)) < len(axis)
+        ):
+            raise DesignFileError(
+                'expected axes among x, y, z (e.g. "z" or "xy")',
+                source=source,
+                field=f"{where}.axis",
+                value=axis,
+            )
+        axes = tuple("xyz".index(ch) for ch in axis)
+    elif "axis" in tab:
+        raise DesignFileError(
+            f"a {target} parameter takes no axis", source=source, field=f"{where}.axis"
+        )
+    signs_raw = tab.get("signs", [1.0] * len(cables))
+    if not isinstance(signs_raw, list) or len(signs_raw) != len(cables):
+        raise DesignFileError(
+            f"expected one sign per cable ({len(cables)})",
+            source=source,
+            field=f"{where}.signs",
+            value=signs_raw,
+        )
+    signs = tuple(_num(s, source, f"{where}.signs") for s in signs_raw)
+    levels = tab.get("levels", 3)
+    if isinstance(levels, bool) or not isinstance(levels, int) or levels < 1:
+        raise DesignFileError(
+            "expected an integer >= 1", source=source, field=f"{where}.levels", value=levels
+        )
+    return Parameter(name, target, lower, upper, mode, cables, axes, signs, levels)
+
+
+def _constraint(tab: Any, i: int, names: tuple[str, ...], m: int, source: str | None):
+    where = f"constraints[{i}]"
+    tab = _keys(
+        tab, {"kind", "terms", "min", "max", "points", "cables", "distance", "box"}, where, source
+    )
+    kind = _need(tab, "kind", f"{where}.", source)
+    if kind not in CONSTRAINT_KINDS:
+        raise DesignFileError(
+            f"unknown constraint kind; available: {', '.join(CONSTRAINT_KINDS)}",
+            source=source,
+            field=f"{where}.kind",
+            value=kind,
+        )
+    if kind == "linear":
+        terms = _need(tab, "terms", f"{where}.", source)
+        if not isinstance(terms, dict) or not terms:
+            raise DesignFileError(
+                "expected a table {parameter = coefficient}", source=source, field=f"{where}.terms"
+            )
+        for p in terms:
+            if p not in names:
+                raise DesignFileError(
+                    f"unknown parameter; the spec has {', '.join(names)}",
+                    source=source,
+                    field=f"{where}.terms.{p}",
+                    value=p,
+                )
+        pairs = tuple((p, _num(c, source, f"{where}.terms.{p}")) for p, c in terms.items())
+        lo = _num(tab.get("min", -math.inf), source, f"{where}.min") if "min" in tab else -math.inf
+        hi = _num(tab.get("max", math.inf), source, f"{where}.max") if "max" in tab else math.inf
+        if "min" not in tab and "max" not in tab:
+            raise DesignFileError("give min, max or both", source=source, field=f"{where}.max")
+        if lo > hi:
+            raise DesignFileError(
+                f"min {lo:g} is above max {hi:g}", source=source, field=f"{where}.max", value=hi
+            )
+        return Constraint(kind, where, terms=pairs, min=lo, max=hi)
+    points = tab.get("points", "a")
+    if points not in ("a", "b"):
+        raise DesignFileError(
+            'expected "a" (exit points) or "b" (anchor points)',
+            source=source,
+            field=f"{where}.points",
+            value=points,
+        )
+    cables = _cables(tab.get("cables", list(range(1, m + 1))), m, source, f"{where}.cables")
+    if kind == "min_distance":
+        d = _num(_need(tab, "distance", f"{where}.", source), source, f"{where}.distance")
+        if d <= 0:
+            raise DesignFileError("must be > 0 [m]", source=source, field=f"{where}.distance")
+        return Constraint(kind, where, points=points, cables=cables, distance=d)
+    box = _need(tab, "box", f"{where}.", source)
+    if not isinstance(box, list) or len(box) != 6:
+        raise DesignFileError(
+            "expected 6 numbers x0 x1 y0 y1 z0 z1 [m]", source=source, field=f"{where}.box"
+        )
+    vals = tuple(_num(v, source, f"{where}.box") for v in box)
+    if any(vals[k] > vals[k + 1] for k in (0, 2, 4)):
+        raise DesignFileError(
+            "box bounds inverted", source=source, field=f"{where}.box", value=list(vals)
+        )
+    return Constraint(kind, where, points=points, cables=cables, box=vals)
+
+
+def spec_from_dict(
+    data: dict[str, Any], *, source: str | None = None, root: Path | None = None, text: str = ""
+) -> DesignSpec:
+    """Build and validate a :class:`DesignSpec` from a parsed ``design.toml``.
+
+    ``root`` is the folder a relative ``base`` robot path is taken from.
+
+    Raises:
+        DesignFileError: the spec is malformed, or no design satisfies the constraints;
+            the message names the file and the field.
+    """
+    _keys(data, {"design", "grid", "metrics", "parameters", "constraints"}, "", source)
+    design = _keys(_need(data, "design", "", source), {"name", "base"}, "design", source)
+    name = design.get("name", "design")
+    if not isinstance(name, str) or not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise DesignFileError(
+            "must be a name (letters, digits, - and _)",
+            source=source,
+            field="design.name",
+            value=name,
+        )
+    base_ref = design.get("base", "craft")
+    if not isinstance(base_ref, str):
+        raise DesignFileError("expected a robot name or path", source=source, field="design.base")
+    path = Path(base_ref)
+    if (
+        root is not None
+        and not path.is_absolute()
+        and (base_ref.endswith(".toml") or "/" in base_ref)
+    ):
+        path = root / path
+        base_ref = str(path)
+    try:
+        base = load_robot(base_ref)
+    except CdprError as err:
+        raise DesignFileError(f"base robot: {err}", source=source, field="design.base") from err
+    m = base.m
+    params_raw = _need(data, "parameters", "", source)
+    if not isinstance(params_raw, list) or not params_raw:
+        raise DesignFileError(
+            "must be a non-empty array of tables [[parameters]]", source=source, field="parameters"
+        )
+    params = tuple(_parameter(t, i, m, source) for i, t in enumerate(params_raw, start=1))
+    names = tuple(p.name for p in params)
+    for i, n in enumerate(names, start=1):
+        if names.index(n) != i - 1:
+            raise DesignFileError(
+                "parameter name used twice", source=source, field=f"parameters[{i}].name", value=n
+            )
+    cons_raw = data.get("constraints", [])
+    if not isinstance(cons_raw, list):
+        raise DesignFileError("must be an array of tables", source=source, field="constraints")
+    constraints = tuple(
+        _constraint(t, i, names, m, source) for i, t in enumerate(cons_raw, start=1)
+    )
+    grid_tab = _keys(data.get("grid", {}), {"step", "box", "orientation"}, "grid", source)
+    step = _num(grid_tab.get("step", 0.1), source, "grid.step")
+    rpy = grid_tab.get("orientation", [0.0, 0.0, 0.0])
+    try:
+        if "box" in grid_tab:
+            box = grid_tab["box"]
+            if not isinstance(box, list) or len(box) != 6:
+                raise DesignFileError(
+                    "expected 6 numbers x0 x1 y0 y1 z0 z1 [m]", source=source, field="grid.box"
+                )
+            grid = Grid.from_box([_num(v, source, "grid.box") for v in box], step, rpy)
+        else:
+            grid = Grid.default(base, step, rpy)
+    except DesignFileError:
+        raise
+    except CdprError as err:
+        raise DesignFileError(str(err), source=source, field="grid") from err
+    metrics = _keys(data.get("metrics", {}), {"kinds", "releasable_at_least"}, "metrics", source)
+    try:
+        kinds = expand_kinds(metrics.get("kinds", "all"), m)
+    except CdprError as err:
+        raise DesignFileError(str(err), source=source, field="metrics.kinds") from err
+    r_raw = metrics.get("releasable_at_least", [max(m - 2, 1), m - 1])
+    if not isinstance(r_raw, list) or any(
+        isinstance(r, bool) or not isinstance(r, int) or not 1 <= r <= m for r in r_raw
+    ):
+        raise DesignFileError(
+            f"expected a list of integers in 1..{m}",
+            source=source,
+            field="metrics.releasable_at_least",
+            value=r_raw,
+        )
+    spec = DesignSpec(
+        name=name,
+        base=base,
+        parameters=params,
+        constraints=constraints,
+        grid=grid,
+        kinds=kinds,
+        releasable_at_least=tuple(sorted(set(r_raw))),
+        source=source,
+        text=text or json.dumps(data, sort_keys=True, default=str),
+    )
+    _check_satisfiable(spec)
+    return spec
+
+
+def _check_satisfiable(spec: DesignSpec) -> None:
+    """DesignFileError naming the constraint when no probe design satisfies it."""
+    if not spec.constraints:
+        return
+    probes = [_scaled(spec, u) for u in _unit_samples(len(spec.parameters), "sobol", 0, 4096)]
+    d = len(spec.parameters)
+    if d <= 12:
+        for corner in itertools.product((0.0, 1.0), repeat=d):
+            probes.append(_scaled(spec, np.array(corner)))
+    held = np.zeros((len(probes), len(spec.constraints)), dtype=bool)
+    for i, values in enumerate(probes):
+        arrays = spec.arrays(values)
+        held[i] = [c.holds(values, arrays) for c in spec.constraints]
+    if held.all(axis=1).any():
+        return
+    counts = held.sum(axis=0)
+    worst = int(np.argmin(counts))
+    field_name = spec.constraints[worst].where if counts[worst] == 0 else "constraints"
+    why = (
+        "no design within the parameters' bounds satisfies this constraint"
+        if counts[worst] == 0
+        else "no design within the parameters' bounds satisfies every constraint at once"
+    )
+    raise DesignFileError(
+        f"{why} ({len(probes)} designs probed)", source=spec.source, field=field_name
+    )
+
+
+def load_spec(path: str | Path) -> DesignSpec:
+    """Load and validate a ``design.toml`` (docs/design.md).
+
+    Raises:
+        DesignFileError: missing, unreadable, not TOML, or malformed (names the field).
+    """
+    p = Path(path)
+    source = str(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise DesignFileError(f"cannot read the file: {err}", source=source) from err
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise DesignFileError(f"invalid TOML: {err}", source=source) from err
+    return spec_from_dict(data, source=source, root=p.resolve().parent, text=text)
+
+
+# ---------------------------------------------------------------------- sampling
+def _unit_samples(d: int, method: str, seed: int, n: int) -> np.ndarray:
+    from scipy.stats import qmc
+
+    if method == "sobol":
+        k = max(1, math.ceil(math.log2(max(n, 1))))
+        return qmc.Sobol(d, scramble=True, seed=seed).random_base2(k)[:n]
+    return qmc.LatinHypercube(d, seed=seed).random(n)
+
+
+def _scaled(spec: DesignSpec, u: np.ndarray) -> dict[str, float]:
+    vals = spec.lower + u * (spec.upper - spec.lower)
+    return {p.name: float(v) for p, v in zip(spec.parameters, vals, strict=True)}
+
+
+def sample_designs(
+    spec: DesignSpec, method: str = "sobol", n: int = 64, *, seed: int = 0
+) -> list[dict[str, float]]:
+    """Designs of the space that satisfy its constraints.
+
+    ``sobol`` (scrambled, seeded) and ``lhs`` (Latin hypercube) give the first ``n``
+    quasi-random designs that satisfy the constraints (the same list for the same
+    seed, and a longer ``n`` extends it for Sobol); ``grid`` gives every combination of
+    each parameter's ``levels`` values from lower to upper (``n`` ignored).
+    """
+    if method not in SAMPLERS:
+        raise UnknownNameError("design sampler", method, SAMPLERS)
+    if method == "grid":
+        axes = [np.linspace(p.lower, p.upper, p.levels) for p in spec.parameters]
+        cands = (
+            {p.name: float(v) for p, v in zip(spec.parameters, combo, strict=True)}
+            for combo in itertools.product(*axes)
+        )
+        return [v for v in cands if spec.satisfies(v)]
+    if n < 1:
+        raise InputError(f"the number of designs must be >= 1, got {n}")
+    draws = n
+    while True:
+        out = []
+        for u in _unit_samples(len(spec.parameters), method, seed, draws):
+            values = _scaled(spec, u)
+            if spec.satisfies(values):
+                out.append(values)
+                if len(out) == n:
+                    return out
+        if draws >= MAX_DRAWS:
+            raise InputError(
+                f"only {len(out)} of {draws} {method} designs satisfy the constraints of "
+                f"{spec.source or spec.name}; ask for fewer designs or widen the bounds"
+            )
+        draws = min(MAX_DRAWS, draws * 4)
+
+
+# ---------------------------------------------------------------------- evaluation
+def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
+    row: dict[str, Any] = {k: res.volume(k) for k in spec.kinds}
+    if spec.release_map:
+        m = spec.base.m
+        row["min_rsfw"] = min(res.volume(f"rsfw_{k}") for k in range(1, m + 1))
+        hist = res.releasable_histogram()
+        for r in spec.releasable_at_least:
+            row[f"releasable_ge_{r}"] = int(hist[r:].sum()) * res.grid.cell_volume
+        for k in range(m + 1):
+            row[f"hist_{k}"] = int(hist[k])
+    return row
+
+
+def evaluate_design(
+    spec: DesignSpec, values: dict[str, float], *, index: int = 0, codegen: bool = True
+) -> dict[str, Any]:
+    """One design's row: index, id, parameters, status (``ok`` or ``error``), error (the
+    message, or empty), eval_time [s], each kind's volume [m^3], and with every rsfw_k
+    the least rsfw_k volume ``min_rsfw`` [m^3], the ``releasable_ge_<r>`` volumes [m^3]
+    and the release-map histogram ``hist_<k>`` (grid points with k releasable cables).
+
+    A design that fails (an invalid robot, a numerical failure) is a row with status
+    ``error`` and the message; its volumes are NaN. Never raises for a design's sake.
+    """
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"index": int(index), "id": design_id(values)}
+    row.update({p: float(values[p]) for p in spec.names})
+    try:
+        robot = spec.robot(values)
+        use_parametric_model(robot, codegen=codegen)
+        res = compute_workspace(
+            robot,
+            spec.grid,
+            spec.kinds,
+            margins=False,
+            release_map=spec.release_map,
+            workers=1,
+            codegen=codegen,
+        )
+        row.update(_metrics(spec, res))
+        row["status"], row["error"] = "ok", ""
+    except Exception as err:  # a failing design is a row, never a crashed sweep
+        row["status"] = "error"
+        row["error"] = (
+            f"{type(err).__name__}: {err}" if not isinstance(err, CdprError) else str(err)
+        )
+        if not isinstance(err, CdprError):
+            row["error"] += " | " + traceback.format_exc(limit=2).replace("\n", " ")[-300:]
+    row["eval_time"] = time.perf_counter() - t0
+    return row
+
+
+def evaluate_task(task: tuple[DesignSpec, dict[str, float], int]) -> dict[str, Any]:
+    """:func:`evaluate_design` of ``(spec, values, index)``: the unit an executor ships."""
+    spec, values, index = task
+    return evaluate_design(spec, values, index=index)
+
+
+# ---------------------------------------------------------------------- sweeps
+@dataclass(frozen=True)
+class SweepResult:
+    """What :func:`run_sweep` did.
+
+    Attributes:
+        out: the folder. rows: every row of the folder's table, by index.
+        evaluated: designs evaluated by this run. skipped: designs already in the table.
+        failed: rows with status ``error`` in the table. elapsed: wall time [s].
+    """
+
+    out: Path
+    rows: list[dict[str, Any]]
+    evaluated: int
+    skipped: int
+    failed: int
+    elapsed: float
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (bool, np.bool_)):
+        return str(int(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    return repr(float(value))
+
+
+def _csv_text(columns: list[str], rows: Iterable[dict[str, Any]]) -> str:
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_cell(row.get(c, math.nan)) for c in columns])
+    return buf.getvalue()
+
+
+def read_results(path: str | Path) -> list[dict[str, Any]]:
+    """The rows of a ``results.csv`` (numbers as float, index and hist_* as int).
+
+    Raises:
+        DataFileError: unreadable, or a row is not numeric where it must be.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise DataFileError(f"{p}: cannot read: {err}") from err
+    rows = []
+    for n, raw in enumerate(csv.DictReader(_io.StringIO(text)), start=2):
+        row: dict[str, Any] = {}
+        for k, v in raw.items():
+            if k in ("id", "status", "error"):
+                row[k] = v
+                continue
+            try:
+                row[k] = int(v) if k == "index" or k.startswith("hist_") else float(v)
+            except (TypeError, ValueError) as err:
+                raise DataFileError(f"{p}: row {n}, column {k}: not a number: {v!r}") from err
+        rows.append(row)
+    return rows
+
+
+class _Table:
+    """The sweep folder's rows, rewritten atomically (results.csv, then summary.json)."""
+
+    def __init__(self, spec: DesignSpec, out: Path, meta: dict[str, Any]) -> None:
+        self.spec = spec
+        self.out = out
+        self.meta = meta
+        self.columns = spec.columns()
+        self.rows: dict[str, dict[str, Any]] = {}
+        self.last = 0.0
+        self.dirty = False
+        summary = out / SUMMARY_NAME
+        results = out / RESULTS_NAME
+        if summary.is_file():
+            try:
+                old = json.loads(summary.read_text(encoding="utf-8"))
+            except (OSError, ValueError) as err:
+                raise DataFileError(f"{summary}: not a readable sweep summary: {err}") from err
+            if not isinstance(old, dict) or old.get("format") != FORMAT:
+                raise DataFileError(f"{summary}: not a design sweep summary ({FORMAT})")
+            if old.get("spec_digest") != spec.digest():
+                raise DataFileError(
+                    f"{out}: holds a sweep of another design space (spec digest "
+                    f"{old.get('spec_digest')}, this spec {spec.digest()}); use another --out"
+                )
+        if results.is_file():
+            for row in read_results(results):
+                self.rows[row["id"]] = row
+
+    def add(self, row: dict[str, Any], values: dict[str, float] | None = None) -> None:
+        """Keep ``row``; with the design's ``values``, write its standalone robot file
+        ``robots/<id>.toml`` (atomically, before the row is kept)."""
+        if values is not None and row.get("status") == "ok":
+            folder = self.out / ROBOTS_DIR
+            folder.mkdir(exist_ok=True)
+            cdpr_io.write_text(folder / f"{row['id']}.toml", self.spec.robot(values).to_toml())
+        self.rows[row["id"]] = row
+        self.dirty = True
+        if time.monotonic() - self.last >= FLUSH_PERIOD:
+            self.flush()
+
+    def sorted_rows(self) -> list[dict[str, Any]]:
+        return sorted(self.rows.values(), key=lambda r: (r["index"], r["id"]))
+
+    def flush(self) -> None:
+        rows = self.sorted_rows()
+        ok = [r for r in rows if r.get("status") == "ok"]
+        best = {}
+        for metric in self.columns[self.columns.index("eval_time") + 1 :]:
+            vals = [r for r in ok if not math.isnan(float(r.get(metric, math.nan)))]
+            if vals and not metric.startswith("hist_"):
+                top = max(vals, key=lambda r: float(r[metric]))
+                best[metric] = {"id": top["id"], "index": top["index"], "value": top[metric]}
+        summary = {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "spec": self.spec.source,
+            "spec_digest": self.spec.digest(),
+            "base_robot": self.spec.base.name,
+            "grid": self.spec.grid.to_dict(),
+            "parameters": list(self.spec.names),
+            "columns": self.columns,
+            "units": "volumes [m^3], eval_time [s], hist_k [grid points]",
+            **self.meta,
+            "designs": len(rows),
+            "failed": len(rows) - len(ok),
+            "best": best,
+            "rows": rows,
+        }
+        with cdpr_io.AtomicGroup() as group:
+            with group.open(self.out / RESULTS_NAME, "w") as f:
+                f.write(_csv_text(self.columns, rows))
+            with group.open(self.out / SUMMARY_NAME, "w") as f:
+                f.write(cdpr_io.dumps_json(summary, indent=1))
+        self.last = time.monotonic()
+        self.dirty = False
+
+
+def run_sweep(
+    spec: DesignSpec,
+    designs: list[dict[str, float]],
+    out: str | Path,
+    *,
+    executor: Executor | None = None,
+    progress: Callable[[int, int], object] | None = None,
+    meta: dict[str, Any] | None = None,
+) -> SweepResult:
+    """Evaluate ``designs`` (from :func:`sample_designs`) into the folder ``out``.
+
+    Rows already in ``out/results.csv`` (same design id) are skipped, so re-running
+    the same sweep resumes it. Rows are kept in memory and ``results.csv`` and
+    ``summary.json`` are rewritten atomically (:mod:`cdpr_ws.io`) at most every
+    ``FLUSH_PERIOD`` seconds and when the sweep ends, fails or is interrupted: Ctrl-C
+    loses only the designs in flight.
+
+    Args:
+        executor: where designs run (default: :class:`~cdpr_ws.executor.LocalExecutor`
+            on every core).
+        progress: called with (done, total) after each design, total counting this
+            run's designs only.
+        meta: extra JSON fields for summary.json (the sampler, seed, executor).
+
+    Raises:
+        DataFileError: ``out`` holds a sweep of another spec, or cannot be written.
+    """
+    t0 = time.perf_counter()
+    folder = Path(out)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise DataFileError(f"{folder}: cannot create the folder: {err}") from err
+    table = _Table(spec, folder, meta or {})
+    todo = []
+    for i, values in enumerate(designs):
+        if design_id(values) not in table.rows:
+            todo.append((spec, values, i))
+    skipped = len(designs) - len(todo)
+    own = executor is None
+    ex = LocalExecutor() if own else executor
+    done = 0
+    try:
+        if progress is not None:
+            progress(0, len(todo))
+        for position, result in ex.map_unordered(evaluate_task, todo):
+            if isinstance(result, BaseException):  # lost beyond retries (KilledWorker)
+                continue
+            table.add(result, todo[position][1])
+            done += 1
+            if progress is not None:
+                progress(done, len(todo))
+        missing = [t for t in todo if design_id(t[1]) not in table.rows]
+        for _, values, i in missing:  # the executor gave up on them: record why
+            row = {"index": i, "id": design_id(values), **values}
+            row.update(status="error", error="the executor lost this design", eval_time=0.0)
+            table.add(row)
+    finally:
+        try:
+            table.flush()
+        except OSError as err:
+            raise DataFileError(f"{folder}: cannot write the results: {err}") from err
+        if own:
+            ex.close()
+    rows = table.sorted_rows()
+    return SweepResult(
+        out=folder,
+        rows=rows,
+        evaluated=done,
+        skipped=skipped,
+        failed=sum(r.get("status") != "ok" for r in rows),
+        elapsed=time.perf_counter() - t0,
+    )

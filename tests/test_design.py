@@ -1,0 +1,203 @@
+"""Design spaces (design.toml), design robots, sweeps: resumable, exact against
+`cdpr-ws workspace` on the written robot files, failing designs as rows."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cdpr_ws import load_robot
+from cdpr_ws.cli import main
+from cdpr_ws.design import (
+    DesignFileError,
+    design_id,
+    evaluate_design,
+    load_spec,
+    read_results,
+    run_sweep,
+    sample_designs,
+)
+from cdpr_ws.errors import DataFileError
+from cdpr_ws.executor import LocalExecutor
+
+from .design_helpers import FAILING, table, write_spec
+
+STEP = ("--step", "0.5", "--json")
+
+
+@pytest.fixture(scope="module")
+def spec(tmp_path_factory):
+    return load_spec(write_spec(tmp_path_factory.mktemp("spec")))
+
+
+def test_a_design_robot_moves_exactly_the_points_named(spec) -> None:
+    base = load_robot("craft")
+    values = {"z_top": 2.0, "along_x": 0.25, "mass": 7.0}
+    robot = spec.robot(values)
+    want = np.array(base.a)
+    want[[0, 2, 4, 6], 2] = 2.0
+    want[[0, 3], 0] += 0.25
+    want[[4, 7], 0] -= 0.25
+    np.testing.assert_array_equal(robot.a, want)
+    np.testing.assert_array_equal(robot.b, base.b)
+    assert robot.mass == 7.0
+    assert robot.name == f"tiny-{design_id(values)}"
+
+
+def test_three_sweep_designs_equal_cdpr_ws_workspace_on_their_robot_files(spec, tmp_path):
+    designs = sample_designs(spec, "sobol", 6, seed=3)
+    res = run_sweep(spec, designs, tmp_path / "sw", executor=LocalExecutor(1))
+    assert res.evaluated == 6 and res.failed == 0
+    rng = np.random.default_rng(7)
+    for row in rng.choice(res.rows, 3, replace=False):
+        path = tmp_path / "sw" / "robots" / f"{row['id']}.toml"
+        out = subprocess.run(
+            [sys.executable, "-m", "cdpr_ws", "workspace", "--robot", str(path), *STEP],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        summary = json.loads(out.stdout)
+        vol = summary["volumes"]
+        assert row["sfw"] == vol["sfw"] and row["pinv"] == vol["pinv"]
+        assert row["release_safe"] == vol["release_safe"]
+        for k in range(1, 9):
+            assert row[f"rsfw_{k}"] == vol["rsfw"][str(k)]
+        hist = summary["releasable_histogram"]
+        assert [row[f"hist_{k}"] for k in range(9)] == hist
+        assert row["releasable_ge_6"] == sum(hist[6:]) * 0.5**3
+        assert row["min_rsfw"] == min(vol["rsfw"].values())
+        assert row["sfw"] > 0.0
+
+
+def test_sweep_resumes_and_skips_designs_done(spec, tmp_path) -> None:
+    out = tmp_path / "sw"
+    first = run_sweep(spec, sample_designs(spec, "sobol", 3), out, executor=LocalExecutor(1))
+    assert (first.evaluated, first.skipped) == (3, 0)
+    again = run_sweep(spec, sample_designs(spec, "sobol", 5), out, executor=LocalExecutor(1))
+    assert (again.evaluated, again.skipped) == (2, 3)
+    rows = read_results(out / "results.csv")
+    assert [r["index"] for r in rows] == list(range(5))
+    assert len({r["id"] for r in rows}) == 5
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["designs"] == 5 and len(summary["rows"]) == 5
+
+
+def test_an_interrupted_sweep_keeps_the_designs_done(spec, tmp_path) -> None:
+    out = tmp_path / "sw"
+    designs = sample_designs(spec, "lhs", 5, seed=1)
+
+    def stop(done: int, total: int) -> None:
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, designs, out, executor=LocalExecutor(1), progress=stop)
+    assert len(read_results(out / "results.csv")) == 2
+    rest = run_sweep(spec, designs, out, executor=LocalExecutor(1))
+    assert (rest.evaluated, rest.skipped) == (3, 2)
+
+
+def test_another_spec_does_not_resume_a_folder(spec, tmp_path) -> None:
+    run_sweep(spec, sample_designs(spec, "sobol", 1), tmp_path / "sw", executor=LocalExecutor(1))
+    other = load_spec(write_spec(tmp_path, extra=FAILING, name="other.toml"))
+    with pytest.raises(DataFileError, match="another design space"):
+        run_sweep(other, sample_designs(other, "sobol", 1), tmp_path / "sw")
+
+
+def test_a_failing_design_is_a_row_with_its_error(tmp_path) -> None:
+    spec = load_spec(write_spec(tmp_path, extra=FAILING))
+    values = {**spec.midpoint(), "t_max": 10.0, "t_min": 30.0}
+    row = evaluate_design(spec, values)
+    assert row["status"] == "error"
+    assert "t_min must be < t_max" in row["error"]
+    assert math.isnan(row.get("sfw", math.nan))
+    good = evaluate_design(spec, {**values, "t_max": 80.0, "t_min": 0.0})
+    assert good["status"] == "ok" and good["sfw"] > 0
+
+
+def test_two_local_processes_give_the_table_of_one(spec, tmp_path) -> None:
+    designs = sample_designs(spec, "sobol", 4, seed=5)
+    one = run_sweep(spec, designs, tmp_path / "one", executor=LocalExecutor(1))
+    with LocalExecutor(2) as ex:
+        two = run_sweep(spec, designs, tmp_path / "two", executor=ex)
+    assert table(two.rows) == table(one.rows)
+
+
+def test_grid_sampler_and_constraints(tmp_path) -> None:
+    linear = """
+[[constraints]]
+kind = "linear"
+terms = { z_top = 1.0, along_x = 1.0 }
+max = 3.0
+"""
+    spec = load_spec(write_spec(tmp_path, extra=linear))
+    grid = sample_designs(spec, "grid")
+    # levels 2 x 3 x 2 = 12; z_top + along_x <= 3 removes (2.78, 0.5), (2.78, 1.0) x 2 masses
+    assert len(grid) == 8
+    assert all(v["z_top"] + v["along_x"] <= 3.0 + 1e-12 for v in grid)
+    sob = sample_designs(spec, "sobol", 50, seed=2)
+    assert len(sob) == 50 and all(v["z_top"] + v["along_x"] <= 3.0 + 1e-12 for v in sob)
+    assert sample_designs(spec, "sobol", 50, seed=2) == sob  # seeded
+
+
+def test_min_distance_and_within_constraints(tmp_path) -> None:
+    extra = """
+[[constraints]]
+kind = "min_distance"
+points = "a"
+cables = [1, 2]
+distance = 0.6
+"""
+    spec = load_spec(write_spec(tmp_path, extra=extra))
+    for v in sample_designs(spec, "sobol", 20):
+        a = spec.robot(v).a
+        assert np.linalg.norm(a[0] - a[1]) >= 0.6 - 1e-12
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        (
+            '[[constraints]]\nkind = "linear"\nterms = { nope = 1.0 }\nmax = 1.0\n',
+            "constraints[1].terms.nope",
+        ),
+        (
+            '[[constraints]]\nkind = "linear"\nterms = { mass = 1.0 }\nmax = 1.0\n',
+            "constraints[1]",
+        ),
+        (
+            '[[constraints]]\nkind = "within"\ncables = [1]\nbox = [5, 6, 5, 6, 0, 1]\n',
+            "constraints[1]",
+        ),
+        ('[[parameters]]\nname = "q"\ntarget = "mass"\nlower = 3.0\nupper = 2.0\n', "upper"),
+        ('[[parameters]]\nname = "q"\ntarget = "wings"\nlower = 0\nupper = 1\n', "target"),
+        ('[[parameters]]\nname = "q"\ntarget = "a"\nlower = 0\nupper = 1\n', "cables"),
+    ],
+)
+def test_spec_errors_name_the_file_and_field_with_exit_code_2(
+    tmp_path, capsys, extra, field
+) -> None:
+    path = write_spec(tmp_path, extra=extra)
+    with pytest.raises(DesignFileError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        load_spec(path)
+    code = main(["design", "sweep", str(path), "--out", str(tmp_path / "o"), "-n", "1"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and str(path) in err and field in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_sweep_json_and_resume(tmp_path, capsys) -> None:
+    path = write_spec(tmp_path)
+    args = ["design", "sweep", str(path), "--out", str(tmp_path / "o"), "-n", "2"]
+    assert main([*args, "--workers", "1", "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert (first["evaluated"], first["failed"]) == (2, 0)
+    assert main([*args, "--workers", "1"]) == 0
+    assert "0 designs evaluated, 2 already done" in capsys.readouterr().out
