@@ -778,6 +778,9 @@ def evaluate_design(
         if not isinstance(err, CdprError):
             row["error"] += " | " + traceback.format_exc(limit=2).replace("\n", " ")[-300:]
     row["eval_time"] = time.perf_counter() - t0
+    cols = spec.columns()
+    for c in cols[cols.index("eval_time") + 1 :]:
+        row.setdefault(c, math.nan)  # a failed design's metrics
     return row
 
 
@@ -844,7 +847,8 @@ def read_results(path: str | Path) -> list[dict[str, Any]]:
                 row[k] = v
                 continue
             try:
-                row[k] = int(v) if k == "index" or k.startswith("hist_") else float(v)
+                integer = (k == "index" or k.startswith("hist_")) and v != "nan"
+                row[k] = int(v) if integer else float(v)
             except (TypeError, ValueError) as err:
                 raise DataFileError(f"{p}: row {n}, column {k}: not a number: {v!r}") from err
         rows.append(row)
@@ -971,20 +975,28 @@ def run_sweep(
     own = executor is None
     ex = LocalExecutor() if own else executor
     done = 0
+    lost: dict[int, str] = {}
     try:
         if progress is not None:
             progress(0, len(todo))
         for position, result in ex.map_unordered(evaluate_task, todo):
-            if isinstance(result, BaseException):  # lost beyond retries (KilledWorker)
+            if not isinstance(result, dict):  # lost beyond retries (KilledWorker)
+                lost[position] = f"{type(result).__name__}: {result}"
                 continue
             table.add(result, todo[position][1])
             done += 1
             if progress is not None:
                 progress(done, len(todo))
-        missing = [t for t in todo if design_id(t[1]) not in table.rows]
-        for _, values, i in missing:  # the executor gave up on them: record why
+        for position, (_, values, i) in enumerate(todo):
+            if design_id(values) in table.rows:
+                continue
+            # the executor gave up on it (its worker died too often): record why
+            why = lost.get(position, "no result")
             row = {"index": i, "id": design_id(values), **values}
-            row.update(status="error", error="the executor lost this design", eval_time=0.0)
+            row.update(status="error", error=f"the executor lost this design: {why}")
+            row["eval_time"] = 0.0
+            cols = spec.columns()
+            row.update({c: math.nan for c in cols[cols.index("eval_time") + 1 :]})
             table.add(row)
     finally:
         try:

@@ -176,8 +176,10 @@ class DaskExecutor(Executor):
                 i = where[fut.key]
                 if fut.status == "finished":
                     result = fut.result()
+                elif fut.status == "error":
+                    result = fut.exception()  # KilledWorker too: lost beyond retries
                 else:
-                    result = fut.exception()
+                    result = RuntimeError(f"Dask task {fut.key} ended {fut.status}")
                 fut.release()
                 yield i, result
         except BaseException:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 SPEC = """
@@ -10,7 +11,7 @@ name = "tiny"
 base = "craft"
 
 [grid]
-step = 0.5
+step = {step}
 
 [metrics]
 releasable_at_least = [6]
@@ -63,12 +64,16 @@ upper = 60.0
 """
 
 
-def write_spec(folder: Path, extra: str = "", name: str = "design.toml") -> Path:
+def write_spec(folder: Path, extra: str = "", name: str = "design.toml", step: float = 0.5) -> Path:
     path = folder / name
-    path.write_text(SPEC.replace("{extra}", extra), encoding="utf-8")
+    path.write_text(SPEC.replace("{extra}", extra).replace("{step}", repr(step)), encoding="utf-8")
     return path
 
 
+def _same(v):
+    return "nan" if isinstance(v, float) and math.isnan(v) else v
+
+
 def table(rows: list[dict]) -> list[tuple]:
-    """Rows without their timing, for comparisons between runs."""
-    return [tuple(sorted((k, v) for k, v in r.items() if k != "eval_time")) for r in rows]
+    """Rows without their timing (NaN made comparable), for comparisons between runs."""
+    return [tuple(sorted((k, _same(v)) for k, v in r.items() if k != "eval_time")) for r in rows]

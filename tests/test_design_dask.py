@@ -1,0 +1,94 @@
+"""Design sweeps on a Dask distributed LocalCluster (127.0.0.1, 2 worker processes):
+the same table as the local run, nothing lost with a killed worker, failing designs as
+rows."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+
+import pytest
+
+from cdpr_ws.design import load_spec, read_results, run_sweep, sample_designs
+from cdpr_ws.executor import DaskExecutor, LocalExecutor, get_executor
+
+from .design_helpers import FAILING, table, write_spec
+
+distributed = pytest.importorskip("distributed")  # the test extra installs it
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    with distributed.Client(cluster) as c:
+        yield c
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def spec(tmp_path_factory):
+    return load_spec(write_spec(tmp_path_factory.mktemp("spec"), extra=FAILING))
+
+
+def _designs(spec, n: int = 8):
+    return sample_designs(spec, "sobol", n, seed=11)
+
+
+def test_the_cluster_gives_the_table_of_the_local_run(client, spec, tmp_path) -> None:
+    designs = _designs(spec)
+    local = run_sweep(spec, designs, tmp_path / "local", executor=LocalExecutor(1))
+    ex = get_executor(client=client)
+    assert isinstance(ex, DaskExecutor) and ex.workers == 2
+    dask = run_sweep(spec, designs, tmp_path / "dask", executor=ex)
+    assert len(dask.rows) == len(local.rows) == 8
+    assert table(dask.rows) == table(local.rows)
+    ran_on = client.run(os.getpid)
+    assert len(ran_on) == 2 and os.getpid() not in ran_on.values()
+
+
+def test_a_failing_design_is_a_row_on_the_cluster(client, spec, tmp_path) -> None:
+    designs = [
+        {**spec.midpoint(), "t_min": 50.0, "t_max": 20.0},
+        {**spec.midpoint(), "t_min": 0.0, "t_max": 80.0},
+    ]
+    res = run_sweep(spec, designs, tmp_path / "o", executor=DaskExecutor(client=client))
+    assert [r["status"] for r in res.rows] == ["error", "ok"]
+    assert "t_min must be < t_max" in res.rows[0]["error"]
+    on_disk = read_results(tmp_path / "o" / "results.csv")
+    assert [r["status"] for r in on_disk] == ["error", "ok"]
+
+
+def test_a_worker_killed_mid_sweep_loses_nothing(client, tmp_path) -> None:
+    spec = load_spec(write_spec(tmp_path, step=0.2))  # designs long enough to be in flight
+    designs = _designs(spec, 10)
+    local = run_sweep(spec, designs, tmp_path / "local", executor=LocalExecutor(1))
+    pids = client.run(os.getpid)
+    killed = threading.Event()
+    lost: list[int] = []
+
+    def kill_one(done: int, total: int) -> None:
+        if done == 2 and not killed.is_set():
+            killed.set()
+            # a worker with a design in flight (assigned to it, not finished)
+            busy = {w: keys for w, keys in client.processing().items() if keys}
+            worker = next(iter(busy))
+            lost.append(len(busy[worker]))
+            os.kill(pids[worker], signal.SIGKILL)
+
+    res = run_sweep(
+        spec, designs, tmp_path / "dask", executor=DaskExecutor(client=client), progress=kill_one
+    )
+    assert killed.is_set() and lost[0] >= 1  # the killed worker held designs in flight
+    ids = [r["id"] for r in read_results(tmp_path / "dask" / "results.csv")]
+    assert len(ids) == len(set(ids)) == 10
+    assert table(res.rows) == table(local.rows)
+    assert not any("executor lost" in r["error"] for r in res.rows)
