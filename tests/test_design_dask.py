@@ -92,3 +92,20 @@ def test_a_worker_killed_mid_sweep_loses_nothing(client, tmp_path) -> None:
     assert len(ids) == len(set(ids)) == 10
     assert table(res.rows) == table(local.rows)
     assert not any("executor lost" in r["error"] for r in res.rows)
+
+
+def test_cli_scheduler_option_and_environment(client, spec, tmp_path, monkeypatch, capsys):
+    from cdpr_ws.cli import main
+
+    path = write_spec(tmp_path)
+    address = client.scheduler.address
+    args = ["design", "sweep", str(path), "-n", "3", "--json"]
+    assert main([*args, "--out", str(tmp_path / "a"), "--scheduler", address]) == 0
+    out = capsys.readouterr().out
+    assert '"kind": "dask"' in out and address in out
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", address)
+    assert main([*args, "--out", str(tmp_path / "b")]) == 0
+    assert '"kind": "dask"' in capsys.readouterr().out
+    a = read_results(tmp_path / "a" / "results.csv")
+    b = read_results(tmp_path / "b" / "results.csv")
+    assert table(a) == table(b) and len(a) == 3
