@@ -56,8 +56,11 @@ __all__ = [
     "DesignSpec",
     "Parameter",
     "evaluate_design",
+    "evaluate_robot",
     "evaluate_task",
     "load_spec",
+    "objective_value",
+    "optimize",
     "run_sweep",
     "sample_designs",
     "spec_from_dict",
@@ -941,6 +944,7 @@ def run_sweep(
     executor: Executor | None = None,
     progress: Callable[[int, int], object] | None = None,
     meta: dict[str, Any] | None = None,
+    first_index: int = 0,
 ) -> SweepResult:
     """Evaluate ``designs`` (from :func:`sample_designs`) into the folder ``out``.
 
@@ -956,6 +960,8 @@ def run_sweep(
         progress: called with (done, total) after each design, total counting this
             run's designs only.
         meta: extra JSON fields for summary.json (the sampler, seed, executor).
+        first_index: the ``index`` of ``designs[0]`` (an optimiser's batches continue
+            one table).
 
     Raises:
         DataFileError: ``out`` holds a sweep of another spec, or cannot be written.
@@ -968,7 +974,7 @@ def run_sweep(
         raise DataFileError(f"{folder}: cannot create the folder: {err}") from err
     table = _Table(spec, folder, meta or {})
     todo = []
-    for i, values in enumerate(designs):
+    for i, values in enumerate(designs, start=first_index):
         if design_id(values) not in table.rows:
             todo.append((spec, values, i))
     skipped = len(designs) - len(todo)
@@ -1013,4 +1019,250 @@ def run_sweep(
         skipped=skipped,
         failed=sum(r.get("status") != "ok" for r in rows),
         elapsed=time.perf_counter() - t0,
+    )
+
+
+# ---------------------------------------------------------------------- optimisation
+OBJECTIVES = ("release_safe", "releasable_ge_<r>", "min_rsfw", "sfw_rsfw_floor")
+"""Objectives of :func:`optimize`, all maximised [m^3]: the release-safe volume; the
+volume where at least r cables are releasable (r in the spec's
+``releasable_at_least``); min_k rsfw_k; the SFW volume subject to every rsfw_k / sfw >=
+``floor`` (below the floor: minus the shortfall of the least fraction, so any design
+that meets it ranks above every one that does not)."""
+
+TIE_WEIGHT = 1e-9
+"""Weight [m^3 per cable] of the tie-breaker the optimiser adds to the objective: the
+mean number of releasable cables over the grid. Below a grid cell's volume (1e-6 m^3 at
+a 1 cm step), it only orders designs of equal objective, so that a flat objective (an
+empty release-safe set everywhere) still moves towards more releasable cables."""
+
+HISTORY_NAME = "history.csv"
+BEST_NAME = "best.toml"
+EVALUATIONS_DIR = "evaluations"
+
+
+def objective_value(spec: DesignSpec, objective: str, row: dict[str, Any], floor: float = 0.0):
+    """The objective of a design's row [m^3] (NaN for a failed design).
+
+    Raises:
+        UnknownNameError: ``objective`` is not one of :data:`OBJECTIVES` (with r among
+            the spec's ``releasable_at_least``).
+    """
+    names = ["release_safe", "min_rsfw", "sfw_rsfw_floor"]
+    names += [f"releasable_ge_{r}" for r in spec.releasable_at_least]
+    if objective not in names or not spec.release_map:
+        raise UnknownNameError("design objective", objective, names)
+    if row.get("status") != "ok":
+        return math.nan
+    if objective != "sfw_rsfw_floor":
+        return float(row[objective])
+    sfw = float(row["sfw"])
+    frac = float(row["min_rsfw"]) / sfw if sfw > 0 else 0.0
+    return sfw if frac >= floor else -(floor - frac)
+
+
+def _mean_releasable(row: dict[str, Any]) -> float:
+    hist = [float(v) for k, v in row.items() if k.startswith("hist_")]
+    total = sum(hist)
+    return sum(k * h for k, h in enumerate(hist)) / total if total else 0.0
+
+
+@dataclass(frozen=True)
+class OptimizeResult:
+    """What :func:`optimize` found.
+
+    Attributes:
+        best: the best design's values. best_row: its row. best_value: its objective.
+        base_row: the base robot's row on the same grid. history: one dict per
+        evaluation (evaluation, generation, id, values, objective, best so far).
+        evaluations: designs evaluated (constraint-violating candidates not counted).
+        out: the folder.
+    """
+
+    best: dict[str, float]
+    best_row: dict[str, Any]
+    best_value: float
+    base_row: dict[str, Any]
+    history: list[dict[str, Any]]
+    evaluations: int
+    out: Path
+
+
+def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> dict[str, Any]:
+    """The metrics of any robot (the base, a ``best.toml``) on the spec's grid, as a row."""
+    res = compute_workspace(
+        robot,
+        spec.grid,
+        spec.kinds,
+        margins=False,
+        release_map=spec.release_map,
+        workers=1,
+        codegen=codegen,
+    )
+    return {"status": "ok", "error": "", **_metrics(spec, res)}
+
+
+def optimize(
+    spec: DesignSpec,
+    objective: str,
+    budget: int,
+    out: str | Path,
+    *,
+    seed: int = 0,
+    floor: float = 0.0,
+    popsize: int | None = None,
+    executor: Executor | None = None,
+    progress: Callable[[int, int], object] | None = None,
+) -> OptimizeResult:
+    """Maximise ``objective`` over the spec's box under its constraints, by scipy's
+    differential evolution (seeded: the same call gives the same designs), each
+    generation's designs evaluated as one batch through ``executor``.
+
+    Writes into ``out``: ``evaluations/`` (a resumable sweep table of every design
+    evaluated: re-running the same call reuses it), ``history.csv`` (one line per
+    evaluation with the best so far), ``best.toml`` (the best design's standalone robot
+    file) and ``optimize.json`` (objective, best values and row, the base robot's row).
+    Candidates that violate a constraint score -inf and are not evaluated.
+
+    Args:
+        budget: most design evaluations (>= 2 generations of the population).
+        floor: the rsfw fraction floor of ``sfw_rsfw_floor``.
+        popsize: population size (default: max(8, 2 d), capped so that at least 3
+            generations fit the budget).
+    """
+    from scipy.optimize import differential_evolution
+
+    objective_value(spec, objective, {"status": "error"})  # checks the name
+    d = len(spec.parameters)
+    if budget < 4:
+        raise InputError(f"--budget must be >= 4 designs, got {budget}")
+    if popsize is None:
+        popsize = max(4, min(max(8, 2 * d), budget // 3))
+    if popsize < 4:
+        raise InputError(f"the population must hold >= 4 designs, got {popsize}")
+    generations = max(1, budget // popsize)
+    folder = Path(out)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise DataFileError(f"{folder}: cannot create the folder: {err}") from err
+    own = executor is None
+    ex = LocalExecutor() if own else executor
+    lo, hi = spec.lower, spec.upper
+    history: list[dict[str, Any]] = []
+    state = {"generation": 0, "best": -math.inf, "evaluations": 0}
+
+    def to_values(x: np.ndarray) -> dict[str, float]:
+        clipped = np.clip(lo + np.asarray(x) * (hi - lo), lo, hi)
+        return {p.name: float(v) for p, v in zip(spec.parameters, clipped, strict=True)}
+
+    def batch(fun: Any, xs: Iterable[np.ndarray]) -> list[float]:
+        xs = list(xs)
+        values = [to_values(x) for x in xs]
+        ok = [spec.satisfies(v) for v in values]
+        room = budget - state["evaluations"]
+        run = [v for v, k in zip(values, ok, strict=True) if k][: max(room, 0)]
+        res = run_sweep(
+            spec,
+            run,
+            folder / EVALUATIONS_DIR,
+            executor=ex,
+            meta={"objective": objective, "seed": seed},
+            first_index=state["evaluations"],
+        )
+        rows = {r["id"]: r for r in res.rows}
+        state["evaluations"] += len(run)
+        scores = []
+        done = {design_id(v) for v in run}
+        for v, k in zip(values, ok, strict=True):
+            did = design_id(v)
+            if not k or did not in done:
+                scores.append(math.inf)  # outside the constraints, or over the budget
+                continue
+            val = objective_value(spec, objective, rows[did], floor)
+            score = (
+                -(val + TIE_WEIGHT * _mean_releasable(rows[did]))
+                if math.isfinite(val)
+                else math.inf
+            )
+            if math.isfinite(val):
+                state["best"] = max(state["best"], val)
+            history.append(
+                {
+                    "evaluation": len(history),
+                    "generation": state["generation"],
+                    "id": did,
+                    **v,
+                    "objective": val,
+                    "best_so_far": state["best"],
+                }
+            )
+            scores.append(score)
+        state["generation"] += 1
+        if progress is not None:
+            progress(state["evaluations"], budget)
+        return scores
+
+    try:
+        differential_evolution(
+            lambda x: 0.0,  # never called: every population goes through ``batch``
+            [(0.0, 1.0)] * d,
+            popsize=max(1, math.ceil(popsize / d)),
+            maxiter=max(0, generations - 1),
+            seed=seed,
+            polish=False,
+            init="latinhypercube",
+            updating="deferred",
+            workers=batch,
+            tol=0.0,
+            atol=-1.0,  # never "converged": spend the budget (a flat objective would stop it)
+        )
+    finally:
+        if own:
+            ex.close()
+    scored = [h for h in history if math.isfinite(h["objective"])]
+    if not scored:
+        raise InputError(
+            f"no design of {spec.source or spec.name} could be evaluated within the budget "
+            f"({state['evaluations']} designs, every one failed)"
+        )
+    top = max(scored, key=lambda h: (h["objective"], -h["evaluation"]))
+    best = {p: top[p] for p in spec.names}
+    rows = {r["id"]: r for r in read_results(folder / EVALUATIONS_DIR / RESULTS_NAME)}
+    best_row = rows[top["id"]]
+    base_row = evaluate_robot(spec, spec.base)
+    cols = ["evaluation", "generation", "id", *spec.names, "objective", "best_so_far"]
+    with cdpr_io.AtomicGroup() as group:
+        with group.open(folder / HISTORY_NAME, "w") as f:
+            f.write(_csv_text(cols, history))
+        with group.open(folder / BEST_NAME, "w") as f:
+            f.write(spec.robot(best).to_toml())
+        with group.open(folder / "optimize.json", "w") as f:
+            f.write(
+                cdpr_io.dumps_json(
+                    {
+                        "format": "cdpr_ws.design_optimize",
+                        "spec": spec.source,
+                        "spec_digest": spec.digest(),
+                        "objective": objective,
+                        "floor": floor,
+                        "seed": seed,
+                        "budget": budget,
+                        "popsize": popsize,
+                        "evaluations": state["evaluations"],
+                        "best": {"id": top["id"], "values": best, "objective": top["objective"]},
+                        "best_row": best_row,
+                        "base_row": base_row,
+                        "base_objective": objective_value(spec, objective, base_row, floor),
+                    }
+                )
+            )
+    return OptimizeResult(
+        best=best,
+        best_row=best_row,
+        best_value=float(top["objective"]),
+        base_row=base_row,
+        history=history,
+        evaluations=state["evaluations"],
+        out=folder,
     )

@@ -60,6 +60,7 @@ LAYERS: dict[str, int] = {
     "experiments": 8,
     # 9 presentation
     "plotting": 9,
+    "design_report": 9,
     # 10 entry points
     "": 10,
     "__main__": 10,

@@ -201,3 +201,56 @@ def test_cli_sweep_json_and_resume(tmp_path, capsys) -> None:
     assert (first["evaluated"], first["failed"]) == (2, 0)
     assert main([*args, "--workers", "1"]) == 0
     assert "0 designs evaluated, 2 already done" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------------- optimize
+def test_optimize_is_seeded_and_best_toml_gives_the_reported_objective(spec, tmp_path) -> None:
+    from cdpr_ws.design import evaluate_robot, objective_value, optimize
+
+    a = optimize(spec, "min_rsfw", 18, tmp_path / "a", seed=4, executor=LocalExecutor(1))
+    b = optimize(spec, "min_rsfw", 18, tmp_path / "b", seed=4, executor=LocalExecutor(1))
+    assert a.best == b.best and a.evaluations == b.evaluations <= 18
+    assert [h["id"] for h in a.history] == [h["id"] for h in b.history]
+    best = load_robot(tmp_path / "a" / "best.toml")
+    again = evaluate_robot(spec, best)
+    assert objective_value(spec, "min_rsfw", again) == a.best_value
+    assert a.best_value == max(h["objective"] for h in a.history)
+    assert a.best_value >= a.history[0]["objective"]
+    # the history's best-so-far is a running maximum of the objectives
+    running = np.maximum.accumulate([h["objective"] for h in a.history])
+    np.testing.assert_array_equal([h["best_so_far"] for h in a.history], running)
+
+
+def test_sfw_under_an_rsfw_floor(spec) -> None:
+    from cdpr_ws.design import objective_value
+
+    row = {"status": "ok", "sfw": 10.0, "min_rsfw": 4.0}
+    assert objective_value(spec, "sfw_rsfw_floor", row, floor=0.3) == 10.0
+    assert objective_value(spec, "sfw_rsfw_floor", row, floor=0.5) == pytest.approx(-0.1)
+    assert math.isnan(objective_value(spec, "min_rsfw", {"status": "error"}))
+
+
+def test_cli_optimize_writes_best_history_and_report(tmp_path, capsys) -> None:
+    path = write_spec(tmp_path)
+    out = tmp_path / "opt"
+    args = ["design", "optimize", str(path), "--objective", "releasable_ge_6", "--budget", "12"]
+    assert main([*args, "--out", str(out), "--workers", "1", "--json", "--popsize", "6"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    for name in ("best.toml", "history.csv", "optimize.json", "volumes.png", "slices.png"):
+        assert (out / name).is_file(), name
+    report = json.loads((out / "report.json").read_text())
+    assert report["volumes"]["best"]["releasable_ge_6"] == res["best_objective"]
+    base = report["volumes"]["base"]
+    assert base["sfw"] == res["base_sfw"]
+    hist = report["slices"]["best"]["releasable_histogram"]
+    assert len(hist) == 9 and sum(hist) == 8 * 9  # one z-slice of the 0.5 m grid: 8 x 9 points
+    history = (out / "history.csv").read_text().splitlines()
+    assert len(history) == 1 + res["evaluations"]
+
+
+def test_cli_optimize_unknown_objective_is_one_line(tmp_path, capsys) -> None:
+    path = write_spec(tmp_path)
+    args = ["--objective", "beauty", "--budget", "8", "--out", str(tmp_path / "o")]
+    code = main(["design", "optimize", str(path), *args])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "releasable_ge_6" in err

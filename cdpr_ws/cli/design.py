@@ -8,7 +8,7 @@ import sys
 from .common import add_json_argument, print_json
 
 NAME = "design"
-HELP = "frame design: sweep a design space (design.toml) locally or on a Dask cluster"
+HELP = "frame design: sweep or optimise a design space (design.toml), locally or on Dask"
 
 
 def _add_executor_arguments(p: argparse.ArgumentParser) -> None:
@@ -50,14 +50,102 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sw.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     _add_executor_arguments(sw)
     add_json_argument(sw)
+    op = sub.add_parser(
+        "optimize",
+        help="maximise an objective over SPEC (differential evolution), write best.toml",
+        description="Maximise an objective over SPEC under its constraints by scipy's "
+        "differential evolution, each generation evaluated in parallel; writes best.toml, "
+        "history.csv, optimize.json and a comparison report (PNG) into DIR.",
+    )
+    op.add_argument("spec", metavar="SPEC", help="design.toml (docs/design.md)")
+    op.add_argument(
+        "--objective",
+        required=True,
+        metavar="NAME",
+        help="release_safe, releasable_ge_R (R in the spec's releasable_at_least), "
+        "min_rsfw, sfw_rsfw_floor (with --floor)",
+    )
+    op.add_argument("--budget", type=int, required=True, metavar="N", help="most designs")
+    op.add_argument("--out", required=True, metavar="DIR", help="results folder")
+    op.add_argument(
+        "--floor",
+        type=float,
+        default=0.5,
+        metavar="F",
+        help="sfw_rsfw_floor: every rsfw_k / sfw >= F (default 0.5)",
+    )
+    op.add_argument("--seed", type=int, default=0, help="optimiser seed (default 0)")
+    op.add_argument("--popsize", type=int, default=None, metavar="P", help="population size")
+    op.add_argument(
+        "--no-report", action="store_true", help="skip the PNG report (no matplotlib needed)"
+    )
+    _add_executor_arguments(op)
+    add_json_argument(op)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
 
     if getattr(args, "design_command", None) is None:
-        raise InputError("give an action: cdpr-ws design sweep SPEC --out DIR")
+        raise InputError("give an action: cdpr-ws design sweep|optimize SPEC --out DIR")
+    if args.design_command == "optimize":
+        return _optimize(args)
     return _sweep(args)
+
+
+def _optimize(args: argparse.Namespace) -> int:
+    from ..design import load_spec, objective_value, optimize
+    from ..errors import InputError
+    from ..executor import get_executor
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    spec = load_spec(args.spec)
+    objective_value(spec, args.objective, {"status": "error"})  # the name, before any work
+    if not args.no_report:
+        from ..extras import require
+
+        require("matplotlib", "the design report (or give --no-report)")
+    executor = get_executor(args.workers, args.scheduler)
+    try:
+        res = optimize(
+            spec,
+            args.objective,
+            args.budget,
+            args.out,
+            seed=args.seed,
+            floor=args.floor,
+            popsize=args.popsize,
+            executor=executor,
+        )
+    finally:
+        executor.close()
+    if not args.no_report:
+        from ..design_report import write_report
+
+        write_report(spec, res, args.out)
+    base_value = objective_value(spec, args.objective, res.base_row, args.floor)
+    out = {
+        "out": str(res.out),
+        "objective": args.objective,
+        "best": res.best,
+        "best_id": res.best_row["id"],
+        "best_objective": res.best_value,
+        "base_objective": base_value,
+        "best_sfw": res.best_row["sfw"],
+        "base_sfw": res.base_row["sfw"],
+        "evaluations": res.evaluations,
+    }
+    if args.json:
+        print_json(out)
+        return 0
+    values = ", ".join(f"{k} = {v:.4g}" for k, v in res.best.items())
+    print(
+        f"design optimize {spec.name}: {args.objective} = {res.best_value:.4g} m³ (base "
+        f"{base_value:.4g}) at {values}; SFW {res.best_row['sfw']:.4g} m³ (base "
+        f"{res.base_row['sfw']:.4g}); {res.evaluations} designs; best.toml in {res.out}"
+    )
+    return 0
 
 
 def _sweep(args: argparse.Namespace) -> int:
