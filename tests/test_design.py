@@ -54,15 +54,19 @@ def test_three_sweep_designs_equal_cdpr_ws_workspace_on_their_robot_files(spec, 
     res = run_sweep(spec, designs, tmp_path / "sw", executor=LocalExecutor(1))
     assert res.evaluated == 6 and res.failed == 0
     rng = np.random.default_rng(7)
-    for row in rng.choice(res.rows, 3, replace=False):
-        path = tmp_path / "sw" / "robots" / f"{row['id']}.toml"
-        out = subprocess.run(
+    picked = list(rng.choice(res.rows, 3, replace=False))
+    procs = [  # in parallel: each compiles its robot's own fixed model
+        subprocess.Popen(
             [sys.executable, "-m", "cdpr_ws", "workspace", "--robot", str(path), *STEP],
-            capture_output=True,
+            stdout=subprocess.PIPE,
             text=True,
-            check=True,
         )
-        summary = json.loads(out.stdout)
+        for path in (tmp_path / "sw" / "robots" / f"{row['id']}.toml" for row in picked)
+    ]
+    for row, proc in zip(picked, procs, strict=True):
+        stdout, _ = proc.communicate(timeout=300)
+        assert proc.returncode == 0
+        summary = json.loads(stdout)
         vol = summary["volumes"]
         assert row["sfw"] == vol["sfw"] and row["pinv"] == vol["pinv"]
         assert row["release_safe"] == vol["release_safe"]
