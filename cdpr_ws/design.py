@@ -1111,6 +1111,7 @@ def optimize(
     seed: int = 0,
     floor: float = 0.0,
     popsize: int | None = None,
+    x0: dict[str, float] | None = None,
     executor: Executor | None = None,
     progress: Callable[[int, int], object] | None = None,
 ) -> OptimizeResult:
@@ -1129,6 +1130,8 @@ def optimize(
         floor: the rsfw fraction floor of ``sfw_rsfw_floor``.
         popsize: population size (default: max(8, 2 d), capped so that at least 3
             generations fit the budget).
+        x0: a design to start from (it replaces one member of the first population,
+            e.g. the best of a sweep).
     """
     from scipy.optimize import differential_evolution
 
@@ -1203,6 +1206,10 @@ def optimize(
             progress(state["evaluations"], budget)
         return scores
 
+    start = None
+    if x0 is not None:
+        v0 = spec.check_values(x0)
+        start = np.array([(v0[p.name] - p.lower) / (p.upper - p.lower) for p in spec.parameters])
     try:
         differential_evolution(
             lambda x: 0.0,  # never called: every population goes through ``batch``
@@ -1216,6 +1223,7 @@ def optimize(
             workers=batch,
             tol=0.0,
             atol=-1.0,  # never "converged": spend the budget (a flat objective would stop it)
+            x0=start,
         )
     finally:
         if own:

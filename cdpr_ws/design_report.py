@@ -55,6 +55,7 @@ def _least_rsfw(res: WorkspaceResult) -> str:
 def write_report(spec: DesignSpec, result: OptimizeResult, out: str | Path) -> dict[str, Any]:
     """Write the report files into ``out``; return the report's numbers (report.json)."""
     folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
     best_robot = spec.robot(result.best)
     use_parametric_model(best_robot)
     runs = {

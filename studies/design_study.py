@@ -7,11 +7,13 @@ symmetrically, within the frame and at least 0.2 m apart), the study
 
 1. sweeps ``--designs`` Sobol designs at ``--sweep-step`` (default 0.2 m), recording the
    release-safe volume and the volume where >= 6 (and 7) cables are releasable;
-2. maximises the release-safe volume by differential evolution (``--budget`` designs,
-   seed ``--seed``), or, when no design of the sweep or of the optimisation has any
-   release-safe point, the volume where >= 6 cables are releasable;
-3. re-evaluates the best design and the base robot at ``--step`` (default 0.1 m) and
-   reports what the best costs in SFW volume; writes the comparison report (PNG).
+2. re-evaluates the sweep's ``--top`` best designs at ``--step`` (default 0.1 m);
+3. maximises, at ``--step``, the release-safe volume by differential evolution
+   (``--budget`` designs, seed ``--seed``, started from the best of step 2), or, when no
+   design of the sweep has any release-safe point, the volume where >= 6 cables are
+   releasable;
+4. reports the best design against the base robot at ``--step``, what it costs in SFW
+   volume, and every release-safe volume seen; writes the comparison report (PNG).
 
 Every figure carries its n (designs evaluated, designs failed). Writes into ``--out``
 (default ``out/design_study/``) the sweep and optimisation folders and
@@ -30,11 +32,13 @@ import math
 import shutil
 from pathlib import Path
 
+from cdpr_ws import load_robot
 from cdpr_ws.design import (
     evaluate_robot,
     load_spec,
     objective_value,
     optimize,
+    read_results,
     run_sweep,
     sample_designs,
 )
@@ -63,6 +67,10 @@ def _stats(rows: list[dict], key: str) -> dict:
     }
 
 
+def _evaluated(folder: Path) -> list[dict]:
+    return [r for r in read_results(folder / "evaluations" / "results.csv") if r["status"] == "ok"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--designs", type=int, default=256)
@@ -70,6 +78,7 @@ def main() -> None:
     parser.add_argument("--sweep-step", type=float, default=0.2)
     parser.add_argument("--step", type=float, default=0.1)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--top", type=int, default=16, help="sweep designs re-evaluated fine")
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--scheduler", default=None)
     parser.add_argument("--out", default="out/design_study")
@@ -90,24 +99,33 @@ def main() -> None:
         objective = "release_safe"
         if report["sweep"]["release_safe"]["positive"] == 0:
             objective = "releasable_ge_6"
+        # the sweep's best few, re-evaluated on the fine grid: the optimiser's start
+        ranked = sorted(
+            (r for r in sweep.rows if r["status"] == "ok"),
+            key=lambda r: (r[objective], r["releasable_ge_6"], r["sfw"]),
+            reverse=True,
+        )[: args.top]
+        top = run_sweep(
+            fine, [{p: r[p] for p in fine.names} for r in ranked], out / "top", executor=ex
+        )
+        start = max(
+            (r for r in top.rows if r["status"] == "ok"),
+            key=lambda r: (objective_value(fine, objective, r), r["sfw"]),
+        )
+        report["top"] = {
+            "n": len(top.rows),
+            "best_id": start["id"],
+            "best_objective": objective_value(fine, objective, start),
+        }
         res = optimize(
-            coarse,
+            fine,
             objective,
             args.budget,
             out / f"optimize_{objective}",
             seed=args.seed,
+            x0={p: start[p] for p in fine.names},
             executor=ex,
         )
-        if objective == "release_safe" and res.best_value <= 0:  # empty everywhere: fall back
-            objective = "releasable_ge_6"
-            res = optimize(
-                coarse,
-                objective,
-                args.budget,
-                out / f"optimize_{objective}",
-                seed=args.seed,
-                executor=ex,
-            )
         hist_rows = [h for h in res.history if math.isfinite(h["objective"])]
         report["optimize"] = {
             "objective": objective,
@@ -119,28 +137,26 @@ def main() -> None:
         }
     # every release-safe volume seen: the evidence when it stays empty
     seen = [float(r["release_safe"]) for r in sweep.rows if r["status"] == "ok"]
-    seen += [float(res.best_row["release_safe"])]
-    report["release_safe_max_seen"] = {"value": max(seen), "n": len(sweep.rows) + res.evaluations}
-    base = evaluate_robot(fine, fine.base)
-    best = evaluate_robot(fine, fine.robot(res.best))
+    seen += [float(r["release_safe"]) for r in top.rows if r["status"] == "ok"]
+    seen += [float(h["release_safe"]) for h in _evaluated(res.out)]
+    report["release_safe_max_seen"] = {
+        "value": max(seen),
+        "n": len(seen),
+        "grids": f"{args.sweep_step:g} m (sweep), {args.step:g} m (top, optimisation)",
+    }
+    base, best = res.base_row, res.best_row
     keys = ["sfw", "pinv", "min_rsfw", "release_safe", "releasable_ge_6", "releasable_ge_7"]
     report["fine"] = {"base": {k: base[k] for k in keys}, "best": {k: best[k] for k in keys}}
     report["fine"]["sfw_cost"] = base["sfw"] - best["sfw"]
     report["fine"]["sfw_cost_fraction"] = (base["sfw"] - best["sfw"]) / base["sfw"]
     report["fine"]["objective"] = {
         "base": objective_value(fine, objective, base),
-        "best": objective_value(fine, objective, best),
+        "best": res.best_value,
+        "best_from_best_toml": objective_value(
+            fine, objective, evaluate_robot(fine, load_robot(res.out / "best.toml"))
+        ),
     }
-    fine_res = res.__class__(
-        best=res.best,
-        best_row={**best, "id": res.best_row["id"]},
-        best_value=report["fine"]["objective"]["best"],
-        base_row=base,
-        history=res.history,
-        evaluations=res.evaluations,
-        out=res.out,
-    )
-    write_report(fine, fine_res, out / "report")
+    write_report(fine, res, out / "report")
     img = Path(args.img)
     img.mkdir(parents=True, exist_ok=True)
     shutil.copy(out / "report" / "slices.png", img / "design_study_slices.png")

@@ -258,3 +258,15 @@ def test_cli_optimize_unknown_objective_is_one_line(tmp_path, capsys) -> None:
     code = main(["design", "optimize", str(path), *args])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "releasable_ge_6" in err
+
+
+def test_optimize_starts_from_x0(spec, tmp_path) -> None:
+    from cdpr_ws.design import optimize
+
+    start = {"z_top": 2.5, "along_x": 0.3, "mass": 9.0}
+    res = optimize(spec, "min_rsfw", 8, tmp_path, popsize=4, x0=start, executor=LocalExecutor(1))
+    first = [h["id"] for h in res.history if h["generation"] == 0]
+    assert design_id(start) in first
+    assert res.best_value >= next(
+        h["objective"] for h in res.history if h["id"] == design_id(start)
+    )
