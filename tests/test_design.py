@@ -270,3 +270,9 @@ def test_optimize_starts_from_x0(spec, tmp_path) -> None:
     assert res.best_value >= next(
         h["objective"] for h in res.history if h["id"] == design_id(start)
     )
+
+
+def test_cli_design_without_an_action_is_one_line(capsys) -> None:
+    assert main(["design"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "sweep|optimize" in err
