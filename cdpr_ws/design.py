@@ -318,7 +318,7 @@ class DesignSpec:
     def columns(self) -> list[str]:
         """The results table's columns."""
         m = self.base.m
-        cols = ["index", "id", *self.names, "status", "error", "eval_time"]
+        cols = ["index", "id", *self.names, "status", "error", "eval_cpu", "eval_time"]
         cols += list(self.kinds)
         if self.release_map:
             cols += ["min_rsfw"]
@@ -749,14 +749,16 @@ def evaluate_design(
     spec: DesignSpec, values: dict[str, float], *, index: int = 0, codegen: bool = True
 ) -> dict[str, Any]:
     """One design's row: index, id, parameters, status (``ok`` or ``error``), error (the
-    message, or empty), eval_time [s], each kind's volume [m^3], and with every rsfw_k
-    the least rsfw_k volume ``min_rsfw`` [m^3], the ``releasable_ge_<r>`` volumes [m^3]
-    and the release-map histogram ``hist_<k>`` (grid points with k releasable cables).
+    message, or empty), eval_cpu (the process's CPU time) and eval_time (wall) [s], each
+    kind's volume [m^3], and with every rsfw_k the least rsfw_k volume ``min_rsfw``
+    [m^3], the ``releasable_ge_<r>`` volumes [m^3] and the release-map histogram
+    ``hist_<k>`` (grid points with k releasable cables).
 
     A design that fails (an invalid robot, a numerical failure) is a row with status
     ``error`` and the message; its volumes are NaN. Never raises for a design's sake.
     """
     t0 = time.perf_counter()
+    c0 = time.process_time()
     row: dict[str, Any] = {"index": int(index), "id": design_id(values)}
     row.update({p: float(values[p]) for p in spec.names})
     try:
@@ -781,6 +783,7 @@ def evaluate_design(
         if not isinstance(err, CdprError):
             row["error"] += " | " + traceback.format_exc(limit=2).replace("\n", " ")[-300:]
     row["eval_time"] = time.perf_counter() - t0
+    row["eval_cpu"] = time.process_time() - c0
     cols = spec.columns()
     for c in cols[cols.index("eval_time") + 1 :]:
         row.setdefault(c, math.nan)  # a failed design's metrics
@@ -920,7 +923,7 @@ class _Table:
             "grid": self.spec.grid.to_dict(),
             "parameters": list(self.spec.names),
             "columns": self.columns,
-            "units": "volumes [m^3], eval_time [s], hist_k [grid points]",
+            "units": "volumes [m^3], eval_cpu and eval_time [s], hist_k [grid points]",
             **self.meta,
             "designs": len(rows),
             "failed": len(rows) - len(ok),
@@ -1000,7 +1003,7 @@ def run_sweep(
             why = lost.get(position, "no result")
             row = {"index": i, "id": design_id(values), **values}
             row.update(status="error", error=f"the executor lost this design: {why}")
-            row["eval_time"] = 0.0
+            row["eval_time"] = row["eval_cpu"] = 0.0
             cols = spec.columns()
             row.update({c: math.nan for c in cols[cols.index("eval_time") + 1 :]})
             table.add(row)

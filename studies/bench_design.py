@@ -17,7 +17,9 @@ footprint and posts, exit-point heights and positions along the frame) at ``--st
 4. the time a 1,000-design sweep takes at the measured 2-worker rate (extrapolated, plus
    the measured start-up), unless ``--full`` runs it.
 
-Prints the figures and writes them to ``--out`` as JSON. Usage::
+Each design's row carries its CPU time (``eval_cpu``) beside its wall time, so the CPU
+share a worker got shows how loaded the machine was. Prints the figures and writes them
+to ``--out`` as JSON. Usage::
 
     python3 studies/bench_design.py [--step 0.1] [--repeat 5] [--designs 24] [--full]
         [--out out/bench_design]
@@ -109,7 +111,15 @@ def _sweep(spec, designs, executor, folder: Path) -> dict:
     total = time.perf_counter() - t0
     assert res.failed == 0 and res.evaluated == len(designs)
     steady = (stamps[-1] - stamps[1]) / max(1, len(designs) - 1)  # stamps[0] is the start
-    return {"total": total, "per_design_steady": steady, "n": len(designs)}
+    cpu = [r["eval_cpu"] for r in res.rows]
+    wall = [r["eval_time"] for r in res.rows]
+    return {
+        "total": total,
+        "per_design_steady": steady,
+        "cpu_per_design_median": statistics.median(cpu),
+        "wall_per_design_median": statistics.median(wall),
+        "n": len(designs),
+    }
 
 
 def sweeps(spec, n: int, tmp: Path) -> dict:
@@ -142,6 +152,9 @@ def sweeps(spec, n: int, tmp: Path) -> dict:
     out["dask_overhead_per_design"] = (out["dask_1"]["total"] - out["local_1"]["total"]) / n
     out["dask_overhead_per_design_steady"] = (
         out["dask_1"]["per_design_steady"] - out["local_1"]["per_design_steady"]
+    )
+    out["cpu_share_local_2"] = (
+        out["local_2"]["cpu_per_design_median"] / out["local_2"]["wall_per_design_median"]
     )
     rate2 = out["local_2"]["per_design_steady"]
     startup = out["local_2"]["total"] - rate2 * n
@@ -183,7 +196,9 @@ def main() -> None:
         for key in ("local_1", "local_2", "dask_1", "dask_2"):
             print(
                 f"sweep {key}: {s[key]['total']:.2f} s for {s['designs']} designs "
-                f"(start-up included), {s[key]['per_design_steady']:.3f} s/design steady"
+                f"(start-up included), {s[key]['per_design_steady']:.3f} s/design steady; per "
+                f"design on its worker: {s[key]['cpu_per_design_median']:.3f} s CPU, "
+                f"{s[key]['wall_per_design_median']:.3f} s wall (medians)"
             )
         print(
             f"parallel efficiency 1 -> 2 workers: local {s['local_efficiency_total']:.2f} "
@@ -194,7 +209,11 @@ def main() -> None:
             f"Dask overhead per design vs local, 1 worker: {s['dask_overhead_per_design']:.4f} s "
             f"(steady {s['dask_overhead_per_design_steady']:.4f} s)"
         )
-        print(f"1,000-design sweep, 2 local workers (estimate): {s['sweep_1000_estimate']:.0f} s")
+        print(
+            f"1,000-design sweep, 2 local workers (estimate): {s['sweep_1000_estimate']:.0f} s; "
+            f"CPU share of a 2-worker evaluation (CPU / wall): {s['cpu_share_local_2']:.2f}; "
+            f"on 2 free cores: {1000 * s['local_1']['cpu_per_design_median'] / 2:.0f} s + start-up"
+        )
         if args.full:
             designs = sample_designs(spec, "sobol", 1000, seed=2)
             t0 = time.perf_counter()

@@ -76,4 +76,7 @@ def _same(v):
 
 def table(rows: list[dict]) -> list[tuple]:
     """Rows without their timing (NaN made comparable), for comparisons between runs."""
-    return [tuple(sorted((k, _same(v)) for k, v in r.items() if k != "eval_time")) for r in rows]
+    return [
+        tuple(sorted((k, _same(v)) for k, v in r.items() if k not in ("eval_time", "eval_cpu")))
+        for r in rows
+    ]
