@@ -635,7 +635,10 @@ def _check_satisfiable(spec: DesignSpec) -> None:
     """DesignFileError naming the constraint when no probe design satisfies it."""
     if not spec.constraints:
         return
-    probes = [_scaled(spec, u) for u in _unit_samples(len(spec.parameters), "sobol", 0, 4096)]
+    probes = [
+        _scaled(spec, u)
+        for u in _unit_samples(len(spec.parameters), "sobol", 0, FEASIBILITY_SAMPLES)
+    ]
     d = len(spec.parameters)
     if d <= 12:
         for corner in itertools.product((0.0, 1.0), repeat=d):
