@@ -24,6 +24,7 @@ LAYERS: dict[str, int] = {
     "extras": 0,
     "rotation": 0,
     "sets": 0,
+    "executor": 0,
     # 1 descriptions and the λ-space numerics (no robot in sight)
     "robot": 1,
     "lambda_space": 1,
@@ -53,6 +54,7 @@ LAYERS: dict[str, int] = {
     "localisation": 4,
     # 5 planning on analyses
     "retreat": 5,
+    "design": 5,
     # 6 the real-time controller (never imports the simulator)
     "control": 6,
     # 7 the plant and the closed loop
@@ -61,6 +63,7 @@ LAYERS: dict[str, int] = {
     "experiments": 8,
     # 9 presentation
     "plotting": 9,
+    "design_report": 9,
     # 10 entry points
     "": 10,
     "__main__": 10,
@@ -75,6 +78,7 @@ LAYERS: dict[str, int] = {
     "cli.threshold": 10,
     "cli.view": 10,
     "cli.workspace": 10,
+    "cli.design": 10,
 }
 
 LAZY_ALLOWED = ("cli",)
