@@ -76,8 +76,12 @@ METHODS = ("auto", "polygon", "lp")
 """``polygon``: the exact closed forms (redundancy 2 only); ``lp``: scipy HiGHS per pose;
 ``auto``: polygon when m - 6 = 2, else lp."""
 
-KERNEL_CHUNK = 1024
-"""Poses per vectorised kernel call: keeps the (168, chunk) temporaries in cache."""
+KERNEL_CHUNK = 256
+"""Poses per vectorised kernel call: keeps the (168, chunk) temporaries (344 KB each) in
+the L2 cache, and their peak (a few MB) under glibc's heap trim threshold. At 1,024 the
+temporaries (1.4 MB each, about 25 MB per call) were returned to the kernel and
+faulted back in on every call until a large free raised the threshold: 3.5 page faults
+per pose, +75 % CPU time in a fresh process (docs/benchmarks.md, "Fine grids")."""
 
 DEGENERATE = 1e-12
 """Pairs (i, j) whose ``|g_i| + |g_j|`` is below this are skipped in the line test of
