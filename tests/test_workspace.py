@@ -21,6 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
+from cdpr_ws import workspace as workspace_module
 from cdpr_ws.errors import DataFileError, InputError, UnknownNameError
 from cdpr_ws.feasibility import Feasibility, classify_poses
 from cdpr_ws.lambda_space import decompose, halfplanes, min_norm_point
@@ -792,6 +793,21 @@ def test_save_and_load_roundtrip(craft_ws: WorkspaceResult, tmp_path) -> None:
     assert stl.volume == pytest.approx(craft_ws.mesh("sfw").volume, rel=1e-4)
 
 
+def test_saved_npz_stores_margins_and_deflates_the_rest(craft_ws, tmp_path) -> None:
+    import zipfile
+
+    craft_ws.save(tmp_path, meshes=False)
+    with zipfile.ZipFile(tmp_path / "workspace.npz") as zf:
+        info = {i.filename: i for i in zf.infolist()}
+    assert {f"margin_{k}.npy" for k in craft_ws.kinds} <= set(info)
+    for name, i in info.items():
+        want = zipfile.ZIP_STORED if name.startswith("margin_") else zipfile.ZIP_DEFLATED
+        assert i.compress_type == want, name
+    # a mask of 44,548 points is 44 kB raw; deflated, the blocky sets take far less
+    assert info["mask_sfw.npy"].compress_size < info["mask_sfw.npy"].file_size / 10
+    assert info["min_tension.npy"].compress_size < info["min_tension.npy"].file_size / 2
+
+
 @pytest.fixture()
 def saved(tmp_path):
     res = _blob_result(np.ones((3, 3, 3), dtype=bool), 0.1, (0, 0, 0))
@@ -856,7 +872,7 @@ def test_interrupted_save_leaves_previous_files_intact(saved, monkeypatch) -> No
         args[0].write(b"partial")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(np, "savez_compressed", boom)
+    monkeypatch.setattr(workspace_module, "_write_npz", boom)
     with pytest.raises(KeyboardInterrupt):
         res.save(saved)
     after = {p.name: p.read_bytes() for p in saved.iterdir()}
