@@ -102,6 +102,8 @@ def test_out_writes_loadable_files(capsys, tmp_path) -> None:
         ["--kinds", "rsfw_9"],
         ["--robot", "no-such-robot"],
         ["--workers", "0"],
+        ["--adaptive", "11"],
+        ["--adaptive", "2", "--adaptive-finest", "3"],
         ["--step", "1e-4"],  # 1.5e14 points
         ["--box", "0", "1e308", "0", "1", "0", "1"],
         ["--box", "-1e308", "1e308", "0", "1", "0", "1"],  # the span overflows to inf
@@ -189,3 +191,18 @@ def test_an_empty_default_box_gets_a_warning_that_says_what_to_try(capsys, tmp_p
     # the real CRAFT gets no warning
     assert main(["workspace", "--step", "0.5", "--kinds", "sfw"]) == 0
     assert "warning" not in capsys.readouterr().err
+
+
+def test_adaptive_json_and_table(capsys, craft) -> None:
+    out = _json(capsys, "--step", "0.2", "--adaptive", "2", "--kinds", "sfw", "rsfw_1")
+    grid = Grid.default(craft, 0.2)
+    uni = compute_workspace(craft, grid, ["sfw", "rsfw_1"], margins=False, release_map=False)
+    ad = out["adaptive"]
+    assert ad["levels"] == 2 and 0 < ad["evaluated_points"] < grid.n_points
+    assert out["poses"] == grid.n_points and out["releasable_histogram"] is None
+    assert out["counts"]["sfw"] == pytest.approx(uni.count("sfw"), rel=0.01)
+    assert out["counts"]["rsfw"]["1"] == pytest.approx(uni.count("rsfw_1"), rel=0.01)
+    assert out["counts"]["pinv"] is None
+    assert main(["workspace", "--step", "0.2", "--adaptive", "2", "--kinds", "sfw"]) == 0
+    text = capsys.readouterr().out
+    assert "adaptive: levels 2" in text and "points classified" in text

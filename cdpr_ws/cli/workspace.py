@@ -58,6 +58,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=int, default=None, metavar="N", help="threads (default: up to 2)"
     )
+    parser.add_argument(
+        "--adaptive",
+        type=int,
+        default=None,
+        metavar="LEVELS",
+        help="adaptive refinement: classify a lattice of 2^LEVELS steps, then subdivide "
+        "only the cells whose corners disagree (docs/workspace.md); no margins, no "
+        "release map",
+    )
+    parser.add_argument(
+        "--adaptive-finest",
+        type=int,
+        default=0,
+        metavar="F",
+        help="with --adaptive: stop at cells of 2^F steps and classify their other "
+        "points by interpolated margins (default 0: exact at every classified point)",
+    )
     add_json_argument(parser)
 
 
@@ -80,18 +97,40 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
     show_bar = not args.json and sys.stderr.isatty()
-    res = _compute(robot, grid, args, show_bar)
+    refined = None
+    if args.adaptive is not None:
+        from ..refine import refine_workspace
+
+        refined = refine_workspace(
+            robot,
+            grid,
+            args.kinds,
+            levels=args.adaptive,
+            finest=args.adaptive_finest,
+            method=args.method,
+            workers=args.workers,
+        )
+        res = refined.result
+    else:
+        res = _compute(robot, grid, args, show_bar)
     _warn_if_empty(res, robot, grid, args)
     files = None
     if args.out:
         files = res.save(args.out, meshes=not args.no_meshes)
     if args.json:
-        out = res.summary()
+        out = res.summary() if refined is None else refined.summary()
         if files is not None:
             out["out"] = {k: str(v) for k, v in files.items()}
         print_json(out)
         return 0
     _print_table(res, robot.name)
+    if refined is not None:
+        n = refined.evaluated_points
+        print(
+            f"adaptive: levels {refined.levels}, finest {args.adaptive_finest}: {n} of "
+            f"{grid.n_points} points classified ({100 * n / grid.n_points:.1f} %), the "
+            "others inferred"
+        )
     if files is not None:
         print(f"saved {len(files)} files to {args.out}")
     return 0
