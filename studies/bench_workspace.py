@@ -11,8 +11,10 @@ lowest exit point) at ``--step`` (default 0.05 m, 347,480 points):
 3. the baseline on ``--lp-sample`` random points of the same grid: scipy ``linprog``
    (HiGHS), one feasibility LP per pose and set (sfw and rsfw_1..8: 9 LPs; pinv needs
    none), and the agreement of its answers with ours;
-4. in a child process (so its peak RSS is its own), the same computation at
-   ``--rss-step`` (default 0.02 m, about 5.5 million points) and then saving it.
+4. in a child process (so its peak RSS and page faults are its own, and its heap is
+   fresh, as a user's first run is), the same computation at ``--rss-step`` (default
+   0.02 m, about 5.4 million points) with its CPU and system time and minor page
+   faults, then saving it: the npz alone, then npz and meshes.
 
 Prints the figures and the ratios and writes them to ``--out`` as JSON. Usage::
 
@@ -37,7 +39,12 @@ import numpy as np
 from scipy.optimize import linprog
 
 from cdpr_ws import load_robot
-from cdpr_ws.feasibility import classify_decomposed, decomposed_statics, polygon_margins
+from cdpr_ws.feasibility import (
+    KERNEL_CHUNK,
+    classify_decomposed,
+    decomposed_statics,
+    polygon_margins,
+)
 from cdpr_ws.workspace import Grid, compute_workspace
 
 
@@ -66,27 +73,58 @@ def lp_classify(W: np.ndarray, w: np.ndarray, t_min: np.ndarray, t_max: np.ndarr
     return out
 
 
-def child(step: float) -> None:
-    """Compute (all kinds, margins, release map) at ``step``, save, print peak RSS."""
+def child(step: float, kernel_chunk: int) -> None:
+    """In a fresh process: load the model, compute (all kinds, margins, release map) at
+    ``step`` with 2 threads and ``kernel_chunk`` poses per kernel call, save without and
+    with meshes, and time ``np.savez_compressed`` of the same arrays (the save before
+    issue 11); print times, page faults and peak RSS."""
+    from cdpr_ws import feasibility
+    from cdpr_ws.model import get_model
+
+    feasibility.KERNEL_CHUNK = kernel_chunk
+
     robot = load_robot("craft")
-    grid = Grid.default(robot, step)
     t0 = time.perf_counter()
+    get_model(robot, codegen=True)  # CasADi build + generated C (cached on disk)
+    t_model = time.perf_counter() - t0
+    grid = Grid.default(robot, step)
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
+    t0, c0 = time.perf_counter(), time.process_time()
     res = compute_workspace(robot, grid)
-    t_compute = time.perf_counter() - t0
-    rss_compute = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    t_compute, c_compute = time.perf_counter() - t0, time.process_time() - c0
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    rss_compute = r1.ru_maxrss / 1024
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        res.save(tmp)
+        res.save(Path(tmp) / "npz", meshes=False)
+        t_npz = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res.save(Path(tmp) / "all")
         t_save = time.perf_counter() - t0
-        size = sum(p.stat().st_size for p in Path(tmp).iterdir()) / 2**20
+        size = sum(p.stat().st_size for p in (Path(tmp) / "all").iterdir()) / 2**20
+        with np.load(Path(tmp) / "npz" / "workspace.npz") as z:
+            arrays = {k: z[k] for k in z.files}
+        t0 = time.perf_counter()
+        with open(Path(tmp) / "old.npz", "wb") as f:
+            np.savez_compressed(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        t_old = time.perf_counter() - t0
     rss_save = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(
         json.dumps(
             {
                 "step": step,
+                "kernel_chunk": kernel_chunk,
                 "poses": grid.n_points,
+                "model_load_s": t_model,
                 "compute_s": t_compute,
+                "compute_cpu_s": c_compute,
+                "compute_sys_s": r1.ru_stime - r0.ru_stime,
+                "minor_page_faults_per_pose": (r1.ru_minflt - r0.ru_minflt) / grid.n_points,
                 "peak_rss_after_compute_MiB": rss_compute,
+                "save_npz_only_s": t_npz,
+                "savez_compressed_baseline_s": t_old,
                 "save_s": t_save,
                 "saved_MiB": size,
                 "peak_rss_after_save_MiB": rss_save,
@@ -104,9 +142,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--rss-step", type=float, default=0.02, help="step of the RSS run [m]")
     parser.add_argument("--out", default="out/bench_workspace")
     parser.add_argument("--child", type=float, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--kernel-chunk", type=int, default=256, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child is not None:
-        child(args.child)
+        child(args.child, args.kernel_chunk)
         return {}
     load0 = os.getloadavg()
     robot = load_robot("craft")
@@ -205,14 +244,10 @@ def main(argv: list[str] | None = None) -> dict:
         },
         "volumes": full.volumes(),
     }
-    if args.rss_step > 0:
-        out = subprocess.run(
-            [sys.executable, __file__, "--child", str(args.rss_step)],
-            capture_output=True,
-            text=True,
-            check=True,
+    if args.rss_step > 0:  # the fine grid now, then with the kernel chunk before issue 11
+        report["rss"], report["rss_kernel_chunk_1024"] = (
+            _child(args.rss_step, kc) for kc in (KERNEL_CHUNK, 1024)
         )
-        report["rss"] = json.loads(out.stdout.strip().splitlines()[-1])
     print(format_report(report))
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
@@ -221,6 +256,16 @@ def main(argv: list[str] | None = None) -> dict:
     tmp.write_text(json.dumps(report, indent=2) + "\n")
     os.replace(tmp, path)
     return report
+
+
+def _child(step: float, kernel_chunk: int) -> dict:
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", str(step), "--kernel-chunk", str(kernel_chunk)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def format_report(r: dict) -> str:
@@ -247,12 +292,20 @@ def format_report(r: dict) -> str:
         "single-thread CPU profile [s]: "
         + ", ".join(f"{k} {v:.3f}" for k, v in r["profile_1_thread"].items())
     )
-    if "rss" in r:
-        s = r["rss"]
+    for key in ("rss", "rss_kernel_chunk_1024"):
+        if key not in r:
+            continue
+        s = r[key]
         lines.append(
-            f"step {s['step']} m, {s['poses']:,} poses: compute {s['compute_s']:.1f} s, "
-            f"peak RSS {s['peak_rss_after_compute_MiB']:.0f} MiB; save {s['save_s']:.1f} s "
-            f"({s['saved_MiB']:.0f} MiB on disk), peak RSS {s['peak_rss_after_save_MiB']:.0f} MiB"
+            f"kernel chunk {s['kernel_chunk']}: step {s['step']} m, {s['poses']:,} poses, "
+            f"fresh process (model load "
+            f"{s['model_load_s']:.1f} s, not counted): compute {s['compute_s']:.1f} s wall, "
+            f"{s['compute_cpu_s']:.1f} s CPU ({s['compute_sys_s']:.1f} s system, "
+            f"{s['minor_page_faults_per_pose']:.2f} page faults per pose), "
+            f"peak RSS {s['peak_rss_after_compute_MiB']:.0f} MiB; save npz only "
+            f"{s['save_npz_only_s']:.1f} s, npz + meshes {s['save_s']:.1f} s "
+            f"({s['saved_MiB']:.0f} MiB on disk), peak RSS {s['peak_rss_after_save_MiB']:.0f} MiB; "
+            f"np.savez_compressed of the same arrays {s['savez_compressed_baseline_s']:.1f} s"
         )
     return "\n".join(lines)
 
