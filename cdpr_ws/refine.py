@@ -240,7 +240,7 @@ def refine_classes(
     active: np.ndarray | None = None
     fine_lat = [_lattice(n, finest) for n in shape]
     # margins on the finest classified lattice (every coarser lattice lies on it)
-    margin = np.full((n_kinds, *[len(a) for a in fine_lat]), np.nan)
+    margin = np.full((n_kinds, *[len(a) for a in fine_lat]), np.nan) if finest else None
     where = [np.full(n, -1, dtype=np.intp) for n in shape]  # fine index -> lattice index
     for a in range(3):
         where[a][fine_lat[a]] = np.arange(len(fine_lat[a]))
@@ -257,13 +257,13 @@ def refine_classes(
         if len(ijk):
             values = np.asarray(classify(ijk), dtype=float).reshape(n_kinds, len(ijk))
             state[:, ijk[:, 0], ijk[:, 1], ijk[:, 2]] = values >= -tol
-            margin[:, where[0][ijk[:, 0]], where[1][ijk[:, 1]], where[2][ijk[:, 2]]] = values
+            if margin is not None:
+                margin[:, where[0][ijk[:, 0]], where[1][ijk[:, 1]], where[2][ijk[:, 2]]] = values
             evaluated[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
-        corner_state = state[(slice(None), *sub)]
-        mixed = active & _disagree(corner_state, active.shape)
+        mixed = _disagree(state, active, lat)
         uniform = active & ~mixed
         if level > 0:  # level-0 cells have no point but their corners
-            _fill(state, uniform, lat, corner_state, shape)
+            _fill(state, uniform, lat)
         stats.append(
             LevelStats(
                 level=level,
@@ -303,26 +303,29 @@ def _corners(active: np.ndarray, n_lat: list[int]) -> np.ndarray:
     return need
 
 
-def _disagree(corner_state: np.ndarray, cells: tuple[int, ...]) -> np.ndarray:
-    """Cells (``cells`` shape) whose corners differ in some kind; corner_state is
-    (kinds, lattice...) with -1 where not classified (only outside active cells)."""
-    lo = np.full((corner_state.shape[0], *cells), np.int8(2))
-    hi = np.full_like(lo, -1)
-    for sx, sy, sz in _corner_slices(cells, corner_state.shape[1:]):
-        c = corner_state[:, sx, sy, sz]
-        np.minimum(lo, c, out=lo)
-        np.maximum(hi, c, out=hi)
-    return np.any(lo != hi, axis=0)
+def _disagree(state: np.ndarray, active: np.ndarray, lat: list[np.ndarray]) -> np.ndarray:
+    """The active cells whose 8 corners (classified: ``state`` >= 0) differ in some kind."""
+    cells = np.argwhere(active)
+    mixed = np.zeros(active.shape, dtype=bool)
+    if not len(cells):
+        return mixed
+    lo = hi = None
+    for corner in _corner_indices(cells, lat):
+        c = state[(slice(None), *corner)]
+        lo = c if lo is None else np.minimum(lo, c)
+        hi = c if hi is None else np.maximum(hi, c)
+    mixed[tuple(cells.T)] = np.any(lo != hi, axis=0)
+    return mixed
 
 
-def _corner_slices(cells: tuple[int, ...], n_lat: tuple[int, ...]):
+def _corner_indices(cells: np.ndarray, lat: list[np.ndarray]):
+    """Fine indices (3 arrays) of each of the 8 corners of the cells (K, 3)."""
+    c0 = [lat[a][cells[:, a]] for a in range(3)]
+    c1 = [lat[a][np.minimum(cells[:, a] + 1, len(lat[a]) - 1)] for a in range(3)]
     for dx in (0, 1):
         for dy in (0, 1):
             for dz in (0, 1):
-                yield tuple(
-                    slice(d, d + c) if n > 1 else slice(0, 1)
-                    for d, c, n in zip((dx, dy, dz), cells, n_lat, strict=True)
-                )
+                yield ((c1 if dx else c0)[0], (c1 if dy else c0)[1], (c1 if dz else c0)[2])
 
 
 def _cell_of(lat: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -331,19 +334,24 @@ def _cell_of(lat: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return np.clip(np.searchsorted(lat, idx, side="right") - 1, 0, max(len(lat) - 2, 0))
 
 
-def _fill(
-    state: np.ndarray,
-    uniform: np.ndarray,
-    lat: list[np.ndarray],
-    corner: np.ndarray,
-    shape: tuple[int, int, int],
-) -> None:
+def _held(lat: np.ndarray) -> np.ndarray:
+    """How many fine indices each cell of an axis holds (see :func:`_cell_of`)."""
+    counts = np.diff(lat) if len(lat) > 1 else np.zeros(1, dtype=np.intp)
+    counts[-1] += 1
+    return counts
+
+
+def _fill(state: np.ndarray, uniform: np.ndarray, lat: list[np.ndarray]) -> None:
     """Give each unknown fine point whose cell (:func:`_cell_of`) is uniform the class of
     that cell's corners (its lower corner stands for all eight)."""
-    cell = np.ix_(*[_cell_of(lat[a], np.arange(shape[a])) for a in range(3)])
-    lower = corner[:, : uniform.shape[0], : uniform.shape[1], : uniform.shape[2]]
-    take = uniform[cell][None] & (state < 0)
-    state[take] = np.broadcast_to(lower[(slice(None), *cell)], state.shape)[take]
+    counts = [_held(a) for a in lat]
+    lower = np.ix_(*[lat[a][: uniform.shape[a]] for a in range(3)])
+    value = state[(slice(None), *lower)]  # (kinds, cells...)
+    for a in range(3):  # each cell's value over the fine points it holds
+        uniform = np.repeat(uniform, counts[a], axis=a)
+        value = np.repeat(value, counts[a], axis=a + 1)
+    take = uniform & (state[0] < 0)  # the kinds are classified together
+    np.copyto(state, value, where=take[None])
 
 
 def _interpolate(
