@@ -1,0 +1,163 @@
+"""Study: adaptive refinement against the uniform grid, volume error vs evaluated poses.
+
+On CRAFT's default box at ``--step`` (default 0.02 m, 5.4 million points), in one run:
+
+1. the uniform grid: ``compute_workspace`` with kinds sfw and rsfw_1..8, no margins,
+   no release map (what the refinement computes too), the reference volumes;
+2. ``refine_workspace`` for each ``(levels, finest)`` of ``--configs``: the poses it
+   classified, its wall time, and the relative error of its sfw and rsfw_k volumes
+   against the uniform ones (the largest over the nine sets is the figure of merit),
+   and whether every classified point has the uniform grid's class.
+
+Writes ``adaptive_refinement.json``, ``adaptive_refinement.md`` (the table) and
+``adaptive_refinement.png`` (error against poses, log-log) into ``--out``, and prints
+the table. Usage::
+
+    python3 studies/adaptive_refinement.py [--step 0.02] [--out out/adaptive_refinement]
+        [--configs 2:0 3:0 4:0 5:0 3:1 4:1 5:1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cdpr_ws import io as cdpr_io
+from cdpr_ws import load_robot
+from cdpr_ws.refine import refine_workspace
+from cdpr_ws.workspace import Grid, compute_workspace
+
+KINDS = ("sfw", "rsfw")
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Run the study; returns the report."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--step", type=float, default=0.02, help="fine grid step [m]")
+    parser.add_argument("--configs", nargs="+", default=["2:0", "3:0", "4:0", "5:0", "3:1", "4:1"])
+    parser.add_argument("--out", default="out/adaptive_refinement")
+    args = parser.parse_args(argv)
+    load0 = os.getloadavg()
+    robot = load_robot("craft")
+    grid = Grid.default(robot, args.step)
+    compute_workspace(robot, Grid.default(robot, 0.3))  # warm-up: load the generated C
+    w0, c0 = time.perf_counter(), time.process_time()
+    uni = compute_workspace(robot, grid, KINDS, margins=False, release_map=False)
+    uniform = {
+        "poses": grid.n_points,
+        "wall_s": time.perf_counter() - w0,
+        "cpu_s": time.process_time() - c0,
+        "volumes": {k: uni.volume(k) for k in uni.kinds},
+    }
+    rows = []
+    for cfg in args.configs:
+        levels, finest = (int(v) for v in cfg.split(":"))
+        w0, c0 = time.perf_counter(), time.process_time()
+        ref = refine_workspace(robot, grid, KINDS, levels=levels, finest=finest)
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+        ev = ref.evaluated
+        errors = {k: ref.volume(k) / uni.volume(k) - 1.0 for k in uni.kinds}
+        rows.append(
+            {
+                "levels": levels,
+                "finest": finest,
+                "coarse_step_m": args.step * 2**levels,
+                "evaluated_poses": ref.evaluated_points,
+                "pose_fraction": ref.evaluated_points / grid.n_points,
+                "wall_s": wall,
+                "cpu_s": cpu,
+                "cpu_fraction": cpu / uniform["cpu_s"],
+                "max_abs_rel_error": max(abs(v) for v in errors.values()),
+                "sfw_rel_error": errors["sfw"],
+                "rel_errors": errors,
+                "classified_points_agree": all(
+                    np.array_equal(ref.result.masks[k][ev], uni.masks[k][ev]) for k in uni.kinds
+                ),
+            }
+        )
+        print(_row(rows[-1]), flush=True)
+    report = {
+        "command": "python3 studies/adaptive_refinement.py " + " ".join(sys.argv[1:]),
+        "load_average_start": load0,
+        "load_average_end": os.getloadavg(),
+        "grid": grid.to_dict() | {"poses": grid.n_points},
+        "uniform": uniform,
+        "adaptive": rows,
+    }
+    folder = Path(args.out)
+    folder.mkdir(parents=True, exist_ok=True)
+    table = format_table(report)
+    print(table)
+    cdpr_io.write_json(folder / "adaptive_refinement.json", report)
+    cdpr_io.write_text(folder / "adaptive_refinement.md", table + "\n")
+    plot(report, folder / "adaptive_refinement.png")
+    return report
+
+
+HEADER = (
+    "| levels | finest | coarse step [m] | poses classified | of uniform | CPU [s] | CPU / uniform "
+    "| max abs volume error (sfw, rsfw_1..8) | sfw error | classified points agree |\n"
+    "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"
+)
+
+
+def _row(r: dict) -> str:
+    return (
+        f"| {r['levels']} | {r['finest']} | {r['coarse_step_m']:.2f} | "
+        f"{r['evaluated_poses']:,} | {100 * r['pose_fraction']:.1f} % | {r['cpu_s']:.1f} | "
+        f"{r['cpu_fraction']:.3f} | {100 * r['max_abs_rel_error']:.3f} % | "
+        f"{100 * r['sfw_rel_error']:+.3f} % | {'yes' if r['classified_points_agree'] else 'NO'} |"
+    )
+
+
+def format_table(r: dict) -> str:
+    """The markdown table of a report."""
+    u = r["uniform"]
+    lines = [
+        f"CRAFT, default box, step {r['grid']['step']} m: uniform grid {u['poses']:,} poses, "
+        f"{u['wall_s']:.1f} s wall, {u['cpu_s']:.1f} s CPU (sfw + rsfw_1..8, no margins); "
+        f"load average {r['load_average_start'][0]:.1f} at start, "
+        f"{r['load_average_end'][0]:.1f} at end",
+        "",
+        HEADER,
+    ]
+    lines += [_row(row) for row in r["adaptive"]]
+    return "\n".join(lines)
+
+
+def plot(r: dict, path: Path) -> None:
+    """Volume error against classified poses, one marker per configuration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for finest, marker in ((0, "o"), (1, "s")):
+        rows = [row for row in r["adaptive"] if row["finest"] == finest]
+        if not rows:
+            continue
+        x = [row["evaluated_poses"] for row in rows]
+        y = [max(row["max_abs_rel_error"], 1e-7) * 100 for row in rows]
+        ax.loglog(x, y, marker=marker, label=f"finest level {finest}")
+        for row, xi, yi in zip(rows, x, y, strict=True):
+            ax.annotate(f"L={row['levels']}", (xi, yi), textcoords="offset points", xytext=(4, 4))
+    ax.axhline(0.2, color="grey", linestyle="--", label="0.2 % target")
+    ax.axvline(r["uniform"]["poses"] / 5, color="grey", linestyle=":", label="1/5 of uniform")
+    ax.set_xlabel("poses classified")
+    ax.set_ylabel("max |volume error| over sfw, rsfw_1..8 [%] (1e-5 % = exact)")
+    ax.set_title(f"Adaptive refinement, CRAFT, {r['grid']['step']} m grid")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    with cdpr_io.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
