@@ -193,6 +193,14 @@ def test_an_empty_default_box_gets_a_warning_that_says_what_to_try(capsys, tmp_p
     assert "warning" not in capsys.readouterr().err
 
 
+def test_adaptive_out_writes_loadable_masks(capsys, tmp_path) -> None:
+    args = ["workspace", "--step", "0.25", "--adaptive", "1", "--kinds", "sfw"]
+    assert main([*args, "--out", str(tmp_path / "ws"), "--no-meshes"]) == 0
+    back = load_workspace(tmp_path / "ws")
+    assert back.kinds == ("sfw",) and back.margins == {} and back.min_tension is None
+    assert back.count("sfw") > 0
+
+
 def test_adaptive_json_and_table(capsys, craft) -> None:
     out = _json(capsys, "--step", "0.2", "--adaptive", "2", "--kinds", "sfw", "rsfw_1")
     grid = Grid.default(craft, 0.2)
