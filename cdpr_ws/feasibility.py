@@ -146,7 +146,7 @@ def _kernel_r2(
     kk = np.arange(m)[:, None]
     mid = 0.5 * (lo + hi)
     h = 0.5 * (hi - lo)
-    others_h = np.array([np.delete(h, k).min() for k in range(m)])[:, None]
+    others_h = np.where(np.eye(m, dtype=bool), np.inf, h).min(axis=1)[:, None]  # min_{i!=k}
     cross = n0[:, None, :] * n1[None, :, :]  # cross[a, b] = N_a x N_b
     cross -= n1[:, None, :] * n0[None, :, :]
     g_k = cross[ii, jj]  # (m, P, n): N_i x N_j
