@@ -4,7 +4,8 @@ On CRAFT's default box at ``--step`` (default 0.02 m, 5.4 million points), in on
 
 1. the uniform grid: ``compute_workspace`` with kinds sfw and rsfw_1..8, no margins,
    no release map (what the refinement computes too), the reference volumes;
-2. ``refine_workspace`` for each ``(levels, finest)`` of ``--configs``: the poses it
+2. coarser uniform grids (``--uniform-steps``), the other way to spend fewer poses;
+3. ``refine_workspace`` for each ``(levels, finest)`` of ``--configs``: the poses it
    classified, its wall time, and the relative error of its sfw and rsfw_k volumes
    against the uniform ones (the largest over the nine sets is the figure of merit),
    and whether every classified point has the uniform grid's class.
@@ -40,6 +41,13 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--step", type=float, default=0.02, help="fine grid step [m]")
     parser.add_argument("--configs", nargs="+", default=["2:0", "3:0", "4:0", "5:0", "3:1", "4:1"])
+    parser.add_argument(
+        "--uniform-steps",
+        nargs="*",
+        type=float,
+        default=[0.04, 0.06, 0.08],
+        help="coarser uniform grids for comparison [m]",
+    )
     parser.add_argument("--out", default="out/adaptive_refinement")
     args = parser.parse_args(argv)
     load0 = os.getloadavg()
@@ -54,6 +62,24 @@ def main(argv: list[str] | None = None) -> dict:
         "cpu_s": time.process_time() - c0,
         "volumes": {k: uni.volume(k) for k in uni.kinds},
     }
+    coarse = []  # the other way to spend fewer poses: a coarser uniform grid
+    for step in args.uniform_steps:
+        g = Grid.default(robot, step)
+        w0, c0 = time.perf_counter(), time.process_time()
+        res = compute_workspace(robot, g, KINDS, margins=False, release_map=False)
+        cpu = time.process_time() - c0
+        errors = {k: res.volume(k) / uni.volume(k) - 1.0 for k in uni.kinds}
+        coarse.append(
+            {
+                "step_m": step,
+                "poses": g.n_points,
+                "wall_s": time.perf_counter() - w0,
+                "cpu_s": cpu,
+                "cpu_fraction": cpu / uniform["cpu_s"],
+                "max_abs_rel_error": max(abs(v) for v in errors.values()),
+                "sfw_rel_error": errors["sfw"],
+            }
+        )
     rows = []
     for cfg in args.configs:
         levels, finest = (int(v) for v in cfg.split(":"))
@@ -88,6 +114,7 @@ def main(argv: list[str] | None = None) -> dict:
         "grid": grid.to_dict() | {"poses": grid.n_points},
         "uniform": uniform,
         "adaptive": rows,
+        "coarser_uniform": coarse,
     }
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
@@ -127,6 +154,21 @@ def format_table(r: dict) -> str:
         HEADER,
     ]
     lines += [_row(row) for row in r["adaptive"]]
+    lines += [
+        "",
+        "Coarser uniform grids against the same 0.02 m volumes (the counting rule's "
+        'first-order bias, docs/workspace.md "CRAFT"):',
+        "",
+        "| uniform step [m] | poses | of 0.02 m | CPU [s] | CPU / 0.02 m | max abs volume "
+        "error | sfw error |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {c['step_m']:.2f} | {c['poses']:,} | {100 * c['poses'] / u['poses']:.1f} % | "
+        f"{c['cpu_s']:.1f} | {c['cpu_fraction']:.3f} | {100 * c['max_abs_rel_error']:.3f} % | "
+        f"{100 * c['sfw_rel_error']:+.3f} % |"
+        for c in r["coarser_uniform"]
+    ]
     return "\n".join(lines)
 
 
@@ -137,21 +179,48 @@ def plot(r: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
     for finest, marker in ((0, "o"), (1, "s")):
         rows = [row for row in r["adaptive"] if row["finest"] == finest]
         if not rows:
             continue
         x = [row["evaluated_poses"] for row in rows]
         y = [max(row["max_abs_rel_error"], 1e-7) * 100 for row in rows]
-        ax.loglog(x, y, marker=marker, label=f"finest level {finest}")
-        for row, xi, yi in zip(rows, x, y, strict=True):
-            ax.annotate(f"L={row['levels']}", (xi, yi), textcoords="offset points", xytext=(4, 4))
+        ax.loglog(x, y, marker=marker, linestyle="none", label=f"adaptive, finest level {finest}")
+        for q, (row, xi, yi) in enumerate(zip(rows, x, y, strict=True)):
+            ax.annotate(
+                f"L={row['levels']}",
+                (xi, yi),
+                textcoords="offset points",
+                xytext=(5, 5 - 11 * (q % 2)),
+                fontsize=8,
+            )
+    c = r.get("coarser_uniform", [])
+    if c:
+        ax.loglog(
+            [row["poses"] for row in c],
+            [row["max_abs_rel_error"] * 100 for row in c],
+            marker="^",
+            color="black",
+            label="uniform, coarser step",
+        )
+        for row in c:
+            ax.annotate(
+                f"{row['step_m']:g} m",
+                (row["poses"], row["max_abs_rel_error"] * 100),
+                textcoords="offset points",
+                xytext=(5, 3),
+                fontsize=8,
+            )
     ax.axhline(0.2, color="grey", linestyle="--", label="0.2 % target")
     ax.axvline(r["uniform"]["poses"] / 5, color="grey", linestyle=":", label="1/5 of uniform")
     ax.set_xlabel("poses classified")
-    ax.set_ylabel("max |volume error| over sfw, rsfw_1..8 [%] (1e-5 % = exact)")
-    ax.set_title(f"Adaptive refinement, CRAFT, {r['grid']['step']} m grid")
+    ax.set_ylabel("max |volume error|, sfw and rsfw_1..8 [%]")
+    ax.set_title(
+        f"CRAFT, against the uniform {r['grid']['step']} m grid ({r['uniform']['poses']:,} "
+        "poses; 0 plotted as 1e-5 %)",
+        fontsize=10,
+    )
     ax.legend(fontsize=8)
     fig.tight_layout()
     with cdpr_io.atomic_path(path) as tmp:
