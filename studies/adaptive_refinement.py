@@ -156,11 +156,11 @@ def format_table(r: dict) -> str:
     lines += [_row(row) for row in r["adaptive"]]
     lines += [
         "",
-        "Coarser uniform grids against the same 0.02 m volumes (the counting rule's "
-        'first-order bias, docs/workspace.md "CRAFT"):',
+        f"Coarser uniform grids against the same {r['grid']['step']} m volumes (the "
+        'counting rule\'s first-order bias, docs/workspace.md "CRAFT"):',
         "",
-        "| uniform step [m] | poses | of 0.02 m | CPU [s] | CPU / 0.02 m | max abs volume "
-        "error | sfw error |",
+        "| uniform step [m] | poses | of the fine grid | CPU [s] | CPU / fine grid "
+        "| max abs volume error | sfw error |",
         "|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
