@@ -363,7 +363,7 @@ class WorkspaceResult:
         verts, faces, _, _ = marching_cubes(padded, level=0.5, spacing=(step, step, step))
         verts += self.grid.box_min - step
         mesh = trimesh.Trimesh(vertices=verts, faces=faces, process=True)
-        if mesh.volume < 0:
+        if _signed_volume(mesh.vertices, mesh.faces) < 0:
             mesh.invert()
         return mesh
 
@@ -509,6 +509,15 @@ class WorkspaceResult:
             }
         )
         return cdpr_io.dumps_json(summary, indent=2)
+
+
+def _signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Signed volume of a closed triangle surface [m^3], positive when its faces wind
+    counter-clockwise seen from outside (the divergence theorem: sum of the
+    tetrahedra (0, a, b, c) / 6). One vectorised pass; ``Trimesh.volume`` computes every
+    mass property and took 40 % of a 0.02 m mesh."""
+    a, b, c = (vertices[faces[:, q]] for q in range(3))
+    return float(np.einsum("ij,ij->", a, np.cross(b, c))) / 6.0
 
 
 def _write_npz(f: Any, arrays: dict[str, np.ndarray]) -> None:

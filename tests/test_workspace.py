@@ -761,6 +761,16 @@ def test_mesh_is_closed_in_world_coordinates_with_the_set_volume() -> None:
     assert len(empty.mesh("sfw").faces) == 0
 
 
+def test_signed_volume_of_a_box_is_its_volume_with_the_winding_sign() -> None:
+    import trimesh
+
+    box = trimesh.creation.box(extents=(1.0, 2.0, 3.0))
+    box.apply_translation((5.0, -7.0, 11.0))  # the sum over faces is translation-invariant
+    assert workspace_module._signed_volume(box.vertices, box.faces) == pytest.approx(6.0)
+    box.invert()
+    assert workspace_module._signed_volume(box.vertices, box.faces) == pytest.approx(-6.0)
+
+
 def test_craft_sfw_mesh_volume(craft_ws: WorkspaceResult) -> None:
     mesh = craft_ws.mesh("sfw")
     assert mesh.is_watertight
