@@ -33,8 +33,9 @@ bit-for-bit the uniform grid's). The others are inferred:
 * **Stopping early** (``finest`` > 0): lattices below level ``finest`` are not
   classified; the unclassified points held by a mixed cell of level ``finest`` are in
   a set when the trilinear interpolation of the cell's 8 corner margins [N] is
-  ``>= -tol``. The margins are smooth across a set's boundary where the classes jump,
-  so this recovers most boundary points for an eighth of the poses (``finest=1``).
+  ``>= -tol``. The margins are continuous across a set's boundary, where the classes jump,
+  so this recovers most boundary points for about a quarter of the poses
+  (``finest=1`` against 0 on CRAFT at 0.02 m: 3.9 % of the grid against 18 %).
 * **Volume.** As on the uniform grid: the number of fine points in the set times
   step^3 [m^3]. The estimate equals the uniform grid's exactly unless the set's boundary
   enters and leaves a cell between its corners (a feature thinner than ``2^levels``
