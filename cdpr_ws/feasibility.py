@@ -92,8 +92,12 @@ METHODS = ("auto", "polygon", "lp")
 """``polygon``: the exact closed forms (redundancy 2 only); ``lp``: scipy HiGHS per pose;
 ``auto``: polygon when m - 6 = 2, else lp."""
 
-KERNEL_CHUNK = 1024
-"""Poses per vectorised kernel call: keeps the (168, chunk) temporaries in cache."""
+KERNEL_CHUNK = 256
+"""Poses per vectorised kernel call: keeps the (168, chunk) temporaries (344 KB each) in
+the L2 cache, and their peak (a few MB) under glibc's heap trim threshold. At 1,024 the
+temporaries (1.4 MB each, about 25 MB per call) were returned to the kernel and
+faulted back in on every call until a large free raised the threshold: 3.5 page faults
+per pose, +75 % CPU time in a fresh process (docs/benchmarks.md, "Fine grids")."""
 
 BOUND_CAP = 1e300
 """[N] An infinite t_max is classified as this one (the margins then read up to
@@ -171,7 +175,7 @@ def _kernel_r2(
     ii, jj, ku, pu = _layout(m)
     kk = np.arange(m)[:, None]
     h = 0.5 * (hi - lo)
-    others_h = np.array([np.delete(h, k).min() for k in range(m)])[:, None]
+    others_h = np.where(np.eye(m, dtype=bool), np.inf, h).min(axis=1)[:, None]  # min_{i!=k}
     cross = n0[:, None, :] * n1[None, :, :]  # cross[a, b] = N_a x N_b
     cross -= n1[:, None, :] * n0[None, :, :]
     g_k = cross[ii, jj]  # (m, P, n): N_i x N_j

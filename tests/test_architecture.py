@@ -54,6 +54,7 @@ LAYERS: dict[str, int] = {
     "localisation": 4,
     # 5 planning on analyses
     "retreat": 5,
+    "refine": 5,
     "design": 5,
     # 6 the real-time controller (never imports the simulator)
     "control": 6,

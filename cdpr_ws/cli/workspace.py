@@ -90,6 +90,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="feasibility tolerance [N]: a set holds a point when its margin is >= -tol "
         "(default: 1e-9)",
     )
+    parser.add_argument(
+        "--adaptive",
+        type=int,
+        default=None,
+        metavar="LEVELS",
+        help="adaptive refinement: classify a lattice of 2^LEVELS steps, then subdivide "
+        "only the cells whose corners disagree (docs/workspace.md); no margins, no "
+        "release map",
+    )
+    parser.add_argument(
+        "--adaptive-finest",
+        type=int,
+        default=0,
+        metavar="F",
+        help="with --adaptive: stop at cells of 2^F steps and classify their other "
+        "points by interpolated margins (default 0: exact at every classified point)",
+    )
     add_json_argument(parser)
 
 
@@ -126,18 +143,46 @@ def run(args: argparse.Namespace) -> int:
     if args.method == "lp" or robot.m not in (6, 8):
         _print_lp_estimate(robot, grid, args, sets)
     show_bar = not args.json and sys.stderr.isatty()
-    res = _compute(robot, grid, args, show_bar, sets)
+    refined = None
+    if args.adaptive is not None:
+        from ..refine import refine_workspace
+
+        if orientations is not None or (loads is not None and not loads.empty):
+            raise InputError(
+                "--adaptive does not take load or orientation sets yet (--wrench, "
+                "--payload, --orientation-box); run the uniform grid for those"
+            )
+        refined = refine_workspace(
+            robot,
+            grid,
+            args.kinds,
+            levels=args.adaptive,
+            finest=args.adaptive_finest,
+            method=args.method,
+            tol=tol,
+            workers=args.workers,
+        )
+        res = refined.result
+    else:
+        res = _compute(robot, grid, args, show_bar, sets)
     _warn_if_empty(res, robot, grid, args)
     files = None
     if args.out:
         files = res.save(args.out, meshes=not args.no_meshes)
     if args.json:
-        out = res.summary()
+        out = res.summary() if refined is None else refined.summary()
         if files is not None:
             out["out"] = {k: str(v) for k, v in files.items()}
         print_json(out)
         return 0
     _print_table(res, robot.name)
+    if refined is not None:
+        n = refined.evaluated_points
+        print(
+            f"adaptive: levels {refined.levels}, finest {args.adaptive_finest}: {n} of "
+            f"{grid.n_points} points classified ({100 * n / grid.n_points:.1f} %), the "
+            "others inferred"
+        )
     if files is not None:
         print(f"saved {len(files)} files to {args.out}")
     return 0
