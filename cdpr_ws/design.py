@@ -41,7 +41,8 @@ from . import io as cdpr_io
 from .errors import CdprError, DataFileError, InputError, UnknownNameError
 from .executor import Executor, LocalExecutor
 from .model import use_parametric_model
-from .robot import Robot, load_robot
+from .robot import Robot, load_robot, loads_from_table
+from .sets import LoadSet, OrientationSet
 from .workspace import Grid, compute_workspace, expand_kinds
 
 try:  # Python >= 3.11
@@ -209,6 +210,12 @@ class DesignSpec:
         parameters: the parameters, in the order they are applied.
         constraints: the constraints.
         grid: the evaluation grid (one box for every design, so volumes compare).
+        loads: the load set every design must hold (``[grid.loads]``, the robot file's
+            ``[loads]`` format); it becomes each design robot's ``[loads]``, so the
+            standalone files carry it. None: the base robot's own.
+        orientations: an orientation set (``[grid] orientation_box`` and
+            ``orientation_samples``): a point counts when feasible at every sampled
+            orientation. None: the grid's one orientation.
         kinds: workspace kinds evaluated (``expand_kinds`` names).
         releasable_at_least: the r of the ``releasable_ge_<r>`` volumes.
         source: the spec file, for messages.
@@ -223,6 +230,8 @@ class DesignSpec:
     kinds: tuple[str, ...]
     releasable_at_least: tuple[int, ...]
     source: str | None = None
+    loads: LoadSet | None = None
+    orientations: OrientationSet | None = None
     text: str = field(default="", repr=False)
 
     @property
@@ -306,6 +315,7 @@ class DesignSpec:
             t_min=arrays["t_min"],
             t_max=arrays["t_max"],
             workspace_box=self.box(),
+            loads=self.base.loads if self.loads is None else self.loads,
             source=f"design {design_id(values)} of {self.source or self.name}",
         )
 
@@ -584,7 +594,13 @@ def spec_from_dict(
     constraints = tuple(
         _constraint(t, i, names, m, source) for i, t in enumerate(cons_raw, start=1)
     )
-    grid_tab = _keys(data.get("grid", {}), {"step", "box", "orientation"}, "grid", source)
+    grid_tab = _keys(
+        data.get("grid", {}),
+        {"step", "box", "orientation", "loads", "orientation_box", "orientation_samples"},
+        "grid",
+        source,
+    )
+    loads, orientations = _grid_sets(grid_tab, source)
     step = _num(grid_tab.get("step", 0.1), source, "grid.step")
     rpy = grid_tab.get("orientation", [0.0, 0.0, 0.0])
     try:
@@ -625,10 +641,44 @@ def spec_from_dict(
         kinds=kinds,
         releasable_at_least=tuple(sorted(set(r_raw))),
         source=source,
+        loads=loads,
+        orientations=orientations,
         text=text or json.dumps(data, sort_keys=True, default=str),
     )
     _check_satisfiable(spec)
     return spec
+
+
+def _grid_sets(
+    grid_tab: dict[str, Any], source: str | None
+) -> tuple[LoadSet | None, OrientationSet | None]:
+    """The ``[grid]`` load set (``loads``, the robot file's ``[loads]`` table) and
+    orientation set (``orientation_box``, ``orientation_samples``), validated."""
+    loads = None
+    if "loads" in grid_tab:
+        try:
+            loads = loads_from_table(grid_tab["loads"], source)
+        except CdprError as err:
+            raise DesignFileError(str(err), source=source, field="grid.loads") from err
+    orientations = None
+    if "orientation_box" in grid_tab:
+        if "orientation" in grid_tab:
+            raise DesignFileError(
+                "give orientation or orientation_box, not both", source=source, field="grid"
+            )
+        box = grid_tab["orientation_box"]
+        samples = grid_tab.get("orientation_samples", 3)
+        try:
+            orientations = OrientationSet(box, samples)
+        except CdprError as err:
+            raise DesignFileError(
+                str(err), source=source, field="grid.orientation_box", value=box
+            ) from err
+    elif "orientation_samples" in grid_tab:
+        raise DesignFileError(
+            "orientation_samples needs orientation_box", source=source, field="grid"
+        )
+    return loads, orientations
 
 
 def _check_satisfiable(spec: DesignSpec) -> None:
@@ -775,6 +825,7 @@ def evaluate_design(
             release_map=spec.release_map,
             workers=1,
             codegen=codegen,
+            orientations=spec.orientations,
         )
         row.update(_metrics(spec, res))
         row["status"], row["error"] = "ok", ""
@@ -923,7 +974,13 @@ class _Table:
             "spec": self.spec.source,
             "spec_digest": self.spec.digest(),
             "base_robot": self.spec.base.name,
-            "grid": self.spec.grid.to_dict(),
+            "grid": {
+                **self.spec.grid.to_dict(),
+                "loads": None if self.spec.loads is None else self.spec.loads.describe(),
+                "orientation_set": None
+                if self.spec.orientations is None
+                else self.spec.orientations.to_dict(),
+            },
             "parameters": list(self.spec.names),
             "columns": self.columns,
             "units": "volumes [m^3], eval_cpu and eval_time [s], hist_k [grid points]",
@@ -1104,6 +1161,8 @@ def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> d
         release_map=spec.release_map,
         workers=1,
         codegen=codegen,
+        loads=spec.loads,
+        orientations=spec.orientations,
     )
     return {"status": "ok", "error": "", **_metrics(spec, res)}
 

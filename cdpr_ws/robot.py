@@ -36,6 +36,7 @@ __all__ = [
     "Robot",
     "available_robots",
     "load_robot",
+    "loads_from_table",
     "robot_from_dict",
     "robot_from_toml",
 ]
@@ -674,7 +675,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
     cable = CableProperties(
         **{k: _number(v, source, f"cable.{k}") for k, v in cable_tab.items()}, source=source
     )
-    loads = _loads_from_table(data["loads"], source) if "loads" in data else None
+    loads = loads_from_table(data["loads"], source) if "loads" in data else None
     robot = Robot(
         name=data["name"],
         a=a,
@@ -698,7 +699,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
     return robot
 
 
-def _loads_from_table(table: Any, source: str | None) -> LoadSet:
+def loads_from_table(table: Any, source: str | None) -> LoadSet:
     """The ``[loads]`` table: wrenches (K x 6) [N, N m], payload [MIN, MAX] [kg],
     payload_point (3) [m]; errors name the file, the field and the value."""
     tab = _check_keys(table, _LOADS_KEYS, "loads", source)

@@ -276,3 +276,64 @@ def test_cli_design_without_an_action_is_one_line(capsys) -> None:
     assert main(["design"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "sweep|optimize" in err
+
+
+LOADS = """
+[grid.loads]
+wrenches = [[0.0, 0, 0, 0, 0, 0], [8.0, 0, 0, 0, 0, 0]]
+payload = [0.0, 3.0]
+"""
+
+
+def test_a_load_set_in_the_grid_is_every_design_s_loads(tmp_path) -> None:
+    """[grid.loads] is each design robot's [loads]: its file carries it, and
+    `cdpr-ws workspace` on that file gives the sweep's volumes exactly; the load set
+    (which holds gravity alone) can only shrink the SFW."""
+    loaded = load_spec(write_spec(tmp_path, LOADS, name="loads.toml"))
+    plain = load_spec(write_spec(tmp_path, "", name="plain.toml"))
+    values = {"z_top": 2.5, "along_x": 0.5, "mass": 9.0}
+    robot = loaded.robot(values)
+    assert robot.loads is not None and robot.loads.n_vertices == 4
+    row = evaluate_design(loaded, values)
+    assert row["status"] == "ok"
+    assert row["sfw"] < evaluate_design(plain, values)["sfw"]
+    path = tmp_path / "r.toml"
+    path.write_text(robot.to_toml())
+    proc = subprocess.run(
+        [sys.executable, "-m", "cdpr_ws", "workspace", "--robot", str(path), *STEP],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    vol = json.loads(proc.stdout)["volumes"]
+    assert row["sfw"] == vol["sfw"] and row["rsfw_1"] == vol["rsfw"]["1"]
+
+
+def test_an_orientation_set_in_the_grid(tmp_path) -> None:
+    from cdpr_ws.sets import OrientationSet
+    from cdpr_ws.workspace import compute_workspace
+
+    text = (
+        write_spec(tmp_path)
+        .read_text()
+        .replace(
+            "step = 0.5",
+            "step = 0.5\norientation_box = [-0.1, 0.1, 0.0, 0.0, 0.0, 0.0]\n"
+            "orientation_samples = 2",
+        )
+    )
+    path = tmp_path / "orient.toml"
+    path.write_text(text)
+    spec = load_spec(path)
+    assert spec.orientations is not None and spec.orientations.orientations().shape == (2, 3)
+    values = {"z_top": 2.5, "along_x": 0.5, "mass": 9.0}
+    row = evaluate_design(spec, values)
+    ref = compute_workspace(
+        spec.robot(values), spec.grid, orientations=OrientationSet([-0.1, 0.1, 0, 0, 0, 0], 2)
+    )
+    assert row["sfw"] == ref.volume("sfw") and row["rsfw_2"] == ref.volume("rsfw_2")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("orientation_box = [-0.1, 0.1,", "orientation_box = [0.1, -0.1,"))
+    with pytest.raises(DesignFileError, match=r"grid\.orientation_box"):
+        load_spec(bad)
