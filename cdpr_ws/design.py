@@ -817,17 +817,7 @@ def evaluate_design(
     try:
         robot = spec.robot(values)
         use_parametric_model(robot, codegen=codegen)
-        res = compute_workspace(
-            robot,
-            spec.grid,
-            spec.kinds,
-            margins=False,
-            release_map=spec.release_map,
-            workers=1,
-            codegen=codegen,
-            orientations=spec.orientations,
-        )
-        row.update(_metrics(spec, res))
+        row.update(evaluate_robot(spec, robot, codegen=codegen))
         row["status"], row["error"] = "ok", ""
     except Exception as err:  # a failing design is a row, never a crashed sweep
         row["status"] = "error"
@@ -1161,7 +1151,7 @@ def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> d
         release_map=spec.release_map,
         workers=1,
         codegen=codegen,
-        loads=spec.loads,
+        loads=robot.loads if spec.loads is None else spec.loads,
         orientations=spec.orientations,
     )
     return {"status": "ok", "error": "", **_metrics(spec, res)}

@@ -32,6 +32,7 @@ import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -284,6 +285,23 @@ def compile_or_keep(funs: list[ca.Function], tag: str) -> tuple[list[ca.Function
     return list(compiled[0]), True
 
 
+def _cable_statics(a: Any, b: Any, p: ca.SX, rot: ca.SX) -> tuple[ca.SX, list, list]:
+    """W (6 x m), the cable lengths and unit vectors u_i of cables from the exit points
+    ``a`` (3 x m, base frame) to the anchors ``b`` (3 x m, platform frame) at position
+    ``p`` and rotation ``rot``: column i of W is [u_i; (R b_i) x u_i] (docs/conventions.md).
+    Shared by :class:`Model` (numbers) and :class:`ParametricModel` (symbols)."""
+    cols_w, lengths, units = [], [], []
+    for i in range(a.shape[1]):
+        rb = rot @ b[:, i]
+        li = a[:, i] - p - rb
+        ni = ca.norm_2(li)
+        ui = li / ni
+        cols_w.append(ca.vertcat(ui, ca.cross(rb, ui)))
+        lengths.append(ni)
+        units.append(ui)
+    return ca.horzcat(*cols_w), lengths, units
+
+
 def _tda_outputs(w_mat: ca.SX, w_g: ca.SX, w_add: ca.SX, g_on: ca.SX) -> list[ca.SX]:
     """The outputs (W, w, tau_p, N, err) of :meth:`Model._build_tda` as expressions of
     ``w_mat``, ``w_g`` and the inputs ``w_add``, ``g_on`` (shared with
@@ -342,18 +360,7 @@ class Model:
         rot = _rotation_sym(x[3], x[4], x[5])
         a = ca.DM(robot.a.T)  # 3 x m
         b = ca.DM(robot.b.T)
-        cols_w = []
-        lengths = []
-        units = []
-        for i in range(m):
-            rb = rot @ b[:, i]
-            li = a[:, i] - p - rb
-            ni = ca.norm_2(li)
-            ui = li / ni
-            cols_w.append(ca.vertcat(ui, ca.cross(rb, ui)))
-            lengths.append(ni)
-            units.append(ui)
-        w_mat = ca.horzcat(*cols_w)  # 6 x m
+        w_mat, lengths, units = _cable_statics(a, b, p, rot)  # W: 6 x m
         force = ca.DM([0.0, 0.0, -robot.mass * robot.gravity])
         rc = rot @ ca.DM(robot.com)
         w_g = ca.vertcat(force, ca.cross(rc, force))
@@ -589,16 +596,7 @@ class ParametricModel:
         b = ca.reshape(q[3 * m : 6 * m], 3, m)
         com = q[6 * m : 6 * m + 3]
         mass, gravity = q[6 * m + 3], q[6 * m + 4]
-        cols_w, lengths, units = [], [], []
-        for i in range(m):
-            rb = rot @ b[:, i]
-            li = a[:, i] - p - rb
-            ni = ca.norm_2(li)
-            ui = li / ni
-            cols_w.append(ca.vertcat(ui, ca.cross(rb, ui)))
-            lengths.append(ni)
-            units.append(ui)
-        w_mat = ca.horzcat(*cols_w)
+        w_mat, lengths, units = _cable_statics(a, b, p, rot)
         force = ca.vertcat(0.0, 0.0, -mass * gravity)
         w_g = ca.vertcat(force, ca.cross(rot @ com, force))
         w_flat = ca.reshape(w_mat.T, 6 * m, 1)
