@@ -57,6 +57,7 @@ from .collision import admissible_force, contact_ranges
 from .detection import CollisionDetector
 from .drive import DEFAULT_DRUM_TO_EXIT, WinchModel
 from .errors import InputError, UnknownNameError
+from .feasibility import classify_poses
 from .lambda_space import DECOMP_TOL, FEAS_TOL
 from .model import compile_or_keep, get_model
 from .release import ReleaseBounds, trapezoid
@@ -65,6 +66,7 @@ from .tension import solve_tensions
 from .tension.realtime import RealtimeSolver, build_realtime_function
 
 __all__ = [
+    "CONTROLLED_STOPS",
     "DETECTORS",
     "INPUT_LIMIT",
     "MODES",
@@ -84,6 +86,9 @@ INPUT_LIMIT = 1e300
 "out of range" (it would overflow the law's sums), a NaN or inf "non-finite"."""
 
 MODES = ("nominal", "release", "stop")
+CONTROLLED_STOPS = ("collision", "sfw")
+"""The stop kinds that decelerate along the path before braking (the measurements and
+the law are sound); every other fault brakes at once."""
 REACTIONS = ("stop", "release", "monitor")
 DETECTORS = ("paper", "fast", "residual", "matched", "none")
 
@@ -149,6 +154,15 @@ class ControllerConfig:
         release_profile: s(t) of the release (:mod:`cdpr_ws.release`); default
             trapezoid(rise 0.1 s, hold 0.35 s, fall 0.3 s).
         release_decel: time to bring the trajectory to rest when a release starts [s].
+        stop_decel: a stop for a collision or for the trajectory leaving the SFW is a
+            controlled stop: the trajectory is brought to rest along its path over this
+            time [s] (time scaling 1 - 3u^2 + 2u^3, the law and the tension distribution
+            still running), then the brakes are engaged. 0: brake at once (the paper's
+            experiment). Every other fault brakes at once (docs/control.md#stops).
+        stop_acceleration: a faster trajectory stops over longer: the deceleration time
+            is max(stop_decel, 1.5 v / stop_acceleration) with v the desired speed of
+            the platform's reference point at the stop [m/s] (1.5 v / T is the peak
+            deceleration of the time scaling) [m/s^2].
         elastic_compensation: desired angles include the cable stretch at tau_ff.
         drum_to_exit: drum-to-exit-pulley cable length l_d [m] (see DEFAULT_DRUM_TO_EXIT).
         friction_band: Coulomb compensation uses clip(q'/band, -1, 1) [rad/s].
@@ -188,6 +202,8 @@ class ControllerConfig:
     z_band: tuple[float, float] = (0.5, 2.0)
     release_profile: Any = None
     release_decel: float = 0.3
+    stop_decel: float = 0.3
+    stop_acceleration: float = 5.0
     elastic_compensation: bool = True
     drum_to_exit: float = DEFAULT_DRUM_TO_EXIT
     friction_band: float = 0.01
@@ -207,14 +223,23 @@ class ControllerConfig:
     codegen: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("dt", "release_decel", "friction_band", "sfw_check_dt", "isolation_time"):
+        for name in (
+            "dt",
+            "release_decel",
+            "friction_band",
+            "sfw_check_dt",
+            "isolation_time",
+            "stop_acceleration",
+        ):
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0:
                 raise InputError(f"controller {name}: must be > 0, got {getattr(self, name)!r}")
             object.__setattr__(self, name, v)
-        v = float(self.sfw_lookahead)
-        if not math.isfinite(v) or v < 0:
-            raise InputError(f"controller sfw_lookahead: must be >= 0 s, got {v!r}")
+        for name in ("sfw_lookahead", "stop_decel"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v < 0:
+                raise InputError(f"controller {name}: must be >= 0 s, got {v!r}")
+            object.__setattr__(self, name, v)
         if self.reaction not in REACTIONS:
             raise UnknownNameError("reaction", str(self.reaction), REACTIONS)
         if isinstance(self.detector, str) and self.detector not in DETECTORS:
@@ -265,7 +290,8 @@ class ControlStatus:
         reason: why the controller is not nominal ("" when nominal).
         fault: the kind of the stop: ``"collision"``, ``"sensor"``, ``"solver"``, ``"sfw"``,
             ``"encoder"``, ``"actuator"``, ``"input"``, ``"internal"``; "" otherwise.
-        brake: the brakes must be on (stop).
+        brake: the brakes must be on (stop; a controlled stop engages them once the
+            trajectory is at rest, ``stop_decel`` after the stop).
         detected: (m,) bool, the detector's collision flags.
         t_col: detection time [s] (NaN: none).
         released: released cable 1..m (0: none).
@@ -740,7 +766,8 @@ class Controller:
         self._ones = np.ones(m)
         self._iso_gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
         self._nan = np.full(m, np.nan)
-        self.t_sfw_exit = self._scan_sfw(t_start)
+        self.t_sfw_exit, self._sfw_stop_t = self._scan_sfw(t_start)
+        self._rsfw = self._rsfw_table(t_start) if cfg.reaction == "release" else None
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -766,13 +793,82 @@ class Controller:
             self.robot, f_adm=self.f_adm, es=self.detector_es, filter=kind, contact=contact
         )
 
-    def _contact_poses(self) -> np.ndarray:
+    def _horizon(self) -> float:
+        """Trajectory time [s] that covers every pose of the trajectory: its duration,
+        or for an endless one its ramp and one period (the motion repeats after it)."""
         traj = self.trajectory
-        horizon = traj.duration if math.isfinite(traj.duration) else 0.0
+        horizon = float(traj.duration)
+        if not math.isfinite(horizon):
+            horizon = float(getattr(traj, "period", 0.0)) + float(getattr(traj, "ramp", 0.0))
+        return max(horizon, 0.0)
+
+    def _contact_poses(self) -> np.ndarray:
+        """Poses every 0.1 s over the trajectory's :meth:`_horizon` (one period of an
+        endless trajectory), for the reachable-contact thresholds."""
+        traj = self.trajectory
+        horizon = self._horizon()
         ts = np.linspace(0.0, horizon, max(2, int(horizon / 0.1) + 1))
         return np.array([traj.sample(float(t))[0] for t in ts])
 
-    def _scan_sfw(self, t_start: float) -> float:
+    def _rsfw_table(self, t_start: float) -> tuple[np.ndarray, float]:
+        """(rows (n, m) bool: the trajectory's pose every ``sfw_check_dt`` from t_start
+        over its :meth:`_horizon` is in RSFW_k (column k), its first time [s]): what
+        the release decision reads, prepared before any release."""
+        dt = self.config.sfw_check_dt
+        n = math.ceil(self._horizon() / dt) + 1
+        ts = t_start + np.arange(n) * dt
+        poses = np.array([self.trajectory.sample(float(t))[0] for t in ts])
+        ok = np.all(np.isfinite(poses), axis=1)
+        table = np.zeros((n, self.m), dtype=bool)
+        if ok.any():
+            table[ok] = classify_poses(self.robot, poses[ok], release_map=False).rsfw
+        return table, float(t_start)
+
+    def _table_rows(self, t0: float, t1: float) -> np.ndarray:
+        """Rows of the RSFW table that cover trajectory times [t0, t1] [s] (the samples
+        inside and the two around), mapped onto the table's one period for an endless
+        trajectory and clamped to its ends otherwise."""
+        table, start = self._rsfw
+        dt = self.config.sfw_check_dt
+        n = table.shape[0]
+        i = np.arange(math.floor((t0 - start) / dt), math.ceil((t1 - start) / dt) + 1)
+        period = float(getattr(self.trajectory, "period", 0.0))
+        if not math.isfinite(self.trajectory.duration) and period > 0:
+            first = math.ceil(float(getattr(self.trajectory, "ramp", 0.0)) / dt)
+            span = max(n - 1 - first, 1)  # rows of one period
+            late = i > n - 1
+            i = np.where(late, first + (i - first) % span, i)
+        return np.clip(i, 0, n - 1)
+
+    def _hold_window(self, t: float) -> tuple[float, float]:
+        """Trajectory times [s] over which a release decided at clock time t holds cable
+        k at t_min: from s = 1 (the end of the profile's rise) to the hold pose, where
+        the decelerated trajectory comes to rest (t + release_decel / 2)."""
+        T = self.config.release_decel
+        u = min(max(self.config.release_profile.rise / T, 0.0), 1.0)
+        return t + T * (u - u**3 + 0.5 * u**4), t + 0.5 * T
+
+    def _scan_sfw(self, t_start: float) -> tuple[float, float]:
+        """(first time [s] the trajectory's pose is not statically feasible, the time [s]
+        the SFW stop must begin) (inf: never). The stop begins ``sfw_lookahead`` before
+        the exit, and a controlled stop (which goes on along the path for half its
+        deceleration time) early enough to come to rest by then."""
+        t_exit = self._first_infeasible(t_start)
+        if not math.isfinite(t_exit):
+            return t_exit, t_exit
+        latest = t_exit - self.config.sfw_lookahead
+        if self.config.stop_decel <= 0.0:
+            return t_exit, latest
+        dt = self.config.sfw_check_dt
+        ts = np.arange(t_start, latest + 0.5 * dt, dt)
+        speed = np.array([np.linalg.norm(self.trajectory.sample(float(t))[1][:3]) for t in ts])
+        late = ts + 0.5 * self._stop_time(speed) > latest
+        if not late.any():
+            return t_exit, latest
+        i = int(np.argmax(late))
+        return t_exit, float(ts[max(i - 1, 0)]) if i > 0 else float(t_start)
+
+    def _first_infeasible(self, t_start: float) -> float:
         """First time [s] the trajectory's pose is not statically feasible (inf: never)."""
         traj = self.trajectory
         horizon = traj.duration
@@ -801,7 +897,10 @@ class Controller:
         self._bounds: Callable[[float], np.ndarray] | None = None
         self._prev_tm = np.full(m, np.nan)
         self._same = np.zeros(m)
-        self._pause_t = math.nan  # clock time when a release started to stop the motion
+        self._pause_t = math.nan  # clock time when a release or a stop began to slow the motion
+        self._decel = self.config.release_decel  # ... over this time [s]
+        self._stopping = False  # a controlled stop: decelerating, brakes not yet on
+        self._brake_t = math.inf  # when the controlled stop engages the brakes [s]
         self._tau_env = self.t_max.copy()  # max of tau_ff since the release started
         self._residual = np.zeros(m)  # low-passed tau_m - tau_ff (cable isolation)
         self._flags_at_release = np.zeros(m, dtype=bool)
@@ -841,16 +940,100 @@ class Controller:
         try:
             return self._step(t, q, q_dot, tau_measured)
         except _Stop as stop:
-            self._enter_stop(stop.fault, stop.reason)
+            fault, reason = stop.fault, stop.reason
         except Exception as err:
-            self._enter_stop("internal", f"internal error: {type(err).__name__}: {err}")
+            fault, reason = "internal", f"internal error: {type(err).__name__}: {err}"
+        if self._mode != "stop":
+            self._enter_stop(fault, reason, t)
+            if self._stopping:
+                try:
+                    return self._stopping_step(t, q, q_dot)
+                except _Stop as stop:
+                    reason = stop.reason
+                except Exception as err:
+                    reason = f"internal error: {type(err).__name__}: {err}"
+        if self._stopping:  # a fault during a controlled stop: brake now
+            self._stopping = False
+            self._reason += f"; braked at t = {t:.3f} s: {reason}"
         return self._stop_output(t)
 
-    def _enter_stop(self, fault: str, reason: str) -> None:
-        if self._mode != "stop":
-            self._mode = "stop"
-            self._fault = fault
-            self._reason = reason
+    def _enter_stop(self, fault: str, reason: str, t: Any) -> None:
+        """Latch the stop mode; a collision or SFW stop of a moving trajectory (not
+        during a release, whose motion is paused already) is a controlled stop."""
+        self._mode = "stop"
+        self._fault = fault
+        self._reason = reason
+        if (
+            self.config.stop_decel > 0.0
+            and fault in CONTROLLED_STOPS
+            and math.isnan(self._pause_t)
+            and self._released < 0
+            and isinstance(t, (int, float))
+            and math.isfinite(t)
+        ):
+            xd = self.trajectory.sample(float(t))[1]
+            if float(np.max(np.abs(xd))) > 1e-9:
+                decel = self._stop_time(float(np.linalg.norm(xd[:3])))
+                self._stopping = True
+                self._pause_t = float(t)
+                self._decel = decel
+                self._brake_t = float(t) + decel
+                self._reason += f"; controlled stop over {decel:g} s"
+
+    def _stop_time(self, speed: Any) -> Any:
+        """Deceleration time [s] of a controlled stop at desired speed(s) [m/s]."""
+        cfg = self.config
+        return np.maximum(cfg.stop_decel, 1.5 * np.asarray(speed) / cfg.stop_acceleration)
+
+    def _stopping_step(self, t: float, q: Any, q_dot: Any) -> tuple[np.ndarray, ControlStatus]:
+        """One period of a controlled stop: the trajectory slowed to rest along its path
+        (:meth:`_desired`), the tension distribution with the nominal bounds and the law
+        (no detector, the tension sensors are not used: the integrators run on every
+        cable); the encoder check stays on. At rest (``stop_decel`` after the stop) the
+        brakes are engaged. A fault raises :class:`_Stop` (then: brake)."""
+        if t >= self._brake_t:
+            self._stopping = False
+            self._reason += f"; at rest and braked at t = {t:.3f} s"
+            return self._stop_output(t)
+        cfg = self.config
+        q = self._vector(q, "drum angle q", "input")
+        q_dot = self._vector(q_dot, "drum rate q_dot", "input")
+        qp, qdp = self._previous(t, q, q_dot)
+        enc = np.abs(q - qp - 0.5 * cfg.dt * (q_dot + qdp))
+        if enc.max() > cfg.encoder_tolerance:
+            i = int(np.argmax(enc))
+            raise _Stop("encoder", f"drum encoder of cable {i + 1} jumped by {enc[i]:.3g} rad")
+        self._t_prev = t
+        self._q_prev[:] = q
+        self._qd_prev[:] = q_dot
+        x, xd, xdd = self._desired(t)
+        res = self.solver.solve(x, self.t_min, self.t_max)
+        if not res.found or not math.isfinite(res.tau.sum()):
+            raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+        ones = self._ones
+        torque, q_d, e, self._ie = self._law(x, xd, xdd, res.tau, q, q_dot, self._ie, ones, ones)[
+            :4
+        ]
+        if not math.isfinite(torque.sum()):
+            raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
+        status = ControlStatus(
+            t=float(t),
+            mode="stop",
+            reason=self._reason,
+            fault=self._fault,
+            brake=False,
+            detected=self._detected.copy(),
+            t_col=self._t_col,
+            released=0,
+            s=0.0,
+            x_d=x.copy(),
+            tau_ff=res.tau,
+            t_max=self.t_max.copy(),
+            q_d=q_d,
+            e=e,
+        )
+        self._last = status
+        return torque, status
 
     def _stop_output(self, t: float) -> tuple[np.ndarray, ControlStatus]:
         last = self._last
@@ -913,12 +1096,13 @@ class Controller:
             )
 
     def _desired(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Desired pose and rates; during and after a release the motion is brought to
-        rest over release_decel (time scaling tau' = 1 - smoothstep)."""
+        """Desired pose and rates; during and after a release, and in a controlled stop,
+        the motion is brought to rest over release_decel or stop_decel (time scaling
+        tau' = 1 - smoothstep: the trajectory advances by half that time)."""
         traj = self.trajectory
         if math.isnan(self._pause_t):
             return traj.sample(t)
-        T = self.config.release_decel
+        T = self._decel
         u = min(max((t - self._pause_t) / T, 0.0), 1.0)
         # tau(t) = t_p + T (u - u^3 + u^4 / 2), tau' = 1 - 3u^2 + 2u^3, tau'' = (-6u + 6u^2)/T
         tau = self._pause_t + T * (u - u**3 + 0.5 * u**4)
@@ -930,6 +1114,8 @@ class Controller:
     def _step(self, t: float, q: Any, q_dot: Any, tau_measured: Any):
         """One period (see :meth:`step`), in named steps; a fault raises :class:`_Stop`."""
         if self._mode == "stop":
+            if self._stopping:
+                return self._stopping_step(t, q, q_dot)
             return self._stop_output(t)
         fast, q, q_dot, tm = self._checked_inputs(t, q, q_dot, tau_measured)
         self._check_sfw(t)
@@ -1000,8 +1186,9 @@ class Controller:
 
     def _check_sfw(self, t: float) -> None:
         """Stop ``sfw_lookahead`` before the trajectory leaves the SFW (not once a release
-        has paused it)."""
-        if t >= self.t_sfw_exit - self.config.sfw_lookahead and math.isnan(self._pause_t):
+        has paused it); a controlled stop, whose path goes on for half its deceleration
+        time, that much earlier (``_sfw_stop_t``, from :meth:`_scan_sfw`)."""
+        if t >= self._sfw_stop_t and math.isnan(self._pause_t):
             raise _Stop(
                 "sfw",
                 f"the trajectory leaves the static feasible workspace at t = "
@@ -1238,14 +1425,17 @@ class Controller:
                 f"collision flagged on cable {names} at t = {t:.3f} s, but no "
                 "cable carries more tension than planned: cannot isolate it",
             )
-        lo = self.t_min
-        hi = self.t_max.copy()
-        hi[k] = lo[k]
-        if not self.solver.solve(np.asarray(x, dtype=float), lo, hi).found:
+        # RSFW_k where the platform will hold cable k at t_min: the trajectory goes on
+        # while it is brought to rest, so the poses from s = 1 to the hold pose (read
+        # from the table prepared at construction), not the detection pose
+        t0, t1 = self._hold_window(float(t))
+        rows = self._table_rows(t0, t1)
+        if not self._rsfw[0][rows, k].all():
             raise _Stop(
                 "collision",
-                f"collision on cable {k + 1} at t = {t:.3f} s outside RSFW_{k + 1}: "
-                "releasing it would drop the platform",
+                f"collision on cable {k + 1} at t = {t:.3f} s: the hold pose (trajectory "
+                f"time {t1:.3f} s) is outside RSFW_{k + 1}: releasing it would drop the "
+                "platform",
             )
         self._tau_env = self._last.tau_ff.copy() if self._last is not None else self.t_max.copy()
         self._flags_at_release = flags.copy()
@@ -1255,6 +1445,7 @@ class Controller:
         self._released = k
         self._t_col = float(t)
         self._pause_t = float(t)
+        self._decel = self.config.release_decel
         self._bounds = ReleaseBounds(
             self.config.release_profile, k + 1, self.t_min, self.t_max, t_start=float(t)
         )

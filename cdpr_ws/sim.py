@@ -1127,8 +1127,9 @@ def _run(robot, controller, plant, n, dt, t0, contacts, faults, seed, drawn, sto
         ts = time.perf_counter()
         torque, status = controller.step(t, q, qd, sample)
         rec.step_times[k] = time.perf_counter() - ts
-        if status.mode == "stop":
+        if status.brake:
             brake[:] = 1.0
+        if status.mode == "stop":
             if rec.stop_time is None:
                 rec.note_stop(t, status)
                 if stop_after is not None:

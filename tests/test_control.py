@@ -410,14 +410,45 @@ def test_trajectory_leaving_the_sfw_stops_before_the_exit(craft):
     q = ctrl.initial_angles()
     tau = solve_tensions(craft, start).tau[0]
     stop_t = None
+    stopping = []  # desired poses of the controlled stop, before the brakes engage
     for t in ts:
         torque, status = ctrl.step(float(t), q, np.zeros(8), tau + rng.normal(0, 0.5, 8))
         assert np.all(np.isfinite(torque))
         if status.mode == "stop":
-            stop_t = t
-            break
+            stop_t = t if stop_t is None else stop_t
+            if status.brake:
+                break
+            assert status.fault == "sfw" and np.all(np.isfinite(status.tau_ff))
+            stopping.append(status.x_d)
     assert stop_t is not None and stop_t < t_exit
     _assert_stopped(torque, status, "sfw", "leaves the static feasible workspace")
+    # a controlled stop: decelerated along the path over more than one period, every
+    # desired pose statically feasible, and at rest before the exit
+    assert len(stopping) > 100
+    assert solve_tensions(craft, np.array(stopping)).found.all()
+    # at rest before the controller's (5 ms) scan's exit less the lookahead; the goal is
+    # at -x
+    x_exit = traj.sample(ctrl.t_sfw_exit - ctrl.config.sfw_lookahead)[0]
+    assert stopping[-1][0] > x_exit[0]
+    assert ctrl.t_sfw_exit - t_exit < 0.0051
+    np.testing.assert_allclose(stopping[-1], stopping[-2], atol=1e-6)  # at rest
+
+
+def test_sfw_stop_without_deceleration_brakes_at_once(craft):
+    start = home_pose(craft)
+    goal = start.copy()
+    goal[0] = -1.5
+    traj = Quintic(start, goal, duration=4.0)
+    ctrl = _ctrl(craft, traj, saturation_samples=0, disagreement_samples=0, stop_decel=0.0)
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, start).tau[0]
+    rng = np.random.default_rng(2)
+    for t in np.arange(0.0, 4.0, 0.001):
+        torque, status = ctrl.step(float(t), q, np.zeros(8), tau + rng.normal(0, 0.5, 8))
+        if status.mode == "stop":
+            break
+    _assert_stopped(torque, status, "sfw", "leaves the static feasible workspace")
+    assert t >= ctrl.t_sfw_exit - ctrl.config.sfw_lookahead - 1e-3
 
 
 def test_internal_error_is_caught(craft):
@@ -599,3 +630,42 @@ def test_controller_without_codegen_is_silent(craft, recwarn):
     ctrl = _ctrl(craft, Hold(home_pose(craft)), codegen=False)
     assert not ctrl.codegen_used
     assert not [w for w in recwarn if issubclass(w.category, CodegenWarning)]
+
+
+@pytest.mark.parametrize("direction", ["leaving", "entering"])
+def test_release_decides_on_the_hold_pose(craft, direction):
+    """A fast move across the boundary of RSFW_1: a release decided at t holds cable 1 at
+    t_min while the trajectory is brought to rest, at trajectory times up to t + 0.15 s.
+    Leaving RSFW_1: the detection pose is inside, the hold pose outside: stop. Entering:
+    the detection pose is outside, the hold pose (and every pose from s = 1) inside:
+    release."""
+    from cdpr_ws.feasibility import classify_poses
+
+    inside = RELEASE_POSE.copy()
+    outside = np.array([0.6, 0.5, 1.3, 0.0, 0.0, 0.0])
+    a, b = (inside, outside) if direction == "leaving" else (outside, inside)
+    traj = Quintic(a, b, duration=3.0)
+    ts = np.arange(0.0, 3.0, 0.001)
+    feas = classify_poses(craft, traj.sample_many(ts)[0], release_map=False)
+    assert feas.sfw.all()
+    rsfw1 = feas.rsfw[:, 0]
+    t_c = ts[np.argmax(rsfw1 != rsfw1[0])]  # the crossing
+    t_d = round(t_c - 0.05, 3)  # detection 50 ms before it, hold pose 100 ms after
+    i_d, i_h = round(t_d * 1000), round((t_d + 0.15) * 1000)
+    assert rsfw1[i_d] == (direction == "leaving") and rsfw1[i_h] == (direction == "entering")
+    cfg = ControllerConfig(reaction="release", saturation_samples=0, disagreement_samples=0)
+    ctrl = Controller(craft, traj, cfg, detector=_Flag(1, t_d))
+    q = ctrl.initial_angles()
+    rng = np.random.default_rng(1)
+    status = None
+    for t in ts[ts <= t_d + 1e-9]:
+        sample = solve_tensions(craft, traj.sample(float(t))[0]).tau[0]
+        sample = sample + rng.normal(0, 0.5, 8)
+        sample[0] += 30.0  # cable 1 carries more than planned: isolation picks it
+        _, status = ctrl.step(float(t), q, np.zeros(8), sample)
+    assert status.t == pytest.approx(t_d)
+    if direction == "leaving":
+        assert status.mode == "stop" and status.fault == "collision"
+        assert "hold pose" in status.reason and "outside RSFW_1" in status.reason
+    else:
+        assert status.mode == "release" and status.released == 1, status.reason

@@ -524,3 +524,51 @@ def test_neutral_mismatch_values_are_the_default_plant(craft, plant):
     b = simulate(craft, ctrl, 0.4, plant=Plant(craft, plant.winch, neutral), seed=9, contacts=hand)
     for name in ("tau", "tau_measured", "torque", "pose", "q", "hand_force"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+# ------------------------------------------ stops and releases that respect the bounds
+class _FlagAt:
+    """A detector stub: flags ``cable`` (1..m) from ``t_on`` on [s]."""
+
+    def __init__(self, cable: int, t_on: float):
+        self.cable, self.t_on = cable, t_on
+
+    def update(self, tau_measured, tau_ff, t):
+        flags = np.zeros(8, dtype=bool)
+        flags[self.cable - 1] = t >= self.t_on
+        return flags
+
+    def reset(self):
+        pass
+
+    def rearm(self):
+        pass
+
+
+def test_stop_at_speed_keeps_the_tensions_and_the_sfw(craft):
+    """A collision stop at 1.26 m/s on a circle (radius 1 m, period 5 s) with the
+    realistic plant: braking at once swings the platform on its cables past t_max; the
+    controlled stop decelerates along the path: at every sample the true tensions stay
+    within [0, t_max] and the platform's pose in the SFW; then the brakes hold it."""
+    from cdpr_ws.feasibility import classify_poses
+    from cdpr_ws.sim import mismatch_preset
+    from cdpr_ws.trajectory import paper_circle
+
+    traj = paper_circle(craft, radius=1.0, period=5.0, turns=math.inf)
+    ctrl = Controller(craft, traj, ControllerConfig(), detector=_FlagAt(1, 3.0))
+    speed = np.linalg.norm(traj.sample(3.0)[1][:3])
+    assert speed > 1.2  # at speed
+    cfg = replace(PlantConfig(), **mismatch_preset("realistic"))
+    res = simulate(craft, ctrl, 4.5, plant_config=cfg, seed=3)
+    assert res.stop_fault == "collision" and abs(res.stop_time - 3.0) < 1e-9
+    after = res.t >= 3.0
+    assert np.all(res.tau[after] <= craft.t_max + 1e-9), res.tau[after].max()
+    feas = classify_poses(craft, res.pose[after], release_map=False)
+    assert feas.sfw.all(), feas.margin_sfw.min()
+    assert np.all(res.mode[after] == 2)
+    # decelerated to rest (1.5 v / 5 m/s^2 = 0.38 s), then braked: x_d no longer moves
+    assert np.ptp(res.x_d[res.t >= 3.4], axis=0).max() < 1e-12
+    # ... along the path: v T / 2 of it (0.24 m), the platform within 2 cm of x_d
+    travel = np.linalg.norm(res.x_d[-1, :3] - res.x_d[after][0, :3])
+    assert travel == pytest.approx(speed * 1.5 * speed / 5.0 / 2, rel=0.05)
+    assert np.linalg.norm(res.pose[after, :3] - res.x_d[after, :3], axis=1).max() < 0.02
