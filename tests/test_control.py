@@ -669,3 +669,27 @@ def test_release_decides_on_the_hold_pose(craft, direction):
         assert "hold pose" in status.reason and "outside RSFW_1" in status.reason
     else:
         assert status.mode == "release" and status.released == 1, status.reason
+
+
+def test_endless_circle_thresholds_cover_one_period(craft):
+    """The reachable-contact thresholds of an endless circle hold at every pose of its
+    period, not only at the start pose: at no pose around the circle is the pose's own
+    exact-model threshold (its reachable band alone) below the controller's."""
+    from cdpr_ws.collision import contact_ranges
+    from cdpr_ws.detection import CollisionDetector
+
+    traj = paper_circle(craft, radius=0.5, period=10.0, turns=math.inf)
+    ctrl = Controller(craft, traj, ControllerConfig(detector="paper"))
+    tau = np.linspace(5.0, 75.0, 15)[:, None] * np.ones(8)
+    mine = ctrl.detector.threshold_at(tau)
+    worst_gap = -np.inf
+    for t in np.linspace(traj.ramp, traj.ramp + traj.period, 13):
+        pose = traj.sample(float(t))[0]
+        at_pose = CollisionDetector.from_robot(
+            craft,
+            f_adm=ctrl.f_adm,
+            es=ctrl.detector_es,
+            contact=contact_ranges(craft, pose[None], ctrl.config.z_band).union(),
+        ).threshold_at(tau)
+        worst_gap = max(worst_gap, float(np.max((mine - tau) / (at_pose - tau))))
+    assert worst_gap <= 1.0 + 1e-9, worst_gap
