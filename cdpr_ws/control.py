@@ -187,6 +187,12 @@ class ControllerConfig:
             release (the largest residual) [s].
         slack_tension: a cable measured below this tension is slack; its integral term
             is frozen (anti-windup) [N].
+        settle_tolerance: after a release starts, the detector is re-armed once the
+            residuals have settled: every cable's isolation residual within this of its
+            slower low-pass (time constant 0.1 s) [N] ...
+        settle_time: ... for this long [s] (in the hold, and again after the fall).
+        rearm_timeout: the detector is re-armed at the latest this long after it began
+            to wait for the residuals to settle [s].
         sfw_check_dt: sampling step of the trajectory's SFW check [s].
         sfw_lookahead: stop this long before the trajectory leaves the SFW [s].
         codegen: compile the CasADi functions to C.
@@ -218,6 +224,9 @@ class ControllerConfig:
     saturation_samples: int = 100
     isolation_time: float = 0.02
     slack_tension: float = 1.0
+    settle_tolerance: float = 1.0
+    settle_time: float = 0.05
+    rearm_timeout: float = 2.0
     sfw_check_dt: float = 0.005
     sfw_lookahead: float = 0.05
     codegen: bool = True
@@ -230,6 +239,9 @@ class ControllerConfig:
             "sfw_check_dt",
             "isolation_time",
             "stop_acceleration",
+            "settle_tolerance",
+            "settle_time",
+            "rearm_timeout",
         ):
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0:
@@ -765,6 +777,7 @@ class Controller:
         )
         self._ones = np.ones(m)
         self._iso_gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
+        self._slow_gain = 1.0 - math.exp(-cfg.dt / 0.1)
         self._nan = np.full(m, np.nan)
         self.t_sfw_exit, self._sfw_stop_t = self._scan_sfw(t_start)
         self._rsfw = self._rsfw_table(t_start) if cfg.reaction == "release" else None
@@ -905,6 +918,10 @@ class Controller:
         self._residual = np.zeros(m)  # low-passed tau_m - tau_ff (cable isolation)
         self._flags_at_release = np.zeros(m, dtype=bool)
         self._armed = False  # second-collision detection armed during a release
+        self._settling = False  # nominal after a release: detector waits to re-arm
+        self._slow_res = np.zeros(m)  # slower low-pass of the residual (settling)
+        self._settle_n = 0  # periods the residuals have been settled
+        self._wait_n = 0  # periods waited for them
         self._last = None
         self._detected = np.zeros(m, dtype=bool)
         self._t_prev = math.nan  # clock of the previous period [s] (encoder check)
@@ -1280,13 +1297,38 @@ class Controller:
             self._end_release()
             return -1, 0.0, self.t_max
         holding = prof.rise <= u <= prof.rise + prof.hold
-        if holding and not self._armed:
-            # the redistribution has settled: re-arm the detector for a second
-            # collision against the new distribution (from the measured tensions)
+        settled = self._settled()
+        if holding and not self._armed and settled:
+            # the redistribution has settled (and the platform's spring-back when the
+            # hand left): re-arm the detector for a second collision against the new
+            # distribution (from the measured tensions)
             _rearm(self.detector)
             self._flags_at_release[:] = False
-        self._armed = holding
+            self._armed = True
+        elif not holding and self._armed:  # the fall: transients again
+            self._armed = False
+            self._start_settling()
         return self._released, float(prof(u)), self._bounds(t)  # type: ignore[misc]
+
+    def _start_settling(self) -> None:
+        """Begin to wait for the residuals to settle (:meth:`_settled`)."""
+        self._slow_res = self._residual.copy()
+        self._settle_n = 0
+        self._wait_n = 0
+
+    def _settled(self) -> bool:
+        """One period of the wait: True once every cable's isolation residual has
+        stayed within ``settle_tolerance`` of its slower low-pass for ``settle_time``
+        (or ``rearm_timeout`` has passed)."""
+        cfg = self.config
+        gap = float(np.max(np.abs(self._residual - self._slow_res)))
+        self._slow_res += self._slow_gain * (self._residual - self._slow_res)
+        self._settle_n = self._settle_n + 1 if gap <= cfg.settle_tolerance else 0
+        self._wait_n += 1
+        return (
+            self._settle_n * cfg.dt >= cfg.settle_time - 1e-12
+            or self._wait_n * cfg.dt >= cfg.rearm_timeout - 1e-12
+        )
 
     def _selector(self, k: int, s: float) -> tuple[np.ndarray, np.ndarray]:
         """(weights, gate mask) of Eq. 20's cable selector: weight 1 - s on the released
@@ -1380,6 +1422,11 @@ class Controller:
         any flag (:meth:`_react`: may stop, or start a release)."""
         flags = _flags_of(self.detector.update(tm, ref, t), self.m)
         self._detected = flags
+        if self._settling:  # after a release: flags are transients until settled
+            if self._settled():
+                self._settling = False
+                _rearm(self.detector)
+            return flags
         if flags.any():
             self._react(t, flags, x)
         return flags
@@ -1440,6 +1487,7 @@ class Controller:
         self._tau_env = self._last.tau_ff.copy() if self._last is not None else self.t_max.copy()
         self._flags_at_release = flags.copy()
         self._armed = False
+        self._start_settling()
         self._mode = "release"
         self._reason = f"releasing cable {k + 1} (collision at t = {t:.3f} s)"
         self._released = k
@@ -1458,4 +1506,9 @@ class Controller:
         self._bounds = None
         self._ie[k] = 0.0
         self._t_col = math.nan
-        _rearm(self.detector)
+        # re-armed once the residuals settle (the tensions follow the restored
+        # distribution with the plant's lag; a hand that left lets the platform spring
+        # back), not now
+        self._settling = True
+        self._armed = False
+        self._start_settling()

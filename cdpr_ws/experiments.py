@@ -42,7 +42,7 @@ from .collision import (
     deflection_exact,
     delta_tau_exact,
 )
-from .control import Controller, ControllerConfig
+from .control import MODES, Controller, ControllerConfig
 from .errors import InputError, UnknownNameError
 from .model import get_model
 from .robot import Robot
@@ -416,8 +416,10 @@ class RunOutcome:
         reaction_time_force: t_detect - t_cross_force [s] (< 0: detected before f_adm).
         missed: category above and no detection; false_alarm: a detection in nominal
             motion or for a clearly-below contact; wrong_cable: the first flagged cable
-            is not the contacted one; released_cable: the cable the controller released
-            (0: none); wrong_release: it is not the contacted one.
+            is not the contacted one; released_cable: the first cable the controller
+            released (0: none); released_cables: every release of the run, in order
+            (1..m); wrong_release: any of them is not the contacted one; final_mode: the
+            controller's mode at the end of the run (nominal, release or stop).
         max_pose_error: max |p - p_d| over the run [m]; pose_error_at_detection,
             max_pose_error_after_detection, final_pose_error: the same at the detection,
             after it, and at the end [m] (the release holds the pose: the error after the
@@ -453,7 +455,9 @@ class RunOutcome:
     false_alarm: bool = False
     wrong_cable: bool = False
     released_cable: int = 0
+    released_cables: list[int] = field(default_factory=list)
     wrong_release: bool = False
+    final_mode: str = ""
     max_pose_error: float = math.nan
     pose_error_at_detection: float = math.nan
     max_pose_error_after_detection: float = math.nan
@@ -484,6 +488,14 @@ def _nanmax(values: np.ndarray) -> float:
     return float(np.max(v[ok])) if ok.any() else math.nan
 
 
+def _releases(released: np.ndarray) -> list[int]:
+    """The releases of a run, in order, from its per-sample released cable (0: none):
+    one entry per release (a run of the same non-zero cable)."""
+    r = np.asarray(released, dtype=int)
+    start = (r > 0) & np.concatenate(([True], r[1:] != r[:-1]))
+    return [int(c) for c in r[start]]
+
+
 def _first(mask: np.ndarray, t: np.ndarray) -> float:
     idx = np.flatnonzero(mask)
     return float(t[idx[0]]) if idx.size else math.nan
@@ -501,6 +513,8 @@ def _outcome(
     f_adm = bench.f_adm
     dt = ctrl.config.dt
     out = RunOutcome(experiment=name, seed=seed, stop_reason=res.stop_reason)
+    if res.mode.size:
+        out.final_mode = MODES[int(res.mode[-1])]
     out.wall_time = res.wall_time
     out.real_time_factor = res.real_time_factor
     out.compiled = res.compiled
@@ -552,10 +566,11 @@ def _outcome(
         out.category = "below"
     else:
         out.category = "above"
-    rel = np.flatnonzero(res.released)
-    if rel.size:
-        out.released_cable = int(res.released[rel[0]])
-        out.wrong_release = out.released_cable != contact.cable
+    out.released_cables = _releases(res.released)
+    if out.released_cables:
+        out.released_cable = out.released_cables[0]
+        # every release of the run, not only the first, against the pressed cable
+        out.wrong_release = any(c != contact.cable for c in out.released_cables)
     out.missed = out.category == "above" and not out.detected
     # an early detection of the release experiment's hand (which keeps moving in) is
     # the point of the experiment, not a false alarm
@@ -786,6 +801,7 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         ),
         "releases": sum(o.released_cable > 0 for o in outcomes),
         "wrong_release": sum(o.wrong_release for o in outcomes),
+        "final_modes": {m: sum(o.final_mode == m for o in outcomes) for m in MODES},
         "categories": cats,
         "early_detections_below": sum(o.detected and o.category == "below" for o in outcomes),
         "max_hand_force": max((o.max_hand_force for o in outcomes), default=0.0),

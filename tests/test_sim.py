@@ -572,3 +572,24 @@ def test_stop_at_speed_keeps_the_tensions_and_the_sfw(craft):
     travel = np.linalg.norm(res.x_d[-1, :3] - res.x_d[after][0, :3])
     assert travel == pytest.approx(speed * 1.5 * speed / 5.0 / 2, rel=0.05)
     assert np.linalg.norm(res.pose[after, :3] - res.x_d[after, :3], axis=1).max() < 0.02
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_release_then_the_hand_leaves_ends_nominal(craft, seed):
+    """The release experiment: a hand presses cable 1, the controller releases it, the
+    hand leaves. The platform springs back and the tensions follow the restored
+    distribution with the plant's lag: the detector waits for the residuals to settle
+    before it re-arms, so the run ends nominal (trajectory held), with cable 1 the only
+    release. Before, every such run ended in stop (seed 0: a 'collision on cable 6 while
+    releasing cable 1'; seed 3: cable 2 released second, wrongly)."""
+    from cdpr_ws.experiments import Bench, BenchConfig, _releases, run_one
+
+    assert _releases(np.array([0, 1, 1, 0, 2, 2, 1, 0])) == [1, 2, 1]
+    bench = Bench(craft, BenchConfig(detector="paper"))
+    out = run_one(bench, "release", seed, keep=True)
+    assert out.detected and out.released_cables == [1], out.stop_reason
+    assert not out.wrong_release
+    assert out.final_mode == "nominal" and out.stop_reason == ""
+    res = out.sim
+    t_hand_off = res.t[np.flatnonzero(res.hand_force[:, 0] > 0.1)[-1]]
+    assert res.t[-1] > t_hand_off + 2.0  # the run goes on well after the hand left
