@@ -781,6 +781,15 @@ class Controller:
         self._nan = np.full(m, np.nan)
         self.t_sfw_exit, self._sfw_stop_t = self._scan_sfw(t_start)
         self._rsfw = self._rsfw_table(t_start) if cfg.reaction == "release" else None
+        self._rsfw_layout, self._rsfw_bad = self._rsfw_index()
+        # everything a release needs, prepared before it is needed: the RSFW table above
+        # and each cable's bounds t_max(u), u = t - t_col (None: t_max not finite)
+        self._release_bounds = [
+            ReleaseBounds(cfg.release_profile, k + 1, self.t_min, self.t_max, t_start=0.0)
+            if math.isfinite(self.t_max[k])
+            else None
+            for k in range(m)
+        ]
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -837,21 +846,44 @@ class Controller:
             table[ok] = classify_poses(self.robot, poses[ok], release_map=False).rsfw
         return table, float(t_start)
 
-    def _table_rows(self, t0: float, t1: float) -> np.ndarray:
-        """Rows of the RSFW table that cover trajectory times [t0, t1] [s] (the samples
-        inside and the two around), mapped onto the table's one period for an endless
-        trajectory and clamped to its ends otherwise."""
+    def _rsfw_index(self) -> tuple[tuple, list[list[int]]]:
+        """The RSFW table as the release decision reads it: (start [s], dt [s], rows,
+        first row of the period, rows per period (0: not endless)) and per cable the
+        running count of rows outside RSFW_k (plain ints)."""
+        if self._rsfw is None:
+            return (0.0, 1.0, 1, 0, 0), [[0, 1] for _ in range(self.m)]
         table, start = self._rsfw
         dt = self.config.sfw_check_dt
         n = table.shape[0]
-        i = np.arange(math.floor((t0 - start) / dt), math.ceil((t1 - start) / dt) + 1)
-        period = float(getattr(self.trajectory, "period", 0.0))
-        if not math.isfinite(self.trajectory.duration) and period > 0:
-            first = math.ceil(float(getattr(self.trajectory, "ramp", 0.0)) / dt)
-            span = max(n - 1 - first, 1)  # rows of one period
-            late = i > n - 1
-            i = np.where(late, first + (i - first) % span, i)
-        return np.clip(i, 0, n - 1)
+        traj = self.trajectory
+        period = float(getattr(traj, "period", 0.0))
+        first, span = 0, 0
+        if not math.isfinite(traj.duration) and period > 0:
+            first = math.ceil(float(getattr(traj, "ramp", 0.0)) / dt)
+            span = max(n - 1 - first, 1)
+        counts = np.concatenate((np.zeros((1, self.m), int), np.cumsum(~table, axis=0)))
+        return (start, dt, n, first, span), [counts[:, k].tolist() for k in range(self.m)]
+
+    def _rsfw_over(self, k: int, t0: float, t1: float) -> bool:
+        """Every pose of the trajectory over trajectory times [t0, t1] [s] is in RSFW_k,
+        by the RSFW table (the samples inside and the two around; an endless
+        trajectory's times mapped onto its one period, a finite one's clamped to its
+        ends). O(1) in plain Python: the table's per-cable running counts of poses
+        outside RSFW_k (``_rsfw_bad``)."""
+        start, dt, n, first, span = self._rsfw_layout
+        i0 = max(math.floor((t0 - start) / dt), 0)
+        i1 = max(math.ceil((t1 - start) / dt), 0)
+        if span and i1 > n - 1:  # endless: map onto the period (rows first..n-1)
+            if i1 - i0 >= span:
+                i0, i1 = first, n - 1
+            else:
+                i0 = first + (i0 - first) % span if i0 > n - 1 else i0
+                i1 = first + (i1 - first) % span
+        bad = self._rsfw_bad[k]
+        if i1 < i0:  # wrapped: [i0, n-1] and [first, i1]
+            return bad[n] - bad[i0] == 0 and bad[i1 + 1] - bad[first] == 0
+        i0, i1 = min(i0, n - 1), min(i1, n - 1)
+        return bad[i1 + 1] - bad[i0] == 0
 
     def _hold_window(self, t: float) -> tuple[float, float]:
         """Trajectory times [s] over which a release decided at clock time t holds cable
@@ -1148,17 +1180,19 @@ class Controller:
         if law_out is None:  # the reference path (injected solver, inaccurate decomposition)
             tau_ff, ref = self._reference_tensions(t, x, hi, k, tm)
         flags = self._detect(t, tm, ref, x)
-        if self._mode == "release" and self._released != k:
-            # a release starts now (s = 0): new bounds, gate and weights
+        # a release that starts now is at s = 0: its bounds are the nominal ones, so this
+        # period's tensions and torques are the nominal period's (no second solve);
+        # only cable k's integrator is frozen from now on (its increment undone)
+        started = self._mode == "release" and self._released != k
+        if started:
             k = self._released
-            hi = self._bounds(t)  # type: ignore[misc]
-            weight, gmask = self._selector(k, 0.0)
-            law_out = None
-            tau_ff = self.solver.solve(x, self.t_min, hi).tau
         if law_out is None:
             law_out = self._law_torques(t, x, xd, xdd, tau_ff, q, q_dot, tm, weight, gmask)
             mon = None
+        ie_prev = self._ie
         torque, q_d, e, self._ie = law_out
+        if started:
+            self._ie[k] = ie_prev[k]
         self._check_faults(t, q, q_dot, qp, qdp, tm, q_d, tau_ff, torque, mon)
         status = ControlStatus(
             t=float(t),
@@ -1308,7 +1342,7 @@ class Controller:
         elif not holding and self._armed:  # the fall: transients again
             self._armed = False
             self._start_settling()
-        return self._released, float(prof(u)), self._bounds(t)  # type: ignore[misc]
+        return self._released, float(prof(u)), self._bounds(u)  # type: ignore[misc]
 
     def _start_settling(self) -> None:
         """Begin to wait for the residuals to settle (:meth:`_settled`)."""
@@ -1472,12 +1506,17 @@ class Controller:
                 f"collision flagged on cable {names} at t = {t:.3f} s, but no "
                 "cable carries more tension than planned: cannot isolate it",
             )
+        if self._release_bounds[k] is None:
+            raise _Stop(
+                "collision",
+                f"collision on cable {k + 1} at t = {t:.3f} s: its t_max is not finite, "
+                "no release profile",
+            )
         # RSFW_k where the platform will hold cable k at t_min: the trajectory goes on
         # while it is brought to rest, so the poses from s = 1 to the hold pose (read
         # from the table prepared at construction), not the detection pose
         t0, t1 = self._hold_window(float(t))
-        rows = self._table_rows(t0, t1)
-        if not self._rsfw[0][rows, k].all():
+        if not self._rsfw_over(k, t0, t1):
             raise _Stop(
                 "collision",
                 f"collision on cable {k + 1} at t = {t:.3f} s: the hold pose (trajectory "
@@ -1494,9 +1533,7 @@ class Controller:
         self._t_col = float(t)
         self._pause_t = float(t)
         self._decel = self.config.release_decel
-        self._bounds = ReleaseBounds(
-            self.config.release_profile, k + 1, self.t_min, self.t_max, t_start=float(t)
-        )
+        self._bounds = self._release_bounds[k]  # prepared at construction (t_start 0)
 
     def _end_release(self) -> None:
         k = self._released

@@ -7,12 +7,17 @@
   piece of every step), both on the same poses.
 * The full loop (1 kHz controller, plant at 0.25 ms inner steps, sensors, recording):
   simulated time / wall time, and / process CPU time (less sensitive to other load).
+* Release starts (issue 13 section 4): ``Controller.step`` with ``reaction="release"``
+  at the paper's release pose, a detector that flags cable 1 every 1.5 s (so a release,
+  its hold, its fall and the wait for the residuals to settle, then the next), over
+  --release-steps steps (default 10^6) of synthetic measurements: p50 / p99 / max over
+  every step and over the steps that start a release.
 
 The loop runs with Python's garbage collector frozen and disabled, as a real-time loop
 should (docs/control.md#real-time). Writes bench_control.json into --out (default
 out/bench_control/). Usage::
 
-    python3 studies/bench_control.py [--calls 100000] [--out DIR]
+    python3 studies/bench_control.py [--calls 100000] [--release-steps 1000000] [--out DIR]
 """
 
 from __future__ import annotations
@@ -46,10 +51,69 @@ def _pct(ts: np.ndarray) -> dict[str, float]:
     }
 
 
+class _EveryFewSeconds:
+    """A detector stub: flags cable 1 for one period every ``every`` seconds."""
+
+    def __init__(self, m: int, every: float = 1.5, t_on: float = 0.2) -> None:
+        self.m, self.every, self.t_on = m, every, t_on
+        self._none = np.zeros(m, dtype=bool)
+        self._one = self._none.copy()
+        self._one[0] = True
+
+    def update(self, tau_measured, tau_ff, t):
+        return self._one if abs(t % self.every - self.t_on) < 5e-4 else self._none
+
+    def reset(self) -> None:
+        pass
+
+    def rearm(self) -> None:
+        pass
+
+
+def release_starts(robot, n: int) -> dict:
+    """Step latencies over n synthetic periods with a release every 1.5 s."""
+    from cdpr_ws.experiments import RELEASE_POSE
+    from cdpr_ws.tension import solve_tensions
+    from cdpr_ws.trajectory import Hold
+
+    pose = np.array(RELEASE_POSE)
+    cfg = ControllerConfig(reaction="release", saturation_samples=0)
+    ctrl = Controller(robot, Hold(pose), cfg, detector=_EveryFewSeconds(robot.m))
+    q = ctrl.initial_angles()
+    qd = np.zeros(robot.m)
+    tau = solve_tensions(robot, pose).tau[0]
+    tau[0] += 30.0  # cable 1 carries more than planned: the isolation picks it
+    noise = np.random.default_rng(0).normal(0.0, 0.5, (4096, robot.m))
+    samples = tau + noise
+    times = np.empty(n)
+    start = np.zeros(n, dtype=bool)
+    modes = np.empty(n, dtype=np.int8)
+    code = {"nominal": 0, "release": 1, "stop": 2}
+    prev = "nominal"
+    for i in range(n):
+        t = i * 1e-3
+        sample = samples[i & 4095]
+        t0 = time.perf_counter()
+        _, status = ctrl.step(t, q, qd, sample)
+        times[i] = time.perf_counter() - t0
+        mode = status.mode
+        start[i] = mode == "release" and prev != "release"
+        modes[i] = code[mode]
+        prev = mode
+    return {
+        "all_steps": _pct(times),
+        "release_start_steps": _pct(times[start]) if start.any() else None,
+        "releases": int(start.sum()),
+        "stopped": bool((modes == 2).any()),
+        "stop_reason": status.reason if (modes == 2).any() else "",
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=100_000)
+    parser.add_argument("--release-steps", type=int, default=1_000_000)
     parser.add_argument("--out", default="out/bench_control")
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -85,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             empty(i, poses, poses, poses)
             t_empty[i] = time.perf_counter() - t0
+        releases = release_starts(robot, int(args.release_steps))
     finally:
         gc.enable()
         gc.unfreeze()
@@ -93,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     solve = _pct(t_solve)
     result = {
         "title": "controller step latency and closed-loop simulation speed",
-        "command": "python3 studies/bench_control.py --calls " + str(n),
+        "command": f"python3 studies/bench_control.py --calls {n} "
+        f"--release-steps {args.release_steps}",
         "machine": {
             "python": sys.version.split()[0],
             "platform": platform.platform(),
@@ -114,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         "real_time_factor_cpu": res.duration / cpu,
         "plant_substeps": plant.config.substeps,
         "plant_codegen": plant.codegen_used,
+        "release": releases,
     }
     (out / "bench_control.json").write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))

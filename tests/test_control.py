@@ -693,3 +693,24 @@ def test_endless_circle_thresholds_cover_one_period(craft):
         ).threshold_at(tau)
         worst_gap = max(worst_gap, float(np.max((mine - tau) / (at_pose - tau))))
     assert worst_gap <= 1.0 + 1e-9, worst_gap
+
+
+def test_release_table_of_an_endless_circle_wraps_onto_its_period(craft):
+    """The release decision's RSFW table covers one period of an endless circle: a
+    window ten turns later reads the same poses, and agrees with classify_poses on the
+    window's own poses (a circle radius that crosses RSFW_1's boundary)."""
+    from cdpr_ws.feasibility import classify_poses
+
+    traj = paper_circle(craft, radius=1.0, period=10.0, turns=math.inf)
+    ctrl = Controller(craft, traj, ControllerConfig(reaction="release", detector="none"))
+    seen = set()
+    for t in np.arange(traj.ramp, traj.ramp + traj.period, 0.37):
+        t0, t1 = t + 0.09, t + 0.15
+        ts = np.linspace(t0 - 0.005, t1 + 0.005, 30)
+        direct = classify_poses(craft, traj.sample_many(ts)[0], release_map=False).rsfw[:, 0]
+        for shift in (0.0, 10 * traj.period):
+            got = ctrl._rsfw_over(0, t0 + shift, t1 + shift)
+            if direct.all() or not direct.any():  # away from the boundary: must agree
+                assert got == direct.all(), (t, shift)
+            seen.add(got)
+    assert seen == {True, False}  # the circle does cross the boundary
