@@ -485,3 +485,37 @@ def test_cli_tensions_reports_a_solver_stop(craft, monkeypatch, capsys):
     text = capsys.readouterr().out
     assert "solver stopped: iteration limit" in text
     assert "feasible: no" not in text
+
+
+def test_realtime_solver_compiles_its_robust_path_too(craft, monkeypatch):
+    """At poses where the fast symbolic decomposition is inaccurate (err >= DECOMP_TOL:
+    W_a near-singular), the real-time solver takes its compiled Householder-QR
+    function, not the numpy path, and agrees with the batched solver (which redoes
+    such poses with numpy's QR)."""
+    from cdpr_ws.lambda_space import DECOMP_TOL
+    from cdpr_ws.model import get_model
+
+    poses = random_poses(craft, 20000, seed=1, angle=0.5)
+    err = get_model(craft).tda(poses)[-1]
+    hard = poses[~(err < DECOMP_TOL)]
+    assert hard.shape[0] >= 3  # there are such poses
+    solver = RealtimeSolver(craft)
+    assert solver.codegen_used
+
+    def numpy_path(*a):
+        raise AssertionError("the numpy path was taken")
+
+    monkeypatch.setattr(solver, "_slow", numpy_path)
+    ref = solve_tensions(craft, hard)
+    hi = np.tile(craft.t_max, (hard.shape[0], 1))
+    hi[:, 0] = 20.0  # and with a lowered bound
+    ref_hi = solve_tensions(craft, hard, t_max=hi)
+    for k in range(hard.shape[0]):
+        for bound, r in ((craft.t_max, ref), (hi[k], ref_hi)):
+            out = solver.solve(hard[k], t_max=bound)
+            assert out.found == r.found[k]
+            if out.found:
+                np.testing.assert_allclose(out.tau, r.tau[k], atol=1e-9)
+            W = get_model(craft).wrench_matrix(hard[k])[0]
+            np.testing.assert_allclose(W @ out.N, 0, atol=1e-12)
+            np.testing.assert_allclose(out.N.T @ out.N, np.eye(2), atol=1e-12)

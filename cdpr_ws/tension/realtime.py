@@ -26,8 +26,10 @@ computation, from the pose to the tensions, is one CasADi function
 It is compiled to C once per robot (cached on disk) and called through
 ``Function.buffer()``: one C call per solve. When the fast decomposition is
 inaccurate at a pose (``err`` >= ``DECOMP_TOL``: the first six columns of W
-near-singular), the solve is redone by the numpy path (:func:`decompose`, which falls
-back to a QR factorisation, then :func:`min_norm_point`).
+near-singular), the solve is redone by a second compiled function, the same search on a
+branch-free Householder QR of W^T (:func:`householder_tda`); only where that is
+inaccurate too (W of rank < 6) by the numpy path (:func:`decompose`, then
+:func:`min_norm_point`).
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ from ..lambda_space import (
 from ..model import CodegenWarning, compile_functions, get_model
 from ..robot import Robot
 
-__all__ = ["RealtimeResult", "RealtimeSolver", "build_realtime_function"]
+__all__ = ["RealtimeResult", "RealtimeSolver", "build_realtime_function", "householder_tda"]
 
 
 @dataclass(frozen=True)
@@ -77,11 +79,56 @@ class RealtimeResult:
     N: np.ndarray
 
 
-def build_realtime_function(model) -> ca.Function:
+def householder_tda(w_flat: ca.SX, w: ca.SX, m: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(tau_p (m), N (2m, row-major m x 2), err) from W and w by a Householder QR of
+    W^T, symbolically and branch-free: the robust decomposition for poses where the
+    fast one (W_a^{-1} W_b, :meth:`cdpr_ws.model.Model._build_tda`) is inaccurate.
+
+    W^T = Q R (Q m x m orthogonal, R 6 x 6 upper triangular in its first rows): the
+    last r = m - 6 columns of Q span ker W, and tau_p = Q_1 y with R^T y = -w (forward
+    substitution) is the minimum-norm solution of W tau = -w. ``err`` is the same
+    accuracy measure as the fast decomposition's (|W N|, |W tau_p + w| / (1 + |w|),
+    |N^T tau_p| / (1 + |tau_p|)).
+    """
+    wm = ca.reshape(w_flat, m, 6).T  # 6 x m (w_flat is W row-major)
+    a = [[wm[j, i] for j in range(6)] for i in range(m)]  # A = W^T, m x 6
+    q = [[ca.SX(1.0 if i == j else 0.0) for j in range(m)] for i in range(m)]
+    for j in range(6):
+        col = [a[i][j] for i in range(j, m)]
+        norm = ca.sqrt(sum(c * c for c in col))
+        alpha = ca.if_else(col[0] >= 0, -norm, norm)
+        v = [col[0] - alpha, *col[1:]]
+        vv = sum(c * c for c in v)
+        beta = ca.if_else(vv > 0, 2.0 / ca.if_else(vv > 0, vv, 1.0), 0.0)
+        for c in range(j, 6):  # A[j:, c] -= beta v (v . A[j:, c])
+            d = beta * sum(v[i] * a[j + i][c] for i in range(len(v)))
+            for i in range(len(v)):
+                a[j + i][c] = a[j + i][c] - d * v[i]
+        for row in q:  # Q[:, j:] -= beta (Q[:, j:] v) v^T
+            d = beta * sum(row[j + i] * v[i] for i in range(len(v)))
+            for i in range(len(v)):
+                row[j + i] = row[j + i] - d * v[i]
+    # R^T y = -w (R = A[:6, :6] upper triangular)
+    y: list = []
+    for i in range(6):
+        acc = -w[i] - sum(a[k][i] * y[k] for k in range(i))
+        y.append(acc / a[i][i])
+    qm = ca.vertcat(*[ca.horzcat(*row) for row in q])  # m x m
+    tau_p = qm[:, :6] @ ca.vertcat(*y)
+    nb = qm[:, 6:]
+    err_n = ca.mmax(ca.fabs(wm @ nb))
+    err_t = ca.mmax(ca.fabs(wm @ tau_p + w)) / (1 + ca.mmax(ca.fabs(w)))
+    err_p = ca.mmax(ca.fabs(nb.T @ tau_p)) / (1 + ca.mmax(ca.fabs(tau_p)))
+    err = ca.fmax(ca.fmax(err_n, err_t), err_p)
+    return tau_p, ca.reshape(nb.T, 2 * m, 1), err
+
+
+def build_realtime_function(model, *, robust: bool = False) -> ca.Function:
     """The CasADi function ``rt(x, w_add, g_on, t_min, t_max)`` of a model with m = 8.
 
     Outputs: tau (m), lam (2), found (1, 0 or 1), W (6m, row-major), w (6), tau_p (m),
-    N (2m, row-major m x 2), err (1). ``w = g_on w_g(x) + w_add``.
+    N (2m, row-major m x 2), err (1). ``w = g_on w_g(x) + w_add``. ``robust``: the
+    decomposition by :func:`householder_tda` instead of the model's fast one.
     """
     m = model.m
     x = ca.SX.sym("x", 6)
@@ -90,6 +137,8 @@ def build_realtime_function(model) -> ca.Function:
     lo = ca.SX.sym("t_min", m)
     hi = ca.SX.sym("t_max", m)
     w_flat, w, tau_p, n_flat, err = model.f_tda_sym(x, w_add, g_on)
+    if robust:
+        tau_p, n_flat, err = householder_tda(w_flat, w, m)
     nb = ca.reshape(n_flat, 2, m).T  # m x 2
     rows = []  # (a_x, a_y, c, cable)
     for i in range(m):
@@ -152,7 +201,7 @@ def build_realtime_function(model) -> ca.Function:
     tau = ca.if_else(found, tau_p + nb @ lam, ca.DM.nan(m))
     outs = [tau, lam, found, w_flat, w, tau_p, n_flat, err]
     return ca.Function(
-        "cdpr_rt_tda",
+        "cdpr_rt_tda_qr" if robust else "cdpr_rt_tda",
         [x, w_add, g_on, lo, hi],
         [ca.densify(ca.SX(o)) for o in outs],
         ["x", "w_add", "g_on", "t_min", "t_max"],
@@ -160,16 +209,17 @@ def build_realtime_function(model) -> ca.Function:
     )
 
 
-_FUNCTIONS: dict[tuple[str, bool], tuple[ca.Function, bool]] = {}
+_FUNCTIONS: dict[tuple[str, bool, bool], tuple[ca.Function, bool]] = {}
 _FUNCTIONS_LOCK = threading.Lock()
 
 
-def _realtime_function(model, codegen: bool) -> tuple[ca.Function, bool]:
-    """The (possibly compiled) real-time function of a model, built once per robot."""
-    key = (model.robot.digest(), codegen)
+def _realtime_function(model, codegen: bool, robust: bool = False) -> tuple[ca.Function, bool]:
+    """The (possibly compiled) real-time function of a model, built once per robot
+    (``robust``: the one with the Householder decomposition)."""
+    key = (model.robot.digest(), codegen, robust)
     with _FUNCTIONS_LOCK:
         if key not in _FUNCTIONS:
-            fun = build_realtime_function(model)
+            fun = build_realtime_function(model, robust=robust)
             used = False
             if codegen:
                 compiled = compile_functions([fun], model.robot.name)
@@ -217,6 +267,17 @@ class RealtimeSolver:
         for i, v in enumerate(self._out):
             buf.set_res(i, memoryview(v))
         self._buf = buf  # keep the buffer alive
+        # the robust (Householder) solve, for poses where the fast decomposition is
+        # inaccurate: compiled too, with its own buffers on the same inputs
+        self.robust_function, robust_used = _realtime_function(self.model, codegen, True)
+        self.codegen_used = self.codegen_used and robust_used
+        rbuf, self._robust_trigger = self.robust_function.buffer()
+        self._robust_out = [np.zeros(s) for s in (m, 2, 1, 6 * m, 6, m, 2 * m, 1)]
+        for i, v in enumerate(self._in):
+            rbuf.set_arg(i, memoryview(v))
+        for i, v in enumerate(self._robust_out):
+            rbuf.set_res(i, memoryview(v))
+        self._rbuf = rbuf
 
     def solve(
         self,
@@ -241,9 +302,13 @@ class RealtimeSolver:
         lo[:] = self.t_min if t_min is None else t_min
         hi[:] = self.t_max if t_max is None else t_max
         self._trigger()
-        tau, lam, found, w_flat, w, tau_p, n_flat, err = self._out
-        if not err[0] < DECOMP_TOL:
-            return self._slow(w_ext)
+        out = self._out
+        if not out[7][0] < DECOMP_TOL:
+            self._robust_trigger()
+            out = self._robust_out
+            if not out[7][0] < DECOMP_TOL:  # W itself (near) rank-deficient
+                return self._slow(w_ext)
+        tau, lam, found, w_flat, w, tau_p, n_flat, _ = out
         return RealtimeResult(
             tau.copy(),
             lam.copy(),
