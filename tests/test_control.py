@@ -714,3 +714,45 @@ def test_release_table_of_an_endless_circle_wraps_onto_its_period(craft):
                 assert got == direct.all(), (t, shift)
             seen.add(got)
     assert seen == {True, False}  # the circle does cross the boundary
+
+
+class _Rearms(_Flag):
+    """_Flag that records the clock time of every rearm()."""
+
+    def __init__(self, cable: int, t_on: float):
+        super().__init__(cable, t_on)
+        self.rearms: list[float] = []
+        self.t = 0.0
+
+    def update(self, tau_measured, tau_ff, t):
+        self.t = t
+        flags = super().update(tau_measured, tau_ff, t)
+        return flags if not self.rearms else np.zeros(8, dtype=bool)
+
+    def rearm(self):
+        self.rearms.append(self.t)
+
+
+def test_detector_rearms_once_the_residuals_settle(craft):
+    """A release at t = 0.01 s; from t = 0.2 s (in the hold) cable 3's reading rings
+    (8 N at 12 Hz, decaying with 0.1 s): the detector is not re-armed while it rings,
+    and is re-armed once it has settled, well before the timeout."""
+    det = _Rearms(1, 0.01)
+    cfg = ControllerConfig(reaction="release", saturation_samples=0)
+    ctrl = Controller(craft, Hold(RELEASE_POSE), cfg, detector=det)
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, RELEASE_POSE).tau[0]
+    rng = np.random.default_rng(3)
+    for i in range(700):
+        t = i * 1e-3
+        sample = tau + rng.normal(0, 0.5, 8)
+        sample[0] += 30.0
+        if t >= 0.05:
+            u = t - 0.05
+            sample[2] += 8.0 * math.exp(-u / 0.1) * math.sin(2 * math.pi * 12 * u)
+        _, status = ctrl.step(t, q, np.zeros(8), sample)
+        assert status.mode == ("release" if t >= 0.01 - 1e-9 else "nominal"), status.reason
+    assert det.rearms, "never re-armed"
+    first = det.rearms[0]
+    # the ringing's envelope 8 exp(-u / 0.1) falls below the 1 N tolerance at u = 0.21 s
+    assert 0.05 + 0.15 < first < 0.05 + 0.45, first
