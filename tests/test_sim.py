@@ -524,3 +524,72 @@ def test_neutral_mismatch_values_are_the_default_plant(craft, plant):
     b = simulate(craft, ctrl, 0.4, plant=Plant(craft, plant.winch, neutral), seed=9, contacts=hand)
     for name in ("tau", "tau_measured", "torque", "pose", "q", "hand_force"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+# ------------------------------------------ stops and releases that respect the bounds
+class _FlagAt:
+    """A detector stub: flags ``cable`` (1..m) from ``t_on`` on [s]."""
+
+    def __init__(self, cable: int, t_on: float):
+        self.cable, self.t_on = cable, t_on
+
+    def update(self, tau_measured, tau_ff, t):
+        flags = np.zeros(8, dtype=bool)
+        flags[self.cable - 1] = t >= self.t_on
+        return flags
+
+    def reset(self):
+        pass
+
+    def rearm(self):
+        pass
+
+
+def test_stop_at_speed_keeps_the_tensions_and_the_sfw(craft):
+    """A collision stop at 1.26 m/s on a circle (radius 1 m, period 5 s) with the
+    realistic plant: braking at once swings the platform on its cables past t_max; the
+    controlled stop decelerates along the path: at every sample the true tensions stay
+    within [0, t_max] and the platform's pose in the SFW; then the brakes hold it."""
+    from cdpr_ws.feasibility import classify_poses
+    from cdpr_ws.sim import mismatch_preset
+    from cdpr_ws.trajectory import paper_circle
+
+    traj = paper_circle(craft, radius=1.0, period=5.0, turns=math.inf)
+    ctrl = Controller(craft, traj, ControllerConfig(), detector=_FlagAt(1, 3.0))
+    speed = np.linalg.norm(traj.sample(3.0)[1][:3])
+    assert speed > 1.2  # at speed
+    cfg = replace(PlantConfig(), **mismatch_preset("realistic"))
+    res = simulate(craft, ctrl, 4.5, plant_config=cfg, seed=3)
+    assert res.stop_fault == "collision" and abs(res.stop_time - 3.0) < 1e-9
+    after = res.t >= 3.0
+    assert np.all(res.tau[after] <= craft.t_max + 1e-9), res.tau[after].max()
+    feas = classify_poses(craft, res.pose[after], release_map=False)
+    assert feas.sfw.all(), feas.margin_sfw.min()
+    assert np.all(res.mode[after] == 2)
+    # decelerated to rest (1.5 v / 5 m/s^2 = 0.38 s), then braked: x_d no longer moves
+    assert np.ptp(res.x_d[res.t >= 3.4], axis=0).max() < 1e-12
+    # ... along the path: v T / 2 of it (0.24 m), the platform within 2 cm of x_d
+    travel = np.linalg.norm(res.x_d[-1, :3] - res.x_d[after][0, :3])
+    assert travel == pytest.approx(speed * 1.5 * speed / 5.0 / 2, rel=0.05)
+    assert np.linalg.norm(res.pose[after, :3] - res.x_d[after, :3], axis=1).max() < 0.02
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_release_then_the_hand_leaves_ends_nominal(craft, seed):
+    """The release experiment: a hand presses cable 1, the controller releases it, the
+    hand leaves. The platform springs back and the tensions follow the restored
+    distribution with the plant's lag: the detector waits for the residuals to settle
+    before it re-arms, so the run ends nominal (trajectory held), with cable 1 the only
+    release. Before, every such run ended in stop (seed 0: a 'collision on cable 6 while
+    releasing cable 1'; seed 3: cable 2 released second, wrongly)."""
+    from cdpr_ws.experiments import Bench, BenchConfig, _releases, run_one
+
+    assert _releases(np.array([0, 1, 1, 0, 2, 2, 1, 0])) == [1, 2, 1]
+    bench = Bench(craft, BenchConfig(detector="paper"))
+    out = run_one(bench, "release", seed, keep=True)
+    assert out.detected and out.released_cables == [1], out.stop_reason
+    assert not out.wrong_release
+    assert out.final_mode == "nominal" and out.stop_reason == ""
+    res = out.sim
+    t_hand_off = res.t[np.flatnonzero(res.hand_force[:, 0] > 0.1)[-1]]
+    assert res.t[-1] > t_hand_off + 2.0  # the run goes on well after the hand left
