@@ -49,12 +49,168 @@ __all__ = [
     "DetectionEvaluation",
     "DetectionStep",
     "DetectionTrace",
+    "EstimatorSpec",
     "FilterSpec",
+    "ModelErrorEstimator",
     "SosBank",
     "ThresholdTable",
     "evaluate_detection",
     "filter_spec",
 ]
+
+
+# ------------------------------------------------------------- model-error estimate
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """Settings of the online model-error estimate (:class:`ModelErrorEstimator`,
+    docs/detection.md#model-error).
+
+    Attributes:
+        window: time constant of the exponential forgetting [s]: the estimate is a
+            least-squares fit over roughly the last ``window`` seconds in which it was
+            not frozen (bandwidth 1 / (2 pi window)).
+        update_every: the fit is updated every this many samples (>= 1).
+        freeze_fraction: the fit is frozen while the innovation of any cable exceeds
+            this fraction of its dtau_adm (a candidate detection is pending), in (0, 1).
+        max_error: bound on the estimated model error of every cable [N].
+        tare_weight: weight of the start-up tare (the first sample's residual) in the
+            fit, as seconds of data [s].
+        gain_prior: weight of the prior "no gain error" as seconds of data at a 10 N
+            tension change [s] (keeps the fit defined while tau_ff does not move).
+    """
+
+    window: float = 60.0
+    update_every: int = 10
+    freeze_fraction: float = 0.5
+    max_error: float = 15.0
+    tare_weight: float = 0.1
+    gain_prior: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("window", "max_error", "tare_weight", "gain_prior"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"estimator: {name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.update_every, (int, np.integer)) and self.update_every >= 1):
+            raise InputError(
+                f"estimator: update_every must be an integer >= 1, got {self.update_every!r}"
+            )
+        if not (0.0 < self.freeze_fraction < 1.0):
+            raise InputError(
+                f"estimator: freeze_fraction must be in (0, 1), got {self.freeze_fraction!r}"
+            )
+
+
+class ModelErrorEstimator:
+    """Online estimate of the slow model error of every cable's tension residual.
+
+    Per cable i, the filtered residual y_i = filt(tau_m,i - tau_ff,i) is fitted by
+
+        e_i = b_i + g_i (tau_ff,i - c_i) / s,      s = 10 N, c_i = tau_ff,i at start,
+
+    an offset b_i (sensor bias, ES and length errors at the start pose) and a gain g_i
+    (payload, sensor gain, ES: an error that scales with the load), by exponentially
+    weighted least squares (time constant ``window``) with a tare prior (b_i = the first
+    sample's raw residual) and a ridge prior on g_i. The fit is updated every
+    ``update_every`` samples, and not at all while any cable's innovation y - e exceeds
+    ``freeze_fraction`` dtau_adm (or is not finite): a contact that has made itself
+    half-visible stops the learning of every cable, so it cannot be absorbed beyond
+    that point. |e_i| <= ``max_error``. Why a contact cannot hide in it, and its
+    bandwidth: docs/detection.md#model-error.
+
+    Args:
+        spec: :class:`EstimatorSpec`.
+        m: number of cables.
+        fs: sampling frequency [Hz].
+    """
+
+    SCALE = 10.0  # tension change of the gain regressor's unit [N]
+
+    def __init__(self, spec: EstimatorSpec, m: int, fs: float) -> None:
+        self.spec = spec
+        self.m = int(m)
+        n = int(spec.update_every)
+        self._n = n
+        self._lam = math.exp(-n / (fs * spec.window))  # forgetting per update
+        self._w0 = spec.tare_weight * fs / n  # prior weights, in updates
+        self._ridge = spec.gain_prior * fs / n
+        self._inv_s = np.array(1.0 / self.SCALE)
+        self._emax = np.array(float(spec.max_error))
+        self._nemax = np.array(-float(spec.max_error))
+        self._frac = np.array(float(spec.freeze_fraction))
+        z = np.zeros
+        self.b, self.g, self.c = z(m), z(m), z(m)
+        self._S0, self._S1, self._S2, self._Y0, self._Y1 = z(m), z(m), z(m), z(m), z(m)
+        self._d = z(m)
+        self._tmp = z(m)
+        self.estimate = z(m)  # the current e (m,) [N]
+        self._count = 0
+        self.started = False
+        self.frozen_updates = 0  # updates skipped by the freeze since the start
+        self.updates = 0
+
+    def reset(self) -> None:
+        """Forget everything; the next :meth:`start` tares again."""
+        for a in (self.b, self.g, self.c, self._S0, self._S1, self._S2, self._Y0, self._Y1):
+            a.fill(0.0)
+        self.estimate.fill(0.0)
+        self._count = 0
+        self.started = False
+        self.frozen_updates = 0
+        self.updates = 0
+
+    def start(self, residual: np.ndarray, tau_ff: np.ndarray) -> None:
+        """Tare: the offsets start at ``residual`` (m,) [N] (non-finite: 0), the gain
+        regressor is centred on ``tau_ff`` (m,) [N]."""
+        r = np.where(np.isfinite(residual), residual, 0.0)
+        np.clip(r, self._nemax, self._emax, out=self.b)
+        self.g.fill(0.0)
+        np.copyto(self.c, np.where(np.isfinite(tau_ff), tau_ff, 0.0))
+        self._S0.fill(self._w0)
+        self._Y0[:] = self._w0 * self.b
+        self._S1.fill(0.0)
+        self._S2.fill(0.0)
+        self._Y1.fill(0.0)
+        self._count = 0
+        self.started = True
+
+    def predict(self, tau_ff: np.ndarray) -> np.ndarray:
+        """e (m,) [N] at tau_ff (m,) (the stored :attr:`estimate`, updated in place)."""
+        d = np.subtract(tau_ff, self.c, out=self._d)
+        np.multiply(d, self._inv_s, out=d)
+        e = np.multiply(self.g, d, out=self.estimate)
+        np.add(e, self.b, out=e)
+        return np.clip(e, self._nemax, self._emax, out=e)
+
+    def learn(self, y: np.ndarray, innovation: np.ndarray, dtau_adm: np.ndarray) -> None:
+        """Once per sample, after :meth:`predict`: every ``update_every`` samples, fit the
+        filtered residual y (m,) [N] unless the innovation (m,) [N] of some cable is above
+        freeze_fraction * dtau_adm (m,) [N] or not finite."""
+        self._count += 1
+        if self._count < self._n:
+            return
+        self._count = 0
+        lim = np.multiply(dtau_adm, self._frac, out=self._tmp)
+        if not np.all(innovation <= lim) or not math.isfinite(float(y.sum())):
+            self.frozen_updates += 1
+            return
+        self.updates += 1
+        lam, d = self._lam, self._d
+        S0, S1, S2, Y0, Y1 = self._S0, self._S1, self._S2, self._Y0, self._Y1
+        S0 *= lam
+        S0 += 1.0
+        S1 *= lam
+        S1 += d
+        S2 *= lam
+        S2 += d * d
+        Y0 *= lam
+        Y0 += y
+        Y1 *= lam
+        Y1 += d * y
+        s2 = S2 + self._ridge
+        det = S0 * s2 - S1 * S1
+        np.divide(Y0 * s2 - S1 * Y1, det, out=self.b)
+        np.divide(S0 * Y1 - S1 * Y0, det, out=self.g)
 
 
 # ------------------------------------------------------------------------ filters
@@ -72,6 +228,9 @@ class FilterSpec:
         persistence: k, flag only after k consecutive samples above the threshold (>= 1).
         fs: sampling frequency [Hz].
         description: one line for tables.
+        estimator: a :class:`EstimatorSpec`: estimate the slow model error online and
+            subtract it from the filtered residual (``signal="residual"`` only); None:
+            compare the filtered residual itself (docs/detection.md#model-error).
     """
 
     name: str
@@ -82,6 +241,7 @@ class FilterSpec:
     persistence: int = 1
     fs: float = 1000.0
     description: str = ""
+    estimator: EstimatorSpec | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in ("butter", "none"):
@@ -92,6 +252,16 @@ class FilterSpec:
             raise InputError(f"filter {self.name}: persistence must be an integer >= 1")
         if not (math.isfinite(self.fs) and self.fs > 0):
             raise InputError(f"filter {self.name}: fs must be > 0 [Hz], got {self.fs!r}")
+        if self.estimator is not None:
+            if not isinstance(self.estimator, EstimatorSpec):
+                raise InputError(
+                    f"filter {self.name}: estimator must be an EstimatorSpec or None, "
+                    f"got {self.estimator!r}"
+                )
+            if self.signal != "residual":
+                raise InputError(
+                    f"filter {self.name}: a model-error estimator needs signal='residual'"
+                )
         if self.kind == "butter":
             if not (isinstance(self.order, (int, np.integer)) and 1 <= self.order <= 12):
                 raise InputError(f"filter {self.name}: order must be an integer in 1..12")
@@ -169,6 +339,16 @@ FILTERS: dict[str, FilterSpec] = {
     ),
     "none": FilterSpec(
         "none", "none", 0, 0.0, "residual", 1, description="unfiltered tau_m - tau_ff"
+    ),
+    "tolerant": FilterSpec(
+        "tolerant",
+        "butter",
+        2,
+        30.0,
+        "residual",
+        3,
+        description="fast, minus an online estimate of the slow model error",
+        estimator=EstimatorSpec(),
     ),
 }
 
@@ -515,6 +695,8 @@ class CollisionDetector:
         self.table = ThresholdTable(self.m, f_adm, es, contact, tau_max, table_step)
         self.bank = SosBank(self.spec.sos(), self.m)
         self._residual = self.spec.signal == "residual"
+        est = self.spec.estimator
+        self.estimator = None if est is None else ModelErrorEstimator(est, self.m, self.spec.fs)
         self._k = int(self.spec.persistence)
         self._k_0d = np.array(self._k, dtype=np.int64)
         self._one_0d = np.array(1, dtype=np.int64)
@@ -608,6 +790,8 @@ class CollisionDetector:
         """Clear filter state, persistence counters, flags and the detection time; the
         filter starts from the next tau_ff (class docstring, "Start-up")."""
         self.bank.reset()
+        if self.estimator is not None:
+            self.estimator.reset()
         self._count.fill(0)
         self._ok.fill(True)
         self._fire_not.fill(True)
@@ -646,7 +830,11 @@ class CollisionDetector:
         np.dot(bank._buf[k], bank._M, out=bank._buf[1 - k])
         bank._k = 1 - k
         value = bank._u[1 - k]
-        if not self._residual:
+        est = self.estimator
+        if est is not None:
+            filtered = value
+            value = np.subtract(filtered, est.predict(tau_ff), out=self._value)
+        elif not self._residual:
             value = np.subtract(value, tau_ff, out=self._value)
         table = self.table
         s, j = table._s, table._j
@@ -657,7 +845,10 @@ class CollisionDetector:
         j[...] = s
         j += table._offsets
         # below = value <= dtau_adm; NaN (sensor fault, infeasible tau_ff) is not below
-        below = np.less_equal(value, table._V[j], out=self._le)
+        dt_adm = table._V[j]
+        below = np.less_equal(value, dt_adm, out=self._le)
+        if est is not None:
+            est.learn(filtered, value, dt_adm)
         if self._k > 1:
             cnt = self._count
             np.add(cnt, self._one_0d, out=cnt)
@@ -677,6 +868,8 @@ class CollisionDetector:
         else:
             u0 = np.zeros(self.m) if self._residual else tau_ff
         self.bank.initialize(np.asarray(u0, dtype=float))
+        if self.estimator is not None:
+            self.estimator.start(tau_measured - tau_ff, tau_ff)
 
     @property
     def flags(self) -> np.ndarray:
@@ -716,12 +909,53 @@ class CollisionDetector:
             )
         if t.shape != (tau_m.shape[0],):
             raise InputError(f"run: t must be ({tau_m.shape[0]},), got {t.shape}")
+        if self.estimator is not None:
+            return self._run_streaming(tau_m, tau_ff, t)
         u = tau_m - tau_ff if self._residual else tau_m
         y = self.bank.filter(u, np.zeros(self.m) if self._residual else tau_ff[0])
         value = y if self._residual else y - tau_ff
         dt_adm = self.table.batch(tau_ff)
         above = ~(value <= dt_adm)
         fire = _run_length(above) >= self._k if self._k > 1 else above
+        flags = np.logical_or.accumulate(fire, axis=0)
+        t_detect = _first_time(fire, t)
+        t_col = float(np.nanmin(t_detect)) if np.any(np.isfinite(t_detect)) else math.nan
+        return DetectionTrace(
+            t=t,
+            value=value,
+            delta_tau_adm=dt_adm,
+            threshold=tau_ff + dt_adm,
+            above=above,
+            fire=fire,
+            flags=flags,
+            t_detect=t_detect,
+            t_col=t_col,
+        )
+
+    def _run_streaming(self, tau_m: np.ndarray, tau_ff: np.ndarray, t: np.ndarray):
+        """run() of a detector with a model-error estimate: its freeze makes the decision
+        sequential, so a fresh copy is stepped sample by sample (same arithmetic as
+        update())."""
+        det = CollisionDetector(
+            self.m,
+            self.f_adm,
+            self.es,
+            filter=self.spec,
+            contact=self.contact,
+            tau_max=self._tau_max,
+            table_step=self._table_step,
+        )
+        det.table = self.table
+        n = tau_m.shape[0]
+        value = np.empty((n, self.m))
+        above = np.empty((n, self.m), dtype=bool)
+        fire = np.empty((n, self.m), dtype=bool)
+        for i in range(n):
+            det.update(tau_m[i], tau_ff[i], float(t[i]))
+            value[i] = det._value
+            above[i] = ~det._le
+            fire[i] = ~det._fire_not if det._k > 1 else above[i]
+        dt_adm = self.table.batch(tau_ff)
         flags = np.logical_or.accumulate(fire, axis=0)
         t_detect = _first_time(fire, t)
         t_col = float(np.nanmin(t_detect)) if np.any(np.isfinite(t_detect)) else math.nan
