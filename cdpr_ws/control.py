@@ -85,7 +85,7 @@ INPUT_LIMIT = 1e300
 
 MODES = ("nominal", "release", "stop")
 REACTIONS = ("stop", "release", "monitor")
-DETECTORS = ("paper", "fast", "residual", "matched", "none")
+DETECTORS = ("paper", "fast", "residual", "matched", "none", "tolerant")
 
 
 # ------------------------------------------------------------------------------ gains
@@ -135,7 +135,8 @@ class ControllerConfig:
         reaction: what a detected collision does: ``"stop"`` (the paper's experiment),
             ``"release"`` (Fig. 22) or ``"monitor"`` (flag only).
         detector: a filter of :data:`cdpr_ws.detection.FILTERS` (``"paper"``: 5th-order
-            Butterworth, 10 Hz; ``"fast"``; ...), ``"none"``, or a detector object with
+            Butterworth, 10 Hz; ``"fast"``; ``"tolerant"``: fast minus an online
+            model-error estimate), ``"none"``, or a detector object with
             ``update(tau_measured, tau_ff, t)`` and ``reset()``.
         detector_es: ES of the collision thresholds [N]; None: the robot's
             ``cable.es_calibrated``.
