@@ -77,6 +77,10 @@ class EstimatorSpec:
             fit, as seconds of data [s].
         gain_prior: weight of the prior "no gain error" as seconds of data at a 10 N
             tension change [s] (keeps the fit defined while tau_ff does not move).
+        threshold_at_estimate: look dtau_adm up at tau_ff + max(e, 0), the estimated true
+            tension, instead of tau_ff: a contact on a cable whose true tension is above
+            the model's is then flagged at f_adm, not later, at the cost of a smaller
+            margin against noise (docs/detection.md#model-error). Off by default.
     """
 
     window: float = 60.0
@@ -85,6 +89,7 @@ class EstimatorSpec:
     max_error: float = 15.0
     tare_weight: float = 0.1
     gain_prior: float = 1.0
+    threshold_at_estimate: bool = False
 
     def __post_init__(self) -> None:
         for name in ("window", "max_error", "tare_weight", "gain_prior"):
@@ -143,6 +148,8 @@ class ModelErrorEstimator:
         self._S0, self._S1, self._S2, self._Y0, self._Y1 = z(m), z(m), z(m), z(m), z(m)
         self._d = z(m)
         self._tmp = z(m)
+        self._tau = z(m)
+        self._zero = np.array(0.0)
         self.estimate = z(m)  # the current e (m,) [N]
         self._count = 0
         self.started = False
@@ -181,6 +188,13 @@ class ModelErrorEstimator:
         e = np.multiply(self.g, d, out=self.estimate)
         np.add(e, self.b, out=e)
         return np.clip(e, self._nemax, self._emax, out=e)
+
+    def tension(self, tau_ff: np.ndarray) -> np.ndarray:
+        """The tension of the thresholds, tau_ff + max(e, 0) (m,) [N], after
+        :meth:`predict`: dtau_adm falls with the tension, so an estimated excess lowers
+        the threshold to the true tension's, and a deficit never raises it."""
+        t = np.maximum(self.estimate, self._zero, out=self._tau)
+        return np.add(t, tau_ff, out=t)
 
     def learn(self, y: np.ndarray, innovation: np.ndarray, dtau_adm: np.ndarray) -> None:
         """Once per sample, after :meth:`predict`: every ``update_every`` samples, fit the
@@ -831,15 +845,18 @@ class CollisionDetector:
         bank._k = 1 - k
         value = bank._u[1 - k]
         est = self.estimator
+        tau_ref = tau_ff
         if est is not None:
             filtered = value
             value = np.subtract(filtered, est.predict(tau_ff), out=self._value)
+            if est.spec.threshold_at_estimate:
+                tau_ref = est.tension(tau_ff)
         elif not self._residual:
             value = np.subtract(value, tau_ff, out=self._value)
         table = self.table
         s, j = table._s, table._j
         # scalar operands are 0-d arrays: a Python float costs ~0.5 us more per call
-        np.multiply(tau_ff, table._inv_step_0d, out=s)
+        np.multiply(tau_ref, table._inv_step_0d, out=s)
         np.fmax(s, table._zero_0d, out=s)  # NaN -> 0
         np.fmin(s, table._s_max_0d, out=s)
         j[...] = s
@@ -950,12 +967,15 @@ class CollisionDetector:
         value = np.empty((n, self.m))
         above = np.empty((n, self.m), dtype=bool)
         fire = np.empty((n, self.m), dtype=bool)
+        spec = self.spec.estimator
+        dt_adm = np.empty((n, self.m))
         for i in range(n):
             det.update(tau_m[i], tau_ff[i], float(t[i]))
             value[i] = det._value
+            ref = det.estimator.tension(tau_ff[i]) if spec.threshold_at_estimate else tau_ff[i]
+            dt_adm[i] = det.table(ref)
             above[i] = ~det._le
             fire[i] = ~det._fire_not if det._k > 1 else above[i]
-        dt_adm = self.table.batch(tau_ff)
         flags = np.logical_or.accumulate(fire, axis=0)
         t_detect = _first_time(fire, t)
         t_col = float(np.nanmin(t_detect)) if np.any(np.isfinite(t_detect)) else math.nan
