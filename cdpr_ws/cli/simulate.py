@@ -48,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--detector",
         default="paper",
-        choices=["paper", "fast", "residual", "matched"],
+        choices=["paper", "fast", "residual", "matched", "tolerant"],
         help="collision detector filter (default: paper, 5th-order Butterworth 10 Hz)",
     )
     parser.add_argument(
