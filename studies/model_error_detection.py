@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cdpr_ws.collision import contact_ranges
+from cdpr_ws.collision import admissible_force, contact_ranges
 from cdpr_ws.experiments import Bench, BenchConfig, run_one
 from cdpr_ws.robot import load_robot
 from cdpr_ws.sim import Contact, HalfSine, PlantConfig, Ramp, mismatch_preset, simulate
@@ -240,7 +240,7 @@ def report(out_dir: Path) -> str:
         before = sum(1 for r in rows if r["detected"] and r.get("reaction_after_f_adm_s") is None)
         lines.append(
             f"| {name}: detection after the hand force crossed f_adm (< 0: before) | "
-            f"{len(rt)} (+{before} detected before f_adm was reached) | {_stats(rt)} |"
+            f"{len(rt)} (+{before} whose hand force never exceeded f_adm) | {_stats(rt)} |"
         )
         fd = [r["hand_force_at_detection_N"] for r in rows if r["detected"]]
         if fd:
@@ -253,11 +253,18 @@ def report(out_dir: Path) -> str:
         sq = json.loads(sq_file.read_text())
         rows = sq["rows"]
         det = [r for r in rows if r["detected"]]
+        wrong = sum(1 for r in det if r["wrong_cable"])
         fd = [r["hand_force_at_detection_N"] for r in det]
+        f_adm = admissible_force(cable_diameter=load_robot("craft").cable.diameter)
         lines.append(
             f"| squeeze {sq['meta']['rate_N_per_s']} N/s, worst point, one per cable | "
-            f"{len(rows)} | {len(det)} detected; hand force at detection "
-            + (f"{min(fd):.1f}–{max(fd):.1f} N |" if fd else "– |")
+            f"{len(rows)} | {len(det)} detected ({wrong} first on another cable); hand "
+            "force at the detection "
+            + (
+                f"{min(fd):.1f}–{max(fd):.1f} N, at most {max(fd) / f_adm:.2f} f_adm |"
+                if fd
+                else "– |"
+            )
         )
     return "\n".join(lines)
 
