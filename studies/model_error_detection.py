@@ -98,7 +98,12 @@ def run_nominal(out_dir: Path, runs: int, seed0: int) -> None:
             _write(out_dir, "nominal", rows, meta)
 
 
-def _contact_run(bench: Bench, i: int, seed: int) -> dict:
+# contact start after the end of the start ramp [s]: the first quarter of the circle, and
+# the rest of it (up to 2 s before the end of the circle)
+WINDOWS = {"contacts": (0.5, 3.0), "contacts_late": (3.0, 8.0)}
+
+
+def _contact_run(bench: Bench, i: int, seed: int, window=WINDOWS["contacts"]) -> dict:
     """One dangerous contact (see the module docstring), as a row."""
     robot = bench.robot
     cfg = bench.config
@@ -107,7 +112,7 @@ def _contact_run(bench: Bench, i: int, seed: int) -> dict:
     rng = np.random.default_rng([seed, 0xC0, i])
     circle = bench.circle
     ctrl = bench.controller(circle, "stop", ("circle",))
-    t_c = float(rng.uniform(circle.ramp + 0.5, circle.ramp + 3.0))
+    t_c = float(rng.uniform(circle.ramp + window[0], circle.ramp + window[1]))
     pose = circle.sample(t_c)[0]
     cr = contact_ranges(robot, pose, z_band=Z_BAND)
     k = cable - 1
@@ -164,16 +169,16 @@ def _run_contact(bench, ctrl, name, seed, cable, x, peak, profile, duration) -> 
     return row
 
 
-def run_contacts(out_dir: Path, runs: int, seed0: int) -> None:
+def run_contacts(out_dir: Path, runs: int, seed0: int, part: str = "contacts") -> None:
     bench = _bench()
     rows: list[dict] = []
     t0 = time.time()
     meta = {"detector": DETECTOR, "mismatch": "realistic", "seed0": seed0}
     for i in range(runs):
-        rows.append(_contact_run(bench, i, seed0 + i))
+        rows.append(_contact_run(bench, i, seed0 + i, WINDOWS[part]))
         _progress(i, runs, t0, "contacts")
         if i % 10 == 9 or i == runs - 1:
-            _write(out_dir, "contacts", rows, meta)
+            _write(out_dir, part, rows, meta)
 
 
 def run_squeeze(out_dir: Path, seed0: int, rate: float = 0.5) -> None:
@@ -205,19 +210,9 @@ def _stats(v: list[float]) -> str:
     return f"{a.mean():.1f} ± {a.std():.1f} ms (p95 {np.percentile(a, 95):.1f}, max {a.max():.1f})"
 
 
-def report(out_dir: Path) -> str:
+def _contact_lines(out_dir: Path, part: str, w0: float, w1: float) -> list[str]:
     lines = []
-    nom = json.loads((out_dir / "nominal.json").read_text())["rows"]
-    hours = sum(r["duration_s"] for r in nom) / 3600.0
-    fa = sum(r["false_alarm"] for r in nom)
-    other = [r for r in nom if r["stop"] and not r["false_alarm"]]
-    lines.append("| measure | n | result |")
-    lines.append("|---|---|---|")
-    lines.append(
-        f"| nominal motion, false alarms | {len(nom)} runs, {hours:.2f} h | "
-        f"{fa} false alarms; {len(other)} other stops |"
-    )
-    con = json.loads((out_dir / "contacts.json").read_text())["rows"]
+    con = json.loads((out_dir / f"{part}.json").read_text())["rows"]
     for name in ("impacts", "crushing", "all"):
         rows = [r for r in con if name == "all" or r["experiment"] == name]
         if not rows:
@@ -248,6 +243,30 @@ def report(out_dir: Path) -> str:
                 f"| {name}: hand force at the detection | {len(fd)} | "
                 f"mean {np.mean(fd):.1f} N, max {np.max(fd):.1f} N |"
             )
+    return [
+        line.replace(f"| {n}", f"| {n} ({w0:g}–{w1:g} s after the ramp)", 1)
+        if line.startswith(f"| {n}")
+        else line
+        for line in lines
+        for n in [line.split(",")[0].split(":")[0][2:]]
+    ]
+
+
+def report(out_dir: Path) -> str:
+    lines = []
+    nom = json.loads((out_dir / "nominal.json").read_text())["rows"]
+    hours = sum(r["duration_s"] for r in nom) / 3600.0
+    fa = sum(r["false_alarm"] for r in nom)
+    other = [r for r in nom if r["stop"] and not r["false_alarm"]]
+    lines.append("| measure | n | result |")
+    lines.append("|---|---|---|")
+    lines.append(
+        f"| nominal motion, false alarms | {len(nom)} runs, {hours:.2f} h | "
+        f"{fa} false alarms; {len(other)} other stops |"
+    )
+    for part, (w0, w1) in WINDOWS.items():
+        if (out_dir / f"{part}.json").exists():
+            lines.extend(_contact_lines(out_dir, part, w0, w1))
     sq_file = out_dir / "squeeze.json"
     if sq_file.exists():
         sq = json.loads(sq_file.read_text())
@@ -272,7 +291,7 @@ def report(out_dir: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run one part, or print the report; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", choices=("nominal", "contacts", "squeeze"))
+    parser.add_argument("--part", choices=("nominal", "contacts", "contacts_late", "squeeze"))
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--report", action="store_true")
@@ -287,6 +306,8 @@ def main(argv: list[str] | None = None) -> int:
         run_nominal(out_dir, args.runs, args.seed)
     elif args.part == "contacts":
         run_contacts(out_dir, args.runs, args.seed)
+    elif args.part == "contacts_late":
+        run_contacts(out_dir, args.runs, args.seed, "contacts_late")
     elif args.part == "squeeze":
         run_squeeze(out_dir, args.seed)
     else:
