@@ -15,6 +15,7 @@ few runs, so an interrupted run keeps what it has:
   every contact is dangerous), the contact fraction drawn uniformly over the cable's
   human-reachable band at the contact pose (z in 0.5-2.0 m), the contact starting
   0.5-3.0 s after the end of the start ramp. A missed contact is one never detected.
+* ``contacts_late``: the same, starting 3-8 s after the ramp (the rest of the circle).
 * ``squeeze``: the adversarial slow squeeze of issue 13 §2, a hand force ramp of
   0.5 N/s from 0 to 1.5 f_adm on each cable, starting at 2 s (the platform holds the
   start pose of the circle: a 60 s circle would leave it), the contact fraction at the
@@ -26,6 +27,7 @@ Usage::
 
     python3 studies/model_error_detection.py --part nominal --runs 300
     python3 studies/model_error_detection.py --part contacts --runs 1000
+    python3 studies/model_error_detection.py --part contacts_late --runs 1000 --seed 1000
     python3 studies/model_error_detection.py --part squeeze
     python3 studies/model_error_detection.py --report
 """
@@ -212,17 +214,22 @@ def _stats(v: list[float]) -> str:
 
 def _contact_lines(out_dir: Path, part: str, w0: float, w1: float) -> list[str]:
     lines = []
-    con = json.loads((out_dir / f"{part}.json").read_text())["rows"]
+    every = json.loads((out_dir / f"{part}.json").read_text())["rows"]
+    # a run stopped by a false alarm before its contact began has no contact to count
+    con = [r for r in every if not (r["detected"] and r["t_detect_s"] < r["t_contact_s"])]
     for name in ("impacts", "crushing", "all"):
         rows = [r for r in con if name == "all" or r["experiment"] == name]
         if not rows:
             continue
+        n_out = sum(1 for r in every if name in ("all", r["experiment"])) - len(rows)
         missed = [r for r in rows if not r["detected"]]
         wrong = [r for r in rows if r["detected"] and r["wrong_cable"]]
         cables = sorted({r["cable"] for r in rows})
         lines.append(
             f"| {name}, dangerous (peak 1.1–2.5 f_adm), cables {cables[0]}–{cables[-1]} | "
-            f"{len(rows)} | {len(missed)} missed, {len(wrong)} first flag on another cable |"
+            f"{len(rows)}"
+            + (f" ({n_out} excluded: stopped before the contact)" if n_out else "")
+            + f" | {len(missed)} missed, {len(wrong)} first flag on another cable |"
         )
         after_contact = [r["reaction_after_contact_s"] for r in rows if r["detected"]]
         lines.append(
@@ -264,6 +271,20 @@ def report(out_dir: Path) -> str:
         f"| nominal motion, false alarms | {len(nom)} runs, {hours:.2f} h | "
         f"{fa} false alarms; {len(other)} other stops |"
     )
+    # the motion before each contact is nominal motion too: a flag there is a false alarm
+    pre, pre_h, early = 0, 0.0, []
+    for part in WINDOWS:
+        if (out_dir / f"{part}.json").exists():
+            rows = json.loads((out_dir / f"{part}.json").read_text())["rows"]
+            pre += len(rows)
+            pre_h += sum(r["t_contact_s"] for r in rows) / 3600.0
+            early += [r for r in rows if r["detected"] and r["t_detect_s"] < r["t_contact_s"]]
+    if pre:
+        where = ", ".join(f"seed {r['seed']} at t = {r['t_detect_s']:.3f} s" for r in early)
+        lines.append(
+            f"| nominal motion before the contacts (from t = 0), false alarms | {pre} runs, "
+            f"{pre_h:.2f} h | {len(early)} false alarms" + (f" ({where})" if where else "") + " |"
+        )
     for part, (w0, w1) in WINDOWS.items():
         if (out_dir / f"{part}.json").exists():
             lines.extend(_contact_lines(out_dir, part, w0, w1))
