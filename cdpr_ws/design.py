@@ -330,6 +330,8 @@ class DesignSpec:
         m = self.base.m
         cols = ["index", "id", *self.names, "status", "error", "eval_cpu", "eval_time"]
         cols += list(self.kinds)
+        if "capacity" in self.kinds:
+            cols += ["capacity_min", "capacity_median"]
         if self.release_map:
             cols += ["min_rsfw"]
             cols += [f"releasable_ge_{r}" for r in self.releasable_at_least]
@@ -787,6 +789,11 @@ def sample_designs(
 # ---------------------------------------------------------------------- evaluation
 def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
     row: dict[str, Any] = {k: res.volume(k) for k in spec.kinds}
+    if "capacity" in spec.kinds:
+        cap = res.margin_summary("capacity")
+        none = cap is None or not cap["n"]
+        row["capacity_min"] = math.nan if none else cap["min"]
+        row["capacity_median"] = math.nan if none else cap["median"]
     if spec.release_map:
         m = spec.base.m
         row["min_rsfw"] = min(res.volume(f"rsfw_{k}") for k in range(1, m + 1))
@@ -1076,12 +1083,23 @@ def run_sweep(
 
 
 # ---------------------------------------------------------------------- optimisation
-OBJECTIVES = ("release_safe", "releasable_ge_<r>", "min_rsfw", "sfw_rsfw_floor")
-"""Objectives of :func:`optimize`, all maximised [m^3]: the release-safe volume; the
+OBJECTIVES = (
+    "release_safe",
+    "releasable_ge_<r>",
+    "min_rsfw",
+    "sfw_rsfw_floor",
+    "sfw_interference_free",
+    "interference_free",
+    "capacity_min",
+    "capacity_median",
+)
+"""Objectives of :func:`optimize`, all maximised: the release-safe volume [m^3]; the
 volume where at least r cables are releasable (r in the spec's
 ``releasable_at_least``); min_k rsfw_k; the SFW volume subject to every rsfw_k / sfw >=
 ``floor`` (below the floor: minus the shortfall of the least fraction, so any design
-that meets it ranks above every one that does not)."""
+that meets it ranks above every one that does not); and, when the spec's ``[metrics]
+kinds`` holds them, the interference-free volumes [m^3] and the least or median
+capacity margin over the SFW [N]."""
 
 TIE_WEIGHT = 1e-9
 """Weight [m^3 per cable] of the tie-breaker the optimiser adds to the objective: the
@@ -1101,9 +1119,11 @@ def objective_value(spec: DesignSpec, objective: str, row: dict[str, Any], floor
         UnknownNameError: ``objective`` is not one of :data:`OBJECTIVES` (with r among
             the spec's ``releasable_at_least``).
     """
-    names = ["release_safe", "min_rsfw", "sfw_rsfw_floor"]
-    names += [f"releasable_ge_{r}" for r in spec.releasable_at_least]
-    if objective not in names or not spec.release_map:
+    names = ["release_safe", "min_rsfw", "sfw_rsfw_floor"] if spec.release_map else []
+    names += [f"releasable_ge_{r}" for r in spec.releasable_at_least] if spec.release_map else []
+    names += [k for k in ("sfw_interference_free", "interference_free") if k in spec.kinds]
+    names += ["capacity_min", "capacity_median"] if "capacity" in spec.kinds else []
+    if objective not in names:
         raise UnknownNameError("design objective", objective, names)
     if row.get("status") != "ok":
         return math.nan
@@ -1147,7 +1167,7 @@ def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> d
         robot,
         spec.grid,
         spec.kinds,
-        margins=False,
+        margins="capacity" in spec.kinds,  # the capacity margin's distribution
         release_map=spec.release_map,
         workers=1,
         codegen=codegen,

@@ -337,3 +337,35 @@ def test_an_orientation_set_in_the_grid(tmp_path) -> None:
     bad.write_text(text.replace("orientation_box = [-0.1, 0.1,", "orientation_box = [0.1, -0.1,"))
     with pytest.raises(DesignFileError, match=r"grid\.orientation_box"):
         load_spec(bad)
+
+
+def test_geometry_kinds_are_columns_and_objectives(tmp_path) -> None:
+    """With capacity and interference in [metrics] kinds, each design's row carries their
+    volumes and the capacity margin's least and median value over the SFW, equal to a
+    direct compute_workspace of the design robot; they are optimize objectives."""
+    from cdpr_ws.design import objective_value
+    from cdpr_ws.workspace import compute_workspace
+
+    text = (
+        write_spec(tmp_path)
+        .read_text()
+        .replace("[metrics]", '[metrics]\nkinds = ["all", "capacity", "sfw_interference_free"]')
+    )
+    path = tmp_path / "geo.toml"
+    path.write_text(text)
+    spec = load_spec(path)
+    values = {"z_top": 2.5, "along_x": 0.5, "mass": 9.0}
+    row = evaluate_design(spec, values)
+    assert row["status"] == "ok"
+    ref = compute_workspace(
+        spec.robot(values), spec.grid, ["sfw", "capacity", "sfw_interference_free"]
+    )
+    cap = ref.margin_summary("capacity")
+    assert row["capacity_min"] == cap["min"] and row["capacity_median"] == cap["median"]
+    assert row["sfw_interference_free"] == ref.volume("sfw_interference_free")
+    assert objective_value(spec, "capacity_median", row) == cap["median"]
+    assert objective_value(spec, "sfw_interference_free", row) == row["sfw_interference_free"]
+    assert {"capacity_min", "capacity_median"} <= set(spec.columns())
+    # without the kind in the spec, the objective is unknown and the message says so
+    with pytest.raises(Exception, match="unknown design objective 'interference_free'"):
+        objective_value(load_spec(write_spec(tmp_path)), "interference_free", row)
