@@ -660,6 +660,25 @@ def _first_time(mask: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.where(any_, t[idx], np.nan)
 
 
+def _trace(t, value, dt_adm, tau_ff, above, fire) -> DetectionTrace:
+    """The :class:`DetectionTrace` of a run: latched flags, each cable's first firing
+    time [s] and the first of them (NaN when none fires)."""
+    flags = np.logical_or.accumulate(fire, axis=0)
+    t_detect = _first_time(fire, t)
+    t_col = float(np.nanmin(t_detect)) if np.any(np.isfinite(t_detect)) else math.nan
+    return DetectionTrace(
+        t=t,
+        value=value,
+        delta_tau_adm=dt_adm,
+        threshold=tau_ff + dt_adm,
+        above=above,
+        fire=fire,
+        flags=flags,
+        t_detect=t_detect,
+        t_col=t_col,
+    )
+
+
 class CollisionDetector:
     """Per-cable collision detector for a fixed-rate loop (paper Algorithm 1, all m cables).
 
@@ -934,20 +953,7 @@ class CollisionDetector:
         dt_adm = self.table.batch(tau_ff)
         above = ~(value <= dt_adm)
         fire = _run_length(above) >= self._k if self._k > 1 else above
-        flags = np.logical_or.accumulate(fire, axis=0)
-        t_detect = _first_time(fire, t)
-        t_col = float(np.nanmin(t_detect)) if np.any(np.isfinite(t_detect)) else math.nan
-        return DetectionTrace(
-            t=t,
-            value=value,
-            delta_tau_adm=dt_adm,
-            threshold=tau_ff + dt_adm,
-            above=above,
-            fire=fire,
-            flags=flags,
-            t_detect=t_detect,
-            t_col=t_col,
-        )
+        return _trace(t, value, dt_adm, tau_ff, above, fire)
 
     def _run_streaming(self, tau_m: np.ndarray, tau_ff: np.ndarray, t: np.ndarray):
         """run() of a detector with a model-error estimate: its freeze makes the decision
@@ -976,20 +982,7 @@ class CollisionDetector:
             dt_adm[i] = det.table(ref)
             above[i] = ~det._le
             fire[i] = ~det._fire_not if det._k > 1 else above[i]
-        flags = np.logical_or.accumulate(fire, axis=0)
-        t_detect = _first_time(fire, t)
-        t_col = float(np.nanmin(t_detect)) if np.any(np.isfinite(t_detect)) else math.nan
-        return DetectionTrace(
-            t=t,
-            value=value,
-            delta_tau_adm=dt_adm,
-            threshold=tau_ff + dt_adm,
-            above=above,
-            fire=fire,
-            flags=flags,
-            t_detect=t_detect,
-            t_col=t_col,
-        )
+        return _trace(t, value, dt_adm, tau_ff, above, fire)
 
 
 # ---------------------------------------------------------------------- evaluation

@@ -35,6 +35,7 @@ from cdpr_ws.model import get_model
 from cdpr_ws.robot import Robot
 
 from .conftest import asymmetric_robot, random_poses
+from .test_workspace import _statics  # the independent numpy W and w_g
 
 N_DIRECTIONS = 24
 """Random unit directions per pose for the ray-LP bound."""
@@ -44,35 +45,6 @@ LP_TOL = 1e-7
 
 
 # ------------------------------------------------------------------ references
-def _rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll), written out independently of cdpr_ws.model."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
-def _statics(robot: Robot, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """W (n, 6, m) with columns [u_i; (R b_i) x u_i], u_i from B_i to A_i; w_g (n, 6)."""
-    n, m = poses.shape[0], robot.m
-    W = np.empty((n, 6, m))
-    w = np.empty((n, 6))
-    force = np.array([0.0, 0.0, -robot.mass * robot.gravity])
-    for q, x in enumerate(poses):
-        rot = _rotation(*x[3:])
-        rb = robot.b @ rot.T
-        cable = robot.a - x[:3] - rb
-        u = cable / np.linalg.norm(cable, axis=1, keepdims=True)
-        W[q, :3] = u.T
-        W[q, 3:] = np.cross(rb, u).T
-        w[q, :3] = force
-        w[q, 3:] = np.cross(rot @ robot.com, force)
-    return W, w
-
-
 def _scaling(length: float) -> np.ndarray:
     return np.array([1, 1, 1, 1 / length, 1 / length, 1 / length])
 
