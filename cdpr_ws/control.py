@@ -693,6 +693,11 @@ def _flags_of(result: Any, m: int) -> np.ndarray:
     return arr
 
 
+def _names(flags: np.ndarray) -> str:
+    """The flagged cables' numbers (1..m), comma-separated."""
+    return ", ".join(str(int(i) + 1) for i in np.nonzero(flags)[0])
+
+
 # ------------------------------------------------------------------------ controller
 class _Stop(Exception):
     """Internal: leave _step for the stop mode with (fault, reason)."""
@@ -791,6 +796,7 @@ class Controller:
             else None
             for k in range(m)
         ]
+        self._release_reasons = [f"releasing cable {k + 1}" for k in range(m)]
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -957,6 +963,7 @@ class Controller:
         self._wait_n = 0  # periods waited for them
         self._last = None
         self._detected = np.zeros(m, dtype=bool)
+        self._choice = (-1, 1)  # this period's release decision (_release_choice)
         self._t_prev = math.nan  # clock of the previous period [s] (encoder check)
         self._q_prev = np.zeros(m)
         self._qd_prev = np.zeros(m)
@@ -1455,6 +1462,11 @@ class Controller:
     def _detect(self, t: float, tm: np.ndarray, ref: np.ndarray, x: np.ndarray) -> np.ndarray:
         """The detector's flags (m,) (Algorithm 1 in the detector), and the reaction to
         any flag (:meth:`_react`: may stop, or start a release)."""
+        if self._mode == "nominal" and self.config.reaction == "release":
+            # the release decision of this period, made whether or not a cable is
+            # flagged: the start of a release then runs no code that the nominal
+            # periods do not (rarely run code is 10-40x slower on a cold cache)
+            self._choice = self._release_choice(t)
         flags = _flags_of(self.detector.update(tm, ref, t), self.m)
         self._detected = flags
         if self._settling:  # after a release: flags are transients until settled
@@ -1475,66 +1487,80 @@ class Controller:
             raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
         return law_out
 
+    def _release_choice(self, t: float) -> tuple[int, int]:
+        """(k, why) of a release decided now: the cable to release (0-based) and 0, or
+        the reason it cannot be released (1: no cable carries more tension than
+        planned, 2: no release profile, 3: the hold pose is outside RSFW_k). Cheap
+        (a few microseconds): :meth:`_detect` runs it every nominal period."""
+        # isolation: the collided cable is the one with the largest (low-passed)
+        # tension residual; a contact also loads the other cables through the platform,
+        # and a loaded cable's small admissible increase can make it the first flagged
+        k = int(self._residual.argmax())
+        if self._residual[k] <= 0.0:
+            return k, 1
+        if self._release_bounds[k] is None:
+            return k, 2
+        # RSFW_k where the platform will hold cable k at t_min: the trajectory goes on
+        # while it is brought to rest, so the poses from s = 1 to the hold pose (read
+        # from the table prepared at construction), not the detection pose
+        t0, t1 = self._hold_window(t)
+        return k, 0 if self._rsfw_over(k, t0, t1) else 3
+
     def _react(self, t: float, flags: np.ndarray, x: np.ndarray) -> None:
         reaction = self.config.reaction
-        cables = [int(i) for i in np.nonzero(flags)[0]]
-        names = ", ".join(str(i + 1) for i in cables)
         if math.isnan(self._t_col):
             self._t_col = float(t)
         if reaction == "monitor":
             return
         if reaction == "stop":
+            names = _names(flags)
             raise _Stop("collision", f"collision detected on cable {names} at t = {t:.3f} s")
         # release
         if self._mode == "release":
-            new = [c for c in cables if c != self._released and not self._flags_at_release[c]]
-            if not new or not self._armed:
+            new = flags.copy()
+            new[self._released] = False
+            new &= ~self._flags_at_release
+            if not self._armed or not new.any():
                 return  # the released cable, or the transients of the redistribution
-            cables = new
-            names = ", ".join(str(i + 1) for i in cables)
             raise _Stop(
                 "collision",
-                f"collision on cable {names} at t = {t:.3f} s while releasing cable "
+                f"collision on cable {_names(new)} at t = {t:.3f} s while releasing cable "
                 f"{self._released + 1}",
             )
-        # isolation: the collided cable is the one with the largest (low-passed)
-        # tension residual; a contact also loads the other cables through the platform,
-        # and a loaded cable's small admissible increase can make it the first flagged
-        k = int(np.argmax(self._residual))
-        if self._residual[k] <= 0.0:
-            raise _Stop(
-                "collision",
-                f"collision flagged on cable {names} at t = {t:.3f} s, but no "
-                "cable carries more tension than planned: cannot isolate it",
-            )
-        if self._release_bounds[k] is None:
-            raise _Stop(
-                "collision",
-                f"collision on cable {k + 1} at t = {t:.3f} s: its t_max is not finite, "
-                "no release profile",
-            )
-        # RSFW_k where the platform will hold cable k at t_min: the trajectory goes on
-        # while it is brought to rest, so the poses from s = 1 to the hold pose (read
-        # from the table prepared at construction), not the detection pose
-        t0, t1 = self._hold_window(float(t))
-        if not self._rsfw_over(k, t0, t1):
-            raise _Stop(
-                "collision",
-                f"collision on cable {k + 1} at t = {t:.3f} s: the hold pose (trajectory "
-                f"time {t1:.3f} s) is outside RSFW_{k + 1}: releasing it would drop the "
-                "platform",
-            )
-        self._tau_env = self._last.tau_ff.copy() if self._last is not None else self.t_max.copy()
-        self._flags_at_release = flags.copy()
+        k, why = self._choice  # made in this period by _release_choice
+        if why:
+            raise _Stop("collision", self._no_release_message(why, k, t, flags))
+        np.copyto(self._tau_env, self._last.tau_ff if self._last is not None else self.t_max)
+        np.copyto(self._flags_at_release, flags)
         self._armed = False
         self._start_settling()
         self._mode = "release"
-        self._reason = f"releasing cable {k + 1} (collision at t = {t:.3f} s)"
+        self._reason = self._release_reasons[k]
         self._released = k
         self._t_col = float(t)
         self._pause_t = float(t)
         self._decel = self.config.release_decel
         self._bounds = self._release_bounds[k]  # prepared at construction (t_start 0)
+
+    def _no_release_message(self, why: int, k: int, t: float, flags: np.ndarray) -> str:
+        """The stop reason of a collision whose cable cannot be released (see
+        :meth:`_release_choice`)."""
+        if why == 1:
+            return (
+                f"collision flagged on cable {_names(flags)} at t = {t:.3f} s, but no "
+                "cable carries more tension than planned: cannot isolate it"
+            )
+        if why == 2:
+            return (
+                f"collision on cable {k + 1} at t = {t:.3f} s: its t_max is not finite, "
+                "no release profile"
+            )
+        t1 = self._hold_window(t)[1]
+        return (
+            f"collision on cable {k + 1} at t = {t:.3f} s: the hold pose (trajectory "
+            f"time {t1:.3f} s) is outside RSFW_{k + 1}: releasing it would drop the "
+            "platform"
+        )
 
     def _end_release(self) -> None:
         k = self._released
