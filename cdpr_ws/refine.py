@@ -11,9 +11,9 @@ then subdivide only the cells whose corners disagree.
 
 The fine grid is an ordinary :class:`~cdpr_ws.workspace.Grid`; the answer is a mask of
 every one of its points, as :func:`~cdpr_ws.workspace.compute_workspace` gives, but
-only some points are classified (by :func:`cdpr_ws.feasibility.classify_poses`, on the
-very coordinates ``compute_workspace`` uses, so an evaluated point's class is
-bit-for-bit the uniform grid's). The others are inferred:
+only some points are classified (by :func:`cdpr_ws.feasibility.classify_set`, on the
+very coordinates, load set and orientations ``compute_workspace`` uses, so an evaluated
+point's class is bit-for-bit the uniform grid's). The others are inferred:
 
 * **Lattices.** Level ``l`` (``levels`` down to 0) is the lattice of fine indices that are
   multiples of ``2^l`` along each axis, plus the last index ``n - 1`` (so the box's far
@@ -61,8 +61,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .feasibility import FEAS_TOL, classify_poses
+from .feasibility import FEAS_TOL, classify_set
 from .robot import Robot
+from .sets import LoadSet, OrientationSet
 from .workspace import GEOMETRY_KINDS, POSES_PER_CHUNK, Grid, WorkspaceResult, expand_kinds
 
 __all__ = ["LevelStats", "RefinedWorkspace", "refine_classes", "refine_workspace"]
@@ -150,6 +151,8 @@ def refine_workspace(
     tol: float = FEAS_TOL,
     workers: int | None = None,
     codegen: bool = True,
+    loads: LoadSet | None = None,
+    orientations: OrientationSet | None = None,
 ) -> RefinedWorkspace:
     """Classify ``grid`` (the fine grid) adaptively from a lattice of ``2^levels`` steps.
 
@@ -166,6 +169,9 @@ def refine_workspace(
             no longer the uniform grid's answer point for point).
         method, tol, codegen: as in :func:`~cdpr_ws.feasibility.classify_poses`.
         workers: threads (default: up to 2), chunks of ``POSES_PER_CHUNK`` poses.
+        loads, orientations: the load set and orientation set, as in
+            :func:`~cdpr_ws.workspace.compute_workspace` (None: the robot's ``[loads]``,
+            and the grid's orientation); every classified point holds for all of them.
 
     Returns:
         A :class:`RefinedWorkspace`.
@@ -191,7 +197,9 @@ def refine_workspace(
             f"adaptive refinement classifies the tension kinds only, not {', '.join(geometry)}"
             "; compute those on a uniform grid"
         )
-    classify = _Classifier(robot, grid, names, method, tol, int(workers), codegen)
+    loads = robot.loads if loads is None else loads
+    rpys = grid.orientation[None] if orientations is None else orientations.orientations()
+    classify = _Classifier(robot, grid, names, method, tol, int(workers), codegen, loads, rpys)
     state, evaluated, stats = refine_classes(
         grid.shape, classify, len(names), levels=levels, finest=finest, tol=tol
     )
@@ -213,6 +221,9 @@ def refine_workspace(
         compute_time=time.perf_counter() - t0,
         tol=tol,
         run_id=uuid.uuid4().hex,
+        robot_toml=robot.to_toml(),
+        loads=None if loads is None or loads.empty else loads.describe(),
+        orientation_set=None if orientations is None else orientations.to_dict(),
     )
     return RefinedWorkspace(result, evaluated, int(levels), stats)
 
@@ -397,24 +408,27 @@ def _interpolate(
 
 
 class _Classifier:
-    """Classify fine-grid points by index with :func:`classify_poses`, in chunks."""
+    """Classify fine-grid points by index with :func:`classify_set`, in chunks."""
 
-    def __init__(self, robot, grid, names, method, tol, workers, codegen) -> None:
+    def __init__(self, robot, grid, names, method, tol, workers, codegen, loads, rpys) -> None:
         self.robot, self.grid, self.names = robot, grid, names
         self.method_arg, self.tol, self.workers, self.codegen = method, tol, workers, codegen
+        self.loads, self.rpys = loads, rpys
         self.lp_points = 0
         self.methods: set[str] = set()
 
     def __call__(self, ijk: np.ndarray) -> np.ndarray:
         """(kinds, K) margins [N] of the points ijk (K, 3)."""
         g = self.grid
-        poses = np.hstack([g.box_min + g.step * ijk, np.broadcast_to(g.orientation, (len(ijk), 3))])
-        starts = range(0, len(poses), POSES_PER_CHUNK)
+        positions = g.box_min + g.step * ijk
+        starts = range(0, len(positions), POSES_PER_CHUNK)
 
         def work(s: int) -> np.ndarray:
-            res = classify_poses(
+            res = classify_set(
                 self.robot,
-                poses[s : s + POSES_PER_CHUNK],
+                positions[s : s + POSES_PER_CHUNK],
+                orientations=self.rpys,
+                loads=self.loads,
                 method=self.method_arg,
                 release_map=False,
                 tol=self.tol,

@@ -214,3 +214,13 @@ def test_adaptive_json_and_table(capsys, craft) -> None:
     assert main(["workspace", "--step", "0.2", "--adaptive", "2", "--kinds", "sfw"]) == 0
     text = capsys.readouterr().out
     assert "adaptive: levels 2" in text and "points classified" in text
+
+
+def test_adaptive_takes_the_load_and_orientation_sets(capsys, craft) -> None:
+    sets = ["--payload", "0", "4", "--orientation-box", "-0.05", "0.05", "0", "0", "0", "0"]
+    sets += ["--orientation-samples", "2"]
+    out = _json(capsys, "--step", "0.25", "--adaptive", "1", "--kinds", "sfw", *sets)
+    plain = _json(capsys, "--step", "0.25", "--adaptive", "1", "--kinds", "sfw")
+    assert out["loads"]["payload"] == [0.0, 4.0]
+    assert out["orientation_set"]["count"] == 2
+    assert 0 < out["counts"]["sfw"] < plain["counts"]["sfw"]

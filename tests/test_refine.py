@@ -9,6 +9,7 @@ import pytest
 
 from cdpr_ws.errors import InputError
 from cdpr_ws.refine import refine_classes, refine_workspace
+from cdpr_ws.sets import LoadSet, OrientationSet
 from cdpr_ws.workspace import Grid, compute_workspace
 
 from .conftest import asymmetric_robot
@@ -135,6 +136,34 @@ def test_refined_volumes_approach_the_uniform_ones(craft) -> None:
     assert max(err) < 2e-3, err
     summary = ref.summary()["adaptive"]
     assert summary["evaluated_points"] == cost[2] and summary["levels"] == 3
+
+
+def test_sets_reach_the_refinement_as_they_reach_the_uniform_grid(craft) -> None:
+    """A payload range and a tilt box: level 0 is the uniform grid under the same sets,
+    point for point; the sets shrink the SFW (so a refinement that ignored them would
+    fail); a deeper refinement agrees on every classified point; the result carries the
+    robot and the sets."""
+    grid = Grid.default(craft, 0.25)
+    sets = {
+        "loads": LoadSet(payload=(0.0, 4.0), wrenches=[[5, 0, 0, 0, 0, 0], [0, -5, 0, 0, 0, 0]]),
+        "orientations": OrientationSet((-0.08, 0.08, 0.0, 0.0, -0.05, 0.05), samples=2),
+    }
+    plain = compute_workspace(craft, grid, ["sfw", "rsfw"], margins=False, release_map=False)
+    uni = compute_workspace(craft, grid, ["sfw", "rsfw"], margins=False, release_map=False, **sets)
+    assert uni.count("sfw") < plain.count("sfw")
+    ref0 = refine_workspace(craft, grid, levels=0, workers=1, **sets)
+    for k in uni.kinds:
+        np.testing.assert_array_equal(ref0.result.mask(k), uni.mask(k), err_msg=k)
+    ref = refine_workspace(craft, grid, levels=2, **sets)
+    ev = ref.evaluated
+    assert 0 < ev.sum() < grid.n_points
+    for k in uni.kinds:
+        np.testing.assert_array_equal(ref.result.mask(k)[ev], uni.mask(k)[ev], err_msg=k)
+    res = ref.result
+    assert res.loads is not None and res.loads == uni.loads
+    assert res.orientation_set == uni.orientation_set
+    again = res.robot()  # rebuilt from the TOML the result carries
+    assert again.digest() == craft.digest()
 
 
 @pytest.mark.parametrize(

@@ -147,11 +147,6 @@ def run(args: argparse.Namespace) -> int:
     if args.adaptive is not None:
         from ..refine import refine_workspace
 
-        if orientations is not None or (loads is not None and not loads.empty):
-            raise InputError(
-                "--adaptive does not take load or orientation sets yet (--wrench, "
-                "--payload, --orientation-box); run the uniform grid for those"
-            )
         refined = refine_workspace(
             robot,
             grid,
@@ -161,6 +156,8 @@ def run(args: argparse.Namespace) -> int:
             method=args.method,
             tol=tol,
             workers=args.workers,
+            loads=loads,
+            orientations=orientations,
         )
         res = refined.result
     else:
