@@ -33,6 +33,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 __all__ = [
     "CableProperties",
     "Drive",
+    "Pulleys",
     "Robot",
     "available_robots",
     "load_robot",
@@ -183,6 +184,62 @@ class Drive:
     viscous_friction: np.ndarray
 
 
+DEFAULT_PULLEY_AXIS = (0.0, 0.0, -1.0)
+"""The default swivel axis of a pulley: vertical, pointing down from the exit point
+towards a winch below it (the cable runs up a post into the pulley)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Pulleys:
+    """Swivelling pulleys at the exit points (docs/workspace.md#pulleys).
+
+    Cable i leaves the frame over a pulley of radius ``radius[i]`` that swivels about the
+    axis through A_i along ``axis[i]``; A_i is the point where the cable, coming from the
+    winch along the axis, first touches the pulley. ``radius[i] = 0`` means no pulley:
+    the cable leaves from the point A_i, as without this table.
+
+    Attributes:
+        radius: pulley radius r_i [m], shape (m,), >= 0.
+        axis: unit swivel axes in the base frame [-], shape (m, 3), each pointing from
+            A_i towards the winch (along the incoming cable); normalised on construction.
+        source: the file the pulleys came from (for messages).
+    """
+
+    radius: Any
+    axis: Any
+    source: str | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        src = self.source
+        radius = np.asarray(self.radius) if isinstance(self.radius, np.ndarray) else self.radius
+        m = len(radius) if isinstance(radius, (list, tuple, np.ndarray)) else 0
+        radius = _frozen_array(
+            radius, (m,), source=src, field_name="pulley.radius", nonnegative=True
+        )
+        axis = np.array(_frozen_array(self.axis, (m, 3), source=src, field_name="pulley.axis"))
+        norm = np.linalg.norm(axis, axis=1)
+        bad = np.nonzero(norm < 1e-9)[0]
+        if bad.size:
+            i = int(bad[0])
+            raise RobotFileError(
+                "the pulley axis must be a nonzero vector",
+                source=src,
+                field=f"cables[{i + 1}].pulley_axis",
+                value=axis[i].tolist(),
+            )
+        # (a unit vector is kept as it is, so a written robot reads back bit for bit)
+        scale = np.where(np.abs(norm - 1.0) <= 4e-16, 1.0, norm)
+        axis /= scale[:, None]
+        axis.setflags(write=False)
+        object.__setattr__(self, "radius", radius)
+        object.__setattr__(self, "axis", axis)
+
+    @property
+    def active(self) -> np.ndarray:
+        """Which cables have a pulley (radius > 0), (m,) bool."""
+        return self.radius > 0
+
+
 @dataclass(frozen=True, eq=False)
 class Robot:
     """A cable-driven parallel robot with a 6-DoF platform.
@@ -205,6 +262,8 @@ class Robot:
             for the rule of ``workspace.Grid.default``.
         loads: the load set every pose must hold beyond gravity (the ``[loads]`` table:
             external wrenches and a payload mass range), or None for gravity alone.
+        pulleys: swivelling pulleys at the exit points (:class:`Pulleys`), or None for
+            point exit points (also when every radius is 0).
         source: the file or embedded name the robot came from (for messages).
     """
 
@@ -222,6 +281,7 @@ class Robot:
     platform_size: Any = None
     workspace_box: Any = None
     loads: LoadSet | None = None
+    pulleys: Pulleys | None = None
     source: str | None = None
 
     def __post_init__(self) -> None:
@@ -351,6 +411,43 @@ class Robot:
                         value=box.tolist(),
                     )
             object.__setattr__(self, "workspace_box", box)
+        if self.pulleys is not None:
+            if not isinstance(self.pulleys, Pulleys):
+                raise RobotFileError("must be a Pulleys", source=src, field="pulley")
+            if self.pulleys.radius.shape != (m,):
+                raise RobotFileError(
+                    f"expected {m} pulley radii (one per cable), got {self.pulleys.radius.size}",
+                    source=src,
+                    field="pulley.radius",
+                )
+            if not np.any(self.pulleys.active):
+                object.__setattr__(self, "pulleys", None)  # no pulley: the point model
+            else:
+                self._check_pulleys_reach(self.pulleys)
+
+    def _check_pulleys_reach(self, pul: Pulleys) -> None:
+        """Reject a pulley whose circle holds its anchor at the reference pose (the
+        platform level at the exit points' centroid): no cable can leave it tangentially."""
+        anchors = self.a.mean(axis=0) + self.b  # (m, 3)
+        d0 = anchors - self.a
+        k = -pul.axis  # the direction the cable runs into the pulley
+        perp = d0 - np.sum(d0 * k, axis=1, keepdims=True) * k
+        h = np.linalg.norm(perp, axis=1)
+        along = np.sum(d0 * k, axis=1)
+        # |B - M|^2 - r^2 with M = A + r e_r: (h - r)^2 + along^2 - r^2 > 0
+        free2 = (h - pul.radius) ** 2 + along**2 - pul.radius**2
+        bad = np.nonzero(pul.active & (free2 <= 0))[0]
+        if bad.size:
+            i = int(bad[0])
+            raise RobotFileError(
+                f"cable {i + 1}'s pulley of radius {pul.radius[i]:g} m cannot reach its "
+                f"anchor: at the reference pose (platform level at the exit points' centroid) "
+                f"the anchor is {float(np.linalg.norm(d0[i])):.4g} m from the exit point, "
+                "inside the pulley's circle",
+                source=self.source,
+                field=f"cables[{i + 1}].pulley_radius",
+                value=float(pul.radius[i]),
+            )
 
     # ------------------------------------------------------------------ queries
     @property
@@ -374,6 +471,10 @@ class Robot:
         h.update(self.name.encode())
         for arr in (self.a, self.b, self.com, np.array([self.mass, self.gravity])):
             h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+        if self.pulleys is not None:  # (a robot without pulleys keeps its digest)
+            h.update(b"pulleys")
+            for arr in (self.pulleys.radius, self.pulleys.axis):
+                h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
         return h.hexdigest()[:16]
 
     def shared_exit_points(self) -> list[list[int]]:
@@ -452,6 +553,7 @@ class Robot:
                     "b": self.b[i].tolist(),
                     "t_min": float(self.t_min[i]),
                     "t_max": float(self.t_max[i]),
+                    **self._pulley_entry(i),
                 }
                 for i in range(self.m)
             ],
@@ -466,6 +568,15 @@ class Robot:
                 for key in ("drum_radius", "motor_inertia", "coulomb_friction", "viscous_friction")
             }
         return out
+
+    def _pulley_entry(self, i: int) -> dict[str, Any]:
+        """Cable ``i``'s (0-based) pulley keys of its ``[[cables]]`` table (none without)."""
+        if self.pulleys is None or not self.pulleys.active[i]:
+            return {}
+        return {
+            "pulley_radius": float(self.pulleys.radius[i]),
+            "pulley_axis": self.pulleys.axis[i].tolist(),
+        }
 
     def to_toml(self) -> str:
         """The robot as robot-file text (docs/robot-file.md); ``load_robot`` of it rebuilds
@@ -505,6 +616,11 @@ class Robot:
         }
         if self.loads is not None:
             out["loads"] = self.loads.describe()
+        if self.pulleys is not None:
+            out["pulleys"] = {
+                "radius": self.pulleys.radius.tolist(),
+                "axis": self.pulleys.axis.tolist(),
+            }
         if self.drive is not None:
             out["drive"] = {
                 "drum_radius": self.drive.drum_radius.tolist(),
@@ -546,15 +662,17 @@ _TOP_KEYS = {
     "drive",
     "workspace",
     "loads",
+    "pulley",
     "cables",
 }
+_PULLEY_KEYS = {"radius", "axis"}
 _WORKSPACE_KEYS = {"box"}
 _LOADS_KEYS = {"wrenches", "payload", "payload_point"}
 _PLATFORM_KEYS = {"mass", "com", "inertia", "size"}
 _TENSION_KEYS = {"t_min", "t_max"}
 _CABLE_KEYS = {"diameter", "es_bench", "es_calibrated", "es_axial"}
 _DRIVE_KEYS = {"drum_radius", "motor_inertia", "coulomb_friction", "viscous_friction"}
-_CABLES_KEYS = {"a", "b", "t_min", "t_max"}
+_CABLES_KEYS = {"a", "b", "t_min", "t_max", "pulley_radius", "pulley_axis"}
 
 
 def _check_keys(table: Any, allowed: set[str], where: str, source: str | None) -> dict:
@@ -676,6 +794,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
         **{k: _number(v, source, f"cable.{k}") for k, v in cable_tab.items()}, source=source
     )
     loads = loads_from_table(data["loads"], source) if "loads" in data else None
+    pulleys = _pulleys_from_tables(data.get("pulley"), cables, source)
     robot = Robot(
         name=data["name"],
         a=a,
@@ -691,12 +810,75 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
         platform_size=platform.get("size"),
         workspace_box=workspace_tab.get("box"),
         loads=loads,
+        pulleys=pulleys,
         source=source,
     )
     deficiency = robot.rank_deficiency()
     if deficiency is not None:
         warnings.warn(f"{source or robot.name}: {deficiency}", CdprWarning, stacklevel=2)
     return robot
+
+
+def _pulleys_from_tables(table: Any, cables: list, source: str | None) -> Pulleys | None:
+    """The pulleys of the ``[pulley]`` table (radius [m], axis: every cable's default) and
+    the cables' ``pulley_radius`` / ``pulley_axis`` overrides; None when no cable has one.
+    Errors name the file, the field and the value."""
+    glob = _check_keys(table if table is not None else {}, _PULLEY_KEYS, "pulley", source)
+    radius_g = 0.0
+    if "radius" in glob:
+        radius_g = _number(glob["radius"], source, "pulley.radius")
+        if radius_g <= 0:
+            raise RobotFileError(
+                "must be > 0 [m] (leave the table out for no pulleys)",
+                source=source,
+                field="pulley.radius",
+                value=glob["radius"],
+            )
+    axis_g = list(DEFAULT_PULLEY_AXIS)
+    if "axis" in glob:
+        axis_g = _frozen_array(glob["axis"], (3,), source=source, field_name="pulley.axis")
+        if np.linalg.norm(axis_g) < 1e-9:
+            raise RobotFileError(
+                "the pulley axis must be a nonzero vector",
+                source=source,
+                field="pulley.axis",
+                value=glob["axis"],
+            )
+    radius, axis = [], []
+    for i, c in enumerate(cables, start=1):
+        r = radius_g
+        if "pulley_radius" in c:
+            r = _number(c["pulley_radius"], source, f"cables[{i}].pulley_radius")
+            if r < 0:
+                raise RobotFileError(
+                    "must be >= 0 [m] (0: no pulley on this cable)",
+                    source=source,
+                    field=f"cables[{i}].pulley_radius",
+                    value=c["pulley_radius"],
+                )
+        ax = axis_g
+        if "pulley_axis" in c:
+            if r == 0:
+                raise RobotFileError(
+                    "a pulley axis without a pulley radius (set pulley_radius, or [pulley] radius)",
+                    source=source,
+                    field=f"cables[{i}].pulley_axis",
+                    value=c["pulley_axis"],
+                )
+            field_name = f"cables[{i}].pulley_axis"
+            ax = _frozen_array(c["pulley_axis"], (3,), source=source, field_name=field_name)
+            if np.linalg.norm(ax) < 1e-9:
+                raise RobotFileError(
+                    "the pulley axis must be a nonzero vector",
+                    source=source,
+                    field=field_name,
+                    value=c["pulley_axis"],
+                )
+        radius.append(r)
+        axis.append(list(ax))
+    if not any(r > 0 for r in radius):
+        return None
+    return Pulleys(radius=radius, axis=axis, source=source)
 
 
 def loads_from_table(table: Any, source: str | None) -> LoadSet:

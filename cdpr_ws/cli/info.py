@@ -35,6 +35,14 @@ def run(args: argparse.Namespace) -> int:
     )
     if robot.drive is not None:
         print(f"drive      drum radius {robot.drive.drum_radius.tolist()} m")
+    if robot.pulleys is not None:
+        pul = robot.pulleys
+        with_pulley = ", ".join(str(i + 1) for i in range(robot.m) if pul.active[i])
+        radii = ", ".join(f"{r * 1e3:g}" for r in sorted(set(pul.radius[pul.active].tolist())))
+        print(
+            f"pulleys    cables {with_pulley}: radius {radii} mm, swivelling "
+            "(docs/workspace.md#pulleys)"
+        )
     for group in robot.shared_exit_points():
         cables = ", ".join(str(i + 1) for i in group)
         print(f"note       cables {cables} leave from the same exit point")
