@@ -10,6 +10,10 @@ Symbols (paper section 3.1):
     * ``l_i = a_i - p - R b_i``: vector from the platform anchor B_i to the exit point
       A_i [m]; its norm is the cable length [m];
     * ``u_i = l_i / |l_i|``: unit vector from B_i towards A_i;
+    * with a swivelling pulley (``robot.pulleys``, docs/workspace.md#pulleys) the cable
+      leaves the pulley at the tangent point C_i, the length is ``r_i beta_i + |C_i - B_i|``
+      (wrapped arc plus free segment) and ``u_i`` points from B_i towards C_i
+      (:func:`pulley_geometry`);
     * ``W``: wrench matrix (6 x m), column i is ``[u_i; (R b_i) x u_i]`` (moments about
       the platform origin P, expressed in the base frame);
     * ``w_g``: gravity wrench on the platform (6,), ``[m g; (R c) x m g]`` with
@@ -52,6 +56,8 @@ __all__ = [
     "compile_or_keep",
     "get_model",
     "get_parametric_model",
+    "pulley_frames",
+    "pulley_geometry",
     "robot_parameters",
     "rotation_matrix",
     "use_parametric_model",
@@ -285,21 +291,98 @@ def compile_or_keep(funs: list[ca.Function], tag: str) -> tuple[list[ca.Function
     return list(compiled[0]), True
 
 
-def _cable_statics(a: Any, b: Any, p: ca.SX, rot: ca.SX) -> tuple[ca.SX, list, list]:
+PULLEY_SINGULAR = 1e-12
+"""Distance [m] of an anchor from its pulley's swivel axis below which the swivel angle
+is taken from the pulley's reference direction (:func:`pulley_frames`)."""
+
+
+def pulley_frames(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Per cable, ``k`` (m, 3), the direction in which the cable runs into its pulley
+    (minus the swivel axis), and ``e_ref`` (m, 3), a unit vector normal to ``k``: the
+    direction the pulley faces when its anchor lies on the swivel axis (where the swivel
+    angle is undefined). ``e_ref`` points from the axis towards the exit points' centroid
+    (the frame's middle), or along any normal of ``k`` when the centroid is on the axis.
+    Rows of cables without a pulley are computed all the same (unused)."""
+    axis = (
+        np.tile([0.0, 0.0, -1.0], (robot.m, 1))
+        if robot.pulleys is None
+        else np.asarray(robot.pulleys.axis, dtype=float)
+    )
+    k = -axis
+    towards = robot.a.mean(axis=0) - robot.a
+    e_ref = towards - np.sum(towards * k, axis=1, keepdims=True) * k
+    norm = np.linalg.norm(e_ref, axis=1)
+    for i in np.nonzero(norm < 1e-9)[0]:
+        trial = np.eye(3)[int(np.argmin(np.abs(k[i])))]
+        e_ref[i] = trial - float(trial @ k[i]) * k[i]
+        norm[i] = np.linalg.norm(e_ref[i])
+    return k, e_ref / norm[:, None]
+
+
+def pulley_geometry(a: Any, k: Any, e_ref: Any, radius: Any, anchor: Any) -> tuple[Any, ...]:
+    """One cable over a swivelling pulley (docs/workspace.md#pulleys), symbolically.
+
+    The cable runs from the winch along the swivel axis, meets the pulley at the exit
+    point A (``a``), travelling along ``k``; the pulley (``radius`` r) swivels about the
+    line (A, k) so that its plane holds the anchor B (``anchor``): its centre is
+    M = A + r e_r, with e_r the unit normal of k towards B (``e_ref`` when B is on the
+    axis). The cable wraps the angle beta on the pulley and leaves it at the tangent
+    point C towards B. Works on CasADi SX or MX expressions (3-vectors and scalars).
+
+    Returns:
+        (c, length, u, beta, free): the tangent point C [m], the cable length r beta +
+        |C - B| [m], the unit vector u from B towards C [-], the wrap angle beta [rad]
+        and the free length |C - B| [m].
+    """
+    d0 = anchor - a
+    along = ca.dot(d0, k)
+    perp = d0 - along * k
+    h = ca.norm_2(perp)
+    ok = h > PULLEY_SINGULAR
+    e_r = ca.if_else(ok, perp, e_ref) / ca.if_else(ok, h, 1.0)
+    d_r = ca.dot(d0, e_r) - radius  # B - M along e_r
+    free = ca.sqrt(ca.fmax(d_r * d_r + along * along - radius * radius, 0.0))
+    beta = 0.5 * np.pi + ca.atan2(-along, d_r) + ca.atan2(radius, free)
+    cb, sb = ca.cos(beta), ca.sin(beta)
+    c = a + radius * ((1.0 - cb) * e_r + sb * k)
+    u = -(sb * e_r + cb * k)  # minus the direction of travel from C to B
+    return c, radius * beta + free, u, beta, free
+
+
+def _cable_statics(
+    a: Any, b: Any, p: ca.SX, rot: ca.SX, pulleys: tuple | None = None
+) -> tuple[ca.SX, list, list]:
     """W (6 x m), the cable lengths and unit vectors u_i of cables from the exit points
     ``a`` (3 x m, base frame) to the anchors ``b`` (3 x m, platform frame) at position
     ``p`` and rotation ``rot``: column i of W is [u_i; (R b_i) x u_i] (docs/conventions.md).
+    ``pulleys`` is None (point exit points) or ``(radius (m,), k (3 x m), e_ref (3 x m))``
+    (:func:`pulley_frames`): a cable of radius > 0 goes over its swivelling pulley
+    (:func:`pulley_geometry`), one of radius 0 leaves from its point as without pulleys.
     Shared by :class:`Model` (numbers) and :class:`ParametricModel` (symbols)."""
     cols_w, lengths, units = [], [], []
     for i in range(a.shape[1]):
         rb = rot @ b[:, i]
-        li = a[:, i] - p - rb
-        ni = ca.norm_2(li)
-        ui = li / ni
+        if pulleys is not None and float(pulleys[0][i]) > 0:
+            radius, k, e_ref = pulleys
+            _, ni, ui, _, _ = pulley_geometry(
+                a[:, i], k[:, i], e_ref[:, i], float(radius[i]), p + rb
+            )
+        else:
+            li = a[:, i] - p - rb
+            ni = ca.norm_2(li)
+            ui = li / ni
         cols_w.append(ca.vertcat(ui, ca.cross(rb, ui)))
         lengths.append(ni)
         units.append(ui)
     return ca.horzcat(*cols_w), lengths, units
+
+
+def _pulley_args(robot: Robot) -> tuple | None:
+    """The ``pulleys`` argument of :func:`_cable_statics` for ``robot`` (None without)."""
+    if robot.pulleys is None:
+        return None
+    k, e_ref = pulley_frames(robot)
+    return (np.asarray(robot.pulleys.radius, dtype=float), ca.DM(k.T), ca.DM(e_ref.T))
 
 
 def _tda_outputs(w_mat: ca.SX, w_g: ca.SX, w_add: ca.SX, g_on: ca.SX) -> list[ca.SX]:
@@ -360,7 +443,7 @@ class Model:
         rot = _rotation_sym(x[3], x[4], x[5])
         a = ca.DM(robot.a.T)  # 3 x m
         b = ca.DM(robot.b.T)
-        w_mat, lengths, units = _cable_statics(a, b, p, rot)  # W: 6 x m
+        w_mat, lengths, units = _cable_statics(a, b, p, rot, _pulley_args(robot))  # 6 x m
         force = ca.DM([0.0, 0.0, -robot.mass * robot.gravity])
         rc = rot @ ca.DM(robot.com)
         w_g = ca.vertcat(force, ca.cross(rc, force))
@@ -502,10 +585,55 @@ class Model:
         (lengths,) = self._lengths(as_poses(poses))
         return lengths
 
+    def exit_points(self, poses: object) -> tuple[np.ndarray, np.ndarray]:
+        """Where each cable's straight, free segment starts, and its length, at poses.
+
+        Returns ``(c, free)``: the points C_i (N, m, 3) [m] where the cables leave their
+        pulleys (docs/workspace.md#pulleys), and the free lengths |C_i - B_i| (N, m) [m].
+        Without pulleys C_i = A_i and the free length is the cable length.
+        """
+        x = as_poses(poses)
+        m = self.m
+        if self.robot.pulleys is None:
+            return np.broadcast_to(self.robot.a, (x.shape[0], m, 3)).copy(), self.cable_lengths(x)
+        evaluator = self.__dict__.get("_exits")
+        if evaluator is None:
+            evaluator = self._exits = _Evaluator(
+                _exits_function(self.robot), [6], [3 * m, m], CHUNK
+            )
+        c_flat, free = evaluator(x)
+        return c_flat.reshape(-1, m, 3), free
+
     def wrench_jacobian(self, poses: object) -> np.ndarray:
         """dW/dx, (N, 6, m, 6): entry [k, r, j, c] = d W[r, j] / d x_c at pose k."""
         (dw,) = self._dW(as_poses(poses))
         return dw.reshape(-1, 6, self.m, 6)
+
+
+def _exits_function(robot: Robot) -> ca.Function:
+    """x -> (C_i flattened (3 m), free lengths (m)) of :meth:`Model.exit_points` (SX)."""
+    x = ca.SX.sym("x", 6)
+    p = x[0:3]
+    rot = _rotation_sym(x[3], x[4], x[5])
+    radius, k, e_ref = _pulley_args(robot)  # type: ignore[misc]
+    points, frees = [], []
+    for i in range(robot.m):
+        a_i = ca.DM(robot.a[i])
+        anchor = p + rot @ ca.DM(robot.b[i])
+        if radius[i] > 0:
+            c, _, _, _, free = pulley_geometry(a_i, k[:, i], e_ref[:, i], float(radius[i]), anchor)
+        else:
+            c, free = a_i, ca.norm_2(a_i - anchor)
+        points.append(c)
+        frees.append(free)
+    dense = ca.densify
+    return ca.Function(
+        "cdpr_exits",
+        [x],
+        [dense(ca.vertcat(*points)), dense(ca.vertcat(*frees))],
+        ["x"],
+        ["c", "free"],
+    )
 
 
 _MODELS: OrderedDict[tuple[str, bool], Model] = OrderedDict()
@@ -657,6 +785,11 @@ class ParametricModel:
         if robot.m != self.m:
             raise InputError(
                 f"robot {robot.name} has {robot.m} cables; this parametric model has {self.m}"
+            )
+        if robot.pulleys is not None:
+            raise InputError(
+                f"robot {robot.name} has pulleys: the parametric model (design sweeps) has "
+                "point exit points only; use get_model(robot) for a robot with pulleys"
             )
         return _BoundModel(self, robot)
 
