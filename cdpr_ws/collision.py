@@ -559,8 +559,9 @@ def contact_ranges(
 ) -> ContactRanges:
     """Fractions of each cable that lie in a human-reachable height band, at poses.
 
-    The cable i runs straight from A_i = robot.a[i] to B_i = p + R b_i (from
-    :func:`cdpr_ws.model.get_model`: B_i = A_i - l_i u_i), so the height at fraction x is
+    The cable i runs straight from A_i = robot.a[i] (with a pulley: from the point C_i
+    where it leaves the pulley, :meth:`cdpr_ws.model.Model.exit_points`) to B_i = p + R
+    b_i (B_i = A_i - l_i u_i, l_i the free length), so the height at fraction x is
     z(x) = z_A + x (z_B - z_A); the reachable set is {x in [0, 1] : z_lo <= z(x) <= z_hi},
     shrunk by ``end_margin`` metres at each end (a hand cannot press the free cable at its
     pulley or at the platform; ASSUMPTION, default 0.1 m, about one hand breadth).
@@ -582,11 +583,14 @@ def contact_ranges(
     if not math.isfinite(end_margin) or end_margin < 0:
         raise InputError(f"end_margin must be a finite distance >= 0 [m], got {end_margin!r}")
     single = np.ndim(poses) == 1
-    st = get_model(robot).statics(poses)
-    length = st.lengths  # (N, m)
-    a = robot.a[None, :, :]
-    b_pts = a - length[..., None] * st.u  # (N, m, 3)
-    za = np.broadcast_to(robot.a[None, :, 2], length.shape)
+    model = get_model(robot)
+    st = model.statics(poses)
+    if robot.pulleys is None:
+        exits, length = np.broadcast_to(robot.a, st.u.shape), st.lengths
+    else:  # the free segments start at C_i, where the cables leave their pulleys
+        exits, length = model.exit_points(poses)
+    b_pts = exits - length[..., None] * st.u  # (N, m, 3)
+    za = exits[..., 2]
     zb = b_pts[..., 2]
     dz = zb - za
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -49,7 +49,7 @@ from functools import lru_cache
 import numpy as np
 
 from .errors import InputError
-from .model import as_poses, rotation_matrix
+from .model import as_poses, get_model, rotation_matrix
 from .robot import Robot
 
 __all__ = [
@@ -245,7 +245,11 @@ def _cables(robot: Robot, x: np.ndarray) -> _Cables:
             + b[:, 1:2] * rot[None, :, k, 1]
             + b[:, 2:3] * rot[None, :, k, 2]
         )
-    dd = a.T[:, :, None] - bb
+    if robot.pulleys is None:
+        dd = a.T[:, :, None] - bb
+    else:  # the free segments start where the cables leave their pulleys
+        exits, _ = get_model(robot).exit_points(x)  # (n, m, 3)
+        dd = np.transpose(exits, (2, 1, 0)) - bb
     return _Cables(rot=rot, bb=bb, dd=dd, lengths=np.sqrt(_dot(dd, dd)))
 
 

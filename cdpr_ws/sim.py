@@ -41,7 +41,7 @@ import numpy as np
 from .control import Controller
 from .drive import DEFAULT_DRUM_TO_EXIT, WinchModel
 from .errors import InputError, UnknownNameError
-from .model import compile_or_keep, rotation_matrix
+from .model import _pulley_args, compile_or_keep, pulley_geometry, rotation_matrix
 from .robot import Robot
 
 __all__ = [
@@ -601,14 +601,37 @@ class Plant:
             q, qd, dl = st[18 : 18 + m], st[18 + m : 18 + 2 * m], st[18 + 2 * m : 18 + 3 * m]
             return pc, vc, Rv, w, q, qd, dl
 
+        pulleys = _pulley_args(robot)
+
+        def exits(pc, Rv):
+            """Where the free segments start (3 x m) and the drum-to-exit lengths plus
+            the arcs wrapped on the pulleys (1 x m), docs/workspace.md#pulleys."""
+            if pulleys is None:
+                return A, ld
+            radius, k, e_ref = pulleys
+            R = ca.reshape(Rv, 3, 3).T
+            cols, arcs = [], []
+            for i in range(m):
+                if radius[i] > 0:
+                    c, _, _, beta, _ = pulley_geometry(
+                        A[:, i], k[:, i], e_ref[:, i], float(radius[i]), pc + R @ bc[:, i]
+                    )
+                    cols.append(c)
+                    arcs.append(float(radius[i]) * beta)
+                else:
+                    cols.append(A[:, i])
+                    arcs.append(MX(0.0))
+            return ca.horzcat(*cols), ld + ca.horzcat(*arcs)
+
         def cables(st, value):
             pc, vc, Rv, w, q, qd, dl = unpack(st)
+            A_free, ld_free = exits(pc, Rv)
             T, F_h, dnew, F_B, M_B, res = cable(
-                A,
+                A_free,
                 bc,
                 Lz.T,
                 rd.T,
-                ld,
+                ld_free,
                 pc,
                 vc,
                 Rv,
@@ -679,6 +702,8 @@ class Plant:
             [s, mode, xf, nn, p0, val, es_in, Lz],
             [T_s, ca.sqrt(ca.sum1(F_hs * F_hs)).T, F_hs, wrench, d_s, res_s],
         )
+        A_s, ld_s = exits(s[0:3], s[6:15])
+        self._f_exits = ca.Function("cdpr_plant_exits", [s], [A_s.T, (ld_s - ld).T])
         funs = [f_period, f_sense]
         self.codegen_used = False
         if cfg.codegen:
@@ -772,6 +797,14 @@ class Plant:
         """Platform anchor points B_i in the base frame (m, 3) [m]."""
         R = state[6:15].reshape(3, 3)
         return state[0:3] + (self.robot.b - self.com) @ R.T
+
+    def exit_points(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where the cables leave their pulleys, C_i (m, 3) [m] (A_i without pulleys),
+        and the arcs wrapped on the pulleys (m,) [m] (0 without), at a state."""
+        if self.robot.pulleys is None:
+            return np.array(self.robot.a, dtype=float), np.zeros(self.m)
+        c, arc = self._f_exits(np.asarray(state, dtype=float))
+        return np.array(c), np.array(arc).reshape(-1)
 
     # ------------------------------------------------------------------ evaluation
     def advance(
@@ -933,7 +966,8 @@ class Plant:
         kin = 0.5 * self.mass * float(v @ v) + 0.5 * float(w @ iw @ w)
         pot = self.mass * self.robot.gravity * float(state[2])
         B = self.anchors(state)
-        lengths = np.linalg.norm(self.robot.a - B, axis=1)
+        exits, arcs = self.exit_points(state)
+        lengths = np.linalg.norm(exits - B, axis=1) + arcs
         q = state[18 : 18 + m]
         es, lz = self.run_parameters()
         l0 = lz - self.winch.drum_radius * q
@@ -1377,7 +1411,7 @@ class _Hands:
             if not self.started[ci]:
                 self.started[ci] = True
                 B = self.plant.anchors(state)[i]
-                A = self.robot.a[i]
+                A = self.plant.exit_points(state)[0][i]
                 carr["x"][i] = c.x
                 carr["n"][i] = _default_direction(A, B) if c.direction is None else c.direction
                 carr["p0"][i] = A + c.x * (B - A)

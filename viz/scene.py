@@ -18,7 +18,7 @@ import numpy as np
 import viser
 import viser.transforms as vtf
 
-from cdpr_ws.model import rotation_matrix
+from cdpr_ws.model import get_model, rotation_matrix
 from cdpr_ws.robot import Robot
 
 from .colors import INFEASIBLE_COLOR, display_colors, tension_colors
@@ -74,8 +74,12 @@ def anchor_points(robot: Robot, pose: np.ndarray) -> np.ndarray:
 
 
 def cable_segments(robot: Robot, pose: np.ndarray) -> np.ndarray:
-    """Cable i as the segment [A_i, B_i], (m, 2, 3) [m]."""
-    return np.stack([robot.a, anchor_points(robot, pose)], axis=1)
+    """Cable i as the segment [A_i, B_i], (m, 2, 3) [m]; with pulleys its free segment
+    [C_i, B_i] from the point where it leaves its pulley (docs/workspace.md#pulleys)."""
+    start = robot.a
+    if robot.pulleys is not None:
+        start = get_model(robot).exit_points(pose)[0][0]
+    return np.stack([start, anchor_points(robot, pose)], axis=1)
 
 
 def pose_transform(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
