@@ -48,6 +48,7 @@ from .rotation import rotation_matrix
 
 __all__ = [
     "PARAM_LAYOUT",
+    "PULLEY_PARAM_LAYOUT",
     "CodegenWarning",
     "Model",
     "ParametricModel",
@@ -357,16 +358,19 @@ def _cable_statics(
     ``p`` and rotation ``rot``: column i of W is [u_i; (R b_i) x u_i] (docs/conventions.md).
     ``pulleys`` is None (point exit points) or ``(radius (m,), k (3 x m), e_ref (3 x m))``
     (:func:`pulley_frames`): a cable of radius > 0 goes over its swivelling pulley
-    (:func:`pulley_geometry`), one of radius 0 leaves from its point as without pulleys.
+    (:func:`pulley_geometry`), one of radius 0 leaves from its point as without pulleys;
+    with a symbolic radius (SX, the parametric model) every cable takes the pulley
+    formula, which at r = 0 is the point model up to rounding.
     Shared by :class:`Model` (numbers) and :class:`ParametricModel` (symbols)."""
     cols_w, lengths, units = [], [], []
     for i in range(a.shape[1]):
         rb = rot @ b[:, i]
-        if pulleys is not None and float(pulleys[0][i]) > 0:
+        if pulleys is not None and (
+            isinstance(pulleys[0], ca.SX) or float(pulleys[0][i]) > 0
+        ):  # a numeric radius 0 is no pulley; a symbolic one takes the pulley formula
             radius, k, e_ref = pulleys
-            _, ni, ui, _, _ = pulley_geometry(
-                a[:, i], k[:, i], e_ref[:, i], float(radius[i]), p + rb
-            )
+            r_i = radius[i] if isinstance(radius, ca.SX) else float(radius[i])
+            _, ni, ui, _, _ = pulley_geometry(a[:, i], k[:, i], e_ref[:, i], r_i, p + rb)
         else:
             li = a[:, i] - p - rb
             ni = ca.norm_2(li)
@@ -666,17 +670,27 @@ PARAM_LAYOUT = ("a", "b", "com", "mass", "gravity")
 (m x 3, row-major) [m], anchor points ``b`` (m x 3, row-major) [m], centre of mass
 ``com`` (3,) [m], ``mass`` [kg], ``gravity`` [m/s^2]; 6 m + 5 numbers."""
 
+PULLEY_PARAM_LAYOUT = (*PARAM_LAYOUT, "pulley_radius", "pulley_k", "pulley_e_ref")
+"""The geometry vector of a pulley family (``ParametricModel(m, pulleys=True)``):
+:data:`PARAM_LAYOUT`, then the radii (m,) [m], and the directions ``k`` and ``e_ref``
+of :func:`pulley_frames` (m x 3 each, row-major) [-]; 13 m + 5 numbers."""
 
-def robot_parameters(robot: Robot) -> np.ndarray:
-    """The geometry vector ``q`` (6 m + 5,) of ``robot`` in :data:`PARAM_LAYOUT` order."""
-    return np.concatenate(
-        [
-            np.asarray(robot.a, dtype=float).reshape(-1),
-            np.asarray(robot.b, dtype=float).reshape(-1),
-            np.asarray(robot.com, dtype=float).reshape(-1),
-            [float(robot.mass), float(robot.gravity)],
-        ]
-    )
+
+def robot_parameters(robot: Robot, *, pulleys: bool = False) -> np.ndarray:
+    """The geometry vector ``q`` of ``robot``: (6 m + 5,) in :data:`PARAM_LAYOUT` order,
+    or with ``pulleys`` (13 m + 5,) in :data:`PULLEY_PARAM_LAYOUT` order (radii 0 and
+    the default axis for a robot without pulleys)."""
+    parts = [
+        np.asarray(robot.a, dtype=float).reshape(-1),
+        np.asarray(robot.b, dtype=float).reshape(-1),
+        np.asarray(robot.com, dtype=float).reshape(-1),
+        [float(robot.mass), float(robot.gravity)],
+    ]
+    if pulleys:
+        k, e_ref = pulley_frames(robot)
+        radius = np.zeros(robot.m) if robot.pulleys is None else robot.pulleys.radius
+        parts += [np.asarray(radius, dtype=float), k.reshape(-1), e_ref.reshape(-1)]
+    return np.concatenate(parts)
 
 
 class _BoundEvaluator:
@@ -704,27 +718,44 @@ class ParametricModel:
     or compilation. :meth:`bind` gives a :class:`Model` of one robot of the family that
     evaluates through it.
 
-    Build it with :func:`get_parametric_model` (one per m and codegen flag per process).
+    Build it with :func:`get_parametric_model` (one per m, codegen flag and pulley flag
+    per process).
 
     Args:
         m: number of cables.
         codegen: compile the functions to C (cached on disk as for :class:`Model`).
+        pulleys: a family of robots with swivelling pulleys: ``q`` follows
+            :data:`PULLEY_PARAM_LAYOUT` and every cable takes the pulley formula (radius
+            0: the point model up to rounding). Without, :data:`PARAM_LAYOUT`, and only
+            robots without pulleys bind.
     """
 
-    def __init__(self, m: int, *, codegen: bool = False, chunk: int = CHUNK) -> None:
+    def __init__(
+        self, m: int, *, codegen: bool = False, chunk: int = CHUNK, pulleys: bool = False
+    ) -> None:
         if int(m) < 7:
             raise InputError(f"a parametric model needs m >= 7 cables, got {m}")
         m = int(m)
         self.m = m
+        self.pulleys = bool(pulleys)
         x = ca.SX.sym("x", 6)
-        q = ca.SX.sym("q", 6 * m + 5)
+        nq = (13 if self.pulleys else 6) * m + 5
+        q = ca.SX.sym("q", nq)
         p = x[0:3]
         rot = _rotation_sym(x[3], x[4], x[5])
         a = ca.reshape(q[0 : 3 * m], 3, m)  # column i is a_i (q holds a row-major)
         b = ca.reshape(q[3 * m : 6 * m], 3, m)
         com = q[6 * m : 6 * m + 3]
         mass, gravity = q[6 * m + 3], q[6 * m + 4]
-        w_mat, lengths, units = _cable_statics(a, b, p, rot)
+        pulley_q = None
+        if self.pulleys:
+            start = 6 * m + 5
+            pulley_q = (
+                q[start : start + m],
+                ca.reshape(q[start + m : start + 4 * m], 3, m),
+                ca.reshape(q[start + 4 * m : start + 7 * m], 3, m),
+            )
+        w_mat, lengths, units = _cable_statics(a, b, p, rot, pulley_q)
         force = ca.vertcat(0.0, 0.0, -mass * gravity)
         w_g = ca.vertcat(force, ca.cross(rot @ com, force))
         w_flat = ca.reshape(w_mat.T, 6 * m, 1)
@@ -756,7 +787,7 @@ class ParametricModel:
         self.codegen_path: Path | None = None
         if codegen:
             funs = [self.f_statics, self.f_dW, self.f_lengths, self.f_tda]
-            compiled = compile_functions(funs, f"param{m}")
+            compiled = compile_functions(funs, f"param{m}{'p' if self.pulleys else ''}")
             if compiled is None:
                 warnings.warn(
                     f"cdpr_ws: the generated C code of the {m}-cable parametric model could "
@@ -770,7 +801,6 @@ class ParametricModel:
                     compiled
                 )
                 self.codegen_used = True
-        nq = 6 * m + 5
         r = m - 6
         self._statics = _Evaluator(self.f_statics, [6, nq], [6 * m, 6, m, 3 * m], chunk)
         self._dW = _Evaluator(self.f_dW, [6, nq], [36 * m], chunk)
@@ -786,10 +816,12 @@ class ParametricModel:
             raise InputError(
                 f"robot {robot.name} has {robot.m} cables; this parametric model has {self.m}"
             )
-        if robot.pulleys is not None:
+        if (robot.pulleys is not None) != self.pulleys:
             raise InputError(
-                f"robot {robot.name} has pulleys: the parametric model (design sweeps) has "
-                "point exit points only; use get_model(robot) for a robot with pulleys"
+                f"robot {robot.name} has pulleys: bind it to a pulley family "
+                "(get_parametric_model(m, pulleys=True))"
+                if robot.pulleys is not None
+                else f"robot {robot.name} has no pulleys: bind it to a family without"
             )
         return _BoundModel(self, robot)
 
@@ -798,7 +830,7 @@ class _BoundModel(Model):
     """A :class:`Model` of one robot evaluated through a :class:`ParametricModel`."""
 
     def __init__(self, family: ParametricModel, robot: Robot) -> None:  # no super(): no build
-        q = robot_parameters(robot)
+        q = robot_parameters(robot, pulleys=family.pulleys)
         self.robot = robot
         self.family = family
         self.codegen_used = family.codegen_used
@@ -809,16 +841,17 @@ class _BoundModel(Model):
         self._tda = _BoundEvaluator(family._tda, q)  # type: ignore[assignment]
 
 
-_FAMILIES: dict[tuple[int, bool], ParametricModel] = {}
+_FAMILIES: dict[tuple[int, bool, bool], ParametricModel] = {}
 
 
-def get_parametric_model(m: int, *, codegen: bool = True) -> ParametricModel:
-    """The process's :class:`ParametricModel` of m-cable robots (built on first use)."""
-    key = (int(m), bool(codegen))
+def get_parametric_model(m: int, *, codegen: bool = True, pulleys: bool = False) -> ParametricModel:
+    """The process's :class:`ParametricModel` of m-cable robots, with or without pulleys
+    (built on first use)."""
+    key = (int(m), bool(codegen), bool(pulleys))
     with _MODELS_LOCK:
         family = _FAMILIES.get(key)
         if family is None:
-            family = _FAMILIES[key] = ParametricModel(m, codegen=codegen)
+            family = _FAMILIES[key] = ParametricModel(m, codegen=codegen, pulleys=pulleys)
         return family
 
 
@@ -829,7 +862,8 @@ def use_parametric_model(robot: Robot, *, codegen: bool = True) -> Model:
     Every analysis that goes through ``get_model`` (``compute_workspace``,
     ``classify_poses``, ...) then evaluates ``robot`` with no code generation of its own.
     """
-    model = get_parametric_model(robot.m, codegen=codegen).bind(robot)
+    family = get_parametric_model(robot.m, codegen=codegen, pulleys=robot.pulleys is not None)
+    model = family.bind(robot)
     key = (robot.digest(), codegen)
     with _MODELS_LOCK:
         _MODELS[key] = model

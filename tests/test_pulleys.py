@@ -337,9 +337,20 @@ def test_classification_uses_the_pulley_wrench_matrix(mixed):
     assert 0 < res.sfw.sum() < len(poses)  # both answers occur
 
 
-def test_parametric_model_refuses_pulleys(craft_p):
-    with pytest.raises(InputError, match="pulleys"):
+def test_parametric_pulley_family_matches_each_robot(craft_p, mixed):
+    """One pulley family (radii and pulley frames as inputs) serves robots with different
+    pulleys, a cable without one included (its radius 0 in the family's formula)."""
+    family = get_parametric_model(8, codegen=False, pulleys=True)
+    for robot, poses in ((craft_p, POSES_CRAFT), (mixed, POSES_ASYM)):
+        bound, own = family.bind(robot), Model(robot)
+        a, b = bound.statics(poses), own.statics(poses)
+        np.testing.assert_allclose(a.W, b.W, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(a.lengths, b.lengths, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(bound.tda(poses)[2], own.tda(poses)[2], atol=1e-9)
+    with pytest.raises(InputError, match="pulley family"):
         get_parametric_model(8, codegen=False).bind(craft_p)
+    with pytest.raises(InputError, match="no pulleys"):
+        family.bind(load_robot("craft"))
 
 
 # -------------------------------------------------------------------- the robot file
