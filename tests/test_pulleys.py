@@ -474,3 +474,32 @@ def test_interference_and_contact_ranges_start_at_the_tangent_points(craft_p):
             for x in (ranges.x_min[n, i], ranges.x_max[n, i]):
                 z = exits[i, 2] + x * (anchors[i, 2] - exits[i, 2])
                 assert 0.5 - 1e-9 <= z <= 2.0 + 1e-9
+
+
+# ----------------------------------------------------------------------------- CLI
+def test_info_and_tensions_on_a_pulley_robot_file(tmp_path, capsys, mixed):
+    """A robot file with pulleys through the CLI: info lists them, tensions balances the
+    platform with the pulley model's W (checked with the numpy W)."""
+    import json
+
+    from cdpr_ws.cli import main
+
+    path = tmp_path / "pulleys.toml"
+    path.write_text(mixed.to_toml())
+    assert main(["info", "--robot", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "pulleys    cables 1, 2, 3, 4, 5, 6, 7: radius 20, 30, 40, 50, 60, 80 mm" in text
+    assert main(["info", "--robot", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    np.testing.assert_array_equal(out["pulleys"]["radius"], mixed.pulleys.radius)
+    pose = np.array([2.5, 2.0, 1.2, 0.05, -0.03, 0.1])  # in the SFW
+    args = ["tensions", "--robot", str(path), "--pose", *map(str, pose), "--json"]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["found"]
+    _, _, W = numpy_cables(mixed, pose)
+    w_g = get_model(mixed).gravity_wrench(pose)[0]
+    tau = np.array(out["tensions"])
+    np.testing.assert_allclose(W @ tau + w_g, 0.0, atol=1e-6)
+    _, _, w_bare = numpy_cables(asymmetric_robot(), pose)
+    assert np.abs(w_bare @ tau + w_g).max() > 1e-3  # the point model would not balance
