@@ -7,8 +7,9 @@ pulley plane turns about the post to face the anchor), classifies CRAFT's defaul
 at ``--step`` (default 0.05 m) with and without the pulleys, and prints the Markdown
 tables of docs/workspace.md ("Pulleys"): per set, the points and volumes without and
 with the pulleys, the relative change, and the poses that change class (gained, lost);
-the heights of the SFW's poses and of those that change class; and, over the SFW, the
-wrapped arcs and how far the cables' tangent points move from the exit points.
+the heights of the SFW's poses and of those that change class; over the SFW, the
+wrapped arcs and how far the cables' tangent points move from the exit points; and the
+classification time with and without the pulleys, measured in the same run.
 It writes ``pulley_effect.json`` into ``--out`` (default ``out/pulley_effect/``).
 
 Usage::
@@ -20,6 +21,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -48,10 +52,15 @@ def main(argv: list[str] | None = None) -> dict:
     pulleys = with_pulleys(point, args.radius)
     grid = Grid.default(point, args.step)
     kinds = ["sfw"] + [f"rsfw_{k}" for k in range(1, point.m + 1)]
-    res = {
-        name: compute_workspace(robot, grid, kinds, margins=False, release_map=False)
-        for name, robot in (("point", point), ("pulleys", pulleys))
-    }
+    res, seconds = {}, {}
+    for name, robot in (("point", point), ("pulleys", pulleys)):
+        compute_workspace(robot, Grid.default(point, 0.5), kinds)  # compile first
+        best = math.inf
+        for _ in range(3):  # the best of 3 warm runs: the machine is shared
+            t0 = time.perf_counter()
+            res[name] = compute_workspace(robot, grid, kinds, margins=False, release_map=False)
+            best = min(best, time.perf_counter() - t0)
+        seconds[name] = best
     rows = []
     z = grid.positions()[:, 2]
     heights = {}
@@ -87,6 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
         "grid_points": grid.n_points,
         "rows": rows,
         "sfw_heights": heights,
+        "seconds": seconds,
         "arc": [float(arcs.min()), float(arcs.max())],
         "wrap_angle": [float(arcs.min() / args.radius), float(arcs.max() / args.radius)],
         "exit_rise": [float(shift[..., 2].min()), float(shift[..., 2].max())],
@@ -126,6 +136,12 @@ def main(argv: list[str] | None = None) -> dict:
         f"{1000 * report['exit_rise'][1]:.1f} mm above its exit point and "
         f"{1000 * report['exit_horizontal'][0]:.1f} to "
         f"{1000 * report['exit_horizontal'][1]:.1f} mm away from it horizontally."
+    )
+    print(
+        f"\nClassification time (sfw and the 8 rsfw_k, compiled model, best of 3 warm runs, "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores): point exits "
+        f"{seconds['point']:.2f} s, pulleys {seconds['pulleys']:.2f} s "
+        f"({seconds['pulleys'] / seconds['point']:.2f}x)."
     )
     return report
 
