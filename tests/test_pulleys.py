@@ -503,3 +503,19 @@ def test_info_and_tensions_on_a_pulley_robot_file(tmp_path, capsys, mixed):
     np.testing.assert_allclose(W @ tau + w_g, 0.0, atol=1e-6)
     _, _, w_bare = numpy_cables(asymmetric_robot(), pose)
     assert np.abs(w_bare @ tau + w_g).max() > 1e-3  # the point model would not balance
+
+
+def test_saved_workspace_carries_the_pulleys(tmp_path, mixed):
+    """A saved result reloads into the robot with its pulleys (the stored TOML text)."""
+    from cdpr_ws.workspace import Grid, compute_workspace, load_workspace
+
+    grid = Grid.from_box((1.5, 3.5, 1.0, 3.0, 0.5, 1.5), 0.5)
+    res = compute_workspace(mixed, grid, ["sfw"], codegen=False, release_map=False)
+    res.save(tmp_path / "ws", meshes=False)
+    back = load_workspace(tmp_path / "ws").robot()
+    np.testing.assert_array_equal(back.pulleys.radius, mixed.pulleys.radius)
+    assert back.digest() == mixed.digest()
+    poses = grid.poses()
+    np.testing.assert_array_equal(
+        res.mask("sfw").ravel(), classify_poses(mixed, poses, codegen=False).sfw
+    )
