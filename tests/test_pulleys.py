@@ -519,3 +519,24 @@ def test_saved_workspace_carries_the_pulleys(tmp_path, mixed):
     np.testing.assert_array_equal(
         res.mask("sfw").ravel(), classify_poses(mixed, poses, codegen=False).sfw
     )
+
+
+def test_controller_winds_the_pulley_lengths(craft_p):
+    """The controller's desired drum angles come from the model's symbolic lengths, so
+    they wind the arc too: checked against the numpy lengths (wrapped arc included)."""
+    from cdpr_ws.control import ControllerConfig, _ControlLaw
+    from cdpr_ws.drive import WinchModel
+
+    robot = craft_p
+    winch = WinchModel.from_robot(robot)
+    cfg = ControllerConfig(codegen=False)
+    law = _ControlLaw(robot, winch, cfg, np.full(robot.m, 10.0))
+    pose = np.array([1.8, 2.1, 1.2, 0.02, -0.01, 0.03])
+    tau = np.linspace(10.0, 40.0, robot.m)
+    zero6, zero_m, one_m = np.zeros(6), np.zeros(robot.m), np.ones(robot.m)
+    out = law(pose, zero6, zero6, tau, zero_m, zero_m, zero_m, one_m, one_m)
+    lengths, _, _ = numpy_cables(robot, pose)
+    stretch = 1.0 + tau / winch.es if cfg.elastic_compensation else 1.0
+    q_d = (winch.length_zero - (lengths + winch.drum_to_exit) / stretch) / winch.drum_radius
+    np.testing.assert_allclose(out[4], lengths, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out[1], q_d, rtol=0, atol=1e-9)
