@@ -10,6 +10,10 @@ Symbols (paper section 3.1):
     * ``l_i = a_i - p - R b_i``: vector from the platform anchor B_i to the exit point
       A_i [m]; its norm is the cable length [m];
     * ``u_i = l_i / |l_i|``: unit vector from B_i towards A_i;
+    * with a swivelling pulley (``robot.pulleys``, docs/workspace.md#pulleys) the cable
+      leaves the pulley at the tangent point C_i, the length is ``r_i beta_i + |C_i - B_i|``
+      (wrapped arc plus free segment) and ``u_i`` points from B_i towards C_i
+      (:func:`pulley_geometry`);
     * ``W``: wrench matrix (6 x m), column i is ``[u_i; (R b_i) x u_i]`` (moments about
       the platform origin P, expressed in the base frame);
     * ``w_g``: gravity wrench on the platform (6,), ``[m g; (R c) x m g]`` with
@@ -44,6 +48,7 @@ from .rotation import rotation_matrix
 
 __all__ = [
     "PARAM_LAYOUT",
+    "PULLEY_PARAM_LAYOUT",
     "CodegenWarning",
     "Model",
     "ParametricModel",
@@ -52,6 +57,8 @@ __all__ = [
     "compile_or_keep",
     "get_model",
     "get_parametric_model",
+    "pulley_frames",
+    "pulley_geometry",
     "robot_parameters",
     "rotation_matrix",
     "use_parametric_model",
@@ -285,21 +292,101 @@ def compile_or_keep(funs: list[ca.Function], tag: str) -> tuple[list[ca.Function
     return list(compiled[0]), True
 
 
-def _cable_statics(a: Any, b: Any, p: ca.SX, rot: ca.SX) -> tuple[ca.SX, list, list]:
+PULLEY_SINGULAR = 1e-12
+"""Distance [m] of an anchor from its pulley's swivel axis below which the swivel angle
+is taken from the pulley's reference direction (:func:`pulley_frames`)."""
+
+
+def pulley_frames(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Per cable, ``k`` (m, 3), the direction in which the cable runs into its pulley
+    (minus the swivel axis), and ``e_ref`` (m, 3), a unit vector normal to ``k``: the
+    direction the pulley faces when its anchor lies on the swivel axis (where the swivel
+    angle is undefined). ``e_ref`` points from the axis towards the exit points' centroid
+    (the frame's middle), or along any normal of ``k`` when the centroid is on the axis.
+    Rows of cables without a pulley are computed all the same (unused)."""
+    axis = (
+        np.tile([0.0, 0.0, -1.0], (robot.m, 1))
+        if robot.pulleys is None
+        else np.asarray(robot.pulleys.axis, dtype=float)
+    )
+    k = -axis
+    towards = robot.a.mean(axis=0) - robot.a
+    e_ref = towards - np.sum(towards * k, axis=1, keepdims=True) * k
+    norm = np.linalg.norm(e_ref, axis=1)
+    for i in np.nonzero(norm < 1e-9)[0]:
+        trial = np.eye(3)[int(np.argmin(np.abs(k[i])))]
+        e_ref[i] = trial - float(trial @ k[i]) * k[i]
+        norm[i] = np.linalg.norm(e_ref[i])
+    return k, e_ref / norm[:, None]
+
+
+def pulley_geometry(a: Any, k: Any, e_ref: Any, radius: Any, anchor: Any) -> tuple[Any, ...]:
+    """One cable over a swivelling pulley (docs/workspace.md#pulleys), symbolically.
+
+    The cable runs from the winch along the swivel axis, meets the pulley at the exit
+    point A (``a``), travelling along ``k``; the pulley (``radius`` r) swivels about the
+    line (A, k) so that its plane holds the anchor B (``anchor``): its centre is
+    M = A + r e_r, with e_r the unit normal of k towards B (``e_ref`` when B is on the
+    axis). The cable wraps the angle beta on the pulley and leaves it at the tangent
+    point C towards B. Works on CasADi SX or MX expressions (3-vectors and scalars).
+
+    Returns:
+        (c, length, u, beta, free): the tangent point C [m], the cable length r beta +
+        |C - B| [m], the unit vector u from B towards C [-], the wrap angle beta [rad]
+        and the free length |C - B| [m].
+    """
+    d0 = anchor - a
+    along = ca.dot(d0, k)
+    perp = d0 - along * k
+    h = ca.norm_2(perp)
+    ok = h > PULLEY_SINGULAR
+    e_r = ca.if_else(ok, perp, e_ref) / ca.if_else(ok, h, 1.0)
+    d_r = ca.dot(d0, e_r) - radius  # B - M along e_r
+    free = ca.sqrt(ca.fmax(d_r * d_r + along * along - radius * radius, 0.0))
+    beta = 0.5 * np.pi + ca.atan2(-along, d_r) + ca.atan2(radius, free)
+    cb, sb = ca.cos(beta), ca.sin(beta)
+    c = a + radius * ((1.0 - cb) * e_r + sb * k)
+    u = -(sb * e_r + cb * k)  # minus the direction of travel from C to B
+    return c, radius * beta + free, u, beta, free
+
+
+def _cable_statics(
+    a: Any, b: Any, p: ca.SX, rot: ca.SX, pulleys: tuple | None = None
+) -> tuple[ca.SX, list, list]:
     """W (6 x m), the cable lengths and unit vectors u_i of cables from the exit points
     ``a`` (3 x m, base frame) to the anchors ``b`` (3 x m, platform frame) at position
     ``p`` and rotation ``rot``: column i of W is [u_i; (R b_i) x u_i] (docs/conventions.md).
+    ``pulleys`` is None (point exit points) or ``(radius (m,), k (3 x m), e_ref (3 x m))``
+    (:func:`pulley_frames`): a cable of radius > 0 goes over its swivelling pulley
+    (:func:`pulley_geometry`), one of radius 0 leaves from its point as without pulleys;
+    with a symbolic radius (SX, the parametric model) every cable takes the pulley
+    formula, which at r = 0 is the point model up to rounding.
     Shared by :class:`Model` (numbers) and :class:`ParametricModel` (symbols)."""
     cols_w, lengths, units = [], [], []
     for i in range(a.shape[1]):
         rb = rot @ b[:, i]
-        li = a[:, i] - p - rb
-        ni = ca.norm_2(li)
-        ui = li / ni
+        if pulleys is not None and (
+            isinstance(pulleys[0], ca.SX) or float(pulleys[0][i]) > 0
+        ):  # a numeric radius 0 is no pulley; a symbolic one takes the pulley formula
+            radius, k, e_ref = pulleys
+            r_i = radius[i] if isinstance(radius, ca.SX) else float(radius[i])
+            _, ni, ui, _, _ = pulley_geometry(a[:, i], k[:, i], e_ref[:, i], r_i, p + rb)
+        else:
+            li = a[:, i] - p - rb
+            ni = ca.norm_2(li)
+            ui = li / ni
         cols_w.append(ca.vertcat(ui, ca.cross(rb, ui)))
         lengths.append(ni)
         units.append(ui)
     return ca.horzcat(*cols_w), lengths, units
+
+
+def _pulley_args(robot: Robot) -> tuple | None:
+    """The ``pulleys`` argument of :func:`_cable_statics` for ``robot`` (None without)."""
+    if robot.pulleys is None:
+        return None
+    k, e_ref = pulley_frames(robot)
+    return (np.asarray(robot.pulleys.radius, dtype=float), ca.DM(k.T), ca.DM(e_ref.T))
 
 
 def _tda_outputs(w_mat: ca.SX, w_g: ca.SX, w_add: ca.SX, g_on: ca.SX) -> list[ca.SX]:
@@ -360,7 +447,7 @@ class Model:
         rot = _rotation_sym(x[3], x[4], x[5])
         a = ca.DM(robot.a.T)  # 3 x m
         b = ca.DM(robot.b.T)
-        w_mat, lengths, units = _cable_statics(a, b, p, rot)  # W: 6 x m
+        w_mat, lengths, units = _cable_statics(a, b, p, rot, _pulley_args(robot))  # 6 x m
         force = ca.DM([0.0, 0.0, -robot.mass * robot.gravity])
         rc = rot @ ca.DM(robot.com)
         w_g = ca.vertcat(force, ca.cross(rc, force))
@@ -502,10 +589,55 @@ class Model:
         (lengths,) = self._lengths(as_poses(poses))
         return lengths
 
+    def exit_points(self, poses: object) -> tuple[np.ndarray, np.ndarray]:
+        """Where each cable's straight, free segment starts, and its length, at poses.
+
+        Returns ``(c, free)``: the points C_i (N, m, 3) [m] where the cables leave their
+        pulleys (docs/workspace.md#pulleys), and the free lengths |C_i - B_i| (N, m) [m].
+        Without pulleys C_i = A_i and the free length is the cable length.
+        """
+        x = as_poses(poses)
+        m = self.m
+        if self.robot.pulleys is None:
+            return np.broadcast_to(self.robot.a, (x.shape[0], m, 3)).copy(), self.cable_lengths(x)
+        evaluator = self.__dict__.get("_exits")
+        if evaluator is None:
+            evaluator = self._exits = _Evaluator(
+                _exits_function(self.robot), [6], [3 * m, m], CHUNK
+            )
+        c_flat, free = evaluator(x)
+        return c_flat.reshape(-1, m, 3), free
+
     def wrench_jacobian(self, poses: object) -> np.ndarray:
         """dW/dx, (N, 6, m, 6): entry [k, r, j, c] = d W[r, j] / d x_c at pose k."""
         (dw,) = self._dW(as_poses(poses))
         return dw.reshape(-1, 6, self.m, 6)
+
+
+def _exits_function(robot: Robot) -> ca.Function:
+    """x -> (C_i flattened (3 m), free lengths (m)) of :meth:`Model.exit_points` (SX)."""
+    x = ca.SX.sym("x", 6)
+    p = x[0:3]
+    rot = _rotation_sym(x[3], x[4], x[5])
+    radius, k, e_ref = _pulley_args(robot)  # type: ignore[misc]
+    points, frees = [], []
+    for i in range(robot.m):
+        a_i = ca.DM(robot.a[i])
+        anchor = p + rot @ ca.DM(robot.b[i])
+        if radius[i] > 0:
+            c, _, _, _, free = pulley_geometry(a_i, k[:, i], e_ref[:, i], float(radius[i]), anchor)
+        else:
+            c, free = a_i, ca.norm_2(a_i - anchor)
+        points.append(c)
+        frees.append(free)
+    dense = ca.densify
+    return ca.Function(
+        "cdpr_exits",
+        [x],
+        [dense(ca.vertcat(*points)), dense(ca.vertcat(*frees))],
+        ["x"],
+        ["c", "free"],
+    )
 
 
 _MODELS: OrderedDict[tuple[str, bool], Model] = OrderedDict()
@@ -538,17 +670,27 @@ PARAM_LAYOUT = ("a", "b", "com", "mass", "gravity")
 (m x 3, row-major) [m], anchor points ``b`` (m x 3, row-major) [m], centre of mass
 ``com`` (3,) [m], ``mass`` [kg], ``gravity`` [m/s^2]; 6 m + 5 numbers."""
 
+PULLEY_PARAM_LAYOUT = (*PARAM_LAYOUT, "pulley_radius", "pulley_k", "pulley_e_ref")
+"""The geometry vector of a pulley family (``ParametricModel(m, pulleys=True)``):
+:data:`PARAM_LAYOUT`, then the radii (m,) [m], and the directions ``k`` and ``e_ref``
+of :func:`pulley_frames` (m x 3 each, row-major) [-]; 13 m + 5 numbers."""
 
-def robot_parameters(robot: Robot) -> np.ndarray:
-    """The geometry vector ``q`` (6 m + 5,) of ``robot`` in :data:`PARAM_LAYOUT` order."""
-    return np.concatenate(
-        [
-            np.asarray(robot.a, dtype=float).reshape(-1),
-            np.asarray(robot.b, dtype=float).reshape(-1),
-            np.asarray(robot.com, dtype=float).reshape(-1),
-            [float(robot.mass), float(robot.gravity)],
-        ]
-    )
+
+def robot_parameters(robot: Robot, *, pulleys: bool = False) -> np.ndarray:
+    """The geometry vector ``q`` of ``robot``: (6 m + 5,) in :data:`PARAM_LAYOUT` order,
+    or with ``pulleys`` (13 m + 5,) in :data:`PULLEY_PARAM_LAYOUT` order (radii 0 and
+    the default axis for a robot without pulleys)."""
+    parts = [
+        np.asarray(robot.a, dtype=float).reshape(-1),
+        np.asarray(robot.b, dtype=float).reshape(-1),
+        np.asarray(robot.com, dtype=float).reshape(-1),
+        [float(robot.mass), float(robot.gravity)],
+    ]
+    if pulleys:
+        k, e_ref = pulley_frames(robot)
+        radius = np.zeros(robot.m) if robot.pulleys is None else robot.pulleys.radius
+        parts += [np.asarray(radius, dtype=float), k.reshape(-1), e_ref.reshape(-1)]
+    return np.concatenate(parts)
 
 
 class _BoundEvaluator:
@@ -576,27 +718,44 @@ class ParametricModel:
     or compilation. :meth:`bind` gives a :class:`Model` of one robot of the family that
     evaluates through it.
 
-    Build it with :func:`get_parametric_model` (one per m and codegen flag per process).
+    Build it with :func:`get_parametric_model` (one per m, codegen flag and pulley flag
+    per process).
 
     Args:
         m: number of cables.
         codegen: compile the functions to C (cached on disk as for :class:`Model`).
+        pulleys: a family of robots with swivelling pulleys: ``q`` follows
+            :data:`PULLEY_PARAM_LAYOUT` and every cable takes the pulley formula (radius
+            0: the point model up to rounding). Without, :data:`PARAM_LAYOUT`, and only
+            robots without pulleys bind.
     """
 
-    def __init__(self, m: int, *, codegen: bool = False, chunk: int = CHUNK) -> None:
+    def __init__(
+        self, m: int, *, codegen: bool = False, chunk: int = CHUNK, pulleys: bool = False
+    ) -> None:
         if int(m) < 7:
             raise InputError(f"a parametric model needs m >= 7 cables, got {m}")
         m = int(m)
         self.m = m
+        self.pulleys = bool(pulleys)
         x = ca.SX.sym("x", 6)
-        q = ca.SX.sym("q", 6 * m + 5)
+        nq = (13 if self.pulleys else 6) * m + 5
+        q = ca.SX.sym("q", nq)
         p = x[0:3]
         rot = _rotation_sym(x[3], x[4], x[5])
         a = ca.reshape(q[0 : 3 * m], 3, m)  # column i is a_i (q holds a row-major)
         b = ca.reshape(q[3 * m : 6 * m], 3, m)
         com = q[6 * m : 6 * m + 3]
         mass, gravity = q[6 * m + 3], q[6 * m + 4]
-        w_mat, lengths, units = _cable_statics(a, b, p, rot)
+        pulley_q = None
+        if self.pulleys:
+            start = 6 * m + 5
+            pulley_q = (
+                q[start : start + m],
+                ca.reshape(q[start + m : start + 4 * m], 3, m),
+                ca.reshape(q[start + 4 * m : start + 7 * m], 3, m),
+            )
+        w_mat, lengths, units = _cable_statics(a, b, p, rot, pulley_q)
         force = ca.vertcat(0.0, 0.0, -mass * gravity)
         w_g = ca.vertcat(force, ca.cross(rot @ com, force))
         w_flat = ca.reshape(w_mat.T, 6 * m, 1)
@@ -628,7 +787,7 @@ class ParametricModel:
         self.codegen_path: Path | None = None
         if codegen:
             funs = [self.f_statics, self.f_dW, self.f_lengths, self.f_tda]
-            compiled = compile_functions(funs, f"param{m}")
+            compiled = compile_functions(funs, f"param{m}{'p' if self.pulleys else ''}")
             if compiled is None:
                 warnings.warn(
                     f"cdpr_ws: the generated C code of the {m}-cable parametric model could "
@@ -642,7 +801,6 @@ class ParametricModel:
                     compiled
                 )
                 self.codegen_used = True
-        nq = 6 * m + 5
         r = m - 6
         self._statics = _Evaluator(self.f_statics, [6, nq], [6 * m, 6, m, 3 * m], chunk)
         self._dW = _Evaluator(self.f_dW, [6, nq], [36 * m], chunk)
@@ -658,6 +816,13 @@ class ParametricModel:
             raise InputError(
                 f"robot {robot.name} has {robot.m} cables; this parametric model has {self.m}"
             )
+        if (robot.pulleys is not None) != self.pulleys:
+            raise InputError(
+                f"robot {robot.name} has pulleys: bind it to a pulley family "
+                "(get_parametric_model(m, pulleys=True))"
+                if robot.pulleys is not None
+                else f"robot {robot.name} has no pulleys: bind it to a family without"
+            )
         return _BoundModel(self, robot)
 
 
@@ -665,7 +830,7 @@ class _BoundModel(Model):
     """A :class:`Model` of one robot evaluated through a :class:`ParametricModel`."""
 
     def __init__(self, family: ParametricModel, robot: Robot) -> None:  # no super(): no build
-        q = robot_parameters(robot)
+        q = robot_parameters(robot, pulleys=family.pulleys)
         self.robot = robot
         self.family = family
         self.codegen_used = family.codegen_used
@@ -676,16 +841,17 @@ class _BoundModel(Model):
         self._tda = _BoundEvaluator(family._tda, q)  # type: ignore[assignment]
 
 
-_FAMILIES: dict[tuple[int, bool], ParametricModel] = {}
+_FAMILIES: dict[tuple[int, bool, bool], ParametricModel] = {}
 
 
-def get_parametric_model(m: int, *, codegen: bool = True) -> ParametricModel:
-    """The process's :class:`ParametricModel` of m-cable robots (built on first use)."""
-    key = (int(m), bool(codegen))
+def get_parametric_model(m: int, *, codegen: bool = True, pulleys: bool = False) -> ParametricModel:
+    """The process's :class:`ParametricModel` of m-cable robots, with or without pulleys
+    (built on first use)."""
+    key = (int(m), bool(codegen), bool(pulleys))
     with _MODELS_LOCK:
         family = _FAMILIES.get(key)
         if family is None:
-            family = _FAMILIES[key] = ParametricModel(m, codegen=codegen)
+            family = _FAMILIES[key] = ParametricModel(m, codegen=codegen, pulleys=pulleys)
         return family
 
 
@@ -696,7 +862,8 @@ def use_parametric_model(robot: Robot, *, codegen: bool = True) -> Model:
     Every analysis that goes through ``get_model`` (``compute_workspace``,
     ``classify_poses``, ...) then evaluates ``robot`` with no code generation of its own.
     """
-    model = get_parametric_model(robot.m, codegen=codegen).bind(robot)
+    family = get_parametric_model(robot.m, codegen=codegen, pulleys=robot.pulleys is not None)
+    model = family.bind(robot)
     key = (robot.digest(), codegen)
     with _MODELS_LOCK:
         _MODELS[key] = model
