@@ -162,11 +162,17 @@ POSES_ASYM = random_poses(asymmetric_robot(), 12, seed=222, angle=0.3)
 
 
 # ---------------------------------------------------------------- no pulleys: as before
+def _same(value: np.ndarray, ref: np.ndarray, key: str) -> None:
+    np.testing.assert_allclose(value, ref, rtol=1e-13, atol=1e-13, err_msg=key)
+
+
 def test_no_pulleys_unchanged(craft, asym):
-    """A robot without pulleys gives the same bits as before pulleys existed: the
+    """A robot without pulleys gives the numbers it gave before pulleys existed: the
     reference file holds W, w_g, the lengths, u and the TDA outputs of the interpreted
     model of the previous commit (and the robots' digests, the compiled-code cache keys),
-    at fixed poses."""
+    at fixed poses. Bit-identical on the machine that wrote it; compared to 1e-13
+    relative so that another compiler or CPU (contractions, libm) does not fail it, while
+    any change of the formulas (a 1e-9 pulley term) still does."""
     ref = np.load(DATA / "point_model_reference.npz")
     for robot, poses in ((craft, POSES_CRAFT), (asym, POSES_ASYM)):
         assert robot.pulleys is None
@@ -175,13 +181,13 @@ def test_no_pulleys_unchanged(craft, asym):
         model = Model(robot)
         s = model.statics(poses)
         for key, value in (("W", s.W), ("w_g", s.w_g), ("lengths", s.lengths), ("u", s.u)):
-            np.testing.assert_array_equal(value, ref[f"{robot.name}_{key}"], err_msg=key)
+            _same(value, ref[f"{robot.name}_{key}"], key)
         _, _, tau_p, nb, err = model.tda(poses)
-        for key, value in (("tda_tau_p", tau_p), ("tda_N", nb), ("tda_err", err)):
-            np.testing.assert_array_equal(value, ref[f"{robot.name}_{key}"], err_msg=key)
-        np.testing.assert_array_equal(
-            model.wrench_jacobian(poses), ref[f"{robot.name}_dW"], err_msg="dW"
-        )
+        for key, value in (("tda_tau_p", tau_p), ("tda_N", nb)):
+            _same(value, ref[f"{robot.name}_{key}"], key)
+        # err is a rounding residual (~1e-15): only its scale can be compared
+        assert np.all(np.abs(err) < 1e-9) and np.all(np.abs(ref[f"{robot.name}_tda_err"]) < 1e-9)
+        _same(model.wrench_jacobian(poses), ref[f"{robot.name}_dW"], "dW")
         # and the file text: no pulley key appears
         assert "pulley" not in robot.to_toml()
 
