@@ -46,8 +46,9 @@ import the simulator.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import casadi as ca
@@ -61,6 +62,7 @@ from .feasibility import classify_poses
 from .lambda_space import DECOMP_TOL, FEAS_TOL
 from .model import compile_or_keep, get_model
 from .release import ReleaseBounds, trapezoid
+from .retreat import RetreatLimits, RetreatPlan, plan_retreat
 from .robot import Robot
 from .tension import solve_tensions
 from .tension.realtime import RealtimeSolver, build_realtime_function
@@ -71,6 +73,7 @@ __all__ = [
     "INPUT_LIMIT",
     "MODES",
     "REACTIONS",
+    "RELEASE_MODES",
     "TABLE1_GAINS",
     "ControlStatus",
     "Controller",
@@ -90,6 +93,9 @@ CONTROLLED_STOPS = ("collision", "sfw")
 """The stop kinds that decelerate along the path before braking (the measurements and
 the law are sound); every other fault brakes at once."""
 REACTIONS = ("stop", "release", "monitor")
+RELEASE_MODES = ("in_place", "retreat")
+"""``ControllerConfig.release_mode``: where the hold pose is outside RSFW_k, stop
+(``in_place``, the paper) or retreat into RSFW_k (issue 14)."""
 DETECTORS = ("paper", "fast", "residual", "matched", "none", "tolerant")
 
 
@@ -155,6 +161,15 @@ class ControllerConfig:
         release_profile: s(t) of the release (:mod:`cdpr_ws.release`); default
             trapezoid(rise 0.1 s, hold 0.35 s, fall 0.3 s).
         release_decel: time to bring the trajectory to rest when a release starts [s].
+        release_mode: what a release does where the hold pose is outside RSFW_k:
+            ``"in_place"`` (default: stop, "releasing it would drop the platform") or
+            ``"retreat"``: the planned retreat into RSFW_k (:mod:`cdpr_ws.retreat`),
+            planned in advance at construction from the trajectory's hold poses
+            (docs/control.md#retreat).
+        retreat_limits: the retreat's :class:`cdpr_ws.retreat.RetreatLimits` (None: its
+            documented defaults; ``dt`` is set to the control period).
+        retreat_table_step: spacing of the hold poses the retreats are planned from, in
+            trajectory time [s] (a trajectory at rest needs one plan per cable).
         stop_decel: a stop for a collision or for the trajectory leaving the SFW is a
             controlled stop: the trajectory is brought to rest along its path over this
             time [s] (time scaling 1 - 3u^2 + 2u^3, the law and the tension distribution
@@ -209,6 +224,9 @@ class ControllerConfig:
     z_band: tuple[float, float] = (0.5, 2.0)
     release_profile: Any = None
     release_decel: float = 0.3
+    release_mode: str = "in_place"
+    retreat_limits: Any = None
+    retreat_table_step: float = 0.1
     stop_decel: float = 0.3
     stop_acceleration: float = 5.0
     elastic_compensation: bool = True
@@ -243,6 +261,7 @@ class ControllerConfig:
             "settle_tolerance",
             "settle_time",
             "rearm_timeout",
+            "retreat_table_step",
         ):
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0:
@@ -255,6 +274,14 @@ class ControllerConfig:
             object.__setattr__(self, name, v)
         if self.reaction not in REACTIONS:
             raise UnknownNameError("reaction", str(self.reaction), REACTIONS)
+        if self.release_mode not in RELEASE_MODES:
+            raise UnknownNameError("release mode", str(self.release_mode), RELEASE_MODES)
+        lim = RetreatLimits() if self.retreat_limits is None else self.retreat_limits
+        if not isinstance(lim, RetreatLimits):
+            raise InputError(f"controller retreat_limits: expected a RetreatLimits, got {lim!r}")
+        if lim.dt != self.dt:  # the plan is read one sample per control period
+            lim = replace(lim, dt=self.dt)
+        object.__setattr__(self, "retreat_limits", lim)
         if isinstance(self.detector, str) and self.detector not in DETECTORS:
             raise UnknownNameError("detector", self.detector, DETECTORS)
         if self.detector_contact not in ("reachable", "mid"):
@@ -693,6 +720,74 @@ def _flags_of(result: Any, m: int) -> np.ndarray:
     return arr
 
 
+# ------------------------------------------------------------------------- retreat
+class _RetreatTrack:
+    """A retreat planned at construction, as the controller reads it: one row per
+    control period, from the plan's (:class:`cdpr_ws.retreat.RetreatPlan`) time 0.
+
+    Attributes:
+        plan: the plan (its start pose is the hold pose it was planned from).
+        x, xd, xdd: (N, 6) desired pose [m, rad] and its rates (pure translation).
+        w: (N, 6) gravity + inertial wrench [N, N m]; tau: (N, m) the plan's tensions
+            [N]; t_max_k: (N,) cable k's bound [N]; s: (N,) the profile's rise [-] (the
+            cable selector's s: cable k's corrector is gone once it is 1, even where the
+            pose holds the bound up; keeping it pressed the hand harder, see
+            docs/control.md#retreat).
+        duration: time of the last row [s]; motion_time: end of the motion [s].
+    """
+
+    __slots__ = ("duration", "motion_time", "plan", "s", "t_max_k", "tau", "w", "x", "xd", "xdd")
+
+    def __init__(self, plan: RetreatPlan) -> None:
+        n = plan.samples
+        self.plan = plan
+        self.x = np.ascontiguousarray(plan.pose)
+        zeros = np.zeros((n, 3))
+        self.xd = np.hstack([plan.velocity, zeros])
+        self.xdd = np.hstack([plan.acceleration, zeros])
+        self.w = np.ascontiguousarray(plan.w_ext)
+        self.tau = np.ascontiguousarray(plan.tau)
+        self.t_max_k = plan.t_max_k.copy()
+        self.s = plan.s.copy()
+        self.duration = float(plan.duration)
+        self.motion_time = float(plan.motion_time)
+
+
+_PLANS: dict[tuple, RetreatPlan | None] = {}
+"""Retreat plans by (robot, bounds, pose, cable, limits, profile, f_adm, ES): shared by
+the controllers of one process (a bench builds several for the same hold pose)."""
+
+
+def _planned(robot: Robot, pose: np.ndarray, k: int, cfg: ControllerConfig, f_adm, es):
+    """The found retreat plan of cable k (0-based) from ``pose`` (None: none found, or
+    the pose is not in the SFW); cached in :data:`_PLANS`."""
+    lim = cfg.retreat_limits
+    prof = cfg.release_profile
+    key = (
+        robot.digest(),
+        robot.t_min.tobytes(),
+        robot.t_max.tobytes(),
+        np.asarray(pose, dtype=float).tobytes(),
+        k,
+        tuple(sorted(lim.to_dict().items())),
+        repr(prof),
+        float(f_adm),
+        float(es),
+    )
+    if key in _PLANS:
+        return _PLANS[key]
+    try:
+        plan = plan_retreat(robot, pose, k + 1, lim, profile=prof, f_adm=f_adm, es=es)
+    except InputError:  # the pose is not in the SFW: the SFW check stops first
+        plan = None
+    if plan is not None and not plan.found:
+        plan = None
+    if len(_PLANS) > 256:
+        _PLANS.clear()
+    _PLANS[key] = plan
+    return plan
+
+
 # ------------------------------------------------------------------------ controller
 class _Stop(Exception):
     """Internal: leave _step for the stop mode with (fault, reason)."""
@@ -783,6 +878,9 @@ class Controller:
         self.t_sfw_exit, self._sfw_stop_t = self._scan_sfw(t_start)
         self._rsfw = self._rsfw_table(t_start) if cfg.reaction == "release" else None
         self._rsfw_layout, self._rsfw_bad = self._rsfw_index()
+        # release_mode "retreat": every retreat planned before it is needed
+        self._retreat_stride = 1
+        self._retreats = self._retreat_table()
         # everything a release needs, prepared before it is needed: the RSFW table above
         # and each cable's bounds t_max(u), u = t - t_col (None: t_max not finite)
         self._release_bounds = [
@@ -886,6 +984,82 @@ class Controller:
         i0, i1 = min(i0, n - 1), min(i1, n - 1)
         return bad[i1 + 1] - bad[i0] == 0
 
+    def _table_row(self, t: float) -> int:
+        """The RSFW table's row of trajectory time t [s] (nearest; an endless
+        trajectory's time mapped onto its period, a finite one's clamped)."""
+        start, dt, n, first, span = self._rsfw_layout
+        i = max(int((t - start) / dt + 0.5), 0)
+        if span and i > n - 1:
+            i = first + (i - first) % span
+        return min(i, n - 1)
+
+    def _retreat_table(self) -> list[tuple[list[int], list[_RetreatTrack | None]]] | None:
+        """Per cable k, (rows of the RSFW table a retreat was planned from, their tracks
+        (None: no retreat found from there)), for ``release_mode="retreat"`` (else
+        None): the rows outside RSFW_k every ``retreat_table_step`` and both ends of
+        every run of such rows, one plan per distinct pose (a trajectory at rest: one
+        per cable); plans are shared through :data:`_PLANS`."""
+        cfg = self.config
+        if cfg.reaction != "release" or cfg.release_mode != "retreat" or self._rsfw is None:
+            return None
+        table, start = self._rsfw
+        dt = cfg.sfw_check_dt
+        stride = max(1, round(cfg.retreat_table_step / dt))
+        poses: dict[int, np.ndarray] = {}
+        out: list[tuple[list[int], list[_RetreatTrack | None]]] = []
+        for k in range(self.m):
+            bad = ~table[:, k]
+            if not math.isfinite(self.t_max[k]) or not bad.any():
+                out.append(([], []))
+                continue
+            edges = np.flatnonzero(np.diff(np.concatenate(([0], bad.astype(np.int8), [0]))))
+            rows = set((np.flatnonzero(bad[::stride]) * stride).tolist())
+            rows |= set(edges[0::2].tolist()) | set((edges[1::2] - 1).tolist())
+            picked = sorted(int(r) for r in rows)
+            by_pose: dict[bytes, _RetreatTrack | None] = {}
+            tracks: list[_RetreatTrack | None] = []
+            for r in picked:
+                if r not in poses:
+                    poses[r] = np.asarray(self.trajectory.sample(start + r * dt)[0], dtype=float)
+                key = poses[r].tobytes()
+                if key not in by_pose:
+                    plan = _planned(self.robot, poses[r], k, cfg, self.f_adm, self.detector_es)
+                    by_pose[key] = None if plan is None else _RetreatTrack(plan)
+                tracks.append(by_pose[key])
+            out.append((picked, tracks))
+        self._retreat_stride = stride
+        return out
+
+    def _retreat_track(self, k: int, t_hold: float) -> _RetreatTrack | None:
+        """The retreat of cable k planned from the table row nearest to the hold pose at
+        trajectory time t_hold [s] (None: none within ``retreat_table_step``)."""
+        if self._retreats is None:
+            return None
+        rows, tracks = self._retreats[k]
+        if not rows:
+            return None
+        r = self._table_row(t_hold)
+        j = bisect_left(rows, r)
+        best, gap = -1, self._retreat_stride + 1
+        for jj in (j - 1, j):
+            if 0 <= jj < len(rows) and abs(rows[jj] - r) < gap:
+                best, gap = jj, abs(rows[jj] - r)
+        return tracks[best] if best >= 0 else None
+
+    def planned_retreat(self, cable: int, t: float = 0.0) -> RetreatPlan | None:
+        """The retreat of ``cable`` (1..m) planned at construction for a release decided
+        at clock time t [s] (from its hold pose; None: the hold pose is in RSFW_k, no
+        retreat was found, or ``release_mode`` is not ``"retreat"``)."""
+        if not isinstance(cable, (int, np.integer)) or not 1 <= int(cable) <= self.m:
+            raise InputError(f"cable: expected a cable number 1..{self.m}, got {cable!r}")
+        track = self._retreat_track(int(cable) - 1, self._hold_window(float(t))[1])
+        return None if track is None else track.plan
+
+    @property
+    def retreat(self) -> RetreatPlan | None:
+        """The plan of the retreat under way or done since the last reset (None: none)."""
+        return None if self._track is None else self._track.plan
+
     def _hold_window(self, t: float) -> tuple[float, float]:
         """Trajectory times [s] over which a release decided at clock time t holds cable
         k at t_min: from s = 1 (the end of the profile's rise) to the hold pose, where
@@ -961,6 +1135,13 @@ class Controller:
         self._q_prev = np.zeros(m)
         self._qd_prev = np.zeros(m)
         self._fcount = np.zeros(3 * m)  # implausible, disagreement, saturation counters
+        self._track: _RetreatTrack | None = None  # the retreat under way or done
+        self._t_retreat = math.inf  # clock time of the retreat's plan time 0 [s]
+        self._offset = np.zeros(6)  # hold pose - the plan's start pose [m, rad]
+        self._offset_on = False
+        self._w_ext: np.ndarray | None = None  # this period's wrench (None: gravity)
+        self._row = 0  # this period's row of the retreat track
+        self._at_target = False  # the retreat's motion is over
         self.detector.reset()
 
     # ------------------------------------------------------------------ queries
@@ -1150,6 +1331,9 @@ class Controller:
         the motion is brought to rest over release_decel or stop_decel (time scaling
         tau' = 1 - smoothstep: the trajectory advances by half that time)."""
         traj = self.trajectory
+        self._w_ext = None
+        if t >= self._t_retreat:
+            return self._retreat_desired(t - self._t_retreat)
         if math.isnan(self._pause_t):
             return traj.sample(t)
         T = self._decel
@@ -1160,6 +1344,29 @@ class Controller:
         acc = (-6.0 * u + 6.0 * u * u) / T
         x, xd, xdd = traj.sample(tau)
         return x, xd * rate, xdd * rate * rate + xd * acc
+
+    def _retreat_desired(self, u: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired pose and rates at time u [s] of the retreat: the planned track's row
+        (at rest at the target after its end), its wrench of gravity and inertia in
+        ``_w_ext`` (None at rest), and a hold pose that differs from the plan's start
+        pose (a moving trajectory's table spacing) faded out over the motion
+        (smootherstep)."""
+        tr = self._track
+        last = tr.x.shape[0] - 1
+        i = min(int(u / self.config.dt + 0.5), last)
+        self._row = i
+        x, xd, xdd = tr.x[i], tr.xd[i], tr.xdd[i]
+        if i < last:
+            self._w_ext = tr.w[i]
+        if self._offset_on:
+            tm = tr.motion_time
+            v = min(u / tm, 1.0) if tm > 0.0 else 1.0
+            fade = 1.0 - v**3 * (10.0 - 15.0 * v + 6.0 * v * v)
+            dfade = -30.0 * v * v * (1.0 - v) ** 2 / tm if tm > 0.0 else 0.0
+            ddfade = -60.0 * v * (1.0 - v) * (1.0 - 2.0 * v) / tm**2 if tm > 0.0 else 0.0
+            off = self._offset
+            x, xd, xdd = x + fade * off, xd + dfade * off, xdd + ddfade * off
+        return x, xd, xdd
 
     def _step(self, t: float, q: Any, q_dot: Any, tau_measured: Any):
         """One period (see :meth:`step`), in named steps; a fault raises :class:`_Stop`."""
@@ -1174,7 +1381,7 @@ class Controller:
         weight, gmask = self._selector(k, s)
         qp, qdp = self._previous(t, q, q_dot)
         law_out = mon = None
-        if fast:
+        if fast and self._w_ext is None:  # (a retreat's inertial wrench: the solver object)
             period = self._fused_period(t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k, qp, qdp)
             if period is not None:
                 tau_ff, ref, law_out, mon = period
@@ -1326,12 +1533,52 @@ class Controller:
         profile is over, and re-arms the detector once the redistribution has settled."""
         if self._mode != "release":
             return self._released, 0.0, self.t_max
+        if self._track is not None:
+            return self._retreat_phase(t)
         prof = self.config.release_profile
         u = t - self._t_col
         if u >= prof.duration:
             self._end_release()
             return -1, 0.0, self.t_max
-        holding = prof.rise <= u <= prof.rise + prof.hold
+        self._arm_in_hold(prof.rise <= u <= prof.rise + prof.hold)
+        return self._released, float(prof(u)), self._bounds(u)  # type: ignore[misc]
+
+    def _retreat_phase(self, t: float) -> tuple[int, float, np.ndarray]:
+        """(k, s, t_max) of a period of a retreat (docs/control.md#retreat): the nominal
+        bounds while a moving trajectory is brought to rest at the hold pose; then the
+        planned track's bound of cable k and its s (the profile's rise, then 1); at the
+        target, cable k held at t_min,k for the profile's hold, then its fall; then
+        nominal, holding at the target. Re-arms the detector in the hold at the target
+        once the residuals have settled."""
+        k = self._released
+        u = t - self._t_retreat
+        if u < 0.0:
+            return k, 0.0, self.t_max
+        tr = self._track
+        prof = self.config.release_profile
+        hi = self.t_max.copy()
+        v = u - tr.duration
+        if v > 0.0 and not self._at_target:
+            # at rest at the target: the platform settles on the new distribution (and
+            # springs back if the hand leaves); wait for the residuals from here
+            self._at_target = True
+            self._start_settling()
+        if v <= 0.0:
+            i = self._row
+            s = float(tr.s[i])
+            hi[k] = tr.t_max_k[i]
+        elif v >= prof.hold + prof.fall:
+            self._end_release()
+            return -1, 0.0, self.t_max
+        else:
+            s = float(prof(prof.rise + v))
+            hi[k] = self.t_max[k] - s * (self.t_max[k] - self.t_min[k])
+        self._arm_in_hold(0.0 <= v <= prof.hold)
+        return k, s, hi
+
+    def _arm_in_hold(self, holding: bool) -> None:
+        """Re-arm the detector in a release's hold once the residuals have settled;
+        disarm it for the fall."""
         settled = self._settled()
         if holding and not self._armed and settled:
             # the redistribution has settled (and the platform's spring-back when the
@@ -1343,7 +1590,6 @@ class Controller:
         elif not holding and self._armed:  # the fall: transients again
             self._armed = False
             self._start_settling()
-        return self._released, float(prof(u)), self._bounds(u)  # type: ignore[misc]
 
     def _start_settling(self) -> None:
         """Begin to wait for the residuals to settle (:meth:`_settled`)."""
@@ -1437,10 +1683,17 @@ class Controller:
     ) -> tuple[np.ndarray, np.ndarray]:
         """(tau_ff, the detector's reference) [N] from the tension solver object; updates
         the isolation residual and, during a release, the envelope of tau_ff."""
-        res = self.solver.solve(x, self.t_min, hi)
+        w = self._w_ext
+        if w is None:
+            res = self.solver.solve(x, self.t_min, hi)
+        else:  # a retreat under way: its wrench of gravity and inertia
+            res = self.solver.solve(x, self.t_min, hi, w)
         tau_ff = res.tau
         if not res.found or not math.isfinite(tau_ff.sum()):
-            raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+            if w is None:
+                raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+            # the hold pose off the plan's start pose (faded out): the plan's tensions
+            tau_ff = self._track.tau[self._row].copy()
         # While a cable is released the measured tensions move from the old
         # distribution to the new one with the plant's lag: the detector's reference
         # is the running max of tau_ff since the release started (envelope).
@@ -1497,6 +1750,12 @@ class Controller:
                 f"collision on cable {names} at t = {t:.3f} s while releasing cable "
                 f"{self._released + 1}",
             )
+        if self._track is not None:  # the table's hold poses are the trajectory's
+            raise _Stop(
+                "collision",
+                f"collision on cable {names} at t = {t:.3f} s after a retreat, at its "
+                "target (no release planned from there)",
+            )
         # isolation: the collided cable is the one with the largest (low-passed)
         # tension residual; a contact also loads the other cables through the platform,
         # and a loaded cable's small admissible increase can make it the first flagged
@@ -1517,13 +1776,17 @@ class Controller:
         # while it is brought to rest, so the poses from s = 1 to the hold pose (read
         # from the table prepared at construction), not the detection pose
         t0, t1 = self._hold_window(float(t))
+        track = None
         if not self._rsfw_over(k, t0, t1):
-            raise _Stop(
-                "collision",
-                f"collision on cable {k + 1} at t = {t:.3f} s: the hold pose (trajectory "
-                f"time {t1:.3f} s) is outside RSFW_{k + 1}: releasing it would drop the "
-                "platform",
-            )
+            track = self._retreat_track(k, t1)
+            if track is None:
+                why = "" if self._retreats is None else "; no retreat into it was found"
+                raise _Stop(
+                    "collision",
+                    f"collision on cable {k + 1} at t = {t:.3f} s: the hold pose (trajectory "
+                    f"time {t1:.3f} s) is outside RSFW_{k + 1}: releasing it would drop the "
+                    f"platform{why}",
+                )
         self._tau_env = self._last.tau_ff.copy() if self._last is not None else self.t_max.copy()
         self._flags_at_release = flags.copy()
         self._armed = False
@@ -1535,11 +1798,37 @@ class Controller:
         self._pause_t = float(t)
         self._decel = self.config.release_decel
         self._bounds = self._release_bounds[k]  # prepared at construction (t_start 0)
+        if track is not None:
+            self._start_retreat(float(t), t1, track)
+
+    def _start_retreat(self, t: float, t_hold: float, track: _RetreatTrack) -> None:
+        """Start the planned retreat of the released cable: from the hold pose at once
+        when the desired pose is at rest, else once the trajectory is brought to rest
+        there (``release_decel`` later)."""
+        cfg = self.config
+        x_hold = np.asarray(self.trajectory.sample(t_hold)[0], dtype=float)
+        last = self._last
+        x_now = last.x_d if last is not None else self.trajectory.sample(t)[0]
+        moving = not np.array_equal(x_hold, x_now)
+        self._track = track
+        self._t_retreat = t + cfg.release_decel if moving else t
+        self._offset = x_hold - track.x[0]
+        self._offset_on = bool(np.any(self._offset != 0.0))
+        target = ", ".join(f"{v:.3f}" for v in track.x[-1, :3])
+        self._reason = (
+            f"retreating to [{target}] m and releasing cable {self._released + 1} "
+            f"(collision at t = {t:.3f} s; the hold pose is outside RSFW_{self._released + 1})"
+        )
 
     def _end_release(self) -> None:
         k = self._released
         self._mode = "nominal"
         self._reason = f"cable {k + 1} released and restored; trajectory paused"
+        if self._track is not None:
+            target = ", ".join(f"{v:.3f}" for v in self._track.x[-1, :3])
+            self._reason = (
+                f"cable {k + 1} released and restored after a retreat; holding at [{target}] m"
+            )
         self._released = -1
         self._bounds = None
         self._ie[k] = 0.0
