@@ -395,12 +395,16 @@ class _ControlLaw:
         g = cfg.gains
         gc = ca.DM(drive.motor_inertia) * (qdd_d + g.kv * ed + g.kp * e + g.ki * ie_new)
         sgn = ca.fmin(ca.fmax(qd / cfg.friction_band, -1.0), 1.0)
-        torque = (
-            weight * gc
-            + ca.DM(drive.coulomb_friction) * sgn
-            + ca.DM(drive.viscous_friction) * qd
-            + rd * tau
+        # a released cable (weight 1 - s) keeps half its friction compensation at s = 1:
+        # its drum stays backdrivable (the hand can pull cable off it against half the
+        # friction) but is not driven on, unloaded, at whatever speed it had, as a fully
+        # compensated slack drum is (docs/control.md#retreat)
+        fric = (
+            0.5
+            * (1.0 + weight)
+            * (ca.DM(drive.coulomb_friction) * sgn + ca.DM(drive.viscous_friction) * qd)
         )
+        torque = weight * gc + fric + rd * tau
         lim = ca.DM(limit)
         torque = ca.fmin(ca.fmax(torque, -lim), lim)
         fun = ca.Function(
