@@ -68,6 +68,16 @@ __all__ = [
 EXPERIMENTS = ("nominal", "impacts", "crushing", "release")
 RELEASE_POSE = (2.5, 3.0, 0.5, 0.0, 0.0, 0.0)
 """The paper's release pose [m, rad] (section 6.2), inside RSFW_1 of CRAFT."""
+RETREAT_POSE = (1.75, 2.0, 0.5, 0.0, 0.0, 0.0)
+"""The release experiment's pose with ``BenchConfig.retreat`` [m, rad]: outside RSFW_1
+of CRAFT (cable 1 cannot go below 4.4 N there), so the controller retreats. At poses
+deeper outside RSFW_1 (e.g. [1, 1, 0.5], 27.3 N) the isolation picks cable 5, the
+antagonist of the pressed cable, in most runs (docs/release.md, "The simulated
+retreat")."""
+RETREAT_TOLERANCE = 2.0
+"""The plant's tension of a retreat's released cable counts as released at t_min,k +
+this [N] (the drum's friction, compensated from a model that may be off by a factor 2
+in the realistic plant, holds a few newtons in a slack-going cable)."""
 
 _EXP_ID = {name: i for i, name in enumerate(EXPERIMENTS)}
 MAX_PERIOD = 3600.0
@@ -106,6 +116,8 @@ class BenchConfig:
         above_min, above_max: campaign peaks above f_adm, as fractions of f_adm.
         below_min, below_max: campaign peaks below f_adm, as fractions of f_adm.
         stop_after: simulated time kept after a stop [s].
+        retreat: the release experiment starts at :data:`RETREAT_POSE`, outside RSFW_1,
+            with ``release_mode="retreat"`` (docs/simulation.md#experiments).
     """
 
     detector: str = "paper"
@@ -121,6 +133,7 @@ class BenchConfig:
     below_min: float = 0.2
     below_max: float = 0.9
     stop_after: float = 0.3
+    retreat: bool = False
 
     def __post_init__(self) -> None:
         for name, v in (("radius", self.radius), ("period", self.period)):
@@ -380,6 +393,7 @@ class Bench:
                 trajectory,
                 ControllerConfig(
                     reaction=reaction,
+                    release_mode="retreat" if cfg.retreat else "in_place",
                     detector=cfg.detector,
                     detector_es=self.detector_es,
                     detector_contact=cfg.detector_contact,
@@ -428,6 +442,14 @@ class RunOutcome:
         final_tension_released: (release) the released cable's tension at the end of the
             hold phase [N]; release_time: (release) from t_cross_force to the hand force
             back below f_adm [s].
+        time_to_release, time_to_half_f_adm: (release with retreat) from the detection,
+            the first time from which the plant's tension of the released cable stays
+            <= t_min,k + :data:`RETREAT_TOLERANCE`, and the hand force <= f_adm / 2,
+            until the hand leaves (0.1 s into the hold at the target) [s];
+            final_hand_force: the mean hand force over the last 50 ms before the hand
+            leaves [N]; retreat_target: the target pose [m, rad]; retreat_path_length
+            [m]; planned_time_to_release: the plan's
+            time_to_release [s].
         stop_reason: the controller's stop reason ("" if none).
         wall_time: wall-clock time of the run's loop [s]; real_time_factor: simulated
             time / wall time [-].
@@ -465,6 +487,12 @@ class RunOutcome:
     max_tension_error: float = math.nan
     final_tension_released: float = math.nan
     release_time: float = math.nan
+    time_to_release: float = math.nan
+    time_to_half_f_adm: float = math.nan
+    final_hand_force: float = math.nan
+    retreat_target: list[float] | None = None
+    retreat_path_length: float = math.nan
+    planned_time_to_release: float = math.nan
     stop_reason: str = ""
     wall_time: float = 0.0
     real_time_factor: float = math.nan
@@ -631,32 +659,44 @@ def run_one(
     contact = None
     peak = math.nan
     if name == "release":
-        traj: Any = Hold(np.array(RELEASE_POSE))
+        pose0 = np.array(RETREAT_POSE if cfg.retreat else RELEASE_POSE)
+        traj: Any = Hold(pose0)
         ctrl = bench.controller(traj, "release", ("release",))
         k = 1 if cable is None else int(cable)
-        xf = _contact_fraction(robot, np.array(RELEASE_POSE), k, z_band, rng) if x is None else x
+        xf = _contact_fraction(robot, pose0, k, z_band, rng) if x is None else x
         # the hand moves into the cable at 0.1-0.3 m/s up to three times the depth that
         # gives 2 f_adm with the platform held (the platform gives way, so less), and
         # stays until the cable is released
         depth = 3.0 * _depth_for_force(bench, ctrl, k, xf, 2.0 * f_adm)
         speed = float(rng.uniform(0.1, 0.3))
         rise = depth / speed
+        prof = ctrl.config.release_profile
+        plan = ctrl.planned_retreat(k) if cfg.retreat else None
+        # with a retreat the hand stays where it is in space (the cable moves with the
+        # platform, over it or off it) until 0.1 s into the hold at the target (s(t) = 1
+        # comes at the end of the profile's rise, long before)
+        wait = 0.1
+        if plan is not None:
+            wait += max(plan.duration - prof.rise, 0.0)
         contact = Contact(
             k,
             xf,
             Ramp(speed, depth, t0=0.3),
             mode="displacement",
-            withdraw_after_release=0.1,
+            withdraw_after_release=wait,
             withdraw_time=0.2,
         )
         peak = depth
-        prof = ctrl.config.release_profile
         duration = 0.3 + min(rise, 3.0) + prof.duration + 0.5
+        if plan is not None:
+            duration += plan.duration
         res = simulate(
             robot, ctrl, duration, plant=bench.plant(ctrl.winch), contacts=[contact], seed=seed
         )
         out = _outcome(bench, name, seed, ctrl, res, contact, peak)
         _release_metrics(out, res, ctrl, f_adm)
+        if cfg.retreat:
+            _retreat_metrics(out, res, ctrl, f_adm, wait)
     else:
         circle: Circle = bench.circle
         ctrl = bench.controller(circle, "stop", ("circle",))
@@ -721,6 +761,55 @@ def _release_metrics(out: RunOutcome, res: SimResult, ctrl: Controller, f_adm: f
         t_end_hold = res.t[released[0]] + prof.rise + prof.hold
         i = int(np.searchsorted(res.t, t_end_hold)) - 1
         out.final_tension_released = float(res.tau[max(i, 0), k])
+
+
+def _hold_end(res: SimResult, k: int) -> int | None:
+    """Index of the last sample of the first release of cable k (0-based) with s = 1:
+    the end of its hold (None: no such release)."""
+    rel = np.flatnonzero(res.released == k + 1)
+    if rel.size == 0:
+        return None
+    run = rel[: int(np.argmax(np.diff(np.concatenate((rel, [rel[-1] + 2]))) > 1)) + 1]
+    full = run[res.s[run] >= 1.0]
+    return int(full[-1]) if full.size else None
+
+
+def _retreat_metrics(
+    out: RunOutcome, res: SimResult, ctrl: Controller, f_adm: float, wait: float
+) -> None:
+    """The retreat's figures (:class:`RunOutcome`), from the plant: over the detection
+    to the hand's withdrawal (``wait`` [s] after s(t) reached 1, in the hold at the
+    target; the fall that follows restores the cable)."""
+    plan = ctrl.retreat
+    if plan is not None:
+        out.retreat_target = None if plan.target_pose is None else plan.target_pose.tolist()
+        out.retreat_path_length = float(plan.path_length)
+        if plan.time_to_release is not None:
+            out.planned_time_to_release = float(plan.time_to_release)
+    if out.cable == 0 or not out.detected or out.released_cable != out.cable:
+        return
+    k = out.cable - 1
+    end = _hold_end(res, k)
+    if end is None:
+        return
+    full = np.flatnonzero((res.released == k + 1) & (res.s >= 1.0))
+    leave = int(np.searchsorted(res.t, res.t[full[0]] + wait - 1e-9))
+    end = min(end, leave - 1)
+    i0 = int(np.searchsorted(res.t, out.t_detect - 1e-9))
+    t = res.t[i0 : end + 1]
+    tau_k = res.tau[i0 : end + 1, k]
+    f = res.hand_force[i0 : end + 1, k]
+
+    def since(ok: np.ndarray) -> float:
+        if ok.size == 0 or not ok[-1]:
+            return math.nan
+        bad = np.flatnonzero(~ok)
+        return float((t[bad[-1] + 1] if bad.size else t[0]) - out.t_detect)
+
+    out.time_to_release = since(tau_k <= ctrl.t_min[k] + RETREAT_TOLERANCE)
+    out.time_to_half_f_adm = since(f <= 0.5 * f_adm)
+    last = max(1, round(0.05 / ctrl.config.dt))
+    out.final_hand_force = float(np.mean(f[-last:]))
 
 
 # ----------------------------------------------------------------------- campaign
@@ -818,6 +907,8 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "plant": asdict_plant(bench.config.plant),
         "outcomes": [o.to_dict() for o in outcomes],
     }
+    if bench.config.retreat:
+        summary["retreat"] = _retreat_summary(outcomes)
     if bench.calibration is not None:
         summary["calibration"] = {
             "es_fit": bench.calibration.es_fit,
@@ -825,6 +916,25 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
             "es_min": bench.calibration.es_min,
         }
     return summary
+
+
+def _retreat_summary(outcomes: list[RunOutcome]) -> dict[str, Any]:
+    """The ``retreat`` object of the release experiment's summary with a retreat."""
+    freed = [o for o in outcomes if math.isfinite(o.time_to_release)]
+    half = [o for o in outcomes if math.isfinite(o.time_to_half_f_adm)]
+    fin = [o.final_hand_force for o in outcomes if math.isfinite(o.final_hand_force)]
+    return {
+        "pose": list(RETREAT_POSE),
+        "tolerance": RETREAT_TOLERANCE,
+        "runs": len(outcomes),
+        "retreats": sum(o.retreat_target is not None for o in outcomes),
+        "released": len(freed),
+        "under_half_f_adm": len(half),
+        "time_to_release": _stats([o.time_to_release for o in freed]),
+        "time_to_half_f_adm": _stats([o.time_to_half_f_adm for o in half]),
+        "planned_time_to_release": _stats([o.planned_time_to_release for o in outcomes]),
+        "final_hand_force_max": max(fin) if fin else None,
+    }
 
 
 # -------------------------------------------------------------------------- plots
@@ -895,6 +1005,8 @@ def plot_run(bench: Bench, outcome: RunOutcome, path: str | Path) -> Path:
         ax.axhline(f_adm, color="tab:red", ls="--", label="$f_C^{adm}$")
         ax.set_ylabel("hand force [N]")
         ax.legend(loc="upper left", fontsize=8)
+    elif bench.config.retreat:
+        _plot_retreat(axes, bench, outcome, res)
     else:
         k = outcome.cable - 1
         ax = axes[0]
@@ -928,6 +1040,49 @@ def plot_run(bench: Bench, outcome: RunOutcome, path: str | Path) -> Path:
     finally:
         plt.close(fig)
     return path
+
+
+def _plot_retreat(axes, bench: Bench, outcome: RunOutcome, res: SimResult) -> None:
+    """The release-with-retreat figure: tau_k with its bound t_max,k(t) and the other
+    tensions, the platform's distance from its start, the hand force against f_adm and
+    f_adm / 2, with the detection, time_to_release and time_to_half_f_adm marked."""
+    t = res.t
+    k = outcome.cable - 1
+    f_adm = bench.f_adm
+    marks = [("detection", outcome.t_detect, "k")]
+    for label, v, color in (
+        ("time_to_release", outcome.time_to_release, "tab:green"),
+        ("time_to_half_f_adm", outcome.time_to_half_f_adm, "tab:purple"),
+    ):
+        if math.isfinite(v):
+            marks.append((f"{label} {v:.3f} s", outcome.t_detect + v, color))
+    ax = axes[0]
+    for i in range(res.tau.shape[1]):
+        if i != k:
+            ax.plot(t, res.tau[:, i], lw=0.6, color="0.75")
+    ax.plot(t, res.tau[:, k], lw=1.4, color="tab:blue", label=f"$\\tau_{{{k + 1}}}$ (plant)")
+    ax.plot(t, res.t_max[:, k], color="k", ls=":", label=f"$t_{{max,{k + 1}}}(t)$")
+    ax.axhline(RETREAT_TOLERANCE, color="tab:green", ls="--", lw=0.8, label="$t_{min}$ + tol")
+    ax.set_ylabel("tension [N] (grey: other cables)")
+    target = outcome.retreat_target
+    where = "" if target is None else f" to [{target[0]:.2f}, {target[1]:.2f}, {target[2]:.2f}] m"
+    ax.set_title(f"release of cable {k + 1} outside RSFW_{k + 1}: retreat{where}")
+    ax = axes[1]
+    ax.plot(t, np.linalg.norm(res.pose[:, :3] - res.pose[0, :3], axis=1) * 1000.0, label="moved")
+    ax.plot(t, res.pose_error() * 1000.0, label="|p - p_d|")
+    ax.set_ylabel("[mm]")
+    ax.legend(loc="upper left", fontsize=8)
+    ax = axes[2]
+    ax.plot(t, res.hand_force[:, k], label="force on the hand (plant)")
+    ax.axhline(f_adm, color="tab:red", ls="--", label="$f_C^{adm}$")
+    ax.axhline(0.5 * f_adm, color="tab:purple", ls=":", label="$f_C^{adm}/2$")
+    ax.set_ylabel("hand force [N]")
+    for axis in axes:
+        for label, v, color in marks:
+            if math.isfinite(v):
+                axis.axvline(v, color=color, lw=0.8, ls="-.", label=label if axis is ax else None)
+    ax.legend(loc="upper right", fontsize=8)
+    axes[0].legend(loc="upper right", fontsize=8)
 
 
 def _controller_of(bench: Bench, name: str) -> Controller:

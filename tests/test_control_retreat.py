@@ -14,7 +14,7 @@ import pytest
 
 from cdpr_ws.control import Controller, ControllerConfig
 from cdpr_ws.errors import InputError, UnknownNameError
-from cdpr_ws.experiments import RELEASE_POSE
+from cdpr_ws.experiments import RELEASE_POSE, RETREAT_TOLERANCE
 from cdpr_ws.release import ReleaseBounds
 from cdpr_ws.retreat import RetreatLimits
 from cdpr_ws.tension import solve_tensions
@@ -214,3 +214,44 @@ def test_retreat_config_validation():
         ControllerConfig(retreat_table_step=0.0)
     cfg = ControllerConfig(dt=2e-3, retreat_limits=RetreatLimits(v_max=0.3))
     assert cfg.retreat_limits.dt == 2e-3 and cfg.retreat_limits.v_max == 0.3
+
+
+def test_simulated_retreat_frees_the_hand(craft):
+    """The release experiment from outside RSFW_1 on the plant: the hand moves into cable
+    1 and stays until 0.1 s into the hold at the target; the controller retreats; before
+    the hand leaves, the plant's tension of cable 1 is at t_min + tolerance and the hand
+    force under f_adm / 2, then ~0."""
+    from cdpr_ws.experiments import Bench, BenchConfig, run_one
+
+    bench = Bench(craft, BenchConfig(detector="paper", detector_contact="mid", retreat=True))
+    out = run_one(bench, "release", 0, keep=True)
+    assert out.detected and out.released_cables == [1], (out.flagged, out.stop_reason)
+    assert out.retreat_target is not None and out.retreat_path_length > 0.1
+    assert out.final_mode == "nominal", out.stop_reason
+    res = out.sim
+    plan = bench._controllers[("release",)].retreat
+    # independent of _retreat_metrics: from the recorded plant, up to the hand leaving
+    full = np.flatnonzero((res.released == 1) & (res.s >= 1.0))
+    wait = 0.1 + plan.duration - plan.profile.rise
+    leave = int(np.searchsorted(res.t, res.t[full[0]] + wait - 1e-9))
+    i0 = int(np.searchsorted(res.t, out.t_detect - 1e-9))
+    tau = res.tau[i0:leave, 0]
+    f = res.hand_force[i0:leave, 0]
+    assert res.hand_force[i0 - 50 : i0, 0].max() > 0.5 * bench.f_adm  # pressed before
+    assert tau[-1] <= RETREAT_TOLERANCE and f[-50:].mean() < 1.0
+    j = round(out.time_to_release / 1e-3)
+    assert np.all(tau[j:] <= RETREAT_TOLERANCE) and tau[j - 1] > RETREAT_TOLERANCE
+    h = round(out.time_to_half_f_adm / 1e-3)
+    assert np.all(f[h:] <= 0.5 * bench.f_adm) and f[h - 1] > 0.5 * bench.f_adm
+    # the platform moved with the cable, most of the way to the target when the hand
+    # leaves (the plant overshoots it by a few cm: docs/release.md)
+    moved = np.linalg.norm(res.pose[leave, :3] - res.pose[0, :3])
+    assert moved > 0.5 * out.retreat_path_length, moved
+
+
+def test_simulate_retreat_option_needs_the_release_experiment(capsys):
+    from cdpr_ws.cli import main
+
+    assert main(["simulate", "nominal", "--retreat"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--retreat: only with the release experiment" in err and "\n" not in err

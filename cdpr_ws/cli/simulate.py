@@ -102,6 +102,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             help=text,
         )
     parser.add_argument(
+        "--retreat",
+        action="store_true",
+        help="release only: start at [1, 1, 0.5] m, outside RSFW_1, where the controller "
+        "retreats into RSFW_1 while it releases the cable (release_mode retreat)",
+    )
+    parser.add_argument(
         "--out",
         default=None,
         metavar="DIR",
@@ -214,6 +220,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
     if args.plot and args.out is None:
         raise InputError("--plot needs --out DIR")
+    if args.retreat and args.experiment != "release":
+        raise InputError(f"--retreat: only with the release experiment, not {args.experiment}")
     if args.noise is not None and not (math.isfinite(args.noise) and 0 <= args.noise <= NOISE_MAX):
         raise InputError(f"--noise must be in [0, {NOISE_MAX:g}] [N], got {args.noise:g}")
     if not (math.isfinite(args.period) and 0 < args.period <= 3600.0):
@@ -231,6 +239,7 @@ def run(args: argparse.Namespace) -> int:
             radius=args.radius,
             period=args.period,
             plant=plant,
+            retreat=args.retreat,
         )
     except CdprError as err:
         raise InputError(f"--radius/--period: {err}") from err
@@ -317,5 +326,16 @@ def _print_table(s: dict) -> None:
     )
     if s["final_tension_released"] is not None:
         print(f"final tension of the released cable: {s['final_tension_released']:.2f} N")
+    r = s.get("retreat")
+    if r is not None:
+        ttr, half = r["time_to_release"], r["time_to_half_f_adm"]
+        print(
+            f"retreat from {r['pose'][:3]} m: {r['retreats']} of {r['runs']} run(s) retreated; "
+            f"released (plant tension <= t_min + {r['tolerance']:g} N) in {r['released']}, "
+            f"time_to_release max {_fmt(ttr['max'])} s (n = {ttr['n']}); hand force under "
+            f"f_adm/2 in {r['under_half_f_adm']}, time_to_half_f_adm max "
+            f"{_fmt(half['max'])} s (n = {half['n']}); final hand force max "
+            f"{_fmt(r['final_hand_force_max'], '.2f')} N"
+        )
     for f in s.get("files", []):
         print(f"wrote {f}")
