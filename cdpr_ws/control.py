@@ -740,7 +740,20 @@ class _RetreatTrack:
         duration: time of the last row [s]; motion_time: end of the motion [s].
     """
 
-    __slots__ = ("duration", "motion_time", "plan", "s", "t_max_k", "tau", "w", "x", "xd", "xdd")
+    __slots__ = (
+        "duration",
+        "motion_time",
+        "plan",
+        "s",
+        "start_bytes",
+        "t_max_k",
+        "target_text",
+        "tau",
+        "w",
+        "x",
+        "xd",
+        "xdd",
+    )
 
     def __init__(self, plan: RetreatPlan) -> None:
         n = plan.samples
@@ -755,6 +768,9 @@ class _RetreatTrack:
         self.s = plan.s.copy()
         self.duration = float(plan.duration)
         self.motion_time = float(plan.motion_time)
+        # what the start step compares and prints, prepared here (plain bytes and text)
+        self.start_bytes = self.x[0].tobytes()
+        self.target_text = ", ".join(f"{v:.3f}" for v in self.x[-1, :3])
 
 
 _PLANS: dict[tuple, RetreatPlan | None] = {}
@@ -1810,17 +1826,19 @@ class Controller:
         when the desired pose is at rest, else once the trajectory is brought to rest
         there (``release_decel`` later)."""
         cfg = self.config
+        # (byte comparisons: a few hundred ns, where np.array_equal takes microseconds)
         x_hold = np.asarray(self.trajectory.sample(t_hold)[0], dtype=float)
         last = self._last
         x_now = last.x_d if last is not None else self.trajectory.sample(t)[0]
-        moving = not np.array_equal(x_hold, x_now)
+        hold_bytes = x_hold.tobytes()
+        moving = hold_bytes != np.asarray(x_now, dtype=float).tobytes()
         self._track = track
         self._t_retreat = t + cfg.release_decel if moving else t
-        self._offset = x_hold - track.x[0]
-        self._offset_on = bool(np.any(self._offset != 0.0))
-        target = ", ".join(f"{v:.3f}" for v in track.x[-1, :3])
+        self._offset_on = hold_bytes != track.start_bytes
+        if self._offset_on:
+            self._offset = x_hold - track.x[0]
         self._reason = (
-            f"retreating to [{target}] m and releasing cable {self._released + 1} "
+            f"retreating to [{track.target_text}] m and releasing cable {self._released + 1} "
             f"(collision at t = {t:.3f} s; the hold pose is outside RSFW_{self._released + 1})"
         )
 
@@ -1829,9 +1847,9 @@ class Controller:
         self._mode = "nominal"
         self._reason = f"cable {k + 1} released and restored; trajectory paused"
         if self._track is not None:
-            target = ", ".join(f"{v:.3f}" for v in self._track.x[-1, :3])
             self._reason = (
-                f"cable {k + 1} released and restored after a retreat; holding at [{target}] m"
+                f"cable {k + 1} released and restored after a retreat; holding at "
+                f"[{self._track.target_text}] m"
             )
         self._released = -1
         self._bounds = None
