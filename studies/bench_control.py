@@ -12,12 +12,21 @@
   its hold, its fall and the wait for the residuals to settle, then the next), over
   --release-steps steps (default 10^6) of synthetic measurements: p50 / p99 / max over
   every step and over the steps that start a release.
+* Retreat starts (issue 14 section 5): ``Controller.step`` with ``reaction="release",
+  release_mode="retreat"`` at [1, 1, 0.5] m (outside RSFW_k for several cables), a
+  detector that flags one of them, in turn, after ``--between`` nominal periods; each
+  start is followed by 20 retreat periods and a ``reset()``: p50 / p99 / max over
+  --retreat-starts starts (default 1,000), against the nominal steps of the same run,
+  and the construction time (the retreats planned in advance). Wall time
+  (perf_counter) and the thread's CPU time (thread_time: the work without the time the
+  process was descheduled on a loaded machine) of the same steps.
 
 The loop runs with Python's garbage collector frozen and disabled, as a real-time loop
 should (docs/control.md#real-time). Writes bench_control.json into --out (default
 out/bench_control/). Usage::
 
-    python3 studies/bench_control.py [--calls 100000] [--release-steps 1000000] [--out DIR]
+    python3 studies/bench_control.py [--calls 100000] [--release-steps 1000000]
+        [--retreat-starts 1000] [--between 200] [--retreat-only] [--out DIR]
 """
 
 from __future__ import annotations
@@ -109,16 +118,118 @@ def release_starts(robot, n: int) -> dict:
     }
 
 
+class _FlagOnce:
+    """A detector stub: flags cable ``fire`` (1..m, 0: none) for one period."""
+
+    def __init__(self, m: int) -> None:
+        self.m = m
+        self.fire = 0
+        self._none = np.zeros(m, dtype=bool)
+
+    def update(self, tau_measured, tau_ff, t):
+        if not self.fire:
+            return self._none
+        flags = self._none.copy()
+        flags[self.fire - 1] = True
+        self.fire = 0
+        return flags
+
+    def reset(self) -> None:
+        pass
+
+    def rearm(self) -> None:
+        pass
+
+
+def retreat_starts(robot, n: int, between: int = 200, after: int = 20) -> dict:
+    """Step latencies of n retreat starts (module docstring)."""
+    from cdpr_ws.experiments import RETREAT_POSE
+    from cdpr_ws.tension import solve_tensions
+    from cdpr_ws.trajectory import Hold
+
+    pose = np.array(RETREAT_POSE)
+    m = robot.m
+    cfg = ControllerConfig(reaction="release", release_mode="retreat", saturation_samples=0)
+    stub = _FlagOnce(m)
+    t0 = time.perf_counter()
+    ctrl = Controller(robot, Hold(pose), cfg, detector=stub)
+    build = time.perf_counter() - t0
+    plans = {c: ctrl.planned_retreat(c) for c in range(1, m + 1)}
+    cables = [c for c, p in plans.items() if p is not None]
+    q = ctrl.initial_angles()
+    qd = np.zeros(m)
+    base = solve_tensions(robot, pose).tau[0]
+    noise = np.random.default_rng(0).normal(0.0, 0.5, (4096, m))
+    meas = {}
+    for c in cables:
+        tau = base.copy()
+        tau[c - 1] += 30.0  # cable c carries more than planned: the isolation picks it
+        meas[c] = tau + noise
+    t_start = np.empty(n)
+    cpu_start = np.empty(n)  # the thread's CPU time: the work, without the descheduling
+    cpu_nominal = np.empty(n * between)
+    t_nominal = np.empty(n * between)
+    t_after = np.empty(n * after)
+    wrong = 0
+    clock = 0
+    for j in range(n):
+        c = cables[j % len(cables)]
+        samples = meas[c]
+        ctrl.reset()
+        for i in range(between):
+            t = clock * 1e-3
+            c1 = time.thread_time()
+            t1 = time.perf_counter()
+            ctrl.step(t, q, qd, samples[clock & 4095])
+            t_nominal[j * between + i] = time.perf_counter() - t1
+            cpu_nominal[j * between + i] = time.thread_time() - c1
+            clock += 1
+        stub.fire = c
+        t = clock * 1e-3
+        c1 = time.thread_time()
+        t1 = time.perf_counter()
+        _, status = ctrl.step(t, q, qd, samples[clock & 4095])
+        t_start[j] = time.perf_counter() - t1
+        cpu_start[j] = time.thread_time() - c1
+        clock += 1
+        wrong += not (status.mode == "release" and status.released == c and ctrl.retreat)
+        for i in range(after):
+            t = clock * 1e-3
+            t1 = time.perf_counter()
+            ctrl.step(t, q, qd, samples[clock & 4095])
+            t_after[j * after + i] = time.perf_counter() - t1
+            clock += 1
+    return {
+        "pose": list(RETREAT_POSE),
+        "cables_with_a_retreat": cables,
+        "construction_s": build,
+        "plan_times_ms": {str(c): plans[c].plan_time * 1e3 for c in cables},
+        "plan_samples": {str(c): plans[c].samples for c in cables},
+        "retreat_start_steps": _pct(t_start),
+        "nominal_steps": _pct(t_nominal),
+        "retreat_start_steps_thread_cpu": _pct(cpu_start),
+        "nominal_steps_thread_cpu": _pct(cpu_nominal),
+        "retreat_steps_after_start": _pct(t_after),
+        "starts": n,
+        "starts_not_retreating": int(wrong),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=100_000)
     parser.add_argument("--release-steps", type=int, default=1_000_000)
+    parser.add_argument("--retreat-starts", type=int, default=1000)
+    parser.add_argument("--between", type=int, default=200)
+    parser.add_argument("--retreat-only", action="store_true")
     parser.add_argument("--out", default="out/bench_control")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     robot = load_robot("craft")
+    if args.retreat_only:
+        return _retreat_main(robot, args, out)
     n = int(args.calls)
     traj = paper_circle(robot, radius=0.5, period=10.0, turns=float("inf"))
     ctrl = Controller(robot, traj, ControllerConfig(detector="paper"))
@@ -150,6 +261,7 @@ def main(argv: list[str] | None = None) -> int:
             empty(i, poses, poses, poses)
             t_empty[i] = time.perf_counter() - t0
         releases = release_starts(robot, int(args.release_steps))
+        retreats = retreat_starts(robot, int(args.retreat_starts), int(args.between))
     finally:
         gc.enable()
         gc.unfreeze()
@@ -159,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "title": "controller step latency and closed-loop simulation speed",
         "command": f"python3 studies/bench_control.py --calls {n} "
-        f"--release-steps {args.release_steps}",
+        f"--release-steps {args.release_steps} --retreat-starts {args.retreat_starts} "
+        f"--between {args.between}",
         "machine": {
             "python": sys.version.split()[0],
             "platform": platform.platform(),
@@ -181,8 +294,38 @@ def main(argv: list[str] | None = None) -> int:
         "plant_substeps": plant.config.substeps,
         "plant_codegen": plant.codegen_used,
         "release": releases,
+        "retreat": retreats,
     }
     (out / "bench_control.json").write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+def _retreat_main(robot, args, out: Path) -> int:
+    """The retreat-start part alone (``--retreat-only``), gc frozen and disabled."""
+    load0 = os.getloadavg()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        retreats = retreat_starts(robot, int(args.retreat_starts), int(args.between))
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    result = {
+        "title": "controller steps that start a retreat (issue 14 section 5)",
+        "command": f"python3 studies/bench_control.py --retreat-only --retreat-starts "
+        f"{args.retreat_starts} --between {args.between}",
+        "machine": {
+            "python": sys.version.split()[0],
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "load_average_before": load0,
+            "load_average_after": os.getloadavg(),
+        },
+        "retreat": retreats,
+    }
+    (out / "bench_control_retreat.json").write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
     return 0
 
