@@ -17,7 +17,8 @@
   detector that flags one of them, in turn, after ``--between`` nominal periods; each
   start is followed by 20 retreat periods and a ``reset()``: p50 / p99 / max over
   --retreat-starts starts (default 1,000), against the nominal steps of the same run,
-  and the construction time (the retreats planned in advance). Wall time
+  and the construction time (the retreats planned in advance); the same loop of
+  in-place release starts at the paper's release pose as the baseline. Wall time
   (perf_counter) and the thread's CPU time (thread_time: the work without the time the
   process was descheduled on a loaded machine) of the same steps.
 
@@ -141,36 +142,20 @@ class _FlagOnce:
         pass
 
 
-def retreat_starts(robot, n: int, between: int = 200, after: int = 20) -> dict:
-    """Step latencies of n retreat starts (module docstring)."""
-    from cdpr_ws.experiments import RETREAT_POSE
-    from cdpr_ws.tension import solve_tensions
-    from cdpr_ws.trajectory import Hold
-
-    pose = np.array(RETREAT_POSE)
-    m = robot.m
-    cfg = ControllerConfig(reaction="release", release_mode="retreat", saturation_samples=0)
-    stub = _FlagOnce(m)
-    t0 = time.perf_counter()
-    ctrl = Controller(robot, Hold(pose), cfg, detector=stub)
-    build = time.perf_counter() - t0
-    plans = {c: ctrl.planned_retreat(c) for c in range(1, m + 1)}
-    cables = [c for c, p in plans.items() if p is not None]
+def _start_loop(ctrl, stub, meas: dict, n: int, between: int, after: int) -> dict:
+    """n starts of a release (cables of ``meas`` in turn), each after ``between``
+    nominal periods and followed by ``after`` periods and a reset: wall and thread CPU
+    times of the start steps, the nominal steps and the steps after a start."""
+    m = ctrl.m
     q = ctrl.initial_angles()
     qd = np.zeros(m)
-    base = solve_tensions(robot, pose).tau[0]
-    noise = np.random.default_rng(0).normal(0.0, 0.5, (4096, m))
-    meas = {}
-    for c in cables:
-        tau = base.copy()
-        tau[c - 1] += 30.0  # cable c carries more than planned: the isolation picks it
-        meas[c] = tau + noise
+    cables = list(meas)
     t_start = np.empty(n)
     cpu_start = np.empty(n)  # the thread's CPU time: the work, without the descheduling
     cpu_nominal = np.empty(n * between)
     t_nominal = np.empty(n * between)
     t_after = np.empty(n * after)
-    wrong = 0
+    statuses = []
     clock = 0
     for j in range(n):
         c = cables[j % len(cables)]
@@ -192,7 +177,7 @@ def retreat_starts(robot, n: int, between: int = 200, after: int = 20) -> dict:
         t_start[j] = time.perf_counter() - t1
         cpu_start[j] = time.thread_time() - c1
         clock += 1
-        wrong += not (status.mode == "release" and status.released == c and ctrl.retreat)
+        statuses.append((c, status.mode, status.released, ctrl.retreat is not None))
         for i in range(after):
             t = clock * 1e-3
             t1 = time.perf_counter()
@@ -200,18 +185,76 @@ def retreat_starts(robot, n: int, between: int = 200, after: int = 20) -> dict:
             t_after[j * after + i] = time.perf_counter() - t1
             clock += 1
     return {
+        "start_steps": _pct(t_start),
+        "start_steps_thread_cpu": _pct(cpu_start),
+        "nominal_steps": _pct(t_nominal),
+        "nominal_steps_thread_cpu": _pct(cpu_nominal),
+        "steps_after_start": _pct(t_after),
+        "statuses": statuses,
+    }
+
+
+def _measurements(robot, pose: np.ndarray, cables: list[int]) -> dict:
+    """Synthetic tension samples per cable: cable c 30 N above plan (the isolation picks
+    it), with noise."""
+    from cdpr_ws.tension import solve_tensions
+
+    base = solve_tensions(robot, pose).tau[0]
+    noise = np.random.default_rng(0).normal(0.0, 0.5, (4096, robot.m))
+    meas = {}
+    for c in cables:
+        tau = base.copy()
+        tau[c - 1] += 30.0
+        meas[c] = tau + noise
+    return meas
+
+
+def retreat_starts(robot, n: int, between: int = 200, after: int = 20) -> dict:
+    """Step latencies of n retreat starts (module docstring), and of n in-place release
+    starts at the paper's release pose in the same loop (the baseline)."""
+    from cdpr_ws.experiments import RELEASE_POSE, RETREAT_POSE
+    from cdpr_ws.trajectory import Hold
+
+    pose = np.array(RETREAT_POSE)
+    m = robot.m
+    cfg = ControllerConfig(reaction="release", release_mode="retreat", saturation_samples=0)
+    stub = _FlagOnce(m)
+    t0 = time.perf_counter()
+    ctrl = Controller(robot, Hold(pose), cfg, detector=stub)
+    build = time.perf_counter() - t0
+    plans = {c: ctrl.planned_retreat(c) for c in range(1, m + 1)}
+    cables = [c for c, p in plans.items() if p is not None]
+    loop = _start_loop(ctrl, stub, _measurements(robot, pose, cables), n, between, after)
+    wrong = sum(
+        not (mode == "release" and rel == c and retreat)
+        for c, mode, rel, retreat in loop["statuses"]
+    )
+    # the baseline: the in-place release start (cable 1 at the paper's release pose)
+    home = np.array(RELEASE_POSE)
+    stub0 = _FlagOnce(m)
+    cfg0 = ControllerConfig(reaction="release", saturation_samples=0)
+    ctrl0 = Controller(robot, Hold(home), cfg0, detector=stub0)
+    base = _start_loop(ctrl0, stub0, _measurements(robot, home, [1]), n, between, after)
+    wrong0 = sum(
+        not (mode == "release" and rel == c and not r) for c, mode, rel, r in base["statuses"]
+    )
+    return {
         "pose": list(RETREAT_POSE),
         "cables_with_a_retreat": cables,
         "construction_s": build,
         "plan_times_ms": {str(c): plans[c].plan_time * 1e3 for c in cables},
         "plan_samples": {str(c): plans[c].samples for c in cables},
-        "retreat_start_steps": _pct(t_start),
-        "nominal_steps": _pct(t_nominal),
-        "retreat_start_steps_thread_cpu": _pct(cpu_start),
-        "nominal_steps_thread_cpu": _pct(cpu_nominal),
-        "retreat_steps_after_start": _pct(t_after),
+        "retreat_start_steps": loop["start_steps"],
+        "nominal_steps": loop["nominal_steps"],
+        "retreat_start_steps_thread_cpu": loop["start_steps_thread_cpu"],
+        "nominal_steps_thread_cpu": loop["nominal_steps_thread_cpu"],
+        "retreat_steps_after_start": loop["steps_after_start"],
         "starts": n,
         "starts_not_retreating": int(wrong),
+        "baseline_in_place_release_start_steps": base["start_steps"],
+        "baseline_in_place_release_start_steps_thread_cpu": base["start_steps_thread_cpu"],
+        "baseline_in_place_nominal_steps_thread_cpu": base["nominal_steps_thread_cpu"],
+        "baseline_starts_not_releasing_in_place": int(wrong0),
     }
 
 
