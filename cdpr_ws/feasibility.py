@@ -72,6 +72,7 @@ from itertools import combinations
 
 import numpy as np
 
+from . import polygon_kernel
 from .errors import Cancelled, InputError, SolverError, UnknownNameError
 from .lambda_space import DECOMP_TOL, FEAS_TOL, decompose
 from .model import as_poses, get_model
@@ -98,6 +99,10 @@ the L2 cache, and their peak (a few MB) under glibc's heap trim threshold. At 1,
 temporaries (1.4 MB each, about 25 MB per call) were returned to the kernel and
 faulted back in on every call until a large free raised the threshold: 3.5 page faults
 per pose, +75 % CPU time in a fresh process (docs/benchmarks.md, "Fine grids")."""
+
+KERNELS = ("auto", "c", "numpy")
+"""Implementations of :func:`polygon_margins`: ``c`` compiled (:mod:`.polygon_kernel`),
+``numpy`` the vectorised reference and fallback, ``auto`` c when it compiles."""
 
 BOUND_CAP = 1e300
 """[N] An infinite t_max is classified as this one (the margins then read up to
@@ -286,6 +291,7 @@ def polygon_margins(
     *,
     release_map: bool = True,
     tol: float = FEAS_TOL,
+    kernel: str = "auto",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Exact margins for redundancy 2 from the decomposition, batched.
 
@@ -298,6 +304,10 @@ def polygon_margins(
         t_min, t_max: bounds (m,) [N], finite.
         release_map: also compute ``min_tension``.
         tol: feasibility tolerance [N] used to validate ``min_tension``.
+        kernel: ``auto`` (the compiled C kernel of :mod:`cdpr_ws.polygon_kernel`, or
+            numpy when it cannot be compiled), ``c`` (the C kernel; InputError if it
+            cannot be compiled) or ``numpy`` (the vectorised reference). Both give the
+            same margins (the same operations in the same order).
 
     Returns:
         ``(margin_sfw (N,), margin_rsfw (N, m), min_tension (N, m) or None)`` [N], as
@@ -315,6 +325,17 @@ def polygon_margins(
             f"polygon_margins needs r = 2 bases of shape ({n}, {m}, 2), got {nb.shape}"
         )
     lo, hi = _check_bounds(t_min, t_max, m)
+    if kernel not in KERNELS:
+        raise UnknownNameError("polygon kernel", kernel, KERNELS)
+    if kernel != "numpy" and m <= polygon_kernel.MAX_CABLES:
+        fun = polygon_kernel.load()
+        if fun is not None:
+            return polygon_kernel.polygon_r2(fun, tau_p, nb, lo, hi, tol, DEGENERATE, release_map)
+    if kernel == "c":
+        raise InputError(
+            f"kernel 'c': the C polygon kernel is not available (no C compiler, or m = {m} "
+            f"> {polygon_kernel.MAX_CABLES})"
+        )
     sfw = np.empty(n)
     rsfw = np.empty((m, n))
     low = np.empty((m, n)) if release_map else None

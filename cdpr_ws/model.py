@@ -49,6 +49,7 @@ __all__ = [
     "ParametricModel",
     "Statics",
     "as_poses",
+    "compile_c_source",
     "compile_or_keep",
     "get_model",
     "get_parametric_model",
@@ -219,6 +220,39 @@ def _generate_source(funs: list[ca.Function], folder: Path) -> tuple[Path, str]:
     return src, h.hexdigest()[:20]
 
 
+def _build_library(src: Path, key: str, tag: str, folder: Path) -> Path | None:
+    """Compile the C file ``src`` into ``folder``/cdpr_<tag>_<key>.so unless it is there
+    (written to a temporary name and renamed); None when there is no compiler. Raises
+    OSError or SubprocessError when the build fails."""
+    prefix = "".join(ch for ch in tag if ch.isalnum() or ch in "-_")[:24]
+    lib = folder / f"cdpr_{prefix + '_' if prefix else ''}{key}.so"
+    if not lib.exists():
+        cc = _compiler()
+        if cc is None:
+            return None
+        with atomic_path(lib) as out:  # removed if the compiler fails
+            cmd = [cc, *_CFLAGS, str(src), "-o", str(out), "-lm"]
+            subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+    return lib
+
+
+def compile_c_source(source: str, tag: str = "") -> Path | None:
+    """Compile a hand-written C ``source`` to a shared library, cached on disk as
+    :func:`compile_functions` does (under a hash of the source, the flags and the tag);
+    returns its path, or None when no compiler is found or the build fails."""
+    folder = _cache_dir()
+    h = hashlib.sha256(source.encode())
+    h.update(" ".join(_CFLAGS).encode())
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            src = Path(tmp) / "cdpr_kernel.c"
+            src.write_text(source)
+            return _build_library(src, h.hexdigest()[:20], tag, folder)
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 def compile_functions(
     funs: list[ca.Function], tag: str = ""
 ) -> tuple[list[ca.Function], Path] | None:
@@ -239,15 +273,9 @@ def compile_functions(
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             src, key = _generate_source(funs, Path(tmp))
-            prefix = "".join(ch for ch in tag if ch.isalnum() or ch in "-_")[:24]
-            lib = folder / f"cdpr_{prefix + '_' if prefix else ''}{key}.so"
-            if not lib.exists():
-                cc = _compiler()
-                if cc is None:
-                    return None
-                with atomic_path(lib) as out:  # removed if the compiler fails
-                    cmd = [cc, *_CFLAGS, str(src), "-o", str(out), "-lm"]
-                    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+            lib = _build_library(src, key, tag, folder)
+            if lib is None:
+                return None
     except (OSError, subprocess.SubprocessError):
         return None
     try:
