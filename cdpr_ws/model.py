@@ -220,7 +220,9 @@ def _generate_source(funs: list[ca.Function], folder: Path) -> tuple[Path, str]:
     return src, h.hexdigest()[:20]
 
 
-def _build_library(src: Path, key: str, tag: str, folder: Path) -> Path | None:
+def _build_library(
+    src: Path, key: str, tag: str, folder: Path, flags: tuple[str, ...] = ()
+) -> Path | None:
     """Compile the C file ``src`` into ``folder``/cdpr_<tag>_<key>.so unless it is there
     (written to a temporary name and renamed); None when there is no compiler. Raises
     OSError or SubprocessError when the build fails."""
@@ -231,24 +233,25 @@ def _build_library(src: Path, key: str, tag: str, folder: Path) -> Path | None:
         if cc is None:
             return None
         with atomic_path(lib) as out:  # removed if the compiler fails
-            cmd = [cc, *_CFLAGS, str(src), "-o", str(out), "-lm"]
+            cmd = [cc, *_CFLAGS, *flags, str(src), "-o", str(out), "-lm"]
             subprocess.run(cmd, check=True, capture_output=True, timeout=600)
     return lib
 
 
-def compile_c_source(source: str, tag: str = "") -> Path | None:
+def compile_c_source(source: str, tag: str = "", flags: tuple[str, ...] = ()) -> Path | None:
     """Compile a hand-written C ``source`` to a shared library, cached on disk as
-    :func:`compile_functions` does (under a hash of the source, the flags and the tag);
-    returns its path, or None when no compiler is found or the build fails."""
+    :func:`compile_functions` does (under a hash of the source and the flags; ``flags``
+    are added after the default ones); returns its path, or None when no compiler is
+    found or the build fails."""
     folder = _cache_dir()
     h = hashlib.sha256(source.encode())
-    h.update(" ".join(_CFLAGS).encode())
+    h.update(" ".join((*_CFLAGS, *flags)).encode())
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             src = Path(tmp) / "cdpr_kernel.c"
             src.write_text(source)
-            return _build_library(src, h.hexdigest()[:20], tag, folder)
+            return _build_library(src, h.hexdigest()[:20], tag, folder, flags)
     except (OSError, subprocess.SubprocessError):
         return None
 
