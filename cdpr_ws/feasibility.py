@@ -94,15 +94,20 @@ METHODS = ("auto", "polygon", "lp")
 ``auto``: polygon when m - 6 = 2, else lp."""
 
 KERNEL_CHUNK = 256
-"""Poses per vectorised kernel call: keeps the (168, chunk) temporaries (344 KB each) in
-the L2 cache, and their peak (a few MB) under glibc's heap trim threshold. At 1,024 the
-temporaries (1.4 MB each, about 25 MB per call) were returned to the kernel and
-faulted back in on every call until a large free raised the threshold: 3.5 page faults
-per pose, +75 % CPU time in a fresh process (docs/benchmarks.md, "Fine grids")."""
+"""Poses per call of the numpy kernel (the C kernel takes any number): keeps the
+(168, chunk) temporaries (344 KB each) in the L2 cache, and their peak (a few MB) under
+glibc's heap trim threshold. At 1,024 the temporaries (1.4 MB each, about 25 MB per
+call) were returned to the kernel and faulted back in on every call until a large free
+raised the threshold: 3.5 page faults per pose, +75 % CPU time in a fresh process
+(docs/benchmarks.md, "Fine grids")."""
 
 KERNELS = ("auto", "c", "numpy")
 """Implementations of :func:`polygon_margins`: ``c`` compiled (:mod:`.polygon_kernel`),
 ``numpy`` the vectorised reference and fallback, ``auto`` c when it compiles."""
+
+DEFAULT_KERNEL = "auto"
+"""The kernel :func:`polygon_margins` uses when none is given (so every classification,
+``compute_workspace`` included); set it to ``numpy`` to time or check the reference."""
 
 BOUND_CAP = 1e300
 """[N] An infinite t_max is classified as this one (the margins then read up to
@@ -291,7 +296,7 @@ def polygon_margins(
     *,
     release_map: bool = True,
     tol: float = FEAS_TOL,
-    kernel: str = "auto",
+    kernel: str | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Exact margins for redundancy 2 from the decomposition, batched.
 
@@ -304,10 +309,11 @@ def polygon_margins(
         t_min, t_max: bounds (m,) [N], finite.
         release_map: also compute ``min_tension``.
         tol: feasibility tolerance [N] used to validate ``min_tension``.
-        kernel: ``auto`` (the compiled C kernel of :mod:`cdpr_ws.polygon_kernel`, or
-            numpy when it cannot be compiled), ``c`` (the C kernel; InputError if it
-            cannot be compiled) or ``numpy`` (the vectorised reference). Both give the
-            same margins (the same operations in the same order).
+        kernel: None (:data:`DEFAULT_KERNEL`), ``auto`` (the compiled C kernel of
+            :mod:`cdpr_ws.polygon_kernel`, or numpy when it cannot be compiled), ``c``
+            (the C kernel; InputError if it cannot be compiled) or ``numpy`` (the
+            vectorised reference). Both give the same margins (the same operations in
+            the same order).
 
     Returns:
         ``(margin_sfw (N,), margin_rsfw (N, m), min_tension (N, m) or None)`` [N], as
@@ -325,6 +331,7 @@ def polygon_margins(
             f"polygon_margins needs r = 2 bases of shape ({n}, {m}, 2), got {nb.shape}"
         )
     lo, hi = _check_bounds(t_min, t_max, m)
+    kernel = DEFAULT_KERNEL if kernel is None else kernel
     if kernel not in KERNELS:
         raise UnknownNameError("polygon kernel", kernel, KERNELS)
     if kernel != "numpy" and m <= polygon_kernel.MAX_CABLES:

@@ -5,16 +5,18 @@ lowest exit point) at ``--step`` (default 0.05 m, 347,480 points):
 
 1. ``compute_workspace`` with every kind (sfw, pinv, rsfw_1..8, release_safe), margins
    and the release map, with 2 threads and with 1, and the classification alone (no
-   margins kept, no release map): best of ``--repeat`` rounds, run round-robin;
+   margins kept, no release map), and on 1 thread with the numpy polygon kernel (the
+   kernel before the compiled one): best of ``--repeat`` rounds, run round-robin;
 2. where the single-thread time goes: grid poses, CasADi model + decomposition, the
-   polygon closed forms, the rest;
+   polygon closed forms (compiled, and numpy for comparison), the rest;
 3. the baseline on ``--lp-sample`` random points of the same grid: scipy ``linprog``
    (HiGHS), one feasibility LP per pose and set (sfw and rsfw_1..8: 9 LPs; pinv needs
    none), and the agreement of its answers with ours;
 4. in a child process (so its peak RSS and page faults are its own, and its heap is
    fresh, as a user's first run is), the same computation at ``--rss-step`` (default
    0.02 m, about 5.4 million points) with its CPU and system time and minor page
-   faults, then saving it: the npz alone, then npz and meshes.
+   faults, then saving it: the npz alone, then npz and meshes; then again in a second
+   child with the numpy polygon kernel (the compute before, in the same run).
 
 Prints the figures and the ratios and writes them to ``--out`` as JSON. Usage::
 
@@ -38,10 +40,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linprog
 
+from cdpr_ws import feasibility, load_robot
 from cdpr_ws import io as cdpr_io
-from cdpr_ws import load_robot
 from cdpr_ws.feasibility import (
-    KERNEL_CHUNK,
     classify_decomposed,
     decomposed_statics,
     polygon_margins,
@@ -74,15 +75,16 @@ def lp_classify(W: np.ndarray, w: np.ndarray, t_min: np.ndarray, t_max: np.ndarr
     return out
 
 
-def child(step: float, kernel_chunk: int) -> None:
+def child(step: float, kernel: str) -> None:
     """In a fresh process: load the model, compute (all kinds, margins, release map) at
-    ``step`` with 2 threads and ``kernel_chunk`` poses per kernel call, save without and
-    with meshes, and time ``np.savez_compressed`` of the same arrays (the save before
-    issue 11); print times, page faults and peak RSS."""
+    ``step`` with 2 threads and the polygon ``kernel`` (``auto``: compiled C; ``numpy``:
+    the kernel before), save without and with meshes, and time ``np.savez_compressed``
+    of the same arrays (the save before issue 11); print times, page faults and peak
+    RSS."""
     from cdpr_ws import feasibility
     from cdpr_ws.model import get_model
 
-    feasibility.KERNEL_CHUNK = kernel_chunk
+    feasibility.DEFAULT_KERNEL = kernel
 
     robot = load_robot("craft")
     t0 = time.perf_counter()
@@ -116,7 +118,8 @@ def child(step: float, kernel_chunk: int) -> None:
         json.dumps(
             {
                 "step": step,
-                "kernel_chunk": kernel_chunk,
+                "kernel": kernel,
+                "threads": 2,
                 "poses": grid.n_points,
                 "model_load_s": t_model,
                 "compute_s": t_compute,
@@ -143,10 +146,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--rss-step", type=float, default=0.02, help="step of the RSS run [m]")
     parser.add_argument("--out", default="out/bench_workspace")
     parser.add_argument("--child", type=float, default=None, help=argparse.SUPPRESS)
-    parser.add_argument("--kernel-chunk", type=int, default=256, help=argparse.SUPPRESS)
+    parser.add_argument("--kernel", default="auto", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child is not None:
-        child(args.child, args.kernel_chunk)
+        child(args.child, args.kernel)
         return {}
     load0 = os.getloadavg()
     robot = load_robot("craft")
@@ -159,11 +162,14 @@ def main(argv: list[str] | None = None) -> dict:
         "all kinds + margins + release map, 1 thread": {"workers": 1},
         "classification only, 2 threads": {"workers": 2, "margins": False, "release_map": False},
         "classification only, 1 thread": {"workers": 1, "margins": False, "release_map": False},
+        "all kinds + margins + release map, 1 thread, numpy kernel": {"workers": 1},
     }
     rows = {name: {"wall_s": np.inf, "cpu_s": np.inf} for name in configs}
     for _ in range(args.repeat):  # round robin, so a busy spell of the machine hits all
         for name, kwargs in configs.items():
+            feasibility.DEFAULT_KERNEL = "numpy" if "numpy kernel" in name else "auto"
             wall, cpu, _ = timed(lambda kw=kwargs: compute_workspace(robot, grid, **kw), 1)
+            feasibility.DEFAULT_KERNEL = "auto"
             if wall < rows[name]["wall_s"]:
                 rows[name] = {"wall_s": wall, "cpu_s": cpu}
     for v in rows.values():
@@ -178,6 +184,10 @@ def main(argv: list[str] | None = None) -> dict:
     _, c_kernel, _ = timed(
         lambda: polygon_margins(tau_p, nb, robot.t_min, robot.t_max), args.repeat
     )
+    _, c_numpy, _ = timed(
+        lambda: polygon_margins(tau_p, nb, robot.t_min, robot.t_max, kernel="numpy"),
+        args.repeat,
+    )
     _, c_classify, _ = timed(
         lambda: classify_decomposed(W, w, tau_p, nb, ok, robot.t_min, robot.t_max), args.repeat
     )
@@ -187,6 +197,7 @@ def main(argv: list[str] | None = None) -> dict:
         "grid_poses_cpu_s": c_poses,
         "model_and_decomposition_cpu_s": c_model,
         "polygon_closed_forms_cpu_s": c_kernel,
+        "polygon_closed_forms_numpy_kernel_cpu_s": c_numpy,
         "pinv_and_assembly_cpu_s": c_classify - c_kernel,
         "masks_margins_copies_cpu_s": c_total - c_poses - c_model - c_classify,
     }
@@ -245,9 +256,14 @@ def main(argv: list[str] | None = None) -> dict:
         },
         "volumes": full.volumes(),
     }
-    if args.rss_step > 0:  # the fine grid now, then with the kernel chunk before issue 11
-        report["rss"], report["rss_kernel_chunk_1024"] = (
-            _child(args.rss_step, kc) for kc in (KERNEL_CHUNK, 1024)
+    one = rows["all kinds + margins + release map, 1 thread"]["cpu_s"]
+    report["ratios"]["1-thread CPU, numpy kernel / C kernel"] = (
+        rows["all kinds + margins + release map, 1 thread, numpy kernel"]["cpu_s"] / one
+    )
+    report["ratios"]["closed forms CPU, numpy / C"] = c_numpy / c_kernel
+    if args.rss_step > 0:  # the fine grid now, then with the numpy kernel (before)
+        report["rss"], report["rss_numpy_kernel"] = (
+            _child(args.rss_step, k) for k in ("auto", "numpy")
         )
     print(format_report(report))
     folder = Path(args.out)
@@ -257,9 +273,9 @@ def main(argv: list[str] | None = None) -> dict:
     return report
 
 
-def _child(step: float, kernel_chunk: int) -> dict:
+def _child(step: float, kernel: str) -> dict:
     out = subprocess.run(
-        [sys.executable, __file__, "--child", str(step), "--kernel-chunk", str(kernel_chunk)],
+        [sys.executable, __file__, "--child", str(step), "--kernel", kernel],
         capture_output=True,
         text=True,
         check=True,
@@ -286,17 +302,18 @@ def format_report(r: dict) -> str:
         f"{b['near_boundary_tests_skipped']})"
     )
     for name, v in r["ratios"].items():
-        lines.append(f"ratio {name}: {v:,.0f}x")
+        lines.append(f"ratio {name}: {v:,.0f}x" if v >= 100 else f"ratio {name}: {v:.2f}x")
     lines.append(
         "single-thread CPU profile [s]: "
         + ", ".join(f"{k} {v:.3f}" for k, v in r["profile_1_thread"].items())
     )
-    for key in ("rss", "rss_kernel_chunk_1024"):
+    for key in ("rss", "rss_numpy_kernel"):
         if key not in r:
             continue
         s = r[key]
         lines.append(
-            f"kernel chunk {s['kernel_chunk']}: step {s['step']} m, {s['poses']:,} poses, "
+            f"{s['kernel']} kernel, {s['threads']} threads: step {s['step']} m, "
+            f"{s['poses']:,} poses, "
             f"fresh process (model load "
             f"{s['model_load_s']:.1f} s, not counted): compute {s['compute_s']:.1f} s wall, "
             f"{s['compute_cpu_s']:.1f} s CPU ({s['compute_sys_s']:.1f} s system, "
