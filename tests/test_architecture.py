@@ -41,6 +41,7 @@ LAYERS: dict[str, int] = {
     "tension.polygon_method": 3,
     "tension.realtime": 3,
     "feasibility": 3,
+    "polygon_kernel": 3,
     "collision": 3,
     "capacity": 3,
     "interference": 3,
