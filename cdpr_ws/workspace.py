@@ -78,9 +78,13 @@ without a margin, NaN), ``sfw_interference_free`` (both; its margin is the SFW's
 FORMAT_VERSION = 1
 NPZ_NAME = "workspace.npz"
 SUMMARY_NAME = "summary.json"
-POSES_PER_CHUNK = 16384
+POSES_PER_CHUNK = 4096
 """Grid points per work unit on the closed-form path: bounds the working memory and sets
-the progress granularity."""
+the progress granularity. At 16,384 the per-chunk arrays (W alone is 6.3 MB) went back
+to the kernel at the end of every chunk and were faulted in again (glibc trims the
+threads' heaps): 0.16 minor page faults per pose, about 20 % of the CPU time as system
+time once the compiled polygon kernel had made the rest fast; at 4,096, 0.01
+(docs/benchmarks.md, "Fine grids")."""
 
 LP_POSES_PER_CHUNK = 256
 """Grid points per work unit on the LP path (up to about 0.1 s per point): the progress
