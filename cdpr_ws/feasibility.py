@@ -85,6 +85,7 @@ __all__ = [
     "classify_decomposed",
     "classify_poses",
     "classify_set",
+    "compiled_kernel",
     "lp_margins",
     "polygon_margins",
 ]
@@ -154,6 +155,12 @@ def _check_bounds(t_min: np.ndarray, t_max: np.ndarray, m: int) -> tuple[np.ndar
     # +inf acts as BOUND_CAP: exact, since the closed forms never subtract bound-sized
     # numbers (and HiGHS takes any bound >= 1e20 as infinite)
     return lo, np.minimum(hi, BOUND_CAP)
+
+
+def compiled_kernel() -> bool:
+    """True when :func:`polygon_margins` runs the compiled C kernel by default (it is not
+    set to ``numpy`` by :data:`DEFAULT_KERNEL`, and it compiles)."""
+    return DEFAULT_KERNEL != "numpy" and polygon_kernel.load() is not None
 
 
 def _kernel_r2(

@@ -63,7 +63,7 @@ import numpy as np
 from .errors import InputError
 from .feasibility import FEAS_TOL, classify_poses
 from .robot import Robot
-from .workspace import GEOMETRY_KINDS, POSES_PER_CHUNK, Grid, WorkspaceResult, expand_kinds
+from .workspace import GEOMETRY_KINDS, Grid, WorkspaceResult, closed_form_chunk, expand_kinds
 
 __all__ = ["LevelStats", "RefinedWorkspace", "refine_classes", "refine_workspace"]
 
@@ -165,7 +165,7 @@ def refine_workspace(
             the trilinear interpolation of their cell's corner margins (fewer poses,
             no longer the uniform grid's answer point for point).
         method, tol, codegen: as in :func:`~cdpr_ws.feasibility.classify_poses`.
-        workers: threads (default: up to 2), chunks of ``POSES_PER_CHUNK`` poses.
+        workers: threads (default: up to 2), chunks of ``closed_form_chunk()`` poses.
 
     Returns:
         A :class:`RefinedWorkspace`.
@@ -409,12 +409,13 @@ class _Classifier:
         """(kinds, K) margins [N] of the points ijk (K, 3)."""
         g = self.grid
         poses = np.hstack([g.box_min + g.step * ijk, np.broadcast_to(g.orientation, (len(ijk), 3))])
-        starts = range(0, len(poses), POSES_PER_CHUNK)
+        chunk = closed_form_chunk()
+        starts = range(0, len(poses), chunk)
 
         def work(s: int) -> np.ndarray:
             res = classify_poses(
                 self.robot,
-                poses[s : s + POSES_PER_CHUNK],
+                poses[s : s + chunk],
                 method=self.method_arg,
                 release_map=False,
                 tol=self.tol,

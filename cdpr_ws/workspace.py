@@ -41,7 +41,7 @@ import numpy as np
 from . import io as cdpr_io
 from .capacity import capacity_margin
 from .errors import DataFileError, InputError, UnknownNameError
-from .feasibility import FEAS_TOL, classify_set
+from .feasibility import FEAS_TOL, classify_set, compiled_kernel
 from .interference import interference_free
 from .robot import Robot, robot_from_toml
 from .sets import LoadSet, OrientationSet
@@ -79,12 +79,24 @@ FORMAT_VERSION = 1
 NPZ_NAME = "workspace.npz"
 SUMMARY_NAME = "summary.json"
 POSES_PER_CHUNK = 4096
-"""Grid points per work unit on the closed-form path: bounds the working memory and sets
-the progress granularity. At 16,384 the per-chunk arrays (W alone is 6.3 MB) went back
-to the kernel at the end of every chunk and were faulted in again (glibc trims the
-threads' heaps): 0.16 minor page faults per pose, about 20 % of the CPU time as system
-time once the compiled polygon kernel had made the rest fast; at 4,096, 0.01
-(docs/benchmarks.md, "Fine grids")."""
+"""Grid points per work unit on the closed-form path with the compiled polygon kernel:
+bounds the working memory and sets the progress granularity. At 16,384 the per-chunk
+arrays (W alone is 6.3 MB) went back to the kernel at the end of every chunk and were
+faulted in again (glibc trims the threads' heaps): 0.16 minor page faults per pose,
+about 20 % of the CPU time as system time once the compiled kernel had made the rest
+fast; at 4,096, 0.00-0.01 (docs/benchmarks.md, "Fine grids")."""
+
+NUMPY_POSES_PER_CHUNK = 16384
+"""The same with the numpy polygon kernel (no C compiler): there 16,384 is the better
+size (0.2 faults per pose, against 4.5 at 4,096: the kernel's temporaries then exceed
+the trim threshold that the smaller per-chunk arrays set)."""
+
+
+def closed_form_chunk() -> int:
+    """Points per work unit on the closed-form path: :data:`POSES_PER_CHUNK` with the
+    compiled polygon kernel, :data:`NUMPY_POSES_PER_CHUNK` with the numpy one."""
+    return POSES_PER_CHUNK if compiled_kernel() else NUMPY_POSES_PER_CHUNK
+
 
 LP_POSES_PER_CHUNK = 256
 """Grid points per work unit on the LP path (up to about 0.1 s per point): the progress
@@ -771,7 +783,7 @@ def compute_workspace(
             running LP chunks stop before their next LP).
         progress_bar: show a tqdm bar on stderr (only when stderr is a terminal).
         workers: threads (default: up to 2); work is split in chunks of
-            ``POSES_PER_CHUNK`` points (``LP_POSES_PER_CHUNK`` on the LP path), so
+            :func:`closed_form_chunk` points (``LP_POSES_PER_CHUNK`` on the LP path), so
             memory stays bounded. The LP path solves only the LPs of the requested
             kinds.
         codegen: evaluate the model through generated C code.
@@ -798,7 +810,7 @@ def compute_workspace(
     release = release_map and all(f"rsfw_{k}" in names for k in range(1, m + 1))
     arrays = _WorkspaceArrays(names, m, grid.n_points, margins=margins, release_map=release)
     lp_path = method == "lp" or m not in (6, 8)
-    chunk = LP_POSES_PER_CHUNK if lp_path else POSES_PER_CHUNK
+    chunk = LP_POSES_PER_CHUNK if lp_path else closed_form_chunk()
     cancel = threading.Event()
     # release_safe needs every rsfw margin, whether or not the rsfw_k are kept
     lp_cols = list(range(m)) if "release_safe" in names else arrays.rsfw_cols
