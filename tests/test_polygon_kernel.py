@@ -149,3 +149,23 @@ def test_unknown_kernel_name_lists_the_known_ones() -> None:
         polygon_margins(
             np.zeros((1, 8)), np.zeros((1, 8, 2)), np.zeros(8), np.ones(8), kernel="fortran"
         )
+
+
+@pytest.mark.parametrize("name", ["craft", "asym"])
+def test_workspace_is_the_same_with_either_kernel(name, craft, asym, monkeypatch) -> None:
+    from cdpr_ws import feasibility, workspace
+
+    robot = craft if name == "craft" else asym
+    grid = workspace.Grid.default(robot, 0.25)
+    assert workspace.closed_form_chunk() == workspace.POSES_PER_CHUNK
+    fast = workspace.compute_workspace(robot, grid, workers=2)
+    monkeypatch.setattr(feasibility, "DEFAULT_KERNEL", "numpy")
+    assert workspace.closed_form_chunk() == workspace.NUMPY_POSES_PER_CHUNK
+    ref = workspace.compute_workspace(robot, grid, workers=2)
+    assert fast.kinds == ref.kinds
+    assert fast.count("sfw") > 0
+    for k in ref.kinds:
+        np.testing.assert_array_equal(fast.masks[k], ref.masks[k], err_msg=k)
+        np.testing.assert_allclose(fast.margins[k], ref.margins[k], rtol=1e-6, err_msg=k)
+    np.testing.assert_array_equal(fast.releasable, ref.releasable)
+    np.testing.assert_allclose(fast.min_tension, ref.min_tension, rtol=1e-6)
