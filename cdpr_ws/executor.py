@@ -176,6 +176,13 @@ class DaskExecutor(Executor):
                 i = where[fut.key]
                 if fut.status == "finished":
                     result = fut.result()
+                elif fut.status == "lost":
+                    # it finished, but its worker died before the result was fetched: the
+                    # scheduler recomputes it for this future, and result() waits for that
+                    try:
+                        result = fut.result()
+                    except Exception as err:  # reported as the design's error
+                        result = err
                 elif fut.status == "error":
                     result = fut.exception()  # KilledWorker too: lost beyond retries
                 else:
