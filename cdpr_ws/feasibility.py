@@ -72,6 +72,7 @@ from itertools import combinations
 
 import numpy as np
 
+from . import polygon_kernel
 from .errors import Cancelled, InputError, SolverError, UnknownNameError
 from .lambda_space import DECOMP_TOL, FEAS_TOL, decompose
 from .model import as_poses, get_model
@@ -84,6 +85,7 @@ __all__ = [
     "classify_decomposed",
     "classify_poses",
     "classify_set",
+    "compiled_kernel",
     "lp_margins",
     "polygon_margins",
 ]
@@ -93,11 +95,20 @@ METHODS = ("auto", "polygon", "lp")
 ``auto``: polygon when m - 6 = 2, else lp."""
 
 KERNEL_CHUNK = 256
-"""Poses per vectorised kernel call: keeps the (168, chunk) temporaries (344 KB each) in
-the L2 cache, and their peak (a few MB) under glibc's heap trim threshold. At 1,024 the
-temporaries (1.4 MB each, about 25 MB per call) were returned to the kernel and
-faulted back in on every call until a large free raised the threshold: 3.5 page faults
-per pose, +75 % CPU time in a fresh process (docs/benchmarks.md, "Fine grids")."""
+"""Poses per call of the numpy kernel (the C kernel takes any number): keeps the
+(168, chunk) temporaries (344 KB each) in the L2 cache, and their peak (a few MB) under
+glibc's heap trim threshold. At 1,024 the temporaries (1.4 MB each, about 25 MB per
+call) were returned to the kernel and faulted back in on every call until a large free
+raised the threshold: 3.5 page faults per pose, +75 % CPU time in a fresh process
+(docs/benchmarks.md, "Fine grids")."""
+
+KERNELS = ("auto", "c", "numpy")
+"""Implementations of :func:`polygon_margins`: ``c`` compiled (:mod:`.polygon_kernel`),
+``numpy`` the vectorised reference and fallback, ``auto`` c when it compiles."""
+
+DEFAULT_KERNEL = "auto"
+"""The kernel :func:`polygon_margins` uses when none is given (so every classification,
+``compute_workspace`` included); set it to ``numpy`` to time or check the reference."""
 
 BOUND_CAP = 1e300
 """[N] An infinite t_max is classified as this one (the margins then read up to
@@ -144,6 +155,12 @@ def _check_bounds(t_min: np.ndarray, t_max: np.ndarray, m: int) -> tuple[np.ndar
     # +inf acts as BOUND_CAP: exact, since the closed forms never subtract bound-sized
     # numbers (and HiGHS takes any bound >= 1e20 as infinite)
     return lo, np.minimum(hi, BOUND_CAP)
+
+
+def compiled_kernel() -> bool:
+    """True when :func:`polygon_margins` runs the compiled C kernel by default (it is not
+    set to ``numpy`` by :data:`DEFAULT_KERNEL`, and it compiles)."""
+    return DEFAULT_KERNEL != "numpy" and polygon_kernel.load() is not None
 
 
 def _kernel_r2(
@@ -286,6 +303,7 @@ def polygon_margins(
     *,
     release_map: bool = True,
     tol: float = FEAS_TOL,
+    kernel: str | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Exact margins for redundancy 2 from the decomposition, batched.
 
@@ -298,6 +316,11 @@ def polygon_margins(
         t_min, t_max: bounds (m,) [N], finite.
         release_map: also compute ``min_tension``.
         tol: feasibility tolerance [N] used to validate ``min_tension``.
+        kernel: None (:data:`DEFAULT_KERNEL`), ``auto`` (the compiled C kernel of
+            :mod:`cdpr_ws.polygon_kernel`, or numpy when it cannot be compiled), ``c``
+            (the C kernel; InputError if it cannot be compiled) or ``numpy`` (the
+            vectorised reference). Both give the same margins (the same operations in
+            the same order).
 
     Returns:
         ``(margin_sfw (N,), margin_rsfw (N, m), min_tension (N, m) or None)`` [N], as
@@ -315,6 +338,18 @@ def polygon_margins(
             f"polygon_margins needs r = 2 bases of shape ({n}, {m}, 2), got {nb.shape}"
         )
     lo, hi = _check_bounds(t_min, t_max, m)
+    kernel = DEFAULT_KERNEL if kernel is None else kernel
+    if kernel not in KERNELS:
+        raise UnknownNameError("polygon kernel", kernel, KERNELS)
+    if kernel != "numpy" and m <= polygon_kernel.MAX_CABLES:
+        fun = polygon_kernel.load()
+        if fun is not None:
+            return polygon_kernel.polygon_r2(fun, tau_p, nb, lo, hi, tol, DEGENERATE, release_map)
+    if kernel == "c":
+        raise InputError(
+            f"kernel 'c': the C polygon kernel is not available (no C compiler, or m = {m} "
+            f"> {polygon_kernel.MAX_CABLES})"
+        )
     sfw = np.empty(n)
     rsfw = np.empty((m, n))
     low = np.empty((m, n)) if release_map else None

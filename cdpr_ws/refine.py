@@ -64,7 +64,7 @@ from .errors import InputError
 from .feasibility import FEAS_TOL, classify_set
 from .robot import Robot
 from .sets import LoadSet, OrientationSet
-from .workspace import GEOMETRY_KINDS, POSES_PER_CHUNK, Grid, WorkspaceResult, expand_kinds
+from .workspace import GEOMETRY_KINDS, Grid, WorkspaceResult, closed_form_chunk, expand_kinds
 
 __all__ = ["LevelStats", "RefinedWorkspace", "refine_classes", "refine_workspace"]
 
@@ -168,7 +168,7 @@ def refine_workspace(
             the trilinear interpolation of their cell's corner margins (fewer poses,
             no longer the uniform grid's answer point for point).
         method, tol, codegen: as in :func:`~cdpr_ws.feasibility.classify_poses`.
-        workers: threads (default: up to 2), chunks of ``POSES_PER_CHUNK`` poses.
+        workers: threads (default: up to 2), chunks of ``closed_form_chunk()`` poses.
         loads, orientations: the load set and orientation set, as in
             :func:`~cdpr_ws.workspace.compute_workspace` (None: the robot's ``[loads]``,
             and the grid's orientation); every classified point holds for all of them.
@@ -421,12 +421,13 @@ class _Classifier:
         """(kinds, K) margins [N] of the points ijk (K, 3)."""
         g = self.grid
         positions = g.box_min + g.step * ijk
-        starts = range(0, len(positions), POSES_PER_CHUNK)
+        chunk = closed_form_chunk()
+        starts = range(0, len(positions), chunk)
 
         def work(s: int) -> np.ndarray:
             res = classify_set(
                 self.robot,
-                positions[s : s + POSES_PER_CHUNK],
+                positions[s : s + chunk],
                 orientations=self.rpys,
                 loads=self.loads,
                 method=self.method_arg,
