@@ -120,7 +120,9 @@ def test_closed_form_matches_numeric_root_random(tau, f_c, log_es):
     if ref == 0:
         assert got == 0
     else:
-        assert abs(got - ref) <= 1e-10 * ref
+        # 1e-300 N absolute: a result that is itself subnormal (f_c = 4e-162 N gave
+        # 2e-322 N, returned as 0) carries no relative precision
+        assert abs(got - ref) <= 1e-10 * ref + 1e-300
 
 
 def test_naive_cardano_loses_digits_stable_form_does_not():
