@@ -64,7 +64,10 @@ static inline double pos(double g) { return g != g ? g : (g > 0.0 ? g : 0.0); }
    operations in the same order. tau_p (nv, n, m), nb (n, m, 2), lo, hi (m,) [N]; out:
    sfw (n,), rsfw (n, m), low (n, m) (written only when release_map). line_test: some
    t_min > 0. Returns 0, or -1 when m is out of range. */
+#if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__)
+/* an AVX2 copy chosen at load time (ifunc: ELF/glibc only); elsewhere the default */
 __attribute__((target_clones("avx2", "default")))
+#endif
 int cdpr_polygon_r2(int m, long n, int nv, const double *tau_p, const double *nb,
                     const double *lo, const double *hi, double tol, double degenerate,
                     int release_map, int line_test, double *sfw, double *rsfw,
