@@ -73,8 +73,11 @@ class EstimatorSpec:
         freeze_fraction: the fit is frozen while the innovation of any cable exceeds
             this fraction of its dtau_adm (a candidate detection is pending), in (0, 1).
         max_error: bound on the estimated model error of every cable [N].
-        tare_weight: weight of the start-up tare (the first sample's residual) in the
-            fit, as seconds of data [s].
+        tare_weight: weight of the start-up tare in the fit, as seconds of data [s].
+        tare_time: the tare is the median of the raw residuals over this long from the
+            start [s] (the running median until then, and no fit update): one odd first
+            sample (a spike, a reading 3 N off) cannot set the offsets, nor freeze the fit
+            from its first update (docs/detection.md#model-error).
         gain_prior: weight of the prior "no gain error" as seconds of data at a 10 N
             tension change [s] (keeps the fit defined while tau_ff does not move).
         threshold_at_estimate: look dtau_adm up at tau_ff + max(e, 0), the estimated true
@@ -90,9 +93,10 @@ class EstimatorSpec:
     tare_weight: float = 0.1
     gain_prior: float = 1.0
     threshold_at_estimate: bool = False
+    tare_time: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("window", "max_error", "tare_weight", "gain_prior"):
+        for name in ("window", "max_error", "tare_weight", "gain_prior", "tare_time"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputError(f"estimator: {name} must be a finite number > 0, got {v!r}")
@@ -115,8 +119,8 @@ class ModelErrorEstimator:
 
     an offset b_i (sensor bias, ES and length errors at the start pose) and a gain g_i
     (payload, sensor gain, ES: an error that scales with the load), by exponentially
-    weighted least squares (time constant ``window``) with a tare prior (b_i = the first
-    sample's raw residual) and a ridge prior on g_i. The fit is updated every
+    weighted least squares (time constant ``window``) with a tare prior (b_i = the median
+    raw residual of the first ``tare_time``) and a ridge prior on g_i. The fit is updated every
     ``update_every`` samples, and not at all while any cable's innovation y - e exceeds
     ``freeze_fraction`` dtau_adm (or is not finite): a contact that has made itself
     half-visible stops the learning of every cable, so it cannot be absorbed beyond
@@ -155,6 +159,9 @@ class ModelErrorEstimator:
         self.started = False
         self.frozen_updates = 0  # updates skipped by the freeze since the start
         self.updates = 0
+        self._tare_buf = z((max(1, round(spec.tare_time * fs)), m))
+        self._tare_i = 0
+        self.taring = False  # collecting the tare's samples (:meth:`tare`)
 
     def reset(self) -> None:
         """Forget everything; the next :meth:`start` tares again."""
@@ -165,10 +172,13 @@ class ModelErrorEstimator:
         self.started = False
         self.frozen_updates = 0
         self.updates = 0
+        self._tare_i = 0
+        self.taring = False
 
     def start(self, residual: np.ndarray, tau_ff: np.ndarray) -> None:
-        """Tare: the offsets start at ``residual`` (m,) [N] (non-finite: 0), the gain
-        regressor is centred on ``tau_ff`` (m,) [N]."""
+        """Start the tare: the offsets start at ``residual`` (m,) [N] (non-finite: 0),
+        the gain regressor is centred on ``tau_ff`` (m,) [N]; then :meth:`tare` is fed
+        the raw residual of every sample for ``tare_time``."""
         r = np.where(np.isfinite(residual), residual, 0.0)
         np.clip(r, self._nemax, self._emax, out=self.b)
         self.g.fill(0.0)
@@ -180,6 +190,23 @@ class ModelErrorEstimator:
         self._Y1.fill(0.0)
         self._count = 0
         self.started = True
+        self._tare_i = 0
+        self.taring = True
+
+    def tare(self, residual: np.ndarray) -> None:
+        """One sample of the tare: the raw residual (m,) [N] (non-finite: 0). The offsets
+        are the median of the samples so far; after ``tare_time`` the tare is done and
+        the fit starts from it."""
+        buf = self._tare_buf
+        i = self._tare_i
+        np.copyto(buf[i], np.where(np.isfinite(residual), residual, 0.0))
+        i += 1
+        self._tare_i = i
+        np.clip(np.median(buf[:i], axis=0), self._nemax, self._emax, out=self.b)
+        self._Y0[:] = self._w0 * self.b
+        if i == buf.shape[0]:
+            self.taring = False
+            self._count = 0
 
     def predict(self, tau_ff: np.ndarray) -> np.ndarray:
         """e (m,) [N] at tau_ff (m,) (the stored :attr:`estimate`, updated in place)."""
@@ -199,7 +226,9 @@ class ModelErrorEstimator:
     def learn(self, y: np.ndarray, innovation: np.ndarray, dtau_adm: np.ndarray) -> None:
         """Once per sample, after :meth:`predict`: every ``update_every`` samples, fit the
         filtered residual y (m,) [N] unless the innovation (m,) [N] of some cable is above
-        freeze_fraction * dtau_adm (m,) [N] or not finite."""
+        freeze_fraction * dtau_adm (m,) [N] or not finite; not during the tare."""
+        if self.taring:
+            return
         self._count += 1
         if self._count < self._n:
             return
@@ -866,6 +895,8 @@ class CollisionDetector:
         est = self.estimator
         tau_ref = tau_ff
         if est is not None:
+            if est.taring:  # slot still holds this sample's raw residual
+                est.tare(slot)
             filtered = value
             value = np.subtract(filtered, est.predict(tau_ff), out=self._value)
             if est.spec.threshold_at_estimate:

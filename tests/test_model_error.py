@@ -122,3 +122,59 @@ def test_estimator_settings_are_checked():
         EstimatorSpec(freeze_fraction=1.0)
     with pytest.raises(InputError, match="residual"):
         FILTERS["paper"].with_(estimator=EstimatorSpec())
+
+
+# ------------------------------------------------------------------- the tare
+def _first_sample_off(seed: int, off: float, duration: float = 20.0):
+    """Signals whose first sample reads ``off`` [N] from the rest on every cable (the
+    one false alarm of the realistic study: a first sample 3 N below the next ones)."""
+    t, tau_ff, e, tau_m = _signals(duration, seed)
+    tau_m[0] += off
+    return t, tau_ff, e, tau_m
+
+
+@pytest.mark.parametrize("off", [-3.0, -4.5, 5.0])
+def test_a_first_sample_off_sets_no_tare(off):
+    """The tare is the median of the first 20 ms: a first sample 3 N low (above the
+    freeze level, below dtau_adm), 4.5 N low (above dtau_adm) or a +5 N spike neither
+    sets the offsets nor freezes the fit. With a one-sample tare (the code before) the
+    two low readings are a false alarm: 3 N freezes the fit from its first update, and
+    the model error's slow change (its gain part) then takes the innovation over
+    dtau_adm; 4.5 N is over it at once."""
+    t, tau_ff, e, tau_m = _first_sample_off(3, off, 10.0)
+    det = _detector()
+    for i in range(len(t)):
+        flags = det.update(tau_m[i], tau_ff[i], t[i]).flags
+    assert not flags.any(), np.flatnonzero(flags)
+    assert det.estimator.frozen_updates == 0 and not det.estimator.taring
+    np.testing.assert_allclose(det.estimator.estimate, e[-1], atol=0.5)
+    one_sample = _detector(tare_time=1e-3).run(tau_m, tau_ff, t)
+    if off < 0:
+        assert one_sample.flags.any()  # the test can fail: the old tare alarms
+
+
+def test_the_tare_is_the_median_and_a_contact_is_still_caught():
+    """After a robust tare the offsets are the median residual of the first 20 samples
+    (not the first sample's), and a contact of 1.2 f_adm later is flagged on its cable
+    within 30 ms; a contact that starts in the second half of the tare window (fewer than
+    half its samples) is not taken into the tare either."""
+    t, tau_ff, _, tau_m = _first_sample_off(4, -4.0, 10.0)
+    det = _detector()
+    for i in range(20):
+        det.update(tau_m[i], tau_ff[i], t[i])
+    np.testing.assert_allclose(
+        det.estimator.b, np.median(tau_m[:20] - tau_ff[:20], axis=0), atol=1e-12
+    )
+    k, t0 = 5, 8.0
+    on = t >= t0
+    hit = tau_m.copy()
+    hit[on, k] += col.delta_tau_exact(tau_ff[on, k], 1.2 * F_ADM, ES, X)
+    trace = _detector().run(hit, tau_ff, t)
+    assert np.flatnonzero(np.isfinite(trace.t_detect)).tolist() == [k]
+    assert t0 < trace.t_detect[k] < t0 + 0.03
+    # a hand arriving 12 ms into the tare (8 of its 20 samples)
+    early = tau_m.copy()
+    late_start = t >= 0.012
+    early[late_start, k] += col.delta_tau_exact(tau_ff[late_start, k], 1.2 * F_ADM, ES, X)
+    trace = _detector().run(early, tau_ff, t)
+    assert np.isfinite(trace.t_detect[k]) and trace.t_detect[k] < 0.1
