@@ -17,7 +17,10 @@ Model:
       Gaussian noise (default std 2/3 N: the paper's +/-2 N band at 3 sigma);
     * a hand pressing cable k at the fraction x of its length, either with a prescribed
       force magnitude (the contact point I = A + x (B - A) + delta n is solved so that
-      |T (u_IA + u_IB)| = f) or at a prescribed displacement (I fixed in space). The
+      |T (u_IA + u_IB)| = f), at a prescribed displacement (I fixed in space), or as an
+      obstacle: a hand of stiffness k (ISO/TS 15066's 75 N/mm by default) backed by a
+      fixed surface, which the moving cable presses into (its face gives way by c along
+      -n, with -F_hand . n = k c): the force is then an outcome of the robot's motion. The
       contact is frictionless, as in :func:`cdpr_ws.collision.delta_tau_exact`: the force
       on the hand is ``T (u_IA + u_IB)``. Its magnitude is recorded at every inner step.
 
@@ -46,9 +49,11 @@ from .robot import Robot
 
 __all__ = [
     "CONTACT_MODES",
+    "HAND_STIFFNESS",
     "MISMATCH_PRESETS",
     "Contact",
     "HalfSine",
+    "HandAt",
     "HandTrapezoid",
     "Plant",
     "PlantConfig",
@@ -60,7 +65,12 @@ __all__ = [
     "simulate",
 ]
 
-CONTACT_MODES = ("force", "displacement")
+CONTACT_MODES = ("force", "displacement", "obstacle")
+_CONTACT_CODE = {"force": 1.0, "displacement": 2.0, "obstacle": 3.0}
+HAND_STIFFNESS = 75.0e3
+"""Stiffness of a hand pressed against a fixed surface [N/m]: ISO/TS 15066 (2016),
+Table A.2, effective spring constant of the body region "hands and fingers", 75 N/mm
+(docs/simulation.md#obstacle)."""
 SENSOR_FAULTS = ("nan", "inf", "missing", "stuck", "dither", "offset", "gain", "encoder")
 _MODE_CODE = {"nominal": 0, "release": 1, "stop": 2}
 
@@ -186,6 +196,35 @@ class HandTrapezoid:
         return self.peak * v * v * v * (v * (6.0 * v - 15.0) + 10.0)
 
 
+@dataclass(frozen=True)
+class HandAt:
+    """A hand that is simply there: ``offset`` from ``t0`` for ``duration`` (inf:
+    until it withdraws), else 0. The profile of an obstacle contact (the hand's face,
+    ``offset`` [m] along the contact direction from where the cable was at t0: 0 is a
+    hand placed against the cable, in its path).
+
+    Attributes:
+        offset: [m]; t0: start [s]; duration: [s].
+    """
+
+    offset: float = 0.0
+    t0: float = 0.0
+    duration: float = math.inf
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.offset):
+            raise InputError(f"offset must be finite, got {self.offset!r}")
+        _duration(self.duration, "duration", allow_inf=True)
+
+    @property
+    def end(self) -> float:
+        """[s]"""
+        return self.t0 + self.duration
+
+    def __call__(self, t: float) -> float:
+        return self.offset if self.t0 < t < self.end else 0.0
+
+
 @dataclass(frozen=True, eq=False)
 class Contact:
     """A hand pressing cable ``cable`` (1..m) at the fraction ``x`` of its length from the
@@ -194,12 +233,17 @@ class Contact:
     Attributes:
         cable: cable number 1..m.
         x: contact fraction, in (0, 1).
-        profile: value against time: force magnitude [N] (``mode="force"``) or the hand's
+        profile: value against time: force magnitude [N] (``mode="force"``), the hand's
             displacement from the cable's straight line at contact start [m]
-            (``"displacement"``); a callable with an ``end`` time [s] and ``t0``.
-        mode: ``"force"`` or ``"displacement"``.
+            (``"displacement"``) or the position of the obstacle hand's face along the
+            direction from there [m] (``"obstacle"``, e.g. :class:`HandAt`); a callable
+            with an ``end`` time [s] and ``t0``.
+        mode: ``"force"``, ``"displacement"`` or ``"obstacle"`` (a hand of ``stiffness``
+            backed by a fixed surface: the cable moving into it crushes it).
         direction: push direction (3,), made normal to the cable; None: horizontal,
-            normal to the cable.
+            normal to the cable (for ``"obstacle"``: against the cable's motion at t0, the
+            hand placed in its path; horizontal if the cable is at rest).
+        stiffness: the obstacle hand's stiffness [N/m] (:data:`HAND_STIFFNESS`).
         withdraw_after_release: the hand withdraws this long [s] after the controller has
             fully released this cable (s(t) = 1), over ``withdraw_time``; None: never
             (the profile alone decides).
@@ -213,10 +257,14 @@ class Contact:
     direction: Any = None
     withdraw_after_release: float | None = None
     withdraw_time: float = 0.2
+    stiffness: float = HAND_STIFFNESS
 
     def __post_init__(self) -> None:
         if self.mode not in CONTACT_MODES:
             raise UnknownNameError("contact mode", str(self.mode), CONTACT_MODES)
+        k = float(self.stiffness)
+        if not (math.isfinite(k) and k > 0):
+            raise InputError(f"contact stiffness: must be > 0 [N/m], got {self.stiffness!r}")
         if isinstance(self.cable, bool) or int(self.cable) != self.cable or self.cable < 1:
             raise InputError(f"contact cable: expected a cable number >= 1, got {self.cable!r}")
         if not 0.0 < float(self.x) < 1.0:
@@ -489,10 +537,10 @@ class Plant:
         sym = ca.SX.sym
         A, bc, pc, vc, w, n, p0 = (sym(s, 3) for s in ("A", "bc", "pc", "vc", "w", "n", "p0"))
         Rv = sym("R", 9)
-        Lz, rd, ld, q, qd, dprev, mode, xf, val, es = (
-            sym(s) for s in ("Lz", "rd", "ld", "q", "qd", "dprev", "mode", "x", "val", "es")
+        Lz, rd, ld, q, qd, dprev, mode, xf, val, es, kh = (
+            sym(s) for s in ("Lz", "rd", "ld", "q", "qd", "dprev", "mode", "x", "val", "es", "kh")
         )
-        ins = [A, bc, Lz, rd, ld, pc, vc, Rv, w, q, qd, dprev, mode, xf, n, p0, val, es]
+        ins = [A, bc, Lz, rd, ld, pc, vc, Rv, w, q, qd, dprev, mode, xf, n, p0, val, es, kh]
         R = ca.reshape(Rv, 3, 3).T
         rb = R @ bc
         B = pc + rb
@@ -536,29 +584,59 @@ class Plant:
         resid = ca.substitute(g, dl, delta)
         f_newton = ca.Function("cdpr_plant_newton", ins, [delta, resid])
         f_none = ca.Function("cdpr_plant_nonewton", ins, [ca.SX(0.0), ca.SX(0.0)])
-        f_solve = ca.Function.conditional("cdpr_plant_contact", [f_none], f_newton)
-        # --- the cable path and forces at a given force-contact deflection
-        delta_in = sym("delta")
-        active_f = ca.logic_and(mode == 1, val > 0)
+        # --- the obstacle: the hand's face at P_s = p0 + val n, past the cable's straight
+        # line by sd (the penetration), gives way by its compression c in [0, sd] along -n:
+        # the contact point is I = P_s - c n, and the hand's spring balances the cable's
+        # push on it, -F_hand(I) . n = kh c (Newton from the rigid hand, c = 0)
         point_d = p0 + val * n
         rel = point_d - A
         proj = ca.dot(rel, e)
         sd = ca.dot(rel - proj * e, n)
-        active_d = ca.logic_and(
-            ca.logic_and(mode == 2, sd > 0), ca.logic_and(proj > 0, proj < length)
-        )
+        inside = ca.logic_and(sd > 0, ca.logic_and(proj > 0, proj < length))
+        cl = sym("cl")
+        _T_c, F_c, _ = path(point_d - cl * n)
+        g_o = -ca.dot(F_c, n) - kh * cl
+        dg_o = ca.jacobian(g_o, cl)
+        comp = ca.fmin(ca.fmax(dprev, 0.0), sd)
+        for _ in range(int(cfg.newton_iterations)):
+            gi = ca.substitute(g_o, cl, comp)
+            dgi = ca.substitute(dg_o, cl, comp)
+            comp = ca.fmin(ca.fmax(comp - gi / ca.fmin(dgi, -1e-9), 0.0), sd)
+        f_obstacle = ca.Function("cdpr_plant_obstacle", ins, [comp, ca.substitute(g_o, cl, comp)])
+        f_solve = ca.Function.conditional("cdpr_plant_contact", [f_none, f_newton], f_obstacle)
+        # --- the cable path and forces at a given force-contact deflection or compression
+        delta_in = sym("delta")
+        active_f = ca.logic_and(mode == 1, val > 0)
+        active_d = ca.logic_and(mode == 2, inside)
+        active_o = ca.logic_and(ca.logic_and(mode == 3, kh > 0), inside)
         point = ca.if_else(
-            active_f, px + delta_in * n_o, ca.if_else(active_d, point_d, A + 0.5 * d)
+            active_f,
+            px + delta_in * n_o,
+            ca.if_else(
+                active_o,
+                point_d - delta_in * n,
+                ca.if_else(active_d, point_d, A + 0.5 * d),
+            ),
         )
         T, F_hand, e2 = path(point)
-        F_hand = ca.if_else(ca.logic_or(active_f, active_d), F_hand, ca.DM.zeros(3))
+        touching = ca.logic_or(ca.logic_or(active_f, active_d), active_o)
+        F_hand = ca.if_else(touching, F_hand, ca.DM.zeros(3))
         F_B = -T * e2
+        solved = ca.logic_or(active_f, active_o)
         f_finish = ca.Function(
             "cdpr_plant_forces",
             [*ins, delta_in],
-            [T, F_hand, ca.if_else(active_f, delta_in, 0.0), F_B, ca.cross(rb, F_B), active_f],
+            [
+                T,
+                F_hand,
+                ca.if_else(solved, delta_in, 0.0),
+                F_B,
+                ca.cross(rb, F_B),
+                active_f + 2 * active_o,
+            ],
         )
-        # --- assembled in MX: the Newton branch only where a force contact is active
+        # --- assembled in MX: a Newton branch only where a force or obstacle contact is
+        # active (0: none, 1: force, 2: obstacle)
         mx_ins = [ca.MX.sym(f"i{j}", v.sparsity()) for j, v in enumerate(ins)]
         flag = f_finish(*mx_ins, 0.0)[5]
         delta_mx, resid_mx = f_solve(flag, *mx_ins)
@@ -587,6 +665,7 @@ class Plant:
         # per-cable ES and L_zero are inputs: a run may draw its own without a rebuild
         es_in = MX.sym("es", m)
         Lz = MX.sym("Lz", m)
+        kh = MX.sym("kh", m)  # the obstacle hands' stiffness [N/m]
         rd = ca.DM(self.winch.drum_radius)
         ld = ca.DM(self.winch.drum_to_exit).T
         im = ca.DM(self.motor_inertia)
@@ -622,6 +701,7 @@ class Plant:
                 p0,
                 value.T,
                 es_in.T,
+                kh.T,
             )
             return T.T, F_h, dnew.T, F_B, M_B, res.T
 
@@ -649,7 +729,7 @@ class Plant:
             f_mag = ca.sqrt(ca.sum1(F_h * F_h)).T
             return st_n, f_mag, res
 
-        sub_in = [s, G, brake, mode, xf, nn, p0, val, es_in, Lz]
+        sub_in = [s, G, brake, mode, xf, nn, p0, val, es_in, Lz, kh]
         sub_out = substep(s, val)
         f_sub = ca.Function("cdpr_plant_substep", sub_in, list(sub_out))
         # one control period
@@ -659,7 +739,7 @@ class Plant:
         n_sub = int(cfg.substeps)
         for j in range(n_sub):
             value = v0 + ((j + 1.0) / n_sub) * (v1 - v0)
-            st, f_mag, res = f_sub(st, G, brake, mode, xf, nn, p0, value, es_in, Lz)
+            st, f_mag, res = f_sub(st, G, brake, mode, xf, nn, p0, value, es_in, Lz, kh)
             f_max = ca.fmax(f_max, f_mag)
             r_max = ca.fmax(r_max, ca.fabs(res))
         # re-orthonormalise R (one Newton step of the polar decomposition)
@@ -669,14 +749,14 @@ class Plant:
         T_end, F_end, d_end, _, _, _ = cables(st, v1)
         st = ca.vertcat(st[: 18 + 2 * m], d_end)
         f_end = ca.sqrt(ca.sum1(F_end * F_end)).T
-        period_in = [s, G, brake, mode, xf, nn, p0, v0, v1, es_in, Lz]
+        period_in = [s, G, brake, mode, xf, nn, p0, v0, v1, es_in, Lz, kh]
         f_period = ca.Function("cdpr_plant_period", period_in, [st, T_end, f_max, f_end, r_max])
         # sensing and statics at a state
         T_s, F_hs, d_s, F_Bs, M_Bs, res_s = cables(s, val)
         wrench = ca.vertcat(ca.sum2(F_Bs) + g_vec, ca.sum2(M_Bs))
         f_sense = ca.Function(
             "cdpr_plant_sense",
-            [s, mode, xf, nn, p0, val, es_in, Lz],
+            [s, mode, xf, nn, p0, val, es_in, Lz, kh],
             [T_s, ca.sqrt(ca.sum1(F_hs * F_hs)).T, F_hs, wrench, d_s, res_s],
         )
         funs = [f_period, f_sense]
@@ -698,6 +778,7 @@ class Plant:
             np.zeros(m),
             self.es_cables.copy(),
             np.array(self.winch.length_zero, dtype=float),
+            np.zeros(m),
         ]
         self._out = [np.zeros(self.n_state), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)]
         for i, v in enumerate(self._in):
@@ -773,6 +854,12 @@ class Plant:
         R = state[6:15].reshape(3, 3)
         return state[0:3] + (self.robot.b - self.com) @ R.T
 
+    def anchor_velocities(self, state: np.ndarray) -> np.ndarray:
+        """Velocities of the platform anchor points B_i (m, 3) [m/s]."""
+        R = state[6:15].reshape(3, 3)
+        rb = (self.robot.b - self.com) @ R.T
+        return state[3:6] + np.cross(state[15:18], rb)
+
     # ------------------------------------------------------------------ evaluation
     def advance(
         self,
@@ -809,13 +896,16 @@ class Plant:
             i[6][:] = contact["p0"]
             i[7][:] = contact["v0"]
             i[8][:] = contact["v1"]
+            kh = contact.get("k")
+            i[11][:] = 0.0 if kh is None else kh
         self._trigger()
         return tuple(o.copy() for o in self._out)  # type: ignore[return-value]
 
     def contact_arrays(self) -> dict[str, np.ndarray]:
         """Fresh contact input arrays with no contact: mode (m,) 0 none / 1 force /
-        2 displacement, x (m,), n (m, 3) unit directions, p0 (m, 3) displacement
-        origins [m], v0, v1 (m,) values at the start and end of the period."""
+        2 displacement / 3 obstacle, x (m,), n (m, 3) unit directions, p0 (m, 3)
+        displacement origins [m], v0, v1 (m,) values at the start and end of the period,
+        k (m,) the obstacle hands' stiffness [N/m]."""
         m = self.m
         n = np.zeros((m, 3))
         n[:, 0] = 1.0
@@ -826,6 +916,7 @@ class Plant:
             "p0": np.zeros((m, 3)),
             "v0": np.zeros(m),
             "v1": np.zeros(m),
+            "k": np.zeros(m),
         }
 
     def sense(self, state: np.ndarray, contact: dict[str, np.ndarray] | None = None):
@@ -834,7 +925,8 @@ class Plant:
         force-solve residuals (m,) [N])."""
         c = self.contact_arrays() if contact is None else contact
         es, lz = self._in[9], self._in[10]
-        out = self.f_sense(state, c["mode"], c["x"], c["n"].T, c["p0"].T, c["v1"], es, lz)
+        kh = c.get("k", np.zeros(self.m))
+        out = self.f_sense(state, c["mode"], c["x"], c["n"].T, c["p0"].T, c["v1"], es, lz, kh)
         T, f, F, wrench, d, res = (np.asarray(o, dtype=float) for o in out)
         return (
             T.reshape(-1),
@@ -979,7 +1071,8 @@ class SimResult:
         mode: (N,) 0 nominal, 1 release, 2 stop.
         released: (N,) the cable being released, 1..m (0: none).
         s: (N,) release profile value.
-        hand_force: (N, m) max force on the hand over the period's inner steps [N].
+        hand_force: (N, m) max force the plant applied to the hand over the period's inner
+            steps [N] (every reported hand force comes from it).
         contacts: the contacts of the run.
         stop_time: first time in stop [s] (None: never); stop_reason, stop_fault.
         detection_time: first time any flag was raised [s] (None: never).
@@ -1034,6 +1127,18 @@ class SimResult:
         return np.linalg.norm(self.pose[:, :3] - self.x_d[:, :3], axis=1)
 
 
+def _oncoming_direction(a: np.ndarray, b: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The push direction of a hand placed in the path of the cable A -> B whose contact
+    point moves at v [m/s]: against v's component normal to the cable (the cable moves
+    into the hand); the horizontal normal if the cable is (nearly) at rest."""
+    e = (b - a) / np.linalg.norm(b - a)
+    v_n = v - np.dot(v, e) * e
+    speed = float(np.linalg.norm(v_n))
+    if speed < 1e-6:
+        return _default_direction(a, b)
+    return -v_n / speed
+
+
 def _default_direction(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Horizontal unit vector normal to the cable A -> B (x axis if the cable is vertical)."""
     e = (b - a) / np.linalg.norm(b - a)
@@ -1055,6 +1160,7 @@ def simulate(
     t0: float = 0.0,
     stop_after: float | None = None,
     callback: Callable[[int, float], None] | None = None,
+    until: Callable[[float, Any, np.ndarray], bool] | None = None,
 ) -> SimResult:
     """Run the controller against the plant for ``duration`` seconds.
 
@@ -1075,6 +1181,11 @@ def simulate(
         t0: clock time of the first period [s].
         stop_after: end the run this long after the controller enters stop [s].
         callback: called as callback(step, t) every 100 steps (progress bars).
+        until: end the run after the period [t, t + dt] for which
+            ``until(t, status, hand_force)`` is true (the controller's
+            :class:`~cdpr_ws.control.ControlStatus` of that period and the hand forces
+            (m,) [N] the plant applied over it), e.g. once a crushed hand's force has
+            decayed.
 
     Returns:
         :class:`SimResult`.
@@ -1101,12 +1212,15 @@ def simulate(
             drawn,
             stop_after,
             callback,
+            until,
         )
     finally:
         plant.set_run_parameters()
 
 
-def _run(robot, controller, plant, n, dt, t0, contacts, faults, seed, drawn, stop_after, callback):
+def _run(
+    robot, controller, plant, n, dt, t0, contacts, faults, seed, drawn, stop_after, callback, until
+):
     """The loop of :func:`simulate` with this run's mismatch draws in place."""
     m = robot.m
     state, tension = _initial_state(plant, controller, t0)
@@ -1143,6 +1257,8 @@ def _run(robot, controller, plant, n, dt, t0, contacts, faults, seed, drawn, sto
         rec.hand_force[k] = f_max
         if callback is not None and k % 100 == 0:
             callback(k, t)
+        if until is not None and until(t, status, f_max):
+            last = k + 1
         if k + 1 >= last:
             break
     wall = time.perf_counter() - wall0
@@ -1353,7 +1469,8 @@ class _Hands:
     def for_period(self, t: float, status: Any, state: np.ndarray) -> dict | None:
         """The contact arrays for [t, t + dt] (None: no contact in the run). A contact
         starts where the cable is at its t0; a hand that waits for its cable's release
-        withdraws ``withdraw_after_release`` after s(t) reached 1."""
+        withdraws ``withdraw_after_release`` after s(t) reached 1 (an obstacle hand,
+        pulled out from under the released cable, is gone after ``withdraw_time``)."""
         if not self.contacts:
             return None
         carr = self.carr
@@ -1379,9 +1496,20 @@ class _Hands:
                 B = self.plant.anchors(state)[i]
                 A = self.robot.a[i]
                 carr["x"][i] = c.x
-                carr["n"][i] = _default_direction(A, B) if c.direction is None else c.direction
+                if c.direction is not None:
+                    carr["n"][i] = c.direction
+                elif c.mode == "obstacle":
+                    v = c.x * self.plant.anchor_velocities(state)[i]
+                    carr["n"][i] = _oncoming_direction(A, B, v)
+                else:
+                    carr["n"][i] = _default_direction(A, B)
                 carr["p0"][i] = A + c.x * (B - A)
-                carr["mode"][i] = 1.0 if c.mode == "force" else 2.0
+                carr["mode"][i] = _CONTACT_CODE[c.mode]
+                carr["k"][i] = c.stiffness
+            if c.mode == "obstacle":  # a hand that is there, or not: no fade
+                carr["v0"][i] = c.profile(t)
+                carr["v1"][i] = c.profile(t + dt)
+                continue
             carr["v0"][i] = c.profile(t) * _fade(t, withdraw, c.withdraw_time)
             carr["v1"][i] = c.profile(t + dt) * _fade(t + dt, withdraw, c.withdraw_time)
         return carr
