@@ -5,15 +5,20 @@ Four experiments, each a function of a seed (docs/simulation.md#experiments):
 * ``nominal``: the circular translation without contact (Fig. 15-16): predicted
   (tau_ff) against measured tensions; every detection is a false alarm;
 * ``impacts``: a brief half-sine hand force on a random cable during the circle
-  (section 5.1, Fig. 20a), stop on detection;
-* ``crushing``: a slowly rising hand force (Fig. 20b), stop on detection;
+  (section 5.1, Fig. 20a), stop on detection; the run lasts until the impact is over;
+* ``crushing``: a hand of ISO/TS 15066 stiffness backed by a fixed surface, placed in
+  a random cable's path during the circle (Fig. 20b): the robot's motion crushes it, and
+  the hand force is an outcome; release on detection (a stop where the hold pose is
+  outside RSFW_k); the run lasts until the force has decayed;
 * ``release``: the platform holds p = [2.5, 3, 0.5, 0, 0, 0], a hand presses cable 1
   and stays; the detector triggers the release of Fig. 22 (Fig. 23).
 
 Contacts are drawn at a fraction x uniform over the human-reachable part of the
-cable (:func:`cdpr_ws.collision.contact_ranges` at the pose of the contact), with peak
-forces drawn below or above f_adm. The outcome of a run is a :class:`RunOutcome`; a set
-of runs is summarised by :func:`summarise` with the JSON keys of ``cdpr-ws simulate``.
+cable (:func:`cdpr_ws.collision.contact_ranges` at the pose of the contact), with the
+impacts' peak forces drawn below or above f_adm. Every hand force reported (peak, time
+above f_adm) is the force the plant applied (``SimResult.hand_force``). The outcome of
+a run is a :class:`RunOutcome`; a set of runs is summarised by :func:`summarise` with
+the JSON keys of ``cdpr-ws simulate``, every statistic with its n.
 
 The plant's apparent contact stiffness is measured the way the paper calibrates the
 robot (section 4.4): :func:`calibrate_plant`.
@@ -46,7 +51,17 @@ from .control import MODES, Controller, ControllerConfig
 from .errors import InputError, UnknownNameError
 from .model import get_model
 from .robot import Robot
-from .sim import Contact, HalfSine, HandTrapezoid, Plant, PlantConfig, Ramp, SimResult, simulate
+from .sim import (
+    Contact,
+    HalfSine,
+    HandAt,
+    HandTrapezoid,
+    Plant,
+    PlantConfig,
+    Ramp,
+    SimResult,
+    simulate,
+)
 from .trajectory import Circle, Hold, paper_circle, workspace_centre
 
 __all__ = [
@@ -403,9 +418,13 @@ class RunOutcome:
             profile's peak (force [N] or depth [m]); mode: contact mode.
         category: ``"none"`` (no contact), ``"clear_below"`` (peak <= clear_below f_adm),
             ``"below"`` (<= f_adm) or ``"above"``. The peak is the prescribed one for a
-            force contact (the hand keeps pushing whatever the robot does; a stop ends the
-            run early) and the largest force the hand felt for a displacement contact.
-        max_hand_force: [N]; time_above_f_adm: total time with the hand force > f_adm [s].
+            force contact (the hand keeps pushing whatever the robot does) and the largest
+            force the hand felt for a displacement or obstacle contact (the robot's doing).
+        max_hand_force: [N]; time_above_f_adm: total time with the hand force > f_adm [s];
+            final_hand_force: at the end of the run [N] (a crushed hand still held: at
+            least RELIEF_FRACTION f_adm). All three from the force the plant applied to the
+            hand (SimResult.hand_force, the largest over each period's inner steps), not
+            from a prescribed profile.
         detected: a collision flag was raised; flagged: the first flagged cables (1..m).
         t_detect: detection time [s] (NaN: none).
         t_cross_threshold: first time the true tension of the contacted cable exceeded the
@@ -444,6 +463,7 @@ class RunOutcome:
     category: str = "none"
     max_hand_force: float = 0.0
     time_above_f_adm: float = 0.0
+    final_hand_force: float = 0.0
     detected: bool = False
     flagged: list[int] = field(default_factory=list)
     t_detect: float = math.nan
@@ -549,6 +569,7 @@ def _outcome(
     f = res.hand_force[:, k]
     out.max_hand_force = float(f.max())
     out.time_above_f_adm = float(np.count_nonzero(f > f_adm) * dt)
+    out.final_hand_force = float(f[-1])
     out.t_cross_force = _first(f > f_adm, res.t)
     valid = np.isfinite(res.tau_ff[:, k])
     thr = np.full(res.t.shape, np.nan)
@@ -670,25 +691,89 @@ def run_one(
             xf = _contact_fraction(robot, pose, k, z_band, rng) if x is None else x
             peak = _peak(rng, cfg, f_adm, side)
             if name == "impacts":
+                # the hand's force is prescribed whatever the robot does: the run lasts
+                # until the impact is over (its force on the hand is then 0)
                 profile: Any = HalfSine(peak, float(rng.uniform(0.15, 0.5)), t0=t_c)
-            else:  # crushing: a slow ramp to the peak, held 0.5 s
-                rate = float(rng.uniform(5.0, 20.0))
-                profile = Ramp(rate, peak, t0=t_c, hold=0.5)
-            contact = Contact(k, xf, profile, mode="force")
-            duration = profile.end + 0.6 - 0.0
-            res = simulate(
-                robot,
-                ctrl,
-                duration,
-                plant=plant,
-                contacts=[contact],
-                seed=seed,
-                stop_after=cfg.stop_after,
-            )
+                contact = Contact(k, xf, profile, mode="force")
+                res = simulate(
+                    robot, ctrl, profile.end + 0.1, plant=plant, contacts=[contact], seed=seed
+                )
+            else:  # crushing: the force is the robot's doing, no prescribed peak
+                ctrl = bench.controller(circle, "release", _CRUSH_KEY)
+                contact, res = _crushing(bench, robot, seed, k, xf, t_c)
+                peak = math.nan
         out = _outcome(bench, name, seed, ctrl, res, contact, peak)
+        if name == "crushing":
+            _release_metrics(out, res, ctrl, f_adm)
     if keep:
         out.sim = res
     return out
+
+
+_CRUSH_KEY = ("circle", "release")
+RELIEF_FRACTION = 0.05
+"""A crushed hand is relieved once its force has stayed below this fraction of f_adm
+(1 N for CRAFT) for :data:`RELIEF_TIME`."""
+RELIEF_TIME = 0.2
+"""[s] (see :data:`RELIEF_FRACTION`)."""
+TRAP_TIME = 3.0
+"""A crushing run ends at the latest this long after the controller's first reaction
+[s]: a hand still crushed then is trapped (a stop holds the cable where it is)."""
+
+
+class _ForceDecayed:
+    """``until`` of a crushing run (:func:`cdpr_ws.sim.simulate`): true once the
+    controller has reacted (a detection) and is no longer releasing, and every hand force
+    has stayed below ``level`` [N] for ``hold`` [s]; or ``trap`` [s] after the reaction."""
+
+    def __init__(self, level: float, hold: float, trap: float, dt: float) -> None:
+        self.level = level
+        self.need = round(hold / dt)
+        self.trap = trap
+        self.quiet = 0
+        self.t_react = math.inf
+
+    def __call__(self, t: float, status: Any, hand_force: np.ndarray) -> bool:
+        if math.isinf(self.t_react) and not math.isnan(status.t_col):
+            self.t_react = t
+        self.quiet = self.quiet + 1 if float(hand_force.max()) < self.level else 0
+        if math.isinf(self.t_react):
+            return False
+        if t >= self.t_react + self.trap:
+            return True
+        return self.quiet >= self.need and status.mode != "release"
+
+
+def _crushing(bench: Bench, robot: Robot, seed: int, k: int, xf: float, t_c: float):
+    """A hand of ISO/TS 15066 stiffness placed against cable k at fraction xf at t_c,
+    in the cable's path, backed by a fixed surface (contact mode ``"obstacle"``): the
+    circle's motion crushes it, the detector reacts and the controller releases the cable
+    (or stops where the hold pose is outside RSFW_k); the hand is pulled out 0.1 s after
+    the cable is released. The run lasts until the hand's force has decayed
+    (:class:`_ForceDecayed`), at most :data:`TRAP_TIME` after the reaction or the end of
+    the circle. Returns (contact, SimResult)."""
+    circle = bench.circle
+    ctrl = bench.controller(circle, "release", _CRUSH_KEY)
+    contact = Contact(
+        k,
+        xf,
+        HandAt(0.0, t0=t_c),
+        mode="obstacle",
+        withdraw_after_release=0.1,
+        withdraw_time=0.2,
+    )
+    dt = ctrl.config.dt
+    until = _ForceDecayed(RELIEF_FRACTION * bench.f_adm, RELIEF_TIME, TRAP_TIME, dt)
+    res = simulate(
+        robot,
+        ctrl,
+        circle.duration + 0.5,
+        plant=bench.plant(ctrl.winch),
+        contacts=[contact],
+        seed=seed,
+        until=until,
+    )
+    return contact, res
 
 
 def _depth_for_force(bench: Bench, ctrl: Controller, cable: int, x: float, f: float) -> float:
@@ -767,16 +852,30 @@ def _stats(values: list[float]) -> dict[str, Any]:
 
 
 def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) -> dict[str, Any]:
-    """The JSON summary of a set of runs (``cdpr-ws simulate --json``)."""
+    """The JSON summary of a set of runs (``cdpr-ws simulate --json``).
+
+    Every statistic carries its n, and the runs left out of it are counted by reason:
+    the reaction times are over the contacts above f_adm detected on the pressed cable
+    (``reaction_time_n``); ``reaction_time_excluded`` counts the others (``missed``:
+    never detected, ``wrong_cable``: only another cable flagged first,
+    ``no_threshold_crossing``: detected before the true tension crossed tau_adm, so there
+    is no crossing to time from); ``n`` gives the number of runs behind each worst case.
+    """
     # reaction times only where the pressed cable was flagged: a detection on another
     # cable (cross-talk) times a different event; those runs are counted separately
-    hit = [o for o in outcomes if o.detected and o.category == "above" and not o.wrong_cable]
-    rt = [o.reaction_time for o in hit]
-    rtf = [o.reaction_time_force for o in hit]
+    contacts = [o for o in outcomes if o.cable > 0]
+    above = [o for o in contacts if o.category == "above"]
+    hit = [o for o in above if o.detected and not o.wrong_cable]
+    rt = [float(o.reaction_time) for o in hit if math.isfinite(o.reaction_time)]
+    rtf = [float(o.reaction_time_force) for o in hit if math.isfinite(o.reaction_time_force)]
     rt_stats = _stats(rt)
     cats = {c: sum(o.category == c for o in outcomes) for c in ("clear_below", "below", "above")}
     fin = [o.final_tension_released for o in outcomes if math.isfinite(o.final_tension_released)]
     rel = [o.release_time for o in outcomes if math.isfinite(o.release_time)]
+    pose_err = np.array([o.max_pose_error for o in outcomes])
+    tens_err = [o.max_tension_error for o in outcomes if math.isfinite(o.max_tension_error)]
+    rtfs = [o.real_time_factor for o in outcomes if math.isfinite(o.real_time_factor)]
+    relief = RELIEF_FRACTION * bench.f_adm
     summary: dict[str, Any] = {
         "experiment": name,
         "robot": bench.robot.name,
@@ -786,12 +885,25 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "detector_es": bench.detector_es,
         "detector_contact": bench.config.detector_contact,
         "f_adm": bench.f_adm,
-        "reaction_times": [float(v) for v in rt if math.isfinite(v)],
+        "reaction_times": rt,
+        "reaction_time_n": len(rt),
         "reaction_time_mean": rt_stats["mean"],
         "reaction_time_std": rt_stats["std"],
         "reaction_time_min": rt_stats["min"],
         "reaction_time_max": rt_stats["max"],
-        "reaction_times_force": [float(v) for v in rtf if math.isfinite(v)],
+        "reaction_time_excluded": {
+            "missed": sum(not o.detected for o in above),
+            "wrong_cable": sum(o.detected and o.wrong_cable for o in above),
+            "no_threshold_crossing": len(hit) - len(rt),
+        },
+        "reaction_times_force": rtf,
+        "reaction_time_force_n": len(rtf),
+        "reaction_time_force_excluded_no_crossing": len(hit) - len(rtf),
+        "n_contacts": len(contacts),
+        "n_above": len(above),
+        "n_detected": sum(o.detected for o in above),
+        "n_wrong_cable": sum(o.detected and o.wrong_cable for o in above),
+        "n_missed": sum(not o.detected for o in above),
         "missed": sum(o.missed for o in outcomes),
         "false_alarms": sum(o.false_alarm for o in outcomes),
         "detections": sum(o.detected for o in outcomes),
@@ -806,14 +918,24 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "early_detections_below": sum(o.detected and o.category == "below" for o in outcomes),
         "max_hand_force": max((o.max_hand_force for o in outcomes), default=0.0),
         "time_above_f_adm": max((o.time_above_f_adm for o in outcomes), default=0.0),
-        "max_pose_error": _nanmax(np.array([o.max_pose_error for o in outcomes])),
-        "max_tension_error": max(
-            (o.max_tension_error for o in outcomes if math.isfinite(o.max_tension_error)),
-            default=None,
-        ),
+        "above_f_adm_runs": sum(o.time_above_f_adm > 0 for o in contacts),
+        "over_500ms_runs": sum(o.time_above_f_adm > 0.5 for o in contacts),
+        "trapped": sum(o.final_hand_force >= relief for o in contacts),
+        "max_pose_error": _nanmax(pose_err),
+        "max_tension_error": max(tens_err, default=None),
         "final_tension_released": max(fin) if fin else None,
         "release_time_max": max(rel) if rel else None,
-        "real_time_factor": float(np.median([o.real_time_factor for o in outcomes])),
+        "real_time_factor": float(np.median(rtfs)) if rtfs else None,
+        "real_time_factor_min": min(rtfs) if rtfs else None,
+        "n": {
+            "max_hand_force": len(contacts),
+            "time_above_f_adm": len(contacts),
+            "max_pose_error": int(np.count_nonzero(~np.isnan(pose_err))),
+            "max_tension_error": len(tens_err),
+            "final_tension_released": len(fin),
+            "release_time_max": len(rel),
+            "real_time_factor": len(rtfs),
+        },
         "compiled": all(o.compiled for o in outcomes),
         "plant": asdict_plant(bench.config.plant),
         "outcomes": [o.to_dict() for o in outcomes],

@@ -294,3 +294,57 @@ def test_mismatch_option_errors_are_one_line(capsys, argv, message):
     assert main(["simulate", "nominal", *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+
+
+def test_every_statistic_carries_its_n_and_the_excluded_runs(craft):
+    """summarise() on synthetic outcomes: the reaction times are over the contacts above
+    f_adm detected on the pressed cable and timed from a threshold crossing; every other
+    contact above f_adm is counted by why it was left out, and each worst case names the
+    number of runs behind it."""
+    from cdpr_ws.experiments import Bench, RunOutcome, summarise
+
+    bench = Bench(craft)
+    f_adm = bench.f_adm
+
+    def run(category="above", detected=True, flagged=(2,), rt=0.05, **kw):
+        return RunOutcome(
+            experiment="crushing",
+            seed=0,
+            cable=2,
+            category=category,
+            detected=detected,
+            flagged=list(flagged) if detected else [],
+            reaction_time=rt if detected else float("nan"),
+            reaction_time_force=rt - 0.1 if detected else float("nan"),
+            wrong_cable=detected and 2 not in flagged,
+            missed=category == "above" and not detected,
+            max_pose_error=0.001,
+            **kw,
+        )
+
+    outcomes = [
+        run(rt=0.04, max_hand_force=25.0, time_above_f_adm=0.2),
+        run(rt=0.08, final_hand_force=2.0 * f_adm, time_above_f_adm=0.7),
+        run(rt=float("nan")),  # flagged before the true tension crossed tau_adm
+        run(flagged=(6,)),  # another cable flagged first
+        run(detected=False),  # missed
+        run(category="below"),  # not a dangerous contact: not timed
+        RunOutcome(experiment="nominal", seed=1, max_pose_error=float("nan")),
+    ]
+    s = summarise(bench, "crushing", outcomes, 0)
+    assert s["runs"] == 7 and s["n_contacts"] == 6 and s["n_above"] == 5
+    assert s["reaction_times"] == [0.04, 0.08] and s["reaction_time_n"] == 2
+    assert s["reaction_time_mean"] == pytest.approx(0.06)
+    assert s["reaction_time_excluded"] == {
+        "missed": 1,
+        "wrong_cable": 1,
+        "no_threshold_crossing": 1,
+    }
+    assert s["n_detected"] == 4 and s["n_wrong_cable"] == 1 and s["n_missed"] == 1
+    assert s["reaction_time_force_n"] == 2
+    assert s["max_hand_force"] == 25.0 and s["n"]["max_hand_force"] == 6
+    assert s["time_above_f_adm"] == 0.7 and s["n"]["time_above_f_adm"] == 6
+    assert s["above_f_adm_runs"] == 2 and s["over_500ms_runs"] == 1
+    assert s["trapped"] == 1  # the hand still crushed at the end of its run
+    assert s["n"]["max_pose_error"] == 6  # the NaN of the nominal run is not counted
+    assert s["n"]["release_time_max"] == 0 and s["release_time_max"] is None

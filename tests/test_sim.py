@@ -593,3 +593,92 @@ def test_release_then_the_hand_leaves_ends_nominal(craft, seed):
     res = out.sim
     t_hand_off = res.t[np.flatnonzero(res.hand_force[:, 0] > 0.1)[-1]]
     assert res.t[-1] > t_hand_off + 2.0  # the run goes on well after the hand left
+
+
+# -------------------------------------------------------------------- obstacle
+def test_obstacle_hand_force_is_its_spring_against_the_cable(craft, hold_ctrl):
+    """The obstacle contact: a hand of stiffness K = 75 N/mm (ISO/TS 15066, hands)
+    backed by a fixed surface, its face ``val`` past the cable's straight line at the
+    middle of cable 1 (platform and drums held). No force without penetration; with
+    it, the force f solves f = F(val - f / K): the hand gives way by f / K and the cable,
+    deflected by the rest, pulls on it with the exact model's force, here from the
+    geometry of the two segments (tension (ES + tau0) dL / l on top of tau0, times
+    2 sin of the deflection angle). The force grows with the penetration."""
+    from scipy.optimize import brentq
+
+    from cdpr_ws.sim import HAND_STIFFNESS
+
+    cfg = PlantConfig(platform_fixed=True, drum_to_exit=0.0, cable_damping=0.0)
+    plant = Plant(craft, hold_ctrl.winch, cfg)
+    s = plant.state(POSE, hold_ctrl.initial_angles())
+    T0 = plant.sense(s)[0]
+    k, x = 0, 0.5
+    A, B = craft.a[k], plant.anchors(s)[k]
+    n = _normal(A, B)
+    length = np.linalg.norm(B - A)
+    es_eff = plant.winch.es + T0[k]
+
+    def f_cable(delta):  # the force of a cable deflected by delta at its middle [N]
+        half = np.hypot(0.5 * length, delta)
+        tension = T0[k] + es_eff * (2.0 * half - length) / length
+        return tension * 2.0 * delta / half
+
+    forces = []
+    for val in (-0.02, 0.0, 0.01, 0.05, 0.15, 0.3):
+        c = plant.contact_arrays()
+        c["mode"][k], c["n"][k], c["p0"][k] = 3.0, n, A + x * (B - A)
+        c["v1"][k], c["k"][k] = val, HAND_STIFFNESS
+        st = s.copy()
+        for _ in range(5):  # converge the warm-started compression
+            T, fh, F, _, d, res = plant.sense(st, c)
+            st[18 + 16 :] = d
+        if val <= 0.0:
+            assert fh[k] == 0.0 and T[k] == T0[k]
+            continue
+        ref = brentq(lambda f, v=val: f - f_cable(v - f / HAND_STIFFNESS), 0.0, 1e3)
+        np.testing.assert_allclose(fh[k], ref, rtol=1e-9)
+        np.testing.assert_allclose(d[k], ref / HAND_STIFFNESS, rtol=1e-9)  # compression
+        np.testing.assert_allclose(-F[k] @ n, HAND_STIFFNESS * d[k], rtol=1e-9)
+        assert abs(res[k]) < 1e-6
+        forces.append(fh[k])
+    assert np.all(np.diff(forces) > 0) and forces[-1] > 19.95
+
+
+@pytest.fixture(scope="module")
+def fast_bench(craft):
+    from cdpr_ws.experiments import Bench, BenchConfig
+
+    return Bench(craft, BenchConfig(detector="fast"))
+
+
+def test_crushing_against_an_obstacle_is_relieved_by_the_robot(craft, fast_bench):
+    """The crushing experiment: a hand placed in a cable's path during the circle. Its
+    force is the robot's doing (the profile is only where the hand is, 0 m), the detector
+    reacts, the controller's release relieves it, and the run ends only once the force
+    has decayed (not a fixed time after the reaction). Without a reaction (monitor) the
+    same hand is crushed far harder: the reaction is what bounds the force."""
+    from cdpr_ws.experiments import RELIEF_FRACTION, RELIEF_TIME, run_one
+
+    bench = fast_bench
+    out = run_one(bench, "crushing", 5, keep=True)  # cable 4 (cable 8 flagged first)
+    res = out.sim
+    k = out.cable - 1
+    f = res.hand_force[:, k]
+    dt = 1e-3
+    assert out.mode == "obstacle" and res.contacts[0].profile(out.t_detect) == 0.0
+    assert out.detected and out.released_cables == [out.cable], out.stop_reason
+    assert out.max_hand_force == f.max() > 0.0
+    assert out.time_above_f_adm == pytest.approx(dt * np.count_nonzero(f > bench.f_adm))
+    relief = RELIEF_FRACTION * bench.f_adm
+    assert out.final_hand_force == f[-1] < relief
+    # the run ends once the force has stayed below the relief level for RELIEF_TIME
+    last_loaded = res.t[np.flatnonzero(f >= relief)[-1]]
+    assert res.t[-1] >= last_loaded + RELIEF_TIME - dt
+    assert res.t[-1] > out.t_detect + 0.5  # not cut 0.3 s after the reaction
+    # the same hand with the controller only watching
+    contact = res.contacts[0]
+    mon = Controller(craft, bench.circle, ControllerConfig(reaction="monitor", detector="fast"))
+    t_end = out.t_detect + 1.0
+    res_m = simulate(craft, mon, t_end, plant=bench.plant(mon.winch), contacts=[contact])
+    assert res_m.hand_force[:, k].max() > 2.0 * out.max_hand_force
+

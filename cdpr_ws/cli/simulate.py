@@ -305,14 +305,16 @@ def _print_table(s: dict) -> None:
     print(
         f"reaction time (tension crossing -> flag, contacts above f_adm): "
         f"{_fmt(None if mean is None else mean * 1000, '.1f')} +/- "
-        f"{_fmt(None if std is None else std * 1000, '.1f')} ms over {len(s['reaction_times'])}"
-        f" (pressed cable flagged; {s['wrong_cable_detections']} detection(s) on another "
-        f"cable left out)"
+        f"{_fmt(None if std is None else std * 1000, '.1f')} ms over n = {s['reaction_time_n']}"
+        f" of {s['n_above']} contacts above f_adm (left out: "
+        + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in s["reaction_time_excluded"].items())
+        + ")"
     )
     print(
         f"missed (above f_adm): {s['missed']}, false alarms: {s['false_alarms']}, "
         f"wrong cable flagged: {s['wrong_cable']}, max hand force {s['max_hand_force']:.2f} N, "
-        f"time above f_adm {s['time_above_f_adm']:.3f} s, max pose error "
+        f"time above f_adm {s['time_above_f_adm']:.3f} s (n = {s['n']['time_above_f_adm']}), "
+        f"hand still crushed at the end: {s['trapped']}, max pose error "
         f"{_fmt(_mm(s['max_pose_error']), '.1f')} mm"
     )
     if s["final_tension_released"] is not None:
