@@ -1515,8 +1515,15 @@ class Controller:
             )
         # RSFW_k where the platform will hold cable k at t_min: the trajectory goes on
         # while it is brought to rest, so the poses from s = 1 to the hold pose (read
-        # from the table prepared at construction), not the detection pose
-        t0, t1 = self._hold_window(float(t))
+        # from the table prepared at construction), not the detection pose; a trajectory
+        # already paused (a second release) stays where it is, not at the clock's time
+        paused = not math.isnan(self._pause_t)
+        if paused:  # from where it is now to where it comes to rest
+            u = min(max((float(t) - self._pause_t) / self._decel, 0.0), 1.0)
+            t0 = self._pause_t + self._decel * (u - u**3 + 0.5 * u**4)
+            t1 = self._pause_t + 0.5 * self._decel
+        else:
+            t0, t1 = self._hold_window(float(t))
         if not self._rsfw_over(k, t0, t1):
             raise _Stop(
                 "collision",
@@ -1532,8 +1539,9 @@ class Controller:
         self._reason = f"releasing cable {k + 1} (collision at t = {t:.3f} s)"
         self._released = k
         self._t_col = float(t)
-        self._pause_t = float(t)
-        self._decel = self.config.release_decel
+        if not paused:
+            self._pause_t = float(t)
+            self._decel = self.config.release_decel
         self._bounds = self._release_bounds[k]  # prepared at construction (t_start 0)
 
     def _end_release(self) -> None:

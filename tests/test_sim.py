@@ -682,3 +682,18 @@ def test_crushing_against_an_obstacle_is_relieved_by_the_robot(craft, fast_bench
     res_m = simulate(craft, mon, t_end, plant=bench.plant(mon.winch), contacts=[contact])
     assert res_m.hand_force[:, k].max() > 2.0 * out.max_hand_force
 
+
+def test_a_second_release_from_the_paused_trajectory_does_not_jump(fast_bench):
+    """Crushing seed 1: cable 6 (paired with the pressed cable 2) is released, restored,
+    the trajectory stays paused with the hand still crushed, and the re-armed detector
+    starts a second release. That release used to restart the trajectory's deceleration
+    from the clock's time: x_d jumped by 0.68 m along the circle, the platform was pulled
+    after it and crushed the hand with 170 N. From the paused trajectory, x_d stays
+    where it is (steps of at most the circle's 0.31 m/s times dt)."""
+    from cdpr_ws.experiments import run_one
+
+    out = run_one(fast_bench, "crushing", 1, keep=True)
+    res = out.sim
+    assert len(out.released_cables) >= 2, out.released_cables  # the case: a second release
+    steps = np.linalg.norm(np.diff(res.x_d[:, :3], axis=0), axis=1)
+    assert steps.max() < 1e-3, res.t[np.argmax(steps)]
