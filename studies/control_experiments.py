@@ -1,20 +1,30 @@
 """Campaign of the closed-loop experiments (paper sections 4.2, 5 and 6.2; Table 2).
 
-For each detector (the paper's 5th-order Butterworth at 10 Hz and our fast detector)
-and each threshold contact model (the worst fraction over the human-reachable part of
-the cable, and the paper's mid-point), run >= 50 seeded runs of every experiment:
+For each detector (by default the paper's 5th-order Butterworth at 10 Hz and our fast
+detector) and each threshold contact model (the worst fraction over the human-reachable
+part of the cable, and the paper's mid-point), run seeded runs of every experiment
+(cdpr_ws.experiments, docs/simulation.md#experiments):
 
 * nominal: the circular translation without contact (false alarms in motion);
 * impacts: a half-sine hand force, peaks alternately above and below f_adm, contact
-  fraction uniform over the reachable part of a random cable;
-* crushing: a slow force ramp to such a peak;
+  fraction uniform over the reachable part of a random cable, until the impact is over;
+* crushing: a hand of ISO/TS 15066 stiffness against a fixed surface, in the path of a
+  random cable: the circle crushes it, the controller releases the cable, the run lasts
+  until the hand force has decayed;
 * release: a hand pressing cable 1 at p = [2.5, 3, 0.5, 0, 0, 0] until the release.
 
+``--mismatch realistic`` runs the same on the realistic plant (docs/simulation.md#mismatch;
+per-run draws from each seed); there the paper's and the fast detector false-alarm in
+every run, so use ``--detectors tolerant``.
+
 Also runs the section 4.4 calibration on the simulated plant (the apparent ES).
-Writes ``campaign.json``, ``table.md`` and figures into --out (default
-out/control_experiments/). Usage::
+Writes ``campaign.json``, ``table.md`` (the markdown block of docs/simulation.md, with
+every statistic's n) and figures into --out (default out/control_experiments/). Usage::
 
     python3 studies/control_experiments.py [--runs 50] [--out DIR] [--quick]
+    python3 studies/control_experiments.py --mismatch realistic --detectors tolerant \\
+        --contacts reachable --out out/control_experiments_realistic
+    python3 studies/control_experiments.py --table-from A/campaign.json B/campaign.json
 """
 
 from __future__ import annotations
@@ -24,6 +34,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +49,7 @@ from cdpr_ws.experiments import (
     summarise,
 )
 from cdpr_ws.robot import load_robot
+from cdpr_ws.sim import MISMATCH_PRESETS, PlantConfig, mismatch_preset
 
 DETECTORS = ("paper", "fast")
 CONTACTS = ("reachable", "mid")
@@ -48,36 +60,65 @@ def _ms(v: float | None) -> str:
 
 
 def _row(s: dict) -> str:
+    """One table row of a summary: every figure with the n it was computed over."""
     cats = s["categories"]
     rt = s["reaction_times"]
     rtf = s["reaction_times_force"]
+    ex = s["reaction_time_excluded"]
+    excl = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in ex.items() if v)
     rt_txt = (
         f"{_ms(s['reaction_time_mean'])} ± {_ms(s['reaction_time_std'])} "
         f"[{_ms(s['reaction_time_min'])}, {_ms(s['reaction_time_max'])}]"
         if rt
         else "-"
     )
-    rtf_txt = f"{_ms(float(np.median(rtf)))}" if rtf else "-"
-    rel = s.get("release_time_max")
+    rt_txt += f" (n = {s['reaction_time_n']} of {s['n_above']}" + (
+        f"; left out: {excl})" if excl else ")"
+    )
+    rtf_txt = (f"{_ms(float(np.median(rtf)))}" if rtf else "-") + f" (n = {len(rtf)})"
+    n = s["n"]
+    above = (
+        f"{_ms(s['time_above_f_adm'])} ({s['above_f_adm_runs']} / {s['over_500ms_runs']})"
+        if n["time_above_f_adm"]
+        else "-"
+    )
+    hand = f"{s['max_hand_force']:.1f}" if n["max_hand_force"] else "-"
+    rtf_min = s.get("real_time_factor_min")
+    speed = (
+        f"{s['real_time_factor']:.1f} ({rtf_min:.1f})" if s["real_time_factor"] is not None else "-"
+    )
     return (
-        f"| {s['experiment']} | {s['detector']} | {s['detector_contact']} | {s['runs']} | "
+        f"| {s.get('mismatch', 'none')} | {s['experiment']} | {s['detector']} | "
+        f"{s['detector_contact']} | {s['runs']} | "
         f"{cats['above']}/{cats['below']}/{cats['clear_below']} | {s['missed']} | "
         f"{s['false_alarms']} | {s['early_detections_below']} | {s['wrong_cable']} | "
         f"{s['releases']}/{s['wrong_release']} | "
-        f"{rt_txt} | {rtf_txt} | {s['max_hand_force']:.1f} | "
-        f"{'-' if rel is None else f'{1000 * rel:.0f}'} | {1000 * s['max_pose_error']:.1f} | "
-        f"{s['real_time_factor']:.1f} |"
+        f"{rt_txt} | {rtf_txt} | {hand} | {above} | {s.get('trapped', 0)} | "
+        f"{1000 * s['max_pose_error']:.1f} | {speed} |"
     )
 
 
 HEADER = (
-    "| experiment | detector | thresholds | runs | above/below/clearly below | missed "
-    "| false alarms | early (below f_adm) | first flag on another cable "
-    "| releases / of another cable | t_r [ms] mean ± std [min, max] "
-    "| t_r from f_adm, median [ms] | max hand force [N] | release: time above f_adm max [ms] "
-    "| max pose error [mm] | real-time factor |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "| plant | experiment | detector | thresholds | runs | contacts above/below/clearly "
+    "below f_adm | missed | false alarms | early (below f_adm) | first flag on another "
+    "cable | releases / of another cable | t_r [ms] mean ± std [min, max] (n of the "
+    "contacts above f_adm; left out, why) | t_r from f_adm, median [ms] (n) | max hand "
+    "force [N] | time above f_adm: max [ms] (runs > 0 / > 500 ms) | hand still crushed "
+    "at the end | max pose error [mm] | real-time factor, median (min) |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
+
+
+def markdown(summaries: list[dict], command: str) -> str:
+    """The markdown block of docs/simulation.md: how it was made, and the table."""
+    lines = [
+        f"<!-- generated by studies/control_experiments.py: {command} -->",
+        "",
+        HEADER,
+        *(_row(s) for s in summaries),
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def _figures(out: Path, summaries: list[dict]) -> None:
@@ -86,9 +127,12 @@ def _figures(out: Path, summaries: list[dict]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, contact in zip(axes, CONTACTS, strict=True):
-        for det, color in zip(DETECTORS, ("tab:blue", "tab:orange"), strict=True):
+    dets = list(dict.fromkeys(s["detector"] for s in summaries))
+    cons = list(dict.fromkeys(s["detector_contact"] for s in summaries))
+    colors = ("tab:blue", "tab:orange", "tab:green", "tab:purple")
+    fig, axes = plt.subplots(1, len(cons), figsize=(5.5 * len(cons), 4), squeeze=False)
+    for ax, contact in zip(axes[0], cons, strict=True):
+        for det, color in zip(dets, colors, strict=False):
             rts = []
             for s in summaries:
                 if s["detector"] == det and s["detector_contact"] == contact:
@@ -104,9 +148,11 @@ def _figures(out: Path, summaries: list[dict]) -> None:
     fig.savefig(out / "reaction_times.png", dpi=110)
     plt.close(fig)
     # detection against peak force and contact fraction
-    fig, axes = plt.subplots(2, 2, figsize=(11, 8), sharex="col")
-    for row, contact in enumerate(CONTACTS):
-        for col, det in enumerate(DETECTORS):
+    fig, axes = plt.subplots(
+        len(cons), len(dets), figsize=(5.5 * len(dets), 4 * len(cons)), sharex="col", squeeze=False
+    )
+    for row, contact in enumerate(cons):
+        for col, det in enumerate(dets):
             ax = axes[row, col]
             for s in summaries:
                 if (s["detector"], s["detector_contact"]) != (det, contact):
@@ -132,6 +178,19 @@ def _figures(out: Path, summaries: list[dict]) -> None:
     plt.close(fig)
 
 
+def _order(detectors, contacts):
+    return {
+        (m, d, c, e): i
+        for i, (m, d, c, e) in enumerate(
+            (m, d, c, e)
+            for m in MISMATCH_PRESETS
+            for d in detectors
+            for c in contacts
+            for e in EXPERIMENTS
+        )
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the campaign; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -139,6 +198,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out/control_experiments")
     parser.add_argument("--quick", action="store_true", help="3 runs each (a smoke test)")
+    parser.add_argument(
+        "--mismatch", choices=MISMATCH_PRESETS, default="none", help="plant mismatch preset"
+    )
+    parser.add_argument(
+        "--detectors", default=",".join(DETECTORS), help="comma-separated (paper,fast)"
+    )
+    parser.add_argument(
+        "--contacts", default=",".join(CONTACTS), help="comma-separated (reachable,mid)"
+    )
     parser.add_argument(
         "--only",
         default=None,
@@ -148,20 +216,28 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--table-from",
         default=None,
+        nargs="+",
         metavar="JSON",
-        help="only rewrite table.md and the figures from a campaign.json",
+        help="only rewrite table.md (and the figures of the first) from campaign.json files",
     )
     args = parser.parse_args(argv)
     runs = 3 if args.quick else args.runs
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    detectors = tuple(d for d in args.detectors.split(",") if d)
+    contacts = tuple(c for c in args.contacts.split(",") if c)
     if args.table_from is not None:
-        done = json.loads(Path(args.table_from).read_text())
-        table = HEADER + "\n" + "\n".join(_row(s) for s in done["summaries"]) + "\n"
+        done = [json.loads(Path(p).read_text()) for p in args.table_from]
+        summaries = [s for d in done for s in d["summaries"]]
+        command = "; ".join(d.get("command", "?") for d in done)
+        table = markdown(summaries, command)
         (out / "table.md").write_text(table)
-        _figures(out, done["summaries"])
+        _figures(out, done[0]["summaries"])
         print(table)
         return 0
+    command = "python3 studies/control_experiments.py " + " ".join(
+        sys.argv[1:] if argv is None else argv
+    )
     robot = load_robot("craft")
     t0 = time.perf_counter()
     cal = calibrate_plant(robot)
@@ -172,44 +248,51 @@ def main(argv: list[str] | None = None) -> int:
         f"(pushed cable: median rise {np.nanmedian(cal.delta_tau):.1f} N)",
         flush=True,
     )
+    plant = replace(PlantConfig(), **mismatch_preset(args.mismatch))
     summaries = []
     names = EXPERIMENTS if args.only is None else (args.only,)
     if args.only is not None:
         previous = json.loads((out / "campaign.json").read_text())
         summaries = [s for s in previous["summaries"] if s["experiment"] != args.only]
-    try:
-        from tqdm import tqdm
+    total = len(detectors) * len(contacts) * len(names) * runs
+    done_runs = [0]
+    t_start = time.time()
 
-        total = len(DETECTORS) * len(CONTACTS) * len(names) * runs
-        bar = tqdm(total=total, unit="run", disable=not sys.stderr.isatty())
-        for det in DETECTORS:
-            for contact in CONTACTS:
-                bench = Bench(robot, BenchConfig(detector=det, detector_contact=contact))
+    def progress(_i: int) -> None:
+        done_runs[0] += 1
+        k = done_runs[0]
+        eta = (time.time() - t_start) / k * (total - k)
+        bar = "#" * (30 * k // total)
+        print(f"\r[{bar:<30}] {k}/{total} runs, eta {eta:5.0f} s", end="", file=sys.stderr)
+
+    try:
+        for det in detectors:
+            for contact in contacts:
+                bench = Bench(
+                    robot, BenchConfig(detector=det, detector_contact=contact, plant=plant)
+                )
                 for name in names:
                     outcomes = run_experiment(
-                        bench,
-                        name,
-                        runs,
-                        args.seed,
-                        keep_first=True,
-                        progress=lambda i: bar.update(1),
+                        bench, name, runs, args.seed, keep_first=True, progress=progress
                     )
                     s = summarise(bench, name, outcomes, args.seed)
+                    s["mismatch"] = args.mismatch
                     summaries.append(s)
                     plot_run(bench, outcomes[0], out / f"{name}_{det}_{contact}.png")
-                    print(_row(s), flush=True)
-        bar.close()
-        order = {
-            (d, c, e): i
-            for i, (d, c, e) in enumerate(
-                (d, c, e) for d in DETECTORS for c in CONTACTS for e in EXPERIMENTS
+                    print("\n" + _row(s), flush=True)
+        order = _order(detectors, contacts)
+        summaries.sort(
+            key=lambda s: order.get(
+                (s.get("mismatch", "none"), s["detector"], s["detector_contact"], s["experiment"]),
+                len(order),
             )
-        }
-        summaries.sort(key=lambda s: order[(s["detector"], s["detector_contact"], s["experiment"])])
+        )
     except KeyboardInterrupt:
         print("interrupted: writing what was run", file=sys.stderr)
     result = {
         "title": "closed-loop experiment campaign",
+        "command": command,
+        "mismatch": args.mismatch,
         "runs_per_experiment": runs,
         "seed": args.seed,
         "wall_time": time.perf_counter() - t0,
@@ -221,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     tmp = out / ".campaign.json.tmp"
     tmp.write_text(json.dumps(to_jsonable(result), indent=1, allow_nan=False) + "\n")
     tmp.replace(out / "campaign.json")
-    table = HEADER + "\n" + "\n".join(_row(s) for s in summaries) + "\n"
+    table = markdown(summaries, command)
     (out / "table.md").write_text(table)
     if summaries:
         _figures(out, summaries)

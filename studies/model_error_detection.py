@@ -10,11 +10,14 @@ few runs, so an interrupted run keeps what it has:
 
 * ``nominal``: seeded one-circle runs (12 s each) with no contact. A detection is a false
   alarm; any other stop (a fault) is reported with its reason.
-* ``contacts``: impacts (half-sine, 0.15-0.5 s) and crushing ramps (5-20 N/s, held
-  0.5 s), alternating, on cables 1..8 in turn, every peak above f_adm (1.1-2.5 f_adm:
-  every contact is dangerous), the contact fraction drawn uniformly over the cable's
-  human-reachable band at the contact pose (z in 0.5-2.0 m), the contact starting
-  0.5-3.0 s after the end of the start ramp. A missed contact is one never detected.
+* ``contacts``: impacts (half-sine, 0.15-0.5 s), crushing ramps (5-20 N/s, held
+  0.5 s) and obstacle crushings (a hand of ISO/TS 15066 stiffness against a fixed
+  surface, placed in the cable's path: the circle crushes it, its force is the robot's
+  doing), in turn, on cables 1..8 in turn; every impact and ramp peak above f_adm
+  (1.1-2.5 f_adm) and every obstacle crushed until the robot reacts, so every contact is
+  dangerous; the contact fraction drawn uniformly over the cable's human-reachable band
+  at the contact pose (z in 0.5-2.0 m), the contact starting 0.5-3.0 s after the end of
+  the start ramp. A missed contact is one never detected.
 * ``contacts_late``: the same, starting 3-8 s after the ramp (the rest of the circle).
 * ``squeeze``: the adversarial slow squeeze of issue 13 §2, a hand force ramp of
   0.5 N/s from 0 to 1.5 f_adm on each cable, starting at 2 s (the platform holds the
@@ -47,7 +50,7 @@ import numpy as np
 from cdpr_ws.collision import admissible_force, contact_ranges
 from cdpr_ws.experiments import Bench, BenchConfig, run_one
 from cdpr_ws.robot import load_robot
-from cdpr_ws.sim import Contact, HalfSine, PlantConfig, Ramp, mismatch_preset, simulate
+from cdpr_ws.sim import Contact, HalfSine, HandAt, PlantConfig, Ramp, mismatch_preset, simulate
 from cdpr_ws.trajectory import Hold
 
 DETECTOR = "tolerant"
@@ -109,8 +112,8 @@ def _contact_run(bench: Bench, i: int, seed: int, window=WINDOWS["contacts"]) ->
     """One dangerous contact (see the module docstring), as a row."""
     robot = bench.robot
     cfg = bench.config
-    name = "impacts" if i % 2 == 0 else "crushing"
-    cable = 1 + (i // 2) % robot.m
+    name = KINDS[i % len(KINDS)]
+    cable = 1 + (i // len(KINDS)) % robot.m
     rng = np.random.default_rng([seed, 0xC0, i])
     circle = bench.circle
     ctrl = bench.controller(circle, "stop", ("circle",))
@@ -122,13 +125,21 @@ def _contact_run(bench: Bench, i: int, seed: int, window=WINDOWS["contacts"]) ->
     peak = float(rng.uniform(cfg.above_min, cfg.above_max) * bench.f_adm)
     if name == "impacts":
         profile = HalfSine(peak, float(rng.uniform(0.15, 0.5)), t0=t_c)
-    else:
+    elif name == "crushing":
         profile = Ramp(float(rng.uniform(5.0, 20.0)), peak, t0=t_c, hold=0.5)
+    else:  # the obstacle: crushed until the robot reacts, for at most 4 s
+        profile = HandAt(0.0, t0=t_c)
+        return _run_contact(
+            bench, ctrl, name, seed, cable, x, math.nan, profile, t_c + 4.0, "obstacle"
+        )
     return _run_contact(bench, ctrl, name, seed, cable, x, peak, profile, profile.end + 0.6)
 
 
-def _run_contact(bench, ctrl, name, seed, cable, x, peak, profile, duration) -> dict:
-    contact = Contact(cable, x, profile, mode="force")
+KINDS = ("impacts", "crushing", "obstacle")
+
+
+def _run_contact(bench, ctrl, name, seed, cable, x, peak, profile, duration, mode="force"):
+    contact = Contact(cable, x, profile, mode=mode)
     res = simulate(
         bench.robot,
         ctrl,
@@ -149,7 +160,7 @@ def _run_contact(bench, ctrl, name, seed, cable, x, peak, profile, duration) -> 
         "seed": seed,
         "cable": cable,
         "x": x,
-        "peak_N": peak,
+        "peak_N": _f(peak),
         "t_contact_s": float(profile.t0),
         "detected": det_t is not None,
         "stop": res.stop_reason,
@@ -217,7 +228,7 @@ def _contact_lines(out_dir: Path, part: str, w0: float, w1: float) -> list[str]:
     every = json.loads((out_dir / f"{part}.json").read_text())["rows"]
     # a run stopped by a false alarm before its contact began has no contact to count
     con = [r for r in every if not (r["detected"] and r["t_detect_s"] < r["t_contact_s"])]
-    for name in ("impacts", "crushing", "all"):
+    for name in (*KINDS, "all"):
         rows = [r for r in con if name == "all" or r["experiment"] == name]
         if not rows:
             continue
@@ -225,8 +236,15 @@ def _contact_lines(out_dir: Path, part: str, w0: float, w1: float) -> list[str]:
         missed = [r for r in rows if not r["detected"]]
         wrong = [r for r in rows if r["detected"] and r["wrong_cable"]]
         cables = sorted({r["cable"] for r in rows})
+        what = (
+            "crushed until the robot reacts"
+            if name == "obstacle"
+            else "peak 1.1–2.5 f_adm"
+            if name != "all"
+            else "every contact"
+        )
         lines.append(
-            f"| {name}, dangerous (peak 1.1–2.5 f_adm), cables {cables[0]}–{cables[-1]} | "
+            f"| {name}, dangerous ({what}), cables {cables[0]}–{cables[-1]} | "
             f"{len(rows)}"
             + (f" ({n_out} excluded: stopped before the contact)" if n_out else "")
             + f" | {len(missed)} missed, {len(wrong)} first flag on another cable |"
