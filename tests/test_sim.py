@@ -680,7 +680,16 @@ def test_crushing_against_an_obstacle_is_relieved_by_the_robot(craft, fast_bench
     mon = Controller(craft, bench.circle, ControllerConfig(reaction="monitor", detector="fast"))
     t_end = out.t_detect + 1.0
     res_m = simulate(craft, mon, t_end, plant=bench.plant(mon.winch), contacts=[contact])
-    assert res_m.hand_force[:, k].max() > 2.0 * out.max_hand_force
+    f_mon = res_m.hand_force[:, k].max()
+    assert f_mon > 2.0 * out.max_hand_force
+    # ... and with the stop: the controlled stop, then the brakes hold the cable where it
+    # is: the force stops growing (the hand stays crushed: no decay without a release)
+    stop = bench.controller(bench.circle, "stop", ("circle",))
+    res_s = simulate(craft, stop, t_end, plant=bench.plant(stop.winch), contacts=[contact])
+    f_s = res_s.hand_force[:, k]
+    assert res_s.stop_fault == "collision" and f_s.max() < 0.5 * f_mon
+    braked = res_s.t >= res_s.stop_time + 0.5
+    assert f_s[braked].max() - f_s[braked].min() < 0.05 * bench.f_adm
 
 
 def test_a_second_release_from_the_paused_trajectory_does_not_jump(fast_bench):
