@@ -427,8 +427,9 @@ class RunOutcome:
             from a prescribed profile.
         detected: a collision flag was raised; flagged: the first flagged cables (1..m).
         t_detect: detection time [s] (NaN: none).
-        t_cross_threshold: first time the true tension of the contacted cable exceeded the
-            detector's admissible tension tau_adm(tau_ff) [s] (NaN: never).
+        t_cross_threshold: first time from the contact's start that the true tension of
+            the contacted cable exceeded the detector's admissible tension tau_adm(tau_ff)
+            [s] (NaN: never; with model error it can be the contact's start itself).
         t_cross_force: first time the hand force exceeded f_adm [s] (NaN: never).
         reaction_time: t_detect - t_cross_threshold [s] (the paper's section 5.2 measure,
             on the true rather than the measured tension).
@@ -574,7 +575,9 @@ def _outcome(
     valid = np.isfinite(res.tau_ff[:, k])
     thr = np.full(res.t.shape, np.nan)
     thr[valid] = ctrl.detector.threshold_at(res.tau_ff[valid])[:, k]
-    out.t_cross_threshold = _first(res.tau[:, k] > thr, res.t)
+    # from the contact's start: on a plant that is not the model the true tension can be
+    # above tau_adm(tau_ff) before any contact (the model error), and that is no contact
+    out.t_cross_threshold = _first((res.tau[:, k] > thr) & (res.t >= contact.t0), res.t)
     out.reaction_time = out.t_detect - out.t_cross_threshold
     out.reaction_time_force = out.t_detect - out.t_cross_force
     # a force contact is classed by its prescribed peak (the hand keeps pushing whatever
