@@ -1775,14 +1775,25 @@ class Controller:
             return k, 1, 0.0, None
         if self._release_bounds[k] is None:
             return k, 2, 0.0, None
-        # RSFW_k where the platform will hold cable k at t_min: the trajectory goes on
-        # while it is brought to rest, so the poses from s = 1 to the hold pose (read
-        # from the table prepared at construction), not the detection pose
-        t0, t1 = self._hold_window(t)
+        t0, t1 = self._release_window(t)
         if self._rsfw_over(k, t0, t1):
             return k, 0, t1, None
         track = self._retreat_track(k, t1)  # None unless release_mode is "retreat"
         return (k, 3, t1, None) if track is None else (k, 0, t1, track)
+
+    def _release_window(self, t: float) -> tuple[float, float]:
+        """Trajectory times [s] over which a release decided at clock time t holds its
+        cable at t_min. RSFW_k where the platform will hold cable k at t_min: the
+        trajectory goes on while it is brought to rest, so the poses from s = 1 to the
+        hold pose (read from the table prepared at construction), not the detection
+        pose; a trajectory already paused (a second release) stays where it is, not at
+        the clock's time."""
+        if math.isnan(self._pause_t):
+            return self._hold_window(t)
+        # from where it is now to where it comes to rest
+        u = min(max((t - self._pause_t) / self._decel, 0.0), 1.0)
+        t0 = self._pause_t + self._decel * (u - u**3 + 0.5 * u**4)
+        return t0, self._pause_t + 0.5 * self._decel
 
     def _react(self, t: float, flags: np.ndarray, x: np.ndarray) -> None:
         reaction = self.config.reaction
@@ -1814,6 +1825,7 @@ class Controller:
         k, why, t1, track = self._choice  # made in this period by _release_choice
         if why:
             raise _Stop("collision", self._no_release_message(why, k, t, flags))
+        paused = not math.isnan(self._pause_t)  # a second release: it stays paused
         np.copyto(self._tau_env, self._last.tau_ff if self._last is not None else self.t_max)
         np.copyto(self._flags_at_release, flags)
         self._armed = False
@@ -1822,8 +1834,9 @@ class Controller:
         self._reason = self._release_reasons[k]
         self._released = k
         self._t_col = float(t)
-        self._pause_t = float(t)
-        self._decel = self.config.release_decel
+        if not paused:
+            self._pause_t = float(t)
+            self._decel = self.config.release_decel
         self._bounds = self._release_bounds[k]  # prepared at construction (t_start 0)
         if track is not None:
             self._start_retreat(float(t), t1, track)
@@ -1862,7 +1875,7 @@ class Controller:
                 f"collision on cable {k + 1} at t = {t:.3f} s: its t_max is not finite, "
                 "no release profile"
             )
-        t1 = self._hold_window(t)[1]
+        t1 = self._release_window(t)[1]
         none = "" if self._retreats is None else "; no retreat into it was found"
         return (
             f"collision on cable {k + 1} at t = {t:.3f} s: the hold pose (trajectory "
