@@ -59,6 +59,7 @@ from .drive import DEFAULT_DRUM_TO_EXIT, WinchModel
 from .errors import InputError, UnknownNameError
 from .feasibility import classify_poses
 from .lambda_space import DECOMP_TOL, FEAS_TOL
+from .localisation import LocalisedDetector
 from .model import compile_or_keep, get_model
 from .release import ReleaseBounds, trapezoid
 from .robot import Robot
@@ -90,7 +91,7 @@ CONTROLLED_STOPS = ("collision", "sfw")
 """The stop kinds that decelerate along the path before braking (the measurements and
 the law are sound); every other fault brakes at once."""
 REACTIONS = ("stop", "release", "monitor")
-DETECTORS = ("paper", "fast", "residual", "matched", "none", "tolerant")
+DETECTORS = ("paper", "fast", "residual", "matched", "none", "tolerant", "localised")
 
 
 # ------------------------------------------------------------------------------ gains
@@ -141,8 +142,12 @@ class ControllerConfig:
             ``"release"`` (Fig. 22) or ``"monitor"`` (flag only).
         detector: a filter of :data:`cdpr_ws.detection.FILTERS` (``"paper"``: 5th-order
             Butterworth, 10 Hz; ``"fast"``; ``"tolerant"``: fast minus an online
-            model-error estimate), ``"none"``, or a detector object with
-            ``update(tau_measured, tau_ff, t)`` and ``reset()``.
+            model-error estimate; ``"localised"``: tolerant, with the band thresholds
+            relaxed where a contact estimate bounds the force,
+            :class:`cdpr_ws.localisation.LocalisedDetector`), ``"none"``, or a detector
+            object with ``update(tau_measured, tau_ff, t)`` and ``reset()`` (and
+            optionally ``observe(x_d, q)``, called before each update with the desired
+            pose and the measured drum angles).
         detector_es: ES of the collision thresholds [N]; None: the robot's
             ``cable.es_calibrated``.
         f_adm: admissible contact force [N]; None: :func:`cdpr_ws.collision.admissible_force`
@@ -756,6 +761,7 @@ class Controller:
             robot.cable.es_calibrated if cfg.detector_es is None else cfg.detector_es
         )
         self.detector = self._make_detector(detector)
+        self._observe = getattr(self.detector, "observe", None)
         lim = cfg.torque_limit
         self.torque_limit = (
             2.0 * np.asarray(self.winch.drum_radius, dtype=float) * float(np.max(self.t_max))
@@ -812,6 +818,12 @@ class Controller:
         else:
             contact = contact_ranges(self.robot, self._contact_poses(), self.config.z_band)
             contact = contact.union()
+        if kind == "localised":  # the band rule (tolerant), relaxed by a contact estimate
+            band = CollisionDetector.from_robot(
+                self.robot, f_adm=self.f_adm, es=self.detector_es, filter="tolerant",
+                contact=contact,
+            )  # fmt: skip
+            return LocalisedDetector(self.robot, band, self.winch, f_adm=self.f_adm)
         return CollisionDetector.from_robot(
             self.robot, f_adm=self.f_adm, es=self.detector_es, filter=kind, contact=contact
         )
@@ -1180,7 +1192,7 @@ class Controller:
                 tau_ff, ref, law_out, mon = period
         if law_out is None:  # the reference path (injected solver, inaccurate decomposition)
             tau_ff, ref = self._reference_tensions(t, x, hi, k, tm)
-        flags = self._detect(t, tm, ref, x)
+        flags = self._detect(t, tm, ref, x, q)
         # a release that starts now is at s = 0: its bounds are the nominal ones, so this
         # period's tensions and torques are the nominal period's (no second solve);
         # only cable k's integrator is frozen from now on (its increment undone)
@@ -1452,9 +1464,13 @@ class Controller:
         self._residual = self._residual + self._iso_gain * (tm - ref - self._residual)
         return tau_ff, ref
 
-    def _detect(self, t: float, tm: np.ndarray, ref: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def _detect(
+        self, t: float, tm: np.ndarray, ref: np.ndarray, x: np.ndarray, q: np.ndarray
+    ) -> np.ndarray:
         """The detector's flags (m,) (Algorithm 1 in the detector), and the reaction to
         any flag (:meth:`_react`: may stop, or start a release)."""
+        if self._observe is not None:
+            self._observe(x, q)
         flags = _flags_of(self.detector.update(tm, ref, t), self.m)
         self._detected = flags
         if self._settling:  # after a release: flags are transients until settled

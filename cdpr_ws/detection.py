@@ -742,6 +742,9 @@ class CollisionDetector:
         self._t_col = math.nan
         self._detected = False
         self._start_from_measurement = False
+        self._below = self._fire_not
+        self._last_value = self._value
+        self._last_dt_adm = np.zeros(self.m)
 
     # ------------------------------------------------------------ construction
     @classmethod
@@ -890,6 +893,9 @@ class CollisionDetector:
             np.add(cnt, self._one_0d, out=cnt)
             np.copyto(cnt, self._izero_0d, where=below)
             below = np.less(cnt, self._k_0d, out=self._fire_not)
+        self._below = below
+        self._last_value = value
+        self._last_dt_adm = dt_adm
         ok = np.logical_and(self._ok, below, out=self._ok)
         if not self._detected and np.count_nonzero(below) < self.m:
             self._detected = True
@@ -911,6 +917,24 @@ class CollisionDetector:
     def flags(self) -> np.ndarray:
         """Latched flags (m,) (copy)."""
         return np.logical_not(self._ok)
+
+    @property
+    def below(self) -> np.ndarray:
+        """(m,) bool: not firing at the last :meth:`update` (the unlatched decision,
+        persistence applied). An internal array, valid until the next update."""
+        return self._below
+
+    @property
+    def value(self) -> np.ndarray:
+        """(m,) the decision value of the last :meth:`update` [N]: the filtered residual
+        minus the model-error estimate (``tolerant``), the filtered residual, or the
+        filtered tension minus tau_ff. An internal array, valid until the next update."""
+        return self._last_value
+
+    @property
+    def delta_tau_adm(self) -> np.ndarray:
+        """(m,) dtau_adm of the last :meth:`update` [N] (internal array, as :attr:`value`)."""
+        return self._last_dt_adm
 
     @property
     def t_col(self) -> float:

@@ -69,6 +69,7 @@ from typing import Any
 import numpy as np
 
 from .collision import admissible_force, deflection_exact, delta_tau_exact
+from .detection import DetectionStep
 from .errors import InputError
 from .model import as_poses, get_model
 from .robot import Robot
@@ -81,6 +82,9 @@ __all__ = [
     "ContactEstimate",
     "ContactLocaliser",
     "ContactState",
+    "LocalisedDetector",
+    "LocalisedSpec",
+    "LocalisedTrace",
     "LocaliserStep",
     "SensorNoise",
     "contact_crb",
@@ -390,11 +394,18 @@ class _Prepared:
 
 
 def _prepare(
-    robot: Robot, poses: np.ndarray, k: int, w_ext: Any, tension_std: np.ndarray
+    robot: Robot,
+    poses: np.ndarray,
+    k: int,
+    w_ext: Any,
+    tension_std: np.ndarray,
+    tau_ref: np.ndarray | None = None,
 ) -> _Prepared:
     st = get_model(robot).statics(poses)
     n, m = st.lengths.shape
-    if w_ext is None:
+    if tau_ref is not None:  # the wrench that tau_ref balances: w_ext = -W tau_ref
+        w = -np.einsum("nij,j->ni", st.W, np.asarray(tau_ref, dtype=float))
+    elif w_ext is None:
         w = st.w_g
     else:
         try:
@@ -957,7 +968,10 @@ class ContactLocaliser:
     few hundred float operations (docs/benchmarks.md). Build a new localiser when the
     pose changes (tens of microseconds to milliseconds, outside the hard real-time path).
 
-    Args: as :func:`estimate_contact` (one pose).
+    Args: as :func:`estimate_contact` (one pose), plus ``tau_ref``: tensions (m,) [N]
+    whose wrench defines the external wrench, w_ext = -W(pose) tau_ref (the controller's
+    feed-forward tensions: gravity and the desired motion's inertia, as the model sees
+    them); overrides ``w_ext``.
     """
 
     def __init__(
@@ -972,6 +986,7 @@ class ContactLocaliser:
         f_tol: float | None = None,
         z: float = 4.0,
         chi2_p: float = 0.999,
+        tau_ref: Any = None,
     ) -> None:
         m = robot.m
         self.robot = robot
@@ -986,7 +1001,11 @@ class ContactLocaliser:
         if poses.shape[0] != 1:
             raise InputError(f"ContactLocaliser: one pose (6,), got {poses.shape[0]}")
         self.pose = poses[0].copy()
-        prep = _prepare(robot, poses, self.k, w_ext, sig)
+        if tau_ref is not None:
+            tau_ref = np.asarray(tau_ref, dtype=float)
+            if tau_ref.shape != (m,) or not np.all(np.isfinite(tau_ref)):
+                raise InputError(f"tau_ref: expected {m} finite tensions [N], got {tau_ref!r}")
+        prep = _prepare(robot, poses, self.k, w_ext, sig, tau_ref)
         self.straight_length = float(prep.length[0])
         k_full = np.zeros((9, m))
         k_full[:, prep.others] = prep.K[0]
@@ -1068,3 +1087,447 @@ class ContactLocaliser:
             return LocaliserStep(
                 (nan, nan, nan, nan, nan, nan, nan, FLAG_NONFINITE | FLAG_GEOMETRY)
             )
+
+
+# ------------------------------------------------------------------ the detector
+_OTHERS: dict[tuple[int, int], np.ndarray] = {}
+_DETECTOR_BITS = ~FLAG_INCONSISTENT  # the detector tests chi^2 against its own limit
+
+
+def fk_cols(k: int, m: int) -> np.ndarray:
+    """The indices of the cables other than k (cached)."""
+    key = (k, m)
+    cols = _OTHERS.get(key)
+    if cols is None:
+        cols = _OTHERS[key] = np.array([i for i in range(m) if i != k])
+    return cols
+
+
+def _rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (cdpr_ws.rotation), for floats, on the hot path."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class LocalisedSpec:
+    """Settings of the ``localised`` detector mode (docs/detection.md#localised).
+
+    Attributes:
+        candidate: a candidate opens on cable k when the band detector's decision value
+            (the ``tolerant`` innovation) exceeds this fraction of its band dtau_adm,
+            in (0, 1]: the estimate is then running before the band rule can fire.
+        window: samples averaged by the estimate (>= 1); a candidate's estimate is not
+            confident before the window holds this many samples.
+        z: standard deviations of the force bound f_hat + z std(f) and of the
+            confidence tests.
+        x_tol: a confident estimate has z std(x) <= x_tol [-].
+        f_tol: a confident estimate has z std(f) <= f_tol [N]; None: f_adm / 4.
+        tension_std: std of one tension sample [N] (default the paper's +/-2 N read as a
+            uniform distribution, 1.155 N).
+        repose: the localiser of a cable is rebuilt when the desired pose has moved more
+            than this since it was built [m] (and [rad] for the orientation).
+        tare_time: time constant of the path-length tare (the encoder's path length
+            minus the model's straight length), frozen while any cable's innovation is
+            above half the candidate level [s].
+        chi2_max: a confident estimate has chi^2 <= chi2_max, in place of the
+            estimator's 0.999 quantile (18.5): the closed-loop platform is not static
+            (a contact sets it rocking, some 2 mrad at 3 Hz on CRAFT) and the statics
+            misfit by up to chi^2 ~ 150 with the model's own plant (no mismatch) and a
+            known contact (docs/detection.md#localised); an inconsistency larger than
+            this still withholds confidence.
+    """
+
+    candidate: float = 0.5
+    window: int = 32
+    z: float = 4.0
+    x_tol: float = 0.3
+    f_tol: float | None = None
+    tension_std: float = PAPER_TENSION_STD
+    repose: float = 0.002
+    tare_time: float = 1.0
+    chi2_max: float = 300.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.candidate, (int, float)) and 0.0 < self.candidate <= 1.0):
+            raise InputError(f"localised: candidate must be in (0, 1], got {self.candidate!r}")
+        w = self.window
+        if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or w < 1:
+            raise InputError(f"localised: window must be an integer >= 1, got {w!r}")
+        for name in ("z", "x_tol", "tension_std", "repose", "tare_time", "chi2_max"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"localised: {name} must be a finite number > 0, got {v!r}")
+        if self.f_tol is not None and not (math.isfinite(self.f_tol) and self.f_tol > 0):
+            raise InputError(f"localised: f_tol must be a finite force > 0 [N], got {self.f_tol!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class LocalisedTrace:
+    """An offline run of a :class:`LocalisedDetector` (:meth:`LocalisedDetector.run`).
+
+    Attributes:
+        t: (T,) [s].
+        flags: latched flags (T, m).
+        fire: the rule's decision at each sample, unlatched (T, m).
+        band_fire: the band rule's decision (T, m).
+        candidate: a candidate was open (T, m).
+        confident: the estimate was confident (T, m) (False where none was made).
+        f_hat, std_f, x_hat, std_x: the estimate (T, m) [N], [-] (NaN where none).
+        bits: the estimate's flag bits (T, m) (:data:`FLAG_BITS`; -1 where none).
+        t_detect: first flag per cable (m,) [s], NaN if none; t_col: the first of them.
+    """
+
+    t: np.ndarray
+    flags: np.ndarray
+    fire: np.ndarray
+    band_fire: np.ndarray
+    candidate: np.ndarray
+    confident: np.ndarray
+    f_hat: np.ndarray
+    std_f: np.ndarray
+    x_hat: np.ndarray
+    std_x: np.ndarray
+    bits: np.ndarray
+    t_detect: np.ndarray
+    t_col: float
+
+
+class LocalisedDetector:
+    """The ``localised`` detector mode: the worst-case band rule, relaxed only where the
+    contact's force is known (docs/detection.md#localised).
+
+    Every period it runs the band detector (``band``: the ``tolerant`` filter with the
+    thresholds of the worst contact position over the reachable band), and records the
+    tension innovations tau_m - e - tau_ff (e: the band detector's model-error estimate)
+    and the path-length innovations (the encoder's path length, through Hooke's law,
+    minus the model's straight length |A_i B_i(x_d)|, minus a slow tare) in a sliding
+    window. While cable k has a candidate (its decision value above ``candidate`` times
+    the band dtau_adm) or the band rule fires on it, a :class:`ContactLocaliser` at the
+    desired pose estimates (x, f) from the window's mean. Cable k is flagged when
+
+    * the estimate is confident (no flag bit, full window) and f_hat + z std(f) > f_adm;
+    * or the band rule fires on k and the estimate is not confident.
+
+    A confident estimate below the bound is the only thing that holds a band flag back,
+    so the rule is never laxer than the band rule while the estimate converges. Flags
+    latch until :meth:`reset`.
+
+    Args:
+        robot: the robot (model geometry).
+        band: the band detector, a :class:`cdpr_ws.detection.CollisionDetector` with a
+            residual filter (``tolerant``).
+        winch: the controller's :class:`cdpr_ws.drive.WinchModel` (L0(q), ES, l_d).
+        spec: :class:`LocalisedSpec`.
+        f_adm: admissible force [N]; default the band detector's.
+
+    Call :meth:`observe` with the desired pose and the drum angles before each
+    :meth:`update` (the controller does); without them no estimate is made and the rule
+    is the band rule.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        band: Any,
+        winch: Any,
+        spec: LocalisedSpec | None = None,
+        *,
+        f_adm: float | None = None,
+    ) -> None:
+        self.robot = robot
+        self.m = m = robot.m
+        if getattr(band, "m", None) != m:
+            raise InputError(f"localised: the band detector must have {m} cables")
+        if getattr(getattr(band, "spec", None), "signal", None) != "residual":
+            raise InputError("localised: the band detector needs a residual filter (tolerant)")
+        self.band = band
+        self.winch = winch
+        self.spec = spec = LocalisedSpec() if spec is None else spec
+        self.f_adm = float(band.f_adm if f_adm is None else f_adm)
+        self.f_tol = 0.25 * self.f_adm if spec.f_tol is None else float(spec.f_tol)
+        self.noise = SensorNoise(tension_std=spec.tension_std, es=float(winch.es)).averaged(
+            int(spec.window)
+        )
+        self._es = float(winch.es)
+        self._ld = np.asarray(winch.drum_to_exit, dtype=float)
+        self._rd = np.asarray(winch.drum_radius, dtype=float)
+        self._lz = np.asarray(winch.length_zero, dtype=float)
+        self._a = np.asarray(robot.a, dtype=float)
+        self._bt = np.asarray(robot.b, dtype=float).T.copy()  # (3, m)
+        self._w = int(spec.window)
+        self._gain = 1.0 - math.exp(-1.0 / (float(band.spec.fs) * spec.tare_time))
+        self._zero = np.zeros(m)
+        self._lengths = np.zeros(m)
+        self._tau_in = np.zeros(m)
+        self._lim = np.zeros(m)
+        self.rebuilds = 0
+        """Localisers built since construction (each costs 0.2-0.9 ms)."""
+        self.reset()
+
+    # ---------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Clear the band detector, the window, the tare, the localisers and the flags."""
+        self.band.reset()
+        self._clear()
+
+    def rearm(self) -> None:
+        """:meth:`reset` with the band detector's :meth:`rearm` (start from the
+        measurement)."""
+        getattr(self.band, "rearm", self.band.reset)()
+        self._clear()
+
+    def _clear(self) -> None:
+        m, w = self.m, self._w
+        self._buf_tau = np.zeros((w, m))
+        self._buf_len = np.zeros((w, m))
+        self._sum_tau = np.zeros(m)
+        self._sum_len = np.zeros(m)
+        self._i = 0
+        self._count = 0
+        self._tare = np.zeros(m)
+        self._tared = False
+        self._loc: list[ContactLocaliser | None] = [None] * m
+        self._fk: list[np.ndarray | None] = [None] * m
+        self._straight_now = np.full(m, np.nan)
+        self._tau_ref = np.zeros((m, m))
+        self._ok = np.ones(m, dtype=bool)
+        self._safe = np.full(m, -math.inf)
+        self._held = np.zeros(m, dtype=bool)
+        self._ratio = np.zeros(m)
+        self._t_col = math.nan
+        self._pose: np.ndarray | None = None
+        self._q: np.ndarray | None = None
+        self.fire = np.zeros(m, dtype=bool)
+        """The rule's unlatched decision at the last update (m,)."""
+        self.candidate = np.zeros(m, dtype=bool)
+        """Cables with an open candidate at the last update (m,)."""
+        self.steps: list[LocaliserStep | None] = [None] * m
+        """The last estimate of each cable (None: none since its candidate opened)."""
+        self.confident = np.zeros(m, dtype=bool)
+
+    def observe(self, pose: np.ndarray, q: np.ndarray) -> None:
+        """The desired pose (6,) [m, rad] and the measured drum angles q (m,) [rad] of
+        the coming :meth:`update` (kept by reference)."""
+        self._pose = pose
+        self._q = q
+
+    @property
+    def flags(self) -> np.ndarray:
+        """Latched flags (m,) (copy)."""
+        return np.logical_not(self._ok)
+
+    @property
+    def t_col(self) -> float:
+        """First detection time [s], NaN while none."""
+        return self._t_col
+
+    # ---------------------------------------------------------------- streaming
+    def _straight(self, pose: np.ndarray) -> np.ndarray:
+        """|A_i - B_i| at the pose (m,) [m] (numpy; the model's geometry)."""
+        r = _rotation(float(pose[3]), float(pose[4]), float(pose[5]))
+        b = (r @ self._bt).T + pose[:3]
+        d = self._a - b
+        return np.sqrt(np.einsum("ij,ij->i", d, d))
+
+    def update(self, tau_measured: np.ndarray, tau_ff: np.ndarray, t: float):
+        """One period: (m,) measured and feed-forward tensions [N], time [s].
+
+        Returns the :class:`cdpr_ws.detection.DetectionStep` of this rule.
+        """
+        band = self.band
+        band.update(tau_measured, tau_ff, t)
+        below = band.below
+        est = band.estimator
+        e = self._zero if est is None else est.estimate
+        self._e_now = e
+        tc = tau_measured - e
+        d_tau = tc - tau_ff
+        pose, q = self._pose, self._q
+        if pose is not None and q is not None:
+            l0 = self._lz - self._rd * q
+            self._straight_now = self._straight(pose)
+            d_len = l0 * (1.0 + tc / self._es) - self._ld - self._straight_now
+        else:
+            d_len = np.full(self.m, np.nan)
+        lim = np.multiply(band.delta_tau_adm, self.spec.candidate, out=self._lim)
+        cand = np.greater(band.value, lim, out=self.candidate)
+        active = np.logical_or(cand, np.logical_not(below))
+        any_active = bool(active.any())
+        # the tare learns only while every innovation is below half the candidate level
+        quiet = not any_active and bool(np.all(band.value <= 0.5 * lim))
+        if not self._tared:
+            if np.all(np.isfinite(d_len)):
+                self._tare[:] = d_len
+                self._tared = True
+        elif quiet and np.all(np.isfinite(d_len)):
+            self._tare += self._gain * (d_len - self._tare)
+        dl = d_len - self._tare
+        i = self._i
+        if self._count == self._w:
+            self._sum_tau -= self._buf_tau[i]
+            self._sum_len -= self._buf_len[i]
+        else:
+            self._count += 1
+        self._buf_tau[i] = d_tau
+        self._buf_len[i] = dl
+        self._sum_tau += d_tau
+        self._sum_len += dl
+        self._i = (i + 1) % self._w
+        fire = self.fire
+        fire.fill(False)
+        self.confident.fill(False)
+        safe = self._safe
+        if any_active:
+            inv_n = 1.0 / self._count
+            for k in range(self.m):
+                if not active[k]:
+                    self.steps[k] = None
+                    safe[k] = -math.inf
+                    continue
+                conf, danger = self._decide(k, tau_ff, pose)
+                self.confident[k] = conf
+                level = float(self._sum_tau[k]) * inv_n
+                if conf:
+                    fire[k] = danger
+                    if not danger:  # the force is bounded below f_adm at this tension rise
+                        safe[k] = level
+                else:  # the band rule, unless the tension has not risen since it was safe
+                    fire[k] = not below[k] and not level <= safe[k]
+                    self._held[k] = not fire[k] and level <= safe[k]
+                if conf and not danger:
+                    self._held[k] = True
+            # a band flag on a cable whose own estimate is not confident is explained by
+            # the located contact: the best-fitting hypothesis (least chi^2), when it is
+            # held (confident and bounded below f_adm, or no rise since it was)
+            held = self._held
+            if fire.any() and held.any():
+                best, chi = -1, math.inf
+                for k, step in enumerate(self.steps):
+                    if step is not None and step[6] < chi:
+                        best, chi = k, step[6]
+                if best >= 0 and held[best]:
+                    for j in np.flatnonzero(fire & ~self.confident).tolist():
+                        if j != best:
+                            fire[j] = False
+            held.fill(False)
+        else:
+            for k in range(self.m):
+                self.steps[k] = None
+            safe.fill(-math.inf)
+        np.logical_and(self._ok, np.logical_not(fire), out=self._ok)
+        if math.isnan(self._t_col) and fire.any():
+            self._t_col = float(t)
+        return DetectionStep(np.logical_not(self._ok), self._t_col)
+
+    def _decide(self, k: int, tau_ff: np.ndarray, pose: np.ndarray | None) -> tuple[bool, bool]:
+        """(confident, f_hat + z std_f > f_adm) of cable k from the window's mean.
+
+        The pose is the desired pose corrected by the other cables' path-length
+        innovations (linearised forward kinematics, dl = -W^T dx): a hand on cable k
+        moves the platform (millimetres, and some 25 mrad for 6 N on CRAFT), and the
+        statics must be those of the pose the platform is at.
+        """
+        if pose is None or not math.isfinite(float(self._sum_len.sum())):
+            self.steps[k] = None
+            return False, False
+        n = self._count
+        inv_n = 1.0 / n
+        loc = self._loc[k]
+        if loc is None:
+            corrected = pose
+        else:
+            fk = self._fk[k]
+            corrected = pose - fk @ (self._sum_len[fk_cols(k, self.m)] * inv_n)
+        if loc is None or float(np.max(np.abs(loc.pose - corrected))) > self.spec.repose:
+            # the tensions the platform had before the contact, as measured: the model's
+            # tau_ff plus the estimated model error (mass, ES: physical; bias: the sensor)
+            ref = np.asarray(tau_ff, dtype=float) + self._e_now
+            if not np.all(np.isfinite(ref)):
+                self.steps[k] = None
+                return False, False
+            model = get_model(self.robot)
+            st = model.statics(pose)
+            w = st.W[0]
+            self._fk[k] = np.linalg.pinv(w[:, fk_cols(k, self.m)].T)
+            if loc is None:
+                corrected = pose - self._fk[k] @ (self._sum_len[fk_cols(k, self.m)] * inv_n)
+            # the external wrench at the corrected pose: the one the measured tensions held
+            # at the desired pose, with the model's change of the gravity moment
+            w_ext = -(w @ ref) + model.statics(corrected).w_g[0] - st.w_g[0]
+            loc = ContactLocaliser(
+                self.robot,
+                corrected,
+                k + 1,
+                noise=self.noise,
+                x_tol=self.spec.x_tol,
+                f_tol=self.f_tol,
+                z=self.spec.z,
+                w_ext=w_ext,
+            )
+            self._loc[k] = loc
+            self._tau_ref[k] = ref
+            self.rebuilds += 1
+        tau_in = np.multiply(self._sum_tau, inv_n, out=self._tau_in)
+        tau_in += self._tau_ref[k]
+        self._lengths[k] = self._straight_now[k] + float(self._sum_len[k]) * inv_n
+        step = loc.update(tau_in, self._lengths)
+        self.steps[k] = step
+        conf = (step[7] & _DETECTOR_BITS) == 0 and step[6] <= self.spec.chi2_max and n >= self._w
+        return conf, bool(step[1] + self.spec.z * step[3] > self.f_adm)
+
+    # ---------------------------------------------------------------- offline
+    def run(self, tau_measured: Any, tau_ff: Any, t: Any, poses: Any, q: Any) -> LocalisedTrace:
+        """Step this detector (after :meth:`reset`) over recorded signals: (T, m)
+        tensions [N], (T,) times [s], (T, 6) desired poses [m, rad], (T, m) measured drum
+        angles [rad]. The same arithmetic as the loop: a causal replay."""
+        tau_m = np.asarray(tau_measured, dtype=float)
+        tau_ff = np.asarray(tau_ff, dtype=float)
+        t = np.asarray(t, dtype=float)
+        poses = np.asarray(poses, dtype=float)
+        q = np.asarray(q, dtype=float)
+        n, m = tau_m.shape
+        if (
+            m != self.m
+            or tau_ff.shape != (n, m)
+            or t.shape != (n,)
+            or poses.shape != (n, 6)
+            or q.shape != (n, m)
+        ):
+            raise InputError(
+                f"run: expected (T, {self.m}) tensions and angles, (T,) times and (T, 6) poses, "
+                f"got {tau_m.shape}, {tau_ff.shape}, {q.shape}, {t.shape}, {poses.shape}"
+            )
+        self.reset()
+        out = {
+            name: np.zeros((n, m), dtype=bool)
+            for name in ("flags", "fire", "band_fire", "candidate", "confident")
+        }
+        est = {name: np.full((n, m), np.nan) for name in ("f_hat", "std_f", "x_hat", "std_x")}
+        bits = np.full((n, m), -1, dtype=np.int64)
+        for i in range(n):
+            self.observe(poses[i], q[i])
+            step = self.update(tau_m[i], tau_ff[i], float(t[i]))
+            out["flags"][i] = step.flags
+            out["fire"][i] = self.fire
+            out["band_fire"][i] = np.logical_not(self.band.below)
+            out["candidate"][i] = self.candidate
+            out["confident"][i] = self.confident
+            for k, s in enumerate(self.steps):
+                if s is not None:
+                    est["x_hat"][i, k], est["f_hat"][i, k] = s[0], s[1]
+                    est["std_x"][i, k], est["std_f"][i, k] = s[2], s[3]
+                    bits[i, k] = s[7]
+        fire = out["fire"]
+        any_ = fire.any(axis=0)
+        t_det = np.where(any_, t[np.argmax(fire, axis=0)], np.nan)
+        t_col = float(np.nanmin(t_det)) if np.any(any_) else math.nan
+        return LocalisedTrace(t=t, t_detect=t_det, t_col=t_col, bits=bits, **out, **est)

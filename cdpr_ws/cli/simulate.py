@@ -48,8 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--detector",
         default="paper",
-        choices=["paper", "fast", "residual", "matched", "tolerant"],
-        help="collision detector filter (default: paper, 5th-order Butterworth 10 Hz)",
+        choices=["paper", "fast", "residual", "matched", "tolerant", "localised"],
+        help="collision detector filter (default: paper, 5th-order Butterworth 10 Hz); "
+        "localised: tolerant with the band thresholds relaxed where a contact estimate "
+        "bounds the force",
     )
     parser.add_argument(
         "--contact",
