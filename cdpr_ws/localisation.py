@@ -1144,10 +1144,16 @@ class LocalisedSpec:
             misfit by up to chi^2 ~ 150 with the model's own plant (no mismatch) and a
             known contact (docs/detection.md#localised); an inconsistency larger than
             this still withholds confidence.
+        f_floor: the force bound uses max(std(f), f_floor) [N]: the closed-loop
+            estimate wanders with the platform's rocking beyond its sensor-noise bound.
+        exponent: p of the carried bound: at a fixed contact point the hand force grows
+            at most as (tension rise ratio)^p (the exact contact model: the rise grows at
+            least as f^0.745 over 0.5-40 N, tau0 5-60 N, ES 625-1e4 N, x 0.5-0.97, so
+            p = 1/0.745 = 1.34 would do; 1.5 is used).
     """
 
     candidate: float = 0.5
-    window: int = 32
+    window: int = 64
     z: float = 4.0
     x_tol: float = 0.3
     f_tol: float | None = None
@@ -1155,6 +1161,8 @@ class LocalisedSpec:
     repose: float = 0.002
     tare_time: float = 1.0
     chi2_max: float = 300.0
+    f_floor: float = 1.0
+    exponent: float = 1.5
 
     def __post_init__(self) -> None:
         if not (isinstance(self.candidate, (int, float)) and 0.0 < self.candidate <= 1.0):
@@ -1162,10 +1170,13 @@ class LocalisedSpec:
         w = self.window
         if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or w < 1:
             raise InputError(f"localised: window must be an integer >= 1, got {w!r}")
-        for name in ("z", "x_tol", "tension_std", "repose", "tare_time", "chi2_max"):
+        names = ("z", "x_tol", "tension_std", "repose", "tare_time", "chi2_max", "exponent")
+        for name in names:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputError(f"localised: {name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.f_floor, (int, float)) and 0 <= self.f_floor < math.inf):
+            raise InputError(f"localised: f_floor must be a force >= 0 [N], got {self.f_floor!r}")
         if self.f_tol is not None and not (math.isfinite(self.f_tol) and self.f_tol > 0):
             raise InputError(f"localised: f_tol must be a finite force > 0 [N], got {self.f_tol!r}")
 
@@ -1386,6 +1397,9 @@ class LocalisedDetector:
         fire.fill(False)
         self.confident.fill(False)
         safe = self._safe
+        value = band.value
+        spec = self.spec
+        z, floor, f_adm, inv_p = spec.z, spec.f_floor, self.f_adm, 1.0 / spec.exponent
         if any_active:
             inv_n = 1.0 / self._count
             for k in range(self.m):
@@ -1393,18 +1407,25 @@ class LocalisedDetector:
                     self.steps[k] = None
                     safe[k] = -math.inf
                     continue
-                conf, danger = self._decide(k, tau_ff, pose)
+                conf = self._decide(k, tau_ff, pose)
+                mean = float(self._sum_tau[k]) * inv_n  # the rise the estimate is of [N]
+                now = float(value[k])  # the rise now (the band's filtered innovation) [N]
+                if conf and mean < 0.5 * float(lim[k]):
+                    conf = False  # too small a rise to scale a bound from
                 self.confident[k] = conf
-                level = float(self._sum_tau[k]) * inv_n
+                danger = False
                 if conf:
-                    fire[k] = danger
-                    if not danger:  # the force is bounded below f_adm at this tension rise
-                        safe[k] = level
-                else:  # the band rule, unless the tension has not risen since it was safe
-                    fire[k] = not below[k] and not level <= safe[k]
-                    self._held[k] = not fire[k] and level <= safe[k]
-                if conf and not danger:
-                    self._held[k] = True
+                    # the force bound at the window's mean rise, carried to the rise now:
+                    # f grows at most as (rise ratio)^p at a fixed contact point
+                    step = self.steps[k]
+                    bound = step[1] + z * max(step[3], floor)
+                    danger = bound > f_adm
+                    safe[k] = mean * (f_adm / bound) ** inv_p if bound > 0 else math.inf
+                # the band rule, unless the rise now is one the last confident bound
+                # covers; and the estimate's own verdict
+                held = now <= safe[k]
+                fire[k] = danger or (not below[k] and not held)
+                self._held[k] = held and not danger
             # a band flag on a cable whose own estimate is not confident is explained by
             # the located contact: the best-fitting hypothesis (least chi^2), when it is
             # held (confident and bounded below f_adm, or no rise since it was)
@@ -1428,8 +1449,9 @@ class LocalisedDetector:
             self._t_col = float(t)
         return DetectionStep(np.logical_not(self._ok), self._t_col)
 
-    def _decide(self, k: int, tau_ff: np.ndarray, pose: np.ndarray | None) -> tuple[bool, bool]:
-        """(confident, f_hat + z std_f > f_adm) of cable k from the window's mean.
+    def _decide(self, k: int, tau_ff: np.ndarray, pose: np.ndarray | None) -> bool:
+        """The estimate of cable k from the window's mean (in :attr:`steps`); whether it
+        is confident.
 
         The pose is the desired pose corrected by the other cables' path-length
         innovations (linearised forward kinematics, dl = -W^T dx): a hand on cable k
@@ -1438,7 +1460,7 @@ class LocalisedDetector:
         """
         if pose is None or not math.isfinite(float(self._sum_len.sum())):
             self.steps[k] = None
-            return False, False
+            return False
         n = self._count
         inv_n = 1.0 / n
         loc = self._loc[k]
@@ -1453,7 +1475,7 @@ class LocalisedDetector:
             ref = np.asarray(tau_ff, dtype=float) + self._e_now
             if not np.all(np.isfinite(ref)):
                 self.steps[k] = None
-                return False, False
+                return False
             model = get_model(self.robot)
             st = model.statics(pose)
             w = st.W[0]
@@ -1481,8 +1503,7 @@ class LocalisedDetector:
         self._lengths[k] = self._straight_now[k] + float(self._sum_len[k]) * inv_n
         step = loc.update(tau_in, self._lengths)
         self.steps[k] = step
-        conf = (step[7] & _DETECTOR_BITS) == 0 and step[6] <= self.spec.chi2_max and n >= self._w
-        return conf, bool(step[1] + self.spec.z * step[3] > self.f_adm)
+        return (step[7] & _DETECTOR_BITS) == 0 and step[6] <= self.spec.chi2_max and n >= self._w
 
     # ---------------------------------------------------------------- offline
     def run(self, tau_measured: Any, tau_ff: Any, t: Any, poses: Any, q: Any) -> LocalisedTrace:
