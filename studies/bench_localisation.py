@@ -11,6 +11,13 @@ call, drawn beforehand). Reports the median and 99th percentile of single
 
 and the one-off cost of building the localiser (per pose and cable).
 
+The ``localised`` detector mode (:class:`cdpr_ws.localisation.LocalisedDetector`, the
+whole per-period work: the tolerant band detector, the sliding window, the path lengths,
+and, with a candidate open, the estimate) is timed in two states: quiet (no contact:
+every period of normal motion) and with the contact above (one cable's candidate open,
+the pose held, so no localiser is rebuilt); a rebuild (a new pose while a candidate is
+open) is timed on its own.
+
 Usage::
 
     python3 studies/bench_localisation.py [--n 20000]
@@ -26,7 +33,14 @@ import numpy as np
 
 from cdpr_ws import load_robot
 from cdpr_ws.detection import CollisionDetector
-from cdpr_ws.localisation import ContactLocaliser, contact_state, estimate_contact
+from cdpr_ws.drive import WinchModel
+from cdpr_ws.localisation import (
+    ContactLocaliser,
+    LocalisedDetector,
+    contact_state,
+    estimate_contact,
+)
+from cdpr_ws.model import get_model
 
 
 def percentiles(fn, n: int) -> tuple[float, float]:
@@ -72,6 +86,7 @@ def main(n: int) -> None:
             percentiles(lambda i: estimate_contact(robot, pose, taus[i], lengths[i], 4), n // 20),
         ),
     ]
+    rows += localised_rows(robot, pose, state, taus, n)
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}")
     print(
         f"{n} calls each (estimate_contact: {n // 20}); building the localiser: {build_ms:.2f} ms"
@@ -81,6 +96,59 @@ def main(n: int) -> None:
     print("|---|---|---|")
     for name, (p50, p99) in rows:
         print(f"| {name} | {p50:.1f} | {p99:.1f} |")
+
+
+def localised_rows(robot, pose, state, taus, n: int) -> list:
+    """The localised mode per period, quiet and with a candidate open; one rebuild."""
+    winch = WinchModel.from_robot(robot)
+    k = state.cable - 1
+    straight = get_model(robot).cable_lengths(pose)[0]  # the held pose, no contact
+    q_quiet = winch.angles(straight, state.tau0)
+    q_contact = winch.angles(state.lengths, state.tau)
+    rng = np.random.default_rng(2)
+    quiet = state.tau0 + rng.uniform(-2.0, 2.0, (n, robot.m))
+    tau_ff = state.tau0.copy()
+
+    def detector():
+        band = CollisionDetector.from_robot(robot, filter="tolerant", contact=(0.5, 0.97))
+        det = LocalisedDetector(robot, band, winch)
+        for i in range(1500):  # the model-error estimate settles on quiet samples
+            det.observe(pose, q_quiet)
+            det.update(quiet[i % n], tau_ff, i * 1e-3)
+        return det
+
+    det = detector()
+
+    def quiet_step(i):
+        det.observe(pose, q_quiet)
+        det.update(quiet[i], tau_ff, (1500 + i) * 1e-3)
+
+    out = [("LocalisedDetector.update, quiet", percentiles(quiet_step, n))]
+    det2 = detector()
+    for i in range(200):  # the candidate opens; its localiser is built
+        det2.observe(pose, q_contact)
+        det2.update(taus[i], tau_ff, (1500 + i) * 1e-3)
+    active = det2.candidate[k]
+
+    def contact_step(i):
+        det2.observe(pose, q_contact)
+        det2.update(taus[i], tau_ff, (1700 + i) * 1e-3)
+
+    rows = percentiles(contact_step, n)
+    label = "LocalisedDetector.update, candidate open" + ("" if active else " (NOT OPEN)")
+    out.append((label, rows))
+    b0 = det2.rebuilds
+    t0 = time.perf_counter()
+    reps = 20
+    for r in range(reps):
+        det2._loc[k] = None  # force the rebuild a new pose would cause
+        det2.observe(pose, q_contact)
+        det2.update(taus[r], tau_ff, (1700 + n + r) * 1e-3)
+    rebuild_us = (time.perf_counter() - t0) / reps * 1e6
+    out.append(
+        (f"... with a localiser rebuild ({det2.rebuilds - b0} of {reps})", (rebuild_us, rebuild_us))
+    )
+    return out
 
 
 if __name__ == "__main__":
