@@ -214,6 +214,13 @@ def load_rows(out_dir: Path) -> tuple[list[dict], dict]:
     return rows, meta
 
 
+def release_start(r: dict) -> float:
+    """When the hand starts to let go [s]: the half-sine's peak, the end of the hold."""
+    if r["kind"] == "impact":
+        return r["t_contact_s"] + 0.5 * r["shape_s"]
+    return r["t_contact_s"] + r["shape_s"] + 0.3
+
+
 def summarise(rows: list[dict]) -> dict:
     """The campaign's figures, per rule, each with its n and the exclusions."""
     ran = [r for r in rows if "excluded" not in r]
@@ -248,6 +255,16 @@ def summarise(rows: list[dict]) -> dict:
             "between_flagged": sum(1 for r in mid_band if r["rules"][rule]["flagged"]),
             "reaction_after_f_adm_s": rt,
             "flagged_after_f_adm": len(late),
+            "light_flagged_by_kind": {
+                kind: [
+                    sum(1 for r in nuisance if r["kind"] == kind),
+                    sum(1 for r in light if r["kind"] == kind),
+                ]
+                for kind in ("impact", "press")
+            },
+            "light_flagged_while_letting_go": sum(
+                1 for r in nuisance if r["rules"][rule]["t_detect_s"] >= release_start(r)
+            ),
             "max_force_at_flag_dangerous_N": max(
                 (
                     r["rules"][rule]["hand_force_at_flag_N"]
@@ -284,6 +301,20 @@ def table(summary: dict, meta: dict) -> str:
             f"{_ms([v for v in r['reaction_after_f_adm_s'] if v > 0])} | "
             f"{'–' if fmax is None else f'{fmax:.1f} N'} | "
             f"{r['excluded_flag_before_contact']} |"
+        )
+    lines.append("")
+    lines.append(
+        "| rule | nuisance flags: impacts | nuisance flags: presses | nuisance flags once the "
+        "hand lets go (after the peak) |"
+    )
+    lines.append("|---|---|---|---|")
+    for rule in RULES:
+        r = s["rules"][rule]
+        by = r["light_flagged_by_kind"]
+        lines.append(
+            f"| {rule} | {by['impact'][0]} of {by['impact'][1]} | "
+            f"{by['press'][0]} of {by['press'][1]} | "
+            f"{r['light_flagged_while_letting_go']} of {r['light_flagged']} |"
         )
     return "\n".join(lines)
 
