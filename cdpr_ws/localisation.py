@@ -1223,14 +1223,20 @@ class LocalisedDetector:
     minus the model's straight length |A_i B_i(x_d)|, minus a slow tare) in a sliding
     window. While cable k has a candidate (its decision value above ``candidate`` times
     the band dtau_adm) or the band rule fires on it, a :class:`ContactLocaliser` at the
-    desired pose estimates (x, f) from the window's mean. Cable k is flagged when
+    desired pose corrected by the other cables' path lengths (linearised forward
+    kinematics) estimates (x, f) from the window's mean. A confident estimate gives the
+    force bound B = f_hat + z max(std f, f_floor) at the window's mean tension rise r_m,
+    and the largest rise it covers, r* = r_m (f_adm / B)^(1/p). Cable k is flagged when
 
-    * the estimate is confident (no flag bit, full window) and f_hat + z std(f) > f_adm;
-    * or the band rule fires on k and the estimate is not confident.
+    * the estimate is confident and B > f_adm;
+    * or the band rule fires on k and its rise now exceeds r* (r* = -inf until a
+      confident estimate: the band rule itself).
 
-    A confident estimate below the bound is the only thing that holds a band flag back,
-    so the rule is never laxer than the band rule while the estimate converges. Flags
-    latch until :meth:`reset`.
+    A band flag on another cable j, whose own estimate is not confident, is held back
+    while the best-fitting hypothesis (least chi^2) is a held cable (rise now <= r*).
+    The rule is the band rule until a confident estimate exists, and a band flag is held
+    back only within the rise the last confident bound covers. Flags latch until
+    :meth:`reset`. Assumptions and the campaign: docs/detection.md#localised.
 
     Args:
         robot: the robot (model geometry).
