@@ -1347,6 +1347,11 @@ class LocalisedDetector:
         """First detection time [s], NaN while none."""
         return self._t_col
 
+    def threshold_at(self, tau_ff: Any) -> np.ndarray:
+        """The band rule's tau_adm = tau_ff + dtau_adm(tau_ff), (..., m) [N]: the
+        admissible tension of the worst contact position (what this mode relaxes)."""
+        return self.band.threshold_at(tau_ff)
+
     # ---------------------------------------------------------------- streaming
     def _straight(self, pose: np.ndarray) -> np.ndarray:
         """|A_i - B_i| at the pose (m,) [m] (numpy; the model's geometry)."""

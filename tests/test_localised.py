@@ -210,6 +210,10 @@ def test_spec_and_config_validation(craft):
         LocalisedDetector(
             craft, CollisionDetector.from_robot(craft, filter="paper"), WinchModel.from_robot(craft)
         )
+    band = _band(craft)
+    det = LocalisedDetector(craft, band, WinchModel.from_robot(craft))
+    tau = np.full((3, craft.m), 25.0)
+    assert np.array_equal(det.threshold_at(tau), band.threshold_at(tau))  # what it relaxes
     assert ControllerConfig(detector="localised").detector == "localised"
     with pytest.raises(UnknownNameError, match="localised"):
         ControllerConfig(detector="localized")
