@@ -204,6 +204,14 @@ def _ms(v: list[float]) -> str:
     return f"median {np.median(a):.0f}, p95 {np.percentile(a, 95):.0f}, max {a.max():.0f} ms"
 
 
+def _spread(v: list[float]) -> str:
+    a = np.asarray(v, dtype=float) * 1e3
+    if not a.size:
+        return "–"
+    p5, p50, p95 = np.percentile(a, [5, 50, 95])
+    return f"{p50:.0f} [{p5:.0f}, {p95:.0f}] ms ({a.size})"
+
+
 def load_rows(out_dir: Path) -> tuple[list[dict], dict]:
     rows, meta = [], {}
     for p in sorted(out_dir.glob("shard*.json")):
@@ -286,8 +294,9 @@ def table(summary: dict, meta: dict) -> str:
         "",
         "| rule | n | misses, peak > f_adm | flags, peak < 0.5 f_adm (nuisance) | "
         "flags, peak 0.5–1 f_adm | flag after the force crossed f_adm (dangerous, flagged) | "
+        "reaction t_flag − t(f > f_adm), dangerous: median [p5, p95] (n) | "
         "hand force at the flag, dangerous, max | excluded: flag before the contact |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for rule in RULES:
         r = s["rules"][rule]
@@ -299,6 +308,7 @@ def table(summary: dict, meta: dict) -> str:
             f"{r['between_flagged']} of {r['between']} | "
             f"{r['flagged_after_f_adm']} of {len(r['reaction_after_f_adm_s'])}: "
             f"{_ms([v for v in r['reaction_after_f_adm_s'] if v > 0])} | "
+            f"{_spread(r['reaction_after_f_adm_s'])} | "
             f"{'–' if fmax is None else f'{fmax:.1f} N'} | "
             f"{r['excluded_flag_before_contact']} |"
         )
