@@ -88,6 +88,7 @@ __all__ = [
     "compiled_kernel",
     "lp_margins",
     "polygon_margins",
+    "vertex_statics",
 ]
 
 METHODS = ("auto", "polygon", "lp")
@@ -678,6 +679,57 @@ def decomposed_statics(
     return W, w, tau_p, nb, ok
 
 
+def vertex_statics(
+    robot: Robot, poses: np.ndarray, vertices: np.ndarray, *, codegen: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(W, w (V, N, 6), tau_p (V, N, m), N, ok) at validated poses (N, 6) under every
+    vertex wrench of a load set, ``vertices`` (V, 6) or (V, N, 6) [N, N m] (totals,
+    gravity included; :meth:`cdpr_ws.sets.LoadSet.vertices`).
+
+    W and N do not depend on the wrench, and tau_p is linear in it: the model runs once
+    (vertex 0), and each other vertex's tau_p is vertex 0's plus the minimum-norm
+    solution of W dtau = -(w_v - w_0), by the model's own formula (dtau0 = [W_a^-1
+    (w_0 - w_v); 0], then its component along ker W removed). Each is checked a
+    posteriori as the model checks its own (|W tau_p + w| and |N^T tau_p|, relative, <
+    DECOMP_TOL); poses that fail, or where vertex 0 needed the QR path, are redone by
+    :func:`cdpr_ws.lambda_space.decompose` with that vertex's wrench.
+    """
+    verts = np.asarray(vertices, dtype=float)
+    n = poses.shape[0]
+    W, w0, tp0, nb, ok = decomposed_statics(robot, poses, codegen=codegen, w_ext=verts[0])
+    v_count = verts.shape[0]
+    m = W.shape[2]
+    w = np.empty((v_count, n, 6))
+    w[:] = verts if verts.ndim == 3 else verts[:, None, :]
+    tau_p = np.empty((v_count, n, m))
+    tau_p[0] = tp0
+    if v_count == 1:
+        return W, w, tau_p, nb, ok
+    r = m - 6
+    dw = np.moveaxis(w[1:] - w0[None], 0, 2)  # (N, 6, V-1)
+    with np.errstate(all="ignore"):
+        try:
+            sol = np.linalg.solve(W[:, :, :6], -dw)  # (N, 6, V-1)
+        except np.linalg.LinAlgError:  # a singular W_a somewhere: all by QR below
+            sol = np.full_like(dw, np.nan)
+        dt = np.concatenate([sol, np.zeros((n, r, v_count - 1))], axis=1)  # (N, m, V-1)
+        if r:
+            dt -= nb @ (np.swapaxes(nb, 1, 2) @ dt)
+        tv = np.moveaxis(tp0[:, :, None] + dt, 2, 0)  # (V-1, N, m)
+        res = np.abs(np.einsum("nij,vnj->vni", W, tv) + w[1:]).max(axis=2)
+        err = res / (1.0 + np.abs(w[1:]).max(axis=2))
+        if r:
+            par = np.abs(np.einsum("nji,vnj->vni", nb, tv)).max(axis=2)
+            err = np.fmax(err, par / (1.0 + np.abs(tv).max(axis=2)))
+    tau_p[1:] = tv
+    redo = ~(err < DECOMP_TOL) | ~(ok & (np.abs(sol).max(axis=(1, 2)) < 1e8))[None]
+    for v in range(1, v_count):
+        bad = redo[v - 1]
+        if np.any(bad):
+            tau_p[v][bad] = decompose(W[bad], w[v][bad]).tau_p
+    return W, w, tau_p, nb, ok
+
+
 def classify_set(
     robot: Robot,
     positions: np.ndarray,
@@ -718,13 +770,9 @@ def classify_set(
         if plain:
             W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
         else:
-            parts = [
-                decomposed_statics(robot, x, codegen=codegen, w_ext=v)
-                for v in loads.vertices(robot, rpy)
-            ]
-            W, _, _, nb, ok = parts[0]
-            w = np.stack([q[1] for q in parts])
-            tau_p = np.stack([q[2] for q in parts])
+            W, w, tau_p, nb, ok = vertex_statics(
+                robot, x, loads.vertices(robot, rpy), codegen=codegen
+            )
         res = classify_decomposed(
             W,
             w,
@@ -792,13 +840,9 @@ def classify_poses(
     if loads is None or loads.empty:
         W, w, tau_p, nb, ok = decomposed_statics(robot, x, codegen=codegen)
     else:
-        parts = [
-            decomposed_statics(robot, x, codegen=codegen, w_ext=v)
-            for v in loads.vertices(robot, x[:, 3:])
-        ]
-        W, _, _, nb, ok = parts[0]
-        w = np.stack([q[1] for q in parts])
-        tau_p = np.stack([q[2] for q in parts])
+        W, w, tau_p, nb, ok = vertex_statics(
+            robot, x, loads.vertices(robot, x[:, 3:]), codegen=codegen
+        )
     return classify_decomposed(
         W,
         w,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from cdpr_ws.feasibility import classify_poses
+from cdpr_ws.feasibility import classify_poses, decomposed_statics, vertex_statics
 from cdpr_ws.robot import Robot
 from cdpr_ws.workspace import Grid, compute_workspace
 
@@ -226,6 +226,25 @@ def test_an_interior_wrench_is_feasible_where_every_vertex_is(loaded) -> None:
     mix = _block_lp(W, w_mix, *full)
     assert np.count_nonzero(inside) > 20
     assert np.all(mix[inside] >= ours.margin_sfw[inside] - 1e-6)  # margin is concave
+
+
+def test_vertex_statics_equals_the_model_run_at_every_vertex(loaded) -> None:
+    """The model runs once and the other vertices' tau_p come from linearity: they
+    equal a model run per vertex, balance the independent numpy W, and are the
+    minimum-norm solutions (orthogonal to ker W)."""
+    robot, poses, W_ref, wrenches, _ = loaded
+    x = np.asarray(poses, dtype=float)
+    verts = _load_set().vertices(robot, x[:, 3:])
+    _, w, tau_p, nb, ok = vertex_statics(robot, x, verts)
+    assert tau_p.shape == (8, len(x), robot.m) and ok.all()
+    for v in range(8):
+        _, w_v, t_v, _, _ = decomposed_statics(robot, x, w_ext=verts[v])
+        np.testing.assert_allclose(w[v], w_v, rtol=0, atol=0)
+        np.testing.assert_allclose(tau_p[v], t_v, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(
+            np.einsum("nij,nj->ni", W_ref, tau_p[v]), -wrenches[v], atol=1e-8
+        )
+        np.testing.assert_allclose(np.einsum("nji,nj->ni", nb, tau_p[v]), 0.0, atol=1e-9)
 
 
 LOADS_TOML = """
