@@ -743,6 +743,7 @@ def classify_set(
     sfw: bool = True,
     rsfw: bool | Sequence[int] = True,
     cancel: threading.Event | None = None,
+    statics: list | None = None,
 ) -> Feasibility:
     """Classify positions under a load set, at every orientation of a set.
 
@@ -756,6 +757,10 @@ def classify_set(
             vertices (:meth:`cdpr_ws.sets.LoadSet.vertices`).
         method, release_map, tol, codegen, sfw, rsfw, cancel: as in
             :func:`classify_decomposed` and :func:`classify_poses`.
+        statics: a list to which the decomposed statics ``(W, w, tau_p, N, ok)`` of each
+            orientation are appended, in order (w and tau_p with a leading vertex axis
+            under a load set), for other per-pose quantities (the capacity margin) to
+            reuse instead of evaluating the model again.
 
     The model is evaluated once per orientation and vertex; nothing is recompiled.
     """
@@ -773,6 +778,8 @@ def classify_set(
             W, w, tau_p, nb, ok = vertex_statics(
                 robot, x, loads.vertices(robot, rpy), codegen=codegen
             )
+        if statics is not None:
+            statics.append((W, w, tau_p, nb, ok))
         res = classify_decomposed(
             W,
             w,

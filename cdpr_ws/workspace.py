@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from . import io as cdpr_io
-from .capacity import capacity_margin
+from .capacity import capacity_decomposed, capacity_margin, default_length_scale
 from .errors import DataFileError, InputError, UnknownNameError
 from .feasibility import FEAS_TOL, classify_set, compiled_kernel
 from .interference import interference_free
@@ -818,6 +818,7 @@ def compute_workspace(
     def work(start: int) -> tuple[int, int, str]:
         """Classify the chunk from ``start``: (points, LP points, method)."""
         stop = min(start + chunk, grid.n_points)
+        statics: list | None = [] if "capacity" in names and m == 8 else None
         res = classify_set(
             robot,
             grid.positions(start, stop),
@@ -830,8 +831,11 @@ def compute_workspace(
             sfw="sfw" in names or any(k in names for k in GEOMETRY_KINDS[1:]),
             rsfw=lp_cols,
             cancel=cancel,
+            statics=statics,
         )
-        extra = _geometry_values(robot, grid.positions(start, stop), rpys, loads, names, res)
+        extra = _geometry_values(
+            robot, grid.positions(start, stop), rpys, loads, names, res, statics
+        )
         arrays.store(slice(start, stop), res, tol, extra)
         return stop - start, int(np.count_nonzero(res.lp)), res.method
 
@@ -863,23 +867,37 @@ def _geometry_values(
     loads: LoadSet | None,
     names: tuple[str, ...],
     res: Any,
+    statics: list | None = None,
 ) -> dict[str, np.ndarray]:
     """Margin-like values of the :data:`GEOMETRY_KINDS` asked for, at ``positions``
     (n, 3) and every orientation of ``rpys`` (o, 3): a point must pass at every
     orientation (and, for ``capacity``, every load vertex; the least margin is kept).
     ``interference_free``: 0 where free, -inf where not; ``sfw_interference_free``: the
     SFW margin where free; ``capacity``: the capacity margin [N] (negative outside the
-    SFW)."""
+    SFW). ``statics``: the classification's decomposed statics per orientation
+    (:func:`~cdpr_ws.feasibility.classify_set`), reused by the capacity margin (m = 8)
+    instead of a second model evaluation."""
     out: dict[str, np.ndarray] = {}
     n = positions.shape[0]
     want_free = "interference_free" in names or "sfw_interference_free" in names
     free = np.ones(n, dtype=bool)
     capacity = np.full(n, np.inf)
-    for rpy in np.atleast_2d(rpys):
+    for j, rpy in enumerate(np.atleast_2d(rpys)):
         poses = np.hstack([positions, np.broadcast_to(rpy, (n, 3))])
         if want_free:
             free &= interference_free(robot, poses)
-        if "capacity" in names:
+        if "capacity" not in names:
+            continue
+        if statics:
+            W, w, tau_p, nb, ok = statics[j]
+            ws, taus = (w, tau_p) if w.ndim == 3 else (w[None], tau_p[None])
+            scale = default_length_scale(robot)
+            for w_v, tau_v in zip(ws, taus, strict=True):
+                cap = capacity_decomposed(
+                    W, w_v, tau_v, nb, ok, robot.t_min, robot.t_max, length_scale=scale
+                )
+                capacity = np.minimum(capacity, cap.margin)
+        else:
             vertices = [None] if loads is None or loads.empty else loads.vertices(robot, rpy)
             for w in vertices:
                 capacity = np.minimum(capacity, capacity_margin(robot, poses, w).margin)
