@@ -151,8 +151,12 @@ class ViewerApp:
 
     # ------------------------------------------------------------- lifetime
     def stop(self) -> None:
-        """Stop every session, the background computation and the server."""
+        """Stop every session, the background computation and the server (once: a second
+        call does nothing)."""
         with self._lock:
+            if getattr(self, "_stopped", False):
+                return
+            self._stopped = True
             sessions = list(self.sessions.values())
             self.sessions.clear()
         for s in sessions:

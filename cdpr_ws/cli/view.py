@@ -72,9 +72,15 @@ def run(args: argparse.Namespace) -> int:
     # jobs) and SIGTERM both stop the viewer cleanly.
     prev_term = signal.signal(signal.SIGTERM, _raise_interrupt)
     prev_int = signal.signal(signal.SIGINT, signal.default_int_handler)
-    print(f"cdpr-ws view: robot {robot.name} at {app.url} (Ctrl-C to stop)", flush=True)
     try:
-        app.serve_forever()
+        try:
+            print(f"cdpr-ws view: robot {robot.name} at {app.url} (Ctrl-C to stop)", flush=True)
+            app.serve_forever()
+        except KeyboardInterrupt:
+            # Ctrl-C as soon as the line above is out, before serve_forever's own loop
+            # began (it then never stopped the server), or while it was stopping: a
+            # clean stop all the same
+            app.stop()
     finally:
         signal.signal(signal.SIGTERM, prev_term)
         signal.signal(signal.SIGINT, prev_int)
