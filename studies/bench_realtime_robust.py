@@ -59,22 +59,37 @@ def main(argv: list[str] | None = None) -> int:
     for p in hard[:3]:
         solver.solve(p)  # warm-up
     t_hard, t_numpy, t_easy = [], [], []
+    # the thread's CPU time of the same calls: leaves out the time the process waits
+    # for a core (a shared machine's scheduling), which the wall time includes
+    c_hard, c_easy = [], []
+    wall, cpu = time.perf_counter, time.thread_time
     gc.collect()
     gc.freeze()
     gc.disable()
     try:
+        # each path in its own loop: interleaving the numpy path's calls between the
+        # compiled ones evicted the compiled path's data and code from the caches and
+        # tripled its time (p50 48 against 18 us), which a control loop never sees
         for _ in range(args.repeat):
             for p in hard:
-                t0 = time.perf_counter()
+                c0, t0 = cpu(), wall()
                 solver.solve(p)
-                t_hard.append(time.perf_counter() - t0)
-                t0 = time.perf_counter()
-                solver._slow(None)  # the numpy path on the same pose (its inputs are set)
-                t_numpy.append(time.perf_counter() - t0)
+                t1, c1 = wall(), cpu()
+                t_hard.append(t1 - t0)
+                c_hard.append(c1 - c0)
+        for _ in range(args.repeat):
+            for p in hard:
+                solver.solve(p)  # sets the inputs of the numpy path to this pose
+                t0 = wall()
+                solver._slow(None)
+                t_numpy.append(wall() - t0)
+        for _ in range(args.repeat):
             for p in easy:
-                t0 = time.perf_counter()
+                c0, t0 = cpu(), wall()
                 solver.solve(p)
-                t_easy.append(time.perf_counter() - t0)
+                t1, c1 = wall(), cpu()
+                t_easy.append(t1 - t0)
+                c_easy.append(c1 - c0)
     finally:
         gc.enable()
         gc.unfreeze()
@@ -88,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         "solve_at_hard_poses": _pct(t_hard),
         "numpy_path_at_hard_poses": _pct(t_numpy),
         "solve_at_ordinary_poses": _pct(t_easy),
+        "solve_at_hard_poses_thread_cpu": _pct(c_hard),
+        "solve_at_ordinary_poses_thread_cpu": _pct(c_easy),
     }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
