@@ -97,6 +97,10 @@ RELEASE_MODES = ("in_place", "retreat")
 """``ControllerConfig.release_mode``: where the hold pose is outside RSFW_k, stop
 (``in_place``, the paper) or retreat into RSFW_k (issue 14)."""
 DETECTORS = ("paper", "fast", "residual", "matched", "none", "tolerant")
+ISOLATION_RULES = ("wrench", "residual")
+"""``ControllerConfig.isolation``: how a release picks the collided cable k: ``wrench``
+(the cable through whose anchor the residual wrench passes, docs/control.md#isolation)
+or ``residual`` (the largest low-passed tension residual, the rule before)."""
 
 
 # ------------------------------------------------------------------------------ gains
@@ -199,8 +203,13 @@ class ControllerConfig:
             (0: never; not checked during a release).
         saturation_samples: a motor torque at its limit for this many samples is an
             actuator fault (0: never).
-        isolation_time: time constant of the residual low-pass used to pick the cable to
-            release (the largest residual) [s].
+        isolation: the rule that picks the cable to release (:data:`ISOLATION_RULES`):
+            ``"wrench"`` (default: the cable whose platform anchor the residual wrench
+            W r passes through, up to a payload error, least squares under equal tension
+            noise) or ``"residual"`` (the largest low-passed residual r, the rule
+            before; docs/control.md#isolation).
+        isolation_time: time constant of the residual low-pass r = LP(tau_m - tau_ff)
+            used to pick the cable to release [s].
         slack_tension: a cable measured below this tension is slack; its integral term
             is frozen (anti-windup) [N].
         settle_tolerance: after a release starts, the detector is re-armed once the
@@ -241,6 +250,7 @@ class ControllerConfig:
     disagreement_tension: float = 30.0
     disagreement_samples: int = 100
     saturation_samples: int = 100
+    isolation: str = "wrench"
     isolation_time: float = 0.02
     slack_tension: float = 1.0
     settle_tolerance: float = 1.0
@@ -276,6 +286,8 @@ class ControllerConfig:
             raise UnknownNameError("reaction", str(self.reaction), REACTIONS)
         if self.release_mode not in RELEASE_MODES:
             raise UnknownNameError("release mode", str(self.release_mode), RELEASE_MODES)
+        if self.isolation not in ISOLATION_RULES:
+            raise UnknownNameError("isolation rule", str(self.isolation), ISOLATION_RULES)
         lim = RetreatLimits() if self.retreat_limits is None else self.retreat_limits
         if not isinstance(lim, RetreatLimits):
             raise InputError(f"controller retreat_limits: expected a RetreatLimits, got {lim!r}")
@@ -602,6 +614,98 @@ class _FusedLaw:
         return self._out.copy()
 
 
+class _Isolation:
+    """The ``wrench`` isolation rule (docs/control.md#isolation) as one compiled call.
+
+    A hand on cable k bends it: the cable pulls the platform along its lower segment
+    C -> B_k instead of B_k -> A_k, still through its anchor B_k. With the straight-cable
+    W at the platform's pose x, the residual wrench e = w_ext(x) + W(x) tau_m is then
+    tau_k (w_k - w'_k): a single force through B_k, whose moment about B_k,
+    T_k e = e_m - (R b_k) x e_f, is zero (3 constraints; localisation.py's
+    r_k = -(w_ext + sum_{i != k} tau_i w_i) is a force through B_k exactly when
+    T_k e = 0, since T_k w_k = 0). For another cable j it is (B_k - B_j) x e_f.
+
+    * The pose: the hand moves the platform (4.6 cm and 9 degrees of tilt at
+      [1, 1, 0.5] m with 28 N on cable 1), which changes W by as much as the contact
+      does, so the fit is made at each candidate's estimate of the pose,
+      x_k = x_d + dx_k, dx_k the least-squares solution of J_-k dx = dl_-k over the other
+      cables, dl = L0(q) (1 + tau_m / ES) - l_d - l(x_d) (the winch model's stretched
+      lengths; cable k's path is bent, so it is left out).
+    * A payload error adds delta * w_p, w_p = [e_z; (R c) x e_z] (a vertical force
+      through the centre of mass c): its moment v_k = T_k w_p is fitted out too.
+
+    The misfit of candidate k under equal, independent tension noise (sigma = 1 N) is the
+    weighted least-squares residual of the best (F through B_k, delta):
+
+        chi_k = c^T M^-1 c - (c^T M^-1 v)^2 / (v^T M^-1 v),
+        c = T_k e,  v = T_k w_p,  M = T_k W W^T T_k^T     (all at x_k)       [N^2]
+
+    (2 constraints on 6 numbers; without the payload term it is the chi_0 of
+    :func:`cdpr_ws.localisation.estimate_contact` with sigma = 1 N).
+
+    Inputs: x_d (6) [m, rad], the low-passed measured tensions (m) [N], the drum angles
+    q (m) [rad], this period's tensions tau_m (m) [N]. Output: chi (m) [N^2].
+    """
+
+    def __init__(self, robot: Robot, winch: WinchModel, cfg: ControllerConfig) -> None:
+        m = robot.m
+        self.m = m
+        model = get_model(robot)
+        x = model.x_sym
+        sx = ca.SX.sym
+        tau, q, tm = sx("tau", m), sx("q", m), sx("tm", m)
+        lengths = model.lengths_sym
+        l0 = ca.DM(winch.length_zero) - ca.DM(winch.drum_radius) * q
+        dl = l0 * (1.0 + tm / winch.es) - ca.DM(winch.drum_to_exit) - lengths
+        jac = ca.jacobian(lengths, x)  # m x 6
+        wrench = ca.Function("w", [x], [model.W_sym, model.w_g_sym])
+        ez = ca.DM([0.0, 0.0, 1.0])
+        chis = []
+        for k in range(m):
+            keep = [i for i in range(m) if i != k]
+            jk = jac[keep, :]
+            xk = x + ca.solve(jk.T @ jk, jk.T @ dl[keep])
+            w_mat, w_g = wrench(xk)
+            e = w_mat @ tau + w_g
+            rot = _rotation_of(model, xk)
+            w_p = ca.vertcat(ez, ca.cross(rot @ ca.DM(robot.com), ez))
+            # T_k = [-[r_B]x, I]: the moment about B_k of a wrench [f; n] is n - r_B x f
+            t_k = ca.horzcat(-ca.skew(rot @ ca.DM(robot.b[k])), ca.SX.eye(3))
+            tw = t_k @ w_mat  # 3 x m, column k zero
+            mat = tw @ tw.T
+            c, v = t_k @ e, t_k @ w_p
+            mc, mv = ca.solve(mat, c), ca.solve(mat, v)
+            chis.append(ca.dot(c, mc) - ca.dot(c, mv) ** 2 / ca.dot(v, mv))
+        fun = ca.Function("cdpr_ctrl_isolation", [x, tau, q, tm], [ca.densify(ca.vertcat(*chis))])
+        self.symbolic = fun
+        self.codegen_used = False
+        if cfg.codegen:
+            (fun,), self.codegen_used = compile_or_keep([fun], "ctrliso")
+        self.function = fun
+        buf, self._trigger = fun.buffer()
+        self._in = [np.zeros(6), np.zeros(m), np.zeros(m), np.zeros(m)]
+        self._out = np.zeros(m)
+        for i, v in enumerate(self._in):
+            buf.set_arg(i, memoryview(v))
+        buf.set_res(0, memoryview(self._out))
+        self._buf = buf
+
+    def __call__(self, x, tau, q, tm) -> np.ndarray:
+        """The misfits chi (m) [N^2], a fresh array."""
+        i = self._in
+        i[0][:] = x
+        i[1][:] = tau
+        i[2][:] = q
+        i[3][:] = tm
+        self._trigger()
+        return self._out.copy()
+
+
+def _rotation_of(model: Any, x: Any) -> Any:
+    """R(x) of the model's rotation convention, for a symbolic pose x."""
+    return ca.substitute(model.R_sym, model.x_sym, x)
+
+
 def _default_tension_range(robot: Robot) -> tuple[float, float]:
     """Plausible tension readings [N]: (-5 N, 10 max t_max), or (-5 N, 1e4 N) when no
     upper bound is finite (docs/control.md#faults)."""
@@ -891,10 +995,14 @@ class Controller:
         self._fused = _FusedLaw(robot, self._law, cfg, self._monitor) if solver is None else None
         self._at = None if self._fused is None else self._fused.at
         self.tension_range = self._monitor.tension_range
+        # the wrench isolation rule, run in every nominal period of a release controller
+        wrench = cfg.reaction == "release" and cfg.isolation == "wrench"
+        self._isolation = _Isolation(robot, self.winch, cfg) if wrench else None
         self.codegen_used = (
             self._law.codegen_used
             and self._monitor.codegen_used
             and (self._fused is None or self._fused.codegen_used)
+            and (self._isolation is None or self._isolation.codegen_used)
         )
         self._ones = np.ones(m)
         self._iso_gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
@@ -1149,6 +1257,7 @@ class Controller:
         self._brake_t = math.inf  # when the controlled stop engages the brakes [s]
         self._tau_env = self.t_max.copy()  # max of tau_ff since the release started
         self._residual = np.zeros(m)  # low-passed tau_m - tau_ff (cable isolation)
+        self.isolation_misfit = np.full(m, np.nan)  # the wrench rule's chi_k [N^2]
         self._flags_at_release = np.zeros(m, dtype=bool)
         self._armed = False  # second-collision detection armed during a release
         self._settling = False  # nominal after a release: detector waits to re-arm
@@ -1414,7 +1523,7 @@ class Controller:
                 tau_ff, ref, law_out, mon = period
         if law_out is None:  # the reference path (injected solver, inaccurate decomposition)
             tau_ff, ref = self._reference_tensions(t, x, hi, k, tm)
-        flags = self._detect(t, tm, ref, x)
+        flags = self._detect(t, tm, ref, x, q)
         # a release that starts now is at s = 0: its bounds are the nominal ones, so this
         # period's tensions and torques are the nominal period's (no second solve);
         # only cable k's integrator is frozen from now on (its increment undone)
@@ -1732,14 +1841,16 @@ class Controller:
         self._residual = self._residual + self._iso_gain * (tm - ref - self._residual)
         return tau_ff, ref
 
-    def _detect(self, t: float, tm: np.ndarray, ref: np.ndarray, x: np.ndarray) -> np.ndarray:
+    def _detect(
+        self, t: float, tm: np.ndarray, ref: np.ndarray, x: np.ndarray, q: np.ndarray
+    ) -> np.ndarray:
         """The detector's flags (m,) (Algorithm 1 in the detector), and the reaction to
         any flag (:meth:`_react`: may stop, or start a release)."""
         if self._mode == "nominal" and self.config.reaction == "release":
             # the release decision of this period, made whether or not a cable is
             # flagged: the start of a release then runs no code that the nominal
             # periods do not (rarely run code is 10-40x slower on a cold cache)
-            self._choice = self._release_choice(t)
+            self._choice = self._release_choice(t, x, ref, q, tm)
         flags = _flags_of(self.detector.update(tm, ref, t), self.m)
         self._detected = flags
         if self._settling:  # after a release: flags are transients until settled
@@ -1760,18 +1871,31 @@ class Controller:
             raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
         return law_out
 
-    def _release_choice(self, t: float) -> tuple[int, int, float, _RetreatTrack | None]:
+    def _isolate(self, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray) -> int:
+        """The collided cable (0-based) by the configured rule (docs/control.md#isolation):
+        the smallest misfit chi_k of a force through B_k (``wrench``), or the largest
+        low-passed residual (``residual``)."""
+        iso = self._isolation
+        if iso is None:
+            return int(self._residual.argmax())
+        self.isolation_misfit = chi = iso(x, ref + self._residual, q, tm)
+        return int(chi.argmin())
+
+    def _release_choice(
+        self, t: float, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray
+    ) -> tuple[int, int, float, _RetreatTrack | None]:
         """(k, why, t_hold, track) of a release decided now: the cable to release
         (0-based) and 0, or the reason it cannot be released (1: no cable carries more
         tension than planned, 2: no release profile, 3: the hold pose is outside RSFW_k
         and no retreat from it was planned); the trajectory time of the hold pose [s];
         the planned retreat where the hold pose is outside RSFW_k (None: in place).
         Cheap (a few microseconds): :meth:`_detect` runs it every nominal period."""
-        # isolation: the collided cable is the one with the largest (low-passed)
-        # tension residual; a contact also loads the other cables through the platform,
-        # and a loaded cable's small admissible increase can make it the first flagged
-        k = int(self._residual.argmax())
-        if self._residual[k] <= 0.0:
+        # isolation: the collided cable is not the first flagged (a contact also loads
+        # the other cables through the platform, and a loaded cable's small admissible
+        # increase can make it the first flagged), nor always the one with the largest
+        # residual (the paired cable often takes more): see _isolate
+        k = self._isolate(x, ref, q, tm)
+        if self._residual.max() <= 0.0:
             return k, 1, 0.0, None
         if self._release_bounds[k] is None:
             return k, 2, 0.0, None

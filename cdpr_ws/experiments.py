@@ -118,6 +118,9 @@ class BenchConfig:
         stop_after: simulated time kept after a stop [s].
         retreat: the release experiment starts at :data:`RETREAT_POSE`, outside RSFW_1,
             with ``release_mode="retreat"`` (docs/simulation.md#experiments).
+        release_pose: the release experiment's pose [m, rad] (None: :data:`RETREAT_POSE`
+            with ``retreat``, else :data:`RELEASE_POSE`).
+        isolation: the controller's isolation rule (``ControllerConfig.isolation``).
     """
 
     detector: str = "paper"
@@ -134,6 +137,8 @@ class BenchConfig:
     below_max: float = 0.9
     stop_after: float = 0.3
     retreat: bool = False
+    release_pose: tuple[float, ...] | None = None
+    isolation: str = "wrench"
 
     def __post_init__(self) -> None:
         for name, v in (("radius", self.radius), ("period", self.period)):
@@ -149,6 +154,13 @@ class BenchConfig:
                 raise UnknownNameError("detector ES", es, ("robot", "calibrated", "<number>"))
         elif not (math.isfinite(float(es)) and float(es) > 0):
             raise InputError(f"detector_es must be > 0 [N], got {es!r}")
+        if self.release_pose is not None:
+            pose = tuple(float(v) for v in self.release_pose)
+            if len(pose) != 6 or not all(math.isfinite(v) for v in pose):
+                raise InputError(
+                    f"release_pose: expected 6 finite numbers, got {self.release_pose!r}"
+                )
+            object.__setattr__(self, "release_pose", pose)
         if not 0 < self.below_min < self.below_max <= 1.0 <= self.above_min < self.above_max:
             raise InputError(
                 "campaign peaks must satisfy 0 < below_min < below_max <= 1 <= above_min "
@@ -394,6 +406,7 @@ class Bench:
                 ControllerConfig(
                     reaction=reaction,
                     release_mode="retreat" if cfg.retreat else "in_place",
+                    isolation=cfg.isolation,
                     detector=cfg.detector,
                     detector_es=self.detector_es,
                     detector_contact=cfg.detector_contact,
@@ -659,7 +672,7 @@ def run_one(
     contact = None
     peak = math.nan
     if name == "release":
-        pose0 = np.array(RETREAT_POSE if cfg.retreat else RELEASE_POSE)
+        pose0 = np.array(_release_pose(cfg))
         traj: Any = Hold(pose0)
         ctrl = bench.controller(traj, "release", ("release",))
         k = 1 if cable is None else int(cable)
@@ -908,7 +921,7 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "outcomes": [o.to_dict() for o in outcomes],
     }
     if bench.config.retreat:
-        summary["retreat"] = _retreat_summary(outcomes)
+        summary["retreat"] = _retreat_summary(outcomes, _release_pose(bench.config))
     if bench.calibration is not None:
         summary["calibration"] = {
             "es_fit": bench.calibration.es_fit,
@@ -918,13 +931,22 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
     return summary
 
 
-def _retreat_summary(outcomes: list[RunOutcome]) -> dict[str, Any]:
+def _release_pose(cfg: BenchConfig) -> tuple[float, ...]:
+    """The release experiment's pose [m, rad] (``BenchConfig.release_pose``)."""
+    if cfg.release_pose is not None:
+        return cfg.release_pose
+    return RETREAT_POSE if cfg.retreat else RELEASE_POSE
+
+
+def _retreat_summary(
+    outcomes: list[RunOutcome], pose: tuple[float, ...] = RETREAT_POSE
+) -> dict[str, Any]:
     """The ``retreat`` object of the release experiment's summary with a retreat."""
     freed = [o for o in outcomes if math.isfinite(o.time_to_release)]
     half = [o for o in outcomes if math.isfinite(o.time_to_half_f_adm)]
     fin = [o.final_hand_force for o in outcomes if math.isfinite(o.final_hand_force)]
     return {
-        "pose": list(RETREAT_POSE),
+        "pose": list(pose),
         "tolerance": RETREAT_TOLERANCE,
         "runs": len(outcomes),
         "retreats": sum(o.retreat_target is not None for o in outcomes),

@@ -653,7 +653,11 @@ def test_release_decides_on_the_hold_pose(craft, direction):
     t_d = round(t_c - 0.05, 3)  # detection 50 ms before it, hold pose 100 ms after
     i_d, i_h = round(t_d * 1000), round((t_d + 0.15) * 1000)
     assert rsfw1[i_d] == (direction == "leaving") and rsfw1[i_h] == (direction == "entering")
-    cfg = ControllerConfig(reaction="release", saturation_samples=0, disagreement_samples=0)
+    # the synthetic drums stand still while the trajectory moves: the wrench isolation's
+    # pose estimate from them is meaningless, so the residual rule picks cable 1 here
+    cfg = ControllerConfig(
+        reaction="release", saturation_samples=0, disagreement_samples=0, isolation="residual"
+    )
     ctrl = Controller(craft, traj, cfg, detector=_Flag(1, t_d))
     q = ctrl.initial_angles()
     rng = np.random.default_rng(1)

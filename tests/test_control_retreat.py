@@ -171,7 +171,9 @@ def test_retreat_from_a_moving_trajectory_starts_at_rest_at_the_hold_pose(craft)
     table pose runs from the actual hold pose (the gap faded out over its motion)."""
     start = np.array([1.6, 1.6, 0.5, 0, 0, 0])
     traj = Quintic(start, OUTSIDE, 1.0)
-    cfg = _config(release_mode="retreat", disagreement_samples=0)
+    # the synthetic drums stand still while the trajectory moves: the wrench isolation's
+    # pose estimate from them is meaningless, so the residual rule picks cable 1 here
+    cfg = _config(release_mode="retreat", disagreement_samples=0, isolation="residual")
     ctrl = Controller(craft, traj, cfg, detector=_Flag(1, 0.7))
     geo = _craft_file()
     plan = ctrl.planned_retreat(1, 0.7)
