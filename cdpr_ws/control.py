@@ -1871,6 +1871,27 @@ class Controller:
             raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
         return law_out
 
+    def isolate(self, x_d: Any, tau: Any, q: Any) -> int:
+        """The cable (1..m) that the configured isolation rule names for a contact, as a
+        release would (docs/control.md#isolation).
+
+        Args:
+            x_d: the desired pose (6,) [m, rad].
+            tau: the measured tensions (m,) [N] (the controller uses their 20 ms
+                low-pass).
+            q: the drum angles (m,) [rad] (the ``wrench`` rule estimates the platform's
+                pose from them).
+        """
+        x_d = np.asarray(x_d, dtype=float).reshape(6)
+        tau = np.asarray(tau, dtype=float).reshape(self.m)
+        q = np.asarray(q, dtype=float).reshape(self.m)
+        if self.config.isolation == "residual":
+            tau_ff = self.solver.solve(x_d, self.t_min, self.t_max).tau
+            return int(np.argmax(tau - tau_ff)) + 1
+        if self._isolation is None:
+            self._isolation = _Isolation(self.robot, self.winch, self.config)
+        return int(np.argmin(self._isolation(x_d, tau, q, tau))) + 1
+
     def _isolate(self, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray) -> int:
         """The collided cable (0-based) by the configured rule (docs/control.md#isolation):
         the smallest misfit chi_k of a force through B_k (``wrench``), or the largest

@@ -1,0 +1,160 @@
+"""Cable isolation (docs/control.md#isolation): which cable a release frees.
+
+Open loop: tensions and drum angles synthesised from the exact contact model
+(cdpr_ws.collision: a hand at fraction x of cable k bends it, the cable pulls the platform
+along C -> B_k) on a platform displaced from its desired pose, with the equilibrium
+solved by a numpy W rebuilt from the robot file (tests/test_retreat.py), not by the
+controller's model. Closed loop: the retreat experiment at [1, 1, 0.5] m, where the old
+rule (largest residual) picks cable 5, the pressed cable's pair.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from cdpr_ws.collision import deflection_exact, elongation_at_deflection
+from cdpr_ws.control import Controller, ControllerConfig
+from cdpr_ws.errors import UnknownNameError
+from cdpr_ws.trajectory import Hold
+
+from .test_retreat import _craft_file, _rot, _wrench_matrix
+
+POSES = [
+    (2.5, 3.0, 0.5, 0.0, 0.0, 0.0),  # the paper's release pose
+    (1.0, 1.0, 0.5, 0.0, 0.0, 0.0),  # deep outside RSFW_1: the old rule picks cable 5
+    (1.75, 2.0, 1.3, 0.0, 0.0, 0.1),
+    (2.6, 1.2, 1.0, 0.05, -0.05, 0.0),
+]
+DISPLACEMENT = np.array([0.012, -0.02, 0.015, 0.06, -0.05, 0.02])  # the hand moves it
+
+
+def _gravity(geo: dict, pose: np.ndarray, mass_scale: float) -> np.ndarray:
+    force = np.array([0.0, 0.0, -mass_scale * geo["mass"] * geo["g"]])
+    return np.concatenate([force, np.cross(_rot(*pose[3:]) @ geo["com"], force)])
+
+
+def _min_norm_tensions(W: np.ndarray, w: np.ndarray, mid: float) -> np.ndarray:
+    """Tensions with W tau + w = 0 closest to ``mid`` on every cable (numpy lstsq)."""
+    t0 = np.full(W.shape[1], mid)
+    return t0 + np.linalg.lstsq(W, -w - W @ t0, rcond=None)[0]
+
+
+def _contact(geo, winch, pose, k, x, f, es, mass_scale=1.0, bias=None):
+    """(tau, q): tensions and drum angles of a platform held at ``pose`` with a hand
+    pushing cable k (0-based) at fraction x with force f [N] (exact model, ES ``es``)."""
+    W = _wrench_matrix(geo, pose)
+    w = _gravity(geo, pose, mass_scale)
+    tau0 = _min_norm_tensions(W, w, 30.0)
+    rb = geo["b"] @ _rot(*pose[3:]).T
+    b_pts = pose[:3] + rb
+    a_k, b_k = geo["a"][k], b_pts[k]
+    length = np.linalg.norm(a_k - b_k)
+    u = (a_k - b_k) / length
+    n = np.cross(u, [0.0, 0.0, 1.0])
+    n /= np.linalg.norm(n)
+    d = float(deflection_exact(tau0[k] / es, f / es, x))
+    c = a_k + x * (b_k - a_k) + d * length * n
+    tau_k = tau0[k] + es * float(elongation_at_deflection(d, x))
+    u_bc = (c - b_k) / np.linalg.norm(c - b_k)
+    # the equilibrium with the bent cable: the most even distribution (the largest
+    # smallest tension, scipy's LP), cable k carrying at least the exact model's tension
+    Wb = W.copy()
+    Wb[:, k] = np.concatenate([u_bc, np.cross(rb[k], u_bc)])
+    for share in (1.0, 0.5, 0.25):  # the platform held: part of the rise where needed
+        lo = tau0[k] + share * (tau_k - tau0[k])
+        lp = linprog(
+            np.r_[np.zeros(8), -1.0],
+            A_ub=np.c_[-np.eye(8), np.ones(8)],
+            b_ub=np.zeros(8),
+            A_eq=np.c_[Wb, np.zeros(6)],
+            b_eq=-w,
+            bounds=[(lo, None) if i == k else (0.0, None) for i in range(8)] + [(None, 80.0)],
+        )
+        if lp.status == 0:
+            break
+    else:
+        return None, None
+    tau = lp.x[:8]
+    # the drum angles that put these tensions in the cables' stretched paths
+    path = np.linalg.norm(geo["a"] - b_pts, axis=1)
+    path[k] = np.linalg.norm(a_k - c) + np.linalg.norm(c - b_k)
+    q = winch.length_zero - (path + winch.drum_to_exit) / (1.0 + tau / winch.es)
+    q /= winch.drum_radius
+    if bias is not None:
+        tau = tau + bias
+    return tau, q
+
+
+@pytest.fixture(scope="module")
+def isolators(craft):
+    return {
+        rule: Controller(
+            craft, Hold(POSES[0]), ControllerConfig(reaction="release", isolation=rule)
+        )
+        for rule in ("wrench", "residual")
+    }
+
+
+@pytest.mark.parametrize("mass_scale", [1.0, 1.2])
+def test_wrench_rule_names_the_pressed_cable_open_loop(craft, isolators, mass_scale):
+    """Every cable, four poses, two contact fractions and two forces (f_adm, 2 f_adm;
+    the bend of the exact model, the tensions the most even equilibrium with it), the
+    platform displaced (1-2 cm, 3 degrees) from its desired pose, with and without a
+    20 % payload error: the wrench rule names the pressed cable every time. The old rule
+    does not (the other cables' share of the load is larger at some poses)."""
+    geo = _craft_file()
+    wrench = isolators["wrench"]
+    old = isolators["residual"]
+    f_adm = wrench.f_adm
+    es = float(craft.cable.es_calibrated)
+    rng = np.random.default_rng(7)
+    n = wrong_new = wrong_old = 0
+    for pose in POSES:
+        x_d = np.array(pose)
+        x_a = x_d + DISPLACEMENT
+        for k in range(8):
+            for x in (0.3, 0.7):
+                for f in (f_adm, 2.0 * f_adm):
+                    # +/-0.2 N per cable: twice the 20 ms low-pass of the paper's sensor
+                    # noise (sigma 0.67 N -> 0.1 N); the realistic plant's +/-1 N sensor
+                    # bias is in the closed-loop figure (docs/control.md#isolation)
+                    bias = rng.uniform(-0.2, 0.2, 8)
+                    tau, q = _contact(geo, wrench.winch, x_a, k, x, f, es, mass_scale, bias)
+                    if tau is None or tau.min() < 1.0:  # a slack cable: not a case for the rule
+                        continue
+                    n += 1
+                    wrong_new += wrench.isolate(x_d, tau, q) != k + 1
+                    wrong_old += old.isolate(x_d, tau, q) != k + 1
+    assert n >= 80, n  # of 128 (a slack cable leaves a case out)
+    assert wrong_new == 0, (wrong_new, n)
+    assert wrong_old > 0  # the cases discriminate between the rules
+
+
+def test_isolation_rule_is_validated():
+    with pytest.raises(UnknownNameError, match="isolation"):
+        ControllerConfig(isolation="largest")
+
+
+def test_retreat_experiment_deep_outside_rsfw_releases_the_pressed_cable(craft):
+    """The release experiment with a retreat at [1, 1, 0.5] m (cable 1 >= 27.3 N): the
+    hand presses cable 1; the wrench rule releases cable 1, the retreat frees the hand
+    and the run ends nominal. The old rule releases cable 5 (the hand stays pinched)."""
+    from cdpr_ws.experiments import Bench, BenchConfig, run_one
+
+    outcomes = {}
+    for rule in ("wrench", "residual"):
+        cfg = BenchConfig(
+            detector="paper",
+            detector_contact="mid",
+            retreat=True,
+            release_pose=(1.0, 1.0, 0.5, 0.0, 0.0, 0.0),
+            isolation=rule,
+        )
+        outcomes[rule] = run_one(Bench(craft, cfg), "release", 0)
+    new, old = outcomes["wrench"], outcomes["residual"]
+    assert new.released_cables == [1], (new.released_cables, new.stop_reason)
+    assert new.final_mode == "nominal", new.stop_reason
+    assert np.isfinite(new.time_to_release) and new.final_hand_force < 1.0
+    assert old.released_cables[0] == 5
