@@ -1871,7 +1871,7 @@ class Controller:
             raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
         return law_out
 
-    def isolate(self, x_d: Any, tau: Any, q: Any) -> int:
+    def isolate(self, x_d: Any, tau: Any, q: Any, tau_now: Any = None) -> int:
         """The cable (1..m) that the configured isolation rule names for a contact, as a
         release would (docs/control.md#isolation).
 
@@ -1881,6 +1881,7 @@ class Controller:
                 low-pass).
             q: the drum angles (m,) [rad] (the ``wrench`` rule estimates the platform's
                 pose from them).
+            tau_now: the period's tensions (m,) [N] for that estimate (default ``tau``).
         """
         x_d = np.asarray(x_d, dtype=float).reshape(6)
         tau = np.asarray(tau, dtype=float).reshape(self.m)
@@ -1890,7 +1891,8 @@ class Controller:
             return int(np.argmax(tau - tau_ff)) + 1
         if self._isolation is None:
             self._isolation = _Isolation(self.robot, self.winch, self.config)
-        return int(np.argmin(self._isolation(x_d, tau, q, tau))) + 1
+        now = tau if tau_now is None else np.asarray(tau_now, dtype=float).reshape(self.m)
+        return int(np.argmin(self._isolation(x_d, tau, q, now))) + 1
 
     def _isolate(self, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray) -> int:
         """The collided cable (0-based) by the configured rule (docs/control.md#isolation):

@@ -80,14 +80,15 @@ class _EveryFewSeconds:
         pass
 
 
-def release_starts(robot, n: int) -> dict:
-    """Step latencies over n synthetic periods with a release every 1.5 s."""
+def release_starts(robot, n: int, isolation: str = "wrench") -> dict:
+    """Step latencies over n synthetic periods with a release every 1.5 s, the cable
+    picked by the isolation rule ``isolation`` (ControllerConfig.isolation)."""
     from cdpr_ws.experiments import RELEASE_POSE
     from cdpr_ws.tension import solve_tensions
     from cdpr_ws.trajectory import Hold
 
     pose = np.array(RELEASE_POSE)
-    cfg = ControllerConfig(reaction="release", saturation_samples=0)
+    cfg = ControllerConfig(reaction="release", saturation_samples=0, isolation=isolation)
     ctrl = Controller(robot, Hold(pose), cfg, detector=_EveryFewSeconds(robot.m))
     q = ctrl.initial_angles()
     qd = np.zeros(robot.m)
@@ -111,7 +112,9 @@ def release_starts(robot, n: int) -> dict:
         modes[i] = code[mode]
         prev = mode
     return {
+        "isolation": isolation,
         "all_steps": _pct(times),
+        "nominal_steps": _pct(times[modes == 0]),
         "release_start_steps": _pct(times[start]) if start.any() else None,
         "releases": int(start.sum()),
         "stopped": bool((modes == 2).any()),
@@ -304,6 +307,8 @@ def main(argv: list[str] | None = None) -> int:
             empty(i, poses, poses, poses)
             t_empty[i] = time.perf_counter() - t0
         releases = release_starts(robot, int(args.release_steps))
+        # the same with the isolation rule before (largest residual): the wrench rule's cost
+        releases_old = release_starts(robot, int(args.release_steps), "residual")
         retreats = retreat_starts(robot, int(args.retreat_starts), int(args.between))
     finally:
         gc.enable()
@@ -337,6 +342,7 @@ def main(argv: list[str] | None = None) -> int:
         "plant_substeps": plant.config.substeps,
         "plant_codegen": plant.codegen_used,
         "release": releases,
+        "baseline_release_residual_isolation": releases_old,
         "retreat": retreats,
     }
     (out / "bench_control.json").write_text(json.dumps(result, indent=1) + "\n")
