@@ -675,7 +675,11 @@ class _Isolation:
             mat = tw @ tw.T
             c, v = t_k @ e, t_k @ w_p
             mc, mv = ca.solve(mat, c), ca.solve(mat, v)
-            chis.append(ca.dot(c, mc) - ca.dot(c, mv) ** 2 / ca.dot(v, mv))
+            delta = ca.dot(c, mv) / ca.dot(v, mv)  # the payload error's vertical force [N]
+            moment = ca.dot(c, mc) - ca.dot(c, mv) * delta
+            # the force through B_k is the bent cable's pull: |F| = tau_k (4th constraint)
+            pull = tau[k] * w_mat[0:3, k] - (e[0:3] - delta * ez)
+            chis.append(moment + (ca.norm_2(pull) - tau[k]) ** 2)
         fun = ca.Function("cdpr_ctrl_isolation", [x, tau, q, tm], [ca.densify(ca.vertcat(*chis))])
         self.symbolic = fun
         self.codegen_used = False

@@ -220,7 +220,11 @@ def retreat_starts(robot, n: int, between: int = 200, after: int = 20) -> dict:
 
     pose = np.array(RETREAT_POSE)
     m = robot.m
-    cfg = ControllerConfig(reaction="release", release_mode="retreat", saturation_samples=0)
+    # the residual isolation rule: it picks the synthetic sample's cable (for the wrench
+    # rule one cable above plan on a straight cable is no contact)
+    cfg = ControllerConfig(
+        reaction="release", release_mode="retreat", saturation_samples=0, isolation="residual"
+    )
     stub = _FlagOnce(m)
     t0 = time.perf_counter()
     ctrl = Controller(robot, Hold(pose), cfg, detector=stub)

@@ -500,7 +500,9 @@ def test_release_mode_follows_fig22(craft):
     det = _Flag(1, 0.01)
     # the synthetic drums stand still while the release winds them: their torque
     # saturates, an actuator fault that is not tested here
-    cfg = ControllerConfig(reaction="release", saturation_samples=0)
+    # a synthetic sample with one cable above plan on a straight cable is no contact for
+    # the wrench isolation (no bend); the residual rule picks that cable
+    cfg = ControllerConfig(reaction="release", saturation_samples=0, isolation="residual")
     ctrl = Controller(craft, Hold(RELEASE_POSE), cfg, detector=det)
     q = ctrl.initial_angles()
     tau = solve_tensions(craft, RELEASE_POSE).tau[0]
@@ -536,9 +538,10 @@ def test_release_outside_rsfw_stops(craft):
     pose = np.array([0.6, 0.5, 1.3, 0, 0, 0])
     res = solve_tensions(craft, pose, t_max=np.where(np.arange(8) == 0, 0.0, 80.0))
     assert not res.found[0]
-    ctrl = Controller(
-        craft, Hold(pose), ControllerConfig(reaction="release"), detector=_Flag(1, 0.0)
-    )
+    # one cable above plan on a straight cable: the residual rule picks it (the wrench
+    # rule sees no bend, no contact)
+    cfg = ControllerConfig(reaction="release", isolation="residual")
+    ctrl = Controller(craft, Hold(pose), cfg, detector=_Flag(1, 0.0))
     q = ctrl.initial_angles()
     tau = solve_tensions(craft, pose).tau[0]
     tau[0] += 20

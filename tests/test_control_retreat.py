@@ -28,8 +28,12 @@ OUTSIDE = np.array([1.0, 1.0, 0.5, 0.0, 0.0, 0.0])  # cable 1 cannot go below 27
 
 def _config(**kw) -> ControllerConfig:
     # the synthetic drums stand still while the law moves them: their torque saturates,
-    # an actuator fault that is not tested here
-    return ControllerConfig(reaction="release", saturation_samples=0, **kw)
+    # an actuator fault that is not tested here; a synthetic sample with one cable above
+    # plan on a straight cable is no contact for the wrench isolation (no bend): the
+    # residual rule picks that cable (tests/test_control_isolation.py tests the rule)
+    return ControllerConfig(
+        reaction="release", saturation_samples=0, **{"isolation": "residual", **kw}
+    )
 
 
 def _run(ctrl, craft, pose, cable, t_end):
@@ -173,7 +177,7 @@ def test_retreat_from_a_moving_trajectory_starts_at_rest_at_the_hold_pose(craft)
     traj = Quintic(start, OUTSIDE, 1.0)
     # the synthetic drums stand still while the trajectory moves: the wrench isolation's
     # pose estimate from them is meaningless, so the residual rule picks cable 1 here
-    cfg = _config(release_mode="retreat", disagreement_samples=0, isolation="residual")
+    cfg = _config(release_mode="retreat", disagreement_samples=0)
     ctrl = Controller(craft, traj, cfg, detector=_Flag(1, 0.7))
     geo = _craft_file()
     plan = ctrl.planned_retreat(1, 0.7)
