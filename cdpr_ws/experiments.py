@@ -70,10 +70,10 @@ RELEASE_POSE = (2.5, 3.0, 0.5, 0.0, 0.0, 0.0)
 """The paper's release pose [m, rad] (section 6.2), inside RSFW_1 of CRAFT."""
 RETREAT_POSE = (1.75, 2.0, 0.5, 0.0, 0.0, 0.0)
 """The release experiment's pose with ``BenchConfig.retreat`` [m, rad]: outside RSFW_1
-of CRAFT (cable 1 cannot go below 4.4 N there), so the controller retreats. At poses
-deeper outside RSFW_1 (e.g. [1, 1, 0.5], 27.3 N) the isolation picks cable 5, the
-antagonist of the pressed cable, in most runs (docs/release.md, "The simulated
-retreat")."""
+of CRAFT (cable 1 cannot go below 4.4 N there), so the controller retreats. Deeper
+outside RSFW_1 (e.g. [1, 1, 0.5], 27.3 N: ``BenchConfig.release_pose``) the former
+isolation rule picked cable 5, the antagonist of the pressed cable, in most runs; the
+wrench rule picks cable 1 (docs/control.md#isolation)."""
 RETREAT_TOLERANCE = 2.0
 """The plant's tension of a retreat's released cable counts as released at t_min,k +
 this [N] (the drum's friction, compensated from a model that may be off by a factor 2
