@@ -80,11 +80,35 @@ class _EveryFewSeconds:
         pass
 
 
+def _bent_sample(robot, pose: np.ndarray, k: int, extra: float = 15.0, angle: float = 0.15):
+    """Tensions [N] of the platform held at ``pose`` with cable k (0-based) bent by a hand:
+    it pulls along its anchor's direction turned by ``angle`` [rad] (horizontally) with
+    ``extra`` N more than planned; the other cables balance it (least change)."""
+    from cdpr_ws.model import get_model
+    from cdpr_ws.tension import solve_tensions
+
+    st = get_model(robot).statics(pose[None])
+    W, w_g = st.W[0], st.w_g[0]
+    tau = solve_tensions(robot, pose).tau[0]
+    u = W[:3, k]
+    n = np.cross(u, [0.0, 0.0, 1.0])
+    n /= np.linalg.norm(n)
+    u_bent = np.cos(angle) * u + np.sin(angle) * n
+    r_b = robot.a[k] - st.lengths[0, k] * u - pose[:3]  # the anchor B_k, base frame
+    tau_k = tau[k] + extra
+    others = [i for i in range(robot.m) if i != k]
+    W_o = W[:, others]
+    rhs = -(w_g + tau_k * np.concatenate([u_bent, np.cross(r_b, u_bent)]))
+    out = tau.copy()
+    out[others] = tau[others] + np.linalg.lstsq(W_o, rhs - W_o @ tau[others], rcond=None)[0]
+    out[k] = tau_k
+    return out
+
+
 def release_starts(robot, n: int, isolation: str = "wrench") -> dict:
     """Step latencies over n synthetic periods with a release every 1.5 s, the cable
     picked by the isolation rule ``isolation`` (ControllerConfig.isolation)."""
     from cdpr_ws.experiments import RELEASE_POSE
-    from cdpr_ws.tension import solve_tensions
     from cdpr_ws.trajectory import Hold
 
     pose = np.array(RELEASE_POSE)
@@ -92,8 +116,7 @@ def release_starts(robot, n: int, isolation: str = "wrench") -> dict:
     ctrl = Controller(robot, Hold(pose), cfg, detector=_EveryFewSeconds(robot.m))
     q = ctrl.initial_angles()
     qd = np.zeros(robot.m)
-    tau = solve_tensions(robot, pose).tau[0]
-    tau[0] += 30.0  # cable 1 carries more than planned: the isolation picks it
+    tau = _bent_sample(robot, pose, 0)  # a hand on cable 1: the isolation picks it
     noise = np.random.default_rng(0).normal(0.0, 0.5, (4096, robot.m))
     samples = tau + noise
     times = np.empty(n)
