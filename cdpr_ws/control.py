@@ -634,13 +634,19 @@ class _Isolation:
     * A payload error adds delta * w_p, w_p = [e_z; (R c) x e_z] (a vertical force
       through the centre of mass c): its moment v_k = T_k w_p is fitted out too.
 
+    * The force through B_k is the bent cable's pull: |tau_k u_k - e_f + delta e_z| = tau_k
+      with the measured tau_k (the 4th constraint; it separates the paired cable, whose
+      anchor lies near the line of a horizontal push on CRAFT).
+
     The misfit of candidate k under equal, independent tension noise (sigma = 1 N) is the
-    weighted least-squares residual of the best (F through B_k, delta):
+    weighted least-squares residual of the best (F through B_k, delta), plus the
+    magnitude's:
 
-        chi_k = c^T M^-1 c - (c^T M^-1 v)^2 / (v^T M^-1 v),
-        c = T_k e,  v = T_k w_p,  M = T_k W W^T T_k^T     (all at x_k)       [N^2]
+        chi_k = c^T M^-1 c - delta c^T M^-1 v + (|tau_k u_k - e_f + delta e_z| - tau_k)^2,
+        c = T_k e,  v = T_k w_p,  M = T_k W W^T T_k^T,  delta = c^T M^-1 v / v^T M^-1 v
+        (all at x_k)                                                          [N^2]
 
-    (2 constraints on 6 numbers; without the payload term it is the chi_0 of
+    (without the payload term and the magnitude, c^T M^-1 c is the chi_0 of
     :func:`cdpr_ws.localisation.estimate_contact` with sigma = 1 N).
 
     Inputs: x_d (6) [m, rad], the low-passed measured tensions (m) [N], the drum angles
