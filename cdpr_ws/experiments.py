@@ -85,10 +85,10 @@ RELEASE_POSE = (2.5, 3.0, 0.5, 0.0, 0.0, 0.0)
 """The paper's release pose [m, rad] (section 6.2), inside RSFW_1 of CRAFT."""
 RETREAT_POSE = (1.75, 2.0, 0.5, 0.0, 0.0, 0.0)
 """The release experiment's pose with ``BenchConfig.retreat`` [m, rad]: outside RSFW_1
-of CRAFT (cable 1 cannot go below 4.4 N there), so the controller retreats. At poses
-deeper outside RSFW_1 (e.g. [1, 1, 0.5], 27.3 N) the isolation picks cable 5, the
-antagonist of the pressed cable, in most runs (docs/release.md, "The simulated
-retreat")."""
+of CRAFT (cable 1 cannot go below 4.4 N there), so the controller retreats. Deeper
+outside RSFW_1 (e.g. [1, 1, 0.5], 27.3 N: ``BenchConfig.release_pose``) the former
+isolation rule picked cable 5, the antagonist of the pressed cable, in most runs; the
+wrench rule picks cable 1 (docs/control.md#isolation)."""
 RETREAT_TOLERANCE = 2.0
 """The plant's tension of a retreat's released cable counts as released at t_min,k +
 this [N] (the drum's friction, compensated from a model that may be off by a factor 2
@@ -133,6 +133,9 @@ class BenchConfig:
         stop_after: simulated time kept after a stop [s].
         retreat: the release experiment starts at :data:`RETREAT_POSE`, outside RSFW_1,
             with ``release_mode="retreat"`` (docs/simulation.md#experiments).
+        release_pose: the release experiment's pose [m, rad] (None: :data:`RETREAT_POSE`
+            with ``retreat``, else :data:`RELEASE_POSE`).
+        isolation: the controller's isolation rule (``ControllerConfig.isolation``).
     """
 
     detector: str = "paper"
@@ -149,6 +152,8 @@ class BenchConfig:
     below_max: float = 0.9
     stop_after: float = 0.3
     retreat: bool = False
+    release_pose: tuple[float, ...] | None = None
+    isolation: str = "wrench"
 
     def __post_init__(self) -> None:
         for name, v in (("radius", self.radius), ("period", self.period)):
@@ -164,6 +169,13 @@ class BenchConfig:
                 raise UnknownNameError("detector ES", es, ("robot", "calibrated", "<number>"))
         elif not (math.isfinite(float(es)) and float(es) > 0):
             raise InputError(f"detector_es must be > 0 [N], got {es!r}")
+        if self.release_pose is not None:
+            pose = tuple(float(v) for v in self.release_pose)
+            if len(pose) != 6 or not all(math.isfinite(v) for v in pose):
+                raise InputError(
+                    f"release_pose: expected 6 finite numbers, got {self.release_pose!r}"
+                )
+            object.__setattr__(self, "release_pose", pose)
         if not 0 < self.below_min < self.below_max <= 1.0 <= self.above_min < self.above_max:
             raise InputError(
                 "campaign peaks must satisfy 0 < below_min < below_max <= 1 <= above_min "
@@ -409,6 +421,7 @@ class Bench:
                 ControllerConfig(
                     reaction=reaction,
                     release_mode="retreat" if cfg.retreat else "in_place",
+                    isolation=cfg.isolation,
                     detector=cfg.detector,
                     detector_es=self.detector_es,
                     detector_contact=cfg.detector_contact,
@@ -683,7 +696,7 @@ def run_one(
     contact = None
     peak = math.nan
     if name == "release":
-        pose0 = np.array(RETREAT_POSE if cfg.retreat else RELEASE_POSE)
+        pose0 = np.array(_release_pose(cfg))
         traj: Any = Hold(pose0)
         ctrl = bench.controller(traj, "release", ("release",))
         k = 1 if cable is None else int(cable)
@@ -1033,7 +1046,7 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "outcomes": [o.to_dict() for o in outcomes],
     }
     if bench.config.retreat:
-        summary["retreat"] = _retreat_summary(outcomes)
+        summary["retreat"] = _retreat_summary(outcomes, _release_pose(bench.config))
     if bench.calibration is not None:
         summary["calibration"] = {
             "es_fit": bench.calibration.es_fit,
@@ -1043,13 +1056,22 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
     return summary
 
 
-def _retreat_summary(outcomes: list[RunOutcome]) -> dict[str, Any]:
+def _release_pose(cfg: BenchConfig) -> tuple[float, ...]:
+    """The release experiment's pose [m, rad] (``BenchConfig.release_pose``)."""
+    if cfg.release_pose is not None:
+        return cfg.release_pose
+    return RETREAT_POSE if cfg.retreat else RELEASE_POSE
+
+
+def _retreat_summary(
+    outcomes: list[RunOutcome], pose: tuple[float, ...] = RETREAT_POSE
+) -> dict[str, Any]:
     """The ``retreat`` object of the release experiment's summary with a retreat."""
     freed = [o for o in outcomes if math.isfinite(o.time_to_release)]
     half = [o for o in outcomes if math.isfinite(o.time_to_half_f_adm)]
     fin = [o.final_hand_force for o in outcomes if math.isfinite(o.final_hand_force)]
     return {
-        "pose": list(RETREAT_POSE),
+        "pose": list(pose),
         "tolerance": RETREAT_TOLERANCE,
         "runs": len(outcomes),
         "retreats": sum(o.retreat_target is not None for o in outcomes),

@@ -651,15 +651,18 @@ def fast_bench(craft):
     return Bench(craft, BenchConfig(detector="fast"))
 
 
-def test_crushing_against_an_obstacle_is_relieved_by_the_robot(craft, fast_bench):
+def test_crushing_against_an_obstacle_is_relieved_by_the_robot(craft):
     """The crushing experiment: a hand placed in a cable's path during the circle. Its
     force is the robot's doing (the profile is only where the hand is, 0 m), the detector
     reacts, the controller's release relieves it, and the run ends only once the force
     has decayed (not a fixed time after the reaction). Without a reaction (monitor) the
     same hand is crushed far harder: the reaction is what bounds the force."""
-    from cdpr_ws.experiments import RELIEF_FRACTION, RELIEF_TIME, run_one
+    from cdpr_ws.experiments import RELIEF_FRACTION, RELIEF_TIME, Bench, BenchConfig, run_one
 
-    bench = fast_bench
+    # the residual isolation rule: this seed's crushing (cable 4 pressed, cable 8 flagged
+    # first) is one the wrench rule isolates wrongly (cable 2; its accuracy is measured
+    # in docs/control.md#isolation), and this test is about the obstacle's force
+    bench = Bench(craft, BenchConfig(detector="fast", isolation="residual"))
     out = run_one(bench, "crushing", 5, keep=True)  # cable 4 (cable 8 flagged first)
     res = out.sim
     k = out.cable - 1
@@ -698,10 +701,13 @@ def test_a_second_release_from_the_paused_trajectory_does_not_jump(fast_bench):
     starts a second release. That release used to restart the trajectory's deceleration
     from the clock's time: x_d jumped by 0.68 m along the circle, the platform was pulled
     after it and crushed the hand with 170 N. From the paused trajectory, x_d stays
-    where it is (steps of at most the circle's 0.31 m/s times dt)."""
-    from cdpr_ws.experiments import run_one
+    where it is (steps of at most the circle's 0.31 m/s times dt). The case needs a first
+    release of the wrong cable: the residual isolation rule's (the wrench rule, the
+    default, stops on this seed instead)."""
+    from cdpr_ws.experiments import Bench, BenchConfig, run_one
 
-    out = run_one(fast_bench, "crushing", 1, keep=True)
+    bench = Bench(fast_bench.robot, BenchConfig(detector="fast", isolation="residual"))
+    out = run_one(bench, "crushing", 1, keep=True)
     res = out.sim
     assert len(out.released_cables) >= 2, out.released_cables  # the case: a second release
     steps = np.linalg.norm(np.diff(res.x_d[:, :3], axis=0), axis=1)
