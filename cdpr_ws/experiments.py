@@ -49,6 +49,7 @@ from .collision import (
 )
 from .control import MODES, Controller, ControllerConfig
 from .errors import InputError, UnknownNameError
+from .feasibility import FEAS_TOL, classify_poses
 from .model import get_model
 from .robot import Robot
 from .sim import (
@@ -472,6 +473,12 @@ class RunOutcome:
             after it, and at the end [m] (the release holds the pose: the error after the
             detection is the redistribution's; before it, the hand's push);
             max_tension_error: max |tau - tau_ff| before any contact or stop [N].
+        stop_tension_excess: (runs that stop) the largest true tension minus its t_max
+            from the stop on, over every cable (<= 0: every cable within t_max) [N];
+            stop_sfw_margin: the least SFW margin of the plant's pose from the stop on
+            (every 10th period; >= 0: in the SFW) [N]; stop_overshoot: the largest
+            |p - p_d| from the stop on (the platform's departure from its decelerating
+            path and braked pose) [m].
         final_tension_released: (release) the released cable's tension at the end of the
             hold phase [N]; release_time: (release) from t_cross_force to the hand force
             back below f_adm [s].
@@ -519,6 +526,9 @@ class RunOutcome:
     max_pose_error_after_detection: float = math.nan
     final_pose_error: float = math.nan
     max_tension_error: float = math.nan
+    stop_tension_excess: float = math.nan
+    stop_sfw_margin: float = math.nan
+    stop_overshoot: float = math.nan
     final_tension_released: float = math.nan
     release_time: float = math.nan
     time_to_release: float = math.nan
@@ -600,6 +610,14 @@ def _outcome(
     quiet = res.t < t_quiet
     if quiet.any():
         out.max_tension_error = _nanmax(np.abs(res.tau[quiet] - res.tau_ff[quiet]))
+    if res.stop_time is not None:  # issue 13 §4: within t_max and the SFW in every stop
+        during = res.t >= res.stop_time
+        if during.any():
+            out.stop_tension_excess = float(np.max(res.tau[during] - bench.robot.t_max))
+            out.stop_overshoot = _nanmax(err[during])
+            poses = res.pose[during][::10]
+            margin = classify_poses(bench.robot, poses, release_map=False).margin_sfw
+            out.stop_sfw_margin = float(np.min(margin))
     if contact is None:
         out.false_alarm = out.detected
         return out
@@ -980,6 +998,7 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
     pose_err = np.array([o.max_pose_error for o in outcomes])
     tens_err = [o.max_tension_error for o in outcomes if math.isfinite(o.max_tension_error)]
     rtfs = [o.real_time_factor for o in outcomes if math.isfinite(o.real_time_factor)]
+    stops = [o for o in outcomes if math.isfinite(o.stop_tension_excess)]
     relief = RELIEF_FRACTION * bench.f_adm
     summary: dict[str, Any] = {
         "experiment": name,
@@ -1032,7 +1051,14 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "release_time_max": max(rel) if rel else None,
         "real_time_factor": float(np.median(rtfs)) if rtfs else None,
         "real_time_factor_min": min(rtfs) if rtfs else None,
+        "stops": len(stops),
+        "stop_tension_excess": max((o.stop_tension_excess for o in stops), default=None),
+        "stops_over_t_max": sum(o.stop_tension_excess > FEAS_TOL for o in stops),
+        "stop_sfw_margin": min((o.stop_sfw_margin for o in stops), default=None),
+        "stops_outside_sfw": sum(o.stop_sfw_margin < -FEAS_TOL for o in stops),
+        "stop_overshoot": max((o.stop_overshoot for o in stops), default=None),
         "n": {
+            "stops": len(stops),
             "max_hand_force": len(contacts),
             "time_above_f_adm": len(contacts),
             "max_pose_error": int(np.count_nonzero(~np.isnan(pose_err))),

@@ -87,6 +87,14 @@ def _row(s: dict) -> str:
     speed = (
         f"{s['real_time_factor']:.1f} ({rtf_min:.1f})" if s["real_time_factor"] is not None else "-"
     )
+    if s.get("stops"):
+        stop_txt = (
+            f"{s['stops']} | {s['stop_tension_excess']:+.1f} ({s['stops_over_t_max']}) | "
+            f"{s['stop_sfw_margin']:.1f} ({s['stops_outside_sfw']}) | "
+            f"{1000 * s['stop_overshoot']:.0f}"
+        )
+    else:
+        stop_txt = "0 | - | - | -"
     return (
         f"| {s.get('mismatch', 'none')} | {s['experiment']} | {s['detector']} | "
         f"{s['detector_contact']} | {s['runs']} | "
@@ -94,7 +102,7 @@ def _row(s: dict) -> str:
         f"{s['false_alarms']} | {s['early_detections_below']} | {s['wrong_cable']} | "
         f"{s['releases']}/{s['wrong_release']} | "
         f"{rt_txt} | {rtf_txt} | {hand} | {above} | {s.get('trapped', 0)} | "
-        f"{1000 * s['max_pose_error']:.1f} | {speed} |"
+        f"{1000 * s['max_pose_error']:.1f} | {stop_txt} | {speed} |"
     )
 
 
@@ -104,8 +112,11 @@ HEADER = (
     "cable | releases / of another cable | t_r [ms] mean ± std [min, max] (n of the "
     "contacts above f_adm; left out, why) | t_r from f_adm, median [ms] (n) | max hand "
     "force [N] | time above f_adm: max [ms] (runs > 0 / > 500 ms) | hand still crushed "
-    "at the end | max pose error [mm] | real-time factor, median (min) |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "at the end | max pose error [mm] | runs that stopped | in the stops: max tension "
+    "- t_max [N] (stops above t_max) | in the stops: least SFW margin [N] (stops "
+    "outside the SFW) | in the stops: max pose error [mm] | real-time factor, median "
+    "(min) |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 

@@ -348,3 +348,37 @@ def test_every_statistic_carries_its_n_and_the_excluded_runs(craft):
     assert s["trapped"] == 1  # the hand still crushed at the end of its run
     assert s["n"]["max_pose_error"] == 6  # the NaN of the nominal run is not counted
     assert s["n"]["release_time_max"] == 0 and s["release_time_max"] is None
+
+
+def test_the_stops_are_summarised_with_their_n(craft):
+    """Issue 13 §4: within t_max and the SFW during every stop of a campaign. summarise()
+    counts the runs that stopped, the ones above t_max or outside the SFW, and the worst
+    of each, over the stopped runs only; and an impact run that stops measures them from
+    its own trajectory (the true tensions and the platform's pose from the stop on)."""
+    from cdpr_ws.experiments import Bench, BenchConfig, RunOutcome, run_one, summarise
+
+    bench = Bench(craft, BenchConfig(detector="fast"))
+
+    def run(excess=float("nan"), margin=float("nan"), overshoot=float("nan")):
+        return RunOutcome(
+            experiment="impacts",
+            seed=0,
+            max_pose_error=0.001,
+            stop_tension_excess=excess,
+            stop_sfw_margin=margin,
+            stop_overshoot=overshoot,
+        )
+
+    outcomes = [run(-3.0, 5.0, 0.01), run(2.0, -1.0, 0.03), run(-1.0, 0.5, 0.02), run()]
+    s = summarise(bench, "impacts", outcomes, 0)
+    assert s["stops"] == 3 and s["n"]["stops"] == 3
+    assert s["stop_tension_excess"] == 2.0 and s["stops_over_t_max"] == 1
+    assert s["stop_sfw_margin"] == -1.0 and s["stops_outside_sfw"] == 1
+    assert s["stop_overshoot"] == 0.03
+    out = run_one(bench, "impacts", 0, keep=True)
+    res = out.sim
+    assert res.stop_time is not None
+    during = res.t >= res.stop_time
+    assert out.stop_tension_excess == pytest.approx(np.max(res.tau[during] - craft.t_max))
+    assert out.stop_overshoot == pytest.approx(np.max(res.pose_error()[during]))
+    assert out.stop_tension_excess <= 0.0 and out.stop_sfw_margin >= 0.0
