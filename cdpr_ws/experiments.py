@@ -478,7 +478,10 @@ class RunOutcome:
             stop_sfw_margin: the least SFW margin of the plant's pose from the stop on
             (every 10th period; >= 0: in the SFW) [N]; stop_overshoot: the largest
             |p - p_d| from the stop on (the platform's departure from its decelerating
-            path and braked pose) [m].
+            path and braked pose) [m]. stop_free_tension_excess, stop_free_sfw_margin:
+            the same over the periods of the stop when no hand touches any cable (a
+            hand still pushing loads the cable and the platform itself: that part is
+            the hand's, not the stop's) [N].
         final_tension_released: (release) the released cable's tension at the end of the
             hold phase [N]; release_time: (release) from t_cross_force to the hand force
             back below f_adm [s].
@@ -529,6 +532,8 @@ class RunOutcome:
     stop_tension_excess: float = math.nan
     stop_sfw_margin: float = math.nan
     stop_overshoot: float = math.nan
+    stop_free_tension_excess: float = math.nan
+    stop_free_sfw_margin: float = math.nan
     final_tension_released: float = math.nan
     release_time: float = math.nan
     time_to_release: float = math.nan
@@ -550,6 +555,18 @@ class RunOutcome:
             k: (None if isinstance(v, float) and not math.isfinite(v) else v)
             for k, v in out.items()
         }
+
+
+def _nanmax_or_none(values: list[float]) -> float | None:
+    """The largest finite value, or None (none finite)."""
+    finite = [v for v in values if math.isfinite(v)]
+    return max(finite) if finite else None
+
+
+def _nanmin_or_none(values: list[float]) -> float | None:
+    """The least finite value, or None (none finite)."""
+    finite = [v for v in values if math.isfinite(v)]
+    return min(finite) if finite else None
 
 
 def _nanmax(values: np.ndarray) -> float:
@@ -615,9 +632,15 @@ def _outcome(
         if during.any():
             out.stop_tension_excess = float(np.max(res.tau[during] - bench.robot.t_max))
             out.stop_overshoot = _nanmax(err[during])
-            poses = res.pose[during][::10]
-            margin = classify_poses(bench.robot, poses, release_map=False).margin_sfw
+            every = np.flatnonzero(during)[::10]
+            margin = classify_poses(bench.robot, res.pose[every], release_map=False).margin_sfw
             out.stop_sfw_margin = float(np.min(margin))
+            free = during & ~np.any(res.hand_force > 0.0, axis=1)
+            if free.any():
+                out.stop_free_tension_excess = float(np.max(res.tau[free] - bench.robot.t_max))
+                sampled = free[every]
+                if sampled.any():
+                    out.stop_free_sfw_margin = float(np.min(margin[sampled]))
     if contact is None:
         out.false_alarm = out.detected
         return out
@@ -1057,7 +1080,12 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "stop_sfw_margin": min((o.stop_sfw_margin for o in stops), default=None),
         "stops_outside_sfw": sum(o.stop_sfw_margin < -FEAS_TOL for o in stops),
         "stop_overshoot": max((o.stop_overshoot for o in stops), default=None),
+        "stop_free_tension_excess": _nanmax_or_none([o.stop_free_tension_excess for o in stops]),
+        "stops_free_over_t_max": sum(o.stop_free_tension_excess > FEAS_TOL for o in stops),
+        "stop_free_sfw_margin": _nanmin_or_none([o.stop_free_sfw_margin for o in stops]),
+        "stops_free_outside_sfw": sum(o.stop_free_sfw_margin < -FEAS_TOL for o in stops),
         "n": {
+            "stop_free": sum(math.isfinite(o.stop_free_tension_excess) for o in stops),
             "stops": len(stops),
             "max_hand_force": len(contacts),
             "time_above_f_adm": len(contacts),

@@ -88,13 +88,22 @@ def _row(s: dict) -> str:
         f"{s['real_time_factor']:.1f} ({rtf_min:.1f})" if s["real_time_factor"] is not None else "-"
     )
     if s.get("stops"):
+        free_n = s["n"].get("stop_free", 0)
+        if free_n:
+            free = (
+                f"{s['stop_free_tension_excess']:+.1f} ({s['stops_free_over_t_max']}); "
+                f"{s['stop_free_sfw_margin']:.1f} ({s['stops_free_outside_sfw']}); "
+                f"n = {free_n}"
+            )
+        else:
+            free = "- (n = 0)"
         stop_txt = (
             f"{s['stops']} | {s['stop_tension_excess']:+.1f} ({s['stops_over_t_max']}) | "
-            f"{s['stop_sfw_margin']:.1f} ({s['stops_outside_sfw']}) | "
+            f"{s['stop_sfw_margin']:.1f} ({s['stops_outside_sfw']}) | {free} | "
             f"{1000 * s['stop_overshoot']:.0f}"
         )
     else:
-        stop_txt = "0 | - | - | -"
+        stop_txt = "0 | - | - | - | -"
     return (
         f"| {s.get('mismatch', 'none')} | {s['experiment']} | {s['detector']} | "
         f"{s['detector_contact']} | {s['runs']} | "
@@ -114,9 +123,10 @@ HEADER = (
     "force [N] | time above f_adm: max [ms] (runs > 0 / > 500 ms) | hand still crushed "
     "at the end | max pose error [mm] | runs that stopped | in the stops: max tension "
     "- t_max [N] (stops above t_max) | in the stops: least SFW margin [N] (stops "
-    "outside the SFW) | in the stops: max pose error [mm] | real-time factor, median "
-    "(min) |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "outside the SFW) | the same while no hand touches a cable: max tension - t_max "
+    "(above); least SFW margin (outside); n | in the stops: max pose error [mm] | "
+    "real-time factor, median (min) |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 

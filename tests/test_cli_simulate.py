@@ -370,11 +370,15 @@ def test_the_stops_are_summarised_with_their_n(craft):
         )
 
     outcomes = [run(-3.0, 5.0, 0.01), run(2.0, -1.0, 0.03), run(-1.0, 0.5, 0.02), run()]
+    outcomes[1].stop_free_tension_excess = -0.5  # above t_max only while the hand pushed
+    outcomes[1].stop_free_sfw_margin = 0.2
     s = summarise(bench, "impacts", outcomes, 0)
     assert s["stops"] == 3 and s["n"]["stops"] == 3
     assert s["stop_tension_excess"] == 2.0 and s["stops_over_t_max"] == 1
     assert s["stop_sfw_margin"] == -1.0 and s["stops_outside_sfw"] == 1
     assert s["stop_overshoot"] == 0.03
+    assert s["stop_free_tension_excess"] == -0.5 and s["stops_free_over_t_max"] == 0
+    assert s["stop_free_sfw_margin"] == 0.2 and s["n"]["stop_free"] == 1
     out = run_one(bench, "impacts", 0, keep=True)
     res = out.sim
     assert res.stop_time is not None
@@ -382,3 +386,7 @@ def test_the_stops_are_summarised_with_their_n(craft):
     assert out.stop_tension_excess == pytest.approx(np.max(res.tau[during] - craft.t_max))
     assert out.stop_overshoot == pytest.approx(np.max(res.pose_error()[during]))
     assert out.stop_tension_excess <= 0.0 and out.stop_sfw_margin >= 0.0
+    free = during & ~np.any(res.hand_force > 0.0, axis=1)
+    assert free.any() and not free.all()  # the impact is still on at the stop, then ends
+    assert out.stop_free_tension_excess == pytest.approx(np.max(res.tau[free] - craft.t_max))
+    assert out.stop_free_sfw_margin >= out.stop_sfw_margin
