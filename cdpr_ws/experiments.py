@@ -557,16 +557,9 @@ class RunOutcome:
         }
 
 
-def _nanmax_or_none(values: list[float]) -> float | None:
-    """The largest finite value, or None (none finite)."""
-    finite = [v for v in values if math.isfinite(v)]
-    return max(finite) if finite else None
-
-
-def _nanmin_or_none(values: list[float]) -> float | None:
-    """The least finite value, or None (none finite)."""
-    finite = [v for v in values if math.isfinite(v)]
-    return min(finite) if finite else None
+def _finite(values: list[float]) -> list[float]:
+    """The finite values (NaN: a figure the run did not have)."""
+    return [v for v in values if math.isfinite(v)]
 
 
 def _nanmax(values: np.ndarray) -> float:
@@ -1080,9 +1073,11 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "stop_sfw_margin": min((o.stop_sfw_margin for o in stops), default=None),
         "stops_outside_sfw": sum(o.stop_sfw_margin < -FEAS_TOL for o in stops),
         "stop_overshoot": max((o.stop_overshoot for o in stops), default=None),
-        "stop_free_tension_excess": _nanmax_or_none([o.stop_free_tension_excess for o in stops]),
+        "stop_free_tension_excess": max(
+            _finite([o.stop_free_tension_excess for o in stops]), default=None
+        ),
         "stops_free_over_t_max": sum(o.stop_free_tension_excess > FEAS_TOL for o in stops),
-        "stop_free_sfw_margin": _nanmin_or_none([o.stop_free_sfw_margin for o in stops]),
+        "stop_free_sfw_margin": min(_finite([o.stop_free_sfw_margin for o in stops]), default=None),
         "stops_free_outside_sfw": sum(o.stop_free_sfw_margin < -FEAS_TOL for o in stops),
         "n": {
             "stop_free": sum(math.isfinite(o.stop_free_tension_excess) for o in stops),
