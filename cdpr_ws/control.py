@@ -102,6 +102,22 @@ ISOLATION_RULES = ("wrench", "residual")
 """``ControllerConfig.isolation``: how a release picks the collided cable k: ``wrench``
 (the cable through whose anchor the residual wrench passes, docs/control.md#isolation)
 or ``residual`` (the largest low-passed tension residual, the rule before)."""
+YIELD_HEADROOM = 5.0
+"""A controlled stop's yield tension is at most t_max - this [N]: the yielding acts on
+the measured tension, 2 ms late on the realistic plant, and the tension overshoots it
+by a few newtons."""
+YIELD_TIME = 0.015
+"""Time constant of a controlled stop's yielding [s]: the tension over the yield tension
+is paid out as length over this time (ControllerConfig.stop_yield_margin); 10 ms
+oscillated with the realistic plant's 2 ms sensor delay and stiffer cables."""
+WIND_BACK_TIME = 1.0
+"""A controlled stop winds a yielded cable back to its path with this time constant [s]
+once its tension is 2 N below its yield tension (ControllerConfig.stop_yield_margin) and
+above half the tension distribution's (a slack cable wound in would snap taut later)."""
+WIND_BACK_SPEED = 0.01
+"""... plus this speed [m/s], so the last millimetres do not take an exponential tail
+(100 mm are wound back in WIND_BACK_TIME ln(1 + 0.1 / (WIND_BACK_SPEED WIND_BACK_TIME))
+= 2.4 s)."""
 
 
 # ------------------------------------------------------------------------------ gains
@@ -188,6 +204,22 @@ class ControllerConfig:
             is max(stop_decel, 1.5 v / stop_acceleration) with v the desired speed of
             the platform's reference point at the stop [m/s] (1.5 v / T is the peak
             deceleration of the time scaling) [m/s^2].
+        stop_yield_margin: during a controlled stop the drives stay on and a cable whose
+            measured tension exceeds its yield tension is paid out (it yields): the
+            tension distribution's + stop_yield_margin [N], at most t_max -
+            ``YIELD_HEADROOM``, and for a cable the detector flagged, the tension it was
+            flagged at (at most its admissible tension). So a hand pushing on a cable,
+            or the platform springing back or landing when the hand lets go, does not
+            take a tension past t_max (docs/control.md#stops; math.inf: no yielding
+            but the flagged cables' and below t_max - ``YIELD_HEADROOM``).
+        stop_yield_length: a cable yields by at most this length [m] (a hand that
+            keeps pushing then meets a held cable, as with the brakes).
+        stop_hold: the drives hold the stopped platform at least this long after it has
+            come to rest [s] before the brakes may go on ...
+        stop_brake_timeout: ... and then once every cable is wound back (no cable paid
+            out by more than 1 mm), no tension above the yield tension, and the
+            tensions have settled (``settle_tolerance`` for ``settle_time``), or at the
+            latest this long after the stop [s] (math.inf: never without settling).
         elastic_compensation: desired angles include the cable stretch at tau_ff.
         drum_to_exit: drum-to-exit-pulley cable length l_d [m] (see DEFAULT_DRUM_TO_EXIT).
         friction_band: Coulomb compensation uses clip(q'/band, -1, 1) [rad/s].
@@ -243,6 +275,10 @@ class ControllerConfig:
     retreat_table_step: float = 0.1
     stop_decel: float = 0.3
     stop_acceleration: float = 5.0
+    stop_yield_margin: float = 15.0
+    stop_yield_length: float = 1.0
+    stop_hold: float = 0.5
+    stop_brake_timeout: float = 5.0
     elastic_compensation: bool = True
     drum_to_exit: float = DEFAULT_DRUM_TO_EXIT
     friction_band: float = 0.01
@@ -277,15 +313,21 @@ class ControllerConfig:
             "settle_time",
             "rearm_timeout",
             "retreat_table_step",
+            "stop_yield_length",
         ):
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0:
                 raise InputError(f"controller {name}: must be > 0, got {getattr(self, name)!r}")
             object.__setattr__(self, name, v)
-        for name in ("sfw_lookahead", "stop_decel"):
+        for name in ("sfw_lookahead", "stop_decel", "stop_hold"):
             v = float(getattr(self, name))
             if not math.isfinite(v) or v < 0:
                 raise InputError(f"controller {name}: must be >= 0 s, got {v!r}")
+            object.__setattr__(self, name, v)
+        for name in ("stop_yield_margin", "stop_brake_timeout"):  # inf allowed: off
+            v = float(getattr(self, name))
+            if math.isnan(v) or v < 0:
+                raise InputError(f"controller {name}: must be >= 0 (inf: off), got {v!r}")
             object.__setattr__(self, name, v)
         if self.reaction not in REACTIONS:
             raise UnknownNameError("reaction", str(self.reaction), REACTIONS)
@@ -1276,7 +1318,13 @@ class Controller:
         self._pause_t = math.nan  # clock time when a release or a stop began to slow the motion
         self._decel = self.config.release_decel  # ... over this time [s]
         self._stopping = False  # a controlled stop: decelerating, brakes not yet on
-        self._brake_t = math.inf  # when the controlled stop engages the brakes [s]
+        self._brake_t = math.inf  # when the controlled stop's motion comes to rest [s]
+        self._stop_t = math.nan  # when the controlled stop began [s]
+        self._pay = np.zeros(m)  # drum angle paid out by the stop's yielding [rad]
+        self._hold_n = 0  # periods of the stop's hold at rest settled for the brakes
+        self._y = self.t_max.copy()  # the stop's yield tensions [N]
+        self._y_flagged = np.full(m, math.inf)  # ... of the flagged cables [N]
+        self._last_ff = self.t_max.copy()  # the stop's tension distribution [N]
         self._tau_env = self.t_max.copy()  # max of tau_ff since the release started
         self._residual = np.zeros(m)  # low-passed tau_m - tau_ff (cable isolation)
         self.isolation_misfit = np.full(m, np.nan)  # the wrench rule's chi_k [N^2]
@@ -1333,10 +1381,10 @@ class Controller:
         except Exception as err:
             fault, reason = "internal", f"internal error: {type(err).__name__}: {err}"
         if self._mode != "stop":
-            self._enter_stop(fault, reason, t)
+            self._enter_stop(fault, reason, t, tau_measured)
             if self._stopping:
                 try:
-                    return self._stopping_step(t, q, q_dot)
+                    return self._stopping_step(t, q, q_dot, tau_measured)
                 except _Stop as stop:
                     reason = stop.reason
                 except Exception as err:
@@ -1346,9 +1394,12 @@ class Controller:
             self._reason += f"; braked at t = {t:.3f} s: {reason}"
         return self._stop_output(t)
 
-    def _enter_stop(self, fault: str, reason: str, t: Any) -> None:
-        """Latch the stop mode; a collision or SFW stop of a moving trajectory (not
-        during a release, whose motion is paused already) is a controlled stop."""
+    def _enter_stop(self, fault: str, reason: str, t: Any, tau_measured: Any = None) -> None:
+        """Latch the stop mode; a collision or SFW stop (not during a release, whose
+        motion is paused already) is a controlled stop. Its yield tensions: t_max -
+        ``stop_yield_margin``, and for a cable flagged by the detector the tension it
+        was measured at when flagged (not below the tension distribution's): a flagged
+        cable pulls no harder than it did at the detection, it gives way to the hand."""
         self._mode = "stop"
         self._fault = fault
         self._reason = reason
@@ -1360,33 +1411,62 @@ class Controller:
             and isinstance(t, (int, float))
             and math.isfinite(t)
         ):
+            # at rest too: the drives hold the platform (and yield) until it settles
             xd = self.trajectory.sample(float(t))[1]
+            decel = float(self._stop_time(float(np.linalg.norm(xd[:3]))))
+            self._stopping = True
+            self._pause_t = float(t)
+            self._decel = decel
+            self._stop_t = float(t)
+            self._brake_t = float(t) + decel
+            self._pay[:] = 0.0
+            self._hold_n = 0
+            flags = self._detected
+            last = self._last
+            y = np.full(self.m, math.inf)
+            if fault == "collision" and flags.any() and _plain(tau_measured, self.m):
+                ff = np.nan_to_num(last.tau_ff if last is not None else self.t_min, nan=0.0)
+                floor = ff + 0.5 * self.config.stop_yield_margin
+                at = np.maximum(tau_measured, floor)
+                adm = getattr(self.detector, "threshold_at", None)  # a user's may have none
+                if adm is not None:
+                    try:
+                        adm = np.asarray(adm(ff), dtype=float).reshape(-1)
+                        at = np.maximum(np.minimum(tau_measured, adm), floor)
+                    except Exception:  # step() never raises: the measured tension then
+                        pass
+                y = np.where(flags, at, y)
+            self._y_flagged = y
+            self._y = np.minimum(y, self.t_max - YIELD_HEADROOM)
+            self._start_settling()
             if float(np.max(np.abs(xd))) > 1e-9:
-                decel = self._stop_time(float(np.linalg.norm(xd[:3])))
-                self._stopping = True
-                self._pause_t = float(t)
-                self._decel = decel
-                self._brake_t = float(t) + decel
                 self._reason += f"; controlled stop over {decel:g} s"
+            else:
+                self._reason += "; controlled stop (at rest)"
 
     def _stop_time(self, speed: Any) -> Any:
         """Deceleration time [s] of a controlled stop at desired speed(s) [m/s]."""
         cfg = self.config
         return np.maximum(cfg.stop_decel, 1.5 * np.asarray(speed) / cfg.stop_acceleration)
 
-    def _stopping_step(self, t: float, q: Any, q_dot: Any) -> tuple[np.ndarray, ControlStatus]:
+    def _stopping_step(
+        self, t: float, q: Any, q_dot: Any, tau_measured: Any
+    ) -> tuple[np.ndarray, ControlStatus]:
         """One period of a controlled stop: the trajectory slowed to rest along its path
         (:meth:`_desired`), the tension distribution with the nominal bounds and the law
-        (no detector, the tension sensors are not used: the integrators run on every
-        cable); the encoder check stays on. At rest (``stop_decel`` after the stop) the
-        brakes are engaged. A fault raises :class:`_Stop` (then: brake)."""
-        if t >= self._brake_t:
-            self._stopping = False
-            self._reason += f"; at rest and braked at t = {t:.3f} s"
-            return self._stop_output(t)
+        (no detector: the integrators run on every cable); the encoder check stays on.
+        The drives stay on: a cable measured above its yield tension t_max -
+        ``stop_yield_margin`` is paid out (:meth:`_yield`) and wound back once below it.
+        The brakes go on after ``stop_hold`` at rest, once the platform has settled
+        (:meth:`_may_brake`). A fault raises :class:`_Stop` (then: brake)."""
         cfg = self.config
         q = self._vector(q, "drum angle q", "input")
         q_dot = self._vector(q_dot, "drum rate q_dot", "input")
+        tm = self._vector(tau_measured, "tension", "sensor")
+        lo, hi = self.tension_range
+        if tm.min() < lo or tm.max() > hi:
+            i = int(np.argmax(np.maximum(lo - tm, tm - hi)))
+            raise _Stop("sensor", f"implausible tension on cable {i + 1}: {tm[i]:.3g} N")
         qp, qdp = self._previous(t, q, q_dot)
         enc = np.abs(q - qp - 0.5 * cfg.dt * (q_dot + qdp))
         if enc.max() > cfg.encoder_tolerance:
@@ -1395,14 +1475,29 @@ class Controller:
         self._t_prev = t
         self._q_prev[:] = q
         self._qd_prev[:] = q_dot
+        if self._may_brake(t, tm):
+            self._stopping = False
+            self._reason += f"; at rest, settled and braked at t = {t:.3f} s"
+            return self._stop_output(t)
         x, xd, xdd = self._desired(t)
         res = self.solver.solve(x, self.t_min, self.t_max)
         if not res.found or not math.isfinite(res.tau.sum()):
             raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
-        ones = self._ones
-        torque, q_d, e, self._ie = self._law(x, xd, xdd, res.tau, q, q_dot, self._ie, ones, ones)[
-            :4
-        ]
+        self._last_ff = res.tau
+        # decelerating, the path's dynamics load the cables beyond the (static) tension
+        # distribution: the cables not flagged yield only near t_max until at rest
+        y = self.t_max - YIELD_HEADROOM
+        if t >= self._brake_t:
+            y = np.minimum(res.tau + cfg.stop_yield_margin, y)
+        self._y = np.minimum(y, self._y_flagged)
+        rate = self._yield(tm, q)
+        # the law tracks q_d - pay: e = q_d - (q + pay), e' = q_d' - (q' + pay'); the
+        # integrators are frozen on a yielding or slack cable (anti-windup: a wound-up
+        # integral winds the cable in hard once the hand lets go)
+        gate = ((rate <= 0.0) & (tm > cfg.slack_tension)).astype(float)
+        torque, q_d, e, self._ie = self._law(
+            x, xd, xdd, res.tau, q + self._pay, q_dot + rate, self._ie, self._ones, gate
+        )[:4]
         if not math.isfinite(torque.sum()):
             raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
         status = ControlStatus(
@@ -1418,11 +1513,55 @@ class Controller:
             x_d=x.copy(),
             tau_ff=res.tau,
             t_max=self.t_max.copy(),
-            q_d=q_d,
+            q_d=q_d - self._pay,
             e=e,
         )
         self._last = status
         return torque, status
+
+    def _yield(self, tm: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Advance the stop's paid-out drum angle by one period; returns its rate
+        [rad/s]. Above its yield tension y (:meth:`_enter_stop`) a cable is paid out at
+        (tau_m - y) / (ES / L0) / ``YIELD_TIME`` of length (L0 = L_zero - r_d q, the
+        unstretched length: ES / L0 is the cable's stiffness [N/m]), up to
+        ``stop_yield_length`` in all; 2 N below y, and taut (above half its tension
+        distribution's), it is wound back to its path (time constant ``WIND_BACK_TIME``
+        plus ``WIND_BACK_SPEED``); never wound in beyond it (pay >= 0)."""
+        cfg = self.config
+        w = self.winch
+        rd = w.drum_radius
+        over = tm - self._y
+        l0 = np.maximum(w.length_zero - rd * q, 1e-3)
+        rate = np.where(over > 0.0, over * l0 / (w.es * rd * YIELD_TIME), 0.0)
+        # wound back only while taut: winding in a slack cable snaps it taut later
+        back = (over < -2.0) & (tm > 0.5 * self._last_ff) & (self._pay > 0.0)
+        rate = np.where(back, -self._pay / WIND_BACK_TIME - WIND_BACK_SPEED / rd, rate)
+        pay = np.clip(self._pay + cfg.dt * rate, 0.0, cfg.stop_yield_length / rd)
+        rate = (pay - self._pay) / cfg.dt
+        self._pay = pay
+        return rate
+
+    def _may_brake(self, t: float, tm: np.ndarray) -> bool:
+        """True once the brakes may go on: ``stop_hold`` after the motion came to rest,
+        with no cable paid out by more than 1 mm, none above its yield tension, and
+        the tensions settled for ``settle_time`` (:meth:`_settled`, on the residuals
+        to the last tension distribution); or ``stop_brake_timeout`` after the stop."""
+        cfg = self.config
+        if t - self._stop_t >= cfg.stop_brake_timeout:
+            return True
+        last = self._last
+        if last is not None and last.mode == "stop":  # the residual to this stop's tau_ff
+            self._residual = self._residual + self._iso_gain * (tm - last.tau_ff - self._residual)
+        if t < self._brake_t + cfg.stop_hold:
+            self._settled()  # the low-passes follow from the stop on
+            self._hold_n = 0
+            return False
+        quiet = float(np.max(self._pay * self.winch.drum_radius)) <= 1e-3 and bool(
+            np.all(tm <= self._y)
+        )
+        settled = self._settled() and self._settle_n * cfg.dt >= cfg.settle_time - 1e-12
+        self._hold_n = self._hold_n + 1 if quiet and settled else 0
+        return self._hold_n > 0
 
     def _stop_output(self, t: float) -> tuple[np.ndarray, ControlStatus]:
         last = self._last
@@ -1530,7 +1669,7 @@ class Controller:
         """One period (see :meth:`step`), in named steps; a fault raises :class:`_Stop`."""
         if self._mode == "stop":
             if self._stopping:
-                return self._stopping_step(t, q, q_dot)
+                return self._stopping_step(t, q, q_dot, tau_measured)
             return self._stop_output(t)
         fast, q, q_dot, tm = self._checked_inputs(t, q, q_dot, tau_measured)
         self._check_sfw(t)

@@ -400,8 +400,16 @@ def test_trajectory_leaving_the_sfw_stops_before_the_exit(craft):
     goal[0] = -1.5
     traj = Quintic(start, goal, duration=4.0)
     # the synthetic drums stand still while the trajectory moves: their torque saturates
-    # and their angle disagrees with the tensions, faults that are not tested here
-    ctrl = _ctrl(craft, traj, saturation_samples=0, disagreement_samples=0)
+    # and their angle disagrees with the tensions, faults that are not tested here; and
+    # their tensions stay those of the start, far from the stop pose's distribution, so
+    # the stop's yielding (tests/test_control_stop.py) is off
+    ctrl = _ctrl(
+        craft,
+        traj,
+        saturation_samples=0,
+        disagreement_samples=0,
+        stop_yield_margin=math.inf,
+    )
     ts = np.arange(0.0, 4.0, 0.001)
     rng = np.random.default_rng(2)
     feasible = solve_tensions(craft, traj.sample_many(ts)[0]).found
@@ -488,12 +496,36 @@ class _Flag:
 
 
 def test_stop_mode_on_detection(craft):
-    ctrl = Controller(craft, Hold(home_pose(craft)), ControllerConfig(), detector=_Flag(2, 0.01))
+    # the paper's experiment (stop_decel = 0): brakes at once
+    cfg = ControllerConfig(stop_decel=0.0)
+    ctrl = Controller(craft, Hold(home_pose(craft)), cfg, detector=_Flag(2, 0.01))
     q, qd, tau = _good(ctrl, craft)
     assert ctrl.step(0.0, q, qd, tau)[1].mode == "nominal"
     torque, status = ctrl.step(0.01, q, qd, tau)
     _assert_stopped(torque, status, "collision", "cable 2")
     assert status.t_col == 0.01
+
+
+def test_stop_at_rest_holds_then_brakes_once_settled(craft):
+    # the default: a controlled stop even at rest; the drives hold the platform (finite
+    # tensions, no brake) for stop_decel + stop_hold, and the brakes go on once the
+    # tensions have settled (here: steady from the start)
+    cfg = ControllerConfig()
+    ctrl = Controller(craft, Hold(home_pose(craft)), cfg, detector=_Flag(2, 0.01))
+    q, qd, tau = _good(ctrl, craft)
+    ctrl.step(0.0, q, qd, tau)
+    t, status = 0.01, None
+    while t < 2.0:
+        torque, status = ctrl.step(t, q, qd, tau)
+        assert status.mode == "stop" and status.fault == "collision"
+        if status.brake:
+            break
+        assert np.all(np.isfinite(status.tau_ff)) and np.all(torque != 0.0)
+        t = round(t + 0.001, 6)
+    _assert_stopped(torque, status, "collision", "settled and braked")
+    # not before the hold is over, and soon after (the settling window)
+    earliest = 0.01 + cfg.stop_decel + cfg.stop_hold
+    assert earliest - 1e-9 <= t <= earliest + cfg.settle_time + 0.01
 
 
 def test_release_mode_follows_fig22(craft):
@@ -546,7 +578,11 @@ def test_release_outside_rsfw_stops(craft):
     tau = solve_tensions(craft, pose).tau[0]
     tau[0] += 20
     torque, status = ctrl.step(0.0, q, np.zeros(8), tau)
-    _assert_stopped(torque, status, "collision", "outside RSFW_1")
+    # a controlled stop at rest: the drives hold the platform where it is
+    assert status.mode == "stop" and status.fault == "collision" and not status.brake
+    assert "outside RSFW_1" in status.reason and "controlled stop (at rest)" in status.reason
+    np.testing.assert_array_equal(status.x_d, pose)
+    assert np.all(np.isfinite(torque)) and np.all(torque != 0.0)
 
 
 def test_config_validation():

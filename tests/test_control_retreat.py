@@ -147,7 +147,10 @@ def test_default_release_mode_still_stops_outside_rsfw(craft):
     status = steps[0][1]
     assert status.mode == "stop" and status.fault == "collision"
     assert "outside RSFW_1" in status.reason and "retreat" not in status.reason
-    assert np.array_equal(steps[-1][0], np.zeros(8))
+    # a controlled stop at rest: held where it is, no retreat motion
+    for _, st in steps:
+        assert st.mode == "stop" and not st.brake
+        np.testing.assert_array_equal(st.x_d, OUTSIDE)
 
 
 def test_retreat_mode_inside_rsfw_is_a_plain_release(craft):

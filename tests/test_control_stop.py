@@ -1,0 +1,198 @@
+"""The controlled stop's yielding and its brakes (issue 13 §4: within t_max and the SFW
+during every stop; docs/control.md#stops).
+
+The rate law is checked against its definition with the winch model's numbers (the
+cable's stiffness ES / L0), the yield tensions against the documented rule, and the
+closed loop on the realistic plant against the same run with the brakes engaged at
+rest (the behaviour before): the spring-back after an impact took a cable past t_max
+there, and does not with the yielding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cdpr_ws.control import (
+    WIND_BACK_SPEED,
+    WIND_BACK_TIME,
+    YIELD_HEADROOM,
+    YIELD_TIME,
+    Controller,
+    ControllerConfig,
+)
+from cdpr_ws.drive import home_pose
+from cdpr_ws.errors import InputError
+from cdpr_ws.tension import solve_tensions
+from cdpr_ws.trajectory import Hold
+
+from .test_control import _Flag
+
+
+def _stopped(craft, **cfg):
+    """A controller holding CRAFT's home pose, stopped at t = 0.01 s by a flag on
+    cable 2 with the nominal tensions measured; (ctrl, q, tau_nominal, t)."""
+    ctrl = Controller(
+        craft, Hold(home_pose(craft)), ControllerConfig(**cfg), detector=_Flag(2, 0.01)
+    )
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, home_pose(craft)).tau[0]
+    ctrl.step(0.0, q, np.zeros(8), tau)
+    _, status = ctrl.step(0.01, q, np.zeros(8), tau)
+    assert status.mode == "stop" and not status.brake
+    return ctrl, q, tau, 0.01
+
+
+def _stiffness_rate(ctrl, q, cable, over):
+    """d(pay)/dt [rad/s] by the documented law: the excess over the stiffness ES / L0,
+    as length over YIELD_TIME, in drum angle."""
+    w = ctrl.winch
+    l0 = w.length_zero[cable] - w.drum_radius[cable] * q[cable]
+    k = w.es / l0  # [N/m]
+    return over / k / YIELD_TIME / w.drum_radius[cable]
+
+
+def test_an_overloaded_cable_is_paid_out_at_the_documented_rate(craft):
+    ctrl, q, tau, t = _stopped(craft)
+    dt = ctrl.config.dt
+    tm = tau.copy()
+    y = craft.t_max[4] - YIELD_HEADROOM  # cable 5, not flagged, decelerating: near t_max
+    tm[4] = y + 3.0
+    _, s0 = ctrl.step(t + dt, q, np.zeros(8), tm)
+    _, s1 = ctrl.step(t + 2 * dt, q, np.zeros(8), tm)
+    dq = s1.q_d - s0.q_d  # the target angle moves by -dt * rate on cable 5 only
+    expected = -dt * _stiffness_rate(ctrl, q, 4, 3.0)
+    assert dq[4] == pytest.approx(expected, rel=1e-9)
+    assert expected < 0  # paid out: a smaller drum angle is a longer cable
+    others = np.delete(dq, 4)
+    np.testing.assert_allclose(others, 0.0, atol=1e-12)
+    assert not s1.brake
+
+
+def test_a_flagged_cable_yields_from_the_tension_it_was_flagged_at(craft):
+    # flagged at 20 N above the distribution (no admissible-tension table on the stub
+    # detector): it yields above that, not below; an unflagged cable at the same excess
+    # over its distribution holds while decelerating
+    ctrl = Controller(craft, Hold(home_pose(craft)), ControllerConfig(), detector=_Flag(2, 0.01))
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, home_pose(craft)).tau[0]
+    dt = ctrl.config.dt
+    ctrl.step(0.0, q, np.zeros(8), tau)
+    at = tau.copy()
+    at[1] += 20.0
+    ctrl.step(0.01, q, np.zeros(8), at)  # the stop, with cable 2 measured at tau + 20
+    below = tau.copy()
+    below[1] += 19.0
+    below[5] += 21.0  # cable 6: not flagged, far below t_max - YIELD_HEADROOM
+    _, s0 = ctrl.step(0.01 + dt, q, np.zeros(8), below)
+    _, s1 = ctrl.step(0.01 + 2 * dt, q, np.zeros(8), below)
+    np.testing.assert_allclose(s1.q_d - s0.q_d, 0.0, atol=1e-12)
+    above = tau.copy()
+    above[1] += 21.0
+    _, s2 = ctrl.step(0.01 + 3 * dt, q, np.zeros(8), above)
+    _, s3 = ctrl.step(0.01 + 4 * dt, q, np.zeros(8), above)
+    assert (s3.q_d - s2.q_d)[1] == pytest.approx(-dt * _stiffness_rate(ctrl, q, 1, 1.0), rel=1e-9)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(-40.0, 60.0), min_size=5, max_size=60))
+def test_the_paid_out_length_stays_within_its_bounds(craft, excesses):
+    """Whatever the tensions, the paid-out length is >= 0 (never wound in beyond the
+    path) and <= stop_yield_length; below the yield tension (by 2 N, taut) it is wound
+    back by exactly dt (pay / WIND_BACK_TIME + WIND_BACK_SPEED) per period."""
+    cfg = {"stop_yield_length": 0.05}
+    ctrl, q, tau, t = _stopped(craft, **cfg)
+    dt = ctrl.config.dt
+    rd = ctrl.winch.drum_radius[4]
+    y = craft.t_max[4] - YIELD_HEADROOM
+    prev = ctrl.step(t + dt, q, np.zeros(8), tau)[1].q_d[4]
+    pay = 0.0
+    for i, ex in enumerate(excesses):
+        tm = tau.copy()
+        tm[4] = y + ex
+        s = ctrl.step(t + (i + 2) * dt, q, np.zeros(8), tm)[1]
+        new_pay = pay + (prev - s.q_d[4]) * rd  # [m]
+        assert -1e-12 <= new_pay <= cfg["stop_yield_length"] + 1e-12
+        if ex < -2.0 and tm[4] > 0.5 * s.tau_ff[4]:
+            wound = max(pay * (1.0 - dt / WIND_BACK_TIME) - dt * WIND_BACK_SPEED, 0.0)
+            assert new_pay == pytest.approx(wound, abs=1e-12)
+        elif -2.0 <= ex <= 0.0:
+            assert new_pay == pytest.approx(pay, abs=1e-12)
+        pay, prev = new_pay, s.q_d[4]
+
+
+def test_config_rejects_bad_stop_fields():
+    for name, value in (
+        ("stop_yield_margin", -1.0),
+        ("stop_yield_margin", math.nan),
+        ("stop_yield_length", 0.0),
+        ("stop_hold", -0.1),
+        ("stop_brake_timeout", -1.0),
+    ):
+        with pytest.raises(InputError, match=name):
+            ControllerConfig(**{name: value})
+    ControllerConfig(stop_yield_margin=math.inf, stop_brake_timeout=math.inf)
+
+
+def test_brakes_wait_for_the_cables_to_be_wound_back(craft):
+    # an overload after the hold: the brakes stay off while the cable is paid out, and go
+    # on once it is wound back (within 1 mm) and the tensions have settled
+    ctrl, q, tau, t = _stopped(craft)
+    cfg = ctrl.config
+    dt = cfg.dt
+    tm = tau.copy()
+    tm[4] = craft.t_max[4]  # 5 N over the yield tension for 0.1 s
+    i = 1
+    while i * dt < 0.1:
+        assert not ctrl.step(t + i * dt, q, np.zeros(8), tm)[1].brake
+        i += 1
+    t_overload = t + i * dt
+    braked = None
+    while (t + i * dt) < 20.0:
+        status = ctrl.step(t + i * dt, q, np.zeros(8), tau)[1]
+        if status.brake:
+            braked = t + i * dt
+            break
+        i += 1
+    assert braked is not None, status.reason
+    assert "settled and braked" in status.reason
+    # the wind-back of the paid-out length p takes WIND_BACK_TIME ln(1 + p / (v T)) to
+    # 0 (v = WIND_BACK_SPEED), a little less to 1 mm
+    rd = ctrl.winch.drum_radius[4]
+    p = 0.1 * _stiffness_rate(ctrl, q, 4, YIELD_HEADROOM) * rd  # [m]
+    v, big_t = WIND_BACK_SPEED, WIND_BACK_TIME
+    wind = big_t * math.log((p + v * big_t) / (1e-3 + v * big_t))
+    assert p > 2e-3 and braked - t_overload > wind - 0.01
+    assert braked - t < cfg.stop_brake_timeout
+
+
+@pytest.mark.parametrize("seed", [13])
+def test_the_spring_back_after_an_impact_stays_below_t_max(craft, seed):
+    """An impact (realistic plant, seed 13: 14.5 N on cable 4) detected and stopped;
+    the hand lets go and the platform springs back. Braked at rest (the stop before:
+    ``stop_yield_margin=inf`` and the brakes on at rest) a cable went past t_max; with
+    the yielding every true tension of the stop stays below t_max and the plant's pose
+    in the SFW."""
+    from dataclasses import replace
+
+    from cdpr_ws.experiments import Bench, BenchConfig, run_one
+    from cdpr_ws.sim import PlantConfig, mismatch_preset
+
+    plant = replace(PlantConfig(), **mismatch_preset("realistic"))
+    runs = {}
+    for name, extra in (
+        ("yield", None),
+        ("brake at rest", {"stop_yield_margin": math.inf, "stop_brake_timeout": 0.3}),
+    ):
+        cfg = BenchConfig(
+            detector="tolerant", detector_contact="reachable", plant=plant, controller=extra
+        )
+        runs[name] = run_one(Bench(craft, cfg), "impacts", seed, side="below")
+    before, now = runs["brake at rest"], runs["yield"]
+    assert before.stop_reason.startswith("collision") and now.stop_reason.startswith("collision")
+    assert before.stop_tension_excess > 1.0  # the negative control: past t_max
+    assert now.stop_tension_excess < 0.0 and now.stop_sfw_margin > 0.0
