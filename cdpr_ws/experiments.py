@@ -31,7 +31,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -111,6 +111,18 @@ def max_circle_radius(robot: Robot) -> float:
     return float(min(np.min(c - lo), np.min(hi - c)) - half)
 
 
+BENCH_SETS = (
+    "reaction",
+    "release_mode",
+    "isolation",
+    "detector",
+    "detector_es",
+    "detector_contact",
+    "f_adm",
+)
+"""ControllerConfig fields a :class:`Bench` sets itself (not in BenchConfig.controller)."""
+
+
 @dataclass(frozen=True, eq=False)
 class BenchConfig:
     """Settings shared by the experiments.
@@ -137,6 +149,8 @@ class BenchConfig:
         release_pose: the release experiment's pose [m, rad] (None: :data:`RETREAT_POSE`
             with ``retreat``, else :data:`RELEASE_POSE`).
         isolation: the controller's isolation rule (``ControllerConfig.isolation``).
+        controller: further :class:`~cdpr_ws.control.ControllerConfig` fields of every
+            controller of the bench, by name (e.g. ``{"stop_hold": 0.0}``; None: none).
     """
 
     detector: str = "paper"
@@ -155,6 +169,7 @@ class BenchConfig:
     retreat: bool = False
     release_pose: tuple[float, ...] | None = None
     isolation: str = "wrench"
+    controller: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         for name, v in (("radius", self.radius), ("period", self.period)):
@@ -177,6 +192,20 @@ class BenchConfig:
                     f"release_pose: expected 6 finite numbers, got {self.release_pose!r}"
                 )
             object.__setattr__(self, "release_pose", pose)
+        if self.controller is not None:
+            known = {f.name for f in fields(ControllerConfig)}
+            bad = sorted(set(self.controller) - known)
+            if bad:
+                raise InputError(
+                    f"bench controller: unknown ControllerConfig field(s) {', '.join(bad)}"
+                )
+            own = sorted(set(self.controller) & set(BENCH_SETS))
+            if own:
+                raise InputError(
+                    f"bench controller: {', '.join(own)} set by the bench itself (use "
+                    f"the BenchConfig field or the experiment)"
+                )
+            object.__setattr__(self, "controller", dict(self.controller))
         if not 0 < self.below_min < self.below_max <= 1.0 <= self.above_min < self.above_max:
             raise InputError(
                 "campaign peaks must satisfy 0 < below_min < below_max <= 1 <= above_min "
@@ -428,7 +457,10 @@ class Bench:
                     detector_contact=cfg.detector_contact,
                     f_adm=self.f_adm,
                     # a noise-free sensor repeats its value at rest: no stuck check
-                    stuck_samples=50 if cfg.plant.sensor_noise > 0 else 0,
+                    **{
+                        "stuck_samples": 50 if cfg.plant.sensor_noise > 0 else 0,
+                        **(cfg.controller or {}),
+                    },
                 ),
             )
             self._controllers[key] = ctrl
@@ -481,7 +513,9 @@ class RunOutcome:
             path and braked pose) [m]. stop_free_tension_excess, stop_free_sfw_margin:
             the same over the periods of the stop when no hand touches any cable (a
             hand still pushing loads the cable and the platform itself: that part is
-            the hand's, not the stop's) [N].
+            the hand's, not the stop's) [N]. stop_start_excess: the largest tension
+            minus its t_max at the stop's first period (> 0: over t_max before the stop
+            could act, the detection's delay) [N].
         final_tension_released: (release) the released cable's tension at the end of the
             hold phase [N]; release_time: (release) from t_cross_force to the hand force
             back below f_adm [s].
@@ -532,6 +566,7 @@ class RunOutcome:
     stop_tension_excess: float = math.nan
     stop_sfw_margin: float = math.nan
     stop_overshoot: float = math.nan
+    stop_start_excess: float = math.nan
     stop_free_tension_excess: float = math.nan
     stop_free_sfw_margin: float = math.nan
     final_tension_released: float = math.nan
@@ -625,6 +660,8 @@ def _outcome(
         if during.any():
             out.stop_tension_excess = float(np.max(res.tau[during] - bench.robot.t_max))
             out.stop_overshoot = _nanmax(err[during])
+            first = int(np.flatnonzero(during)[0])
+            out.stop_start_excess = float(np.max(res.tau[first] - bench.robot.t_max))
             every = np.flatnonzero(during)[::10]
             margin = classify_poses(bench.robot, res.pose[every], release_map=False).margin_sfw
             out.stop_sfw_margin = float(np.min(margin))
@@ -782,11 +819,17 @@ def run_one(
             peak = _peak(rng, cfg, f_adm, side)
             if name == "impacts":
                 # the hand's force is prescribed whatever the robot does: the run lasts
-                # until the impact is over (its force on the hand is then 0)
+                # until the impact is over (its force on the hand is then 0), and
+                # IMPACT_AFTER longer, for the platform's spring-back
                 profile: Any = HalfSine(peak, float(rng.uniform(0.15, 0.5)), t0=t_c)
                 contact = Contact(k, xf, profile, mode="force")
                 res = simulate(
-                    robot, ctrl, profile.end + 0.1, plant=plant, contacts=[contact], seed=seed
+                    robot,
+                    ctrl,
+                    profile.end + IMPACT_AFTER,
+                    plant=plant,
+                    contacts=[contact],
+                    seed=seed,
                 )
             else:  # crushing: the force is the robot's doing, no prescribed peak
                 ctrl = bench.controller(circle, "release", _CRUSH_KEY)
@@ -800,6 +843,10 @@ def run_one(
     return out
 
 
+IMPACT_AFTER = 0.6
+"""An impact run lasts this long after the impact is over [s]: the platform's spring-back
+when the hand lets go (about 0.1 s to its first peak) and the stop's settling are
+in the record, and so in the stop figures."""
 _CRUSH_KEY = ("circle", "release")
 RELIEF_FRACTION = 0.05
 """A crushed hand is relieved once its force has stayed below this fraction of f_adm
@@ -1070,6 +1117,7 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "stops": len(stops),
         "stop_tension_excess": max((o.stop_tension_excess for o in stops), default=None),
         "stops_over_t_max": sum(o.stop_tension_excess > FEAS_TOL for o in stops),
+        "stops_over_t_max_at_start": sum(o.stop_start_excess > FEAS_TOL for o in stops),
         "stop_sfw_margin": min((o.stop_sfw_margin for o in stops), default=None),
         "stops_outside_sfw": sum(o.stop_sfw_margin < -FEAS_TOL for o in stops),
         "stop_overshoot": max((o.stop_overshoot for o in stops), default=None),

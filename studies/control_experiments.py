@@ -55,6 +55,13 @@ DETECTORS = ("paper", "fast")
 CONTACTS = ("reachable", "mid")
 
 
+def _at_start(s: dict) -> str:
+    """'; k at the start' when k of the stops over t_max were over it at their first
+    period already (the detection's delay, not the stop's doing)."""
+    k = s.get("stops_over_t_max_at_start", 0)
+    return f"; {k} at the start" if k else ""
+
+
 def _ms(v: float | None) -> str:
     return "-" if v is None or not math.isfinite(v) else f"{1000 * v:.0f}"
 
@@ -98,7 +105,8 @@ def _row(s: dict) -> str:
         else:
             free = "- (n = 0)"
         stop_txt = (
-            f"{s['stops']} | {s['stop_tension_excess']:+.1f} ({s['stops_over_t_max']}) | "
+            f"{s['stops']} | {s['stop_tension_excess']:+.1f} ({s['stops_over_t_max']}"
+            f"{_at_start(s)}) | "
             f"{s['stop_sfw_margin']:.1f} ({s['stops_outside_sfw']}) | {free} | "
             f"{1000 * s['stop_overshoot']:.0f}"
         )
