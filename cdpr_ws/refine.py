@@ -31,16 +31,28 @@ point's class is bit-for-bit the uniform grid's). The others are inferred:
   class of the corners of the cell holding it at the coarsest level where that cell is
   active and uniform. A classified point keeps its own class.
 * **Stopping early** (``finest`` > 0): lattices below level ``finest`` are not
-  classified; the unclassified points held by a mixed cell of level ``finest`` are in
-  a set when the trilinear interpolation of the cell's 8 corner margins [N] is
-  ``>= -tol``. The margins are continuous across a set's boundary, where the classes jump,
-  so this recovers most boundary points for about a quarter of the poses
-  (``finest=1`` against 0 on CRAFT at 0.02 m: 3.9 % of the grid against 18 %).
+  classified. In each set in which the 8 corners of a mixed cell of level ``finest``
+  agree, the unclassified points the cell holds take their class. In each set in which
+  they disagree, the point's margin is estimated by the trilinear interpolation v of
+  the 8 corner margins [N]; the point is classified (bit-for-bit the uniform grid's
+  class) when ``|v + tol| <= band * (max - min of those 8 margins)`` in one of these
+  sets, or when a corner margin is not finite; otherwise it is in the set when
+  ``v >= -tol``. With ``band=0`` the interpolation decides alone: the margins are
+  continuous across a set's boundary, where the classes jump, but the SFW and RSFW_k
+  margins are minima of pieces, which the interpolation underestimates where the
+  pieces cross, so it puts boundary points out. The band classifies the points near
+  zero instead, for a few per cent of the grid's poses more (docs/workspace.md,
+  "Adaptive refinement", has the measured table on CRAFT).
+* **What can be wrong.** Only inferred points. At a uniform cell, the points of a set
+  whose boundary enters and leaves the cell between its corners (a feature thinner
+  than ``2^levels`` steps, or a corner of the set poking into a cell without reaching a
+  corner of it), which the corner test cannot see. At a mixed cell of level
+  ``finest`` > 0, the points outside the band whose true margin differs from the
+  interpolation by more than ``band`` times the corners' spread. For a concave margin
+  (a ball, a half-space: the interpolation is below the margin) these errors only put
+  points out; an affine margin is interpolated exactly.
 * **Volume.** As on the uniform grid: the number of fine points in the set times
-  step^3 [m^3]. The estimate equals the uniform grid's exactly unless the set's boundary
-  enters and leaves a cell between its corners (a feature thinner than ``2^levels``
-  steps, or a corner of the set poking into a cell without reaching a corner of it),
-  which the corner test cannot see, or ``finest`` > 0.
+  step^3 [m^3].
 
 Evaluating a pose yields every kind at once, so a cell mixed in one kind is refined for
 all of them; ask only for the kinds whose boundary you need (``kinds="sfw"``, or
@@ -71,6 +83,10 @@ __all__ = ["LevelStats", "RefinedWorkspace", "refine_classes", "refine_workspace
 MAX_LEVELS = 10
 """Deepest refinement accepted: a coarse cell of 2^10 = 1024 fine steps per axis."""
 
+DEFAULT_BAND = 0.1
+"""Default half-width of the band (``finest`` > 0), as a fraction of the spread of a
+mixed cell's corner margins."""
+
 
 @dataclass(frozen=True)
 class LevelStats:
@@ -81,13 +97,17 @@ class LevelStats:
             shorter).
         active_cells: cells whose corners were classified.
         mixed_cells: active cells whose corners disagree (refined at ``l - 1``).
-        evaluated_points: points classified at this level (new ones only).
+        evaluated_points: points classified at this level (new ones only), the band
+            points included.
+        band_points: at level ``finest`` > 0, the points inside its mixed cells that
+            were classified because they lie in the band (0 at the other levels).
     """
 
     level: int
     active_cells: int
     mixed_cells: int
     evaluated_points: int
+    band_points: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,6 +167,7 @@ def refine_workspace(
     *,
     levels: int = 3,
     finest: int = 0,
+    band: float = DEFAULT_BAND,
     method: str = "auto",
     tol: float = FEAS_TOL,
     workers: int | None = None,
@@ -165,8 +186,12 @@ def refine_workspace(
             grid).
         finest: the finest level whose lattice is classified, 0..levels. Above 0, the
             points inside the mixed cells of that level are classified by the sign of
-            the trilinear interpolation of their cell's corner margins (fewer poses,
-            no longer the uniform grid's answer point for point).
+            the trilinear interpolation of their cell's corner margins, except those in
+            the band (fewer poses, no longer the uniform grid's answer point for point).
+        band: with ``finest`` > 0, the points of a mixed cell whose interpolated margin
+            lies within ``band`` times the spread of the cell's corner margins of -tol
+            are classified instead (a fraction >= 0; 0: the interpolation alone;
+            default :data:`DEFAULT_BAND`). Unused when ``finest`` is 0.
         method, tol, codegen: as in :func:`~cdpr_ws.feasibility.classify_poses`.
         workers: threads (default: up to 2), chunks of ``closed_form_chunk()`` poses.
         loads, orientations: the load set and orientation set, as in
@@ -187,6 +212,10 @@ def refine_workspace(
         raise InputError(f"finest must be in 0..levels = {levels}, got {finest}")
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
         raise InputError(f"tol must be a finite number >= 0 [N], got {tol!r}")
+    if isinstance(band, bool) or not (
+        isinstance(band, (int, float, np.floating)) and math.isfinite(band) and band >= 0
+    ):
+        raise InputError(f"band must be a finite number >= 0 (a fraction), got {band!r}")
     workers = max(1, min(2, os.cpu_count() or 1)) if workers is None else workers
     if int(workers) < 1:
         raise InputError(f"workers must be >= 1, got {workers}")
@@ -201,7 +230,7 @@ def refine_workspace(
     rpys = grid.orientation[None] if orientations is None else orientations.orientations()
     classify = _Classifier(robot, grid, names, method, tol, int(workers), codegen, loads, rpys)
     state, evaluated, stats = refine_classes(
-        grid.shape, classify, len(names), levels=levels, finest=finest, tol=tol
+        grid.shape, classify, len(names), levels=levels, finest=finest, tol=tol, band=float(band)
     )
     masks = {k: state[q] for q, k in enumerate(names)}
     result = WorkspaceResult(
@@ -236,6 +265,7 @@ def refine_classes(
     levels: int,
     finest: int = 0,
     tol: float = FEAS_TOL,
+    band: float = DEFAULT_BAND,
 ) -> tuple[np.ndarray, np.ndarray, tuple[LevelStats, ...]]:
     """The refinement of the module docstring for any classifier, on index space.
 
@@ -243,66 +273,194 @@ def refine_classes(
         shape: (nx, ny, nz) points of the fine grid.
         classify: maps fine indices (K, 3) int to margins (n_kinds, K); a point is in
             set q when its margin q is >= -tol. Called once per level with the points
-            not yet classified.
-        n_kinds: number of sets.
-        levels, finest, tol: as in :func:`refine_workspace` (checked there).
+            not yet classified, and once more for the band when ``finest`` > 0.
+        n_kinds: number of sets, 1..64.
+        levels, finest, tol, band: as in :func:`refine_workspace` (checked there).
 
     Returns:
         (masks bool (n_kinds, nx, ny, nz), evaluated bool (nx, ny, nz), stats per level).
+
+    The classes of a point travel as one integer, bit q for set q. Only the lattice of
+    level ``finest`` and the cells of each level are held densely; the fine grid is
+    written once, at the end.
     """
     levels, finest = int(levels), int(finest)
-    # per kind: -1 unknown, 0 out, 1 in, on the fine grid
-    state = np.full((n_kinds, *shape), -1, dtype=np.int8)
-    evaluated = np.zeros(shape, dtype=bool)
-    stats = []
-    active: np.ndarray | None = None
+    if not 1 <= n_kinds <= 64:
+        raise InputError(f"n_kinds must be in 1..64 (one bit per set), got {n_kinds}")
+    dtype = next(
+        np.dtype(t)
+        for t in (np.uint8, np.uint16, np.uint32, np.uint64)
+        if np.dtype(t).itemsize * 8 >= n_kinds
+    )
+    bits = np.ones(n_kinds, dtype=dtype) << np.arange(n_kinds, dtype=dtype)
     fine_lat = [_lattice(n, finest) for n in shape]
-    # margins on the finest classified lattice (every coarser lattice lies on it)
-    margin = np.full((n_kinds, *[len(a) for a in fine_lat]), np.nan) if finest else None
-    where = [np.full(n, -1, dtype=np.intp) for n in shape]  # fine index -> lattice index
+    where = [np.full(n, -1, dtype=np.intp) for n in shape]  # fine index -> lattice-F index
     for a in range(3):
         where[a][fine_lat[a]] = np.arange(len(fine_lat[a]))
+    n_fine = tuple(len(a) for a in fine_lat)
+    code = np.zeros(n_fine, dtype=dtype)  # classes of the classified lattice-F points
+    done = np.zeros(n_fine, dtype=bool)
+    rows = np.full(n_fine, -1, dtype=np.intp) if finest else None  # their margin column
+    margins: list[np.ndarray] = []
+    evaluated = np.zeros(shape, dtype=bool)
+    writes: list[tuple[np.ndarray, np.ndarray]] = []  # (fine indices (K, 3), codes (K,))
+    # the level whose cells give their class to the points that are not written: with
+    # finest = 0, every point a level-0 cell holds is one of its corners
+    value_level = min(levels, max(finest, 1))
+    stats = []
+    active = value = None
     for level in range(levels, finest - 1, -1):
         lat = [_lattice(n, level) for n in shape]
+        n_lat = [len(a) for a in lat]
+        li = [where[a][lat[a]] for a in range(3)]  # lattice-l index -> lattice-F index
         if active is None:
-            active = np.ones([max(len(a) - 1, 1) for a in lat], dtype=bool)
-        # corners of the active cells, on the lattice
-        need = _corners(active, [len(a) for a in lat])
-        sub = np.ix_(*lat)
-        todo = need & ~evaluated[sub]
-        pts = np.argwhere(todo)
-        ijk = np.stack([lat[a][pts[:, a]] for a in range(3)], axis=1)
+            active = np.ones([max(n - 1, 1) for n in n_lat], dtype=bool)
+            value = np.zeros(active.shape, dtype=dtype)
+        need = _corners(active, n_lat)
+        todo = need & ~(done if level == finest else done[np.ix_(*li)])
+        pts = np.nonzero(todo)
+        ijk = np.stack([lat[a][pts[a]] for a in range(3)], axis=1)
         if len(ijk):
+            f = tuple(li[a][pts[a]] for a in range(3))
             values = np.asarray(classify(ijk), dtype=float).reshape(n_kinds, len(ijk))
-            state[:, ijk[:, 0], ijk[:, 1], ijk[:, 2]] = values >= -tol
-            if margin is not None:
-                margin[:, where[0][ijk[:, 0]], where[1][ijk[:, 1]], where[2][ijk[:, 2]]] = values
+            c = _pack(values >= -tol, bits)
+            code[f] = c
+            done[f] = True
             evaluated[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
-        mixed = _disagree(state, active, lat)
-        uniform = active & ~mixed
-        if level > 0:  # level-0 cells have no point but their corners
-            _fill(state, uniform, lat)
+            writes.append((ijk, c))
+            if rows is not None:
+                rows[f] = sum(m.shape[1] for m in margins) + np.arange(len(ijk))
+                margins.append(values)
+        cells = np.argwhere(active)
+        corners = [code[cx, cy, cz] for cx, cy, cz in _corner_indices(cells, li)]
+        is_mixed = np.zeros(len(cells), dtype=bool)
+        for other in corners[1:]:
+            is_mixed |= other != corners[0]
+        mixed = np.zeros(active.shape, dtype=bool)
+        mixed[tuple(cells[is_mixed].T)] = True
+        if level >= value_level:
+            value[tuple(cells[~is_mixed].T)] = corners[0][~is_mixed]
+        band_points = 0
+        if level == finest and level > 0:
+            band_points = _bottom(
+                classify,
+                lat,
+                cells[is_mixed],
+                np.stack([c[is_mixed] for c in corners]),
+                np.stack([rows[i] for i in _corner_indices(cells[is_mixed], li)]),
+                np.concatenate(margins, axis=1) if margins else np.zeros((n_kinds, 0)),
+                evaluated,
+                writes,
+                bits,
+                tol,
+                band,
+            )
         stats.append(
             LevelStats(
                 level=level,
-                active_cells=int(np.count_nonzero(active)),
-                mixed_cells=int(np.count_nonzero(mixed)),
-                evaluated_points=len(ijk),
+                active_cells=len(cells),
+                mixed_cells=int(np.count_nonzero(is_mixed)),
+                evaluated_points=len(ijk) + band_points,
+                band_points=band_points,
             )
         )
         if level == finest:
-            if level > 0:
-                _interpolate(state, mixed, lat, margin, shape, tol)
             break
         # the next level's cells inside a mixed cell become active
         finer = [_lattice(n, level - 1) for n in shape]
-        parent = [
-            _cell_of(lat[a], finer[a][:-1] if len(finer[a]) > 1 else finer[a]) for a in range(3)
-        ]
-        active = mixed[np.ix_(*parent)]
-    if np.any(state < 0):  # every point lies in a uniform cell or is a level-0 corner
-        raise AssertionError("refinement left unclassified points")  # pragma: no cover
-    return state == 1, evaluated, tuple(stats)
+        parent = np.ix_(
+            *[_cell_of(lat[a], finer[a][:-1] if len(finer[a]) > 1 else finer[a]) for a in range(3)]
+        )
+        active = mixed[parent]
+        if level - 1 >= value_level:
+            value = value[parent]
+    # every point takes its cell's class at value_level, then the written ones their own
+    vlat = [_lattice(n, value_level) for n in shape]
+    fine = value[np.ix_(*[_cell_of(vlat[a], np.arange(shape[a])) for a in range(3)])]
+    for ijk, c in writes:
+        fine[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = c
+    masks = np.empty((n_kinds, *shape), dtype=bool)
+    for q in range(n_kinds):
+        np.not_equal(fine & bits[q], 0, out=masks[q])
+    return masks, evaluated, tuple(stats)
+
+
+def _pack(classes: np.ndarray, bits: np.ndarray) -> np.ndarray:
+    """(K,) codes of classes bool (n_kinds, K): bit q set when the point is in set q."""
+    return np.bitwise_or.reduce(np.where(classes, bits[:, None], bits.dtype.type(0)), axis=0)
+
+
+def _bottom(
+    classify: Callable[[np.ndarray], np.ndarray],
+    lat: list[np.ndarray],
+    cells: np.ndarray,
+    corner_codes: np.ndarray,
+    corner_rows: np.ndarray,
+    margin: np.ndarray,
+    evaluated: np.ndarray,
+    writes: list[tuple[np.ndarray, np.ndarray]],
+    bits: np.ndarray,
+    tol: float,
+    band: float,
+) -> int:
+    """Classes of the unclassified points held by the mixed cells (K, 3) of the finest
+    level ``lat``: in each set in which a cell's 8 corners (codes and margin columns,
+    (8, K)) agree, their class; in each other one, the sign of the trilinear
+    interpolation v of the corners' margins [N], unless |v + tol| <= band * (the
+    spread of those 8 margins) in one of them, or a margin is not finite: then the
+    point is classified. Appends to ``writes``, marks ``evaluated``; returns the number
+    of points classified."""
+    if not len(cells):
+        return 0
+    n_kinds = len(bits)
+    both = np.bitwise_and.reduce(corner_codes, axis=0)
+    mix = both ^ np.bitwise_or.reduce(corner_codes, axis=0)  # sets the corners disagree in
+    # the points each cell holds, not classified yet
+    lo = [lat[a][cells[:, a]] for a in range(3)]
+    width = [
+        np.maximum(lat[a][np.minimum(cells[:, a] + 1, len(lat[a]) - 1)] - lo[a], 1)
+        for a in range(3)
+    ]
+    held = [_held(lat[a])[cells[:, a]] for a in range(3)]
+    steps = np.arange(max(int(h.max()) for h in held))
+    fits = [steps[None, :] < h[:, None] for h in held]  # (K, steps)
+    k, ox, oy, oz = np.nonzero(
+        fits[0][:, :, None, None] & fits[1][:, None, :, None] & fits[2][:, None, None, :]
+    )
+    ijk = np.stack([lo[0][k] + ox, lo[1][k] + oy, lo[2][k] + oz], axis=1)
+    keep = ~evaluated[ijk[:, 0], ijk[:, 1], ijk[:, 2]]
+    k, ijk = k[keep], ijk[keep]
+    if not len(k):
+        return 0
+    t = [(ijk[:, a] - lo[a][k]) / width[a][k] for a in range(3)]
+    # one entry per (cell, set the cell is mixed in), in cell order
+    pair_cell, pair_set = np.nonzero((mix[:, None] & bits[None, :]) != 0)
+    per_cell = np.bincount(pair_cell, minlength=len(cells))  # >= 1: the cells are mixed
+    first = np.cumsum(per_cell) - per_cell
+    corner = margin[pair_set[None, :], corner_rows[:, pair_cell]]  # (8, pairs)
+    with np.errstate(invalid="ignore"):  # inf - inf: nan, a margin not finite
+        spread = corner.max(axis=0) - corner.min(axis=0)
+    # one entry per (point, set its cell is mixed in), in point order
+    reps = per_cell[k]
+    starts = np.cumsum(reps) - reps
+    point = np.repeat(np.arange(len(k)), reps)
+    pair = np.repeat(first[k], reps) + np.arange(len(point)) - np.repeat(starts, reps)
+    v = np.zeros(len(point))
+    with np.errstate(invalid="ignore"):  # a margin not finite: v or the band is nan
+        for c, (dx, dy, dz) in enumerate(np.ndindex(2, 2, 2)):
+            w = (t[0] if dx else 1 - t[0]) * (t[1] if dy else 1 - t[1]) * (t[2] if dz else 1 - t[2])
+            v += w[point] * corner[c, pair]
+        near = ~(np.abs(v + tol) > band * spread[pair])  # nan compares False: near
+    exact = np.logical_or.reduceat(near, starts)
+    inside = np.where(v >= -tol, bits[pair_set[pair]], bits.dtype.type(0))
+    codes = both[k] | np.bitwise_or.reduceat(inside, starts)
+    writes.append((ijk[~exact], codes[~exact]))
+    todo = ijk[exact]
+    if len(todo):
+        values = np.asarray(classify(todo), dtype=float).reshape(n_kinds, len(todo))
+        writes.append((todo, _pack(values >= -tol, bits)))
+        evaluated[todo[:, 0], todo[:, 1], todo[:, 2]] = True
+    return len(todo)
 
 
 def _corners(active: np.ndarray, n_lat: list[int]) -> np.ndarray:
@@ -319,21 +477,6 @@ def _corners(active: np.ndarray, n_lat: list[int]) -> np.ndarray:
                 )
                 need[sx, sy, sz] |= a
     return need
-
-
-def _disagree(state: np.ndarray, active: np.ndarray, lat: list[np.ndarray]) -> np.ndarray:
-    """The active cells whose 8 corners (classified: ``state`` >= 0) differ in some kind."""
-    cells = np.argwhere(active)
-    mixed = np.zeros(active.shape, dtype=bool)
-    if not len(cells):
-        return mixed
-    lo = hi = None
-    for corner in _corner_indices(cells, lat):
-        c = state[(slice(None), *corner)]
-        lo = c if lo is None else np.minimum(lo, c)
-        hi = c if hi is None else np.maximum(hi, c)
-    mixed[tuple(cells.T)] = np.any(lo != hi, axis=0)
-    return mixed
 
 
 def _corner_indices(cells: np.ndarray, lat: list[np.ndarray]):
@@ -357,54 +500,6 @@ def _held(lat: np.ndarray) -> np.ndarray:
     counts = np.diff(lat) if len(lat) > 1 else np.zeros(1, dtype=np.intp)
     counts[-1] += 1
     return counts
-
-
-def _fill(state: np.ndarray, uniform: np.ndarray, lat: list[np.ndarray]) -> None:
-    """Give each unknown fine point whose cell (:func:`_cell_of`) is uniform the class of
-    that cell's corners (its lower corner stands for all eight)."""
-    counts = [_held(a) for a in lat]
-    lower = np.ix_(*[lat[a][: uniform.shape[a]] for a in range(3)])
-    value = state[(slice(None), *lower)]  # (kinds, cells...)
-    for a in range(3):  # each cell's value over the fine points it holds
-        uniform = np.repeat(uniform, counts[a], axis=a)
-        value = np.repeat(value, counts[a], axis=a + 1)
-    take = uniform & (state[0] < 0)  # the kinds are classified together
-    np.copyto(state, value, where=take[None])
-
-
-def _interpolate(
-    state: np.ndarray,
-    mixed: np.ndarray,
-    lat: list[np.ndarray],
-    margin: np.ndarray,
-    shape: tuple[int, int, int],
-    tol: float,
-) -> None:
-    """Classify the unknown fine points held by mixed cells by the sign of the trilinear
-    interpolation of the cell's 8 corner margins (``margin`` on the lattice ``lat``)."""
-    cells = [_cell_of(lat[a], np.arange(shape[a])) for a in range(3)]
-    held = mixed[np.ix_(*cells)]
-    pts = np.argwhere(held & np.any(state < 0, axis=0))
-    if not len(pts):
-        return
-    c = [cells[a][pts[:, a]] for a in range(3)]
-    c1 = [np.minimum(c[a] + 1, len(lat[a]) - 1) for a in range(3)]
-    width = [np.maximum(lat[a][c1[a]] - lat[a][c[a]], 1) for a in range(3)]
-    t = [(pts[:, a] - lat[a][c[a]]) / width[a] for a in range(3)]
-    value = np.zeros((margin.shape[0], len(pts)))
-    for dx in (0, 1):
-        for dy in (0, 1):
-            for dz in (0, 1):
-                wgt = (
-                    (t[0] if dx else 1 - t[0])
-                    * (t[1] if dy else 1 - t[1])
-                    * (t[2] if dz else 1 - t[2])
-                )
-                corner = margin[:, (c1 if dx else c)[0], (c1 if dy else c)[1], (c1 if dz else c)[2]]
-                value += wgt * corner
-    x, y, z = pts.T
-    unknown = state[:, x, y, z] < 0
-    state[:, x, y, z] = np.where(unknown, value >= -tol, state[:, x, y, z])
 
 
 class _Classifier:
