@@ -121,12 +121,16 @@ class RefinedWorkspace:
         evaluated: bool (nx, ny, nz), the points that were classified.
         levels: the top level (cells of ``2^levels`` fine steps).
         stats: one :class:`LevelStats` per level, from the top down.
+        finest: the finest classified level.
+        band: the band (a fraction; used only when ``finest`` > 0).
     """
 
     result: WorkspaceResult
     evaluated: np.ndarray
     levels: int
     stats: tuple[LevelStats, ...]
+    finest: int = 0
+    band: float = 0.0
 
     @property
     def grid(self) -> Grid:
@@ -143,10 +147,13 @@ class RefinedWorkspace:
         return self.result.volume(kind)
 
     def summary(self) -> dict:
-        """The result's summary plus ``adaptive``: levels, evaluated points, per level."""
+        """The result's summary plus ``adaptive``: levels, finest, band, evaluated
+        points, per level."""
         out = self.result.summary()
         out["adaptive"] = {
             "levels": self.levels,
+            "finest": self.finest,
+            "band": self.band,
             "evaluated_points": self.evaluated_points,
             "evaluated_fraction": self.evaluated_points / self.grid.n_points,
             "per_level": [s.__dict__ for s in self.stats],
@@ -254,7 +261,7 @@ def refine_workspace(
         loads=None if loads is None or loads.empty else loads.describe(),
         orientation_set=None if orientations is None else orientations.to_dict(),
     )
-    return RefinedWorkspace(result, evaluated, int(levels), stats)
+    return RefinedWorkspace(result, evaluated, int(levels), stats, int(finest), float(band))
 
 
 def refine_classes(

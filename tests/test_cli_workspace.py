@@ -104,6 +104,11 @@ def test_out_writes_loadable_files(capsys, tmp_path) -> None:
         ["--workers", "0"],
         ["--adaptive", "11"],
         ["--adaptive", "2", "--adaptive-finest", "3"],
+        ["--adaptive", "2", "--adaptive-finest", "1", "--adaptive-band", "-0.1"],
+        ["--adaptive", "2", "--adaptive-finest", "1", "--adaptive-band", "nan"],
+        ["--adaptive", "2", "--adaptive-finest", "1", "--adaptive-band", "wide"],
+        ["--adaptive", "2", "--adaptive-band", "0.1"],  # finest 0 has no band
+        ["--adaptive-band", "0.1"],  # no --adaptive
         ["--step", "1e-4"],  # 1.5e14 points
         ["--box", "0", "1e308", "0", "1", "0", "1"],
         ["--box", "-1e308", "1e308", "0", "1", "0", "1"],  # the span overflows to inf
@@ -214,6 +219,22 @@ def test_adaptive_json_and_table(capsys, craft) -> None:
     assert main(["workspace", "--step", "0.2", "--adaptive", "2", "--kinds", "sfw"]) == 0
     text = capsys.readouterr().out
     assert "adaptive: levels 2" in text and "points classified" in text
+
+
+def test_adaptive_band_reaches_the_refinement(capsys, craft) -> None:
+    # the band classifies more points than the interpolation alone, and the JSON
+    # records the finest level and the band it ran with
+    args = ["--step", "0.15", "--adaptive", "2", "--adaptive-finest", "1", "--kinds", "sfw"]
+    plain = _json(capsys, *args, "--adaptive-band", "0")
+    default = _json(capsys, *args)
+    wide = _json(capsys, *args, "--adaptive-band", "0.4")
+    assert plain["adaptive"]["band"] == 0 and wide["adaptive"]["band"] == 0.4
+    assert default["adaptive"]["band"] == 0.1 and default["adaptive"]["finest"] == 1
+    n = [r["adaptive"]["evaluated_points"] for r in (plain, default, wide)]
+    assert n[0] < n[1] < n[2]
+    assert plain["adaptive"]["per_level"][-1]["band_points"] == 0
+    assert main(["workspace", *args, "--adaptive-band", "0.2"]) == 0
+    assert "adaptive: levels 2, finest 1, band 0.2:" in capsys.readouterr().out
 
 
 def test_adaptive_takes_the_load_and_orientation_sets(capsys, craft) -> None:

@@ -107,6 +107,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --adaptive: stop at cells of 2^F steps and classify their other "
         "points by interpolated margins (default 0: exact at every classified point)",
     )
+    parser.add_argument(
+        "--adaptive-band",
+        default=None,
+        metavar="C",
+        help="with --adaptive-finest F > 0: classify the points whose interpolated "
+        "margin lies within C times the spread of their cell's corner margins of the "
+        "boundary (default 0.1; 0: the interpolation alone)",
+    )
     add_json_argument(parser)
 
 
@@ -144,8 +152,20 @@ def run(args: argparse.Namespace) -> int:
         _print_lp_estimate(robot, grid, args, sets)
     show_bar = not args.json and sys.stderr.isatty()
     refined = None
+    if args.adaptive is None and args.adaptive_band is not None:
+        raise InputError("--adaptive-band needs --adaptive LEVELS --adaptive-finest F")
     if args.adaptive is not None:
-        from ..refine import refine_workspace
+        from ..refine import DEFAULT_BAND, refine_workspace
+
+        band = DEFAULT_BAND
+        if args.adaptive_band is not None:
+            (band,) = parse_floats([args.adaptive_band], "--adaptive-band", 1)
+            if band < 0:
+                raise InputError(f"--adaptive-band must be >= 0, got {args.adaptive_band}")
+            if args.adaptive_finest == 0:
+                raise InputError(
+                    "--adaptive-band needs --adaptive-finest F > 0 (F = 0 has no band)"
+                )
 
         refined = refine_workspace(
             robot,
@@ -153,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
             args.kinds,
             levels=args.adaptive,
             finest=args.adaptive_finest,
+            band=band,
             method=args.method,
             tol=tol,
             workers=args.workers,
@@ -176,7 +197,9 @@ def run(args: argparse.Namespace) -> int:
     if refined is not None:
         n = refined.evaluated_points
         print(
-            f"adaptive: levels {refined.levels}, finest {args.adaptive_finest}: {n} of "
+            f"adaptive: levels {refined.levels}, finest {refined.finest}"
+            + (f", band {refined.band:g}" if refined.finest else "")
+            + f": {n} of "
             f"{grid.n_points} points classified ({100 * n / grid.n_points:.1f} %), the "
             "others inferred"
         )
