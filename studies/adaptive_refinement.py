@@ -5,17 +5,20 @@ On CRAFT's default box at ``--step`` (default 0.02 m, 5.4 million points), in on
 1. the uniform grid: ``compute_workspace`` with kinds sfw and rsfw_1..8, no margins,
    no release map (what the refinement computes too), the reference volumes;
 2. coarser uniform grids (``--uniform-steps``), the other way to spend fewer poses;
-3. ``refine_workspace`` for each ``(levels, finest)`` of ``--configs``: the poses it
-   classified, its wall time, and the relative error of its sfw and rsfw_k volumes
-   against the uniform ones (the largest over the nine sets is the figure of merit),
-   and whether every classified point has the uniform grid's class.
+3. ``refine_workspace`` for each ``levels:finest[:band]`` of ``--configs`` (band
+   default ``DEFAULT_BAND`` when finest > 0): the poses it classified (of which in
+   the band), its CPU and wall time, and the relative error of its sfw and rsfw_k
+   volumes against the uniform ones (the largest over the nine sets is the figure of
+   merit), whether every classified point has the uniform grid's class, and whether
+   it meets issue 11 §7's target (every set within 0.2 % at <= 1/5 of the uniform
+   grid's CPU).
 
 Writes ``adaptive_refinement.json``, ``adaptive_refinement.md`` (the table) and
 ``adaptive_refinement.png`` (error against poses, log-log) into ``--out``, and prints
 the table. Usage::
 
     python3 studies/adaptive_refinement.py [--step 0.02] [--out out/adaptive_refinement]
-        [--configs 2:0 3:0 4:0 5:0 3:1 4:1 5:1]
+        [--configs 2:0 3:0 3:1:0 3:1 3:1:0.05 ...]
 """
 
 from __future__ import annotations
@@ -30,17 +33,37 @@ import numpy as np
 
 from cdpr_ws import io as cdpr_io
 from cdpr_ws import load_robot
-from cdpr_ws.refine import refine_workspace
+from cdpr_ws.refine import DEFAULT_BAND, refine_workspace
 from cdpr_ws.workspace import Grid, compute_workspace
 
 KINDS = ("sfw", "rsfw")
+DEFAULT_CONFIGS = (
+    *("2:0", "3:0", "4:0", "5:0"),
+    *("2:1:0", "3:1:0", "4:1:0", "5:1:0"),
+    *("2:1", "3:1", "4:1", "5:1"),
+    *("3:1:0.05", "3:1:0.2", "3:2", "4:2"),
+)
+TARGET_ERROR = 0.002
+"""Issue 11 §7: every set within 0.2 % of the uniform grid's volume ..."""
+TARGET_CPU = 0.2
+"""... at no more than 1/5 of the uniform grid's CPU."""
+
+
+def parse_config(text: str) -> tuple[int, int, float]:
+    """``levels:finest[:band]`` -> (levels, finest, band); band defaults to
+    ``DEFAULT_BAND`` (used only when finest > 0)."""
+    parts = text.split(":")
+    if len(parts) not in (2, 3):
+        raise SystemExit(f"--configs: expected levels:finest[:band], got {text!r}")
+    band = float(parts[2]) if len(parts) == 3 else DEFAULT_BAND
+    return int(parts[0]), int(parts[1]), band
 
 
 def main(argv: list[str] | None = None) -> dict:
     """Run the study; returns the report."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--step", type=float, default=0.02, help="fine grid step [m]")
-    parser.add_argument("--configs", nargs="+", default=["2:0", "3:0", "4:0", "5:0", "3:1", "4:1"])
+    parser.add_argument("--configs", nargs="+", default=list(DEFAULT_CONFIGS))
     parser.add_argument(
         "--uniform-steps",
         nargs="*",
@@ -82,9 +105,9 @@ def main(argv: list[str] | None = None) -> dict:
         )
     rows = []
     for cfg in args.configs:
-        levels, finest = (int(v) for v in cfg.split(":"))
+        levels, finest, band = parse_config(cfg)
         w0, c0 = time.perf_counter(), time.process_time()
-        ref = refine_workspace(robot, grid, KINDS, levels=levels, finest=finest)
+        ref = refine_workspace(robot, grid, KINDS, levels=levels, finest=finest, band=band)
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
         ev = ref.evaluated
         errors = {k: ref.volume(k) / uni.volume(k) - 1.0 for k in uni.kinds}
@@ -92,8 +115,10 @@ def main(argv: list[str] | None = None) -> dict:
             {
                 "levels": levels,
                 "finest": finest,
+                "band": band if finest else None,
                 "coarse_step_m": args.step * 2**levels,
                 "evaluated_poses": ref.evaluated_points,
+                "band_poses": sum(st.band_points for st in ref.stats),
                 "pose_fraction": ref.evaluated_points / grid.n_points,
                 "wall_s": wall,
                 "cpu_s": cpu,
@@ -105,6 +130,9 @@ def main(argv: list[str] | None = None) -> dict:
                     np.array_equal(ref.result.masks[k][ev], uni.masks[k][ev]) for k in uni.kinds
                 ),
             }
+        )
+        rows[-1]["meets_target"] = bool(
+            rows[-1]["max_abs_rel_error"] <= TARGET_ERROR and rows[-1]["cpu_fraction"] <= TARGET_CPU
         )
         print(_row(rows[-1]), flush=True)
     report = {
@@ -127,18 +155,21 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 HEADER = (
-    "| levels | finest | coarse step [m] | poses classified | of uniform | CPU [s] | CPU / uniform "
-    "| max abs volume error (sfw, rsfw_1..8) | sfw error | classified points agree |\n"
-    "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"
+    "| levels | finest | band | coarse step [m] | poses classified | in the band | of uniform "
+    "| CPU [s] | CPU / uniform | max abs volume error (sfw, rsfw_1..8) | sfw error "
+    "| classified points agree | target met |\n"
+    "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"
 )
 
 
 def _row(r: dict) -> str:
+    band = "-" if r["band"] is None else f"{r['band']:g}"
     return (
-        f"| {r['levels']} | {r['finest']} | {r['coarse_step_m']:.2f} | "
-        f"{r['evaluated_poses']:,} | {100 * r['pose_fraction']:.1f} % | {r['cpu_s']:.1f} | "
-        f"{r['cpu_fraction']:.3f} | {100 * r['max_abs_rel_error']:.3f} % | "
-        f"{100 * r['sfw_rel_error']:+.3f} % | {'yes' if r['classified_points_agree'] else 'NO'} |"
+        f"| {r['levels']} | {r['finest']} | {band} | {r['coarse_step_m']:.2f} | "
+        f"{r['evaluated_poses']:,} | {r['band_poses']:,} | {100 * r['pose_fraction']:.1f} % | "
+        f"{r['cpu_s']:.2f} | {r['cpu_fraction']:.3f} | {100 * r['max_abs_rel_error']:.3f} % | "
+        f"{100 * r['sfw_rel_error']:+.3f} % | {'yes' if r['classified_points_agree'] else 'NO'} "
+        f"| {'yes' if r['meets_target'] else 'no'} |"
     )
 
 
@@ -150,6 +181,8 @@ def format_table(r: dict) -> str:
         f"{u['wall_s']:.1f} s wall, {u['cpu_s']:.1f} s CPU (sfw + rsfw_1..8, no margins); "
         f"load average {r['load_average_start'][0]:.1f} at start, "
         f"{r['load_average_end'][0]:.1f} at end",
+        "",
+        "Target met: max abs volume error <= 0.2 % and CPU / uniform <= 0.2.",
         "",
         HEADER,
     ]
@@ -180,20 +213,28 @@ def plot(r: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
-    for finest, marker in ((0, "o"), (1, "s")):
-        rows = [row for row in r["adaptive"] if row["finest"] == finest]
+    groups = (
+        ("finest level 0", "o", lambda row: row["finest"] == 0),
+        ("finest level > 0, band 0", "s", lambda row: row["finest"] > 0 and row["band"] == 0),
+        ("finest level > 0, band > 0", "D", lambda row: row["finest"] > 0 and row["band"] != 0),
+    )
+    for name, marker, keep in groups:
+        rows = [row for row in r["adaptive"] if keep(row)]
         if not rows:
             continue
         x = [row["evaluated_poses"] for row in rows]
         y = [max(row["max_abs_rel_error"], 1e-7) * 100 for row in rows]
-        ax.loglog(x, y, marker=marker, linestyle="none", label=f"adaptive, finest level {finest}")
+        ax.loglog(x, y, marker=marker, linestyle="none", label=f"adaptive, {name}")
         for q, (row, xi, yi) in enumerate(zip(rows, x, y, strict=True)):
+            label = f"{row['levels']}:{row['finest']}"
+            if row["finest"] and row["band"]:
+                label += f":{row['band']:g}"
             ax.annotate(
-                f"L={row['levels']}",
+                label,
                 (xi, yi),
                 textcoords="offset points",
                 xytext=(5, 5 - 11 * (q % 2)),
-                fontsize=8,
+                fontsize=7,
             )
     c = r.get("coarser_uniform", [])
     if c:
