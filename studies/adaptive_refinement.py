@@ -14,8 +14,8 @@ On CRAFT's default box at ``--step`` (default 0.02 m, 5.4 million points), in on
    grid's CPU).
 
 Writes ``adaptive_refinement.json``, ``adaptive_refinement.md`` (the table) and
-``adaptive_refinement.png`` (error against poses, log-log) into ``--out``, and prints
-the table. Usage::
+``adaptive_refinement.png`` (error against poses and against CPU, log-log) into
+``--out``, and prints the table. Usage::
 
     python3 studies/adaptive_refinement.py [--step 0.02] [--out out/adaptive_refinement]
         [--configs 2:0 3:0 3:1:0 3:1 3:1:0.05 ...]
@@ -206,66 +206,78 @@ def format_table(r: dict) -> str:
 
 
 def plot(r: dict, path: Path) -> None:
-    """Volume error against classified poses, one marker per configuration."""
+    """Volume error against classified poses (left) and against CPU / uniform (right),
+    one marker per configuration."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
-    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    fig, axes = plt.subplots(1, 2, figsize=(12.0, 4.8), sharey=True)
     groups = (
         ("finest level 0", "o", lambda row: row["finest"] == 0),
         ("finest level > 0, band 0", "s", lambda row: row["finest"] > 0 and row["band"] == 0),
         ("finest level > 0, band > 0", "D", lambda row: row["finest"] > 0 and row["band"] != 0),
     )
-    for name, marker, keep in groups:
-        rows = [row for row in r["adaptive"] if keep(row)]
-        if not rows:
-            continue
-        x = [row["evaluated_poses"] for row in rows]
-        y = [max(row["max_abs_rel_error"], 1e-7) * 100 for row in rows]
-        ax.loglog(x, y, marker=marker, linestyle="none", label=f"adaptive, {name}")
-        for q, (row, xi, yi) in enumerate(zip(rows, x, y, strict=True)):
-            label = f"{row['levels']}:{row['finest']}"
-            if row["finest"] and row["band"]:
-                label += f":{row['band']:g}"
-            ax.annotate(
-                label,
-                (xi, yi),
-                textcoords="offset points",
-                xytext=(5, 5 - 11 * (q % 2)),
-                fontsize=7,
+    for ax, key, coarse_key in (
+        (axes[0], "evaluated_poses", "poses"),
+        (axes[1], "cpu_fraction", "cpu_fraction"),
+    ):
+        for name, marker, keep in groups:
+            rows = [row for row in r["adaptive"] if keep(row)]
+            if not rows:
+                continue
+            x = [row[key] for row in rows]
+            y = [max(row["max_abs_rel_error"], 1e-7) * 100 for row in rows]
+            ax.loglog(x, y, marker=marker, linestyle="none", label=f"adaptive, {name}")
+            for q, (row, xi, yi) in enumerate(zip(rows, x, y, strict=True)):
+                label = f"{row['levels']}:{row['finest']}"
+                if row["finest"] and row["band"]:
+                    label += f":{row['band']:g}"
+                ax.annotate(
+                    label,
+                    (xi, yi),
+                    textcoords="offset points",
+                    xytext=(5, 5 - 11 * (q % 2)),
+                    fontsize=7,
+                )
+        c = r.get("coarser_uniform", [])
+        if c:
+            ax.loglog(
+                [row[coarse_key] for row in c],
+                [row["max_abs_rel_error"] * 100 for row in c],
+                marker="^",
+                color="black",
+                label="uniform, coarser step",
             )
-    c = r.get("coarser_uniform", [])
-    if c:
-        ax.loglog(
-            [row["poses"] for row in c],
-            [row["max_abs_rel_error"] * 100 for row in c],
-            marker="^",
-            color="black",
-            label="uniform, coarser step",
-        )
-        for row in c:
-            ax.annotate(
-                f"{row['step_m']:g} m",
-                (row["poses"], row["max_abs_rel_error"] * 100),
-                textcoords="offset points",
-                xytext=(5, 3),
-                fontsize=8,
-            )
-    ax.axhline(0.2, color="grey", linestyle="--", label="0.2 % target")
-    ax.axvline(r["uniform"]["poses"] / 5, color="grey", linestyle=":", label="1/5 of uniform")
-    ax.set_xlabel("poses classified")
-    ax.set_ylabel("max |volume error|, sfw and rsfw_1..8 [%]")
-    ax.set_title(
+            for row in c:
+                ax.annotate(
+                    f"{row['step_m']:g} m",
+                    (row[coarse_key], row["max_abs_rel_error"] * 100),
+                    textcoords="offset points",
+                    xytext=(5, 3),
+                    fontsize=8,
+                )
+        ax.axhline(100 * TARGET_ERROR, color="grey", linestyle="--", label="0.2 % target")
+    axes[0].axvline(r["uniform"]["poses"] / 5, color="grey", linestyle=":", label="1/5 of uniform")
+    axes[1].axvline(TARGET_CPU, color="grey", linestyle=":", label="1/5 of uniform")
+    axes[0].set_xlabel("poses classified")
+    axes[1].set_xlabel("CPU / uniform grid's CPU (same run)")
+    axes[1].xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    axes[1].set_xticks(
+        [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0], ["0.01", "0.02", "0.05", "0.1", "0.2", "0.5", "1"]
+    )
+    axes[0].set_ylabel("max |volume error|, sfw and rsfw_1..8 [%]")
+    fig.suptitle(
         f"CRAFT, against the uniform {r['grid']['step']} m grid ({r['uniform']['poses']:,} "
-        "poses; 0 plotted as 1e-5 %)",
+        "poses; 0 plotted as 1e-5 %); labels levels:finest[:band]",
         fontsize=10,
     )
-    ax.legend(fontsize=8)
+    axes[0].legend(fontsize=8)
     fig.tight_layout()
     with cdpr_io.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120)
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
 
 
