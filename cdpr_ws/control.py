@@ -102,10 +102,10 @@ ISOLATION_RULES = ("wrench", "residual")
 """``ControllerConfig.isolation``: how a release picks the collided cable k: ``wrench``
 (the cable through whose anchor the residual wrench passes, docs/control.md#isolation)
 or ``residual`` (the largest low-passed tension residual, the rule before)."""
-YIELD_HEADROOM = 5.0
+YIELD_HEADROOM = 8.0
 """A controlled stop's yield tension is at most t_max - this [N]: the yielding acts on
-the measured tension, 2 ms late on the realistic plant, and the tension overshoots it
-by a few newtons."""
+the measured tension, 2 ms late on the realistic plant, and a fast-rising push overshoots
+the yield tension by a few newtons (5.7 N seen in the campaign)."""
 YIELD_TIME = 0.015
 """Time constant of a controlled stop's yielding [s]: the tension over the yield tension
 is paid out as length over this time (ControllerConfig.stop_yield_margin); 10 ms
@@ -208,10 +208,11 @@ class ControllerConfig:
             measured tension exceeds its yield tension is paid out (it yields): the
             tension distribution's + stop_yield_margin [N], at most t_max -
             ``YIELD_HEADROOM``, and for a cable the detector flagged, the tension it was
-            flagged at (at most its admissible tension). So a hand pushing on a cable,
-            or the platform springing back or landing when the hand lets go, does not
-            take a tension past t_max (docs/control.md#stops; math.inf: no yielding
-            but the flagged cables' and below t_max - ``YIELD_HEADROOM``).
+            flagged at (at most its admissible tension and the distribution's +
+            stop_yield_margin, at least + stop_yield_margin / 2). So a hand pushing on
+            a cable, or the platform springing back or landing when the hand lets go,
+            does not take a tension past t_max (docs/control.md#yield; math.inf: a
+            cable yields only above t_max - ``YIELD_HEADROOM``).
         stop_yield_length: a cable yields by at most this length [m] (a hand that
             keeps pushing then meets a held cable, as with the brakes).
         stop_hold: the drives hold the stopped platform at least this long after it has
@@ -1396,10 +1397,12 @@ class Controller:
 
     def _enter_stop(self, fault: str, reason: str, t: Any, tau_measured: Any = None) -> None:
         """Latch the stop mode; a collision or SFW stop (not during a release, whose
-        motion is paused already) is a controlled stop. Its yield tensions: t_max -
-        ``stop_yield_margin``, and for a cable flagged by the detector the tension it
-        was measured at when flagged (not below the tension distribution's): a flagged
-        cable pulls no harder than it did at the detection, it gives way to the hand."""
+        motion is paused already) is a controlled stop. A cable flagged by the detector
+        gets its own yield tension: the tension it was measured at when flagged, within
+        [tau_ff + margin / 2, min(tau_ff + margin, tau_adm(tau_ff))] (margin:
+        ``stop_yield_margin``): a flagged cable pulls no harder than it did at the
+        detection, it gives way to the hand. The others' are set every period
+        (:meth:`_stopping_step`)."""
         self._mode = "stop"
         self._fault = fault
         self._reason = reason
@@ -1426,13 +1429,14 @@ class Controller:
             y = np.full(self.m, math.inf)
             if fault == "collision" and flags.any() and _plain(tau_measured, self.m):
                 ff = np.nan_to_num(last.tau_ff if last is not None else self.t_min, nan=0.0)
-                floor = ff + 0.5 * self.config.stop_yield_margin
-                at = np.maximum(tau_measured, floor)
+                margin = self.config.stop_yield_margin
+                floor = ff + 0.5 * margin
+                at = np.maximum(np.minimum(tau_measured, ff + margin), floor)
                 adm = getattr(self.detector, "threshold_at", None)  # a user's may have none
                 if adm is not None:
                     try:
                         adm = np.asarray(adm(ff), dtype=float).reshape(-1)
-                        at = np.maximum(np.minimum(tau_measured, adm), floor)
+                        at = np.maximum(np.minimum(at, adm), floor)
                     except Exception:  # step() never raises: the measured tension then
                         pass
                 y = np.where(flags, at, y)

@@ -73,29 +73,37 @@ def test_an_overloaded_cable_is_paid_out_at_the_documented_rate(craft):
     assert not s1.brake
 
 
-def test_a_flagged_cable_yields_from_the_tension_it_was_flagged_at(craft):
-    # flagged at 20 N above the distribution (no admissible-tension table on the stub
-    # detector): it yields above that, not below; an unflagged cable at the same excess
-    # over its distribution holds while decelerating
-    ctrl = Controller(craft, Hold(home_pose(craft)), ControllerConfig(), detector=_Flag(2, 0.01))
+@pytest.mark.parametrize(
+    ("flagged_at", "yields_at"),
+    [(12.0, 12.0), (20.0, 15.0), (3.0, 7.5)],  # within, capped at +margin, floored at half
+)
+def test_a_flagged_cable_yields_from_the_tension_it_was_flagged_at(craft, flagged_at, yields_at):
+    """A flagged cable's yield tension: the tension it was flagged at, within [tau_ff +
+    margin / 2, tau_ff + margin] (no admissible-tension table on the stub detector).
+    It yields above that, not below; an unflagged cable at the same excess over its
+    distribution holds while decelerating (its yield tension: t_max - YIELD_HEADROOM)."""
+    cfg = ControllerConfig()
+    assert cfg.stop_yield_margin == 15.0
+    ctrl = Controller(craft, Hold(home_pose(craft)), cfg, detector=_Flag(2, 0.01))
     q = ctrl.initial_angles()
     tau = solve_tensions(craft, home_pose(craft)).tau[0]
     dt = ctrl.config.dt
     ctrl.step(0.0, q, np.zeros(8), tau)
     at = tau.copy()
-    at[1] += 20.0
-    ctrl.step(0.01, q, np.zeros(8), at)  # the stop, with cable 2 measured at tau + 20
+    at[1] += flagged_at
+    ctrl.step(0.01, q, np.zeros(8), at)  # the stop, with cable 2 measured at tau + x
     below = tau.copy()
-    below[1] += 19.0
-    below[5] += 21.0  # cable 6: not flagged, far below t_max - YIELD_HEADROOM
+    below[1] += yields_at - 1.0
+    below[5] += yields_at + 1.0  # cable 6: not flagged, far below t_max - YIELD_HEADROOM
     _, s0 = ctrl.step(0.01 + dt, q, np.zeros(8), below)
     _, s1 = ctrl.step(0.01 + 2 * dt, q, np.zeros(8), below)
     np.testing.assert_allclose(s1.q_d - s0.q_d, 0.0, atol=1e-12)
     above = tau.copy()
-    above[1] += 21.0
+    above[1] += yields_at + 1.0
     _, s2 = ctrl.step(0.01 + 3 * dt, q, np.zeros(8), above)
     _, s3 = ctrl.step(0.01 + 4 * dt, q, np.zeros(8), above)
-    assert (s3.q_d - s2.q_d)[1] == pytest.approx(-dt * _stiffness_rate(ctrl, q, 1, 1.0), rel=1e-9)
+    rate = _stiffness_rate(ctrl, q, 1, 1.0)
+    assert (s3.q_d - s2.q_d)[1] == pytest.approx(-dt * rate, rel=1e-9)
 
 
 @settings(max_examples=25, deadline=None)
