@@ -110,10 +110,13 @@ YIELD_TIME = 0.015
 """Time constant of a controlled stop's yielding [s]: the tension over the yield tension
 is paid out as length over this time (ControllerConfig.stop_yield_margin); 10 ms
 oscillated with the realistic plant's 2 ms sensor delay and stiffer cables."""
+YIELD_HYSTERESIS = 2.0
+"""A yielded cable is wound back once measured this much below its yield tension [N]."""
 WIND_BACK_TIME = 1.0
 """A controlled stop winds a yielded cable back to its path with this time constant [s]
-once its tension is 2 N below its yield tension (ControllerConfig.stop_yield_margin) and
-above half the tension distribution's (a slack cable wound in would snap taut later)."""
+once its tension is YIELD_HYSTERESIS below its yield tension
+(ControllerConfig.stop_yield_margin) and above half the tension distribution's (a slack
+cable wound in would snap taut later)."""
 WIND_BACK_SPEED = 0.01
 """... plus this speed [m/s], so the last millimetres do not take an exponential tail
 (100 mm are wound back in WIND_BACK_TIME ln(1 + 0.1 / (WIND_BACK_SPEED WIND_BACK_TIME))
@@ -220,7 +223,8 @@ class ControllerConfig:
         stop_brake_timeout: ... and then once every cable is wound back (no cable paid
             out by more than 1 mm), no tension above the yield tension, and the
             tensions have settled (``settle_tolerance`` for ``settle_time``), or at the
-            latest this long after the stop [s] (math.inf: never without settling).
+            latest this long after the motion came to rest [s] (math.inf: never
+            without settling).
         elastic_compensation: desired angles include the cable stretch at tau_ff.
         drum_to_exit: drum-to-exit-pulley cable length l_d [m] (see DEFAULT_DRUM_TO_EXIT).
         friction_band: Coulomb compensation uses clip(q'/band, -1, 1) [rad/s].
@@ -325,11 +329,17 @@ class ControllerConfig:
             if not math.isfinite(v) or v < 0:
                 raise InputError(f"controller {name}: must be >= 0 s, got {v!r}")
             object.__setattr__(self, name, v)
-        for name in ("stop_yield_margin", "stop_brake_timeout"):  # inf allowed: off
-            v = float(getattr(self, name))
-            if math.isnan(v) or v < 0:
-                raise InputError(f"controller {name}: must be >= 0 (inf: off), got {v!r}")
-            object.__setattr__(self, name, v)
+        v = float(self.stop_brake_timeout)  # inf allowed: off
+        if math.isnan(v) or v < 0:
+            raise InputError(f"controller stop_brake_timeout: must be >= 0 s (inf: off), got {v!r}")
+        object.__setattr__(self, "stop_brake_timeout", v)
+        v = float(self.stop_yield_margin)  # its half must exceed the wind-back hysteresis
+        if math.isnan(v) or v <= 2.0 * YIELD_HYSTERESIS:
+            raise InputError(
+                f"controller stop_yield_margin: must be > {2.0 * YIELD_HYSTERESIS:g} N (inf: "
+                f"yield near t_max only), got {v!r}"
+            )
+        object.__setattr__(self, "stop_yield_margin", v)
         if self.reaction not in REACTIONS:
             raise UnknownNameError("reaction", str(self.reaction), REACTIONS)
         if self.release_mode not in RELEASE_MODES:
@@ -1324,7 +1334,8 @@ class Controller:
         self._pay = np.zeros(m)  # drum angle paid out by the stop's yielding [rad]
         self._hold_n = 0  # periods of the stop's hold at rest settled for the brakes
         self._y = self.t_max.copy()  # the stop's yield tensions [N]
-        self._y_flagged = np.full(m, math.inf)  # ... of the flagged cables [N]
+        self._y_flagged = np.full(m, math.inf)  # ... offsets over tau_ff, flagged cables
+        self._implausible_n = np.zeros(m)  # implausible readings in a row, in a stop
         self._last_ff = self.t_max.copy()  # the stop's tension distribution [N]
         self._tau_env = self.t_max.copy()  # max of tau_ff since the release started
         self._residual = np.zeros(m)  # low-passed tau_m - tau_ff (cable isolation)
@@ -1424,29 +1435,47 @@ class Controller:
             self._brake_t = float(t) + decel
             self._pay[:] = 0.0
             self._hold_n = 0
-            flags = self._detected
-            last = self._last
-            y = np.full(self.m, math.inf)
-            if fault == "collision" and flags.any() and _plain(tau_measured, self.m):
-                ff = np.nan_to_num(last.tau_ff if last is not None else self.t_min, nan=0.0)
-                margin = self.config.stop_yield_margin
-                floor = ff + 0.5 * margin
-                at = np.maximum(np.minimum(tau_measured, ff + margin), floor)
-                adm = getattr(self.detector, "threshold_at", None)  # a user's may have none
-                if adm is not None:
-                    try:
-                        adm = np.asarray(adm(ff), dtype=float).reshape(-1)
-                        at = np.maximum(np.minimum(at, adm), floor)
-                    except Exception:  # step() never raises: the measured tension then
-                        pass
-                y = np.where(flags, at, y)
-            self._y_flagged = y
-            self._y = np.minimum(y, self.t_max - YIELD_HEADROOM)
+            self._y_flagged = self._flagged_offsets(fault, tau_measured)
+            self._y = self.t_max - YIELD_HEADROOM
+            self._implausible_n = np.zeros(self.m)
+            self._last_ff = np.full(self.m, np.nan) if self._last is None else self._last.tau_ff
             self._start_settling()
             if float(np.max(np.abs(xd))) > 1e-9:
                 self._reason += f"; controlled stop over {decel:g} s"
             else:
                 self._reason += "; controlled stop (at rest)"
+
+    def _flagged_offsets(self, fault: str, tau_measured: Any) -> np.ndarray:
+        """(m,) yield offsets over tau_ff [N] of the cables the detector flagged (inf
+        elsewhere): the tension a cable was measured at when flagged, within [tau_ff +
+        margin / 2, min(tau_ff + margin, tau_adm(tau_ff))] (margin:
+        ``stop_yield_margin``), less tau_ff. A flagged cable pulls no harder than it did
+        at the detection, it gives way to the hand; the offset follows the tension
+        distribution along the deceleration."""
+        off = np.full(self.m, math.inf)
+        flags = self._detected
+        last = self._last
+        if fault != "collision" or not flags.any() or last is None:
+            return off
+        try:
+            tm = np.asarray(tau_measured, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            return off
+        ff = np.nan_to_num(last.tau_ff, nan=0.0, posinf=0.0, neginf=0.0)
+        if tm.shape != ff.shape or not np.isfinite(tm).all():
+            return off
+        margin = self.config.stop_yield_margin
+        at = np.minimum(tm, ff + margin)
+        adm = getattr(self.detector, "threshold_at", None)  # a user's may have none
+        if adm is not None:
+            try:
+                a = np.asarray(adm(ff), dtype=float).reshape(-1)
+                if a.shape == ff.shape:
+                    at = np.fmin(at, a)  # NaN in the table: the measured tension
+            except Exception:  # step() never raises: the measured tension then
+                pass
+        at = np.maximum(at, ff + 0.5 * margin)
+        return np.where(flags, at - ff, off)
 
     def _stop_time(self, speed: Any) -> Any:
         """Deceleration time [s] of a controlled stop at desired speed(s) [m/s]."""
@@ -1458,9 +1487,9 @@ class Controller:
     ) -> tuple[np.ndarray, ControlStatus]:
         """One period of a controlled stop: the trajectory slowed to rest along its path
         (:meth:`_desired`), the tension distribution with the nominal bounds and the law
-        (no detector: the integrators run on every cable); the encoder check stays on.
-        The drives stay on: a cable measured above its yield tension t_max -
-        ``stop_yield_margin`` is paid out (:meth:`_yield`) and wound back once below it.
+        (no detector); the encoder and tension-plausibility checks stay on. The drives
+        stay on: a cable measured above its yield tension (:meth:`_yield_tensions`) is
+        paid out (:meth:`_yield`), its integrator frozen, and wound back once below it.
         The brakes go on after ``stop_hold`` at rest, once the platform has settled
         (:meth:`_may_brake`). A fault raises :class:`_Stop` (then: brake)."""
         cfg = self.config
@@ -1468,9 +1497,17 @@ class Controller:
         q_dot = self._vector(q_dot, "drum rate q_dot", "input")
         tm = self._vector(tau_measured, "tension", "sensor")
         lo, hi = self.tension_range
-        if tm.min() < lo or tm.max() > hi:
-            i = int(np.argmax(np.maximum(lo - tm, tm - hi)))
-            raise _Stop("sensor", f"implausible tension on cable {i + 1}: {tm[i]:.3g} N")
+        bad = (tm < lo) | (tm > hi)
+        self._implausible_n = np.where(bad, self._implausible_n + 1, 0)
+        n_bad = cfg.implausible_samples
+        if n_bad and self._implausible_n.max() >= n_bad:
+            i = int(np.argmax(self._implausible_n))
+            raise _Stop(
+                "sensor",
+                f"implausible tension on cable {i + 1}: {tm[i]:.3g} N for {n_bad} samples",
+            )
+        # an implausible reading (not yet a fault) is not acted on: the distribution's
+        tm = np.where(bad, np.nan_to_num(self._last_ff, nan=0.0, posinf=0.0), tm)
         qp, qdp = self._previous(t, q, q_dot)
         enc = np.abs(q - qp - 0.5 * cfg.dt * (q_dot + qdp))
         if enc.max() > cfg.encoder_tolerance:
@@ -1488,20 +1525,22 @@ class Controller:
         if not res.found or not math.isfinite(res.tau.sum()):
             raise _Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
         self._last_ff = res.tau
-        # decelerating, the path's dynamics load the cables beyond the (static) tension
-        # distribution: the cables not flagged yield only near t_max until at rest
-        y = self.t_max - YIELD_HEADROOM
-        if t >= self._brake_t:
-            y = np.minimum(res.tau + cfg.stop_yield_margin, y)
-        self._y = np.minimum(y, self._y_flagged)
+        self._y = self._yield_tensions(res.tau, t >= self._brake_t)
         rate = self._yield(tm, q)
         # the law tracks q_d - pay: e = q_d - (q + pay), e' = q_d' - (q' + pay'); the
-        # integrators are frozen on a yielding or slack cable (anti-windup: a wound-up
-        # integral winds the cable in hard once the hand lets go)
-        gate = ((rate <= 0.0) & (tm > cfg.slack_tension)).astype(float)
+        # integrators are frozen on a cable above its yield tension or slack
+        # (anti-windup: a wound-up integral winds the cable in hard once the hand lets
+        # go), also once its paid-out length is at stop_yield_length
+        gate = ((tm <= self._y) & (tm > cfg.slack_tension)).astype(float)
         torque, q_d, e, self._ie = self._law(
             x, xd, xdd, res.tau, q + self._pay, q_dot + rate, self._ie, self._ones, gate
         )[:4]
+        if rate.any():  # the law's friction compensation took q' + pay': from q' again
+            torque = np.clip(
+                torque + self._friction(q_dot) - self._friction(q_dot + rate),
+                -self.torque_limit,
+                self.torque_limit,
+            )
         if not math.isfinite(torque.sum()):
             raise _Stop("internal", f"non-finite torque at t = {t:.3f} s")
         status = ControlStatus(
@@ -1523,12 +1562,32 @@ class Controller:
         self._last = status
         return torque, status
 
+    def _friction(self, q_dot: np.ndarray) -> np.ndarray:
+        """The law's friction compensation at drum rates q_dot [N m] (weight 1)."""
+        d = self.robot.drive
+        sgn = np.clip(q_dot / self.config.friction_band, -1.0, 1.0)
+        return d.coulomb_friction * sgn + d.viscous_friction * q_dot
+
+    def _yield_tensions(self, tau_ff: np.ndarray, at_rest: bool) -> np.ndarray:
+        """This period's yield tensions [N]: t_max - ``YIELD_HEADROOM`` while
+        decelerating (the path's dynamics load the cables beyond the static
+        distribution), and at rest also at most tau_ff + ``stop_yield_margin``; never
+        below min(tau_ff + margin / 2, t_max), so a cable that the distribution itself
+        loads near t_max does not yield at its normal load; a flagged cable's
+        (:meth:`_enter_stop`): tau_ff + its offset at the detection."""
+        margin = self.config.stop_yield_margin
+        y = self.t_max - YIELD_HEADROOM
+        if at_rest:
+            y = np.minimum(tau_ff + margin, y)
+        y = np.minimum(y, tau_ff + self._y_flagged)
+        return np.maximum(y, np.minimum(tau_ff + 0.5 * margin, self.t_max))
+
     def _yield(self, tm: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Advance the stop's paid-out drum angle by one period; returns its rate
         [rad/s]. Above its yield tension y (:meth:`_enter_stop`) a cable is paid out at
         (tau_m - y) / (ES / L0) / ``YIELD_TIME`` of length (L0 = L_zero - r_d q, the
         unstretched length: ES / L0 is the cable's stiffness [N/m]), up to
-        ``stop_yield_length`` in all; 2 N below y, and taut (above half its tension
+        ``stop_yield_length`` in all; ``YIELD_HYSTERESIS`` below y, and taut (above half its tension
         distribution's), it is wound back to its path (time constant ``WIND_BACK_TIME``
         plus ``WIND_BACK_SPEED``); never wound in beyond it (pay >= 0)."""
         cfg = self.config
@@ -1538,7 +1597,7 @@ class Controller:
         l0 = np.maximum(w.length_zero - rd * q, 1e-3)
         rate = np.where(over > 0.0, over * l0 / (w.es * rd * YIELD_TIME), 0.0)
         # wound back only while taut: winding in a slack cable snaps it taut later
-        back = (over < -2.0) & (tm > 0.5 * self._last_ff) & (self._pay > 0.0)
+        back = (over < -YIELD_HYSTERESIS) & (tm > 0.5 * self._last_ff) & (self._pay > 0.0)
         rate = np.where(back, -self._pay / WIND_BACK_TIME - WIND_BACK_SPEED / rd, rate)
         pay = np.clip(self._pay + cfg.dt * rate, 0.0, cfg.stop_yield_length / rd)
         rate = (pay - self._pay) / cfg.dt
@@ -1549,9 +1608,10 @@ class Controller:
         """True once the brakes may go on: ``stop_hold`` after the motion came to rest,
         with no cable paid out by more than 1 mm, none above its yield tension, and
         the tensions settled for ``settle_time`` (:meth:`_settled`, on the residuals
-        to the last tension distribution); or ``stop_brake_timeout`` after the stop."""
+        to the last tension distribution); or ``stop_brake_timeout`` after the motion
+        came to rest."""
         cfg = self.config
-        if t - self._stop_t >= cfg.stop_brake_timeout:
+        if t - self._brake_t >= cfg.stop_brake_timeout:  # from the end of the motion
             return True
         last = self._last
         if last is not None and last.mode == "stop":  # the residual to this stop's tau_ff

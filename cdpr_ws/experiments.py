@@ -205,6 +205,7 @@ class BenchConfig:
                     f"bench controller: {', '.join(own)} set by the bench itself (use "
                     f"the BenchConfig field or the experiment)"
                 )
+            ControllerConfig(**self.controller)  # the values: checked now, by name
             object.__setattr__(self, "controller", dict(self.controller))
         if not 0 < self.below_min < self.below_max <= 1.0 <= self.above_min < self.above_max:
             raise InputError(
@@ -514,8 +515,8 @@ class RunOutcome:
             the same over the periods of the stop when no hand touches any cable (a
             hand still pushing loads the cable and the platform itself: that part is
             the hand's, not the stop's) [N]. stop_start_excess: the largest tension
-            minus its t_max at the stop's first period (> 0: over t_max before the stop
-            could act, the detection's delay) [N].
+            minus its t_max over the stop's first :data:`STOP_START_PERIODS` periods
+            (> 0: over t_max before the stop could act, the detection's delay) [N].
         final_tension_released: (release) the released cable's tension at the end of the
             hold phase [N]; release_time: (release) from t_cross_force to the hand force
             back below f_adm [s].
@@ -661,7 +662,8 @@ def _outcome(
             out.stop_tension_excess = float(np.max(res.tau[during] - bench.robot.t_max))
             out.stop_overshoot = _nanmax(err[during])
             first = int(np.flatnonzero(during)[0])
-            out.stop_start_excess = float(np.max(res.tau[first] - bench.robot.t_max))
+            start = res.tau[first : first + STOP_START_PERIODS]
+            out.stop_start_excess = float(np.max(start - bench.robot.t_max))
             every = np.flatnonzero(during)[::10]
             margin = classify_poses(bench.robot, res.pose[every], release_map=False).margin_sfw
             out.stop_sfw_margin = float(np.min(margin))
@@ -843,10 +845,15 @@ def run_one(
     return out
 
 
-IMPACT_AFTER = 0.6
+STOP_START_PERIODS = 5
+"""A stop "starts over t_max" when a tension is over t_max within its first this many
+periods (5 ms: the realistic plant's 2 ms sensor delay and the drum's first response),
+before the stop can act on it."""
+IMPACT_AFTER = 3.0
 """An impact run lasts this long after the impact is over [s]: the platform's spring-back
-when the hand lets go (about 0.1 s to its first peak) and the stop's settling are
-in the record, and so in the stop figures."""
+when the hand lets go (about 0.1 s to its first peak), the stop's wind-back and
+settling, and its brakes (at rest + stop_hold at the earliest) are in the record, and
+so in the stop figures."""
 _CRUSH_KEY = ("circle", "release")
 RELIEF_FRACTION = 0.05
 """A crushed hand is relieved once its force has stayed below this fraction of f_adm
@@ -1140,6 +1147,7 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         },
         "compiled": all(o.compiled for o in outcomes),
         "plant": asdict_plant(bench.config.plant),
+        "controller_overrides": dict(bench.config.controller or {}),
         "outcomes": [o.to_dict() for o in outcomes],
     }
     if bench.config.retreat:

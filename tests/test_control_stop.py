@@ -18,6 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cdpr_ws.control import (
+    TABLE1_GAINS,
     WIND_BACK_SPEED,
     WIND_BACK_TIME,
     YIELD_HEADROOM,
@@ -30,7 +31,7 @@ from cdpr_ws.errors import InputError
 from cdpr_ws.tension import solve_tensions
 from cdpr_ws.trajectory import Hold
 
-from .test_control import _Flag
+from .test_control import _Flag, _reference_torque
 
 
 def _stopped(craft, **cfg):
@@ -137,6 +138,7 @@ def test_config_rejects_bad_stop_fields():
     for name, value in (
         ("stop_yield_margin", -1.0),
         ("stop_yield_margin", math.nan),
+        ("stop_yield_margin", 3.0),  # half of it must exceed the 2 N wind-back hysteresis
         ("stop_yield_length", 0.0),
         ("stop_hold", -0.1),
         ("stop_brake_timeout", -1.0),
@@ -204,3 +206,74 @@ def test_the_spring_back_after_an_impact_stays_below_t_max(craft, seed):
     assert before.stop_reason.startswith("collision") and now.stop_reason.startswith("collision")
     assert before.stop_tension_excess > 1.0  # the negative control: past t_max
     assert now.stop_tension_excess < 0.0 and now.stop_sfw_margin > 0.0
+
+
+def test_a_yielding_cable_tracks_its_paid_out_target_with_its_integrator_frozen(craft):
+    """While cable 5 yields: e = q_d(reported) - q on every cable; cable 5's torque is
+    Eq. 20 (tests/test_control.py's independent one) with the target q_d - pay and its
+    rate, the friction compensation at the measured drum rate, and cable 5's integral
+    frozen while the others' go on."""
+    ctrl, q, tau, t = _stopped(craft)
+    dt = ctrl.config.dt
+    rd = ctrl.winch.drum_radius
+    tm = tau.copy()
+    tm[4] = craft.t_max[4] - YIELD_HEADROOM + 4.0
+    q_meas = q + 1e-4  # an angle error, so the integrals move
+    q_dot = np.full(8, 0.02)
+    pose = home_pose(craft)
+    d = craft.drive
+    band = ctrl.config.friction_band
+
+    def fric(v):
+        return d.coulomb_friction * np.clip(v / band, -1, 1) + d.viscous_friction * v
+
+    for i in range(1, 4):
+        ie_before = ctrl._ie.copy()
+        torque, s = ctrl.step(t + i * dt, q_meas, q_dot, tm)
+        np.testing.assert_allclose(s.e, s.q_d - q_meas, atol=1e-12)
+        assert ctrl._ie[4] == ie_before[4]  # frozen
+        assert np.all(ctrl._ie[:4] != ie_before[:4])
+        rate = _stiffness_rate(ctrl, q_meas, 4, 4.0)
+        pay = i * dt * rate
+        q_in, qd_in = q_meas.copy(), q_dot.copy()
+        q_in[4] += pay
+        qd_in[4] += rate
+        gate_ie = ie_before.copy()
+        ref, _ = _reference_torque(
+            craft, ctrl, pose, np.zeros(6), np.zeros(6), q_in, qd_in, gate_ie, s.tau_ff
+        )
+        # the reference integrates every cable: cable 5's frozen integral differs by
+        # K_i I_m e dt; compare cable 5 with the frozen integral
+        e5 = s.e[4]
+        ref5 = ref[4] - d.motor_inertia[4] * TABLE1_GAINS[2] * e5 * dt
+        ref5 += fric(q_dot[4]) - fric(qd_in[4])
+        assert torque[4] == pytest.approx(
+            np.clip(ref5, -ctrl.torque_limit, ctrl.torque_limit), rel=1e-6, abs=1e-9
+        )
+        assert pay * rd[4] > 0
+
+
+def test_a_distribution_near_t_max_does_not_yield(craft):
+    """At a pose whose tension distribution loads cable 4 to 73.4 N (within
+    YIELD_HEADROOM of t_max = 80 N), a stop with the nominal tensions measured pays out
+    no cable and brakes as soon as it may: a cable yields only above min(tau_ff +
+    margin / 2, t_max), never at its normal load."""
+    pose = np.array([0.5, 2.129316, 2.05, 0.0, 0.0, 0.0])
+    tau = solve_tensions(craft, pose).tau[0]
+    assert craft.t_max[3] - YIELD_HEADROOM < tau.max() < craft.t_max[3]
+    cfg = ControllerConfig()
+    ctrl = Controller(craft, Hold(pose), cfg, detector=_Flag(8, 0.01))
+    q = ctrl.initial_angles()
+    ctrl.step(0.0, q, np.zeros(8), tau)
+    q_d0 = None
+    t, status = 0.01, None
+    while t < 3.0:
+        _, status = ctrl.step(t, q, np.zeros(8), tau)
+        if status.brake:
+            break
+        q_d0 = status.q_d if q_d0 is None else q_d0
+        np.testing.assert_allclose(status.q_d, q_d0, atol=1e-12)  # nothing paid out
+        t = round(t + cfg.dt, 6)
+    assert status.brake and "settled and braked" in status.reason
+    earliest = 0.01 + cfg.stop_decel + cfg.stop_hold
+    assert t <= earliest + cfg.settle_time + 0.01
