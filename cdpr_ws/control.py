@@ -1332,7 +1332,6 @@ class Controller:
         self._brake_t = math.inf  # when the controlled stop's motion comes to rest [s]
         self._stop_t = math.nan  # when the controlled stop began [s]
         self._pay = np.zeros(m)  # drum angle paid out by the stop's yielding [rad]
-        self._hold_n = 0  # periods of the stop's hold at rest settled for the brakes
         self._y = self.t_max.copy()  # the stop's yield tensions [N]
         self._y_flagged = np.full(m, math.inf)  # ... offsets over tau_ff, flagged cables
         self._implausible_n = np.zeros(m)  # implausible readings in a row, in a stop
@@ -1434,7 +1433,6 @@ class Controller:
             self._stop_t = float(t)
             self._brake_t = float(t) + decel
             self._pay[:] = 0.0
-            self._hold_n = 0
             self._y_flagged = self._flagged_offsets(fault, tau_measured)
             self._y = self.t_max - YIELD_HEADROOM
             self._implausible_n = np.zeros(self.m)
@@ -1584,7 +1582,7 @@ class Controller:
 
     def _yield(self, tm: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Advance the stop's paid-out drum angle by one period; returns its rate
-        [rad/s]. Above its yield tension y (:meth:`_enter_stop`) a cable is paid out at
+        [rad/s]. Above its yield tension y (:meth:`_yield_tensions`) a cable is paid out at
         (tau_m - y) / (ES / L0) / ``YIELD_TIME`` of length (L0 = L_zero - r_d q, the
         unstretched length: ES / L0 is the cable's stiffness [N/m]), up to
         ``stop_yield_length`` in all; ``YIELD_HYSTERESIS`` below y, and taut (above half its tension
@@ -1616,16 +1614,14 @@ class Controller:
         last = self._last
         if last is not None and last.mode == "stop":  # the residual to this stop's tau_ff
             self._residual = self._residual + self._iso_gain * (tm - last.tau_ff - self._residual)
+        settled = self._settled()  # the low-passes follow from the stop on
         if t < self._brake_t + cfg.stop_hold:
-            self._settled()  # the low-passes follow from the stop on
-            self._hold_n = 0
             return False
         quiet = float(np.max(self._pay * self.winch.drum_radius)) <= 1e-3 and bool(
             np.all(tm <= self._y)
         )
-        settled = self._settled() and self._settle_n * cfg.dt >= cfg.settle_time - 1e-12
-        self._hold_n = self._hold_n + 1 if quiet and settled else 0
-        return self._hold_n > 0
+        # settled for settle_time itself (not _settled()'s re-arming timeout)
+        return quiet and settled and self._settle_n * cfg.dt >= cfg.settle_time - 1e-12
 
     def _stop_output(self, t: float) -> tuple[np.ndarray, ControlStatus]:
         last = self._last
