@@ -36,6 +36,16 @@ from . import io as cdpr_io
 from .errors import InputError, UnknownNameError
 from .lambda_space import FEAS_TOL, FeasibilityPolygon, polygon_from_decomposition
 from .model import as_poses
+from .plan_table import (
+    PLAN_COLUMNS_DOC,
+    PlanKinematics,
+    plan_columns,
+    plan_comments,
+    plan_kinematics,
+    plan_table,
+    tau_rise_again,
+    tension_limits,
+)
 from .tension import build_problem, clamp_to_bounds, solve_tensions
 
 __all__ = [
@@ -402,15 +412,8 @@ def tension_lipschitz_bound(N: object, cable: int) -> float:
 
 
 # -------------------------------------------------------------------- trajectories
-COLUMNS_DOC = {
-    "t": "time since the collision (release start) [s]",
-    "s": "release profile s(t) [-]",
-    "t_max_k": "upper bound of the released cable k at t [N] (after the partial floor)",
-    "tau_i": "tension of cable i = 1..m [N] (NaN where not found)",
-    "lam_1, lam_2": "null-space coordinates lambda [N], tau = tau_p + N lambda",
-    "found": "1 if a feasible tension distribution exists at t, else 0",
-    "gamma_ff_i": "feed-forward torque r_d,i tau_i of cable i [N m] (only with a drum radius)",
-}
+COLUMNS_DOC = PLAN_COLUMNS_DOC
+"""Every output column with its unit (:data:`cdpr_ws.plan_table.PLAN_COLUMNS_DOC`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -461,6 +464,9 @@ class ReleaseTrajectory:
         uniform: the samples are the grid t_i = i dt only (``uniform=True``), one per
             controller period; else the grid plus the profile's breakpoints and the
             exact release limit. Tensions within FEAS_TOL outside a bound are put on it.
+        lengths: (N, m) cable lengths at the pose [m] (constant: the platform stays).
+        drum_angle: (N, m) drum angles that give ``tau`` [rad], or None without a drive
+            (:func:`cdpr_ws.plan_table.plan_kinematics`).
     """
 
     robot_name: str
@@ -490,6 +496,8 @@ class ReleaseTrajectory:
     release_limit_t: float | None
     first_infeasible_t: float | None
     solve_time: float
+    lengths: np.ndarray
+    drum_angle: np.ndarray | None
     full_release_feasible: bool = False
     uniform: bool = False
 
@@ -596,6 +604,7 @@ class ReleaseTrajectory:
             "first_infeasible_t": self.first_infeasible_t,
             "min_tau_k": self.min_tau_k if math.isfinite(self.min_tau_k) else None,
             "max_step_change": self.max_step_change,
+            "tau_k_rise": self.tau_k_rise,
             "samples": self.samples,
             "robot": self.robot_name,
             "pose": self.pose.tolist(),
@@ -616,21 +625,35 @@ class ReleaseTrajectory:
 
     # ------------------------------------------------------------------ outputs
     def columns(self) -> list[str]:
-        """Column names of the CSV/JSON tables, in order."""
-        m = self.m
-        cols = ["t", "s", "t_max_k"] + [f"tau_{i + 1}" for i in range(m)]
-        cols += ["lam_1", "lam_2", "found"]
-        if self.gamma_ff is not None:
-            cols += [f"gamma_ff_{i + 1}" for i in range(m)]
-        return cols
+        """Column names of the CSV/JSON tables, in order
+        (:func:`cdpr_ws.plan_table.plan_columns`, the same set as a retreat's)."""
+        return plan_columns(self.m, self.gamma_ff is not None)
 
     def table(self) -> np.ndarray:
-        """(N, len(columns())) float table of the columns (found as 0/1)."""
-        parts = [self.t[:, None], self.s[:, None], self.t_max_k[:, None], self.tau, self.lam]
-        parts.append(self.found[:, None].astype(float))
-        if self.gamma_ff is not None:
-            parts.append(self.gamma_ff)
-        return np.hstack(parts)
+        """(N, len(columns())) float table of the columns (found as 0/1); the pose is
+        constant and its rates zero."""
+        n = self.samples
+        still = np.zeros((n, 6))
+        return plan_table(
+            t=self.t,
+            s=self.s,
+            t_max_k=self.t_max_k,
+            tau=self.tau,
+            lam=self.lam,
+            found=self.found,
+            pose=np.broadcast_to(self.pose, (n, 6)),
+            velocity=still,
+            acceleration=still,
+            kin=PlanKinematics(self.lengths, self.gamma_ff, self.drum_angle),
+        )
+
+    @property
+    def tau_k_rise(self) -> float:
+        """How far tau_k climbs back above its lowest value so far before the profile's
+        fall, over t <= rise + hold [N] (0: never; the fall winds the cable back in by
+        design; :func:`cdpr_ws.plan_table.tau_rise_again`)."""
+        keep = self.t <= self.profile.rise + self.profile.hold + 1e-12
+        return tau_rise_again(self.t[keep], self.tau[keep, self.index])[0]
 
     def metadata(self) -> dict[str, Any]:
         """Everything but the table, JSON-ready."""
@@ -648,24 +671,30 @@ class ReleaseTrajectory:
         }
 
     def csv_comments(self) -> list[str]:
-        """The ``#`` lines above the CSV header: what the table is, and its units."""
-        k = self.cable
+        """The ``#`` lines above the CSV header (:func:`cdpr_ws.plan_table.plan_comments`):
+        what the table is, the limits, the target, the sampling, every column's unit."""
         grid = (
-            f"uniform, t_i = i dt (dt = {self.dt:g} s)"
+            f"uniform, t_i = i dt (dt = {self.dt:g} s), one row per controller period"
             if self.uniform
-            else f"t_i = i dt (dt = {self.dt:g} s) plus the profile's breakpoints and the "
-            "exact release limit (not uniform: use --uniform for one row per period)"
+            else f"not uniform: t_i = i dt (dt = {self.dt:g} s) plus the profile's "
+            "breakpoints and the exact release limit (use --uniform for one row per period)"
         )
-        return [
-            "cdpr_ws release trajectory (format cdpr_ws.release/1; docs/release.md)",
-            f"robot: {self.robot_name} (model digest {self.robot_digest})",
-            f"released cable: {k}; pose [x y z roll pitch yaw] [m, rad]: "
-            f"{' '.join(repr(float(v)) for v in self.pose)}",
-            f"profile: {self.profile.name}, rise {self.profile.rise:g} s, hold "
-            f"{self.profile.hold:g} s, fall {self.profile.fall:g} s; outcome: {self.outcome}",
-            f"samples: {grid}",
-            *(f"{name}: {doc}" for name, doc in COLUMNS_DOC.items()),
-        ]
+        p = self.profile
+        return plan_comments(
+            title="cdpr_ws release trajectory (format cdpr_ws.release/1; docs/release.md)",
+            robot_name=self.robot_name,
+            robot_digest=self.robot_digest,
+            cable=self.cable,
+            start_pose=self.pose,
+            target=f"in place (the platform holds its pose); tau_{self.cable} -> "
+            f"t_min,{self.cable} = {self.t_min[self.index]:g} N",
+            sampling=grid,
+            limits=[
+                *tension_limits(self.t_min, self.t_max),
+                f"profile: {p.name}, rise {p.rise:g} s, hold {p.hold:g} s, fall {p.fall:g} s",
+            ],
+            outcome=self.outcome,
+        )
 
     def to_csv(self, path: str | Path) -> Path:
         """Write the table as CSV: ``#`` comment lines (robot, cable, pose, profile,
@@ -891,7 +920,7 @@ def release_trajectory(
         first_bad = float(limit_t)  # infeasible right after the exact limit
     drum = None if robot.drive is None else np.asarray(robot.drive.drum_radius, dtype=float)
     tau = clamp_to_bounds(res.tau, lo, t_max_all)
-    gamma = None if drum is None else tau * drum[None, :]
+    kin = plan_kinematics(robot, np.repeat(x, n, axis=0), tau)
     return ReleaseTrajectory(
         robot_name=robot.name,
         robot_digest=robot.digest(),
@@ -908,7 +937,7 @@ def release_trajectory(
         lam=res.lam,
         found=found,
         residual=res.residual,
-        gamma_ff=gamma,
+        gamma_ff=kin.gamma_ff,
         drum_radius=drum,
         tau_p=tau_p,
         N=nb,
@@ -922,4 +951,6 @@ def release_trajectory(
         solve_time=res.solve_time,
         full_release_feasible=full,
         uniform=bool(uniform),
+        lengths=kin.lengths,
+        drum_angle=kin.drum_angle,
     )

@@ -61,6 +61,16 @@ from .errors import CdprError, InputError
 from .feasibility import decomposed_statics, polygon_margins
 from .lambda_space import FEAS_TOL
 from .model import as_poses, rotation_matrix
+from .plan_table import (
+    PLAN_COLUMNS_DOC,
+    PlanKinematics,
+    plan_columns,
+    plan_comments,
+    plan_kinematics,
+    plan_table,
+    tau_rise_again,
+    tension_limits,
+)
 from .release import ReleaseProfile, make_profile
 from .tension import build_problem, clamp_to_bounds, solve_tensions
 from .workspace import Grid
@@ -340,15 +350,8 @@ def inertial_wrench(robot: Any, rot: np.ndarray, acc: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------- result
-COLUMNS_DOC = {
-    "t": "time since the collision (retreat start) [s]",
-    "x, y, z, roll, pitch, yaw": "platform pose [m, rad]",
-    "s": "release profile s(t) [-]",
-    "t_max_k": "applied upper bound of the released cable k [N]",
-    "tau_i": "tension of cable i = 1..m [N] (NaN where not found)",
-    "lam_1, lam_2": "null-space coordinates lambda [N], tau = tau_p + N lambda",
-    "found": "1 if a feasible tension distribution exists at t, else 0",
-}
+COLUMNS_DOC = PLAN_COLUMNS_DOC
+"""Every output column with its unit: the release's set (:mod:`cdpr_ws.plan_table`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -426,6 +429,7 @@ class RetreatPlan:
     es: float
     tried: int
     plan_time: float
+    kinematics: PlanKinematics
     waypoints: np.ndarray | None = None
 
     @property
@@ -474,32 +478,81 @@ class RetreatPlan:
             "accel_scale": self.accel_scale,
             "samples": self.samples,
             "max_residual": float(np.nanmax(self.residual)) if ok.any() else None,
+            "max_step_change": self.max_step_change,
+            "tau_k_rise": self.tau_k_rise,
             "plan_time": self.plan_time,
             "limits": self.limits.to_dict(),
         }
 
+    @property
+    def max_step_change(self) -> float | None:
+        """Largest change of any tension between consecutive samples [N] (None when no
+        two consecutive samples are found)."""
+        d = np.max(np.abs(np.diff(self.tau, axis=0)), axis=1) if self.samples > 1 else []
+        d = np.asarray(d)[np.isfinite(d)]
+        return float(d.max()) if d.size else None
+
+    @property
+    def tau_k_rise(self) -> float:
+        """How far tau_k climbs back above its lowest value so far along the plan [N]
+        (0: never; a rise presses a caught hand again)."""
+        return tau_rise_again(self.t, self.tau[:, self.index])[0]
+
     def columns(self) -> list[str]:
-        """Column names of the CSV/JSON table."""
-        cols = ["t", "x", "y", "z", "roll", "pitch", "yaw", "s", "t_max_k"]
-        cols += [f"tau_{i + 1}" for i in range(self.m)]
-        return [*cols, "lam_1", "lam_2", "found"]
+        """Column names of the CSV/JSON table: the release's set
+        (:func:`cdpr_ws.plan_table.plan_columns`)."""
+        return plan_columns(self.m, self.kinematics.gamma_ff is not None)
 
     def table(self) -> np.ndarray:
         """(N, len(columns())) float table (found as 0/1)."""
-        parts = [self.t[:, None], self.pose, self.s[:, None], self.t_max_k[:, None]]
-        parts += [self.tau, self.lam, self.found_samples[:, None].astype(float)]
-        return np.hstack(parts)
+        n = self.samples
+        rates = np.zeros((n, 3))
+        return plan_table(
+            t=self.t,
+            s=self.s,
+            t_max_k=self.t_max_k,
+            tau=self.tau,
+            lam=self.lam,
+            found=self.found_samples,
+            pose=self.pose,
+            velocity=np.hstack([self.velocity, rates]),
+            acceleration=np.hstack([self.acceleration, rates]),
+            kin=self.kinematics,
+        )
+
+    def csv_comments(self) -> list[str]:
+        """The ``#`` lines above the CSV header (:func:`cdpr_ws.plan_table.plan_comments`)."""
+        if self.target_pose is None:
+            target = "none reached"
+        elif self.moved:
+            target = (
+                "retreat to [x y z roll pitch yaw] [m, rad] "
+                f"{' '.join(repr(float(v)) for v in self.target_pose)} (in RSFW_{self.cable})"
+            )
+        else:
+            target = "in place (the start is in RSFW_k)"
+        lim = self.limits
+        return plan_comments(
+            title="cdpr_ws retreat plan (format cdpr_ws.retreat/1; docs/release.md)",
+            robot_name=self.robot_name,
+            robot_digest=self.robot_digest,
+            cable=self.cable,
+            start_pose=self.start_pose,
+            target=target,
+            sampling=f"uniform, t_i = i dt (dt = {lim.dt:g} s), one row per controller period",
+            limits=[
+                *tension_limits(self.t_min, self.t_max),
+                f"motion: v_max {lim.v_max:g} m/s, a_max {lim.a_max:g} m/s^2, j_max "
+                f"{lim.j_max:g} m/s^3 (used at {self.accel_scale:g} of a_max and j_max)",
+                f"profile: {self.profile.name}, rise {self.profile.rise:g} s",
+            ],
+            outcome="found" if self.found else f"not found: {self.reason}",
+        )
 
     def to_csv(self, path: str | Path) -> Path:
-        """Header row then one row per sample (shortest round-trip floats). Atomic."""
-        comments = [
-            "cdpr_ws retreat plan (format cdpr_ws.retreat/1; docs/release.md)",
-            f"robot: {self.robot_name} (model digest {self.robot_digest})",
-            f"released cable: {self.cable}; start pose [x y z roll pitch yaw] [m, rad]: "
-            f"{' '.join(repr(float(v)) for v in self.start_pose)}",
-            *(f"{name}: {doc}" for name, doc in COLUMNS_DOC.items()),
-        ]
-        text = cdpr_io.csv_table(self.columns(), self.table(), comments=comments)
+        """``#`` lines (:meth:`csv_comments`), the header row, then one row per sample
+        (shortest round-trip floats). Atomic."""
+        text = cdpr_io.csv_table(self.columns(), self.table(), comments=self.csv_comments())
         return _atomic_write_text(Path(path), text)
 
     def to_json(self, path: str | Path) -> Path:
@@ -824,6 +877,7 @@ def plan_retreat(
         ok = found and bool(fs.all()) and released is not None
         if found and not ok:
             reason = "the sampled plan has an infeasible sample"
+        kin = plan_kinematics(robot, poses, tau)
         return RetreatPlan(
             found=ok,
             reason="" if ok else reason,
@@ -863,6 +917,7 @@ def plan_retreat(
             es=es_v,
             tried=tried,
             plan_time=time.perf_counter() - t_start,
+            kinematics=kin,
             waypoints=None if line is None else _waypoints(line, rpy),
         )
 

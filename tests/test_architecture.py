@@ -51,6 +51,7 @@ LAYERS: dict[str, int] = {
     "polygon": 4,
     "workspace": 4,
     "release": 4,
+    "plan_table": 4,
     "detection": 4,
     "localisation": 4,
     # 5 planning on analyses

@@ -441,7 +441,7 @@ def test_csv_json_npz_round_trip(tmp_path, paper_release):
     assert cols[:3] == ["t", "s", "t_max_k"]
     assert cols[3 : 3 + m] == [f"tau_{i}" for i in range(1, m + 1)]
     assert cols[3 + m : 6 + m] == ["lam_1", "lam_2", "found"]
-    assert cols[6 + m :] == [f"gamma_ff_{i}" for i in range(1, m + 1)]
+    assert cols[-2 * m : -m] == [f"gamma_ff_{i}" for i in range(1, m + 1)]
 
     p = tr.to_csv(tmp_path / "r.csv")
     with p.open() as fh:

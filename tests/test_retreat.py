@@ -7,6 +7,7 @@ limits from finite differences of the sampled trajectory.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -409,10 +410,10 @@ def test_cli_retreat_writes_the_plan_and_its_json(tmp_path, geo):
     assert _in_rsfw_lp(geo, r["target_pose"], 0)
     rows = list(csv.reader(line for line in out.open() if not line.startswith("#")))
     head = rows[0]
-    want = ["t", "x", "y", "z", "roll", "pitch", "yaw", "t_max_k"]
-    assert want + [f"tau_{i}" for i in range(1, 9)] == [
-        h for h in head if h in want or h.startswith("tau_")
-    ]
+    # the release's column set (tests/test_plan_table.py): t, s, t_max_k, tau, ..., pose
+    want = ["t", "t_max_k", *[f"tau_{i}" for i in range(1, 9)]]
+    want += ["x", "y", "z", "roll", "pitch", "yaw"]
+    assert want == [h for h in head if h in want]
     last = rows[-1]
     assert [float(last[head.index(c)]) for c in ("x", "y", "z")] == pytest.approx(
         r["target_pose"][:3], abs=1e-12
@@ -493,7 +494,7 @@ def test_no_target_anywhere_is_found_false(tmp_path):
     assert plan.min_tau_k_start > 0  # a partial release in place is all that is left
 
 
-def test_cli_no_reachable_target_is_exit_2_and_writes_nothing(tmp_path):
+def test_cli_no_reachable_target_is_exit_1_with_its_json_and_writes_nothing(tmp_path):
     heavy = _heavy_craft_file(tmp_path)
     out = tmp_path / "r.json"
     res = _cli(
@@ -513,6 +514,12 @@ def test_cli_no_reachable_target_is_exit_2_and_writes_nothing(tmp_path):
         str(out),
         "--json",
     )
-    assert res.returncode == 2 and res.stdout == ""
+    # "no retreat exists" is a result, like an infeasible in-place release (exit 1),
+    # not bad input (exit 2): a supervisor reads the reason from the JSON
+    assert res.returncode == 1, res.stderr
+    data = json.loads(res.stdout)
+    assert data["found_all"] is False and data["retreat"]["found"] is False
+    assert "no pose of RSFW_1" in data["retreat"]["reason"]
+    assert data["outputs"] == [] and data["min_tau_k"] > 0
     assert "no pose of RSFW_1" in res.stderr and res.stderr.count("\n") == 1
     assert not out.exists()

@@ -2,14 +2,21 @@
 
 Exit codes: 0 when the full release is feasible (every sample, and the exact release
 limit is not crossed); 1 when the release becomes infeasible (cable k cannot reach
-t_min,k at this pose; rerun with ``--partial`` to stop the bound at the smallest
-reachable tension instead); 3 with ``--partial`` when only a partial release is
-possible (every sample feasible, the bound floored above t_min,k: ``outcome``
-"partial", ``found_all`` false, ``released_fraction`` < 1); 2 on bad input.
+t_min,k at this pose: rerun with ``--retreat`` to move into RSFW_k on the way, or with
+``--partial`` to stop the bound at the smallest reachable tension; ``--out`` writes
+nothing then, so no file holds rows without tensions); 3 with ``--partial`` when only a
+partial release is possible (every sample feasible, the bound floored above t_min,k:
+``outcome`` "partial", ``found_all`` false, ``released_fraction`` < 1); 2 on bad input.
 
 With ``--retreat`` (docs/release.md, "Release outside RSFW_k"): 0 when the release is
-reached, in place inside RSFW_k or after a planned retreat; 2 when no retreat target is
-reachable within the SFW (one line naming the reason, nothing written), as on bad input.
+reached, in place inside RSFW_k or after a planned retreat; 1 when no retreat exists
+(``--json`` prints ``found_all`` false and the retreat's ``found`` false and ``reason``;
+one line on stderr names the reason; nothing written), like the in-place release's
+"infeasible"; 2 on bad input.
+
+Warnings on stderr (the plan is still written): a time to release over the ISO/TS 15066
+transient limit of 0.5 s, and a released tension tau_k that rises again before the
+release (a caught hand pressed again).
 """
 
 from __future__ import annotations
@@ -170,7 +177,8 @@ def run(args: argparse.Namespace) -> int:
         robot, np.array(pose), cable, profile, dt, partial=args.partial, uniform=args.uniform
     )
     outputs = []
-    if args.out is not None:
+    writable = traj.found_all or traj.outcome == "partial"
+    if args.out is not None and writable:
         outputs.append(str(traj.save(args.out)))
     if args.plot is not None:
         outputs += _write_plots(traj, args.plot)
@@ -193,14 +201,46 @@ def run(args: argparse.Namespace) -> int:
             + (
                 f"cable {cable} cannot go below {traj.min_tau_k:.4g} N at this pose "
                 f"(the full release to t_min,{cable} = {traj.t_min[cable - 1]:g} N is "
-                "infeasible); use --partial to stop there"
+                "infeasible); use --retreat to move into RSFW_"
+                f"{cable} while releasing, or --partial to stop at that tension"
                 if np.isfinite(traj.min_tau_k)
                 else "the pose is not statically feasible with the nominal bounds"
             ),
             file=sys.stderr,
         )
+        if args.out is not None:
+            print(
+                f"cdpr-ws release: nothing written to {args.out}: the plan has samples "
+                "without feasible tensions",
+                file=sys.stderr,
+            )
         return 1
+    _warn_plan(cable, None, traj.tau_k_rise)
     return 0
+
+
+def _warn_plan(cable: int, time_to_release: float | None, rise: float) -> None:
+    """Warn on stderr about a slow release and about tau_k rising again."""
+    from ..release import ISO_TRANSIENT_LIMIT
+
+    if time_to_release is not None and time_to_release > ISO_TRANSIENT_LIMIT:
+        print(
+            f"cdpr-ws release: warning: cable {cable} is released after "
+            f"{time_to_release:.3f} s, over the {ISO_TRANSIENT_LIMIT:g} s ISO/TS 15066 "
+            "transient limit: a caught hand stays pressed longer than a transient contact",
+            file=sys.stderr,
+        )
+    if rise > RISE_WARN:
+        print(
+            f"cdpr-ws release: warning: tau_{cable} rises again by {rise:.3g} N before the "
+            "release: a caught hand is pressed again",
+            file=sys.stderr,
+        )
+
+
+RISE_WARN = 0.05
+"""A rise of tau_k above its lowest value so far that earns a warning [N]: above the
+tension solver's rounding, below what a hand can feel."""
 
 
 def _print_text(traj, outputs: list[str]) -> None:
@@ -256,7 +296,8 @@ def _print_text(traj, outputs: list[str]) -> None:
 
 def _run_retreat(args, robot, pose, cable, profile, dt) -> int:
     """``--retreat``: exit 0 when the release is reached (in place or after a retreat);
-    2 when no target is reachable (one line, nothing written), as for bad input."""
+    1 when no retreat exists (the JSON with ``found`` false and the reason, or one line
+    on stderr; nothing written)."""
     from ..errors import InputError
     from ..retreat import RetreatLimits, plan_retreat
 
@@ -273,10 +314,25 @@ def _run_retreat(args, robot, pose, cable, profile, dt) -> int:
     }
     limits = RetreatLimits(dt=dt, **given)
     plan = plan_retreat(robot, pose, cable, limits, profile=profile)
-    if not plan.found:
-        raise InputError(f"--retreat: cable {cable}: {plan.reason}")
-    outputs = [] if args.out is None else [str(plan.save(args.out))]
+    outputs = [] if args.out is None or not plan.found else [str(plan.save(args.out))]
     r = plan.summary()
+    if not plan.found:
+        if args.json:
+            print_json(
+                {
+                    "robot": robot.name,
+                    "pose": list(pose),
+                    "cable": cable,
+                    "found_all": False,
+                    "inside_rsfw": False,
+                    "min_tau_k": plan.min_tau_k_start,
+                    "retreat": r,
+                    "outputs": [],
+                }
+            )
+        print(f"cdpr-ws release: no retreat: cable {cable}: {plan.reason}", file=sys.stderr)
+        return 1
+    _warn_plan(cable, plan.time_to_release, plan.tau_k_rise)
     if args.json:
         print_json(
             {
@@ -305,8 +361,14 @@ def _run_retreat(args, robot, pose, cable, profile, dt) -> int:
     half = "-" if plan.time_to_half_f_adm is None else f"{plan.time_to_half_f_adm:.3f} s"
     print(
         f"time to release (tau_{cable} <= t_min + {limits.release_tol:g} N): "
-        f"{plan.time_to_release:.3f} s; hand force under f_adm/2 (tau_{cable} <= "
-        f"{plan.tau_half:.2f} N): {half}; largest tension {r['max_tension']:.2f} N"
+        f"{plan.time_to_release:.3f} s; largest tension {r['max_tension']:.2f} N, largest "
+        f"step {r['max_step_change']:.3g} N"
+    )
+    print(
+        f"hand force under f_adm/2 = {plan.f_adm / 2:.3g} N after {half}: once tau_{cable} "
+        f"<= {plan.tau_half:.2f} N, half the collision threshold tau_adm = "
+        f"{plan.tau_adm:.2f} N at the start (the tension at which a hand on the cable "
+        "feels f_adm; docs/release.md)"
     )
     for p in outputs:
         print(f"wrote {p}")
