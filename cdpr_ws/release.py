@@ -34,6 +34,7 @@ import numpy as np
 
 from . import io as cdpr_io
 from .errors import InputError, UnknownNameError
+from .feasibility import decomposed_statics
 from .lambda_space import FEAS_TOL, FeasibilityPolygon, polygon_from_decomposition
 from .model import as_poses
 from .plan_table import (
@@ -47,6 +48,7 @@ from .plan_table import (
     tension_limits,
 )
 from .tension import build_problem, clamp_to_bounds, solve_tensions
+from .tension.rate import RATE_TOL, TAU_RATE, limit_tension_rate, step_excess
 
 __all__ = [
     "ISO_TRANSIENT_LIMIT",
@@ -467,6 +469,10 @@ class ReleaseTrajectory:
         lengths: (N, m) cable lengths at the pose [m] (constant: the platform stays).
         drum_angle: (N, m) drum angles that give ``tau`` [rad], or None without a drive
             (:func:`cdpr_ws.plan_table.plan_kinematics`).
+        tau_rate: the largest tension rate of any cable the plan keeps [N/s]
+            (:func:`rate_limit_plan`).
+        rate_violation_t: first sample time [s] whose step exceeds ``tau_rate`` because
+            no rate-limited tensions exist there, or None.
     """
 
     robot_name: str
@@ -500,6 +506,8 @@ class ReleaseTrajectory:
     drum_angle: np.ndarray | None
     full_release_feasible: bool = False
     uniform: bool = False
+    tau_rate: float = TAU_RATE
+    rate_violation_t: float | None = None
 
     @property
     def m(self) -> int:
@@ -605,6 +613,8 @@ class ReleaseTrajectory:
             "min_tau_k": self.min_tau_k if math.isfinite(self.min_tau_k) else None,
             "max_step_change": self.max_step_change,
             "tau_k_rise": self.tau_k_rise,
+            "tau_rate": self.tau_rate,
+            "rate_violation_t": self.rate_violation_t,
             "samples": self.samples,
             "robot": self.robot_name,
             "pose": self.pose.tolist(),
@@ -836,6 +846,7 @@ def release_trajectory(
     partial: bool = False,
     t_end: float | None = None,
     uniform: bool = False,
+    tau_rate: float = TAU_RATE,
 ) -> ReleaseTrajectory:
     """Plan the release of ``cable`` at ``pose``: tau(t), lambda(t), found(t).
 
@@ -853,6 +864,9 @@ def release_trajectory(
         partial: floor the released cable's bound at ``min_tau_k`` so that every sample
             stays feasible when the pose is outside RSFW_k (a partial release).
         t_end: last sample time [s], default the profile's duration.
+        uniform: sample on the grid t_i = i dt only.
+        tau_rate: largest rate of any tension [N/s] (default :data:`TAU_RATE`, 2 N per
+            1 ms period): steps above it are smoothed by :func:`rate_limit_plan`.
 
     Returns:
         A :class:`ReleaseTrajectory`. Infeasibility is a result: ``found`` False from
@@ -920,6 +934,18 @@ def release_trajectory(
         first_bad = float(limit_t)  # infeasible right after the exact limit
     drum = None if robot.drive is None else np.asarray(robot.drive.drum_radius, dtype=float)
     tau = clamp_to_bounds(res.tau, lo, t_max_all)
+    tau, lam, residual, violation_t = rate_limit_plan(
+        robot,
+        t,
+        np.repeat(x, n, axis=0),
+        w_used,
+        lo,
+        t_max_all,
+        tau,
+        res.lam,
+        res.residual,
+        tau_rate,
+    )
     kin = plan_kinematics(robot, np.repeat(x, n, axis=0), tau)
     return ReleaseTrajectory(
         robot_name=robot.name,
@@ -934,9 +960,9 @@ def release_trajectory(
         t_max_k=t_max_all[:, k].copy(),
         t_max_k_nominal=nominal,
         tau=tau,
-        lam=res.lam,
+        lam=lam,
         found=found,
-        residual=res.residual,
+        residual=residual,
         gamma_ff=kin.gamma_ff,
         drum_radius=drum,
         tau_p=tau_p,
@@ -953,4 +979,47 @@ def release_trajectory(
         uniform=bool(uniform),
         lengths=kin.lengths,
         drum_angle=kin.drum_angle,
+        tau_rate=float(tau_rate),
+        rate_violation_t=violation_t,
     )
+
+
+def rate_limit_plan(
+    robot: Any,
+    t: np.ndarray,
+    poses: np.ndarray,
+    w_ext: np.ndarray,
+    t_min: np.ndarray,
+    t_max: np.ndarray,
+    tau: np.ndarray,
+    lam: np.ndarray,
+    residual: np.ndarray,
+    tau_rate: float = TAU_RATE,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None]:
+    """A plan's per-sample optimal tensions with every step within ``tau_rate``
+    (:func:`cdpr_ws.tension.rate.limit_tension_rate`, windows of one QP each).
+
+    Args:
+        robot: the robot; t: (N,) sample times [s]; poses: (N, 6) [m, rad];
+        w_ext: (6,) or (N, 6) total external wrench, gravity included [N, N m];
+        t_min, t_max: (m,) or (N, m) bounds [N]; tau, lam, residual: the per-sample
+        optimum (N, m) [N], (N, 2) [N], (N,) [N, N m]; tau_rate [N/s].
+
+    Returns:
+        (tau, lam, residual, violation_t): the inputs where no step exceeds the rate;
+        ``violation_t`` the first time [s] where no rate-limited tensions exist (the
+        optimum is kept there), or None.
+    """
+    if isinstance(tau_rate, bool) or not isinstance(tau_rate, (int, float, np.floating)):
+        raise InputError(f"tau_rate: expected a rate [N/s], got {tau_rate!r}")
+    if not (math.isfinite(tau_rate) and tau_rate > 0.0):
+        raise InputError(f"tau_rate: must be a finite rate > 0 [N/s], got {tau_rate!r}")
+    if not np.any(step_excess(t, tau, tau_rate) > RATE_TOL):
+        return tau, lam, residual, None
+    W, w, tau_p, nb, _ = decomposed_statics(robot, poses, w_ext=w_ext)
+    r = limit_tension_rate(t, tau_p, nb, t_min, t_max, tau, lam, tau_rate)
+    out = clamp_to_bounds(r.tau, t_min, t_max, tol=RATE_TOL)
+    res = residual.copy()
+    ch = r.changed
+    res[ch] = np.linalg.norm(np.einsum("nij,nj->ni", W[ch], out[ch]) + w[ch], axis=1)
+    return out, r.lam, res, None if r.violation is None else float(t[r.violation])

@@ -71,8 +71,9 @@ from .plan_table import (
     tau_rise_again,
     tension_limits,
 )
-from .release import ReleaseProfile, make_profile
+from .release import ReleaseProfile, make_profile, rate_limit_plan
 from .tension import build_problem, clamp_to_bounds, solve_tensions
+from .tension.rate import TAU_RATE
 from .workspace import Grid
 
 __all__ = [
@@ -89,6 +90,9 @@ __all__ = [
 SCHEDULE_EPS = 1e-6
 """Slack [N] added above the smallest reachable tension mu(t) when it sets the bound, so
 the polygon keeps a feasible point despite rounding in the vertex enumeration."""
+
+TAU_RATE_CAP = 1.0e6
+"""Largest accepted tension rate [N/s] (1 kN per 1 ms period: taken as a typo above)."""
 
 LIMIT_CAPS = {"v_max": 5.0, "a_max": 50.0, "j_max": 1.0e4}
 """Largest accepted limits [m/s, m/s^2, m/s^3]: above them a limit is taken as a typo
@@ -134,6 +138,9 @@ class RetreatLimits:
         candidates: feasible targets compared by their release time. Default 4.
         max_tries: nearest targets tried before giving up. Default 64.
         release_tol: tau_k <= t_min,k + release_tol counts as released [N]. Default 1e-6.
+        tau_rate: largest rate of any cable's tension along the plan [N/s]. Default
+            2000 (:data:`cdpr_ws.tension.rate.TAU_RATE`: 2 N per 1 ms period, what a
+            winch's tension loop follows). A plan that cannot keep it is not found.
     """
 
     v_max: float = 0.5
@@ -146,6 +153,7 @@ class RetreatLimits:
     candidates: int = 4
     max_tries: int = 64
     release_tol: float = 1e-6
+    tau_rate: float = TAU_RATE
 
     def __post_init__(self) -> None:
         for name, unit in (("v_max", "m/s"), ("a_max", "m/s^2"), ("j_max", "m/s^3")):
@@ -153,6 +161,9 @@ class RetreatLimits:
                 self, name, _positive(getattr(self, name), name, unit, LIMIT_CAPS[name])
             )
         object.__setattr__(self, "dt", _positive(self.dt, "dt", "s", 0.1))
+        object.__setattr__(
+            self, "tau_rate", _positive(self.tau_rate, "tau_rate", "N/s", TAU_RATE_CAP)
+        )
         object.__setattr__(
             self, "target_step", _positive(self.target_step, "target_step", "m", 1.0)
         )
@@ -190,6 +201,7 @@ class RetreatLimits:
                 "candidates",
                 "max_tries",
                 "release_tol",
+                "tau_rate",
             )
         }
 
@@ -430,6 +442,7 @@ class RetreatPlan:
     tried: int
     plan_time: float
     kinematics: PlanKinematics
+    rate_violation_t: float | None = None
     waypoints: np.ndarray | None = None
 
     @property
@@ -480,6 +493,7 @@ class RetreatPlan:
             "max_residual": float(np.nanmax(self.residual)) if ok.any() else None,
             "max_step_change": self.max_step_change,
             "tau_k_rise": self.tau_k_rise,
+            "rate_violation_t": self.rate_violation_t,
             "plan_time": self.plan_time,
             "limits": self.limits.to_dict(),
         }
@@ -865,6 +879,9 @@ def plan_retreat(
         res = solve_tensions(robot, poses, w, lo, t_max_all, method="polygon", codegen=True)
         fs = res.found.copy()
         tau = clamp_to_bounds(res.tau, lo, t_max_all)
+        tau, lam, residual, violation_t = rate_limit_plan(
+            robot, t, poses, w, lo, t_max_all, tau, res.lam, res.residual, lim.tau_rate
+        )
         tau_k = tau[:, k]
         with np.errstate(invalid="ignore"):
             released = _first_from(t, fs & (tau_k <= lo[k] + lim.release_tol))
@@ -900,9 +917,9 @@ def plan_retreat(
             mu=mu,
             t_max_k=sched,
             tau=tau,
-            lam=res.lam,
+            lam=lam,
             found_samples=fs,
-            residual=res.residual,
+            residual=residual,
             t_min=lo.copy(),
             t_max=hi.copy(),
             min_tau_k_start=mu0,
@@ -918,6 +935,7 @@ def plan_retreat(
             tried=tried,
             plan_time=time.perf_counter() - t_start,
             kinematics=kin,
+            rate_violation_t=violation_t,
             waypoints=None if line is None else _waypoints(line, rpy),
         )
 

@@ -40,6 +40,7 @@ LAYERS: dict[str, int] = {
     "tension.qp": 3,
     "tension.polygon_method": 3,
     "tension.realtime": 3,
+    "tension.rate": 3,
     "feasibility": 3,
     "polygon_kernel": 3,
     "collision": 3,

@@ -263,9 +263,13 @@ def test_a_tiny_rise_is_warning_free(capsys):
     code, out, err = run(
         capsys, *PAPER, "--cable", "1", "--rise", "1e-320", "--fall", "1e-320", "--json"
     )
-    assert code == 0 and err == ""
+    # no Python warning (filterwarnings error); the one line on stderr is the plan's own
+    # word that a 1e-320 s drop of the bound cannot keep the 2000 N/s tension rate
+    assert code == 0
+    assert err.count("\n") == 1 and "cannot keep 2000 N/s from t = 1e-320 s" in err
     s = json.loads(out)
     assert s["found_all"] is True and s["lowest_t_max_k"] == 0.0
+    assert s["rate_violation_t"] == 1e-320
 
 
 def test_partial_release_reports_the_relieved_fraction(capsys, craft):

@@ -5,7 +5,6 @@ loader snippets run on a written plan; the CLI's exit codes and warnings."""
 
 from __future__ import annotations
 
-import math
 import re
 import subprocess
 import sys
@@ -21,6 +20,8 @@ from cdpr_ws.plan_table import plan_columns, tau_rise_again
 from cdpr_ws.release import make_profile, release_trajectory
 from cdpr_ws.retreat import RetreatLimits, plan_retreat
 from cdpr_ws.robot import load_robot
+
+from .geometry_reference import cable_lengths
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "release.md"
 INSIDE = np.array([2.5, 3.0, 0.5, 0.0, 0.0, 0.0])  # CRAFT, inside RSFW_1 (the paper's pose)
@@ -48,20 +49,6 @@ def retreat(craft):
     return plan
 
 
-def _rot(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll) (docs/conventions.md), written out here."""
-    cr, sr, cp, sp, cy, sy = (f(a) for a in (roll, pitch, yaw) for f in (math.cos, math.sin))
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
-def _lengths(robot, pose: np.ndarray) -> np.ndarray:
-    b = pose[:3] + (_rot(*pose[3:]) @ robot.b.T).T
-    return np.linalg.norm(robot.a - b, axis=1)
-
-
 def _column(obj, name: str) -> np.ndarray:
     return obj.table()[:, obj.columns().index(name)]
 
@@ -83,7 +70,7 @@ def test_release_and_retreat_have_one_column_set(craft, release, retreat):
 def test_lengths_torques_and_drum_angles_against_independent_numbers(craft, release, retreat):
     r_d = np.asarray(craft.drive.drum_radius, dtype=float)
     es, l_d = craft.cable.es_axial, DEFAULT_DRUM_TO_EXIT
-    length_zero = _lengths(craft, home_pose(craft)) + l_d  # q = 0: unloaded at home
+    length_zero = cable_lengths(craft, home_pose(craft)) + l_d  # q = 0: unloaded at home
     for obj in (release, retreat):
         table, cols = obj.table(), obj.columns()
         idx = np.linspace(0, obj.samples - 1, 7).astype(int)
@@ -94,7 +81,7 @@ def test_lengths_torques_and_drum_angles_against_independent_numbers(craft, rele
             ell = row[[cols.index(f"l_{i}") for i in range(1, 9)]]
             q = row[[cols.index(f"q_{i}") for i in range(1, 9)]]
             gam = row[[cols.index(f"gamma_ff_{i}") for i in range(1, 9)]]
-            np.testing.assert_allclose(ell, _lengths(craft, pose), rtol=0, atol=1e-12)
+            np.testing.assert_allclose(ell, cable_lengths(craft, pose), rtol=0, atol=1e-12)
             np.testing.assert_allclose(gam, r_d * tau, rtol=1e-15, atol=0)
             # the unstretched length the drum leaves, stretched by tau, spans the path
             l0 = length_zero - r_d * q

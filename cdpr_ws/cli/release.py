@@ -54,6 +54,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fall", default="0.2", metavar="S", help="fall time [s] (default 0.2)")
     parser.add_argument("--dt", default="0.001", metavar="S", help="time step [s] (default 0.001)")
     parser.add_argument(
+        "--tau-rate",
+        default="2000",
+        metavar="R",
+        help="largest rate of any cable's tension in the plan [N/s] (default 2000: 2 N per "
+        "1 ms period, what a winch's tension loop follows)",
+    )
+    parser.add_argument(
         "--partial",
         action="store_true",
         help="outside RSFW_k, stop the bound at the smallest reachable tension instead of failing",
@@ -168,13 +175,23 @@ def run(args: argparse.Namespace) -> int:
         profile = make_profile(args.profile, rise, hold, fall)
     for w in caught:
         print(f"cdpr-ws release: warning: {w.message}", file=sys.stderr)
+    tau_rate = parse_floats([args.tau_rate], "--tau-rate", 1)[0]
+    if not (tau_rate > 0 and tau_rate < float("inf")):
+        raise InputError(f"--tau-rate: must be a finite rate > 0 [N/s], got {args.tau_rate!r}")
     if args.retreat:
-        return _run_retreat(args, robot, pose, cable, profile, dt)
+        return _run_retreat(args, robot, pose, cable, profile, dt, tau_rate)
     for name in ("vmax", "amax", "jmax"):
         if getattr(args, name) is not None:
             raise InputError(f"--{name} needs --retreat")
     traj = release_trajectory(
-        robot, np.array(pose), cable, profile, dt, partial=args.partial, uniform=args.uniform
+        robot,
+        np.array(pose),
+        cable,
+        profile,
+        dt,
+        partial=args.partial,
+        uniform=args.uniform,
+        tau_rate=tau_rate,
     )
     outputs = []
     writable = traj.found_all or traj.outcome == "partial"
@@ -216,6 +233,12 @@ def run(args: argparse.Namespace) -> int:
             )
         return 1
     _warn_plan(cable, None, traj.tau_k_rise)
+    if traj.rate_violation_t is not None:
+        print(
+            f"cdpr-ws release: warning: the tensions cannot keep {tau_rate:g} N/s from t = "
+            f"{traj.rate_violation_t:.4g} s (the feasible set moves faster there)",
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -294,7 +317,7 @@ def _print_text(traj, outputs: list[str]) -> None:
         print(f"wrote {p}")
 
 
-def _run_retreat(args, robot, pose, cable, profile, dt) -> int:
+def _run_retreat(args, robot, pose, cable, profile, dt, tau_rate) -> int:
     """``--retreat``: exit 0 when the release is reached (in place or after a retreat);
     1 when no retreat exists (the JSON with ``found`` false and the reason, or one line
     on stderr; nothing written)."""
@@ -312,7 +335,7 @@ def _run_retreat(args, robot, pose, cable, profile, dt) -> int:
         for key, name in (("v_max", "vmax"), ("a_max", "amax"), ("j_max", "jmax"))
         if getattr(args, name) is not None
     }
-    limits = RetreatLimits(dt=dt, **given)
+    limits = RetreatLimits(dt=dt, tau_rate=tau_rate, **given)
     plan = plan_retreat(robot, pose, cable, limits, profile=profile)
     outputs = [] if args.out is None or not plan.found else [str(plan.save(args.out))]
     r = plan.summary()
