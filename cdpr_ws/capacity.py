@@ -49,6 +49,12 @@ rows, a nearly rank-4 combination) is skipped.
 **Direct path** (other m, and poses where W is rank-deficient): the normals by SVD of
 each 6 x 5 scaled sub-matrix, C(m, 5) per pose, batched; a combination is degenerate when
 its fifth singular value is below :data:`RANK_TOL` times its first.
+
+**Rank-deficient W.** Z then lies in a subspace and has no interior: no ball of
+disturbances fits, and the margin is minus the Euclidean distance from -w to Z, 0 on Z
+(:func:`_zonotope_distance`, bounded least squares). The facets alone would be wrong
+there: with rank 5 every hyperplane is the range itself (margin 0 for a wrench in the
+range but outside Z), with rank < 5 there is none.
 """
 
 from __future__ import annotations
@@ -115,7 +121,8 @@ class CapacityResult:
         margin: signed distance from the applied wrench to the nearest facet of the
             available wrench set, in the scaled wrench space, (N,) [N]. Positive inside
             (the radius of the largest ball of scaled disturbance wrenches the pose can
-            take), negative outside, -inf where W has rank < 5 (no facet at all).
+            take), negative outside. Where W is rank-deficient the set has no interior:
+            the margin is minus the Euclidean distance from -w to it (0 on it).
         facet: the 5 cables (0-based) whose columns span the limiting facet, (N, 5) int;
             -1 where there is none.
         bound: (N, m) int8, the tension of each cable on the limiting facet: +1 at
@@ -373,6 +380,32 @@ def _direct_margin(
     return margin, facet, _bounds(ws, normal, facet), normal
 
 
+def _rank_deficient(ws: np.ndarray) -> np.ndarray:
+    """(n,) bool: the scaled wrench matrices ``ws`` (n, 6, m) have rank < 6 (their sixth
+    singular value is below RANK_TOL times their first)."""
+    finite = np.isfinite(ws).all(axis=(1, 2))
+    out = np.zeros(ws.shape[0], dtype=bool)  # (a non-finite W keeps the facets' answer)
+    if np.any(finite):
+        s = np.linalg.svd(ws[finite], compute_uv=False)
+        out[finite] = ~(s[:, 5] > RANK_TOL * s[:, 0])
+    return out
+
+
+def _zonotope_distance(ws: np.ndarray, ww: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """(n,) Euclidean distance [N] from ``-ww`` to the zonotope {ws tau : lo <= tau <= hi},
+    scaled wrench space: ``min |ws tau + ww|`` by bounded least squares (BVLS, exact for
+    these sizes). A rank-deficient W spans a zonotope without interior, whose capacity
+    margin is minus this distance (0 on Z: no ball of disturbances fits)."""
+    from scipy.optimize import lsq_linear
+
+    upper = np.where(hi >= 1e20, np.inf, hi)
+    out = np.empty(ws.shape[0])
+    for p in range(ws.shape[0]):
+        res = lsq_linear(ws[p], -ww[p], bounds=(lo, upper), method="bvls")
+        out[p] = float(np.linalg.norm(res.fun))
+    return out
+
+
 def _svd_decompose(W: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(tau_p (n, m), N (n, m, m - 6), ok (n,)): min-norm tensions and ker W by SVD."""
     u, s, vt = np.linalg.svd(W, full_matrices=True)
@@ -431,6 +464,11 @@ def _margins(
         ww = w[use_direct] * scale[None, :]
         out = _direct_margin(ws, ww, lo, hi)
         margin[use_direct], facet[use_direct], bound[use_direct], normal[use_direct] = out
+    deficient = _rank_deficient(W * scale[None, :, None])
+    if np.any(deficient):
+        margin[deficient] = -_zonotope_distance(
+            W[deficient] * scale[None, :, None], w[deficient] * scale[None, :], lo, hi
+        )
     if use_direct.all():
         name = "direct"
     elif use_direct.any():

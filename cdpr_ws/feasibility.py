@@ -74,7 +74,7 @@ import numpy as np
 
 from . import polygon_kernel
 from .errors import Cancelled, InputError, SolverError, UnknownNameError
-from .lambda_space import DECOMP_TOL, FEAS_TOL, decompose
+from .lambda_space import DECOMP_TOL, FEAS_TOL, decompose, least_norm_tensions, range_equations
 from .model import as_poses, get_model
 from .robot import Robot
 from .sets import LoadSet
@@ -377,21 +377,23 @@ def _linprog(c, a_ub, b_ub, a_eq, b_eq, bounds):
     return res
 
 
-def _lp_margin(W: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray, shrink: np.ndarray):
-    """max t s.t. W tau = -w, lo + shrink t <= tau <= hi - shrink t; -inf if infeasible.
+def _lp_margin(a_eq: np.ndarray, b_eq: np.ndarray, lo: np.ndarray, hi: np.ndarray, shrink):
+    """max t s.t. a_eq tau = b_eq (the equilibrium W tau = -w, in the rank-revealing form
+    of :func:`cdpr_ws.lambda_space.range_equations`), lo + shrink t <= tau <= hi -
+    shrink t; -inf if infeasible.
 
     HiGHS takes bounds of 1e20 and more as infinite, so with such a t_max the LP may be
     unbounded: t is then at its true upper limit, half the narrowest shrunk interval.
     """
-    m = W.shape[1]
+    m = a_eq.shape[1]
     eye = np.eye(m)
     a_ub = np.block([[eye, shrink[:, None]], [-eye, shrink[:, None]]])
     b_ub = np.concatenate([hi, -lo])
-    a_eq = np.hstack([W, np.zeros((6, 1))])
+    a_eq = np.hstack([a_eq, np.zeros((a_eq.shape[0], 1))])
     cost = np.zeros(m + 1)
     cost[-1] = -1.0
     cap = float(np.max(hi - lo)) + 1.0
-    res = _linprog(cost, a_ub, b_ub, a_eq, -w, [(None, None)] * m + [(None, cap)])
+    res = _linprog(cost, a_ub, b_ub, a_eq, b_eq, [(None, None)] * m + [(None, cap)])
     if res.status == 3:
         return float(np.min(0.5 * (hi - lo)[shrink > 0], initial=cap))
     return -res.fun if res.status == 0 else -np.inf
@@ -447,14 +449,19 @@ def lp_margins(
             raise Cancelled("LP classification cancelled")
 
     for p in range(n):
+        eq = range_equations(W[p], w[p])
+        if eq is None:  # w is outside the range of W: no tensions balance it
+            out_s[p] = -np.inf if sfw else np.nan
+            out_r[p, cols] = -np.inf
+            continue
         if sfw:
             check()
-            out_s[p] = _lp_margin(W[p], w[p], lo, hi, ones)
+            out_s[p] = _lp_margin(*eq, lo, hi, ones)
         for k in cols:
             check()
             lo_k, hi_k, s_k = lo.copy(), hi.copy(), ones.copy()
             lo_k[k] = hi_k[k] = s_k[k] = 0.0
-            out_r[p, k] = _lp_margin(W[p], w[p], lo_k, hi_k, s_k)
+            out_r[p, k] = _lp_margin(*eq, lo_k, hi_k, s_k)
         if low is not None:
             for k in range(m):
                 if out_r[p, k] >= -tol:
@@ -463,7 +470,7 @@ def lp_margins(
                 check()
                 bounds = [(lo[i], hi[i]) for i in range(m)]
                 bounds[k] = (0.0, hi[k])
-                res = _linprog(np.eye(m)[k], None, None, W[p], -w[p], bounds)
+                res = _linprog(np.eye(m)[k], None, None, eq[0], eq[1], bounds)
                 if res.status == 0:  # (bounded below by 0: never unbounded)
                     low[p, k] = max(float(res.fun), 0.0)
     return out_s, out_r, low
@@ -637,10 +644,16 @@ def classify_decomposed(
                 if low is not None:
                     low[use_lp] = np.maximum(low[use_lp], c)
     np.minimum(out_r, out_s[:, None], out=out_r)  # RSFW_k is inside the SFW
+    singular = ~np.asarray(ok, dtype=bool)
+    if np.any(singular):  # rank < 6: the least-norm tensions -W^+ w by SVD, if they balance w
+        tau_v = tau_v.copy()
+        for v in range(tau_v.shape[0]):
+            tau_s, balanced = least_norm_tensions(W[singular], w_v[v, singular])
+            tau_s[~balanced] = np.nan
+            tau_v[v, singular] = tau_s
     with np.errstate(invalid="ignore"):
         pinv = np.minimum(hi - tau_v, tau_v - lo).min(axis=(0, 2))
-    if np.any(~np.asarray(ok, dtype=bool)):
-        pinv = np.where(ok, pinv, -np.inf)  # no pseudo-inverse solution without rank 6
+    pinv = np.where(np.isnan(pinv), -np.inf, pinv)  # unbalanced: no pseudo-inverse solution
     if use_lp.all():
         name = "lp"
     elif use_lp.any():

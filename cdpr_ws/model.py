@@ -587,7 +587,10 @@ class Model:
             outs = self._tda.one(pose, w_ext, _ZERO1)
         w_flat, w, tau_p, n_flat, err = outs
         m = self.m
-        return w_flat.reshape(6, m), w, tau_p, n_flat.reshape(m, m - 6), float(err[0])
+        e = float(err[0])
+        if not (np.isfinite(tau_p).all() and np.isfinite(n_flat).all()):
+            e = np.inf  # (the compiled max ignores NaN: a singular W_a reads err = 0)
+        return w_flat.reshape(6, m), w, tau_p, n_flat.reshape(m, m - 6), e
 
     def tda(self, poses: object, w_ext: object = None) -> tuple[np.ndarray, ...]:
         """Batched (W (N,6,m), w (N,6), tau_p (N,m), N (N,m,r), err (N,)); see tda_one."""
@@ -605,7 +608,11 @@ class Model:
         w_flat, w, tau_p, n_flat, err = self._tda(x, w_add, g_on)
         m = self.m
         nb = n_flat.reshape(x.shape[0], m, m - 6)  # (an explicit N: r = 0 has no -1 size)
-        return (w_flat.reshape(-1, 6, m), w, tau_p, nb, err[:, 0])
+        # The compiled max ignores NaN, so a singular W_a (NaN tau_p) would read err = 0:
+        # such poses are flagged here, for the caller's rank-revealing QR path.
+        finite = np.isfinite(tau_p).all(axis=1) & np.isfinite(n_flat).all(axis=1)
+        err = np.where(finite, err[:, 0], np.inf)
+        return (w_flat.reshape(-1, 6, m), w, tau_p, nb, err)
 
     def wrench_matrix(self, poses: object) -> np.ndarray:
         """Wrench matrices W(x), (N, 6, m)."""

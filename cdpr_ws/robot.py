@@ -815,7 +815,8 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
     )
     deficiency = robot.rank_deficiency()
     if deficiency is not None:
-        warnings.warn(f"{source or robot.name}: {deficiency}", CdprWarning, stacklevel=2)
+        where = f" ({source})" if source else ""
+        warnings.warn(f"robot {robot.name}{where}: {deficiency}", CdprWarning, stacklevel=2)
     return robot
 
 

@@ -300,8 +300,12 @@ def test_rank_deficient_w_gives_a_flat_zonotope() -> None:
     np.testing.assert_allclose(np.abs(res.normal[0]), np.eye(6)[5], atol=1e-9)
     W[4] = 0.0  # rank 4: no 5-cable combination spans a hyperplane
     res = zonotope_margin(W, inside, lo, hi)
-    assert res.margin[0] == -np.inf and np.all(res.facet[0] == -1)
-    assert np.all(res.bound[0] == 0)
+    assert np.all(res.facet[0] == -1) and np.all(res.bound[0] == 0)
+    # the margin is still minus the distance to Z: ``inside`` projects onto W tau (in Z)
+    # along w5, so its distance is |inside[4]|; a point of Z itself is at 0
+    np.testing.assert_allclose(res.margin, [-abs(inside[4])], atol=1e-9)
+    res = zonotope_margin(W, -(W @ tau), lo, hi)
+    np.testing.assert_allclose(res.margin, [0.0], atol=1e-9)
 
 
 # ------------------------------------------------------------------ invariants

@@ -12,7 +12,8 @@ and is listed in ``COMMANDS`` below. A :class:`~cdpr_ws.errors.CdprError` raised
 argparse usage error. Ctrl-C exits with code 130 and a one-line message. A missing
 optional dependency (matplotlib for ``--plot``, viser for ``view``) is one line that
 names the extra to install, exit code 2. A subcommand module that fails to import is
-an error naming that module (never a silently missing subcommand).
+an error naming that module (never a silently missing subcommand). A warning is one
+line, ``cdpr-ws CMD: warning: ...``, without a source path or code line.
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ import argparse
 import importlib
 import re
 import sys
+import warnings
 from collections.abc import Sequence
 
-from ..errors import CdprError
+from ..errors import CdprError, CdprWarning
 from ..extras import extra_for
 
 # module names (in this package) of the subcommands, in --help order
@@ -87,6 +89,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "_run", None) is None:
         parser.print_help()
         return 2
+    previous = warnings.showwarning
+    warnings.showwarning = _one_line_warning(args.command)
     try:
         return int(args._run(args) or 0)
     except CdprError as err:
@@ -103,6 +107,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    finally:
+        warnings.showwarning = previous
+
+
+def _one_line_warning(command: str):
+    """A ``warnings.showwarning`` that prints one line, ``cdpr-ws CMD: warning: ...``,
+    without the source file and line the default shows (a user's warning is about their
+    input, not about the code)."""
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        text = " ".join(str(message).split())
+        kind = "" if issubclass(category, CdprWarning) else f" ({category.__name__})"
+        print(f"cdpr-ws {command}: warning{kind}: {text}", file=file or sys.stderr)
+
+    return show
 
 
 if __name__ == "__main__":  # pragma: no cover

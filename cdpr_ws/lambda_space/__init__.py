@@ -7,7 +7,9 @@ nothing else: it imports numpy and :mod:`cdpr_ws.errors` only, never the robot, 
 model or the tension solvers, which are built on it.
 
 * :mod:`.decomposition`: :func:`decompose` (tau_p and N from W, w), :func:`halfplanes`,
-  the tolerances ``DECOMP_TOL`` and ``RANK_TOL``;
+  the tolerances ``DECOMP_TOL`` and ``RANK_TOL``; for W of any rank,
+  :func:`least_norm_tensions` (-W^+ w by SVD) and :func:`range_equations` (the
+  equilibrium in a rank-revealing form, for LPs);
 * :mod:`.min_norm`: :func:`min_norm_point`, the exact minimum-norm point for r = 2, and
   the tolerances ``FEAS_TOL`` and ``PARALLEL_TOL``;
 * :mod:`.region`: :class:`FeasibilityPolygon`, the whole region of one pose (vertices,
@@ -15,7 +17,16 @@ model or the tension solvers, which are built on it.
   :func:`polygon_from_decomposition`.
 """
 
-from .decomposition import DECOMP_TOL, RANK_TOL, Decomposition, decompose, halfplanes
+from .decomposition import (
+    DECOMP_TOL,
+    RANGE_TOL,
+    RANK_TOL,
+    Decomposition,
+    decompose,
+    halfplanes,
+    least_norm_tensions,
+    range_equations,
+)
 from .min_norm import FEAS_TOL, PARALLEL_TOL, MinNormResult, min_norm_point
 from .region import (
     ConstraintLine,
@@ -28,6 +39,7 @@ __all__ = [
     "DECOMP_TOL",
     "FEAS_TOL",
     "PARALLEL_TOL",
+    "RANGE_TOL",
     "RANK_TOL",
     "ConstraintLine",
     "Decomposition",
@@ -35,7 +47,9 @@ __all__ = [
     "MinNormResult",
     "decompose",
     "halfplanes",
+    "least_norm_tensions",
     "min_norm_point",
     "polygon_from_decomposition",
     "polygon_from_halfplanes",
+    "range_equations",
 ]

@@ -18,7 +18,17 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["DECOMP_TOL", "PARTITION_LIMIT", "RANK_TOL", "Decomposition", "decompose", "halfplanes"]
+__all__ = [
+    "DECOMP_TOL",
+    "PARTITION_LIMIT",
+    "RANGE_TOL",
+    "RANK_TOL",
+    "Decomposition",
+    "decompose",
+    "halfplanes",
+    "least_norm_tensions",
+    "range_equations",
+]
 
 DECOMP_TOL = 1e-11
 """Largest accepted error [-] of a fast (partitioned) decomposition: max of |W N|,
@@ -157,3 +167,51 @@ def halfplanes(
     c[:, 0::2] = t_max - tau_p
     c[:, 1::2] = tau_p - t_min
     return a, c
+
+
+RANGE_TOL = 1e-8
+"""A wrench is in the range of a rank-deficient W when its component outside it is at
+most RANGE_TOL (1 + |w|_max) [N, N m]: the cables can then balance it."""
+
+
+def least_norm_tensions(W: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-norm least-squares tensions ``-W^+ w`` by SVD, for W of any rank.
+
+    Args:
+        W: (N, 6, m); w: (N, 6) [N, N m].
+
+    Returns:
+        ``(tau (N, m) [N], balanced (N,) bool)``: ``balanced`` where ``W tau + w`` is
+        within :data:`RANGE_TOL` (w is in the range of W); elsewhere no tension vector
+        balances w.
+    """
+    W = np.asarray(W, dtype=float)
+    w = np.asarray(w, dtype=float)
+    tau = -np.einsum("nij,nj->ni", np.linalg.pinv(W, rcond=RANK_TOL), w)
+    residual = np.abs(np.einsum("nij,nj->ni", W, tau) + w).max(axis=1, initial=0.0)
+    return tau, residual <= RANGE_TOL * (1.0 + np.abs(w).max(axis=1, initial=0.0))
+
+
+def range_equations(W: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The equilibrium ``W tau = -w`` of one pose in a rank-revealing form.
+
+    Args:
+        W: (6, m); w: (6,) [N, N m].
+
+    Returns:
+        ``(A, b)`` with ``A tau = b`` equivalent to ``W tau = -w``: ``A = S_k V_k^T``
+        (k, m) and ``b = -U_k^T w`` for the k singular values above RANK_TOL times the
+        largest (``W`` and ``-w`` themselves at rank 6), so an LP never sees dependent
+        or all-zero rows; None when w has a component outside the range of W beyond
+        :data:`RANGE_TOL` (no tension vector balances it), or W is not finite.
+    """
+    if not (np.isfinite(W).all() and np.isfinite(w).all()):
+        return None  # (a zero-length cable: no wrench matrix)
+    u, s, vt = np.linalg.svd(W, full_matrices=False)
+    k = int(np.sum(s > RANK_TOL * max(float(s[0]) if s.size else 0.0, 1e-300)))
+    if k >= W.shape[0]:
+        return W, -w
+    coef = u.T @ w
+    if np.abs(coef[k:]).max(initial=0.0) > RANGE_TOL * (1.0 + float(np.abs(w).max())):
+        return None
+    return s[:k, None] * vt[:k], -coef[:k]

@@ -11,7 +11,8 @@ Methods (``method=``):
       the feasibility polygon (batched, vectorised);
     * ``qp``: cvxpy + Clarabel, any redundancy; the reference;
     * ``auto``: ``polygon`` for r = 2, ``pinv`` for r = 0 (m = 6: the tensions are
-      unique, so the pseudo-inverse is the only solution), else ``qp``.
+      unique, so the pseudo-inverse is the only solution; ``qp`` at poses where W is
+      rank-deficient, where they are not), else ``qp``.
 
 Every result carries a per-pose ``status`` (see :data:`STATUSES`): a solver that gives
 up (iteration limit, numerical trouble) is ``"solver_stopped"``, never
@@ -73,8 +74,10 @@ METHODS = ("auto", "pinv", "polygon", "qp")
 def solve_problem(problem: TensionProblem, method: str = "auto") -> TensionResult:
     """Solve a built :class:`TensionProblem` with ``method`` (see module docstring)."""
     backends = BACKENDS
-    if method == "auto":  # m = 6: the tensions are unique, -W^-1 w_ext (pinv is exact)
-        method = {2: "polygon", 0: "pinv"}.get(problem.m - 6, "qp")
+    if method == "auto":
+        if problem.m == 6:  # the tensions are unique, -W^-1 w_ext, where W has rank 6
+            return pinv.solve_unique(problem)
+        method = "polygon" if problem.m == 8 else "qp"
     if method not in backends:
         raise UnknownNameError("tension method", method, METHODS)
     if method == "polygon" and problem.m - 6 != 2:
