@@ -5,12 +5,13 @@ A pose is **interference-free** when
 * no two cable segments A_i B_i, A_j B_j come closer than a clearance (default: the
   cable diameter, ``robot.cable.diameter``: the axes of two round cables of that
   diameter are then at least one diameter apart, so the cables do not touch), and
-* no cable cuts the platform box, other than at its own anchor.
+* no cable cuts the platform shape, other than at its own anchor.
 
 Geometry (docs/conventions.md): cable i is the straight segment from its platform anchor
 ``B_i = p + R b_i`` to its exit point ``A_i = a_i`` [m], with ``R = Rz(yaw) Ry(pitch)
-Rx(roll)``. Cable sag is ignored and pulleys are not modelled: the exit point is a fixed
-point.
+Rx(roll)``. Cable sag is ignored. With swivelling pulleys (``robot.pulleys``) the free
+segment starts where the cable leaves its pulley, the tangent point C_i
+(:meth:`cdpr_ws.model.Model.exit_points`, docs/workspace.md#pulleys), not at A_i.
 
 Distances are exact: the minimum distance between two segments is the minimum of a
 convex quadratic over the square of their two parameters, attained either at the
@@ -28,17 +29,20 @@ the clearance. So two cables leaving a shared point must diverge: at an angle th
 (< 90 deg) their trimmed distance is ``shared_trim sin(theta)``, and a cable that lies
 along another (theta near 0) is caught, which skipping the pair would miss.
 
-Platform box. The platform is the box of size ``robot.platform_size`` [m] centred on the
-platform origin P with the platform's axes (as the viewer draws it). A cable cuts it
-when a piece of it of positive length lies deeper than ``box_tol`` inside the box
-(default :data:`BOX_TOL`, 1 cm), i.e. in the box shrunk by ``box_tol`` on every side: an
-exact segment-box slab test in the platform frame. This is how the anchor end is
-excluded: an anchor on the box surface, or at most ``box_tol`` inside it (the display
-box is only an envelope: CRAFT's anchors lie up to 4.7 mm inside it), is at depth
+Platform shape. The platform is the convex solid ``robot.platform_shape``
+(docs/robot-file.md#platform-shape): the ``[platform.shape]`` box (centre and
+half-sizes in the platform frame) or the convex hull of its mesh, and without one the
+box over the anchors' envelope. It is a set of half-spaces ``n_k . y <= d_k`` in the
+platform frame (six for a box). A cable cuts it when a piece of it of positive length
+lies deeper than ``box_tol`` inside (default :data:`BOX_TOL`, 1 cm), i.e. in the solid
+shrunk by ``box_tol`` on every side: an exact Cyrus-Beck clipping of the segment against
+the shrunk half-spaces (the slab method for a box). This is how the anchor end is
+excluded: an anchor on the surface, or at most ``box_tol`` inside it, is at depth
 <= box_tol, and the depth along a straight segment is concave, so a cable that leaves its
 anchor outwards only gets shallower, while one that leaves inwards, or passes through the
-box, reaches the shrunk box. An anchor deeper than ``box_tol`` inside the box makes its
-cable cut the box at every pose.
+solid, reaches the shrunk one. An anchor deeper than ``box_tol`` inside makes its cable
+cut the shape at every pose. A non-convex mesh is taken as its convex hull: a cable
+through a notch of the platform is reported as a cut (conservative).
 """
 
 from __future__ import annotations
@@ -63,7 +67,7 @@ __all__ = [
 ]
 
 BOX_TOL = 0.01
-"""Depth [m] inside the platform box a cable may reach before it cuts it (see the module
+"""Depth [m] inside the platform shape a cable may reach before it cuts it (see the module
 docstring)."""
 
 SHARED_TRIM = 0.05
@@ -411,67 +415,81 @@ def _too_close_chunk(cab: _Cables, pairs, clear: float, trim: float) -> np.ndarr
     return out
 
 
-def _half_sizes(robot: Robot, box_tol: float) -> np.ndarray:
-    half = 0.5 * np.asarray(robot.platform_size, dtype=float)
-    if box_tol >= half.min():
+def _shape_planes(robot: Robot, box_tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """The platform shape's half-spaces ``normals @ y <= offsets`` (platform frame), the
+    offsets shrunk by ``box_tol`` [m] (which must be below the shape's inradius)."""
+    shape = robot.platform_shape
+    if box_tol >= shape.inradius:
         raise InputError(
-            f"box_tol: must be smaller than half the smallest platform size "
-            f"({half.min():g} m, platform.size = {np.asarray(robot.platform_size).tolist()}), "
-            f"got {box_tol!r}"
+            f"box_tol: must be smaller than the platform shape's inradius ({shape.inradius:g} "
+            f"m: the {shape.kind}'s largest inscribed ball; a box's smallest half-size, "
+            f"half_sizes = {shape.half_sizes.tolist()}), got {box_tol!r}"
         )
-    return half - box_tol
+    return shape.normals, shape.offsets - box_tol
 
 
-def _box_cuts_chunk(robot: Robot, cab: _Cables, half: np.ndarray) -> np.ndarray:
-    """(m, n) bool: cable i has a piece of positive length in the box |y_k| <= half_k of
-    the platform frame (slab method on the segment b_i + s (R^T (a_i - p) - b_i))."""
+def _box_cuts_chunk(robot: Robot, cab: _Cables, planes: tuple[np.ndarray, np.ndarray]):
+    """(m, n) bool: cable i has a piece of positive length in the convex solid
+    ``normals @ y <= offsets`` of the platform frame (Cyrus-Beck clipping of the segment
+    b_i + s (R^T (a_i - p) - b_i), s in [0, 1]; for a box, the slab method)."""
+    normals, offsets = planes
     rot = cab.rot
     b = np.asarray(robot.b, dtype=float)
+    # cable vectors A_i - B_i in the platform frame, component k: (R^T dd)_k, (3, m, n)
+    dp = np.stack(
+        [
+            rot[None, :, 0, k] * cab.dd[0]
+            + rot[None, :, 1, k] * cab.dd[1]
+            + rot[None, :, 2, k] * cab.dd[2]
+            for k in range(3)
+        ]
+    )
     enter = np.zeros(cab.lengths.shape)
     leave = np.ones(cab.lengths.shape)
-    for k in range(3):
-        # cable vector A_i - B_i in the platform frame, component k: (R^T dd)_k
-        d = rot[None, :, 0, k] * cab.dd[0] + rot[None, :, 1, k] * cab.dd[1]
-        d += rot[None, :, 2, k] * cab.dd[2]
-        o = b[:, k : k + 1]
-        moving = d != 0.0
-        inv = 1.0 / np.where(moving, d, 1.0)
-        ta = (-half[k] - o) * inv
-        tb = (half[k] - o) * inv
-        inside = np.abs(o) <= half[k]
-        lo = np.where(moving, np.minimum(ta, tb), np.where(inside, -np.inf, np.inf))
-        hi = np.where(moving, np.maximum(ta, tb), np.where(inside, np.inf, -np.inf))
-        np.maximum(enter, lo, out=enter)
-        np.minimum(leave, hi, out=leave)
+    start = b @ normals.T  # (m, K): n_k . b_i
+    for k in range(normals.shape[0]):
+        nk = normals[k]
+        rate = nk[0] * dp[0] + nk[1] * dp[1] + nk[2] * dp[2]  # d/ds of n_k . y(s)
+        room = (offsets[k] - start[:, k])[:, None]  # n_k . y <= offset: s * rate <= room
+        moving = rate != 0.0
+        bound = room / np.where(moving, rate, 1.0)
+        inside = room >= 0.0
+        np.maximum(
+            enter,
+            np.where(moving & (rate < 0), bound, np.where(moving | inside, 0, np.inf)),
+            out=enter,
+        )
+        np.minimum(leave, np.where(moving & (rate > 0), bound, 1.0), out=leave)
     return enter < leave
 
 
 def platform_cable_intersections(
     robot: Robot, poses: object, *, box_tol: float = BOX_TOL
 ) -> np.ndarray:
-    """Which cables cut the platform box, other than at their own anchor.
+    """Which cables cut the platform shape, other than at their own anchor.
 
-    The box has size ``robot.platform_size`` [m], is centred on the platform origin P
-    and has the platform's axes (as in the viewer). Cable i cuts it when a piece of the
-    segment A_i B_i of positive length lies deeper than ``box_tol`` inside it (module
-    docstring: this excludes the anchor end of a cable leaving outwards).
+    The shape is ``robot.platform_shape`` (a box or a mesh's convex hull, platform
+    frame). Cable i cuts it when a piece of the segment A_i B_i of positive length lies
+    deeper than ``box_tol`` inside it (module docstring: this excludes the anchor end of
+    a cable leaving outwards).
 
     Args:
         robot: the robot.
         poses: (N, 6) or (6,) poses [m, rad].
-        box_tol: depth [m], 0 <= box_tol < half the smallest platform size.
+        box_tol: depth [m], 0 <= box_tol < the shape's inradius (a box's smallest
+            half-size).
 
     Returns:
         (N, m) bool, column i is cable i + 1.
     """
     x = as_poses(poses)
-    half = _half_sizes(robot, _check_length(box_tol, "box_tol"))
+    planes = _shape_planes(robot, _check_length(box_tol, "box_tol"))
     n = x.shape[0]
     out = np.empty((n, robot.m), dtype=bool)
     chunk = max(1, PAIR_BUDGET // robot.m)
     for start in range(0, n, chunk):
         sl = slice(start, start + chunk)
-        out[sl] = _box_cuts_chunk(robot, _cables(robot, x[sl]), half).T
+        out[sl] = _box_cuts_chunk(robot, _cables(robot, x[sl]), planes).T
     return out
 
 
@@ -484,7 +502,7 @@ def interference_free(
     shared_trim: float = SHARED_TRIM,
 ) -> np.ndarray:
     """Poses where no two cables come closer than ``clearance`` and no cable cuts the
-    platform box (module docstring).
+    platform shape (module docstring).
 
     Equal to ``(cable_cable_clearance(...).distance >= clearance) &
     ~platform_cable_intersections(...).any(axis=1)``, but faster: a pair whose infinite
@@ -506,7 +524,7 @@ def interference_free(
         clearance = robot.cable.diameter
     clear = _check_length(clearance, "clearance")
     trim = _check_length(shared_trim, "shared_trim")
-    half = _half_sizes(robot, _check_length(box_tol, "box_tol"))
+    planes = _shape_planes(robot, _check_length(box_tol, "box_tol"))
     pairs = _cable_pairs(robot)
     n = x.shape[0]
     out = np.empty(n, dtype=bool)
@@ -514,7 +532,7 @@ def interference_free(
     for start in range(0, n, chunk):
         sl = slice(start, start + chunk)
         cab = _cables(robot, x[sl])
-        bad = _box_cuts_chunk(robot, cab, half).any(axis=0)
+        bad = _box_cuts_chunk(robot, cab, planes).any(axis=0)
         bad |= _too_close_chunk(cab, pairs, clear, trim)
         out[sl] = ~bad
     return out

@@ -16,6 +16,7 @@ import json
 import math
 import warnings
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -33,9 +34,11 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 __all__ = [
     "CableProperties",
     "Drive",
+    "PlatformShape",
     "Pulleys",
     "Robot",
     "available_robots",
+    "envelope_shape",
     "load_robot",
     "loads_from_table",
     "robot_from_dict",
@@ -240,6 +243,170 @@ class Pulleys:
         return self.radius > 0
 
 
+SHAPE_THICKNESS = 0.05
+"""[m] The default shape's extent along an axis where the anchors have none (a flat
+plate of anchors): a 5 cm plate, so the interference test's 1 cm depth tolerance fits."""
+
+SHAPE_KINDS = ("box", "mesh")
+
+
+@dataclass(frozen=True, eq=False)
+class PlatformShape:
+    """The platform's solid in the platform frame (docs/robot-file.md#platform-shape):
+    what a cable must not cut (:mod:`cdpr_ws.interference`).
+
+    A ``box`` has a centre and half-sizes [m]; a ``mesh`` is a triangle mesh (from an
+    STL or OBJ file, loaded with trimesh, or given inline) of which the convex hull is
+    used. Both become the half-spaces ``normals @ y <= offsets`` (unit normals), the
+    form the interference test clips a cable against.
+
+    Attributes:
+        kind: ``box`` or ``mesh``.
+        centre, half_sizes: the box, (3,) [m] (a mesh: its bounding box).
+        vertices: (V, 3) [m] and faces: (F, 3) int, a mesh's triangles (None for a box).
+        file: the mesh file as the robot file names it (for messages), or None.
+        source: the robot file (for messages).
+    """
+
+    kind: str
+    centre: Any = (0.0, 0.0, 0.0)
+    half_sizes: Any = None
+    vertices: Any = None
+    faces: Any = None
+    file: str | None = None
+    source: str | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        src = self.source
+        if self.kind not in SHAPE_KINDS:
+            raise RobotFileError(
+                f"unknown shape type; allowed are {', '.join(SHAPE_KINDS)}",
+                source=src,
+                field="platform.shape.type",
+                value=self.kind,
+            )
+        if self.kind == "box":
+            centre = _frozen_array(
+                self.centre, (3,), source=src, field_name="platform.shape.centre"
+            )
+            half = _frozen_array(
+                self.half_sizes,
+                (3,),
+                source=src,
+                field_name="platform.shape.half_sizes",
+                positive=True,
+            )
+            eye = np.eye(3)
+            normals = np.vstack([eye, -eye])
+            offsets = np.concatenate([centre + half, half - centre])
+            object.__setattr__(self, "vertices", None)
+            object.__setattr__(self, "faces", None)
+        else:
+            where = f"platform.shape ({self.file})" if self.file else "platform.shape"
+            verts = np.asarray(self.vertices, dtype=float) if self.vertices is not None else None
+            if verts is None or verts.ndim != 2 or verts.shape[1] != 3 or len(verts) < 4:
+                raise RobotFileError(
+                    "a mesh needs at least 4 vertices of 3 coordinates [m]",
+                    source=src,
+                    field=f"{where}.vertices",
+                )
+            verts = _frozen_array(verts, verts.shape, source=src, field_name=f"{where}.vertices")
+            faces = np.asarray(self.faces if self.faces is not None else [], dtype=float)
+            if faces.ndim != 2 or faces.shape[1] != 3 or not faces.size:
+                raise RobotFileError(
+                    "a mesh needs triangles: faces of 3 vertex indices",
+                    source=src,
+                    field=f"{where}.faces",
+                )
+            if np.any(faces != np.round(faces)) or faces.min() < 0 or faces.max() >= len(verts):
+                raise RobotFileError(
+                    f"face indices must be integers in 0..{len(verts) - 1}",
+                    source=src,
+                    field=f"{where}.faces",
+                )
+            faces = faces.astype(np.intp)
+            faces.setflags(write=False)
+            normals, offsets = _hull_planes(verts, src, where)
+            lo, hi = verts.min(axis=0), verts.max(axis=0)
+            centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+            object.__setattr__(self, "vertices", verts)
+            object.__setattr__(self, "faces", faces)
+        for arr in (normals, offsets, centre, half):
+            arr.setflags(write=False)
+        object.__setattr__(self, "centre", centre)
+        object.__setattr__(self, "half_sizes", half)
+        object.__setattr__(self, "normals", normals)
+        object.__setattr__(self, "offsets", offsets)
+        object.__setattr__(self, "inradius", _inradius(normals, offsets, half))
+
+    def contains(self, points: Any, depth: float = 0.0) -> np.ndarray:
+        """(...,) bool: the points (..., 3) [m], platform frame, lie in the shape shrunk
+        by ``depth`` [m] on every side."""
+        y = np.asarray(points, dtype=float)
+        return np.all(y @ self.normals.T <= self.offsets - depth, axis=-1)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[platform.shape]`` table (a mesh inline, so the robot file stands alone)."""
+        if self.kind == "box":
+            return {
+                "type": "box",
+                "centre": self.centre.tolist(),
+                "half_sizes": self.half_sizes.tolist(),
+            }
+        return {
+            "type": "mesh",
+            "vertices": self.vertices.tolist(),
+            "faces": self.faces.tolist(),
+        }
+
+
+def _hull_planes(verts: np.ndarray, source: str | None, where: str):
+    """Unit outward normals (K, 3) and offsets (K,) of the convex hull of ``verts``; the
+    coplanar triangles of one face give one plane."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        eq = ConvexHull(verts).equations  # n . x + off <= 0 inside, |n| = 1
+    except (QhullError, ValueError) as err:
+        raise RobotFileError(
+            "the mesh encloses no volume (flat or degenerate)",
+            source=source,
+            field=f"{where}.vertices",
+        ) from err
+    scale = max(float(np.abs(verts).max()), 1.0)
+    key = np.round(np.hstack([eq[:, :3], eq[:, 3:] / scale]), 9)
+    _, first = np.unique(key, axis=0, return_index=True)
+    eq = eq[np.sort(first)]
+    return np.ascontiguousarray(eq[:, :3]), np.ascontiguousarray(-eq[:, 3])
+
+
+def _inradius(normals: np.ndarray, offsets: np.ndarray, half: np.ndarray) -> float:
+    """Radius [m] of the largest ball in {normals y <= offsets} (the Chebyshev ball; for
+    a box its smallest half-size)."""
+    if normals.shape[0] == 6 and np.allclose(np.abs(normals).sum(axis=1), 1.0):
+        if np.allclose(normals[:3], np.eye(3)):
+            return float(half.min())
+    from scipy.optimize import linprog
+
+    res = linprog(
+        [0, 0, 0, -1.0],
+        A_ub=np.hstack([normals, np.ones((normals.shape[0], 1))]),
+        b_ub=offsets,
+        bounds=[(None, None)] * 3 + [(0, None)],
+        method="highs",
+    )
+    return float(-res.fun) if res.status == 0 else 0.0
+
+
+def envelope_shape(b: np.ndarray, source: str | None = None) -> PlatformShape:
+    """The default platform shape: the box over the anchors' envelope (platform frame),
+    at least :data:`SHAPE_THICKNESS` along every axis (a plate of anchors gets that
+    thickness, centred on them)."""
+    lo, hi = np.min(b, axis=0), np.max(b, axis=0)
+    half = np.maximum(0.5 * (hi - lo), 0.5 * SHAPE_THICKNESS)
+    return PlatformShape(kind="box", centre=0.5 * (lo + hi), half_sizes=half, source=source)
+
+
 @dataclass(frozen=True, eq=False)
 class Robot:
     """A cable-driven parallel robot with a 6-DoF platform.
@@ -264,6 +431,9 @@ class Robot:
             external wrenches and a payload mass range), or None for gravity alone.
         pulleys: swivelling pulleys at the exit points (:class:`Pulleys`), or None for
             point exit points (also when every radius is 0).
+        shape: the platform's solid (:class:`PlatformShape`, the ``[platform.shape]``
+            table), or None for the default, the box over the anchors' envelope; the
+            shape in use is :attr:`platform_shape`.
         source: the file or embedded name the robot came from (for messages).
     """
 
@@ -282,6 +452,7 @@ class Robot:
     workspace_box: Any = None
     loads: LoadSet | None = None
     pulleys: Pulleys | None = None
+    shape: PlatformShape | None = None
     source: str | None = None
 
     def __post_init__(self) -> None:
@@ -386,6 +557,8 @@ class Robot:
         size = _frozen_array(size, (3,), source=src, field_name="platform.size", positive=True)
         if self.loads is not None and not isinstance(self.loads, LoadSet):
             raise RobotFileError("must be a LoadSet", source=src, field="loads")
+        if self.shape is not None and not isinstance(self.shape, PlatformShape):
+            raise RobotFileError("must be a PlatformShape", source=src, field="platform.shape")
         if self.drive is not None and not isinstance(self.drive, Drive):
             raise RobotFileError("must be a Drive", source=src, field="drive")
         if not isinstance(self.cable, CableProperties):
@@ -459,6 +632,12 @@ class Robot:
     def n(self) -> int:
         """Degrees of freedom of the platform (always 6)."""
         return DOF
+
+    @cached_property
+    def platform_shape(self) -> PlatformShape:
+        """The platform's solid in use: :attr:`shape`, or the box over the anchors'
+        envelope (:func:`envelope_shape`) when the file gives none."""
+        return self.shape if self.shape is not None else envelope_shape(self.b, self.source)
 
     @property
     def redundancy(self) -> int:
@@ -540,6 +719,7 @@ class Robot:
                 "com": self.com.tolist(),
                 "inertia": self.inertia.tolist(),
                 "size": self.platform_size.tolist(),
+                **({"shape": self.shape.to_dict()} if self.shape is not None else {}),
             },
             "cable": {
                 "diameter": self.cable.diameter,
@@ -640,11 +820,21 @@ def _toml_value(value: Any) -> str:
     return repr(float(value))
 
 
+def _toml_table(name: str, table: dict[str, Any]) -> list[str]:
+    """``[name]`` with its values, then its sub-tables as ``[name.key]``."""
+    lines = ["", f"[{name}]"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in table.items() if not isinstance(v, dict)]
+    for key, sub in table.items():
+        if isinstance(sub, dict):
+            lines += _toml_table(f"{name}.{key}", sub)
+    return lines
+
+
 def _to_toml(table: dict[str, Any]) -> str:
     lines = [f"{k} = {_toml_value(v)}" for k, v in table.items() if not isinstance(v, (dict, list))]
     for key, sub in table.items():
         if isinstance(sub, dict):
-            lines += ["", f"[{key}]"] + [f"{k} = {_toml_value(v)}" for k, v in sub.items()]
+            lines += _toml_table(key, sub)
     for key, sub in table.items():
         if isinstance(sub, list) and sub and isinstance(sub[0], dict):
             for row in sub:
@@ -668,7 +858,8 @@ _TOP_KEYS = {
 _PULLEY_KEYS = {"radius", "axis"}
 _WORKSPACE_KEYS = {"box"}
 _LOADS_KEYS = {"wrenches", "payload", "payload_point"}
-_PLATFORM_KEYS = {"mass", "com", "inertia", "size"}
+_PLATFORM_KEYS = {"mass", "com", "inertia", "size", "shape"}
+_SHAPE_KEYS = {"type", "centre", "half_sizes", "file", "vertices", "faces"}
 _TENSION_KEYS = {"t_min", "t_max"}
 _CABLE_KEYS = {"diameter", "es_bench", "es_calibrated", "es_axial"}
 _DRIVE_KEYS = {"drum_radius", "motor_inertia", "coulomb_friction", "viscous_friction"}
@@ -808,6 +999,7 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
         cable=cable,
         drive=drive,
         platform_size=platform.get("size"),
+        shape=_shape_from_table(platform["shape"], source) if "shape" in platform else None,
         workspace_box=workspace_tab.get("box"),
         loads=loads,
         pulleys=pulleys,
@@ -818,6 +1010,117 @@ def robot_from_dict(data: dict[str, Any], source: str | None = None) -> Robot:
         where = f" ({source})" if source else ""
         warnings.warn(f"robot {robot.name}{where}: {deficiency}", CdprWarning, stacklevel=2)
     return robot
+
+
+def _shape_from_table(table: Any, source: str | None) -> PlatformShape:
+    """The ``[platform.shape]`` table: ``type = "box"`` with ``centre`` and ``half_sizes``
+    [m], or ``type = "mesh"`` with a ``file`` (STL, OBJ; relative to the robot file) or
+    inline ``vertices`` [m] and ``faces``; errors name the file, the field and the value."""
+    tab = _check_keys(table, _SHAPE_KEYS, "platform.shape", source)
+    kind = tab.get("type", "box" if "half_sizes" in tab else None)
+    if kind == "box":
+        for key in ("file", "vertices", "faces"):
+            if key in tab:
+                raise RobotFileError(
+                    'a box has centre and half_sizes only (type = "mesh" for a mesh)',
+                    source=source,
+                    field=f"platform.shape.{key}",
+                )
+        if "half_sizes" not in tab:
+            raise RobotFileError(
+                "missing required key", source=source, field="platform.shape.half_sizes"
+            )
+        return PlatformShape(
+            kind="box",
+            centre=tab.get("centre", [0.0, 0.0, 0.0]),
+            half_sizes=tab["half_sizes"],
+            source=source,
+        )
+    if kind != "mesh":
+        raise RobotFileError(
+            f"unknown shape type; allowed are {', '.join(SHAPE_KINDS)}",
+            source=source,
+            field="platform.shape.type",
+            value=kind,
+        )
+    for key in ("centre", "half_sizes"):
+        if key in tab:
+            raise RobotFileError(
+                'a mesh has a file, or vertices and faces (type = "box" for a box)',
+                source=source,
+                field=f"platform.shape.{key}",
+            )
+    if "file" in tab:
+        if "vertices" in tab or "faces" in tab:
+            raise RobotFileError(
+                "give a mesh file or inline vertices and faces, not both",
+                source=source,
+                field="platform.shape.file",
+            )
+        vertices, faces = _read_mesh(tab["file"], source)
+        return PlatformShape(
+            kind="mesh", vertices=vertices, faces=faces, file=str(tab["file"]), source=source
+        )
+    for key in ("vertices", "faces"):
+        if key not in tab:
+            raise RobotFileError(
+                "missing required key (or give a mesh file)",
+                source=source,
+                field=f"platform.shape.{key}",
+            )
+        bad = _first_non_number(tab[key])
+        if bad is not None or not isinstance(tab[key], list):
+            raise RobotFileError(
+                "expected an array of number triples",
+                source=source,
+                field=f"platform.shape.{key}",
+                value=tab[key] if bad is None else bad,
+            )
+    return PlatformShape(kind="mesh", vertices=tab["vertices"], faces=tab["faces"], source=source)
+
+
+MESH_SUFFIXES = (".stl", ".obj")
+
+
+def _read_mesh(name: Any, source: str | None) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) [m] and faces (F, 3) of a mesh file (STL or OBJ, by trimesh), its
+    path relative to the robot file's folder."""
+    field_name = "platform.shape.file"
+    if not isinstance(name, str) or not name:
+        raise RobotFileError("must be a file name", source=source, field=field_name, value=name)
+    path = Path(name)
+    if not path.is_absolute() and source and not source.startswith("<"):
+        path = Path(source).parent / path
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise RobotFileError(
+            f"a mesh file must be STL or OBJ ({', '.join(MESH_SUFFIXES)})",
+            source=source,
+            field=field_name,
+            value=name,
+        )
+    if not path.is_file():
+        raise RobotFileError(
+            f"no such mesh file: {path}", source=source, field=field_name, value=name
+        )
+    import trimesh
+
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as err:  # trimesh raises many types on a corrupt file
+        raise RobotFileError(
+            f"cannot read the mesh {path}: {err}", source=source, field=field_name, value=name
+        ) from err
+    verts = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), dtype=float)
+    faces = np.asarray(getattr(mesh, "faces", np.empty((0, 3))))
+    if verts.ndim != 2 or verts.shape[0] < 4 or faces.ndim != 2 or faces.shape[0] < 4:
+        raise RobotFileError(
+            f"the mesh {path} has no closed triangle surface ({len(verts)} vertices, "
+            f"{len(faces)} faces)",
+            source=source,
+            field=field_name,
+            value=name,
+        )
+    return verts, faces
 
 
 def _pulleys_from_tables(table: Any, cables: list, source: str | None) -> Pulleys | None:

@@ -40,7 +40,7 @@ from cdpr_ws.interference import (
     platform_cable_intersections,
     segment_distances,
 )
-from cdpr_ws.robot import CableProperties, Robot
+from cdpr_ws.robot import CableProperties, PlatformShape, Robot
 
 from .conftest import asymmetric_robot, random_poses
 
@@ -104,11 +104,13 @@ def brute_clearance(robot, pose, trim: float = 0.0) -> tuple[float, tuple[int, i
 def max_depth(robot, pose) -> np.ndarray:
     """(m,) largest depth [m] of each cable inside the platform box (LP per cable)."""
     rot = Rotation.from_euler("xyz", pose[3:]).as_matrix()
-    half = 0.5 * np.asarray(robot.platform_size)
+    shape = robot.platform_shape
+    assert shape.kind == "box"
+    half = shape.half_sizes
     out = np.empty(robot.m)
     for i in range(robot.m):
-        o = robot.b[i]
-        d = rot.T @ (robot.a[i] - pose[:3]) - o  # platform frame, y(s) = o + s d
+        o = robot.b[i] - shape.centre  # box-centred coordinates
+        d = rot.T @ (robot.a[i] - pose[:3]) - robot.b[i]  # platform frame, y(s) = o + s d
         # max z s.t. z <= h_k - y_k(s), z <= h_k + y_k(s), 0 <= s <= 1
         a_ub = np.vstack([np.c_[d, np.ones(3)], np.c_[-d, np.ones(3)]])
         b_ub = np.concatenate([half - o, half + o])
@@ -266,6 +268,7 @@ def hand_robot(**changes) -> Robot:
         b=b,
         mass=5.0,
         platform_size=[0.4, 0.4, 2 * z],
+        shape=PlatformShape(kind="box", half_sizes=[0.2, 0.2, z]),
         cable=CableProperties(diameter=0.001),
         source="tests/test_interference.py",
     )
@@ -348,7 +351,7 @@ def test_box_tol_excludes_anchors_just_inside_the_box():
 
 def test_box_tol_is_checked():
     robot = hand_robot()
-    with pytest.raises(InputError, match=r"box_tol: must be smaller .*platform.size"):
+    with pytest.raises(InputError, match=r"box_tol: must be smaller .*inradius"):
         platform_cable_intersections(robot, ZERO, box_tol=0.05)
     with pytest.raises(InputError, match="box_tol"):
         interference_free(robot, ZERO, box_tol=-1e-3)
@@ -386,18 +389,44 @@ def test_clearance_matches_brute_force_on_robots(which, craft):
         )
 
 
+def _display_box(robot: Robot) -> Robot:
+    """``robot`` with the box of its ``platform.size`` centred on P as its shape (CRAFT's
+    anchors lie up to 4.7 mm inside it)."""
+    return replace(robot, shape=PlatformShape(kind="box", half_sizes=robot.platform_size / 2))
+
+
+def _offset_box(robot: Robot) -> Robot:
+    """``robot`` with a box shape whose centre is off the platform origin."""
+    env = robot.platform_shape
+    return replace(
+        robot,
+        shape=PlatformShape(
+            kind="box",
+            centre=env.centre + np.array([0.03, -0.02, 0.05]),
+            half_sizes=env.half_sizes * 1.1,
+        ),
+    )
+
+
 @pytest.mark.parametrize(
     ("which", "tol"),
     [
+        # the default shape: the anchors' envelope (anchors on its surface, depth 0)
         ("craft", BOX_TOL),
-        ("craft", 0.0),
-        # the asymmetric robot's default box (the anchors' span, centred on P) puts most
-        # anchors exactly 1 cm inside it: a tolerance of exactly BOX_TOL would be a tie
-        ("asym", 0.015),
+        ("asym", BOX_TOL),
+        # the display box centred on P, with no tolerance: anchors up to 4.7 mm inside
+        ("craft_size", 0.0),
+        # a box off the platform origin, over the anchors
+        ("craft_offset", BOX_TOL),
     ],
 )
 def test_platform_cuts_match_the_depth_lp(which, tol, craft):
-    robot = craft if which == "craft" else asymmetric_robot()
+    robot = {
+        "craft": craft,
+        "asym": asymmetric_robot(),
+        "craft_size": _display_box(craft),
+        "craft_offset": _offset_box(craft),
+    }[which]
     x = varied_poses(robot, 150, seed=5)
     cuts = platform_cable_intersections(robot, x, box_tol=tol)
     assert cuts.shape == (150, robot.m)
