@@ -172,31 +172,35 @@ class Grid:
     def default(
         cls, robot: Robot, step: float = 0.05, orientation: object = (0.0, 0.0, 0.0)
     ) -> Grid:
-        """The robot file's ``[workspace] box`` if it has one; else the exit points'
-        footprint [min A_x, max A_x] x [min A_y, max A_y] [m] with, in z, the taller of
-        the exit points' own range [min A_z, max A_z] and the range from the ground up to
-        the lowest exit point [0, min A_z].
+        """The robot file's ``[workspace] box`` if it has one; else the box of platform
+        origins from which the anchors can reach the exit points' region
+        (docs/workspace.md#the-default-box).
 
-        A suspended robot (every exit point near one height, CRAFT) gets the ground-up
-        range; a fully constrained robot (exit points high and low, IPAnema 2) gets the
-        range between its exit points, where its platform works.
+        The region is the exit points' box [min A, max A] [m], extended in z down to
+        the ground z = 0 when no exit point is below it (a suspended platform, or a
+        fully constrained one, can hang below its lowest exit points). The origin p
+        puts anchor i at p + b_i (level), so p spans [min R - max b, max R - min b] per
+        axis, clipped below at z = 0 when the region starts there: a suspended robot
+        (CRAFT) and a fully constrained one (IPAnema 2, whose anchors sit 0.25-0.75 m
+        above its origin) alike.
         """
         if robot.workspace_box is not None:
             return cls.from_box(robot.workspace_box, step, orientation)
-        a = robot.a
-        z_lo, z_hi = a[:, 2].min(), a[:, 2].max()
-        if z_lo > 0.0 and z_lo - 0.0 >= z_hi - z_lo:
-            z_range = (0.0, z_lo)
-        else:
-            z_range = (z_lo, z_hi)
-        if z_range[1] <= z_range[0]:
+        a, b = robot.a, robot.b
+        region_lo, region_hi = a.min(axis=0), a.max(axis=0)
+        grounded = region_lo[2] >= 0.0  # the ground z = 0 is below every exit point
+        if grounded:
+            region_lo = np.array([region_lo[0], region_lo[1], 0.0])
+        lo = region_lo - b.max(axis=0)
+        hi = region_hi - b.min(axis=0)
+        if grounded:
+            lo[2] = max(lo[2], 0.0)
+        if hi[2] <= lo[2]:
             raise InputError(
-                f"robot {robot.name}: every exit point is at z = {z_lo:g} m, at or below "
-                "the ground, so the default box is empty; give the box (--box, or "
+                f"robot {robot.name}: every exit point is at z = {region_lo[2]:g} m, at or "
+                "below the ground, so the default box is empty; give the box (--box, or "
                 "[workspace] box in the robot file)"
             )
-        lo = np.array([a[:, 0].min(), a[:, 1].min(), z_range[0]])
-        hi = np.array([a[:, 0].max(), a[:, 1].max(), z_range[1]])
         return cls(lo, hi, step, orientation)
 
     @classmethod

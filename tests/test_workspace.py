@@ -238,8 +238,10 @@ def test_default_box_of_a_fully_constrained_robot_spans_its_exit_points() -> Non
 
     robot = load_robot("ipanema2")  # exit points at z = 1 m and z = 5 m
     g = Grid.default(robot, 0.5)
-    np.testing.assert_allclose(g.box_min, [-4.0, -3.0, 1.0])
-    np.testing.assert_allclose(g.box_max, [4.0, 3.0, 5.0])
+    # anchors x in +-0.75, y in +-0.125, z in [0.25, 0.75] m reach the exit points' box
+    # [-4, 4] x [-3, 3] x [0 (the ground), 5]
+    np.testing.assert_allclose(g.box_min, [-4.75, -3.125, 0.0])
+    np.testing.assert_allclose(g.box_max, [4.75, 3.125, 4.75])
     res = compute_workspace(robot, g, "sfw")
     assert res.count("sfw") > 0  # the old [0, lowest exit point] box held none
     # One classified point, checked by an independent LP (HiGHS) on W from the model.
@@ -265,8 +267,29 @@ def test_default_box_from_the_ground_up_when_low_exit_points_sit_on_it() -> None
     base = load_robot("ipanema2")
     robot = replace(base, a=base.a - [0.0, 0.0, 1.0])  # the low exit points at z = 0
     g = Grid.default(robot, 0.5)
-    assert (g.box_min[2], g.box_max[2]) == (0.0, 4.0)
-    assert g.shape[2] == 9  # not a single layer
+    assert (g.box_min[2], g.box_max[2]) == (0.0, 3.75)  # top anchors (0.25 m) at 4 m
+    assert g.shape[2] == 8  # not a single layer
+
+
+def test_default_box_holds_every_sfw_layer_a_wide_box_finds() -> None:
+    """IPAnema 2 (issue 24 section 2): the old default box bounded the platform origin by
+    the exit points' heights, [1, 5] m, and missed the SFW layers below z = 1 m where
+    the platform hangs from all eight cables. Every SFW point that a box twice as wide
+    finds above the ground must lie in the default box."""
+    from cdpr_ws.robot import load_robot
+
+    robot = load_robot("ipanema2")
+    default = Grid.default(robot, 0.5)
+    wide = Grid.from_box([-8.0, 8.0, -6.0, 6.0, 0.0, 9.0], 0.5)
+    res = compute_workspace(robot, wide, "sfw", margins=False, release_map=False)
+    pts = res.points("sfw")
+    assert len(pts) > 500 and pts[:, 2].min() < 1.0  # layers below the lowest exit point
+    inside = np.all((pts >= default.box_min - 1e-9) & (pts <= default.box_max + 1e-9), axis=1)
+    assert inside.all(), pts[~inside][:5]
+    # and the default grid finds them: its SFW spans the same heights
+    own = compute_workspace(robot, default, "sfw", margins=False, release_map=False)
+    z = own.points("sfw")[:, 2]
+    assert z.min() <= pts[:, 2].min() + 0.5 and z.max() >= pts[:, 2].max() - 0.5
 
 
 def test_workspace_box_in_the_robot_file(tmp_path) -> None:

@@ -52,8 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs=6,
         default=None,
         metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"),
-        help="grid box [m] (default: the exit-point footprint, from z = 0 up to the "
-        "lowest exit point)",
+        help="grid box [m] (default: the robot file's [workspace] box, else the platform "
+        "origins from which the anchors reach the exit points' box, down to the ground)",
     )
     parser.add_argument(
         "--kinds",
