@@ -1213,7 +1213,7 @@ def loads_from_table(table: Any, source: str | None) -> LoadSet:
     _frozen_array(point, (3,), source=source, field_name="loads.payload_point")
     try:
         return LoadSet(wrenches=raw, payload=payload, payload_point=point)
-    except InputError as err:  # pragma: no cover - every field was checked above
+    except InputError as err:  # (the magnitudes of the wrenches and the payload)
         raise RobotFileError(str(err), source=source, field="loads") from err
 
 

@@ -32,7 +32,26 @@ from .rotation import rotation_matrix
 if TYPE_CHECKING:  # pragma: no cover
     from .robot import Robot
 
-__all__ = ["MAX_ORIENTATIONS", "LoadSet", "OrientationSet"]
+__all__ = [
+    "MAX_LOAD",
+    "MAX_ORIENTATIONS",
+    "MAX_PAYLOAD",
+    "LoadSet",
+    "OrientationSet",
+    "check_angles",
+]
+
+MAX_LOAD = 1e12
+"""[N, N m] The largest magnitude a load-set wrench component may have: a force of a
+hundred million tonnes is a typing or unit mistake, and products of larger numbers
+overflow in the statics (1e308 squared)."""
+
+MAX_PAYLOAD = 1e9
+"""[kg] The largest payload mass a load set may have (its weight stays below MAX_LOAD)."""
+
+ANGLE_LIMIT = math.pi
+"""[rad] Roll and pitch of an orientation box must lie in [-pi, pi] (a yaw range in
+[-2 pi, 2 pi]): angles are radians, and 10 is almost surely 10 degrees."""
 
 MAX_ORIENTATIONS = 10_000
 """Most orientations an orientation set may sample (the cost is linear in their
@@ -88,6 +107,13 @@ class LoadSet:
             wrenches.setflags(write=False)
         else:
             wrenches = _numbers(raw, (max(count, 0), 6), "loads.wrenches")
+            big = np.argwhere(np.abs(wrenches) > MAX_LOAD)
+            if big.size:
+                i, k = (int(v) for v in big[0])
+                raise InputError(
+                    f"loads.wrenches[{i + 1}]: component {k + 1} is {wrenches[i, k]:g} N or "
+                    f"N m, beyond the {MAX_LOAD:g} this toolkit accepts (a unit mistake?)"
+                )
         point = _numbers(self.payload_point, (3,), "loads.payload_point")
         payload = None
         if self.payload is not None:
@@ -95,6 +121,11 @@ class LoadSet:
             if not 0.0 <= pair[0] <= pair[1]:
                 raise InputError(
                     f"loads.payload: expected 0 <= MIN <= MAX [kg], got {pair.tolist()}"
+                )
+            if pair[1] > MAX_PAYLOAD:
+                raise InputError(
+                    f"loads.payload: {pair[1]:g} kg is beyond the {MAX_PAYLOAD:g} kg this "
+                    "toolkit accepts (a unit mistake?)"
                 )
             payload = (float(pair[0]), float(pair[1]))
         object.__setattr__(self, "wrenches", wrenches)
@@ -153,6 +184,23 @@ class LoadSet:
         return {**self.to_dict(), "vertices": self.n_vertices}
 
 
+def check_angles(rpy: Any, name: str) -> None:
+    """Raise InputError when roll or pitch [rad] lies beyond +-pi or yaw beyond +-2 pi
+    (:data:`ANGLE_LIMIT`): angles are radians, and a value such as 10 was meant in
+    degrees. The message names ``name``, the axis and the value, with the value in
+    degrees converted to radians as a hint."""
+    for value, axis in zip(
+        np.asarray(rpy, dtype=float).reshape(3), ("roll", "pitch", "yaw"), strict=True
+    ):
+        limit = 2 * ANGLE_LIMIT if axis == "yaw" else ANGLE_LIMIT
+        if not abs(value) <= limit + 1e-12:
+            raise InputError(
+                f"{name}: {axis} {value:g} rad is beyond {'2 pi' if axis == 'yaw' else 'pi'} "
+                f"({math.degrees(value):.4g} degrees); angles are in radians: {value:g} "
+                f"degrees is {math.radians(value):.4g} rad"
+            )
+
+
 def _axis_samples(lo: float, hi: float, n: int) -> np.ndarray:
     return np.array([lo]) if lo == hi else np.linspace(lo, hi, n)
 
@@ -180,6 +228,8 @@ class OrientationSet:
                 raise InputError(
                     f"orientation box: {axis} range [{box[k]:g}, {box[k + 1]:g}] rad is decreasing"
                 )
+        check_angles(box[0::2], "orientation box")
+        check_angles(box[1::2], "orientation box")
         if isinstance(self.samples, bool) or not isinstance(self.samples, (int, np.integer)):
             raise InputError(f"orientation samples: expected an integer, got {self.samples!r}")
         if self.samples < 2:

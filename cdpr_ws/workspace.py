@@ -70,6 +70,9 @@ and ``rsfw_<k>`` (k = 1..m) one of them. ``all`` is sfw, pinv, every rsfw_k and
 release_safe; the interference kinds and ``capacity`` are asked for by name."""
 
 GEOMETRY_KINDS = ("interference_free", "sfw_interference_free", "capacity")
+GRID_FRACTION_KINDS = ("interference_free",)
+"""Kinds that are not subsets of the SFW: their :meth:`WorkspaceResult.fraction` is of the
+grid's points, not of the SFW's (every other kind lies inside the SFW)."""
 """Kinds computed from the geometry after the classification: ``interference_free``
 (no two cables closer than the clearance, no cable through the platform box; a mask
 without a margin, NaN), ``sfw_interference_free`` (both; its margin is the SFW's) and
@@ -390,7 +393,12 @@ class WorkspaceResult:
         return self.count(kind) * self.grid.cell_volume
 
     def fraction(self, kind: str) -> float:
-        """Volume of ``kind`` relative to the SFW (NaN when the SFW is empty or absent)."""
+        """Volume of ``kind`` relative to the SFW (NaN when the SFW is empty or absent);
+        for the kinds that are not subsets of the SFW (:data:`GRID_FRACTION_KINDS`),
+        relative to the grid."""
+        if kind in GRID_FRACTION_KINDS:
+            self.mask(kind)  # (an unknown or absent kind raises)
+            return self.count(kind) / self.grid.n_points
         if "sfw" not in self.masks:
             raise InputError("fractions are relative to 'sfw', which was not computed")
         base = self.count("sfw")
@@ -451,9 +459,12 @@ class WorkspaceResult:
         return self._shaped(self.count)
 
     def fractions(self) -> dict[str, Any]:
-        """Same shape as :meth:`volumes`, relative to the SFW."""
+        """Same shape as :meth:`volumes`, relative to the SFW (to the grid for
+        :data:`GRID_FRACTION_KINDS`)."""
         if "sfw" not in self.masks:
-            return self._shaped(lambda k: math.nan)
+            return self._shaped(
+                lambda k: self.fraction(k) if k in GRID_FRACTION_KINDS else math.nan
+            )
         return self._shaped(self.fraction)
 
     def _shaped(self, fun: Callable[[str], Any]) -> dict[str, Any]:

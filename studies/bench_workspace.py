@@ -7,8 +7,11 @@ lowest exit point) at ``--step`` (default 0.05 m, 347,480 points):
    and the release map, with 2 threads and with 1, and the classification alone (no
    margins kept, no release map), and on 1 thread with the numpy polygon kernel (the
    kernel before the compiled one): best of ``--repeat`` rounds, run round-robin;
-2. where the single-thread time goes: grid poses, CasADi model + decomposition, the
-   polygon closed forms (compiled, and numpy for comparison), the rest;
+2. where the single-thread time goes, in a staged pass over the same chunks (so the
+   parts are disjoint and add up to its total, never negative): grid poses, CasADi
+   model + decomposition, the classification (of which the polygon closed forms,
+   compiled and numpy, timed again on their own), masks, margins and copies; beside it
+   the single-thread ``compute_workspace`` CPU of step 1;
 3. the baseline on ``--lp-sample`` random points of the same grid: scipy ``linprog``
    (HiGHS), one feasibility LP per pose and set (sfw and rsfw_1..8: 9 LPs; pinv needs
    none), and the agreement of its answers with ours;
@@ -47,7 +50,14 @@ from cdpr_ws.feasibility import (
     decomposed_statics,
     polygon_margins,
 )
-from cdpr_ws.workspace import Grid, compute_workspace
+from cdpr_ws.lambda_space import FEAS_TOL
+from cdpr_ws.workspace import (
+    Grid,
+    _WorkspaceArrays,
+    closed_form_chunk,
+    compute_workspace,
+    expand_kinds,
+)
 
 
 def timed(fun, repeat: int) -> tuple[float, float, object]:
@@ -59,6 +69,54 @@ def timed(fun, repeat: int) -> tuple[float, float, object]:
         out = fun()
         best = min(best, (time.perf_counter() - w0, time.process_time() - c0))
     return best[0], best[1], out
+
+
+def staged_profile(robot, grid: Grid, repeat: int) -> dict[str, float]:
+    """Single-thread CPU [s] of the stages of ``compute_workspace`` (every kind, margins,
+    release map), timed one after the other on the same chunks it uses, so the parts are
+    disjoint and add up to ``total_cpu_s`` (best of ``repeat`` passes). The polygon
+    closed forms run inside the classification; they are timed again on their own, with
+    the compiled and the numpy kernel, as ``of_which_...`` (not parts of the sum)."""
+    names = expand_kinds("all", robot.m)
+    chunk = closed_form_chunk()
+    best: dict[str, float] | None = None
+    for _ in range(repeat):
+        parts = dict.fromkeys(
+            (
+                "grid_poses_cpu_s",
+                "model_and_decomposition_cpu_s",
+                "classification_cpu_s",
+                "masks_margins_copies_cpu_s",
+            ),
+            0.0,
+        )
+        arrays = _WorkspaceArrays(names, robot.m, grid.n_points, margins=True, release_map=True)
+        for start in range(0, grid.n_points, chunk):
+            stop = min(start + chunk, grid.n_points)
+            c0 = time.process_time()
+            x = grid.poses(start, stop)
+            c1 = time.process_time()
+            W, w, tau_p, nb, ok = decomposed_statics(robot, x)
+            c2 = time.process_time()
+            res = classify_decomposed(W, w, tau_p, nb, ok, robot.t_min, robot.t_max)
+            c3 = time.process_time()
+            arrays.store(slice(start, stop), res, FEAS_TOL)
+            c4 = time.process_time()
+            for key, dt in zip(parts, (c1 - c0, c2 - c1, c3 - c2, c4 - c3), strict=True):
+                parts[key] += dt
+        parts["total_cpu_s"] = sum(parts.values())
+        if best is None or parts["total_cpu_s"] < best["total_cpu_s"]:
+            best = parts
+    assert best is not None
+    x = grid.poses()
+    _, _, tau_p, nb, _ = decomposed_statics(robot, x)
+    _, c_kernel, _ = timed(lambda: polygon_margins(tau_p, nb, robot.t_min, robot.t_max), repeat)
+    _, c_numpy, _ = timed(
+        lambda: polygon_margins(tau_p, nb, robot.t_min, robot.t_max, kernel="numpy"), repeat
+    )
+    best["of_which_polygon_closed_forms_cpu_s"] = c_kernel
+    best["polygon_closed_forms_numpy_kernel_cpu_s"] = c_numpy
+    return best
 
 
 def lp_classify(W: np.ndarray, w: np.ndarray, t_min: np.ndarray, t_max: np.ndarray) -> np.ndarray:
@@ -177,30 +235,12 @@ def main(argv: list[str] | None = None) -> dict:
     full = compute_workspace(robot, grid, workers=2)
 
     # where the (CPU) time goes, one thread, the same poses
+    profile = staged_profile(robot, grid, args.repeat)
+    profile["compute_workspace_1_thread_cpu_s"] = rows[
+        "all kinds + margins + release map, 1 thread"
+    ]["cpu_s"]
     x = grid.poses()
-    _, c_poses, _ = timed(grid.poses, args.repeat)
-    _, c_model, dec = timed(lambda: decomposed_statics(robot, x), args.repeat)
-    W, w, tau_p, nb, ok = dec
-    _, c_kernel, _ = timed(
-        lambda: polygon_margins(tau_p, nb, robot.t_min, robot.t_max), args.repeat
-    )
-    _, c_numpy, _ = timed(
-        lambda: polygon_margins(tau_p, nb, robot.t_min, robot.t_max, kernel="numpy"),
-        args.repeat,
-    )
-    _, c_classify, _ = timed(
-        lambda: classify_decomposed(W, w, tau_p, nb, ok, robot.t_min, robot.t_max), args.repeat
-    )
-    c_total = rows["all kinds + margins + release map, 1 thread"]["cpu_s"]
-    profile = {
-        "total_cpu_s": c_total,
-        "grid_poses_cpu_s": c_poses,
-        "model_and_decomposition_cpu_s": c_model,
-        "polygon_closed_forms_cpu_s": c_kernel,
-        "polygon_closed_forms_numpy_kernel_cpu_s": c_numpy,
-        "pinv_and_assembly_cpu_s": c_classify - c_kernel,
-        "masks_margins_copies_cpu_s": c_total - c_poses - c_model - c_classify,
-    }
+    W, w = decomposed_statics(robot, x)[:2]
 
     # baseline on a sample of the same points
     rng = np.random.default_rng(0)
@@ -260,7 +300,10 @@ def main(argv: list[str] | None = None) -> dict:
     report["ratios"]["1-thread CPU, numpy kernel / C kernel"] = (
         rows["all kinds + margins + release map, 1 thread, numpy kernel"]["cpu_s"] / one
     )
-    report["ratios"]["closed forms CPU, numpy / C"] = c_numpy / c_kernel
+    report["ratios"]["closed forms CPU, numpy / C"] = (
+        profile["polygon_closed_forms_numpy_kernel_cpu_s"]
+        / profile["of_which_polygon_closed_forms_cpu_s"]
+    )
     if args.rss_step > 0:  # the fine grid now, then with the numpy kernel (before)
         report["rss"], report["rss_numpy_kernel"] = (
             _child(args.rss_step, k) for k in ("auto", "numpy")

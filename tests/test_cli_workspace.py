@@ -112,6 +112,17 @@ def test_out_writes_loadable_files(capsys, tmp_path) -> None:
         ["--step", "1e-4"],  # 1.5e14 points
         ["--box", "0", "1e308", "0", "1", "0", "1"],
         ["--box", "-1e308", "1e308", "0", "1", "0", "1"],  # the span overflows to inf
+        # absurd values (issue 24 section 6): one line, no numpy warning
+        ["--wrench", "1e308", "0", "0", "0", "0", "0"],
+        ["--wrench", "0", "0", "0", "0", "0", "-2e12"],
+        ["--payload", "0", "1e10"],
+        # degrees typed for radians
+        ["--orientation-box", "-10", "10", "0", "0", "0", "0"],
+        ["--orientation-box", "0", "0", "-3.2", "0", "0", "0"],
+        ["--orientation-box", "0", "0", "0", "0", "0", "7"],
+        ["--orientation", "0", "0", "1e308"],
+        # a payload point without a payload
+        ["--payload-point", "0", "0", "0.1"],
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, args) -> None:
@@ -119,6 +130,50 @@ def test_bad_input_is_one_line_and_exit_2(capsys, args) -> None:
     err = capsys.readouterr().err
     assert err.startswith("cdpr-ws workspace: error:") and err.count("\n") == 1
     assert "Traceback" not in err
+
+
+def test_angle_errors_hint_at_radians_and_payload_point_needs_a_payload(capsys) -> None:
+    assert main(["workspace", "--orientation-box", "-10", "10", "0", "0", "0", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "roll -10 rad is beyond pi" in err and "radians" in err and "-0.1745 rad" in err
+    assert main(["workspace", "--payload-point", "0", "0", "0.1", "--kinds", "sfw"]) == 2
+    assert "--payload" in capsys.readouterr().err
+    # a full turn of yaw and +-pi of roll and pitch stay accepted
+    box = ["--orientation-box", "-3.14159", "3.14159", "0", "0", "0", "6.28318"]
+    assert (
+        main(["workspace", "--step", "1", "--kinds", "sfw", *box, "--orientation-samples", "2"])
+        == 0
+    )
+    capsys.readouterr()
+    # with a payload, the point is taken
+    out = _json(
+        capsys,
+        "--step",
+        "1",
+        "--kinds",
+        "sfw",
+        "--payload",
+        "0",
+        "1",
+        "--payload-point",
+        "0",
+        "0",
+        "0.1",
+    )
+    assert out["loads"]["payload_point"] == [0.0, 0.0, 0.1]
+
+
+def test_a_kind_that_is_not_inside_the_sfw_prints_its_fraction_of_the_grid(capsys, craft) -> None:
+    assert main(["workspace", "--step", "0.5", "--kinds", "sfw", "interference_free"]) == 0
+    out = capsys.readouterr().out
+    res = compute_workspace(craft, Grid.default(craft, 0.5), ["sfw", "interference_free"])
+    free = res.count("interference_free")
+    assert free > res.count("sfw")  # not a subset: a fraction of the SFW would exceed 1
+    line = next(row for row in out.splitlines() if row.startswith("interference_free"))
+    assert line.endswith(f"{free / res.grid.n_points:.4f} of grid")
+    assert res.fraction("interference_free") == free / res.grid.n_points
+    sfw_line = next(row for row in out.splitlines() if row.startswith("sfw "))
+    assert sfw_line.endswith("1.0000")
 
 
 def test_wrong_number_of_values_is_a_usage_error(capsys) -> None:

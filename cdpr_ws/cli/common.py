@@ -32,8 +32,13 @@ def add_pose_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_pose(values: list[str]) -> list[float]:
-    """The six numbers of ``--pose``, with an error naming the option and the bad value."""
-    return parse_floats(values, "--pose", 6)
+    """The six numbers of ``--pose``, with an error naming the option and the bad value
+    (also for roll or pitch beyond +-pi, yaw beyond +-2 pi: degrees typed for radians)."""
+    from ..sets import check_angles
+
+    pose = parse_floats(values, "--pose", 6)
+    check_angles(pose[3:], "--pose")
+    return pose
 
 
 def add_json_argument(parser: argparse.ArgumentParser) -> None:
@@ -118,5 +123,10 @@ def loads_from_args(args: argparse.Namespace, robot: Any) -> Any:
             raise InputError(f"--payload: expected 0 <= MIN <= MAX [kg], got {payload}")
     point = base.payload_point if base is not None else [0.0, 0.0, 0.0]
     if args.payload_point is not None:
+        if payload is None:
+            raise InputError(
+                "--payload-point without a payload: give --payload MIN MAX (or a [loads] "
+                "payload in the robot file)"
+            )
         point = parse_floats(args.payload_point, "--payload-point", 3)
     return LoadSet(wrenches=wrenches, payload=payload, payload_point=point)

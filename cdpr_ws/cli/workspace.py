@@ -126,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..lambda_space import FEAS_TOL
     from ..robot import load_robot
+    from ..sets import check_angles
     from ..workspace import Grid
 
     (step,) = parse_floats([args.step], "--step", 1)
@@ -133,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--no-meshes only applies with --out DIR (nothing is saved without it)")
     rpy = [0.0, 0.0, 0.0] if args.orientation is None else args.orientation
     rpy = parse_floats(rpy, "--orientation", 3)
+    check_angles(rpy, "--orientation")
     orientations = _orientation_set(args)
     tol = FEAS_TOL
     if args.tol is not None:
@@ -345,6 +347,8 @@ def _compute(robot, grid, args, show_bar, sets):
 
 
 def _print_table(res, robot_name: str) -> None:
+    from ..workspace import GRID_FRACTION_KINDS
+
     g = res.grid
     nx, ny, nz = g.shape
     box = " ".join(f"{v:g}" for pair in zip(g.box_min, g.box_max, strict=True) for v in pair)
@@ -364,16 +368,17 @@ def _print_table(res, robot_name: str) -> None:
     if res.loads is not None:
         ld = res.loads
         print(
-            f"load set: {len(ld['wrenches'])} wrench(es), payload {ld.get('payload')} kg: "
+            f"load set: {len(ld['wrenches'])} wrench(es), payload "
+            f"{_payload_text(ld.get('payload'))}: "
             f"{ld['vertices']} vertices, every one held at every point kept"
         )
     print(f"{'kind':<14} {'points':>10} {'volume [m³]':>12} {'fraction of SFW':>16}")
     has_sfw = "sfw" in res.masks
     for kind in res.kinds:
-        frac = res.fraction(kind) if has_sfw else None
-        print(
-            f"{kind:<14} {res.count(kind):>10d} {res.volume(kind):>12.4f} {_fmt(frac, '16.4f'):>16}"
-        )
+        of_grid = kind in GRID_FRACTION_KINDS  # not a subset of the SFW
+        frac = res.fraction(kind) if has_sfw or of_grid else None
+        shown = f"{frac:.4f} of grid" if of_grid else _fmt(frac, "16.4f")
+        print(f"{kind:<14} {res.count(kind):>10d} {res.volume(kind):>12.4f} {shown:>16}")
     summary = res.margin_summary("sfw")
     if summary is not None and summary["n"]:
         print(
@@ -392,3 +397,11 @@ def _print_table(res, robot_name: str) -> None:
             "SFW points by number of releasable cables: "
             + ", ".join(f"{k}: {int(v)}" for k, v in enumerate(hist))
         )
+
+
+def _payload_text(payload) -> str:
+    """``none`` or ``MIN-MAX kg``."""
+    if payload is None:
+        return "none"
+    lo, hi = payload
+    return f"{lo:g} kg" if lo == hi else f"{lo:g}-{hi:g} kg"
