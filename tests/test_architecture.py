@@ -27,6 +27,7 @@ LAYERS: dict[str, int] = {
     "executor": 0,
     # 1 descriptions and the λ-space numerics (no robot in sight)
     "robot": 1,
+    "caspr": 1,
     "lambda_space": 1,
     "lambda_space.decomposition": 1,
     "lambda_space.min_norm": 1,
@@ -81,6 +82,7 @@ LAYERS: dict[str, int] = {
     "cli.view": 10,
     "cli.workspace": 10,
     "cli.design": 10,
+    "cli.importer": 10,
 }
 
 LAZY_ALLOWED = ("cli",)

@@ -39,6 +39,7 @@ COMMANDS = (
     "simulate",
     "view",
     "design",
+    "importer",
 )
 
 
