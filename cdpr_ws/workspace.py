@@ -70,6 +70,9 @@ and ``rsfw_<k>`` (k = 1..m) one of them. ``all`` is sfw, pinv, every rsfw_k and
 release_safe; the interference kinds and ``capacity`` are asked for by name."""
 
 GEOMETRY_KINDS = ("interference_free", "sfw_interference_free", "capacity")
+GRID_FRACTION_KINDS = ("interference_free",)
+"""Kinds that are not subsets of the SFW: their :meth:`WorkspaceResult.fraction` is of the
+grid's points, not of the SFW's (every other kind lies inside the SFW)."""
 """Kinds computed from the geometry after the classification: ``interference_free``
 (no two cables closer than the clearance, no cable through the platform box; a mask
 without a margin, NaN), ``sfw_interference_free`` (both; its margin is the SFW's) and
@@ -172,31 +175,35 @@ class Grid:
     def default(
         cls, robot: Robot, step: float = 0.05, orientation: object = (0.0, 0.0, 0.0)
     ) -> Grid:
-        """The robot file's ``[workspace] box`` if it has one; else the exit points'
-        footprint [min A_x, max A_x] x [min A_y, max A_y] [m] with, in z, the taller of
-        the exit points' own range [min A_z, max A_z] and the range from the ground up to
-        the lowest exit point [0, min A_z].
+        """The robot file's ``[workspace] box`` if it has one; else the box of platform
+        origins from which the anchors can reach the exit points' region
+        (docs/workspace.md#the-default-box).
 
-        A suspended robot (every exit point near one height, CRAFT) gets the ground-up
-        range; a fully constrained robot (exit points high and low, IPAnema 2) gets the
-        range between its exit points, where its platform works.
+        The region is the exit points' box [min A, max A] [m], extended in z down to
+        the ground z = 0 when no exit point is below it (a suspended platform, or a
+        fully constrained one, can hang below its lowest exit points). The origin p
+        puts anchor i at p + b_i (level), so p spans [min R - max b, max R - min b] per
+        axis, clipped below at z = 0 when the region starts there: a suspended robot
+        (CRAFT) and a fully constrained one (IPAnema 2, whose anchors sit 0.25-0.75 m
+        above its origin) alike.
         """
         if robot.workspace_box is not None:
             return cls.from_box(robot.workspace_box, step, orientation)
-        a = robot.a
-        z_lo, z_hi = a[:, 2].min(), a[:, 2].max()
-        if z_lo > 0.0 and z_lo - 0.0 >= z_hi - z_lo:
-            z_range = (0.0, z_lo)
-        else:
-            z_range = (z_lo, z_hi)
-        if z_range[1] <= z_range[0]:
+        a, b = robot.a, robot.b
+        region_lo, region_hi = a.min(axis=0), a.max(axis=0)
+        grounded = region_lo[2] >= 0.0  # the ground z = 0 is below every exit point
+        if grounded:
+            region_lo = np.array([region_lo[0], region_lo[1], 0.0])
+        lo = region_lo - b.max(axis=0)
+        hi = region_hi - b.min(axis=0)
+        if grounded:
+            lo[2] = max(lo[2], 0.0)
+        if hi[2] <= lo[2]:
             raise InputError(
-                f"robot {robot.name}: every exit point is at z = {z_lo:g} m, at or below "
-                "the ground, so the default box is empty; give the box (--box, or "
+                f"robot {robot.name}: every exit point is at z = {region_lo[2]:g} m, at or "
+                "below the ground, so the default box is empty; give the box (--box, or "
                 "[workspace] box in the robot file)"
             )
-        lo = np.array([a[:, 0].min(), a[:, 1].min(), z_range[0]])
-        hi = np.array([a[:, 0].max(), a[:, 1].max(), z_range[1]])
         return cls(lo, hi, step, orientation)
 
     @classmethod
@@ -386,7 +393,12 @@ class WorkspaceResult:
         return self.count(kind) * self.grid.cell_volume
 
     def fraction(self, kind: str) -> float:
-        """Volume of ``kind`` relative to the SFW (NaN when the SFW is empty or absent)."""
+        """Volume of ``kind`` relative to the SFW (NaN when the SFW is empty or absent);
+        for the kinds that are not subsets of the SFW (:data:`GRID_FRACTION_KINDS`),
+        relative to the grid."""
+        if kind in GRID_FRACTION_KINDS:
+            self.mask(kind)  # (an unknown or absent kind raises)
+            return self.count(kind) / self.grid.n_points
         if "sfw" not in self.masks:
             raise InputError("fractions are relative to 'sfw', which was not computed")
         base = self.count("sfw")
@@ -447,9 +459,12 @@ class WorkspaceResult:
         return self._shaped(self.count)
 
     def fractions(self) -> dict[str, Any]:
-        """Same shape as :meth:`volumes`, relative to the SFW."""
+        """Same shape as :meth:`volumes`, relative to the SFW (to the grid for
+        :data:`GRID_FRACTION_KINDS`)."""
         if "sfw" not in self.masks:
-            return self._shaped(lambda k: math.nan)
+            return self._shaped(
+                lambda k: self.fraction(k) if k in GRID_FRACTION_KINDS else math.nan
+            )
         return self._shaped(self.fraction)
 
     def _shaped(self, fun: Callable[[str], Any]) -> dict[str, Any]:
