@@ -43,7 +43,7 @@ from .executor import Executor, LocalExecutor
 from .model import use_parametric_model
 from .robot import Robot, load_robot, loads_from_table
 from .sets import LoadSet, OrientationSet
-from .workspace import Grid, compute_workspace, expand_kinds
+from .workspace import Grid, boundary_points, compute_workspace, expand_kinds, volume_bounds
 
 try:  # Python >= 3.11
     import tomllib
@@ -89,6 +89,10 @@ MAX_DRAWS = 1 << 20
 FLUSH_PERIOD = 1.0
 """results.csv and summary.json are rewritten at most this often while a sweep runs [s]
 (and always when it ends, is interrupted or fails)."""
+
+ERR_SUFFIX = "_err"
+"""Suffix of a metric's discretisation error column: ``sfw_err`` beside ``sfw`` (a
+half-width, in the metric's unit: docs/design.md, "Error bars")."""
 
 RESULTS_NAME = "results.csv"
 ROBOTS_DIR = "robots"
@@ -329,12 +333,13 @@ class DesignSpec:
         """The results table's columns."""
         m = self.base.m
         cols = ["index", "id", *self.names, "status", "error", "eval_cpu", "eval_time"]
-        cols += list(self.kinds)
+        metrics = list(self.kinds)
         if "capacity" in self.kinds:
-            cols += ["capacity_min", "capacity_median"]
+            metrics += ["capacity_min", "capacity_median"]
         if self.release_map:
-            cols += ["min_rsfw"]
-            cols += [f"releasable_ge_{r}" for r in self.releasable_at_least]
+            metrics += ["min_rsfw", *(f"releasable_ge_{r}" for r in self.releasable_at_least)]
+        cols += [c for metric in metrics for c in (metric, f"{metric}{ERR_SUFFIX}")]
+        if self.release_map:
             cols += [f"hist_{k}" for k in range(m + 1)]
         return cols
 
@@ -788,21 +793,85 @@ def sample_designs(
 
 # ---------------------------------------------------------------------- evaluation
 def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
-    row: dict[str, Any] = {k: res.volume(k) for k in spec.kinds}
+    """A design's metrics, each with its error bar ``<metric>_err`` (docs/design.md,
+    "Error bars"): a volume's from the boundary points of its mask
+    (:func:`~cdpr_ws.workspace.volume_bounds`), a capacity quantile's from them and
+    from the margin's variation between neighbouring points."""
+    row: dict[str, Any] = {}
+    bounds: dict[str, tuple[float, float]] = {}
+
+    def volume(name: str, mask: np.ndarray) -> None:
+        v = int(np.count_nonzero(mask)) * res.grid.cell_volume
+        lo, hi = bounds[name] = volume_bounds(mask, res.grid.step)
+        row[name], row[name + ERR_SUFFIX] = v, _half_width(v, lo, hi)
+
+    for k in spec.kinds:
+        volume(k, res.mask(k))
     if "capacity" in spec.kinds:
-        cap = res.margin_summary("capacity")
-        none = cap is None or not cap["n"]
-        row["capacity_min"] = math.nan if none else cap["min"]
-        row["capacity_median"] = math.nan if none else cap["median"]
+        for name, (q, lo, hi) in _capacity_quantiles(res).items():
+            row[name], row[name + ERR_SUFFIX] = q, _half_width(q, lo, hi)
     if spec.release_map:
         m = spec.base.m
-        row["min_rsfw"] = min(res.volume(f"rsfw_{k}") for k in range(1, m + 1))
-        hist = res.releasable_histogram()
+        rsfw = [f"rsfw_{k}" for k in range(1, m + 1)]
+        v = min(row[k] for k in rsfw)
+        lo, hi = min(bounds[k][0] for k in rsfw), min(bounds[k][1] for k in rsfw)
+        row["min_rsfw"], row["min_rsfw" + ERR_SUFFIX] = v, _half_width(v, lo, hi)
+        sfw = res.mask("sfw")
         for r in spec.releasable_at_least:
-            row[f"releasable_ge_{r}"] = int(hist[r:].sum()) * res.grid.cell_volume
+            volume(f"releasable_ge_{r}", sfw & (res.releasable >= r))
+        hist = res.releasable_histogram()
         for k in range(m + 1):
             row[f"hist_{k}"] = int(hist[k])
     return row
+
+
+def _half_width(value: float, lo: float, hi: float) -> float:
+    """The least e with [lo, hi] inside [value - e, value + e] (NaN for a NaN value)."""
+    if not math.isfinite(value):
+        return math.nan
+    return max(value - lo, hi - value, 0.0)
+
+
+CAPACITY_QUANTILES = {"capacity_min": 0.0, "capacity_median": 0.5}
+"""The capacity-margin quantiles a design reports (their columns and quantile levels)."""
+
+
+def _capacity_quantiles(res: Any) -> dict[str, tuple[float, float, float]]:
+    """{column: (quantile, lo, hi)} [N] of the capacity margin over the capacity set.
+
+    The quantile is over the set's grid points; (lo, hi) brackets the quantile over
+    the continuous set, under the grid-resolves-the-set assumption of
+    :func:`~cdpr_ws.workspace.volume_bounds`, with two first-order allowances: a point
+    stands for its cube, over which the margin varies by at most d = the sum over the
+    axes of half the largest difference to its two neighbours in the set; and the
+    outer boundary points may belong to the set, at a margin near 0 (the margin is 0
+    on the set's boundary). lo: the quantile of max(margin - d, 0) over the set and its
+    outer boundary points (at 0); hi: that of margin + d over the set less its inner
+    boundary points. NaN for an empty set."""
+    mask = res.mask("capacity")
+    if not mask.any() or "capacity" not in res.margins:
+        return {name: (math.nan, math.nan, math.nan) for name in CAPACITY_QUANTILES}
+    margin = np.where(mask, res.margins["capacity"].astype(float), np.nan)
+    spread = np.zeros(mask.shape)
+    for axis in range(3):
+        diff = np.abs(np.diff(margin, axis=axis))  # NaN where either point is out
+        pad = [(0, 0)] * 3
+        pad[axis] = (1, 0)
+        before = np.pad(diff, pad, constant_values=np.nan)
+        pad[axis] = (0, 1)
+        after = np.pad(diff, pad, constant_values=np.nan)
+        with np.errstate(invalid="ignore"):
+            spread += 0.5 * np.nan_to_num(np.fmax(before, after), nan=0.0)
+    inner, outer = boundary_points(mask)
+    low = np.concatenate([np.maximum(margin[mask] - spread[mask], 0.0), np.zeros(outer.sum())])
+    sure = mask & ~inner
+    high = (margin + spread)[sure]
+    out = {}
+    for name, level in CAPACITY_QUANTILES.items():
+        q = float(np.quantile(margin[mask], level))
+        hi = float(np.quantile(high, level)) if high.size else math.inf
+        out[name] = (q, float(np.quantile(low, level)), hi)
+    return out
 
 
 def evaluate_design(
@@ -962,7 +1031,7 @@ class _Table:
         best = {}
         for metric in self.columns[self.columns.index("eval_time") + 1 :]:
             vals = [r for r in ok if not math.isnan(float(r.get(metric, math.nan)))]
-            if vals and not metric.startswith("hist_"):
+            if vals and not metric.startswith("hist_") and not metric.endswith(ERR_SUFFIX):
                 top = max(vals, key=lambda r: float(r[metric]))
                 best[metric] = {"id": top["id"], "index": top["index"], "value": top[metric]}
         summary = {

@@ -54,6 +54,7 @@ __all__ = [
     "compute_workspace",
     "expand_kinds",
     "load_workspace",
+    "volume_bounds",
 ]
 
 KINDS = (
@@ -385,6 +386,18 @@ class WorkspaceResult:
         """Volume of ``kind``: count x step^3 [m^3]."""
         return self.count(kind) * self.grid.cell_volume
 
+    def volume_bounds(self, kind: str) -> tuple[float, float]:
+        """Discretisation bracket (lo, hi) [m^3] of the volume of ``kind`` inside the
+        grid's box (the hull of its points): :func:`volume_bounds` of its mask."""
+        return volume_bounds(self.mask(kind), self.grid.step)
+
+    def volume_error(self, kind: str) -> float:
+        """Half-width [m^3] of the discretisation error bar of :meth:`volume`: the
+        bracket of :meth:`volume_bounds` lies within ``volume +- volume_error``."""
+        lo, hi = self.volume_bounds(kind)
+        v = self.volume(kind)
+        return max(v - lo, hi - v)
+
     def fraction(self, kind: str) -> float:
         """Volume of ``kind`` relative to the SFW (NaN when the SFW is empty or absent)."""
         if "sfw" not in self.masks:
@@ -592,6 +605,79 @@ class WorkspaceResult:
             }
         )
         return cdpr_io.dumps_json(summary, indent=2)
+
+
+def _neighbourhood(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(any, all): whether any / every point of each point's 3 x 3 x 3 block of grid
+    neighbours (itself included, points beyond the grid left out) is in ``mask``.
+    Separable: a 3-point OR (AND) along each axis in turn."""
+    near, every = mask.copy(), mask.copy()
+    for axis in range(3):
+        if mask.shape[axis] < 2:
+            continue
+        for arr, op in ((near, np.logical_or), (every, np.logical_and)):
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+            shifted = arr.copy()
+            op(shifted[tuple(lo)], arr[tuple(hi)], out=shifted[tuple(lo)])
+            op(shifted[tuple(hi)], arr[tuple(lo)], out=shifted[tuple(hi)])
+            arr[...] = shifted
+    return near, every
+
+
+def _weighted(mask: np.ndarray) -> float:
+    """Sum over the points of ``mask`` (nx, ny, nz) of the part of their cube inside
+    the hull of the grid's points, in cubes: the product over the axes of 1/2 at an
+    axis's two end points and 1 between (an axis of one point: 1, a slab one step
+    thick)."""
+
+    def fold(arr: np.ndarray, axis: int) -> np.ndarray:
+        n = arr.shape[axis]
+        total = arr.sum(axis=axis, dtype=np.float64)
+        if n > 1:
+            total -= 0.5 * np.take(arr, [0, n - 1], axis=axis).sum(axis=axis, dtype=np.float64)
+        return total
+
+    return float(fold(fold(fold(mask, 2), 1), 0))
+
+
+def boundary_points(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(inner, outer): the points of ``mask`` with a point out of it in their 3 x 3 x 3
+    block of grid neighbours, and the points out of it with one in it."""
+    near_in, all_in = _neighbourhood(mask)
+    return mask & ~all_in, near_in & ~mask
+
+
+def volume_bounds(mask: np.ndarray, step: float) -> tuple[float, float]:
+    """Bracket (lo, hi) [m^3] of the true volume, inside the hull of the grid's points,
+    of the set that a grid mask (nx, ny, nz) samples (docs/design.md, "Error bars").
+
+    Each point stands for its cube (side ``step``, centred on it, clipped to the hull).
+    A point is a *boundary* point when its 3 x 3 x 3 block of neighbours holds a point of
+    the other class (:func:`boundary_points`). The true set fills the cube of every
+    in-point that is not a boundary point and misses the cube of every out-point that
+    is not one, **provided the grid resolves the set**: its boundary crosses no cube
+    without a point of the other class in the cube's block (true for a half-space at any
+    step, for a ball whose radius is many steps; false for a feature thinner than a
+    step, which no grid test can see). Then::
+
+        lo = step^3 * (the in-points' cube parts, the inner boundary points left out)
+        hi = step^3 * (the in-points' and the outer boundary points' cube parts)
+
+    The reported volume, count x step^3, counts the points on the box's faces as whole
+    cubes; the bracket counts only their part inside the box, so it is a bracket of the
+    set inside the box, the same whatever the step.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 3:
+        raise InputError(f"a mask must be 3-D (nx, ny, nz), got shape {mask.shape}")
+    if not mask.any():
+        return 0.0, 0.0
+    inner, outer = boundary_points(mask)
+    cell = float(step) ** 3
+    inside = _weighted(mask)
+    return (inside - _weighted(inner)) * cell, (inside + _weighted(outer)) * cell
 
 
 def _signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
