@@ -41,6 +41,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from . import statics_kernel
 from .errors import CdprWarning, InputError
 from .io import atomic_path
 from .robot import Robot
@@ -581,6 +582,10 @@ class Model:
         ``w_ext`` None means gravity. ``err`` large (> 1e-11) means the fast symbolic
         decomposition is inaccurate at this pose; use :func:`cdpr_ws.lambda_space.decompose`.
         """
+        fast = self._fast_tda()
+        if fast is not None:
+            W, w, tau_p, nb, err = fast(pose[None], None if w_ext is None else w_ext[None])
+            return W[0], w[0], tau_p[0], nb[0], float(err[0])
         if w_ext is None:
             outs = self._tda.one(pose, _ZERO6, _ONE)
         else:
@@ -588,6 +593,21 @@ class Model:
         w_flat, w, tau_p, n_flat, err = outs
         m = self.m
         return w_flat.reshape(6, m), w, tau_p, n_flat.reshape(m, m - 6), float(err[0])
+
+    def _fast_tda(self):
+        """The C kernel of :mod:`cdpr_ws.statics_kernel` when this model is compiled
+        (``codegen_used``) and its robot has no pulleys and at most 16 cables; else None
+        (the CasADi function)."""
+        fast = self.__dict__.get("_fast")
+        if fast is None:
+            ok = (
+                self.codegen_used
+                and self.robot.pulleys is None
+                and 6 <= self.robot.m <= statics_kernel.MAX_CABLES
+            )
+            fun = statics_kernel.load() if ok else None
+            fast = self._fast = False if fun is None else statics_kernel.Tda(fun, self.robot)
+        return fast or None
 
     def tda(self, poses: object, w_ext: object = None) -> tuple[np.ndarray, ...]:
         """Batched (W (N,6,m), w (N,6), tau_p (N,m), N (N,m,r), err (N,)); see tda_one."""
@@ -602,6 +622,9 @@ class Model:
             w_add, g_on = np.zeros((n, 6)), np.ones((n, 1))
         else:
             g_on = np.zeros((n, 1))
+        fast = self._fast_tda()
+        if fast is not None:
+            return fast(x, None if w_ext is None else w_add)
         w_flat, w, tau_p, n_flat, err = self._tda(x, w_add, g_on)
         m = self.m
         nb = n_flat.reshape(x.shape[0], m, m - 6)  # (an explicit N: r = 0 has no -1 size)

@@ -145,6 +145,8 @@ def test_codegen_agrees_with_interpreted(craft, tmp_path, monkeypatch):
     assert compiled.codegen_path is not None and compiled.codegen_path.exists()
     plain = Model(craft, codegen=False)
     poses = random_poses(craft, 3000, seed=5, angle=0.5)
+    compiled._fast = False  # the generated C of the CasADi graph, not the hand-written
+    # statics kernel (tests/test_statics_kernel.py)
     for a, b in zip(compiled.tda(poses), plain.tda(poses), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(
