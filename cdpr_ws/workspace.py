@@ -905,9 +905,10 @@ def compute_workspace(
         """Classify the chunk from ``start``: (points, LP points, method)."""
         stop = min(start + chunk, grid.n_points)
         statics: list | None = [] if "capacity" in names and m == 8 else None
+        positions = grid.positions(start, stop)
         res = classify_set(
             robot,
-            grid.positions(start, stop),
+            positions,
             orientations=rpys,
             loads=loads,
             codegen=codegen,
@@ -919,9 +920,7 @@ def compute_workspace(
             cancel=cancel,
             statics=statics,
         )
-        extra = _geometry_values(
-            robot, grid.positions(start, stop), rpys, loads, names, res, statics
-        )
+        extra = _geometry_values(robot, positions, rpys, loads, names, res, statics)
         arrays.store(slice(start, stop), res, tol, extra)
         return stop - start, int(np.count_nonzero(res.lp)), res.method
 
