@@ -43,7 +43,14 @@ from .executor import Executor, LocalExecutor
 from .model import use_parametric_model
 from .robot import Robot, load_robot, loads_from_table
 from .sets import LoadSet, OrientationSet
-from .workspace import Grid, boundary_points, compute_workspace, expand_kinds, volume_bounds
+from .workspace import (
+    GEOMETRY_KINDS,
+    Grid,
+    boundary_points,
+    compute_workspace,
+    expand_kinds,
+    volume_bounds,
+)
 
 try:  # Python >= 3.11
     import tomllib
@@ -204,6 +211,17 @@ class Constraint:
         return bool(d.min(initial=np.inf) >= self.distance - 1e-12)
 
 
+@dataclass(frozen=True)
+class Adaptive:
+    """How a design's grid is refined (``[grid] adaptive = LEVELS``, ``adaptive_finest``,
+    ``adaptive_band``): :func:`cdpr_ws.refine.refine_workspace` with these ``levels``,
+    ``finest`` and ``band``, on the spec's grid as the fine grid."""
+
+    levels: int
+    finest: int = 1
+    band: float = 0.1
+
+
 @dataclass(frozen=True, eq=False)
 class DesignSpec:
     """A design space (the content of a ``design.toml``; see docs/design.md).
@@ -220,6 +238,8 @@ class DesignSpec:
         orientations: an orientation set (``[grid] orientation_box`` and
             ``orientation_samples``): a point counts when feasible at every sampled
             orientation. None: the grid's one orientation.
+        adaptive: evaluate each design by adaptive refinement of the grid
+            (``[grid] adaptive``, :class:`Adaptive`); None: every grid point.
         kinds: workspace kinds evaluated (``expand_kinds`` names).
         releasable_at_least: the r of the ``releasable_ge_<r>`` volumes.
         source: the spec file, for messages.
@@ -236,6 +256,7 @@ class DesignSpec:
     source: str | None = None
     loads: LoadSet | None = None
     orientations: OrientationSet | None = None
+    adaptive: Adaptive | None = None
     text: str = field(default="", repr=False)
 
     @property
@@ -603,11 +624,22 @@ def spec_from_dict(
     )
     grid_tab = _keys(
         data.get("grid", {}),
-        {"step", "box", "orientation", "loads", "orientation_box", "orientation_samples"},
+        {
+            "step",
+            "box",
+            "orientation",
+            "loads",
+            "orientation_box",
+            "orientation_samples",
+            "adaptive",
+            "adaptive_finest",
+            "adaptive_band",
+        },
         "grid",
         source,
     )
     loads, orientations = _grid_sets(grid_tab, source)
+    adaptive = _adaptive(grid_tab, source)
     step = _num(grid_tab.get("step", 0.1), source, "grid.step")
     rpy = grid_tab.get("orientation", [0.0, 0.0, 0.0])
     try:
@@ -629,6 +661,15 @@ def spec_from_dict(
         kinds = expand_kinds(metrics.get("kinds", "all"), m)
     except CdprError as err:
         raise DesignFileError(str(err), source=source, field="metrics.kinds") from err
+    geometry = [k for k in kinds if k in GEOMETRY_KINDS]
+    if adaptive is not None and geometry:
+        raise DesignFileError(
+            "adaptive refinement evaluates the tension kinds only; compute the geometry "
+            "kinds on a uniform grid (drop [grid] adaptive)",
+            source=source,
+            field="metrics.kinds",
+            value=geometry[0],
+        )
     r_raw = metrics.get("releasable_at_least", [max(m - 2, 1), m - 1])
     if not isinstance(r_raw, list) or any(
         isinstance(r, bool) or not isinstance(r, int) or not 1 <= r <= m for r in r_raw
@@ -650,6 +691,7 @@ def spec_from_dict(
         source=source,
         loads=loads,
         orientations=orientations,
+        adaptive=adaptive,
         text=text or json.dumps(data, sort_keys=True, default=str),
     )
     _check_satisfiable(spec)
@@ -686,6 +728,42 @@ def _grid_sets(
             "orientation_samples needs orientation_box", source=source, field="grid"
         )
     return loads, orientations
+
+
+def _adaptive(grid_tab: dict[str, Any], source: str | None) -> Adaptive | None:
+    """``[grid] adaptive`` (levels), ``adaptive_finest`` and ``adaptive_band``, validated
+    as :func:`cdpr_ws.refine.refine_workspace` takes them."""
+    from .refine import DEFAULT_BAND, MAX_LEVELS
+
+    if "adaptive" not in grid_tab:
+        for key in ("adaptive_finest", "adaptive_band"):
+            if key in grid_tab:
+                raise DesignFileError(
+                    "needs [grid] adaptive = LEVELS", source=source, field=f"grid.{key}"
+                )
+        return None
+    levels = grid_tab["adaptive"]
+    if isinstance(levels, bool) or not isinstance(levels, int) or not 1 <= levels <= MAX_LEVELS:
+        raise DesignFileError(
+            f"expected the refinement depth, an integer 1..{MAX_LEVELS}",
+            source=source,
+            field="grid.adaptive",
+            value=levels,
+        )
+    finest = grid_tab.get("adaptive_finest", min(1, levels))
+    if isinstance(finest, bool) or not isinstance(finest, int) or not 0 <= finest <= levels:
+        raise DesignFileError(
+            f"expected an integer 0..adaptive = {levels}",
+            source=source,
+            field="grid.adaptive_finest",
+            value=finest,
+        )
+    band = _num(grid_tab.get("adaptive_band", DEFAULT_BAND), source, "grid.adaptive_band")
+    if band < 0:
+        raise DesignFileError(
+            "must be >= 0 (a fraction)", source=source, field="grid.adaptive_band", value=band
+        )
+    return Adaptive(levels, finest, band)
 
 
 def _check_satisfiable(spec: DesignSpec) -> None:
@@ -1231,7 +1309,11 @@ class OptimizeResult:
 
 
 def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> dict[str, Any]:
-    """The metrics of any robot (the base, a ``best.toml``) on the spec's grid, as a row."""
+    """The metrics of any robot (the base, a ``best.toml``) on the spec's grid, as a row
+    (by adaptive refinement when the spec has ``[grid] adaptive``)."""
+    if spec.adaptive is not None:
+        res = _refined(spec, robot, codegen)
+        return {"status": "ok", "error": "", **_metrics(spec, res)}
     res = compute_workspace(
         robot,
         spec.grid,
@@ -1244,6 +1326,34 @@ def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> d
         orientations=spec.orientations,
     )
     return {"status": "ok", "error": "", **_metrics(spec, res)}
+
+
+def _refined(spec: DesignSpec, robot: Robot, codegen: bool) -> Any:
+    """The spec's grid classified by adaptive refinement, as a WorkspaceResult with the
+    release count per point (the number of rsfw_k masks that hold it: exactly the
+    uniform grid's count at each point the refinement got right)."""
+    from .refine import refine_workspace
+
+    ad = spec.adaptive
+    ref = refine_workspace(
+        robot,
+        spec.grid,
+        spec.kinds,
+        levels=ad.levels,
+        finest=ad.finest,
+        band=ad.band,
+        workers=1,
+        codegen=codegen,
+        loads=robot.loads if spec.loads is None else spec.loads,
+        orientations=spec.orientations,
+    )
+    res = ref.result
+    if not spec.release_map:
+        return res
+    count = np.zeros(spec.grid.shape, dtype=np.uint8)
+    for k in range(1, robot.m + 1):
+        count += res.mask(f"rsfw_{k}")
+    return replace(res, releasable=count)
 
 
 def optimize(
