@@ -66,7 +66,7 @@ import math
 import os
 import time
 import uuid
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -76,12 +76,23 @@ from .errors import InputError
 from .feasibility import FEAS_TOL, classify_set
 from .robot import Robot
 from .sets import LoadSet, OrientationSet
-from .workspace import GEOMETRY_KINDS, Grid, WorkspaceResult, closed_form_chunk, expand_kinds
+from .workspace import (
+    GEOMETRY_KINDS,
+    MAX_POINTS,
+    Grid,
+    WorkspaceResult,
+    closed_form_chunk,
+    expand_kinds,
+)
 
-__all__ = ["LevelStats", "RefinedWorkspace", "refine_classes", "refine_workspace"]
+__all__ = ["LevelStats", "PackedMasks", "RefinedWorkspace", "refine_classes", "refine_workspace"]
 
 MAX_LEVELS = 10
 """Deepest refinement accepted: a coarse cell of 2^10 = 1024 fine steps per axis."""
+
+BOTTOM_CELLS = 1 << 16
+"""Mixed cells of the finest level interpolated per batch (their points' temporaries
+take about 0.5 kB per cell at ``finest`` = 1)."""
 
 DEFAULT_BAND = 0.1
 """Default half-width of the band (``finest`` > 0), as a fraction of the spread of a
@@ -236,10 +247,17 @@ def refine_workspace(
     loads = robot.loads if loads is None else loads
     rpys = grid.orientation[None] if orientations is None else orientations.orientations()
     classify = _Classifier(robot, grid, names, method, tol, int(workers), codegen, loads, rpys)
-    state, evaluated, stats = refine_classes(
-        grid.shape, classify, len(names), levels=levels, finest=finest, tol=tol, band=float(band)
+    codes, evaluated, stats = refine_classes(
+        grid.shape,
+        classify,
+        len(names),
+        levels=levels,
+        finest=finest,
+        tol=tol,
+        band=float(band),
+        packed=True,
     )
-    masks = {k: state[q] for q, k in enumerate(names)}
+    masks = PackedMasks(codes, names, keep=grid.n_points <= MAX_POINTS)
     result = WorkspaceResult(
         grid=grid,
         robot_name=robot.name,
@@ -273,6 +291,7 @@ def refine_classes(
     finest: int = 0,
     tol: float = FEAS_TOL,
     band: float = DEFAULT_BAND,
+    packed: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, tuple[LevelStats, ...]]:
     """The refinement of the module docstring for any classifier, on index space.
 
@@ -284,8 +303,13 @@ def refine_classes(
         n_kinds: number of sets, 1..64.
         levels, finest, tol, band: as in :func:`refine_workspace` (checked there).
 
+        packed: return the classes packed, one code per point (below), instead of
+            one bool mask per set (n_kinds bytes per point).
+
     Returns:
-        (masks bool (n_kinds, nx, ny, nz), evaluated bool (nx, ny, nz), stats per level).
+        (masks bool (n_kinds, nx, ny, nz), evaluated bool (nx, ny, nz), stats per level);
+        with ``packed``, the codes (nx, ny, nz) (unsigned, bit q set when the point is
+        in set q) in place of the masks.
 
     The classes of a point travel as one integer, bit q for set q. Only the lattice of
     level ``finest`` and the cells of each level are held densely; the fine grid is
@@ -349,19 +373,25 @@ def refine_classes(
             value[tuple(cells[~is_mixed].T)] = corners[0][~is_mixed]
         band_points = 0
         if level == finest and level > 0:
-            band_points = _bottom(
-                classify,
-                lat,
-                cells[is_mixed],
-                np.stack([c[is_mixed] for c in corners]),
-                np.stack([rows[i] for i in _corner_indices(cells[is_mixed], li)]),
-                np.concatenate(margins, axis=1) if margins else np.zeros((n_kinds, 0)),
-                evaluated,
-                writes,
-                bits,
-                tol,
-                band,
-            )
+            margin = np.concatenate(margins, axis=1) if margins else np.zeros((n_kinds, 0))
+            bottom = cells[is_mixed]
+            codes8 = np.stack([c[is_mixed] for c in corners])
+            for s in range(0, len(bottom), BOTTOM_CELLS):  # bounded temporaries
+                part = bottom[s : s + BOTTOM_CELLS]
+                band_points += _bottom(
+                    classify,
+                    lat,
+                    part,
+                    codes8[:, s : s + BOTTOM_CELLS],
+                    np.stack([rows[i] for i in _corner_indices(part, li)]),
+                    margin,
+                    evaluated,
+                    writes,
+                    bits,
+                    tol,
+                    band,
+                )
+            del margin, margins, bottom, codes8
         stats.append(
             LevelStats(
                 level=level,
@@ -386,10 +416,62 @@ def refine_classes(
     fine = value[np.ix_(*[_cell_of(vlat[a], np.arange(shape[a])) for a in range(3)])]
     for ijk, c in writes:
         fine[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = c
+    if packed:
+        return fine, evaluated, tuple(stats)
     masks = np.empty((n_kinds, *shape), dtype=bool)
     for q in range(n_kinds):
         np.not_equal(fine & bits[q], 0, out=masks[q])
     return masks, evaluated, tuple(stats)
+
+
+class PackedMasks(Mapping):
+    """The masks of a refinement as one packed code per point (bit q: set ``names[q]``):
+    ``masks[kind]`` is the bool array (nx, ny, nz), built on access (and kept when
+    ``keep``: grids up to MAX_POINTS, so a mask is built once), and :meth:`count` counts
+    a set's points from a histogram of the codes, without building its mask. A grid
+    of 3.4e8 points (CRAFT at 5 mm) takes 0.7 GB of codes, where its 10 masks took 3.4
+    GB."""
+
+    def __init__(self, codes: np.ndarray, names: Iterable[str], *, keep: bool) -> None:
+        self.codes = codes
+        self.names = tuple(names)
+        self.keep = keep
+        self._kept: dict[str, np.ndarray] = {}
+        self._counts: dict[str, int] | None = None
+
+    def __getitem__(self, kind: str) -> np.ndarray:
+        q = self.names.index(kind) if kind in self.names else None
+        if q is None:
+            raise KeyError(kind)
+        if kind in self._kept:
+            return self._kept[kind]
+        mask = np.not_equal(self.codes & self.codes.dtype.type(1 << q), 0)
+        if self.keep:
+            self._kept[kind] = mask
+        return mask
+
+    def __iter__(self):
+        return iter(self.names)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def count(self, kind: str) -> int:
+        """Points in ``kind``: from one histogram of the codes (2^n_kinds values)."""
+        if self._counts is None:
+            n = len(self.names)
+            if n <= 16:
+                flat = self.codes.reshape(-1)
+                hist = np.zeros(1 << n, dtype=np.int64)
+                for s in range(0, flat.size, 1 << 22):  # bincount takes intp: in slices
+                    hist += np.bincount(flat[s : s + (1 << 22)], minlength=1 << n)
+                values = np.arange(len(hist))
+                self._counts = {
+                    k: int(hist[(values >> q) & 1 == 1].sum()) for q, k in enumerate(self.names)
+                }
+            else:
+                self._counts = {k: int(np.count_nonzero(self[k])) for k in self.names}
+        return self._counts[kind]
 
 
 def _pack(classes: np.ndarray, bits: np.ndarray) -> np.ndarray:

@@ -47,6 +47,7 @@ from .robot import Robot, robot_from_toml
 from .sets import LoadSet, OrientationSet
 
 __all__ = [
+    "ADAPTIVE_MAX_POINTS",
     "FORMAT_VERSION",
     "KINDS",
     "Grid",
@@ -107,6 +108,11 @@ MAX_POINTS = 50_000_000
 """Largest grid accepted (about 88 bytes per point with margins and the release map of
 an 8-cable robot: 4.4 GB)."""
 
+ADAPTIVE_MAX_POINTS = 1_000_000_000
+"""Largest fine grid of an adaptive refinement (``Grid(..., max_points=...)``): it
+classifies only some points and keeps 3 bytes per point (the classes packed in a uint16
+code and the evaluated flag; docs/workspace.md, "Adaptive refinement"), 3 GB here."""
+
 GRID_EPS = 1e-9
 """Slack in the number of grid points per axis, floor((max - min) / step + GRID_EPS) + 1."""
 
@@ -134,13 +140,15 @@ class Grid:
     Points lie at ``box_min + k step`` for k = 0..floor((box_max - box_min) / step +
     1e-9) on each axis, so two tools with the same box and step classify the same
     points; the last point may fall short of ``box_max``.
-    At most ``MAX_POINTS`` points (else InputError naming the step, box and count).
+    At most ``max_points`` points (default ``MAX_POINTS``; else InputError naming the
+    step, box and count). An adaptive refinement takes up to ``ADAPTIVE_MAX_POINTS``.
     """
 
     box_min: np.ndarray
     box_max: np.ndarray
     step: float
     orientation: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    max_points: int = field(default=MAX_POINTS, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         lo = _vec3(self.box_min, "box_min")
@@ -158,11 +166,13 @@ class Grid:
             raise InputError(f"box: {ax} max {hi[bad[0]]:g} m is below {ax} min {lo[bad[0]]:g} m")
         with np.errstate(over="ignore", invalid="ignore"):
             count = float(np.prod(np.floor((hi - lo) / step + GRID_EPS) + 1.0))
-        if not count <= MAX_POINTS:  # also NaN and inf
+        if not count <= self.max_points:  # also NaN and inf
             box = " ".join(f"{v:g}" for pair in zip(lo, hi, strict=True) for v in pair)
+            hint = "" if self.max_points >= ADAPTIVE_MAX_POINTS else " (or --adaptive)"
             raise InputError(
                 f"grid of step {step:g} m over box [{box}] m has {count:.3g} points, more "
-                f"than the maximum {MAX_POINTS:.3g}: use a larger step or a smaller box"
+                f"than the maximum {self.max_points:.3g}: use a larger step or a smaller "
+                f"box{hint}"
             )
         object.__setattr__(self, "box_min", lo)
         object.__setattr__(self, "box_max", hi)
@@ -171,7 +181,11 @@ class Grid:
 
     @classmethod
     def default(
-        cls, robot: Robot, step: float = 0.05, orientation: object = (0.0, 0.0, 0.0)
+        cls,
+        robot: Robot,
+        step: float = 0.05,
+        orientation: object = (0.0, 0.0, 0.0),
+        max_points: int = MAX_POINTS,
     ) -> Grid:
         """The robot file's ``[workspace] box`` if it has one; else the exit points'
         footprint [min A_x, max A_x] x [min A_y, max A_y] [m] with, in z, the taller of
@@ -183,7 +197,7 @@ class Grid:
         range between its exit points, where its platform works.
         """
         if robot.workspace_box is not None:
-            return cls.from_box(robot.workspace_box, step, orientation)
+            return cls.from_box(robot.workspace_box, step, orientation, max_points)
         a = robot.a
         z_lo, z_hi = a[:, 2].min(), a[:, 2].max()
         if z_lo > 0.0 and z_lo - 0.0 >= z_hi - z_lo:
@@ -198,17 +212,21 @@ class Grid:
             )
         lo = np.array([a[:, 0].min(), a[:, 1].min(), z_range[0]])
         hi = np.array([a[:, 0].max(), a[:, 1].max(), z_range[1]])
-        return cls(lo, hi, step, orientation)
+        return cls(lo, hi, step, orientation, max_points)
 
     @classmethod
     def from_box(
-        cls, box: Iterable[float], step: float, orientation: object = (0.0, 0.0, 0.0)
+        cls,
+        box: Iterable[float],
+        step: float,
+        orientation: object = (0.0, 0.0, 0.0),
+        max_points: int = MAX_POINTS,
     ) -> Grid:
         """From ``(x0, x1, y0, y1, z0, z1)`` [m] (the CLI's ``--box`` order)."""
         b = np.array(list(box), dtype=float)
         if b.shape != (6,):
             raise InputError(f"box takes 6 numbers X0 X1 Y0 Y1 Z0 Z1, got {b.size}")
-        return cls(b[0::2], b[1::2], step, orientation)
+        return cls(b[0::2], b[1::2], step, orientation, max_points)
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -379,7 +397,11 @@ class WorkspaceResult:
         return self.margins[kind]
 
     def count(self, kind: str) -> int:
-        """Number of points in ``kind``."""
+        """Number of points in ``kind`` (from the masks' own count when they keep one:
+        the packed masks of an adaptive refinement)."""
+        own = getattr(self.masks, "count", None)
+        if own is not None:
+            return own(self._check(kind))
         return int(np.count_nonzero(self.mask(kind)))
 
     def volume(self, kind: str) -> float:

@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..lambda_space import FEAS_TOL
     from ..robot import load_robot
-    from ..workspace import Grid
+    from ..workspace import ADAPTIVE_MAX_POINTS, MAX_POINTS, Grid
 
     (step,) = parse_floats([args.step], "--step", 1)
     if args.no_meshes and not args.out:
@@ -141,10 +141,19 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--tol must be >= 0 [N], got {args.tol}")
     robot = load_robot(args.robot)
     loads = loads_from_args(args, robot)
+    # an adaptive refinement classifies a fraction of the grid and keeps packed codes:
+    # its fine grid may be larger than a uniform one (docs/workspace.md)
+    limit = MAX_POINTS if args.adaptive is None else ADAPTIVE_MAX_POINTS
     if args.box is None:
-        grid = Grid.default(robot, step, rpy)
+        grid = Grid.default(robot, step, rpy, limit)
     else:
-        grid = Grid.from_box(parse_floats(args.box, "--box", 6), step, rpy)
+        grid = Grid.from_box(parse_floats(args.box, "--box", 6), step, rpy, limit)
+    if args.out and grid.n_points > MAX_POINTS:
+        raise InputError(
+            f"--out saves one mask per kind and point: at most {MAX_POINTS:.3g} points, "
+            f"this grid has {grid.n_points:.3g}; use a larger --step, or print the "
+            "volumes without --out"
+        )
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
     sets = {"loads": loads, "orientations": orientations, "tol": tol}
