@@ -94,6 +94,38 @@ def scan(robot, grid: Grid) -> dict:
     }
 
 
+def zoom(robot, start, q: int, half: float = 0.08, rounds: int = 4) -> dict:
+    """The largest q-th least rsfw margin near ``start`` [m]: a 41^3 grid in a cube of
+    half-width ``half`` about the best point so far, shrunk 4x per round, then
+    Nelder-Mead from the best point; returns the value and where."""
+    from scipy.optimize import minimize
+
+    def margins(pos: np.ndarray) -> np.ndarray:
+        res = classify_set(robot, np.atleast_2d(pos), release_map=False)
+        return np.sort(res.margin_rsfw, axis=1)[:, q]
+
+    best = np.asarray(start, dtype=float)
+    value = float(margins(best)[0])
+    for _ in range(rounds):
+        axes = [np.linspace(c - half, c + half, 41) for c in best]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        pts[:, 2] = np.maximum(pts[:, 2], 0.0)  # the box starts at the ground
+        v = margins(pts)
+        i = int(np.argmax(v))
+        if v[i] > value:
+            best, value = pts[i], float(v[i])
+        half /= 4.0
+    opt = minimize(
+        lambda p: -float(margins(p)[0]),
+        best,
+        method="Nelder-Mead",
+        options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 2000},
+    )
+    if -opt.fun > value:
+        best, value = opt.x, float(-opt.fun)
+    return {"max_margin": value, "at": np.round(best, 5).tolist()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=float, nargs="+", default=[0.04, 0.02, 0.01])
