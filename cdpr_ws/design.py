@@ -49,7 +49,7 @@ from .workspace import (
     boundary_points,
     compute_workspace,
     expand_kinds,
-    volume_bounds,
+    volumes_with_bounds,
 )
 
 try:  # Python >= 3.11
@@ -876,15 +876,14 @@ def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
     (:func:`~cdpr_ws.workspace.volume_bounds`), a capacity quantile's from them and
     from the margin's variation between neighbouring points."""
     row: dict[str, Any] = {}
-    bounds: dict[str, tuple[float, float]] = {}
-
-    def volume(name: str, mask: np.ndarray) -> None:
-        v = int(np.count_nonzero(mask)) * res.grid.cell_volume
-        lo, hi = bounds[name] = volume_bounds(mask, res.grid.step)
-        row[name], row[name + ERR_SUFFIX] = v, _half_width(v, lo, hi)
-
-    for k in spec.kinds:
-        volume(k, res.mask(k))
+    masks = {k: res.mask(k) for k in spec.kinds}
+    if spec.release_map:
+        for r in spec.releasable_at_least:
+            masks[f"releasable_ge_{r}"] = masks["sfw"] & (res.releasable >= r)
+    bounds = volumes_with_bounds(masks, res.grid.step)
+    for name, (v, lo, hi) in bounds.items():
+        if name in spec.kinds:
+            row[name], row[name + ERR_SUFFIX] = v, _half_width(v, lo, hi)
     if "capacity" in spec.kinds:
         for name, (q, lo, hi) in _capacity_quantiles(res).items():
             row[name], row[name + ERR_SUFFIX] = q, _half_width(q, lo, hi)
@@ -892,11 +891,11 @@ def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
         m = spec.base.m
         rsfw = [f"rsfw_{k}" for k in range(1, m + 1)]
         v = min(row[k] for k in rsfw)
-        lo, hi = min(bounds[k][0] for k in rsfw), min(bounds[k][1] for k in rsfw)
+        lo, hi = min(bounds[k][1] for k in rsfw), min(bounds[k][2] for k in rsfw)
         row["min_rsfw"], row["min_rsfw" + ERR_SUFFIX] = v, _half_width(v, lo, hi)
-        sfw = res.mask("sfw")
         for r in spec.releasable_at_least:
-            volume(f"releasable_ge_{r}", sfw & (res.releasable >= r))
+            name = f"releasable_ge_{r}"
+            row[name], row[name + ERR_SUFFIX] = bounds[name][0], _half_width(*bounds[name])
         hist = res.releasable_histogram()
         for k in range(m + 1):
             row[f"hist_{k}"] = int(hist[k])

@@ -56,6 +56,7 @@ __all__ = [
     "expand_kinds",
     "load_workspace",
     "volume_bounds",
+    "volumes_with_bounds",
 ]
 
 KINDS = (
@@ -631,13 +632,14 @@ class WorkspaceResult:
 
 def _neighbourhood(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(any, all): whether any / every point of each point's 3 x 3 x 3 block of grid
-    neighbours (itself included, points beyond the grid left out) is in ``mask``.
+    neighbours (itself included, points beyond the grid left out) is in ``mask``; for
+    an unsigned code array, the same bit by bit (OR and AND of the block's codes).
     Separable: a 3-point OR (AND) along each axis in turn."""
     near, every = mask.copy(), mask.copy()
     for axis in range(3):
         if mask.shape[axis] < 2:
             continue
-        for arr, op in ((near, np.logical_or), (every, np.logical_and)):
+        for arr, op in ((near, np.bitwise_or), (every, np.bitwise_and)):
             lo = [slice(None)] * 3
             hi = [slice(None)] * 3
             lo[axis], hi[axis] = slice(None, -1), slice(1, None)
@@ -669,6 +671,52 @@ def boundary_points(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     block of grid neighbours, and the points out of it with one in it."""
     near_in, all_in = _neighbourhood(mask)
     return mask & ~all_in, near_in & ~mask
+
+
+def volumes_with_bounds(
+    masks: dict[str, np.ndarray], step: float
+) -> dict[str, tuple[float, float, float]]:
+    """{name: (volume, lo, hi)} [m^3] of several masks of one grid: the count x step^3
+    and :func:`volume_bounds`, computed on the masks packed one bit each (one
+    neighbourhood pass and three weighted histograms for up to 16 masks)."""
+    names = list(masks)
+    if not names:
+        return {}
+    shape = np.shape(masks[names[0]])
+    if len(names) > 16 or len(shape) != 3:
+        return {
+            k: (np.count_nonzero(m) * step**3, *volume_bounds(m, step)) for k, m in masks.items()
+        }
+    codes = np.zeros(shape, dtype=np.uint16)
+    for q, k in enumerate(names):
+        codes |= np.asarray(masks[k], dtype=np.uint16) << np.uint16(q)
+    near, every = _neighbourhood(codes)
+    weight = np.ones(shape)
+    for axis, n in enumerate(shape):
+        if n > 1:
+            w = np.ones(n)
+            w[0] = w[-1] = 0.5
+            weight *= w.reshape([-1 if a == axis else 1 for a in range(3)])
+    values = np.arange(1 << len(names))
+    cell = float(step) ** 3
+
+    def per_bit(arr: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+        hist = np.bincount(arr.reshape(-1), weights=w, minlength=len(values))
+        return np.array([hist[(values >> q) & 1 == 1].sum() for q in range(len(names))])
+
+    flat_w = weight.reshape(-1)
+    count = per_bit(codes, None)
+    inside = per_bit(codes, flat_w)
+    inner = per_bit(codes & ~every, flat_w)
+    outer = per_bit(near & ~codes, flat_w)
+    return {
+        k: (
+            float(count[q]) * cell,
+            float(inside[q] - inner[q]) * cell if count[q] else 0.0,
+            float(inside[q] + outer[q]) * cell if count[q] else 0.0,
+        )
+        for q, k in enumerate(names)
+    }
 
 
 def volume_bounds(mask: np.ndarray, step: float) -> tuple[float, float]:

@@ -133,3 +133,20 @@ def test_capacity_quantiles_have_error_bars(tmp_path) -> None:
     # the least margin over the continuous set is 0 at its boundary: the bar reaches it
     assert row["capacity_min"] - row["capacity_min_err"] <= 1e-9
     assert row["capacity_err"] > 0.0 and row["sfw_err"] > 0.0
+
+
+def test_packed_bounds_are_each_mask_s_own() -> None:
+    from cdpr_ws.workspace import volumes_with_bounds
+
+    rng = np.random.default_rng(9)
+    (x, y, z), _ = _grid_points((-1, 1, -1, 1, -1, 1), 0.1)
+    masks = {f"b{q}": (x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2 <= r**2
+             for q, (c, r) in enumerate(zip(rng.uniform(-0.8, 0.8, (13, 3)),
+                                            rng.uniform(0.1, 1.0, 13), strict=True))}  # fmt: skip
+    masks["empty"] = np.zeros_like(masks["b0"])
+    masks["full"] = np.ones_like(masks["b0"])
+    packed = volumes_with_bounds(masks, 0.1)
+    for k, mask in masks.items():
+        v, lo, hi = packed[k]
+        assert v == pytest.approx(mask.sum() * 1e-3)
+        assert (lo, hi) == pytest.approx(volume_bounds(mask, 0.1), abs=1e-12)
