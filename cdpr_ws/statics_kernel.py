@@ -40,177 +40,208 @@ MAX_CABLES = 16
 
 SOURCE = r"""
 #include <math.h>
+#include <string.h>
 
 #define MAXM 16
+#define B 4 /* poses per block: the innermost loops run over them (SIMD lanes) */
 
-/* One pose per iteration. x (n, 6); a, b (m, 3); com (3); w_ext (n, 6) or NULL (gravity).
-   Outputs: W (n, 6, m), w (n, 6), tau_p (n, m), nb (n, m, m - 6), err (n).
-   Returns 0, or -1 when m is out of range. */
+/* B poses at a time, pose k of the block in lane l = k % B; everything as in the
+   scalar formulas of the module docstring. x (n, 6); a, b (m, 3); com (3); w_ext (n, 6)
+   or NULL (gravity). Outputs: W (n, 6, m), w (n, 6), tau_p (n, m), nb (n, m, m - 6),
+   err (n). Returns 0, or -1 when m is out of range. */
+#if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__)
+__attribute__((target_clones("avx2", "default")))
+#endif
 int cdpr_tda(int m, long n, const double *x, const double *a, const double *b,
              const double *com, double mass, double gravity, const double *w_ext,
              double *W, double *w, double *tau_p, double *nb, double *err) {
     if (m < 6 || m > MAXM) return -1;
     const int r = m - 6;
-    double R[3][3], last[3] = {NAN, NAN, NAN};
-    for (long k = 0; k < n; k++) {
-        const double *xk = x + 6 * k;
-        if (!(xk[3] == last[0] && xk[4] == last[1] && xk[5] == last[2])) {
-            /* R = Rz Ry Rx, recomputed only when the orientation changes (a grid's
-               poses share one) */
+    for (long k0 = 0; k0 < n; k0 += B) {
+        int nl = n - k0 < B ? (int)(n - k0) : B;
+        double R[3][3][B], p[3][B], Wk[6][MAXM][B], wk[6][B];
+        for (int l = 0; l < B; l++) {
+            const double *xk = x + 6 * (k0 + (l < nl ? l : 0)); /* pad with lane 0 */
             double cr = cos(xk[3]), sr = sin(xk[3]);
             double cp = cos(xk[4]), sp = sin(xk[4]);
             double cy = cos(xk[5]), sy = sin(xk[5]);
-            R[0][0] = cy * cp; R[0][1] = cy * sp * sr - sy * cr; R[0][2] = cy * sp * cr + sy * sr;
-            R[1][0] = sy * cp; R[1][1] = sy * sp * sr + cy * cr; R[1][2] = sy * sp * cr - cy * sr;
-            R[2][0] = -sp; R[2][1] = cp * sr; R[2][2] = cp * cr;
-            last[0] = xk[3]; last[1] = xk[4]; last[2] = xk[5];
+            R[0][0][l] = cy * cp; R[0][1][l] = cy * sp * sr - sy * cr;
+            R[0][2][l] = cy * sp * cr + sy * sr;
+            R[1][0][l] = sy * cp; R[1][1][l] = sy * sp * sr + cy * cr;
+            R[1][2][l] = sy * sp * cr - cy * sr;
+            R[2][0][l] = -sp; R[2][1][l] = cp * sr; R[2][2][l] = cp * cr;
+            for (int q = 0; q < 3; q++) p[q][l] = xk[q];
         }
-        double Wk[6][MAXM];
         for (int i = 0; i < m; i++) {
             const double *bi = b + 3 * i, *ai = a + 3 * i;
-            double rb[3], l[3];
-            for (int q = 0; q < 3; q++) {
-                rb[q] = R[q][0] * bi[0] + R[q][1] * bi[1] + R[q][2] * bi[2];
-                l[q] = ai[q] - xk[q] - rb[q];
+            for (int l = 0; l < B; l++) {
+                double rb0 = R[0][0][l] * bi[0] + R[0][1][l] * bi[1] + R[0][2][l] * bi[2];
+                double rb1 = R[1][0][l] * bi[0] + R[1][1][l] * bi[1] + R[1][2][l] * bi[2];
+                double rb2 = R[2][0][l] * bi[0] + R[2][1][l] * bi[1] + R[2][2][l] * bi[2];
+                double l0 = ai[0] - p[0][l] - rb0, l1 = ai[1] - p[1][l] - rb1;
+                double l2 = ai[2] - p[2][l] - rb2;
+                double len = sqrt(l0 * l0 + l1 * l1 + l2 * l2);
+                double u0 = l0 / len, u1 = l1 / len, u2 = l2 / len;
+                Wk[0][i][l] = u0;
+                Wk[1][i][l] = u1;
+                Wk[2][i][l] = u2;
+                Wk[3][i][l] = rb1 * u2 - rb2 * u1;
+                Wk[4][i][l] = rb2 * u0 - rb0 * u2;
+                Wk[5][i][l] = rb0 * u1 - rb1 * u0;
             }
-            double len = sqrt(l[0] * l[0] + l[1] * l[1] + l[2] * l[2]);
-            double u[3] = {l[0] / len, l[1] / len, l[2] / len};
-            Wk[0][i] = u[0];
-            Wk[1][i] = u[1];
-            Wk[2][i] = u[2];
-            Wk[3][i] = rb[1] * u[2] - rb[2] * u[1];
-            Wk[4][i] = rb[2] * u[0] - rb[0] * u[2];
-            Wk[5][i] = rb[0] * u[1] - rb[1] * u[0];
         }
-        double wk[6];
-        if (w_ext) {
-            for (int q = 0; q < 6; q++) wk[q] = w_ext[6 * k + q];
-        } else {
-            double f = -mass * gravity;
-            double rc[3];
-            for (int q = 0; q < 3; q++)
-                rc[q] = R[q][0] * com[0] + R[q][1] * com[1] + R[q][2] * com[2];
-            wk[0] = 0.0;
-            wk[1] = 0.0;
-            wk[2] = f;
-            wk[3] = rc[1] * f;  /* rc x (0, 0, f) */
-            wk[4] = -rc[0] * f;
-            wk[5] = 0.0;
+        for (int l = 0; l < B; l++) {
+            long k = k0 + (l < nl ? l : 0);
+            if (w_ext) {
+                for (int q = 0; q < 6; q++) wk[q][l] = w_ext[6 * k + q];
+            } else {
+                double f = -mass * gravity;
+                double rc0 = R[0][0][l] * com[0] + R[0][1][l] * com[1] + R[0][2][l] * com[2];
+                double rc1 = R[1][0][l] * com[0] + R[1][1][l] * com[1] + R[1][2][l] * com[2];
+                wk[0][l] = 0.0;
+                wk[1][l] = 0.0;
+                wk[2][l] = f;
+                wk[3][l] = rc1 * f; /* rc x (0, 0, f) */
+                wk[4][l] = -rc0 * f;
+                wk[5][l] = 0.0;
+            }
         }
-        /* [W_a | W_b, -w] reduced by partial pivoting: sol (6, r + 1) */
-        double A[6][6], S[6][MAXM - 5];
+        /* [W_a | W_b, -w] reduced by partial pivoting, lane by lane for the row swaps */
+        double A[6][6][B], S[6][MAXM - 5][B];
+        int singular[B];
         for (int q = 0; q < 6; q++) {
-            for (int c = 0; c < 6; c++) A[q][c] = Wk[q][c];
-            for (int j = 0; j < r; j++) S[q][j] = Wk[q][6 + j];
-            S[q][r] = -wk[q];
+            for (int c = 0; c < 6; c++)
+                for (int l = 0; l < B; l++) A[q][c][l] = Wk[q][c][l];
+            for (int j = 0; j < r; j++)
+                for (int l = 0; l < B; l++) S[q][j][l] = Wk[q][6 + j][l];
+            for (int l = 0; l < B; l++) S[q][r][l] = -wk[q][l];
         }
-        int singular = 0;
+        for (int l = 0; l < B; l++) singular[l] = 0;
         for (int c = 0; c < 6; c++) {
-            int piv = c;
-            double best = fabs(A[c][c]);
-            for (int q = c + 1; q < 6; q++)
-                if (fabs(A[q][c]) > best) { best = fabs(A[q][c]); piv = q; }
-            if (!(best > 0.0)) { singular = 1; break; }
-            if (piv != c) {
-                for (int t = 0; t < 6; t++) {
-                    double s = A[c][t]; A[c][t] = A[piv][t]; A[piv][t] = s;
-                }
-                for (int t = 0; t <= r; t++) {
-                    double s = S[c][t]; S[c][t] = S[piv][t]; S[piv][t] = s;
+            for (int l = 0; l < B; l++) {
+                int piv = c;
+                double best = fabs(A[c][c][l]);
+                for (int q = c + 1; q < 6; q++)
+                    if (fabs(A[q][c][l]) > best) { best = fabs(A[q][c][l]); piv = q; }
+                if (!(best > 0.0)) { singular[l] = 1; A[c][c][l] = 1.0; continue; }
+                if (piv != c) {
+                    for (int t = 0; t < 6; t++) {
+                        double v = A[c][t][l]; A[c][t][l] = A[piv][t][l]; A[piv][t][l] = v;
+                    }
+                    for (int t = 0; t <= r; t++) {
+                        double v = S[c][t][l]; S[c][t][l] = S[piv][t][l]; S[piv][t][l] = v;
+                    }
                 }
             }
+            double inv[B];
+            for (int l = 0; l < B; l++) inv[l] = 1.0 / A[c][c][l];
             for (int q = c + 1; q < 6; q++) {
-                double f = A[q][c] / A[c][c];
-                if (f == 0.0) continue;
-                for (int t = c; t < 6; t++) A[q][t] -= f * A[c][t];
-                for (int t = 0; t <= r; t++) S[q][t] -= f * S[c][t];
+                double f[B];
+                for (int l = 0; l < B; l++) f[l] = A[q][c][l] * inv[l];
+                for (int t = c; t < 6; t++)
+                    for (int l = 0; l < B; l++) A[q][t][l] -= f[l] * A[c][t][l];
+                for (int t = 0; t <= r; t++)
+                    for (int l = 0; l < B; l++) S[q][t][l] -= f[l] * S[c][t][l];
             }
-        }
-        double *Wout = W + 6 * m * k, *wout = w + 6 * k, *tout = tau_p + m * k;
-        double *nout = nb + m * r * k;
-        for (int q = 0; q < 6; q++) {
-            wout[q] = wk[q];
-            for (int i = 0; i < m; i++) Wout[q * m + i] = Wk[q][i];
-        }
-        if (singular) {
-            for (int i = 0; i < m; i++) tout[i] = NAN;
-            for (int t = 0; t < m * r; t++) nout[t] = NAN;
-            err[k] = INFINITY;
-            continue;
         }
         for (int c = 5; c >= 0; c--)
-            for (int t = 0; t <= r; t++) {
-                double s = S[c][t];
-                for (int q = c + 1; q < 6; q++) s -= A[c][q] * S[q][t];
-                S[c][t] = s / A[c][c];
-            }
-        /* N by Gram-Schmidt on [-sol_j; e_j] */
-        double Nb[MAXM][MAXM - 6 + 1];
-        double big = 0.0;
+            for (int t = 0; t <= r; t++)
+                for (int l = 0; l < B; l++) {
+                    double v = S[c][t][l];
+                    for (int q = c + 1; q < 6; q++) v -= A[c][q][l] * S[q][t][l];
+                    S[c][t][l] = v / A[c][c][l];
+                }
+        /* N by Gram-Schmidt on [-sol_j; e_j]; tau_p = tau0 - N N^T tau0 */
+        double Nb[MAXM][MAXM - 6 + 1][B], big[B], tp[MAXM][B];
+        for (int l = 0; l < B; l++) big[l] = 0.0;
         for (int j = 0; j < r; j++) {
-            double e[MAXM];
-            for (int q = 0; q < 6; q++) {
-                double v = fabs(S[q][j]);
-                if (!(v <= big)) big = v; /* NaN stays NaN: err is then inf */
-                e[q] = -S[q][j];
+            double e[MAXM][B];
+            for (int q = 0; q < 6; q++)
+                for (int l = 0; l < B; l++) {
+                    double v = fabs(S[q][j][l]);
+                    big[l] = v <= big[l] ? big[l] : v; /* NaN stays: err is then inf */
+                    e[q][l] = -S[q][j][l];
+                }
+            for (int q = 0; q < r; q++)
+                for (int l = 0; l < B; l++) e[6 + q][l] = q == j ? 1.0 : 0.0;
+            for (int pp = 0; pp < j; pp++) {
+                double d[B] = {0};
+                for (int i = 0; i < m; i++)
+                    for (int l = 0; l < B; l++) d[l] += Nb[i][pp][l] * e[i][l];
+                for (int i = 0; i < m; i++)
+                    for (int l = 0; l < B; l++) e[i][l] -= d[l] * Nb[i][pp][l];
             }
-            for (int q = 0; q < r; q++) e[6 + q] = q == j ? 1.0 : 0.0;
-            for (int p = 0; p < j; p++) {
-                double d = 0.0;
-                for (int i = 0; i < m; i++) d += Nb[i][p] * e[i];
-                for (int i = 0; i < m; i++) e[i] -= d * Nb[i][p];
-            }
-            double nn = 0.0;
-            for (int i = 0; i < m; i++) nn += e[i] * e[i];
-            nn = sqrt(nn);
-            for (int i = 0; i < m; i++) Nb[i][j] = e[i] / nn;
+            double nn[B] = {0};
+            for (int i = 0; i < m; i++)
+                for (int l = 0; l < B; l++) nn[l] += e[i][l] * e[i][l];
+            for (int l = 0; l < B; l++) nn[l] = 1.0 / sqrt(nn[l]);
+            for (int i = 0; i < m; i++)
+                for (int l = 0; l < B; l++) Nb[i][j][l] = e[i][l] * nn[l];
         }
-        double t0[MAXM];
-        for (int q = 0; q < 6; q++) t0[q] = S[q][r];
-        for (int q = 6; q < m; q++) t0[q] = 0.0;
-        double tp[MAXM];
-        for (int i = 0; i < m; i++) tp[i] = t0[i];
+        for (int i = 0; i < m; i++)
+            for (int l = 0; l < B; l++) tp[i][l] = i < 6 ? S[i][r][l] : 0.0;
         for (int j = 0; j < r; j++) {
-            double d = 0.0;
-            for (int i = 0; i < m; i++) d += Nb[i][j] * t0[i];
-            for (int i = 0; i < m; i++) tp[i] -= Nb[i][j] * d;
+            double d[B] = {0};
+            for (int i = 0; i < 6; i++)
+                for (int l = 0; l < B; l++) d[l] += Nb[i][j][l] * S[i][r][l];
+            for (int i = 0; i < m; i++)
+                for (int l = 0; l < B; l++) tp[i][l] -= Nb[i][j][l] * d[l];
         }
-        double err_n = 0.0, err_t = 0.0, wmax = 0.0;
+        double err_n[B] = {0}, err_t[B] = {0}, wmax[B] = {0};
         for (int q = 0; q < 6; q++) {
-            double s = wk[q];
-            for (int i = 0; i < m; i++) s += Wk[q][i] * tp[i];
-            err_t = fmax(err_t, fabs(s));
-            wmax = fmax(wmax, fabs(wk[q]));
+            double s[B];
+            for (int l = 0; l < B; l++) s[l] = wk[q][l];
+            for (int i = 0; i < m; i++)
+                for (int l = 0; l < B; l++) s[l] += Wk[q][i][l] * tp[i][l];
+            for (int l = 0; l < B; l++) {
+                err_t[l] = fmax(err_t[l], fabs(s[l]));
+                wmax[l] = fmax(wmax[l], fabs(wk[q][l]));
+            }
             for (int j = 0; j < r; j++) {
-                double d = 0.0;
-                for (int i = 0; i < m; i++) d += Wk[q][i] * Nb[i][j];
-                err_n = fmax(err_n, fabs(d));
+                double d[B] = {0};
+                for (int i = 0; i < m; i++)
+                    for (int l = 0; l < B; l++) d[l] += Wk[q][i][l] * Nb[i][j][l];
+                for (int l = 0; l < B; l++) err_n[l] = fmax(err_n[l], fabs(d[l]));
             }
         }
-        double e_all = fmax(err_n, err_t / (1.0 + wmax));
+        double e_all[B];
+        for (int l = 0; l < B; l++) e_all[l] = fmax(err_n[l], err_t[l] / (1.0 + wmax[l]));
         if (r > 0) {
-            double pmax = 0.0, tmax = 0.0;
-            for (int i = 0; i < m; i++) tmax = fmax(tmax, fabs(tp[i]));
+            double pmax[B] = {0}, tmax[B] = {0};
+            for (int i = 0; i < m; i++)
+                for (int l = 0; l < B; l++) tmax[l] = fmax(tmax[l], fabs(tp[i][l]));
             for (int j = 0; j < r; j++) {
-                double d = 0.0;
-                for (int i = 0; i < m; i++) d += Nb[i][j] * tp[i];
-                pmax = fmax(pmax, fabs(d));
+                double d[B] = {0};
+                for (int i = 0; i < m; i++)
+                    for (int l = 0; l < B; l++) d[l] += Nb[i][j][l] * tp[i][l];
+                for (int l = 0; l < B; l++) pmax[l] = fmax(pmax[l], fabs(d[l]));
             }
-            e_all = fmax(e_all, pmax / (1.0 + tmax));
-            if (!(big < 1e8)) e_all = INFINITY;
+            for (int l = 0; l < B; l++) {
+                e_all[l] = fmax(e_all[l], pmax[l] / (1.0 + tmax[l]));
+                if (!(big[l] < 1e8)) e_all[l] = INFINITY;
+            }
         }
-        if (e_all != e_all) e_all = INFINITY;
-        err[k] = e_all;
-        for (int i = 0; i < m; i++) {
-            tout[i] = tp[i];
-            for (int j = 0; j < r; j++) nout[i * r + j] = Nb[i][j];
+        for (int l = 0; l < nl; l++) {
+            long k = k0 + l;
+            double *Wout = W + 6 * m * k, *tout = tau_p + m * k, *nout = nb + m * r * k;
+            for (int q = 0; q < 6; q++) {
+                w[6 * k + q] = wk[q][l];
+                for (int i = 0; i < m; i++) Wout[q * m + i] = Wk[q][i][l];
+            }
+            double e = e_all[l];
+            if (singular[l] || e != e) e = INFINITY;
+            err[k] = e;
+            for (int i = 0; i < m; i++) {
+                tout[i] = singular[l] ? NAN : tp[i][l];
+                for (int j = 0; j < r; j++) nout[i * r + j] = singular[l] ? NAN : Nb[i][j][l];
+            }
         }
     }
     return 0;
 }
 """
 
-CFLAGS = ("-O2",)
+CFLAGS = ("-O3", "-fno-trapping-math")
 
 _LOCK = threading.Lock()
 _STATE: dict[str, object] = {}
