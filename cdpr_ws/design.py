@@ -43,7 +43,14 @@ from .executor import Executor, LocalExecutor
 from .model import use_parametric_model
 from .robot import Robot, load_robot, loads_from_table
 from .sets import LoadSet, OrientationSet
-from .workspace import Grid, compute_workspace, expand_kinds
+from .workspace import (
+    GEOMETRY_KINDS,
+    Grid,
+    boundary_points,
+    compute_workspace,
+    expand_kinds,
+    volumes_with_bounds,
+)
 
 try:  # Python >= 3.11
     import tomllib
@@ -89,6 +96,10 @@ MAX_DRAWS = 1 << 20
 FLUSH_PERIOD = 1.0
 """results.csv and summary.json are rewritten at most this often while a sweep runs [s]
 (and always when it ends, is interrupted or fails)."""
+
+ERR_SUFFIX = "_err"
+"""Suffix of a metric's discretisation error column: ``sfw_err`` beside ``sfw`` (a
+half-width, in the metric's unit: docs/design.md, "Error bars")."""
 
 RESULTS_NAME = "results.csv"
 ROBOTS_DIR = "robots"
@@ -200,6 +211,17 @@ class Constraint:
         return bool(d.min(initial=np.inf) >= self.distance - 1e-12)
 
 
+@dataclass(frozen=True)
+class Adaptive:
+    """How a design's grid is refined (``[grid] adaptive = LEVELS``, ``adaptive_finest``,
+    ``adaptive_band``): :func:`cdpr_ws.refine.refine_workspace` with these ``levels``,
+    ``finest`` and ``band``, on the spec's grid as the fine grid."""
+
+    levels: int
+    finest: int = 1
+    band: float = 0.1
+
+
 @dataclass(frozen=True, eq=False)
 class DesignSpec:
     """A design space (the content of a ``design.toml``; see docs/design.md).
@@ -216,6 +238,8 @@ class DesignSpec:
         orientations: an orientation set (``[grid] orientation_box`` and
             ``orientation_samples``): a point counts when feasible at every sampled
             orientation. None: the grid's one orientation.
+        adaptive: evaluate each design by adaptive refinement of the grid
+            (``[grid] adaptive``, :class:`Adaptive`); None: every grid point.
         kinds: workspace kinds evaluated (``expand_kinds`` names).
         releasable_at_least: the r of the ``releasable_ge_<r>`` volumes.
         source: the spec file, for messages.
@@ -232,6 +256,7 @@ class DesignSpec:
     source: str | None = None
     loads: LoadSet | None = None
     orientations: OrientationSet | None = None
+    adaptive: Adaptive | None = None
     text: str = field(default="", repr=False)
 
     @property
@@ -329,12 +354,13 @@ class DesignSpec:
         """The results table's columns."""
         m = self.base.m
         cols = ["index", "id", *self.names, "status", "error", "eval_cpu", "eval_time"]
-        cols += list(self.kinds)
+        metrics = list(self.kinds)
         if "capacity" in self.kinds:
-            cols += ["capacity_min", "capacity_median"]
+            metrics += ["capacity_min", "capacity_median"]
         if self.release_map:
-            cols += ["min_rsfw"]
-            cols += [f"releasable_ge_{r}" for r in self.releasable_at_least]
+            metrics += ["min_rsfw", *(f"releasable_ge_{r}" for r in self.releasable_at_least)]
+        cols += [c for metric in metrics for c in (metric, f"{metric}{ERR_SUFFIX}")]
+        if self.release_map:
             cols += [f"hist_{k}" for k in range(m + 1)]
         return cols
 
@@ -598,11 +624,22 @@ def spec_from_dict(
     )
     grid_tab = _keys(
         data.get("grid", {}),
-        {"step", "box", "orientation", "loads", "orientation_box", "orientation_samples"},
+        {
+            "step",
+            "box",
+            "orientation",
+            "loads",
+            "orientation_box",
+            "orientation_samples",
+            "adaptive",
+            "adaptive_finest",
+            "adaptive_band",
+        },
         "grid",
         source,
     )
     loads, orientations = _grid_sets(grid_tab, source)
+    adaptive = _adaptive(grid_tab, source)
     step = _num(grid_tab.get("step", 0.1), source, "grid.step")
     rpy = grid_tab.get("orientation", [0.0, 0.0, 0.0])
     try:
@@ -624,6 +661,15 @@ def spec_from_dict(
         kinds = expand_kinds(metrics.get("kinds", "all"), m)
     except CdprError as err:
         raise DesignFileError(str(err), source=source, field="metrics.kinds") from err
+    geometry = [k for k in kinds if k in GEOMETRY_KINDS]
+    if adaptive is not None and geometry:
+        raise DesignFileError(
+            "adaptive refinement evaluates the tension kinds only; compute the geometry "
+            "kinds on a uniform grid (drop [grid] adaptive)",
+            source=source,
+            field="metrics.kinds",
+            value=geometry[0],
+        )
     r_raw = metrics.get("releasable_at_least", [max(m - 2, 1), m - 1])
     if not isinstance(r_raw, list) or any(
         isinstance(r, bool) or not isinstance(r, int) or not 1 <= r <= m for r in r_raw
@@ -645,6 +691,7 @@ def spec_from_dict(
         source=source,
         loads=loads,
         orientations=orientations,
+        adaptive=adaptive,
         text=text or json.dumps(data, sort_keys=True, default=str),
     )
     _check_satisfiable(spec)
@@ -681,6 +728,42 @@ def _grid_sets(
             "orientation_samples needs orientation_box", source=source, field="grid"
         )
     return loads, orientations
+
+
+def _adaptive(grid_tab: dict[str, Any], source: str | None) -> Adaptive | None:
+    """``[grid] adaptive`` (levels), ``adaptive_finest`` and ``adaptive_band``, validated
+    as :func:`cdpr_ws.refine.refine_workspace` takes them."""
+    from .refine import DEFAULT_BAND, MAX_LEVELS
+
+    if "adaptive" not in grid_tab:
+        for key in ("adaptive_finest", "adaptive_band"):
+            if key in grid_tab:
+                raise DesignFileError(
+                    "needs [grid] adaptive = LEVELS", source=source, field=f"grid.{key}"
+                )
+        return None
+    levels = grid_tab["adaptive"]
+    if isinstance(levels, bool) or not isinstance(levels, int) or not 1 <= levels <= MAX_LEVELS:
+        raise DesignFileError(
+            f"expected the refinement depth, an integer 1..{MAX_LEVELS}",
+            source=source,
+            field="grid.adaptive",
+            value=levels,
+        )
+    finest = grid_tab.get("adaptive_finest", min(1, levels))
+    if isinstance(finest, bool) or not isinstance(finest, int) or not 0 <= finest <= levels:
+        raise DesignFileError(
+            f"expected an integer 0..adaptive = {levels}",
+            source=source,
+            field="grid.adaptive_finest",
+            value=finest,
+        )
+    band = _num(grid_tab.get("adaptive_band", DEFAULT_BAND), source, "grid.adaptive_band")
+    if band < 0:
+        raise DesignFileError(
+            "must be >= 0 (a fraction)", source=source, field="grid.adaptive_band", value=band
+        )
+    return Adaptive(levels, finest, band)
 
 
 def _check_satisfiable(spec: DesignSpec) -> None:
@@ -788,21 +871,84 @@ def sample_designs(
 
 # ---------------------------------------------------------------------- evaluation
 def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
-    row: dict[str, Any] = {k: res.volume(k) for k in spec.kinds}
+    """A design's metrics, each with its error bar ``<metric>_err`` (docs/design.md,
+    "Error bars"): a volume's from the boundary points of its mask
+    (:func:`~cdpr_ws.workspace.volume_bounds`), a capacity quantile's from them and
+    from the margin's variation between neighbouring points."""
+    row: dict[str, Any] = {}
+    masks = {k: res.mask(k) for k in spec.kinds}
+    if spec.release_map:
+        for r in spec.releasable_at_least:
+            masks[f"releasable_ge_{r}"] = masks["sfw"] & (res.releasable >= r)
+    bounds = volumes_with_bounds(masks, res.grid.step)
+    for name, (v, lo, hi) in bounds.items():
+        if name in spec.kinds:
+            row[name], row[name + ERR_SUFFIX] = v, _half_width(v, lo, hi)
     if "capacity" in spec.kinds:
-        cap = res.margin_summary("capacity")
-        none = cap is None or not cap["n"]
-        row["capacity_min"] = math.nan if none else cap["min"]
-        row["capacity_median"] = math.nan if none else cap["median"]
+        for name, (q, lo, hi) in _capacity_quantiles(res).items():
+            row[name], row[name + ERR_SUFFIX] = q, _half_width(q, lo, hi)
     if spec.release_map:
         m = spec.base.m
-        row["min_rsfw"] = min(res.volume(f"rsfw_{k}") for k in range(1, m + 1))
-        hist = res.releasable_histogram()
+        rsfw = [f"rsfw_{k}" for k in range(1, m + 1)]
+        v = min(row[k] for k in rsfw)
+        lo, hi = min(bounds[k][1] for k in rsfw), min(bounds[k][2] for k in rsfw)
+        row["min_rsfw"], row["min_rsfw" + ERR_SUFFIX] = v, _half_width(v, lo, hi)
         for r in spec.releasable_at_least:
-            row[f"releasable_ge_{r}"] = int(hist[r:].sum()) * res.grid.cell_volume
+            name = f"releasable_ge_{r}"
+            row[name], row[name + ERR_SUFFIX] = bounds[name][0], _half_width(*bounds[name])
+        hist = res.releasable_histogram()
         for k in range(m + 1):
             row[f"hist_{k}"] = int(hist[k])
     return row
+
+
+def _half_width(value: float, lo: float, hi: float) -> float:
+    """The least e with [lo, hi] inside [value - e, value + e] (NaN for a NaN value)."""
+    if not math.isfinite(value):
+        return math.nan
+    return max(value - lo, hi - value, 0.0)
+
+
+CAPACITY_QUANTILES = {"capacity_min": 0.0, "capacity_median": 0.5}
+"""The capacity-margin quantiles a design reports (their columns and quantile levels)."""
+
+
+def _capacity_quantiles(res: Any) -> dict[str, tuple[float, float, float]]:
+    """{column: (quantile, lo, hi)} [N] of the capacity margin over the capacity set.
+
+    The quantile is over the set's grid points; (lo, hi) brackets the quantile over
+    the continuous set, under the grid-resolves-the-set assumption of
+    :func:`~cdpr_ws.workspace.volume_bounds`, with two first-order allowances: a point
+    stands for its cube, over which the margin varies by at most d = the sum over the
+    axes of half the largest difference to its two neighbours in the set; and the
+    outer boundary points may belong to the set, at a margin near 0 (the margin is 0
+    on the set's boundary). lo: the quantile of max(margin - d, 0) over the set and its
+    outer boundary points (at 0); hi: that of margin + d over the set less its inner
+    boundary points. NaN for an empty set."""
+    mask = res.mask("capacity")
+    if not mask.any() or "capacity" not in res.margins:
+        return {name: (math.nan, math.nan, math.nan) for name in CAPACITY_QUANTILES}
+    margin = np.where(mask, res.margins["capacity"].astype(float), np.nan)
+    spread = np.zeros(mask.shape)
+    for axis in range(3):
+        diff = np.abs(np.diff(margin, axis=axis))  # NaN where either point is out
+        pad = [(0, 0)] * 3
+        pad[axis] = (1, 0)
+        before = np.pad(diff, pad, constant_values=np.nan)
+        pad[axis] = (0, 1)
+        after = np.pad(diff, pad, constant_values=np.nan)
+        with np.errstate(invalid="ignore"):
+            spread += 0.5 * np.nan_to_num(np.fmax(before, after), nan=0.0)
+    inner, outer = boundary_points(mask)
+    low = np.concatenate([np.maximum(margin[mask] - spread[mask], 0.0), np.zeros(outer.sum())])
+    sure = mask & ~inner
+    high = (margin + spread)[sure]
+    out = {}
+    for name, level in CAPACITY_QUANTILES.items():
+        q = float(np.quantile(margin[mask], level))
+        hi = float(np.quantile(high, level)) if high.size else math.inf
+        out[name] = (q, float(np.quantile(low, level)), hi)
+    return out
 
 
 def evaluate_design(
@@ -962,7 +1108,7 @@ class _Table:
         best = {}
         for metric in self.columns[self.columns.index("eval_time") + 1 :]:
             vals = [r for r in ok if not math.isnan(float(r.get(metric, math.nan)))]
-            if vals and not metric.startswith("hist_"):
+            if vals and not metric.startswith("hist_") and not metric.endswith(ERR_SUFFIX):
                 top = max(vals, key=lambda r: float(r[metric]))
                 best[metric] = {"id": top["id"], "index": top["index"], "value": top[metric]}
         summary = {
@@ -1162,7 +1308,11 @@ class OptimizeResult:
 
 
 def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> dict[str, Any]:
-    """The metrics of any robot (the base, a ``best.toml``) on the spec's grid, as a row."""
+    """The metrics of any robot (the base, a ``best.toml``) on the spec's grid, as a row
+    (by adaptive refinement when the spec has ``[grid] adaptive``)."""
+    if spec.adaptive is not None:
+        res = _refined(spec, robot, codegen)
+        return {"status": "ok", "error": "", **_metrics(spec, res)}
     res = compute_workspace(
         robot,
         spec.grid,
@@ -1175,6 +1325,34 @@ def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> d
         orientations=spec.orientations,
     )
     return {"status": "ok", "error": "", **_metrics(spec, res)}
+
+
+def _refined(spec: DesignSpec, robot: Robot, codegen: bool) -> Any:
+    """The spec's grid classified by adaptive refinement, as a WorkspaceResult with the
+    release count per point (the number of rsfw_k masks that hold it: exactly the
+    uniform grid's count at each point the refinement got right)."""
+    from .refine import refine_workspace
+
+    ad = spec.adaptive
+    ref = refine_workspace(
+        robot,
+        spec.grid,
+        spec.kinds,
+        levels=ad.levels,
+        finest=ad.finest,
+        band=ad.band,
+        workers=1,
+        codegen=codegen,
+        loads=robot.loads if spec.loads is None else spec.loads,
+        orientations=spec.orientations,
+    )
+    res = ref.result
+    if not spec.release_map:
+        return res
+    count = np.zeros(spec.grid.shape, dtype=np.uint8)
+    for k in range(1, robot.m + 1):
+        count += res.mask(f"rsfw_{k}")
+    return replace(res, releasable=count)
 
 
 def optimize(

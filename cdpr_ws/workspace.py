@@ -47,6 +47,7 @@ from .robot import Robot, robot_from_toml
 from .sets import LoadSet, OrientationSet
 
 __all__ = [
+    "ADAPTIVE_MAX_POINTS",
     "FORMAT_VERSION",
     "KINDS",
     "Grid",
@@ -54,6 +55,8 @@ __all__ = [
     "compute_workspace",
     "expand_kinds",
     "load_workspace",
+    "volume_bounds",
+    "volumes_with_bounds",
 ]
 
 KINDS = (
@@ -109,6 +112,11 @@ MAX_POINTS = 50_000_000
 """Largest grid accepted (about 88 bytes per point with margins and the release map of
 an 8-cable robot: 4.4 GB)."""
 
+ADAPTIVE_MAX_POINTS = 1_000_000_000
+"""Largest fine grid of an adaptive refinement (``Grid(..., max_points=...)``): it
+classifies only some points and keeps 3 bytes per point (the classes packed in a uint16
+code and the evaluated flag; docs/workspace.md, "Adaptive refinement"), 3 GB here."""
+
 GRID_EPS = 1e-9
 """Slack in the number of grid points per axis, floor((max - min) / step + GRID_EPS) + 1."""
 
@@ -136,13 +144,15 @@ class Grid:
     Points lie at ``box_min + k step`` for k = 0..floor((box_max - box_min) / step +
     1e-9) on each axis, so two tools with the same box and step classify the same
     points; the last point may fall short of ``box_max``.
-    At most ``MAX_POINTS`` points (else InputError naming the step, box and count).
+    At most ``max_points`` points (default ``MAX_POINTS``; else InputError naming the
+    step, box and count). An adaptive refinement takes up to ``ADAPTIVE_MAX_POINTS``.
     """
 
     box_min: np.ndarray
     box_max: np.ndarray
     step: float
     orientation: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    max_points: int = field(default=MAX_POINTS, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         lo = _vec3(self.box_min, "box_min")
@@ -160,11 +170,13 @@ class Grid:
             raise InputError(f"box: {ax} max {hi[bad[0]]:g} m is below {ax} min {lo[bad[0]]:g} m")
         with np.errstate(over="ignore", invalid="ignore"):
             count = float(np.prod(np.floor((hi - lo) / step + GRID_EPS) + 1.0))
-        if not count <= MAX_POINTS:  # also NaN and inf
+        if not count <= self.max_points:  # also NaN and inf
             box = " ".join(f"{v:g}" for pair in zip(lo, hi, strict=True) for v in pair)
+            hint = "" if self.max_points >= ADAPTIVE_MAX_POINTS else " (or --adaptive)"
             raise InputError(
                 f"grid of step {step:g} m over box [{box}] m has {count:.3g} points, more "
-                f"than the maximum {MAX_POINTS:.3g}: use a larger step or a smaller box"
+                f"than the maximum {self.max_points:.3g}: use a larger step or a smaller "
+                f"box{hint}"
             )
         object.__setattr__(self, "box_min", lo)
         object.__setattr__(self, "box_max", hi)
@@ -173,7 +185,11 @@ class Grid:
 
     @classmethod
     def default(
-        cls, robot: Robot, step: float = 0.05, orientation: object = (0.0, 0.0, 0.0)
+        cls,
+        robot: Robot,
+        step: float = 0.05,
+        orientation: object = (0.0, 0.0, 0.0),
+        max_points: int = MAX_POINTS,
     ) -> Grid:
         """The robot file's ``[workspace] box`` if it has one; else the box of platform
         origins from which the anchors can reach the exit points' region
@@ -188,7 +204,7 @@ class Grid:
         above its origin) alike.
         """
         if robot.workspace_box is not None:
-            return cls.from_box(robot.workspace_box, step, orientation)
+            return cls.from_box(robot.workspace_box, step, orientation, max_points)
         a, b = robot.a, robot.b
         region_lo, region_hi = a.min(axis=0), a.max(axis=0)
         grounded = region_lo[2] >= 0.0  # the ground z = 0 is below every exit point
@@ -204,17 +220,21 @@ class Grid:
                 "below the ground, so the default box is empty; give the box (--box, or "
                 "[workspace] box in the robot file)"
             )
-        return cls(lo, hi, step, orientation)
+        return cls(lo, hi, step, orientation, max_points)
 
     @classmethod
     def from_box(
-        cls, box: Iterable[float], step: float, orientation: object = (0.0, 0.0, 0.0)
+        cls,
+        box: Iterable[float],
+        step: float,
+        orientation: object = (0.0, 0.0, 0.0),
+        max_points: int = MAX_POINTS,
     ) -> Grid:
         """From ``(x0, x1, y0, y1, z0, z1)`` [m] (the CLI's ``--box`` order)."""
         b = np.array(list(box), dtype=float)
         if b.shape != (6,):
             raise InputError(f"box takes 6 numbers X0 X1 Y0 Y1 Z0 Z1, got {b.size}")
-        return cls(b[0::2], b[1::2], step, orientation)
+        return cls(b[0::2], b[1::2], step, orientation, max_points)
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -385,12 +405,28 @@ class WorkspaceResult:
         return self.margins[kind]
 
     def count(self, kind: str) -> int:
-        """Number of points in ``kind``."""
+        """Number of points in ``kind`` (from the masks' own count when they keep one:
+        the packed masks of an adaptive refinement)."""
+        own = getattr(self.masks, "count", None)
+        if own is not None:
+            return own(self._check(kind))
         return int(np.count_nonzero(self.mask(kind)))
 
     def volume(self, kind: str) -> float:
         """Volume of ``kind``: count x step^3 [m^3]."""
         return self.count(kind) * self.grid.cell_volume
+
+    def volume_bounds(self, kind: str) -> tuple[float, float]:
+        """Discretisation bracket (lo, hi) [m^3] of the volume of ``kind`` inside the
+        grid's box (the hull of its points): :func:`volume_bounds` of its mask."""
+        return volume_bounds(self.mask(kind), self.grid.step)
+
+    def volume_error(self, kind: str) -> float:
+        """Half-width [m^3] of the discretisation error bar of :meth:`volume`: the
+        bracket of :meth:`volume_bounds` lies within ``volume +- volume_error``."""
+        lo, hi = self.volume_bounds(kind)
+        v = self.volume(kind)
+        return max(v - lo, hi - v)
 
     def fraction(self, kind: str) -> float:
         """Volume of ``kind`` relative to the SFW (NaN when the SFW is empty or absent);
@@ -607,6 +643,126 @@ class WorkspaceResult:
             }
         )
         return cdpr_io.dumps_json(summary, indent=2)
+
+
+def _neighbourhood(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(any, all): whether any / every point of each point's 3 x 3 x 3 block of grid
+    neighbours (itself included, points beyond the grid left out) is in ``mask``; for
+    an unsigned code array, the same bit by bit (OR and AND of the block's codes).
+    Separable: a 3-point OR (AND) along each axis in turn."""
+    near, every = mask.copy(), mask.copy()
+    for axis in range(3):
+        if mask.shape[axis] < 2:
+            continue
+        for arr, op in ((near, np.bitwise_or), (every, np.bitwise_and)):
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+            shifted = arr.copy()
+            op(shifted[tuple(lo)], arr[tuple(hi)], out=shifted[tuple(lo)])
+            op(shifted[tuple(hi)], arr[tuple(lo)], out=shifted[tuple(hi)])
+            arr[...] = shifted
+    return near, every
+
+
+def _weighted(mask: np.ndarray) -> float:
+    """Sum over the points of ``mask`` (nx, ny, nz) of the part of their cube inside
+    the hull of the grid's points, in cubes: the product over the axes of 1/2 at an
+    axis's two end points and 1 between (an axis of one point: 1, a slab one step
+    thick)."""
+
+    def fold(arr: np.ndarray, axis: int) -> np.ndarray:
+        n = arr.shape[axis]
+        total = arr.sum(axis=axis, dtype=np.float64)
+        if n > 1:
+            total -= 0.5 * np.take(arr, [0, n - 1], axis=axis).sum(axis=axis, dtype=np.float64)
+        return total
+
+    return float(fold(fold(fold(mask, 2), 1), 0))
+
+
+def boundary_points(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(inner, outer): the points of ``mask`` with a point out of it in their 3 x 3 x 3
+    block of grid neighbours, and the points out of it with one in it."""
+    near_in, all_in = _neighbourhood(mask)
+    return mask & ~all_in, near_in & ~mask
+
+
+def volumes_with_bounds(
+    masks: dict[str, np.ndarray], step: float
+) -> dict[str, tuple[float, float, float]]:
+    """{name: (volume, lo, hi)} [m^3] of several masks of one grid: the count x step^3
+    and :func:`volume_bounds`, computed on the masks packed one bit each (one
+    neighbourhood pass and three weighted histograms for up to 16 masks)."""
+    names = list(masks)
+    if not names:
+        return {}
+    shape = np.shape(masks[names[0]])
+    if len(names) > 16 or len(shape) != 3:
+        return {
+            k: (np.count_nonzero(m) * step**3, *volume_bounds(m, step)) for k, m in masks.items()
+        }
+    codes = np.zeros(shape, dtype=np.uint16)
+    for q, k in enumerate(names):
+        codes |= np.asarray(masks[k], dtype=np.uint16) << np.uint16(q)
+    near, every = _neighbourhood(codes)
+    weight = np.ones(shape)
+    for axis, n in enumerate(shape):
+        if n > 1:
+            w = np.ones(n)
+            w[0] = w[-1] = 0.5
+            weight *= w.reshape([-1 if a == axis else 1 for a in range(3)])
+    values = np.arange(1 << len(names))
+    cell = float(step) ** 3
+
+    def per_bit(arr: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+        hist = np.bincount(arr.reshape(-1), weights=w, minlength=len(values))
+        return np.array([hist[(values >> q) & 1 == 1].sum() for q in range(len(names))])
+
+    flat_w = weight.reshape(-1)
+    count = per_bit(codes, None)
+    inside = per_bit(codes, flat_w)
+    inner = per_bit(codes & ~every, flat_w)
+    outer = per_bit(near & ~codes, flat_w)
+    return {
+        k: (
+            float(count[q]) * cell,
+            float(inside[q] - inner[q]) * cell if count[q] else 0.0,
+            float(inside[q] + outer[q]) * cell if count[q] else 0.0,
+        )
+        for q, k in enumerate(names)
+    }
+
+
+def volume_bounds(mask: np.ndarray, step: float) -> tuple[float, float]:
+    """Bracket (lo, hi) [m^3] of the true volume, inside the hull of the grid's points,
+    of the set that a grid mask (nx, ny, nz) samples (docs/design.md, "Error bars").
+
+    Each point stands for its cube (side ``step``, centred on it, clipped to the hull).
+    A point is a *boundary* point when its 3 x 3 x 3 block of neighbours holds a point of
+    the other class (:func:`boundary_points`). The true set fills the cube of every
+    in-point that is not a boundary point and misses the cube of every out-point that
+    is not one, **provided the grid resolves the set**: its boundary crosses no cube
+    without a point of the other class in the cube's block (true for a half-space at any
+    step, for a ball whose radius is many steps; false for a feature thinner than a
+    step, which no grid test can see). Then::
+
+        lo = step^3 * (the in-points' cube parts, the inner boundary points left out)
+        hi = step^3 * (the in-points' and the outer boundary points' cube parts)
+
+    The reported volume, count x step^3, counts the points on the box's faces as whole
+    cubes; the bracket counts only their part inside the box, so it is a bracket of the
+    set inside the box, the same whatever the step.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 3:
+        raise InputError(f"a mask must be 3-D (nx, ny, nz), got shape {mask.shape}")
+    if not mask.any():
+        return 0.0, 0.0
+    inner, outer = boundary_points(mask)
+    cell = float(step) ** 3
+    inside = _weighted(mask)
+    return (inside - _weighted(inner)) * cell, (inside + _weighted(outer)) * cell
 
 
 def _signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
@@ -834,9 +990,10 @@ def compute_workspace(
         """Classify the chunk from ``start``: (points, LP points, method)."""
         stop = min(start + chunk, grid.n_points)
         statics: list | None = [] if "capacity" in names and m == 8 else None
+        positions = grid.positions(start, stop)
         res = classify_set(
             robot,
-            grid.positions(start, stop),
+            positions,
             orientations=rpys,
             loads=loads,
             codegen=codegen,
@@ -848,9 +1005,7 @@ def compute_workspace(
             cancel=cancel,
             statics=statics,
         )
-        extra = _geometry_values(
-            robot, grid.positions(start, stop), rpys, loads, names, res, statics
-        )
+        extra = _geometry_values(robot, positions, rpys, loads, names, res, statics)
         arrays.store(slice(start, stop), res, tol, extra)
         return stop - start, int(np.count_nonzero(res.lp)), res.method
 
