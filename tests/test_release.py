@@ -425,12 +425,23 @@ def rsfw_cases(craft):
 def test_release_is_continuous_inside_rsfw(craft, rsfw_cases, data, shape):
     pose, cable = data.draw(st.sampled_from(rsfw_cases), label="pose, cable")
     profile = make_profile(shape, 0.05, 0.02, 0.05)
+    # the per-sample optimum (a rate limit no step reaches) is Lipschitz in the bound
+    opt = release_trajectory(craft, pose, cable, profile, 0.001, tau_rate=1e12)
+    assert opt.inside_rsfw
+    assert opt.found_all
+    check_equilibrium_and_bounds(opt, craft)
+    check_continuity(opt)
+    np.testing.assert_allclose(opt.tau[opt.s == 1.0, cable - 1], craft.t_min[cable - 1], atol=1e-9)
+    # the default plan: every step within tau_rate dt, or the first violation is named
     tr = release_trajectory(craft, pose, cable, profile, 0.001)
-    assert tr.inside_rsfw
     assert tr.found_all
     check_equilibrium_and_bounds(tr, craft)
-    check_continuity(tr)
-    np.testing.assert_allclose(tr.tau[tr.s == 1.0, cable - 1], craft.t_min[cable - 1], atol=1e-9)
+    steps = np.abs(np.diff(tr.tau, axis=0)).max(axis=1)
+    over = steps > tr.tau_rate * np.diff(tr.t) + 1e-6
+    if tr.rate_violation_t is None:
+        assert not over.any()
+    else:
+        assert over.any() and tr.rate_violation_t == pytest.approx(tr.t[1:][over][0])
 
 
 # ------------------------------------------------------------------------ outputs
