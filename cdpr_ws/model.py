@@ -627,15 +627,18 @@ class Model:
             g_on = np.zeros((n, 1))
         fast = self._fast_tda()
         if fast is not None:
-            return fast(x, None if w_ext is None else w_add)
-        w_flat, w, tau_p, n_flat, err = self._tda(x, w_add, g_on)
-        m = self.m
-        nb = n_flat.reshape(x.shape[0], m, m - 6)  # (an explicit N: r = 0 has no -1 size)
-        # The compiled max ignores NaN, so a singular W_a (NaN tau_p) would read err = 0:
-        # such poses are flagged here, for the caller's rank-revealing QR path.
-        finite = np.isfinite(tau_p).all(axis=1) & np.isfinite(n_flat).all(axis=1)
-        err = np.where(finite, err[:, 0], np.inf)
-        return (w_flat.reshape(-1, 6, m), w, tau_p, nb, err)
+            w_b, w, tau_p, nb, err = fast(x, None if w_ext is None else w_add)
+        else:
+            w_flat, w, tau_p, n_flat, err = self._tda(x, w_add, g_on)
+            m = self.m
+            w_b = w_flat.reshape(-1, 6, m)
+            nb = n_flat.reshape(x.shape[0], m, m - 6)  # (explicit: r = 0 has no -1 size)
+            err = err[:, 0]
+        # A max ignores NaN, so a singular W_a (NaN tau_p) would read err = 0: such poses
+        # are flagged here, for the caller's rank-revealing QR path (both kernels).
+        finite = np.isfinite(tau_p).all(axis=1) & np.isfinite(nb).all(axis=(1, 2))
+        err = np.where(finite, err, np.inf)
+        return (w_b, w, tau_p, nb, err)
 
     def wrench_matrix(self, poses: object) -> np.ndarray:
         """Wrench matrices W(x), (N, 6, m)."""

@@ -17,7 +17,9 @@ computes the same quantities with the same formulas, pose by pose, in a loop of 
 * N: the columns [-W_a^-1 W_b e_j; e_j] orthonormalised by Gram-Schmidt;
   tau_p = tau0 - N N^T tau0 with tau0 = [W_a^-1 (-w); 0];
 * err: max(|W N|, |W tau_p + w| / (1 + |w|), |N^T tau_p| / (1 + |tau_p|)) (max norms),
-  inf when |W_a^-1 W_b| >= 1e8 or a pivot is 0: the caller redoes those poses by QR.
+  inf when |W_a^-1 W_b| >= 1e8 or a pivot is below 1e-10 of W_a's largest entry (a
+  rank-deficient W_a, whose consistent system would else give a finite solution that
+  lost a dimension of ker W): the caller redoes those poses by QR.
 
 The results agree with the CasADi path to rounding (``tests/test_statics_kernel.py``:
 1e-12 relative on W, tau_p and N, on CRAFT, on a rotated and offset robot, and on a
@@ -43,6 +45,7 @@ SOURCE = r"""
 #include <string.h>
 
 #define MAXM 16
+#define PIV_TOL 1e-10 /* relative pivot below which W_a is singular */
 #define B 4 /* poses per block: the innermost loops run over them (SIMD lanes) */
 
 /* B poses at a time, pose k of the block in lane l = k % B; everything as in the
@@ -116,14 +119,23 @@ int cdpr_tda(int m, long n, const double *x, const double *a, const double *b,
                 for (int l = 0; l < B; l++) S[q][j][l] = Wk[q][6 + j][l];
             for (int l = 0; l < B; l++) S[q][r][l] = -wk[q][l];
         }
-        for (int l = 0; l < B; l++) singular[l] = 0;
+        /* a pivot below PIV_TOL of W_a's largest entry is a rank loss: a consistent
+           rank-deficient system (every W_a of a robot whose W has rank < 6) would else
+           give a finite solution of a lost dimension's round-off with a tiny err */
+        double scale[B];
+        for (int l = 0; l < B; l++) {
+            singular[l] = 0;
+            scale[l] = 0.0;
+            for (int q = 0; q < 6; q++)
+                for (int c = 0; c < 6; c++) scale[l] = fmax(scale[l], fabs(A[q][c][l]));
+        }
         for (int c = 0; c < 6; c++) {
             for (int l = 0; l < B; l++) {
                 int piv = c;
                 double best = fabs(A[c][c][l]);
                 for (int q = c + 1; q < 6; q++)
                     if (fabs(A[q][c][l]) > best) { best = fabs(A[q][c][l]); piv = q; }
-                if (!(best > 0.0)) { singular[l] = 1; A[c][c][l] = 1.0; continue; }
+                if (!(best > PIV_TOL * scale[l])) { singular[l] = 1; A[c][c][l] = 1.0; continue; }
                 if (piv != c) {
                     for (int t = 0; t < 6; t++) {
                         double v = A[c][t][l]; A[c][t][l] = A[piv][t][l]; A[piv][t][l] = v;
