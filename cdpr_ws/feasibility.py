@@ -116,8 +116,12 @@ BOUND_CAP = 1e300
 BOUND_CAP / 2 instead of inf): the bound-relative closed forms are exact there."""
 
 DEGENERATE = 1e-12
-"""Pairs (i, j) whose ``|g_i| + |g_j|`` is below this are skipped in the line test of
-``min_tension`` (cable k's null-space row is nearly 0 there: a 0/0)."""
+"""Triples and pairs whose denominator (``sum |g_l|``, ``|g_i| + |g_j|``, ``|g_k|``) is
+below this are skipped (NaN, which the least/largest over them ignores): their null-space
+rows are parallel (or nearly 0), the quotient is round-off over round-off, and the strips
+they bound are bounded by the triples that hold a crossing strip. Exactly parallel rows
+occur at symmetric poses of symmetric robots (IPAnema 1 at (0.5, 0.5, 0): cables 1-4),
+where a quotient of 1e-17 by 1e-17 gave a margin 1.7 N low (tests/test_caspr.py)."""
 
 
 @lru_cache(maxsize=8)
@@ -213,8 +217,12 @@ def _kernel_r2(
     gkn = gkp - gk
     den = gkp + gkn
     den += d_ij[ku, pu]
-    abs_gk = np.abs(g_k) if release_map else None
-    d_line = np.where(d_ij < DEGENERATE, np.nan, d_ij) if release_map and np.any(lo > 0) else None
+    den = np.where(den < DEGENERATE, np.nan, den)  # parallel rows: skipped (DEGENERATE)
+    abs_gk = None
+    if release_map:
+        abs_gk = np.abs(g_k)
+        abs_gk[abs_gk < DEGENERATE] = np.nan
+    d_line = np.where(d_ij < DEGENERATE, np.nan, d_ij)
     geom = (g_k, gp_i, gn_i, gp_j, gn_j, d_ij, gkp, gkn, den, abs_gk, d_line)
     sfw, rsfw, low = _vertex_r2(tau_p[0], geom, lo, hi, h, others_h, tol, release_map)
     for v in range(1, tau_p.shape[0]):
@@ -228,7 +236,7 @@ def _kernel_r2(
 
 def _vertex_r2(tau_p, geom, lo, hi, h, others_h, tol, release_map):
     """The margins of :func:`_kernel_r2` for one vertex's tau_p (m, n) [N]."""
-    g_k, gp_i, gn_i, gp_j, gn_j, d_ij, gkp, gkn, den, abs_gk, d_line = geom
+    g_k, gp_i, gn_i, gp_j, gn_j, _, gkp, gkn, den, abs_gk, d_line = geom
     ii, jj, ku, pu = _layout(tau_p.shape[0])
     d_lo = tau_p - lo[:, None]  # distances to the bounds, (m, n) [N]
     d_hi = hi[:, None] - tau_p
@@ -257,7 +265,7 @@ def _vertex_r2(tau_p, geom, lo, hi, h, others_h, tol, release_map):
     del up, dn
     # RSFW_k: the line tau_k = 0
     gt = g_k * tau_p[:, None, :]
-    rsfw = _line_margin(up_ij, dn_ij, d_ij, gt, others_h)
+    rsfw = _line_margin(up_ij, dn_ij, d_line, gt, others_h)
     if not release_map:
         return sfw, rsfw, None
     # min tau_k: largest pairwise parallelogram minimum, clipped at 0
@@ -267,7 +275,7 @@ def _vertex_r2(tau_p, geom, lo, hi, h, others_h, tol, release_map):
     low += tau_p
     np.maximum(low, 0.0, out=low)  # NaN stays NaN: no pair bounded it
     released = rsfw >= -tol
-    if d_line is not None:
+    if np.any(lo > 0):
         # t_min > 0: the polygon with cable k in [0, t_max_k] may be non-empty outside
         # the SFW: the value is valid iff the line tau_k = low meets the other strips
         gt = g_k * (tau_p - low)[:, None, :]

@@ -156,13 +156,14 @@ int cdpr_polygon_r2(int m, long n, int nv, const double *tau_p, const double *nb
                         const double gt = gk * tk[k][l];
                         double a = up + gt;
                         a = nmin(a, dn - gt);
-                        fr[l] = fmin_(fr[l], a / d);
+                        fr[l] = fmin_(fr[l], d < degenerate ? NAN : a / d);
                     }
                     if (release_map)
                         for (int l = 0; l < B; l++) {
                             const double gk = gk_s[s][l];
                             double val = gk > 0.0 ? dn_s[s][l] : up_s[s][l];
-                            val /= fabs(gk);
+                            const double ag = fabs(gk);
+                            val /= ag < degenerate ? NAN : ag;
                             fl[l] = fmax_(fl[l], -val);
                         }
                     if (j < k) /* the unordered triple i < j < k, once */
@@ -177,7 +178,7 @@ int cdpr_polygon_r2(int m, long n, int nv, const double *tau_p, const double *nb
                             double w = gkp * d_hi[k][l];
                             w += gkn * d_lo[k][l];
                             w += dn_s[s][l];
-                            fs[l] = fmin_(fs[l], nmin(u, w) / den);
+                            fs[l] = fmin_(fs[l], den < degenerate ? NAN : nmin(u, w) / den);
                         }
                 }
                 for (int l = 0; l < B; l++) vr[k][l] = nmin(fr[l], others_h[k]);

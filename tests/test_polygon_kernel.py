@@ -169,3 +169,41 @@ def test_workspace_is_the_same_with_either_kernel(name, craft, asym, monkeypatch
         np.testing.assert_allclose(fast.margins[k], ref.margins[k], rtol=1e-6, err_msg=k)
     np.testing.assert_array_equal(fast.releasable, ref.releasable)
     np.testing.assert_allclose(fast.min_tension, ref.min_tension, rtol=1e-6)
+
+
+def _lp_lambda_margin(tau_p, nb, lo, hi, keep=None):
+    """max t over lambda: lo + t <= tau_p + N lambda <= hi - t on the rows ``keep``
+    (all by default), by scipy's HiGHS; -inf when infeasible."""
+    from scipy.optimize import linprog
+
+    rows = np.arange(len(tau_p)) if keep is None else np.asarray(keep)
+    n, tp, l_, h_ = nb[rows], tau_p[rows], lo[rows], hi[rows]
+    ones = np.ones((len(rows), 1))
+    a_ub = np.vstack([np.hstack([n, ones]), np.hstack([-n, ones])])
+    b_ub = np.concatenate([h_ - tp, tp - l_])
+    res = linprog([0, 0, -1], A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * 3, method="highs")
+    return -res.fun if res.status == 0 else -np.inf
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n_par=st.integers(3, 5))
+def test_margins_with_exactly_parallel_null_space_rows_match_an_lp(seed, n_par) -> None:
+    """Rows of N that are parallel (symmetric poses of symmetric robots: IPAnema 1 at
+    (0.5, 0.5, 0)) make triples whose cross products are round-off; their quotient once
+    gave a margin 1.7 N below the LP's. Both kernels must match the LP."""
+    rng = np.random.default_rng(seed)
+    m = 8
+    d = rng.normal(size=2)
+    raw = rng.normal(size=(m, 2))
+    raw[:n_par] = rng.uniform(-2, 2, size=(n_par, 1)) * d  # exactly parallel rows
+    q = np.linalg.qr(raw)[0]  # orthonormal columns; rows stay parallel to round-off
+    nb = q[None]
+    lo, hi = np.zeros(m), np.full(m, 720.0)
+    tau_p = rng.uniform(-50, 400, size=(1, m))
+    ref = _lp_lambda_margin(tau_p[0], q, lo, hi)
+    for kernel in ("c", "numpy"):
+        sfw = polygon_margins(tau_p, nb, lo, hi, kernel=kernel)[0]
+        if np.isfinite(ref):
+            assert sfw[0] == pytest.approx(ref, abs=1e-6), kernel
+        else:
+            assert sfw[0] < 0, kernel
