@@ -78,7 +78,11 @@ x = x + s v, ``scale`` x = x (1 + s (v - 1)) (s: the cable's sign, default 1).""
 SAMPLERS = ("sobol", "lhs", "grid")
 """Design samplers of :func:`sample_designs`."""
 
-CONSTRAINT_KINDS = ("linear", "min_distance", "within")
+CONSTRAINT_KINDS = ("linear", "min_distance", "within", "task_box")
+
+CAPACITY_QUANTILES = ("min", "q1", "median", "q3")
+"""The capacity margin's quantiles over a design's SFW kept as columns ``capacity_<q>``
+[N] (least, first quartile, median, third quartile)."""
 
 FEASIBILITY_SAMPLES = 4096
 """Quasi-random designs drawn at load time to check that the constraints leave some."""
@@ -220,6 +224,10 @@ class DesignSpec:
         releasable_at_least: the r of the ``releasable_ge_<r>`` volumes.
         source: the spec file, for messages.
         text: the spec's content (its digest identifies a sweep folder).
+        task_box: a box (x0 x1 y0 y1 z0 z1) [m] that must lie in the SFW (``[constraints]
+            task_box``): each design's ``task_box_outside`` counts the points of a grid
+            of the box at the spec's step that are not in its SFW; None: no task box.
+            The optimiser takes it as a constraint; sweeps record the column.
     """
 
     name: str
@@ -233,6 +241,7 @@ class DesignSpec:
     loads: LoadSet | None = None
     orientations: OrientationSet | None = None
     text: str = field(default="", repr=False)
+    task_box: tuple[float, ...] | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -331,7 +340,9 @@ class DesignSpec:
         cols = ["index", "id", *self.names, "status", "error", "eval_cpu", "eval_time"]
         cols += list(self.kinds)
         if "capacity" in self.kinds:
-            cols += ["capacity_min", "capacity_median"]
+            cols += [f"capacity_{q}" for q in CAPACITY_QUANTILES]
+        if self.task_box is not None:
+            cols += ["task_box_outside"]
         if self.release_map:
             cols += ["min_rsfw"]
             cols += [f"releasable_ge_{r}" for r in self.releasable_at_least]
@@ -514,6 +525,11 @@ def _constraint(tab: Any, i: int, names: tuple[str, ...], m: int, source: str | 
                 f"min {lo:g} is above max {hi:g}", source=source, field=f"{where}.max", value=hi
             )
         return Constraint(kind, where, terms=pairs, min=lo, max=hi)
+    if kind == "task_box":
+        _keys(tab, {"kind", "box"}, where, source)
+        return Constraint(
+            kind, where, box=_box6(_need(tab, "box", f"{where}.", source), source, f"{where}.box")
+        )
     points = tab.get("points", "a")
     if points not in ("a", "b"):
         raise DesignFileError(
@@ -528,17 +544,20 @@ def _constraint(tab: Any, i: int, names: tuple[str, ...], m: int, source: str | 
         if d <= 0:
             raise DesignFileError("must be > 0 [m]", source=source, field=f"{where}.distance")
         return Constraint(kind, where, points=points, cables=cables, distance=d)
-    box = _need(tab, "box", f"{where}.", source)
+    box = _box6(_need(tab, "box", f"{where}.", source), source, f"{where}.box")
+    return Constraint(kind, where, points=points, cables=cables, box=box)
+
+
+def _box6(box: Any, source: str | None, where: str) -> tuple[float, ...]:
+    """A box x0 x1 y0 y1 z0 z1 [m] of a spec field, validated."""
     if not isinstance(box, list) or len(box) != 6:
         raise DesignFileError(
-            "expected 6 numbers x0 x1 y0 y1 z0 z1 [m]", source=source, field=f"{where}.box"
+            "expected 6 numbers x0 x1 y0 y1 z0 z1 [m]", source=source, field=where, value=box
         )
-    vals = tuple(_num(v, source, f"{where}.box") for v in box)
+    vals = tuple(_num(v, source, where) for v in box)
     if any(vals[k] > vals[k + 1] for k in (0, 2, 4)):
-        raise DesignFileError(
-            "box bounds inverted", source=source, field=f"{where}.box", value=list(vals)
-        )
-    return Constraint(kind, where, points=points, cables=cables, box=vals)
+        raise DesignFileError("box bounds inverted", source=source, field=where, value=list(vals))
+    return vals
 
 
 def spec_from_dict(
@@ -591,11 +610,20 @@ def spec_from_dict(
                 "parameter name used twice", source=source, field=f"parameters[{i}].name", value=n
             )
     cons_raw = data.get("constraints", [])
+    if isinstance(cons_raw, dict):  # the table form: [constraints] task_box = [...]
+        _keys(cons_raw, {"task_box"}, "constraints", source)
+        cons_raw = [{"kind": "task_box", "box": cons_raw["task_box"]}] if cons_raw else []
     if not isinstance(cons_raw, list):
-        raise DesignFileError("must be an array of tables", source=source, field="constraints")
-    constraints = tuple(
-        _constraint(t, i, names, m, source) for i, t in enumerate(cons_raw, start=1)
-    )
+        raise DesignFileError(
+            "must be an array of tables [[constraints]] or a table [constraints]",
+            source=source,
+            field="constraints",
+        )
+    every = [_constraint(t, i, names, m, source) for i, t in enumerate(cons_raw, start=1)]
+    boxes = [c for c in every if c.kind == "task_box"]
+    if len(boxes) > 1:
+        raise DesignFileError("give one task_box", source=source, field=boxes[1].where)
+    constraints = tuple(c for c in every if c.kind != "task_box")
     grid_tab = _keys(
         data.get("grid", {}),
         {"step", "box", "orientation", "loads", "orientation_box", "orientation_samples"},
@@ -646,6 +674,7 @@ def spec_from_dict(
         loads=loads,
         orientations=orientations,
         text=text or json.dumps(data, sort_keys=True, default=str),
+        task_box=boxes[0].box if boxes else None,
     )
     _check_satisfiable(spec)
     return spec
@@ -792,8 +821,8 @@ def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
     if "capacity" in spec.kinds:
         cap = res.margin_summary("capacity")
         none = cap is None or not cap["n"]
-        row["capacity_min"] = math.nan if none else cap["min"]
-        row["capacity_median"] = math.nan if none else cap["median"]
+        for q in CAPACITY_QUANTILES:
+            row[f"capacity_{q}"] = math.nan if none else cap[q]
     if spec.release_map:
         m = spec.base.m
         row["min_rsfw"] = min(res.volume(f"rsfw_{k}") for k in range(1, m + 1))
@@ -1174,7 +1203,29 @@ def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> d
         loads=robot.loads if spec.loads is None else spec.loads,
         orientations=spec.orientations,
     )
-    return {"status": "ok", "error": "", **_metrics(spec, res)}
+    row = {"status": "ok", "error": "", **_metrics(spec, res)}
+    if spec.task_box is not None:
+        row["task_box_outside"] = _task_box_outside(spec, robot)
+    return row
+
+
+def _task_box_outside(spec: DesignSpec, robot: Robot) -> int:
+    """Points of the task box's grid (``Grid.from_box``: from its lower corner at the
+    spec's step, with the spec's orientation, load and orientation sets) that are not in
+    ``robot``'s SFW [points]."""
+    g = spec.grid
+    grid = Grid.from_box(spec.task_box, g.step, g.orientation)
+    res = compute_workspace(
+        robot,
+        grid,
+        ["sfw"],
+        margins=False,
+        release_map=False,
+        workers=1,
+        loads=robot.loads if spec.loads is None else spec.loads,
+        orientations=spec.orientations,
+    )
+    return int(grid.n_points - res.count("sfw"))
 
 
 def optimize(
