@@ -34,6 +34,10 @@ __all__ = ["DaskExecutor", "Executor", "LocalExecutor", "get_executor"]
 
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 
+CONNECT_TIMEOUT = 20.0
+"""Longest wait for a Dask scheduler to answer before giving up [s]: a scheduler that
+does not answer within it is an input error (a wrong address, a closed port)."""
+
 
 class Executor:
     """The interface: :meth:`map_unordered`, :meth:`close`, a context manager.
@@ -138,11 +142,23 @@ class DaskExecutor(Executor):
         client: an existing ``distributed.Client`` instead (tests pass a LocalCluster's).
         retries: times the scheduler re-runs a task whose worker died, on top of its
             own ``allowed-failures``.
+        timeout: longest wait for the scheduler to answer [s] (:data:`CONNECT_TIMEOUT`).
+
+    Raises:
+        InputError: no address, an address scheme Dask does not take (``http://``), or
+            no scheduler answering there within ``timeout``.
     """
 
     kind = "dask"
 
-    def __init__(self, address: str | None = None, *, client: Any = None, retries: int = 2):
+    def __init__(
+        self,
+        address: str | None = None,
+        *,
+        client: Any = None,
+        retries: int = 2,
+        timeout: float = CONNECT_TIMEOUT,
+    ):
         distributed = require("distributed", "running on a Dask cluster", "cluster")
         self._own = client is None
         if client is None:
@@ -152,9 +168,11 @@ class DaskExecutor(Executor):
                     f"no Dask scheduler address: give --scheduler tcp://HOST:PORT or set "
                     f"{SCHEDULER_ENV}"
                 )
+            _check_scheme(address, distributed)
+            _probe_scheduler(address, timeout)
             try:
-                client = distributed.Client(address, timeout="20s")
-            except (OSError, TimeoutError) as err:
+                client = distributed.Client(address, timeout=f"{timeout}s")
+            except (OSError, TimeoutError, ValueError) as err:
                 raise InputError(f"cannot reach the Dask scheduler at {address}: {err}") from err
         self.client = client
         self.address = client.scheduler.address
@@ -201,11 +219,54 @@ class DaskExecutor(Executor):
             self.client.close()
 
 
+def _check_scheme(address: str, distributed: Any) -> None:
+    """InputError when Dask has no transport for the address's scheme (``http://``)."""
+    scheme = address.split("://", 1)[0] if "://" in address else "tcp"
+    known = sorted(distributed.comm.registry.backends)
+    if scheme not in known:
+        raise InputError(
+            f"scheduler address {address!r}: Dask takes no {scheme}:// address; give "
+            f"{' or '.join(f'{k}://HOST:PORT' for k in known if k in ('tcp', 'tls'))}"
+        )
+
+
+def _probe_scheduler(address: str, timeout: float) -> None:
+    """Connect to ``address``, ask the scheduler who it is, all within ``timeout`` [s]
+    (a port that accepts but never answers would otherwise hold ``Client`` for ever)."""
+    import asyncio
+
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    async def identity() -> Any:
+        comm = await connect(address, timeout=timeout, **Security().get_connection_args("client"))
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            await comm.close()
+
+    try:
+        reply = asyncio.run(asyncio.wait_for(identity(), timeout))
+    except (OSError, TimeoutError, asyncio.TimeoutError, ValueError) as err:
+        why = str(err) or type(err).__name__
+        raise InputError(
+            f"cannot reach a Dask scheduler at {address} within {timeout:g} s: {why}"
+        ) from err
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise InputError(f"{address} answered, but not as a Dask scheduler")
+
+
 def get_executor(
-    workers: int | None = None, scheduler: str | None = None, *, client: Any = None
+    workers: int | None = None,
+    scheduler: str | None = None,
+    *,
+    client: Any = None,
+    timeout: float = CONNECT_TIMEOUT,
 ) -> Executor:
     """A :class:`DaskExecutor` when ``scheduler`` (or ``client``, or the
-    ``DASK_SCHEDULER_ADDRESS`` variable) is given, else a :class:`LocalExecutor`."""
+    ``DASK_SCHEDULER_ADDRESS`` variable) is given, else a :class:`LocalExecutor`;
+    ``timeout`` is the longest wait for the scheduler to answer [s]."""
     if client is not None or scheduler or os.environ.get(SCHEDULER_ENV):
-        return DaskExecutor(scheduler, client=client)
+        return DaskExecutor(scheduler, client=client, timeout=timeout)
     return LocalExecutor(workers)
