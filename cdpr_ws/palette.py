@@ -18,9 +18,11 @@ import numpy as np
 __all__ = [
     "CABLE_PALETTE",
     "COMPARE_COLORS",
+    "COUNT_COLORS",
     "LAMBDA_COLOR",
     "LAYER_COLORS",
     "MIN_TENSION_CMAP",
+    "OUTSIDE_COLOR",
     "POLYGON_ALPHA",
     "POLYGON_COLOR",
     "RELEASABLE_CMAP",
@@ -75,6 +77,27 @@ COMPARE_COLORS: dict[str, tuple[int, int, int]] = {
 RELEASABLE_CMAP = "viridis"
 """matplotlib colour map of the release map's releasable-cable count: count c of m
 cables is drawn at c / m (0 dark purple, m yellow), a discrete scale of m + 1 colours."""
+
+COUNT_COLORS = (
+    "#67000d",  # 0: dark red
+    "#d62728",  # 1: red
+    "#ff7f0e",  # 2: orange
+    "#bcbd22",  # 3: olive
+    "#2ca02c",  # 4: green
+    "#17becf",  # 5: cyan
+    "#1f77b4",  # 6: blue
+    "#9467bd",  # 7: purple
+    "#e377c2",  # 8: pink
+    "#8c564b",  # 9: brown
+    "#000080",  # 10: navy
+    "#ffd700",  # 11: gold
+    "#000000",  # 12: black
+)
+"""One distinct colour per count 0, 1, 2, ... (releasable cables per point in the design
+report's maps): neighbouring counts never share a hue, unlike a sequential map."""
+
+OUTSIDE_COLOR = "#d9d9d9"
+"""Points outside the SFW in the design report's maps (light grey): not a count."""
 
 MIN_TENSION_CMAP = "magma_r"
 """matplotlib colour map of ``min_tension_k`` [N], the lowest tension cable k can be
