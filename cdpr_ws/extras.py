@@ -2,7 +2,9 @@
 
 The core install carries only what the computation needs. Plotting (matplotlib,
 Pillow) is the ``plot`` extra, the browser viewer (viser, plotly) the ``viewer``
-extra, Dask distributed (``--scheduler``) the ``cluster`` extra. Their modules are
+extra, Dask distributed (``--scheduler``) the ``cluster`` extra, Optuna, CMA-ES and
+SALib (``cdpr-ws design optimize``, Sobol indices) the ``design`` extra, torch (Optuna's
+Gaussian-process sampler) the ``gp`` extra. Their modules are
 imported inside the functions that use them, never at import time, so ``import
 cdpr_ws`` and the non-plotting commands work without them; :func:`require` turns a
 missing one into a :class:`MissingExtraError` that says which
@@ -25,6 +27,10 @@ EXTRA_OF: dict[str, str] = {
     "plotly": "viewer",
     "distributed": "cluster",
     "dask": "cluster",
+    "optuna": "design",
+    "cmaes": "design",
+    "SALib": "design",
+    "torch": "gp",
 }
 """Top-level import name -> the extra of ``cdpr-ws`` that installs it."""
 
