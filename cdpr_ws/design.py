@@ -30,6 +30,7 @@ import json
 import math
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -40,6 +41,7 @@ import numpy as np
 from . import io as cdpr_io
 from .errors import CdprError, DataFileError, InputError, UnknownNameError
 from .executor import Executor, LocalExecutor
+from .extras import require
 from .model import use_parametric_model
 from .robot import Robot, load_robot, loads_from_table
 from .sets import LoadSet, OrientationSet
@@ -60,8 +62,9 @@ __all__ = [
     "evaluate_robot",
     "evaluate_task",
     "load_spec",
+    "metric_unit",
+    "objective_names",
     "objective_value",
-    "optimize",
     "run_sweep",
     "sample_designs",
     "spec_from_dict",
@@ -75,8 +78,12 @@ MODES = ("set", "offset", "scale")
 """How a parameter's value v acts on the base value x: ``set`` x = s v, ``offset``
 x = x + s v, ``scale`` x = x (1 + s (v - 1)) (s: the cable's sign, default 1)."""
 
-SAMPLERS = ("sobol", "lhs", "grid")
+SAMPLERS = ("sobol", "lhs", "grid", "saltelli")
 """Design samplers of :func:`sample_designs`."""
+
+EXTENSIBLE = ("sobol", "saltelli")
+"""Samplers whose list for a larger n starts with the list for a smaller one (a sweep of
+them grows by re-running with a larger ``-n``)."""
 
 CONSTRAINT_KINDS = ("linear", "min_distance", "within", "task_box")
 
@@ -228,6 +235,7 @@ class DesignSpec:
             task_box``): each design's ``task_box_outside`` counts the points of a grid
             of the box at the spec's step that are not in its SFW; None: no task box.
             The optimiser takes it as a constraint; sweeps record the column.
+        base_given: the spec names its base robot (False: the default, CRAFT).
     """
 
     name: str
@@ -242,6 +250,7 @@ class DesignSpec:
     orientations: OrientationSet | None = None
     text: str = field(default="", repr=False)
     task_box: tuple[float, ...] | None = None
+    base_given: bool = True
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -675,6 +684,7 @@ def spec_from_dict(
         orientations=orientations,
         text=text or json.dumps(data, sort_keys=True, default=str),
         task_box=boxes[0].box if boxes else None,
+        base_given="base" in design,
     )
     _check_satisfiable(spec)
     return spec
@@ -786,9 +796,18 @@ def sample_designs(
     quasi-random designs that satisfy the constraints (the same list for the same
     seed, and a longer ``n`` extends it for Sobol); ``grid`` gives every combination of
     each parameter's ``levels`` values from lower to upper (``n`` ignored).
+
+    ``saltelli`` gives Saltelli's scheme for Sobol indices (SALib's ``sobol.sample``, on
+    a scrambled Sobol sequence, no second-order terms): ``n`` base samples, so n (d + 2)
+    designs, in blocks of d + 2 that :func:`cdpr_ws.sensitivity.sobol_indices` needs
+    whole. They cover the parameters' whole box: the constraints are *not* applied (the
+    indices describe each metric as a function on the box), and a larger ``n`` extends
+    the list.
     """
     if method not in SAMPLERS:
         raise UnknownNameError("design sampler", method, SAMPLERS)
+    if method == "saltelli":
+        return _saltelli(spec, n, seed)
     if method == "grid":
         axes = [np.linspace(p.lower, p.upper, p.levels) for p in spec.parameters]
         cands = (
@@ -813,6 +832,21 @@ def sample_designs(
                 f"{spec.source or spec.name}; ask for fewer designs or widen the bounds"
             )
         draws = min(MAX_DRAWS, draws * 4)
+
+
+def _saltelli(spec: DesignSpec, n: int, seed: int) -> list[dict[str, float]]:
+    if n < 2:
+        raise InputError(f"saltelli needs >= 2 base samples, got {n}")
+    sample = require("SALib.sample.sobol", "the saltelli sampler", "design")
+    problem = {
+        "num_vars": len(spec.parameters),
+        "names": list(spec.names),
+        "bounds": [[p.lower, p.upper] for p in spec.parameters],
+    }
+    with warnings.catch_warnings():  # SALib warns when n is not a power of 2
+        warnings.simplefilter("ignore", UserWarning)
+        x = sample.sample(problem, n, calc_second_order=False, scramble=True, seed=seed)
+    return [{p: float(v) for p, v in zip(spec.names, row, strict=True)} for row in x]
 
 
 # ---------------------------------------------------------------------- evaluation
@@ -905,7 +939,7 @@ def _cell(value: Any) -> str:
     return repr(float(value))
 
 
-def _csv_text(columns: list[str], rows: Iterable[dict[str, Any]]) -> str:
+def csv_text(columns: list[str], rows: Iterable[dict[str, Any]]) -> str:
     buf = _io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(columns)
@@ -941,6 +975,31 @@ def read_results(path: str | Path) -> list[dict[str, Any]]:
     return rows
 
 
+def _check_same_sweep(out: Path, old: dict[str, Any], meta: dict[str, Any]) -> None:
+    """DataFileError naming the difference when ``meta`` (this run's sampler, seed and
+    designs requested) would mix another sweep into the folder's: another sampler or
+    seed, fewer designs than it holds, or another n of a sampler that a larger n does
+    not extend (lhs)."""
+    for key in ("sampler", "seed", "optimiser"):
+        if key in old and key in meta and old[key] != meta[key]:
+            raise DataFileError(
+                f"{out}: holds a sweep made with {key} {old[key]!r}, not {meta[key]!r}; "
+                "use another --out"
+            )
+    if "requested" in old and "requested" in meta and old.get("sampler") != "grid":
+        before, now = int(old["requested"]), int(meta["requested"])
+        if now < before or (now != before and old.get("sampler") not in EXTENSIBLE):
+            raise DataFileError(
+                f"{out}: holds a {old.get('sampler')} sweep of n = {old.get('n', before)} "
+                f"({before} designs), not n = {meta.get('n', now)}; "
+                + (
+                    "a larger n extends it, use another --out for fewer"
+                    if old.get("sampler") in EXTENSIBLE
+                    else "a larger n does not extend it, use another --out"
+                )
+            )
+
+
 class _Table:
     """The sweep folder's rows, rewritten atomically (results.csv, then summary.json)."""
 
@@ -966,6 +1025,7 @@ class _Table:
                     f"{out}: holds a sweep of another design space (spec digest "
                     f"{old.get('spec_digest')}, this spec {spec.digest()}); use another --out"
                 )
+            _check_same_sweep(out, old, meta)
         if results.is_file():
             for row in read_results(results):
                 self.rows[row["id"]] = row
@@ -1018,7 +1078,7 @@ class _Table:
         }
         with cdpr_io.AtomicGroup() as group:
             with group.open(self.out / RESULTS_NAME, "w") as f:
-                f.write(_csv_text(self.columns, rows))
+                f.write(csv_text(self.columns, rows))
             with group.open(self.out / SUMMARY_NAME, "w") as f:
                 f.write(cdpr_io.dumps_json(summary, indent=1))
         self.last = time.monotonic()
@@ -1034,6 +1094,7 @@ def run_sweep(
     progress: Callable[[int, int], object] | None = None,
     meta: dict[str, Any] | None = None,
     first_index: int = 0,
+    indices: list[int] | None = None,
 ) -> SweepResult:
     """Evaluate ``designs`` (from :func:`sample_designs`) into the folder ``out``.
 
@@ -1049,8 +1110,8 @@ def run_sweep(
         progress: called with (done, total) after each design, total counting this
             run's designs only.
         meta: extra JSON fields for summary.json (the sampler, seed, executor).
-        first_index: the ``index`` of ``designs[0]`` (an optimiser's batches continue
-            one table).
+        first_index: the ``index`` of ``designs[0]`` (the next ones follow).
+        indices: the ``index`` of each design instead (an optimiser's trial numbers).
 
     Raises:
         DataFileError: ``out`` holds a sweep of another spec, or cannot be written.
@@ -1063,7 +1124,9 @@ def run_sweep(
         raise DataFileError(f"{folder}: cannot create the folder: {err}") from err
     table = _Table(spec, folder, meta or {})
     todo = []
-    for i, values in enumerate(designs, start=first_index):
+    if indices is None:
+        indices = list(range(first_index, first_index + len(designs)))
+    for i, values in zip(indices, designs, strict=True):
         if design_id(values) not in table.rows:
             todo.append((spec, values, i))
     skipped = len(designs) - len(todo)
@@ -1111,83 +1174,91 @@ def run_sweep(
     )
 
 
-# ---------------------------------------------------------------------- optimisation
+# ---------------------------------------------------------------------- objectives
 OBJECTIVES = (
+    "sfw",
     "release_safe",
     "releasable_ge_<r>",
     "min_rsfw",
+    "mean_releasable",
     "sfw_rsfw_floor",
     "sfw_interference_free",
     "interference_free",
     "capacity_min",
+    "capacity_q1",
     "capacity_median",
+    "capacity_q3",
+    "task_box_outside",
 )
-"""Objectives of :func:`optimize`, all maximised: the release-safe volume [m^3]; the
-volume where at least r cables are releasable (r in the spec's
-``releasable_at_least``); min_k rsfw_k; the SFW volume subject to every rsfw_k / sfw >=
-``floor`` (below the floor: minus the shortfall of the least fraction, so any design
-that meets it ranks above every one that does not); and, when the spec's ``[metrics]
-kinds`` holds them, the interference-free volumes [m^3] and the least or median
-capacity margin over the SFW [N]."""
+"""Objectives of the optimiser (:mod:`cdpr_ws.design_optimize`), each maximised unless
+asked otherwise: the SFW volume [m^3]; the release-safe volume [m^3]; the volume where at
+least r cables are releasable (r in the spec's ``releasable_at_least``) [m^3]; min_k
+rsfw_k [m^3]; the mean number of releasable cables over the SFW's grid points [cables];
+the SFW volume subject to every rsfw_k / sfw >= ``floor`` (below the floor: minus the
+shortfall of the least fraction, so any design that meets it ranks above every one that
+does not) [m^3]; and, when the spec's ``[metrics] kinds`` holds them, the
+interference-free volumes [m^3] and the capacity margin's least value and quartiles over
+the SFW [N]; with a ``task_box``, the points of the task box outside the SFW [points]."""
 
-TIE_WEIGHT = 1e-9
-"""Weight [m^3 per cable] of the tie-breaker the optimiser adds to the objective: the
-mean number of releasable cables over the grid. Below a grid cell's volume (1e-6 m^3 at
-a 1 cm step), it only orders designs of equal objective, so that a flat objective (an
-empty release-safe set everywhere) still moves towards more releasable cables."""
 
-HISTORY_NAME = "history.csv"
-BEST_NAME = "best.toml"
-EVALUATIONS_DIR = "evaluations"
+def objective_names(spec: DesignSpec) -> list[str]:
+    """The objectives this spec's rows carry (:data:`OBJECTIVES` made concrete)."""
+    names = ["sfw"] if "sfw" in spec.kinds else []
+    if spec.release_map:
+        names += ["release_safe", "min_rsfw", "mean_releasable", "sfw_rsfw_floor"]
+        names += [f"releasable_ge_{r}" for r in spec.releasable_at_least]
+    names += [k for k in ("sfw_interference_free", "interference_free") if k in spec.kinds]
+    if "capacity" in spec.kinds:
+        names += [f"capacity_{q}" for q in CAPACITY_QUANTILES]
+    if spec.task_box is not None:
+        names += ["task_box_outside"]
+    return names
+
+
+def metric_unit(name: str) -> str:
+    """The unit of a results column or objective, as written in brackets on an axis."""
+    if name.startswith("capacity"):
+        return "N"
+    if name.startswith("hist_") or name == "task_box_outside":
+        return "points"
+    if name == "mean_releasable":
+        return "cables"
+    if name in ("eval_cpu", "eval_time"):
+        return "s"
+    return "m³"
 
 
 def objective_value(spec: DesignSpec, objective: str, row: dict[str, Any], floor: float = 0.0):
-    """The objective of a design's row [m^3] (NaN for a failed design).
+    """The objective of a design's row, in the unit of :func:`metric_unit` (NaN for a
+    failed design).
 
     Raises:
-        UnknownNameError: ``objective`` is not one of :data:`OBJECTIVES` (with r among
-            the spec's ``releasable_at_least``).
+        UnknownNameError: ``objective`` is not one of :func:`objective_names`.
     """
-    names = ["release_safe", "min_rsfw", "sfw_rsfw_floor"] if spec.release_map else []
-    names += [f"releasable_ge_{r}" for r in spec.releasable_at_least] if spec.release_map else []
-    names += [k for k in ("sfw_interference_free", "interference_free") if k in spec.kinds]
-    names += ["capacity_min", "capacity_median"] if "capacity" in spec.kinds else []
+    names = objective_names(spec)
     if objective not in names:
         raise UnknownNameError("design objective", objective, names)
     if row.get("status") != "ok":
         return math.nan
+    if objective == "mean_releasable":
+        points = float(row["sfw"]) / spec.grid.cell_volume
+        hist = [float(row[f"hist_{k}"]) for k in range(1, spec.base.m + 1)]
+        return sum(k * h for k, h in enumerate(hist, start=1)) / points if points else 0.0
     if objective != "sfw_rsfw_floor":
         return float(row[objective])
+    return sfw_under_floor(float(row["sfw"]), float(row["min_rsfw"]), floor)
+
+
+def rsfw_fraction(row: dict[str, Any]) -> float:
+    """min_k rsfw_k / sfw of a row [-] (0 for an empty SFW)."""
     sfw = float(row["sfw"])
-    frac = float(row["min_rsfw"]) / sfw if sfw > 0 else 0.0
+    return float(row["min_rsfw"]) / sfw if sfw > 0 else 0.0
+
+
+def sfw_under_floor(sfw: float, min_rsfw: float, floor: float) -> float:
+    """The SFW volume [m^3] when min_rsfw / sfw >= ``floor``, else minus the shortfall."""
+    frac = min_rsfw / sfw if sfw > 0 else 0.0
     return sfw if frac >= floor else -(floor - frac)
-
-
-def _mean_releasable(row: dict[str, Any]) -> float:
-    hist = [float(v) for k, v in row.items() if k.startswith("hist_")]
-    total = sum(hist)
-    return sum(k * h for k, h in enumerate(hist)) / total if total else 0.0
-
-
-@dataclass(frozen=True)
-class OptimizeResult:
-    """What :func:`optimize` found.
-
-    Attributes:
-        best: the best design's values. best_row: its row. best_value: its objective.
-        base_row: the base robot's row on the same grid. history: one dict per
-        evaluation (evaluation, generation, id, values, objective, best so far).
-        evaluations: designs evaluated (constraint-violating candidates not counted).
-        out: the folder.
-    """
-
-    best: dict[str, float]
-    best_row: dict[str, Any]
-    best_value: float
-    base_row: dict[str, Any]
-    history: list[dict[str, Any]]
-    evaluations: int
-    out: Path
 
 
 def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> dict[str, Any]:
@@ -1226,177 +1297,3 @@ def _task_box_outside(spec: DesignSpec, robot: Robot) -> int:
         orientations=spec.orientations,
     )
     return int(grid.n_points - res.count("sfw"))
-
-
-def optimize(
-    spec: DesignSpec,
-    objective: str,
-    budget: int,
-    out: str | Path,
-    *,
-    seed: int = 0,
-    floor: float = 0.0,
-    popsize: int | None = None,
-    x0: dict[str, float] | None = None,
-    executor: Executor | None = None,
-    progress: Callable[[int, int], object] | None = None,
-) -> OptimizeResult:
-    """Maximise ``objective`` over the spec's box under its constraints, by scipy's
-    differential evolution (seeded: the same call gives the same designs), each
-    generation's designs evaluated as one batch through ``executor``.
-
-    Writes into ``out``: ``evaluations/`` (a resumable sweep table of every design
-    evaluated: re-running the same call reuses it), ``history.csv`` (one line per
-    evaluation with the best so far), ``best.toml`` (the best design's standalone robot
-    file) and ``optimize.json`` (objective, best values and row, the base robot's row).
-    Candidates that violate a constraint score -inf and are not evaluated.
-
-    Args:
-        budget: most design evaluations (>= 2 generations of the population).
-        floor: the rsfw fraction floor of ``sfw_rsfw_floor``.
-        popsize: population size (default: max(8, 2 d), capped so that at least 3
-            generations fit the budget).
-        x0: a design to start from (it replaces one member of the first population,
-            e.g. the best of a sweep).
-    """
-    from scipy.optimize import differential_evolution
-
-    objective_value(spec, objective, {"status": "error"})  # checks the name
-    d = len(spec.parameters)
-    if budget < 4:
-        raise InputError(f"--budget must be >= 4 designs, got {budget}")
-    if popsize is None:
-        popsize = max(4, min(max(8, 2 * d), budget // 3))
-    if popsize < 4:
-        raise InputError(f"the population must hold >= 4 designs, got {popsize}")
-    generations = max(1, budget // popsize)
-    folder = Path(out)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise DataFileError(f"{folder}: cannot create the folder: {err}") from err
-    own = executor is None
-    ex = LocalExecutor() if own else executor
-    lo, hi = spec.lower, spec.upper
-    history: list[dict[str, Any]] = []
-    state = {"generation": 0, "best": -math.inf, "evaluations": 0}
-
-    def to_values(x: np.ndarray) -> dict[str, float]:
-        clipped = np.clip(lo + np.asarray(x) * (hi - lo), lo, hi)
-        return {p.name: float(v) for p, v in zip(spec.parameters, clipped, strict=True)}
-
-    def batch(fun: Any, xs: Iterable[np.ndarray]) -> list[float]:
-        xs = list(xs)
-        values = [to_values(x) for x in xs]
-        ok = [spec.satisfies(v) for v in values]
-        room = budget - state["evaluations"]
-        run = [v for v, k in zip(values, ok, strict=True) if k][: max(room, 0)]
-        res = run_sweep(
-            spec,
-            run,
-            folder / EVALUATIONS_DIR,
-            executor=ex,
-            meta={"objective": objective, "seed": seed},
-            first_index=state["evaluations"],
-        )
-        rows = {r["id"]: r for r in res.rows}
-        state["evaluations"] += len(run)
-        scores = []
-        done = {design_id(v) for v in run}
-        for v, k in zip(values, ok, strict=True):
-            did = design_id(v)
-            if not k or did not in done:
-                scores.append(math.inf)  # outside the constraints, or over the budget
-                continue
-            val = objective_value(spec, objective, rows[did], floor)
-            score = (
-                -(val + TIE_WEIGHT * _mean_releasable(rows[did]))
-                if math.isfinite(val)
-                else math.inf
-            )
-            if math.isfinite(val):
-                state["best"] = max(state["best"], val)
-            history.append(
-                {
-                    "evaluation": len(history),
-                    "generation": state["generation"],
-                    "id": did,
-                    **v,
-                    "objective": val,
-                    "best_so_far": state["best"],
-                }
-            )
-            scores.append(score)
-        state["generation"] += 1
-        if progress is not None:
-            progress(state["evaluations"], budget)
-        return scores
-
-    start = None
-    if x0 is not None:
-        v0 = spec.check_values(x0)
-        start = np.array([(v0[p.name] - p.lower) / (p.upper - p.lower) for p in spec.parameters])
-    try:
-        differential_evolution(
-            lambda x: 0.0,  # never called: every population goes through ``batch``
-            [(0.0, 1.0)] * d,
-            popsize=max(1, math.ceil(popsize / d)),
-            maxiter=max(0, generations - 1),
-            seed=seed,
-            polish=False,
-            init="latinhypercube",
-            updating="deferred",
-            workers=batch,
-            tol=0.0,
-            atol=-1.0,  # never "converged": spend the budget (a flat objective would stop it)
-            x0=start,
-        )
-    finally:
-        if own:
-            ex.close()
-    scored = [h for h in history if math.isfinite(h["objective"])]
-    if not scored:
-        raise InputError(
-            f"no design of {spec.source or spec.name} could be evaluated within the budget "
-            f"({state['evaluations']} designs, every one failed)"
-        )
-    top = max(scored, key=lambda h: (h["objective"], -h["evaluation"]))
-    best = {p: top[p] for p in spec.names}
-    rows = {r["id"]: r for r in read_results(folder / EVALUATIONS_DIR / RESULTS_NAME)}
-    best_row = rows[top["id"]]
-    base_row = evaluate_robot(spec, spec.base)
-    cols = ["evaluation", "generation", "id", *spec.names, "objective", "best_so_far"]
-    with cdpr_io.AtomicGroup() as group:
-        with group.open(folder / HISTORY_NAME, "w") as f:
-            f.write(_csv_text(cols, history))
-        with group.open(folder / BEST_NAME, "w") as f:
-            f.write(spec.robot(best).to_toml())
-        with group.open(folder / "optimize.json", "w") as f:
-            f.write(
-                cdpr_io.dumps_json(
-                    {
-                        "format": "cdpr_ws.design_optimize",
-                        "spec": spec.source,
-                        "spec_digest": spec.digest(),
-                        "objective": objective,
-                        "floor": floor,
-                        "seed": seed,
-                        "budget": budget,
-                        "popsize": popsize,
-                        "evaluations": state["evaluations"],
-                        "best": {"id": top["id"], "values": best, "objective": top["objective"]},
-                        "best_row": best_row,
-                        "base_row": base_row,
-                        "base_objective": objective_value(spec, objective, base_row, floor),
-                    }
-                )
-            )
-    return OptimizeResult(
-        best=best,
-        best_row=best_row,
-        best_value=float(top["objective"]),
-        base_row=base_row,
-        history=history,
-        evaluations=state["evaluations"],
-        out=folder,
-    )

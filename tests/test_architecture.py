@@ -57,6 +57,8 @@ LAYERS: dict[str, int] = {
     "retreat": 5,
     "refine": 5,
     "design": 5,
+    "design_optimize": 5,
+    "sensitivity": 5,
     # 6 the real-time controller (never imports the simulator)
     "control": 6,
     # 7 the plant and the closed loop

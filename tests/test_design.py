@@ -208,23 +208,6 @@ def test_cli_sweep_json_and_resume(tmp_path, capsys) -> None:
 
 
 # ---------------------------------------------------------------------- optimize
-def test_optimize_is_seeded_and_best_toml_gives_the_reported_objective(spec, tmp_path) -> None:
-    from cdpr_ws.design import evaluate_robot, objective_value, optimize
-
-    a = optimize(spec, "min_rsfw", 18, tmp_path / "a", seed=4, executor=LocalExecutor(1))
-    b = optimize(spec, "min_rsfw", 18, tmp_path / "b", seed=4, executor=LocalExecutor(1))
-    assert a.best == b.best and a.evaluations == b.evaluations <= 18
-    assert [h["id"] for h in a.history] == [h["id"] for h in b.history]
-    best = load_robot(tmp_path / "a" / "best.toml")
-    again = evaluate_robot(spec, best)
-    assert objective_value(spec, "min_rsfw", again) == a.best_value
-    assert a.best_value == max(h["objective"] for h in a.history)
-    assert a.best_value >= a.history[0]["objective"]
-    # the history's best-so-far is a running maximum of the objectives
-    running = np.maximum.accumulate([h["objective"] for h in a.history])
-    np.testing.assert_array_equal([h["best_so_far"] for h in a.history], running)
-
-
 def test_sfw_under_an_rsfw_floor(spec) -> None:
     from cdpr_ws.design import objective_value
 
@@ -234,42 +217,13 @@ def test_sfw_under_an_rsfw_floor(spec) -> None:
     assert math.isnan(objective_value(spec, "min_rsfw", {"status": "error"}))
 
 
-def test_cli_optimize_writes_best_history_and_report(tmp_path, capsys) -> None:
-    path = write_spec(tmp_path)
-    out = tmp_path / "opt"
-    args = ["design", "optimize", str(path), "--objective", "releasable_ge_6", "--budget", "12"]
-    assert main([*args, "--out", str(out), "--workers", "1", "--json", "--popsize", "6"]) == 0
-    res = json.loads(capsys.readouterr().out)
-    for name in ("best.toml", "history.csv", "optimize.json", "volumes.png", "slices.png"):
-        assert (out / name).is_file(), name
-    report = json.loads((out / "report.json").read_text())
-    assert report["volumes"]["best"]["releasable_ge_6"] == res["best_objective"]
-    base = report["volumes"]["base"]
-    assert base["sfw"] == res["base_sfw"]
-    hist = report["slices"]["best"]["releasable_histogram"]
-    assert len(hist) == 9 and sum(hist) == 8 * 9  # one z-slice of the 0.5 m grid: 8 x 9 points
-    history = (out / "history.csv").read_text().splitlines()
-    assert len(history) == 1 + res["evaluations"]
-
-
 def test_cli_optimize_unknown_objective_is_one_line(tmp_path, capsys) -> None:
     path = write_spec(tmp_path)
     args = ["--objective", "beauty", "--budget", "8", "--out", str(tmp_path / "o")]
     code = main(["design", "optimize", str(path), *args])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "releasable_ge_6" in err
-
-
-def test_optimize_starts_from_x0(spec, tmp_path) -> None:
-    from cdpr_ws.design import optimize
-
-    start = {"z_top": 2.5, "along_x": 0.3, "mass": 9.0}
-    res = optimize(spec, "min_rsfw", 8, tmp_path, popsize=4, x0=start, executor=LocalExecutor(1))
-    first = [h["id"] for h in res.history if h["generation"] == 0]
-    assert design_id(start) in first
-    assert res.best_value >= next(
-        h["objective"] for h in res.history if h["id"] == design_id(start)
-    )
+    assert not (tmp_path / "o").exists()
 
 
 def test_cli_design_without_an_action_is_one_line(capsys) -> None:
@@ -361,7 +315,8 @@ def test_geometry_kinds_are_columns_and_objectives(tmp_path) -> None:
         spec.robot(values), spec.grid, ["sfw", "capacity", "sfw_interference_free"]
     )
     cap = ref.margin_summary("capacity")
-    assert row["capacity_min"] == cap["min"] and row["capacity_median"] == cap["median"]
+    for q in ("min", "q1", "median", "q3"):
+        assert row[f"capacity_{q}"] == cap[q]
     assert row["sfw_interference_free"] == ref.volume("sfw_interference_free")
     assert objective_value(spec, "capacity_median", row) == cap["median"]
     assert objective_value(spec, "sfw_interference_free", row) == row["sfw_interference_free"]

@@ -26,6 +26,13 @@ def _add_executor_arguments(p: argparse.ArgumentParser) -> None:
         help="run on the Dask distributed cluster of this scheduler (tcp://HOST:PORT; "
         "default: $DASK_SCHEDULER_ADDRESS, else local processes)",
     )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=20.0,
+        metavar="S",
+        help="longest wait for the scheduler to answer [s] (default 20)",
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,32 +48,67 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sw.add_argument(
         "--sampler",
         default="sobol",
-        choices=["sobol", "lhs", "grid"],
-        help="sobol (default, scrambled), lhs (Latin hypercube), grid (each parameter's levels)",
+        choices=["sobol", "lhs", "grid", "saltelli"],
+        help="sobol (default, scrambled), lhs (Latin hypercube), grid (each parameter's "
+        "levels), saltelli (Sobol indices: N (d + 2) designs over the whole box, "
+        "sensitivity.csv)",
     )
     sw.add_argument(
-        "-n", "--designs", type=int, default=64, metavar="N", help="designs (default 64)"
+        "-n",
+        "--designs",
+        type=int,
+        default=64,
+        metavar="N",
+        help="designs (default 64; saltelli: base samples, N (d + 2) designs)",
     )
     sw.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    sw.add_argument(
+        "--no-report",
+        action="store_true",
+        help="skip report.html and the plots (no plotly or matplotlib needed)",
+    )
     _add_executor_arguments(sw)
     add_json_argument(sw)
     op = sub.add_parser(
         "optimize",
-        help="maximise an objective over SPEC (differential evolution), write best.toml",
-        description="Maximise an objective over SPEC under its constraints by scipy's "
-        "differential evolution, each generation evaluated in parallel; writes best.toml, "
-        "history.csv, optimize.json and a comparison report (PNG) into DIR.",
+        help="optimise one or several objectives over SPEC (Optuna), write the Pareto front",
+        description="Optimise one or several objectives over SPEC under its constraints with "
+        "an Optuna study (sqlite:///DIR/study.db by default, resumable), each batch evaluated "
+        "in parallel; writes history.csv, pareto.csv, pareto/<id>.toml, best.toml (one "
+        "objective), optimize.json and the report into DIR.",
     )
     op.add_argument("spec", metavar="SPEC", help="design.toml (docs/design.md)")
     op.add_argument(
         "--objective",
         required=True,
-        metavar="NAME",
-        help="release_safe, releasable_ge_R (R in the spec's releasable_at_least), "
-        "min_rsfw, sfw_rsfw_floor (with --floor)",
+        action="append",
+        metavar="NAME[:min|max]",
+        help="an objective (repeat for several; maximised unless :min): sfw, release_safe, "
+        "releasable_ge_R, min_rsfw, mean_releasable, sfw_rsfw_floor (with --floor), "
+        "capacity_min|q1|median|q3, interference kinds, task_box_outside",
     )
-    op.add_argument("--budget", type=int, required=True, metavar="N", help="most designs")
+    op.add_argument(
+        "--sampler",
+        default="tpe",
+        choices=["tpe", "cmaes", "nsga2", "gp"],
+        help="Optuna sampler (default tpe; cmaes: one objective, no task_box; gp needs torch)",
+    )
+    op.add_argument(
+        "--budget",
+        type=int,
+        required=True,
+        metavar="N",
+        help="designs evaluated in the whole study (a resumed study counts those it holds)",
+    )
     op.add_argument("--out", required=True, metavar="DIR", help="results folder")
+    op.add_argument(
+        "--storage",
+        default=None,
+        metavar="URL",
+        help="Optuna storage (default sqlite:///DIR/study.db; any URL Optuna takes, "
+        "e.g. postgresql://..., so several machines share one study)",
+    )
+    op.add_argument("--study", default=None, metavar="NAME", help="study name (default: spec)")
     op.add_argument(
         "--floor",
         type=float,
@@ -74,10 +116,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="F",
         help="sfw_rsfw_floor: every rsfw_k / sfw >= F (default 0.5)",
     )
-    op.add_argument("--seed", type=int, default=0, help="optimiser seed (default 0)")
-    op.add_argument("--popsize", type=int, default=None, metavar="P", help="population size")
+    op.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     op.add_argument(
-        "--no-report", action="store_true", help="skip the PNG report (no matplotlib needed)"
+        "--population",
+        "--popsize",
+        type=int,
+        default=None,
+        metavar="P",
+        help="NSGA-II population, CMA-ES popsize (default max(8, 2 d), at most budget/3)",
+    )
+    op.add_argument(
+        "--batch",
+        type=int,
+        default=None,
+        metavar="B",
+        help="designs proposed and evaluated at once (default: the workers); the study "
+        "depends on it",
+    )
+    op.add_argument(
+        "--no-report", action="store_true", help="skip the report (no matplotlib, plotly needed)"
     )
     _add_executor_arguments(op)
     add_json_argument(op)
@@ -94,94 +151,187 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _optimize(args: argparse.Namespace) -> int:
-    from ..design import load_spec, objective_value, optimize
-    from ..errors import InputError
+    from ..design_optimize import optimize, parse_objective
     from ..executor import get_executor
+    from ..extras import require
 
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers must be >= 1, got {args.workers}")
-    spec = load_spec(args.spec)
-    objective_value(spec, args.objective, {"status": "error"})  # the name, before any work
+    _check_workers(args)
+    spec = _load(args.spec)
+    objectives = [parse_objective(o, spec) for o in args.objective]  # before any work
+    require("optuna", "cdpr-ws design optimize", "design")
     if not args.no_report:
-        from ..extras import require
-
-        require("matplotlib", "the design report (or give --no-report)")
-    executor = get_executor(args.workers, args.scheduler)
+        _require_report()
+    executor = get_executor(args.workers, args.scheduler, timeout=args.scheduler_timeout)
     try:
         res = optimize(
             spec,
-            args.objective,
+            objectives,
             args.budget,
             args.out,
+            sampler=args.sampler,
             seed=args.seed,
             floor=args.floor,
-            popsize=args.popsize,
+            population=args.population,
+            batch=args.batch,
+            storage=args.storage,
+            study_name=args.study,
             executor=executor,
+            progress=_progress_bar(args, "design optimize"),
         )
     finally:
         executor.close()
+    for line in res.warnings:
+        print(f"cdpr-ws design: warning: {line}", file=sys.stderr)
     if not args.no_report:
         from ..design_report import write_report
 
         write_report(spec, res, args.out)
-    base_value = objective_value(spec, args.objective, res.base_row, args.floor)
+    first = res.objectives[0]
+    base_value = _base_value(spec, res, first.name, args.floor)
     out = {
         "out": str(res.out),
-        "objective": args.objective,
+        "objectives": [o.label for o in res.objectives],
+        "sampler": args.sampler,
+        "evaluations": res.evaluations,
+        "failed": sum(r["status"] != "ok" for r in res.history),
+        "pruned": res.pruned,
+        "pareto": [r["id"] for r in res.pareto],
         "best": res.best,
         "best_id": res.best_row["id"],
         "best_objective": res.best_value,
         "base_objective": base_value,
         "best_sfw": res.best_row["sfw"],
         "base_sfw": res.base_row["sfw"],
-        "evaluations": res.evaluations,
+        "storage": res.storage,
+        "warnings": list(res.warnings),
     }
     if args.json:
         print_json(out)
         return 0
+    from ..design import metric_unit
+
+    unit = metric_unit(first.name)
     values = ", ".join(f"{k} = {v:.4g}" for k, v in res.best.items())
+    if len(res.objectives) == 1:
+        head = (
+            f"{first.name} = {res.best_value:.4g} {unit} (base {base_value:.4g}) at {values}; "
+            f"SFW {res.best_row['sfw']:.4g} m³ (base {res.base_row['sfw']:.4g})"
+        )
+    else:
+        head = f"{len(res.pareto)} Pareto designs for {', '.join(o.label for o in res.objectives)}"
     print(
-        f"design optimize {spec.name}: {args.objective} = {res.best_value:.4g} m³ (base "
-        f"{base_value:.4g}) at {values}; SFW {res.best_row['sfw']:.4g} m³ (base "
-        f"{res.base_row['sfw']:.4g}); {res.evaluations} designs; best.toml in {res.out}"
+        f"design optimize {spec.name}: {head}; {res.evaluations} designs ({out['failed']} "
+        f"failed, {res.pruned} proposals outside the constraints not evaluated); "
+        f"pareto.csv in {res.out}"
     )
     return 0
 
 
-def _sweep(args: argparse.Namespace) -> int:
-    from ..design import load_spec, run_sweep, sample_designs
+def _base_value(spec, res, name: str, floor: float) -> float:
+    """The base robot's value of objective ``name``."""
+    from ..design import objective_value
+
+    return objective_value(spec, name, res.base_row, floor)
+
+
+def _check_workers(args: argparse.Namespace) -> None:
     from ..errors import InputError
-    from ..executor import get_executor
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
-    spec = load_spec(args.spec)
+    if args.scheduler_timeout <= 0:
+        raise InputError(f"--scheduler-timeout must be > 0 s, got {args.scheduler_timeout:g}")
+
+
+def _load(path: str):
+    """The spec; a spec without ``[design] base`` says which robot it runs on."""
+    from ..design import load_spec
+
+    spec = load_spec(path)
+    if not spec.base_given:
+        print(
+            f"cdpr-ws design: note: {path} names no [design] base; the base robot is the "
+            f"embedded {spec.base.name!r}",
+            file=sys.stderr,
+        )
+    return spec
+
+
+def _require_report() -> None:
+    from ..extras import require
+
+    require("matplotlib", "the design report (or give --no-report)")
+    require("plotly", "the design report (or give --no-report)", "design")
+
+
+def _progress_bar(args: argparse.Namespace, desc: str):
+    """A tqdm bar on a terminal (not with --json), as a progress(done, total) callback."""
+    if args.json or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    bar = tqdm(total=0, unit="design", desc=desc, leave=False, file=sys.stderr)
+
+    def progress(done: int, total: int) -> None:
+        if bar.total != total:
+            bar.reset(total=total)
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    return progress
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from ..design import run_sweep, sample_designs
+    from ..executor import get_executor
+
+    _check_workers(args)
+    spec = _load(args.spec)
+    if not args.no_report:
+        _require_report()
     designs = sample_designs(spec, args.sampler, args.designs, seed=args.seed)
-    bar = None
-    progress = None
-    if not args.json and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=0, unit="design", desc="design sweep", leave=False, file=sys.stderr)
-
-        def progress(done: int, total: int) -> None:
-            if bar.total != total:
-                bar.reset(total=total)
-            bar.update(done - bar.n)
-
-    executor = get_executor(args.workers, args.scheduler)
+    if args.sampler == "saltelli":
+        outside = sum(not spec.satisfies(v) for v in designs)
+        print(
+            f"cdpr-ws design: note: saltelli: {args.designs} base samples, {len(designs)} "
+            f"designs over the parameters' whole box, {outside} of them outside the "
+            "constraints (evaluated all the same: Sobol indices need every block)",
+            file=sys.stderr,
+        )
+    executor = get_executor(args.workers, args.scheduler, timeout=args.scheduler_timeout)
     meta = {
         "sampler": args.sampler,
         "seed": args.seed,
+        "n": args.designs,
         "requested": len(designs),
         "executor": executor.describe(),
     }
     try:
-        res = run_sweep(spec, designs, args.out, executor=executor, progress=progress, meta=meta)
+        res = run_sweep(
+            spec,
+            designs,
+            args.out,
+            executor=executor,
+            progress=_progress_bar(args, "design sweep"),
+            meta=meta,
+        )
     finally:
         executor.close()
-        if bar is not None:
-            bar.close()
+    extra: dict = {}
+    if args.sampler == "saltelli":
+        from ..sensitivity import write_sensitivity
+
+        sens = write_sensitivity(spec, res.rows, args.out)
+        if not args.no_report:
+            from ..design_report import plot_sensitivity
+
+            plot_sensitivity(sens, res.out / "sensitivity.png")
+        extra["sensitivity"] = {"n": sens.n, "excluded": sens.excluded, "file": str(sens.path)}
+    if not args.no_report:
+        from ..design_report import write_sweep_report
+
+        extra["report"] = str(write_sweep_report(spec, res.rows, args.out))
     rate = res.evaluated / res.elapsed if res.elapsed > 0 else 0.0
     if args.json:
         print_json(
@@ -194,6 +344,7 @@ def _sweep(args: argparse.Namespace) -> int:
                 "elapsed": res.elapsed,
                 "designs_per_second": rate,
                 "executor": executor.describe(),
+                **extra,
             }
         )
         return 0
