@@ -16,7 +16,8 @@ and told back in proposal order, so the same seed and batch give the same study.
 * **Constraints.** A proposal outside the spec's geometric constraints (linear,
   ``min_distance``, ``within``) is told *pruned* and not evaluated; it does not count
   in the budget. A ``task_box`` that must lie in the SFW is an Optuna constraint
-  (``constraints_func``: the points of the box outside the design's SFW, feasible at 0).
+  (``Trial.set_constraint``: the points of the box outside the design's SFW, feasible
+  at 0), which TPE, NSGA-II and GP take into account.
 * **Budget.** Exactly ``budget`` designs are evaluated (failed ones included), unless
   more than :data:`MAX_REJECTED` proposals per budgeted design fall outside the
   constraints.
@@ -180,14 +181,11 @@ def _sampler(
     name: str, seed: int, objectives: Sequence[Objective], spec: DesignSpec, population: int
 ) -> Any:
     optuna = require("optuna", "cdpr-ws design optimize", "design")
-    constrained = spec.task_box is not None
-    cf = _constraints_of if constrained else None
+    constrained = spec.task_box is not None  # told with Trial.set_constraint
     if name == "tpe":
-        return optuna.samplers.TPESampler(seed=seed, constraints_func=cf)
+        return optuna.samplers.TPESampler(seed=seed)
     if name == "nsga2":
-        return optuna.samplers.NSGAIISampler(
-            seed=seed, population_size=population, constraints_func=cf
-        )
+        return optuna.samplers.NSGAIISampler(seed=seed, population_size=population)
     if name == "cmaes":
         if len(objectives) > 1:
             raise InputError(
@@ -203,18 +201,27 @@ def _sampler(
     if name == "gp":
         require("torch", "--sampler gp (Optuna's GPSampler)", "gp")
         require("scipy", "--sampler gp (Optuna's GPSampler)", "gp")
-        return optuna.samplers.GPSampler(seed=seed, constraints_func=cf)
+        return optuna.samplers.GPSampler(seed=seed)
     raise UnknownNameError("optimiser sampler", name, SAMPLERS)
 
 
-def _constraints_of(trial: Any) -> list[float]:
-    """Optuna's ``constraints_func``: the values stored on the trial (<= 0 feasible)."""
-    return list(trial.user_attrs.get("constraints", [1.0]))
+def _batch_seed(seed: int, trials: int) -> int:
+    """The sampler's seed for a batch that starts with ``trials`` trials in the study."""
+    return int(np.random.SeedSequence([int(seed), int(trials)]).generate_state(1)[0])
 
 
-def _constraints(spec: DesignSpec, row: dict[str, Any]) -> list[float]:
-    """The Optuna constraint values of an evaluated row (<= 0 is feasible)."""
-    return [float(row["task_box_outside"])] if spec.task_box is not None else []
+def _constraints(spec: DesignSpec, row: dict[str, Any] | None) -> dict[str, float]:
+    """The Optuna constraints of an evaluated row (<= 0 is feasible; None: a proposal
+    outside the geometric constraints, infeasible)."""
+    if spec.task_box is None:
+        return {}
+    return {"task_box_outside": 1.0 if row is None else float(row["task_box_outside"])}
+
+
+def _set_constraints(trial: Any, values: dict[str, float]) -> None:
+    for key, value in values.items():
+        trial.set_constraint(key, value)
+    trial.set_user_attr("constraints", list(values.values()))
 
 
 def _owner() -> str:
@@ -368,7 +375,11 @@ def optimize(
         if batch < 1:
             raise InputError(f"--batch must be >= 1, got {batch}")
         try:
-            _run(spec, objs, study, budget, batch, folder, ex, floor, progress)
+
+            def reseed(trials: int) -> Any:
+                return _sampler(sampler, _batch_seed(seed, trials), objs, spec, population)
+
+            _run(spec, objs, study, budget, batch, folder, ex, floor, progress, reseed)
         finally:
             if own:
                 ex.close()
@@ -393,8 +404,15 @@ def _run(
     ex: Executor,
     floor: float,
     progress: Callable[[int, int], object] | None,
+    reseed: Callable[[int], Any],
 ) -> None:
-    """Ask, evaluate and tell batches until ``budget`` designs are in the study."""
+    """Ask, evaluate and tell batches until ``budget`` designs are in the study.
+
+    Before each batch the sampler is made anew, seeded from the seed and the number of
+    trials the study holds (:func:`_batch_seed`): a sampler keeps no state of its own
+    but its random generator (TPE, NSGA-II and CMA-ES keep theirs in the study), so a
+    resumed study goes on with new proposals instead of replaying the first ones, and
+    a study interrupted between batches ends as the uninterrupted one."""
     from optuna.trial import Trial, TrialState
 
     dists = _distributions(spec)
@@ -408,7 +426,9 @@ def _run(
     for trial in adopt:
         trial.set_user_attr("owner", owner)
     rejected = 0
+    seen = {t.user_attrs.get("id") for t in study.get_trials(deepcopy=False)}
     while True:
+        study.sampler = reseed(len(study.get_trials(deepcopy=False)))
         used = len(
             study.get_trials(
                 deepcopy=False,
@@ -424,9 +444,11 @@ def _run(
             trial = study.ask(dists)
             values = {n: float(trial.params[n]) for n in spec.names}
             broken = _violated(spec, values)
+            if not broken and design_id(values) in seen:
+                broken = "a design already in the study"
             if broken:
                 trial.set_user_attr("violates", broken)
-                trial.set_user_attr("constraints", [1.0] if spec.task_box is not None else [])
+                _set_constraints(trial, _constraints(spec, None))
                 study.tell(trial, state=TrialState.PRUNED)
                 rejected += 1
                 if rejected > MAX_REJECTED * budget:
@@ -437,6 +459,7 @@ def _run(
                 continue
             trial.set_user_attr("owner", owner)
             trial.set_user_attr("id", design_id(values))
+            seen.add(design_id(values))
             todo.append((trial, values))
             room -= 1
         if not todo:
@@ -457,7 +480,7 @@ def _run(
                 trial.set_user_attr("error", str(row.get("error", "")) or "not finite")
                 study.tell(trial, state=TrialState.FAIL)
                 continue
-            trial.set_user_attr("constraints", _constraints(spec, row))
+            _set_constraints(trial, _constraints(spec, row))
             study.tell(trial, vals)
         _write_history(spec, objs, study, folder, floor)
         if progress is not None:
