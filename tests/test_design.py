@@ -324,3 +324,92 @@ def test_geometry_kinds_are_columns_and_objectives(tmp_path) -> None:
     # without the kind in the spec, the objective is unknown and the message says so
     with pytest.raises(Exception, match="unknown design objective 'interference_free'"):
         objective_value(load_spec(write_spec(tmp_path)), "interference_free", row)
+
+
+# ---------------------------------------------------------------------- issue 23 §7
+@pytest.mark.parametrize(
+    ("first", "then", "named"),
+    [
+        (["-n", "4", "--sampler", "sobol"], ["-n", "2", "--sampler", "lhs"], "sampler 'sobol'"),
+        (["-n", "4"], ["-n", "4", "--seed", "1"], "seed 0"),
+        (["-n", "4"], ["-n", "2"], "n = 4"),
+        (["-n", "3", "--sampler", "lhs"], ["-n", "4", "--sampler", "lhs"], "does not extend"),
+    ],
+)
+def test_resuming_a_sweep_with_another_sampler_seed_or_n_is_one_line(
+    tmp_path, capsys, first, then, named
+) -> None:
+    path = write_spec(tmp_path)
+    args = ["design", "sweep", str(path), "--out", str(tmp_path / "o"), "--workers", "1"]
+    assert main([*args, *first, "--no-report"]) == 0
+    before = (tmp_path / "o" / "results.csv").read_text()
+    capsys.readouterr()
+    assert main([*args, *then, "--no-report"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and named in err and "another --out" in err
+    assert (tmp_path / "o" / "results.csv").read_text() == before  # nothing mixed in
+
+
+def test_a_larger_sobol_n_extends_the_sweep(tmp_path, capsys) -> None:
+    path = write_spec(tmp_path)
+    args = ["design", "sweep", str(path), "--out", str(tmp_path / "o"), "--workers", "1"]
+    assert main([*args, "-n", "2", "--no-report"]) == 0
+    capsys.readouterr()
+    assert main([*args, "-n", "3", "--no-report", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert (res["evaluated"], res["skipped"]) == (1, 2)
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["n"] == 3 and summary["designs"] == 3
+
+
+def test_a_spec_without_base_says_it_runs_on_craft(tmp_path, capsys) -> None:
+    text = write_spec(tmp_path).read_text().replace('base = "craft"\n', "")
+    path = tmp_path / "nobase.toml"
+    path.write_text(text)
+    args = ["design", "sweep", str(path), "--out", str(tmp_path / "o"), "-n", "1"]
+    assert main([*args, "--workers", "1", "--no-report"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "names no [design] base" in err and "'craft'" in err
+    assert load_spec(path).base_given is False
+    with_base = write_spec(tmp_path, name="with.toml")
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "design",
+                "sweep",
+                str(with_base),
+                "--out",
+                str(tmp_path / "w"),
+                "-n",
+                "1",
+                "--workers",
+                "1",
+                "--no-report",
+            ]
+        )
+        == 0
+    )
+    assert "base" not in capsys.readouterr().err
+
+
+def test_a_scheduler_address_dask_does_not_take_is_one_line(tmp_path, capsys) -> None:
+    path = write_spec(tmp_path)
+    args = ["design", "sweep", str(path), "--out", str(tmp_path / "o"), "-n", "1"]
+    assert main([*args, "--scheduler", "http://127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "http://" in err and "tcp://HOST:PORT" in err
+    assert "Traceback" not in err
+
+
+def test_the_sweep_report_names_every_axis_with_its_unit(tmp_path) -> None:
+    path = write_spec(tmp_path)
+    out = tmp_path / "o"
+    assert main(["design", "sweep", str(path), "--out", str(out), "-n", "3", "--workers", "1"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["axes"]["sfw"] == "sfw [m³]" and report["axes"]["mass"] == "mass [kg]"
+    assert report["axes"]["along_x"] == "along_x [m]"
+    rows = read_results(out / "results.csv")
+    assert report["parallel"]["sfw"] == [r["sfw"] for r in rows]
+    assert report["n"] == 3 and report["failed"] == 0
+    assert "parcoords" in (out / "report.html").read_text()

@@ -109,3 +109,46 @@ def test_cli_scheduler_option_and_environment(client, spec, tmp_path, monkeypatc
     a = read_results(tmp_path / "a" / "results.csv")
     b = read_results(tmp_path / "b" / "results.csv")
     assert table(a) == table(b) and len(a) == 3
+
+
+def test_a_scheduler_that_never_answers_fails_within_its_timeout(tmp_path, capsys) -> None:
+    """A port on 127.0.0.1 that accepts connections and never speaks: the sweep is one
+    line, exit 2, once the timeout has passed and not much later (it used to wait for
+    ever; a closed port took 27-49 s against a 20 s timeout)."""
+    import socket
+    import time
+
+    from cdpr_ws.cli import main
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(8)
+    address = f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+    path = write_spec(tmp_path)
+    args = ["design", "sweep", str(path), "--out", str(tmp_path / "o"), "-n", "1"]
+    try:
+        t0 = time.monotonic()
+        code = main([*args, "--scheduler", address, "--scheduler-timeout", "2"])
+        elapsed = time.monotonic() - t0
+    finally:
+        listener.close()
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "within 2 s" in err
+    assert 1.5 <= elapsed < 2.0 + 8.0  # the timeout, plus start-up on a loaded machine
+    assert not (tmp_path / "o" / "results.csv").exists()
+
+
+def test_optimize_on_the_cluster_gives_the_local_study(client, tmp_path) -> None:
+    """The same seed and batch: the Dask run proposes and records the designs of the
+    local run, whatever order the workers finish in."""
+    from cdpr_ws.design_optimize import optimize
+
+    spec = load_spec(write_spec(tmp_path))
+    kw = {"seed": 5, "batch": 2}
+    local = optimize(spec, ["sfw", "min_rsfw"], 6, tmp_path / "l", executor=LocalExecutor(1), **kw)
+    dask = optimize(
+        spec, ["sfw", "min_rsfw"], 6, tmp_path / "d", executor=DaskExecutor(client=client), **kw
+    )
+    assert [h["id"] for h in dask.history] == [h["id"] for h in local.history]
+    assert table(dask.history) == table(local.history)
+    assert [r["id"] for r in dask.pareto] == [r["id"] for r in local.pareto]
