@@ -45,7 +45,7 @@ from .extras import require
 from .model import use_parametric_model
 from .robot import Robot, load_robot, loads_from_table
 from .sets import LoadSet, OrientationSet
-from .workspace import Grid, compute_workspace, expand_kinds
+from .workspace import Grid, compute_workspace, expand_kinds, load_workspace
 
 try:  # Python >= 3.11
     import tomllib
@@ -57,7 +57,9 @@ __all__ = [
     "Constraint",
     "DesignFileError",
     "DesignSpec",
+    "DesignView",
     "Parameter",
+    "design_workspaces",
     "evaluate_design",
     "evaluate_robot",
     "evaluate_task",
@@ -1058,6 +1060,7 @@ class _Table:
             "format": FORMAT,
             "version": FORMAT_VERSION,
             "spec": self.spec.source,
+            "spec_path": str(Path(self.spec.source).resolve()) if self.spec.source else None,
             "spec_digest": self.spec.digest(),
             "base_robot": self.spec.base.name,
             "grid": {
@@ -1297,3 +1300,95 @@ def _task_box_outside(spec: DesignSpec, robot: Robot) -> int:
         orientations=spec.orientations,
     )
     return int(grid.n_points - res.count("sfw"))
+
+
+# ---------------------------------------------------------------------- one design to view
+VIEW_DIR = "view"
+"""Subfolder of a sweep or optimisation folder with the saved workspaces of the designs
+opened by ``cdpr-ws view --design`` (``view/<id>/``) and of the base robot (``view/base/``)."""
+
+
+@dataclass(frozen=True)
+class DesignView:
+    """A design of a sweep and its base robot, each with its workspace saved on the
+    spec's grid (so that the viewer loads one and compares it with the other).
+
+    Attributes:
+        robot: the design's robot. base: the spec's base robot. row: the design's row.
+        design_dir, base_dir: their saved workspaces (``WorkspaceResult.save``).
+    """
+
+    robot: Robot
+    base: Robot
+    row: dict[str, Any]
+    design_dir: Path
+    base_dir: Path
+
+
+def _table_folder(folder: Path) -> Path:
+    """The folder holding results.csv: a sweep's own, or an optimisation's evaluations/."""
+    for cand in (folder, folder / "evaluations"):
+        if (cand / RESULTS_NAME).is_file() and (cand / SUMMARY_NAME).is_file():
+            return cand
+    raise DataFileError(
+        f"{folder}: not a design sweep or optimisation folder (no {RESULTS_NAME} and "
+        f"{SUMMARY_NAME} in it or in its evaluations/)"
+    )
+
+
+def design_workspaces(folder: str | Path, ident: str) -> DesignView:
+    """Design ``ident`` (its id, or its index: an optimisation's trial number) of the
+    sweep or optimisation in ``folder``, with its workspace and the base robot's
+    computed on the spec's grid and saved under ``folder/view/`` (kept: a second call
+    loads them). The spec is the one the folder was made with (its digest is checked).
+
+    Raises:
+        DataFileError: not a sweep folder, the spec cannot be found or has changed.
+        InputError: no design ``ident``, or it failed (its row's error).
+    """
+    root = Path(folder)
+    table = _table_folder(root)
+    summary = json.loads((table / SUMMARY_NAME).read_text(encoding="utf-8"))
+    rows = read_results(table / RESULTS_NAME)
+    text = str(ident).strip()
+    match = [r for r in rows if r["id"] == text or (text.isdigit() and r["index"] == int(text))]
+    if not match:
+        some = ", ".join(r["id"] for r in rows[:3])
+        raise InputError(
+            f"{root}: no design {text!r} (give an id of {RESULTS_NAME}, e.g. {some}, or an index)"
+        )
+    row = match[0]
+    if row["status"] != "ok":
+        raise InputError(f"{root}: design {row['id']} failed: {row['error']}")
+    where = summary.get("spec_path") or summary.get("spec")
+    if not where or not Path(where).is_file():
+        raise DataFileError(f"{root}: the spec it was made with ({where}) is not found")
+    spec = load_spec(where)
+    if spec.digest() != summary.get("spec_digest"):
+        raise DataFileError(
+            f"{root}: {where} has changed since the sweep (digest {spec.digest()}, the "
+            f"folder's {summary.get('spec_digest')}); its designs cannot be rebuilt"
+        )
+    values = {p: float(row[p]) for p in spec.names}
+    robot = spec.robot(values)
+    use_parametric_model(robot)
+    view = root / VIEW_DIR
+    out = {}
+    for name, rob in (("base", spec.base), (row["id"], robot)):
+        target = view / name
+        try:
+            if load_workspace(target).robot_digest == rob.digest():
+                out[name] = target
+                continue
+        except CdprError:
+            pass
+        res = compute_workspace(
+            rob,
+            spec.grid,
+            "all",
+            loads=rob.loads if spec.loads is None else spec.loads,
+            orientations=spec.orientations,
+        )
+        res.save(target)
+        out[name] = target
+    return DesignView(robot, spec.base, row, out[row["id"]], out["base"])
