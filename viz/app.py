@@ -58,6 +58,8 @@ class ViewerApp:
             an SSH tunnel to view it from elsewhere, docs/viewer.md).
         port: TCP port; 0 picks a free one (see :attr:`port`).
         initial_pose: the pose tabs open at (6,) [m, rad]; default the frame centre.
+        compare_dir: a saved workspace folder every tab compares the shown workspace
+            with at start (``cdpr-ws view --design``: the base robot's); None: none.
         hide_scene: test only: draw nothing in the 3-D scene (every tab's root node is
             hidden), so that a browser test can prove it notices a missing scene.
     """
@@ -71,12 +73,17 @@ class ViewerApp:
         port: int = 8080,
         initial_pose: np.ndarray | None = None,
         hide_scene: bool = False,
+        compare_dir: str | Path | None = None,
     ) -> None:
         store = WorkspaceStore(robot)
         if workspace_dir is not None:
             store.load(workspace_dir)  # raises a CdprError on a bad folder, before serving
         self.context = ViewerContext(
-            robot=robot, initial_pose=initial_pose, store=store, hide_scene=hide_scene
+            robot=robot,
+            initial_pose=initial_pose,
+            store=store,
+            hide_scene=hide_scene,
+            compare_with=None if compare_dir is None else str(compare_dir),
         )
         self.sessions: dict[int, ViewerSession] = {}
         self._lock = threading.Lock()

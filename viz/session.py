@@ -42,6 +42,9 @@ class ViewerContext:
         initial_pose: the pose new sessions open at (6,) [m, rad]; None for the default.
         sessions: the sessions of connected browser tabs.
         hide_scene: test only: every session's scene root is hidden (nothing drawn).
+        compare_with: a saved workspace folder every new tab compares the shown one
+            with (design B of the Files folder), e.g. the base robot's for
+            ``cdpr-ws view --design``; None: no comparison at start.
     """
 
     robot: Robot
@@ -49,6 +52,7 @@ class ViewerContext:
     initial_pose: np.ndarray | None = None
     sessions: list = field(default_factory=list)
     hide_scene: bool = False
+    compare_with: str | None = None
 
     def switch_robot(self, robot: Robot, source: str, by: str) -> None:
         """Show ``robot`` in every tab: the workspace is dropped (it belongs to the old

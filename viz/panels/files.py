@@ -72,7 +72,8 @@ class FilesPanel:
             self.load_robot_button = gui.add_button("Load robot TOML")
             self.load_robot_button.on_click(lambda _e: self.load_robot())
             self.path_a = gui.add_text("design A", CURRENT, hint="saved workspace folder")
-            self.path_b = gui.add_text("design B", "", hint="saved workspace folder")
+            compare_with = session.context.compare_with or ""
+            self.path_b = gui.add_text("design B", compare_with, hint="saved workspace folder")
             self.compare_kind = gui.add_text("set", "sfw", hint="sfw, pinv, rsfw_k, ...")
             self.compare_button = gui.add_button("Compare A and B")
             self.compare_button.on_click(lambda _e: self.compare())
@@ -85,6 +86,8 @@ class FilesPanel:
             self.export_plots_button = gui.add_button("Export release plots as HTML")
             self.export_plots_button.on_click(lambda e: self._download_plots(e.client))
             self.message = MessageBox(gui)
+        if compare_with and session.context.store.result is not None:
+            self.compare()  # the design against its base, from the first look
 
     # ------------------------------------------------------------ loading
     def load_workspace(self) -> bool:
