@@ -22,6 +22,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: compute one from the Workspace tab)",
     )
     parser.add_argument(
+        "--design",
+        nargs=2,
+        metavar=("DIR", "ID"),
+        default=None,
+        help="open design ID (an id of DIR's results.csv or history.csv, or an index / trial "
+        "number) of the sweep or optimisation in DIR: its robot and workspace, compared "
+        "with the base robot's (computed once, kept in DIR/view/)",
+    )
+    parser.add_argument(
         "--host",
         default="127.0.0.1",
         help="interface to listen on (default: 127.0.0.1, this machine only; "
@@ -58,7 +67,23 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 <= args.port <= 65535:
         raise InputError(f"--port must be in 0..65535, got {args.port}")
-    robot = load_robot(args.robot)
+    workspace, compare = args.workspace, None
+    if args.design is not None:
+        from ..design import design_workspaces
+
+        if args.workspace is not None or args.robot != "craft":
+            raise InputError(
+                "--design brings its own robot and workspace: drop --robot/--workspace"
+            )
+        view = design_workspaces(*args.design)
+        robot, workspace, compare = view.robot, view.design_dir, view.base_dir
+        print(
+            f"cdpr-ws view: design {view.row['id']} (SFW {view.row['sfw']:.4g} m³) against "
+            f"the base robot {view.base.name!r}: Workspace tab, Files and designs",
+            flush=True,
+        )
+    else:
+        robot = load_robot(args.robot)
     pose = None
     if args.pose is not None:
         pose = np.array(parse_floats(args.pose, "--pose", 6))
@@ -66,7 +91,12 @@ def run(args: argparse.Namespace) -> int:
         if why is not None:
             raise InputError(f"--pose: {why}")
     app = ViewerApp(
-        robot, workspace_dir=args.workspace, host=args.host, port=args.port, initial_pose=pose
+        robot,
+        workspace_dir=workspace,
+        host=args.host,
+        port=args.port,
+        initial_pose=pose,
+        compare_dir=compare,
     )
     # Ctrl-C (even when started with SIGINT ignored, as a shell does for background
     # jobs) and SIGTERM both stop the viewer cleanly.
