@@ -8,7 +8,7 @@ symmetrically, within the frame and at least 0.2 m apart), the study
 1. sweeps ``--designs`` Sobol designs at ``--sweep-step`` (default 0.2 m), recording the
    release-safe volume and the volume where >= 6 (and 7) cables are releasable;
 2. re-evaluates the sweep's ``--top`` best designs at ``--step`` (default 0.1 m);
-3. maximises, at ``--step``, the release-safe volume by differential evolution
+3. maximises, at ``--step``, the release-safe volume with Optuna's TPE
    (``--budget`` designs, seed ``--seed``, started from the best of step 2), or, when no
    design of the sweep has any release-safe point, the volume where >= 6 cables are
    releasable;
@@ -37,11 +37,11 @@ from cdpr_ws.design import (
     evaluate_robot,
     load_spec,
     objective_value,
-    optimize,
     read_results,
     run_sweep,
     sample_designs,
 )
+from cdpr_ws.design_optimize import optimize
 from cdpr_ws.design_report import write_report
 from cdpr_ws.executor import get_executor
 
@@ -126,9 +126,10 @@ def main() -> None:
             x0={p: start[p] for p in fine.names},
             executor=ex,
         )
-        hist_rows = [h for h in res.history if math.isfinite(h["objective"])]
+        hist_rows = [h for h in res.history if math.isfinite(h[objective])]
         report["optimize"] = {
             "objective": objective,
+            "sampler": "tpe",
             "evaluations": res.evaluations,
             "failed": res.evaluations - len(hist_rows),
             "best": res.best,
