@@ -178,7 +178,7 @@ def _slices_png(runs: dict[str, WorkspaceResult], folder: Path) -> dict[str, Any
         g.box_max[1] + 0.5 * g.step,
     )
     m = base.m
-    fig = _figure((12.0, 7.4))
+    fig = _figure((15.0, 7.4))
     slices: dict[str, Any] = {"z": z, "iz": iz}
     for r, name in enumerate(("base", "best")):
         res = runs[name]
@@ -196,7 +196,8 @@ def _slices_png(runs: dict[str, WorkspaceResult], folder: Path) -> dict[str, Any
                     Patch(color=OUTSIDE_COLOR, label=f"not in {key}"),
                 ],
                 fontsize=7,
-                loc="upper right",
+                loc="upper left",
+                bbox_to_anchor=(1.0, 1.0),
             )
             ax.set_title(f"{name}: {key}" + (" (least RSFW_k)" if key != "sfw" else ""), fontsize=9)
             ax.set_xlabel("x [m]")
@@ -217,7 +218,14 @@ def _slices_png(runs: dict[str, WorkspaceResult], folder: Path) -> dict[str, Any
             )
             for k in present
         ]
-        ax.legend(handles=handles, fontsize=7, loc="upper right", title="cables", title_fontsize=7)
+        ax.legend(
+            handles=handles,
+            fontsize=7,
+            loc="upper left",
+            bbox_to_anchor=(1.0, 1.0),
+            title="cables",
+            title_fontsize=7,
+        )
         ax.set_title(f"{name}: releasable cables per SFW point", fontsize=9)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
