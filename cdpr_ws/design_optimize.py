@@ -155,7 +155,8 @@ class OptimizeResult:
         best, best_row, best_value: with one objective, the best design's values, its
             row and objective (the earliest trial of the best value); with several,
             those of the Pareto design best in the first objective.
-        base_row: the base robot's row on the same grid.
+        base_row: the base robot's row on the same grid; base_objectives: its value of
+            each objective.
         evaluations: designs evaluated in the study. pruned: proposals outside the
             geometric constraints (not evaluated).
         warnings: lines the caller should show (a floor no design meets).
@@ -169,6 +170,7 @@ class OptimizeResult:
     best_row: dict[str, Any]
     best_value: float
     base_row: dict[str, Any]
+    base_objectives: dict[str, float]
     evaluations: int
     pruned: int
     warnings: tuple[str, ...]
@@ -643,6 +645,7 @@ def _finish(
         best_row=top,
         best_value=float(top[key]),
         base_row=base_row,
+        base_objectives=base_objectives,
         evaluations=len(rows),
         pruned=pruned,
         warnings=tuple(notes),

@@ -293,29 +293,21 @@ def _pareto_png(result: OptimizeResult, folder: Path) -> dict[str, Any]:
     out: dict[str, Any] = {"pareto_trials": [r["trial"] for r in front], "pairs": []}
     for k, (a, b) in enumerate(pairs):
         ax = fig.add_subplot(math.ceil(len(pairs) / 3), min(len(pairs), 3), k + 1)
-        ax.plot(
-            [r[a.name] for r in feas],
-            [r[b.name] for r in feas],
-            ".",
-            color=OTHER_COLOR,
-            label=f"feasible design ({len(feas)})",
-        )
-        pts = sorted(front, key=lambda r: r[a.name])
-        ax.plot(
-            [r[a.name] for r in pts],
-            [r[b.name] for r in pts],
-            "o",
-            color=FRONT_COLOR,
-            label=f"Pareto front ({len(front)})",
-        )
-        ax.plot(
-            [_base(result, a.name)],
-            [_base(result, b.name)],
-            "*",
-            ms=12,
-            color=BASE_COLOR,
-            label="base robot",
-        )
+        base = result.base_objectives
+        groups = [
+            (feas, ".", OTHER_COLOR, 6, f"feasible design ({len(feas)})"),
+            (
+                sorted(front, key=lambda r: r[a.name]),
+                "o",
+                FRONT_COLOR,
+                6,
+                f"Pareto front ({len(front)})",
+            ),
+            ([{a.name: base[a.name], b.name: base[b.name]}], "*", BASE_COLOR, 12, "base robot"),
+        ]
+        for rows, marker, color, size, label in groups:
+            xs, ys = [r[a.name] for r in rows], [r[b.name] for r in rows]
+            ax.plot(xs, ys, marker, color=color, ms=size, label=label)
         ax.set_xlabel(_label(a.name, metric_unit(a.name)) + f" ({a.label.split(':')[1]})")
         ax.set_ylabel(_label(b.name, metric_unit(b.name)) + f" ({b.label.split(':')[1]})")
         ax.legend(fontsize=7)
@@ -325,8 +317,7 @@ def _pareto_png(result: OptimizeResult, folder: Path) -> dict[str, Any]:
 
 
 def _base(result: OptimizeResult, name: str) -> float:
-    v = result.base_row.get(name)
-    return float(v) if v is not None else math.nan
+    return float(result.base_objectives.get(name, math.nan))
 
 
 # ---------------------------------------------------------------------- HTML (plotly)
