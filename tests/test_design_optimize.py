@@ -307,3 +307,22 @@ def test_the_report_plots_the_study_s_numbers(tmp_path) -> None:
         assert (out / name).stat().st_size > 1000, name
     html = (out / "report.html").read_text()
     assert "parcoords" in html and "sfw [m³]" in html
+
+
+def test_without_the_design_extra_the_commands_say_which_to_install(
+    tmp_path, capsys, monkeypatch
+) -> None:
+    path = write_spec(tmp_path)
+    for name in [m for m in sys.modules if m == "optuna" or m.startswith("optuna.")]:
+        monkeypatch.setitem(sys.modules, name, None)
+    monkeypatch.setitem(sys.modules, "optuna", None)
+    args = ["design", "optimize", str(path), "--objective", "sfw", "--budget", "2"]
+    assert main([*args, "--out", str(tmp_path / "o"), "--no-report"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "install cdpr-ws[design]" in err and "optuna" in err
+    monkeypatch.setitem(sys.modules, "plotly", None)
+    sweep = ["design", "sweep", str(path), "--out", str(tmp_path / "s"), "-n", "1"]
+    assert main([*sweep, "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--no-report" in err and "cdpr-ws[design]" in err
+    assert main([*sweep, "--workers", "1", "--no-report"]) == 0
