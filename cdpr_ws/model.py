@@ -608,7 +608,7 @@ class Model:
                 and self.robot.pulleys is None
                 and 6 <= self.robot.m <= statics_kernel.MAX_CABLES
             )
-            fun = statics_kernel.load() if ok else None
+            fun = statics_kernel.load(compile_c_source) if ok else None
             fast = self._fast = False if fun is None else statics_kernel.Tda(fun, self.robot)
         return fast or None
 

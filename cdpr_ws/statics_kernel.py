@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import ctypes
 import threading
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -259,10 +261,12 @@ _LOCK = threading.Lock()
 _STATE: dict[str, object] = {}
 
 
-def load():
+def load(compile_c_source: Callable[..., Path | None]):
     """The compiled ``cdpr_tda`` (ctypes function), or None without a compiler or when
-    the build fails (then :meth:`cdpr_ws.model.Model.tda` keeps the CasADi path)."""
-    from .model import compile_c_source  # here: the model imports this module
+    the build fails (then :meth:`cdpr_ws.model.Model.tda` keeps the CasADi path).
+
+    ``compile_c_source`` is :func:`cdpr_ws.model.compile_c_source` (passed in by the
+    model, which imports this module: so this module imports no other of cdpr_ws)."""
 
     with _LOCK:
         if "fun" not in _STATE:

@@ -42,7 +42,7 @@ import numpy as np
 from cdpr_ws import statics_kernel
 from cdpr_ws.design import evaluate_design, load_spec, read_results
 from cdpr_ws.feasibility import classify_decomposed, decomposed_statics
-from cdpr_ws.model import use_parametric_model
+from cdpr_ws.model import compile_c_source, use_parametric_model
 
 SPEC = Path(__file__).with_name("design_craft.toml")
 
@@ -64,7 +64,7 @@ def one_design(spec, repeat: int) -> dict:
     values = spec.midpoint()
     robot = spec.robot(values)
     model = use_parametric_model(robot)
-    kernel_fun = statics_kernel.load()  # compiled once, before timing
+    kernel_fun = statics_kernel.load(compile_c_source)  # compiled once, before timing
     if kernel_fun is None:
         raise SystemExit("no C compiler: the statics kernel cannot be measured")
 

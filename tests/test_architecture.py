@@ -34,6 +34,7 @@ LAYERS: dict[str, int] = {
     "lambda_space.region": 1,
     # 2 the symbolic and compiled statics
     "model": 2,
+    "statics_kernel": 2,
     # 3 per-pose physics on a model
     "tension": 3,
     "tension.problem": 3,
@@ -60,6 +61,8 @@ LAYERS: dict[str, int] = {
     "retreat": 5,
     "refine": 5,
     "design": 5,
+    "design_optimize": 5,
+    "sensitivity": 5,
     # 6 the real-time controller (never imports the simulator)
     "control": 6,
     # 7 the plant and the closed loop

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cdpr_ws import load_robot
-from cdpr_ws.model import Model, get_parametric_model
+from cdpr_ws.model import Model, compile_c_source, get_parametric_model
 from cdpr_ws.robot import Robot
 
 from .conftest import asymmetric_robot, random_poses
@@ -79,6 +79,6 @@ def test_a_singular_first_block_is_flagged_for_the_qr_path() -> None:
     a, b = craft.a.copy(), craft.b.copy()
     a[1], b[1] = a[0], b[0]
     twin = SimpleNamespace(m=8, a=a, b=b, com=np.zeros(3), mass=10.0, gravity=9.81)
-    kernel = statics_kernel.Tda(statics_kernel.load(), twin)
+    kernel = statics_kernel.Tda(statics_kernel.load(compile_c_source), twin)
     err = kernel(random_poses(craft, 50, seed=5))[4]
     assert not np.any(err < 1e-11)
