@@ -1145,9 +1145,12 @@ class OptimizeResult:
     """What :func:`optimize` found.
 
     Attributes:
-        best: the best design's values. best_row: its row. best_value: its objective.
-        base_row: the base robot's row on the same grid. history: one dict per
-        evaluation (evaluation, generation, id, values, objective, best so far).
+        best: the best design's values.
+        best_row: its row.
+        best_value: its objective.
+        base_row: the base robot's row on the same grid.
+        history: one dict per evaluation (evaluation, generation, id, values,
+            objective, best so far).
         evaluations: designs evaluated (constraint-violating candidates not counted).
         out: the folder.
     """

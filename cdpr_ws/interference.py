@@ -164,8 +164,8 @@ def segment_distances(p0: object, p1: object, q0: object, q1: object) -> np.ndar
 
     Args:
         p0, p1: end points of the first segments, (..., 3) [m].
-        q0, q1: end points of the second segments, (..., 3) [m].
-        The leading axes broadcast against each other.
+        q0, q1: end points of the second segments, (..., 3) [m]; the leading axes
+            broadcast against those of p0, p1.
 
     Returns:
         (...) distances [m] (the broadcast leading shape). Parallel, collinear and

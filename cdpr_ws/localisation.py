@@ -777,7 +777,12 @@ def contact_state(
       stiffness: dtau_-k = -pinv(W_-k) (tau_k w'_k - tau0_k w_k).
 
     Args:
-        robot, pose ((6,) [m, rad]), cable (1..m), x (fraction, (0, 1)), f (force [N] >= 0).
+        robot: the robot.
+        pose: (6,) [m, rad].
+        cable: the cable, 1..m.
+        x: where the hand touches, a fraction of the cable's length from its exit point,
+            in (0, 1).
+        f: the contact force [N], >= 0.
         tau0: tensions before the contact (m,) [N]; default the tension distribution
             (:func:`cdpr_ws.tension.solve_tensions`) at the pose.
         es: stiffness product [N]; default robot.cable.es_calibrated, the stiffness the

@@ -882,7 +882,7 @@ def _pulleys_from_tables(table: Any, cables: list, source: str | None) -> Pulley
 
 
 def loads_from_table(table: Any, source: str | None) -> LoadSet:
-    """The ``[loads]`` table: wrenches (K x 6) [N, N m], payload [MIN, MAX] [kg],
+    """The ``[loads]`` table: wrenches (K x 6) [N, N m], payload ``[MIN, MAX]`` [kg],
     payload_point (3) [m]; errors name the file, the field and the value."""
     tab = _check_keys(table, _LOADS_KEYS, "loads", source)
     raw = tab.get("wrenches", [])

@@ -346,9 +346,9 @@ class PlantConfig:
         es_spread: per-cable ES multiplier drawn per run, uniform in [1 - s, 1 + s].
         length_errors: per-cable error of the unstretched length L_zero [m] (m,)
             (a winch zero off by r_d dq); None: 0.
-        length_spread: per-cable L_zero error drawn per run, uniform in [-s, s] [m].
+        length_spread: per-cable L_zero error drawn per run, uniform in ``[-s, s]`` [m].
         drum_radius_scale: multiplies the drums' radius r_d.
-        sensor_bias_spread: per-cable sensor bias drawn per run, uniform in [-s, s]
+        sensor_bias_spread: per-cable sensor bias drawn per run, uniform in ``[-s, s]``
             [N], added to ``sensor_bias``.
         sensor_gain: multiplies the true tension in the sensor [-]: one value or (m,).
         sensor_delay: the sensor sample of period k is the tension of period k - delay

@@ -173,7 +173,7 @@ class Grid:
         cls, robot: Robot, step: float = 0.05, orientation: object = (0.0, 0.0, 0.0)
     ) -> Grid:
         """The robot file's ``[workspace] box`` if it has one; else the exit points'
-        footprint [min A_x, max A_x] x [min A_y, max A_y] [m] with, in z, the taller of
+        footprint ``[min A_x, max A_x] x [min A_y, max A_y]`` [m] with, in z, the taller of
         the exit points' own range [min A_z, max A_z] and the range from the ground up to
         the lowest exit point [0, min A_z].
 
