@@ -11,6 +11,8 @@ from .robot import Robot, available_robots, load_robot
 from .tension import TensionResult, solve_tensions
 
 __version__ = "0.1.0"
+"""The version: the one source of the installed metadata (pyproject.toml reads it) and of
+``cdpr-ws --version``; CHANGELOG.md has a section for it."""
 
 __all__ = [
     "CdprError",

@@ -241,10 +241,12 @@ class DesignSpec:
 
     @property
     def lower(self) -> np.ndarray:
+        """Lower bounds of the parameters, in order (each in its parameter's unit)."""
         return np.array([p.lower for p in self.parameters])
 
     @property
     def upper(self) -> np.ndarray:
+        """Upper bounds of the parameters, in order (each in its parameter's unit)."""
         return np.array([p.upper for p in self.parameters])
 
     def digest(self) -> str:

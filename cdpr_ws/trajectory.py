@@ -51,9 +51,14 @@ class Trajectory(Protocol):
 
     duration: float
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pose (6,) [m, rad], its rate (6,) [m/s, rad/s] and acceleration (6,)
+        [m/s^2, rad/s^2] at time t [s]."""
+        ...
 
-    def sample_many(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def sample_many(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The same at times (N,) [s]: three (N, 6) arrays."""
+        ...
 
 
 def _pose(value: object, name: str) -> np.ndarray:
