@@ -57,6 +57,7 @@ LAYERS: dict[str, int] = {
     "retreat": 5,
     "refine": 5,
     "design": 5,
+    "compare": 5,
     # 6 the real-time controller (never imports the simulator)
     "control": 6,
     # 7 the plant and the closed loop
@@ -81,6 +82,7 @@ LAYERS: dict[str, int] = {
     "cli.view": 10,
     "cli.workspace": 10,
     "cli.design": 10,
+    "cli.compare": 10,
 }
 
 LAZY_ALLOWED = ("cli",)

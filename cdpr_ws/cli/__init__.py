@@ -31,6 +31,7 @@ COMMANDS = (
     "info",
     "tensions",
     "workspace",
+    "compare",
     "threshold",
     "calibrate",
     "release",
