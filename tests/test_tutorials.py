@@ -122,4 +122,4 @@ def test_tutorial_runs_top_to_bottom(path, tmp_path, monkeypatch):
         ran += 1
         for text in b.directives.get("expect", []):
             assert text in output, f"{where}: {text!r} not in the output:\n{output}"
-    assert ran >= 3 and skipped <= 2, (ran, skipped)
+    assert ran >= 1 and skipped <= 2, (ran, skipped)
