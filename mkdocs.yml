@@ -75,6 +75,7 @@ nav:
   - API reference: api/index.md
   - Evidence:
       - Benchmarks: benchmarks.md
+      - Workspaces: workspace-evidence.md
   - Project:
       - Architecture: architecture.md
       - Dependencies: dependencies.md

@@ -190,7 +190,7 @@ def format_table(r: dict) -> str:
     lines += [
         "",
         f"Coarser uniform grids against the same {r['grid']['step']} m volumes (the "
-        'counting rule\'s first-order bias, docs/workspace.md "CRAFT"):',
+        'counting rule\'s first-order bias, docs/workspace-evidence.md "CRAFT"):',
         "",
         "| uniform step [m] | poses | of the fine grid | CPU [s] | CPU / fine grid "
         "| max abs volume error | sfw error |",
