@@ -76,6 +76,7 @@ nav:
   - Evidence:
       - Benchmarks: benchmarks.md
       - Workspaces: workspace-evidence.md
+      - Simulator and campaign: simulation-evidence.md
   - Project:
       - Architecture: architecture.md
       - Dependencies: dependencies.md
