@@ -10,7 +10,7 @@ with ``dtau_adm`` from :mod:`cdpr_ws.collision`. All m cables are checked (the p
 pseudocode loop ``i <- 1; while i < m`` skips cable m); flags latch until :meth:`reset`,
 and the first detection time is kept.
 
-Filters (:data:`FILTERS`, docs/detection.md has delays and noise figures):
+Filters (:data:`FILTERS`, docs/detection-evidence.md has delays and noise figures):
 
 * ``"paper"``: 5th-order Butterworth low-pass, 10 Hz at fs = 1 kHz (paper section 4.1), on
   the raw measured tension; the filtered tension is compared with tau_adm. DC group delay

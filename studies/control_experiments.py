@@ -18,8 +18,9 @@ per-run draws from each seed); there the paper's and the fast detector false-ala
 every run, so use ``--detectors tolerant``.
 
 Also runs the section 4.4 calibration on the simulated plant (the apparent ES).
-Writes ``campaign.json``, ``table.md`` (the markdown block of docs/simulation-evidence.md "Campaign", with
-every statistic's n) and figures into --out (default out/control_experiments/). Usage::
+Writes ``campaign.json``, ``table.md`` (the markdown block of docs/simulation-evidence.md
+"Campaign", with every statistic's n) and figures into --out (default
+out/control_experiments/). Usage::
 
     python3 studies/control_experiments.py [--runs 50] [--out DIR] [--quick]
     python3 studies/control_experiments.py --mismatch realistic --detectors tolerant \\

@@ -24,7 +24,8 @@ few runs, so an interrupted run keeps what it has:
   start pose of the circle: a 60 s circle would leave it), the contact fraction at the
   worst point of the band.
 
-``--report`` reads the JSON files and prints the markdown table of docs/detection.md.
+``--report`` reads the JSON files and prints the markdown table of docs/detection-evidence.md
+("Measured on the realistic plant").
 
 Usage::
 
