@@ -77,6 +77,7 @@ nav:
       - Benchmarks: benchmarks.md
       - Workspaces: workspace-evidence.md
       - Simulator and campaign: simulation-evidence.md
+      - Collision model: collision-evidence.md
       - Detection: detection-evidence.md
   - Project:
       - Architecture: architecture.md
