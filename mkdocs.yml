@@ -79,6 +79,7 @@ nav:
       - Simulator and campaign: simulation-evidence.md
       - Collision model: collision-evidence.md
       - Detection: detection-evidence.md
+      - Release: release-evidence.md
   - Project:
       - Architecture: architecture.md
       - Dependencies: dependencies.md

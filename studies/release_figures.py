@@ -109,7 +109,8 @@ def continuity_sweep(robot, n: int, seed: int = 0) -> dict:
 
 
 def sweep_table(sweep: dict) -> str:
-    """The docs/release.md table of a continuity sweep (printed; pasted, never edited)."""
+    """The docs/release-evidence.md table of a continuity sweep (printed; pasted, never
+    edited)."""
     rows = [
         ("realised max_i \\|Δτ\\|₂ / \\|Δt_max,k\\|", sweep["realised_ratio_percentiles"]),
         ("derived bound C(x)", sweep["derived_bound_percentiles"]),

@@ -14,7 +14,7 @@ outside RSFW_k is a case for :func:`cdpr_ws.retreat.plan_retreat`. The study pla
 
 Every statistic is given with its n; pairs that could not be planned are counted as
 excluded, with the reason. Writes into ``--out`` (default ``out/retreat_study/``):
-``retreat_study.json``, ``retreat_table.md`` (the table of docs/release.md, printed too)
+``retreat_study.json``, ``retreat_table.md`` (the table of docs/release-evidence.md, printed too)
 and ``retreat_time_map.png`` (also copied to ``--img``, default docs/img/). Ctrl-C stops
 cleanly: the pairs done so far are written, marked ``interrupted``.
 
