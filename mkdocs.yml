@@ -80,6 +80,7 @@ nav:
       - Collision model: collision-evidence.md
       - Detection: detection-evidence.md
       - Release: release-evidence.md
+      - Frame design: design-evidence.md
   - Project:
       - Architecture: architecture.md
       - Dependencies: dependencies.md
