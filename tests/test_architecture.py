@@ -63,6 +63,7 @@ LAYERS: dict[str, int] = {
     "design": 5,
     "design_optimize": 5,
     "sensitivity": 5,
+    "compare": 5,
     # 6 the real-time controller (never imports the simulator)
     "control": 6,
     # 7 the plant and the closed loop
@@ -88,6 +89,7 @@ LAYERS: dict[str, int] = {
     "cli.workspace": 10,
     "cli.design": 10,
     "cli.importer": 10,
+    "cli.compare": 10,
 }
 
 LAZY_ALLOWED = ("cli",)

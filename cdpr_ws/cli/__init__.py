@@ -33,6 +33,7 @@ COMMANDS = (
     "info",
     "tensions",
     "workspace",
+    "compare",
     "threshold",
     "calibrate",
     "release",
