@@ -13,6 +13,7 @@ import pytest
 from scipy.optimize import linprog
 
 from cdpr_ws.feasibility import classify_poses, decomposed_statics, vertex_statics
+from cdpr_ws.lambda_space import DECOMP_TOL
 from cdpr_ws.robot import Robot
 from cdpr_ws.workspace import Grid, compute_workspace
 
@@ -244,7 +245,9 @@ def test_vertex_statics_equals_the_model_run_at_every_vertex(loaded) -> None:
         np.testing.assert_allclose(
             np.einsum("nij,nj->ni", W_ref, tau_p[v]), -wrenches[v], atol=1e-8
         )
-        np.testing.assert_allclose(np.einsum("nji,nj->ni", nb, tau_p[v]), 0.0, atol=1e-9)
+        # orthogonal to ker W to the model's own a-posteriori check (relative, DECOMP_TOL)
+        par = np.abs(np.einsum("nji,nj->ni", nb, tau_p[v])).max(axis=1)
+        assert np.all(par <= DECOMP_TOL * (1.0 + np.abs(tau_p[v]).max(axis=1)))
 
 
 LOADS_TOML = """
@@ -494,7 +497,7 @@ def test_published_frames_agree_with_the_lp(name: str, loads_on: bool) -> None:
     from cdpr_ws.sets import LoadSet
 
     robot = load_robot(name)
-    poses = _box_sample(robot, 60 if loads_on else 300, seed=31, rpy=(0.03, -0.02, 0.05))
+    poses = _box_sample(robot, 160 if loads_on else 300, seed=31, rpy=(0.03, -0.02, 0.05))
     W, w_g = _statics(robot, poses)
     wrenches = _vertex_wrenches(robot, poses, w_g) if loads_on else [w_g]
     sfw, rsfw = _lp_sets(robot, W, wrenches)
