@@ -102,6 +102,7 @@ class Objective:
 
     @property
     def direction(self) -> str:
+        """Optuna's spelling of the sense: ``maximize`` or ``minimize``."""
         return "maximize" if self.maximize else "minimize"
 
     @property

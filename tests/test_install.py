@@ -26,7 +26,7 @@ except ModuleNotFoundError:  # Python < 3.11
 ROOT = Path(__file__).resolve().parent.parent
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 DATA = Path(__file__).parent / "data" / "calibration_craft.csv"
-OPTIONAL = ("matplotlib", "PIL", "viser", "plotly")
+OPTIONAL = ("matplotlib", "PIL", "viser", "plotly", "optuna", "SALib", "dask")
 
 
 def _python(code: str, *, cwd: Path | None = None, env: dict | None = None):
@@ -66,6 +66,10 @@ def test_core_install_has_no_plotting_or_viewer_dependency():
     # every optional module the code guards is in the extra that its message names
     pip_name = {"matplotlib": "matplotlib", "PIL": "pillow", "viser": "viser", "plotly": "plotly"}
     pip_name |= {"distributed": "dask", "dask": "dask"}
+    pip_name |= {"optuna": "optuna", "cmaes": "cmaes", "SALib": "salib", "torch": "torch"}
+    assert not core & {"optuna", "cmaes", "salib", "torch", "mkdocs"}
+    assert "cdpr-ws[design]" in extras["test"] and "cdpr-ws[docs]" in extras["test"]
+    assert "cdpr-ws[design]" in extras["gp"]  # gp = design + torch, not in the test extra
     assert "cdpr-ws[cluster]" in extras["test"]
     assert "dask[distributed]" in "".join(extras["cluster"])
     for module, extra in EXTRA_OF.items():
