@@ -21,30 +21,33 @@ def _workspace_json(*args: str) -> dict:
     return json.loads(out.getvalue())
 
 
-def test_readme_robocrane_rsfw_counts_match_the_cli():
-    readme = " ".join(ROOT.joinpath("README.md").read_text().split())
+def test_docs_robocrane_rsfw_counts_match_the_cli():
+    """docs/workspace.md's RoboCrane sentence (the README's short list links there)."""
+    docs = " ".join(ROOT.joinpath("docs", "workspace.md").read_text().split())
     claim = re.search(
-        r"RoboCrane at ([\d.]+) m over its exit points' box, (\d+) points each for "
-        r"RSFW_(\d) and RSFW_(\d) and none for the others",
-        readme,
+        r"On RoboCrane, on a ([\d.]+) m grid over its exit points' box "
+        r"\(`--box ([^`]+)`\), RSFW_(\d) and RSFW_(\d) hold (\d+) points each and the "
+        r"others none",
+        docs,
     )
-    assert claim, "the README's RoboCrane RSFW_k sentence changed: update this test"
-    step, count = claim.group(1), int(claim.group(2))
+    assert claim, "docs/workspace.md's RoboCrane RSFW_k sentence changed: update this test"
+    step, box, count = claim.group(1), claim.group(2).split(), int(claim.group(5))
     cables = {claim.group(3), claim.group(4)}
-    box = ["-3", "3", "-1.7321", "3.4642", "0", "3"]  # the exit points' box
     out = _workspace_json("--robot", "robocrane", "--step", step, "--box", *box, "--kinds", "rsfw")
     counts = out["counts"]["rsfw"]
+    assert set(counts) == {str(k) for k in range(1, 7)}
     for k, n in counts.items():
         assert n == (count if k in cables else 0), (k, n)
-    # and docs/workspace.md says the same
-    docs = " ".join(ROOT.joinpath("docs", "workspace.md").read_text().split())
-    assert f"RSFW_5 and RSFW_6 hold {count} points each" in docs
 
 
-def test_readme_lists_the_shipped_robots():
+def test_readme_and_robot_file_docs_list_the_shipped_robots():
     from cdpr_ws.robot import available_robots
 
     readme = ROOT.joinpath("README.md").read_text()
+    docs = ROOT.joinpath("docs", "robot-file.md").read_text()
+    shown = {"craft": "CRAFT", "cogiro": "CoGiRo", "ipanema2": "IPAnema 2"}
+    shown["robocrane"] = "RoboCrane"
     for name in available_robots():
-        if name != "craft":
-            assert f"--robot {name}" in readme, name
+        assert shown[name] in readme, name
+        if name != "craft":  # (CRAFT, the default, has its own section)
+            assert f"| `{name}` |" in docs, name  # its row in the other robots' table
