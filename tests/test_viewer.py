@@ -295,6 +295,7 @@ def _shell(mask):
 
 
 def _wait(store, timeout=120.0):
+    store.wait(timeout)  # joins the thread: its result event has reached every tab
     deadline = time.monotonic() + timeout
     while store.running and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -553,7 +554,7 @@ def test_capacity_margin_map_and_geometry_compute(session, craft):
     assert "interference_free" in wp.other_kind.options
     # the compute box: the store is started with the geometry kinds
     started = []
-    wp.store.start = lambda g, kinds=None, owner="": started.append(kinds) or True
+    wp.store.start = lambda g, kinds=None, owner="", **_sets: started.append(kinds) or True
     wp.geometry.value = True
     assert wp.compute()
     assert started and {"all", "capacity", "interference_free"} <= set(started[-1])
@@ -624,7 +625,8 @@ def test_a_computation_in_one_tab_is_announced_in_the_others(craft, server, ws_a
         assert a.workspace_panel.compute()
         _wait(store)
         assert "tab A replaced the workspace" in b.workspace_panel.message.text
-        assert "by tab A, step 0.5 m" in b.workspace_panel.source.content
+        src = b.workspace_panel.source.content
+        assert "computed by tab A:" in src and src.count("step 0.5 m") == 1, src
         assert a.workspace_panel.message.text == ""  # no notice for its own computation
     finally:
         a.close()
@@ -636,7 +638,8 @@ def test_a_computation_in_one_tab_is_announced_in_the_others(craft, server, ws_a
     [
         ("1e9", "step = 1e9 m is outside [0.005, 1] m"),
         ("0.001", "step = 0.001 m is outside [0.005, 1] m"),
-        ("0.005", "step 0.005 m"),  # kept as typed (not 0.01 or 0), then too many points
+        # kept as typed (not 0.01 or 0), then too many points, with the GUI's own limit
+        ("0.005", "step = 0.005 m gives 344120076 grid points on the default box (at most 6000000"),
         ("abc", "'abc' is not a number"),
         ("nan", "not a finite number"),
     ],
@@ -874,7 +877,9 @@ def test_load_a_robot_toml_from_the_gui(session, craft, tmp_path):
     assert fp.load_robot(), fp.message.text
     assert session.robot.name == "craft_heavy" and session.context.robot is session.robot
     assert session.context.store.result is None  # the old workspace was another robot's
-    assert "loaded robot 'craft_heavy'" in session.files_panel.message.text
+    note = session.notice.text  # above the tabs, not in a collapsed folder
+    assert "loaded robot 'craft_heavy'" in note and "Reset: the workspace" in note
+    assert "craft_heavy" in session.header.content
     # the rebuilt tab shows the new robot's tensions at the kept pose
     pose = session.pose_panel.pose()
     np.testing.assert_allclose(pose, PAPER_POSE)
@@ -898,8 +903,13 @@ def test_compare_two_designs(session, craft, tmp_path):
     a.save(tmp_path / "a")
     b.save(tmp_path / "b")
     fp = session.files_panel
-    fp.path_a.value, fp.path_b.value, fp.compare_kind.value = str(tmp_path / "a"), "", "sfw"
-    assert not fp.compare() and "design B: type a path" in fp.message.text
+    fp.search.value = str(tmp_path)
+    assert fp.rescan() >= 2
+    assert {str(tmp_path / "a"), str(tmp_path / "b")} <= set(fp.path_b.options)
+    fp.path_b.value = "/not/a/listed/folder"  # what a forged message could send
+    assert fp.path_b.value == "current" and "is not one of" in fp.message.text
+    fp.path_a.value, fp.path_b.value, fp.compare_kind.value = str(tmp_path / "a"), "current", "sfw"
+    assert not fp.compare() and "design B: no workspace is shown yet" in fp.message.text
     fp.path_b.value = str(tmp_path / "b")
     fp.compare_kind.value = "pinv"
     assert not fp.compare() and "no set 'pinv'" in fp.message.text
@@ -923,12 +933,28 @@ def test_compare_two_designs(session, craft, tmp_path):
                 ],
             )
     assert int(rows["A: sfw"][1]) == len(sa) and int(rows["B: sfw"][1]) == len(sb)
+    # design B's frame is drawn: its exit points are B's robot's
+    assert len(fp.frame_b) == 2
+    np.testing.assert_allclose(fp.frame_b[1].points, heavy.a, atol=1e-6)
+    assert ("only in B", (227, 119, 194)) in fp.key_rows()
+    assert "only in B" in session.workspace_panel.key.content  # the colour key has it
     fp.show_compare.value = False
-    assert fp.nodes() == {}
+    assert fp.nodes() == {} and fp.frame_b == []
+    fp.show_compare.value = True
+    # a comparison with the shown workspace is dropped when that workspace changes
+    session.context.store.show(a, "test")
+    fp.path_a.value = "current"
+    assert fp.compare()
+    assert fp.nodes()
+    session.context.store.show(b, "another")
+    assert fp.comparison is None and fp.nodes() == {} and fp.compare_table.content == ""
+    assert "comparison dropped" in fp.message.text
+    fp.path_a.value = str(tmp_path / "a")
     # a grid off the lattice is refused
     box[0:2] += 0.1
     c = compute_workspace(heavy, Grid.from_box(box, 0.25), kinds=["sfw"])
     c.save(tmp_path / "c")
+    fp.rescan()
     fp.path_b.value = str(tmp_path / "c")
     assert not fp.compare() and "do not coincide" in fp.message.text
 

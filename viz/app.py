@@ -60,6 +60,11 @@ class ViewerApp:
         initial_pose: the pose tabs open at (6,) [m, rad]; default the frame centre.
         hide_scene: test only: draw nothing in the 3-D scene (every tab's root node is
             hidden), so that a browser test can prove it notices a missing scene.
+        search_root: where the Files panel looks for saved workspaces and robot files
+            (default: the folder above ``workspace_dir``, else the current folder).
+        break_layers: test only: what the tabs deliberately fail to draw ("meshes" at
+            opacity 0, "comparison" at point size 0, "retreat": no path), so that a
+            browser test can prove it notices each.
     """
 
     def __init__(
@@ -71,12 +76,21 @@ class ViewerApp:
         port: int = 8080,
         initial_pose: np.ndarray | None = None,
         hide_scene: bool = False,
+        search_root: str | Path | None = None,
+        break_layers: tuple[str, ...] = (),
     ) -> None:
         store = WorkspaceStore(robot)
         if workspace_dir is not None:
             store.load(workspace_dir)  # raises a CdprError on a bad folder, before serving
+        if search_root is None:
+            search_root = Path(workspace_dir).resolve().parent if workspace_dir else Path.cwd()
         self.context = ViewerContext(
-            robot=robot, initial_pose=initial_pose, store=store, hide_scene=hide_scene
+            robot=robot,
+            initial_pose=initial_pose,
+            store=store,
+            hide_scene=hide_scene,
+            search_root=Path(search_root),
+            break_layers=tuple(break_layers),
         )
         self.sessions: dict[int, ViewerSession] = {}
         self._lock = threading.Lock()

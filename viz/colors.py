@@ -31,6 +31,7 @@ __all__ = [
     "discrete_legend_html",
     "display_colors",
     "gradient_legend_html",
+    "layer_key_html",
     "legend_html",
     "min_tension_colors",
     "releasable_colors",
@@ -100,6 +101,24 @@ def discrete_legend_html(title: str, labels: list[str], rgb: np.ndarray) -> str:
         '<div style="font-size:0.8em;padding:2px 8px" class="cdpr-map-legend">'
         f"<div><b>{html.escape(title)}</b></div><div>{items}</div></div>"
     )
+
+
+def layer_key_html(
+    layers: list[tuple[str, tuple[int, int, int]]],
+    comparison: list[tuple[str, tuple[int, int, int]]] | None = None,
+) -> str:
+    """The colour key of the drawn layers: one swatch per ``(name, rgb)`` of ``layers``,
+    then the comparison's parts (``comparison``, same form) under their own title."""
+    parts = []
+    if layers:
+        names = [n for n, _ in layers]
+        parts.append(discrete_legend_html("Layers", names, np.array([c for _, c in layers])))
+    if comparison:
+        names = [n for n, _ in comparison]
+        parts.append(
+            discrete_legend_html("Comparison", names, np.array([c for _, c in comparison]))
+        )
+    return '<div class="cdpr-layer-key">' + "".join(parts) + "</div>"
 
 
 def gradient_legend_html(title: str, cmap: str, lo: float, hi: float, unit: str) -> str:

@@ -24,10 +24,14 @@ from cdpr_ws.robot import Robot
 from .colors import INFEASIBLE_COLOR, display_colors, tension_colors
 
 __all__ = [
+    "CAMERA_PRESETS",
     "CableScene",
+    "add_axes",
     "add_frame",
     "anchor_points",
+    "axis_ticks",
     "cable_segments",
+    "camera_preset",
     "frame_box",
     "frame_edges",
     "pose_transform",
@@ -129,6 +133,112 @@ def add_frame(scene: viser.SceneApi, robot: Robot, prefix: str = "/cdpr/frame") 
         )
         nodes.append(label)
     return nodes
+
+
+AXIS_COLOR = (60, 60, 60)
+"""RGB of the axes and their ticks."""
+
+TICK_STEP = 0.5
+"""Spacing of the axes' ticks [m]; every second one is labelled."""
+
+
+def axis_ticks(lo: float, hi: float, step: float = TICK_STEP) -> np.ndarray:
+    """The tick positions [m] of an axis from ``lo`` to ``hi`` [m]: the multiples of
+    ``step`` in [lo, hi]."""
+    first = np.ceil(lo / step - 1e-9)
+    last = np.floor(hi / step + 1e-9)
+    return np.arange(first, last + 1) * step
+
+
+def add_axes(scene: viser.SceneApi, robot: Robot, prefix: str) -> list[Any]:
+    """Axes x, y, z along three edges of the frame box from its lowest corner, with a
+    tick every 0.5 m and a label every metre ("x 1 m"), so lengths read off in metres.
+    Returns the nodes."""
+    lo, hi = frame_box(robot)
+    size = float(np.max(hi - lo))
+    tick = 0.02 * size
+    segs = []
+    nodes: list[Any] = []
+    out = {
+        0: np.array([0.0, -1.0, 0.0]),
+        1: np.array([-1.0, 0.0, 0.0]),
+        2: np.array([-1.0, -1.0, 0.0]),
+    }
+    for k, name in enumerate("xyz"):
+        start = lo.copy()
+        end = lo.copy()
+        end[k] = hi[k]
+        segs.append([start, end])
+        direction = out[k] / np.linalg.norm(out[k])
+        for n, t in enumerate(axis_ticks(lo[k], hi[k])):
+            p = lo.copy()
+            p[k] = t
+            segs.append([p, p + tick * direction])
+            labelled = abs(t / (2 * TICK_STEP) - round(t / (2 * TICK_STEP))) < 1e-6
+            if labelled:
+                nodes.append(
+                    scene.add_label(
+                        f"{prefix}/labels/{name}{n}",
+                        f"{name} {t:g} m",
+                        position=tuple(float(v) for v in p + 3 * tick * direction),
+                        anchor="center-center",
+                        font_size_mode="screen",
+                        font_screen_scale=0.7,
+                    )
+                )
+    nodes.insert(
+        0,
+        scene.add_line_segments(
+            f"{prefix}/lines",
+            points=np.array(segs, dtype=np.float32),
+            colors=AXIS_COLOR,
+            thickness=1.5,
+            thickness_units="screen",
+        ),
+    )
+    return nodes
+
+
+CAMERA_PRESETS = ("top", "front", "side")
+"""Camera presets: from above (looking down z), from the front (looking along +y) and
+from the side (looking along -x); "along the slice axis" picks one of them."""
+
+PERSPECTIVE_FOV = 50.0
+"""Vertical field of view of the presets [deg]."""
+
+ORTHO_FOV = 2.0
+"""Field of view of the near-orthographic view [deg]: a camera far away with a narrow
+view, so parallel lines stay parallel to within a few per cent (viser has no
+orthographic camera)."""
+
+
+def camera_preset(robot: Robot, preset: str, ortho: bool = False) -> dict[str, Any]:
+    """Camera (position (3,) [m], look_at (3,) [m], up (3,), fov [rad], far [m]) that
+    shows the whole frame box from ``preset`` (:data:`CAMERA_PRESETS`); ``ortho``: the
+    near-orthographic narrow view from far away."""
+    lo, hi = frame_box(robot)
+    centre = 0.5 * (lo + hi)
+    radius = 0.5 * float(np.linalg.norm(hi - lo))
+    view = {
+        "top": (np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])),
+        "front": (np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])),
+        "side": (np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])),
+    }
+    if preset not in view:
+        from cdpr_ws.errors import UnknownNameError
+
+        raise UnknownNameError("camera preset", preset, list(view))
+    direction, up = view[preset]
+    fov_deg = ORTHO_FOV if ortho else PERSPECTIVE_FOV
+    fov = np.deg2rad(fov_deg)
+    distance = 1.15 * radius / np.tan(0.5 * fov)
+    return {
+        "position": centre + distance * direction,
+        "look_at": centre,
+        "up": up,
+        "fov": float(fov),
+        "far": float(distance + 4.0 * radius),
+    }
 
 
 @dataclass

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import viser
@@ -25,11 +26,18 @@ from .panels.files import FilesPanel
 from .panels.pose import ES_BOUNDS, F_ADM_BOUNDS, PosePanel, check_pose, default_pose
 from .panels.release import ReleasePanel
 from .panels.workspace import WorkspacePanel
-from .scene import CableScene, add_frame
-from .util import read_number
+from .scene import CAMERA_PRESETS, CableScene, add_axes, add_frame, camera_preset, pose_transform
+from .util import MessageBox, guard, read_number, watch
 from .workspace_store import WorkspaceStore
 
-__all__ = ["ViewerContext", "ViewerSession"]
+__all__ = ["READOUT_HINT", "ViewerContext", "ViewerSession"]
+
+READOUT_HINT = (
+    '<div class="cdpr-readout" style="font-size:0.8em;padding:2px 8px">Click a point of a '
+    "layer in the scene for its coordinates and values.</div>"
+)
+
+ORTHO_HINT = "2°"
 
 
 @dataclass
@@ -42,6 +50,11 @@ class ViewerContext:
         initial_pose: the pose new sessions open at (6,) [m, rad]; None for the default.
         sessions: the sessions of connected browser tabs.
         hide_scene: test only: every session's scene root is hidden (nothing drawn).
+        search_root: the folder the Files panel looks for saved workspaces and robot
+            files in (default: the current folder).
+        break_layers: test only: names of what the sessions deliberately fail to draw
+            ("meshes", "comparison", "retreat"), so that the browser test can prove it
+            notices each.
     """
 
     robot: Robot
@@ -49,14 +62,22 @@ class ViewerContext:
     initial_pose: np.ndarray | None = None
     sessions: list = field(default_factory=list)
     hide_scene: bool = False
+    search_root: Path = field(default_factory=Path.cwd)
+    break_layers: tuple[str, ...] = ()
 
     def switch_robot(self, robot: Robot, source: str, by: str) -> None:
         """Show ``robot`` in every tab: the workspace is dropped (it belongs to the old
-        robot) and every session is rebuilt, with a note naming who loaded it."""
+        robot) and every session is rebuilt, with a note naming who loaded it and what
+        was reset."""
         self.store.reset(robot)
         self.robot = robot
         self.initial_pose = None
-        note = f"{by} loaded robot {robot.name!r} from {source} for every tab"
+        note = (
+            f"{by} loaded robot {robot.name!r} from {source} for every tab. Reset: the "
+            "workspace (it belonged to the old robot), layers, slice, comparison, release "
+            "plan and retreat path, typed values; the pose is kept when it lies in the new "
+            "frame."
+        )
         for session in list(self.sessions):
             session.rebuild(note)
 
@@ -110,55 +131,203 @@ class ViewerSession:
         self._build(None if pose is None else np.asarray(pose, dtype=float))
 
     def _build(self, pose: np.ndarray | None) -> None:
-        """Build the tabs and the scene nodes for ``context.robot`` at ``pose`` (None: the
-        robot's default pose)."""
+        """Build the tabs' contents and the scene nodes for ``context.robot`` at ``pose``
+        (None: the robot's default pose). The header, the notice line and the tab group
+        are made once and kept across robot loads, so the tab shown stays shown."""
         context = self.context
         self.robot = context.robot
         pose = default_pose(self.robot) if pose is None else pose
         self.tension = None
         self.shown = "pose"
         self.path_nodes: list = []
+        self._gizmo_quiet = False
         scene, gui = self.scene, self.gui
         with self.lock:  # store events wait until the session is whole
+            gui.set_panel_label(f"cdpr-ws: {self.robot.name}")
+            if not hasattr(self, "tabs"):
+                self.header = gui.add_markdown("")
+                self.notice = MessageBox(gui)
+                self.tabs = gui.add_tab_group()
+                self.tab = {
+                    name: self.tabs.add_tab(name) for name in ("Pose", "Workspace", "Release")
+                }
+            self.header.content = f"**Robot {self.robot.name}**: {self.robot.m} cables"
             self.root = scene.add_frame(
                 self.root_name, show_axes=False, visible=not context.hide_scene
             )
             self.frame_nodes = add_frame(scene, self.robot, prefix=f"{self.root_name}/frame")
+            self.axes_nodes = add_axes(scene, self.robot, prefix=f"{self.root_name}/axes")
             self.cables = CableScene(scene, self.robot, prefix=f"{self.root_name}/robot")
-            self.tabs = gui.add_tab_group()
-            with self.tabs.add_tab("Pose"):
+            position, wxyz = pose_transform(pose)
+            self.gizmo = scene.add_transform_controls(
+                f"{self.root_name}/gizmo",
+                scale=0.6,
+                position=position,
+                wxyz=wxyz,
+                visible=False,
+                depth_test=False,
+            )
+            with self.tab["Pose"]:
                 self.pose_panel = PosePanel(self, gui, pose)
-            with self.tabs.add_tab("Workspace"):
+                self._build_view_folder(gui)
+            with self.tab["Workspace"]:
                 self.workspace_panel = WorkspacePanel(self, gui, scene)
                 self.files_panel = FilesPanel(self, gui, scene)
-            with self.tabs.add_tab("Release"):
+                self.readout = gui.add_html(READOUT_HINT)
+            with self.tab["Release"]:
                 self.release_panel = ReleasePanel(self, gui)
+            self.gizmo.on_update(self._on_gizmo)
+            self._click = scene.on_click()(self._on_click)
+            self.workspace_panel.refresh_layers()
             self.pose_changed()
 
+    def _build_view_folder(self, gui: viser.GuiApi) -> None:
+        """The *View* folder: camera presets, the near-orthographic view, the axes and
+        dragging the platform."""
+        msg = self.pose_panel.message
+        with gui.add_folder("View", expand_by_default=False):
+            self.drag = gui.add_checkbox(
+                "drag the platform",
+                False,
+                hint="a gizmo on the platform: drag its arrows, planes or rings to move it",
+            )
+            self.ortho = gui.add_checkbox(
+                "orthographic",
+                False,
+                hint=f"a narrow view ({ORTHO_HINT}) from far away: parallel lines stay parallel",
+            )
+            self.show_axes = gui.add_checkbox("axes [m]", True)
+            self.camera_buttons = gui.add_button_group(
+                "camera", [*CAMERA_PRESETS, "along slice axis"]
+            )
+        watch(self.drag, msg, "drag the platform", self._on_drag)
+        watch(self.show_axes, msg, "axes", self._on_axes)
+        watch(self.ortho, msg, "orthographic", lambda: self.set_camera(self.camera_view))
+        self.camera_view = "front"
+        self.camera_buttons.on_click(
+            lambda e: guard(msg, "camera not moved", lambda: self.set_camera(e.target.value))
+        )
+
+    def set_camera(self, preset: str) -> dict:
+        """Move this tab's camera to ``preset`` (:data:`~cdpr_ws_viz.scene.CAMERA_PRESETS`
+        or "along slice axis"), near-orthographic when *orthographic* is ticked; returns
+        the camera set (raises InputError for "along slice axis" without a slice)."""
+        from cdpr_ws.errors import InputError
+
+        if preset == "along slice axis":
+            axis = self.workspace_panel.slice_axis.value
+            if axis == "off":
+                raise InputError("along slice axis: choose a slice axis in the Workspace tab first")
+            preset = {"x": "side", "y": "front", "z": "top"}[axis]
+        cam = camera_preset(self.robot, preset, bool(self.ortho.value))
+        self.camera_view = preset
+        if self.client is not None:
+            c = self.client.camera
+            with self.client.atomic():
+                c.far = cam["far"]
+                c.fov = cam["fov"]
+                c.up_direction = tuple(cam["up"])
+                c.position = tuple(float(v) for v in cam["position"])
+                c.look_at = tuple(float(v) for v in cam["look_at"])
+        return cam
+
+    def _on_axes(self) -> None:
+        for node in self.axes_nodes:
+            node.visible = bool(self.show_axes.value)
+
+    def _on_drag(self) -> None:
+        with self.lock:
+            self.gizmo.visible = bool(self.drag.value)
+            self._place_gizmo(self.pose_panel.pose())
+
+    def _place_gizmo(self, pose: np.ndarray) -> None:
+        self._gizmo_quiet = True
+        try:
+            position, wxyz = pose_transform(pose)
+            self.gizmo.position = position
+            self.gizmo.wxyz = wxyz
+        finally:
+            self._gizmo_quiet = False
+
+    def _on_gizmo(self, _event: object) -> None:
+        guard(self.pose_panel.message, "platform not moved", self._gizmo_moved)
+
+    def _gizmo_moved(self) -> None:
+        """The gizmo was dragged: its pose becomes the sliders' pose when it lies in the
+        frame box and within the angle limits; else the gizmo goes back and says why."""
+        import viser.transforms as vtf
+
+        if self._gizmo_quiet or self.closed:
+            return
+        rpy = vtf.SO3(np.asarray(self.gizmo.wxyz, dtype=float)).as_rpy_radians()
+        pose = np.array(
+            [*np.asarray(self.gizmo.position, dtype=float), rpy.roll, rpy.pitch, rpy.yaw]
+        )
+        why = check_pose(self.robot, pose)
+        if why is not None:
+            self._place_gizmo(self.pose_panel.pose())
+            self.pose_panel.message.show(f"{why}; the platform was not moved")
+            return
+        self.pose_panel.message.clear()
+        self.pose_panel.set_pose(pose)
+
+    def _on_click(self, event: object) -> None:
+        guard(
+            self.workspace_panel.message,
+            "no readout",
+            lambda: self.show_readout(
+                np.asarray(event.ray_origin, dtype=float),
+                np.asarray(event.ray_direction, dtype=float),
+            ),
+        )
+
+    def show_readout(self, origin: np.ndarray, direction: np.ndarray) -> str:
+        """The readout of the drawn point nearest to the click's ray (origin (3,) [m],
+        direction (3,)): its coordinates and every layer's value there; shown under the
+        Workspace tab's folders and returned (plain text)."""
+        import html
+
+        text = self.workspace_panel.readout_at(origin, direction)
+        self.readout.content = (
+            '<div class="cdpr-readout" style="font-size:0.8em;padding:2px 8px;'
+            f'white-space:pre-wrap">{html.escape(text)}</div>'
+        )
+        return text
+
     def rebuild(self, note: str = "") -> None:
-        """Rebuild the tabs and nodes for the context's (new) robot, keeping the pose
-        when it is inside the new frame; ``note`` is shown in the Files folder."""
+        """Rebuild the tabs' contents and the nodes for the context's (new) robot,
+        keeping the pose when it is inside the new frame and the tab shown; ``note`` is
+        shown above the tabs (always visible)."""
         with self.lock:
             if self.closed:
                 return
             pose = self.pose_panel.pose()
             self.release_panel.stop()
             self.workspace_panel.close()
-            self._teardown()
+            self._teardown(keep_tabs=True)
             if check_pose(self.context.robot, pose) is not None:
                 pose = None
             self._build(pose)
             if note:
-                self.files_panel.message.show(note, "info")
+                self.notice.show(note, "info")
 
-    def _teardown(self) -> None:
+    def _teardown(self, keep_tabs: bool = False) -> None:
         self.show_path(None)
         self.files_panel.remove_nodes()
         self.workspace_panel.remove_nodes()
-        for node in self.robot_nodes():
+        self.scene.remove_click_callback(self._click)
+        for node in [*self.robot_nodes(), *self.axes_nodes, self.gizmo]:
             node.remove()
         self.root.remove()
-        self.tabs.remove()
+        if keep_tabs:
+            for tab in self.tab.values():
+                # viser has no "clear this tab": remove each child it holds
+                for child in tuple(tab._children.values()):
+                    child.remove()
+        else:
+            self.tabs.remove()
+            self.header.remove()
+            self.notice.handle.remove()
 
     # --------------------------------------------------------------- physics
     def default_f_adm(self) -> float:
@@ -188,6 +357,8 @@ class ViewerSession:
                 node.remove()
             self.path_nodes = []
             if points is None or self.closed or len(points) < 2:
+                return
+            if "retreat" in self.context.break_layers:  # test only: a missing path
                 return
             pts = np.asarray(points, dtype=np.float32)
             seg = np.stack([pts[:-1], pts[1:]], axis=1)
@@ -232,6 +403,7 @@ class ViewerSession:
             tau = res.tau[0]
             found = bool(res.found[0])
             self.cables.show(pose, tau, found)
+            self._place_gizmo(pose)
             adm = None
             if found:
                 try:

@@ -3,14 +3,32 @@
 from __future__ import annotations
 
 import html
+import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import viser
 
-from cdpr_ws.errors import InputError
+from cdpr_ws.errors import CdprError, InputError
 
-__all__ = ["MessageBox", "fmt", "html_table", "number_text", "read_number"]
+__all__ = [
+    "LOG",
+    "MessageBox",
+    "check_option",
+    "check_value",
+    "fmt",
+    "guard",
+    "html_table",
+    "number_text",
+    "read_number",
+    "read_numbers",
+    "watch",
+]
+
+LOG = logging.getLogger("cdpr_ws_viz")
+"""The viewer's log: every refused input (warning) and failed callback (error, with the
+traceback) is written here as well as shown in the tab."""
 
 CHROMIUM = "/usr/bin/chromium"
 """Debian's Chromium, used headless by the screenshot example and the browser test."""
@@ -70,6 +88,105 @@ def read_number(
         sp = f" {unit}" if unit else ""
         raise InputError(f"{field} = {raw}{sp} is outside {left}{lo:g}, {hi:g}]{sp}")
     return v
+
+
+def read_numbers(text: str, field: str, count: int, unit: str) -> list[float]:
+    """``count`` finite numbers typed in ``field`` (spaces or commas between them).
+
+    Raises:
+        InputError: another count, a non-number or a non-finite number (the message
+            names the field and the text typed).
+    """
+    parts = str(text).replace(",", " ").split()
+    if len(parts) != count:
+        raise InputError(f"{field}: type {count} numbers [{unit}], got {len(parts)} in {text!r}")
+    out = []
+    for p in parts:
+        try:
+            v = float(p)
+        except ValueError:
+            raise InputError(f"{field}: {p!r} is not a number") from None
+        if not math.isfinite(v):
+            raise InputError(f"{field}: {p!r} is not a finite number")
+        out.append(v)
+    return out
+
+
+def check_value(value: Any, field: str, lo: float, hi: float, unit: str) -> float:
+    """A slider's or number box's value as the server received it, checked: a finite
+    number in [lo, hi] [unit] (the browser's own clamping is not relied on).
+
+    Raises:
+        InputError: not a number, not finite, or outside [lo, hi].
+    """
+    sp = f" {unit}" if unit else ""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{field}: {value!r} is not a number") from None
+    if not math.isfinite(v):
+        raise InputError(f"{field}: {value!r} is not a finite number")
+    tol = 1e-9 * max(1.0, abs(lo), abs(hi))
+    if v < lo - tol or v > hi + tol:
+        raise InputError(f"{field} = {v:g}{sp} is outside [{lo:.4g}, {hi:.4g}]{sp}")
+    return v
+
+
+def check_option(value: Any, field: str, options: Sequence[str]) -> str:
+    """A dropdown's value, checked against its options (raises InputError)."""
+    if value not in tuple(options):
+        raise InputError(f"{field}: {value!r} is not one of {', '.join(map(str, options))}")
+    return str(value)
+
+
+def guard(message: MessageBox, what: str, fn: Callable[[], Any]) -> Any:
+    """Run ``fn()``; an exception becomes a red message in ``message`` and a log line
+    instead of a traceback in the server's log and a stale view. A ``CdprError`` is a
+    refused input (its message); anything else is a bug, logged with its traceback.
+    Returns ``fn()``'s value, or None when it raised."""
+    try:
+        return fn()
+    except CdprError as err:
+        LOG.warning("%s: %s", what, err)
+        message.show(f"{what}: {err}")
+    except Exception as err:
+        LOG.exception("%s failed", what)
+        message.show(f"{what} failed: {type(err).__name__}: {err} (written to the server log)")
+    return None
+
+
+def watch(
+    handle: Any,
+    message: MessageBox,
+    what: str,
+    apply: Callable[[], Any],
+    check: Callable[[Any], Any] | None = None,
+) -> None:
+    """Attach the callback of a GUI input: ``check(value)`` on the server (raises a
+    CdprError for a bad value; the input then goes back to its last good value and the
+    message says why), then ``apply()`` under :func:`guard`."""
+    state = {"good": handle.value, "quiet": False}
+
+    def on_update(_event: Any) -> None:
+        if state["quiet"]:
+            return
+        value = handle.value
+        if check is not None:
+            try:
+                check(value)
+            except CdprError as err:
+                LOG.warning("%s: refused %r: %s", what, value, err)
+                state["quiet"] = True
+                try:
+                    handle.value = state["good"]
+                finally:
+                    state["quiet"] = False
+                message.show(f"{err}; kept {state['good']!r}")
+                return
+        state["good"] = value
+        guard(message, what, apply)
+
+    handle.on_update(on_update)
 
 
 _LEVEL_COLOR = {"error": "#c92a2a", "warning": "#e67700", "info": "#1864ab"}

@@ -99,10 +99,20 @@ class WorkspaceStore:
         self.source = source
         self._emit("result")
 
-    def start(self, grid: Any, kinds: tuple[str, ...] | None = None, owner: str = "") -> bool:
+    def start(
+        self,
+        grid: Any,
+        kinds: tuple[str, ...] | None = None,
+        owner: str = "",
+        *,
+        loads: Any = None,
+        orientations: Any = None,
+    ) -> bool:
         """Start computing the workspace on ``grid`` (a ``cdpr_ws.workspace.Grid``) in a
         background thread; False when one is already running. ``owner`` is who started
-        it (a tab's label), shown with the result in every tab."""
+        it (a tab's label), shown with the result in every tab; ``loads`` (a
+        ``LoadSet``, None: the robot file's) and ``orientations`` (an
+        ``OrientationSet`` or None) go to ``compute_workspace``."""
         with self._lock:
             if self.running:
                 return False
@@ -112,7 +122,10 @@ class WorkspaceStore:
             self.error = ""
             self._cancel.clear()
         self._thread = threading.Thread(
-            target=self._compute, args=(grid, kinds), name="cdpr-ws-workspace", daemon=True
+            target=self._compute,
+            args=(grid, kinds, loads, orientations),
+            name="cdpr-ws-workspace",
+            daemon=True,
         )
         self._thread.start()
         self._emit("progress")
@@ -135,11 +148,18 @@ class WorkspaceStore:
         self.progress = min(max(float(fraction), 0.0), 1.0)
         self._emit("progress")
 
-    def _compute(self, grid: Any, kinds: tuple[str, ...] | None) -> None:
+    def _compute(self, grid: Any, kinds: Any, loads: Any, orientations: Any) -> None:
         from cdpr_ws.workspace import compute_workspace
 
         try:
-            result = compute_workspace(self.robot, grid, kinds, progress=self._on_progress)
+            result = compute_workspace(
+                self.robot,
+                grid,
+                kinds,
+                progress=self._on_progress,
+                loads=loads,
+                orientations=orientations,
+            )
         except Cancelled:
             self.error = "computation cancelled"
         except CdprError as err:
@@ -149,7 +169,7 @@ class WorkspaceStore:
         else:
             self.result = result
             by = f"by {self.owner}" if self.owner else "here"
-            self.source = f"computed {by}, step {grid.step:g} m"
+            self.source = f"computed {by}"  # the tab adds the grid (step, points)
             self.progress = 1.0
         finally:
             self.running = False

@@ -7,11 +7,21 @@ from typing import TYPE_CHECKING
 import numpy as np
 import viser
 
+from cdpr_ws.errors import CdprError
 from cdpr_ws.robot import Robot
 
 from ..colors import cable_states, legend_html, tension_colors
 from ..scene import frame_box
-from ..util import MessageBox, fmt, html_table, number_text
+from ..util import (
+    MessageBox,
+    check_value,
+    fmt,
+    guard,
+    html_table,
+    number_text,
+    read_numbers,
+    watch,
+)
 
 if TYPE_CHECKING:
     from ..session import ViewerSession
@@ -73,19 +83,10 @@ def check_pose(robot: Robot, pose: np.ndarray) -> str | None:
 def parse_pose(text: str) -> tuple[np.ndarray | None, str | None]:
     """Parse "x y z roll pitch yaw" [m, rad] (commas allowed): (pose, None) or
     (None, error message)."""
-    parts = text.replace(",", " ").split()
-    if len(parts) != 6:
-        return None, f"type 6 numbers: x y z roll pitch yaw [m, rad], got {len(parts)}"
-    values = []
-    for p in parts:
-        try:
-            v = float(p)
-        except ValueError:
-            return None, f"not a number: {p!r}"
-        if not np.isfinite(v):
-            return None, f"not a finite number: {p!r}"
-        values.append(v)
-    return np.array(values), None
+    try:
+        return np.array(read_numbers(text, "typed pose", 6, "x y z roll pitch yaw: m, rad")), None
+    except CdprError as err:
+        return None, str(err)
 
 
 def _swatch(rgb: np.ndarray) -> str:
@@ -114,6 +115,7 @@ class PosePanel:
         robot = session.robot
         self._quiet = False
         lo, hi = frame_box(robot)
+        limits = {}
         self.sliders: dict[str, viser.GuiSliderHandle] = {}
         for k, name in enumerate(AXES):
             if k < 3:  # the frame box
@@ -131,7 +133,7 @@ class PosePanel:
                 initial_value=value,
                 marks=((lim[0], f"{lim[0]:.2f}"), (lim[1], f"{lim[1]:.2f}")),
             )
-            s.on_update(self._on_slider)
+            limits[name] = (*lim, "m" if k < 3 else "rad")
             self.sliders[name] = s
         self.pose_text = gui.add_text(
             "typed pose",
@@ -139,8 +141,18 @@ class PosePanel:
             hint="x y z roll pitch yaw [m, rad]; press 'Set pose'",
         )
         self.set_pose_button = gui.add_button("Set pose")
-        self.set_pose_button.on_click(self._on_set_pose)
+        self.set_pose_button.on_click(
+            lambda e: guard(self.message, "pose not set", lambda: self._on_set_pose(e))
+        )
         self.message = MessageBox(gui)
+        for name, s in self.sliders.items():  # checked on the server, not by the browser
+            watch(
+                s,
+                self.message,
+                f"pose slider {name}",
+                lambda: self._on_slider(None),
+                lambda v, n=name: check_value(v, n, *limits[n]),
+            )
         self.status = gui.add_markdown("")
         gui.add_html(legend_html(robot.t_min, robot.t_max))
         self.table = gui.add_html("")
@@ -157,8 +169,8 @@ class PosePanel:
                 hint="cable stiffness product used by the threshold (paper §4.4), "
                 f"({ES_BOUNDS[0]:g}, {ES_BOUNDS[1]:g}] N",
             )
-        self.f_adm.on_update(self._on_slider)
-        self.es.on_update(self._on_slider)
+        for handle in (self.f_adm, self.es):  # read (and checked) by session.thresholds
+            watch(handle, self.message, "threshold input", lambda: self._on_slider(None))
         self.rows: list[list[str]] = []
 
     # ------------------------------------------------------------ state

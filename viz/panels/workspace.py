@@ -15,10 +15,22 @@ from cdpr_ws.palette import LAYER_COLORS, MIN_TENSION_CMAP
 from ..colors import (
     discrete_legend_html,
     gradient_legend_html,
+    layer_key_html,
     min_tension_colors,
     releasable_colors,
 )
-from ..util import MessageBox, fmt, html_table, number_text, read_number
+from ..util import (
+    MessageBox,
+    check_option,
+    check_value,
+    fmt,
+    guard,
+    html_table,
+    number_text,
+    read_number,
+    read_numbers,
+    watch,
+)
 
 if TYPE_CHECKING:
     from ..session import ViewerSession
@@ -42,6 +54,9 @@ and ``release_map`` colours the SFW points by the release map."""
 
 STANDARD_KINDS = ("sfw", "pinv", "release_safe")
 
+SLICE_PLANE_COLOR = (120, 120, 120)
+"""RGB of the drawn slice plane (grey, translucent)."""
+
 EXTRA_COLOR = (140, 86, 75)
 """RGB of a set the palette has no colour for (the ``other`` layer)."""
 
@@ -54,6 +69,11 @@ GEOMETRY_KINDS = ("capacity", "interference_free", "sfw_interference_free")
 """Kinds the "capacity and interference" box adds to a computation."""
 
 SLICE_AXES = ("off", "x", "y", "z")
+
+DOT_SHADINGS = ("shaded spheres", "flat discs")
+"""How a layer's dots are drawn: viser's "gradient" shading (a sphere-like dot, darker
+at its rim: nearer dots, drawn larger by the perspective, cover farther ones with a
+visible edge) or "flat" (the palette's exact colour)."""
 
 SLICE_MODES = ("cross-section", "hide beyond", "translucent beyond")
 """The slice tool: only the grid plane nearest the slider; the side up to the plane
@@ -154,6 +174,8 @@ class WorkspacePanel:
     def __init__(self, session: ViewerSession, gui: viser.GuiApi, scene: viser.SceneApi) -> None:
         self.session = session
         self.scene = scene
+        self.gui = gui
+        self._slice_plane: Any = None
         self.store = session.context.store
         robot = session.robot
         self.nodes: dict[tuple, Any] = {}
@@ -167,42 +189,65 @@ class WorkspacePanel:
         }
         for layer in LAYERS:
             cb = gui.add_checkbox(labels.get(layer, layer), False, disabled=True)
-            cb.on_update(lambda _e: self.refresh_layers())
             self.toggles[layer] = cb
         self.rsfw_cable = gui.add_dropdown(
             "cable k", [str(i + 1) for i in range(robot.m)], initial_value="1"
         )
-        self.rsfw_cable.on_update(lambda _e: self.refresh_layers())
         self.other_kind = gui.add_dropdown("other set", ["none"], initial_value="none")
-        self.other_kind.on_update(lambda _e: self.refresh_layers())
         self.map_mode = gui.add_dropdown(
             "release map of", list(MAP_MODES), initial_value=MAP_MODES[0]
         )
-        self.map_mode.on_update(lambda _e: self.refresh_layers())
         self.map_legend = gui.add_html("", visible=False)
+        self.key = gui.add_html("", visible=False)
         self.style = gui.add_dropdown("draw as", ["points", "mesh"], initial_value="points")
-        self.style.on_update(lambda _e: self.refresh_layers())
+        self.shading = gui.add_dropdown(
+            "dots",
+            list(DOT_SHADINGS),
+            initial_value=DOT_SHADINGS[0],
+            hint="shaded spheres give a depth cue; flat discs show the key's exact colour",
+        )
         self.opacity = gui.add_slider(
             "mesh opacity", min=0.05, max=1.0, step=0.05, initial_value=MESH_OPACITY
         )
-        self.opacity.on_update(lambda _e: self._set_opacity())
-        with gui.add_folder("Slice", expand_by_default=False):
+        with gui.add_folder("Slice", expand_by_default=False) as self.slice_folder:
             self.slice_axis = gui.add_dropdown("slice axis", list(SLICE_AXES), initial_value="off")
-            self.slice_at = gui.add_slider(
-                "slice at [m]", min=0.0, max=1.0, step=0.01, initial_value=0.5
-            )
+            self.slice_at = self._slice_slider(gui, 0.0, 1.0, 0.01, 0.5)
             self.slice_mode = gui.add_dropdown(
                 "slice shows", list(SLICE_MODES), initial_value=SLICE_MODES[0]
             )
-        self.slice_axis.on_update(lambda _e: self._on_axis())
-        self.slice_at.on_update(lambda _e: self.refresh_layers())
-        self.slice_mode.on_update(lambda _e: self.refresh_layers())
         self.table = gui.add_html("")
         with gui.add_folder("Compute"):
             self.step = gui.add_text(
                 "step [m]",
                 number_text(DEFAULT_STEP),
-                hint=f"grid spacing of the default box, {STEP_BOUNDS[0]:g} to {STEP_BOUNDS[1]:g} m",
+                hint=f"grid spacing, {STEP_BOUNDS[0]:g} to {STEP_BOUNDS[1]:g} m",
+            )
+            self.box = gui.add_text(
+                "box [m]",
+                "",
+                hint="x0 x1 y0 y1 z0 z1 (as --box); empty: the robot's default box",
+            )
+            self.orientation_box = gui.add_text(
+                "orientation box [rad]",
+                "",
+                hint="r0 r1 p0 p1 y0 y1 (as --orientation-box): feasible at every sampled "
+                "orientation; empty: level",
+            )
+            self.orientation_samples = gui.add_text(
+                "orientation samples",
+                "3",
+                hint="with an orientation box: samples per axis, corners included (>= 2)",
+            )
+            self.wrenches = gui.add_text(
+                "wrenches [N, N m]",
+                "",
+                hint="fx fy fz mx my mz, several separated by ';' (as --wrench); empty: "
+                "the robot file's [loads]",
+            )
+            self.payload = gui.add_text(
+                "payload [kg]",
+                "",
+                hint="MIN MAX (as --payload); empty: the robot file's [loads]",
             )
             self.geometry = gui.add_checkbox(
                 "capacity and interference",
@@ -211,9 +256,12 @@ class WorkspacePanel:
                 "(about twice the time)",
             )
             self.compute_button = gui.add_button("Compute workspace")
-            self.compute_button.on_click(lambda _e: self.compute())
             self.progress = gui.add_progress_bar(0.0, animated=False)
         self.message = MessageBox(gui)
+        self._watch_inputs()
+        self.compute_button.on_click(
+            lambda _e: guard(self.message, "workspace not computed", self.compute)
+        )
         self._had_result = False
         self.store.subscribe(self._on_store)
         if self.store.result is not None:
@@ -221,30 +269,130 @@ class WorkspacePanel:
         elif self.store.running:
             self._on_store("progress")
 
-    # ------------------------------------------------------------ actions
-    def compute(self) -> bool:
-        """Start the computation at the step field's value; False (and a message) when the
-        step is bad or one is already running."""
+    # ------------------------------------------------------------ inputs
+    @staticmethod
+    def _slice_slider(
+        gui: viser.GuiApi, lo: float, hi: float, step: float, value: float, order=None
+    ) -> Any:
+        """The *slice at* slider over [lo, hi] [m], its end labels rounded to the mm."""
+        return gui.add_slider(
+            "slice at [m]",
+            min=lo,
+            max=hi,
+            step=step,
+            initial_value=value,
+            marks=((lo, f"{lo:.3f}"), (hi, f"{hi:.3f}")),
+            order=order,
+        )
+
+    def _watch_inputs(self) -> None:
+        """Every input of the tab checked on the server, its callback guarded."""
+        msg, refresh = self.message, self.refresh_layers
+        for layer, cb in self.toggles.items():
+            watch(cb, msg, f"layer {layer}", refresh)
+        for handle, field, options, apply in (
+            (self.rsfw_cable, "cable k", self.rsfw_cable.options, refresh),
+            (self.map_mode, "release map of", MAP_MODES, refresh),
+            (self.style, "draw as", ("points", "mesh"), refresh),
+            (self.shading, "dots", DOT_SHADINGS, self._restyle),
+            (self.slice_axis, "slice axis", SLICE_AXES, self._on_axis),
+            (self.slice_mode, "slice shows", SLICE_MODES, refresh),
+        ):
+            watch(handle, msg, field, apply, lambda v, f=field, o=options: check_option(v, f, o))
+        watch(
+            self.other_kind,
+            msg,
+            "other set",
+            refresh,
+            lambda v: check_option(v, "other set", self.other_kind.options),
+        )
+        watch(
+            self.opacity,
+            msg,
+            "mesh opacity",
+            self._set_opacity,
+            lambda v: check_value(v, "mesh opacity", 0.05, 1.0, ""),
+        )
+        self._watch_slice()
+
+    def _watch_slice(self) -> None:
+        watch(
+            self.slice_at,
+            self.message,
+            "slice at",
+            self.refresh_layers,
+            lambda v: check_value(v, "slice at", self.slice_at.min, self.slice_at.max, "m"),
+        )
+
+    def compute_request(self) -> tuple[Any, Any, Any]:
+        """(grid, loads, orientations) of the Compute folder's fields, checked (raises
+        InputError naming the field and the value typed)."""
+        from cdpr_ws.sets import LoadSet, OrientationSet
         from cdpr_ws.workspace import Grid
 
+        robot = self.session.robot
+        step = read_number(self.step.value, "step", *STEP_BOUNDS, "m")
+        if self.box.value.strip():
+            box = read_numbers(self.box.value, "box", 6, "m")
+        else:
+            g = Grid.default(robot, step=STEP_BOUNDS[1])  # the default box, at any step
+            box = [float(v) for pair in zip(g.box_min, g.box_max, strict=True) for v in pair]
+        lo, hi = np.array(box[0::2]), np.array(box[1::2])
+        if np.any(hi < lo):
+            raise InputError(f"box: {self.box.value.strip()!r} has a max below its min")
+        shape = np.floor((hi - lo) / step + 1e-9).astype(int) + 1
+        where = "box" if self.box.value.strip() else "default box"
+        if min(shape) < MIN_AXIS_POINTS:
+            raise InputError(
+                f"step = {self.step.value.strip()} m gives a {tuple(int(v) for v in shape)} grid "
+                f"on the {where}; at least {MIN_AXIS_POINTS} points along each axis are "
+                "needed: choose a smaller step or a larger box"
+            )
+        n = int(np.prod(shape))
+        if n > MAX_POINTS:
+            raise InputError(
+                f"step = {self.step.value.strip()} m gives {n} grid points on the {where} (at "
+                f"most {MAX_POINTS} here): choose a larger step or a smaller box"
+            )
+        grid = Grid.from_box(box, step)
+        orientations = None
+        if self.orientation_box.value.strip():
+            obox = read_numbers(self.orientation_box.value, "orientation box", 6, "rad")
+            samples = read_number(self.orientation_samples.value, "orientation samples", 2, 9, "")
+            if not samples.is_integer():
+                raise InputError(f"orientation samples: {samples:g} is not a whole number")
+            orientations = OrientationSet(obox, int(samples))
+        loads = robot.loads
+        wtext, ptext = self.wrenches.value.strip(), self.payload.value.strip()
+        if wtext or ptext:
+            wrenches = list(loads.wrenches) if loads is not None else []
+            if wtext:
+                wrenches = [
+                    read_numbers(w, "wrenches", 6, "N, N m") for w in wtext.split(";") if w.strip()
+                ]
+            payload = loads.payload if loads is not None else None
+            if ptext:
+                payload = read_numbers(ptext, "payload", 2, "kg")
+                if not 0.0 <= payload[0] <= payload[1]:
+                    raise InputError(f"payload: expected 0 <= MIN <= MAX [kg], got {ptext!r}")
+            point = loads.payload_point if loads is not None else np.zeros(3)
+            loads = LoadSet(wrenches=wrenches, payload=payload, payload_point=point)
+        return grid, loads, orientations
+
+    # ------------------------------------------------------------ actions
+    def compute(self) -> bool:
+        """Start the computation with the Compute folder's values; False (and a message)
+        when a value is bad or one is already running."""
         try:
-            step = read_number(self.step.value, "step", *STEP_BOUNDS, "m")
-            grid = Grid.default(self.session.robot, step=step)
-            if min(grid.shape) < MIN_AXIS_POINTS:
-                raise InputError(
-                    f"step = {self.step.value.strip()} m gives a {grid.shape} grid; at least "
-                    f"{MIN_AXIS_POINTS} points along each axis are needed: choose a smaller step"
-                )
-            if grid.n_points > MAX_POINTS:
-                raise InputError(
-                    f"step = {self.step.value.strip()} m gives {grid.n_points} grid points (at "
-                    f"most {MAX_POINTS} here): choose a larger step"
-                )
+            grid, loads, orientations = self.compute_request()
         except CdprError as err:
             self.message.show(f"workspace not computed: {err}")
             return False
         kinds = ("all", *GEOMETRY_KINDS) if self.geometry.value else None
-        if not self.store.start(grid, kinds, owner=self.session.label):
+        started = self.store.start(
+            grid, kinds, owner=self.session.label, loads=loads, orientations=orientations
+        )
+        if not started:
             self.message.show("a computation is already running", "warning")
             return False
         self.message.clear()
@@ -256,6 +404,9 @@ class WorkspacePanel:
 
     # ------------------------------------------------------------ store events
     def _on_store(self, event: str) -> None:
+        guard(self.message, "workspace event", lambda: self._store_event(event))
+
+    def _store_event(self, event: str) -> None:
         with self.session.lock:
             if self.session.closed:
                 return
@@ -282,6 +433,9 @@ class WorkspacePanel:
                 self.other_kind.options = extra or ["none"]
                 self.other_kind.value = (extra or ["none"])[0]
                 self._on_axis()
+                files = getattr(self.session, "files_panel", None)
+                if files is not None:
+                    files.workspace_changed()
 
     def _describe(self) -> None:
         res = self.store.result
@@ -295,11 +449,16 @@ class WorkspacePanel:
         )
         rows = []
         for kind in res.kinds:
-            frac = res.fraction(kind) if "sfw" in res.masks else float("nan")
-            rows.append([kind, str(res.count(kind)), fmt(res.volume(kind), 3), fmt(frac, 3)])
+            rows.append(
+                [kind, str(res.count(kind)), fmt(res.volume(kind), 3), _fraction(res, kind)]
+            )
         self.rows = rows
         self.table.content = html_table(
             ["set", "points", "volume [m³]", "fraction of SFW"], rows, css_class="cdpr-ws-table"
+        ) + (
+            '<div style="font-size:0.75em;padding:0 8px">fraction of SFW: of the sets inside '
+            "the SFW; – for a set that is not (an interference-free set also holds "
+            "points outside the SFW)</div>"
         )
 
     # ------------------------------------------------------------ layers
@@ -354,63 +513,168 @@ class WorkspacePanel:
             g = res.grid
             lo = float(g.box_min[a])
             hi = lo + g.step * (g.shape[a] - 1)
-            self.slice_at.min, self.slice_at.max = lo, hi
-            self.slice_at.step = float(g.step)
-            if not lo <= float(self.slice_at.value) <= hi:
-                self.slice_at.value = lo + g.step * (g.shape[a] // 2)  # refreshes
-                return
+            if (self.slice_at.min, self.slice_at.max, self.slice_at.step) != (lo, hi, g.step):
+                value = float(self.slice_at.value)
+                if not lo <= value <= hi:
+                    value = lo + g.step * (g.shape[a] // 2)
+                order = self.slice_at.order
+                self.slice_at.remove()
+                with self.slice_folder:
+                    self.slice_at = self._slice_slider(
+                        self.gui, lo, hi, float(g.step), value, order=order
+                    )
+                self._watch_slice()
         self.refresh_layers()
 
     def _set_opacity(self) -> None:
         with self.session.lock:
             for key, node in self.nodes.items():
-                if key[2] == "mesh" and key[-1] != "far":
+                if key[2] == "mesh" and key[-1] != "far" and node is not None:
                     node.opacity = float(self.opacity.value)
+
+    def _restyle(self) -> None:
+        """Redraw every layer (the dot shading changed)."""
+        with self.session.lock:
+            self.remove_nodes()
+            self.refresh_layers()
 
     def refresh_layers(self) -> None:
         """Show the checked layers (building their nodes on first use), hide the rest.
 
         Nodes of another slice position are removed, not kept, so dragging the slice
-        slider does not pile up nodes. A checked layer with nothing to draw says so.
+        slider does not pile up nodes. A checked layer with nothing to draw says so. When
+        drawing fails, every layer node is removed (no stale layer stays on screen under
+        a new label) and the error propagates to the caller's guard.
         """
         with self.session.lock:
-            res = self.store.result
-            if res is None or self.session.closed:
-                return
-            wanted = set()
-            empty = []
-            for layer, cb in self.toggles.items():
-                available = self._available(res, layer)
-                cb.disabled = not available
-                if not (cb.value and available):
-                    continue
-                key = self._key(layer)
-                if key not in self.nodes:
-                    built = self._build(res, layer, key)
-                    self.nodes.update(built)
-                wanted.update(k for k in self.nodes if k[: len(key)] == key)
-                if self.nodes[key] is None:
-                    empty.append(key[1] if layer != "release_map" else "the release map")
-            self.map_legend.visible = self.toggles["release_map"].value
-            if self.map_legend.visible:
-                self.map_legend.content = self._legend(res)
-            current = self._slice_key()
-            for key in list(self.nodes):
-                node = self.nodes[key]
-                sliced = key[3:6] if key[-1] != "far" else key[3:-1]
-                if tuple(sliced) != current:
-                    if node is not None:
-                        node.remove()
-                    del self.nodes[key]
-                elif node is not None:
-                    node.visible = key in wanted
-            if empty:
-                where = " in this slice" if current else ""
-                self.message.show(
-                    f"nothing to draw{where}: {', '.join(empty)} has 0 points", "warning"
+            try:
+                self._refresh()
+            except Exception:
+                self.remove_nodes()
+                self.key.visible = False
+                self.map_legend.visible = False
+                raise
+            finally:
+                files = getattr(self.session, "files_panel", None)  # None while building
+                if files is not None:
+                    files.redraw()
+
+    def _refresh(self) -> None:
+        res = self.store.result
+        if self.session.closed:
+            return
+        if res is None:
+            self._show_key()  # the comparison's part of the key
+            return
+        wanted = set()
+        empty = []
+        missing = []
+        for layer, cb in self.toggles.items():
+            available = self._available(res, layer)
+            cb.disabled = not available and not cb.value
+            if cb.value and not available:
+                missing.append(self._missing(res, layer))
+            if not (cb.value and available):
+                continue
+            key = self._key(layer)
+            if key not in self.nodes:
+                built = self._build(res, layer, key)
+                self.nodes.update(built)
+            wanted.update(k for k in self.nodes if k[: len(key)] == key)
+            if self.nodes[key] is None:
+                empty.append(key[1] if layer != "release_map" else "the release map")
+        show_map = self.toggles["release_map"].value and self._available(res, "release_map")
+        self.map_legend.visible = show_map
+        if show_map:
+            self.map_legend.content = self._legend(res)
+        current = self._slice_key()
+        for key in list(self.nodes):
+            node = self.nodes[key]
+            sliced = key[3:6] if key[-1] != "far" else key[3:-1]
+            if tuple(sliced) != current:
+                if node is not None:
+                    node.remove()
+                del self.nodes[key]
+            elif node is not None:
+                node.visible = key in wanted
+        self._draw_slice_plane(res)
+        self._show_key()
+        if missing:
+            self.message.show("; ".join(missing))
+        elif empty:
+            where = " in this slice" if current else ""
+            self.message.show(f"nothing to draw{where}: {', '.join(empty)} has 0 points", "warning")
+        elif self.message.text.startswith(("nothing", "not drawn")):
+            self.message.clear()
+
+    def _missing(self, res: Any, layer: str) -> str:
+        """Why a ticked ``layer`` cannot be drawn from ``res``."""
+        if layer == "release_map":
+            mode = self.map_mode.value
+            if "sfw" not in res.masks:
+                need = "the sfw set"
+            elif mode == MAP_MODES[2]:
+                need = (
+                    "the capacity kind: tick 'capacity and interference' in Compute and "
+                    "compute again, or load a workspace saved with --kinds ... capacity"
                 )
-            elif self.message.level == "warning" and self.message.text.startswith("nothing"):
-                self.message.clear()
+            else:
+                need = "every rsfw_k (compute with the default kinds)"
+            return f"not drawn: the release map of {mode} needs {need}"
+        return f"not drawn: this workspace has no set {self._kind(layer)!r}"
+
+    def slice_plane(self) -> Any:
+        """The drawn slice plane (a translucent grey rectangle), or None."""
+        return self._slice_plane
+
+    def _draw_slice_plane(self, res: Any) -> None:
+        if self._slice_plane is not None:
+            self._slice_plane.remove()
+            self._slice_plane = None
+        axis = self.slice_axis.value
+        if axis == "off":
+            return
+        a = "xyz".index(axis)
+        g = res.grid
+        lo = np.asarray(g.box_min, dtype=float)
+        hi = lo + g.step * (np.array(g.shape) - 1)
+        i0 = int(
+            np.clip(np.round((float(self.slice_at.value) - lo[a]) / g.step), 0, g.shape[a] - 1)
+        )
+        at = lo[a] + g.step * i0
+        u, v = [k for k in range(3) if k != a]
+        corners = np.zeros((4, 3))
+        for n, (cu, cv) in enumerate(
+            ((lo[u], lo[v]), (hi[u], lo[v]), (hi[u], hi[v]), (lo[u], hi[v]))
+        ):
+            corners[n, a], corners[n, u], corners[n, v] = at, cu, cv
+        self._slice_plane = self.scene.add_mesh_simple(
+            f"{self.session.root_name}/workspace/slice_plane",
+            vertices=corners.astype(np.float32),
+            faces=np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32),
+            color=SLICE_PLANE_COLOR,
+            opacity=0.18,
+            side="double",
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+
+    def _show_key(self) -> None:
+        """The colour key of the drawn point and mesh layers (the release map has its own
+        legend, the comparison its own in the same key)."""
+        rows = []
+        res = self.store.result
+        for layer, cb in self.toggles.items():
+            if layer == "release_map" or not cb.value or res is None:
+                continue
+            if not self._available(res, layer):
+                continue
+            rows.append((self._kind(layer), self._color(layer)))
+        files = getattr(self.session, "files_panel", None)
+        comp = files.key_rows() if files is not None else []
+        self.key.visible = bool(rows or comp)
+        if self.key.visible:
+            self.key.content = layer_key_html(rows, comp)
 
     def _legend(self, res: Any) -> str:
         if self.map_mode.value == MAP_MODES[0]:
@@ -490,6 +754,56 @@ class WorkspacePanel:
             out[key] = self._points(name, pts, self._color(layer), layer, res.grid)
         return out
 
+    def readout_at(self, origin: np.ndarray, direction: np.ndarray) -> str:
+        """The readout of the grid point of a drawn layer nearest to the ray ``origin``
+        (3,) [m] + t ``direction`` (3,): within 0.75 step of the ray, the nearest to the
+        camera. Its coordinates, the sets that hold it and the values the result has
+        there: releasable count, min_tension_k of the *cable k*, the SFW's margin, the
+        capacity margin; the comparison's part when one is drawn."""
+        res = self.store.result
+        if res is None:
+            return "no workspace is shown"
+        g = res.grid
+        drawn = np.zeros(g.shape, dtype=bool)
+        for layer, cb in self.toggles.items():
+            if cb.value and self._available(res, layer):
+                mask = res.mask("sfw") if layer == "release_map" else res.mask(self._kind(layer))
+                drawn |= self._selection(res, mask, "points")[0]
+        if not drawn.any():
+            return "no layer is drawn: tick one to read its values"
+        idx = np.argwhere(drawn)
+        pts = g.box_min + g.step * idx
+        d = np.asarray(direction, dtype=float)
+        d = d / np.linalg.norm(d)
+        rel = pts - np.asarray(origin, dtype=float)
+        t = rel @ d
+        miss = np.linalg.norm(rel - t[:, None] * d, axis=1)
+        near = (miss <= 0.75 * g.step) & (t > 0)
+        if not near.any():
+            return "no drawn point under the click"
+        i = int(np.flatnonzero(near)[np.argmin(t[near])])
+        ijk = tuple(int(v) for v in idx[i])
+        p = pts[i]
+        lines = [f"point x = {p[0]:.3f} m, y = {p[1]:.3f} m, z = {p[2]:.3f} m"]
+        held = [k for k in res.kinds if res.masks[k][ijk]]
+        lines.append("in: " + (", ".join(held) if held else "no set"))
+        if res.releasable is not None:
+            lines.append(f"releasable cables: {int(res.releasable[ijk])} of {res.m}")
+        if res.min_tension is not None:
+            k = int(self.rsfw_cable.value)
+            v = float(res.min_tension[k - 1][ijk])
+            lines.append(
+                f"min_tension_{k}: {fmt(v)} N" if np.isfinite(v) else f"min_tension_{k}: undefined"
+            )
+        for kind, label in (("sfw", "SFW margin"), ("capacity", "capacity margin")):
+            if kind in res.margins:
+                lines.append(f"{label}: {fmt(float(res.margins[kind][ijk]))} N")
+        files = getattr(self.session, "files_panel", None)
+        part = files.part_at(p) if files is not None else None
+        if part is not None:
+            lines.append(f"comparison: {part}")
+        return "\n".join(lines)
+
     @staticmethod
     def _color(layer: str) -> tuple[int, int, int]:
         return LAYER_COLORS.get(layer, EXTRA_COLOR)
@@ -504,11 +818,13 @@ class WorkspacePanel:
             colors=colors,
             point_size=POINT_SIZE[layer] * float(grid.step),
             point_shape="circle",
-            point_shading="flat",
+            point_shading="flat" if self.shading.value == DOT_SHADINGS[1] else "gradient",
             precision="float32",
         )
 
     def _mesh(self, name: str, mesh: Any, color: tuple[int, int, int], opacity: float) -> Any:
+        if "meshes" in self.session.context.break_layers:  # test only: invisible meshes
+            opacity = 0.0
         return self.scene.add_mesh_simple(
             name,
             vertices=np.asarray(mesh.vertices, dtype=np.float32),
@@ -526,6 +842,20 @@ class WorkspacePanel:
             if node is not None:
                 node.remove()
         self.nodes.clear()
+        if self._slice_plane is not None:
+            self._slice_plane.remove()
+            self._slice_plane = None
+
+
+def _fraction(res: Any, kind: str) -> str:
+    """The table's "fraction of SFW" of ``kind``: its share of the SFW's points when it
+    lies inside the SFW, else an en dash (a ratio above 1 would read as a fraction)."""
+    if "sfw" not in res.masks:
+        return "–"
+    mask, sfw = res.mask(kind), res.mask("sfw")
+    if np.any(mask & ~sfw):
+        return "–"
+    return fmt(res.fraction(kind), 3)
 
 
 def _standard(kind: str) -> bool:
