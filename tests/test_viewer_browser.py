@@ -9,8 +9,15 @@ every request to a host other than 127.0.0.1 aborted) serves three tests:
   have the palette's colour; the Workspace tab's release-map checkbox and the Release
   tab's Plan button, clicked in the page, draw the release map and the polygon plot;
   the exported view is a rendered PNG; a second tab has its own pose;
-* the same checks on a viewer started with the test-only ``hide_scene`` switch must
-  fail: this proves they see the scene.
+* inputs typed in the page's number boxes and text fields (out of range, NaN, text)
+  are refused on the server with a red message, and a dropdown choice the result
+  cannot serve says so;
+* meshes, the comparison layer and the retreat path each change the canvas (rendered
+  with and without their nodes); the exported PNG has a light background and the
+  frame's dark pixels;
+* the same checks on a viewer started with the test-only ``break_layers`` switch
+  (meshes at opacity 0, comparison dots of size 0, no retreat path) and then with its
+  scene root hidden must fail: this proves they see each layer and the scene.
 
 Screenshots go to ``test-artifacts/`` (git-ignored). Every process started is stopped.
 ``cdpr-ws view`` itself (a subprocess, stopped by SIGINT) is tested without a browser in
@@ -57,6 +64,7 @@ def _dismiss_notifications(page) -> None:
 
 def _open(ctx, url: str):
     page = ctx.new_page()
+    page.set_default_timeout(120000)  # software WebGL on a loaded 2-core machine is slow
     page.goto(url, wait_until="domcontentloaded", timeout=60000)
     page.locator("canvas").first.wait_for(state="visible", timeout=60000)
     page.locator("table.cdpr-cable-table").wait_for(timeout=60000)
@@ -155,6 +163,7 @@ def check_layers(page, app, tries: int = 12) -> dict:
     session = _session(app)
     canvas = page.locator("canvas").first
     wp = session.workspace_panel
+    wp.shading.value = "flat discs"  # the palette's exact colour (spheres are shaded)
     wp.toggles["sfw"].value = True
     for _ in range(tries):
         _settle(0.5)
@@ -233,16 +242,149 @@ def _page(browser, app):
     return ctx, page
 
 
-def check_export(app) -> None:
-    """*Export view as PNG* renders the tab's view: a PNG of the export size with the
-    frame's dark edges on it."""
-    from cdpr_ws_viz.panels.files import EXPORT_SIZE, FilesPanel
+LIGHT_BACKGROUND = 0.3
+"""At least this fraction of an exported view's pixels are the light background."""
 
-    png = FilesPanel.view_png(_session(app).client)
+MIN_DARK_PIXELS = 500
+"""An exported view has at least this many dark pixels (frame edges, exit points)."""
+
+
+def check_png(img: np.ndarray) -> None:
+    """An exported view (H, W, 3): mostly its light background, with the frame's dark
+    pixels on it. Fails on an all-black image (no background) and on an all-white one
+    (nothing drawn)."""
+    light = float(np.mean(img.min(axis=-1) > 235))
+    dark = int(np.count_nonzero(img.max(axis=-1) < 120))
+    assert light > LIGHT_BACKGROUND, f"the exported view has no light background ({light:.1%})"
+    assert dark > MIN_DARK_PIXELS, f"the exported view is blank: {dark} dark pixels"
+
+
+def check_export(app) -> None:
+    """*Export view as PNG* renders the tab's view: a PNG of the export size, on the
+    default white background, with the frame's dark edges on it."""
+    from cdpr_ws_viz.panels.files import EXPORT_SIZE
+
+    session = _session(app)
+    png = session.files_panel.view_png(session.client)
     (ARTIFACTS / "viewer-export.png").write_bytes(png)
     img = _rgb(png)
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and img.shape[:2] == EXPORT_SIZE
-    assert np.count_nonzero(img.max(axis=-1) < 120) > 500, "the exported view is blank"
+    check_png(img)
+
+
+def test_the_png_check_fails_on_black_and_white():
+    for value in (0, 255):
+        with pytest.raises(AssertionError, match=r"no light background|blank"):
+            check_png(np.full((90, 140, 3), value, dtype=int))
+
+
+def check_drawn(page, nodes, what: str, tries: int = 4) -> float:
+    """The canvas rendered with and without ``nodes`` differs in more than
+    :data:`SCENE_DIFF` of its pixels; returns the fraction. Raises AssertionError
+    naming ``what`` when it does not (or there are no nodes)."""
+    assert nodes, f"{what} not drawn: no scene node"
+    canvas = page.locator("canvas").first
+    diff = 0.0
+    for _ in range(tries):
+        _settle()
+        shown = _rgb(canvas.screenshot(timeout=120000))
+        for n in nodes:
+            n.visible = False
+        _settle()
+        hidden = _rgb(canvas.screenshot(timeout=120000))
+        for n in nodes:
+            n.visible = True
+        diff = float(np.any(np.abs(shown - hidden) > 40, axis=-1).mean())
+        if diff > SCENE_DIFF:
+            return diff
+    raise AssertionError(f"{what} not drawn: its nodes change {diff:.2%} of the canvas")
+
+
+RETREAT_POSE = np.array([0.8, 0.8, 1.2, 0.0, 0.0, 0.0])
+"""A pose outside RSFW_1, from where the retreat planner moves the platform."""
+
+
+def check_every_layer(page, app) -> None:
+    """The SFW mesh, a comparison and a retreat path each change the canvas."""
+    session = _session(app)
+    wp, fp = session.workspace_panel, session.files_panel
+    wp.style.value = "mesh"
+    wp.toggles["sfw"].value = True
+    check_drawn(page, [wp.node("sfw")], "the sfw mesh")
+    wp.toggles["sfw"].value = False
+    wp.style.value = "points"
+    fp.path_a.value = fp.path_b.value = "current"
+    assert fp.compare(), fp.message.text
+    check_drawn(page, list(fp.nodes().values()), "the comparison")
+    fp.show_compare.value = False
+    session.pose_panel.set_pose(RETREAT_POSE)
+    rp = session.release_panel
+    rp.retreat.value = True
+    rp.plan()
+    check_drawn(page, list(session.path_nodes), "the retreat path")
+    rp.retreat.value = False
+    session.pose_panel.set_pose(np.array([float(v) for v in PAPER_POSE]))
+
+
+def _type(page, locator, text: str) -> None:
+    """Type ``text`` into a field as a person does (select all, type, Enter)."""
+    locator.click()
+    page.keyboard.press("Control+A")
+    page.keyboard.type(text)
+    page.keyboard.press("Enter")
+
+
+def _field(page, label: str):
+    """The input of the GUI row labelled ``label`` (a slider's number box, a text field,
+    a dropdown): the first input of the label's nearest ancestor that holds one."""
+    return (
+        page.get_by_text(label, exact=True)
+        .locator("xpath=ancestor::*[.//input[not(@type='hidden')]][1]")
+        .locator("input:not([type=hidden])")
+        .first
+    )
+
+
+def _message(page, text: str) -> None:
+    page.locator(".cdpr-message.cdpr-error", has_text=text).first.wait_for(timeout=30000)
+
+
+def check_inputs(page, app) -> None:
+    """Bad values typed in the page are refused on the server with a red message."""
+    session = _session(app)
+    page.get_by_role("tab", name="Pose").click()
+    x_box = _field(page, "x [m]")  # the x slider's number box
+    _type(page, x_box, "9")  # out of range: the browser sends it, the server refuses it
+    _message(page, "x = 9 m is outside")
+    assert session.pose_panel.pose()[0] == pytest.approx(2.5)
+    for text in ("abc", "nan"):  # the number box takes no letters: nothing is sent
+        _type(page, x_box, text)
+        page.wait_for_timeout(300)
+        assert session.pose_panel.pose()[0] == pytest.approx(2.5)
+    _type(page, x_box, "-5")
+    _message(page, "x = -5 m is outside")
+    page.get_by_role("tab", name="Workspace").click()
+    _type(page, _field(page, "mesh opacity"), "-1")
+    _message(page, "mesh opacity = -1 is outside")
+    assert session.workspace_panel.opacity.value == pytest.approx(0.35)
+    step = _field(page, "step [m]")
+    for text, expect in (
+        ("1e9", "step = 1e9 m is outside"),
+        ("nan", "not a finite"),
+        ("abc", "is not a number"),
+    ):
+        step.fill(text)
+        page.get_by_text("Compute workspace").click()
+        _message(page, expect)
+    step.fill("0.1")
+    # a dropdown choice the result cannot serve: capacity margin without capacity data
+    session.workspace_panel.toggles["release_map"].value = True
+    _field(page, "release map of").click()
+    page.get_by_role("option", name="capacity margin").click()
+    _message(page, "needs the capacity kind")
+    session.workspace_panel.map_mode.value = "releasable cables"
+    session.workspace_panel.toggles["release_map"].value = False
+    session.pose_panel.message.clear()
 
 
 def check_panels(page) -> None:
@@ -296,6 +438,8 @@ def test_the_scene_the_release_map_and_the_polygon_are_drawn(browser, saved_work
             assert check_scene(page, app) > SCENE_DIFF
             page.locator("canvas").first.screenshot(path=str(ARTIFACTS / "viewer-canvas.png"))
             check_export(app)
+            check_inputs(page, app)
+            check_every_layer(page, app)
             check_layers(page, app)
             page.screenshot(path=str(ARTIFACTS / "viewer-release-map.png"))
             check_polygon_plot(page)
@@ -307,12 +451,32 @@ def test_the_scene_the_release_map_and_the_polygon_are_drawn(browser, saved_work
         app.stop()
 
 
-def test_the_checks_fail_when_the_scene_is_hidden(browser, saved_workspace):
-    """The test-only switch draws nothing: the scene check must notice."""
-    app = _app(saved_workspace, hide_scene=True)
+def test_the_checks_fail_when_layers_or_the_scene_are_not_drawn(browser, saved_workspace):
+    """The test-only switches draw meshes at opacity 0, comparison dots of size 0 and no
+    retreat path, then hide the whole scene: each check must notice."""
+    app = _app(saved_workspace, break_layers=("meshes", "comparison", "retreat"))
     try:
         ctx, page = _page(browser, app)
         try:
+            session = _session(app)
+            wp, fp = session.workspace_panel, session.files_panel
+            wp.style.value = "mesh"
+            wp.toggles["sfw"].value = True
+            with pytest.raises(AssertionError, match="the sfw mesh not drawn"):
+                check_drawn(page, [wp.node("sfw")], "the sfw mesh", tries=2)
+            wp.toggles["sfw"].value = False
+            wp.style.value = "points"
+            fp.path_a.value = fp.path_b.value = "current"
+            assert fp.compare()
+            with pytest.raises(AssertionError, match="the comparison not drawn"):
+                check_drawn(page, list(fp.nodes().values()), "the comparison", tries=2)
+            fp.show_compare.value = False
+            session.pose_panel.set_pose(RETREAT_POSE)
+            session.release_panel.retreat.value = True
+            assert session.release_panel.plan()
+            with pytest.raises(AssertionError, match="the retreat path not drawn"):
+                check_drawn(page, list(session.path_nodes), "the retreat path")
+            session.root.visible = False  # what hide_scene=True does from the start
             with pytest.raises(AssertionError, match="scene not drawn"):
                 check_scene(page, app, tries=2)
             with pytest.raises(AssertionError, match="not drawn in the palette"):
