@@ -1,27 +1,28 @@
 """End to end: the viewer in a real headless Debian chromium, driven by playwright.
 
-One chromium (the system binary, never a downloaded one; a fresh context per test and
-every request to a host other than 127.0.0.1 aborted) serves three tests:
+One chromium (the system binary, never a downloaded one; every request to a host other
+than 127.0.0.1 aborted) and one :class:`~cdpr_ws_viz.app.ViewerApp` in this process (so
+the tests can hide scene nodes and read what it sent), with a saved workspace, serve
+every test of the module through one page (one session), in file order:
 
-* a :class:`~cdpr_ws_viz.app.ViewerApp` in this process (so the test can hide scene
-  nodes and read what it sent), with a saved workspace: the GUI panels are there; the
-  robot's nodes change the canvas (rendered with and without them); a layer's pixels
-  have the palette's colour; the Workspace tab's release-map checkbox and the Release
-  tab's Plan button, clicked in the page, draw the release map and the polygon plot;
-  the exported view is a rendered PNG; a second tab has its own pose;
-* inputs typed in the page's number boxes and text fields (out of range, NaN, text)
-  are refused on the server with a red message, and a dropdown choice the result
-  cannot serve says so;
-* meshes, the comparison layer and the retreat path each change the canvas (rendered
-  with and without their nodes); the exported PNG has a light background and the
-  frame's dark pixels;
-* the same checks on a viewer started with the test-only ``break_layers`` switch
-  (meshes at opacity 0, comparison dots of size 0, no retreat path) and then with its
-  scene root hidden must fail: this proves they see each layer and the scene.
+* the GUI panels are there; the robot's nodes change the canvas (rendered with and
+  without them); the exported view is a PNG on a light background with the frame's
+  dark pixels (and the PNG check itself fails on an all-black and an all-white image);
+* bad values typed in the page, one kind of input after another (slider number boxes,
+  text fields, a dropdown), are refused on the server with a red message, and the
+  value stays as it was;
+* the SFW mesh, a comparison and a retreat path each change the canvas (rendered with
+  and without their nodes);
+* a layer's pixels have the palette's colour; the Workspace tab's release-map checkbox
+  and the Release tab's Plan button, clicked in the page, draw the release map and the
+  polygon plot; a second tab has its own pose;
+* the checks fail on nodes that draw nothing (a mesh at opacity 0, points of size 0, a
+  hidden scene root): they see what they check.
 
-Screenshots go to ``test-artifacts/`` (git-ignored). Every process started is stopped.
-``cdpr-ws view`` itself (a subprocess, stopped by SIGINT) is tested without a browser in
-``tests/test_viewer.py``.
+docs/viewer.md ("What the browser test catches") lists the deliberate breaks of the
+viewer's code each test was seen to catch. Screenshots go to ``test-artifacts/``
+(git-ignored). Every process started is stopped. ``cdpr-ws view`` itself (a subprocess,
+stopped by SIGINT) is tested without a browser in ``tests/test_viewer.py``.
 
 Chromium must be installed (``apt-get install chromium``; ``.ci/run`` does it); the
 test fails, it does not skip, when it is missing.
@@ -278,13 +279,28 @@ def test_the_png_check_fails_on_black_and_white():
             check_png(np.full((90, 140, 3), value, dtype=int))
 
 
-def check_drawn(page, nodes, what: str, tries: int = 4) -> float:
-    """The canvas rendered with and without ``nodes`` differs in more than
-    :data:`SCENE_DIFF` of its pixels; returns the fraction. Raises AssertionError
-    naming ``what`` when it does not (or there are no nodes)."""
+def _solid(changed: np.ndarray) -> np.ndarray:
+    """The pixels of ``changed`` (H, W) whose 3 x 3 neighbourhood all changed: a
+    1-pixel dot (a point of size 0 is drawn as one) and the 1-pixel fringe of an edge
+    that moved by a fraction of a pixel do not count, a disc, a face or a 3-pixel line
+    does."""
+    core = changed[1:-1, 1:-1].copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            core &= changed[1 + dy : changed.shape[0] - 1 + dy, 1 + dx : changed.shape[1] - 1 + dx]
+    return core
+
+
+def check_drawn(page, nodes, what: str, tries: int = 4) -> int:
+    """The canvas rendered with ``nodes``, without them and with them again: more than
+    :data:`MIN_LAYER_PIXELS` pixels differ (by more than 40 levels in some channel)
+    from both renderings with them, which agree there, in solid patches
+    (:func:`_solid`); returns that count. Raises AssertionError naming ``what`` when
+    it does not (or there are no nodes). A pixel count, not a fraction: a retreat path
+    is a 3-pixel polyline."""
     assert nodes, f"{what} not drawn: no scene node"
     canvas = page.locator("canvas").first
-    diff = 0.0
+    changed = 0
     for _ in range(tries):
         _settle()
         shown = _rgb(canvas.screenshot(timeout=120000))
@@ -294,36 +310,15 @@ def check_drawn(page, nodes, what: str, tries: int = 4) -> float:
         hidden = _rgb(canvas.screenshot(timeout=120000))
         for n in nodes:
             n.visible = True
-        diff = float(np.any(np.abs(shown - hidden) > 40, axis=-1).mean())
-        if diff > SCENE_DIFF:
-            return diff
-    raise AssertionError(f"{what} not drawn: its nodes change {diff:.2%} of the canvas")
-
-
-RETREAT_POSE = np.array([0.8, 0.8, 1.2, 0.0, 0.0, 0.0])
-"""A pose outside RSFW_1, from where the retreat planner moves the platform."""
-
-
-def check_every_layer(page, app) -> None:
-    """The SFW mesh, a comparison and a retreat path each change the canvas."""
-    session = _session(app)
-    wp, fp = session.workspace_panel, session.files_panel
-    wp.style.value = "mesh"
-    wp.toggles["sfw"].value = True
-    check_drawn(page, [wp.node("sfw")], "the sfw mesh")
-    wp.toggles["sfw"].value = False
-    wp.style.value = "points"
-    fp.path_a.value = fp.path_b.value = "current"
-    assert fp.compare(), fp.message.text
-    check_drawn(page, list(fp.nodes().values()), "the comparison")
-    fp.show_compare.value = False
-    session.pose_panel.set_pose(RETREAT_POSE)
-    rp = session.release_panel
-    rp.retreat.value = True
-    rp.plan()
-    check_drawn(page, list(session.path_nodes), "the retreat path")
-    rp.retreat.value = False
-    session.pose_panel.set_pose(np.array([float(v) for v in PAPER_POSE]))
+        _settle()
+        again = _rgb(canvas.screenshot(timeout=120000))
+        steady = np.all(np.abs(shown - again) <= 40, axis=-1)
+        diff = np.any(np.abs(shown - hidden) > 40, axis=-1) & steady
+        changed = int(np.count_nonzero(_solid(diff)))
+        if changed > MIN_LAYER_PIXELS:
+            print(f"{what}: {changed} solid pixels changed")  # shown with pytest -s
+            return changed
+    raise AssertionError(f"{what} not drawn: its nodes change {changed} canvas pixels")
 
 
 def _type(page, locator, text: str) -> None:
@@ -345,46 +340,21 @@ def _field(page, label: str):
     )
 
 
-def _message(page, text: str) -> None:
-    page.locator(".cdpr-message.cdpr-error", has_text=text).first.wait_for(timeout=30000)
-
-
-def check_inputs(page, app) -> None:
-    """Bad values typed in the page are refused on the server with a red message."""
-    session = _session(app)
-    page.get_by_role("tab", name="Pose").click()
-    x_box = _field(page, "x [m]")  # the x slider's number box
-    _type(page, x_box, "9")  # out of range: the browser sends it, the server refuses it
-    _message(page, "x = 9 m is outside")
-    assert session.pose_panel.pose()[0] == pytest.approx(2.5)
-    for text in ("abc", "nan"):  # the number box takes no letters: nothing is sent
-        _type(page, x_box, text)
-        page.wait_for_timeout(300)
-        assert session.pose_panel.pose()[0] == pytest.approx(2.5)
-    _type(page, x_box, "-5")
-    _message(page, "x = -5 m is outside")
-    page.get_by_role("tab", name="Workspace").click()
-    _type(page, _field(page, "mesh opacity"), "-1")
-    _message(page, "mesh opacity = -1 is outside")
-    assert session.workspace_panel.opacity.value == pytest.approx(0.35)
-    step = _field(page, "step [m]")
-    for text, expect in (
-        ("1e9", "step = 1e9 m is outside"),
-        ("nan", "not a finite"),
-        ("abc", "is not a number"),
-    ):
-        step.fill(text)
-        page.get_by_text("Compute workspace").click()
-        _message(page, expect)
-    step.fill("0.1")
-    # a dropdown choice the result cannot serve: capacity margin without capacity data
-    session.workspace_panel.toggles["release_map"].value = True
-    _field(page, "release map of").click()
-    page.get_by_role("option", name="capacity margin").click()
-    _message(page, "needs the capacity kind")
-    session.workspace_panel.map_mode.value = "releasable cables"
-    session.workspace_panel.toggles["release_map"].value = False
-    session.pose_panel.message.clear()
+def _message(page, text: str, session=None) -> None:
+    """Wait for a red message holding ``text`` in the page (on a timeout, the
+    failure names the messages the session's panels hold)."""
+    try:
+        page.locator(".cdpr-message.cdpr-error:visible", has_text=text).first.wait_for(
+            timeout=20000
+        )
+    except Exception:
+        if session is None:
+            raise
+        held = [
+            getattr(session, p).message.text
+            for p in ("pose_panel", "workspace_panel", "release_panel", "files_panel")
+        ]
+        pytest.fail(f"no red message with {text!r} in the page; the panels hold {held}")
 
 
 def check_panels(page) -> None:
@@ -429,59 +399,254 @@ def check_second_tab(ctx, page, url: str) -> None:
     page2.close()
 
 
-def test_the_scene_the_release_map_and_the_polygon_are_drawn(browser, saved_workspace):
+@pytest.fixture(scope="module")
+def viewer(browser, saved_workspace):
+    """(app, page): one viewer and one page for every test of the module."""
     app = _app(saved_workspace)
     try:
         ctx, page = _page(browser, app)
         try:
-            check_panels(page)
-            assert check_scene(page, app) > SCENE_DIFF
-            page.locator("canvas").first.screenshot(path=str(ARTIFACTS / "viewer-canvas.png"))
-            check_export(app)
-            check_inputs(page, app)
-            check_every_layer(page, app)
-            check_layers(page, app)
-            page.screenshot(path=str(ARTIFACTS / "viewer-release-map.png"))
-            check_polygon_plot(page)
-            page.screenshot(path=str(ARTIFACTS / "viewer.png"))
-            check_second_tab(ctx, page, app.url)
+            yield app, page
         finally:
             ctx.close()
     finally:
         app.stop()
 
 
-def test_the_checks_fail_when_layers_or_the_scene_are_not_drawn(browser, saved_workspace):
-    """The test-only switches draw meshes at opacity 0, comparison dots of size 0 and no
-    retreat path, then hide the whole scene: each check must notice."""
-    app = _app(saved_workspace, break_layers=("meshes", "comparison", "retreat"))
+def test_the_panels_are_there(viewer):
+    check_panels(viewer[1])
+
+
+def test_the_scene_is_drawn(viewer):
+    app, page = viewer
+    assert check_scene(page, app) > SCENE_DIFF
+    page.locator("canvas").first.screenshot(path=str(ARTIFACTS / "viewer-canvas.png"))
+
+
+def test_the_exported_png_has_a_light_background_and_the_frame(viewer):
+    check_export(viewer[0])
+
+
+# ------------------------------------------------------------ inputs, in the page
+SLIDER_BOXES = [  # (tab, label, typed, message or None: the box takes no such text)
+    ("Pose", "x [m]", "9", "x = 9 m is outside"),
+    ("Pose", "x [m]", "-5", "x = -5 m is outside"),
+    ("Pose", "z [m]", "6", "z = 6 m is outside"),
+    ("Pose", "yaw [rad]", "3", "yaw = 3 rad is outside"),
+    ("Pose", "roll [rad]", "-5", "roll = -5 rad is outside"),
+    ("Pose", "y [m]", "1e9", "is outside"),  # the box drops the 'e': 19, still refused
+    ("Pose", "x [m]", "nan", None),
+    ("Pose", "x [m]", "abc", None),
+    ("Workspace", "mesh opacity", "-1", "mesh opacity = -1 is outside"),
+    ("Workspace", "mesh opacity", "19", "mesh opacity = 19 is outside"),
+    ("Workspace", "mesh opacity", "abc", None),
+]
+
+
+def _values(session) -> tuple:
+    return (*session.pose_panel.pose(), session.workspace_panel.opacity.value)
+
+
+@pytest.mark.parametrize(("tab", "label", "typed", "expect"), SLIDER_BOXES)
+def test_a_slider_box_refuses_out_of_range_nan_and_text(viewer, tab, label, typed, expect):
+    """A slider's number box: the browser sends an out-of-range number, the server
+    refuses it with a red message and the slider keeps its value; NaN and text cannot
+    be typed (nothing reaches the server, nothing changes)."""
+    app, page = viewer
+    session = _session(app)
+    pp, wp = session.pose_panel, session.workspace_panel
+    pp.message.clear()
+    wp.message.clear()
+    before = _values(session)
+    page.get_by_role("tab", name=tab).click()
     try:
-        ctx, page = _page(browser, app)
-        try:
-            session = _session(app)
-            wp, fp = session.workspace_panel, session.files_panel
-            wp.style.value = "mesh"
-            wp.toggles["sfw"].value = True
-            with pytest.raises(AssertionError, match="the sfw mesh not drawn"):
-                check_drawn(page, [wp.node("sfw")], "the sfw mesh", tries=2)
-            wp.toggles["sfw"].value = False
-            wp.style.value = "points"
-            fp.path_a.value = fp.path_b.value = "current"
-            assert fp.compare()
-            with pytest.raises(AssertionError, match="the comparison not drawn"):
-                check_drawn(page, list(fp.nodes().values()), "the comparison", tries=2)
-            fp.show_compare.value = False
-            session.pose_panel.set_pose(RETREAT_POSE)
-            session.release_panel.retreat.value = True
-            assert session.release_panel.plan()
-            with pytest.raises(AssertionError, match="the retreat path not drawn"):
-                check_drawn(page, list(session.path_nodes), "the retreat path")
-            session.root.visible = False  # what hide_scene=True does from the start
-            with pytest.raises(AssertionError, match="scene not drawn"):
-                check_scene(page, app, tries=2)
-            with pytest.raises(AssertionError, match="not drawn in the palette"):
-                check_layers(page, app, tries=3)
-        finally:
-            ctx.close()
+        _type(page, _field(page, label), typed)  # key by key, as a person types
+        if expect is None:
+            page.wait_for_timeout(300)
+            assert _values(session) == pytest.approx(before)
+        else:
+            _message(page, expect)
+            # refused: the slider holds its last good value, within its bounds (a
+            # prefix the browser sent key by key, such as the "1" of "19", is one)
+            handles = [*pp.sliders.values(), wp.opacity]
+            for h, v, b in zip(handles, _values(session), before, strict=True):
+                assert h.min <= v <= h.max and (v == pytest.approx(b) or typed.startswith(f"{v:g}"))
     finally:
-        app.stop()
+        pp.set_pose(np.array(before[:6]))
+        wp.opacity.value = before[6]
+
+
+PLAN = "Plan release at the current pose"
+TEXT_FIELDS = [  # (tab, panel, handle, label, typed, button, message)
+    ("Pose", "pose_panel", "pose_text", "typed pose", "2.5 3 9 0 0 0", "Set pose", "outside"),
+    ("Pose", "pose_panel", "pose_text", "typed pose", "2.5 3 nan 0 0 0", "Set pose", "finite"),
+    ("Pose", "pose_panel", "pose_text", "typed pose", "2.5 3 abc 0 0 0", "Set pose", "'abc' is"),
+    ("Workspace", "workspace_panel", "step", "step [m]", "1e9", "Compute workspace", "1e9 m is"),
+    ("Workspace", "workspace_panel", "step", "step [m]", "nan", "Compute workspace", "finite"),
+    ("Workspace", "workspace_panel", "step", "step [m]", "abc", "Compute workspace", "'abc' is"),
+    (
+        "Workspace",
+        "workspace_panel",
+        "payload",
+        "payload [kg]",
+        "5 nan",
+        "Compute workspace",
+        "finite",
+    ),
+    ("Release", "release_panel", "dt", "dt [s]", "1", PLAN, "dt = 1 s is outside"),
+    ("Release", "release_panel", "dt", "dt [s]", "nan", PLAN, "finite"),
+    ("Release", "release_panel", "dt", "dt [s]", "abc", PLAN, "'abc' is not a number"),
+]
+
+
+def _synced(handle, text: str, timeout: float = 30.0) -> None:
+    """Wait until the server holds ``text`` as the field's value (the page sends it
+    asynchronously; a button clicked before would read the old value)."""
+    deadline = time.monotonic() + timeout
+    while handle.value != text:
+        if time.monotonic() > deadline:
+            pytest.fail(f"the server never received {text!r} (it holds {handle.value!r})")
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize(
+    ("tab", "panel", "attr", "label", "typed", "button", "expect"), TEXT_FIELDS
+)
+def test_a_text_field_refuses_out_of_range_nan_and_text(
+    viewer, tab, panel, attr, label, typed, button, expect
+):
+    """A typed field: out of range, NaN and text are refused on the server with a red
+    message naming the field, and nothing is set, computed or planned."""
+    app, page = viewer
+    session = _session(app)
+    store, pose = session.context.store, session.pose_panel.pose()
+    result, plan = store.result, session.release_panel.trajectory
+    handle = getattr(getattr(session, panel), attr)
+    old = handle.value
+    page.get_by_role("tab", name=tab).click()
+    try:
+        _field(page, label).fill(typed)
+        _synced(handle, typed)
+        page.get_by_text(button, exact=True).click()
+        _message(page, expect, session)
+        assert not store.running and store.result is result
+        assert session.release_panel.trajectory is plan
+        np.testing.assert_array_equal(session.pose_panel.pose(), pose)
+    finally:
+        handle.value = old
+
+
+def test_a_dropdown_choice_the_result_cannot_serve_says_so(viewer):
+    """A dropdown sends only its options; one the shown result cannot serve (capacity
+    margin without capacity data) gives a red message and draws no stale layer. (A
+    value outside the options, which only a forged message can send, is refused in
+    tests/test_viewer.py::test_compare_two_designs.)"""
+    app, page = viewer
+    session = _session(app)
+    wp = session.workspace_panel
+    page.get_by_role("tab", name="Workspace").click()
+    wp.toggles["release_map"].value = True
+    _field(page, "release map of").click()
+    page.get_by_role("option", name="capacity margin").click()
+    _message(page, "needs the capacity kind")
+    assert wp.node("release_map") is None
+    wp.map_mode.value = "releasable cables"
+    wp.toggles["release_map"].value = False
+    wp.message.clear()
+
+
+# ------------------------------------------------------------ every layer
+RETREAT_POSE = np.array([0.8, 0.8, 1.2, 0.0, 0.0, 0.0])
+"""A pose outside RSFW_1, from where the retreat planner moves the platform."""
+
+
+def test_the_sfw_mesh_is_drawn(viewer):
+    app, page = viewer
+    wp = _session(app).workspace_panel
+    wp.style.value = "mesh"
+    wp.toggles["sfw"].value = True
+    try:
+        check_drawn(page, [wp.node("sfw")], "the sfw mesh")
+    finally:
+        wp.toggles["sfw"].value = False
+        wp.style.value = "points"
+
+
+def test_the_comparison_is_drawn(viewer):
+    app, page = viewer
+    fp = _session(app).files_panel
+    fp.path_a.value = fp.path_b.value = "current"
+    assert fp.compare(), fp.message.text
+    try:
+        check_drawn(page, list(fp.nodes().values()), "the comparison")
+    finally:
+        fp.show_compare.value = False
+
+
+def test_the_retreat_path_is_drawn(viewer):
+    app, page = viewer
+    session = _session(app)
+    session.pose_panel.set_pose(RETREAT_POSE)
+    rp = session.release_panel
+    rp.retreat.value = True
+    try:
+        assert rp.plan(), rp.message.text
+        check_drawn(page, list(session.path_nodes), "the retreat path")
+    finally:
+        rp.retreat.value = False
+        session.pose_panel.set_pose(np.array([float(v) for v in PAPER_POSE]))
+
+
+def test_the_layers_have_their_colours_and_the_release_map_is_drawn(viewer):
+    app, page = viewer
+    check_layers(page, app)
+    page.screenshot(path=str(ARTIFACTS / "viewer-release-map.png"))
+
+
+def test_plan_in_the_page_draws_the_polygon_plot(viewer):
+    page = viewer[1]
+    check_polygon_plot(page)
+    page.screenshot(path=str(ARTIFACTS / "viewer.png"))
+
+
+def test_a_second_tab_has_its_own_pose(viewer):
+    app, page = viewer
+    check_second_tab(page.context, page, app.url)
+
+
+def test_the_checks_fail_on_nodes_that_draw_nothing(viewer):
+    """A mesh of zero area, points of size 0 and a hidden scene root change no pixel:
+    each check must say so (the deliberate breaks of the viewer's own code are in
+    docs/viewer.md)."""
+    from cdpr_ws.palette import LAYER_COLORS
+
+    app, page = viewer
+    session = _session(app)
+    root = session.root_name
+    mesh = session.scene.add_mesh_simple(  # a triangle of zero area
+        f"{root}/test_invisible_mesh",
+        vertices=np.full((3, 3), 1.5, np.float32),
+        faces=np.array([[0, 1, 2]], np.uint32),
+        color=LAYER_COLORS["sfw"],
+    )
+    dots = session.scene.add_point_cloud(
+        f"{root}/test_invisible_points",
+        points=np.random.default_rng(0).uniform(0.5, 3.0, (500, 3)).astype(np.float32),
+        colors=LAYER_COLORS["pinv"],
+        point_size=0.0,
+    )
+    try:
+        for node, what in ((mesh, "a mesh of zero area"), (dots, "points of size 0")):
+            with pytest.raises(AssertionError, match=f"{what} not drawn"):
+                check_drawn(page, [node], what, tries=2)
+    finally:
+        mesh.remove()
+        dots.remove()
+    session.root.visible = False  # what hide_scene=True does from the start
+    try:
+        with pytest.raises(AssertionError, match="scene not drawn"):
+            check_scene(page, app, tries=2)
+        with pytest.raises(AssertionError, match="not drawn in the palette"):
+            check_layers(page, app, tries=3)
+    finally:
+        session.root.visible = True

@@ -62,9 +62,6 @@ class ViewerApp:
             hidden), so that a browser test can prove it notices a missing scene.
         search_root: where the Files panel looks for saved workspaces and robot files
             (default: the folder above ``workspace_dir``, else the current folder).
-        break_layers: test only: what the tabs deliberately fail to draw ("meshes" at
-            opacity 0, "comparison" at point size 0, "retreat": no path), so that a
-            browser test can prove it notices each.
     """
 
     def __init__(
@@ -77,7 +74,6 @@ class ViewerApp:
         initial_pose: np.ndarray | None = None,
         hide_scene: bool = False,
         search_root: str | Path | None = None,
-        break_layers: tuple[str, ...] = (),
     ) -> None:
         store = WorkspaceStore(robot)
         if workspace_dir is not None:
@@ -90,7 +86,6 @@ class ViewerApp:
             store=store,
             hide_scene=hide_scene,
             search_root=Path(search_root),
-            break_layers=tuple(break_layers),
         )
         self.sessions: dict[int, ViewerSession] = {}
         self._lock = threading.Lock()

@@ -52,9 +52,6 @@ class ViewerContext:
         hide_scene: test only: every session's scene root is hidden (nothing drawn).
         search_root: the folder the Files panel looks for saved workspaces and robot
             files in (default: the current folder).
-        break_layers: test only: names of what the sessions deliberately fail to draw
-            ("meshes", "comparison", "retreat"), so that the browser test can prove it
-            notices each.
     """
 
     robot: Robot
@@ -63,7 +60,6 @@ class ViewerContext:
     sessions: list = field(default_factory=list)
     hide_scene: bool = False
     search_root: Path = field(default_factory=Path.cwd)
-    break_layers: tuple[str, ...] = ()
 
     def switch_robot(self, robot: Robot, source: str, by: str) -> None:
         """Show ``robot`` in every tab: the workspace is dropped (it belongs to the old
@@ -357,8 +353,6 @@ class ViewerSession:
                 node.remove()
             self.path_nodes = []
             if points is None or self.closed or len(points) < 2:
-                return
-            if "retreat" in self.context.break_layers:  # test only: a missing path
                 return
             pts = np.asarray(points, dtype=np.float32)
             seg = np.stack([pts[:-1], pts[1:]], axis=1)

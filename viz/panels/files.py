@@ -349,7 +349,6 @@ class FilesPanel:
             if comp is None or not self.show_compare.value or self.session.closed:
                 return
             root = f"{self.session.root_name}/compare"
-            broken = "comparison" in self.session.context.break_layers  # test only
             for part in PARTS:
                 sel = self._part_mask(comp, part)
                 if not sel.any():
@@ -359,7 +358,7 @@ class FilesPanel:
                     f"{root}/{part}",
                     points=pts.astype(np.float32),
                     colors=COMPARE_COLORS[part],  # sRGB, drawn as given
-                    point_size=0.0 if broken else 0.4 * comp.step,
+                    point_size=0.4 * comp.step,
                     point_shape="circle",
                     point_shading="flat",
                     precision="float32",

@@ -823,8 +823,6 @@ class WorkspacePanel:
         )
 
     def _mesh(self, name: str, mesh: Any, color: tuple[int, int, int], opacity: float) -> Any:
-        if "meshes" in self.session.context.break_layers:  # test only: invisible meshes
-            opacity = 0.0
         return self.scene.add_mesh_simple(
             name,
             vertices=np.asarray(mesh.vertices, dtype=np.float32),
