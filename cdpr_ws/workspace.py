@@ -30,6 +30,7 @@ import os
 import threading
 import time
 import uuid
+import zipfile
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -650,10 +651,18 @@ def load_workspace(folder: str | os.PathLike[str]) -> WorkspaceResult:
         raise _fail(json_path, f"not valid JSON: {err}") from err
     if not isinstance(summary, dict):
         raise _fail(json_path, "expected a JSON object")
+    if not zipfile.is_zipfile(npz_path):  # np.load would try it as a pickle and say so
+        raise _fail(npz_path, "not an npz archive (not a zip file): damaged, or another file")
     try:
         with np.load(npz_path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except Exception as err:  # zipfile, zlib, ValueError, OSError: all mean "corrupt"
+    except ValueError as err:
+        if "pickle" not in str(err):
+            raise _fail(npz_path, f"not a readable npz file: {err}") from err
+        raise _fail(
+            npz_path, "holds an object (pickled) array; a saved workspace has plain arrays only"
+        ) from err
+    except Exception as err:  # zipfile, zlib, OSError: all mean "corrupt"
         raise _fail(npz_path, f"not a readable npz file: {err}") from err
 
     def get(key: str, kind: str = "", shape: tuple[int, ...] | None = None) -> np.ndarray:

@@ -879,6 +879,25 @@ def test_corrupt_or_missing_files_raise_data_file_error(saved, tmp_path) -> None
         load_workspace(tmp_path / "nowhere")
 
 
+def test_a_garbage_or_pickled_npz_is_refused_without_numpys_pickle_hint(saved) -> None:
+    """Issue 25: a garbage workspace.npz passed on numpy's hint to load it with
+    allow_pickle; it must say what the file is instead, and never suggest unpickling."""
+    import zipfile
+
+    npz = saved / "workspace.npz"
+    npz.write_bytes(b"garbage" * 100)
+    with pytest.raises(DataFileError, match=r"workspace\.npz: not an npz archive") as err:
+        load_workspace(saved)
+    assert "allow_pickle" not in str(err.value) and "pickle.load" not in str(err.value)
+    buf = saved / "obj.npy"
+    np.save(buf, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with zipfile.ZipFile(npz, "w") as z:
+        z.write(buf, "sfw.npy")
+    with pytest.raises(DataFileError, match="holds an object") as err:
+        load_workspace(saved)
+    assert "allow_pickle" not in str(err.value)
+
+
 def test_interrupted_save_leaves_previous_files_intact(saved, monkeypatch) -> None:
     before = {p.name: p.read_bytes() for p in saved.iterdir()}
     res = _blob_result(np.zeros((3, 3, 3), dtype=bool), 0.1, (0, 0, 0))
