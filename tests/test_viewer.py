@@ -1017,3 +1017,307 @@ def test_retreat_path_in_3d_with_polygon_and_tensions(session, craft):
     # a pose change removes the path and the plots
     session.pose_panel.set_pose(PAPER_POSE)
     assert session.path_nodes == [] and len(rp.polygon_plot.figure.data) == 0
+
+
+# ---------------------------------------------------------------- issue 25
+def test_a_failing_layer_shows_a_message_logs_and_leaves_no_stale_layer(shown, monkeypatch, caplog):
+    """§1: an exception in a callback becomes a red message and a log line, and the
+    layers drawn before it are removed (no stale layer under a new label)."""
+    wp = shown.workspace_panel
+    wp.toggles["sfw"].value = True
+    assert wp.node("sfw") is not None
+
+    def boom(*_a, **_k):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(wp, "_build", boom)
+    with caplog.at_level("ERROR", logger="cdpr_ws_viz"):
+        wp.toggles["pinv"].value = True
+    assert "RuntimeError: boom (written to the server log)" in wp.message.text
+    assert wp.message.level == "error"
+    assert any("boom" in (r.exc_text or "") or r.exc_info for r in caplog.records)
+    assert all(node is None for node in wp.nodes.values()) or wp.nodes == {}
+
+
+def test_capacity_margin_without_capacity_data_says_what_it_needs(shown):
+    """§1: the issue's uncaught UnknownNameError: now a message, and no layer drawn."""
+    wp = shown.workspace_panel
+    wp.toggles["release_map"].value = True
+    assert wp.node("release_map") is not None  # the count map, before
+    wp.map_mode.value = "capacity margin"
+    assert "needs the capacity kind" in wp.message.text
+    assert wp.node("release_map") is None and not wp.map_legend.visible
+
+
+@pytest.mark.parametrize(
+    ("slider", "value", "expect"),
+    [
+        ("z", 6.0, "z = 6 m is outside"),
+        ("yaw", 3.0, "yaw = 3 rad is outside"),
+        ("x", -5.0, "x = -5 m is outside"),
+        ("roll", -5.0, "roll = -5 rad is outside"),
+        ("x", float("nan"), "not a finite number"),
+    ],
+)
+def test_a_pose_slider_value_is_checked_on_the_server(session, slider, value, expect):
+    """§1: what a number box (or a forged message) sends is checked on the server; the
+    slider goes back to its last good value."""
+    pp = session.pose_panel
+    before = pp.pose()
+    pp.sliders[slider].value = value
+    assert expect in pp.message.text and "kept" in pp.message.text
+    np.testing.assert_array_equal(pp.pose(), before)
+
+
+def test_mesh_opacity_and_dropdowns_are_checked_on_the_server(shown):
+    wp = shown.workspace_panel
+    for bad in (-1.0, 19.0):
+        wp.opacity.value = bad
+        assert f"mesh opacity = {bad:g} is outside [0.05, 1]" in wp.message.text
+        assert wp.opacity.value == pytest.approx(0.35)
+    wp.style.value = "cubes"  # not an option: only a forged message sends it
+    assert "draw as: 'cubes' is not one of points, mesh" in wp.message.text
+    assert wp.style.value == "points"
+
+
+def test_every_layer_has_a_colour_key(shown):
+    """§2: the key lists each drawn layer with its palette colour (written out here)."""
+    from cdpr_ws_viz.colors import hex_color
+
+    wp = shown.workspace_panel
+    want = {
+        "sfw": (44, 160, 44),
+        "pinv": (31, 119, 180),
+        "rsfw_1": (255, 127, 14),
+        "release_safe": (148, 103, 189),
+    }
+    for layer in ("sfw", "pinv", "rsfw_k", "release_safe"):
+        wp.toggles[layer].value = True
+    assert wp.key.visible
+    for name, rgb in want.items():
+        assert name in wp.key.content and hex_color(np.array(rgb)) in wp.key.content, name
+    for layer in ("sfw", "pinv", "rsfw_k", "release_safe"):
+        wp.toggles[layer].value = False
+    assert not wp.key.visible
+
+
+def test_axes_have_ticks_every_half_metre_labelled_in_metres(session, craft):
+    """§2: ticks at the multiples of 0.5 m inside the frame box, a label every metre."""
+    from cdpr_ws_viz.scene import axis_ticks, frame_box
+
+    np.testing.assert_allclose(axis_ticks(0.05316, 3.698), [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5])
+    np.testing.assert_allclose(axis_ticks(-1.0, 0.4), [-1.0, -0.5, 0.0])
+    lo, hi = frame_box(craft)
+    labels = [n for n in session.axes_nodes if hasattr(n, "text")]
+    texts = {n.text for n in labels}
+    for k, name in enumerate("xyz"):
+        metres = [t for t in np.arange(np.ceil(lo[k]), np.floor(hi[k]) + 1)]
+        for t in metres:
+            assert f"{name} {t:g} m" in texts, (name, t, texts)
+    session.show_axes.value = False
+    assert not any(n.visible for n in session.axes_nodes)
+    session.show_axes.value = True
+
+
+def test_click_readout_gives_coordinates_and_the_layers_values(shown, ws_all):
+    """§2: a ray through a drawn point reads its coordinates, sets and values (from the
+    result's own arrays at that grid index)."""
+    wp = shown.workspace_panel
+    assert "no layer is drawn" in shown.show_readout(np.zeros(3), np.ones(3))
+    wp.toggles["sfw"].value = True
+    g = ws_all.grid
+    idx = np.argwhere(ws_all.mask("sfw"))
+    ijk = tuple(idx[len(idx) // 2])
+    p = g.box_min + g.step * np.array(ijk)
+    origin = p + np.array([0.0, 0.0, 20.0])  # straight down onto the point
+    text = shown.show_readout(origin, np.array([0.0, 0.0, -1.0]))
+    # the nearest drawn point along the ray (the points above p on the SFW's shell, or p)
+    first = re.search(r"x = ([-\d.]+) m, y = ([-\d.]+) m, z = ([-\d.]+) m", text)
+    q = np.array([float(v) for v in first.groups()])
+    assert q[:2] == pytest.approx(p[:2], abs=1e-3) and q[2] >= p[2] - 1e-3
+    qi = tuple(np.round((q - g.box_min) / g.step).astype(int))
+    assert ws_all.mask("sfw")[qi] and "sfw" in text
+    assert f"releasable cables: {int(ws_all.releasable[qi])} of 8" in text
+    v = float(ws_all.min_tension[0][qi])
+    assert (f"min_tension_1: {v:.2f} N" if np.isfinite(v) else "min_tension_1: undefined") in text
+    assert "no drawn point under the click" in shown.show_readout(
+        np.array([-50.0, -50.0, 50.0]), np.array([0.0, 0.0, 1.0])
+    )
+
+
+def test_dots_are_shaded_by_default_and_flat_on_request(shown):
+    """§2: the depth cue: viser's gradient-shaded dots by default, flat discs (the
+    palette's exact colour) when chosen."""
+    wp = shown.workspace_panel
+    wp.toggles["sfw"].value = True
+    assert wp.node("sfw").point_shading == "gradient"
+    wp.shading.value = "flat discs"
+    assert wp.node("sfw").point_shading == "flat"
+    wp.shading.value = "shaded spheres"
+
+
+@pytest.mark.parametrize(
+    ("preset", "direction"),
+    [("top", (0, 0, 1)), ("front", (0, -1, 0)), ("side", (1, 0, 0))],
+)
+def test_camera_presets_and_the_near_orthographic_view(craft, preset, direction):
+    """§2: the camera looks at the frame box's centre from the preset's side, far
+    enough to hold the whole box in its field of view; the orthographic view is a 2°
+    field of view from far away."""
+    from cdpr_ws_viz.scene import camera_preset, frame_box
+
+    lo, hi = frame_box(craft)
+    centre, radius = 0.5 * (lo + hi), 0.5 * np.linalg.norm(hi - lo)
+    for ortho, fov_deg in ((False, 50.0), (True, 2.0)):
+        cam = camera_preset(craft, preset, ortho)
+        off = np.asarray(cam["position"]) - centre
+        dist = np.linalg.norm(off)
+        np.testing.assert_allclose(off / dist, direction, atol=1e-12)
+        np.testing.assert_allclose(cam["look_at"], centre)
+        assert cam["fov"] == pytest.approx(np.deg2rad(fov_deg))
+        assert np.arctan(radius / dist) < 0.5 * cam["fov"]  # the whole box in view
+        assert cam["far"] > dist + radius
+
+
+def test_along_the_slice_axis_picks_the_preset_normal_to_the_slice(shown):
+    wp = shown.workspace_panel
+    from cdpr_ws.errors import InputError
+
+    with pytest.raises(InputError, match="choose a slice axis"):
+        shown.set_camera("along slice axis")
+    for axis, direction in (("x", (1, 0, 0)), ("y", (0, -1, 0)), ("z", (0, 0, 1))):
+        wp.slice_axis.value = axis
+        cam = shown.set_camera("along slice axis")
+        off = np.asarray(cam["position"]) - np.asarray(cam["look_at"])
+        np.testing.assert_allclose(off / np.linalg.norm(off), direction, atol=1e-12)
+    wp.slice_axis.value = "off"
+
+
+def test_the_slice_plane_is_drawn_and_cuts_the_comparison(shown, ws_all):
+    """§2: the plane lies on the grid plane nearest the slider and spans the grid; the
+    comparison's points are those of the same plane."""
+    wp, fp = shown.workspace_panel, shown.files_panel
+    wp.toggles["sfw"].value = True
+    fp.path_a.value = fp.path_b.value = "current"
+    assert fp.compare(), fp.message.text
+    assert wp.slice_plane() is None
+    wp.slice_axis.value = "y"
+    wp.slice_mode.value = "cross-section"
+    g = ws_all.grid
+    wp.slice_at.value = float(g.box_min[1] + 3.4 * g.step)  # nearest plane: index 3
+    at = g.box_min[1] + 3 * g.step
+    plane = wp.slice_plane()
+    v = np.asarray(plane.vertices)
+    np.testing.assert_allclose(v[:, 1], at, atol=1e-6)
+    top = g.box_min + g.step * (np.array(g.shape) - 1)
+    for k in (0, 2):
+        assert v[:, k].min() == pytest.approx(g.box_min[k], abs=1e-6)
+        assert v[:, k].max() == pytest.approx(top[k], abs=1e-6)
+    pts = np.asarray(fp.nodes()["both"].points)
+    np.testing.assert_allclose(pts[:, 1], at, atol=1e-5)
+    sfw = ws_all.mask("sfw")
+    assert len(pts) == int(sfw[:, 3, :].sum())  # A = B: every SFW point of the plane
+    wp.slice_axis.value = "off"
+    assert wp.slice_plane() is None
+
+
+def test_the_compute_fields_reach_the_grid_loads_and_orientations(session, craft):
+    """§4: --box, --orientation-box, --wrench and --payload from the GUI."""
+    wp = session.workspace_panel
+    wp.step.value = "0.25"
+    wp.box.value = "0.5 3 0.5 3.5 0.25 2"
+    wp.orientation_box.value = "0 0 0 0 -0.1 0.1"
+    wp.orientation_samples.value = "3"
+    wp.wrenches.value = "0 0 -10 0 0 0; 5 0 0 0 0 1"
+    wp.payload.value = "0 2.5"
+    grid, loads, orientations = wp.compute_request()
+    np.testing.assert_allclose(grid.box_min, [0.5, 0.5, 0.25])
+    assert grid.step == 0.25 and tuple(grid.shape) == (11, 13, 8)  # 2.5/0.25+1, ...
+    np.testing.assert_allclose(
+        np.asarray(loads.wrenches), [[0, 0, -10, 0, 0, 0], [5, 0, 0, 0, 0, 1]]
+    )
+    assert tuple(loads.payload) == (0.0, 2.5)
+    yaws = sorted({round(float(o[2]), 6) for o in orientations.orientations()})
+    assert yaws == [-0.1, 0.0, 0.1]
+    for field, text, expect in (
+        ("box", "0 1 2", "box: type 6 numbers"),
+        ("payload", "3 1", "payload: expected 0 <= MIN <= MAX"),
+        ("wrenches", "0 0 nan 0 0 0", "not a finite number"),
+        ("orientation_samples", "2.5", "not a whole number"),
+    ):
+        old = getattr(wp, field).value
+        getattr(wp, field).value = text
+        assert not wp.compute() and expect in wp.message.text, (field, wp.message.text)
+        getattr(wp, field).value = old
+
+
+def test_the_gizmo_drags_the_platform_within_the_frame(session):
+    """§4: dragging the gizmo sets the pose (position and roll-pitch-yaw); a drag out of
+    the frame is refused and the gizmo goes back."""
+    from cdpr_ws_viz.scene import pose_transform
+
+    session.drag.value = True
+    assert session.gizmo.visible
+    target = np.array([2.0, 2.5, 1.0, 0.1, -0.05, 0.2])
+    position, wxyz = pose_transform(target)
+    session.gizmo.wxyz = wxyz
+    session.gizmo.position = position
+    session._on_gizmo(None)  # what the drag's update message from the browser runs
+    np.testing.assert_allclose(session.pose_panel.pose(), target, atol=1e-9)
+    rot = Rotation.from_euler("xyz", target[3:]).as_quat()  # x y z w
+    np.testing.assert_allclose(np.abs(np.dot(rot[[3, 0, 1, 2]], session.gizmo.wxyz)), 1.0)
+    session.gizmo.position = (2.0, 2.5, 6.0)  # above the frame
+    session._on_gizmo(None)
+    assert "the platform was not moved" in session.pose_panel.message.text
+    np.testing.assert_allclose(session.pose_panel.pose(), target, atol=1e-9)
+    np.testing.assert_allclose(session.gizmo.position, target[:3], atol=1e-9)
+    session.drag.value = False
+    assert not session.gizmo.visible
+
+
+def test_the_png_takes_the_chosen_background_and_the_html_has_legends(session):
+    """§5: transparent pixels of the rendered view take the chosen background; the
+    exported HTML shows each figure's legend and the cable key."""
+    import io
+    import json
+
+    from PIL import Image
+
+    from cdpr_ws_viz.panels.files import composite_png
+
+    rgba = np.zeros((4, 5, 4), dtype=np.uint8)
+    rgba[0, 0] = (10, 20, 30, 255)  # a drawn pixel
+    rgba[1, 1] = (200, 0, 0, 128)  # half transparent
+    img = np.asarray(Image.open(io.BytesIO(composite_png(rgba, (240, 230, 220)))))
+    assert tuple(img[3, 4]) == (240, 230, 220) and tuple(img[0, 0]) == (10, 20, 30)
+    np.testing.assert_allclose(img[1, 1], [220, 115, 110], atol=1)  # 200*.5+240*.5, ...
+    assert tuple(session.files_panel.background.value) == (255, 255, 255)  # light default
+    assert session.release_panel.plan()
+    html = session.files_panel.plots_html().decode()
+    assert 'class="cdpr-cable-key"' in html
+    layouts = re.findall(r'"showlegend":\s*(true|false)', html)
+    assert layouts.count("true") >= 2, layouts  # both figures' layouts (and traces)
+    assert json.dumps("traces") in html
+
+
+def test_minor_items(session, craft, tmp_path):
+    """§7: the source line names the step once; the slice slider's end labels are
+    rounded to the mm; the fraction of SFW is an en dash for a set not inside it."""
+    from cdpr_ws.workspace import Grid, compute_workspace
+
+    res = compute_workspace(
+        craft, Grid.default(craft, step=0.5), kinds=("all", "capacity", "interference_free")
+    )
+    wp = session.workspace_panel
+    session.context.store.show(res, "given by the test")
+    assert wp.source.content.count("step 0.5 m") == 1
+    rows = {r[0]: r for r in wp.rows}
+    inside = res.mask("interference_free") & ~res.mask("sfw")
+    assert inside.any()  # the issue's case: interference_free has points outside the SFW
+    assert rows["interference_free"][3] == "–"
+    assert float(rows["pinv"][3]) == pytest.approx(res.count("pinv") / res.count("sfw"), abs=1e-3)
+    wp.slice_axis.value = "y"
+    marks = [m.label for m in wp.slice_at._marks]  # viser keeps them private
+    for label in marks:
+        assert re.fullmatch(r"-?\d+\.\d{3}", label), marks
+    wp.slice_axis.value = "off"

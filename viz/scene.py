@@ -179,7 +179,7 @@ def add_axes(scene: viser.SceneApi, robot: Robot, prefix: str) -> list[Any]:
                 nodes.append(
                     scene.add_label(
                         f"{prefix}/labels/{name}{n}",
-                        f"{name} {t:g} m",
+                        f"{name} {t + 0.0:g} m",  # + 0.0: no "z -0 m"
                         position=tuple(float(v) for v in p + 3 * tick * direction),
                         anchor="center-center",
                         font_size_mode="screen",
