@@ -874,8 +874,11 @@ def test_load_a_robot_toml_from_the_gui(session, craft, tmp_path):
     assert "robot not loaded" in fp.message.text and "bad.toml" in fp.message.text
     assert session.robot.name == "craft"
     fp.path.value = str(_heavier_craft_toml(tmp_path))
+    tabs, tab = session.tabs, dict(session.tab)
     assert fp.load_robot(), fp.message.text
     assert session.robot.name == "craft_heavy" and session.context.robot is session.robot
+    # the tab group and its tabs are kept (the browser stays on the tab it showed)
+    assert session.tabs is tabs and all(session.tab[n] is t for n, t in tab.items())
     assert session.context.store.result is None  # the old workspace was another robot's
     note = session.notice.text  # above the tabs, not in a collapsed folder
     assert "loaded robot 'craft_heavy'" in note and "Reset: the workspace" in note
@@ -1321,3 +1324,37 @@ def test_minor_items(session, craft, tmp_path):
     for label in marks:
         assert re.fullmatch(r"-?\d+\.\d{3}", label), marks
     wp.slice_axis.value = "off"
+
+
+def test_exports_are_direct_downloads_without_stacked_toasts(session):
+    """§5: both buttons send the file to the browser to save at once (no link in a
+    toast); a second click replaces the panel's note instead of adding one."""
+    from PIL import Image
+
+    from cdpr_ws_viz.panels.files import EXPORT_SIZE
+
+    sent = []
+
+    class Client:  # the two calls a browser tab's handle gets
+        def send_file_download(self, name, content, save_immediately=False):
+            sent.append((name, bytes(content[:15]), save_immediately))
+
+        def get_render(self, height, width, transport_format="png", timeout=0.0):
+            return np.zeros((height, width, 4), dtype=np.uint8)  # nothing drawn
+
+    fp = session.files_panel
+    assert session.release_panel.plan()
+    for _ in range(2):
+        fp._download_view(Client())
+        fp._download_plots(Client())
+    assert [(n, s) for n, _, s in sent] == [
+        ("cdpr-ws-view.png", True),
+        ("cdpr-ws-release.html", True),
+    ] * 2
+    assert sent[0][1].startswith(b"\x89PNG") and sent[1][1].startswith(b"<!DOCTYPE html>")
+    assert fp.message.text == "plots exported: cdpr-ws-release.html"
+    img = fp.view_png(Client())
+    import io
+
+    px = np.asarray(Image.open(io.BytesIO(img)))
+    assert px.shape[:2] == EXPORT_SIZE and np.all(px == 255)  # the white default
