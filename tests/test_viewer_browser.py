@@ -638,15 +638,15 @@ def test_the_checks_fail_on_nodes_that_draw_nothing(viewer):
     try:
         for node, what in ((mesh, "a mesh of zero area"), (dots, "points of size 0")):
             with pytest.raises(AssertionError, match=f"{what} not drawn"):
-                check_drawn(page, [node], what, tries=2)
+                check_drawn(page, [node], what, tries=1)  # nothing to wait for
     finally:
         mesh.remove()
         dots.remove()
     session.root.visible = False  # what hide_scene=True does from the start
     try:
         with pytest.raises(AssertionError, match="scene not drawn"):
-            check_scene(page, app, tries=2)
+            check_scene(page, app, tries=1)
         with pytest.raises(AssertionError, match="not drawn in the palette"):
-            check_layers(page, app, tries=3)
+            check_layers(page, app, tries=1)
     finally:
         session.root.visible = True
