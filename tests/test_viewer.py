@@ -1038,8 +1038,8 @@ def test_a_failing_layer_shows_a_message_logs_and_leaves_no_stale_layer(shown, m
         wp.toggles["pinv"].value = True
     assert "RuntimeError: boom (written to the server log)" in wp.message.text
     assert wp.message.level == "error"
-    assert any("boom" in (r.exc_text or "") or r.exc_info for r in caplog.records)
-    assert all(node is None for node in wp.nodes.values()) or wp.nodes == {}
+    assert any(r.exc_info and "boom" in str(r.exc_info[1]) for r in caplog.records)
+    assert wp.nodes == {} and not wp.key.visible  # the sfw layer drawn before is gone
 
 
 def test_capacity_margin_without_capacity_data_says_what_it_needs(shown):
