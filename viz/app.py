@@ -62,6 +62,8 @@ class ViewerApp:
             with at start (``cdpr-ws view --design``: the base robot's); None: none.
         hide_scene: test only: draw nothing in the 3-D scene (every tab's root node is
             hidden), so that a browser test can prove it notices a missing scene.
+        search_root: where the Files panel looks for saved workspaces and robot files
+            (default: the folder above ``workspace_dir``, else the current folder).
     """
 
     def __init__(
@@ -74,16 +76,20 @@ class ViewerApp:
         initial_pose: np.ndarray | None = None,
         hide_scene: bool = False,
         compare_dir: str | Path | None = None,
+        search_root: str | Path | None = None,
     ) -> None:
         store = WorkspaceStore(robot)
         if workspace_dir is not None:
             store.load(workspace_dir)  # raises a CdprError on a bad folder, before serving
+        if search_root is None:
+            search_root = Path(workspace_dir).resolve().parent if workspace_dir else Path.cwd()
         self.context = ViewerContext(
             robot=robot,
             initial_pose=initial_pose,
             store=store,
             hide_scene=hide_scene,
             compare_with=None if compare_dir is None else str(compare_dir),
+            search_root=Path(search_root),
         )
         self.sessions: dict[int, ViewerSession] = {}
         self._lock = threading.Lock()
