@@ -204,3 +204,32 @@ def test_changelog_has_a_section_for_the_current_version():
 )
 def test_changelog_heading_form(text, ok):
     assert (changelog_versions(text) == ["0.1.0"]) is ok
+
+
+OPENERS = ["tension.md", "collision.md", "detection.md", "model.md"]
+"""Feature pages whose opening example ("what and how") is run here: each Python block
+with an ``<!-- expect: TEXT -->`` directive must print TEXT, and the text block after it
+(the output the page shows) must be what it prints."""
+
+
+@pytest.mark.parametrize("page", OPENERS)
+def test_a_feature_page_s_opening_example_prints_what_the_page_shows(page, tmp_path, monkeypatch):
+    import contextlib
+    import io
+
+    from .test_tutorials import blocks
+
+    text = (ROOT / "docs" / page).read_text()
+    found = blocks(text)
+    runs = [i for i, b in enumerate(found) if b.lang == "python" and "expect" in b.directives]
+    assert runs, f"{page}: no opening example with an expect directive"
+    monkeypatch.chdir(tmp_path)
+    for i in runs:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            exec(compile(found[i].code, f"{page}:{found[i].line}", "exec"), {})
+        printed = out.getvalue().strip()
+        for want in found[i].directives["expect"]:
+            assert want in printed, (page, want, printed)
+        shown = found[i + 1]
+        assert shown.lang == "text" and shown.code.strip() == printed, (page, printed)
