@@ -102,6 +102,7 @@ class Objective:
 
     @property
     def direction(self) -> str:
+        """``"maximize"`` or ``"minimize"`` (Optuna's spelling of the sense)."""
         return "maximize" if self.maximize else "minimize"
 
     @property
