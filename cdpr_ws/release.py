@@ -48,7 +48,14 @@ from .plan_table import (
     tension_limits,
 )
 from .tension import build_problem, clamp_to_bounds, solve_tensions
-from .tension.rate import RATE_TOL, TAU_RATE, limit_tension_rate, step_excess
+from .tension.rate import (
+    MONO_TOL,
+    RATE_TOL,
+    TAU_RATE,
+    limit_tension_rate,
+    step_excess,
+    tau_k_rises,
+)
 
 __all__ = [
     "ISO_TRANSIENT_LIMIT",
@@ -995,9 +1002,12 @@ def rate_limit_plan(
     lam: np.ndarray,
     residual: np.ndarray,
     tau_rate: float = TAU_RATE,
+    *,
+    monotone: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None]:
     """A plan's per-sample optimal tensions with every step within ``tau_rate``
-    (:func:`cdpr_ws.tension.rate.limit_tension_rate`, windows of one QP each).
+    (:func:`cdpr_ws.tension.rate.limit_tension_rate`, windows of one QP each), and with
+    ``monotone`` (a 0-based cable index) that cable's tension non-increasing.
 
     Args:
         robot: the robot; t: (N,) sample times [s]; poses: (N, 6) [m, rad];
@@ -1014,10 +1024,13 @@ def rate_limit_plan(
         raise InputError(f"tau_rate: expected a rate [N/s], got {tau_rate!r}")
     if not (math.isfinite(tau_rate) and tau_rate > 0.0):
         raise InputError(f"tau_rate: must be a finite rate > 0 [N/s], got {tau_rate!r}")
-    if not np.any(step_excess(t, tau, tau_rate) > RATE_TOL):
+    bad = step_excess(t, tau, tau_rate) > RATE_TOL
+    if monotone is not None:
+        bad |= tau_k_rises(tau[:, monotone]) > MONO_TOL
+    if not np.any(bad):
         return tau, lam, residual, None
     W, w, tau_p, nb, _ = decomposed_statics(robot, poses, w_ext=w_ext)
-    r = limit_tension_rate(t, tau_p, nb, t_min, t_max, tau, lam, tau_rate)
+    r = limit_tension_rate(t, tau_p, nb, t_min, t_max, tau, lam, tau_rate, monotone=monotone)
     out = clamp_to_bounds(r.tau, t_min, t_max, tol=RATE_TOL)
     res = residual.copy()
     ch = r.changed

@@ -22,6 +22,12 @@ is a sliver of zero width (the released cable's bound on the smallest tension th
 allows, with that minimum taken along a whole edge of the polygon): the optimum runs
 from one end of the edge to the other within a period, and no path stays inside.
 
+With ``monotone=k`` (the released cable of a plan, issue 22 §3) the QP also keeps
+tau_k non-increasing, tau_k,j <= tau_k,j-1 for every step of the window and the steps in
+from and out to the held samples, and a rise of tau_k by more than ``MONO_TOL`` opens a
+window as a too-large step does. A window whose QP cannot keep both is reported the
+same way (``violation``).
+
 The QP goes straight to Clarabel (the reference solver of :mod:`cdpr_ws.tension.qp`)
 in sparse form: a window of w samples has 2w unknowns.
 """
@@ -38,7 +44,15 @@ from scipy import sparse
 from ..errors import InputError
 from .qp import CLARABEL_SETTINGS
 
-__all__ = ["RATE_TOL", "TAU_RATE", "RateLimitResult", "limit_tension_rate", "step_excess"]
+__all__ = [
+    "MONO_TOL",
+    "RATE_TOL",
+    "TAU_RATE",
+    "RateLimitResult",
+    "limit_tension_rate",
+    "step_excess",
+    "tau_k_rises",
+]
 
 TAU_RATE = 2000.0
 """Default largest tension rate of any cable in a plan [N/s]: 2 N per 1 ms period, what
@@ -51,6 +65,10 @@ the QP's size: 256 unknowns)."""
 
 RATE_TOL = 1e-6
 """A step may exceed ``tau_rate * dt`` by this much [N] (the QP solver's accuracy)."""
+
+MONO_TOL = 1e-6
+"""A non-increasing tau_k may rise by this much in one step [N] (the QP solver's accuracy
+and the schedule's slack; docs/release.md, "Relief")."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +99,17 @@ def step_excess(t: np.ndarray, tau: np.ndarray, tau_rate: float) -> np.ndarray:
     return out
 
 
+def tau_k_rises(tau_k: np.ndarray) -> np.ndarray:
+    """(N,) how far tau_k rises in the step into each sample [N] (0 at sample 0, where it
+    falls, and where either side is not found)."""
+    out = np.zeros(tau_k.shape[0])
+    if tau_k.shape[0] > 1:
+        with np.errstate(invalid="ignore"):
+            d = np.diff(tau_k)
+        out[1:] = np.where(np.isfinite(d), np.maximum(d, 0.0), 0.0)
+    return out
+
+
 def limit_tension_rate(
     t: np.ndarray,
     tau_p: np.ndarray,
@@ -90,6 +119,8 @@ def limit_tension_rate(
     tau: np.ndarray,
     lam: np.ndarray,
     tau_rate: float = TAU_RATE,
+    *,
+    monotone: int | None = None,
 ) -> RateLimitResult:
     """Rate-limit the per-sample optimal tensions of a plan (module docstring).
 
@@ -100,6 +131,8 @@ def limit_tension_rate(
         t_min, t_max: (m,) or (N, m) bounds [N] (t_max may be +inf).
         tau, lam: (N, m), (N, r) the per-sample optimum (NaN where not found).
         tau_rate: largest rate of any tension [N/s], > 0.
+        monotone: 0-based index of a cable whose tension must not rise (the released
+            cable), or None.
 
     Returns:
         A :class:`RateLimitResult`; ``tau`` is the input where nothing had to change.
@@ -117,17 +150,20 @@ def limit_tension_rate(
     violation = None
     given_up = 0  # steps up to here that no window could smooth are left as they are
     for _ in range(n):  # each pass repairs, or gives up on, the first remaining bad step
-        bad = np.nonzero(step_excess(t, tau, rate) > RATE_TOL)[0]
+        excess = step_excess(t, tau, rate) > RATE_TOL
+        if monotone is not None:
+            excess |= tau_k_rises(tau[:, monotone]) > MONO_TOL
+        bad = np.nonzero(excess)[0]
         bad = bad[bad > given_up]
         if not bad.size:
             break
         j = int(bad[0])
-        jump = float(np.max(np.abs(tau[j] - tau[j - 1])))
+        jump = max(float(np.max(np.abs(tau[j] - tau[j - 1]))), rate * (t[j] - t[j - 1]))
         half = max(2, math.ceil(jump / (rate * max(t[j] - t[j - 1], 1e-12))) + 2)
         widest = _window(found, j, MAX_HALF_WIDTH)
         while True:
             a, b = _window(found, j, half)
-            sol = _solve_window(t, tau_p, nb, lo, hi, tau, a, b, rate)
+            sol = _solve_window(t, tau_p, nb, lo, hi, tau, a, b, rate, monotone)
             if sol is not None:
                 tau[a:b] = tau_p[a:b] + np.einsum("wmr,wr->wm", nb[a:b], sol)
                 lam[a:b] = sol
@@ -154,7 +190,7 @@ def _window(found: np.ndarray, j: int, half: int) -> tuple[int, int]:
     return a, b
 
 
-def _solve_window(t, tau_p, nb, lo, hi, tau, a: int, b: int, rate: float):
+def _solve_window(t, tau_p, nb, lo, hi, tau, a: int, b: int, rate: float, mono=None):
     """(b - a, r) lam of the window's QP, or None when it is infeasible."""
     w, m, r = b - a, tau_p.shape[1], nb.shape[2]
     blocks = sparse.block_diag([nb[j] for j in range(a, b)], format="csr")  # (w m, w r)
@@ -177,6 +213,19 @@ def _solve_window(t, tau_p, nb, lo, hi, tau, a: int, b: int, rate: float):
         lim = rate * (t[b] - t[b - 1])
         rows += [last, -last]
         rhs += [tau[b] + lim - tp[-m:], tp[-m:] - tau[b] + lim]
+    if mono is not None:  # tau_k,j - tau_k,j-1 <= 0 along the window and at its two ends
+        rows_k = blocks[mono::m]  # (w, w r): tau_k,j - tau_p,k,j of each window sample
+        tp_k = tp[mono::m]
+        if w > 1:
+            dk = sparse.diags([-1.0, 1.0], [0, 1], shape=(w - 1, w)) @ rows_k
+            rows.append(dk)
+            rhs.append(-(np.diff(tp_k)))
+        if a > 0:
+            rows.append(rows_k[:1])
+            rhs.append(np.array([tau[a - 1, mono] - tp_k[0]]))
+        if b < t.shape[0]:
+            rows.append(-rows_k[-1:])
+            rhs.append(np.array([tp_k[-1] - tau[b, mono]]))
     A = sparse.vstack(rows, format="csc")
     bvec = np.concatenate(rhs)
     keep = np.isfinite(bvec)
@@ -201,4 +250,10 @@ def _solve_window(t, tau_p, nb, lo, hi, tau, a: int, b: int, rate: float):
     tau_w = tau_p[a:b] + np.einsum("wmr,wr->wm", nb[a:b], lam)
     if np.any(tau_w < lo[a:b] - RATE_TOL) or np.any(tau_w > hi[a:b] + RATE_TOL):
         return None
+    if mono is not None:
+        seq = np.concatenate(
+            [tau[a - 1 : a, mono] if a > 0 else [], tau_w[:, mono], tau[b : b + 1, mono]]
+        )
+        if np.any(np.diff(seq) > MONO_TOL):
+            return None
     return lam
