@@ -29,6 +29,7 @@ __all__ = [
     "PLAN_COLUMNS_DOC",
     "POSE_NAMES",
     "PlanKinematics",
+    "first_rise",
     "plan_columns",
     "plan_comments",
     "plan_kinematics",
@@ -169,3 +170,14 @@ def tau_rise_again(t: np.ndarray, tau_k: np.ndarray) -> tuple[float, float | Non
     rise = tk - np.minimum.accumulate(tk)
     j = int(np.argmax(rise))
     return (float(rise[j]), float(tt[j])) if rise[j] > 0.0 else (0.0, None)
+
+
+def first_rise(t: np.ndarray, tau_k: np.ndarray, tol: float) -> float | None:
+    """First time [s] where tau_k is more than ``tol`` [N] above its lowest value so far
+    (over the found samples), or None when it never is."""
+    ok = np.isfinite(tau_k)
+    if not ok.any():
+        return None
+    tk, tt = tau_k[ok], t[ok]
+    up = np.nonzero(tk - np.minimum.accumulate(tk) > tol)[0]
+    return float(tt[up[0]]) if up.size else None

@@ -64,6 +64,7 @@ from .model import as_poses, rotation_matrix
 from .plan_table import (
     PLAN_COLUMNS_DOC,
     PlanKinematics,
+    first_rise,
     plan_columns,
     plan_comments,
     plan_kinematics,
@@ -73,7 +74,7 @@ from .plan_table import (
 )
 from .release import ReleaseProfile, make_profile, rate_limit_plan
 from .tension import build_problem, clamp_to_bounds, solve_tensions
-from .tension.rate import TAU_RATE
+from .tension.rate import MONO_TOL, TAU_RATE
 from .workspace import Grid
 
 __all__ = [
@@ -90,6 +91,16 @@ __all__ = [
 SCHEDULE_EPS = 1e-6
 """Slack [N] added above the smallest reachable tension mu(t) when it sets the bound, so
 the polygon keeps a feasible point despite rounding in the vertex enumeration."""
+
+RELIEF_TRIES = 4
+"""Relief ramps tried at the flag: the rate of RELIEF_SHARE, then half, a quarter, an
+eighth, while the rate limit cannot be kept during the ramp."""
+
+RELIEF_SHARE = 0.9
+"""Fraction of the largest rate at which cable k's bound falls in the relief at the flag:
+tau_rate / C, C = max_i |N_i . N_k| / |N_k|^2 at the start (every cable then moves
+within tau_rate while the bound alone moves the optimum), times this, to leave the rate
+limit room for the platform's own motion."""
 
 TAU_RATE_CAP = 1.0e6
 """Largest accepted tension rate [N/s] (1 kN per 1 ms period: taken as a typo above)."""
@@ -140,7 +151,11 @@ class RetreatLimits:
         release_tol: tau_k <= t_min,k + release_tol counts as released [N]. Default 1e-6.
         tau_rate: largest rate of any cable's tension along the plan [N/s]. Default
             2000 (:data:`cdpr_ws.tension.rate.TAU_RATE`: 2 N per 1 ms period, what a
-            winch's tension loop follows). A plan that cannot keep it is not found.
+            winch's tension loop follows). Where a plan cannot keep it, it says where
+            (``rate_violation_t``).
+        margin: slack [N] every cable but k keeps to both its bounds along the plan.
+            Default 1.0. Where no tensions keep it, the plan uses the nominal bounds and
+            says where first (``margin_short_t``).
     """
 
     v_max: float = 0.5
@@ -154,6 +169,7 @@ class RetreatLimits:
     max_tries: int = 64
     release_tol: float = 1e-6
     tau_rate: float = TAU_RATE
+    margin: float = 1.0
 
     def __post_init__(self) -> None:
         for name, unit in (("v_max", "m/s"), ("a_max", "m/s^2"), ("j_max", "m/s^3")):
@@ -169,7 +185,7 @@ class RetreatLimits:
         )
         if self.target_step < 0.005:
             raise InputError(f"target_step: {self.target_step:g} m is below 0.005 m")
-        for name in ("target_margin", "release_tol"):
+        for name in ("target_margin", "release_tol", "margin"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0.0:
                 raise InputError(f"{name}: must be a number >= 0 [N], got {v!r}")
@@ -202,6 +218,7 @@ class RetreatLimits:
                 "max_tries",
                 "release_tol",
                 "tau_rate",
+                "margin",
             )
         }
 
@@ -401,6 +418,12 @@ class RetreatPlan:
         tried: targets tried; plan_time: wall time of the planning [s].
         waypoints: (W, 6) the start, the corners of a grid path and the target [m, rad]
             (W = 2 for a straight line); None when nothing was found.
+        t_min_k: (N,) cable k's applied lower bound [N]: the lowest tension a
+            non-increasing tau_k can have there (the relief schedule, docs/release.md).
+        relief_rate: the rate [N/s] at which cable k's bound falls at the flag.
+        margin_short_t: first sample time [s] where the other cables cannot keep
+            ``limits.margin`` to their bounds (they use the nominal bounds there), or
+            None when the margin is kept along the whole plan.
     """
 
     found: bool
@@ -444,6 +467,9 @@ class RetreatPlan:
     kinematics: PlanKinematics
     rate_violation_t: float | None = None
     waypoints: np.ndarray | None = None
+    t_min_k: np.ndarray | None = None
+    relief_rate: float = math.nan
+    margin_short_t: float | None = None
 
     @property
     def m(self) -> int:
@@ -493,6 +519,11 @@ class RetreatPlan:
             "max_residual": float(np.nanmax(self.residual)) if ok.any() else None,
             "max_step_change": self.max_step_change,
             "tau_k_rise": self.tau_k_rise,
+            "relief_monotone": self.relief_monotone,
+            "tau_k_rise_t": self.tau_k_rise_t,
+            "relief_rate": self.relief_rate,
+            "margin": self.limits.margin,
+            "margin_short_t": self.margin_short_t,
             "rate_violation_t": self.rate_violation_t,
             "plan_time": self.plan_time,
             "limits": self.limits.to_dict(),
@@ -511,6 +542,18 @@ class RetreatPlan:
         """How far tau_k climbs back above its lowest value so far along the plan [N]
         (0: never; a rise presses a caught hand again)."""
         return tau_rise_again(self.t, self.tau[:, self.index])[0]
+
+    @property
+    def relief_monotone(self) -> bool:
+        """tau_k never rises more than ``MONO_TOL`` (1e-6 N) above its lowest value so
+        far, from the flag to the end of the plan (docs/release.md, "Relief")."""
+        return self.tau_k_rise <= MONO_TOL
+
+    @property
+    def tau_k_rise_t(self) -> float | None:
+        """First sample time [s] where tau_k is more than ``MONO_TOL`` above its lowest
+        value so far, or None (the relief is monotone)."""
+        return first_rise(self.t, self.tau[:, self.index], MONO_TOL)
 
     def columns(self) -> list[str]:
         """Column names of the CSV/JSON table: the release's set
@@ -624,18 +667,75 @@ def _first_from(t: np.ndarray, ok: np.ndarray) -> float | None:
     return float(t[0] if bad.size == 0 else t[bad[-1] + 1])
 
 
+def _relief(t, mu, tau_k0: float, rate: float, lo_k: float, hi_k: float, pointwise=False):
+    """(lower (N,), upper (N,), ramp (N,), monotone): cable k's bounds of the relief
+    schedule, and whether they are the non-increasing ones.
+
+    ``need`` is the suffix maximum of mu (the smallest tension cable k can have at each
+    sample, NaN taken as t_min,k), floored at t_min,k: the lowest value a non-increasing
+    tau_k can take at t_j, since it must still be above every later mu. ``ramp`` falls
+    from the flag tension tau_k0 at ``rate`` [N/s] to t_min,k. Then
+
+        lower(t) = need(t),  upper(t) = max(ramp(t), need(t) + eps)
+
+    (upper = ramp where need = t_min,k), sample 0 at the nominal bounds (the flag). Both
+    are non-increasing. When need exceeds tau_k0 somewhere, no non-increasing tau_k
+    exists along this motion (nor when need exceeds the largest tension cable k can
+    have somewhere: the caller then asks for ``pointwise``): then lower = t_min,k and
+    upper = max(ramp, mu + eps) pointwise (the lowest feasible bound), and the plan
+    says that tau_k rises.
+    """
+    m = np.where(np.isnan(mu), lo_k, mu)
+    need = np.maximum(np.maximum.accumulate(m[::-1])[::-1], lo_k)
+    ramp = np.maximum(tau_k0 - rate * t, lo_k)
+    if pointwise or np.any(need[1:] > tau_k0 + MONO_TOL):  # tau_k must rise
+        lower = np.full_like(need, lo_k)
+        upper = np.where(m > lo_k, np.maximum(ramp, m + SCHEDULE_EPS), ramp)
+        upper = np.where(np.isnan(mu), hi_k, np.minimum(upper, hi_k))
+        upper[0] = hi_k
+        return lower, upper, ramp, False
+    lower = need.copy()
+    upper = np.where(need > lo_k, np.maximum(ramp, need + SCHEDULE_EPS), ramp)
+    upper = np.minimum(np.maximum(upper, lower), hi_k)
+    lower[0], upper[0] = lo_k, hi_k
+    return lower, upper, ramp, True
+
+
+@dataclass(frozen=True)
+class _Ctx:
+    """What every candidate of one plan shares: the cable, the orientation, the bounds
+    (nominal and shrunk by the margin on every other cable), the flag tension and the
+    relief rate."""
+
+    robot: Any
+    k: int
+    rpy: np.ndarray
+    rot: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    lo_m: np.ndarray
+    hi_m: np.ndarray
+    tau_k0: float
+    rate: float
+    min_duration: float
+
+    def mu(self, pos: np.ndarray, acc: np.ndarray):
+        """(statically feasible (n,), the margin kept (n,), mu of cable k (n,)) at
+        positions (n, 3) with accelerations (n, 3): mu with the shrunk bounds where they
+        leave a feasible set, else with the nominal ones."""
+        sfw, low = _margins(self.robot, pos, self.rpy, self.rot, acc, self.lo, self.hi)
+        feas = sfw >= -FEAS_TOL
+        if np.array_equal(self.lo_m, self.lo) and np.array_equal(self.hi_m, self.hi):
+            return feas, feas.copy(), low[:, self.k]
+        sfw_m, low_m = _margins(self.robot, pos, self.rpy, self.rot, acc, self.lo_m, self.hi_m)
+        keep = feas & (sfw_m >= -FEAS_TOL) & np.isfinite(low_m[:, self.k])
+        return feas, keep, np.where(keep, low_m[:, self.k], low[:, self.k])
+
+
 def _nominal(profile: ReleaseProfile, t: np.ndarray, lo_k: float, hi_k: float):
     """(s (N,), b (N,)): the rise of the profile, then held at 1."""
     s = np.asarray(profile(np.minimum(t, profile.rise)), dtype=float)
     return s, hi_k - s * (hi_k - lo_k)
-
-
-def _schedule(b: np.ndarray, mu: np.ndarray, lo_k: float, hi_k: float) -> np.ndarray:
-    """t_max,k(t) from the nominal bound b and the smallest reachable tension mu [N]."""
-    with np.errstate(invalid="ignore"):
-        raised = np.minimum(hi_k, np.maximum(b, mu + SCHEDULE_EPS))
-        out = np.where(mu <= lo_k, b, raised)
-    return np.where(np.isnan(mu), hi_k, out)  # not statically feasible: found is False
 
 
 class _Line:
@@ -714,9 +814,10 @@ def _distance_field(robot, rpy, lim: RetreatLimits, k: int):
     return grid, pos, free, field
 
 
-def _grid_path(robot, p0, rpy, rot, lim, k, scale, prof, lo, hi) -> _Path | None:
+def _grid_path(ctx: _Ctx, p0, lim, scale) -> _Path | None:
     """The fallback: descend the BFS field from a grid point near the start to a target,
     then shortcut greedily (farthest node reachable by a feasible straight segment)."""
+    robot, rpy, k = ctx.robot, ctx.rpy, ctx.k
     grid, pos, _, field = _distance_field(robot, rpy, lim, k)
     shape = grid.shape
     flat = field.reshape(-1)
@@ -727,7 +828,7 @@ def _grid_path(robot, p0, rpy, rot, lim, k, scale, prof, lo, hi) -> _Path | None
     order = reach[np.argsort(dist)[:8]]
 
     def feasible(a: np.ndarray, b: np.ndarray) -> bool:
-        return _coarse_check(robot, _Line(a, b, lim, scale), prof, k, rpy, rot, lo, hi)[0]
+        return _coarse_check(ctx, _Line(a, b, lim, scale))[0]
 
     offsets = np.array(
         [
@@ -770,9 +871,9 @@ def _grid_path(robot, p0, rpy, rot, lim, k, scale, prof, lo, hi) -> _Path | None
     return None
 
 
-def _margins(robot, pos, rpy, rot, acc):
+def _margins(robot, pos, rpy, rot, acc, lo=None, hi=None):
     """(margin_sfw (n,), min_tension_k for every cable (n, m)) at positions (n, 3) with
-    accelerations (n, 3)."""
+    accelerations (n, 3), with the bounds lo, hi (m,) [N] (default the robot's)."""
     n = pos.shape[0]
     poses = np.hstack([pos, np.broadcast_to(rpy, (n, 3))])
     w = inertial_wrench(robot, rot, acc)
@@ -780,7 +881,12 @@ def _margins(robot, pos, rpy, rot, acc):
     sfw = np.full(n, -np.inf)
     low = np.full((n, robot.m), np.nan)
     if ok.any():
-        a, _, c = polygon_margins(tau_p[ok], nb[ok], robot.t_min, robot.t_max)
+        a, _, c = polygon_margins(
+            tau_p[ok],
+            nb[ok],
+            robot.t_min if lo is None else lo,
+            robot.t_max if hi is None else hi,
+        )
         sfw[ok], low[ok] = a, c
     return sfw, low
 
@@ -857,30 +963,92 @@ def plan_retreat(
         admissible_force(cable_diameter=robot.cable.diameter) if f_adm is None else float(f_adm)
     )
     es_v = float(robot.cable.es_calibrated if es is None else es)
+    # the bounds with the margin on every other cable (cable k goes down to t_min,k)
+    lo_m, hi_m = lo + lim.margin, hi - lim.margin
+    lo_m[k], hi_m[k] = lo[k], hi[k]
+    # the flag: the tensions at rest at the start (with the margin where it is kept)
+    start = solve_tensions(robot, x, None, lo_m, hi_m, method="polygon", codegen=True)
+    if not start.found[0]:
+        start = solve_tensions(robot, x, None, lo, hi, method="polygon", codegen=True)
+    tau_k0 = float(start.tau[0, k])
+    _, _, _, nb0, _ = _decompose(robot, x, inertial_wrench(robot, rot, np.zeros((1, 3))))
+    rate = RELIEF_SHARE * lim.tau_rate / _coupling(nb0[0], k)
+    min_duration = max(prof.rise, (tau_k0 - lo[k]) / rate)
+    ctx = _Ctx(robot, k, rpy, rot, lo, hi, lo_m, hi_m, tau_k0, rate, min_duration)
 
     def finish(line: _Line | _Path | None, found: bool, reason: str, tried: int, scale: float):
+        """The plan along ``line``; where the rate limit cannot be kept during the relief
+        ramp (a vertex of the polygon moves the other cables faster than tau_k), the
+        ramp is run at half the rate, up to RELIEF_TRIES times."""
+        plan = None
+        for i in range(RELIEF_TRIES):
+            plan = plan_at(line, found, reason, tried, scale, rate / 2**i)
+            v = plan.rate_violation_t
+            if v is None or v > (tau_k0 - lo[k]) / plan.relief_rate + 10 * lim.dt:
+                break
+        return plan
+
+    def plan_at(line, found: bool, reason: str, tried: int, scale: float, rate: float):
         if line is None:  # nothing reachable: an empty plan
             t = np.zeros(1)
             pos, vel, acc = p0[None, :], np.zeros((1, 3)), np.zeros((1, 3))
             motion, length = 0.0, 0.0
         else:
             motion, length = line.motion_time, line.length
-            t = _times(max(motion, prof.rise), lim.dt)
+            t = _times(max(motion, prof.rise, (tau_k0 - lo[k]) / rate), lim.dt)
             pos, vel, acc = line.sample(t)
         n = t.shape[0]
         poses = np.hstack([pos, np.broadcast_to(rpy, (n, 3))])
         w = inertial_wrench(robot, rot, acc)
-        s, b = _nominal(prof, t, lo[k], hi[k])
-        _, low = _margins(robot, pos, rpy, rot, acc)
-        mu = low[:, k]
-        sched = _schedule(b, mu, lo[k], hi[k])
-        t_max_all = np.broadcast_to(hi, (n, m)).copy()
-        t_max_all[:, k] = sched
-        res = solve_tensions(robot, poses, w, lo, t_max_all, method="polygon", codegen=True)
+        _, keep, mu = ctx.mu(pos, acc)
+        keep[0] = keep[0] and bool(start.found[0])
+        t_min_all = np.where(keep[:, None], lo_m, lo)
+        t_max_all = np.where(keep[:, None], hi_m, hi)
+        for mode in ("monotone", "pointwise", "profile"):
+            pointwise = mode != "monotone"
+            lower, sched, ramp, mono = _relief(t, mu, tau_k0, rate, lo[k], hi[k], pointwise)
+            if mode == "profile":  # the schedule before the relief: the profile's rise
+                _, b = _nominal(prof, t, lo[k], hi[k])
+                with np.errstate(invalid="ignore"):
+                    raised = np.minimum(hi[k], np.maximum(b, mu + SCHEDULE_EPS))
+                    sched = np.where(np.isnan(mu), hi[k], np.where(mu <= lo[k], b, raised))
+                ramp = b
+            t_min_all[:, k] = lower
+            t_max_all[:, k] = sched
+            res = solve_tensions(
+                robot, poses, w, t_min_all, t_max_all, method="polygon", codegen=True
+            )
+            if res.found.all():  # else need is above what cable k can carry somewhere
+                break
+        span = tau_k0 - lo[k]
+        s = np.clip((tau_k0 - ramp) / span, 0.0, 1.0) if span > 0 else np.ones(n)
+        monotone_possible = mono and mode != "profile"
+        if monotone_possible and res.found.all():
+            # the bound on the running minimum of the first pass's tau_k: each sample's
+            # optimum then lies on it (a convex problem cut through its optimum), so
+            # tau_k is that running minimum, non-increasing (>= lower, which is); eps
+            # above lower, so that no polygon shrinks to a single vertex
+            floor = np.where(lower > lo[k], lower + SCHEDULE_EPS, lower)
+            cap = np.maximum(np.minimum.accumulate(res.tau[:, k]), floor)
+            t_max_all[:, k] = sched = np.minimum(sched, cap)
+            sched[0] = t_max_all[0, k] = hi[k]
+            res = solve_tensions(
+                robot, poses, w, t_min_all, t_max_all, method="polygon", codegen=True
+            )
         fs = res.found.copy()
-        tau = clamp_to_bounds(res.tau, lo, t_max_all)
+        tau = clamp_to_bounds(res.tau, t_min_all, t_max_all)
         tau, lam, residual, violation_t = rate_limit_plan(
-            robot, t, poses, w, lo, t_max_all, tau, res.lam, res.residual, lim.tau_rate
+            robot,
+            t,
+            poses,
+            w,
+            t_min_all,
+            t_max_all,
+            tau,
+            res.lam,
+            res.residual,
+            lim.tau_rate,
+            monotone=k if monotone_possible else None,
         )
         tau_k = tau[:, k]
         with np.errstate(invalid="ignore"):
@@ -895,6 +1063,7 @@ def plan_retreat(
         if found and not ok:
             reason = "the sampled plan has an infeasible sample"
         kin = plan_kinematics(robot, poses, tau)
+        short = np.nonzero(~keep)[0]
         return RetreatPlan(
             found=ok,
             reason="" if ok else reason,
@@ -913,7 +1082,7 @@ def plan_retreat(
             acceleration=acc,
             w_ext=w,
             s=s,
-            t_max_k_nominal=b,
+            t_max_k_nominal=ramp,
             mu=mu,
             t_max_k=sched,
             tau=tau,
@@ -937,6 +1106,9 @@ def plan_retreat(
             kinematics=kin,
             rate_violation_t=violation_t,
             waypoints=None if line is None else _waypoints(line, rpy),
+            t_min_k=lower,
+            relief_rate=rate,
+            margin_short_t=float(t[short[0]]) if short.size else None,
         )
 
     if mu0 <= lo[k]:  # inside RSFW_k (or the full release is feasible): release in place
@@ -964,27 +1136,33 @@ def plan_retreat(
         part = np.arange(dist.shape[0])
     order = part[np.argsort(dist[part], kind="stable")]
     tried = 0
+    fallback: RetreatPlan | None = None
     for scale in ACCEL_SCALES:
-        best: tuple[float, float, _Line] | None = None
+        # the key: tau_k non-increasing first, the margin kept, then the release time
+        best: tuple[tuple, _Line] | None = None
         feasible = 0
         for idx in order:
             tried += 1
             line = _Line(p0, cand[idx], lim, scale)
-            ok, t_rel = _coarse_check(robot, line, prof, k, rpy, rot, lo, hi)
+            ok, t_rel, mono, kept = _coarse_check(ctx, line)
             if not ok:
                 continue
             feasible += 1
-            key = (t_rel, line.motion_time)
-            if best is None or key < best[:2]:
-                best = (t_rel, line.motion_time, line)
-            if feasible >= lim.candidates:
+            key = (not mono, not kept, t_rel, line.motion_time)
+            if best is None or key < best[0]:
+                best = (key, line)
+            if feasible >= lim.candidates and best[0][:2] == (False, False):
                 break
         if best is not None:
-            plan = finish(best[2], True, "", tried, scale)
-            if plan.found:
+            plan = finish(best[1], True, "", tried, scale)
+            if plan.found and plan.relief_monotone and plan.margin_short_t is None:
                 return plan
+            if plan.found and (fallback is None or _worse(fallback, plan)):
+                fallback = plan
+    if fallback is not None:  # found, but with a rise of tau_k or a margin short: said
+        return fallback
     for scale in ACCEL_SCALES:  # no straight line: a path on the grid
-        path = _grid_path(robot, p0, rpy, rot, lim, k, scale, prof, lo, hi)
+        path = _grid_path(ctx, p0, lim, scale)
         if path is not None and np.linalg.norm(path.p1 - p0) <= lim.max_distance:
             plan = finish(path, True, "", tried, scale)
             if plan.found:
@@ -1001,6 +1179,23 @@ def plan_retreat(
     )
 
 
+def _coupling(nb: np.ndarray, k: int) -> float:
+    """max_i |N_i . N_k| / |N_k|^2 (>= 1): how fast any tension moves per unit change of
+    tau_k when cable k's bound alone moves the minimum-norm optimum (lambda along N_k)."""
+    nk2 = float(nb[k] @ nb[k])
+    if not nk2 > 0.0:
+        return 1.0
+    return max(1.0, float(np.max(np.abs(nb @ nb[k]))) / nk2)
+
+
+def _worse(a: RetreatPlan, b: RetreatPlan) -> bool:
+    """Plan a is worse than plan b: tau_k rises in a and not in b, or both alike and a
+    loses the margin where b does not."""
+    ka = (not a.relief_monotone, a.margin_short_t is not None)
+    kb = (not b.relief_monotone, b.margin_short_t is not None)
+    return ka > kb
+
+
 def _waypoints(line: _Line | _Path, rpy: np.ndarray) -> np.ndarray:
     segs = line.segments if isinstance(line, _Path) else [line]
     pts = [segs[0].p0] + [seg.p1 for seg in segs]
@@ -1011,16 +1206,18 @@ COARSE_DT = 0.01
 """Time step [s] of the release-time estimate that ranks the candidate targets."""
 
 
-def _coarse_check(robot, line: _Line, prof, k, rpy, rot, lo, hi) -> tuple[bool, float]:
+def _coarse_check(ctx: _Ctx, line: _Line) -> tuple[bool, float, bool, bool]:
     """(every COARSE_DT sample of the trajectory statically feasible under its own
-    gravity + inertia wrench, the time [s] from which the schedule stays at t_min,k)."""
-    t = _times(max(line.motion_time, prof.rise), COARSE_DT)
+    gravity + inertia wrench, the time [s] from which the relief schedule stays at
+    t_min,k, tau_k can be non-increasing (need(0) <= tau_k0), the margin is kept at
+    every sample)."""
+    t = _times(max(line.motion_time, ctx.min_duration), COARSE_DT)
     pos, _, acc = line.sample(t)
-    sfw, low = _margins(robot, pos, rpy, rot, acc)
-    if not np.all(sfw >= -FEAS_TOL):
-        return False, math.inf
-    _, b = _nominal(prof, t, lo[k], hi[k])
-    sched = _schedule(b, low[:, k], lo[k], hi[k])
+    feas, keep, mu = ctx.mu(pos, acc)
+    if not feas.all():
+        return False, math.inf, False, False
+    lo_k, hi_k = ctx.lo[ctx.k], ctx.hi[ctx.k]
+    _, upper, _, mono = _relief(t, mu, ctx.tau_k0, ctx.rate, lo_k, hi_k)
     with np.errstate(invalid="ignore"):
-        r = _first_from(t, sched <= lo[k])
-    return True, math.inf if r is None else r
+        r = _first_from(t, upper <= lo_k)
+    return True, math.inf if r is None else r, mono, bool(keep.all())

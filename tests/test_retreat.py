@@ -119,19 +119,7 @@ def _check_plan(plan, geo, lim: RetreatLimits) -> None:
     for i in range(plan.samples):
         r = _newton_residual(geo, plan.pose[i], plan.acceleration[i], plan.tau[i])
         assert r <= 1e-6, (i, r)
-    # the bound never drops faster than the release profile (trapezoid rise, then 0)
-    rise = plan.profile.rise
-    nominal = hi[k] - np.minimum(plan.t / rise, 1.0) * (hi[k] - lo[k])
-    assert np.all(plan.t_max_k >= nominal - 1e-9)
-    assert np.all(plan.t_max_k <= hi[k] + 1e-12)
-    # where it is above the profile, the pose allows no lower bound: the LP agrees
-    for i in range(0, plan.samples, max(1, plan.samples // 40)):
-        W = _wrench_matrix(geo, plan.pose[i])
-        w = _inertial(geo, plan.pose[i], plan.acceleration[i])
-        mu = _lp_min_tau_k(W, w, lo, hi, k)
-        assert plan.t_max_k[i] >= mu - 1e-6, (i, mu)
-        if plan.t_max_k[i] > nominal[i] + 1e-9:
-            assert plan.t_max_k[i] <= mu + 1e-5, (i, plan.t_max_k[i], mu)
+    _check_relief(plan, geo, lim, stride=max(1, plan.samples // 500))
     # released at the end, at rest at the target
     assert plan.tau[-1, k] <= lo[k] + lim.release_tol
     assert plan.time_to_release is not None and plan.time_to_release <= plan.duration
@@ -150,6 +138,62 @@ def _check_plan(plan, geo, lim: RetreatLimits) -> None:
     assert jerk.max() <= lim.j_max * (1 + 1e-6) + 1e-3
     # orientation fixed: a pure translation
     assert np.all(plan.pose[:, 3:] == plan.start_pose[3:])
+
+
+def _lp_min_tau_k_margin(W, w, lo, hi, k, margin):
+    """min tau_k with every other cable within [lo + margin, hi - margin]."""
+    lo_m, hi_m = lo + margin, hi - margin
+    lo_m[k], hi_m[k] = lo[k], hi[k]
+    return _lp_min_tau_k(W, w, lo_m, hi_m, k)
+
+
+def _check_relief(plan, geo, lim: RetreatLimits, *, stride: int | None = None) -> None:
+    """Issue 22 §3-4 with independent code: tau_k never rises above its running minimum
+    (or the plan names the first sample where it does), it is at most the relief ramp or
+    the lowest value a non-increasing tau_k can have (the largest LP min tau_k over the
+    samples from here on), every other cable keeps the margin until the plan says it
+    cannot, and every step is within the rate or the plan says where it is not."""
+    k, m = plan.index, plan.m
+    lo = np.broadcast_to(geo["t_min"], (m,)).astype(float)
+    hi = np.broadcast_to(geo["t_max"], (m,)).astype(float)
+    tau_k = plan.tau[:, k]
+    above = tau_k - np.minimum.accumulate(tau_k)
+    rises = np.nonzero(above > 1e-6)[0]
+    if rises.size:
+        assert not plan.relief_monotone
+        assert plan.tau_k_rise_t == pytest.approx(plan.t[rises[0]], abs=1e-12)
+    else:
+        assert plan.relief_monotone and plan.tau_k_rise_t is None
+    steps = np.max(np.abs(np.diff(plan.tau, axis=0)), axis=1)
+    if plan.rate_violation_t is None:
+        assert steps.max() <= lim.tau_rate * lim.dt + 1e-6
+    others = np.arange(m) != k
+    short = plan.margin_short_t
+    keep = plan.t < (math.inf if short is None else short)
+    assert np.all(plan.tau[keep][:, others] >= lo[others] + lim.margin - 1e-9)
+    assert np.all(plan.tau[keep][:, others] <= hi[others] - lim.margin + 1e-9)
+    if short is not None:  # really short there: the LP with the margin is infeasible
+        i = int(np.nonzero(~keep)[0][0])
+        W = _wrench_matrix(geo, plan.pose[i])
+        w = _inertial(geo, plan.pose[i], plan.acceleration[i])
+        assert math.isnan(_lp_min_tau_k_margin(W, w, lo.copy(), hi.copy(), k, lim.margin))
+    # relief at once: tau_k <= max(ramp from the flag at relief_rate, the suffix max of
+    # the LP's min tau_k (with the margin where kept)); every sample, or every stride-th
+    step = stride or 1
+    idx = np.arange(0, plan.samples, step)
+    mu = np.empty(idx.size)
+    for n, i in enumerate(idx):
+        W = _wrench_matrix(geo, plan.pose[i])
+        w = _inertial(geo, plan.pose[i], plan.acceleration[i])
+        v = _lp_min_tau_k_margin(W, w, lo.copy(), hi.copy(), k, lim.margin if keep[i] else 0.0)
+        mu[n] = max(v, lo[k])
+    need = np.maximum.accumulate(mu[::-1])[::-1]
+    ramp = tau_k[0] - plan.relief_rate * plan.t[idx]
+    slack = 1e-5 if step == 1 else 0.05 * step  # between strided samples mu moves
+    if plan.relief_monotone:
+        assert np.all(tau_k[idx] <= np.maximum(ramp, need) + slack), np.max(
+            tau_k[idx] - np.maximum(ramp, need)
+        )
 
 
 def _in_rsfw_lp(geo, pose, k) -> bool:
@@ -234,11 +278,18 @@ def test_inside_rsfw_is_a_plain_release_without_motion(craft, geo):
     assert plan.found and not plan.moved and plan.path_length == 0.0
     assert np.all(plan.pose == np.asarray(pose, dtype=float))
     assert np.all(plan.acceleration == 0) and np.all(plan.velocity == 0)
-    # the bound is exactly the trapezoid's rise: t_max (1 - t / rise), then 0
-    expected = 80.0 * (1.0 - np.minimum(plan.t / 0.2, 1.0))
-    assert np.allclose(plan.t_max_k, expected, atol=1e-12)
+    # relief at once: the bound falls from the flag tension at the relief rate, 0.9
+    # tau_rate / C with C = max_i |N_i . N_k| / |N_k|^2 from numpy's null space of W
+    W = _wrench_matrix(geo, np.asarray(pose, dtype=float))
+    nb = np.linalg.svd(W)[2][6:].T  # (8, 2) orthonormal null-space basis
+    c = max(1.0, np.max(np.abs(nb @ nb[0])) / (nb[0] @ nb[0]))
+    assert plan.relief_rate == pytest.approx(0.9 * COARSE.tau_rate / c, rel=1e-9)
+    tau0 = plan.tau[0, 0]
+    expected = np.maximum(tau0 - plan.relief_rate * plan.t, 0.0)
+    assert np.allclose(plan.t_max_k[1:], expected[1:], atol=1e-9)
     assert plan.duration == pytest.approx(0.2)
-    assert plan.time_to_release <= 0.2 + 1e-12
+    assert plan.time_to_release <= tau0 / plan.relief_rate + COARSE.dt + 1e-12
+    assert plan.time_to_release < 0.05  # the trapezoid's rise took 0.2 s
     _check_plan(plan, geo, COARSE)
 
 
