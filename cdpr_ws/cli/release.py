@@ -83,6 +83,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--jmax", metavar="J", help="retreat jerk limit [m/s^3] (default 20)")
     parser.add_argument(
+        "--margin",
+        metavar="N",
+        help="slack every other cable keeps to its bounds along a retreat [N] (default 1)",
+    )
+    parser.add_argument(
         "--out", metavar="FILE", help="write the samples to FILE (.csv, .json or .npz)"
     )
     parser.add_argument(
@@ -180,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--tau-rate: must be a finite rate > 0 [N/s], got {args.tau_rate!r}")
     if args.retreat:
         return _run_retreat(args, robot, pose, cable, profile, dt, tau_rate)
-    for name in ("vmax", "amax", "jmax"):
+    for name in ("vmax", "amax", "jmax", "margin"):
         if getattr(args, name) is not None:
             raise InputError(f"--{name} needs --retreat")
     traj = release_trajectory(
@@ -242,9 +247,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _warn_plan(cable: int, time_to_release: float | None, rise: float) -> None:
-    """Warn on stderr about a slow release and about tau_k rising again."""
+def _warn_plan(
+    cable: int, time_to_release: float | None, rise: float, rise_t: float | None = None
+) -> None:
+    """Warn on stderr about a slow release and about tau_k rising again (by more than
+    RISE_WARN [N]; a retreat names the first time it rises by more than MONO_TOL)."""
     from ..release import ISO_TRANSIENT_LIMIT
+    from ..tension.rate import MONO_TOL
 
     if time_to_release is not None and time_to_release > ISO_TRANSIENT_LIMIT:
         print(
@@ -253,7 +262,15 @@ def _warn_plan(cable: int, time_to_release: float | None, rise: float) -> None:
             "transient limit: a caught hand stays pressed longer than a transient contact",
             file=sys.stderr,
         )
-    if rise > RISE_WARN:
+    if rise_t is not None and rise > MONO_TOL:
+        print(
+            f"cdpr-ws release: warning: tau_{cable} is not non-increasing: it rises again "
+            f"from t = {rise_t:.4g} s, by up to {rise:.3g} N before the release (no "
+            "non-increasing relief exists along this retreat): a caught hand is pressed "
+            "again",
+            file=sys.stderr,
+        )
+    elif rise > RISE_WARN:
         print(
             f"cdpr-ws release: warning: tau_{cable} rises again by {rise:.3g} N before the "
             "release: a caught hand is pressed again",
@@ -332,7 +349,12 @@ def _run_retreat(args, robot, pose, cable, profile, dt, tau_rate) -> int:
         raise InputError(f"--out {args.out}: a retreat is written as .csv or .json")
     given = {
         key: parse_floats([getattr(args, name)], f"--{name}", 1)[0]
-        for key, name in (("v_max", "vmax"), ("a_max", "amax"), ("j_max", "jmax"))
+        for key, name in (
+            ("v_max", "vmax"),
+            ("a_max", "amax"),
+            ("j_max", "jmax"),
+            ("margin", "margin"),
+        )
         if getattr(args, name) is not None
     }
     limits = RetreatLimits(dt=dt, tau_rate=tau_rate, **given)
@@ -355,7 +377,20 @@ def _run_retreat(args, robot, pose, cable, profile, dt, tau_rate) -> int:
             )
         print(f"cdpr-ws release: no retreat: cable {cable}: {plan.reason}", file=sys.stderr)
         return 1
-    _warn_plan(cable, plan.time_to_release, plan.tau_k_rise)
+    _warn_plan(cable, plan.time_to_release, plan.tau_k_rise, plan.tau_k_rise_t)
+    if plan.margin_short_t is not None:
+        print(
+            f"cdpr-ws release: warning: the other cables cannot keep {limits.margin:g} N to "
+            f"their bounds from t = {plan.margin_short_t:.4g} s (they use the nominal "
+            "bounds there)",
+            file=sys.stderr,
+        )
+    if plan.rate_violation_t is not None:
+        print(
+            f"cdpr-ws release: warning: the tensions cannot keep {tau_rate:g} N/s from t = "
+            f"{plan.rate_violation_t:.4g} s (the feasible set moves faster there)",
+            file=sys.stderr,
+        )
     if args.json:
         print_json(
             {
