@@ -721,14 +721,18 @@ class _Ctx:
 
     def mu(self, pos: np.ndarray, acc: np.ndarray):
         """(statically feasible (n,), the margin kept (n,), mu of cable k (n,)) at
-        positions (n, 3) with accelerations (n, 3): mu with the shrunk bounds where they
-        leave a feasible set, else with the nominal ones."""
+        positions (n, 3) with accelerations (n, 3) of one trajectory: mu with the shrunk
+        bounds up to the first sample where they leave no feasible set, then with the
+        nominal ones."""
         sfw, low = _margins(self.robot, pos, self.rpy, self.rot, acc, self.lo, self.hi)
         feas = sfw >= -FEAS_TOL
         if np.array_equal(self.lo_m, self.lo) and np.array_equal(self.hi_m, self.hi):
             return feas, feas.copy(), low[:, self.k]
         sfw_m, low_m = _margins(self.robot, pos, self.rpy, self.rot, acc, self.lo_m, self.hi_m)
         keep = feas & (sfw_m >= -FEAS_TOL) & np.isfinite(low_m[:, self.k])
+        # kept up to the first sample where it cannot be, then the nominal bounds: one
+        # switch, to a larger feasible set, not bounds that flicker along the path
+        keep = np.logical_and.accumulate(keep)
         return feas, keep, np.where(keep, low_m[:, self.k], low[:, self.k])
 
 
@@ -1148,14 +1152,14 @@ def plan_retreat(
             if not ok:
                 continue
             feasible += 1
-            key = (not mono, not kept, t_rel, line.motion_time)
+            key = (not mono, not kept, t_rel, line.motion_time)  # margin: within a scale
             if best is None or key < best[0]:
                 best = (key, line)
             if feasible >= lim.candidates and best[0][:2] == (False, False):
                 break
         if best is not None:
             plan = finish(best[1], True, "", tried, scale)
-            if plan.found and plan.relief_monotone and plan.margin_short_t is None:
+            if plan.found and plan.relief_monotone:  # no slower motion for the margin
                 return plan
             if plan.found and (fallback is None or _worse(fallback, plan)):
                 fallback = plan
