@@ -10,7 +10,13 @@ the default 2000 N/s. The study reports, with n and the pairs excluded:
   (``rate_violation_t``);
 * the time to release before and after (the limit must not slow the release);
 * how far the released tension tau_k climbs back up (``tau_k_rise``: a hand pressed
-  again), which the rate limit does not cause and does not cure (issue 22 §3);
+  again; issue 22 §3 makes it 0 to 1e-6 N), and the plans that say they cannot keep it
+  non-increasing (``relief_monotone``);
+* the time for tau_k to come down to its relief level (the lowest tension a
+  non-increasing tau_k can have at the start, ``t_min_k`` after the flag);
+* the plans that keep the 1 N margin to every other cable's bounds along the path;
+* with ``--before FILE`` (the ``tension_rate.json`` of a run of an earlier planner, on
+  the same pairs), tau_k's rise and the time to release before and after;
 * the planning time of the limited plan over the unlimited one, in the same run.
 
 Writes ``tension_rate.json`` and ``tension_rate_table.md`` (the table of docs/release.md,
@@ -20,11 +26,13 @@ the pairs done so far, marked ``interrupted``.
 Usage::
 
     python3 studies/tension_rate_study.py [--sample 40] [--seed 0] [--out DIR]
+        [--before OLD/tension_rate.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -71,7 +79,15 @@ def _record(robot, pose, cable) -> dict:
         rec[f"max_step_{name}"] = s["max_step_change"]
         rec[f"release_{name}"] = s["time_to_release"]
         rec[f"rise_{name}"] = s["tau_k_rise"]
-    rec["violation_t"] = plans["on"].rate_violation_t
+    on = plans["on"]
+    rec["violation_t"] = on.rate_violation_t
+    rec["monotone"] = bool(on.relief_monotone)
+    rec["margin_short_t"] = on.margin_short_t
+    k = on.index
+    level = float(on.t_min_k[1]) if on.samples > 1 else float(on.tau[0, k])
+    down = np.nonzero(on.tau[:, k] <= level + 1e-3)[0]
+    rec["relief_level"] = level
+    rec["time_to_relief"] = float(on.t[down[0]]) if down.size else None
     rec["status"] = "planned"
     return rec
 
@@ -80,12 +96,39 @@ def _q(values, q) -> float:
     return float(np.quantile(np.asarray(values, dtype=float), q))
 
 
-def summarise(records: list[dict], interrupted: bool) -> dict:
+def _key(r: dict) -> tuple:
+    return (tuple(round(v, 9) for v in r["pose"]), r["cable"])
+
+
+def summarise(records: list[dict], interrupted: bool, before: list[dict] | None = None) -> dict:
     ok = [r for r in records if r["status"] == "planned"]
     out = {"n": len(ok), "excluded": [r for r in records if r["status"] != "planned"]}
     out["interrupted"] = interrupted
     if not ok:
         return out
+    out["rise_over_1e_6_on"] = sum(r["rise_on"] > 1e-6 for r in ok)
+    out["rise_max_on"] = max(r["rise_on"] for r in ok)
+    out["not_monotone"] = sum(not r["monotone"] for r in ok)
+    out["margin_short"] = sum(r["margin_short_t"] is not None for r in ok)
+    relief = [r["time_to_relief"] for r in ok if r["time_to_relief"] is not None]
+    out["time_to_relief"] = {"n": len(relief), "p50": _q(relief, 0.5), "max": max(relief)}
+    release = [r["release_on"] for r in ok]
+    out["release_on"] = {"p50": _q(release, 0.5), "max": max(release)}
+    if before is not None:
+        old = {_key(r): r for r in before if r["status"] == "planned"}
+        pairs = [(old[_key(r)], r) for r in ok if _key(r) in old]
+        out["before"] = {"n": len(pairs), "missing": len(ok) - len(pairs)}
+        if pairs:
+            rise = [b["rise_on"] for b, _ in pairs]
+            rel = [b["release_on"] for b, _ in pairs]
+            delta = [a["release_on"] - b["release_on"] for b, a in pairs]
+            out["before"].update(
+                rise_over_0_05N=sum(v > 0.05 for v in rise),
+                rise_over_1e_6=sum(v > 1e-6 for v in rise),
+                rise={"min": min(rise), "p50": _q(rise, 0.5), "max": max(rise)},
+                release={"p50": _q(rel, 0.5), "max": max(rel)},
+                release_delta={"min": min(delta), "p50": _q(delta, 0.5), "max": max(delta)},
+            )
     for name in ("off", "on"):
         steps = [r[f"max_step_{name}"] for r in ok]
         out[f"step_{name}"] = {q: _q(steps, p) for q, p in (("p50", 0.5), ("p90", 0.9))}
@@ -123,12 +166,57 @@ def table(s: dict) -> str:
         f"{s['cpu_ratio']['p50']:.2f} / {s['cpu_ratio']['p90']:.2f} / "
         f"{s['cpu_ratio']['max']:.2f} |",
     ]
+    rows += [
+        "",
+        "| relief (2000 N/s, issue 22 §3) | before (previous planner) | after |",
+        "|---|---|---|",
+    ]
+    b = s.get("before")
+    have = b is not None and b["n"] > 0
+
+    def old(text: str) -> str:
+        return text if have else "-"
+
+    rows += [
+        f"| plans where tau_k climbs back by > 1e-6 N (n = {n}) | "
+        + old(f"{b['rise_over_1e_6']}" if have else "")
+        + f" | {s['rise_over_1e_6_on']} |",
+        "| tau_k's largest climb back, min / p50 / max [N] | "
+        + old(
+            f"{b['rise']['min']:.2f} / {b['rise']['p50']:.2f} / {b['rise']['max']:.2f}"
+            if have
+            else ""
+        )
+        + f" | max {s['rise_max_on']:.1e} |",
+        f"| plans that say tau_k cannot stay non-increasing | - | {s['not_monotone']} |",
+        "| time to release, p50 / max [s] | "
+        + old(f"{b['release']['p50']:.3f} / {b['release']['max']:.3f}" if have else "")
+        + f" | {s['release_on']['p50']:.3f} / {s['release_on']['max']:.3f} |",
+        "| time to release, after minus before, min / p50 / max [s] | - | "
+        + old(
+            f"{b['release_delta']['min']:.3f} / {b['release_delta']['p50']:.3f} / "
+            f"{b['release_delta']['max']:.3f}"
+            if have
+            else ""
+        )
+        + " |",
+        f"| time until tau_k is at its relief level, p50 / max [ms] (n = "
+        f"{s['time_to_relief']['n']}) | - | {1000 * s['time_to_relief']['p50']:.0f} / "
+        f"{1000 * s['time_to_relief']['max']:.0f} |",
+        f"| plans that lose the 1 N margin somewhere (and say where) | - | {s['margin_short']} |",
+    ]
     ex = len(s["excluded"])
     rows.append("")
     rows.append(
         f"n = {n} planned pairs; {ex} excluded (no retreat found, or the start outside the "
         "SFW at 1 ms sampling), each listed with its reason in tension_rate.json."
         + (" Interrupted: partial." if s["interrupted"] else "")
+        + (
+            f" Before: the same pairs planned by the previous planner ({b['n']} matched, "
+            f"{b['missing']} missing)."
+            if b is not None
+            else ""
+        )
     )
     return "\n".join(rows) + "\n"
 
@@ -138,6 +226,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sample", type=int, default=40, help="(pose, cable) pairs (default 40)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="out/tension_rate")
+    ap.add_argument(
+        "--before",
+        metavar="JSON",
+        help="tension_rate.json of an earlier planner's run on the same pairs (the before column)",
+    )
     args = ap.parse_args(argv)
     robot = load_robot("craft")
     poses, pairs = _pairs(robot, args.sample, args.seed)
@@ -148,7 +241,10 @@ def main(argv: list[str] | None = None) -> int:
             records.append(_record(robot, poses[i], k + 1))
     except KeyboardInterrupt:
         interrupted = True
-    s = summarise(records, interrupted)
+    before = None
+    if args.before is not None:
+        before = json.loads(Path(args.before).read_text())["records"]
+    s = summarise(records, interrupted, before)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "tension_rate.json", {"summary": s, "records": records, "seed": args.seed})
