@@ -21,23 +21,26 @@ RSFW_k"):
 3. **Time law.** The time-optimal rest-to-rest double-S profile along the line under
    ``v_max``, ``a_max``, ``j_max`` (piecewise-constant jerk, closed form). When no
    line is feasible at ``a_max``, the accelerations are scaled by 1/2 and 1/4.
-4. **Bound schedule.** With the nominal release bound ``b(t) = t_max,k - s(t)
-   (t_max,k - t_min,k)`` (the profile's rise, then held at t_min,k: the fall is the
-   controller's business once the hand is cleared) and ``mu(t)`` the smallest tension
-   cable k can have at the pose p(t) under the wrench of gravity and inertia at t
-   (:func:`cdpr_ws.feasibility.polygon_margins`, exact),
+4. **Relief schedule** (issue 22 §3, docs/release.md "Relief"). With ``mu(t)`` the
+   smallest tension cable k can have at the pose p(t) under the wrench of gravity and
+   inertia at t, every other cable within its bounds shrunk by ``margin``
+   (:func:`cdpr_ws.feasibility.polygon_margins`, exact), ``need(t)`` its suffix
+   maximum (the lowest value a non-increasing tau_k can have) and ``ramp(t)`` a fall
+   from the flag tension tau_k(0) at ``relief_rate`` (0.9 tau_rate / C, every cable
+   within the rate):
 
-       t_max,k(t) = b(t)                                   if mu(t) <= t_min,k
-                    min(t_max,k, max(b(t), mu(t) + eps))   otherwise,
+       t_min,k(t) = need(t),   t_max,k(t) = max(ramp(t), need(t) + eps),
 
-   eps = ``SCHEDULE_EPS``. It never lowers the cable faster than the release profile,
-   and never asks for less than the moving pose allows. This is the meaning of "as fast
-   as the moving pose allows": pointwise the lowest bound that is both no faster than
-   the profile and feasible.
-5. **Choice and tensions.** Of the nearest feasible targets, the one with the earliest
-   coarse release time is kept; its trajectory is sampled on the uniform grid t_i = i dt
-   and the tensions of all samples come from one batched ``solve_tensions`` call
-   (minimum |tau|^2, paper Eq. 19) with the per-sample wrench and bounds.
+   eps = ``SCHEDULE_EPS``: tau_k falls at once and never rises. Where no
+   non-increasing tau_k exists along the motion, the pointwise lowest bound
+   max(ramp, mu + eps) is used and the plan says so (``relief_monotone``).
+5. **Choice and tensions.** Of the nearest feasible targets, the one whose tau_k can
+   stay non-increasing, then keeps the margin, then has the earliest coarse release
+   time is kept (slower accelerations are tried when none can stay non-increasing);
+   its trajectory is sampled on the uniform grid t_i = i dt and the tensions of all
+   samples come from batched ``solve_tensions`` calls (minimum |tau|^2, paper Eq. 19)
+   with the per-sample wrench and bounds: a second call caps cable k's bound at the
+   running minimum of the first call's tau_k, and the rate limit keeps it monotone.
 
 Infeasible is a result: ``found = False`` with a ``reason`` when no target is
 reachable within the SFW. Malformed input (a pose outside the SFW, absurd limits)
