@@ -1275,8 +1275,7 @@ def _run(
         ts = time.perf_counter()
         torque, status = controller.step(t, q, qd, sample)
         rec.step_times[k] = time.perf_counter() - ts
-        if status.brake:
-            brake[:] = 1.0
+        brake[:] = 1.0 if status.brake else 0.0  # (released by a restart)
         if status.mode == "stop":
             if rec.stop_time is None:
                 rec.note_stop(t, status)

@@ -188,7 +188,7 @@ def _reference_torque(robot, ctrl, x, xd, xdd, q, q_dot, ie, tau_ff):
 
 def test_step_matches_an_independent_eq20(craft):
     traj = Quintic([1.6, 1.9, 1.1, 0, 0, 0], [2.1, 2.4, 1.4, 0.05, -0.03, 0.1], duration=3.0)
-    ctrl = _ctrl(craft, traj)
+    ctrl = _ctrl(craft, traj, watchdog_gap=math.inf)  # isolated periods, far apart
     rng = np.random.default_rng(4)
     q = ctrl.initial_angles(0.0)
     ie = np.zeros(8)
@@ -218,8 +218,9 @@ def test_inelastic_model_option(craft):
 
 def test_torque_is_clipped(craft):
     ctrl = _ctrl(craft, Hold(home_pose(craft)))
-    q = ctrl.initial_angles() + 5.0  # a huge error
-    torque, status = ctrl.step(0.0, q, np.zeros(8), np.full(8, 20.0))
+    q = ctrl.initial_angles()
+    ctrl.step(0.0, q, np.zeros(8), np.full(8, 20.0))  # started on the path
+    torque, status = ctrl.step(0.001, q + 5.0, np.zeros(8), np.full(8, 20.1))  # huge error
     assert status.mode == "nominal"
     np.testing.assert_allclose(np.abs(torque), ctrl.torque_limit)
 
@@ -299,15 +300,16 @@ def test_saturated_torque_held_too_long_stops(craft):
     fault (at the n-th saturated period), not before, and the stop's torque is 0."""
     ctrl = _ctrl(craft, Hold(home_pose(craft)))
     q, qd, tau = _good(ctrl, craft)
+    ctrl.step(0.0, q, qd, tau)  # started on the path (else the restart winds it in)
     q = q.copy()
     q[4] -= 0.3
     rng = np.random.default_rng(3)
     n = 100  # the default saturation_samples (docs/control.md#faults)
-    for i in range(n - 1):  # the first n - 1 saturated periods
+    for i in range(1, n):  # the first n - 1 saturated periods
         torque, status = ctrl.step(i * 1e-3, q, qd, tau + rng.normal(0, 0.5, 8))
         assert status.mode == "nominal", status.reason
         assert abs(torque[4]) == pytest.approx(ctrl.torque_limit[4])
-    torque, status = ctrl.step((n - 1) * 1e-3, q, qd, tau + rng.normal(0, 0.5, 8))
+    torque, status = ctrl.step(n * 1e-3, q, qd, tau + rng.normal(0, 0.5, 8))
     _assert_stopped(torque, status, "actuator", "motor torque of cable 5 saturated")
 
 
@@ -500,7 +502,8 @@ def test_stop_mode_on_detection(craft):
     cfg = ControllerConfig(stop_decel=0.0)
     ctrl = Controller(craft, Hold(home_pose(craft)), cfg, detector=_Flag(2, 0.01))
     q, qd, tau = _good(ctrl, craft)
-    assert ctrl.step(0.0, q, qd, tau)[1].mode == "nominal"
+    for i in range(10):  # one call per period (the watchdog)
+        assert ctrl.step(i * 1e-3, q, qd, tau + 0.01 * i)[1].mode == "nominal"
     torque, status = ctrl.step(0.01, q, qd, tau)
     _assert_stopped(torque, status, "collision", "cable 2")
     assert status.t_col == 0.01
@@ -513,10 +516,12 @@ def test_stop_at_rest_holds_then_brakes_once_settled(craft):
     cfg = ControllerConfig()
     ctrl = Controller(craft, Hold(home_pose(craft)), cfg, detector=_Flag(2, 0.01))
     q, qd, tau = _good(ctrl, craft)
-    ctrl.step(0.0, q, qd, tau)
-    t, status = 0.01, None
+    for i in range(10):  # one call per period (the watchdog)
+        ctrl.step(i * 1e-3, q, qd, tau)
+    t, status, i = 0.01, None, 0
     while t < 2.0:
-        torque, status = ctrl.step(t, q, qd, tau)
+        i += 1  # a +-0.1 N dither: the stuck-sensor check runs during the stop too
+        torque, status = ctrl.step(t, q, qd, tau + (0.1 if i % 2 else -0.1))
         assert status.mode == "stop" and status.fault == "collision"
         if status.brake:
             break

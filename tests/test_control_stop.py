@@ -33,16 +33,33 @@ from cdpr_ws.trajectory import Hold
 
 from .test_control import _Flag, _reference_torque
 
+RATE_LAW = {"yield_confirm_samples": 0}
+"""The rate-law tests feed one cable's reading with the others at their distribution:
+one sensor's word, which the stop now refuses to pay out on (the equilibrium gate,
+tests/test_control_fsm.py); they switch the gate off to pin the law itself."""
+
+
+def _on(craft, tau, cable, value=None):
+    """tau with cable (1..m) reading ``value`` (a dict {cable: value} for several)."""
+    out = tau.copy()
+    for k, v in ({cable: value} if not isinstance(cable, dict) else cable).items():
+        out[k - 1] = v
+    return out
+
 
 def _stopped(craft, **cfg):
     """A controller holding CRAFT's home pose, stopped at t = 0.01 s by a flag on
     cable 2 with the nominal tensions measured; (ctrl, q, tau_nominal, t)."""
     ctrl = Controller(
-        craft, Hold(home_pose(craft)), ControllerConfig(**cfg), detector=_Flag(2, 0.01)
+        craft,
+        Hold(home_pose(craft)),
+        ControllerConfig(**{**RATE_LAW, **cfg}),
+        detector=_Flag(2, 0.01),
     )
     q = ctrl.initial_angles()
     tau = solve_tensions(craft, home_pose(craft)).tau[0]
-    ctrl.step(0.0, q, np.zeros(8), tau)
+    for i in range(10):  # one call per period (the watchdog)
+        ctrl.step(i * 1e-3, q, np.zeros(8), tau + 0.01 * i)
     _, status = ctrl.step(0.01, q, np.zeros(8), tau)
     assert status.mode == "stop" and not status.brake
     return ctrl, q, tau, 0.01
@@ -60,16 +77,15 @@ def _stiffness_rate(ctrl, q, cable, over):
 def test_an_overloaded_cable_is_paid_out_at_the_documented_rate(craft):
     ctrl, q, tau, t = _stopped(craft)
     dt = ctrl.config.dt
-    tm = tau.copy()
     y = craft.t_max[4] - YIELD_HEADROOM  # cable 5, not flagged, decelerating: near t_max
-    tm[4] = y + 3.0
+    tm = _on(craft, tau, 5, y + 3.0)
     _, s0 = ctrl.step(t + dt, q, np.zeros(8), tm)
     _, s1 = ctrl.step(t + 2 * dt, q, np.zeros(8), tm)
     dq = s1.q_d - s0.q_d  # the target angle moves by -dt * rate on cable 5 only
     expected = -dt * _stiffness_rate(ctrl, q, 4, 3.0)
     assert dq[4] == pytest.approx(expected, rel=1e-9)
     assert expected < 0  # paid out: a smaller drum angle is a longer cable
-    others = np.delete(dq, 4)
+    others = np.delete(dq, 4)  # the others, moved along the null space, stay below theirs
     np.testing.assert_allclose(others, 0.0, atol=1e-12)
     assert not s1.brake
 
@@ -83,24 +99,22 @@ def test_a_flagged_cable_yields_from_the_tension_it_was_flagged_at(craft, flagge
     margin / 2, tau_ff + margin] (no admissible-tension table on the stub detector).
     It yields above that, not below; an unflagged cable at the same excess over its
     distribution holds while decelerating (its yield tension: t_max - YIELD_HEADROOM)."""
-    cfg = ControllerConfig()
+    cfg = ControllerConfig(**RATE_LAW)
     assert cfg.stop_yield_margin == 15.0
     ctrl = Controller(craft, Hold(home_pose(craft)), cfg, detector=_Flag(2, 0.01))
     q = ctrl.initial_angles()
     tau = solve_tensions(craft, home_pose(craft)).tau[0]
     dt = ctrl.config.dt
-    ctrl.step(0.0, q, np.zeros(8), tau)
-    at = tau.copy()
-    at[1] += flagged_at
+    for i in range(10):  # one call per period (the watchdog)
+        ctrl.step(i * dt, q, np.zeros(8), tau + 0.01 * i)
+    at = _on(craft, tau, 2, tau[1] + flagged_at)
     ctrl.step(0.01, q, np.zeros(8), at)  # the stop, with cable 2 measured at tau + x
-    below = tau.copy()
-    below[1] += yields_at - 1.0
-    below[5] += yields_at + 1.0  # cable 6: not flagged, far below t_max - YIELD_HEADROOM
+    # cable 6: not flagged, far below t_max - YIELD_HEADROOM
+    below = _on(craft, tau, {2: tau[1] + yields_at - 1.0, 6: tau[5] + yields_at + 1.0})
     _, s0 = ctrl.step(0.01 + dt, q, np.zeros(8), below)
     _, s1 = ctrl.step(0.01 + 2 * dt, q, np.zeros(8), below)
     np.testing.assert_allclose(s1.q_d - s0.q_d, 0.0, atol=1e-12)
-    above = tau.copy()
-    above[1] += yields_at + 1.0
+    above = _on(craft, tau, 2, tau[1] + yields_at + 1.0)
     _, s2 = ctrl.step(0.01 + 3 * dt, q, np.zeros(8), above)
     _, s3 = ctrl.step(0.01 + 4 * dt, q, np.zeros(8), above)
     rate = _stiffness_rate(ctrl, q, 1, 1.0)
@@ -157,13 +171,17 @@ def test_brakes_wait_for_the_cables_to_be_wound_back(craft):
     tm = tau.copy()
     tm[4] = craft.t_max[4]  # 5 N over the yield tension for 0.1 s
     i = 1
+
+    def dither(v):  # +-0.1 N: the stuck-sensor check runs during the stop too
+        return v + (0.1 if i % 2 else -0.1)
+
     while i * dt < 0.1:
-        assert not ctrl.step(t + i * dt, q, np.zeros(8), tm)[1].brake
+        assert not ctrl.step(t + i * dt, q, np.zeros(8), dither(tm))[1].brake
         i += 1
     t_overload = t + i * dt
     braked = None
     while (t + i * dt) < 20.0:
-        status = ctrl.step(t + i * dt, q, np.zeros(8), tau)[1]
+        status = ctrl.step(t + i * dt, q, np.zeros(8), dither(tau))[1]
         if status.brake:
             braked = t + i * dt
             break
@@ -264,11 +282,13 @@ def test_a_distribution_near_t_max_does_not_yield(craft):
     cfg = ControllerConfig()
     ctrl = Controller(craft, Hold(pose), cfg, detector=_Flag(8, 0.01))
     q = ctrl.initial_angles()
-    ctrl.step(0.0, q, np.zeros(8), tau)
+    for i in range(10):  # one call per period (the watchdog)
+        ctrl.step(i * cfg.dt, q, np.zeros(8), tau + 0.01 * i)
     q_d0 = None
-    t, status = 0.01, None
+    t, status, i = 0.01, None, 0
     while t < 3.0:
-        _, status = ctrl.step(t, q, np.zeros(8), tau)
+        i += 1  # a +-0.1 N dither: the stuck-sensor check runs during the stop too
+        _, status = ctrl.step(t, q, np.zeros(8), tau + (0.1 if i % 2 else -0.1))
         if status.brake:
             break
         q_d0 = status.q_d if q_d0 is None else q_d0

@@ -1,0 +1,365 @@
+"""The reaction's state machine, driven through the public ``step`` (issue 21 §1, §4-§6,
+§8): one test per transition of the table, faults injected during a stop, the watchdog,
+the restart.
+
+Measurements are synthetic and consistent: the tensions of the distribution plus a
+null-space vector (a load that the platform's equilibrium balances, as a hand on a
+cable leaves it), a +-0.1 N alternating dither so that no sensor is stuck, one call
+per period.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cdpr_ws.control import (
+    REARM_CONFIRM_TIME,
+    REARM_RESUME_TIME,
+    TABLE,
+    Controller,
+    ControllerConfig,
+)
+from cdpr_ws.drive import home_pose
+from cdpr_ws.model import get_model
+from cdpr_ws.tension import solve_tensions
+from cdpr_ws.trajectory import Hold
+
+DT = 1e-3
+
+
+class Flag:
+    """A detector stub: flags ``cable`` (1..m) at the times in ``times`` [s] (one period
+    each, or latched from the first with ``latch``)."""
+
+    def __init__(self, cable: int, times, latch: bool = True):
+        self.cable, self.times, self.latch = cable, list(times), latch
+
+    def update(self, tau_measured, tau_ff, t):
+        flags = np.zeros(8, dtype=bool)
+        if self.latch:
+            flags[self.cable - 1] = bool(self.times) and t >= self.times[0] - 1e-9
+        else:
+            flags[self.cable - 1] = any(abs(t - s) < 0.5 * DT for s in self.times)
+        return flags
+
+    def reset(self):
+        if self.latch and self.times:
+            self.times = []  # a reset after a flag clears it
+
+    def rearm(self):
+        pass
+
+
+def consistent(robot, pose, tau, cable, value=None):
+    """Tensions [N] with cable (1..m) at ``value`` (or ``cable`` a dict {cable: value},
+    at most two) and the others moved along the null space of W(pose), so that
+    W tau + w_g stays as it was (minimum-norm change)."""
+    want = {cable: value} if value is not None else dict(cable)
+    w = get_model(robot).wrench_matrix(pose)[0]
+    _, _, vt = np.linalg.svd(w)
+    null = vt[6:].T  # (m, 2)
+    rows = [k - 1 for k in want]
+    d = np.array([want[k] - tau[k - 1] for k in want])
+    lam = np.linalg.lstsq(null[rows], d, rcond=None)[0]
+    out = tau + null @ lam
+    for k, v in want.items():
+        out[k - 1] = v
+    return out
+
+
+class Rig:
+    """A controller holding ``pose`` and the inputs of a healthy robot there."""
+
+    def __init__(self, robot, pose=None, detector=None, **cfg):
+        self.robot = robot
+        self.pose = home_pose(robot) if pose is None else np.asarray(pose, dtype=float)
+        self.ctrl = Controller(robot, Hold(self.pose), ControllerConfig(**cfg), detector=detector)
+        self.q = self.ctrl.initial_angles()
+        self.tau = solve_tensions(robot, self.pose).tau[0]
+        self.t = 0.0
+        self.n = 0
+        self.seen: list[tuple[str, str, str]] = []
+        self.ctrl.fsm.on_change = lambda a, e, b: self.seen.append((a, e, b))
+        self.status = None
+        self.torque = None
+
+    def step(self, tau=None, q=None, t=None):
+        tm = (self.tau if tau is None else np.asarray(tau, dtype=float)).copy()
+        tm += 0.1 if self.n % 2 else -0.1  # dither: no sensor is stuck
+        self.n += 1
+        if t is not None:
+            self.t = t
+        self.torque, self.status = self.ctrl.step(
+            self.t, self.q if q is None else q, np.zeros(8), tm
+        )
+        self.t = round(self.t + DT, 9)
+        return self.status
+
+    def until(self, state, limit=10.0, **kw):
+        """Step until ``status.state == state`` (at most ``limit`` s)."""
+        end = self.t + limit
+        while self.t < end:
+            if self.step(**kw).state == state:
+                return self.status
+        raise AssertionError(f"not {state} after {limit} s: {self.status.state}, {self.seen}")
+
+
+def _stop_run(robot, **cfg):
+    rig = Rig(robot, detector=Flag(2, [0.05]), **cfg)
+    rig.until("stop_decel")
+    return rig
+
+
+# ----------------------------------------------------------------------- scenarios
+def _scenario_stop(robot):
+    """Start, a collision stop, its whole sequence, a restart, back to nominal."""
+    rig = _stop_run(robot)
+    assert not rig.status.brake and rig.status.mode == "stop"
+    rig.until("braked")
+    assert rig.status.brake and np.all(rig.torque == 0.0)
+    assert "settled and braked" in rig.status.reason
+    rig.ctrl.rearm()
+    rig.until("rearm_wind_in")
+    rig.until("nominal", limit=REARM_RESUME_TIME + 1.0)
+    assert rig.status.mode == "nominal" and not rig.status.brake
+    return rig
+
+
+def _scenario_timeout(robot):
+    """A cable kept over its yield tension: braked at the timeout."""
+    rig = _stop_run(robot, stop_brake_timeout=0.2, stop_yield_length=1e-4)
+    over = consistent(robot, rig.pose, rig.tau, 5, robot.t_max[4] - 2.0)
+    rig.until("braked", tau=over)
+    assert "timeout" in rig.status.reason
+    return rig
+
+
+def _scenario_misaligned(robot):
+    """The first period after reset() finds cable 3 paid out by 5 mm: the restart."""
+    rig = Rig(robot)
+    q = rig.q.copy()
+    q[2] -= 5e-3 / rig.ctrl.winch.drum_radius[2]
+    s = rig.step(q=q)
+    assert s.state == "rearm_confirm" and s.brake
+    return rig
+
+
+def _scenario_release(robot):
+    """A release in place, its sequence to paused, a second release, a second
+    collision in the hold (stop)."""
+    from cdpr_ws.experiments import RELEASE_POSE
+
+    det = Flag(1, [0.05, 2.5, 3.0], latch=False)
+    rig = Rig(robot, pose=RELEASE_POSE, detector=det, reaction="release")
+    rig.until("release_decel")
+    rig.until("paused")
+    rig.until("release_hold")
+    det.cable = 2  # a collision on another cable in the armed hold
+    rig.until("braked")
+    return rig
+
+
+SCENARIOS = {
+    "stop": _scenario_stop,
+    "timeout": _scenario_timeout,
+    "misaligned": _scenario_misaligned,
+    "release": _scenario_release,
+}
+
+
+@pytest.fixture(scope="module")
+def observed(craft):
+    """Every transition each scenario took: {(state, event): next}."""
+    seen = {}
+    for run in SCENARIOS.values():
+        for a, e, b in run(craft).seen:
+            seen[(a, e)] = b
+    return seen
+
+
+def _fault_in(robot, state):
+    """Drive a rig into ``state`` and inject a NaN tension there; the rig."""
+    if state == "start":
+        rig = Rig(robot)
+    elif state == "nominal":
+        rig = Rig(robot)
+        rig.until("nominal")
+    elif state.startswith("stop_"):
+        rig = _stop_run(robot)
+        rig.until(state)
+    elif state in ("rearm_confirm", "rearm_wind_in", "resume"):
+        rig = _stop_run(robot)
+        rig.until("braked")
+        rig.ctrl.rearm()
+        rig.until(state)
+    else:
+        from cdpr_ws.experiments import RELEASE_POSE
+
+        rig = Rig(robot, pose=RELEASE_POSE, detector=Flag(1, [0.05], latch=False),
+                  reaction="release")  # fmt: skip
+        rig.until(state)
+    bad = rig.tau.copy()
+    bad[3] = math.nan
+    rig.step(tau=bad)
+    return rig
+
+
+FAULT_ROWS = sorted(s for (s, e) in TABLE if e == "stop0" and s != "retreat")
+OTHER_ROWS = sorted(k for k in TABLE if k[1] != "stop0" and "retreat" not in k)
+
+
+@pytest.mark.parametrize("state", FAULT_ROWS)
+def test_a_fault_in_every_state_brakes_at_once(craft, state):
+    """(state, stop0) -> braked: a NaN tension in any state gives zero torque and the
+    brakes on in that same period, with a sensor reason."""
+    rig = _fault_in(craft, state)
+    assert (state, "stop0", "braked") in rig.seen
+    assert rig.status.state == "braked" and rig.status.brake
+    assert np.all(rig.torque == 0.0)
+    assert "non-finite" in rig.status.reason
+
+
+@pytest.mark.parametrize("row", OTHER_ROWS, ids=lambda r: f"{r[0]}-{r[1]}")
+def test_every_transition_is_taken(observed, row):
+    """Each row of the table is taken by one of the scenarios, to the table's state."""
+    assert row in observed, f"{row} never taken"
+    assert observed[row] == TABLE[row][0]
+
+
+# ----------------------------------------------------------------------- watchdog (§5)
+@pytest.mark.parametrize(
+    ("dt_next", "text"),
+    [
+        (0.150, "150 ms since the last period"),
+        (0.003, "3 ms since the last period"),
+        (-0.001, "went backwards by 1 ms"),
+        (0.0, "repeated t"),
+    ],
+)
+def test_clock_gaps_and_repeats_are_watchdog_stops(craft, dt_next, text):
+    """A gap over 1.5 periods, a clock going backwards, a repeated t: a category-0
+    fault stop of kind watchdog, in the period it happens; 1.5 periods is accepted."""
+    rig = Rig(craft)
+    for _ in range(3):
+        rig.step()
+    last = rig.t - DT
+    s = rig.step(t=round(last + 0.0015, 9))  # 1.5 periods: still fine
+    assert s.state == "nominal", s.reason
+    last = rig.t - DT
+    s = rig.step(t=round(last + dt_next, 9))
+    assert s.fault == "watchdog" and s.state == "braked" and s.brake, s.reason
+    assert text in s.reason
+    assert np.all(rig.torque == 0.0)
+
+
+def test_heartbeat_counts_the_periods(craft):
+    rig = Rig(craft)
+    beats = [rig.step().heartbeat for _ in range(5)]
+    assert beats == [1, 2, 3, 4, 5]
+    rig.ctrl.reset()
+    assert rig.step().heartbeat == 1
+
+
+def test_encoder_jump_reports_the_real_jump_and_scales_with_the_gap(craft):
+    """Without the gap check (a replay), the encoder check spans the gap: a drum that
+    turns at its measured rate across 3 ms is fine (its tolerance scales with the gap),
+    a 0.5 rad jump is an encoder fault whose reason reports 0.5 rad (it read 0 rad
+    when the previous angle was overwritten first)."""
+    ctrl = Controller(craft, Hold(home_pose(craft)), ControllerConfig(watchdog_gap=math.inf))
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, home_pose(craft)).tau[0]
+    rate = np.zeros(8)
+    rate[2] = 1.0  # [rad/s]
+    ctrl.step(0.0, q, rate, tau)
+    q1 = q + 0.003 * rate  # 3 ms at 1 rad/s: 3 mrad, what the rate explains
+    s = ctrl.step(0.003, q1, rate, tau + 0.1)
+    assert s.mode == "nominal", s.reason
+    q2 = q1.copy()
+    q2[5] += 0.5
+    s = ctrl.step(0.006, q2, rate, tau)
+    assert s.fault == "encoder" and "cable 6" in s.reason, s.reason
+    assert "changed by 0.5 rad in 3 ms" in s.reason
+
+
+# ----------------------------------------------------------------- faults in a stop (§4)
+def test_a_sensor_offset_during_a_stop_is_not_paid_out(craft):
+    """In a stop, cable 5 reads +50 N with the others at their distribution: one sensor's
+    word, which the platform's equilibrium contradicts. The cable is not paid out, and
+    after yield_confirm_samples it is a sensor fault: braked. Before, the stop paid it
+    out by up to stop_yield_length."""
+    rig = _stop_run(craft)
+    q_d0 = rig.status.q_d.copy()
+    bad = rig.tau.copy()
+    bad[4] += 50.0
+    n = rig.ctrl.config.yield_confirm_samples
+    for _ in range(n + 2):
+        s = rig.step(tau=bad)
+        if s.state == "braked":
+            break
+        np.testing.assert_allclose(s.q_d, q_d0, atol=1e-12)  # nothing paid out
+    assert s.state == "braked" and s.brake
+    assert "cable 5" in s.reason and "not paid out on its word" in s.reason
+
+
+def test_a_hand_on_a_cable_during_a_stop_is_paid_out(craft):
+    """The negative control: the same +50 N on cable 5 with the others balancing it as a
+    bent cable does (the equilibrium of a hand's push) is paid out."""
+    from .test_control_stop_support import hand
+
+    rig = _stop_run(craft)
+    q_d0 = rig.status.q_d.copy()
+    pushed = hand(craft, rig.pose, rig.tau, 5, rig.tau[4] + 50.0)
+    for _ in range(10):
+        s = rig.step(tau=pushed)
+    assert s.state == "stop_decel", s.reason
+    assert s.q_d[4] < q_d0[4] - 1e-6  # paid out (a smaller angle is a longer cable)
+
+
+def test_a_stuck_sensor_during_a_stop_brakes(craft):
+    """The stuck check runs in every state: cable 3 stuck at 17.25 N during the stop's
+    deceleration is a sensor fault after stuck_samples, and the stop brakes (before,
+    the check was off while stopping)."""
+    rig = _stop_run(craft)
+    n = rig.ctrl.config.stuck_samples
+    states = []
+    for i in range(n + 1):
+        stuck = rig.tau + (0.1 if i % 2 else -0.1)
+        stuck[2] = 17.25
+        _, s = rig.ctrl.step(rig.t, rig.q, np.zeros(8), stuck)
+        rig.t = round(rig.t + DT, 9)
+        states.append(s.state)
+    assert states[: n - 2] == ["stop_decel"] * (n - 2)
+    assert s.state == "braked" and "cable 3 stuck at 17.25 N" in s.reason, s.reason
+    assert s.fault == "collision" and "braked at t" in s.reason  # appended to the stop
+
+
+# ----------------------------------------------------------------------- restart (§6)
+def test_restart_winds_in_at_a_bounded_rate(craft):
+    """A drum 5 mm off its path at the first period: brakes on and zero torque for
+    REARM_CONFIRM_TIME, then the target moves to the path at REARM_WIND_SPEED (never a
+    step), then the trajectory resumes."""
+    from cdpr_ws.control import REARM_WIND_SPEED
+
+    rig = _scenario_misaligned(craft)
+    q = rig.q.copy()
+    rd = rig.ctrl.winch.drum_radius[2]
+    q[2] -= 5e-3 / rd
+    n_confirm = 0
+    while True:
+        s = rig.step(q=q)
+        if s.state != "rearm_confirm":
+            break
+        assert s.brake and np.all(rig.torque == 0.0)
+        n_confirm += 1
+    assert n_confirm * DT == pytest.approx(REARM_CONFIRM_TIME, abs=2 * DT)
+    targets = [s.q_d[2]]
+    while s.state == "rearm_wind_in":
+        s = rig.step(q=q)
+        targets.append(s.q_d[2])
+    steps = np.diff(targets) * rd  # [m] of cable per period
+    assert np.all(np.abs(steps) <= REARM_WIND_SPEED * DT * (1 + 1e-9))
+    assert len(targets) * DT > 0.9 * 5e-3 / REARM_WIND_SPEED  # it took ~0.5 s
+    assert s.state == "resume"
