@@ -1195,6 +1195,7 @@ def simulate(
     stop_after: float | None = None,
     callback: Callable[[int, float], None] | None = None,
     until: Callable[[float, Any, np.ndarray], bool] | None = None,
+    record_every: int = 1,
 ) -> SimResult:
     """Run the controller against the plant for ``duration`` seconds.
 
@@ -1220,6 +1221,10 @@ def simulate(
             :class:`~cdpr_ws.control.ControlStatus` of that period and the hand forces
             (m,) [N] the plant applied over it), e.g. once a crushed hand's force has
             decayed.
+        record_every: keep every this many periods in the result (1: every period; a
+            run of an hour at 1 kHz keeps about 3.5 GB otherwise). A kept row is the
+            period's own; its ``hand_force`` is the largest over the periods up to the
+            next kept row. Stop and detection times are those of the period itself.
 
     Returns:
         :class:`SimResult`.
@@ -1228,6 +1233,8 @@ def simulate(
         plant = Plant(robot, controller.winch, plant_config)
     dt = controller.config.dt
     _check_run(robot, plant, dt, duration, contacts, faults)
+    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+        raise InputError(f"record_every must be an integer >= 1, got {record_every!r}")
     n = round(duration / dt)
     controller.reset()
     drawn = _draw_mismatch(plant, seed)
@@ -1247,34 +1254,51 @@ def simulate(
             stop_after,
             callback,
             until,
+            int(record_every),
         )
     finally:
         plant.set_run_parameters()
 
 
 def _run(
-    robot, controller, plant, n, dt, t0, contacts, faults, seed, drawn, stop_after, callback, until
+    robot,
+    controller,
+    plant,
+    n,
+    dt,
+    t0,
+    contacts,
+    faults,
+    seed,
+    drawn,
+    stop_after,
+    callback,
+    until,
+    every=1,
 ):
-    """The loop of :func:`simulate` with this run's mismatch draws in place."""
+    """The loop of :func:`simulate` with this run's mismatch draws in place (every
+    ``every``-th period recorded)."""
     m = robot.m
     state, tension = _initial_state(plant, controller, t0)
     rng = np.random.default_rng(seed)
     sensors = _Sensors(plant.config, faults, rng, n, m, bias=drawn.get("sensor_bias"))
     hands = _Hands(robot, plant, contacts, dt)
-    rec = _Recording(n, m, plant.n_state)
+    rec = _Recording(-(-n // every), m, plant.n_state)
     amplifier = _Amplifier(plant.config.amplifier_lag, dt, m)
     brake = np.zeros(m)
     last = n
     wall0 = time.perf_counter()
     for k in range(n):
         t = t0 + k * dt
+        j, skip = divmod(k, every)
         sample = sensors.sample(k, t, tension)
         q = sensors.encoder(t, state[18 : 18 + m])
-        rec.q_measured[k] = q
         qd = state[18 + m : 18 + 2 * m]
         ts = time.perf_counter()
         torque, status = controller.step(t, q, qd, sample)
-        rec.step_times[k] = time.perf_counter() - ts
+        if not skip:
+            rec.step_times[j] = time.perf_counter() - ts
+            rec.q_measured[j] = q
         if status.brake:
             brake[:] = 1.0
         if status.mode == "stop":
@@ -1285,10 +1309,11 @@ def _run(
         if rec.detection_time is None and not math.isnan(status.t_col):
             rec.detection_time = status.t_col
         carr = hands.for_period(t, status, state)
-        rec.row(k, t, state, tension, sample, status, torque)
+        if not skip:
+            rec.row(j, t, state, tension, sample, status, torque)
         applied = amplifier(torque)
         state, tension, f_max, _, _ = plant.advance(state, applied, brake, carr)
-        rec.hand_force[k] = f_max
+        np.maximum(rec.hand_force[j], f_max, out=rec.hand_force[j])
         if callback is not None and k % 100 == 0:
             callback(k, t)
         if until is not None and until(t, status, f_max):
@@ -1298,7 +1323,7 @@ def _run(
     wall = time.perf_counter() - wall0
     return rec.result(
         plant,
-        min(last, n),
+        -(-min(last, n) // every),
         contacts=tuple(contacts),
         wall_time=wall,
         compiled=bool(plant.codegen_used and controller.codegen_used),
