@@ -30,6 +30,7 @@ import hashlib
 import json
 import math
 import os
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -47,7 +48,7 @@ from .collision import (
     deflection_exact,
     delta_tau_exact,
 )
-from .control import MODES, Controller, ControllerConfig
+from .control import MODES, YIELD_HEADROOM, Controller, ControllerConfig
 from .errors import InputError, UnknownNameError
 from .feasibility import FEAS_TOL, classify_poses
 from .model import get_model
@@ -66,6 +67,7 @@ from .sim import (
 from .trajectory import Circle, Hold, paper_circle, workspace_centre
 
 __all__ = [
+    "DEFAULT_DETECTOR",
     "EXPERIMENTS",
     "MAX_PERIOD",
     "RELEASE_POSE",
@@ -82,6 +84,11 @@ __all__ = [
 ]
 
 EXPERIMENTS = ("nominal", "impacts", "crushing", "release")
+DEFAULT_DETECTOR = "tolerant"
+"""The experiments' and ``cdpr-ws simulate``'s detector: the one that met 0 false alarms
+per hour and 0 missed contacts on the realistic plant in the stop campaign
+(docs/detection.md#default; ``studies/stop_campaign.py``). ``"paper"`` stays for the
+paper's figures."""
 RELEASE_POSE = (2.5, 3.0, 0.5, 0.0, 0.0, 0.0)
 """The paper's release pose [m, rad] (section 6.2), inside RSFW_1 of CRAFT."""
 RETREAT_POSE = (1.75, 2.0, 0.5, 0.0, 0.0, 0.0)
@@ -128,7 +135,8 @@ class BenchConfig:
     """Settings shared by the experiments.
 
     Attributes:
-        detector: detection filter (``"paper"``, ``"fast"``, ...; cdpr_ws.detection).
+        detector: detection filter (``"paper"``, ``"fast"``, ...; cdpr_ws.detection;
+            default :data:`DEFAULT_DETECTOR`).
         detector_es: ES of the thresholds [N]: a number, ``"robot"`` (the robot file's
             ``es_calibrated``, the paper's 625 N for CRAFT) or ``"calibrated"`` (the lower
             5 % quantile of :func:`calibrate_plant` on this plant).
@@ -153,7 +161,7 @@ class BenchConfig:
             controller of the bench, by name (e.g. ``{"stop_hold": 0.0}``; None: none).
     """
 
-    detector: str = "paper"
+    detector: str = DEFAULT_DETECTOR
     detector_es: float | str = "robot"
     detector_contact: str = "reachable"
     radius: float = 0.5
@@ -441,8 +449,11 @@ class Bench:
             self._plant = Plant(self.robot, winch, self.config.plant)
         return self._plant
 
-    def controller(self, trajectory: Any, reaction: str, key: tuple) -> Controller:
-        """A controller for ``trajectory`` (cached by ``key``)."""
+    def controller(
+        self, trajectory: Any, reaction: str, key: tuple, detector: Any = None
+    ) -> Controller:
+        """A controller for ``trajectory`` (cached by ``key``); ``detector``: a detector
+        object in place of the configured one (:class:`~cdpr_ws.control.Controller`)."""
         ctrl = self._controllers.get(key)
         if ctrl is None:
             cfg = self.config
@@ -463,6 +474,7 @@ class Bench:
                         **(cfg.controller or {}),
                     },
                 ),
+                detector=detector,
             )
             self._controllers[key] = ctrl
         return ctrl
@@ -1340,3 +1352,341 @@ def _plot_retreat(axes, bench: Bench, outcome: RunOutcome, res: SimResult) -> No
 def _controller_of(bench: Bench, name: str) -> Controller:
     key = ("release",) if name == "release" else ("circle",)
     return bench._controllers[key]
+
+
+# -------------------------------------------------------------- the stop criterion
+CAMPAIGN_PHASES = 8
+"""The stop campaign's circles start at one of this many phases around the circle, so
+that a contact 0.5-2 s after the start ramp meets every part of it (docs/simulation.md
+#stop-criterion)."""
+CAMPAIGN_CONTACT_START = (0.5, 2.0)
+"""A stop-campaign contact starts this long after the circle's start ramp [s] (drawn
+uniformly): 2 s of the circle's 10 s period are 72 degrees, more than the 45 degrees
+between two phases."""
+CAMPAIGN_AFTER = 0.3
+"""A stop-campaign run ends this long [s] after the hand has left and the brakes are
+on (or after the hand has left, for a run that never stops) ..."""
+CAMPAIGN_LONGEST = 7.0
+"""... and at the latest this long after the hand has left [s] (the stop's brake
+timeout, 5 s after the motion came to rest, is inside it)."""
+
+
+def paid_out(controller: Controller) -> np.ndarray:
+    """The drum angles (m,) [rad] a controlled stop has paid out so far (0 outside a
+    stop). The one place this module reads a private field of the controller
+    (``Controller._pay``): the yield is not in :class:`~cdpr_ws.control.ControlStatus`."""
+    return np.array(controller._pay, dtype=float)
+
+
+class _StopProbe:
+    """``until`` of a stop-campaign run (:func:`cdpr_ws.sim.simulate`): records each
+    period's paid-out drum angles (:func:`paid_out`) and brake, and ends the run
+    :data:`CAMPAIGN_AFTER` after the hand has left (``t_gone`` [s]) and the brakes are
+    on, at the latest :data:`CAMPAIGN_LONGEST` after it; a run that has not stopped by
+    ``t_gone`` + :data:`CAMPAIGN_AFTER` ends then."""
+
+    def __init__(self, ctrl: Controller, n: int, t0: float, t_gone: float) -> None:
+        self.ctrl = ctrl
+        self.t0 = t0
+        self.dt = ctrl.config.dt
+        self.t_gone = t_gone
+        self.pay = np.zeros((n, ctrl.m))
+        self.brake = np.zeros(n, dtype=bool)
+        self.t_stop = math.inf
+        self.t_brake = math.inf
+
+    def __call__(self, t: float, status: Any, hand_force: np.ndarray) -> bool:
+        k = round((t - self.t0) / self.dt)
+        self.pay[k] = paid_out(self.ctrl)
+        self.brake[k] = status.brake
+        if status.mode == "stop" and math.isinf(self.t_stop):
+            self.t_stop = t
+        if status.brake and math.isinf(self.t_brake):
+            self.t_brake = t
+        if t < self.t_gone + CAMPAIGN_AFTER:
+            return False
+        if math.isinf(self.t_stop):
+            return True
+        return t >= self.t_brake + CAMPAIGN_AFTER or t >= self.t_gone + CAMPAIGN_LONGEST
+
+
+def detector_of(bench: Bench, kind: str) -> Any:
+    """A fresh detector ``kind`` with the bench's thresholds (ES, f_adm, contact model,
+    the circle's reachable band), built as the bench's controllers build theirs."""
+    cfg = replace(bench.config, detector=kind)
+    return Bench(bench.robot, cfg).controller(bench.circle, "stop", ("detector",)).detector
+
+
+def _flags(step: Any) -> np.ndarray:
+    """The (m,) flags of a detector's update() result (the flags, or a DetectionStep:
+    an ndarray's own ``flags`` attribute is its memory layout, not a detector's)."""
+    if isinstance(step, np.ndarray):
+        return step.astype(bool, copy=False).reshape(-1)
+    return np.asarray(getattr(step, "flags", step), dtype=bool).reshape(-1)
+
+
+def first_flag(detector: Any, res: SimResult, end: int) -> tuple[int, list[int]] | None:
+    """Replay ``detector`` (reset first) on the first ``end`` periods of a run that did
+    not react (no stop, no release), as the controller steps it: ``observe(x_d, q)``
+    where it has one, then ``update(tau_measured, tau_ff, t)``. Returns (period, flagged
+    cables 1..m) of its first flag, or None. Up to that flag the run is the one the
+    detector would have had in the loop: the law does not read the detector."""
+    detector.reset()
+    observe = getattr(detector, "observe", None)
+    for i in range(min(end, res.t.size)):
+        if observe is not None:
+            observe(res.x_d[i], res.q_measured[i])
+        flags = _flags(detector.update(res.tau_measured[i], res.tau_ff[i], float(res.t[i])))
+        if flags.any():
+            return i, [int(c) + 1 for c in np.flatnonzero(flags)]
+    return None
+
+
+class DetectorShadows:
+    """A detector for a controller that never flags, and steps other detectors beside
+    it on the same signals: their false alarms in a long run without a stop
+    (:func:`nominal_hour`). A detector that flags is off for ``hold_off`` [s] (a stop
+    and a restart take longer), then reset and on again: it counts at most one false
+    alarm per ``hold_off``.
+
+    Args:
+        m: number of cables.
+        detectors: name -> detector object (update, reset, optionally observe).
+        hold_off: [s].
+    """
+
+    def __init__(self, m: int, detectors: dict[str, Any], hold_off: float = 1.0) -> None:
+        self.detectors = dict(detectors)
+        self.hold_off = float(hold_off)
+        self._off = {k: -math.inf for k in detectors}
+        self.events: dict[str, list[tuple[float, list[int]]]] = {k: [] for k in detectors}
+        self._none = np.zeros(m, dtype=bool)
+        self._observers = [d for d in detectors.values() if hasattr(d, "observe")]
+
+    def observe(self, x_d: np.ndarray, q: np.ndarray) -> None:
+        """Pass the desired pose [m, rad] and drum angles [rad] on."""
+        for d in self._observers:
+            d.observe(x_d, q)
+
+    def update(self, tau_measured: np.ndarray, tau_ff: np.ndarray, t: float) -> np.ndarray:
+        """Step every detector [N], [N], [s]; returns no flag."""
+        for name, d in self.detectors.items():
+            off = self._off[name]
+            if t < off:
+                continue
+            if off > -math.inf:  # back after its hold-off, as after a restart
+                self._off[name] = -math.inf
+                d.reset()
+            flags = _flags(d.update(tau_measured, tau_ff, t))
+            if flags.any():
+                self.events[name].append((float(t), [int(c) + 1 for c in np.flatnonzero(flags)]))
+                self._off[name] = t + self.hold_off
+        return self._none
+
+    def reset(self) -> None:
+        """Reset every detector and forget the events."""
+        for name, d in self.detectors.items():
+            d.reset()
+            self.events[name] = []
+            self._off[name] = -math.inf
+
+
+def nominal_hour(bench: Bench, detectors: Sequence[str], hours: float = 1.0) -> dict[str, Any]:
+    """One continuous run of the endless paper circle for ``hours`` [h] on the bench's
+    plant, no contact, the controller with no detector and ``detectors`` stepped beside
+    it (:class:`DetectorShadows`): each detector's false alarms (each off for 1 s after
+    a flag, then reset), with their times [s] (the first 20) and cables."""
+    robot = bench.robot
+    circle = replace(bench.circle, turns=math.inf)
+    shadows = DetectorShadows(robot.m, {k: detector_of(bench, k) for k in detectors})
+    ctrl = bench.controller(circle, "stop", ("hour",), detector=shadows)
+    duration = circle.ramp + 3600.0 * float(hours)
+    res = simulate(robot, ctrl, duration, plant=bench.plant(ctrl.winch), seed=0, record_every=100)
+    return {
+        "duration": res.duration,
+        "motion": res.duration - circle.ramp,
+        "stop_reason": res.stop_reason,
+        "wall_time": res.wall_time,
+        "real_time_factor": res.real_time_factor,
+        "false_alarms": {k: len(v) for k, v in shadows.events.items()},
+        "events": {k: v[:20] for k, v in shadows.events.items()},
+    }
+
+
+def _category(fraction: float, clear_below: float) -> str:
+    if fraction <= clear_below:
+        return "clear_below"
+    return "below" if fraction <= 1.0 else "above"
+
+
+def stop_contact_run(
+    bench: Bench,
+    counterfactual: Bench,
+    seed: int,
+    *,
+    cable: int,
+    peak_fraction: float,
+    phase: int,
+    detectors: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """One contact of the stop campaign (docs/simulation.md#stop-criterion), as a dict.
+
+    A half-sine hand force of ``peak_fraction`` f_adm (0.15-0.5 s) on ``cable`` (1..m) at
+    a fraction drawn over its reachable band, :data:`CAMPAIGN_CONTACT_START` after the
+    start ramp of the paper circle started at phase ``phase`` of
+    :data:`CAMPAIGN_PHASES`; the bench's controller reacts (``stop``). If it stopped,
+    the same seeded run again with ``counterfactual``'s controller (no detector: no
+    reaction) until the hand has left. Measures, with the plant's true tensions:
+
+    * (a) ``free_excess`` [N], ``free_sfw_margin`` [N]: the largest tension minus t_max
+      and the least SFW margin over the stop's periods with no hand on any cable;
+    * (b) with a hand on a cable: ``b_excess`` [N], the largest over the cables of (its
+      largest tension while a hand is on a cable, in the reaction run) - (the same
+      without reaction); over the stop's periods with a hand on a cable,
+      ``unpaid`` / ``unpaid_true``: cable-periods
+      whose measured / true tension is above t_max - ``YIELD_HEADROOM`` while that
+      cable is not being paid out (its paid-out angle did not grow that period);
+    * (c) ``flag_excess`` [N]: the largest tension at the flag minus (t_max -
+      ``YIELD_HEADROOM``); ``replays``: the same for each detector of ``detectors``
+      (name -> object) replayed on the run without reaction (:func:`first_flag`), with
+      its flag time, flags before the contact (a false alarm at the start-up), and the
+      hand force at the flag.
+    """
+    robot = bench.robot
+    f_adm = bench.f_adm
+    rng = np.random.default_rng([int(seed), 0x5709, int(cable), int(phase)])
+    circle = replace(bench.circle, phase0=2.0 * math.pi * int(phase) / CAMPAIGN_PHASES)
+    t_c = circle.ramp + float(rng.uniform(*CAMPAIGN_CONTACT_START))
+    pose = circle.sample(t_c)[0]
+    x = _contact_fraction(robot, pose, cable, (0.5, 2.0), rng)
+    peak = float(peak_fraction) * f_adm
+    profile = HalfSine(peak, float(rng.uniform(0.15, 0.5)), t0=t_c)
+    contact = Contact(cable, x, profile, mode="force")
+    ctrl = bench.controller(circle, "stop", ("campaign", phase))
+    dt = ctrl.config.dt
+    longest = profile.end + CAMPAIGN_LONGEST + dt
+    probe = _StopProbe(ctrl, round(longest / dt) + 1, 0.0, profile.end)
+    res = simulate(
+        robot,
+        ctrl,
+        longest,
+        plant=bench.plant(ctrl.winch),
+        contacts=[contact],
+        seed=seed,
+        until=probe,
+    )
+    o = _outcome(bench, "impacts", seed, ctrl, res, contact, peak)
+    t_max = robot.t_max
+    near = t_max - YIELD_HEADROOM
+    out: dict[str, Any] = {
+        "seed": int(seed),
+        "cable": int(cable),
+        "phase": int(phase),
+        "x": float(x),
+        "peak_fraction": float(peak_fraction),
+        "category": _category(peak_fraction, bench.config.clear_below),
+        "t_contact": t_c,
+        "t_gone": profile.end,
+        "detected": o.detected,
+        "t_detect": o.t_detect,
+        "flagged": o.flagged,
+        "t_cross_force": o.t_cross_force,
+        "stopped": res.stop_time is not None,
+        "stop_time": res.stop_time,
+        "stop_fault": res.stop_fault,
+        "stop_reason": res.stop_reason,
+        "braked_at": probe.t_brake,
+        "end": res.duration,
+        "max_hand_force": o.max_hand_force,
+        "stop_excess": o.stop_tension_excess,
+        "free_excess": o.stop_free_tension_excess,
+        "free_sfw_margin": o.stop_free_sfw_margin,
+        "stop_sfw_margin": o.stop_sfw_margin,
+        "wall_time": res.wall_time,
+        "counterfactual": None,
+    }
+    if o.detected:
+        i = round((o.t_detect - res.t[0]) / dt)
+        out["flag_excess"] = float(np.max(res.tau[i] - near))
+        out["flag_hand_force"] = float(res.hand_force[i].max())
+    base: SimResult | None = res  # the run without reaction the detectors replay on
+    if res.stop_time is not None:
+        base = None
+        cf_ctrl = counterfactual.controller(circle, "stop", ("campaign", phase))
+        cf = simulate(
+            robot,
+            cf_ctrl,
+            profile.end + CAMPAIGN_AFTER,
+            plant=counterfactual.plant(cf_ctrl.winch),
+            contacts=[contact],
+            seed=seed,
+        )
+        before = min(int(np.searchsorted(res.t, res.stop_time - 1e-9)), cf.t.size)
+        out["counterfactual"] = {
+            "stopped": cf.stop_time is not None,
+            "stop_reason": cf.stop_reason,
+            "wall_time": cf.wall_time,
+            # the two runs are one up to the stop: their largest tension difference [N]
+            "same_before_stop": float(np.max(np.abs(res.tau[:before] - cf.tau[:before]))),
+        }
+        if cf.stop_time is None:
+            base = cf
+            out.update(_hand_on_stop(res, cf, probe.pay[: res.t.size], near))
+    if detectors and base is not None:
+        end = round((profile.end + CAMPAIGN_AFTER) / dt)
+        out["replays"] = {}
+        for name, det in detectors.items():
+            t0 = time.perf_counter()
+            out["replays"][name] = _replay(det, base, end, t_c, near, cable)
+            out["replays"][name]["wall_time"] = time.perf_counter() - t0
+    return out
+
+
+def _hand_on_stop(res: SimResult, cf: SimResult, pay: np.ndarray, near: np.ndarray) -> dict:
+    """Part (b) of :func:`stop_contact_run` over the stop's periods with a hand on a
+    cable (the reaction run ``res``, the run without reaction ``cf``, the paid-out
+    angles ``pay`` (N, m) [rad], the level t_max - headroom ``near`` (m,) [N])."""
+    n = min(res.t.size, cf.t.size)
+    touch = np.any(res.hand_force[:n] > 0.0, axis=1)  # the same hands in both runs
+    stop = res.t[:n] >= res.stop_time - 1e-9
+    idx = np.flatnonzero(stop & touch)
+    if idx.size == 0:
+        return {"hand_periods": 0}
+    # what each cable reaches while a hand is on a cable, with and without the reaction
+    # (the two runs are the same up to the stop)
+    react = res.tau[:n][touch].max(axis=0)
+    without = cf.tau[:n][touch].max(axis=0)
+    gap = react - without
+    grow = np.diff(pay, axis=0, prepend=0.0)[idx] > 0.0
+    unpaid = (res.tau_measured[idx] > near) & ~grow
+    unpaid_true = (res.tau[idx] > near) & ~grow
+    bad = np.argwhere(unpaid)
+    return {
+        "hand_periods": int(idx.size),
+        "b_excess": float(gap.max()),
+        "b_cable": int(np.argmax(gap)) + 1,
+        "unpaid": int(unpaid.sum()),
+        "unpaid_true": int(unpaid_true.sum()),
+        "unpaid_first": None
+        if bad.size == 0
+        else [float(res.t[idx[bad[0, 0]]]), int(bad[0, 1]) + 1],
+    }
+
+
+def _replay(det: Any, res: SimResult, end: int, t_c: float, near: np.ndarray, cable: int):
+    """One detector's flag on a run without reaction (:func:`first_flag`)."""
+    hit = first_flag(det, res, end)
+    if hit is None:
+        return {"t_flag": None}
+    i, flagged = hit
+    t = float(res.t[i])
+    f = res.hand_force[:, cable - 1]
+    over = np.flatnonzero(f[:i] > 0.0)
+    return {
+        "t_flag": t,
+        "before_contact": t < t_c,
+        "flagged": flagged,
+        "excess": float(np.max(res.tau[i] - near)),
+        "hand_force": float(f[i]),
+        "hand_left": bool(t >= t_c and over.size and f[i] == 0.0),
+    }

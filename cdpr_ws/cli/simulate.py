@@ -8,7 +8,7 @@ import sys
 from typing import Any
 
 from ..collision import ES_MAX, ES_MIN
-from ..experiments import EXPERIMENTS
+from ..experiments import DEFAULT_DETECTOR, EXPERIMENTS
 from .common import add_json_argument, add_robot_argument, print_json
 
 NAME = "simulate"
@@ -47,11 +47,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=1, help="number of seeded runs (default 1)")
     parser.add_argument(
         "--detector",
-        default="paper",
+        default=DEFAULT_DETECTOR,
         choices=["paper", "fast", "residual", "matched", "tolerant", "localised"],
-        help="collision detector filter (default: paper, 5th-order Butterworth 10 Hz); "
-        "localised: tolerant with the band thresholds relaxed where a contact estimate "
-        "bounds the force",
+        help=f"collision detector filter (default: {DEFAULT_DETECTOR}, the one with 0 false "
+        "alarms and 0 misses on the realistic plant, docs/detection.md#default); paper: the "
+        "paper's 5th-order Butterworth at 10 Hz (its figures); localised: tolerant with the "
+        "band thresholds relaxed where a contact estimate bounds the force",
     )
     parser.add_argument(
         "--contact",
