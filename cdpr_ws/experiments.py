@@ -508,7 +508,9 @@ class RunOutcome:
             on the true rather than the measured tension).
         reaction_time_force: t_detect - t_cross_force [s] (< 0: detected before f_adm).
         missed: category above and no detection; false_alarm: a detection in nominal
-            motion or for a clearly-below contact; wrong_cable: the first flagged cable
+            motion (no contact); nuisance: a detection of a clearly-below force contact
+            (a light touch, <= clear_below f_adm: a nuisance stop, not a false alarm:
+            there was a hand); wrong_cable: the first flagged cable
             is not the contacted one; released_cable: the first cable the controller
             released (0: none); released_cables: every release of the run, in order
             (1..m); wrong_release: any of them is not the contacted one; final_mode: the
@@ -566,6 +568,7 @@ class RunOutcome:
     reaction_time_force: float = math.nan
     missed: bool = False
     false_alarm: bool = False
+    nuisance: bool = False
     wrong_cable: bool = False
     released_cable: int = 0
     released_cables: list[int] = field(default_factory=list)
@@ -724,7 +727,7 @@ def _outcome(
     out.missed = out.category == "above" and not out.detected
     # an early detection of the release experiment's hand (which keeps moving in) is
     # the point of the experiment, not a false alarm
-    out.false_alarm = out.category == "clear_below" and out.detected and contact.mode == "force"
+    out.nuisance = out.category == "clear_below" and out.detected and contact.mode == "force"
     out.wrong_cable = out.detected and contact.cable not in out.flagged
     return out
 
@@ -1112,6 +1115,7 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "n_missed": sum(not o.detected for o in above),
         "missed": sum(o.missed for o in outcomes),
         "false_alarms": sum(o.false_alarm for o in outcomes),
+        "nuisance_stops": sum(o.nuisance for o in outcomes),
         "detections": sum(o.detected for o in outcomes),
         "wrong_cable": sum(o.wrong_cable for o in outcomes),
         "wrong_cable_detections": sum(

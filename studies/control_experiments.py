@@ -62,6 +62,14 @@ def _at_start(s: dict) -> str:
     return f"; {k} at the start" if k else ""
 
 
+def _nuisance(s: dict) -> int:
+    """Flagged light touches (<= 0.5 f_adm): nuisance stops, not false alarms (a summary
+    from before they were split counted them in ``false_alarms``)."""
+    if "nuisance_stops" in s:
+        return s["nuisance_stops"]
+    return sum(o["detected"] and o["category"] == "clear_below" for o in s["outcomes"])
+
+
 def _ms(v: float | None) -> str:
     return "-" if v is None or not math.isfinite(v) else f"{1000 * v:.0f}"
 
@@ -116,7 +124,8 @@ def _row(s: dict) -> str:
         f"| {s.get('mismatch', 'none')} | {s['experiment']} | {s['detector']} | "
         f"{s['detector_contact']} | {s['runs']} | "
         f"{cats['above']}/{cats['below']}/{cats['clear_below']} | {s['missed']} | "
-        f"{s['false_alarms']} | {s['early_detections_below']} | {s['wrong_cable']} | "
+        f"{s['false_alarms']} | {_nuisance(s)} | {s['early_detections_below']} | "
+        f"{s['wrong_cable']} | "
         f"{s['releases']}/{s['wrong_release']} | "
         f"{rt_txt} | {rtf_txt} | {hand} | {above} | {s.get('trapped', 0)} | "
         f"{1000 * s['max_pose_error']:.1f} | {stop_txt} | {speed} |"
@@ -125,7 +134,8 @@ def _row(s: dict) -> str:
 
 HEADER = (
     "| plant | experiment | detector | thresholds | runs | contacts above/below/clearly "
-    "below f_adm | missed | false alarms | early (below f_adm) | first flag on another "
+    "below f_adm | missed | false alarms (no contact) | nuisance stops (flagged ≤ 0.5 "
+    "f_adm) | early (below f_adm) | first flag on another "
     "cable | releases / of another cable | t_r [ms] mean ± std [min, max] (n of the "
     "contacts above f_adm; left out, why) | t_r from f_adm, median [ms] (n) | max hand "
     "force [N] | time above f_adm: max [ms] (runs > 0 / > 500 ms) | hand still crushed "
@@ -135,6 +145,7 @@ HEADER = (
     "(above); least SFW margin (outside); n | in the stops: max pose error [mm] | "
     "real-time factor, median (min) |\n"
     "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "---|"
 )
 
 

@@ -323,7 +323,8 @@ def _print_table(s: dict) -> None:
         + ")"
     )
     print(
-        f"missed (above f_adm): {s['missed']}, false alarms: {s['false_alarms']}, "
+        f"missed (above f_adm): {s['missed']}, false alarms (no contact): "
+        f"{s['false_alarms']}, nuisance stops (flagged <= 0.5 f_adm): {s['nuisance_stops']}, "
         f"wrong cable flagged: {s['wrong_cable']}, max hand force {s['max_hand_force']:.2f} N, "
         f"time above f_adm {s['time_above_f_adm']:.3f} s (n = {s['n']['time_above_f_adm']}), "
         f"hand still crushed at the end: {s['trapped']}, max pose error "
