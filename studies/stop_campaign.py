@@ -84,14 +84,16 @@ def _benches(plant_name: str, default: str, detectors: tuple[str, ...]):
 def _work(task: tuple) -> tuple[tuple, dict]:
     from cdpr_ws.experiments import nominal_hour, stop_contact_run
 
-    kind, plant_name, i, seed0, default, detectors, hours = task
-    t0 = time.perf_counter()
-    bench, cf, dets = _benches(plant_name, default, detectors)
-    if kind == "hour":
-        out = nominal_hour(bench, detectors, hours)
+    kind, plant_name, i, seed0, default, detectors, _ = task
+    t0, c0 = time.perf_counter(), time.process_time()
+    if kind == "hour":  # i: its length [h]
+        bench = _benches(plant_name, default, ())[0]
+        out = nominal_hour(bench, detectors, i)
     else:
+        bench, cf, dets = _benches(plant_name, default, detectors)
         out = stop_contact_run(bench, cf, seed0 + i, detectors=dets, **contact_plan(i))
     out["task_wall"] = time.perf_counter() - t0
+    out["task_cpu"] = time.process_time() - c0  # the worker's CPU: a figure of the load
     return task[:3], _jsonable(out)
 
 
@@ -130,11 +132,11 @@ def run(args: argparse.Namespace, out: Path) -> None:
     path = out / "runs.jsonl"
     done = _load(path)
     dets = tuple(args.detectors.split(","))
-    common = (args.seed, args.default, dets, args.hours)
+    common = (args.seed, args.default, dets, 0)
     tasks = []
     if args.hours > 0:
         hour_dets = tuple(args.hour_detectors.split(","))
-        tasks.append(("hour", "realistic", 0, args.seed, args.default, hour_dets, args.hours))
+        tasks.append(("hour", "realistic", args.hours, args.seed, args.default, hour_dets, 0))
     for i in range(args.contacts):  # the plants in turn: an interrupted run has both
         for plant in args.plants.split(","):
             tasks.append(("contact", plant, i, *common))
@@ -208,6 +210,7 @@ def criterion_rows(rows: list[dict], default: str) -> dict[str, Any]:
             default=None,
         ),
         "run_wall": sum(r["task_wall"] for r in rows),
+        "run_cpu": sum(r.get("task_cpu", math.nan) for r in rows),
         "a": {
             "n": len(a_n),
             "excluded": {"no period without a hand in the stop": len(stops) - len(a_n)},
@@ -327,6 +330,13 @@ def markdown(summary: dict) -> dict[str, str]:
         f"reaction `stop`; wall time {meta['wall_time'] / 60:.1f} min on {meta['jobs']} "
         f"processes (load average {meta['load']:.1f} at the end).\n"
     )
+    cpu = [
+        f"{plant} {s['run_cpu'] / s['n']:.1f} s"
+        for plant, s in summary["criterion"].items()
+        if math.isfinite(s["run_cpu"])
+    ]
+    if cpu:
+        lines.append(f"CPU per contact (both runs and the replays), mean: {', '.join(cpu)}.\n")
     lines.append(
         "| plant | contacts above / 0.5–1 / ≤ 0.5 f_adm | stops (by fault) | (a) no hand: "
         "stops over t_max; max τ − t_max [N] | (a) no hand: stops outside the SFW; least "
@@ -392,7 +402,7 @@ def report(args: argparse.Namespace, out: Path, wall: float) -> dict:
     """Write summary.json and report.md from runs.jsonl (and the docs blocks)."""
     done = _load(out / "runs.jsonl")
     dets = tuple(args.detectors.split(","))
-    hour = done.get(("hour", "realistic", 0))
+    hour = done.get(("hour", "realistic", args.hours))
     summary: dict[str, Any] = {
         "meta": {
             "command": "python3 studies/stop_campaign.py " + " ".join(args.argv),
