@@ -20,6 +20,7 @@ from cdpr_ws.experiments import (
     BenchConfig,
     DetectorShadows,
     _hand_on_stop,
+    detector_of,
     first_flag,
     stop_contact_run,
 )
@@ -147,11 +148,9 @@ def test_stop_contact_run_counterfactual_is_the_same_run_up_to_the_stop(craft):
     """One 2.5 f_adm contact on the model's plant: it stops; the run without reaction is
     the reaction run up to the stop, tension for tension; the in-loop detector replayed
     on it flags at the loop's detection time; every figure of (a), (b), (c) is there."""
-    bench = Bench(craft, BenchConfig(detector="fast"))
-    cf = Bench(craft, BenchConfig(detector="none"))
-    det = Bench(craft, BenchConfig(detector="fast"))
-    from cdpr_ws.experiments import detector_of
-
+    quick = {"stop_brake_timeout": 0.3}  # brakes soon after rest: a shorter run
+    bench = Bench(craft, BenchConfig(detector="fast", controller=quick))
+    cf = Bench(craft, BenchConfig(detector="none", controller=quick))
     out = stop_contact_run(
         bench,
         cf,
@@ -159,7 +158,7 @@ def test_stop_contact_run_counterfactual_is_the_same_run_up_to_the_stop(craft):
         cable=1,
         peak_fraction=2.5,
         phase=0,
-        detectors={"fast": detector_of(det, "fast")},
+        detectors={"fast": detector_of(bench, "fast")},
     )
     assert out["stopped"] and out["stop_fault"] == "collision"
     assert out["counterfactual"]["same_before_stop"] == 0.0
