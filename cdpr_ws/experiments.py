@@ -1378,8 +1378,8 @@ timeout, 5 s after the motion came to rest, is inside it)."""
 def paid_out(controller: Controller) -> np.ndarray:
     """The drum angles (m,) [rad] a controlled stop has paid out so far (0 outside a
     stop). The one place this module reads a private field of the controller
-    (``Controller._pay``): the yield is not in :class:`~cdpr_ws.control.ControlStatus`."""
-    return np.array(controller._pay, dtype=float)
+    (``Controller._stop.pay``): the yield is not in :class:`~cdpr_ws.control.ControlStatus`."""
+    return np.array(controller._stop.pay, dtype=float)
 
 
 class _StopProbe:
