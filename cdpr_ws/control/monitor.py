@@ -100,12 +100,21 @@ class _FaultMonitor:
             [rel, x, xdd, gap, q, qd, qp, qdp, tm, qdes, tff, torque, cnt],
             [ca.densify(vec), ca.densify(tau_enc)],
         )
+        # the offsets alone, of this period's sample: a stop asks before it pays out
+        off = ca.Function("cdpr_ctrl_offsets", [x, xdd, tm], [ca.densify(delta)])
         self.symbolic = fun
         self.function = fun
         self.codegen_used = False
         if cfg.codegen:
-            (fun,), self.codegen_used = compile_or_keep([fun], "ctrlmon")
+            (fun, off), self.codegen_used = compile_or_keep([fun, off], "ctrlmon")
         self._fun = fun
+        obuf, self._off_trigger = off.buffer()
+        self._off_in = [np.zeros(6), np.zeros(6), np.zeros(m)]
+        self._off_out = np.zeros(m)
+        for i, v in enumerate(self._off_in):
+            obuf.set_arg(i, memoryview(v))
+        obuf.set_res(0, memoryview(self._off_out))
+        self._obuf = obuf
         buf, self._trigger = fun.buffer()
         self._in = [np.zeros(1), np.zeros(6), np.zeros(6), np.zeros(1)]
         self._in += [np.zeros(m) for _ in range(8)] + [np.zeros(3 * m)]
@@ -123,6 +132,15 @@ class _FaultMonitor:
             dst[:] = src
         self._trigger()
         return self._out
+
+    def offsets(self, x: np.ndarray, xdd: np.ndarray, tm: np.ndarray) -> np.ndarray:
+        """delta (m,) [N] of this sample (:func:`_sensor_offsets`; a copy): the offset of
+        each sensor alone that best explains the platform's equilibrium at pose x."""
+        self._off_in[0][:] = x
+        self._off_in[1][:] = xdd
+        self._off_in[2][:] = tm
+        self._off_trigger()
+        return self._off_out.copy()
 
     def implied_tension(self) -> np.ndarray:
         """The tensions [N] the drum angles implied at the last call (a copy)."""

@@ -139,6 +139,10 @@ class ControlledStop:
             raise Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
         self.last_ff = res.tau
         self.y = self.yield_tensions(res.tau, t >= self.brake_t)
+        if bool((tm_used > self.y).any()) and cfg.yield_confirm_samples:
+            # this sample's offsets, before a cable is paid out on its word (the
+            # monitor's, computed after the law, are the previous sample's)
+            c._delta = c._monitor.offsets(x, xdd, tm_used)
         rate = self.advance_pay(tm_used, q, res.tau)
         # the law tracks q_d - pay: e = q_d - (q + pay), e' = q_d' - (q' + pay'); the
         # integrators are frozen on a cable above its yield tension or slack
@@ -219,9 +223,9 @@ class ControlledStop:
 
     def confirmed(self, tm: np.ndarray, tau_ff: np.ndarray, over: np.ndarray) -> np.ndarray:
         """(m,) bool: the platform's equilibrium confirms the excess of a cable over its
-        yield tension (the single-sensor offset that best explains the residual wrench,
-        last computed by the fault monitor, is below max(SENSOR_SHARE (tau_m - tau_ff),
-        SENSOR_FLOOR)). A reading the equilibrium contradicts for
+        yield tension (the single-sensor offset that best explains the residual wrench
+        of this sample, :meth:`cdpr_ws.control.monitor._FaultMonitor.offsets`, is below
+        max(SENSOR_SHARE (tau_m - tau_ff), SENSOR_FLOOR)). A reading the equilibrium contradicts for
         ``yield_confirm_samples`` in a row is a sensor fault (raises :class:`Stop`)."""
         c = self.c
         n = c.config.yield_confirm_samples
