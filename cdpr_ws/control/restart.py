@@ -117,6 +117,8 @@ class Restart:
         c = self.c
         m = c.m
         q_arr = check_vector(q, "drum angle q", "input", m)
+        check_vector(q_dot, "drum rate q_dot", "input", m)  # a bad first sample: the
+        check_vector(tau_measured, "tension", "sensor", m)  # start's own stop0 row
         x, _, _ = c._desired(t)
         res = c.solver.solve(x, c.t_min, c.t_max) if c._fused is None else None
         if res is not None and not res.found:
