@@ -160,7 +160,8 @@ def _rows() -> dict[tuple[str, str], tuple[str, str]]:
     # a second collision, flagged once the detector is re-armed in the hold
     rows[("release_hold", "stop1")] = ("braked", "brake now (the motion is paused already)")
     rows[("resume", "stop1")] = ("braked", "brake now (a restart is not stopped along a path)")
-    for s in ("stop_decel", "stop_hold", "stop_verify"):
+    # (the timeout counts from the end of the deceleration: stop_decel has none)
+    for s in ("stop_hold", "stop_verify"):
         rows[(s, "timeout")] = ("braked", "brakes on, not settled")
     for s in (*_RUNNING, "start", "stop_decel", "stop_hold", "stop_verify", "rearm_confirm",
               "rearm_wind_in", "resume"):  # fmt: skip
