@@ -27,6 +27,8 @@ from cdpr_ws.model import get_model
 from cdpr_ws.tension import solve_tensions
 from cdpr_ws.trajectory import Hold
 
+from .test_control_stop_support import hand
+
 DT = 1e-3
 
 
@@ -36,6 +38,7 @@ class Flag:
 
     def __init__(self, cable: int, times, latch: bool = True):
         self.cable, self.times, self.latch = cable, list(times), latch
+        self.fired = False
 
     def update(self, tau_measured, tau_ff, t):
         flags = np.zeros(8, dtype=bool)
@@ -43,11 +46,12 @@ class Flag:
             flags[self.cable - 1] = bool(self.times) and t >= self.times[0] - 1e-9
         else:
             flags[self.cable - 1] = any(abs(t - s) < 0.5 * DT for s in self.times)
+        self.fired = self.fired or bool(flags.any())
         return flags
 
     def reset(self):
-        if self.latch and self.times:
-            self.times = []  # a reset after a flag clears it
+        if self.latch and self.fired:
+            self.times = []  # a reset after a flag clears it (not the constructor's)
 
     def rearm(self):
         pass
@@ -73,8 +77,9 @@ def consistent(robot, pose, tau, cable, value=None):
 class Rig:
     """A controller holding ``pose`` and the inputs of a healthy robot there."""
 
-    def __init__(self, robot, pose=None, detector=None, **cfg):
+    def __init__(self, robot, pose=None, detector=None, follow=False, **cfg):
         self.robot = robot
+        self.follow = follow  # the drums follow the desired angles (an ideal plant)
         self.pose = home_pose(robot) if pose is None else np.asarray(pose, dtype=float)
         self.ctrl = Controller(robot, Hold(self.pose), ControllerConfig(**cfg), detector=detector)
         self.q = self.ctrl.initial_angles()
@@ -92,9 +97,12 @@ class Rig:
         self.n += 1
         if t is not None:
             self.t = t
-        self.torque, self.status = self.ctrl.step(
-            self.t, self.q if q is None else q, np.zeros(8), tm
-        )
+        q_dot = np.zeros(8)
+        if q is None and self.follow and self.status is not None:
+            if np.isfinite(self.status.q_d).all():
+                q_dot = (self.status.q_d - self.q) / DT
+                self.q = self.status.q_d.copy()
+        self.torque, self.status = self.ctrl.step(self.t, self.q if q is None else q, q_dot, tm)
         self.t = round(self.t + DT, 9)
         return self.status
 
@@ -105,6 +113,16 @@ class Rig:
             if self.step(**kw).state == state:
                 return self.status
         raise AssertionError(f"not {state} after {limit} s: {self.status.state}, {self.seen}")
+
+
+def _release_rig(robot, det):
+    """A release controller at RELEASE_POSE whose drums follow their desired angles, a
+    hand on cable 1 (20 N over plan: a release needs a cable above its plan)."""
+    from cdpr_ws.experiments import RELEASE_POSE
+
+    rig = Rig(robot, pose=RELEASE_POSE, detector=det, follow=True, reaction="release")
+    rig.tau = hand(robot, rig.pose, rig.tau, 1, rig.tau[0] + 20.0)
+    return rig
 
 
 def _stop_run(robot, **cfg):
@@ -128,12 +146,38 @@ def _scenario_stop(robot):
     return rig
 
 
-def _scenario_timeout(robot):
-    """A cable kept over its yield tension: braked at the timeout."""
-    rig = _stop_run(robot, stop_brake_timeout=0.2, stop_yield_length=1e-4)
-    over = consistent(robot, rig.pose, rig.tau, 5, robot.t_max[4] - 2.0)
+def _timeout_run(robot, hold, timeout):
+    """A hand keeps cable 5 over its yield tension (paid out to stop_yield_length, it
+    cannot give more; the drums follow): braked at the timeout, not settled."""
+    rig = _stop_run(robot, stop_hold=hold, stop_brake_timeout=timeout, stop_yield_length=1e-4)
+    rig.follow = True
+    over = hand(robot, rig.pose, rig.tau, 5, rig.tau[4] + 20.0)
     rig.until("braked", tau=over)
-    assert "timeout" in rig.status.reason
+    assert "timeout" in rig.status.reason and "not settled" in rig.status.reason
+    return rig
+
+
+def _scenario_timeout_in_hold(robot):
+    """The timeout (0.2 s) before stop_hold (0.5 s) is over: (stop_hold, timeout)."""
+    return _timeout_run(robot, 0.5, 0.2)
+
+
+def _scenario_timeout_in_verify(robot):
+    """stop_hold 0.1 s, then not quiet until the timeout 0.3 s: (stop_verify, timeout)."""
+    return _timeout_run(robot, 0.1, 0.3)
+
+
+def _scenario_resume_stop(robot):
+    """A collision flagged while a restart's trajectory comes back to speed: braked at
+    once (resume, stop1), not a controlled stop along the path."""
+    det = Flag(2, [0.05])
+    rig = Rig(robot, detector=det)
+    rig.until("braked")
+    rig.ctrl.rearm()
+    rig.until("resume", limit=REARM_CONFIRM_TIME + 2.0)
+    det.times, det.fired = [round(rig.t + 0.01, 9)], False
+    rig.until("braked")
+    assert rig.status.fault == "collision" and ("resume", "stop1", "braked") in rig.seen
     return rig
 
 
@@ -149,24 +193,40 @@ def _scenario_misaligned(robot):
 
 def _scenario_release(robot):
     """A release in place, its sequence to paused, a second release, a second
-    collision in the hold (stop)."""
-    from cdpr_ws.experiments import RELEASE_POSE
-
-    det = Flag(1, [0.05, 2.5, 3.0], latch=False)
-    rig = Rig(robot, pose=RELEASE_POSE, detector=det, reaction="release")
+    collision on another cable once the detector is re-armed in the hold (stop)."""
+    det = Flag(1, [0.05, 2.5, 2.9], latch=False)
+    rig = _release_rig(robot, det)
     rig.until("release_decel")
     rig.until("paused")
     rig.until("release_hold")
-    det.cable = 2  # a collision on another cable in the armed hold
+    det.cable = 2  # re-armed in the hold from 0.275 s after it began (at 2.6 s)
     rig.until("braked")
+    assert "while releasing cable 1" in rig.status.reason
+    return rig
+
+
+def _scenario_paused_stop(robot):
+    """Paused after a release, the hand gone and every cable 2 N below its plan: a flag
+    then names no cable above plan, it cannot be released: braked at once (paused,
+    stop1), the motion being at rest already."""
+    det = Flag(1, [0.05], latch=False)
+    rig = _release_rig(robot, det)
+    rig.until("paused")
+    rig.tau = solve_tensions(robot, rig.pose).tau[0] - 2.0
+    det.times = [round(rig.t + 0.3, 9)]
+    rig.until("braked")
+    assert "cannot isolate it" in rig.status.reason
     return rig
 
 
 SCENARIOS = {
     "stop": _scenario_stop,
-    "timeout": _scenario_timeout,
+    "timeout_in_hold": _scenario_timeout_in_hold,
+    "timeout_in_verify": _scenario_timeout_in_verify,
+    "resume_stop": _scenario_resume_stop,
     "misaligned": _scenario_misaligned,
     "release": _scenario_release,
+    "paused_stop": _scenario_paused_stop,
 }
 
 
@@ -189,17 +249,18 @@ def _fault_in(robot, state):
         rig.until("nominal")
     elif state.startswith("stop_"):
         rig = _stop_run(robot)
-        rig.until(state)
+        # a hand on cable 5 (over its yield tension at rest) keeps the stop from being
+        # quiet: stop_verify lasts, not one period
+        pushed = hand(robot, rig.pose, rig.tau, 5, rig.tau[4] + 20.0)
+        rig.follow = state == "stop_verify"  # (the drums pay out as the stop yields)
+        rig.until(state, tau=pushed if state == "stop_verify" else None)
     elif state in ("rearm_confirm", "rearm_wind_in", "resume"):
         rig = _stop_run(robot)
         rig.until("braked")
         rig.ctrl.rearm()
         rig.until(state)
     else:
-        from cdpr_ws.experiments import RELEASE_POSE
-
-        rig = Rig(robot, pose=RELEASE_POSE, detector=Flag(1, [0.05], latch=False),
-                  reaction="release")  # fmt: skip
+        rig = _release_rig(robot, Flag(1, [0.05], latch=False))
         rig.until(state)
     bad = rig.tau.copy()
     bad[3] = math.nan
@@ -275,11 +336,11 @@ def test_encoder_jump_reports_the_real_jump_and_scales_with_the_gap(craft):
     rate[2] = 1.0  # [rad/s]
     ctrl.step(0.0, q, rate, tau)
     q1 = q + 0.003 * rate  # 3 ms at 1 rad/s: 3 mrad, what the rate explains
-    s = ctrl.step(0.003, q1, rate, tau + 0.1)
+    _, s = ctrl.step(0.003, q1, rate, tau + 0.1)
     assert s.mode == "nominal", s.reason
     q2 = q1.copy()
     q2[5] += 0.5
-    s = ctrl.step(0.006, q2, rate, tau)
+    _, s = ctrl.step(0.006, q2, rate, tau)
     assert s.fault == "encoder" and "cable 6" in s.reason, s.reason
     assert "changed by 0.5 rad in 3 ms" in s.reason
 
@@ -305,16 +366,16 @@ def test_a_sensor_offset_during_a_stop_is_not_paid_out(craft):
 
 
 def test_a_hand_on_a_cable_during_a_stop_is_paid_out(craft):
-    """The negative control: the same +50 N on cable 5 with the others balancing it as a
-    bent cable does (the equilibrium of a hand's push) is paid out."""
-    from .test_control_stop_support import hand
-
+    """The negative control: cable 5 pushed 20 N over its distribution (over its yield
+    tension at rest, tau_ff + stop_yield_margin = tau_ff + 15 N) with the others
+    balancing it as a bent cable does (the equilibrium of a hand's push): paid out."""
     rig = _stop_run(craft)
+    rig.until("stop_hold")  # at rest: the yield tension is tau_ff + stop_yield_margin
     q_d0 = rig.status.q_d.copy()
-    pushed = hand(craft, rig.pose, rig.tau, 5, rig.tau[4] + 50.0)
+    pushed = hand(craft, rig.pose, rig.tau, 5, rig.tau[4] + 20.0)
     for _ in range(10):
         s = rig.step(tau=pushed)
-    assert s.state == "stop_decel", s.reason
+    assert s.mode == "stop" and not s.brake, s.reason
     assert s.q_d[4] < q_d0[4] - 1e-6  # paid out (a smaller angle is a longer cable)
 
 
@@ -355,9 +416,10 @@ def test_restart_winds_in_at_a_bounded_rate(craft):
         assert s.brake and np.all(rig.torque == 0.0)
         n_confirm += 1
     assert n_confirm * DT == pytest.approx(REARM_CONFIRM_TIME, abs=2 * DT)
-    targets = [s.q_d[2]]
+    targets = []  # (the period that confirmed the sensors has the brakes still on)
+    rig.q, rig.follow = q, True  # the drums follow the target from here
     while s.state == "rearm_wind_in":
-        s = rig.step(q=q)
+        s = rig.step()
         targets.append(s.q_d[2])
     steps = np.diff(targets) * rd  # [m] of cable per period
     assert np.all(np.abs(steps) <= REARM_WIND_SPEED * DT * (1 + 1e-9))
