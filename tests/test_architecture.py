@@ -59,6 +59,21 @@ LAYERS: dict[str, int] = {
     "design": 5,
     # 6 the real-time controller (never imports the simulator)
     "control": 6,
+    "control.config": 6,
+    "control.controller": 6,
+    "control.detectors": 6,
+    "control.fsm": 6,
+    "control.isolation": 6,
+    "control.law": 6,
+    "control.monitor": 6,
+    "control.period": 6,
+    "control.plans": 6,
+    "control.reference": 6,
+    "control.release": 6,
+    "control.restart": 6,
+    "control.status": 6,
+    "control.stop": 6,
+    "control.watchdog": 6,
     # 7 the plant and the closed loop
     "sim": 7,
     # 8 experiments and campaigns
