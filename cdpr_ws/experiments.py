@@ -48,7 +48,7 @@ from .collision import (
     deflection_exact,
     delta_tau_exact,
 )
-from .control import MODES, YIELD_HEADROOM, Controller, ControllerConfig
+from .control import DEFAULT_DETECTOR, MODES, YIELD_HEADROOM, Controller, ControllerConfig
 from .errors import InputError, UnknownNameError
 from .feasibility import FEAS_TOL, classify_poses
 from .model import get_model
@@ -84,11 +84,6 @@ __all__ = [
 ]
 
 EXPERIMENTS = ("nominal", "impacts", "crushing", "release")
-DEFAULT_DETECTOR = "tolerant"
-"""The experiments' and ``cdpr-ws simulate``'s detector: the one that met 0 false alarms
-per hour and 0 missed contacts on the realistic plant in the stop campaign
-(docs/detection.md#default; ``studies/stop_campaign.py``). ``"paper"`` stays for the
-paper's figures."""
 RELEASE_POSE = (2.5, 3.0, 0.5, 0.0, 0.0, 0.0)
 """The paper's release pose [m, rad] (section 6.2), inside RSFW_1 of CRAFT."""
 RETREAT_POSE = (1.75, 2.0, 0.5, 0.0, 0.0, 0.0)

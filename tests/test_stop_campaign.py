@@ -28,7 +28,11 @@ from cdpr_ws.sim import Contact, HalfSine, simulate
 from cdpr_ws.trajectory import Hold
 
 
-def test_the_default_detector_is_the_benchs_and_the_clis():
+def test_the_default_detector_is_the_controllers_the_benchs_and_the_clis():
+    """One default (issue 21 §2): ControllerConfig's, the experiments' and the CLI's,
+    the campaign's choice (docs/detection.md#default: tolerant)."""
+    assert DEFAULT_DETECTOR == "tolerant"
+    assert ControllerConfig().detector == DEFAULT_DETECTOR
     assert BenchConfig().detector == DEFAULT_DETECTOR != "paper"
     args = build_parser().parse_args(["simulate", "nominal"])
     assert args.detector == DEFAULT_DETECTOR

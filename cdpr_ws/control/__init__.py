@@ -56,6 +56,7 @@ every state. Modules: :mod:`.config` (settings and named constants), :mod:`.law`
 
 from .config import (
     CONTROLLED_STOPS,
+    DEFAULT_DETECTOR,
     DETECTORS,
     INPUT_LIMIT,
     ISOLATION_RULES,
@@ -83,6 +84,7 @@ from .watchdog import HEARTBEAT_TIMEOUT
 
 __all__ = [
     "CONTROLLED_STOPS",
+    "DEFAULT_DETECTOR",
     "DETECTORS",
     "EVENTS",
     "FAULT_REACTIONS",

@@ -34,6 +34,11 @@ RELEASE_MODES = ("in_place", "retreat")
 """``ControllerConfig.release_mode``: where the hold pose is outside RSFW_k, stop
 (``in_place``, the paper) or retreat into RSFW_k (issue 14)."""
 DETECTORS = ("paper", "fast", "residual", "matched", "none", "tolerant", "localised")
+DEFAULT_DETECTOR = "tolerant"
+"""``ControllerConfig.detector``'s default, the experiments' and ``cdpr-ws simulate``'s
+(``cdpr_ws.experiments`` re-exports it): the one that met 0 false alarms per hour and 0
+missed contacts on the realistic plant in the stop campaign (docs/detection.md#default;
+``studies/stop_campaign.py``). ``"paper"`` stays for the paper's figures."""
 ISOLATION_RULES = ("wrench", "residual")
 """``ControllerConfig.isolation``: how a release picks the collided cable k: ``wrench``
 (the cable through whose anchor the residual wrench passes, docs/control.md#isolation)
@@ -120,7 +125,8 @@ class ControllerConfig:
         gains: corrector gains (Table 1).
         reaction: what a detected collision does: ``"stop"`` (the paper's experiment),
             ``"release"`` (Fig. 22) or ``"monitor"`` (flag only).
-        detector: a filter of :data:`cdpr_ws.detection.FILTERS` (``"paper"``: 5th-order
+        detector: a filter of :data:`cdpr_ws.detection.FILTERS` (default
+            :data:`DEFAULT_DETECTOR`, ``"tolerant"``; ``"paper"``: 5th-order
             Butterworth, 10 Hz; ``"fast"``; ``"tolerant"``: fast minus an online
             model-error estimate; ``"localised"``: tolerant, with the band thresholds
             relaxed where a contact estimate bounds the force,
@@ -171,7 +177,7 @@ class ControllerConfig:
             keeps pushing then meets a held cable, as with the brakes).
         yield_confirm_samples: a stop pays a cable out only while the platform's
             equilibrium confirms its reading (``monitor.SENSOR_SHARE``,
-            ``monitor.SENSOR_FLOOR``); a reading it contradicts this many samples in a row
+            ``monitor.YIELD_FLOOR``); a reading it contradicts this many samples in a row
             is a sensor fault [samples] (5 ms: longer than the realistic plant's 2 ms sensor
             delay; 0: pay out on any reading, the behaviour before).
         stop_hold: the drives hold the stopped platform at least this long after it has
@@ -227,7 +233,7 @@ class ControllerConfig:
     dt: float = 1e-3
     gains: Gains = field(default_factory=Gains)
     reaction: str = "stop"
-    detector: Any = "paper"
+    detector: Any = DEFAULT_DETECTOR
     detector_es: float | None = None
     detector_contact: str = "reachable"
     f_adm: float | None = None
