@@ -25,6 +25,14 @@ SENSOR_FLOOR = 25.0
 (+20 % payload, fitted out; pose and geometry errors, not) an impact's controlled stop
 showed single-sensor offsets of +-12 N on four cables (seed 13 of the impacts); 10 N
 refused that stop's legitimate yielding."""
+YIELD_FLOOR = 40.0
+"""The floor of a controlled stop's yield gate [N] (``ControlledStop.confirmed``): a stop
+pays a cable out unless its single-sensor offset exceeds max(SENSOR_SHARE excess, this).
+Higher than SENSOR_FLOOR: the platform springing back after an impact is not at the
+desired (rest) acceleration, so the equilibrium's residual is larger while it moves. On
+the realistic plant the spring-back of seed 13 of the impacts showed single-sensor
+offsets up to 35 N (cable 8 at 29.6 N, 22.6 N over its distribution); with the 25 N
+floor that stop's yielding was refused and cable 8 went 1.8 N over t_max."""
 
 
 def _default_tension_range(robot: Robot) -> tuple[float, float]:

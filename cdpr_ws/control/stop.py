@@ -23,7 +23,7 @@ from .config import (
     YIELD_TIME,
 )
 from .fsm import Stop
-from .monitor import SENSOR_FLOOR, SENSOR_SHARE
+from .monitor import SENSOR_SHARE, YIELD_FLOOR
 from .status import ControlStatus
 
 __all__ = ["ControlledStop"]
@@ -66,7 +66,10 @@ class ControlledStop:
         deceleration time from the desired speed, the flagged cables' yield offsets."""
         c = self.c
         xd = c.trajectory.sample(c._traj_time(float(t))[0])[1]
-        decel = float(c.plans.stop_time(float(np.linalg.norm(xd[:3]))))
+        # (scalar arithmetic: np.linalg.norm and an array maximum cost tens of
+        # microseconds on this rarely run path)
+        speed = math.sqrt(float(xd[0]) ** 2 + float(xd[1]) ** 2 + float(xd[2]) ** 2)
+        decel = max(c.config.stop_decel, 1.5 * speed / c.config.stop_acceleration)
         c._pause_t = float(t)
         c._decel = decel
         self.stop_t = float(t)
@@ -128,9 +131,12 @@ class ControlledStop:
         cfg = c.config
         q, q_dot, tm = c._inputs(t, q, q_dot, tau_measured)
         lo, hi = c.tension_range
-        bad = (tm < lo) | (tm > hi)
         # an implausible reading (not yet a fault) is not acted on: the distribution's
-        tm_used = np.where(bad, np.nan_to_num(self.last_ff, nan=0.0, posinf=0.0), tm)
+        # (nan_to_num only then: it costs several microseconds)
+        tm_used = tm
+        if tm.min() < lo or tm.max() > hi:
+            bad = (tm < lo) | (tm > hi)
+            tm_used = np.where(bad, np.nan_to_num(self.last_ff, nan=0.0, posinf=0.0), tm)
         if self.sequence(t, tm_used):
             return c._braked_period(t)
         x, xd, xdd = c._desired(t)
@@ -225,15 +231,15 @@ class ControlledStop:
         """(m,) bool: the platform's equilibrium confirms the excess of a cable over its
         yield tension (the single-sensor offset that best explains the residual wrench
         of this sample, :meth:`cdpr_ws.control.monitor._FaultMonitor.offsets`, is below
-        max(SENSOR_SHARE (tau_m - tau_ff), SENSOR_FLOOR)). A reading the equilibrium contradicts for
+        max(SENSOR_SHARE (tau_m - tau_ff), YIELD_FLOOR)). A reading the equilibrium contradicts for
         ``yield_confirm_samples`` in a row is a sensor fault (raises :class:`Stop`)."""
         c = self.c
         n = c.config.yield_confirm_samples
         if not n:
             return np.ones(self.m, dtype=bool)
         delta = c._delta
-        excess = np.nan_to_num(tm - tau_ff, nan=0.0)
-        wrong = (over > 0.0) & (delta > np.maximum(SENSOR_SHARE * excess, SENSOR_FLOOR))
+        excess = tm - tau_ff  # (both finite: checked inputs, a found solution)
+        wrong = (over > 0.0) & (delta > np.maximum(SENSOR_SHARE * excess, YIELD_FLOOR))
         self.contradicted = np.where(wrong, self.contradicted + 1.0, 0.0)
         if self.contradicted.max() >= n:
             i = int(np.argmax(self.contradicted))
