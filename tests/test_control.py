@@ -217,7 +217,8 @@ def test_inelastic_model_option(craft):
 
 
 def test_torque_is_clipped(craft):
-    ctrl = _ctrl(craft, Hold(home_pose(craft)))
+    # (a 5 rad step of q in one period is an encoder fault: that check is off here)
+    ctrl = _ctrl(craft, Hold(home_pose(craft)), encoder_tolerance=1e3)
     q = ctrl.initial_angles()
     ctrl.step(0.0, q, np.zeros(8), np.full(8, 20.0))  # started on the path
     torque, status = ctrl.step(0.001, q + 5.0, np.zeros(8), np.full(8, 20.1))  # huge error
@@ -297,8 +298,9 @@ def test_stuck_sensor_stops(hold_ctrl, craft):
 def test_saturated_torque_held_too_long_stops(craft):
     """A drum held 0.3 rad (9 mm of cable) off its desired angle: the corrector saturates
     the torque; after saturation_samples (100) periods at the limit it is an actuator
-    fault (at the n-th saturated period), not before, and the stop's torque is 0."""
-    ctrl = _ctrl(craft, Hold(home_pose(craft)))
+    fault (at the n-th saturated period), not before, and the stop's torque is 0. (The
+    0.3 rad step of q in one period is also an encoder jump: that check is off here.)"""
+    ctrl = _ctrl(craft, Hold(home_pose(craft)), encoder_tolerance=1e3)
     q, qd, tau = _good(ctrl, craft)
     ctrl.step(0.0, q, qd, tau)  # started on the path (else the restart winds it in)
     q = q.copy()
