@@ -22,12 +22,23 @@
   (perf_counter) and the thread's CPU time (thread_time: the work without the time the
   process was descheduled on a loaded machine) of the same steps.
 
+* ``--kinds`` (issue 21 §7): every kind of step in the thread's CPU time, p50 / p99 /
+  max over --starts starts of each (default 500), each start after a ``reset()`` and
+  --between nominal periods, followed by 20 periods of its kind: the nominal step and a
+  collision stop's start and first stopping periods (the default controller on the
+  endless paper circle, the drums following their desired angles, the tensions the
+  distribution's plus 0.5 N noise), an in-place release start and its first periods
+  (the paper's release pose, a hand on cable 1), a retreat start and its first
+  periods. The controller's own detector runs in every step; the bench replaces its
+  flags with one at the chosen period (so each start is where it is asked for).
+
 The loop runs with Python's garbage collector frozen and disabled, as a real-time loop
 should (docs/control.md#real-time). Writes bench_control.json into --out (default
 out/bench_control/). Usage::
 
     python3 studies/bench_control.py [--calls 100000] [--release-steps 1000000]
         [--retreat-starts 1000] [--between 200] [--retreat-only] [--out DIR]
+    python3 studies/bench_control.py --kinds [--starts 500] [--between 200]
 """
 
 from __future__ import annotations
@@ -288,6 +299,188 @@ def retreat_starts(robot, n: int, between: int = 200, after: int = 20) -> dict:
     }
 
 
+class _Forced:
+    """The controller's own detector, run in every step (its cost is the step's), with
+    its flags replaced by the bench's: cable ``fire`` (1..m, 0: none) for one period."""
+
+    def __init__(self, inner, m: int) -> None:
+        self.inner = inner
+        self.fire = 0
+        self._none = np.zeros(m, dtype=bool)
+
+    def update(self, tau_measured, tau_ff, t):
+        self.inner.update(tau_measured, tau_ff, t)
+        if not self.fire:
+            return self._none
+        flags = self._none.copy()
+        flags[self.fire - 1] = True
+        self.fire = 0
+        return flags
+
+    def __getattr__(self, name):  # reset, rearm, observe, threshold_at: the detector's
+        return getattr(self.inner, name)
+
+
+def _forced(ctrl):
+    """Wrap ``ctrl``'s detector in :class:`_Forced`; the wrapper."""
+    stub = _Forced(ctrl.detector, ctrl.m)
+    ctrl.detector = stub
+    ctrl._observe = getattr(stub, "observe", None)  # (read once at construction)
+    return stub
+
+
+KINDS = (
+    ("nominal", "nominal (the default detector, moving circle)"),
+    ("stop_start", "the step that starts a stop (collision, moving circle)"),
+    ("stopping", "the first 20 stopping periods after it"),
+    ("release_start", "release start in place (each the first after a reset())"),
+    ("releasing", "the first 20 release periods after it"),
+    ("retreat_start", "retreat start (each the first after a reset())"),
+    ("retreating", "the first 20 retreat periods after it"),
+)
+"""The kinds of step of ``--kinds`` (issue 21 §7), with the table's words."""
+
+
+def _timed(ctrl, t, q, qd, tau):
+    """One step and its thread CPU time [s]."""
+    c0 = time.thread_time()
+    _, status = ctrl.step(t, q, qd, tau)
+    return time.thread_time() - c0, status
+
+
+def _moving_loop(robot, n: int, between: int, after: int, out: dict) -> None:
+    """n stops of the default controller (reaction stop) on the endless paper circle, the
+    drums following their desired angles and the tensions the distribution's plus
+    noise; each after a reset() and ``between`` nominal periods."""
+    traj = paper_circle(robot, radius=0.5, period=10.0, turns=float("inf"))
+    ctrl = Controller(robot, traj, ControllerConfig())
+    stub = _forced(ctrl)
+    noise = np.random.default_rng(1).normal(0.0, 0.5, (4096, robot.m))
+    dt = ctrl.config.dt
+    clock = 0
+    for j in range(n):
+        ctrl.reset()
+        q = ctrl.initial_angles(clock * dt)
+        qd = np.zeros(robot.m)
+        tau = None
+        for i in range(between + 1 + after):
+            t = clock * dt
+            if i == between:
+                stub.fire = 1 + j % robot.m
+            sample = ctrl.solver.solve(traj.sample(t)[0]).tau if tau is None else tau
+            cpu, status = _timed(ctrl, t, q, qd, sample + noise[clock & 4095])
+            kind = "nominal" if i < between else "stop_start" if i == between else "stopping"
+            if kind != "nominal" or i > 0:  # (the first period after reset() is `start`)
+                out[kind].append(cpu)
+            if i == between and status.state != "stop_decel":
+                raise RuntimeError(f"not a controlled stop: {status.state}: {status.reason}")
+            if np.isfinite(status.q_d).all():
+                qd = (status.q_d - q) / dt
+                q = status.q_d.copy()
+            if np.isfinite(status.tau_ff).all():
+                tau = status.tau_ff
+            clock += 1
+
+
+def _held_loop(ctrl, stub, samples, cables, n: int, between: int, after: int, names, want):
+    """n release (or retreat) starts at a held pose, cables in turn, each after a
+    reset() and ``between`` nominal periods: {start: [...], after: [...]} thread CPU [s]."""
+    q = ctrl.initial_angles()
+    qd = np.zeros(ctrl.m)
+    got = {names[0]: [], names[1]: []}
+    clock = 0
+    for j in range(n):
+        c = cables[j % len(cables)]
+        ctrl.reset()
+        for i in range(between + 1 + after):
+            if i == between:
+                stub.fire = c
+            cpu, status = _timed(ctrl, clock * 1e-3, q, qd, samples[c][clock & 4095])
+            if i == between:
+                if status.state != want:
+                    raise RuntimeError(f"not {want}: {status.state}: {status.reason}")
+                got[names[0]].append(cpu)
+            elif i > between:
+                got[names[1]].append(cpu)
+            clock += 1
+    return got
+
+
+def step_kinds(robot, n: int, between: int = 200, after: int = 20) -> dict:
+    """Thread CPU time of every kind of step (:data:`KINDS`), n starts of each."""
+    from cdpr_ws.experiments import RELEASE_POSE, RETREAT_POSE
+    from cdpr_ws.trajectory import Hold
+
+    out: dict[str, list[float]] = {k: [] for k, _ in KINDS}
+    _moving_loop(robot, n, between, after, out)
+    pose = np.array(RELEASE_POSE)
+    cfg = ControllerConfig(reaction="release", saturation_samples=0)
+    ctrl = Controller(robot, Hold(pose), cfg)
+    noise = np.random.default_rng(0).normal(0.0, 0.5, (4096, robot.m))
+    samples = {1: _bent_sample(robot, pose, 0) + noise}  # a hand on cable 1
+    got = _held_loop(ctrl, _forced(ctrl), samples, [1], n, between, after,
+                     ("release_start", "releasing"), "release_decel")  # fmt: skip
+    out.update(got)
+    pose = np.array(RETREAT_POSE)
+    cfg = ControllerConfig(
+        reaction="release", release_mode="retreat", saturation_samples=0, isolation="residual"
+    )
+    ctrl = Controller(robot, Hold(pose), cfg)
+    cables = [c for c in range(1, robot.m + 1) if ctrl.planned_retreat(c) is not None]
+    got = _held_loop(ctrl, _forced(ctrl), _measurements(robot, pose, cables), cables, n,
+                     between, after, ("retreat_start", "retreating"), "retreat")  # fmt: skip
+    out.update(got)
+    return {k: _pct(np.array(v)) for k, v in out.items()}
+
+
+def kinds_table(kinds: dict) -> str:
+    """The markdown table of :func:`step_kinds`' result (issue 21 §7's targets)."""
+    lines = [
+        "| step | n | p50 [µs] | p99 [µs] | max [µs] | p99 ≤ 100 µs | max ≤ 500 µs |",
+        "|---|---:|---:|---:|---:|---|---|",
+    ]
+    for key, text in KINDS:
+        r = kinds[key]
+        p99, mx = r["p99_us"], r["max_us"]
+        lines.append(
+            f"| {text} | {r['calls']} | {r['p50_us']:.1f} | {p99:.1f} | {mx:.1f} | "
+            f"{'yes' if p99 <= 100 else 'no'} | {'yes' if mx <= 500 else 'no'} |"
+        )
+    return "\n".join(lines)
+
+
+def _kinds_main(robot, args, out: Path) -> int:
+    """``--kinds``: every kind of step in thread CPU time, gc frozen and disabled."""
+    load0 = os.getloadavg()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        kinds = step_kinds(robot, int(args.starts), int(args.between))
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    result = {
+        "title": "every kind of controller step in thread CPU time (issue 21 section 7)",
+        "command": f"python3 studies/bench_control.py --kinds --starts {args.starts} "
+        f"--between {args.between}",
+        "machine": {
+            "python": sys.version.split()[0],
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "load_average_before": load0,
+            "load_average_after": os.getloadavg(),
+        },
+        "kinds": kinds,
+    }
+    tmp = out / "bench_control_kinds.json.tmp"
+    tmp.write_text(json.dumps(result, indent=1) + "\n")
+    tmp.replace(out / "bench_control_kinds.json")
+    print(kinds_table(kinds))
+    print(json.dumps(result["machine"]))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -296,6 +489,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--retreat-starts", type=int, default=1000)
     parser.add_argument("--between", type=int, default=200)
     parser.add_argument("--retreat-only", action="store_true")
+    parser.add_argument("--kinds", action="store_true", help="every kind of step (§7)")
+    parser.add_argument("--starts", type=int, default=500, help="starts per kind (--kinds)")
     parser.add_argument("--out", default="out/bench_control")
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -303,6 +498,8 @@ def main(argv: list[str] | None = None) -> int:
     robot = load_robot("craft")
     if args.retreat_only:
         return _retreat_main(robot, args, out)
+    if args.kinds:
+        return _kinds_main(robot, args, out)
     n = int(args.calls)
     traj = paper_circle(robot, radius=0.5, period=10.0, turns=float("inf"))
     ctrl = Controller(robot, traj, ControllerConfig(detector="paper"))
