@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from cdpr_ws.control import (
@@ -122,12 +122,17 @@ def test_a_flagged_cable_yields_from_the_tension_it_was_flagged_at(craft, flagge
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.lists(st.floats(-40.0, 60.0), min_size=5, max_size=60))
+@given(st.lists(st.floats(-72.0, 60.0), min_size=5, max_size=60))
+@example([40.0, 40.0, 20.0, -70.0, -70.0, -70.0, -30.0, -30.0])  # paid out, slack, taut
 def test_the_paid_out_length_stays_within_its_bounds(craft, excesses):
-    """Whatever the tensions, the paid-out length is >= 0 (never wound in beyond the
-    path) and <= stop_yield_length; below the yield tension (by 2 N, taut) it is wound
-    back by exactly dt (pay / WIND_BACK_TIME + WIND_BACK_SPEED) per period."""
-    cfg = {"stop_yield_length": 0.05}
+    """Whatever the tensions (0-132 N on cable 5: slack readings included), the
+    paid-out length is >= 0 (never wound in beyond the path) and <= stop_yield_length;
+    below the yield tension (by 2 N) and taut it is wound back by exactly dt (pay /
+    WIND_BACK_TIME + WIND_BACK_SPEED) per period; slack (at most half its distribution)
+    it is not wound back (winding in a slack cable snaps it taut later). The
+    disagreement check is off: one slack reading with the others at their distribution
+    is, to it, a sensor fault (this test pins the wind-back law)."""
+    cfg = {"stop_yield_length": 0.05, "disagreement_samples": 0}
     ctrl, q, tau, t = _stopped(craft, **cfg)
     dt = ctrl.config.dt
     rd = ctrl.winch.drum_radius[4]
@@ -143,6 +148,8 @@ def test_the_paid_out_length_stays_within_its_bounds(craft, excesses):
         if ex < -2.0 and tm[4] > 0.5 * s.tau_ff[4]:
             wound = max(pay * (1.0 - dt / WIND_BACK_TIME) - dt * WIND_BACK_SPEED, 0.0)
             assert new_pay == pytest.approx(wound, abs=1e-12)
+        elif ex < -2.0:  # slack: held where it is
+            assert new_pay == pytest.approx(pay, abs=1e-12)
         elif -2.0 <= ex <= 0.0:
             assert new_pay == pytest.approx(pay, abs=1e-12)
         pay, prev = new_pay, s.q_d[4]
@@ -198,32 +205,38 @@ def test_brakes_wait_for_the_cables_to_be_wound_back(craft):
     assert braked - t < cfg.stop_brake_timeout
 
 
-@pytest.mark.parametrize("seed", [13])
-def test_the_spring_back_after_an_impact_stays_below_t_max(craft, seed):
-    """An impact (realistic plant, seed 13: 14.5 N on cable 4) detected and stopped;
-    the hand lets go and the platform springs back. Braked at rest (the stop before:
-    ``stop_yield_margin=inf`` and the brakes on at rest) a cable went past t_max; with
-    the yielding every true tension of the stop stays below t_max and the plant's pose
-    in the SFW."""
+def _impact(craft, seed, extra=None):
+    """Impact ``seed`` on the realistic plant, the tolerant detector, reaction stop."""
     from dataclasses import replace
 
     from cdpr_ws.experiments import Bench, BenchConfig, run_one
     from cdpr_ws.sim import PlantConfig, mismatch_preset
 
     plant = replace(PlantConfig(), **mismatch_preset("realistic"))
-    runs = {}
-    for name, extra in (
-        ("yield", None),
-        ("brake at rest", {"stop_yield_margin": math.inf, "stop_brake_timeout": 0.3}),
-    ):
-        cfg = BenchConfig(
-            detector="tolerant", detector_contact="reachable", plant=plant, controller=extra
-        )
-        runs[name] = run_one(Bench(craft, cfg), "impacts", seed, side="below")
-    before, now = runs["brake at rest"], runs["yield"]
-    assert before.stop_reason.startswith("collision") and now.stop_reason.startswith("collision")
-    assert before.stop_tension_excess > 1.0  # the negative control: past t_max
+    cfg = BenchConfig(
+        detector="tolerant", detector_contact="reachable", plant=plant, controller=extra
+    )
+    return run_one(Bench(craft, cfg), "impacts", seed, side="below")
+
+
+@pytest.mark.parametrize("seed", [3, 8, 11, 13])
+def test_the_spring_back_after_an_impact_stays_below_t_max(craft, seed):
+    """Impacts on the realistic plant (seeds 3, 8, 11, 13: 16.9, 11.4, 13.1 and 14.5 N,
+    the largest of seeds 0-13) detected and stopped; the hand lets go and the platform
+    springs back. With the yielding every true tension of the stop stays below t_max and
+    the plant's pose in the SFW (issue 21 §8: several seeds, not one)."""
+    now = _impact(craft, seed)
+    assert now.stop_reason.startswith("collision"), now.stop_reason
     assert now.stop_tension_excess < 0.0 and now.stop_sfw_margin > 0.0
+
+
+def test_braking_at_rest_after_impact_13_went_past_t_max(craft):
+    """The negative control of the test above: braked at rest (the stop before,
+    ``stop_yield_margin=inf`` and the brakes on 0.3 s after rest) seed 13's spring-back
+    drives a cable past t_max."""
+    before = _impact(craft, 13, {"stop_yield_margin": math.inf, "stop_brake_timeout": 0.3})
+    assert before.stop_reason.startswith("collision")
+    assert before.stop_tension_excess > 1.0
 
 
 def test_a_yielding_cable_tracks_its_paid_out_target_with_its_integrator_frozen(craft):

@@ -695,6 +695,42 @@ def test_crushing_against_an_obstacle_is_relieved_by_the_robot(craft):
     assert f_s[braked].max() - f_s[braked].min() < 0.05 * bench.f_adm
 
 
+def test_a_hand_trapped_under_reaction_stop_is_braked_on_at_the_timeout(craft):
+    """Issue 21 §8: the crushing of seed 5 (cable 4 against an obstacle) under reaction
+    ``stop``, run past the brake timeout. The controlled stop decelerates (0.3 s), holds
+    the hand with the drives on, never settles (the hand stays pressed), and brakes at
+    the timeout: stop_brake_timeout after the motion came to rest, with that reason.
+    The brakes do not press harder than the drives did, and the hand stays clamped
+    (the documented limitation of a stop: only a release frees it, docs/control.md)."""
+    from cdpr_ws.experiments import Bench, BenchConfig, run_one
+
+    bench = Bench(craft, BenchConfig(detector="fast", isolation="residual"))
+    out = run_one(bench, "crushing", 5, keep=True)
+    k, contact = out.cable - 1, out.sim.contacts[0]
+    stop = bench.controller(bench.circle, "stop", ("circle",))
+    seen = {}
+
+    def until(t, status, f_max):
+        if status.brake and "t" not in seen:
+            seen.update(t=t, reason=status.reason, state=status.state)
+        return False
+
+    timeout = stop.config.stop_brake_timeout
+    t_end = out.t_detect + timeout + 2.5
+    res = simulate(craft, stop, t_end, plant=bench.plant(stop.winch), contacts=[contact],
+                   until=until)  # fmt: skip
+    assert res.stop_fault == "collision" and seen["state"] == "braked"
+    assert "braked at the timeout" in seen["reason"] and "not settled" in seen["reason"]
+    decel = float(res.stop_reason.split("controlled stop over ")[1].split(" s")[0])
+    assert seen["t"] == pytest.approx(res.stop_time + decel + timeout, abs=2e-3)
+    f = res.hand_force[:, k]
+    i = int(np.searchsorted(res.t, seen["t"]))
+    held = f[i - 500 : i]  # the last 0.5 s with the drives on
+    assert held.min() > 0.1 * bench.f_adm  # the hand is held, pressed: not settled
+    assert f[i:].max() <= held.max() + 0.05 * bench.f_adm  # the brakes press no harder
+    assert f[-1] > 0.1 * bench.f_adm  # ... and it stays clamped
+
+
 def test_a_second_release_from_the_paused_trajectory_does_not_jump(fast_bench):
     """Crushing seed 1: cable 6 (paired with the pressed cable 2) is released, restored,
     the trajectory stays paused with the hand still crushed, and the re-armed detector
