@@ -425,3 +425,33 @@ def test_restart_winds_in_at_a_bounded_rate(craft):
     assert np.all(np.abs(steps) <= REARM_WIND_SPEED * DT * (1 + 1e-9))
     assert len(targets) * DT > 0.9 * 5e-3 / REARM_WIND_SPEED  # it took ~0.5 s
     assert s.state == "resume"
+
+
+# ------------------------------------------------------- a slack cable under a contact (§4)
+def test_a_slack_reading_during_a_contact_is_not_a_sensor_fault(craft):
+    """Cable 6 reads 0.5 N (slack) while its drum implies ~56 N (a pose near its anchor,
+    where the equilibrium too says the sensor reads low; at home it carries 24 N, below
+    ``disagreement_tension``, and no reading disagrees). In nominal motion, with
+    no contact, that is a tension/encoder disagreement after disagreement_samples (the
+    negative control); in a collision stop it is a slack cable (monitor.CONTACT_SLACK:
+    a hand moves the platform off the desired pose, where both witnesses are computed),
+    held for 3x as long without a fault. The other checks stay on: a NaN still brakes."""
+    n = ControllerConfig().disagreement_samples
+    pose = np.array([3.0, 3.08, 1.85, 0.0, 0.0, 0.0])
+    nominal = Rig(craft, pose=pose, detector=Flag(1, []))  # (no flag: the fault alone)
+    assert nominal.tau[5] > 50.0
+    slack = nominal.tau.copy()
+    slack[5] = 0.5
+    for _ in range(n + 5):
+        s = nominal.step(tau=slack)
+        if s.state == "braked":
+            break
+    assert s.fault == "sensor" and "cable 6 disagrees with its encoder" in s.reason
+
+    rig = _stop_run(craft, pose=pose, stop_hold=5.0)
+    for _ in range(3 * n):
+        s = rig.step(tau=slack)
+    assert s.state == "stop_hold" and not s.brake, s.reason
+    bad = slack.copy()
+    bad[3] = math.nan
+    assert rig.step(tau=bad).state == "braked"

@@ -255,6 +255,7 @@ class Controller:
         self._wait_n = 0  # periods waited for them
         self._last: ControlStatus | None = None
         self._detected = np.zeros(m, dtype=bool)
+        self._in_contact = False  # a collision was reacted to (monitor.CONTACT_SLACK)
         self._choice = (-1, 1, 0.0, None)  # this period's release decision
         self._clear_monitor()
         self._track: _RetreatTrack | None = None  # the retreat under way or done
@@ -302,6 +303,7 @@ class Controller:
         self._pause_t, self._t_col, self._fault = math.nan, math.nan, ""
         self._reason = "restart: confirming the sensors, brakes on"
         self._detected = np.zeros(self.m, dtype=bool)
+        self._in_contact = False
         self._stop.reset()
         self._clear_monitor()
         self._ie = np.zeros(self.m)

@@ -25,6 +25,16 @@ SENSOR_FLOOR = 25.0
 (+20 % payload, fitted out; pose and geometry errors, not) an impact's controlled stop
 showed single-sensor offsets of +-12 N on four cables (seed 13 of the impacts); 10 N
 refused that stop's legitimate yielding."""
+CONTACT_SLACK = 5.0
+"""From a reacted-to collision until ``reset()`` or a re-arm, a tension reading at most
+this [N] is a slack cable, not a disagreement with its encoder [N]. A hand moves the
+platform off the desired pose, where both witnesses are computed (the tension the drum
+angle implies, and the equilibrium, which the hand's force unbalances): in 30 release
+runs (paper filter, mid-point thresholds, model plant) all 4 stops were "cable 6
+disagrees with its encoder" on a truly slack cable reading -1.4 to +1.0 N (noise 2/3 N
+std), the equilibrium putting it 74-135 N low. The bound: a sensor that fails to at
+most 5 N during a contact is seen by the disagreement check only at the re-arm's
+confirmation (docs/control.md#monitoring)."""
 YIELD_FLOOR = 40.0
 """The floor of a controlled stop's yield gate [N] (``ControlledStop.confirmed``): a stop
 pays a cable out unless its single-sensor offset exceeds max(SENSOR_SHARE excess, this).
@@ -326,6 +336,11 @@ class Checks:
         c._t_enc = t
         c._q_prev[:] = q
         c._qd_prev[:] = q_dot
+        if c._in_contact and tm.min() <= CONTACT_SLACK:  # a slack cable under a contact
+            out = out.copy()
+            dis = out[m : 2 * m]
+            dis[tm <= CONTACT_SLACK] = 0.0
+            out[4 * m + 1] = dis.max()
         c._fcount[:] = out[: 3 * m]
         c._delta = out[4 * m + 4 :].copy()
         raise_faults(c, out, args, gap)

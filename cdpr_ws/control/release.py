@@ -165,6 +165,7 @@ class ReleaseReaction:
             c._t_col = float(t)
         if reaction == "monitor":
             return
+        c._in_contact = True  # (until reset() or a re-arm: the monitor's slack rule)
         if reaction == "stop":
             names = _names(flags)
             raise Stop("collision", f"collision detected on cable {names} at t = {t:.3f} s")
