@@ -33,9 +33,11 @@ and told back in proposal order, so the same seed and batch give the same study.
 
 from __future__ import annotations
 
+import datetime
 import math
 import os
 import socket
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -247,6 +249,37 @@ def _dead(owner: str) -> bool:
     return False
 
 
+ORPHAN_AGE = 10.0
+"""A running trial with no owner and older than this [s] was left by a process killed
+between Optuna's ``ask`` and recording its owner (milliseconds apart), and is finished
+on resume; a younger one may be another host's, just asked: the resume waits until it
+is this old, then looks again (the hosts' clocks are assumed within this of each
+other)."""
+
+
+def _adoptable(study: Any) -> tuple[list[Any], float]:
+    """The running trials this process should finish (their owner is a dead process of
+    this host, or they have none and are :data:`ORPHAN_AGE` old), and how long [s] the
+    youngest owner-less one still has to wait."""
+    from optuna.trial import TrialState
+
+    now = datetime.datetime.now()
+    out, wait = [], 0.0
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        owner = t.user_attrs.get("owner")
+        if owner is not None:
+            if _dead(str(owner)):
+                out.append(t)
+            continue
+        start = t.datetime_start
+        age = ORPHAN_AGE if start is None else (now - start).total_seconds()
+        if age >= ORPHAN_AGE:
+            out.append(t)
+        else:
+            wait = max(wait, ORPHAN_AGE - age)
+    return out, wait
+
+
 def _open_study(
     spec: DesignSpec,
     objectives: tuple[Objective, ...],
@@ -421,15 +454,27 @@ def _run(
     dists = _distributions(spec)
     owner = _owner()
     # trials left running by a process of this host that died: finish them first
-    adopt = [
-        Trial(study, t._trial_id)
-        for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-        if _dead(str(t.user_attrs.get("owner", "")))
-    ]
-    for trial in adopt:
-        trial.set_user_attr("owner", owner)
+    frozen, wait = _adoptable(study)
+    if wait > 0.0:  # an owner-less trial too young to tell: another host's, or orphaned
+        time.sleep(wait)
+        frozen, _ = _adoptable(study)
     rejected = 0
     seen = {t.user_attrs.get("id") for t in study.get_trials(deepcopy=False)}
+    adopt = []
+    for t in frozen:
+        trial = Trial(study, t._trial_id)
+        trial.set_user_attr("owner", owner)
+        if "id" not in t.user_attrs:  # killed before its checks: check it now
+            values = {n: float(t.params[n]) for n in spec.names}
+            broken = _violated(spec, values)
+            if broken:
+                trial.set_user_attr("violates", broken)
+                _set_constraints(trial, _constraints(spec, None))
+                study.tell(trial, state=TrialState.PRUNED)
+                continue
+            trial.set_user_attr("id", design_id(values))
+            seen.add(design_id(values))
+        adopt.append(trial)
     while True:
         study.sampler = reseed(len(study.get_trials(deepcopy=False)))
         used = len(

@@ -201,6 +201,76 @@ def test_a_trial_left_running_by_a_dead_process_is_finished_not_repeated(tmp_pat
     assert states.count("COMPLETE") == 4 and "RUNNING" not in states
 
 
+def _ownerless_trial(tmp_path, params):
+    """A study of 2 trials and a third left running with no owner, as by a process killed
+    between Optuna's ``ask`` and recording its owner."""
+    import optuna
+
+    spec = load_spec(write_spec(tmp_path))
+    optimize(spec, "sfw", 2, tmp_path / "o", executor=LocalExecutor(1))
+    study = optuna.load_study(study_name="tiny", storage=f"sqlite:///{tmp_path / 'o/study.db'}")
+    study.enqueue_trial(params)
+    orphan = study.ask()
+    orphan.suggest_float("z_top", 1.8, 2.78)
+    orphan.suggest_float("along_x", 0.0, 1.0)
+    orphan.suggest_float("mass", 4.0, 14.0)
+    return spec, study
+
+
+def test_a_young_ownerless_trial_is_waited_for_not_taken(tmp_path) -> None:
+    """A trial with no owner may be another host's, just asked: the resume waits until it
+    is ORPHAN_AGE old and looks again; still young (the wait skipped here), it is left
+    to its owner."""
+    import cdpr_ws.design_optimize as dopt
+
+    spec, study = _ownerless_trial(tmp_path, {"z_top": 2.4, "along_x": 0.5, "mass": 6.0})
+    waits = []
+    real_sleep = dopt.time.sleep
+    dopt.time.sleep = waits.append  # the resume waits for the young orphan, not longer
+    try:
+        res = optimize(spec, "sfw", 4, tmp_path / "o", executor=LocalExecutor(1))
+    finally:
+        dopt.time.sleep = real_sleep
+    assert len(waits) == 1 and 0.0 < waits[0] <= dopt.ORPHAN_AGE
+    # (the sleep was skipped, so the orphan was still young at the second look: not
+    # adopted; it must then stay out of the evaluations, and the budget says so)
+    states = [t.state.name for t in study.get_trials()]
+    assert states.count("RUNNING") == 1 and states.count("COMPLETE") == 3
+    assert 2 not in [h["trial"] for h in res.history]
+
+
+def test_an_old_ownerless_trial_is_finished_with_its_number_and_design(
+    tmp_path, monkeypatch
+) -> None:
+    """Killed between ask and recording its owner, a trial has none: once ORPHAN_AGE old
+    the resume finishes it with its own number and design (before, it stayed RUNNING
+    for ever and held a place of the budget: the full suite's SIGKILL test ended with 9
+    of 10 designs)."""
+    import cdpr_ws.design_optimize as dopt
+
+    spec, study = _ownerless_trial(tmp_path, {"z_top": 2.4, "along_x": 0.5, "mass": 6.0})
+    monkeypatch.setattr(dopt, "ORPHAN_AGE", 0.0)
+    res = optimize(spec, "sfw", 4, tmp_path / "o", executor=LocalExecutor(1))
+    assert [h["trial"] for h in res.history] == [0, 1, 2, 3]
+    assert res.history[2]["z_top"] == 2.4 and res.history[2]["mass"] == 6.0
+    states = [t.state.name for t in study.get_trials()]
+    assert states.count("COMPLETE") == 4 and "RUNNING" not in states
+
+
+def test_an_ownerless_trial_that_breaks_a_constraint_is_pruned_not_evaluated(
+    tmp_path, monkeypatch
+) -> None:
+    import cdpr_ws.design_optimize as dopt
+
+    spec, study = _ownerless_trial(tmp_path, {"z_top": 2.4, "along_x": 0.5, "mass": 6.0})
+    monkeypatch.setattr(dopt, "_violated", lambda spec, values: "the test's constraint")
+    monkeypatch.setattr(dopt, "ORPHAN_AGE", 0.0)
+    optimize(spec, "sfw", 2, tmp_path / "o", executor=LocalExecutor(1))
+    orphan = study.get_trials()[2]
+    assert orphan.state.name == "PRUNED"
+    assert orphan.user_attrs["violates"] == "the test's constraint"
+
+
 @pytest.mark.parametrize(
     ("change", "named"),
     [
