@@ -205,6 +205,14 @@ def test_progress_bar_on_a_terminal_and_not_with_json(capsys, monkeypatch) -> No
     capsys.readouterr()
 
 
+def _as_at_a_terminal() -> None:
+    """A terminal's foreground job has SIGINT's default action; a suite started in the
+    background of a non-interactive shell (``pytest &``) passes SIG_IGN on, and a
+    Python started with SIGINT ignored never raises KeyboardInterrupt (the job then ran
+    to the end: exit 0)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_exits_130_cleanly_without_files(tmp_path) -> None:
     folder = tmp_path / "ws"
     proc = subprocess.Popen(
@@ -212,6 +220,7 @@ def test_ctrl_c_exits_130_cleanly_without_files(tmp_path) -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_as_at_a_terminal,
     )
     time.sleep(3.0)  # inside the computation (about 5.4 million points)
     assert proc.poll() is None
