@@ -794,10 +794,10 @@ def run_one(
         plan = ctrl.planned_retreat(k) if cfg.retreat else None
         # with a retreat the hand stays where it is in space (the cable moves with the
         # platform, over it or off it) until 0.1 s into the hold at the target (s(t) = 1
-        # comes at the end of the profile's rise, long before)
+        # comes at the end of the relief's ramp, long before)
         wait = 0.1
         if plan is not None:
-            wait += max(plan.duration - prof.rise, 0.0)
+            wait += max(plan.duration - s_full_time(plan), 0.0)
         contact = Contact(
             k,
             xf,
@@ -971,6 +971,14 @@ def _hold_end(res: SimResult, k: int) -> int | None:
     run = rel[: int(np.argmax(np.diff(np.concatenate((rel, [rel[-1] + 2]))) > 1)) + 1]
     full = run[res.s[run] >= 1.0]
     return int(full[-1]) if full.size else None
+
+
+def s_full_time(plan: Any) -> float:
+    """Plan time [s] at which a retreat plan's s(t) first reaches 1 (the end of the
+    relief's ramp onto cable k's relief level; the profile's rise before issue 22 §3),
+    from which a plant's contact counts its ``withdraw_after_release``."""
+    full = np.flatnonzero(np.asarray(plan.s) >= 1.0)
+    return float(plan.t[full[0]]) if full.size else float(plan.duration)
 
 
 def _retreat_metrics(

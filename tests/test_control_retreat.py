@@ -18,6 +18,7 @@ from cdpr_ws.experiments import RELEASE_POSE, RETREAT_TOLERANCE
 from cdpr_ws.release import ReleaseBounds
 from cdpr_ws.retreat import RetreatLimits
 from cdpr_ws.tension import solve_tensions
+from cdpr_ws.tension.rate import MONO_TOL
 from cdpr_ws.trajectory import Hold, Quintic
 
 from .test_control import _Flag
@@ -89,11 +90,19 @@ def test_retreat_moves_the_platform_and_frees_the_cable(craft, retreat_run):
     # every cable within its bounds, tau_1 under its bound, at every step
     assert np.all(tau >= geo["t_min"] - 1e-9) and np.all(tau <= hi + 1e-9)
     assert np.all(hi <= geo["t_max"] + 1e-12)
-    # the bound never drops faster than the release profile (trapezoid rise from t_col)
+    # the relief (docs/release.md#relief): from the flag, cable 1's bound never rises,
+    # tau_1 falls at once and never rises above its running minimum (+1e-6 N), and no
+    # tension steps by more than tau_rate dt in a period (before, the controller
+    # re-solved within its own bounds, and tau_1 rose 2.3 N while the platform braked)
     rise = ctrl.config.release_profile.rise
     during = rel & (t < 0.01 + plan.duration + 1e-9)
-    nominal = geo["t_max"] * (1.0 - np.clip((t - 0.01) / rise, 0.0, 1.0))
-    assert np.all(hi[during, 0] >= nominal[during] - 1e-9)
+    span = np.flatnonzero(during)
+    assert np.all(np.diff(hi[span, 0]) <= 1e-12)
+    k1 = tau[span, 0]
+    assert np.all(k1 <= np.minimum.accumulate(k1) + MONO_TOL)
+    assert k1[5] < k1[0] - 2.0  # relieved within 5 ms of the flag
+    step = np.abs(np.diff(tau[span], axis=0)).max()
+    assert step <= ctrl.config.retreat_limits.tau_rate * 1e-3 + 1e-6, step
     # equilibrium with the inertial wrench, the acceleration by finite differences of
     # the desired poses (exact inside each cubic piece of the jerk-limited law; a piece
     # boundary between samples costs at most m j_max dt)
@@ -241,7 +250,8 @@ def test_simulated_retreat_frees_the_hand(craft):
     plan = bench._controllers[("release",)].retreat
     # independent of _retreat_metrics: from the recorded plant, up to the hand leaving
     full = np.flatnonzero((res.released == 1) & (res.s >= 1.0))
-    wait = 0.1 + plan.duration - plan.profile.rise
+    full_t = plan.t[np.flatnonzero(plan.s >= 1.0)[0]]  # the relief's ramp is over
+    wait = 0.1 + plan.duration - full_t
     leave = int(np.searchsorted(res.t, res.t[full[0]] + wait - 1e-9))
     i0 = int(np.searchsorted(res.t, out.t_detect - 1e-9))
     tau = res.tau[i0:leave, 0]

@@ -260,6 +260,8 @@ class Controller:
         self._clear_monitor()
         self._track: _RetreatTrack | None = None  # the retreat under way or done
         self._t_retreat = math.inf  # clock time of the retreat's plan time 0 [s]
+        self._t_lo: np.ndarray | None = None  # a retreat period's lower bounds [N]
+        self._tau_k_run = math.inf  # the running minimum of a retreat's tau_k [N]
         self._offset = np.zeros(6)  # hold pose - the plan's start pose [m, rad]
         self._offset_on = False
         self._w_ext: np.ndarray | None = None  # this period's wrench (None: gravity)
@@ -300,6 +302,7 @@ class Controller:
         if not math.isnan(self._pause_t):  # a controlled stop or a release came to rest
             tau_rest = self._pause_t - self._shift + 0.5 * self._decel
         self._released, self._track, self._t_retreat = -1, None, math.inf
+        self._t_lo, self._tau_k_run = None, math.inf
         self._pause_t, self._t_col, self._fault = math.nan, math.nan, ""
         self._reason = "restart: confirming the sensors, brakes on"
         self._detected = np.zeros(self.m, dtype=bool)

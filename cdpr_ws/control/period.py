@@ -133,16 +133,19 @@ class Running:
         the isolation residual and, during a release, the envelope of tau_ff."""
         c = self.c
         w = c._w_ext
+        lo = c.t_min if c._t_lo is None else c._t_lo  # (a retreat's cable k: the plan's)
         if w is None:
-            res = c.solver.solve(x, c.t_min, hi)
+            res = c.solver.solve(x, lo, hi)
         else:  # a retreat under way: its wrench of gravity and inertia
-            res = c.solver.solve(x, c.t_min, hi, w)
+            res = c.solver.solve(x, lo, hi, w)
         tau_ff = res.tau
         if not res.found or not math.isfinite(tau_ff.sum()):
             if w is None:
                 raise Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
             # the hold pose off the plan's start pose (faded out): the plan's tensions
             tau_ff = c._track.tau[c._row].copy()
+        if c._t_lo is not None:
+            c._tau_k_run = min(c._tau_k_run, float(tau_ff[k]))
         # While a cable is released the measured tensions move from the old
         # distribution to the new one with the plant's lag: the detector's reference
         # is the running max of tau_ff since the release started (envelope).

@@ -26,7 +26,7 @@ class _RetreatTrack:
         plan: the plan (its start pose is the hold pose it was planned from).
         x, xd, xdd: (N, 6) desired pose [m, rad] and its rates (pure translation).
         w: (N, 6) gravity + inertial wrench [N, N m]; tau: (N, m) the plan's tensions
-            [N]; t_max_k: (N,) cable k's bound [N]; s: (N,) the profile's rise [-] (the
+            [N]; t_min_k, t_max_k: (N,) cable k's bounds [N]; s: (N,) the profile's rise [-] (the
             cable selector's s: cable k's corrector is gone once it is 1, even where the
             pose holds the bound up; keeping it pressed the hand harder, see
             docs/control.md#retreat).
@@ -40,6 +40,7 @@ class _RetreatTrack:
         "s",
         "start_bytes",
         "t_max_k",
+        "t_min_k",
         "target_text",
         "tau",
         "w",
@@ -58,6 +59,8 @@ class _RetreatTrack:
         self.w = np.ascontiguousarray(plan.w_ext)
         self.tau = np.ascontiguousarray(plan.tau)
         self.t_max_k = plan.t_max_k.copy()
+        lo = plan.t_min_k if plan.t_min_k is not None else np.full(n, plan.t_min[plan.cable - 1])
+        self.t_min_k = np.minimum(lo, self.t_max_k)
         self.s = plan.s.copy()
         self.duration = float(plan.duration)
         self.motion_time = float(plan.motion_time)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..tension.rate import MONO_TOL
 from .detectors import _names, _rearm
 from .fsm import Stop
 from .plans import _RetreatTrack
@@ -76,10 +77,17 @@ class ReleaseReaction:
             c._start_settling()
         if self.advance(t, v, 1e-300, prof.hold, prof.hold + prof.fall):
             return -1, 0.0, c.t_max
+        c._t_lo = None
         if v <= 0.0:
+            # the plan's bounds of cable k, its upper one capped at the running minimum
+            # of this retreat's tau_k: tau_k never rises (docs/release.md#relief), while
+            # the other cables are solved at the pose as in every period
             i = c._row
             s = float(tr.s[i])
-            hi[k] = tr.t_max_k[i]
+            hi[k] = min(tr.t_max_k[i], c._tau_k_run + MONO_TOL)
+            lo = c.t_min.copy()
+            lo[k] = min(tr.t_min_k[i], hi[k])
+            c._t_lo = lo
         else:
             s = float(prof(prof.rise + v))
             hi[k] = c.t_max[k] - s * (c.t_max[k] - c.t_min[k])
@@ -222,6 +230,7 @@ class ReleaseReaction:
         hold_bytes = x_hold.tobytes()
         moving = hold_bytes != np.asarray(x_now, dtype=float).tobytes()
         c._track = track
+        c._tau_k_run = math.inf  # the running minimum of tau_k since the retreat began
         c._t_retreat = t + cfg.release_decel if moving else t
         c._offset_on = hold_bytes != track.start_bytes
         if c._offset_on:
