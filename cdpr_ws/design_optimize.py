@@ -465,6 +465,11 @@ def _run(
         trial = Trial(study, t._trial_id)
         trial.set_user_attr("owner", owner)
         if "id" not in t.user_attrs:  # killed before its checks: check it now
+            if any(n not in t.params for n in spec.names):  # killed while drawing them
+                trial.set_user_attr("violates", "killed before its parameters were drawn")
+                _set_constraints(trial, _constraints(spec, None))
+                study.tell(trial, state=TrialState.PRUNED)
+                continue
             values = {n: float(t.params[n]) for n in spec.names}
             broken = _violated(spec, values)
             if broken:

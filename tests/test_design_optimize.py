@@ -169,7 +169,11 @@ def test_a_killed_run_resumes_without_a_design_twice(tmp_path) -> None:
     assert len(ids) == len(set(ids)) == 10
     hist = _csv(history)
     assert len(hist) == 10 and len({r["id"] for r in hist}) == 10
-    assert sorted(int(r["trial"]) for r in hist) == list(range(10))
+    # every trial number is in the history or a pruned trial (one killed while drawing
+    # its parameters, or proposed against a constraint): none lost, none twice
+    pruned = [t.number for t in study.trials if t.state.name == "PRUNED"]
+    numbers = sorted(int(r["trial"]) for r in hist)
+    assert sorted(numbers + pruned) == list(range(len(study.trials)))
 
 
 def test_a_trial_left_running_by_a_dead_process_is_finished_not_repeated(tmp_path) -> None:
@@ -255,6 +259,29 @@ def test_an_old_ownerless_trial_is_finished_with_its_number_and_design(
     assert res.history[2]["z_top"] == 2.4 and res.history[2]["mass"] == 6.0
     states = [t.state.name for t in study.get_trials()]
     assert states.count("COMPLETE") == 4 and "RUNNING" not in states
+
+
+def test_an_ownerless_trial_killed_while_drawing_its_parameters_is_pruned(
+    tmp_path, monkeypatch
+) -> None:
+    """Killed between two of a trial's suggestions (the full suite's SIGKILL test once
+    was: KeyError 'mass' on resume), the trial has no design: pruned, and the budget's
+    designs are still all evaluated."""
+    import optuna
+
+    import cdpr_ws.design_optimize as dopt
+
+    spec = load_spec(write_spec(tmp_path))
+    optimize(spec, "sfw", 2, tmp_path / "o", executor=LocalExecutor(1))
+    study = optuna.load_study(study_name="tiny", storage=f"sqlite:///{tmp_path / 'o/study.db'}")
+    half = study.ask()
+    half.suggest_float("z_top", 1.8, 2.78)  # 'along_x' and 'mass' never drawn
+    monkeypatch.setattr(dopt, "ORPHAN_AGE", 0.0)
+    res = optimize(spec, "sfw", 4, tmp_path / "o", executor=LocalExecutor(1))
+    states = [t.state.name for t in study.get_trials()]
+    assert states[2] == "PRUNED" and states.count("COMPLETE") == 4 and "RUNNING" not in states
+    assert study.get_trials()[2].user_attrs["violates"].startswith("killed before")
+    assert len(res.history) == 4
 
 
 def test_an_ownerless_trial_that_breaks_a_constraint_is_pruned_not_evaluated(
