@@ -65,8 +65,8 @@ def contact_plan(i: int) -> dict[str, Any]:
 _CACHE: dict[str, Any] = {}
 
 
-def _benches(plant_name: str, default: str, detectors: tuple[str, ...]):
-    key = f"{plant_name}:{default}:{','.join(detectors)}"
+def _benches(plant_name: str, default: str, detectors: tuple[str, ...], overrides: tuple = ()):
+    key = f"{plant_name}:{default}:{','.join(detectors)}:{overrides}"
     if key not in _CACHE:
         from cdpr_ws.experiments import Bench, BenchConfig, detector_of
         from cdpr_ws.robot import load_robot
@@ -74,7 +74,11 @@ def _benches(plant_name: str, default: str, detectors: tuple[str, ...]):
 
         robot = load_robot("craft")
         plant = replace(PlantConfig(), **mismatch_preset(plant_name))
-        bench = Bench(robot, BenchConfig(detector=default, plant=plant))
+        # --controller KEY=VALUE: the reaction run's ControllerConfig fields (an ablation)
+        bench = Bench(
+            robot,
+            BenchConfig(detector=default, plant=plant, controller=dict(overrides) or None),
+        )
         # no reaction: no detector, and no tension/encoder disagreement stop (a hand
         # that the robot keeps pushing can slacken a cable, which the check takes for a
         # sensor fault: that stop would be a reaction too)
@@ -90,13 +94,13 @@ def _benches(plant_name: str, default: str, detectors: tuple[str, ...]):
 def _work(task: tuple) -> tuple[tuple, dict]:
     from cdpr_ws.experiments import nominal_hour, stop_contact_run
 
-    kind, plant_name, i, seed0, default, detectors, _ = task
+    kind, plant_name, i, seed0, default, detectors, overrides = task
     t0, c0 = time.perf_counter(), time.process_time()
     if kind == "hour":  # i: its length [h]
-        bench = _benches(plant_name, default, ())[0]
+        bench = _benches(plant_name, default, (), overrides)[0]
         out = nominal_hour(bench, detectors, i)
     else:
-        bench, cf, dets = _benches(plant_name, default, detectors)
+        bench, cf, dets = _benches(plant_name, default, detectors, overrides)
         out = stop_contact_run(bench, cf, seed0 + i, detectors=dets, **contact_plan(i))
     out["task_wall"] = time.perf_counter() - t0
     out["task_cpu"] = time.process_time() - c0  # the worker's CPU: a figure of the load
@@ -138,11 +142,13 @@ def run(args: argparse.Namespace, out: Path) -> None:
     path = out / "runs.jsonl"
     done = _load(path)
     dets = tuple(args.detectors.split(","))
-    common = (args.seed, args.default, dets, 0)
+    common = (args.seed, args.default, dets, args.overrides)
     tasks = []
     if args.hours > 0:
         hour_dets = tuple(args.hour_detectors.split(","))
-        tasks.append(("hour", "realistic", args.hours, args.seed, args.default, hour_dets, 0))
+        tasks.append(
+            ("hour", "realistic", args.hours, args.seed, args.default, hour_dets, args.overrides)
+        )
     for i in range(args.contacts):  # the plants in turn: an interrupted run has both
         for plant in args.plants.split(","):
             tasks.append(("contact", plant, i, *common))
@@ -423,6 +429,7 @@ def report(args: argparse.Namespace, out: Path, wall: float) -> dict:
             "contacts": args.contacts,
             "seed": args.seed,
             "default": args.default,
+            "controller": dict(args.overrides),
             "jobs": args.jobs,
             "wall_time": wall,
             "load": os.getloadavg()[0],
@@ -478,6 +485,21 @@ def _write_block(doc: Path, marker: str, block: str) -> None:
     tmp.replace(doc)
 
 
+def _override(text: str, parser: argparse.ArgumentParser) -> tuple[str, Any]:
+    """KEY=VALUE of --controller as (key, int, float or str value)."""
+    from cdpr_ws.control import ControllerConfig
+
+    key, sep, value = text.partition("=")
+    if not sep or key not in ControllerConfig.__dataclass_fields__:
+        parser.error(f"--controller {text!r}: expected KEY=VALUE with a ControllerConfig field")
+    for kind in (int, float):
+        try:
+            return key, kind(value)
+        except ValueError:
+            pass
+    return key, value
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the campaign (resuming one in --out) and write its report."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -494,9 +516,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", default="out/stop_campaign")
+    parser.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a ControllerConfig field of the reaction run (repeatable; an ablation, "
+        "e.g. yield_confirm_samples=1000000000); use another --out",
+    )
     parser.add_argument("--report", action="store_true", help="only write the report")
     parser.add_argument("--docs", action="store_true", help="write the docs blocks")
     args = parser.parse_args(argv)
+    args.overrides = tuple(_override(text, parser) for text in args.controller)
+    if args.overrides and args.docs:
+        parser.error("--controller is an ablation: its tables do not go into the docs")
     args.argv = sys.argv[1:] if argv is None else list(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -171,3 +171,41 @@ def test_stop_contact_run_counterfactual_is_the_same_run_up_to_the_stop(craft):
     assert out["hand_periods"] > 0 and math.isfinite(out["b_excess"])
     assert math.isfinite(out["free_excess"]) and math.isfinite(out["flag_excess"])
     assert out["end"] >= out["t_gone"] + 0.3
+
+
+# ------------------------------------------------------- the campaign's ablation option
+def _campaign_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "studies" / "stop_campaign.py"
+    spec = importlib.util.spec_from_file_location("stop_campaign_under_test", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_campaign_s_controller_override_reaches_the_reaction_run_only():
+    """--controller KEY=VALUE sets a ControllerConfig field of the reaction run's bench
+    (an ablation); the run without reaction keeps its own configuration."""
+    sc = _campaign_script()
+    bench, cf, _ = sc._benches("none", "tolerant", (), (("yield_confirm_samples", 7),))
+    assert bench.config.controller == {"yield_confirm_samples": 7}
+    assert cf.config.controller == {"disagreement_samples": 0}
+    plain, _, _ = sc._benches("none", "tolerant", ())
+    assert plain.config.controller is None and plain is not bench
+
+
+@pytest.mark.parametrize(
+    ("argv", "said"),
+    [
+        (["--controller", "nosuch=1"], "expected KEY=VALUE with a ControllerConfig field"),
+        (["--controller", "yield_confirm_samples"], "expected KEY=VALUE"),
+        (["--controller", "yield_confirm_samples=5", "--docs"], "do not go into the docs"),
+    ],
+)
+def test_a_bad_campaign_override_is_one_line_and_exit_2(argv, said, capsys):
+    sc = _campaign_script()
+    with pytest.raises(SystemExit) as e:
+        sc.main(argv)
+    assert e.value.code == 2 and said in capsys.readouterr().err
