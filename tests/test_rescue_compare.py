@@ -1,0 +1,52 @@
+"""studies/rescue_compare.py: the rescue counts from a simulate JSON, by their definition."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+
+def _script():
+    path = Path(__file__).resolve().parents[1] / "studies" / "rescue_compare.py"
+    spec = importlib.util.spec_from_file_location("rescue_compare_under_test", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _run(seed, half, final, cables, peak, cable=1):
+    return {
+        "seed": seed,
+        "cable": cable,
+        "time_to_half_f_adm": half,
+        "final_hand_force": final,
+        "released_cables": cables,
+        "max_hand_force": peak,
+    }
+
+
+def test_counts_follow_their_definitions():
+    data = {
+        "f_adm": 20.0,
+        "outcomes": [
+            _run(0, 0.5, 0.99, [1], 19.0),  # within 0.5 s (inclusive), freed, below f_adm
+            _run(1, 0.51, 1.0, [1], 20.5),  # within 1 s only; 1.0 N is not freed
+            _run(2, float("nan"), 0.0, [5], 30.0),  # never under f_adm/2; another cable
+            _run(3, None, 2.0, [], 10.0),  # no release at all is not another cable
+        ],
+    }
+    c = _script().counts(data)
+    assert (c["n"], c["half_0_5s"], c["half_1s"], c["freed_end"]) == (4, 1, 2, 2)
+    assert (c["wrong_cable"], c["above_f_adm"], c["max_force"]) == (1, 2, 30.0)
+
+
+def test_files_with_other_seeds_are_refused(tmp_path, capsys):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps({"f_adm": 20.0, "outcomes": [_run(0, 0.1, 0.0, [1], 5.0)]}))
+    b.write_text(json.dumps({"f_adm": 20.0, "outcomes": [_run(1, 0.1, 0.0, [1], 5.0)]}))
+    with pytest.raises(SystemExit) as e:
+        _script().main([f"before={a}", f"after={b}"])
+    assert e.value.code == 2 and "different seeds" in capsys.readouterr().err
