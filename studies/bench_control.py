@@ -44,6 +44,7 @@ out/bench_control/). Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import os
@@ -59,6 +60,30 @@ from cdpr_ws.robot import load_robot
 from cdpr_ws.sim import Plant, PlantConfig, simulate
 from cdpr_ws.tension.realtime import RealtimeSolver
 from cdpr_ws.trajectory import paper_circle
+
+
+@contextlib.contextmanager
+def _gc_off():
+    """The garbage collector collected, frozen and disabled for a timed block."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+        gc.unfreeze()
+
+
+def _machine(load0: tuple[float, float, float]) -> dict:
+    """The machine a benchmark ran on, with the load average before and now."""
+    return {
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "load_average_before": load0,
+        "load_average_after": os.getloadavg(),
+    }
 
 
 def _pct(ts: np.ndarray) -> dict[str, float]:
@@ -452,25 +477,13 @@ def kinds_table(kinds: dict) -> str:
 def _kinds_main(robot, args, out: Path) -> int:
     """``--kinds``: every kind of step in thread CPU time, gc frozen and disabled."""
     load0 = os.getloadavg()
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
+    with _gc_off():
         kinds = step_kinds(robot, int(args.starts), int(args.between))
-    finally:
-        gc.enable()
-        gc.unfreeze()
     result = {
         "title": "every kind of controller step in thread CPU time (issue 21 section 7)",
         "command": f"python3 studies/bench_control.py --kinds --starts {args.starts} "
         f"--between {args.between}",
-        "machine": {
-            "python": sys.version.split()[0],
-            "platform": platform.platform(),
-            "cpus": os.cpu_count(),
-            "load_average_before": load0,
-            "load_average_after": os.getloadavg(),
-        },
+        "machine": _machine(load0),
         "kinds": kinds,
     }
     tmp = out / "bench_control_kinds.json.tmp"
@@ -506,10 +519,7 @@ def main(argv: list[str] | None = None) -> int:
     plant = Plant(robot, ctrl.winch, PlantConfig())
     simulate(robot, ctrl, 0.2, plant=plant)  # warm-up (JIT-free, but caches and buffers)
     load0 = os.getloadavg()
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
+    with _gc_off():
         cpu0 = time.process_time()
         res = simulate(robot, ctrl, n * 1e-3, plant=plant, seed=1)
         cpu = time.process_time() - cpu0
@@ -534,10 +544,6 @@ def main(argv: list[str] | None = None) -> int:
         # the same with the isolation rule before (largest residual): the wrench rule's cost
         releases_old = release_starts(robot, int(args.release_steps), "residual")
         retreats = retreat_starts(robot, int(args.retreat_starts), int(args.between))
-    finally:
-        gc.enable()
-        gc.unfreeze()
-    load1 = os.getloadavg()
     step = _pct(res.step_times)
     solve = _pct(t_solve)
     result = {
@@ -545,13 +551,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": f"python3 studies/bench_control.py --calls {n} "
         f"--release-steps {args.release_steps} --retreat-starts {args.retreat_starts} "
         f"--between {args.between}",
-        "machine": {
-            "python": sys.version.split()[0],
-            "platform": platform.platform(),
-            "cpus": os.cpu_count(),
-            "load_average_before": load0,
-            "load_average_after": load1,
-        },
+        "machine": _machine(load0),
         "step": step,
         "baseline_realtime_solver": solve,
         "baseline_empty_call": _pct(t_empty),
@@ -577,25 +577,13 @@ def main(argv: list[str] | None = None) -> int:
 def _retreat_main(robot, args, out: Path) -> int:
     """The retreat-start part alone (``--retreat-only``), gc frozen and disabled."""
     load0 = os.getloadavg()
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
+    with _gc_off():
         retreats = retreat_starts(robot, int(args.retreat_starts), int(args.between))
-    finally:
-        gc.enable()
-        gc.unfreeze()
     result = {
         "title": "controller steps that start a retreat (issue 14 section 5)",
         "command": f"python3 studies/bench_control.py --retreat-only --retreat-starts "
         f"{args.retreat_starts} --between {args.between}",
-        "machine": {
-            "python": sys.version.split()[0],
-            "platform": platform.platform(),
-            "cpus": os.cpu_count(),
-            "load_average_before": load0,
-            "load_average_after": os.getloadavg(),
-        },
+        "machine": _machine(load0),
         "retreat": retreats,
     }
     (out / "bench_control_retreat.json").write_text(json.dumps(result, indent=1) + "\n")
