@@ -68,10 +68,18 @@ KINDS = (
     "interference_free",
     "sfw_interference_free",
     "capacity",
+    "rescue_time",
 )
-"""Kind names accepted by :func:`compute_workspace`; ``rsfw`` means every ``rsfw_k``,
+"""Kind names accepted by :func:`expand_kinds`; ``rsfw`` means every ``rsfw_k``,
 and ``rsfw_<k>`` (k = 1..m) one of them. ``all`` is sfw, pinv, every rsfw_k and
-release_safe; the interference kinds and ``capacity`` are asked for by name."""
+release_safe; the interference kinds, ``capacity`` and ``rescue_time`` are asked for by
+name. ``rescue_time`` needs the retreat planner, a layer above this module: it is
+computed by :func:`cdpr_ws.rescue.compute_rescue_workspace` (``cdpr-ws workspace
+--kinds ... rescue_time``), and saved, loaded and queried here."""
+
+RESCUE_KIND = "rescue_time"
+"""The kind of the rescue-time map (docs/workspace.md, "Rescue time"): its mask holds the
+SFW points where a hand caught on any cable can be freed (a finite worst time)."""
 
 GEOMETRY_KINDS = ("interference_free", "sfw_interference_free", "capacity")
 GRID_FRACTION_KINDS = ("interference_free",)
@@ -311,7 +319,7 @@ def expand_kinds(kinds: Iterable[str] | str | None, m: int) -> tuple[str, ...]:
             want.add(kind)
         else:
             raise UnknownNameError("workspace kind", kind, ("all", *KINDS, f"rsfw_1..rsfw_{m}"))
-    order = ["sfw", "pinv", *names, "release_safe", *GEOMETRY_KINDS]
+    order = ["sfw", "pinv", *names, "release_safe", *GEOMETRY_KINDS, RESCUE_KIND]
     return tuple(k for k in order if k in want)
 
 
@@ -344,6 +352,14 @@ class WorkspaceResult:
         loads: the load set used (``LoadSet.describe()``), None for gravity alone.
         orientation_set: the orientation set used (``OrientationSet.to_dict()``), None
             for the grid's single orientation.
+        rescue_time: float32 (m, nx, ny, nz) [s], the rescue-time map of the
+            ``rescue_time`` kind (:mod:`cdpr_ws.rescue`): per cable k the time to free a
+            hand caught on it, inf outside the SFW and where no release frees it; None
+            when not computed.
+        rescue_method: uint8 (m, nx, ny, nz), which release gives that time
+            (:data:`cdpr_ws.rescue.METHODS`: 0 none, 1 in place, 2 retreat), or None.
+        rescue: the rescue settings and costs (``RescueSettings.to_dict()`` plus
+            ``retreat_plans``, ``retreat_time`` [s], ...), or None.
     """
 
     grid: Grid
@@ -365,6 +381,9 @@ class WorkspaceResult:
     robot_toml: str = ""
     loads: dict[str, Any] | None = None
     orientation_set: dict[str, Any] | None = None
+    rescue_time: np.ndarray | None = None
+    rescue_method: np.ndarray | None = None
+    rescue: dict[str, Any] | None = None
 
     def robot(self) -> Robot:
         """The robot of this result, rebuilt from :attr:`robot_toml` (no file needed).
@@ -452,6 +471,69 @@ class WorkspaceResult:
         iy, iz = np.divmod(rem, nz)
         return g.box_min + g.step * np.stack([ix, iy, iz], axis=1)
 
+    def rescue_worst(self) -> np.ndarray:
+        """float32 (nx, ny, nz) [s]: the largest rescue time over the cables at each point
+        (inf outside the SFW and where some cable's hand cannot be freed).
+
+        Raises:
+            InputError: the result has no rescue-time map.
+        """
+        if self.rescue_time is None:
+            raise InputError(
+                "this workspace has no rescue-time map; compute it with --kinds ... "
+                "rescue_time (cdpr_ws.rescue.compute_rescue_workspace)"
+            )
+        return self.rescue_time.max(axis=0)
+
+    def rescue_volume(self, within: float) -> float:
+        """Volume [m^3] of the SFW points where a hand caught on any cable is freed within
+        ``within`` [s] (worst rescue time <= within): the design metric of issue 22 §7."""
+        try:
+            t = float(within)
+        except (TypeError, ValueError) as err:
+            raise InputError(f"within: expected a time [s], got {within!r}") from err
+        if not t >= 0:
+            raise InputError(f"within: must be a time >= 0 [s], got {within!r}")
+        return int(np.count_nonzero(self.rescue_worst() <= t)) * self.grid.cell_volume
+
+    def rescue_summary(self) -> dict[str, Any] | None:
+        """JSON-ready summary of the rescue-time map, None without one: the SFW's point
+        count ``n``, per cable (``"1".."m"``) and for the worst cable the quantiles p50 /
+        p90 / max of the finite times [s], the points freed within 0.5 s and 1 s and
+        those never freed; the volumes within 0.5 s and 1 s [m^3]; the settings."""
+        if self.rescue_time is None or "sfw" not in self.masks:
+            return None
+        sfw = self.masks["sfw"]
+
+        def stats(values: np.ndarray) -> dict[str, Any]:
+            v = values[sfw].astype(float)
+            fin = v[np.isfinite(v)]
+            q = np.quantile(fin, [0.5, 0.9]) if fin.size else [None, None]
+            return {
+                "n": int(v.size),
+                "p50": None if q[0] is None else float(q[0]),
+                "p90": None if q[1] is None else float(q[1]),
+                "max": float(fin.max()) if fin.size else None,
+                "within_0.5s": int(np.count_nonzero(v <= 0.5)),
+                "within_1s": int(np.count_nonzero(v <= 1.0)),
+                "never": int(np.count_nonzero(~np.isfinite(v))),
+            }
+
+        methods = {}
+        if self.rescue_method is not None:
+            counts = np.bincount(self.rescue_method[:, sfw].reshape(-1), minlength=3)
+            names = ("none", "in_place", "retreat")
+            methods = {name: int(c) for name, c in zip(names, counts[:3], strict=True)}
+        return {
+            "n": int(np.count_nonzero(sfw)),
+            "cables": {str(k + 1): stats(self.rescue_time[k]) for k in range(self.m)},
+            "worst": stats(self.rescue_worst()),
+            "volume_within_0.5s": self.rescue_volume(0.5),
+            "volume_within_1s": self.rescue_volume(1.0),
+            "pairs_by_method": methods,
+            "settings": self.rescue,
+        }
+
     def releasable_histogram(self) -> np.ndarray:
         """(m + 1,) int: SFW points by number of releasable cables 0..m (it sums to the
         SFW's point count; points outside the SFW are not counted)."""
@@ -513,7 +595,7 @@ class WorkspaceResult:
             "pinv": get("pinv"),
             "rsfw": {str(k): get(f"rsfw_{k}") for k in range(1, self.m + 1)},
             "release_safe": get("release_safe"),
-            **{k: get(k) for k in GEOMETRY_KINDS if k in self.masks},
+            **{k: get(k) for k in (*GEOMETRY_KINDS, RESCUE_KIND) if k in self.masks},
         }
 
     def summary(self) -> dict[str, Any]:
@@ -544,6 +626,7 @@ class WorkspaceResult:
             "orientation_set": self.orientation_set,
             "margin_summary": self.margin_summary("sfw"),
             "capacity_summary": self.margin_summary("capacity"),
+            "rescue_summary": self.rescue_summary(),
         }
 
     # --------------------------------------------------------------- saving
@@ -603,6 +686,11 @@ class WorkspaceResult:
             arrays["releasable"] = self.releasable
         if self.min_tension is not None:
             arrays["min_tension"] = self.min_tension
+        if self.rescue_time is not None:
+            arrays["rescue_time"] = self.rescue_time
+            if self.rescue_method is not None:
+                arrays["rescue_method"] = self.rescue_method
+            arrays["rescue_json"] = np.array(cdpr_io.dumps_json(self.rescue))
         # every file is written completely to a temporary name first; the group then
         # renames them into place, summary.json last (a crash between two renames leaves
         # run_ids that differ, which load_workspace reports)
@@ -892,10 +980,16 @@ def load_workspace(folder: str | os.PathLike[str]) -> WorkspaceResult:
     if releasable is not None and int(releasable.max(initial=0)) > m:
         raise _fail(npz_path, f"entry 'releasable' exceeds m = {m}")
     min_tension = get("min_tension", "f", (m, *shape)) if "min_tension" in data else None
+    rescue_time = get("rescue_time", "f", (m, *shape)) if "rescue_time" in data else None
+    if (rescue_time is None) != (RESCUE_KIND not in kinds):
+        raise _fail(npz_path, "entry 'rescue_time' and the kind 'rescue_time' go together")
+    rescue_method = get("rescue_method", "u", (m, *shape)) if "rescue_method" in data else None
+    if rescue_method is not None and int(rescue_method.max(initial=0)) > 2:
+        raise _fail(npz_path, "entry 'rescue_method' holds a code above 2")
     # optional entries (results saved before they existed have none)
     robot_toml = str(get("robot_toml", "U", ())) if "robot_toml" in data else ""
     extra: dict[str, Any] = {}
-    for key in ("loads", "orientation_set"):
+    for key in ("loads", "orientation_set", "rescue"):
         if f"{key}_json" in data:
             try:
                 extra[key] = json.loads(str(get(f"{key}_json", "U", ())))
@@ -919,6 +1013,8 @@ def load_workspace(folder: str | os.PathLike[str]) -> WorkspaceResult:
         tol=float(get("tol", "f", ())),
         run_id=run_id,
         robot_toml=robot_toml,
+        rescue_time=rescue_time,
+        rescue_method=rescue_method,
         **extra,
     )
 
@@ -984,6 +1080,12 @@ def compute_workspace(
         raise InputError(f"tol must be a finite number >= 0 [N], got {tol!r}")
     m = robot.m
     names = expand_kinds(kinds, m)
+    if RESCUE_KIND in names:
+        raise InputError(
+            "the rescue_time kind needs the retreat planner: compute it with "
+            "cdpr_ws.rescue.compute_rescue_workspace (cdpr-ws workspace --kinds ... "
+            "rescue_time)"
+        )
     workers = _default_workers() if workers is None else int(workers)
     if workers < 1:
         raise InputError(f"workers must be >= 1, got {workers}")

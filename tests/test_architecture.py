@@ -59,6 +59,7 @@ LAYERS: dict[str, int] = {
     "localisation": 4,
     # 5 planning on analyses
     "retreat": 5,
+    "rescue": 5,
     "refine": 5,
     "design": 5,
     "design_optimize": 5,
