@@ -10,6 +10,7 @@ docs/viewer.md ("Colours") lists them.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import Any
 
@@ -26,9 +27,14 @@ __all__ = [
     "POLYGON_ALPHA",
     "POLYGON_COLOR",
     "RELEASABLE_CMAP",
+    "RESCUE_BINS",
+    "RESCUE_COLORS",
+    "RESCUE_NEVER_COLOR",
     "cable_color",
     "hex_color",
     "polygon_view",
+    "rescue_class",
+    "rescue_labels",
     "rgb",
     "rgba",
 ]
@@ -102,6 +108,45 @@ OUTSIDE_COLOR = "#d9d9d9"
 MIN_TENSION_CMAP = "magma_r"
 """matplotlib colour map of ``min_tension_k`` [N], the lowest tension cable k can be
 brought down to: 0 N (light, fully releasable) to t_max,k (dark)."""
+
+
+RESCUE_BINS = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
+"""Upper edges [s] of the rescue-time classes (the map is discrete): < 0.05 s, 0.05-0.1,
+0.1-0.2, 0.2-0.5 (the ISO/TS 15066 transient), 0.5-1, 1-2, 2-5, >= 5 s; a hand that no
+release frees ("never", inf) is a class of its own."""
+
+RESCUE_COLORS = (
+    "#1a9850",
+    "#66bd63",
+    "#a6d96a",
+    "#d9ef8b",
+    "#fee08b",
+    "#fdae61",
+    "#f46d43",
+    "#d73027",
+)
+"""One colour per finite rescue-time class of :data:`RESCUE_BINS` (ColorBrewer RdYlGn,
+reversed: green is fast, red slow)."""
+
+RESCUE_NEVER_COLOR = "#3f007d"
+"""The "never freed" class (dark purple, apart from the red end of the scale)."""
+
+
+def rescue_class(time: Any) -> np.ndarray:
+    """Class index of rescue times [s] (any shape): 0..len(RESCUE_BINS) for the finite
+    classes, len(RESCUE_BINS) + 1 for inf ("never"); NaN (no value) is -1."""
+    t = np.asarray(time, dtype=float)
+    out = np.searchsorted(np.asarray(RESCUE_BINS), t, side="right").astype(int)
+    out = np.where(np.isinf(t), len(RESCUE_BINS) + 1, out)
+    return np.where(np.isnan(t), -1, out)
+
+
+def rescue_labels() -> list[str]:
+    """The label of every rescue-time class, in order, units included."""
+    b = RESCUE_BINS
+    labels = [f"< {b[0]:g} s"]
+    labels += [f"{lo:g}-{hi:g} s" for lo, hi in itertools.pairwise(b)]
+    return [*labels, f">= {b[-1]:g} s", "never"]
 
 
 def cable_color(cable: int) -> str:

@@ -15,9 +15,21 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InputError
 from .extras import require
 from .io import atomic_path
-from .palette import LAMBDA_COLOR, POLYGON_ALPHA, POLYGON_COLOR, cable_color, polygon_view
+from .palette import (
+    LAMBDA_COLOR,
+    OUTSIDE_COLOR,
+    POLYGON_ALPHA,
+    POLYGON_COLOR,
+    RESCUE_COLORS,
+    RESCUE_NEVER_COLOR,
+    cable_color,
+    polygon_view,
+    rescue_class,
+    rescue_labels,
+)
 
 __all__ = [
     "animate_release",
@@ -25,7 +37,9 @@ __all__ = [
     "plot_polygon",
     "plot_polygons",
     "plot_release_tensions",
+    "plot_rescue_slices",
     "polygon_view",
+    "rescue_slice",
     "save_figure",
 ]
 
@@ -286,3 +300,88 @@ def animate_release(
     with atomic_path(path) as tmp:
         anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
     return path
+
+
+def rescue_slice(res: Any, z: float, cable: int | None = None) -> dict[str, Any]:
+    """What :func:`plot_rescue_slices` draws on the grid plane nearest ``z`` [m]: ``z``
+    (the plane's height [m]), ``times`` (nx, ny) [s] (the cable's, or the worst over the
+    cables for None; NaN outside the SFW), ``classes`` (nx, ny) (:func:`rescue_class`,
+    -1 outside the SFW) and ``n`` (the SFW points of the plane)."""
+    zs = res.grid.axes()[2]
+    iz = int(np.argmin(np.abs(zs - float(z))))
+    full = res.rescue_worst() if cable is None else _rescue_of(res, cable)
+    sfw = res.mask("sfw")[:, :, iz]
+    times = np.where(sfw, full[:, :, iz].astype(float), np.nan)
+    return {"z": float(zs[iz]), "times": times, "classes": rescue_class(times), "n": int(sfw.sum())}
+
+
+def _rescue_of(res: Any, cable: int) -> np.ndarray:
+    if res.rescue_time is None:
+        res.rescue_worst()  # raises the InputError that says how to compute one
+    if isinstance(cable, bool) or not 1 <= int(cable) <= res.m:
+        raise InputError(f"cable: no cable {cable!r}; cables are numbered 1..{res.m}")
+    return res.rescue_time[int(cable) - 1]
+
+
+def plot_rescue_slices(
+    res: Any, zs: Sequence[float] | None = None, cable: int | None = None
+) -> Any:
+    """The rescue-time map of a workspace result as z-slices (issue 22 §7): one panel per
+    height of ``zs`` [m] (default: three heights across the grid), coloured by the
+    discrete classes of :data:`cdpr_ws.palette.RESCUE_BINS` (a labelled colour bar in
+    s, "never" for a hand no release frees), points outside the SFW light grey and
+    hatched; x and y in m; each panel names its z and its n (SFW points). ``cable``
+    1..m, or None for the worst over the cables. Returns a matplotlib Figure; the
+    numbers it draws are :func:`rescue_slice`'s."""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.patches import Patch, Rectangle
+
+    g = res.grid
+    if zs is None:
+        axis = g.axes()[2]
+        zs = [float(axis[i]) for i in np.unique(np.linspace(0, len(axis) - 1, 5)[1:4].astype(int))]
+    zs = list(zs)
+    fig = _new_figure((3.6 * len(zs) + 1.6, 3.9))
+    axes = fig.subplots(1, len(zs), squeeze=False)[0]
+    colors = [*RESCUE_COLORS, RESCUE_NEVER_COLOR]
+    cmap = ListedColormap(colors)
+    cmap.set_bad(OUTSIDE_COLOR)
+    norm = BoundaryNorm(np.arange(len(colors) + 1) - 0.5, len(colors))
+    xs, ys, _ = g.axes()
+    half = g.step / 2
+    extent = (xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half)
+    image = None
+    for ax, z in zip(axes, zs, strict=True):
+        sl = rescue_slice(res, z, cable)
+        cls = np.ma.masked_less(sl["classes"].astype(float), 0)
+        image = ax.imshow(
+            cls.T, origin="lower", extent=extent, cmap=cmap, norm=norm, interpolation="nearest"
+        )
+        out_ij = np.argwhere(sl["classes"] < 0)
+        rects = [Rectangle((xs[i] - half, ys[j] - half), g.step, g.step) for i, j in out_ij]
+        ax.add_collection(
+            PatchCollection(
+                rects, facecolor="none", edgecolor="#8c8c8c", hatch="///", linewidth=0.0
+            )
+        )
+        ax.set_title(f"z = {sl['z']:.2f} m, n = {sl['n']} SFW points", fontsize=9)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=7)
+    bar = fig.colorbar(image, ax=list(axes), ticks=np.arange(len(colors)), shrink=0.85)
+    bar.ax.set_yticklabels(rescue_labels(), fontsize=7)
+    bar.set_label("time to free the hand [s]")
+    info = res.rescue or {}
+    who = "worst over the cables" if cable is None else f"cable {int(cable)}"
+    fig.suptitle(
+        f"Rescue time, {who} ({info.get('criterion', '?')}, retreat {info.get('retreat', '?')})",
+        fontsize=10,
+    )
+    fig.legend(
+        handles=[Patch(facecolor=OUTSIDE_COLOR, hatch="///", label="outside the SFW")],
+        loc="lower left",
+        fontsize=7,
+    )
+    return fig
