@@ -63,7 +63,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="sets to compute: all (default: sfw, pinv, every rsfw_K, release_safe), sfw, "
         "pinv, rsfw (every cable), rsfw_K (cable K = 1..m), release_safe, "
         "interference_free, sfw_interference_free, capacity (the SFW with its capacity "
-        "margin [N]); e.g. --kinds all capacity interference_free",
+        "margin [N]), rescue_time (per pose and cable the time to free a caught hand [s]: "
+        "slow, it plans retreats; docs/workspace.md); e.g. --kinds all capacity "
+        "interference_free",
+    )
+    parser.add_argument(
+        "--rescue-criterion",
+        default="half_f_adm",
+        choices=["half_f_adm", "release"],
+        help="with rescue_time: when a hand is freed: half_f_adm (default: hand force under "
+        "f_adm/2) or release (the cable slack)",
+    )
+    parser.add_argument(
+        "--rescue-retreat",
+        default="fastest",
+        choices=["fastest", "needed", "none"],
+        help="with rescue_time: where the retreat planner runs: fastest (default: wherever "
+        "it could beat the in-place release), needed (only where the in-place release does "
+        "not free the hand: faster), none (in place only)",
     )
     parser.add_argument(
         "--method",
@@ -168,6 +185,9 @@ def run(args: argparse.Namespace) -> int:
     if args.adaptive is not None:
         from ..refine import DEFAULT_BAND, refine_workspace
 
+        if "rescue_time" in [str(k).strip().lower() for k in args.kinds]:
+            raise InputError("--kinds rescue_time needs a uniform grid: drop --adaptive")
+
         band = DEFAULT_BAND
         if args.adaptive_band is not None:
             (band,) = parse_floats([args.adaptive_band], "--adaptive-band", 1)
@@ -192,6 +212,8 @@ def run(args: argparse.Namespace) -> int:
             orientations=orientations,
         )
         res = refined.result
+    elif "rescue_time" in [str(k).strip().lower() for k in args.kinds]:
+        res = _compute_rescue(robot, grid, args, show_bar, sets)
     else:
         res = _compute(robot, grid, args, show_bar, sets)
     _warn_if_empty(res, robot, grid, args)
@@ -317,6 +339,42 @@ def _warn_if_empty(res, robot, grid, args) -> None:
     )
 
 
+def _compute_rescue(robot, grid, args, show_bar, sets):
+    """The workspace with the rescue-time map (cdpr_ws.rescue): refused with an
+    orientation set, a load set or a robot that is not 8-cable (one line, exit 2)."""
+    from ..errors import InputError
+    from ..rescue import RescueSettings, compute_rescue_workspace
+
+    if robot.m != 8:
+        raise InputError(
+            f"--kinds rescue_time needs the release and retreat planners, which need 8 "
+            f"cables; robot {robot.name} has {robot.m}"
+        )
+    if sets["orientations"] is not None:
+        raise InputError("--kinds rescue_time works at one --orientation, not --orientation-box")
+    if sets["loads"] is not None and not sets["loads"].empty:
+        if args.wrench or args.payload is not None:
+            raise InputError(
+                "--kinds rescue_time works under gravity alone: drop --wrench and --payload"
+            )
+        print(
+            f"cdpr-ws workspace: note: rescue_time uses gravity alone, not the [loads] of "
+            f"robot {robot.name}",
+            file=sys.stderr,
+        )
+    settings = RescueSettings(criterion=args.rescue_criterion, retreat=args.rescue_retreat)
+    return compute_rescue_workspace(
+        robot,
+        grid,
+        args.kinds,
+        settings=settings,
+        method=args.method,
+        tol=sets["tol"],
+        workers=args.workers,
+        progress_bar=show_bar,
+    )
+
+
 def _compute(robot, grid, args, show_bar, sets):
     from ..workspace import compute_workspace
 
@@ -405,6 +463,18 @@ def _print_table(res, robot_name: str) -> None:
         print(
             "SFW points by number of releasable cables: "
             + ", ".join(f"{k}: {int(v)}" for k, v in enumerate(hist))
+        )
+    rescue = res.rescue_summary()
+    if rescue is not None:
+        w = rescue["worst"]
+        info = rescue["settings"] or {}
+        print(
+            f"rescue time [s] ({info.get('criterion')}, retreat {info.get('retreat')}): worst "
+            f"cable p50 {_fmt(w['p50'], '.3g')}, p90 {_fmt(w['p90'], '.3g')}, max "
+            f"{_fmt(w['max'], '.3g')}; every cable freed within 0.5 s at {w['within_0.5s']}, "
+            f"within 1 s at {w['within_1s']}, some cable never at {w['never']} of "
+            f"{rescue['n']} SFW points ({info.get('retreat_plans')} retreat plans, "
+            f"{_fmt(info.get('retreat_time'), '.1f')} s)"
         )
 
 
