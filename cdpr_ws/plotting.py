@@ -345,8 +345,7 @@ def plot_rescue_slices(
     fig = _new_figure((3.6 * len(zs) + 1.6, 3.9))
     axes = fig.subplots(1, len(zs), squeeze=False)[0]
     colors = [*RESCUE_COLORS, RESCUE_NEVER_COLOR]
-    cmap = ListedColormap(colors)
-    cmap.set_bad(OUTSIDE_COLOR)
+    cmap = ListedColormap(colors).with_extremes(bad=OUTSIDE_COLOR)
     norm = BoundaryNorm(np.arange(len(colors) + 1) - 0.5, len(colors))
     xs, ys, _ = g.axes()
     half = g.step / 2

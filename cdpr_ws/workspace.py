@@ -494,7 +494,9 @@ class WorkspaceResult:
             raise InputError(f"within: expected a time [s], got {within!r}") from err
         if not t >= 0:
             raise InputError(f"within: must be a time >= 0 [s], got {within!r}")
-        return int(np.count_nonzero(self.rescue_worst() <= t)) * self.grid.cell_volume
+        worst = self.rescue_worst()
+        freed = np.isfinite(worst) & (worst <= t)  # a hand never freed is not within inf
+        return int(np.count_nonzero(freed)) * self.grid.cell_volume
 
     def rescue_summary(self) -> dict[str, Any] | None:
         """JSON-ready summary of the rescue-time map, None without one: the SFW's point
