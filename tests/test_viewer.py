@@ -1358,3 +1358,48 @@ def test_exports_are_direct_downloads_without_stacked_toasts(session):
 
     px = np.asarray(Image.open(io.BytesIO(img)))
     assert px.shape[:2] == EXPORT_SIZE and np.all(px == 255)  # the white default
+
+
+def test_rescue_time_map_layer(session, craft):
+    """A result with the rescue_time kind colours the SFW points by the rescue time of
+    cable k, or of the worst cable, one colour per class of the palette's bins (written
+    out here), with a discrete legend in s; the readout gives both times."""
+    from cdpr_ws.rescue import RescueSettings, compute_rescue_workspace
+    from cdpr_ws.workspace import Grid
+
+    grid = Grid.default(craft, step=0.3)
+    res = compute_rescue_workspace(craft, grid, settings=RescueSettings(retreat="none"))
+    session.context.store.show(res, "given by the test")
+    wp = session.workspace_panel
+    wp.toggles["release_map"].value = True
+    wp.rsfw_cable.value = "2"
+    wp.map_mode.value = "rescue time, cable k"
+    node = wp.node("release_map")
+    assert node is not None and node.visible
+    sel = _shell(res.mask("sfw"))
+    t = res.rescue_time[1][sel].astype(float)
+    edges = [0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0]
+    table = [
+        "#1a9850", "#66bd63", "#a6d96a", "#d9ef8b", "#fee08b", "#fdae61", "#f46d43",
+        "#d73027", "#3f007d",
+    ]  # fmt: skip
+    want = [table[8] if np.isinf(v) else table[int(np.sum(v >= np.array(edges)))] for v in t]
+    want_rgb = np.array([[int(c[i : i + 2], 16) for i in (1, 3, 5)] for c in want])
+    np.testing.assert_array_equal(node.colors, want_rgb)
+    assert len(set(map(tuple, want_rgb))) >= 2
+    assert "cable 2 [s]" in wp.map_legend.content and "never" in wp.map_legend.content
+    wp.map_mode.value = "rescue time, worst cable"
+    worst = wp.node("release_map")
+    assert worst is not None and worst.visible and not node.visible
+    assert "the worst cable" in wp.map_legend.content
+    i, j, k = np.argwhere(res.mask("sfw"))[0]
+    p = grid.box_min + grid.step * np.array([i, j, k])
+    text = wp.readout_at(p + np.array([0.0, 0.0, 10.0]), np.array([0.0, 0.0, -1.0]))
+    assert "rescue time, cable 2" in text and "worst cable" in text
+
+
+def test_rescue_time_map_says_what_it_needs(shown):
+    wp = shown.workspace_panel
+    wp.toggles["release_map"].value = True
+    wp.map_mode.value = "rescue time, worst cable"
+    assert "rescue_time" in wp.message.text

@@ -4,13 +4,24 @@ release map, a slice tool, their volumes, and the computation in the background.
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
 
 from cdpr_ws.errors import CdprError, InputError
-from cdpr_ws.palette import LAYER_COLORS, MIN_TENSION_CMAP
+from cdpr_ws.palette import (
+    LAYER_COLORS,
+    MIN_TENSION_CMAP,
+    RESCUE_BINS,
+    RESCUE_COLORS,
+    RESCUE_NEVER_COLOR,
+    rescue_class,
+    rescue_labels,
+    rgb,
+)
 
 from ..colors import (
     discrete_legend_html,
@@ -40,9 +51,11 @@ __all__ = [
     "LAYERS",
     "LAYER_COLORS",
     "MAP_MODES",
+    "RESCUE_MODES",
     "SLICE_MODES",
     "WorkspacePanel",
     "mask_shell",
+    "rescue_colors",
     "shell_points",
     "slice_mask",
 ]
@@ -60,10 +73,28 @@ SLICE_PLANE_COLOR = (120, 120, 120)
 EXTRA_COLOR = (140, 86, 75)
 """RGB of a set the palette has no colour for (the ``other`` layer)."""
 
-MAP_MODES = ("releasable cables", "min_tension_k", "capacity margin")
+MAP_MODES = (
+    "releasable cables",
+    "min_tension_k",
+    "capacity margin",
+    "rescue time, cable k",
+    "rescue time, worst cable",
+)
 """What the release map colours a point by: the number of cables that can be released
-there (discrete), the lowest tension cable k can be brought down to [N], or the
-capacity margin [N] (when the result has the ``capacity`` kind)."""
+there (discrete), the lowest tension cable k can be brought down to [N], the capacity
+margin [N] (when the result has the ``capacity`` kind), or the time to free a hand
+caught on cable k, or on the worst cable, in the discrete classes of
+:data:`cdpr_ws.palette.RESCUE_BINS` [s] (when it has the ``rescue_time`` kind)."""
+
+RESCUE_MODES = MAP_MODES[3:]
+
+
+def rescue_colors(times: np.ndarray) -> np.ndarray:
+    """sRGB colours (K, 3) uint8 of rescue times (K,) [s]: one per class of
+    :data:`cdpr_ws.palette.RESCUE_BINS`, "never" (inf) its own."""
+    table = np.array([rgb(c) for c in (*RESCUE_COLORS, RESCUE_NEVER_COLOR)], dtype=np.uint8)
+    return table[np.clip(rescue_class(times), 0, len(table) - 1)]
+
 
 GEOMETRY_KINDS = ("capacity", "interference_free", "sfw_interference_free")
 """Kinds the "capacity and interference" box adds to a computation."""
@@ -144,6 +175,18 @@ def _mask_mesh(result: Any, mask: np.ndarray) -> Any:
     """The marching-cubes surface of any mask of ``result``'s grid (the library's)."""
     part = dataclasses.replace(result, masks={"part": mask}, kinds=("part",))
     return part.mesh("part")
+
+
+RESCUE_BINS_MID = (
+    *(0.5 * (lo + hi) for lo, hi in itertools.pairwise(RESCUE_BINS)),
+    2 * RESCUE_BINS[-1],
+)
+"""A time [s] inside every class of :data:`cdpr_ws.palette.RESCUE_BINS` but the first (for
+the legend's swatches)."""
+
+
+def _seconds(t: float) -> str:
+    return "never freed" if math.isinf(t) else f"{t:.3f} s"
 
 
 def _capacity_top(res: Any) -> float:
@@ -479,6 +522,8 @@ class WorkspacePanel:
                 return res.releasable is not None
             if self.map_mode.value == MAP_MODES[2]:
                 return "capacity" in res.masks and "capacity" in res.margins
+            if self.map_mode.value in RESCUE_MODES:
+                return getattr(res, "rescue_time", None) is not None
             return res.min_tension is not None
         return self._kind(layer) in res.masks
 
@@ -494,6 +539,8 @@ class WorkspacePanel:
             kind = {
                 MAP_MODES[0]: "count",
                 MAP_MODES[2]: "capacity",
+                MAP_MODES[3]: f"rescue_time_{self.rsfw_cable.value}",
+                MAP_MODES[4]: "rescue_time_worst",
             }.get(self.map_mode.value, f"min_tension_{self.rsfw_cable.value}")
         return (layer, kind, style, *self._slice_key())
 
@@ -613,6 +660,11 @@ class WorkspacePanel:
             mode = self.map_mode.value
             if "sfw" not in res.masks:
                 need = "the sfw set"
+            elif mode in RESCUE_MODES:
+                need = (
+                    "the rescue_time kind: load a workspace saved with cdpr-ws workspace "
+                    "--kinds ... rescue_time --out DIR"
+                )
             elif mode == MAP_MODES[2]:
                 need = (
                     "the capacity kind: tick 'capacity and interference' in Compute and "
@@ -692,6 +744,18 @@ class WorkspacePanel:
                 _capacity_top(res),
                 "N",
             )
+        if self.map_mode.value in RESCUE_MODES:
+            who = (
+                "the worst cable"
+                if self.map_mode.value == MAP_MODES[4]
+                else f"cable {self.rsfw_cable.value}"
+            )
+            labels = rescue_labels()
+            return discrete_legend_html(
+                f"time to free a hand caught on {who} [s] (SFW points)",
+                labels,
+                rescue_colors(np.array([0.0, *RESCUE_BINS_MID, np.inf])),
+            )
         k = int(self.rsfw_cable.value)
         return gradient_legend_html(
             f"min_tension_{k}: lowest tension of cable {k}",
@@ -736,6 +800,13 @@ class WorkspacePanel:
             elif self.map_mode.value == MAP_MODES[2]:
                 values = np.asarray(res.margin("capacity")[sel], dtype=float)
                 colors = min_tension_colors(np.clip(values, 0.0, None), _capacity_top(res))
+            elif self.map_mode.value in RESCUE_MODES:
+                full = (
+                    res.rescue_worst()
+                    if self.map_mode.value == MAP_MODES[4]
+                    else res.rescue_time[int(self.rsfw_cable.value) - 1]
+                )
+                colors = rescue_colors(np.asarray(full[sel], dtype=float))
             else:
                 k = int(self.rsfw_cable.value)
                 values = res.min_tension[k - 1][sel]
@@ -795,6 +866,10 @@ class WorkspacePanel:
             lines.append(
                 f"min_tension_{k}: {fmt(v)} N" if np.isfinite(v) else f"min_tension_{k}: undefined"
             )
+        if getattr(res, "rescue_time", None) is not None:
+            k = int(self.rsfw_cable.value)
+            t_k, worst = float(res.rescue_time[k - 1][ijk]), float(res.rescue_worst()[ijk])
+            lines.append(f"rescue time, cable {k}: {_seconds(t_k)}; worst cable: {_seconds(worst)}")
         for kind, label in (("sfw", "SFW margin"), ("capacity", "capacity margin")):
             if kind in res.margins:
                 lines.append(f"{label}: {fmt(float(res.margins[kind][ijk]))} N")
