@@ -437,6 +437,7 @@ class Bench:
             self.detector_es = float(es)
         self._plant: Plant | None = None
         self._controllers: dict[tuple, Controller] = {}
+        self._counterfactual: Bench | None = None
 
     def plant(self, winch) -> Plant:
         """The compiled plant (built once)."""
@@ -444,12 +445,32 @@ class Bench:
             self._plant = Plant(self.robot, winch, self.config.plant)
         return self._plant
 
+    def counterfactual(self) -> Bench:
+        """The bench of the same runs without reaction (built once, sharing this bench's
+        plant): no detector, and no tension/encoder disagreement stop (a hand that the
+        robot keeps pushing can slacken a cable, which the check takes for a sensor
+        fault: that stop would be a reaction too); the other controller fields (an
+        ablation's) are left out."""
+        if self._counterfactual is None:
+            cfg = replace(self.config, detector="none", controller={"disagreement_samples": 0})
+            cf = Bench(self.robot, cfg)
+            cf._plant = self._plant
+            self._counterfactual = cf
+        return self._counterfactual
+
     def controller(
-        self, trajectory: Any, reaction: str, key: tuple, detector: Any = None
+        self,
+        trajectory: Any,
+        reaction: str,
+        key: tuple,
+        detector: Any = None,
+        *,
+        cache: bool = True,
     ) -> Controller:
-        """A controller for ``trajectory`` (cached by ``key``); ``detector``: a detector
+        """A controller for ``trajectory`` (cached by ``key``; ``cache=False``: a fresh
+        one, not kept: a campaign's one-off trajectories); ``detector``: a detector
         object in place of the configured one (:class:`~cdpr_ws.control.Controller`)."""
-        ctrl = self._controllers.get(key)
+        ctrl = self._controllers.get(key) if cache else None
         if ctrl is None:
             cfg = self.config
             ctrl = Controller(
@@ -471,7 +492,8 @@ class Bench:
                 ),
                 detector=detector,
             )
-            self._controllers[key] = ctrl
+            if cache:
+                self._controllers[key] = ctrl
         return ctrl
 
 
@@ -537,6 +559,21 @@ class RunOutcome:
             leaves [N]; retreat_target: the target pose [m, rad]; retreat_path_length
             [m]; planned_time_to_release: the plan's
             time_to_release [s].
+        time_to_below_f_adm, time_to_free: (crushing; the rescue, issue 22 §1) from the
+            first flag, the first time from which the hand force on the touched cable
+            stays <= f_adm, and the hand stays free (force < :data:`FREED_FORCE`, or the
+            touched cable slack: true tension <= ``ControllerConfig.slack_tension``),
+            up to the end of the run [s] (NaN: not by the end, or no flag).
+            left_sfw: the plant's true pose left the SFW (margin < -FEAS_TOL) at a
+            sampled period (every 10th) from the flag on (from the contact's start
+            without a flag); sfw_margin_after_flag: its least SFW margin there [N].
+            reaction_excess: max over the cables of min(R_i - t_max_i, R_i - C_i), R_i
+            and C_i the largest true tension of cable i from the flag on in this run
+            and in the same seeded run without reaction [N] (> 0: over t_max, and above
+            what the run without reaction reaches); over_t_max_by_reaction:
+            reaction_excess > FEAS_TOL (None: not checked). The run without reaction is
+            only needed (and only run) when a tension of this run is over t_max:
+            otherwise reaction_excess is R - t_max <= 0 (:func:`reaction_over_t_max`).
         stop_reason: the controller's stop reason ("" if none).
         wall_time: wall-clock time of the run's loop [s]; real_time_factor: simulated
             time / wall time [-].
@@ -588,6 +625,12 @@ class RunOutcome:
     retreat_target: list[float] | None = None
     retreat_path_length: float = math.nan
     planned_time_to_release: float = math.nan
+    time_to_below_f_adm: float = math.nan
+    time_to_free: float = math.nan
+    left_sfw: bool | None = None
+    sfw_margin_after_flag: float = math.nan
+    reaction_excess: float = math.nan
+    over_t_max_by_reaction: bool | None = None
     stop_reason: str = ""
     wall_time: float = 0.0
     real_time_factor: float = math.nan
@@ -850,6 +893,8 @@ def run_one(
         out = _outcome(bench, name, seed, ctrl, res, contact, peak)
         if name == "crushing":
             _release_metrics(out, res, ctrl, f_adm)
+            _rescue_metrics(bench, out, res, ctrl)
+            _crush_reaction_check(bench, out, res, contact, seed)
     if keep:
         out.sim = res
     return out
@@ -1019,6 +1064,152 @@ def _retreat_metrics(
     out.final_hand_force = float(np.mean(f[-last:]))
 
 
+# ------------------------------------------------------------------------- rescue
+FREED_FORCE = 1.0
+"""A hand is free when its force is below this [N] (issue 22 §1), or its cable slack."""
+RESCUE_FORCE_WINDOW = 0.5
+"""``force_below_f_adm_0_5s``: the hand force below f_adm within this long of the flag
+[s] (the ISO/TS 15066 transient)."""
+RESCUE_FREE_WINDOW = 3.0
+"""``freed_3s``: the hand free within this long of the flag [s]."""
+RESCUE_KEYS = (
+    "n",
+    "force_below_f_adm_0_5s",
+    "freed_3s",
+    "wrong_cable",
+    "left_sfw",
+    "over_t_max_by_reaction",
+)
+"""The rescue figure's counts (issue 22 §1), in order: :func:`rescue_counts`."""
+
+
+def _stays_from(ok: np.ndarray, t: np.ndarray, t0: float) -> float:
+    """The first time [s] after t0 from which ``ok`` holds at every later row of the run,
+    minus t0 (0 if it holds from t0 on; NaN if not at the last row). Rows before t0 are
+    not looked at."""
+    sel = t >= t0 - 1e-9
+    ok, t = np.asarray(ok, dtype=bool)[sel], t[sel]
+    if ok.size == 0 or not ok[-1]:
+        return math.nan
+    bad = np.flatnonzero(~ok)
+    return float((t[bad[-1] + 1] if bad.size else t[0]) - t0)
+
+
+def _rescue_metrics(bench: Bench, out: RunOutcome, res: SimResult, ctrl: Controller) -> None:
+    """The rescue's per-run figures of :class:`RunOutcome` (time_to_below_f_adm,
+    time_to_free, left_sfw, sfw_margin_after_flag) from the plant's record."""
+    if out.cable == 0:
+        return
+    k = out.cable - 1
+    f = res.hand_force[:, k]
+    if out.detected:
+        out.time_to_below_f_adm = _stays_from(f <= bench.f_adm, res.t, out.t_detect)
+        free = (f < FREED_FORCE) | (res.tau[:, k] <= ctrl.config.slack_tension)
+        out.time_to_free = _stays_from(free, res.t, out.t_detect)
+    t0 = out.t_detect if out.detected else res.contacts[0].t0
+    every = np.flatnonzero(res.t >= t0 - 1e-9)[::10]
+    if every.size:
+        margin = classify_poses(bench.robot, res.pose[every], release_map=False).margin_sfw
+        out.sfw_margin_after_flag = -_nanmax(-margin)
+        out.left_sfw = bool(np.any(~(margin >= -FEAS_TOL)))
+
+
+def reaction_over_t_max(
+    res: SimResult, t_max: np.ndarray, t_flag: float, cf: SimResult | None
+) -> float:
+    """max over the cables of min(R_i - t_max_i, R_i - C_i) [N]: R_i, C_i the largest
+    true tension of cable i from ``t_flag`` [s] on, in the reaction run ``res`` and in
+    the run without reaction ``cf`` (over the same periods: the shorter run's); > 0: a
+    tension over t_max that the run without reaction does not reach. With ``cf`` None,
+    max_i (R_i - t_max_i), which must be <= 0 (no tension over t_max: nothing to compare).
+    """
+    i0 = int(np.searchsorted(res.t, t_flag - 1e-9))
+    if cf is None:
+        reach = res.tau[i0:].max(axis=0) if res.t.size > i0 else np.full(t_max.shape, -np.inf)
+        over = reach - t_max
+        if np.any(over > FEAS_TOL):
+            raise InputError(
+                "reaction_over_t_max: a tension is over t_max: it needs the run without reaction"
+            )
+        return float(over.max())
+    n = min(res.t.size, cf.t.size)
+    if n <= i0:
+        return -math.inf
+    r = res.tau[i0:n].max(axis=0)
+    c = cf.tau[i0:n].max(axis=0)
+    return float(np.max(np.minimum(r - t_max, r - c)))
+
+
+def _crush_reaction_check(
+    bench: Bench, out: RunOutcome, res: SimResult, contact: Contact, seed: int
+) -> None:
+    """over_t_max_by_reaction of a crushing run: the same seeded run without reaction
+    (:meth:`Bench.counterfactual`, as long as this one) only if a tension is over t_max."""
+    t_max = np.asarray(bench.robot.t_max, dtype=float)
+    t0 = out.t_detect if out.detected else contact.t0
+    i0 = int(np.searchsorted(res.t, t0 - 1e-9))
+    cf = None
+    if res.t.size > i0 and np.any(res.tau[i0:].max(axis=0) - t_max > FEAS_TOL):
+        cfb = bench.counterfactual()
+        cf_ctrl = cfb.controller(bench.circle, "stop", ("circle", "counterfactual"))
+        cf = simulate(
+            bench.robot,
+            cf_ctrl,
+            res.duration,
+            plant=cfb.plant(cf_ctrl.winch),
+            contacts=[contact],
+            seed=seed,
+        )
+    out.reaction_excess = reaction_over_t_max(res, t_max, t0, cf)
+    out.over_t_max_by_reaction = out.reaction_excess > FEAS_TOL
+
+
+def released_another(o: dict[str, Any]) -> bool:
+    """A run (a :meth:`RunOutcome.to_dict`) released another cable than the touched one
+    (any of its releases; no release at all is not another cable)."""
+    return any(int(c) != int(o["cable"]) for c in o.get("released_cables") or [])
+
+
+def _within(v: Any, limit: float) -> bool:
+    return v is not None and math.isfinite(float(v)) and float(v) <= limit
+
+
+def rescue_counts(outcomes: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The rescue figure (issue 22 §1) over runs (:meth:`RunOutcome.to_dict` dicts, or
+    the campaign's rows with the same keys): counts over the ``n`` runs with a contact.
+
+    * ``force_below_f_adm_0_5s``: the hand force stays <= f_adm from at most
+      :data:`RESCUE_FORCE_WINDOW` after the flag (``time_to_below_f_adm``);
+    * ``freed_3s``: the hand free (force < :data:`FREED_FORCE` or the cable slack) from
+      at most :data:`RESCUE_FREE_WINDOW` after the flag (``time_to_free``);
+    * ``wrong_cable``: another cable than the touched one released (:func:`released_another`);
+    * ``left_sfw``: the true pose left the SFW from the flag on;
+    * ``over_t_max_by_reaction``: a tension over t_max that the same seeded run without
+      reaction does not reach.
+
+    A run without a flag counts as neither below f_adm nor freed (``not_flagged``);
+    ``unchecked``: runs whose over_t_max_by_reaction was not measured (left out of that
+    count). ``excluded``: runs left out of every count, by reason.
+    """
+    runs = [o for o in outcomes if int(o.get("cable") or 0) > 0]
+    return {
+        "n": len(runs),
+        "force_below_f_adm_0_5s": sum(
+            _within(o.get("time_to_below_f_adm"), RESCUE_FORCE_WINDOW) for o in runs
+        ),
+        "freed_3s": sum(_within(o.get("time_to_free"), RESCUE_FREE_WINDOW) for o in runs),
+        "wrong_cable": sum(released_another(o) for o in runs),
+        "left_sfw": sum(o.get("left_sfw") is True for o in runs),
+        "over_t_max_by_reaction": sum(o.get("over_t_max_by_reaction") is True for o in runs),
+        "not_flagged": sum(not o.get("detected") for o in runs),
+        "unchecked": {
+            "left_sfw": sum(o.get("left_sfw") is None for o in runs),
+            "over_t_max_by_reaction": sum(o.get("over_t_max_by_reaction") is None for o in runs),
+        },
+        "excluded": {"no contact": len(outcomes) - len(runs)},
+    }
+
+
 # ----------------------------------------------------------------------- campaign
 def _sides(runs: int) -> list[str]:
     return ["above" if i % 2 == 0 else "below" for i in range(runs)]
@@ -1169,6 +1360,8 @@ def summarise(bench: Bench, name: str, outcomes: list[RunOutcome], seed: int) ->
         "controller_overrides": dict(bench.config.controller or {}),
         "outcomes": [o.to_dict() for o in outcomes],
     }
+    if name == "crushing":
+        summary["rescue"] = rescue_counts(summary["outcomes"])
     if bench.config.retreat:
         summary["retreat"] = _retreat_summary(outcomes, _release_pose(bench.config))
     if bench.calibration is not None:

@@ -41,6 +41,16 @@ def test_counts_follow_their_definitions():
     c = _script().counts(data)
     assert (c["n"], c["half_0_5s"], c["half_1s"], c["freed_end"]) == (4, 1, 2, 2)
     assert (c["wrong_cable"], c["above_f_adm"], c["max_force"]) == (1, 2, 30.0)
+    assert c["below_f_adm_0_5s"] is None and c["freed_3s"] is None  # an older JSON
+
+
+def test_the_rescue_figure_s_counts_where_the_runs_have_its_times():
+    runs = [_run(0, 0.5, 0.5, [1], 19.0), _run(1, 0.9, 5.0, [1, 4], 25.0)]
+    runs[0].update(time_to_below_f_adm=0.5, time_to_free=2.9, detected=True)
+    runs[1].update(time_to_below_f_adm=0.6, time_to_free=None, detected=True)
+    c = _script().counts({"f_adm": 20.0, "outcomes": runs})
+    assert (c["below_f_adm_0_5s"], c["freed_3s"], c["wrong_cable"]) == (1, 1, 1)
+    assert "| 1 | 1 |" in _script().table([("x", c)])
 
 
 def test_files_with_other_seeds_are_refused(tmp_path, capsys):
