@@ -64,7 +64,7 @@ from .sim import (
     SimResult,
     simulate,
 )
-from .trajectory import Circle, Hold, paper_circle, workspace_centre
+from .trajectory import Circle, Hold, Quintic, paper_circle, workspace_centre
 
 __all__ = [
     "DEFAULT_DETECTOR",
@@ -1890,3 +1890,231 @@ def _replay(det: Any, res: SimResult, end: int, t_c: float, near: np.ndarray, ca
         "hand_force": float(f[i]),
         "hand_left": bool(t >= t_c and over.size and f[i] == 0.0),
     }
+
+
+# ------------------------------------------------------------- the rescue campaign
+PINCH_KINDS = ("obstacle", "held")
+"""The rescue campaign's dangerous pinches (docs/release.md#rescue-campaign): a hand
+against an obstacle in the moving cable's path (the crushing experiment's contact) or
+a held hand that presses the cable and stays (the release experiment's)."""
+PINCH_REACTIONS = ("stop", "release", "retreat")
+"""The compared reactions: ``stop``, release in place (a stop where the hold pose is
+outside RSFW_k) and release with retreat (release_mode ``retreat``)."""
+PINCH_START = 0.5
+"""An obstacle pinch's motion starts this long after the run's start [s] ..."""
+PINCH_MOTION = 3.0
+"""... and lasts this long [s]: a quintic point-to-point move of :data:`PINCH_STEP`."""
+PINCH_STEP = 0.5
+"""Length of an obstacle pinch's horizontal move [m] (peak speed 0.31 m/s and peak
+acceleration 0.32 m/s^2 over :data:`PINCH_MOTION`, the paper circle's 0.31 m/s and
+0.2 m/s^2; 1.2 s flagged the start of the motion on the realistic plant)."""
+PINCH_TRAVEL = 0.05
+"""An obstacle pinch's cable point still moves at least this far into the hand after
+the contact, normal to the cable [m] (the straight-cable estimate x (1 - s) |d_n|): less
+is a touch, not a pinch."""
+PINCH_Z = (0.3, 1.5)
+"""The platform heights [m] of the pinch poses (a cable must also reach the hand band)."""
+PINCH_MARGIN = 1.0
+"""Every pose of a pinch's path is in the SFW with at least this margin [N]."""
+ISOLATION_WINDOW = 0.05
+"""The isolation's picks are recorded up to this long after the first flag [s] ..."""
+ISOLATION_STEP = 0.01
+"""... every this long [s] (issue 22 §2: right within 50 ms of the first flag)."""
+_PINCH_KEEP = (
+    "cable",
+    "detected",
+    "t_detect",
+    "flagged",
+    "released_cables",
+    "wrong_release",
+    "final_mode",
+    "stop_reason",
+    "max_hand_force",
+    "final_hand_force",
+    "time_above_f_adm",
+    "time_to_below_f_adm",
+    "time_to_free",
+    "left_sfw",
+    "sfw_margin_after_flag",
+    "reaction_excess",
+    "over_t_max_by_reaction",
+    "wall_time",
+)
+
+
+def pinch_plan(
+    robot: Robot, seed: int, *, cable: int, inside: bool, kind: str, tries: int = 40
+) -> dict[str, Any] | None:
+    """A pinch's pose, motion and contact, drawn from ``seed``: a start pose uniform
+    over the exit-point box (0.35 m in from its sides, heights :data:`PINCH_Z`), for an
+    obstacle pinch a move of :data:`PINCH_STEP` in a random horizontal direction (the
+    cable point moving >= :data:`PINCH_TRAVEL` into the hand after the contact), kept
+    where every pose of the path is in the SFW (margin >= :data:`PINCH_MARGIN`), the
+    contact pose is inside RSFW_cable (``inside``) or outside it, and the cable has a
+    part in the hand band (the contact fraction drawn over it). None: no such pose in
+    ``tries`` batches of 256 draws."""
+    if kind not in PINCH_KINDS:
+        raise UnknownNameError("pinch kind", kind, PINCH_KINDS)
+    rng = np.random.default_rng([int(seed), 0x22, int(cable), int(inside), PINCH_KINDS.index(kind)])
+    k = cable - 1
+    lo = robot.a[:, :2].min(axis=0) + 0.35
+    hi = robot.a[:, :2].max(axis=0) - 0.35
+    u = np.linspace(0.0, 1.0, 11)
+    for _ in range(tries):
+        n = 256
+        p0 = np.zeros((n, 6))
+        p0[:, :2] = rng.uniform(lo, hi, (n, 2))
+        p0[:, 2] = rng.uniform(*PINCH_Z, n)
+        th = rng.uniform(0.0, 2.0 * math.pi, n)
+        step = PINCH_STEP if kind == "obstacle" else 0.0
+        d = np.zeros((n, 6))
+        d[:, 0], d[:, 1] = step * np.cos(th), step * np.sin(th)
+        # the contact 15-60 % into the motion (the cable moving), or at the held pose
+        t_c = PINCH_START + PINCH_MOTION * rng.uniform(0.15, 0.6, n) if step else np.full(n, 0.3)
+        frac = np.clip((t_c - PINCH_START) / PINCH_MOTION, 0.0, 1.0)
+        s_c = frac**3 * (10.0 - 15.0 * frac + 6.0 * frac**2) if step else np.zeros(n)
+        path = p0[:, None, :] + u[None, :, None] * d[:, None, :]
+        pc = p0 + s_c[:, None] * d
+        feas = classify_poses(robot, np.vstack([path.reshape(-1, 6), pc]))
+        ok_path = (feas.margin_sfw[: n * u.size].reshape(n, -1) >= PINCH_MARGIN).all(axis=1)
+        rs = feas.margin_rsfw[n * u.size :, k] >= -feas.tol
+        for i in np.flatnonzero(ok_path & (rs == bool(inside))):
+            cr = contact_ranges(robot, pc[i])
+            if not cr.reachable[k]:
+                continue
+            x = float(rng.uniform(cr.x_min[k], cr.x_max[k]))
+            e = pc[i, :3] + robot.b[k] - robot.a[k]  # (a level platform: R = I)
+            e /= np.linalg.norm(e)
+            d_n = d[i, :3] - np.dot(d[i, :3], e) * e
+            if step and x * (1.0 - s_c[i]) * np.linalg.norm(d_n) < PINCH_TRAVEL:
+                continue
+            return {
+                "kind": kind,
+                "cable": int(cable),
+                "region": "inside" if inside else "outside",
+                "pose0": p0[i].tolist(),
+                "goal": (p0[i] + d[i]).tolist(),
+                "t_contact": float(t_c[i]),
+                "contact_pose": pc[i].tolist(),
+                "rsfw_margin": float(feas.margin_rsfw[n * u.size + i, k]),
+                "x": x,
+                "speed": float(rng.uniform(0.1, 0.3)),
+            }
+    return None
+
+
+def _pinch_trajectory(plan: dict[str, Any]) -> Any:
+    if plan["kind"] == "held":
+        return Hold(np.array(plan["pose0"]))
+    return Quintic(np.array(plan["pose0"]), np.array(plan["goal"]), PINCH_MOTION, t0=PINCH_START)
+
+
+def isolation_picks(iso: Controller, res: SimResult, i_flag: int, every: int, count: int):
+    """The cable (1..m) the isolation rule of ``iso`` (:meth:`Controller.isolate`) names
+    at rows i_flag, i_flag + every, ... (``count`` rows) of a run, from what a controller
+    has in that period: the low-pass (``isolation_time``) of tau_m - tau_ff recomputed
+    from the recorded samples, the drum angles and the tension sample."""
+    gain = 1.0 - math.exp(-iso.config.dt / iso.config.isolation_time)
+    want = {i_flag + j * every for j in range(count)}
+    last = min(max(want), res.t.size - 1)
+    r = np.zeros(res.tau.shape[1])
+    out = []
+    for i in range(last + 1):
+        r += gain * (res.tau_measured[i] - res.tau_ff[i] - r)
+        if i in want:
+            tau_hat = res.tau_ff[i] + r
+            out.append(iso.isolate(res.x_d[i], tau_hat, res.q_measured[i], res.tau_measured[i]))
+    return out
+
+
+def pinch_run(
+    benches: dict[str, Bench],
+    iso: Controller,
+    seed: int,
+    plan: dict[str, Any],
+) -> dict[str, Any]:
+    """One dangerous pinch of the rescue campaign (:func:`pinch_plan`) under each reaction
+    of ``benches`` (name -> bench: ``stop`` and ``release`` on an in-place bench,
+    ``retreat`` on a bench with ``retreat``), and once without reaction
+    (:meth:`Bench.counterfactual` of the first bench, as long as the longest reaction run).
+    ``flag_before_contact``: a reaction run flagged before the hand came (a false alarm:
+    the campaign leaves the pinch out). Each reaction run ends as a crushing run does
+    (:class:`_ForceDecayed`: the force decayed, or :data:`TRAP_TIME` after the flag).
+    Per reaction, the rescue's figures (:func:`rescue_counts`' keys); for the pinch:
+    ``dangerous`` (the hand force passes f_adm without reaction), and the isolation's
+    picks (:func:`isolation_picks`) every :data:`ISOLATION_STEP` up to
+    :data:`ISOLATION_WINDOW` after the first flag, on the run without reaction (the same
+    run up to the flag)."""
+    first = next(iter(benches.values()))
+    robot = first.robot
+    f_adm = first.f_adm
+    k = plan["cable"]
+    traj = _pinch_trajectory(plan)
+    out: dict[str, Any] = {"seed": int(seed), **plan, "reactions": {}}
+    runs: dict[str, SimResult] = {}
+    contact = None
+    for name, bench in benches.items():
+        reaction = "stop" if name == "stop" else "release"
+        ctrl = bench.controller(traj, reaction, ("pinch",), cache=False)
+        dt = ctrl.config.dt
+        if plan["kind"] == "obstacle":
+            contact = Contact(k, plan["x"], HandAt(0.0, t0=plan["t_contact"]), mode="obstacle",
+                              withdraw_after_release=0.1, withdraw_time=0.2)  # fmt: skip
+            duration = PINCH_START + PINCH_MOTION + TRAP_TIME + 1.0
+        else:
+            depth = 3.0 * _depth_for_force(bench, ctrl, k, plan["x"], 2.0 * f_adm)
+            rise = depth / plan["speed"]
+            plan_k = ctrl.planned_retreat(k) if name == "retreat" else None
+            wait = 0.1 + (0.0 if plan_k is None else max(plan_k.duration - s_full_time(plan_k), 0))
+            contact = Contact(k, plan["x"], Ramp(plan["speed"], depth, t0=plan["t_contact"]),
+                              mode="displacement", withdraw_after_release=wait,
+                              withdraw_time=0.2)  # fmt: skip
+            duration = plan["t_contact"] + min(rise, 3.0) + TRAP_TIME + 1.0
+            if plan_k is not None:
+                duration += plan_k.duration
+        until = _ForceDecayed(RELIEF_FRACTION * f_adm, RELIEF_TIME, TRAP_TIME, dt)
+        res = simulate(robot, ctrl, duration, plant=bench.plant(ctrl.winch), contacts=[contact],
+                       seed=seed, until=until)  # fmt: skip
+        o = _outcome(bench, "crushing", seed, ctrl, res, contact, math.nan)
+        _release_metrics(o, res, ctrl, f_adm)
+        _rescue_metrics(bench, o, res, ctrl)
+        runs[name] = res
+        out["reactions"][name] = {key: getattr(o, key) for key in _PINCH_KEEP}
+        out["reactions"][name]["end"] = res.duration
+    cfb = first.counterfactual()
+    cf_ctrl = cfb.controller(traj, "stop", ("pinch", "counterfactual"), cache=False)
+    longest = max(r.duration for r in runs.values())
+    cf = simulate(robot, cf_ctrl, longest + ISOLATION_WINDOW, plant=cfb.plant(cf_ctrl.winch),
+                  contacts=[contact], seed=seed)  # fmt: skip
+    t_max = np.asarray(robot.t_max, dtype=float)
+    f_cf = cf.hand_force[:, k - 1]
+    out["dangerous"] = bool(f_cf.max() > f_adm)
+    out["flag_before_contact"] = any(
+        r["detected"] and r["t_detect"] < plan["t_contact"] for r in out["reactions"].values()
+    )
+    out["cf_max_hand_force"] = float(f_cf.max())
+    out["cf_stop_reason"] = cf.stop_reason
+    out["cf_max_excess"] = float(np.max(cf.tau - t_max))
+    for name, res in runs.items():
+        r = out["reactions"][name]
+        t0 = r["t_detect"] if r["detected"] else plan["t_contact"]
+        i0 = int(np.searchsorted(res.t, t0 - 1e-9))
+        n = min(i0, cf.t.size)
+        r["same_before_flag"] = float(np.max(np.abs(res.tau[:n] - cf.tau[:n]), initial=0.0))
+        r["reaction_excess"] = reaction_over_t_max(res, t_max, t0, cf)
+        r["over_t_max_by_reaction"] = r["reaction_excess"] > FEAS_TOL
+    flags = [r["t_detect"] for r in out["reactions"].values() if r["detected"]]
+    out["isolation"] = None
+    if flags:
+        t_flag = min(flags)
+        i_flag = int(np.searchsorted(cf.t, t_flag - 1e-9))
+        every = round(ISOLATION_STEP / iso.config.dt)
+        count = round(ISOLATION_WINDOW / ISOLATION_STEP) + 1
+        picks = isolation_picks(iso, cf, i_flag, every, count)
+        out["isolation"] = {
+            "t_flag": float(t_flag),
+            "offsets": [j * ISOLATION_STEP for j in range(len(picks))],
+            "picks": picks,
+            "same_flag_time": all(abs(t - t_flag) < 1e-9 for t in flags),
+        }
+    return out
