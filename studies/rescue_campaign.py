@@ -1,0 +1,315 @@
+"""The rescue campaign: dangerous pinches freed by each reaction (issue 22 §1, §2).
+
+Pinch i (seed --seed + i) is on cable 1 + i mod 8, at a contact pose inside RSFW_k for
+(i div 8) even and outside it for odd, and is an ``obstacle`` pinch (a hand against an
+obstacle in the moving cable's path, the crushing experiment's contact) for (i div 16)
+even, a ``held`` hand (the release experiment's: the hand presses the cable and stays)
+for odd; the pose is drawn across the SFW (:func:`cdpr_ws.experiments.pinch_plan`), the
+contact fraction over the cable's reachable band. On the realistic plant
+(``--mismatch realistic``), each pinch runs under the reactions ``stop``, ``release``
+(in place) and ``retreat`` (release with retreat), and once without reaction
+(:func:`cdpr_ws.experiments.pinch_run`). The report counts the rescue figure
+(:func:`cdpr_ws.experiments.rescue_counts`) per reaction, per cable and per region, over
+the dangerous pinches (the hand force passes f_adm without reaction), and the isolation's
+confusion table (touched x picked at the first flag, and right 50 ms later), each with
+its n and the pinches left out, by reason.
+
+Each finished pinch is appended to ``runs.jsonl`` in --out at once: an interrupted
+campaign (Ctrl-C) keeps every finished pinch and the same command resumes it. The
+report (``report.md``, ``summary.json``) is written at the end, or alone with
+``--report``; ``--docs`` also writes it into docs/release.md (between its
+``rescue-campaign`` markers). Structure and helpers: studies/stop_campaign.py. The one
+command::
+
+    python3 studies/rescue_campaign.py --pinches 1000 --jobs 2 --docs
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import stop_campaign as sc  # the campaign helpers: resume, markers, report
+
+REACTIONS = ("stop", "release", "retreat")
+DOCS = ("docs/release.md", "rescue-campaign")
+COUNTS = ("force_below_f_adm_0_5s", "freed_3s", "wrong_cable", "left_sfw", "over_t_max_by_reaction")
+HEAD = ("≤ f_adm within 0.5 s", "freed within 3 s", "another cable released", "left the SFW",
+        "over t_max by the reaction")  # fmt: skip
+
+
+def pinch_plan(i: int) -> dict[str, Any]:
+    """Cable 1..8, region and kind of pinch i."""
+    return {
+        "cable": 1 + i % 8,
+        "inside": (i // 8) % 2 == 0,
+        "kind": ("obstacle", "held")[(i // 16) % 2],
+    }
+
+
+# ---------------------------------------------------------------------------- workers
+_CACHE: dict[str, Any] = {}
+
+
+def _benches(plant_name: str, reactions: tuple[str, ...]):
+    key = f"{plant_name}:{','.join(reactions)}"
+    if key not in _CACHE:
+        from cdpr_ws.control import Controller, ControllerConfig
+        from cdpr_ws.experiments import RELEASE_POSE, Bench, BenchConfig
+        from cdpr_ws.robot import load_robot
+        from cdpr_ws.sim import PlantConfig, mismatch_preset
+        from cdpr_ws.trajectory import Hold
+
+        robot = load_robot("craft")
+        plant = replace(PlantConfig(), **mismatch_preset(plant_name))
+        in_place = Bench(robot, BenchConfig(plant=plant))
+        retreat = Bench(robot, BenchConfig(plant=plant, retreat=True))
+        benches = {r: retreat if r == "retreat" else in_place for r in reactions}
+        # the isolation rule of a release controller (the default, ``wrench``)
+        iso = Controller(robot, Hold(RELEASE_POSE), ControllerConfig(reaction="release"))
+        _CACHE[key] = (robot, benches, iso)
+    return _CACHE[key]
+
+
+def _work(task: tuple) -> tuple[tuple, dict]:
+    from cdpr_ws.experiments import pinch_plan as draw
+    from cdpr_ws.experiments import pinch_run
+
+    _, plant_name, i, seed0, reactions = task
+    t0, c0 = time.perf_counter(), time.process_time()
+    robot, benches, iso = _benches(plant_name, reactions)
+    p = pinch_plan(i)
+    plan = draw(robot, seed0 + i, cable=p["cable"], inside=p["inside"], kind=p["kind"])
+    if plan is None:
+        out: dict[str, Any] = {"seed": seed0 + i, **p, "excluded": "no pose found"}
+    else:
+        out = pinch_run(benches, iso, seed0 + i, plan)
+    out["task_wall"] = time.perf_counter() - t0
+    out["task_cpu"] = time.process_time() - c0
+    return task[:3], sc._jsonable(out)
+
+
+def run(args: argparse.Namespace, out: Path) -> None:
+    """Run the pinches not yet in runs.jsonl, appending each as it finishes."""
+    from tqdm import tqdm
+
+    path = out / "runs.jsonl"
+    done = sc._load(path)
+    reactions = tuple(args.reactions.split(","))
+    tasks = [("pinch", args.plant, i, args.seed, reactions) for i in range(args.pinches)]
+    todo = [t for t in tasks if tuple(t[:3]) not in done]
+    print(f"{len(tasks)} pinches, {len(tasks) - len(todo)} done already, {len(todo)} to run")
+    if not todo:
+        return
+    pool = mp.get_context("fork").Pool(args.jobs, initializer=os.nice, initargs=(0,))
+    try:
+        with path.open("a") as fh, tqdm(total=len(todo), unit="pinch", smoothing=0.05) as bar:
+            for key, result in pool.imap_unordered(_work, todo):
+                fh.write(json.dumps({"task": list(key), "result": result}) + "\n")
+                fh.flush()
+                bar.update(1)
+        pool.close()
+    except KeyboardInterrupt:
+        pool.terminate()
+        print("\ninterrupted: the finished pinches are kept; the same command resumes", flush=True)
+        raise
+    finally:
+        pool.join()
+
+
+# ----------------------------------------------------------------------------- report
+def split(rows: list[dict]) -> tuple[list[dict], dict[str, int]]:
+    """(the pinches counted, the others by reason): a pinch counts when a pose was
+    found, no reaction run flagged before the hand came, and it is dangerous (the hand
+    force passes f_adm in the run without reaction)."""
+    reasons = {
+        "no pose found": [r for r in rows if r.get("excluded")],
+        "a flag before the hand came (false alarm)": [
+            r for r in rows if not r.get("excluded") and r["flag_before_contact"]
+        ],
+    }
+    bad = {id(r) for v in reasons.values() for r in v}
+    reasons["not dangerous (≤ f_adm without reaction)"] = [
+        r for r in rows if id(r) not in bad and not r["dangerous"]
+    ]
+    bad |= {id(r) for r in reasons["not dangerous (≤ f_adm without reaction)"]}
+    return [r for r in rows if id(r) not in bad], {k: len(v) for k, v in reasons.items()}
+
+
+def counts_of(rows: list[dict], reaction: str) -> dict[str, Any]:
+    """The rescue counts of one reaction over pinches (the experiments' definitions)."""
+    from cdpr_ws.experiments import rescue_counts
+
+    return rescue_counts([r["reactions"][reaction] for r in rows if reaction in r["reactions"]])
+
+
+def confusion(rows: list[dict], m: int = 8) -> dict[str, Any]:
+    """Touched x picked at the first flag (and 50 ms later, on the run without
+    reaction), over the pinches with a flag; the in-loop release's cable against the
+    replayed pick at the flag."""
+    flagged = [r for r in rows if r.get("isolation")]
+    table = [[0] * m for _ in range(m)]
+    for r in flagged:
+        table[r["cable"] - 1][r["isolation"]["picks"][0] - 1] += 1
+    late = [r for r in flagged if len(r["isolation"]["picks"]) > 1]
+    loop = [
+        r
+        for r in flagged
+        if "release" in r["reactions"] and r["reactions"]["release"]["released_cables"]
+    ]
+    return {
+        "n": len(flagged),
+        "excluded": {"no flag": len(rows) - len(flagged)},
+        "table": table,
+        "right_at_flag": sum(r["isolation"]["picks"][0] == r["cable"] for r in flagged),
+        "n_late": len(late),
+        "right_at_50ms": sum(r["isolation"]["picks"][-1] == r["cable"] for r in late),
+        "right_throughout": sum(
+            all(p == r["cable"] for p in r["isolation"]["picks"]) for r in late
+        ),
+        "n_loop": len(loop),
+        "loop_agrees": sum(
+            r["reactions"]["release"]["released_cables"][0] == r["isolation"]["picks"][0]
+            for r in loop
+        ),
+    }
+
+
+def _cells(c: dict) -> str:
+    return " | ".join(str(c[k]) for k in COUNTS)
+
+
+def markdown(summary: dict) -> str:
+    """The report block (docs/release.md#rescue-campaign)."""
+    meta = summary["meta"]
+    lines = [f"<!-- generated by studies/rescue_campaign.py: {meta['command']} -->\n"]
+    lines.append(
+        f"Pinches run: {meta['done']} of the {meta['pinches']} planned (seeds {meta['seed']}–"
+        f"{meta['seed'] + meta['pinches'] - 1}), plant `{meta['plant']}`, detector "
+        f"`{meta['detector']}`; counted: {summary['n']} dangerous pinches; left out: "
+        f"{sc._excl(summary['excluded'])}. CPU per pinch (every reaction and the run "
+        f"without reaction), mean {meta['cpu_per_pinch']:.1f} s; wall time "
+        f"{meta['wall_time'] / 60:.1f} min on {meta['jobs']} process(es).\n"
+    )
+    cols = " | ".join(HEAD)
+    lines.append(f"| reaction | n | {cols} | not flagged |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for name, c in summary["reactions"].items():
+        lines.append(f"| {name} | {c['n']} | {_cells(c)} | {c['not_flagged']} |")
+    for title, key in (("cable", "by_cable"), ("region (contact pose in RSFW_k)", "by_region")):
+        lines.append(f"\nPer {title}:\n")
+        lines.append(f"| {title.split()[0]} | reaction | n | {cols} |")
+        lines.append("|---|---|---|---|---|---|---|---|")
+        for group, per in summary[key].items():
+            for name, c in per.items():
+                lines.append(f"| {group} | {name} | {c['n']} | {_cells(c)} |")
+    conf = summary["confusion"]
+    lines.append(
+        f"\nIsolation (the `wrench` rule, replayed on the run without reaction): touched "
+        f"(rows) × picked at the first flag (columns), n = {conf['n']} (left out: "
+        f"{sc._excl(conf['excluded'])}); right at the flag {conf['right_at_flag']} of "
+        f"{conf['n']}, right 50 ms after it {conf['right_at_50ms']} of {conf['n_late']}, "
+        f"right at every 10 ms from the flag to 50 ms {conf['right_throughout']} of "
+        f"{conf['n_late']}; the in-loop release's cable is the replayed pick in "
+        f"{conf['loop_agrees']} of {conf['n_loop']} releases.\n"
+    )
+    m = len(conf["table"])
+    lines.append("| touched \\ picked | " + " | ".join(str(j + 1) for j in range(m)) + " | n |")
+    lines.append("|---" * (m + 2) + "|")
+    for i, row in enumerate(conf["table"]):
+        lines.append(f"| {i + 1} | " + " | ".join(map(str, row)) + f" | {sum(row)} |")
+    return "\n".join(lines) + "\n"
+
+
+def report(args: argparse.Namespace, out: Path, wall: float) -> dict:
+    """Write summary.json and report.md from runs.jsonl (and the docs block)."""
+    done = sc._load(out / "runs.jsonl")
+    rows = [
+        done[("pinch", args.plant, i)]
+        for i in range(args.pinches)
+        if ("pinch", args.plant, i) in done
+    ]
+    reactions = tuple(args.reactions.split(","))
+    counted, excluded = split(rows)
+    cpu = [r["task_cpu"] for r in rows if r.get("task_cpu") is not None]
+    from cdpr_ws.experiments import DEFAULT_DETECTOR
+
+    summary: dict[str, Any] = {
+        "meta": {
+            "command": "python3 studies/rescue_campaign.py " + " ".join(args.argv),
+            "pinches": args.pinches,
+            "done": len(rows),
+            "seed": args.seed,
+            "plant": args.plant,
+            "detector": DEFAULT_DETECTOR,
+            "jobs": args.jobs,
+            "wall_time": wall,
+            "cpu_per_pinch": sum(cpu) / len(cpu) if cpu else float("nan"),
+            "cpu_n": len(cpu),
+        },
+        "n": len(counted),
+        "excluded": excluded,
+        "reactions": {r: counts_of(counted, r) for r in reactions},
+        "by_cable": {
+            str(k): {r: counts_of([p for p in counted if p["cable"] == k], r) for r in reactions}
+            for k in range(1, 9)
+        },
+        "by_region": {
+            g: {r: counts_of([p for p in counted if p["region"] == g], r) for r in reactions}
+            for g in ("inside", "outside")
+        },
+        "by_kind": {
+            g: {r: counts_of([p for p in counted if p["kind"] == g], r) for r in reactions}
+            for g in ("obstacle", "held")
+        },
+        "confusion": confusion(counted),
+    }
+    text = markdown(summary)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    (out / "report.md").write_text(text)
+    print(text)
+    if args.docs:
+        sc._write_block(Path(DOCS[0]), DOCS[1], text)
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the campaign (resuming one in --out) and write its report."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pinches", type=int, default=1008, help="pinches (1008: 63 x 16)")
+    parser.add_argument("--plant", default="realistic", choices=("realistic", "none"))
+    parser.add_argument("--reactions", default=",".join(REACTIONS), help="stop,release,retreat")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--out", default="out/rescue_campaign")
+    parser.add_argument("--report", action="store_true", help="only write the report")
+    parser.add_argument("--docs", action="store_true", help="write the docs block")
+    args = parser.parse_args(argv)
+    bad = sorted(set(args.reactions.split(",")) - set(REACTIONS))
+    if bad:
+        parser.error(f"--reactions: unknown {', '.join(bad)} (known: {', '.join(REACTIONS)})")
+    if args.pinches < 1 or args.jobs < 1:
+        parser.error("--pinches and --jobs must be >= 1")
+    args.argv = sys.argv[1:] if argv is None else list(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if not args.report:
+        try:
+            run(args, out)
+        except KeyboardInterrupt:
+            return 130
+    report(args, out, time.perf_counter() - t0)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,135 @@
+"""studies/rescue_campaign.py: its plan, what it counts and leaves out, the confusion
+table, the report from a runs.jsonl and the docs block (issue 22 §1, §2)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script():
+    path = ROOT / "studies" / "rescue_campaign.py"
+    spec = importlib.util.spec_from_file_location("rescue_campaign_under_test", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _reaction(cable, below=0.1, free=0.5, released=(), left=False, over=False):
+    return {
+        "cable": cable,
+        "detected": True,
+        "time_to_below_f_adm": below,
+        "time_to_free": free,
+        "released_cables": list(released),
+        "left_sfw": left,
+        "over_t_max_by_reaction": over,
+    }
+
+
+def _pinch(i, cable, region="inside", kind="obstacle", picks=(1,), **kw):
+    row = {
+        "seed": i,
+        "cable": cable,
+        "region": region,
+        "kind": kind,
+        "dangerous": True,
+        "flag_before_contact": False,
+        "isolation": {"t_flag": 1.0, "offsets": [0.0, 0.05][: len(picks)], "picks": list(picks)},
+        "reactions": {
+            "stop": _reaction(cable, below=2.0, free=None),
+            "release": _reaction(cable, released=[picks[0]]),
+            "retreat": _reaction(cable, released=[cable], over=True),
+        },
+        "task_cpu": 10.0,
+    }
+    row.update(kw)
+    return row
+
+
+def test_the_plan_covers_every_cable_both_regions_and_both_kinds_in_32_pinches():
+    sc = _script()
+    plans = [sc.pinch_plan(i) for i in range(32)]
+    combos = {(p["cable"], p["inside"], p["kind"]) for p in plans}
+    assert len(combos) == 32  # 8 cables x inside/outside x obstacle/held, each once
+
+
+def test_split_leaves_out_by_reason_and_counts_the_rest():
+    sc = _script()
+    rows = [
+        _pinch(0, 1, picks=(1, 1)),
+        _pinch(1, 2, picks=(5, 2)),
+        _pinch(2, 3, dangerous=False),
+        _pinch(3, 4, flag_before_contact=True, dangerous=False),  # one reason only
+        {"seed": 4, "cable": 5, "excluded": "no pose found"},
+    ]
+    counted, excluded = sc.split(rows)
+    assert [r["seed"] for r in counted] == [0, 1]
+    assert excluded == {
+        "no pose found": 1,
+        "a flag before the hand came (false alarm)": 1,
+        "not dangerous (≤ f_adm without reaction)": 1,
+    }
+    stop = sc.counts_of(counted, "stop")
+    assert (stop["n"], stop["force_below_f_adm_0_5s"], stop["freed_3s"]) == (2, 0, 0)
+    rel = sc.counts_of(counted, "release")
+    assert (rel["freed_3s"], rel["wrong_cable"]) == (2, 1)  # pinch 1 released cable 5
+    ret = sc.counts_of(counted, "retreat")
+    assert (ret["wrong_cable"], ret["over_t_max_by_reaction"]) == (0, 2)
+
+
+def test_confusion_table_rows_are_touched_columns_picked():
+    sc = _script()
+    rows = [_pinch(0, 1, picks=(1, 1)), _pinch(1, 2, picks=(5, 2)), _pinch(2, 2, picks=(2, 3))]
+    rows.append(_pinch(3, 3, isolation=None))
+    c = sc.confusion(rows)
+    assert c["n"] == 3 and c["excluded"] == {"no flag": 1}
+    assert c["table"][0][0] == 1 and c["table"][1][4] == 1 and c["table"][1][1] == 1
+    assert sum(map(sum, c["table"])) == 3
+    assert (c["right_at_flag"], c["right_at_50ms"], c["right_throughout"]) == (2, 2, 1)
+    assert (c["n_loop"], c["loop_agrees"]) == (3, 3)  # the release's cable is picks[0]
+
+
+def test_report_rebuilds_the_tables_from_runs_jsonl_and_writes_the_docs_block(
+    tmp_path, monkeypatch, capsys
+):
+    sc = _script()
+    out = tmp_path / "out"
+    out.mkdir()
+    rows = [_pinch(i, 1 + i % 8, region=("inside", "outside")[i % 2]) for i in range(4)]
+    lines = [
+        json.dumps({"task": ["pinch", "realistic", i], "result": r}) for i, r in enumerate(rows)
+    ]
+    (out / "runs.jsonl").write_text("\n".join(lines) + '\n{"task": ["pinch", "re')  # a cut line
+    doc = tmp_path / "docs" / "release.md"
+    doc.parent.mkdir()
+    doc.write_text("a\n<!-- rescue-campaign:begin -->\nold\n<!-- rescue-campaign:end -->\nb\n")
+    monkeypatch.chdir(tmp_path)
+    assert sc.main(["--pinches", "4", "--out", str(out), "--report", "--docs"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n"] == 4 and summary["meta"]["done"] == 4
+    assert summary["reactions"]["retreat"]["over_t_max_by_reaction"] == 4
+    assert summary["by_region"]["outside"]["stop"]["n"] == 2
+    assert summary["meta"]["cpu_per_pinch"] == pytest.approx(10.0)
+    text = doc.read_text()
+    assert "old" not in text and text.startswith("a\n") and text.endswith("end -->\nb\n")
+    assert "| retreat | 4 | 4 | 4 | 0 | 0 | 4 | 0 |" in text
+    assert "| touched \\ picked |" in text and (out / "report.md").read_text() in text
+
+
+def test_docs_release_md_has_the_campaign_s_markers():
+    text = (ROOT / "docs" / "release.md").read_text()
+    assert text.count("<!-- rescue-campaign:begin -->") == 1
+    assert text.count("<!-- rescue-campaign:end -->") == 1
+    assert "studies/rescue_campaign.py" in text
+
+
+def test_a_bad_reaction_is_one_line_and_exit_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        _script().main(["--reactions", "stop,hover", "--report"])
+    assert e.value.code == 2 and "unknown hover" in capsys.readouterr().err
