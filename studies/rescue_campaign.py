@@ -196,8 +196,12 @@ def markdown(summary: dict) -> str:
         f"{meta['seed'] + meta['pinches'] - 1}), plant `{meta['plant']}`, detector "
         f"`{meta['detector']}`; counted: {summary['n']} dangerous pinches; left out: "
         f"{sc._excl(summary['excluded'])}. CPU per pinch (every reaction and the run "
-        f"without reaction), mean {meta['cpu_per_pinch']:.1f} s; wall time "
-        f"{meta['wall_time'] / 60:.1f} min on {meta['jobs']} process(es).\n"
+        f"without reaction), mean {meta['cpu_per_pinch']:.1f} s; "
+        + (
+            "wall time not known (the tables rebuilt with --report).\n"
+            if meta["wall_time"] is None
+            else f"wall time {meta['wall_time'] / 60:.1f} min on {meta['jobs']} process(es).\n"
+        )
     )
     cols = " | ".join(HEAD)
     lines.append(f"| reaction | n | {cols} | not flagged |")
@@ -229,7 +233,7 @@ def markdown(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def report(args: argparse.Namespace, out: Path, wall: float) -> dict:
+def report(args: argparse.Namespace, out: Path, wall: float | None) -> dict:
     """Write summary.json and report.md from runs.jsonl (and the docs block)."""
     done = sc._load(out / "runs.jsonl")
     rows = [
@@ -307,7 +311,8 @@ def main(argv: list[str] | None = None) -> int:
             run(args, out)
         except KeyboardInterrupt:
             return 130
-    report(args, out, time.perf_counter() - t0)
+    # --report only rebuilds the tables: the campaign's wall time is not known then
+    report(args, out, None if args.report else time.perf_counter() - t0)
     return 0
 
 

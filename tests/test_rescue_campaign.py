@@ -120,6 +120,9 @@ def test_report_rebuilds_the_tables_from_runs_jsonl_and_writes_the_docs_block(
     assert "old" not in text and text.startswith("a\n") and text.endswith("end -->\nb\n")
     assert "| retreat | 4 | 4 | 4 | 0 | 0 | 4 | 0 |" in text
     assert "| touched \\ picked |" in text and (out / "report.md").read_text() in text
+    # --report did not run the campaign: no made-up wall time in the header
+    assert "wall time not known" in text and "0.0 min" not in text
+    assert summary["meta"]["wall_time"] is None
 
 
 def test_docs_release_md_has_the_campaign_s_markers():
