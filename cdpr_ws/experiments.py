@@ -1908,10 +1908,12 @@ PINCH_STEP = 0.5
 """Length of an obstacle pinch's horizontal move [m] (peak speed 0.31 m/s and peak
 acceleration 0.32 m/s^2 over :data:`PINCH_MOTION`, the paper circle's 0.31 m/s and
 0.2 m/s^2; 1.2 s flagged the start of the motion on the realistic plant)."""
-PINCH_TRAVEL = 0.05
+PINCH_TRAVEL = 0.25
 """An obstacle pinch's cable point still moves at least this far into the hand after
 the contact, normal to the cable [m] (the straight-cable estimate x (1 - s) |d_n|): less
-is a touch, not a pinch."""
+is a touch, not a pinch. Chosen by the no-reaction runs of the 16 obstacle plans of seeds
+0-15 on the realistic plant (the campaign's dangerous criterion): 4, 6 and 11 of them
+pass f_adm at 0.05, 0.15 and 0.25 m; every plan still found a pose at 0.25 m."""
 PINCH_Z = (0.3, 1.5)
 """The platform heights [m] of the pinch poses (a cable must also reach the hand band)."""
 PINCH_MARGIN = 1.0
