@@ -4,9 +4,10 @@
 docstring of :mod:`cdpr_ws.feasibility` has the math) either as numpy passes over
 (m, P, chunk) temporaries (``_kernel_r2``, the reference and the fallback) or, by default,
 through the C function below: the same operations in the same order (the margins are
-bitwise equal on CRAFT's grids), on blocks of 8 poses whose working set (about 50 KB)
-stays in the L1/L2 cache, with the innermost loops over the block's poses vectorised
-(SIMD lanes), instead of some 30 numpy passes over arrays of several hundred KB. It is
+bitwise equal, tested in tests/test_polygon_kernel.py), on blocks of 4 poses, one SIMD
+lane each (explicit vectors: every operation is one vector instruction over the block),
+whose working set stays in the L1/L2 cache, instead of some 30 numpy passes over arrays
+of several hundred KB. It is
 written by hand rather than generated from CasADi: loops over the C(m - 1, 2) pairs
 compile in a second where the unrolled SX graph of 168 triples is tens of thousands of
 statements, and the NaN rules below are explicit.
@@ -43,22 +44,33 @@ SOURCE = r"""
 #include <math.h>
 #include <stddef.h>
 
-/* np.minimum / np.maximum: NaN in either argument gives NaN */
-static inline double nmin(double a, double b) {
-    return a != a ? a : (b != b ? b : (a < b ? a : b));
-}
-static inline double nmax(double a, double b) {
-    return a != a ? a : (b != b ? b : (a > b ? a : b));
-}
-/* np.fmin / np.fmax (C99 fmin, fmax, inlined): NaN is skipped unless both are NaN */
-static inline double fmin_(double a, double b) { return (b < a || a != a) ? b : a; }
-static inline double fmax_(double a, double b) { return (b > a || a != a) ? b : a; }
-/* np.maximum(g, 0.0) */
-static inline double pos(double g) { return g != g ? g : (g > 0.0 ? g : 0.0); }
-
-#define B 8 /* poses per block: the innermost loops run over them (SIMD lanes) */
+#define B 4 /* poses per block: one vector of B doubles per quantity (SIMD lanes) */
 #define MAXM 16
 #define MAXP ((MAXM - 1) * (MAXM - 2) / 2)
+
+/* B doubles, and B 64-bit lane masks (-1 true, 0 false), by GCC's vector extensions
+   (also in clang): each operation is the same IEEE operation in every lane, lowered to
+   the target's SIMD registers (one AVX2 register, or two SSE2 ones, per vector). B = 4
+   keeps the loop's live vectors in the 16 registers; B = 8 spilled them (5x slower).
+   Written with explicit vectors because GCC does not if-convert the scalar loop with
+   its NaN rules (it stays scalar and branchy, and data-dependent in speed). */
+typedef double vd __attribute__((vector_size(8 * B)));
+typedef long vm __attribute__((vector_size(8 * B)));
+
+#define VF static inline __attribute__((always_inline)) vd /* an inlined helper */
+
+/* c ? a : b, lane by lane */
+VF sel(vm c, vd a, vd b) { return (vd)((c & (vm)a) | (~c & (vm)b)); }
+/* np.minimum / np.maximum: NaN in either argument gives NaN (a's first) */
+VF nmin(vd a, vd b) { return sel(a != a, a, sel(b != b, b, sel(a < b, a, b))); }
+VF nmax(vd a, vd b) { return sel(a != a, a, sel(b != b, b, sel(a > b, a, b))); }
+/* np.fmin / np.fmax (C99 fmin, fmax): NaN is skipped unless both are NaN */
+VF fmin_(vd a, vd b) { return sel((b < a) | (a != a), b, a); }
+VF fmax_(vd a, vd b) { return sel((b > a) | (a != a), b, a); }
+/* np.maximum(g, 0.0) */
+VF pos(vd g) { return sel((g > 0.0) | (g != g), g, (vd){0.0}); }
+/* fabs: the sign bit cleared */
+VF vabs(vd g) { return (vd)((vm)g & 0x7fffffffffffffffL); }
 
 /* The closed forms of cdpr_ws.feasibility._kernel_r2 / _vertex_r2 at n poses, the same
    operations in the same order. tau_p (nv, n, m), nb (n, m, 2), lo, hi (m,) [N]; out:
@@ -78,12 +90,12 @@ int cdpr_polygon_r2(int m, long n, int nv, const double *tau_p, const double *nb
     double hmin = INFINITY;
     for (int i = 0; i < m; i++) {
         h[i] = 0.5 * (hi[i] - lo[i]);
-        hmin = nmin(hmin, h[i]);
+        hmin = hmin != hmin ? hmin : (h[i] != h[i] ? h[i] : (hmin < h[i] ? hmin : h[i]));
     }
     for (int k = 0; k < m; k++) {
         double v = INFINITY;
         for (int i = 0; i < m; i++)
-            if (i != k) v = nmin(v, h[i]);
+            if (i != k) v = v != v ? v : (h[i] != h[i] ? h[i] : (v < h[i] ? v : h[i]));
         others_h[k] = v;
     }
     /* for cable k, its P pairs (i, j) of the other cables, i < j */
@@ -96,10 +108,11 @@ int cdpr_polygon_r2(int m, long n, int nv, const double *tau_p, const double *nb
                     pj[q] = j;
                     q++;
                 }
-    double n0[MAXM][B], n1[MAXM][B], cross[MAXM * MAXM][B];
-    double d_lo[MAXM][B], d_hi[MAXM][B], tk[MAXM][B];
-    double up_s[MAXP][B], dn_s[MAXP][B], gk_s[MAXP][B], d_s[MAXP][B];
-    double vs[B], fs[B], fr[B], fl[B], vr[MAXM][B], vl[MAXM][B], line[MAXM][B];
+    const vd zero = {0.0}, nan = zero + NAN, deg = zero + degenerate;
+    vd n0[MAXM], n1[MAXM], cross[MAXM * MAXM];
+    vd d_lo[MAXM], d_hi[MAXM], tk[MAXM];
+    vd up_s[MAXP], dn_s[MAXP], gk_s[MAXP], d_s[MAXP];
+    vd vr[MAXM], vl[MAXM], line[MAXM];
     for (long p0 = 0; p0 < n; p0 += B) {
         const int nl = n - p0 < B ? (int)(n - p0) : B;
         for (int a = 0; a < m; a++)
@@ -109,113 +122,100 @@ int cdpr_polygon_r2(int m, long n, int nv, const double *tau_p, const double *nb
                 n1[a][l] = nb[((size_t)p * m + a) * 2 + 1];
             }
         for (int a = 0; a < m; a++)
-            for (int b = 0; b < m; b++)
-                for (int l = 0; l < B; l++) {
-                    double c = n0[a][l] * n1[b][l];
-                    c -= n1[a][l] * n0[b][l];
-                    cross[a * m + b][l] = c;
-                }
+            for (int b = 0; b < m; b++) {
+                vd c = n0[a] * n1[b];
+                c -= n1[a] * n0[b];
+                cross[a * m + b] = c;
+            }
         for (int v = 0; v < nv; v++) {
-            for (int i = 0; i < m; i++)
+            for (int i = 0; i < m; i++) {
                 for (int l = 0; l < B; l++) {
                     const long p = p0 + (l < nl ? l : nl - 1);
-                    const double t = tau_p[((size_t)v * n + p) * m + i];
-                    tk[i][l] = t;
-                    d_lo[i][l] = t - lo[i];
-                    d_hi[i][l] = hi[i] - t;
+                    tk[i][l] = tau_p[((size_t)v * n + p) * m + i];
                 }
-            for (int l = 0; l < B; l++) fs[l] = NAN;
+                d_lo[i] = tk[i] - lo[i];
+                d_hi[i] = hi[i] - tk[i];
+            }
+            vd fs = nan;
             for (int k = 0; k < m; k++) {
-                for (int l = 0; l < B; l++) {
-                    fr[l] = NAN;
-                    fl[l] = NAN;
-                }
+                vd fr = nan, fl = nan;
                 for (int s = 0; s < P; s++) {
                     const int q = k * P + s, i = pi[q], j = pj[q];
-                    for (int l = 0; l < B; l++) {
-                        const double gk = cross[i * m + j][l], gi = cross[j * m + k][l],
-                                     gj = cross[k * m + i][l];
-                        const double gp_i = pos(gi), gn_i = gp_i - gi;
-                        const double gp_j = pos(gj), gn_j = gp_j - gj;
-                        double d = gp_i + gn_i;
-                        d += gp_j;
-                        d += gn_j;
-                        double up = gp_i * d_lo[i][l];
-                        up += gn_i * d_hi[i][l];
-                        up += gp_j * d_lo[j][l];
-                        up += gn_j * d_hi[j][l];
-                        double dn = gp_i * d_hi[i][l];
-                        dn += gn_i * d_lo[i][l];
-                        dn += gp_j * d_hi[j][l];
-                        dn += gn_j * d_lo[j][l];
-                        up_s[s][l] = up;
-                        dn_s[s][l] = dn;
-                        gk_s[s][l] = gk;
-                        d_s[s][l] = d;
-                        /* RSFW_k: the line tau_k = 0 */
-                        const double gt = gk * tk[k][l];
-                        double a = up + gt;
-                        a = nmin(a, dn - gt);
-                        fr[l] = fmin_(fr[l], d < degenerate ? NAN : a / d);
+                    const vd gk = cross[i * m + j], gi = cross[j * m + k],
+                             gj = cross[k * m + i];
+                    const vd gp_i = pos(gi), gn_i = gp_i - gi;
+                    const vd gp_j = pos(gj), gn_j = gp_j - gj;
+                    vd d = gp_i + gn_i;
+                    d += gp_j;
+                    d += gn_j;
+                    vd up = gp_i * d_lo[i];
+                    up += gn_i * d_hi[i];
+                    up += gp_j * d_lo[j];
+                    up += gn_j * d_hi[j];
+                    vd dn = gp_i * d_hi[i];
+                    dn += gn_i * d_lo[i];
+                    dn += gp_j * d_hi[j];
+                    dn += gn_j * d_lo[j];
+                    if (line_test) {
+                        up_s[s] = up;
+                        dn_s[s] = dn;
+                        gk_s[s] = gk;
+                        d_s[s] = d;
                     }
-                    if (release_map)
-                        for (int l = 0; l < B; l++) {
-                            const double gk = gk_s[s][l];
-                            double val = gk > 0.0 ? dn_s[s][l] : up_s[s][l];
-                            const double ag = fabs(gk);
-                            val /= ag < degenerate ? NAN : ag;
-                            fl[l] = fmax_(fl[l], -val);
-                        }
-                    if (j < k) /* the unordered triple i < j < k, once */
-                        for (int l = 0; l < B; l++) {
-                            const double gk = gk_s[s][l];
-                            const double gkp = pos(gk), gkn = gkp - gk;
-                            double den = gkp + gkn;
-                            den += d_s[s][l];
-                            double u = gkp * d_lo[k][l];
-                            u += gkn * d_hi[k][l];
-                            u += up_s[s][l];
-                            double w = gkp * d_hi[k][l];
-                            w += gkn * d_lo[k][l];
-                            w += dn_s[s][l];
-                            fs[l] = fmin_(fs[l], den < degenerate ? NAN : nmin(u, w) / den);
-                        }
+                    /* RSFW_k: the line tau_k = 0 */
+                    const vd gt = gk * tk[k];
+                    vd a = up + gt;
+                    a = nmin(a, dn - gt);
+                    fr = fmin_(fr, sel(d < deg, nan, a / d));
+                    if (release_map) {
+                        vd val = sel(gk > 0.0, dn, up);
+                        const vd ag = vabs(gk);
+                        val /= sel(ag < deg, nan, ag);
+                        fl = fmax_(fl, -val);
+                    }
+                    if (j < k) { /* the unordered triple i < j < k, once */
+                        const vd gkp = pos(gk), gkn = gkp - gk;
+                        vd den = gkp + gkn;
+                        den += d;
+                        vd u = gkp * d_lo[k];
+                        u += gkn * d_hi[k];
+                        u += up;
+                        vd w = gkp * d_hi[k];
+                        w += gkn * d_lo[k];
+                        w += dn;
+                        fs = fmin_(fs, sel(den < deg, nan, nmin(u, w) / den));
+                    }
                 }
-                for (int l = 0; l < B; l++) vr[k][l] = nmin(fr[l], others_h[k]);
+                vr[k] = nmin(fr, zero + others_h[k]);
                 if (!release_map) continue;
-                for (int l = 0; l < B; l++) {
-                    double lk = fl[l] + tk[k][l];
-                    vl[k][l] = nmax(lk, 0.0);
-                }
+                vl[k] = nmax(fl + tk[k], zero);
                 if (line_test) {
-                    for (int l = 0; l < B; l++) fr[l] = NAN;
-                    for (int s = 0; s < P; s++)
-                        for (int l = 0; l < B; l++) {
-                            const double dl = d_s[s][l] < degenerate ? NAN : d_s[s][l];
-                            const double gt = gk_s[s][l] * (tk[k][l] - vl[k][l]);
-                            double a = up_s[s][l] + gt;
-                            a = nmin(a, dn_s[s][l] - gt);
-                            fr[l] = fmin_(fr[l], a / dl);
-                        }
-                    for (int l = 0; l < B; l++) line[k][l] = nmin(fr[l], others_h[k]);
+                    fr = nan;
+                    for (int s = 0; s < P; s++) {
+                        const vd dl = sel(d_s[s] < deg, nan, d_s[s]);
+                        const vd gt = gk_s[s] * (tk[k] - vl[k]);
+                        vd a = up_s[s] + gt;
+                        a = nmin(a, dn_s[s] - gt);
+                        fr = fmin_(fr, a / dl);
+                    }
+                    line[k] = nmin(fr, zero + others_h[k]);
                 }
             }
-            for (int l = 0; l < B; l++) vs[l] = nmin(fs[l], hmin);
+            const vd vs = nmin(fs, zero + hmin);
             if (release_map)
-                for (int k = 0; k < m; k++)
-                    for (int l = 0; l < B; l++) {
-                        const int released = vr[k][l] >= -tol;
-                        int valid;
-                        if (line_test) {
-                            valid = (line[k][l] >= -tol) && (vl[k][l] <= hi[k] + tol);
-                            valid = valid || (vs[l] >= -tol);
-                        } else {
-                            valid = vs[l] >= -tol;
-                        }
-                        valid = valid || released;
-                        double lk = released ? 0.0 : vl[k][l];
-                        vl[k][l] = valid ? lk : NAN;
+                for (int k = 0; k < m; k++) {
+                    const vm released = vr[k] >= -tol;
+                    vm valid;
+                    if (line_test) {
+                        valid = (line[k] >= -tol) & (vl[k] <= hi[k] + tol);
+                        valid |= vs >= -tol;
+                    } else {
+                        valid = vs >= -tol;
                     }
+                    valid |= released;
+                    const vd lk = sel(released, zero, vl[k]);
+                    vl[k] = sel(valid, lk, nan);
+                }
             for (int l = 0; l < nl; l++) {
                 const size_t p = p0 + l;
                 if (v == 0) {
@@ -225,11 +225,16 @@ int cdpr_polygon_r2(int m, long n, int nv, const double *tau_p, const double *nb
                         if (release_map) low[p * m + k] = vl[k][l];
                     }
                 } else {
-                    sfw[p] = nmin(sfw[p], vs[l]);
                     for (int k = 0; k < m; k++) {
-                        rsfw[p * m + k] = nmin(rsfw[p * m + k], vr[k][l]);
-                        if (release_map) low[p * m + k] = nmax(low[p * m + k], vl[k][l]);
+                        const double a = rsfw[p * m + k], b = vr[k][l];
+                        rsfw[p * m + k] = a != a ? a : (b != b ? b : (a < b ? a : b));
+                        if (release_map) {
+                            const double c = low[p * m + k], e = vl[k][l];
+                            low[p * m + k] = c != c ? c : (e != e ? e : (c > e ? c : e));
+                        }
                     }
+                    const double a = sfw[p], b = vs[l];
+                    sfw[p] = a != a ? a : (b != b ? b : (a < b ? a : b));
                 }
             }
         }
@@ -238,11 +243,12 @@ int cdpr_polygon_r2(int m, long n, int nv, const double *tau_p, const double *nb
 }
 """
 
-CFLAGS = ("-O3", "-fno-trapping-math")
-"""Added to the default flags: -O3 vectorises the loops over a block's poses (SSE2, and
-AVX2 in the ``target_clones`` copy chosen at load time on CPUs that have it). No
--ffast-math and no FMA (not enabled by ``avx2``): every operation is rounded as in
-numpy."""
+CFLAGS = ("-O3", "-fno-trapping-math", "-ffp-contract=off", "-Wno-psabi")
+"""Added to the default flags: the block's vectors are SSE2 registers, and AVX2 ones in
+the ``target_clones`` copy chosen at load time on CPUs that have it. No -ffast-math and
+no contraction into FMA (``-ffp-contract=off``, whatever the target offers): every
+operation is rounded as in numpy. (``-Wno-psabi``: GCC's note on passing vectors to the
+inlined helpers.)"""
 
 _LOCK = threading.Lock()
 _STATE: dict[str, object] = {}

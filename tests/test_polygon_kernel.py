@@ -56,11 +56,8 @@ def _compare(tau_p, nb, lo, hi, release_map=True, tol=1e-9):
             assert b is None
             continue
         assert a.shape == b.shape, name
-        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
-        # relative, plus an absolute 1e-9 of the tensions' scale (not of t_max, which
-        # may be 1e300)
-        atol = 1e-9 * (1.0 + np.max(np.abs(tau_p)) + np.max(lo))
-        np.testing.assert_allclose(b, a, rtol=1e-9, atol=atol, err_msg=name)
+        # the same operations in the same order: equal to the last bit (NaN where NaN)
+        np.testing.assert_array_equal(b, a, err_msg=name)
     return ref
 
 
