@@ -94,6 +94,10 @@ BOTTOM_CELLS = 1 << 16
 """Mixed cells of the finest level interpolated per batch (their points' temporaries
 take about 0.5 kB per cell at ``finest`` = 1)."""
 
+BOTTOM_ENTRIES = 1 << 20
+"""(cell, set, point) entries of the interpolation per batch (about 8 bytes each in
+each of a few temporaries)."""
+
 DEFAULT_BAND = 0.1
 """Default half-width of the band (``finest`` > 0), as a fraction of the spread of a
 mixed cell's corner margins."""
@@ -498,58 +502,70 @@ def _bottom(
     interpolation v of the corners' margins [N], unless |v + tol| <= band * (the
     spread of those 8 margins) in one of them, or a margin is not finite: then the
     point is classified. Appends to ``writes``, marks ``evaluated``; returns the number
-    of points classified."""
+    of points classified.
+
+    The cells are taken by shape (width and points held per axis: the full cells are
+    one shape, the last cells along an axis a few more): the cells of a shape hold the
+    same offsets, so the 8 trilinear weights are computed once per offset and the
+    interpolation is 8 multiply-adds over dense (pairs, offsets) arrays, pairs being
+    (cell, set it is mixed in). The same operations in the same order per point as
+    the per-point version before it (tests/test_refine_fast.py compares the two)."""
     if not len(cells):
         return 0
     n_kinds = len(bits)
+    zero = bits.dtype.type(0)
     both = np.bitwise_and.reduce(corner_codes, axis=0)
     mix = both ^ np.bitwise_or.reduce(corner_codes, axis=0)  # sets the corners disagree in
-    # the points each cell holds, not classified yet
-    lo = [lat[a][cells[:, a]] for a in range(3)]
+    lo = np.stack([lat[a][cells[:, a]] for a in range(3)], axis=1)
     width = [
-        np.maximum(lat[a][np.minimum(cells[:, a] + 1, len(lat[a]) - 1)] - lo[a], 1)
+        np.maximum(lat[a][np.minimum(cells[:, a] + 1, len(lat[a]) - 1)] - lo[:, a], 1)
         for a in range(3)
     ]
     held = [_held(lat[a])[cells[:, a]] for a in range(3)]
-    steps = np.arange(max(int(h.max()) for h in held))
-    fits = [steps[None, :] < h[:, None] for h in held]  # (K, steps)
-    k, ox, oy, oz = np.nonzero(
-        fits[0][:, :, None, None] & fits[1][:, None, :, None] & fits[2][:, None, None, :]
-    )
-    ijk = np.stack([lo[0][k] + ox, lo[1][k] + oy, lo[2][k] + oz], axis=1)
-    keep = ~evaluated[ijk[:, 0], ijk[:, 1], ijk[:, 2]]
-    k, ijk = k[keep], ijk[keep]
-    if not len(k):
-        return 0
-    t = [(ijk[:, a] - lo[a][k]) / width[a][k] for a in range(3)]
-    # one entry per (cell, set the cell is mixed in), in cell order
-    pair_cell, pair_set = np.nonzero((mix[:, None] & bits[None, :]) != 0)
-    per_cell = np.bincount(pair_cell, minlength=len(cells))  # >= 1: the cells are mixed
-    first = np.cumsum(per_cell) - per_cell
-    corner = margin[pair_set[None, :], corner_rows[:, pair_cell]]  # (8, pairs)
-    with np.errstate(invalid="ignore"):  # inf - inf: nan, a margin not finite
-        spread = corner.max(axis=0) - corner.min(axis=0)
-    # one entry per (point, set its cell is mixed in), in point order
-    reps = per_cell[k]
-    starts = np.cumsum(reps) - reps
-    point = np.repeat(np.arange(len(k)), reps)
-    pair = np.repeat(first[k], reps) + np.arange(len(point)) - np.repeat(starts, reps)
-    v = np.zeros(len(point))
-    with np.errstate(invalid="ignore"):  # a margin not finite: v or the band is nan
-        for c, (dx, dy, dz) in enumerate(np.ndindex(2, 2, 2)):
-            w = (t[0] if dx else 1 - t[0]) * (t[1] if dy else 1 - t[1]) * (t[2] if dz else 1 - t[2])
-            v += w[point] * corner[c, pair]
-        near = ~(np.abs(v + tol) > band * spread[pair])  # nan compares False: near
-    exact = np.logical_or.reduceat(near, starts)
-    inside = np.where(v >= -tol, bits[pair_set[pair]], bits.dtype.type(0))
-    codes = both[k] | np.bitwise_or.reduceat(inside, starts)
-    writes.append((ijk[~exact], codes[~exact]))
-    todo = ijk[exact]
-    if len(todo):
-        values = np.asarray(classify(todo), dtype=float).reshape(n_kinds, len(todo))
-        writes.append((todo, _pack(values >= -tol, bits)))
-        evaluated[todo[:, 0], todo[:, 1], todo[:, 2]] = True
-    return len(todo)
+    in_set = (mix[:, None] & bits[None, :]) != 0  # (K, n_kinds): the cell is mixed in q
+    n_pairs = np.count_nonzero(in_set, axis=1)  # >= 1: the cells are mixed
+    shapes, group = np.unique(np.stack([*width, *held], axis=1), axis=0, return_inverse=True)
+    todo: list[np.ndarray] = []
+    for g, (wx, wy, wz, hx, hy, hz) in enumerate(shapes.tolist()):
+        members = np.flatnonzero(group.reshape(-1) == g)
+        off = np.stack(np.nonzero(np.ones((hx, hy, hz), dtype=bool)), axis=1)  # (S, 3)
+        t = [off[:, a] / w for a, w in enumerate((wx, wy, wz))]
+        weights = [
+            (t[0] if dx else 1 - t[0]) * (t[1] if dy else 1 - t[1]) * (t[2] if dz else 1 - t[2])
+            for dx, dy, dz in np.ndindex(2, 2, 2)
+        ]
+        size = len(off)
+        # batches of cells with at most BOTTOM_ENTRIES (pair, offset) entries
+        ends = np.cumsum(n_pairs[members]) * size
+        cuts = np.searchsorted(ends, np.arange(BOTTOM_ENTRIES, ends[-1], BOTTOM_ENTRIES))
+        for cb in np.split(members, np.unique(np.maximum(cuts, 1))):
+            if not len(cb):
+                continue
+            ijk = lo[cb][:, None, :] + off[None, :, :]  # (Kb, S, 3)
+            keep = ~evaluated[ijk[..., 0], ijk[..., 1], ijk[..., 2]]
+            pair_cell, pair_set = np.nonzero(in_set[cb])  # cell by cell
+            per_cell = n_pairs[cb]
+            starts = np.cumsum(per_cell) - per_cell
+            corner = margin[pair_set[None, :], corner_rows[:, cb[pair_cell]]]  # (8, pairs)
+            with np.errstate(invalid="ignore"):  # inf - inf: nan, a margin not finite
+                spread = corner.max(axis=0) - corner.min(axis=0)
+            v = np.zeros((len(pair_cell), size))
+            with np.errstate(invalid="ignore"):  # a margin not finite: v or the band is nan
+                for c in range(8):
+                    v += weights[c][None, :] * corner[c][:, None]
+                near = ~(np.abs(v + tol) > (band * spread)[:, None])  # nan compares False
+            exact = np.logical_or.reduceat(near, starts, axis=0)  # (Kb, S)
+            inside = np.where(v >= -tol, bits[pair_set][:, None], zero)
+            codes = both[cb][:, None] | np.bitwise_or.reduceat(inside, starts, axis=0)
+            guess = keep & ~exact
+            writes.append((ijk[guess], codes[guess]))
+            todo.append(ijk[keep & exact])
+    points = np.concatenate(todo) if todo else np.zeros((0, 3), dtype=np.intp)
+    if len(points):
+        values = np.asarray(classify(points), dtype=float).reshape(n_kinds, len(points))
+        writes.append((points, _pack(values >= -tol, bits)))
+        evaluated[points[:, 0], points[:, 1], points[:, 2]] = True
+    return len(points)
 
 
 def _corners(active: np.ndarray, n_lat: list[int]) -> np.ndarray:
