@@ -24,6 +24,7 @@ is its point count times step^3 [m^3]. See docs/workspace.md.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -53,6 +54,7 @@ __all__ = [
     "KINDS",
     "Grid",
     "WorkspaceResult",
+    "code_volumes_with_bounds",
     "compute_workspace",
     "expand_kinds",
     "load_workspace",
@@ -650,19 +652,24 @@ def _neighbourhood(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(any, all): whether any / every point of each point's 3 x 3 x 3 block of grid
     neighbours (itself included, points beyond the grid left out) is in ``mask``; for
     an unsigned code array, the same bit by bit (OR and AND of the block's codes).
-    Separable: a 3-point OR (AND) along each axis in turn."""
-    near, every = mask.copy(), mask.copy()
+    Separable: a 3-point OR (AND) along each axis in turn, each into a new array."""
+    near = every = mask
     for axis in range(3):
         if mask.shape[axis] < 2:
             continue
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+        lo, hi = tuple(lo), tuple(hi)
+        out = []
         for arr, op in ((near, np.bitwise_or), (every, np.bitwise_and)):
-            lo = [slice(None)] * 3
-            hi = [slice(None)] * 3
-            lo[axis], hi[axis] = slice(None, -1), slice(1, None)
             shifted = arr.copy()
-            op(shifted[tuple(lo)], arr[tuple(hi)], out=shifted[tuple(lo)])
-            op(shifted[tuple(hi)], arr[tuple(lo)], out=shifted[tuple(hi)])
-            arr[...] = shifted
+            op(shifted[lo], arr[hi], out=shifted[lo])
+            op(shifted[hi], arr[lo], out=shifted[hi])
+            out.append(shifted)
+        near, every = out
+    if near is mask:  # no axis of 2 points or more: still new arrays
+        near, every = mask.copy(), mask.copy()
     return near, every
 
 
@@ -693,8 +700,8 @@ def volumes_with_bounds(
     masks: dict[str, np.ndarray], step: float
 ) -> dict[str, tuple[float, float, float]]:
     """{name: (volume, lo, hi)} [m^3] of several masks of one grid: the count x step^3
-    and :func:`volume_bounds`, computed on the masks packed one bit each (one
-    neighbourhood pass and three weighted histograms for up to 16 masks)."""
+    and :func:`volume_bounds`, computed on the masks packed one bit each
+    (:func:`code_volumes_with_bounds`)."""
     names = list(masks)
     if not names:
         return {}
@@ -706,25 +713,52 @@ def volumes_with_bounds(
     codes = np.zeros(shape, dtype=np.uint16)
     for q, k in enumerate(names):
         codes |= np.asarray(masks[k], dtype=np.uint16) << np.uint16(q)
+    return code_volumes_with_bounds(codes, names, step)
+
+
+def code_volumes_with_bounds(
+    codes: np.ndarray, names: list[str], step: float
+) -> dict[str, tuple[float, float, float]]:
+    """:func:`volumes_with_bounds` of masks packed one bit each: ``codes`` (nx, ny, nz)
+    unsigned, bit q set where the point is in the set ``names[q]`` (up to 16 sets).
+    One neighbourhood pass and four histograms of the codes.
+
+    The bracket weighs each point by the part of its cube inside the hull of the grid
+    (:func:`_weighted`): the product over the axes of 1/2 at an axis's two ends and 1
+    between, which is 1 - 1/2 per axis the point ends, + 1/4 per pair of them, - 1/8
+    for all three. So a weighted histogram is the plain histogram of every point, less
+    half those of each axis's two end slabs, plus a quarter those of their edges, less
+    an eighth that of the corners: integer counts times powers of 2, exact in floating
+    point, so equal to the histogram with a weight per point that it replaces."""
+    codes = np.asarray(codes)
+    n = len(names)
+    if n > 16 or codes.ndim != 3:
+        raise InputError(f"at most 16 sets on a 3-D grid, got {n} on shape {codes.shape}")
     near, every = _neighbourhood(codes)
-    weight = np.ones(shape)
-    for axis, n in enumerate(shape):
-        if n > 1:
-            w = np.ones(n)
-            w[0] = w[-1] = 0.5
-            weight *= w.reshape([-1 if a == axis else 1 for a in range(3)])
-    values = np.arange(1 << len(names))
+    values = np.arange(1 << n)
     cell = float(step) ** 3
+    ends = [a for a in range(3) if codes.shape[a] > 1]
 
-    def per_bit(arr: np.ndarray, w: np.ndarray | None) -> np.ndarray:
-        hist = np.bincount(arr.reshape(-1), weights=w, minlength=len(values))
-        return np.array([hist[(values >> q) & 1 == 1].sum() for q in range(len(names))])
+    def hist(arr: np.ndarray) -> np.ndarray:
+        return np.bincount(arr.reshape(-1), minlength=len(values))[: len(values)]
 
-    flat_w = weight.reshape(-1)
-    count = per_bit(codes, None)
-    inside = per_bit(codes, flat_w)
-    inner = per_bit(codes & ~every, flat_w)
-    outer = per_bit(near & ~codes, flat_w)
+    def weighted(arr: np.ndarray) -> np.ndarray:
+        out = hist(arr).astype(np.float64)
+        for r, sign in ((1, -0.5), (2, 0.25), (3, -0.125)):
+            for axes in itertools.combinations(ends, r):
+                part = arr
+                for a in axes:
+                    part = np.take(part, [0, part.shape[a] - 1], axis=a)
+                out += sign * hist(part)
+        return out
+
+    def per_bit(h: np.ndarray) -> np.ndarray:
+        return np.array([h[(values >> q) & 1 == 1].sum() for q in range(n)])
+
+    count = per_bit(hist(codes))
+    inside = per_bit(weighted(codes))
+    inner = per_bit(weighted(codes & ~every))
+    outer = per_bit(weighted(near & ~codes))
     return {
         k: (
             float(count[q]) * cell,

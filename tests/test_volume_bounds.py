@@ -150,3 +150,58 @@ def test_packed_bounds_are_each_mask_s_own() -> None:
         v, lo, hi = packed[k]
         assert v == pytest.approx(mask.sum() * 1e-3)
         assert (lo, hi) == pytest.approx(volume_bounds(mask, 0.1), abs=1e-12)
+
+
+def _packed_bounds_reference(masks: dict, step: float) -> dict:
+    """The packed brackets as computed before the histograms of end slabs: one float
+    weight per point (the code it was replaced by, kept verbatim)."""
+    from cdpr_ws.workspace import _neighbourhood
+
+    names = list(masks)
+    shape = np.shape(masks[names[0]])
+    codes = np.zeros(shape, dtype=np.uint16)
+    for q, k in enumerate(names):
+        codes |= np.asarray(masks[k], dtype=np.uint16) << np.uint16(q)
+    near, every = _neighbourhood(codes)
+    weight = np.ones(shape)
+    for axis, n in enumerate(shape):
+        if n > 1:
+            w = np.ones(n)
+            w[0] = w[-1] = 0.5
+            weight *= w.reshape([-1 if a == axis else 1 for a in range(3)])
+    values = np.arange(1 << len(names))
+    cell = float(step) ** 3
+
+    def per_bit(arr: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+        hist = np.bincount(arr.reshape(-1), weights=w, minlength=len(values))
+        return np.array([hist[(values >> q) & 1 == 1].sum() for q in range(len(names))])
+
+    flat_w = weight.reshape(-1)
+    count = per_bit(codes, None)
+    inside = per_bit(codes, flat_w)
+    inner = per_bit(codes & ~every, flat_w)
+    outer = per_bit(near & ~codes, flat_w)
+    return {
+        k: (
+            float(count[q]) * cell,
+            float(inside[q] - inner[q]) * cell if count[q] else 0.0,
+            float(inside[q] + outer[q]) * cell if count[q] else 0.0,
+        )
+        for q, k in enumerate(names)
+    }
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    shape=st.tuples(st.integers(1, 9), st.integers(1, 9), st.integers(1, 9)),
+    n=st.integers(1, 16),
+    density=st.floats(0.0, 1.0),
+    seed=st.integers(0, 2**32 - 1),
+    step=st.sampled_from([0.1, 0.02, 0.37]),
+)
+def test_packed_bounds_equal_the_per_point_weights_exactly(shape, n, density, seed, step):
+    from cdpr_ws.workspace import volumes_with_bounds
+
+    rng = np.random.default_rng(seed)
+    masks = {f"m{q}": rng.random(shape) < density for q in range(n)}
+    assert volumes_with_bounds(masks, step) == _packed_bounds_reference(masks, step)
