@@ -50,6 +50,7 @@ from .workspace import (
     GEOMETRY_KINDS,
     Grid,
     boundary_points,
+    code_volumes_with_bounds,
     compute_workspace,
     expand_kinds,
     load_workspace,
@@ -944,11 +945,16 @@ def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
     (:func:`~cdpr_ws.workspace.volume_bounds`), a capacity quantile's from them and
     from the margin's variation between neighbouring points."""
     row: dict[str, Any] = {}
-    masks = {k: res.mask(k) for k in spec.kinds}
-    if spec.release_map:
-        for r in spec.releasable_at_least:
-            masks[f"releasable_ge_{r}"] = masks["sfw"] & (res.releasable >= r)
-    bounds = volumes_with_bounds(masks, res.grid.step)
+    packed = _packed_metrics(spec, res)
+    if packed is not None:  # an adaptive refinement's codes: no mask built
+        bounds, hist = packed
+    else:
+        masks = {k: res.mask(k) for k in spec.kinds}
+        if spec.release_map:
+            for r in spec.releasable_at_least:
+                masks[f"releasable_ge_{r}"] = masks["sfw"] & (res.releasable >= r)
+        bounds = volumes_with_bounds(masks, res.grid.step)
+        hist = res.releasable_histogram() if spec.release_map else None
     for name, (v, lo, hi) in bounds.items():
         if name in spec.kinds:
             row[name], row[name + ERR_SUFFIX] = v, _half_width(v, lo, hi)
@@ -964,10 +970,42 @@ def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
         for r in spec.releasable_at_least:
             name = f"releasable_ge_{r}"
             row[name], row[name + ERR_SUFFIX] = bounds[name][0], _half_width(*bounds[name])
-        hist = res.releasable_histogram()
         for k in range(m + 1):
             row[f"hist_{k}"] = int(hist[k])
     return row
+
+
+def _packed_metrics(spec: DesignSpec, res: Any) -> tuple[dict, np.ndarray | None] | None:
+    """(volumes_with_bounds of the metric masks, the release histogram or None) from
+    the packed codes of an adaptive refinement (:class:`cdpr_ws.refine.PackedMasks`),
+    or None for other masks. The codes of the metric masks (the kinds, then each
+    ``releasable_ge_<r>``: in the SFW, with at least r rsfw_k holding the point) are a
+    table look-up of the refinement's codes, and the histogram is counted from theirs:
+    the same masks and counts as from the masks themselves, without building one."""
+    codes = getattr(res.masks, "codes", None)
+    names = list(spec.kinds)
+    if spec.release_map:
+        names += [f"releasable_ge_{r}" for r in spec.releasable_at_least]
+    if codes is None or len(res.masks.names) > 16 or len(names) > 16:
+        return None
+    values = np.arange(1 << len(res.masks.names))
+    bit = {k: (values >> q) & 1 for q, k in enumerate(res.masks.names)}
+    table = np.zeros(len(values), dtype=np.uint16)
+    for q, k in enumerate(spec.kinds):
+        table |= (bit[k] << q).astype(np.uint16)
+    hist = None
+    if spec.release_map:
+        m = spec.base.m
+        count = sum(bit[f"rsfw_{k}"] for k in range(1, m + 1))
+        for j, r in enumerate(spec.releasable_at_least):
+            table |= ((bit["sfw"] & (count >= r)) << (len(spec.kinds) + j)).astype(np.uint16)
+        per_code = np.zeros(len(values), dtype=np.int64)
+        flat = codes.reshape(-1)
+        for s in range(0, flat.size, 1 << 22):  # bincount takes intp: in slices
+            per_code += np.bincount(flat[s : s + (1 << 22)], minlength=len(values))
+        in_sfw = bit["sfw"] == 1
+        hist = np.array([per_code[in_sfw & (count == k)].sum() for k in range(m + 1)])
+    return code_volumes_with_bounds(table[codes], names, res.grid.step), hist
 
 
 def _half_width(value: float, lo: float, hi: float) -> float:
@@ -1461,9 +1499,16 @@ def _refined(spec: DesignSpec, robot: Robot, codegen: bool) -> Any:
     res = ref.result
     if not spec.release_map:
         return res
-    count = np.zeros(spec.grid.shape, dtype=np.uint8)
-    for k in range(1, robot.m + 1):
-        count += res.mask(f"rsfw_{k}")
+    # the count per code (the number of rsfw_k bits), looked up for every point
+    names = res.masks.names
+    values = np.arange(1 << len(names)) if len(names) <= 16 else None
+    if values is None:
+        count = np.zeros(spec.grid.shape, dtype=np.uint8)
+        for k in range(1, robot.m + 1):
+            count += res.mask(f"rsfw_{k}")
+    else:
+        table = sum((values >> names.index(f"rsfw_{k}")) & 1 for k in range(1, robot.m + 1))
+        count = table.astype(np.uint8)[res.masks.codes]
     return replace(res, releasable=count)
 
 

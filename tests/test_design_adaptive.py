@@ -3,6 +3,7 @@ gives the uniform grid's metrics (to the refinement's accuracy), with error bars
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from cdpr_ws.design import DesignFileError, evaluate_design, load_spec
@@ -53,3 +54,28 @@ def test_adaptive_spec_errors_name_the_field(tmp_path) -> None:
     path.write_text(text, encoding="utf-8")
     with pytest.raises(DesignFileError, match=r"metrics.kinds'.*tension kinds only"):
         load_spec(path)
+
+
+@pytest.mark.parametrize("extra", ["adaptive = 2", "adaptive = 3\nadaptive_finest = 2"])
+def test_the_packed_metrics_equal_those_of_the_masks(tmp_path, extra) -> None:
+    # the metrics of a refinement from its packed codes (table look-ups, no mask built)
+    # against the same metrics from its masks, every one built (the path of a uniform
+    # grid): equal to the last bit, on designs of a Sobol sample
+    from dataclasses import replace
+
+    from cdpr_ws.design import _metrics, _packed_metrics, _refined, sample_designs
+    from cdpr_ws.model import use_parametric_model
+
+    spec = _spec(tmp_path, extra, "packed.toml", step=0.1)
+    for values in [spec.midpoint(), *sample_designs(spec, "sobol", 3, seed=5)]:
+        robot = spec.robot(values)
+        use_parametric_model(robot)
+        res = _refined(spec, robot, True)
+        assert _packed_metrics(spec, res) is not None
+        count = sum(res.masks[f"rsfw_{k}"].astype(np.uint8) for k in range(1, robot.m + 1))
+        np.testing.assert_array_equal(res.releasable, count)  # the count by look-up
+        plain = replace(res, masks={k: res.masks[k].copy() for k in res.masks})
+        assert _packed_metrics(spec, plain) is None
+        fast, ref = _metrics(spec, res), _metrics(spec, plain)
+        assert fast == ref
+        assert ref["sfw"] > 0 and sum(ref[f"hist_{k}"] for k in range(robot.m + 1)) > 0
