@@ -24,6 +24,7 @@ is its point count times step^3 [m^3]. See docs/workspace.md.
 
 from __future__ import annotations
 
+import ctypes
 import itertools
 import json
 import math
@@ -45,6 +46,7 @@ from .capacity import capacity_decomposed, capacity_margin, default_length_scale
 from .errors import DataFileError, InputError, UnknownNameError
 from .feasibility import FEAS_TOL, classify_set, compiled_kernel
 from .interference import interference_free
+from .model import compile_c_source
 from .robot import Robot, robot_from_toml
 from .sets import LoadSet, OrientationSet
 
@@ -696,6 +698,121 @@ def boundary_points(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mask & ~all_in, near_in & ~mask
 
 
+_HIST_SOURCE = r"""
+#include <stdint.h>
+#include <stddef.h>
+
+/* The histograms of code_volumes_with_bounds in one sweep of a code grid (nx, ny, nz),
+   C order: hist (3, 4, nbins) int64, zeroed by the caller: [0] the codes, [1] codes &
+   ~every, [2] near & ~codes, where near / every are the OR / AND of the codes of the
+   3 x 3 x 3 block of grid neighbours (points beyond the grid left out); the second
+   index is the number of axes of 2 points or more at whose end the point lies. The
+   block is separable: per x-plane, a 3-point OR / AND along z then y (into a ring of 3
+   planes), then along x while counting. work: 8 * ny * nz uint16. Returns 0, or -1
+   when a code is >= nbins. */
+int cdpr_code_hist(long nx, long ny, long nz, const uint16_t *codes, long nbins,
+                   int64_t *hist, uint16_t *work) {
+    const size_t plane = (size_t)ny * nz;
+    uint16_t *zo = work, *za = work + plane;
+    uint16_t *bo[3] = {work + 2 * plane, work + 3 * plane, work + 4 * plane};
+    uint16_t *ba[3] = {work + 5 * plane, work + 6 * plane, work + 7 * plane};
+    for (long x = 0; x <= nx; x++) {
+        if (x < nx) { /* B(x): the z then y pass of plane x, into ring slot x % 3 */
+            const uint16_t *c = codes + (size_t)x * plane;
+            for (long y = 0; y < ny; y++) {
+                const uint16_t *r = c + (size_t)y * nz;
+                uint16_t *o = zo + (size_t)y * nz, *a = za + (size_t)y * nz;
+                for (long z = 0; z < nz; z++) {
+                    uint16_t vo = r[z], va = r[z];
+                    if (z > 0) { vo |= r[z - 1]; va &= r[z - 1]; }
+                    if (z + 1 < nz) { vo |= r[z + 1]; va &= r[z + 1]; }
+                    o[z] = vo;
+                    a[z] = va;
+                }
+            }
+            uint16_t *o = bo[x % 3], *a = ba[x % 3];
+            for (long y = 0; y < ny; y++)
+                for (long z = 0; z < nz; z++) {
+                    const size_t i = (size_t)y * nz + z;
+                    uint16_t vo = zo[i], va = za[i];
+                    if (y > 0) { vo |= zo[i - nz]; va &= za[i - nz]; }
+                    if (y + 1 < ny) { vo |= zo[i + nz]; va &= za[i + nz]; }
+                    o[i] = vo;
+                    a[i] = va;
+                }
+        }
+        if (x == 0) continue;
+        const long p = x - 1; /* plane p is complete: count it */
+        const uint16_t *c = codes + (size_t)p * plane;
+        const uint16_t *o0 = bo[p % 3], *a0 = ba[p % 3];
+        const uint16_t *om = p > 0 ? bo[(p - 1) % 3] : NULL;
+        const uint16_t *am = p > 0 ? ba[(p - 1) % 3] : NULL;
+        const uint16_t *op = p + 1 < nx ? bo[(p + 1) % 3] : NULL;
+        const uint16_t *ap = p + 1 < nx ? ba[(p + 1) % 3] : NULL;
+        const int ex = nx > 1 && (p == 0 || p == nx - 1);
+        for (long y = 0; y < ny; y++) {
+            const int ey = ny > 1 && (y == 0 || y == ny - 1);
+            for (long z = 0; z < nz; z++) {
+                const int ez = nz > 1 && (z == 0 || z == nz - 1);
+                const size_t i = (size_t)y * nz + z;
+                uint16_t near = o0[i], every = a0[i];
+                if (om) { near |= om[i]; every &= am[i]; }
+                if (op) { near |= op[i]; every &= ap[i]; }
+                const uint16_t code = c[i];
+                if (code >= nbins) return -1;
+                const long cls = ex + ey + ez;
+                hist[(0 * 4 + cls) * nbins + code] += 1;
+                hist[(1 * 4 + cls) * nbins + (uint16_t)(code & ~every)] += 1;
+                hist[(2 * 4 + cls) * nbins + (uint16_t)(near & ~code)] += 1;
+            }
+        }
+    }
+    return 0;
+}
+"""
+
+_HIST_LOCK = threading.Lock()
+_HIST_STATE: dict[str, Any] = {}
+CODE_HIST_KERNEL = True
+"""Count the brackets' histograms with the compiled sweep (False: numpy, the reference;
+also the fallback when there is no C compiler)."""
+
+
+def _code_hist_kernel() -> Any:
+    """The compiled ``cdpr_code_hist`` (built and cached on first use), or None."""
+    with _HIST_LOCK:
+        if "fun" not in _HIST_STATE:
+            fun = None
+            path = compile_c_source(_HIST_SOURCE, "code_hist", ("-O2",))
+            if path is not None:
+                try:
+                    fun = ctypes.CDLL(str(path)).cdpr_code_hist
+                    c_long, vp = ctypes.c_long, ctypes.c_void_p
+                    fun.argtypes = [c_long, c_long, c_long, vp, c_long, vp, vp]
+                    fun.restype = ctypes.c_int
+                except OSError:
+                    fun = None
+            _HIST_STATE["fun"] = fun
+        return _HIST_STATE["fun"]
+
+
+def _code_histograms(codes: np.ndarray, n: int) -> np.ndarray | None:
+    """(3, 4, 2^n) int64 counts of the codes, of codes & ~every and of near & ~codes
+    (:func:`_neighbourhood`), by the number of the grid's ends the point lies on, in one
+    compiled sweep; None without the kernel (or for codes that are not uint16)."""
+    fun = _code_hist_kernel() if CODE_HIST_KERNEL else None
+    if fun is None or codes.dtype != np.uint16:
+        return None
+    codes = np.ascontiguousarray(codes)
+    nx, ny, nz = codes.shape
+    hist = np.zeros((3, 4, 1 << n), dtype=np.int64)
+    work = np.empty(8 * ny * nz, dtype=np.uint16)
+    status = fun(nx, ny, nz, codes.ctypes.data, 1 << n, hist.ctypes.data, work.ctypes.data)
+    if status != 0:
+        raise InputError(f"a code has a bit beyond the {n} sets")
+    return hist
+
+
 def volumes_with_bounds(
     masks: dict[str, np.ndarray], step: float
 ) -> dict[str, tuple[float, float, float]]:
@@ -721,12 +838,15 @@ def code_volumes_with_bounds(
 ) -> dict[str, tuple[float, float, float]]:
     """:func:`volumes_with_bounds` of masks packed one bit each: ``codes`` (nx, ny, nz)
     unsigned, bit q set where the point is in the set ``names[q]`` (up to 16 sets).
-    One neighbourhood pass and four histograms of the codes.
+    The three histograms (the codes, the inner and the outer boundary points, each by
+    the number of the grid's ends the point lies on) are counted in one compiled sweep
+    of the grid (:func:`_code_histograms`), or, without a C compiler, by one numpy
+    neighbourhood pass and histograms of the codes and of the grid's end slabs.
 
     The bracket weighs each point by the part of its cube inside the hull of the grid
     (:func:`_weighted`): the product over the axes of 1/2 at an axis's two ends and 1
     between, which is 1 - 1/2 per axis the point ends, + 1/4 per pair of them, - 1/8
-    for all three. So a weighted histogram is the plain histogram of every point, less
+    for all three. So (numpy) a weighted histogram is the plain histogram of every point, less
     half those of each axis's two end slabs, plus a quarter those of their edges, less
     an eighth that of the corners: integer counts times powers of 2, exact in floating
     point, so equal to the histogram with a weight per point that it replaces."""
@@ -734,9 +854,32 @@ def code_volumes_with_bounds(
     n = len(names)
     if n > 16 or codes.ndim != 3:
         raise InputError(f"at most 16 sets on a 3-D grid, got {n} on shape {codes.shape}")
-    near, every = _neighbourhood(codes)
     values = np.arange(1 << n)
     cell = float(step) ** 3
+
+    def per_bit(h: np.ndarray) -> np.ndarray:
+        return np.array([h[(values >> q) & 1 == 1].sum() for q in range(n)])
+
+    def result(count, inside, inner, outer) -> dict[str, tuple[float, float, float]]:
+        return {
+            k: (
+                float(count[q]) * cell,
+                float(inside[q] - inner[q]) * cell if count[q] else 0.0,
+                float(inside[q] + outer[q]) * cell if count[q] else 0.0,
+            )
+            for q, k in enumerate(names)
+        }
+
+    hists = _code_histograms(codes, n)
+    if hists is not None:  # by ends: weights 1, 1/2, 1/4, 1/8 (exact)
+
+        def ends_weighted(h: np.ndarray) -> np.ndarray:
+            return h[0] + 0.5 * h[1] + 0.25 * h[2] + 0.125 * h[3]
+
+        count = per_bit(hists[0].sum(axis=0))
+        inside, inner, outer = (per_bit(ends_weighted(h)) for h in hists)
+        return result(count, inside, inner, outer)
+    near, every = _neighbourhood(codes)
     ends = [a for a in range(3) if codes.shape[a] > 1]
 
     def hist(arr: np.ndarray) -> np.ndarray:
@@ -752,21 +895,11 @@ def code_volumes_with_bounds(
                 out += sign * hist(part)
         return out
 
-    def per_bit(h: np.ndarray) -> np.ndarray:
-        return np.array([h[(values >> q) & 1 == 1].sum() for q in range(n)])
-
     count = per_bit(hist(codes))
     inside = per_bit(weighted(codes))
     inner = per_bit(weighted(codes & ~every))
     outer = per_bit(weighted(near & ~codes))
-    return {
-        k: (
-            float(count[q]) * cell,
-            float(inside[q] - inner[q]) * cell if count[q] else 0.0,
-            float(inside[q] + outer[q]) * cell if count[q] else 0.0,
-        )
-        for q, k in enumerate(names)
-    }
+    return result(count, inside, inner, outer)
 
 
 def volume_bounds(mask: np.ndarray, step: float) -> tuple[float, float]:

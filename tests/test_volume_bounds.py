@@ -205,3 +205,39 @@ def test_packed_bounds_equal_the_per_point_weights_exactly(shape, n, density, se
     rng = np.random.default_rng(seed)
     masks = {f"m{q}": rng.random(shape) < density for q in range(n)}
     assert volumes_with_bounds(masks, step) == _packed_bounds_reference(masks, step)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    shape=st.tuples(st.integers(1, 12), st.integers(1, 12), st.integers(1, 12)),
+    n=st.integers(1, 16),
+    density=st.floats(0.0, 1.0),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_the_compiled_histograms_equal_numpy_s(shape, n, density, seed) -> None:
+    from cdpr_ws import workspace
+
+    rng = np.random.default_rng(seed)
+    codes = np.zeros(shape, dtype=np.uint16)
+    for q in range(n):
+        codes |= (rng.random(shape) < density).astype(np.uint16) << np.uint16(q)
+    names = [f"m{q}" for q in range(n)]
+    assert workspace._code_histograms(codes, n) is not None  # the kernel is there
+    fast = workspace.code_volumes_with_bounds(codes, names, 0.05)
+    try:
+        workspace.CODE_HIST_KERNEL = False
+        ref = workspace.code_volumes_with_bounds(codes, names, 0.05)
+    finally:
+        workspace.CODE_HIST_KERNEL = True
+    assert fast == ref
+    # and the raw counts: every point once per histogram, by its number of ends
+    hist = workspace._code_histograms(codes, n)
+    assert hist.sum(axis=(1, 2)).tolist() == [codes.size] * 3
+    ends = sum(
+        np.isin(np.arange(s), [0, s - 1]).reshape([-1 if a == ax else 1 for a in range(3)])
+        if s > 1
+        else np.zeros([1, 1, 1], dtype=bool)
+        for ax, s in enumerate(shape)
+    )
+    for e in range(4):
+        assert hist[0, e].sum() == np.count_nonzero(np.broadcast_to(ends, shape) == e)
