@@ -62,18 +62,22 @@ computed (only the classes are inferred).
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from .errors import InputError
 from .feasibility import FEAS_TOL, classify_set
+from .model import compile_c_source
 from .robot import Robot
 from .sets import LoadSet, OrientationSet
 from .workspace import (
@@ -94,9 +98,9 @@ BOTTOM_CELLS = 1 << 16
 """Mixed cells of the finest level interpolated per batch (their points' temporaries
 take about 0.5 kB per cell at ``finest`` = 1)."""
 
-BOTTOM_ENTRIES = 1 << 20
-"""(cell, set, point) entries of the interpolation per batch (about 8 bytes each in
-each of a few temporaries)."""
+BOTTOM_ENTRIES = 1 << 15
+"""(cell-set pair, point) entries of the interpolation per batch: its few float64
+temporaries (256 kB each) stay in the L2 cache (1 << 20 was 25 % slower)."""
 
 DEFAULT_BAND = 0.1
 """Default half-width of the band (``finest`` > 0), as a fraction of the spread of a
@@ -343,7 +347,7 @@ def refine_classes(
     # finest = 0, every point a level-0 cell holds is one of its corners
     value_level = min(levels, max(finest, 1))
     stats = []
-    active = value = None
+    active = value = fine = None
     for level in range(levels, finest - 1, -1):
         lat = [_lattice(n, level) for n in shape]
         n_lat = [len(a) for a in lat]
@@ -377,6 +381,9 @@ def refine_classes(
             value[tuple(cells[~is_mixed].T)] = corners[0][~is_mixed]
         band_points = 0
         if level == finest and level > 0:
+            # the values are final (value_level = finest): the fine grid now, so that
+            # the interpolated points are written straight into it
+            fine = _fill(value, shape, value_level)
             margin = np.concatenate(margins, axis=1) if margins else np.zeros((n_kinds, 0))
             bottom = cells[is_mixed]
             codes8 = np.stack([c[is_mixed] for c in corners])
@@ -390,6 +397,7 @@ def refine_classes(
                     np.stack([rows[i] for i in _corner_indices(part, li)]),
                     margin,
                     evaluated,
+                    fine,
                     writes,
                     bits,
                     tol,
@@ -416,8 +424,8 @@ def refine_classes(
         if level - 1 >= value_level:
             value = value[parent]
     # every point takes its cell's class at value_level, then the written ones their own
-    vlat = [_lattice(n, value_level) for n in shape]
-    fine = value[np.ix_(*[_cell_of(vlat[a], np.arange(shape[a])) for a in range(3)])]
+    if fine is None:
+        fine = _fill(value, shape, value_level)
     for ijk, c in writes:
         fine[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = c
     if packed:
@@ -491,6 +499,7 @@ def _bottom(
     corner_rows: np.ndarray,
     margin: np.ndarray,
     evaluated: np.ndarray,
+    fine: np.ndarray,
     writes: list[tuple[np.ndarray, np.ndarray]],
     bits: np.ndarray,
     tol: float,
@@ -501,22 +510,26 @@ def _bottom(
     (8, K)) agree, their class; in each other one, the sign of the trilinear
     interpolation v of the corners' margins [N], unless |v + tol| <= band * (the
     spread of those 8 margins) in one of them, or a margin is not finite: then the
-    point is classified. Appends to ``writes``, marks ``evaluated``; returns the number
-    of points classified.
+    point is classified. Writes the interpolated points' codes into ``fine``, appends
+    the classified ones to ``writes``, marks ``evaluated``; returns the number of
+    points classified. Points are handled by flat index into the grid.
 
     The cells are taken by shape (width and points held per axis: the full cells are
     one shape, the last cells along an axis a few more): the cells of a shape hold the
     same offsets, so the 8 trilinear weights are computed once per offset and the
-    interpolation is 8 multiply-adds over dense (pairs, offsets) arrays, pairs being
-    (cell, set it is mixed in). The same operations in the same order per point as
-    the per-point version before it (tests/test_refine_fast.py compares the two)."""
+    interpolation is 8 multiply-adds per (pair, offset), pairs being (cell, set it is
+    mixed in), in compiled C (:func:`_interpolate`). The same operations in the same
+    order per point as the per-point version before it (tests/test_refine_fast.py
+    compares the two, with the C loop and with numpy)."""
     if not len(cells):
         return 0
     n_kinds = len(bits)
-    zero = bits.dtype.type(0)
     both = np.bitwise_and.reduce(corner_codes, axis=0)
     mix = both ^ np.bitwise_or.reduce(corner_codes, axis=0)  # sets the corners disagree in
     lo = np.stack([lat[a][cells[:, a]] for a in range(3)], axis=1)
+    strides = np.array([fine.shape[1] * fine.shape[2], fine.shape[2], 1])
+    base = lo @ strides  # flat index of each cell's first point
+    fine_flat, evaluated_flat = fine.reshape(-1), evaluated.reshape(-1)  # views
     width = [
         np.maximum(lat[a][np.minimum(cells[:, a] + 1, len(lat[a]) - 1)] - lo[:, a], 1)
         for a in range(3)
@@ -524,9 +537,15 @@ def _bottom(
     held = [_held(lat[a])[cells[:, a]] for a in range(3)]
     in_set = (mix[:, None] & bits[None, :]) != 0  # (K, n_kinds): the cell is mixed in q
     n_pairs = np.count_nonzero(in_set, axis=1)  # >= 1: the cells are mixed
-    shapes, group = np.unique(np.stack([*width, *held], axis=1), axis=0, return_inverse=True)
+    # the shape of each cell as one integer (each column's distinct values numbered:
+    # a few per axis), grouped by a 1-D unique (unique rows sort far slower)
+    cols = [np.unique(c, return_inverse=True) for c in (*width, *held)]
+    key = np.ravel_multi_index([inv.reshape(-1) for _, inv in cols], [len(u) for u, _ in cols])
+    keys, group = np.unique(key, return_inverse=True)
     todo: list[np.ndarray] = []
-    for g, (wx, wy, wz, hx, hy, hz) in enumerate(shapes.tolist()):
+    for g, flat in enumerate(keys.tolist()):
+        at = np.unravel_index(flat, [len(u) for u, _ in cols])
+        wx, wy, wz, hx, hy, hz = (int(u[i]) for (u, _), i in zip(cols, at, strict=True))
         members = np.flatnonzero(group.reshape(-1) == g)
         off = np.stack(np.nonzero(np.ones((hx, hy, hz), dtype=bool)), axis=1)  # (S, 3)
         t = [off[:, a] / w for a, w in enumerate((wx, wy, wz))]
@@ -541,31 +560,157 @@ def _bottom(
         for cb in np.split(members, np.unique(np.maximum(cuts, 1))):
             if not len(cb):
                 continue
-            ijk = lo[cb][:, None, :] + off[None, :, :]  # (Kb, S, 3)
-            keep = ~evaluated[ijk[..., 0], ijk[..., 1], ijk[..., 2]]
+            flat = base[cb][:, None] + (off @ strides)[None, :]  # (Kb, S)
+            keep = ~evaluated_flat[flat]
             pair_cell, pair_set = np.nonzero(in_set[cb])  # cell by cell
             per_cell = n_pairs[cb]
-            starts = np.cumsum(per_cell) - per_cell
             corner = margin[pair_set[None, :], corner_rows[:, cb[pair_cell]]]  # (8, pairs)
-            with np.errstate(invalid="ignore"):  # inf - inf: nan, a margin not finite
-                spread = corner.max(axis=0) - corner.min(axis=0)
-            v = np.zeros((len(pair_cell), size))
-            with np.errstate(invalid="ignore"):  # a margin not finite: v or the band is nan
-                for c in range(8):
-                    v += weights[c][None, :] * corner[c][:, None]
-                near = ~(np.abs(v + tol) > (band * spread)[:, None])  # nan compares False
-            exact = np.logical_or.reduceat(near, starts, axis=0)  # (Kb, S)
-            inside = np.where(v >= -tol, bits[pair_set][:, None], zero)
-            codes = both[cb][:, None] | np.bitwise_or.reduceat(inside, starts, axis=0)
+            with np.errstate(invalid="ignore"):  # inf - inf, 0 inf: nan, a margin not finite
+                band_spread = band * (corner.max(axis=0) - corner.min(axis=0))
+            exact, codes = _interpolate(
+                weights, corner, band_spread, bits[pair_set], both[cb], per_cell, tol
+            )
             guess = keep & ~exact
-            writes.append((ijk[guess], codes[guess]))
-            todo.append(ijk[keep & exact])
-    points = np.concatenate(todo) if todo else np.zeros((0, 3), dtype=np.intp)
+            fine_flat[flat[guess]] = codes[guess]
+            todo.append(flat[keep & exact])
+    flat = np.concatenate(todo) if todo else np.zeros(0, dtype=np.intp)
+    points = np.stack(np.unravel_index(flat, fine.shape), axis=1)
     if len(points):
         values = np.asarray(classify(points), dtype=float).reshape(n_kinds, len(points))
         writes.append((points, _pack(values >= -tol, bits)))
         evaluated[points[:, 0], points[:, 1], points[:, 2]] = True
     return len(points)
+
+
+_INTERP_SOURCE = r"""
+#include <math.h>
+#include <stdint.h>
+
+/* _interpolate_numpy in C, the same operations in the same order: for each cell c (its
+   pairs p = start .. start + n_pairs[c] - 1, start the running sum) and offset s,
+   v = sum over the 8 corners k in order of w[k][s] * corner[k][p]; exact[c][s] is set
+   when !(|v + tol| > band_spread[p]) for one of its pairs; codes[c][s] is both[c] |
+   the pair's bit for each pair with v >= -tol. */
+void cdpr_interpolate(long n_cells, long size, long n_pairs_all, const double *w,
+                      const double *corner, const double *band_spread,
+                      const uint64_t *pair_bit, const uint64_t *both,
+                      const int64_t *n_pairs, double tol, uint8_t *exact,
+                      uint64_t *codes) {
+    long p = 0;
+    for (long c = 0; c < n_cells; c++) {
+        uint8_t *ex = exact + c * size;
+        uint64_t *co = codes + c * size;
+        for (long s = 0; s < size; s++) {
+            ex[s] = 0;
+            co[s] = both[c];
+        }
+        for (long e = 0; e < n_pairs[c]; e++, p++) {
+            double k0 = corner[p], k1 = corner[n_pairs_all + p],
+                   k2 = corner[2 * n_pairs_all + p], k3 = corner[3 * n_pairs_all + p],
+                   k4 = corner[4 * n_pairs_all + p], k5 = corner[5 * n_pairs_all + p],
+                   k6 = corner[6 * n_pairs_all + p], k7 = corner[7 * n_pairs_all + p];
+            const double bs = band_spread[p];
+            const uint64_t bit = pair_bit[p];
+            for (long s = 0; s < size; s++) {
+                double v = 0.0;
+                v += w[s] * k0;
+                v += w[size + s] * k1;
+                v += w[2 * size + s] * k2;
+                v += w[3 * size + s] * k3;
+                v += w[4 * size + s] * k4;
+                v += w[5 * size + s] * k5;
+                v += w[6 * size + s] * k6;
+                v += w[7 * size + s] * k7;
+                ex[s] |= !(fabs(v + tol) > bs);
+                co[s] |= v >= -tol ? bit : 0;
+            }
+        }
+    }
+}
+"""
+
+_INTERP_FLAGS = ("-O3", "-fno-trapping-math", "-ffp-contract=off")
+"""No contraction into FMA: every operation rounded as numpy rounds it."""
+_INTERP_LOCK = threading.Lock()
+_INTERP_STATE: dict[str, Any] = {}
+INTERP_KERNEL = True
+"""Interpolate the finest level's mixed cells with the compiled loop (False: numpy, the
+reference; also the fallback when there is no C compiler)."""
+
+
+def _interp_kernel() -> Any:
+    """The compiled ``cdpr_interpolate`` (built and cached on first use), or None."""
+    with _INTERP_LOCK:
+        if "fun" not in _INTERP_STATE:
+            fun = None
+            path = compile_c_source(_INTERP_SOURCE, "interpolate", _INTERP_FLAGS)
+            if path is not None:
+                try:
+                    fun = ctypes.CDLL(str(path)).cdpr_interpolate
+                    c_long, vp = ctypes.c_long, ctypes.c_void_p
+                    fun.argtypes = [c_long, c_long, c_long, *[vp] * 6, ctypes.c_double, vp, vp]
+                    fun.restype = None
+                except OSError:
+                    fun = None
+            _INTERP_STATE["fun"] = fun
+        return _INTERP_STATE["fun"]
+
+
+def _interpolate(
+    weights: list[np.ndarray],
+    corner: np.ndarray,
+    band_spread: np.ndarray,
+    pair_bits: np.ndarray,
+    both: np.ndarray,
+    per_cell: np.ndarray,
+    tol: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(exact bool (K, S), codes (K, S)) of K cells of one shape (S offsets, trilinear
+    ``weights`` 8 x (S,)), from their pairs (cell, set it is mixed in), cell by cell
+    (``per_cell`` >= 1 of them each): the corner margins (8, pairs), band * their
+    spread and the set's bit per pair, and the sets the cell's corners agree in
+    (``both``, (K,)). v = the interpolation; exact: |v + tol| <= band * spread (or
+    nan) in one of the cell's pairs; codes: ``both`` | the bits of the pairs with
+    v >= -tol. Compiled (:func:`_interp_kernel`), else numpy."""
+    fun = _interp_kernel() if INTERP_KERNEL else None
+    if fun is None:
+        return _interpolate_numpy(weights, corner, band_spread, pair_bits, both, per_cell, tol)
+    k, size = len(both), len(weights[0])
+    w = np.ascontiguousarray(np.stack(weights), dtype=float)
+    corner = np.ascontiguousarray(corner, dtype=float)
+    band_spread = np.ascontiguousarray(band_spread, dtype=float)
+    bits64 = np.ascontiguousarray(pair_bits, dtype=np.uint64)
+    both64 = np.ascontiguousarray(both, dtype=np.uint64)
+    counts = np.ascontiguousarray(per_cell, dtype=np.int64)
+    exact = np.empty((k, size), dtype=np.uint8)
+    codes = np.empty((k, size), dtype=np.uint64)
+    fun(k, size, corner.shape[1], w.ctypes.data, corner.ctypes.data, band_spread.ctypes.data,
+        bits64.ctypes.data, both64.ctypes.data, counts.ctypes.data, float(tol),
+        exact.ctypes.data, codes.ctypes.data)  # fmt: skip
+    return exact.view(bool), codes.astype(both.dtype)
+
+
+def _interpolate_numpy(weights, corner, band_spread, pair_bits, both, per_cell, tol):
+    """:func:`_interpolate` by numpy passes over (pairs, S) arrays."""
+    starts = np.cumsum(per_cell) - per_cell
+    v = np.zeros((corner.shape[1], len(weights[0])))
+    with np.errstate(invalid="ignore"):  # a margin not finite: v or the band is nan
+        for c in range(8):
+            v += weights[c][None, :] * corner[c][:, None]
+        near = ~(np.abs(v + tol) > band_spread[:, None])  # nan compares False
+    exact = np.logical_or.reduceat(near, starts, axis=0)  # (K, S)
+    inside = np.where(v >= -tol, pair_bits[:, None], both.dtype.type(0))
+    return exact, both[:, None] | np.bitwise_or.reduceat(inside, starts, axis=0)
+
+
+def _fill(value: np.ndarray, shape: tuple[int, int, int], level: int) -> np.ndarray:
+    """The fine grid (shape) of codes in which every point takes the value of the cell
+    of the level's lattice holding it (:func:`_cell_of`): each cell's value repeated
+    over the points it holds (:func:`_held`), axis by axis."""
+    out = value
+    for a in range(3):
+        out = np.repeat(out, _held(_lattice(shape[a], level)), axis=a)
+    return out
 
 
 def _corners(active: np.ndarray, n_lat: list[int]) -> np.ndarray:

@@ -90,10 +90,16 @@ def _bottom_reference(
     return len(todo)
 
 
+def _reference(classify, lat, cells, codes, rows, margin, evaluated, fine, writes, *rest):
+    """The reference in the place of today's ``_bottom``, whose interpolated points go
+    into ``fine`` (the reference's go to ``writes``, applied on top of it)."""
+    return _bottom_reference(classify, lat, cells, codes, rows, margin, evaluated, writes, *rest)
+
+
 # ------------------------------------------------------------------ the comparison
 def _both(monkeypatch, shape, fun, n_kinds, **kw):
     out = []
-    for bottom in (refine._bottom, _bottom_reference):
+    for bottom in (refine._bottom, _reference):
         with monkeypatch.context() as mp:
             mp.setattr(refine, "_bottom", bottom)
             classify, seen = _counting(fun)
@@ -126,9 +132,14 @@ def _check(fast, ref) -> None:
 def test_the_bottom_level_is_the_reference_s(case, levels, finest, band, tol) -> None:
     shape, n_kinds, fun = case
     finest = min(finest, levels)
-    with pytest.MonkeyPatch.context() as mp:
-        fast, ref = _both(mp, shape, fun, n_kinds, levels=levels, finest=finest, tol=tol, band=band)
-    _check(fast, ref)
+    assert refine._interp_kernel() is not None  # the compiled loop is under test
+    for compiled in (True, False):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(refine, "INTERP_KERNEL", compiled)
+            fast, ref = _both(
+                mp, shape, fun, n_kinds, levels=levels, finest=finest, tol=tol, band=band
+            )
+        _check(fast, ref)
 
 
 def test_the_bottom_level_in_small_batches_and_with_margins_not_finite(monkeypatch) -> None:
@@ -145,5 +156,7 @@ def test_the_bottom_level_in_small_batches_and_with_margins_not_finite(monkeypat
         c = np.where((ijk[:, 2] % 5) == 0, np.nan, 6.0 - np.abs(ijk[:, 0] - 14.2))
         return np.array([a, b, c])
 
-    for finest, band in ((1, 0.1), (2, 0.0), (2, 0.3), (3, 0.1)):
-        _check(*_both(monkeypatch, shape, fun, 3, levels=3, finest=finest, tol=0.0, band=band))
+    for compiled in (True, False):
+        monkeypatch.setattr(refine, "INTERP_KERNEL", compiled)
+        for finest, band in ((1, 0.1), (2, 0.0), (2, 0.3), (3, 0.1)):
+            _check(*_both(monkeypatch, shape, fun, 3, levels=3, finest=finest, tol=0.0, band=band))
