@@ -975,37 +975,47 @@ def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
     return row
 
 
+def _packable(spec: DesignSpec, res: Any) -> bool:
+    """Whether :func:`_packed_metrics` takes ``res``: the packed codes of an adaptive
+    refinement (:class:`cdpr_ws.refine.PackedMasks`), up to 16 sets in and out."""
+    names = getattr(res.masks, "names", ())
+    n_out = len(spec.kinds) + (len(spec.releasable_at_least) if spec.release_map else 0)
+    return getattr(res.masks, "codes", None) is not None and len(names) <= 16 and n_out <= 16
+
+
 def _packed_metrics(spec: DesignSpec, res: Any) -> tuple[dict, np.ndarray | None] | None:
     """(volumes_with_bounds of the metric masks, the release histogram or None) from
-    the packed codes of an adaptive refinement (:class:`cdpr_ws.refine.PackedMasks`),
-    or None for other masks. The codes of the metric masks (the kinds, then each
-    ``releasable_ge_<r>``: in the SFW, with at least r rsfw_k holding the point) are a
-    table look-up of the refinement's codes, and the histogram is counted from theirs:
-    the same masks and counts as from the masks themselves, without building one."""
-    codes = getattr(res.masks, "codes", None)
+    the packed codes of an adaptive refinement, or None when not :func:`_packable`.
+    The codes of the metric masks (the kinds, then each ``releasable_ge_<r>``: in the
+    SFW, with at least r rsfw_k holding the point) are a table look-up of the
+    refinement's codes, made on the way by :func:`code_volumes_with_bounds`, and the
+    histogram is counted from the refinement's codes: the same masks and counts as
+    from the masks themselves, without building one."""
+    if not _packable(spec, res):
+        return None
+    codes, src = res.masks.codes, res.masks.names
     names = list(spec.kinds)
     if spec.release_map:
         names += [f"releasable_ge_{r}" for r in spec.releasable_at_least]
-    if codes is None or len(res.masks.names) > 16 or len(names) > 16:
-        return None
-    values = np.arange(1 << len(res.masks.names))
-    bit = {k: (values >> q) & 1 for q, k in enumerate(res.masks.names)}
+    values = np.arange(1 << len(src))
+    bit = {k: (values >> q) & 1 for q, k in enumerate(src)}
     table = np.zeros(len(values), dtype=np.uint16)
     for q, k in enumerate(spec.kinds):
         table |= (bit[k] << q).astype(np.uint16)
-    hist = None
+    per_code = np.zeros(len(values), dtype=np.int64)
     if spec.release_map:
         m = spec.base.m
         count = sum(bit[f"rsfw_{k}"] for k in range(1, m + 1))
         for j, r in enumerate(spec.releasable_at_least):
             table |= ((bit["sfw"] & (count >= r)) << (len(spec.kinds) + j)).astype(np.uint16)
-        per_code = np.zeros(len(values), dtype=np.int64)
-        flat = codes.reshape(-1)
-        for s in range(0, flat.size, 1 << 22):  # bincount takes intp: in slices
-            per_code += np.bincount(flat[s : s + (1 << 22)], minlength=len(values))
+    bounds = code_volumes_with_bounds(
+        codes, names, res.grid.step, table=table, source_hist=per_code
+    )
+    hist = None
+    if spec.release_map:
         in_sfw = bit["sfw"] == 1
         hist = np.array([per_code[in_sfw & (count == k)].sum() for k in range(m + 1)])
-    return code_volumes_with_bounds(table[codes], names, res.grid.step), hist
+    return bounds, hist
 
 
 def _half_width(value: float, lo: float, hi: float) -> float:
@@ -1482,7 +1492,9 @@ def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> d
 def _refined(spec: DesignSpec, robot: Robot, codegen: bool) -> Any:
     """The spec's grid classified by adaptive refinement, as a WorkspaceResult with the
     release count per point (the number of rsfw_k masks that hold it: exactly the
-    uniform grid's count at each point the refinement got right)."""
+    uniform grid's count at each point the refinement got right), except when
+    :func:`_packable`: then :func:`_metrics` counts it from the packed codes, and the
+    result has no release map."""
     ad = spec.adaptive
     ref = refine_workspace(
         robot,
@@ -1499,16 +1511,11 @@ def _refined(spec: DesignSpec, robot: Robot, codegen: bool) -> Any:
     res = ref.result
     if not spec.release_map:
         return res
-    # the count per code (the number of rsfw_k bits), looked up for every point
-    names = res.masks.names
-    values = np.arange(1 << len(names)) if len(names) <= 16 else None
-    if values is None:
-        count = np.zeros(spec.grid.shape, dtype=np.uint8)
-        for k in range(1, robot.m + 1):
-            count += res.mask(f"rsfw_{k}")
-    else:
-        table = sum((values >> names.index(f"rsfw_{k}")) & 1 for k in range(1, robot.m + 1))
-        count = table.astype(np.uint8)[res.masks.codes]
+    if _packable(spec, res):  # _metrics counts from the codes: no release map needed
+        return res
+    count = np.zeros(spec.grid.shape, dtype=np.uint8)
+    for k in range(1, robot.m + 1):
+        count += res.mask(f"rsfw_{k}")
     return replace(res, releasable=count)
 
 

@@ -708,10 +708,14 @@ _HIST_SOURCE = r"""
    3 x 3 x 3 block of grid neighbours (points beyond the grid left out); the second
    index is the number of axes of 2 points or more at whose end the point lies. The
    block is separable: per x-plane, a 3-point OR / AND along z then y (into a ring of 3
-   planes), then along x while counting. work: 8 * ny * nz uint16. Returns 0, or -1
-   when a code is >= nbins. */
+   planes), then along x while counting. work: 8 * ny * nz uint16. With a table
+   (n_src entries), the grid holds source codes, each standing for table[code], and
+   src_hist (n_src) counts the source codes. Returns 0, or -1 when a code is >= nbins
+   (or a source code >= n_src). */
+#define MAP(v) (table ? table[v] : (v))
 int cdpr_code_hist(long nx, long ny, long nz, const uint16_t *codes, long nbins,
-                   int64_t *hist, uint16_t *work) {
+                   int64_t *hist, uint16_t *work, const uint16_t *table, long n_src,
+                   int64_t *src_hist) {
     const size_t plane = (size_t)ny * nz;
     uint16_t *zo = work, *za = work + plane;
     uint16_t *bo[3] = {work + 2 * plane, work + 3 * plane, work + 4 * plane};
@@ -723,9 +727,10 @@ int cdpr_code_hist(long nx, long ny, long nz, const uint16_t *codes, long nbins,
                 const uint16_t *r = c + (size_t)y * nz;
                 uint16_t *o = zo + (size_t)y * nz, *a = za + (size_t)y * nz;
                 for (long z = 0; z < nz; z++) {
-                    uint16_t vo = r[z], va = r[z];
-                    if (z > 0) { vo |= r[z - 1]; va &= r[z - 1]; }
-                    if (z + 1 < nz) { vo |= r[z + 1]; va &= r[z + 1]; }
+                    if (table && r[z] >= n_src) return -1;
+                    uint16_t vo = MAP(r[z]), va = vo;
+                    if (z > 0) { vo |= MAP(r[z - 1]); va &= MAP(r[z - 1]); }
+                    if (z + 1 < nz) { vo |= MAP(r[z + 1]); va &= MAP(r[z + 1]); }
                     o[z] = vo;
                     a[z] = va;
                 }
@@ -758,7 +763,8 @@ int cdpr_code_hist(long nx, long ny, long nz, const uint16_t *codes, long nbins,
                 uint16_t near = o0[i], every = a0[i];
                 if (om) { near |= om[i]; every &= am[i]; }
                 if (op) { near |= op[i]; every &= ap[i]; }
-                const uint16_t code = c[i];
+                if (src_hist) src_hist[c[i]] += 1;
+                const uint16_t code = MAP(c[i]);
                 if (code >= nbins) return -1;
                 const long cls = ex + ey + ez;
                 hist[(0 * 4 + cls) * nbins + code] += 1;
@@ -788,7 +794,7 @@ def _code_hist_kernel() -> Any:
                 try:
                     fun = ctypes.CDLL(str(path)).cdpr_code_hist
                     c_long, vp = ctypes.c_long, ctypes.c_void_p
-                    fun.argtypes = [c_long, c_long, c_long, vp, c_long, vp, vp]
+                    fun.argtypes = [c_long, c_long, c_long, vp, c_long, vp, vp, vp, c_long, vp]
                     fun.restype = ctypes.c_int
                 except OSError:
                     fun = None
@@ -796,21 +802,34 @@ def _code_hist_kernel() -> Any:
         return _HIST_STATE["fun"]
 
 
-def _code_histograms(codes: np.ndarray, n: int) -> np.ndarray | None:
+def _code_histograms(
+    codes: np.ndarray, n: int, table: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray | None] | None:
     """(3, 4, 2^n) int64 counts of the codes, of codes & ~every and of near & ~codes
     (:func:`_neighbourhood`), by the number of the grid's ends the point lies on, in one
-    compiled sweep; None without the kernel (or for codes that are not uint16)."""
+    compiled sweep; with a ``table`` (uint16), of ``table[codes]`` (looked up on the
+    way, the mapped grid never made), and then also the histogram of the source
+    ``codes`` themselves (len(table),); None without the kernel (or for codes that are
+    not uint16)."""
     fun = _code_hist_kernel() if CODE_HIST_KERNEL else None
+    if table is not None and codes.dtype == np.uint8:
+        codes = codes.astype(np.uint16)  # source codes of up to 8 sets
     if fun is None or codes.dtype != np.uint16:
         return None
     codes = np.ascontiguousarray(codes)
     nx, ny, nz = codes.shape
     hist = np.zeros((3, 4, 1 << n), dtype=np.int64)
     work = np.empty(8 * ny * nz, dtype=np.uint16)
-    status = fun(nx, ny, nz, codes.ctypes.data, 1 << n, hist.ctypes.data, work.ctypes.data)
+    src = None
+    if table is not None:
+        table = np.ascontiguousarray(table, dtype=np.uint16)
+        src = np.zeros(len(table), dtype=np.int64)
+    status = fun(nx, ny, nz, codes.ctypes.data, 1 << n, hist.ctypes.data, work.ctypes.data,
+                 None if table is None else table.ctypes.data, 0 if table is None else len(table),
+                 None if src is None else src.ctypes.data)  # fmt: skip
     if status != 0:
-        raise InputError(f"a code has a bit beyond the {n} sets")
-    return hist
+        raise InputError(f"a code has a bit beyond the {n} sets (or beyond its table)")
+    return hist, src
 
 
 def volumes_with_bounds(
@@ -833,8 +852,22 @@ def volumes_with_bounds(
     return code_volumes_with_bounds(codes, names, step)
 
 
+def _bincount(codes: np.ndarray, n: int) -> np.ndarray:
+    """(n,) int64 histogram of unsigned codes (bincount takes intp: in slices)."""
+    flat = codes.reshape(-1)
+    out = np.zeros(n, dtype=np.int64)
+    for s in range(0, flat.size, 1 << 22):
+        out += np.bincount(flat[s : s + (1 << 22)], minlength=n)[:n]
+    return out
+
+
 def code_volumes_with_bounds(
-    codes: np.ndarray, names: list[str], step: float
+    codes: np.ndarray,
+    names: list[str],
+    step: float,
+    *,
+    table: np.ndarray | None = None,
+    source_hist: np.ndarray | None = None,
 ) -> dict[str, tuple[float, float, float]]:
     """:func:`volumes_with_bounds` of masks packed one bit each: ``codes`` (nx, ny, nz)
     unsigned, bit q set where the point is in the set ``names[q]`` (up to 16 sets).
@@ -842,6 +875,11 @@ def code_volumes_with_bounds(
     the number of the grid's ends the point lies on) are counted in one compiled sweep
     of the grid (:func:`_code_histograms`), or, without a C compiler, by one numpy
     neighbourhood pass and histograms of the codes and of the grid's end slabs.
+
+    With a ``table`` (uint16, one entry per source code), ``codes`` hold source codes
+    that stand for ``table[codes]`` (the mapped grid is never made when compiled); then
+    ``source_hist`` (len(table),) int64, when given, receives the histogram of the
+    source codes.
 
     The bracket weighs each point by the part of its cube inside the hull of the grid
     (:func:`_weighted`): the product over the axes of 1/2 at an axis's two ends and 1
@@ -870,8 +908,17 @@ def code_volumes_with_bounds(
             for q, k in enumerate(names)
         }
 
-    hists = _code_histograms(codes, n)
-    if hists is not None:  # by ends: weights 1, 1/2, 1/4, 1/8 (exact)
+    found = _code_histograms(codes, n, table)
+    if found is None:
+        if table is not None:
+            if source_hist is not None:
+                source_hist[:] = _bincount(codes, len(table))
+            codes = np.asarray(table, dtype=np.uint16)[codes]
+    else:
+        hists, src = found
+        if source_hist is not None and src is not None:
+            source_hist[:] = src
+        # by ends: weights 1, 1/2, 1/4, 1/8 (exact)
 
         def ends_weighted(h: np.ndarray) -> np.ndarray:
             return h[0] + 0.5 * h[1] + 0.25 * h[2] + 0.125 * h[3]

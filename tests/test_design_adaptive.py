@@ -59,10 +59,12 @@ def test_adaptive_spec_errors_name_the_field(tmp_path) -> None:
 @pytest.mark.parametrize("extra", ["adaptive = 2", "adaptive = 3\nadaptive_finest = 2"])
 def test_the_packed_metrics_equal_those_of_the_masks(tmp_path, extra) -> None:
     # the metrics of a refinement from its packed codes (table look-ups, no mask built)
-    # against the same metrics from its masks, every one built (the path of a uniform
-    # grid): equal to the last bit, on designs of a Sobol sample
+    # against the same metrics from its masks, every one built, and the release count
+    # summed from them (the path of a uniform grid): equal to the last bit, on designs
+    # of a Sobol sample, with the compiled histograms and with numpy
     from dataclasses import replace
 
+    from cdpr_ws import workspace
     from cdpr_ws.design import _metrics, _packed_metrics, _refined, sample_designs
     from cdpr_ws.model import use_parametric_model
 
@@ -71,11 +73,15 @@ def test_the_packed_metrics_equal_those_of_the_masks(tmp_path, extra) -> None:
         robot = spec.robot(values)
         use_parametric_model(robot)
         res = _refined(spec, robot, True)
-        assert _packed_metrics(spec, res) is not None
+        assert _packed_metrics(spec, res) is not None and res.releasable is None
         count = sum(res.masks[f"rsfw_{k}"].astype(np.uint8) for k in range(1, robot.m + 1))
-        np.testing.assert_array_equal(res.releasable, count)  # the count by look-up
-        plain = replace(res, masks={k: res.masks[k].copy() for k in res.masks})
+        plain = replace(res, masks={k: res.masks[k].copy() for k in res.masks}, releasable=count)
         assert _packed_metrics(spec, plain) is None
-        fast, ref = _metrics(spec, res), _metrics(spec, plain)
-        assert fast == ref
+        ref = _metrics(spec, plain)
+        assert _metrics(spec, res) == ref
+        try:
+            workspace.CODE_HIST_KERNEL = False
+            assert _metrics(spec, res) == ref
+        finally:
+            workspace.CODE_HIST_KERNEL = True
         assert ref["sfw"] > 0 and sum(ref[f"hist_{k}"] for k in range(robot.m + 1)) > 0

@@ -231,7 +231,7 @@ def test_the_compiled_histograms_equal_numpy_s(shape, n, density, seed) -> None:
         workspace.CODE_HIST_KERNEL = True
     assert fast == ref
     # and the raw counts: every point once per histogram, by its number of ends
-    hist = workspace._code_histograms(codes, n)
+    hist, _ = workspace._code_histograms(codes, n)
     assert hist.sum(axis=(1, 2)).tolist() == [codes.size] * 3
     ends = sum(
         np.isin(np.arange(s), [0, s - 1]).reshape([-1 if a == ax else 1 for a in range(3)])
@@ -241,3 +241,21 @@ def test_the_compiled_histograms_equal_numpy_s(shape, n, density, seed) -> None:
     )
     for e in range(4):
         assert hist[0, e].sum() == np.count_nonzero(np.broadcast_to(ends, shape) == e)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("src_bits", [5, 11])
+def test_codes_through_a_table_are_the_mapped_codes(compiled, src_bits, monkeypatch) -> None:
+    from cdpr_ws import workspace
+
+    monkeypatch.setattr(workspace, "CODE_HIST_KERNEL", compiled)
+    rng = np.random.default_rng(src_bits)
+    dtype = np.uint8 if src_bits <= 8 else np.uint16
+    src = rng.integers(0, 1 << src_bits, size=(13, 7, 10)).astype(dtype)
+    src[:, :3] &= dtype(3)  # some structure: runs of few codes
+    table = rng.integers(0, 1 << 9, size=1 << src_bits).astype(np.uint16)
+    names = [f"m{q}" for q in range(9)]
+    hist = np.full(1 << src_bits, -1, dtype=np.int64)
+    got = workspace.code_volumes_with_bounds(src, names, 0.1, table=table, source_hist=hist)
+    assert got == workspace.code_volumes_with_bounds(table[src], names, 0.1)
+    np.testing.assert_array_equal(hist, np.bincount(src.reshape(-1), minlength=1 << src_bits))
