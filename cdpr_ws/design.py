@@ -111,7 +111,15 @@ MAX_DRAWS = 1 << 20
 
 FLUSH_PERIOD = 1.0
 """results.csv and summary.json are rewritten at most this often while a sweep runs [s]
-(and always when it ends, is interrupted or fails)."""
+(and always when it ends, is interrupted or fails); more rarely for a large table, see
+:data:`FLUSH_SHARE`."""
+
+FLUSH_SHARE = 0.02
+"""Largest share of a sweep's wall time spent rewriting its table: after a rewrite that
+took t seconds, the next comes no sooner than max(FLUSH_PERIOD, t / FLUSH_SHARE). A
+rewrite costs about 0.2 ms per row (summary.json holds every row), so a table of 10,000
+rows, rewritten every second, would take a whole core from the designs (the serial
+part of a large sweep); it is rewritten about every 2 minutes instead."""
 
 ERR_SUFFIX = "_err"
 """Suffix of a metric's discretisation error column: ``sfw_err`` beside ``sfw`` (a
@@ -1214,6 +1222,7 @@ class _Table:
         self.columns = spec.columns()
         self.rows: dict[str, dict[str, Any]] = {}
         self.last = 0.0
+        self.period = FLUSH_PERIOD  # grows with the cost of a rewrite (FLUSH_SHARE)
         self.dirty = False
         summary = out / SUMMARY_NAME
         results = out / RESULTS_NAME
@@ -1243,13 +1252,14 @@ class _Table:
             cdpr_io.write_text(folder / f"{row['id']}.toml", self.spec.robot(values).to_toml())
         self.rows[row["id"]] = row
         self.dirty = True
-        if time.monotonic() - self.last >= FLUSH_PERIOD:
+        if time.monotonic() - self.last >= self.period:
             self.flush()
 
     def sorted_rows(self) -> list[dict[str, Any]]:
         return sorted(self.rows.values(), key=lambda r: (r["index"], r["id"]))
 
     def flush(self) -> None:
+        t0 = time.monotonic()
         rows = self.sorted_rows()
         ok = [r for r in rows if r.get("status") == "ok"]
         best = {}
@@ -1287,6 +1297,7 @@ class _Table:
             with group.open(self.out / SUMMARY_NAME, "w") as f:
                 f.write(cdpr_io.dumps_json(summary, indent=1))
         self.last = time.monotonic()
+        self.period = max(FLUSH_PERIOD, (self.last - t0) / FLUSH_SHARE)
         self.dirty = False
 
 
@@ -1306,8 +1317,9 @@ def run_sweep(
     Rows already in ``out/results.csv`` (same design id) are skipped, so re-running
     the same sweep resumes it. Rows are kept in memory and ``results.csv`` and
     ``summary.json`` are rewritten atomically (:mod:`cdpr_ws.io`) at most every
-    ``FLUSH_PERIOD`` seconds and when the sweep ends, fails or is interrupted: Ctrl-C
-    loses only the designs in flight.
+    ``FLUSH_PERIOD`` seconds (less often for a large table: :data:`FLUSH_SHARE`) and
+    when the sweep ends, fails or is interrupted: Ctrl-C loses only the designs in
+    flight.
 
     Args:
         executor: where designs run (default: :class:`~cdpr_ws.executor.LocalExecutor`

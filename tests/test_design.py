@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -413,3 +414,29 @@ def test_the_sweep_report_names_every_axis_with_its_unit(tmp_path) -> None:
     assert report["parallel"]["sfw"] == [r["sfw"] for r in rows]
     assert report["n"] == 3 and report["failed"] == 0
     assert "parcoords" in (out / "report.html").read_text()
+
+
+def test_a_large_table_is_rewritten_less_often(tmp_path, monkeypatch) -> None:
+    # a rewrite that takes t seconds puts the next one t / FLUSH_SHARE later (the
+    # parent's share of the cores stays small however many rows), never sooner than
+    # FLUSH_PERIOD; rows added meanwhile wait for it, and the end of a sweep flushes
+    from cdpr_ws import design
+
+    spec = load_spec(write_spec(tmp_path, step=0.5))
+    table_ = design._Table(spec, tmp_path, {})
+    table_.flush()
+    assert table_.period == design.FLUSH_PERIOD  # a small table: every second
+    real = design.csv_text
+
+    def slow(*args):
+        time.sleep(0.05)
+        return real(*args)
+
+    monkeypatch.setattr(design, "csv_text", slow)
+    table_.flush()
+    assert table_.period >= 0.05 / design.FLUSH_SHARE >= 2.0
+    row = evaluate_design(spec, spec.midpoint())
+    table_.add(row)  # within the period: kept, not written
+    assert table_.dirty and not read_results(tmp_path / "results.csv")
+    table_.flush()
+    assert [r["id"] for r in read_results(tmp_path / "results.csv")] == [row["id"]]
