@@ -70,6 +70,7 @@ __all__ = [
     "DesignView",
     "Parameter",
     "design_workspaces",
+    "evaluate_batch",
     "evaluate_design",
     "evaluate_robot",
     "evaluate_task",
@@ -1122,6 +1123,28 @@ def evaluate_task(task: tuple[DesignSpec, dict[str, float], int]) -> dict[str, A
     return evaluate_design(spec, values, index=index)
 
 
+def evaluate_batch(tasks: list[tuple[DesignSpec, dict[str, float], int]]) -> list[dict]:
+    """:func:`evaluate_task` of each task, in order: several designs shipped as one task
+    (their spec pickled once), so that a cluster's scheduler handles one task, not one
+    per design (:data:`DASK_BATCH`)."""
+    return [evaluate_task(t) for t in tasks]
+
+
+DASK_BATCH = 16
+"""Most designs in one task on a Dask cluster (about 1 s of work at 0.1 m): a sweep
+ships ceil(n / batch) tasks, with batch = n / (8 workers) up to this, so every worker
+still has 8 tasks to balance the load. A task costs the scheduler and the client about
+a millisecond of CPU each, in the client's process for a LocalCluster, on cores the
+designs need. Local processes take one design per task (their cost is a pipe write)."""
+
+
+def _batch_size(executor: Executor, n: int) -> int:
+    """Designs per task on ``executor`` for n designs (:data:`DASK_BATCH`)."""
+    if executor.kind != "dask":
+        return 1
+    return max(1, min(DASK_BATCH, n // (8 * max(1, executor.workers))))
+
+
 # ---------------------------------------------------------------------- sweeps
 @dataclass(frozen=True)
 class SweepResult:
@@ -1354,14 +1377,19 @@ def run_sweep(
     try:
         if progress is not None:
             progress(0, len(todo))
-        for position, result in ex.map_unordered(evaluate_task, todo):
-            if not isinstance(result, dict):  # lost beyond retries (KilledWorker)
-                lost[position] = f"{type(result).__name__}: {result}"
+        size = _batch_size(ex, len(todo))
+        batches = [todo[s : s + size] for s in range(0, len(todo), size)]
+        for position, result in ex.map_unordered(evaluate_batch, batches):
+            first = position * size
+            if not isinstance(result, list):  # lost beyond retries (KilledWorker)
+                for k in range(len(batches[position])):
+                    lost[first + k] = f"{type(result).__name__}: {result}"
                 continue
-            table.add(result, todo[position][1])
-            done += 1
-            if progress is not None:
-                progress(done, len(todo))
+            for k, row in enumerate(result):
+                table.add(row, todo[first + k][1])
+                done += 1
+                if progress is not None:
+                    progress(done, len(todo))
         for position, (_, values, i) in enumerate(todo):
             if design_id(values) in table.rows:
                 continue

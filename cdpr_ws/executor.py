@@ -9,7 +9,7 @@ cluster when a scheduler address is given. cdpr_ws never runs a scheduler of its
 An executor's :meth:`~Executor.map_unordered` yields ``(position, result)`` pairs as
 tasks finish. A task that raises yields its exception as the result (the caller decides
 what a failed task means); the functions shipped must be importable module-level
-functions (``cdpr_ws.design.evaluate_task``), so a worker needs only ``pip install
+functions (``cdpr_ws.design.evaluate_batch``), so a worker needs only ``pip install
 cdpr-ws``.
 
 * :class:`LocalExecutor`: ``workers`` processes (spawned, so no state is shared by

@@ -55,6 +55,53 @@ def test_the_cluster_gives_the_table_of_the_local_run(client, spec, tmp_path) ->
     assert len(ran_on) == 2 and os.getpid() not in ran_on.values()
 
 
+def test_batches_of_designs_on_the_cluster_give_the_local_table(
+    client, spec, tmp_path, monkeypatch
+) -> None:
+    # several designs per task (a large sweep's batches, here 3 per task for 8 designs:
+    # one short batch), each row where it belongs, the failing designs among them
+    from cdpr_ws import design
+
+    assert design._batch_size(DaskExecutor(client=client), 10_000) == design.DASK_BATCH
+    assert design._batch_size(DaskExecutor(client=client), 40) == 2  # 8 tasks per worker
+    assert design._batch_size(LocalExecutor(2), 10_000) == 1
+    designs = [*_designs(spec, 7), {**spec.midpoint(), "t_min": 50.0, "t_max": 20.0}]
+    local = run_sweep(spec, designs, tmp_path / "local", executor=LocalExecutor(1))
+    monkeypatch.setattr(design, "_batch_size", lambda ex, n: 3)
+    seen: list[int] = []
+    dask = run_sweep(
+        spec,
+        designs,
+        tmp_path / "dask",
+        executor=DaskExecutor(client=client),
+        progress=lambda d, t: seen.append(d),
+    )
+    assert table(dask.rows) == table(local.rows)
+    errors = [r["index"] for r in dask.rows if r["status"] == "error"]
+    assert 7 in errors and errors == [r["index"] for r in local.rows if r["status"] == "error"]
+    assert seen == list(range(9))  # every design counted once
+
+
+def test_a_batch_the_executor_lost_is_a_row_per_design(spec, tmp_path, monkeypatch) -> None:
+    from cdpr_ws import design
+    from cdpr_ws.executor import Executor
+
+    class Losing(Executor):
+        kind, workers = "dask", 1
+
+        def map_unordered(self, fn, items):
+            for i, item in enumerate(items):
+                yield i, (RuntimeError("KilledWorker") if i == 1 else fn(item))
+
+    monkeypatch.setattr(design, "_batch_size", lambda ex, n: 2)
+    designs = _designs(spec, 5)
+    res = run_sweep(spec, designs, tmp_path / "o", executor=Losing())
+    lost = [r["index"] for r in res.rows if "executor lost" in r["error"]]
+    assert lost == [2, 3]  # the second batch's two designs
+    assert "KilledWorker" in res.rows[2]["error"]
+    assert sum(r["status"] == "ok" for r in res.rows) == 3
+
+
 def test_a_failing_design_is_a_row_on_the_cluster(client, spec, tmp_path) -> None:
     designs = [
         {**spec.midpoint(), "t_min": 50.0, "t_max": 20.0},
