@@ -98,8 +98,19 @@ def one_design(spec, repeat: int) -> dict:
     return out
 
 
-def _sweep(spec, designs, executor, folder: Path) -> dict:
+def _worker_cpu() -> float:
+    """This process's CPU time [s] (run on each Dask worker by ``client.run``)."""
+    return time.process_time()
+
+
+def _sweep(spec, designs, executor, folder: Path, worker_cpu=None) -> dict:
+    """One sweep: wall times, the CPU per design on its worker, and the CPU of this
+    process (the parent: the table; with a LocalCluster also the client and the
+    scheduler, which run in it) and, for Dask, of the worker processes in total
+    (``worker_cpu()``: the sum over them; local workers are counted by the caller)."""
     stamps: list[float] = []
+    w0 = worker_cpu() if worker_cpu is not None else None
+    p0 = time.process_time()
     t0 = time.perf_counter()
     res = run_sweep(
         spec,
@@ -109,15 +120,21 @@ def _sweep(spec, designs, executor, folder: Path) -> dict:
         progress=lambda d, t: stamps.append(time.perf_counter()),
     )
     total = time.perf_counter() - t0
+    parent = time.process_time() - p0
+    workers = worker_cpu() - w0 if worker_cpu is not None else None
     assert res.failed == 0 and res.evaluated == len(designs)
     steady = (stamps[-1] - stamps[1]) / max(1, len(designs) - 1)  # stamps[0] is the start
     cpu = [r["eval_cpu"] for r in res.rows]
+    eval_cpu_sum = sum(cpu)
     wall = [r["eval_time"] for r in res.rows]
     return {
         "total": total,
         "per_design_steady": steady,
         "cpu_per_design_median": statistics.median(cpu),
         "wall_per_design_median": statistics.median(wall),
+        "parent_cpu": parent,
+        "_eval_cpu_sum": eval_cpu_sum,
+        "workers_cpu": workers,
         "n": len(designs),
     }
 
@@ -126,8 +143,20 @@ def sweeps(spec, n: int, tmp: Path) -> dict:
     designs = sample_designs(spec, "sobol", n, seed=1)
     out: dict = {"designs": n}
     for w in (1, 2):
+        c0 = os.times()
         with LocalExecutor(w) as ex:
             out[f"local_{w}"] = _sweep(spec, designs, ex, tmp / f"local{w}")
+        c1 = os.times()  # the pool's processes, collected at its shutdown (start-up in)
+        if w > 1:
+            run = out[f"local_{w}"]
+            run.pop("_eval_cpu_sum")
+            run["workers_cpu"] = (c1.children_user - c0.children_user) + (
+                c1.children_system - c0.children_system
+            )
+        else:  # one worker runs in this process: its designs are in the parent's CPU
+            run = out[f"local_{w}"]
+            run["workers_cpu"] = run.pop("_eval_cpu_sum")
+            run["parent_cpu"] -= run["workers_cpu"]
     import distributed
 
     for w in (1, 2):
@@ -143,8 +172,25 @@ def sweeps(spec, n: int, tmp: Path) -> dict:
             distributed.Client(cluster) as client,
         ):
             # the cluster's start is not in the total (it is there before a sweep starts)
-            out[f"dask_{w}"] = _sweep(spec, designs, DaskExecutor(client=client), tmp / f"dask{w}")
+            out[f"dask_{w}"] = _sweep(
+                spec,
+                designs,
+                DaskExecutor(client=client),
+                tmp / f"dask{w}",
+                worker_cpu=lambda c=client: sum(c.run(_worker_cpu).values()),
+            )
+            out[f"dask_{w}"].pop("_eval_cpu_sum")
     for kind in ("local", "dask"):
+        one, two = out[f"{kind}_1"], out[f"{kind}_2"]
+        # CPU-based: the work (workers' and parent's CPU) per design at 1 and 2 workers,
+        # and the efficiency 2 free cores would give: one worker's run takes
+        # max(its workers' CPU, the parent's) (parent on the other core), two workers'
+        # (their CPU + the parent's) / 2 (every process shares the 2 cores)
+        w1, p1 = one["workers_cpu"], one["parent_cpu"]
+        w2, p2 = two["workers_cpu"], two["parent_cpu"]
+        out[f"{kind}_cpu_work_ratio"] = (w1 + p1) / (w2 + p2)
+        out[f"{kind}_parent_share_2"] = p2 / (w2 + p2)
+        out[f"{kind}_efficiency_cpu_projected"] = max(w1, p1) / (w2 + p2)
         t1, t2 = out[f"{kind}_1"]["total"], out[f"{kind}_2"]["total"]
         s1, s2 = out[f"{kind}_1"]["per_design_steady"], out[f"{kind}_2"]["per_design_steady"]
         out[f"{kind}_efficiency_total"] = t1 / (2 * t2)
@@ -205,6 +251,15 @@ def main() -> None:
             f"(steady {s['local_efficiency_steady']:.2f}), LocalCluster "
             f"{s['dask_efficiency_total']:.2f} (steady {s['dask_efficiency_steady']:.2f})"
         )
+        for kind, name in (("local", "local"), ("dask", "LocalCluster")):
+            one, two = s[f"{kind}_1"], s[f"{kind}_2"]
+            print(
+                f"CPU ({name}): workers {one['workers_cpu']:.2f} / {two['workers_cpu']:.2f} s, "
+                f"parent {one['parent_cpu']:.2f} / {two['parent_cpu']:.2f} s at 1 / 2 "
+                f"workers; work ratio {s[f'{kind}_cpu_work_ratio']:.2f}, parent's share at "
+                f"2 workers {s[f'{kind}_parent_share_2']:.3f}; projected efficiency on 2 "
+                f"free cores {s[f'{kind}_efficiency_cpu_projected']:.2f}"
+            )
         print(
             f"Dask overhead per design vs local, 1 worker: {s['dask_overhead_per_design']:.4f} s "
             f"(steady {s['dask_overhead_per_design_steady']:.4f} s)"

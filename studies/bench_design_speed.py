@@ -98,7 +98,7 @@ def one_design(spec, repeat: int) -> dict:
     return out
 
 
-ADAPTIVE_CASES = ((3, 1, 0.1), (3, 2, 0.1), (3, 2, 0.0), (4, 2, 0.0))
+ADAPTIVE_CASES = ((3, 1, 0.1), (3, 2, 0.1), (3, 2, 0.0), (4, 2, 0.0), (4, 3, 0.0))
 """(levels, finest, band) of the adaptive design evaluations measured at 0.02 m."""
 
 
