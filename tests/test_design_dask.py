@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import os
 import signal
+import sys
 import threading
 
 import pytest
@@ -199,3 +200,37 @@ def test_optimize_on_the_cluster_gives_the_local_study(client, tmp_path) -> None
     assert [h["id"] for h in dask.history] == [h["id"] for h in local.history]
     assert table(dask.history) == table(local.history)
     assert [r["id"] for r in dask.pareto] == [r["id"] for r in local.pareto]
+
+
+def test_dask_workers_get_the_allocator_thresholds(client, spec, tmp_path) -> None:
+    # the nanny sets MALLOC_TRIM_THRESHOLD_ (glibc then mmaps every temporary over
+    # 128 kB); a worker that evaluated a design has set MALLOC_THRESHOLDS instead
+    assert all(client.run(lambda: "MALLOC_TRIM_THRESHOLD_" in os.environ).values())
+    run_sweep(spec, _designs(spec, 4), tmp_path / "o", executor=DaskExecutor(client=client))
+    states = client.run(lambda: __import__("cdpr_ws.design").design._MALLOC.get("done"))
+    assert any(states.values())  # a worker that ran a design (both, as a rule)
+
+
+def test_the_allocator_is_tuned_only_where_its_trim_threshold_was_set(monkeypatch) -> None:
+    import ctypes
+
+    from cdpr_ws import design
+
+    calls: list[tuple[int, int]] = []
+
+    class Libc:
+        def mallopt(self, param: int, value: int) -> int:
+            calls.append((param, value))
+            return 1
+
+    monkeypatch.setattr(ctypes, "CDLL", lambda name: Libc())
+    monkeypatch.setattr(design, "_MALLOC", {})
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    assert design._tune_malloc() is False and calls == []
+    monkeypatch.setattr(design, "_MALLOC", {})
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
+    assert design._tune_malloc() is (sys.platform.startswith("linux"))
+    if sys.platform.startswith("linux"):
+        assert calls == [(-3, design.MALLOC_THRESHOLDS[0]), (-1, design.MALLOC_THRESHOLDS[1])]
+        design._tune_malloc()  # once per process
+        assert len(calls) == 2
