@@ -29,7 +29,6 @@ import io as _io
 import itertools
 import json
 import math
-import os
 import sys
 import time
 import traceback
@@ -1121,23 +1120,24 @@ def evaluate_design(
 
 
 MALLOC_THRESHOLDS = (1 << 25, 1 << 26)
-"""(mmap, trim) thresholds [bytes] of the C allocator of a process that evaluates
-designs with ``MALLOC_TRIM_THRESHOLD_`` in its environment, as a Dask nanny sets for
-its worker (65536, to hand freed memory back to the system at once). glibc then stops
-adapting its thresholds: every numpy temporary over 128 kB is a fresh mmap, its pages
-faulted in anew, and a design at 0.1 m took 1.6-1.9x the CPU (0.10-0.12 s against
-0.062 s, measured). With these, allocations up to 32 MB reuse the heap, and at most 64
-MB of freed memory stays with the process."""
+"""(mmap, trim) thresholds [bytes] of the C allocator (glibc) of a process that
+evaluates designs. A design's numpy temporaries are a few hundred kB to a few MB each;
+in a sweep's worker processes glibc's own thresholds left them to fresh mmaps, their
+pages faulted in anew every time: a 0.1 m design took 0.104-0.107 s of CPU in a local
+pool's worker against 0.065-0.071 s with these (measured), and 0.10-0.12 s under a Dask
+nanny, which sets ``MALLOC_TRIM_THRESHOLD_=65536`` (glibc then stops adapting). With
+them, allocations up to 32 MB reuse the heap, and at most 64 MB of freed memory stays
+with the process."""
 
 _MALLOC: dict[str, bool] = {}
 
 
 def _tune_malloc() -> bool:
-    """Set :data:`MALLOC_THRESHOLDS` once per process, when ``MALLOC_TRIM_THRESHOLD_``
-    is set (glibc's ``mallopt``); True when they were set (now or before)."""
+    """Set :data:`MALLOC_THRESHOLDS` once per process, on Linux with glibc (its
+    ``mallopt``); True when they were set (now or before)."""
     if "done" not in _MALLOC:
         ok = False
-        if "MALLOC_TRIM_THRESHOLD_" in os.environ and sys.platform.startswith("linux"):
+        if sys.platform.startswith("linux"):
             try:
                 mallopt = ctypes.CDLL("libc.so.6").mallopt
                 m_mmap_threshold, m_trim_threshold = -3, -1  # glibc's malloc.h
@@ -1151,7 +1151,7 @@ def _tune_malloc() -> bool:
 
 def evaluate_task(task: tuple[DesignSpec, dict[str, float], int]) -> dict[str, Any]:
     """:func:`evaluate_design` of ``(spec, values, index)``: the unit an executor ships
-    (on a Dask worker, after :func:`_tune_malloc`)."""
+    (after :func:`_tune_malloc`)."""
     _tune_malloc()
     spec, values, index = task
     return evaluate_design(spec, values, index=index)

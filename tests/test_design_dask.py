@@ -211,7 +211,7 @@ def test_dask_workers_get_the_allocator_thresholds(client, spec, tmp_path) -> No
     assert any(states.values())  # a worker that ran a design (both, as a rule)
 
 
-def test_the_allocator_is_tuned_only_where_its_trim_threshold_was_set(monkeypatch) -> None:
+def test_the_allocator_thresholds_are_set_once_per_process(monkeypatch) -> None:
     import ctypes
 
     from cdpr_ws import design
@@ -225,12 +225,8 @@ def test_the_allocator_is_tuned_only_where_its_trim_threshold_was_set(monkeypatc
 
     monkeypatch.setattr(ctypes, "CDLL", lambda name: Libc())
     monkeypatch.setattr(design, "_MALLOC", {})
-    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
-    assert design._tune_malloc() is False and calls == []
-    monkeypatch.setattr(design, "_MALLOC", {})
-    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
-    assert design._tune_malloc() is (sys.platform.startswith("linux"))
+    assert design._tune_malloc() is sys.platform.startswith("linux")
     if sys.platform.startswith("linux"):
         assert calls == [(-3, design.MALLOC_THRESHOLDS[0]), (-1, design.MALLOC_THRESHOLDS[1])]
-        design._tune_malloc()  # once per process
-        assert len(calls) == 2
+    design._tune_malloc()
+    assert len(calls) <= 2  # once per process
