@@ -321,7 +321,8 @@ def refine_classes(
 
     The classes of a point travel as one integer, bit q for set q. Only the lattice of
     level ``finest`` and the cells of each level are held densely; the fine grid is
-    written once, at the end.
+    written once: from the cells of the value level, then the interpolated points (at
+    ``finest`` > 0, straight from :func:`_bottom`) and the classified ones.
     """
     levels, finest = int(levels), int(finest)
     if not 1 <= n_kinds <= 64:
