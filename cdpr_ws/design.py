@@ -23,11 +23,13 @@ so an interrupted sweep resumes where it stopped.
 from __future__ import annotations
 
 import csv
+import ctypes
 import hashlib
 import io as _io
 import itertools
 import json
 import math
+import sys
 import time
 import traceback
 import warnings
@@ -50,6 +52,7 @@ from .workspace import (
     GEOMETRY_KINDS,
     Grid,
     boundary_points,
+    code_volumes_with_bounds,
     compute_workspace,
     expand_kinds,
     load_workspace,
@@ -69,6 +72,7 @@ __all__ = [
     "DesignView",
     "Parameter",
     "design_workspaces",
+    "evaluate_batch",
     "evaluate_design",
     "evaluate_robot",
     "evaluate_task",
@@ -110,7 +114,15 @@ MAX_DRAWS = 1 << 20
 
 FLUSH_PERIOD = 1.0
 """results.csv and summary.json are rewritten at most this often while a sweep runs [s]
-(and always when it ends, is interrupted or fails)."""
+(and always when it ends, is interrupted or fails); more rarely for a large table, see
+:data:`FLUSH_SHARE`."""
+
+FLUSH_SHARE = 0.02
+"""Largest share of a sweep's wall time spent rewriting its table: after a rewrite that
+took t seconds, the next comes no sooner than max(FLUSH_PERIOD, t / FLUSH_SHARE). A
+rewrite costs about 0.2 ms per row (summary.json holds every row), so a table of 10,000
+rows, rewritten every second, would take a whole core from the designs (the serial
+part of a large sweep); it is rewritten about every 2 minutes instead."""
 
 ERR_SUFFIX = "_err"
 """Suffix of a metric's discretisation error column: ``sfw_err`` beside ``sfw`` (a
@@ -944,11 +956,16 @@ def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
     (:func:`~cdpr_ws.workspace.volume_bounds`), a capacity quantile's from them and
     from the margin's variation between neighbouring points."""
     row: dict[str, Any] = {}
-    masks = {k: res.mask(k) for k in spec.kinds}
-    if spec.release_map:
-        for r in spec.releasable_at_least:
-            masks[f"releasable_ge_{r}"] = masks["sfw"] & (res.releasable >= r)
-    bounds = volumes_with_bounds(masks, res.grid.step)
+    packed = _packed_metrics(spec, res)
+    if packed is not None:  # an adaptive refinement's codes: no mask built
+        bounds, hist = packed
+    else:
+        masks = {k: res.mask(k) for k in spec.kinds}
+        if spec.release_map:
+            for r in spec.releasable_at_least:
+                masks[f"releasable_ge_{r}"] = masks["sfw"] & (res.releasable >= r)
+        bounds = volumes_with_bounds(masks, res.grid.step)
+        hist = res.releasable_histogram() if spec.release_map else None
     for name, (v, lo, hi) in bounds.items():
         if name in spec.kinds:
             row[name], row[name + ERR_SUFFIX] = v, _half_width(v, lo, hi)
@@ -964,10 +981,52 @@ def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
         for r in spec.releasable_at_least:
             name = f"releasable_ge_{r}"
             row[name], row[name + ERR_SUFFIX] = bounds[name][0], _half_width(*bounds[name])
-        hist = res.releasable_histogram()
         for k in range(m + 1):
             row[f"hist_{k}"] = int(hist[k])
     return row
+
+
+def _packable(spec: DesignSpec, res: Any) -> bool:
+    """Whether :func:`_packed_metrics` takes ``res``: the packed codes of an adaptive
+    refinement (:class:`cdpr_ws.refine.PackedMasks`), up to 16 sets in and out."""
+    names = getattr(res.masks, "names", ())
+    n_out = len(spec.kinds) + (len(spec.releasable_at_least) if spec.release_map else 0)
+    return getattr(res.masks, "codes", None) is not None and len(names) <= 16 and n_out <= 16
+
+
+def _packed_metrics(spec: DesignSpec, res: Any) -> tuple[dict, np.ndarray | None] | None:
+    """(volumes_with_bounds of the metric masks, the release histogram or None) from
+    the packed codes of an adaptive refinement, or None when not :func:`_packable`.
+    The codes of the metric masks (the kinds, then each ``releasable_ge_<r>``: in the
+    SFW, with at least r rsfw_k holding the point) are a table look-up of the
+    refinement's codes, made on the way by :func:`code_volumes_with_bounds`, and the
+    histogram is counted from the refinement's codes: the same masks and counts as
+    from the masks themselves, without building one."""
+    if not _packable(spec, res):
+        return None
+    codes, src = res.masks.codes, res.masks.names
+    names = list(spec.kinds)
+    if spec.release_map:
+        names += [f"releasable_ge_{r}" for r in spec.releasable_at_least]
+    values = np.arange(1 << len(src))
+    bit = {k: (values >> q) & 1 for q, k in enumerate(src)}
+    table = np.zeros(len(values), dtype=np.uint16)
+    for q, k in enumerate(spec.kinds):
+        table |= (bit[k] << q).astype(np.uint16)
+    per_code = np.zeros(len(values), dtype=np.int64)
+    if spec.release_map:
+        m = spec.base.m
+        count = sum(bit[f"rsfw_{k}"] for k in range(1, m + 1))
+        for j, r in enumerate(spec.releasable_at_least):
+            table |= ((bit["sfw"] & (count >= r)) << (len(spec.kinds) + j)).astype(np.uint16)
+    bounds = code_volumes_with_bounds(
+        codes, names, res.grid.step, table=table, source_hist=per_code
+    )
+    hist = None
+    if spec.release_map:
+        in_sfw = bit["sfw"] == 1
+        hist = np.array([per_code[in_sfw & (count == k)].sum() for k in range(m + 1)])
+    return bounds, hist
 
 
 def _half_width(value: float, lo: float, hi: float) -> float:
@@ -1060,10 +1119,64 @@ def evaluate_design(
     return row
 
 
+MALLOC_THRESHOLDS = (1 << 25, 1 << 26)
+"""(mmap, trim) thresholds [bytes] of the C allocator (glibc) of a process that
+evaluates designs. A design's numpy temporaries are a few hundred kB to a few MB each;
+in a sweep's worker processes glibc's own thresholds left them to fresh mmaps, their
+pages faulted in anew every time: a 0.1 m design took 0.104-0.107 s of CPU in a local
+pool's worker against 0.065-0.071 s with these (measured), and 0.10-0.12 s under a Dask
+nanny, which sets ``MALLOC_TRIM_THRESHOLD_=65536`` (glibc then stops adapting). With
+them, allocations up to 32 MB reuse the heap, and at most 64 MB of freed memory stays
+with the process."""
+
+_MALLOC: dict[str, bool] = {}
+
+
+def _tune_malloc() -> bool:
+    """Set :data:`MALLOC_THRESHOLDS` once per process, on Linux with glibc (its
+    ``mallopt``); True when they were set (now or before)."""
+    if "done" not in _MALLOC:
+        ok = False
+        if sys.platform.startswith("linux"):
+            try:
+                mallopt = ctypes.CDLL("libc.so.6").mallopt
+                m_mmap_threshold, m_trim_threshold = -3, -1  # glibc's malloc.h
+                ok = mallopt(m_mmap_threshold, MALLOC_THRESHOLDS[0]) == 1
+                ok = mallopt(m_trim_threshold, MALLOC_THRESHOLDS[1]) == 1 and ok
+            except (OSError, AttributeError):  # not glibc
+                ok = False
+        _MALLOC["done"] = ok
+    return _MALLOC["done"]
+
+
 def evaluate_task(task: tuple[DesignSpec, dict[str, float], int]) -> dict[str, Any]:
-    """:func:`evaluate_design` of ``(spec, values, index)``: the unit an executor ships."""
+    """:func:`evaluate_design` of ``(spec, values, index)``: the unit an executor ships
+    (after :func:`_tune_malloc`)."""
+    _tune_malloc()
     spec, values, index = task
     return evaluate_design(spec, values, index=index)
+
+
+def evaluate_batch(tasks: list[tuple[DesignSpec, dict[str, float], int]]) -> list[dict]:
+    """:func:`evaluate_task` of each task, in order: several designs shipped as one task
+    (their spec pickled once), so that a cluster's scheduler handles one task, not one
+    per design (:data:`DASK_BATCH`)."""
+    return [evaluate_task(t) for t in tasks]
+
+
+DASK_BATCH = 16
+"""Most designs in one task on a Dask cluster (about 1 s of work at 0.1 m): a sweep
+ships ceil(n / batch) tasks, with batch = n / (8 workers) up to this, so every worker
+still has 8 tasks to balance the load. A task costs the scheduler and the client about
+a millisecond of CPU each, in the client's process for a LocalCluster, on cores the
+designs need. Local processes take one design per task (their cost is a pipe write)."""
+
+
+def _batch_size(executor: Executor, n: int) -> int:
+    """Designs per task on ``executor`` for n designs (:data:`DASK_BATCH`)."""
+    if executor.kind != "dask":
+        return 1
+    return max(1, min(DASK_BATCH, n // (8 * max(1, executor.workers))))
 
 
 # ---------------------------------------------------------------------- sweeps
@@ -1166,6 +1279,7 @@ class _Table:
         self.columns = spec.columns()
         self.rows: dict[str, dict[str, Any]] = {}
         self.last = 0.0
+        self.period = FLUSH_PERIOD  # grows with the cost of a rewrite (FLUSH_SHARE)
         self.dirty = False
         summary = out / SUMMARY_NAME
         results = out / RESULTS_NAME
@@ -1195,13 +1309,14 @@ class _Table:
             cdpr_io.write_text(folder / f"{row['id']}.toml", self.spec.robot(values).to_toml())
         self.rows[row["id"]] = row
         self.dirty = True
-        if time.monotonic() - self.last >= FLUSH_PERIOD:
+        if time.monotonic() - self.last >= self.period:
             self.flush()
 
     def sorted_rows(self) -> list[dict[str, Any]]:
         return sorted(self.rows.values(), key=lambda r: (r["index"], r["id"]))
 
     def flush(self) -> None:
+        t0 = time.monotonic()
         rows = self.sorted_rows()
         ok = [r for r in rows if r.get("status") == "ok"]
         best = {}
@@ -1239,6 +1354,7 @@ class _Table:
             with group.open(self.out / SUMMARY_NAME, "w") as f:
                 f.write(cdpr_io.dumps_json(summary, indent=1))
         self.last = time.monotonic()
+        self.period = max(FLUSH_PERIOD, (self.last - t0) / FLUSH_SHARE)
         self.dirty = False
 
 
@@ -1258,8 +1374,9 @@ def run_sweep(
     Rows already in ``out/results.csv`` (same design id) are skipped, so re-running
     the same sweep resumes it. Rows are kept in memory and ``results.csv`` and
     ``summary.json`` are rewritten atomically (:mod:`cdpr_ws.io`) at most every
-    ``FLUSH_PERIOD`` seconds and when the sweep ends, fails or is interrupted: Ctrl-C
-    loses only the designs in flight.
+    ``FLUSH_PERIOD`` seconds (less often for a large table: :data:`FLUSH_SHARE`) and
+    when the sweep ends, fails or is interrupted: Ctrl-C loses only the designs in
+    flight.
 
     Args:
         executor: where designs run (default: :class:`~cdpr_ws.executor.LocalExecutor`
@@ -1294,14 +1411,19 @@ def run_sweep(
     try:
         if progress is not None:
             progress(0, len(todo))
-        for position, result in ex.map_unordered(evaluate_task, todo):
-            if not isinstance(result, dict):  # lost beyond retries (KilledWorker)
-                lost[position] = f"{type(result).__name__}: {result}"
+        size = _batch_size(ex, len(todo))
+        batches = [todo[s : s + size] for s in range(0, len(todo), size)]
+        for position, result in ex.map_unordered(evaluate_batch, batches):
+            first = position * size
+            if not isinstance(result, list):  # lost beyond retries (KilledWorker)
+                for k in range(len(batches[position])):
+                    lost[first + k] = f"{type(result).__name__}: {result}"
                 continue
-            table.add(result, todo[position][1])
-            done += 1
-            if progress is not None:
-                progress(done, len(todo))
+            for k, row in enumerate(result):
+                table.add(row, todo[first + k][1])
+                done += 1
+                if progress is not None:
+                    progress(done, len(todo))
         for position, (_, values, i) in enumerate(todo):
             if design_id(values) in table.rows:
                 continue
@@ -1444,7 +1566,9 @@ def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> d
 def _refined(spec: DesignSpec, robot: Robot, codegen: bool) -> Any:
     """The spec's grid classified by adaptive refinement, as a WorkspaceResult with the
     release count per point (the number of rsfw_k masks that hold it: exactly the
-    uniform grid's count at each point the refinement got right)."""
+    uniform grid's count at each point the refinement got right), except when
+    :func:`_packable`: then :func:`_metrics` counts it from the packed codes, and the
+    result has no release map."""
     ad = spec.adaptive
     ref = refine_workspace(
         robot,
@@ -1460,6 +1584,8 @@ def _refined(spec: DesignSpec, robot: Robot, codegen: bool) -> Any:
     )
     res = ref.result
     if not spec.release_map:
+        return res
+    if _packable(spec, res):  # _metrics counts from the codes: no release map needed
         return res
     count = np.zeros(spec.grid.shape, dtype=np.uint8)
     for k in range(1, robot.m + 1):
