@@ -369,6 +369,22 @@ def test_a_sensor_offset_during_a_stop_is_not_paid_out(craft):
     assert "cable 5" in s.reason and "not paid out on its word" in s.reason
 
 
+def test_the_witness_waits_for_settled_tensions_not_the_rearm_timeout(craft):
+    """The witness's rest is the tensions settled for settle_time, not _settled()'s
+    re-arming timeout (true rearm_timeout into any stop): the +50 N contradicted reading
+    rising at 30 N/s (the residual's low-passes never settle) is not a sensor fault for
+    0.3 s, with the re-arming timeout at 10 ms. Its negative control, the steady offset, brakes
+    (test_a_sensor_offset_during_a_stop_is_not_paid_out)."""
+    rig = _stop_run(craft, rearm_timeout=0.01)
+    bad = rig.tau.copy()
+    bad[4] += 50.0
+    for i in range(300):
+        rising = bad.copy()
+        rising[4] += 30.0 * i * DT
+        s = rig.step(tau=rising)
+        assert s.state != "braked" and "on its word" not in s.reason, (i, s.reason)
+
+
 def test_the_witness_does_not_brake_a_moving_platform(craft):
     """The same contradicted +50 N reading while the drums turn at 0.1 m/s of cable (a
     platform that a push or a swing moves: the witness's equilibrium, which takes the

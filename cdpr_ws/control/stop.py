@@ -79,6 +79,8 @@ class ControlledStop:
         self.brake_t = float(t) + decel
         self.pay[:] = 0.0
         self.contradicted[:] = 0.0
+        self.settled = False  # (a previous stop's verdict of rest does not carry over)
+        self.at_rest = False
         self.y_flagged = self.flagged_offsets(fault, tau_measured)
         self.y = c.t_max - YIELD_HEADROOM
         self.last_ff = np.full(self.m, np.nan) if c._last is None else c._last.tau_ff
@@ -199,14 +201,15 @@ class ControlledStop:
         if last is not None and last.mode == "stop":  # the residual to this stop's tau_ff
             c._residual = c._residual + c._iso_gain * (tm - last.tau_ff - c._residual)
         settled = c._settled()  # the low-passes follow from the stop on
-        self.settled = settled
+        # the witness's rest: settled for settle_time itself (not _settled()'s re-arming
+        # timeout, which is true 2 s into a stop whatever the tensions do)
+        self.settled = settled and c._settle_n * cfg.dt >= cfg.settle_time - 1e-12
         if fsm.state.name == "stop_hold" and t >= self.brake_t + cfg.stop_hold:
             fsm.fire("hold_elapsed", t)
         if fsm.state.name != "stop_verify":
             return False
         quiet = float(np.max(self.pay * self.rd)) <= 1e-3 and bool(np.all(tm <= self.y))
-        # settled for settle_time itself (not _settled()'s re-arming timeout)
-        if quiet and settled and c._settle_n * cfg.dt >= cfg.settle_time - 1e-12:
+        if quiet and self.settled:
             c._reason += f"; at rest, settled and braked at t = {t:.3f} s"
             fsm.fire("quiet", t)
             return True
