@@ -914,10 +914,20 @@ RELIEF_FRACTION = 0.05
 """A crushed hand is relieved once its force has stayed below this fraction of f_adm
 (1 N for CRAFT) for :data:`RELIEF_TIME`."""
 RELIEF_TIME = 0.2
-"""[s] (see :data:`RELIEF_FRACTION`)."""
+"""[s] (see :data:`RELIEF_FRACTION`); the rescue figure's times also need their condition
+to hold this long before the run ends."""
+FREED_FORCE = 1.0
+"""A hand is free when its force is below this [N] (issue 22 §1), or its cable slack."""
 TRAP_TIME = 3.0
 """A crushing run ends at the latest this long after the controller's first reaction
 [s]: a hand still crushed then is trapped (a stop holds the cable where it is)."""
+
+
+def relief_level(f_adm: float) -> float:
+    """The hand force [N] under which a crushing run may end (:class:`_ForceDecayed`):
+    RELIEF_FRACTION f_adm, at most :data:`FREED_FORCE`, so a run does not end before its
+    hand counts as free (the rescue figure's definition)."""
+    return min(RELIEF_FRACTION * float(f_adm), FREED_FORCE)
 
 
 class _ForceDecayed:
@@ -962,7 +972,7 @@ def _crushing(bench: Bench, robot: Robot, seed: int, k: int, xf: float, t_c: flo
         withdraw_time=0.2,
     )
     dt = ctrl.config.dt
-    until = _ForceDecayed(RELIEF_FRACTION * bench.f_adm, RELIEF_TIME, TRAP_TIME, dt)
+    until = _ForceDecayed(relief_level(bench.f_adm), RELIEF_TIME, TRAP_TIME, dt)
     res = simulate(
         robot,
         ctrl,
@@ -1065,8 +1075,6 @@ def _retreat_metrics(
 
 
 # ------------------------------------------------------------------------- rescue
-FREED_FORCE = 1.0
-"""A hand is free when its force is below this [N] (issue 22 §1), or its cable slack."""
 RESCUE_FORCE_WINDOW = 0.5
 """``force_below_f_adm_0_5s``: the hand force below f_adm within this long of the flag
 [s] (the ISO/TS 15066 transient)."""
@@ -1083,16 +1091,20 @@ RESCUE_KEYS = (
 """The rescue figure's counts (issue 22 §1), in order: :func:`rescue_counts`."""
 
 
-def _stays_from(ok: np.ndarray, t: np.ndarray, t0: float) -> float:
+def _stays_from(ok: np.ndarray, t: np.ndarray, t0: float, hold: float = 0.0) -> float:
     """The first time [s] after t0 from which ``ok`` holds at every later row of the run,
-    minus t0 (0 if it holds from t0 on; NaN if not at the last row). Rows before t0 are
-    not looked at."""
+    minus t0 (0 if it holds from t0 on; NaN if not at the last row, or if it holds for
+    less than ``hold`` [s] before the run ends: a run cut just after the hand came free
+    does not show that it stays free). Rows before t0 are not looked at."""
     sel = t >= t0 - 1e-9
     ok, t = np.asarray(ok, dtype=bool)[sel], t[sel]
     if ok.size == 0 or not ok[-1]:
         return math.nan
     bad = np.flatnonzero(~ok)
-    return float((t[bad[-1] + 1] if bad.size else t[0]) - t0)
+    start = t[bad[-1] + 1] if bad.size else t[0]
+    if t[-1] - start < hold - 1e-9:
+        return math.nan
+    return float(start - t0)
 
 
 def _rescue_metrics(bench: Bench, out: RunOutcome, res: SimResult, ctrl: Controller) -> None:
@@ -1103,9 +1115,10 @@ def _rescue_metrics(bench: Bench, out: RunOutcome, res: SimResult, ctrl: Control
     k = out.cable - 1
     f = res.hand_force[:, k]
     if out.detected:
-        out.time_to_below_f_adm = _stays_from(f <= bench.f_adm, res.t, out.t_detect)
+        at = out.t_detect
+        out.time_to_below_f_adm = _stays_from(f <= bench.f_adm, res.t, at, RELIEF_TIME)
         free = (f < FREED_FORCE) | (res.tau[:, k] <= ctrl.config.slack_tension)
-        out.time_to_free = _stays_from(free, res.t, out.t_detect)
+        out.time_to_free = _stays_from(free, res.t, at, RELIEF_TIME)
     t0 = out.t_detect if out.detected else res.contacts[0].t0
     every = np.flatnonzero(res.t >= t0 - 1e-9)[::10]
     if every.size:
@@ -2074,7 +2087,7 @@ def pinch_run(
             duration = plan["t_contact"] + min(rise, 3.0) + TRAP_TIME + 1.0
             if plan_k is not None:
                 duration += plan_k.duration
-        until = _ForceDecayed(RELIEF_FRACTION * f_adm, RELIEF_TIME, TRAP_TIME, dt)
+        until = _ForceDecayed(relief_level(f_adm), RELIEF_TIME, TRAP_TIME, dt)
         res = simulate(robot, ctrl, duration, plant=bench.plant(ctrl.winch), contacts=[contact],
                        seed=seed, until=until)  # fmt: skip
         o = _outcome(bench, "crushing", seed, ctrl, res, contact, math.nan)

@@ -92,6 +92,20 @@ def test_stays_from_is_the_start_of_the_last_stretch_that_lasts_to_the_end():
     assert _stays_from(ok, t, 0.7) == pytest.approx(0.0)  # true from t0 on
     assert math.isnan(_stays_from(~ok, t, 0.0))  # false at the end: never
     assert math.isnan(_stays_from(ok, t, 5.0))  # nothing after t0
+    # held for less than `hold` before the run ends: not shown to stay so
+    assert math.isnan(_stays_from(ok, t, 0.0, hold=t[-1] - 0.6 + 0.05))
+    assert _stays_from(ok, t, 0.0, hold=t[-1] - 0.6 - 0.05) == pytest.approx(0.6)
+
+
+def test_a_crushing_run_does_not_end_before_its_hand_counts_as_free():
+    """The level under which a crushing run may end is at most the freed force, for any
+    f_adm: with f_adm = 40 N, 5 % would be 2 N, and a hand at 1.5 N would end the run
+    without ever counting as free."""
+    from cdpr_ws.experiments import RELIEF_FRACTION, relief_level
+
+    assert relief_level(40.0) == FREED_FORCE
+    assert relief_level(10.0) == pytest.approx(RELIEF_FRACTION * 10.0)
+    assert relief_level(10.0) < FREED_FORCE
 
 
 def test_reaction_over_t_max_needs_both_over_t_max_and_over_the_run_without_reaction():
