@@ -21,7 +21,7 @@ report (``report.md``, ``summary.json``) is written at the end, or alone with
 ``rescue-campaign`` markers). Structure and helpers: studies/stop_campaign.py. The one
 command::
 
-    python3 studies/rescue_campaign.py --pinches 1000 --jobs 2 --docs
+    python3 studies/rescue_campaign.py --pinches 1024 --jobs 2 --docs
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import stop_campaign as sc  # the campaign helpers: resume, markers, report
+
+from cdpr_ws.io import atomic_open
 
 REACTIONS = ("stop", "release", "retreat")
 DOCS = ("docs/release.md", "rescue-campaign")
@@ -277,8 +279,10 @@ def report(args: argparse.Namespace, out: Path, wall: float | None) -> dict:
         "confusion": confusion(counted),
     }
     text = markdown(summary)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (out / "report.md").write_text(text)
+    with atomic_open(out / "summary.json") as fh:  # never half-written
+        fh.write(json.dumps(summary, indent=1) + "\n")
+    with atomic_open(out / "report.md") as fh:
+        fh.write(text)
     print(text)
     if args.docs:
         sc._write_block(Path(DOCS[0]), DOCS[1], text)
@@ -288,7 +292,12 @@ def report(args: argparse.Namespace, out: Path, wall: float | None) -> dict:
 def main(argv: list[str] | None = None) -> int:
     """Run the campaign (resuming one in --out) and write its report."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pinches", type=int, default=1008, help="pinches (1008: 63 x 16)")
+    parser.add_argument(
+        "--pinches",
+        type=int,
+        default=1024,
+        help="pinches (1024: 32 x 32, every cable, region and kind alike)",
+    )
     parser.add_argument("--plant", default="realistic", choices=("realistic", "none"))
     parser.add_argument("--reactions", default=",".join(REACTIONS), help="stop,release,retreat")
     parser.add_argument("--seed", type=int, default=0)

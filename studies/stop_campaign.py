@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from cdpr_ws.io import atomic_open
+
 DETECTORS = ("paper", "fast", "residual", "matched", "tolerant", "localised")
 PLANTS = ("realistic", "none")
 GOLDEN = 0.6180339887498949
@@ -459,12 +461,14 @@ def report(args: argparse.Namespace, out: Path, wall: float) -> dict:
         )
         summary["replay_agrees"][plant] = {"n": len(same), "same_flag_time": agree}
     blocks = markdown(summary)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    with atomic_open(out / "summary.json") as fh:  # never half-written
+        fh.write(json.dumps(summary, indent=1) + "\n")
     text = blocks["simulation"] + "\n" + blocks["detection"]
     text += "\nreplay of the default detector against the loop: " + json.dumps(
         summary["replay_agrees"]
     )
-    (out / "report.md").write_text(text + "\n")
+    with atomic_open(out / "report.md") as fh:
+        fh.write(text + "\n")
     print(text)
     if args.docs:
         for key, (doc, marker) in DOCS.items():
