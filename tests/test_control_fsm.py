@@ -355,56 +355,14 @@ def test_a_sensor_offset_during_a_stop_is_not_paid_out(craft):
     q_d0 = rig.status.q_d.copy()
     bad = rig.tau.copy()
     bad[4] += 50.0
-    cfg = rig.ctrl.config
-    n = cfg.yield_confirm_samples
-    # the witness's verdict waits for rest: the residual low-passes settled after the
-    # +50 N step (their slower one takes a few tenths of a second), then n samples
-    steps = round(1.0 / DT) + n
-    for _ in range(steps):
+    n = rig.ctrl.config.yield_confirm_samples
+    for _ in range(n + 2):
         s = rig.step(tau=bad)
         if s.state == "braked":
             break
         np.testing.assert_allclose(s.q_d, q_d0, atol=1e-12)  # nothing paid out
     assert s.state == "braked" and s.brake
     assert "cable 5" in s.reason and "not paid out on its word" in s.reason
-
-
-def test_the_witness_waits_for_settled_tensions_not_the_rearm_timeout(craft):
-    """The witness's rest is the tensions settled for settle_time, not _settled()'s
-    re-arming timeout (true rearm_timeout into any stop): the +50 N contradicted reading
-    rising at 30 N/s (the residual's low-passes never settle) is not a sensor fault for
-    0.3 s, with the re-arming timeout at 10 ms. Its negative control, the steady offset, brakes
-    (test_a_sensor_offset_during_a_stop_is_not_paid_out)."""
-    rig = _stop_run(craft, rearm_timeout=0.01)
-    bad = rig.tau.copy()
-    bad[4] += 50.0
-    for i in range(300):
-        rising = bad.copy()
-        rising[4] += 30.0 * i * DT
-        s = rig.step(tau=rising)
-        assert s.state != "braked" and "on its word" not in s.reason, (i, s.reason)
-
-
-def test_the_witness_does_not_brake_a_moving_platform(craft):
-    """The same contradicted +50 N reading while the drums turn at 0.1 m/s of cable (a
-    platform that a push or a swing moves: the witness's equilibrium, which takes the
-    desired acceleration for the platform's, does not hold): not paid out, and no sensor
-    fault, for ten times the samples that brake it at rest. Before, seed 0 of the stop
-    campaign was braked mid-swing on such a verdict and took cable 3 to 129 N."""
-    rig = _stop_run(craft)
-    q_d0 = rig.status.q_d.copy()
-    bad = rig.tau.copy()
-    bad[4] += 50.0
-    cfg = rig.ctrl.config
-    rd = np.asarray(rig.ctrl.winch.drum_radius, dtype=float)
-    moving = np.full(8, 0.1) / rd
-    steps = 10 * (round(cfg.settle_time / DT) + cfg.yield_confirm_samples)
-    for i in range(steps):
-        tm = bad + (0.1 if i % 2 else -0.1)
-        _, s = rig.ctrl.step(rig.t, rig.q, moving, tm)
-        rig.t = round(rig.t + DT, 9)
-        assert not s.brake and s.state != "braked", s.reason
-        np.testing.assert_allclose(s.q_d, q_d0, atol=1e-12)  # not paid out either
 
 
 def test_a_hand_on_a_cable_during_a_stop_is_paid_out(craft):

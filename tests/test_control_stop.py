@@ -310,3 +310,33 @@ def test_a_distribution_near_t_max_does_not_yield(craft):
     assert status.brake and "settled and braked" in status.reason
     earliest = 0.01 + cfg.stop_decel + cfg.stop_hold
     assert t <= earliest + cfg.settle_time + 0.01
+
+
+def test_a_sensor_offset_in_closed_loop_is_not_paid_out(craft):
+    """Closed loop, realistic plant: cable 4's tension sensor reads +50 N from t = 3 s
+    on the paper circle (inside the plausible range; the detector takes it for a
+    collision). The stop must not pay that cable out on its word: the witness refuses
+    the yield and the sensor fault brakes. A version of the witness that only counted
+    its verdict at rest (tried in review of issue 21 §3) paid cable 4 out by the whole
+    1 m stop_yield_length here, the platform 213 mm off its path."""
+    from dataclasses import replace
+
+    from cdpr_ws.experiments import Bench, BenchConfig
+    from cdpr_ws.experiments import _StopProbe as StopProbe
+    from cdpr_ws.sim import PlantConfig, SensorFault, mismatch_preset, simulate
+
+    plant = replace(PlantConfig(), **mismatch_preset("realistic"))
+    bench = Bench(craft, BenchConfig(plant=plant))
+    ctrl = bench.controller(bench.circle, "stop", ("offset", 4))
+    duration = 4.0
+    probe = StopProbe(ctrl, round(duration / ctrl.config.dt) + 2, 0.0, duration)
+    fault = SensorFault("offset", cable=4, t_start=3.0, value=50.0)
+    res = simulate(craft, ctrl, duration, plant=bench.plant(ctrl.winch), faults=[fault],
+                   seed=4, until=probe)  # fmt: skip
+    assert res.stop_time is not None and res.stop_time >= 3.0  # it did react
+    paid = probe.pay[: res.t.size] * np.asarray(ctrl.winch.drum_radius)
+    assert paid.max() <= 1e-3  # [m]: not paid out
+    after = res.t >= 3.0
+    off = np.linalg.norm(res.pose[after, :3] - res.x_d[after, :3], axis=1)
+    assert off.max() <= 0.05  # [m]: the platform stays near its path
+    assert "not paid out on its word" in ctrl._reason

@@ -51,11 +51,6 @@ YIELD_TIME = 0.015
 """Time constant of a controlled stop's yielding [s]: the tension over the yield tension
 is paid out as length over this time (ControllerConfig.stop_yield_margin); 10 ms
 oscillated with the realistic plant's 2 ms sensor delay and stiffer cables."""
-WITNESS_REST_SPEED = 5e-3
-"""[m/s]: a stop's equilibrium witness (``yield_confirm_samples``) counts a contradicted
-reading only while every drum turns slower than this (cable speed): its residual wrench
-takes the desired acceleration for the platform's, which holds only at rest. While the
-platform moves, a contradicted reading is not paid out, and not a fault."""
 YIELD_HYSTERESIS = 2.0
 """A yielded cable is wound back once measured this much below its yield tension [N]."""
 WIND_BACK_TIME = 1.0
@@ -182,10 +177,9 @@ class ControllerConfig:
             keeps pushing then meets a held cable, as with the brakes).
         yield_confirm_samples: a stop pays a cable out only while the platform's
             equilibrium confirms its reading (``monitor.SENSOR_SHARE``,
-            ``monitor.YIELD_FLOOR``); a reading it contradicts this many samples in a row,
-            counted only with the platform at rest (``WITNESS_REST_SPEED``), is a sensor
-            fault [samples] (5 ms: longer than the realistic plant's 2 ms sensor delay; 0:
-            pay out on any reading, the behaviour before).
+            ``monitor.YIELD_FLOOR``); a reading it contradicts this many samples in a row
+            is a sensor fault [samples] (5 ms: longer than the realistic plant's 2 ms sensor
+            delay; 0: pay out on any reading, the behaviour before).
         stop_hold: the drives hold the stopped platform at least this long after it has
             come to rest [s] before the brakes may go on ...
         stop_brake_timeout: ... and then once every cable is wound back (no cable paid

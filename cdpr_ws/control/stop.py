@@ -18,7 +18,6 @@ import numpy as np
 from .config import (
     WIND_BACK_SPEED,
     WIND_BACK_TIME,
-    WITNESS_REST_SPEED,
     YIELD_HEADROOM,
     YIELD_HYSTERESIS,
     YIELD_TIME,
@@ -60,8 +59,6 @@ class ControlledStop:
         self.brake_t = math.inf
         self.stop_t = math.nan
         self.contradicted = np.zeros(self.m)
-        self.at_rest = True
-        self.settled = False
 
     # ------------------------------------------------------------------ enter
     def enter(self, fault: str, t: float, tau_measured: Any) -> None:
@@ -79,8 +76,6 @@ class ControlledStop:
         self.brake_t = float(t) + decel
         self.pay[:] = 0.0
         self.contradicted[:] = 0.0
-        self.settled = False  # (a previous stop's verdict of rest does not carry over)
-        self.at_rest = False
         self.y_flagged = self.flagged_offsets(fault, tau_measured)
         self.y = c.t_max - YIELD_HEADROOM
         self.last_ff = np.full(self.m, np.nan) if c._last is None else c._last.tau_ff
@@ -154,9 +149,6 @@ class ControlledStop:
             # this sample's offsets, before a cable is paid out on its word (the
             # monitor's, computed after the law, are the previous sample's)
             c._delta = c._monitor.offsets(x, xdd, tm_used)
-        # the equilibrium witness holds only for a platform at rest (its residual takes
-        # the desired acceleration for the platform's): its verdict waits for rest
-        self.at_rest = self.settled and float(np.max(np.abs(q_dot) * self.rd)) <= WITNESS_REST_SPEED
         rate = self.advance_pay(tm_used, q, res.tau)
         # the law tracks q_d - pay: e = q_d - (q + pay), e' = q_d' - (q' + pay'); the
         # integrators are frozen on a cable above its yield tension or slack
@@ -201,15 +193,13 @@ class ControlledStop:
         if last is not None and last.mode == "stop":  # the residual to this stop's tau_ff
             c._residual = c._residual + c._iso_gain * (tm - last.tau_ff - c._residual)
         settled = c._settled()  # the low-passes follow from the stop on
-        # the witness's rest: settled for settle_time itself (not _settled()'s re-arming
-        # timeout, which is true 2 s into a stop whatever the tensions do)
-        self.settled = settled and c._settle_n * cfg.dt >= cfg.settle_time - 1e-12
         if fsm.state.name == "stop_hold" and t >= self.brake_t + cfg.stop_hold:
             fsm.fire("hold_elapsed", t)
         if fsm.state.name != "stop_verify":
             return False
         quiet = float(np.max(self.pay * self.rd)) <= 1e-3 and bool(np.all(tm <= self.y))
-        if quiet and self.settled:
+        # settled for settle_time itself (not _settled()'s re-arming timeout)
+        if quiet and settled and c._settle_n * cfg.dt >= cfg.settle_time - 1e-12:
             c._reason += f"; at rest, settled and braked at t = {t:.3f} s"
             fsm.fire("quiet", t)
             return True
@@ -250,10 +240,7 @@ class ControlledStop:
         delta = c._delta
         excess = tm - tau_ff  # (both finite: checked inputs, a found solution)
         wrong = (over > 0.0) & (delta > np.maximum(SENSOR_SHARE * excess, YIELD_FLOOR))
-        # counted only at rest: a moving platform's unmodelled acceleration (a hand's
-        # push, a swing) reads as a sensor offset there; its reading is still not paid
-        # out on its word, but a stop does not brake a moving platform on it
-        self.contradicted = np.where(wrong & self.at_rest, self.contradicted + 1.0, 0.0)
+        self.contradicted = np.where(wrong, self.contradicted + 1.0, 0.0)
         if self.contradicted.max() >= n:
             i = int(np.argmax(self.contradicted))
             raise Stop(
