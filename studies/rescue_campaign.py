@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
-import os
 import sys
 import time
 from dataclasses import replace
@@ -101,8 +99,6 @@ def _work(task: tuple) -> tuple[tuple, dict]:
 
 def run(args: argparse.Namespace, out: Path) -> None:
     """Run the pinches not yet in runs.jsonl, appending each as it finishes."""
-    from tqdm import tqdm
-
     path = out / "runs.jsonl"
     done = sc._load(path)
     reactions = tuple(args.reactions.split(","))
@@ -111,20 +107,7 @@ def run(args: argparse.Namespace, out: Path) -> None:
     print(f"{len(tasks)} pinches, {len(tasks) - len(todo)} done already, {len(todo)} to run")
     if not todo:
         return
-    pool = mp.get_context("fork").Pool(args.jobs, initializer=os.nice, initargs=(0,))
-    try:
-        with path.open("a") as fh, tqdm(total=len(todo), unit="pinch", smoothing=0.05) as bar:
-            for key, result in pool.imap_unordered(_work, todo):
-                fh.write(json.dumps({"task": list(key), "result": result}) + "\n")
-                fh.flush()
-                bar.update(1)
-        pool.close()
-    except KeyboardInterrupt:
-        pool.terminate()
-        print("\ninterrupted: the finished pinches are kept; the same command resumes", flush=True)
-        raise
-    finally:
-        pool.join()
+    sc.run_pool(path, todo, _work, args.jobs, "pinch")
 
 
 # ----------------------------------------------------------------------------- report

@@ -139,8 +139,6 @@ def _load(path: Path) -> dict[tuple, dict]:
 
 def run(args: argparse.Namespace, out: Path) -> None:
     """Run the tasks not yet in runs.jsonl, appending each as it finishes."""
-    from tqdm import tqdm
-
     path = out / "runs.jsonl"
     done = _load(path)
     dets = tuple(args.detectors.split(","))
@@ -158,18 +156,26 @@ def run(args: argparse.Namespace, out: Path) -> None:
     print(f"{len(tasks)} runs, {len(tasks) - len(todo)} done already, {len(todo)} to run")
     if not todo:
         return
-    ctx = mp.get_context("fork")
-    pool = ctx.Pool(args.jobs, initializer=os.nice, initargs=(0,))
+    run_pool(path, todo, _work, args.jobs, "run")
+
+
+def run_pool(path: Path, todo: list, work: Any, jobs: int, unit: str) -> None:
+    """Run ``work`` over ``todo`` on ``jobs`` forked processes, appending each finished
+    ``(key, result)`` to the JSON-lines file ``path`` at once (a tqdm bar counts them
+    in ``unit``s). Ctrl-C stops the pool and re-raises; every finished run is kept."""
+    from tqdm import tqdm
+
+    pool = mp.get_context("fork").Pool(jobs, initializer=os.nice, initargs=(0,))
     try:
-        with path.open("a") as fh, tqdm(total=len(todo), unit="run", smoothing=0.05) as bar:
-            for key, result in pool.imap_unordered(_work, todo):
+        with path.open("a") as fh, tqdm(total=len(todo), unit=unit, smoothing=0.05) as bar:
+            for key, result in pool.imap_unordered(work, todo):
                 fh.write(json.dumps({"task": list(key), "result": result}) + "\n")
                 fh.flush()
                 bar.update(1)
         pool.close()
     except KeyboardInterrupt:
         pool.terminate()
-        print("\ninterrupted: the finished runs are kept; the same command resumes", flush=True)
+        print(f"\ninterrupted: the finished {unit}s are kept; the same command resumes", flush=True)
         raise
     finally:
         pool.join()
