@@ -373,8 +373,18 @@ def test_a_hand_on_a_cable_during_a_stop_is_paid_out(craft):
     rig.until("stop_hold")  # at rest: the yield tension is tau_ff + stop_yield_margin
     q_d0 = rig.status.q_d.copy()
     pushed = hand(craft, rig.pose, rig.tau, 5, rig.tau[4] + 20.0)
-    for _ in range(10):
-        s = rig.step(tau=pushed)
+    # the drums move under the law's torques and the cables' tensions (the winch
+    # equation): the stop's witness is the tension its drum's dynamics show
+    d = craft.drive
+    rd = np.asarray(rig.ctrl.winch.drum_radius, dtype=float)
+    inertia = np.asarray(d.motor_inertia, dtype=float)
+    torque, q_dot = rig.torque, np.zeros(8)
+    for i in range(10):
+        fric = d.coulomb_friction * np.clip(q_dot / 1e-3, -1.0, 1.0) + d.viscous_friction * q_dot
+        q_dot = q_dot + DT * (torque - rd * pushed - fric) / inertia
+        rig.q = rig.q + DT * q_dot
+        torque, s = rig.ctrl.step(rig.t, rig.q, q_dot, pushed + (0.1 if i % 2 else -0.1))
+        rig.t = round(rig.t + DT, 9)
     assert s.mode == "stop" and not s.brake, s.reason
     assert s.q_d[4] < q_d0[4] - 1e-6  # paid out (a smaller angle is a longer cable)
 

@@ -51,6 +51,10 @@ YIELD_TIME = 0.015
 """Time constant of a controlled stop's yielding [s]: the tension over the yield tension
 is paid out as length over this time (ControllerConfig.stop_yield_margin); 10 ms
 oscillated with the realistic plant's 2 ms sensor delay and stiffer cables."""
+DRUM_OBSERVER_TIME = 0.01
+"""[s]: a stop's witness of a tension reading is the tension its drum's dynamics show
+(torque, acceleration, friction), low-passed over this long
+(:meth:`cdpr_ws.control.stop.ControlledStop.observe`)."""
 YIELD_HYSTERESIS = 2.0
 """A yielded cable is wound back once measured this much below its yield tension [N]."""
 WIND_BACK_TIME = 1.0
@@ -175,8 +179,8 @@ class ControllerConfig:
             cable yields only above t_max - ``YIELD_HEADROOM``).
         stop_yield_length: a cable yields by at most this length [m] (a hand that
             keeps pushing then meets a held cable, as with the brakes).
-        yield_confirm_samples: a stop pays a cable out only while the platform's
-            equilibrium confirms its reading (``monitor.SENSOR_SHARE``,
+        yield_confirm_samples: a stop pays a cable out only while its drum's dynamics
+            confirm its reading (``DRUM_OBSERVER_TIME``, ``monitor.SENSOR_SHARE``,
             ``monitor.YIELD_FLOOR``); a reading it contradicts this many samples in a row
             is a sensor fault [samples] (5 ms: longer than the realistic plant's 2 ms sensor
             delay; 0: pay out on any reading, the behaviour before).

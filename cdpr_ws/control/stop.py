@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .config import (
+    DRUM_OBSERVER_TIME,
     WIND_BACK_SPEED,
     WIND_BACK_TIME,
     YIELD_HEADROOM,
@@ -47,6 +48,7 @@ class ControlledStop:
         m = c.m
         self.m = m
         self.rd = np.asarray(c.winch.drum_radius, dtype=float)
+        self.inertia = np.asarray(c.robot.drive.motor_inertia, dtype=float) * np.ones(m)
         self.reset()
 
     def reset(self) -> None:
@@ -59,6 +61,8 @@ class ControlledStop:
         self.brake_t = math.inf
         self.stop_t = math.nan
         self.contradicted = np.zeros(self.m)
+        self.drum = None  # (torque, q_dot) of the previous stop period: the observer's
+        self.t_drum = np.full(self.m, np.nan)  # the drums' tension estimate [N]
 
     # ------------------------------------------------------------------ enter
     def enter(self, fault: str, t: float, tau_measured: Any) -> None:
@@ -76,6 +80,8 @@ class ControlledStop:
         self.brake_t = float(t) + decel
         self.pay[:] = 0.0
         self.contradicted[:] = 0.0
+        self.drum = None
+        self.t_drum = np.full(self.m, np.nan)
         self.y_flagged = self.flagged_offsets(fault, tau_measured)
         self.y = c.t_max - YIELD_HEADROOM
         self.last_ff = np.full(self.m, np.nan) if c._last is None else c._last.tau_ff
@@ -145,10 +151,7 @@ class ControlledStop:
             raise Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
         self.last_ff = res.tau
         self.y = self.yield_tensions(res.tau, t >= self.brake_t)
-        if bool((tm_used > self.y).any()) and cfg.yield_confirm_samples:
-            # this sample's offsets, before a cable is paid out on its word (the
-            # monitor's, computed after the law, are the previous sample's)
-            c._delta = c._monitor.offsets(x, xdd, tm_used)
+        self.observe(q_dot)
         rate = self.advance_pay(tm_used, q, res.tau)
         # the law tracks q_d - pay: e = q_d - (q + pay), e' = q_d' - (q' + pay'); the
         # integrators are frozen on a cable above its yield tension or slack
@@ -167,6 +170,7 @@ class ControlledStop:
         if not math.isfinite(torque.sum()):
             raise Stop("internal", f"non-finite torque at t = {t:.3f} s")
         c._monitor_period(t, x, xdd, q, q_dot, tm, q_d, res.tau, torque)
+        self.drum = (torque, np.array(q_dot, dtype=float))
         status = c._status(t, x, res.tau, c.t_max, q_d - self.pay, e, brake=False)
         c._last = status
         return torque, status
@@ -205,6 +209,25 @@ class ControlledStop:
             return True
         return False
 
+    def observe(self, q_dot: np.ndarray) -> None:
+        """Advance the drums' tension estimate ``t_drum`` [N] by this period: from the
+        winch equation I_m q'' + f(q') + r_d T = Gamma, T = (Gamma - I_m q'' - f(q')) /
+        r_d with the previous period's torque, the drum acceleration from the two last
+        rates and the law's friction model, low-passed over ``DRUM_OBSERVER_TIME``. It
+        reads no tension sensor and needs no platform acceleration, so it holds while
+        the platform moves (a hand's push, a swing): the witness a stop's yield asks."""
+        if self.drum is None:
+            return
+        c = self.c
+        torque, qd_prev = self.drum
+        qdd = (np.asarray(q_dot, dtype=float) - qd_prev) / c.config.dt
+        raw = (torque - self.inertia * qdd - self.friction(qd_prev)) / self.rd
+        if not np.isfinite(self.t_drum).all():
+            self.t_drum = raw
+            return
+        a = min(1.0, c.config.dt / DRUM_OBSERVER_TIME)
+        self.t_drum = self.t_drum + a * (raw - self.t_drum)
+
     def friction(self, q_dot: np.ndarray) -> np.ndarray:
         """The law's friction compensation at drum rates q_dot [N m] (weight 1)."""
         c = self.c
@@ -228,16 +251,20 @@ class ControlledStop:
         return np.maximum(y, np.minimum(tau_ff + 0.5 * margin, c.t_max))
 
     def confirmed(self, tm: np.ndarray, tau_ff: np.ndarray, over: np.ndarray) -> np.ndarray:
-        """(m,) bool: the platform's equilibrium confirms the excess of a cable over its
-        yield tension (the single-sensor offset that best explains the residual wrench
-        of this sample, :meth:`cdpr_ws.control.monitor._FaultMonitor.offsets`, is below
-        max(SENSOR_SHARE (tau_m - tau_ff), YIELD_FLOOR)). A reading the equilibrium contradicts for
-        ``yield_confirm_samples`` in a row is a sensor fault (raises :class:`Stop`)."""
+        """(m,) bool: the cable's drum confirms the excess of its reading over its yield
+        tension: the reading is at most max(SENSOR_SHARE (tau_m - tau_ff), YIELD_FLOOR)
+        above the tension the drum's dynamics show (:meth:`observe`). A reading its drum
+        contradicts for ``yield_confirm_samples`` in a row is a sensor fault (raises
+        :class:`Stop`); before the observer has its first period (the stop's first
+        sample), no cable is paid out and none is counted. The drum, unlike the
+        platform's equilibrium with the desired acceleration, is a witness in motion
+        too: a hand's push or a thrown platform loads the cable and its drum alike."""
         c = self.c
         n = c.config.yield_confirm_samples
         if not n:
             return np.ones(self.m, dtype=bool)
-        delta = c._delta
+        known = np.isfinite(self.t_drum)
+        delta = np.where(known, tm - self.t_drum, 0.0)  # the reading over its drum's [N]
         excess = tm - tau_ff  # (both finite: checked inputs, a found solution)
         wrong = (over > 0.0) & (delta > np.maximum(SENSOR_SHARE * excess, YIELD_FLOOR))
         self.contradicted = np.where(wrong, self.contradicted + 1.0, 0.0)
@@ -246,10 +273,10 @@ class ControlledStop:
             raise Stop(
                 "sensor",
                 f"tension sensor of cable {i + 1} reads {tm[i]:.4g} N, {excess[i]:.3g} N over "
-                f"the distribution, but the other cables' equilibrium puts it {delta[i]:.3g} "
-                f"N high, for {n} samples: not paid out on its word",
+                f"the distribution, but its drum's dynamics put it {delta[i]:.3g} N high, for "
+                f"{n} samples: not paid out on its word",
             )
-        return ~wrong
+        return ~wrong & known
 
     def advance_pay(self, tm: np.ndarray, q: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
         """Advance the stop's paid-out drum angle by one period; returns its rate
