@@ -993,7 +993,7 @@ def _depth_for_force(bench: Bench, ctrl: Controller, cable: int, x: float, f: fl
     res = ctrl.solver.solve(pose, ctrl.t_min, ctrl.t_max)
     length = float(get_model(robot).cable_lengths(pose)[0, cable - 1])
     plant = bench.plant(ctrl.winch)
-    tau = float(res.tau[cable - 1])
+    tau = max(float(res.tau[cable - 1]), 0.0)  # a slack cable: the solver gives -1e-16
     l_d = float(plant.winch.drum_to_exit[cable - 1])
     es = (plant.winch.es + tau) * length / (length + l_d)
     d = float(deflection_exact(tau / es, f / es, x))

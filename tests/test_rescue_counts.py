@@ -188,3 +188,26 @@ def test_simulate_crushing_json_reports_the_rescue_counts_of_its_runs(capsys):
         # freed: the hand force at the end under 1 N, or the cable slack
         if o["time_to_free"] is not None:
             assert o["final_hand_force"] < FREED_FORCE or o["released_cables"]
+
+
+def test_a_held_pinch_on_a_cable_the_distribution_leaves_slack_has_a_finite_depth(craft):
+    """The pose of the rescue campaign's pinch 51 (seed 5051, a held hand on cable 4):
+    the tension distribution gives cable 4 a round-off -2e-16 N. The depth of the hand's
+    ramp is then the deflection of a slack cable under 2 f_adm, not an InputError that
+    stops the whole campaign."""
+    from cdpr_ws.collision import deflection_exact
+    from cdpr_ws.experiments import Bench, BenchConfig, _depth_for_force
+    from cdpr_ws.trajectory import Hold
+
+    pose = (3.3168554351978727, 1.6308541640368512, 0.4406668417868779, 0.0, 0.0, 0.0)
+    bench = Bench(craft, BenchConfig())
+    ctrl = bench.controller(Hold(pose), "monitor", ("slack",), cache=False)
+    tau = ctrl.solver.solve(np.array(pose), ctrl.t_min, ctrl.t_max).tau
+    assert abs(tau[3]) < 1e-9  # the case: cable 4 at its lower bound 0 N
+    depth = _depth_for_force(bench, ctrl, 4, 0.97, 2.0 * bench.f_adm)
+    length = float(np.linalg.norm(np.array(pose[:3]) + craft.b[3] - craft.a[3]))
+    es = bench.plant(ctrl.winch).winch.es
+    es *= length / (length + float(bench.plant(ctrl.winch).winch.drum_to_exit[3]))
+    expected = float(deflection_exact(0.0, 2.0 * bench.f_adm / es, 0.97)) * length
+    assert depth == pytest.approx(expected, rel=1e-9)
+    assert 0.0 < depth < 0.2
