@@ -171,7 +171,7 @@ class BenchConfig:
     stop_after: float = 0.3
     retreat: bool = False
     release_pose: tuple[float, ...] | None = None
-    isolation: str = "wrench"
+    isolation: str = "wrench_length"
     controller: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:

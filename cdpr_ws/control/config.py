@@ -39,10 +39,12 @@ DEFAULT_DETECTOR = "tolerant"
 (``cdpr_ws.experiments`` re-exports it): the one that met 0 false alarms per hour and 0
 missed contacts on the realistic plant in the stop campaign (docs/detection.md#default;
 ``studies/stop_campaign.py``). ``"paper"`` stays for the paper's figures."""
-ISOLATION_RULES = ("wrench", "residual")
-"""``ControllerConfig.isolation``: how a release picks the collided cable k: ``wrench``
-(the cable through whose anchor the residual wrench passes, docs/control.md#isolation)
-or ``residual`` (the largest low-passed tension residual, the rule before)."""
+ISOLATION_RULES = ("wrench_length", "wrench", "residual")
+"""``ControllerConfig.isolation``: how a release picks the collided cable k:
+``wrench_length`` (default: ``wrench`` plus the cable lengths, a bent cable being longer
+than the pose the other cables give, docs/control.md#isolation-lengths), ``wrench`` (the
+cable through whose anchor the residual wrench passes, docs/control.md#isolation) or
+``residual`` (the largest low-passed tension residual, the rule before)."""
 YIELD_HEADROOM = 8.0
 """A controlled stop's yield tension is at most t_max - this [N]: the yielding acts on
 the measured tension, 2 ms late on the realistic plant, and a fast-rising push overshoots
@@ -212,10 +214,14 @@ class ControllerConfig:
         saturation_samples: a motor torque at its limit for this many samples is an
             actuator fault (0: never).
         isolation: the rule that picks the cable to release (:data:`ISOLATION_RULES`):
-            ``"wrench"`` (default: the cable whose platform anchor the residual wrench
-            W r passes through, up to a payload error, least squares under equal tension
-            noise) or ``"residual"`` (the largest low-passed residual r, the rule
-            before; docs/control.md#isolation).
+            ``"wrench_length"`` (default: ``"wrench"`` and the cable lengths),
+            ``"wrench"`` (the cable whose platform anchor the residual wrench W r passes
+            through, up to a payload error, least squares under equal tension noise) or
+            ``"residual"`` (the largest low-passed residual r, the rule before;
+            docs/control.md#isolation).
+        isolation_length_sigma: the ``wrench_length`` rule's length noise [m]: the
+            misfit of the stretched lengths to one pose counts over its square as the
+            tension misfit does over 1 N^2.
         isolation_time: time constant of the residual low-pass r = LP(tau_m - tau_ff)
             used to pick the cable to release [s].
         slack_tension: a cable measured below this tension is slack; its integral term
@@ -266,7 +272,8 @@ class ControllerConfig:
     disagreement_tension: float = 30.0
     disagreement_samples: int = 100
     saturation_samples: int = 100
-    isolation: str = "wrench"
+    isolation: str = "wrench_length"
+    isolation_length_sigma: float = 0.002
     isolation_time: float = 0.02
     slack_tension: float = 1.0
     settle_tolerance: float = 1.0
@@ -303,6 +310,7 @@ def _check_times(cfg: ControllerConfig) -> None:
         "friction_band",
         "sfw_check_dt",
         "isolation_time",
+        "isolation_length_sigma",
         "stop_acceleration",
         "settle_tolerance",
         "settle_time",

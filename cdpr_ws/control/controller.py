@@ -148,8 +148,8 @@ class Controller:
         self._fused = _FusedLaw(robot, self._law, cfg, self._monitor) if solver is None else None
         self._at = None if self._fused is None else self._fused.at
         self.tension_range = self._monitor.tension_range
-        wrench = cfg.reaction == "release" and cfg.isolation == "wrench"
-        self._isolation = _Isolation(robot, self.winch, cfg) if wrench else None
+        wrench = cfg.reaction == "release" and cfg.isolation != "residual"
+        self._isolation = self._make_isolation() if wrench else None
         self.codegen_used = (
             self._law.codegen_used
             and self._monitor.codegen_used
@@ -204,6 +204,11 @@ class Controller:
         _, q_d, _, _, _ = self._law(x, np.zeros(6), np.zeros(6), res.tau, z, z, z, z, z)
         return q_d
 
+    def _make_isolation(self) -> _Isolation:
+        """The compiled misfits of the configured ``wrench`` or ``wrench_length`` rule."""
+        use = self.config.isolation == "wrench_length"
+        return _Isolation(self.robot, self.winch, self.config, use_lengths=use)
+
     def isolate(self, x_d: Any, tau: Any, q: Any, tau_now: Any = None) -> int:
         """The cable (1..m) that the configured isolation rule names for a contact, as a
         release would (docs/control.md#isolation).
@@ -223,7 +228,7 @@ class Controller:
             tau_ff = self.solver.solve(x_d, self.t_min, self.t_max).tau
             return int(np.argmax(tau - tau_ff)) + 1
         if self._isolation is None:
-            self._isolation = _Isolation(self.robot, self.winch, self.config)
+            self._isolation = self._make_isolation()
         now = tau if tau_now is None else np.asarray(tau_now, dtype=float).reshape(self.m)
         return int(np.argmin(self._isolation(x_d, tau, q, now))) + 1
 

@@ -1,4 +1,5 @@
-"""Which cable a contact is on: the ``wrench`` isolation rule (docs/control.md#isolation)."""
+"""Which cable a contact is on: the ``wrench`` and ``wrench_length`` isolation rules
+(docs/control.md#isolation)."""
 
 from __future__ import annotations
 
@@ -48,11 +49,21 @@ class _Isolation:
     (without the payload term and the magnitude, c^T M^-1 c is the chi_0 of
     :func:`cdpr_ws.localisation.estimate_contact` with sigma = 1 N).
 
+    * ``lengths`` (the ``wrench_length`` rule, docs/control.md#isolation-lengths): a bend
+      lengthens cable k's path, so the stretched lengths dl of the other cables agree
+      with one pose and cable k's is longer than that pose's straight cable. With
+      dx_k the fit above (at x_d, linear), r = dl - J dx_k: the 7 other cables' misfit
+      |r_-k|^2 and, for a shorter cable k (r_k < 0), r_k^2 are added, both over
+      sigma_l^2 (``ControllerConfig.isolation_length_sigma``; a per-cable ES error of
+      30 % is a few millimetres of stretch): chi_k + (|r_-k|^2 + min(r_k, 0)^2) / sigma_l^2.
+
     Inputs: x_d (6) [m, rad], the low-passed measured tensions (m) [N], the drum angles
     q (m) [rad], this period's tensions tau_m (m) [N]. Output: chi (m) [N^2].
     """
 
-    def __init__(self, robot: Robot, winch: WinchModel, cfg: ControllerConfig) -> None:
+    def __init__(
+        self, robot: Robot, winch: WinchModel, cfg: ControllerConfig, use_lengths: bool = False
+    ) -> None:
         m = robot.m
         self.m = m
         model = get_model(robot)
@@ -69,7 +80,8 @@ class _Isolation:
         for k in range(m):
             keep = [i for i in range(m) if i != k]
             jk = jac[keep, :]
-            xk = x + ca.solve(jk.T @ jk, jk.T @ dl[keep])
+            dxk = ca.solve(jk.T @ jk, jk.T @ dl[keep])
+            xk = x + dxk
             w_mat, w_g = wrench(xk)
             e = w_mat @ tau + w_g
             rot = _rotation_of(model, xk)
@@ -84,7 +96,12 @@ class _Isolation:
             moment = ca.dot(c, mc) - ca.dot(c, mv) * delta
             # the force through B_k is the bent cable's pull: |F| = tau_k (4th constraint)
             pull = tau[k] * w_mat[0:3, k] - (e[0:3] - delta * ez)
-            chis.append(moment + (ca.norm_2(pull) - tau[k]) ** 2)
+            chi = moment + (ca.norm_2(pull) - tau[k]) ** 2
+            if use_lengths:
+                r = dl - jac @ dxk  # the stretched lengths' misfit to the pose fit [m]
+                short = ca.fmin(r[k], 0.0)  # a bent cable is never shorter than straight
+                chi += (ca.sumsqr(r[keep]) + short**2) / cfg.isolation_length_sigma**2
+            chis.append(chi)
         fun = ca.Function("cdpr_ctrl_isolation", [x, tau, q, tm], [ca.densify(ca.vertcat(*chis))])
         self.symbolic = fun
         self.codegen_used = False
