@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from cdpr_ws.collision import deflection_exact, elongation_at_deflection
@@ -93,19 +95,20 @@ def isolators(craft):
         rule: Controller(
             craft, Hold(POSES[0]), ControllerConfig(reaction="release", isolation=rule)
         )
-        for rule in ("wrench", "residual")
+        for rule in ("wrench_length", "wrench", "residual")
     }
 
 
+@pytest.mark.parametrize("rule", ["wrench", "wrench_length"])
 @pytest.mark.parametrize("mass_scale", [1.0, 1.2])
-def test_wrench_rule_names_the_pressed_cable_open_loop(craft, isolators, mass_scale):
+def test_wrench_rule_names_the_pressed_cable_open_loop(craft, isolators, mass_scale, rule):
     """Every cable, four poses, two contact fractions and two forces (f_adm, 2 f_adm;
     the bend of the exact model, the tensions the most even equilibrium with it), the
     platform displaced (1-2 cm, 3 degrees) from its desired pose, with and without a
     20 % payload error: the wrench rule names the pressed cable every time. The old rule
     does not (the other cables' share of the load is larger at some poses)."""
     geo = _craft_file()
-    wrench = isolators["wrench"]
+    wrench = isolators[rule]
     old = isolators["residual"]
     f_adm = wrench.f_adm
     es = float(craft.cable.es_calibrated)
@@ -158,3 +161,87 @@ def test_retreat_experiment_deep_outside_rsfw_releases_the_pressed_cable(craft):
     assert new.final_mode == "nominal", new.stop_reason
     assert np.isfinite(new.time_to_release) and new.final_hand_force < 1.0
     assert old.released_cables[0] == 5
+
+
+def _lengths(geo: dict, pose: np.ndarray) -> np.ndarray:
+    """Straight cable lengths |A_i - (p + R b_i)| (numpy, from the robot file)."""
+    return np.linalg.norm(geo["a"] - (pose[:3] + geo["b"] @ _rot(*pose[3:]).T), axis=1)
+
+
+def _length_term(geo: dict, winch, sigma: float, x_d, q, tm) -> np.ndarray:
+    """The wrench_length rule's length part, per candidate k, by numpy: the stretched
+    lengths dl = L0(q) (1 + tm / ES) - l_d - l(x_d), the other cables' linear pose fit
+    (finite-difference Jacobian), their misfit and a cable k shorter than the fit."""
+    stretched = (winch.length_zero - winch.drum_radius * q) * (1.0 + tm / winch.es)
+    dl = stretched - winch.drum_to_exit - _lengths(geo, x_d)
+    h = 1e-6
+    jac = np.stack(
+        [(_lengths(geo, x_d + h * e) - _lengths(geo, x_d - h * e)) / (2 * h) for e in np.eye(6)],
+        axis=1,
+    )
+    out = np.zeros(8)
+    for k in range(8):
+        keep = np.arange(8) != k
+        dx = np.linalg.lstsq(jac[keep], dl[keep], rcond=None)[0]
+        r = dl - jac @ dx
+        out[k] = (np.sum(r[keep] ** 2) + min(r[k], 0.0) ** 2) / sigma**2
+    return out
+
+
+def _misfits(ctrl: Controller, x_d, tau, q) -> np.ndarray:
+    iso = ctrl._isolation if ctrl._isolation is not None else ctrl._make_isolation()
+    ctrl._isolation = iso
+    return iso(x_d, tau, q, tau)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    pose=st.tuples(st.floats(1.0, 2.8), st.floats(1.0, 3.2), st.floats(0.3, 1.5)),
+    stretch=st.lists(st.floats(-0.02, 0.03), min_size=8, max_size=8),
+    tension=st.lists(st.floats(0.0, 80.0), min_size=8, max_size=8),
+)
+def test_the_length_part_of_wrench_length_is_the_numpy_fit(
+    craft, isolators, pose, stretch, tension
+):
+    """chi(wrench_length) - chi(wrench) on the same inputs is the length misfit computed
+    independently (numpy geometry from the robot file, a finite-difference Jacobian,
+    lstsq), for drum angles that put the cables 2 cm short to 3 cm long of straight."""
+    geo = _craft_file()
+    new, old = isolators["wrench_length"], isolators["wrench"]
+    winch = new.winch
+    x_d = np.array([*pose, 0.0, 0.0, 0.0])
+    tm = np.array(tension)
+    path = _lengths(geo, x_d) + np.array(stretch)
+    q = (
+        winch.length_zero - (path + winch.drum_to_exit) / (1.0 + tm / winch.es)
+    ) / winch.drum_radius
+    sigma = new.config.isolation_length_sigma
+    want = _length_term(geo, winch, sigma, x_d, q, tm)
+    got = _misfits(new, x_d, tm, q) - _misfits(old, x_d, tm, q)
+    assert np.allclose(got, want, rtol=1e-5, atol=1e-4), (got, want)
+
+
+def test_a_bent_cable_fits_the_lengths_and_a_shortened_one_does_not(craft, isolators):
+    """A hand bends cable k (exact model, 2 f_adm at mid-cable) on a platform displaced
+    1-2 cm and 3 degrees from x_d: the lengths fit candidate k (length term < 1, that is
+    within sigma_l) and not most of the others (>= 5 of 7 above 4); the same drum angles
+    with cable k's path 5 mm shorter than straight instead (no bend) are penalised on k."""
+    geo = _craft_file()
+    new, old = isolators["wrench_length"], isolators["wrench"]
+    es = float(craft.cable.es_calibrated)
+    for pose in POSES:
+        x_d = np.array(pose)
+        x_a = x_d + DISPLACEMENT
+        for k in range(8):
+            tau, q = _contact(geo, new.winch, x_a, k, 0.5, 2.0 * new.f_adm, es)
+            if tau is None or tau.min() < 1.0:
+                continue
+            term = _misfits(new, x_d, tau, q) - _misfits(old, x_d, tau, q)
+            assert term[k] < 1.0, (pose, k, term)
+            assert np.sum(np.delete(term, k) > 4.0) >= 5, (pose, k, term)
+            w = new.winch
+            path = _lengths(geo, x_a)
+            path[k] -= 0.005
+            q_short = (w.length_zero - (path + w.drum_to_exit) / (1.0 + tau / w.es)) / w.drum_radius
+            short = _misfits(new, x_d, tau, q_short) - _misfits(old, x_d, tau, q_short)
+            assert short[k] > 4.0, (pose, k, short)
