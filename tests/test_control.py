@@ -788,7 +788,9 @@ def test_detector_rearms_once_the_residuals_settle(craft):
     (8 N at 12 Hz, decaying with 0.1 s): the detector is not re-armed while it rings,
     and is re-armed once it has settled, well before the timeout."""
     det = _Rearms(1, 0.01)
-    cfg = ControllerConfig(reaction="release", saturation_samples=0)
+    # +30 N on a straight cable is no bend for the wrench rules: the residual rule
+    # releases the cable the test loads (docs/control.md#isolation)
+    cfg = ControllerConfig(reaction="release", saturation_samples=0, isolation="residual")
     ctrl = Controller(craft, Hold(RELEASE_POSE), cfg, detector=det)
     q = ctrl.initial_angles()
     tau = solve_tensions(craft, RELEASE_POSE).tau[0]
