@@ -18,6 +18,9 @@ Two parts, run on ``--jobs`` processes:
 Each finished run is appended to ``runs.jsonl`` in --out at once: an interrupted
 campaign (Ctrl-C) keeps every finished run and the same command resumes it. The report
 (``report.md``, ``summary.json``) is written at the end, or alone with ``--report``;
+its wall time is the sum over the sessions that ran runs, each recorded in
+``sessions.json`` when it ends (interrupted or not), so a report rebuilt with
+``--report`` gives the campaign's own figure, and none when no session was recorded;
 ``--docs`` also writes its two blocks into docs/simulation.md and docs/detection.md
 (between their ``stop-campaign`` markers). The one command::
 
@@ -55,6 +58,9 @@ DOCS = {
 }
 TOL = 1e-6
 """[N]: a tension over a bound by more than this counts as over it."""
+SESSIONS_NAME = "sessions.json"
+"""The campaign's sessions that ran runs, in --out: ``[{"wall_time": s, "jobs": n,
+"runs": n}, ...]`` (the report's wall time)."""
 
 
 def contact_plan(i: int) -> dict[str, Any]:
@@ -137,8 +143,9 @@ def _load(path: Path) -> dict[tuple, dict]:
     return done
 
 
-def run(args: argparse.Namespace, out: Path) -> None:
-    """Run the tasks not yet in runs.jsonl, appending each as it finishes."""
+def run(args: argparse.Namespace, out: Path) -> int:
+    """Run the tasks not yet in runs.jsonl, appending each as it finishes; the number of
+    tasks it had to run (0: the campaign was complete)."""
     path = out / "runs.jsonl"
     done = _load(path)
     dets = tuple(args.detectors.split(","))
@@ -155,8 +162,9 @@ def run(args: argparse.Namespace, out: Path) -> None:
     todo = [t for t in tasks if tuple(t[:3]) not in done]
     print(f"{len(tasks)} runs, {len(tasks) - len(todo)} done already, {len(todo)} to run")
     if not todo:
-        return
+        return 0
     run_pool(path, todo, _work, args.jobs, "run")
+    return len(todo)
 
 
 def run_pool(path: Path, todo: list, work: Any, jobs: int, unit: str) -> None:
@@ -179,6 +187,40 @@ def run_pool(path: Path, todo: list, work: Any, jobs: int, unit: str) -> None:
         raise
     finally:
         pool.join()
+
+
+def sessions(out: Path) -> list[dict]:
+    """The recorded sessions of the campaign in ``out`` ([] when none was recorded)."""
+    path = out / SESSIONS_NAME
+    if not path.is_file():
+        return []
+    try:
+        data = json.loads(path.read_text())
+    except ValueError as err:
+        raise SystemExit(f"{path}: not JSON ({err}); delete it to drop the wall time") from err
+    if not isinstance(data, list) or not all(
+        isinstance(d, dict) and isinstance(d.get("wall_time"), (int, float)) for d in data
+    ):
+        raise SystemExit(f"{path}: expected a list of {{wall_time, jobs, runs}} objects")
+    return data
+
+
+def record_session(out: Path, wall: float, jobs: int, runs: int) -> None:
+    """Append one session (its wall time [s], processes, runs to do) to sessions.json,
+    rewritten atomically."""
+    data = [*sessions(out), {"wall_time": float(wall), "jobs": int(jobs), "runs": int(runs)}]
+    with atomic_open(out / SESSIONS_NAME) as fh:
+        fh.write(json.dumps(data, indent=1) + "\n")
+
+
+def wall_of(out: Path) -> tuple[float | None, str | None]:
+    """(the campaign's wall time [s], its processes as text) from its recorded sessions;
+    (None, None) when none was recorded."""
+    data = sessions(out)
+    if not data:
+        return None, None
+    jobs = sorted({int(d.get("jobs", 0)) for d in data})
+    return sum(float(d["wall_time"]) for d in data), "/".join(str(j) for j in jobs)
 
 
 # ----------------------------------------------------------------------------- report
@@ -354,8 +396,13 @@ def markdown(summary: dict) -> dict[str, str]:
         f"Contacts run: {done}, of the {meta['contacts']} per plant planned (seeds "
         f"{meta['seed']}–{meta['seed'] + meta['contacts'] - 1}; a run not finished is "
         f"not in the table); default detector `{meta['default']}`, "
-        f"reaction `stop`; wall time {meta['wall_time'] / 60:.1f} min on {meta['jobs']} "
-        f"processes (load average {meta['load']:.1f} at the end).\n"
+        "reaction `stop`; "
+        + (
+            ""
+            if meta["wall_time"] is None
+            else f"wall time {meta['wall_time'] / 60:.1f} min on {meta['jobs']} processes "
+        )
+        + f"(load average {meta['load']:.1f} at the end).\n"
     )
     cpu = [
         f"{plant} {s['run_cpu'] / s['n']:.1f} s"
@@ -426,9 +473,11 @@ def markdown(summary: dict) -> dict[str, str]:
     return {"simulation": sim, "detection": det}
 
 
-def report(args: argparse.Namespace, out: Path, wall: float) -> dict:
-    """Write summary.json and report.md from runs.jsonl (and the docs blocks)."""
+def report(args: argparse.Namespace, out: Path) -> dict:
+    """Write summary.json and report.md from runs.jsonl (and the docs blocks); the wall
+    time is the recorded sessions' (:func:`wall_of`), None when none was recorded."""
     done = _load(out / "runs.jsonl")
+    wall, jobs = wall_of(out)
     dets = tuple(args.detectors.split(","))
     hour = done.get(("hour", "realistic", args.hours))
     summary: dict[str, Any] = {
@@ -438,7 +487,7 @@ def report(args: argparse.Namespace, out: Path, wall: float) -> dict:
             "seed": args.seed,
             "default": args.default,
             "controller": dict(args.overrides),
-            "jobs": args.jobs,
+            "jobs": jobs,
             "wall_time": wall,
             "load": os.getloadavg()[0],
         },
@@ -543,13 +592,17 @@ def main(argv: list[str] | None = None) -> int:
     args.argv = sys.argv[1:] if argv is None else list(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
     if not args.report:
+        t0, ran = time.perf_counter(), None
         try:
-            run(args, out)
+            ran = run(args, out)
         except KeyboardInterrupt:
+            ran = -1
             return 130
-    report(args, out, time.perf_counter() - t0)
+        finally:  # an interrupted session ran too: its finished runs are kept
+            if ran != 0:
+                record_session(out, time.perf_counter() - t0, args.jobs, max(ran or 0, 0))
+    report(args, out)
     return 0
 
 

@@ -3,7 +3,9 @@ first_flag, DetectorShadows, the (b) figures) and simulate's record_every."""
 
 from __future__ import annotations
 
+import json
 import math
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -209,3 +211,43 @@ def test_a_bad_campaign_override_is_one_line_and_exit_2(argv, said, capsys):
     with pytest.raises(SystemExit) as e:
         sc.main(argv)
     assert e.value.code == 2 and said in capsys.readouterr().err
+
+
+def test_the_report_s_wall_time_is_the_campaign_s_recorded_one(tmp_path, monkeypatch):
+    """--report rebuilds the tables without running: its wall time is the sum of the
+    sessions the campaign recorded (an interrupted one included), and with none recorded
+    the report says nothing of a wall time (it printed "wall time 0.0 min")."""
+    sc = _campaign_script()
+    out = tmp_path / "c"
+    argv = ["--out", str(out), "--contacts", "1", "--plants", "none", "--hours", "0"]
+    assert sc.main([*argv, "--report"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["meta"]["wall_time"] is None
+    text = (out / "report.md").read_text()
+    assert "wall time" not in text and "0.0 min" not in text
+
+    calls = iter([KeyboardInterrupt(), 3])
+
+    def fake_run(args, folder):
+        time.sleep(0.05)
+        step = next(calls)
+        if isinstance(step, BaseException):
+            raise step
+        return step
+
+    monkeypatch.setattr(sc, "run", fake_run)
+    assert sc.main(argv) == 130  # interrupted: its session is recorded, no report
+    assert sc.main([*argv, "--jobs", "1"]) == 0
+    sessions = json.loads((out / "sessions.json").read_text())
+    assert [s["jobs"] for s in sessions] == [2, 1]
+    assert all(s["wall_time"] >= 0.05 for s in sessions)
+    sc.record_session(out, 754.0, 2, 10)  # a long session: 12.6 min more
+    assert sc.main([*argv, "--report"]) == 0
+    meta = json.loads((out / "summary.json").read_text())["meta"]
+    total = sum(s["wall_time"] for s in sessions) + 754.0
+    assert meta["wall_time"] == pytest.approx(total)
+    assert meta["jobs"] == "1/2"
+    assert f"wall time {total / 60:.1f} min on 1/2 processes" in (out / "report.md").read_text()
+    monkeypatch.setattr(sc, "run", lambda args, folder: 0)  # nothing left to run
+    assert sc.main(argv) == 0
+    assert len(json.loads((out / "sessions.json").read_text())) == 3
