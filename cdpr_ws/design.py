@@ -1151,8 +1151,7 @@ def _tune_malloc() -> bool:
 
 def evaluate_task(task: tuple[DesignSpec, dict[str, float], int]) -> dict[str, Any]:
     """:func:`evaluate_design` of ``(spec, values, index)``: the unit an executor ships
-    (after :func:`_tune_malloc`)."""
-    _tune_malloc()
+    (:func:`run_sweep` has each worker run :func:`_tune_malloc` once, before its first)."""
     spec, values, index = task
     return evaluate_design(spec, values, index=index)
 
@@ -1413,7 +1412,8 @@ def run_sweep(
             progress(0, len(todo))
         size = _batch_size(ex, len(todo))
         batches = [todo[s : s + size] for s in range(0, len(todo), size)]
-        for position, result in ex.map_unordered(evaluate_batch, batches):
+        # the allocator thresholds: once in each process that evaluates designs
+        for position, result in ex.map_unordered(evaluate_batch, batches, setup=_tune_malloc):
             first = position * size
             if not isinstance(result, list):  # lost beyond retries (KilledWorker)
                 for k in range(len(batches[position])):

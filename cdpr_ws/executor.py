@@ -12,6 +12,11 @@ what a failed task means); the functions shipped must be importable module-level
 functions (``cdpr_ws.design.evaluate_batch``), so a worker needs only ``pip install
 cdpr-ws``.
 
+A ``setup`` given to :meth:`~Executor.map_unordered` (a module-level function without
+arguments, e.g. ``cdpr_ws.design._tune_malloc``) runs once in each process that runs the
+tasks, before its first: a local pool's initializer, a Dask worker plugin, or once in the
+calling process; never per task.
+
 * :class:`LocalExecutor`: ``workers`` processes (spawned, so no state is shared by
   fork), or the calling process itself for one worker;
 * :class:`DaskExecutor`: a ``distributed.Client`` on an existing scheduler
@@ -51,9 +56,14 @@ class Executor:
     kind: str = "local"
 
     def map_unordered(
-        self, fn: Callable[[Any], Any], items: Iterable[Any]
+        self,
+        fn: Callable[[Any], Any],
+        items: Iterable[Any],
+        *,
+        setup: Callable[[], Any] | None = None,
     ) -> Iterator[tuple[int, Any]]:
-        """Yield ``(position in items, fn(item) or the exception it raised)`` as done."""
+        """Yield ``(position in items, fn(item) or the exception it raised)`` as done;
+        ``setup()`` first, once in each process that runs tasks (module docstring)."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -70,12 +80,27 @@ class Executor:
         self.close()
 
 
+_SETUP_DONE: set[Callable[[], Any]] = set()
+"""The setups already run in this process (:func:`run_setups`)."""
+
+
+def run_setups(setups: Iterable[Callable[[], Any]]) -> None:
+    """Run each setup not yet run in this process (a local pool's initializer, and the
+    one-worker path in the calling process)."""
+    for setup in setups:
+        if setup not in _SETUP_DONE:
+            setup()
+            _SETUP_DONE.add(setup)
+
+
 class LocalExecutor(Executor):
     """``workers`` local processes (default: every core); one worker runs in-process.
 
     The pool is started on first use and kept until :meth:`close`, so every process
     builds (or loads from the disk cache) its compiled model once per family. At most
-    ``2 workers`` tasks are submitted ahead, so Ctrl-C cancels the rest at once.
+    ``2 workers`` tasks are submitted ahead, so Ctrl-C cancels the rest at once. A
+    ``setup`` is the pool's initializer (a setup the running pool was not started with
+    restarts it once, with every setup given so far).
     """
 
     kind = "local"
@@ -86,18 +111,33 @@ class LocalExecutor(Executor):
             raise InputError(f"workers must be >= 1, got {workers}")
         self.workers = n
         self._pool: ProcessPoolExecutor | None = None
+        self._setups: tuple[Callable[[], Any], ...] = ()
 
-    def _get_pool(self) -> ProcessPoolExecutor:
+    def _get_pool(self, setup: Callable[[], Any] | None = None) -> ProcessPoolExecutor:
+        if setup is not None and setup not in self._setups:
+            self.close()  # its processes did not run it: start them again with it
+            self._setups = (*self._setups, setup)
         if self._pool is None:
             ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=ctx,
+                initializer=run_setups if self._setups else None,
+                initargs=(self._setups,) if self._setups else (),
+            )
         return self._pool
 
     def map_unordered(
-        self, fn: Callable[[Any], Any], items: Iterable[Any]
+        self,
+        fn: Callable[[Any], Any],
+        items: Iterable[Any],
+        *,
+        setup: Callable[[], Any] | None = None,
     ) -> Iterator[tuple[int, Any]]:
         items = list(items)
         if self.workers == 1:
+            if setup is not None and items:
+                run_setups((setup,))
             for i, item in enumerate(items):
                 try:
                     result = fn(item)
@@ -105,7 +145,7 @@ class LocalExecutor(Executor):
                     result = err
                 yield i, result
             return
-        pool = self._get_pool()
+        pool = self._get_pool(setup)
         pending: dict[Any, int] = {}
         it = iter(enumerate(items))
         try:
@@ -179,13 +219,22 @@ class DaskExecutor(Executor):
         self.retries = int(retries)
         self._distributed = distributed
         self.workers = max(1, sum(client.nthreads().values()))
+        self._setups: set[Callable[[], Any]] = set()
 
     def map_unordered(
-        self, fn: Callable[[Any], Any], items: Iterable[Any]
+        self,
+        fn: Callable[[Any], Any],
+        items: Iterable[Any],
+        *,
+        setup: Callable[[], Any] | None = None,
     ) -> Iterator[tuple[int, Any]]:
         items = list(items)
         if not items:
             return
+        if setup is not None and setup not in self._setups:
+            # a worker plugin: run by every worker of the cluster, and by each that joins
+            self.client.register_plugin(_setup_plugin(self._distributed, setup))
+            self._setups.add(setup)
         futures = self.client.map(fn, items, pure=False, retries=self.retries)
         where = {f.key: i for i, f in enumerate(futures)}
         done = self._distributed.as_completed(futures)
@@ -217,6 +266,25 @@ class DaskExecutor(Executor):
     def close(self) -> None:
         if self._own:
             self.client.close()
+
+
+def _setup_plugin(distributed: Any, setup: Callable[[], Any]) -> Any:
+    """A Dask worker plugin that runs ``setup()`` once on each worker (when registered,
+    and on a worker that joins later). Its class derives from ``distributed``'s
+    ``WorkerPlugin`` (Dask takes no other), so it is made here, where that module is
+    loaded (the ``cluster`` extra), and shipped by value."""
+
+    class SetupPlugin(distributed.diagnostics.plugin.WorkerPlugin):
+        idempotent = True  # registered again (another client): not run again
+
+        def __init__(self) -> None:
+            self.name = f"cdpr_ws-setup-{setup.__module__}.{setup.__qualname__}"
+
+        def setup(self, worker: Any) -> None:
+            setup_fn()
+
+    setup_fn = setup
+    return SetupPlugin()
 
 
 def _check_scheme(address: str, distributed: Any) -> None:

@@ -90,7 +90,7 @@ def test_a_batch_the_executor_lost_is_a_row_per_design(spec, tmp_path, monkeypat
     class Losing(Executor):
         kind, workers = "dask", 1
 
-        def map_unordered(self, fn, items):
+        def map_unordered(self, fn, items, *, setup=None):
             for i, item in enumerate(items):
                 yield i, (RuntimeError("KilledWorker") if i == 1 else fn(item))
 
@@ -208,7 +208,8 @@ def test_dask_workers_get_the_allocator_thresholds(client, spec, tmp_path) -> No
     assert all(client.run(lambda: "MALLOC_TRIM_THRESHOLD_" in os.environ).values())
     run_sweep(spec, _designs(spec, 4), tmp_path / "o", executor=DaskExecutor(client=client))
     states = client.run(lambda: __import__("cdpr_ws.design").design._MALLOC.get("done"))
-    assert any(states.values())  # a worker that ran a design (both, as a rule)
+    # set by the worker plugin on every worker, whether or not it ran a design
+    assert len(states) == 2 and all(states.values())
 
 
 def test_the_allocator_thresholds_are_set_once_per_process(monkeypatch) -> None:
@@ -230,3 +231,50 @@ def test_the_allocator_thresholds_are_set_once_per_process(monkeypatch) -> None:
         assert calls == [(-3, design.MALLOC_THRESHOLDS[0]), (-1, design.MALLOC_THRESHOLDS[1])]
     design._tune_malloc()
     assert len(calls) <= 2  # once per process
+
+
+_SETUP_RUNS: list[int] = []
+
+
+def _count_setup() -> None:
+    _SETUP_RUNS.append(os.getpid())
+
+
+def _setup_probe(x: int) -> tuple[int, int, int]:
+    """(pid, the setup's runs in this process, x): run in a worker."""
+    return os.getpid(), _SETUP_RUNS.count(os.getpid()), x
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_setup_runs_once_per_process_before_its_tasks(workers, monkeypatch) -> None:
+    """map_unordered's setup is a worker initializer: in each process that runs tasks it
+    has run exactly once before the first task, over two maps of the same pool."""
+    from cdpr_ws import executor
+
+    monkeypatch.setattr(executor, "_SETUP_DONE", set())
+    _SETUP_RUNS.clear()
+    with LocalExecutor(workers) as ex:
+        first = [r for _, r in ex.map_unordered(_setup_probe, range(12), setup=_count_setup)]
+        again = [r for _, r in ex.map_unordered(_setup_probe, range(6), setup=_count_setup)]
+    assert sorted(x for _, _, x in first) == list(range(12))
+    assert {runs for _, runs, _ in first + again} == {1}
+    if workers == 1:  # in the calling process, once over both maps
+        assert _SETUP_RUNS == [os.getpid()]
+    else:
+        assert os.getpid() not in {pid for pid, _, _ in first + again}  # in the workers
+
+
+def test_a_sweep_tunes_the_allocator_once_not_per_design(spec, tmp_path, monkeypatch):
+    """run_sweep has its workers run _tune_malloc once (here the calling process, one
+    worker), not evaluate_task per design; the rows are the same."""
+    from cdpr_ws import design
+
+    calls: list[int] = []
+    monkeypatch.setattr(design, "_tune_malloc", lambda: calls.append(1) or True)
+    designs = _designs(spec, 3)
+    res = run_sweep(spec, designs, tmp_path / "o", executor=LocalExecutor(1))
+    assert calls == [1] and res.evaluated == 3
+    assert design.evaluate_task((spec, designs[0], 0))["id"] == res.rows[0]["id"]
+    assert calls == [1]  # evaluate_task alone leaves the allocator alone
+    again = run_sweep(spec, designs, tmp_path / "p", executor=LocalExecutor(1))
+    assert table(again.rows) == table(res.rows)
