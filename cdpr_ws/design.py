@@ -46,10 +46,13 @@ from .executor import Executor, LocalExecutor
 from .extras import require
 from .model import use_parametric_model
 from .refine import DEFAULT_BAND, MAX_LEVELS, refine_workspace
+from .release import ISO_TRANSIENT_LIMIT
+from .rescue import RETREAT_MODES, RescueSettings, rescue_times
 from .robot import Robot, load_robot, loads_from_table
 from .sets import LoadSet, OrientationSet
 from .workspace import (
     GEOMETRY_KINDS,
+    RESCUE_KIND,
     Grid,
     boundary_points,
     code_volumes_with_bounds,
@@ -71,6 +74,7 @@ __all__ = [
     "DesignSpec",
     "DesignView",
     "Parameter",
+    "RescueMetric",
     "design_workspaces",
     "evaluate_batch",
     "evaluate_design",
@@ -249,6 +253,36 @@ class Adaptive:
     band: float = 0.1
 
 
+RESCUE_METRIC = "rescue_volume"
+"""The rescue-time metric's column and objective (issue 22 §7): the volume [m^3] of the
+SFW's grid points where a hand caught on any cable is freed within ``rescue_within``."""
+
+RESCUE_RETREAT_DEFAULT = "none"
+"""A design's rescue times are the in-place release's unless the spec opts into the
+retreat planner (``[metrics] rescue_retreat``): about 0.1 s per plan (docs/design.md,
+"Rescue volume"), against about 0.1 s for every in-place time of a 0.1 m design."""
+
+
+@dataclass(frozen=True)
+class RescueMetric:
+    """The rescue-time metric of a spec (``rescue_time`` in ``[metrics] kinds``):
+    ``rescue_volume``, the volume [m^3] of the SFW's grid points where the worst cable's
+    rescue time (:func:`cdpr_ws.rescue.rescue_times`, criterion ``half_f_adm``, the
+    default in-place profile) is at most ``within`` [s] (``[metrics] rescue_within``,
+    default :data:`~cdpr_ws.release.ISO_TRANSIENT_LIMIT`, 0.5 s). ``retreat``
+    (``[metrics] rescue_retreat``, one of :data:`~cdpr_ws.rescue.RETREAT_MODES`,
+    default ``none``): where the retreat planner runs; with ``none`` a pose whose hand
+    cannot be freed in place on some cable does not count."""
+
+    within: float = ISO_TRANSIENT_LIMIT
+    retreat: str = RESCUE_RETREAT_DEFAULT
+
+    def settings(self) -> RescueSettings:
+        """The :class:`~cdpr_ws.rescue.RescueSettings` of the map (its defaults but the
+        retreat)."""
+        return RescueSettings(retreat=self.retreat)
+
+
 @dataclass(frozen=True, eq=False)
 class DesignSpec:
     """A design space (the content of a ``design.toml``; see docs/design.md).
@@ -276,6 +310,8 @@ class DesignSpec:
             of the box at the spec's step that are not in its SFW; None: no task box.
             The optimiser takes it as a constraint; sweeps record the column.
         base_given: the spec names its base robot (False: the default, CRAFT).
+        rescue: the rescue-time metric (``rescue_time`` in ``[metrics] kinds``,
+            :class:`RescueMetric`): each design's ``rescue_volume``; None: not computed.
     """
 
     name: str
@@ -292,6 +328,7 @@ class DesignSpec:
     text: str = field(default="", repr=False)
     task_box: tuple[float, ...] | None = None
     base_given: bool = True
+    rescue: RescueMetric | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -395,6 +432,8 @@ class DesignSpec:
             metrics += [f"capacity_{q}" for q in CAPACITY_QUANTILES]
         if self.release_map:
             metrics += ["min_rsfw", *(f"releasable_ge_{r}" for r in self.releasable_at_least)]
+        if self.rescue is not None:
+            metrics += [RESCUE_METRIC]
         cols += [c for metric in metrics for c in (metric, f"{metric}{ERR_SUFFIX}")]
         if self.task_box is not None:
             cols += ["task_box_outside"]
@@ -711,11 +750,18 @@ def spec_from_dict(
         raise
     except CdprError as err:
         raise DesignFileError(str(err), source=source, field="grid") from err
-    metrics = _keys(data.get("metrics", {}), {"kinds", "releasable_at_least"}, "metrics", source)
+    metrics = _keys(
+        data.get("metrics", {}),
+        {"kinds", "releasable_at_least", "rescue_within", "rescue_retreat"},
+        "metrics",
+        source,
+    )
     try:
         kinds = expand_kinds(metrics.get("kinds", "all"), m)
     except CdprError as err:
         raise DesignFileError(str(err), source=source, field="metrics.kinds") from err
+    rescue = _rescue_metric(metrics, kinds, base, loads, orientations, adaptive, source)
+    kinds = tuple(k for k in kinds if k != RESCUE_KIND)
     geometry = [k for k in kinds if k in GEOMETRY_KINDS]
     if adaptive is not None and geometry:
         raise DesignFileError(
@@ -750,9 +796,76 @@ def spec_from_dict(
         text=text or json.dumps(data, sort_keys=True, default=str),
         task_box=boxes[0].box if boxes else None,
         base_given="base" in design,
+        rescue=rescue,
     )
     _check_satisfiable(spec)
     return spec
+
+
+def _rescue_metric(
+    metrics: dict[str, Any],
+    kinds: tuple[str, ...],
+    base: Robot,
+    loads: LoadSet | None,
+    orientations: OrientationSet | None,
+    adaptive: Adaptive | None,
+    source: str | None,
+) -> RescueMetric | None:
+    """The spec's :class:`RescueMetric` (``rescue_time`` in ``metrics.kinds``, with
+    ``rescue_within`` and ``rescue_retreat``), validated; None when not asked for."""
+    if RESCUE_KIND not in kinds:
+        for key in ("rescue_within", "rescue_retreat"):
+            if key in metrics:
+                raise DesignFileError(
+                    f"needs '{RESCUE_KIND}' in metrics.kinds (the rescue_volume metric)",
+                    source=source,
+                    field=f"metrics.{key}",
+                    value=metrics[key],
+                )
+        return None
+    within = metrics.get("rescue_within", ISO_TRANSIENT_LIMIT)
+    if (
+        isinstance(within, bool)
+        or not isinstance(within, (int, float))
+        or not math.isfinite(within)
+        or within < 0
+    ):
+        raise DesignFileError(
+            "expected a time >= 0 [s] (the worst cable's rescue time counted)",
+            source=source,
+            field="metrics.rescue_within",
+            value=within,
+        )
+    retreat = metrics.get("rescue_retreat", RESCUE_RETREAT_DEFAULT)
+    if retreat not in RETREAT_MODES:
+        raise DesignFileError(
+            f"expected one of {', '.join(RETREAT_MODES)}",
+            source=source,
+            field="metrics.rescue_retreat",
+            value=retreat,
+        )
+    why = None
+    if getattr(base, "redundancy", None) != 2:
+        why = (
+            f"needs the release and retreat planners, which need m = 8 cables; the base "
+            f"robot has m = {base.m}"
+        )
+    elif adaptive is not None:
+        why = "needs every point's release map: compute it on a uniform grid (drop adaptive)"
+    elif orientations is not None:
+        why = "is computed at the grid's one orientation: drop orientation_box"
+    elif (loads is not None and not loads.empty) or (
+        loads is None and base.loads is not None and not base.loads.empty
+    ):
+        why = (
+            "is computed under gravity alone, as the release and retreat planners: drop "
+            "the load set ([grid.loads], or the base robot's [loads])"
+        )
+    if why is not None:
+        raise DesignFileError(
+            f"the {RESCUE_KIND} kind {why}", source=source, field="metrics.kinds", value=RESCUE_KIND
+        )
+    return RescueMetric(float(within), str(retreat))
 
 
 def _grid_sets(
@@ -950,11 +1063,13 @@ def _saltelli(spec: DesignSpec, n: int, seed: int) -> list[dict[str, float]]:
 
 
 # ---------------------------------------------------------------------- evaluation
-def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
+def _metrics(spec: DesignSpec, res: Any, rescue: np.ndarray | None = None) -> dict[str, Any]:
     """A design's metrics, each with its error bar ``<metric>_err`` (docs/design.md,
     "Error bars"): a volume's from the boundary points of its mask
     (:func:`~cdpr_ws.workspace.volume_bounds`), a capacity quantile's from them and
-    from the margin's variation between neighbouring points."""
+    from the margin's variation between neighbouring points. ``rescue``: the mask of
+    the points rescued within the spec's time (:func:`_rescue_mask`), with a
+    :class:`RescueMetric`."""
     row: dict[str, Any] = {}
     packed = _packed_metrics(spec, res)
     if packed is not None:  # an adaptive refinement's codes: no mask built
@@ -964,10 +1079,12 @@ def _metrics(spec: DesignSpec, res: Any) -> dict[str, Any]:
         if spec.release_map:
             for r in spec.releasable_at_least:
                 masks[f"releasable_ge_{r}"] = masks["sfw"] & (res.releasable >= r)
+        if rescue is not None:
+            masks[RESCUE_METRIC] = rescue
         bounds = volumes_with_bounds(masks, res.grid.step)
         hist = res.releasable_histogram() if spec.release_map else None
     for name, (v, lo, hi) in bounds.items():
-        if name in spec.kinds:
+        if name in spec.kinds or name == RESCUE_METRIC:
             row[name], row[name + ERR_SUFFIX] = v, _half_width(v, lo, hi)
     if "capacity" in spec.kinds:
         for name, (q, lo, hi) in _capacity_quantiles(res).items():
@@ -1468,6 +1585,7 @@ OBJECTIVES = (
     "capacity_median",
     "capacity_q3",
     "task_box_outside",
+    RESCUE_METRIC,
 )
 """Objectives of the optimiser (:mod:`cdpr_ws.design_optimize`), each maximised unless
 asked otherwise: the SFW volume [m^3]; the release-safe volume [m^3]; the volume where at
@@ -1477,7 +1595,9 @@ the SFW volume subject to every rsfw_k / sfw >= ``floor`` (below the floor: minu
 shortfall of the least fraction, so any design that meets it ranks above every one that
 does not) [m^3]; and, when the spec's ``[metrics] kinds`` holds them, the
 interference-free volumes [m^3] and the capacity margin's least value and quartiles over
-the SFW [N]; with a ``task_box``, the points of the task box outside the SFW [points]."""
+the SFW [N]; with a ``task_box``, the points of the task box outside the SFW [points];
+with ``rescue_time`` in the kinds, ``rescue_volume``: the volume where a hand caught on
+any cable is freed within ``rescue_within`` [m^3] (:class:`RescueMetric`)."""
 
 
 def objective_names(spec: DesignSpec) -> list[str]:
@@ -1491,6 +1611,8 @@ def objective_names(spec: DesignSpec) -> list[str]:
         names += [f"capacity_{q}" for q in CAPACITY_QUANTILES]
     if spec.task_box is not None:
         names += ["task_box_outside"]
+    if spec.rescue is not None:
+        names += [RESCUE_METRIC]
     return names
 
 
@@ -1546,21 +1668,40 @@ def evaluate_robot(spec: DesignSpec, robot: Robot, *, codegen: bool = True) -> d
     if spec.adaptive is not None:
         res = _refined(spec, robot, codegen)
         return {"status": "ok", "error": "", **_metrics(spec, res)}
+    kinds = spec.kinds
+    if spec.rescue is not None:  # the rescue times need the SFW and the release map
+        kinds = expand_kinds([*kinds, "sfw", "rsfw"], robot.m)
     res = compute_workspace(
         robot,
         spec.grid,
-        spec.kinds,
+        kinds,
         margins="capacity" in spec.kinds,  # the capacity margin's distribution
-        release_map=spec.release_map,
+        release_map=spec.release_map or spec.rescue is not None,
         workers=1,
         codegen=codegen,
         loads=robot.loads if spec.loads is None else spec.loads,
         orientations=spec.orientations,
     )
-    row = {"status": "ok", "error": "", **_metrics(spec, res)}
+    rescue = None if spec.rescue is None else _rescue_mask(spec.rescue, robot, res)
+    row = {"status": "ok", "error": "", **_metrics(spec, res, rescue)}
     if spec.task_box is not None:
         row["task_box_outside"] = _task_box_outside(spec, robot)
     return row
+
+
+def _rescue_mask(metric: RescueMetric, robot: Robot, res: Any) -> np.ndarray:
+    """(nx, ny, nz) bool: the SFW points of ``res`` (classified with the release map)
+    where the worst cable's rescue time (:func:`cdpr_ws.rescue.rescue_times` at the
+    grid's poses, in this process) is finite and at most ``metric.within``."""
+    grid = res.grid
+    sfw = res.mask("sfw").reshape(-1)
+    idx = np.flatnonzero(sfw)
+    low = res.min_tension.reshape(robot.m, -1)[:, idx].T.astype(float)
+    times = rescue_times(robot, grid.poses()[idx], low, metric.settings(), workers=1)
+    worst = times.worst
+    out = np.zeros(grid.n_points, dtype=bool)
+    out[idx] = np.isfinite(worst) & (worst <= metric.within)
+    return out.reshape(grid.shape)
 
 
 def _refined(spec: DesignSpec, robot: Robot, codegen: bool) -> Any:

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from .design import DesignSpec, metric_unit
+from .design import RESCUE_METRIC, DesignSpec, metric_unit
 from .design_optimize import OptimizeResult
 from .extras import require
 from .io import write_json, write_text
@@ -78,6 +78,8 @@ def _volume_keys(spec: DesignSpec) -> list[str]:
     keys = list(spec.kinds)
     if spec.release_map:
         keys += [f"releasable_ge_{r}" for r in spec.releasable_at_least]
+    if spec.rescue is not None:
+        keys += [RESCUE_METRIC]
     return keys
 
 
