@@ -223,6 +223,9 @@ def in_place_times(
         frac = np.clip((hi - thr) / span, 0.0, 1.0)
     out = np.full((n, m), np.inf)
     prof = settings.profile
+    if prof.shape == "linear":  # time_at is s * rise: the same products, in one go
+        out[reach] = np.where(tau0[reach] <= thr[reach], 0.0, frac[reach] * prof.rise)
+        return out, tau0, thr
     for i, k in zip(*np.nonzero(reach), strict=True):
         out[i, k] = 0.0 if tau0[i, k] <= thr[i, k] else prof.time_at(float(frac[i, k]))
     return out, tau0, thr

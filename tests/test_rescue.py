@@ -18,7 +18,7 @@ from cdpr_ws.errors import DataFileError, InputError, UnknownNameError
 from cdpr_ws.feasibility import classify_poses
 from cdpr_ws.palette import RESCUE_BINS, rescue_class, rescue_labels
 from cdpr_ws.plotting import plot_rescue_slices, rescue_slice
-from cdpr_ws.release import release_trajectory
+from cdpr_ws.release import make_profile, release_trajectory
 from cdpr_ws.rescue import (
     RescueSettings,
     compute_rescue_workspace,
@@ -163,6 +163,29 @@ def test_invariants_of_the_in_place_map(craft, pts, criterion) -> None:
         zero = feas.sfw[:, None] & (r.tau_0 <= r.threshold)
     assert np.array_equal(r.time == 0.0, zero)
     assert np.array_equal(r.method == 1, fin)
+
+
+def test_the_trapezoid_s_times_are_its_time_at_per_pair(craft) -> None:
+    """The trapezoid's in-place times (computed in one array operation) are, bit for
+    bit, ``time_at`` of each pair's bound fraction (0 where tau_k(0) is already under
+    the threshold); a smooth profile's (per pair, by bisection) are its own time_at."""
+    grid = Grid.from_box(list(BOX), 0.5)
+    poses = grid.poses()
+    low, _ = _map_of(craft, poses)
+    lo, hi = np.asarray(craft.t_min, float), np.asarray(craft.t_max, float)
+    for profile in (
+        make_profile("trapezoid", 0.2, 0.2, 0.2),
+        make_profile("smooth", 0.3, 0.1, 0.3),
+    ):
+        s = RescueSettings(retreat="none", profile=profile)
+        out, tau0, thr = in_place_times(craft, poses, low, s)
+        pairs = np.argwhere(np.isfinite(out))
+        assert 0 < len(pairs) < out.size
+        for i, k in pairs:
+            frac = min(max((hi[k] - thr[i, k]) / (hi[k] - lo[k]), 0.0), 1.0)
+            want = 0.0 if tau0[i, k] <= thr[i, k] else profile.time_at(frac)
+            assert out[i, k] == want
+        assert (out[np.isfinite(out)] > 0).any()
 
 
 def test_fastest_never_exceeds_in_place_and_is_inf_outside_the_sfw(craft) -> None:
