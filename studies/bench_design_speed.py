@@ -18,11 +18,15 @@ sweep from the command line, each against its baseline in the same run.
 3. With ``--adaptive``: the mid design evaluated with ``[grid] adaptive`` on a 0.02 m
    fine grid (``ADAPTIVE_CASES``), its CPU time against the 0.1 m uniform evaluation and
    its volumes against the 0.02 m uniform grid's.
+4. With ``--rescue``: the mid design with ``rescue_time`` added to the kinds (the
+   ``rescue_volume`` metric, in-place times, ``rescue_within`` 0.5 s) against the same
+   design without it, round-robin in the same run (CPU per call, thread time); and the
+   retreat plans ``rescue_retreat = "needed"`` would add (counted, not run).
 
 Prints the figures and the load average before and after. Usage::
 
     python3 studies/bench_design_speed.py [--step 0.1] [--repeat 7] [--designs 400]
-        [--adaptive] [--no-sweep]
+        [--adaptive] [--rescue] [--no-sweep]
 """
 
 from __future__ import annotations
@@ -152,6 +156,49 @@ def adaptive_designs(spec_uniform, folder: Path, repeat: int) -> list[dict]:
     return out
 
 
+def rescue_cost(spec, folder: Path, repeat: int) -> dict:
+    """The mid design with and without the rescue_volume metric, round-robin: CPU
+    medians, their ratio, the metric, and the retreat plans of ``needed`` (counted)."""
+    from cdpr_ws.rescue import in_place_times
+    from cdpr_ws.workspace import compute_workspace
+
+    text = SPEC.read_text(encoding="utf-8").replace(
+        'kinds = "all"', 'kinds = ["all", "rescue_time"]\nrescue_within = 0.5'
+    )
+    step = spec.grid.step
+    path = folder / "rescue.toml"
+    path.write_text(text.replace("step = 0.1 ", f"step = {step!r} "), encoding="utf-8")
+    with_rescue = load_spec(path)
+    assert with_rescue.rescue is not None and spec.rescue is None
+    values = spec.midpoint()
+    rows = {"plain": evaluate_design(spec, values), "rescue": evaluate_design(with_rescue, values)}
+    cpu: dict[str, list[float]] = {"plain": [], "rescue": []}
+    for _ in range(repeat):
+        cpu["plain"].append(_timed(lambda: evaluate_design(spec, values))[1])
+        cpu["rescue"].append(_timed(lambda: evaluate_design(with_rescue, values))[1])
+    robot = spec.robot(values)
+    use_parametric_model(robot)
+    res = compute_workspace(robot, spec.grid, ["sfw", "rsfw"], workers=1)
+    idx = np.flatnonzero(res.mask("sfw").reshape(-1))
+    low = res.min_tension.reshape(robot.m, -1)[:, idx].T.astype(float)
+    inplace, _, _ = in_place_times(
+        robot, spec.grid.poses()[idx], low, with_rescue.rescue.settings()
+    )
+    plain, rescue = statistics.median(cpu["plain"]), statistics.median(cpu["rescue"])
+    return {
+        "n": repeat,
+        "plain_cpu": plain,
+        "rescue_cpu": rescue,
+        "ratio": rescue / plain,
+        "sfw_points": int(idx.size),
+        "rescue_volume": rows["rescue"]["rescue_volume"],
+        "rescue_volume_err": rows["rescue"]["rescue_volume_err"],
+        "sfw": rows["rescue"]["sfw"],
+        "same_sfw": rows["rescue"]["sfw"] == rows["plain"]["sfw"],
+        "needed_plans": int(np.isinf(inplace).sum()),
+    }
+
+
 def cli_sweep(path: Path, n: int, tmp: Path) -> dict:
     cache = tmp / "cache"
     out = tmp / "sweep"
@@ -190,6 +237,9 @@ def main() -> None:
     parser.add_argument(
         "--adaptive", action="store_true", help="also the adaptive design evaluations"
     )
+    parser.add_argument(
+        "--rescue", action="store_true", help="also the cost of the rescue_volume metric"
+    )
     args = parser.parse_args()
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as name:
@@ -220,6 +270,17 @@ def main() -> None:
                     f"| {c['levels']} | {c['finest']} | {c['band']:g} | {c['cpu']:.3f} | "
                     f"{c['ratio']:.2f} | {100 * c['max_volume_error']:.2f} % |"
                 )
+        if args.rescue:
+            r = rescue_cost(spec, tmp, args.repeat)
+            print(
+                f"rescue_volume (in place, within 0.5 s), mid design at {args.step:g} m "
+                f"({r['sfw_points']} SFW points), n = {r['n']} round-robin: "
+                f"{r['rescue_cpu']:.3f} s CPU median against {r['plain_cpu']:.3f} s without "
+                f"it, ratio {r['ratio']:.2f}; rescue_volume {r['rescue_volume']:.3f} +- "
+                f"{r['rescue_volume_err']:.3f} m^3 of the SFW's {r['sfw']:.3f} m^3 (same sfw "
+                f'with and without: {r["same_sfw"]}); rescue_retreat = "needed" would plan '
+                f"{r['needed_plans']} retreats (not run)"
+            )
         if args.no_sweep:
             print(f"load average {load0[0]:.1f} at start, {os.getloadavg()[0]:.1f} at end")
             return
