@@ -259,8 +259,9 @@ SFW's grid points where a hand caught on any cable is freed within ``rescue_with
 
 RESCUE_RETREAT_DEFAULT = "none"
 """A design's rescue times are the in-place release's unless the spec opts into the
-retreat planner (``[metrics] rescue_retreat``): about 0.1 s per plan (docs/design.md,
-"Rescue volume"), against about 0.1 s for every in-place time of a 0.1 m design."""
+retreat planner (``[metrics] rescue_retreat``): tens of milliseconds to 0.1 s per plan,
+about 22,000 plans for a 0.1 m CRAFT design, against about 0.05 s for all its in-place
+times (docs/design.md, "Rescue volume")."""
 
 
 @dataclass(frozen=True)
