@@ -27,6 +27,7 @@ from .release import ReleaseReaction
 from .restart import Restart
 from .status import ControlStatus
 from .stop import ControlledStop, braked_status
+from .stoplaw import _StopLaw
 from .watchdog import Watchdog
 
 __all__ = ["Controller"]
@@ -47,7 +48,8 @@ class Controller:
         t_start: clock time [s] of the first period (for the SFW check).
 
     Attributes:
-        codegen_used: the controller's generated C code (control law, fused period) is
+        codegen_used: the controller's generated C code (control law, fused period, a
+            controlled stop's period) is
             compiled; False: interpreted CasADi, because ``config.codegen`` is off or
             because compilation failed (then with a :class:`cdpr_ws.model.CodegenWarning`).
             The default RealtimeSolver reports its own ``solver.codegen_used``.
@@ -146,6 +148,7 @@ class Controller:
         self._law = _ControlLaw(robot, self.winch, cfg, self.torque_limit)
         self._monitor = _FaultMonitor(robot, self.winch, cfg, self.torque_limit)
         self._fused = _FusedLaw(robot, self._law, cfg, self._monitor) if solver is None else None
+        self._stop_law = _StopLaw(robot, self, cfg) if solver is None else None
         self._at = None if self._fused is None else self._fused.at
         self.tension_range = self._monitor.tension_range
         wrench = cfg.reaction == "release" and cfg.isolation == "wrench"
@@ -154,6 +157,7 @@ class Controller:
             self._law.codegen_used
             and self._monitor.codegen_used
             and (self._fused is None or self._fused.codegen_used)
+            and (self._stop_law is None or self._stop_law.codegen_used)
             and (self._isolation is None or self._isolation.codegen_used)
         )
 

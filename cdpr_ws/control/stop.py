@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..lambda_space import DECOMP_TOL
 from .config import (
     DRUM_OBSERVER_TIME,
     WIND_BACK_SPEED,
@@ -23,8 +24,9 @@ from .config import (
     YIELD_HYSTERESIS,
     YIELD_TIME,
 )
+from .detectors import _plain
 from .fsm import Stop
-from .monitor import SENSOR_SHARE, YIELD_FLOOR
+from .monitor import SENSOR_SHARE, YIELD_FLOOR, check_vector
 from .status import ControlStatus
 
 __all__ = ["ControlledStop"]
@@ -49,6 +51,11 @@ class ControlledStop:
         self.m = m
         self.rd = np.asarray(c.winch.drum_radius, dtype=float)
         self.inertia = np.asarray(c.robot.drive.motor_inertia, dtype=float) * np.ones(m)
+        cfg = c.config
+        confirm = float(cfg.yield_confirm_samples > 0)
+        self._sw = np.array([0.0, 0.0, cfg.stop_yield_margin, confirm])  # (fast_law's)
+        self._pay_max = cfg.stop_yield_length / self.rd
+        self._zeros = np.zeros(m)
         self.reset()
 
     def reset(self) -> None:
@@ -126,6 +133,94 @@ class ControlledStop:
 
     # ------------------------------------------------------------------ periods
     def period(self, t: float, q: Any, q_dot: Any, tau_measured: Any):
+        """One period of a controlled stop (:meth:`period_reference`): in one compiled
+        call (:class:`cdpr_ws.control.stoplaw._StopLaw`) where the controller has it and
+        the inputs are plain float64 arrays of shape (m,), else the reference code."""
+        c = self.c
+        m = self.m
+        if c._stop_law is None or not (
+            _plain(q, m) and _plain(q_dot, m) and _plain(tau_measured, m)
+        ):
+            return self.period_reference(t, q, q_dot, tau_measured)
+        return self.period_fast(t, q, q_dot, tau_measured)
+
+    def period_fast(self, t: float, q: Any, q_dot: Any, tm: Any):
+        """:meth:`period_reference` in two compiled calls: the fused nominal period's
+        (tensions at the nominal bounds, input checks, stuck counters) and the stop's
+        (:class:`cdpr_ws.control.stoplaw._StopLaw`); the same checks in the same order
+        (inputs, stuck, the sequence, solver, contradiction, torque, the fault monitor).
+        The desired pose is read before the sequence (which changes nothing it reads);
+        the reference code redoes a pose where the fast decomposition is inaccurate."""
+        c = self.c
+        lo, hi = c.tension_range
+        tm_used = tm
+        if tm.min() < lo or tm.max() > hi:  # (NaN: the input check below stops)
+            bad = (tm < lo) | (tm > hi)
+            tm_used = np.where(bad, np.nan_to_num(self.last_ff, nan=0.0, posinf=0.0), tm)
+        tau_now = c._tau_now
+        x, xd, xdd = c._desired(t)
+        qp, qdp, gap = c._previous(t, q, q_dot)
+        stuck, ones, fa = c._stuck, c._ones, c._at
+        f = c._fused(
+            x, xd, xdd, c.t_min, c.t_max, q, q_dot, tm, c._ie, ones, ones, c._residual,
+            c._tau_env, 0.0, stuck.prev, stuck.same, qp, qdp, c._fcount, gap,
+        )  # fmt: skip
+        if not f[fa.err] < DECOMP_TOL:  # (NaN included) the reference code
+            c._tau_now = tau_now
+            return self.period_reference(t, q, q_dot, tm)
+        tau = f[fa.tau_ff]
+        out = self.fast_law(x, xd, xdd, tau, q, q_dot, tm, tm_used, t, qp, qdp, gap)
+        at = c._stop_law.at
+        if f[fa.inputs_finite] < 0.5:  # a non-finite input: find it and stop
+            check_vector(q, "drum angle q", "input", self.m)
+            check_vector(q_dot, "drum rate q_dot", "input", self.m)
+            check_vector(tm, "tension", "sensor", self.m)
+        stuck.same = f[fa.counters]
+        stuck.prev = tm.copy()
+        if stuck.samples and f[fa.max_counter] >= stuck.samples:
+            stuck.raise_if_stuck(tm)
+        if self.sequence(t, tm_used):
+            c._tau_now = tau_now  # (the reference code reads no pose once braked)
+            return c._braked_period(t)
+        if f[fa.found] < 0.5 or out[at.tau_finite] < 0.5:
+            raise Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
+        self.last_ff = tau
+        self.y = out[at.y]
+        self.t_drum = out[at.t_drum]
+        n = c.config.yield_confirm_samples
+        if n:
+            self.contradicted = out[at.contradicted]
+            if out[at.max_contradicted] >= n:
+                known = np.isfinite(self.t_drum)
+                self.raise_contradicted(tm_used, np.where(known, tm_used - self.t_drum, 0.0),
+                                        tm_used - tau)  # fmt: skip
+        self.pay = out[at.pay]
+        torque, q_d, e, c._ie = out[at.torque], out[at.q_d], out[at.e], out[at.ie]
+        if out[at.torque_finite] < 0.5:
+            raise Stop("internal", f"non-finite torque at t = {t:.3f} s")
+        c._monitor_period(t, x, xdd, q, q_dot, tm, q_d, tau, torque, out[at.monitor], qp,
+                          qdp, gap)  # fmt: skip
+        self.drum = (torque, q_dot.copy())
+        status = c._status(t, x, tau, c.t_max, q_d - self.pay, e, brake=False)
+        c._last = status
+        return torque, status
+
+    def fast_law(self, x, xd, xdd, tau, q, q_dot, tm, tm_used, t, qp, qdp, gap):
+        """The stop's compiled call (:class:`cdpr_ws.control.stoplaw._StopLaw`) on this
+        period's tensions tau: its output vector (a copy)."""
+        c = self.c
+        drum = self.drum
+        sw = self._sw
+        sw[0] = t >= self.brake_t
+        sw[1] = drum is not None
+        g_prev, qd_prev = (self._zeros, self._zeros) if drum is None else drum
+        return c._stop_law(
+            x, xd, xdd, tau, c.t_max, q, q_dot, tm, tm_used, c._ie, self.pay, self.y_flagged,
+            self.t_drum, self.contradicted, g_prev, qd_prev, sw, self._pay_max, qp, qdp,
+            c._fcount, gap,
+        )  # fmt: skip
+
+    def period_reference(self, t: float, q: Any, q_dot: Any, tau_measured: Any):
         """One period of a controlled stop: the trajectory slowed to rest along its path,
         the tension distribution with the nominal bounds and the law (no detector); every
         check of the fault monitor. The drives stay on: a cable measured above its yield
@@ -269,14 +364,20 @@ class ControlledStop:
         wrong = (over > 0.0) & (delta > np.maximum(SENSOR_SHARE * excess, YIELD_FLOOR))
         self.contradicted = np.where(wrong, self.contradicted + 1.0, 0.0)
         if self.contradicted.max() >= n:
-            i = int(np.argmax(self.contradicted))
-            raise Stop(
-                "sensor",
-                f"tension sensor of cable {i + 1} reads {tm[i]:.4g} N, {excess[i]:.3g} N over "
-                f"the distribution, but its drum's dynamics put it {delta[i]:.3g} N high, for "
-                f"{n} samples: not paid out on its word",
-            )
+            self.raise_contradicted(tm, delta, excess)
         return ~wrong & known
+
+    def raise_contradicted(self, tm: np.ndarray, delta: np.ndarray, excess: np.ndarray):
+        """Raise the sensor fault of the cable contradicted longest (:meth:`confirmed`):
+        its reading tm, its excess over the distribution and over its drum's [N]."""
+        n = self.c.config.yield_confirm_samples
+        i = int(np.argmax(self.contradicted))
+        raise Stop(
+            "sensor",
+            f"tension sensor of cable {i + 1} reads {tm[i]:.4g} N, {excess[i]:.3g} N over "
+            f"the distribution, but its drum's dynamics put it {delta[i]:.3g} N high, for "
+            f"{n} samples: not paid out on its word",
+        )
 
     def advance_pay(self, tm: np.ndarray, q: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
         """Advance the stop's paid-out drum angle by one period; returns its rate
