@@ -975,6 +975,8 @@ class CollisionDetector:
     def threshold_at(self, tau_ff: Any) -> np.ndarray:
         """tau_adm = tau_ff + dtau_adm(tau_ff) of this detector's table, (..., m) [N]."""
         tau_ff = np.asarray(tau_ff, dtype=float)
+        if tau_ff.shape == (self.m,):  # one sample (a stop's start): the streaming lookup
+            return tau_ff + self.table(tau_ff)
         return tau_ff + self.table.batch(np.atleast_2d(tau_ff)).reshape(tau_ff.shape)
 
     # ---------------------------------------------------------------- offline

@@ -186,3 +186,44 @@ def test_a_long_push_yields_and_winds_back_alike(craft, moving):
     events = [(45, 350, ("push", 1, 25.0)), (395, 30, ("slack", 1, 0.0))]
     _run(craft, moving, 7, events, 2500, {"yield_confirm_samples": 0})
     _run(craft, moving, 8, events, 2500, {})
+
+
+def _flagged_offsets_before(c, tau_measured) -> np.ndarray:
+    """ControlledStop.flagged_offsets as it was (nan_to_num always; the detector's
+    threshold_at by its batch lookup), a collision's."""
+    off = np.full(8, math.inf)
+    tm = np.asarray(tau_measured, dtype=float).reshape(-1)
+    ff = np.nan_to_num(c._last.tau_ff, nan=0.0, posinf=0.0, neginf=0.0)
+    if not np.isfinite(tm).all():
+        return off
+    margin = c.config.stop_yield_margin
+    at = np.minimum(tm, ff + margin)
+    table = c.detector.table
+    a = ff + table.batch(np.atleast_2d(ff)).reshape(ff.shape)
+    at = np.fmin(at, a)
+    at = np.maximum(at, ff + 0.5 * margin)
+    return np.where(c._detected, at - ff, off)
+
+
+_VALUE = st.one_of(st.floats(-20.0, 200.0), st.sampled_from([math.nan, math.inf, -math.inf, 0.0]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    ff=st.lists(_VALUE, min_size=8, max_size=8),
+    excess=st.lists(st.floats(-30.0, 60.0), min_size=8, max_size=8),
+    flags=st.lists(st.booleans(), min_size=8, max_size=8),
+)
+def test_the_flagged_offsets_are_the_code_before(craft, ff, excess, flags):
+    """The stop's flagged offsets (nan_to_num only for a non-finite distribution, the
+    detector's one-sample threshold lookup) are the code before, bit for bit."""
+    if "flagged" not in _PAIRS:
+        traj = Hold(home_pose(craft))
+        _PAIRS["flagged"] = Controller(craft, traj, ControllerConfig())
+    c = _PAIRS["flagged"]
+    c._last = c._status(0.0, np.zeros(6), np.array(ff), c.t_max, np.zeros(8), np.zeros(8), False)
+    c._detected = np.array(flags)
+    tm = np.nan_to_num(np.array(ff), nan=30.0, posinf=30.0, neginf=30.0) + np.array(excess)
+    np.testing.assert_array_equal(
+        c._stop.flagged_offsets("collision", tm), _flagged_offsets_before(c, tm)
+    )

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import signal
 
 from cdpr_ws import collision as col
@@ -210,6 +212,34 @@ def test_from_robot_defaults(craft):
         col.tension_threshold(np.full(8, 30.0), 19.95, 625.0),
         atol=det.table.max_error,
     )
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.one_of(
+            st.floats(-50.0, 400.0),
+            st.sampled_from([0.0, -0.0, math.nan, math.inf, -math.inf, 1e300, 159.999999]),
+        ),
+        min_size=8,
+        max_size=8,
+    )
+)
+def test_threshold_at_one_sample_is_the_batch_lookup(craft, values):
+    """threshold_at of one sample (m,) takes the streaming lookup (ThresholdTable's
+    __call__, cheaper on a stop's start); it is the batch lookup it replaced, bit for
+    bit, NaN, inf and beyond-the-table tensions included."""
+    det = _THRESHOLD_DET.setdefault("det", CollisionDetector.from_robot(craft))
+    tau = np.array(values)
+    old = tau + det.table.batch(np.atleast_2d(tau)).reshape(tau.shape)  # the code before
+    new = det.threshold_at(tau)
+    assert new.shape == (8,)
+    np.testing.assert_array_equal(new, old)
+    many = np.stack([tau, tau[::-1]])  # (T, m) still the batch
+    np.testing.assert_array_equal(det.threshold_at(many)[0], new)
+
+
+_THRESHOLD_DET: dict = {}
 
 
 def test_configure_with_contact_ranges(craft):

@@ -115,7 +115,9 @@ class ControlledStop:
             tm = np.asarray(tau_measured, dtype=float).reshape(-1)
         except (TypeError, ValueError):
             return off
-        ff = np.nan_to_num(last.tau_ff, nan=0.0, posinf=0.0, neginf=0.0)
+        ff = last.tau_ff
+        if not np.isfinite(ff).all():  # (nan_to_num only then: tens of us on a cold cache)
+            ff = np.nan_to_num(ff, nan=0.0, posinf=0.0, neginf=0.0)
         if tm.shape != ff.shape or not np.isfinite(tm).all():
             return off
         margin = c.config.stop_yield_margin
