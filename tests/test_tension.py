@@ -184,6 +184,49 @@ def test_realtime_solver_matches_batch(craft):
     assert 0.05 < ref.found.mean() < 0.95
 
 
+_LEAN: dict = {}
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**31),
+    gravity=st.booleans(),
+    path=st.sampled_from(["fast", "robust", "slow"]),
+)
+def test_realtime_solve_tau_is_solve(craft, seed, gravity, path):
+    """solve_tau (the controller's lean call) gives solve()'s tau and found, bit for
+    bit, with gravity or a given wrench, on the fast, the robust (Householder) and the
+    numpy path (forced by an err output at or above DECOMP_TOL), NaN inputs included."""
+    solver = _LEAN.setdefault("solver", RealtimeSolver(craft))
+    rng = np.random.default_rng(seed)
+    pose = random_poses(craft, 1, seed=seed % 1000, angle=0.2)[0]
+    lo = rng.uniform(0, 10, 8)
+    hi = lo + rng.uniform(3, 70, 8)
+    if rng.random() < 0.1:
+        pose[rng.integers(6)] = np.nan
+    w = None if gravity else rng.normal(0.0, 30.0, 6) + np.array([0, 0, -150.0, 0, 0, 0])
+    triggers = (solver._trigger, solver._robust_trigger)
+
+    def bad_err(out):
+        def trigger(out=out, inner=triggers[out is solver._robust_out]):
+            inner()
+            out[7][0] = 1.0  # the decomposition called inaccurate
+
+        return trigger
+
+    try:
+        if path in ("robust", "slow"):
+            solver._trigger = bad_err(solver._out)
+        if path == "slow":
+            solver._robust_trigger = bad_err(solver._robust_out)
+        res = solver.solve(pose, lo, hi, w)
+        tau, found = solver.solve_tau(pose, lo, hi, w)
+    finally:
+        solver._trigger, solver._robust_trigger = triggers
+    assert found == res.found
+    np.testing.assert_array_equal(tau, res.tau)
+
+
 def test_realtime_interpreted_fallback_agrees(craft):
     """The interpreted (not compiled) real-time function gives the same tensions."""
     poses = random_poses(craft, 30, seed=14, angle=0.2)

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..lambda_space import DECOMP_TOL
+from ..tension.realtime import RealtimeSolver
 from .detectors import _flags_of, _plain, _rearm
 from .fsm import Stop
 from .monitor import check_vector
@@ -22,6 +23,15 @@ class Running:
 
     def __init__(self, c: Any) -> None:
         self.c = c
+
+    def solve_tau(self, *args) -> tuple[np.ndarray, bool]:
+        """(tau, found) of the controller's solver: the RealtimeSolver's lean call (no
+        RealtimeResult), an injected solver's ``solve``."""
+        solver = self.c.solver
+        if type(solver) is RealtimeSolver:
+            return solver.solve_tau(*args)
+        res = solver.solve(*args)
+        return res.tau, res.found
 
     def period(self, t: float, q: Any, q_dot: Any, tau_measured: Any):
         """One period of the law with the detector (see ``Controller.step``); a fault
@@ -134,12 +144,12 @@ class Running:
         c = self.c
         w = c._w_ext
         lo = c.t_min if c._t_lo is None else c._t_lo  # (a retreat's cable k: the plan's)
+        solve = self.solve_tau
         if w is None:
-            res = c.solver.solve(x, lo, hi)
+            tau_ff, found = solve(x, lo, hi)
         else:  # a retreat under way: its wrench of gravity and inertia
-            res = c.solver.solve(x, lo, hi, w)
-        tau_ff = res.tau
-        if not res.found or not math.isfinite(tau_ff.sum()):
+            tau_ff, found = solve(x, lo, hi, w)
+        if not found or not math.isfinite(tau_ff.sum()):
             if w is None:
                 raise Stop("solver", f"tension solve: no feasible tensions at t = {t:.3f} s")
             # the hold pose off the plan's start pose (faded out): the plan's tensions

@@ -319,6 +319,36 @@ class RealtimeSolver:
             n_flat.reshape(self.m, 2).copy(),
         )
 
+    def solve_tau(
+        self,
+        pose: np.ndarray,
+        t_min: np.ndarray | None = None,
+        t_max: np.ndarray | None = None,
+        w_ext: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, bool]:
+        """(tau, found) of :meth:`solve` (the same numbers), without the result's other
+        fields: a controller's period reads only these, and the six copies and two
+        reshapes of a :class:`RealtimeResult` cost microseconds at 1 kHz."""
+        x, w_add, g_on, lo, hi = self._in
+        x[:] = pose
+        if w_ext is None:
+            w_add[:] = 0.0
+            g_on[0] = 1.0
+        else:
+            w_add[:] = w_ext
+            g_on[0] = 0.0
+        lo[:] = self.t_min if t_min is None else t_min
+        hi[:] = self.t_max if t_max is None else t_max
+        self._trigger()
+        out = self._out
+        if not out[7][0] < DECOMP_TOL:
+            self._robust_trigger()
+            out = self._robust_out
+            if not out[7][0] < DECOMP_TOL:  # W itself (near) rank-deficient
+                res = self._slow(w_ext)
+                return res.tau, res.found
+        return out[0].copy(), bool(out[2][0] > 0.5)
+
     def _slow(self, w_ext: np.ndarray | None) -> RealtimeResult:
         """The same solve by the numpy path (QR fallback), for poses where the fast
         symbolic decomposition is inaccurate; one pose, no batch machinery."""
