@@ -49,9 +49,9 @@ class Controller:
 
     Attributes:
         codegen_used: the controller's generated C code (control law, fused period, a
-            controlled stop's period) is
-            compiled; False: interpreted CasADi, because ``config.codegen`` is off or
-            because compilation failed (then with a :class:`cdpr_ws.model.CodegenWarning`).
+            controlled stop's period) is compiled; False: interpreted CasADi, because
+            ``config.codegen`` is off or because compilation failed (then with a
+            :class:`cdpr_ws.model.CodegenWarning`).
             The default RealtimeSolver reports its own ``solver.codegen_used``.
         t_sfw_exit: first time [s] the trajectory leaves the SFW (inf: never).
         fsm: the reaction's state machine (:class:`cdpr_ws.control.fsm.Machine`).
