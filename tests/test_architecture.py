@@ -81,6 +81,7 @@ LAYERS: dict[str, int] = {
     "control.restart": 6,
     "control.status": 6,
     "control.stop": 6,
+    "control.stoplaw": 6,
     "control.watchdog": 6,
     # 7 the plant and the closed loop
     "sim": 7,

@@ -135,9 +135,9 @@ class ControlledStop:
 
     # ------------------------------------------------------------------ periods
     def period(self, t: float, q: Any, q_dot: Any, tau_measured: Any):
-        """One period of a controlled stop (:meth:`period_reference`): in one compiled
-        call (:class:`cdpr_ws.control.stoplaw._StopLaw`) where the controller has it and
-        the inputs are plain float64 arrays of shape (m,), else the reference code."""
+        """One period of a controlled stop (:meth:`period_reference`): in two compiled
+        calls (:meth:`period_fast`) where the controller has them and the inputs are
+        plain float64 arrays of shape (m,), else the reference code."""
         c = self.c
         m = self.m
         if c._stop_law is None or not (
