@@ -18,6 +18,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from cdpr_ws.control import (
+    SLACK_WIND_SPEED,
     TABLE1_GAINS,
     WIND_BACK_SPEED,
     WIND_BACK_TIME,
@@ -129,7 +130,7 @@ def test_the_paid_out_length_stays_within_its_bounds(craft, excesses):
     paid-out length is >= 0 (never wound in beyond the path) and <= stop_yield_length;
     below the yield tension (by 2 N) and taut it is wound back by exactly dt (pay /
     WIND_BACK_TIME + WIND_BACK_SPEED) per period; slack (at most half its distribution)
-    it is not wound back (winding in a slack cable snaps it taut later). The
+    by the same, but at SLACK_WIND_SPEED at most (so it comes taut gently). The
     disagreement check is off: one slack reading with the others at their distribution
     is, to it, a sensor fault (this test pins the wind-back law)."""
     cfg = {"stop_yield_length": 0.05, "disagreement_samples": 0}
@@ -148,8 +149,9 @@ def test_the_paid_out_length_stays_within_its_bounds(craft, excesses):
         if ex < -2.0 and tm[4] > 0.5 * s.tau_ff[4]:
             wound = max(pay * (1.0 - dt / WIND_BACK_TIME) - dt * WIND_BACK_SPEED, 0.0)
             assert new_pay == pytest.approx(wound, abs=1e-12)
-        elif ex < -2.0:  # slack: held where it is
-            assert new_pay == pytest.approx(pay, abs=1e-12)
+        elif ex < -2.0:  # slack: wound back too, at SLACK_WIND_SPEED at most
+            speed = min(pay / WIND_BACK_TIME + WIND_BACK_SPEED, SLACK_WIND_SPEED)
+            assert new_pay == pytest.approx(max(pay - dt * speed, 0.0), abs=1e-12)
         elif -2.0 <= ex <= 0.0:
             assert new_pay == pytest.approx(pay, abs=1e-12)
         pay, prev = new_pay, s.q_d[4]

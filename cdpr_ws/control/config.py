@@ -64,6 +64,10 @@ WIND_BACK_TIME = 1.0
 once its tension is YIELD_HYSTERESIS below its yield tension
 (ControllerConfig.stop_yield_margin) and above half the tension distribution's (a slack
 cable wound in would snap taut later)."""
+SLACK_WIND_SPEED = 0.1
+"""[m/s]: the fastest a stop winds a slack yielded cable back in (the stiffness of a
+CRAFT cable, ES / L about 3 kN/m, makes that a tension rise of about 0.3 N per period
+once it comes taut)."""
 WIND_BACK_SPEED = 0.01
 """... plus this speed [m/s], so the last millimetres do not take an exponential tail
 (100 mm are wound back in WIND_BACK_TIME ln(1 + 0.1 / (WIND_BACK_SPEED WIND_BACK_TIME))

@@ -17,6 +17,7 @@ import numpy as np
 
 from .config import (
     DRUM_OBSERVER_TIME,
+    SLACK_WIND_SPEED,
     WIND_BACK_SPEED,
     WIND_BACK_TIME,
     YIELD_HEADROOM,
@@ -284,9 +285,10 @@ class ControlledStop:
         equilibrium (:meth:`confirmed`), a cable is paid out at (tau_m - y) / (ES / L0) /
         ``YIELD_TIME`` of length (L0 = L_zero - r_d q, the unstretched length: ES / L0 is
         the cable's stiffness [N/m]), up to ``stop_yield_length`` in all;
-        ``YIELD_HYSTERESIS`` below y, and taut (above half its tension distribution's),
-        it is wound back to its path (time constant ``WIND_BACK_TIME`` plus
-        ``WIND_BACK_SPEED``); never wound in beyond it (pay >= 0)."""
+        ``YIELD_HYSTERESIS`` below y it is wound back to its path (time constant
+        ``WIND_BACK_TIME`` plus ``WIND_BACK_SPEED``; slack, below half its tension
+        distribution's, at ``SLACK_WIND_SPEED`` at most); never wound in beyond it
+        (pay >= 0)."""
         c = self.c
         cfg = c.config
         w = c.winch
@@ -295,9 +297,18 @@ class ControlledStop:
         ok = self.confirmed(tm, tau_ff, over)
         l0 = np.maximum(w.length_zero - rd * q, 1e-3)
         rate = np.where((over > 0.0) & ok, over * l0 / (w.es * rd * YIELD_TIME), 0.0)
-        # wound back only while taut: winding in a slack cable snaps it taut later
-        back = (over < -YIELD_HYSTERESIS) & (tm > 0.5 * self.last_ff) & (self.pay > 0.0)
-        rate = np.where(back, -self.pay / WIND_BACK_TIME - WIND_BACK_SPEED / rd, rate)
+        # wound back below its yield tension: taut (above half its distribution's
+        # tension) exponentially; slack at SLACK_WIND_SPEED at most, so that it comes
+        # taut gently (a slack cable presses no hand, and left slack it leaves the
+        # platform on the other cables, out of the SFW after a large yield)
+        back = (over < -YIELD_HYSTERESIS) & (self.pay > 0.0)
+        taut = tm > 0.5 * self.last_ff
+        speed = np.where(
+            taut,
+            self.pay / WIND_BACK_TIME + WIND_BACK_SPEED / rd,
+            np.minimum(self.pay / WIND_BACK_TIME + WIND_BACK_SPEED / rd, SLACK_WIND_SPEED / rd),
+        )
+        rate = np.where(back, -speed, rate)
         pay = np.clip(self.pay + cfg.dt * rate, 0.0, cfg.stop_yield_length / rd)
         rate = (pay - self.pay) / cfg.dt
         self.pay = pay
