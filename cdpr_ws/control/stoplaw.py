@@ -24,6 +24,7 @@ from ..model import compile_or_keep
 from ..robot import Robot
 from .config import (
     DRUM_OBSERVER_TIME,
+    SLACK_WIND_SPEED,
     WIND_BACK_SPEED,
     WIND_BACK_TIME,
     YIELD_HEADROOM,
@@ -202,8 +203,11 @@ class _StopLaw:
         up = ca.if_else(
             ca.logic_and(over > 0.0, ok), over * l0 / ca.DM(w.es * rd_np * YIELD_TIME), 0.0
         )
-        back = ca.logic_and(ca.logic_and(over < -YIELD_HYSTERESIS, tu > 0.5 * tau), pay > 0.0)
-        rate = ca.if_else(back, -pay / WIND_BACK_TIME - ca.DM(WIND_BACK_SPEED / rd_np), up)
+        # taut: exponentially; slack: at SLACK_WIND_SPEED at most (advance_pay)
+        back = ca.logic_and(over < -YIELD_HYSTERESIS, pay > 0.0)
+        speed = pay / WIND_BACK_TIME + ca.DM(WIND_BACK_SPEED / rd_np)
+        slack = ca.fmin(speed, ca.DM(SLACK_WIND_SPEED / rd_np))
+        rate = ca.if_else(back, -ca.if_else(tu > 0.5 * tau, speed, slack), up)
         new = ca.fmin(ca.fmax(pay + cfg.dt * rate, 0.0), pay_max)
         return (new - pay) / cfg.dt, new
 
