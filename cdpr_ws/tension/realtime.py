@@ -291,23 +291,9 @@ class RealtimeSolver:
         The inputs are trusted (no validation: this is the 1 kHz path); non-finite
         inputs give ``found = False``.
         """
-        x, w_add, g_on, lo, hi = self._in
-        x[:] = pose
-        if w_ext is None:
-            w_add[:] = 0.0
-            g_on[0] = 1.0
-        else:
-            w_add[:] = w_ext
-            g_on[0] = 0.0
-        lo[:] = self.t_min if t_min is None else t_min
-        hi[:] = self.t_max if t_max is None else t_max
-        self._trigger()
-        out = self._out
-        if not out[7][0] < DECOMP_TOL:
-            self._robust_trigger()
-            out = self._robust_out
-            if not out[7][0] < DECOMP_TOL:  # W itself (near) rank-deficient
-                return self._slow(w_ext)
+        out = self._run(pose, t_min, t_max, w_ext)
+        if out is None:  # W itself (near) rank-deficient
+            return self._slow(w_ext)
         tau, lam, found, w_flat, w, tau_p, n_flat, _ = out
         return RealtimeResult(
             tau.copy(),
@@ -329,6 +315,15 @@ class RealtimeSolver:
         """(tau, found) of :meth:`solve` (the same numbers), without the result's other
         fields: a controller's period reads only these, and the six copies and two
         reshapes of a :class:`RealtimeResult` cost microseconds at 1 kHz."""
+        out = self._run(pose, t_min, t_max, w_ext)
+        if out is None:  # W itself (near) rank-deficient
+            res = self._slow(w_ext)
+            return res.tau, res.found
+        return out[0].copy(), bool(out[2][0] > 0.5)
+
+    def _run(self, pose, t_min, t_max, w_ext) -> list | None:
+        """The compiled call's outputs for these inputs (the robust decomposition's where
+        the fast one is inaccurate); None where both are: the caller solves slowly."""
         x, w_add, g_on, lo, hi = self._in
         x[:] = pose
         if w_ext is None:
@@ -345,9 +340,8 @@ class RealtimeSolver:
             self._robust_trigger()
             out = self._robust_out
             if not out[7][0] < DECOMP_TOL:  # W itself (near) rank-deficient
-                res = self._slow(w_ext)
-                return res.tau, res.found
-        return out[0].copy(), bool(out[2][0] > 0.5)
+                return None
+        return out
 
     def _slow(self, w_ext: np.ndarray | None) -> RealtimeResult:
         """The same solve by the numpy path (QR fallback), for poses where the fast
