@@ -2051,7 +2051,8 @@ def pinch_run(
     """One dangerous pinch of the rescue campaign (:func:`pinch_plan`) under each reaction
     of ``benches`` (name -> bench: ``stop`` and ``release`` on an in-place bench,
     ``retreat`` on a bench with ``retreat``), and once without reaction
-    (:meth:`Bench.counterfactual` of the first bench, as long as the longest reaction run).
+    (:meth:`Bench.counterfactual` of the first bench, as long as the longest planned
+    reaction run, whatever the reactions did: ``cf_duration``).
     ``flag_before_contact``: a reaction run flagged before the hand came (a false alarm:
     the campaign leaves the pinch out). Each reaction run ends as a crushing run does
     (:class:`_ForceDecayed`: the force decayed, or :data:`TRAP_TIME` after the flag).
@@ -2068,6 +2069,7 @@ def pinch_run(
     out: dict[str, Any] = {"seed": int(seed), **plan, "reactions": {}}
     runs: dict[str, SimResult] = {}
     contact = None
+    planned = 0.0  # the longest planned run (a reaction run may end sooner, by until)
     for name, bench in benches.items():
         reaction = "stop" if name == "stop" else "release"
         ctrl = bench.controller(traj, reaction, ("pinch",), cache=False)
@@ -2087,6 +2089,7 @@ def pinch_run(
             duration = plan["t_contact"] + min(rise, 3.0) + TRAP_TIME + 1.0
             if plan_k is not None:
                 duration += plan_k.duration
+        planned = max(planned, duration)
         until = _ForceDecayed(relief_level(f_adm), RELIEF_TIME, TRAP_TIME, dt)
         res = simulate(robot, ctrl, duration, plant=bench.plant(ctrl.winch), contacts=[contact],
                        seed=seed, until=until)  # fmt: skip
@@ -2098,9 +2101,11 @@ def pinch_run(
         out["reactions"][name]["end"] = res.duration
     cfb = first.counterfactual()
     cf_ctrl = cfb.controller(traj, "stop", ("pinch", "counterfactual"), cache=False)
-    longest = max(r.duration for r in runs.values())
-    cf = simulate(robot, cf_ctrl, longest + ISOLATION_WINDOW, plant=cfb.plant(cf_ctrl.winch),
+    # as long as the longest planned run, not the longest run: whether the pinch is
+    # dangerous is the pinch's, not the reactions' (their runs end when the hand is free)
+    cf = simulate(robot, cf_ctrl, planned + ISOLATION_WINDOW, plant=cfb.plant(cf_ctrl.winch),
                   contacts=[contact], seed=seed)  # fmt: skip
+    out["cf_duration"] = cf.duration
     t_max = np.asarray(robot.t_max, dtype=float)
     f_cf = cf.hand_force[:, k - 1]
     out["dangerous"] = bool(f_cf.max() > f_adm)

@@ -211,3 +211,26 @@ def test_a_held_pinch_on_a_cable_the_distribution_leaves_slack_has_a_finite_dept
     expected = float(deflection_exact(0.0, 2.0 * bench.f_adm / es, 0.97)) * length
     assert depth == pytest.approx(expected, rel=1e-9)
     assert 0.0 < depth < 0.2
+
+
+def test_the_run_without_reaction_is_as_long_whatever_the_reactions_did(craft):
+    """A held pinch (the rescue campaign's draw, seed 16, cable 1): the release run ends
+    once the hand is free, the stop run holds it to the end of its plan. The run without
+    reaction, which decides whether the pinch is dangerous, lasts the longest planned run
+    either way, so the same pinch is judged alike under {release} and {stop, release}
+    (it lasted the longest actual run before: 5.1 s and 7.3 s here)."""
+    from cdpr_ws.control import Controller
+    from cdpr_ws.experiments import ISOLATION_WINDOW, BenchConfig, pinch_plan, pinch_run
+    from cdpr_ws.trajectory import Hold
+
+    bench = Bench(craft, BenchConfig())
+    iso = Controller(craft, Hold(RELEASE_POSE), ControllerConfig(reaction="release"))
+    plan = pinch_plan(craft, 16, cable=1, inside=True, kind="held")
+    alone = pinch_run({"release": bench}, iso, 16, plan)
+    both = pinch_run({"stop": bench, "release": bench}, iso, 16, plan)
+    ends = {name: r["end"] for name, r in both["reactions"].items()}
+    assert ends["release"] < ends["stop"] - 1.0  # the case: the release frees the hand early
+    assert alone["cf_duration"] == pytest.approx(both["cf_duration"], abs=1e-9)
+    assert both["cf_duration"] >= ends["stop"] + ISOLATION_WINDOW - 1e-9
+    assert alone["dangerous"] == both["dangerous"]
+    assert alone["cf_max_hand_force"] == pytest.approx(both["cf_max_hand_force"], abs=1e-9)
