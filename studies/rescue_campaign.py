@@ -73,7 +73,7 @@ def _benches(plant_name: str, reactions: tuple[str, ...]):
         in_place = Bench(robot, BenchConfig(plant=plant))
         retreat = Bench(robot, BenchConfig(plant=plant, retreat=True))
         benches = {r: retreat if r == "retreat" else in_place for r in reactions}
-        # the isolation rule of a release controller (the default, ``wrench``)
+        # the isolation rule of a release controller (the default)
         iso = Controller(robot, Hold(RELEASE_POSE), ControllerConfig(reaction="release"))
         _CACHE[key] = (robot, benches, iso)
     return _CACHE[key]
@@ -92,6 +92,7 @@ def _work(task: tuple) -> tuple[tuple, dict]:
         out: dict[str, Any] = {"seed": seed0 + i, **p, "excluded": "no pose found"}
     else:
         out = pinch_run(benches, iso, seed0 + i, plan)
+        out["isolation_rule"] = iso.config.isolation
     out["task_wall"] = time.perf_counter() - t0
     out["task_cpu"] = time.process_time() - c0
     return task[:3], sc._jsonable(out)
@@ -202,7 +203,8 @@ def markdown(summary: dict) -> str:
                 lines.append(f"| {group} | {name} | {c['n']} | {_cells(c)} |")
     conf = summary["confusion"]
     lines.append(
-        f"\nIsolation (the `wrench` rule, replayed on the run without reaction): touched "
+        f"\nIsolation (the `{summary['isolation_rule']}` rule, replayed on the run without "
+        "reaction): touched "
         f"(rows) × picked at the first flag (columns), n = {conf['n']} (left out: "
         f"{sc._excl(conf['excluded'])}); right at the flag {conf['right_at_flag']} of "
         f"{conf['n']}, right 50 ms after it {conf['right_at_50ms']} of {conf['n_late']}, "
@@ -216,6 +218,17 @@ def markdown(summary: dict) -> str:
     for i, row in enumerate(conf["table"]):
         lines.append(f"| {i + 1} | " + " | ".join(map(str, row)) + f" | {sum(row)} |")
     return "\n".join(lines) + "\n"
+
+
+def _isolation_rule(rows: list[dict]) -> str:
+    """The isolation rule the pinches were run with (recorded per pinch); for pinches run
+    before it was recorded, the controller's default at report time, said so."""
+    from cdpr_ws.control import ControllerConfig
+
+    rules = sorted({r["isolation_rule"] for r in rows if r.get("isolation_rule")})
+    if any(not r.get("isolation_rule") for r in rows if not r.get("excluded")):
+        rules.append(f"{ControllerConfig().isolation}, the default at report time")
+    return " / ".join(rules) if rules else ControllerConfig().isolation
 
 
 def report(args: argparse.Namespace, out: Path, wall: float | None) -> dict:
@@ -260,6 +273,7 @@ def report(args: argparse.Namespace, out: Path, wall: float | None) -> dict:
             for g in ("obstacle", "held")
         },
         "confusion": confusion(counted),
+        "isolation_rule": _isolation_rule(rows),
     }
     text = markdown(summary)
     with atomic_open(out / "summary.json") as fh:  # never half-written

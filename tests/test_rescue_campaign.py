@@ -136,3 +136,13 @@ def test_a_bad_reaction_is_one_line_and_exit_2(capsys):
     with pytest.raises(SystemExit) as e:
         _script().main(["--reactions", "stop,hover", "--report"])
     assert e.value.code == 2 and "unknown hover" in capsys.readouterr().err
+
+
+def test_the_isolation_table_names_the_rule_the_pinches_ran_with():
+    """The rule recorded per pinch heads the isolation table; pinches from before it was
+    recorded are named by the default at report time, and say so."""
+    sc = _script()
+    rows = [_pinch(i, 1 + i % 8, isolation_rule="wrench") for i in range(3)]
+    assert sc._isolation_rule(rows) == "wrench"
+    mixed = [*rows, _pinch(9, 2)]
+    assert sc._isolation_rule(mixed) == "wrench / wrench_length, the default at report time"
