@@ -29,7 +29,6 @@ import json
 import math
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -48,24 +47,22 @@ _CACHE: dict[str, Any] = {}
 
 
 def _setup(plant_name: str, rules: tuple[str, ...]):
+    """The campaign's robot and in-place bench (:func:`rescue_campaign._benches`), and a
+    release controller per isolation rule."""
     key = f"{plant_name}:{','.join(rules)}"
     if key not in _CACHE:
         from cdpr_ws.control import Controller, ControllerConfig
-        from cdpr_ws.experiments import RELEASE_POSE, Bench, BenchConfig
-        from cdpr_ws.robot import load_robot
-        from cdpr_ws.sim import PlantConfig, mismatch_preset
+        from cdpr_ws.experiments import RELEASE_POSE
         from cdpr_ws.trajectory import Hold
 
-        robot = load_robot("craft")
-        plant = replace(PlantConfig(), **mismatch_preset(plant_name))
-        bench = Bench(robot, BenchConfig(plant=plant))
+        robot, benches, _ = rc._benches(plant_name, ("release",))
         isos = {
             r: Controller(
                 robot, Hold(RELEASE_POSE), ControllerConfig(reaction="release", isolation=r)
             )
             for r in rules
         }
-        _CACHE[key] = (robot, bench, isos)
+        _CACHE[key] = (robot, benches["release"], isos)
     return _CACHE[key]
 
 
