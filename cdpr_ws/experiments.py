@@ -937,7 +937,10 @@ class _ForceDecayed:
 
     def __init__(self, level: float, hold: float, trap: float, dt: float) -> None:
         self.level = level
-        self.need = round(hold / dt)
+        # hold / dt + 1 quiet rows span ``hold`` (the rescue's times need that span:
+        # :func:`_stays_from`); hold / dt rows span one period less, and a run that ends
+        # there never counts its hand free
+        self.need = round(hold / dt) + 1
         self.trap = trap
         self.quiet = 0
         self.t_react = math.inf

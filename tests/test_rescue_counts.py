@@ -108,6 +108,29 @@ def test_a_crushing_run_does_not_end_before_its_hand_counts_as_free():
     assert relief_level(10.0) < FREED_FORCE
 
 
+def test_a_crushing_run_ended_by_its_quiet_hand_counts_the_hand_free():
+    """The run ends once the hand has been quiet for RELIEF_TIME; the rows it recorded
+    then show the hand free for RELIEF_TIME, so its time to free is where the force fell
+    (one quiet row fewer spans RELIEF_TIME - dt, and the hand would never count as free:
+    every freed hand of a braked run was lost so)."""
+    from cdpr_ws.experiments import RELIEF_TIME, _ForceDecayed
+
+    dt = 1e-3
+    until = _ForceDecayed(FREED_FORCE, RELIEF_TIME, 3.0, dt)
+    status = SimpleNamespace(t_col=0.1, mode="stop")
+    t, f = [], []
+    for i in range(5000):
+        ti = i * dt
+        fi = 30.0 if ti < 0.4 else 0.0  # the hand falls free at 0.4 s
+        t.append(ti)
+        f.append(fi)
+        if until(ti, status, np.array([fi])):
+            break
+    t, f = np.array(t), np.array(f)
+    assert t[-1] < 1.0  # ended by the quiet hand, not by the trap time
+    assert _stays_from(f < FREED_FORCE, t, 0.1, RELIEF_TIME) == pytest.approx(0.3)
+
+
 def test_reaction_over_t_max_needs_both_over_t_max_and_over_the_run_without_reaction():
     t = np.arange(5) * 1e-3
     t_max = np.array([80.0, 80.0])
