@@ -274,3 +274,83 @@ def test_simulate_retreat_option_needs_the_release_experiment(capsys):
     assert main(["simulate", "nominal", "--retreat"]) == 2
     err = capsys.readouterr().err.strip()
     assert "--retreat: only with the release experiment" in err and "\n" not in err
+
+
+def _rename_run(craft, first, then, t_then, t_end, **kw):
+    """A move into the region outside RSFW_1, a flag at 0.7 s with cable ``first``
+    30 N above plan, then from ``t_then`` cable ``then`` 30 N above plan instead (the
+    isolation's residual rule follows the larger residual). The controller and its
+    statuses."""
+    start = np.array([1.6, 1.6, 0.5, 0, 0, 0])
+    traj = Quintic(start, OUTSIDE, 1.0)
+    cfg = _config(release_mode="retreat", disagreement_samples=0, **kw)
+    ctrl = Controller(craft, traj, cfg, detector=_Flag(1, 0.7))
+    seen = []
+    ctrl.fsm.on_change = lambda a, e, b: seen.append((a, e, b))
+    q = ctrl.initial_angles()
+    base = solve_tensions(craft, traj.sample(0.7)[0]).tau[0]
+    rng = np.random.default_rng(0)
+    out = []
+    for i in range(round(t_end / 1e-3)):
+        t = i * 1e-3
+        tau = base.copy()
+        tau[(first if t < t_then else then) - 1] += 30.0
+        out.append(ctrl.step(t, q, np.zeros(8), tau + rng.normal(0, 0.5, 8))[1])
+    return ctrl, seen, out
+
+
+def test_a_retreat_renames_its_cable_while_the_motion_comes_to_rest(craft):
+    """Cable 1 named at the flag (0.7 s), the evidence then on cable 4 (from 0.72 s):
+    within the deceleration (nothing lowered: the nominal bounds) cable 4 replaces cable
+    1, along cable 4's own plan from the same hold pose, which starts when the motion
+    comes to rest (1.0 s); cable 1 is never lowered, cable 4 is released at the target."""
+    ctrl, seen, st = _rename_run(craft, 1, 4, 0.72, 2.0)  # (cable 4's plan: 0.93 s)
+    assert ("retreat", "renamed", "retreat") in seen
+    assert ctrl._release.renamed and ctrl._release.renamed[0][1:] == (1, 4)
+    t_ren = ctrl._release.renamed[0][0]
+    # the residual follows within its 20 ms low-pass, then 20 periods in a row
+    assert 0.72 + 0.02 <= t_ren <= 0.72 + 0.06
+    t = np.array([s.t for s in st])
+    hi = np.array([s.t_max for s in st])
+    rel = np.array([s.released for s in st])
+    assert np.all(rel[(t >= 0.7 - 1e-9) & (t < t_ren - 1e-9)] == 1)
+    assert np.all(rel[t >= t_ren - 1e-9] == 4)
+    decel = (t >= 0.7 - 1e-9) & (t < 1.0 - 1e-9)
+    assert np.all(hi[decel] == craft.t_max)  # nothing lowered while coming to rest
+    assert np.all(hi[:, 0] == craft.t_max[0])  # cable 1 never
+    plan = ctrl.planned_retreat(4, 0.7)
+    j = int(np.searchsorted(t, 1.0 + plan.time_to_release - 1e-9))
+    tau = np.array([s.tau_ff for s in st])
+    assert np.all(tau[j:, 3] <= 1e-6) and tau[j - 1, 3] > 1e-6  # on cable 4's plan time
+    x_d = np.array([s.x_d for s in st])
+    assert np.max(np.linalg.norm(np.diff(x_d[:, :3], axis=0), axis=1)) < 2.0 * 1e-3
+    np.testing.assert_allclose(x_d[-1], plan.target_pose, atol=1e-12)
+
+
+def test_a_retreat_renamed_to_a_cable_releasable_in_place_releases_it_there(craft):
+    """The evidence moves to cable 3, whose hold pose is inside RSFW_3: the retreat
+    becomes a release of cable 3 in place, its profile from the rename, and no motion
+    beyond the hold pose."""
+    ctrl, seen, st = _rename_run(craft, 1, 3, 0.72, 1.3)
+    assert ("retreat", "renamed_in_place", "release_decel") in seen
+    t_ren = ctrl._release.renamed[0][0]
+    prof = ctrl.config.release_profile
+    bounds = ReleaseBounds(prof, 3, craft.t_min, craft.t_max, t_start=t_ren)
+    after = [s for s in st if s.t >= t_ren - 1e-9]
+    assert all(s.released == 3 and s.mode == "release" for s in after)
+    for s in after:
+        np.testing.assert_allclose(s.t_max, bounds(s.t))
+    hold = Quintic(np.array([1.6, 1.6, 0.5, 0, 0, 0]), OUTSIDE, 1.0).sample(0.85)[0]
+    np.testing.assert_allclose(st[-1].x_d, hold, atol=1e-9)
+
+
+def test_a_retreat_keeps_its_cable_once_its_plan_has_started(craft):
+    """The evidence moves to cable 4 only after the motion has come to rest (1.05 s):
+    cable 1's plan has begun lowering it, and it stays the released cable; and with
+    rename_samples = 0 the first pick stays whatever the isolation says."""
+    ctrl, seen, st = _rename_run(craft, 1, 4, 1.05, 1.3)
+    assert not ctrl._release.renamed and all(e != "renamed" for _, e, _ in seen)
+    assert all(s.released == 1 for s in st if s.t >= 0.7 - 1e-9)
+    ctrl, seen, st = _rename_run(craft, 1, 4, 0.72, 1.1, rename_samples=0)
+    assert not ctrl._release.renamed
+    assert all(s.released == 1 for s in st if s.t >= 0.7 - 1e-9)

@@ -228,6 +228,11 @@ class ControllerConfig:
             tension misfit does over 1 N^2.
         isolation_time: time constant of the residual low-pass r = LP(tau_m - tau_ff)
             used to pick the cable to release [s].
+        rename_samples: while a retreat's trajectory is brought to rest (the plan not
+            started, no cable lowered yet), the isolation runs on every period; a cable
+            it names for this many periods in a row replaces the released one, along
+            its own plan from the same hold pose or in place (0: the first pick stays;
+            docs/control.md#rename).
         slack_tension: a cable measured below this tension is slack; its integral term
             is frozen (anti-windup) [N].
         settle_tolerance: after a release starts, the detector is re-armed once the
@@ -279,6 +284,7 @@ class ControllerConfig:
     isolation: str = "wrench_length"
     isolation_length_sigma: float = 0.002
     isolation_time: float = 0.02
+    rename_samples: int = 20
     slack_tension: float = 1.0
     settle_tolerance: float = 1.0
     settle_time: float = 0.05
@@ -366,6 +372,7 @@ def _check_counts(cfg: ControllerConfig) -> None:
         "disagreement_samples",
         "saturation_samples",
         "yield_confirm_samples",
+        "rename_samples",
     ):
         v = getattr(cfg, name)
         if isinstance(v, bool) or int(v) != v or int(v) < 0:

@@ -179,6 +179,8 @@ class Running:
             # flagged: the start of a release then runs no code that the nominal
             # periods do not (rarely run code is 10-40x slower on a cold cache)
             c._choice = c._release.release_choice(t, x, ref, q, tm)
+        elif state == "retreat" and t < c._t_retreat:  # nothing lowered yet: may rename
+            c._release.rename(t, x, ref, q, tm)
         if c._observe is not None:
             c._observe(x, q)
         flags = _flags_of(c.detector.update(tm, ref, t), c.m)

@@ -26,6 +26,9 @@ class ReleaseReaction:
 
     def __init__(self, c: Any) -> None:
         self.c = c
+        self.renamed: list[tuple[float, int, int]] = []  # (t, from, to) of this retreat
+        self._cand = -1  # the cable the isolation names instead (rename), and ...
+        self._cand_n = 0  # ... for how many periods in a row
 
     def isolate_now(self, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray) -> int:
         """The collided cable (0-based) by the configured rule (docs/control.md#isolation):
@@ -140,6 +143,12 @@ class ReleaseReaction:
         k = self.isolate_now(x, ref, q, tm)
         if c._residual.max() <= 0.0:
             return k, 1, 0.0, None
+        return self.choice_for(k, t)
+
+    def choice_for(self, k: int, t: float) -> tuple[int, int, float, _RetreatTrack | None]:
+        """(k, why, t_hold, track) of releasing cable k (0-based) decided at clock time t
+        (:meth:`release_choice`, once the isolation has named k)."""
+        c = self.c
         if c._release_bounds[k] is None:
             return k, 2, 0.0, None
         t0, t1 = self.release_window(t)
@@ -147,6 +156,44 @@ class ReleaseReaction:
             return k, 0, t1, None
         track = c.plans.retreat_track(k, t1)  # None unless release_mode is "retreat"
         return (k, 3, t1, None) if track is None else (k, 0, t1, track)
+
+    def rename(self, t: float, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray):
+        """A retreat's deceleration (docs/control.md#rename): the trajectory is brought to
+        rest at the hold pose with the nominal bounds, so nothing is lowered yet and the
+        released cable can still change at no cost. The isolation runs on every period;
+        a cable j it names for ``rename_samples`` periods in a row replaces cable k: its
+        own plan from the same hold pose (``renamed``), or in place where the hold pose
+        is inside RSFW_j (``renamed_in_place``); a cable that cannot be released leaves
+        k released."""
+        c = self.c
+        need = c.config.rename_samples
+        if need <= 0:
+            return
+        j = self.isolate_now(x, ref, q, tm)
+        if j == c._released:
+            self._cand, self._cand_n = -1, 0
+            return
+        self._cand_n = self._cand_n + 1 if j == self._cand else 1
+        self._cand = j
+        if self._cand_n < need:
+            return
+        self._cand, self._cand_n = -1, 0
+        _, why, t1, track = self.choice_for(j, t)
+        if why:
+            return  # j cannot be released from here: k stays
+        self.renamed.append((float(t), c._released + 1, j + 1))
+        c._released = j
+        c._bounds = c._release_bounds[j]
+        if track is None:  # in place: the release profile starts now
+            c._track, c._t_retreat, c._offset_on = None, math.inf, False
+            c._t_col = float(t)
+            c._reason = c._release_reasons[j]
+            c.fsm.fire("renamed_in_place", t)
+            return
+        t_retreat = c._t_retreat
+        self.start_retreat(float(t), t1, track)
+        c._t_retreat = t_retreat  # the trajectory comes to rest when it would have
+        c.fsm.fire("renamed", t)
 
     def release_window(self, t: float) -> tuple[float, float]:
         """Trajectory times [s] over which a release decided at clock time t holds its
@@ -223,6 +270,9 @@ class ReleaseReaction:
         there (``release_decel`` later)."""
         c = self.c
         cfg = c.config
+        self._cand, self._cand_n = -1, 0
+        if c.fsm.state.name != "retreat":  # a new retreat, not a rename
+            self.renamed = []
         # (byte comparisons: a few hundred ns, where np.array_equal takes microseconds)
         x_hold = np.asarray(c.trajectory.sample(t_hold)[0], dtype=float)
         last = c._last
