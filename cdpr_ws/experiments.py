@@ -659,12 +659,25 @@ def _nanmax(values: np.ndarray) -> float:
     return float(np.max(v[ok])) if ok.any() else math.nan
 
 
-def _releases(released: np.ndarray) -> list[int]:
+def _releases(released: np.ndarray, s: np.ndarray | None = None) -> list[int]:
     """The releases of a run, in order, from its per-sample released cable (0: none):
-    one entry per release (a run of the same non-zero cable)."""
+    one entry per release (a run of the same non-zero cable). With the per-sample
+    profile value ``s``, a run in which s never rose above 0 is no release: the cable
+    was named but nothing lowered (a retreat renamed while it came to rest,
+    docs/control.md#rename, or a run that ended first)."""
     r = np.asarray(released, dtype=int)
     start = (r > 0) & np.concatenate(([True], r[1:] != r[:-1]))
-    return [int(c) for c in r[start]]
+    idx = np.flatnonzero(start)
+    if s is None:
+        return [int(c) for c in r[idx]]
+    lowered = np.asarray(s, dtype=float) > 0.0
+    ends = np.concatenate((np.flatnonzero(r[1:] != r[:-1]) + 1, [r.size]))
+    out = []
+    for i in idx:
+        end = ends[np.searchsorted(ends, i, side="right")]
+        if lowered[i:end].any():
+            out.append(int(r[i]))
+    return out
 
 
 def _first(mask: np.ndarray, t: np.ndarray) -> float:
@@ -757,7 +770,7 @@ def _outcome(
         out.category = "below"
     else:
         out.category = "above"
-    out.released_cables = _releases(res.released)
+    out.released_cables = _releases(res.released, res.s)
     if out.released_cables:
         out.released_cable = out.released_cables[0]
         # every release of the run, not only the first, against the pressed cable
@@ -2102,6 +2115,8 @@ def pinch_run(
         runs[name] = res
         out["reactions"][name] = {key: getattr(o, key) for key in _PINCH_KEEP}
         out["reactions"][name]["end"] = res.duration
+        # a retreat's renames while it came to rest: (t, from, to), docs/control.md#rename
+        out["reactions"][name]["renamed"] = [list(r) for r in ctrl._release.renamed]
     cfb = first.counterfactual()
     cf_ctrl = cfb.controller(traj, "stop", ("pinch", "counterfactual"), cache=False)
     # as long as the longest planned run, not the longest run: whether the pinch is

@@ -151,9 +151,15 @@ def confusion(rows: list[dict], m: int = 8) -> dict[str, Any]:
         for r in flagged
         if "release" in r["reactions"] and r["reactions"]["release"]["released_cables"]
     ]
+    renamed = [r["reactions"].get("retreat", {}).get("renamed") or [] for r in flagged]
+    renames = [(r["cable"], ren) for r, rens in zip(flagged, renamed, strict=True) for ren in rens]
     return {
         "n": len(flagged),
         "excluded": {"no flag": len(rows) - len(flagged)},
+        "renames": len(renames),
+        "renames_to_touched": sum(to == c for c, (_, _, to) in renames),
+        "renames_from_touched": sum(fr == c for c, (_, fr, _) in renames),
+        "renamed_pinches": sum(bool(rens) for rens in renamed),
         "table": table,
         "right_at_flag": sum(r["isolation"]["picks"][0] == r["cable"] for r in flagged),
         "n_late": len(late),
@@ -212,6 +218,13 @@ def markdown(summary: dict) -> str:
         f"{conf['n_late']}; the in-loop release's cable is the replayed pick in "
         f"{conf['loop_agrees']} of {conf['n_loop']} releases.\n"
     )
+    if conf.get("renames"):
+        lines.append(
+            f"The retreat renamed its cable while it came to rest (docs/control.md#rename) "
+            f"{conf['renames']} times in {conf['renamed_pinches']} pinches: "
+            f"{conf['renames_to_touched']} to the touched cable, "
+            f"{conf['renames_from_touched']} away from it.\n"
+        )
     m = len(conf["table"])
     lines.append("| touched \\ picked | " + " | ".join(str(j + 1) for j in range(m)) + " | n |")
     lines.append("|---" * (m + 2) + "|")

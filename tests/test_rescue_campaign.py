@@ -93,6 +93,17 @@ def test_confusion_table_rows_are_touched_columns_picked():
     assert sum(map(sum, c["table"])) == 3
     assert (c["right_at_flag"], c["right_at_50ms"], c["right_throughout"]) == (2, 2, 1)
     assert (c["n_loop"], c["loop_agrees"]) == (3, 3)  # the release's cable is picks[0]
+    assert c["renames"] == 0 and c["renamed_pinches"] == 0
+
+
+def test_the_retreat_s_renames_are_counted_to_and_away_from_the_touched_cable():
+    sc = _script()
+    rows = [_pinch(i, 2) for i in range(3)]
+    rows[0]["reactions"]["retreat"]["renamed"] = [[0.9, 6, 2]]  # to the touched cable
+    rows[1]["reactions"]["retreat"]["renamed"] = [[0.9, 2, 6], [0.95, 6, 3]]  # away, then
+    c = sc.confusion(rows)
+    assert (c["renames"], c["renamed_pinches"]) == (3, 2)
+    assert (c["renames_to_touched"], c["renames_from_touched"]) == (1, 1)
 
 
 def test_report_rebuilds_the_tables_from_runs_jsonl_and_writes_the_docs_block(

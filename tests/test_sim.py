@@ -585,6 +585,12 @@ def test_release_then_the_hand_leaves_ends_nominal(craft, seed):
     from cdpr_ws.experiments import Bench, BenchConfig, _releases, run_one
 
     assert _releases(np.array([0, 1, 1, 0, 2, 2, 1, 0])) == [1, 2, 1]
+    # a cable named but never lowered (s = 0 throughout its run) is no release: a
+    # retreat renamed from 1 to 4 while it came to rest, then 4 lowered
+    rel = np.array([0, 1, 1, 4, 4, 4, 0, 2, 2])
+    s = np.array([0, 0, 0, 0, 0.5, 1, 0, 0, 0.2])
+    assert _releases(rel, s) == [4, 2]
+    assert _releases(rel) == [1, 4, 2]
     bench = Bench(craft, BenchConfig(detector="paper"))
     out = run_one(bench, "release", seed, keep=True)
     assert out.detected and out.released_cables == [1], out.stop_reason
