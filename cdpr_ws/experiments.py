@@ -2054,8 +2054,20 @@ def isolation_picks(iso: Controller, res: SimResult, i_flag: int, every: int, co
         r += gain * (res.tau_measured[i] - res.tau_ff[i] - r)
         if i in want:
             tau_hat = res.tau_ff[i] + r
-            out.append(iso.isolate(res.x_d[i], tau_hat, res.q_measured[i], res.tau_measured[i]))
+            acc = desired_acceleration(res.x_d, i, iso.config.dt)
+            out.append(
+                iso.isolate(res.x_d[i], tau_hat, res.q_measured[i], res.tau_measured[i], acc)
+            )
     return out
+
+
+def desired_acceleration(x_d: np.ndarray, i: int, dt: float) -> np.ndarray:
+    """The desired acceleration of the platform's reference point at row i of a run
+    sampled every period [m/s^2]: the central second difference of the desired poses
+    (the controller has it from its trajectory; rows 0 and last: at rest)."""
+    if i <= 0 or i >= x_d.shape[0] - 1:
+        return np.zeros(3)
+    return (x_d[i + 1, :3] - 2.0 * x_d[i, :3] + x_d[i - 1, :3]) / dt**2
 
 
 def pinch_run(

@@ -101,8 +101,11 @@ def _ranks(iso, res, i0: int) -> int:
         r += gain * (res.tau_measured[i] - res.tau_ff[i] - r)
     if iso._isolation is None:
         iso._isolation = iso._make_isolation()
+    from cdpr_ws.experiments import desired_acceleration
+
+    acc = desired_acceleration(res.x_d, i0, iso.config.dt)
     return np.argsort(iso._isolation(res.x_d[i0], res.tau_ff[i0] + r, res.q_measured[i0],
-                                     res.tau_measured[i0]))  # fmt: skip
+                                     res.tau_measured[i0], acc))  # fmt: skip
 
 
 def pinch(robot, bench, isos: dict, seed: int, plan: dict[str, Any]) -> dict[str, Any]:

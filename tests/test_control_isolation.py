@@ -43,12 +43,18 @@ def _min_norm_tensions(W: np.ndarray, w: np.ndarray, mid: float) -> np.ndarray:
     return t0 + np.linalg.lstsq(W, -w - W @ t0, rcond=None)[0]
 
 
-def _contact(geo, winch, pose, k, x, f, es, mass_scale=1.0, bias=None):
+def _contact(geo, winch, pose, k, x, f, es, mass_scale=1.0, bias=None, acc=None):
     """(tau, q): tensions and drum angles of a platform held at ``pose`` with a hand
-    pushing cable k (0-based) at fraction x with force f [N] (exact model, ES ``es``)."""
+    pushing cable k (0-based) at fraction x with force f [N] (exact model, ES ``es``);
+    with ``acc`` [m/s^2], of a platform accelerating so (Newton: W tau + w_g - m a = 0)."""
     W = _wrench_matrix(geo, pose)
     w = _gravity(geo, pose, mass_scale)
+    if acc is not None:
+        f_in = geo["mass"] * np.asarray(acc, dtype=float)
+        w = w - np.concatenate([f_in, np.cross(_rot(*pose[3:]) @ geo["com"], f_in)])
     tau0 = _min_norm_tensions(W, w, 30.0)
+    if tau0[k] <= 0.0:  # cable k slack before the hand: not a case for the rule
+        return None, None
     rb = geo["b"] @ _rot(*pose[3:]).T
     b_pts = pose[:3] + rb
     a_k, b_k = geo["a"][k], b_pts[k]
@@ -133,6 +139,32 @@ def test_wrench_rule_names_the_pressed_cable_open_loop(craft, isolators, mass_sc
     assert n >= 80, n  # of 128 (a slack cable leaves a case out)
     assert wrong_new == 0, (wrong_new, n)
     assert wrong_old > 0  # the cases discriminate between the rules
+
+
+@pytest.mark.parametrize("rule", ["wrench", "wrench_length"])
+def test_the_wrench_rules_take_the_platform_s_inertia_out(craft, isolators, rule):
+    """A platform decelerating at 1.5 m/s^2 (a release's deceleration on the campaign's
+    moves; 15 N on the 10 kg platform, as much as the hand): with the desired
+    acceleration the rule names the pressed cable every time, as at rest; read as at
+    rest it does not."""
+    geo = _craft_file()
+    iso = isolators[rule]
+    es = float(craft.cable.es_calibrated)
+    n = wrong_acc = wrong_rest = 0
+    for pose in POSES:
+        x_d = np.array(pose)
+        x_a = x_d + DISPLACEMENT
+        for acc in ([1.5, 0.0, 0.0], [0.0, -1.5, 0.0], [1.06, 1.06, 0.0]):
+            for k in range(8):
+                tau, q = _contact(geo, iso.winch, x_a, k, 0.5, 2.0 * iso.f_adm, es, acc=acc)
+                if tau is None or tau.min() < 1.0:
+                    continue
+                n += 1
+                wrong_acc += iso.isolate(x_d, tau, q, acc=acc) != k + 1
+                wrong_rest += iso.isolate(x_d, tau, q) != k + 1
+    assert n >= 50, n  # of 96
+    assert wrong_acc == 0, (wrong_acc, n)
+    assert wrong_rest > 0, n  # the inertia matters: the cases discriminate
 
 
 def test_isolation_rule_is_validated():

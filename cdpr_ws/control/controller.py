@@ -213,7 +213,7 @@ class Controller:
         use = self.config.isolation == "wrench_length"
         return _Isolation(self.robot, self.winch, self.config, use_lengths=use)
 
-    def isolate(self, x_d: Any, tau: Any, q: Any, tau_now: Any = None) -> int:
+    def isolate(self, x_d: Any, tau: Any, q: Any, tau_now: Any = None, acc: Any = None) -> int:
         """The cable (1..m) that the configured isolation rule names for a contact, as a
         release would (docs/control.md#isolation).
 
@@ -224,6 +224,8 @@ class Controller:
             q: the drum angles (m,) [rad] (the ``wrench`` rule estimates the platform's
                 pose from them).
             tau_now: the period's tensions (m,) [N] for that estimate (default ``tau``).
+            acc: the desired acceleration of the platform's reference point (3,)
+                [m/s^2] (default at rest): the wrench rules take its inertia out.
         """
         x_d = np.asarray(x_d, dtype=float).reshape(6)
         tau = np.asarray(tau, dtype=float).reshape(self.m)
@@ -234,7 +236,8 @@ class Controller:
         if self._isolation is None:
             self._isolation = self._make_isolation()
         now = tau if tau_now is None else np.asarray(tau_now, dtype=float).reshape(self.m)
-        return int(np.argmin(self._isolation(x_d, tau, q, now))) + 1
+        a = None if acc is None else np.asarray(acc, dtype=float).reshape(3)
+        return int(np.argmin(self._isolation(x_d, tau, q, now, a))) + 1
 
     # ------------------------------------------------------------------ reset, rearm
     def reset(self) -> None:
@@ -276,6 +279,7 @@ class Controller:
         self._w_ext: np.ndarray | None = None  # this period's wrench (None: gravity)
         self._row = 0  # this period's row of the retreat track
         self._at_target = False  # the retreat's motion is over
+        self._release.renamed = []
         self._stop.reset()
         self._restart.reset()
         self._watchdog.reset()

@@ -57,8 +57,15 @@ class _Isolation:
       sigma_l^2 (``ControllerConfig.isolation_length_sigma``; a per-cable ES error of
       30 % is a few millimetres of stretch): chi_k + (|r_-k|^2 + min(r_k, 0)^2) / sigma_l^2.
 
+    * The platform's acceleration: Newton's law W tau + w_ext = m a, so the residual
+      wrench of a translating platform is e = w_ext + W tau - [m a; (R c) x m a], with
+      a the desired acceleration (a controlled stop's or a release's deceleration is
+      up to 1.6 m/s^2 on the campaign's moves, 16 N on CRAFT's 10 kg platform: more
+      than the hand's push; docs/control.md#rename).
+
     Inputs: x_d (6) [m, rad], the low-passed measured tensions (m) [N], the drum angles
-    q (m) [rad], this period's tensions tau_m (m) [N]. Output: chi (m) [N^2].
+    q (m) [rad], this period's tensions tau_m (m) [N], the desired acceleration of the
+    platform's reference point (3) [m/s^2]. Output: chi (m) [N^2].
     """
 
     def __init__(
@@ -69,7 +76,7 @@ class _Isolation:
         model = get_model(robot)
         x = model.x_sym
         sx = ca.SX.sym
-        tau, q, tm = sx("tau", m), sx("q", m), sx("tm", m)
+        tau, q, tm, acc = sx("tau", m), sx("q", m), sx("tm", m), sx("acc", 3)
         lengths = model.lengths_sym
         l0 = ca.DM(winch.length_zero) - ca.DM(winch.drum_radius) * q
         dl = l0 * (1.0 + tm / winch.es) - ca.DM(winch.drum_to_exit) - lengths
@@ -83,8 +90,9 @@ class _Isolation:
             dxk = ca.solve(jk.T @ jk, jk.T @ dl[keep])
             xk = x + dxk
             w_mat, w_g = wrench(xk)
-            e = w_mat @ tau + w_g
             rot = _rotation_of(model, xk)
+            f_in = robot.mass * acc  # the platform's inertia (translation)
+            e = w_mat @ tau + w_g - ca.vertcat(f_in, ca.cross(rot @ ca.DM(robot.com), f_in))
             w_p = ca.vertcat(ez, ca.cross(rot @ ca.DM(robot.com), ez))
             # T_k = [-[r_B]x, I]: the moment about B_k of a wrench [f; n] is n - r_B x f
             t_k = ca.horzcat(-ca.skew(rot @ ca.DM(robot.b[k])), ca.SX.eye(3))
@@ -102,27 +110,30 @@ class _Isolation:
                 short = ca.fmin(r[k], 0.0)  # a bent cable is never shorter than straight
                 chi += (ca.sumsqr(r[keep]) + short**2) / cfg.isolation_length_sigma**2
             chis.append(chi)
-        fun = ca.Function("cdpr_ctrl_isolation", [x, tau, q, tm], [ca.densify(ca.vertcat(*chis))])
+        fun = ca.Function(
+            "cdpr_ctrl_isolation", [x, tau, q, tm, acc], [ca.densify(ca.vertcat(*chis))]
+        )
         self.symbolic = fun
         self.codegen_used = False
         if cfg.codegen:
             (fun,), self.codegen_used = compile_or_keep([fun], "ctrliso")
         self.function = fun
         buf, self._trigger = fun.buffer()
-        self._in = [np.zeros(6), np.zeros(m), np.zeros(m), np.zeros(m)]
+        self._in = [np.zeros(6), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(3)]
         self._out = np.zeros(m)
         for i, v in enumerate(self._in):
             buf.set_arg(i, memoryview(v))
         buf.set_res(0, memoryview(self._out))
         self._buf = buf
 
-    def __call__(self, x, tau, q, tm) -> np.ndarray:
-        """The misfits chi (m) [N^2], a fresh array."""
+    def __call__(self, x, tau, q, tm, acc=None) -> np.ndarray:
+        """The misfits chi (m) [N^2], a fresh array (``acc`` None: at rest)."""
         i = self._in
         i[0][:] = x
         i[1][:] = tau
         i[2][:] = q
         i[3][:] = tm
+        i[4][:] = 0.0 if acc is None else acc
         self._trigger()
         return self._out.copy()
 

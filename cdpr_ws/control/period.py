@@ -51,6 +51,7 @@ class Running:
                 tau_ff, ref, law_out, mon = got
         if law_out is None:  # the reference path (injected solver, inaccurate decomposition)
             tau_ff, ref = self.reference_tensions(t, x, hi, k, tm)
+        c._release.acc = xdd[:3]  # (the isolation's inertia)
         flags = self.detect(t, tm, ref, x, q)
         # a release that starts now is at s = 0: its bounds are the nominal ones, so this
         # period's tensions and torques are the nominal period's (no second solve);

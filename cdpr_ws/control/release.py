@@ -26,9 +26,10 @@ class ReleaseReaction:
 
     def __init__(self, c: Any) -> None:
         self.c = c
-        self.renamed: list[tuple[float, int, int]] = []  # (t, from, to) of this retreat
+        self.renamed: list[tuple[float, int, int]] = []  # (t, from, to) since reset()
         self._cand = -1  # the cable the isolation names instead (rename), and ...
         self._cand_n = 0  # ... for how many periods in a row
+        self.acc = np.zeros(3)  # this period's desired acceleration [m/s^2] (isolation)
 
     def isolate_now(self, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray) -> int:
         """The collided cable (0-based) by the configured rule (docs/control.md#isolation):
@@ -38,7 +39,7 @@ class ReleaseReaction:
         iso = c._isolation
         if iso is None:
             return int(c._residual.argmax())
-        c.isolation_misfit = chi = iso(x, ref + c._residual, q, tm)
+        c.isolation_misfit = chi = iso(x, ref + c._residual, q, tm, self.acc)
         return int(chi.argmin())
 
     def release_phase(self, t: float) -> tuple[int, float, np.ndarray]:
@@ -271,8 +272,6 @@ class ReleaseReaction:
         c = self.c
         cfg = c.config
         self._cand, self._cand_n = -1, 0
-        if c.fsm.state.name != "retreat":  # a new retreat, not a rename
-            self.renamed = []
         # (byte comparisons: a few hundred ns, where np.array_equal takes microseconds)
         x_hold = np.asarray(c.trajectory.sample(t_hold)[0], dtype=float)
         last = c._last
