@@ -9,7 +9,7 @@ distribution at the flag pose with cable 1 30 N above it, 0.5 N noise. Every
 deceleration period runs the isolation, the rename's whole cost, whatever it names (the
 renames are counted). The thread CPU time of each ``Controller.step`` from 0.701 s to
 0.999 s in state ``retreat`` (the deceleration: at most 298 periods; a rename in place
-ends them), with ``rename_samples`` = 20 (the default) and 0 (no rename: the baseline),
+ends them), with ``rename_samples`` = 20 and 0 (the default, no rename: the baseline),
 alternating over --runs runs of each, with Python's garbage collector frozen. Prints
 p50 / p99 / max of each and the ratio of the p50s::
 

@@ -279,11 +279,11 @@ def test_simulate_retreat_option_needs_the_release_experiment(capsys):
 def _rename_run(craft, first, then, t_then, t_end, **kw):
     """A move into the region outside RSFW_1, a flag at 0.7 s with cable ``first``
     30 N above plan, then from ``t_then`` cable ``then`` 30 N above plan instead (the
-    isolation's residual rule follows the larger residual). The controller and its
-    statuses."""
+    isolation's residual rule follows the larger residual), rename_samples 20 unless
+    given (the default is 0). The controller and its statuses."""
     start = np.array([1.6, 1.6, 0.5, 0, 0, 0])
     traj = Quintic(start, OUTSIDE, 1.0)
-    cfg = _config(release_mode="retreat", disagreement_samples=0, **kw)
+    cfg = _config(release_mode="retreat", disagreement_samples=0, **{"rename_samples": 20, **kw})
     ctrl = Controller(craft, traj, cfg, detector=_Flag(1, 0.7))
     seen = []
     ctrl.fsm.on_change = lambda a, e, b: seen.append((a, e, b))
@@ -352,5 +352,6 @@ def test_a_retreat_keeps_its_cable_once_its_plan_has_started(craft):
     assert not ctrl._release.renamed and all(e != "renamed" for _, e, _ in seen)
     assert all(s.released == 1 for s in st if s.t >= 0.7 - 1e-9)
     ctrl, seen, st = _rename_run(craft, 1, 4, 0.72, 1.1, rename_samples=0)
+    assert ControllerConfig().rename_samples == 0  # the default keeps the first pick
     assert not ctrl._release.renamed
     assert all(s.released == 1 for s in st if s.t >= 0.7 - 1e-9)

@@ -231,8 +231,9 @@ class ControllerConfig:
         rename_samples: while a retreat's trajectory is brought to rest (the plan not
             started, no cable lowered yet), the isolation runs on every period; a cable
             it names for this many periods in a row replaces the released one, along
-            its own plan from the same hold pose or in place (0: the first pick stays;
-            docs/control.md#rename).
+            its own plan from the same hold pose or in place. 0 (default): the first
+            pick stays; on the rescue campaign 20 renamed away from the touched cable
+            10 times out of 13 (docs/control.md#rename).
         slack_tension: a cable measured below this tension is slack; its integral term
             is frozen (anti-windup) [N].
         settle_tolerance: after a release starts, the detector is re-armed once the
@@ -284,7 +285,7 @@ class ControllerConfig:
     isolation: str = "wrench_length"
     isolation_length_sigma: float = 0.002
     isolation_time: float = 0.02
-    rename_samples: int = 20
+    rename_samples: int = 0
     slack_tension: float = 1.0
     settle_tolerance: float = 1.0
     settle_time: float = 0.05
