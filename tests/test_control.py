@@ -625,8 +625,13 @@ def test_fast_path_equals_the_reference_path(craft):
     goal = RELEASE_POSE + np.array([0.1, -0.1, 0.05, 0, 0, 0.05])
     traj = Quintic(RELEASE_POSE, goal, duration=0.3)
     # the synthetic drums do not follow the trajectory: their torque saturates and their
-    # angles disagree with the tensions, faults that are not tested here
-    cfg = ControllerConfig(reaction="release", saturation_samples=0, disagreement_samples=0)
+    # angles disagree with the tensions, faults that are not tested here; the synthetic
+    # tensions are static solves along a 0.3 s quintic (up to 9.6 m/s^2, 96 N of inertia
+    # they do not hold), which the wrench rules read as no contact on cable 1: the
+    # residual rule picks the cable raised by 5 N (the isolation is the same call in
+    # both paths; tests/test_control_isolation.py tests the wrench rules)
+    cfg = ControllerConfig(reaction="release", saturation_samples=0, disagreement_samples=0,
+                           isolation="residual")  # fmt: skip
     fast = Controller(craft, traj, cfg, detector=_Flag(1, 0.2))
     ref = Controller(craft, traj, cfg, detector=_Flag(1, 0.2), solver=RealtimeSolver(craft))
     assert fast._fused is not None and ref._fused is None
