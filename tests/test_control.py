@@ -637,7 +637,8 @@ def test_fast_path_equals_the_reference_path(craft):
     assert fast._fused is not None and ref._fused is None
     rng = np.random.default_rng(5)
     q = fast.initial_angles()
-    for i in range(1000):
+    states = set()
+    for i in range(1400):
         t = i * 1e-3
         tau = solve_tensions(craft, traj.sample(t)[0]).tau[0] + rng.normal(0, 0.5, 8)
         tau[0] += 5.0 if t > 0.15 else 0.0
@@ -649,6 +650,10 @@ def test_fast_path_equals_the_reference_path(craft):
         assert s1.mode == s2.mode and s1.reason == s2.reason
         np.testing.assert_allclose(g1, g2, rtol=1e-9, atol=1e-10)
         np.testing.assert_allclose(s1.tau_ff, s2.tau_ff, atol=1e-8)
+        states.add(s1.state)
+    # the drums stand still while the platform moves: cable 1 ends the hold paid out
+    # beyond its path and both paths wind it back (docs/control.md#wind-in) the same way
+    assert "release_wind_in" in states
     assert s1.mode == "nominal" and "released and restored" in s1.reason, s1.reason
 
 

@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
 
 from cdpr_ws.control import (
     REARM_CONFIRM_TIME,
@@ -91,13 +93,13 @@ class Rig:
         self.status = None
         self.torque = None
 
-    def step(self, tau=None, q=None, t=None):
+    def step(self, tau=None, q=None, t=None, q_dot=None):
         tm = (self.tau if tau is None else np.asarray(tau, dtype=float)).copy()
         tm += 0.1 if self.n % 2 else -0.1  # dither: no sensor is stuck
         self.n += 1
         if t is not None:
             self.t = t
-        q_dot = np.zeros(8)
+        q_dot = np.zeros(8) if q_dot is None else q_dot
         if q is None and self.follow and self.status is not None:
             if np.isfinite(self.status.q_d).all():
                 q_dot = (self.status.q_d - self.q) / DT
@@ -219,7 +221,45 @@ def _scenario_paused_stop(robot):
     return rig
 
 
+PAY_TIME = 0.25  # [s] a hand pulls cable off a released drum (within the 0.35 s hold)
+
+
+def _wind_in_rig(robot, paid=0.05, slack=True):
+    """A release in place whose cable 1 is paid out by ``paid`` [m] when the hold ends
+    (a hand pulled cable off the backdrivable drum), reading slack (0 N, the others
+    balancing the platform) or still taut: the rig in its first ``release_wind_in``
+    period, the drums held where they are."""
+    rig = _release_rig(robot, Flag(1, [0.05], latch=False))
+    rig.until("release_hold")
+    rig.follow = False
+    if slack:
+        rig.tau = consistent(robot, rig.pose, solve_tensions(robot, rig.pose).tau[0], 1, 0.0)
+    rd = rig.ctrl.winch.drum_radius[0]
+    q0 = rig.q.copy()
+    n = round(PAY_TIME / DT)
+    for i in range(1, n + 1):  # a quintic payout, the encoder's rate agreeing
+        u = i / n
+        rig.q = q0.copy()
+        rig.q[0] -= paid / rd * u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+        rate = np.zeros(8)
+        rate[0] = -paid / rd * 30.0 * u * u * (1.0 - u) ** 2 / PAY_TIME
+        assert rig.step(q_dot=rate).state == "release_hold"
+    rig.until("release_wind_in")
+    return rig
+
+
+def _scenario_wind_in(robot):
+    """The hold over with cable 1 paid out by 50 mm: wound back (release_hold,
+    hold_over_slack), then restored (release_wind_in, wound_in) and paused."""
+    rig = _wind_in_rig(robot)
+    rig.follow = True
+    rig.until("release_verify")
+    rig.until("paused")
+    return rig
+
+
 SCENARIOS = {
+    "wind_in": _scenario_wind_in,
     "stop": _scenario_stop,
     "timeout_in_hold": _scenario_timeout_in_hold,
     "timeout_in_verify": _scenario_timeout_in_verify,
@@ -259,6 +299,8 @@ def _fault_in(robot, state):
         rig.until("braked")
         rig.ctrl.rearm()
         rig.until(state)
+    elif state == "release_wind_in":
+        rig = _wind_in_rig(robot)
     else:
         rig = _release_rig(robot, Flag(1, [0.05], latch=False))
         rig.until(state)
@@ -435,6 +477,56 @@ def test_restart_winds_in_at_a_bounded_rate(craft):
     assert np.all(np.abs(steps) <= REARM_WIND_SPEED * DT * (1 + 1e-9))
     assert len(targets) * DT > 0.9 * 5e-3 / REARM_WIND_SPEED  # it took ~0.5 s
     assert s.state == "resume"
+
+
+# -------------------------------------------------- a release's wind-in (docs/control.md#wind-in)
+def _wind_targets(rig):
+    """Cable 1's target [rad] and its measured tension [N] over the wind-in (the drums
+    following their targets), until the fall begins; the rig then in release_verify."""
+    rig.follow = True
+    targets = [rig.status.q_d[0]]
+    while rig.status.state == "release_wind_in":
+        targets.append(rig.step().q_d[0])
+    assert rig.status.state == "release_verify"
+    return np.array(targets)
+
+
+@settings(max_examples=6, deadline=None)
+@given(paid=st.floats(0.002, 0.25), slack=st.booleans())
+@example(paid=0.05, slack=True)
+@example(paid=0.05, slack=False)
+def test_a_paid_out_cable_is_wound_back_at_a_bounded_speed(craft, paid, slack):
+    """A released cable off its path by ``paid`` when the hold ends is never wound in
+    at once (the fall's corrector would, at the torque limit): its target moves from
+    the drum onto the path monotonically, at most WIND_IN_SPEED of cable per second,
+    and at most SLACK_WIND_SPEED once taut or within WIND_IN_NEAR of the path; it takes
+    the time those speeds give; then the fall starts from its beginning (s = 1)."""
+    from cdpr_ws.control import SLACK_WIND_SPEED, WIND_IN_NEAR, WIND_IN_SPEED
+
+    rig = _wind_in_rig(craft, paid, slack)
+    rd = rig.ctrl.winch.drum_radius[0]
+    path = rig.ctrl._last.q_d[0] + rig.ctrl._release.wind.offset  # (the first period's)
+    targets = _wind_targets(rig)
+    steps = np.diff(targets) * rd  # [m] of cable per period, positive: wound in
+    assert np.all(steps >= -1e-12)
+    assert np.all(steps <= WIND_IN_SPEED * DT * (1 + 1e-9))
+    near = np.abs(path - targets[:-1]) * rd <= WIND_IN_NEAR
+    if not slack:
+        near[:] = True
+    assert np.all(steps[near] <= SLACK_WIND_SPEED * DT * (1 + 1e-9))
+    assert abs(targets[-1] - path) * rd < 1e-6
+    fast = max(paid - WIND_IN_NEAR, 0.0) if slack else 0.0
+    expected = fast / WIND_IN_SPEED + (paid - fast) / SLACK_WIND_SPEED
+    assert (targets.size - 1) * DT == pytest.approx(expected, abs=3 * DT)
+    assert rig.status.s == pytest.approx(1.0, abs=0.02)  # the fall's first period
+
+
+def test_a_cable_on_its_path_is_not_wound(craft):
+    """A drum within REARM_ALIGNED of its path when the hold ends goes straight to the
+    fall (release_hold, hold_over): a wind-in is for a paid-out cable only."""
+    seen = _scenario_release(craft).seen
+    assert ("release_hold", "hold_over", "release_verify") in seen
+    assert not any(e == "hold_over_slack" for _, e, _ in seen)
 
 
 # ------------------------------------------------------- a slack cable under a contact (§4)

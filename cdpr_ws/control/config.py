@@ -73,6 +73,16 @@ WIND_BACK_SPEED = 0.01
 (100 mm are wound back in WIND_BACK_TIME ln(1 + 0.1 / (WIND_BACK_SPEED WIND_BACK_TIME))
 = 2.4 s)."""
 
+WIND_IN_SPEED = 0.3
+"""[m/s]: a released cable wound back onto its path after the hold (the
+``release_wind_in`` state, docs/control.md#wind-in) goes at this speed while it reads
+slack and is more than WIND_IN_NEAR off its path, at SLACK_WIND_SPEED otherwise (176 mm
+of slack: about 0.7 s instead of 1.8 s; at 0.5 m/s the slack drum hunts at the torque
+limit on the realistic plant)."""
+WIND_IN_NEAR = 0.02
+"""[m]: ... (a few millimetres of model error in where the cable comes taut, crossed at
+SLACK_WIND_SPEED)."""
+
 REARM_ALIGNED = 1e-3
 """A cable more than this off its path [m] at the first period (after construction or
 reset()) is wound in by the restart procedure, not by the law at once (a step of a few

@@ -280,6 +280,7 @@ class Controller:
         self._row = 0  # this period's row of the retreat track
         self._at_target = False  # the retreat's motion is over
         self._release.renamed = []
+        self._release.wind.reset()
         self._stop.reset()
         self._restart.reset()
         self._watchdog.reset()

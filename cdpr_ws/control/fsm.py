@@ -86,6 +86,8 @@ STATES: dict[str, State] = {
            "decelerate, then the planned retreat into RSFW_k (cable k's bound lowered)"),
         _S("release_hold", "release", "running", False,
            "hold: cable k at t_min; detector re-armed once the residuals settle"),
+        _S("release_wind_in", "release", "running", False,
+           "wind-in: cable k, off its path after the hold, wound back at a bounded speed"),
         _S("release_verify", "release", "running", False,
            "verify: the profile's fall, cable k's bound restored"),
         _S("restored", "nominal", "running", False,
@@ -117,6 +119,7 @@ EVENTS: dict[str, str] = {
     "renamed_in_place": "as renamed, the hold pose inside RSFW_j: j released in place",
     "at_hold": "cable k has reached t_min (s = 1; a retreat: at its target)",
     "hold_over": "the release profile's hold is over",
+    "hold_over_slack": "the hold is over, cable k paid out beyond its path by > REARM_ALIGNED",
     "profile_over": "the release profile is over",
     "settled": "the residuals have settled (or rearm_timeout)",
     "stop1": "a stop of category 1: a collision or the SFW ahead (drives on until braked)",
@@ -127,13 +130,13 @@ EVENTS: dict[str, str] = {
     "timeout": "stop_brake_timeout has passed at rest",
     "rearm": "Controller.rearm(): a restart is asked for",
     "sensors_ok": "every check passed for REARM_CONFIRM_TIME",
-    "wound_in": "every cable back on its path",
+    "wound_in": "every cable (a release's wind-in: cable k) back on its path",
     "resumed": "the trajectory is back at full speed",
 }
 """Every event, with its meaning."""
 
-_RUNNING = ("nominal", "release_decel", "retreat", "release_hold", "release_verify",
-            "restored", "paused")  # fmt: skip
+_RUNNING = ("nominal", "release_decel", "retreat", "release_hold", "release_wind_in",
+            "release_verify", "restored", "paused")  # fmt: skip
 
 
 def _rows() -> dict[tuple[str, str], tuple[str, str]]:
@@ -152,6 +155,11 @@ def _rows() -> dict[tuple[str, str], tuple[str, str]]:
         ("release_decel", "at_hold"): ("release_hold", "wait for the residuals"),
         ("retreat", "at_hold"): ("release_hold", "wait for the residuals"),
         ("release_hold", "hold_over"): ("release_verify", "disarm the detector, restore"),
+        ("release_hold", "hold_over_slack"): (
+            "release_wind_in",
+            "disarm the detector, wind cable k back in",
+        ),
+        ("release_wind_in", "wound_in"): ("release_verify", "restore cable k (the fall)"),
         ("release_verify", "profile_over"): ("restored", "restore cable k, reset its integral"),
         ("stop_decel", "at_rest"): ("stop_hold", "hold at rest, yield"),
         ("stop_hold", "hold_elapsed"): ("stop_verify", "wait for quiet and settled"),

@@ -33,6 +33,7 @@ class _ControlLaw:
         drive = robot.drive
         if drive is None:
             raise InputError(f"robot {robot.name!r} has no [drive] table")
+        self._drive, self._band, self._limit = drive, cfg.friction_band, limit
         m = robot.m
         model = get_model(robot)
         x = model.x_sym
@@ -53,19 +54,12 @@ class _ControlLaw:
         ie_new = ie + gate * e * cfg.dt
         g = cfg.gains
         gc = ca.DM(drive.motor_inertia) * (qdd_d + g.kv * ed + g.kp * e + g.ki * ie_new)
-        sgn = ca.fmin(ca.fmax(qd / cfg.friction_band, -1.0), 1.0)
         # a released cable (weight 1 - s) keeps half its friction compensation at s = 1:
         # its drum stays backdrivable (the hand can pull cable off it against half the
         # friction) but is not driven on, unloaded, at whatever speed it had, as a fully
         # compensated slack drum is (docs/control.md#retreat)
-        fric = (
-            0.5
-            * (1.0 + weight)
-            * (ca.DM(drive.coulomb_friction) * sgn + ca.DM(drive.viscous_friction) * qd)
-        )
-        torque = weight * gc + fric + rd * tau
-        lim = ca.DM(limit)
-        torque = ca.fmin(ca.fmax(torque, -lim), lim)
+        fric = self.friction(qd, weight)
+        torque = self.limited(weight * gc + fric + rd * tau)
         fun = ca.Function(
             "cdpr_ctrl_law",
             [x, xd, xdd, tau, q, qd, ie, weight, gate],
@@ -84,6 +78,21 @@ class _ControlLaw:
         for i, v in enumerate(self._out):
             buf.set_res(i, memoryview(v))
         self._buf = buf
+
+    def friction(self, qd, weight):
+        """The law's friction compensation at drum rates qd (symbolic) [N m]."""
+        d = self._drive
+        sgn = ca.fmin(ca.fmax(qd / self._band, -1.0), 1.0)
+        return (
+            0.5
+            * (1.0 + weight)
+            * (ca.DM(d.coulomb_friction) * sgn + ca.DM(d.viscous_friction) * qd)
+        )
+
+    def limited(self, torque):
+        """The torque clipped to the limit (symbolic) [N m]."""
+        lim = ca.DM(self._limit)
+        return ca.fmin(ca.fmax(torque, -lim), lim)
 
     def __call__(self, x, xd, xdd, tau, q, qd, ie, weight, gate):
         """(torque, q_d, e, ie_new, lengths), fresh arrays."""
@@ -159,7 +168,9 @@ class _FusedLaw:
     Inputs: x, x_dot, x_ddot (6); t_min, t_max, q, q_dot, tau_m, int e, weights, gate
     mask (0 on a released cable), residual, envelope (m); release flag (1); previous
     tau_m, stuck counters (m); previous q and q_dot (m), fault counters (3 m); the gap
-    since the previous period (1) [s].
+    since the previous period (1) [s]; optionally (zero when not given) offsets added to
+    the law's q and q_dot but not to the checks' (m each), the friction compensation
+    kept at the true q_dot (a release's wind-in, :mod:`cdpr_ws.control.windin`).
     Output: one vector laid out by :class:`_FusedOutput` (``self.at``): tau_ff, torque,
     q_d, e, int e, residual, reference, counters (m each); found (and finite), err,
     inputs finite, torque finite, max counter; the fault monitor's vector.
@@ -180,6 +191,7 @@ class _FusedLaw:
         prev, counts = MX("prev", m), MX("cnt", m)
         q_prev, qd_prev, fcounts = MX("qp", m), MX("qdp", m), MX("fcnt", 3 * m)
         gap = MX("gap", 1)
+        q_off, qd_off = MX("qoff", m), MX("qdoff", m)
 
         def finite(v):  # |v| < INPUT_LIMIT is false for NaN and inf (v - v would be
             # simplified to 0 symbolically, and fmax/mmax drop NaN)
@@ -195,7 +207,11 @@ class _FusedLaw:
         tau, found, err = tda(inside, x, lo, hi, tau_p, err0)
         ok = ca.logic_and(found > 0.5, finite(tau))
         gate = gmask * (tm > cfg.slack_tension)
-        torque, q_d, e, ie_new, _ = law.symbolic(x, xd, xdd, tau, q, qd, ie, weight, gate)
+        torque, q_d, e, ie_new, _ = law.symbolic(
+            x, xd, xdd, tau, q + q_off, qd + qd_off, ie, weight, gate
+        )
+        # the friction compensation at the drums' true rate (0 without offsets)
+        torque = law.limited(torque + law.friction(qd, weight) - law.friction(qd + qd_off, weight))
         env_new = ca.fmax(env, tau)
         ref = ca.if_else(rel_on > 0.5, env_new, tau)
         gain = 1.0 - math.exp(-cfg.dt / cfg.isolation_time)
@@ -226,26 +242,40 @@ class _FusedLaw:
         ins = [x, xd, xdd, lo, hi, q, qd, tm, ie, weight, gmask, resid, env, rel_on, prev]
         fun = ca.Function(
             "cdpr_ctrl_fused",
-            [*ins, counts, q_prev, qd_prev, fcounts, gap],
+            [*ins, counts, q_prev, qd_prev, fcounts, gap, q_off, qd_off],
             [ca.densify(vec)],
         )
         self.codegen_used = False
         if cfg.codegen:
             (fun,), self.codegen_used = compile_or_keep([fun], "ctrlfused")
         self.function = fun
+        self._bind(fun, [6, 6, 6] + [m] * 10 + [1, m, m] + [m, m, 3 * m, 1, m, m])
+
+    def _bind(self, fun, sizes: list[int]) -> None:
+        """The call's buffer, bound to input arrays of ``sizes`` and the output vector."""
         buf, self._trigger = fun.buffer()
-        sizes = [6, 6, 6] + [m] * 10 + [1, m, m] + [m, m, 3 * m, 1]
         self._in = [np.zeros(k) for k in sizes]
         self._out = np.zeros(self.at.size)
         for i, v in enumerate(self._in):
             buf.set_arg(i, memoryview(v))
         buf.set_res(0, memoryview(self._out))
         self._buf = buf
+        self._offsets = False  # the law's offsets were set by the last call
 
     def __call__(self, *args) -> np.ndarray:
-        """The output vector (a fresh copy) for the 20 inputs in order."""
-        for dst, src in zip(self._in, args, strict=True):
+        """The output vector (a fresh copy) for the 20 inputs in order, or the 22 with
+        the law's offsets (left zero when not given)."""
+        n = len(args)
+        if n not in (20, 22):
+            raise TypeError(f"the fused law takes 20 or 22 inputs, got {n}")
+        for dst, src in zip(self._in, args, strict=False):
             dst[:] = src
+        if n == 22:
+            self._offsets = True
+        elif self._offsets:
+            self._in[20][:] = 0.0
+            self._in[21][:] = 0.0
+            self._offsets = False
         self._trigger()
         return self._out.copy()
 

@@ -43,10 +43,13 @@ class Running:
         k, s, hi = c._release.release_phase(t)
         weight, gmask = c._release.selector(k, s)
         qp, qdp, gap = c._previous(t, q, q_dot)
-        law_out = mon = None
+        law_out = mon = offsets = None
+        if c.fsm.state.name == "release_wind_in":  # cable k wound back: windin.WindIn
+            offsets = c._release.wind.offsets(q, tm)
+            weight = c._ones
         if fast and c._w_ext is None:  # (a retreat's inertial wrench: the solver object)
             args = (x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k, qp, qdp, gap)
-            got = self.fused(t, *args)
+            got = self.fused(t, *args, offsets=offsets)
             if got is not None:
                 tau_ff, ref, law_out, mon = got
         if law_out is None:  # the reference path (injected solver, inaccurate decomposition)
@@ -59,13 +62,18 @@ class Running:
         started = c.fsm.state.mode == "release" and c._released != k
         if started:
             k = c._released
-        if law_out is None:
+        if law_out is None and offsets is not None:
+            off = offsets[:2]
+            law_out = c._release.wind.torques(t, x, xd, xdd, tau_ff, q, q_dot, tm, gmask, *off)
+        elif law_out is None:
             law_out = self.law_torques(t, x, xd, xdd, tau_ff, q, q_dot, tm, weight, gmask)
             mon = None
         ie_prev = c._ie
         torque, q_d, e, c._ie = law_out
         if started:
             c._ie[k] = ie_prev[k]
+        if offsets is not None:
+            c._release.wind.done(t, q_d, offsets[2])
         c._monitor_period(t, x, xdd, q, q_dot, tm, q_d, tau_ff, torque, mon, qp, qdp, gap)
         t_max = hi if hi is not c.t_max else hi.copy()
         status = c._status(t, x, tau_ff, t_max, q_d, e, brake=False, flags=flags, k=k, s=s)
@@ -101,16 +109,17 @@ class Running:
                 f"the trajectory leaves the static feasible workspace at t = {c.t_sfw_exit:.3f} s",
             )
 
-    def fused(self, t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k, qp, qdp, gap):
+    def fused(self, t, x, xd, xdd, hi, q, q_dot, tm, weight, gmask, k, qp, qdp, gap, offsets=None):
         """The period in one compiled call: (tau_ff, reference, (torque, q_d, e, int e),
         the fault monitor's output), or None where the fast decomposition is not accurate
         (then the reference path solves again). Updates the stuck-sensor counters, the
         isolation residual and, during a release, the envelope of tau_ff."""
         c = self.c
         stuck = c._stuck
+        more = () if offsets is None else offsets[:2]  # (a wind-in's law offsets)
         out = c._fused(
             x, xd, xdd, c.t_min, hi, q, q_dot, tm, c._ie, weight, gmask, c._residual,
-            c._tau_env, float(k >= 0), stuck.prev, stuck.same, qp, qdp, c._fcount, gap,
+            c._tau_env, float(k >= 0), stuck.prev, stuck.same, qp, qdp, c._fcount, gap, *more,
         )  # fmt: skip
         # where each output sits (_FusedOutput), in one tuple unpacking: cheaper than ten
         # attribute reads

@@ -1,8 +1,9 @@
 """The release reaction: release in place or along a planned retreat (docs/control.md#modes).
 
-The states ``release_decel`` (or ``retreat``) -> ``release_hold`` -> ``release_verify``
--> ``restored`` -> ``paused`` (:mod:`cdpr_ws.control.fsm`); the decisions a release
-needs are read from tables prepared at construction (:mod:`cdpr_ws.control.plans`).
+The states ``release_decel`` (or ``retreat``) -> ``release_hold`` (-> ``release_wind_in``)
+-> ``release_verify`` -> ``restored`` -> ``paused`` (:mod:`cdpr_ws.control.fsm`); the
+decisions a release needs are read from tables prepared at construction
+(:mod:`cdpr_ws.control.plans`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from ..tension.rate import MONO_TOL
 from .detectors import _names, _rearm
 from .fsm import Stop
 from .plans import _RetreatTrack
+from .windin import WindIn
 
 __all__ = ["ReleaseReaction"]
 
@@ -30,6 +32,7 @@ class ReleaseReaction:
         self._cand = -1  # the cable the isolation names instead (rename), and ...
         self._cand_n = 0  # ... for how many periods in a row
         self.acc = np.zeros(3)  # this period's desired acceleration [m/s^2] (isolation)
+        self.wind = WindIn(c)  # cable k wound back onto its path before the fall
 
     def isolate_now(self, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray) -> int:
         """The collided cable (0-based) by the configured rule (docs/control.md#isolation):
@@ -51,10 +54,14 @@ class ReleaseReaction:
             return c._released, 0.0, c.t_max
         if c._track is not None:
             return self.retreat_phase(t)
+        if c.fsm.state.name == "release_wind_in":
+            return self.winding()
         prof = c.config.release_profile
-        u = t - c._t_col
+        u = t - c._t_col - self.wind.shift
         if self.advance(t, u, prof.rise, prof.rise + prof.hold, prof.duration):
             return -1, 0.0, c.t_max
+        if c.fsm.state.name == "release_wind_in":
+            return self.winding()
         self.arm_in_hold(prof.rise <= u <= prof.rise + prof.hold)
         return c._released, float(prof(u)), c._bounds(u)  # type: ignore[misc]
 
@@ -70,10 +77,12 @@ class ReleaseReaction:
         u = t - c._t_retreat
         if u < 0.0:
             return k, 0.0, c.t_max
+        if c.fsm.state.name == "release_wind_in":
+            return self.winding()
         tr = c._track
         prof = c.config.release_profile
         hi = c.t_max.copy()
-        v = u - tr.duration
+        v = u - tr.duration - self.wind.shift
         if v > 0.0 and not c._at_target:
             # at rest at the target: the platform settles on the new distribution (and
             # springs back if the hand leaves); wait for the residuals from here
@@ -81,6 +90,8 @@ class ReleaseReaction:
             c._start_settling()
         if self.advance(t, v, 1e-300, prof.hold, prof.hold + prof.fall):
             return -1, 0.0, c.t_max
+        if c.fsm.state.name == "release_wind_in":
+            return self.winding()
         c._t_lo = None
         if v <= 0.0:
             # the plan's bounds of cable k, its upper one capped at the running minimum
@@ -97,6 +108,14 @@ class ReleaseReaction:
             hi[k] = c.t_max[k] - s * (c.t_max[k] - c.t_min[k])
         self.arm_in_hold(0.0 <= v <= prof.hold)
         return k, s, hi
+
+    def winding(self) -> tuple[int, float, np.ndarray]:
+        """(k, s, t_max) of a ``release_wind_in`` period (:class:`WindIn`): the hold's
+        bounds, the detector disarmed as for the fall (cable k coming taut moves every
+        tension)."""
+        self.c._t_lo = None
+        self.arm_in_hold(False)
+        return self.wind.phase()
 
     def arm_in_hold(self, holding: bool) -> None:
         """Re-arm the detector in a release's hold once the residuals have settled;
@@ -261,6 +280,7 @@ class ReleaseReaction:
             c._pause_t = float(t)
             c._decel = c.config.release_decel
         c._bounds = c._release_bounds[k]  # prepared at construction (t_start 0)
+        self.wind.reset()
         if track is not None:
             self.start_retreat(float(t), t1, track)
         c.fsm.fire("release" if track is None else "retreat", t)
@@ -318,6 +338,10 @@ class ReleaseReaction:
         if fsm.state.name in ("release_decel", "retreat") and u >= u_hold:
             fsm.fire("at_hold", t)
         if fsm.state.name == "release_hold" and u > u_fall:
+            if self.wind.needed():  # cable k off its path: wound back first
+                self.wind.begin(t)
+                fsm.fire("hold_over_slack", t)
+                return False
             fsm.fire("hold_over", t)
         if fsm.state.name == "release_verify" and u >= u_end:
             self.end_release()
