@@ -299,6 +299,46 @@ def report(args: argparse.Namespace, out: Path, wall: float | None) -> dict:
     return summary
 
 
+COMPARE_DOCS = ("docs/release.md", "rescue-compare")
+
+
+def compare(before: Path, after: Path) -> str:
+    """The rescue counts before -> after a change, per reaction run in ``after``, over the
+    same pinches: those that ``before`` (a campaign with every reaction) counts and that
+    ``after`` ran too. A pinch the two judge differently (dangerous, or a flag before the
+    hand came, in a reaction run of ``after``) is left out of both and counted."""
+    b = sc._load(before / "runs.jsonl")
+    a = sc._load(after / "runs.jsonl")
+    both = sorted(set(b) & set(a), key=lambda key: key[2])
+    counted, _ = split([b[key] for key in both])
+    keep = {r["seed"] for r in counted}
+    pairs = [(b[key], a[key]) for key in both if b[key]["seed"] in keep]
+    differ = [
+        x["seed"]
+        for x, y in pairs
+        if y.get("excluded") or y["dangerous"] != x["dangerous"] or y["flag_before_contact"]
+    ]
+    pairs = [(x, y) for x, y in pairs if x["seed"] not in set(differ)]
+    names = [r for r in REACTIONS if pairs and r in pairs[0][1]["reactions"]]
+    seeds = sorted(x["seed"] for x, _ in pairs)
+    span = f"seeds {seeds[0]}–{seeds[-1]}" if seeds else "no seeds"
+    lines = [
+        f"`python3 studies/rescue_campaign.py --out {after} --compare {before}`: "
+        f"**n = {len(pairs)}** dangerous pinches counted in both ({span} of the "
+        f"{len(both)} pinches both ran); left out, judged differently by the two runs: "
+        f"{len(differ)}.",
+        "",
+        "| reaction | " + " | ".join(HEAD) + " |",
+        "|---|" + "---|" * len(HEAD),
+    ]
+    for name in names:
+        old = counts_of([x for x, _ in pairs], name)
+        new = counts_of([y for _, y in pairs], name)
+        cells = [f"{old[c]} → {new[c]}" for c in COUNTS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the campaign (resuming one in --out) and write its report."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -315,6 +355,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="out/rescue_campaign")
     parser.add_argument("--report", action="store_true", help="only write the report")
     parser.add_argument("--docs", action="store_true", help="write the docs block")
+    parser.add_argument(
+        "--compare",
+        metavar="BEFORE",
+        help="only print the counts of BEFORE -> --out on the same pinches (with --docs: "
+        "into docs/release.md's rescue-compare block)",
+    )
     args = parser.parse_args(argv)
     bad = sorted(set(args.reactions.split(",")) - set(REACTIONS))
     if bad:
@@ -323,6 +369,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--pinches and --jobs must be >= 1")
     args.argv = sys.argv[1:] if argv is None else list(argv)
     out = Path(args.out)
+    if args.compare:
+        for d in (Path(args.compare), out):
+            if not (d / "runs.jsonl").is_file():
+                parser.error(f"--compare: no runs.jsonl in {d}")
+        text = compare(Path(args.compare), out)
+        print(text)
+        if args.docs:
+            sc._write_block(Path(COMPARE_DOCS[0]), COMPARE_DOCS[1], text)
+        return 0
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if not args.report:

@@ -136,6 +136,35 @@ def test_report_rebuilds_the_tables_from_runs_jsonl_and_writes_the_docs_block(
     assert summary["meta"]["wall_time"] is None
 
 
+def _write_runs(path, rows):
+    path.mkdir(parents=True)
+    lines = [json.dumps({"task": ["pinch", "realistic", r["seed"]], "result": r}) for r in rows]
+    (path / "runs.jsonl").write_text("\n".join(lines) + "\n")
+
+
+def test_compare_counts_before_and_after_on_the_pinches_both_judge_alike(tmp_path, capsys):
+    """--compare: the counts of BEFORE -> --out per reaction --out ran, over the pinches
+    BEFORE counts; a pinch --out judges differently (not dangerous there) is left out of
+    both sides, and one --out did not run is not compared."""
+    sc = _script()
+    before = [_pinch(i, 1 + i % 8) for i in range(5)]
+    before[4]["dangerous"] = False  # not counted by BEFORE
+    after = [_pinch(i, 1 + i % 8) for i in range(4)]  # (pinch 4 not run after)
+    for r in after:
+        del r["reactions"]["stop"]
+        r["reactions"]["retreat"]["over_t_max_by_reaction"] = False
+    after[1]["reactions"]["retreat"]["over_t_max_by_reaction"] = True
+    after[2]["dangerous"] = False  # judged differently: out of both sides
+    _write_runs(tmp_path / "b", before)
+    _write_runs(tmp_path / "a", after)
+    assert sc.main(["--out", str(tmp_path / "a"), "--compare", str(tmp_path / "b")]) == 0
+    text = capsys.readouterr().out
+    assert "**n = 3**" in text and "judged differently by the two runs: 1" in text
+    assert "of the 4 pinches both ran" in text
+    assert "| retreat | 3 → 3 | 3 → 3 | 0 → 0 | 0 → 0 | 3 → 1 |" in text
+    assert "| release | 3 → 3 |" in text and "| stop |" not in text
+
+
 def test_docs_release_md_has_the_campaign_s_markers():
     text = (ROOT / "docs" / "release.md").read_text()
     assert text.count("<!-- rescue-campaign:begin -->") == 1
