@@ -29,8 +29,10 @@
   endless paper circle, the drums following their desired angles, the tensions the
   distribution's plus 0.5 N noise), an in-place release start and its first periods
   (the paper's release pose, a hand on cable 1), a retreat start and its first
-  periods. The controller's own detector runs in every step; the bench replaces its
-  flags with one at the chosen period (so each start is where it is asked for).
+  periods, and the first periods of a release's wind-in (the same release, cable 1's
+  drum paid out by 50 mm in the hold: docs/control.md#wind-in). The controller's own
+  detector runs in every step; the bench replaces its flags with one at the chosen
+  period (so each start is where it is asked for).
 
 The loop runs with Python's garbage collector frozen and disabled, as a real-time loop
 should (docs/control.md#real-time). Writes bench_control.json into --out (default
@@ -362,6 +364,7 @@ KINDS = (
     ("releasing", "the first 20 release periods after it"),
     ("retreat_start", "retreat start (each the first after a reset())"),
     ("retreating", "the first 20 retreat periods after it"),
+    ("wind_in", "the first 20 wind-in periods of a release (cable paid out 50 mm)"),
 )
 """The kinds of step of ``--kinds`` (issue 21 §7), with the table's words."""
 
@@ -431,6 +434,42 @@ def _held_loop(ctrl, stub, samples, cables, n: int, between: int, after: int, na
     return got
 
 
+def _wind_loop(ctrl, stub, samples, n: int, between: int, after: int) -> list[float]:
+    """n in-place releases of cable 1 at a held pose, each after a reset() and
+    ``between`` nominal periods, its drum paid out by 50 mm over 0.25 s of the hold (a
+    quintic, the encoder's rate agreeing): the thread CPU [s] of the first ``after``
+    periods of each ``release_wind_in`` (docs/control.md#wind-in)."""
+    rd = float(ctrl.winch.drum_radius[0])
+    got: list[float] = []
+    clock = 0
+    pay, pay_n = 0.05, 250
+    for _ in range(n):
+        ctrl.reset()
+        q0 = ctrl.initial_angles()
+        q, qd = q0.copy(), np.zeros(ctrl.m)
+        state, i, paid, seen = "start", 0, 0, 0
+        while seen < after:
+            if i == between:
+                stub.fire = 1
+            if state == "release_hold" and paid < pay_n:
+                paid += 1
+                u = paid / pay_n
+                q = q0.copy()
+                q[0] -= pay / rd * u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+                qd = np.zeros(ctrl.m)
+                qd[0] = -pay / rd * 30.0 * u * u * (1.0 - u) ** 2 / (pay_n * 1e-3)
+            cpu, status = _timed(ctrl, clock * 1e-3, q, qd, samples[clock & 4095])
+            state = status.state
+            if state == "release_wind_in":
+                got.append(cpu)
+                seen += 1
+            elif state in ("release_verify", "braked") or i > between + 2000:
+                raise RuntimeError(f"no wind-in: {state}: {status.reason}")
+            clock += 1
+            i += 1
+    return got
+
+
 def step_kinds(robot, n: int, between: int = 200, after: int = 20) -> dict:
     """Thread CPU time of every kind of step (:data:`KINDS`), n starts of each."""
     from cdpr_ws.experiments import RELEASE_POSE, RETREAT_POSE
@@ -443,9 +482,11 @@ def step_kinds(robot, n: int, between: int = 200, after: int = 20) -> dict:
     ctrl = Controller(robot, Hold(pose), cfg)
     noise = np.random.default_rng(0).normal(0.0, 0.5, (4096, robot.m))
     samples = {1: _bent_sample(robot, pose, 0) + noise}  # a hand on cable 1
-    got = _held_loop(ctrl, _forced(ctrl), samples, [1], n, between, after,
+    stub = _forced(ctrl)
+    got = _held_loop(ctrl, stub, samples, [1], n, between, after,
                      ("release_start", "releasing"), "release_decel")  # fmt: skip
     out.update(got)
+    out["wind_in"] = _wind_loop(ctrl, stub, samples[1], n, between, after)
     pose = np.array(RETREAT_POSE)
     cfg = ControllerConfig(
         reaction="release", release_mode="retreat", saturation_samples=0, isolation="residual"
