@@ -172,6 +172,14 @@ def test_docs_release_md_has_the_campaign_s_markers():
     assert "studies/rescue_campaign.py" in text
 
 
+def test_docs_release_md_has_the_compare_markers_with_a_generated_table():
+    text = (ROOT / "docs" / "release.md").read_text()
+    assert text.count("<!-- rescue-compare:begin -->") == 1
+    assert text.count("<!-- rescue-compare:end -->") == 1
+    block = text.split("<!-- rescue-compare:begin -->")[1].split("<!-- rescue-compare:end -->")[0]
+    assert "--compare out/rescue_campaign" in block and "| retreat |" in block
+
+
 def test_a_bad_reaction_is_one_line_and_exit_2(capsys):
     with pytest.raises(SystemExit) as e:
         _script().main(["--reactions", "stop,hover", "--report"])
