@@ -83,6 +83,7 @@ LAYERS: dict[str, int] = {
     "control.stop": 6,
     "control.stoplaw": 6,
     "control.watchdog": 6,
+    "control.windin": 6,
     # 7 the plant and the closed loop
     "sim": 7,
     # 8 experiments and campaigns
