@@ -737,20 +737,46 @@ def test_a_hand_trapped_under_reaction_stop_is_braked_on_at_the_timeout(craft):
     assert f[-1] > 0.1 * bench.f_adm  # ... and it stays clamped
 
 
-def test_a_second_release_from_the_paused_trajectory_does_not_jump(fast_bench):
-    """Crushing seed 1: cable 6 (paired with the pressed cable 2) is released, restored,
-    the trajectory stays paused with the hand still crushed, and the re-armed detector
-    starts a second release. That release used to restart the trajectory's deceleration
-    from the clock's time: x_d jumped by 0.68 m along the circle, the platform was pulled
-    after it and crushed the hand with 170 N. From the paused trajectory, x_d stays
-    where it is (steps of at most the circle's 0.31 m/s times dt). The case needs a first
-    release of the wrong cable: the residual isolation rule's (the wrench rule, the
-    default, stops on this seed instead)."""
-    from cdpr_ws.experiments import Bench, BenchConfig, run_one
+def test_a_second_release_from_the_paused_trajectory_does_not_jump(craft):
+    """A release restored, the trajectory paused, and a second release from there. That
+    release used to restart the trajectory's deceleration from the clock's time: in
+    crushing seed 1 (residual isolation, a first release of the wrong cable 6) x_d
+    jumped by 0.68 m along the circle and the platform crushed the hand with 170 N. With
+    the release wind-in (docs/control.md#wind-in) that seed no longer releases twice
+    (nor do seeds 0-16), so the case is built at the controller: the paper circle, the
+    drums following their desired angles, cable 1 read 20 N over plan (the residual
+    rule names it; the circle is inside RSFW_1 at 0.5 s), flagged at 0.5 s and again
+    once paused. From the paused trajectory x_d stays where it is: steps of at most the
+    circle's 0.31 m/s times dt (a restart from the clock would jump by ~0.5 m)."""
+    from cdpr_ws.trajectory import paper_circle
 
-    bench = Bench(fast_bench.robot, BenchConfig(detector="fast", isolation="residual"))
-    out = run_one(bench, "crushing", 1, keep=True)
-    res = out.sim
-    assert len(out.released_cables) >= 2, out.released_cables  # the case: a second release
-    steps = np.linalg.norm(np.diff(res.x_d[:, :3], axis=0), axis=1)
-    assert steps.max() < 1e-3, res.t[np.argmax(steps)]
+    from .test_control_fsm import Flag
+
+    traj = paper_circle(craft, radius=0.5, period=10.0, turns=float("inf"))
+    cfg = ControllerConfig(reaction="release", isolation="residual", saturation_samples=0,
+                           disagreement_samples=0)  # fmt: skip
+    det = Flag(1, [0.5], latch=False)
+    ctrl = Controller(craft, traj, cfg, detector=det)
+    seen = []
+    ctrl.fsm.on_change = lambda a, e, b: seen.append((a, e, b))
+    q, qd = ctrl.initial_angles(), np.zeros(8)
+    xs, second = [], None
+    for i in range(8000):
+        t = round(i * 1e-3, 9)
+        x = traj.sample(0.0)[0] if ctrl._last is None else ctrl._last.x_d
+        tau = solve_tensions(craft, np.asarray(x)).tau[0]
+        tau[0] += 20.0
+        tau += 0.1 if i % 2 else -0.1  # no sensor is stuck
+        _, st = ctrl.step(t, q, qd, tau)
+        xs.append(st.x_d.copy())
+        if np.isfinite(st.q_d).all():  # (an ideal plant: the drums follow)
+            qd, q = (st.q_d - q) / 1e-3, st.q_d.copy()
+        if st.state == "paused" and second is None:
+            second = round(t + 0.05, 9)
+            det.times = [second]
+        if second is not None and t > second + 1.5:
+            break
+    assert ("paused", "release", "release_decel") in seen  # the case: a second release
+    assert st.mode != "stop", st.reason
+    steps = np.linalg.norm(np.diff(np.array(xs)[:, :3], axis=0), axis=1)
+    assert steps.max() < 1e-3, steps.max()
