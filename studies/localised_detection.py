@@ -52,6 +52,7 @@ import numpy as np
 from cdpr_ws.collision import contact_ranges
 from cdpr_ws.detection import CollisionDetector
 from cdpr_ws.experiments import Bench, BenchConfig
+from cdpr_ws.io import atomic_open
 from cdpr_ws.robot import load_robot
 from cdpr_ws.sim import Contact, HalfSine, HandTrapezoid, PlantConfig, mismatch_preset, simulate
 
@@ -189,11 +190,20 @@ def run_shard(out_dir: Path, runs: int, seed0: int, shard: int, shards: int) -> 
         "detector_es_N": bench.detector_es,
     }
     path = out_dir / f"shard{shard}.json"
-    for j, i in enumerate(idx):
+    if path.exists():  # resume: keep the finished contacts of the same campaign
+        old = json.loads(path.read_text())
+        if old.get("meta") != meta:
+            raise SystemExit(f"{path}: another campaign ({old.get('meta')}); use another --out")
+        rows = old["rows"]
+    done = len(rows)
+    if rows and [r["i"] for r in rows] != idx[:done]:
+        raise SystemExit(f"{path}: its contacts are not this shard's first {done}")
+    for j, i in enumerate(idx[done:], start=done):
         rows.append(run_contact(bench, mid, i, seed0 + i))
-        _progress(j + 1, len(idx), t0, f"shard {shard}")
+        _progress(j + 1 - done, len(idx) - done, t0, f"shard {shard} (from {done})")
         if j % 5 == 4 or j == len(idx) - 1:
-            path.write_text(json.dumps({"meta": meta, "rows": rows}) + "\n")
+            with atomic_open(path, "w") as fh:
+                fh.write(json.dumps({"meta": meta, "rows": rows}) + "\n")
 
 
 # ------------------------------------------------------------------------- report
