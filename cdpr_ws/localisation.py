@@ -54,6 +54,12 @@ ASSUMPTIONS (each one stated again in the docs):
   the tension noise (a simplification: the conversion uses tau_k);
 * tension noise: independent, zero mean, std sigma_i (the paper's +/-2 N band as a
   uniform distribution: variance 4/3 N^2), independent from sample to sample.
+* model errors (:class:`ModelError`, on by default): the ES of the length conversion is
+  known to +/-30 % (the path length errs by L |tau_k - tau_tare| / ES times 0.173), and
+  the measured tau_k differs from the platform-side segment's by 5 % (friction at the
+  contact; in the |F| = tau_k constraint and in the length conversion). They do not
+  average out. ``ModelError.none()`` gives the sensor-noise bound alone (the CRB of
+  :func:`contact_crb`, which stays a sensor-noise bound).
 
 ``confident`` means z std within the tolerances with z = 4 by default (why 4 and not 3:
 :func:`estimate_contact`); an empirical guarantee over a 490,000-draw campaign, not a
@@ -86,6 +92,7 @@ __all__ = [
     "LocalisedSpec",
     "LocalisedTrace",
     "LocaliserStep",
+    "ModelError",
     "SensorNoise",
     "contact_crb",
     "contact_state",
@@ -121,6 +128,15 @@ FLAG_BITS: dict[int, str] = {
     FLAG_NONFINITE: "non-finite measurement or estimate",
 }
 """What each bit of ``ContactEstimate.flags`` means."""
+ES_REL_STD = 0.3 / math.sqrt(3.0)
+"""Relative std of a cable's ES [-]: the realistic plant's +/-30 % per-cable spread
+(docs/simulation.md#mismatch) read as a uniform distribution, 0.173."""
+CONTACT_REL_STD = 0.05
+"""Relative std of the tension equality across the contact, |F| = tau_k [-].
+ASSUMPTION (docs/collision.md, "What the covariance holds"): a glove's friction on the
+cable (mu 0.1-0.3) over the bend angle beta (f / tau, 0.1-0.5 rad at the contacts that
+matter) makes the two segments' tensions differ by a factor exp(mu beta), that is 1-15 %;
+5 % is the middle of that range. The simulated plant's contact is frictionless."""
 _UNOBSERVABLE = FLAG_SMALL_EXCESS | FLAG_GEOMETRY | FLAG_NONFINITE
 MU_STEPS = 6
 """Newton steps on the scalar mu of the maximum-likelihood force (4 suffice in every
@@ -191,6 +207,75 @@ class SensorNoise:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise InputError(f"SensorNoise.averaged: n must be an integer >= 1, got {n!r}")
         return replace(self, tension_std=np.asarray(self.tension_std, float) / math.sqrt(n))
+
+
+@dataclass(frozen=True)
+class ModelError:
+    """Model errors the estimate's covariance and confidence carry (issue 22 §8).
+
+    Unlike the sensor noise these errors do not average out over samples: they are
+    systematic for one cable and one contact, so :meth:`SensorNoise.averaged` leaves them.
+
+    Attributes:
+        es_rel_std: relative std of the ES used to turn the encoder's unstretched length
+            into the path length (default :data:`ES_REL_STD`, the +/-30 % spread). The
+            path length then errs by L |tau_k - tau_tare| / ES times it, with tau_tare the
+            tension at which the lengths were tared (0 when they were not: the whole
+            stretch counts).
+        contact_rel_std: relative std of the measured tau_k against the platform-side
+            segment's (default :data:`CONTACT_REL_STD`): the constraint |F| = tau_k has
+            variance sigma_k^2 + (contact_rel_std tau_k)^2, and the path length, which
+            the elastic conversion takes from tau_k, errs by L tau_k / ES times it.
+    """
+
+    es_rel_std: float = ES_REL_STD
+    contact_rel_std: float = CONTACT_REL_STD
+
+    def __post_init__(self) -> None:
+        for name in ("es_rel_std", "contact_rel_std"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise InputError(f"ModelError: {name} must be a number in [0, 1), got {v!r}")
+            if not 0.0 <= float(v) < 1.0:
+                raise InputError(f"ModelError: {name} must be in [0, 1), got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+    @classmethod
+    def none(cls) -> ModelError:
+        """No model error: the covariance is the sensor-noise (Cramer-Rao) bound alone."""
+        return cls(es_rel_std=0.0, contact_rel_std=0.0)
+
+    def length_var(self, path_length: Any, tau_k: Any, tare_tension: Any, es: float) -> Any:
+        """Variance of the path length from the model errors [m^2]: the ES error on the
+        stretch since the tare, and the contact's tension error, which the elastic
+        conversion L0 (1 + tau_k / ES) carries into the length."""
+        stretch = path_length * (tau_k - tare_tension) / es
+        contact = path_length * tau_k / es
+        return (self.es_rel_std * stretch) ** 2 + (self.contact_rel_std * contact) ** 2
+
+    def tension_var(self, tau_k: Any) -> Any:
+        """Variance added to the |F| = tau_k constraint [N^2]."""
+        return (self.contact_rel_std * tau_k) ** 2
+
+
+def _model_error(value: Any) -> ModelError:
+    if value is None:
+        return ModelError()
+    if not isinstance(value, ModelError):
+        raise InputError(
+            f"model_error: expected a ModelError (or None: the default), got {value!r}"
+        )
+    return value
+
+
+def _tare(value: Any) -> Any:
+    """The tare tension of the touched cable: 0.0 (not tared) or finite [N]."""
+    if value is None:
+        return 0.0
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"tare_tension: must be finite tensions [N], got {value!r}")
+    return float(arr) if arr.ndim == 0 else arr
 
 
 def path_length_from_encoder(
@@ -586,6 +671,8 @@ def estimate_contact(
     f_tol: float | None = None,
     z: float = 4.0,
     chi2_p: float = 0.999,
+    model_error: ModelError | None = None,
+    tare_tension: Any = None,
 ) -> ContactEstimate:
     """Estimate the position x and force f of a contact on cable ``cable`` (module doc).
 
@@ -610,6 +697,12 @@ def estimate_contact(
             490,000-draw campaign over ordinary and degenerate cases; with z = 4, 0 of
             49,575 (docs/collision.md).
         chi2_p: probability of the chi^2 consistency test.
+        model_error: the model errors the covariance carries (default
+            :class:`ModelError`: ES +/-30 %, 5 % on the tension equality);
+            ``ModelError.none()`` gives the sensor-noise bound alone.
+        tare_tension: the touched cable's tension [N] at which the path lengths were
+            tared (scalar or (N,)); None: not tared, the whole elastic stretch carries
+            the ES error.
 
     Returns:
         :class:`ContactEstimate` with N samples.
@@ -620,6 +713,8 @@ def estimate_contact(
     if not 0.0 < chi2_p < 1.0:
         raise InputError(f"chi2_p must be in (0, 1), got {chi2_p!r}")
     noise = SensorNoise.for_robot(robot) if noise is None else noise
+    me = _model_error(model_error)
+    tare = _tare(tare_tension)
     sig = noise.tension_stds(m)
     poses = as_poses(pose, name="pose")
     n = poses.shape[0]
@@ -648,17 +743,21 @@ def estimate_contact(
         f_tol,
         z,
         _chi2_quantile(chi2_p, 4),
+        me,
+        tare,
     )
     return ContactEstimate(cable=k + 1, **res)
 
 
-def _finish(prep, idx, y, tau_k, length, tau_all, sig, noise, t_min, x_tol, f_tol, z, chi2_lim):
+def _finish(
+    prep, idx, y, tau_k, length, tau_all, sig, noise, t_min, x_tol, f_tol, z, chi2_lim, me, tare
+):
     """The batch path: (N,) arrays through the component-wise algebra."""
     k = prep.k
     with np.errstate(all="ignore"):
         gh = (y[:, 0], y[:, 1], y[:, 2])
         chi0 = np.sum(y[:, 3:] ** 2, axis=1)
-        var_k = sig[k] ** 2
+        var_k = sig[k] ** 2 + me.tension_var(tau_k)
         ainv = _mat3(prep.Ainv[idx])
         lam = _vec3(prep.lam[idx])
         fh, fn, cost = _solve_force(gh, lam, tau_k, var_k)
@@ -669,8 +768,9 @@ def _finish(prep, idx, y, tau_k, length, tau_all, sig, noise, t_min, x_tol, f_to
         a_pt, b_pt = _vec3(prep.a[idx]), _vec3(prep.b[idx])
         x, f, c, s, dx_dF, dx_dl, df_dF, df_dl = _geometry(fn, u, length, a_pt, b_pt)
         cf = _rank_one_down(ainv, au, den)
-        sig_l = noise.length_std(length, sig[k])
-        vxx, vxf, vff = _covariance(cf, sig_l**2, dx_dF, dx_dl, df_dF, df_dl)
+        var_l = noise.length_std(length, sig[k]) ** 2 + me.length_var(length, tau_k, tare, noise.es)
+        sig_l = np.sqrt(var_l)
+        vxx, vxf, vff = _covariance(cf, var_l, dx_dF, dx_dl, df_dF, df_dl)
         cov = np.stack([np.stack([vxx, vxf], -1), np.stack([vxf, vff], -1)], -2)
         chi2 = cost + chi0
         excess = length - prep.length[idx]
@@ -992,6 +1092,8 @@ class ContactLocaliser:
         z: float = 4.0,
         chi2_p: float = 0.999,
         tau_ref: Any = None,
+        model_error: ModelError | None = None,
+        tare_tension: float | None = None,
     ) -> None:
         m = robot.m
         self.robot = robot
@@ -1001,6 +1103,12 @@ class ContactLocaliser:
         if not 0.0 < chi2_p < 1.0:
             raise InputError(f"chi2_p must be in (0, 1), got {chi2_p!r}")
         self.noise = SensorNoise.for_robot(robot) if noise is None else noise
+        self.model_error = me = _model_error(model_error)
+        tare = _tare(tare_tension)
+        if not isinstance(tare, float):
+            raise InputError(f"tare_tension: one tension [N], got {tare_tension!r}")
+        self.tare_tension = tare
+        self._me = me
         sig = self.noise.tension_stds(m)
         poses = as_poses(pose, name="pose")
         if poses.shape[0] != 1:
@@ -1027,10 +1135,9 @@ class ContactLocaliser:
         self._chi2_lim = _chi2_quantile(chi2_p, 4)
         self.cond = float(prep.cond[0])
 
-    def _solve_force(self, g0: float, g1: float, g2: float, tau_k: float):
+    def _solve_force(self, g0: float, g1: float, g2: float, tau_k: float, var_k: float):
         """:func:`_solve_force` for floats, stopping once the Newton step is negligible."""
         l0, l1, l2 = self._lam
-        var_k = self._var_k
         lo, hi, mu = -l0, 1.0 / var_k, 0.0
         for _ in range(MU_STEPS):
             d0, d1, d2 = l0 + mu, l1 + mu, l2 + mu
@@ -1068,15 +1175,17 @@ class ContactLocaliser:
         z = self.z
         try:
             chi0 = sum(v * v for v in y[3:])
-            fh, fn, cost = self._solve_force(y[0], y[1], y[2], tau_k)
+            var_k = self._var_k + self._me.tension_var(tau_k)
+            fh, fn, cost = self._solve_force(y[0], y[1], y[2], tau_k, var_k)
             f0, f1, f2 = _matvec(self._q, fh)
             u = (f0 / fn, f1 / fn, f2 / fn)
             au = _matvec(self._ainv, u)
-            den = self._var_k + _dot(u, au)
+            den = var_k + _dot(u, au)
             x, f, _, s, dx_dF, dx_dl, df_dF, df_dl = _geometry(fn, u, length, self._a, self._b)
             cf = _rank_one_down(self._ainv, au, den)
             elastic = length * self._sig_k / self.noise.es
             var_l = self.noise.encoder_step**2 / 12.0 + elastic * elastic
+            var_l += self._me.length_var(length, tau_k, self.tare_tension, self.noise.es)
             vxx, vxf, vff = _covariance(cf, var_l, dx_dF, dx_dl, df_dF, df_dl)
             chi2 = cost + chi0
             slack = min(t - fl for t, fl in zip(tl, self._floor, strict=True))
@@ -1155,6 +1264,9 @@ class LocalisedSpec:
             at most as (tension rise ratio)^p (the exact contact model: the rise grows at
             least as f^0.745 over 0.5-40 N, tau0 5-60 N, ES 625-1e4 N, x 0.5-0.97, so
             p = 1/0.745 = 1.34 would do; 1.5 is used).
+        model_error: the model errors the estimate's covariance carries (None: the
+            default :class:`ModelError`); the path lengths are tared at the pre-contact
+            tensions, so the ES error enters through the tension rise since then.
     """
 
     candidate: float = 0.5
@@ -1168,8 +1280,10 @@ class LocalisedSpec:
     chi2_max: float = 300.0
     f_floor: float = 1.0
     exponent: float = 1.5
+    model_error: ModelError | None = None
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "model_error", _model_error(self.model_error))
         if not (isinstance(self.candidate, (int, float)) and 0.0 < self.candidate <= 1.0):
             raise InputError(f"localised: candidate must be in (0, 1], got {self.candidate!r}")
         w = self.window
@@ -1510,6 +1624,8 @@ class LocalisedDetector:
                 f_tol=self.f_tol,
                 z=self.spec.z,
                 w_ext=w_ext,
+                model_error=self.spec.model_error,
+                tare_tension=float(ref[k]),
             )
             self._loc[k] = loc
             self._tau_ref[k] = ref

@@ -24,6 +24,7 @@ from .conftest import asymmetric_robot
 
 CENTRE = np.array([1.9, 2.1, 1.3, 0.0, 0.0, 0.0])
 TILTED = np.array([2.2, 1.8, 1.0, 0.05, -0.04, 0.08])
+NO_MODEL_ERROR = loc.ModelError.none()  # data with sensor noise only: the estimator's own bound
 
 
 # --------------------------------------------------------- the independent forward model
@@ -346,7 +347,11 @@ def test_monte_carlo_spread_matches_the_bound(craft, dist, cable, x, f):
     sig_l = float(noise.length_std(crb.state.path_length, s))
     lengths = np.repeat(crb.state.lengths[None], n, 0)
     lengths[:, cable - 1] += rng.normal(0, sig_l, n)
-    est = loc.estimate_contact(craft, CENTRE, crb.state.tau + e_tau, lengths, cable, noise=noise)
+    # sensor noise only: the bound is the Cramer-Rao one, without the model errors
+    est = loc.estimate_contact(
+        craft, CENTRE, crb.state.tau + e_tau, lengths, cable, noise=noise,
+        model_error=loc.ModelError.none(),
+    )  # fmt: skip
     for val, true, std in ((est.x, x, crb.std_x), (est.f, f, crb.std_f)):
         assert np.std(val) == pytest.approx(float(std), rel=0.10)
         assert abs(np.mean(val) - true) < 0.2 * float(std)
@@ -379,7 +384,9 @@ def test_force_is_the_likelihood_minimum(craft):
             res = np.concatenate([fv, np.cross(r_b, fv)]) - w_k
             return res @ s_inv @ res + (np.linalg.norm(fv) - t) ** 2 / sig**2
 
-        est = loc.estimate_contact(craft, TILTED, tau, state.lengths, cable)
+        est = loc.estimate_contact(
+            craft, TILTED, tau, state.lengths, cable, model_error=NO_MODEL_ERROR
+        )
         ref = minimize(
             nll, est.force[0] + rng.normal(0, 1.0, 3), method="Nelder-Mead",
             options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 20000},
@@ -448,8 +455,9 @@ def test_estimate_is_invariant_to_the_cable_numbering(craft, perm, cable, x, f, 
 
 def never_confidently_wrong(robot, pose, cable, x, f, *, est_cable=None, avg=1, n=400, seed=0):
     """Monte Carlo at the paper's noise (uniform tensions, Gaussian path length, both
-    those of an avg-sample mean). Asserts that no confident estimate is off by more than
-    its tolerances (x_tol, f_tol); returns the estimate for further checks."""
+    those of an avg-sample mean), no model error in the data nor in the estimate.
+    Asserts that no confident estimate is off by more than its tolerances (x_tol,
+    f_tol); returns the estimate for further checks."""
     noise = loc.SensorNoise.for_robot(robot).averaged(avg)
     state = loc.contact_state(robot, pose, cable, x, f)
     rng = np.random.default_rng(seed)
@@ -458,7 +466,9 @@ def never_confidently_wrong(robot, pose, cable, x, f, *, est_cable=None, avg=1, 
     sig_l = float(noise.length_std(state.path_length, s))
     lengths = np.repeat(state.lengths[None], n, 0)
     lengths[:, cable - 1] += rng.normal(0, sig_l, n)
-    est = loc.estimate_contact(robot, pose, tau, lengths, est_cable or cable, noise=noise)
+    est = loc.estimate_contact(
+        robot, pose, tau, lengths, est_cable or cable, noise=noise, model_error=NO_MODEL_ERROR
+    )
     wrong = ~(np.abs(est.x - x) <= est.x_tol) | ~(np.abs(est.f - f) <= est.f_tol)
     assert not np.any(est.confident & wrong), est.reasons(int(np.argmax(est.confident & wrong)))
     return est
@@ -548,8 +558,9 @@ def test_campaign_confident_is_never_wrong(craft):
                         lengths[:, cable - 1] += rng.normal(0, sig_l, n)
                         for z in bad:
                             est = loc.estimate_contact(
-                                craft, pose, tau, lengths, cable, noise=noise, z=z
-                            )
+                                craft, pose, tau, lengths, cable, noise=noise, z=z,
+                                model_error=NO_MODEL_ERROR,
+                            )  # fmt: skip
                             wrong = ~(np.abs(est.x - x) <= est.x_tol) | ~(
                                 np.abs(est.f - f) <= est.f_tol
                             )
