@@ -772,7 +772,9 @@ def _finish(
         sig_l = np.sqrt(var_l)
         vxx, vxf, vff = _covariance(cf, var_l, dx_dF, dx_dl, df_dF, df_dl)
         cov = np.stack([np.stack([vxx, vxf], -1), np.stack([vxf, vff], -1)], -2)
-        chi2 = cost + chi0
+        # the consistency test stays the sensor noise's: the tension misfit weighed by
+        # sigma_k^2, not by the model error's wider variance (docs/collision.md#model-error)
+        chi2 = cost + (fn - tau_k) ** 2 * (1.0 / sig[k] ** 2 - 1.0 / var_k) + chi0
         excess = length - prep.length[idx]
         min_o = np.min(tau_all[:, prep.others], axis=1)
         flags = _flags(
@@ -1187,7 +1189,7 @@ class ContactLocaliser:
             var_l = self.noise.encoder_step**2 / 12.0 + elastic * elastic
             var_l += self._me.length_var(length, tau_k, self.tare_tension, self.noise.es)
             vxx, vxf, vff = _covariance(cf, var_l, dx_dF, dx_dl, df_dF, df_dl)
-            chi2 = cost + chi0
+            chi2 = cost + (fn - tau_k) ** 2 * (1.0 / self._var_k - 1.0 / var_k) + chi0
             slack = min(t - fl for t, fl in zip(tl, self._floor, strict=True))
             flags = _flags(
                 length - self.straight_length, var_l**0.5, s, length, x, f, vxx, vff,
