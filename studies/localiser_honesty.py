@@ -188,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
         fh.write(table + "\n")
     print(table)
     if args.docs:
-        sc._write_block(Path(DOCS[0]), DOCS[1], table)
+        sc._write_block(Path(DOCS[0]), DOCS[1], table + "\n")
     return 0
 
 

@@ -189,3 +189,21 @@ def test_bad_model_error_is_refused(craft):
         loc.estimate_contact(craft, CENTRE, state.tau, state.lengths, 2, tare_tension=np.nan)
     with pytest.raises(InputError, match="tare_tension"):
         loc.ContactLocaliser(craft, CENTRE, 2, tare_tension=[1.0, 2.0])
+
+
+def test_the_consistency_test_stays_the_sensor_noise_s(craft):
+    """A tension misread by 8 % at the contact (friction), with the noise of a 64-sample
+    mean: the wider variance of the tension constraint moves the force, but the chi^2
+    test still weighs that misfit by the sensor noise, so the sample is inconsistent with
+    the default model error as it is with none."""
+    state = loc.contact_state(craft, CENTRE, 3, 0.8, 15.0)
+    tau = state.tau.copy()
+    tau[2] *= 1.08
+    noise = loc.SensorNoise.for_robot(craft).averaged(64)
+    none = loc.estimate_contact(
+        craft, CENTRE, tau, state.lengths, 3, noise=noise, model_error=loc.ModelError.none()
+    )
+    est = loc.estimate_contact(craft, CENTRE, tau, state.lengths, 3, noise=noise)
+    assert none.flags[0] & loc.FLAG_INCONSISTENT
+    assert est.flags[0] & loc.FLAG_INCONSISTENT
+    assert est.chi2[0] > est.chi2_limit
