@@ -431,6 +431,37 @@ def test_a_hand_on_a_cable_during_a_stop_is_paid_out(craft):
     assert s.q_d[4] < q_d0[4] - 1e-6  # paid out (a smaller angle is a longer cable)
 
 
+def test_a_tension_step_the_drum_shows_is_not_a_sensor_fault(craft):
+    """Cable 5's tension steps by 70 N within one period (campaign seed 1107: a held
+    hand's contact that came back on), its sensor reads it and its drum follows the
+    winch equation, so the drum's unfiltered tension shows the step at once. The drum
+    witness's filter (DRUM_OBSERVER_TIME) lags it by more than the yield's margin
+    (max(SENSOR_SHARE x excess, YIELD_FLOOR) = 40 N) for 5 periods. That is no sensor
+    fault: the stop does not brake, and once the filter has caught up it pays the cable
+    out. Before, it counted the lag as a contradiction and braked on the 5th period
+    (seed 1107: the braked drum under the pushing hand then reached 139 N). Only the
+    witness is under test: the other cables keep their readings."""
+    rig = _stop_run(craft)
+    rig.until("stop_hold")
+    q_d0 = rig.status.q_d.copy()
+    pushed = rig.tau.copy()
+    pushed[4] += 70.0
+    d = craft.drive
+    rd = np.asarray(rig.ctrl.winch.drum_radius, dtype=float)
+    inertia = np.asarray(d.motor_inertia, dtype=float)
+    torque, q_dot = rig.torque, np.zeros(8)
+    n = rig.ctrl.config.yield_confirm_samples
+    for i in range(4 * n):
+        fric = d.coulomb_friction * np.clip(q_dot / 1e-3, -1.0, 1.0) + d.viscous_friction * q_dot
+        q_dot = q_dot + DT * (torque - rd * pushed - fric) / inertia
+        rig.q = rig.q + DT * q_dot
+        torque, s = rig.ctrl.step(rig.t, rig.q, q_dot, pushed + (0.1 if i % 2 else -0.1))
+        rig.t = round(rig.t + DT, 9)
+        assert s.fault != "sensor" and not s.brake, (i, s.reason)
+    assert s.mode == "stop"
+    assert s.q_d[4] < q_d0[4] - 1e-6  # paid out once confirmed
+
+
 def test_a_stuck_sensor_during_a_stop_brakes(craft):
     """The stuck check runs in every state: cable 3 stuck at 17.25 N during the stop's
     deceleration is a sensor fault after stuck_samples, and the stop brakes (before,

@@ -71,6 +71,7 @@ class ControlledStop:
         self.contradicted = np.zeros(self.m)
         self.drum = None  # (torque, q_dot) of the previous stop period: the observer's
         self.t_drum = np.full(self.m, np.nan)  # the drums' tension estimate [N]
+        self.t_raw = np.full(self.m, np.nan)  # its unfiltered value this period [N]
 
     # ------------------------------------------------------------------ enter
     def enter(self, fault: str, t: float, tau_measured: Any) -> None:
@@ -90,6 +91,7 @@ class ControlledStop:
         self.contradicted[:] = 0.0
         self.drum = None
         self.t_drum = np.full(self.m, np.nan)
+        self.t_raw = np.full(self.m, np.nan)
         self.y_flagged = self.flagged_offsets(fault, tau_measured)
         self.y = c.t_max - YIELD_HEADROOM
         self.last_ff = np.full(self.m, np.nan) if c._last is None else c._last.tau_ff
@@ -320,6 +322,7 @@ class ControlledStop:
         torque, qd_prev = self.drum
         qdd = (np.asarray(q_dot, dtype=float) - qd_prev) / c.config.dt
         raw = (torque - self.inertia * qdd - self.friction(qd_prev)) / self.rd
+        self.t_raw = raw
         if not np.isfinite(self.t_drum).all():
             self.t_drum = raw
             return
@@ -356,7 +359,14 @@ class ControlledStop:
         :class:`Stop`); before the observer has its first period (the stop's first
         sample), no cable is paid out and none is counted. The drum, unlike the
         platform's equilibrium with the desired acceleration, is a witness in motion
-        too: a hand's push or a thrown platform loads the cable and its drum alike."""
+        too: a hand's push or a thrown platform loads the cable and its drum alike.
+
+        While the estimate is catching up with its own unfiltered value (they differ by
+        more than ``YIELD_FLOOR``: a tension step, which the 10 ms filter lags), a
+        contradicted sample is not paid out and not counted either; the counter holds.
+        A sensor offset or gain leaves both values at the true tension, so it is still
+        counted. (Campaign seed 1107: a 91 N step in one period, the filter 47 N behind
+        for 5 samples, a false sensor fault that braked the drum under a pushing hand.)"""
         c = self.c
         n = c.config.yield_confirm_samples
         if not n:
@@ -365,7 +375,9 @@ class ControlledStop:
         delta = np.where(known, tm - self.t_drum, 0.0)  # the reading over its drum's [N]
         excess = tm - tau_ff  # (both finite: checked inputs, a found solution)
         wrong = (over > 0.0) & (delta > np.maximum(SENSOR_SHARE * excess, YIELD_FLOOR))
-        self.contradicted = np.where(wrong, self.contradicted + 1.0, 0.0)
+        catching = known & (np.abs(np.where(known, self.t_raw - self.t_drum, 0.0)) > YIELD_FLOOR)
+        held = np.where(catching, self.contradicted, self.contradicted + 1.0)
+        self.contradicted = np.where(wrong, held, 0.0)
         if self.contradicted.max() >= n:
             self.raise_contradicted(tm, delta, excess)
         return ~wrong & known

@@ -119,8 +119,10 @@ class _StopLaw:
         y = ca.if_else(at_rest > 0.5, ca.fmin(tau + margin, y), y)
         y = ca.fmin(y, tau + yflag)
         y = ca.fmax(y, ca.fmin(tau + 0.5 * margin, hi))
-        t_drum_new = self._observer(c, cfg, qd, t_drum, g_prev, qd_prev, drum_on)
-        known, wrong, contra_new = self._confirmation(tu, tau, y, t_drum_new, contra, confirm)
+        t_drum_new, t_raw = self._observer(c, cfg, qd, t_drum, g_prev, qd_prev, drum_on)
+        known, wrong, contra_new = self._confirmation(
+            tu, tau, y, t_drum_new, t_raw, contra, confirm
+        )
         rate, pay_new = self._pay(c, cfg, tu, q, tau, y, pay, pay_max, known, wrong)
         gate = ca.logic_and(tu <= y, tu > cfg.slack_tension)
         torque, q_d, e, ie_new, _ = c._law.symbolic(
@@ -165,7 +167,8 @@ class _StopLaw:
         return ca.DM(d.coulomb_friction) * sgn + ca.DM(d.viscous_friction) * v
 
     def _observer(self, c, cfg, qd, t_drum, g_prev, qd_prev, drum_on):
-        """ControlledStop.observe: the drums' tension estimate after this period."""
+        """ControlledStop.observe: the drums' tension estimate after this period, and its
+        unfiltered value (the estimate itself where the observer did not run)."""
         inertia = np.asarray(c.robot.drive.motor_inertia, dtype=float) * np.ones(self.m)
         rd = ca.DM(np.asarray(c.winch.drum_radius, dtype=float))
         qdd = (qd - qd_prev) / cfg.dt
@@ -173,9 +176,10 @@ class _StopLaw:
         all_known = ca.sum1(_isfinite(t_drum)) == self.m
         a = min(1.0, cfg.dt / DRUM_OBSERVER_TIME)
         new = ca.if_else(all_known, t_drum + a * (raw - t_drum), raw)
-        return ca.if_else(drum_on > 0.5, new, t_drum)
+        on = drum_on > 0.5
+        return ca.if_else(on, new, t_drum), ca.if_else(on, raw, t_drum)
 
-    def _confirmation(self, tu, tau, y, t_drum, contra, confirm):
+    def _confirmation(self, tu, tau, y, t_drum, t_raw, contra, confirm):
         """ControlledStop.confirmed: (known, wrong, the new counters); every cable known
         and none wrong, the counters unchanged, where the drums confirm nothing
         (``yield_confirm_samples`` 0: ``confirm`` 0)."""
@@ -185,7 +189,9 @@ class _StopLaw:
         delta = ca.if_else(known, tu - t_drum, ca.DM.zeros(m))
         excess = tu - tau
         wrong = ca.logic_and(tu - y > 0.0, delta > ca.fmax(SENSOR_SHARE * excess, YIELD_FLOOR))
-        counted = ca.if_else(wrong, contra + 1.0, ca.DM.zeros(m))
+        lag = ca.if_else(known, ca.fabs(t_raw - t_drum), ca.DM.zeros(m))
+        catching = ca.logic_and(known, lag > YIELD_FLOOR)  # the filter lags a step: hold
+        counted = ca.if_else(wrong, ca.if_else(catching, contra, contra + 1.0), ca.DM.zeros(m))
         return (
             ca.if_else(on, known, ca.DM.ones(m)),
             ca.if_else(on, wrong, ca.DM.zeros(m)),
