@@ -9,9 +9,11 @@ controller flags but does not react, so every rule sees the same run), until 0.1
 the first flag. At the first flag and every 10 ms for 50 ms after it, each rule of
 ``--rules`` (:data:`cdpr_ws.control.config.ISOLATION_RULES`) is applied to what a
 controller has in that period (:func:`cdpr_ws.experiments.isolation_picks`); for the
-default rule also the rank of the touched cable among the 8 misfits (top-2, top-3).
-Left out, by reason: no pose found, never flagged, flagged before the hand came. This
-is the fast part of the rescue campaign (about 1.5 s of CPU per pinch against 24 s):
+default rule also its 8 misfits chi [N^2] at the first flag (``misfits``) and 50 ms
+later (``misfits_50ms``; None past the run's end), from the same causal low-pass, and
+the rank of the touched cable among those at the first flag (top-2, top-3). Left out,
+by reason: no pose found, never flagged, flagged before the hand came. This is the fast
+part of the rescue campaign (about 1.5 s of CPU per pinch against 24 s):
 the isolation alone, without the reactions.
 
 Each finished pinch is appended to ``runs.jsonl`` in --out at once (Ctrl-C keeps them;
@@ -93,19 +95,25 @@ class _AfterFlag:
         return t > self.t_flag + AFTER
 
 
-def _ranks(iso, res, i0: int) -> int:
-    """The touched cable's place (1 = smallest) among the default rule's misfits."""
+def _misfits(iso, res, rows: list[int]) -> list[np.ndarray | None]:
+    """The default rule's 8 misfits chi [N^2] at each of ``rows`` (None past the run's
+    end), from what a controller has in that period, as :func:`isolation_picks`: the
+    low-pass of tau_m - tau_ff recomputed from the recorded samples up to the row."""
     gain = 1.0 - math.exp(-iso.config.dt / iso.config.isolation_time)
-    r = np.zeros(res.tau.shape[1])
-    for i in range(i0 + 1):
-        r += gain * (res.tau_measured[i] - res.tau_ff[i] - r)
     if iso._isolation is None:
         iso._isolation = iso._make_isolation()
     from cdpr_ws.experiments import desired_acceleration
 
-    acc = desired_acceleration(res.x_d, i0, iso.config.dt)
-    return np.argsort(iso._isolation(res.x_d[i0], res.tau_ff[i0] + r, res.q_measured[i0],
-                                     res.tau_measured[i0], acc))  # fmt: skip
+    want = {i for i in rows if i < res.t.size}
+    found: dict[int, np.ndarray] = {}
+    r = np.zeros(res.tau.shape[1])
+    for i in range(max(want, default=-1) + 1):
+        r += gain * (res.tau_measured[i] - res.tau_ff[i] - r)
+        if i in want:
+            acc = desired_acceleration(res.x_d, i, iso.config.dt)
+            found[i] = iso._isolation(res.x_d[i], res.tau_ff[i] + r, res.q_measured[i],
+                                      res.tau_measured[i], acc)  # fmt: skip
+    return [found.get(i) for i in rows]
 
 
 def pinch(robot, bench, isos: dict, seed: int, plan: dict[str, Any]) -> dict[str, Any]:
@@ -130,8 +138,11 @@ def pinch(robot, bench, isos: dict, seed: int, plan: dict[str, Any]) -> dict[str
         name: isolation_picks(iso, res, i0, STEP, OFFSETS) for name, iso in isos.items()
     }
     default = next(iter(isos.values()))
-    order = _ranks(default, res, i0)
+    chi, chi50 = _misfits(default, res, [i0, i0 + (OFFSETS - 1) * STEP])
+    order = np.argsort(chi)
     out["rank"] = int(np.flatnonzero(order == k - 1)[0]) + 1
+    out["misfits"] = [float(v) for v in chi]
+    out["misfits_50ms"] = None if chi50 is None else [float(v) for v in chi50]
     return out
 
 
