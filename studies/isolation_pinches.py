@@ -18,7 +18,13 @@ the isolation alone, without the reactions.
 
 Each finished pinch is appended to ``runs.jsonl`` in --out at once (Ctrl-C keeps them;
 the same command resumes). The report (``report.md``, ``summary.json``) is written at
-the end, or alone with ``--report``; ``--docs`` writes it into docs/control.md between
+the end, or alone with ``--report``. It has a section on how ambiguous the default
+rule's pick is (:func:`ambiguity`): rho = chi_(2) / chi_(1), the second-smallest misfit
+over the smallest, its quantiles for right and wrong picks, and per threshold R the
+pinches with rho < R, the wrong and right picks among them, the wrong picks with
+rho >= R and the ambiguous pinches whose touched cable is the runner-up; at the first
+flag and at +50 ms (pinches recorded before the misfits were are left out of it, and
+a resume does not re-run them). ``--docs`` writes it into docs/control.md between
 its ``isolation-pinches`` markers::
 
     python3 studies/isolation_pinches.py --pinches 512 --jobs 2 --docs
@@ -196,7 +202,118 @@ def summarise(rows: list[dict], rules: tuple[str, ...]) -> dict[str, Any]:
         "top3": sum(r["rank"] <= 3 for r in kept),
         "confusion": conf.tolist(),
         "force_at_flag_median": float(np.median(forces)) if forces else None,
+        "ambiguity": [ambiguity(kept, key) for key in WHEN],
     }
+
+
+THRESHOLDS = (1.05, 1.1, 1.2, 1.3, 1.5, 2.0, 3.0)  # R of the ambiguity table
+QUANTILES = (0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 1.0)
+WHEN = {"misfits": "the first flag", "misfits_50ms": "+50 ms"}
+
+
+def rho(chi: Any) -> float:
+    """The ambiguity of a pick: the second-smallest misfit over the smallest (>= 1; inf
+    when the smallest is 0)."""
+    a, b = np.sort(np.asarray(chi, dtype=float))[:2]
+    return float(b / a) if a > 0.0 else math.inf
+
+
+def ambiguity(
+    kept: list[dict], key: str = "misfits", thresholds: tuple[float, ...] = THRESHOLDS
+) -> dict[str, Any]:
+    """How ambiguous the default rule's pick is, from the misfits ``key`` of each kept
+    pinch (pinches without them are counted in ``missing``): the pick is the smallest
+    misfit, right when it is the touched cable's; rho = chi_(2) / chi_(1). The quantiles
+    of rho for right and wrong picks, and per threshold R: the pinches with rho < R
+    (ambiguous), the wrong picks among them, the right picks among them (the cost), the
+    wrong picks with rho >= R (confidently wrong), and the ambiguous pinches whose
+    touched cable has the second-smallest misfit (the runner-up). ``agree``: pinches
+    whose recorded pick (``picks`` of the default rule at that time) is the smallest
+    misfit, of ``checked``."""
+    have = [r for r in kept if r.get(key) is not None]
+    j = 0 if key == "misfits" else OFFSETS - 1
+    rhos, wrong, second, partner = [], [], [], 0
+    agree = checked = 0
+    for r in have:
+        chi = np.asarray(r[key], dtype=float)
+        order = np.argsort(chi)
+        k = r["cable"] - 1
+        rhos.append(rho(chi))
+        wrong.append(bool(order[0] != k))
+        second.append(bool(order[1] == k))
+        m = chi.size
+        partner += bool(order[0] != k and order[0] == (k + m // 2) % m)
+        picks = r.get("picks")
+        if picks:
+            checked += 1
+            agree += int(next(iter(picks.values()))[j] == order[0] + 1)
+    x, w, s2 = np.array(rhos), np.array(wrong, dtype=bool), np.array(second, dtype=bool)
+
+    def q(v: np.ndarray) -> list[float] | None:
+        return [float(np.quantile(v, p)) for p in QUANTILES] if v.size else None
+
+    table = []
+    for big_r in thresholds:
+        amb = x < big_r
+        table.append({
+            "R": big_r,
+            "ambiguous": int(amb.sum()),
+            "wrong_ambiguous": int((amb & w).sum()),
+            "right_ambiguous": int((amb & ~w).sum()),
+            "wrong_confident": int((~amb & w).sum()),
+            "runner_up_ambiguous": int((amb & s2).sum()),
+        })  # fmt: skip
+    return {
+        "key": key,
+        "n": len(have),
+        "missing": len(kept) - len(have),
+        "right": int((~w).sum()),
+        "wrong": int(w.sum()),
+        "wrong_partner": partner,
+        "wrong_runner_up": int((w & s2).sum()),
+        "quantiles": list(QUANTILES),
+        "rho_right": q(x[~w]),
+        "rho_wrong": q(x[w]),
+        "table": table,
+        "agree": agree,
+        "checked": checked,
+    }
+
+
+def ambiguity_markdown(a: dict[str, Any]) -> str:
+    """The ambiguity section of :func:`ambiguity` as markdown."""
+    when, n = WHEN.get(a["key"], a["key"]), a["n"]
+    if not n:
+        return f"Ambiguity at {when}: no misfits recorded ({a['missing']} kept pinches).\n"
+    miss = f" ({a['missing']} kept pinches without them left out)" if a["missing"] else ""
+    lines = [
+        f"Ambiguity of the default rule's pick at {when}, rho = chi_(2) / chi_(1) (second-"
+        f"smallest misfit over the smallest), **n = {n}**{miss}: {a['right']} right, "
+        f"{a['wrong']} wrong picks; of the wrong, the named cable is the length partner "
+        f"(k +/- 4) in {_pct(a['wrong_partner'], a['wrong'])} and the touched cable the "
+        f"runner-up in {_pct(a['wrong_runner_up'], a['wrong'])}. The recorded pick is the "
+        f"smallest misfit in {a['agree']} of {a['checked']}.",
+        "",
+        "| rho of | n | " + " | ".join(f"q{100 * p:g}" for p in a["quantiles"]) + " |",
+        "|---|---:|" + "---:|" * len(a["quantiles"]),
+    ]
+    for label, key, cnt in (("right picks", "rho_right", a["right"]),
+                            ("wrong picks", "rho_wrong", a["wrong"])):  # fmt: skip
+        vals = a[key] or [math.nan] * len(a["quantiles"])
+        lines.append(f"| {label} | {cnt} | " + " | ".join(f"{v:.3g}" for v in vals) + " |")
+    lines += [
+        "",
+        "| R | ambiguous (rho < R) of n | wrong of ambiguous | right called ambiguous "
+        "of right | confidently wrong (rho >= R) of wrong | touched is runner-up of ambiguous |",
+        "|---:|---|---|---|---|---|",
+    ]
+    for t in a["table"]:
+        amb = t["ambiguous"]
+        cells = (_pct(amb, n), _pct(t["wrong_ambiguous"], amb),
+                 _pct(t["right_ambiguous"], a["right"]), _pct(t["wrong_confident"], a["wrong"]),
+                 _pct(t["runner_up_ambiguous"], amb))  # fmt: skip
+        lines.append(f"| {t['R']:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _pct(k: int, n: int) -> str:
@@ -234,6 +351,8 @@ def markdown(s: dict[str, Any], command: str) -> str:
               "|---|" + "---:|" * 8]  # fmt: skip
     for i, row in enumerate(s["confusion"]):
         lines.append(f"| {i + 1} | " + " | ".join(str(v) for v in row) + " |")
+    for a in s.get("ambiguity", []):
+        lines += ["", ambiguity_markdown(a).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 
@@ -244,7 +363,10 @@ def report(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     shown = [a for a in args.argv if a not in ("--report", "--docs")]
     cmd = "python3 studies/isolation_pinches.py " + " ".join(shown)
     text = markdown(s, cmd.strip())
-    for name, body in (("summary.json", json.dumps(s, indent=1)), ("report.md", text)):
+    for name, body in (
+        ("summary.json", json.dumps(sc._jsonable(s), indent=1)),
+        ("report.md", text),
+    ):
         tmp = out / (name + ".tmp")
         tmp.write_text(body)
         tmp.replace(out / name)
