@@ -46,6 +46,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import stop_campaign as sc  # markers, atomic writes
+from contact_localisation import circle_poses  # the centre and the paper circle
 
 from cdpr_ws import load_robot
 from cdpr_ws.collision import admissible_force, contact_ranges
@@ -68,14 +69,6 @@ SCENARIOS = {
     "es30 + friction, tared": ("uniform", True, True),
 }
 AVERAGES = (1, 16, 64)
-
-
-def circle_poses(robot, n: int = 12, radius: float = 0.5, z: float = 1.3) -> np.ndarray:
-    cx, cy = robot.a[:, 0].mean(), robot.a[:, 1].mean()
-    ang = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
-    ring = np.stack([cx + radius * np.cos(ang), cy + radius * np.sin(ang)], 1)
-    pts = np.vstack([[cx, cy], ring])
-    return np.hstack([pts, np.full((len(pts), 1), z), np.zeros((len(pts), 3))])
 
 
 def measure(robot, pose, cable, x, f, es_nom, d_es, tared, friction, avg, rng):
