@@ -2,25 +2,20 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from .study_loader import load_study
+
 ROOT = Path(__file__).resolve().parents[1]
 RULES = ("wrench_length", "wrench", "residual")
 
 
 def _script():
-    sys.path.insert(0, str(ROOT / "studies"))
-    path = ROOT / "studies" / "isolation_pinches.py"
-    spec = importlib.util.spec_from_file_location("isolation_pinches_under_test", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("isolation_pinches")
 
 
 def _row(cable, picks, rank=1, kind="obstacle", region="inside", force=8.0):

@@ -4,9 +4,7 @@ sensors (studies/localiser_honesty.py's ``measure``)."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,17 +17,14 @@ from cdpr_ws import localisation as loc
 from cdpr_ws.collision import admissible_force, contact_ranges
 from cdpr_ws.errors import InputError
 
+from .study_loader import load_study
+
 ROOT = Path(__file__).resolve().parents[1]
 CENTRE = np.array([1.9, 2.1, 1.3, 0.0, 0.0, 0.0])
 
 
 def _study():
-    sys.path.insert(0, str(ROOT / "studies"))
-    path = ROOT / "studies" / "localiser_honesty.py"
-    spec = importlib.util.spec_from_file_location("localiser_honesty_under_test", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("localiser_honesty")
 
 
 @pytest.fixture(scope="module")

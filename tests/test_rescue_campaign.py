@@ -3,21 +3,18 @@ table, the report from a runs.jsonl and the docs block (issue 22 §1, §2)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
+from .study_loader import load_study
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _script():
-    path = ROOT / "studies" / "rescue_campaign.py"
-    spec = importlib.util.spec_from_file_location("rescue_campaign_under_test", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("rescue_campaign")
 
 
 def _reaction(cable, below=0.1, free=0.5, released=(), left=False, over=False):

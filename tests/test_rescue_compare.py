@@ -2,19 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
+from .study_loader import load_study
+
 
 def _script():
-    path = Path(__file__).resolve().parents[1] / "studies" / "rescue_compare.py"
-    spec = importlib.util.spec_from_file_location("rescue_compare_under_test", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("rescue_compare")
 
 
 def _run(seed, half, final, cables, peak, cable=1):

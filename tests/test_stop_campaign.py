@@ -29,6 +29,8 @@ from cdpr_ws.experiments import (
 from cdpr_ws.sim import Contact, HalfSine, simulate
 from cdpr_ws.trajectory import Hold
 
+from .study_loader import load_study
+
 
 def test_the_default_detector_is_the_controllers_the_benchs_and_the_clis():
     """One default (issue 21 §2): ControllerConfig's, the experiments' and the CLI's,
@@ -177,14 +179,7 @@ def test_stop_contact_run_counterfactual_is_the_same_run_up_to_the_stop(craft):
 
 # ------------------------------------------------------- the campaign's ablation option
 def _campaign_script():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "studies" / "stop_campaign.py"
-    spec = importlib.util.spec_from_file_location("stop_campaign_under_test", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("stop_campaign")
 
 
 def test_the_campaign_s_controller_override_reaches_the_reaction_run_only():
