@@ -258,7 +258,63 @@ def _scenario_wind_in(robot):
     return rig
 
 
+def _restored_rig(robot, **cfg):
+    """A release in place of cable 1, over: the rig in its first ``restored`` period,
+    the detector stub firing no more."""
+    det = Flag(1, [0.05], latch=False)
+    from cdpr_ws.experiments import RELEASE_POSE
+
+    rig = Rig(robot, pose=RELEASE_POSE, detector=det, follow=True, reaction="release", **cfg)
+    base = rig.tau.copy()
+    rig.tau = hand(robot, rig.pose, base, 1, base[0] + 20.0)
+    rig.until("restored")
+    return rig, det, base
+
+
+def _press(det, cable, rig):
+    """From now on the stub fires on ``cable`` every period (a hand still there)."""
+    det.cable, det.latch, det.times, det.fired = cable, True, [rig.t], False
+
+
+def _scenario_still_pressed(robot):
+    """After the release of cable 1 is restored, a hand on cable 2 (releasable in place
+    at RELEASE_POSE) keeps the detector firing: released in turn (restored, release)."""
+    rig, det, base = _restored_rig(robot)
+    rig.tau = hand(robot, rig.pose, base, 2, base[1] + 20.0)
+    _press(det, 2, rig)
+    rig.until("release_decel", limit=0.5)
+    assert rig.status.released == 2
+    assert "still firing" not in rig.status.reason  # the release's own reason
+    assert rig.ctrl._restored.events[0][1:] == (1, "2")
+    return rig
+
+
+def _scenario_still_pressed_stop(robot):
+    """After the release is restored, every cable 2 N below plan and the stub firing on
+    cable 3: no cable above plan, none to release: a stop at rest (restored, stop1),
+    its hold and verify, then braked; the desired pose does not move."""
+    rig, det, base = _restored_rig(robot)
+    rig.tau = base - 2.0
+    _press(det, 3, rig)
+    x0 = rig.step().x_d.copy()
+    rig.until("stop_hold", limit=0.5)  # (at rest: at_rest in the stop's first period)
+    assert "still firing" in rig.status.reason and "controlled stop (at rest)" in rig.status.reason
+    assert rig.seen[-2:] == [
+        ("restored", "stop1", "stop_decel"),
+        ("stop_decel", "at_rest", "stop_hold"),
+    ]
+    xs = [rig.status.x_d.copy()]
+    while rig.status.state != "braked":
+        xs.append(rig.step().x_d.copy())
+        assert rig.t < 20.0, rig.seen
+    assert [e for _, e, _ in rig.seen[-2:]] == ["hold_elapsed", "quiet"]
+    assert np.abs(np.array(xs[:-1]) - x0).max() < 1e-12  # (the last period: braked)
+    return rig
+
+
 SCENARIOS = {
+    "still_pressed": _scenario_still_pressed,
+    "still_pressed_stop": _scenario_still_pressed_stop,
     "wind_in": _scenario_wind_in,
     "stop": _scenario_stop,
     "timeout_in_hold": _scenario_timeout_in_hold,
@@ -588,3 +644,75 @@ def test_a_slack_reading_during_a_contact_is_not_a_sensor_fault(craft):
     bad = slack.copy()
     bad[3] = math.nan
     assert rig.step(tau=bad).state == "braked"
+
+
+# ------------------------------------------------------------- restored: still pressed
+def test_a_cable_still_firing_after_the_restore_is_not_a_transient(craft):
+    """The hand stays on the released cable 1 (the stub fires on it): the reaction
+    takes the isolation's runner-up, not cable 1 again, and only after
+    still_pressed_time of firing without a break. Here the runner-up is cable 1's
+    length partner 5, outside RSFW_5 at RELEASE_POSE: a stop at rest that names it."""
+    rig, det, _ = _restored_rig(craft)
+    t0 = rig.t
+    _press(det, 1, rig)
+    while rig.step().state == "restored":
+        assert rig.t < t0 + 0.5
+    order = np.argsort(rig.ctrl.isolation_misfit)
+    assert order[0] == 0 and order[1] == 4  # cable 1 named, its partner 5 next
+    assert rig.status.state == "stop_hold" and rig.status.released == 0
+    assert "collision on cable 5" in rig.status.reason and "outside RSFW_5" in rig.status.reason
+    cfg = rig.ctrl.config
+    assert rig.t - t0 == pytest.approx(cfg.still_pressed_time + DT, abs=1.5 * DT)
+
+
+def test_a_break_in_the_firing_restarts_the_count(craft):
+    """Fired for 0.09 s, a 1-period break, 0.09 s again: no reaction yet (0.1 s)."""
+    rig, det, _ = _restored_rig(craft, rearm_timeout=5.0, settle_time=5.0)
+    t0 = rig.t
+    det.latch = False
+    det.cable = 2
+    det.times = [round(t0 + i * DT, 9) for i in range(181) if i != 90]
+    for _ in range(181):
+        assert rig.step().state == "restored"
+
+
+def test_no_re_arm_while_a_cable_fires(craft):
+    """rearm_timeout (0.2 s) passes with cable 2 firing: the detector is not re-armed
+    (the hand would become its baseline) while still_pressed_time is longer; with
+    still_pressed_time 0 (off) it is, as before."""
+    rig, det, _ = _restored_rig(craft, rearm_timeout=0.2, still_pressed_time=5.0)
+    _press(det, 2, rig)
+    for _ in range(1000):
+        assert rig.step().state == "restored"
+    det.times = []  # the hand leaves: re-armed at once (the timeout has passed)
+    assert rig.step().state == "paused"
+    rig, det, _ = _restored_rig(craft, rearm_timeout=0.2, still_pressed_time=0.0)
+    _press(det, 2, rig)
+    rig.until("paused", limit=0.3)
+
+
+def test_firing_now_is_the_unlatched_decision(craft):
+    """firing_now reads the detector's present decision: a flag latches, firing_now
+    falls back once the residual is below the threshold again."""
+    from cdpr_ws.control.restored import firing_now
+    from cdpr_ws.detection import CollisionDetector
+
+    det = CollisionDetector.from_robot(craft, f_adm=20.0, es=1e4, filter="fast")
+    tau = solve_tensions(craft, home_pose(craft)).tau[0]
+    over = tau.copy()
+    over[2] += 200.0
+    t = 0.0
+    for _ in range(50):
+        step = det.update(tau, tau, t)
+        t += DT
+    for _ in range(50):
+        step = det.update(over, tau, t)
+        t += DT
+    flags = np.asarray(step.flags)
+    assert flags[2] and firing_now(det, flags)[2]
+    for _ in range(500):
+        step = det.update(tau, tau, t)
+        t += DT
+    flags = np.asarray(step.flags)
+    assert flags[2] and not firing_now(det, flags).any()
+    assert firing_now(object(), flags) is flags  # no decision: the latched flags

@@ -251,7 +251,13 @@ class ControllerConfig:
             slower low-pass (time constant 0.1 s) [N] ...
         settle_time: ... for this long [s] (in the hold, and again after the fall).
         rearm_timeout: the detector is re-armed at the latest this long after it began
-            to wait for the residuals to settle [s].
+            to wait for the residuals to settle [s] (after a release's fall: only with
+            no cable firing).
+        still_pressed_time: after a release's fall (state ``restored``), a cable that
+            the detector fires on for this long without a break is a contact the
+            release did not free: released in turn (the isolation's runner-up where it
+            names the cable just released), or a stop [s]. 0: off, the fall's flags
+            are transients until the residuals settle (docs/control.md#still-pressed).
         sfw_check_dt: sampling step of the trajectory's SFW check [s].
         sfw_lookahead: stop this long before the trajectory leaves the SFW [s].
         watchdog_gap: the largest gap between two periods [periods]; a larger one, a
@@ -300,6 +306,7 @@ class ControllerConfig:
     settle_tolerance: float = 1.0
     settle_time: float = 0.05
     rearm_timeout: float = 2.0
+    still_pressed_time: float = 0.1
     sfw_check_dt: float = 0.005
     sfw_lookahead: float = 0.05
     watchdog_gap: float = 1.5
@@ -340,7 +347,7 @@ def _check_times(cfg: ControllerConfig) -> None:
         "stop_yield_length",
     ):
         _set_float(cfg, name, lambda v: math.isfinite(v) and v > 0, "> 0")
-    for name in ("sfw_lookahead", "stop_decel", "stop_hold"):
+    for name in ("sfw_lookahead", "stop_decel", "stop_hold", "still_pressed_time"):
         _set_float(cfg, name, lambda v: math.isfinite(v) and v >= 0, ">= 0 s")
     _set_float(cfg, "stop_brake_timeout", lambda v: v >= 0, ">= 0 s (inf: off)")
     _set_float(cfg, "watchdog_gap", lambda v: v >= 1.0, ">= 1 period (inf: off)")

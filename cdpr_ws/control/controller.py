@@ -25,6 +25,7 @@ from .plans import Plans, _RetreatTrack
 from .reference import Reference, Settle
 from .release import ReleaseReaction
 from .restart import Restart
+from .restored import Restored
 from .status import ControlStatus
 from .stop import ControlledStop, braked_status
 from .stoplaw import _StopLaw
@@ -115,6 +116,7 @@ class Controller:
         self.fsm = Machine(self)
         self._stop = ControlledStop(self)
         self._release = ReleaseReaction(self)
+        self._restored = Restored(self)
         self._restart = Restart(self)
         self._running = Running(self)
         ref, settle, checks = Reference(self), Settle(self), Checks(self)
@@ -279,8 +281,7 @@ class Controller:
         self._w_ext: np.ndarray | None = None  # this period's wrench (None: gravity)
         self._row = 0  # this period's row of the retreat track
         self._at_target = False  # the retreat's motion is over
-        self._release.renamed = []
-        self._release.wind.reset()
+        self._release.reset()
         self._stop.reset()
         self._restart.reset()
         self._watchdog.reset()

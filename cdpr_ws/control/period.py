@@ -11,7 +11,7 @@ import numpy as np
 
 from ..lambda_space import DECOMP_TOL
 from ..tension.realtime import RealtimeSolver
-from .detectors import _flags_of, _plain, _rearm
+from .detectors import _flags_of, _plain
 from .fsm import Stop
 from .monitor import check_vector
 
@@ -195,10 +195,8 @@ class Running:
             c._observe(x, q)
         flags = _flags_of(c.detector.update(tm, ref, t), c.m)
         c._detected = flags
-        if state == "restored":  # after a release: flags are transients until settled
-            if c._settled():
-                _rearm(c.detector)
-                c.fsm.fire("settled", t)
+        if state == "restored":  # after a release: a cable still firing is a contact
+            c._restored.period(t, flags, x, ref, q, tm)
             return flags
         if flags.any():
             c._release.react(t, flags, x)

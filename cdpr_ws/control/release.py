@@ -34,6 +34,12 @@ class ReleaseReaction:
         self.acc = np.zeros(3)  # this period's desired acceleration [m/s^2] (isolation)
         self.wind = WindIn(c)  # cable k wound back onto its path before the fall
 
+    def reset(self) -> None:
+        """A new run: no rename, no wind-in, no release restored."""
+        self.renamed = []
+        self.wind.reset()
+        self.c._restored.reset()
+
     def isolate_now(self, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray) -> int:
         """The collided cable (0-based) by the configured rule (docs/control.md#isolation):
         the smallest misfit chi_k of a force through B_k (``wrench``), or the largest
@@ -361,6 +367,7 @@ class ReleaseReaction:
                 f"[{c._track.target_text}] m"
             )
         c._released = -1
+        c._restored.begin(k)
         c._bounds = None
         c._ie[k] = 0.0
         c._t_col = math.nan

@@ -78,13 +78,16 @@ class ControlledStop:
         """Begin a controlled stop at t [s] (the ``stop_decel`` state's entry): the
         deceleration time from the desired speed, the flagged cables' yield offsets."""
         c = self.c
-        xd = c.trajectory.sample(c._traj_time(float(t))[0])[1]
-        # (scalar arithmetic: np.linalg.norm and an array maximum cost tens of
-        # microseconds on this rarely run path)
-        speed = math.sqrt(float(xd[0]) ** 2 + float(xd[1]) ** 2 + float(xd[2]) ** 2)
-        decel = max(c.config.stop_decel, 1.5 * speed / c.config.stop_acceleration)
-        c._pause_t = float(t)
-        c._decel = decel
+        if math.isnan(c._pause_t):
+            xd = c.trajectory.sample(c._traj_time(float(t))[0])[1]
+            # (scalar arithmetic: np.linalg.norm and an array maximum cost tens of
+            # microseconds on this rarely run path)
+            speed = math.sqrt(float(xd[0]) ** 2 + float(xd[1]) ** 2 + float(xd[2]) ** 2)
+            decel = max(c.config.stop_decel, 1.5 * speed / c.config.stop_acceleration)
+            c._pause_t = float(t)
+            c._decel = decel
+        else:  # paused by a release already, at rest (or at a retreat's target)
+            decel, xd = 0.0, np.zeros(1)
         self.stop_t = float(t)
         self.brake_t = float(t) + decel
         self.pay[:] = 0.0
@@ -96,7 +99,7 @@ class ControlledStop:
         self.y = c.t_max - YIELD_HEADROOM
         self.last_ff = np.full(self.m, np.nan) if c._last is None else c._last.tau_ff
         c._start_settling()
-        if float(np.max(np.abs(xd))) > 1e-9:
+        if decel > 0.0 and float(np.max(np.abs(xd))) > 1e-9:
             c._reason += f"; controlled stop over {decel:g} s"
         else:
             c._reason += "; controlled stop (at rest)"

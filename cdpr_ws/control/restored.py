@@ -1,0 +1,107 @@
+"""The ``restored`` state: a release is over and the trajectory paused; the detector
+waits for the residuals to settle before it re-arms (docs/control.md#still-pressed).
+
+A hand that the release did not free is still pressing when the released cable's bound
+is restored: its cable keeps firing at rest. Such a cable is a contact, not a transient
+of the restore: after ``still_pressed_time`` of firing without a break the reaction
+releases again (the isolation's pick, its runner-up where it names the cable just
+released), or stops where it cannot; and the detector never re-arms while a cable is
+firing, so a pressing hand never becomes part of its baseline.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .detectors import _names, _rearm
+from .fsm import Stop
+
+__all__ = ["Restored", "firing_now"]
+
+
+def firing_now(detector: Any, flags: np.ndarray) -> np.ndarray:
+    """(m,) bool: the cables the detector fires on at its last update, unlatched (its
+    ``below`` decision, persistence applied; a ``localised`` detector's band rule); a
+    detector without one: its (latched) flags."""
+    below = getattr(detector, "below", None)
+    if below is None:
+        below = getattr(getattr(detector, "band", None), "below", None)
+    if below is None:
+        return flags
+    return np.logical_not(below)
+
+
+class Restored:
+    """The periods of the ``restored`` state of controller ``c``."""
+
+    def __init__(self, c: Any) -> None:
+        self.c = c
+        self.reset()
+
+    def reset(self) -> None:
+        """A new run: no release restored, no still-pressed contact seen."""
+        self.k = -1  # the cable (0-based) whose release was just restored
+        self.n = 0  # periods in a row with a cable firing
+        self.events: list[tuple[float, int, str]] = []  # (t, restored cable, firing)
+
+    def begin(self, k: int) -> None:
+        """Cable k's release is over (``profile_over``): wait from here."""
+        self.k = k
+        self.n = 0
+
+    def period(
+        self, t: float, flags: np.ndarray, x: np.ndarray, ref: np.ndarray, q: np.ndarray,
+        tm: np.ndarray,
+    ) -> None:  # fmt: skip
+        """One period: re-arm once settled with no cable firing (``settled``), or react
+        to a cable that has fired for ``still_pressed_time``."""
+        c = self.c
+        need = c.config.still_pressed_time
+        firing = firing_now(c.detector, flags)
+        busy = bool(firing.any())
+        self.n = self.n + 1 if busy else 0
+        settled = c._settled()
+        if need > 0.0 and self.n * c.config.dt >= need - 1e-12:
+            self.react(t, firing, x, ref, q, tm)
+        elif settled and not (need > 0.0 and busy):
+            _rearm(c.detector)
+            c.fsm.fire("settled", t)
+
+    def pick(self, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray) -> int:
+        """The cable (0-based) to release now: the isolation's pick, or its runner-up
+        where the pick is the cable just released (its release did not free the hand)."""
+        c = self.c
+        first = c._release.isolate_now(x, ref, q, tm)
+        if first != self.k:
+            return first
+        score = c.isolation_misfit if c._isolation is not None else -c._residual
+        order = np.argsort(np.where(np.isfinite(score), score, np.inf), kind="stable")
+        return int(order[1]) if int(order[0]) == self.k else int(order[0])
+
+    def react(
+        self, t: float, firing: np.ndarray, x: np.ndarray, ref: np.ndarray, q: np.ndarray,
+        tm: np.ndarray,
+    ) -> None:  # fmt: skip
+        """The still-pressed contact: release again (``release`` / ``retreat``), or stop
+        (raises :class:`Stop`)."""
+        c = self.c
+        self.n = 0
+        names = _names(firing)
+        self.events.append((float(t), self.k + 1, names))
+        what = (
+            f"cable {names} still firing {c.config.still_pressed_time:.3f} s after cable "
+            f"{self.k + 1}'s release was restored (t = {t:.3f} s)"
+        )
+        if c._track is not None:  # at a retreat's target: its hold poses are not here
+            raise Stop("collision", f"{what}, at a retreat's target: no release planned there")
+        if c._residual.max() <= 0.0:
+            raise Stop("collision", f"{what}, but no cable carries more tension than planned")
+        k = self.pick(x, ref, q, tm)
+        choice = c._release.choice_for(k, t)
+        if choice[1]:
+            why = c._release.no_release_message(choice[1], k, t, firing)
+            raise Stop("collision", f"{what}; {why}")
+        c._choice = choice
+        c._release.react(t, firing, x)
