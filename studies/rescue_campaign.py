@@ -361,6 +361,12 @@ def main(argv: list[str] | None = None) -> int:
         help="only print the counts of BEFORE -> --out on the same pinches (with --docs: "
         "into docs/release.md's rescue-compare block)",
     )
+    parser.add_argument(
+        "--block",
+        default=COMPARE_DOCS[1],
+        help="with --compare --docs: the docs/release.md block to write (its "
+        "<!-- NAME:begin --> ... :end --> markers)",
+    )
     args = parser.parse_args(argv)
     bad = sorted(set(args.reactions.split(",")) - set(REACTIONS))
     if bad:
@@ -376,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
         text = compare(Path(args.compare), out)
         print(text)
         if args.docs:
-            sc._write_block(Path(COMPARE_DOCS[0]), COMPARE_DOCS[1], text)
+            sc._write_block(Path(COMPARE_DOCS[0]), args.block, text)
         return 0
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -162,6 +162,29 @@ def test_compare_counts_before_and_after_on_the_pinches_both_judge_alike(tmp_pat
     assert "| release | 3 → 3 |" in text and "| stop |" not in text
 
 
+def test_compare_writes_the_docs_block_it_is_told(tmp_path, monkeypatch, capsys):
+    """--compare --docs --block NAME writes the table between NAME's markers of
+    docs/release.md and leaves the other blocks alone; a block it lacks is an error."""
+    sc = _script()
+    runs = [_pinch(i, 1 + i % 8) for i in range(3)]
+    _write_runs(tmp_path / "b", runs)
+    _write_runs(tmp_path / "a", runs)
+    (tmp_path / "docs").mkdir()
+    doc = tmp_path / "docs" / "release.md"
+    old = "<!-- rescue-compare:begin -->\nOLD\n<!-- rescue-compare:end -->\n"
+    doc.write_text(old + "<!-- other:begin -->\n<!-- other:end -->\n")
+    monkeypatch.chdir(tmp_path)
+    argv = ["--out", "a", "--compare", "b", "--docs", "--block", "other"]
+    assert sc.main(argv) == 0
+    text = doc.read_text()
+    assert text.startswith(old)
+    block = text.split("<!-- other:begin -->")[1].split("<!-- other:end -->")[0]
+    assert "**n = 3**" in block and "| retreat | 3 → 3 |" in block
+    with pytest.raises(SystemExit, match="no <!-- missing:begin -->"):
+        sc.main([*argv[:-1], "missing"])
+    capsys.readouterr()
+
+
 def test_docs_release_md_has_the_campaign_s_markers():
     text = (ROOT / "docs" / "release.md").read_text()
     assert text.count("<!-- rescue-campaign:begin -->") == 1
