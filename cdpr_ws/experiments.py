@@ -2129,6 +2129,9 @@ def pinch_run(
         out["reactions"][name]["end"] = res.duration
         # a retreat's renames while it came to rest: (t, from, to), docs/control.md#rename
         out["reactions"][name]["renamed"] = [list(r) for r in ctrl._release.renamed]
+        # a hand still pressed after a release's restore: (t, restored cable, firing),
+        # docs/control.md#still-pressed
+        out["reactions"][name]["still_pressed"] = [list(e) for e in ctrl._restored.events]
     cfb = first.counterfactual()
     cf_ctrl = cfb.controller(traj, "stop", ("pinch", "counterfactual"), cache=False)
     # as long as the longest planned run, not the longest run: whether the pinch is

@@ -716,3 +716,29 @@ def test_firing_now_is_the_unlatched_decision(craft):
     flags = np.asarray(step.flags)
     assert flags[2] and not firing_now(det, flags).any()
     assert firing_now(object(), flags) is flags  # no decision: the latched flags
+
+
+@pytest.mark.parametrize(("pick", "released"), [("firing", 7), ("misfit", 0)])
+def test_the_still_pressed_pick_is_among_the_cables_firing(craft, pick, released):
+    """The hand stays on the released cable 1 and the stub fires on cables 1 and 7:
+    ``firing`` releases 7 (the only other cable firing; releasable in place at
+    RELEASE_POSE), ``misfit`` the best fit of all the others, cable 5, which is not
+    releasable there: a stop at rest."""
+    rig, det, _ = _restored_rig(craft, still_pressed_pick=pick)
+    _press(det, np.array([1, 7]), rig)
+    while rig.step().state == "restored":
+        assert rig.t < 5.0
+    assert np.argsort(rig.ctrl.isolation_misfit)[:2].tolist() == [0, 4]
+    assert rig.status.released == released
+    if released == 0:
+        assert "collision on cable 5" in rig.status.reason and rig.status.state == "stop_hold"
+    else:
+        assert rig.status.state == "release_decel"
+        assert rig.ctrl._restored.events[-1][1:] == (1, "1, 7")
+
+
+def test_a_bad_still_pressed_pick_names_the_field():
+    from cdpr_ws.errors import UnknownNameError
+
+    with pytest.raises(UnknownNameError, match="still-pressed pick"):
+        ControllerConfig(still_pressed_pick="nearest")

@@ -9,6 +9,8 @@ the release profile by its definition.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -355,3 +357,36 @@ def test_a_retreat_keeps_its_cable_once_its_plan_has_started(craft):
     assert ControllerConfig().rename_samples == 0  # the default keeps the first pick
     assert not ctrl._release.renamed
     assert all(s.released == 1 for s in st if s.t >= 0.7 - 1e-9)
+
+
+def test_still_pressed_at_a_retreat_s_target_is_a_stop_at_rest_there(craft):
+    """The retreat of cable 1 is over (``restored``, at its target) and the detector
+    fires on cable 1 again for still_pressed_time: the target has no plans, so a stop at
+    rest (no deceleration) whose desired pose stays the target until braked; before,
+    the detector re-armed with the hand in its baseline (docs/control.md#still-pressed)."""
+    det = _Flag(1, 0.01)
+    ctrl = Controller(craft, Hold(OUTSIDE), _config(release_mode="retreat"), detector=det)
+    target = ctrl.planned_retreat(1).target_pose
+    q = ctrl.initial_angles()
+    tau = solve_tensions(craft, OUTSIDE).tau[0]
+    tau[0] += 30.0
+    rng = np.random.default_rng(1)
+    t, states, x_d = 0.0, [], []
+    while t < 12.0:
+        status = ctrl.step(t, q, np.zeros(8), tau + rng.normal(0, 0.5, 8))[1]
+        if status.state == "restored" and det.t_on == math.inf:
+            det.t_on, det.fired, t_restored = t, False, t  # the hand is still there
+        states.append(status.state)
+        x_d.append(status.x_d)
+        t = round(t + 1e-3, 9)
+        if status.state == "braked":
+            break
+    assert states[-1] == "braked"
+    i = states.index("stop_hold")
+    assert "restored" in states[:i] and "stop_decel" not in states
+    assert t_restored + ctrl.config.still_pressed_time <= i * 1e-3 <= t_restored + 0.102
+    assert "at a retreat's target" in status.reason
+    assert "controlled stop (at rest)" in status.reason
+    np.testing.assert_allclose(
+        np.array(x_d[i - 5 : -1]), np.tile(target, (len(x_d) - i + 4, 1)), atol=1e-12
+    )

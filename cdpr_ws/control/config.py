@@ -45,6 +45,9 @@ ISOLATION_RULES = ("wrench_length", "wrench", "residual")
 than the pose the other cables give, docs/control.md#isolation-lengths), ``wrench`` (the
 cable through whose anchor the residual wrench passes, docs/control.md#isolation) or
 ``residual`` (the largest low-passed tension residual, the rule before)."""
+STILL_PRESSED_PICKS = ("firing", "misfit")
+"""``ControllerConfig.still_pressed_pick``: which cable a hand still pressed after a
+release's restore releases next (docs/control.md#still-pressed)."""
 YIELD_HEADROOM = 8.0
 """A controlled stop's yield tension is at most t_max - this [N]: the yielding acts on
 the measured tension, 2 ms late on the realistic plant, and a fast-rising push overshoots
@@ -258,6 +261,9 @@ class ControllerConfig:
             release did not free: released in turn (the isolation's runner-up where it
             names the cable just released), or a stop [s]. 0: off, the fall's flags
             are transients until the residuals settle (docs/control.md#still-pressed).
+        still_pressed_pick: the cable released then, the one just released left out:
+            ``"firing"`` (default), the best-fitting (isolation misfit) of the cables the
+            detector fires on; ``"misfit"``, the best-fitting of all.
         sfw_check_dt: sampling step of the trajectory's SFW check [s].
         sfw_lookahead: stop this long before the trajectory leaves the SFW [s].
         watchdog_gap: the largest gap between two periods [periods]; a larger one, a
@@ -307,6 +313,7 @@ class ControllerConfig:
     settle_time: float = 0.05
     rearm_timeout: float = 2.0
     still_pressed_time: float = 0.1
+    still_pressed_pick: str = "firing"
     sfw_check_dt: float = 0.005
     sfw_lookahead: float = 0.05
     watchdog_gap: float = 1.5
@@ -367,6 +374,10 @@ def _check_names(cfg: ControllerConfig) -> None:
         raise UnknownNameError("release mode", str(cfg.release_mode), RELEASE_MODES)
     if cfg.isolation not in ISOLATION_RULES:
         raise UnknownNameError("isolation rule", str(cfg.isolation), ISOLATION_RULES)
+    if cfg.still_pressed_pick not in STILL_PRESSED_PICKS:
+        raise UnknownNameError(
+            "still-pressed pick", str(cfg.still_pressed_pick), STILL_PRESSED_PICKS
+        )
     lim = RetreatLimits() if cfg.retreat_limits is None else cfg.retreat_limits
     if not isinstance(lim, RetreatLimits):
         raise InputError(f"controller retreat_limits: expected a RetreatLimits, got {lim!r}")

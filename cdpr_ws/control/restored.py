@@ -4,9 +4,10 @@ waits for the residuals to settle before it re-arms (docs/control.md#still-press
 A hand that the release did not free is still pressing when the released cable's bound
 is restored: its cable keeps firing at rest. Such a cable is a contact, not a transient
 of the restore: after ``still_pressed_time`` of firing without a break the reaction
-releases again (the isolation's pick, its runner-up where it names the cable just
-released), or stops where it cannot; and the detector never re-arms while a cable is
-firing, so a pressing hand never becomes part of its baseline.
+releases again, or stops where it cannot; and the detector never re-arms while a cable
+is firing, so a pressing hand never becomes part of its baseline. The cable released
+next is the best-fitting one (the isolation's misfit) among the cables firing, the one
+just released left out: its full release did not free the hand.
 """
 
 from __future__ import annotations
@@ -69,16 +70,25 @@ class Restored:
             _rearm(c.detector)
             c.fsm.fire("settled", t)
 
-    def pick(self, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray) -> int:
-        """The cable (0-based) to release now: the isolation's pick, or its runner-up
-        where the pick is the cable just released (its release did not free the hand)."""
+    def pick(
+        self, firing: np.ndarray, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray
+    ) -> int:
+        """The cable (0-based) to release now. The cable just released did not free the
+        hand, so it is not a candidate. ``still_pressed_pick="firing"``: the candidates
+        are the other cables the detector fires on (all the others where it fires on
+        that one alone); ``"misfit"``: all the others. Among them, the isolation's
+        smallest misfit (the largest residual with ``isolation="residual"``)."""
         c = self.c
-        first = c._release.isolate_now(x, ref, q, tm)
-        if first != self.k:
-            return first
+        c._release.isolate_now(x, ref, q, tm)
         score = c.isolation_misfit if c._isolation is not None else -c._residual
-        order = np.argsort(np.where(np.isfinite(score), score, np.inf), kind="stable")
-        return int(order[1]) if int(order[0]) == self.k else int(order[0])
+        score = np.where(np.isfinite(score), score, np.inf)
+        others = np.ones(firing.shape, dtype=bool)
+        if 0 <= self.k < others.size:
+            others[self.k] = False
+        cand = others & firing
+        if c.config.still_pressed_pick == "misfit" or not cand.any():
+            cand = others
+        return int(np.argmin(np.where(cand, score, np.inf)))
 
     def react(
         self, t: float, firing: np.ndarray, x: np.ndarray, ref: np.ndarray, q: np.ndarray,
@@ -98,7 +108,7 @@ class Restored:
             raise Stop("collision", f"{what}, at a retreat's target: no release planned there")
         if c._residual.max() <= 0.0:
             raise Stop("collision", f"{what}, but no cable carries more tension than planned")
-        k = self.pick(x, ref, q, tm)
+        k = self.pick(firing, x, ref, q, tm)
         choice = c._release.choice_for(k, t)
         if choice[1]:
             why = c._release.no_release_message(choice[1], k, t, firing)
