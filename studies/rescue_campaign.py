@@ -18,8 +18,9 @@ Each finished pinch is appended to ``runs.jsonl`` in --out at once: an interrupt
 campaign (Ctrl-C) keeps every finished pinch and the same command resumes it. The
 report (``report.md``, ``summary.json``) is written at the end, or alone with
 ``--report``; ``--docs`` also writes it into docs/release.md (between its
-``rescue-campaign`` markers). Structure and helpers: studies/stop_campaign.py. The one
-command::
+``rescue-campaign`` markers). ``--controller KEY=VALUE`` sets a ControllerConfig field
+of every reaction run (an ablation), ``--only I,J`` runs a subset of the pinches.
+Structure and helpers: studies/stop_campaign.py. The one command::
 
     python3 studies/rescue_campaign.py --pinches 1024 --jobs 2 --docs
 """
@@ -59,8 +60,8 @@ def pinch_plan(i: int) -> dict[str, Any]:
 _CACHE: dict[str, Any] = {}
 
 
-def _benches(plant_name: str, reactions: tuple[str, ...]):
-    key = f"{plant_name}:{','.join(reactions)}"
+def _benches(plant_name: str, reactions: tuple[str, ...], overrides: tuple = ()):
+    key = f"{plant_name}:{','.join(reactions)}:{overrides!r}"
     if key not in _CACHE:
         from cdpr_ws.control import Controller, ControllerConfig
         from cdpr_ws.experiments import RELEASE_POSE, Bench, BenchConfig
@@ -70,8 +71,9 @@ def _benches(plant_name: str, reactions: tuple[str, ...]):
 
         robot = load_robot("craft")
         plant = replace(PlantConfig(), **mismatch_preset(plant_name))
-        in_place = Bench(robot, BenchConfig(plant=plant))
-        retreat = Bench(robot, BenchConfig(plant=plant, retreat=True))
+        extra = dict(overrides) or None  # --controller KEY=VALUE (an ablation)
+        in_place = Bench(robot, BenchConfig(plant=plant, controller=extra))
+        retreat = Bench(robot, BenchConfig(plant=plant, retreat=True, controller=extra))
         benches = {r: retreat if r == "retreat" else in_place for r in reactions}
         # the isolation rule of a release controller (the default)
         iso = Controller(robot, Hold(RELEASE_POSE), ControllerConfig(reaction="release"))
@@ -83,9 +85,9 @@ def _work(task: tuple) -> tuple[tuple, dict]:
     from cdpr_ws.experiments import pinch_plan as draw
     from cdpr_ws.experiments import pinch_run
 
-    _, plant_name, i, seed0, reactions = task
+    _, plant_name, i, seed0, reactions, overrides = task
     t0, c0 = time.perf_counter(), time.process_time()
-    robot, benches, iso = _benches(plant_name, reactions)
+    robot, benches, iso = _benches(plant_name, reactions, overrides)
     p = pinch_plan(i)
     plan = draw(robot, seed0 + i, cable=p["cable"], inside=p["inside"], kind=p["kind"])
     if plan is None:
@@ -103,7 +105,9 @@ def run(args: argparse.Namespace, out: Path) -> None:
     path = out / "runs.jsonl"
     done = sc._load(path)
     reactions = tuple(args.reactions.split(","))
-    tasks = [("pinch", args.plant, i, args.seed, reactions) for i in range(args.pinches)]
+    over = tuple(args.overrides)
+    only = range(args.pinches) if args.only is None else args.only
+    tasks = [("pinch", args.plant, i, args.seed, reactions, over) for i in only]
     todo = [t for t in tasks if tuple(t[:3]) not in done]
     print(f"{len(tasks)} pinches, {len(tasks) - len(todo)} done already, {len(todo)} to run")
     if not todo:
@@ -362,6 +366,18 @@ def main(argv: list[str] | None = None) -> int:
         "into docs/release.md's rescue-compare block)",
     )
     parser.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a ControllerConfig field of every reaction run (an ablation; repeatable)",
+    )
+    parser.add_argument(
+        "--only",
+        metavar="I,J,...",
+        help="run only these pinch indices (of 0..--pinches-1)",
+    )
+    parser.add_argument(
         "--block",
         default=COMPARE_DOCS[1],
         help="with --compare --docs: the docs/release.md block to write (its "
@@ -373,6 +389,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--reactions: unknown {', '.join(bad)} (known: {', '.join(REACTIONS)})")
     if args.pinches < 1 or args.jobs < 1:
         parser.error("--pinches and --jobs must be >= 1")
+    args.overrides = tuple(sc._override(text, parser) for text in args.controller)
+    if args.only is not None:
+        try:
+            args.only = sorted({int(v) for v in args.only.split(",") if v.strip()})
+        except ValueError:
+            parser.error(f"--only {args.only!r}: expected comma-separated pinch indices")
+        bad_i = [i for i in args.only if not 0 <= i < args.pinches]
+        if bad_i or not args.only:
+            parser.error(f"--only: indices must be in 0..{args.pinches - 1}, got {bad_i or 'none'}")
     args.argv = sys.argv[1:] if argv is None else list(argv)
     out = Path(args.out)
     if args.compare:

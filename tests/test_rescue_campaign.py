@@ -214,3 +214,31 @@ def test_the_isolation_table_names_the_rule_the_pinches_ran_with():
     assert sc._isolation_rule(rows) == "wrench"
     mixed = [*rows, _pinch(9, 2)]
     assert sc._isolation_rule(mixed) == "wrench / wrench_length, the default at report time"
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--pinches", "3", "--only", "1,5"], "indices must be in 0..2"),
+        (["--only", "a,b"], "expected comma-separated pinch indices"),
+        (["--controller", "no_such_field=1"], "expected KEY=VALUE with a ControllerConfig"),
+    ],
+)
+def test_bad_only_or_controller_is_one_line_and_exit_2(argv, says, capsys):
+    with pytest.raises(SystemExit) as e:
+        _script().main([*argv, "--report"])
+    assert e.value.code == 2 and says in capsys.readouterr().err
+
+
+def test_only_runs_the_pinches_it_names_with_the_overrides(tmp_path, monkeypatch):
+    """--only I,J and --controller KEY=VALUE: the tasks handed to the pool are those
+    pinches, each carrying the ControllerConfig override to its benches."""
+    sc = _script()
+    seen = []
+    monkeypatch.setattr(sc.sc, "run_pool", lambda path, todo, work, jobs, what: seen.extend(todo))
+    monkeypatch.setattr(sc, "report", lambda *a: {})
+    argv = ["--pinches", "8", "--only", "5,2,5", "--controller", "still_pressed_time=0",
+            "--out", str(tmp_path), "--reactions", "retreat"]  # fmt: skip
+    assert sc.main(argv) == 0
+    assert [t[2] for t in seen] == [2, 5]
+    assert all(t[5] == (("still_pressed_time", 0),) and t[4] == ("retreat",) for t in seen)
