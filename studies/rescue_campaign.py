@@ -306,6 +306,24 @@ def report(args: argparse.Namespace, out: Path, wall: float | None) -> dict:
 COMPARE_DOCS = ("docs/release.md", "rescue-compare")
 
 
+def _f_adm() -> float:
+    """The campaign's admissible hand force [N] (its benches' default)."""
+    from cdpr_ws.experiments import Bench, BenchConfig
+    from cdpr_ws.robot import load_robot
+
+    return float(Bench(load_robot("craft"), BenchConfig()).f_adm)
+
+
+def _pressed_at_end(rows: list[dict], reaction: str, f_adm: float) -> int:
+    """Pinches whose hand force is still above f_adm when the reaction's run ends (the
+    campaign's window, or the force decayed)."""
+    out = 0
+    for r in rows:
+        f = r["reactions"].get(reaction, {}).get("final_hand_force")
+        out += f is not None and f > f_adm
+    return out
+
+
 def compare(before: Path, after: Path) -> str:
     """The rescue counts before -> after a change, per reaction run in ``after``, over the
     same pinches: those that ``before`` (a campaign with every reaction) counts and that
@@ -324,6 +342,7 @@ def compare(before: Path, after: Path) -> str:
     ]
     pairs = [(x, y) for x, y in pairs if x["seed"] not in set(differ)]
     names = [r for r in REACTIONS if pairs and r in pairs[0][1]["reactions"]]
+    f_adm = _f_adm()
     seeds = sorted(x["seed"] for x, _ in pairs)
     span = f"seeds {seeds[0]}–{seeds[-1]}" if seeds else "no seeds"
     lines = [
@@ -332,13 +351,16 @@ def compare(before: Path, after: Path) -> str:
         f"{len(both)} pinches both ran); left out, judged differently by the two runs: "
         f"{len(differ)}.",
         "",
-        "| reaction | " + " | ".join(HEAD) + " |",
-        "|---|" + "---|" * len(HEAD),
+        "| reaction | " + " | ".join(HEAD) + f" | > f_adm ({f_adm:.2f} N) at the run's end |",
+        "|---|" + "---|" * (len(HEAD) + 1),
     ]
     for name in names:
         old = counts_of([x for x, _ in pairs], name)
         new = counts_of([y for _, y in pairs], name)
         cells = [f"{old[c]} → {new[c]}" for c in COUNTS]
+        end_b = _pressed_at_end([x for x, _ in pairs], name, f_adm)
+        end_a = _pressed_at_end([y for _, y in pairs], name, f_adm)
+        cells.append(f"{end_b} → {end_a}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

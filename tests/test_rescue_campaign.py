@@ -158,8 +158,26 @@ def test_compare_counts_before_and_after_on_the_pinches_both_judge_alike(tmp_pat
     text = capsys.readouterr().out
     assert "**n = 3**" in text and "judged differently by the two runs: 1" in text
     assert "of the 4 pinches both ran" in text
-    assert "| retreat | 3 → 3 | 3 → 3 | 0 → 0 | 0 → 0 | 3 → 1 |" in text
+    assert "| retreat | 3 → 3 | 3 → 3 | 0 → 0 | 0 → 0 | 3 → 1 | 0 → 0 |" in text
     assert "| release | 3 → 3 |" in text and "| stop |" not in text
+
+
+def test_compare_counts_the_hands_still_pressed_at_the_run_s_end(tmp_path, capsys):
+    """The last column: pinches whose hand force is above f_adm (19.95 N, CRAFT's cable)
+    when the reaction's run ends, before and after."""
+    sc = _script()
+    before = [_pinch(i, 1 + i % 8) for i in range(3)]
+    after = [_pinch(i, 1 + i % 8) for i in range(3)]
+    for rows, forces in ((before, (30.0, 19.0, None)), (after, (30.0, 0.0, 25.0))):
+        for r, f in zip(rows, forces, strict=True):
+            for name in r["reactions"]:
+                r["reactions"][name]["final_hand_force"] = f
+    _write_runs(tmp_path / "b", before)
+    _write_runs(tmp_path / "a", after)
+    assert sc.main(["--out", str(tmp_path / "a"), "--compare", str(tmp_path / "b")]) == 0
+    text = capsys.readouterr().out
+    assert "> f_adm (19.95 N) at the run's end |" in text
+    assert "| retreat | 3 → 3 | 3 → 3 | 0 → 0 | 0 → 0 | 3 → 3 | 1 → 2 |" in text
 
 
 def test_compare_writes_the_docs_block_it_is_told(tmp_path, monkeypatch, capsys):
