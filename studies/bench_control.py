@@ -333,7 +333,14 @@ class _Forced:
     def __init__(self, inner, m: int) -> None:
         self.inner = inner
         self.fire = 0
+        self.press: np.ndarray | None = None  # (m,) bool: cables firing now, if set
         self._none = np.zeros(m, dtype=bool)
+
+    @property
+    def below(self) -> np.ndarray:
+        """The unlatched decision the ``restored`` state reads: the inner detector's,
+        or not ``press`` where the bench sets it (a hand still pressed)."""
+        return self.inner.below if self.press is None else ~self.press
 
     def update(self, tau_measured, tau_ff, t):
         self.inner.update(tau_measured, tau_ff, t)
@@ -365,6 +372,7 @@ KINDS = (
     ("retreat_start", "retreat start (each the first after a reset())"),
     ("retreating", "the first 20 retreat periods after it"),
     ("wind_in", "the first 20 wind-in periods of a release (cable paid out 50 mm)"),
+    ("still_start", "release start from `restored` (a hand still pressed, cable 2 after 1)"),
 )
 """The kinds of step of ``--kinds`` (issue 21 §7), with the table's words."""
 
@@ -470,6 +478,41 @@ def _wind_loop(ctrl, stub, samples, n: int, between: int, after: int) -> list[fl
     return got
 
 
+def _still_loop(ctrl, stub, samples, n: int, between: int) -> list[float]:
+    """n in-place releases of cable 1 at a held pose, each after a reset() and
+    ``between`` nominal periods, the hand then still pressing cable 2 (the detector's
+    decision, ``_Forced.press``, firing on cables 1 and 2 once the release is restored):
+    the thread CPU [s] of the step that starts cable 2's release from ``restored``
+    (docs/control.md#still-pressed)."""
+    got: list[float] = []
+    clock = 0
+    press = np.zeros(ctrl.m, dtype=bool)
+    press[:2] = True
+    for _ in range(n):
+        ctrl.reset()
+        stub.press = None
+        q, qd = ctrl.initial_angles(), np.zeros(ctrl.m)
+        state, i = "start", 0
+        while True:
+            if i == between:
+                stub.fire = 1
+            if state == "restored":
+                stub.press = press
+            cpu, status = _timed(ctrl, clock * 1e-3, q, qd, samples[clock & 4095])
+            clock += 1
+            i += 1
+            if state == "restored" and status.state != "restored":
+                if status.state != "release_decel" or status.released != 2:
+                    raise RuntimeError(f"not cable 2's release: {status.state}: {status.reason}")
+                got.append(cpu)
+                break
+            state = status.state
+            if state == "braked" or i > between + 5000:
+                raise RuntimeError(f"not restored: {state}: {status.reason}")
+    stub.press = None
+    return got
+
+
 def step_kinds(robot, n: int, between: int = 200, after: int = 20) -> dict:
     """Thread CPU time of every kind of step (:data:`KINDS`), n starts of each."""
     from cdpr_ws.experiments import RELEASE_POSE, RETREAT_POSE
@@ -487,6 +530,7 @@ def step_kinds(robot, n: int, between: int = 200, after: int = 20) -> dict:
                      ("release_start", "releasing"), "release_decel")  # fmt: skip
     out.update(got)
     out["wind_in"] = _wind_loop(ctrl, stub, samples[1], n, between, after)
+    out["still_start"] = _still_loop(ctrl, stub, samples[1], n, between)
     pose = np.array(RETREAT_POSE)
     cfg = ControllerConfig(
         reaction="release", release_mode="retreat", saturation_samples=0, isolation="residual"

@@ -46,6 +46,7 @@ class Restored:
         self.k = -1  # the cable (0-based) whose release was just restored
         self.n = 0  # periods in a row with a cable firing
         self.events: list[tuple[float, int, str]] = []  # (t, restored cable, firing)
+        self.choice: tuple = (-1, 1, 0.0, None)  # this period's decision (choice_for)
 
     def begin(self, k: int) -> None:
         """Cable k's release is over (``profile_over``): wait from here."""
@@ -64,8 +65,13 @@ class Restored:
         busy = bool(firing.any())
         self.n = self.n + 1 if busy else 0
         settled = c._settled()
+        if need > 0.0 and busy and c._track is None:
+            # the decision of this period, made on every period a cable fires: the
+            # period that reacts then runs no code that the periods before it did not
+            # (rarely run code is 10-40x slower on a cold cache)
+            self.choice = c._release.choice_for(self.pick(firing, x, ref, q, tm), t)
         if need > 0.0 and self.n * c.config.dt >= need - 1e-12:
-            self.react(t, firing, x, ref, q, tm)
+            self.react(t, firing, x)
         elif settled and not (need > 0.0 and busy):
             _rearm(c.detector)
             c.fsm.fire("settled", t)
@@ -90,12 +96,9 @@ class Restored:
             cand = others
         return int(np.argmin(np.where(cand, score, np.inf)))
 
-    def react(
-        self, t: float, firing: np.ndarray, x: np.ndarray, ref: np.ndarray, q: np.ndarray,
-        tm: np.ndarray,
-    ) -> None:  # fmt: skip
-        """The still-pressed contact: release again (``release`` / ``retreat``), or stop
-        (raises :class:`Stop`)."""
+    def react(self, t: float, firing: np.ndarray, x: np.ndarray) -> None:
+        """The still-pressed contact: release again (``release`` / ``retreat``) the cable
+        of this period's decision (``choice``), or stop (raises :class:`Stop`)."""
         c = self.c
         self.n = 0
         names = _names(firing)
@@ -108,8 +111,8 @@ class Restored:
             raise Stop("collision", f"{what}, at a retreat's target: no release planned there")
         if c._residual.max() <= 0.0:
             raise Stop("collision", f"{what}, but no cable carries more tension than planned")
-        k = self.pick(firing, x, ref, q, tm)
-        choice = c._release.choice_for(k, t)
+        choice = self.choice
+        k = choice[0]
         if choice[1]:
             why = c._release.no_release_message(choice[1], k, t, firing)
             raise Stop("collision", f"{what}; {why}")
