@@ -742,3 +742,24 @@ def test_a_bad_still_pressed_pick_names_the_field():
 
     with pytest.raises(UnknownNameError, match="still-pressed pick"):
         ControllerConfig(still_pressed_pick="nearest")
+
+
+def test_no_release_is_tried_twice_while_the_hand_stays(craft):
+    """The hand stays on cable 1 and the stub fires on 1 and 2: cable 2 is released
+    (the other cable firing), restored, and the hand still there. Cable 1 was tried
+    already, so the next pick is among the untried cables (3..8), not cable 1 again
+    (which the first rule did in pinch 141: 2, 5, 2)."""
+    rig, det, _ = _restored_rig(craft)
+    _press(det, np.array([1, 2]), rig)
+    rig.until("release_decel", limit=0.5)
+    assert rig.status.released == 2
+    det.times = []  # (quiet while cable 2 is released: no second-collision stop)
+    rig.until("restored")
+    _press(det, np.array([1, 2]), rig)
+    while rig.step().state == "restored":
+        assert rig.t < 20.0
+    assert rig.ctrl._restored.tried == {0, 1}
+    assert rig.status.released not in (1, 2)
+    assert [e[1] for e in rig.ctrl._restored.events] == [1, 2]
+    if rig.status.state != "release_decel":  # the pick is not releasable here: a stop
+        assert rig.status.state == "stop_hold" and "collision on cable" in rig.status.reason

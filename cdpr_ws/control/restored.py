@@ -47,11 +47,13 @@ class Restored:
         self.n = 0  # periods in a row with a cable firing
         self.events: list[tuple[float, int, str]] = []  # (t, restored cable, firing)
         self.choice: tuple = (-1, 1, 0.0, None)  # this period's decision (choice_for)
+        self.tried: set[int] = set()  # cables released and restored since the re-arm
 
     def begin(self, k: int) -> None:
         """Cable k's release is over (``profile_over``): wait from here."""
         self.k = k
         self.n = 0
+        self.tried.add(k)
 
     def period(
         self, t: float, flags: np.ndarray, x: np.ndarray, ref: np.ndarray, q: np.ndarray,
@@ -69,28 +71,34 @@ class Restored:
             # the decision of this period, made on every period a cable fires: the
             # period that reacts then runs no code that the periods before it did not
             # (rarely run code is 10-40x slower on a cold cache)
-            self.choice = c._release.choice_for(self.pick(firing, x, ref, q, tm), t)
+            j = self.pick(firing, x, ref, q, tm)
+            self.choice = (j, 4, 0.0, None) if j < 0 else c._release.choice_for(j, t)
         if need > 0.0 and self.n * c.config.dt >= need - 1e-12:
             self.react(t, firing, x)
         elif settled and not (need > 0.0 and busy):
             _rearm(c.detector)
+            self.tried.clear()  # a contact from here on is a new one
             c.fsm.fire("settled", t)
 
     def pick(
         self, firing: np.ndarray, x: np.ndarray, ref: np.ndarray, q: np.ndarray, tm: np.ndarray
     ) -> int:
-        """The cable (0-based) to release now. The cable just released did not free the
-        hand, so it is not a candidate. ``still_pressed_pick="firing"``: the candidates
-        are the other cables the detector fires on (all the others where it fires on
-        that one alone); ``"misfit"``: all the others. Among them, the isolation's
-        smallest misfit (the largest residual with ``isolation="residual"``)."""
+        """The cable (0-based) to release now, -1: none left. A cable released and
+        restored since the detector was last armed did not free the hand, so it is not
+        a candidate (the one just released, and any before it: no release is tried
+        twice). ``still_pressed_pick="firing"``: the candidates are the untried cables
+        the detector fires on (all the untried ones where it fires on none of them);
+        ``"misfit"``: all the untried ones. Among them, the isolation's smallest misfit
+        (the largest residual with ``isolation="residual"``)."""
         c = self.c
         c._release.isolate_now(x, ref, q, tm)
         score = c.isolation_misfit if c._isolation is not None else -c._residual
         score = np.where(np.isfinite(score), score, np.inf)
         others = np.ones(firing.shape, dtype=bool)
-        if 0 <= self.k < others.size:
-            others[self.k] = False
+        for k in self.tried:
+            others[k] = False
+        if not others.any():
+            return -1
         cand = others & firing
         if c.config.still_pressed_pick == "misfit" or not cand.any():
             cand = others
@@ -113,6 +121,8 @@ class Restored:
             raise Stop("collision", f"{what}, but no cable carries more tension than planned")
         choice = self.choice
         k = choice[0]
+        if choice[1] == 4:
+            raise Stop("collision", f"{what}; every cable has been released once")
         if choice[1]:
             why = c._release.no_release_message(choice[1], k, t, firing)
             raise Stop("collision", f"{what}; {why}")
