@@ -95,6 +95,7 @@ def _work(task: tuple) -> tuple[tuple, dict]:
     else:
         out = pinch_run(benches, iso, seed0 + i, plan)
         out["isolation_rule"] = iso.config.isolation
+    out["controller"] = dict(overrides)  # --controller (a resume must use the same)
     out["task_wall"] = time.perf_counter() - t0
     out["task_cpu"] = time.process_time() - c0
     return task[:3], sc._jsonable(out)
@@ -108,6 +109,17 @@ def run(args: argparse.Namespace, out: Path) -> None:
     over = tuple(args.overrides)
     only = range(args.pinches) if args.only is None else args.only
     tasks = [("pinch", args.plant, i, args.seed, reactions, over) for i in only]
+    mixed = sorted(
+        (key[2], row.get("controller", {}))
+        for key, row in done.items()
+        if row.get("controller", {}) != dict(over)
+    )
+    if mixed:
+        raise SystemExit(
+            f"{path}: pinch {mixed[0][0]} (and {len(mixed) - 1} more) ran with --controller "
+            f"{mixed[0][1]}, not {dict(over)}: resume with the same --controller, or "
+            "another --out"
+        )
     todo = [t for t in tasks if tuple(t[:3]) not in done]
     print(f"{len(tasks)} pinches, {len(tasks) - len(todo)} done already, {len(todo)} to run")
     if not todo:

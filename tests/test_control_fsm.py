@@ -49,6 +49,7 @@ class Flag:
         else:
             flags[self.cable - 1] = any(abs(t - s) < 0.5 * DT for s in self.times)
         self.fired = self.fired or bool(flags.any())
+        self.below = ~flags  # the unlatched decision (the stub's flags are that)
         return flags
 
     def reset(self):
@@ -304,11 +305,20 @@ def _scenario_still_pressed_stop(robot):
         ("stop_decel", "at_rest", "stop_hold"),
     ]
     xs = [rig.status.x_d.copy()]
+    c = rig.ctrl
+    paused = c._pause_t - c._shift + 0.5 * c._decel  # the trajectory time at rest
+    taus = [c._tau_now]
     while rig.status.state != "braked":
         xs.append(rig.step().x_d.copy())
+        taus.append(c._tau_now)
         assert rig.t < 20.0, rig.seen
     assert [e for _, e, _ in rig.seen[-2:]] == ["hold_elapsed", "quiet"]
     assert np.abs(np.array(xs[:-1]) - x0).max() < 1e-12  # (the last period: braked)
+    # the trajectory time stayed where it paused (a Hold's pose would hide a jump)
+    assert np.abs(np.array(taus[:-1]) - paused).max() < 1e-12
+    c.rearm()  # a restart resumes from there
+    rig.step()
+    assert c._restart.tau_rest == pytest.approx(paused, abs=1e-12)
     return rig
 
 
@@ -693,7 +703,8 @@ def test_no_re_arm_while_a_cable_fires(craft):
 
 def test_firing_now_is_the_unlatched_decision(craft):
     """firing_now reads the detector's present decision: a flag latches, firing_now
-    falls back once the residual is below the threshold again."""
+    falls back once the residual is below the threshold again; a localised detector's
+    own ``fire``; None for a detector with neither."""
     from cdpr_ws.control.restored import firing_now
     from cdpr_ws.detection import CollisionDetector
 
@@ -709,13 +720,18 @@ def test_firing_now_is_the_unlatched_decision(craft):
         step = det.update(over, tau, t)
         t += DT
     flags = np.asarray(step.flags)
-    assert flags[2] and firing_now(det, flags)[2]
+    assert flags[2] and firing_now(det)[2]
     for _ in range(500):
         step = det.update(tau, tau, t)
         t += DT
     flags = np.asarray(step.flags)
-    assert flags[2] and not firing_now(det, flags).any()
-    assert firing_now(object(), flags) is flags  # no decision: the latched flags
+    assert flags[2] and not firing_now(det).any()
+    assert firing_now(object()) is None  # no unlatched decision: the rule is off
+
+    class Localised:  # (LocalisedDetector's per-period decision, no `below` of its own)
+        fire = np.array([False, True] + [False] * 6)
+
+    assert firing_now(Localised()) is Localised.fire
 
 
 @pytest.mark.parametrize(("pick", "released"), [("firing", 7), ("misfit", 0)])
@@ -763,3 +779,56 @@ def test_no_release_is_tried_twice_while_the_hand_stays(craft):
     assert [e[1] for e in rig.ctrl._restored.events] == [1, 2]
     if rig.status.state != "release_decel":  # the pick is not releasable here: a stop
         assert rig.status.state == "stop_hold" and "collision on cable" in rig.status.reason
+
+
+def test_one_cable_must_fire_for_the_whole_time(craft):
+    """Cable 2 fires for 60 ms, then cable 7 for 60 ms: some cable fires for 120 ms
+    without a break, but none for 100 ms: no reaction (a ringing that moves from cable
+    to cable is not a hand)."""
+    rig, det, _ = _restored_rig(craft, rearm_timeout=5.0, settle_time=5.0)
+    t0 = rig.t
+    det.latch = False
+    hop = [(2, i) for i in range(60)] + [(7, i) for i in range(60, 120)]
+    for cable, i in hop:
+        det.cable, det.times = cable, [round(t0 + i * DT, 9)]
+        assert rig.step().state == "restored"
+
+
+def test_tried_cables_are_forgotten_once_re_armed_or_restarted(craft):
+    """The cables tried are the contact's: cleared when the detector re-arms in
+    ``restored`` (settled, no cable firing) and when a restart begins."""
+    rig, det, _ = _restored_rig(craft, rearm_timeout=0.2)
+    assert rig.ctrl._restored.tried == {0}
+    rig.until("paused", limit=0.5)
+    assert rig.ctrl._restored.tried == set()
+    rig, det, base = _restored_rig(craft)
+    rig.tau = base - 2.0  # no cable above plan: the still-pressed stop
+    _press(det, 3, rig)
+    rig.until("braked", limit=20.0)
+    assert rig.ctrl._restored.tried == {0}
+    det.times = []
+    rig.ctrl.rearm()
+    rig.step()
+    assert rig.status.state == "rearm_confirm" and rig.ctrl._restored.tried == set()
+
+
+def test_a_detector_without_an_unlatched_decision_keeps_the_old_restore(craft):
+    """A detector with only latched flags (no ``below``, no ``fire``): the rule is off;
+    the fall's flags are transients and the detector re-arms at rearm_timeout."""
+
+    class Latched(Flag):
+        def update(self, tau_measured, tau_ff, t):
+            flags = super().update(tau_measured, tau_ff, t)
+            del self.below
+            return flags
+
+    from cdpr_ws.experiments import RELEASE_POSE
+
+    det = Latched(1, [0.05], latch=False)
+    rig = Rig(craft, pose=RELEASE_POSE, detector=det, follow=True, reaction="release",
+              rearm_timeout=0.3)  # fmt: skip
+    rig.tau = hand(craft, rig.pose, rig.tau, 1, rig.tau[0] + 20.0)
+    rig.until("restored")
+    _press(det, 2, rig)
+    rig.until("paused", limit=0.4)
+    assert rig.ctrl._restored.events == []

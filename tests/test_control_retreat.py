@@ -364,7 +364,14 @@ def test_still_pressed_at_a_retreat_s_target_is_a_stop_at_rest_there(craft):
     fires on cable 1 again for still_pressed_time: the target has no plans, so a stop at
     rest (no deceleration) whose desired pose stays the target until braked; before,
     the detector re-armed with the hand in its baseline (docs/control.md#still-pressed)."""
-    det = _Flag(1, 0.01)
+
+    class Deciding(_Flag):  # (its flags are its unlatched decision)
+        def update(self, tau_measured, tau_ff, t):
+            flags = super().update(tau_measured, tau_ff, t)
+            self.below = ~flags
+            return flags
+
+    det = Deciding(1, 0.01)
     ctrl = Controller(craft, Hold(OUTSIDE), _config(release_mode="retreat"), detector=det)
     target = ctrl.planned_retreat(1).target_pose
     q = ctrl.initial_angles()

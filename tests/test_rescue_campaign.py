@@ -260,3 +260,16 @@ def test_only_runs_the_pinches_it_names_with_the_overrides(tmp_path, monkeypatch
     assert sc.main(argv) == 0
     assert [t[2] for t in seen] == [2, 5]
     assert all(t[5] == (("still_pressed_time", 0),) and t[4] == ("retreat",) for t in seen)
+
+
+def test_a_resume_with_other_controller_overrides_is_refused(tmp_path, monkeypatch):
+    """Finished pinches record their --controller; a resume into the same --out with
+    other overrides stops with a message, before running anything."""
+    sc = _script()
+    rows = [_pinch(i, 1 + i % 8) for i in range(2)]
+    for r in rows:
+        r["controller"] = {"still_pressed_time": 0}
+    _write_runs(tmp_path / "c", rows)
+    monkeypatch.setattr(sc.sc, "run_pool", lambda *a: pytest.fail("ran"))
+    with pytest.raises(SystemExit, match=r"pinch 0 \(and 1 more\) ran with --controller"):
+        sc.main(["--pinches", "4", "--out", str(tmp_path / "c")])

@@ -257,13 +257,16 @@ class ControllerConfig:
             to wait for the residuals to settle [s] (after a release's fall: only with
             no cable firing).
         still_pressed_time: after a release's fall (state ``restored``), a cable that
-            the detector fires on for this long without a break is a contact the
-            release did not free: released in turn (the isolation's runner-up where it
-            names the cable just released), or a stop [s]. 0: off, the fall's flags
-            are transients until the residuals settle (docs/control.md#still-pressed).
-        still_pressed_pick: the cable released then, the one just released left out:
+            the detector fires on (unlatched) for this long without a break is a
+            contact the release did not free: another cable released in turn
+            (``still_pressed_pick``), or a stop at rest [s]. 0, or a detector without an
+            unlatched decision: off, the fall's flags are transients until the
+            residuals settle (docs/control.md#still-pressed).
+        still_pressed_pick: the cable released then, every cable released and
+            restored since the last re-arm in ``restored`` (or restart) left out:
             ``"firing"`` (default), the best-fitting (isolation misfit) of the cables the
-            detector fires on; ``"misfit"``, the best-fitting of all.
+            detector fires on (of all, where none of those fires); ``"misfit"``, the
+            best-fitting of all.
         sfw_check_dt: sampling step of the trajectory's SFW check [s].
         sfw_lookahead: stop this long before the trajectory leaves the SFW [s].
         watchdog_gap: the largest gap between two periods [periods]; a larger one, a

@@ -57,6 +57,7 @@ class Restart:
         ``tau_rest`` [s] (the ``rearm_confirm`` state's entry)."""
         c = self.c
         self.reset()
+        c._restored.clear()  # a contact after the restart is a new one
         self.tau_rest = float(tau_rest)
         x = np.asarray(c.trajectory.sample(self.tau_rest)[0], dtype=float)
         res = c.solver.solve(x, c.t_min, c.t_max)

@@ -3,7 +3,8 @@ waits for the residuals to settle before it re-arms (docs/control.md#still-press
 
 A hand that the release did not free is still pressing when the released cable's bound
 is restored: its cable keeps firing at rest. Such a cable is a contact, not a transient
-of the restore: after ``still_pressed_time`` of firing without a break the reaction
+of the restore: once one cable has fired for ``still_pressed_time`` without a break the
+reaction
 releases again, or stops where it cannot; and the detector never re-arms while a cable
 is firing, so a pressing hand never becomes part of its baseline. The cable released
 next is the best-fitting one (the isolation's misfit) among the cables firing, the one
@@ -22,16 +23,19 @@ from .fsm import Stop
 __all__ = ["Restored", "firing_now"]
 
 
-def firing_now(detector: Any, flags: np.ndarray) -> np.ndarray:
-    """(m,) bool: the cables the detector fires on at its last update, unlatched (its
-    ``below`` decision, persistence applied; a ``localised`` detector's band rule); a
-    detector without one: its (latched) flags."""
+def firing_now(detector: Any) -> np.ndarray | None:
+    """(m,) bool: the cables the detector fires on at its last update, unlatched: a
+    :class:`~cdpr_ws.detection.CollisionDetector`'s ``below`` decision (persistence
+    applied), negated; a :class:`~cdpr_ws.localisation.LocalisedDetector`'s ``fire``.
+    None for a detector that has neither (its latched flags never clear: the
+    still-pressed rule is off for it)."""
     below = getattr(detector, "below", None)
-    if below is None:
-        below = getattr(getattr(detector, "band", None), "below", None)
-    if below is None:
-        return flags
-    return np.logical_not(below)
+    if below is not None:
+        return np.logical_not(below)
+    fire = getattr(detector, "fire", None)
+    if isinstance(fire, np.ndarray) and fire.dtype == bool:
+        return fire
+    return None
 
 
 class Restored:
@@ -43,16 +47,21 @@ class Restored:
 
     def reset(self) -> None:
         """A new run: no release restored, no still-pressed contact seen."""
-        self.k = -1  # the cable (0-based) whose release was just restored
-        self.n = 0  # periods in a row with a cable firing
         self.events: list[tuple[float, int, str]] = []  # (t, restored cable, firing)
         self.choice: tuple = (-1, 1, 0.0, None)  # this period's decision (choice_for)
-        self.tried: set[int] = set()  # cables released and restored since the re-arm
+        self.clear()
+
+    def clear(self) -> None:
+        """A contact from here on is a new one (the detector re-armed in ``restored``, or
+        a restart after a stop): no cable tried, no count."""
+        self.k = -1  # the cable (0-based) whose release was just restored
+        self.n: np.ndarray | None = None  # per cable: periods in a row firing
+        self.tried: set[int] = set()  # cables released and restored since then
 
     def begin(self, k: int) -> None:
         """Cable k's release is over (``profile_over``): wait from here."""
         self.k = k
-        self.n = 0
+        self.n = None
         self.tried.add(k)
 
     def period(
@@ -63,9 +72,12 @@ class Restored:
         to a cable that has fired for ``still_pressed_time``."""
         c = self.c
         need = c.config.still_pressed_time
-        firing = firing_now(c.detector, flags)
+        firing = firing_now(c.detector) if need > 0.0 else None
+        if firing is None:  # the rule off: the fall's flags are transients
+            need, firing = 0.0, flags
+        n = np.zeros(firing.shape, dtype=np.int64) if self.n is None else self.n
+        self.n = n = np.where(firing, n + 1, 0)
         busy = bool(firing.any())
-        self.n = self.n + 1 if busy else 0
         settled = c._settled()
         if need > 0.0 and busy and c._track is None:
             # the decision of this period, made on every period a cable fires: the
@@ -73,11 +85,11 @@ class Restored:
             # (rarely run code is 10-40x slower on a cold cache)
             j = self.pick(firing, x, ref, q, tm)
             self.choice = (j, 4, 0.0, None) if j < 0 else c._release.choice_for(j, t)
-        if need > 0.0 and self.n * c.config.dt >= need - 1e-12:
+        if need > 0.0 and int(n.max()) * c.config.dt >= need - 1e-12:
             self.react(t, firing, x)
         elif settled and not (need > 0.0 and busy):
             _rearm(c.detector)
-            self.tried.clear()  # a contact from here on is a new one
+            self.clear()
             c.fsm.fire("settled", t)
 
     def pick(
@@ -102,13 +114,14 @@ class Restored:
         cand = others & firing
         if c.config.still_pressed_pick == "misfit" or not cand.any():
             cand = others
-        return int(np.argmin(np.where(cand, score, np.inf)))
+        idx = np.flatnonzero(cand)
+        return int(idx[np.argmin(score[idx])])
 
     def react(self, t: float, firing: np.ndarray, x: np.ndarray) -> None:
         """The still-pressed contact: release again (``release`` / ``retreat``) the cable
         of this period's decision (``choice``), or stop (raises :class:`Stop`)."""
         c = self.c
-        self.n = 0
+        self.n = None
         names = _names(firing)
         self.events.append((float(t), self.k + 1, names))
         what = (

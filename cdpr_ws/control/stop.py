@@ -86,10 +86,12 @@ class ControlledStop:
             decel = max(c.config.stop_decel, 1.5 * speed / c.config.stop_acceleration)
             c._pause_t = float(t)
             c._decel = decel
-        else:  # paused by a release already, at rest (or at a retreat's target)
+        else:  # paused by a release already (at rest, or at a retreat's target)
             decel, xd = 0.0, np.zeros(1)
         self.stop_t = float(t)
-        self.brake_t = float(t) + decel
+        # (the motion at rest from the pause's end: later than t only for a release
+        # profile shorter than its deceleration)
+        self.brake_t = max(float(t) + decel, c._pause_t + c._decel)
         self.pay[:] = 0.0
         self.contradicted[:] = 0.0
         self.drum = None
