@@ -79,6 +79,7 @@ LAYERS: dict[str, int] = {
     "control.reference": 6,
     "control.release": 6,
     "control.restart": 6,
+    "control.restored": 6,
     "control.status": 6,
     "control.stop": 6,
     "control.stoplaw": 6,
