@@ -3,12 +3,12 @@ waits for the residuals to settle before it re-arms (docs/control.md#still-press
 
 A hand that the release did not free is still pressing when the released cable's bound
 is restored: its cable keeps firing at rest. Such a cable is a contact, not a transient
-of the restore: once one cable has fired for ``still_pressed_time`` without a break the
-reaction
-releases again, or stops where it cannot; and the detector never re-arms while a cable
-is firing, so a pressing hand never becomes part of its baseline. The cable released
-next is the best-fitting one (the isolation's misfit) among the cables firing, the one
-just released left out: its full release did not free the hand.
+of the restore: once one cable has fired for ``still_pressed_time`` without a break, the
+reaction releases another cable, or stops at rest where it cannot; and the detector
+never re-arms while a cable is firing, so a pressing hand never becomes part of its
+baseline. The cable released next is the best fit (the isolation's misfit) among the
+cables firing, every cable already released and restored left out: its full release
+did not free the hand.
 """
 
 from __future__ import annotations
