@@ -208,7 +208,7 @@ class Grid:
         origins from which the anchors can reach the exit points' region
         (docs/workspace.md#the-default-box).
 
-        The region is the exit points' box [min A, max A] [m], extended in z down to
+        The region is the exit points' box, min A to max A [m], extended in z down to
         the ground z = 0 when no exit point is below it (a suspended platform, or a
         fully constrained one, can hang below its lowest exit points). The origin p
         puts anchor i at p + b_i (level), so p spans [min R - max b, max R - min b] per

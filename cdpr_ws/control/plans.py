@@ -191,7 +191,7 @@ class Plans:
         return (start, dt, n, first, span), [counts[:, k].tolist() for k in range(self.m)]
 
     def rsfw_over(self, k: int, t0: float, t1: float) -> bool:
-        """Every pose of the trajectory over trajectory times [t0, t1] [s] is in RSFW_k,
+        """Every pose of the trajectory over trajectory times t0 to t1 [s] is in RSFW_k,
         by the RSFW table (the samples inside and the two around; an endless
         trajectory's times mapped onto its one period, a finite one's clamped to its
         ends). O(1) in plain Python: the table's per-cable running counts of poses
